@@ -1,0 +1,1 @@
+"""Calibration of the processing chain against a trolley survey."""

@@ -1,0 +1,45 @@
+"""The ``trackcal`` command: one subcommand per module of :mod:`trackcal.commands`.
+
+Each command module defines ``register(subparsers)`` (adds its parser and
+sets ``func``). Errors of the toolkit print as one line and exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from trackcal import __version__
+from trackcal.errors import TrackcalError
+
+COMMANDS = ("process", "simulate", "calibrate", "validate", "demo", "sweep", "params")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="trackcal", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"trackcal {__version__}")
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"trackcal.commands.{name}")
+        except ModuleNotFoundError as error:
+            if error.name != f"trackcal.commands.{name}":
+                raise
+            continue  # command not built yet
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except TrackcalError as error:
+        print(f"trackcal {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""Typed contents of a run folder (``../shared/run-format.md``, format ``run/1``).
+
+Readers and writers live in :mod:`trackcal.runio`; these classes hold data
+only. Accelerations are held in m/s^2 whatever the file's unit; the unit of
+the file is kept in :attr:`AccelerometerSpec.units` so that a writer puts
+back what it read.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from model.parameters import VehicleParameters
+
+__all__ = [
+    "FORMAT_VERSION",
+    "STANDARD_GRAVITY_M_PER_S2",
+    "ChannelSpec",
+    "AccelerometerSpec",
+    "ReferencePoint",
+    "RunMetadata",
+    "AccelRecording",
+    "GpsFixes",
+    "TrolleySurvey",
+    "Run",
+]
+
+FORMAT_VERSION = "run/1"
+STANDARD_GRAVITY_M_PER_S2 = 9.80665
+Rail = Literal["left", "right"]
+Travel = Literal["increasing", "decreasing"]
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """One column of accel.csv and where its sensor sits."""
+
+    name: str
+    axle: int  # 1 = leading axle in the direction of travel
+    rail: Rail
+
+
+@dataclass(frozen=True)
+class AccelerometerSpec:
+    sample_rate_hz: float
+    units: Literal["m/s^2", "g"]
+    channels: tuple[ChannelSpec, ...]
+
+    def channels_of(self, rail: Rail) -> tuple[ChannelSpec, ...]:
+        """Channels on ``rail``, leading axle first."""
+        return tuple(sorted((c for c in self.channels if c.rail == rail), key=lambda c: c.axle))
+
+
+@dataclass(frozen=True)
+class ReferencePoint:
+    """One point of known milepost, in the survey CRS."""
+
+    milepost_m: float
+    x: float
+    y: float
+    travel: Travel = "increasing"
+    travel_given: bool = False  # False when run.yaml left it out (default applied)
+
+
+@dataclass(frozen=True)
+class RunMetadata:
+    """run.yaml.
+
+    ``vehicle`` is complete: entries missing from run.yaml take the toolkit's
+    defaults (paper's Table 3), and their names are listed in
+    ``vehicle_defaulted`` so that the processing log can say so.
+    """
+
+    name: str
+    vehicle: VehicleParameters
+    vehicle_defaulted: tuple[str, ...]
+    accelerometers: AccelerometerSpec
+    survey_crs: str
+    reference: ReferencePoint
+    format: str = FORMAT_VERSION
+
+
+@dataclass
+class AccelRecording:
+    """accel.csv: uniform time [s] and one vertical acceleration per channel [m/s^2], positive up."""
+
+    time_s: np.ndarray
+    channels: dict[str, np.ndarray]
+
+
+@dataclass
+class GpsFixes:
+    """gps.csv: fixes on the accelerometer clock; WGS84 (EPSG:4326)."""
+
+    time_s: np.ndarray
+    latitude_deg: np.ndarray
+    longitude_deg: np.ndarray
+    altitude_m: np.ndarray
+
+
+@dataclass
+class TrolleySurvey:
+    """trolley.csv: centreline [m] in the survey CRS and rail levels [mm], positive up.
+
+    ``milepost_m`` is None where the file has no such column; it is then
+    computed from the reference point along the rows.
+    """
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    z_left_mm: np.ndarray
+    z_right_mm: np.ndarray
+    milepost_m: np.ndarray | None = None
+
+
+@dataclass
+class Run:
+    """A whole run folder."""
+
+    metadata: RunMetadata
+    accel: AccelRecording
+    gps: GpsFixes
+    trolley: TrolleySurvey | None = None
+    path: Path | None = None
+    extra_columns: dict[str, list[str]] = field(default_factory=dict)  # per file: columns read but not used
