@@ -271,10 +271,12 @@ def read_trolley(path: str | Path) -> TrolleySurvey:
 
 def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, list[str]]:
     header = _read_header(path)
+    configured = {"t"} | {channel.name for channel in spec.channels}
     if "t" not in header:
         raise InputError(
             path,
-            f"column 't' (time [s]) missing from accel.csv{_suggest('t', header)}; columns present: {_names(header)}",
+            f"column 't' (time [s]) missing from accel.csv; columns present: {_names(header)}"
+            f"{_suggest('t', [c for c in header if c not in configured])}",
             column="t",
         )
     for channel in spec.channels:
@@ -282,8 +284,8 @@ def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, li
             raise InputError(
                 path,
                 f"column {channel.name!r} missing from accel.csv; it is named in run.yaml "
-                f"accelerometers.channels (axle {channel.axle}, {channel.rail} rail)"
-                f"{_suggest(channel.name, [c for c in header if c != 't'])}; columns present: {_names(header)}",
+                f"accelerometers.channels (axle {channel.axle}, {channel.rail} rail); columns present: "
+                f"{_names(header)}{_suggest(channel.name, [c for c in header if c not in configured])}",
                 column=channel.name,
             )
     wanted = ["t"] + [channel.name for channel in spec.channels]
@@ -314,7 +316,7 @@ def _read_gps(path: Path) -> tuple[GpsFixes, list[str]]:
             index = int(outside[0])
             raise InputError(
                 path,
-                f"{column} = {values[column][index]!r} is outside [-{limit:g}, {limit:g}] degrees"
+                f"{column} = {_value(values[column][index])} is outside [-{limit:g}, {limit:g}] degrees"
                 " (gps.csv holds WGS84 latitude and longitude in degrees; are lat and lon swapped or projected?)",
                 column=column,
                 row=index + 1,
@@ -584,11 +586,11 @@ def _read_columns(path: Path, header: list[str], wanted: list[str]) -> dict[str,
             path,
             engine="c",
             header=0,
-            names=header,
-            usecols=wanted,
+            names=header,  # all columns: with usecols pandas would not notice rows with too many fields
             na_filter=False,  # keep 'nan' and empty cells as text so that they can be told apart
             skip_blank_lines=False,  # keep row numbers equal to line numbers - 1
             encoding="utf-8-sig",
+            low_memory=False,  # one dtype per column (chunked parsing may mix floats and text)
         )
     except pd.errors.ParserError as error:
         match = re.search(r"Expected (\d+) fields in line (\d+), saw (\d+)", str(error))
@@ -635,7 +637,7 @@ def _finite_column(path: Path, column: str, series: pd.Series) -> np.ndarray:
     if cell is not None and cell == "":
         problem = "is empty"
     elif np.isinf(value):
-        problem = f"is infinite ({cell or value!r})"
+        problem = f"is infinite ({cell or _value(value)})"
     elif cell is not None and cell.lower() not in _NAN_SPELLINGS:
         problem = f"is not a number: {cell!r}"
     else:
@@ -653,8 +655,8 @@ def _require_columns(path: Path, header: list[str], required: Sequence[str], nee
         if column not in header:
             raise InputError(
                 path,
-                f"column {column!r} missing from {path.name}{_suggest(column, header)}; {needs}; "
-                f"columns present: {_names(header)}",
+                f"column {column!r} missing from {path.name}; {needs}; columns present: {_names(header)}"
+                f"{_suggest(column, [c for c in header if c not in required])}",
                 column=column,
             )
 
@@ -665,8 +667,8 @@ def _check_strictly_increasing(path: Path, values: np.ndarray, column: str, what
         index = int(bad[0]) + 1
         raise InputError(
             path,
-            f"{what} does not increase: {column} = {values[index]!r} at data row {index + 1} "
-            f"follows {column} = {values[index - 1]!r} at data row {index}",
+            f"{what} does not increase: {column} = {_value(values[index])} at data row {index + 1} "
+            f"follows {column} = {_value(values[index - 1])} at data row {index}",
             column=column,
             row=index + 1,
         )
@@ -682,8 +684,8 @@ def _check_uniform_time(path: Path, time_s: np.ndarray, sample_rate_hz: float) -
         raise InputError(
             path,
             f"t is not uniform at sample_rate_hz = {sample_rate_hz:g} (step {step:g} s within "
-            f"{100 * TIME_STEP_TOLERANCE:g} %): step of {steps[index - 1]:.6g} s from t = {time_s[index - 1]!r} at "
-            f"data row {index} to t = {time_s[index]!r} at data row {index + 1}; missing samples must not be "
+            f"{100 * TIME_STEP_TOLERANCE:g} %): step of {steps[index - 1]:.6g} s from t = {_value(time_s[index - 1])} at "
+            f"data row {index} to t = {_value(time_s[index])} at data row {index + 1}; missing samples must not be "
             "dropped from accel.csv, and sample_rate_hz in run.yaml must match the file",
             column="t",
             row=index + 1,
@@ -695,8 +697,8 @@ def _check_uniform_time(path: Path, time_s: np.ndarray, sample_rate_hz: float) -
         mean_rate = (time_s.size - 1) / (time_s[-1] - time_s[0])
         raise InputError(
             path,
-            f"t drifts from the sample_rate_hz = {sample_rate_hz:g} grid: t = {time_s[index]!r} at data row "
-            f"{index + 1}, where t[0] + {index} / sample_rate_hz = {nominal[index]!r}; the mean rate of the file is "
+            f"t drifts from the sample_rate_hz = {sample_rate_hz:g} grid: t = {_value(time_s[index])} at data row "
+            f"{index + 1}, where t[0] + {index} / sample_rate_hz = {_value(nominal[index])}; the mean rate of the file is "
             f"{mean_rate:.6g} Hz: check sample_rate_hz in run.yaml",
             column="t",
             row=index + 1,
@@ -863,7 +865,7 @@ def read_profile_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarr
     path = Path(path)
     header = _read_header(path)
     _require_columns(path, header, PROFILE_COLUMNS, "profile.csv holds milepost_m, z_left_mm, z_right_mm")
-    frame = pd.read_csv(path, engine="c", usecols=list(PROFILE_COLUMNS), encoding="utf-8-sig")
+    frame = pd.read_csv(path, engine="c", encoding="utf-8-sig", low_memory=False)
     arrays = []
     for column in PROFILE_COLUMNS:
         numbers = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=np.float64)
@@ -1052,6 +1054,10 @@ def _as_1d(values: Any, name: str) -> np.ndarray:
     if array.ndim != 1:
         raise ValueError(f"{name} must be one-dimensional, got shape {array.shape}")
     return array
+
+
+def _value(number: Any) -> str:
+    return f"{float(number):.12g}"
 
 
 def _suggest(name: str, candidates: Sequence[str]) -> str:
