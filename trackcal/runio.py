@@ -11,7 +11,13 @@ YAML key path, e.g. ``accelerometers.units``) and, where it helps, the
 file). Accelerations are converted to m/s^2 (g = 9.80665 m/s^2).
 
 Columns other than those of the format are allowed and listed in
-:attr:`Run.extra_columns` (per file name); they are not kept.
+:attr:`Run.extra_columns` (per file name); they are not kept. Tolerated
+without complaint: a UTF-8 byte-order mark, CRLF line ends, spaces around
+header names, empty lines at the end of a CSV, numbers in run.yaml that
+PyYAML reads as text (``1.55e7``). Rejected: duplicate keys in run.yaml
+(PyYAML would silently keep the last), duplicate CSV columns, rows with more
+fields than the header, empty cells (also blank lines inside a CSV),
+'True'/'False' cells.
 
 Writing
 -------
@@ -227,7 +233,7 @@ def read_metadata(path: str | Path) -> RunMetadata:
             "(see run-format.md)",
             column="format",
         )
-    name = top.get("name", path.parent.name)
+    name = top.get("name", path.resolve().parent.name)
     if name is None or isinstance(name, (dict, list)):
         raise InputError(path, f"name must be a text, got {name!r}", column="name")
     name = str(name)
@@ -493,8 +499,9 @@ def _parse_accelerometers(value: Any, path: Path) -> AccelerometerSpec:
     seen: dict[tuple[int, str], str] = {}
     for name, entry in channels_block.items():
         key = f"accelerometers.channels.{name}"
-        if not isinstance(name, str) or not name.strip():
-            raise InputError(path, f"channel name must be a column name (text), got {name!r}", column=key)
+        problem = _column_name_problem(name)
+        if problem:
+            raise InputError(path, f"channel name {name!r} cannot be a column of accel.csv: {problem}", column=key)
         if name == "t":
             raise InputError(path, "channel name 't' is reserved for the time column of accel.csv", column=key)
         entry = _mapping(entry, path, key)
@@ -620,7 +627,10 @@ def _drop_trailing_blank_rows(frame: pd.DataFrame, columns: list[str]) -> pd.Dat
 
 
 def _finite_column(path: Path, column: str, series: pd.Series) -> np.ndarray:
-    if pd.api.types.is_numeric_dtype(series) and not pd.api.types.is_bool_dtype(series):
+    if pd.api.types.is_bool_dtype(series):  # 'True'/'False' cells: text, not 1/0
+        text = series.astype(str).to_numpy()
+        values = np.full(len(series), np.nan)
+    elif pd.api.types.is_numeric_dtype(series):
         values = series.to_numpy(dtype=np.float64)
         text = None
     else:
@@ -907,6 +917,10 @@ def _run_files(run: Run) -> dict[str, str]:
     spec = metadata.accelerometers
     time_s = _as_1d(run.accel.time_s, "accel.time_s")
     names = [channel.name for channel in spec.channels]
+    for name in names:
+        problem = _column_name_problem(name)
+        if problem or name == "t":
+            raise ValueError(f"channel name {name!r} cannot be a column of accel.csv: {problem or 'reserved for time'}")
     if set(names) != set(run.accel.channels):
         raise ValueError(
             f"accelerometer channels of the metadata ({', '.join(names)}) and of the recording "
@@ -1054,6 +1068,19 @@ def _as_1d(values: Any, name: str) -> np.ndarray:
     if array.ndim != 1:
         raise ValueError(f"{name} must be one-dimensional, got shape {array.shape}")
     return array
+
+
+def _column_name_problem(name: Any) -> str | None:
+    """Why ``name`` cannot be a CSV column name of the format (None if it can)."""
+    if not isinstance(name, str):
+        return f"it must be text, not {type(name).__name__}"
+    if not name.strip():
+        return "it is empty"
+    if name != name.strip():
+        return "it has leading or trailing spaces"
+    if any(character in name for character in ',"\r\n'):
+        return "it contains a comma, a double quote or a line break"
+    return None
 
 
 def _value(number: Any) -> str:

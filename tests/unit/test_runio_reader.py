@@ -186,3 +186,18 @@ def test_large_recording_reads(tmp_path):
     (folder / "accel.csv").write_text("\n".join(lines) + "\n")
     error = _error(folder)
     assert error.row == count and error.column == "az_a2_right"
+
+
+@pytest.mark.parametrize("name", ["' az'", '"a,b"', "12"])
+def test_channel_names_that_cannot_be_csv_columns(run_folder, name):
+    _edit(run_folder / "run.yaml", "az_a1_left: {axle", f"{name}: {{axle")
+    error = _error(run_folder)
+    assert error.path.name == "run.yaml" and "cannot be a column" in str(error)
+
+
+def test_true_false_cells_are_not_numbers(tmp_path):
+    path = tmp_path / "gps.csv"
+    path.write_text("t,lat,lon,alt\n0,38,-1,True\n1,38,-1,False\n")
+    with pytest.raises(InputError) as caught:
+        read_gps(path)
+    assert caught.value.column == "alt" and caught.value.row == 1 and "not a number" in str(caught.value)
