@@ -1233,10 +1233,12 @@ class ValidationResult:
 
     def track_quality_rows(self) -> list[dict[str, Any]]:
         """One row per rail and segment (for report tables)."""
+        from trackcal.plotting import format_milepost
+
         return [
             {
                 "rail": rail,
-                "segment [m]": f"{s.start_m:.0f}-{s.end_m:.0f}",
+                "segment [km+m]": f"{format_milepost(s.start_m)} - {format_milepost(s.end_m)}",
                 "SD inertial [mm]": s.sd_inertial_mm,
                 "SD trolley [mm]": s.sd_trolley_mm,
                 "difference [mm]": s.difference_mm,
@@ -1247,23 +1249,26 @@ class ValidationResult:
 
     def defect_rows(self) -> list[dict[str, Any]]:
         """One row per matched pair, missed and invented defect (for report tables)."""
+        from trackcal.plotting import format_milepost
+
         if self.defects is None:
             return []
+        trolley, inertial = "trolley peak [km+m]", "inertial peak [km+m]"
         rows = [
             {
                 "rail": p.rail,
                 "kind": p.kind,
                 "status": "matched",
-                "trolley peak [m]": float(p.reference.peak_milepost_m),
-                "inertial peak [m]": float(p.found.peak_milepost_m),
+                trolley: format_milepost(float(p.reference.peak_milepost_m), 1),
+                inertial: format_milepost(float(p.found.peak_milepost_m), 1),
                 "distance [m]": p.distance_m,
             }
             for p in self.defects.pairs
         ]
-        for status, defects, column in (("missed", self.defects.missed, "trolley peak [m]"), ("invented", self.defects.invented, "inertial peak [m]")):
+        for status, defects, column in (("missed", self.defects.missed, trolley), ("invented", self.defects.invented, inertial)):
             for d in defects:
-                row = {"rail": str(d.rail), "kind": str(d.kind), "status": status, "trolley peak [m]": None, "inertial peak [m]": None, "distance [m]": None}
-                row[column] = float(d.peak_milepost_m)
+                row = {"rail": str(d.rail), "kind": str(d.kind), "status": status, trolley: None, inertial: None, "distance [m]": None}
+                row[column] = format_milepost(float(d.peak_milepost_m), 1)
                 rows.append(row)
         return rows
 

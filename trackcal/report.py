@@ -1,0 +1,362 @@
+"""The validation report: one self-contained HTML file and the same as a PDF.
+
+The HTML has the headline numbers first, then one section after another
+(text, tables, figures); figures are embedded as base64 PNG (``data:`` URIs)
+and the CSS is inline, so the file needs nothing else and can be mailed to a
+colleague. The PDF (matplotlib ``PdfPages``) has the headline, the section
+texts and the tables as text pages (one page unless they overflow), then one
+page per figure. Both files are written atomically: to a temporary file in
+the output folder, then ``os.replace``; either both appear or neither does
+(short of a crash between the two renames).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+import os
+import tempfile
+import textwrap
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from io import BytesIO
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["ReportSection", "ReportPaths", "format_value", "table_rows", "write_report"]
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+CSS = """
+body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 2em auto; max-width: 1100px;
+       color: #222; line-height: 1.45; padding: 0 1em; }
+h1 { font-size: 1.6em; border-bottom: 2px solid #444; padding-bottom: .2em; }
+h2 { font-size: 1.25em; margin-top: 2em; border-bottom: 1px solid #bbb; }
+table { border-collapse: collapse; margin: .8em 0; font-size: .9em; }
+th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: right; }
+th { background: #f0f0f0; }
+td.label, th.label { text-align: left; }
+table.headline td.value { font-weight: bold; font-size: 1.05em; }
+figure { margin: 1em 0; }
+figure img { max-width: 100%; height: auto; border: 1px solid #ddd; }
+figcaption { font-size: .85em; color: #555; }
+p.meta { color: #777; font-size: .85em; }
+"""
+
+
+@dataclass
+class ReportSection:
+    """One section of the report.
+
+    Attributes
+    ----------
+    title
+        Section heading.
+    text
+        Plain text; blank lines separate paragraphs (HTML-escaped).
+    figures
+        matplotlib ``Figure`` objects or PNG bytes.
+    tables
+        ``pandas.DataFrame`` objects or lists of rows: dicts (keys are the
+        columns) or sequences (the first is the header).
+    """
+
+    title: str
+    text: str = ""
+    figures: list[Any] = field(default_factory=list)
+    tables: list[Any] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ReportPaths:
+    """Where :func:`write_report` wrote the report."""
+
+    html: Path
+    pdf: Path
+
+
+def format_value(value: Any) -> str:
+    """How numbers read in the report: 4 significant digits, ``-`` for missing.
+
+    ``0.99923 -> "0.9992"``, ``6.0 -> "6"``, ``38100.5 -> "38100.5"``
+    (from 1000 up to 1e6 to 0.1, so that mileposts keep their metres),
+    ``1234567.0 -> "1.235e+06"``, ``True -> "yes"``, ``None`` or NaN
+    ``-> "-"``; strings as given.
+    """
+    if value is None:
+        return "-"
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        if not math.isfinite(value):
+            return "-"
+        if 1000.0 <= abs(value) < 1e6:
+            text = f"{value:.1f}"
+            return text[:-2] if text.endswith(".0") else text
+        return f"{value:.4g}"
+    return str(value)
+
+
+def table_rows(table: Any) -> tuple[list[str], list[list[str]]]:
+    """Header and formatted body of a DataFrame or a list of rows."""
+    try:
+        import pandas as pd
+    except ImportError:  # pandas is a dependency, but the report should not need it
+        pd = None
+    if pd is not None and isinstance(table, pd.DataFrame):
+        header = [str(c) for c in table.columns]
+        body = [[format_value(v) for v in row] for row in table.itertuples(index=False, name=None)]
+        return header, body
+    rows = list(table)
+    if not rows:
+        return [], []
+    if all(isinstance(row, Mapping) for row in rows):
+        header: list[str] = []
+        for row in rows:
+            header.extend(str(key) for key in row if str(key) not in header)
+        keyed = [{str(k): v for k, v in row.items()} for row in rows]
+        return header, [[format_value(row.get(name)) for name in header] for row in keyed]
+    if any(isinstance(row, (str, bytes)) or not isinstance(row, Sequence) for row in rows):
+        raise TypeError("a table must be a DataFrame or a list of rows (dicts or sequences, the first the header)")
+    header = [str(v) for v in rows[0]]
+    return header, [[format_value(v) for v in row] for row in rows[1:]]
+
+
+def _png(figure: Any, dpi: int) -> bytes:
+    if isinstance(figure, (bytes, bytearray)):
+        data = bytes(figure)
+        if not data.startswith(PNG_SIGNATURE):
+            raise ValueError("figure bytes are not a PNG image")
+        return data
+    if hasattr(figure, "savefig"):
+        from trackcal.plotting import figure_png_bytes
+
+        return figure_png_bytes(figure, dpi=dpi)
+    raise TypeError(f"a figure must be a matplotlib Figure or PNG bytes, got {type(figure).__name__}")
+
+
+def _figure_caption(figure: Any, section: ReportSection, index: int) -> str:
+    label = ""
+    if hasattr(figure, "get_suptitle"):
+        label = figure.get_suptitle()
+    if not label and hasattr(figure, "axes") and figure.axes:
+        label = figure.axes[0].get_title()
+    return f"{section.title}, figure {index + 1}" + (f": {label}" if label else "")
+
+
+def _html_table(header: list[str], body: list[list[str]], css_class: str = "") -> str:
+    escape = html.escape
+    lines = [f'<table class="{css_class}">' if css_class else "<table>"]
+    if header:
+        lines.append("<tr>" + "".join(f'<th class="{"label" if i == 0 else ""}">{escape(h)}</th>' for i, h in enumerate(header)) + "</tr>")
+    for row in body:
+        lines.append("<tr>" + "".join(f'<td class="{"label" if i == 0 else ""}">{escape(c)}</td>' for i, c in enumerate(row)) + "</tr>")
+    lines.append("</table>")
+    return "\n".join(lines)
+
+
+def _paragraphs(text: str) -> list[str]:
+    return [" ".join(block.split()) for block in text.strip().split("\n\n") if block.strip()]
+
+
+def _render_html(title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str) -> str:
+    escape = html.escape
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en">',
+        "<head>",
+        '<meta charset="utf-8">',
+        f"<title>{escape(title)}</title>",
+        f"<style>{CSS}</style>",
+        "</head>",
+        "<body>",
+        f"<h1>{escape(title)}</h1>",
+        f'<p class="meta">generated {escape(generated)} by trackcal</p>',
+        '<section id="headline">',
+        "<h2>Headline</h2>",
+        '<table class="headline">',
+    ]
+    for label, value in headline.items():
+        parts.append(f'<tr><td class="label">{escape(str(label))}</td><td class="value">{escape(format_value(value))}</td></tr>')
+    parts += ["</table>", "</section>"]
+    for number, (section, section_pngs) in enumerate(zip(sections, pngs), start=1):
+        parts.append(f'<section id="section-{number}">')
+        parts.append(f"<h2>{escape(section.title)}</h2>")
+        parts.extend(f"<p>{escape(p)}</p>" for p in _paragraphs(section.text))
+        for table in section.tables:
+            parts.append(_html_table(*table_rows(table)))
+        for index, (figure, png) in enumerate(zip(section.figures, section_pngs)):
+            caption = escape(_figure_caption(figure, section, index))
+            encoded = base64.b64encode(png).decode("ascii")
+            parts.append(f'<figure><img src="data:image/png;base64,{encoded}" alt="{caption}"><figcaption>{caption}</figcaption></figure>')
+        parts.append("</section>")
+    parts += ["</body>", "</html>", ""]
+    return "\n".join(parts)
+
+
+def _text_table(header: list[str], body: list[list[str]]) -> list[str]:
+    rows = ([header] if header else []) + body
+    if not rows:
+        return []
+    widths = [max(len(row[i]) if i < len(row) else 0 for row in rows) for i in range(max(len(r) for r in rows))]
+    lines = []
+    for number, row in enumerate(rows):
+        cells = [(row[i] if i < len(row) else "").ljust(widths[i]) if i == 0 else (row[i] if i < len(row) else "").rjust(widths[i]) for i in range(len(widths))]
+        lines.append("  ".join(cells).rstrip())
+        if number == 0 and header:
+            lines.append("  ".join("-" * w for w in widths))
+    return lines
+
+
+PDF_LINES_PER_PAGE = 72
+PDF_CHARACTERS_PER_LINE = 110
+
+
+def _text_lines(headline: Mapping[str, Any], sections: Sequence[ReportSection]) -> list[tuple[str, str]]:
+    """``(style, text)`` lines of the PDF's text pages."""
+    lines: list[tuple[str, str]] = [("heading", "Headline")]
+    width = max((len(str(label)) for label in headline), default=0)
+    lines += [("mono", f"{str(label).ljust(width)}  {format_value(value)}") for label, value in headline.items()]
+    for section in sections:
+        if not section.text.strip() and not section.tables:
+            continue
+        lines += [("blank", ""), ("heading", section.title)]
+        for paragraph in _paragraphs(section.text):
+            lines += [("text", line) for line in textwrap.wrap(paragraph, PDF_CHARACTERS_PER_LINE)]
+        for table in section.tables:
+            lines.append(("blank", ""))
+            for line in _text_table(*table_rows(table)):
+                # a table too wide for the page is cut, not wrapped (wrapping garbles columns)
+                lines.append(("mono", line if len(line) <= PDF_CHARACTERS_PER_LINE else line[: PDF_CHARACTERS_PER_LINE - 1] + "~"))
+    return lines
+
+
+def _write_pdf(stream: Any, title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str) -> int:
+    """Render the PDF to a binary stream; returns the page count."""
+    from matplotlib.backends.backend_pdf import PdfPages
+    from matplotlib.image import imread
+
+    a4 = (8.27, 11.69)
+    landscape = (11.69, 8.27)
+    lines = _text_lines(headline, sections)
+    pages = 0
+    with PdfPages(stream, metadata={"Title": title, "Creator": "trackcal"}) as pdf:
+        chunks = [lines[i : i + PDF_LINES_PER_PAGE] for i in range(0, len(lines), PDF_LINES_PER_PAGE)] or [[]]
+        for number, chunk in enumerate(chunks):
+            page = _plain_figure(a4)
+            top = 0.95
+            if number == 0:
+                page.text(0.07, 0.965, title, fontsize=14, weight="bold", va="top")
+                page.text(0.07, 0.94, f"generated {generated} by trackcal", fontsize=7, color="0.4", va="top")
+                top = 0.915
+            step = (top - 0.04) / PDF_LINES_PER_PAGE
+            for row, (style, text) in enumerate(chunk):
+                y = top - row * step
+                if style == "heading":
+                    page.text(0.07, y, text, fontsize=10, weight="bold", va="top")
+                elif style == "mono":
+                    page.text(0.07, y, text, fontsize=6.5, family="monospace", va="top")
+                elif style == "text":
+                    page.text(0.07, y, text, fontsize=7, va="top")
+            page.text(0.5, 0.02, f"page {pages + 1}", fontsize=7, ha="center", color="0.4")
+            pdf.savefig(page)
+            pages += 1
+        for section, section_pngs in zip(sections, pngs):
+            for index, (figure, png) in enumerate(zip(section.figures, section_pngs)):
+                caption = _figure_caption(figure, section, index)
+                if hasattr(figure, "savefig"):
+                    pdf.savefig(figure)  # a vector page, as drawn (its own titles label it)
+                else:
+                    image = imread(BytesIO(png), format="png")
+                    height, width = image.shape[:2]
+                    page = _plain_figure(landscape if width >= height else a4)
+                    ax = page.add_axes((0.03, 0.06, 0.94, 0.9))
+                    ax.imshow(image)
+                    ax.axis("off")
+                    page.text(0.5, 0.02, caption, ha="center", fontsize=8, color="0.3")
+                    pdf.savefig(page)
+                pages += 1
+    return pages
+
+
+def _plain_figure(size: tuple[float, float]) -> Any:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _temporary(folder: Path, name: str) -> Path:
+    handle, path = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
+    os.close(handle)
+    return Path(path)
+
+
+def write_report(
+    out_dir: str | Path,
+    title: str,
+    headline: Mapping[str, Any],
+    sections: Sequence[ReportSection],
+    *,
+    stem: str = "report",
+    dpi: int = 120,
+    generated: str | None = None,
+) -> ReportPaths:
+    """Write ``<stem>.html`` (self-contained) and ``<stem>.pdf`` into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir
+        Output folder (created if missing).
+    title
+        Report title.
+    headline
+        ``{label: value}`` shown first (e.g.
+        :meth:`trackcal.validation.ValidationResult.headline`); values are
+        formatted by :func:`format_value`.
+    sections
+        :class:`ReportSection` objects, in order.
+    stem
+        File name without suffix.
+    dpi
+        Resolution of the embedded PNGs.
+    generated
+        Time stamp printed in the report (default: now, UTC, ISO 8601);
+        pass a fixed one for byte-reproducible HTML.
+
+    Returns
+    -------
+    ReportPaths
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sections = list(sections)
+    for index, section in enumerate(sections):
+        if not isinstance(section, ReportSection):
+            raise TypeError(f"sections[{index}] must be a ReportSection, got {type(section).__name__}")
+    generated = generated or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    pngs = [[_png(figure, dpi) for figure in section.figures] for section in sections]
+    document = _render_html(title, headline, sections, pngs, generated)
+
+    paths = ReportPaths(out_dir / f"{stem}.html", out_dir / f"{stem}.pdf")
+    html_temporary = _temporary(out_dir, paths.html.name)
+    pdf_temporary = _temporary(out_dir, paths.pdf.name)
+    try:
+        html_temporary.write_text(document, encoding="utf-8")
+        with open(pdf_temporary, "wb") as stream:
+            _write_pdf(stream, title, headline, sections, pngs, generated)
+        os.replace(html_temporary, paths.html)
+        os.replace(pdf_temporary, paths.pdf)
+    except BaseException:
+        html_temporary.unlink(missing_ok=True)
+        pdf_temporary.unlink(missing_ok=True)
+        raise
+    return paths
