@@ -18,8 +18,6 @@ Fig. 8 :func:`plot_profile_comparison`, Fig. 9 :func:`plot_defect_map` (and
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -34,6 +32,7 @@ __all__ = [
     "save_figure",
     "figure_png_bytes",
     "plot_baseline_correction",
+    "plot_integration",
     "plot_filter_functions",
     "plot_profile_comparison",
     "plot_defect_map",
@@ -123,21 +122,19 @@ def figure_png_bytes(fig: Any, dpi: int = 120) -> bytes:
 
 def save_figure(fig: Any, path: str | Path, dpi: int = 150) -> Path:
     """Save with the Agg canvas, atomically (temp file in the folder, then ``os.replace``)."""
+    from io import BytesIO
+
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from trackcal.atomic import atomic_write_bytes
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if not isinstance(fig.canvas, FigureCanvasAgg):
         FigureCanvasAgg(fig)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            fig.savefig(stream, format=path.suffix.lstrip(".") or "png", dpi=dpi)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+    buffer = BytesIO()
+    fig.savefig(buffer, format=path.suffix.lstrip(".") or "png", dpi=dpi)
+    return atomic_write_bytes(path, buffer.getvalue())
 
 
 WAVELENGTH_TICKS_M = (1, 2, 3, 5, 10, 25, 50, 70, 100, 150, 300, 500, 1000, 2000)
@@ -229,6 +226,15 @@ def plot_baseline_correction(
     if title:
         fig.suptitle(title)
     return fig
+
+
+def plot_integration(result: Any, *, title: str | None = None, fig: Any = None) -> Any:
+    """:func:`plot_baseline_correction` of an object with the fields of
+    ``model.integration.IntegrationResult`` (``time_s``, ``velocity_raw``,
+    ``velocity_baseline``, ``displacement_raw``, ``displacement_baseline``)."""
+    return plot_baseline_correction(
+        result.time_s, result.velocity_raw, result.velocity_baseline, result.displacement_raw, result.displacement_baseline, title=title, fig=fig
+    )
 
 
 # --------------------------------------------------------------------------

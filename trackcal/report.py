@@ -5,9 +5,10 @@ The HTML has the headline numbers first, then one section after another
 and the CSS is inline, so the file needs nothing else and can be mailed to a
 colleague. The PDF (matplotlib ``PdfPages``) has the headline, the section
 texts and the tables as text pages (one page unless they overflow), then one
-page per figure. Both files are written atomically: to a temporary file in
-the output folder, then ``os.replace``; either both appear or neither does
-(short of a crash between the two renames).
+page per figure. Both are rendered in memory first and then written
+atomically (:func:`trackcal.atomic.atomic_write_bytes`: a temporary file in
+the output folder, then ``os.replace``), so a failure leaves no half-written
+file.
 """
 
 from __future__ import annotations
@@ -15,8 +16,6 @@ from __future__ import annotations
 import base64
 import html
 import math
-import os
-import tempfile
 import textwrap
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -26,7 +25,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["ReportSection", "ReportPaths", "format_value", "table_rows", "write_report"]
+from trackcal.atomic import atomic_write_bytes
+
+__all__ = ["ReportSection", "ReportPaths", "format_value", "table_rows", "write_report", "validation_sections"]
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -294,12 +295,6 @@ def _plain_figure(size: tuple[float, float]) -> Any:
     return fig
 
 
-def _temporary(folder: Path, name: str) -> Path:
-    handle, path = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
-    os.close(handle)
-    return Path(path)
-
-
 def write_report(
     out_dir: str | Path,
     title: str,
@@ -346,17 +341,50 @@ def write_report(
     pngs = [[_png(figure, dpi) for figure in section.figures] for section in sections]
     document = _render_html(title, headline, sections, pngs, generated)
 
+    # render both in memory first: a failure while rendering leaves no file at all
+    pdf = BytesIO()
+    _write_pdf(pdf, title, headline, sections, pngs, generated)
     paths = ReportPaths(out_dir / f"{stem}.html", out_dir / f"{stem}.pdf")
-    html_temporary = _temporary(out_dir, paths.html.name)
-    pdf_temporary = _temporary(out_dir, paths.pdf.name)
-    try:
-        html_temporary.write_text(document, encoding="utf-8")
-        with open(pdf_temporary, "wb") as stream:
-            _write_pdf(stream, title, headline, sections, pngs, generated)
-        os.replace(html_temporary, paths.html)
-        os.replace(pdf_temporary, paths.pdf)
-    except BaseException:
-        html_temporary.unlink(missing_ok=True)
-        pdf_temporary.unlink(missing_ok=True)
-        raise
+    atomic_write_bytes(paths.html, document.encode("utf-8"))
+    atomic_write_bytes(paths.pdf, pdf.getvalue())
     return paths
+
+
+def validation_sections(result: Any) -> list[ReportSection]:
+    """Report sections of a :class:`trackcal.validation.ValidationResult`, without figures.
+
+    Window and overlap, every warning, and the tables of agreement per band,
+    track quality per segment and defect matching. Append figures to the
+    sections' ``figures`` lists (or add sections) before :func:`write_report`.
+    """
+    window = result.window_m
+    overview = [f"Validation window {window[0]:.1f}-{window[1]:.1f} m ({window[1] - window[0]:.1f} m)."]
+    if result.overlap is not None:
+        overview.append(result.overlap.message())
+    notes = result.warnings()
+    text = " ".join(overview) + ("\n\n" + "\n\n".join(notes) if notes else "")
+    sections = [
+        ReportSection("Window and warnings", text),
+        ReportSection(
+            "Agreement per band",
+            "Inertial against trolley, unfiltered (raw) and in each EN 13848 band; differences are inertial - trolley; "
+            "a positive lag means the inertial profile lies ahead (towards increasing milepost).",
+            tables=[result.agreement_rows()],
+        ),
+        ReportSection(
+            "Track quality",
+            "Standard deviation of the D1 longitudinal level per 200 m segment (EN 13848-6 style).",
+            tables=[result.track_quality_rows()],
+        ),
+    ]
+    if result.defects is not None:
+        d = result.defects
+        sections.append(
+            ReportSection(
+                "Defect location",
+                f"{len(d.pairs)} of {d.reference_count} trolley defects matched within {d.max_distance_m:g} m by the "
+                f"{d.found_count} inertial ones; {len(d.missed)} missed, {len(d.invented)} invented.",
+                tables=[result.defect_rows()] if (d.pairs or d.missed or d.invented) else [],
+            )
+        )
+    return sections

@@ -88,6 +88,14 @@ def test_baseline_correction_figure():
     assert "[mm/s]" in fig.axes[0].get_ylabel() and "[mm]" in fig.axes[1].get_ylabel()
 
 
+def test_plot_integration_takes_an_integration_result():
+    t = np.linspace(0, 10, 1001)
+    result = SimpleNamespace(time_s=t, velocity_raw=t**2, velocity_baseline=t**2 - 0.01, displacement_raw=t, displacement_baseline=t - 0.002)
+    fig = plotting.plot_integration(result, title="axle 1 left")
+    assert np.allclose(fig.axes[0].get_lines()[2].get_ydata(), 10.0)  # 0.01 m/s in mm/s
+    assert np.allclose(fig.axes[1].get_lines()[2].get_ydata(), 2.0)  # 0.002 m in mm
+
+
 @pytest.mark.parametrize("x_axis", ["wavenumber", "wavelength"])
 def test_filter_functions_figure(x_axis):
     fig = figure()

@@ -13,7 +13,7 @@ pytest.importorskip("matplotlib")
 pd = pytest.importorskip("pandas")
 
 from trackcal import plotting  # noqa: E402
-from trackcal.report import ReportSection, format_value, write_report  # noqa: E402
+from trackcal.report import ReportSection, format_value, validation_sections, write_report  # noqa: E402
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -126,3 +126,23 @@ def test_a_bad_figure_writes_nothing(tmp_path):
 def test_format_value():
     values = (0.99923, 6.0, 38100.0, 38100.46, 1234567.0, True, None, float("inf"), 3, "x")
     assert [format_value(v) for v in values] == ["0.9992", "6", "38100", "38100.5", "1.235e+06", "yes", "-", "-", "3", "x"]
+
+
+def test_the_report_of_a_validation_result(tmp_path, figures):
+    from tests.unit.test_validation import small_result
+
+    result = small_result(allow_overlap=True)
+    parts = validation_sections(result)
+    text_only = write_report(tmp_path / "text", "validation", result.headline(), parts)
+    text_pages = count_pdf_pages(text_only.pdf.read_bytes())
+    parts[1].figures.append(figures[0])
+    paths = write_report(tmp_path, "validation", result.headline(), parts)
+    parser = Collector()
+    parser.feed(paths.html.read_text(encoding="utf-8"))
+    text = " ".join(parser.text)
+    assert len(parser.images) == 1
+    assert "WARNING" in text and "allowed by the user" in text  # the overlap is stated
+    assert "38+100.0" in text and "38+103.0" in text  # the matched defect's peaks, in km+m
+    assert format_value(result.headline()["left: RMSE D1 [mm]"]) in text
+    assert text_pages >= 1
+    assert count_pdf_pages(paths.pdf.read_bytes()) == text_pages + 1  # one page per figure
