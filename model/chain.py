@@ -33,32 +33,56 @@ d. **Wavenumber-domain correction** with exact k: the spatial FFT of the
    ``Z = H1(v k) L(k) P(k) X1``. H1 is a function of time frequency
    ``omega = v k``; it is evaluated at the mean speed of the window. Since
    ``|H1|`` is within a few per cent of 1 in the band, the cost is small:
-   for Table 3 and a window whose speed spans 40-70 km/h around a 55 km/h
-   mean, ``|H1(v k) / H1(v_mean k) - 1|`` is at most 5.9 % (at the short
-   end of D1), 2.6 % for 45-55 km/h; the notes report this bound per
-   segment. L(k) and P(k), being functions of k, are exact in this mode
-   whatever the speed. By default each segment is one FFT window
+   for Table 3 and a speed spanning 40-70 km/h around a 55 km/h mean the
+   worst-case bound ``|H1(v k) / H1(v_mean k) - 1|`` over 3-150 m is 5.9 %
+   (at the short end of D1; 2.6 % for 45-55 km/h), and on a simulated 2 km
+   run accelerating from 40 to 70 km/h the profile differs from the one with
+   H1 exact in time by 1.2 % rms in 3-70 m (2.2 % in D1, 0.1 % in D2,
+   0.05 mm at most on a 2 mm rms profile); 200 m windows remove it. The
+   notes report the bound per segment. L(k) and P(k), functions of k, are
+   exact in this mode whatever the speed.
+   Windows: by default each segment is one FFT window
    (``window_length_m=None``): fine k resolution (``dk = 2 pi / length``;
    Table 2's ``kA = 0.040`` and ``kB = 0.042 rad/m`` are only resolved by
    windows longer than ~3 km) and P(k)'s imposed phase referred, as in the
-   paper, to the start of the record (the segment). ``window_length_m``
-   instead gives overlapping windows (50 %, Hann synthesis weights) each
-   with its own mean speed, trading k resolution for H1 accuracy when the
-   speed varies a lot. P(k) discards the measured phase beyond ``k_phi0``
-   and is therefore window-dependent by nature: the calibration must use
-   these same windows (:func:`spectral_windows`).
+   paper, to the start of the record (here: of the segment).
+   ``window_length_m`` gives overlapping windows instead (50 %, Hann
+   synthesis weights, a partition of unity) each with its own mean speed,
+   trading k resolution for H1 accuracy when the speed varies a lot. P(k)
+   discards the measured phase beyond ``k_phi0`` and so depends on the
+   window by nature: with Table 2 a 300 m window changes the profile by 40 %
+   rms on the left rail (``k_phi0 = 0.251``) and 18 % on the right, against
+   one window per segment. The calibration must therefore use these same
+   windows (:func:`spectral_windows`, :func:`window_values`,
+   :func:`assemble_windows`).
    Wrap-around: each window, in the direction of travel, is extended by
    ``padding_m`` of a raised-cosine bridge from its last value back to its
-   first, so the periodic extension the FFT assumes is continuous (no step
-   to leak into every k) while the data themselves are left untapered; the
-   FFT length is a fast length, the bridge is discarded after the inverse.
-   ``mode='paper'`` instead transforms each segment in time and uses
+   first, so that the periodic extension the FFT assumes is continuous (no
+   step to leak into every k) while the data themselves are left untapered;
+   the FFT length is a fast length and the bridge is discarded after the
+   inverse. ``mode='paper'`` instead transforms each segment in time and uses
    ``k = omega / v_mean`` exactly as the paper (H1 then exact, L and P
-   approximate when the speed varies), for reference.
+   approximate when the speed varies), for reference; at constant speed the
+   two modes agree to 0.014 mm. Where mileposts fall along the travel, the
+   window is still taken in travel (time) order, so that H1 sees
+   ``omega = +v k`` and P(k) its phase in the same sense as the paper's
+   time-ordered record.
 e. **Stitching and fusion.** Segments are placed on one grid; the axles of a
    rail are averaged where both exist (``fuse_axles``) or the leading axle
    is used alone; a missing channel degrades to what remains, and the notes
    say so.
+
+Accuracy and limits (simulated, L = 1, P inactive, Table 3 vehicle): at
+constant speed on a 1.2 km segment the profile comes back within 0.4-1 %
+rms in 3-70 m away from the segment ends; within ~100 m of a segment's ends
+the 6th-degree baselines' end effect raises it to several per cent
+(degree 3 halves it: ``baseline_degree`` is an option). While accelerating
+from and braking to a stop the time-domain baseline removes what is slow in
+time, i.e. ever shorter waves at lower speed: 9-12 % above 5 m/s on a
+run with a stop against 2 % at cruise. Fitting the baselines against
+distance instead would keep those waves but not remove an accelerometer
+offset (a parabola in time), so time it is; ``ProfileResult.speed_m_per_s``
+lets a caller mask the slow stretches.
 
 Conventions: numpy's DFT throughout (see :mod:`model.spectral`); positive
 displacement is up; ``milepost_m`` is the milepost of the leading axle
@@ -86,12 +110,14 @@ from model.vehicle import h1
 __all__ = [
     "ChainOptions",
     "ChannelLike",
+    "MovingSegment",
     "GridSegment",
     "GriddedDisplacement",
     "SpectralWindow",
     "ProfileResult",
     "moving_segments",
     "axle_box_displacement",
+    "crop",
     "spectral_windows",
     "window_values",
     "assemble_windows",
@@ -357,10 +383,24 @@ class ProfileResult:
 
 
 @dataclass(frozen=True)
-class _TimeSegment:
+class MovingSegment:
+    """A contiguous range of moving samples (stage a).
+
+    Attributes
+    ----------
+    segment_id
+        Number of the segment in the run (0, 1, ...).
+    start, stop
+        Sample range ``[start, stop)``.
+    direction
+        +1 where mileposts grow with time, -1 where they fall.
+    from_rest
+        The sample before the segment is at standstill (so v(t0) = 0 holds).
+    """
+
     segment_id: int
-    start: int  # first sample
-    stop: int  # one past the last sample
+    start: int
+    stop: int
     direction: int
     from_rest: bool
 
@@ -380,7 +420,7 @@ def moving_segments(
     speed_m_per_s: np.ndarray,
     options: ChainOptions | None = None,
     valid: np.ndarray | None = None,
-) -> tuple[list[_TimeSegment], list[str]]:
+) -> tuple[list[MovingSegment], list[str]]:
     """Split a run into moving segments (stage a).
 
     Parameters
@@ -418,7 +458,7 @@ def moving_segments(
     edges = np.diff(np.concatenate([[0], moving.astype(np.int8), [0]]))
     starts = np.flatnonzero(edges == 1)
     stops = np.flatnonzero(edges == -1)
-    segments: list[_TimeSegment] = []
+    segments: list[MovingSegment] = []
     notes: list[str] = []
     minimum_samples = (options.baseline_degree or 1) + 2
     for start, stop in zip(starts, stops):
@@ -439,11 +479,11 @@ def moving_segments(
                 "positioning is inconsistent with the speed"
             )
         from_rest = start > 0 and finite[start - 1] and speed[start - 1] <= options.min_speed_m_per_s
-        segments.append(_TimeSegment(len(segments), int(start), int(stop), direction, bool(from_rest)))
+        segments.append(MovingSegment(len(segments), int(start), int(stop), direction, bool(from_rest)))
     return segments, notes
 
 
-def _impose_zero_velocity(segment: _TimeSegment, options: ChainOptions) -> bool:
+def _impose_zero_velocity(segment: MovingSegment, options: ChainOptions) -> bool:
     if options.zero_initial_velocity == "always":
         return True
     if options.zero_initial_velocity == "never":
@@ -484,7 +524,7 @@ def _to_grid(position_m: np.ndarray, values: np.ndarray, grid_m: np.ndarray, opt
 
 @dataclass(frozen=True)
 class _SegmentGrid:
-    segment: _TimeSegment
+    segment: MovingSegment
     grid_j: np.ndarray  # integer grid indices, increasing milepost
     values: np.ndarray  # at grid_j
     speed: np.ndarray
@@ -492,7 +532,7 @@ class _SegmentGrid:
 
 
 def _grid_samples(
-    segment: _TimeSegment,
+    segment: MovingSegment,
     axle_milepost_m: np.ndarray,
     values: np.ndarray,
     speed: np.ndarray,
@@ -553,7 +593,7 @@ def _assemble_grid(
     return GriddedDisplacement(milepost, displacement, speed, segment_id, tuple(segments), h, notes)
 
 
-def _axle_milepost(milepost_m: np.ndarray, segment: _TimeSegment, offset_along_travel_m: float) -> np.ndarray:
+def _axle_milepost(milepost_m: np.ndarray, segment: MovingSegment, offset_along_travel_m: float) -> np.ndarray:
     return milepost_m + segment.direction * offset_along_travel_m
 
 
@@ -609,6 +649,46 @@ def axle_box_displacement(
         )
         pieces.append(_SegmentGrid(segment, grid_j, values, grid_speed, impose))
     return _assemble_grid(pieces, time_s, options, notes)
+
+
+def crop(gridded: GriddedDisplacement, start_m: float, end_m: float) -> GriddedDisplacement:
+    """The part of a gridded channel with ``start_m <= milepost <= end_m`` (e.g. a surveyed stretch).
+
+    Segments keep their travel order; segments left empty are dropped. The
+    correction of a cropped channel differs from the crop of a corrected one
+    near the cut (new FFT windows; P(k) refers to the window start).
+    """
+    if not start_m <= end_m:
+        raise ValueError(f"crop needs start_m <= end_m, got {start_m}, {end_m}")
+    keep = (gridded.milepost_m >= start_m) & (gridded.milepost_m <= end_m)
+    where = np.flatnonzero(keep)
+    first = int(where[0]) if where.size else 0
+    segments = []
+    for segment in gridded.segments:
+        inside = keep[segment.index]
+        if not np.any(inside):
+            continue
+        segments.append(
+            GridSegment(
+                segment_id=segment.segment_id,
+                index=segment.index[inside] - first,
+                direction=segment.direction,
+                values=segment.values[inside],
+                speed_m_per_s=segment.speed_m_per_s[inside],
+                start_time_s=segment.start_time_s,
+                end_time_s=segment.end_time_s,
+                zero_initial_velocity=segment.zero_initial_velocity,
+            )
+        )
+    return GriddedDisplacement(
+        milepost_m=gridded.milepost_m[keep],
+        displacement_m=gridded.displacement_m[keep],
+        speed_m_per_s=gridded.speed_m_per_s[keep],
+        segment_id=gridded.segment_id[keep],
+        segments=tuple(segments),
+        grid_spacing_m=gridded.grid_spacing_m,
+        notes=list(gridded.notes) + [f"cropped to {start_m:g}-{end_m:g} m"],
+    )
 
 
 # ----------------------------------------------------------------------------

@@ -23,8 +23,9 @@ Conventions
 - Wavelength class (EN 13848-1, :mod:`model.bands`): the band (D1 3-25 m,
   D2 25-70 m, D3 70-150 m) whose band-passed component contributes most to
   the peak, in the peak's direction, of the signal that defines the defect
-  (``z`` for a difference, ``d`` for a variation), computed on the finite
-  stretch around the peak with :func:`model.bands.bandpass`; ``None`` when
+  (``z`` for a difference, ``d`` for a variation), computed with
+  :func:`model.bands.bandpass` on the finite stretch within 300 m (twice the
+  longest class wavelength) of the peak; ``None`` when
   no band contributes in that direction (e.g. a difference due to a level
   offset longer than 150 m).
 - Dominant wavelength: the wavelength in 3-150 m contributing most per unit
@@ -210,13 +211,16 @@ def _finite_stretch(values: np.ndarray, index: int) -> tuple[int, int]:
 def classify_peak(values: np.ndarray, spacing_m: float, index: int) -> tuple[str | None, float | None]:
     """EN 13848 class and dominant wavelength of the peak at ``values[index]``.
 
-    Works on the finite stretch containing ``index``. See the module notes.
+    Works on the finite stretch containing ``index``, within 300 m of it. See the module notes.
 
     Returns
     -------
     (wavelength_class, dominant_wavelength_m)
     """
     start, end = _finite_stretch(values, index)
+    # Local: within two of the longest class wavelengths of the peak.
+    reach = int(np.ceil(2 * EN13848_BANDS["D3"].longest_m / spacing_m))
+    start, end = max(start, index - reach), min(end, index + reach)
     piece = np.asarray(values[start : end + 1], dtype=float)
     if piece.size < 8:
         return None, None
@@ -238,6 +242,9 @@ def _dominant_wavelength(piece: np.ndarray, spacing_m: float, local: int, sign: 
     away do not interfere; zero-padded for a fine k grid.
     """
     half_width_m = EN13848_BANDS["D3"].longest_m
+    reach = int(np.ceil(half_width_m / spacing_m))
+    low, high = max(0, local - reach), min(piece.size, local + reach + 1)
+    piece, local = piece[low:high], local - low
     offset_m = (np.arange(piece.size) - local) * spacing_m
     window = np.where(np.abs(offset_m) < half_width_m, np.cos(0.5 * np.pi * offset_m / half_width_m) ** 2, 0.0)
     mean = np.sum(window * piece) / np.sum(window)
