@@ -1,0 +1,568 @@
+"""Positioning: GPS smoothing, speed, standstills, milepost (model.positioning, trackcal.positioning).
+
+Truth comes from outside the code under test: exact kinematics (linear and
+circular motion), a batch least-squares solution of the same linear-Gaussian
+model (for the RTS smoother and its interpolation), and a seeded simulated
+run (tests/helpers/positioning_sim.py: a 2.25 km alignment of straights,
+clothoids and arcs built from curvature, a jerk-limited speed profile with a
+stop, 5 Hz fixes with 1.5 m white noise, a first-order Gauss-Markov bias of
+1 m rms per axis with 100 s correlation, dropouts). Milepost errors are
+pooled over fixed sets of seeds, because one realisation of a bias that is
+correlated over 100 s says little about its rms.
+
+Figures measured when the tests were written (printed with -s):
+
+* speed, exact fixes: max relative error 0.2 % above 3 m/s; noisy fixes:
+  0.19 m/s rms, mean error < 0.01 m/s; eq. (1) on noisy fixes: ~10 m/s rms.
+* distance travelled over 2249 m: naive sum between fixes +53 %, smoother
+  +0.0-0.2 %.
+* milepost, 20 seeds: (a) short curved survey (300 m): 0.87 m rms on the
+  stretch; (b) reference point only: 1.10 m rms over the run, of which all
+  but 0.45 m rms is the along-track GPS bias at each sample's time; no bias
+  at all: 0.40 m rms.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from model import positioning as mp
+from tests.helpers.positioning_sim import build_alignment, simulate_run
+
+SURVEY_STRETCH_M = (950.0, 1250.0)  # alignment chainage: R = 300 m arc, clothoid, straight
+STRAIGHT_STRETCH_M = (1300.0, 1600.0)
+HEADLINE_SEEDS = range(200, 220)
+
+
+def rms(values) -> float:
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
+def locate_sim(sim, *, survey=None, omit_survey_milepost=False, latency_s=0.0, noise_m=1.5, **kwargs):
+    survey_kwargs = {}
+    if survey is not None:
+        sx, sy, sm = sim.survey(*survey)
+        survey_kwargs = dict(survey_x_m=sx, survey_y_m=sy, survey_milepost_m=None if omit_survey_milepost else sm)
+    return mp.locate(
+        sim.fix_time_s,
+        sim.fix_x_m,
+        sim.fix_y_m,
+        sim.sample_time_s,
+        reference_x_m=sim.reference_x_m,
+        reference_y_m=sim.reference_y_m,
+        reference_milepost_m=sim.reference_milepost_m,
+        travel=sim.travel,
+        latency_s=latency_s,
+        noise_m=noise_m,
+        **survey_kwargs,
+        **kwargs,
+    )
+
+
+def bias_explained_error(sim) -> np.ndarray:
+    """Milepost error a perfect smoother would still make from the GPS bias alone.
+
+    The biased track is the true one moved by b(t). Where it passes the
+    reference, the anchor is right; from there its length grows by
+    d(b_along) - kappa b_cross ds (the length of an offset curve), so the
+    milepost at time t is off by b_along(t) - int_ref^t kappa b_cross ds,
+    signed along the mileposts.
+    """
+    sign = 1 if sim.travel == "increasing" else -1
+    heading = sim.alignment.heading(sim.true_path_s_m) + (0.0 if sign > 0 else np.pi)
+    kappa = sign * np.interp(sim.true_path_s_m, sim.alignment.s_m, sim.alignment.curvature_per_m)
+    t = sim.sample_time_s
+    bx = np.interp(t, sim.fix_time_s, sim.fix_bias_m[:, 0])
+    by = np.interp(t, sim.fix_time_s, sim.fix_bias_m[:, 1])
+    along = bx * np.cos(heading) + by * np.sin(heading)
+    across = -bx * np.sin(heading) + by * np.cos(heading)
+    offset_length = np.cumsum(kappa * across * np.concatenate([[0.0], np.diff(sim.true_distance_m)]))
+    at_reference = int(np.argmin(np.abs(sim.true_milepost_m - sim.reference_milepost_m)))
+    return sign * (along - (offset_length - offset_length[at_reference]))
+
+
+# ---------------------------------------------------------------------------
+# The paper's literal steps
+
+
+def test_resample_linear_reproduces_linear_motion_and_holds_the_ends():
+    fix_t = np.array([0.0, 0.2, 0.4, 0.9, 1.1])  # irregular, with a gap
+    values = np.column_stack([3.0 + 12.0 * fix_t, -2.0 * fix_t])
+    sample_t = np.arange(-0.05, 1.2, 0.01)
+    out = mp.resample_linear(fix_t, values, sample_t)
+    inside = (sample_t >= 0) & (sample_t <= 1.1)
+    np.testing.assert_allclose(out[inside, 0], 3.0 + 12.0 * sample_t[inside], atol=1e-12)
+    np.testing.assert_allclose(out[inside, 1], -2.0 * sample_t[inside], atol=1e-12)
+    assert out[0, 0] == values[0, 0] and out[-1, 1] == values[-1, 1]
+    with pytest.raises(ValueError, match="increase"):
+        mp.resample_linear(fix_t[::-1], values, sample_t)
+
+
+def test_find_gaps_reports_intervals_longer_than_the_factor():
+    t = np.concatenate([np.arange(0, 10, 0.2), np.arange(10.6, 20, 0.2), np.arange(23.0, 25, 0.2)])
+    gaps = mp.find_gaps(t, nominal_interval_s=0.2)
+    assert [(round(g.start_s, 1), round(g.end_s, 1)) for g in gaps] == [(9.8, 10.6), (19.8, 23.0)]
+    assert gaps[1].duration_s == pytest.approx(3.2)
+    assert mp.find_gaps(np.arange(0, 5, 0.2)) == []
+
+
+def test_speed_eq1_is_the_paper_formula():
+    dt = 0.01
+    t = np.arange(0, 2, dt)
+    x, y = 100 + 9.0 * t, 50 + 12.0 * t  # 15 m/s
+    v = mp.speed_eq1(x, y, dt)
+    np.testing.assert_allclose(v, 15.0, rtol=1e-9)
+    assert v.shape == x.shape
+
+
+# ---------------------------------------------------------------------------
+# The smoother against the batch solution of the same model
+
+
+def batch_smoother(t, z, r, q, extra_times=(), zero_velocity=None, r_zupt=0.02**2):
+    """Posterior mean of the white-jerk model by one big least-squares solve (1 axis)."""
+    times = np.concatenate([t, np.asarray(extra_times, float)])
+    order = np.argsort(times, kind="stable")
+    times = times[order]
+    is_fix = order < t.size
+    n = times.size
+    rows, rhs, weights = [], [], []
+
+    def add(row, value, variance):
+        rows.append(row)
+        rhs.append(value)
+        weights.append(1 / variance)
+
+    # Prior on the first state, as the smoother defines it.
+    for j, (value, variance) in enumerate(zip([z[0], 0.0, 0.0], [r, 30.0**2, 3.0**2])):
+        row = np.zeros(3 * n)
+        row[j] = 1
+        add(row, value, variance)
+    # Process model: whitened x_{k+1} - F x_k.
+    for k in range(n - 1):
+        h = times[k + 1] - times[k]
+        F = np.array([[1, h, h * h / 2], [0, 1, h], [0, 0, 1]])
+        Q = q * np.array([[h**5 / 20, h**4 / 8, h**3 / 6], [h**4 / 8, h**3 / 3, h**2 / 2], [h**3 / 6, h**2 / 2, h]])
+        L = np.linalg.cholesky(np.linalg.inv(Q))
+        block = np.zeros((3, 3 * n))
+        block[:, 3 * (k + 1) : 3 * (k + 2)] = np.eye(3)
+        block[:, 3 * k : 3 * (k + 1)] = -F
+        for row in L.T @ block:
+            add(row, 0.0, 1.0)
+    fix_index = np.flatnonzero(is_fix)
+    for i, k in enumerate(fix_index):
+        original = order[k]
+        row = np.zeros(3 * n)
+        row[3 * k] = 1
+        add(row, z[original], r)
+        if zero_velocity is not None and zero_velocity[original]:
+            for j in (1, 2):
+                row = np.zeros(3 * n)
+                row[3 * k + j] = 1
+                add(row, 0.0, r_zupt)
+    A = np.array(rows)
+    w = np.sqrt(np.array(weights))
+    solution = np.linalg.lstsq(A * w[:, None], np.array(rhs) * w, rcond=None)[0].reshape(n, 3)
+    return times, solution, is_fix
+
+
+def test_rts_smoother_equals_the_batch_least_squares_solution_and_interpolates_exactly():
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.uniform(0.15, 0.3, 40))
+    t = np.delete(t, np.arange(15, 22))  # a gap
+    moving_time = np.minimum(t, 6.0)  # at rest after 6 s
+    truth_x = 5.0 * moving_time - 0.4 * moving_time**2
+    truth_y = 20.0 * np.sin(0.1 * moving_time)
+    x = truth_x + rng.normal(0, 1.5, t.size)
+    y = truth_y + rng.normal(0, 1.5, t.size)
+    zupt = t > 6.5  # exercise the zero-velocity update too
+    q, r = 0.2, 1.5**2
+    track = mp.smooth_track(t, x, y, noise_m=1.5, jerk_psd_m2_per_s5=q, zero_velocity=zupt, outlier_gate_sigma=np.inf)
+    between = np.array([t[3] + 0.07, 0.5 * (t[14] + t[15]), t[15] - 0.01])
+    for axis, z in enumerate((x, y)):
+        times, states, is_fix = batch_smoother(t, z, r, q, extra_times=between, zero_velocity=zupt)
+        np.testing.assert_allclose(track.position_m[:, axis], states[is_fix, 0], atol=1e-6)
+        np.testing.assert_allclose(track.velocity_m_per_s[:, axis], states[is_fix, 1], atol=1e-6)
+        np.testing.assert_allclose(track.acceleration_m_per_s2[:, axis], states[is_fix, 2], atol=1e-6)
+        # Between fixes the quintic Hermite of the smoothed states is the
+        # smoother's own estimate there (gap included).
+        position, velocity = track.at(times[~is_fix])
+        np.testing.assert_allclose(position[:, axis], states[~is_fix, 0], atol=1e-6)
+        np.testing.assert_allclose(velocity[:, axis], states[~is_fix, 1], atol=1e-6)
+
+
+def test_outlier_fix_is_rejected():
+    t = np.arange(0, 30, 0.2)
+    x = 10.0 * t
+    y = np.zeros_like(t)
+    x[75] += 40.0  # a multipath jump
+    track = mp.smooth_track(t, x, y, noise_m=0.5)
+    assert track.rejected[75] and track.rejected.sum() == 1
+    assert abs(track.position_m[75, 0] - 10.0 * t[75]) < 0.5
+
+
+# ---------------------------------------------------------------------------
+# Speed
+
+
+def test_speed_of_exact_trajectory_on_clothoids_and_arcs_within_one_percent():
+    # Exact positions (no noise, no bias, no dropouts), the smoother told so.
+    sim = simulate_run(1, noise_m=0.0, bias_m=0.0, dropouts=())
+    solution = locate_sim(sim, noise_m=0.05)
+    fast = sim.true_speed_m_per_s > 3.0
+    relative = np.abs(solution.speed_m_per_s[fast] - sim.true_speed_m_per_s[fast]) / sim.true_speed_m_per_s[fast]
+    print(f"\nexact fixes: max relative speed error {100 * relative.max():.3f} % above 3 m/s")
+    assert relative.max() < 0.01
+    # Distance: the integral of that speed is the arc length, less what is
+    # covered below the standstill threshold (0.3 m/s) next to the stops,
+    # which is clamped to rest (about 0.09 m per stop edge at 0.8 m/s^3).
+    slow = sim.true_speed_m_per_s < mp.STANDSTILL_SPEED_M_PER_S
+    dt = np.diff(sim.sample_time_s)
+    covered_slowly = float(np.sum((0.5 * (sim.true_speed_m_per_s[1:] + sim.true_speed_m_per_s[:-1]) * dt)[slow[1:] & slow[:-1]]))
+    assert 0.1 < covered_slowly < 0.5
+    assert abs(solution.distance_m[-1] - (sim.true_distance_m[-1] - covered_slowly)) < 0.05
+
+
+def test_circular_motion_speed_and_radius():
+    # Uniform circular motion, R = 150 m at 15 m/s (1.5 m/s^2 centripetal): exact.
+    t = np.arange(0, 60, 0.2)
+    omega = 15.0 / 150.0
+    x = 1000 + 150 * np.cos(omega * t)
+    y = 2000 + 150 * np.sin(omega * t)
+    track = mp.smooth_track(t, x, y, noise_m=0.05)
+    sample_t = np.arange(2, 58, 0.01)
+    position, velocity = track.at(sample_t)
+    speed = np.hypot(*velocity.T)
+    assert np.max(np.abs(speed - 15.0)) / 15.0 < 0.001
+    assert np.max(np.abs(np.hypot(position[:, 0] - 1000, position[:, 1] - 2000) - 150)) < 0.01
+
+
+def test_smoothed_speed_beats_eq1_on_noisy_fixes():
+    sim = simulate_run(3)
+    solution = locate_sim(sim)
+    # The paper's route: linear resampling to 100 Hz, then eq. (1).
+    resampled = mp.resample_linear(sim.fix_time_s, np.column_stack([sim.fix_x_m, sim.fix_y_m]), sim.sample_time_s)
+    eq1 = mp.speed_eq1(resampled[:, 0], resampled[:, 1], 0.01)
+    moving = sim.true_speed_m_per_s > 1.0
+    error_eq1 = rms(eq1[moving] - sim.true_speed_m_per_s[moving])
+    error_smoothed = rms(solution.speed_m_per_s[moving] - sim.true_speed_m_per_s[moving])
+    mean_error = float(np.mean(solution.speed_m_per_s[moving] - sim.true_speed_m_per_s[moving]))
+    print(f"\nspeed rms error: eq. (1) {error_eq1:.2f} m/s, smoother {error_smoothed:.3f} m/s (mean {mean_error:+.3f})")
+    assert error_eq1 > 5.0
+    assert error_smoothed < 0.3
+    # No systematic speed error (it would scale every wavelength).
+    assert abs(mean_error) < 0.01 * np.mean(sim.true_speed_m_per_s[moving])
+
+
+def test_naive_distance_is_inflated_and_the_smoothed_one_is_not():
+    errors = []
+    for seed in (11, 12, 13):
+        sim = simulate_run(seed)
+        true = sim.true_distance_m[-1]
+        naive = mp.path_length(sim.fix_x_m, sim.fix_y_m)
+        smoothed = locate_sim(sim).distance_m[-1]
+        errors.append(((naive - true) / true, (smoothed - true) / true))
+    errors = np.array(errors)
+    print(f"\ndistance over {true:.0f} m: naive {100 * errors[:, 0].mean():+.1f} %, smoothed {100 * errors[:, 1].mean():+.2f} %")
+    # 1.5 m per axis on 3 m steps: E|d + noise| ~ sqrt(d^2 + 4 sigma^2).
+    assert np.all(errors[:, 0] > 0.3)
+    assert np.all(np.abs(errors[:, 1]) < 0.003)
+
+
+def test_standstill_adds_no_distance():
+    accrued, accrued_without = [], []
+    for seed in range(100, 106):
+        sim = simulate_run(seed)
+        solution = locate_sim(sim)
+        stop = (sim.true_speed_m_per_s < 1e-3) & (sim.sample_time_s > 100)  # the 18.5 s station stop
+        first, last = np.flatnonzero(stop)[[0, -1]]
+        accrued.append(solution.distance_m[last] - solution.distance_m[first])
+        assert np.ptp(solution.milepost_m[first : last + 1]) == pytest.approx(accrued[-1])
+        covered = [s for s in solution.standstills if s.start_s < sim.sample_time_s[last] and s.end_s > sim.sample_time_s[first]]
+        assert len(covered) == 1 and covered[0].duration_s > 0.9 * (sim.sample_time_s[last] - sim.sample_time_s[first])
+        assert np.all(solution.speed_m_per_s[~solution.moving] == 0)
+        # Without standstill handling: |v| of a plain smoother integrated.
+        plain = mp.smooth_track(sim.fix_time_s, sim.fix_x_m, sim.fix_y_m, noise_m=1.5)
+        _, velocity = plain.at(sim.sample_time_s[first : last + 1])
+        accrued_without.append(float(np.trapezoid(np.hypot(*velocity.T), sim.sample_time_s[first : last + 1])))
+    print(f"\n18.5 s stop: distance accrued {max(accrued):.3f} m at most; without standstill handling {np.mean(accrued_without):.1f} m")
+    assert max(accrued) < 0.3
+    assert min(accrued_without) > 2.0
+
+
+# ---------------------------------------------------------------------------
+# Geometry
+
+
+def test_polyline_projection_on_a_circle_and_tree_equals_brute_force():
+    theta = np.linspace(0, np.pi, 2001)
+    line_x, line_y = 200 * np.cos(theta), 200 * np.sin(theta)  # counter-clockwise, centre on the left
+    rng = np.random.default_rng(3)
+    angle = rng.uniform(0.05, np.pi - 0.05, 3000)
+    offset = rng.uniform(-5, 5, 3000)  # positive = outside the circle = to the right
+    px, py = (200 + offset) * np.cos(angle), (200 + offset) * np.sin(angle)
+    projection = mp.project_onto_polyline(px, py, line_x, line_y)  # large: k-d tree path
+    chainage = projection.interpolate(mp.polyline_chainage(line_x, line_y))
+    step = theta[1] - theta[0]
+    # A chord sags R step^2 / 8 inside the arc; a point d off the line at
+    # angle phi from a chord's middle lands (R + d) sin(phi) along it, not
+    # R phi along the arc: at most |d| step / 2.
+    assert np.max(np.abs(projection.lateral_m + offset)) < 200 * step**2 / 8 + 1e-6
+    polygon_scale = mp.polyline_chainage(line_x, line_y)[-1] / (200 * np.pi)
+    assert np.max(np.abs(chainage - 200 * angle * polygon_scale)) < 5.0 * step / 2 + 1e-6
+    assert projection.inside.all()
+    small = mp.project_onto_polyline(px[:200], py[:200], line_x, line_y)  # brute-force path
+    np.testing.assert_array_equal(small.segment, projection.segment[:200])
+    np.testing.assert_allclose(small.lateral_m, projection.lateral_m[:200])
+
+
+def test_survey_mileposts_from_reference_match_the_alignment():
+    sim = simulate_run(5)
+    for reference_s in (1100.0, 1400.0):  # inside the stretch, and 150 m beyond it on a straight
+        x_ref, y_ref = sim.alignment.point(reference_s)
+        sx, sy, sm = sim.survey(*(SURVEY_STRETCH_M if reference_s == 1100.0 else (1000.0, 1250.0)))
+        milepost, notes = mp.survey_mileposts_from_reference(sx, sy, float(x_ref), float(y_ref), sim.milepost_of_path(reference_s))
+        # Chord vs arc over 0.5 m rows on R = 300 m: negligible. But 5 mm of
+        # row noise per axis lengthens each segment (L = 0.3-0.7 m) by about
+        # sigma^2 / L: the rows' chainage exceeds the true length by a few
+        # cm over 300 m; each row also sits up to 3 sigma = 15 mm off along
+        # the track, and the reference's foot (or its extrapolation) a few mm.
+        inflation = mp.polyline_chainage(sx, sy)[-1] - (sm[-1] - sm[0])
+        assert 0 < inflation < 0.06
+        assert np.max(np.abs(milepost - sm)) < inflation + 0.025
+        assert bool(notes) == (reference_s == 1400.0)
+
+
+# ---------------------------------------------------------------------------
+# The headline: milepost on a simulated run
+
+
+def test_milepost_with_a_short_curved_survey_is_under_one_metre_rms():
+    on_stretch, whole, bias_only, along_std = [], [], [], []
+    for seed in HEADLINE_SEEDS:
+        sim = simulate_run(seed)
+        solution = locate_sim(sim, survey=SURVEY_STRETCH_M)
+        assert solution.survey_anchor is not None and solution.direction == "increasing"
+        error = solution.milepost_m - sim.true_milepost_m
+        on = (sim.true_path_s_m >= SURVEY_STRETCH_M[0]) & (sim.true_path_s_m <= SURVEY_STRETCH_M[1])
+        on_stretch.append(np.mean(error[on] ** 2))
+        whole.append(np.mean(error**2))
+        bias_only.append(np.mean(bias_explained_error(sim)[on] ** 2))
+        along_std.append(np.mean(solution.survey_anchor.bias_along_std_m))
+        # Continuous at the ends of the surveyed stretch, monotonic while moving.
+        moving = solution.moving
+        assert np.all(np.diff(solution.milepost_m[moving]) > -1e-9)
+        assert np.max(np.abs(np.diff(solution.milepost_m))) < 0.25
+    rms_on, rms_whole, rms_bias = (float(np.sqrt(np.mean(v))) for v in (on_stretch, whole, bias_only))
+    print(
+        f"\n(a) survey of {SURVEY_STRETCH_M[1] - SURVEY_STRETCH_M[0]:.0f} m on a curve, {len(on_stretch)} seeds: "
+        f"milepost error {rms_on:.2f} m rms on the stretch, {rms_whole:.2f} m over the run; "
+        f"the along-track bias alone would give {rms_bias:.2f} m; along-track bias posterior std {np.mean(along_std):.2f} m"
+    )
+    assert rms_on < 1.0
+    # The curve made part of the along-track bias observable.
+    assert rms_on < rms_bias
+    assert np.mean(along_std) < 0.8
+
+
+def test_along_track_bias_is_not_observable_on_a_straight_survey():
+    sim = simulate_run(201)
+    curve = locate_sim(sim, survey=SURVEY_STRETCH_M).survey_anchor
+    straight = locate_sim(sim, survey=STRAIGHT_STRETCH_M).survey_anchor
+    # Posterior std of the along-track bias: the prior (1 m) on a straight,
+    # reduced where the line turns.
+    assert np.min(straight.bias_along_std_m) > 0.9
+    assert np.mean(curve.bias_along_std_m) < 0.8
+
+
+def test_milepost_without_survey_is_limited_by_the_along_track_bias():
+    total, unexplained, explained, no_bias = [], [], [], []
+    for seed in HEADLINE_SEEDS:
+        sim = simulate_run(seed)
+        solution = locate_sim(sim)
+        assert solution.survey_anchor is None and solution.reference_anchor.passed
+        error = solution.milepost_m - sim.true_milepost_m
+        predicted = bias_explained_error(sim)
+        total.append(np.mean(error**2))
+        unexplained.append(np.mean((error - predicted) ** 2))
+        explained.append(np.mean(predicted**2))
+        clean = simulate_run(seed, bias_m=0.0)
+        no_bias.append(np.mean((locate_sim(clean).milepost_m - clean.true_milepost_m) ** 2))
+    rms_total, rms_unexplained, rms_explained, rms_no_bias = (float(np.sqrt(np.mean(v))) for v in (total, unexplained, explained, no_bias))
+    print(
+        f"\n(b) reference point only, {len(total)} seeds: milepost error {rms_total:.2f} m rms; the bias at each "
+        f"sample's time explains {rms_explained:.2f} m, the rest is {rms_unexplained:.2f} m; without bias {rms_no_bias:.2f} m"
+    )
+    # The smoother and the anchor add no more than the white-noise floor...
+    assert rms_no_bias < 0.5
+    assert rms_unexplained < 0.55
+    # ...so what remains is the GPS bias, and 1 m of it cannot be anchored away.
+    assert rms_total == pytest.approx(np.hypot(rms_explained, rms_unexplained), rel=0.15)
+
+
+def test_gps_latency_is_corrected():
+    uncorrected, corrected, reference = [], [], []
+    for seed in range(200, 210):
+        late = simulate_run(seed, latency_s=0.1)
+        on = (late.true_path_s_m >= SURVEY_STRETCH_M[0]) & (late.true_path_s_m <= SURVEY_STRETCH_M[1])
+        uncorrected.append(np.mean((locate_sim(late, survey=SURVEY_STRETCH_M).milepost_m - late.true_milepost_m)[on] ** 2))
+        corrected.append(np.mean((locate_sim(late, survey=SURVEY_STRETCH_M, latency_s=0.1).milepost_m - late.true_milepost_m)[on] ** 2))
+        timely = simulate_run(seed)
+        reference.append(np.mean((locate_sim(timely, survey=SURVEY_STRETCH_M).milepost_m - timely.true_milepost_m)[on] ** 2))
+    rms_late, rms_fixed, rms_timely = (float(np.sqrt(np.mean(v))) for v in (uncorrected, corrected, reference))
+    print(f"\n0.1 s latency: milepost error {rms_late:.2f} m uncorrected, {rms_fixed:.2f} m corrected (no latency: {rms_timely:.2f} m)")
+    assert rms_late > 1.0  # v * 0.1 s = 1.1-1.8 m at 40-66 km/h
+    assert rms_fixed < 1.0
+    assert abs(rms_fixed - rms_timely) < 0.05
+
+
+def test_both_directions_of_travel():
+    for survey in (None, SURVEY_STRETCH_M):
+        errors = []
+        for seed in range(230, 236):
+            sim = simulate_run(seed, reverse=True)
+            solution = locate_sim(sim, survey=survey, omit_survey_milepost=survey is not None)
+            assert solution.direction == "decreasing"
+            errors.append(np.mean((solution.milepost_m - sim.true_milepost_m) ** 2))
+            moving = solution.moving
+            assert np.all(np.diff(solution.milepost_m[moving]) < 1e-9)
+        assert np.sqrt(np.mean(errors)) < 1.5
+    # A survey that contradicts run.yaml's travel wins, and says so.
+    sim = simulate_run(230, reverse=True)
+    sx, sy, sm = sim.survey(*SURVEY_STRETCH_M)
+    solution = mp.locate(
+        sim.fix_time_s, sim.fix_x_m, sim.fix_y_m, sim.sample_time_s,
+        reference_x_m=sim.reference_x_m, reference_y_m=sim.reference_y_m, reference_milepost_m=sim.reference_milepost_m,
+        travel="increasing", travel_given=True, survey_x_m=sx, survey_y_m=sy, survey_milepost_m=sm, noise_m=1.5,
+    )
+    assert solution.direction == "decreasing"
+    assert any("WARNING" in note and "survey" in note for note in solution.notes)
+
+
+def test_reference_not_passed_is_extrapolated_and_reported():
+    # The run ends 150 m before the reference, which lies ahead on the final straight.
+    errors, errors_passed = [], []
+    for seed in range(240, 246):
+        sim = simulate_run(seed, reference_path_s_m=2150.0)
+        keep_samples = sim.true_path_s_m < 2000.0
+        keep_fixes = sim.fix_time_s < sim.sample_time_s[keep_samples][-1]
+        solution = mp.locate(
+            sim.fix_time_s[keep_fixes], sim.fix_x_m[keep_fixes], sim.fix_y_m[keep_fixes], sim.sample_time_s[keep_samples],
+            reference_x_m=sim.reference_x_m, reference_y_m=sim.reference_y_m, reference_milepost_m=sim.reference_milepost_m,
+            travel="increasing", noise_m=1.5,
+        )
+        anchor = solution.reference_anchor
+        assert not anchor.passed and 140 < anchor.extrapolated_m < 160
+        assert any("does not pass the reference" in note for note in solution.notes)
+        errors.append(np.mean((solution.milepost_m - sim.true_milepost_m[keep_samples]) ** 2))
+        passed = locate_sim(sim)
+        errors_passed.append(np.mean((passed.milepost_m - sim.true_milepost_m)[keep_samples] ** 2))
+    print(f"\nreference 150 m beyond the end: {np.sqrt(np.mean(errors)):.2f} m rms (passed: {np.sqrt(np.mean(errors_passed)):.2f} m)")
+    # Extrapolating along the straight costs the direction error of the end fit only.
+    assert np.sqrt(np.mean(errors)) < np.sqrt(np.mean(errors_passed)) + 0.5
+
+
+def test_gaps_are_bridged_and_reported():
+    sim = simulate_run(250, bias_m=0.0)
+    solution = locate_sim(sim)
+    # Fixes strictly inside each dropout are missing: from the fix before to the fix after.
+    assert [round(g.duration_s, 1) for g in solution.gaps] == [3.0, 6.0, 1.6]
+    in_gap = (sim.sample_time_s > 78.2) & (sim.sample_time_s < 84.0)  # 6 s at 66 km/h: 110 m without fixes
+    position_error = np.hypot(solution.x_m - sim.true_x_m, solution.y_m - sim.true_y_m)
+    assert position_error[in_gap].max() < 2.0
+    assert any("gap(s) bridged" in note for note in solution.notes)
+
+
+def test_locate_is_fast_enough_for_a_250_s_run():
+    rng = np.random.default_rng(0)
+    fix_t = np.arange(0, 250, 0.2)  # 1250 fixes
+    x = 15.0 * fix_t + rng.normal(0, 1.5, fix_t.size)
+    y = 0.002 * (15.0 * fix_t) ** 2 / 10 + rng.normal(0, 1.5, fix_t.size)
+    sample_t = np.arange(0, 250, 0.01)  # 25000 samples
+    theta = np.linspace(0, 1, 2000)
+    survey_x, survey_y = 15.0 * 250 * theta, 0.002 * (15.0 * 250 * theta) ** 2 / 10
+    start = time.perf_counter()
+    mp.locate(fix_t, x, y, sample_t, reference_x_m=1500.0, reference_y_m=0.002 * 1500.0**2 / 10, reference_milepost_m=1000.0,
+              survey_x_m=survey_x, survey_y_m=survey_y, noise_m=1.5)
+    elapsed = time.perf_counter() - start
+    print(f"\nlocate, 1250 fixes, 25000 samples, survey of 2000 rows: {1000 * elapsed:.0f} ms")
+    assert elapsed < 1.0
+
+
+# ---------------------------------------------------------------------------
+# The edge: a Run in, SamplePositions out
+
+
+def _run_from_sim(sim, survey=None, crs="EPSG:23030"):
+    from model.parameters import VehicleParameters
+    from trackcal.geodesy import survey_to_wgs84
+    from trackcal.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, ReferencePoint, Run, RunMetadata, TrolleySurvey
+
+    lon, lat, _ = survey_to_wgs84(sim.fix_x_m, sim.fix_y_m, crs)
+    channels = (ChannelSpec("az_a1_left", 1, "left"),)
+    metadata = RunMetadata(
+        name="sim",
+        vehicle=VehicleParameters(),
+        vehicle_defaulted=(),
+        accelerometers=AccelerometerSpec(100.0, "m/s^2", channels),
+        survey_crs=crs,
+        reference=ReferencePoint(sim.reference_milepost_m, sim.reference_x_m, sim.reference_y_m, sim.travel, True),
+    )
+    trolley = None
+    if survey is not None:
+        sx, sy, sm = sim.survey(*survey)
+        trolley = TrolleySurvey(sx, sy, np.zeros_like(sx), np.zeros_like(sx), sm)
+    return Run(
+        metadata=metadata,
+        accel=AccelRecording(sim.sample_time_s, {"az_a1_left": np.zeros_like(sim.sample_time_s)}),
+        gps=GpsFixes(sim.fix_time_s, lat, lon, np.full(sim.fix_time_s.size, 40.0)),
+        trolley=trolley,
+    )
+
+
+def test_locate_samples_binds_a_run_and_logs_the_pipeline():
+    from trackcal.positioning import SamplePositions, locate_samples
+
+    sim = simulate_run(260)
+    run = _run_from_sim(sim, survey=SURVEY_STRETCH_M)
+    positions = locate_samples(run, gps_noise_m=1.5)
+    assert isinstance(positions, SamplePositions)
+    direct = locate_sim(sim, survey=SURVEY_STRETCH_M)
+    # WGS84 round trip through the grid is sub-millimetre: same answer.
+    assert np.max(np.abs(positions.milepost_m - direct.milepost_m)) < 0.01
+    assert positions.transform_info.grid_used and positions.direction == "increasing"
+    log = "\n".join(positions.notes)
+    for expected in ("ED50 to WGS 84 (41)", "hgridshift", "stated accuracy 1 m", "gap(s) bridged", "speed:", "standstill:", "surveyed centreline"):
+        assert expected in log, expected
+    assert positions.milepost_m.shape == positions.speed_m_per_s.shape == run.accel.time_s.shape
+
+
+def test_locate_samples_on_the_handmade_run():
+    from tests.unit.test_geodesy import GRID_FILE  # noqa: F401  (the grid must be shipped)
+    from trackcal.positioning import locate_samples
+    from trackcal.runio import read_run
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "data" / "runs" / "handmade"
+    run = read_run(folder)
+    positions = locate_samples(run, gps_noise_m=0.05)
+    # The handmade run: 12 m/s on a straight, reference passed at t = 10 s (see tests/data/make_test_runs.py).
+    t = positions.time_s
+    inner = (t > 1) & (t < 29)
+    assert np.max(np.abs(positions.speed_m_per_s[inner] - 12.0)) < 0.12
+    assert np.max(np.abs(positions.milepost_m[inner] - (40038.0 + 12.0 * (t[inner] - 10.0)))) < 0.3
+    # Fixes 15.2-15.8 s are missing: the gap runs from 15.0 to 16.0 s.
+    assert [(g.start_s, g.end_s) for g in positions.gaps] == [(15.0, 16.0)]
+
+
+def test_locate_samples_rejects_a_gap_too_long_to_bridge():
+    from trackcal.errors import InputError
+    from trackcal.positioning import locate_samples
+
+    sim = simulate_run(261, dropouts=((50.0, 40.0),))
+    run = _run_from_sim(sim)
+    with pytest.raises(InputError, match=r"gps.csv, column 't', row \d+: a gap of 40"):
+        locate_samples(run)

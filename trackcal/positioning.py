@@ -1,0 +1,195 @@
+"""Where every accelerometer sample of a run was: the edge between a Run and model.positioning.
+
+:func:`locate_samples` converts the GPS fixes from WGS84 to the survey CRS
+(:mod:`trackcal.geodesy`, with the shipped IGN grid for EPSG:23030), smooths
+them, and gives each accelerometer sample a position, a speed and a
+milepost, anchored on the trolley survey where there is one and on the
+reference point of run.yaml otherwise. The notes it returns go into the
+processing log.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from model import positioning as mp
+from trackcal.errors import ConfigError, InputError
+from trackcal.geodesy import TransformInfo, wgs84_to_survey
+from trackcal.run import Run
+
+__all__ = ["SamplePositions", "locate_samples"]
+
+
+@dataclass
+class SamplePositions:
+    """Position of every accelerometer sample of a run.
+
+    Attributes
+    ----------
+    time_s
+        Accelerometer sample times [s] (accel.csv ``t``).
+    x_m, y_m
+        Smoothed GPS antenna position in the survey CRS [m].
+    milepost_m
+        Milepost of the sample [m].
+    speed_m_per_s
+        Speed [m/s]: |v| of the smoothed track, 0 at standstills.
+    moving
+        False where the vehicle stands still.
+    gaps
+        GPS gaps bridged by the smoother.
+    standstills
+        Standstill intervals.
+    transform_info
+        The WGS84 -> survey CRS operation used.
+    direction
+        'increasing' if mileposts grow with time, else 'decreasing'.
+    notes
+        Lines for the processing log (pipeline and accuracy, gaps, speed
+        range, standstills, how the milepost was anchored, warnings).
+    distance_m
+        Along-track distance travelled since the first sample [m].
+    crs
+        The survey CRS of x_m, y_m.
+    latency_s
+        GPS latency that was corrected [s].
+    """
+
+    time_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    milepost_m: np.ndarray
+    speed_m_per_s: np.ndarray
+    moving: np.ndarray
+    gaps: list[mp.Gap]
+    standstills: list[mp.Standstill]
+    transform_info: TransformInfo
+    direction: str
+    notes: list[str]
+    distance_m: np.ndarray
+    crs: str
+    latency_s: float
+
+
+def _file(run: Run, name: str) -> Path:
+    return (run.path / name) if run.path is not None else Path(name)
+
+
+def locate_samples(
+    run: Run,
+    *,
+    latency_s: float = 0.0,
+    gps_noise_m: float = 2.0,
+    crs: str | None = None,
+    axle_ahead_of_antenna_m: float = 0.0,
+    max_gap_s: float = 30.0,
+    bias_prior_m: float = 1.0,
+) -> SamplePositions:
+    """Position, speed and milepost of every accelerometer sample of ``run``.
+
+    Parameters
+    ----------
+    run
+        A run read from a run folder.
+    latency_s
+        GPS latency [s]: a fix stamped t shows where the antenna was at
+        t - latency_s (run.yaml has no such field; a processing option).
+    gps_noise_m
+        Standard deviation of the fix noise per coordinate [m], for the
+        smoother.
+    crs
+        Survey CRS; default ``run.metadata.survey_crs``.
+    axle_ahead_of_antenna_m
+        Distance from the GPS antenna forward to the instrumented axle along
+        the direction of travel [m] (0: the antenna is taken to be above it).
+    max_gap_s
+        A gap in the fixes longer than this is an input error (the smoother
+        bridges shorter ones and reports them).
+    bias_prior_m
+        Expected rms of the slowly varying GPS bias per coordinate [m], used
+        when tying the track to a survey.
+
+    Returns
+    -------
+    SamplePositions
+
+    Raises
+    ------
+    InputError
+        Too few fixes, a gap longer than ``max_gap_s``, or a CRS that cannot
+        be used (named in run.yaml).
+    """
+    gps = run.gps
+    gps_file = _file(run, "gps.csv")
+    crs = run.metadata.survey_crs if crs is None else crs
+    fix_time = np.asarray(gps.time_s, dtype=float)
+    if fix_time.size < 4:
+        raise InputError(gps_file, f"{fix_time.size} GPS fixes; at least 4 are needed to locate the samples", column="t")
+    if np.any(np.diff(fix_time) <= 0):
+        row = int(np.flatnonzero(np.diff(fix_time) <= 0)[0]) + 2
+        raise InputError(gps_file, "time does not increase", column="t", row=row)
+    steps = np.diff(fix_time)
+    if steps.max() > max_gap_s:
+        row = int(np.argmax(steps)) + 2  # 1-based data row of the fix after the gap
+        raise InputError(
+            gps_file,
+            f"a gap of {steps.max():.1f} s without fixes ({fix_time[row - 2]:.2f}-{fix_time[row - 1]:.2f} s) is longer than "
+            f"the {max_gap_s:g} s the smoother may bridge",
+            column="t",
+            row=row,
+        )
+    try:
+        x, y, info = wgs84_to_survey(gps.longitude_deg, gps.latitude_deg, crs)
+    except ConfigError as error:
+        raise InputError(_file(run, "run.yaml"), str(error), column="survey.crs") from None
+    except ValueError as error:
+        raise InputError(gps_file, str(error), column="lat/lon") from None
+
+    sample_time = np.asarray(run.accel.time_s, dtype=float)
+    reference = run.metadata.reference
+    trolley = run.trolley
+    try:
+        solution = mp.locate(
+            fix_time,
+            x,
+            y,
+            sample_time,
+            reference_x_m=reference.x,
+            reference_y_m=reference.y,
+            reference_milepost_m=reference.milepost_m,
+            travel=reference.travel,
+            travel_given=reference.travel_given,
+            survey_x_m=None if trolley is None else trolley.x_m,
+            survey_y_m=None if trolley is None else trolley.y_m,
+            survey_milepost_m=None if trolley is None else trolley.milepost_m,
+            latency_s=latency_s,
+            noise_m=gps_noise_m,
+            bias_prior_m=bias_prior_m,
+            axle_ahead_of_antenna_m=axle_ahead_of_antenna_m,
+        )
+    except ValueError as error:
+        raise InputError(gps_file, str(error)) from None
+
+    notes = [f"CRS: {info.summary()}"]
+    if info.warning:
+        notes.append(f"WARNING: {info.warning}")
+    notes.extend(solution.notes)
+    return SamplePositions(
+        time_s=solution.time_s,
+        x_m=solution.x_m,
+        y_m=solution.y_m,
+        milepost_m=solution.milepost_m,
+        speed_m_per_s=solution.speed_m_per_s,
+        moving=solution.moving,
+        gaps=solution.gaps,
+        standstills=solution.standstills,
+        transform_info=info,
+        direction=solution.direction,
+        notes=notes,
+        distance_m=solution.distance_m,
+        crs=crs,
+        latency_s=float(latency_s),
+    )
