@@ -1,0 +1,148 @@
+"""The objective of a calibration problem as CasADi functions (exact derivatives).
+
+CasADi has no FFT, so the objective is written without one (see
+:mod:`calib.problem`): in the Parseval form the residuals are the scaled
+spectrum errors of the band bins, built as an SX graph of the shared forward
+model (:func:`model.spectral.forward_parts` through the variant) with
+``model.ops.casadi_ops()``; in the spatial form that SX function is called
+from an MX graph and multiplied by the constant partial inverse DFT.
+
+Measured on this machine (benchmarks/bench_calibration.py): Parseval form,
+626 samples, 9 free parameters, about 0.04 ms per objective plus gradient.
+No JIT (compiling SX graphs took minutes here).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from calib.problem import CalibrationProblem
+from model.ops import casadi_ops
+
+__all__ = ["CasadiObjective", "build_objective", "IPOPT_OPTIONS"]
+
+#: Quiet IPOPT with the exact Hessian (CasADi's default) and MUMPS.
+IPOPT_OPTIONS: dict[str, Any] = {
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "print_time": False,
+    "ipopt.max_iter": 300,
+    "ipopt.tol": 1e-10,
+    "ipopt.acceptable_tol": 1e-7,
+    # return a point inside the bounds the caller gave (IPOPT relaxes them by 1e-8)
+    "ipopt.honor_original_bounds": "yes",
+}
+
+
+class CasadiObjective:
+    """CasADi functions of one problem; derivative functions are built on first use.
+
+    Attributes
+    ----------
+    problem
+        The problem they were built from.
+    x
+        The decision variable ``u`` (SX or MX).
+    f
+        Objective expression [mm^2].
+    g
+        Constraint expression (physical values of free breakpoints).
+    residual
+        Misfit residual expression [mm] (priors excluded).
+    cost
+        ``Function(u) -> f``.
+    """
+
+    def __init__(self, problem: CalibrationProblem, x: Any, f: Any, g: Any, residual: Any) -> None:
+        import casadi as ca
+
+        self.problem = problem
+        self.x, self.f, self.g, self.residual = x, f, g, residual
+        self.cost = ca.Function("cost", [x], [f])
+        self._cache: dict[str, Any] = {}
+
+    @property
+    def cost_and_gradient(self) -> Any:
+        """``Function(u) -> (f, grad f)``."""
+        import casadi as ca
+
+        if "cost_and_gradient" not in self._cache:
+            self._cache["cost_and_gradient"] = ca.Function("cost_and_gradient", [self.x], [self.f, ca.gradient(self.f, self.x)])
+        return self._cache["cost_and_gradient"]
+
+    @property
+    def residual_and_jacobian(self) -> Any:
+        """``Function(u) -> (r, dr/du)``: misfit residuals [mm], priors excluded."""
+        import casadi as ca
+
+        if "residual_and_jacobian" not in self._cache:
+            self._cache["residual_and_jacobian"] = ca.Function(
+                "residual_and_jacobian", [self.x], [self.residual, ca.jacobian(self.residual, self.x)]
+            )
+        return self._cache["residual_and_jacobian"]
+
+    @property
+    def hessian(self) -> Any:
+        """``Function(u) -> d^2 f / du^2``."""
+        import casadi as ca
+
+        if "hessian" not in self._cache:
+            self._cache["hessian"] = ca.Function("hessian", [self.x], [ca.hessian(self.f, self.x)[0]])
+        return self._cache["hessian"]
+
+    def nlp_solver(self, options: dict[str, Any] | None = None) -> Any:
+        """An IPOPT ``nlpsol`` over ``u`` with the constraints ``g`` (cached per options)."""
+        import casadi as ca
+
+        merged = dict(IPOPT_OPTIONS)
+        merged.update(options or {})
+        key = "nlp:" + repr(sorted(merged.items()))
+        if key not in self._cache:
+            self._cache[key] = ca.nlpsol("calibration", "ipopt", {"x": self.x, "f": self.f, "g": self.g}, merged)
+        return self._cache[key]
+
+    def evaluate(self, u: np.ndarray) -> float:
+        return float(self.cost(np.asarray(u, dtype=float)))
+
+
+def build_objective(problem: CalibrationProblem, symbolic: str | None = None) -> CasadiObjective:
+    """CasADi objective, gradient, Hessian and residual Jacobian of ``problem``.
+
+    ``symbolic``: ``SX`` or ``MX``; default SX for the Parseval form and MX
+    for the spatial form (the SX spectrum function called from MX, then the
+    matrix product): measured here, an SX graph of the dense product made
+    IPOPT's set-up 10x slower (1.3 s against 0.11 s at 113 bins).
+    """
+    symbolic = symbolic or ("SX" if problem.form == "parseval" else "MX")
+    if symbolic not in ("SX", "MX"):
+        raise ValueError(f"symbolic must be 'SX' or 'MX', got {symbolic!r}")
+    import casadi as ca
+
+    ops = casadi_ops()
+    n = problem.parameterisation.size
+    if n == 0:
+        raise ValueError("no free parameters: nothing to calibrate")
+    u = ca.SX.sym("u", n)
+    e_re, e_im = problem.spectrum_error_parts(u, ops)
+    error = ca.vertcat(e_re, e_im)
+    priors = problem.prior_residuals(u, ops)
+    prior = ca.vertcat(*priors) if priors else ca.SX(0, 1)
+    constraints = problem.parameterisation.constraint_values(u, ops)
+    g_sx = ca.vertcat(*constraints) if constraints else ca.SX(0, 1)
+    x, g = u, g_sx
+    if problem.form == "parseval":
+        scale = np.concatenate([problem.parseval_scale()] * 2)
+        residual = ca.DM(scale) * error
+    elif symbolic == "SX":
+        # R factor of the partial inverse DFT (see calib.problem): at most 2 n_bins rows.
+        residual = ca.mtimes(ca.DM(problem.synthesis * (1000.0 / np.sqrt(problem.misfit_sample_count))), error)
+    else:
+        parts = ca.Function("parts", [u], [error, prior, g_sx])
+        x = ca.MX.sym("u", n)
+        error_mx, prior, g = parts(x)
+        synthesis = ca.DM(problem.synthesis * (1000.0 / np.sqrt(problem.misfit_sample_count)))
+        residual = ca.mtimes(synthesis, error_mx)
+    f = ca.sumsqr(residual) + ca.sumsqr(prior)
+    return CasadiObjective(problem, x, f, g, residual)

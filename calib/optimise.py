@@ -1,0 +1,562 @@
+"""Search: Optuna for the global stage, IPOPT (CasADi, exact Hessian) for the local one.
+
+``calibrate(problems, method=...)`` runs one rail after the other and returns
+a :class:`calib.result.CalibrationResult`; every method returns that type.
+
+``hybrid`` (default)
+    Optuna (seeded CMA-ES or TPE) over the unit encoding of the free
+    parameters (bounds and breakpoint order hold for every sample), the
+    start values enqueued as the first trial; then IPOPT from the best few
+    distinct trials; the best local optimum wins.
+``optuna``
+    The global stage alone.
+``casadi``
+    IPOPT alone, from the start values and from ``local_starts - 1`` seeded
+    random points of the unit cube.
+``scipy``
+    The plain baseline (:mod:`calib.baseline`): differential evolution, then
+    Nelder-Mead, on the numpy objective.
+
+Pruning
+-------
+Optuna pruners stop a trial from its intermediate values. Here a trial is one
+closed-form objective evaluation; with ``pruner=LowerBoundPruner()`` and
+``chunks > 1`` (Parseval form) a trial evaluates its band bins chunk by
+chunk; each partial sum is a lower bound of the final cost, so the pruner
+stops a trial as soon as it cannot beat the best one (exact: no trial that
+would have been best is pruned). It pays only where the objective dominates
+the sampler's own cost per trial, which is not the case at the default
+sizes (the benchmark prints the share): off by default.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from calib.objective import CasadiObjective, build_objective
+from calib.problem import CalibrationProblem
+from calib.result import CalibrationResult, RailResult
+
+__all__ = [
+    "METHODS",
+    "SAMPLERS",
+    "calibrate",
+    "calibrate_rail",
+    "global_search",
+    "local_search",
+    "LowerBoundPruner",
+    "make_storage",
+    "projected_gradient_norm",
+]
+
+METHODS = ("hybrid", "optuna", "casadi", "scipy")
+SAMPLERS = ("cmaes", "tpe", "random")
+DEFAULT_TRIALS = {"hybrid": 200, "optuna": 1000, "casadi": 0, "scipy": 200}
+DEFAULT_LOCAL_STARTS = 3
+#: Two trials closer than this (max-norm in the unit cube) count as one start.
+DISTINCT_START_DISTANCE = 0.1
+
+Progress = Callable[[int], Any]
+
+
+@dataclass
+class GlobalOutcome:
+    """Result of the Optuna stage."""
+
+    ranked_values: list[dict[str, float]]
+    ranked_costs: list[float]
+    history: list[float]
+    evaluations: int
+    pruned: int
+    wall_time_s: float
+    objective_time_s: float
+    study: Any = None
+
+
+@dataclass
+class LocalOutcome:
+    """Result of the IPOPT stage."""
+
+    u: np.ndarray
+    cost: float
+    status: str
+    success: bool
+    evaluations: int
+    wall_time_s: float
+    history: list[float]
+    per_start: list[dict[str, Any]] = field(default_factory=list)
+
+
+# ------------------------------------------------------------------ public
+def calibrate(
+    problems: CalibrationProblem | Mapping[str, CalibrationProblem],
+    *,
+    method: str = "hybrid",
+    trials: int | None = None,
+    seed: int = 0,
+    sampler: str = "cmaes",
+    local_starts: int = DEFAULT_LOCAL_STARTS,
+    storage: Any = None,
+    study_name: str | None = None,
+    pruner: Any = None,
+    chunks: int = 1,
+    ipopt_options: Mapping[str, Any] | None = None,
+    progress: Progress | None = None,
+) -> CalibrationResult:
+    """Calibrate one or more rails.
+
+    Parameters
+    ----------
+    problems
+        One problem, or ``{rail: problem}``.
+    method
+        ``hybrid`` (default), ``optuna``, ``casadi`` or ``scipy``.
+    trials
+        Global-stage trials per rail (default 200 for hybrid/scipy, 1000 for optuna).
+    seed
+        Seed of the samplers and random starts (recorded in the result).
+    sampler
+        ``cmaes`` (default), ``tpe`` or ``random``.
+    local_starts
+        IPOPT starts per rail (best distinct trials, or random for ``casadi``).
+    storage
+        ``None`` (in memory), an RDB URL (``sqlite:///study.db``), a path
+        ending in ``.log`` / ``.jsonl`` (JournalFileBackend), or an Optuna storage.
+    study_name
+        Base name of the studies (``<name>-<rail>``).
+    pruner
+        Optional Optuna pruner (see module docstring), with ``chunks > 1``.
+    ipopt_options
+        Extra CasADi/IPOPT options.
+    progress
+        Called with the number of steps done (trials, local starts), e.g. ``tqdm.update``.
+    """
+    if method not in METHODS:
+        from calib.parameterisation import suggest_name
+
+        raise ValueError(suggest_name(method, METHODS, "method"))
+    if isinstance(problems, CalibrationProblem):
+        problems = {problems.rail: problems}
+    start = time.perf_counter()
+    rails = {}
+    for rail, problem in problems.items():
+        rails[rail] = calibrate_rail(
+            problem,
+            method=method,
+            trials=trials,
+            seed=seed,
+            sampler=sampler,
+            local_starts=local_starts,
+            storage=storage,
+            study_name=f"{study_name}-{rail}" if study_name else None,
+            pruner=pruner,
+            chunks=chunks,
+            ipopt_options=ipopt_options,
+            progress=progress,
+        )
+    return CalibrationResult(rails=rails, method=method, seed=seed, wall_time_s=time.perf_counter() - start)
+
+
+def calibrate_rail(
+    problem: CalibrationProblem,
+    *,
+    method: str = "hybrid",
+    trials: int | None = None,
+    seed: int = 0,
+    sampler: str = "cmaes",
+    local_starts: int = DEFAULT_LOCAL_STARTS,
+    storage: Any = None,
+    study_name: str | None = None,
+    pruner: Any = None,
+    chunks: int = 1,
+    ipopt_options: Mapping[str, Any] | None = None,
+    progress: Progress | None = None,
+    objective: CasadiObjective | None = None,
+) -> RailResult:
+    """Calibrate one rail; see :func:`calibrate`."""
+    if method not in METHODS:
+        from calib.parameterisation import suggest_name
+
+        raise ValueError(suggest_name(method, METHODS, "method"))
+    trials = DEFAULT_TRIALS[method] if trials is None else int(trials)
+    if trials < 0 or local_starts < 0:
+        raise ValueError("trials and local_starts must be >= 0")
+    start = time.perf_counter()
+    if method == "scipy":
+        from calib.baseline import scipy_baseline
+
+        return scipy_baseline(problem, budget=trials, seed=seed, progress=progress)
+    objective = objective or build_objective(problem)
+    stages: dict[str, dict[str, Any]] = {}
+    history: list[tuple[float, float]] = []
+    evaluations = 0
+    parameterisation = problem.parameterisation
+    initial_u = parameterisation.from_values({})
+    u, cost, status = initial_u, float(objective.evaluate(initial_u)), "start values"
+
+    if method in ("hybrid", "optuna") and trials > 0:
+        outcome = global_search(
+            problem, objective, trials=trials, seed=seed, sampler=sampler, storage=storage, study_name=study_name,
+            pruner=pruner, chunks=chunks, progress=progress,
+        )
+        history += [(i + 1.0, c) for i, c in enumerate(outcome.history)]
+        evaluations += outcome.evaluations
+        stages["global"] = {
+            "sampler": sampler,
+            "trials": outcome.evaluations,
+            "pruned": outcome.pruned,
+            "wall_time_s": outcome.wall_time_s,
+            "objective_time_s": outcome.objective_time_s,
+            "best_cost": outcome.ranked_costs[0],
+        }
+        u = parameterisation.from_values(outcome.ranked_values[0])
+        cost, status = outcome.ranked_costs[0], f"best of {outcome.evaluations} {sampler} trials"
+        starts = _distinct_starts(problem, outcome.ranked_values, local_starts)
+        if local_starts > 0 and not any(np.allclose(start_u, initial_u) for start_u in starts):
+            starts.append(initial_u)  # the start values always get a local search too
+    else:
+        rng = np.random.default_rng(seed)
+        starts = [initial_u] + [
+            parameterisation.from_values(parameterisation.unit_to_values({n: rng.uniform() for n in parameterisation.free}))
+            for _ in range(max(0, local_starts - 1))
+        ]
+
+    if method in ("hybrid", "casadi") and starts:
+        local = local_search(objective, starts, ipopt_options=ipopt_options, progress=progress)
+        offset = evaluations
+        stride = local.evaluations / max(1, len(local.history))
+        history += [(offset + (i + 1) * stride, c) for i, c in enumerate(local.history)]
+        evaluations += local.evaluations
+        stages["local"] = {
+            "starts": len(starts),
+            "evaluations": local.evaluations,
+            "wall_time_s": local.wall_time_s,
+            "best_cost": local.cost,
+            "per_start": local.per_start,
+        }
+        if local.cost <= cost or method == "casadi":
+            u, cost, status = local.u, local.cost, local.status
+    return _rail_result(problem, objective, u, cost, method, seed, evaluations, time.perf_counter() - start, history, status, stages)
+
+
+# ------------------------------------------------------------ global stage
+def global_search(
+    problem: CalibrationProblem,
+    objective: CasadiObjective | None = None,
+    *,
+    trials: int = 200,
+    seed: int = 0,
+    sampler: str = "cmaes",
+    storage: Any = None,
+    study_name: str | None = None,
+    pruner: Any = None,
+    chunks: int = 1,
+    progress: Progress | None = None,
+    enqueue_start: bool = True,
+) -> GlobalOutcome:
+    """The Optuna stage: ``trials`` seeded trials over the unit encoding.
+
+    Non-ordered parameters are suggested physically (``log=True`` for log
+    parameters); each free breakpoint as ``<name>:fraction`` of the interval
+    its bounds and its neighbours leave (:meth:`Parameterisation.unit_to_values`).
+    """
+    import optuna
+
+    if sampler not in SAMPLERS:
+        from calib.parameterisation import suggest_name
+
+        raise ValueError(suggest_name(sampler, SAMPLERS, "sampler"))
+    if pruner is not None and chunks > 1 and problem.form != "parseval":
+        raise ValueError("chunked evaluation for pruning needs the Parseval form (window = stretch)")
+    objective = objective or build_objective(problem)
+    p = problem.parameterisation
+    ordered = set(p.constrained_names())
+    start = time.perf_counter()
+    objective_time = 0.0
+
+    def suggest(trial) -> dict[str, float]:
+        unit = {}
+        for name in p.free:
+            spec = p.specs[name]
+            if name in ordered:
+                unit[name] = trial.suggest_float(f"{name}:fraction", 0.0, 1.0)
+            else:
+                value = trial.suggest_float(name, spec.lower, spec.upper, log=spec.transform == "log")
+                unit[name] = p.values_to_unit({name: value})[name]
+        return p.unit_to_values(unit)
+
+    bin_chunks = np.array_split(np.arange(problem.wavenumber_rad_per_m.size), chunks) if pruner is not None and chunks > 1 else None
+
+    def evaluate(trial) -> float:
+        nonlocal objective_time
+        values = suggest(trial)
+        u = p.from_values(values)
+        tic = time.perf_counter()
+        if bin_chunks is None:
+            value = objective.evaluate(u)
+            objective_time += time.perf_counter() - tic
+        else:
+            value = _chunked_cost(problem, u, bin_chunks, trial, lambda: None)
+            objective_time += time.perf_counter() - tic
+        if progress is not None:
+            progress(1)
+        return value
+
+    if bin_chunks is not None:
+
+        def evaluate_pruned(trial) -> float:
+            nonlocal objective_time
+            values = suggest(trial)
+            u = p.from_values(values)
+            tic = time.perf_counter()
+            try:
+                return _chunked_cost(problem, u, bin_chunks, trial, optuna.TrialPruned)
+            finally:
+                objective_time += time.perf_counter() - tic
+                if progress is not None:
+                    progress(1)
+
+        target = evaluate_pruned
+    else:
+        target = evaluate
+
+    with _quiet_optuna():
+        study = optuna.create_study(
+            direction="minimize",
+            sampler=_make_sampler(sampler, seed, p),
+            storage=make_storage(storage),
+            study_name=study_name,
+            pruner=pruner if pruner is not None else optuna.pruners.NopPruner(),
+            load_if_exists=False,
+        )
+        if enqueue_start:
+            study.enqueue_trial(_trial_params(p, p.initial_values()))
+        study.optimize(target, n_trials=trials, catch=())
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    pruned = sum(1 for t in study.trials if t.state == optuna.trial.TrialState.PRUNED)
+    if not complete:
+        raise RuntimeError("no Optuna trial completed")
+    ranked = sorted(complete, key=lambda t: t.value)
+    history = [t.value if t.state == optuna.trial.TrialState.COMPLETE else math.nan for t in study.trials]
+    return GlobalOutcome(
+        ranked_values=[_values_from_trial(p, t.params) for t in ranked],
+        ranked_costs=[float(t.value) for t in ranked],
+        history=[float(h) for h in history],
+        evaluations=len(study.trials),
+        pruned=pruned,
+        wall_time_s=time.perf_counter() - start,
+        objective_time_s=objective_time,
+        study=study,
+    )
+
+
+class LowerBoundPruner:
+    """Prune a trial once its partial cost (a lower bound of its final cost) reaches the best final cost.
+
+    Exact for objectives that are sums of non-negative terms reported
+    cumulatively: a pruned trial could not have become the best.
+    """
+
+    def __new__(cls):
+        import optuna
+
+        class _LowerBoundPruner(optuna.pruners.BasePruner):
+            def prune(self, study, trial) -> bool:
+                step = trial.last_step
+                if step is None:
+                    return False
+                try:
+                    best = study.best_value
+                except ValueError:
+                    return False
+                return trial.intermediate_values[step] >= best
+
+        return _LowerBoundPruner()
+
+
+def make_storage(storage: Any) -> Any:
+    """Optuna storage from ``None`` (memory), a URL, a journal path, or a storage object."""
+    import optuna
+
+    if storage is None or not isinstance(storage, (str, bytes)) and not hasattr(storage, "__fspath__"):
+        return storage
+    text = str(storage)
+    if "://" in text:
+        return text
+    if text.endswith((".log", ".jsonl", ".journal")):
+        from optuna.storages.journal import JournalFileBackend
+
+        return optuna.storages.JournalStorage(JournalFileBackend(text))
+    raise ValueError(f"storage {text!r}: give an RDB URL (sqlite:///study.db) or a journal file ending in .log")
+
+
+# ------------------------------------------------------------- local stage
+def local_search(
+    objective: CasadiObjective,
+    starts: Sequence[np.ndarray],
+    *,
+    ipopt_options: Mapping[str, Any] | None = None,
+    progress: Progress | None = None,
+) -> LocalOutcome:
+    """IPOPT (exact Hessian) from each start; the best optimum wins."""
+    problem = objective.problem
+    p = problem.parameterisation
+    start = time.perf_counter()
+    solver = objective.nlp_solver(dict(ipopt_options or {}))
+    lbx, ubx = p.u_bounds()
+    lbg, ubg = p.constraint_bounds()
+    best: tuple[float, np.ndarray, str, bool] | None = None
+    evaluations = 0
+    history: list[float] = []
+    per_start = []
+    for u0 in starts:
+        tic = time.perf_counter()
+        solution = solver(x0=np.clip(u0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        u = np.asarray(solution["x"], dtype=float).ravel()
+        cost = float(solution["f"])
+        calls = int(stats.get("n_call_nlp_f", 0)) + int(stats.get("n_call_nlp_grad_f", 0))
+        evaluations += calls
+        iterations = stats.get("iterations", {})
+        history += [float(v) for v in iterations.get("obj", [])]
+        per_start.append(
+            {
+                "cost": cost,
+                "iterations": int(stats.get("iter_count", 0)),
+                "status": str(stats.get("return_status", "")),
+                "evaluations": calls,
+                "wall_time_s": time.perf_counter() - tic,
+            }
+        )
+        if best is None or cost < best[0]:
+            best = (cost, u, str(stats.get("return_status", "")), bool(stats.get("success", False)))
+        if progress is not None:
+            progress(1)
+    assert best is not None
+    return LocalOutcome(
+        u=best[1],
+        cost=best[0],
+        status=best[2],
+        success=best[3],
+        evaluations=evaluations,
+        wall_time_s=time.perf_counter() - start,
+        history=history,
+        per_start=per_start,
+    )
+
+
+def projected_gradient_norm(problem: CalibrationProblem, gradient: np.ndarray, u: np.ndarray) -> float:
+    """Norm of the gradient without the components that push out of active box bounds."""
+    lower, upper = problem.parameterisation.u_bounds()
+    span = np.maximum(upper - lower, 1e-12)
+    g = np.array(gradient, dtype=float)
+    at_lower = (u - lower) <= 1e-6 * span
+    at_upper = (upper - u) <= 1e-6 * span
+    g[at_lower & (g > 0)] = 0.0
+    g[at_upper & (g < 0)] = 0.0
+    return float(np.linalg.norm(g))
+
+
+# ---------------------------------------------------------------- helpers
+def _rail_result(problem, objective, u, cost, method, seed, evaluations, wall, history, status, stages) -> RailResult:
+    u = np.asarray(u, dtype=float)
+    f, gradient = objective.cost_and_gradient(u)
+    values = {name: float(v) for name, v in problem.parameterisation.to_values(u).items()}
+    return RailResult(
+        rail=problem.rail,
+        variant=problem.variant.name,
+        values=values,
+        free=problem.free,
+        cost=float(f),
+        misfit_rms_mm=problem.misfit_rms_mm(u),
+        gradient_norm=projected_gradient_norm(problem, np.asarray(gradient, dtype=float).ravel(), u),
+        evaluations=int(evaluations),
+        wall_time_s=wall,
+        history=np.array(history, dtype=float).reshape(-1, 2),
+        method=method,
+        seed=seed,
+        vehicle=problem.vehicle.replace(k1_N_per_m=values["k1_N_per_m"], c2_N_s_per_m=values["c2_N_s_per_m"]),
+        smoothing_width_rad_per_m=problem.smoothing_width_rad_per_m,
+        u=u,
+        status=status,
+        stages=stages,
+    )
+
+
+def _distinct_starts(problem: CalibrationProblem, ranked_values: list[dict[str, float]], count: int) -> list[np.ndarray]:
+    p = problem.parameterisation
+    chosen: list[np.ndarray] = []
+    chosen_unit: list[np.ndarray] = []
+    for values in ranked_values:
+        if len(chosen) >= count:
+            break
+        unit = np.array([p.values_to_unit(values)[name] for name in p.free])
+        if all(np.max(np.abs(unit - other)) > DISTINCT_START_DISTANCE for other in chosen_unit):
+            chosen.append(p.from_values(values))
+            chosen_unit.append(unit)
+    return chosen
+
+
+def _trial_params(p, values: Mapping[str, float]) -> dict[str, float]:
+    unit = p.values_to_unit(values)
+    ordered = set(p.constrained_names())
+    params = {}
+    for name in p.free:
+        if name in ordered:
+            params[f"{name}:fraction"] = float(unit[name])
+        else:
+            spec = p.specs[name]
+            params[name] = float(min(max(values[name], spec.lower), spec.upper))
+    return params
+
+
+def _values_from_trial(p, params: Mapping[str, float]) -> dict[str, float]:
+    unit = {}
+    for name in p.free:
+        if f"{name}:fraction" in params:
+            unit[name] = params[f"{name}:fraction"]
+        else:
+            unit[name] = p.values_to_unit({name: params[name]})[name]
+    return p.unit_to_values(unit)
+
+
+def _make_sampler(name: str, seed: int, p) -> Any:
+    import optuna
+
+    if name == "cmaes":
+        return optuna.samplers.CmaEsSampler(seed=seed)
+    if name == "tpe":
+        return optuna.samplers.TPESampler(seed=seed)
+    return optuna.samplers.RandomSampler(seed=seed)
+
+
+def _chunked_cost(problem, u, bin_chunks, trial, prune_exception) -> float:
+    """Parseval cost bin chunk by bin chunk, reported cumulatively (numpy)."""
+    e_re, e_im = problem.spectrum_error_parts(u)
+    scale = problem.parseval_scale()
+    priors = np.array([float(t) for t in problem.prior_residuals(u)])
+    total = float(priors @ priors)
+    for step, chunk in enumerate(bin_chunks):
+        total += float(np.sum((scale[chunk] * e_re[chunk]) ** 2 + (scale[chunk] * e_im[chunk]) ** 2))
+        trial.report(total, step)
+        if step + 1 < len(bin_chunks) and trial.should_prune():
+            raise prune_exception()
+    return total
+
+
+@contextlib.contextmanager
+def _quiet_optuna() -> Iterator[None]:
+    import optuna
+
+    level = optuna.logging.get_verbosity()
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        yield
+    finally:
+        optuna.logging.set_verbosity(level)

@@ -1,0 +1,595 @@
+"""A calibration problem: one rail's model variant bound to its data.
+
+The data of a stretch are the baseline-corrected axle-box displacement X1
+and the trolley profile on one uniform milepost grid, and the speed. The
+misfit is the mean square difference, on the misfit samples, between the
+band-limited model profile ``z = IDFT[F(X1)]`` and the band-limited trolley
+profile, in mm^2. Band-limiting is an ideal (brick-wall) filter on the bins
+of the FFT window whose wavelength lies in ``band_m`` (default 3-70 m: the
+D1+D2 range, which the trolley resolves and which the 0.5 Hz-class sensor
+still sees at tram speeds).
+
+Two forms of the same misfit
+----------------------------
+``parseval``
+    The misfit samples are the whole FFT window (the default: window =
+    stretch). By Parseval,
+    ``sum_s e_s^2 = (1/N) sum_k w_k |E_k|^2`` over the band bins, with
+    ``w_k = 2`` for the one-sided bins of ``rfft`` (1 for DC and Nyquist), so
+    the residual is ``1000 sqrt(w_k / N^2) (Re E_k, Im E_k)``: no transform in
+    the objective at all.
+``spatial``
+    The misfit samples are a part of the window (hold-out folds, or a
+    window longer than the stretch for context). The band-limited error on
+    those samples is a fixed linear map (a partial inverse DFT restricted to
+    the band bins, ``A``, of shape n_samples x 2 n_bins) of the spectrum
+    error, so the residual is ``1000 A E / sqrt(n)``. Both forms give the
+    same value when the mask covers the window (tested).
+
+The GPS position offset ``position_offset_m`` (recorded minus true milepost
+of the inertial data) is applied as the linear phase ``e^{+i k d}`` on the
+model spectrum: exact for the circular window, cheap in both forms.
+
+Resolution
+----------
+On a window of length ``T`` the bins are ``dk = 2 pi / T`` apart: 0.040
+rad/m on the paper's 156.5 m. The band 3-70 m starts at 0.0898 rad/m, so
+Table 2's kA = 0.040, kB = 0.042 and kC = 0.063 rad/m, and the gain L1
+between them, act on no band bin at all (only through the smoothing tails);
+they are frozen by default (:data:`calib.variants.PAPER`). A longer window
+(``window_margin_m``) resolves lower k but the band, set by what the trolley
+and the sensor both see, still excludes them. See
+:func:`calib.identifiability.band_resolution`.
+
+Priors
+------
+With Gaussian priors (in each parameter's prior coordinate), the objective is
+the negative log-posterior scaled to the misfit:
+``J = MS + (sigma^2 / n_eff) sum_i ((c_i - mu_i) / sd_i)^2`` where ``sigma``
+[mm] is the assumed band-limited misfit noise (``prior_noise_mm``) and
+``n_eff`` the number of independent real residuals (2 per band bin, times
+the share of the window in the misfit).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds, suggest_name
+from calib.variants import Variant, get_variant
+from model.ops import NUMPY, Ops
+from model.parameters import VehicleParameters
+
+__all__ = ["CalibrationProblem", "DEFAULT_BAND_M", "DEFAULT_STRETCH_LENGTH_M", "DEFAULT_SMOOTHING_WIDTH_RAD_PER_M"]
+
+#: Wavelengths [m] both the trolley and the sensor see: EN 13848 D1 + D2.
+DEFAULT_BAND_M = (3.0, 70.0)
+#: The paper's calibration stretch [m].
+DEFAULT_STRETCH_LENGTH_M = 156.5
+#: Smoothing width of L(k) and P(k) [rad/m]: half a bin of the paper's 156.5 m
+#: window (dk = 0.040 rad/m), so that the cost is smooth in the breakpoints and the
+#: cut-off, while the gain differs from the exact one only within about 0.05 rad/m
+#: of each breakpoint.
+DEFAULT_SMOOTHING_WIDTH_RAD_PER_M = 0.02
+#: Context [m] on each side of the stretch in the FFT window (clipped to the data).
+#: Measured on simulated runs (truth not the fitted model, noise-free): with the
+#: window equal to the 156.5 m stretch, edge effects alone leave 0.14-1.1 mm RMS of
+#: misfit at the true parameters (signal 1.9 mm RMS); with 100-200 m of tapered
+#: context 0.02-0.10 mm.
+DEFAULT_WINDOW_MARGIN_M = 100.0
+#: Assumed band-limited misfit noise for priors [mm].
+DEFAULT_PRIOR_NOISE_MM = 0.3
+OFFSET_NAME = "position_offset_m"
+OFFSET_BOUND_M = 10.0
+
+
+@dataclass(frozen=True)
+class _Data:
+    """The arrays a problem was cut from, kept so that it can be re-cut."""
+
+    milepost_m: np.ndarray
+    displacement_m: np.ndarray
+    trolley_z_m: np.ndarray
+    speed_m_per_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class CalibrationProblem:
+    """One rail's model variant bound to one stretch of data.
+
+    Build it with :meth:`from_arrays`; all attributes are derived.
+
+    Attributes
+    ----------
+    rail
+        ``left`` or ``right`` (free text for other layouts).
+    variant
+        The model variant.
+    parameterisation
+        Free/frozen parameters, bounds, priors.
+    vehicle
+        Quarter-bogie; k1, c2 are taken from the parameters.
+    spacing_m
+        Grid spacing [m].
+    window_m, stretch_m
+        FFT window and misfit stretch, ``(start, end)`` mileposts [m].
+    wavenumber_rad_per_m
+        k of the band bins [rad/m].
+    displacement_spectrum, trolley_spectrum
+        rfft of X1 and of the trolley on the window, band bins [m * samples].
+    speed_m_per_s
+        Mean speed on the window [m/s] (omega = v k).
+    form
+        ``parseval`` or ``spatial``.
+    """
+
+    rail: str
+    variant: Variant
+    parameterisation: Parameterisation
+    vehicle: VehicleParameters
+    spacing_m: float
+    window_m: tuple[float, float]
+    stretch_m: tuple[float, float]
+    band_m: tuple[float, float]
+    wavenumber_rad_per_m: np.ndarray
+    bin_weight: np.ndarray
+    displacement_spectrum: np.ndarray
+    trolley_spectrum: np.ndarray
+    speed_m_per_s: float
+    window_size: int
+    mask: np.ndarray
+    form: str
+    synthesis: np.ndarray | None
+    smoothing_width_rad_per_m: float | None
+    prior_noise_mm: float
+    detrend: bool
+    taper: bool
+    window_margin_m: float
+    options: dict = field(default_factory=dict)
+    data: _Data | None = None
+
+    # ----------------------------------------------------------------- build
+    @classmethod
+    def from_arrays(
+        cls,
+        milepost_m: np.ndarray,
+        displacement_m: np.ndarray,
+        trolley_z_m: np.ndarray,
+        speed_m_per_s: float | np.ndarray,
+        *,
+        rail: str = "right",
+        stretch_m: tuple[float, float] | None = None,
+        window_margin_m: float = DEFAULT_WINDOW_MARGIN_M,
+        band_m: tuple[float, float] = DEFAULT_BAND_M,
+        variant: str | Variant = "paper",
+        vehicle: VehicleParameters | None = None,
+        free: Sequence[str] | None = None,
+        initial: Mapping[str, float] | None = None,
+        bounds: Mapping[str, tuple[float, float]] | None = None,
+        priors: Mapping[str, Prior] | None = None,
+        fit_offset: bool = False,
+        smoothing_width_rad_per_m: float | None = DEFAULT_SMOOTHING_WIDTH_RAD_PER_M,
+        prior_noise_mm: float = DEFAULT_PRIOR_NOISE_MM,
+        detrend: bool = False,
+        taper: bool = True,
+        mask: np.ndarray | None = None,
+    ) -> "CalibrationProblem":
+        """Bind a variant to arrays on one uniform milepost grid.
+
+        Parameters
+        ----------
+        milepost_m
+            Uniform, increasing grid [m].
+        displacement_m
+            Baseline-corrected axle-box displacement X1 on the grid [m].
+        trolley_z_m
+            Trolley profile of the same rail on the grid [m] (finite on the window).
+        speed_m_per_s
+            Scalar, or per sample (its mean over the window is used) [m/s].
+        rail
+            Rail name; selects Table 2's column for the paper variant's start.
+        stretch_m
+            ``(start, end)`` of the misfit stretch [m]; default the first
+            156.5 m of the data.
+        window_margin_m
+            Context [m] added to the FFT window on both sides of the stretch
+            (clipped to the data). 0: window = stretch (Parseval form).
+        band_m
+            ``(shortest, longest)`` wavelength of the misfit [m].
+        variant
+            ``paper`` or ``sensor`` (:mod:`calib.variants`).
+        vehicle
+            Quarter-bogie (run.yaml's values, else Table 3); k1 and c2 are
+            also the centres of their bounds.
+        free
+            Free parameters; default the variant's; ``position_offset_m``
+            is added when ``fit_offset``.
+        initial
+            Start values by name (also the frozen values).
+        bounds
+            ``{name: (lower, upper)}`` replacing the variant's bounds.
+        priors
+            Gaussian priors by name (see module docstring).
+        fit_offset
+            Fit the constant GPS position offset as well.
+        smoothing_width_rad_per_m
+            Width of the smoothed L(k), P(k) [rad/m]; ``None`` is the exact,
+            non-differentiable model (numpy evaluation only).
+        prior_noise_mm
+            Assumed misfit noise that scales the priors [mm].
+        detrend
+            Remove the least-squares line from X1 and from the trolley over
+            the window before the FFT, so that a trend's periodic extension
+            (a saw-tooth, with a 1/k spectrum) does not leak into the band.
+        mask
+            Boolean over the window's samples: which enter the misfit
+            (default: the stretch). Used by hold-out splits.
+        """
+        milepost = np.asarray(milepost_m, dtype=float)
+        displacement = np.asarray(displacement_m, dtype=float)
+        trolley = np.asarray(trolley_z_m, dtype=float)
+        if milepost.ndim != 1 or milepost.size < 16:
+            raise ValueError("milepost_m must be a 1-D grid of at least 16 samples")
+        if displacement.shape != milepost.shape or trolley.shape != milepost.shape:
+            raise ValueError(
+                f"displacement_m {displacement.shape} and trolley_z_m {trolley.shape} must match milepost_m {milepost.shape}"
+            )
+        steps = np.diff(milepost)
+        spacing = float(np.median(steps))
+        if not spacing > 0 or np.max(np.abs(steps - spacing)) > 1e-6 * max(spacing, 1.0):
+            raise ValueError("milepost_m must be uniform and increasing")
+        speed = np.broadcast_to(np.asarray(speed_m_per_s, dtype=float), milepost.shape).copy()
+        if not np.all(np.isfinite(speed)) or np.any(speed <= 0):
+            raise ValueError("speed_m_per_s must be positive and finite")
+        check_bounds("band_m", float(band_m[0]), float(band_m[1]))
+        if band_m[0] <= 0:
+            raise ValueError(f"band_m must be positive wavelengths, got {band_m}")
+        if stretch_m is None:
+            stretch_m = (float(milepost[0]), float(milepost[0]) + DEFAULT_STRETCH_LENGTH_M)
+        check_bounds("stretch_m", float(stretch_m[0]), float(stretch_m[1]))
+        if window_margin_m < 0:
+            raise ValueError(f"window_margin_m must be >= 0, got {window_margin_m}")
+        data = _Data(milepost, displacement, trolley, speed)
+        variant = get_variant(variant)
+        vehicle = vehicle or VehicleParameters()
+        parameterisation = _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit_offset)
+        return cls._cut(
+            data, rail, variant, vehicle, parameterisation, (float(stretch_m[0]), float(stretch_m[1])), float(window_margin_m),
+            (float(band_m[0]), float(band_m[1])), smoothing_width_rad_per_m, float(prior_noise_mm), bool(detrend), bool(taper), mask,
+        )
+
+    @classmethod
+    def _cut(cls, data, rail, variant, vehicle, parameterisation, stretch_m, window_margin_m, band_m, width, prior_noise_mm, detrend, taper, mask):
+        milepost = data.milepost_m
+        spacing = float(milepost[1] - milepost[0])
+        tolerance = 1e-9 * max(1.0, abs(milepost[-1]))
+        stretch_index = np.flatnonzero((milepost >= stretch_m[0] - tolerance) & (milepost < stretch_m[1] - tolerance))
+        if stretch_index.size < 16:
+            raise ValueError(
+                f"stretch {stretch_m[0]}:{stretch_m[1]} m holds {stretch_index.size} samples of the data "
+                f"({milepost[0]:.2f} to {milepost[-1]:.2f} m); need at least 16"
+            )
+        margin = int(round(window_margin_m / spacing))
+        finite = np.isfinite(data.displacement_m) & np.isfinite(data.trolley_z_m)
+        # The context stops where either series stops (e.g. the trolley survey ends).
+        first = max(0, stretch_index[0] - margin)
+        gaps = np.flatnonzero(~finite[first : stretch_index[0]])
+        if gaps.size:
+            first += int(gaps[-1]) + 1
+        last = min(milepost.size, stretch_index[-1] + 1 + margin)
+        gaps = np.flatnonzero(~finite[stretch_index[-1] + 1 : last])
+        if gaps.size:
+            last = stretch_index[-1] + 1 + int(gaps[0])
+        window = slice(first, last)
+        n = last - first
+        if mask is None:
+            mask = np.zeros(n, dtype=bool)
+            mask[stretch_index - first] = True
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (n,) or not mask.any():
+            raise ValueError(f"mask must be a boolean array of the window's {n} samples with at least one True")
+        x1 = data.displacement_m[window]
+        trolley = data.trolley_z_m[window]
+        for name, values in (("displacement_m", x1), ("trolley_z_m", trolley)):
+            bad = np.flatnonzero(~np.isfinite(values))
+            if bad.size:
+                raise ValueError(f"{name} is not finite at milepost {milepost[first + bad[0]]:.2f} m inside the FFT window")
+        if detrend:
+            x1 = _detrend(x1)
+            trolley = _detrend(trolley)
+        if taper:
+            weight_in_space = _margin_taper(n, stretch_index[0] - first, last - 1 - stretch_index[-1])
+            x1 = x1 * weight_in_space
+            trolley = trolley * weight_in_space
+        k_all = 2.0 * np.pi * np.fft.rfftfreq(n, d=spacing)
+        k_low, k_high = 2.0 * np.pi / band_m[1], 2.0 * np.pi / band_m[0]
+        in_band = (k_all >= k_low * (1 - 1e-12)) & (k_all <= k_high * (1 + 1e-12)) & (k_all > 0)
+        if in_band.sum() < 2:
+            raise ValueError(
+                f"the band {band_m[0]}-{band_m[1]} m holds {in_band.sum()} bins of a {n * spacing:.1f} m window "
+                f"(dk = {2 * np.pi / (n * spacing):.4f} rad/m): lengthen the window or widen the band"
+            )
+        bins = np.flatnonzero(in_band)
+        weight = np.where((bins == 0) | ((n % 2 == 0) & (bins == n // 2)), 1.0, 2.0)
+        k = k_all[bins]
+        x1_spectrum = np.fft.rfft(x1)[bins]
+        trolley_spectrum = np.fft.rfft(trolley)[bins]
+        if mask.all():
+            form, synthesis = "parseval", None
+        else:
+            form = "spatial"
+            # ||A E||^2 = ||R E||^2 for A = Q R: the residual shrinks from n_mask to
+            # at most 2 n_bins entries, exactly (same cost, same J^T J).
+            synthesis = np.linalg.qr(_synthesis_matrix(n, bins, weight, mask), mode="r")
+        speed = float(np.mean(data.speed_m_per_s[window]))
+        return cls(
+            rail=rail,
+            variant=variant,
+            parameterisation=parameterisation,
+            vehicle=vehicle,
+            spacing_m=spacing,
+            window_m=(float(milepost[first]), float(milepost[first]) + n * spacing),
+            stretch_m=stretch_m,
+            band_m=band_m,
+            wavenumber_rad_per_m=k,
+            bin_weight=weight,
+            displacement_spectrum=x1_spectrum,
+            trolley_spectrum=trolley_spectrum,
+            speed_m_per_s=speed,
+            window_size=n,
+            mask=mask,
+            form=form,
+            synthesis=synthesis,
+            smoothing_width_rad_per_m=width,
+            prior_noise_mm=prior_noise_mm,
+            detrend=detrend,
+            taper=taper,
+            window_margin_m=window_margin_m,
+            data=data,
+        )
+
+    # --------------------------------------------------------------- re-cut
+    def with_stretch(self, stretch_m: tuple[float, float], *, window_margin_m: float | None = None) -> "CalibrationProblem":
+        """The same model and settings on another stretch of the same data (validation)."""
+        self._need_data()
+        return self._cut(
+            self.data, self.rail, self.variant, self.vehicle, self.parameterisation, (float(stretch_m[0]), float(stretch_m[1])),
+            self.window_margin_m if window_margin_m is None else float(window_margin_m), self.band_m,
+            self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, None,
+        )
+
+    def with_parameterisation(self, parameterisation: Parameterisation) -> "CalibrationProblem":
+        """The same data with other free parameters, bounds or priors."""
+        return replace(self, parameterisation=parameterisation)
+
+    def with_free(self, free: Sequence[str], initial: Mapping[str, float] | None = None) -> "CalibrationProblem":
+        """The same problem with another free set (and start/frozen values)."""
+        p = self.parameterisation
+        start = p.initial_values()
+        start.update(initial or {})
+        specs = [replace(spec, initial=float(start[spec.name])) for spec in p.specs.values()]
+        return self.with_parameterisation(Parameterisation(specs, free, p.ordered, p.priors))
+
+    def with_mask(self, mask: np.ndarray) -> "CalibrationProblem":
+        """The same window with another set of misfit samples."""
+        self._need_data()
+        return self._cut(
+            self.data, self.rail, self.variant, self.vehicle, self.parameterisation, self.stretch_m, self.window_margin_m,
+            self.band_m, self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, mask,
+        )
+
+    def holdout_split(self, fraction: float = 0.2, where: str = "end") -> tuple["CalibrationProblem", "CalibrationProblem"]:
+        """(calibration, hold-out) problems: the stretch split into two contiguous parts.
+
+        Parameters
+        ----------
+        fraction
+            Share of the stretch held out (0 < fraction < 1).
+        where
+            ``end`` or ``start`` of the stretch.
+        """
+        if not 0 < fraction < 1:
+            raise ValueError(f"hold-out fraction must be in (0, 1), got {fraction}")
+        if where not in ("end", "start"):
+            raise ValueError(f"where must be 'end' or 'start', got {where!r}")
+        stretch = np.flatnonzero(self._stretch_mask())
+        count = max(1, int(round(fraction * stretch.size)))
+        held = stretch[-count:] if where == "end" else stretch[:count]
+        holdout = np.zeros(self.window_size, dtype=bool)
+        holdout[held] = True
+        return self.with_mask(self._stretch_mask() & ~holdout), self.with_mask(holdout)
+
+    def kfold(self, folds: int = 5) -> list[tuple["CalibrationProblem", "CalibrationProblem"]]:
+        """K contiguous folds of the stretch: ``[(calibration, test), ...]``."""
+        if folds < 2:
+            raise ValueError(f"folds must be >= 2, got {folds}")
+        stretch = np.flatnonzero(self._stretch_mask())
+        pairs = []
+        for part in np.array_split(stretch, folds):
+            test = np.zeros(self.window_size, dtype=bool)
+            test[part] = True
+            pairs.append((self.with_mask(self._stretch_mask() & ~test), self.with_mask(test)))
+        return pairs
+
+    def _stretch_mask(self) -> np.ndarray:
+        milepost = self.window_milepost_m()
+        return (milepost >= self.stretch_m[0] - 1e-9) & (milepost < self.stretch_m[1] - 1e-9)
+
+    def _need_data(self) -> None:
+        if self.data is None:
+            raise ValueError("this problem keeps no data arrays to re-cut")
+
+    # ---------------------------------------------------------------- sizes
+    @property
+    def misfit_sample_count(self) -> int:
+        return int(self.mask.sum())
+
+    @property
+    def effective_residual_count(self) -> float:
+        """Independent real residuals: 2 per band bin, times the share of the window in the misfit."""
+        return 2.0 * self.wavenumber_rad_per_m.size * self.misfit_sample_count / self.window_size
+
+    @property
+    def free(self) -> tuple[str, ...]:
+        return self.parameterisation.free
+
+    def window_milepost_m(self) -> np.ndarray:
+        return self.window_m[0] + self.spacing_m * np.arange(self.window_size)
+
+    # ------------------------------------------------------------- evaluate
+    def model_spectrum_parts(self, values: Mapping[str, Any], ops: Ops = NUMPY) -> tuple[Any, Any]:
+        """Model rail spectrum on the band bins (shift included), as (re, im)."""
+        k, x_re, x_im = self._constants(ops)
+        re, im = self.variant.forward(
+            x_re, x_im, k, self.speed_m_per_s, values, self.vehicle, self.smoothing_width_rad_per_m, ops
+        )
+        offset = values[OFFSET_NAME]
+        if isinstance(offset, (int, float)) and offset == 0.0:
+            return re, im
+        c, s = ops.cos(k * offset), ops.sin(k * offset)
+        return re * c - im * s, re * s + im * c
+
+    def spectrum_error_parts(self, u: Any, ops: Ops = NUMPY) -> tuple[Any, Any]:
+        """``E = Z_model(u) - Z_trolley`` on the band bins [m * samples]."""
+        values = self.parameterisation.to_values(u, ops)
+        re, im = self.model_spectrum_parts(values, ops)
+        return re - self.trolley_spectrum.real, im - self.trolley_spectrum.imag
+
+    def parseval_scale(self) -> np.ndarray:
+        """Scale of the Parseval residuals, so that their squares sum to the mean square misfit [mm^2]."""
+        return 1000.0 * np.sqrt(self.bin_weight) / self.window_size
+
+    def prior_scale_mm(self) -> float:
+        return self.prior_noise_mm / math.sqrt(self.effective_residual_count)
+
+    def residuals(self, u: np.ndarray) -> np.ndarray:
+        """Misfit residuals [mm] (numpy) whose squares sum to the mean square misfit; priors excluded."""
+        e_re, e_im = self.spectrum_error_parts(np.asarray(u, dtype=float), NUMPY)
+        if self.form == "parseval":
+            scale = self.parseval_scale()
+            return np.concatenate([scale * e_re, scale * e_im])
+        return 1000.0 / math.sqrt(self.misfit_sample_count) * (self.synthesis @ np.concatenate([e_re, e_im]))
+
+    def prior_residuals(self, u: Any, ops: Ops = NUMPY) -> list[Any]:
+        scale = self.prior_scale_mm()
+        return [scale * term for term in self.parameterisation.prior_terms(u, ops)]
+
+    def cost(self, u: np.ndarray) -> float:
+        """Objective (numpy): mean square misfit [mm^2] plus the prior term."""
+        r = self.residuals(u)
+        priors = np.array([float(t) for t in self.prior_residuals(np.asarray(u, dtype=float))])
+        return float(r @ r + priors @ priors)
+
+    def misfit_rms_mm(self, values: Mapping[str, float] | np.ndarray | None = None) -> float:
+        """RMS of the band-limited misfit on the misfit samples [mm] (no prior term)."""
+        u = self._as_u(values)
+        r = self.residuals(u)
+        return float(math.sqrt(r @ r))
+
+    def values_misfit_rms_mm(self, values: Mapping[str, float]) -> float:
+        """RMS misfit [mm] for *any* complete set of physical values (free ones need not match)."""
+        re, im = self.model_spectrum_parts(self._complete(values), NUMPY)
+        e = np.concatenate([re - self.trolley_spectrum.real, im - self.trolley_spectrum.imag])
+        if self.form == "parseval":
+            scale = np.concatenate([self.parseval_scale()] * 2)
+            return float(np.sqrt(np.sum((scale * e) ** 2)))
+        r = 1000.0 / math.sqrt(self.misfit_sample_count) * (self.synthesis @ e)
+        return float(np.sqrt(r @ r))
+
+    def profiles(self, values: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Band-limited (milepost [m], model profile [m], trolley profile [m]) on the misfit samples."""
+        full = self._complete(values or {})
+        re, im = self.model_spectrum_parts(full, NUMPY)
+        model = self._synthesise(re + 1j * im)
+        trolley = self._synthesise(self.trolley_spectrum)
+        return self.window_milepost_m()[self.mask], model[self.mask], trolley[self.mask]
+
+    def synthesis_matrix(self) -> np.ndarray:
+        """The partial inverse DFT ``A`` (misfit samples x 2 band bins); the objective uses its R factor."""
+        bins = np.rint(self.wavenumber_rad_per_m * self.window_size * self.spacing_m / (2 * np.pi)).astype(int)
+        return _synthesis_matrix(self.window_size, bins, self.bin_weight, self.mask)
+
+    def _synthesise(self, band_spectrum: np.ndarray) -> np.ndarray:
+        full = np.zeros(self.window_size // 2 + 1, dtype=complex)
+        bins = np.rint(self.wavenumber_rad_per_m * self.window_size * self.spacing_m / (2 * np.pi)).astype(int)
+        full[bins] = band_spectrum
+        return np.fft.irfft(full, n=self.window_size)
+
+    def _complete(self, values: Mapping[str, float]) -> dict[str, float]:
+        full = self.parameterisation.initial_values()
+        for name, value in values.items():
+            if name not in full:
+                raise ValueError(suggest_name(name, tuple(full), "parameter"))
+            full[name] = float(value)
+        return full
+
+    def _as_u(self, values) -> np.ndarray:
+        if values is None:
+            return self.parameterisation.from_values({})
+        if isinstance(values, Mapping):
+            return self.parameterisation.from_values({n: v for n, v in values.items() if n in self.parameterisation.specs})
+        return np.asarray(values, dtype=float)
+
+    def _constants(self, ops: Ops):
+        if ops is NUMPY:
+            return self.wavenumber_rad_per_m, self.displacement_spectrum.real, self.displacement_spectrum.imag
+        import casadi as ca
+
+        return (
+            ca.DM(self.wavenumber_rad_per_m),
+            ca.DM(self.displacement_spectrum.real),
+            ca.DM(self.displacement_spectrum.imag),
+        )
+
+    def describe(self) -> str:
+        return (
+            f"{self.rail} rail, variant {self.variant.name}, stretch {self.stretch_m[0]:.1f}-{self.stretch_m[1]:.1f} m, "
+            f"window {self.window_m[0]:.1f}-{self.window_m[1]:.1f} m ({self.window_size} samples, "
+            f"dk {2 * np.pi / (self.window_size * self.spacing_m):.4f} rad/m), band {self.band_m[0]:g}-{self.band_m[1]:g} m "
+            f"({self.wavenumber_rad_per_m.size} bins), {self.form} form, speed {self.speed_m_per_s:.2f} m/s, "
+            f"free: {', '.join(self.free)}"
+        )
+
+
+def _synthesis_matrix(n: int, bins: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Partial inverse rfft: band bins (re, im) -> band-limited signal on the masked samples."""
+    positions = np.flatnonzero(mask).astype(float)
+    phase = 2.0 * np.pi * np.outer(positions, bins) / n
+    return np.hstack([np.cos(phase) * (weight / n), -np.sin(phase) * (weight / n)])
+
+
+def _margin_taper(n: int, before: int, after: int) -> np.ndarray:
+    """1 on the stretch, raised-cosine to 0 at the window ends over the margins."""
+    weight = np.ones(n)
+    if before > 1:
+        weight[:before] = 0.5 - 0.5 * np.cos(np.pi * np.arange(before) / before)
+    if after > 1:
+        weight[n - after:] = (0.5 - 0.5 * np.cos(np.pi * np.arange(after) / after))[::-1]
+    return weight
+
+
+def _detrend(values: np.ndarray) -> np.ndarray:
+    x = np.arange(values.size, dtype=float)
+    slope, intercept = np.polyfit(x, values, 1)
+    return values - (slope * x + intercept)
+
+
+def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit_offset) -> Parameterisation:
+    initial = dict(initial or {})
+    offset_initial = float(initial.pop(OFFSET_NAME, 0.0))
+    specs = variant.specs(rail, vehicle, initial)
+    specs.append(ParameterSpec(OFFSET_NAME, offset_initial, -OFFSET_BOUND_M, OFFSET_BOUND_M, "identity", "GPS position offset"))
+    by_name = {spec.name: spec for spec in specs}
+    for name, (lower, upper) in (bounds or {}).items():
+        if name not in by_name:
+            raise ValueError(suggest_name(name, tuple(by_name), "parameter of a bound"))
+        check_bounds(name, float(lower), float(upper))
+        by_name[name] = replace(by_name[name], lower=float(lower), upper=float(upper))
+    free = list(variant.default_free if free is None else free)
+    if fit_offset and OFFSET_NAME not in free:
+        free.append(OFFSET_NAME)
+    return Parameterisation(list(by_name.values()), free, variant.ordered, priors)

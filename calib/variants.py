@@ -1,0 +1,275 @@
+"""Model variants that can be calibrated: the faithful paper model and a sensor model.
+
+Each variant names its parameters (:class:`calib.parameterisation.ParameterSpec`)
+and gives its forward operator ``Z(k) = F(X1(k); parameters)`` written once
+against :class:`model.ops.Ops`, so that the same definition is evaluated in
+numpy and symbolically in CasADi.
+
+``paper``
+    The paper's chain, exactly: ``Z = H1(v k) L(k) P(k) X1`` by
+    :func:`model.spectral.forward_parts` (eqs. 4-6, 11, 12), with the 11
+    filter/phase parameters of Table 2 and the uncertain vehicle parameters
+    k1, c2 of Table 3. L and P are smoothed with a documented width.
+``sensor``
+    A physically grounded alternative: instead of an empirical gain and a
+    phase replaced beyond k_phi0, the inverse of what distorted the signal,
+    acting in *time* frequency ``omega = v k``: the accelerometer's
+    first-order high-pass (corner ``sensor_corner_hz``) and optionally the
+    acquisition's AC coupling (a second first-order corner
+    ``acquisition_corner_hz``, 0 = absent), a sensitivity ``gain``, and the
+    same quarter-bogie H1. ``Z = gain * S^-1(v k) * H1(v k) * X1`` with, for
+    each corner, ``S^-1 = (i w + w_c) / (i w) = 1 - i w_c / w`` (numpy's DFT
+    convention, d/dt -> +i w). Four parameters where the paper has 11, and
+    they carry over between speeds because they act at ``omega = v k``.
+
+Both variants share the GPS position offset that the calibration problem
+applies on top (:mod:`calib.problem`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from calib.parameterisation import ParameterSpec, suggest_name
+from model.ops import NUMPY, Ops
+from model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
+from model.spectral import forward_parts
+from model.vehicle import complex_multiply, h1_parts
+
+__all__ = [
+    "TABLE2_FILTER",
+    "Variant",
+    "PAPER",
+    "SENSOR",
+    "VARIANTS",
+    "get_variant",
+    "sensor_inverse_parts",
+    "apply_variant",
+]
+
+#: Table 2 of the paper (phase in the paper's convention). The same numbers as
+#: data/parameters/real_vibroengineering_table2_filter.yaml (a test checks it);
+#: kept here so that calib/ needs no file I/O.
+TABLE2_FILTER: dict[str, FilterParameters] = {
+    "right": FilterParameters(0.040, 0.042, 0.063, 0.251, 0.628, 1.000, 1.300, 0.200, 2.271, 0.248, 1.347),
+    "left": FilterParameters(0.040, 0.042, 0.063, 0.251, 0.419, 1.000, 0.700, 0.500, 0.251, 0.300, 1.800),
+}
+
+BREAKPOINTS = ("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m")
+VEHICLE_FREE = ("k1_N_per_m", "c2_N_s_per_m")
+#: Factor either side of the run.yaml (or Table 3) value that bounds k1 and c2.
+VEHICLE_BOUND_FACTOR = 10.0
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A calibratable model.
+
+    Attributes
+    ----------
+    name
+        ``paper`` or ``sensor``.
+    description
+        One line for reports.
+    default_free
+        Parameters free unless the caller says otherwise.
+    ordered
+        Groups of parameters that must increase strictly.
+    make_specs
+        ``(rail, vehicle, initial) -> list[ParameterSpec]``; ``initial`` are
+        optional start values by name.
+    forward
+        ``(re, im, k, speed, values, vehicle, width, ops) -> (re, im)``.
+    """
+
+    name: str
+    description: str
+    default_free: tuple[str, ...]
+    ordered: tuple[tuple[str, ...], ...]
+    make_specs: Callable[[str, VehicleParameters, Mapping[str, float]], list[ParameterSpec]]
+    forward: Callable[..., tuple[Any, Any]]
+
+    def specs(self, rail: str, vehicle: VehicleParameters, initial: Mapping[str, float] | None = None) -> list[ParameterSpec]:
+        specs = self.make_specs(rail, vehicle, dict(initial or {}))
+        known = [spec.name for spec in specs]
+        for name in initial or {}:
+            if name not in known:
+                raise ValueError(suggest_name(name, known, f"parameter of variant {self.name!r}"))
+        return specs
+
+
+def _vehicle_specs(vehicle: VehicleParameters, initial: Mapping[str, float]) -> list[ParameterSpec]:
+    k1 = float(vehicle.k1_N_per_m)
+    c2 = float(vehicle.c2_N_s_per_m)
+    f = VEHICLE_BOUND_FACTOR
+    return [
+        ParameterSpec("k1_N_per_m", float(initial.get("k1_N_per_m", k1)), k1 / f, k1 * f, "log", "vertical track stiffness k1"),
+        ParameterSpec("c2_N_s_per_m", float(initial.get("c2_N_s_per_m", c2)), c2 / f, c2 * f, "log", "primary damping c2"),
+    ]
+
+
+def _vehicle_with(values: Mapping[str, Any], vehicle: VehicleParameters) -> VehicleParameters:
+    return vehicle.replace(k1_N_per_m=values["k1_N_per_m"], c2_N_s_per_m=values["c2_N_s_per_m"])
+
+
+# ---------------------------------------------------------------- paper
+_PAPER_BOUNDS = {
+    "k_a_rad_per_m": (0.002, 0.5),
+    "k_b_rad_per_m": (0.003, 0.8),
+    "k_c_rad_per_m": (0.004, 1.2),
+    "k_d_rad_per_m": (0.02, 2.0),
+    "k_e_rad_per_m": (0.05, 3.0),
+    "gain_1": (0.0, 5.0),
+    "gain_2": (0.0, 5.0),
+    "gain_3": (0.0, 5.0),
+    "phase_cutoff_rad_per_m": (0.0, 3.5),
+    "phase_slope_m": (-5.0, 5.0),
+    "phase_offset_rad": (-math.pi, math.pi),
+}
+_PAPER_DESCRIPTIONS = {
+    "k_a_rad_per_m": "breakpoint kA of L(k)",
+    "k_b_rad_per_m": "breakpoint kB of L(k)",
+    "k_c_rad_per_m": "breakpoint kC of L(k)",
+    "k_d_rad_per_m": "breakpoint kD of L(k)",
+    "k_e_rad_per_m": "breakpoint kE of L(k)",
+    "gain_1": "gain L1",
+    "gain_2": "gain L2",
+    "gain_3": "gain L3",
+    "phase_cutoff_rad_per_m": "phase cut-off k_phi0",
+    "phase_slope_m": "phase slope a (paper's convention)",
+    "phase_offset_rad": "phase offset b (paper's convention)",
+}
+
+
+def _paper_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, float]) -> list[ParameterSpec]:
+    table = TABLE2_FILTER.get(rail, TABLE2_FILTER["right"]).as_dict()
+    specs = []
+    for name in FILTER_FIELDS:
+        lower, upper = _PAPER_BOUNDS[name]
+        transform = "ordered" if name in BREAKPOINTS else "identity"
+        specs.append(ParameterSpec(name, float(initial.get(name, table[name])), lower, upper, transform, _PAPER_DESCRIPTIONS[name]))
+    return specs + _vehicle_specs(vehicle, initial)
+
+
+def _paper_forward(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
+    filter_parameters = FilterParameters(**{name: values[name] for name in FILTER_FIELDS})
+    return forward_parts(re, im, k, speed, filter_parameters, _vehicle_with(values, vehicle), width, ops)
+
+
+PAPER = Variant(
+    name="paper",
+    description="paper's model: Z = H1(v k) L(k) P(k) X1 (eqs. 4-6, 11-12), L and P smoothed",
+    # kA, kB, kC and L1 act only below k = 0.09 rad/m (wavelengths over 70 m), outside
+    # the default band (see calib.identifiability and the report): frozen by default.
+    default_free=(
+        "k_d_rad_per_m",
+        "k_e_rad_per_m",
+        "gain_2",
+        "gain_3",
+        "phase_cutoff_rad_per_m",
+        "phase_slope_m",
+        "phase_offset_rad",
+        "k1_N_per_m",
+        "c2_N_s_per_m",
+    ),
+    ordered=(BREAKPOINTS,),
+    make_specs=_paper_specs,
+    forward=_paper_forward,
+)
+
+
+# ---------------------------------------------------------------- sensor
+def sensor_inverse_parts(omega_rad_per_s: Any, corner_hz: Any, ops: Ops = NUMPY) -> tuple[Any, Any]:
+    """Inverse of a first-order high-pass ``i w / (i w + w_c)``: ``1 - i w_c / w``.
+
+    numpy's DFT convention (d/dt -> +i w). ``omega`` must be nonzero (the
+    calibration only uses in-band bins; :func:`apply_variant` zeroes DC).
+    """
+    return 1.0 + 0.0 * omega_rad_per_s, -(2.0 * math.pi * corner_hz) / omega_rad_per_s
+
+
+def _sensor_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, float]) -> list[ParameterSpec]:
+    return [
+        ParameterSpec("sensor_corner_hz", float(initial.get("sensor_corner_hz", 0.5)), 0.02, 5.0, "log", "accelerometer high-pass corner"),
+        ParameterSpec(
+            "acquisition_corner_hz", float(initial.get("acquisition_corner_hz", 0.0)), 0.0, 2.0, "identity", "AC-coupling corner (0 = none)"
+        ),
+        ParameterSpec("gain", float(initial.get("gain", 1.0)), 0.2, 5.0, "identity", "sensitivity correction"),
+    ] + _vehicle_specs(vehicle, initial)
+
+
+def _sensor_forward(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
+    omega = speed * k
+    s1_re, s1_im = sensor_inverse_parts(omega, values["sensor_corner_hz"], ops)
+    s2_re, s2_im = sensor_inverse_parts(omega, values["acquisition_corner_hz"], ops)
+    s_re, s_im = complex_multiply(s1_re, s1_im, s2_re, s2_im)
+    h_re, h_im = h1_parts(omega, _vehicle_with(values, vehicle), ops)
+    t_re, t_im = complex_multiply(s_re, s_im, h_re, h_im)
+    gain = values["gain"]
+    return complex_multiply(gain * re, gain * im, t_re, t_im)
+
+
+SENSOR = Variant(
+    name="sensor",
+    description="sensor model: Z = gain (1 - i w_c/w) H1(w) X1 at w = v k (first-order high-pass inverted)",
+    default_free=("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m"),
+    ordered=(),
+    make_specs=_sensor_specs,
+    forward=_sensor_forward,
+)
+
+VARIANTS: dict[str, Variant] = {"paper": PAPER, "sensor": SENSOR}
+
+
+def get_variant(name: str | Variant) -> Variant:
+    """The variant called ``name`` (``paper`` or ``sensor``)."""
+    if isinstance(name, Variant):
+        return name
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise ValueError(suggest_name(name, tuple(VARIANTS), "model variant")) from None
+
+
+def apply_variant(
+    spectrum: np.ndarray,
+    wavenumber_rad_per_m: np.ndarray,
+    speed_m_per_s: float | np.ndarray,
+    variant: str | Variant,
+    values: Mapping[str, float],
+    vehicle: VehicleParameters,
+    width_rad_per_m: float | None,
+    position_offset_m: float = 0.0,
+) -> np.ndarray:
+    """numpy convenience for processing: the corrected rail spectrum Z(k).
+
+    Parameters
+    ----------
+    spectrum
+        ``numpy.fft.rfft`` of the baseline-corrected displacement [m * samples].
+    wavenumber_rad_per_m
+        k of each bin [rad/m].
+    speed_m_per_s
+        Speed of the change of variable omega = v k [m/s].
+    variant, values, vehicle, width_rad_per_m
+        As calibrated (values by parameter name, physical).
+    position_offset_m
+        Recorded minus true milepost of the inertial data [m]: the output is
+        advanced by it (``Z e^{+i k d}``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex Z(k); the DC bin is set to zero.
+    """
+    variant = get_variant(variant)
+    spectrum = np.asarray(spectrum)
+    k = np.asarray(wavenumber_rad_per_m, dtype=float)
+    safe_k = np.where(k == 0, 1.0, k)
+    re, im = variant.forward(spectrum.real, spectrum.imag, safe_k, speed_m_per_s, values, vehicle, width_rad_per_m, NUMPY)
+    z = (re + 1j * im) * np.exp(1j * k * position_offset_m)
+    return np.where(k == 0, 0.0, z)
