@@ -60,7 +60,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds, suggest_name
-from calib.variants import Variant, get_variant
+from calib.variants import DEFAULT_VARIANT, Variant, get_variant
 from model.ops import NUMPY, Ops
 from model.parameters import VehicleParameters
 
@@ -165,13 +165,13 @@ class CalibrationProblem:
         stretch_m: tuple[float, float] | None = None,
         window_margin_m: float = DEFAULT_WINDOW_MARGIN_M,
         band_m: tuple[float, float] = DEFAULT_BAND_M,
-        variant: str | Variant = "paper",
+        variant: str | Variant = DEFAULT_VARIANT,
         vehicle: VehicleParameters | None = None,
         free: Sequence[str] | None = None,
         initial: Mapping[str, float] | None = None,
         bounds: Mapping[str, tuple[float, float]] | None = None,
         priors: Mapping[str, Prior] | None = None,
-        fit_offset: bool = False,
+        fit_offset: bool | None = None,
         smoothing_width_rad_per_m: float | None = DEFAULT_SMOOTHING_WIDTH_RAD_PER_M,
         prior_noise_mm: float = DEFAULT_PRIOR_NOISE_MM,
         detrend: bool = False,
@@ -201,13 +201,14 @@ class CalibrationProblem:
         band_m
             ``(shortest, longest)`` wavelength of the misfit [m].
         variant
-            ``paper`` or ``sensor`` (:mod:`calib.variants`).
+            ``sensor`` (default, :data:`calib.variants.DEFAULT_VARIANT`) or
+            ``paper`` (:mod:`calib.variants`).
         vehicle
             Quarter-bogie (run.yaml's values, else Table 3); k1 and c2 are
             also the centres of their bounds.
         free
-            Free parameters; default the variant's; ``position_offset_m``
-            is added when ``fit_offset``.
+            Free parameters; default the variant's (the sensor variant's
+            include ``position_offset_m``, the paper's do not).
         initial
             Start values by name (also the frozen values).
         bounds
@@ -215,7 +216,8 @@ class CalibrationProblem:
         priors
             Gaussian priors by name (see module docstring).
         fit_offset
-            Fit the constant GPS position offset as well.
+            ``True``: fit the constant GPS position offset as well;
+            ``False``: do not; ``None``: as ``free`` says.
         smoothing_width_rad_per_m
             Width of the smoothed L(k), P(k) [rad/m]; ``None`` is the exact,
             non-differentiable model (numpy evaluation only).
@@ -592,4 +594,6 @@ def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit
     free = list(variant.default_free if free is None else free)
     if fit_offset and OFFSET_NAME not in free:
         free.append(OFFSET_NAME)
+    elif fit_offset is False and OFFSET_NAME in free:
+        free.remove(OFFSET_NAME)
     return Parameterisation(list(by_name.values()), free, variant.ordered, priors)

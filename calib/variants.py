@@ -14,9 +14,11 @@ numpy and symbolically in CasADi.
     A physically grounded alternative: instead of an empirical gain and a
     phase replaced beyond k_phi0, the inverse of what distorted the signal,
     acting in *time* frequency ``omega = v k``: the accelerometer's
-    first-order high-pass (corner ``sensor_corner_hz``) and optionally the
-    acquisition's AC coupling (a second first-order corner
-    ``acquisition_corner_hz``, 0 = absent), a sensitivity ``gain``, and the
+    first-order high-pass (corner ``sensor_corner_hz``) and optionally a
+    second first-order corner (the acquisition's AC coupling) at
+    ``second_corner_ratio`` times the first (0 = absent, at most 1: the
+    ratio keeps the two corners from swapping labels, which would make the
+    optimum non-unique), a sensitivity ``gain``, and the
     same quarter-bogie H1. ``Z = gain * S^-1(v k) * H1(v k) * X1`` with, for
     each corner, ``S^-1 = (i w + w_c) / (i w) = 1 - i w_c / w`` (numpy's DFT
     convention, d/dt -> +i w). Four parameters where the paper has 11, and
@@ -49,6 +51,7 @@ __all__ = [
     "get_variant",
     "sensor_inverse_parts",
     "apply_variant",
+    "DEFAULT_VARIANT",
 ]
 
 #: Table 2 of the paper (phase in the paper's convention). The same numbers as
@@ -196,7 +199,8 @@ def _sensor_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, f
     return [
         ParameterSpec("sensor_corner_hz", float(initial.get("sensor_corner_hz", 0.5)), 0.02, 5.0, "log", "accelerometer high-pass corner"),
         ParameterSpec(
-            "acquisition_corner_hz", float(initial.get("acquisition_corner_hz", 0.0)), 0.0, 2.0, "identity", "AC-coupling corner (0 = none)"
+            "second_corner_ratio", float(initial.get("second_corner_ratio", 0.0)), 0.0, 1.0, "identity",
+            "second high-pass corner / sensor corner (0 = none)",
         ),
         ParameterSpec("gain", float(initial.get("gain", 1.0)), 0.2, 5.0, "identity", "sensitivity correction"),
     ] + _vehicle_specs(vehicle, initial)
@@ -205,7 +209,7 @@ def _sensor_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, f
 def _sensor_forward(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
     omega = speed * k
     s1_re, s1_im = sensor_inverse_parts(omega, values["sensor_corner_hz"], ops)
-    s2_re, s2_im = sensor_inverse_parts(omega, values["acquisition_corner_hz"], ops)
+    s2_re, s2_im = sensor_inverse_parts(omega, values["second_corner_ratio"] * values["sensor_corner_hz"], ops)
     s_re, s_im = complex_multiply(s1_re, s1_im, s2_re, s2_im)
     h_re, h_im = h1_parts(omega, _vehicle_with(values, vehicle), ops)
     t_re, t_im = complex_multiply(s_re, s_im, h_re, h_im)
@@ -216,13 +220,22 @@ def _sensor_forward(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
 SENSOR = Variant(
     name="sensor",
     description="sensor model: Z = gain (1 - i w_c/w) H1(w) X1 at w = v k (first-order high-pass inverted)",
-    default_free=("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m"),
+    # Both corners free: on a simulated second-order (Butterworth) sensor the second
+    # corner cut the validation error 3x; on a first-order sensor it goes to 0.
+    default_free=("sensor_corner_hz", "second_corner_ratio", "gain", "k1_N_per_m", "c2_N_s_per_m", "position_offset_m"),
     ordered=(),
     make_specs=_sensor_specs,
     forward=_sensor_forward,
 )
 
 VARIANTS: dict[str, Variant] = {"paper": PAPER, "sensor": SENSOR}
+#: The default variant of a calibration. ``sensor``: on simulated runs whose truth is
+#: not the fitted model (time-domain quarter-bogie, causal sensor high-pass of first
+#: or second order, polynomial baseline, speed 9-15 m/s, GPS offset 1 m) its error
+#: on validation windows away from the stretch (and at other speeds) was 2-10x lower
+#: than the calibrated paper model's (benchmarks/bench_calibration.py prints the
+#: figures). The paper model stays available as ``paper``.
+DEFAULT_VARIANT = "sensor"
 
 
 def get_variant(name: str | Variant) -> Variant:

@@ -36,7 +36,7 @@ CASES = {
         free=("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m", "gain_1", "gain_2", "phase_cutoff_rad_per_m"),
         initial={"phase_cutoff_rad_per_m": 0.8},
     ),
-    "sensor-spatial": dict(variant="sensor", margin=60.0, fit_offset=True, free=("sensor_corner_hz", "acquisition_corner_hz", "gain", "c2_N_s_per_m"), initial={"acquisition_corner_hz": 0.1}),
+    "sensor-spatial": dict(variant="sensor", margin=60.0, fit_offset=True, free=("sensor_corner_hz", "second_corner_ratio", "gain", "c2_N_s_per_m"), initial={"second_corner_ratio": 0.3}),
 }
 
 

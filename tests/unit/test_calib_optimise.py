@@ -62,12 +62,12 @@ def test_known_parameters_are_recovered_within_their_standard_errors():
         assert report.levels[name] == "identifiable"
 
 
-def test_sensor_variant_recovers_corner_gain_and_offset():
-    truth = {"sensor_corner_hz": 0.35, "acquisition_corner_hz": 0.0, "gain": 0.9, "k1_N_per_m": 1.55e7,
+def test_sensor_variant_recovers_corners_gain_and_offset():
+    truth = {"sensor_corner_hz": 0.35, "second_corner_ratio": 0.4, "gain": 0.9, "k1_N_per_m": 1.55e7,
              "c2_N_s_per_m": 3.0e4, "position_offset_m": 1.3}
     p = model_problem(0.0, truth=truth, variant="sensor", fit_offset=True)
     result = calibrate(p, method="casadi", seed=0)["right"]
-    for name in ("sensor_corner_hz", "gain", "position_offset_m", "k1_N_per_m", "c2_N_s_per_m"):
+    for name in ("sensor_corner_hz", "second_corner_ratio", "gain", "position_offset_m", "k1_N_per_m", "c2_N_s_per_m"):
         assert result.values[name] == pytest.approx(truth[name], rel=1e-5), name
 
 

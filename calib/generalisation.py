@@ -1,0 +1,67 @@
+"""Calibration error beside hold-out and validation errors.
+
+Eleven parameters fitted on 156.5 m can fit the stretch and fail elsewhere.
+These helpers put numbers on it, with the same misfit as the calibration
+(band-limited RMS [mm], :meth:`calib.problem.CalibrationProblem.values_misfit_rms_mm`):
+
+* :func:`holdout_errors`: calibrate on part of the stretch, measure on the rest;
+* :func:`kfold_errors`: the same over K contiguous folds;
+* :func:`validation_errors`: the calibrated values on other stretches of the
+  same data (non-overlapping windows, other speeds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from calib.optimise import calibrate_rail
+from calib.problem import CalibrationProblem
+
+__all__ = ["HoldoutErrors", "holdout_errors", "kfold_errors", "validation_errors"]
+
+
+@dataclass
+class HoldoutErrors:
+    """Calibration and hold-out RMS misfit [mm] of one split (or the means over folds)."""
+
+    calibration_rms_mm: float
+    holdout_rms_mm: float
+    folds: list[tuple[float, float]]
+    values: list[dict[str, float]]
+
+    @property
+    def ratio(self) -> float:
+        """Hold-out over calibration error: well above 1 means over-fitting."""
+        return self.holdout_rms_mm / self.calibration_rms_mm
+
+
+def holdout_errors(
+    problem: CalibrationProblem, *, fraction: float = 0.2, where: str = "end", method: str = "casadi", seed: int = 0, **options: Any
+) -> HoldoutErrors:
+    """Calibrate on the stretch without its last (first) ``fraction``, measure on that part."""
+    calibration, holdout = problem.holdout_split(fraction, where)
+    result = calibrate_rail(calibration, method=method, seed=seed, **options)
+    test = holdout.values_misfit_rms_mm(result.values)
+    return HoldoutErrors(result.misfit_rms_mm, test, [(result.misfit_rms_mm, test)], [result.values])
+
+
+def kfold_errors(problem: CalibrationProblem, *, folds: int = 5, method: str = "casadi", seed: int = 0, **options: Any) -> HoldoutErrors:
+    """K-fold: calibrate on K-1 contiguous folds, measure on the one left out; RMS over folds."""
+    pairs, values = [], []
+    for calibration, test in problem.kfold(folds):
+        result = calibrate_rail(calibration, method=method, seed=seed, **options)
+        pairs.append((result.misfit_rms_mm, test.values_misfit_rms_mm(result.values)))
+        values.append(result.values)
+    array = np.array(pairs)
+    rms = np.sqrt(np.mean(array**2, axis=0))
+    return HoldoutErrors(float(rms[0]), float(rms[1]), pairs, values)
+
+
+def validation_errors(
+    problem: CalibrationProblem, values: Mapping[str, float], stretches: Sequence[tuple[float, float]]
+) -> dict[tuple[float, float], float]:
+    """RMS misfit [mm] of ``values`` on other stretches of the problem's data (same settings)."""
+    return {tuple(stretch): problem.with_stretch(stretch).values_misfit_rms_mm(values) for stretch in stretches}
