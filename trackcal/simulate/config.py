@@ -1,0 +1,668 @@
+"""The simulator's configuration: a YAML file validated by pydantic (v2).
+
+Every key is checked; an unknown key is an error that suggests the nearest
+known one, and all errors of a file are reported together, each with its
+dotted path. Units are in the key names (``_m``, ``_s``, ``_hz``,
+``_kmh``, ``_mm``, ``_g``, ``_deg``, ``_N_per_m`` ...).
+
+Schema (defaults in brackets)
+-----------------------------
+``name`` [simulated-run]: free text, written to run.yaml.
+``seed`` [0]: one integer that fixes every random draw; the same config and
+seed give the same files, byte for byte.
+
+``line``: the horizontal alignment.
+  ``crs`` [EPSG:23030]: projected CRS of the alignment, the trolley and the
+  reference point. ``start_milepost_m``: milepost of the first element.
+  ``anchor``: ``milepost_m``, ``x``, ``y`` [m, in crs] and ``azimuth_deg``
+  (direction of increasing mileposts there, clockwise from grid north).
+  ``elements``: list of ``{type: straight, length_m}``,
+  ``{type: arc, length_m, radius_m, turn: left|right}``,
+  ``{type: clothoid, length_m, to_radius_m, turn}`` (curvature linear from
+  that at the end of the previous element to ``1/to_radius_m`` turning
+  ``turn``; ``to_radius_m`` omitted or null: back to straight).
+  ``heights``: ``[{milepost_m, height_m}]`` design height of the rail level
+  above the geoid [m], linear between points (GPS altitude only).
+
+``irregularity``: background vertical irregularity of each rail.
+  ``spectrum`` [german_low]: german_low, german_high, fra_1 ... fra_6, none
+  (one-sided densities in m^2/(rad/m), :mod:`model.irregularity`).
+  ``scale`` [1]: amplitude multiplier. ``shortest_m`` [1], ``longest_m``
+  [200]: wavelength band. ``coherence`` [0.8]: between the rails (cross- over
+  auto-spectrum). ``grid_step_m`` [0.05]: spacing of the fine grid on
+  which the profile is made and the truth written.
+  ``roughness``: short-wave roughness per rail, independent between rails:
+  ``rms_mm`` [0.02], ``shortest_m`` [0.1], ``longest_m`` [1.0],
+  ``exponent`` [-3] (density ~ Omega^exponent); null for none.
+
+``defects``: list of discrete defects (added to the background), each with
+``rail`` (left, right, both), ``depth_mm`` (positive down) and an optional
+``label``:
+  ``{kind: cosine_dip, milepost_m (centre), length_m}``,
+  ``{kind: dipped_joint, milepost_m (the joint), length_m (whole V)}``,
+  ``{kind: step, milepost_m (start of the drop), ramp_m [0.3], runout_m [10]}``.
+
+``track``: ``stiffness_sections: [{from_m, to_m, factor}]`` multiply the
+track stiffness (the quarter-bogie's k1, the bogie's track stiffness) over
+a stretch; ``stiffness_variation: {rms_fraction [0.1], segment_m [5]}``
+adds a lognormal random factor, constant per segment.
+
+``speed``: the motion of the leading axle.
+  ``start_milepost_m``, ``end_milepost_m``; ``start_speed_kmh`` [0] and
+  ``end_speed_kmh`` [0]; ``dwell_start_s`` [5] and ``dwell_end_s`` [5]
+  standing still (when the speed there is 0); ``lead_in_s`` [20]: travel
+  simulated before the start when ``start_speed_kmh`` > 0, not recorded;
+  ``acceleration_m_per_s2`` [1.0], ``braking_m_per_s2`` [1.0];
+  ``targets: [{from_m, speed_kmh}]`` the speed wanted from a milepost on
+  (the train brakes before a lower target, accelerates after a higher
+  one); ``stops: [{milepost_m, dwell_s}]`` intermediate stops.
+
+``vehicle``: ``{model: quarter_bogie, m1_kg, m2_kg, k1_N_per_m, k2_N_per_m,
+c2_N_s_per_m, wheelbase_m}`` (defaults: the paper's Table 3) or
+``{model: bogie, ...}`` with the fields of :class:`model.bogie.BogieParameters`.
+``run_yaml_vehicle`` [equivalent]: what run.yaml states as vehicle priors:
+``equivalent`` (the simulated quarter-bogie, or the bogie's equivalent
+quarter-bogie), ``none``, or a mapping of quarter-bogie fields.
+
+``simulation``: ``rate_hz`` [2000] internal rate, an integer multiple of
+the sampling rate.
+
+``accelerometers``: ``sample_rate_hz`` [100]; ``units`` [m/s^2];
+``channels`` [az_a1_left, az_a1_right, az_a2_left, az_a2_right]: name ->
+``{axle, rail}``; ``sensor_highpass`` [{corner_hz: 0.5, order: 1}] and
+``ac_coupling`` [{corner_hz: 0.1, order: 1}] Butterworth high-passes, null
+for none; ``anti_alias`` [{order: 6, cutoff_hz: null = 0.4 sample_rate_hz}]
+Butterworth low-pass, null for none; ``gain_error_rms`` [0.01] random
+relative sensitivity error per channel, ``gains`` {name: factor} to fix
+them; ``noise_rms_g`` [0.0005] white noise per sample; ``adc_bits`` [24],
+``full_scale_g`` [500]: quantisation step ``2 full_scale / 2^bits`` and
+clipping; ``decimals`` [5]: of the written values, in ``units``.
+
+``gps``: ``rate_hz`` [5]; ``noise_m`` [1.5] white, per horizontal axis;
+``bias_m`` [2.0] and ``bias_time_constant_s`` [60]: first-order
+Gauss-Markov bias per horizontal axis; ``altitude_noise_m`` [3.0],
+``altitude_bias_m`` [3.0]; ``latency_s`` [0.1] (a fix stamped t shows the
+position at t - latency); ``dropout_rate_per_s`` [0.01] and
+``dropout_mean_s`` [1.0]: random outages; ``gaps: [{from_m, to_m}]``
+outages where the antenna is between two mileposts; ``antenna_offset_m``
+[0] behind the leading axle; ``antenna_height_m`` [3.6] above the rail;
+``geoid_undulation_m`` [49.5] (ellipsoidal = orthometric + this);
+``lat_lon_decimals`` [7], ``altitude_decimals`` [2].
+
+``trolley``: ``enabled`` [true]; ``from_m``, ``to_m`` [null: the whole
+recorded stretch]; ``step_m`` [0.5] and ``step_jitter_m`` [0.05]: spacing
+uniform in step +- jitter; ``noise_mm`` [0.3] per rail and point;
+``position_noise_m`` [0.002] per axis; ``write_milepost`` [true];
+``decimals_mm`` [2], ``position_decimals`` [3].
+
+``reference``: ``milepost_m`` [null: the anchor's], ``travel``
+[increasing]: the reference point written to run.yaml (its x, y come
+from the alignment).
+
+``truth``: ``positions`` [true]: write truth/positions.csv;
+``profile_step_m`` [null: the grid step]: spacing of truth/profile.csv.
+"""
+
+from __future__ import annotations
+
+import difflib
+import types
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from model.bogie import BogieParameters
+from model.irregularity import SPECTRUM_NAMES
+from trackcal.errors import ConfigError
+
+__all__ = ["SimulationConfig", "load_config", "parse_config", "config_to_yaml"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegativeFloat = Annotated[float, Field(ge=0)]
+RailChoice = Literal["left", "right", "both"]
+
+
+# -- line --------------------------------------------------------------------
+
+
+class Anchor(_Strict):
+    milepost_m: float
+    x: float
+    y: float
+    azimuth_deg: float = Field(description="direction of increasing mileposts, clockwise from grid north [deg]")
+
+
+class Straight(_Strict):
+    type: Literal["straight"]
+    length_m: PositiveFloat
+
+
+class Arc(_Strict):
+    type: Literal["arc"]
+    length_m: PositiveFloat
+    radius_m: PositiveFloat
+    turn: Literal["left", "right"]
+
+
+class Clothoid(_Strict):
+    type: Literal["clothoid"]
+    length_m: PositiveFloat
+    to_radius_m: PositiveFloat | None = None
+    turn: Literal["left", "right"] | None = None
+
+    @model_validator(mode="after")
+    def _turn_with_radius(self) -> "Clothoid":
+        if self.to_radius_m is not None and self.turn is None:
+            raise ValueError("a clothoid to a radius needs 'turn: left' or 'turn: right'")
+        return self
+
+
+Element = Annotated[Union[Straight, Arc, Clothoid], Field(discriminator="type")]
+
+
+class HeightPoint(_Strict):
+    milepost_m: float
+    height_m: float
+
+
+class Line(_Strict):
+    crs: str = "EPSG:23030"
+    start_milepost_m: float
+    anchor: Anchor
+    elements: list[Element] = Field(min_length=1)
+    heights: list[HeightPoint] = Field(default_factory=list)
+
+    @field_validator("heights")
+    @classmethod
+    def _increasing(cls, value: list[HeightPoint]) -> list[HeightPoint]:
+        mileposts = [p.milepost_m for p in value]
+        if any(b <= a for a, b in zip(mileposts, mileposts[1:])):
+            raise ValueError("height points must have increasing milepost_m")
+        return value
+
+    @property
+    def end_milepost_m(self) -> float:
+        return self.start_milepost_m + sum(e.length_m for e in self.elements)
+
+
+# -- irregularity and defects ------------------------------------------------
+
+
+class Roughness(_Strict):
+    rms_mm: NonNegativeFloat = 0.02
+    shortest_m: PositiveFloat = 0.1
+    longest_m: PositiveFloat = 1.0
+    exponent: float = -3.0
+
+    @model_validator(mode="after")
+    def _band(self) -> "Roughness":
+        if not self.shortest_m < self.longest_m:
+            raise ValueError("roughness needs shortest_m < longest_m")
+        return self
+
+
+class Irregularity(_Strict):
+    spectrum: Literal[SPECTRUM_NAMES + ("none",)] = "german_low"  # type: ignore[valid-type]
+    scale: NonNegativeFloat = 1.0
+    shortest_m: PositiveFloat = 1.0
+    longest_m: PositiveFloat = 200.0
+    coherence: Annotated[float, Field(ge=0, le=1)] = 0.8
+    grid_step_m: PositiveFloat = 0.05
+    roughness: Roughness | None = Field(default_factory=Roughness)
+
+    @model_validator(mode="after")
+    def _band(self) -> "Irregularity":
+        if not self.shortest_m < self.longest_m:
+            raise ValueError("irregularity needs shortest_m < longest_m")
+        if self.shortest_m < 2 * self.grid_step_m:
+            raise ValueError(f"shortest_m ({self.shortest_m}) must be at least two grid steps ({2 * self.grid_step_m})")
+        if self.roughness is not None and self.roughness.shortest_m < 2 * self.grid_step_m:
+            raise ValueError(
+                f"roughness.shortest_m ({self.roughness.shortest_m}) must be at least two grid steps ({2 * self.grid_step_m})"
+            )
+        return self
+
+
+class CosineDip(_Strict):
+    kind: Literal["cosine_dip"]
+    milepost_m: float = Field(description="centre")
+    length_m: PositiveFloat
+    depth_mm: float
+    rail: RailChoice
+    label: str | None = None
+
+
+class DippedJoint(_Strict):
+    kind: Literal["dipped_joint"]
+    milepost_m: float = Field(description="the joint")
+    length_m: PositiveFloat
+    depth_mm: float
+    rail: RailChoice
+    label: str | None = None
+
+
+class Step(_Strict):
+    kind: Literal["step"]
+    milepost_m: float = Field(description="start of the drop")
+    depth_mm: float
+    ramp_m: PositiveFloat = 0.3
+    runout_m: PositiveFloat = 10.0
+    rail: RailChoice
+    label: str | None = None
+
+
+Defect = Annotated[Union[CosineDip, DippedJoint, Step], Field(discriminator="kind")]
+
+
+class StiffnessSection(_Strict):
+    from_m: float
+    to_m: float
+    factor: PositiveFloat
+
+    @model_validator(mode="after")
+    def _order(self) -> "StiffnessSection":
+        if not self.from_m < self.to_m:
+            raise ValueError("a stiffness section needs from_m < to_m")
+        return self
+
+
+class StiffnessVariation(_Strict):
+    rms_fraction: Annotated[float, Field(ge=0, le=1)] = 0.1
+    segment_m: PositiveFloat = 5.0
+
+
+class Track(_Strict):
+    stiffness_sections: list[StiffnessSection] = Field(default_factory=list)
+    stiffness_variation: StiffnessVariation | None = None
+
+
+# -- motion ------------------------------------------------------------------
+
+
+class SpeedTarget(_Strict):
+    from_m: float
+    speed_kmh: PositiveFloat
+
+
+class Stop(_Strict):
+    milepost_m: float
+    dwell_s: NonNegativeFloat = 20.0
+
+
+class Speed(_Strict):
+    start_milepost_m: float
+    end_milepost_m: float
+    start_speed_kmh: NonNegativeFloat = 0.0
+    end_speed_kmh: NonNegativeFloat = 0.0
+    dwell_start_s: NonNegativeFloat = 5.0
+    dwell_end_s: NonNegativeFloat = 5.0
+    lead_in_s: NonNegativeFloat = 20.0
+    acceleration_m_per_s2: PositiveFloat = 1.0
+    braking_m_per_s2: PositiveFloat = 1.0
+    targets: list[SpeedTarget] = Field(min_length=1)
+    stops: list[Stop] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "Speed":
+        if not self.start_milepost_m < self.end_milepost_m:
+            raise ValueError("speed needs start_milepost_m < end_milepost_m (the simulated train runs towards growing mileposts)")
+        starts = [t.from_m for t in self.targets]
+        if any(b <= a for a, b in zip(starts, starts[1:])):
+            raise ValueError("speed targets must have increasing from_m")
+        if starts[0] > self.start_milepost_m:
+            raise ValueError(f"the first speed target (from_m {starts[0]}) must start at or before start_milepost_m")
+        for stop in self.stops:
+            if not self.start_milepost_m < stop.milepost_m < self.end_milepost_m:
+                raise ValueError(f"stop at {stop.milepost_m} is not between start_milepost_m and end_milepost_m")
+        return self
+
+
+# -- vehicle -----------------------------------------------------------------
+
+
+class QuarterBogieVehicle(_Strict):
+    model: Literal["quarter_bogie"]
+    m1_kg: PositiveFloat = 130.0
+    m2_kg: PositiveFloat = 8362.5
+    k1_N_per_m: PositiveFloat = 1.55e7
+    k2_N_per_m: PositiveFloat = 4.5e5
+    c2_N_s_per_m: PositiveFloat = 30000.0
+    wheelbase_m: PositiveFloat = 1.8
+
+
+def _bogie_model() -> type[BaseModel]:
+    # One field per BogieParameters field, same defaults: the dataclass stays the single definition.
+    from pydantic import create_model
+
+    definitions: dict[str, Any] = {"model": (Literal["bogie"], ...)}
+    defaults = BogieParameters()
+    for name, value in defaults.as_dict().items():
+        if isinstance(value, bool):
+            definitions[name] = (bool, value)
+        elif value is None:
+            definitions[name] = (float | None, None)
+        else:
+            definitions[name] = (NonNegativeFloat, value)
+    return create_model("BogieVehicle", __base__=_Strict, **definitions)
+
+
+BogieVehicle = _bogie_model()
+Vehicle = Annotated[Union[QuarterBogieVehicle, BogieVehicle], Field(discriminator="model")]  # type: ignore[valid-type]
+
+
+class VehiclePriors(_Strict):
+    m1_kg: PositiveFloat | None = None
+    m2_kg: PositiveFloat | None = None
+    k1_N_per_m: PositiveFloat | None = None
+    k2_N_per_m: PositiveFloat | None = None
+    c2_N_s_per_m: PositiveFloat | None = None
+    wheelbase_m: PositiveFloat | None = None
+
+
+class SimulationRate(_Strict):
+    rate_hz: PositiveFloat = 2000.0
+
+
+# -- acquisition -------------------------------------------------------------
+
+
+class HighPass(_Strict):
+    corner_hz: PositiveFloat
+    order: Annotated[int, Field(ge=1, le=8)] = 1
+
+
+class AntiAlias(_Strict):
+    order: Annotated[int, Field(ge=1, le=12)] = 6
+    cutoff_hz: PositiveFloat | None = None
+
+
+class Channel(_Strict):
+    axle: Literal[1, 2]
+    rail: Literal["left", "right"]
+
+
+def _default_channels() -> dict[str, Channel]:
+    return {
+        "az_a1_left": Channel(axle=1, rail="left"),
+        "az_a1_right": Channel(axle=1, rail="right"),
+        "az_a2_left": Channel(axle=2, rail="left"),
+        "az_a2_right": Channel(axle=2, rail="right"),
+    }
+
+
+class Accelerometers(_Strict):
+    sample_rate_hz: PositiveFloat = 100.0
+    units: Literal["m/s^2", "g"] = "m/s^2"
+    channels: dict[str, Channel] = Field(default_factory=_default_channels, min_length=1)
+    sensor_highpass: HighPass | None = Field(default_factory=lambda: HighPass(corner_hz=0.5, order=1))
+    ac_coupling: HighPass | None = Field(default_factory=lambda: HighPass(corner_hz=0.1, order=1))
+    anti_alias: AntiAlias | None = Field(default_factory=AntiAlias)
+    gain_error_rms: Annotated[float, Field(ge=0, lt=0.5)] = 0.01
+    gains: dict[str, PositiveFloat] = Field(default_factory=dict)
+    noise_rms_g: NonNegativeFloat = 0.0005
+    adc_bits: Annotated[int, Field(ge=8, le=32)] | None = 24
+    full_scale_g: PositiveFloat = 500.0
+    decimals: Annotated[int, Field(ge=0, le=12)] = 5
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "Accelerometers":
+        unknown = [name for name in self.gains if name not in self.channels]
+        if unknown:
+            raise ValueError(f"gains name channel(s) not in channels: {', '.join(unknown)}")
+        places = [(c.axle, c.rail) for c in self.channels.values()]
+        if len(set(places)) != len(places):
+            raise ValueError("two channels sit on the same axle and rail")
+        if self.anti_alias is not None and self.anti_alias.cutoff_hz is not None:
+            if not self.anti_alias.cutoff_hz < 0.5 * self.sample_rate_hz:
+                raise ValueError("anti_alias.cutoff_hz must lie below half the sampling rate")
+        return self
+
+
+class GpsGap(_Strict):
+    from_m: float
+    to_m: float
+
+
+class Gps(_Strict):
+    rate_hz: PositiveFloat = 5.0
+    noise_m: NonNegativeFloat = 1.5
+    bias_m: NonNegativeFloat = 2.0
+    bias_time_constant_s: PositiveFloat = 60.0
+    altitude_noise_m: NonNegativeFloat = 3.0
+    altitude_bias_m: NonNegativeFloat = 3.0
+    latency_s: NonNegativeFloat = 0.1
+    dropout_rate_per_s: NonNegativeFloat = 0.01
+    dropout_mean_s: PositiveFloat = 1.0
+    gaps: list[GpsGap] = Field(default_factory=list)
+    antenna_offset_m: NonNegativeFloat = 0.0
+    antenna_height_m: float = 3.6
+    geoid_undulation_m: float = 49.5
+    lat_lon_decimals: Annotated[int, Field(ge=4, le=12)] = 7
+    altitude_decimals: Annotated[int, Field(ge=0, le=6)] = 2
+
+
+class Trolley(_Strict):
+    enabled: bool = True
+    from_m: float | None = None
+    to_m: float | None = None
+    step_m: PositiveFloat = 0.5
+    step_jitter_m: NonNegativeFloat = 0.05
+    noise_mm: NonNegativeFloat = 0.3
+    position_noise_m: NonNegativeFloat = 0.002
+    write_milepost: bool = True
+    decimals_mm: Annotated[int, Field(ge=0, le=9)] = 2
+    position_decimals: Annotated[int, Field(ge=0, le=9)] = 3
+
+    @model_validator(mode="after")
+    def _jitter(self) -> "Trolley":
+        if not self.step_jitter_m < self.step_m:
+            raise ValueError("trolley.step_jitter_m must be smaller than step_m")
+        return self
+
+
+class Reference(_Strict):
+    milepost_m: float | None = None
+    travel: Literal["increasing", "decreasing"] = "increasing"
+
+
+class Truth(_Strict):
+    positions: bool = True
+    profile_step_m: PositiveFloat | None = None
+
+
+class SimulationConfig(_Strict):
+    """The whole simulator configuration (see the module docstring)."""
+
+    name: str = "simulated-run"
+    seed: Annotated[int, Field(ge=0)] = 0
+    line: Line
+    irregularity: Irregularity = Field(default_factory=Irregularity)
+    defects: list[Defect] = Field(default_factory=list)
+    track: Track = Field(default_factory=Track)
+    speed: Speed
+    vehicle: Vehicle = Field(default_factory=lambda: QuarterBogieVehicle(model="quarter_bogie"))  # type: ignore[valid-type]
+    run_yaml_vehicle: Literal["equivalent", "none"] | VehiclePriors = "equivalent"
+    simulation: SimulationRate = Field(default_factory=SimulationRate)
+    accelerometers: Accelerometers = Field(default_factory=Accelerometers)
+    gps: Gps = Field(default_factory=Gps)
+    trolley: Trolley = Field(default_factory=Trolley)
+    reference: Reference = Field(default_factory=Reference)
+    truth: Truth = Field(default_factory=Truth)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "SimulationConfig":
+        ratio = self.simulation.rate_hz / self.accelerometers.sample_rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 2:
+            raise ValueError(
+                f"simulation.rate_hz ({self.simulation.rate_hz}) must be an integer multiple (>= 2) of "
+                f"accelerometers.sample_rate_hz ({self.accelerometers.sample_rate_hz})"
+            )
+        reference = self.reference.milepost_m if self.reference.milepost_m is not None else self.line.anchor.milepost_m
+        if not self.line.start_milepost_m <= reference <= self.line.end_milepost_m:
+            raise ValueError(f"reference milepost {reference} lies outside the alignment")
+        if self.truth.profile_step_m is not None:
+            ratio = self.truth.profile_step_m / self.irregularity.grid_step_m
+            if abs(ratio - round(ratio)) > 1e-9:
+                raise ValueError("truth.profile_step_m must be an integer multiple of irregularity.grid_step_m")
+        return self
+
+    @property
+    def reference_milepost_m(self) -> float:
+        return self.reference.milepost_m if self.reference.milepost_m is not None else self.line.anchor.milepost_m
+
+
+# -- loading and errors ------------------------------------------------------
+
+
+def load_config(path: str | Path, *, seed: int | None = None) -> SimulationConfig:
+    """Read and validate a simulator config file.
+
+    Parameters
+    ----------
+    path
+        YAML file.
+    seed
+        Overrides the file's ``seed`` when given.
+
+    Raises
+    ------
+    ConfigError
+        Listing every problem with its dotted key path, unknown keys with
+        the nearest known name.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise ConfigError(f"{path}: cannot read the simulator config ({error.strerror or error})") from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise ConfigError(f"{path}: not valid YAML{where}: {getattr(error, 'problem', None) or error}") from None
+    if not isinstance(document, dict):
+        raise ConfigError(f"{path}: a simulator config is a mapping of keys (name, seed, line, speed, ...)")
+    if seed is not None:
+        document = dict(document, seed=seed)
+    return parse_config(document, source=str(path))
+
+
+def parse_config(document: dict[str, Any], *, source: str = "config") -> SimulationConfig:
+    """Validate a config given as a mapping (see :func:`load_config`)."""
+    try:
+        return SimulationConfig.model_validate(document)
+    except ValidationError as error:
+        lines = [_describe(item, document) for item in error.errors(include_url=False)]
+        plural = "s" if len(lines) > 1 else ""
+        raise ConfigError(f"{source}: {len(lines)} problem{plural} in the simulator config:\n  " + "\n  ".join(lines)) from None
+
+
+def config_to_yaml(config: SimulationConfig) -> str:
+    """The resolved config (every default filled in) as YAML text, in a fixed order."""
+    return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False, allow_unicode=True, width=100)
+
+
+def _describe(item: dict[str, Any], document: Any) -> str:
+    location = tuple(item["loc"])
+    if item["type"] == "extra_forbidden":
+        parent = location[:-1]
+        key = location[-1]
+        known = _known_keys(parent, document)
+        close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.5) if known else []
+        hint = f"; did you mean {close[0]!r}?" if close else (f"; known keys here: {', '.join(known)}" if known else "")
+        return f"{_dotted(location, document)}: unknown key{hint}"
+    return f"{_dotted(location, document) or '(top level)'}: {item['msg']}"
+
+
+def _dotted(location: tuple[Any, ...], document: Any) -> str:
+    # pydantic puts the tag of a discriminated union into the location; drop it
+    parts: list[str] = []
+    node = document
+    for part in location:
+        if isinstance(part, int):
+            parts.append(f"[{part}]")
+            node = node[part] if isinstance(node, list) and part < len(node) else None
+            continue
+        if isinstance(node, dict) and part in node:
+            parts.append(("." if parts else "") + str(part))
+            node = node[part]
+        elif isinstance(node, dict) and node.get("type") == part or isinstance(node, dict) and node.get("kind") == part or isinstance(node, dict) and node.get("model") == part:
+            continue
+        else:
+            parts.append(("." if parts else "") + str(part))
+            node = None
+    return "".join(parts)
+
+
+def _known_keys(location: tuple[Any, ...], document: Any) -> list[str]:
+    """Field names of the model at ``location`` (following unions by their tag in the document)."""
+    model: Any = SimulationConfig
+    node = document
+    for part in location:
+        if model is None:
+            return []
+        if isinstance(part, int):
+            model = _item_type(model)
+            node = node[part] if isinstance(node, list) and part < len(node) else None
+            model = _resolve_union(model, node)
+            continue
+        if isinstance(model, type) and issubclass(model, BaseModel):
+            if part in model.model_fields:
+                model = model.model_fields[part].annotation
+                node = node.get(part) if isinstance(node, dict) else None
+                model = _resolve_union(model, node)
+                continue
+            # a discriminated union's tag in the location: already resolved from the document
+            continue
+        if _origin(model) is dict:
+            model = _resolve_union(typing.get_args(model)[1], node.get(part) if isinstance(node, dict) else None)
+            node = node.get(part) if isinstance(node, dict) else None
+            continue
+        return []
+    model = _resolve_union(model, node)
+    if isinstance(model, type) and issubclass(model, BaseModel):
+        return list(model.model_fields)
+    return []
+
+
+def _origin(annotation: Any) -> Any:
+    return typing.get_origin(annotation)
+
+
+def _strip(annotation: Any) -> Any:
+    while _origin(annotation) is Annotated:
+        annotation = typing.get_args(annotation)[0]
+    return annotation
+
+
+def _item_type(annotation: Any) -> Any:
+    annotation = _strip(annotation)
+    if _origin(annotation) is list:
+        return typing.get_args(annotation)[0]
+    return None
+
+
+def _resolve_union(annotation: Any, node: Any) -> Any:
+    annotation = _strip(annotation)
+    origin = _origin(annotation)
+    if origin is Union or origin is types.UnionType:
+        members = [_strip(a) for a in typing.get_args(annotation) if a is not type(None)]
+        models = [m for m in members if isinstance(m, type) and issubclass(m, BaseModel)]
+        if len(models) == 1:
+            return models[0]
+        for member in models:
+            for tag in ("type", "kind", "model"):
+                field = member.model_fields.get(tag)
+                if field is not None and isinstance(node, dict) and node.get(tag) in typing.get_args(field.annotation):
+                    return member
+        return models[0] if models else None
+    return annotation

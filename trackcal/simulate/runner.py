@@ -1,0 +1,551 @@
+"""Put the simulator together: config -> run folder plus ground truth.
+
+:func:`simulate` computes everything in memory (a :class:`Simulation`);
+:func:`write_simulation` writes ``DIR/run/`` (the run folder, format
+``run/1``, through :func:`trackcal.runio.write_run`) and ``DIR/truth/``
+beside it:
+
+``truth/profile.csv``
+    ``milepost_m``, ``z_left_mm``, ``z_right_mm`` (the true geometry: what
+    the trolley measures without its noise and what the toolkit should
+    estimate), ``roughness_left_mm``, ``roughness_right_mm`` (short-wave
+    roughness the wheels also ran over), ``stiffness_factor`` (track
+    stiffness multiplier), on the fine grid.
+``truth/defects.csv``
+    the inserted defects, with the largest NRV difference and variation of
+    the true profile around each and whether they exceed the limits
+    (25 mm, 8 mm over 3 m).
+``truth/positions.csv``
+    ``t`` (as in accel.csv), ``milepost_m`` of the leading axle, its ``x``,
+    ``y`` and ``speed_m_per_s``.
+``truth/channels.csv``
+    per channel: axle, rail and the sensitivity factor applied.
+``truth/gps.csv``
+    per written fix: the true antenna position and the errors added.
+``truth/summary.yaml``
+    figures of the simulation (lengths, durations, spectra, vehicle modes,
+    sensor chain, GPS statistics, the transformation used).
+``truth/config.yaml``
+    the resolved config, every default filled in; simulating it again
+    gives the same bytes.
+
+Random streams: one :class:`numpy.random.SeedSequence` from ``seed``, with
+a fixed child per component (background, roughness, stiffness, gains,
+sensor noise, GPS, trolley), so that changing one part of a config does not
+change the random draws of the others.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+import trackcal
+from model.bogie import WHEELS, BogieParameters, bogie_system
+from model.irregularity import band_standard_deviation
+from model.parameters import VEHICLE_FIELDS, VehicleParameters
+from trackcal.errors import ConfigError
+from trackcal.run import (
+    AccelerometerSpec,
+    AccelRecording,
+    ChannelSpec,
+    ReferencePoint,
+    Run,
+    RunMetadata,
+)
+from trackcal.runio import write_run
+from trackcal.simulate.alignment import Alignment, AlignmentElement
+from trackcal.simulate.config import (
+    Arc,
+    BogieVehicle,
+    Clothoid,
+    QuarterBogieVehicle,
+    SimulationConfig,
+    VehiclePriors,
+    config_to_yaml,
+)
+from trackcal.simulate.gps import GpsTruth, simulate_gps
+from trackcal.simulate.motion import Motion, plan_motion
+from trackcal.simulate.sensor import analog_chain, channel_gains, digitise, quantisation_step_m_per_s2
+from trackcal.simulate.track import (
+    NRV_DIFFERENCE_LIMIT_MM,
+    NRV_VARIATION_LIMIT_MM,
+    TrackProfile,
+    build_track,
+)
+from trackcal.simulate.trolley import TrolleyTruth, simulate_trolley
+from trackcal.simulate.vehicle import simulate_vehicle, wheel_offsets_m
+
+__all__ = ["Simulation", "simulate", "write_simulation", "build_alignment", "vehicle_model", "RUN_FOLDER", "TRUTH_FOLDER"]
+
+RUN_FOLDER = "run"
+TRUTH_FOLDER = "truth"
+_STREAMS = ("background", "roughness", "stiffness", "gains", "noise", "gps", "trolley")
+_TRACK_MARGIN_M = 5.0
+
+
+@dataclass
+class Simulation:
+    """Everything :func:`simulate` made, in memory."""
+
+    config: SimulationConfig
+    run: Run
+    alignment: Alignment
+    track: TrackProfile
+    motion: Motion
+    model: VehicleParameters | BogieParameters
+    equivalent_vehicle: VehicleParameters
+    gains: dict[str, float]
+    sample_time_s: np.ndarray  # accel.csv's t
+    leading_milepost_m: np.ndarray  # at sample_time_s
+    leading_speed_m_per_s: np.ndarray
+    leading_x_m: np.ndarray
+    leading_y_m: np.ndarray
+    axle_box_m_per_s2: dict[str, np.ndarray]  # true axle-box acceleration at the sampling instants
+    filtered_m_per_s2: dict[str, np.ndarray]  # after gain and analog chain, before noise and quantisation
+    gps_truth: GpsTruth
+    trolley_truth: TrolleyTruth | None
+    distinct_systems: int
+    summary: dict[str, Any] = field(default_factory=dict)
+
+
+def _rng(seed: int, stream: str) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(_STREAMS.index(stream),)))
+
+
+def build_alignment(config: SimulationConfig) -> Alignment:
+    """The :class:`Alignment` of ``config.line``."""
+    elements = []
+    curvature = 0.0
+    for element in config.line.elements:
+        if isinstance(element, Arc):
+            k = (1.0 if element.turn == "left" else -1.0) / element.radius_m
+            elements.append(AlignmentElement("arc", element.length_m, k, k))
+            curvature = k
+        elif isinstance(element, Clothoid):
+            target = 0.0 if element.to_radius_m is None else (1.0 if element.turn == "left" else -1.0) / element.to_radius_m
+            elements.append(AlignmentElement("clothoid", element.length_m, curvature, target))
+            curvature = target
+        else:
+            elements.append(AlignmentElement("straight", element.length_m, 0.0, 0.0))
+            curvature = 0.0
+    anchor = config.line.anchor
+    return Alignment(elements, config.line.start_milepost_m, anchor.milepost_m, anchor.x, anchor.y, anchor.azimuth_deg)
+
+
+def vehicle_model(config: SimulationConfig) -> VehicleParameters | BogieParameters:
+    """The simulated vehicle as a model dataclass."""
+    values = config.vehicle.model_dump()
+    values.pop("model")
+    if isinstance(config.vehicle, QuarterBogieVehicle):
+        return VehicleParameters(**values).check()
+    assert isinstance(config.vehicle, BogieVehicle)
+    return BogieParameters(**values).check()
+
+
+def _height_function(config: SimulationConfig):
+    points = config.line.heights
+    if not points:
+        return lambda s: np.zeros_like(np.asarray(s, dtype=float))
+    mileposts = np.array([p.milepost_m for p in points])
+    heights = np.array([p.height_m for p in points])
+    return lambda s: np.interp(np.asarray(s, dtype=float), mileposts, heights)
+
+
+def simulate(config: SimulationConfig) -> Simulation:
+    """Simulate the recording described by ``config`` (deterministic given ``config.seed``)."""
+    seed = config.seed
+    alignment = build_alignment(config)
+    model = vehicle_model(config)
+    if isinstance(model, BogieParameters):
+        equivalent = model.equivalent_quarter_bogie()
+    else:
+        equivalent = model
+    motion = plan_motion(config.speed)
+    offsets = wheel_offsets_m(model)
+    trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
+    trolley_to = config.trolley.to_m if config.trolley.to_m is not None else config.speed.end_milepost_m
+    first = min(motion.milepost_m[0] - offsets.max() - config.gps.antenna_offset_m, trolley_from) - _TRACK_MARGIN_M
+    last = max(motion.milepost_m[-1], trolley_to) + _TRACK_MARGIN_M
+    for defect in config.defects:
+        first = min(first, defect.milepost_m - getattr(defect, "length_m", 0.0) - _TRACK_MARGIN_M)
+        last = max(last, defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M)
+    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
+        raise ConfigError(
+            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the simulated "
+            f"track {first:g}..{last:g} m (run, bogie, trolley, defects and a {_TRACK_MARGIN_M:g} m margin)"
+        )
+    track = build_track(
+        config.irregularity,
+        list(config.defects),
+        config.track,
+        first,
+        last,
+        _rng(seed, "background"),
+        _rng(seed, "roughness"),
+        _rng(seed, "stiffness"),
+    )
+
+    # time grids: internal rate fi, output rate fs; the recording starts at motion.recording_start_s
+    fs = config.accelerometers.sample_rate_hz
+    ratio = int(round(config.simulation.rate_hz / fs))
+    fi = fs * ratio
+    lead = int(round(motion.recording_start_s * fi))
+    sample_count = int(np.floor(motion.duration_s * fs + 1e-9)) + 1
+    internal_count = lead + ratio * (sample_count - 1) + 1
+    internal_time = motion.recording_start_s + (np.arange(internal_count) - lead) / fi
+    leading, _ = motion.state(internal_time)
+    spec = config.accelerometers
+    gains = channel_gains(spec, _rng(seed, "gains"))
+    names = list(spec.channels)
+    selection = np.zeros((len(names), len(WHEELS)))
+    for row, channel in enumerate(spec.channels.values()):
+        selection[row, WHEELS.index((channel.axle, channel.rail))] = 1.0
+    chain = analog_chain(spec)
+    # vehicle and acquisition simulated as one system, sampled after the anti-alias filter
+    first_output = lead % ratio
+    response = simulate_vehicle(
+        model,
+        track,
+        internal_time[first_output:],
+        leading[first_output:],
+        acquisition=(selection, np.array([gains[name] for name in names]), chain),
+        output_stride=ratio,
+    )
+    skip = (lead - first_output) // ratio  # output samples of the lead-in
+    sampled = response.acquired_m_per_s2[skip:]
+    true_sampled = response.acceleration_m_per_s2[skip:] @ selection.T
+    assert sampled.shape[0] == sample_count
+    digitised = digitise(sampled, spec, _rng(seed, "noise"))
+
+    sample_time = np.arange(sample_count) / fs
+    sample_milepost, sample_speed = motion.state(motion.recording_start_s + sample_time)
+    sample_x, sample_y = alignment.position(sample_milepost)
+
+    gps, gps_truth = simulate_gps(config.gps, motion, alignment, config.line.crs, _height_function(config), _rng(seed, "gps"))
+    trolley, trolley_truth = None, None
+    if config.trolley.enabled:
+        trolley, trolley_truth = simulate_trolley(
+            config.trolley, track, alignment, config.speed.start_milepost_m, config.speed.end_milepost_m, _rng(seed, "trolley")
+        )
+
+    reference_milepost = config.reference_milepost_m
+    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
+    vehicle_prior, defaulted = _run_yaml_vehicle(config, equivalent)
+    metadata = RunMetadata(
+        name=config.name,
+        vehicle=vehicle_prior,
+        vehicle_defaulted=defaulted,
+        accelerometers=AccelerometerSpec(
+            sample_rate_hz=fs,
+            units=spec.units,
+            channels=tuple(ChannelSpec(name, c.axle, c.rail) for name, c in spec.channels.items()),
+        ),
+        survey_crs=config.line.crs,
+        reference=ReferencePoint(
+            milepost_m=reference_milepost,
+            x=float(np.round(ref_x[0], 3)),
+            y=float(np.round(ref_y[0], 3)),
+            travel=config.reference.travel,
+            travel_given=True,
+        ),
+    )
+    run = Run(
+        metadata=metadata,
+        accel=AccelRecording(time_s=sample_time, channels={name: digitised[:, j] for j, name in enumerate(names)}),
+        gps=gps,
+        trolley=trolley,
+    )
+    simulation = Simulation(
+        config=config,
+        run=run,
+        alignment=alignment,
+        track=track,
+        motion=motion,
+        model=model,
+        equivalent_vehicle=equivalent,
+        gains=gains,
+        sample_time_s=sample_time,
+        leading_milepost_m=sample_milepost,
+        leading_speed_m_per_s=sample_speed,
+        leading_x_m=sample_x,
+        leading_y_m=sample_y,
+        axle_box_m_per_s2={name: true_sampled[:, j] for j, name in enumerate(names)},
+        filtered_m_per_s2={name: sampled[:, j] for j, name in enumerate(names)},
+        gps_truth=gps_truth,
+        trolley_truth=trolley_truth,
+        distinct_systems=response.distinct_systems,
+    )
+    simulation.summary = _summary(simulation, chain_poles=chain.poles)
+    return simulation
+
+
+def _run_yaml_vehicle(config: SimulationConfig, equivalent: VehicleParameters) -> tuple[VehicleParameters, tuple[str, ...]]:
+    choice = config.run_yaml_vehicle
+    if choice == "equivalent":
+        return equivalent, ()
+    if choice == "none":
+        return VehicleParameters(), VEHICLE_FIELDS
+    assert isinstance(choice, VehiclePriors)
+    given = {name: value for name, value in choice.model_dump().items() if value is not None}
+    return VehicleParameters.from_dict(given), tuple(name for name in VEHICLE_FIELDS if name not in given)
+
+
+# ---------------------------------------------------------------------------
+# Writing
+# ---------------------------------------------------------------------------
+
+
+def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: bool = False) -> tuple[Path, Path]:
+    """Write ``out_dir/run/`` and ``out_dir/truth/``.
+
+    Each folder is written whole into a temporary sibling and renamed into
+    place, so that neither appears half-written. ``overwrite`` replaces
+    existing ones (only folders this function would have written: a run
+    folder, and a truth folder holding summary.yaml).
+
+    Returns
+    -------
+    run_dir, truth_dir
+    """
+    out_dir = Path(out_dir)
+    run_dir = out_dir / RUN_FOLDER
+    truth_dir = out_dir / TRUTH_FOLDER
+    if truth_dir.exists():
+        if not overwrite:
+            raise ConfigError(f"{truth_dir} already exists; pass --overwrite to replace it")
+        if not truth_dir.is_dir() or not (truth_dir / "summary.yaml").is_file():
+            raise ConfigError(f"{truth_dir} exists and is not a simulator truth folder; it is not replaced")
+    if run_dir.exists() and not overwrite:
+        raise ConfigError(f"{run_dir} already exists; pass --overwrite to replace it")
+    files = _truth_files(simulation)  # everything that can fail on the data fails before touching the disk
+    out_dir.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{TRUTH_FOLDER}.", suffix=".tmp"))
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it private; the truth is as readable as any output
+        for name, text in files.items():
+            # the staging folder is renamed into place whole, so plain writes are atomic enough here
+            with open(staging / name, "wb") as stream:
+                stream.write(text.encode("utf-8"))
+                stream.flush()
+                os.fsync(stream.fileno())
+        write_run(simulation.run, run_dir, overwrite=overwrite)
+        if truth_dir.exists():
+            backup = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{TRUTH_FOLDER}.", suffix=".old"))
+            backup.rmdir()
+            os.rename(truth_dir, backup)
+            os.rename(staging, truth_dir)
+            shutil.rmtree(backup, ignore_errors=True)
+        else:
+            os.rename(staging, truth_dir)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return run_dir, truth_dir
+
+
+def _csv(header: list[str], columns: list[Any]) -> str:
+    rows = []
+    for row in zip(*columns):
+        cells = []
+        for value in row:
+            if isinstance(value, (bool, np.bool_)):
+                cells.append("true" if value else "false")
+            elif isinstance(value, str):
+                cells.append(value)
+            elif isinstance(value, (int, np.integer)):
+                cells.append(str(int(value)))
+            else:
+                cells.append("%.12g" % float(value))
+        rows.append(",".join(cells))
+    return ",".join(header) + "\n" + "".join(row + "\n" for row in rows)
+
+
+def _truth_files(simulation: Simulation) -> dict[str, str]:
+    config = simulation.config
+    track = simulation.track
+    every = 1
+    if config.truth.profile_step_m is not None:
+        every = int(round(config.truth.profile_step_m / track.step_m))
+    grid = slice(None, None, every)
+    profile = _csv(
+        ["milepost_m", "z_left_mm", "z_right_mm", "roughness_left_mm", "roughness_right_mm", "stiffness_factor"],
+        [
+            np.round(track.milepost_m[grid], 4),
+            np.round(track.geometry_left_m[grid] * 1e3, 4),
+            np.round(track.geometry_right_m[grid] * 1e3, 4),
+            np.round(track.roughness_left_m[grid] * 1e3, 5),
+            np.round(track.roughness_right_m[grid] * 1e3, 5),
+            np.round(track.stiffness_factor(track.milepost_m[grid]), 6),
+        ],
+    )
+    defects = track.defects
+    defect_csv = _csv(
+        [
+            "number",
+            "label",
+            "kind",
+            "rail",
+            "milepost_m",
+            "start_m",
+            "end_m",
+            "length_m",
+            "depth_mm",
+            "max_difference_mm",
+            "max_variation_mm",
+            "exceeds_difference",
+            "exceeds_variation",
+        ],
+        [
+            [d.number for d in defects],
+            [d.label for d in defects],
+            [d.kind for d in defects],
+            [d.rail for d in defects],
+            [round(d.milepost_m, 4) for d in defects],
+            [round(d.start_m, 4) for d in defects],
+            [round(d.end_m, 4) for d in defects],
+            [round(d.length_m, 4) for d in defects],
+            [round(d.depth_mm, 4) for d in defects],
+            [round(d.max_difference_mm, 3) for d in defects],
+            [round(d.max_variation_mm, 3) for d in defects],
+            [d.exceeds_difference for d in defects],
+            [d.exceeds_variation for d in defects],
+        ],
+    )
+    spec = config.accelerometers
+    channels = _csv(
+        ["channel", "axle", "rail", "gain"],
+        [list(spec.channels), [c.axle for c in spec.channels.values()], [c.rail for c in spec.channels.values()], [round(simulation.gains[n], 9) for n in spec.channels]],
+    )
+    gps = simulation.gps_truth
+    gps_csv = _csv(
+        ["t", "true_x", "true_y", "true_alt", "bias_x_m", "bias_y_m", "noise_x_m", "noise_y_m", "altitude_error_m"],
+        [
+            gps.time_s,
+            np.round(gps.true_x_m, 4),
+            np.round(gps.true_y_m, 4),
+            np.round(gps.true_height_m, 4),
+            np.round(gps.bias_x_m, 4),
+            np.round(gps.bias_y_m, 4),
+            np.round(gps.noise_x_m, 4),
+            np.round(gps.noise_y_m, 4),
+            np.round(gps.altitude_error_m, 4),
+        ],
+    )
+    files = {
+        "profile.csv": profile,
+        "defects.csv": defect_csv,
+        "channels.csv": channels,
+        "gps.csv": gps_csv,
+        "summary.yaml": yaml.safe_dump(simulation.summary, sort_keys=False, width=100),
+        "config.yaml": "# resolved simulator config: every default filled in\n" + config_to_yaml(config),
+    }
+    if config.truth.positions:
+        files["positions.csv"] = _csv(
+            ["t", "milepost_m", "x", "y", "speed_m_per_s"],
+            [
+                simulation.sample_time_s,
+                np.round(simulation.leading_milepost_m, 4),
+                np.round(simulation.leading_x_m, 4),
+                np.round(simulation.leading_y_m, 4),
+                np.round(simulation.leading_speed_m_per_s, 4),
+            ],
+        )
+    return files
+
+
+def _round(value: float, digits: int = 6) -> float:
+    return float(f"{float(value):.{digits}g}")
+
+
+def _summary(simulation: Simulation, chain_poles: np.ndarray) -> dict[str, Any]:
+    config = simulation.config
+    track = simulation.track
+    motion = simulation.motion
+    recorded = (track.milepost_m >= config.speed.start_milepost_m) & (track.milepost_m <= config.speed.end_milepost_m)
+    profile_stats = {}
+    for rail in ("left", "right"):
+        z = track.geometry(rail)[recorded] * 1e3
+        profile_stats[rail] = {"std_mm": _round(np.std(z), 4), "max_abs_mm": _round(np.max(np.abs(z)), 4)}
+    spectrum = config.irregularity.spectrum
+    expected = {}
+    if spectrum != "none":
+        for band, (short, long) in {"D1": (3, 25), "D2": (25, 70), "D3": (70, 150)}.items():
+            lo, hi = max(short, config.irregularity.shortest_m), min(long, config.irregularity.longest_m)
+            expected[band] = _round(band_standard_deviation(spectrum, lo, hi) * 1e3 * config.irregularity.scale, 4) if lo < hi else 0.0
+    model = simulation.model
+    if isinstance(model, BogieParameters):
+        system, _ = bogie_system(model)
+        vehicle = {
+            "model": "bogie",
+            "contact_stiffness_N_per_m": _round(model.contact_stiffness(), 6),
+            "static_wheel_load_N": _round(model.static_wheel_load_N(), 6),
+            "undamped_frequencies_hz": [_round(f, 4) for f in system.natural_frequencies_hz()],
+        }
+    else:
+        from model.vehicle import natural_frequencies_hz
+
+        vehicle = {"model": "quarter_bogie", "undamped_frequencies_hz": [_round(f, 4) for f in natural_frequencies_hz(model)]}
+    vehicle["equivalent_quarter_bogie"] = {k: _round(v, 8) for k, v in simulation.equivalent_vehicle.as_dict().items()}
+    speed = simulation.leading_speed_m_per_s * 3.6
+    gps = simulation.gps_truth
+    step = quantisation_step_m_per_s2(config.accelerometers)
+    summary = {
+        "generator": f"trackcal {trackcal.__version__} simulate",
+        "name": config.name,
+        "seed": config.seed,
+        "recording": {
+            "start_milepost_m": config.speed.start_milepost_m,
+            "end_milepost_m": config.speed.end_milepost_m,
+            "duration_s": _round(motion.duration_s, 8),
+            "samples": int(simulation.sample_time_s.size),
+            "max_speed_kmh": _round(float(np.max(speed)), 5),
+            "mean_moving_speed_kmh": _round(float(np.mean(speed[speed > 1.0])), 5),
+        },
+        "track": {
+            "grid_step_m": config.irregularity.grid_step_m,
+            "grid_first_m": _round(track.milepost_m[0], 10),
+            "grid_last_m": _round(track.milepost_m[-1], 10),
+            "spectrum": spectrum,
+            "expected_std_mm_per_band": expected,
+            "profile_over_recording": profile_stats,
+            "defects": len(track.defects),
+            "defects_exceeding_nrv": sum(1 for d in track.defects if d.exceeds_difference or d.exceeds_variation),
+            "nrv_limits_mm": {"difference": NRV_DIFFERENCE_LIMIT_MM, "variation_3m": NRV_VARIATION_LIMIT_MM},
+            "distinct_track_stiffness_systems": int(simulation.distinct_systems),
+        },
+        "vehicle": vehicle,
+        "accelerometers": {
+            "channel_gains": {name: _round(g, 8) for name, g in simulation.gains.items()},
+            "analog_poles_hz": [_round(abs(p) / (2 * np.pi), 5) for p in chain_poles],
+            "quantisation_step_m_per_s2": None if step is None else _round(step, 6),
+            "noise_rms_m_per_s2": _round(config.accelerometers.noise_rms_g * 9.80665, 6),
+        },
+        "gps": {
+            "fixes_written": int(gps.time_s.size),
+            "fixes_dropped": int(gps.fixes_expected - gps.time_s.size),
+            "horizontal_error_rms_m": _round(
+                float(np.sqrt(np.mean((gps.bias_x_m + gps.noise_x_m) ** 2 + (gps.bias_y_m + gps.noise_y_m) ** 2))), 5
+            )
+            if gps.time_s.size
+            else None,
+            "transformation": gps.transform,
+        },
+        "trolley": None
+        if simulation.trolley_truth is None
+        else {
+            "points": int(simulation.trolley_truth.milepost_m.size),
+            "first_m": _round(simulation.trolley_truth.milepost_m[0], 10),
+            "last_m": _round(simulation.trolley_truth.milepost_m[-1], 10),
+        },
+    }
+    return summary
