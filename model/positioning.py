@@ -31,7 +31,7 @@ distance travelled by tens of per cent at 5 Hz and tram speeds
    (:func:`along_track_distance`): no distance accrues while stopped.
 5. Milepost. Without a survey (:func:`anchor_reference`): find where the
    smoothed track passes the reference point (closest approach, refined by
-   a local quadratic fit of x(s), y(s) over +-100 m, or extrapolation along
+   a local quadratic fit of x(s), y(s) over +-30 m, or extrapolation along
    the end direction when the run does not reach it), then
    milepost = milepost_ref +/- (s - s_ref). With a survey
    (:func:`milepost_from_survey`): project the track onto the surveyed
@@ -43,15 +43,25 @@ distance travelled by tens of per cent at 5 Hz and tram speeds
 
 What limits the milepost
 ------------------------
-White noise averages out in the smoother. A bias that wanders slowly
-(the GPS error correlated over ~100 s, 1 m rms) does not: it looks exactly
-like motion, and the along-track distance between two instants carries the
-change of the along-track bias between them. Without a survey the milepost
-error at time t is therefore about b_along(t) - b_along(t_ref); anchoring on
-many points near the reference removes the white noise of the anchor, not
-the bias. A surveyed stretch that curves makes the along-track bias
-observable there (the GPS track's shape must fit the centreline), which is
-what brings the error in the surveyed stretch below the bias level.
+White noise averages out in the smoother (what remains, ~0.35 m per axis
+at 1.5 m and 5 Hz, is the floor: 0.4 m rms of milepost on simulated runs).
+A bias b(t) that wanders slowly (GPS error correlated over ~100 s, ~1 m rms)
+does not: it looks exactly like motion. The smoothed track is the true one
+moved by b(t); it passes the reference point at the wrong instant, and from
+there its length grows by d(b_along) - kappa b_across ds (an offset curve).
+The two effects cancel at the anchor, and the milepost of the sample taken
+at time t is off by
+
+    b_along(t) - integral from the reference to t of kappa b_across ds,
+
+i.e. by the along-track bias of that very moment: where the GPS put the
+antenna along the track when the sample was taken. No choice of anchor
+removes it; anchoring on many points near the reference only keeps the
+anchor's own white noise out. With 1 m rms of bias per axis that is 1 m rms
+of milepost, and it is what the tests measure (1.1 m rms, of which all but
+the 0.4-0.45 m floor is the bias term above). A surveyed stretch that curves
+makes part of the along-track bias observable (the GPS track's shape must
+fit the centreline's); on a straight it is not, whatever the survey.
 
 References
 ----------
@@ -66,7 +76,6 @@ References
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -97,6 +106,7 @@ __all__ = [
     "milepost_from_reference",
     "survey_mileposts_from_reference",
     "milepost_from_survey",
+    "milepost_shift_by_correlation",
     "locate",
 ]
 
@@ -694,19 +704,26 @@ def anchor_reference(
     reference_y_m: float,
     *,
     moving: np.ndarray | None = None,
-    window_m: float = 100.0,
+    window_m: float = 30.0,
+    extrapolation_window_m: float = 100.0,
 ) -> ReferenceAnchor:
     """Find s at the reference point from the smoothed track at the samples.
 
-    The closest approach of the track polyline gives a first s_ref. It is
-    refined by fitting x(s) and y(s) with quadratics to every moving sample
-    within ``window_m`` of it and solving for the s nearest the reference on
-    that fit, so that the anchor rests on hundreds of points, not one. When
-    the run does not reach the reference, a straight line fitted to the last
-    (or first) ``window_m`` of the track is extrapolated.
+    The closest approach of the track polyline gives s_ref, refined by
+    fitting x(s) and y(s) with quadratics to the moving samples within
+    ``window_m`` and solving for the s nearest the reference on that fit.
+    When the run does not reach the reference, a straight line fitted to the
+    last (or first) ``extrapolation_window_m`` of the track is extrapolated.
 
-    The along-track GPS bias at the time of passing is not removed by any
-    such fit: it maps one to one into the offset of every milepost.
+    Why one point is enough here: s is the length along the smoothed curve
+    itself, so the smoother's along-track error moves points along the curve
+    without changing where the curve meets the reference; the anchor is a
+    geometric intersection, already averaged over the smoother's span.
+    Measured on 30 simulated runs without bias (milepost rms): 0.437 m with
+    a 0.5 m window, 0.437 m at 25 m, 0.445 m at 100 m, 1.54 m at 300 m
+    (a quadratic no longer follows the alignment). What is left is the
+    smoother's along-track error at each sample's own time, and with a
+    slowly varying GPS bias, that bias (module notes): no anchor removes it.
     """
     x = np.asarray(x_m, dtype=float)
     y = np.asarray(y_m, dtype=float)
@@ -747,9 +764,9 @@ def anchor_reference(
     # Not passed: a line through the end of the track, extrapolated.
     at_end = abs(s_coarse - s[-1]) <= abs(s_coarse - s[0])
     s_end = s[-1] if at_end else s[0]
-    near = moving & (np.abs(s - s_end) <= window_m)
+    near = moving & (np.abs(s - s_end) <= extrapolation_window_m)
     if np.count_nonzero(near) < 3 or np.ptp(s[near]) < 1.0:
-        near = np.abs(s - s_end) <= window_m
+        near = np.abs(s - s_end) <= extrapolation_window_m
     ds = s[near] - s_end
     cx = np.polyfit(ds, x[near], 1)
     cy = np.polyfit(ds, y[near], 1)
@@ -847,6 +864,8 @@ class SurveyAnchor:
         +1 if mileposts grow with time, -1 if they fall.
     lateral_rms_m
         rms distance of the bias-corrected track from the centreline [m].
+    bias_prior_m
+        Prior rms of the bias per axis that was used [m].
     """
 
     overlap: np.ndarray
@@ -856,6 +875,7 @@ class SurveyAnchor:
     bias_along_std_m: np.ndarray
     direction: int
     lateral_rms_m: float
+    bias_prior_m: float
 
 
 def _smooth_bias(
@@ -913,18 +933,20 @@ def milepost_from_survey(
     survey_milepost_m: np.ndarray,
     *,
     max_lateral_m: float = 10.0,
-    bias_prior_m: float = 1.0,
+    bias_prior_m: float | None = None,
     bias_correlation_s: float = 100.0,
     comparison_interval_s: float = 2.0,
     track_noise_m: float = 0.4,
     min_overlap_m: float = 20.0,
+    observed: np.ndarray | None = None,
 ) -> tuple[np.ndarray, SurveyAnchor] | None:
     """Milepost of every sample from a surveyed centreline (possibly a short stretch).
 
     1. Project the smoothed track onto the centreline; samples within
        ``max_lateral_m`` whose foot lies on the stretch form the overlap.
     2. Estimate the GPS bias b(t) on the overlap: a first-order Gauss-Markov
-       process per axis (rms ``bias_prior_m``, correlation
+       process per axis (rms ``bias_prior_m``; None: estimated from the
+       track's distance to the line, see below; correlation
        ``bias_correlation_s``) observed only across the line, once every
        ``comparison_interval_s`` (the smoothed track's own error,
        ``track_noise_m``, is correlated over a couple of seconds), by an RTS
@@ -937,6 +959,20 @@ def milepost_from_survey(
        beyond the overlap, so that the milepost follows the survey on the
        stretch and continues by integrated distance outside it,
        continuously at its ends.
+
+    The bias level: the track's distance from the line is the cross-track
+    bias plus the smoother's own noise, so with ``bias_prior_m=None`` the
+    prior rms is sqrt(mean(lateral^2) - track_noise^2), clipped to
+    0.1-3 m, assuming the GPS error is as large along the track as across
+    it. A prior much larger than the real bias makes the smoother read noise
+    as along-track bias (measured without bias: 0.57 m rms on the stretch
+    with a fixed 1 m prior against 0.41 m with no survey at all).
+
+    ``observed`` (boolean per sample, default all) marks samples near a fix.
+    Only those are compared with the line: inside a GPS gap the smoothed
+    track is a bridge whose sag on a curve would read as along-track bias
+    (measured: a 6 s gap in a 300 m curved stretch took the along-track bias
+    error from 0.77 to 1.12 m rms).
 
     Returns
     -------
@@ -955,6 +991,8 @@ def milepost_from_survey(
     projection = project_onto_polyline(x, y, sx, sy)
     overlap = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
     use = overlap & moving
+    if observed is not None:
+        use &= np.asarray(observed, dtype=bool)
     if np.count_nonzero(use) < 10 or np.ptp(s[use]) < min_overlap_m:
         return None
     points = np.column_stack([x[use], y[use]])
@@ -964,6 +1002,9 @@ def milepost_from_survey(
     bins = np.floor((t_use - t_use[0]) / comparison_interval_s).astype(np.int64)
     picks = np.flatnonzero(np.diff(np.concatenate([[-1], bins])) != 0)
     bias_time = t_use[picks]
+    if bias_prior_m is None:
+        lateral_ms = float(np.mean(projection.lateral_m[use][picks] ** 2))
+        bias_prior_m = float(np.clip(np.sqrt(max(lateral_ms - track_noise_m**2, 0.0)), 0.1, 3.0))
     bias = np.zeros((picks.size, 2))
     covariance = np.repeat((bias_prior_m**2 * np.eye(2))[None], picks.size, axis=0)
     for _ in range(3):
@@ -1009,6 +1050,7 @@ def milepost_from_survey(
         bias_along_std_m=along_std,
         direction=direction,
         lateral_rms_m=float(np.sqrt(np.mean(feet.lateral_m**2))),
+        bias_prior_m=float(bias_prior_m),
     )
     return milepost, anchor
 
@@ -1020,6 +1062,81 @@ def _moving_average_in_s(s: np.ndarray, values: np.ndarray, width_m: float) -> n
     lo = np.searchsorted(s, s - 0.5 * width_m, side="left")
     hi = np.searchsorted(s, s + 0.5 * width_m, side="right")
     return (cumulative[hi] - cumulative[lo]) / (hi - lo)
+
+
+def milepost_shift_by_correlation(
+    milepost_m: np.ndarray,
+    values: np.ndarray,
+    reference_milepost_m: np.ndarray,
+    reference_values: np.ndarray,
+    *,
+    max_shift_m: float = 5.0,
+    spacing_m: float = 0.05,
+) -> tuple[float, float]:
+    """The milepost shift that best aligns a signal with a surveyed one (e.g. a profile with the trolley's).
+
+    GPS cannot place the samples better than its along-track bias (~1 m),
+    a survey's geometry barely helps on straights, but the vertical profile
+    itself can: the profile estimated from the accelerations and the
+    trolley's profile of the same rail share their shape, so the shift that
+    maximises their correlation is the along-track error of the milepost
+    over the stretch. This is for calibration (where the trolley profile
+    exists), after a first profile has been computed on GPS mileposts.
+
+    Parameters
+    ----------
+    milepost_m, values
+        The signal to align, on its (GPS) mileposts, increasing or decreasing.
+    reference_milepost_m, reference_values
+        The reference signal (e.g. trolley z of the same rail).
+    max_shift_m
+        Largest shift searched [m] (a few times the GPS bias).
+    spacing_m
+        Grid on which both are compared [m]; the peak is refined by a parabola.
+
+    Returns
+    -------
+    shift_m, correlation
+        Add ``shift_m`` to ``milepost_m``; ``correlation`` is the normalised
+        cross-correlation at the peak (near 1: a trustworthy shift).
+
+    Notes
+    -----
+    Band-pass both signals to the wavelengths they share (e.g. EN 13848 D1,
+    3-25 m) before calling: long waves carry baseline differences and short
+    ones noise. The shift is a constant over the compared stretch; the bias
+    wanders by ~0.3 m rms over the 20 s of a 300 m stretch.
+    """
+    m = np.asarray(milepost_m, dtype=float)
+    v = np.asarray(values, dtype=float)
+    rm = np.asarray(reference_milepost_m, dtype=float)
+    rv = np.asarray(reference_values, dtype=float)
+    order, reference_order = np.argsort(m), np.argsort(rm)
+    m, v, rm, rv = m[order], v[order], rm[reference_order], rv[reference_order]
+    finite, reference_finite = np.isfinite(v), np.isfinite(rv)
+    m, v, rm, rv = m[finite], v[finite], rm[reference_finite], rv[reference_finite]
+    lo = max(m[0], rm[0]) + max_shift_m
+    hi = min(m[-1], rm[-1]) - max_shift_m
+    if hi - lo < 10 * max_shift_m:
+        raise ValueError(f"the signals overlap by {hi - lo + 2 * max_shift_m:.1f} m: too little to search shifts of +-{max_shift_m:g} m")
+    grid = np.arange(lo, hi, spacing_m)
+    reference = np.interp(grid, rm, rv)
+    reference = reference - reference.mean()
+    lags = np.arange(-int(round(max_shift_m / spacing_m)), int(round(max_shift_m / spacing_m)) + 1)
+    scores = np.empty(lags.size)
+    for i, lag in enumerate(lags):
+        # values at milepost (g - shift) are at true position g: compare
+        # reference(g) with signal(g - shift).
+        shifted = np.interp(grid - lag * spacing_m, m, v)
+        shifted = shifted - shifted.mean()
+        scores[i] = float(shifted @ reference / (np.linalg.norm(shifted) * np.linalg.norm(reference) + 1e-300))
+    best = int(np.argmax(scores))
+    fraction = 0.0
+    if 0 < best < lags.size - 1:
+        left, centre, right = scores[best - 1 : best + 2]
+        denominator = left - 2 * centre + right
+        fraction = 0.5 * (left - right) / denominator if denominator < 0 else 0.0
+    return float((lags[best] + fraction) * spacing_m), float(scores[best])
 
 
 # ---------------------------------------------------------------------------
@@ -1094,7 +1211,7 @@ def locate(
     standstill_speed_m_per_s: float = STANDSTILL_SPEED_M_PER_S,
     standstill_min_duration_s: float = STANDSTILL_MIN_DURATION_S,
     gap_factor: float = 2.5,
-    bias_prior_m: float = 1.0,
+    bias_prior_m: float | None = None,
     axle_ahead_of_antenna_m: float = 0.0,
 ) -> PositionSolution:
     """Smooth the fixes, evaluate at the samples, and give each sample a milepost.
@@ -1127,7 +1244,9 @@ def locate(
     gap_factor
         Gaps are intervals longer than ``gap_factor`` times the median interval.
     bias_prior_m
-        Expected rms of the slowly varying GPS bias [m] (survey anchoring prior).
+        Expected rms of the slowly varying GPS bias per axis [m] (prior of
+        the survey anchoring); None: estimated from the track's distance to
+        the surveyed line.
     axle_ahead_of_antenna_m
         Distance along the direction of travel from the GPS antenna to the
         instrumented axle [m]; added to the milepost with the direction's sign.
@@ -1214,9 +1333,14 @@ def locate(
             )
             notes.append("survey: trolley.csv has no milepost_m; mileposts computed from the reference point along the rows")
             notes.extend(f"survey: {n}" for n in survey_notes)
+        # Samples near a fix: inside gaps the track is the smoother's bridge.
+        nearest = np.clip(np.searchsorted(track.time_s, sample_time_s), 1, max(track.time_s.size - 1, 1))
+        to_fix = np.minimum(np.abs(sample_time_s - track.time_s[nearest - 1]), np.abs(track.time_s[np.minimum(nearest, track.time_s.size - 1)] - sample_time_s))
+        nominal = float(np.median(np.diff(track.time_s))) if track.time_s.size > 1 else 0.2
+        observed = to_fix <= max(0.5, 1.5 * nominal)
         result = milepost_from_survey(
             sample_time_s, position[:, 0], position[:, 1], distance, moving,
-            survey_x_m, survey_y_m, survey_milepost_m, bias_prior_m=bias_prior_m,
+            survey_x_m, survey_y_m, survey_milepost_m, bias_prior_m=bias_prior_m, observed=observed,
         )
         if result is None:
             notes.append("survey: the GPS track does not overlap the surveyed centreline; milepost from the reference point alone")
@@ -1228,7 +1352,7 @@ def locate(
                 f"(track {survey_anchor.lateral_rms_m:.2f} m rms from the line after removing a GPS bias of "
                 f"{np.sqrt(np.mean(np.sum(survey_anchor.bias_m**2, axis=1))):.2f} m rms; along-track bias known to "
                 f"{survey_anchor.bias_along_std_m.min():.2f}-{survey_anchor.bias_along_std_m.max():.2f} m, "
-                f"prior {bias_prior_m:g} m); continued by integrated distance outside it"
+                f"prior {survey_anchor.bias_prior_m:.2f} m); continued by integrated distance outside it"
             )
             wanted = _travel_sign(travel)
             if travel_given and wanted != survey_anchor.direction:
@@ -1251,7 +1375,7 @@ def locate(
             notes.append(
                 f"milepost: from the reference point, passed at s = {reference_anchor.distance_at_reference_m:.1f} m "
                 f"({reference_anchor.lateral_offset_m:.2f} m from the track; fit over {reference_anchor.points_used} samples); "
-                "the GPS bias at the passage (~1 m) is in every milepost"
+                "each milepost carries the along-track GPS bias of its moment (typically ~1 m), which no anchor removes"
             )
         else:
             notes.append(

@@ -86,7 +86,7 @@ def locate_samples(
     crs: str | None = None,
     axle_ahead_of_antenna_m: float = 0.0,
     max_gap_s: float = 30.0,
-    bias_prior_m: float = 1.0,
+    bias_prior_m: float | None = None,
 ) -> SamplePositions:
     """Position, speed and milepost of every accelerometer sample of ``run``.
 
@@ -110,7 +110,8 @@ def locate_samples(
         bridges shorter ones and reports them).
     bias_prior_m
         Expected rms of the slowly varying GPS bias per coordinate [m], used
-        when tying the track to a survey.
+        when tying the track to a survey; None (default): estimated from the
+        track's distance to the surveyed line.
 
     Returns
     -------

@@ -12,14 +12,18 @@ correlated over 100 s says little about its rms.
 
 Figures measured when the tests were written (printed with -s):
 
-* speed, exact fixes: max relative error 0.2 % above 3 m/s; noisy fixes:
-  0.19 m/s rms, mean error < 0.01 m/s; eq. (1) on noisy fixes: ~10 m/s rms.
+* speed, exact fixes: max relative error 0.18 % above 3 m/s; noisy fixes:
+  0.19 m/s rms, mean error +0.007 m/s; eq. (1) on noisy fixes: 10 m/s rms.
 * distance travelled over 2249 m: naive sum between fixes +53 %, smoother
-  +0.0-0.2 %.
-* milepost, 20 seeds: (a) short curved survey (300 m): 0.87 m rms on the
-  stretch; (b) reference point only: 1.10 m rms over the run, of which all
-  but 0.45 m rms is the along-track GPS bias at each sample's time; no bias
-  at all: 0.40 m rms.
+  +0.06 %; an 18.5 s stop adds at most 0.2 m (4.3 m without standstill
+  handling).
+* milepost, 20 seeds, bias 1 m rms per axis: (a) 300 m survey on a curve:
+  0.86 m rms on the stretch (0.91 m over the run; over 100 other seeds
+  0.94 +- 0.05 m, so the 1 m target is met narrowly); (b) reference point only:
+  1.08 m rms, of which 1.01 m is the along-track GPS bias at each sample's
+  time and 0.43 m the rest; without bias 0.39 m. A profile alignment with
+  the trolley brings the stretch to 0.54 m. 0.1 s latency: 1.95 m
+  uncorrected, 0.79 m corrected (0.79 m without latency).
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import numpy as np
 import pytest
 
 from model import positioning as mp
-from tests.helpers.positioning_sim import build_alignment, simulate_run
+from tests.helpers.positioning_sim import simulate_run
 
 SURVEY_STRETCH_M = (950.0, 1250.0)  # alignment chainage: R = 300 m arc, clothoid, straight
 STRAIGHT_STRETCH_M = (1300.0, 1600.0)
@@ -363,15 +367,17 @@ def test_milepost_with_a_short_curved_survey_is_under_one_metre_rms():
         f"the along-track bias alone would give {rms_bias:.2f} m; along-track bias posterior std {np.mean(along_std):.2f} m"
     )
     assert rms_on < 1.0
-    # The curve made part of the along-track bias observable.
+    # The curve made part of the along-track bias observable, but only a
+    # little of it (0.86 against 0.90 m): the bias wanders ~0.6 m in the
+    # 20 s the tram spends on the stretch, and a 6 s dropout falls in it.
     assert rms_on < rms_bias
     assert np.mean(along_std) < 0.8
 
 
 def test_along_track_bias_is_not_observable_on_a_straight_survey():
     sim = simulate_run(201)
-    curve = locate_sim(sim, survey=SURVEY_STRETCH_M).survey_anchor
-    straight = locate_sim(sim, survey=STRAIGHT_STRETCH_M).survey_anchor
+    curve = locate_sim(sim, survey=SURVEY_STRETCH_M, bias_prior_m=1.0).survey_anchor
+    straight = locate_sim(sim, survey=STRAIGHT_STRETCH_M, bias_prior_m=1.0).survey_anchor
     # Posterior std of the along-track bias: the prior (1 m) on a straight,
     # reduced where the line turns.
     assert np.min(straight.bias_along_std_m) > 0.9
@@ -541,7 +547,6 @@ def test_locate_samples_binds_a_run_and_logs_the_pipeline():
 
 
 def test_locate_samples_on_the_handmade_run():
-    from tests.unit.test_geodesy import GRID_FILE  # noqa: F401  (the grid must be shipped)
     from trackcal.positioning import locate_samples
     from trackcal.runio import read_run
     from pathlib import Path
@@ -566,3 +571,56 @@ def test_locate_samples_rejects_a_gap_too_long_to_bridge():
     run = _run_from_sim(sim)
     with pytest.raises(InputError, match=r"gps.csv, column 't', row \d+: a gap of 40"):
         locate_samples(run)
+
+
+def test_profile_correlation_recovers_a_known_milepost_shift():
+    # A rail profile (band-limited random, D1 wavelengths) on the trolley's
+    # mileposts, and the same profile as the chain would give it on GPS
+    # mileposts that are 0.83 m off, with noise: the shift comes back.
+    rng = np.random.default_rng(11)
+    wavelengths = rng.uniform(3.0, 25.0, 40)
+    phases = rng.uniform(0, 2 * np.pi, 40)
+    amplitudes = rng.uniform(0.2, 1.0, 40)
+
+    def profile(position_m):
+        return np.sum(amplitudes[:, None] * np.sin(2 * np.pi * position_m[None, :] / wavelengths[:, None] + phases[:, None]), axis=0)
+
+    trolley_m = np.arange(40000.0, 40300.0, 0.5) + rng.uniform(-0.1, 0.1, 600)
+    true_position = np.arange(39990.0, 40310.0, 0.15)
+    gps_milepost = true_position - 0.83  # GPS places the samples 0.83 m short
+    measured = profile(true_position) + 0.1 * rng.standard_normal(true_position.size)
+    shift, correlation = mp.milepost_shift_by_correlation(gps_milepost, measured, trolley_m, profile(trolley_m))
+    assert shift == pytest.approx(0.83, abs=0.02)
+    assert correlation > 0.95
+    # Both directions: the same signal recorded travelling the other way.
+    shift_back, _ = mp.milepost_shift_by_correlation(gps_milepost[::-1], measured[::-1], trolley_m, profile(trolley_m))
+    assert shift_back == pytest.approx(shift, abs=1e-9)
+
+
+def test_profile_alignment_brings_the_surveyed_stretch_below_the_gps_bias():
+    # On the simulated runs, a rail profile seen at the GPS mileposts and the
+    # trolley's profile of the stretch: one shift per run removes the mean
+    # along-track bias over the stretch; its wander within the ~20 s on the
+    # stretch and the smoother's floor remain.
+    rng = np.random.default_rng(11)
+    wavelengths, phases, amplitudes = rng.uniform(3.0, 25.0, 40), rng.uniform(0, 2 * np.pi, 40), rng.uniform(0.2, 1.0, 40)
+
+    def profile(position_m):
+        return np.sum(amplitudes[:, None] * np.sin(2 * np.pi * position_m[None, :] / wavelengths[:, None] + phases[:, None]), axis=0)
+
+    before, after = [], []
+    for seed in range(200, 210):
+        sim = simulate_run(seed)
+        solution = locate_sim(sim, survey=SURVEY_STRETCH_M)
+        on = (sim.true_path_s_m >= SURVEY_STRETCH_M[0]) & (sim.true_path_s_m <= SURVEY_STRETCH_M[1]) & solution.moving
+        _, _, trolley_milepost = sim.survey(*SURVEY_STRETCH_M)
+        shift, correlation = mp.milepost_shift_by_correlation(
+            solution.milepost_m[on], profile(sim.true_milepost_m[on]), trolley_milepost, profile(trolley_milepost)
+        )
+        assert correlation > 0.8
+        error = (solution.milepost_m - sim.true_milepost_m)[on]
+        before.append(np.mean(error**2))
+        after.append(np.mean((error + shift) ** 2))
+    rms_before, rms_after = float(np.sqrt(np.mean(before))), float(np.sqrt(np.mean(after)))
+    print(f"\nprofile alignment on the surveyed stretch: {rms_before:.2f} m -> {rms_after:.2f} m rms")
+    assert rms_after < 0.6 < rms_before
