@@ -22,6 +22,7 @@ import struct
 import subprocess
 import sys
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -277,7 +278,10 @@ def test_missing_grid_is_reported_with_the_helmert_used(tmp_path):
         "x, y, info = wgs84_to_survey([-0.1], [38.55])\n"
         "print(info.grid_used, '|', info.description, '|', info.warning)\n"
     ) % str(tmp_path)
-    output = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, check=True).stdout
+    repository = Path(__file__).resolve().parents[2]
+    output = subprocess.run(
+        [sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, check=True, cwd=repository
+    ).stdout
     grid_used, description, warning = [part.strip() for part in output.split("|")]
     assert grid_used == "False" and "(28)" in description
     assert "es_ign_SPED2ETV2.tif" in warning
