@@ -331,7 +331,9 @@ def optuna_storage(url: str | None, *, shared: bool = False) -> Any:
 
     SQLite gets a write-ahead log and a 60 s lock timeout (several processes
     write to one file; WAL halves the time per trial, measured). PostgreSQL
-    and other servers need the extra ``postgres``. With ``shared=True`` an
+    and other servers need the extra ``postgres``; PostgreSQL sessions run
+    with ``synchronous_commit=off`` (a server crash may lose the last
+    trials, which are then run again; it cannot corrupt the study). With ``shared=True`` an
     RDB storage records heartbeats, so that trials of a worker that died are
     failed and re-queued (same parameters) by the surviving workers.
 
@@ -366,14 +368,21 @@ def optuna_storage(url: str | None, *, shared: bool = False) -> Any:
 
         storage.engine.dispose()  # pooled connections predate the pragmas
         return storage
-    kwargs: dict[str, Any] = {"engine_kwargs": {"pool_pre_ping": True}}
+    engine_kwargs: dict[str, Any] = {"pool_pre_ping": True}
+    if url.startswith("postgresql+"):
+        # An Optuna storage commits many small transactions per trial; not waiting
+        # for each to reach the disk makes a trial 2.7x faster (136 -> 50 ms,
+        # measured). A server crash may then lose the last trials, never corrupt.
+        engine_kwargs["connect_args"] = {"options": "-c synchronous_commit=off"}
+    kwargs: dict[str, Any] = {"engine_kwargs": engine_kwargs}
     if shared:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            retry = optuna.storages.RetryFailedTrialCallback(max_retry=3)
-            return optuna.storages.RDBStorage(
-                url, heartbeat_interval=10, grace_period=40, failed_trial_callback=retry, **kwargs
-            )
+            if hasattr(optuna.storages, "RetryHeartbeatStaleTrialCallback"):  # Optuna >= 4.9
+                kwargs["heartbeat_stale_trial_callback"] = optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3)
+            else:  # pragma: no cover - older Optuna
+                kwargs["failed_trial_callback"] = optuna.storages.RetryFailedTrialCallback(max_retry=3)
+            return optuna.storages.RDBStorage(url, heartbeat_interval=10, grace_period=40, **kwargs)
     return optuna.storages.RDBStorage(url, **kwargs)
 
 
@@ -416,8 +425,8 @@ def _check_storage(url: str | None) -> None:
     _dispose(storage)
 
 
-def _derived_seed(seed: int, number: int) -> int:
-    digest = hashlib.sha256(f"trackcal-trial-seed:{seed}:{number}".encode()).digest()
+def _derived_seed(seed: int, number: int, name: str = "") -> int:
+    digest = hashlib.sha256(f"trackcal-trial-seed:{seed}:{number}:{name}".encode()).digest()
     return int.from_bytes(digest[:4], "little")
 
 
@@ -428,9 +437,11 @@ def make_sampler(kind: str, seed: int) -> Any:
     study, so a study that is interrupted and continued in a new process
     (the stream starts again) makes other trials than one that ran through.
     This sampler hands each trial to a fresh sampler of the given kind seeded
-    with a hash of (``seed``, trial number): continuing a study then gives
-    the same trials, and :func:`open_study` re-runs an interrupted trial
-    under its own number.
+    with a hash of (``seed``, trial number), and each independently sampled
+    parameter to one seeded with (``seed``, trial number, name): continuing
+    a study then gives the same trials, and :func:`open_study` re-runs an
+    interrupted trial under its own number, its stored parameters kept and
+    the missing ones drawn as before.
 
     Parameters
     ----------
@@ -490,7 +501,10 @@ def _trial_seeded_sampler_class() -> Any:
             return self._for(trial).sample_relative(study, trial, search_space)
 
         def sample_independent(self, study: Any, trial: Any, param_name: str, param_distribution: Any) -> Any:
-            return self._for(trial).sample_independent(study, trial, param_name, param_distribution)
+            # One stream per parameter: a trial re-run after a kill, with some
+            # parameters already stored, draws the others as the first run did.
+            sampler = self._factory(_derived_seed(self._seed, trial.number, param_name))
+            return sampler.sample_independent(study, trial, param_name, param_distribution)
 
         def before_trial(self, study: Any, trial: Any) -> None:
             self._for(trial).before_trial(study, trial)
@@ -1323,19 +1337,28 @@ def _mp_context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
-def _worker_initialiser() -> None:
-    """In each pool worker: die with the parent (a killed sweep leaves no orphans), quiet Optuna."""
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            import ctypes
-            import signal
+def _worker_initialiser(driver_pid: int) -> None:
+    """In each pool worker: die with the driver (a killed sweep leaves no orphans); quiet Optuna.
 
-            libc = ctypes.CDLL(None, use_errno=True)
-            pr_set_pdeathsig = 1
-            libc.prctl(pr_set_pdeathsig, signal.SIGKILL)
-            if os.getppid() == 1:  # the parent died before prctl took effect
-                os._exit(1)
+    A worker of a killed driver would otherwise finish its case (writing to
+    the study that the resumed sweep is continuing) and then wait forever:
+    a forkserver worker's parent is the fork server, which lives as long as
+    its children, and the call queue never reports end of file because every
+    worker holds its writing end. So a thread watches the driver's pid.
+    """
     _quiet_optuna()
+
+    def watch() -> None:
+        while True:
+            try:
+                os.kill(driver_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:  # pragma: no cover - pid reused by another user's process
+                os._exit(1)
+            time.sleep(0.1)
+
+    threading.Thread(target=watch, name="trackcal-driver-watch", daemon=True).start()
 
 
 def run_sweep(
@@ -1484,7 +1507,12 @@ def _run_in_pool(
     if context.get_start_method() == "forkserver":
         # Workers fork from a server that has already imported the heavy modules.
         context.set_forkserver_preload(["trackcal.sweep", runner.partition(":")[0]])
-    pool = ProcessPoolExecutor(max_workers=min(jobs, len(jobs_list)), mp_context=context, initializer=_worker_initialiser)
+    pool = ProcessPoolExecutor(
+        max_workers=min(jobs, len(jobs_list)),
+        mp_context=context,
+        initializer=_worker_initialiser,
+        initargs=(os.getpid(),),
+    )
     futures = {pool.submit(execute_case, job, runner): job["case_id"] for job in jobs_list}
     try:
         pending = set(futures)
