@@ -97,7 +97,7 @@ from __future__ import annotations
 
 import difflib
 from dataclasses import dataclass, field, fields
-from typing import Any, Iterable, Literal, Mapping, Protocol, Sequence
+from typing import Any, Callable, Iterable, Literal, Mapping, Protocol, Sequence
 
 import numpy as np
 import scipy.fft
@@ -124,6 +124,8 @@ __all__ = [
     "correct_displacement",
     "paper_profile",
     "rail_profiles",
+    "SpectrumOperator",
+    "spectrum_operator",
     "mean_speed_h1_error",
 ]
 
@@ -785,9 +787,33 @@ def assemble_windows(gridded: GriddedDisplacement, windows: Sequence[SpectralWin
     return out
 
 
+#: A wavenumber-domain correction other than the paper's: called as
+#: ``operator(spectrum, wavenumber_rad_per_m, speed_m_per_s)`` on a window's
+#: rfft spectrum (numpy convention) and returning the rail-profile spectrum.
+SpectrumOperator = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
+
+
+def spectrum_operator(
+    correction: "FilterParameters | SpectrumOperator",
+    vehicle: VehicleParameters | None,
+    smoothing_width_rad_per_m: float | None = None,
+) -> SpectrumOperator:
+    """The correction of one rail as a spectrum operator.
+
+    ``FilterParameters`` give the paper's ``H1(v k) L(k) P(k)`` through
+    :func:`model.spectral.correct_spectrum`; a callable is used as it is
+    (it carries its own vehicle model).
+    """
+    if isinstance(correction, FilterParameters):
+        return lambda spectrum, k, speed: correct_spectrum(spectrum, k, speed, correction, vehicle, smoothing_width_rad_per_m)
+    if callable(correction):
+        return correction
+    raise TypeError(f"a correction must be FilterParameters or a spectrum operator, got {type(correction).__name__}")
+
+
 def correct_displacement(
     gridded: GriddedDisplacement,
-    filter_parameters: FilterParameters,
+    filter_parameters: "FilterParameters | SpectrumOperator",
     vehicle: VehicleParameters | None,
     options: ChainOptions | None = None,
 ) -> np.ndarray:
@@ -796,20 +822,15 @@ def correct_displacement(
     Exactly ``forward_parts`` (through :func:`model.spectral.correct_spectrum`)
     applied to each window of :func:`spectral_windows` at the window's mean
     speed, inverse-transformed and assembled. ``vehicle=None`` skips H1.
+    ``filter_parameters`` may instead be a :data:`SpectrumOperator` (another
+    model variant), applied to the same windows.
     """
     options = options or ChainOptions()
     if options.mode != "spatial":
         raise ValueError("correct_displacement works on the milepost grid (mode='spatial'); mode='paper' corrects in time: use paper_profile")
+    operator = spectrum_operator(filter_parameters, vehicle, options.smoothing_width_rad_per_m)
     windows = spectral_windows(gridded, options)
-    values = [
-        window_values(
-            w,
-            correct_spectrum(
-                w.spectrum, w.wavenumber_rad_per_m, w.speed_m_per_s, filter_parameters, vehicle, options.smoothing_width_rad_per_m
-            ),
-        )
-        for w in windows
-    ]
+    values = [window_values(w, operator(w.spectrum, w.wavenumber_rad_per_m, w.speed_m_per_s)) for w in windows]
     return assemble_windows(gridded, windows, values)
 
 
@@ -932,7 +953,7 @@ def rail_profiles(
     specs: Sequence[ChannelLike] | Sequence[tuple[str, int, str]],
     milepost_m: np.ndarray,
     speed_m_per_s: np.ndarray,
-    filters: Mapping[str, FilterParameters],
+    filters: Mapping[str, "FilterParameters | SpectrumOperator"],
     vehicle: VehicleParameters,
     options: ChainOptions | None = None,
 ) -> ProfileResult:
@@ -952,7 +973,8 @@ def rail_profiles(
     speed_m_per_s
         Speed at each sample [m/s].
     filters
-        Filter and phase parameters per rail.
+        Filter and phase parameters per rail, or per rail a
+        :data:`SpectrumOperator` of another model variant (spatial mode).
     vehicle
         Quarter-bogie parameters (``wheelbase_m`` places the trailing axle).
     options
@@ -998,6 +1020,8 @@ def rail_profiles(
             profile = correct_displacement(gridded, filters[spec.rail], vehicle, options) if gridded.milepost_m.size else gridded.displacement_m
             gridded_x1[spec.name] = gridded
         else:
+            if not isinstance(filters[spec.rail], FilterParameters):
+                raise ValueError("mode='paper' corrects in time with the paper's L(k), P(k): it needs FilterParameters, not another variant")
             gridded = paper_profile(time_s, data, milepost_m, speed, filters[spec.rail], vehicle, options, offset_along_travel_m=offset)
             profile = gridded.displacement_m
         per_channel_grid[spec.name] = gridded

@@ -1,0 +1,70 @@
+"""`trackcal process` end to end on run folders written by hand to the format."""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from model.bands import EN13848_BANDS, bandpass
+from trackcal.cli import main
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+HANDMADE = DATA / "runs" / "handmade"
+UNITY = DATA / "params" / "unity_filter.yaml"
+
+
+def test_process_recovers_the_handmade_profile(tmp_path):
+    # The handmade accelerations are v^2 z''(s) of its trolley profile (axle-box on the rail):
+    # with a neutral filter the chain must give the trolley profile back in D1.
+    out = tmp_path / "out"
+    assert main(["process", str(HANDMADE), "--params", str(UNITY), "--out", str(out)]) == 0
+    profile = pd.read_csv(out / "profile.csv")
+    assert list(profile.columns) == ["milepost_m", "z_left_mm", "z_right_mm"]
+    assert np.allclose(np.diff(profile.milepost_m), 0.25)
+    trolley = pd.read_csv(HANDMADE / "trolley.csv")
+    inside = (profile.milepost_m > trolley.milepost_m.min() + 20) & (profile.milepost_m < trolley.milepost_m.max() - 20)
+    for rail in ("left", "right"):
+        truth = np.interp(profile.milepost_m[inside], trolley.milepost_m, trolley[f"z_{rail}_mm"])
+        estimate = profile[f"z_{rail}_mm"][inside].to_numpy()
+        a = bandpass(estimate, 0.25, EN13848_BANDS["D1"])
+        b = bandpass(truth, 0.25, EN13848_BANDS["D1"])
+        assert np.corrcoef(a, b)[0, 1] > 0.99
+        assert np.sqrt(np.mean((a - b) ** 2)) < 0.1 * np.std(b)
+    defects = pd.read_csv(out / "defects.csv")
+    assert list(defects.columns) == ["rail", "kind", "start_m", "end_m", "peak_milepost_m", "value_mm", "limit_mm"]
+    log = (out / "processing-log.txt").read_text()
+    assert "es_ign_SPED2ETV2.tif" in log and "GPS gaps bridged: 1" in log and "km/h" in log
+
+
+def test_process_with_paper_parameters_by_default(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["process", str(HANDMADE), "--out", str(out)]) == 0
+    assert "Table 2" in capsys.readouterr().out
+    assert "Table 3" in (out / "processing-log.txt").read_text()
+
+
+@pytest.mark.parametrize("case", ["missing_accel_csv", "gps_empty", "yaml_unknown_key_typo"])
+def test_process_bad_run_writes_nothing(tmp_path, capsys, case):
+    bad = DATA / "bad_runs" / case
+    assert bad.is_dir(), f"test corpus lacks {case}"
+    out = tmp_path / "out"
+    assert main(["process", str(bad), "--out", str(out)]) != 0
+    assert not out.exists()
+    error = capsys.readouterr().err
+    assert "error" in error and str(bad.name) in error
+
+
+def test_process_error_mid_way_leaves_existing_folder_untouched(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("user file")
+    import trackcal.pipeline as pipeline
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(pipeline, "write_defects_csv", broken)
+    with pytest.raises(RuntimeError):
+        main(["process", str(HANDMADE), "--out", str(out)])
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]

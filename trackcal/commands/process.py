@@ -1,0 +1,56 @@
+"""``trackcal process RUN [--params FILE] --out DIR``: profiles, defects and a processing log."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "process",
+        help="vertical rail profiles and NRV defects from a run folder",
+        description=(
+            "Process a run folder (format run/1): GPS to milepost, double integration with baseline "
+            "correction, L(k) and P(k), quarter-bogie inversion. Writes DIR/profile.csv, DIR/defects.csv and "
+            "DIR/processing-log.{txt,json}; on an error nothing is written and the exit status is non-zero."
+        ),
+    )
+    parser.add_argument("run", type=Path, help="run folder (or its run.yaml)")
+    parser.add_argument("--params", type=Path, default=None, metavar="FILE",
+                        help="parameter file (calibrated, or a shipped set); default: the paper's Table 2 and Table 3")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s] (default 0)")
+    parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H",
+                        help="line speed for the NRV variation limit [km/h] (default: the run's highest speed)")
+    parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="output grid spacing [m]")
+    parser.add_argument("--leading-axle-only", action="store_true", help="do not fuse the trailing axle")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from model.chain import ChainOptions
+    from trackcal.pipeline import ProcessingOptions, process_run, resolve_parameters, write_outputs
+    from trackcal.runio import read_run
+
+    run_data = read_run(args.run)
+    parameters = resolve_parameters(run_data, args.params)
+    options = ProcessingOptions(
+        chain=ChainOptions(grid_spacing_m=args.grid_spacing, fuse_axles=not args.leading_axle_only,
+                           smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
+        latency_s=args.latency,
+        line_speed_km_per_h=args.line_speed,
+    )
+    result = process_run(run_data, parameters, options)
+    paths = write_outputs(result, run_data, args.out)
+    counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in ("left", "right")}
+    print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
+    print(f"milepost {result.milepost_m[0]:.1f} to {result.milepost_m[-1]:.1f} m, "
+          f"NRV defects: left {counts['left']}, right {counts['right']}")
+    for note in result.notes:
+        if note.lower().startswith(("warning", "no ", "missing")):
+            print(f"note: {note}")
+    print(f"wrote {paths['profile']}, {paths['defects']}, {paths['log_text']}")
+    return 0

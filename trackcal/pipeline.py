@@ -1,0 +1,300 @@
+"""The processing chain on a run folder: accelerations and GPS in, rail profiles,
+defects and a processing log out.
+
+This module binds the pure pieces together (positioning, :mod:`model.chain`,
+:mod:`model.defects`); :func:`write_outputs` is the only place that writes.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from model.chain import ChainOptions, ProfileResult, SpectrumOperator, rail_profiles, spectrum_operator
+from model.defects import Defect, NrvLimits, find_defects
+from model.parameters import VehicleParameters
+from trackcal import __version__
+from trackcal.atomic import atomic_output_dir, run_sha256
+from trackcal.paramfile import CalibratedParameters, load_parameter_set, paper_parameters
+from trackcal.paths import DATA_DIR
+from trackcal.positioning import SamplePositions, locate_samples
+from trackcal.run import Run
+from trackcal.runio import write_defects_csv, write_profile_csv
+
+__all__ = [
+    "ProcessingOptions",
+    "ProcessingResult",
+    "process_run",
+    "write_outputs",
+    "load_nrv_limits",
+    "resolve_parameters",
+    "rail_corrections",
+]
+
+RAILS = ("left", "right")
+NRV_LIMITS_FILE = DATA_DIR / "standards" / "nrv_7-3-5-5.yaml"
+
+
+@dataclass(frozen=True)
+class ProcessingOptions:
+    """Options of :func:`process_run`.
+
+    Parameters
+    ----------
+    chain
+        Options of the signal chain (grid, baseline degree, mode, fusion).
+    latency_s
+        GPS latency: fixes are reported this late [s].
+    gps_noise_m
+        Standard deviation of the GPS noise assumed by the smoother [m].
+    line_speed_km_per_h
+        Line speed that selects the NRV variation limit [km/h]; ``None``
+        takes the highest speed of the run.
+    nrv_limits
+        NRV 7-3-5.5 limits; ``None`` loads ``data/standards/nrv_7-3-5-5.yaml``.
+    """
+
+    chain: ChainOptions = field(default_factory=ChainOptions)
+    latency_s: float = 0.0
+    gps_noise_m: float = 2.0
+    line_speed_km_per_h: float | None = None
+    nrv_limits: NrvLimits | None = None
+
+
+@dataclass
+class ProcessingResult:
+    """Everything :func:`process_run` found, ready to be written or inspected."""
+
+    milepost_m: np.ndarray
+    z_mm: dict[str, np.ndarray | None]
+    defects: list[Defect]
+    positions: SamplePositions
+    profiles: ProfileResult
+    parameters: CalibratedParameters
+    vehicles: dict[str, VehicleParameters]
+    parameter_source: str
+    line_speed_km_per_h: float
+    nrv_limits: NrvLimits
+    notes: list[str]
+
+    def log(self, run: Run) -> dict[str, Any]:
+        """The processing log as a JSON-ready mapping."""
+        speed = self.positions.speed_m_per_s[self.positions.moving] if np.any(self.positions.moving) else np.array([0.0])
+        info = self.positions.transform_info
+        return {
+            "trackcal_version": __version__,
+            "python": platform.python_version(),
+            "run": {"name": run.metadata.name, "path": str(run.path) if run.path else None},
+            "parameters": {
+                "source": self.parameter_source,
+                "variant": self.parameters.variant,
+                "smoothing_width_rad_per_m": self.parameters.smoothing_width_rad_per_m,
+                "rails": {rail: dict(p.values) for rail, p in self.parameters.rails.items()},
+                "phase_convention": "paper (Table 2 convention; converted to numpy's internally)",
+                "vehicle": {rail: v.as_dict() for rail, v in self.vehicles.items()},
+                "vehicle_defaulted_from_table3": list(run.metadata.vehicle_defaulted),
+                "provenance": self.parameters.provenance,
+            },
+            "crs": {
+                "survey_crs": run.metadata.survey_crs,
+                "operation": getattr(info, "description", None),
+                "stated_accuracy_m": getattr(info, "accuracy_m", None),
+                "pipeline": getattr(info, "definition", None),
+                "grid_used": getattr(info, "grid_used", None),
+            },
+            "gps_gaps": [
+                {"start_s": float(g.start_s), "end_s": float(g.end_s), "duration_s": float(g.duration_s)}
+                for g in self.positions.gaps
+            ],
+            "speed_m_per_s": {"min_moving": float(speed.min()), "max": float(speed.max()), "mean_moving": float(speed.mean())},
+            "milepost_range_m": [float(np.nanmin(self.milepost_m)), float(np.nanmax(self.milepost_m))],
+            "line_speed_km_per_h": self.line_speed_km_per_h,
+            "nrv_limits": self.nrv_limits.__dict__,
+            "defect_count": {rail: sum(1 for d in self.defects if d.rail == rail) for rail in RAILS},
+            "notes": list(self.notes),
+        }
+
+
+def load_nrv_limits(path: str | Path = NRV_LIMITS_FILE) -> NrvLimits:
+    """NRV 7-3-5.5 limits from a YAML file (its ``limits`` block)."""
+    with open(path, encoding="utf-8") as handle:
+        document = yaml.safe_load(handle)
+    return NrvLimits.from_dict(document["limits"])
+
+
+def resolve_parameters(run: Run, params: str | Path | None) -> CalibratedParameters:
+    """The parameter set to process ``run`` with: a file, or the paper's Table 2 and 3."""
+    if params is None:
+        return paper_parameters()
+    return load_parameter_set(params)
+
+
+def rail_corrections(
+    run: Run, parameters: CalibratedParameters
+) -> tuple[dict[str, SpectrumOperator], dict[str, VehicleParameters], list[str]]:
+    """Per rail: the spectrum operator, the vehicle it inverts, and notes.
+
+    The vehicle of a rail is the parameter file's (calibrated k1, c2) where it
+    has one, else the run's (run.yaml, Table 3 for what run.yaml leaves out).
+    A calibrated GPS position offset is applied only to the very run it was
+    calibrated on (same data hash): it is that run's GPS bias, not a property
+    of the line or the vehicle.
+    """
+    from calib.variants import apply_variant
+
+    notes: list[str] = []
+    same_run = False
+    calibrated_hash = parameters.provenance.get("data_sha256") if parameters.provenance else None
+    if calibrated_hash and run.path is not None:
+        same_run = calibrated_hash == run_sha256(run.path)
+    operators: dict[str, SpectrumOperator] = {}
+    vehicles: dict[str, VehicleParameters] = {}
+    for rail in sorted({c.rail for c in run.metadata.accelerometers.channels}):
+        if rail not in parameters.rails:
+            raise ValueError(f"the parameter set has no block for the {rail} rail (it has: {', '.join(parameters.rails) or 'none'})")
+        rail_parameters = parameters.rails[rail]
+        vehicle = parameters.vehicle_for(rail, None) or run.metadata.vehicle
+        # the bogie geometry is the run's, whatever the parameter file was calibrated on
+        vehicle = vehicle.replace(wheelbase_m=run.metadata.vehicle.wheelbase_m)
+        vehicles[rail] = vehicle
+        offset = float(rail_parameters.position_offset_m) if same_run else 0.0
+        if rail_parameters.position_offset_m and not same_run:
+            notes.append(
+                f"{rail} rail: calibrated position offset {rail_parameters.position_offset_m:+.2f} m not applied "
+                "(it is the GPS bias of the calibration run, and this is another run)"
+            )
+        if parameters.variant == "paper" and offset == 0.0:
+            operators[rail] = spectrum_operator(rail_parameters.filter, vehicle, parameters.smoothing_width_rad_per_m)
+        else:
+            operators[rail] = _variant_operator(apply_variant, parameters, rail_parameters.values, vehicle, offset)
+    return operators, vehicles, notes
+
+
+def _variant_operator(apply_variant, parameters, values, vehicle, offset) -> SpectrumOperator:
+    def operator(spectrum, k, speed):
+        return apply_variant(spectrum, k, speed, parameters.variant, values, vehicle, parameters.smoothing_width_rad_per_m, offset)
+
+    return operator
+
+
+def process_run(
+    run: Run,
+    parameters: CalibratedParameters,
+    options: ProcessingOptions | None = None,
+) -> ProcessingResult:
+    """Accelerations and GPS of a run to the vertical profile of each rail.
+
+    Parameters
+    ----------
+    run
+        A run read by :func:`trackcal.runio.read_run`.
+    parameters
+        Parameter set (:func:`resolve_parameters`): variant, per-rail values,
+        vehicle, smoothing width.
+    options
+        Processing options.
+
+    Returns
+    -------
+    ProcessingResult
+    """
+    options = options or ProcessingOptions()
+    parameter_source = str(parameters.source) if parameters.source else f"{parameters.kind} parameters"
+    if parameters.kind == "paper":
+        parameter_source = "the paper's Table 2 (filter) and Table 3 (vehicle)"
+    notes: list[str] = [f"parameters: {parameter_source}, variant {parameters.variant}"]
+    if run.metadata.vehicle_defaulted:
+        notes.append("run.yaml gives no " + ", ".join(run.metadata.vehicle_defaulted) + ": Table 3 values used")
+    operators, vehicles, correction_notes = rail_corrections(run, parameters)
+    notes.extend(correction_notes)
+    positions = locate_samples(run, latency_s=options.latency_s, gps_noise_m=options.gps_noise_m)
+    notes.extend(positions.notes)
+    profiles = rail_profiles(
+        run.accel.time_s,
+        run.accel.channels,
+        run.metadata.accelerometers.channels,
+        positions.milepost_m,
+        positions.speed_m_per_s,
+        operators,
+        run.metadata.vehicle,
+        options.chain,
+    )
+    notes.extend(profiles.notes)
+    limits = options.nrv_limits or load_nrv_limits()
+    line_speed = options.line_speed_km_per_h
+    if line_speed is None:
+        line_speed = float(np.max(positions.speed_m_per_s) * 3.6)
+        notes.append(f"line speed for the NRV variation limit taken as the run's highest speed, {line_speed:.0f} km/h")
+    z_mm: dict[str, np.ndarray | None] = {}
+    defects: list[Defect] = []
+    for rail in RAILS:
+        z = profiles.z_m.get(rail)
+        if z is None or not np.any(np.isfinite(z)):
+            z_mm[rail] = None
+            notes.append(f"{rail} rail: no channel gave a profile; its column is empty (NaN)")
+            continue
+        z_mm[rail] = 1000.0 * z
+        defects.extend(find_defects(profiles.milepost_m, z_mm[rail], rail, limits, line_speed))
+    return ProcessingResult(
+        milepost_m=profiles.milepost_m,
+        z_mm=z_mm,
+        defects=defects,
+        positions=positions,
+        profiles=profiles,
+        parameters=parameters,
+        vehicles=vehicles,
+        parameter_source=parameter_source,
+        line_speed_km_per_h=line_speed,
+        nrv_limits=limits,
+        notes=notes,
+    )
+
+
+def write_outputs(result: ProcessingResult, run: Run, out_dir: str | Path) -> dict[str, Path]:
+    """Write profile.csv, defects.csv and the processing log, all or nothing.
+
+    Returns
+    -------
+    dict
+        Paths of the files written, by name.
+    """
+    out_dir = Path(out_dir)
+    log = result.log(run)
+    names = {"profile": "profile.csv", "defects": "defects.csv", "log_json": "processing-log.json", "log_text": "processing-log.txt"}
+    with atomic_output_dir(out_dir) as staging:
+        write_profile_csv(staging / names["profile"], result.milepost_m, result.z_mm["left"], result.z_mm["right"])
+        write_defects_csv(staging / names["defects"], result.defects)
+        (staging / names["log_json"]).write_text(json.dumps(log, indent=2) + "\n", encoding="utf-8")
+        (staging / names["log_text"]).write_text(_log_text(log), encoding="utf-8")
+    return {key: out_dir / name for key, name in names.items()}
+
+
+def _log_text(log: Mapping[str, Any]) -> str:
+    lines = [
+        f"trackcal {log['trackcal_version']} processing log",
+        f"run: {log['run']['name']} ({log['run']['path']})",
+        f"parameters: {log['parameters']['source']}",
+        f"model variant: {log['parameters']['variant']} (smoothing width {log['parameters']['smoothing_width_rad_per_m']} rad/m)",
+    ]
+    for rail, vehicle in log["parameters"]["vehicle"].items():
+        lines.append(f"vehicle ({rail} rail): " + ", ".join(f"{k}={v:g}" for k, v in vehicle.items()))
+    if log["parameters"]["vehicle_defaulted_from_table3"]:
+        lines.append("vehicle entries missing from run.yaml, Table 3 used: " + ", ".join(log["parameters"]["vehicle_defaulted_from_table3"]))
+    crs = log["crs"]
+    lines.append(f"CRS: {crs['survey_crs']} via {crs['operation']} (stated accuracy {crs['stated_accuracy_m']} m, grid used: {crs['grid_used']})")
+    lines.append(f"CRS pipeline: {crs['pipeline']}")
+    gaps = log["gps_gaps"]
+    lines.append(f"GPS gaps bridged: {len(gaps)}" + "".join(f"\n  {g['start_s']:.2f}-{g['end_s']:.2f} s ({g['duration_s']:.2f} s)" for g in gaps))
+    speed = log["speed_m_per_s"]
+    lines.append(f"speed: {speed['min_moving'] * 3.6:.1f}-{speed['max'] * 3.6:.1f} km/h while moving (mean {speed['mean_moving'] * 3.6:.1f} km/h)")
+    lines.append(f"milepost range: {log['milepost_range_m'][0]:.1f} to {log['milepost_range_m'][1]:.1f} m")
+    lines.append(f"defects (NRV 7-3-5.5, line speed {log['line_speed_km_per_h']:.0f} km/h): left {log['defect_count']['left']}, right {log['defect_count']['right']}")
+    lines.append("notes:")
+    lines.extend(f"  - {note}" for note in log["notes"])
+    return "\n".join(lines) + "\n"
