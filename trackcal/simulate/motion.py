@@ -74,6 +74,8 @@ def plan_motion(speed: Speed) -> Motion:
     values = np.array([t.speed_kmh for t in speed.targets]) / 3.6
     # target changes and stops are grid points of their own, so that no interval straddles them
     exact = [m for m in starts if first < m < speed.end_milepost_m] + [stop.milepost_m for stop in speed.stops]
+    if lead_in_m > 0:
+        exact.append(speed.start_milepost_m)
     s = np.unique(np.concatenate([s, exact]))
     s = s[np.concatenate([[True], np.diff(s) > 1e-6])]  # drop near-duplicates of the linspace
     for m in exact:
@@ -85,6 +87,8 @@ def plan_motion(speed: Speed) -> Motion:
 
     # at a change of target the lower of the two holds at that very point
     target = np.minimum(target_at(s, "right"), target_at(s, "left"))
+    if lead_in_m > 0:  # the run-in is at the start speed, so the recording starts at it
+        target[s <= speed.start_milepost_m] = speed.start_speed_kmh / 3.6
     cap = target**2
     pinned = np.full(count, np.inf)  # v^2 that must hold exactly at a point
     pinned[0] = (speed.start_speed_kmh / 3.6) ** 2

@@ -108,8 +108,11 @@ class Simulation:
     leading_speed_m_per_s: np.ndarray
     leading_x_m: np.ndarray
     leading_y_m: np.ndarray
-    axle_box_m_per_s2: dict[str, np.ndarray]  # true axle-box acceleration at the sampling instants
-    filtered_m_per_s2: dict[str, np.ndarray]  # after gain and analog chain, before noise and quantisation
+    # the continuous axle-box acceleration sampled at the recording's instants, unfiltered: it holds
+    # content far above the Nyquist frequency (wheel-rail contact modes near 900 Hz), aliased
+    axle_box_m_per_s2: dict[str, np.ndarray]
+    # the channels after gain and analog chain (anti-alias filter included), before noise and quantisation
+    filtered_m_per_s2: dict[str, np.ndarray]
     gps_truth: GpsTruth
     trolley_truth: TrolleyTruth | None
     distinct_systems: int
@@ -373,10 +376,13 @@ def _csv(header: list[str], columns: list[Any]) -> str:
 def _truth_files(simulation: Simulation) -> dict[str, str]:
     config = simulation.config
     track = simulation.track
-    every = 1
+    every, offset = 1, 0
     if config.truth.profile_step_m is not None:
-        every = int(round(config.truth.profile_step_m / track.step_m))
-    grid = slice(None, None, every)
+        every = int(round(config.truth.profile_step_m / config.irregularity.grid_step_m))
+        # rows on whole multiples of the truth step
+        index = np.rint(track.milepost_m[:every] / config.irregularity.grid_step_m).astype(np.int64)
+        offset = int(np.flatnonzero(index % every == 0)[0])
+    grid = slice(offset, None, every)
     profile = _csv(
         ["milepost_m", "z_left_mm", "z_right_mm", "roughness_left_mm", "roughness_right_mm", "stiffness_factor"],
         [
