@@ -33,6 +33,13 @@ RUN_FILES = ("run.yaml", "accel.csv", "gps.csv", "trolley.csv")
 _CHUNK_BYTES = 1 << 20
 
 
+def default_mode(*, directory: bool) -> int:
+    """The mode a plain ``open``/``mkdir`` would give under the current umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return (0o777 if directory else 0o666) & ~umask
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically.
 
@@ -56,6 +63,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     path = Path(path)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(temporary, default_mode(directory=False))  # mkstemp makes it private
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
             stream.flush()
@@ -114,6 +122,7 @@ def atomic_output_dir(final_dir: str | Path) -> Iterator[Path]:
         raise NotADirectoryError(f"output {final_dir} exists and is not a folder")
     created_parents = _make_parents(final_dir.parent)
     staging = Path(tempfile.mkdtemp(dir=final_dir.parent, prefix=f".{final_dir.name}.", suffix=".tmp"))
+    os.chmod(staging, default_mode(directory=True))  # mkdtemp makes it private
     try:
         yield staging
         final_dir.mkdir(exist_ok=True)

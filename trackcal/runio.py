@@ -59,7 +59,7 @@ import pandas as pd
 import yaml
 
 from model.parameters import VEHICLE_FIELDS, VehicleParameters
-from trackcal.atomic import _make_parents, _remove_empty, atomic_write_text
+from trackcal.atomic import default_mode, _make_parents, _remove_empty, atomic_write_text
 from trackcal.errors import InputError, TrackcalError
 from trackcal.run import (
     FORMAT_VERSION,
@@ -758,6 +758,7 @@ def write_run(run: Run, path: str | Path, *, overwrite: bool = False) -> Path:
     files = _run_files(run)  # everything that can fail on the data fails here, before touching the disk
     created = _make_parents(final.parent)
     staging = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.", suffix=".tmp"))
+    os.chmod(staging, default_mode(directory=True))  # mkdtemp makes it private
     try:
         for name, text in files.items():
             with open(staging / name, "wb") as stream:
