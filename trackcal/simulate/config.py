@@ -96,8 +96,9 @@ uniform in step +- jitter; ``noise_mm`` [0.3] per rail and point;
 ``decimals_mm`` [2], ``position_decimals`` [3].
 
 ``reference``: ``milepost_m`` [null: the anchor's], ``travel``
-[increasing]: the reference point written to run.yaml (its x, y come
-from the alignment).
+[increasing, the only value: the simulated train runs towards growing
+mileposts]: the reference point written to run.yaml (its x, y come from
+the alignment).
 
 ``truth``: ``positions`` [true]: write truth/positions.csv;
 ``profile_step_m`` [null: the grid step]: spacing of truth/profile.csv.
@@ -470,7 +471,8 @@ class Trolley(_Strict):
 
 class Reference(_Strict):
     milepost_m: float | None = None
-    travel: Literal["increasing", "decreasing"] = "increasing"
+    # the simulated train runs towards growing mileposts, so run.yaml says so
+    travel: Literal["increasing"] = "increasing"
 
 
 class Truth(_Strict):
@@ -584,23 +586,22 @@ def _describe(item: dict[str, Any], document: Any) -> str:
 
 
 def _dotted(location: tuple[Any, ...], document: Any) -> str:
-    # pydantic puts the tag of a discriminated union into the location; drop it
+    """``a.b[2].c`` from a pydantic location, without the tags pydantic adds for discriminated unions."""
     parts: list[str] = []
     node = document
     for part in location:
         if isinstance(part, int):
             parts.append(f"[{part}]")
-            node = node[part] if isinstance(node, list) and part < len(node) else None
+            node = node[part] if isinstance(node, list) and 0 <= part < len(node) else None
             continue
-        if isinstance(node, dict) and part in node:
-            parts.append(("." if parts else "") + str(part))
-            node = node[part]
-        elif isinstance(node, dict) and node.get("type") == part or isinstance(node, dict) and node.get("kind") == part or isinstance(node, dict) and node.get("model") == part:
-            continue
-        else:
-            parts.append(("." if parts else "") + str(part))
-            node = None
+        if isinstance(node, dict) and part not in node and part in {node.get(tag) for tag in _UNION_TAGS}:
+            continue  # the tag of the union member pydantic tried (e.g. 'cosine_dip')
+        parts.append(("." if parts else "") + str(part))
+        node = node.get(part) if isinstance(node, dict) else None
     return "".join(parts)
+
+
+_UNION_TAGS = ("type", "kind", "model")
 
 
 def _known_keys(location: tuple[Any, ...], document: Any) -> list[str]:
@@ -660,7 +661,7 @@ def _resolve_union(annotation: Any, node: Any) -> Any:
         if len(models) == 1:
             return models[0]
         for member in models:
-            for tag in ("type", "kind", "model"):
+            for tag in _UNION_TAGS:
                 field = member.model_fields.get(tag)
                 if field is not None and isinstance(node, dict) and node.get(tag) in typing.get_args(field.annotation):
                     return member

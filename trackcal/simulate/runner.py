@@ -171,7 +171,10 @@ def simulate(config: SimulationConfig) -> Simulation:
         equivalent = model.equivalent_quarter_bogie()
     else:
         equivalent = model
-    motion = plan_motion(config.speed)
+    try:
+        motion = plan_motion(config.speed)
+    except ValueError as error:
+        raise ConfigError(f"speed: {error}") from None
     offsets = wheel_offsets_m(model)
     trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
     trolley_to = config.trolley.to_m if config.trolley.to_m is not None else config.speed.end_milepost_m
@@ -185,16 +188,19 @@ def simulate(config: SimulationConfig) -> Simulation:
             f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the simulated "
             f"track {first:g}..{last:g} m (run, bogie, trolley, defects and a {_TRACK_MARGIN_M:g} m margin)"
         )
-    track = build_track(
-        config.irregularity,
-        list(config.defects),
-        config.track,
-        first,
-        last,
-        _rng(seed, "background"),
-        _rng(seed, "roughness"),
-        _rng(seed, "stiffness"),
-    )
+    try:
+        track = build_track(
+            config.irregularity,
+            list(config.defects),
+            config.track,
+            first,
+            last,
+            _rng(seed, "background"),
+            _rng(seed, "roughness"),
+            _rng(seed, "stiffness"),
+        )
+    except ValueError as error:
+        raise ConfigError(f"irregularity/defects/track: {error}") from None
 
     # time grids: internal rate fi, output rate fs; the recording starts at motion.recording_start_s
     fs = config.accelerometers.sample_rate_hz
@@ -235,9 +241,12 @@ def simulate(config: SimulationConfig) -> Simulation:
     gps, gps_truth = simulate_gps(config.gps, motion, alignment, config.line.crs, _height_function(config), _rng(seed, "gps"))
     trolley, trolley_truth = None, None
     if config.trolley.enabled:
-        trolley, trolley_truth = simulate_trolley(
-            config.trolley, track, alignment, config.speed.start_milepost_m, config.speed.end_milepost_m, _rng(seed, "trolley")
-        )
+        try:
+            trolley, trolley_truth = simulate_trolley(
+                config.trolley, track, alignment, config.speed.start_milepost_m, config.speed.end_milepost_m, _rng(seed, "trolley")
+            )
+        except ValueError as error:
+            raise ConfigError(f"trolley: {error}") from None
 
     reference_milepost = config.reference_milepost_m
     ref_x, ref_y = alignment.position(np.array([reference_milepost]))

@@ -91,9 +91,13 @@ class TrackProfile:
             )
         return np.interp(s, self.milepost_m, values)
 
+    def stiffness_section(self, milepost_m: np.ndarray) -> np.ndarray:
+        """Index of the piece of constant track stiffness at the given mileposts."""
+        return np.searchsorted(self.stiffness_breaks_m, np.asarray(milepost_m, dtype=float), side="right")
+
     def stiffness_factor(self, milepost_m: np.ndarray) -> np.ndarray:
         """Track stiffness multiplier at the given mileposts (piecewise constant)."""
-        return self.stiffness_values[np.searchsorted(self.stiffness_breaks_m, np.asarray(milepost_m, dtype=float), side="right")]
+        return self.stiffness_values[self.stiffness_section(milepost_m)]
 
 
 def build_track(

@@ -132,16 +132,23 @@ def simulate_vehicle(
     offsets = wheel_offsets_m(model)
     wheel_s = np.asarray(leading_milepost_m, dtype=float)[:, None] - offsets[None, :]
     inputs = np.column_stack([track.wheel_input(rail, wheel_s[:, j]) for j, (_, rail) in enumerate(WHEELS)])
-    factors = np.column_stack([track.stiffness_factor(wheel_s[:, j]) for j in range(len(WHEELS))])
-    distinct, index = np.unique(factors[:-1], axis=0, return_inverse=True)
+    # which piece of constant stiffness is under each wheel, as one integer per step: sorting
+    # integers finds the distinct systems much faster than sorting rows of factors
+    sections = np.column_stack([track.stiffness_section(wheel_s[:-1, j]) for j in range(len(WHEELS))]).astype(np.int64)
+    base = np.int64(track.stiffness_values.size)
+    if base ** len(WHEELS) >= np.iinfo(np.int64).max:
+        raise ValueError(f"too many pieces of track stiffness ({base}) to index")
+    keys = ((sections[:, 0] * base + sections[:, 1]) * base + sections[:, 2]) * base + sections[:, 3]
+    _, first_step, index = np.unique(keys, return_index=True, return_inverse=True)
     index = index.ravel()
+    distinct = track.stiffness_values[sections[first_step]]  # (systems, 4) factors
 
     def state_space(row: tuple[float, ...]):
         vehicle = vehicle_system(model, row).state_space()
         return vehicle if acquisition is None else acquisition_state_space(vehicle, *acquisition)
 
     systems = [discretise_foh(state_space(tuple(row)), step) for row in distinct]
-    first = vehicle_system(model, tuple(factors[0]))
+    first = vehicle_system(model, tuple(track.stiffness_factor(wheel_s[0])))
     q0 = first.static_response(inputs[0])  # standing (or run-in) at static equilibrium; filters at rest
     x0 = np.zeros(systems[0].phi.shape[0])
     x0[: q0.size] = q0
