@@ -96,6 +96,17 @@ def test_load_config_file_and_seed_override(tmp_path):
         load_config(tmp_path / "missing.yaml")
 
 
+def test_overrides_by_dotted_keys():
+    config = load_config(DEFAULT, seed=3, overrides={"speed.acceleration_m_per_s2": 1.2, "defects.1.depth_mm": 20.0, "vehicle": {"model": "quarter_bogie"}})
+    assert config.seed == 3 and config.speed.acceleration_m_per_s2 == 1.2
+    assert config.defects[1].depth_mm == 20.0 and config.vehicle.model == "quarter_bogie"
+    assert load_config(DEFAULT).defects[1].depth_mm == 36.0  # the file is untouched
+    with pytest.raises(ConfigError, match=r"speed\.acceleraton_m_per_s2: unknown key; did you mean 'acceleration_m_per_s2'"):
+        load_config(DEFAULT, overrides={"speed.acceleraton_m_per_s2": 1.2})
+    with pytest.raises(ConfigError, match="is a list"):
+        load_config(DEFAULT, overrides={"defects.first.depth_mm": 1.0})
+
+
 def test_trolley_survey_spacing_noise_and_stretch():
     config = parse_config(document(trolley={"from_m": 50.0, "to_m": 200.0, "noise_mm": 0.3}))
     track = build_track(

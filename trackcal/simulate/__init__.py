@@ -19,10 +19,19 @@ The physics they use lives in :mod:`model.irregularity`, :mod:`model.bogie`,
 :mod:`model.lti` and :mod:`model.vehicle`.
 """
 
-from trackcal.simulate.config import SimulationConfig, load_config, parse_config
+from trackcal.simulate.config import SimulationConfig, apply_overrides, load_config, parse_config
 from trackcal.simulate.runner import Simulation, simulate, write_simulation
 
-__all__ = ["SimulationConfig", "load_config", "parse_config", "Simulation", "simulate", "write_simulation", "default_line_config"]
+__all__ = [
+    "SimulationConfig",
+    "load_config",
+    "parse_config",
+    "apply_overrides",
+    "Simulation",
+    "simulate",
+    "write_simulation",
+    "default_line_config",
+]
 
 
 def default_line_config():

@@ -119,7 +119,7 @@ from model.bogie import BogieParameters
 from model.irregularity import SPECTRUM_NAMES
 from trackcal.errors import ConfigError
 
-__all__ = ["SimulationConfig", "load_config", "parse_config", "config_to_yaml"]
+__all__ = ["SimulationConfig", "load_config", "parse_config", "apply_overrides", "config_to_yaml"]
 
 
 class _Strict(BaseModel):
@@ -524,7 +524,7 @@ class SimulationConfig(_Strict):
 # -- loading and errors ------------------------------------------------------
 
 
-def load_config(path: str | Path, *, seed: int | None = None) -> SimulationConfig:
+def load_config(path: str | Path, *, seed: int | None = None, overrides: dict[str, Any] | None = None) -> SimulationConfig:
     """Read and validate a simulator config file.
 
     Parameters
@@ -533,6 +533,12 @@ def load_config(path: str | Path, *, seed: int | None = None) -> SimulationConfi
         YAML file.
     seed
         Overrides the file's ``seed`` when given.
+    overrides
+        Dotted keys and their values, applied to the file's content before
+        validation: ``{"speed.acceleration_m_per_s2": 1.2,
+        "defects.0.depth_mm": 20, "vehicle": {"model": "quarter_bogie"}}``
+        (an integer segment indexes a list; missing mappings are created).
+        A misspelt key is reported like one in the file.
 
     Raises
     ------
@@ -553,9 +559,42 @@ def load_config(path: str | Path, *, seed: int | None = None) -> SimulationConfi
         raise ConfigError(f"{path}: not valid YAML{where}: {getattr(error, 'problem', None) or error}") from None
     if not isinstance(document, dict):
         raise ConfigError(f"{path}: a simulator config is a mapping of keys (name, seed, line, speed, ...)")
+    if overrides:
+        try:
+            document = apply_overrides(document, overrides)
+        except (KeyError, IndexError, TypeError, ValueError) as error:
+            raise ConfigError(f"{path}: cannot apply the overrides: {error}") from None
     if seed is not None:
         document = dict(document, seed=seed)
     return parse_config(document, source=str(path))
+
+
+def apply_overrides(document: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """A deep copy of ``document`` with each dotted key of ``overrides`` set (see :func:`load_config`)."""
+    import copy
+
+    result = copy.deepcopy(document)
+    for key, value in overrides.items():
+        parts = str(key).split(".")
+        node: Any = result
+        for position, part in enumerate(parts):
+            last = position == len(parts) - 1
+            if isinstance(node, list):
+                if not part.lstrip("-").isdigit():
+                    raise ValueError(f"{key}: {'.'.join(parts[:position]) or 'the config'} is a list; index it with a number")
+                index = int(part)
+                if last:
+                    node[index] = copy.deepcopy(value)
+                else:
+                    node = node[index]
+                continue
+            if not isinstance(node, dict):
+                raise ValueError(f"{key}: {'.'.join(parts[:position])} is not a mapping")
+            if last:
+                node[part] = copy.deepcopy(value)
+            else:
+                node = node.setdefault(part, {})
+    return result
 
 
 def parse_config(document: dict[str, Any], *, source: str = "config") -> SimulationConfig:
