@@ -676,34 +676,62 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
         column: ``param.<rail>.<name>``, ``cost.<rail>``,
         ``metric.<...>``, ``extra.<...>``.
 
-    What it must do
-    ---------------
-    1. Resolve each run: ``line`` -> the run folder of the shipped line
-       (``data/lines/<name>``); ``path`` -> as is; ``simulate`` -> simulate
-       once into ``cache_dir/<hash of the spec>`` (the line's simulator
-       config or ``config``, with ``seed`` and the dotted ``overrides``
-       applied), reusing it when present.
-    2. Calibrate the rails on ``calibration.run`` over
-       [``start_m``, ``start_m + length_m``] with ``method``, ``sampler``,
-       ``trials``, ``seed``, free/frozen parameters, priors, model variant
-       and smoothing width. The Optuna stage must use the storage and study
-       name given (one study per rail: ``f"{study_name}-{rail}"``) through
-       :func:`study_session` (or :func:`open_study`), :func:`make_sampler`
-       and :func:`optimize_remaining`, so an interrupted case continues
-       its studies and ends as if it had not been interrupted.
-    3. Write the parameter file (``trackcal.paramfile``, with provenance:
-       data hash, stretch, method, seed, cost, case id) to
-       ``workdir/parameters.yaml``.
-    4. Validate on each run of ``validation.runs`` over
-       [``start_m``, ``end_m``] (``trackcal.validation``); ``metrics.json``
-       and figures may go to ``workdir``.
-    5. Return the dict above. Raise on failure (the sweep records the
-       traceback in ``failed/<case_id>.txt`` and retries the case next time).
+    What it must do (with the pieces that exist: calib.problem, calib.optimise,
+    trackcal.paramfile, trackcal.validation)
+    ---------------------------------------------------------------------------
+    1. Resolve each run of ``config["runs"]``: ``line`` -> the run folder of
+       the shipped line (``trackcal.paths.LINES_DIR / name / "run"``);
+       ``path`` -> as is; ``simulate`` -> simulate once into
+       ``cache_dir/<sha256 of the spec>`` (config ``LINES_DIR/<base>/config.yaml``
+       or ``config``, through ``trackcal.simulate.config.load_config(path,
+       seed=spec["seed"])`` with the dotted ``overrides`` applied), written
+       to a temporary sibling and moved into place with ``os.replace``, and
+       reused when present (several cases share it).
+    2. Per rail of ``config["rails"]``, build a
+       ``calib.problem.CalibrationProblem.from_arrays(milepost_m,
+       displacement_m, trolley_z_m, speed_m_per_s, rail=rail,
+       stretch_m=(start_m, start_m + length_m), variant=model.variant or
+       the default, free=parameters.free, initial=parameters.frozen values,
+       bounds={name: (min, max)} and priors={name:
+       calib.parameterisation.Prior(mean, sd)} from ``priors`` (sd in the
+       prior coordinate: for log parameters such as k1 and c2,
+       ``relative_sd`` or ``sd / |mean|``; a null mean is the run's value),
+       smoothing_width_rad_per_m=model.smoothing_width_rad_per_m or the
+       default)`` from the processed calibration run (the processing chain's
+       baseline-corrected X1 on the milepost grid, the trolley on it, the
+       speed), the same way ``trackcal calibrate`` does.
+    3. ``calib.optimise.calibrate(problems, method=config["method"],
+       trials=config["trials"], seed=config["seed"],
+       sampler=config["sampler"], storage=case["storage"],
+       study_name=case["study_name"])`` (studies ``<case_id>-<rail>``). For
+       an interrupted case to continue its studies, the global stage must
+       open them with ``load_if_exists=True``, enqueue its start point only
+       into an empty study and run only the missing trials, with a
+       trial-seeded sampler: :func:`open_study`, :func:`make_sampler` and
+       :func:`optimize_remaining` do exactly that (they depend on Optuna
+       only, and may move into ``calib``).
+    4. Write ``trackcal.paramfile.save_parameters(workdir / "parameters.yaml",
+       trackcal.paramfile.from_calibration(result, problems, run=...,
+       data_sha256=trackcal.atomic.run_sha256(run_folder),
+       extra={"case_id": case_id}))``.
+    5. Process each run of ``validation["runs"]`` with the calibrated
+       parameters and compare with its trolley over [``start_m``,
+       ``end_m``] (``trackcal.validation.compare_profiles`` per rail, defect
+       matching); ``metrics.json`` and figures may go to ``workdir``.
+    6. Return ``{"parameters": {rail: result[rail].values (+ k1, c2)},
+       "calibration_cost": {rail: result[rail].cost}, "metrics": {rail:
+       {"rmse_d1_mm", "rmse_d2_mm", "rmse_d3_mm", "rmse_d1d2_mm", "r_d1",
+       ..., "max_error_d1_mm", ..., "lag_m", "t_test_p"}, "defects":
+       {"largest_location_error_m", "matched", "missed", "invented"}},
+       "extra": {"misfit_rms_mm": ..., "evaluations": ...}}`` (the example
+       experiments plot ``metric.*rmse*`` and ``metric.*.r_d*``). Raise on
+       failure: the sweep records the traceback in
+       ``failed/<case_id>.txt`` and retries the case next time.
     """
     raise NotImplementedError(
-        "run_calibration_case is the integration point of the calibration (calib/, issue 4) and the "
-        "validation (trackcal/validation.py, issue 5), which have not landed in this module yet; "
-        f"try the engine with --runner {SYNTHETIC_RUNNER}"
+        "run_calibration_case is not connected to the calibration yet: it needs the step that calibrates "
+        "a run folder over a stretch (trackcal calibrate, issue 4) and validates it (issue 5); see its "
+        f"docstring. The sweep machinery itself runs with --runner {SYNTHETIC_RUNNER}"
     )
 
 
@@ -793,9 +821,13 @@ def _table2_gains() -> dict[str, dict[str, float]]:
 
 
 def _write_parameter_file(path: Path, parameters: dict[str, dict[str, float]], provenance: dict[str, Any]) -> None:
-    """A minimal parameter file (rails -> values, provenance) for runners that write none."""
+    """A minimal parameter file (rails -> values, provenance) for runners that write none.
+
+    ``kind: case-result``: not a :mod:`trackcal.paramfile` file (the values
+    may be any subset); ``trackcal params`` reads it loosely.
+    """
     document = {
-        "kind": "calibrated",
+        "kind": "case-result",
         "rails": parameters,
         "provenance": {**provenance, "trackcal_version": __version__},
     }
@@ -1077,18 +1109,21 @@ def plot_metric(table: Any, x: str, y: str, *, ax: Any, group_by: Sequence[str] 
     if numeric:
         if xs and min(xs) > 0 and max(xs) >= 10 * min(xs):
             ax.set_xscale("log")
+            ax.minorticks_off()
+        if len(xs) <= 12:  # ticks at the swept values
             ax.set_xticks([positions[v] for v in xs])
             ax.set_xticklabels([_scalar_text(v) for v in xs])
-            ax.minorticks_off()
     else:
         ax.set_xticks(list(positions.values()))
         ax.set_xticklabels([str(v).replace(", ", "\n") for v in xs], fontsize=8)
         ax.set_xlim(-0.5, len(xs) - 0.5)
+    with contextlib.suppress(AttributeError):  # plain numbers on the metric axis, no offset
+        ax.yaxis.get_major_formatter().set_useOffset(False)
     ax.set_xlabel(x.removeprefix("sweep."))
     ax.set_ylabel(y)
     ax.grid(True, alpha=0.3)
     per_point = int(data.groupby([x, *group_by], dropna=False).size().max()) if len(data) else 0
-    suffix = f" (mean and SD of {per_point} cases per point)" if per_point > 1 else ""
+    suffix = f"\nmean and SD of {per_point} cases per point" if per_point > 1 else ""
     ax.set_title(f"{y} vs {x.removeprefix('sweep.')}{suffix}", fontsize=9)
     if group_by:
         ax.legend(fontsize=7)
@@ -1550,7 +1585,7 @@ def _run_on_dask(
         address = scheduler
     try:
         try:
-            client = distributed.Client(address, timeout="30s")
+            client = distributed.Client(address, timeout="10s")
         except (OSError, TimeoutError) as error:
             raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {error}") from None
         try:

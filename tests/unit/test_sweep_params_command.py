@@ -42,7 +42,7 @@ def test_show_reads_the_vehicle_set_despite_yaml_1_1_exponents(capsys):
 def test_diff_gives_difference_and_relative_difference(tmp_path, capsys):
     document = yaml.safe_load(FILTER.read_text(encoding="utf-8"))
     document["rails"]["left"]["gain_2"] = 0.77  # was 0.7: +0.07, +10 %
-    del document["rails"]["right"]["phase_offset_rad"]
+    document["rails"]["right"]["phase_offset_rad"] = 1.2  # was 1.347
     changed = tmp_path / "changed.yaml"
     changed.write_text(yaml.safe_dump(document), encoding="utf-8")
     code, out, _ = run(capsys, "params", "diff", str(FILTER), str(changed))
@@ -51,9 +51,21 @@ def test_diff_gives_difference_and_relative_difference(tmp_path, capsys):
     a, b, difference, relative, percent = rows[("left", "gain_2")]
     assert (float(a), float(b), percent) == (0.7, 0.77, "%")
     assert float(difference) == pytest.approx(0.07) and float(relative) == pytest.approx(10.0)
-    assert rows[("right", "phase_offset_rad")][:2] == ["1.347", "(absent)"]
+    a, b, difference, relative, _ = rows[("right", "phase_offset_rad")]
+    assert float(difference) == pytest.approx(1.2 - 1.347) and float(relative) == pytest.approx(-10.9, abs=0.05)
     assert rows[("left", "gain_1")] == ["1", "1", "0", "+0", "%"]
     assert out.strip().endswith("2 of 22 differ")
+
+
+def test_diff_marks_parameters_one_file_lacks(tmp_path, capsys):
+    subset = tmp_path / "subset.yaml"  # e.g. the stand-in file of a sweep: a few gains per rail
+    subset.write_text(yaml.safe_dump({"kind": "case-result", "rails": {"left": {"gain_2": 0.8}}}), encoding="utf-8")
+    code, out, _ = run(capsys, "params", "diff", str(FILTER), str(subset))
+    assert code == 0
+    rows = {tuple(line.split()[:2]): line.split()[2:] for line in out.splitlines() if line.startswith(("left", "right"))}
+    assert rows[("right", "phase_offset_rad")][:2] == ["1.347", "(absent)"]
+    assert float(rows[("left", "gain_2")][2]) == pytest.approx(0.1)
+    assert out.strip().endswith("22 of 22 differ")
 
 
 def test_convert_to_json_keeps_the_whole_file(tmp_path, capsys):
@@ -74,3 +86,19 @@ def test_convert_to_json_keeps_the_whole_file(tmp_path, capsys):
 def test_a_missing_file_is_one_clear_error(tmp_path, capsys):
     code, _, err = run(capsys, "params", "show", str(tmp_path / "none.yaml"))
     assert code == 2 and "none.yaml: parameter file not found" in err
+
+
+def test_show_reads_a_calibrated_parameter_file_of_trackcal_paramfile(tmp_path, capsys):
+    from trackcal.paramfile import paper_parameters, save_parameters
+
+    parameters = paper_parameters()
+    parameters.kind = "calibrated"
+    parameters.rails["left"].position_offset_m = 1.25
+    parameters.provenance = {"method": "hybrid", "seed": 3, "stretch_m": [37750.0, 37906.5]}
+    path = save_parameters(tmp_path / "calibrated.yaml", parameters)
+    code, out, _ = run(capsys, "params", "show", str(path))
+    assert code == 0
+    lines = {line.split()[0]: line.split()[1:] for line in out.splitlines() if line and not line.startswith(" ")}
+    assert lines["gain_2"] == ["0.7", "1.3"] and lines["k1_N_per_m"] == ["1.55e+07", "1.55e+07"]
+    assert lines["position_offset_m"] == ["1.25", "0"]
+    assert "  method" in out and "[37750.0, 37906.5]" in out

@@ -7,9 +7,11 @@ Examples::
     trackcal params convert out/cal/parameters.yaml --to json --out parameters.json
 
 A parameter file holds the parameters of each rail (units in the names) and
-where they come from. Read are: the toolkit's calibrated parameter files,
+where they come from. Read are: the toolkit's calibrated parameter files
+(``format: trackcal-parameters/1``, checked by :mod:`trackcal.paramfile`),
 the shipped parameter sets (``data/parameters``: filter sets per rail, and
-the vehicle set, shown as the rail ``vehicle``) and their JSON exports.
+the vehicle set, shown as the rail ``vehicle``), their JSON exports, and,
+loosely, any file with a ``rails: {rail: {name: value}}`` mapping.
 """
 
 from __future__ import annotations
@@ -133,10 +135,36 @@ def provenance(document: dict[str, Any]) -> dict[str, Any]:
     return flat
 
 
+def _strict_rails(path: Path, document: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Rails of a trackcal parameter file (or shipped set), read and checked by :mod:`trackcal.paramfile`."""
+    from trackcal.paramfile import load_parameter_set
+
+    parameters = load_parameter_set(path)
+    rails: dict[str, dict[str, Any]] = {}
+    for rail, values in parameters.rails.items():
+        row = dict(values.values)
+        if values.vehicle is not None:
+            row.update(values.vehicle.as_dict())
+        block = (document.get("rails") or {}).get(rail)
+        if isinstance(block, dict) and "position_offset_m" in block:  # not a default the set does not state
+            row["position_offset_m"] = values.position_offset_m
+        rails[rail] = row
+    if parameters.vehicle is not None and not parameters.rails:
+        rails[_VEHICLE_BLOCK] = parameters.vehicle.as_dict()
+    return rails
+
+
 def _load(path: Path) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     from trackcal.errors import InputError
 
     document = read_document(path)
+    try:
+        from trackcal.paramfile import FORMAT
+    except ImportError:  # pragma: no cover - paramfile is part of the package
+        FORMAT = None
+    if FORMAT is not None and (document.get("format") == FORMAT or document.get("kind") in ("filter", "vehicle", "calibrated")):
+        return document, _strict_rails(path, document)
+    # other layouts (a sweep's stand-in runners, exports of other tools): read loosely
     rails = parameters_by_rail(document)
     if not rails:
         raise InputError(path, "no parameters found (expected a 'rails' mapping, or a 'vehicle' block)", column="rails")

@@ -100,6 +100,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"results: {result.results_csv}" + (f", {result.results_parquet}" if result.results_parquet else " (no pyarrow: no Parquet)"))
     if result.plots:
         print(f"plots: {result.plots[0].parent} ({len(result.plots)} files)")
+    by_message: dict[str, list[str]] = {}
     for case_id, message in result.failed.items():
-        print(f"failed: {case_id}: {message} (see {result.out_dir / 'failed' / (case_id + '.txt')})", file=sys.stderr)
+        by_message.setdefault(message, []).append(case_id)
+    for message, case_ids in by_message.items():
+        which = case_ids[0] if len(case_ids) == 1 else f"{len(case_ids)} cases ({case_ids[0]}, ...)"
+        print(f"failed: {which}: {message}", file=sys.stderr)
+    if result.failed:
+        print(f"tracebacks: {result.out_dir / 'failed'}; run the same command again to retry them", file=sys.stderr)
     return 0 if not result.failed else 1
