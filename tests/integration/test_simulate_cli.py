@@ -134,7 +134,10 @@ def test_shipped_default_line_equals_a_fresh_regeneration(tmp_path):
         names = sorted(p.name for p in (shipped / folder).iterdir())
         assert names == sorted(p.name for p in (tmp_path / folder).iterdir())
         match, mismatch, errors = filecmp.cmpfiles(shipped / folder, tmp_path / folder, names, shallow=False)
-        assert mismatch == [] and errors == [], f"{folder}: {mismatch} differ from a regeneration"
+        assert mismatch == [] and errors == [], (
+            f"{folder}: {mismatch} differ from a regeneration; if the change is intended, regenerate with "
+            "'trackcal simulate data/lines/alicante-l1/config.yaml --out data/lines/alicante-l1 --overwrite'"
+        )
     # what the default line promises
     summary = simulation.summary
     assert summary["recording"]["start_milepost_m"] == 37642 and summary["recording"]["end_milepost_m"] == 40038
