@@ -7,9 +7,13 @@ model (:func:`model.spectral.forward_parts` through the variant) with
 ``model.ops.casadi_ops()``; in the spatial form that SX function is called
 from an MX graph and multiplied by the constant partial inverse DFT.
 
-Measured on this machine (benchmarks/bench_calibration.py): Parseval form,
-626 samples, 9 free parameters, about 0.04 ms per objective plus gradient.
-No JIT (compiling SX graphs took minutes here).
+Measured on this machine (benchmarks/bench_calibration.py), 156.5 m stretch
+on a 0.25 m grid, 9 free parameters: Parseval form (50 bins) 0.04 ms per
+objective plus gradient; spatial form with 100 m of context (113 bins, R
+factor 226 x 226) 0.15-0.22 ms; the dense partial inverse DFT without the QR
+reduction (626 x 226, MX) about 1 ms. IPOPT with the exact Hessian: 25-41
+iterations, 0.03-0.09 s per solve after a 0.1-0.3 s set-up. No JIT
+(compiling SX graphs took minutes here).
 """
 
 from __future__ import annotations
@@ -112,8 +116,8 @@ def build_objective(problem: CalibrationProblem, symbolic: str | None = None) ->
 
     ``symbolic``: ``SX`` or ``MX``; default SX for the Parseval form and MX
     for the spatial form (the SX spectrum function called from MX, then the
-    matrix product): measured here, an SX graph of the dense product made
-    IPOPT's set-up 10x slower (1.3 s against 0.11 s at 113 bins).
+    matrix product): measured here (113 bins, 226 x 226 triangular R), SX made
+    IPOPT's set-up 7x slower (1.0 s against 0.14 s) and each solve 2x slower.
     """
     symbolic = symbolic or ("SX" if problem.form == "parseval" else "MX")
     if symbolic not in ("SX", "MX"):
@@ -135,14 +139,18 @@ def build_objective(problem: CalibrationProblem, symbolic: str | None = None) ->
     if problem.form == "parseval":
         scale = np.concatenate([problem.parseval_scale()] * 2)
         residual = ca.DM(scale) * error
-    elif symbolic == "SX":
-        # R factor of the partial inverse DFT (see calib.problem): at most 2 n_bins rows.
-        residual = ca.mtimes(ca.DM(problem.synthesis * (1000.0 / np.sqrt(problem.misfit_sample_count))), error)
     else:
-        parts = ca.Function("parts", [u], [error, prior, g_sx])
-        x = ca.MX.sym("u", n)
-        error_mx, prior, g = parts(x)
-        synthesis = ca.DM(problem.synthesis * (1000.0 / np.sqrt(problem.misfit_sample_count)))
-        residual = ca.mtimes(synthesis, error_mx)
+        # R factor of the partial inverse DFT (see calib.problem): at most 2 n_bins
+        # rows, upper triangular, so stored sparse (half the products).
+        from scipy.sparse import csc_matrix
+
+        synthesis = ca.DM(csc_matrix(np.triu(problem.synthesis) * (1000.0 / np.sqrt(problem.misfit_sample_count))))
+        if symbolic == "SX":
+            residual = ca.mtimes(synthesis, error)
+        else:
+            parts = ca.Function("parts", [u], [error, prior, g_sx])
+            x = ca.MX.sym("u", n)
+            error_mx, prior, g = parts(x)
+            residual = ca.mtimes(synthesis, error_mx)
     f = ca.sumsqr(residual) + ca.sumsqr(prior)
     return CasadiObjective(problem, x, f, g, residual)

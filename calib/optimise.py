@@ -57,7 +57,7 @@ __all__ = [
 
 METHODS = ("hybrid", "optuna", "casadi", "scipy")
 SAMPLERS = ("cmaes", "tpe", "random")
-DEFAULT_TRIALS = {"hybrid": 200, "optuna": 1000, "casadi": 0, "scipy": 200}
+DEFAULT_TRIALS = {"hybrid": 100, "optuna": 1000, "casadi": 0, "scipy": 200}
 DEFAULT_LOCAL_STARTS = 3
 #: Two trials closer than this (max-norm in the unit cube) count as one start.
 DISTINCT_START_DISTANCE = 0.1
@@ -118,7 +118,7 @@ def calibrate(
     method
         ``hybrid`` (default), ``optuna``, ``casadi`` or ``scipy``.
     trials
-        Global-stage trials per rail (default 200 for hybrid/scipy, 1000 for optuna).
+        Global-stage trials per rail (default 100 for hybrid, 200 for scipy, 1000 for optuna).
     seed
         Seed of the samplers and random starts (recorded in the result).
     sampler
@@ -338,17 +338,18 @@ def global_search(
         if enqueue_start:
             study.enqueue_trial(_trial_params(p, p.initial_values()))
         study.optimize(target, n_trials=trials, catch=())
-    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
-    pruned = sum(1 for t in study.trials if t.state == optuna.trial.TrialState.PRUNED)
+    all_trials = study.get_trials(deepcopy=False)  # the default deep copy cost 40 % of the stage
+    complete = [t for t in all_trials if t.state == optuna.trial.TrialState.COMPLETE]
+    pruned = sum(1 for t in all_trials if t.state == optuna.trial.TrialState.PRUNED)
     if not complete:
         raise RuntimeError("no Optuna trial completed")
     ranked = sorted(complete, key=lambda t: t.value)
-    history = [t.value if t.state == optuna.trial.TrialState.COMPLETE else math.nan for t in study.trials]
+    history = [t.value if t.state == optuna.trial.TrialState.COMPLETE else math.nan for t in all_trials]
     return GlobalOutcome(
         ranked_values=[_values_from_trial(p, t.params) for t in ranked],
         ranked_costs=[float(t.value) for t in ranked],
         history=[float(h) for h in history],
-        evaluations=len(study.trials),
+        evaluations=len(all_trials),
         pruned=pruned,
         wall_time_s=time.perf_counter() - start,
         objective_time_s=objective_time,

@@ -95,6 +95,7 @@ class _Data:
     displacement_m: np.ndarray
     trolley_z_m: np.ndarray
     speed_m_per_s: np.ndarray
+    segment_id: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,8 @@ class CalibrationProblem:
         detrend: bool = False,
         taper: bool = True,
         mask: np.ndarray | None = None,
+        segment_id: np.ndarray | None = None,
+        options: Mapping[str, Any] | None = None,
     ) -> "CalibrationProblem":
         """Bind a variant to arrays on one uniform milepost grid.
 
@@ -230,6 +233,13 @@ class CalibrationProblem:
         mask
             Boolean over the window's samples: which enter the misfit
             (default: the stretch). Used by hold-out splits.
+        segment_id
+            Optional moving-segment number per sample (``-1``: none): the
+            stretch must lie in one segment, and the window's context stops
+            at its ends (each segment is integrated and baseline-corrected
+            on its own, so X1 jumps between segments).
+        options
+            Free-form notes kept with the problem (e.g. the travel direction).
         """
         milepost = np.asarray(milepost_m, dtype=float)
         displacement = np.asarray(displacement_m, dtype=float)
@@ -255,17 +265,106 @@ class CalibrationProblem:
         check_bounds("stretch_m", float(stretch_m[0]), float(stretch_m[1]))
         if window_margin_m < 0:
             raise ValueError(f"window_margin_m must be >= 0, got {window_margin_m}")
-        data = _Data(milepost, displacement, trolley, speed)
+        if segment_id is not None:
+            segment_id = np.asarray(segment_id)
+            if segment_id.shape != milepost.shape:
+                raise ValueError(f"segment_id {segment_id.shape} must match milepost_m {milepost.shape}")
+        data = _Data(milepost, displacement, trolley, speed, segment_id)
         variant = get_variant(variant)
         vehicle = vehicle or VehicleParameters()
         parameterisation = _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit_offset)
         return cls._cut(
             data, rail, variant, vehicle, parameterisation, (float(stretch_m[0]), float(stretch_m[1])), float(window_margin_m),
             (float(band_m[0]), float(band_m[1])), smoothing_width_rad_per_m, float(prior_noise_mm), bool(detrend), bool(taper), mask,
+            dict(options or {}),
         )
 
     @classmethod
-    def _cut(cls, data, rail, variant, vehicle, parameterisation, stretch_m, window_margin_m, band_m, width, prior_noise_mm, detrend, taper, mask):
+    def from_gridded(
+        cls,
+        gridded: Sequence[Any],
+        trolley_milepost_m: np.ndarray,
+        trolley_z_m: np.ndarray,
+        *,
+        stretch_m: tuple[float, float],
+        direction: int | None = None,
+        **options: Any,
+    ) -> "CalibrationProblem":
+        """Bind a rail's gridded axle-box displacement(s) and its trolley profile.
+
+        Parameters
+        ----------
+        gridded
+            The rail's channels as :class:`model.chain.GriddedDisplacement`
+            (duck-typed: ``milepost_m``, ``displacement_m``, ``speed_m_per_s``,
+            ``segment_id``, ``grid_spacing_m``, ``segments``) on one grid;
+            where several axles cover a point their X1 are averaged (same
+            rail, same milepost: the correction is linear for the sensor
+            variant, and the noise falls).
+        trolley_milepost_m, trolley_z_m
+            The trolley survey of that rail [m], any order; interpolated
+            linearly onto the grid (NaN outside the survey).
+        stretch_m
+            ``(start, end)`` mileposts of the calibration stretch [m].
+        direction
+            +1 if mileposts grow along the travel, -1 if they fall; default
+            from the gridded segments. With -1 the problem works in the
+            travel coordinate ``-milepost`` (so that time and the FFT run
+            the same way, as in :func:`model.chain.spectral_windows`);
+            ``options['travel_direction']`` records it and the position
+            offset is then along the travel.
+        **options
+            Passed to :meth:`from_arrays`.
+        """
+        if not gridded:
+            raise ValueError("no gridded channel for this rail")
+        spacing = float(gridded[0].grid_spacing_m)
+        origin = float(gridded[0].milepost_m[0])
+        offsets = [int(round((float(g.milepost_m[0]) - origin) / spacing)) for g in gridded]
+        first = min(offsets)
+        size = max(o + g.milepost_m.size for o, g in zip(offsets, gridded)) - first
+        milepost = origin + (first + np.arange(size)) * spacing
+
+        def stack(attribute: str) -> np.ndarray:
+            values = np.full((len(gridded), size), np.nan)
+            for row, (offset, g) in enumerate(zip(offsets, gridded)):
+                values[row, offset - first : offset - first + g.milepost_m.size] = np.asarray(getattr(g, attribute), dtype=float)
+            return values
+
+        x1_all = stack("displacement_m")
+        finite = np.isfinite(x1_all)
+        count = finite.sum(axis=0)
+        x1 = np.where(count > 0, np.where(finite, x1_all, 0.0).sum(axis=0) / np.maximum(count, 1), np.nan)
+        speed_all = stack("speed_m_per_s")
+        speed_finite = np.isfinite(speed_all)
+        speed = np.where(speed_finite, speed_all, 0.0).sum(axis=0) / np.maximum(speed_finite.sum(axis=0), 1)
+        segments_all = stack("segment_id")
+        segment = np.full(size, -1)
+        for row in range(len(gridded) - 1, -1, -1):  # the leading axle (first) wins
+            here = np.isfinite(segments_all[row]) & (segments_all[row] >= 0)
+            segment[here] = segments_all[row][here].astype(int)
+        order = np.argsort(np.asarray(trolley_milepost_m, dtype=float))
+        survey_m = np.asarray(trolley_milepost_m, dtype=float)[order]
+        survey_z = np.asarray(trolley_z_m, dtype=float)[order]
+        trolley = np.interp(milepost, survey_m, survey_z, left=np.nan, right=np.nan)
+        if direction is None:
+            directions = {int(s.direction) for g in gridded for s in getattr(g, "segments", ())}
+            direction = directions.pop() if len(directions) == 1 else 1
+        if direction not in (1, -1):
+            raise ValueError(f"direction must be +1 or -1, got {direction}")
+        speed = np.where(speed > 0, speed, np.nan)
+        speed = np.where(np.isfinite(speed), speed, np.nanmedian(speed[np.isfinite(speed)]) if np.isfinite(speed).any() else 1.0)
+        notes = dict(options.pop("options", {}) or {})
+        notes.update({"travel_direction": direction, "channels": len(gridded)})
+        if direction == -1:
+            return cls.from_arrays(
+                -milepost[::-1], x1[::-1], trolley[::-1], speed[::-1], stretch_m=(-float(stretch_m[1]), -float(stretch_m[0])),
+                segment_id=segment[::-1], options=notes, **options,
+            )
+        return cls.from_arrays(milepost, x1, trolley, speed, stretch_m=stretch_m, segment_id=segment, options=notes, **options)
+
+    @classmethod
+    def _cut(cls, data, rail, variant, vehicle, parameterisation, stretch_m, window_margin_m, band_m, width, prior_noise_mm, detrend, taper, mask, options=None):
         milepost = data.milepost_m
         spacing = float(milepost[1] - milepost[0])
         tolerance = 1e-9 * max(1.0, abs(milepost[-1]))
@@ -277,6 +376,14 @@ class CalibrationProblem:
             )
         margin = int(round(window_margin_m / spacing))
         finite = np.isfinite(data.displacement_m) & np.isfinite(data.trolley_z_m)
+        if data.segment_id is not None:
+            segments = np.unique(data.segment_id[stretch_index])
+            if segments.size != 1 or segments[0] < 0:
+                raise ValueError(
+                    f"stretch {stretch_m[0]}:{stretch_m[1]} m spans moving segments {', '.join(str(int(v)) for v in segments)} "
+                    "(a standstill or a gap lies inside it): choose a stretch within one segment"
+                )
+            finite &= data.segment_id == segments[0]
         # The context stops where either series stops (e.g. the trolley survey ends).
         first = max(0, stretch_index[0] - margin)
         gaps = np.flatnonzero(~finite[first : stretch_index[0]])
@@ -351,6 +458,7 @@ class CalibrationProblem:
             detrend=detrend,
             taper=taper,
             window_margin_m=window_margin_m,
+            options=dict(options or {}),
             data=data,
         )
 
@@ -361,7 +469,7 @@ class CalibrationProblem:
         return self._cut(
             self.data, self.rail, self.variant, self.vehicle, self.parameterisation, (float(stretch_m[0]), float(stretch_m[1])),
             self.window_margin_m if window_margin_m is None else float(window_margin_m), self.band_m,
-            self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, None,
+            self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, None, self.options,
         )
 
     def with_parameterisation(self, parameterisation: Parameterisation) -> "CalibrationProblem":
@@ -381,7 +489,7 @@ class CalibrationProblem:
         self._need_data()
         return self._cut(
             self.data, self.rail, self.variant, self.vehicle, self.parameterisation, self.stretch_m, self.window_margin_m,
-            self.band_m, self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, mask,
+            self.band_m, self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, mask, self.options,
         )
 
     def holdout_split(self, fraction: float = 0.2, where: str = "end") -> tuple["CalibrationProblem", "CalibrationProblem"]:
