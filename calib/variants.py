@@ -19,7 +19,9 @@ numpy and symbolically in CasADi.
     ``second_corner_ratio`` times the first (0 = absent, at most 1: the
     ratio keeps the two corners from swapping labels, which would make the
     optimum non-unique), a sensitivity ``gain``, and the
-    same quarter-bogie H1. ``Z = gain * S^-1(v k) * H1(v k) * X1`` with, for
+    same quarter-bogie H1. ``Z = gain * S^-1(v k) * H1(v k) * X1`` (faded
+    out beyond ``longest_wavelength_m`` and below ``lowest_frequency_hz``,
+    both fixed: there the inverse would only amplify noise and drift) with, for
     each corner, ``S^-1 = (i w + w_c) / (i w) = 1 - i w_c / w`` (numpy's DFT
     convention, d/dt -> +i w). Four parameters where the paper has 11, and
     they carry over between speeds because they act at ``omega = v k``.
@@ -37,7 +39,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from calib.parameterisation import ParameterSpec, suggest_name
-from model.ops import NUMPY, Ops
+from model.ops import NUMPY, Ops, sigmoid
 from model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
 from model.spectral import forward_parts
 from model.vehicle import complex_multiply, h1_parts
@@ -64,6 +66,12 @@ TABLE2_FILTER: dict[str, FilterParameters] = {
 
 BREAKPOINTS = ("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m")
 VEHICLE_FREE = ("k1_N_per_m", "c2_N_s_per_m")
+#: The sensor variant fades its output out beyond this wavelength [m] (EN 13848's
+#: D3 ends at 150 m; L(k) of Table 2 is zero beyond 2 pi / kA = 157 m) ...
+SENSOR_LONGEST_WAVELENGTH_M = 150.0
+#: ... and below this time frequency [Hz] (a tenth of a 0.5 Hz corner: the sensor
+#: passes 10 % there). Both fixed, not fitted; recorded in the parameter file.
+SENSOR_LOWEST_FREQUENCY_HZ = 0.05
 #: Factor either side of the run.yaml (or Table 3) value that bounds k1 and c2.
 VEHICLE_BOUND_FACTOR = 10.0
 
@@ -203,6 +211,14 @@ def _sensor_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, f
             "second high-pass corner / sensor corner (0 = none)",
         ),
         ParameterSpec("gain", float(initial.get("gain", 1.0)), 0.2, 5.0, "identity", "sensitivity correction"),
+        ParameterSpec(
+            "longest_wavelength_m", float(initial.get("longest_wavelength_m", SENSOR_LONGEST_WAVELENGTH_M)), 20.0, 5000.0,
+            "identity", "beyond it the output fades out (fixed, not fitted)",
+        ),
+        ParameterSpec(
+            "lowest_frequency_hz", float(initial.get("lowest_frequency_hz", SENSOR_LOWEST_FREQUENCY_HZ)), 1e-3, 1.0,
+            "identity", "below it the inverse high-pass fades out (fixed, not fitted)",
+        ),
     ] + _vehicle_specs(vehicle, initial)
 
 
@@ -213,7 +229,14 @@ def _sensor_forward(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
     s_re, s_im = complex_multiply(s1_re, s1_im, s2_re, s2_im)
     h_re, h_im = h1_parts(omega, _vehicle_with(values, vehicle), ops)
     t_re, t_im = complex_multiply(s_re, s_im, h_re, h_im)
-    gain = values["gain"]
+    # Where the sensor passes almost nothing (far below its corner) and beyond the
+    # longest wavelength of interest, inverting it would amplify noise and the
+    # integration drift without bound: fade the output out there (smooth steps,
+    # a factor 1.25 wide, far outside the default 3-70 m band at tram speeds).
+    k_low = 2.0 * math.pi / values["longest_wavelength_m"]
+    omega_low = 2.0 * math.pi * values["lowest_frequency_hz"]
+    fade = sigmoid(k - 1.25 * k_low, 0.1 * k_low, ops) * sigmoid(omega - 1.25 * omega_low, 0.1 * omega_low, ops)
+    gain = values["gain"] * fade
     return complex_multiply(gain * re, gain * im, t_re, t_im)
 
 
@@ -269,7 +292,8 @@ def apply_variant(
     speed_m_per_s
         Speed of the change of variable omega = v k [m/s].
     variant, values, vehicle, width_rad_per_m
-        As calibrated (values by parameter name, physical).
+        As calibrated: the variant's values by name (physical); k1 and c2
+        from ``values`` where given, else from ``vehicle``.
     position_offset_m
         Recorded minus true milepost of the inertial data [m]: the output is
         advanced by it (``Z e^{+i k d}``).
@@ -280,6 +304,11 @@ def apply_variant(
         Complex Z(k); the DC bin is set to zero.
     """
     variant = get_variant(variant)
+    # k1, c2 come from the vehicle unless the values carry them (a parameter file keeps
+    # them in its vehicle block); other missing values take the variant's defaults
+    # (the sensor variant's fixed fade-out limits, for files written before they existed)
+    defaults = {spec.name: spec.initial for spec in variant.specs("right", vehicle)}
+    values = {**defaults, "k1_N_per_m": float(vehicle.k1_N_per_m), "c2_N_s_per_m": float(vehicle.c2_N_s_per_m), **dict(values)}
     spectrum = np.asarray(spectrum)
     k = np.asarray(wavenumber_rad_per_m, dtype=float)
     safe_k = np.where(k == 0, 1.0, k)

@@ -10,7 +10,7 @@ Layout (``format: trackcal-parameters/1``)::
     rails:
       right:
         filter: {k_a_rad_per_m: ..., ..., phase_offset_rad: ...}   # paper variant
-        sensor: {sensor_corner_hz: ..., second_corner_ratio: ..., gain: ...}  # sensor variant
+        sensor: {sensor_corner_hz: ..., second_corner_ratio: ..., gain: ..., longest_wavelength_m: ..., lowest_frequency_hz: ...}
         vehicle: {m1_kg: ..., m2_kg: ..., k1_N_per_m: ..., k2_N_per_m: ..., c2_N_s_per_m: ..., wheelbase_m: ...}
         position_offset_m: 0.0
       left: ...
@@ -72,7 +72,7 @@ FORMAT = "trackcal-parameters/1"
 TABLE2_FILE = "real_vibroengineering_table2_filter.yaml"
 TABLE3_FILE = "real_vibroengineering_table3_vehicle.yaml"
 VARIANT_BLOCKS = {"paper": "filter", "sensor": "sensor"}
-SENSOR_FIELDS = ("sensor_corner_hz", "second_corner_ratio", "gain")
+SENSOR_FIELDS = ("sensor_corner_hz", "second_corner_ratio", "gain", "longest_wavelength_m", "lowest_frequency_hz")
 _TOP_KEYS = ("format", "kind", "variant", "phase_convention", "smoothing_width_rad_per_m", "rails", "provenance", "source")
 _RAIL_KEYS = ("filter", "sensor", "vehicle", "position_offset_m")
 
