@@ -11,7 +11,7 @@ import json
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -35,6 +35,7 @@ __all__ = [
     "load_nrv_limits",
     "resolve_parameters",
     "rail_corrections",
+    "is_calibration_run",
 ]
 
 RAILS = ("left", "right")
@@ -136,35 +137,34 @@ def resolve_parameters(run: Run, params: str | Path | None) -> CalibratedParamet
 
 
 def rail_corrections(
-    run: Run, parameters: CalibratedParameters
+    parameters: CalibratedParameters,
+    rails: Sequence[str],
+    run_vehicle: VehicleParameters,
+    *,
+    apply_position_offset: bool,
 ) -> tuple[dict[str, SpectrumOperator], dict[str, VehicleParameters], list[str]]:
     """Per rail: the spectrum operator, the vehicle it inverts, and notes.
 
     The vehicle of a rail is the parameter file's (calibrated k1, c2) where it
-    has one, else the run's (run.yaml, Table 3 for what run.yaml leaves out).
-    A calibrated GPS position offset is applied only to the very run it was
-    calibrated on (same data hash): it is that run's GPS bias, not a property
-    of the line or the vehicle.
+    has one, else the run's (run.yaml, Table 3 for what run.yaml leaves out);
+    the bogie geometry (wheelbase) is always the run's. A calibrated GPS
+    position offset is applied only with ``apply_position_offset`` (the very
+    run it was calibrated on): it is that run's GPS bias, not a property of
+    the line or the vehicle.
     """
     from calib.variants import apply_variant
 
     notes: list[str] = []
-    same_run = False
-    calibrated_hash = parameters.provenance.get("data_sha256") if parameters.provenance else None
-    if calibrated_hash and run.path is not None:
-        same_run = calibrated_hash == run_sha256(run.path)
     operators: dict[str, SpectrumOperator] = {}
     vehicles: dict[str, VehicleParameters] = {}
-    for rail in sorted({c.rail for c in run.metadata.accelerometers.channels}):
+    for rail in rails:
         if rail not in parameters.rails:
             raise ValueError(f"the parameter set has no block for the {rail} rail (it has: {', '.join(parameters.rails) or 'none'})")
         rail_parameters = parameters.rails[rail]
-        vehicle = parameters.vehicle_for(rail, None) or run.metadata.vehicle
-        # the bogie geometry is the run's, whatever the parameter file was calibrated on
-        vehicle = vehicle.replace(wheelbase_m=run.metadata.vehicle.wheelbase_m)
+        vehicle = (parameters.vehicle_for(rail, None) or run_vehicle).replace(wheelbase_m=run_vehicle.wheelbase_m)
         vehicles[rail] = vehicle
-        offset = float(rail_parameters.position_offset_m) if same_run else 0.0
-        if rail_parameters.position_offset_m and not same_run:
+        offset = float(rail_parameters.position_offset_m) if apply_position_offset else 0.0
+        if rail_parameters.position_offset_m and not apply_position_offset:
             notes.append(
                 f"{rail} rail: calibrated position offset {rail_parameters.position_offset_m:+.2f} m not applied "
                 "(it is the GPS bias of the calibration run, and this is another run)"
@@ -174,6 +174,12 @@ def rail_corrections(
         else:
             operators[rail] = _variant_operator(apply_variant, parameters, rail_parameters.values, vehicle, offset)
     return operators, vehicles, notes
+
+
+def is_calibration_run(run: Run, parameters: CalibratedParameters) -> bool:
+    """Whether ``parameters`` were calibrated on this very run (same data hash)."""
+    calibrated_hash = parameters.provenance.get("data_sha256") if parameters.provenance else None
+    return bool(calibrated_hash and run.path is not None and calibrated_hash == run_sha256(run.path))
 
 
 def _variant_operator(apply_variant, parameters, values, vehicle, offset) -> SpectrumOperator:
@@ -211,7 +217,10 @@ def process_run(
     notes: list[str] = [f"parameters: {parameter_source}, variant {parameters.variant}"]
     if run.metadata.vehicle_defaulted:
         notes.append("run.yaml gives no " + ", ".join(run.metadata.vehicle_defaulted) + ": Table 3 values used")
-    operators, vehicles, correction_notes = rail_corrections(run, parameters)
+    rails = sorted({c.rail for c in run.metadata.accelerometers.channels})
+    operators, vehicles, correction_notes = rail_corrections(
+        parameters, rails, run.metadata.vehicle, apply_position_offset=is_calibration_run(run, parameters)
+    )
     notes.extend(correction_notes)
     positions = locate_samples(run, latency_s=options.latency_s, gps_noise_m=options.gps_noise_m)
     notes.extend(positions.notes)

@@ -683,6 +683,64 @@ def plot_bland_altman(
 # identifiability of the calibration
 
 
+def plot_correction_response(
+    wavelength_m: Any,
+    responses: Mapping[str, Any],
+    *,
+    title: str = "correction Z/X1",
+    bands: Mapping[str, WavelengthBand] = EN13848_BANDS,
+    ax: Any = None,
+) -> Any:
+    """Gain and phase of a calibrated correction against wavelength, EN bands shaded.
+
+    Works for any model variant (the paper's L(k) P(k) H1 or the sensor
+    model): ``responses`` are the complex ratios Z/X1 per rail, e.g. from
+    :func:`trackcal.assessment.correction_response`.
+
+    Parameters
+    ----------
+    wavelength_m
+        Wavelengths [m].
+    responses
+        ``{rail: complex array}`` of the same length.
+    title
+        Axes title.
+    bands
+        Bands to shade (D1, D2, D3).
+    ax
+        Axes for the gain (a twin axes carries the phase), or None.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The gain axes.
+    """
+    wavelength = _array(wavelength_m, "wavelength_m")
+    ax = _axes(ax, (8.0, 4.5))
+    phase_ax = ax.twinx()
+    styles = ("-", "--", ":")
+    for (rail, response), style in zip(responses.items(), styles):
+        response = np.asarray(response)
+        _same_length(wavelength_m=wavelength, response=response)
+        ax.plot(wavelength, np.abs(response), style, color=INERTIAL_COLOUR, lw=1.4, label=f"{rail}: gain")
+        phase_ax.plot(wavelength, np.degrees(np.angle(response)), style, color="tab:purple", lw=1.0, label=f"{rail}: phase")
+    for name in ("D1", "D2", "D3"):
+        if name in bands:
+            band = bands[name]
+            ax.axvspan(band.shortest_m, band.longest_m, color=BAND_COLOURS.get(name, "0.9"), alpha=0.25, lw=0)
+            ax.text(np.sqrt(band.shortest_m * band.longest_m), 0.02, name, transform=ax.get_xaxis_transform(), ha="center", fontsize="small")
+    ax.set_xscale("log")
+    ax.set_xlabel("wavelength [m]")
+    ax.set_ylabel("gain |Z/X1| [-]", color=INERTIAL_COLOUR)
+    phase_ax.set_ylabel("phase of Z/X1 [deg] (numpy convention)", color="tab:purple")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    lines = ax.get_legend_handles_labels()
+    phase_lines = phase_ax.get_legend_handles_labels()
+    ax.legend(lines[0] + phase_lines[0], lines[1] + phase_lines[1], fontsize="small", loc="upper left")
+    return ax
+
+
 def plot_cost_profile(
     values: Any,
     costs: Any,

@@ -1,0 +1,63 @@
+"""``trackcal validate RUN --params PARAMS --window A:B --out DIR``: inertial against trolley."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register", "run", "print_headline"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "validate",
+        help="compare the inertial profile with the trolley over a window; metrics.json, figures, report",
+        description=(
+            "Process RUN with PARAMS and compare the profile of each rail with the trolley over the window: the "
+            "paper's t-test (assumptions checked), r, RMSE and maximum error per EN 13848 band, lag, Bland-Altman, "
+            "SD per 200 m and NRV defect location. Writes DIR/metrics.json, DIR/figures/*.png, DIR/report.html "
+            "and DIR/report.pdf. The window must not overlap the calibration stretch unless --allow-overlap."
+        ),
+    )
+    parser.add_argument("run", type=Path, help="run folder with trolley.csv")
+    parser.add_argument("--params", type=Path, default=None, metavar="FILE",
+                        help="parameter file (default: the paper's Table 2 and Table 3)")
+    parser.add_argument("--window", required=True, metavar="A:B", help="validation window, mileposts [m]")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--allow-overlap", action="store_true",
+                        help="accept a window that overlaps the calibration stretch (said in the report)")
+    parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s]")
+    parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
+    parser.set_defaults(func=run)
+
+
+def print_headline(headline: dict, indent: str = "  ") -> None:
+    from trackcal.report import format_value
+
+    for label, value in headline.items():
+        print(f"{indent}{label}: {format_value(value)}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from model.chain import ChainOptions
+    from trackcal.assessment import validate_run, write_validation
+    from trackcal.commands.calibrate import parse_range
+    from trackcal.pipeline import ProcessingOptions, resolve_parameters
+    from trackcal.runio import read_run
+
+    window = parse_range(args.window, "--window")
+    run_data = read_run(args.run, require_trolley=True)
+    parameters = resolve_parameters(run_data, args.params)
+    options = ProcessingOptions(
+        chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
+        latency_s=args.latency,
+        line_speed_km_per_h=args.line_speed,
+    )
+    outcome = validate_run(run_data, parameters, window, allow_overlap=args.allow_overlap, options=options)
+    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}")
+    print(f"validated {run_data.metadata.name!r} over {window[0]:.1f}-{window[1]:.1f} m with {outcome.processing.parameter_source}")
+    print_headline(outcome.result.headline())
+    for note in outcome.notes:
+        print(f"note: {note}")
+    print(f"wrote {paths['metrics']}, {paths['html']}, {paths['pdf']}")
+    return 0
