@@ -248,6 +248,33 @@ def bench_variants(quick: bool) -> None:
           f"(signal {1000 * np.std(run.trolley_z_m['right']):.2f} mm RMS)")
 
 
+def bench_shipped_line() -> None:
+    from trackcal.commands.calibrate import build_problems
+    from trackcal.paths import LINES_DIR
+    from trackcal.runio import read_run
+
+    folder = LINES_DIR / "alicante-l1" / "run"
+    if not (folder / "trolley.csv").exists():
+        return
+    section("5b. the shipped line data/lines/alicante-l1 (richer bogie, 0.5 Hz + 0.1 Hz high-passes, 1 % gain errors, GPS)")
+    run = read_run(folder, require_trolley=True)
+    stretch = (38300.0, 38456.5)
+    windows = [(38700.0, 38856.5), (39300.0, 39456.5)]
+    table2_problems, _ = build_problems(run, RAILS, stretch, variant="paper")
+    table2 = [table2_problems[r].with_stretch(w).values_misfit_rms_mm({}) for r in RAILS for w in windows]
+    print(f"stretch {stretch[0]:g}-{stretch[1]:g} m, validation {', '.join(f'{a:g}-{b:g}' for a, b in windows)} m; "
+          f"Table 2 + Table 3 validation RMS per rail and window: {', '.join(f'{e:.3f}' for e in table2)} mm")
+    for variant in ("paper", "sensor"):
+        ps, _ = build_problems(run, RAILS, stretch, variant=variant)
+        tic = time.perf_counter()
+        result = calibrate(ps, method="hybrid", seed=0)
+        elapsed = time.perf_counter() - tic
+        errors = [ps[r].with_stretch(w).values_misfit_rms_mm(result[r].values) for r in RAILS for w in windows]
+        hold = [holdout_errors(ps[r], fraction=0.2, local_starts=1).holdout_rms_mm for r in RAILS]
+        print(f"  {variant:6s} calibration {', '.join(f'{result[r].misfit_rms_mm:.3f}' for r in RAILS)}  hold-out "
+              f"{', '.join(f'{h:.3f}' for h in hold)}  validation {', '.join(f'{e:.3f}' for e in errors)} mm  ({elapsed:.2f} s two rails)")
+
+
 def bench_identifiability(run) -> None:
     section("6. identifiability (right rail)")
     for variant in ("sensor", "paper"):
@@ -276,6 +303,7 @@ def main() -> None:
     bench_two_rails(run, args.quick)
     bench_global_stage(run)
     bench_variants(args.quick)
+    bench_shipped_line()
     bench_identifiability(run)
 
 

@@ -293,38 +293,18 @@ def global_search(
 
     bin_chunks = np.array_split(np.arange(problem.wavenumber_rad_per_m.size), chunks) if pruner is not None and chunks > 1 else None
 
-    def evaluate(trial) -> float:
+    def target(trial) -> float:
         nonlocal objective_time
-        values = suggest(trial)
-        u = p.from_values(values)
+        u = p.from_values(suggest(trial))
         tic = time.perf_counter()
-        if bin_chunks is None:
-            value = objective.evaluate(u)
+        try:
+            if bin_chunks is None:
+                return objective.evaluate(u)
+            return _chunked_cost(problem, u, bin_chunks, trial, optuna.TrialPruned)
+        finally:
             objective_time += time.perf_counter() - tic
-        else:
-            value = _chunked_cost(problem, u, bin_chunks, trial, lambda: None)
-            objective_time += time.perf_counter() - tic
-        if progress is not None:
-            progress(1)
-        return value
-
-    if bin_chunks is not None:
-
-        def evaluate_pruned(trial) -> float:
-            nonlocal objective_time
-            values = suggest(trial)
-            u = p.from_values(values)
-            tic = time.perf_counter()
-            try:
-                return _chunked_cost(problem, u, bin_chunks, trial, optuna.TrialPruned)
-            finally:
-                objective_time += time.perf_counter() - tic
-                if progress is not None:
-                    progress(1)
-
-        target = evaluate_pruned
-    else:
-        target = evaluate
+            if progress is not None:
+                progress(1)
 
     with _quiet_optuna():
         study = optuna.create_study(
@@ -538,13 +518,14 @@ def _make_sampler(name: str, seed: int, p) -> Any:
 
 
 def _chunked_cost(problem, u, bin_chunks, trial, prune_exception) -> float:
-    """Parseval cost bin chunk by bin chunk, reported cumulatively (numpy)."""
-    e_re, e_im = problem.spectrum_error_parts(u)
+    """Parseval cost bin chunk by bin chunk, reported cumulatively (numpy): each chunk's
+    forward model is evaluated only when the previous partial sum did not prune."""
     scale = problem.parseval_scale()
     priors = np.array([float(t) for t in problem.prior_residuals(u)])
     total = float(priors @ priors)
     for step, chunk in enumerate(bin_chunks):
-        total += float(np.sum((scale[chunk] * e_re[chunk]) ** 2 + (scale[chunk] * e_im[chunk]) ** 2))
+        e_re, e_im = problem.spectrum_error_parts(u, bins=chunk)
+        total += float(np.sum((scale[chunk] * e_re) ** 2 + (scale[chunk] * e_im) ** 2))
         trial.report(total, step)
         if step + 1 < len(bin_chunks) and trial.should_prune():
             raise prune_exception()

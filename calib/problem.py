@@ -551,9 +551,11 @@ class CalibrationProblem:
         return self.window_m[0] + self.spacing_m * np.arange(self.window_size)
 
     # ------------------------------------------------------------- evaluate
-    def model_spectrum_parts(self, values: Mapping[str, Any], ops: Ops = NUMPY) -> tuple[Any, Any]:
-        """Model rail spectrum on the band bins (shift included), as (re, im)."""
+    def model_spectrum_parts(self, values: Mapping[str, Any], ops: Ops = NUMPY, bins: Any = None) -> tuple[Any, Any]:
+        """Model rail spectrum on the band bins (shift included), as (re, im); ``bins`` selects some (numpy)."""
         k, x_re, x_im = self._constants(ops)
+        if bins is not None:
+            k, x_re, x_im = k[bins], x_re[bins], x_im[bins]
         re, im = self.variant.forward(
             x_re, x_im, k, self.speed_m_per_s, values, self.vehicle, self.smoothing_width_rad_per_m, ops
         )
@@ -563,11 +565,12 @@ class CalibrationProblem:
         c, s = ops.cos(k * offset), ops.sin(k * offset)
         return re * c - im * s, re * s + im * c
 
-    def spectrum_error_parts(self, u: Any, ops: Ops = NUMPY) -> tuple[Any, Any]:
-        """``E = Z_model(u) - Z_trolley`` on the band bins [m * samples]."""
+    def spectrum_error_parts(self, u: Any, ops: Ops = NUMPY, bins: Any = None) -> tuple[Any, Any]:
+        """``E = Z_model(u) - Z_trolley`` on the band bins [m * samples]; ``bins`` selects some (numpy)."""
         values = self.parameterisation.to_values(u, ops)
-        re, im = self.model_spectrum_parts(values, ops)
-        return re - self.trolley_spectrum.real, im - self.trolley_spectrum.imag
+        re, im = self.model_spectrum_parts(values, ops, bins)
+        trolley = self.trolley_spectrum if bins is None else self.trolley_spectrum[bins]
+        return re - trolley.real, im - trolley.imag
 
     def parseval_scale(self) -> np.ndarray:
         """Scale of the Parseval residuals, so that their squares sum to the mean square misfit [mm^2]."""

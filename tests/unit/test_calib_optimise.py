@@ -116,3 +116,34 @@ def test_unknown_method_or_sampler_suggests():
         calibrate(p, method="hybird")
     with pytest.raises(ValueError, match="did you mean 'cmaes'"):
         calibrate(p, method="optuna", sampler="cmaess", trials=2)
+
+
+def test_lower_bound_pruner_never_prunes_a_trial_that_could_have_won():
+    import optuna
+
+    from calib.optimise import LowerBoundPruner, _values_from_trial, global_search
+
+    p = model_problem(0.0)
+    outcome = global_search(p, trials=80, seed=0, sampler="tpe", pruner=LowerBoundPruner(), chunks=5)
+    assert outcome.pruned > 0
+    best = outcome.ranked_costs[0]
+    for trial in outcome.study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.PRUNED,)):
+        full = p.cost(p.parameterisation.from_values(_values_from_trial(p.parameterisation, trial.params)))
+        assert full >= best
+        assert full >= max(trial.intermediate_values.values()) * (1 - 1e-12)  # partial sums are lower bounds
+
+
+def test_kfold_and_holdout_on_model_data_generalise_exactly():
+    from calib.generalisation import holdout_errors, kfold_errors
+
+    p = model_problem(0.0, free=("gain_2", "gain_3", "k_e_rad_per_m"),
+                      initial={"k_d_rad_per_m": 0.35, "phase_cutoff_rad_per_m": 1.2, "phase_slope_m": 0.5, "phase_offset_rad": 0.8,
+                               "k1_N_per_m": 2.0e7, "c2_N_s_per_m": 4.0e4})
+    folds = kfold_errors(p, folds=3, local_starts=1)
+    assert len(folds.folds) == 3
+    # the generating model fitted on two thirds reproduces the third it never saw
+    assert folds.holdout_rms_mm < 1e-5 and folds.calibration_rms_mm < 1e-5
+    for values in folds.values:
+        assert values["gain_2"] == pytest.approx(TRUTH["gain_2"], rel=1e-5)
+    split = holdout_errors(p, fraction=0.3, where="start", local_starts=1)
+    assert split.holdout_rms_mm < 1e-5
