@@ -249,7 +249,7 @@ def bench_variants(quick: bool) -> None:
 
 
 def bench_shipped_line() -> None:
-    from trackcal.commands.calibrate import build_problems
+    from trackcal.calibration import build_problems
     from trackcal.paths import LINES_DIR
     from trackcal.runio import read_run
 

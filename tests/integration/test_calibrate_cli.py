@@ -12,7 +12,7 @@ import pytest
 
 from trackcal.atomic import run_sha256
 from trackcal.cli import main
-from trackcal.commands.calibrate import build_problems
+from trackcal.calibration import build_problems
 from trackcal.paramfile import load_parameters
 from trackcal.paths import LINES_DIR
 from trackcal.runio import read_run
