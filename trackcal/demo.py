@@ -1,0 +1,186 @@
+"""The main job: calibrate on the paper's 156.5 m stretch, validate over 1500 m, report.
+
+``trackcal demo`` (and ``make demo``) runs it on the embedded default line
+(``data/lines/alicante-l1``, a simulated recording of Alicante tram line 1
+between mileposts 37+642 and 40+038). Three parameter sets are compared on
+the same validation window, which does not overlap the calibration stretch:
+
+- the paper's Table 2 and Table 3 as printed;
+- the paper's model (L(k), P(k), H1) calibrated on the stretch;
+- the sensor model (the default variant, :mod:`calib.variants`) calibrated on
+  the stretch; its figures are the headline.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["DemoSettings", "run_demo", "DEFAULT_LINE"]
+
+DEFAULT_LINE = "alicante-l1"
+
+
+@dataclass(frozen=True)
+class DemoSettings:
+    """Where the demo calibrates and validates.
+
+    Parameters
+    ----------
+    run_folder
+        Run folder with trolley.csv; ``None`` takes the default line.
+    stretch_m
+        Calibration stretch [m]: the paper's 156.5 m.
+    window_m
+        Validation window [m]: the paper's 1500 m, not overlapping the stretch.
+    seed
+        Seed of the global search.
+    trials
+        Optuna trials per rail (``None``: the method's default).
+    identifiability
+        Run the identifiability analysis (cost profiles along k1 and c2).
+    """
+
+    run_folder: Path | None = None
+    stretch_m: tuple[float, float] = (37800.0, 37956.5)
+    window_m: tuple[float, float] = (38100.0, 39600.0)
+    seed: int = 0
+    trials: int | None = None
+    identifiability: bool = True
+
+
+def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo: Callable[[str], None] = print, progress: bool = True) -> dict:
+    """Calibrate, validate, assess and report; returns the headline and the paths.
+
+    Writes into ``out_dir``: ``parameters-sensor.yaml`` and
+    ``parameters-paper.yaml`` (calibrated, with provenance), ``process/``
+    (profile.csv, defects.csv and the log of the whole run with the sensor
+    set), ``validation/`` (metrics.json, figures, report.html, report.pdf).
+    """
+    from trackcal import plotting
+    from trackcal.assessment import validate_run, write_validation
+    from trackcal.calibration import calibrate_run
+    from trackcal.paramfile import paper_parameters, save_parameters
+    from trackcal.paths import LINES_DIR
+    from trackcal.pipeline import ProcessingOptions, process_run, write_outputs
+    from trackcal.report import ReportSection
+    from trackcal.runio import read_run
+    from model.chain import ChainOptions
+
+    settings = settings or DemoSettings()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    run_folder = settings.run_folder or LINES_DIR / DEFAULT_LINE / "run"
+    steps = 6
+
+    def step(number: int, text: str) -> None:
+        echo(f"[{number}/{steps}] {text} ({time.perf_counter() - started:.1f} s)")
+
+    step(1, f"reading {run_folder}")
+    run = read_run(run_folder, require_trolley=True)
+    stretch, window = settings.stretch_m, settings.window_m
+
+    step(2, f"calibrating the sensor model on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m), both rails")
+    sensor = calibrate_run(
+        run, stretch, variant="sensor", seed=settings.seed, trials=settings.trials, identifiability=settings.identifiability,
+        progress=progress, command="trackcal demo", echo=lambda line: None,
+    )
+    save_parameters(out_dir / "parameters-sensor.yaml", sensor.parameters)
+    for rail, rail_result in sensor.result.rails.items():
+        echo(f"      {rail}: misfit {rail_result.misfit_rms_mm:.3f} mm RMS on the stretch, {rail_result.evaluations} evaluations")
+
+    step(3, "calibrating the paper's model (L(k), P(k), H1) on the same stretch, for comparison")
+    paper = calibrate_run(
+        run, stretch, variant="paper", seed=settings.seed, trials=settings.trials, identifiability=False,
+        progress=progress, command="trackcal demo", echo=lambda line: None,
+    )
+    save_parameters(out_dir / "parameters-paper.yaml", paper.parameters)
+
+    step(4, f"processing the whole run and validating over {window[0]:.1f}-{window[1]:.1f} m ({window[1] - window[0]:.0f} m)")
+    outcomes = {}
+    candidates = {"sensor model, calibrated": sensor.parameters, "paper model, calibrated": paper.parameters, "paper's Table 2 and 3": paper_parameters()}
+    processed = {}
+    for label, parameters in candidates.items():
+        options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m))
+        processed[label] = process_run(run, parameters, options)
+        outcomes[label] = validate_run(run, parameters, window, processing=processed[label])
+    headline_label = "sensor model, calibrated"
+    main = outcomes[headline_label]
+    write_outputs(processed[headline_label], run, out_dir / "process")
+
+    step(5, "writing the report")
+    comparison_rows = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]", "defects matched / missed / invented"]]
+    for label, outcome in outcomes.items():
+        matching = outcome.result.defects
+        for rail, comparison in outcome.result.rails.items():
+            agreement = comparison.agreement
+            comparison_rows.append([
+                label, rail,
+                f"{agreement['D1'].pearson_r:.3f}", f"{agreement['D1'].rmse_mm:.3f}",
+                f"{agreement['D2'].pearson_r:.3f}", f"{agreement['D2'].rmse_mm:.3f}",
+                f"{agreement['D1+D2'].pearson_r:.3f}", f"{agreement['D1+D2'].rmse_mm:.3f}",
+                f"{agreement['raw'].lag_m:+.2f}",
+                f"{len(matching.for_rail(rail).pairs)} / {len(matching.for_rail(rail).missed)} / {len(matching.for_rail(rail).invented)}",
+            ])
+    calibration_rows = [["rail", "variant", "parameter", "value", "standard error", "verdict"]]
+    for rail, rail_result in sensor.result.rails.items():
+        report = sensor.identifiability.get(rail)
+        for name in rail_result.free:
+            se = report.standard_errors.get(name, float("nan")) if report else float("nan")
+            level = report.levels.get(name, "") if report else ""
+            calibration_rows.append([rail, "sensor", name, f"{rail_result.values[name]:.5g}", f"{se:.3g}", level])
+    verdicts = []
+    for rail, report in sensor.identifiability.items():
+        verdicts += [f"{rail} rail: {report.verdicts[name]}" for name in report.names if name in ("k1_N_per_m", "c2_N_s_per_m")]
+    holdout = []
+    for rail, extra in sensor.parameters.provenance.get("rails", {}).items():
+        if "holdout" in extra:
+            h = extra["holdout"]
+            holdout.append(f"{rail} rail: misfit {h['calibration_rms_mm']:.3f} mm RMS on the calibrated part, {h['holdout_rms_mm']:.3f} mm on the held-out last {100 * h['fraction']:.0f} %")
+    calibration_text = (
+        f"Calibrated on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m, the paper's stretch length) by "
+        f"{sensor.result.method} (seed {sensor.result.seed}), {sensor.wall_time_s:.1f} s. Validated on {window[0]:.0f}-{window[1]:.0f} m, "
+        "which does not overlap the stretch.\n"
+        + "\n".join(holdout) + "\n" + "\n".join(verdicts) + "\n"
+        "The agreement of means (the paper's t-test) says little about the agreement of profiles: read r, RMSE and the "
+        "maximum error per band, the lag and the defect location beside it."
+    )
+    extra_figures = {}
+    first_channel = run.metadata.accelerometers.channels[0]
+    extra_figures["baseline_correction"] = _baseline_figure(run, first_channel.name, processed[headline_label])
+    for rail, report in sensor.identifiability.items():
+        cost_profiles = {name: (profile.values, profile.cost_profile) for name, profile in report.profiles.items()}
+        extra_figures[f"identifiability_{rail}"] = plotting.plot_identifiability(
+            cost_profiles, report.correlation, list(report.names), best=report.values, fig=plotting.new_figure(figsize=(12, 4.5))
+        )
+    sections = [
+        ReportSection("Calibration", calibration_text, figures=[], tables=[calibration_rows]),
+        ReportSection("Three parameter sets on the validation window", "Same run, same window; only the parameters differ.", figures=[], tables=[comparison_rows]),
+    ]
+    headline = {"parameter set": headline_label, "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}", "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}"}
+    paths = write_validation(
+        main, out_dir / "validation", title="trackcal demo: Alicante tram line 1 (simulated default line)",
+        extra_sections=sections, extra_figures=extra_figures, headline_extra=headline,
+    )
+    step(6, f"done in {time.perf_counter() - started:.1f} s")
+    return {"headline": main.result.headline(), "paths": paths, "outcomes": outcomes, "wall_time_s": time.perf_counter() - started}
+
+
+def _baseline_figure(run, channel: str, processing):
+    """Paper Fig. 5: the baseline correction of one channel over its first moving segment."""
+    from model.chain import moving_segments
+    from model.integration import integrate_acceleration
+    from trackcal import plotting
+
+    positions = processing.positions
+    segments, _ = moving_segments(run.accel.time_s, positions.milepost_m, positions.speed_m_per_s)
+    segment = max(segments, key=lambda s: s.stop - s.start) if segments else None
+    selection = slice(segment.start, segment.stop) if segment is not None else slice(None)
+    time_s = run.accel.time_s[selection]
+    result = integrate_acceleration(time_s - time_s[0], run.accel.channels[channel][selection], 6)
+    return plotting.plot_integration(result, title=f"baseline correction, {channel} (paper Fig. 5)", fig=plotting.new_figure(figsize=(10, 6)))
