@@ -39,10 +39,16 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from calib.parameterisation import ParameterSpec, suggest_name
-from model.ops import NUMPY, Ops, sigmoid
+from model.ops import NUMPY
 from model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
-from model.spectral import forward_parts
-from model.vehicle import complex_multiply, h1_parts
+from model.variants import apply_variant as _apply
+from model.variants import (
+    SENSOR_LONGEST_WAVELENGTH_M,
+    SENSOR_LOWEST_FREQUENCY_HZ,
+    paper_forward_parts,
+    sensor_forward_parts,
+    sensor_inverse_parts,
+)
 
 __all__ = [
     "TABLE2_FILTER",
@@ -66,12 +72,6 @@ TABLE2_FILTER: dict[str, FilterParameters] = {
 
 BREAKPOINTS = ("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m")
 VEHICLE_FREE = ("k1_N_per_m", "c2_N_s_per_m")
-#: The sensor variant fades its output out beyond this wavelength [m] (EN 13848's
-#: D3 ends at 150 m; L(k) of Table 2 is zero beyond 2 pi / kA = 157 m) ...
-SENSOR_LONGEST_WAVELENGTH_M = 150.0
-#: ... and below this time frequency [Hz] (a tenth of a 0.5 Hz corner: the sensor
-#: passes 10 % there). Both fixed, not fitted; recorded in the parameter file.
-SENSOR_LOWEST_FREQUENCY_HZ = 0.05
 #: Factor either side of the run.yaml (or Table 3) value that bounds k1 and c2.
 VEHICLE_BOUND_FACTOR = 10.0
 
@@ -123,10 +123,6 @@ def _vehicle_specs(vehicle: VehicleParameters, initial: Mapping[str, float]) -> 
     ]
 
 
-def _vehicle_with(values: Mapping[str, Any], vehicle: VehicleParameters) -> VehicleParameters:
-    return vehicle.replace(k1_N_per_m=values["k1_N_per_m"], c2_N_s_per_m=values["c2_N_s_per_m"])
-
-
 # ---------------------------------------------------------------- paper
 _PAPER_BOUNDS = {
     "k_a_rad_per_m": (0.002, 0.5),
@@ -166,11 +162,6 @@ def _paper_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, fl
     return specs + _vehicle_specs(vehicle, initial)
 
 
-def _paper_forward(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
-    filter_parameters = FilterParameters(**{name: values[name] for name in FILTER_FIELDS})
-    return forward_parts(re, im, k, speed, filter_parameters, _vehicle_with(values, vehicle), width, ops)
-
-
 PAPER = Variant(
     name="paper",
     description="paper's model: Z = H1(v k) L(k) P(k) X1 (eqs. 4-6, 11-12), L and P smoothed",
@@ -189,20 +180,11 @@ PAPER = Variant(
     ),
     ordered=(BREAKPOINTS,),
     make_specs=_paper_specs,
-    forward=_paper_forward,
+    forward=paper_forward_parts,
 )
 
 
 # ---------------------------------------------------------------- sensor
-def sensor_inverse_parts(omega_rad_per_s: Any, corner_hz: Any, ops: Ops = NUMPY) -> tuple[Any, Any]:
-    """Inverse of a first-order high-pass ``i w / (i w + w_c)``: ``1 - i w_c / w``.
-
-    numpy's DFT convention (d/dt -> +i w). ``omega`` must be nonzero (the
-    calibration only uses in-band bins; :func:`apply_variant` zeroes DC).
-    """
-    return 1.0 + 0.0 * omega_rad_per_s, -(2.0 * math.pi * corner_hz) / omega_rad_per_s
-
-
 def _sensor_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, float]) -> list[ParameterSpec]:
     return [
         ParameterSpec("sensor_corner_hz", float(initial.get("sensor_corner_hz", 0.5)), 0.02, 5.0, "log", "accelerometer high-pass corner"),
@@ -222,24 +204,6 @@ def _sensor_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, f
     ] + _vehicle_specs(vehicle, initial)
 
 
-def _sensor_forward(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
-    omega = speed * k
-    s1_re, s1_im = sensor_inverse_parts(omega, values["sensor_corner_hz"], ops)
-    s2_re, s2_im = sensor_inverse_parts(omega, values["second_corner_ratio"] * values["sensor_corner_hz"], ops)
-    s_re, s_im = complex_multiply(s1_re, s1_im, s2_re, s2_im)
-    h_re, h_im = h1_parts(omega, _vehicle_with(values, vehicle), ops)
-    t_re, t_im = complex_multiply(s_re, s_im, h_re, h_im)
-    # Where the sensor passes almost nothing (far below its corner) and beyond the
-    # longest wavelength of interest, inverting it would amplify noise and the
-    # integration drift without bound: fade the output out there (smooth steps,
-    # a factor 1.25 wide, far outside the default 3-70 m band at tram speeds).
-    k_low = 2.0 * math.pi / values["longest_wavelength_m"]
-    omega_low = 2.0 * math.pi * values["lowest_frequency_hz"]
-    fade = sigmoid(k - 1.25 * k_low, 0.1 * k_low, ops) * sigmoid(omega - 1.25 * omega_low, 0.1 * omega_low, ops)
-    gain = values["gain"] * fade
-    return complex_multiply(gain * re, gain * im, t_re, t_im)
-
-
 SENSOR = Variant(
     name="sensor",
     description="sensor model: Z = gain (1 - i w_c/w) H1(w) X1 at w = v k (first-order high-pass inverted)",
@@ -248,7 +212,7 @@ SENSOR = Variant(
     default_free=("sensor_corner_hz", "second_corner_ratio", "gain", "k1_N_per_m", "c2_N_s_per_m", "position_offset_m"),
     ordered=(),
     make_specs=_sensor_specs,
-    forward=_sensor_forward,
+    forward=sensor_forward_parts,
 )
 
 VARIANTS: dict[str, Variant] = {"paper": PAPER, "sensor": SENSOR}
@@ -281,37 +245,6 @@ def apply_variant(
     width_rad_per_m: float | None,
     position_offset_m: float = 0.0,
 ) -> np.ndarray:
-    """numpy convenience for processing: the corrected rail spectrum Z(k).
-
-    Parameters
-    ----------
-    spectrum
-        ``numpy.fft.rfft`` of the baseline-corrected displacement [m * samples].
-    wavenumber_rad_per_m
-        k of each bin [rad/m].
-    speed_m_per_s
-        Speed of the change of variable omega = v k [m/s].
-    variant, values, vehicle, width_rad_per_m
-        As calibrated: the variant's values by name (physical); k1 and c2
-        from ``values`` where given, else from ``vehicle``.
-    position_offset_m
-        Recorded minus true milepost of the inertial data [m]: the output is
-        advanced by it (``Z e^{+i k d}``).
-
-    Returns
-    -------
-    numpy.ndarray
-        Complex Z(k); the DC bin is set to zero.
-    """
+    """:func:`model.variants.apply_variant` for a variant given by name or object."""
     variant = get_variant(variant)
-    # k1, c2 come from the vehicle unless the values carry them (a parameter file keeps
-    # them in its vehicle block); other missing values take the variant's defaults
-    # (the sensor variant's fixed fade-out limits, for files written before they existed)
-    defaults = {spec.name: spec.initial for spec in variant.specs("right", vehicle)}
-    values = {**defaults, "k1_N_per_m": float(vehicle.k1_N_per_m), "c2_N_s_per_m": float(vehicle.c2_N_s_per_m), **dict(values)}
-    spectrum = np.asarray(spectrum)
-    k = np.asarray(wavenumber_rad_per_m, dtype=float)
-    safe_k = np.where(k == 0, 1.0, k)
-    re, im = variant.forward(spectrum.real, spectrum.imag, safe_k, speed_m_per_s, values, vehicle, width_rad_per_m, NUMPY)
-    z = (re + 1j * im) * np.exp(1j * k * position_offset_m)
-    return np.where(k == 0, 0.0, z)
+    return _apply(spectrum, wavenumber_rad_per_m, speed_m_per_s, variant.name, values, vehicle, width_rad_per_m, position_offset_m)

@@ -152,7 +152,7 @@ def rail_corrections(
     run it was calibrated on): it is that run's GPS bias, not a property of
     the line or the vehicle.
     """
-    from calib.variants import apply_variant
+    from model.variants import apply_variant
 
     notes: list[str] = []
     operators: dict[str, SpectrumOperator] = {}
