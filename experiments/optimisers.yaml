@@ -30,4 +30,4 @@ sweep:
     - {method: hybrid, sampler: cmaes}
 
 plots:
-  metrics: ["cost*", "metric.*rmse*", "wall_time_s"]
+  metrics: ["cost*", "metric.*.model_misfit_rms_mm", "metric.*.rmse_d1d2_mm", "wall_time_s"]

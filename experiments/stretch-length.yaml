@@ -33,6 +33,6 @@ sweep:
     calibration.length_m: [25, 50, 100, 200, 400]
     calibration.run: [l1, l1-b, l1-c]
 
-plots:
-  metrics: ["metric.*rmse*", "metric.*.r_d*", "cost*"]
+plots:   # the calibrated model's misfit on the window, and the processed profile against the trolley
+  metrics: ["metric.*.model_misfit_rms_mm", "metric.*.rmse_d1_mm", "metric.*.rmse_d1d2_mm", "metric.*.r_d1d2", "cost*"]
   pool: [calibration.run]

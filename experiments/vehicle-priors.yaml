@@ -4,8 +4,9 @@
 # uncertain (Table 3 states 1.55e7 N/m and 30000 N s/m) and, by the numbers
 # in the technical notes, weakly identifiable: |H1| stays within 0.96-1.03 in
 # the band. This sweep puts a prior (20 % standard deviation) on each, centred
-# at half, once and twice the stated value, calibrates both rails with the
-# filter parameters free, and validates on the 1500 m window. If the profile
+# at half, once and twice the stated value, calibrates both rails (the
+# default model variant, whose free parameters include k1 and c2), and
+# validates on the 1500 m window. If the profile
 # barely moves while the calibrated k1 and c2 follow their priors, the data
 # cannot tell them apart and the prior decides.
 #
@@ -25,10 +26,7 @@ sampler: cmaes
 trials: 100
 seeds: [0, 1]
 
-parameters:
-  free: [k_a_rad_per_m, k_b_rad_per_m, k_c_rad_per_m, k_d_rad_per_m, k_e_rad_per_m,
-         gain_1, gain_2, gain_3, phase_cutoff_rad_per_m, phase_slope_m, phase_offset_rad,
-         k1_N_per_m, c2_N_s_per_m]
+# the default model variant (sensor) fits k1 and c2 with its sensor parameters
 priors:
   k1_N_per_m: {mean: 1.55e+7, relative_sd: 0.2}
   c2_N_s_per_m: {mean: 30000, relative_sd: 0.2}
@@ -39,4 +37,5 @@ sweep:
     priors.c2_N_s_per_m.mean: [15000, 30000, 60000]
 
 plots:
-  metrics: ["metric.*rmse*", "param.*.k1_N_per_m", "param.*.c2_N_s_per_m", "cost*"]
+  metrics: ["metric.*.rmse_d1_mm", "metric.*.rmse_d1d2_mm", "metric.*.model_misfit_rms_mm",
+            "param.*.k1_N_per_m", "param.*.c2_N_s_per_m", "cost*"]

@@ -676,63 +676,301 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
         column: ``param.<rail>.<name>``, ``cost.<rail>``,
         ``metric.<...>``, ``extra.<...>``.
 
-    What it must do (with the pieces that exist: calib.problem, calib.optimise,
-    trackcal.paramfile, trackcal.validation)
-    ---------------------------------------------------------------------------
-    1. Resolve each run of ``config["runs"]``: ``line`` -> the run folder of
-       the shipped line (``trackcal.paths.LINES_DIR / name / "run"``);
-       ``path`` -> as is; ``simulate`` -> simulate once into
-       ``cache_dir/<sha256 of the spec>`` (config ``LINES_DIR/<base>/config.yaml``
-       or ``config``, through ``trackcal.simulate.config.load_config(path,
-       seed=spec["seed"])`` with the dotted ``overrides`` applied), written
-       to a temporary sibling and moved into place with ``os.replace``, and
-       reused when present (several cases share it).
-    2. Per rail of ``config["rails"]``, build a
-       ``calib.problem.CalibrationProblem.from_arrays(milepost_m,
-       displacement_m, trolley_z_m, speed_m_per_s, rail=rail,
-       stretch_m=(start_m, start_m + length_m), variant=model.variant or
-       the default, free=parameters.free, initial=parameters.frozen values,
-       bounds={name: (min, max)} and priors={name:
-       calib.parameterisation.Prior(mean, sd)} from ``priors`` (sd in the
-       prior coordinate: for log parameters such as k1 and c2,
-       ``relative_sd`` or ``sd / |mean|``; a null mean is the run's value),
-       smoothing_width_rad_per_m=model.smoothing_width_rad_per_m or the
-       default)`` from the processed calibration run (the processing chain's
-       baseline-corrected X1 on the milepost grid, the trolley on it, the
-       speed), the same way ``trackcal calibrate`` does.
-    3. ``calib.optimise.calibrate(problems, method=config["method"],
-       trials=config["trials"], seed=config["seed"],
-       sampler=config["sampler"], storage=case["storage"],
-       study_name=case["study_name"])`` (studies ``<case_id>-<rail>``). For
-       an interrupted case to continue its studies, the global stage must
-       open them with ``load_if_exists=True``, enqueue its start point only
-       into an empty study and run only the missing trials, with a
-       trial-seeded sampler: :func:`open_study`, :func:`make_sampler` and
-       :func:`optimize_remaining` do exactly that (they depend on Optuna
-       only, and may move into ``calib``).
-    4. Write ``trackcal.paramfile.save_parameters(workdir / "parameters.yaml",
-       trackcal.paramfile.from_calibration(result, problems, run=...,
-       data_sha256=trackcal.atomic.run_sha256(run_folder),
-       extra={"case_id": case_id}))``.
-    5. Process each run of ``validation["runs"]`` with the calibrated
-       parameters and compare with its trolley over [``start_m``,
-       ``end_m``] (``trackcal.validation.compare_profiles`` per rail, defect
-       matching); ``metrics.json`` and figures may go to ``workdir``.
-    6. Return ``{"parameters": {rail: result[rail].values (+ k1, c2)},
-       "calibration_cost": {rail: result[rail].cost}, "metrics": {rail:
-       {"rmse_d1_mm", "rmse_d2_mm", "rmse_d3_mm", "rmse_d1d2_mm", "r_d1",
-       ..., "max_error_d1_mm", ..., "lag_m", "t_test_p"}, "defects":
-       {"largest_location_error_m", "matched", "missed", "invented"}},
-       "extra": {"misfit_rms_mm": ..., "evaluations": ...}}`` (the example
-       experiments plot ``metric.*rmse*`` and ``metric.*.r_d*``). Raise on
-       failure: the sweep records the traceback in
-       ``failed/<case_id>.txt`` and retries the case next time.
+    What it does
+    ------------
+    1. Resolves each run it needs: ``line`` -> the shipped line's run folder
+       (``data/lines/<name>/run``); ``path`` -> as is; ``simulate`` ->
+       :func:`simulated_run_folder` (simulated once into ``cache_dir``).
+    2. Builds one :class:`calib.problem.CalibrationProblem` per rail on the
+       stretch (:func:`trackcal.commands.calibrate.build_problems`, as
+       ``trackcal calibrate`` does), with the variant, free and frozen
+       parameters, bounds and priors of the config (:func:`_problem_options`).
+    3. Calibrates (:func:`calib.optimise.calibrate`) with the method,
+       sampler, trials, seed, and the storage, studies ``<case_id>-<rail>``.
+       The calibration's global stage creates its studies afresh
+       (``load_if_exists=False``), so studies left by an interrupted attempt
+       are deleted first: an interrupted case re-runs its search from the
+       start, with the same seed, to the same result. (Continuing them
+       needs the global stage to open its study with :func:`open_study`,
+       enqueue its start point only into an empty study, and run
+       :func:`optimize_remaining` with :func:`make_sampler`; until then
+       ``shared_study`` is refused.)
+    4. Writes ``workdir/parameters.yaml`` (:func:`trackcal.paramfile.save_parameters`
+       of :func:`trackcal.paramfile.from_calibration`, with the case id).
+    5. Processes each run of ``validation.runs`` with the calibrated
+       parameters (:func:`trackcal.pipeline.process_run`) and compares each
+       rail with its trolley over [``start_m``, ``end_m``]
+       (:func:`trackcal.validation.compare_profiles`); writes
+       ``workdir/metrics.json``.
+    6. Returns ``parameters`` (rail -> every calibrated value),
+       ``calibration_cost`` (rail -> objective [mm^2]), ``metrics`` (rail ->
+       ``rmse_<band>_mm``, ``r_<band>``, ``max_error_<band>_mm`` for the
+       bands raw, d1, d2, d3, d1d2, ``lag_d1d2_m``, ``sd_ratio_d1d2``,
+       ``bias_mm``, ``t_test_p``, ``t_test_p_effective``, and, on the
+       calibration run, ``model_misfit_rms_mm`` and its value with the
+       starting parameters ``model_misfit_rms_mm_start``; nested under the
+       run's name when several runs are validated) and ``extra`` (rail ->
+       ``misfit_rms_mm`` on the stretch, ``evaluations``, ``gradient_norm``).
     """
-    raise NotImplementedError(
-        "run_calibration_case is not connected to the calibration yet: it needs the step that calibrates "
-        "a run folder over a stretch (trackcal calibrate, issue 4) and validates it (issue 5); see its "
-        f"docstring. The sweep machinery itself runs with --runner {SYNTHETIC_RUNNER}"
+    from calib.optimise import DEFAULT_TRIALS, calibrate
+    from trackcal.atomic import run_sha256
+    from trackcal.commands.calibrate import build_problems
+    from trackcal.paramfile import from_calibration, save_parameters
+    from trackcal.pipeline import process_run
+    from trackcal.runio import read_run
+
+    case = resolved_case
+    config = case["config"]
+    workdir = Path(case["workdir"])
+    if case.get("shared_study"):
+        raise ConfigError(
+            "shared studies need the calibration's global stage to join an existing study, which it does not yet "
+            "(it creates its study afresh); run without --shared-studies"
+        )
+    rails = tuple(config["rails"])
+    calibration = config["calibration"]
+    stretch = (float(calibration["start_m"]), float(calibration["start_m"]) + float(calibration["length_m"]))
+    window = (float(config["validation"]["start_m"]), float(config["validation"]["end_m"]))
+    cache_dir = case.get("cache_dir")
+    folders = {
+        name: _run_folder(config["runs"][name], cache_dir)
+        for name in dict.fromkeys([calibration["run"], *config["validation"]["runs"]])
+    }
+    runs = {name: read_run(folder, require_trolley=True) for name, folder in folders.items()}
+    calibration_run = runs[calibration["run"]]
+    try:
+        problems, _notes = build_problems(calibration_run, rails, stretch, **_problem_options(config, calibration_run))
+    except ValueError as error:  # unknown names, bad bounds: one line
+        raise ConfigError(str(error)) from None
+
+    storage = optuna_storage(case.get("storage")) if case.get("storage") else None
+    try:
+        if storage is not None:
+            _delete_studies(storage, [f"{case['study_name']}-{rail}" for rail in rails])
+        method = config["method"]
+        result = calibrate(
+            problems,
+            method=method,
+            trials=DEFAULT_TRIALS[method] if config["trials"] is None else int(config["trials"]),
+            seed=int(config["seed"]),
+            sampler=config["sampler"],
+            storage=storage,
+            study_name=case["study_name"] if storage is not None else None,
+        )
+    finally:
+        if storage is not None:
+            _dispose(storage)
+    calibration_folder = folders[calibration["run"]]
+    parameters = from_calibration(
+        result,
+        problems,
+        run=str(calibration_folder),
+        data_sha256=run_sha256(calibration_folder),
+        extra={"case_id": case["case_id"], "sweep": True},
     )
+    save_parameters(workdir / "parameters.yaml", parameters)
+
+    metrics: dict[str, Any] = {}
+    comparisons: dict[str, Any] = {}
+    for name, run_data in runs.items():
+        if name not in config["validation"]["runs"]:
+            continue
+        processed = process_run(run_data, _processing_set(parameters, run_data))
+        metrics[name], comparisons[name] = {}, {}
+        for rail in rails:
+            comparison = _compare_window(processed, run_data, rail, window)
+            comparisons[name][rail] = comparison.to_json_dict()
+            metrics[name][rail] = _comparison_metrics(comparison)
+            if name == calibration["run"]:
+                problem = problems[rail]
+                coordinate = window if problem.options.get("travel_direction", 1) == 1 else (-window[1], -window[0])
+                on_window = problem.with_stretch(coordinate)
+                metrics[name][rail]["model_misfit_rms_mm"] = float(on_window.values_misfit_rms_mm(result[rail].values))
+                metrics[name][rail]["model_misfit_rms_mm_start"] = float(on_window.values_misfit_rms_mm({}))
+    (workdir / "metrics.json").write_text(
+        json.dumps(_plain({"window_m": list(window), "runs": comparisons}), indent=1, allow_nan=True), encoding="utf-8"
+    )
+    if len(metrics) == 1:
+        metrics = next(iter(metrics.values()))
+    return {
+        "parameters": {rail: {k: float(v) for k, v in result[rail].values.items()} for rail in rails},
+        "calibration_cost": {rail: float(result[rail].cost) for rail in rails},
+        "metrics": metrics,
+        "extra": {
+            rail: {
+                "misfit_rms_mm": float(result[rail].misfit_rms_mm),
+                "evaluations": int(result[rail].evaluations),
+                "gradient_norm": float(result[rail].gradient_norm),
+            }
+            for rail in rails
+        },
+    }
+
+
+def _processing_set(parameters: Any, run_data: Any) -> Any:
+    """The parameter set to process a run with: rails not calibrated borrow a calibrated rail's block.
+
+    The processing chain needs a block for every rail of the run; the
+    profiles of borrowed rails are computed but not validated.
+    """
+    import copy as _copy
+
+    rails = {channel.rail for channel in run_data.metadata.accelerometers.channels}
+    missing = sorted(rails - set(parameters.rails))
+    if not missing:
+        return parameters
+    filled = _copy.copy(parameters)
+    donor = next(iter(parameters.rails.values()))
+    filled.rails = {**parameters.rails, **{rail: donor for rail in missing}}
+    return filled
+
+
+def _delete_studies(storage: Any, names: Sequence[str]) -> None:
+    import optuna
+
+    existing = {summary.study_name for summary in optuna.get_all_study_summaries(storage, include_best_trial=False)}
+    for name in names:
+        if name in existing:
+            optuna.delete_study(study_name=name, storage=storage)
+
+
+def _run_folder(spec: dict[str, Any], cache_dir: str | None) -> Path:
+    """The run folder of a resolved run spec (simulating it if needed)."""
+    from trackcal.paths import LINES_DIR
+
+    if "line" in spec:
+        folder = LINES_DIR / spec["line"] / "run"
+        if not (folder / "run.yaml").is_file():
+            raise ConfigError(f"line {spec['line']!r}: no run folder at {folder} (regenerate it with trackcal simulate)")
+        return folder
+    if "path" in spec:
+        return Path(spec["path"])
+    return simulated_run_folder(spec["simulate"], cache_dir)
+
+
+def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> Path:
+    """Simulate a run once per spec into ``cache_dir/sim-<hash>/run`` and return that folder.
+
+    The hash covers the spec and the bytes of the simulator config, so an
+    edited config is simulated anew. Written into a temporary sibling and
+    renamed into place; if another process got there first, its folder is
+    used and this one discarded.
+    """
+    from trackcal.paths import LINES_DIR
+    from trackcal.simulate import load_config, simulate, write_simulation
+
+    config_path = Path(spec["config"]) if spec.get("config") else LINES_DIR / spec["base"] / "config.yaml"
+    digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode() + b"\n" + config_path.read_bytes()).hexdigest()
+    cache = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "trackcal-runs"
+    with contextlib.suppress(OSError):
+        cache.mkdir(parents=True, exist_ok=True)
+    if not os.access(cache, os.W_OK):  # a worker elsewhere: its own temporary folder
+        cache = Path(tempfile.gettempdir()) / "trackcal-runs"
+        cache.mkdir(parents=True, exist_ok=True)
+    final = cache / f"sim-{digest[:16]}"
+    if (final / "run" / "run.yaml").is_file():
+        return final / "run"
+    config = load_config(config_path, seed=spec.get("seed"), overrides=spec.get("overrides") or None)
+    simulation = simulate(config)
+    staging = Path(tempfile.mkdtemp(dir=cache, prefix=f".sim-{digest[:16]}-"))
+    try:
+        write_simulation(simulation, staging / "sim")
+        try:
+            os.rename(staging / "sim", final)
+        except OSError:
+            if not (final / "run" / "run.yaml").is_file():
+                raise
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return final / "run"
+
+
+def _problem_options(config: dict[str, Any], run_data: Any) -> dict[str, Any]:
+    """Options of :meth:`calib.problem.CalibrationProblem.from_arrays` from a resolved case config."""
+    from calib.parameterisation import Prior as CalibPrior
+    from calib.variants import DEFAULT_VARIANT, get_variant
+
+    model = config["model"]
+    variant_name = model["variant"] or DEFAULT_VARIANT
+    variant = get_variant(variant_name)
+    options: dict[str, Any] = {"variant": variant_name}
+    if model["smoothing_width_rad_per_m"] is not None:
+        options["smoothing_width_rad_per_m"] = float(model["smoothing_width_rad_per_m"])
+    frozen = config["parameters"]["frozen"]
+    free = config["parameters"]["free"]
+    if free is not None or frozen:
+        options["free"] = [name for name in (free if free is not None else variant.default_free) if name not in frozen]
+    initial = {name: float(value) for name, value in frozen.items() if value is not None}
+    specs = {spec.name: spec for spec in variant.specs(config["rails"][0], run_data.metadata.vehicle)}
+    bounds: dict[str, tuple[float, float]] = {}
+    priors: dict[str, Any] = {}
+    for name, prior in config["priors"].items():
+        spec = specs.get(name)
+        if prior["min"] is not None and prior["max"] is not None:
+            bounds[name] = (float(prior["min"]), float(prior["max"]))
+        if prior["sd"] is None and prior["relative_sd"] is None:
+            continue  # uniform: bounds only
+        mean = float(prior["mean"]) if prior["mean"] is not None else float(spec.initial if spec else 0.0)
+        logarithmic = spec is not None and spec.transform != "identity"
+        if prior["relative_sd"] is not None:
+            sd = float(prior["relative_sd"]) if logarithmic else float(prior["relative_sd"]) * abs(mean)
+        else:
+            sd = float(prior["sd"]) / abs(mean) if logarithmic else float(prior["sd"])
+        priors[name] = CalibPrior(mean=mean, sd=sd)
+    if initial:
+        options["initial"] = initial
+    if bounds:
+        options["bounds"] = bounds
+    if priors:
+        options["priors"] = priors
+    return options
+
+
+def _compare_window(processed: Any, run_data: Any, rail: str, window: tuple[float, float]) -> Any:
+    """Inertial against trolley profile of one rail over the validation window."""
+    import numpy as np
+
+    from model.positioning import survey_mileposts_from_reference
+    from trackcal.validation import compare_profiles
+
+    grid = np.asarray(processed.milepost_m, dtype=float)
+    inertial = processed.z_mm.get(rail)
+    if inertial is None:
+        raise ValueError(f"the processed run has no {rail} profile")
+    trolley = run_data.trolley
+    milepost = trolley.milepost_m
+    if milepost is None:
+        reference = run_data.metadata.reference
+        milepost, _ = survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
+    milepost = np.asarray(milepost, dtype=float)
+    order = np.argsort(milepost)
+    z = np.asarray(trolley.z_left_mm if rail == "left" else trolley.z_right_mm, dtype=float)[order]
+    inside = (grid >= window[0]) & (grid <= window[1]) & np.isfinite(inertial)
+    inside &= (grid >= milepost[order][0]) & (grid <= milepost[order][-1])
+    if inside.sum() < 16:
+        raise ValueError(f"the validation window {window[0]:g}-{window[1]:g} m holds no {rail} profile and survey")
+    trolley_on_grid = np.interp(grid[inside], milepost[order], z)
+    spacing = float(np.median(np.diff(grid)))
+    return compare_profiles(grid[inside], np.asarray(inertial)[inside], trolley_on_grid, rail=rail, spacing_m=spacing)
+
+
+def _comparison_metrics(comparison: Any) -> dict[str, float]:
+    metrics: dict[str, float] = {}
+    for band, statistics in comparison.agreement.items():
+        key = band.lower().replace("+", "")
+        metrics[f"rmse_{key}_mm"] = float(statistics.rmse_mm)
+        metrics[f"r_{key}"] = float(statistics.pearson_r)
+        metrics[f"max_error_{key}_mm"] = float(statistics.max_abs_error_mm)
+    combined = comparison.agreement.get("D1+D2")
+    if combined is not None:
+        metrics["lag_d1d2_m"] = float(combined.lag_m)
+        metrics["sd_ratio_d1d2"] = float(combined.sd_ratio)
+    raw = comparison.agreement.get("raw")
+    if raw is not None:
+        metrics["bias_mm"] = float(raw.bias_mm)
+    metrics["t_test_p"] = float(comparison.mean_test.p_value)
+    metrics["t_test_p_effective"] = float(comparison.mean_test.p_value_effective)
+    return metrics
 
 
 _SYNTHETIC_PARAMETERS = ("gain_1", "gain_2", "gain_3")
@@ -1372,7 +1610,38 @@ def _mp_context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
-def _worker_initialiser(driver_pid: int) -> None:
+#: Thread-pool sizes of the numerical libraries; each worker gets cores / jobs.
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def _worker_thread_environment(jobs: int) -> dict[str, str]:
+    """Thread limits for ``jobs`` workers on this machine (the user's own settings win).
+
+    Parallel workers whose BLAS (OpenBLAS) each start one thread per core
+    oversubscribe the machine, and OpenBLAS's spinning threads then slow
+    everything down: measured, a two-case calibration sweep with 2 workers
+    on 2 busy cores took 65 s per case instead of 5.6 s.
+    """
+    threads = str(max(1, (os.cpu_count() or 1) // max(1, jobs)))
+    return {name: os.environ.get(name, threads) for name in _THREAD_VARIABLES}
+
+
+@contextlib.contextmanager
+def _environment(values: dict[str, str]) -> Iterator[None]:
+    """Set environment variables while worker processes start (they inherit them), then restore."""
+    saved = {name: os.environ.get(name) for name in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _worker_initialiser(driver_pid: int, thread_environment: dict[str, str] | None = None) -> None:
     """In each pool worker: die with the driver (a killed sweep leaves no orphans); quiet Optuna.
 
     A worker of a killed driver would otherwise finish its case (writing to
@@ -1381,6 +1650,8 @@ def _worker_initialiser(driver_pid: int) -> None:
     its children, and the call queue never reports end of file because every
     worker holds its writing end. So a thread watches the driver's pid.
     """
+    for name, value in (thread_environment or {}).items():  # before the runner imports numpy
+        os.environ.setdefault(name, value)
     _quiet_optuna()
 
     def watch() -> None:
@@ -1542,13 +1813,16 @@ def _run_in_pool(
     if context.get_start_method() == "forkserver":
         # Workers fork from a server that has already imported the heavy modules.
         context.set_forkserver_preload(["trackcal.sweep", runner.partition(":")[0]])
+    workers = min(jobs, len(jobs_list))
+    threads = _worker_thread_environment(workers)
     pool = ProcessPoolExecutor(
-        max_workers=min(jobs, len(jobs_list)),
+        max_workers=workers,
         mp_context=context,
         initializer=_worker_initialiser,
-        initargs=(os.getpid(),),
+        initargs=(os.getpid(), threads),
     )
-    futures = {pool.submit(execute_case, job, runner): job["case_id"] for job in jobs_list}
+    with _environment(threads):  # the workers (and a fork server) start during the submits
+        futures = {pool.submit(execute_case, job, runner): job["case_id"] for job in jobs_list}
     try:
         pending = set(futures)
         while pending:
@@ -1578,7 +1852,11 @@ def _run_on_dask(
     if scheduler == "local" or scheduler.startswith("local:"):
         workers = int(scheduler.partition(":")[2] or jobs)
         cluster = distributed.LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            env=_worker_thread_environment(workers),  # passed to each worker's nanny
         )
         address: Any = cluster
     else:
