@@ -40,7 +40,12 @@ puts trials that a killed process left RUNNING back to WAITING (they re-run
 with their trial number), :func:`optimize_remaining` runs only the missing
 trials, and :func:`make_sampler` makes every trial's randomness a function
 of (seed, trial number) alone. Together they make a study that was killed
-and continued end with the same trials as one that ran through.
+and continued end with the same trials as one that ran through (tested).
+The calibration's own global stage does not continue a study yet, so
+:func:`run_calibration_case` restarts an interrupted case's studies from
+scratch, with the same seed, to the same result (checked by hand on the
+default line: a sweep killed with kill -9 part-way and resumed gave the rows
+of an uninterrupted one).
 
 Beyond one machine
 ------------------
@@ -49,7 +54,10 @@ cluster (extra ``dask``); the case files come back to the driver, so only
 the run folders need to be visible to the workers. With a PostgreSQL
 storage (extra ``postgres``) several sweeps on several machines can search
 the same studies together (``shared_studies=True``): each case's study then
-stops when it holds ``trials`` finished trials, whoever ran them.
+stops when it holds ``trials`` finished trials, whoever ran them (for runners
+built on :func:`open_study` and :func:`optimize_remaining`, such as
+:func:`synthetic_case_runner`; :func:`run_calibration_case` refuses it until
+the calibration's global stage can join a study).
 """
 
 from __future__ import annotations
@@ -112,6 +120,7 @@ __all__ = [
     "study_session",
     "optimize_remaining",
     "run_calibration_case",
+    "simulated_run_folder",
     "synthetic_case_runner",
 ]
 
