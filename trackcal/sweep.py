@@ -691,7 +691,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
        (``data/lines/<name>/run``); ``path`` -> as is; ``simulate`` ->
        :func:`simulated_run_folder` (simulated once into ``cache_dir``).
     2. Builds one :class:`calib.problem.CalibrationProblem` per rail on the
-       stretch (:func:`trackcal.commands.calibrate.build_problems`, as
+       stretch (:func:`trackcal.calibration.build_problems`, as
        ``trackcal calibrate`` does), with the variant, free and frozen
        parameters, bounds and priors of the config (:func:`_problem_options`).
     3. Calibrates (:func:`calib.optimise.calibrate`) with the method,
@@ -723,7 +723,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     """
     from calib.optimise import DEFAULT_TRIALS, calibrate
     from trackcal.atomic import run_sha256
-    from trackcal.commands.calibrate import build_problems
+    from trackcal.calibration import build_problems
     from trackcal.paramfile import from_calibration, save_parameters
     from trackcal.pipeline import process_run
     from trackcal.runio import read_run
