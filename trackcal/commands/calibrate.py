@@ -109,11 +109,3 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out} ({result.method}, seed {result.seed}, objective {result.cost:.4g} mm^2, {outcome.wall_time_s:.1f} s)")
     return 0
 
-
-def __getattr__(name: str):
-    # build_problems moved to trackcal.calibration; kept reachable for callers not yet updated
-    if name == "build_problems":
-        from trackcal.calibration import build_problems
-
-        return build_problems
-    raise AttributeError(name)
