@@ -15,6 +15,9 @@ Modules
     The misfit as CasADi functions (gradient, exact Hessian, residual Jacobian).
 :mod:`calib.optimise`
     ``calibrate(problems, method='hybrid'|'optuna'|'casadi'|'scipy')``: Optuna then IPOPT.
+:mod:`calib.studies`
+    Optuna studies that continue after a kill (trial-seeded sampler) and that
+    several workers can share (``calibrate(..., resume=True, shared=...)``).
 :mod:`calib.baseline`
     The plain scipy baseline (differential evolution, then Nelder-Mead).
 :mod:`calib.result`

@@ -108,6 +108,8 @@ def calibrate(
     chunks: int = 1,
     ipopt_options: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
+    resume: bool = False,
+    shared: bool = False,
 ) -> CalibrationResult:
     """Calibrate one or more rails.
 
@@ -136,6 +138,14 @@ def calibrate(
         Extra CasADi/IPOPT options.
     progress
         Called with the number of steps done (trials, local starts), e.g. ``tqdm.update``.
+    resume
+        With a storage and a study name: continue the studies that are there
+        (an interrupted calibration) instead of creating them afresh; see
+        :func:`global_search`.
+    shared
+        With ``resume``: other processes search the same studies at the same
+        time (a shared storage); the studies stop when they hold ``trials``
+        trials, whoever ran them.
     """
     if method not in METHODS:
         from calib.parameterisation import suggest_name
@@ -159,6 +169,8 @@ def calibrate(
             chunks=chunks,
             ipopt_options=ipopt_options,
             progress=progress,
+            resume=resume,
+            shared=shared,
         )
     return CalibrationResult(rails=rails, method=method, seed=seed, wall_time_s=time.perf_counter() - start)
 
@@ -178,6 +190,8 @@ def calibrate_rail(
     ipopt_options: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
     objective: CasadiObjective | None = None,
+    resume: bool = False,
+    shared: bool = False,
 ) -> RailResult:
     """Calibrate one rail; see :func:`calibrate`."""
     if method not in METHODS:
@@ -203,7 +217,7 @@ def calibrate_rail(
     if method in ("hybrid", "optuna") and trials > 0:
         outcome = global_search(
             problem, objective, trials=trials, seed=seed, sampler=sampler, storage=storage, study_name=study_name,
-            pruner=pruner, chunks=chunks, progress=progress,
+            pruner=pruner, chunks=chunks, progress=progress, resume=resume, shared=shared,
         )
         history += [(i + 1.0, c) for i, c in enumerate(outcome.history)]
         evaluations += outcome.evaluations
@@ -259,12 +273,43 @@ def global_search(
     chunks: int = 1,
     progress: Progress | None = None,
     enqueue_start: bool = True,
+    resume: bool = False,
+    shared: bool = False,
 ) -> GlobalOutcome:
     """The Optuna stage: ``trials`` seeded trials over the unit encoding.
 
     Non-ordered parameters are suggested physically (``log=True`` for log
     parameters); each free breakpoint as ``<name>:fraction`` of the interval
     its bounds and its neighbours leave (:meth:`Parameterisation.unit_to_values`).
+
+    Parameters
+    ----------
+    resume
+        With a ``storage`` and a ``study_name``: create the study or
+        continue the one that is there (:func:`calib.studies.open_study`),
+        with the trial-seeded sampler :func:`calib.studies.make_sampler`
+        (each trial a function of seed, trial number and history, so a
+        study killed and continued ends with the trials of one that ran
+        through), the start point enqueued only into an empty study, and
+        only the missing trials run (:func:`calib.studies.optimize_remaining`)
+        until the study holds ``trials`` finished trials. The outcome ranks
+        every complete trial of the study, those of earlier attempts too;
+        ``history`` and ``evaluations`` cover the whole study, ``progress``
+        and the times only the trials run now. Without a storage the study
+        lives in memory (nothing to continue) but has the same sampler, so
+        its trials do not depend on the storage. Without ``resume`` (the
+        default) the study is created afresh with Optuna's plainly seeded
+        sampler (a name already in the storage is an error); the two
+        samplers make different trials.
+    shared
+        With ``resume``: other processes may be searching this study right
+        now; trials left RUNNING are theirs (not reset), and this call stops
+        as soon as the study as a whole holds ``trials`` finished trials.
+        The start point is enqueued by the worker that creates the study
+        (so once, however many open it at the same time; a study created
+        empty beforehand by someone else gets none).
+        The storage should then be an RDB storage with heartbeats, so that
+        a worker that dies does not leave its trials RUNNING for ever.
     """
     import optuna
 
@@ -306,18 +351,42 @@ def global_search(
             if progress is not None:
                 progress(1)
 
+    storage = make_storage(storage)
+    pruner = pruner if pruner is not None else optuna.pruners.NopPruner()
     with _quiet_optuna():
-        study = optuna.create_study(
-            direction="minimize",
-            sampler=_make_sampler(sampler, seed, p),
-            storage=make_storage(storage),
-            study_name=study_name,
-            pruner=pruner if pruner is not None else optuna.pruners.NopPruner(),
-            load_if_exists=False,
-        )
-        if enqueue_start:
-            study.enqueue_trial(_trial_params(p, p.initial_values()))
-        study.optimize(target, n_trials=trials, catch=())
+        if resume:  # also in memory: the same sampler, so the same trials, whatever the storage
+            from calib.studies import make_sampler, open_study, optimize_remaining
+
+            coordinated = shared and storage is not None and bool(study_name)
+            created = False
+            if coordinated:
+                # Of several workers opening one study at once, only the one whose
+                # create succeeds (atomic in every storage) enqueues the start point;
+                # "is it empty?" would let two of them see it empty and both enqueue.
+                try:
+                    optuna.create_study(storage=storage, study_name=study_name, direction="minimize")
+                    created = True
+                except optuna.exceptions.DuplicatedStudyError:
+                    pass
+            study = open_study(
+                storage, study_name, sampler=make_sampler(sampler, seed), direction="minimize", shared=shared, pruner=pruner
+            )
+            if enqueue_start and (created if coordinated else not study.get_trials(deepcopy=False)):
+                # Only into an empty study: a continued one has (or had) its start trial.
+                study.enqueue_trial(_trial_params(p, p.initial_values()))
+            optimize_remaining(study, target, trials)
+        else:
+            study = optuna.create_study(
+                direction="minimize",
+                sampler=_make_sampler(sampler, seed, p),
+                storage=storage,
+                study_name=study_name,
+                pruner=pruner,
+                load_if_exists=False,
+            )
+            if enqueue_start:
+                study.enqueue_trial(_trial_params(p, p.initial_values()))
+            study.optimize(target, n_trials=trials, catch=())
     all_trials = study.get_trials(deepcopy=False)  # the default deep copy cost 40 % of the stage
     complete = [t for t in all_trials if t.state == optuna.trial.TrialState.COMPLETE]
     pruned = sum(1 for t in all_trials if t.state == optuna.trial.TrialState.PRUNED)

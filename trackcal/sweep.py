@@ -41,11 +41,10 @@ with their trial number), :func:`optimize_remaining` runs only the missing
 trials, and :func:`make_sampler` makes every trial's randomness a function
 of (seed, trial number) alone. Together they make a study that was killed
 and continued end with the same trials as one that ran through (tested).
-The calibration's own global stage does not continue a study yet, so
-:func:`run_calibration_case` restarts an interrupted case's studies from
-scratch, with the same seed, to the same result (checked by hand on the
-default line: a sweep killed with kill -9 part-way and resumed gave the rows
-of an uninterrupted one).
+The helpers live in :mod:`calib.studies`; the calibration's global stage
+uses them too (``resume=True``), so :func:`run_calibration_case` continues
+an interrupted case's studies to the trials, and rows, of an uninterrupted
+run (tests/unit/test_calib_studies.py, tests/integration/test_sweep_calibration_resume.py).
 
 Beyond one machine
 ------------------
@@ -56,8 +55,7 @@ storage (extra ``postgres``) several sweeps on several machines can search
 the same studies together (``shared_studies=True``): each case's study then
 stops when it holds ``trials`` finished trials, whoever ran them (for runners
 built on :func:`open_study` and :func:`optimize_remaining`, such as
-:func:`synthetic_case_runner`; :func:`run_calibration_case` refuses it until
-the calibration's global stage can join a study).
+:func:`synthetic_case_runner` and :func:`run_calibration_case`).
 """
 
 from __future__ import annotations
@@ -88,6 +86,8 @@ from typing import Any
 
 import yaml
 
+from calib import studies as _studies
+from calib.studies import optimize_remaining
 from trackcal import __version__
 from trackcal.atomic import atomic_write_bytes, atomic_write_text
 from trackcal.errors import ConfigError, TrackcalError
@@ -434,102 +434,12 @@ def _check_storage(url: str | None) -> None:
     _dispose(storage)
 
 
-def _derived_seed(seed: int, number: int, name: str = "") -> int:
-    digest = hashlib.sha256(f"trackcal-trial-seed:{seed}:{number}:{name}".encode()).digest()
-    return int.from_bytes(digest[:4], "little")
-
-
 def make_sampler(kind: str, seed: int) -> Any:
-    """A seeded Optuna sampler whose trials depend only on (seed, trial number, history).
-
-    Optuna's seeded samplers draw from one random stream for the whole
-    study, so a study that is interrupted and continued in a new process
-    (the stream starts again) makes other trials than one that ran through.
-    This sampler hands each trial to a fresh sampler of the given kind seeded
-    with a hash of (``seed``, trial number), and each independently sampled
-    parameter to one seeded with (``seed``, trial number, name): continuing
-    a study then gives the same trials, and :func:`open_study` re-runs an
-    interrupted trial under its own number, its stored parameters kept and
-    the missing ones drawn as before.
-
-    Parameters
-    ----------
-    kind
-        ``"tpe"`` (TPESampler, Optuna's defaults), ``"cmaes"``
-        (CmaEsSampler; its state lives in the study) or ``"random"``.
-    seed
-        The case's seed.
-    """
-    import optuna
-
-    factories: dict[str, Callable[[int], Any]] = {
-        "tpe": lambda s: optuna.samplers.TPESampler(seed=s),
-        "cmaes": lambda s: optuna.samplers.CmaEsSampler(seed=s, warn_independent_sampling=False),
-        "random": lambda s: optuna.samplers.RandomSampler(seed=s),
-    }
-    if kind not in factories:
-        raise ConfigError(f"unknown sampler {kind!r}; known: {', '.join(factories)}")
-    return _trial_seeded_sampler_class()(factories[kind], int(seed), kind)
-
-
-_SAMPLER_CLASS: Any = None
-
-
-def _trial_seeded_sampler_class() -> Any:
-    """The sampler class (defined on first use: optuna is imported lazily)."""
-    global _SAMPLER_CLASS
-    if _SAMPLER_CLASS is not None:
-        return _SAMPLER_CLASS
-    import optuna
-
-    class TrialSeededSampler(optuna.samplers.BaseSampler):
-        """Delegates each trial to ``factory(hash(seed, trial.number))``."""
-
-        def __init__(self, factory: Callable[[int], Any], seed: int, kind: str):
-            self._factory = factory
-            self._seed = seed
-            self._kind = kind
-            self._per_trial: dict[int, Any] = {}
-            self._lock = threading.Lock()
-
-        def __str__(self) -> str:
-            return f"TrialSeededSampler({self._kind}, seed={self._seed})"
-
-        def _for(self, trial: Any) -> Any:
-            with self._lock:
-                sampler = self._per_trial.get(trial.number)
-                if sampler is None:
-                    sampler = self._factory(_derived_seed(self._seed, trial.number))
-                    self._per_trial[trial.number] = sampler
-                return sampler
-
-        def infer_relative_search_space(self, study: Any, trial: Any) -> Any:
-            return self._for(trial).infer_relative_search_space(study, trial)
-
-        def sample_relative(self, study: Any, trial: Any, search_space: Any) -> Any:
-            return self._for(trial).sample_relative(study, trial, search_space)
-
-        def sample_independent(self, study: Any, trial: Any, param_name: str, param_distribution: Any) -> Any:
-            # One stream per parameter: a trial re-run after a kill, with some
-            # parameters already stored, draws the others as the first run did.
-            sampler = self._factory(_derived_seed(self._seed, trial.number, param_name))
-            return sampler.sample_independent(study, trial, param_name, param_distribution)
-
-        def before_trial(self, study: Any, trial: Any) -> None:
-            self._for(trial).before_trial(study, trial)
-
-        def after_trial(self, study: Any, trial: Any, state: Any, values: Any) -> None:
-            sampler = self._for(trial)
-            with self._lock:
-                self._per_trial.pop(trial.number, None)
-            sampler.after_trial(study, trial, state, values)
-
-        def reseed_rng(self) -> None:
-            # Optuna calls this for n_jobs > 1 workers; the per-trial seeds already differ.
-            pass
-
-    _SAMPLER_CLASS = TrialSeededSampler
-    return _SAMPLER_CLASS
+    """:func:`calib.studies.make_sampler` (a trial-seeded sampler) with a :class:`ConfigError` for an unknown kind."""
+    try:
+        return _studies.make_sampler(kind, seed)
+    except ValueError as error:  # the sampler named in the experiment file
+        raise ConfigError(str(error)) from None
 
 
 def open_study(
@@ -540,12 +450,12 @@ def open_study(
     direction: str = "minimize",
     shared: bool = False,
 ) -> Any:
-    """Create or continue a study (``load_if_exists=True``).
+    """:func:`calib.studies.open_study` that also takes a URL of :func:`resolve_storage_url`.
 
     Parameters
     ----------
     storage
-        A storage of :func:`optuna_storage`, a URL, or None (in memory).
+        A storage of :func:`optuna_storage`, a URL (``journal:PATH`` too), or None (in memory).
     study_name
         Study name (a sweep uses the case id).
     sampler
@@ -553,25 +463,12 @@ def open_study(
     direction
         ``"minimize"`` or ``"maximize"``.
     shared
-        Whether other processes may be working on this study right now. If
-        not (one sweep, one case per process), trials left RUNNING are
-        those of a process that was killed: they go back to WAITING, and the
-        next trial re-runs each one under its own number (and parameters).
-        If shared, they are left to the storage's heartbeat.
+        Whether other processes may be working on this study right now
+        (see :func:`calib.studies.open_study`).
     """
-    import optuna
-    from optuna.trial import TrialState
-
     if isinstance(storage, str):
         storage = optuna_storage(storage, shared=shared)
-    study = optuna.create_study(
-        storage=storage, study_name=study_name, sampler=sampler, direction=direction, load_if_exists=True
-    )
-    if not shared:
-        for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-            # No public API puts a trial back; the storage method is the one Optuna itself uses.
-            study._storage.set_trial_state_values(trial._trial_id, TrialState.WAITING)
-    return study
+    return _studies.open_study(storage, study_name, sampler=sampler, direction=direction, shared=shared)
 
 
 @contextlib.contextmanager
@@ -590,47 +487,6 @@ def study_session(
     finally:
         if storage is not None:
             _dispose(storage)
-
-
-def optimize_remaining(
-    study: Any,
-    objective: Callable[[Any], float],
-    n_trials: int,
-    *,
-    callbacks: Sequence[Callable[[Any, Any], None]] = (),
-    catch: tuple[type[Exception], ...] = (),
-) -> int:
-    """Optimise until the study holds ``n_trials`` finished trials; return how many this call ran.
-
-    Finished means COMPLETE or PRUNED. A continued study runs only the
-    missing trials (WAITING ones first); with several workers on one study
-    (a shared storage), each stops as soon as the study as a whole is full,
-    so the study ends with the sum of the workers' trials, about
-    ``n_trials`` (at most one extra per worker that was mid-trial).
-    """
-    import optuna
-    from optuna.trial import TrialState
-
-    finished_states = (TrialState.COMPLETE, TrialState.PRUNED)
-    finished = len(study.get_trials(deepcopy=False, states=finished_states))
-    remaining = n_trials - finished
-    if remaining <= 0:
-        return 0
-    ran = [0]
-
-    def _count(_study: Any, _trial: Any) -> None:
-        ran[0] += 1
-
-    stop = optuna.study.MaxTrialsCallback(n_trials, states=finished_states)
-    study.optimize(
-        objective,
-        n_trials=remaining,
-        callbacks=[_count, stop, *callbacks],
-        catch=catch,
-        gc_after_trial=False,
-        show_progress_bar=False,
-    )
-    return ran[0]
 
 
 # ---------------------------------------------------------------------------
@@ -695,15 +551,14 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
        ``trackcal calibrate`` does), with the variant, free and frozen
        parameters, bounds and priors of the config (:func:`_problem_options`).
     3. Calibrates (:func:`calib.optimise.calibrate`) with the method,
-       sampler, trials, seed, and the storage, studies ``<case_id>-<rail>``.
-       The calibration's global stage creates its studies afresh
-       (``load_if_exists=False``), so studies left by an interrupted attempt
-       are deleted first: an interrupted case re-runs its search from the
-       start, with the same seed, to the same result. (Continuing them
-       needs the global stage to open its study with :func:`open_study`,
-       enqueue its start point only into an empty study, and run
-       :func:`optimize_remaining` with :func:`make_sampler`; until then
-       ``shared_study`` is refused.)
+       sampler, trials, seed, and the storage, studies ``<case_id>-<rail>``,
+       with ``resume=True``: the global stage continues the studies an
+       interrupted attempt left (:func:`calib.studies.open_study`, the
+       trial-seeded :func:`calib.studies.make_sampler`,
+       :func:`calib.studies.optimize_remaining`), so a case killed and
+       resumed ends with the trials, hence the local starts and the row, of
+       an uninterrupted one. With ``shared_study`` several workers search
+       the same studies until they hold ``trials`` trials together.
     4. Writes ``workdir/parameters.yaml`` (:func:`trackcal.paramfile.save_parameters`
        of :func:`trackcal.paramfile.from_calibration`, with the case id).
     5. Processes each run of ``validation.runs`` with the calibrated
@@ -731,11 +586,6 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     case = resolved_case
     config = case["config"]
     workdir = Path(case["workdir"])
-    if case.get("shared_study"):
-        raise ConfigError(
-            "shared studies need the calibration's global stage to join an existing study, which it does not yet "
-            "(it creates its study afresh); run without --shared-studies"
-        )
     rails = tuple(config["rails"])
     calibration = config["calibration"]
     stretch = (float(calibration["start_m"]), float(calibration["start_m"]) + float(calibration["length_m"]))
@@ -752,10 +602,9 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     except ValueError as error:  # unknown names, bad bounds: one line
         raise ConfigError(str(error)) from None
 
-    storage = optuna_storage(case.get("storage")) if case.get("storage") else None
+    shared = bool(case.get("shared_study"))
+    storage = optuna_storage(case.get("storage"), shared=shared) if case.get("storage") else None
     try:
-        if storage is not None:
-            _delete_studies(storage, [f"{case['study_name']}-{rail}" for rail in rails])
         method = config["method"]
         result = calibrate(
             problems,
@@ -765,6 +614,8 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
             sampler=config["sampler"],
             storage=storage,
             study_name=case["study_name"] if storage is not None else None,
+            resume=True,  # continue the studies an interrupted attempt left (same trials as uninterrupted)
+            shared=shared,
         )
     finally:
         if storage is not None:
@@ -832,15 +683,6 @@ def _processing_set(parameters: Any, run_data: Any) -> Any:
     donor = next(iter(parameters.rails.values()))
     filled.rails = {**parameters.rails, **{rail: donor for rail in missing}}
     return filled
-
-
-def _delete_studies(storage: Any, names: Sequence[str]) -> None:
-    import optuna
-
-    existing = {summary.study_name for summary in optuna.get_all_study_summaries(storage, include_best_trial=False)}
-    for name in names:
-        if name in existing:
-            optuna.delete_study(study_name=name, storage=storage)
 
 
 def _run_folder(spec: dict[str, Any], cache_dir: str | None) -> Path:
