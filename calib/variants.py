@@ -39,7 +39,6 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from calib.parameterisation import ParameterSpec, suggest_name
-from model.ops import NUMPY
 from model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
 from model.variants import apply_variant as _apply
 from model.variants import (

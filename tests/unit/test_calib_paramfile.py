@@ -1,6 +1,5 @@
 """Parameter files: round trip, units in the keys, provenance, strict keys, atomic writes, shipped sets."""
 
-import numpy as np
 import pytest
 import yaml
 
