@@ -31,13 +31,13 @@ factor of about 2).
 
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 
+from model.names import unknown_name_message
 from model.ops import NUMPY, Ops
 
 __all__ = ["ParameterSpec", "Prior", "Parameterisation", "check_bounds", "suggest_name"]
@@ -100,9 +100,7 @@ class Prior:
 
 def suggest_name(name: str, known: Sequence[str], what: str) -> str:
     """An error message for an unknown ``name`` with the closest known one."""
-    close = difflib.get_close_matches(name, list(known), n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(known)}"
-    return f"unknown {what} {name!r}{hint}"
+    return unknown_name_message(name, known, what)
 
 
 def check_bounds(name: str, lower: float, upper: float) -> None:

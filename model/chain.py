@@ -103,6 +103,7 @@ import numpy as np
 import scipy.fft
 
 from model.integration import integrate_acceleration
+from model.names import reject_unknown
 from model.parameters import FilterParameters, VehicleParameters
 from model.spectral import correct_spectrum, rfft_wavenumbers
 from model.vehicle import h1
@@ -209,12 +210,7 @@ class ChainOptions:
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "ChainOptions":
         """Build from a mapping; unknown keys are errors that suggest the right name."""
-        known = tuple(f.name for f in fields(cls))
-        for name in values:
-            if name not in known:
-                close = difflib.get_close_matches(name, known, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(known)}"
-                raise ValueError(f"unknown chain option {name!r}{hint}")
+        reject_unknown(values, tuple(f.name for f in fields(cls)), "chain option")
         return cls(**dict(values))
 
 

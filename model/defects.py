@@ -46,13 +46,13 @@ References
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, fields
 from typing import Any, Literal, Mapping
 
 import numpy as np
 
 from model.bands import EN13848_BANDS, bandpass
+from model.names import reject_unknown
 
 __all__ = ["NrvLimits", "Defect", "find_defects", "variation", "spectral_amplitude", "classify_peak"]
 
@@ -92,12 +92,7 @@ class NrvLimits:
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "NrvLimits":
         """From a mapping (e.g. the ``limits`` block of the YAML); unknown keys suggest the right name."""
-        known = tuple(f.name for f in fields(cls))
-        for name in values:
-            if name not in known:
-                close = difflib.get_close_matches(name, known, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(known)}"
-                raise ValueError(f"unknown NRV limit {name!r}{hint}")
+        reject_unknown(values, tuple(f.name for f in fields(cls)), "NRV limit")
         return cls(**{name: float(value) for name, value in values.items()})
 
     def variation_limit_mm(self, line_speed_km_per_h: float) -> float:

@@ -27,6 +27,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
+from model.names import reject_unknown
+
 __all__ = ["FilterParameters", "VehicleParameters", "FILTER_FIELDS", "VEHICLE_FIELDS"]
 
 
@@ -152,10 +154,4 @@ VEHICLE_FIELDS = tuple(f.name for f in fields(VehicleParameters))
 
 
 def _reject_unknown(values: dict[str, Any], known: tuple[str, ...], what: str) -> None:
-    import difflib
-
-    for name in values:
-        if name not in known:
-            close = difflib.get_close_matches(name, known, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(known)}"
-            raise ValueError(f"unknown {what} {name!r}{hint}")
+    reject_unknown(values, known, what)
