@@ -50,6 +50,7 @@ def build_problems(
     stretch_m: tuple[float, float],
     *,
     latency_s: float = 0.0,
+    axle_ahead_of_antenna_m: float = 0.0,
     grid_spacing_m: float = 0.25,
     **problem_options: Any,
 ) -> tuple[dict[str, Any], list[str]]:
@@ -64,7 +65,7 @@ def build_problems(
 
     if run_data.trolley is None:
         raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
-    positions = locate_samples(run_data, latency_s=latency_s)
+    positions = locate_samples(run_data, latency_s=latency_s, axle_ahead_of_antenna_m=axle_ahead_of_antenna_m)
     notes = list(positions.notes)
     trolley = run_data.trolley
     survey_milepost = trolley.milepost_m
@@ -121,6 +122,7 @@ def calibrate_run(
     validation_windows_m: Sequence[tuple[float, float]] = (),
     identifiability: bool = True,
     latency_s: float = 0.0,
+    axle_ahead_of_antenna_m: float = 0.0,
     grid_spacing_m: float = 0.25,
     progress: bool = True,
     command: str | None = None,
@@ -146,8 +148,8 @@ def calibrate_run(
         Windows [m] on which to report the misfit of the calibrated parameters.
     identifiability
         Run the identifiability analysis (standard errors, correlations, cost profiles along k1, c2).
-    latency_s, grid_spacing_m
-        Positioning and chain.
+    latency_s, axle_ahead_of_antenna_m, grid_spacing_m
+        Positioning (GPS latency [s], antenna to leading axle [m]) and chain grid [m].
     progress
         Show a progress bar on stderr.
     command
@@ -185,7 +187,7 @@ def calibrate_run(
         raise ConfigError(f"holdout fraction {holdout_fraction}: must be in [0, 1)")
     try:
         problems, _ = build_problems(
-            run_data, tuple(rails), stretch_m, latency_s=latency_s, grid_spacing_m=grid_spacing_m,
+            run_data, tuple(rails), stretch_m, latency_s=latency_s, axle_ahead_of_antenna_m=axle_ahead_of_antenna_m, grid_spacing_m=grid_spacing_m,
             variant=variant or DEFAULT_VARIANT, free=tuple(free) if free else None, fit_offset=fit_offset, band_m=band_m,
             window_margin_m=context_m, smoothing_width_rad_per_m=smoothing_width_rad_per_m,
         )

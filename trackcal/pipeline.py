@@ -54,6 +54,9 @@ class ProcessingOptions:
         GPS latency: fixes are reported this late [s].
     gps_noise_m
         Standard deviation of the GPS noise assumed by the smoother [m].
+    axle_ahead_of_antenna_m
+        Distance from the GPS antenna forward to the leading axle along the
+        direction of travel [m]; 0 takes the antenna to be above it.
     line_speed_km_per_h
         Line speed that selects the NRV variation limit [km/h]; ``None``
         takes the highest speed of the run.
@@ -64,6 +67,7 @@ class ProcessingOptions:
     chain: ChainOptions = field(default_factory=ChainOptions)
     latency_s: float = 0.0
     gps_noise_m: float = 2.0
+    axle_ahead_of_antenna_m: float = 0.0
     line_speed_km_per_h: float | None = None
     nrv_limits: NrvLimits | None = None
 
@@ -222,7 +226,9 @@ def process_run(
         parameters, rails, run.metadata.vehicle, apply_position_offset=is_calibration_run(run, parameters)
     )
     notes.extend(correction_notes)
-    positions = locate_samples(run, latency_s=options.latency_s, gps_noise_m=options.gps_noise_m)
+    positions = locate_samples(
+        run, latency_s=options.latency_s, gps_noise_m=options.gps_noise_m, axle_ahead_of_antenna_m=options.axle_ahead_of_antenna_m
+    )
     notes.extend(positions.notes)
     profiles = rail_profiles(
         run.accel.time_s,

@@ -68,3 +68,41 @@ def test_process_error_mid_way_leaves_existing_folder_untouched(tmp_path, monkey
     with pytest.raises(RuntimeError):
         main(["process", str(HANDMADE), "--out", str(out)])
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+
+
+def test_process_in_the_other_direction_of_travel(tmp_path):
+    # The handmade run played backwards is a traversal towards decreasing mileposts at the same
+    # speed (a = v^2 z''(s) is even in v); the trailing axle then leads, so the axle labels swap,
+    # and the antenna, which was above the old leading axle, now sits one wheelbase behind the new one.
+    import dataclasses
+
+    from trackcal.run import AccelRecording, ChannelSpec, GpsFixes
+    from trackcal.runio import read_run, write_run
+
+    run = read_run(HANDMADE)
+    end = float(run.accel.time_s[-1])
+    accel = AccelRecording(time_s=run.accel.time_s.copy(), channels={name: values[::-1].copy() for name, values in run.accel.channels.items()})
+    keep = run.gps.time_s <= end
+    gps = GpsFixes(*(values[keep][::-1].copy() for values in (end - run.gps.time_s, run.gps.latitude_deg, run.gps.longitude_deg, run.gps.altitude_m)))
+    swapped = tuple(ChannelSpec(c.name, 3 - c.axle, c.rail) for c in run.metadata.accelerometers.channels)
+    metadata = dataclasses.replace(
+        run.metadata,
+        name="handmade-reversed",
+        accelerometers=dataclasses.replace(run.metadata.accelerometers, channels=swapped),
+        reference=dataclasses.replace(run.metadata.reference, travel="decreasing", travel_given=True),
+    )
+    folder = write_run(dataclasses.replace(run, metadata=metadata, accel=accel, gps=gps), tmp_path / "reversed")
+
+    out = tmp_path / "out"
+    wheelbase = str(run.metadata.vehicle.wheelbase_m)
+    assert main(["process", str(folder), "--params", str(UNITY), "--axle-ahead-of-antenna", wheelbase, "--out", str(out)]) == 0
+    assert "decreasing with time" in (out / "processing-log.txt").read_text()
+    profile = pd.read_csv(out / "profile.csv")
+    trolley = pd.read_csv(HANDMADE / "trolley.csv")
+    inside = (profile.milepost_m > trolley.milepost_m.min() + 20) & (profile.milepost_m < trolley.milepost_m.max() - 20)
+    for rail in ("left", "right"):
+        truth = np.interp(profile.milepost_m[inside], trolley.milepost_m, trolley[f"z_{rail}_mm"])
+        a = bandpass(profile[f"z_{rail}_mm"][inside].to_numpy(), 0.25, EN13848_BANDS["D1"])
+        b = bandpass(truth, 0.25, EN13848_BANDS["D1"])
+        assert np.corrcoef(a, b)[0, 1] > 0.99
+        assert np.sqrt(np.mean((a - b) ** 2)) < 0.1 * np.std(b)

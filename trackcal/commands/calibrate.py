@@ -61,6 +61,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="validation window(s), mileposts [m], not overlapping the stretch (repeatable)")
     parser.add_argument("--no-identifiability", action="store_true", help="skip standard errors and profiles")
     parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s] for positioning (default 0)")
+    parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
+                        help="distance from the GPS antenna forward to the leading axle [m] (default 0)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="milepost grid spacing [m] (default 0.25)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -100,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
         run_data, stretch, rails=rails, variant=args.variant, free=free, fit_offset=args.fit_offset, band_m=band,
         context_m=args.context, smoothing_width_rad_per_m=args.smoothing_width, method=args.method, trials=args.trials,
         seed=args.seed, sampler=args.sampler, local_starts=args.starts, storage=args.storage, holdout_fraction=args.holdout,
-        validation_windows_m=validations, identifiability=not args.no_identifiability, latency_s=args.latency,
+        validation_windows_m=validations, identifiability=not args.no_identifiability, latency_s=args.latency, axle_ahead_of_antenna_m=args.axle_ahead_of_antenna,
         grid_spacing_m=args.grid_spacing, progress=not args.no_progress,
         command="trackcal calibrate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "trackcal calibrate",
     )

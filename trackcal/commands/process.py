@@ -23,6 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="parameter file (calibrated, or a shipped set); default: the paper's Table 2 and Table 3")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s] (default 0)")
+    parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
+                        help="distance from the GPS antenna forward to the leading axle [m] (default 0: antenna above it)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H",
                         help="line speed for the NRV variation limit [km/h] (default: the run's highest speed)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="output grid spacing [m]")
@@ -41,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
         chain=ChainOptions(grid_spacing_m=args.grid_spacing, fuse_axles=not args.leading_axle_only,
                            smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
         latency_s=args.latency,
+        axle_ahead_of_antenna_m=args.axle_ahead_of_antenna,
         line_speed_km_per_h=args.line_speed,
     )
     result = process_run(run_data, parameters, options)

@@ -27,6 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--allow-overlap", action="store_true",
                         help="accept a window that overlaps the calibration stretch (said in the report)")
     parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s]")
+    parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
+                        help="distance from the GPS antenna forward to the leading axle [m] (default 0)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
     parser.set_defaults(func=run)
 
@@ -51,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     options = ProcessingOptions(
         chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
         latency_s=args.latency,
+        axle_ahead_of_antenna_m=args.axle_ahead_of_antenna,
         line_speed_km_per_h=args.line_speed,
     )
     outcome = validate_run(run_data, parameters, window, allow_overlap=args.allow_overlap, options=options)
