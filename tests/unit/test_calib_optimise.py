@@ -8,20 +8,8 @@ from calib.optimise import calibrate
 from calib.problem import CalibrationProblem
 from calib.result import CalibrationResult, RailResult
 from calib.synthetic import simulate_model_pair
-from calib.variants import TABLE2_FILTER
+from tests.helpers.calibration import TRUTH
 
-TRUTH = dict(
-    TABLE2_FILTER["right"].as_dict(),
-    k_d_rad_per_m=0.35,
-    k_e_rad_per_m=0.9,
-    gain_2=1.2,
-    gain_3=0.6,
-    phase_cutoff_rad_per_m=1.2,
-    phase_slope_m=0.5,
-    phase_offset_rad=0.8,
-    k1_N_per_m=2.0e7,
-    c2_N_s_per_m=4.0e4,
-)
 
 
 def model_problem(noise_mm, seed=3, truth=TRUTH, variant="paper", **options):
