@@ -31,16 +31,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from calib.baseline import scipy_baseline  # noqa: E402
-from calib.generalisation import holdout_errors, validation_errors  # noqa: E402
-from calib.identifiability import analyse, band_resolution  # noqa: E402
-from calib.objective import build_objective  # noqa: E402
-from calib.optimise import calibrate, global_search, local_search  # noqa: E402
-from calib.parameterisation import Prior  # noqa: E402
-from calib.problem import CalibrationProblem  # noqa: E402
-from calib.synthetic import simulate_run  # noqa: E402
-from calib.variants import TABLE2_FILTER  # noqa: E402
-from model.ops import casadi_ops  # noqa: E402
+from trackcal.calib.baseline import scipy_baseline  # noqa: E402
+from trackcal.calib.generalisation import holdout_errors, validation_errors  # noqa: E402
+from trackcal.calib.identifiability import analyse, band_resolution  # noqa: E402
+from trackcal.calib.objective import build_objective  # noqa: E402
+from trackcal.calib.optimise import calibrate, global_search, local_search  # noqa: E402
+from trackcal.calib.parameterisation import Prior  # noqa: E402
+from trackcal.calib.problem import CalibrationProblem  # noqa: E402
+from trackcal.calib.synthetic import simulate_run  # noqa: E402
+from trackcal.calib.variants import TABLE2_FILTER  # noqa: E402
+from trackcal.model.ops import casadi_ops  # noqa: E402
 
 STRETCH = (300.0, 456.5)
 VALIDATION = [(600.0, 756.5), (850.0, 1006.5), (1100.0, 1256.5)]
@@ -196,7 +196,7 @@ def bench_global_stage(run) -> None:
             f"{sampler:5s}: 300 trials {outcome.wall_time_s:.2f} s ({1e3 * outcome.wall_time_s / 300:.2f} ms per trial), "
             f"objective {100 * share:.1f} % of it, best {outcome.ranked_costs[0]:.4f} mm^2"
         )
-    from calib.optimise import LowerBoundPruner
+    from trackcal.calib.optimise import LowerBoundPruner
 
     pp = problems(run, "paper", window_margin_m=0.0)["right"]
     plain = global_search(pp, trials=300, seed=0, sampler="tpe")
@@ -249,9 +249,9 @@ def bench_variants(quick: bool) -> None:
 
 
 def bench_shipped_line() -> None:
-    from trackcal.calibration import build_problems
-    from trackcal.paths import LINES_DIR
-    from trackcal.runio import read_run
+    from trackcal.workflows.calibrate import build_problems
+    from trackcal.io.shipped import LINES_DIR
+    from trackcal.io.run_folder import read_run
 
     folder = LINES_DIR / "alicante-l1" / "run"
     if not (folder / "trolley.csv").exists():

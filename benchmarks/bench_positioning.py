@@ -4,7 +4,7 @@ Run from the repository root::
 
     .venv/bin/python benchmarks/bench_positioning.py [--seeds N]
 
-Prints the time of model.positioning.locate on a 250 s run (1250 fixes,
+Prints the time of trackcal.model.positioning.locate on a 250 s run (1250 fixes,
 25000 samples, with and without a survey) and the milepost error on the
 simulated run of tests/helpers/positioning_sim.py for several levels of the
 slowly varying GPS bias (first-order Gauss-Markov, 100 s, rms per axis):
@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from model import positioning as mp  # noqa: E402
+from trackcal.model import positioning as mp  # noqa: E402
 from tests.helpers.positioning_sim import simulate_run  # noqa: E402
 
 SURVEY_STRETCH_M = (950.0, 1250.0)

@@ -2,34 +2,34 @@
 
 Modules
 -------
-:mod:`calib.variants`
-    The model variants: ``paper`` (Z = H1 L P X1 by :func:`model.spectral.forward_parts`)
+:mod:`trackcal.calib.variants`
+    The model variants: ``paper`` (Z = H1 L P X1 by :func:`trackcal.model.spectral.forward_parts`)
     and ``sensor`` (inverse of the sensor's high-pass corners, gain, H1; the default).
-:mod:`calib.parameterisation`
+:mod:`trackcal.calib.parameterisation`
     Free/frozen parameters, bounds (checked), kA < ... < kE by construction, priors.
-:mod:`calib.problem`
-    :class:`~calib.problem.CalibrationProblem`: a variant bound to one rail's stretch
+:mod:`trackcal.calib.problem`
+    :class:`~trackcal.calib.problem.CalibrationProblem`: a variant bound to one rail's stretch
     (``from_arrays``, ``from_gridded``); the band-limited misfit in the Parseval or
     spatial (QR-reduced partial inverse DFT) form; hold-out and k-fold splits.
-:mod:`calib.objective`
+:mod:`trackcal.calib.objective`
     The misfit as CasADi functions (gradient, exact Hessian, residual Jacobian).
-:mod:`calib.optimise`
+:mod:`trackcal.calib.optimise`
     ``calibrate(problems, method='hybrid'|'optuna'|'casadi'|'scipy')``: Optuna then IPOPT.
-:mod:`calib.studies`
+:mod:`trackcal.calib.studies`
     Optuna studies that continue after a kill (trial-seeded sampler) and that
     several workers can share (``calibrate(..., resume=True, shared=...)``).
-:mod:`calib.baseline`
+:mod:`trackcal.calib.baseline`
     The plain scipy baseline (differential evolution, then Nelder-Mead).
-:mod:`calib.result`
-    :class:`~calib.result.CalibrationResult` / :class:`~calib.result.RailResult`,
+:mod:`trackcal.calib.result`
+    :class:`~trackcal.calib.result.CalibrationResult` / :class:`~trackcal.calib.result.RailResult`,
     returned by every method.
-:mod:`calib.identifiability`
+:mod:`trackcal.calib.identifiability`
     Standard errors, correlations, cost profiles and plain-words verdicts.
-:mod:`calib.generalisation`
+:mod:`trackcal.calib.generalisation`
     Calibration error beside hold-out, k-fold and validation errors.
-:mod:`calib.synthetic`
+:mod:`trackcal.calib.synthetic`
     Simulated stretches for tests and benchmarks.
 
-No file I/O here: parameter files are :mod:`trackcal.paramfile`, the command
+No file I/O here: parameter files are :mod:`trackcal.io.paramfile`, the command
 ``trackcal calibrate`` is :mod:`trackcal.commands.calibrate`.
 """

@@ -2,9 +2,9 @@
 
 Both work on the unit encoding of the free parameters (bounds and breakpoint
 order hold everywhere) with the numpy objective (the same forward model as
-CasADi's, :meth:`calib.problem.CalibrationProblem.cost`), without
+CasADi's, :meth:`trackcal.calib.problem.CalibrationProblem.cost`), without
 derivatives. It exists to measure what the hybrid buys; it returns the same
-:class:`calib.result.RailResult`.
+:class:`trackcal.calib.result.RailResult`.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from calib.problem import CalibrationProblem
-from calib.result import RailResult
+from trackcal.calib.problem import CalibrationProblem, projected_gradient_norm
+from trackcal.calib.result import RailResult
 
 __all__ = ["scipy_baseline"]
 
@@ -93,7 +93,6 @@ def scipy_baseline(
     u = p.from_values(values)
     cost = problem.cost(u)
     gradient = _central_gradient(problem, u)
-    from calib.optimise import projected_gradient_norm
 
     return RailResult(
         rail=problem.rail,

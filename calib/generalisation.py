@@ -2,7 +2,7 @@
 
 Eleven parameters fitted on 156.5 m can fit the stretch and fail elsewhere.
 These helpers put numbers on it, with the same misfit as the calibration
-(band-limited RMS [mm], :meth:`calib.problem.CalibrationProblem.values_misfit_rms_mm`):
+(band-limited RMS [mm], :meth:`trackcal.calib.problem.CalibrationProblem.values_misfit_rms_mm`):
 
 * :func:`holdout_errors`: calibrate on part of the stretch, measure on the rest;
 * :func:`kfold_errors`: the same over K contiguous folds;
@@ -17,8 +17,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from calib.optimise import calibrate_rail
-from calib.problem import CalibrationProblem
+from trackcal.calib.optimise import calibrate_rail
+from trackcal.calib.problem import CalibrationProblem
 
 __all__ = ["HoldoutErrors", "holdout_errors", "kfold_errors", "validation_errors"]
 

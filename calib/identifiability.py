@@ -39,9 +39,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from calib.objective import CasadiObjective, build_objective
-from calib.problem import CalibrationProblem
-from calib.result import RailResult
+from trackcal.calib.objective import CasadiObjective, build_objective
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.result import RailResult
 
 __all__ = ["Profile", "IdentifiabilityReport", "analyse", "band_resolution", "CHI2_95_1DOF"]
 
@@ -141,7 +141,7 @@ def analyse(
     objective
         Built objective of ``problem`` (built if omitted).
     """
-    from calib.objective import IPOPT_OPTIONS
+    from trackcal.calib.objective import IPOPT_OPTIONS
 
     objective = objective or build_objective(problem)
     p = problem.parameterisation
@@ -263,7 +263,7 @@ def _values_jacobian(problem: CalibrationProblem, u: np.ndarray) -> np.ndarray:
     """d(physical free values) / du at ``u`` (square, invertible)."""
     import casadi as ca
 
-    from model.ops import casadi_ops
+    from trackcal.model.ops import casadi_ops
 
     p = problem.parameterisation
     x = ca.SX.sym("u", p.size)

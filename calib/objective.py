@@ -1,10 +1,10 @@
 """The objective of a calibration problem as CasADi functions (exact derivatives).
 
 CasADi has no FFT, so the objective is written without one (see
-:mod:`calib.problem`): in the Parseval form the residuals are the scaled
+:mod:`trackcal.calib.problem`): in the Parseval form the residuals are the scaled
 spectrum errors of the band bins, built as an SX graph of the shared forward
-model (:func:`model.spectral.forward_parts` through the variant) with
-``model.ops.casadi_ops()``; in the spatial form that SX function is called
+model (:func:`trackcal.model.spectral.forward_parts` through the variant) with
+``trackcal.model.ops.casadi_ops()``; in the spatial form that SX function is called
 from an MX graph and multiplied by the constant partial inverse DFT.
 
 Measured on this machine (benchmarks/bench_calibration.py), 156.5 m stretch
@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from calib.problem import CalibrationProblem
-from model.ops import casadi_ops
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.model.ops import casadi_ops
 
 __all__ = ["CasadiObjective", "build_objective", "IPOPT_OPTIONS"]
 
@@ -140,7 +140,7 @@ def build_objective(problem: CalibrationProblem, symbolic: str | None = None) ->
         scale = np.concatenate([problem.parseval_scale()] * 2)
         residual = ca.DM(scale) * error
     else:
-        # R factor of the partial inverse DFT (see calib.problem): at most 2 n_bins
+        # R factor of the partial inverse DFT (see trackcal.calib.problem): at most 2 n_bins
         # rows, upper triangular, so stored sparse (half the products).
         from scipy.sparse import csc_matrix
 

@@ -1,7 +1,7 @@
 """Search: Optuna for the global stage, IPOPT (CasADi, exact Hessian) for the local one.
 
 ``calibrate(problems, method=...)`` runs one rail after the other and returns
-a :class:`calib.result.CalibrationResult`; every method returns that type.
+a :class:`trackcal.calib.result.CalibrationResult`; every method returns that type.
 
 ``hybrid`` (default)
     Optuna (seeded CMA-ES or TPE) over the unit encoding of the free
@@ -14,7 +14,7 @@ a :class:`calib.result.CalibrationResult`; every method returns that type.
     IPOPT alone, from the start values and from ``local_starts - 1`` seeded
     random points of the unit cube.
 ``scipy``
-    The plain baseline (:mod:`calib.baseline`): differential evolution, then
+    The plain baseline (:mod:`trackcal.calib.baseline`): differential evolution, then
     Nelder-Mead, on the numpy objective.
 
 Pruning
@@ -39,9 +39,11 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from calib.objective import CasadiObjective, build_objective
-from calib.problem import CalibrationProblem
-from calib.result import CalibrationResult, RailResult
+from trackcal.calib.baseline import scipy_baseline
+from trackcal.calib.objective import CasadiObjective, build_objective
+from trackcal.calib.problem import CalibrationProblem, projected_gradient_norm
+from trackcal.calib.result import CalibrationResult, RailResult
+from trackcal.calib.studies import make_sampler, make_storage, open_study, optimize_remaining
 
 __all__ = [
     "METHODS",
@@ -148,7 +150,7 @@ def calibrate(
         trials, whoever ran them.
     """
     if method not in METHODS:
-        from calib.parameterisation import suggest_name
+        from trackcal.calib.parameterisation import suggest_name
 
         raise ValueError(suggest_name(method, METHODS, "method"))
     if isinstance(problems, CalibrationProblem):
@@ -195,7 +197,7 @@ def calibrate_rail(
 ) -> RailResult:
     """Calibrate one rail; see :func:`calibrate`."""
     if method not in METHODS:
-        from calib.parameterisation import suggest_name
+        from trackcal.calib.parameterisation import suggest_name
 
         raise ValueError(suggest_name(method, METHODS, "method"))
     trials = DEFAULT_TRIALS[method] if trials is None else int(trials)
@@ -203,7 +205,6 @@ def calibrate_rail(
         raise ValueError("trials and local_starts must be >= 0")
     start = time.perf_counter()
     if method == "scipy":
-        from calib.baseline import scipy_baseline
 
         return scipy_baseline(problem, budget=trials, seed=seed, progress=progress)
     objective = objective or build_objective(problem)
@@ -286,12 +287,12 @@ def global_search(
     ----------
     resume
         With a ``storage`` and a ``study_name``: create the study or
-        continue the one that is there (:func:`calib.studies.open_study`),
-        with the trial-seeded sampler :func:`calib.studies.make_sampler`
+        continue the one that is there (:func:`trackcal.calib.studies.open_study`),
+        with the trial-seeded sampler :func:`trackcal.calib.studies.make_sampler`
         (each trial a function of seed, trial number and history, so a
         study killed and continued ends with the trials of one that ran
         through), the start point enqueued only into an empty study, and
-        only the missing trials run (:func:`calib.studies.optimize_remaining`)
+        only the missing trials run (:func:`trackcal.calib.studies.optimize_remaining`)
         until the study holds ``trials`` finished trials. The outcome ranks
         every complete trial of the study, those of earlier attempts too;
         ``history`` and ``evaluations`` cover the whole study, ``progress``
@@ -314,7 +315,7 @@ def global_search(
     import optuna
 
     if sampler not in SAMPLERS:
-        from calib.parameterisation import suggest_name
+        from trackcal.calib.parameterisation import suggest_name
 
         raise ValueError(suggest_name(sampler, SAMPLERS, "sampler"))
     if pruner is not None and chunks > 1 and problem.form != "parseval":
@@ -355,7 +356,6 @@ def global_search(
     pruner = pruner if pruner is not None else optuna.pruners.NopPruner()
     with _quiet_optuna():
         if resume:  # also in memory: the same sampler, so the same trials, whatever the storage
-            from calib.studies import make_sampler, open_study, optimize_remaining
 
             coordinated = shared and storage is not None and bool(study_name)
             created = False
@@ -430,22 +430,6 @@ class LowerBoundPruner:
         return _LowerBoundPruner()
 
 
-def make_storage(storage: Any) -> Any:
-    """Optuna storage from ``None`` (memory), a URL, a journal path, or a storage object."""
-    import optuna
-
-    if storage is None or not isinstance(storage, (str, bytes)) and not hasattr(storage, "__fspath__"):
-        return storage
-    text = str(storage)
-    if "://" in text:
-        return text
-    if text.endswith((".log", ".jsonl", ".journal")):
-        from optuna.storages.journal import JournalFileBackend
-
-        return optuna.storages.JournalStorage(JournalFileBackend(text))
-    raise ValueError(f"storage {text!r}: give an RDB URL (sqlite:///study.db) or a journal file ending in .log")
-
-
 # ------------------------------------------------------------- local stage
 def local_search(
     objective: CasadiObjective,
@@ -499,18 +483,6 @@ def local_search(
         history=history,
         per_start=per_start,
     )
-
-
-def projected_gradient_norm(problem: CalibrationProblem, gradient: np.ndarray, u: np.ndarray) -> float:
-    """Norm of the gradient without the components that push out of active box bounds."""
-    lower, upper = problem.parameterisation.u_bounds()
-    span = np.maximum(upper - lower, 1e-12)
-    g = np.array(gradient, dtype=float)
-    at_lower = (u - lower) <= 1e-6 * span
-    at_upper = (upper - u) <= 1e-6 * span
-    g[at_lower & (g > 0)] = 0.0
-    g[at_upper & (g < 0)] = 0.0
-    return float(np.linalg.norm(g))
 
 
 # ---------------------------------------------------------------- helpers

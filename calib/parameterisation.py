@@ -37,8 +37,8 @@ from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 
-from model.names import unknown_name_message
-from model.ops import NUMPY, Ops
+from trackcal.model.names import unknown_name_message
+from trackcal.model.ops import NUMPY, Ops
 
 __all__ = ["ParameterSpec", "Prior", "Parameterisation", "check_bounds", "suggest_name"]
 

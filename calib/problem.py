@@ -36,10 +36,10 @@ On a window of length ``T`` the bins are ``dk = 2 pi / T`` apart: 0.040
 rad/m on the paper's 156.5 m. The band 3-70 m starts at 0.0898 rad/m, so
 Table 2's kA = 0.040, kB = 0.042 and kC = 0.063 rad/m, and the gain L1
 between them, act on no band bin at all (only through the smoothing tails);
-they are frozen by default (:data:`calib.variants.PAPER`). A longer window
+they are frozen by default (:data:`trackcal.calib.variants.PAPER`). A longer window
 (``window_margin_m``) resolves lower k but the band, set by what the trolley
 and the sensor both see, still excludes them. See
-:func:`calib.identifiability.band_resolution`.
+:func:`trackcal.calib.identifiability.band_resolution`.
 
 Priors
 ------
@@ -59,10 +59,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds, suggest_name
-from calib.variants import DEFAULT_VARIANT, Variant, get_variant
-from model.ops import NUMPY, Ops
-from model.parameters import VehicleParameters
+from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds, suggest_name
+from trackcal.calib.variants import DEFAULT_VARIANT, Variant, get_variant
+from trackcal.model.ops import NUMPY, Ops
+from trackcal.model.parameters import VehicleParameters
 
 __all__ = ["CalibrationProblem", "DEFAULT_BAND_M", "DEFAULT_STRETCH_LENGTH_M", "DEFAULT_SMOOTHING_WIDTH_RAD_PER_M"]
 
@@ -204,8 +204,8 @@ class CalibrationProblem:
         band_m
             ``(shortest, longest)`` wavelength of the misfit [m].
         variant
-            ``sensor`` (default, :data:`calib.variants.DEFAULT_VARIANT`) or
-            ``paper`` (:mod:`calib.variants`).
+            ``sensor`` (default, :data:`trackcal.calib.variants.DEFAULT_VARIANT`) or
+            ``paper`` (:mod:`trackcal.calib.variants`).
         vehicle
             Quarter-bogie (run.yaml's values, else Table 3); k1 and c2 are
             also the centres of their bounds.
@@ -295,7 +295,7 @@ class CalibrationProblem:
         Parameters
         ----------
         gridded
-            The rail's channels as :class:`model.chain.GriddedDisplacement`
+            The rail's channels as :class:`trackcal.model.chain.GriddedDisplacement`
             (duck-typed: ``milepost_m``, ``displacement_m``, ``speed_m_per_s``,
             ``segment_id``, ``grid_spacing_m``, ``segments``) on one grid;
             where several axles cover a point their X1 are averaged (same
@@ -310,7 +310,7 @@ class CalibrationProblem:
             +1 if mileposts grow along the travel, -1 if they fall; default
             from the gridded segments. With -1 the problem works in the
             travel coordinate ``-milepost`` (so that time and the FFT run
-            the same way, as in :func:`model.chain.spectral_windows`);
+            the same way, as in :func:`trackcal.model.chain.spectral_windows`);
             ``options['travel_direction']`` records it and the position
             offset is then along the travel.
         **options
@@ -708,3 +708,15 @@ def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit
     elif fit_offset is False and OFFSET_NAME in free:
         free.remove(OFFSET_NAME)
     return Parameterisation(list(by_name.values()), free, variant.ordered, priors)
+
+
+def projected_gradient_norm(problem: CalibrationProblem, gradient: np.ndarray, u: np.ndarray) -> float:
+    """Norm of the gradient without the components that push out of active box bounds."""
+    lower, upper = problem.parameterisation.u_bounds()
+    span = np.maximum(upper - lower, 1e-12)
+    g = np.array(gradient, dtype=float)
+    at_lower = (u - lower) <= 1e-6 * span
+    at_upper = (upper - u) <= 1e-6 * span
+    g[at_lower & (g > 0)] = 0.0
+    g[at_upper & (g < 0)] = 0.0
+    return float(np.linalg.norm(g))

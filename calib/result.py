@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
+from trackcal.model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
 
 __all__ = ["RailResult", "CalibrationResult"]
 

@@ -15,8 +15,8 @@ with the same trials as an uninterrupted one:
     Runs only the missing trials; with several workers on one study (a
     shared storage) each stops when the study as a whole is full.
 
-Used by the calibration's global stage (:func:`calib.optimise.global_search`
-with ``resume=True``) and by the sweeps (:mod:`trackcal.sweep`).
+Used by the calibration's global stage (:func:`trackcal.calib.optimise.global_search`
+with ``resume=True``) and by the sweeps (:mod:`trackcal.sweep.driver`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import hashlib
 import threading
 from typing import Any, Callable, Sequence
 
-__all__ = ["SAMPLER_KINDS", "make_sampler", "open_study", "optimize_remaining"]
+__all__ = ["SAMPLER_KINDS", "make_sampler", "make_storage", "open_study", "optimize_remaining"]
 
 #: Kinds of :func:`make_sampler`.
 SAMPLER_KINDS = ("tpe", "cmaes", "random")
@@ -147,7 +147,7 @@ def open_study(
     ----------
     storage
         An Optuna storage, an RDB URL (``sqlite:///study.db``), a journal
-        file ending in ``.log`` (:func:`calib.optimise.make_storage`), or
+        file ending in ``.log`` (:func:`make_storage`), or
         None (in memory).
     study_name
         Study name.
@@ -169,8 +169,6 @@ def open_study(
     from optuna.trial import TrialState
 
     if isinstance(storage, (str, bytes)) or hasattr(storage, "__fspath__"):
-        from calib.optimise import make_storage
-
         storage = make_storage(storage)
     study = optuna.create_study(
         storage=storage, study_name=study_name, sampler=sampler, direction=direction, pruner=pruner, load_if_exists=True
@@ -221,3 +219,19 @@ def optimize_remaining(
         show_progress_bar=False,
     )
     return ran[0]
+
+
+def make_storage(storage: Any) -> Any:
+    """Optuna storage from ``None`` (memory), a URL, a journal path, or a storage object."""
+    import optuna
+
+    if storage is None or not isinstance(storage, (str, bytes)) and not hasattr(storage, "__fspath__"):
+        return storage
+    text = str(storage)
+    if "://" in text:
+        return text
+    if text.endswith((".log", ".jsonl", ".journal")):
+        from optuna.storages.journal import JournalFileBackend
+
+        return optuna.storages.JournalStorage(JournalFileBackend(text))
+    raise ValueError(f"storage {text!r}: give an RDB URL (sqlite:///study.db) or a journal file ending in .log")

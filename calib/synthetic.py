@@ -28,8 +28,8 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from model.parameters import VehicleParameters
-from model.vehicle import quarter_bogie_matrices
+from trackcal.model.parameters import VehicleParameters
+from trackcal.model.vehicle import quarter_bogie_matrices
 
 __all__ = [
     "SyntheticRun",
@@ -257,7 +257,7 @@ def simulate_model_pair(
     ``detrend=False`` and the stretch equal to the whole window: then the
     fitted model is exactly the generating one.
     """
-    from calib.variants import apply_variant, get_variant
+    from trackcal.calib.variants import apply_variant, get_variant
 
     rng = np.random.default_rng(seed)
     vehicle = vehicle or VehicleParameters()

@@ -1,13 +1,13 @@
 """Model variants that can be calibrated: the faithful paper model and a sensor model.
 
-Each variant names its parameters (:class:`calib.parameterisation.ParameterSpec`)
+Each variant names its parameters (:class:`trackcal.calib.parameterisation.ParameterSpec`)
 and gives its forward operator ``Z(k) = F(X1(k); parameters)`` written once
-against :class:`model.ops.Ops`, so that the same definition is evaluated in
+against :class:`trackcal.model.ops.Ops`, so that the same definition is evaluated in
 numpy and symbolically in CasADi.
 
 ``paper``
     The paper's chain, exactly: ``Z = H1(v k) L(k) P(k) X1`` by
-    :func:`model.spectral.forward_parts` (eqs. 4-6, 11, 12), with the 11
+    :func:`trackcal.model.spectral.forward_parts` (eqs. 4-6, 11, 12), with the 11
     filter/phase parameters of Table 2 and the uncertain vehicle parameters
     k1, c2 of Table 3. L and P are smoothed with a documented width.
 ``sensor``
@@ -27,7 +27,7 @@ numpy and symbolically in CasADi.
     they carry over between speeds because they act at ``omega = v k``.
 
 Both variants share the GPS position offset that the calibration problem
-applies on top (:mod:`calib.problem`).
+applies on top (:mod:`trackcal.calib.problem`).
 """
 
 from __future__ import annotations
@@ -38,10 +38,10 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from calib.parameterisation import ParameterSpec, suggest_name
-from model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
-from model.variants import apply_variant as _apply
-from model.variants import (
+from trackcal.calib.parameterisation import ParameterSpec, suggest_name
+from trackcal.model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
+from trackcal.model.variants import apply_variant as _apply
+from trackcal.model.variants import (
     SENSOR_LONGEST_WAVELENGTH_M,
     SENSOR_LOWEST_FREQUENCY_HZ,
     paper_forward_parts,
@@ -165,7 +165,7 @@ PAPER = Variant(
     name="paper",
     description="paper's model: Z = H1(v k) L(k) P(k) X1 (eqs. 4-6, 11-12), L and P smoothed",
     # kA, kB, kC and L1 act only below k = 0.09 rad/m (wavelengths over 70 m), outside
-    # the default band (see calib.identifiability and the report): frozen by default.
+    # the default band (see trackcal.calib.identifiability and the report): frozen by default.
     default_free=(
         "k_d_rad_per_m",
         "k_e_rad_per_m",
@@ -244,6 +244,6 @@ def apply_variant(
     width_rad_per_m: float | None,
     position_offset_m: float = 0.0,
 ) -> np.ndarray:
-    """:func:`model.variants.apply_variant` for a variant given by name or object."""
+    """:func:`trackcal.model.variants.apply_variant` for a variant given by name or object."""
     variant = get_variant(variant)
     return _apply(spectrum, wavenumber_rad_per_m, speed_m_per_s, variant.name, values, vehicle, width_rad_per_m, position_offset_m)

@@ -30,7 +30,7 @@ boxes at ``y = +-accelerometer_half_spacing_m``: ``zw'' +- b phiw''``.
 
 Reduction to the paper's model: with no car body, a rigid track and equal
 inputs under all four wheels, the response of a wheel is that of the
-quarter-bogie of :mod:`model.vehicle` with ``m1 = wheelset/2``,
+quarter-bogie of :mod:`trackcal.model.vehicle` with ``m1 = wheelset/2``,
 ``m2 = bogie frame/4``, ``k1 = contact stiffness``, ``k2``, ``c2`` = one
 primary spring and damper (``tests/unit/test_sim_bogie.py``).
 :meth:`BogieParameters.equivalent_quarter_bogie` gives the quarter-bogie a
@@ -63,9 +63,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from model.lti import SecondOrderSystem
-from model.parameters import VehicleParameters
-from model.vehicle import hertz_stiffness_grassie, series_stiffness
+from trackcal.model.lti import SecondOrderSystem
+from trackcal.model.parameters import VehicleParameters
+from trackcal.model.vehicle import hertz_stiffness_grassie, series_stiffness
 
 __all__ = ["BogieParameters", "BOGIE_FIELDS", "STANDARD_GRAVITY_M_PER_S2", "bogie_system", "WHEELS"]
 
@@ -100,7 +100,7 @@ class BogieParameters:
         irregularity directly (infinitely stiff track).
     contact_stiffness_N_per_m
         Linearised Hertz stiffness per wheel; None: Grassie's formula
-        (:func:`model.vehicle.hertz_stiffness_grassie`) at the static wheel
+        (:func:`trackcal.model.vehicle.hertz_stiffness_grassie`) at the static wheel
         load and the radii below.
     wheel_radius_m, rail_radius_m
         Rolling radius of the wheel and transverse radius of the rail head [m].

@@ -11,7 +11,7 @@ a. **Moving segments.** Samples with speed above ``min_speed_m_per_s``
    double integral drift, so each segment is integrated on its own. Segments
    shorter than ``min_segment_length_m`` are dropped (and said so).
 b. **Double integration in time** per segment and channel
-   (:func:`model.integration.integrate_acceleration`): trapezoidal rule and
+   (:func:`trackcal.model.integration.integrate_acceleration`): trapezoidal rule and
    the 6th-degree least-squares baseline on velocity and on displacement.
    The zero-initial-velocity condition of the paper is imposed where the
    segment starts from rest (``zero_initial_velocity='auto'``); a segment
@@ -29,7 +29,7 @@ c. **Map to distance.** Each sample's displacement sits at the milepost of
    0.999 at 10 m for h = 0.25 m).
 d. **Wavenumber-domain correction** with exact k: the spatial FFT of the
    gridded displacement, in the direction of travel, through the single
-   forward operator :func:`model.spectral.forward_parts`
+   forward operator :func:`trackcal.model.spectral.forward_parts`
    ``Z = H1(v k) L(k) P(k) X1``. H1 is a function of time frequency
    ``omega = v k``; it is evaluated at the mean speed of the window. Since
    ``|H1|`` is within a few per cent of 1 in the band, the cost is small:
@@ -84,7 +84,7 @@ distance instead would keep those waves but not remove an accelerometer
 offset (a parabola in time), so time it is; ``ProfileResult.speed_m_per_s``
 lets a caller mask the slow stretches.
 
-Conventions: numpy's DFT throughout (see :mod:`model.spectral`); positive
+Conventions: numpy's DFT throughout (see :mod:`trackcal.model.spectral`); positive
 displacement is up; ``milepost_m`` is the milepost of the leading axle
 (axle 1) at each sample.
 
@@ -102,11 +102,11 @@ from typing import Any, Callable, Iterable, Literal, Mapping, Protocol, Sequence
 import numpy as np
 import scipy.fft
 
-from model.integration import integrate_acceleration
-from model.names import reject_unknown
-from model.parameters import FilterParameters, VehicleParameters
-from model.spectral import correct_spectrum, rfft_wavenumbers
-from model.vehicle import h1
+from trackcal.model.integration import integrate_acceleration
+from trackcal.model.names import reject_unknown
+from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.spectral import correct_spectrum, rfft_wavenumbers
+from trackcal.model.vehicle import h1
 
 __all__ = [
     "ChainOptions",
@@ -222,7 +222,7 @@ def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
 
 
 class ChannelLike(Protocol):
-    """Anything with the ``name``, ``axle`` and ``rail`` of a channel (e.g. trackcal.run.ChannelSpec)."""
+    """Anything with the ``name``, ``axle`` and ``rail`` of a channel (e.g. trackcal.io.run.ChannelSpec)."""
 
     name: str
     axle: int
@@ -364,7 +364,7 @@ class ProfileResult:
     speed_m_per_s
         Speed at each grid point [m/s] (mean over the channels), NaN where
         there is no data: where it is low, the time-domain baseline has
-        removed short wavelengths too (see :mod:`model.chain`).
+        removed short wavelengths too (see :mod:`trackcal.model.chain`).
     """
 
     milepost_m: np.ndarray
@@ -797,7 +797,7 @@ def spectrum_operator(
     """The correction of one rail as a spectrum operator.
 
     ``FilterParameters`` give the paper's ``H1(v k) L(k) P(k)`` through
-    :func:`model.spectral.correct_spectrum`; a callable is used as it is
+    :func:`trackcal.model.spectral.correct_spectrum`; a callable is used as it is
     (it carries its own vehicle model).
     """
     if isinstance(correction, FilterParameters):
@@ -815,7 +815,7 @@ def correct_displacement(
 ) -> np.ndarray:
     """Stage d: the rail profile [m] from a gridded X1, on ``gridded.milepost_m``.
 
-    Exactly ``forward_parts`` (through :func:`model.spectral.correct_spectrum`)
+    Exactly ``forward_parts`` (through :func:`trackcal.model.spectral.correct_spectrum`)
     applied to each window of :func:`spectral_windows` at the window's mean
     speed, inverse-transformed and assembled. ``vehicle=None`` skips H1.
     ``filter_parameters`` may instead be a :data:`SpectrumOperator` (another
@@ -844,7 +844,7 @@ def paper_profile(
     """The paper's order, for reference: correction in time, then to the grid.
 
     Per segment: double integration, FFT in time (uniform sampling needed),
-    ``k = omega / v_mean``, :func:`model.spectral.correct_spectrum` with
+    ``k = omega / v_mean``, :func:`trackcal.model.spectral.correct_spectrum` with
     ``v_mean`` (so H1 sees ``omega`` exactly while L and P see an
     approximate k when the speed varies), inverse FFT, then the milepost grid.
     The returned ``displacement_m`` is the rail profile [m].

@@ -20,11 +20,11 @@ Conventions
   ``d(c) = z(c + 1.5 m) - z(c - 1.5 m)`` is the paper's ``z(s) - z(s - 3 m)``
   with ``s = c + 1.5 m``, so a short dip's variation sits on the dip's flank,
   not 1.5 m after it.
-- Wavelength class (EN 13848-1, :mod:`model.bands`): the band (D1 3-25 m,
+- Wavelength class (EN 13848-1, :mod:`trackcal.model.bands`): the band (D1 3-25 m,
   D2 25-70 m, D3 70-150 m) whose band-passed component contributes most to
   the peak, in the peak's direction, of the signal that defines the defect
   (``z`` for a difference, ``d`` for a variation), computed with
-  :func:`model.bands.bandpass` on the finite stretch within 300 m (twice the
+  :func:`trackcal.model.bands.bandpass` on the finite stretch within 300 m (twice the
   longest class wavelength) of the peak; ``None`` when
   no band contributes in that direction (e.g. a difference due to a level
   offset longer than 150 m).
@@ -51,8 +51,8 @@ from typing import Any, Literal, Mapping
 
 import numpy as np
 
-from model.bands import EN13848_BANDS, bandpass
-from model.names import reject_unknown
+from trackcal.model.bands import EN13848_BANDS, bandpass
+from trackcal.model.names import reject_unknown
 
 __all__ = ["NrvLimits", "Defect", "find_defects", "variation", "spectral_amplitude", "classify_peak"]
 

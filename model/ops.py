@@ -1,6 +1,6 @@
 """The handful of elementary operations the physics is written in.
 
-The formulas in :mod:`model.spectral` and :mod:`model.vehicle` are written
+The formulas in :mod:`trackcal.model.spectral` and :mod:`trackcal.model.vehicle` are written
 once against an ``Ops`` namespace, so that the same definition evaluates on
 numpy arrays (processing) and on CasADi symbols (calibration: gradients and
 exact Hessians). CasADi has no complex type, so complex quantities are

@@ -9,7 +9,7 @@ Conventions
 -----------
 The phase parameters ``phase_slope_m`` (a) and ``phase_offset_rad`` (b) are
 stored in the *paper's* convention (its eq. 2 uses e^{+i...} in the forward
-DFT), exactly as printed in Table 2. :mod:`model.spectral` converts to
+DFT), exactly as printed in Table 2. :mod:`trackcal.model.spectral` converts to
 numpy's convention where the phase is imposed.
 
 References
@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from model.names import reject_unknown
+from trackcal.model.names import reject_unknown
 
 __all__ = ["FilterParameters", "VehicleParameters", "FILTER_FIELDS", "VEHICLE_FIELDS"]
 

@@ -1,7 +1,7 @@
 """Wavenumber-domain correction: gain L(k) (eq. 4), phase P(k) (eq. 5), and
 the forward operator Z = H1(v k) L(k) P(k) X1 (eqs. 6, 11).
 
-Each function is written once against :class:`model.ops.Ops`, so the same
+Each function is written once against :class:`trackcal.model.ops.Ops`, so the same
 definition serves numpy (processing) and CasADi (calibration). Complex
 spectra are ``(real, imaginary)`` pairs; :func:`correct_spectrum` is the
 numpy convenience over complex arrays.
@@ -34,9 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from model.ops import NUMPY, Ops, sigmoid, softplus
-from model.parameters import FilterParameters, VehicleParameters
-from model.vehicle import complex_multiply, h1_parts, inverse_h1_parts
+from trackcal.model.ops import NUMPY, Ops, sigmoid, softplus
+from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.vehicle import complex_multiply, h1_parts, inverse_h1_parts
 
 __all__ = [
     "rfft_wavenumbers",

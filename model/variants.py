@@ -1,14 +1,14 @@
 """Forward operators of the calibratable model variants (pure physics).
 
 Each operator maps the axle-box displacement spectrum X1(k) to the rail
-profile spectrum Z(k), written once against :class:`model.ops.Ops` so that
+profile spectrum Z(k), written once against :class:`trackcal.model.ops.Ops` so that
 the same definition is evaluated in numpy (processing) and symbolically in
 CasADi (calibration). ``values`` holds the variant's parameters by name;
-their bounds, priors and which are free live in :mod:`calib.variants`.
+their bounds, priors and which are free live in :mod:`trackcal.calib.variants`.
 
 ``paper``
     The paper's chain: ``Z = H1(v k) L(k) P(k) X1`` (eqs. 4-6, 11, 12) by
-    :func:`model.spectral.forward_parts`.
+    :func:`trackcal.model.spectral.forward_parts`.
 ``sensor``
     The inverse of what distorted the signal, in time frequency
     ``omega = v k``: the accelerometer's first-order high-pass (corner
@@ -32,10 +32,10 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from model.ops import NUMPY, Ops, sigmoid
-from model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
-from model.spectral import forward_parts
-from model.vehicle import complex_multiply, h1_parts
+from trackcal.model.ops import NUMPY, Ops, sigmoid
+from trackcal.model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
+from trackcal.model.spectral import forward_parts
+from trackcal.model.vehicle import complex_multiply, h1_parts
 
 __all__ = [
     "SENSOR_LONGEST_WAVELENGTH_M",

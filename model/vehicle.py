@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from model.ops import NUMPY, Ops
-from model.parameters import VehicleParameters
+from trackcal.model.ops import NUMPY, Ops
+from trackcal.model.parameters import VehicleParameters
 
 __all__ = [
     "h1_parts",

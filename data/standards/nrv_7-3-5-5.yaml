@@ -1,6 +1,6 @@
 # Tolerances for vertical track geometry (longitudinal level) of the Spanish
 # standard N.R.V. 7-3-5.5, as tabulated in Table 1 of the paper. Loaded by the
-# caller and passed to model.defects.NrvLimits.from_dict(document["limits"]).
+# caller and passed to trackcal.model.defects.NrvLimits.from_dict(document["limits"]).
 kind: standard
 standard: N.R.V. 7-3-5.5
 source: >-

@@ -1,6 +1,6 @@
 """Known parameters of the paper variant that calibration tests recover or search for."""
 
-from calib.variants import TABLE2_FILTER
+from trackcal.calib.variants import TABLE2_FILTER
 
 #: Table 2 (right rail) with the breakpoints, gains and phase moved off their printed values,
 #: and k1, c2 off Table 3, so that a fit starting from the defaults has something to find.

@@ -1,6 +1,6 @@
 """A small, exact trajectory and GPS generator for the positioning tests.
 
-Independent of model.positioning: the alignment is built from curvature
+Independent of trackcal.model.positioning: the alignment is built from curvature
 (straights, clothoids, arcs), integrated on a 5 cm grid; the speed profile
 from piecewise-constant accelerations smoothed to a finite jerk, integrated
 on a 1 ms grid. GPS fixes at 5 Hz carry white noise, a first-order

@@ -10,12 +10,12 @@ windows that do not overlap the stretch (nor its 100 m of FFT context).
 import numpy as np
 import pytest
 
-from trackcal.atomic import run_sha256
+from trackcal.io.atomic import run_sha256
 from trackcal.cli import main
-from trackcal.calibration import build_problems
-from trackcal.paramfile import load_parameters
-from trackcal.paths import LINES_DIR
-from trackcal.runio import read_run
+from trackcal.workflows.calibrate import build_problems
+from trackcal.io.paramfile import load_parameters
+from trackcal.io.shipped import LINES_DIR
+from trackcal.io.run_folder import read_run
 
 RUN = LINES_DIR / "alicante-l1" / "run"
 STRETCH = (38300.0, 38456.5)

@@ -11,11 +11,11 @@ other speeds).
 import numpy as np
 import pytest
 
-from calib.generalisation import holdout_errors, validation_errors
-from calib.identifiability import analyse
-from calib.optimise import calibrate
-from calib.problem import CalibrationProblem
-from calib.synthetic import simulate_run
+from trackcal.calib.generalisation import holdout_errors, validation_errors
+from trackcal.calib.identifiability import analyse
+from trackcal.calib.optimise import calibrate
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.synthetic import simulate_run
 
 STRETCH = (300.0, 456.5)
 VALIDATION = [(600.0, 756.5), (850.0, 1006.5), (1100.0, 1256.5)]

@@ -5,7 +5,7 @@ import json
 from html.parser import HTMLParser
 
 from trackcal.cli import main
-from trackcal.report import format_value
+from trackcal.report.document import format_value
 
 
 class _Images(HTMLParser):

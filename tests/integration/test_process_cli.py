@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from model.bands import EN13848_BANDS, bandpass
+from trackcal.model.bands import EN13848_BANDS, bandpass
 from trackcal.cli import main
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -59,7 +59,7 @@ def test_process_error_mid_way_leaves_existing_folder_untouched(tmp_path, monkey
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("user file")
-    import trackcal.pipeline as pipeline
+    import trackcal.workflows.process as pipeline
 
     def broken(*args, **kwargs):
         raise RuntimeError("disk full")
@@ -76,8 +76,8 @@ def test_process_in_the_other_direction_of_travel(tmp_path):
     # and the antenna, which was above the old leading axle, now sits one wheelbase behind the new one.
     import dataclasses
 
-    from trackcal.run import AccelRecording, ChannelSpec, GpsFixes
-    from trackcal.runio import read_run, write_run
+    from trackcal.io.run import AccelRecording, ChannelSpec, GpsFixes
+    from trackcal.io.run_folder import read_run, write_run
 
     run = read_run(HANDMADE)
     end = float(run.accel.time_s[-1])

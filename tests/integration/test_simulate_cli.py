@@ -12,8 +12,8 @@ import pytest
 import yaml
 
 from trackcal.cli import main
-from trackcal.paths import LINES_DIR
-from trackcal.runio import read_run
+from trackcal.io.shipped import LINES_DIR
+from trackcal.io.run_folder import read_run
 from trackcal.simulate import load_config, simulate, write_simulation
 
 SMALL = {

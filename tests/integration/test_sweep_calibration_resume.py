@@ -17,8 +17,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from trackcal.paths import LINES_DIR
-from trackcal.sweep import run_sweep
+from trackcal.io.shipped import LINES_DIR
+from trackcal.sweep.driver import run_sweep
 
 pytestmark = pytest.mark.skipif(
     not (LINES_DIR / "alicante-l1" / "run" / "run.yaml").is_file(), reason="the default line's run folder is missing"
@@ -30,11 +30,11 @@ ROOT = Path(__file__).resolve().parents[2]
 KILLED_SWEEP = textwrap.dedent(
     """
     import os, signal, sys
-    import calib.objective
-    from trackcal.sweep import run_sweep
+    import trackcal.calib.objective
+    from trackcal.sweep.driver import run_sweep
 
     experiment, out, after = sys.argv[1], sys.argv[2], int(sys.argv[3])
-    evaluate, calls = calib.objective.CasadiObjective.evaluate, [0]
+    evaluate, calls = trackcal.calib.objective.CasadiObjective.evaluate, [0]
 
     def dying_evaluate(self, u):
         calls[0] += 1
@@ -42,7 +42,7 @@ KILLED_SWEEP = textwrap.dedent(
             os.kill(os.getpid(), signal.SIGKILL)
         return evaluate(self, u)
 
-    calib.objective.CasadiObjective.evaluate = dying_evaluate
+    trackcal.calib.objective.CasadiObjective.evaluate = dying_evaluate
     run_sweep(experiment, out, progress=False, plots=False)
     """
 )

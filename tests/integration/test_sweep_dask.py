@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from trackcal.sweep import SYNTHETIC_RUNNER, run_sweep
+from trackcal.sweep.driver import SYNTHETIC_RUNNER, run_sweep
 
 distributed = pytest.importorskip("distributed", reason="the Dask path needs the extra: pip install 'trackcal[dask]'")
 

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from calib.objective import build_objective
-from calib.parameterisation import Prior
-from calib.problem import CalibrationProblem
-from calib.synthetic import german_profile
-from calib.variants import TABLE2_FILTER
+from trackcal.calib.objective import build_objective
+from trackcal.calib.parameterisation import Prior
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.synthetic import german_profile
+from trackcal.calib.variants import TABLE2_FILTER
 
 
 def arrays(seed=0, samples=1600, spacing=0.25):

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from calib.identifiability import analyse
-from calib.optimise import calibrate
-from calib.problem import CalibrationProblem
-from calib.result import CalibrationResult, RailResult
-from calib.synthetic import simulate_model_pair
+from trackcal.calib.identifiability import analyse
+from trackcal.calib.optimise import calibrate
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.result import CalibrationResult, RailResult
+from trackcal.calib.synthetic import simulate_model_pair
 from tests.helpers.calibration import TRUTH
 
 
@@ -109,7 +109,7 @@ def test_unknown_method_or_sampler_suggests():
 def test_lower_bound_pruner_never_prunes_a_trial_that_could_have_won():
     import optuna
 
-    from calib.optimise import LowerBoundPruner, _values_from_trial, global_search
+    from trackcal.calib.optimise import LowerBoundPruner, _values_from_trial, global_search
 
     p = model_problem(0.0)
     outcome = global_search(p, trials=80, seed=0, sampler="tpe", pruner=LowerBoundPruner(), chunks=5)
@@ -122,7 +122,7 @@ def test_lower_bound_pruner_never_prunes_a_trial_that_could_have_won():
 
 
 def test_kfold_and_holdout_on_model_data_generalise_exactly():
-    from calib.generalisation import holdout_errors, kfold_errors
+    from trackcal.calib.generalisation import holdout_errors, kfold_errors
 
     p = model_problem(0.0, free=("gain_2", "gain_3", "k_e_rad_per_m"),
                       initial={"k_d_rad_per_m": 0.35, "phase_cutoff_rad_per_m": 1.2, "phase_slope_m": 0.5, "phase_offset_rad": 0.8,

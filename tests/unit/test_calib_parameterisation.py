@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from calib.parameterisation import Parameterisation, ParameterSpec, Prior
-from calib.problem import CalibrationProblem
-from calib.variants import BREAKPOINTS, PAPER, TABLE2_FILTER
-from model.parameters import VehicleParameters
+from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Prior
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.variants import BREAKPOINTS, PAPER, TABLE2_FILTER
+from trackcal.model.parameters import VehicleParameters
 
 
 def paper_parameterisation(free, **changes):
@@ -95,7 +95,7 @@ def test_breakpoints_without_room_and_initial_outside_bounds_are_errors():
 def test_table2_constant_matches_the_shipped_file():
     import yaml
 
-    from trackcal.paths import PARAMETERS_DIR
+    from trackcal.io.shipped import PARAMETERS_DIR
 
     document = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text())
     for rail, block in document["rails"].items():

@@ -3,13 +3,13 @@
 import pytest
 import yaml
 
-from calib.optimise import calibrate
-from calib.problem import CalibrationProblem
-from calib.synthetic import simulate_model_pair
-from calib.variants import TABLE2_FILTER
-from model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, VehicleParameters
+from trackcal.calib.optimise import calibrate
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.synthetic import simulate_model_pair
+from trackcal.calib.variants import TABLE2_FILTER
+from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, VehicleParameters
 from trackcal.errors import InputError
-from trackcal.paramfile import (
+from trackcal.io.paramfile import (
     FORMAT,
     SENSOR_FIELDS,
     from_calibration,

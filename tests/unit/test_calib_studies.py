@@ -1,6 +1,6 @@
-"""Continued and shared calibration studies (``resume=True`` of :func:`calib.optimise.global_search`).
+"""Continued and shared calibration studies (``resume=True`` of :func:`trackcal.calib.optimise.global_search`).
 
-The problems are made by the very model being fitted (``calib.synthetic``),
+The problems are made by the very model being fitted (``trackcal.calib.synthetic``),
 so the searches are real calibrations of a known truth; the reference each
 test compares against is an uninterrupted search of the same seed, run
 independently in another storage.
@@ -17,9 +17,9 @@ import numpy as np
 import optuna
 import pytest
 
-from calib.optimise import calibrate, global_search
-from calib.problem import CalibrationProblem
-from calib.synthetic import simulate_model_pair
+from trackcal.calib.optimise import calibrate, global_search
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.synthetic import simulate_model_pair
 from tests.helpers.calibration import TRUTH
 
 #: A smaller search (three free parameters, the others at the truth) for the slower tests.
@@ -133,7 +133,7 @@ def _search_shared(storage: str, study_name: str, seed: int, total: int, barrier
 
     warnings.simplefilter("error")  # as under pytest: the shared search must raise no warning
     if storage.startswith("postgresql"):
-        from trackcal.sweep import optuna_storage
+        from trackcal.sweep.driver import optuna_storage
 
         storage = optuna_storage(storage, shared=True)  # heartbeats, and the installed driver
     problem = model_problem(**FEW_FREE)
@@ -184,11 +184,11 @@ def test_two_worker_processes_search_one_calibration_study(tmp_path, kind):
         worker.join(timeout=60)
         assert worker.exitcode == 0
     if kind == "journal":
-        from calib.optimise import make_storage
+        from trackcal.calib.optimise import make_storage
 
         storage = make_storage(url)
     else:
-        from trackcal.sweep import optuna_storage
+        from trackcal.sweep.driver import optuna_storage
 
         storage = optuna_storage(url)
     try:

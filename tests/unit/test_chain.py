@@ -1,14 +1,14 @@
 """The signal chain end to end on synthetic runs whose rail profile is known.
 
 Accelerations are generated from eq. (9) of the paper with M, C, K and f
-written here (independently of ``model.vehicle``): at constant speed in
+written here (independently of ``trackcal.model.vehicle``): at constant speed in
 closed form (steady-state response of each sinusoid of the profile), with a
 stop by a time-domain simulation (scipy.signal.lsim, input sampled at
 1 kHz). The chain runs with L = 1 and P inactive, so it must return the rail
 profile itself.
 
 Error measure: rms of the 3-70 m band-passed error over rms of the
-band-passed truth (model.bands.bandpass with a 20 % raised-cosine
+band-passed truth (trackcal.model.bands.bandpass with a 20 % raised-cosine
 transition, so that the larger error at a segment's ends does not ring into
 the middle), away from the segment ends. Tolerance budget at constant
 speed: the 6th-degree baselines remove, besides drift, what of the signal a
@@ -27,8 +27,8 @@ import pytest
 from scipy.integrate import cumulative_trapezoid
 from scipy.signal import lsim
 
-from model.bands import EN13848_BANDS, bandpass
-from model.chain import (
+from trackcal.model.bands import EN13848_BANDS, bandpass
+from trackcal.model.chain import (
     ChainOptions,
     assemble_windows,
     axle_box_displacement,
@@ -40,8 +40,8 @@ from model.chain import (
     spectral_windows,
     window_values,
 )
-from model.parameters import FilterParameters, VehicleParameters
-from model.spectral import forward_parts
+from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.spectral import forward_parts
 
 M1, M2, K1, K2, C2 = 130.0, 8362.5, 1.55e7, 4.5e5, 30000.0  # Table 3
 VEHICLE = VehicleParameters()

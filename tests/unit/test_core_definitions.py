@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from model.ops import NUMPY, casadi_ops, sigmoid, softplus
-from model.parameters import FilterParameters, VehicleParameters
-from model.vehicle import h1, hertz_stiffness_grassie, natural_frequencies_hz, series_stiffness
+from trackcal.model.ops import NUMPY, casadi_ops, sigmoid, softplus
+from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.vehicle import h1, hertz_stiffness_grassie, natural_frequencies_hz, series_stiffness
 
 TABLE2_RIGHT = dict(
     k_a_rad_per_m=0.040, k_b_rad_per_m=0.042, k_c_rad_per_m=0.063, k_d_rad_per_m=0.251, k_e_rad_per_m=0.628,

@@ -16,7 +16,7 @@ import pytest
 import yaml
 from scipy.optimize import minimize_scalar
 
-from model.defects import Defect, NrvLimits, find_defects, spectral_amplitude, variation
+from trackcal.model.defects import Defect, NrvLimits, find_defects, spectral_amplitude, variation
 
 SPACING_M = 0.25
 LIMITS_FILE = Path(__file__).resolve().parents[2] / "data" / "standards" / "nrv_7-3-5-5.yaml"

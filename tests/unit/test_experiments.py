@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from trackcal.errors import ConfigError
-from trackcal.experiments import (
+from trackcal.sweep.experiments import (
     check_dotted_key,
     dump_case,
     get_dotted,
@@ -19,7 +19,7 @@ from trackcal.experiments import (
     set_dotted,
     validate_case,
 )
-from trackcal.sweep import case_id_of, expand_cases
+from trackcal.sweep.driver import case_id_of, expand_cases
 
 EXPERIMENTS = sorted((Path(__file__).resolve().parents[2] / "experiments").glob("*.yaml"))
 

@@ -1,4 +1,4 @@
-"""trackcal.geodesy against an independent calculation.
+"""trackcal.positioning.geodesy against an independent calculation.
 
 The independent path does not go through PROJ: it reads the shipped GeoTIFF
 grid with numpy/struct/zlib (TIFF parsing, deflate, floating-point
@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trackcal.geodesy import TransformInfo, survey_to_wgs84, wgs84_to_survey
-from trackcal.paths import GEODESY_DIR
+from trackcal.positioning.geodesy import TransformInfo, survey_to_wgs84, wgs84_to_survey
+from trackcal.io.shipped import GEODESY_DIR
 
 GRID_FILE = GEODESY_DIR / "es_ign_SPED2ETV2.tif"
 
@@ -273,8 +273,8 @@ def test_missing_grid_is_reported_with_the_helmert_used(tmp_path):
     # A fresh interpreter whose shipped-grid folder is empty: the Helmert is
     # taken and the warning names the missing grid.
     code = (
-        "import trackcal.paths as p, pathlib; p.GEODESY_DIR = pathlib.Path(%r)\n"
-        "from trackcal.geodesy import wgs84_to_survey\n"
+        "import trackcal.io.shipped as p, pathlib; p.GEODESY_DIR = pathlib.Path(%r)\n"
+        "from trackcal.positioning.geodesy import wgs84_to_survey\n"
         "x, y, info = wgs84_to_survey([-0.1], [38.55])\n"
         "print(info.grid_used, '|', info.description, '|', info.warning)\n"
     ) % str(tmp_path)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from model.integration import cumulative_trapezoidal, integrate_acceleration, polynomial_baseline
+from trackcal.model.integration import cumulative_trapezoidal, integrate_acceleration, polynomial_baseline
 
 RECORD_S = 120.0
 STEP_S = 0.01

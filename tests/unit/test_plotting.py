@@ -13,8 +13,8 @@ matplotlib = pytest.importorskip("matplotlib")
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from model.parameters import FilterParameters  # noqa: E402
-from trackcal import plotting  # noqa: E402
+from trackcal.model.parameters import FilterParameters  # noqa: E402
+from trackcal.report import figures as plotting  # noqa: E402
 
 RIGHT = FilterParameters(0.040, 0.042, 0.063, 0.251, 0.628, 1.000, 1.300, 0.200, 2.271, 0.248, 1.347)
 LEFT = FilterParameters(0.040, 0.042, 0.063, 0.251, 0.419, 1.000, 0.700, 0.500, 0.251, 0.300, 1.800)

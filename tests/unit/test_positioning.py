@@ -1,4 +1,4 @@
-"""Positioning: GPS smoothing, speed, standstills, milepost (model.positioning, trackcal.positioning).
+"""Positioning: GPS smoothing, speed, standstills, milepost (trackcal.model.positioning, trackcal.positioning.samples).
 
 Truth comes from outside the code under test: exact kinematics (linear and
 circular motion), a batch least-squares solution of the same linear-Gaussian
@@ -33,7 +33,7 @@ import time
 import numpy as np
 import pytest
 
-from model import positioning as mp
+from trackcal.model import positioning as mp
 from tests.helpers.positioning_sim import simulate_run
 
 SURVEY_STRETCH_M = (950.0, 1250.0)  # alignment chainage: R = 300 m arc, clothoid, straight
@@ -503,9 +503,9 @@ def test_locate_is_fast_enough_for_a_250_s_run():
 
 
 def _run_from_sim(sim, survey=None, crs="EPSG:23030"):
-    from model.parameters import VehicleParameters
-    from trackcal.geodesy import survey_to_wgs84
-    from trackcal.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, ReferencePoint, Run, RunMetadata, TrolleySurvey
+    from trackcal.model.parameters import VehicleParameters
+    from trackcal.positioning.geodesy import survey_to_wgs84
+    from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, ReferencePoint, Run, RunMetadata, TrolleySurvey
 
     lon, lat, _ = survey_to_wgs84(sim.fix_x_m, sim.fix_y_m, crs)
     channels = (ChannelSpec("az_a1_left", 1, "left"),)
@@ -530,7 +530,7 @@ def _run_from_sim(sim, survey=None, crs="EPSG:23030"):
 
 
 def test_locate_samples_binds_a_run_and_logs_the_pipeline():
-    from trackcal.positioning import SamplePositions, locate_samples
+    from trackcal.positioning.samples import SamplePositions, locate_samples
 
     sim = simulate_run(260)
     run = _run_from_sim(sim, survey=SURVEY_STRETCH_M)
@@ -547,8 +547,8 @@ def test_locate_samples_binds_a_run_and_logs_the_pipeline():
 
 
 def test_locate_samples_on_the_handmade_run():
-    from trackcal.positioning import locate_samples
-    from trackcal.runio import read_run
+    from trackcal.positioning.samples import locate_samples
+    from trackcal.io.run_folder import read_run
     from pathlib import Path
 
     folder = Path(__file__).resolve().parents[1] / "data" / "runs" / "handmade"
@@ -565,7 +565,7 @@ def test_locate_samples_on_the_handmade_run():
 
 def test_locate_samples_rejects_a_gap_too_long_to_bridge():
     from trackcal.errors import InputError
-    from trackcal.positioning import locate_samples
+    from trackcal.positioning.samples import locate_samples
 
     sim = simulate_run(261, dropouts=((50.0, 40.0),))
     run = _run_from_sim(sim)

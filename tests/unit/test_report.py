@@ -12,8 +12,8 @@ import pytest
 pytest.importorskip("matplotlib")
 pd = pytest.importorskip("pandas")
 
-from trackcal import plotting  # noqa: E402
-from trackcal.report import ReportSection, format_value, validation_sections, write_report  # noqa: E402
+from trackcal.report import figures as plotting  # noqa: E402
+from trackcal.report.document import ReportSection, format_value, validation_sections, write_report  # noqa: E402
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

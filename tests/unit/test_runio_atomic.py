@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-import trackcal.atomic as atomic
-import trackcal.runio as runio
-from trackcal.atomic import atomic_output_dir, atomic_write_bytes, atomic_write_text, file_sha256, run_sha256
-from trackcal.runio import read_run, write_run
+import trackcal.io.atomic as atomic
+import trackcal.io.run_folder as runio
+from trackcal.io.atomic import atomic_output_dir, atomic_write_bytes, atomic_write_text, file_sha256, run_sha256
+from trackcal.io.run_folder import read_run, write_run
 
 HANDMADE = Path(__file__).resolve().parents[1] / "data" / "runs" / "handmade"
 

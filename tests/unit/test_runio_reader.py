@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model.parameters import VehicleParameters
+from trackcal.model.parameters import VehicleParameters
 from trackcal.errors import InputError
-from trackcal.runio import read_gps, read_metadata, read_run
+from trackcal.io.run_folder import read_gps, read_metadata, read_run
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 BASE = DATA / "bad_runs" / "valid_base"

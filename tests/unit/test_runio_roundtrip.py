@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import yaml
 
-from trackcal.atomic import run_sha256
+from trackcal.io.atomic import run_sha256
 from trackcal.errors import InputError
-from trackcal.run import STANDARD_GRAVITY_M_PER_S2, Run
-from trackcal.runio import (
+from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, Run
+from trackcal.io.run_folder import (
     RunExistsError,
     read_defects_csv,
     read_profile_csv,

@@ -9,7 +9,7 @@ from scipy import special
 from trackcal.simulate.alignment import Alignment, AlignmentElement
 from trackcal.simulate.config import load_config
 from trackcal.simulate.runner import build_alignment
-from trackcal.paths import LINES_DIR
+from trackcal.io.shipped import LINES_DIR
 
 
 def line(elements, anchor_azimuth_deg=90.0):

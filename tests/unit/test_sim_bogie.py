@@ -2,7 +2,7 @@
 
 References independent of the assembly code: single-degree-of-freedom
 frequencies sqrt(k/m), weight over stiffness in series, and the paper's
-quarter-bogie transfer function H1 of model.vehicle (itself proven against
+quarter-bogie transfer function H1 of trackcal.model.vehicle (itself proven against
 eq. 9 elsewhere).
 """
 
@@ -13,10 +13,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from model.bogie import STANDARD_GRAVITY_M_PER_S2, WHEELS, BogieParameters, bogie_system, gravity_load
-from model.lti import discretise_foh, frequency_response, simulate_switched
-from model.parameters import VehicleParameters
-from model.vehicle import h1, hertz_stiffness_grassie, series_stiffness
+from trackcal.model.bogie import STANDARD_GRAVITY_M_PER_S2, WHEELS, BogieParameters, bogie_system, gravity_load
+from trackcal.model.lti import discretise_foh, frequency_response, simulate_switched
+from trackcal.model.parameters import VehicleParameters
+from trackcal.model.vehicle import h1, hertz_stiffness_grassie, series_stiffness
 
 G = STANDARD_GRAVITY_M_PER_S2
 RIGID = 1e13  # N/m: a contact that does not deflect

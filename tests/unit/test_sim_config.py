@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from trackcal.errors import ConfigError
-from trackcal.paths import LINES_DIR
+from trackcal.io.shipped import LINES_DIR
 from trackcal.simulate.config import config_to_yaml, load_config, parse_config
 from trackcal.simulate.runner import build_alignment
 from trackcal.simulate.track import build_track

@@ -1,6 +1,6 @@
 """GPS fixes: converted back to the survey CRS they give the true path within the noise that was added.
 
-The inverse conversion is trackcal.geodesy.wgs84_to_survey (the processing
+The inverse conversion is trackcal.positioning.geodesy.wgs84_to_survey (the processing
 chain's); the true path comes from the alignment and the motion, not from
 the GPS module.
 """
@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trackcal.geodesy import wgs84_to_survey
-from trackcal.paths import LINES_DIR
+from trackcal.positioning.geodesy import wgs84_to_survey
+from trackcal.io.shipped import LINES_DIR
 from trackcal.simulate.config import Gps, load_config
 from trackcal.simulate.gps import gauss_markov, simulate_gps
 from trackcal.simulate.motion import plan_motion

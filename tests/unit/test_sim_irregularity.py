@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import integrate, signal
 
-from model.irregularity import (
+from trackcal.model.irregularity import (
     FRA_AV_M2_RAD_PER_M,
     GERMAN_A_M_RAD,
     band_variance,

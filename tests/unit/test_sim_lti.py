@@ -1,12 +1,12 @@
-"""Exact discretisation and the switched simulation of model.lti, against closed-form solutions."""
+"""Exact discretisation and the switched simulation of trackcal.model.lti, against closed-form solutions."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from model.bogie import BogieParameters, bogie_system
-from model.lti import StateSpace, discretise_foh, simulate_switched
+from trackcal.model.bogie import BogieParameters, bogie_system
+from trackcal.model.lti import StateSpace, discretise_foh, simulate_switched
 
 
 def first_order(a: float, b: float) -> StateSpace:

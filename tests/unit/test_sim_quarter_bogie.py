@@ -2,11 +2,11 @@
 
 A rail of pure cosine profile at constant speed: the simulated axle-box
 acceleration of each wheel, fitted in the steady state, must equal
-``-w^2 X1`` with ``X1 = Z / H1(w)`` from :func:`model.vehicle.h1` (numpy's
+``-w^2 X1`` with ``X1 = Z / H1(w)`` from :func:`trackcal.model.vehicle.h1` (numpy's
 convention), in magnitude and phase, for every wheel against its own input
 (axle 2 runs the wheelbase later). The path is the simulator's own:
 TrackProfile -> simulate_vehicle (quarter-bogies from
-model.vehicle.quarter_bogie_matrices) with an anti-alias filter in series,
+trackcal.model.vehicle.quarter_bogie_matrices) with an anti-alias filter in series,
 sampled after it, exactly as the acquisition is simulated.
 """
 
@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from model.parameters import VehicleParameters
-from model.vehicle import h1
+from trackcal.model.parameters import VehicleParameters
+from trackcal.model.vehicle import h1
 from trackcal.simulate.config import Accelerometers, AntiAlias
 from trackcal.simulate.sensor import analog_chain, analog_chain_response
 from trackcal.simulate.track import TrackProfile

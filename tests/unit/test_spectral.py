@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from model.parameters import FilterParameters, VehicleParameters
-from model.spectral import correct_spectrum, gain, phase_weight, rfft_wavenumbers
+from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.spectral import correct_spectrum, gain, phase_weight, rfft_wavenumbers
 
 TABLE2_FILE = Path(__file__).resolve().parents[2] / "data" / "parameters" / "real_vibroengineering_table2_filter.yaml"
 # Table 2 of the paper, as printed: (kA, kB, kC, kD, kE, L1, L2, L3, a, b, k_phi0).

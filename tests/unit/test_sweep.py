@@ -1,6 +1,6 @@
 """The sweep engine: outputs, resumption after kill -9, continued Optuna studies, failures.
 
-The case runner here is :func:`trackcal.sweep.synthetic_case_runner`: a
+The case runner here is :func:`trackcal.sweep.driver.synthetic_case_runner`: a
 seeded Optuna study of a quadratic whose minimum is known (the paper's
 Table 2 gains), so the tests need no calibration data.
 """
@@ -23,9 +23,9 @@ import pytest
 import yaml
 
 from trackcal.errors import ConfigError
-from trackcal.experiments import load_experiment, parse_experiment
-from trackcal.paths import PARAMETERS_DIR
-from trackcal.sweep import (
+from trackcal.sweep.experiments import load_experiment, parse_experiment
+from trackcal.io.shipped import PARAMETERS_DIR
+from trackcal.sweep.driver import (
     SYNTHETIC_RUNNER,
     expand_cases,
     make_sampler,
@@ -248,7 +248,7 @@ def failing_for_long_stretches(case: dict) -> dict:
     """A runner that fails on stretches over 60 m (module level: imported by name)."""
     if case["config"]["calibration"]["length_m"] > 60:
         raise RuntimeError("simulated calibration failure")
-    from trackcal.sweep import synthetic_case_runner
+    from trackcal.sweep.driver import synthetic_case_runner
 
     return synthetic_case_runner(case)
 

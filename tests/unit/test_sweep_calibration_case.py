@@ -9,8 +9,8 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from trackcal.paths import LINES_DIR
-from trackcal.sweep import run_sweep
+from trackcal.io.shipped import LINES_DIR
+from trackcal.sweep.driver import run_sweep
 
 pytestmark = pytest.mark.skipif(
     not (LINES_DIR / "alicante-l1" / "run" / "run.yaml").is_file(), reason="the default line's run folder is missing"
@@ -43,7 +43,7 @@ def test_calibration_cases_follow_strong_priors_and_validate(tmp_path):
     # the processed profile agrees with the trolley in D1+D2 (correlated, mm-level error)
     assert (table["metric.left.r_d1d2"] > 0.5).all() and (table["metric.left.rmse_d1d2_mm"] < 5).all()
     # the parameter file is a trackcal parameter file with these values and the case id
-    from trackcal.paramfile import load_parameters
+    from trackcal.io.paramfile import load_parameters
 
     for case, row in zip(result.cases, table.to_dict("records")):
         folder = result.out_dir / "cases" / case.case_id

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from trackcal.cli import main
-from trackcal.paths import PARAMETERS_DIR
+from trackcal.io.shipped import PARAMETERS_DIR
 
 FILTER = PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml"
 VEHICLE = PARAMETERS_DIR / "real_vibroengineering_table3_vehicle.yaml"
@@ -89,7 +89,7 @@ def test_a_missing_file_is_one_clear_error(tmp_path, capsys):
 
 
 def test_show_reads_a_calibrated_parameter_file_of_trackcal_paramfile(tmp_path, capsys):
-    from trackcal.paramfile import paper_parameters, save_parameters
+    from trackcal.io.paramfile import paper_parameters, save_parameters
 
     parameters = paper_parameters()
     parameters.kind = "calibrated"

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from model.bands import EN13848_BANDS
+from trackcal.model.bands import EN13848_BANDS
 from trackcal.errors import TrackcalError
-from trackcal.validation import (
+from trackcal.validation.agreement import (
     JSON_FORMAT,
     OverlapError,
     ValidationResult,

@@ -2,7 +2,7 @@
 
 The quarter-bogie is integrated in time (scipy's LSODA, tight tolerances)
 over a known rail profile at constant speed; M, C, K and f are written here
-from eq. (9) of the paper, independently of ``model.vehicle``. The lower-mass
+from eq. (9) of the paper, independently of ``trackcal.model.vehicle``. The lower-mass
 displacement x1 is then inverted through H1 in numpy's DFT convention and
 must give the profile back within 1 % in the 3-70 m band; the paper's
 literal eq. (12) (the complex conjugate, for its e^{+i...} forward DFT) must
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from model.parameters import FilterParameters, VehicleParameters
-from model.spectral import correct_spectrum, rfft_wavenumbers
-from model.vehicle import h1
+from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.spectral import correct_spectrum, rfft_wavenumbers
+from trackcal.model.vehicle import h1
 
 # Table 3
 M1, M2, K1, K2, C2 = 130.0, 8362.5, 1.55e7, 4.5e5, 30000.0

@@ -1,9 +1,9 @@
 """``trackcal calibrate RUN --stretch A:B --out PARAMS.yaml``: fit the chain to the trolley survey.
 
 Reads the run folder (trolley.csv required), locates the samples
-(:func:`trackcal.positioning.locate_samples`), integrates each channel to the
+(:func:`trackcal.positioning.samples.locate_samples`), integrates each channel to the
 baseline-corrected axle-box displacement on the milepost grid
-(:func:`model.chain.axle_box_displacement`), averages the axles of each
+(:func:`trackcal.model.chain.axle_box_displacement`), averages the axles of each
 rail, and calibrates the chosen model variant per rail against the trolley
 on the stretch (:mod:`calib`). Writes the parameter file (atomic, with
 provenance) and prints, per rail, the calibration, hold-out and validation
@@ -23,8 +23,8 @@ DEFAULT_RAILS = ("left", "right")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from calib.optimise import METHODS, SAMPLERS
-    from calib.variants import DEFAULT_VARIANT, VARIANTS
+    from trackcal.calib.optimise import METHODS, SAMPLERS
+    from trackcal.calib.variants import DEFAULT_VARIANT, VARIANTS
 
     parser = subparsers.add_parser(
         "calibrate",
@@ -85,10 +85,10 @@ def parse_range(text: str, option: str) -> tuple[float, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from trackcal.calibration import calibrate_run
+    from trackcal.workflows.calibrate import calibrate_run
     from trackcal.errors import ConfigError
-    from trackcal.paramfile import save_parameters
-    from trackcal.runio import read_run
+    from trackcal.io.paramfile import save_parameters
+    from trackcal.io.run_folder import read_run
 
     stretch = parse_range(args.stretch, "--stretch")
     band = parse_range(args.band, "--band")

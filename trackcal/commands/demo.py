@@ -31,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from trackcal.commands.calibrate import parse_range
     from trackcal.commands.validate import print_headline
-    from trackcal.demo import DemoSettings, run_demo
+    from trackcal.workflows.demo import DemoSettings, run_demo
 
     settings = DemoSettings(
         run_folder=args.run, stretch_m=parse_range(args.stretch, "--stretch"), window_m=parse_range(args.window, "--window"),

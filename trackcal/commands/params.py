@@ -8,7 +8,7 @@ Examples::
 
 A parameter file holds the parameters of each rail (units in the names) and
 where they come from. Read are: the toolkit's calibrated parameter files
-(``format: trackcal-parameters/1``, checked by :mod:`trackcal.paramfile`),
+(``format: trackcal-parameters/1``, checked by :mod:`trackcal.io.paramfile`),
 the shipped parameter sets (``data/parameters``: filter sets per rail, and
 the vehicle set, shown as the rail ``vehicle``), their JSON exports, and,
 loosely, any file with a ``rails: {rail: {name: value}}`` mapping.
@@ -136,8 +136,8 @@ def provenance(document: dict[str, Any]) -> dict[str, Any]:
 
 
 def _strict_rails(path: Path, document: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    """Rails of a trackcal parameter file (or shipped set), read and checked by :mod:`trackcal.paramfile`."""
-    from trackcal.paramfile import load_parameter_set
+    """Rails of a trackcal parameter file (or shipped set), read and checked by :mod:`trackcal.io.paramfile`."""
+    from trackcal.io.paramfile import load_parameter_set
 
     parameters = load_parameter_set(path)
     rails: dict[str, dict[str, Any]] = {}
@@ -159,7 +159,7 @@ def _load(path: Path) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
 
     document = read_document(path)
     try:
-        from trackcal.paramfile import FORMAT
+        from trackcal.io.paramfile import FORMAT
     except ImportError:  # pragma: no cover - paramfile is part of the package
         FORMAT = None
     if FORMAT is not None and (document.get("format") == FORMAT or document.get("kind") in ("filter", "vehicle", "calibrated")):
@@ -195,7 +195,7 @@ def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> s
 
 
 def _ordered_names(rails: dict[str, dict[str, Any]]) -> list[str]:
-    from model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
+    from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
 
     present = []
     for values in rails.values():
@@ -287,7 +287,7 @@ def convert_text(path: Path, to: str = "json") -> str:
 
 
 def _convert(args: argparse.Namespace) -> int:
-    from trackcal.atomic import atomic_write_text
+    from trackcal.io.atomic import atomic_write_text
 
     text = convert_text(args.file, args.to)
     if args.out is None:

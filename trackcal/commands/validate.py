@@ -34,18 +34,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def print_headline(headline: dict, indent: str = "  ") -> None:
-    from trackcal.report import format_value
+    from trackcal.report.document import format_value
 
     for label, value in headline.items():
         print(f"{indent}{label}: {format_value(value)}")
 
 
 def run(args: argparse.Namespace) -> int:
-    from model.chain import ChainOptions
-    from trackcal.assessment import validate_run, write_validation
+    from trackcal.model.chain import ChainOptions
+    from trackcal.workflows.validate import validate_run, write_validation
     from trackcal.commands.calibrate import parse_range
-    from trackcal.pipeline import ProcessingOptions, resolve_parameters
-    from trackcal.runio import read_run
+    from trackcal.workflows.process import ProcessingOptions, resolve_parameters
+    from trackcal.io.run_folder import read_run
 
     window = parse_range(args.window, "--window")
     run_data = read_run(args.run, require_trolley=True)

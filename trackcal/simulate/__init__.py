@@ -15,8 +15,8 @@ units), :mod:`~trackcal.simulate.alignment` (straights, clothoids, arcs),
 (time-domain quarter-bogie and bogie), :mod:`~trackcal.simulate.sensor`
 (accelerometer and acquisition), :mod:`~trackcal.simulate.gps`,
 :mod:`~trackcal.simulate.trolley`, :mod:`~trackcal.simulate.runner`.
-The physics they use lives in :mod:`model.irregularity`, :mod:`model.bogie`,
-:mod:`model.lti` and :mod:`model.vehicle`.
+The physics they use lives in :mod:`trackcal.model.irregularity`, :mod:`trackcal.model.bogie`,
+:mod:`trackcal.model.lti` and :mod:`trackcal.model.vehicle`.
 """
 
 from trackcal.simulate.config import SimulationConfig, apply_overrides, load_config, parse_config
@@ -36,6 +36,6 @@ __all__ = [
 
 def default_line_config():
     """Path of the embedded default line's config (Alicante line 1, 37+642 to 40+038)."""
-    from trackcal.paths import LINES_DIR
+    from trackcal.io.shipped import LINES_DIR
 
     return LINES_DIR / "alicante-l1" / "config.yaml"

@@ -26,7 +26,7 @@ seed give the same files, byte for byte.
 
 ``irregularity``: background vertical irregularity of each rail.
   ``spectrum`` [german_low]: german_low, german_high, fra_1 ... fra_6, none
-  (one-sided densities in m^2/(rad/m), :mod:`model.irregularity`).
+  (one-sided densities in m^2/(rad/m), :mod:`trackcal.model.irregularity`).
   ``scale`` [1]: amplitude multiplier. ``shortest_m`` [1], ``longest_m``
   [200]: wavelength band. ``coherence`` [0.8]: between the rails (cross- over
   auto-spectrum). ``grid_step_m`` [0.05]: spacing of the fine grid on
@@ -59,7 +59,7 @@ adds a lognormal random factor, constant per segment.
 
 ``vehicle``: ``{model: quarter_bogie, m1_kg, m2_kg, k1_N_per_m, k2_N_per_m,
 c2_N_s_per_m, wheelbase_m}`` (defaults: the paper's Table 3) or
-``{model: bogie, ...}`` with the fields of :class:`model.bogie.BogieParameters`.
+``{model: bogie, ...}`` with the fields of :class:`trackcal.model.bogie.BogieParameters`.
 ``run_yaml_vehicle`` [equivalent]: what run.yaml states as vehicle priors:
 ``equivalent`` (the simulated quarter-bogie, or the bogie's equivalent
 quarter-bogie), ``none``, or a mapping of quarter-bogie fields.
@@ -115,8 +115,8 @@ from typing import Annotated, Any, Literal, Union
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from model.bogie import BogieParameters
-from model.irregularity import SPECTRUM_NAMES
+from trackcal.model.bogie import BogieParameters
+from trackcal.model.irregularity import SPECTRUM_NAMES
 from trackcal.errors import ConfigError
 
 __all__ = ["SimulationConfig", "load_config", "parse_config", "apply_overrides", "config_to_yaml"]

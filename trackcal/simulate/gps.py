@@ -7,7 +7,7 @@ constant ``bias_time_constant_s``) and white noise (``noise_m``); the
 altitude likewise with its own figures. Noise is added in the projected
 CRS, where metres are metres (grid scale 1.0004 and convergence 1.7 deg
 on ED50 / UTM 30N near Alicante change nothing at the metre level), and
-then converted to WGS84 with :func:`trackcal.geodesy.survey_to_wgs84`, the
+then converted to WGS84 with :func:`trackcal.positioning.geodesy.survey_to_wgs84`, the
 same transformation (IGN grid) that the processing chain inverts.
 
 Dropouts: outages start as a Poisson process (``dropout_rate_per_s``) and
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trackcal.geodesy import survey_to_wgs84
-from trackcal.run import GpsFixes
+from trackcal.positioning.geodesy import survey_to_wgs84
+from trackcal.io.run import GpsFixes
 from trackcal.simulate.alignment import Alignment
 from trackcal.simulate.config import Gps
 from trackcal.simulate.motion import Motion

@@ -2,7 +2,7 @@
 
 :func:`simulate` computes everything in memory (a :class:`Simulation`);
 :func:`write_simulation` writes ``DIR/run/`` (the run folder, format
-``run/1``, through :func:`trackcal.runio.write_run`) and ``DIR/truth/``
+``run/1``, through :func:`trackcal.io.run_folder.write_run`) and ``DIR/truth/``
 beside it:
 
 ``truth/profile.csv``
@@ -48,11 +48,11 @@ import numpy as np
 import yaml
 
 import trackcal
-from model.bogie import WHEELS, BogieParameters, bogie_system
-from model.irregularity import band_standard_deviation
-from model.parameters import VEHICLE_FIELDS, VehicleParameters
+from trackcal.model.bogie import WHEELS, BogieParameters, bogie_system
+from trackcal.model.irregularity import band_standard_deviation
+from trackcal.model.parameters import VEHICLE_FIELDS, VehicleParameters
 from trackcal.errors import ConfigError
-from trackcal.run import (
+from trackcal.io.run import (
     AccelerometerSpec,
     AccelRecording,
     ChannelSpec,
@@ -60,7 +60,7 @@ from trackcal.run import (
     Run,
     RunMetadata,
 )
-from trackcal.runio import write_run
+from trackcal.io.run_folder import write_run
 from trackcal.simulate.alignment import Alignment, AlignmentElement
 from trackcal.simulate.config import (
     Arc,
@@ -507,7 +507,7 @@ def _summary(simulation: Simulation, chain_poles: np.ndarray) -> dict[str, Any]:
             "undamped_frequencies_hz": [_round(f, 4) for f in system.natural_frequencies_hz()],
         }
     else:
-        from model.vehicle import natural_frequencies_hz
+        from trackcal.model.vehicle import natural_frequencies_hz
 
         vehicle = {"model": "quarter_bogie", "undamped_frequencies_hz": [_round(f, 4) for f in natural_frequencies_hz(model)]}
     vehicle["equivalent_quarter_bogie"] = {k: _round(v, 8) for k, v in simulation.equivalent_vehicle.as_dict().items()}

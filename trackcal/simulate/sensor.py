@@ -17,7 +17,7 @@ Per channel, in the order the signal meets them:
 The analog part (2-4) is simulated in series with the vehicle as one
 continuous linear system (:func:`acquisition_state_space`), discretised
 exactly for rail inputs linear between internal samples
-(:mod:`model.lti`), and sampled after the anti-alias filter, as the
+(:mod:`trackcal.model.lti`), and sampled after the anti-alias filter, as the
 acquisition does; its frequency response is :func:`analog_chain_response`.
 """
 
@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from model.lti import StateSpace, discretise_foh, simulate_switched
-from trackcal.run import STANDARD_GRAVITY_M_PER_S2
+from trackcal.model.lti import StateSpace, discretise_foh, simulate_switched
+from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2
 from trackcal.simulate.config import Accelerometers
 
 __all__ = [

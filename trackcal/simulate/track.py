@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from model.irregularity import (
+from trackcal.model.irregularity import (
     cosine_dip,
     dipped_joint,
     power_law_density,

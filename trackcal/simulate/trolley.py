@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trackcal.run import TrolleySurvey
+from trackcal.io.run import TrolleySurvey
 from trackcal.simulate.alignment import Alignment
 from trackcal.simulate.config import Trolley
 from trackcal.simulate.track import TrackProfile

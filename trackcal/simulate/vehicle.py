@@ -3,15 +3,15 @@
 Two models:
 
 * ``quarter_bogie``: the paper's 2-DOF model (eq. 9, matrices from
-  :func:`model.vehicle.quarter_bogie_matrices`), one independent copy under
+  :func:`trackcal.model.vehicle.quarter_bogie_matrices`), one independent copy under
   each of the four wheels, each fed with the profile of its own rail at
   its own position;
-* ``bogie``: :func:`model.bogie.bogie_system`, two axles at the wheelbase,
+* ``bogie``: :func:`trackcal.model.bogie.bogie_system`, two axles at the wheelbase,
   bogie frame bounce, pitch and roll, car body on the secondary
   suspension, a track mass under each wheel, linearised Hertz contact.
 
 Both are linear and time-invariant between changes of track stiffness;
-:func:`model.lti.discretise_foh` makes them exact for inputs linear
+:func:`trackcal.model.lti.discretise_foh` makes them exact for inputs linear
 between internal samples, and one discretisation is cached for each set of
 stiffness factors met under the wheels. The state starts at the static
 equilibrium on the profile under the wheels (the train standing at the
@@ -25,17 +25,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg
 
-from model.bogie import WHEELS, BogieParameters, bogie_system
-from model.lti import SecondOrderSystem, discretise_foh, simulate_switched
-from model.parameters import VehicleParameters
-from model.vehicle import quarter_bogie_matrices
+from trackcal.model.bogie import WHEELS, BogieParameters, bogie_system
+from trackcal.model.lti import SecondOrderSystem, discretise_foh, simulate_switched
+from trackcal.model.parameters import VehicleParameters
+from trackcal.model.vehicle import quarter_bogie_matrices
 from trackcal.simulate.track import TrackProfile
 
 __all__ = ["quarter_bogie_system", "vehicle_system", "VehicleResponse", "simulate_vehicle", "wheel_offsets_m"]
 
 
 def quarter_bogie_system(vehicle: VehicleParameters, stiffness_factors: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)) -> SecondOrderSystem:
-    """Four independent quarter-bogies (one per wheel, order of :data:`model.bogie.WHEELS`).
+    """Four independent quarter-bogies (one per wheel, order of :data:`trackcal.model.bogie.WHEELS`).
 
     Degrees of freedom ``(x1, x2)`` per wheel; inputs: rail height under each
     wheel [m]; outputs: ``x1''`` of each wheel [m/s^2]. ``k1`` of wheel j is

@@ -23,7 +23,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from model.bands import EN13848_BANDS, WavelengthBand
+from trackcal.model.bands import EN13848_BANDS, WavelengthBand
+from trackcal.model.milepost import format_milepost
 
 __all__ = [
     "format_milepost",
@@ -52,27 +53,6 @@ BAND_COLOURS = {"D1": "#fdd49e", "D2": "#c7e9c0", "D3": "#c6dbef"}
 
 # --------------------------------------------------------------------------
 # figure plumbing
-
-
-def format_milepost(value_m: float, decimals: int = 0) -> str:
-    """A milepost in km+m, e.g. ``38250 -> "38+250"``, ``-120 -> "-0+120"``.
-
-    Parameters
-    ----------
-    value_m
-        Milepost [m].
-    decimals
-        Decimals of the metres.
-    """
-    if not math.isfinite(value_m):
-        return str(value_m)
-    sign = "-" if value_m < 0 else ""
-    # round first so that 38999.7 reads 39+000, not 38+1000
-    scale = 10**decimals
-    rounded = round(abs(value_m) * scale)
-    km, metres = divmod(rounded, 1000 * scale)
-    width = 3 + (decimals + 1 if decimals else 0)
-    return f"{sign}{int(km)}+{metres / scale:0{width}.{decimals}f}"
 
 
 def format_milepost_axis(ax: Any, axis: str = "x", decimals: int = 0) -> Any:
@@ -126,7 +106,7 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 150) -> Path:
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from trackcal.atomic import atomic_write_bytes
+    from trackcal.io.atomic import atomic_write_bytes
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -230,7 +210,7 @@ def plot_baseline_correction(
 
 def plot_integration(result: Any, *, title: str | None = None, fig: Any = None) -> Any:
     """:func:`plot_baseline_correction` of an object with the fields of
-    ``model.integration.IntegrationResult`` (``time_s``, ``velocity_raw``,
+    ``trackcal.model.integration.IntegrationResult`` (``time_s``, ``velocity_raw``,
     ``velocity_baseline``, ``displacement_raw``, ``displacement_baseline``)."""
     return plot_baseline_correction(
         result.time_s, result.velocity_raw, result.velocity_baseline, result.displacement_raw, result.displacement_baseline, title=title, fig=fig
@@ -257,7 +237,7 @@ FILTER_TABLE_ROWS = (
 
 
 def _filter_curves(parameters: Any, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    from model.spectral import gain_exact
+    from trackcal.model.spectral import gain_exact
 
     gain = gain_exact(k, parameters)
     # the imposed phase in the paper's convention (eq. 5): a k + b beyond k_phi0;
@@ -282,7 +262,7 @@ def plot_filter_functions(
     ----------
     parameters
         ``{rail: FilterParameters}`` (any object with the 11 fields of
-        :class:`model.parameters.FilterParameters`): the calibrated sets,
+        :class:`trackcal.model.parameters.FilterParameters`): the calibrated sets,
         solid lines.
     reference
         ``{rail: FilterParameters}`` to compare with (e.g. the paper's
@@ -657,7 +637,7 @@ def plot_bland_altman(
     -------
     matplotlib.axes.Axes
     """
-    from trackcal.validation import bland_altman
+    from trackcal.validation.agreement import bland_altman
 
     inertial, trolley = _array(inertial_mm, "inertial_mm"), _array(trolley_mm, "trolley_mm")
     _same_length(inertial_mm=inertial, trolley_mm=trolley)
@@ -695,7 +675,7 @@ def plot_correction_response(
 
     Works for any model variant (the paper's L(k) P(k) H1 or the sensor
     model): ``responses`` are the complex ratios Z/X1 per rail, e.g. from
-    :func:`trackcal.assessment.correction_response`.
+    :func:`trackcal.workflows.validate.correction_response`.
 
     Parameters
     ----------

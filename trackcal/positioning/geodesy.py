@@ -43,7 +43,7 @@ import pyproj
 from pyproj.transformer import AreaOfInterest, Transformer, TransformerGroup
 
 from trackcal.errors import ConfigError
-from trackcal.paths import GEODESY_DIR
+from trackcal.io.shipped import GEODESY_DIR
 
 __all__ = [
     "WGS84",

@@ -1,6 +1,6 @@
 """Sweeps: expand an experiment into cases and run them, resumably, locally or on a cluster.
 
-A sweep turns an :class:`trackcal.experiments.Experiment` into cases
+A sweep turns an :class:`trackcal.sweep.experiments.Experiment` into cases
 (:func:`expand_cases`), runs each case through a *case runner* (a function
 ``runner(case: dict) -> dict``, see :func:`run_calibration_case` for the
 contract) in parallel processes or on a Dask cluster, and stores one folder
@@ -41,7 +41,7 @@ with their trial number), :func:`optimize_remaining` runs only the missing
 trials, and :func:`make_sampler` makes every trial's randomness a function
 of (seed, trial number) alone. Together they make a study that was killed
 and continued end with the same trials as one that ran through (tested).
-The helpers live in :mod:`calib.studies`; the calibration's global stage
+The helpers live in :mod:`trackcal.calib.studies`; the calibration's global stage
 uses them too (``resume=True``), so :func:`run_calibration_case` continues
 an interrupted case's studies to the trials, and rows, of an uninterrupted
 run (tests/unit/test_calib_studies.py, tests/integration/test_sweep_calibration_resume.py).
@@ -86,12 +86,12 @@ from typing import Any
 
 import yaml
 
-from calib import studies as _studies
-from calib.studies import optimize_remaining
+from trackcal.calib import studies as _studies
+from trackcal.calib.studies import optimize_remaining
 from trackcal import __version__
-from trackcal.atomic import atomic_write_bytes, atomic_write_text
+from trackcal.io.atomic import atomic_write_bytes, atomic_write_text
 from trackcal.errors import ConfigError, TrackcalError
-from trackcal.experiments import (
+from trackcal.sweep.experiments import (
     Experiment,
     dump_case,
     format_validation_error,
@@ -124,8 +124,8 @@ __all__ = [
     "synthetic_case_runner",
 ]
 
-DEFAULT_RUNNER = "trackcal.sweep:run_calibration_case"
-SYNTHETIC_RUNNER = "trackcal.sweep:synthetic_case_runner"
+DEFAULT_RUNNER = "trackcal.sweep.driver:run_calibration_case"
+SYNTHETIC_RUNNER = "trackcal.sweep.driver:synthetic_case_runner"
 DONE_MARKER = "DONE"
 _RESERVED_FILES = ("config.yaml", "result.json", DONE_MARKER)
 _RESULT_KEYS = ("parameters", "calibration_cost", "metrics", "extra")
@@ -151,7 +151,7 @@ class Case:
         (:func:`case_id_of`); also the Optuna study name.
     config
         The resolved config (JSON types; validated as
-        :class:`trackcal.experiments.CaseConfig`).
+        :class:`trackcal.sweep.experiments.CaseConfig`).
     axes
         Swept variable -> its value in this case: a grid key's value, the
         value of a one-key zip, or a label (``"method=optuna, sampler=tpe"``)
@@ -204,7 +204,7 @@ def expand_cases(experiment: Experiment | str | Path) -> list[Case]:
     """
     from pydantic import ValidationError
 
-    from trackcal.experiments import CaseConfig
+    from trackcal.sweep.experiments import CaseConfig
 
     if not isinstance(experiment, Experiment):
         experiment = load_experiment(experiment)
@@ -435,7 +435,7 @@ def _check_storage(url: str | None) -> None:
 
 
 def make_sampler(kind: str, seed: int) -> Any:
-    """:func:`calib.studies.make_sampler` (a trial-seeded sampler) with a :class:`ConfigError` for an unknown kind."""
+    """:func:`trackcal.calib.studies.make_sampler` (a trial-seeded sampler) with a :class:`ConfigError` for an unknown kind."""
     try:
         return _studies.make_sampler(kind, seed)
     except ValueError as error:  # the sampler named in the experiment file
@@ -450,7 +450,7 @@ def open_study(
     direction: str = "minimize",
     shared: bool = False,
 ) -> Any:
-    """:func:`calib.studies.open_study` that also takes a URL of :func:`resolve_storage_url`.
+    """:func:`trackcal.calib.studies.open_study` that also takes a URL of :func:`resolve_storage_url`.
 
     Parameters
     ----------
@@ -464,7 +464,7 @@ def open_study(
         ``"minimize"`` or ``"maximize"``.
     shared
         Whether other processes may be working on this study right now
-        (see :func:`calib.studies.open_study`).
+        (see :func:`trackcal.calib.studies.open_study`).
     """
     if isinstance(storage, str):
         storage = optuna_storage(storage, shared=shared)
@@ -505,7 +505,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
         ``case_id``
             12 hex digits; the Optuna study name is ``study_name``.
         ``config``
-            The resolved :class:`trackcal.experiments.CaseConfig` as a dict:
+            The resolved :class:`trackcal.sweep.experiments.CaseConfig` as a dict:
             ``runs`` (name -> ``{"line": ...}`` | ``{"path": absolute}`` |
             ``{"simulate": {"base", "config", "seed", "overrides"}}``),
             ``rails``, ``calibration`` (``run``, ``start_m``, ``length_m``),
@@ -546,25 +546,25 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     1. Resolves each run it needs: ``line`` -> the shipped line's run folder
        (``data/lines/<name>/run``); ``path`` -> as is; ``simulate`` ->
        :func:`simulated_run_folder` (simulated once into ``cache_dir``).
-    2. Builds one :class:`calib.problem.CalibrationProblem` per rail on the
-       stretch (:func:`trackcal.calibration.build_problems`, as
+    2. Builds one :class:`trackcal.calib.problem.CalibrationProblem` per rail on the
+       stretch (:func:`trackcal.workflows.calibrate.build_problems`, as
        ``trackcal calibrate`` does), with the variant, free and frozen
        parameters, bounds and priors of the config (:func:`_problem_options`).
-    3. Calibrates (:func:`calib.optimise.calibrate`) with the method,
+    3. Calibrates (:func:`trackcal.calib.optimise.calibrate`) with the method,
        sampler, trials, seed, and the storage, studies ``<case_id>-<rail>``,
        with ``resume=True``: the global stage continues the studies an
-       interrupted attempt left (:func:`calib.studies.open_study`, the
-       trial-seeded :func:`calib.studies.make_sampler`,
-       :func:`calib.studies.optimize_remaining`), so a case killed and
+       interrupted attempt left (:func:`trackcal.calib.studies.open_study`, the
+       trial-seeded :func:`trackcal.calib.studies.make_sampler`,
+       :func:`trackcal.calib.studies.optimize_remaining`), so a case killed and
        resumed ends with the trials, hence the local starts and the row, of
        an uninterrupted one. With ``shared_study`` several workers search
        the same studies until they hold ``trials`` trials together.
-    4. Writes ``workdir/parameters.yaml`` (:func:`trackcal.paramfile.save_parameters`
-       of :func:`trackcal.paramfile.from_calibration`, with the case id).
+    4. Writes ``workdir/parameters.yaml`` (:func:`trackcal.io.paramfile.save_parameters`
+       of :func:`trackcal.io.paramfile.from_calibration`, with the case id).
     5. Processes each run of ``validation.runs`` with the calibrated
-       parameters (:func:`trackcal.pipeline.process_run`) and compares each
+       parameters (:func:`trackcal.workflows.process.process_run`) and compares each
        rail with its trolley over [``start_m``, ``end_m``]
-       (:func:`trackcal.validation.compare_profiles`); writes
+       (:func:`trackcal.validation.agreement.compare_profiles`); writes
        ``workdir/metrics.json``.
     6. Returns ``parameters`` (rail -> every calibrated value),
        ``calibration_cost`` (rail -> objective [mm^2]), ``metrics`` (rail ->
@@ -576,12 +576,12 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
        run's name when several runs are validated) and ``extra`` (rail ->
        ``misfit_rms_mm`` on the stretch, ``evaluations``, ``gradient_norm``).
     """
-    from calib.optimise import DEFAULT_TRIALS, calibrate
-    from trackcal.atomic import run_sha256
-    from trackcal.calibration import build_problems
-    from trackcal.paramfile import from_calibration, save_parameters
-    from trackcal.pipeline import process_run
-    from trackcal.runio import read_run
+    from trackcal.calib.optimise import DEFAULT_TRIALS, calibrate
+    from trackcal.io.atomic import run_sha256
+    from trackcal.workflows.calibrate import build_problems
+    from trackcal.io.paramfile import from_calibration, save_parameters
+    from trackcal.workflows.process import process_run
+    from trackcal.io.run_folder import read_run
 
     case = resolved_case
     config = case["config"]
@@ -687,7 +687,7 @@ def _processing_set(parameters: Any, run_data: Any) -> Any:
 
 def _run_folder(spec: dict[str, Any], cache_dir: str | None) -> Path:
     """The run folder of a resolved run spec (simulating it if needed)."""
-    from trackcal.paths import LINES_DIR
+    from trackcal.io.shipped import LINES_DIR
 
     if "line" in spec:
         folder = LINES_DIR / spec["line"] / "run"
@@ -707,7 +707,7 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
     renamed into place; if another process got there first, its folder is
     used and this one discarded.
     """
-    from trackcal.paths import LINES_DIR
+    from trackcal.io.shipped import LINES_DIR
     from trackcal.simulate import load_config, simulate, write_simulation
 
     config_path = Path(spec["config"]) if spec.get("config") else LINES_DIR / spec["base"] / "config.yaml"
@@ -737,9 +737,9 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
 
 
 def _problem_options(config: dict[str, Any], run_data: Any) -> dict[str, Any]:
-    """Options of :meth:`calib.problem.CalibrationProblem.from_arrays` from a resolved case config."""
-    from calib.parameterisation import Prior as CalibPrior
-    from calib.variants import DEFAULT_VARIANT, get_variant
+    """Options of :meth:`trackcal.calib.problem.CalibrationProblem.from_arrays` from a resolved case config."""
+    from trackcal.calib.parameterisation import Prior as CalibPrior
+    from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
 
     model = config["model"]
     variant_name = model["variant"] or DEFAULT_VARIANT
@@ -781,8 +781,8 @@ def _compare_window(processed: Any, run_data: Any, rail: str, window: tuple[floa
     """Inertial against trolley profile of one rail over the validation window."""
     import numpy as np
 
-    from model.positioning import survey_mileposts_from_reference
-    from trackcal.validation import compare_profiles
+    from trackcal.model.positioning import survey_mileposts_from_reference
+    from trackcal.validation.agreement import compare_profiles
 
     grid = np.asarray(processed.milepost_m, dtype=float)
     inertial = processed.z_mm.get(rail)
@@ -903,7 +903,7 @@ def synthetic_case_runner(case: dict[str, Any]) -> dict[str, Any]:
 
 
 def _table2_gains() -> dict[str, dict[str, float]]:
-    from trackcal.paths import PARAMETERS_DIR
+    from trackcal.io.shipped import PARAMETERS_DIR
 
     data = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text(encoding="utf-8"))
     return {rail: {name: float(data["rails"][rail][name]) for name in _SYNTHETIC_PARAMETERS} for rail in data["rails"]}
@@ -912,7 +912,7 @@ def _table2_gains() -> dict[str, dict[str, float]]:
 def _write_parameter_file(path: Path, parameters: dict[str, dict[str, float]], provenance: dict[str, Any]) -> None:
     """A minimal parameter file (rails -> values, provenance) for runners that write none.
 
-    ``kind: case-result``: not a :mod:`trackcal.paramfile` file (the values
+    ``kind: case-result``: not a :mod:`trackcal.io.paramfile` file (the values
     may be any subset); ``trackcal params`` reads it loosely.
     """
     document = {
@@ -1663,7 +1663,7 @@ def _run_in_pool(
     context = _mp_context()
     if context.get_start_method() == "forkserver":
         # Workers fork from a server that has already imported the heavy modules.
-        context.set_forkserver_preload(["trackcal.sweep", runner.partition(":")[0]])
+        context.set_forkserver_preload(["trackcal.sweep.driver", runner.partition(":")[0]])
     workers = min(jobs, len(jobs_list))
     threads = _worker_thread_environment(workers)
     pool = ProcessPoolExecutor(

@@ -1,6 +1,6 @@
 """Typed contents of a run folder (``../shared/run-format.md``, format ``run/1``).
 
-Readers and writers live in :mod:`trackcal.runio`; these classes hold data
+Readers and writers live in :mod:`trackcal.io.run_folder`; these classes hold data
 only. Accelerations are held in m/s^2 whatever the file's unit; the unit of
 the file is kept in :attr:`AccelerometerSpec.units` so that a writer puts
 back what it read.
@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-from model.parameters import VehicleParameters
+from trackcal.model.parameters import VehicleParameters
 
 __all__ = [
     "FORMAT_VERSION",

@@ -2,7 +2,7 @@
 
 Reading
 -------
-:func:`read_run` reads a whole run folder into :class:`trackcal.run.Run`;
+:func:`read_run` reads a whole run folder into :class:`trackcal.io.run.Run`;
 :func:`read_metadata`, :func:`read_accel`, :func:`read_gps` and
 :func:`read_trolley` read one file each. Every defect of the input raises
 one :class:`trackcal.errors.InputError` naming the file, the column (or the
@@ -24,7 +24,7 @@ Writing
 :func:`write_run` writes a run folder; :func:`write_profile_csv` and
 :func:`write_defects_csv` write the outputs of the toolkit (section "What
 the toolkit writes" of the format). All writes are atomic
-(:mod:`trackcal.atomic`).
+(:mod:`trackcal.io.atomic`).
 
 Number format: every float is written with ``'%.12g'`` (12 significant
 digits, Python's own formatting, so the bytes are the same on every
@@ -58,10 +58,10 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from model.parameters import VEHICLE_FIELDS, VehicleParameters
-from trackcal.atomic import default_mode, _make_parents, _remove_empty, atomic_write_text
+from trackcal.model.parameters import VEHICLE_FIELDS, VehicleParameters
+from trackcal.io.atomic import default_mode, _make_parents, _remove_empty, atomic_write_text
 from trackcal.errors import InputError, TrackcalError
-from trackcal.run import (
+from trackcal.io.run import (
     FORMAT_VERSION,
     STANDARD_GRAVITY_M_PER_S2,
     AccelerometerSpec,

@@ -7,7 +7,7 @@ the same validation window, which does not overlap the calibration stretch:
 
 - the paper's Table 2 and Table 3 as printed;
 - the paper's model (L(k), P(k), H1) calibrated on the stretch;
-- the sensor model (the default variant, :mod:`calib.variants`) calibrated on
+- the sensor model (the default variant, :mod:`trackcal.calib.variants`) calibrated on
   the stretch; its figures are the headline.
 """
 
@@ -60,15 +60,15 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     (profile.csv, defects.csv and the log of the whole run with the sensor
     set), ``validation/`` (metrics.json, figures, report.html, report.pdf).
     """
-    from trackcal import plotting
-    from trackcal.assessment import validate_run, write_validation
-    from trackcal.calibration import calibrate_run
-    from trackcal.paramfile import paper_parameters, save_parameters
-    from trackcal.paths import LINES_DIR
-    from trackcal.pipeline import ProcessingOptions, process_run, write_outputs
-    from trackcal.report import ReportSection
-    from trackcal.runio import read_run
-    from model.chain import ChainOptions
+    from trackcal.report import figures as plotting
+    from trackcal.workflows.validate import validate_run, write_validation
+    from trackcal.workflows.calibrate import calibrate_run
+    from trackcal.io.paramfile import paper_parameters, save_parameters
+    from trackcal.io.shipped import LINES_DIR
+    from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
+    from trackcal.report.document import ReportSection
+    from trackcal.io.run_folder import read_run
+    from trackcal.model.chain import ChainOptions
 
     settings = settings or DemoSettings()
     out_dir = Path(out_dir)
@@ -172,9 +172,9 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
 
 def _baseline_figure(run, channel: str, processing):
     """Paper Fig. 5: the baseline correction of one channel over its first moving segment."""
-    from model.chain import moving_segments
-    from model.integration import integrate_acceleration
-    from trackcal import plotting
+    from trackcal.model.chain import moving_segments
+    from trackcal.model.integration import integrate_acceleration
+    from trackcal.report import figures as plotting
 
     positions = processing.positions
     segments, _ = moving_segments(run.accel.time_s, positions.milepost_m, positions.speed_m_per_s)

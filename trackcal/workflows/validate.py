@@ -2,7 +2,7 @@
 
 :func:`validate_run` processes the run with a parameter set, brings the
 trolley onto the same milepost grid, and compares both over a window
-(:mod:`trackcal.validation`); :func:`write_validation` writes
+(:mod:`trackcal.validation.agreement`); :func:`write_validation` writes
 ``metrics.json``, the figures and the report, all or nothing.
 """
 
@@ -15,14 +15,14 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from model.defects import Defect, find_defects
-from model.positioning import survey_mileposts_from_reference
-from trackcal.atomic import atomic_output_dir, run_sha256
+from trackcal.model.defects import Defect, find_defects
+from trackcal.model.positioning import survey_mileposts_from_reference
+from trackcal.io.atomic import atomic_output_dir, run_sha256
 from trackcal.errors import InputError
-from trackcal.paramfile import CalibratedParameters
-from trackcal.pipeline import ProcessingOptions, ProcessingResult, process_run
-from trackcal.run import Run
-from trackcal.validation import ValidationResult, check_overlap, compare_profiles, match_defects
+from trackcal.io.paramfile import CalibratedParameters
+from trackcal.workflows.process import ProcessingOptions, ProcessingResult, process_run
+from trackcal.io.run import Run
+from trackcal.validation.agreement import ValidationResult, check_overlap, compare_profiles, match_defects
 
 __all__ = ["ValidationOutcome", "trolley_on_grid", "validate_run", "correction_response", "validation_figures", "write_validation"]
 
@@ -188,7 +188,7 @@ def validate_run(
 
 def correction_response(outcome: ValidationOutcome, wavelength_m: np.ndarray) -> dict[str, np.ndarray]:
     """Per rail, the complex response Z/X1 of the correction at the run's mean moving speed."""
-    from trackcal.pipeline import rail_corrections
+    from trackcal.workflows.process import rail_corrections
 
     processing = outcome.processing
     moving_speed = processing.positions.speed_m_per_s[processing.positions.moving]
@@ -201,7 +201,7 @@ def correction_response(outcome: ValidationOutcome, wavelength_m: np.ndarray) ->
 
 def validation_figures(outcome: ValidationOutcome) -> dict[str, Any]:
     """The figures of a validation (paper Figs. 6, 8, 9, 10 and more), by file stem."""
-    from trackcal import plotting
+    from trackcal.report import figures as plotting
 
     figures: dict[str, Any] = {}
     stretch = outcome.calibration_stretch_m
@@ -232,7 +232,7 @@ def validation_figures(outcome: ValidationOutcome) -> dict[str, Any]:
 
     parameters = outcome.processing.parameters
     if parameters.variant == "paper" and all(p.filter is not None for p in parameters.rails.values()):
-        from trackcal.paramfile import paper_parameters
+        from trackcal.io.paramfile import paper_parameters
 
         reference = {rail: p.filter for rail, p in paper_parameters().rails.items()}
         figures["filter_functions"] = plotting.plot_filter_functions(
@@ -255,8 +255,8 @@ def write_validation(
     headline_extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Path]:
     """Write metrics.json, one PNG per figure, report.html and report.pdf, all or nothing."""
-    from trackcal import plotting
-    from trackcal.report import ReportSection, validation_sections, write_report
+    from trackcal.report import figures as plotting
+    from trackcal.report.document import ReportSection, validation_sections, write_report
 
     out_dir = Path(out_dir)
     figures = validation_figures(outcome)

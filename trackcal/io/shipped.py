@@ -11,7 +11,7 @@ from pathlib import Path
 
 
 def _data_dir() -> Path:
-    source_tree = Path(__file__).resolve().parents[1] / "data"
+    source_tree = Path(__file__).resolve().parents[2] / "data"
     if (source_tree / "parameters").is_dir():
         return source_tree
     spec = importlib.util.find_spec("trackcal.data")

@@ -6,7 +6,7 @@ and the CSS is inline, so the file needs nothing else and can be mailed to a
 colleague. The PDF (matplotlib ``PdfPages``) has the headline, the section
 texts and the tables as text pages (one page unless they overflow), then one
 page per figure. Both are rendered in memory first and then written
-atomically (:func:`trackcal.atomic.atomic_write_bytes`: a temporary file in
+atomically (:func:`trackcal.io.atomic.atomic_write_bytes`: a temporary file in
 the output folder, then ``os.replace``), so a failure leaves no half-written
 file.
 """
@@ -25,7 +25,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from trackcal.atomic import atomic_write_bytes
+from trackcal.io.atomic import atomic_write_bytes
 
 __all__ = ["ReportSection", "ReportPaths", "format_value", "table_rows", "write_report", "validation_sections"]
 
@@ -136,7 +136,7 @@ def _png(figure: Any, dpi: int) -> bytes:
             raise ValueError("figure bytes are not a PNG image")
         return data
     if hasattr(figure, "savefig"):
-        from trackcal.plotting import figure_png_bytes
+        from trackcal.report.figures import figure_png_bytes
 
         return figure_png_bytes(figure, dpi=dpi)
     raise TypeError(f"a figure must be a matplotlib Figure or PNG bytes, got {type(figure).__name__}")
@@ -315,7 +315,7 @@ def write_report(
         Report title.
     headline
         ``{label: value}`` shown first (e.g.
-        :meth:`trackcal.validation.ValidationResult.headline`); values are
+        :meth:`trackcal.validation.agreement.ValidationResult.headline`); values are
         formatted by :func:`format_value`.
     sections
         :class:`ReportSection` objects, in order.
@@ -351,7 +351,7 @@ def write_report(
 
 
 def validation_sections(result: Any) -> list[ReportSection]:
-    """Report sections of a :class:`trackcal.validation.ValidationResult`, without figures.
+    """Report sections of a :class:`trackcal.validation.agreement.ValidationResult`, without figures.
 
     Window and overlap, every warning, and the tables of agreement per band,
     track quality per segment and defect matching. Append figures to the

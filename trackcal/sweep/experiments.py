@@ -34,7 +34,7 @@ reported at once, one line each, naming the dotted key and suggesting the
 right key (:func:`difflib.get_close_matches`) where one is close.
 
 Relative run paths are resolved against the folder of the experiment file,
-so a resolved case config (what :mod:`trackcal.sweep` writes beside each
+so a resolved case config (what :mod:`trackcal.sweep.driver` writes beside each
 case's results) holds absolute paths and can be run from anywhere.
 """
 
@@ -63,9 +63,9 @@ from pydantic import (
     model_validator,
 )
 
-from model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
+from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
 from trackcal.errors import ConfigError
-from trackcal.paths import LINES_DIR
+from trackcal.io.shipped import LINES_DIR
 
 __all__ = [
     "DEFAULT_LINE",
@@ -115,10 +115,10 @@ _RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
 def known_parameter_names() -> tuple[str, ...]:
     """Parameter names an experiment may free, freeze or put a prior on.
 
-    The 11 filter parameters of :class:`model.parameters.FilterParameters`,
-    the vehicle parameters of :class:`model.parameters.VehicleParameters`,
+    The 11 filter parameters of :class:`trackcal.model.parameters.FilterParameters`,
+    the vehicle parameters of :class:`trackcal.model.parameters.VehicleParameters`,
     and the parameters of the calibration's model variants
-    (:data:`calib.variants.VARIANTS`, and the fitted position offset).
+    (:data:`trackcal.calib.variants.VARIANTS`, and the fitted position offset).
     """
     names = list(FILTER_FIELDS) + list(VEHICLE_FIELDS)
     names += [name for name in _calibration_names()[0] if name not in names]
@@ -134,14 +134,14 @@ def known_model_variants() -> tuple[str, ...]:
 def _calibration_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(parameter names, variant names) that the calibration package declares."""
     try:
-        from calib.variants import VARIANTS
-        from model.parameters import VehicleParameters
+        from trackcal.calib.variants import VARIANTS
+        from trackcal.model.parameters import VehicleParameters
 
         names: list[str] = []
         for variant in VARIANTS.values():
             names += [spec.name for spec in variant.specs("right", VehicleParameters()) if spec.name not in names]
         try:
-            from calib.problem import OFFSET_NAME
+            from trackcal.calib.problem import OFFSET_NAME
 
             names.append(OFFSET_NAME)
         except ImportError:

@@ -1,8 +1,8 @@
 """The processing chain on a run folder: accelerations and GPS in, rail profiles,
 defects and a processing log out.
 
-This module binds the pure pieces together (positioning, :mod:`model.chain`,
-:mod:`model.defects`); :func:`write_outputs` is the only place that writes.
+This module binds the pure pieces together (positioning, :mod:`trackcal.model.chain`,
+:mod:`trackcal.model.defects`); :func:`write_outputs` is the only place that writes.
 """
 
 from __future__ import annotations
@@ -16,16 +16,16 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from model.chain import ChainOptions, ProfileResult, SpectrumOperator, rail_profiles, spectrum_operator
-from model.defects import Defect, NrvLimits, find_defects
-from model.parameters import VehicleParameters
+from trackcal.model.chain import ChainOptions, ProfileResult, SpectrumOperator, rail_profiles, spectrum_operator
+from trackcal.model.defects import Defect, NrvLimits, find_defects
+from trackcal.model.parameters import VehicleParameters
 from trackcal import __version__
-from trackcal.atomic import atomic_output_dir, run_sha256
-from trackcal.paramfile import CalibratedParameters, load_parameter_set, paper_parameters
-from trackcal.paths import DATA_DIR
-from trackcal.positioning import SamplePositions, locate_samples
-from trackcal.run import Run
-from trackcal.runio import write_defects_csv, write_profile_csv
+from trackcal.io.atomic import atomic_output_dir, run_sha256
+from trackcal.io.paramfile import CalibratedParameters, load_parameter_set, paper_parameters
+from trackcal.io.shipped import DATA_DIR
+from trackcal.positioning.samples import SamplePositions, locate_samples
+from trackcal.io.run import Run
+from trackcal.io.run_folder import write_defects_csv, write_profile_csv
 
 __all__ = [
     "ProcessingOptions",
@@ -156,7 +156,7 @@ def rail_corrections(
     run it was calibrated on): it is that run's GPS bias, not a property of
     the line or the vehicle.
     """
-    from model.variants import apply_variant
+    from trackcal.model.variants import apply_variant
 
     notes: list[str] = []
     operators: dict[str, SpectrumOperator] = {}
@@ -203,7 +203,7 @@ def process_run(
     Parameters
     ----------
     run
-        A run read by :func:`trackcal.runio.read_run`.
+        A run read by :func:`trackcal.io.run_folder.read_run`.
     parameters
         Parameter set (:func:`resolve_parameters`): variant, per-rail values,
         vehicle, smoothing width.

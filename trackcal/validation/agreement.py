@@ -19,7 +19,7 @@ What is computed, per rail, over a validation window:
   really asks of two measurements of the same rail;
 - agreement figures for the unfiltered profiles and in each EN 13848 band
   (D1 3-25 m, D2 25-70 m, D3 70-150 m, D1+D2; both signals through
-  :func:`model.bands.bandpass`): Pearson r, RMSE, maximum absolute error,
+  :func:`trackcal.model.bands.bandpass`): Pearson r, RMSE, maximum absolute error,
   standard deviations and their ratio, Bland-Altman bias and 95 % limits of
   agreement, and the lag of maximum cross-correlation;
 - track quality: the standard deviation of the D1 longitudinal level per
@@ -62,7 +62,8 @@ from typing import Any, Iterable, Mapping, Protocol, Sequence
 
 import numpy as np
 
-from model.bands import EN13848_BANDS, WavelengthBand, bandpass
+from trackcal.model.bands import EN13848_BANDS, WavelengthBand, bandpass
+from trackcal.model.milepost import format_milepost
 from trackcal.errors import TrackcalError
 
 __all__ = [
@@ -101,7 +102,7 @@ RAW = "raw"
 
 
 class DefectLike(Protocol):
-    """What :func:`match_defects` needs of a defect (e.g. ``model.defects.Defect``)."""
+    """What :func:`match_defects` needs of a defect (e.g. ``trackcal.model.defects.Defect``)."""
 
     rail: str
     kind: str
@@ -638,7 +639,7 @@ def agreement(
     spacing_m
         Grid spacing [m].
     wavelength_band
-        Band to compare in (both signals through :func:`model.bands.bandpass`),
+        Band to compare in (both signals through :func:`trackcal.model.bands.bandpass`),
         or None for the unfiltered profiles.
     max_lag_m
         Search range of the cross-correlation lag [m].
@@ -1047,7 +1048,7 @@ def match_defects(
     found
         Inertial defects: objects with ``rail``, ``kind``, ``start_m``,
         ``end_m``, ``peak_milepost_m`` [m], ``value_mm`` [mm] (e.g.
-        ``model.defects.Defect``).
+        ``trackcal.model.defects.Defect``).
     reference
         Trolley defects, same attributes.
     max_distance_m
@@ -1233,7 +1234,6 @@ class ValidationResult:
 
     def track_quality_rows(self) -> list[dict[str, Any]]:
         """One row per rail and segment (for report tables)."""
-        from trackcal.plotting import format_milepost
 
         return [
             {
@@ -1249,7 +1249,6 @@ class ValidationResult:
 
     def defect_rows(self) -> list[dict[str, Any]]:
         """One row per matched pair, missed and invented defect (for report tables)."""
-        from trackcal.plotting import format_milepost
 
         if self.defects is None:
             return []

@@ -1,7 +1,7 @@
-"""Where every accelerometer sample of a run was: the edge between a Run and model.positioning.
+"""Where every accelerometer sample of a run was: the edge between a Run and trackcal.model.positioning.
 
 :func:`locate_samples` converts the GPS fixes from WGS84 to the survey CRS
-(:mod:`trackcal.geodesy`, with the shipped IGN grid for EPSG:23030), smooths
+(:mod:`trackcal.positioning.geodesy`, with the shipped IGN grid for EPSG:23030), smooths
 them, and gives each accelerometer sample a position, a speed and a
 milepost, anchored on the trolley survey where there is one and on the
 reference point of run.yaml otherwise. The notes it returns go into the
@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from model import positioning as mp
+from trackcal.model import positioning as mp
 from trackcal.errors import ConfigError, InputError
-from trackcal.geodesy import TransformInfo, wgs84_to_survey
-from trackcal.run import Run
+from trackcal.positioning.geodesy import TransformInfo, wgs84_to_survey
+from trackcal.io.run import Run
 
 __all__ = ["SamplePositions", "locate_samples"]
 

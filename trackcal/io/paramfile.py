@@ -4,7 +4,7 @@ Layout (``format: trackcal-parameters/1``)::
 
     format: trackcal-parameters/1
     kind: calibrated
-    variant: paper                      # or sensor (calib.variants)
+    variant: paper                      # or sensor (trackcal.calib.variants)
     phase_convention: paper             # a, b as in the paper's Table 2
     smoothing_width_rad_per_m: 0.02     # width of L and P used (null = exact)
     rails:
@@ -15,7 +15,7 @@ Layout (``format: trackcal-parameters/1``)::
         position_offset_m: 0.0
       left: ...
     provenance:
-      data_sha256: ...            # trackcal.atomic.run_sha256 of the run folder
+      data_sha256: ...            # trackcal.io.atomic.run_sha256 of the run folder
       run: ...                    # path or name
       stretch_m: [A, B]
       method: hybrid
@@ -50,8 +50,8 @@ from typing import Any, Mapping
 
 import yaml
 
-from model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, FilterParameters, VehicleParameters
-from trackcal.atomic import atomic_write_text
+from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, FilterParameters, VehicleParameters
+from trackcal.io.atomic import atomic_write_text
 from trackcal.errors import InputError
 
 __all__ = [
@@ -128,7 +128,7 @@ class CalibratedParameters:
 
     @property
     def filters(self) -> dict[str, FilterParameters]:
-        """Per rail FilterParameters (paper variant), as :func:`trackcal.pipeline.process_run` takes them."""
+        """Per rail FilterParameters (paper variant), as :func:`trackcal.workflows.process.process_run` takes them."""
         out = {}
         for rail, parameters in self.rails.items():
             f = parameters.filter
@@ -191,7 +191,7 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
     """
     path = Path(path)
     if not path.exists() and not path.is_absolute() and len(path.parts) == 1:
-        from trackcal.paths import PARAMETERS_DIR
+        from trackcal.io.shipped import PARAMETERS_DIR
 
         if (PARAMETERS_DIR / path).exists():
             path = PARAMETERS_DIR / path
@@ -222,7 +222,7 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
 
 def paper_parameters() -> CalibratedParameters:
     """The paper's parameters: Table 2 (filter, per rail) with Table 3 (vehicle), exact model."""
-    from trackcal.paths import PARAMETERS_DIR
+    from trackcal.io.shipped import PARAMETERS_DIR
 
     table2 = load_parameter_set(PARAMETERS_DIR / TABLE2_FILE)
     table3 = load_parameter_set(PARAMETERS_DIR / TABLE3_FILE)
@@ -249,7 +249,7 @@ def from_calibration(
     extra: Mapping[str, Any] | None = None,
     rail_extra: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> CalibratedParameters:
-    """A parameter set from a :class:`calib.result.CalibrationResult` and its problems.
+    """A parameter set from a :class:`trackcal.calib.result.CalibrationResult` and its problems.
 
     Parameters
     ----------

@@ -2,7 +2,7 @@
 
 :func:`calibrate_run` is what ``trackcal calibrate``, ``trackcal demo`` and
 the sweeps call: positioning, the chain's axle-box displacement per rail,
-one :class:`calib.problem.CalibrationProblem` per rail, the search, hold-out
+one :class:`trackcal.calib.problem.CalibrationProblem` per rail, the search, hold-out
 and validation errors, identifiability, and the parameter set with its
 provenance.
 """
@@ -23,13 +23,13 @@ class RunCalibration:
     Attributes
     ----------
     parameters
-        The parameter set (:class:`trackcal.paramfile.CalibratedParameters`), ready to save.
+        The parameter set (:class:`trackcal.io.paramfile.CalibratedParameters`), ready to save.
     result
-        :class:`calib.result.CalibrationResult` (per rail values, cost, history).
+        :class:`trackcal.calib.result.CalibrationResult` (per rail values, cost, history).
     problems
-        Per rail the :class:`calib.problem.CalibrationProblem`.
+        Per rail the :class:`trackcal.calib.problem.CalibrationProblem`.
     identifiability
-        Per rail the :class:`calib.identifiability.IdentifiabilityReport` (empty if skipped).
+        Per rail the :class:`trackcal.calib.identifiability.IdentifiabilityReport` (empty if skipped).
     lines
         What was reported, line by line.
     wall_time_s
@@ -54,14 +54,14 @@ def build_problems(
     grid_spacing_m: float = 0.25,
     **problem_options: Any,
 ) -> tuple[dict[str, Any], list[str]]:
-    """Per rail a :class:`calib.problem.CalibrationProblem` from a read run; and notes."""
+    """Per rail a :class:`trackcal.calib.problem.CalibrationProblem` from a read run; and notes."""
     import numpy as np
 
-    from calib.problem import CalibrationProblem
-    from model.chain import ChainOptions, axle_box_displacement
-    from model.positioning import survey_mileposts_from_reference
+    from trackcal.calib.problem import CalibrationProblem
+    from trackcal.model.chain import ChainOptions, axle_box_displacement
+    from trackcal.model.positioning import survey_mileposts_from_reference
     from trackcal.errors import ConfigError, InputError
-    from trackcal.positioning import locate_samples
+    from trackcal.positioning.samples import locate_samples
 
     if run_data.trolley is None:
         raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
@@ -133,15 +133,15 @@ def calibrate_run(
     Parameters
     ----------
     run_data
-        A run read with its trolley (:func:`trackcal.runio.read_run`).
+        A run read with its trolley (:func:`trackcal.io.run_folder.read_run`).
     stretch_m
         Calibration stretch ``(start, end)`` [m of milepost].
     rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m
-        The problem: rails, model variant (default :data:`calib.variants.DEFAULT_VARIANT`),
+        The problem: rails, model variant (default :data:`trackcal.calib.variants.DEFAULT_VARIANT`),
         free parameters, GPS offset, band of wavelengths [m], context around the
         stretch [m], smoothing width of L and P [rad/m].
     method, trials, seed, sampler, local_starts, storage
-        The search (:func:`calib.optimise.calibrate`).
+        The search (:func:`trackcal.calib.optimise.calibrate`).
     holdout_fraction
         Share of the stretch held out for the hold-out error (0: none).
     validation_windows_m
@@ -163,13 +163,13 @@ def calibrate_run(
     """
     import sys
 
-    from calib.generalisation import holdout_errors
-    from calib.identifiability import analyse
-    from calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, calibrate
-    from calib.variants import DEFAULT_VARIANT
-    from trackcal.atomic import run_sha256
+    from trackcal.calib.generalisation import holdout_errors
+    from trackcal.calib.identifiability import analyse
+    from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, calibrate
+    from trackcal.calib.variants import DEFAULT_VARIANT
+    from trackcal.io.atomic import run_sha256
     from trackcal.errors import ConfigError
-    from trackcal.paramfile import from_calibration
+    from trackcal.io.paramfile import from_calibration
 
     started = time.perf_counter()
     lines: list[str] = []
@@ -248,7 +248,7 @@ def calibrate_run(
         rail_extra[rail] = extra
     parameters = from_calibration(
         result, problems, run=str(run_data.path), data_sha256=run_sha256(run_data.path),
-        extra={"command": command or "trackcal.calibration.calibrate_run", "run_name": run_data.metadata.name},
+        extra={"command": command or "trackcal.workflows.calibrate.calibrate_run", "run_name": run_data.metadata.name},
         rail_extra=rail_extra,
     )
     return RunCalibration(parameters, result, problems, reports, lines, time.perf_counter() - started)

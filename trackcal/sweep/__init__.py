@@ -1,0 +1,1 @@
+"""Sweeps: experiment files expanded into calibration cases, run resumably, locally or on a cluster."""

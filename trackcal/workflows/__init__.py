@@ -1,0 +1,1 @@
+"""The jobs: process, calibrate, validate and the demo; typed inputs in, result objects out."""
