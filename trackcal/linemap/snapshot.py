@@ -1,0 +1,156 @@
+"""A line map as read at one moment: the typed contents every consumer works from.
+
+The store (:mod:`trackcal.linemap.store`) returns a :class:`MapSnapshot`; the
+commands ``trackcal map show|export|trend|view``, the validation report and the
+interactive line view read nothing else. All profiles share one uniform
+milepost grid (``MapSnapshot.milepost_m``); values outside a run's coverage are
+NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["FusedRail", "MapSnapshot", "RunRecord", "TrendRow", "MapDefect"]
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One registered run as the map holds it.
+
+    Attributes
+    ----------
+    run_id
+        Identifier in the map (stable, unique).
+    name
+        ``run.yaml`` name.
+    started_utc
+        ISO 8601 start of the recording, or None where run.yaml has none.
+    vehicle
+        Free-text vehicle identity (run.yaml name of the vehicle or its hash).
+    parameter_file_sha256
+        sha256 of the parameter file the run was processed with.
+    direction
+        ``"increasing"`` or ``"decreasing"``: mileposts along the travel.
+    speed_min_km_h, speed_max_km_h
+        Speed range while moving [km/h].
+    milepost_start_m, milepost_end_m
+        Extent covered on the map grid [m], start < end.
+    status
+        ``"registered"`` (aligned by its profile), ``"gps"`` (entered on its
+        GPS positions: no map or no overlap yet) or ``"anchored"`` (placed by
+        its trolley survey).
+    correlation
+        Registration quality: correlation of the band-passed run with the
+        map after alignment (NaN for ``"gps"``).
+    correction_rms_m
+        RMS of the position correction applied along the run [m].
+    """
+
+    run_id: str
+    name: str
+    started_utc: str | None
+    vehicle: str
+    parameter_file_sha256: str
+    direction: str
+    speed_min_km_h: float
+    speed_max_km_h: float
+    milepost_start_m: float
+    milepost_end_m: float
+    status: str
+    correlation: float
+    correction_rms_m: float
+
+
+@dataclass(frozen=True)
+class FusedRail:
+    """The fused profile of one rail on the map grid.
+
+    Attributes
+    ----------
+    z_mm
+        Weighted mean of the registered runs [mm], NaN where no run covers.
+    sd_mm
+        Per-point standard uncertainty of ``z_mm`` [mm].
+    n_runs
+        Number of runs behind each point (outliers excluded).
+    absolute_error_m
+        Per-point estimate of the absolute position error of the map [m].
+    """
+
+    z_mm: np.ndarray
+    sd_mm: np.ndarray
+    n_runs: np.ndarray
+    absolute_error_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class MapDefect:
+    """An NRV defect on the fused profile or on one run (``run_id`` None: fused)."""
+
+    rail: str
+    kind: str
+    start_m: float
+    end_m: float
+    peak_milepost_m: float
+    value_mm: float
+    limit_mm: float
+    run_id: str | None = None
+
+
+@dataclass(frozen=True)
+class TrendRow:
+    """EN 13848-6 standard deviation of one rail over one 200 m segment for one run."""
+
+    run_id: str
+    started_utc: str | None
+    rail: str
+    segment_start_m: float
+    segment_end_m: float
+    sd_mm: float
+
+
+@dataclass(frozen=True)
+class MapSnapshot:
+    """Everything a map holds, as arrays on its grid.
+
+    Attributes
+    ----------
+    line
+        Line identity (the map is refused for runs of another line).
+    milepost_m
+        Uniform grid [m].
+    runs
+        The registered runs, in time order.
+    run_profiles
+        ``run_id -> rail -> z [mm]`` on the grid after registration.
+    corrections_m
+        ``run_id -> position correction [m]`` on the grid (NaN outside the run).
+    fused
+        ``rail -> FusedRail``.
+    trolley
+        ``rail -> z [mm]`` on the grid where surveyed (NaN elsewhere), or empty.
+    defects
+        NRV defects of the fused profile (``run_id`` None) and of each run.
+    trend
+        Per-200 m standard deviations per run and rail.
+    frame
+        How the absolute frame is fixed: free text and figures (for example
+        ``{"anchor": "trolley 37800-37956.5", "absolute_error_rms_m": 0.3}``).
+    parameter_files
+        sha256 -> file name of every parameter file used.
+    """
+
+    line: str
+    milepost_m: np.ndarray
+    runs: tuple[RunRecord, ...]
+    run_profiles: dict[str, dict[str, np.ndarray]]
+    corrections_m: dict[str, np.ndarray]
+    fused: dict[str, FusedRail]
+    trolley: dict[str, np.ndarray] = field(default_factory=dict)
+    defects: tuple[MapDefect, ...] = ()
+    trend: tuple[TrendRow, ...] = ()
+    frame: dict[str, object] = field(default_factory=dict)
+    parameter_files: dict[str, str] = field(default_factory=dict)
