@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FusedRail", "MapSnapshot", "RunRecord", "TrendRow", "MapDefect"]
+__all__ = ["FusedRail", "MapSnapshot", "RunRecord", "TrendRow", "MapDefect", "DefectTrack", "OutlierStretch"]
 
 
 @dataclass(frozen=True)
@@ -113,6 +113,42 @@ class TrendRow:
 
 
 @dataclass(frozen=True)
+class DefectTrack:
+    """One NRV defect followed through the runs in time order (its growth).
+
+    Attributes
+    ----------
+    rail, kind
+        As in :class:`MapDefect`.
+    peak_milepost_m
+        Where it was first seen [m] (absolute frame).
+    values_mm
+        ``(run_id, value_mm)`` of every run that shows it, in time order.
+    first_run_id
+        The run it first appeared in.
+    new
+        True where the latest run that covers it is the first to show it.
+    """
+
+    rail: str
+    kind: str
+    peak_milepost_m: float
+    values_mm: tuple[tuple[str, float], ...]
+    first_run_id: str
+    new: bool
+
+
+@dataclass(frozen=True)
+class OutlierStretch:
+    """A stretch of one run left out of the fused profile of a rail (too far from the other runs)."""
+
+    run_id: str
+    rail: str
+    start_m: float
+    end_m: float
+
+
+@dataclass(frozen=True)
 class MapSnapshot:
     """Everything a map holds, as arrays on its grid.
 
@@ -141,6 +177,14 @@ class MapSnapshot:
         ``{"anchor": "trolley 37800-37956.5", "absolute_error_rms_m": 0.3}``).
     parameter_files
         sha256 -> file name of every parameter file used.
+    defect_tracks
+        Every NRV defect of the runs followed through time (growth, new ones).
+    outliers
+        Stretches of runs rejected from the fused profile.
+    correction_sd_m
+        ``run_id -> standard deviation of the correction [m]`` on the grid.
+    path
+        The map file read.
     """
 
     line: str
@@ -154,3 +198,14 @@ class MapSnapshot:
     trend: tuple[TrendRow, ...] = ()
     frame: dict[str, object] = field(default_factory=dict)
     parameter_files: dict[str, str] = field(default_factory=dict)
+    defect_tracks: tuple[DefectTrack, ...] = ()
+    outliers: tuple[OutlierStretch, ...] = ()
+    correction_sd_m: dict[str, np.ndarray] = field(default_factory=dict)
+    path: str | None = None
+
+    def run(self, run_id: str) -> RunRecord:
+        """The record of one run (KeyError naming the runs held)."""
+        for record in self.runs:
+            if record.run_id == run_id:
+                return record
+        raise KeyError(f"no run {run_id!r} in the map (it holds {', '.join(r.run_id for r in self.runs) or 'none'})")

@@ -1,0 +1,250 @@
+"""What a line map computes from its stored runs (pure arrays): fused profile, absolute frame, trend, defects.
+
+The store (:mod:`trackcal.linemap.store`) keeps every run in the map's
+*internal frame*, the frame of the runs registered before it (the first run,
+or its trolley survey, defines it). Everything here is recomputed on read
+from those rows, so adding a run never rewrites anything.
+
+Absolute frame
+--------------
+A run's correction ``c_i(s)`` (internal milepost minus the run's own
+milepost) is ``e_F(s) - e_i(s)``: the internal frame's error minus the run's
+own position error. The runs' own errors are independent (one GPS bias per
+run; a trolley survey on its stretch), so the frame error is estimated by
+their precision-weighted mean,
+
+    e_F(s) = sum_i c_i(s) / sigma_i(s)^2 / sum_i 1 / sigma_i(s)^2,
+
+with variance ``sum_i w_i^2 (sigma_i^2 + sd(c_i)^2) / (sum_i w_i)^2``: it
+falls like ``1 / sqrt(n)`` with ``n`` GPS runs. ``sigma_i`` is the GPS error
+of the run (estimated from the scatter of the corrections of the GPS runs
+once three overlap, else the prior of the run), or, for a run that carries a
+trolley survey, ``sqrt(sigma_0^2 + 2 sigma_g^2 (1 - exp(-d / L)))`` at a
+distance ``d`` from the surveyed stretch (the survey fixes the run there; its
+GPS bias wanders back in beyond, ``L`` = :data:`ANCHOR_DECORRELATION_M`).
+The estimate is smoothed over :data:`FRAME_SMOOTHING_M` so that the frame
+does not jump where runs start or end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trackcal.model.bands import EN13848_BANDS, WavelengthBand
+from trackcal.model.defects import NrvLimits, find_defects
+from trackcal.positioning.registration import REGISTRATION_BAND, bandpass_finite, warp
+
+__all__ = [
+    "StoredRun",
+    "FusedProfile",
+    "Frame",
+    "fuse",
+    "estimate_frame",
+    "segment_sd",
+    "profile_defects",
+    "ANCHOR_DECORRELATION_M",
+    "FRAME_SMOOTHING_M",
+]
+
+RAILS = ("left", "right")
+ANCHOR_DECORRELATION_M = 800.0
+FRAME_SMOOTHING_M = 100.0
+OUTLIER_FLOOR_MM = 1.5
+OUTLIER_MADS = 5.0
+DEFAULT_RUN_NOISE_MM = 1.0
+
+
+@dataclass
+class StoredRun:
+    """One run as read from the map, on the map grid in the internal frame (NaN outside the run)."""
+
+    run_id: str
+    status: str
+    z_mm: dict[str, np.ndarray]
+    correction_m: np.ndarray
+    correction_sd_m: np.ndarray
+    gps_sd_m: float
+    anchor_lag_m: float
+    survey_m: tuple[float, float] | None
+    survey_sd_m: float
+
+
+@dataclass
+class FusedProfile:
+    """Fused profile per rail on the grid (internal frame) and the outliers rejected."""
+
+    z_mm: dict[str, np.ndarray]
+    sd_mm: dict[str, np.ndarray]
+    n_runs: dict[str, np.ndarray]
+    run_noise_mm: dict[str, dict[str, float]]
+    outliers: list[tuple[str, str, int, int]]  # run_id, rail, first index, last index + 1
+
+
+@dataclass
+class Frame:
+    """Internal-frame error estimate: absolute milepost = internal milepost - ``error_m``."""
+
+    error_m: np.ndarray
+    error_sd_m: np.ndarray
+    gps_sd_m: float
+    gps_sd_source: str
+
+
+def _blocks(mask: np.ndarray) -> list[tuple[int, int]]:
+    padded = np.concatenate([[False], mask, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return list(zip(edges[::2], edges[1::2]))
+
+
+def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = REGISTRATION_BAND) -> FusedProfile:
+    """Precision-weighted mean of the runs per rail, outliers rejected.
+
+    Outliers are judged on the band-passed profiles (long waves differ
+    between runs by their baselines, not by the track): where three or more
+    runs cover a point, a run further than ``max(5 MAD, 1.5 mm)`` from the
+    median there is left out of that point. Each run's noise is the RMS of
+    its band-passed distance to that median (1 mm where fewer than three
+    runs overlap); its weight is one over its square.
+    """
+    spacing = float(grid_m[1] - grid_m[0])
+    out_z, out_sd, out_n, noise = {}, {}, {}, {}
+    outliers: list[tuple[str, str, int, int]] = []
+    for rail in RAILS:
+        members = [r for r in runs if r.z_mm.get(rail) is not None and np.any(np.isfinite(r.z_mm[rail]))]
+        if not members:
+            out_z[rail] = np.full(grid_m.size, np.nan)
+            out_sd[rail] = np.full(grid_m.size, np.nan)
+            out_n[rail] = np.zeros(grid_m.size, int)
+            noise[rail] = {}
+            continue
+        stack = np.vstack([r.z_mm[rail] for r in members])
+        banded = np.vstack([bandpass_finite(row, spacing, band) for row in stack])
+        count = np.sum(np.isfinite(banded), axis=0)
+        with np.errstate(all="ignore"):
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                median = np.nanmedian(np.where(count >= 3, banded, np.nan), axis=0) if np.any(count >= 3) else np.full(grid_m.size, np.nan)
+                mad = 1.4826 * np.nanmedian(np.abs(banded - median), axis=0) if np.any(count >= 3) else np.full(grid_m.size, np.nan)
+        limit = np.maximum(OUTLIER_MADS * np.nan_to_num(mad, nan=np.inf), OUTLIER_FLOOR_MM)
+        deviation = np.abs(banded - median)
+        outlier = np.isfinite(deviation) & (deviation > limit) & (count >= 3)
+        rail_noise = {}
+        weights = []
+        for row, run in enumerate(members):
+            close = np.isfinite(deviation[row]) & ~outlier[row]
+            sigma = float(np.sqrt(np.mean(deviation[row][close] ** 2))) if close.sum() > 100 else DEFAULT_RUN_NOISE_MM
+            sigma = max(sigma, 0.05)
+            rail_noise[run.run_id] = sigma
+            weights.append(1.0 / sigma**2)
+            for first, last in _blocks(outlier[row]):
+                outliers.append((run.run_id, rail, int(first), int(last)))
+        w = np.array(weights)[:, None] * (np.isfinite(stack) & ~outlier)
+        total = w.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            fused = np.where(total > 0, np.nansum(w * np.nan_to_num(stack), axis=0) / total, np.nan)
+            sd = np.where(total > 0, 1.0 / np.sqrt(total), np.nan)
+        out_z[rail], out_sd[rail], out_n[rail] = fused, sd, (w > 0).sum(axis=0)
+        noise[rail] = rail_noise
+    return FusedProfile(out_z, out_sd, out_n, noise, outliers)
+
+
+def _moving_mean(values: np.ndarray, width: int) -> np.ndarray:
+    finite = np.isfinite(values)
+    if width <= 1 or not finite.any():
+        return values
+    kernel = np.ones(width)
+    total = np.convolve(np.where(finite, values, 0.0), kernel, mode="same")
+    count = np.convolve(finite.astype(float), kernel, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = total / count
+    out[~finite] = np.nan
+    return out
+
+
+def estimate_frame(grid_m: np.ndarray, runs: list[StoredRun], default_gps_sd_m: float = 1.0) -> Frame:
+    """The internal frame's absolute error per grid point and its standard deviation (module notes)."""
+    n = grid_m.size
+    gps_runs = [r for r in runs if r.survey_m is None]
+    observations = [r.correction_m - r.anchor_lag_m for r in runs]
+    gps_sd, source = default_gps_sd_m, "prior of the runs"
+    if len(gps_runs) >= 3:
+        stack = np.vstack([r.correction_m for r in gps_runs])
+        count = np.sum(np.isfinite(stack), axis=0)
+        enough = count >= 3
+        if enough.sum() > 100:
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                variance = np.nanvar(stack[:, enough], axis=0, ddof=1)
+            gps_sd = float(np.sqrt(np.mean(variance)))
+            gps_sd = max(gps_sd, 0.05)
+            source = f"scatter of the corrections of {len(gps_runs)} GPS runs"
+    numerator = np.zeros(n)
+    weight_sum = np.zeros(n)
+    variance_sum = np.zeros(n)
+    for run, observation in zip(runs, observations):
+        if run.survey_m is None:
+            sigma = np.full(n, gps_sd if source != "prior of the runs" else run.gps_sd_m)
+        else:
+            a, b = run.survey_m
+            distance = np.maximum(np.maximum(a - grid_m, grid_m - b), 0.0)
+            sigma_g = gps_sd if source != "prior of the runs" else run.gps_sd_m
+            sigma = np.sqrt(run.survey_sd_m**2 + 2.0 * sigma_g**2 * (1.0 - np.exp(-distance / ANCHOR_DECORRELATION_M)))
+        finite = np.isfinite(observation)
+        w = np.where(finite, 1.0 / sigma**2, 0.0)
+        numerator += w * np.nan_to_num(observation)
+        weight_sum += w
+        registration_sd = np.nan_to_num(run.correction_sd_m, nan=0.0)
+        variance_sum += w**2 * (sigma**2 + registration_sd**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        error = np.where(weight_sum > 0, numerator / weight_sum, np.nan)
+        error_sd = np.where(weight_sum > 0, np.sqrt(variance_sum) / weight_sum, np.nan)
+    spacing = float(grid_m[1] - grid_m[0]) if n > 1 else 1.0
+    width = max(1, int(round(FRAME_SMOOTHING_M / spacing)))
+    return Frame(_moving_mean(error, width), error_sd, gps_sd, source)
+
+
+def to_absolute(grid_m: np.ndarray, values: np.ndarray, frame: Frame) -> np.ndarray:
+    """Values on the internal grid moved to the absolute frame, on the same grid."""
+    return warp(grid_m, values, -np.nan_to_num(frame.error_m, nan=0.0), grid_m)
+
+
+def segment_sd(
+    grid_m: np.ndarray, z_mm: np.ndarray, segment_m: float = 200.0, band: WavelengthBand = EN13848_BANDS["D1"], min_fraction: float = 0.9
+) -> list[tuple[float, float, float]]:
+    """EN 13848-6 standard deviation of the D1 longitudinal level per segment.
+
+    Segments are ``[k L, (k + 1) L)`` of absolute milepost, so that every run
+    and every date share them; a segment counts where at least
+    ``min_fraction`` of it is covered.
+    """
+    spacing = float(grid_m[1] - grid_m[0])
+    filtered = bandpass_finite(z_mm, spacing, band)
+    finite = np.isfinite(filtered)
+    if not finite.any():
+        return []
+    index = np.floor(grid_m / segment_m).astype(int)
+    rows = []
+    for k in np.unique(index[finite]):
+        inside = index == k
+        good = inside & finite
+        if good.sum() < min_fraction * segment_m / spacing:
+            continue
+        rows.append((float(k * segment_m), float((k + 1) * segment_m), float(np.std(filtered[good]))))
+    return rows
+
+
+def profile_defects(grid_m: np.ndarray, z_mm: np.ndarray, rail: str, limits: NrvLimits, line_speed_km_per_h: float):
+    """NRV defects of a profile with holes: each finite stretch of at least 10 m on its own."""
+    defects = []
+    spacing = float(grid_m[1] - grid_m[0])
+    for first, last in _blocks(np.isfinite(z_mm)):
+        if (last - first) * spacing < 10.0:
+            continue
+        defects.extend(find_defects(grid_m[first:last], z_mm[first:last], rail, limits, line_speed_km_per_h))
+    return defects

@@ -1,0 +1,881 @@
+"""The line map store: one SQLite file per line, append-only, every registered run and what is fused from them.
+
+Two functions are the interface (the schema is in ``docs/line-map.md``)::
+
+    add_run(map_path, processed, run, *, parameter_file=None, name=None, started_utc=None,
+            registration=None, gps_sd_m=1.0) -> AddedRun
+    load_snapshot(map_path) -> MapSnapshot
+
+``add_run`` registers one processed run (a :class:`trackcal.workflows.process.ProcessingResult`,
+whole run or one pass of a longer recording, with the :class:`trackcal.io.run.Run`
+it came from for its metadata, GPS track and survey) to the map and appends
+it, creating the map if absent; ``name`` and ``started_utc`` override the
+run's (a pass of a day-long recording names itself). It raises
+:class:`~trackcal.positioning.registration.RegistrationRejected` where the run
+does not match (nothing is written) and :class:`~trackcal.errors.InputError`
+naming the map file where the map is not a sound map of this line.
+``load_snapshot`` reads everything into a :class:`~trackcal.linemap.snapshot.MapSnapshot`.
+
+How it holds
+------------
+- Append-only: the ``runs`` table only grows (SQLite triggers refuse UPDATE
+  and DELETE); the fused profile, the absolute frame, the defects and the
+  trend are *recomputed on read* from the runs (:mod:`trackcal.linemap.fusion`),
+  so adding a run never rewrites one.
+- Each add is one ``BEGIN IMMEDIATE`` transaction in WAL mode that reads the
+  map, registers the run against it and inserts the row: two processes
+  adding at the same time are serialised (the second waits, then registers
+  against a map that holds the first), and a kill at any moment leaves the
+  map as it was before or after the add. A new map is built in a temporary
+  file and linked into place (``os.link`` fails if another process made it
+  first), so it never exists half-made.
+- Integrity: the file must carry the map's ``application_id``, pass
+  ``PRAGMA quick_check``, hold schema version :data:`SCHEMA_VERSION`, and
+  every run row must match its sha256 (chained to the previous row's and
+  salted with the line and the grid), so that a file edited by hand or
+  truncated gives one :class:`~trackcal.errors.InputError` naming it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import re
+import sqlite3
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from trackcal import __version__
+from trackcal.errors import InputError
+from trackcal.linemap import fusion
+from trackcal.linemap.snapshot import (
+    DefectTrack,
+    FusedRail,
+    MapDefect,
+    MapSnapshot,
+    OutlierStretch,
+    RunRecord,
+    TrendRow,
+)
+from trackcal.positioning.registration import (
+    RegistrationOptions,
+    RegistrationRejected,
+    RegistrationResult,
+    register_profile,
+    single_lag,
+    warp,
+)
+
+__all__ = ["add_run", "load_snapshot", "AddedRun", "SCHEMA_VERSION", "line_identity", "MapFileError"]
+
+SCHEMA_VERSION = 1
+APPLICATION_ID = 0x74636D70  # "tcmp": marks an SQLite file as a trackcal line map
+TRACK_STEP_M = 5.0  # the centreline of each run is kept every 5 m
+BUSY_TIMEOUT_S = 120.0
+RAILS = ("left", "right")
+ANCHOR_MIN_CORRELATION = 0.6  # a run against its own trolley survey (D1)
+ANCHOR_FALLBACK_SD_M = 0.3  # survey-projected positions, not refined by the profile
+_SQLITE_HEADER = b"SQLite format 3\x00"
+
+SCHEMA = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE runs (
+    seq INTEGER PRIMARY KEY,
+    run_id TEXT NOT NULL UNIQUE,
+    added_utc TEXT NOT NULL,
+    name TEXT NOT NULL,
+    started_utc TEXT,
+    vehicle TEXT NOT NULL,
+    parameter_file_sha256 TEXT NOT NULL,
+    parameter_file_name TEXT,
+    run_sha256 TEXT,
+    direction TEXT NOT NULL,
+    speed_min_km_h REAL NOT NULL,
+    speed_max_km_h REAL NOT NULL,
+    line_speed_km_h REAL NOT NULL,
+    status TEXT NOT NULL,
+    correlation REAL,
+    correlation_before REAL,
+    global_lag_m REAL,
+    overlap_m REAL,
+    gps_sd_m REAL NOT NULL,
+    anchor_lag_m REAL NOT NULL,
+    survey_start_m REAL,
+    survey_end_m REAL,
+    survey_sd_m REAL,
+    first_index INTEGER NOT NULL,
+    point_count INTEGER NOT NULL,
+    z_left_mm BLOB,
+    z_right_mm BLOB,
+    correction_m BLOB NOT NULL,
+    correction_sd_m BLOB NOT NULL,
+    trolley_first_index INTEGER,
+    trolley_point_count INTEGER,
+    trolley_left_mm BLOB,
+    trolley_right_mm BLOB,
+    track_first_index INTEGER NOT NULL,
+    track_x_m BLOB NOT NULL,
+    track_y_m BLOB NOT NULL,
+    notes TEXT NOT NULL,
+    previous_sha256 TEXT NOT NULL,
+    content_sha256 TEXT NOT NULL
+);
+CREATE TRIGGER runs_append_only_update BEFORE UPDATE ON runs BEGIN SELECT RAISE(ABORT, 'the line map is append-only'); END;
+CREATE TRIGGER runs_append_only_delete BEFORE DELETE ON runs BEGIN SELECT RAISE(ABORT, 'the line map is append-only'); END;
+CREATE TRIGGER meta_fixed_update BEFORE UPDATE ON meta BEGIN SELECT RAISE(ABORT, 'the line map metadata is fixed'); END;
+CREATE TRIGGER meta_fixed_delete BEFORE DELETE ON meta BEGIN SELECT RAISE(ABORT, 'the line map metadata is fixed'); END;
+"""
+
+_ROW_FIELDS = (
+    "seq", "run_id", "added_utc", "name", "started_utc", "vehicle", "parameter_file_sha256", "parameter_file_name",
+    "run_sha256", "direction", "speed_min_km_h", "speed_max_km_h", "line_speed_km_h", "status", "correlation",
+    "correlation_before", "global_lag_m", "overlap_m", "gps_sd_m", "anchor_lag_m", "survey_start_m", "survey_end_m",
+    "survey_sd_m", "first_index", "point_count", "z_left_mm", "z_right_mm", "correction_m", "correction_sd_m",
+    "trolley_first_index", "trolley_point_count", "trolley_left_mm", "trolley_right_mm", "track_first_index",
+    "track_x_m", "track_y_m", "notes", "previous_sha256",
+)
+
+
+class MapFileError(InputError):
+    """A map file that is not a sound line map of the expected line (names the file)."""
+
+
+@dataclass
+class AddedRun:
+    """What :func:`add_run` did.
+
+    Attributes
+    ----------
+    record
+        The run as the map now holds it.
+    registration
+        The registration (None where the run entered on its own positions).
+    snapshot
+        The map after the add.
+    elapsed_s
+        Wall time of the add, registration and reading included [s].
+    """
+
+    record: RunRecord
+    registration: RegistrationResult | None
+    snapshot: MapSnapshot
+    elapsed_s: float
+    notes: list[str] = field(default_factory=list)
+
+
+# --------------------------------------------------------------------------
+# encoding
+
+
+def _blob(values: np.ndarray | None) -> bytes | None:
+    return None if values is None else np.ascontiguousarray(values, dtype="<f8").tobytes()
+
+
+def _array(blob: bytes | None) -> np.ndarray | None:
+    return None if blob is None else np.frombuffer(blob, dtype="<f8").copy()
+
+
+def _real(value: Any) -> float | None:
+    if value is None:
+        return None
+    value = float(value)
+    return value if np.isfinite(value) else None
+
+
+def _canonical(value: Any) -> bytes:
+    if value is None:
+        return b"N"
+    if isinstance(value, bytes):
+        return b"B" + str(len(value)).encode() + b":" + value
+    if isinstance(value, float):
+        return b"F" + repr(value).encode()
+    if isinstance(value, int):
+        return b"I" + str(value).encode()
+    text = str(value).encode()
+    return b"S" + str(len(text)).encode() + b":" + text
+
+
+def _row_hash(row: dict[str, Any], salt: str) -> str:
+    digest = hashlib.sha256(b"trackcal line map row v1\n" + salt.encode() + b"\n")
+    for name in _ROW_FIELDS:
+        digest.update(name.encode() + b"=" + _canonical(row[name]) + b"\n")
+    return digest.hexdigest()
+
+
+def line_identity(run) -> str:
+    """The line a run belongs to, as a map records it: survey CRS and the reference point of run.yaml."""
+    reference = run.metadata.reference
+    return f"{run.metadata.survey_crs} reference {reference.milepost_m:.3f} m at ({reference.x:.3f}, {reference.y:.3f})"
+
+
+# --------------------------------------------------------------------------
+# opening
+
+
+def _check_header(path: Path) -> None:
+    size = path.stat().st_size
+    if size == 0:
+        raise MapFileError(path, "the file is empty: not a line map (truncated?)")
+    with open(path, "rb") as stream:
+        head = stream.read(100)
+    if not head.startswith(_SQLITE_HEADER):
+        raise MapFileError(path, "not a line map: the file is not an SQLite database")
+    if len(head) < 100:
+        raise MapFileError(path, "the map file is truncated (shorter than its header)")
+    page_size = int.from_bytes(head[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    page_count = int.from_bytes(head[28:32], "big")
+    if page_size and page_count and size < page_size * page_count and not Path(str(path) + "-wal").exists():
+        raise MapFileError(path, f"the map file is truncated: {size} bytes, its header says {page_size * page_count}")
+
+
+def _connect(path: Path) -> sqlite3.Connection:
+    connection = sqlite3.connect(str(path), timeout=BUSY_TIMEOUT_S, isolation_level=None)
+    connection.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
+    return connection
+
+
+def _verify(connection: sqlite3.Connection, path: Path, *, full: bool = True) -> dict[str, str]:
+    try:
+        application = connection.execute("PRAGMA application_id").fetchone()[0]
+        if application != APPLICATION_ID:
+            raise MapFileError(path, "an SQLite database but not a trackcal line map (no line-map application id)")
+        if full:
+            verdict = connection.execute("PRAGMA quick_check").fetchone()[0]
+            if verdict != "ok":
+                raise MapFileError(path, f"the map file is damaged (SQLite quick_check: {verdict})")
+        meta = dict(connection.execute("SELECT key, value FROM meta").fetchall())
+    except sqlite3.DatabaseError as error:
+        raise MapFileError(path, f"not a readable line map ({error})") from None
+    version = meta.get("schema_version")
+    if version != str(SCHEMA_VERSION):
+        raise MapFileError(path, f"line map schema version {version!r}; this trackcal reads version {SCHEMA_VERSION}")
+    for key in ("line", "grid_spacing_m", "created_utc"):
+        if key not in meta:
+            raise MapFileError(path, f"the map metadata lacks {key!r}")
+    return meta
+
+
+def _create(path: Path, line: str, spacing_m: float) -> None:
+    """Make a new, empty map at ``path`` unless one appears there first."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(handle)
+    temporary = Path(temporary)
+    try:
+        connection = sqlite3.connect(str(temporary), isolation_level=None)
+        connection.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+        connection.execute("PRAGMA journal_mode = WAL")
+        connection.executescript(SCHEMA)
+        connection.execute("BEGIN")
+        now = _now()
+        for key, value in (
+            ("schema_version", str(SCHEMA_VERSION)),
+            ("line", line),
+            ("grid_spacing_m", repr(float(spacing_m))),
+            ("track_step_m", repr(TRACK_STEP_M)),
+            ("created_utc", now),
+            ("created_by", f"trackcal {__version__}"),
+        ):
+            connection.execute("INSERT INTO meta (key, value) VALUES (?, ?)", (key, value))
+        connection.execute("COMMIT")
+        connection.close()
+        os.chmod(temporary, 0o644)
+        try:
+            os.link(temporary, path)
+        except FileExistsError:
+            pass  # another process made the map first: use theirs
+    finally:
+        for suffix in ("", "-wal", "-shm"):
+            Path(str(temporary) + suffix).unlink(missing_ok=True)
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
+
+
+# --------------------------------------------------------------------------
+# reading
+
+
+@dataclass
+class _Map:
+    path: Path
+    meta: dict[str, str]
+    rows: list[dict[str, Any]]
+
+    @property
+    def spacing_m(self) -> float:
+        return float(self.meta["grid_spacing_m"])
+
+    @property
+    def salt(self) -> str:
+        return f"{self.meta['line']}|{self.meta['grid_spacing_m']}|{self.meta['created_utc']}"
+
+
+def _read(connection: sqlite3.Connection, path: Path, *, full_check: bool = True) -> _Map:
+    meta = _verify(connection, path, full=full_check)
+    try:
+        cursor = connection.execute("SELECT * FROM runs ORDER BY seq")
+        names = [d[0] for d in cursor.description]
+        rows = [dict(zip(names, values)) for values in cursor.fetchall()]
+    except sqlite3.DatabaseError as error:
+        raise MapFileError(path, f"not a readable line map ({error})") from None
+    result = _Map(path, meta, rows)
+    previous = ""
+    for number, row in enumerate(rows, start=1):
+        if row["seq"] != number:
+            raise MapFileError(path, f"run rows are not numbered 1..{len(rows)} (row {number} has seq {row['seq']}): a row was removed")
+        if row["previous_sha256"] != previous or _row_hash(row, result.salt) != row["content_sha256"]:
+            raise MapFileError(
+                path, f"run {row['run_id']!r} does not match its content hash: the map was edited outside trackcal", row=number
+            )
+        previous = row["content_sha256"]
+    return result
+
+
+def _open_existing(path: Path) -> sqlite3.Connection:
+    if not path.exists():
+        raise MapFileError(path, "no such line map")
+    if path.is_dir():
+        raise MapFileError(path, "is a folder, not a line map file")
+    _check_header(path)
+    try:
+        return _connect(path)
+    except sqlite3.DatabaseError as error:
+        raise MapFileError(path, f"not a readable line map ({error})") from None
+
+
+def _stored_runs(the_map: _Map, grid: np.ndarray) -> list[fusion.StoredRun]:
+    runs = []
+    n = grid.size
+    for row in the_map.rows:
+        first = row["first_index"] - _grid_origin(the_map)
+        z = {}
+        for rail in RAILS:
+            values = _array(row[f"z_{rail}_mm"])
+            z[rail] = None if values is None else _place(values, first, n)
+        survey = None
+        if row["survey_start_m"] is not None:
+            survey = (float(row["survey_start_m"]), float(row["survey_end_m"]))
+        runs.append(
+            fusion.StoredRun(
+                run_id=row["run_id"],
+                status=row["status"],
+                z_mm=z,
+                correction_m=_place(_array(row["correction_m"]), first, n),
+                correction_sd_m=_place(_array(row["correction_sd_m"]), first, n),
+                gps_sd_m=float(row["gps_sd_m"]),
+                anchor_lag_m=float(row["anchor_lag_m"]),
+                survey_m=survey,
+                survey_sd_m=float(row["survey_sd_m"]) if row["survey_sd_m"] is not None else 0.0,
+            )
+        )
+    return runs
+
+
+def _grid_origin(the_map: _Map) -> int:
+    if not the_map.rows:
+        return 0
+    return min(int(row["first_index"]) for row in the_map.rows) - _GRID_MARGIN
+
+
+_GRID_MARGIN = 40  # grid points kept beyond the runs so that the frame shift has room
+
+
+def _grid(the_map: _Map) -> np.ndarray:
+    if not the_map.rows:
+        return np.zeros(0)
+    origin = _grid_origin(the_map)
+    end = max(int(row["first_index"]) + int(row["point_count"]) for row in the_map.rows) + _GRID_MARGIN
+    return np.arange(origin, end) * the_map.spacing_m
+
+
+def _place(values: np.ndarray, first: int, n: int) -> np.ndarray:
+    out = np.full(n, np.nan)
+    out[first : first + values.size] = values
+    return out
+
+
+def _internal_fused(the_map: _Map) -> tuple[np.ndarray, fusion.FusedProfile | None, list[fusion.StoredRun]]:
+    grid = _grid(the_map)
+    if grid.size == 0:
+        return grid, None, []
+    runs = _stored_runs(the_map, grid)
+    return grid, fusion.fuse(grid, runs), runs
+
+
+def load_snapshot(map_path: str | Path, *, nrv_limits=None) -> MapSnapshot:
+    """Everything the map at ``map_path`` holds, in the absolute frame (see :mod:`trackcal.linemap.fusion`).
+
+    Raises
+    ------
+    InputError
+        Naming the file, where it is not a sound line map.
+    """
+    path = Path(map_path)
+    connection = _open_existing(path)
+    try:
+        connection.execute("BEGIN")
+        the_map = _read(connection, path)
+        connection.execute("COMMIT")
+    except sqlite3.DatabaseError as error:
+        raise MapFileError(path, f"not a readable line map ({error})") from None
+    finally:
+        connection.close()
+    return _snapshot(the_map, nrv_limits)
+
+
+def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
+    from trackcal.workflows.process import load_nrv_limits
+
+    limits = nrv_limits or load_nrv_limits()
+    grid, fused, runs = _internal_fused(the_map)
+    if fused is None:
+        return MapSnapshot(
+            line=the_map.meta["line"], milepost_m=grid, runs=(), run_profiles={}, corrections_m={}, fused={},
+            frame={"anchor": "empty map"}, path=str(the_map.path),
+        )
+    frame = fusion.estimate_frame(grid, runs)
+    shift = -np.nan_to_num(frame.error_m, nan=0.0)
+
+    def absolute(values):
+        return None if values is None else warp(grid, values, shift, grid)
+
+    run_profiles, corrections, correction_sds, records = {}, {}, {}, []
+    defects: list[MapDefect] = []
+    trend: list[TrendRow] = []
+    per_run_defects: dict[str, list] = {}
+    for row, run in zip(the_map.rows, runs):
+        profiles = {rail: absolute(run.z_mm[rail]) for rail in RAILS if run.z_mm[rail] is not None}
+        run_profiles[run.run_id] = profiles
+        # total correction, own position -> absolute: c_i - e_F, placed at the absolute positions
+        total = run.correction_m - np.nan_to_num(frame.error_m, nan=0.0)
+        corrections[run.run_id] = absolute(total)
+        correction_sds[run.run_id] = absolute(run.correction_sd_m)
+        finite = np.isfinite(corrections[run.run_id])
+        covered = np.zeros(grid.size, bool)
+        for values in profiles.values():
+            covered |= np.isfinite(values)
+        start = float(grid[covered][0]) if covered.any() else float("nan")
+        end = float(grid[covered][-1]) if covered.any() else float("nan")
+        records.append(
+            RunRecord(
+                run_id=run.run_id,
+                name=row["name"],
+                started_utc=row["started_utc"],
+                vehicle=row["vehicle"],
+                parameter_file_sha256=row["parameter_file_sha256"],
+                direction=row["direction"],
+                speed_min_km_h=float(row["speed_min_km_h"]),
+                speed_max_km_h=float(row["speed_max_km_h"]),
+                milepost_start_m=start,
+                milepost_end_m=end,
+                status=row["status"],
+                correlation=float(row["correlation"]) if row["correlation"] is not None else float("nan"),
+                correction_rms_m=float(np.sqrt(np.mean(corrections[run.run_id][finite] ** 2))) if finite.any() else float("nan"),
+            )
+        )
+        found = []
+        for rail, values in profiles.items():
+            found.extend(fusion.profile_defects(grid, values, rail, limits, float(row["line_speed_km_h"])))
+            for segment_start, segment_end, sd in fusion.segment_sd(grid, values):
+                trend.append(TrendRow(run.run_id, row["started_utc"], rail, segment_start, segment_end, sd))
+        per_run_defects[run.run_id] = found
+        defects.extend(_map_defect(d, run.run_id) for d in found)
+    line_speed = max(float(row["line_speed_km_h"]) for row in the_map.rows)
+    fused_rails = {}
+    for rail in RAILS:
+        z = absolute(fused.z_mm[rail])
+        fused_rails[rail] = FusedRail(
+            z_mm=z,
+            sd_mm=absolute(fused.sd_mm[rail]),
+            n_runs=np.rint(np.nan_to_num(absolute(fused.n_runs[rail].astype(float)), nan=0.0)).astype(int),
+            absolute_error_m=absolute(frame.error_sd_m),
+        )
+        if np.any(np.isfinite(z)):
+            defects.extend(_map_defect(d, None) for d in fusion.profile_defects(grid, z, rail, limits, line_speed))
+    trolley = _trolley(the_map, grid)
+    anchors = [row for row in the_map.rows if row["survey_start_m"] is not None]
+    frame_info: dict[str, object] = {
+        "anchor": (
+            "; ".join(f"trolley {row['survey_start_m']:.1f}-{row['survey_end_m']:.1f} m (run {row['run_id']})" for row in anchors)
+            or "GPS positions of the runs only"
+        ),
+        "gps_runs": sum(1 for row in the_map.rows if row["survey_start_m"] is None),
+        "gps_sd_m": frame.gps_sd_m,
+        "gps_sd_source": frame.gps_sd_source,
+        "absolute_error_rms_m": float(np.sqrt(np.nanmean(frame.error_sd_m**2))) if np.any(np.isfinite(frame.error_sd_m)) else float("nan"),
+        "frame_shift_rms_m": float(np.sqrt(np.nanmean(frame.error_m**2))) if np.any(np.isfinite(frame.error_m)) else float("nan"),
+        "internal_frame": "positions of the first run, each later run registered to the runs before it",
+    }
+    outliers = tuple(
+        OutlierStretch(run_id, rail, float(grid[a] - shift[a]), float(grid[b - 1] - shift[b - 1])) for run_id, rail, a, b in fused.outliers
+    )
+    parameter_files = {row["parameter_file_sha256"]: row["parameter_file_name"] or "" for row in the_map.rows}
+    return MapSnapshot(
+        line=the_map.meta["line"],
+        milepost_m=grid,
+        runs=tuple(records),
+        run_profiles=run_profiles,
+        corrections_m=corrections,
+        fused=fused_rails,
+        trolley=trolley,
+        defects=tuple(defects),
+        trend=tuple(trend),
+        frame=frame_info,
+        parameter_files=parameter_files,
+        defect_tracks=_defect_tracks(records, per_run_defects, run_profiles, grid),
+        outliers=outliers,
+        correction_sd_m=correction_sds,
+        path=str(the_map.path),
+    )
+
+
+def _map_defect(defect, run_id: str | None) -> MapDefect:
+    return MapDefect(
+        rail=defect.rail, kind=defect.kind, start_m=float(defect.start_m), end_m=float(defect.end_m),
+        peak_milepost_m=float(defect.peak_milepost_m), value_mm=float(defect.value_mm), limit_mm=float(defect.limit_mm), run_id=run_id,
+    )
+
+
+def _trolley(the_map: _Map, grid: np.ndarray) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    origin = _grid_origin(the_map)
+    for row in the_map.rows:
+        if row["trolley_first_index"] is None:
+            continue
+        first = int(row["trolley_first_index"]) - origin
+        for rail in RAILS:
+            values = _array(row[f"trolley_{rail}_mm"])
+            if values is None:
+                continue
+            placed = _place(values, first, grid.size)
+            if rail in out:
+                placed = np.where(np.isfinite(out[rail]), out[rail], placed)
+            out[rail] = placed
+    return out
+
+
+def _defect_tracks(records, per_run_defects, run_profiles, grid, distance_m: float = 3.0) -> tuple[DefectTrack, ...]:
+    """Follow each defect through the runs in time order: same rail and kind, peaks within 3 m."""
+    order = sorted(range(len(records)), key=lambda i: (records[i].started_utc or "", i))
+    tracks: list[dict[str, Any]] = []
+    for i in order:
+        record = records[i]
+        for defect in per_run_defects[record.run_id]:
+            match = None
+            for track in tracks:
+                if track["rail"] == defect.rail and track["kind"] == defect.kind and abs(track["peak"] - defect.peak_milepost_m) <= distance_m:
+                    if track["values"][-1][0] != record.run_id:
+                        match = track
+                        break
+            if match is None:
+                tracks.append({"rail": defect.rail, "kind": defect.kind, "peak": float(defect.peak_milepost_m), "values": [], "first": record.run_id})
+                match = tracks[-1]
+            match["values"].append((record.run_id, float(defect.value_mm)))
+    result = []
+    for track in tracks:
+        covering = [
+            records[i].run_id
+            for i in order
+            if track["rail"] in run_profiles[records[i].run_id]
+            and np.isfinite(np.interp(track["peak"], grid, run_profiles[records[i].run_id][track["rail"]]))
+        ]
+        new = bool(covering) and covering.index(track["first"]) == len(covering) - 1 if track["first"] in covering else False
+        result.append(DefectTrack(track["rail"], track["kind"], track["peak"], tuple(track["values"]), track["first"], new))
+    return tuple(sorted(result, key=lambda t: (t.rail, t.peak_milepost_m)))
+
+
+# --------------------------------------------------------------------------
+# adding
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-")[:60] or "run"
+
+
+def _centreline(processed, spacing_step: float) -> tuple[int, np.ndarray, np.ndarray]:
+    positions = processed.positions
+    keep = positions.moving & np.isfinite(positions.milepost_m)
+    m = positions.milepost_m[keep]
+    order = np.argsort(m, kind="stable")
+    m, x, y = m[order], positions.x_m[keep][order], positions.y_m[keep][order]
+    first = int(np.ceil(m[0] / spacing_step))
+    last = int(np.floor(m[-1] / spacing_step))
+    k = np.arange(first, last + 1) * spacing_step
+    return first, np.interp(k, m, x), np.interp(k, m, y)
+
+
+def _check_geometry(the_map: _Map, run_track: tuple[int, np.ndarray, np.ndarray], path: Path, run_label: str) -> bool:
+    """Whether the run's GPS track lies on the map's line at the same mileposts; raises where it contradicts it.
+
+    Returns True where the run overlaps the map's mileposts.
+    """
+    from scipy.spatial import cKDTree
+
+    if not the_map.rows:
+        return False
+    step = float(the_map.meta.get("track_step_m", TRACK_STEP_M))
+    map_k, map_x, map_y = [], [], []
+    for row in the_map.rows:
+        x, y = _array(row["track_x_m"]), _array(row["track_y_m"])
+        map_k.append(int(row["track_first_index"]) + np.arange(x.size))
+        map_x.append(x)
+        map_y.append(y)
+    k = np.concatenate(map_k)
+    tree = cKDTree(np.column_stack([np.concatenate(map_x), np.concatenate(map_y)]))
+    first, x, y = run_track
+    run_k = first + np.arange(x.size)
+    distance, nearest = tree.query(np.column_stack([x, y]))
+    on_line = distance < 15.0
+    overlap = np.isin(run_k, k)
+    if on_line.mean() > 0.5:
+        milepost_difference = np.abs(run_k[on_line] - k[nearest[on_line]]) * step
+        if np.median(milepost_difference) > 20.0:
+            raise RegistrationRejected(
+                f"{run_label}: its GPS track lies on the line of map {path} but {np.median(milepost_difference):.0f} m (median) "
+                "from the map's mileposts there: the run probably travels the other way without saying so "
+                "(set reference.travel in run.yaml) or its reference point is wrong",
+                reason="direction",
+            )
+    elif overlap.mean() > 0.2:
+        raise RegistrationRejected(
+            f"{run_label}: its GPS track is {np.median(distance):.0f} m (median) from the line of map {path} at the same "
+            "mileposts: a run of another line",
+            reason="line",
+        )
+    return bool(overlap.any())
+
+
+def _speed_range(processed) -> tuple[float, float]:
+    speed = processed.positions.speed_m_per_s[processed.positions.moving]
+    if speed.size == 0:
+        return 0.0, 0.0
+    return float(np.min(speed) * 3.6), float(np.max(speed) * 3.6)
+
+
+def _trolley_anchor(run, processed, spacing: float, options: RegistrationOptions) -> tuple[float, float, tuple[float, float], dict]:
+    """Lag of the run's profile against its own trolley survey on the surveyed stretch, its sd, the stretch, trolley on the grid."""
+    from trackcal.model import positioning as mp
+
+    trolley = run.trolley
+    milepost = trolley.milepost_m
+    if milepost is None:
+        milepost, _ = mp.survey_mileposts_from_reference(
+            trolley.x_m, trolley.y_m, run.metadata.reference.x, run.metadata.reference.y, run.metadata.reference.milepost_m
+        )
+    order = np.argsort(milepost)
+    milepost = np.asarray(milepost)[order]
+    first = int(np.ceil(milepost[0] / spacing))
+    last = int(np.floor(milepost[-1] / spacing))
+    grid = np.arange(first, last + 1) * spacing
+    on_grid = {
+        "first_index": first,
+        "left": np.interp(grid, milepost, np.asarray(trolley.z_left_mm)[order]),
+        "right": np.interp(grid, milepost, np.asarray(trolley.z_right_mm)[order]),
+    }
+    stretch = (float(milepost[0]), float(milepost[-1]))
+    lag, sd, r = single_lag(processed.milepost_m, _z(processed), grid, {"left": on_grid["left"], "right": on_grid["right"]})
+    if not (np.isfinite(lag) and np.isfinite(sd) and r >= ANCHOR_MIN_CORRELATION):
+        # the profile cannot refine the survey's placement: keep the run's survey-projected positions
+        lag, sd = 0.0, ANCHOR_FALLBACK_SD_M
+    return lag, max(sd, 0.02), stretch, on_grid
+
+
+def _z(processed) -> dict[str, np.ndarray]:
+    return {rail: values for rail, values in processed.z_mm.items() if values is not None}
+
+
+def add_run(
+    map_path: str | Path,
+    processed,
+    run,
+    *,
+    parameter_file: str | Path | None = None,
+    name: str | None = None,
+    started_utc: str | None = None,
+    registration: RegistrationOptions | None = None,
+    gps_sd_m: float = 1.0,
+) -> AddedRun:
+    """Register a processed run to the map at ``map_path`` and append it (creating the map if absent).
+
+    Parameters
+    ----------
+    map_path
+        The map file (SQLite).
+    processed
+        :class:`trackcal.workflows.process.ProcessingResult` of the run (or of one pass).
+    run
+        The :class:`trackcal.io.run.Run` it came from (metadata, survey).
+    parameter_file
+        The parameter file it was processed with (hashed into the record);
+        None: the parameter set's own provenance or the paper's tables.
+    name, started_utc
+        Override the run's name and start time (ISO 8601, UTC).
+    registration
+        :class:`RegistrationOptions`.
+    gps_sd_m
+        Prior standard deviation of the run's GPS position error [m].
+
+    Returns
+    -------
+    AddedRun
+
+    Raises
+    ------
+    RegistrationRejected
+        The run does not match the map (nothing is written).
+    InputError
+        The map file is not a sound map of the run's line (nothing is written).
+    """
+    started = time.perf_counter()
+    path = Path(map_path)
+    options = registration or RegistrationOptions(gps_sd_m=max(2.0 * gps_sd_m, 1.0))
+    line = line_identity(run)
+    spacing = float(processed.milepost_m[1] - processed.milepost_m[0])
+    label = f"run {name or run.metadata.name!r}"
+    notes: list[str] = []
+
+    # outside the lock: everything that depends on the run alone
+    if parameter_file is not None:
+        from trackcal.io.atomic import file_sha256
+
+        parameter_sha, parameter_name = file_sha256(parameter_file), Path(parameter_file).name
+    else:
+        parameter_sha = str((processed.parameters.provenance or {}).get("sha256") or hashlib.sha256(processed.parameter_source.encode()).hexdigest())
+        parameter_name = processed.parameter_source
+    run_sha = None
+    if run.path is not None:
+        from trackcal.io.atomic import run_sha256
+
+        run_sha = run_sha256(run.path)
+    anchor = None
+    if run.trolley is not None:
+        anchor = _trolley_anchor(run, processed, spacing, options)
+        notes.append(f"anchored on its trolley survey {anchor[2][0]:.1f}-{anchor[2][1]:.1f} m (lag {anchor[0]:+.3f} +- {anchor[1]:.3f} m)")
+    track = _centreline(processed, TRACK_STEP_M)
+    speed_min, speed_max = _speed_range(processed)
+    vehicle = run.metadata.vehicle
+    vehicle_text = ", ".join(f"{k}={v:g}" for k, v in vehicle.as_dict().items())
+
+    if not path.exists():
+        _create(path, line, spacing)
+    connection = _open_existing(path)
+    try:
+        try:
+            connection.execute("BEGIN IMMEDIATE")
+            the_map = _read(connection, path)
+        except sqlite3.DatabaseError as error:
+            raise MapFileError(path, f"not a readable line map ({error})") from None
+        try:
+            if the_map.meta["line"] != line:
+                raise MapFileError(path, f"a map of another line ({the_map.meta['line']}); {label} is of {line}")
+            for row in the_map.rows:
+                if run_sha is not None and row["run_sha256"] == run_sha and row["parameter_file_sha256"] == parameter_sha:
+                    raise RegistrationRejected(f"{label} is already in map {path} as {row['run_id']!r} (same data, same parameters)", reason="duplicate")
+            overlaps = _check_geometry(the_map, track, path, label)
+            grid, fused, _ = _internal_fused(the_map)
+            result = None
+            lag = anchor[0] if anchor else 0.0
+            correction = np.full(processed.milepost_m.size, lag)
+            correction_sd = np.full(processed.milepost_m.size, anchor[1] if anchor else gps_sd_m)
+            status = "anchored" if anchor else "gps"
+            if fused is not None and overlaps:
+                try:
+                    result = register_profile(processed.milepost_m, _z(processed), grid, fused.z_mm, options)
+                except RegistrationRejected as error:
+                    raise RegistrationRejected(f"{label} rejected by map {path}: {error}", reason=error.reason,
+                                               correlation=error.correlation, overlap_m=error.overlap_m) from None
+                correction, correction_sd = result.correction_m, result.correction_sd_m
+                status = "anchored" if anchor else "registered"
+                notes.extend(result.notes)
+            elif fused is not None:
+                notes.append("no overlap with the map: entered on its own positions")
+            row = _row(
+                the_map, processed, run, spacing, correction, correction_sd, anchor, track, result,
+                name=name or run.metadata.name, started_utc=started_utc or getattr(run.metadata, "started_utc", None),
+                vehicle=vehicle_text, parameter_sha=parameter_sha, parameter_name=parameter_name, run_sha=run_sha,
+                speed=(speed_min, speed_max), status=status, gps_sd_m=gps_sd_m, notes=notes,
+            )
+            columns = list(_ROW_FIELDS) + ["content_sha256"]
+            connection.execute(
+                f"INSERT INTO runs ({', '.join(columns)}) VALUES ({', '.join('?' for _ in columns)})", [row[c] for c in columns]
+            )
+            connection.execute("COMMIT")
+        except BaseException:
+            if connection.in_transaction:
+                connection.execute("ROLLBACK")
+            raise
+        the_map.rows.append(row)
+    finally:
+        connection.close()
+    snapshot = _snapshot(the_map)
+    record = snapshot.run(row["run_id"])
+    return AddedRun(record, result, snapshot, time.perf_counter() - started, notes)
+
+
+def _row(the_map, processed, run, spacing, correction, correction_sd, anchor, track, result, *, name, started_utc, vehicle,
+         parameter_sha, parameter_name, run_sha, speed, status, gps_sd_m, notes) -> dict[str, Any]:
+    map_spacing = the_map.spacing_m
+    s = processed.milepost_m
+    registered = s + np.nan_to_num(correction, nan=float(np.nanmean(correction)) if np.any(np.isfinite(correction)) else 0.0)
+    first = int(np.ceil(np.nanmin(registered) / map_spacing))
+    last = int(np.floor(np.nanmax(registered) / map_spacing))
+    grid = np.arange(first, last + 1) * map_spacing
+    z = {rail: (warp(s, values, correction, grid) if values is not None else None) for rail, values in processed.z_mm.items()}
+    placed_correction = warp(s, correction, correction, grid)
+    placed_sd = warp(s, correction_sd, correction, grid)
+    seq = len(the_map.rows) + 1
+    row: dict[str, Any] = {
+        "seq": seq,
+        "run_id": f"{seq:04d}-{_slug(name)}",
+        "added_utc": _now(),
+        "name": str(name),
+        "started_utc": started_utc,
+        "vehicle": vehicle,
+        "parameter_file_sha256": parameter_sha,
+        "parameter_file_name": parameter_name,
+        "run_sha256": run_sha,
+        "direction": processed.positions.direction,
+        "speed_min_km_h": _real(speed[0]),
+        "speed_max_km_h": _real(speed[1]),
+        "line_speed_km_h": _real(processed.line_speed_km_per_h),
+        "status": status,
+        "correlation": _real(result.correlation) if result else None,
+        "correlation_before": _real(result.correlation_before) if result else None,
+        "global_lag_m": _real(result.global_lag_m) if result else None,
+        "overlap_m": _real(result.overlap_m) if result else None,
+        "gps_sd_m": float(gps_sd_m),
+        "anchor_lag_m": float(anchor[0]) if anchor else 0.0,
+        "survey_start_m": _real(anchor[2][0]) if anchor else None,
+        "survey_end_m": _real(anchor[2][1]) if anchor else None,
+        "survey_sd_m": _real(anchor[1]) if anchor else None,
+        "first_index": first,
+        "point_count": int(grid.size),
+        "z_left_mm": _blob(z.get("left")),
+        "z_right_mm": _blob(z.get("right")),
+        "correction_m": _blob(placed_correction),
+        "correction_sd_m": _blob(placed_sd),
+        "trolley_first_index": int(anchor[3]["first_index"]) if anchor else None,
+        "trolley_point_count": int(anchor[3]["left"].size) if anchor else None,
+        "trolley_left_mm": _blob(anchor[3]["left"]) if anchor else None,
+        "trolley_right_mm": _blob(anchor[3]["right"]) if anchor else None,
+        "track_first_index": int(track[0]),
+        "track_x_m": _blob(track[1]),
+        "track_y_m": _blob(track[2]),
+        "notes": json.dumps(list(notes)),
+        "previous_sha256": the_map.rows[-1]["content_sha256"] if the_map.rows else "",
+    }
+    if abs(map_spacing - spacing) > 1e-9:
+        notes.append(f"profile resampled from {spacing:g} m to the map's {map_spacing:g} m grid")
+        row["notes"] = json.dumps(list(notes))
+    row["content_sha256"] = _row_hash(row, the_map.salt)
+    return row

@@ -1,0 +1,499 @@
+"""Registration of a run to a line map by the run's own profile (pure arrays, no I/O).
+
+GPS places a run to about a metre (its along-track bias at the instant of
+each sample, plus the delay of the fixes times the speed); the vertical
+profile places it to centimetres where the run and the map share their
+shape. :func:`register_profile` combines the two:
+
+1. Both profiles are band-passed to EN 13848 D1 and D2 (3-70 m by default):
+   long waves carry baseline differences between runs, short ones noise.
+2. A global lag over the whole overlap, searched over +-``max_shift_m``;
+   the peak maximises the profile log-likelihood plus the GPS prior
+   (``-n_eff/2 log(1 - r^2) - lag^2 / (2 gps_sd_m^2)``): the GPS keeps the
+   run from locking onto a wrong peak, the profile gives the precision.
+3. Windowed lags: windows of ``window_m`` every ``step_m``, searched over
+   +-``local_search_m`` around the global lag, sub-sample peak by a
+   parabola, each with its standard error from the curvature of the
+   log-likelihood (``sd^2 = (1 - r^2) / (n_eff r |r''|)``).
+4. A smooth correction: a random walk along the run (variance
+   ``wander_m2_per_m`` per metre, the GPS bias wandering) observed by the
+   accepted window lags, solved as one least-squares problem; its
+   posterior standard deviation is the confidence of the correction.
+5. The run is accepted only if the overlap is long enough and the
+   band-passed correlation after alignment is high for its length
+   (above ``min_correlation`` and above ``significance / sqrt(n_eff)``);
+   otherwise :class:`RegistrationRejected` says why, and nothing is forced.
+
+Sign: the correction ``c(s)`` is added to the run's milepost ``s``; the
+run's sample at GPS milepost ``s`` sits at map milepost ``s + c(s)``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from trackcal.errors import TrackcalError
+from trackcal.model.bands import WavelengthBand, bandpass
+
+__all__ = [
+    "RegistrationOptions",
+    "RegistrationResult",
+    "RegistrationRejected",
+    "register_profile",
+    "bandpass_finite",
+    "correlation_length_m",
+    "warp",
+]
+
+REGISTRATION_BAND = WavelengthBand("D1+D2", 3.0, 70.0)
+
+
+class RegistrationRejected(TrackcalError):
+    """A run that does not match the map (another line, wrong direction, too little overlap, too low a correlation)."""
+
+    def __init__(self, message: str, *, reason: str, correlation: float = float("nan"), overlap_m: float = 0.0):
+        super().__init__(message)
+        self.reason = reason
+        self.correlation = correlation
+        self.overlap_m = overlap_m
+
+
+@dataclass(frozen=True)
+class RegistrationOptions:
+    """Options of :func:`register_profile` (lengths in metres).
+
+    Parameters
+    ----------
+    band
+        Wavelength band compared (default D1+D2, 3-70 m).
+    max_shift_m
+        Largest global lag searched [m] (several times the GPS error).
+    gps_sd_m
+        Standard deviation of the run's GPS position error [m]: the prior.
+    window_m, step_m
+        Length and spacing of the windows of the local lags [m].
+    local_search_m
+        Lags searched around the global lag in each window, first pass [m].
+    refine_search_m
+        Lags searched around the first pass's smooth correction, second pass [m].
+    wander_m2_per_m
+        Variance rate of the random walk of the correction along the run
+        [m^2 per m] (a GPS bias of 1 m rms over 60 s at 15 m/s wanders by
+        about 2e-3 m^2/m).
+    min_overlap_m
+        Shortest overlap accepted [m]; below it the run is rejected.
+    min_correlation
+        Lowest band-passed correlation accepted after alignment.
+    significance
+        The correlation must also exceed ``significance / sqrt(n_eff)``,
+        ``n_eff`` the number of independent samples in the overlap.
+    min_window_correlation
+        Windows whose peak correlation is below this are not used.
+    """
+
+    band: WavelengthBand = REGISTRATION_BAND
+    max_shift_m: float = 8.0
+    gps_sd_m: float = 2.0
+    window_m: float = 120.0
+    step_m: float = 30.0
+    local_search_m: float = 4.0
+    refine_search_m: float = 1.0
+    wander_m2_per_m: float = 2e-3
+    min_overlap_m: float = 200.0
+    min_correlation: float = 0.5
+    significance: float = 4.0
+    min_window_correlation: float = 0.4
+
+
+@dataclass
+class RegistrationResult:
+    """What :func:`register_profile` found.
+
+    Attributes
+    ----------
+    milepost_m
+        The run's grid (as given) [m].
+    correction_m
+        Position correction on that grid [m] (add to the milepost); NaN
+        where the run has no profile.
+    correction_sd_m
+        Its posterior standard deviation [m].
+    global_lag_m
+        Single lag over the whole overlap [m].
+    window_centre_m, window_lag_m, window_sd_m, window_correlation
+        The windows (on the run's GPS mileposts): lag [m], its standard
+        error [m], peak correlation; ``window_used`` says which entered.
+    correlation_before, correlation
+        Band-passed correlation with the map on GPS positions and after the
+        correction.
+    overlap_m
+        Length of the overlap [m].
+    effective_samples
+        Independent samples in the overlap (overlap / correlation length).
+    elapsed_s
+        Wall time [s].
+    """
+
+    milepost_m: np.ndarray
+    correction_m: np.ndarray
+    correction_sd_m: np.ndarray
+    global_lag_m: float
+    window_centre_m: np.ndarray
+    window_lag_m: np.ndarray
+    window_sd_m: np.ndarray
+    window_correlation: np.ndarray
+    window_used: np.ndarray
+    correlation_before: float
+    correlation: float
+    overlap_m: float
+    effective_samples: float
+    elapsed_s: float
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def correction_rms_m(self) -> float:
+        """RMS of the correction along the run [m]."""
+        finite = np.isfinite(self.correction_m)
+        return float(np.sqrt(np.mean(self.correction_m[finite] ** 2))) if finite.any() else float("nan")
+
+
+def _blocks(finite: np.ndarray) -> list[tuple[int, int]]:
+    padded = np.concatenate([[False], finite, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return list(zip(edges[::2], edges[1::2]))
+
+
+def bandpass_finite(values: np.ndarray, spacing_m: float, band: WavelengthBand = REGISTRATION_BAND) -> np.ndarray:
+    """Band-pass each contiguous finite stretch of ``values``; stretches shorter than the band's longest wavelength become NaN."""
+    values = np.asarray(values, dtype=float)
+    out = np.full(values.shape, np.nan)
+    shortest = int(np.ceil(band.longest_m / spacing_m))
+    for start, stop in _blocks(np.isfinite(values)):
+        if stop - start >= shortest:
+            out[start:stop] = bandpass(values[start:stop], spacing_m, band)
+    return out
+
+
+def correlation_length_m(values: np.ndarray, spacing_m: float) -> float:
+    """Integral of the squared autocorrelation [m]: overlap / this = independent samples of a correlation."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size < 8:
+        return float("nan")
+    v = v - v.mean()
+    n = v.size
+    spectrum = np.fft.rfft(v, 2 * n)
+    autocorrelation = np.fft.irfft(np.abs(spectrum) ** 2)[:n]
+    rho = autocorrelation / autocorrelation[0]
+    cut = min(n, int(200.0 / spacing_m))
+    return float(spacing_m * (1.0 + 2.0 * np.sum(rho[1:cut] ** 2)))
+
+
+def warp(milepost_m: np.ndarray, values: np.ndarray, correction_m: np.ndarray, grid_m: np.ndarray) -> np.ndarray:
+    """Values of a run placed at ``milepost + correction``, sampled on ``grid_m`` (NaN outside)."""
+    position = np.asarray(milepost_m, float) + np.asarray(correction_m, float)
+    v = np.asarray(values, float)
+    keep = np.isfinite(position) & np.isfinite(v)
+    if keep.sum() < 2:
+        return np.full(np.shape(grid_m), np.nan)
+    position, v = position[keep], v[keep]
+    order = np.argsort(position, kind="stable")
+    position, v = position[order], v[order]
+    out = np.interp(grid_m, position, v, left=np.nan, right=np.nan)
+    # holes in the run stay holes: a grid point whose neighbours are far apart gets NaN
+    index = np.clip(np.searchsorted(position, grid_m), 1, position.size - 1)
+    gap = position[index] - position[index - 1]
+    spacing = np.median(np.diff(position)) if position.size > 2 else 1.0
+    out[gap > 4 * spacing] = np.nan
+    return out
+
+
+def _correlations(run: list[np.ndarray], ref: list[np.ndarray], lo: int, hi: int, lags: np.ndarray) -> np.ndarray:
+    """Normalised correlation, both rails pooled, of run[i - lag] with ref[i] for i in [lo, hi) (NaN ignored)."""
+    scores = np.full(lags.size, np.nan)
+    for k, lag in enumerate(lags):
+        numerator = energy_a = energy_b = 0.0
+        for a_full, b_full in zip(run, ref):
+            a = a_full[lo - lag : hi - lag]
+            b = b_full[lo:hi]
+            keep = np.isfinite(a) & np.isfinite(b)
+            if keep.sum() < 16:
+                continue
+            a = a[keep] - a[keep].mean()
+            b = b[keep] - b[keep].mean()
+            numerator += float(a @ b)
+            energy_a += float(a @ a)
+            energy_b += float(b @ b)
+        if energy_a > 0 and energy_b > 0:
+            scores[k] = numerator / np.sqrt(energy_a * energy_b)
+    return scores
+
+
+def _peak(scores: np.ndarray, lags_m: np.ndarray, n_eff: float, prior_centre_m: float, prior_sd_m: float) -> tuple[float, float, float]:
+    """Lag of the posterior peak (sub-sample), its standard error and the correlation there."""
+    r = np.clip(np.nan_to_num(scores, nan=-1.0), -0.999999, 0.999999)
+    log_likelihood = -0.5 * n_eff * np.log1p(-np.maximum(r, 0.0) ** 2)
+    posterior = log_likelihood - 0.5 * ((lags_m - prior_centre_m) / prior_sd_m) ** 2
+    best = int(np.argmax(posterior))
+    spacing = float(lags_m[1] - lags_m[0]) if lags_m.size > 1 else 1.0
+    if best == 0 or best == lags_m.size - 1:
+        return float(lags_m[best]), float("inf"), float(r[best])
+    left, centre, right = r[best - 1 : best + 2]
+    curvature = (left - 2 * centre + right) / spacing**2
+    fraction = 0.0
+    if curvature < 0:
+        fraction = float(np.clip(0.5 * (left - right) / (left - 2 * centre + right), -0.5, 0.5))
+    peak_r = float(centre - 0.125 * (left - right) ** 2 / (left - 2 * centre + right)) if curvature < 0 else float(centre)
+    peak_r = float(np.clip(peak_r, -0.999999, 0.999999))
+    if curvature >= 0 or peak_r <= 0:
+        return float(lags_m[best] + fraction * spacing), float("inf"), peak_r
+    sd = float(np.sqrt((1.0 - peak_r**2) / (n_eff * peak_r * abs(curvature))))
+    return float(lags_m[best] + fraction * spacing), sd, peak_r
+
+
+def _smooth_correction(
+    centres: np.ndarray, lags: np.ndarray, sds: np.ndarray, knots: np.ndarray, prior_m: float, prior_sd_m: float, wander: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Random-walk correction on ``knots`` observed by window lags: posterior mean and sd at the knots."""
+    n = knots.size
+    precision = np.zeros((n, n))
+    rhs = np.zeros(n)
+    # the GPS prior on the level of the correction, spread over the run
+    precision[np.diag_indices(n)] += 1.0 / (prior_sd_m**2 * n)
+    rhs += prior_m / (prior_sd_m**2 * n)
+    for i in range(n - 1):
+        weight = 1.0 / (wander * max(knots[i + 1] - knots[i], 1e-6))
+        precision[i, i] += weight
+        precision[i + 1, i + 1] += weight
+        precision[i, i + 1] -= weight
+        precision[i + 1, i] -= weight
+    for centre, lag, sd in zip(centres, lags, sds):
+        j = int(np.clip(np.searchsorted(knots, centre) - 1, 0, max(n - 2, 0)))
+        if n == 1:
+            row = np.array([1.0])
+            cols = [0]
+        else:
+            t = float(np.clip((centre - knots[j]) / (knots[j + 1] - knots[j]), 0.0, 1.0))
+            row = np.array([1.0 - t, t])
+            cols = [j, j + 1]
+        w = 1.0 / sd**2
+        for a, ca in zip(row, cols):
+            rhs[ca] += w * a * lag
+            for b, cb in zip(row, cols):
+                precision[ca, cb] += w * a * b
+    covariance = np.linalg.inv(precision)
+    mean = covariance @ rhs
+    return mean, np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+
+
+def register_profile(
+    milepost_m: np.ndarray,
+    run_z_mm: dict[str, np.ndarray],
+    map_milepost_m: np.ndarray,
+    map_z_mm: dict[str, np.ndarray],
+    options: RegistrationOptions | None = None,
+) -> RegistrationResult:
+    """Align a run's profile to the map's; see the module notes for the method.
+
+    Parameters
+    ----------
+    milepost_m
+        The run's uniform grid on its GPS mileposts [m], increasing.
+    run_z_mm
+        ``rail -> z`` on that grid [mm] (NaN where the run has no profile).
+    map_milepost_m
+        The map's uniform grid [m], increasing, same spacing or not.
+    map_z_mm
+        ``rail -> z`` of the map (fused) on its grid [mm], NaN where empty.
+    options
+        :class:`RegistrationOptions`.
+
+    Returns
+    -------
+    RegistrationResult
+
+    Raises
+    ------
+    RegistrationRejected
+        Too little overlap, or too low a correlation for its length.
+    """
+    started = time.perf_counter()
+    options = options or RegistrationOptions()
+    s = np.asarray(milepost_m, dtype=float)
+    spacing = float(np.median(np.diff(s)))
+    rails = [rail for rail in run_z_mm if rail in map_z_mm and run_z_mm[rail] is not None and map_z_mm[rail] is not None]
+    if not rails:
+        raise RegistrationRejected("the run and the map have no rail in common", reason="rails")
+    run_band = [bandpass_finite(np.asarray(run_z_mm[rail], float), spacing, options.band) for rail in rails]
+    # the map on the run's grid, extended by the largest lag so that every lag reads real map values
+    pad = int(np.ceil((options.max_shift_m + options.local_search_m) / spacing)) + 2
+    extended = s[0] + spacing * np.arange(-pad, s.size + pad)
+    map_spacing = float(np.median(np.diff(map_milepost_m)))
+    ref_band = []
+    for rail in rails:
+        filtered = bandpass_finite(np.asarray(map_z_mm[rail], float), map_spacing, options.band)
+        ref_band.append(np.interp(extended, map_milepost_m, filtered, left=np.nan, right=np.nan))
+    # run padded likewise so that index i of run and ref is the same milepost
+    run_padded = [np.concatenate([np.full(pad, np.nan), r, np.full(pad, np.nan)]) for r in run_band]
+    both = np.ones(extended.size, bool)
+    for a, b in zip(run_padded, ref_band):
+        both &= np.isfinite(a) & np.isfinite(b)
+    overlap_m = float(both.sum() * spacing)
+    if overlap_m < options.min_overlap_m:
+        raise RegistrationRejected(
+            f"the run overlaps the map by {overlap_m:.0f} m of band-passed profile, less than the {options.min_overlap_m:.0f} m "
+            "needed to register it",
+            reason="overlap",
+            overlap_m=overlap_m,
+        )
+    inside = np.flatnonzero(both)
+    lo, hi = int(inside[0]), int(inside[-1]) + 1
+    length_m = correlation_length_m(np.concatenate([r[np.isfinite(r)] for r in ref_band]), spacing)
+    n_eff = max(overlap_m / length_m, 4.0)
+
+    # 1. global lag under the GPS prior. A run sample at GPS milepost s sits at s + c: ref[i] ~ run[i - c].
+    max_lag = int(np.ceil(options.max_shift_m / spacing))
+    lags = np.arange(-max_lag, max_lag + 1)
+    scores = _correlations(run_padded, ref_band, lo, hi, lags)
+    correlation_before = float(scores[max_lag]) if np.isfinite(scores[max_lag]) else float("nan")
+    global_lag, _, global_r = _peak(scores, lags * spacing, n_eff, 0.0, options.gps_sd_m)
+
+    # 2. windowed lags, twice: around the global lag (wide), then around the first smooth correction (narrow)
+    half = int(round(0.5 * options.window_m / spacing))
+    stride = max(1, int(round(options.step_m / spacing)))
+    window_n_eff = max(2 * half * spacing / length_m, 2.0)
+    centre_index = np.arange(lo + half, max(hi - half, lo + half + 1), stride)
+    centres_a = extended[centre_index]
+    knots = np.arange(s[0], s[-1] + options.step_m, options.step_m)
+    expected = np.full(centre_index.size, global_lag)
+    search, prior_sd = options.local_search_m, options.local_search_m
+    for attempt in range(2):
+        lags_a = np.empty(centre_index.size)
+        sds_a = np.empty(centre_index.size)
+        r_a = np.empty(centre_index.size)
+        edge = np.zeros(centre_index.size, bool)
+        for j, centre in enumerate(centre_index):
+            middle = int(round(expected[j] / spacing))
+            reach = int(np.ceil(search / spacing))
+            local_lags = np.arange(middle - reach, middle + reach + 1)
+            local_lags = local_lags[np.abs(local_lags) <= pad - 2]
+            window_scores = _correlations(run_padded, ref_band, centre - half, centre + half, local_lags)
+            lags_a[j], sds_a[j], r_a[j] = _peak(window_scores, local_lags * spacing, window_n_eff, expected[j], prior_sd)
+            edge[j] = not np.isfinite(sds_a[j])
+        # overlapping windows are not independent: inflate the standard error by sqrt(window / step)
+        sds_a = np.maximum(sds_a * np.sqrt(max(options.window_m / options.step_m, 1.0)), 0.01)
+        used = ~edge & np.isfinite(sds_a) & (r_a >= options.min_window_correlation)
+        if used.any():
+            mean, sd = _smooth_correction(
+                centres_a[used], lags_a[used], sds_a[used], knots, global_lag, options.gps_sd_m, options.wander_m2_per_m
+            )
+        else:
+            mean, sd = np.full(knots.size, global_lag), np.full(knots.size, options.gps_sd_m)
+        expected = np.interp(centres_a, knots, mean)
+        search, prior_sd = options.refine_search_m, options.refine_search_m
+
+    # 3. the smooth correction on the run's grid
+    finite_run = np.zeros(s.size, bool)
+    for r in run_band:
+        finite_run |= np.isfinite(r)
+    correction = np.interp(s, knots, mean)
+    correction_sd = np.interp(s, knots, sd)
+
+    # 4. quality after the correction
+    after = 0.0
+    energy_a = energy_b = 0.0
+    for r, rail in zip(run_band, rails):
+        moved = warp(s, r, correction, extended[lo:hi])
+        ref = ref_band[rails.index(rail)][lo:hi]
+        keep = np.isfinite(moved) & np.isfinite(ref)
+        if keep.sum() < 16:
+            continue
+        x = moved[keep] - moved[keep].mean()
+        y = ref[keep] - ref[keep].mean()
+        after += float(x @ y)
+        energy_a += float(x @ x)
+        energy_b += float(y @ y)
+    correlation = after / np.sqrt(energy_a * energy_b) if energy_a > 0 and energy_b > 0 else float("nan")
+    threshold = max(options.min_correlation, options.significance / np.sqrt(n_eff))
+    notes = [
+        f"registration: overlap {overlap_m:.0f} m ({n_eff:.0f} independent samples), global lag {global_lag:+.2f} m, "
+        f"{int(used.sum())} of {used.size} windows used, correlation {correlation_before:.3f} on GPS positions, {correlation:.3f} after"
+    ]
+    if not np.isfinite(correlation) or correlation < threshold:
+        raise RegistrationRejected(
+            f"the run does not match the map: band-passed ({options.band.shortest_m:g}-{options.band.longest_m:g} m) correlation "
+            f"{correlation:.2f} after the best alignment over {overlap_m:.0f} m, below the {threshold:.2f} required for that length "
+            "(another line, the other direction of travel undeclared, or a failed recording)",
+            reason="correlation",
+            correlation=float(correlation),
+            overlap_m=overlap_m,
+        )
+    if used.sum() < max(1, 0.5 * used.size):
+        raise RegistrationRejected(
+            f"the run matches the map in only {int(used.sum())} of {used.size} windows of {options.window_m:g} m "
+            f"(correlation {correlation:.2f} overall): too little of it can be placed by its profile",
+            reason="windows",
+            correlation=float(correlation),
+            overlap_m=overlap_m,
+        )
+    correction[~finite_run] = np.nan
+    correction_sd[~finite_run] = np.nan
+    return RegistrationResult(
+        milepost_m=s,
+        correction_m=correction,
+        correction_sd_m=correction_sd,
+        global_lag_m=float(global_lag),
+        window_centre_m=centres_a,
+        window_lag_m=lags_a,
+        window_sd_m=sds_a,
+        window_correlation=r_a,
+        window_used=used,
+        correlation_before=correlation_before,
+        correlation=float(correlation),
+        overlap_m=overlap_m,
+        effective_samples=float(n_eff),
+        elapsed_s=time.perf_counter() - started,
+        notes=notes,
+    )
+
+
+def single_lag(
+    milepost_m: np.ndarray,
+    run_z_mm: dict[str, np.ndarray],
+    reference_milepost_m: np.ndarray,
+    reference_z_mm: dict[str, np.ndarray],
+    *,
+    band: WavelengthBand = WavelengthBand("D1", 3.0, 25.0),
+    max_shift_m: float = 3.0,
+) -> tuple[float, float, float]:
+    """One lag over the whole overlap (e.g. a run against its own short trolley survey): lag [m], its sd [m], peak r.
+
+    Same sign as :func:`register_profile`: the run's sample at ``s`` sits at ``s + lag``.
+    """
+    s = np.asarray(milepost_m, dtype=float)
+    spacing = float(np.median(np.diff(s)))
+    rails = [rail for rail in run_z_mm if rail in reference_z_mm]
+    pad = int(np.ceil(max_shift_m / spacing)) + 2
+    extended = s[0] + spacing * np.arange(-pad, s.size + pad)
+    run_band = [np.concatenate([np.full(pad, np.nan), bandpass_finite(run_z_mm[r], spacing, band), np.full(pad, np.nan)]) for r in rails]
+    ref_spacing = float(np.median(np.diff(reference_milepost_m)))
+    ref_band = [
+        np.interp(extended, reference_milepost_m, bandpass_finite(reference_z_mm[r], ref_spacing, band), left=np.nan, right=np.nan)
+        for r in rails
+    ]
+    both = np.zeros(extended.size, bool)
+    for a, b in zip(run_band, ref_band):
+        both |= np.isfinite(a) & np.isfinite(b)
+    inside = np.flatnonzero(both)
+    if inside.size < 32:
+        return float("nan"), float("inf"), float("nan")
+    lo, hi = int(inside[0]), int(inside[-1]) + 1
+    lags = np.arange(-(pad - 2), pad - 1)
+    scores = _correlations(run_band, ref_band, lo, hi, lags)
+    length = correlation_length_m(np.concatenate([r[np.isfinite(r)] for r in ref_band]), spacing)
+    n_eff = max((hi - lo) * spacing / length, 2.0)
+    lag, sd, r = _peak(scores, lags * spacing, n_eff, 0.0, 10.0 * max_shift_m)
+    return lag, sd, r
