@@ -1,0 +1,280 @@
+"""Positions that hold in service: runs registered to a line map against the same runs on GPS positions only.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_positions.py [--runs N] [--keep DIR]
+
+Against the simulator's truth, on a 1500 m window (38100-39600 m) that does
+not overlap the surveyed stretch: calibrate once (sensor model) on one run
+whose trolley survey covers only 156.5 m (37800-37956.5 m); add that run to a
+new map; process N other runs of the same line and vehicle (other GPS
+biases, 40-70 km/h, no survey) with that parameter file into the map. Per
+run it prints, registered and on GPS positions only, side by side: r and
+RMSE in D1+D2 and r in D1 for both rails, the run's position error, the NRV
+defect location error, the registration time; then the relative position
+error between the runs (rms), and the absolute position error of the fused
+map (from the runs' mean position error, and independently from the lag of
+the fused profile against the truth), against the targets of issue 9.
+
+GPS of every run: 1.2 m white noise, a 0.9 m Gauss-Markov bias over 100 s,
+0.1 s latency (the issue's figures); each run has its own GPS seed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from trackcal.model.bands import EN13848_BANDS, WavelengthBand, bandpass  # noqa: E402
+
+STRETCH_M = (37800.0, 37956.5)
+WINDOW_M = (38100.0, 39600.0)
+D1D2 = WavelengthBand("D1+D2", 3.0, 70.0)
+SPACING_M = 0.25
+GPS = {"noise_m": 1.2, "bias_m": 0.9, "bias_time_constant_s": 100.0, "latency_s": 0.1}
+# (GPS seed, speed factor on the default line's targets, direction) of the runs after the calibration run
+RUNS = [
+    (11, 0.80, "increasing"),
+    (12, 1.00, "decreasing"),
+    (13, 0.90, "increasing"),
+    (14, 1.05, "decreasing"),
+    (15, 0.85, "increasing"),
+    (16, 0.95, "decreasing"),
+    (17, 1.00, "increasing"),
+    (18, 0.82, "decreasing"),
+]
+TARGETS = {"r_d1d2": 0.97, "rmse_d1d2_mm": 0.8, "r_d1": 0.93, "relative_m": 0.25, "absolute_m": 0.5, "defects_m": 1.0, "registration_s": 1.0}
+
+
+def line_document() -> dict:
+    from trackcal.simulate import default_line_config
+
+    with open(default_line_config(), encoding="utf-8") as handle:
+        document = yaml.safe_load(handle)
+    document["gps"].update(GPS)
+    # the survey covers the stretch and 1 m either side (its rows are 0.5 m apart with jitter)
+    document["trolley"]["from_m"], document["trolley"]["to_m"] = STRETCH_M[0] - 1.0, STRETCH_M[1] + 1.0
+    return document
+
+
+def simulate_run(document: dict, gps_seed: int, speed_factor: float, direction: str, *, trolley: bool, name: str):
+    """One run of the line (same track, own GPS errors); see :mod:`trackcal.simulate.campaign` where it exists."""
+    from trackcal.simulate import simulate
+    from trackcal.simulate.config import parse_config
+    from trackcal.simulate.gps import simulate_gps
+    from trackcal.simulate.runner import _height_function
+
+    d = copy.deepcopy(document)
+    d["name"] = name
+    for target in d["speed"]["targets"]:
+        target["speed_kmh"] = float(np.clip(target["speed_kmh"] * speed_factor, 40.0, 70.0))
+    if direction != "increasing":
+        raise NotImplementedError("this simulator drives towards increasing mileposts only")
+    config = parse_config(d)
+    simulation = simulate(config)
+    gps, gps_truth = simulate_gps(config.gps, simulation.motion, simulation.alignment, config.line.crs, _height_function(config),
+                                  np.random.default_rng(gps_seed))
+    simulation.run.gps = gps
+    simulation.gps_truth = gps_truth
+    if not trolley:
+        simulation.run.trolley = None
+    return simulation
+
+
+def band_figures(milepost_m, z_mm, truth_milepost_m, truth_mm):
+    grid = np.arange(WINDOW_M[0], WINDOW_M[1], SPACING_M)
+    estimate = np.interp(grid, milepost_m, z_mm, left=np.nan, right=np.nan)
+    truth = np.interp(grid, truth_milepost_m, truth_mm)
+    if not np.all(np.isfinite(estimate)):
+        return float("nan"), float("nan"), float("nan")
+    out = []
+    for band in (D1D2, EN13848_BANDS["D1"]):
+        a, b = bandpass(estimate, SPACING_M, band), bandpass(truth, SPACING_M, band)
+        out.append((float(np.corrcoef(a, b)[0, 1]), float(np.sqrt(np.mean((a - b) ** 2)))))
+    return out[0][0], out[0][1], out[1][0]
+
+
+def defect_error(found, truth_defects) -> float:
+    from trackcal.validation.agreement import match_defects
+
+    inside = [d for d in found if WINDOW_M[0] <= d.peak_milepost_m <= WINDOW_M[1]]
+    reference = [d for d in truth_defects if WINDOW_M[0] <= d.peak_milepost_m <= WINDOW_M[1]]
+    matching = match_defects(inside, reference, max_distance_m=10.0)
+    distances = [abs(p.distance_m) for p in matching.pairs] if matching.pairs else []
+    return float(np.mean(distances)) if distances else float("nan"), len(matching.pairs), len(reference)
+
+
+def position_error(simulation, processed, correction_grid=None, correction=None):
+    """Error of the sample mileposts against the truth on the window [m], per window grid point."""
+    p = processed.positions.milepost_m
+    a = p.copy()
+    if correction is not None:
+        for _ in range(3):
+            a = p + np.interp(a, correction_grid, np.nan_to_num(correction, nan=0.0))
+    truth = simulation.leading_milepost_m
+    moving = processed.positions.moving
+    order = np.argsort(truth[moving])
+    grid = np.arange(WINDOW_M[0], WINDOW_M[1], 1.0)
+    return np.interp(grid, truth[moving][order], (a - truth)[moving][order])
+
+
+def main(argv: list[str] | None = None) -> int:
+    from trackcal.io.paramfile import load_parameter_set, save_parameters
+    from trackcal.io.run_folder import read_run, write_run
+    from trackcal.linemap.store import add_run
+    from trackcal.model.chain import ChainOptions
+    from trackcal.model.defects import find_defects
+    from trackcal.workflows.calibrate import calibrate_run
+    from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=6, help="runs after the calibration run (default 6, at most 8)")
+    parser.add_argument("--latency", type=float, default=0.0, help="GPS latency assumed in processing [s]")
+    parser.add_argument("--keep", type=Path, default=None, help="keep the runs, parameter file and map in this folder")
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    document = line_document()
+    work = args.keep or Path(tempfile.mkdtemp(prefix="bench-positions-"))
+    work.mkdir(parents=True, exist_ok=True)
+    map_path = work / "map.sqlite"
+    for suffix in ("", "-wal", "-shm"):
+        Path(str(map_path) + suffix).unlink(missing_ok=True)
+
+    # calibration run: 45-55 km/h, trolley on the 156.5 m stretch only
+    calibration_doc = copy.deepcopy(document)
+    for target in calibration_doc["speed"]["targets"]:
+        target["speed_kmh"] = 50.0
+    simulation = simulate_run(calibration_doc, 10, 1.0, "increasing", trolley=True, name="calibration-run")
+    folder = write_run(simulation.run, work / "run-calibration", overwrite=True)
+    calibration_run = read_run(folder, require_trolley=True)
+    calibration = calibrate_run(calibration_run, STRETCH_M, variant="sensor", seed=0, identifiability=False, progress=False,
+                                command="bench_positions", echo=lambda line: None)
+    parameter_file = save_parameters(work / "parameters.yaml", calibration.parameters)
+    parameters = load_parameter_set(parameter_file)
+    options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m), latency_s=args.latency)
+    print(f"calibrated on {STRETCH_M[0]:.1f}-{STRETCH_M[1]:.1f} m ({STRETCH_M[1] - STRETCH_M[0]:.1f} m) in {calibration.wall_time_s:.1f} s")
+
+    truth_m = simulation.track.milepost_m
+    truth = {rail: 1000.0 * simulation.track.geometry(rail) for rail in ("left", "right")}
+    limits = load_nrv_limits()
+    cases = [("calibration", simulation, calibration_run)]
+    for number, (seed, factor, direction) in enumerate(RUNS[: args.runs], start=1):
+        if direction != "increasing":
+            try:
+                sim = simulate_run(document, seed, factor, direction, trolley=False, name=f"run-{number}")
+            except NotImplementedError:
+                direction = "increasing"
+                sim = simulate_run(document, seed, factor, direction, trolley=False, name=f"run-{number}")
+        else:
+            sim = simulate_run(document, seed, factor, direction, trolley=False, name=f"run-{number}")
+        run_folder = write_run(sim.run, work / f"run-{number}", overwrite=True)
+        cases.append((f"run {number} ({direction[:3]})", sim, read_run(run_folder)))
+
+    rows = []
+    errors_registered, errors_gps = [], []
+    for label, sim, run in cases:
+        processed = process_run(run, parameters, options)
+        added = add_run(map_path, processed, run, parameter_file=parameter_file)
+        rows.append((label, sim, run, processed, added))
+    snapshot = added.snapshot
+    grid = snapshot.milepost_m
+    truth_defects = []
+    line_speed = 70.0
+    for rail in ("left", "right"):
+        truth_defects += find_defects(truth_m, truth[rail], rail, limits, line_speed)
+
+    print()
+    header = f"{'run':<16} {'speed km/h':>10} {'':>4} | {'GPS only: r D1+D2 L/R':>22} {'RMSE mm L/R':>12} {'r D1 L/R':>11} {'pos m':>6} {'def m':>6} | " \
+             f"{'registered: r D1+D2 L/R':>24} {'RMSE mm L/R':>12} {'r D1 L/R':>11} {'pos m':>6} {'def m':>6} {'reg s':>6}"
+    print(header)
+    print("-" * len(header))
+    summary = {"gps": [], "registered": []}
+    for label, sim, run, processed, added in rows:
+        record = snapshot.run(added.record.run_id)
+        figures = {}
+        for mode in ("gps", "registered"):
+            rail_figures = []
+            for rail in ("left", "right"):
+                if mode == "gps":
+                    m, z = processed.milepost_m, processed.z_mm[rail]
+                else:
+                    m, z = grid, snapshot.run_profiles[record.run_id][rail]
+                rail_figures.append(band_figures(m, z, truth_m, truth[rail]))
+            if mode == "gps":
+                error = position_error(sim, processed)
+                found = processed.defects
+            else:
+                error = position_error(sim, processed, grid, snapshot.corrections_m[record.run_id])
+                found = [d for d in snapshot.defects if d.run_id == record.run_id]
+            defects, matched, expected = defect_error(found, truth_defects)
+            figures[mode] = (rail_figures, error, defects)
+            summary[mode].append((rail_figures, error, defects))
+        (errors_gps if True else None).append(figures["gps"][1])
+        errors_registered.append(figures["registered"][1])
+        timing = added.registration.elapsed_s if added.registration is not None else float("nan")
+        text = f"{label:<16} {record.speed_min_km_h:4.0f}-{record.speed_max_km_h:<4.0f} {record.status[:4]:>5} |"
+        for mode in ("gps", "registered"):
+            rf, error, defects = figures[mode]
+            text += f" {rf[0][0]:10.3f}/{rf[1][0]:.3f} {rf[0][1]:6.2f}/{rf[1][1]:.2f} {rf[0][2]:5.2f}/{rf[1][2]:.2f} {np.sqrt(np.mean(error ** 2)):6.2f} {defects:6.2f} |"
+        text += f" {timing:5.2f}"
+        print(text)
+
+    def spread(errors):
+        stack = np.vstack(errors)
+        relative = stack - stack.mean(axis=0)
+        return float(np.sqrt(np.mean(relative**2)) * np.sqrt(len(errors) / max(len(errors) - 1, 1))), float(np.sqrt(np.mean(stack.mean(axis=0) ** 2)))
+
+    relative_gps, absolute_gps = spread(errors_gps)
+    relative_reg, absolute_reg = spread(errors_registered)
+    fused_lag = fused_profile_lag(snapshot, truth_m, truth)
+    estimated = np.nanmean(snapshot.fused["left"].absolute_error_m[(grid >= WINDOW_M[0]) & (grid <= WINDOW_M[1])])
+    print()
+    worst = {mode: _worst(summary[mode]) for mode in summary}
+    print(f"{'figure':<58} {'GPS only':>14} {'registered':>14} {'target':>10}")
+    table = [
+        ("r D1+D2, both rails, worst run", f"{worst['gps']['r_d1d2']:.3f}", f"{worst['registered']['r_d1d2']:.3f}", ">= 0.97"),
+        ("RMSE D1+D2 [mm], both rails, worst run", f"{worst['gps']['rmse']:.2f}", f"{worst['registered']['rmse']:.2f}", "<= 0.8"),
+        ("r D1, both rails, worst run", f"{worst['gps']['r_d1']:.3f}", f"{worst['registered']['r_d1']:.3f}", ">= 0.93"),
+        ("relative position error between runs [m rms]", f"{relative_gps:.2f}", f"{relative_reg:.2f}", "<= 0.25"),
+        (f"absolute error of the runs' common frame [m rms], {len(rows)} runs", f"{absolute_gps:.2f}", f"{absolute_reg:.2f}", "<= 0.5"),
+        ("absolute error of the fused profile (lag against truth) [m]", "-", f"{fused_lag:+.2f}", "<= 0.5"),
+        ("absolute error the map estimates for itself [m, mean]", "-", f"{estimated:.2f}", "-"),
+        ("NRV defect location error [m], mean over runs", f"{np.nanmean([s[2] for s in summary['gps']]):.2f}", f"{np.nanmean([s[2] for s in summary['registered']]):.2f}", "<= 1"),
+        ("registration of one run [s], largest", "-", f"{max(r[4].registration.elapsed_s for r in rows if r[4].registration):.2f}", "<= 1"),
+    ]
+    for name, a, b, target in table:
+        print(f"{name:<58} {a:>14} {b:>14} {target:>10}")
+    print(f"\nframe: {snapshot.frame}")
+    print(f"wall time {time.perf_counter() - started:.1f} s; work folder {work if args.keep else '(temporary)'}")
+    return 0
+
+
+def _worst(entries):
+    r = min(min(rf[0][0], rf[1][0]) for rf, _, _ in entries)
+    rmse = max(max(rf[0][1], rf[1][1]) for rf, _, _ in entries)
+    r1 = min(min(rf[0][2], rf[1][2]) for rf, _, _ in entries)
+    return {"r_d1d2": r, "rmse": rmse, "r_d1": r1}
+
+
+def fused_profile_lag(snapshot, truth_m, truth) -> float:
+    from trackcal.positioning.registration import single_lag
+
+    grid = snapshot.milepost_m
+    inside = (grid >= WINDOW_M[0]) & (grid <= WINDOW_M[1])
+    fused = {rail: snapshot.fused[rail].z_mm[inside] for rail in ("left", "right")}
+    reference = {rail: truth[rail] for rail in ("left", "right")}
+    lag, _, _ = single_lag(grid[inside], fused, truth_m, reference, band=D1D2, max_shift_m=5.0)
+    return lag
+
+
+if __name__ == "__main__":
+    sys.exit(main())
