@@ -1,4 +1,8 @@
-"""``trackcal process RUN [--params FILE] --out DIR``: profiles, defects and a processing log."""
+"""``trackcal process RUN [--params FILE] [--map MAP] --out DIR``: profiles, defects and a processing log.
+
+With ``--map`` the run is registered to the line map MAP (created if absent)
+and added to it, and DIR holds the registered run (the map's frame).
+"""
 
 from __future__ import annotations
 
@@ -22,6 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--params", type=Path, default=None, metavar="FILE",
                         help="parameter file (calibrated, or a shipped set); default: the paper's Table 2 and Table 3")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
+                        help="line map (SQLite file, created if absent): register the run to it, add it, write the registered run")
     parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s] (default 0)")
     parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
                         help="distance from the GPS antenna forward to the leading axle [m] (default 0: antenna above it)")
@@ -47,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
         line_speed_km_per_h=args.line_speed,
     )
     result = process_run(run_data, parameters, options)
+    if args.map is not None:
+        return _into_map(args, run_data, result)
     paths = write_outputs(result, run_data, args.out)
     counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in ("left", "right")}
     print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
@@ -55,5 +63,20 @@ def run(args: argparse.Namespace) -> int:
     for note in result.notes:
         if note.lower().startswith(("warning", "no ", "missing")):
             print(f"note: {note}")
+    print(f"wrote {paths['profile']}, {paths['defects']}, {paths['log_text']}")
+    return 0
+
+
+def _into_map(args: argparse.Namespace, run_data, result) -> int:
+    from trackcal.linemap.store import add_run
+    from trackcal.workflows.linemap import write_registered_outputs
+
+    added = add_run(args.map, result, run_data, parameter_file=args.params)
+    paths = write_registered_outputs(added, result, run_data, args.out)
+    record = added.record
+    quality = f"correlation {record.correlation:.3f}" if record.status == "registered" or added.registration else "entered on its own positions"
+    print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
+    print(f"added to {args.map} as {record.run_id} ({record.status}, {quality}, correction {record.correction_rms_m:.2f} m rms); "
+          f"the map holds {len(added.snapshot.runs)} runs")
     print(f"wrote {paths['profile']}, {paths['defects']}, {paths['log_text']}")
     return 0

@@ -364,9 +364,14 @@ def register_profile(
     # 2. windowed lags, twice: around the global lag (wide), then around the first smooth correction (narrow)
     half = int(round(0.5 * options.window_m / spacing))
     stride = max(1, int(round(options.step_m / spacing)))
-    window_n_eff = max(2 * half * spacing / length_m, 2.0)
-    centre_index = np.arange(lo + half, max(hi - half, lo + half + 1), stride)
-    centres_a = extended[centre_index]
+    # windows every step; those at the ends are cut to the overlap (shorter) so that the ends are observed too
+    quarter = max(half // 2, 1)
+    centre_index = np.arange(lo + quarter, max(hi - quarter, lo + quarter + 1), stride)
+    if centre_index[-1] < hi - quarter - stride // 2:
+        centre_index = np.append(centre_index, hi - quarter)
+    window_lo = np.maximum(centre_index - half, lo)
+    window_hi = np.minimum(centre_index + half, hi)
+    centres_a = extended[((window_lo + window_hi) // 2)]
     knots = np.arange(s[0], s[-1] + options.step_m, options.step_m)
     expected = np.full(centre_index.size, global_lag)
     search, prior_sd = options.local_search_m, options.local_search_m
@@ -375,16 +380,17 @@ def register_profile(
         sds_a = np.empty(centre_index.size)
         r_a = np.empty(centre_index.size)
         edge = np.zeros(centre_index.size, bool)
-        for j, centre in enumerate(centre_index):
+        for j in range(centre_index.size):
+            window_n_eff = max((window_hi[j] - window_lo[j]) * spacing / length_m, 2.0)
             middle = int(round(expected[j] / spacing))
             reach = int(np.ceil(search / spacing))
             local_lags = np.arange(middle - reach, middle + reach + 1)
             local_lags = local_lags[np.abs(local_lags) <= pad - 2]
-            window_scores = _correlations(run_padded, ref_band, centre - half, centre + half, local_lags)
+            window_scores = _correlations(run_padded, ref_band, int(window_lo[j]), int(window_hi[j]), local_lags)
             lags_a[j], sds_a[j], r_a[j] = _peak(window_scores, local_lags * spacing, window_n_eff, expected[j], prior_sd)
             edge[j] = not np.isfinite(sds_a[j])
         # overlapping windows are not independent: inflate the standard error by sqrt(window / step)
-        sds_a = np.maximum(sds_a * np.sqrt(max(options.window_m / options.step_m, 1.0)), 0.01)
+        sds_a = np.maximum(sds_a * np.sqrt(np.maximum((window_hi - window_lo) * spacing / options.step_m, 1.0)), 0.01)
         used = ~edge & np.isfinite(sds_a) & (r_a >= options.min_window_correlation)
         if used.any():
             mean, sd = _smooth_correction(

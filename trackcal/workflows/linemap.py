@@ -1,0 +1,245 @@
+"""Line-map workflows: a processed run into a map, and what the map commands write (show, export, trend).
+
+The store is :mod:`trackcal.linemap.store`; these functions bind it to
+processing results and to the output files of the run format
+(``profile.csv``, ``defects.csv``), always written all or nothing.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from trackcal import __version__
+from trackcal.io.atomic import atomic_output_dir
+from trackcal.io.run_folder import write_defects_csv, write_profile_csv
+from trackcal.linemap.snapshot import MapSnapshot
+
+__all__ = [
+    "write_registered_outputs",
+    "export_map",
+    "map_summary",
+    "trend_table",
+    "write_trend",
+    "registered_profile",
+]
+
+RAILS = ("left", "right")
+
+
+def registered_profile(snapshot: MapSnapshot, run_id: str) -> tuple[np.ndarray, dict[str, np.ndarray | None]]:
+    """A run's profile in the map's absolute frame, cropped to where it has values."""
+    grid = snapshot.milepost_m
+    profiles = snapshot.run_profiles[run_id]
+    covered = np.zeros(grid.size, bool)
+    for values in profiles.values():
+        covered |= np.isfinite(values)
+    index = np.flatnonzero(covered)
+    window = slice(int(index[0]), int(index[-1]) + 1) if index.size else slice(0, 0)
+    return grid[window], {rail: (profiles[rail][window] if rail in profiles else None) for rail in RAILS}
+
+
+def _provenance(snapshot: MapSnapshot, what: str) -> dict[str, Any]:
+    return {
+        "trackcal_version": __version__,
+        "made_by": what,
+        "map": snapshot.path,
+        "line": snapshot.line,
+        "runs": [record.run_id for record in snapshot.runs],
+        "frame": {k: (v if not isinstance(v, float) or np.isfinite(v) else None) for k, v in snapshot.frame.items()},
+    }
+
+
+def write_registered_outputs(added, processed, run, out_dir: str | Path) -> dict[str, Path]:
+    """DIR/profile.csv and DIR/defects.csv of the registered run (absolute frame of the map) and its processing log."""
+    from trackcal.workflows.process import _log_text
+
+    snapshot = added.snapshot
+    run_id = added.record.run_id
+    milepost, z = registered_profile(snapshot, run_id)
+    defects = [d for d in snapshot.defects if d.run_id == run_id]
+    log = processed.log(run)
+    registration = added.registration
+    log["line_map"] = {
+        "map": snapshot.path,
+        "run_id": run_id,
+        "status": added.record.status,
+        "correlation": None if registration is None else registration.correlation,
+        "correlation_on_gps_positions": None if registration is None else registration.correlation_before,
+        "global_lag_m": None if registration is None else registration.global_lag_m,
+        "correction_rms_m": added.record.correction_rms_m,
+        "registration_s": None if registration is None else registration.elapsed_s,
+        "frame": _provenance(snapshot, "trackcal process --map")["frame"],
+        "notes": list(added.notes),
+    }
+    log["notes"] = list(log["notes"]) + [f"line map: {note}" for note in added.notes] + [
+        f"line map: profile and defects in the map's absolute frame ({snapshot.frame.get('anchor')}), run {run_id}, status {added.record.status}"
+    ]
+    names = {"profile": "profile.csv", "defects": "defects.csv", "log_json": "processing-log.json", "log_text": "processing-log.txt"}
+    out_dir = Path(out_dir)
+    with atomic_output_dir(out_dir) as staging:
+        write_profile_csv(staging / names["profile"], milepost, z["left"], z["right"])
+        write_defects_csv(staging / names["defects"], defects)
+        (staging / names["log_json"]).write_text(json.dumps(log, indent=2, default=_json_default) + "\n", encoding="utf-8")
+        (staging / names["log_text"]).write_text(_log_text(log), encoding="utf-8")
+    return {key: out_dir / name for key, name in names.items()}
+
+
+def _json_default(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def export_map(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
+    """The fused profile (profile.csv), its defects (defects.csv), its uncertainty (fused-uncertainty.csv) and provenance."""
+    grid = snapshot.milepost_m
+    covered = np.zeros(grid.size, bool)
+    for rail in RAILS:
+        if rail in snapshot.fused:
+            covered |= np.isfinite(snapshot.fused[rail].z_mm)
+    if not covered.any():
+        from trackcal.errors import InputError
+
+        raise InputError(snapshot.path or "map", "the map holds no run: nothing to export")
+    index = np.flatnonzero(covered)
+    window = slice(int(index[0]), int(index[-1]) + 1)
+    out_dir = Path(out_dir)
+    names = {"profile": "profile.csv", "defects": "defects.csv", "uncertainty": "fused-uncertainty.csv", "provenance": "provenance.json"}
+    with atomic_output_dir(out_dir) as staging:
+        write_profile_csv(staging / names["profile"], grid[window], snapshot.fused["left"].z_mm[window], snapshot.fused["right"].z_mm[window])
+        write_defects_csv(staging / names["defects"], [d for d in snapshot.defects if d.run_id is None])
+        columns = ["milepost_m"]
+        values = [grid[window]]
+        for rail in RAILS:
+            fused = snapshot.fused[rail]
+            columns += [f"sd_{rail}_mm", f"n_runs_{rail}", f"absolute_error_{rail}_m"]
+            values += [fused.sd_mm[window], fused.n_runs[window], fused.absolute_error_m[window]]
+        lines = [",".join(columns)]
+        for row in zip(*values):
+            lines.append(",".join(_cell(v) for v in row))
+        (staging / names["uncertainty"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        provenance = _provenance(snapshot, "trackcal map export")
+        provenance["outliers"] = [o.__dict__ for o in snapshot.outliers]
+        (staging / names["provenance"]).write_text(json.dumps(provenance, indent=2, default=_json_default) + "\n", encoding="utf-8")
+    return {key: out_dir / name for key, name in names.items()}
+
+
+def _cell(value) -> str:
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    value = float(value)
+    return "NaN" if not np.isfinite(value) else f"{value:.6g}"
+
+
+def map_summary(snapshot: MapSnapshot) -> str:
+    """What ``trackcal map show`` prints: the runs, coverage, registration quality and the frame."""
+    lines = [f"line map {snapshot.path}", f"line: {snapshot.line}", f"runs: {len(snapshot.runs)}"]
+    if not snapshot.runs:
+        return "\n".join(lines) + "\n"
+    grid = snapshot.milepost_m
+    lines.append(
+        f"{'run':<40} {'started (UTC)':<21} {'dir':<4} {'km/h':>9} {'from m':>9} {'to m':>9} {'status':<10} {'r':>6} {'corr rms m':>10}"
+    )
+    for record in snapshot.runs:
+        lines.append(
+            f"{record.run_id[:40]:<40} {record.started_utc or '-':<21} {record.direction[:3]:<4} "
+            f"{record.speed_min_km_h:4.0f}-{record.speed_max_km_h:<4.0f} {record.milepost_start_m:9.1f} {record.milepost_end_m:9.1f} "
+            f"{record.status:<10} {record.correlation:6.3f} {record.correction_rms_m:10.2f}"
+        )
+    for rail in RAILS:
+        fused = snapshot.fused.get(rail)
+        if fused is None:
+            continue
+        covered = fused.n_runs > 0
+        if covered.any():
+            lines.append(
+                f"coverage, {rail} rail: {grid[covered][0]:.1f}-{grid[covered][-1]:.1f} m, runs per point "
+                f"{int(fused.n_runs[covered].min())}-{int(fused.n_runs[covered].max())} (median {np.median(fused.n_runs[covered]):.0f}); "
+                f"fused uncertainty median {np.nanmedian(fused.sd_mm[covered]):.2f} mm; "
+                f"absolute position error median {np.nanmedian(fused.absolute_error_m[covered]):.2f} m"
+            )
+    frame = snapshot.frame
+    lines.append(f"frame: {frame.get('anchor')}; GPS runs {frame.get('gps_runs')}, GPS error {frame.get('gps_sd_m', float('nan')):.2f} m "
+                 f"({frame.get('gps_sd_source')}); absolute error rms {frame.get('absolute_error_rms_m', float('nan')):.2f} m")
+    fused_defects = [d for d in snapshot.defects if d.run_id is None]
+    lines.append(f"NRV defects of the fused profile: {len(fused_defects)}; new in the latest run covering them: "
+                 f"{sum(1 for t in snapshot.defect_tracks if t.new and len(snapshot.runs) > 1)}")
+    if snapshot.outliers:
+        lines.append(f"outlier stretches left out of the fused profile: {len(snapshot.outliers)}")
+    return "\n".join(lines) + "\n"
+
+
+def trend_table(snapshot: MapSnapshot) -> list[dict[str, Any]]:
+    """Per rail and 200 m segment: the D1 standard deviation of every run and its trend (least squares over time)."""
+    import datetime as dt
+
+    order = {record.run_id: index for index, record in enumerate(snapshot.runs)}
+    dates = {}
+    for record in snapshot.runs:
+        if record.started_utc:
+            try:
+                dates[record.run_id] = dt.datetime.fromisoformat(record.started_utc.replace("Z", "+00:00")).timestamp() / (365.25 * 86400)
+            except ValueError:
+                pass
+    use_dates = len(dates) == len(snapshot.runs)
+    rows = []
+    keys = sorted({(t.rail, t.segment_start_m, t.segment_end_m) for t in snapshot.trend})
+    for rail, start, end in keys:
+        entries = [t for t in snapshot.trend if (t.rail, t.segment_start_m, t.segment_end_m) == (rail, start, end)]
+        entries.sort(key=lambda t: order[t.run_id])
+        x = np.array([dates[t.run_id] if use_dates else order[t.run_id] for t in entries], float)
+        y = np.array([t.sd_mm for t in entries])
+        slope = float(np.polyfit(x, y, 1)[0]) if len(entries) >= 2 and np.ptp(x) > 0 else float("nan")
+        row = {"rail": rail, "segment_start_m": start, "segment_end_m": end, "runs": len(entries),
+               "sd_mean_mm": float(np.mean(y)), "sd_first_mm": float(y[0]), "sd_last_mm": float(y[-1]),
+               "trend_mm_per_year" if use_dates else "trend_mm_per_run": slope}
+        row["sd_by_run_mm"] = {t.run_id: t.sd_mm for t in entries}
+        rows.append(row)
+    return rows
+
+
+def write_trend(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
+    """trend.csv (segment x run), trend-summary.csv (per segment: trend), defect-growth.csv and the figures."""
+    from trackcal.report import linemap_figures as figures
+
+    rows = trend_table(snapshot)
+    run_ids = [record.run_id for record in snapshot.runs]
+    out_dir = Path(out_dir)
+    names = {
+        "trend": "trend.csv", "summary": "trend-summary.csv", "defects": "defect-growth.csv", "provenance": "provenance.json",
+        "figure_trend": "trend-per-200m.png", "figure_corrections": "corrections.png", "figure_overlay": "runs-registered.png",
+    }
+    with atomic_output_dir(out_dir) as staging:
+        lines = ["run_id,started_utc,rail,segment_start_m,segment_end_m,sd_d1_mm"]
+        for t in snapshot.trend:
+            lines.append(f"{t.run_id},{t.started_utc or ''},{t.rail},{t.segment_start_m:.1f},{t.segment_end_m:.1f},{t.sd_mm:.4f}")
+        (staging / names["trend"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        trend_key = "trend_mm_per_year" if rows and "trend_mm_per_year" in rows[0] else "trend_mm_per_run"
+        lines = [f"rail,segment_start_m,segment_end_m,runs,sd_first_mm,sd_last_mm,sd_mean_mm,{trend_key}"]
+        for row in rows:
+            lines.append(
+                f"{row['rail']},{row['segment_start_m']:.1f},{row['segment_end_m']:.1f},{row['runs']},{row['sd_first_mm']:.4f},"
+                f"{row['sd_last_mm']:.4f},{row['sd_mean_mm']:.4f},{_cell(row[trend_key])}"
+            )
+        (staging / names["summary"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        lines = ["rail,kind,peak_milepost_m,first_run_id,new,runs_showing," + ",".join(f"value_mm[{r}]" for r in run_ids)]
+        for track in snapshot.defect_tracks:
+            values = dict(track.values_mm)
+            lines.append(
+                f"{track.rail},{track.kind},{track.peak_milepost_m:.2f},{track.first_run_id},{str(track.new).lower()},{len(values)},"
+                + ",".join(_cell(values[r]) if r in values else "" for r in run_ids)
+            )
+        (staging / names["defects"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        (staging / names["provenance"]).write_text(
+            json.dumps(_provenance(snapshot, "trackcal map trend"), indent=2, default=_json_default) + "\n", encoding="utf-8"
+        )
+        for key, plot in (("figure_trend", figures.plot_trend), ("figure_corrections", figures.plot_corrections),
+                          ("figure_overlay", figures.plot_registered_runs)):
+            figure = plot(snapshot)
+            figure.savefig(staging / names[key], dpi=110)
+            figures.close(figure)
+    return {key: out_dir / name for key, name in names.items()}
