@@ -51,8 +51,10 @@ __all__ = [
 RAILS = ("left", "right")
 ANCHOR_DECORRELATION_M = 800.0
 FRAME_SMOOTHING_M = 100.0
-OUTLIER_FLOOR_MM = 1.5
+OUTLIER_FLOOR_MM = 2.0
 OUTLIER_MADS = 5.0
+OUTLIER_MIN_RUNS = 4
+OUTLIER_MARGIN_M = 2.0
 DEFAULT_RUN_NOISE_MM = 1.0
 
 
@@ -102,11 +104,12 @@ def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = REGIS
     """Precision-weighted mean of the runs per rail, outliers rejected.
 
     Outliers are judged on the band-passed profiles (long waves differ
-    between runs by their baselines, not by the track): where three or more
-    runs cover a point, a run further than ``max(5 MAD, 1.5 mm)`` from the
-    median there is left out of that point. Each run's noise is the RMS of
-    its band-passed distance to that median (1 mm where fewer than three
-    runs overlap); its weight is one over its square.
+    between runs by their baselines, not by the track): where four or more
+    runs cover a point, a run further than ``max(5 MAD, 2 mm)`` from the
+    median there is left out of that point and 2 m either side. Each run's noise is the RMS of
+    its distance to the mean of the other runs (corrected for their number;
+    1 mm where fewer than two others overlap); its weight is one over its
+    square, and the per-point uncertainty is ``1 / sqrt(sum of weights)``.
     """
     spacing = float(grid_m[1] - grid_m[0])
     out_z, out_sd, out_n, noise = {}, {}, {}, {}
@@ -127,16 +130,31 @@ def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = REGIS
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                median = np.nanmedian(np.where(count >= 3, banded, np.nan), axis=0) if np.any(count >= 3) else np.full(grid_m.size, np.nan)
-                mad = 1.4826 * np.nanmedian(np.abs(banded - median), axis=0) if np.any(count >= 3) else np.full(grid_m.size, np.nan)
+                enough = count >= OUTLIER_MIN_RUNS
+                median = np.nanmedian(np.where(enough, banded, np.nan), axis=0) if enough.any() else np.full(grid_m.size, np.nan)
+                mad = 1.4826 * np.nanmedian(np.abs(banded - median), axis=0) if enough.any() else np.full(grid_m.size, np.nan)
         limit = np.maximum(OUTLIER_MADS * np.nan_to_num(mad, nan=np.inf), OUTLIER_FLOOR_MM)
         deviation = np.abs(banded - median)
-        outlier = np.isfinite(deviation) & (deviation > limit) & (count >= 3)
+        outlier = np.isfinite(deviation) & (deviation > limit) & (count >= OUTLIER_MIN_RUNS)
+        # a stretch, not single points: grow each flagged point by OUTLIER_MARGIN_M either side
+        margin = max(1, int(round(OUTLIER_MARGIN_M / spacing)))
+        grown = np.array([np.convolve(row.astype(float), np.ones(2 * margin + 1), mode="same") > 0 for row in outlier]).reshape(outlier.shape)
+        outlier = grown & np.isfinite(stack)
         rail_noise = {}
         weights = []
+        # each run's noise from its distance to the mean of the others (full band: baselines are uncertainty too)
+        clean = np.where(outlier, np.nan, stack)
+        finite = np.isfinite(clean)
+        total_sum = np.nansum(clean, axis=0)
+        total_count = finite.sum(axis=0)
         for row, run in enumerate(members):
-            close = np.isfinite(deviation[row]) & ~outlier[row]
-            sigma = float(np.sqrt(np.mean(deviation[row][close] ** 2))) if close.sum() > 100 else DEFAULT_RUN_NOISE_MM
+            others = total_count - finite[row]
+            usable = finite[row] & (others >= 2)
+            sigma = DEFAULT_RUN_NOISE_MM
+            if usable.sum() > 100:
+                leave_one_out = (total_sum[usable] - clean[row][usable]) / others[usable]
+                # var(z_i - mean of m others) = sigma^2 (1 + 1/m) for runs of equal noise
+                sigma = float(np.sqrt(np.mean((clean[row][usable] - leave_one_out) ** 2 / (1.0 + 1.0 / others[usable]))))
             sigma = max(sigma, 0.05)
             rail_noise[run.run_id] = sigma
             weights.append(1.0 / sigma**2)

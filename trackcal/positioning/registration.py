@@ -11,10 +11,12 @@ shape. :func:`register_profile` combines the two:
    the peak maximises the profile log-likelihood plus the GPS prior
    (``-n_eff/2 log(1 - r^2) - lag^2 / (2 gps_sd_m^2)``): the GPS keeps the
    run from locking onto a wrong peak, the profile gives the precision.
-3. Windowed lags: windows of ``window_m`` every ``step_m``, searched over
-   +-``local_search_m`` around the global lag, sub-sample peak by a
-   parabola, each with its standard error from the curvature of the
-   log-likelihood (``sd^2 = (1 - r^2) / (n_eff r |r''|)``).
+3. Windowed lags, in two passes: windows of ``window_m`` every ``step_m``
+   (cut to the overlap at the ends), searched over +-``local_search_m``
+   around the global lag, then over +-``refine_search_m`` around the first
+   pass's smooth correction; sub-sample peak by a parabola, each with its
+   standard error from the curvature of the log-likelihood
+   (``sd^2 = (1 - r^2) / (n_eff r |r''|)``).
 4. A smooth correction: a random walk along the run (variance
    ``wander_m2_per_m`` per metre, the GPS bias wandering) observed by the
    accepted window lags, solved as one least-squares problem; its
