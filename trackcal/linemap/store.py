@@ -643,7 +643,7 @@ def _check_geometry(the_map: _Map, run_track: tuple[int, np.ndarray, np.ndarray]
             raise RegistrationRejected(
                 f"{run_label}: its GPS track lies on the line of map {path} but {np.median(milepost_difference):.0f} m (median) "
                 "from the map's mileposts there: the run probably travels the other way without saying so "
-                "(set reference.travel in run.yaml) or its reference point is wrong",
+                "(set reference.travel in run.yaml), or its reference point is wrong or too far from the run to anchor it",
                 reason="direction",
             )
     elif overlap.mean() > 0.2:
