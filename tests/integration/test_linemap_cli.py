@@ -115,3 +115,12 @@ def test_a_run_of_another_line_is_rejected(tmp_path, capsys):
     assert main(["process", str(folder), "--map", str(line_map), "--out", str(tmp_path / "out")]) == 2
     assert "does not match the map" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_validation_report_with_a_map(tmp_path, capsys):
+    line_map = tmp_path / "line.map"
+    assert main(["process", str(RUN), "--map", str(line_map), "--out", str(tmp_path / "first")]) == 0
+    out = tmp_path / "validation"
+    assert main(["validate", str(RUN), "--window", "38100:39600", "--map", str(line_map), "--out", str(out)]) == 0
+    html = (out / "report.html").read_text()
+    assert "Line map: runs registered by their profile" in html

@@ -30,6 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
                         help="distance from the GPS antenna forward to the leading axle [m] (default 0)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
+    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
+                        help="line map of the line: its runs, corrections and fused profile against this trolley go into the report")
     parser.set_defaults(func=run)
 
 
@@ -57,7 +59,15 @@ def run(args: argparse.Namespace) -> int:
         line_speed_km_per_h=args.line_speed,
     )
     outcome = validate_run(run_data, parameters, window, allow_overlap=args.allow_overlap, options=options)
-    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}")
+    sections = []
+    if args.map is not None:
+        from trackcal.linemap.store import load_snapshot, trolley_mileposts
+        from trackcal.report.linemap_figures import linemap_section
+
+        trolley = run_data.trolley
+        sections.append(linemap_section(load_snapshot(args.map), window_m=(window[0], min(window[1], window[0] + 150.0)),
+                                        trolley=(trolley_mileposts(run_data), {"left": trolley.z_left_mm, "right": trolley.z_right_mm})))
+    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}", extra_sections=sections)
     print(f"validated {run_data.metadata.name!r} over {window[0]:.1f}-{window[1]:.1f} m with {outcome.processing.parameter_source}")
     print_headline(outcome.result.headline())
     for note in outcome.notes:

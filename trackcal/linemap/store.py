@@ -73,7 +73,7 @@ from trackcal.positioning.registration import (
     warp,
 )
 
-__all__ = ["add_run", "load_snapshot", "AddedRun", "SCHEMA_VERSION", "line_identity", "MapFileError"]
+__all__ = ["add_run", "load_snapshot", "AddedRun", "SCHEMA_VERSION", "line_identity", "MapFileError", "trolley_mileposts"]
 
 SCHEMA_VERSION = 1
 APPLICATION_ID = 0x74636D70  # "tcmp": marks an SQLite file as a trackcal line map
@@ -662,16 +662,22 @@ def _speed_range(processed) -> tuple[float, float]:
     return float(np.min(speed) * 3.6), float(np.max(speed) * 3.6)
 
 
-def _trolley_anchor(run, processed, spacing: float, options: RegistrationOptions) -> tuple[float, float, tuple[float, float], dict]:
-    """Lag of the run's profile against its own trolley survey on the surveyed stretch, its sd, the stretch, trolley on the grid."""
+def trolley_mileposts(run) -> np.ndarray:
+    """Mileposts of the rows of a run's trolley.csv: its own column, or from the reference point along the rows."""
     from trackcal.model import positioning as mp
 
     trolley = run.trolley
-    milepost = trolley.milepost_m
-    if milepost is None:
-        milepost, _ = mp.survey_mileposts_from_reference(
-            trolley.x_m, trolley.y_m, run.metadata.reference.x, run.metadata.reference.y, run.metadata.reference.milepost_m
-        )
+    if trolley.milepost_m is not None:
+        return np.asarray(trolley.milepost_m, dtype=float)
+    reference = run.metadata.reference
+    milepost, _ = mp.survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
+    return np.asarray(milepost, dtype=float)
+
+
+def _trolley_anchor(run, processed, spacing: float, options: RegistrationOptions) -> tuple[float, float, tuple[float, float], dict]:
+    """Lag of the run's profile against its own trolley survey on the surveyed stretch, its sd, the stretch, trolley on the grid."""
+    trolley = run.trolley
+    milepost = trolley_mileposts(run)
     order = np.argsort(milepost)
     milepost = np.asarray(milepost)[order]
     first = int(np.ceil(milepost[0] / spacing))

@@ -23,6 +23,8 @@ __all__ = [
     "plot_corrections",
     "plot_fused_against_trolley",
     "plot_trend",
+    "plot_fused_against_survey",
+    "linemap_section",
     "gps_placed_profile",
     "close",
 ]
@@ -169,4 +171,56 @@ def plot_trend(snapshot: MapSnapshot, *, rail: str = "left", ax: Any = None) -> 
     ax.set_title("track quality per 200 m (EN 13848-6) per run")
     format_milepost_axis(ax)
     ax.legend(fontsize=7, ncol=2)
+    return ax.figure
+
+
+def linemap_section(snapshot: MapSnapshot, *, window_m: tuple[float, float] | None = None,
+                    trolley: tuple[np.ndarray, dict[str, np.ndarray]] | None = None, rail: str = "left", text: str = ""):
+    """A report section on a line map: its runs (table), before/after registration, corrections, fused against the trolley.
+
+    ``trolley`` (mileposts and ``rail -> z``) compares the fused profile with a
+    survey beyond the map's own (for instance the validation run's).
+    """
+    from trackcal.report.document import ReportSection
+
+    rows = [["run", "started (UTC)", "direction", "speed [km/h]", "status", "r after", "correction rms [m]"]]
+    for record in snapshot.runs:
+        rows.append([record.run_id, record.started_utc or "-", record.direction, f"{record.speed_min_km_h:.0f}-{record.speed_max_km_h:.0f}",
+                     record.status, f"{record.correlation:.3f}", f"{record.correction_rms_m:.2f}"])
+    figures = [plot_runs_before_after(snapshot, rail=rail, window_m=window_m), plot_corrections(snapshot)]
+    if trolley is not None:
+        figures.append(plot_fused_against_survey(snapshot, trolley, rail=rail, window_m=window_m))
+    elif snapshot.trolley:
+        figures.append(plot_fused_against_trolley(snapshot, rail=rail))
+    figures.append(plot_trend(snapshot, rail=rail))
+    frame = snapshot.frame
+    summary = (
+        f"{len(snapshot.runs)} runs in the line map; frame: {frame.get('anchor')}; GPS error of the runs "
+        f"{frame.get('gps_sd_m', float('nan')):.2f} m ({frame.get('gps_sd_source')}); estimated absolute position error of the "
+        f"fused map {frame.get('absolute_error_rms_m', float('nan')):.2f} m rms."
+    )
+    return ReportSection("Line map: runs registered by their profile", (text + "\n\n" if text else "") + summary, figures=figures, tables=[rows])
+
+
+def plot_fused_against_survey(snapshot: MapSnapshot, trolley: tuple[np.ndarray, dict[str, np.ndarray]], *, rail: str = "left",
+                              window_m: tuple[float, float] | None = None, band: WavelengthBand = D1D2, ax: Any = None) -> Any:
+    """The fused profile against a survey given as (mileposts, rail -> z) over a window, with its uncertainty."""
+    ax = _ax(ax)
+    grid = snapshot.milepost_m
+    spacing = float(grid[1] - grid[0]) if grid.size > 1 else 0.25
+    window = _window(snapshot, window_m)
+    fused = snapshot.fused[rail]
+    z = bandpass_finite(fused.z_mm, spacing, band)
+    survey_m, survey_z = trolley
+    on_grid = np.interp(grid, survey_m, survey_z[rail], left=np.nan, right=np.nan)
+    reference = bandpass_finite(on_grid, spacing, band)
+    ax.plot(grid[window], reference[window], color="#1f77b4", lw=1.2, label="trolley")
+    ax.plot(grid[window], z[window], color="#d62728", lw=1.0, label=f"fused map ({int(np.nanmax(fused.n_runs[window]))} runs)")
+    ax.fill_between(grid[window], (z - fused.sd_mm)[window], (z + fused.sd_mm)[window], color="#d62728", alpha=0.2, lw=0)
+    both = np.isfinite(z[window]) & np.isfinite(reference[window])
+    r = float(np.corrcoef(z[window][both], reference[window][both])[0, 1]) if both.sum() > 10 else float("nan")
+    ax.set_title(f"fused map against the trolley, {rail} rail, {band.shortest_m:g}-{band.longest_m:g} m (r {r:.3f})")
+    ax.set_ylabel("[mm]")
+    format_milepost_axis(ax)
+    ax.legend(fontsize=8)
     return ax.figure

@@ -42,6 +42,9 @@ class DemoSettings:
         Optuna trials per rail (``None``: the method's default).
     identifiability
         Run the identifiability analysis (cost profiles along k1 and c2).
+    line_map
+        Also register more runs of the line into ``DIR/line-map.sqlite``
+        (:mod:`trackcal.workflows.demo_map`) and report them.
     """
 
     run_folder: Path | None = None
@@ -50,6 +53,7 @@ class DemoSettings:
     seed: int = 0
     trials: int | None = None
     identifiability: bool = True
+    line_map: bool = True
 
 
 def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo: Callable[[str], None] = print, progress: bool = True) -> dict:
@@ -58,7 +62,8 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     Writes into ``out_dir``: ``parameters-sensor.yaml`` and
     ``parameters-paper.yaml`` (calibrated, with provenance), ``process/``
     (profile.csv, defects.csv and the log of the whole run with the sensor
-    set), ``validation/`` (metrics.json, figures, report.html, report.pdf).
+    set), ``line-map.sqlite`` (the line map, docs/line-map.md),
+    ``validation/`` (metrics.json, figures, report.html, report.pdf).
     """
     from trackcal.report import figures as plotting
     from trackcal.workflows.validate import validate_run, write_validation
@@ -111,6 +116,19 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     headline_label = "sensor model, calibrated"
     main = outcomes[headline_label]
     write_outputs(processed[headline_label], run, out_dir / "process")
+    line_map = None
+    if settings.line_map:
+        from trackcal.workflows.demo_map import demo_line_map
+
+        line_map = demo_line_map(
+            run, processed[headline_label], sensor.parameters, out_dir / "parameters-sensor.yaml",
+            ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=sensor.parameters.smoothing_width_rad_per_m)),
+            out_dir, stretch, window, echo=echo,
+        )
+        records = line_map["snapshot"].runs
+        echo(f"      line map: {len(records)} runs ({sum(r.status == 'registered' for r in records)} registered by their profile), "
+             f"fused r D1 on the window " + ", ".join(f"{rail} {v['fused_r_D1']:.3f}" for rail, v in line_map["agreement"].items())
+             + f" -> {line_map['path']}")
 
     step(5, "writing the report")
     comparison_rows = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]", "defects matched / missed / invented"]]
@@ -161,6 +179,8 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
         ReportSection("Calibration", calibration_text, figures=[], tables=[calibration_rows]),
         ReportSection("Three parameter sets on the validation window", "Same run, same window; only the parameters differ.", figures=[], tables=[comparison_rows]),
     ]
+    if line_map is not None:
+        sections.append(line_map["section"])
     headline = {"parameter set": headline_label, "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}", "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}"}
     paths = write_validation(
         main, out_dir / "validation", title="trackcal demo: Alicante tram line 1 (simulated default line)",
