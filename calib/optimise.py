@@ -299,9 +299,9 @@ def global_search(
         and the times only the trials run now. Without a storage the study
         lives in memory (nothing to continue) but has the same sampler, so
         its trials do not depend on the storage. Without ``resume`` (the
-        default) the study is created afresh with Optuna's plainly seeded
-        sampler (a name already in the storage is an error); the two
-        samplers make different trials.
+        default) the study is created afresh (a name already in the storage
+        is an error) with the same sampler: ``trackcal calibrate`` and a
+        sweep case of the same seed search the same trials.
     shared
         With ``resume``: other processes may be searching this study right
         now; trials left RUNNING are theirs (not reset), and this call stops
@@ -378,7 +378,7 @@ def global_search(
         else:
             study = optuna.create_study(
                 direction="minimize",
-                sampler=_make_sampler(sampler, seed, p),
+                sampler=make_sampler(sampler, seed),
                 storage=storage,
                 study_name=study_name,
                 pruner=pruner,
@@ -546,16 +546,6 @@ def _values_from_trial(p, params: Mapping[str, float]) -> dict[str, float]:
         else:
             unit[name] = p.values_to_unit({name: params[name]})[name]
     return p.unit_to_values(unit)
-
-
-def _make_sampler(name: str, seed: int, p) -> Any:
-    import optuna
-
-    if name == "cmaes":
-        return optuna.samplers.CmaEsSampler(seed=seed)
-    if name == "tpe":
-        return optuna.samplers.TPESampler(seed=seed)
-    return optuna.samplers.RandomSampler(seed=seed)
 
 
 def _chunked_cost(problem, u, bin_chunks, trial, prune_exception) -> float:

@@ -121,6 +121,19 @@ def test_a_resumable_search_makes_the_same_trials_in_memory_as_in_a_storage(tmp_
     assert trial_list(in_memory.study) == trial_list(stored.study)
 
 
+@pytest.mark.parametrize("kind", ["cmaes", "tpe", "random"])
+def test_calibrate_and_a_sweep_case_of_the_same_seed_search_the_same_trials(tmp_path, kind):
+    # ``trackcal calibrate`` searches a fresh in-memory study; a sweep case continues
+    # its study in a storage (resume=True). One sampler factory: the same trials.
+    problem = model_problem(**FEW_FREE)
+    plain = global_search(problem, trials=10, seed=5, sampler=kind)
+    swept = global_search(problem, trials=10, seed=5, sampler=kind, storage=str(tmp_path / "sweep.log"),
+                          study_name="case-left", resume=True)
+    assert len(trial_list(plain.study)) == 10
+    assert trial_list(plain.study) == trial_list(swept.study)
+    assert plain.ranked_costs == swept.ranked_costs
+
+
 # ---------------------------------------------------------------------------
 # (b) two worker processes search one calibration study
 # ---------------------------------------------------------------------------
