@@ -65,6 +65,7 @@ import numpy as np
 
 from trackcal.model.lti import SecondOrderSystem
 from trackcal.model.parameters import VehicleParameters
+from trackcal.model.rails import RAILS
 from trackcal.model.vehicle import hertz_stiffness_grassie, series_stiffness
 
 __all__ = ["BogieParameters", "BOGIE_FIELDS", "STANDARD_GRAVITY_M_PER_S2", "bogie_system", "WHEELS"]
@@ -272,7 +273,7 @@ def bogie_system(parameters: BogieParameters, track_stiffness_factors: tuple[flo
         assembler.spring(g, p.primary_stiffness_N_per_m, p.primary_damping_N_s_per_m)
     # secondary suspension: bogie centre to car body
     if p.has_car_body:
-        for rail in ("left", "right"):
+        for rail in RAILS:
             y = side_y[rail] * p.secondary_half_spacing_m
             g = assembler.vector({"car_body_bounce": 1.0, "car_body_roll": y}) - assembler.vector(bogie_point(0.0, y))
             assembler.spring(g, p.secondary_stiffness_N_per_m, p.secondary_damping_N_s_per_m)

@@ -19,7 +19,7 @@ from trackcal.calib.synthetic import simulate_run
 
 STRETCH = (300.0, 456.5)
 VALIDATION = [(600.0, 756.5), (850.0, 1006.5), (1100.0, 1256.5)]
-RAILS = ("right", "left")
+RAILS = ("right", "left")  # right first: the order of the printed figures
 
 
 @pytest.fixture(scope="module")

@@ -17,9 +17,10 @@ import math
 import sys
 from pathlib import Path
 
+from trackcal.model.rails import RAILS
+
 __all__ = ["register", "run", "parse_range"]
 
-DEFAULT_RAILS = ("left", "right")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("run", type=Path, help="run folder with trolley.csv")
     parser.add_argument("--stretch", required=True, metavar="A:B", help="calibration stretch, mileposts [m], e.g. 38000:38156.5")
     parser.add_argument("--out", required=True, type=Path, metavar="PARAMS.yaml", help="parameter file to write")
-    parser.add_argument("--rails", default=",".join(DEFAULT_RAILS), help="rails to calibrate (default left,right)")
+    parser.add_argument("--rails", default=",".join(RAILS), help="rails to calibrate (default left,right)")
     parser.add_argument("--variant", default=DEFAULT_VARIANT, choices=tuple(VARIANTS),
                         help=f"model variant (default {DEFAULT_VARIANT}; 'paper' is the paper's L(k), P(k))")
     parser.add_argument("--free", default=None, metavar="NAMES",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trackcal.model.rails import RAILS
+
 __all__ = ["register", "run"]
 
 
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     )
     result = process_run(run_data, parameters, options)
     paths = write_outputs(result, run_data, args.out)
-    counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in ("left", "right")}
+    counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in RAILS}
     print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
     print(f"milepost {result.milepost_m[0]:.1f} to {result.milepost_m[-1]:.1f} m, "
           f"NRV defects: left {counts['left']}, right {counts['right']}")

@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 
 from trackcal.model.parameters import VehicleParameters
+from trackcal.model.rails import Rail
 
 __all__ = [
     "FORMAT_VERSION",
@@ -31,7 +32,6 @@ __all__ = [
 
 FORMAT_VERSION = "run/1"
 STANDARD_GRAVITY_M_PER_S2 = 9.80665
-Rail = Literal["left", "right"]
 Travel = Literal["increasing", "decreasing"]
 
 

@@ -58,6 +58,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from trackcal.model.rails import RAILS
 from trackcal.model.parameters import VEHICLE_FIELDS, VehicleParameters
 from trackcal.io.atomic import default_mode, _make_parents, _remove_empty, atomic_write_text
 from trackcal.errors import InputError, TrackcalError
@@ -114,7 +115,6 @@ TIME_DRIFT_TOLERANCE_SAMPLES = 0.5
 PROFILE_COLUMNS = ("milepost_m", "z_left_mm", "z_right_mm")
 DEFECT_COLUMNS = ("rail", "kind", "start_m", "end_m", "peak_milepost_m", "value_mm", "limit_mm")
 DEFECT_KINDS = ("difference", "variation")
-RAILS = ("left", "right")
 TRAVELS = ("increasing", "decreasing")
 
 _TOP_KEYS = ("format", "name", "vehicle", "accelerometers", "survey", "reference")

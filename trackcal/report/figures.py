@@ -25,6 +25,7 @@ import numpy as np
 
 from trackcal.model.bands import EN13848_BANDS, WavelengthBand
 from trackcal.model.milepost import format_milepost
+from trackcal.model.rails import RAILS
 
 __all__ = [
     "format_milepost",
@@ -407,7 +408,7 @@ def plot_defect_map(
     trolley_defects: Iterable[Any],
     *,
     window_m: Sequence[float],
-    rails: Sequence[str] = ("left", "right"),
+    rails: Sequence[str] = RAILS,
     kinds: Sequence[str] = ("difference", "variation"),
     limits_mm: Mapping[str, float] | None = None,
     fig: Any = None,

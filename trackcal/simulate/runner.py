@@ -51,6 +51,7 @@ import trackcal
 from trackcal.model.bogie import WHEELS, BogieParameters, bogie_system
 from trackcal.model.irregularity import band_standard_deviation
 from trackcal.model.parameters import VEHICLE_FIELDS, VehicleParameters
+from trackcal.model.rails import RAILS
 from trackcal.errors import ConfigError
 from trackcal.io.run import (
     AccelerometerSpec,
@@ -488,7 +489,7 @@ def _summary(simulation: Simulation, chain_poles: np.ndarray) -> dict[str, Any]:
     motion = simulation.motion
     recorded = (track.milepost_m >= config.speed.start_milepost_m) & (track.milepost_m <= config.speed.end_milepost_m)
     profile_stats = {}
-    for rail in ("left", "right"):
+    for rail in RAILS:
         z = track.geometry(rail)[recorded] * 1e3
         profile_stats[rail] = {"std_mm": _round(np.std(z), 4), "max_abs_mm": _round(np.max(np.abs(z)), 4)}
     spectrum = config.irregularity.spectrum

@@ -63,6 +63,7 @@ from pydantic import (
     model_validator,
 )
 
+from trackcal.model.rails import RAILS
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
 from trackcal.errors import ConfigError
 from trackcal.io.shipped import LINES_DIR
@@ -71,7 +72,6 @@ __all__ = [
     "DEFAULT_LINE",
     "METHODS",
     "SAMPLERS",
-    "RAILS",
     "CaseConfig",
     "Experiment",
     "RunSpec",
@@ -101,7 +101,6 @@ __all__ = [
 DEFAULT_LINE = "alicante-l1"
 METHODS = ("hybrid", "optuna", "casadi")
 SAMPLERS = ("tpe", "cmaes")
-RAILS = ("left", "right")
 
 _NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
 _RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")

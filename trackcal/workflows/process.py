@@ -16,6 +16,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from trackcal.model.rails import RAILS
 from trackcal.model.chain import ChainOptions, ProfileResult, SpectrumOperator, rail_profiles, spectrum_operator
 from trackcal.model.defects import Defect, NrvLimits, find_defects
 from trackcal.model.parameters import VehicleParameters
@@ -38,7 +39,6 @@ __all__ = [
     "is_calibration_run",
 ]
 
-RAILS = ("left", "right")
 NRV_LIMITS_FILE = DATA_DIR / "standards" / "nrv_7-3-5-5.yaml"
 
 

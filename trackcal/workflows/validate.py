@@ -15,6 +15,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from trackcal.model.rails import RAILS
 from trackcal.model.defects import Defect, find_defects
 from trackcal.model.positioning import survey_mileposts_from_reference
 from trackcal.io.atomic import atomic_output_dir, run_sha256
@@ -26,7 +27,6 @@ from trackcal.validation.agreement import ValidationResult, check_overlap, compa
 
 __all__ = ["ValidationOutcome", "trolley_on_grid", "validate_run", "correction_response", "validation_figures", "write_validation"]
 
-RAILS = ("left", "right")
 
 
 @dataclass
