@@ -44,6 +44,7 @@ from trackcal.calib.objective import CasadiObjective, build_objective
 from trackcal.calib.problem import CalibrationProblem, projected_gradient_norm
 from trackcal.calib.result import CalibrationResult, RailResult
 from trackcal.calib.studies import make_sampler, make_storage, open_study, optimize_remaining
+from trackcal.model.names import unknown_name_message
 
 __all__ = [
     "METHODS",
@@ -150,9 +151,7 @@ def calibrate(
         trials, whoever ran them.
     """
     if method not in METHODS:
-        from trackcal.calib.parameterisation import suggest_name
-
-        raise ValueError(suggest_name(method, METHODS, "method"))
+        raise ValueError(unknown_name_message(method, METHODS, "method"))
     if isinstance(problems, CalibrationProblem):
         problems = {problems.rail: problems}
     start = time.perf_counter()
@@ -197,9 +196,7 @@ def calibrate_rail(
 ) -> RailResult:
     """Calibrate one rail; see :func:`calibrate`."""
     if method not in METHODS:
-        from trackcal.calib.parameterisation import suggest_name
-
-        raise ValueError(suggest_name(method, METHODS, "method"))
+        raise ValueError(unknown_name_message(method, METHODS, "method"))
     trials = DEFAULT_TRIALS[method] if trials is None else int(trials)
     if trials < 0 or local_starts < 0:
         raise ValueError("trials and local_starts must be >= 0")
@@ -315,9 +312,7 @@ def global_search(
     import optuna
 
     if sampler not in SAMPLERS:
-        from trackcal.calib.parameterisation import suggest_name
-
-        raise ValueError(suggest_name(sampler, SAMPLERS, "sampler"))
+        raise ValueError(unknown_name_message(sampler, SAMPLERS, "sampler"))
     if pruner is not None and chunks > 1 and problem.form != "parseval":
         raise ValueError("chunked evaluation for pruning needs the Parseval form (window = stretch)")
     objective = objective or build_objective(problem)

@@ -40,7 +40,7 @@ import numpy as np
 from trackcal.model.names import unknown_name_message
 from trackcal.model.ops import NUMPY, Ops
 
-__all__ = ["ParameterSpec", "Prior", "Parameterisation", "check_bounds", "suggest_name"]
+__all__ = ["ParameterSpec", "Prior", "Parameterisation", "check_bounds"]
 
 Transform = Literal["identity", "log", "ordered"]
 
@@ -96,11 +96,6 @@ class Prior:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.sd) and self.sd > 0):
             raise ValueError(f"prior sd must be positive, got {self.sd}")
-
-
-def suggest_name(name: str, known: Sequence[str], what: str) -> str:
-    """An error message for an unknown ``name`` with the closest known one."""
-    return unknown_name_message(name, known, what)
 
 
 def check_bounds(name: str, lower: float, upper: float) -> None:
@@ -161,7 +156,7 @@ class Parameterisation:
         free = tuple(dict.fromkeys(free))
         for name in free:
             if name not in self.specs:
-                raise ValueError(suggest_name(name, names, "parameter"))
+                raise ValueError(unknown_name_message(name, names, "parameter"))
         for spec in self.specs.values():
             check_bounds(spec.name, spec.lower, spec.upper)
             if spec.transform == "log" and spec.lower <= 0:
@@ -173,7 +168,7 @@ class Parameterisation:
         for group in self.ordered:
             for name in group:
                 if name not in self.specs:
-                    raise ValueError(suggest_name(name, names, "parameter"))
+                    raise ValueError(unknown_name_message(name, names, "parameter"))
                 if self.specs[name].transform != "ordered":
                     raise ValueError(f"{name} is in an ordered group but its transform is {self.specs[name].transform!r}")
         for spec in self.specs.values():
@@ -187,7 +182,7 @@ class Parameterisation:
         self.priors: dict[str, Prior] = {}
         for name, prior in (priors or {}).items():
             if name not in self.specs:
-                raise ValueError(suggest_name(name, names, "parameter of a prior"))
+                raise ValueError(unknown_name_message(name, names, "parameter of a prior"))
             if name in self.free:
                 if self.specs[name].transform != "identity" and prior.mean <= 0:
                     raise ValueError(f"prior mean of {name} must be positive (log coordinate), got {prior.mean}")
@@ -226,7 +221,7 @@ class Parameterisation:
         full = self.initial_values()
         for name, value in values.items():
             if name not in self.specs:
-                raise ValueError(suggest_name(name, self.names, "parameter"))
+                raise ValueError(unknown_name_message(name, self.names, "parameter"))
             full[name] = float(value)
         u = np.zeros(self.size)
         for name in self.free:

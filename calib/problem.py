@@ -59,7 +59,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds, suggest_name
+from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds
+from trackcal.model.names import unknown_name_message
 from trackcal.calib.variants import DEFAULT_VARIANT, Variant, get_variant
 from trackcal.model.ops import NUMPY, Ops
 from trackcal.model.parameters import VehicleParameters
@@ -636,7 +637,7 @@ class CalibrationProblem:
         full = self.parameterisation.initial_values()
         for name, value in values.items():
             if name not in full:
-                raise ValueError(suggest_name(name, tuple(full), "parameter"))
+                raise ValueError(unknown_name_message(name, tuple(full), "parameter"))
             full[name] = float(value)
         return full
 
@@ -699,7 +700,7 @@ def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit
     by_name = {spec.name: spec for spec in specs}
     for name, (lower, upper) in (bounds or {}).items():
         if name not in by_name:
-            raise ValueError(suggest_name(name, tuple(by_name), "parameter of a bound"))
+            raise ValueError(unknown_name_message(name, tuple(by_name), "parameter of a bound"))
         check_bounds(name, float(lower), float(upper))
         by_name[name] = replace(by_name[name], lower=float(lower), upper=float(upper))
     free = list(variant.default_free if free is None else free)

@@ -38,7 +38,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from trackcal.calib.parameterisation import ParameterSpec, suggest_name
+from trackcal.calib.parameterisation import ParameterSpec
+from trackcal.model.names import unknown_name_message
 from trackcal.model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
 from trackcal.model.variants import apply_variant as _apply
 from trackcal.model.variants import (
@@ -108,7 +109,7 @@ class Variant:
         known = [spec.name for spec in specs]
         for name in initial or {}:
             if name not in known:
-                raise ValueError(suggest_name(name, known, f"parameter of variant {self.name!r}"))
+                raise ValueError(unknown_name_message(name, known, f"parameter of variant {self.name!r}"))
         return specs
 
 
@@ -231,7 +232,7 @@ def get_variant(name: str | Variant) -> Variant:
     try:
         return VARIANTS[name]
     except KeyError:
-        raise ValueError(suggest_name(name, tuple(VARIANTS), "model variant")) from None
+        raise ValueError(unknown_name_message(name, tuple(VARIANTS), "model variant")) from None
 
 
 def apply_variant(

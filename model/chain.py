@@ -95,7 +95,6 @@ References
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Iterable, Literal, Mapping, Protocol, Sequence
 
@@ -103,7 +102,7 @@ import numpy as np
 import scipy.fft
 
 from trackcal.model.integration import integrate_acceleration
-from trackcal.model.names import reject_unknown
+from trackcal.model.names import did_you_mean, reject_unknown
 from trackcal.model.parameters import FilterParameters, VehicleParameters
 from trackcal.model.spectral import correct_spectrum, rfft_wavenumbers
 from trackcal.model.vehicle import h1
@@ -216,9 +215,7 @@ class ChainOptions:
 
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
-        close = difflib.get_close_matches(str(value), choices, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ValueError(f"{name} must be one of {', '.join(choices)}, got {value!r}{hint}")
+        raise ValueError(f"{name} must be one of {', '.join(choices)}, got {value!r}{did_you_mean(value, choices)}")
 
 
 class ChannelLike(Protocol):
@@ -988,8 +985,7 @@ def rail_profiles(
     rails = sorted({s.rail for s in spec_list})
     for rail in rails:
         if rail not in filters:
-            close = difflib.get_close_matches(rail, list(filters), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; filters are given for: {', '.join(filters) or 'none'}"
+            hint = did_you_mean(rail, filters) or f"; filters are given for: {', '.join(filters) or 'none'}"
             raise ValueError(f"no filter parameters for rail {rail!r}{hint}")
     notes: list[str] = []
     for name in channels:

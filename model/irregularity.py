@@ -65,6 +65,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy import integrate
 
+from trackcal.model.names import did_you_mean
+
 __all__ = [
     "GERMAN_CUTOFF_RAD_PER_M",
     "GERMAN_ROLLOFF_RAD_PER_M",
@@ -165,11 +167,7 @@ def density_function(name: str) -> Density:
     if name.startswith("fra_") and name[4:].isdigit() and int(name[4:]) in FRA_AV_M2_RAD_PER_M:
         track_class = int(name[4:])
         return lambda o: fra_density(o, track_class)
-    import difflib
-
-    close = difflib.get_close_matches(name, SPECTRUM_NAMES, n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    raise ValueError(f"unknown spectrum {name!r}{hint} (known: {', '.join(SPECTRUM_NAMES)})")
+    raise ValueError(f"unknown spectrum {name!r}{did_you_mean(name, SPECTRUM_NAMES)} (known: {', '.join(SPECTRUM_NAMES)})")
 
 
 def band_variance(density: str | Density, shortest_m: float, longest_m: float) -> float:

@@ -41,7 +41,6 @@ block) load through the same :func:`load_parameter_set`;
 from __future__ import annotations
 
 import datetime as _datetime
-import difflib
 import math
 import platform
 from dataclasses import dataclass, field
@@ -50,6 +49,7 @@ from typing import Any, Mapping
 
 import yaml
 
+from trackcal.model.names import did_you_mean
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, FilterParameters, VehicleParameters
 from trackcal.io.atomic import atomic_write_text
 from trackcal.errors import InputError
@@ -440,8 +440,7 @@ def _check_keys(mapping: dict, known: tuple[str, ...], path: Path, where: str) -
 
 
 def _hint(name: str, known: tuple[str, ...]) -> str:
-    close = difflib.get_close_matches(name, list(known), n=1)
-    return f"; did you mean {close[0]!r}?" if close else f"; known: {', '.join(known)}"
+    return did_you_mean(name, known) or f"; known: {', '.join(known)}"
 
 
 def _number(value: Any, path: Path, where: str) -> float:

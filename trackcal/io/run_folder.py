@@ -43,7 +43,6 @@ Lines end with ``\\n``; files are UTF-8.
 from __future__ import annotations
 
 import csv
-import difflib
 import json
 import math
 import os
@@ -58,6 +57,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from trackcal.model.names import did_you_mean
 from trackcal.model.rails import RAILS
 from trackcal.model.parameters import VEHICLE_FIELDS, VehicleParameters
 from trackcal.io.atomic import default_mode, _make_parents, _remove_empty, atomic_write_text
@@ -282,7 +282,7 @@ def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, li
         raise InputError(
             path,
             f"column 't' (time [s]) missing from accel.csv; columns present: {_names(header)}"
-            f"{_suggest('t', [c for c in header if c not in configured])}",
+            f"{did_you_mean('t', [c for c in header if c not in configured], cutoff=0.5)}",
             column="t",
         )
     for channel in spec.channels:
@@ -291,7 +291,7 @@ def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, li
                 path,
                 f"column {channel.name!r} missing from accel.csv; it is named in run.yaml "
                 f"accelerometers.channels (axle {channel.axle}, {channel.rail} rail); columns present: "
-                f"{_names(header)}{_suggest(channel.name, [c for c in header if c not in configured])}",
+                f"{_names(header)}{did_you_mean(channel.name, [c for c in header if c not in configured], cutoff=0.5)}",
                 column=channel.name,
             )
     wanted = ["t"] + [channel.name for channel in spec.channels]
@@ -419,11 +419,9 @@ def _check_keys(mapping: dict, known: Sequence[str], required: Sequence[str], pa
     place = f" in {where}" if where else ""
     for key in mapping:
         if not isinstance(key, str) or key not in known:
-            close = difflib.get_close_matches(str(key), known, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
             raise InputError(
                 path,
-                f"unknown key {key!r}{place}{hint} (known keys{place}: {', '.join(known)})",
+                f"unknown key {key!r}{place}{did_you_mean(key, known)} (known keys{place}: {', '.join(known)})",
                 column=f"{prefix}{key}",
             )
     for key in required:
@@ -459,8 +457,7 @@ def _choice(value: Any, allowed: Sequence[str], path: Path, key: str, *, suggest
         return value
     hint = ""
     if suggest and isinstance(value, str):
-        close = difflib.get_close_matches(value.lower(), allowed, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
+        hint = did_you_mean(value.lower(), allowed)
     options = " or ".join(repr(a) for a in allowed)
     raise InputError(path, f"{key} must be {options}, got {value!r}{hint}", column=key)
 
@@ -666,7 +663,7 @@ def _require_columns(path: Path, header: list[str], required: Sequence[str], nee
             raise InputError(
                 path,
                 f"column {column!r} missing from {path.name}; {needs}; columns present: {_names(header)}"
-                f"{_suggest(column, [c for c in header if c not in required])}",
+                f"{did_you_mean(column, [c for c in header if c not in required], cutoff=0.5)}",
                 column=column,
             )
 
@@ -1086,11 +1083,6 @@ def _column_name_problem(name: Any) -> str | None:
 
 def _value(number: Any) -> str:
     return f"{float(number):.12g}"
-
-
-def _suggest(name: str, candidates: Sequence[str]) -> str:
-    close = difflib.get_close_matches(name, candidates, n=1, cutoff=0.5)
-    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 def _names(header: Sequence[str], limit: int = 20) -> str:

@@ -106,7 +106,6 @@ the alignment).
 
 from __future__ import annotations
 
-import difflib
 import types
 import typing
 from pathlib import Path
@@ -117,6 +116,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from trackcal.model.bogie import BogieParameters
 from trackcal.model.irregularity import SPECTRUM_NAMES
+from trackcal.model.names import did_you_mean
 from trackcal.errors import ConfigError
 
 __all__ = ["SimulationConfig", "load_config", "parse_config", "apply_overrides", "config_to_yaml"]
@@ -618,8 +618,7 @@ def _describe(item: dict[str, Any], document: Any) -> str:
         parent = location[:-1]
         key = location[-1]
         known = _known_keys(parent, document)
-        close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.5) if known else []
-        hint = f"; did you mean {close[0]!r}?" if close else (f"; known keys here: {', '.join(known)}" if known else "")
+        hint = did_you_mean(key, known, cutoff=0.5) or (f"; known keys here: {', '.join(known)}" if known else "")
         return f"{_dotted(location, document)}: unknown key{hint}"
     return f"{_dotted(location, document) or '(top level)'}: {item['msg']}"
 

@@ -90,6 +90,7 @@ from trackcal.calib import studies as _studies
 from trackcal.calib.studies import optimize_remaining
 from trackcal import __version__
 from trackcal.io.atomic import atomic_write_bytes, atomic_write_text
+from trackcal.model.names import did_you_mean
 from trackcal.errors import ConfigError, TrackcalError
 from trackcal.sweep.experiments import (
     Experiment,
@@ -1022,14 +1023,11 @@ def _plain(value: Any) -> Any:
 
 
 def _check_result(result: Any) -> dict[str, Any]:
-    import difflib
-
     if not isinstance(result, dict):
         raise TypeError(f"the case runner must return a dict, got {type(result).__name__}")
     for key in result:
         if key not in _RESULT_KEYS:
-            close = difflib.get_close_matches(str(key), _RESULT_KEYS, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f" (known: {', '.join(_RESULT_KEYS)})"
+            hint = did_you_mean(key, _RESULT_KEYS) or f" (known: {', '.join(_RESULT_KEYS)})"
             raise ValueError(f"the case runner returned an unknown key {key!r}{hint}")
     missing = [key for key in _REQUIRED_RESULT_KEYS if key not in result]
     if missing:

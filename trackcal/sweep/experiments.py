@@ -31,7 +31,7 @@ with the case and the key.
 
 Validation is pydantic v2 with ``extra='forbid'``: every problem of a file is
 reported at once, one line each, naming the dotted key and suggesting the
-right key (:func:`difflib.get_close_matches`) where one is close.
+right key (:func:`trackcal.model.names.did_you_mean`) where one is close.
 
 Relative run paths are resolved against the folder of the experiment file,
 so a resolved case config (what :mod:`trackcal.sweep.driver` writes beside each
@@ -41,7 +41,6 @@ case's results) holds absolute paths and can be run from anywhere.
 from __future__ import annotations
 
 import copy
-import difflib
 import functools
 import re
 import types
@@ -63,6 +62,7 @@ from pydantic import (
     model_validator,
 )
 
+from trackcal.model.names import close_names, did_you_mean
 from trackcal.model.rails import RAILS
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
 from trackcal.errors import ConfigError
@@ -158,16 +158,11 @@ def known_lines() -> tuple[str, ...]:
     return tuple(sorted(names))
 
 
-def _close(name: str, candidates: typing.Iterable[str]) -> list[str]:
-    """Up to two close matches, best first."""
-    return difflib.get_close_matches(name, list(candidates), n=2, cutoff=0.6)
-
-
 def _suggestion(name: str, candidates: typing.Iterable[str], prefix: str = "") -> str:
     candidates = list(candidates)
-    close = _close(name, candidates)
-    if close:
-        return "; did you mean " + " or ".join(repr(prefix + c) for c in close) + "?"
+    hint = did_you_mean(name, candidates, count=2, prefix=prefix)
+    if hint:
+        return hint
     if len(candidates) <= 30:
         return f" (known: {', '.join(candidates)})"
     return ""
@@ -302,7 +297,7 @@ def _run_from_string(value: Any) -> Any:
     if isinstance(value, str):
         if "/" not in value and "\\" not in value and value in known_lines():
             return {"line": value}
-        if "/" not in value and "\\" not in value and difflib.get_close_matches(value, known_lines(), n=1):
+        if "/" not in value and "\\" not in value and close_names(value, known_lines()):
             return {"line": value}  # reported as an unknown line, with the suggestion
         return {"path": value}
     return value
@@ -886,7 +881,7 @@ def _key_segments(key: str, root: type[BaseModel] = CaseConfig) -> tuple[list[An
 def _key_suggestion(parts: list[str], index: int, fields: list[str], root: type[BaseModel]) -> str:
     """Suggest whole dotted keys: the close field names, with the rest of the key if it then fits."""
     suggestions = []
-    for candidate in _close(parts[index], fields):
+    for candidate in close_names(parts[index], fields, count=2):
         whole = ".".join(parts[:index] + [candidate] + parts[index + 1 :])
         if _key_segments(whole, root)[1] is None:
             suggestions.append(whole)
