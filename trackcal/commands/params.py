@@ -58,24 +58,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def read_document(path: Path) -> dict[str, Any]:
-    """The parameter file as a mapping (YAML or JSON), numeric text made numbers."""
-    import yaml
+    """The parameter file as a mapping (:func:`trackcal.io.paramfile.read_document`), numeric text made numbers."""
+    from trackcal.io.paramfile import read_document as read_parameter_document
 
-    from trackcal.errors import InputError
-
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(path, "parameter file not found") from None
-    except OSError as error:
-        raise InputError(path, f"cannot read: {error.strerror}") from None
-    try:
-        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
-    except (ValueError, yaml.YAMLError) as error:
-        raise InputError(path, f"not valid {'JSON' if path.suffix.lower() == '.json' else 'YAML'}: {error}") from None
-    if not isinstance(data, dict):
-        raise InputError(path, f"a parameter file must be a mapping, got {type(data).__name__}")
-    return _numbers(data)
+    return _numbers(read_parameter_document(path))
 
 
 def _numbers(value: Any) -> Any:

@@ -41,6 +41,7 @@ block) load through the same :func:`load_parameter_set`;
 from __future__ import annotations
 
 import datetime as _datetime
+import json
 import math
 import platform
 from dataclasses import dataclass, field
@@ -55,6 +56,7 @@ from trackcal.io.atomic import atomic_write_text
 from trackcal.errors import InputError
 
 __all__ = [
+    "read_document",
     "FORMAT",
     "RailParameters",
     "CalibratedParameters",
@@ -177,7 +179,7 @@ def save_parameters(path: str | Path, parameters: CalibratedParameters) -> Path:
 def load_parameters(path: str | Path) -> CalibratedParameters:
     """Read a parameter file written by :func:`save_parameters` (strict)."""
     path = Path(path)
-    document = _read_yaml(path)
+    document = read_document(path)
     if document.get("format") != FORMAT:
         raise InputError(path, f"format must be {FORMAT!r}, got {document.get('format')!r}", column="format")
     return _parse_calibrated(document, path)
@@ -195,7 +197,7 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
 
         if (PARAMETERS_DIR / path).exists():
             path = PARAMETERS_DIR / path
-    document = _read_yaml(path)
+    document = read_document(path)
     kind = document.get("kind")
     if document.get("format") == FORMAT or kind == "calibrated":
         if document.get("format") != FORMAT:
@@ -410,7 +412,16 @@ def _check_convention(document: dict, path: Path) -> None:
         raise InputError(path, f"phase_convention must be 'paper' (Table 2's), got {convention!r}", column="phase_convention")
 
 
-def _read_yaml(path: Path) -> dict:
+def read_document(path: str | Path) -> dict:
+    """A parameter file's mapping as written (YAML, or JSON for a ``.json`` name), before validation.
+
+    Raises
+    ------
+    InputError
+        When the file is missing, unreadable, not YAML/JSON, or not a mapping.
+    """
+    path = Path(path)
+    is_json = path.suffix.lower() == ".json"
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -418,9 +429,9 @@ def _read_yaml(path: Path) -> dict:
     except OSError as error:
         raise InputError(path, f"cannot read: {error.strerror}") from None
     try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise InputError(path, f"not valid YAML: {error}") from None
+        document = json.loads(text) if is_json else yaml.safe_load(text)
+    except (ValueError, yaml.YAMLError) as error:
+        raise InputError(path, f"not valid {'JSON' if is_json else 'YAML'}: {error}") from None
     if not isinstance(document, dict):
         raise InputError(path, f"a parameter file must be a mapping, got {type(document).__name__}")
     return document

@@ -57,6 +57,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from trackcal.io.documents import DuplicateKeyError, load_yaml
 from trackcal.model.names import did_you_mean
 from trackcal.model.rails import RAILS
 from trackcal.model.parameters import VEHICLE_FIELDS, VehicleParameters
@@ -212,8 +213,8 @@ def read_metadata(path: str | Path) -> RunMetadata:
     except UnicodeDecodeError as error:
         raise InputError(path, f"not UTF-8 text ({error.reason} at byte {error.start})") from None
     try:
-        document = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except _DuplicateKeyError as error:
+        document = load_yaml(text)
+    except DuplicateKeyError as error:
         raise InputError(path, f"key {error.key!r} appears twice (line {error.line})", column=str(error.key)) from None
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
@@ -372,37 +373,6 @@ def _read_trolley(path: Path) -> tuple[TrolleySurvey, list[str]]:
 # ---------------------------------------------------------------------------
 # run.yaml pieces
 # ---------------------------------------------------------------------------
-
-
-class _DuplicateKeyError(Exception):
-    def __init__(self, key: Any, line: int):
-        super().__init__(key, line)
-        self.key = key
-        self.line = line
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys (PyYAML silently keeps the last one)."""
-
-
-def _construct_unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict:
-    loader.flatten_mapping(node)
-    result: dict = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        try:
-            duplicate = key in result
-        except TypeError:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"unhashable key {key!r}", key_node.start_mark
-            ) from None
-        if duplicate:
-            raise _DuplicateKeyError(key, key_node.start_mark.line + 1)
-        result[key] = loader.construct_object(value_node, deep=True)
-    return result
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
 
 
 def _mapping(value: Any, path: Path, where: str) -> dict:

@@ -118,12 +118,9 @@ from trackcal.model.bogie import BogieParameters
 from trackcal.model.irregularity import SPECTRUM_NAMES
 from trackcal.model.names import did_you_mean
 from trackcal.errors import ConfigError
+from trackcal.io.documents import FrozenStrictModel, set_path
 
 __all__ = ["SimulationConfig", "load_config", "parse_config", "apply_overrides", "config_to_yaml"]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -134,26 +131,26 @@ RailChoice = Literal["left", "right", "both"]
 # -- line --------------------------------------------------------------------
 
 
-class Anchor(_Strict):
+class Anchor(FrozenStrictModel):
     milepost_m: float
     x: float
     y: float
     azimuth_deg: float = Field(description="direction of increasing mileposts, clockwise from grid north [deg]")
 
 
-class Straight(_Strict):
+class Straight(FrozenStrictModel):
     type: Literal["straight"]
     length_m: PositiveFloat
 
 
-class Arc(_Strict):
+class Arc(FrozenStrictModel):
     type: Literal["arc"]
     length_m: PositiveFloat
     radius_m: PositiveFloat
     turn: Literal["left", "right"]
 
 
-class Clothoid(_Strict):
+class Clothoid(FrozenStrictModel):
     type: Literal["clothoid"]
     length_m: PositiveFloat
     to_radius_m: PositiveFloat | None = None
@@ -169,12 +166,12 @@ class Clothoid(_Strict):
 Element = Annotated[Union[Straight, Arc, Clothoid], Field(discriminator="type")]
 
 
-class HeightPoint(_Strict):
+class HeightPoint(FrozenStrictModel):
     milepost_m: float
     height_m: float
 
 
-class Line(_Strict):
+class Line(FrozenStrictModel):
     crs: str = "EPSG:23030"
     start_milepost_m: float
     anchor: Anchor
@@ -197,7 +194,7 @@ class Line(_Strict):
 # -- irregularity and defects ------------------------------------------------
 
 
-class Roughness(_Strict):
+class Roughness(FrozenStrictModel):
     rms_mm: NonNegativeFloat = 0.02
     shortest_m: PositiveFloat = 0.1
     longest_m: PositiveFloat = 1.0
@@ -210,7 +207,7 @@ class Roughness(_Strict):
         return self
 
 
-class Irregularity(_Strict):
+class Irregularity(FrozenStrictModel):
     spectrum: Literal[SPECTRUM_NAMES + ("none",)] = "german_low"  # type: ignore[valid-type]
     scale: NonNegativeFloat = 1.0
     shortest_m: PositiveFloat = 1.0
@@ -232,7 +229,7 @@ class Irregularity(_Strict):
         return self
 
 
-class CosineDip(_Strict):
+class CosineDip(FrozenStrictModel):
     kind: Literal["cosine_dip"]
     milepost_m: float = Field(description="centre")
     length_m: PositiveFloat
@@ -241,7 +238,7 @@ class CosineDip(_Strict):
     label: str | None = None
 
 
-class DippedJoint(_Strict):
+class DippedJoint(FrozenStrictModel):
     kind: Literal["dipped_joint"]
     milepost_m: float = Field(description="the joint")
     length_m: PositiveFloat
@@ -250,7 +247,7 @@ class DippedJoint(_Strict):
     label: str | None = None
 
 
-class Step(_Strict):
+class Step(FrozenStrictModel):
     kind: Literal["step"]
     milepost_m: float = Field(description="start of the drop")
     depth_mm: float
@@ -263,7 +260,7 @@ class Step(_Strict):
 Defect = Annotated[Union[CosineDip, DippedJoint, Step], Field(discriminator="kind")]
 
 
-class StiffnessSection(_Strict):
+class StiffnessSection(FrozenStrictModel):
     from_m: float
     to_m: float
     factor: PositiveFloat
@@ -275,12 +272,12 @@ class StiffnessSection(_Strict):
         return self
 
 
-class StiffnessVariation(_Strict):
+class StiffnessVariation(FrozenStrictModel):
     rms_fraction: Annotated[float, Field(ge=0, le=1)] = 0.1
     segment_m: PositiveFloat = 5.0
 
 
-class Track(_Strict):
+class Track(FrozenStrictModel):
     stiffness_sections: list[StiffnessSection] = Field(default_factory=list)
     stiffness_variation: StiffnessVariation | None = None
 
@@ -288,17 +285,17 @@ class Track(_Strict):
 # -- motion ------------------------------------------------------------------
 
 
-class SpeedTarget(_Strict):
+class SpeedTarget(FrozenStrictModel):
     from_m: float
     speed_kmh: PositiveFloat
 
 
-class Stop(_Strict):
+class Stop(FrozenStrictModel):
     milepost_m: float
     dwell_s: NonNegativeFloat = 20.0
 
 
-class Speed(_Strict):
+class Speed(FrozenStrictModel):
     start_milepost_m: float
     end_milepost_m: float
     start_speed_kmh: NonNegativeFloat = 0.0
@@ -329,7 +326,7 @@ class Speed(_Strict):
 # -- vehicle -----------------------------------------------------------------
 
 
-class QuarterBogieVehicle(_Strict):
+class QuarterBogieVehicle(FrozenStrictModel):
     model: Literal["quarter_bogie"]
     m1_kg: PositiveFloat = 130.0
     m2_kg: PositiveFloat = 8362.5
@@ -352,14 +349,14 @@ def _bogie_model() -> type[BaseModel]:
             definitions[name] = (float | None, None)
         else:
             definitions[name] = (NonNegativeFloat, value)
-    return create_model("BogieVehicle", __base__=_Strict, **definitions)
+    return create_model("BogieVehicle", __base__=FrozenStrictModel, **definitions)
 
 
 BogieVehicle = _bogie_model()
 Vehicle = Annotated[Union[QuarterBogieVehicle, BogieVehicle], Field(discriminator="model")]  # type: ignore[valid-type]
 
 
-class VehiclePriors(_Strict):
+class VehiclePriors(FrozenStrictModel):
     m1_kg: PositiveFloat | None = None
     m2_kg: PositiveFloat | None = None
     k1_N_per_m: PositiveFloat | None = None
@@ -368,24 +365,24 @@ class VehiclePriors(_Strict):
     wheelbase_m: PositiveFloat | None = None
 
 
-class SimulationRate(_Strict):
+class SimulationRate(FrozenStrictModel):
     rate_hz: PositiveFloat = 2000.0
 
 
 # -- acquisition -------------------------------------------------------------
 
 
-class HighPass(_Strict):
+class HighPass(FrozenStrictModel):
     corner_hz: PositiveFloat
     order: Annotated[int, Field(ge=1, le=8)] = 1
 
 
-class AntiAlias(_Strict):
+class AntiAlias(FrozenStrictModel):
     order: Annotated[int, Field(ge=1, le=12)] = 6
     cutoff_hz: PositiveFloat | None = None
 
 
-class Channel(_Strict):
+class Channel(FrozenStrictModel):
     axle: Literal[1, 2]
     rail: Literal["left", "right"]
 
@@ -399,7 +396,7 @@ def _default_channels() -> dict[str, Channel]:
     }
 
 
-class Accelerometers(_Strict):
+class Accelerometers(FrozenStrictModel):
     sample_rate_hz: PositiveFloat = 100.0
     units: Literal["m/s^2", "g"] = "m/s^2"
     channels: dict[str, Channel] = Field(default_factory=_default_channels, min_length=1)
@@ -427,12 +424,12 @@ class Accelerometers(_Strict):
         return self
 
 
-class GpsGap(_Strict):
+class GpsGap(FrozenStrictModel):
     from_m: float
     to_m: float
 
 
-class Gps(_Strict):
+class Gps(FrozenStrictModel):
     rate_hz: PositiveFloat = 5.0
     noise_m: NonNegativeFloat = 1.5
     bias_m: NonNegativeFloat = 2.0
@@ -450,7 +447,7 @@ class Gps(_Strict):
     altitude_decimals: Annotated[int, Field(ge=0, le=6)] = 2
 
 
-class Trolley(_Strict):
+class Trolley(FrozenStrictModel):
     enabled: bool = True
     from_m: float | None = None
     to_m: float | None = None
@@ -469,18 +466,18 @@ class Trolley(_Strict):
         return self
 
 
-class Reference(_Strict):
+class Reference(FrozenStrictModel):
     milepost_m: float | None = None
     # the simulated train runs towards growing mileposts, so run.yaml says so
     travel: Literal["increasing"] = "increasing"
 
 
-class Truth(_Strict):
+class Truth(FrozenStrictModel):
     positions: bool = True
     profile_step_m: PositiveFloat | None = None
 
 
-class SimulationConfig(_Strict):
+class SimulationConfig(FrozenStrictModel):
     """The whole simulator configuration (see the module docstring)."""
 
     name: str = "simulated-run"
@@ -575,25 +572,7 @@ def apply_overrides(document: dict[str, Any], overrides: dict[str, Any]) -> dict
 
     result = copy.deepcopy(document)
     for key, value in overrides.items():
-        parts = str(key).split(".")
-        node: Any = result
-        for position, part in enumerate(parts):
-            last = position == len(parts) - 1
-            if isinstance(node, list):
-                if not part.lstrip("-").isdigit():
-                    raise ValueError(f"{key}: {'.'.join(parts[:position]) or 'the config'} is a list; index it with a number")
-                index = int(part)
-                if last:
-                    node[index] = copy.deepcopy(value)
-                else:
-                    node = node[index]
-                continue
-            if not isinstance(node, dict):
-                raise ValueError(f"{key}: {'.'.join(parts[:position])} is not a mapping")
-            if last:
-                node[part] = copy.deepcopy(value)
-            else:
-                node = node.setdefault(part, {})
+        result = set_path(result, str(key).split("."), value, key=str(key))
     return result
 
 

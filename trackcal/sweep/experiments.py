@@ -40,7 +40,6 @@ case's results) holds absolute paths and can be run from anywhere.
 
 from __future__ import annotations
 
-import copy
 import functools
 import re
 import types
@@ -62,6 +61,7 @@ from pydantic import (
     model_validator,
 )
 
+from trackcal.io.documents import StrictModel, load_yaml, set_path
 from trackcal.model.names import close_names, did_you_mean
 from trackcal.model.rails import RAILS
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
@@ -192,10 +192,6 @@ RunName = Annotated[str, AfterValidator(_check_run_name)]
 # ---------------------------------------------------------------------------
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True)
-
-
 def _base_dir(info: ValidationInfo) -> Path | None:
     context = info.context or {}
     base = context.get("base_dir")
@@ -210,7 +206,7 @@ def _resolve_path(value: str, info: ValidationInfo) -> str:
     return str(path.resolve()) if (base is not None or path.is_absolute()) else str(path)
 
 
-class SimulationSpec(_Strict):
+class SimulationSpec(StrictModel):
     """A run made by the simulator (issue 3) when the case starts.
 
     Parameters
@@ -257,7 +253,7 @@ class SimulationSpec(_Strict):
         return self
 
 
-class RunSpec(_Strict):
+class RunSpec(StrictModel):
     """One run: exactly one of ``line``, ``path`` or ``simulate``.
 
     In the file a bare string is accepted: a shipped line's name
@@ -332,7 +328,7 @@ def _runs_values(value: Any) -> Any:
     return value
 
 
-class CalibrationSpec(_Strict):
+class CalibrationSpec(StrictModel):
     """The calibration stretch.
 
     Parameters
@@ -354,7 +350,7 @@ class CalibrationSpec(_Strict):
         return self.start_m + self.length_m
 
 
-class ValidationSpec(_Strict):
+class ValidationSpec(StrictModel):
     """The validation window (must not overlap the stretch unless allowed).
 
     Parameters
@@ -380,7 +376,7 @@ class ValidationSpec(_Strict):
         return self
 
 
-class ParameterSpec(_Strict):
+class ParameterSpec(StrictModel):
     """Which parameters are fitted.
 
     Parameters
@@ -405,7 +401,7 @@ class ParameterSpec(_Strict):
         return self
 
 
-class Prior(_Strict):
+class Prior(StrictModel):
     """A weak prior (and bounds) on one parameter, in the parameter's units.
 
     Gaussian with mean ``mean`` and standard deviation ``sd`` (or
@@ -445,7 +441,7 @@ class Prior(_Strict):
         return self
 
 
-class ModelSpec(_Strict):
+class ModelSpec(StrictModel):
     """The forward model.
 
     Parameters
@@ -470,7 +466,7 @@ class ModelSpec(_Strict):
         return value
 
 
-class _CaseFields(_Strict):
+class _CaseFields(StrictModel):
     runs: Annotated[
         dict[RunName, RunSpec], BeforeValidator(_runs_values), BeforeValidator(_runs_mapping), Field(min_length=1)
     ]
@@ -537,7 +533,7 @@ class CaseConfig(_CaseFields):
     seed: int = 0
 
 
-class SweepSpec(_Strict):
+class SweepSpec(StrictModel):
     """The ``sweep:`` block; keys are dotted keys of a case.
 
     Parameters
@@ -590,7 +586,7 @@ class SweepSpec(_Strict):
         return keys
 
 
-class PlotSpec(_Strict):
+class PlotSpec(StrictModel):
     """Summary plots.
 
     Parameters
@@ -927,48 +923,12 @@ def set_dotted(data: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
     segments, problem = _key_segments(key)
     if problem:
         raise KeyError(check_dotted_key(key))
-    result = copy.deepcopy(data)
-    node: Any = result
-    for position, segment in enumerate(segments[:-1]):
-        if isinstance(segment, int):
-            if not isinstance(node, list) or segment >= len(node):
-                raise KeyError(f"{key!r}: index {segment} is out of range")
-            node = node[segment]
-            continue
-        if not isinstance(node.get(segment), (dict, list)):
-            node[segment] = {}
-        node = node[segment]
-    last = segments[-1]
-    if isinstance(last, int):
-        if not isinstance(node, list) or last >= len(node):
-            raise KeyError(f"{key!r}: index {last} is out of range")
-    node[last] = copy.deepcopy(value)
-    return result
+    return set_path(data, segments, value, key=key)
 
 
 # ---------------------------------------------------------------------------
 # Loading
 # ---------------------------------------------------------------------------
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys (PyYAML keeps the last one silently)."""
-
-
-def _unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict:
-    loader.flatten_mapping(node)
-    result: dict = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        if key in result:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r}", key_node.start_mark
-            )
-        result[key] = loader.construct_object(value_node, deep=True)
-    return result
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
 
 
 def _problems_error(source: str, problems: list[str]) -> ConfigError:
@@ -1056,7 +1016,7 @@ def load_experiment(path: str | Path) -> Experiment:
     except OSError as error:
         raise ConfigError(f"{path}: cannot read: {error.strerror}") from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = load_yaml(text)
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None) or getattr(error, "context_mark", None)
         at = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
