@@ -257,7 +257,8 @@ def simulate_model_pair(
     ``detrend=False`` and the stretch equal to the whole window: then the
     fitted model is exactly the generating one.
     """
-    from trackcal.calib.variants import apply_variant, get_variant
+    from trackcal.calib.variants import get_variant
+    from trackcal.model.variants import apply_variant
 
     rng = np.random.default_rng(seed)
     vehicle = vehicle or VehicleParameters()
@@ -268,7 +269,7 @@ def simulate_model_pair(
     highpass = 1j * omega / (1j * omega + 2 * np.pi * 0.5)
     x1 = np.fft.irfft(np.where(k == 0, 0.0, spectrum * highpass), n=samples)
     full = dict(values)
-    z_spectrum = apply_variant(np.fft.rfft(x1), k, speed_m_per_s, get_variant(variant), full, vehicle, smoothing_width_rad_per_m,
+    z_spectrum = apply_variant(np.fft.rfft(x1), k, speed_m_per_s, get_variant(variant).name, full, vehicle, smoothing_width_rad_per_m,
                                float(full.get("position_offset_m", 0.0)))
     trolley = np.fft.irfft(z_spectrum, n=samples) + rng.normal(0.0, noise_mm * 1e-3, samples)
     return np.arange(samples) * spacing_m, x1, trolley

@@ -41,7 +41,6 @@ import numpy as np
 from trackcal.calib.parameterisation import ParameterSpec
 from trackcal.model.names import unknown_name_message
 from trackcal.model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
-from trackcal.model.variants import apply_variant as _apply
 from trackcal.model.variants import (
     SENSOR_LONGEST_WAVELENGTH_M,
     SENSOR_LOWEST_FREQUENCY_HZ,
@@ -58,7 +57,6 @@ __all__ = [
     "VARIANTS",
     "get_variant",
     "sensor_inverse_parts",
-    "apply_variant",
     "DEFAULT_VARIANT",
 ]
 
@@ -233,18 +231,3 @@ def get_variant(name: str | Variant) -> Variant:
         return VARIANTS[name]
     except KeyError:
         raise ValueError(unknown_name_message(name, tuple(VARIANTS), "model variant")) from None
-
-
-def apply_variant(
-    spectrum: np.ndarray,
-    wavenumber_rad_per_m: np.ndarray,
-    speed_m_per_s: float | np.ndarray,
-    variant: str | Variant,
-    values: Mapping[str, float],
-    vehicle: VehicleParameters,
-    width_rad_per_m: float | None,
-    position_offset_m: float = 0.0,
-) -> np.ndarray:
-    """:func:`trackcal.model.variants.apply_variant` for a variant given by name or object."""
-    variant = get_variant(variant)
-    return _apply(spectrum, wavenumber_rad_per_m, speed_m_per_s, variant.name, values, vehicle, width_rad_per_m, position_offset_m)

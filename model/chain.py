@@ -116,6 +116,7 @@ __all__ = [
     "SpectralWindow",
     "ProfileResult",
     "moving_segments",
+    "axle_offset_along_travel_m",
     "axle_box_displacement",
     "crop",
     "spectral_windows",
@@ -592,6 +593,15 @@ def _axle_milepost(milepost_m: np.ndarray, segment: MovingSegment, offset_along_
     return milepost_m + segment.direction * offset_along_travel_m
 
 
+def axle_offset_along_travel_m(axle: int, wheelbase_m: float) -> float:
+    """Where axle ``axle`` (1 = leading) sits relative to the leading axle along the direction of travel [m].
+
+    0 for axle 1, ``-wheelbase_m`` for axle 2: the trailing axle passes each
+    point ``wheelbase_m`` later in distance.
+    """
+    return -(int(axle) - 1) * float(wheelbase_m)
+
+
 def axle_box_displacement(
     time_s: np.ndarray,
     acceleration_m_per_s2: np.ndarray,
@@ -618,8 +628,7 @@ def axle_box_displacement(
         Chain options.
     offset_along_travel_m
         Where this axle sits relative to the leading axle, along the
-        direction of travel [m]: 0 for axle 1, ``-wheelbase_m`` for axle 2
-        (it passes each point ``wheelbase_m`` later in distance).
+        direction of travel [m] (:func:`axle_offset_along_travel_m`).
 
     Returns
     -------
@@ -992,7 +1001,6 @@ def rail_profiles(
         if name not in {s.name for s in spec_list}:
             notes.append(f"channel {name} is not in the channel list and was ignored")
 
-    wheelbase = float(vehicle.wheelbase_m)
     per_channel_grid: dict[str, GriddedDisplacement] = {}
     per_channel_profile: dict[str, tuple[int, np.ndarray]] = {}
     gridded_x1: dict[str, GriddedDisplacement] = {}
@@ -1006,7 +1014,7 @@ def rail_profiles(
         if not np.any(np.isfinite(data)):
             notes.append(f"channel {spec.name} ({spec.rail} rail, axle {spec.axle}) has no finite sample: treated as missing")
             continue
-        offset = -(spec.axle - 1) * wheelbase
+        offset = axle_offset_along_travel_m(spec.axle, vehicle.wheelbase_m)
         if options.mode == "spatial":
             gridded = axle_box_displacement(time_s, data, milepost_m, speed, options, offset_along_travel_m=offset)
             profile = correct_displacement(gridded, filters[spec.rail], vehicle, options) if gridded.milepost_m.size else gridded.displacement_m

@@ -32,6 +32,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from trackcal.model.names import unknown_name_message
 from trackcal.model.ops import NUMPY, Ops, sigmoid
 from trackcal.model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
 from trackcal.model.spectral import forward_parts
@@ -138,7 +139,7 @@ def apply_variant(
     try:
         forward = FORWARD_OPERATORS[variant]
     except KeyError:
-        raise ValueError(f"unknown model variant {variant!r}; known: {', '.join(FORWARD_OPERATORS)}") from None
+        raise ValueError(unknown_name_message(variant, tuple(FORWARD_OPERATORS), "model variant")) from None
     # k1, c2 come from the vehicle unless the values carry them (a parameter file keeps
     # them in its vehicle block); the sensor variant's fixed fade-out limits default
     defaults = SENSOR_DEFAULTS if variant == "sensor" else {}

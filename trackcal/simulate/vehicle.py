@@ -26,6 +26,7 @@ import numpy as np
 from scipy import linalg
 
 from trackcal.model.bogie import WHEELS, BogieParameters, bogie_system
+from trackcal.model.chain import axle_offset_along_travel_m
 from trackcal.model.lti import SecondOrderSystem, discretise_foh, simulate_switched
 from trackcal.model.parameters import VehicleParameters
 from trackcal.model.vehicle import quarter_bogie_matrices
@@ -70,8 +71,7 @@ def vehicle_system(model: VehicleParameters | BogieParameters, stiffness_factors
 
 def wheel_offsets_m(model: VehicleParameters | BogieParameters) -> np.ndarray:
     """Distance of each wheel behind the leading axle [m], order of :data:`WHEELS`."""
-    wheelbase = float(model.wheelbase_m)
-    return np.array([0.0 if axle == 1 else wheelbase for axle, _ in WHEELS])
+    return np.array([-axle_offset_along_travel_m(axle, model.wheelbase_m) for axle, _ in WHEELS])
 
 
 @dataclass

@@ -58,7 +58,7 @@ def build_problems(
     import numpy as np
 
     from trackcal.calib.problem import CalibrationProblem
-    from trackcal.model.chain import ChainOptions, axle_box_displacement
+    from trackcal.model.chain import ChainOptions, axle_box_displacement, axle_offset_along_travel_m
     from trackcal.model.positioning import survey_mileposts_from_reference
     from trackcal.errors import ConfigError, InputError
     from trackcal.positioning.samples import locate_samples
@@ -85,7 +85,7 @@ def build_problems(
         gridded = [
             axle_box_displacement(
                 run_data.accel.time_s, run_data.accel.channels[c.name], positions.milepost_m, positions.speed_m_per_s, options,
-                offset_along_travel_m=-(c.axle - 1) * float(vehicle.wheelbase_m),
+                offset_along_travel_m=axle_offset_along_travel_m(c.axle, vehicle.wheelbase_m),
             )
             for c in channels
             if c.name in run_data.accel.channels
