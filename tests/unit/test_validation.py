@@ -14,21 +14,19 @@ from scipy import stats
 
 from trackcal.model.bands import EN13848_BANDS
 from trackcal.errors import TrackcalError
-from trackcal.validation.agreement import (
-    JSON_FORMAT,
-    OverlapError,
-    ValidationResult,
+from trackcal.validation.comparison import compare_profiles, track_quality_sd
+from trackcal.validation.defects import match_defects
+from trackcal.report.tables import agreement_rows, defect_rows, track_quality_rows
+from trackcal.validation.overlap import OverlapError, check_overlap
+from trackcal.validation.result import JSON_FORMAT, ValidationResult
+from trackcal.validation.statistics import (
     bland_altman,
-    check_overlap,
-    compare_profiles,
     cross_correlation_lag,
     effective_sample_size,
-    match_defects,
     max_abs_error,
     mean_test,
     pearson_r,
     rmse,
-    track_quality_sd,
 )
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "metrics.md"
@@ -389,9 +387,9 @@ def test_an_allowed_overlap_is_stated():
 
 def test_tables_for_the_report():
     result = small_result()
-    assert len(result.agreement_rows()) == 2 * 5
-    assert len(result.track_quality_rows()) == 2 * 4
-    statuses = sorted(row["status"] for row in result.defect_rows())
+    assert len(agreement_rows(result)) == 2 * 5
+    assert len(track_quality_rows(result)) == 2 * 4
+    statuses = sorted(row["status"] for row in defect_rows(result))
     assert statuses == ["matched", "missed"]
 
 

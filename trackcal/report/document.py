@@ -26,6 +26,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from trackcal.io.atomic import atomic_write_bytes
+from trackcal.report.tables import agreement_rows, defect_rows, track_quality_rows
 
 __all__ = ["ReportSection", "ReportPaths", "format_value", "table_rows", "write_report", "validation_sections"]
 
@@ -315,7 +316,7 @@ def write_report(
         Report title.
     headline
         ``{label: value}`` shown first (e.g.
-        :meth:`trackcal.validation.agreement.ValidationResult.headline`); values are
+        :meth:`trackcal.validation.result.ValidationResult.headline`); values are
         formatted by :func:`format_value`.
     sections
         :class:`ReportSection` objects, in order.
@@ -351,7 +352,7 @@ def write_report(
 
 
 def validation_sections(result: Any) -> list[ReportSection]:
-    """Report sections of a :class:`trackcal.validation.agreement.ValidationResult`, without figures.
+    """Report sections of a :class:`trackcal.validation.result.ValidationResult`, without figures.
 
     Window and overlap, every warning, and the tables of agreement per band,
     track quality per segment and defect matching. Append figures to the
@@ -369,12 +370,12 @@ def validation_sections(result: Any) -> list[ReportSection]:
             "Agreement per band",
             "Inertial against trolley, unfiltered (raw) and in each EN 13848 band; differences are inertial - trolley; "
             "a positive lag means the inertial profile lies ahead (towards increasing milepost).",
-            tables=[result.agreement_rows()],
+            tables=[agreement_rows(result)],
         ),
         ReportSection(
             "Track quality",
             "Standard deviation of the D1 longitudinal level per 200 m segment (EN 13848-6 style).",
-            tables=[result.track_quality_rows()],
+            tables=[track_quality_rows(result)],
         ),
     ]
     if result.defects is not None:
@@ -384,7 +385,7 @@ def validation_sections(result: Any) -> list[ReportSection]:
                 "Defect location",
                 f"{len(d.pairs)} of {d.reference_count} trolley defects matched within {d.max_distance_m:g} m by the "
                 f"{d.found_count} inertial ones; {len(d.missed)} missed, {len(d.invented)} invented.",
-                tables=[result.defect_rows()] if (d.pairs or d.missed or d.invented) else [],
+                tables=[defect_rows(result)] if (d.pairs or d.missed or d.invented) else [],
             )
         )
     return sections

@@ -638,7 +638,7 @@ def plot_bland_altman(
     -------
     matplotlib.axes.Axes
     """
-    from trackcal.validation.agreement import bland_altman
+    from trackcal.validation.statistics import bland_altman
 
     inertial, trolley = _array(inertial_mm, "inertial_mm"), _array(trolley_mm, "trolley_mm")
     _same_length(inertial_mm=inertial, trolley_mm=trolley)

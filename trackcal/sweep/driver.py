@@ -565,7 +565,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     5. Processes each run of ``validation.runs`` with the calibrated
        parameters (:func:`trackcal.workflows.process.process_run`) and compares each
        rail with its trolley over [``start_m``, ``end_m``]
-       (:func:`trackcal.validation.agreement.compare_profiles`); writes
+       (:func:`trackcal.validation.comparison.compare_profiles`); writes
        ``workdir/metrics.json``.
     6. Returns ``parameters`` (rail -> every calibrated value),
        ``calibration_cost`` (rail -> objective [mm^2]), ``metrics`` (rail ->
@@ -783,7 +783,7 @@ def _compare_window(processed: Any, run_data: Any, rail: str, window: tuple[floa
     import numpy as np
 
     from trackcal.model.positioning import survey_mileposts_from_reference
-    from trackcal.validation.agreement import compare_profiles
+    from trackcal.validation.comparison import compare_profiles
 
     grid = np.asarray(processed.milepost_m, dtype=float)
     inertial = processed.z_mm.get(rail)

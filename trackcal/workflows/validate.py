@@ -2,7 +2,7 @@
 
 :func:`validate_run` processes the run with a parameter set, brings the
 trolley onto the same milepost grid, and compares both over a window
-(:mod:`trackcal.validation.agreement`); :func:`write_validation` writes
+(:mod:`trackcal.validation`); :func:`write_validation` writes
 ``metrics.json``, the figures and the report, all or nothing.
 """
 
@@ -23,7 +23,10 @@ from trackcal.errors import InputError
 from trackcal.io.paramfile import CalibratedParameters
 from trackcal.workflows.process import ProcessingOptions, ProcessingResult, process_run
 from trackcal.io.run import Run
-from trackcal.validation.agreement import ValidationResult, check_overlap, compare_profiles, match_defects
+from trackcal.validation.comparison import compare_profiles
+from trackcal.validation.defects import match_defects
+from trackcal.validation.overlap import check_overlap
+from trackcal.validation.result import ValidationResult
 
 __all__ = ["ValidationOutcome", "trolley_on_grid", "validate_run", "correction_response", "validation_figures", "write_validation"]
 
