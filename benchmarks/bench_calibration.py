@@ -251,7 +251,7 @@ def bench_variants(quick: bool) -> None:
 def bench_shipped_line() -> None:
     from trackcal.workflows.calibrate import build_problems
     from trackcal.io.shipped import LINES_DIR
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     folder = LINES_DIR / "alicante-l1" / "run"
     if not (folder / "trolley.csv").exists():

@@ -32,7 +32,7 @@ Reduction to the paper's model: with no car body, a rigid track and equal
 inputs under all four wheels, the response of a wheel is that of the
 quarter-bogie of :mod:`trackcal.model.vehicle` with ``m1 = wheelset/2``,
 ``m2 = bogie frame/4``, ``k1 = contact stiffness``, ``k2``, ``c2`` = one
-primary spring and damper (``tests/unit/test_sim_bogie.py``).
+primary spring and damper (``tests/unit/test_bogie.py``).
 :meth:`BogieParameters.equivalent_quarter_bogie` gives the quarter-bogie a
 processing chain would assume for this bogie (rigid secondary suspension).
 

@@ -134,7 +134,7 @@ def discretise_foh(system: StateSpace, step_s: float, *, method: str = "expm") -
         of the bogie at 2 kHz); 'modal': through the eigen-decomposition of
         A, refused when the eigenvector matrix is ill conditioned
         (cond > 1e6); 'auto': modal where it is accepted, else expm. They
-        agree to ~1e-12 relative (``tests/unit/test_sim_lti.py``).
+        agree to ~1e-12 relative (``tests/unit/test_lti.py``).
     """
     if not step_s > 0:
         raise ValueError(f"step_s must be positive, got {step_s}")

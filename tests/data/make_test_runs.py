@@ -5,12 +5,12 @@ Run from the repository root::
     .venv/bin/python tests/data/make_test_runs.py [OUTPUT_ROOT]
 
 (OUTPUT_ROOT defaults to ``tests/data``). The committed folders are this
-script's output; ``tests/unit/test_runio_data.py`` re-runs it into a temporary
+script's output; ``tests/unit/test_run_reader_test_data.py`` re-runs it into a temporary
 folder and checks that the bytes are the same, so nobody edits one without
 the other.
 
 The files are composed here as plain text with the standard library, on
-purpose *not* with :func:`trackcal.io.run_folder.write_run`: they test the reader
+purpose *not* with :func:`trackcal.io.run_writer.write_run`: they test the reader
 against the format as written in run-format.md, not against the writer.
 The only third-party call is pyproj, to put the trolley's x, y in
 EPSG:23030 through an explicit PROJ pipeline with the IGN SPED2ETV2 grid

@@ -15,7 +15,7 @@ from trackcal.cli import main
 from trackcal.workflows.calibrate import build_problems
 from trackcal.io.paramfile import load_parameters
 from trackcal.io.shipped import LINES_DIR
-from trackcal.io.run_folder import read_run
+from trackcal.io.run_reader import read_run
 
 RUN = LINES_DIR / "alicante-l1" / "run"
 STRETCH = (38300.0, 38456.5)

@@ -77,7 +77,8 @@ def test_process_in_the_other_direction_of_travel(tmp_path):
     import dataclasses
 
     from trackcal.io.run import AccelRecording, ChannelSpec, GpsFixes
-    from trackcal.io.run_folder import read_run, write_run
+    from trackcal.io.run_reader import read_run
+    from trackcal.io.run_writer import write_run
 
     run = read_run(HANDMADE)
     end = float(run.accel.time_s[-1])

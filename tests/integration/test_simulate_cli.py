@@ -13,7 +13,7 @@ import yaml
 
 from trackcal.cli import main
 from trackcal.io.shipped import LINES_DIR
-from trackcal.io.run_folder import read_run
+from trackcal.io.run_reader import read_run
 from trackcal.simulate import load_config, simulate, write_simulation
 
 SMALL = {

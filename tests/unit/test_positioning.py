@@ -548,7 +548,7 @@ def test_locate_samples_binds_a_run_and_logs_the_pipeline():
 
 def test_locate_samples_on_the_handmade_run():
     from trackcal.positioning.samples import locate_samples
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
     from pathlib import Path
 
     folder = Path(__file__).resolve().parents[1] / "data" / "runs" / "handmade"

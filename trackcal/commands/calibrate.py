@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from trackcal.workflows.calibrate import calibrate_run
     from trackcal.errors import ConfigError
     from trackcal.io.paramfile import save_parameters
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     stretch = parse_range(args.stretch, "--stretch")
     band = parse_range(args.band, "--band")

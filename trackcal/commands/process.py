@@ -37,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from trackcal.model.chain import ChainOptions
     from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     run_data = read_run(args.run)
     parameters = resolve_parameters(run_data, args.params)

@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from trackcal.workflows.validate import validate_run, write_validation
     from trackcal.commands.calibrate import parse_range
     from trackcal.workflows.process import ProcessingOptions, resolve_parameters
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     window = parse_range(args.window, "--window")
     run_data = read_run(args.run, require_trolley=True)

@@ -1,6 +1,6 @@
 """Typed contents of a run folder (``../shared/run-format.md``, format ``run/1``).
 
-Readers and writers live in :mod:`trackcal.io.run_folder`; these classes hold data
+Readers and writers live in :mod:`trackcal.io.run_reader` and :mod:`trackcal.io.run_writer`; these classes hold data
 only. Accelerations are held in m/s^2 whatever the file's unit; the unit of
 the file is kept in :attr:`AccelerometerSpec.units` so that a writer puts
 back what it read.
@@ -19,6 +19,15 @@ from trackcal.model.rails import Rail
 
 __all__ = [
     "FORMAT_VERSION",
+    "RUN_YAML",
+    "ACCEL_CSV",
+    "GPS_CSV",
+    "TROLLEY_CSV",
+    "UNITS",
+    "TRAVELS",
+    "GPS_COLUMNS",
+    "TROLLEY_COLUMNS",
+    "TROLLEY_OPTIONAL",
     "STANDARD_GRAVITY_M_PER_S2",
     "ChannelSpec",
     "AccelerometerSpec",
@@ -32,6 +41,18 @@ __all__ = [
 
 FORMAT_VERSION = "run/1"
 STANDARD_GRAVITY_M_PER_S2 = 9.80665
+
+RUN_YAML = "run.yaml"
+ACCEL_CSV = "accel.csv"
+GPS_CSV = "gps.csv"
+TROLLEY_CSV = "trolley.csv"
+#: Units accepted for accel.csv.
+UNITS = ("m/s^2", "g")
+#: Directions of travel of the reference block.
+TRAVELS = ("increasing", "decreasing")
+GPS_COLUMNS = ("t", "lat", "lon", "alt")
+TROLLEY_COLUMNS = ("x", "y", "z_left_mm", "z_right_mm")
+TROLLEY_OPTIONAL = ("milepost_m",)
 Travel = Literal["increasing", "decreasing"]
 
 

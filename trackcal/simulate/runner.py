@@ -2,7 +2,7 @@
 
 :func:`simulate` computes everything in memory (a :class:`Simulation`);
 :func:`write_simulation` writes ``DIR/run/`` (the run folder, format
-``run/1``, through :func:`trackcal.io.run_folder.write_run`) and ``DIR/truth/``
+``run/1``, through :func:`trackcal.io.run_writer.write_run`) and ``DIR/truth/``
 beside it:
 
 ``truth/profile.csv``
@@ -61,7 +61,7 @@ from trackcal.io.run import (
     Run,
     RunMetadata,
 )
-from trackcal.io.run_folder import write_run
+from trackcal.io.run_writer import write_run
 from trackcal.simulate.alignment import Alignment, AlignmentElement
 from trackcal.simulate.config import (
     Arc,

@@ -582,7 +582,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     from trackcal.workflows.calibrate import build_problems
     from trackcal.io.paramfile import from_calibration, save_parameters
     from trackcal.workflows.process import process_run
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     case = resolved_case
     config = case["config"]

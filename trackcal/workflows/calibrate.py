@@ -133,7 +133,7 @@ def calibrate_run(
     Parameters
     ----------
     run_data
-        A run read with its trolley (:func:`trackcal.io.run_folder.read_run`).
+        A run read with its trolley (:func:`trackcal.io.run_reader.read_run`).
     stretch_m
         Calibration stretch ``(start, end)`` [m of milepost].
     rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m

@@ -67,7 +67,7 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     from trackcal.io.shipped import LINES_DIR
     from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
     from trackcal.report.document import ReportSection
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
     from trackcal.model.chain import ChainOptions
 
     settings = settings or DemoSettings()

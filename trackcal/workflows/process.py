@@ -26,7 +26,7 @@ from trackcal.io.paramfile import CalibratedParameters, load_parameter_set, pape
 from trackcal.io.shipped import DATA_DIR
 from trackcal.positioning.samples import SamplePositions, locate_samples
 from trackcal.io.run import Run
-from trackcal.io.run_folder import write_defects_csv, write_profile_csv
+from trackcal.io.outputs import write_defects_csv, write_profile_csv
 
 __all__ = [
     "ProcessingOptions",
@@ -203,7 +203,7 @@ def process_run(
     Parameters
     ----------
     run
-        A run read by :func:`trackcal.io.run_folder.read_run`.
+        A run read by :func:`trackcal.io.run_reader.read_run`.
     parameters
         Parameter set (:func:`resolve_parameters`): variant, per-rail values,
         vehicle, smoothing width.

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from trackcal.errors import InputError
-from trackcal.io.run_folder import read_run
+from trackcal.io.run_reader import read_run
 
 BAD_RUNS = Path(__file__).resolve().parents[1] / "data" / "bad_runs"
 EXPECTED = yaml.safe_load((BAD_RUNS / "EXPECTED.yaml").read_text(encoding="utf-8"))

@@ -14,15 +14,9 @@ import yaml
 from trackcal.io.atomic import run_sha256
 from trackcal.errors import InputError
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, Run
-from trackcal.io.run_folder import (
-    RunExistsError,
-    read_defects_csv,
-    read_profile_csv,
-    read_run,
-    write_defects_csv,
-    write_profile_csv,
-    write_run,
-)
+from trackcal.io.outputs import read_defects_csv, read_profile_csv, write_defects_csv, write_profile_csv
+from trackcal.io.run_reader import read_run
+from trackcal.io.run_writer import RunExistsError, write_run
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 HANDMADE = DATA / "runs" / "handmade"

@@ -11,9 +11,10 @@ from pathlib import Path
 import pytest
 
 import trackcal.io.atomic as atomic
-import trackcal.io.run_folder as runio
+import trackcal.io.run_writer as runio
 from trackcal.io.atomic import atomic_output_dir, atomic_write_bytes, atomic_write_text, file_sha256, run_sha256
-from trackcal.io.run_folder import read_run, write_run
+from trackcal.io.run_reader import read_run
+from trackcal.io.run_writer import write_run
 
 HANDMADE = Path(__file__).resolve().parents[1] / "data" / "runs" / "handmade"
 

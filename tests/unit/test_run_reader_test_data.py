@@ -1,7 +1,7 @@
 """The committed test runs are the output of tests/data/make_test_runs.py, and the handmade run is what it claims.
 
 The facts about the handmade run are checked with the standard library and
-pyproj's geodesic (independent of trackcal.io.run_folder): reading it with csv.
+pyproj's geodesic (independent of trackcal.io.run_reader): reading it with csv.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 import pyproj
 import pytest
 
-from trackcal.io.run_folder import read_run
+from trackcal.io.run_reader import read_run
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 HANDMADE = DATA / "runs" / "handmade"

@@ -10,7 +10,7 @@ import pytest
 
 from trackcal.model.parameters import VehicleParameters
 from trackcal.errors import InputError
-from trackcal.io.run_folder import read_gps, read_metadata, read_run
+from trackcal.io.run_reader import read_gps, read_metadata, read_run
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 BASE = DATA / "bad_runs" / "valid_base"
