@@ -9,12 +9,15 @@ back what it read.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from trackcal.io.atomic import run_sha256
 from trackcal.model.parameters import VehicleParameters
+from trackcal.model.positioning import survey_mileposts_from_reference
 from trackcal.model.rails import Rail
 
 __all__ = [
@@ -148,3 +151,33 @@ class Run:
     trolley: TrolleySurvey | None = None
     path: Path | None = None
     extra_columns: dict[str, list[str]] = field(default_factory=dict)  # per file: columns read but not used
+
+    @cached_property
+    def sha256(self) -> str | None:
+        """:func:`trackcal.io.atomic.run_sha256` of the folder read (None for a run not read from disk).
+
+        Hashed once, on first use: the files are not expected to change under a run being processed.
+        """
+        return None if self.path is None else run_sha256(self.path)
+
+    @cached_property
+    def survey_mileposts(self) -> tuple[np.ndarray, tuple[str, ...]]:
+        """Milepost of each trolley row [m] and remarks: trolley.csv's own, else from the reference point.
+
+        Computed once (:func:`trackcal.model.positioning.survey_mileposts_from_reference`
+        when trolley.csv has no milepost column); the survey itself is not altered.
+
+        Raises
+        ------
+        ValueError
+            When the run has no trolley survey.
+        """
+        if self.trolley is None:
+            raise ValueError("the run has no trolley survey")
+        if self.trolley.milepost_m is not None:
+            return np.asarray(self.trolley.milepost_m, dtype=float), ()
+        reference = self.metadata.reference
+        milepost, notes = survey_mileposts_from_reference(
+            self.trolley.x_m, self.trolley.y_m, reference.x, reference.y, reference.milepost_m
+        )
+        return np.asarray(milepost, dtype=float), tuple(notes)

@@ -59,7 +59,6 @@ def build_problems(
 
     from trackcal.calib.problem import CalibrationProblem
     from trackcal.model.chain import ChainOptions, axle_box_displacement, axle_offset_along_travel_m
-    from trackcal.model.positioning import survey_mileposts_from_reference
     from trackcal.errors import ConfigError, InputError
     from trackcal.positioning.samples import locate_samples
 
@@ -68,11 +67,8 @@ def build_problems(
     positions = locate_samples(run_data, latency_s=latency_s, axle_ahead_of_antenna_m=axle_ahead_of_antenna_m)
     notes = list(positions.notes)
     trolley = run_data.trolley
-    survey_milepost = trolley.milepost_m
-    if survey_milepost is None:
-        reference = run_data.metadata.reference
-        survey_milepost, survey_notes = survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
-        notes += survey_notes
+    survey_milepost, survey_notes = run_data.survey_mileposts
+    notes += survey_notes
     options = ChainOptions(grid_spacing_m=grid_spacing_m)
     vehicle = run_data.metadata.vehicle
     problems = {}
@@ -167,7 +163,6 @@ def calibrate_run(
     from trackcal.calib.identifiability import analyse
     from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, calibrate
     from trackcal.calib.variants import DEFAULT_VARIANT
-    from trackcal.io.atomic import run_sha256
     from trackcal.errors import ConfigError
     from trackcal.io.paramfile import from_calibration
 
@@ -247,7 +242,7 @@ def calibrate_run(
                 say(" " + line)
         rail_extra[rail] = extra
     parameters = from_calibration(
-        result, problems, run=str(run_data.path), data_sha256=run_sha256(run_data.path),
+        result, problems, run=str(run_data.path), data_sha256=run_data.sha256,
         extra={"command": command or "trackcal.workflows.calibrate.calibrate_run", "run_name": run_data.metadata.name},
         rail_extra=rail_extra,
     )

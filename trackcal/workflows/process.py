@@ -21,7 +21,7 @@ from trackcal.model.chain import ChainOptions, ProfileResult, SpectrumOperator, 
 from trackcal.model.defects import Defect, NrvLimits, find_defects
 from trackcal.model.parameters import VehicleParameters
 from trackcal import __version__
-from trackcal.io.atomic import atomic_output_dir, run_sha256
+from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.paramfile import CalibratedParameters, load_parameter_set, paper_parameters
 from trackcal.io.shipped import DATA_DIR
 from trackcal.positioning.samples import SamplePositions, locate_samples
@@ -183,7 +183,7 @@ def rail_corrections(
 def is_calibration_run(run: Run, parameters: CalibratedParameters) -> bool:
     """Whether ``parameters`` were calibrated on this very run (same data hash)."""
     calibrated_hash = parameters.provenance.get("data_sha256") if parameters.provenance else None
-    return bool(calibrated_hash and run.path is not None and calibrated_hash == run_sha256(run.path))
+    return bool(calibrated_hash and run.path is not None and calibrated_hash == run.sha256)
 
 
 def _variant_operator(apply_variant, parameters, values, vehicle, offset) -> SpectrumOperator:

@@ -17,8 +17,7 @@ import numpy as np
 
 from trackcal.model.rails import RAILS
 from trackcal.model.defects import Defect, find_defects
-from trackcal.model.positioning import survey_mileposts_from_reference
-from trackcal.io.atomic import atomic_output_dir, run_sha256
+from trackcal.io.atomic import atomic_output_dir
 from trackcal.errors import InputError
 from trackcal.io.paramfile import CalibratedParameters
 from trackcal.workflows.process import ProcessingOptions, ProcessingResult, process_run
@@ -71,10 +70,7 @@ def trolley_on_grid(run: Run, milepost_m: np.ndarray) -> dict[str, np.ndarray]:
     trolley = run.trolley
     if trolley is None:
         raise InputError(run.path or "run", "validation needs trolley.csv", column=None)
-    survey_milepost = trolley.milepost_m
-    if survey_milepost is None:
-        reference = run.metadata.reference
-        survey_milepost, _ = survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
+    survey_milepost, _ = run.survey_mileposts
     order = np.argsort(survey_milepost)
     s = np.asarray(survey_milepost, dtype=float)[order]
     out = {}
@@ -167,7 +163,7 @@ def validate_run(
     matching = match_defects(inertial_defects, trolley_defects, max_distance_m=max_defect_distance_m, window_length_m=float(milepost[-1] - milepost[0]))
     provenance = {
         "run": run.metadata.name,
-        "run_sha256": run_sha256(run.path) if run.path is not None else None,
+        "run_sha256": run.sha256,
         "parameters": str(parameters.source) if parameters.source else parameters.kind,
         "parameter_provenance": parameters.provenance,
         "model_variant": parameters.variant,
