@@ -104,7 +104,7 @@ def band_figures(milepost_m, z_mm, truth_milepost_m, truth_mm):
 
 
 def defect_error(found, truth_defects) -> float:
-    from trackcal.validation.agreement import match_defects
+    from trackcal.validation.defects import match_defects
 
     inside = [d for d in found if WINDOW_M[0] <= d.peak_milepost_m <= WINDOW_M[1]]
     reference = [d for d in truth_defects if WINDOW_M[0] <= d.peak_milepost_m <= WINDOW_M[1]]
@@ -129,7 +129,8 @@ def position_error(simulation, processed, correction_grid=None, correction=None)
 
 def main(argv: list[str] | None = None) -> int:
     from trackcal.io.paramfile import load_parameter_set, save_parameters
-    from trackcal.io.run_folder import read_run, write_run
+    from trackcal.io.run_reader import read_run
+    from trackcal.io.run_writer import write_run
     from trackcal.linemap.store import add_run
     from trackcal.model.chain import ChainOptions
     from trackcal.model.defects import find_defects

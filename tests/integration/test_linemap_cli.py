@@ -8,7 +8,8 @@ import pytest
 
 from trackcal.cli import main
 from trackcal.io.run import AccelRecording, ChannelSpec, GpsFixes
-from trackcal.io.run_folder import read_run, write_run
+from trackcal.io.run_reader import read_run
+from trackcal.io.run_writer import write_run
 from trackcal.io.shipped import LINES_DIR
 
 RUN = LINES_DIR / "alicante-l1" / "run"

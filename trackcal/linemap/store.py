@@ -669,6 +669,8 @@ def trolley_mileposts(run) -> np.ndarray:
     trolley = run.trolley
     if trolley.milepost_m is not None:
         return np.asarray(trolley.milepost_m, dtype=float)
+    if hasattr(run, "survey_mileposts"):
+        return np.asarray(run.survey_mileposts[0], dtype=float)
     reference = run.metadata.reference
     milepost, _ = mp.survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
     return np.asarray(milepost, dtype=float)
@@ -758,8 +760,8 @@ def add_run(
     else:
         parameter_sha = str((processed.parameters.provenance or {}).get("sha256") or hashlib.sha256(processed.parameter_source.encode()).hexdigest())
         parameter_name = processed.parameter_source
-    run_sha = None
-    if run.path is not None:
+    run_sha = getattr(run, "sha256", None)
+    if run_sha is None and run.path is not None:
         from trackcal.io.atomic import run_sha256
 
         run_sha = run_sha256(run.path)

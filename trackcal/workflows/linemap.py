@@ -15,7 +15,7 @@ import numpy as np
 
 from trackcal import __version__
 from trackcal.io.atomic import atomic_output_dir
-from trackcal.io.run_folder import write_defects_csv, write_profile_csv
+from trackcal.io.outputs import write_defects_csv, write_profile_csv
 from trackcal.linemap.snapshot import MapSnapshot
 
 __all__ = [
