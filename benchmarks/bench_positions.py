@@ -113,18 +113,23 @@ def defect_error(found, truth_defects) -> float:
     return float(np.mean(distances)) if distances else float("nan"), len(matching.pairs), len(reference)
 
 
-def position_error(simulation, processed, correction_grid=None, correction=None):
-    """Error of the sample mileposts against the truth on the window [m], per window grid point."""
-    p = processed.positions.milepost_m
-    a = p.copy()
-    if correction is not None:
-        for _ in range(3):
-            a = p + np.interp(a, correction_grid, np.nan_to_num(correction, nan=0.0))
-    truth = simulation.leading_milepost_m
-    moving = processed.positions.moving
-    order = np.argsort(truth[moving])
-    grid = np.arange(WINDOW_M[0], WINDOW_M[1], 1.0)
-    return np.interp(grid, truth[moving][order], (a - truth)[moving][order])
+def placement_error(milepost_m, z_mm, truth_milepost_m, truth, window_m: float = 100.0) -> np.ndarray:
+    """Where a profile sits against the truth [m], per 100 m window of the validation window (both rails, D1+D2).
+
+    The lag of the profile against the true profile: positive where the profile lies beyond its true place.
+    Measured on the profile itself, so it holds whatever placed it (GPS, registration, a calibrated offset).
+    """
+    from trackcal.positioning.registration import single_lag
+
+    starts = np.arange(WINDOW_M[0], WINDOW_M[1], window_m)
+    errors = []
+    for start in starts:
+        inside = (milepost_m >= start) & (milepost_m < start + window_m)
+        lag, _, _ = single_lag(milepost_m[inside], {rail: z_mm[rail][inside] for rail in ("left", "right")},
+                               truth_milepost_m, truth, band=D1D2, max_shift_m=6.0)
+        # single_lag: the profile's sample at s belongs at s + lag, so it sits -lag from its true place
+        errors.append(-lag)
+    return np.array(errors)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -211,15 +216,15 @@ def main(argv: list[str] | None = None) -> int:
                     m, z = grid, snapshot.run_profiles[record.run_id][rail]
                 rail_figures.append(band_figures(m, z, truth_m, truth[rail]))
             if mode == "gps":
-                error = position_error(sim, processed)
+                error = placement_error(processed.milepost_m, processed.z_mm, truth_m, truth)
                 found = processed.defects
             else:
-                error = position_error(sim, processed, grid, snapshot.corrections_m[record.run_id])
+                error = placement_error(grid, snapshot.run_profiles[record.run_id], truth_m, truth)
                 found = [d for d in snapshot.defects if d.run_id == record.run_id]
             defects, matched, expected = defect_error(found, truth_defects)
             figures[mode] = (rail_figures, error, defects)
             summary[mode].append((rail_figures, error, defects))
-        (errors_gps if True else None).append(figures["gps"][1])
+        errors_gps.append(figures["gps"][1])
         errors_registered.append(figures["registered"][1])
         timing = added.registration.elapsed_s if added.registration is not None else float("nan")
         text = f"{label:<16} {record.speed_min_km_h:4.0f}-{record.speed_max_km_h:<4.0f} {record.status[:4]:>5} |"
@@ -236,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
 
     relative_gps, absolute_gps = spread(errors_gps)
     relative_reg, absolute_reg = spread(errors_registered)
-    fused_lag = fused_profile_lag(snapshot, truth_m, truth)
+    fused_error = placement_error(grid, {rail: snapshot.fused[rail].z_mm for rail in ("left", "right")}, truth_m, truth)
     estimated = np.nanmean(snapshot.fused["left"].absolute_error_m[(grid >= WINDOW_M[0]) & (grid <= WINDOW_M[1])])
     print()
     worst = {mode: _worst(summary[mode]) for mode in summary}
@@ -246,15 +251,18 @@ def main(argv: list[str] | None = None) -> int:
         ("RMSE D1+D2 [mm], both rails, worst run", f"{worst['gps']['rmse']:.2f}", f"{worst['registered']['rmse']:.2f}", "<= 0.8"),
         ("r D1, both rails, worst run", f"{worst['gps']['r_d1']:.3f}", f"{worst['registered']['r_d1']:.3f}", ">= 0.93"),
         ("relative position error between runs [m rms]", f"{relative_gps:.2f}", f"{relative_reg:.2f}", "<= 0.25"),
-        (f"absolute error of the runs' common frame [m rms], {len(rows)} runs", f"{absolute_gps:.2f}", f"{absolute_reg:.2f}", "<= 0.5"),
-        ("absolute error of the fused profile (lag against truth) [m]", "-", f"{fused_lag:+.2f}", "<= 0.5"),
+        (f"error of the runs' mean position [m rms], {len(rows)} runs", f"{absolute_gps:.2f}", f"{absolute_reg:.2f}", "-"),
+        ("absolute error of the fused map [m rms over 100 m windows]", "-", f"{np.sqrt(np.mean(fused_error ** 2)):.2f}", "<= 0.5"),
         ("absolute error the map estimates for itself [m, mean]", "-", f"{estimated:.2f}", "-"),
         ("NRV defect location error [m], mean over runs", f"{np.nanmean([s[2] for s in summary['gps']]):.2f}", f"{np.nanmean([s[2] for s in summary['registered']]):.2f}", "<= 1"),
         ("registration of one run [s], largest", "-", f"{max(r[4].registration.elapsed_s for r in rows if r[4].registration):.2f}", "<= 1"),
     ]
     for name, a, b, target in table:
         print(f"{name:<58} {a:>14} {b:>14} {target:>10}")
-    print(f"\nframe: {snapshot.frame}")
+    print("\nsigned placement error per run [m, mean over the window] (GPS only / registered): "
+          + "; ".join(f"{label} {np.mean(g):+.2f}/{np.mean(r):+.2f}" for (label, *_), g, r in zip(rows, errors_gps, errors_registered)))
+    print(f"fused map placement error along the window [m, per 100 m]: {' '.join(f'{e:+.2f}' for e in fused_error)}")
+    print(f"frame: {snapshot.frame}")
     print(f"wall time {time.perf_counter() - started:.1f} s; work folder {work if args.keep else '(temporary)'}")
     return 0
 
@@ -264,17 +272,6 @@ def _worst(entries):
     rmse = max(max(rf[0][1], rf[1][1]) for rf, _, _ in entries)
     r1 = min(min(rf[0][2], rf[1][2]) for rf, _, _ in entries)
     return {"r_d1d2": r, "rmse": rmse, "r_d1": r1}
-
-
-def fused_profile_lag(snapshot, truth_m, truth) -> float:
-    from trackcal.positioning.registration import single_lag
-
-    grid = snapshot.milepost_m
-    inside = (grid >= WINDOW_M[0]) & (grid <= WINDOW_M[1])
-    fused = {rail: snapshot.fused[rail].z_mm[inside] for rail in ("left", "right")}
-    reference = {rail: truth[rail] for rail in ("left", "right")}
-    lag, _, _ = single_lag(grid[inside], fused, truth_m, reference, band=D1D2, max_shift_m=5.0)
-    return lag
 
 
 if __name__ == "__main__":

@@ -50,5 +50,6 @@ def test_demo_end_to_end(tmp_path, capsys):
         if value is not None:
             assert format_value(value) in text, label
     assert (out / "validation" / "report.pdf").read_bytes()[:5] == b"%PDF-"
-    for name in ("parameters-sensor.yaml", "parameters-paper.yaml", "process/profile.csv", "process/defects.csv"):
+    assert "Line map: runs registered by their profile" in text
+    for name in ("parameters-sensor.yaml", "parameters-paper.yaml", "process/profile.csv", "process/defects.csv", "line-map.sqlite"):
         assert (out / name).is_file(), name
