@@ -19,7 +19,7 @@ def snapshot(tmp_path_factory):
 
 
 def test_undoing_the_registration_gives_the_gps_placement(snapshot):
-    # run b's GPS put every sample 1.2 m short; its registered profile moved back by its correction is the GPS one
+    # the registered profile read at s + c(s) is the profile where the GPS put it, at s
     record = snapshot.runs[1]
     gps = figures.gps_placed_profile(snapshot, record.run_id, "left")
     registered = snapshot.run_profiles[record.run_id]["left"]
@@ -28,7 +28,7 @@ def test_undoing_the_registration_gives_the_gps_placement(snapshot):
     lags = np.arange(-3.0, 3.0, 0.05)
     scores = [np.corrcoef(np.interp(grid[inside] + lag, grid, np.nan_to_num(registered)), gps[inside])[0, 1] for lag in lags]
     correction = np.nanmedian(snapshot.corrections_m[record.run_id][inside])
-    assert lags[int(np.argmax(scores))] == pytest.approx(-correction, abs=0.06)
+    assert lags[int(np.argmax(scores))] == pytest.approx(correction, abs=0.06)
 
 
 @pytest.mark.parametrize("plot", ["plot_registered_runs", "plot_corrections", "plot_trend", "plot_fused_against_trolley"])
