@@ -256,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         ("absolute error the map estimates for itself [m, mean]", "-", f"{estimated:.2f}", "-"),
         ("NRV defect location error [m], mean over runs", f"{np.nanmean([s[2] for s in summary['gps']]):.2f}", f"{np.nanmean([s[2] for s in summary['registered']]):.2f}", "<= 1"),
         ("registration of one run [s], largest", "-", f"{max(r[4].registration.elapsed_s for r in rows if r[4].registration):.2f}", "<= 1"),
+        ("whole add to the map (read, fuse, register, write) [s], largest", "-", f"{max(r[4].elapsed_s for r in rows):.2f}", "-"),
     ]
     for name, a, b, target in table:
         print(f"{name:<58} {a:>14} {b:>14} {target:>10}")

@@ -46,7 +46,7 @@ import re
 import sqlite3
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -147,27 +147,42 @@ class MapFileError(InputError):
     """A map file that is not a sound line map of the expected line (names the file)."""
 
 
-@dataclass
 class AddedRun:
     """What :func:`add_run` did.
 
     Attributes
     ----------
-    record
-        The run as the map now holds it.
+    run_id
+        The run's identifier in the map.
     registration
         The registration (None where the run entered on its own positions).
-    snapshot
-        The map after the add.
     elapsed_s
-        Wall time of the add, registration and reading included [s].
+        Wall time of the add, registration included [s].
+    notes
+        How the run was placed.
+    snapshot
+        The map just after the add (computed on first use: fused profile, frame, defects, trend).
+    record
+        The run as that snapshot holds it.
     """
 
-    record: RunRecord
-    registration: RegistrationResult | None
-    snapshot: MapSnapshot
-    elapsed_s: float
-    notes: list[str] = field(default_factory=list)
+    def __init__(self, the_map: "_Map", run_id: str, registration: RegistrationResult | None, elapsed_s: float, notes: list[str]):
+        self._map = the_map
+        self.run_id = run_id
+        self.registration = registration
+        self.elapsed_s = elapsed_s
+        self.notes = notes
+        self._snapshot: MapSnapshot | None = None
+
+    @property
+    def snapshot(self) -> MapSnapshot:
+        if self._snapshot is None:
+            self._snapshot = _snapshot(self._map)
+        return self._snapshot
+
+    @property
+    def record(self) -> RunRecord:
+        return self.snapshot.run(self.run_id)
 
 
 # --------------------------------------------------------------------------
@@ -825,9 +840,7 @@ def add_run(
         the_map.rows.append(row)
     finally:
         connection.close()
-    snapshot = _snapshot(the_map)
-    record = snapshot.run(row["run_id"])
-    return AddedRun(record, result, snapshot, time.perf_counter() - started, notes)
+    return AddedRun(the_map, row["run_id"], result, time.perf_counter() - started, notes)
 
 
 def _row(the_map, processed, run, spacing, correction, correction_sd, anchor, track, result, *, name, started_utc, vehicle,
