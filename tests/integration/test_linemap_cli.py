@@ -125,3 +125,26 @@ def test_validation_report_with_a_map(tmp_path, capsys):
     assert main(["validate", str(RUN), "--window", "38100:39600", "--map", str(line_map), "--out", str(out)]) == 0
     html = (out / "report.html").read_text()
     assert "Line map: runs registered by their profile" in html
+
+
+def test_two_process_commands_on_one_map_at_once_lose_no_run(tmp_path, shipped):
+    import subprocess
+    import sys
+
+    from trackcal.linemap.store import load_snapshot
+
+    second = _without_trolley(shipped, tmp_path / "second-run", "second")
+    line_map = tmp_path / "line.map"
+    command = [sys.executable, "-m", "trackcal.cli", "process"]
+    processes = [
+        subprocess.Popen(command + [str(folder), "--map", str(line_map), "--out", str(tmp_path / f"out{number}")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        for number, folder in enumerate((RUN, second))
+    ]
+    for process in processes:
+        _, err = process.communicate(timeout=600)
+        assert process.returncode == 0, err.decode()
+    snapshot = load_snapshot(line_map)
+    assert sorted(r.name for r in snapshot.runs) == sorted([shipped.metadata.name, "second"])
+    assert {r.status for r in snapshot.runs} <= {"anchored", "registered", "gps"}
+    assert (tmp_path / "out0" / "profile.csv").is_file() and (tmp_path / "out1" / "profile.csv").is_file()
