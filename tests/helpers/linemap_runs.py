@@ -47,6 +47,7 @@ def processed_run(
     line_offset_m: float = 0.0,
     trolley: tuple[float, float] | None = None,
     started_utc: str | None = None,
+    direction: str = "increasing",
 ):
     """(processed, run) of one pass over [start_m, end_m] whose GPS milepost of true milepost t is t - error_m(t)."""
     grid_true, profiles = truth
@@ -63,7 +64,7 @@ def processed_run(
         y_m=np.full(sample.size, line_offset_m),
         moving=np.ones(sample.size, bool),
         speed_m_per_s=np.full(sample.size, 14.0),
-        direction="increasing",
+        direction=direction,
     )
     processed = SimpleNamespace(
         milepost_m=s,

@@ -101,6 +101,15 @@ def test_absolute_error_falls_with_the_number_of_gps_runs(tmp_path, line):
     assert abs(frame_error) < 3 * stated[-1]
 
 
+def test_a_delay_left_in_the_positions_shows_as_a_direction_split(tmp_path, line):
+    # a delay moves runs along their travel: +0.8 m one way, -0.8 m the other; averaging one direction keeps it
+    path = tmp_path / "line.map"
+    for number, (direction, bias) in enumerate([("increasing", 0.8), ("decreasing", -0.8)] * 2):
+        added = add_run(path, *processed_run(line, _bias(bias + 0.05 * number), seed=number, name=f"r{number}", direction=direction))
+    # GPS short by 0.8 and 0.9 m going up (corrections +0.85), long by 0.75 and 0.65 m going down (-0.70)
+    assert added.snapshot.frame["direction_split_m"] == pytest.approx(1.55, abs=0.05)
+
+
 def test_a_trolley_survey_anchors_the_frame(tmp_path, line):
     # the surveyed run itself has a 1.5 m GPS error; its survey fixes it, and the frame with it, near the stretch
     path = tmp_path / "line.map"

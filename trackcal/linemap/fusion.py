@@ -71,6 +71,7 @@ class StoredRun:
     anchor_lag_m: float
     survey_m: tuple[float, float] | None
     survey_sd_m: float
+    direction: str = "increasing"
 
 
 @dataclass
@@ -92,6 +93,7 @@ class Frame:
     error_sd_m: np.ndarray
     gps_sd_m: float
     gps_sd_source: str
+    direction_split_m: float = float("nan")
 
 
 def _blocks(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -224,7 +226,29 @@ def estimate_frame(grid_m: np.ndarray, runs: list[StoredRun], default_gps_sd_m: 
         error_sd = np.where(weight_sum > 0, np.sqrt(variance_sum) / weight_sum, np.nan)
     spacing = float(grid_m[1] - grid_m[0]) if n > 1 else 1.0
     width = max(1, int(round(FRAME_SMOOTHING_M / spacing)))
-    return Frame(_moving_mean(error, width), error_sd, gps_sd, source)
+    return Frame(_moving_mean(error, width), error_sd, gps_sd, source, _direction_split(gps_runs))
+
+
+def _direction_split(gps_runs: list[StoredRun]) -> float:
+    """Mean correction of the GPS runs towards increasing minus towards decreasing mileposts [m].
+
+    Independent GPS biases make it about zero; a delay left in the positions
+    (latency, filter delay) moves the two directions oppositely by ``v tau``
+    each, so it reads about ``2 v tau`` (positions lagging by ``tau``): a systematic error that averaging
+    runs of one direction does not remove.
+    """
+    import warnings
+
+    means = {}
+    for direction in ("increasing", "decreasing"):
+        stack = [r.correction_m for r in gps_runs if r.direction == direction]
+        if not stack:
+            return float("nan")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            means[direction] = np.nanmean(np.vstack(stack), axis=0)
+    difference = means["increasing"] - means["decreasing"]
+    return float(np.nanmean(difference)) if np.any(np.isfinite(difference)) else float("nan")
 
 
 def to_absolute(grid_m: np.ndarray, values: np.ndarray, frame: Frame) -> np.ndarray:

@@ -391,6 +391,7 @@ def _stored_runs(the_map: _Map, grid: np.ndarray) -> list[fusion.StoredRun]:
                 anchor_lag_m=float(row["anchor_lag_m"]),
                 survey_m=survey,
                 survey_sd_m=float(row["survey_sd_m"]) if row["survey_sd_m"] is not None else 0.0,
+                direction=row["direction"],
             )
         )
     return runs
@@ -530,6 +531,8 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
         "absolute_error_rms_m": float(np.sqrt(np.nanmean(frame.error_sd_m**2))) if np.any(np.isfinite(frame.error_sd_m)) else float("nan"),
         "frame_shift_rms_m": float(np.sqrt(np.nanmean(frame.error_m**2))) if np.any(np.isfinite(frame.error_m)) else float("nan"),
         "internal_frame": "positions of the first run, each later run registered to the runs before it",
+        # mean correction of increasing minus decreasing GPS runs: about 2 v tau where positions lag by tau
+        "direction_split_m": frame.direction_split_m,
     }
     outliers = tuple(
         OutlierStretch(run_id, rail, float(grid[a] - shift[a]), float(grid[b - 1] - shift[b - 1])) for run_id, rail, a, b in fused.outliers

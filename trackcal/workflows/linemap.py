@@ -165,6 +165,10 @@ def map_summary(snapshot: MapSnapshot) -> str:
     frame = snapshot.frame
     lines.append(f"frame: {frame.get('anchor')}; GPS runs {frame.get('gps_runs')}, GPS error {frame.get('gps_sd_m', float('nan')):.2f} m "
                  f"({frame.get('gps_sd_source')}); absolute error rms {frame.get('absolute_error_rms_m', float('nan')):.2f} m")
+    split = frame.get("direction_split_m")
+    if isinstance(split, float) and np.isfinite(split):
+        lines.append(f"GPS runs towards increasing minus towards decreasing mileposts: {split:+.2f} m "
+                     "(about 2 v tau where positions lag by tau; 0 expected)")
     fused_defects = [d for d in snapshot.defects if d.run_id is None]
     lines.append(f"NRV defects of the fused profile: {len(fused_defects)}; new in the latest run covering them: "
                  f"{sum(1 for t in snapshot.defect_tracks if t.new and len(snapshot.runs) > 1)}")
