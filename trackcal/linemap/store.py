@@ -304,9 +304,14 @@ def _create(path: Path, line: str, spacing_m: float) -> None:
         connection.close()
         os.chmod(temporary, 0o644)
         try:
-            os.link(temporary, path)
+            os.link(temporary, path)  # atomic, and fails where the map already exists
         except FileExistsError:
             pass  # another process made the map first: use theirs
+        except OSError:
+            # a file system without hard links: a rename, which another process creating the map at
+            # the same instant could overtake (both maps are empty then, so no run is lost)
+            if not path.exists():
+                os.replace(temporary, path)
     finally:
         for suffix in ("", "-wal", "-shm"):
             Path(str(temporary) + suffix).unlink(missing_ok=True)
