@@ -254,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         (f"error of the runs' mean position [m rms], {len(rows)} runs", f"{absolute_gps:.2f}", f"{absolute_reg:.2f}", "-"),
         ("absolute error of the fused map [m rms over 100 m windows]", "-", f"{np.sqrt(np.mean(fused_error ** 2)):.2f}", "<= 0.5"),
         ("absolute error the map estimates for itself [m, mean]", "-", f"{estimated:.2f}", "-"),
+        ("fused map: r D1+D2 left/right", "-", "/".join(f"{band_figures(grid, snapshot.fused[r].z_mm, truth_m, truth[r])[0]:.3f}" for r in ("left", "right")), "-"),
+        ("fused map: r D1 left/right", "-", "/".join(f"{band_figures(grid, snapshot.fused[r].z_mm, truth_m, truth[r])[2]:.3f}" for r in ("left", "right")), "-"),
         ("NRV defect location error [m], mean over runs", f"{np.nanmean([s[2] for s in summary['gps']]):.2f}", f"{np.nanmean([s[2] for s in summary['registered']]):.2f}", "<= 1"),
         ("registration of one run [s], largest", "-", f"{max(r[4].registration.elapsed_s for r in rows if r[4].registration):.2f}", "<= 1"),
         ("whole add to the map (read, fuse, register, write) [s], largest", "-", f"{max(r[4].elapsed_s for r in rows):.2f}", "-"),
