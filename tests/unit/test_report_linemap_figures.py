@@ -49,3 +49,16 @@ def test_before_and_after_and_the_report_section(snapshot):
     section = figures.linemap_section(snapshot)
     assert section.title.startswith("Line map") and len(section.figures) == 4
     assert section.tables[0][0][0] == "run" and len(section.tables[0]) == 1 + len(snapshot.runs)
+
+
+def test_an_empty_map_draws_and_writes_its_trend_without_warnings(tmp_path):
+    # a map whose first add was killed after the map was made holds no run: show and trend still work
+    from trackcal.linemap.store import _create
+    from trackcal.workflows.linemap import map_summary, write_trend
+
+    path = tmp_path / "empty.map"
+    _create(path, "EPSG:23030 reference 0.000 m at (0.000, 0.000)", 0.25)
+    snapshot = load_snapshot(path)
+    assert "runs: 0" in map_summary(snapshot)
+    paths = write_trend(snapshot, tmp_path / "trend")
+    assert paths["trend"].read_text().startswith("run_id,")

@@ -37,6 +37,11 @@ def close(figure: Any) -> None:
     figure.clear()
 
 
+def _legend(ax: Any, **kwargs: Any) -> None:
+    if any(not line.get_label().startswith("_") for line in ax.get_lines()):
+        ax.legend(**kwargs)
+
+
 def _ax(ax: Any, figsize=(10.0, 4.0)) -> Any:
     return ax if ax is not None else new_figure(figsize).add_subplot()
 
@@ -85,7 +90,7 @@ def plot_registered_runs(snapshot: MapSnapshot, *, rail: str = "left", window_m:
     ax.set_ylabel(f"{rail} rail, {band.shortest_m:g}-{band.longest_m:g} m [mm]")
     ax.set_title(f"{len(snapshot.runs)} runs after registration, {rail} rail")
     format_milepost_axis(ax)
-    ax.legend(fontsize=7, ncol=2)
+    _legend(ax, fontsize=7, ncol=2)
     return ax.figure
 
 
@@ -109,7 +114,7 @@ def plot_runs_before_after(snapshot: MapSnapshot, *, rail: str = "left", window_
     for ax in (top, bottom):
         ax.set_ylabel("[mm]")
     format_milepost_axis(bottom)
-    top.legend(fontsize=7, ncol=2)
+    _legend(top, fontsize=7, ncol=2)
     return fig
 
 
@@ -130,7 +135,7 @@ def plot_corrections(snapshot: MapSnapshot, *, ax: Any = None) -> Any:
     ax.set_ylabel("position correction [m]")
     ax.set_title("position correction per run (added to its GPS milepost)")
     format_milepost_axis(ax)
-    ax.legend(fontsize=7, ncol=2)
+    _legend(ax, fontsize=7, ncol=2)
     return ax.figure
 
 
@@ -153,7 +158,7 @@ def plot_fused_against_trolley(snapshot: MapSnapshot, *, rail: str = "left", ban
     ax.set_ylabel(f"{rail} rail, {band.shortest_m:g}-{band.longest_m:g} m [mm]")
     ax.set_title("fused map against the trolley survey")
     format_milepost_axis(ax)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     return ax.figure
 
 
@@ -170,7 +175,7 @@ def plot_trend(snapshot: MapSnapshot, *, rail: str = "left", ax: Any = None) -> 
     ax.set_ylabel(f"SD of D1 per 200 m, {rail} rail [mm]")
     ax.set_title("track quality per 200 m (EN 13848-6) per run")
     format_milepost_axis(ax)
-    ax.legend(fontsize=7, ncol=2)
+    _legend(ax, fontsize=7, ncol=2)
     return ax.figure
 
 
@@ -222,5 +227,5 @@ def plot_fused_against_survey(snapshot: MapSnapshot, trolley: tuple[np.ndarray, 
     ax.set_title(f"fused map against the trolley, {rail} rail, {band.shortest_m:g}-{band.longest_m:g} m (r {r:.3f})")
     ax.set_ylabel("[mm]")
     format_milepost_axis(ax)
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     return ax.figure
