@@ -16,7 +16,7 @@ with the same trials as an uninterrupted one:
     shared storage) each stops when the study as a whole is full.
 
 Used by the calibration's global stage (:func:`trackcal.calib.optimise.global_search`
-with ``resume=True``) and by the sweeps (:mod:`trackcal.sweep.driver`).
+with ``resume=True``) and by the sweeps (:mod:`trackcal.sweep.runners`).
 """
 
 from __future__ import annotations

@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from trackcal.sweep.driver import SYNTHETIC_RUNNER, run_sweep
+from trackcal.sweep.driver import run_sweep
+from trackcal.sweep.runners import SYNTHETIC_RUNNER
 
 distributed = pytest.importorskip("distributed", reason="the Dask path needs the extra: pip install 'trackcal[dask]'")
 

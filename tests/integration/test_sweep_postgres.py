@@ -18,7 +18,10 @@ import pandas as pd
 import pytest
 import yaml
 
-from trackcal.sweep.driver import SYNTHETIC_RUNNER, expand_cases, optuna_storage, run_sweep
+from trackcal.sweep.driver import run_sweep
+from trackcal.sweep.expand import expand_cases
+from trackcal.sweep.runners import SYNTHETIC_RUNNER
+from trackcal.sweep.storage import optuna_storage
 
 URL = os.environ.get("TRACKCAL_POSTGRES_URL")
 pytestmark = [
@@ -34,7 +37,8 @@ ROOT = Path(__file__).resolve().parents[2]
 WORKER = textwrap.dedent(
     """
     import sys, time
-    from trackcal.sweep.driver import make_sampler, open_study, optimize_remaining, optuna_storage
+    from trackcal.calib.studies import make_sampler, optimize_remaining
+    from trackcal.sweep.storage import open_study, optuna_storage
 
     url, name, seed, total = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 

@@ -146,7 +146,7 @@ def _search_shared(storage: str, study_name: str, seed: int, total: int, barrier
 
     warnings.simplefilter("error")  # as under pytest: the shared search must raise no warning
     if storage.startswith("postgresql"):
-        from trackcal.sweep.driver import optuna_storage
+        from trackcal.sweep.storage import optuna_storage
 
         storage = optuna_storage(storage, shared=True)  # heartbeats, and the installed driver
     problem = model_problem(**FEW_FREE)
@@ -201,7 +201,7 @@ def test_two_worker_processes_search_one_calibration_study(tmp_path, kind):
 
         storage = make_storage(url)
     else:
-        from trackcal.sweep.driver import optuna_storage
+        from trackcal.sweep.storage import optuna_storage
 
         storage = optuna_storage(url)
     try:

@@ -19,7 +19,7 @@ from trackcal.sweep.experiments import (
     set_dotted,
     validate_case,
 )
-from trackcal.sweep.driver import case_id_of, expand_cases
+from trackcal.sweep.expand import case_id_of, expand_cases
 
 EXPERIMENTS = sorted((Path(__file__).resolve().parents[2] / "experiments").glob("*.yaml"))
 

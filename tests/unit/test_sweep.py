@@ -1,6 +1,6 @@
 """The sweep engine: outputs, resumption after kill -9, continued Optuna studies, failures.
 
-The case runner here is :func:`trackcal.sweep.driver.synthetic_case_runner`: a
+The case runner here is :func:`trackcal.sweep.runners.synthetic_case_runner`: a
 seeded Optuna study of a quadratic whose minimum is known (the paper's
 Table 2 gains), so the tests need no calibration data.
 """
@@ -25,15 +25,11 @@ import yaml
 from trackcal.errors import ConfigError
 from trackcal.sweep.experiments import load_experiment, parse_experiment
 from trackcal.io.shipped import PARAMETERS_DIR
-from trackcal.sweep.driver import (
-    SYNTHETIC_RUNNER,
-    expand_cases,
-    make_sampler,
-    open_study,
-    optimize_remaining,
-    optuna_storage,
-    run_sweep,
-)
+from trackcal.calib.studies import make_sampler, optimize_remaining
+from trackcal.sweep.driver import run_sweep
+from trackcal.sweep.expand import expand_cases
+from trackcal.sweep.runners import SYNTHETIC_RUNNER
+from trackcal.sweep.storage import open_study, optuna_storage
 
 ROOT = Path(__file__).resolve().parents[2]
 TABLE2 = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text(encoding="utf-8"))
@@ -248,7 +244,7 @@ def failing_for_long_stretches(case: dict) -> dict:
     """A runner that fails on stretches over 60 m (module level: imported by name)."""
     if case["config"]["calibration"]["length_m"] > 60:
         raise RuntimeError("simulated calibration failure")
-    from trackcal.sweep.driver import synthetic_case_runner
+    from trackcal.sweep.runners import synthetic_case_runner
 
     return synthetic_case_runner(case)
 

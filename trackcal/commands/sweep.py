@@ -55,8 +55,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--runner",
         default=None,
         metavar="MODULE:FUNCTION",
-        help="case runner (default trackcal.sweep.driver:run_calibration_case; "
-        "trackcal.sweep.driver:synthetic_case_runner needs no data)",
+        help="case runner (default trackcal.sweep:run_calibration_case; "
+        "trackcal.sweep:synthetic_case_runner needs no data)",
     )
     parser.add_argument("--list", action="store_true", help="list the cases and exit")
     parser.add_argument("--no-plots", action="store_true", help="do not write the summary plots")
@@ -66,7 +66,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from trackcal.sweep.experiments import load_experiment
-    from trackcal.sweep.driver import expand_cases, run_sweep, swept_axes
+    from trackcal.sweep.driver import run_sweep
+    from trackcal.sweep.expand import expand_cases, swept_axes
 
     experiment = load_experiment(args.file)
     if args.list:

@@ -1,1 +1,27 @@
-"""Sweeps: experiment files expanded into calibration cases, run resumably, locally or on a cluster."""
+"""Sweeps: experiment files expanded into calibration cases, run resumably, locally or on a cluster.
+
+Modules
+-------
+:mod:`~trackcal.sweep.experiments`
+    The experiment file's schema (``experiments/*.yaml``).
+:mod:`~trackcal.sweep.expand`
+    An experiment expanded into cases, each with its id.
+:mod:`~trackcal.sweep.storage`
+    The Optuna storage a URL names.
+:mod:`~trackcal.sweep.runners`
+    What runs for each case: :func:`run_calibration_case` (calibrate, then
+    validate, with the workflows of ``trackcal calibrate`` and ``trackcal
+    validate``) and the data-free :func:`synthetic_case_runner`.
+:mod:`~trackcal.sweep.table`
+    The results table, rebuilt from the case folders.
+:mod:`~trackcal.sweep.driver`
+    :func:`run_sweep`: crash-safe case folders, process pool or Dask.
+
+The figures of a sweep are :mod:`trackcal.report.sweep_figures`.
+The runner names a sweep stores in ``sweep.json`` (``trackcal.sweep:run_calibration_case``,
+``trackcal.sweep:synthetic_case_runner``) import from here, so old sweep folders resume.
+"""
+
+from trackcal.sweep.runners import DEFAULT_RUNNER, SYNTHETIC_RUNNER, run_calibration_case, synthetic_case_runner
+
+__all__ = ["DEFAULT_RUNNER", "SYNTHETIC_RUNNER", "run_calibration_case", "synthetic_case_runner"]

@@ -34,7 +34,7 @@ reported at once, one line each, naming the dotted key and suggesting the
 right key (:func:`trackcal.model.names.did_you_mean`) where one is close.
 
 Relative run paths are resolved against the folder of the experiment file,
-so a resolved case config (what :mod:`trackcal.sweep.driver` writes beside each
+so a resolved case config (what :func:`trackcal.sweep.driver.run_sweep` writes beside each
 case's results) holds absolute paths and can be run from anywhere.
 """
 
