@@ -13,7 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["WavelengthBand", "EN13848_BANDS", "band", "bandpass", "band_of_wavelength"]
+from trackcal.model.names import unknown_name_message
+
+__all__ = ["WavelengthBand", "EN13848_BANDS", "band", "bandpass"]
 
 
 @dataclass(frozen=True)
@@ -46,15 +48,9 @@ def band(name: str) -> WavelengthBand:
     try:
         return EN13848_BANDS[name]
     except KeyError:
-        raise ValueError(f"unknown band {name!r}; known: {', '.join(EN13848_BANDS)}") from None
+        raise ValueError(unknown_name_message(name, tuple(EN13848_BANDS), "band")) from None
 
 
-def band_of_wavelength(wavelength_m: float) -> str | None:
-    """Name of the D1/D2/D3 class a wavelength falls in, or None outside 3-150 m."""
-    for name in ("D1", "D2", "D3"):
-        if EN13848_BANDS[name].contains(np.array([wavelength_m]))[0]:
-            return name
-    return None
 
 
 def bandpass(profile: np.ndarray, spacing_m: float, wavelength_band: WavelengthBand, taper_fraction: float = 0.0) -> np.ndarray:

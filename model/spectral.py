@@ -36,7 +36,7 @@ import numpy as np
 
 from trackcal.model.ops import NUMPY, Ops, sigmoid, softplus
 from trackcal.model.parameters import FilterParameters, VehicleParameters
-from trackcal.model.vehicle import complex_multiply, h1_parts, inverse_h1_parts
+from trackcal.model.vehicle import complex_multiply, h1_parts
 
 __all__ = [
     "rfft_wavenumbers",
@@ -210,7 +210,3 @@ def correct_spectrum(
     return re + 1j * im
 
 
-def inverse_h1(omega_rad_per_s: np.ndarray, vehicle: VehicleParameters) -> np.ndarray:
-    """1 / H1 as a complex array: X1 = Z / H1 (used by simulators and tests)."""
-    re, im = inverse_h1_parts(np.asarray(omega_rad_per_s, dtype=float), vehicle)
-    return re + 1j * im

@@ -36,7 +36,6 @@ from trackcal.model.parameters import VehicleParameters
 __all__ = [
     "h1_parts",
     "h1",
-    "inverse_h1_parts",
     "quarter_bogie_matrices",
     "hertz_stiffness_grassie",
     "series_stiffness",
@@ -72,10 +71,6 @@ def h1_parts(omega_rad_per_s: Any, vehicle: VehicleParameters, ops: Ops = NUMPY)
     return complex_divide(numerator_re, numerator_im, denominator_re, denominator_im)
 
 
-def inverse_h1_parts(omega_rad_per_s: Any, vehicle: VehicleParameters, ops: Ops = NUMPY) -> tuple[Any, Any]:
-    """Real and imaginary parts of 1 / H1 = X1 / Z (numpy convention)."""
-    re, im = h1_parts(omega_rad_per_s, vehicle, ops)
-    return complex_divide(1.0, 0.0, re, im)
 
 
 def h1(omega_rad_per_s: np.ndarray, vehicle: VehicleParameters) -> np.ndarray:

@@ -30,12 +30,4 @@ __all__ = [
     "Simulation",
     "simulate",
     "write_simulation",
-    "default_line_config",
 ]
-
-
-def default_line_config():
-    """Path of the embedded default line's config (Alicante line 1, 37+642 to 40+038)."""
-    from trackcal.io.shipped import LINES_DIR
-
-    return LINES_DIR / "alicante-l1" / "config.yaml"
