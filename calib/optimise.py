@@ -43,7 +43,7 @@ from trackcal.calib.baseline import scipy_baseline
 from trackcal.calib.objective import CasadiObjective, build_objective
 from trackcal.calib.problem import CalibrationProblem, projected_gradient_norm
 from trackcal.calib.result import CalibrationResult, RailResult
-from trackcal.calib.studies import make_sampler, make_storage, open_study, optimize_remaining
+from trackcal.calib.studies import make_sampler, make_storage, open_study, optimise_remaining
 from trackcal.model.names import unknown_name_message
 
 __all__ = [
@@ -289,7 +289,7 @@ def global_search(
         (each trial a function of seed, trial number and history, so a
         study killed and continued ends with the trials of one that ran
         through), the start point enqueued only into an empty study, and
-        only the missing trials run (:func:`trackcal.calib.studies.optimize_remaining`)
+        only the missing trials run (:func:`trackcal.calib.studies.optimise_remaining`)
         until the study holds ``trials`` finished trials. The outcome ranks
         every complete trial of the study, those of earlier attempts too;
         ``history`` and ``evaluations`` cover the whole study, ``progress``
@@ -369,7 +369,7 @@ def global_search(
             if enqueue_start and (created if coordinated else not study.get_trials(deepcopy=False)):
                 # Only into an empty study: a continued one has (or had) its start trial.
                 study.enqueue_trial(_trial_params(p, p.initial_values()))
-            optimize_remaining(study, target, trials)
+            optimise_remaining(study, target, trials)
         else:
             study = optuna.create_study(
                 direction="minimize",

@@ -11,7 +11,7 @@ with the same trials as an uninterrupted one:
 :func:`open_study`
     Creates or continues a study; trials a killed process left RUNNING go
     back to WAITING and re-run under their own number and parameters.
-:func:`optimize_remaining`
+:func:`optimise_remaining`
     Runs only the missing trials; with several workers on one study (a
     shared storage) each stops when the study as a whole is full.
 
@@ -25,7 +25,7 @@ import hashlib
 import threading
 from typing import Any, Callable, Sequence
 
-__all__ = ["SAMPLER_KINDS", "make_sampler", "make_storage", "open_study", "optimize_remaining"]
+__all__ = ["SAMPLER_KINDS", "make_sampler", "make_storage", "open_study", "optimise_remaining"]
 
 #: Kinds of :func:`make_sampler`.
 SAMPLER_KINDS = ("tpe", "cmaes", "random")
@@ -180,7 +180,7 @@ def open_study(
     return study
 
 
-def optimize_remaining(
+def optimise_remaining(
     study: Any,
     objective: Callable[[Any], float],
     n_trials: int,

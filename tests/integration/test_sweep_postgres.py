@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[2]
 WORKER = textwrap.dedent(
     """
     import sys, time
-    from trackcal.calib.studies import make_sampler, optimize_remaining
+    from trackcal.calib.studies import make_sampler, optimise_remaining
     from trackcal.sweep.storage import open_study, optuna_storage
 
     url, name, seed, total = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
@@ -52,7 +52,7 @@ WORKER = textwrap.dedent(
     warnings.simplefilter("error")  # as under pytest: the shared storage must raise no warning
     storage = optuna_storage(url, shared=True)
     study = open_study(storage, name, sampler=make_sampler("tpe", seed), shared=True)
-    print(optimize_remaining(study, objective, total))
+    print(optimise_remaining(study, objective, total))
     """
 )
 

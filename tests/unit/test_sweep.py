@@ -25,7 +25,7 @@ import yaml
 from trackcal.errors import ConfigError
 from trackcal.sweep.experiments import load_experiment, parse_experiment
 from trackcal.io.shipped import PARAMETERS_DIR
-from trackcal.calib.studies import make_sampler, optimize_remaining
+from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.sweep.driver import run_sweep
 from trackcal.sweep.expand import expand_cases
 from trackcal.sweep.runners import SYNTHETIC_RUNNER
@@ -133,17 +133,17 @@ def test_a_killed_and_continued_study_makes_the_same_trials(tmp_path, kind, stor
     trials = 14
     storage = optuna_storage(url("through"))
     through = open_study(storage, "s", sampler=make_sampler(kind, 3))
-    optimize_remaining(through, objective, trials)
+    optimise_remaining(through, objective, trials)
 
     storage = optuna_storage(url("killed"))
     first = open_study(storage, "s", sampler=make_sampler(kind, 3))
-    optimize_remaining(first, objective, 6)
+    optimise_remaining(first, objective, 6)
     zombie = first.ask()  # a trial in progress when the process was killed: left RUNNING
     zombie.suggest_float("x0", -2.0, 2.0)
     del first, storage
     # a new process: new storage object, new sampler object, same seed
     continued = open_study(optuna_storage(url("killed")), "s", sampler=make_sampler(kind, 3))
-    ran = optimize_remaining(continued, objective, trials)
+    ran = optimise_remaining(continued, objective, trials)
     assert ran == trials - 6
 
     def trial_list(study):
@@ -152,7 +152,7 @@ def test_a_killed_and_continued_study_makes_the_same_trials(tmp_path, kind, stor
 
     assert trial_list(continued) == trial_list(through)
     assert len(trial_list(through)) == trials
-    assert optimize_remaining(continued, objective, trials) == 0  # nothing left to do
+    assert optimise_remaining(continued, objective, trials) == 0  # nothing left to do
 
 
 # ---------------------------------------------------------------------------

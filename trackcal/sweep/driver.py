@@ -37,7 +37,7 @@ Optuna studies live in a storage (``sqlite:///<out>/optuna.db`` by default;
 ``journal:PATH`` for a JournalFileBackend; ``postgresql://...`` to share)
 under the case id, so an interrupted study continues: :func:`~trackcal.calib.studies.open_study`
 puts trials that a killed process left RUNNING back to WAITING (they re-run
-with their trial number), :func:`~trackcal.calib.studies.optimize_remaining` runs only the missing
+with their trial number), :func:`~trackcal.calib.studies.optimise_remaining` runs only the missing
 trials, and :func:`~trackcal.calib.studies.make_sampler` makes every trial's randomness a function
 of (seed, trial number) alone. Together they make a study that was killed
 and continued end with the same trials as one that ran through (tested).
@@ -54,7 +54,7 @@ the run folders need to be visible to the workers. With a PostgreSQL
 storage (extra ``postgres``) several sweeps on several machines can search
 the same studies together (``shared_studies=True``): each case's study then
 stops when it holds ``trials`` finished trials, whoever ran them (for runners
-built on :func:`~trackcal.calib.studies.open_study` and :func:`~trackcal.calib.studies.optimize_remaining`, such as
+built on :func:`~trackcal.calib.studies.open_study` and :func:`~trackcal.calib.studies.optimise_remaining`, such as
 :func:`~trackcal.sweep.runners.synthetic_case_runner` and :func:`~trackcal.sweep.runners.run_calibration_case`).
 """
 

@@ -27,7 +27,7 @@ import yaml
 
 from trackcal import __version__
 from trackcal.calib.optimise import DEFAULT_TRIALS, calibrate
-from trackcal.calib.studies import make_sampler, optimize_remaining
+from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
 from trackcal.io.paramfile import from_calibration, save_parameters
@@ -107,7 +107,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
        with ``resume=True``: the global stage continues the studies an
        interrupted attempt left (:func:`trackcal.calib.studies.open_study`, the
        trial-seeded :func:`trackcal.calib.studies.make_sampler`,
-       :func:`trackcal.calib.studies.optimize_remaining`), so a case killed and
+       :func:`trackcal.calib.studies.optimise_remaining`), so a case killed and
        resumed ends with the trials, hence the local starts and the row, of
        an uninterrupted one. With ``shared_study`` several workers search
        the same studies until they hold ``trials`` trials together.
@@ -431,7 +431,7 @@ def synthetic_case_runner(case: dict[str, Any]) -> dict[str, Any]:
             sampler=make_sampler(config["sampler"], config["seed"]),
             shared=bool(case.get("shared_study")),
         ) as study:
-            optimize_remaining(study, objective, int(config["trials"] or 50))
+            optimise_remaining(study, objective, int(config["trials"] or 50))
             best = study.best_trial
             x = np.array([best.params[name] for name in names])
             extra["trials"] = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
