@@ -164,6 +164,19 @@ def test_no_import_circles():
     assert _cycles(GRAPH) == []
 
 
+def test_no_circles_between_subpackages():
+    # one level up: trackcal.io, trackcal.calib, ... (a module of one importing one of the other)
+    def package(module: str) -> str:
+        return ".".join(module.split(".")[:2])
+
+    packages: dict[str, set[str]] = {}
+    for module, targets in GRAPH.items():
+        packages.setdefault(package(module), set()).update(
+            package(target) for target in targets if package(target) != package(module) and target != "trackcal"
+        )
+    assert _cycles(packages) == []
+
+
 def _violations(source: str, forbidden: tuple[str, ...], allowed: tuple[str, ...] = ()) -> list[str]:
     def inside(name: str, prefixes: tuple[str, ...]) -> bool:
         return any(name == prefix or name.startswith(prefix + ".") for prefix in prefixes)
