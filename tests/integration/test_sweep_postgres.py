@@ -37,8 +37,8 @@ ROOT = Path(__file__).resolve().parents[2]
 WORKER = textwrap.dedent(
     """
     import sys, time
-    from trackcal.calib.studies import make_sampler, optimise_remaining
-    from trackcal.sweep.storage import open_study, optuna_storage
+    from trackcal.calib.studies import make_sampler, open_study, optimise_remaining
+    from trackcal.sweep.storage import optuna_storage
 
     url, name, seed, total = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
 

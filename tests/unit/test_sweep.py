@@ -25,11 +25,11 @@ import yaml
 from trackcal.errors import ConfigError
 from trackcal.sweep.experiments import load_experiment, parse_experiment
 from trackcal.io.shipped import PARAMETERS_DIR
-from trackcal.calib.studies import make_sampler, optimise_remaining
+from trackcal.calib.studies import make_sampler, open_study, optimise_remaining
 from trackcal.sweep.driver import run_sweep
 from trackcal.sweep.expand import expand_cases
 from trackcal.sweep.runners import SYNTHETIC_RUNNER
-from trackcal.sweep.storage import open_study, optuna_storage
+from trackcal.sweep.storage import optuna_storage
 
 ROOT = Path(__file__).resolve().parents[2]
 TABLE2 = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text(encoding="utf-8"))

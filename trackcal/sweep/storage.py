@@ -18,7 +18,7 @@ from typing import Any
 from trackcal.calib import studies as _studies
 from trackcal.errors import ConfigError, TrackcalError
 
-__all__ = ["resolve_storage_url", "redact_url", "require_extra", "optuna_storage", "dispose_storage", "check_storage", "open_study", "study_session"]
+__all__ = ["resolve_storage_url", "redact_url", "require_extra", "optuna_storage", "dispose_storage", "check_storage", "study_session"]
 
 
 def resolve_storage_url(storage: str | None, out_dir: str | Path) -> str | None:
@@ -168,35 +168,6 @@ def check_storage(url: str | None) -> None:
     dispose_storage(storage)
 
 
-def open_study(
-    storage: Any,
-    study_name: str,
-    *,
-    sampler: Any,
-    direction: str = "minimize",
-    shared: bool = False,
-) -> Any:
-    """:func:`trackcal.calib.studies.open_study` that also takes a URL of :func:`resolve_storage_url`.
-
-    Parameters
-    ----------
-    storage
-        A storage of :func:`optuna_storage`, a URL (``journal:PATH`` too), or None (in memory).
-    study_name
-        Study name (a sweep uses the case id).
-    sampler
-        The sampler (:func:`make_sampler`).
-    direction
-        ``"minimize"`` or ``"maximize"``.
-    shared
-        Whether other processes may be working on this study right now
-        (see :func:`trackcal.calib.studies.open_study`).
-    """
-    if isinstance(storage, str):
-        storage = optuna_storage(storage, shared=shared)
-    return _studies.open_study(storage, study_name, sampler=sampler, direction=direction, shared=shared)
-
-
 @contextlib.contextmanager
 def study_session(
     storage_url: str | None,
@@ -206,10 +177,10 @@ def study_session(
     direction: str = "minimize",
     shared: bool = False,
 ) -> Iterator[Any]:
-    """:func:`open_study` on a URL, closing the storage's connections afterwards."""
+    """:func:`trackcal.calib.studies.open_study` on a URL, closing the storage's connections afterwards."""
     storage = optuna_storage(storage_url, shared=shared)
     try:
-        yield open_study(storage, study_name, sampler=sampler, direction=direction, shared=shared)
+        yield _studies.open_study(storage, study_name, sampler=sampler, direction=direction, shared=shared)
     finally:
         if storage is not None:
             dispose_storage(storage)
