@@ -317,26 +317,14 @@ def global_search(
         raise ValueError("chunked evaluation for pruning needs the Parseval form (window = stretch)")
     objective = objective or build_objective(problem)
     p = problem.parameterisation
-    ordered = set(p.constrained_names())
     start = time.perf_counter()
     objective_time = 0.0
-
-    def suggest(trial) -> dict[str, float]:
-        unit = {}
-        for name in p.free:
-            spec = p.specs[name]
-            if name in ordered:
-                unit[name] = trial.suggest_float(f"{name}:fraction", 0.0, 1.0)
-            else:
-                value = trial.suggest_float(name, spec.lower, spec.upper, log=spec.transform == "log")
-                unit[name] = p.values_to_unit({name: value})[name]
-        return p.unit_to_values(unit)
 
     bin_chunks = np.array_split(np.arange(problem.wavenumber_rad_per_m.size), chunks) if pruner is not None and chunks > 1 else None
 
     def target(trial) -> float:
         nonlocal objective_time
-        u = p.from_values(suggest(trial))
+        u = p.from_values(_suggest_values(trial, p))
         tic = time.perf_counter()
         try:
             if bin_chunks is None:
@@ -350,38 +338,56 @@ def global_search(
     storage = make_storage(storage)
     pruner = pruner if pruner is not None else optuna.pruners.NopPruner()
     with _quiet_optuna():
-        if resume:  # also in memory: the same sampler, so the same trials, whatever the storage
-
-            coordinated = shared and storage is not None and bool(study_name)
-            created = False
-            if coordinated:
-                # Of several workers opening one study at once, only the one whose
-                # create succeeds (atomic in every storage) enqueues the start point;
-                # "is it empty?" would let two of them see it empty and both enqueue.
-                try:
-                    optuna.create_study(storage=storage, study_name=study_name, direction="minimize")
-                    created = True
-                except optuna.exceptions.DuplicatedStudyError:
-                    pass
-            study = open_study(
-                storage, study_name, sampler=make_sampler(sampler, seed), direction="minimize", shared=shared, pruner=pruner
-            )
-            if enqueue_start and (created if coordinated else not study.get_trials(deepcopy=False)):
-                # Only into an empty study: a continued one has (or had) its start trial.
-                study.enqueue_trial(_trial_params(p, p.initial_values()))
+        study = _open_search_study(
+            storage, study_name, make_sampler(sampler, seed), pruner, resume=resume, shared=shared,
+            start=_trial_params(p, p.initial_values()) if enqueue_start else None,
+        )
+        if resume:
             optimise_remaining(study, target, trials)
         else:
-            study = optuna.create_study(
-                direction="minimize",
-                sampler=make_sampler(sampler, seed),
-                storage=storage,
-                study_name=study_name,
-                pruner=pruner,
-                load_if_exists=False,
-            )
-            if enqueue_start:
-                study.enqueue_trial(_trial_params(p, p.initial_values()))
             study.optimize(target, n_trials=trials, catch=())
+    return _global_outcome(study, p, time.perf_counter() - start, objective_time)
+
+
+def _open_search_study(
+    storage: Any, study_name: str | None, sampler: Any, pruner: Any, *, resume: bool, shared: bool, start: dict[str, float] | None
+) -> Any:
+    """The study of the global stage, with the start point enqueued into it once.
+
+    With ``resume`` the study is created or continued (:func:`trackcal.calib.studies.open_study`)
+    and the start point goes only into an empty study; without, it is created afresh.
+    """
+    import optuna
+
+    if not resume:
+        study = optuna.create_study(
+            direction="minimize", sampler=sampler, storage=storage, study_name=study_name, pruner=pruner, load_if_exists=False
+        )
+        if start is not None:
+            study.enqueue_trial(start)
+        return study
+    coordinated = shared and storage is not None and bool(study_name)
+    created = False
+    if coordinated:
+        # Of several workers opening one study at once, only the one whose
+        # create succeeds (atomic in every storage) enqueues the start point;
+        # "is it empty?" would let two of them see it empty and both enqueue.
+        try:
+            optuna.create_study(storage=storage, study_name=study_name, direction="minimize")
+            created = True
+        except optuna.exceptions.DuplicatedStudyError:
+            pass
+    study = open_study(storage, study_name, sampler=sampler, direction="minimize", shared=shared, pruner=pruner)
+    if start is not None and (created if coordinated else not study.get_trials(deepcopy=False)):
+        # Only into an empty study: a continued one has (or had) its start trial.
+        study.enqueue_trial(start)
+    return study
+
+
+def _global_outcome(study: Any, p: Any, wall_time_s: float, objective_time_s: float) -> GlobalOutcome:
+    """The complete trials of the study ranked by cost, decoded to values."""
+    import optuna
+
     all_trials = study.get_trials(deepcopy=False)  # the default deep copy cost 40 % of the stage
     complete = [t for t in all_trials if t.state == optuna.trial.TrialState.COMPLETE]
     pruned = sum(1 for t in all_trials if t.state == optuna.trial.TrialState.PRUNED)
@@ -395,8 +401,8 @@ def global_search(
         history=[float(h) for h in history],
         evaluations=len(all_trials),
         pruned=pruned,
-        wall_time_s=time.perf_counter() - start,
-        objective_time_s=objective_time,
+        wall_time_s=wall_time_s,
+        objective_time_s=objective_time_s,
         study=study,
     )
 
@@ -531,6 +537,20 @@ def _trial_params(p, values: Mapping[str, float]) -> dict[str, float]:
             spec = p.specs[name]
             params[name] = float(min(max(values[name], spec.lower), spec.upper))
     return params
+
+
+def _suggest_values(trial: Any, p: Any) -> dict[str, float]:
+    """A trial's physical values: non-ordered parameters suggested physically, breakpoints as ``<name>:fraction``."""
+    ordered = set(p.constrained_names())
+    unit = {}
+    for name in p.free:
+        spec = p.specs[name]
+        if name in ordered:
+            unit[name] = trial.suggest_float(f"{name}:fraction", 0.0, 1.0)
+        else:
+            value = trial.suggest_float(name, spec.lower, spec.upper, log=spec.transform == "log")
+            unit[name] = p.values_to_unit({name: value})[name]
+    return p.unit_to_values(unit)
 
 
 def _values_from_trial(p, params: Mapping[str, float]) -> dict[str, float]:
