@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -141,9 +141,28 @@ def analyse(
     objective
         Built objective of ``problem`` (built if omitted).
     """
-    from trackcal.calib.objective import IPOPT_OPTIONS
-
     objective = objective or build_objective(problem)
+    report, misfit_ms, dof = _local_report(problem, result, objective)
+    p = problem.parameterisation
+    solver = _profile_solver(objective) if reoptimise else None
+    for name in profile:
+        if name not in report.names:
+            continue
+        report.profiles[name] = _cost_profile(problem, result, name, factors, solver, misfit_ms, dof)
+        value, spec = report.values[name], p.specs[name]
+        level, verdict = _profile_verdict(report.profiles[name], report.standard_errors[name], value)
+        if _at_bound(spec, value):
+            verdict += f" The optimum lies at a bound ({value:.4g}): the data push it there."
+        report.levels[name], report.verdicts[name] = level, verdict
+    return report
+
+
+def _local_report(problem: CalibrationProblem, result: RailResult, objective: CasadiObjective) -> tuple[IdentifiabilityReport, float, float]:
+    """Standard errors, correlations, sensitivities and their verdicts from the Jacobian at the optimum.
+
+    Returns the report (without profiles), the misfit at the optimum [mm^2]
+    and the degrees of freedom of the residuals.
+    """
     p = problem.parameterisation
     names = p.free
     u = p.from_values({name: result.values[name] for name in p.specs})
@@ -185,49 +204,59 @@ def analyse(
     )
     for name in names:
         report.levels[name], report.verdicts[name] = _se_verdict(p.specs[name], values[name], report.standard_errors[name])
+    return report, misfit_ms, dof
 
-    solver = objective.nlp_solver(dict(IPOPT_OPTIONS)) if reoptimise else None
+
+def _profile_solver(objective: CasadiObjective) -> Any:
+    """IPOPT on the objective, for re-optimising the other parameters along a profile."""
+    from trackcal.calib.objective import IPOPT_OPTIONS
+
+    return objective.nlp_solver(dict(IPOPT_OPTIONS))
+
+
+def _cost_profile(
+    problem: CalibrationProblem,
+    result: RailResult,
+    name: str,
+    factors: Sequence[float],
+    solver: Any,
+    misfit_ms: float,
+    dof: float,
+) -> Profile:
+    """The misfit along ``name`` at multiples of its optimum: the others fixed (slice) and re-optimised (profile)."""
+    p = problem.parameterisation
+    index = p.free.index(name)
+    spec = p.specs[name]
     lbx, ubx = p.u_bounds()
     lbg, ubg = p.constraint_bounds()
-    for name in profile:
-        if name not in names:
+    grid = np.asarray(factors, dtype=float)
+    profile_values = float(result.values[name]) * grid
+    cost_profile, cost_slice = [], []
+    for value in profile_values:
+        trial = dict(result.values)
+        trial[name] = float(min(max(value, spec.lower), spec.upper))
+        u_fixed = p.from_values({n: trial[n] for n in p.specs})
+        r = problem.residuals(u_fixed)
+        cost_slice.append(float(r @ r))
+        if solver is None:
+            cost_profile.append(cost_slice[-1])
             continue
-        index = names.index(name)
-        spec = p.specs[name]
-        grid = np.asarray(factors, dtype=float)
-        profile_values = values[name] * grid
-        cost_profile, cost_slice = [], []
-        for value in profile_values:
-            trial = dict(result.values)
-            trial[name] = float(min(max(value, spec.lower), spec.upper))
-            u_fixed = p.from_values({n: trial[n] for n in p.specs})
-            r = problem.residuals(u_fixed)
-            cost_slice.append(float(r @ r))
-            if solver is None:
-                cost_profile.append(cost_slice[-1])
-                continue
-            low, high = lbx.copy(), ubx.copy()
-            low[index] = high[index] = u_fixed[index]
-            solution = solver(x0=np.clip(u_fixed, low, high), lbx=low, ubx=high, lbg=lbg, ubg=ubg)
-            u_opt = np.asarray(solution["x"], dtype=float).ravel()
-            r = problem.residuals(u_opt)
-            cost_profile.append(min(float(r @ r), cost_slice[-1]))
-        cost_profile_array = np.array(cost_profile)
-        delta = (cost_profile_array - misfit_ms) * dof / misfit_ms
-        report.profiles[name] = Profile(
-            name=name,
-            factors=grid,
-            values=profile_values,
-            cost_profile=cost_profile_array,
-            cost_slice=np.array(cost_slice),
-            delta_chi2=delta,
-            cost_optimum=misfit_ms,
-        )
-        level, verdict = _profile_verdict(report.profiles[name], report.standard_errors[name], values[name])
-        if _at_bound(spec, values[name]):
-            verdict += f" The optimum lies at a bound ({values[name]:.4g}): the data push it there."
-        report.levels[name], report.verdicts[name] = level, verdict
-    return report
+        low, high = lbx.copy(), ubx.copy()
+        low[index] = high[index] = u_fixed[index]
+        solution = solver(x0=np.clip(u_fixed, low, high), lbx=low, ubx=high, lbg=lbg, ubg=ubg)
+        u_opt = np.asarray(solution["x"], dtype=float).ravel()
+        r = problem.residuals(u_opt)
+        cost_profile.append(min(float(r @ r), cost_slice[-1]))
+    cost_profile_array = np.array(cost_profile)
+    return Profile(
+        name=name,
+        factors=grid,
+        values=profile_values,
+        cost_profile=cost_profile_array,
+        cost_slice=np.array(cost_slice),
+        delta_chi2=(cost_profile_array - misfit_ms) * dof / misfit_ms,
+        cost_optimum=misfit_ms,
+    )
 
 
 def band_resolution(window_length_m: float, band_m: tuple[float, float], breakpoints_rad_per_m: Mapping[str, float]) -> dict:
