@@ -368,33 +368,7 @@ class CalibrationProblem:
     def _cut(cls, data, rail, variant, vehicle, parameterisation, stretch_m, window_margin_m, band_m, width, prior_noise_mm, detrend, taper, mask, options=None):
         milepost = data.milepost_m
         spacing = float(milepost[1] - milepost[0])
-        tolerance = 1e-9 * max(1.0, abs(milepost[-1]))
-        stretch_index = np.flatnonzero((milepost >= stretch_m[0] - tolerance) & (milepost < stretch_m[1] - tolerance))
-        if stretch_index.size < 16:
-            raise ValueError(
-                f"stretch {stretch_m[0]}:{stretch_m[1]} m holds {stretch_index.size} samples of the data "
-                f"({milepost[0]:.2f} to {milepost[-1]:.2f} m); need at least 16"
-            )
-        margin = int(round(window_margin_m / spacing))
-        finite = np.isfinite(data.displacement_m) & np.isfinite(data.trolley_z_m)
-        if data.segment_id is not None:
-            segments = np.unique(data.segment_id[stretch_index])
-            if segments.size != 1 or segments[0] < 0:
-                raise ValueError(
-                    f"stretch {stretch_m[0]}:{stretch_m[1]} m spans moving segments {', '.join(str(int(v)) for v in segments)} "
-                    "(a standstill or a gap lies inside it): choose a stretch within one segment"
-                )
-            finite &= data.segment_id == segments[0]
-        # The context stops where either series stops (e.g. the trolley survey ends).
-        first = max(0, stretch_index[0] - margin)
-        gaps = np.flatnonzero(~finite[first : stretch_index[0]])
-        if gaps.size:
-            first += int(gaps[-1]) + 1
-        last = min(milepost.size, stretch_index[-1] + 1 + margin)
-        gaps = np.flatnonzero(~finite[stretch_index[-1] + 1 : last])
-        if gaps.size:
-            last = stretch_index[-1] + 1 + int(gaps[0])
-        window = slice(first, last)
+        stretch_index, first, last = _window_around(data, stretch_m, window_margin_m, spacing)
         n = last - first
         if mask is None:
             mask = np.zeros(n, dtype=bool)
@@ -402,30 +376,8 @@ class CalibrationProblem:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (n,) or not mask.any():
             raise ValueError(f"mask must be a boolean array of the window's {n} samples with at least one True")
-        x1 = data.displacement_m[window]
-        trolley = data.trolley_z_m[window]
-        for name, values in (("displacement_m", x1), ("trolley_z_m", trolley)):
-            bad = np.flatnonzero(~np.isfinite(values))
-            if bad.size:
-                raise ValueError(f"{name} is not finite at milepost {milepost[first + bad[0]]:.2f} m inside the FFT window")
-        if detrend:
-            x1 = _detrend(x1)
-            trolley = _detrend(trolley)
-        if taper:
-            weight_in_space = _margin_taper(n, stretch_index[0] - first, last - 1 - stretch_index[-1])
-            x1 = x1 * weight_in_space
-            trolley = trolley * weight_in_space
-        k_all = 2.0 * np.pi * np.fft.rfftfreq(n, d=spacing)
-        k_low, k_high = 2.0 * np.pi / band_m[1], 2.0 * np.pi / band_m[0]
-        in_band = (k_all >= k_low * (1 - 1e-12)) & (k_all <= k_high * (1 + 1e-12)) & (k_all > 0)
-        if in_band.sum() < 2:
-            raise ValueError(
-                f"the band {band_m[0]}-{band_m[1]} m holds {in_band.sum()} bins of a {n * spacing:.1f} m window "
-                f"(dk = {2 * np.pi / (n * spacing):.4f} rad/m): lengthen the window or widen the band"
-            )
-        bins = np.flatnonzero(in_band)
-        weight = np.where((bins == 0) | ((n % 2 == 0) & (bins == n // 2)), 1.0, 2.0)
-        k = k_all[bins]
+        x1, trolley = _window_signals(data, first, last, stretch_index, detrend=detrend, taper=taper)
+        bins, weight, k = _band_bins(n, spacing, band_m)
         x1_spectrum = np.fft.rfft(x1)[bins]
         trolley_spectrum = np.fft.rfft(trolley)[bins]
         if mask.all():
@@ -435,7 +387,7 @@ class CalibrationProblem:
             # ||A E||^2 = ||R E||^2 for A = Q R: the residual shrinks from n_mask to
             # at most 2 n_bins entries, exactly (same cost, same J^T J).
             synthesis = np.linalg.qr(_synthesis_matrix(n, bins, weight, mask), mode="r")
-        speed = float(np.mean(data.speed_m_per_s[window]))
+        speed = float(np.mean(data.speed_m_per_s[first:last]))
         return cls(
             rail=rail,
             variant=variant,
@@ -667,6 +619,79 @@ class CalibrationProblem:
             f"({self.wavenumber_rad_per_m.size} bins), {self.form} form, speed {self.speed_m_per_s:.2f} m/s, "
             f"free: {', '.join(self.free)}"
         )
+
+
+
+def _window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: float, spacing: float) -> tuple[np.ndarray, int, int]:
+    """The stretch's sample indices and the FFT window ``[first, last)`` around it.
+
+    The window reaches ``window_margin_m`` beyond the stretch on each side,
+    within the stretch's moving segment and up to where either series stops
+    (e.g. the trolley survey ends).
+    """
+    milepost = data.milepost_m
+    tolerance = 1e-9 * max(1.0, abs(milepost[-1]))
+    stretch_index = np.flatnonzero((milepost >= stretch_m[0] - tolerance) & (milepost < stretch_m[1] - tolerance))
+    if stretch_index.size < 16:
+        raise ValueError(
+            f"stretch {stretch_m[0]}:{stretch_m[1]} m holds {stretch_index.size} samples of the data "
+            f"({milepost[0]:.2f} to {milepost[-1]:.2f} m); need at least 16"
+        )
+    margin = int(round(window_margin_m / spacing))
+    finite = np.isfinite(data.displacement_m) & np.isfinite(data.trolley_z_m)
+    if data.segment_id is not None:
+        segments = np.unique(data.segment_id[stretch_index])
+        if segments.size != 1 or segments[0] < 0:
+            raise ValueError(
+                f"stretch {stretch_m[0]}:{stretch_m[1]} m spans moving segments {', '.join(str(int(v)) for v in segments)} "
+                "(a standstill or a gap lies inside it): choose a stretch within one segment"
+            )
+        finite &= data.segment_id == segments[0]
+    first = max(0, stretch_index[0] - margin)
+    gaps = np.flatnonzero(~finite[first : stretch_index[0]])
+    if gaps.size:
+        first += int(gaps[-1]) + 1
+    last = min(milepost.size, stretch_index[-1] + 1 + margin)
+    gaps = np.flatnonzero(~finite[stretch_index[-1] + 1 : last])
+    if gaps.size:
+        last = stretch_index[-1] + 1 + int(gaps[0])
+    return stretch_index, first, last
+
+
+def _window_signals(
+    data: Any, first: int, last: int, stretch_index: np.ndarray, *, detrend: bool, taper: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """X1 and the trolley profile on the window [m], checked finite, detrended and tapered as asked."""
+    window = slice(first, last)
+    x1 = data.displacement_m[window]
+    trolley = data.trolley_z_m[window]
+    for name, values in (("displacement_m", x1), ("trolley_z_m", trolley)):
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise ValueError(f"{name} is not finite at milepost {data.milepost_m[first + bad[0]]:.2f} m inside the FFT window")
+    if detrend:
+        x1 = _detrend(x1)
+        trolley = _detrend(trolley)
+    if taper:
+        weight_in_space = _margin_taper(last - first, stretch_index[0] - first, last - 1 - stretch_index[-1])
+        x1 = x1 * weight_in_space
+        trolley = trolley * weight_in_space
+    return x1, trolley
+
+
+def _band_bins(n: int, spacing: float, band_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rfft bins of an ``n``-sample window inside the band, their one-sided weights and wavenumbers [rad/m]."""
+    k_all = 2.0 * np.pi * np.fft.rfftfreq(n, d=spacing)
+    k_low, k_high = 2.0 * np.pi / band_m[1], 2.0 * np.pi / band_m[0]
+    in_band = (k_all >= k_low * (1 - 1e-12)) & (k_all <= k_high * (1 + 1e-12)) & (k_all > 0)
+    if in_band.sum() < 2:
+        raise ValueError(
+            f"the band {band_m[0]}-{band_m[1]} m holds {in_band.sum()} bins of a {n * spacing:.1f} m window "
+            f"(dk = {2 * np.pi / (n * spacing):.4f} rad/m): lengthen the window or widen the band"
+        )
+    bins = np.flatnonzero(in_band)
+    weight = np.where((bins == 0) | ((n % 2 == 0) & (bins == n // 2)), 1.0, 2.0)
+    return bins, weight, k_all[bins]
 
 
 def _synthesis_matrix(n: int, bins: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> np.ndarray:
