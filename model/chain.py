@@ -1000,7 +1000,47 @@ def rail_profiles(
     for name in channels:
         if name not in {s.name for s in spec_list}:
             notes.append(f"channel {name} is not in the channel list and was ignored")
+    per_channel_grid, per_channel_profile, gridded_x1 = _channel_profiles(
+        time_s, channels, spec_list, milepost_m, speed, filters, vehicle, options, notes
+    )
+    usable = {name: value for name, value in per_channel_profile.items() if value[1].size}
+    if usable:
+        j_min = min(start for start, _ in usable.values())
+        j_max = max(start + values.size - 1 for start, values in usable.values())
+    else:
+        j_min, j_max = 0, -1
+        notes.append("no moving segment with data: the profiles are empty")
+    size = j_max - j_min + 1
+    grid = options.grid_origin_m + np.arange(j_min, j_max + 1) * options.grid_spacing_m
+    per_channel = {name: _place(values, start, j_min, size) for name, (start, values) in usable.items()}
+    speeds = [
+        _place(per_channel_grid[name].speed_m_per_s, start, j_min, size) for name, (start, _) in usable.items()
+    ]
+    grid_speed = _nanmean(speeds, size)
+    z_m: dict[str, np.ndarray] = {}
+    axle_count: dict[str, np.ndarray] = {}
+    for rail in rails:
+        rail_specs = sorted((s for s in spec_list if s.rail == rail), key=lambda s: s.axle)
+        z_m[rail], axle_count[rail] = _rail_profile(rail, rail_specs, per_channel, size, options.fuse_axles, notes)
+    return ProfileResult(grid, z_m, notes, per_channel, axle_count, gridded_x1, grid_speed)
 
+
+def _channel_profiles(
+    time_s: np.ndarray,
+    channels: Mapping[str, np.ndarray],
+    spec_list: list[Any],
+    milepost_m: np.ndarray,
+    speed: np.ndarray,
+    filters: Mapping[str, Any],
+    vehicle: VehicleParameters,
+    options: ChainOptions,
+    notes: list[str],
+) -> tuple[dict[str, GriddedDisplacement], dict[str, tuple[int, np.ndarray]], dict[str, GriddedDisplacement]]:
+    """Each channel's corrected profile on its own part of the grid (start index, values); notes appended.
+
+    Returns the gridded result per channel, (grid start index, profile) per
+    channel, and X1 per channel (spatial mode).
+    """
     per_channel_grid: dict[str, GriddedDisplacement] = {}
     per_channel_profile: dict[str, tuple[int, np.ndarray]] = {}
     gridded_x1: dict[str, GriddedDisplacement] = {}
@@ -1030,55 +1070,37 @@ def rail_profiles(
             notes.extend(gridded.notes)
             notes.extend(_segment_notes(gridded, vehicle))
             segment_notes_done = True
+    return per_channel_grid, per_channel_profile, gridded_x1
 
-    usable = {name: value for name, value in per_channel_profile.items() if value[1].size}
-    if usable:
-        j_min = min(start for start, _ in usable.values())
-        j_max = max(start + values.size - 1 for start, values in usable.values())
+
+def _rail_profile(
+    rail: str, rail_specs: list[Any], per_channel: Mapping[str, np.ndarray], size: int, fuse_axles: bool, notes: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """One rail's profile on the common grid and how many axles cover each point; notes appended.
+
+    Fused: the mean of the rail's axles where several cover a point.
+    Otherwise the leading axle's (the next one when it is missing).
+    """
+    present = [s for s in rail_specs if s.name in per_channel]
+    absent = [s for s in rail_specs if s.name not in per_channel]
+    if not present:
+        notes.append(f"{rail} rail: no usable channel; its profile is empty")
+        return np.full(size, np.nan), np.zeros(size, dtype=int)
+    if fuse_axles:
+        arrays = [per_channel[s.name] for s in present]
+        used = ", ".join(f"axle {s.axle}" for s in present)
+        if absent:
+            notes.append(f"{rail} rail: {', '.join(s.name for s in absent)} missing; profile from {used} only")
+        elif len(present) > 1:
+            notes.append(f"{rail} rail: {used} fused (mean where both cover a point; one axle alone near the ends)")
+        return _nanmean(arrays, size), np.isfinite(np.vstack(arrays)).sum(axis=0)
+    chosen = present[0]
+    z = per_channel[chosen.name].copy()
+    if chosen is not rail_specs[0]:
+        notes.append(f"{rail} rail: leading channel {rail_specs[0].name} missing; profile from axle {chosen.axle} ({chosen.name})")
     else:
-        j_min, j_max = 0, -1
-        notes.append("no moving segment with data: the profiles are empty")
-    size = j_max - j_min + 1
-    grid = options.grid_origin_m + np.arange(j_min, j_max + 1) * options.grid_spacing_m
-    per_channel = {name: _place(values, start, j_min, size) for name, (start, values) in usable.items()}
-    speeds = [
-        _place(per_channel_grid[name].speed_m_per_s, start, j_min, size) for name, (start, _) in usable.items()
-    ]
-    grid_speed = _nanmean(speeds, size)
-
-    z_m: dict[str, np.ndarray] = {}
-    axle_count: dict[str, np.ndarray] = {}
-    for rail in rails:
-        rail_specs = sorted((s for s in spec_list if s.rail == rail), key=lambda s: s.axle)
-        present = [s for s in rail_specs if s.name in per_channel]
-        absent = [s for s in rail_specs if s.name not in per_channel]
-        if not present:
-            z_m[rail] = np.full(size, np.nan)
-            axle_count[rail] = np.zeros(size, dtype=int)
-            notes.append(f"{rail} rail: no usable channel; its profile is empty")
-            continue
-        if options.fuse_axles:
-            arrays = [per_channel[s.name] for s in present]
-            z_m[rail] = _nanmean(arrays, size)
-            axle_count[rail] = np.isfinite(np.vstack(arrays)).sum(axis=0)
-            used = ", ".join(f"axle {s.axle}" for s in present)
-            if absent:
-                notes.append(
-                    f"{rail} rail: {', '.join(s.name for s in absent)} missing; profile from {used} only"
-                )
-            elif len(present) > 1:
-                notes.append(f"{rail} rail: {used} fused (mean where both cover a point; one axle alone near the ends)")
-        else:
-            chosen = present[0]
-            z_m[rail] = per_channel[chosen.name].copy()
-            axle_count[rail] = np.isfinite(z_m[rail]).astype(int)
-            if chosen is not rail_specs[0]:
-                notes.append(
-                    f"{rail} rail: leading channel {rail_specs[0].name} missing; profile from axle {chosen.axle} ({chosen.name})"
-                )
-            else:
-                notes.append(f"{rail} rail: leading axle alone ({chosen.name})")
-    return ProfileResult(grid, z_m, notes, per_channel, axle_count, gridded_x1, grid_speed)
+        notes.append(f"{rail} rail: leading axle alone ({chosen.name})")
+    return z, np.isfinite(z).astype(int)
 
 
 def _nanmean(arrays: list[np.ndarray], size: int) -> np.ndarray:
