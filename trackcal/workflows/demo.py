@@ -60,7 +60,6 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     (profile.csv, defects.csv and the log of the whole run with the sensor
     set), ``validation/`` (metrics.json, figures, report.html, report.pdf).
     """
-    from trackcal.report import figures as plotting
     from trackcal.workflows.validate import validate_run, write_validation
     from trackcal.workflows.calibrate import calibrate_run
     from trackcal.io.paramfile import paper_parameters, save_parameters
@@ -113,12 +112,28 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     write_outputs(processed[headline_label], run, out_dir / "process")
 
     step(5, "writing the report")
-    comparison_rows = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]", "defects matched / missed / invented"]]
+    sections = [
+        ReportSection("Calibration", _calibration_text(sensor, stretch, window), figures=[], tables=[_calibration_rows(sensor)]),
+        ReportSection("Three parameter sets on the validation window", "Same run, same window; only the parameters differ.", figures=[], tables=[_comparison_rows(outcomes)]),
+    ]
+    extra_figures = _demo_figures(run, sensor, processed[headline_label])
+    headline = {"parameter set": headline_label, "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}", "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}"}
+    paths = write_validation(
+        main, out_dir / "validation", title="trackcal demo: Alicante tram line 1 (simulated default line)",
+        extra_sections=sections, extra_figures=extra_figures, headline_extra=headline,
+    )
+    step(6, f"done in {time.perf_counter() - started:.1f} s")
+    return {"headline": main.result.headline(), "paths": paths, "outcomes": outcomes, "wall_time_s": time.perf_counter() - started}
+
+
+def _comparison_rows(outcomes: dict) -> list[list[str]]:
+    """The table of the three parameter sets: r and RMSE per band, lag, defects, per rail."""
+    rows = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]", "defects matched / missed / invented"]]
     for label, outcome in outcomes.items():
         matching = outcome.result.defects
         for rail, comparison in outcome.result.rails.items():
             agreement = comparison.agreement
-            comparison_rows.append([
+            rows.append([
                 label, rail,
                 f"{agreement['D1'].pearson_r:.3f}", f"{agreement['D1'].rmse_mm:.3f}",
                 f"{agreement['D2'].pearson_r:.3f}", f"{agreement['D2'].rmse_mm:.3f}",
@@ -126,13 +141,23 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
                 f"{agreement['raw'].lag_m:+.2f}",
                 f"{len(matching.for_rail(rail).pairs)} / {len(matching.for_rail(rail).missed)} / {len(matching.for_rail(rail).invented)}",
             ])
-    calibration_rows = [["rail", "variant", "parameter", "value", "standard error", "verdict"]]
+    return rows
+
+
+def _calibration_rows(sensor) -> list[list[str]]:
+    """The calibrated sensor-model values with their standard errors and verdicts."""
+    rows = [["rail", "variant", "parameter", "value", "standard error", "verdict"]]
     for rail, rail_result in sensor.result.rails.items():
         report = sensor.identifiability.get(rail)
         for name in rail_result.free:
             se = report.standard_errors.get(name, float("nan")) if report else float("nan")
             level = report.levels.get(name, "") if report else ""
-            calibration_rows.append([rail, "sensor", name, f"{rail_result.values[name]:.5g}", f"{se:.3g}", level])
+            rows.append([rail, "sensor", name, f"{rail_result.values[name]:.5g}", f"{se:.3g}", level])
+    return rows
+
+
+def _calibration_text(sensor, stretch: tuple[float, float], window: tuple[float, float]) -> str:
+    """Where and how the sensor model was calibrated, its hold-out errors and the verdicts on k1 and c2."""
     verdicts = []
     for rail, report in sensor.identifiability.items():
         verdicts += [f"{rail} rail: {report.verdicts[name]}" for name in report.names if name in ("k1_N_per_m", "c2_N_s_per_m")]
@@ -141,7 +166,7 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
         if "holdout" in extra:
             h = extra["holdout"]
             holdout.append(f"{rail} rail: misfit {h['calibration_rms_mm']:.3f} mm RMS on the calibrated part, {h['holdout_rms_mm']:.3f} mm on the held-out last {100 * h['fraction']:.0f} %")
-    calibration_text = (
+    return (
         f"Calibrated on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m, the paper's stretch length) by "
         f"{sensor.result.method} (seed {sensor.result.seed}), {sensor.wall_time_s:.1f} s. Validated on {window[0]:.0f}-{window[1]:.0f} m, "
         "which does not overlap the stretch.\n"
@@ -149,25 +174,20 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
         "The agreement of means (the paper's t-test) says little about the agreement of profiles: read r, RMSE and the "
         "maximum error per band, the lag and the defect location beside it."
     )
-    extra_figures = {}
+
+
+def _demo_figures(run, sensor, processing) -> dict:
+    """The demo's own figures: the baseline correction (paper Fig. 5) and the identifiability of each rail."""
+    from trackcal.report import figures as plotting
+
     first_channel = run.metadata.accelerometers.channels[0]
-    extra_figures["baseline_correction"] = _baseline_figure(run, first_channel.name, processed[headline_label])
+    figures = {"baseline_correction": _baseline_figure(run, first_channel.name, processing)}
     for rail, report in sensor.identifiability.items():
         cost_profiles = {name: (profile.values, profile.cost_profile) for name, profile in report.profiles.items()}
-        extra_figures[f"identifiability_{rail}"] = plotting.plot_identifiability(
+        figures[f"identifiability_{rail}"] = plotting.plot_identifiability(
             cost_profiles, report.correlation, list(report.names), best=report.values, fig=plotting.new_figure(figsize=(12, 4.5))
         )
-    sections = [
-        ReportSection("Calibration", calibration_text, figures=[], tables=[calibration_rows]),
-        ReportSection("Three parameter sets on the validation window", "Same run, same window; only the parameters differ.", figures=[], tables=[comparison_rows]),
-    ]
-    headline = {"parameter set": headline_label, "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}", "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}"}
-    paths = write_validation(
-        main, out_dir / "validation", title="trackcal demo: Alicante tram line 1 (simulated default line)",
-        extra_sections=sections, extra_figures=extra_figures, headline_extra=headline,
-    )
-    step(6, f"done in {time.perf_counter() - started:.1f} s")
-    return {"headline": main.result.headline(), "paths": paths, "outcomes": outcomes, "wall_time_s": time.perf_counter() - started}
+    return figures
 
 
 def _baseline_figure(run, channel: str, processing):
