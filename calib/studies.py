@@ -32,7 +32,7 @@ SAMPLER_KINDS = ("tpe", "cmaes", "random")
 
 
 def _derived_seed(seed: int, number: int, name: str = "") -> int:
-    # The text is part of the recorded results (sweeps made before the move used it): keep it.
+    # The text is part of the recorded results (stored studies continue with it): keep it.
     digest = hashlib.sha256(f"trackcal-trial-seed:{seed}:{number}:{name}".encode()).digest()
     return int.from_bytes(digest[:4], "little")
 
