@@ -9,6 +9,7 @@ back what it read.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 from typing import Literal
 
@@ -73,6 +74,14 @@ class RunMetadata:
     ``vehicle`` is complete: entries missing from run.yaml take the toolkit's
     defaults (paper's Table 3), and their names are listed in
     ``vehicle_defaulted`` so that the processing log can say so.
+
+    ``antenna_from_axle1_m`` is ``vehicle.antenna_from_axle1_m``: the GPS
+    antenna's place along the vehicle, measured from axle 1 towards axle 2
+    [m] (axle 1 leads in the direction of travel, so a positive value puts
+    the antenna behind the leading axle whichever way the mileposts run);
+    None where run.yaml leaves it out (the toolkit then takes 0, the antenna
+    above axle 1). ``started_utc`` is when the recording started (UTC,
+    timezone-aware), None where not stated.
     """
 
     name: str
@@ -82,6 +91,8 @@ class RunMetadata:
     survey_crs: str
     reference: ReferencePoint
     format: str = FORMAT_VERSION
+    antenna_from_axle1_m: float | None = None
+    started_utc: datetime | None = None
 
 
 @dataclass

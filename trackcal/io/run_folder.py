@@ -43,6 +43,7 @@ Lines end with ``\\n``; files are UTF-8.
 from __future__ import annotations
 
 import csv
+import datetime as _datetime
 import difflib
 import json
 import math
@@ -95,6 +96,7 @@ __all__ = [
     "write_defects_csv",
     "read_profile_csv",
     "read_defects_csv",
+    "format_utc",
 ]
 
 RUN_YAML = "run.yaml"
@@ -117,7 +119,9 @@ DEFECT_KINDS = ("difference", "variation")
 RAILS = ("left", "right")
 TRAVELS = ("increasing", "decreasing")
 
-_TOP_KEYS = ("format", "name", "vehicle", "accelerometers", "survey", "reference")
+_TOP_KEYS = ("format", "name", "started_utc", "vehicle", "accelerometers", "survey", "reference")
+#: Keys of run.yaml's vehicle block besides the vehicle model's parameters.
+_VEHICLE_PLACEMENT_KEYS = ("antenna_from_axle1_m",)
 _TOP_REQUIRED = ("format", "accelerometers", "survey", "reference")
 _ACCEL_KEYS = ("sample_rate_hz", "units", "channels")
 _CHANNEL_KEYS = ("axle", "rail")
@@ -238,7 +242,8 @@ def read_metadata(path: str | Path) -> RunMetadata:
         raise InputError(path, f"name must be a text, got {name!r}", column="name")
     name = str(name)
 
-    vehicle, vehicle_defaulted = _parse_vehicle(top.get("vehicle"), path)
+    vehicle, vehicle_defaulted, antenna = _parse_vehicle(top.get("vehicle"), path)
+    started = _parse_started(top["started_utc"], path) if "started_utc" in top else None
     accelerometers = _parse_accelerometers(top["accelerometers"], path)
     survey = _mapping(top["survey"], path, "survey")
     _check_keys(survey, _SURVEY_KEYS, _SURVEY_KEYS, path, "survey")
@@ -252,6 +257,8 @@ def read_metadata(path: str | Path) -> RunMetadata:
         survey_crs=survey_crs,
         reference=reference,
         format=FORMAT_VERSION,
+        antenna_from_axle1_m=antenna,
+        started_utc=started,
     )
 
 
@@ -465,14 +472,48 @@ def _choice(value: Any, allowed: Sequence[str], path: Path, key: str, *, suggest
     raise InputError(path, f"{key} must be {options}, got {value!r}{hint}", column=key)
 
 
-def _parse_vehicle(value: Any, path: Path) -> tuple[VehicleParameters, tuple[str, ...]]:
+def _parse_vehicle(value: Any, path: Path) -> tuple[VehicleParameters, tuple[str, ...], float | None]:
+    """The vehicle priors, the names defaulted, and ``antenna_from_axle1_m`` (None where absent)."""
     if value is None:
-        return VehicleParameters(), tuple(VEHICLE_FIELDS)
+        return VehicleParameters(), tuple(VEHICLE_FIELDS), None
     block = _mapping(value, path, "vehicle")
-    _check_keys(block, VEHICLE_FIELDS, (), path, "vehicle")
-    given = {name: _number(block[name], path, f"vehicle.{name}", positive=True) for name in block}
+    _check_keys(block, tuple(VEHICLE_FIELDS) + _VEHICLE_PLACEMENT_KEYS, (), path, "vehicle")
+    antenna = _number(block["antenna_from_axle1_m"], path, "vehicle.antenna_from_axle1_m") if "antenna_from_axle1_m" in block else None
+    given = {name: _number(block[name], path, f"vehicle.{name}", positive=True) for name in block if name in VEHICLE_FIELDS}
     defaulted = tuple(name for name in VEHICLE_FIELDS if name not in given)
-    return VehicleParameters(**{**VehicleParameters().as_dict(), **given}), defaulted
+    return VehicleParameters(**{**VehicleParameters().as_dict(), **given}), defaulted, antenna
+
+
+def _parse_started(value: Any, path: Path) -> _datetime.datetime:
+    """``started_utc``: ISO 8601 in UTC (YAML may already have read it as a timestamp)."""
+    text = value.isoformat() if isinstance(value, _datetime.datetime) else value
+    problem = None
+    parsed = None
+    if isinstance(value, _datetime.datetime):
+        parsed = value
+    elif isinstance(text, str):
+        try:
+            parsed = _datetime.datetime.fromisoformat(text.strip().replace("Z", "+00:00").replace("z", "+00:00"))
+        except ValueError:
+            problem = "is not an ISO 8601 date and time"
+    else:
+        problem = f"must be an ISO 8601 date and time, got {_kind(value)}"
+    if parsed is not None:
+        if parsed.tzinfo is None:
+            # PyYAML reads a timestamp without zone as naive UTC; the format asks for UTC
+            parsed = parsed.replace(tzinfo=_datetime.timezone.utc)
+        elif parsed.utcoffset() != _datetime.timedelta(0):
+            problem = "must be in UTC (end it with Z)"
+    if problem is not None:
+        raise InputError(path, f"started_utc {text!r} {problem}, e.g. 2026-03-14T07:12:00Z", column="started_utc")
+    return parsed.astimezone(_datetime.timezone.utc)
+
+
+def format_utc(moment: _datetime.datetime) -> str:
+    """``2026-03-14T07:12:00Z``: how run.yaml writes ``started_utc`` (fractions of a second kept)."""
+    moment = moment.astimezone(_datetime.timezone.utc)
+    text = moment.replace(tzinfo=None).isoformat()
+    return text + "Z"
 
 
 def _parse_accelerometers(value: Any, path: Path) -> AccelerometerSpec:
@@ -970,11 +1011,15 @@ def _csv_text(header: Sequence[str], columns: Sequence[Any], *, finite: bool = F
 def _run_yaml_text(metadata: RunMetadata) -> str:
     spec = metadata.accelerometers
     lines = [f"format: {FORMAT_VERSION}", f"name: {_yaml_text(metadata.name)}"]
+    if metadata.started_utc is not None:
+        lines.append(f"started_utc: {format_utc(metadata.started_utc)}")
     vehicle = metadata.vehicle.as_dict()
     given = [name for name in VEHICLE_FIELDS if name not in metadata.vehicle_defaulted]
-    if given:
+    if given or metadata.antenna_from_axle1_m is not None:
         lines.append("vehicle:")
         lines += [f"  {name}: {_yaml_number(vehicle[name])}" for name in given]
+        if metadata.antenna_from_axle1_m is not None:
+            lines.append(f"  antenna_from_axle1_m: {_yaml_number(metadata.antenna_from_axle1_m)}")
     lines += [
         "accelerometers:",
         f"  sample_rate_hz: {_yaml_number(spec.sample_rate_hz)}",
