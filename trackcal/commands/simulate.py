@@ -16,7 +16,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Simulate axle-box accelerations, GPS fixes and a trolley survey over a track described in "
             "CONFIG.yaml. Writes DIR/run/ (a run folder, format run/1) and DIR/truth/ (the true profile, the "
-            "inserted defects, the true positions, the resolved config)."
+            "inserted defects, the true positions, the resolved config). A config with a campaign section "
+            "(several runs of the line) writes DIR/<run name>/run and DIR/<run name>/truth per run and DIR/campaign.yaml."
         ),
     )
     parser.add_argument("config", type=Path, help="simulator config (YAML); see trackcal.simulate.config")
@@ -31,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     config = load_config(args.config, seed=args.seed)
+    if config.campaign is not None:
+        return _run_campaign(config, args, started)
     simulation = simulate(config)
     run_dir, truth_dir = write_simulation(simulation, args.out, overwrite=args.overwrite)
     summary = simulation.summary["recording"]
@@ -41,5 +44,21 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"run folder: {run_dir}")
     print(f"ground truth: {truth_dir}")
+    print(f"took {time.perf_counter() - started:.1f} s")
+    return 0
+
+
+def _run_campaign(config, args: argparse.Namespace, started: float) -> int:
+    from trackcal.simulate import simulate_campaign
+
+    outputs = simulate_campaign(config, args.out, overwrite=args.overwrite, progress=True)
+    delay = outputs[0].truth.timing if outputs else {}
+    print(f"simulated a campaign of {len(outputs)} runs of {config.name!r} (seed {config.seed}); "
+          f"system delay {delay.get('delay_s', 0.0):.4f} s (GPS latency {delay.get('gps_latency_s', 0.0):g} s)")
+    for output in outputs:
+        truth = output.truth
+        print(f"  {output.name}: {truth.travel}, {truth.mean_speed_kmh:.1f} km/h mean, run seed {truth.run_seed}"
+              + (", trolley" if output.config.trolley.enabled else "") + f" -> {output.run_dir}")
+    print(f"campaign list: {args.out / 'campaign.yaml'}")
     print(f"took {time.perf_counter() - started:.1f} s")
     return 0

@@ -10,6 +10,11 @@ Schema (defaults in brackets)
 ``name`` [simulated-run]: free text, written to run.yaml.
 ``seed`` [0]: one integer that fixes every random draw; the same config and
 seed give the same files, byte for byte.
+``run_seed`` [null: ``seed``]: the seed of what differs from one run of the
+line to the next (GPS noise and bias, accelerometer noise, the trolley's
+noise); ``seed`` keeps fixing the track, the vehicle and the sensors.
+``started_utc`` [null]: when the recording started (ISO 8601, UTC), written
+to run.yaml.
 
 ``line``: the horizontal alignment.
   ``crs`` [EPSG:23030]: projected CRS of the alignment, the trolley and the
@@ -67,7 +72,10 @@ quarter-bogie), ``none``, or a mapping of quarter-bogie fields.
 ``simulation``: ``rate_hz`` [2000] internal rate, an integer multiple of
 the sampling rate.
 
-``accelerometers``: ``sample_rate_hz`` [100]; ``units`` [m/s^2];
+``accelerometers``: ``sample_rate_hz`` [100]; ``delay_s`` [0]: the
+recorded accelerations lag the axle-box by this pure delay (a digital
+filter's group delay, an offset of the acquisition clock): the sample
+stamped t holds the signal of t - delay_s; ``units`` [m/s^2];
 ``channels`` [az_a1_left, az_a1_right, az_a2_left, az_a2_right]: name ->
 ``{axle, rail}``; ``sensor_highpass`` [{corner_hz: 0.5, order: 1}] and
 ``ac_coupling`` [{corner_hz: 0.1, order: 1}] Butterworth high-passes, null
@@ -85,7 +93,9 @@ Gauss-Markov bias per horizontal axis; ``altitude_noise_m`` [3.0],
 position at t - latency); ``dropout_rate_per_s`` [0.01] and
 ``dropout_mean_s`` [1.0]: random outages; ``gaps: [{from_m, to_m}]``
 outages where the antenna is between two mileposts; ``antenna_offset_m``
-[0] behind the leading axle; ``antenna_height_m`` [3.6] above the rail;
+[0]: the antenna's place from axle 1 towards axle 2, i.e. behind the
+leading axle in either direction of travel, written to run.yaml as
+``vehicle.antenna_from_axle1_m``; ``antenna_height_m`` [3.6] above the rail;
 ``geoid_undulation_m`` [49.5] (ellipsoidal = orthometric + this);
 ``lat_lon_decimals`` [7], ``altitude_decimals`` [2].
 
@@ -96,9 +106,34 @@ uniform in step +- jitter; ``noise_mm`` [0.3] per rail and point;
 ``decimals_mm`` [2], ``position_decimals`` [3].
 
 ``reference``: ``milepost_m`` [null: the anchor's], ``travel``
-[increasing, the only value: the simulated train runs towards growing
-mileposts]: the reference point written to run.yaml (its x, y come from
-the alignment).
+[increasing]: the reference point written to run.yaml (its x, y come from
+the alignment) and the direction of travel. ``increasing`` runs the train
+from ``speed.start_milepost_m`` to ``speed.end_milepost_m``;
+``decreasing`` from ``end_milepost_m`` back to ``start_milepost_m``, with
+the same speed targets per stretch of line (a target holds on
+``[from_m, next from_m)`` in both directions), the start and end speeds and
+dwells of the ends where the train starts and stops (``start_*`` at
+``end_milepost_m``). Axle 1 leads in the direction of travel either way;
+trolley rows stay in the order of growing mileposts.
+
+Timing: a GPS fix stamped t shows the antenna at t - ``gps.latency_s``, an
+acceleration sample stamped t the axle-box at t - ``accelerometers.delay_s``
+minus the low-frequency group delay of the anti-alias filter. The system
+delay that processing must apply (``trackcal.io.paramfile`` timing block,
+GPS positions shifted in time) is therefore latency - delay_s - group
+delay; ``truth/summary.yaml`` states it under ``timing``.
+
+``campaign`` [null]: several runs of this line (the same track, vehicle and
+sensors; other days). ``runs``: a list of
+``{name, seed, travel, speed_kmh, started_utc, trolley}`` (``seed`` is the
+run's ``run_seed``; ``speed_kmh`` null keeps ``speed.targets``, a number
+replaces them by one target speed; ``trolley`` [false] surveys the run);
+``generator``: ``{count, seed [0], speed_kmh [[30, 80]] (uniform),
+travel [[increasing, decreasing]] (cycled), first_started_utc,
+interval_hours [24], trolley [first]: first, all or none}`` adds ``count``
+runs drawn from ``seed``. ``trackcal simulate`` writes ``DIR/<run name>/run``
+and ``DIR/<run name>/truth`` per run and ``DIR/campaign.yaml``
+(:func:`trackcal.simulate.campaign.simulate_campaign`).
 
 ``truth``: ``positions`` [true]: write truth/positions.csv;
 ``profile_step_m`` [null: the grid step]: spacing of truth/profile.csv.
@@ -106,6 +141,7 @@ the alignment).
 
 from __future__ import annotations
 
+import datetime
 import difflib
 import types
 import typing
@@ -119,7 +155,7 @@ from trackcal.model.bogie import BogieParameters
 from trackcal.model.irregularity import SPECTRUM_NAMES
 from trackcal.errors import ConfigError
 
-__all__ = ["SimulationConfig", "load_config", "parse_config", "apply_overrides", "config_to_yaml"]
+__all__ = ["SimulationConfig", "Campaign", "CampaignRun", "CampaignGenerator", "load_config", "parse_config", "apply_overrides", "config_to_yaml"]
 
 
 class _Strict(BaseModel):
@@ -314,7 +350,9 @@ class Speed(_Strict):
     @model_validator(mode="after")
     def _consistent(self) -> "Speed":
         if not self.start_milepost_m < self.end_milepost_m:
-            raise ValueError("speed needs start_milepost_m < end_milepost_m (the simulated train runs towards growing mileposts)")
+            raise ValueError(
+                "speed needs start_milepost_m < end_milepost_m (the stretch of line; reference.travel says which way it is run)"
+            )
         starts = [t.from_m for t in self.targets]
         if any(b <= a for a, b in zip(starts, starts[1:])):
             raise ValueError("speed targets must have increasing from_m")
@@ -401,6 +439,7 @@ def _default_channels() -> dict[str, Channel]:
 
 class Accelerometers(_Strict):
     sample_rate_hz: PositiveFloat = 100.0
+    delay_s: NonNegativeFloat = 0.0
     units: Literal["m/s^2", "g"] = "m/s^2"
     channels: dict[str, Channel] = Field(default_factory=_default_channels, min_length=1)
     sensor_highpass: HighPass | None = Field(default_factory=lambda: HighPass(corner_hz=0.5, order=1))
@@ -471,8 +510,54 @@ class Trolley(_Strict):
 
 class Reference(_Strict):
     milepost_m: float | None = None
-    # the simulated train runs towards growing mileposts, so run.yaml says so
-    travel: Literal["increasing"] = "increasing"
+    # the direction the simulated train runs in, written to run.yaml
+    travel: Literal["increasing", "decreasing"] = "increasing"
+
+
+class CampaignRun(_Strict):
+    name: str | None = None
+    seed: Annotated[int, Field(ge=0)]
+    travel: Literal["increasing", "decreasing"] = "increasing"
+    speed_kmh: PositiveFloat | None = None
+    started_utc: datetime.datetime | None = None
+    trolley: bool = False
+
+    @field_validator("started_utc")
+    @classmethod
+    def _utc(cls, value: datetime.datetime | None) -> datetime.datetime | None:
+        return _check_utc(value)
+
+
+class CampaignGenerator(_Strict):
+    count: Annotated[int, Field(ge=1, le=1000)]
+    seed: Annotated[int, Field(ge=0)] = 0
+    speed_kmh: tuple[PositiveFloat, PositiveFloat] = (30.0, 80.0)
+    travel: list[Literal["increasing", "decreasing"]] = Field(default_factory=lambda: ["increasing", "decreasing"], min_length=1)
+    first_started_utc: datetime.datetime = datetime.datetime(2026, 3, 14, 7, 0, tzinfo=datetime.timezone.utc)
+    interval_hours: PositiveFloat = 24.0
+    trolley: Literal["first", "all", "none"] = "first"
+
+    @field_validator("first_started_utc")
+    @classmethod
+    def _utc(cls, value: datetime.datetime) -> datetime.datetime:
+        return _check_utc(value)
+
+    @model_validator(mode="after")
+    def _range(self) -> "CampaignGenerator":
+        if not self.speed_kmh[0] <= self.speed_kmh[1]:
+            raise ValueError("campaign.generator.speed_kmh is [lowest, highest]")
+        return self
+
+
+class Campaign(_Strict):
+    runs: list[CampaignRun] = Field(default_factory=list)
+    generator: CampaignGenerator | None = None
+
+    @model_validator(mode="after")
+    def _some(self) -> "Campaign":
+        if not self.runs and self.generator is None:
+            raise ValueError("a campaign needs runs, a generator, or both")
+        return self
 
 
 class Truth(_Strict):
@@ -485,6 +570,8 @@ class SimulationConfig(_Strict):
 
     name: str = "simulated-run"
     seed: Annotated[int, Field(ge=0)] = 0
+    run_seed: Annotated[int, Field(ge=0)] | None = None
+    started_utc: datetime.datetime | None = None
     line: Line
     irregularity: Irregularity = Field(default_factory=Irregularity)
     defects: list[Defect] = Field(default_factory=list)
@@ -498,6 +585,12 @@ class SimulationConfig(_Strict):
     trolley: Trolley = Field(default_factory=Trolley)
     reference: Reference = Field(default_factory=Reference)
     truth: Truth = Field(default_factory=Truth)
+    campaign: Campaign | None = None
+
+    @field_validator("started_utc")
+    @classmethod
+    def _utc(cls, value: datetime.datetime | None) -> datetime.datetime | None:
+        return _check_utc(value)
 
     @model_validator(mode="after")
     def _consistent(self) -> "SimulationConfig":
@@ -519,6 +612,26 @@ class SimulationConfig(_Strict):
     @property
     def reference_milepost_m(self) -> float:
         return self.reference.milepost_m if self.reference.milepost_m is not None else self.line.anchor.milepost_m
+
+    @property
+    def direction(self) -> int:
+        """+1 when the train runs towards growing mileposts, -1 otherwise."""
+        return 1 if self.reference.travel == "increasing" else -1
+
+    @property
+    def streams_seed(self) -> int:
+        """Seed of what differs between runs of one line (GPS, accelerometer noise, trolley survey)."""
+        return self.seed if self.run_seed is None else self.run_seed
+
+
+def _check_utc(value: datetime.datetime | None) -> datetime.datetime | None:
+    if value is None:
+        return None
+    if value.tzinfo is None:
+        return value.replace(tzinfo=datetime.timezone.utc)  # YAML reads a timestamp without zone as UTC
+    if value.utcoffset() != datetime.timedelta(0):
+        raise ValueError("must be in UTC (end it with Z)")
+    return value
 
 
 # -- loading and errors ------------------------------------------------------

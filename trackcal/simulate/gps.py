@@ -47,6 +47,8 @@ class GpsTruth:
     altitude_error_m: np.ndarray
     transform: str  # the transformation used (TransformInfo.summary())
     fixes_expected: int
+    antenna_milepost_m: np.ndarray | None = None  # where the antenna truly was
+    bias_along_m: np.ndarray | None = None  # the bias along the direction of growing mileposts
 
 
 def gauss_markov(count: int, step_s: float, sigma: float, time_constant_s: float, rng: np.random.Generator) -> np.ndarray:
@@ -78,7 +80,8 @@ def simulate_gps(
     times = np.round(np.arange(phase, motion.duration_s, step), 4)
     count = times.size
     milepost, _ = motion.state(motion.recording_start_s + times - spec.latency_s)
-    antenna = np.maximum(milepost - spec.antenna_offset_m, alignment.start_milepost_m)
+    # the antenna trails the leading axle by antenna_offset_m along the travel
+    antenna = np.clip(milepost - motion.direction * spec.antenna_offset_m, alignment.start_milepost_m, alignment.end_milepost_m)
     x, y = alignment.position(antenna)
     height = height_of(antenna) + spec.antenna_height_m + spec.geoid_undulation_m
     bias_x = gauss_markov(count, step, spec.bias_m, spec.bias_time_constant_s, rng)
@@ -119,5 +122,13 @@ def simulate_gps(
         altitude_error_m=(bias_z + noise_z)[keep],
         transform=info.summary(),
         fixes_expected=count,
+        antenna_milepost_m=antenna[keep],
+        bias_along_m=_along(alignment, antenna[keep], bias_x[keep], bias_y[keep]),
     )
     return fixes, truth
+
+
+def _along(alignment: Alignment, milepost_m: np.ndarray, east_m: np.ndarray, north_m: np.ndarray) -> np.ndarray:
+    """The component of (east, north) along the direction of growing mileposts at ``milepost_m``."""
+    heading = alignment.heading_rad(milepost_m)
+    return east_m * np.cos(heading) + north_m * np.sin(heading)

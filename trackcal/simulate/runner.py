@@ -17,22 +17,32 @@ beside it:
     (25 mm, 8 mm over 3 m).
 ``truth/positions.csv``
     ``t`` (as in accel.csv), ``milepost_m`` of the leading axle, its ``x``,
-    ``y`` and ``speed_m_per_s``.
+    ``y`` and ``speed_m_per_s`` at that instant, and ``signal_milepost_m``:
+    where the leading axle was when the signal recorded at ``t`` met it
+    (earlier by the acquisition delay and the anti-alias group delay).
 ``truth/channels.csv``
     per channel: axle, rail and the sensitivity factor applied.
 ``truth/gps.csv``
-    per written fix: the true antenna position and the errors added.
+    per written fix: the true antenna position, the errors added, the
+    antenna's true milepost and ``bias_along_m``, the bias along the
+    direction of growing mileposts (the time series of the along-track GPS
+    bias).
 ``truth/summary.yaml``
     figures of the simulation (lengths, durations, spectra, vehicle modes,
-    sensor chain, GPS statistics, the transformation used).
+    sensor chain, GPS statistics, the transformation used), the direction
+    of travel, the run seed and ``timing`` (:func:`system_delay`: GPS
+    latency, acquisition delay, anti-alias group delay and the system delay
+    ``delay_s`` that processing must apply).
 ``truth/config.yaml``
     the resolved config, every default filled in; simulating it again
     gives the same bytes.
 
-Random streams: one :class:`numpy.random.SeedSequence` from ``seed``, with
-a fixed child per component (background, roughness, stiffness, gains,
-sensor noise, GPS, trolley), so that changing one part of a config does not
-change the random draws of the others.
+Random streams: one :class:`numpy.random.SeedSequence` per seed, with a
+fixed child per component, so that changing one part of a config does not
+change the random draws of the others: ``seed`` drives what belongs to the
+line and the vehicle (background, roughness, stiffness, gains), ``run_seed``
+(default ``seed``) what differs from run to run (sensor noise, GPS,
+trolley).
 """
 
 from __future__ import annotations
@@ -59,6 +69,7 @@ from trackcal.io.run import (
     ReferencePoint,
     Run,
     RunMetadata,
+    TrolleySurvey,
 )
 from trackcal.io.run_folder import write_run
 from trackcal.simulate.alignment import Alignment, AlignmentElement
@@ -83,7 +94,7 @@ from trackcal.simulate.track import (
 from trackcal.simulate.trolley import TrolleyTruth, simulate_trolley
 from trackcal.simulate.vehicle import simulate_vehicle, wheel_offsets_m
 
-__all__ = ["Simulation", "simulate", "write_simulation", "build_alignment", "vehicle_model", "RUN_FOLDER", "TRUTH_FOLDER"]
+__all__ = ["Simulation", "simulate", "system_delay", "write_simulation", "build_alignment", "vehicle_model", "RUN_FOLDER", "TRUTH_FOLDER"]
 
 RUN_FOLDER = "run"
 TRUTH_FOLDER = "truth"
@@ -163,115 +174,31 @@ def _height_function(config: SimulationConfig):
 
 
 def simulate(config: SimulationConfig) -> Simulation:
-    """Simulate the recording described by ``config`` (deterministic given ``config.seed``)."""
-    seed = config.seed
+    """Simulate the recording described by ``config`` (deterministic given ``config.seed`` and ``config.run_seed``).
+
+    A config with a ``campaign`` section describes several runs:
+    :func:`trackcal.simulate.campaign.simulate_campaign` simulates them.
+    """
+    if config.campaign is not None:
+        raise ConfigError("this config describes a campaign of several runs; simulate it with trackcal.simulate.simulate_campaign")
     alignment = build_alignment(config)
     model = vehicle_model(config)
-    if isinstance(model, BogieParameters):
-        equivalent = model.equivalent_quarter_bogie()
-    else:
-        equivalent = model
-    try:
-        motion = plan_motion(config.speed)
-    except ValueError as error:
-        raise ConfigError(f"speed: {error}") from None
-    offsets = wheel_offsets_m(model)
-    trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
-    trolley_to = config.trolley.to_m if config.trolley.to_m is not None else config.speed.end_milepost_m
-    first = min(motion.milepost_m[0] - offsets.max() - config.gps.antenna_offset_m, trolley_from) - _TRACK_MARGIN_M
-    last = max(motion.milepost_m[-1], trolley_to) + _TRACK_MARGIN_M
-    for defect in config.defects:
-        first = min(first, defect.milepost_m - getattr(defect, "length_m", 0.0) - _TRACK_MARGIN_M)
-        last = max(last, defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M)
-    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
-        raise ConfigError(
-            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the simulated "
-            f"track {first:g}..{last:g} m (run, bogie, trolley, defects and a {_TRACK_MARGIN_M:g} m margin)"
-        )
-    try:
-        track = build_track(
-            config.irregularity,
-            list(config.defects),
-            config.track,
-            first,
-            last,
-            _rng(seed, "background"),
-            _rng(seed, "roughness"),
-            _rng(seed, "stiffness"),
-        )
-    except ValueError as error:
-        raise ConfigError(f"irregularity/defects/track: {error}") from None
-
-    # time grids: internal rate fi, output rate fs; the recording starts at motion.recording_start_s
-    fs = config.accelerometers.sample_rate_hz
-    ratio = int(round(config.simulation.rate_hz / fs))
-    fi = fs * ratio
-    lead = int(round(motion.recording_start_s * fi))
-    sample_count = int(np.floor(motion.duration_s * fs + 1e-9)) + 1
-    internal_count = lead + ratio * (sample_count - 1) + 1
-    internal_time = motion.recording_start_s + (np.arange(internal_count) - lead) / fi
-    leading, _ = motion.state(internal_time)
-    spec = config.accelerometers
-    gains = channel_gains(spec, _rng(seed, "gains"))
-    names = list(spec.channels)
-    selection = np.zeros((len(names), len(WHEELS)))
-    for row, channel in enumerate(spec.channels.values()):
-        selection[row, WHEELS.index((channel.axle, channel.rail))] = 1.0
-    chain = analog_chain(spec)
-    # vehicle and acquisition simulated as one system, sampled after the anti-alias filter
-    first_output = lead % ratio
-    response = simulate_vehicle(
-        model,
-        track,
-        internal_time[first_output:],
-        leading[first_output:],
-        acquisition=(selection, np.array([gains[name] for name in names]), chain),
-        output_stride=ratio,
-    )
-    skip = (lead - first_output) // ratio  # output samples of the lead-in
-    sampled = response.acquired_m_per_s2[skip:]
-    true_sampled = response.acceleration_m_per_s2[skip:] @ selection.T
-    assert sampled.shape[0] == sample_count
-    digitised = digitise(sampled, spec, _rng(seed, "noise"))
-
-    sample_time = np.arange(sample_count) / fs
-    sample_milepost, sample_speed = motion.state(motion.recording_start_s + sample_time)
+    equivalent = model.equivalent_quarter_bogie() if isinstance(model, BogieParameters) else model
+    motion = _plan(config)
+    track = _build_track(config, alignment, motion, wheel_offsets_m(model))
+    acquisition = _acquire(config, model, track, motion)
+    sample_milepost, sample_speed = motion.state(motion.recording_start_s + acquisition.sample_time_s)
     sample_x, sample_y = alignment.position(sample_milepost)
-
-    gps, gps_truth = simulate_gps(config.gps, motion, alignment, config.line.crs, _height_function(config), _rng(seed, "gps"))
-    trolley, trolley_truth = None, None
-    if config.trolley.enabled:
-        try:
-            trolley, trolley_truth = simulate_trolley(
-                config.trolley, track, alignment, config.speed.start_milepost_m, config.speed.end_milepost_m, _rng(seed, "trolley")
-            )
-        except ValueError as error:
-            raise ConfigError(f"trolley: {error}") from None
-
-    reference_milepost = config.reference_milepost_m
-    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
-    vehicle_prior, defaulted = _run_yaml_vehicle(config, equivalent)
-    metadata = RunMetadata(
-        name=config.name,
-        vehicle=vehicle_prior,
-        vehicle_defaulted=defaulted,
-        accelerometers=AccelerometerSpec(
-            sample_rate_hz=fs,
-            units=spec.units,
-            channels=tuple(ChannelSpec(name, c.axle, c.rail) for name, c in spec.channels.items()),
-        ),
-        survey_crs=config.line.crs,
-        reference=ReferencePoint(
-            milepost_m=reference_milepost,
-            x=float(np.round(ref_x[0], 3)),
-            y=float(np.round(ref_y[0], 3)),
-            travel=config.reference.travel,
-            travel_given=True,
-        ),
+    gps, gps_truth = simulate_gps(
+        config.gps, motion, alignment, config.line.crs, _height_function(config), _rng(config.streams_seed, "gps")
     )
+    trolley, trolley_truth = _survey(config, track, alignment)
     run = Run(
-        metadata=metadata,
-        accel=AccelRecording(time_s=sample_time, channels={name: digitised[:, j] for j, name in enumerate(names)}),
+        metadata=_run_metadata(config, alignment, equivalent),
+        accel=AccelRecording(
+            time_s=acquisition.sample_time_s,
+            channels={name: acquisition.digitised[:, j] for j, name in enumerate(acquisition.names)},
+        ),
         gps=gps,
         trolley=trolley,
     )
@@ -283,20 +210,176 @@ def simulate(config: SimulationConfig) -> Simulation:
         motion=motion,
         model=model,
         equivalent_vehicle=equivalent,
-        gains=gains,
-        sample_time_s=sample_time,
+        gains=acquisition.gains,
+        sample_time_s=acquisition.sample_time_s,
         leading_milepost_m=sample_milepost,
         leading_speed_m_per_s=sample_speed,
         leading_x_m=sample_x,
         leading_y_m=sample_y,
-        axle_box_m_per_s2={name: true_sampled[:, j] for j, name in enumerate(names)},
-        filtered_m_per_s2={name: sampled[:, j] for j, name in enumerate(names)},
+        axle_box_m_per_s2={name: acquisition.true_sampled[:, j] for j, name in enumerate(acquisition.names)},
+        filtered_m_per_s2={name: acquisition.sampled[:, j] for j, name in enumerate(acquisition.names)},
         gps_truth=gps_truth,
         trolley_truth=trolley_truth,
+        distinct_systems=acquisition.distinct_systems,
+    )
+    simulation.summary = _summary(simulation, chain_poles=acquisition.chain.poles)
+    return simulation
+
+
+def system_delay(config: SimulationConfig) -> dict[str, float]:
+    """The true timing of a simulated recording [s] (see :mod:`trackcal.simulate.config`, *Timing*).
+
+    ``delay_s`` is what processing must shift the GPS fixes by (positive:
+    the GPS positions come late relative to the accelerations): the GPS
+    latency minus the acquisition's pure delay minus the anti-alias
+    filter's group delay at 1 Hz (where the tram's track signal lies; it is
+    within 0.1 % of its value at 0 Hz for the corners used here).
+    """
+    group_delay = 0.0
+    spec = config.accelerometers
+    if spec.anti_alias is not None:
+        from scipy import signal  # scipy is a dependency; only this helper needs signal here
+
+        cutoff = spec.anti_alias.cutoff_hz if spec.anti_alias.cutoff_hz is not None else 0.4 * spec.sample_rate_hz
+        _, poles, _ = signal.butter(spec.anti_alias.order, 2 * np.pi * cutoff, "lowpass", analog=True, output="zpk")
+        omega = 2 * np.pi * 1.0
+        # -d arg H / d omega of H = K / prod (s - p) at s = i omega is sum Re(1 / (i omega - p))
+        group_delay = float(np.sum(np.real(1.0 / (1j * omega - poles))))
+    return {
+        "gps_latency_s": float(config.gps.latency_s),
+        "acquisition_delay_s": float(spec.delay_s),
+        "anti_alias_group_delay_s": group_delay,
+        "delay_s": float(config.gps.latency_s - spec.delay_s - group_delay),
+    }
+
+
+def _plan(config: SimulationConfig) -> Motion:
+    try:
+        return plan_motion(config.speed, config.direction)
+    except ValueError as error:
+        raise ConfigError(f"speed: {error}") from None
+
+
+def _build_track(config: SimulationConfig, alignment: Alignment, motion: Motion, offsets: np.ndarray) -> TrackProfile:
+    """The rail profiles over everything the run, its bogie, antenna, trolley and defects touch."""
+    trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
+    trolley_to = config.trolley.to_m if config.trolley.to_m is not None else config.speed.end_milepost_m
+    behind = offsets.max() + config.gps.antenna_offset_m  # the bogie and the antenna trail the leading axle
+    run_first = float(np.min(motion.milepost_m)) - (behind if config.direction > 0 else 0.0)
+    run_last = float(np.max(motion.milepost_m)) + (behind if config.direction < 0 else 0.0)
+    first = min(run_first, trolley_from) - _TRACK_MARGIN_M
+    last = max(run_last, trolley_to) + _TRACK_MARGIN_M
+    for defect in config.defects:
+        first = min(first, defect.milepost_m - getattr(defect, "length_m", 0.0) - _TRACK_MARGIN_M)
+        last = max(last, defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M)
+    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
+        raise ConfigError(
+            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the simulated "
+            f"track {first:g}..{last:g} m (run, bogie, trolley, defects and a {_TRACK_MARGIN_M:g} m margin)"
+        )
+    seed = config.seed
+    try:
+        return build_track(
+            config.irregularity, list(config.defects), config.track, first, last,
+            _rng(seed, "background"), _rng(seed, "roughness"), _rng(seed, "stiffness"),
+        )
+    except ValueError as error:
+        raise ConfigError(f"irregularity/defects/track: {error}") from None
+
+
+@dataclass
+class _Acquisition:
+    names: list[str]
+    gains: dict[str, float]
+    chain: Any
+    sample_time_s: np.ndarray
+    sampled: np.ndarray  # after gain and analog chain
+    true_sampled: np.ndarray  # the axle-box acceleration at the sampling instants
+    digitised: np.ndarray
+    distinct_systems: int
+
+
+def _acquire(config: SimulationConfig, model: VehicleParameters | BogieParameters, track: TrackProfile, motion: Motion) -> _Acquisition:
+    """Vehicle and acquisition simulated as one system at the internal rate, sampled after the anti-alias filter."""
+    spec = config.accelerometers
+    fs = spec.sample_rate_hz
+    ratio = int(round(config.simulation.rate_hz / fs))
+    fi = fs * ratio
+    lead = int(round(motion.recording_start_s * fi))
+    sample_count = int(np.floor(motion.duration_s * fs + 1e-9)) + 1
+    internal_count = lead + ratio * (sample_count - 1) + 1
+    internal_time = motion.recording_start_s + (np.arange(internal_count) - lead) / fi
+    # the recorded stream lags the axle-box by the acquisition's pure delay
+    leading, _ = motion.state(internal_time - spec.delay_s) if spec.delay_s else motion.state(internal_time)
+    gains = channel_gains(spec, _rng(config.seed, "gains"))
+    names = list(spec.channels)
+    selection = np.zeros((len(names), len(WHEELS)))
+    for row, channel in enumerate(spec.channels.values()):
+        selection[row, WHEELS.index((channel.axle, channel.rail))] = 1.0
+    chain = analog_chain(spec)
+    first_output = lead % ratio
+    response = simulate_vehicle(
+        model,
+        track,
+        internal_time[first_output:],
+        leading[first_output:],
+        acquisition=(selection, np.array([gains[name] for name in names]), chain),
+        output_stride=ratio,
+        direction=config.direction,
+    )
+    skip = (lead - first_output) // ratio  # output samples of the lead-in
+    sampled = response.acquired_m_per_s2[skip:]
+    assert sampled.shape[0] == sample_count
+    return _Acquisition(
+        names=names,
+        gains=gains,
+        chain=chain,
+        sample_time_s=np.arange(sample_count) / fs,
+        sampled=sampled,
+        true_sampled=response.acceleration_m_per_s2[skip:] @ selection.T,
+        digitised=digitise(sampled, spec, _rng(config.streams_seed, "noise")),
         distinct_systems=response.distinct_systems,
     )
-    simulation.summary = _summary(simulation, chain_poles=chain.poles)
-    return simulation
+
+
+def _survey(config: SimulationConfig, track: TrackProfile, alignment: Alignment) -> tuple[TrolleySurvey | None, TrolleyTruth | None]:
+    if not config.trolley.enabled:
+        return None, None
+    try:
+        return simulate_trolley(
+            config.trolley, track, alignment, config.speed.start_milepost_m, config.speed.end_milepost_m,
+            _rng(config.streams_seed, "trolley"),
+        )
+    except ValueError as error:
+        raise ConfigError(f"trolley: {error}") from None
+
+
+def _run_metadata(config: SimulationConfig, alignment: Alignment, equivalent: VehicleParameters) -> RunMetadata:
+    """run.yaml of the simulated run."""
+    spec = config.accelerometers
+    reference_milepost = config.reference_milepost_m
+    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
+    vehicle_prior, defaulted = _run_yaml_vehicle(config, equivalent)
+    return RunMetadata(
+        name=config.name,
+        vehicle=vehicle_prior,
+        vehicle_defaulted=defaulted,
+        accelerometers=AccelerometerSpec(
+            sample_rate_hz=spec.sample_rate_hz,
+            units=spec.units,
+            channels=tuple(ChannelSpec(name, c.axle, c.rail) for name, c in spec.channels.items()),
+        ),
+        survey_crs=config.line.crs,
+        reference=ReferencePoint(
+            milepost_m=reference_milepost,
+            x=float(np.round(ref_x[0], 3)),
+            y=float(np.round(ref_y[0], 3)),
+            travel=config.reference.travel,
+            travel_given=True,
+        ),
+        antenna_from_axle1_m=float(config.gps.antenna_offset_m),
+        started_utc=config.started_utc,
+    )
 
 
 def _run_yaml_vehicle(config: SimulationConfig, equivalent: VehicleParameters) -> tuple[VehicleParameters, tuple[str, ...]]:
@@ -443,7 +526,8 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
     )
     gps = simulation.gps_truth
     gps_csv = _csv(
-        ["t", "true_x", "true_y", "true_alt", "bias_x_m", "bias_y_m", "noise_x_m", "noise_y_m", "altitude_error_m"],
+        ["t", "true_x", "true_y", "true_alt", "bias_x_m", "bias_y_m", "noise_x_m", "noise_y_m", "altitude_error_m",
+         "antenna_milepost_m", "bias_along_m"],
         [
             gps.time_s,
             np.round(gps.true_x_m, 4),
@@ -454,6 +538,8 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
             np.round(gps.noise_x_m, 4),
             np.round(gps.noise_y_m, 4),
             np.round(gps.altitude_error_m, 4),
+            np.round(gps.antenna_milepost_m, 4),
+            np.round(gps.bias_along_m, 4),
         ],
     )
     files = {
@@ -465,14 +551,18 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
         "config.yaml": "# resolved simulator config: every default filled in\n" + config_to_yaml(config),
     }
     if config.truth.positions:
+        timing = system_delay(config)
+        lag = timing["acquisition_delay_s"] + timing["anti_alias_group_delay_s"]
+        signal_milepost, _ = simulation.motion.state(simulation.motion.recording_start_s + simulation.sample_time_s - lag)
         files["positions.csv"] = _csv(
-            ["t", "milepost_m", "x", "y", "speed_m_per_s"],
+            ["t", "milepost_m", "x", "y", "speed_m_per_s", "signal_milepost_m"],
             [
                 simulation.sample_time_s,
                 np.round(simulation.leading_milepost_m, 4),
                 np.round(simulation.leading_x_m, 4),
                 np.round(simulation.leading_y_m, 4),
                 np.round(simulation.leading_speed_m_per_s, 4),
+                np.round(signal_milepost, 4),
             ],
         )
     return files
@@ -518,6 +608,10 @@ def _summary(simulation: Simulation, chain_poles: np.ndarray) -> dict[str, Any]:
         "generator": f"trackcal {trackcal.__version__} simulate",
         "name": config.name,
         "seed": config.seed,
+        "run_seed": config.streams_seed,
+        "travel": config.reference.travel,
+        "started_utc": None if config.started_utc is None else config.started_utc.strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "timing": {name: _round(value, 8) for name, value in system_delay(config).items()},
         "recording": {
             "start_milepost_m": config.speed.start_milepost_m,
             "end_milepost_m": config.speed.end_milepost_m,
@@ -554,6 +648,7 @@ def _summary(simulation: Simulation, chain_poles: np.ndarray) -> dict[str, Any]:
             if gps.time_s.size
             else None,
             "transformation": gps.transform,
+            "bias_along_rms_m": _round(float(np.sqrt(np.mean(gps.bias_along_m**2))), 5) if gps.time_s.size else None,
         },
         "trolley": None
         if simulation.trolley_truth is None

@@ -100,6 +100,7 @@ def simulate_vehicle(
     *,
     acquisition: tuple[np.ndarray, np.ndarray, object] | None = None,
     output_stride: int = 1,
+    direction: int = 1,
 ) -> VehicleResponse:
     """Axle-box accelerations over the track for a given motion of the leading axle.
 
@@ -120,6 +121,10 @@ def simulate_vehicle(
     output_stride
         Outputs at every ``output_stride``-th sample (the sampling of the
         acquisition).
+    direction
+        +1 when the vehicle runs towards growing mileposts, -1 otherwise:
+        the other wheels trail the leading axle, at lower mileposts in the
+        first case and higher ones in the second.
 
     Returns
     -------
@@ -130,7 +135,7 @@ def simulate_vehicle(
     time_s = np.asarray(time_s, dtype=float)
     step = float(time_s[1] - time_s[0])
     offsets = wheel_offsets_m(model)
-    wheel_s = np.asarray(leading_milepost_m, dtype=float)[:, None] - offsets[None, :]
+    wheel_s = np.asarray(leading_milepost_m, dtype=float)[:, None] - direction * offsets[None, :]
     inputs = np.column_stack([track.wheel_input(rail, wheel_s[:, j]) for j, (_, rail) in enumerate(WHEELS)])
     # which piece of constant stiffness is under each wheel, as one integer per step: sorting
     # integers finds the distinct systems much faster than sorting rows of factors

@@ -7,6 +7,7 @@ vehicle:
   k2_N_per_m: 450000
   c2_N_s_per_m: 30000
   wheelbase_m: 1.8
+  antenna_from_axle1_m: 0
 accelerometers:
   sample_rate_hz: 100
   units: m/s^2

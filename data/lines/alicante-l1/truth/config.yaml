@@ -1,6 +1,8 @@
 # resolved simulator config: every default filled in
 name: alicante-l1-hospital-vila-hiper-finestrat-sim
 seed: 20250611
+run_seed: null
+started_utc: null
 line:
   crs: EPSG:23030
   start_milepost_m: 37550.0
@@ -224,6 +226,7 @@ simulation:
   rate_hz: 2000.0
 accelerometers:
   sample_rate_hz: 100.0
+  delay_s: 0.0
   units: m/s^2
   channels:
     az_a1_left:
@@ -288,3 +291,4 @@ reference:
 truth:
   positions: true
   profile_step_m: 0.1
+campaign: null

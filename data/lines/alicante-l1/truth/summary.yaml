@@ -1,6 +1,14 @@
 generator: trackcal 0.1.0 simulate
 name: alicante-l1-hospital-vila-hiper-finestrat-sim
 seed: 20250611
+run_seed: 20250611
+travel: increasing
+started_utc: null
+timing:
+  gps_latency_s: 0.1
+  acquisition_delay_s: 0.0
+  anti_alias_group_delay_s: 0.015376705
+  delay_s: 0.084623295
 recording:
   start_milepost_m: 37642.0
   end_milepost_m: 40038.0
@@ -80,6 +88,7 @@ gps:
     change (2D) (stated accuracy 1 m, grid es_ign_SPED2ETV2.tif); pipeline: proj=pipeline step inv proj=utm
     zone=30 ellps=intl step proj=hgridshift grids=es_ign_SPED2ETV2.tif step proj=unitconvert xy_in=rad
     xy_out=deg'
+  bias_along_rms_m: 1.4275
 trolley:
   points: 4792
   first_m: 37642.0
