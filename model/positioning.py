@@ -1160,8 +1160,8 @@ class PositionSolution:
     distance_m
         Along-track distance travelled since the first sample [m].
     milepost_m
-        Milepost of the sample [m] (of the GPS antenna shifted by
-        ``axle_ahead_of_antenna_m``).
+        Milepost of the sample [m] (of axle 1: the GPS antenna's moved
+        forward by ``antenna_from_axle1_m``).
     direction
         'increasing' if mileposts grow with time, else 'decreasing'.
     gaps, standstills
@@ -1212,7 +1212,7 @@ def locate(
     standstill_min_duration_s: float = STANDSTILL_MIN_DURATION_S,
     gap_factor: float = 2.5,
     bias_prior_m: float | None = None,
-    axle_ahead_of_antenna_m: float = 0.0,
+    antenna_from_axle1_m: float = 0.0,
 ) -> PositionSolution:
     """Smooth the fixes, evaluate at the samples, and give each sample a milepost.
 
@@ -1247,9 +1247,11 @@ def locate(
         Expected rms of the slowly varying GPS bias per axis [m] (prior of
         the survey anchoring); None: estimated from the track's distance to
         the surveyed line.
-    axle_ahead_of_antenna_m
-        Distance along the direction of travel from the GPS antenna to the
-        instrumented axle [m]; added to the milepost with the direction's sign.
+    antenna_from_axle1_m
+        The GPS antenna's place from axle 1 towards axle 2 [m] (axle 1 leads
+        in the direction of travel): axle 1 is this far ahead of the antenna
+        along the travel, so it is added to the milepost with the
+        direction's sign.
     """
     sample_time_s = np.asarray(sample_time_s, dtype=float)
     _check_times(sample_time_s, "sample_time_s")
@@ -1267,7 +1269,7 @@ def locate(
     )
     notes.append(
         f"GPS: {fix_time_s.size} fixes, RTS smoother (white jerk, q = {jerk_psd_m2_per_s5:g} m^2/s^5, "
-        f"noise {noise_m:g} m), latency {latency_s:g} s corrected"
+        f"noise {noise_m:g} m), fixes moved {latency_s:g} s earlier (system delay)"
     )
     if np.any(track.rejected):
         notes.append(f"GPS: {int(np.count_nonzero(track.rejected))} fixes rejected as outliers (> 6 sigma)")
@@ -1389,9 +1391,9 @@ def locate(
                 "check its coordinates and survey.crs"
             )
 
-    if axle_ahead_of_antenna_m:
-        milepost = milepost + direction_sign * axle_ahead_of_antenna_m
-        notes.append(f"milepost: shifted {axle_ahead_of_antenna_m:g} m from the GPS antenna to the instrumented axle")
+    if antenna_from_axle1_m:
+        milepost = milepost + direction_sign * antenna_from_axle1_m
+        notes.append(f"milepost: moved {antenna_from_axle1_m:g} m forward along the travel, from the GPS antenna to axle 1")
     moving_idx = np.flatnonzero(moving)
     if moving_idx.size >= 2:
         trend = milepost[moving_idx[-1]] - milepost[moving_idx[0]]

@@ -1,4 +1,11 @@
-"""``trackcal calibrate RUN --stretch A:B --out PARAMS.yaml``: fit the chain to the trolley survey.
+"""``trackcal calibrate RUN [RUN ...] --stretch A:B --out PARAMS.yaml``: fit the chain to the trolley survey.
+
+With several runs (passes over the surveyed stretch at other speeds and/or
+in both directions) the first calibrates the chain and all of them the
+acquisition system's delay, separated from each pass's GPS bias
+(:mod:`trackcal.workflows.timing`); the delay goes to the parameter file's
+``timing`` block and is applied on every run processed with it. A later
+run without trolley.csv is compared with the first run's survey.
 
 Reads the run folder (trolley.csv required), locates the samples
 (:func:`trackcal.positioning.samples.locate_samples`), integrates each channel to the
@@ -32,7 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("run", type=Path, help="run folder with trolley.csv")
+    parser.add_argument("runs", type=Path, nargs="+", metavar="RUN",
+                        help="run folder(s): the first with trolley.csv; more passes over the stretch measure the system delay")
     parser.add_argument("--stretch", required=True, metavar="A:B", help="calibration stretch, mileposts [m], e.g. 38000:38156.5")
     parser.add_argument("--out", required=True, type=Path, metavar="PARAMS.yaml", help="parameter file to write")
     parser.add_argument("--rails", default=",".join(DEFAULT_RAILS), help="rails to calibrate (default left,right)")
@@ -60,9 +68,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--validate", action="append", default=[], metavar="A:B",
                         help="validation window(s), mileposts [m], not overlapping the stretch (repeatable)")
     parser.add_argument("--no-identifiability", action="store_true", help="skip standard errors and profiles")
-    parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s] for positioning (default 0)")
-    parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
-                        help="distance from the GPS antenna forward to the leading axle [m] (default 0)")
+    parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
+                        help="a known system delay [s] (GPS positions lag the accelerations by it): applied and recorded, "
+                             "not measured (default: measured on the runs)")
+    parser.add_argument("--delay-prior", type=float, default=0.0, metavar="S",
+                        help="system delay recorded where the runs cannot separate it from their GPS biases [s] (default 0)")
+    parser.add_argument("--bias-prior", type=float, default=None, metavar="M",
+                        help="rms of a pass's along-track GPS bias [m] (default: from each pass's survey tie)")
+    parser.add_argument("--antenna-from-axle1", "--axle-ahead-of-antenna", dest="antenna_from_axle1", type=float, default=None,
+                        metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
+                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="milepost grid spacing [m] (default 0.25)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -85,7 +100,7 @@ def parse_range(text: str, option: str) -> tuple[float, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from trackcal.workflows.calibrate import calibrate_run
+    from trackcal.workflows.calibrate import CalibrationOptions, calibrate_runs
     from trackcal.errors import ConfigError
     from trackcal.io.paramfile import save_parameters
     from trackcal.io.run_folder import read_run
@@ -97,17 +112,21 @@ def run(args: argparse.Namespace) -> int:
     if not args.out.parent.exists():
         raise ConfigError(f"--out {args.out}: folder {args.out.parent} does not exist")
     free = tuple(n.strip() for n in args.free.split(",") if n.strip()) if args.free else None
-    run_data = read_run(args.run, require_trolley=True)
-    outcome = calibrate_run(
-        run_data, stretch, rails=rails, variant=args.variant, free=free, fit_offset=args.fit_offset, band_m=band,
+    runs = [read_run(args.runs[0], require_trolley=True)] + [read_run(folder) for folder in args.runs[1:]]
+    options = CalibrationOptions(
+        rails=rails, variant=args.variant, free=free, fit_offset=args.fit_offset, band_m=band,
         context_m=args.context, smoothing_width_rad_per_m=args.smoothing_width, method=args.method, trials=args.trials,
         seed=args.seed, sampler=args.sampler, local_starts=args.starts, storage=args.storage, holdout_fraction=args.holdout,
-        validation_windows_m=validations, identifiability=not args.no_identifiability, latency_s=args.latency, axle_ahead_of_antenna_m=args.axle_ahead_of_antenna,
+        validation_windows_m=tuple(validations), identifiability=not args.no_identifiability, delay_s=args.delay,
+        delay_prior_s=args.delay_prior, bias_prior_m=args.bias_prior, antenna_from_axle1_m=args.antenna_from_axle1,
         grid_spacing_m=args.grid_spacing, progress=not args.no_progress,
         command="trackcal calibrate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "trackcal calibrate",
     )
+    outcome = calibrate_runs(runs, stretch, options)
     save_parameters(args.out, outcome.parameters)
     result = outcome.result
-    print(f"wrote {args.out} ({result.method}, seed {result.seed}, objective {result.cost:.4g} mm^2, {outcome.wall_time_s:.1f} s)")
+    timing = outcome.parameters.timing
+    print(f"wrote {args.out} ({result.method}, seed {result.seed}, objective {result.cost:.4g} mm^2, {outcome.wall_time_s:.1f} s; "
+          f"system delay {timing.delay_s:+.4f} s, {timing.method})")
     return 0
 

@@ -22,9 +22,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--params", type=Path, default=None, metavar="FILE",
                         help="parameter file (calibrated, or a shipped set); default: the paper's Table 2 and Table 3")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s] (default 0)")
-    parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
-                        help="distance from the GPS antenna forward to the leading axle [m] (default 0: antenna above it)")
+    parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
+                        help="system delay [s]: GPS positions lag the accelerations by this (default: the parameter file's "
+                             "timing block, 0 without one)")
+    parser.add_argument("--antenna-from-axle1", "--axle-ahead-of-antenna", dest="antenna_from_axle1", type=float, default=None,
+                        metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
+                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H",
                         help="line speed for the NRV variation limit [km/h] (default: the run's highest speed)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="output grid spacing [m]")
@@ -42,8 +45,8 @@ def run(args: argparse.Namespace) -> int:
     options = ProcessingOptions(
         chain=ChainOptions(grid_spacing_m=args.grid_spacing, fuse_axles=not args.leading_axle_only,
                            smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
-        latency_s=args.latency,
-        axle_ahead_of_antenna_m=args.axle_ahead_of_antenna,
+        delay_s=args.delay,
+        antenna_from_axle1_m=args.antenna_from_axle1,
         line_speed_km_per_h=args.line_speed,
     )
     result = process_run(run_data, parameters, options)

@@ -26,9 +26,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--allow-overlap", action="store_true",
                         help="accept a window that overlaps the calibration stretch (said in the report)")
-    parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s]")
-    parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
-                        help="distance from the GPS antenna forward to the leading axle [m] (default 0)")
+    parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
+                        help="system delay [s]: GPS positions lag the accelerations by this (default: the parameter file's "
+                             "timing block, 0 without one)")
+    parser.add_argument("--antenna-from-axle1", "--axle-ahead-of-antenna", dest="antenna_from_axle1", type=float, default=None,
+                        metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
+                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
     parser.set_defaults(func=run)
 
@@ -52,8 +55,8 @@ def run(args: argparse.Namespace) -> int:
     parameters = resolve_parameters(run_data, args.params)
     options = ProcessingOptions(
         chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
-        latency_s=args.latency,
-        axle_ahead_of_antenna_m=args.axle_ahead_of_antenna,
+        delay_s=args.delay,
+        antenna_from_axle1_m=args.antenna_from_axle1,
         line_speed_km_per_h=args.line_speed,
     )
     outcome = validate_run(run_data, parameters, window, allow_overlap=args.allow_overlap, options=options)

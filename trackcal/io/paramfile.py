@@ -27,6 +27,26 @@ Layout (``format: trackcal-parameters/1``)::
       created_utc: 2026-...Z
       rails: {right: {objective_mm2: ..., misfit_rms_mm: ..., free: [...], window_m: [..], ...}}
 
+An optional ``timing`` block holds the acquisition system's delay, which
+belongs to the system (receiver, filters, clocks), not to a run, and is
+applied on every run processed with the file
+(:func:`trackcal.workflows.process.process_run` shifts the GPS fixes by it,
+which moves a run by ``v * delay_s`` along its travel, the sign following
+the direction)::
+
+    timing:
+      delay_s: 0.1512                 # GPS positions lag the accelerations by this [s]
+      delay_standard_error_s: 0.011   # null where the data did not separate it
+      method: random_effects          # random_effects | within_passes | prior | given
+      separable: true
+      assumption: the 4 passes' GPS biases are independent, mean 0, 0.50 m rms; ...
+      diagnostics: {within_delay_s: ..., within_condition_number: ..., ...}
+      runs:                           # the passes it was measured on
+        - {run: ..., data_sha256: ..., travel: decreasing, speed_m_per_s: [..], bias_m: ..., lags_m: [..]}
+
+Each pass's own bias (metres, that day's GPS) is recorded there and not
+applied to other runs. Files without the block load as before (no delay).
+
 Numbers are written with Python's shortest round-trip ``repr`` (PyYAML's
 float representer), so load -> save -> load gives the same values. Unknown
 keys are errors that name the key path and suggest the right name. Writes
@@ -57,6 +77,8 @@ from trackcal.errors import InputError
 __all__ = [
     "FORMAT",
     "RailParameters",
+    "SystemTiming",
+    "TIMING_METHODS",
     "CalibratedParameters",
     "load_parameter_set",
     "load_parameters",
@@ -73,7 +95,9 @@ TABLE2_FILE = "real_vibroengineering_table2_filter.yaml"
 TABLE3_FILE = "real_vibroengineering_table3_vehicle.yaml"
 VARIANT_BLOCKS = {"paper": "filter", "sensor": "sensor"}
 SENSOR_FIELDS = ("sensor_corner_hz", "second_corner_ratio", "gain", "longest_wavelength_m", "lowest_frequency_hz")
-_TOP_KEYS = ("format", "kind", "variant", "phase_convention", "smoothing_width_rad_per_m", "rails", "provenance", "source")
+_TOP_KEYS = ("format", "kind", "variant", "phase_convention", "smoothing_width_rad_per_m", "rails", "timing", "provenance", "source")
+_TIMING_KEYS = ("delay_s", "delay_standard_error_s", "method", "separable", "assumption", "diagnostics", "runs")
+TIMING_METHODS = ("random_effects", "within_passes", "prior", "given")
 _RAIL_KEYS = ("filter", "sensor", "vehicle", "position_offset_m")
 
 
@@ -115,6 +139,50 @@ class RailParameters:
 
 
 @dataclass
+class SystemTiming:
+    """The acquisition system's delay (the parameter file's ``timing`` block).
+
+    Attributes
+    ----------
+    delay_s
+        The GPS positions lag the accelerations by this [s]: processing
+        shifts the fixes' times by ``-delay_s`` (GPS latency minus the
+        acquisition's filter and clock delays).
+    delay_standard_error_s
+        Its standard error [s]; None where it was not estimated.
+    method
+        How it was found (:data:`TIMING_METHODS`).
+    separable
+        Whether the calibration data separated it from the passes' GPS biases.
+    assumption
+        What was assumed, in words.
+    diagnostics
+        Figures of the estimate (condition number, speed spread, the other estimates).
+    runs
+        The passes it was measured on (run, hash, travel, speeds, bias, lags).
+    """
+
+    delay_s: float
+    delay_standard_error_s: float | None = None
+    method: str = "given"
+    separable: bool = True
+    assumption: str = ""
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+    runs: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_document(self) -> dict[str, Any]:
+        return {
+            "delay_s": float(self.delay_s),
+            "delay_standard_error_s": None if self.delay_standard_error_s is None else float(self.delay_standard_error_s),
+            "method": self.method,
+            "separable": bool(self.separable),
+            "assumption": self.assumption,
+            "diagnostics": _plain(self.diagnostics),
+            "runs": _plain(self.runs),
+        }
+
+
+@dataclass
 class CalibratedParameters:
     """A parameter set: per rail, with the variant, smoothing width and provenance."""
 
@@ -125,6 +193,7 @@ class CalibratedParameters:
     kind: str = "calibrated"
     source: Path | None = None
     vehicle: VehicleParameters | None = None  # set-wide vehicle (kind: vehicle files)
+    timing: SystemTiming | None = None  # the system delay; None: not calibrated (no delay applied)
 
     @property
     def filters(self) -> dict[str, FilterParameters]:
@@ -160,6 +229,8 @@ class CalibratedParameters:
                 entry["vehicle"] = {name: float(value) for name, value in parameters.vehicle.as_dict().items()}
             entry["position_offset_m"] = float(parameters.position_offset_m)
             document["rails"][rail] = entry
+        if self.timing is not None:
+            document["timing"] = self.timing.to_document()
         document["provenance"] = _plain(self.provenance)
         return document
 
@@ -366,9 +437,41 @@ def _parse_calibrated(document: dict, path: Path) -> CalibratedParameters:
     provenance = document.get("provenance") or {}
     if not isinstance(provenance, dict):
         raise InputError(path, "must be a mapping", column="provenance")
+    timing = _timing(document["timing"], path) if document.get("timing") is not None else None
     return CalibratedParameters(
         variant=variant, rails=rails, smoothing_width_rad_per_m=width, provenance=provenance,
-        kind=str(document.get("kind", "calibrated")), source=path,
+        kind=str(document.get("kind", "calibrated")), source=path, timing=timing,
+    )
+
+
+def _timing(block: Any, path: Path) -> SystemTiming:
+    block = _mapping(block, path, "timing")
+    _check_keys(block, _TIMING_KEYS, path, "timing")
+    if "delay_s" not in block:
+        raise InputError(path, "missing key 'delay_s'", column="timing")
+    delay = _number(block["delay_s"], path, "timing.delay_s")
+    if abs(delay) > 5.0:
+        raise InputError(path, f"a system delay of {delay:g} s is not plausible (GPS latency and filters: well under 1 s)", column="timing.delay_s")
+    error = block.get("delay_standard_error_s")
+    if error is not None:
+        error = _number(error, path, "timing.delay_standard_error_s")
+        if error < 0:
+            raise InputError(path, "must not be negative", column="timing.delay_standard_error_s")
+    method = block.get("method", "given")
+    if method not in TIMING_METHODS:
+        raise InputError(path, f"unknown method {method!r}{_hint(str(method), TIMING_METHODS)}", column="timing.method")
+    separable = block.get("separable", True)
+    if not isinstance(separable, bool):
+        raise InputError(path, f"must be true or false, got {separable!r}", column="timing.separable")
+    diagnostics = block.get("diagnostics") or {}
+    if not isinstance(diagnostics, dict):
+        raise InputError(path, "must be a mapping", column="timing.diagnostics")
+    runs = block.get("runs") or []
+    if not isinstance(runs, list) or not all(isinstance(item, dict) for item in runs):
+        raise InputError(path, "must be a list of mappings", column="timing.runs")
+    return SystemTiming(
+        delay_s=delay, delay_standard_error_s=error, method=str(method), separable=separable,
+        assumption=str(block.get("assumption") or ""), diagnostics=diagnostics, runs=runs,
     )
 
 

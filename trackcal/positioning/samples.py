@@ -54,8 +54,14 @@ class SamplePositions:
         Along-track distance travelled since the first sample [m].
     crs
         The survey CRS of x_m, y_m.
-    latency_s
-        GPS latency that was corrected [s].
+    delay_s
+        System delay that was applied [s]: the fixes' times were moved
+        earlier by it.
+    antenna_from_axle1_m
+        The antenna's place from axle 1 towards axle 2 that was used [m].
+    along_track_std_m
+        Where the track was tied to a survey: the mean posterior standard
+        deviation of the along-track GPS bias there [m]; None otherwise.
     """
 
     time_s: np.ndarray
@@ -71,7 +77,9 @@ class SamplePositions:
     notes: list[str]
     distance_m: np.ndarray
     crs: str
-    latency_s: float
+    delay_s: float
+    antenna_from_axle1_m: float = 0.0
+    along_track_std_m: float | None = None
 
 
 def _file(run: Run, name: str) -> Path:
@@ -81,10 +89,10 @@ def _file(run: Run, name: str) -> Path:
 def locate_samples(
     run: Run,
     *,
-    latency_s: float = 0.0,
+    delay_s: float = 0.0,
     gps_noise_m: float = 2.0,
     crs: str | None = None,
-    axle_ahead_of_antenna_m: float = 0.0,
+    antenna_from_axle1_m: float | None = None,
     max_gap_s: float = 30.0,
     bias_prior_m: float | None = None,
 ) -> SamplePositions:
@@ -94,17 +102,25 @@ def locate_samples(
     ----------
     run
         A run read from a run folder.
-    latency_s
-        GPS latency [s]: a fix stamped t shows where the antenna was at
-        t - latency_s (run.yaml has no such field; a processing option).
+    delay_s
+        System delay [s]: the GPS positions lag the accelerations by it
+        (receiver latency minus the acquisition's filter and clock delays),
+        so the fix stamped t is taken as the position at t - delay_s. A
+        time shift, so the milepost moves by speed times delay along the
+        travel, with the direction's sign. The parameter file's ``timing``
+        block holds the calibrated value.
     gps_noise_m
         Standard deviation of the fix noise per coordinate [m], for the
         smoother.
     crs
         Survey CRS; default ``run.metadata.survey_crs``.
-    axle_ahead_of_antenna_m
-        Distance from the GPS antenna forward to the instrumented axle along
-        the direction of travel [m] (0: the antenna is taken to be above it).
+    antenna_from_axle1_m
+        The GPS antenna's place along the vehicle, from axle 1 towards
+        axle 2 [m] (run-format ``vehicle.antenna_from_axle1_m``; axle 1
+        leads in the direction of travel, so a positive value puts the
+        antenna behind it and axle 1's milepost is the antenna's moved
+        forward along the travel by this). None: run.yaml's value, 0 where
+        it has none.
     max_gap_s
         A gap in the fixes longer than this is an input error (the smoother
         bridges shorter ones and reports them).
@@ -125,6 +141,16 @@ def locate_samples(
     """
     gps = run.gps
     gps_file = _file(run, "gps.csv")
+    antenna_note = None
+    if antenna_from_axle1_m is None:
+        antenna_from_axle1_m = run.metadata.antenna_from_axle1_m
+        if antenna_from_axle1_m is None:
+            antenna_from_axle1_m = 0.0
+            antenna_note = "antenna: run.yaml gives no vehicle.antenna_from_axle1_m; the antenna is taken to be above axle 1"
+        else:
+            antenna_note = f"antenna: {antenna_from_axle1_m:g} m from axle 1 towards axle 2 (run.yaml)"
+    else:
+        antenna_note = f"antenna: {antenna_from_axle1_m:g} m from axle 1 towards axle 2 (given)"
     crs = run.metadata.survey_crs if crs is None else crs
     fix_time = np.asarray(gps.time_s, dtype=float)
     if fix_time.size < 4:
@@ -166,10 +192,10 @@ def locate_samples(
             survey_x_m=None if trolley is None else trolley.x_m,
             survey_y_m=None if trolley is None else trolley.y_m,
             survey_milepost_m=None if trolley is None else trolley.milepost_m,
-            latency_s=latency_s,
+            latency_s=delay_s,
             noise_m=gps_noise_m,
             bias_prior_m=bias_prior_m,
-            axle_ahead_of_antenna_m=axle_ahead_of_antenna_m,
+            antenna_from_axle1_m=antenna_from_axle1_m,
         )
     except ValueError as error:
         raise InputError(gps_file, str(error)) from None
@@ -177,7 +203,9 @@ def locate_samples(
     notes = [f"CRS: {info.summary()}"]
     if info.warning:
         notes.append(f"WARNING: {info.warning}")
+    notes.append(antenna_note)
     notes.extend(solution.notes)
+    anchor = solution.survey_anchor
     return SamplePositions(
         time_s=solution.time_s,
         x_m=solution.x_m,
@@ -192,5 +220,7 @@ def locate_samples(
         notes=notes,
         distance_m=solution.distance_m,
         crs=crs,
-        latency_s=float(latency_s),
+        delay_s=float(delay_s),
+        antenna_from_axle1_m=float(antenna_from_axle1_m),
+        along_track_std_m=None if anchor is None else float(np.mean(anchor.bias_along_std_m)),
     )

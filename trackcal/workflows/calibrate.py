@@ -1,19 +1,105 @@
-"""Calibration of a run folder: the run bound to :mod:`calib`, and its outcome.
+"""Calibration of run folders: the run bound to :mod:`calib`, the system delay, and the outcome.
 
-:func:`calibrate_run` is what ``trackcal calibrate``, ``trackcal demo`` and
-the sweeps call: positioning, the chain's axle-box displacement per rail,
-one :class:`trackcal.calib.problem.CalibrationProblem` per rail, the search, hold-out
-and validation errors, identifiability, and the parameter set with its
-provenance.
+:func:`calibrate_runs` is what ``trackcal calibrate`` calls: the chain of
+each rail calibrated on the first run (positioning, the chain's axle-box
+displacement per rail, one :class:`trackcal.calib.problem.CalibrationProblem`
+per rail, the search, hold-out and validation errors, identifiability),
+then the acquisition system's delay measured on every run given
+(:mod:`trackcal.workflows.timing`), and the parameter set with its
+provenance and its ``timing`` block. :func:`calibrate_run` is the same for
+one run (``trackcal demo``). Options come as one frozen
+:class:`CalibrationOptions`.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Sequence
 
-__all__ = ["RunCalibration", "build_problems", "calibrate_run"]
+__all__ = ["CalibrationOptions", "RunCalibration", "build_problems", "calibrate_run", "calibrate_runs"]
+
+
+@dataclass(frozen=True)
+class CalibrationOptions:
+    """Options of :func:`calibrate_runs` and :func:`calibrate_run`.
+
+    Parameters
+    ----------
+    rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m
+        The problem: rails, model variant (default :data:`trackcal.calib.variants.DEFAULT_VARIANT`),
+        free parameters, GPS position offset, band of wavelengths [m], context
+        around the stretch [m], smoothing width of L and P [rad/m].
+    method, trials, seed, sampler, local_starts, storage
+        The search (:func:`trackcal.calib.optimise.calibrate`).
+    holdout_fraction
+        Share of the stretch held out for the hold-out error (0: none).
+    validation_windows_m
+        Windows [m] on which to report the misfit of the calibrated parameters.
+    identifiability
+        Run the identifiability analysis (standard errors, correlations, cost profiles along k1, c2).
+    delay_s
+        A known system delay [s]: applied, recorded as ``given``, not estimated.
+        None (default): estimated from the runs (:mod:`trackcal.workflows.timing`).
+    delay_prior_s
+        The delay recorded where the runs cannot separate it from their GPS biases [s].
+    bias_prior_m
+        Standard deviation of a pass's along-track GPS bias [m]; None: what
+        the positioning says of each pass (its survey tie), at least 0.2 m.
+    timing_window_m, timing_band_m, max_delay_standard_error_s
+        Lag windows along the stretch [m], the wavelengths compared [m], and
+        the largest standard error at which the delay counts as separated [s].
+    antenna_from_axle1_m
+        GPS antenna from axle 1 towards axle 2 [m]; None: run.yaml's.
+    grid_spacing_m
+        Chain grid [m].
+    progress
+        Show a progress bar on stderr.
+    command
+        Command line, for the provenance.
+    """
+
+    rails: tuple[str, ...] = ("left", "right")
+    variant: str | None = None
+    free: tuple[str, ...] | None = None
+    fit_offset: bool | None = None
+    band_m: tuple[float, float] = (3.0, 70.0)
+    context_m: float = 100.0
+    smoothing_width_rad_per_m: float | None = 0.02
+    method: str = "hybrid"
+    trials: int | None = None
+    seed: int = 0
+    sampler: str = "cmaes"
+    local_starts: int | None = None
+    storage: str | None = None
+    holdout_fraction: float = 0.2
+    validation_windows_m: tuple[tuple[float, float], ...] = ()
+    identifiability: bool = True
+    delay_s: float | None = None
+    delay_prior_s: float = 0.0
+    bias_prior_m: float | None = None
+    timing_window_m: float = 50.0
+    timing_band_m: tuple[float, float] = (3.0, 25.0)
+    max_delay_standard_error_s: float = 0.03
+    antenna_from_axle1_m: float | None = None
+    grid_spacing_m: float = 0.25
+    progress: bool = True
+    command: str | None = None
+
+    @classmethod
+    def from_keywords(cls, **keywords: Any) -> "CalibrationOptions":
+        """Options from keywords; an unknown one is an error that suggests the right name."""
+        from trackcal.errors import ConfigError
+        from trackcal.model.names import unknown_name_message
+
+        known = tuple(f.name for f in fields(cls))
+        for name in keywords:
+            if name not in known:
+                raise ConfigError(unknown_name_message(name, known, "calibration option"))
+        for name in ("rails", "free", "validation_windows_m"):
+            if keywords.get(name) is not None:
+                keywords[name] = tuple(tuple(item) if name == "validation_windows_m" else item for item in keywords[name])
+        return cls(**keywords)
 
 
 @dataclass
@@ -34,6 +120,8 @@ class RunCalibration:
         What was reported, line by line.
     wall_time_s
         Positioning, chain, search and analysis [s].
+    timing
+        The :class:`trackcal.workflows.timing.TimingCalibration` (None where the delay was given).
     """
 
     parameters: Any
@@ -42,6 +130,7 @@ class RunCalibration:
     identifiability: dict[str, Any] = field(default_factory=dict)
     lines: list[str] = field(default_factory=list)
     wall_time_s: float = 0.0
+    timing: Any = None
 
 
 def build_problems(
@@ -49,8 +138,8 @@ def build_problems(
     rails: tuple[str, ...],
     stretch_m: tuple[float, float],
     *,
-    latency_s: float = 0.0,
-    axle_ahead_of_antenna_m: float = 0.0,
+    delay_s: float = 0.0,
+    antenna_from_axle1_m: float | None = None,
     grid_spacing_m: float = 0.25,
     **problem_options: Any,
 ) -> tuple[dict[str, Any], list[str]]:
@@ -65,7 +154,7 @@ def build_problems(
 
     if run_data.trolley is None:
         raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
-    positions = locate_samples(run_data, latency_s=latency_s, axle_ahead_of_antenna_m=axle_ahead_of_antenna_m)
+    positions = locate_samples(run_data, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m)
     notes = list(positions.notes)
     trolley = run_data.trolley
     survey_milepost = trolley.milepost_m
@@ -104,56 +193,39 @@ def build_problems(
 def calibrate_run(
     run_data: Any,
     stretch_m: tuple[float, float],
+    options: CalibrationOptions | None = None,
     *,
-    rails: Sequence[str] = ("left", "right"),
-    variant: str | None = None,
-    free: Sequence[str] | None = None,
-    fit_offset: bool | None = None,
-    band_m: tuple[float, float] = (3.0, 70.0),
-    context_m: float = 100.0,
-    smoothing_width_rad_per_m: float | None = 0.02,
-    method: str = "hybrid",
-    trials: int | None = None,
-    seed: int = 0,
-    sampler: str = "cmaes",
-    local_starts: int | None = None,
-    storage: str | None = None,
-    holdout_fraction: float = 0.2,
-    validation_windows_m: Sequence[tuple[float, float]] = (),
-    identifiability: bool = True,
-    latency_s: float = 0.0,
-    axle_ahead_of_antenna_m: float = 0.0,
-    grid_spacing_m: float = 0.25,
-    progress: bool = True,
-    command: str | None = None,
+    echo: Callable[[str], None] = print,
+    **keywords: Any,
+) -> RunCalibration:
+    """Calibrate the chain of each rail of one run against its trolley on a stretch, and its timing.
+
+    ``options`` or, for convenience, the fields of :class:`CalibrationOptions`
+    as keywords (not both). See :func:`calibrate_runs`.
+    """
+    return calibrate_runs([run_data], stretch_m, _options(options, keywords), echo=echo)
+
+
+def calibrate_runs(
+    runs: Sequence[Any],
+    stretch_m: tuple[float, float],
+    options: CalibrationOptions | None = None,
+    *,
     echo: Callable[[str], None] = print,
 ) -> RunCalibration:
-    """Calibrate the chain of each rail of a run against its trolley on a stretch.
+    """Calibrate the chain on the first run and the system delay on all of them.
 
     Parameters
     ----------
-    run_data
-        A run read with its trolley (:func:`trackcal.io.run_folder.read_run`).
+    runs
+        Runs read with :func:`trackcal.io.run_folder.read_run`: several passes
+        over the surveyed stretch (other speeds, both directions). The first
+        needs trolley.csv; a later one without it is compared with the first
+        one's survey.
     stretch_m
         Calibration stretch ``(start, end)`` [m of milepost].
-    rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m
-        The problem: rails, model variant (default :data:`trackcal.calib.variants.DEFAULT_VARIANT`),
-        free parameters, GPS offset, band of wavelengths [m], context around the
-        stretch [m], smoothing width of L and P [rad/m].
-    method, trials, seed, sampler, local_starts, storage
-        The search (:func:`trackcal.calib.optimise.calibrate`).
-    holdout_fraction
-        Share of the stretch held out for the hold-out error (0: none).
-    validation_windows_m
-        Windows [m] on which to report the misfit of the calibrated parameters.
-    identifiability
-        Run the identifiability analysis (standard errors, correlations, cost profiles along k1, c2).
-    latency_s, axle_ahead_of_antenna_m, grid_spacing_m
-        Positioning (GPS latency [s], antenna to leading axle [m]) and chain grid [m].
-    progress
-        Show a progress bar on stderr.
-    command
-        Command line, for the provenance.
+    options
+        :class:`CalibrationOptions`.
     echo
         Where report lines go (``print`` by default).
 
@@ -161,16 +233,11 @@ def calibrate_run(
     -------
     RunCalibration
     """
-    import sys
-
-    from trackcal.calib.generalisation import holdout_errors
-    from trackcal.calib.identifiability import analyse
-    from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, calibrate
-    from trackcal.calib.variants import DEFAULT_VARIANT
-    from trackcal.io.atomic import run_sha256
     from trackcal.errors import ConfigError
-    from trackcal.io.paramfile import from_calibration
 
+    options = options or CalibrationOptions()
+    if not runs:
+        raise ConfigError("give at least one run folder")
     started = time.perf_counter()
     lines: list[str] = []
 
@@ -178,67 +245,109 @@ def calibrate_run(
         lines.append(line)
         echo(line)
 
-    for window in validation_windows_m:
+    _check_options(options, stretch_m)
+    first = runs[0]
+    problems = _problems(first, stretch_m, options)
+    for problem in problems.values():
+        say(problem.describe())
+    result = _search(problems, first.metadata.name, options)
+    reports, rail_extra = _rail_reports(problems, result, options, say)
+    parameters = _parameter_set(first, result, problems, rail_extra, options)
+    timing = None
+    if options.delay_s is None:
+        from trackcal.workflows.timing import calibrate_timing
+
+        timing = calibrate_timing(runs, parameters, stretch_m, options, say=say)
+        parameters = timing.apply_to(parameters)
+    else:
+        from trackcal.io.paramfile import SystemTiming
+
+        parameters.timing = SystemTiming(delay_s=float(options.delay_s), method="given", assumption="the delay was given, not measured")
+        say(f"system delay {options.delay_s:g} s given (not measured)")
+    return RunCalibration(parameters, result, problems, reports, lines, time.perf_counter() - started, timing)
+
+
+def _options(options: CalibrationOptions | None, keywords: dict[str, Any]) -> CalibrationOptions:
+    from trackcal.errors import ConfigError
+
+    if options is not None and keywords:
+        raise ConfigError("give calibration options either as a CalibrationOptions or as keywords, not both")
+    return options if options is not None else CalibrationOptions.from_keywords(**keywords)
+
+
+def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) -> None:
+    from trackcal.errors import ConfigError
+
+    for window in options.validation_windows_m:
         if window[0] < stretch_m[1] and stretch_m[0] < window[1]:
             raise ConfigError(f"validation window {window[0]:g}:{window[1]:g} overlaps the stretch {stretch_m[0]:g}:{stretch_m[1]:g}")
-    if not rails:
+    if not options.rails:
         raise ConfigError("rails: give at least one rail, e.g. left,right")
-    if not 0 <= holdout_fraction < 1:
-        raise ConfigError(f"holdout fraction {holdout_fraction}: must be in [0, 1)")
+    if not 0 <= options.holdout_fraction < 1:
+        raise ConfigError(f"holdout fraction {options.holdout_fraction}: must be in [0, 1)")
+
+
+def _problems(run_data: Any, stretch_m: tuple[float, float], options: CalibrationOptions) -> dict[str, Any]:
+    """The per-rail problems, positioned with the given (or prior) delay."""
+    from trackcal.calib.variants import DEFAULT_VARIANT
+    from trackcal.errors import ConfigError
+
+    delay = options.delay_s if options.delay_s is not None else options.delay_prior_s
     try:
         problems, _ = build_problems(
-            run_data, tuple(rails), stretch_m, latency_s=latency_s, axle_ahead_of_antenna_m=axle_ahead_of_antenna_m, grid_spacing_m=grid_spacing_m,
-            variant=variant or DEFAULT_VARIANT, free=tuple(free) if free else None, fit_offset=fit_offset, band_m=band_m,
-            window_margin_m=context_m, smoothing_width_rad_per_m=smoothing_width_rad_per_m,
+            run_data, tuple(options.rails), stretch_m, delay_s=delay, antenna_from_axle1_m=options.antenna_from_axle1_m,
+            grid_spacing_m=options.grid_spacing_m, variant=options.variant or DEFAULT_VARIANT,
+            free=tuple(options.free) if options.free else None, fit_offset=options.fit_offset, band_m=options.band_m,
+            window_margin_m=options.context_m, smoothing_width_rad_per_m=options.smoothing_width_rad_per_m,
         )
     except ValueError as error:  # unknown names, bad bounds: one line
         raise ConfigError(str(error)) from None
-    for problem in problems.values():
-        say(problem.describe())
+    return problems
 
-    trials = DEFAULT_TRIALS[method] if trials is None else trials
-    starts = DEFAULT_LOCAL_STARTS if local_starts is None else local_starts
+
+def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions) -> Any:
+    """The optimiser over every rail, with a progress bar."""
+    import sys
+
+    from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, calibrate
+
+    method = options.method
+    trials = DEFAULT_TRIALS[method] if options.trials is None else options.trials
+    starts = DEFAULT_LOCAL_STARTS if options.local_starts is None else options.local_starts
     steps = len(problems) * ((trials if method != "casadi" else 0) + (starts if method in ("hybrid", "casadi") else 0))
     if method == "scipy":
         steps = 0
     bar = None
-    if progress and steps > 0:
+    if options.progress and steps > 0:
         from tqdm import tqdm
 
         bar = tqdm(total=steps, desc="calibrating", unit="step", file=sys.stderr, leave=False)
     try:
-        result = calibrate(
-            problems, method=method, trials=trials, seed=seed, sampler=sampler, local_starts=starts, storage=storage,
-            study_name=f"calibrate-{run_data.metadata.name}" if storage else None, progress=bar.update if bar else None,
+        return calibrate(
+            problems, method=method, trials=trials, seed=options.seed, sampler=options.sampler, local_starts=starts,
+            storage=options.storage, study_name=f"calibrate-{run_name}" if options.storage else None,
+            progress=bar.update if bar else None,
         )
     finally:
         if bar is not None:
             bar.close()
 
+
+def _rail_reports(problems, result, options: CalibrationOptions, say) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """Per rail: the summary, hold-out and validation errors and identifiability (reports, provenance extras)."""
     reports: dict[str, Any] = {}
     rail_extra: dict[str, dict[str, Any]] = {}
     for rail, problem in problems.items():
         rail_result = result[rail]
         extra: dict[str, Any] = {}
         say(rail_result.summary())
-        if holdout_fraction > 0:
-            errors = holdout_errors(problem, fraction=holdout_fraction, local_starts=1)
-            extra["holdout"] = {"fraction": holdout_fraction, "calibration_rms_mm": errors.calibration_rms_mm, "holdout_rms_mm": errors.holdout_rms_mm}
-            say(f"  hold-out (last {100 * holdout_fraction:.0f} % of the stretch): calibrated on the rest {errors.calibration_rms_mm:.3f} mm, "
-                f"held out {errors.holdout_rms_mm:.3f} mm RMS")
-        if validation_windows_m:
-            direction = problem.options.get("travel_direction", 1)
-            extra["validation_rms_mm"] = {}
-            for window in validation_windows_m:
-                coordinate = window if direction == 1 else (-window[1], -window[0])
-                try:
-                    rms = problem.with_stretch(coordinate).values_misfit_rms_mm(rail_result.values)
-                    start = problem.with_stretch(coordinate).values_misfit_rms_mm({})
-                except ValueError as error:
-                    raise ConfigError(f"validation window {window[0]:g}:{window[1]:g}, {rail} rail: {error}") from None
-                extra["validation_rms_mm"][f"{window[0]:g}:{window[1]:g}"] = rms
-                say(f"  validation {window[0]:g}-{window[1]:g} m: {rms:.3f} mm RMS (start values: {start:.3f})")
-        if identifiability:
+        if options.holdout_fraction > 0:
+            extra["holdout"] = _holdout(problem, options.holdout_fraction, say)
+        if options.validation_windows_m:
+            extra["validation_rms_mm"] = _validation_misfits(problem, rail, rail_result, options.validation_windows_m, say)
+        if options.identifiability:
+            from trackcal.calib.identifiability import analyse
+
             report = analyse(problem, rail_result)
             reports[rail] = report
             extra["identifiability"] = {name: report.levels[name] for name in report.names}
@@ -246,9 +355,41 @@ def calibrate_run(
             for line in report.text().splitlines()[-len(report.names):]:
                 say(" " + line)
         rail_extra[rail] = extra
-    parameters = from_calibration(
+    return reports, rail_extra
+
+
+def _holdout(problem, fraction: float, say) -> dict[str, float]:
+    from trackcal.calib.generalisation import holdout_errors
+
+    errors = holdout_errors(problem, fraction=fraction, local_starts=1)
+    say(f"  hold-out (last {100 * fraction:.0f} % of the stretch): calibrated on the rest {errors.calibration_rms_mm:.3f} mm, "
+        f"held out {errors.holdout_rms_mm:.3f} mm RMS")
+    return {"fraction": fraction, "calibration_rms_mm": errors.calibration_rms_mm, "holdout_rms_mm": errors.holdout_rms_mm}
+
+
+def _validation_misfits(problem, rail: str, rail_result, windows, say) -> dict[str, float]:
+    from trackcal.errors import ConfigError
+
+    direction = problem.options.get("travel_direction", 1)
+    misfits = {}
+    for window in windows:
+        coordinate = window if direction == 1 else (-window[1], -window[0])
+        try:
+            rms = problem.with_stretch(coordinate).values_misfit_rms_mm(rail_result.values)
+            start = problem.with_stretch(coordinate).values_misfit_rms_mm({})
+        except ValueError as error:
+            raise ConfigError(f"validation window {window[0]:g}:{window[1]:g}, {rail} rail: {error}") from None
+        misfits[f"{window[0]:g}:{window[1]:g}"] = rms
+        say(f"  validation {window[0]:g}-{window[1]:g} m: {rms:.3f} mm RMS (start values: {start:.3f})")
+    return misfits
+
+
+def _parameter_set(run_data, result, problems, rail_extra, options: CalibrationOptions):
+    from trackcal.io.atomic import run_sha256
+    from trackcal.io.paramfile import from_calibration
+
+    return from_calibration(
         result, problems, run=str(run_data.path), data_sha256=run_sha256(run_data.path),
-        extra={"command": command or "trackcal.workflows.calibrate.calibrate_run", "run_name": run_data.metadata.name},
+        extra={"command": options.command or "trackcal.workflows.calibrate.calibrate_runs", "run_name": run_data.metadata.name},
         rail_extra=rail_extra,
     )
-    return RunCalibration(parameters, result, problems, reports, lines, time.perf_counter() - started)

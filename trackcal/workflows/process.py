@@ -36,6 +36,7 @@ __all__ = [
     "resolve_parameters",
     "rail_corrections",
     "is_calibration_run",
+    "system_delay",
 ]
 
 RAILS = ("left", "right")
@@ -50,13 +51,21 @@ class ProcessingOptions:
     ----------
     chain
         Options of the signal chain (grid, baseline degree, mode, fusion).
-    latency_s
-        GPS latency: fixes are reported this late [s].
+    delay_s
+        System delay [s]: the GPS positions lag the accelerations by it
+        (receiver latency minus the acquisition's filter and clock delays);
+        the fixes are moved earlier by it, which moves the run by speed
+        times delay along its travel. ``None`` (default): the parameter
+        file's ``timing.delay_s``, 0 without one.
     gps_noise_m
         Standard deviation of the GPS noise assumed by the smoother [m].
-    axle_ahead_of_antenna_m
-        Distance from the GPS antenna forward to the leading axle along the
-        direction of travel [m]; 0 takes the antenna to be above it.
+    antenna_from_axle1_m
+        The GPS antenna's place from axle 1 towards axle 2 [m] (run-format
+        ``vehicle.antenna_from_axle1_m``; axle 1 leads in the direction of
+        travel). ``None`` (default): run.yaml's, 0 where it has none.
+    apply_position_offset
+        Apply the parameter file's calibrated position offset; ``None``
+        (default): only on the very run it was calibrated on.
     line_speed_km_per_h
         Line speed that selects the NRV variation limit [km/h]; ``None``
         takes the highest speed of the run.
@@ -65,11 +74,12 @@ class ProcessingOptions:
     """
 
     chain: ChainOptions = field(default_factory=ChainOptions)
-    latency_s: float = 0.0
+    delay_s: float | None = None
     gps_noise_m: float = 2.0
-    axle_ahead_of_antenna_m: float = 0.0
+    antenna_from_axle1_m: float | None = None
     line_speed_km_per_h: float | None = None
     nrv_limits: NrvLimits | None = None
+    apply_position_offset: bool | None = None
 
 
 @dataclass
@@ -105,6 +115,11 @@ class ProcessingResult:
                 "vehicle": {rail: v.as_dict() for rail, v in self.vehicles.items()},
                 "vehicle_defaulted_from_table3": list(run.metadata.vehicle_defaulted),
                 "provenance": self.parameters.provenance,
+            },
+            "timing": {
+                "delay_s": self.positions.delay_s,
+                "antenna_from_axle1_m": self.positions.antenna_from_axle1_m,
+                "calibrated": None if self.parameters.timing is None else self.parameters.timing.to_document(),
             },
             "crs": {
                 "survey_crs": run.metadata.survey_crs,
@@ -180,6 +195,22 @@ def rail_corrections(
     return operators, vehicles, notes
 
 
+def system_delay(parameters: CalibratedParameters, options: ProcessingOptions) -> tuple[float, str]:
+    """The system delay to apply [s] and a note saying where it comes from.
+
+    ``options.delay_s`` where given, else the parameter file's timing block,
+    else 0.
+    """
+    if options.delay_s is not None:
+        return float(options.delay_s), f"timing: system delay {options.delay_s:g} s (given)"
+    timing = parameters.timing
+    if timing is None:
+        return 0.0, "timing: no system delay (the parameter set has no timing block)"
+    error = "" if timing.delay_standard_error_s is None else f" +- {timing.delay_standard_error_s:.3f}"
+    where = "" if timing.separable else " (not separated from the calibration passes' GPS bias: " + timing.assumption + ")"
+    return float(timing.delay_s), f"timing: system delay {timing.delay_s:.4f}{error} s from the parameter file ({timing.method}){where}"
+
+
 def is_calibration_run(run: Run, parameters: CalibratedParameters) -> bool:
     """Whether ``parameters`` were calibrated on this very run (same data hash)."""
     calibrated_hash = parameters.provenance.get("data_sha256") if parameters.provenance else None
@@ -222,12 +253,13 @@ def process_run(
     if run.metadata.vehicle_defaulted:
         notes.append("run.yaml gives no " + ", ".join(run.metadata.vehicle_defaulted) + ": Table 3 values used")
     rails = sorted({c.rail for c in run.metadata.accelerometers.channels})
-    operators, vehicles, correction_notes = rail_corrections(
-        parameters, rails, run.metadata.vehicle, apply_position_offset=is_calibration_run(run, parameters)
-    )
+    apply_offset = is_calibration_run(run, parameters) if options.apply_position_offset is None else options.apply_position_offset
+    operators, vehicles, correction_notes = rail_corrections(parameters, rails, run.metadata.vehicle, apply_position_offset=apply_offset)
     notes.extend(correction_notes)
+    delay, delay_note = system_delay(parameters, options)
+    notes.append(delay_note)
     positions = locate_samples(
-        run, latency_s=options.latency_s, gps_noise_m=options.gps_noise_m, axle_ahead_of_antenna_m=options.axle_ahead_of_antenna_m
+        run, delay_s=delay, gps_noise_m=options.gps_noise_m, antenna_from_axle1_m=options.antenna_from_axle1_m
     )
     notes.extend(positions.notes)
     profiles = rail_profiles(
