@@ -106,3 +106,63 @@ def test_shipped_sets_and_paper_parameters():
     assert paper.filters == {rail: TABLE2_FILTER[rail] for rail in ("right", "left")}
     assert paper.vehicle_for("right") == VehicleParameters() and paper.smoothing_width_rad_per_m is None
     assert paper.filters["right"].phase_cutoff_rad_per_m == 2.271 and paper.filters["left"].gain_2 == 0.7
+
+
+OLD_FILE = """format: trackcal-parameters/1
+kind: calibrated
+variant: sensor
+phase_convention: paper
+smoothing_width_rad_per_m: 0.02
+rails:
+  left:
+    sensor: {sensor_corner_hz: 0.5, second_corner_ratio: 0.2, gain: 1.0, longest_wavelength_m: 150.0, lowest_frequency_hz: 0.05}
+    position_offset_m: -0.4
+provenance: {data_sha256: abc, stretch_m: [37800.0, 37956.5]}
+"""
+
+
+def test_a_file_without_timing_loads_as_before(tmp_path):
+    path = tmp_path / "old.yaml"
+    path.write_text(OLD_FILE)
+    parameters = load_parameters(path)
+    assert parameters.timing is None
+    assert parameters.rails["left"].position_offset_m == -0.4
+    # and processing takes no delay from it
+    from trackcal.workflows.process import ProcessingOptions, system_delay
+
+    assert system_delay(parameters, ProcessingOptions())[0] == 0.0
+    assert system_delay(parameters, ProcessingOptions(delay_s=0.12))[0] == 0.12
+
+
+def test_timing_block_round_trips(tmp_path):
+    from trackcal.io.paramfile import SystemTiming
+
+    path = tmp_path / "old.yaml"
+    path.write_text(OLD_FILE)
+    parameters = load_parameters(path)
+    parameters.timing = SystemTiming(
+        delay_s=0.1512, delay_standard_error_s=0.0113, method="random_effects", separable=True,
+        assumption="the 4 passes' GPS biases are independent", diagnostics={"within_condition_number": 91.9, "across_delay_s": 0.1512},
+        runs=[{"run": "p35", "travel": "increasing", "bias_m": -0.41, "lags_m": [1.47, 1.59]}],
+    )
+    save_parameters(tmp_path / "new.yaml", parameters)
+    again = load_parameters(tmp_path / "new.yaml")
+    assert again.timing == parameters.timing
+    from trackcal.workflows.process import ProcessingOptions, system_delay
+
+    delay, note = system_delay(again, ProcessingOptions())
+    assert delay == 0.1512 and "random_effects" in note
+
+
+@pytest.mark.parametrize("block, message", [
+    ("timing: {delay_s: 0.1, delay_standard_eror_s: 0.01}", "did you mean 'delay_standard_error_s'"),
+    ("timing: {delay_standard_error_s: 0.01}", "missing key 'delay_s'"),
+    ("timing: {delay_s: 0.1, method: randomeffects}", "did you mean 'random_effects'"),
+    ("timing: {delay_s: 40}", "not plausible"),
+    ("timming: {delay_s: 0.1}", "did you mean 'timing'"),
+])
+def test_bad_timing_blocks_are_one_error(tmp_path, block, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(OLD_FILE + block + "\n")
+    with pytest.raises(InputError, match=message):
+        load_parameters(path)

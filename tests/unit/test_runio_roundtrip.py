@@ -296,3 +296,45 @@ def test_defects_csv_rejects_bad_entries(tmp_path):
     with pytest.raises(ValueError, match="peak_milepost_m"):
         write_defects_csv(tmp_path / "d.csv", [{k: v for k, v in good.items() if k != "peak_milepost_m"}])
     assert list(tmp_path.iterdir()) == []
+
+
+def test_started_utc_and_antenna_round_trip(tmp_path):
+    import datetime
+
+    original = read_run(HANDMADE, require_trolley=True)
+    assert original.metadata.started_utc is None and original.metadata.antenna_from_axle1_m is None
+    moment = datetime.datetime(2026, 3, 14, 7, 12, 0, 500000, tzinfo=datetime.timezone.utc)
+    metadata = dataclasses.replace(original.metadata, started_utc=moment, antenna_from_axle1_m=-0.75)
+    written = write_run(dataclasses.replace(original, metadata=metadata), tmp_path / "copy")
+    text = (written / "run.yaml").read_text()
+    assert "started_utc: 2026-03-14T07:12:00.500000Z" in text and "antenna_from_axle1_m: -0.75" in text
+    again = read_run(written)
+    assert again.metadata.started_utc == moment and again.metadata.antenna_from_axle1_m == -0.75
+    assert again.metadata.vehicle == original.metadata.vehicle
+
+
+@pytest.mark.parametrize("line, message", [
+    ("started_utc: 2026-03-14T08:12:00+01:00", "must be in UTC"),
+    ("started_utc: yesterday", "not an ISO 8601"),
+])
+def test_bad_started_utc_is_one_error(tmp_path, line, message):
+    folder = tmp_path / "run"
+    shutil.copytree(HANDMADE, folder)
+    text = (folder / "run.yaml").read_text()
+    (folder / "run.yaml").write_text(text.replace("format: run/1\n", f"format: run/1\n{line}\n"))
+    with pytest.raises(InputError, match=message):
+        read_run(folder)
+
+
+def test_antenna_from_run_yaml_is_used_and_the_command_line_wins():
+    from trackcal.positioning.samples import locate_samples
+
+    run = read_run(HANDMADE)
+    base = locate_samples(run)
+    moved = locate_samples(dataclasses.replace(run, metadata=dataclasses.replace(run.metadata, antenna_from_axle1_m=2.0)))
+    given = locate_samples(dataclasses.replace(run, metadata=dataclasses.replace(run.metadata, antenna_from_axle1_m=2.0)), antenna_from_axle1_m=0.0)
+    direction = 1 if base.direction == "increasing" else -1
+    # axle 1 is 2 m ahead of the antenna along the travel
+    np.testing.assert_allclose(moved.milepost_m - base.milepost_m, 2.0 * direction, atol=1e-9)
+    np.testing.assert_allclose(given.milepost_m, base.milepost_m, atol=1e-9)
+    assert any("(run.yaml)" in note for note in moved.notes)

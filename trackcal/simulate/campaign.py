@@ -40,7 +40,7 @@ import yaml
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
 from trackcal.simulate.config import CampaignRun, SimulationConfig, SpeedTarget
-from trackcal.simulate.runner import Simulation, simulate, system_delay, write_simulation
+from trackcal.simulate.runner import Simulation, simulate, system_delay, track_extent, write_simulation
 
 __all__ = ["CampaignTruth", "CampaignRunOutput", "campaign_configs", "simulate_campaign", "run_truth", "CAMPAIGN_FILE"]
 
@@ -212,6 +212,9 @@ def _run_config(config: SimulationConfig, entry: CampaignRun, index: int) -> Sim
     if entry.speed_kmh is not None:
         speed = speed.model_copy(update={"targets": [SpeedTarget(from_m=speed.start_milepost_m, speed_kmh=entry.speed_kmh)]})
     document = config.model_dump(mode="json")
+    if config.track.extent_m is None:
+        # one track for every run: the extent both directions and every speed need
+        document["track"] = dict(document["track"], extent_m=list(track_extent(config)))
     document.update(
         name=name,
         run_seed=entry.seed,

@@ -50,7 +50,11 @@ to run.yaml.
 ``track``: ``stiffness_sections: [{from_m, to_m, factor}]`` multiply the
 track stiffness (the quarter-bogie's k1, the bogie's track stiffness) over
 a stretch; ``stiffness_variation: {rms_fraction [0.1], segment_m [5]}``
-adds a lognormal random factor, constant per segment.
+adds a lognormal random factor, constant per segment. ``extent_m``
+[null: what the run, its bogie and antenna, the trolley and the defects
+touch, plus 5 m]: the stretch over which the track is made; the same
+extent and ``seed`` give the same track, so a campaign sets it for all its
+runs (both directions touch different ends).
 
 ``speed``: the motion of the leading axle.
   ``start_milepost_m``, ``end_milepost_m``; ``start_speed_kmh`` [0] and
@@ -319,6 +323,13 @@ class StiffnessVariation(_Strict):
 class Track(_Strict):
     stiffness_sections: list[StiffnessSection] = Field(default_factory=list)
     stiffness_variation: StiffnessVariation | None = None
+    extent_m: tuple[float, float] | None = None
+
+    @model_validator(mode="after")
+    def _extent(self) -> "Track":
+        if self.extent_m is not None and not self.extent_m[0] < self.extent_m[1]:
+            raise ValueError("track.extent_m is [from, to] with from < to")
+        return self
 
 
 # -- motion ------------------------------------------------------------------

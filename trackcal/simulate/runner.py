@@ -94,7 +94,7 @@ from trackcal.simulate.track import (
 from trackcal.simulate.trolley import TrolleyTruth, simulate_trolley
 from trackcal.simulate.vehicle import simulate_vehicle, wheel_offsets_m
 
-__all__ = ["Simulation", "simulate", "system_delay", "write_simulation", "build_alignment", "vehicle_model", "RUN_FOLDER", "TRUTH_FOLDER"]
+__all__ = ["Simulation", "simulate", "system_delay", "track_extent", "write_simulation", "build_alignment", "vehicle_model", "RUN_FOLDER", "TRUTH_FOLDER"]
 
 RUN_FOLDER = "run"
 TRUTH_FOLDER = "truth"
@@ -260,6 +260,22 @@ def _plan(config: SimulationConfig) -> Motion:
         raise ConfigError(f"speed: {error}") from None
 
 
+def track_extent(config: SimulationConfig) -> tuple[float, float]:
+    """The stretch a run of ``config`` needs in either direction of travel [m] (what a campaign gives every run)."""
+    model = vehicle_model(config)
+    behind = float(wheel_offsets_m(model).max()) + config.gps.antenna_offset_m
+    lead_in = config.speed.start_speed_kmh / 3.6 * config.speed.lead_in_s if config.speed.start_speed_kmh > 0 else 0.0
+    first = config.speed.start_milepost_m - behind - lead_in
+    last = config.speed.end_milepost_m + behind + lead_in
+    trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
+    trolley_to = config.trolley.to_m if config.trolley.to_m is not None else config.speed.end_milepost_m
+    first, last = min(first, trolley_from) - _TRACK_MARGIN_M, max(last, trolley_to) + _TRACK_MARGIN_M
+    for defect in config.defects:
+        first = min(first, defect.milepost_m - getattr(defect, "length_m", 0.0) - _TRACK_MARGIN_M)
+        last = max(last, defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M)
+    return float(first), float(last)
+
+
 def _build_track(config: SimulationConfig, alignment: Alignment, motion: Motion, offsets: np.ndarray) -> TrackProfile:
     """The rail profiles over everything the run, its bogie, antenna, trolley and defects touch."""
     trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
@@ -272,6 +288,11 @@ def _build_track(config: SimulationConfig, alignment: Alignment, motion: Motion,
     for defect in config.defects:
         first = min(first, defect.milepost_m - getattr(defect, "length_m", 0.0) - _TRACK_MARGIN_M)
         last = max(last, defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M)
+    if config.track.extent_m is not None:
+        needed = (first + _TRACK_MARGIN_M, last - _TRACK_MARGIN_M)
+        first, last = config.track.extent_m
+        if first > needed[0] or last < needed[1]:
+            raise ConfigError(f"track.extent_m {first:g}..{last:g} m must cover what the run touches, {needed[0]:g}..{needed[1]:g} m")
     if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
         raise ConfigError(
             f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the simulated "

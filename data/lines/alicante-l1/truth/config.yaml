@@ -164,6 +164,7 @@ track:
   stiffness_variation:
     rms_fraction: 0.08
     segment_m: 15.0
+  extent_m: null
 speed:
   start_milepost_m: 37642.0
   end_milepost_m: 40038.0
