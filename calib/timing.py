@@ -25,7 +25,9 @@ Two estimates, both linear least squares:
   other satellites), so passes at other speeds and, above all, in the
   other direction separate ``tau`` from the biases: generalised least
   squares with ``Cov = sigma_e^2 I + sigma_b^2 Z Z^T``; the biases are then
-  their best linear unbiased predictions.
+  their best linear unbiased predictions. With three passes or more
+  ``sigma_b`` is the larger of the prior and the spread of the passes'
+  mean residuals (method of moments).
 
 The noise ``sigma_e`` of one lag is estimated from the within-pass
 residuals where there are enough of them, else ``noise_floor_m``. The
@@ -73,7 +75,8 @@ class DelayEstimate:
         What the delay would be if every bias were 0 (the plain mean lag
         over the mean signed speed).
     noise_m, bias_prior_m
-        The lag noise used [m] and the bias prior [m].
+        The lag noise used [m] and the bias spread used [m] (the prior, or
+        what three or more passes show where that is larger).
     signed_speed_spread_m_per_s
         Standard deviation of ``s v`` over all windows [m/s].
     speed_range_m_per_s
@@ -200,12 +203,22 @@ def estimate_delay(
     elif dof >= 2:
         noise = max(float(np.sqrt(centred_y @ centred_y / dof)), noise_floor_m)
 
-    # across passes: GLS with the biases as random effects
+    # across passes: GLS with the biases as random effects; with three passes or more the bias
+    # spread is also estimated from the passes' mean residuals, and the larger of that and the
+    # prior is used (a prior that is too confident would understate the delay's standard error)
     across_delay, across_se = None, None
-    V = noise**2 * np.eye(y.size) + bias_prior_m**2 * (Z @ Z.T)
-    Vinv_x = np.linalg.solve(V, x)
-    gls_information = float(x @ Vinv_x)
-    gls_delay = float(Vinv_x @ y / gls_information)
+    counts = Z.sum(axis=0)
+    bias_used = float(bias_prior_m)
+    for _ in range(3):
+        V = noise**2 * np.eye(y.size) + bias_used**2 * (Z @ Z.T)
+        Vinv_x = np.linalg.solve(V, x)
+        gls_information = float(x @ Vinv_x)
+        gls_delay = float(Vinv_x @ y / gls_information)
+        if passes < 3:
+            break
+        means = (Z.T @ (y - gls_delay * x)) / counts
+        moment = float(np.sum(means**2) / (passes - 1) - np.mean(noise**2 / counts))
+        bias_used = max(float(bias_prior_m), np.sqrt(max(moment, 0.0)))
     gls_se = float(1.0 / np.sqrt(gls_information))
     if passes >= 2:
         across_delay, across_se = gls_delay, gls_se
@@ -214,7 +227,8 @@ def estimate_delay(
     if passes >= 2 and across_se <= max_standard_error_s:
         delay, se, method, separable = across_delay, across_se, "random_effects", True
         assumption = (
-            f"the {passes} passes' GPS biases are independent, mean 0, {bias_prior_m:.2f} m rms; "
+            f"the {passes} passes' GPS biases are independent, mean 0, {bias_used:.2f} m rms "
+            f"(prior {bias_prior_m:.2f} m{', raised to what the passes show' if bias_used > bias_prior_m else ''}); "
             "the delay is the same on every pass"
         )
     elif within_se <= max_standard_error_s:
@@ -230,9 +244,8 @@ def estimate_delay(
             f"left in its bias (with every bias 0 instead, the delay would be {bias_zero:+.4f} s)"
         )
     # the biases given the delay used: BLUP under the prior (shrunk towards 0 by the lag noise)
-    counts = Z.sum(axis=0)
     mean_residual = (Z.T @ (y - delay * x)) / counts
-    shrink = bias_prior_m**2 / (bias_prior_m**2 + noise**2 / counts)
+    shrink = bias_used**2 / (bias_used**2 + noise**2 / counts)
     bias = shrink * mean_residual if method != "prior" else mean_residual
     fitted = delay * x + Z @ bias
     ranges = tuple((float(v[j == p].min()), float(v[j == p].max())) for p in range(passes))
@@ -250,7 +263,7 @@ def estimate_delay(
         across_standard_error_s=across_se,
         bias_zero_delay_s=bias_zero,
         noise_m=float(noise),
-        bias_prior_m=float(bias_prior_m),
+        bias_prior_m=float(bias_used),
         signed_speed_spread_m_per_s=float(np.std(x)),
         speed_range_m_per_s=ranges,
         residual_rms_m=float(np.sqrt(np.mean((y - fitted) ** 2))),

@@ -62,6 +62,10 @@ class SamplePositions:
     along_track_std_m
         Where the track was tied to a survey: the mean posterior standard
         deviation of the along-track GPS bias there [m]; None otherwise.
+    gps_bias_rms_m
+        Where the track was tied to a survey: the rms of the GPS bias per
+        axis that the tie estimated from the track's distance to the
+        surveyed line (its prior) [m]; None otherwise.
     """
 
     time_s: np.ndarray
@@ -80,6 +84,7 @@ class SamplePositions:
     delay_s: float
     antenna_from_axle1_m: float = 0.0
     along_track_std_m: float | None = None
+    gps_bias_rms_m: float | None = None
 
 
 def _file(run: Run, name: str) -> Path:
@@ -223,4 +228,5 @@ def locate_samples(
         delay_s=float(delay_s),
         antenna_from_axle1_m=float(antenna_from_axle1_m),
         along_track_std_m=None if anchor is None else float(np.mean(anchor.bias_along_std_m)),
+        gps_bias_rms_m=None if anchor is None else float(anchor.bias_prior_m),
     )

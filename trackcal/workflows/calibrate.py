@@ -44,8 +44,9 @@ class CalibrationOptions:
     delay_prior_s
         The delay recorded where the runs cannot separate it from their GPS biases [s].
     bias_prior_m
-        Standard deviation of a pass's along-track GPS bias [m]; None: what
-        the positioning says of each pass (its survey tie), at least 0.2 m.
+        Standard deviation of a pass's along-track GPS bias [m]; None: the
+        GPS bias per axis that each pass's survey tie estimated (rms over
+        the passes, at least 0.2 m; 1 m for a pass not tied).
     timing_window_m, timing_band_m, max_delay_standard_error_s
         Lag windows along the stretch [m], the wavelengths compared [m], and
         the largest standard error at which the delay counts as separated [s].

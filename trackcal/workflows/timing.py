@@ -55,6 +55,8 @@ class PassLags:
         Per window, the mean speed [m/s].
     along_track_std_m
         The positioning's along-track uncertainty on the survey tie [m] (None: not tied).
+    gps_bias_rms_m
+        The GPS bias per axis the survey tie estimated [m] (None: not tied).
     survey
         ``own`` or ``borrowed`` (from the first run).
     notes
@@ -70,6 +72,7 @@ class PassLags:
     correlation: np.ndarray
     speed_m_per_s: np.ndarray
     along_track_std_m: float | None
+    gps_bias_rms_m: float | None = None
     survey: str = "own"
     notes: list[str] = field(default_factory=list)
 
@@ -104,6 +107,7 @@ class TimingCalibration:
                 "speed_m_per_s": [float(v) for v in lags.speed_m_per_s],
                 "correlation": [float(v) for v in lags.correlation],
                 "along_track_std_m": lags.along_track_std_m,
+                "gps_bias_rms_m": lags.gps_bias_rms_m,
             })
         diagnostics = {
             "within_delay_s": _finite(estimate.within_delay_s),
@@ -232,6 +236,7 @@ def measure_lags(
         correlation=np.array(correlations),
         speed_m_per_s=np.array(speeds),
         along_track_std_m=positions.along_track_std_m,
+        gps_bias_rms_m=positions.gps_bias_rms_m,
         notes=notes,
     )
 
@@ -335,7 +340,10 @@ def calibrate_timing(
         passes.append(lags)
     bias_prior = options.bias_prior_m
     if bias_prior is None:
-        priors = [UNTIED_BIAS_PRIOR_M if p.along_track_std_m is None else max(p.along_track_std_m, DEFAULT_BIAS_FLOOR_M) for p in passes]
+        # the GPS bias each pass's survey tie saw, not the tie's posterior along the track: that posterior
+        # is a smoother's statement about a correlated bias and proved too confident on simulated passes
+        # (0.32 m stated, biases of 0.6-0.7 m found)
+        priors = [UNTIED_BIAS_PRIOR_M if p.gps_bias_rms_m is None else max(p.gps_bias_rms_m, DEFAULT_BIAS_FLOOR_M) for p in passes]
         bias_prior = float(np.sqrt(np.mean(np.square(priors))))
     estimate = estimate_delay(
         np.concatenate([p.lag_m for p in passes]),
