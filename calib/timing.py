@@ -137,7 +137,7 @@ def estimate_delay(
     bias_prior_m: float,
     delay_prior_s: float = 0.0,
     noise_floor_m: float = 0.05,
-    max_standard_error_s: float = 0.03,
+    max_standard_error_s: float = 0.05,
 ) -> DelayEstimate:
     """Estimate the system delay from windowed lags of one or more passes (see the module notes).
 

@@ -409,11 +409,38 @@ def smooth_track(
     if not noise_m > 0 or not jerk_psd_m2_per_s5 > 0:
         raise ValueError("noise_m and jerk_psd_m2_per_s5 must be > 0")
     n = t.size
-    r = float(noise_m) ** 2
+    zupt = np.zeros(n, dtype=bool) if zero_velocity is None else np.asarray(zero_velocity, dtype=bool)
+    if zupt.shape != (n,):
+        raise ValueError(f"zero_velocity must have one flag per fix ({n}), got shape {zupt.shape}")
     h = np.diff(t)
     F = _transition(h)
     Q = _process_noise(h, float(jerk_psd_m2_per_s5))
+    forward = _kalman_filter(z, F, Q, float(noise_m) ** 2, float(outlier_gate_sigma), zupt, float(zero_velocity_noise_m_per_s) ** 2)
+    x_smooth, P_smooth = _rts_backward(forward, F)
+    return SmoothedTrack(
+        time_s=t,
+        position_m=x_smooth[:, 0, :].copy(),
+        velocity_m_per_s=x_smooth[:, 1, :].copy(),
+        acceleration_m_per_s2=x_smooth[:, 2, :].copy(),
+        position_std_m=np.sqrt(np.maximum(P_smooth[:, 0, 0], 0.0)),
+        rejected=forward.rejected,
+    )
 
+
+@dataclass(frozen=True)
+class _FilterPass:
+    """The forward Kalman filter's predicted and filtered states (x and y share one 3x3 covariance)."""
+
+    x_pred: np.ndarray  # (n, 3, 2)
+    P_pred: np.ndarray  # (n, 3, 3)
+    x_filt: np.ndarray
+    P_filt: np.ndarray
+    rejected: np.ndarray  # (n,)
+
+
+def _kalman_filter(z: np.ndarray, F: np.ndarray, Q: np.ndarray, r: float, gate_sigma: float, zupt: np.ndarray, r_zupt: float) -> _FilterPass:
+    """Forward pass: predict, gate the fix (2-D Mahalanobis), update, and zero-velocity updates at rest."""
+    n = z.shape[0]
     x_pred = np.empty((n, 3, 2))
     P_pred = np.empty((n, 3, 3))
     x_filt = np.empty((n, 3, 2))
@@ -423,12 +450,8 @@ def smooth_track(
     x_pred[0] = 0.0
     x_pred[0, 0] = z[0]
     P_pred[0] = np.diag([r, 30.0**2, 3.0**2])
-    gate2 = float(outlier_gate_sigma) ** 2
+    gate2 = gate_sigma**2
     rejected_in_a_row = 0
-    zupt = np.zeros(n, dtype=bool) if zero_velocity is None else np.asarray(zero_velocity, dtype=bool)
-    if zupt.shape != (n,):
-        raise ValueError(f"zero_velocity must have one flag per fix ({n}), got shape {zupt.shape}")
-    r_zupt = float(zero_velocity_noise_m_per_s) ** 2
     x = x_pred[0]
     P = P_pred[0]
     for k in range(n):
@@ -456,25 +479,21 @@ def smooth_track(
                 P = P - np.outer(gain, P[row, :])
         x_filt[k] = x
         P_filt[k] = P
+    return _FilterPass(x_pred, P_pred, x_filt, P_filt, rejected)
 
-    x_smooth = np.empty_like(x_filt)
-    P_smooth = np.empty_like(P_filt)
-    x_smooth[-1] = x_filt[-1]
-    P_smooth[-1] = P_filt[-1]
-    for k in range(n - 2, -1, -1):
+
+def _rts_backward(forward: _FilterPass, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rauch-Tung-Striebel backward pass: smoothed states and covariances."""
+    x_smooth = np.empty_like(forward.x_filt)
+    P_smooth = np.empty_like(forward.P_filt)
+    x_smooth[-1] = forward.x_filt[-1]
+    P_smooth[-1] = forward.P_filt[-1]
+    for k in range(forward.x_filt.shape[0] - 2, -1, -1):
         # C = P_f F^T P_pred^-1, via a solve (P_pred is symmetric).
-        C = np.linalg.solve(P_pred[k + 1], F[k] @ P_filt[k]).T
-        x_smooth[k] = x_filt[k] + C @ (x_smooth[k + 1] - x_pred[k + 1])
-        P_smooth[k] = P_filt[k] + C @ (P_smooth[k + 1] - P_pred[k + 1]) @ C.T
-
-    return SmoothedTrack(
-        time_s=t,
-        position_m=x_smooth[:, 0, :].copy(),
-        velocity_m_per_s=x_smooth[:, 1, :].copy(),
-        acceleration_m_per_s2=x_smooth[:, 2, :].copy(),
-        position_std_m=np.sqrt(np.maximum(P_smooth[:, 0, 0], 0.0)),
-        rejected=rejected,
-    )
+        C = np.linalg.solve(forward.P_pred[k + 1], F[k] @ forward.P_filt[k]).T
+        x_smooth[k] = forward.x_filt[k] + C @ (x_smooth[k + 1] - forward.x_pred[k + 1])
+        P_smooth[k] = forward.P_filt[k] + C @ (P_smooth[k + 1] - forward.P_pred[k + 1]) @ C.T
+    return x_smooth, P_smooth
 
 
 def find_standstills(
@@ -998,50 +1017,17 @@ def milepost_from_survey(
     points = np.column_stack([x[use], y[use]])
     t_use = t[use]
 
-    # Comparison instants: one sample per interval of the overlap.
-    bins = np.floor((t_use - t_use[0]) / comparison_interval_s).astype(np.int64)
-    picks = np.flatnonzero(np.diff(np.concatenate([[-1], bins])) != 0)
-    bias_time = t_use[picks]
-    if bias_prior_m is None:
-        lateral_ms = float(np.mean(projection.lateral_m[use][picks] ** 2))
-        bias_prior_m = float(np.clip(np.sqrt(max(lateral_ms - track_noise_m**2, 0.0)), 0.1, 3.0))
-    bias = np.zeros((picks.size, 2))
-    covariance = np.repeat((bias_prior_m**2 * np.eye(2))[None], picks.size, axis=0)
-    for _ in range(3):
-        shifted = points[picks] - bias
-        feet = project_onto_polyline(shifted[:, 0], shifted[:, 1], sx, sy)
-        normal = np.column_stack([-feet.tangent[:, 1], feet.tangent[:, 0]])
-        lateral_raw = feet.lateral_m + np.einsum("ij,ij->i", normal, bias)
-        bias, covariance = _smooth_bias(
-            bias_time, normal, lateral_raw, prior_m=bias_prior_m, correlation_s=bias_correlation_s, noise_m=track_noise_m
-        )
-    along = feet.tangent
-    along_std = np.sqrt(np.maximum(np.einsum("wi,wij,wj->w", along, covariance, along), 0.0))
-
+    bias_time, bias, along_std, bias_prior_m = _survey_bias(
+        t_use, points, projection.lateral_m[use], sx, sy, prior_m=bias_prior_m, correlation_s=bias_correlation_s,
+        interval_s=comparison_interval_s, track_noise_m=track_noise_m,
+    )
     bias_of_sample = np.column_stack([np.interp(t_use, bias_time, bias[:, 0]), np.interp(t_use, bias_time, bias[:, 1])])
     shifted = points - bias_of_sample
     feet = project_onto_polyline(shifted[:, 0], shifted[:, 1], sx, sy)
     milepost_feet = feet.interpolate(sm)
     slope = np.polyfit(s[use] - s[use][0], milepost_feet, 1)[0]
     direction = 1 if slope >= 0 else -1
-    offset = milepost_feet - direction * s[use]
-    # c as a function of s, not t, so that a standstill inside the stretch
-    # cannot move it; averaged over 5 m of travel because the feet carry the
-    # smoothed track's last decimetres of along-track noise and s does not.
-    order = np.argsort(s[use], kind="stable")
-    s_sorted = s[use][order]
-    offset_sorted = offset[order]
-    unique_s, first = np.unique(s_sorted, return_index=True)
-    counts = np.diff(np.concatenate([first, [s_sorted.size]]))
-    offset_mean = np.add.reduceat(offset_sorted, first) / counts
-    c = _moving_average_in_s(unique_s, offset_mean, 5.0)
-    # Keep the milepost strictly monotonic while moving (the signal chain
-    # relies on it): c may change by at most half the distance travelled.
-    if c.size > 1:
-        step_limit = 0.5 * np.diff(unique_s)
-        c = c[0] + np.concatenate([[0.0], np.cumsum(np.clip(np.diff(c), -step_limit, step_limit))])
-    milepost = direction * s + np.interp(s, unique_s, c)
-
+    milepost = direction * s + _survey_correction(s, s[use], milepost_feet - direction * s[use])
     anchor = SurveyAnchor(
         overlap=overlap,
         overlap_length_m=float(np.ptp(s[use])),
@@ -1053,6 +1039,63 @@ def milepost_from_survey(
         bias_prior_m=float(bias_prior_m),
     )
     return milepost, anchor
+
+
+def _survey_bias(
+    time_s: np.ndarray,
+    points: np.ndarray,
+    lateral_m: np.ndarray,
+    survey_x_m: np.ndarray,
+    survey_y_m: np.ndarray,
+    *,
+    prior_m: float | None,
+    correlation_s: float,
+    interval_s: float,
+    track_noise_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The GPS bias on the overlap, seen across the surveyed line (see :func:`milepost_from_survey`, step 2).
+
+    Returns the comparison times, the bias (w, 2) there, its posterior
+    along-track standard deviation (w,) and the prior rms used.
+    """
+    # Comparison instants: one sample per interval of the overlap.
+    bins = np.floor((time_s - time_s[0]) / interval_s).astype(np.int64)
+    picks = np.flatnonzero(np.diff(np.concatenate([[-1], bins])) != 0)
+    bias_time = time_s[picks]
+    if prior_m is None:
+        lateral_ms = float(np.mean(lateral_m[picks] ** 2))
+        prior_m = float(np.clip(np.sqrt(max(lateral_ms - track_noise_m**2, 0.0)), 0.1, 3.0))
+    bias = np.zeros((picks.size, 2))
+    covariance = np.repeat((prior_m**2 * np.eye(2))[None], picks.size, axis=0)
+    for _ in range(3):
+        shifted = points[picks] - bias
+        feet = project_onto_polyline(shifted[:, 0], shifted[:, 1], survey_x_m, survey_y_m)
+        normal = np.column_stack([-feet.tangent[:, 1], feet.tangent[:, 0]])
+        lateral_raw = feet.lateral_m + np.einsum("ij,ij->i", normal, bias)
+        bias, covariance = _smooth_bias(bias_time, normal, lateral_raw, prior_m=prior_m, correlation_s=correlation_s, noise_m=track_noise_m)
+    along = feet.tangent
+    along_std = np.sqrt(np.maximum(np.einsum("wi,wij,wj->w", along, covariance, along), 0.0))
+    return bias_time, bias, along_std, float(prior_m)
+
+
+def _survey_correction(s: np.ndarray, s_overlap: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """c(s) of ``milepost = direction s + c(s)`` from the feet on the overlap, held beyond it (step 3)."""
+    # c as a function of s, not t, so that a standstill inside the stretch
+    # cannot move it; averaged over 5 m of travel because the feet carry the
+    # smoothed track's last decimetres of along-track noise and s does not.
+    order = np.argsort(s_overlap, kind="stable")
+    s_sorted = s_overlap[order]
+    offset_sorted = offset[order]
+    unique_s, first = np.unique(s_sorted, return_index=True)
+    counts = np.diff(np.concatenate([first, [s_sorted.size]]))
+    offset_mean = np.add.reduceat(offset_sorted, first) / counts
+    c = _moving_average_in_s(unique_s, offset_mean, 5.0)
+    # Keep the milepost strictly monotonic while moving (the signal chain
+    # relies on it): c may change by at most half the distance travelled.
+    if c.size > 1:
+        step_limit = 0.5 * np.diff(unique_s)
+        c = c[0] + np.concatenate([[0.0], np.cumsum(np.clip(np.diff(c), -step_limit, step_limit))])
+    return np.interp(s, unique_s, c)
 
 
 def _moving_average_in_s(s: np.ndarray, values: np.ndarray, width_m: float) -> np.ndarray:
@@ -1255,71 +1298,19 @@ def locate(
     """
     sample_time_s = np.asarray(sample_time_s, dtype=float)
     _check_times(sample_time_s, "sample_time_s")
-    fix_time_s = np.asarray(fix_time_s, dtype=float)
     notes: list[str] = []
-    gaps = find_gaps(fix_time_s, factor=gap_factor)
-    fix_x_m = np.asarray(fix_x_m, dtype=float)
-    fix_y_m = np.asarray(fix_y_m, dtype=float)
-    # Two passes: find the certain cores of the stops on the raw fixes, then
-    # smooth with zero-velocity updates there.
-    at_rest = detect_standstill_fixes(fix_time_s, fix_x_m, fix_y_m, threshold_m_per_s=standstill_speed_m_per_s)
-    track = smooth_track(
-        fix_time_s, fix_x_m, fix_y_m, noise_m=noise_m, jerk_psd_m2_per_s5=jerk_psd_m2_per_s5,
-        latency_s=latency_s, zero_velocity=at_rest,
+    track, at_rest, gaps = _smooth_fixes(
+        np.asarray(fix_time_s, dtype=float), np.asarray(fix_x_m, dtype=float), np.asarray(fix_y_m, dtype=float), sample_time_s,
+        noise_m=noise_m, jerk_psd_m2_per_s5=jerk_psd_m2_per_s5, latency_s=latency_s,
+        standstill_speed_m_per_s=standstill_speed_m_per_s, gap_factor=gap_factor, notes=notes,
     )
-    notes.append(
-        f"GPS: {fix_time_s.size} fixes, RTS smoother (white jerk, q = {jerk_psd_m2_per_s5:g} m^2/s^5, "
-        f"noise {noise_m:g} m), fixes moved {latency_s:g} s earlier (system delay)"
+    position, speed, distance, moving, standstills = _sample_motion(
+        track, at_rest, sample_time_s, standstill_speed_m_per_s=standstill_speed_m_per_s,
+        standstill_min_duration_s=standstill_min_duration_s, notes=notes,
     )
-    if np.any(track.rejected):
-        notes.append(f"GPS: {int(np.count_nonzero(track.rejected))} fixes rejected as outliers (> 6 sigma)")
-    if gaps:
-        longest = max(g.duration_s for g in gaps)
-        notes.append(
-            f"GPS: {len(gaps)} gap(s) bridged by the smoother, {sum(g.duration_s for g in gaps):.1f} s in total, "
-            f"longest {longest:.1f} s (" + ", ".join(f"{g.start_s:.1f}-{g.end_s:.1f} s" for g in gaps[:10]) + (", ..." if len(gaps) > 10 else "") + ")"
-        )
-    lead = track.time_s[0] - sample_time_s[0]
-    trail = sample_time_s[-1] - track.time_s[-1]
-    if lead > 1.0 or trail > 1.0:
-        notes.append(
-            f"GPS: samples extend {max(lead, 0):.1f} s before the first and {max(trail, 0):.1f} s after the last fix: "
-            "extrapolated at constant velocity"
-        )
-
-    position, velocity = track.at(sample_time_s)
-    raw_speed = np.hypot(velocity[:, 0], velocity[:, 1])
-    # Standstill: |v| of the zero-velocity-updated smoother below the
-    # threshold for a while, or inside a detected core.
-    core = np.zeros(sample_time_s.size, dtype=bool)
-    if np.any(at_rest):
-        nearest_fix = np.clip(np.searchsorted(track.time_s, sample_time_s), 0, track.time_s.size - 1)
-        core = at_rest[nearest_fix]
-    stopped, standstills = find_standstills(
-        sample_time_s,
-        np.where(core, 0.0, raw_speed),
-        threshold_m_per_s=standstill_speed_m_per_s,
-        min_duration_s=standstill_min_duration_s,
-    )
-    speed = np.where(stopped, 0.0, raw_speed)
-    distance = along_track_distance(sample_time_s, speed)
-    moving = ~stopped
-    if np.any(moving):
-        notes.append(
-            f"speed: {speed[moving].min():.2f}-{speed.max():.2f} m/s ({3.6 * speed[moving].min():.1f}-{3.6 * speed.max():.1f} km/h) "
-            f"while moving, {distance[-1]:.1f} m travelled"
-        )
-    if standstills:
-        notes.append(
-            f"standstill: {len(standstills)} interval(s), {sum(st.duration_s for st in standstills):.1f} s "
-            "(speed set to 0, distance frozen): " + ", ".join(f"{st.start_s:.1f}-{st.end_s:.1f} s" for st in standstills[:10])
-        )
-
     reference_anchor = None
     try:
-        reference_anchor = anchor_reference(
-            position[:, 0], position[:, 1], distance, reference_x_m, reference_y_m, moving=moving
-        )
+        reference_anchor = anchor_reference(position[:, 0], position[:, 1], distance, reference_x_m, reference_y_m, moving=moving)
     except ValueError as error:
         notes.append(f"reference: {error}")
 
@@ -1327,69 +1318,17 @@ def locate(
     milepost = None
     direction_sign = _travel_sign(travel)
     if survey_x_m is not None:
-        survey_x_m = np.asarray(survey_x_m, dtype=float)
-        survey_y_m = np.asarray(survey_y_m, dtype=float)
-        if survey_milepost_m is None:
-            survey_milepost_m, survey_notes = survey_mileposts_from_reference(
-                survey_x_m, survey_y_m, reference_x_m, reference_y_m, reference_milepost_m
-            )
-            notes.append("survey: trolley.csv has no milepost_m; mileposts computed from the reference point along the rows")
-            notes.extend(f"survey: {n}" for n in survey_notes)
-        # Samples near a fix: inside gaps the track is the smoother's bridge.
-        nearest = np.clip(np.searchsorted(track.time_s, sample_time_s), 1, max(track.time_s.size - 1, 1))
-        to_fix = np.minimum(np.abs(sample_time_s - track.time_s[nearest - 1]), np.abs(track.time_s[np.minimum(nearest, track.time_s.size - 1)] - sample_time_s))
-        nominal = float(np.median(np.diff(track.time_s))) if track.time_s.size > 1 else 0.2
-        observed = to_fix <= max(0.5, 1.5 * nominal)
-        result = milepost_from_survey(
-            sample_time_s, position[:, 0], position[:, 1], distance, moving,
-            survey_x_m, survey_y_m, survey_milepost_m, bias_prior_m=bias_prior_m, observed=observed,
+        milepost, survey_anchor = _milepost_on_survey(
+            track, sample_time_s, position, distance, moving, np.asarray(survey_x_m, dtype=float), np.asarray(survey_y_m, dtype=float),
+            survey_milepost_m, reference_anchor, reference_x_m=reference_x_m, reference_y_m=reference_y_m,
+            reference_milepost_m=reference_milepost_m, travel=travel, travel_given=travel_given, bias_prior_m=bias_prior_m, notes=notes,
         )
-        if result is None:
-            notes.append("survey: the GPS track does not overlap the surveyed centreline; milepost from the reference point alone")
-        else:
-            milepost, survey_anchor = result
+        if survey_anchor is not None:
             direction_sign = survey_anchor.direction
-            notes.append(
-                f"milepost: tied to the surveyed centreline over {survey_anchor.overlap_length_m:.0f} m of travel "
-                f"(track {survey_anchor.lateral_rms_m:.2f} m rms from the line after removing a GPS bias of "
-                f"{np.sqrt(np.mean(np.sum(survey_anchor.bias_m**2, axis=1))):.2f} m rms; along-track bias known to "
-                f"{survey_anchor.bias_along_std_m.min():.2f}-{survey_anchor.bias_along_std_m.max():.2f} m, "
-                f"prior {survey_anchor.bias_prior_m:.2f} m); continued by integrated distance outside it"
-            )
-            wanted = _travel_sign(travel)
-            if travel_given and wanted != survey_anchor.direction:
-                notes.append(
-                    f"WARNING: run.yaml says mileposts are {travel} along the travel, the survey says "
-                    f"{'increasing' if survey_anchor.direction > 0 else 'decreasing'}; the survey is followed"
-                )
-            if reference_anchor is not None and reference_anchor.passed:
-                from_reference = milepost_from_reference(distance, reference_anchor, reference_milepost_m, "increasing" if survey_anchor.direction > 0 else "decreasing")
-                disagreement = float(np.median(milepost - from_reference))
-                notes.append(f"milepost: survey and reference point agree within {abs(disagreement):.2f} m")
-
     if milepost is None:
         if reference_anchor is None:
             raise ValueError("no milepost can be computed: the vehicle does not move and there is no survey overlap")
-        milepost = milepost_from_reference(distance, reference_anchor, reference_milepost_m, travel)
-        if not travel_given:
-            notes.append("milepost: run.yaml gives no reference.travel; mileposts assumed to grow along the travel")
-        if reference_anchor.passed:
-            notes.append(
-                f"milepost: from the reference point, passed at s = {reference_anchor.distance_at_reference_m:.1f} m "
-                f"({reference_anchor.lateral_offset_m:.2f} m from the track; fit over {reference_anchor.points_used} samples); "
-                "each milepost carries the along-track GPS bias of its moment (typically ~1 m), which no anchor removes"
-            )
-        else:
-            notes.append(
-                f"WARNING: the run does not pass the reference point; it lies {reference_anchor.extrapolated_m:.1f} m beyond "
-                f"the {'end' if reference_anchor.distance_at_reference_m > distance[-1] else 'start'} of the track, "
-                f"{reference_anchor.lateral_offset_m:.1f} m off its direction: milepost extrapolated along a straight line"
-            )
-        if reference_anchor.lateral_offset_m > 15.0:
-            notes.append(
-                f"WARNING: the reference point is {reference_anchor.lateral_offset_m:.1f} m from the GPS track: "
-                "check its coordinates and survey.crs"
-            )
+        milepost = _milepost_on_reference(distance, reference_anchor, reference_milepost_m, travel, travel_given, notes)
 
     if antenna_from_axle1_m:
         milepost = milepost + direction_sign * antenna_from_axle1_m
@@ -1417,3 +1356,134 @@ def locate(
         reference_anchor=reference_anchor,
         survey_anchor=survey_anchor,
     )
+
+
+def _smooth_fixes(fix_time_s, fix_x_m, fix_y_m, sample_time_s, *, noise_m, jerk_psd_m2_per_s5, latency_s,
+                  standstill_speed_m_per_s, gap_factor, notes: list[str]) -> tuple[SmoothedTrack, np.ndarray, list[Gap]]:
+    """The smoothed track with zero-velocity updates at the stops, the stopped fixes and the gaps (notes appended)."""
+    gaps = find_gaps(fix_time_s, factor=gap_factor)
+    # Two passes: find the certain cores of the stops on the raw fixes, then
+    # smooth with zero-velocity updates there.
+    at_rest = detect_standstill_fixes(fix_time_s, fix_x_m, fix_y_m, threshold_m_per_s=standstill_speed_m_per_s)
+    track = smooth_track(
+        fix_time_s, fix_x_m, fix_y_m, noise_m=noise_m, jerk_psd_m2_per_s5=jerk_psd_m2_per_s5,
+        latency_s=latency_s, zero_velocity=at_rest,
+    )
+    notes.append(
+        f"GPS: {fix_time_s.size} fixes, RTS smoother (white jerk, q = {jerk_psd_m2_per_s5:g} m^2/s^5, "
+        f"noise {noise_m:g} m), fixes moved {latency_s:g} s earlier (system delay)"
+    )
+    if np.any(track.rejected):
+        notes.append(f"GPS: {int(np.count_nonzero(track.rejected))} fixes rejected as outliers (> 6 sigma)")
+    if gaps:
+        longest = max(g.duration_s for g in gaps)
+        notes.append(
+            f"GPS: {len(gaps)} gap(s) bridged by the smoother, {sum(g.duration_s for g in gaps):.1f} s in total, "
+            f"longest {longest:.1f} s (" + ", ".join(f"{g.start_s:.1f}-{g.end_s:.1f} s" for g in gaps[:10]) + (", ..." if len(gaps) > 10 else "") + ")"
+        )
+    lead = track.time_s[0] - sample_time_s[0]
+    trail = sample_time_s[-1] - track.time_s[-1]
+    if lead > 1.0 or trail > 1.0:
+        notes.append(
+            f"GPS: samples extend {max(lead, 0):.1f} s before the first and {max(trail, 0):.1f} s after the last fix: "
+            "extrapolated at constant velocity"
+        )
+    return track, at_rest, gaps
+
+
+def _sample_motion(track: SmoothedTrack, at_rest: np.ndarray, sample_time_s: np.ndarray, *, standstill_speed_m_per_s: float,
+                   standstill_min_duration_s: float, notes: list[str]):
+    """Position, speed (0 at standstills), distance travelled, moving flags and standstills at the samples."""
+    position, velocity = track.at(sample_time_s)
+    raw_speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    # Standstill: |v| of the zero-velocity-updated smoother below the
+    # threshold for a while, or inside a detected core.
+    core = np.zeros(sample_time_s.size, dtype=bool)
+    if np.any(at_rest):
+        nearest_fix = np.clip(np.searchsorted(track.time_s, sample_time_s), 0, track.time_s.size - 1)
+        core = at_rest[nearest_fix]
+    stopped, standstills = find_standstills(
+        sample_time_s,
+        np.where(core, 0.0, raw_speed),
+        threshold_m_per_s=standstill_speed_m_per_s,
+        min_duration_s=standstill_min_duration_s,
+    )
+    speed = np.where(stopped, 0.0, raw_speed)
+    distance = along_track_distance(sample_time_s, speed)
+    moving = ~stopped
+    if np.any(moving):
+        notes.append(
+            f"speed: {speed[moving].min():.2f}-{speed.max():.2f} m/s ({3.6 * speed[moving].min():.1f}-{3.6 * speed.max():.1f} km/h) "
+            f"while moving, {distance[-1]:.1f} m travelled"
+        )
+    if standstills:
+        notes.append(
+            f"standstill: {len(standstills)} interval(s), {sum(st.duration_s for st in standstills):.1f} s "
+            "(speed set to 0, distance frozen): " + ", ".join(f"{st.start_s:.1f}-{st.end_s:.1f} s" for st in standstills[:10])
+        )
+    return position, speed, distance, moving, standstills
+
+
+def _milepost_on_survey(track, sample_time_s, position, distance, moving, survey_x_m, survey_y_m, survey_milepost_m, reference_anchor, *,
+                        reference_x_m, reference_y_m, reference_milepost_m, travel, travel_given, bias_prior_m, notes: list[str]):
+    """Milepost tied to the surveyed centreline, or (None, None) where the track does not overlap it (notes appended)."""
+    if survey_milepost_m is None:
+        survey_milepost_m, survey_notes = survey_mileposts_from_reference(survey_x_m, survey_y_m, reference_x_m, reference_y_m, reference_milepost_m)
+        notes.append("survey: trolley.csv has no milepost_m; mileposts computed from the reference point along the rows")
+        notes.extend(f"survey: {n}" for n in survey_notes)
+    # Samples near a fix: inside gaps the track is the smoother's bridge.
+    nearest = np.clip(np.searchsorted(track.time_s, sample_time_s), 1, max(track.time_s.size - 1, 1))
+    to_fix = np.minimum(np.abs(sample_time_s - track.time_s[nearest - 1]), np.abs(track.time_s[np.minimum(nearest, track.time_s.size - 1)] - sample_time_s))
+    nominal = float(np.median(np.diff(track.time_s))) if track.time_s.size > 1 else 0.2
+    observed = to_fix <= max(0.5, 1.5 * nominal)
+    result = milepost_from_survey(
+        sample_time_s, position[:, 0], position[:, 1], distance, moving,
+        survey_x_m, survey_y_m, survey_milepost_m, bias_prior_m=bias_prior_m, observed=observed,
+    )
+    if result is None:
+        notes.append("survey: the GPS track does not overlap the surveyed centreline; milepost from the reference point alone")
+        return None, None
+    milepost, survey_anchor = result
+    notes.append(
+        f"milepost: tied to the surveyed centreline over {survey_anchor.overlap_length_m:.0f} m of travel "
+        f"(track {survey_anchor.lateral_rms_m:.2f} m rms from the line after removing a GPS bias of "
+        f"{np.sqrt(np.mean(np.sum(survey_anchor.bias_m**2, axis=1))):.2f} m rms; along-track bias known to "
+        f"{survey_anchor.bias_along_std_m.min():.2f}-{survey_anchor.bias_along_std_m.max():.2f} m, "
+        f"prior {survey_anchor.bias_prior_m:.2f} m); continued by integrated distance outside it"
+    )
+    if travel_given and _travel_sign(travel) != survey_anchor.direction:
+        notes.append(
+            f"WARNING: run.yaml says mileposts are {travel} along the travel, the survey says "
+            f"{'increasing' if survey_anchor.direction > 0 else 'decreasing'}; the survey is followed"
+        )
+    if reference_anchor is not None and reference_anchor.passed:
+        from_reference = milepost_from_reference(distance, reference_anchor, reference_milepost_m, "increasing" if survey_anchor.direction > 0 else "decreasing")
+        disagreement = float(np.median(milepost - from_reference))
+        notes.append(f"milepost: survey and reference point agree within {abs(disagreement):.2f} m")
+    return milepost, survey_anchor
+
+
+def _milepost_on_reference(distance, reference_anchor: ReferenceAnchor, reference_milepost_m: float, travel: Travel, travel_given: bool,
+                           notes: list[str]) -> np.ndarray:
+    """Milepost from the reference point along the integrated distance (notes appended)."""
+    milepost = milepost_from_reference(distance, reference_anchor, reference_milepost_m, travel)
+    if not travel_given:
+        notes.append("milepost: run.yaml gives no reference.travel; mileposts assumed to grow along the travel")
+    if reference_anchor.passed:
+        notes.append(
+            f"milepost: from the reference point, passed at s = {reference_anchor.distance_at_reference_m:.1f} m "
+            f"({reference_anchor.lateral_offset_m:.2f} m from the track; fit over {reference_anchor.points_used} samples); "
+            "each milepost carries the along-track GPS bias of its moment (typically ~1 m), which no anchor removes"
+        )
+    else:
+        notes.append(
+            f"WARNING: the run does not pass the reference point; it lies {reference_anchor.extrapolated_m:.1f} m beyond "
+            f"the {'end' if reference_anchor.distance_at_reference_m > distance[-1] else 'start'} of the track, "
+            f"{reference_anchor.lateral_offset_m:.1f} m off its direction: milepost extrapolated along a straight line"
+        )
+    if reference_anchor.lateral_offset_m > 15.0:
+        notes.append(
+            f"WARNING: the reference point is {reference_anchor.lateral_offset_m:.1f} m from the GPS track: "
+            "check its coordinates and survey.crs"
+        )
+    return milepost

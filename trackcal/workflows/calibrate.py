@@ -81,7 +81,7 @@ class CalibrationOptions:
     bias_prior_m: float | None = None
     timing_window_m: float = 50.0
     timing_band_m: tuple[float, float] = (3.0, 25.0)
-    max_delay_standard_error_s: float = 0.03
+    max_delay_standard_error_s: float = 0.05
     antenna_from_axle1_m: float | None = None
     grid_spacing_m: float = 0.25
     progress: bool = True
