@@ -16,10 +16,12 @@ A time shift of the fixes is what makes the sign follow the direction.
 
 Two estimates, both linear least squares:
 
-- **within passes** (fixed effects): ``tau`` and every ``b_j`` free. Only
+- **within passes** (fixed effects): ``tau`` and every ``b_j`` free
+  (and, given the windows' times, a linear drift of each ``b_j``). Only
   the speed's variation inside each pass informs ``tau``: one pass at a
-  near-constant speed leaves it undetermined (a huge standard error, a
-  huge condition number of the scaled design).
+  near-constant speed, or one whose speed changes steadily while the
+  bias may drift, leaves it undetermined (a huge standard error, a huge
+  condition number of the scaled design).
 - **across passes** (random effects): the passes' biases are independent
   draws with mean 0 and standard deviation ``bias_prior_m`` (other days,
   other satellites), so passes at other speeds and, above all, in the
@@ -122,6 +124,18 @@ class DelayEstimate:
         return "\n".join(lines)
 
 
+def _drift_columns(time_s: np.ndarray, pass_index: np.ndarray, passes: int) -> np.ndarray:
+    """One column per pass with three windows or more: its windows' time about their mean, 0 elsewhere."""
+    columns = []
+    for p in range(passes):
+        rows = pass_index == p
+        if np.count_nonzero(rows) >= 3 and np.ptp(time_s[rows]) > 0:
+            column = np.zeros(time_s.size)
+            column[rows] = time_s[rows] - time_s[rows].mean()
+            columns.append(column)
+    return np.column_stack(columns) if columns else np.zeros((time_s.size, 0))
+
+
 def _seconds(value: float, error: float | None) -> str:
     if error is None or not np.isfinite(error):
         return "not determined"
@@ -138,6 +152,7 @@ def estimate_delay(
     delay_prior_s: float = 0.0,
     noise_floor_m: float = 0.05,
     max_standard_error_s: float = 0.05,
+    time_s: np.ndarray | None = None,
 ) -> DelayEstimate:
     """Estimate the system delay from windowed lags of one or more passes (see the module notes).
 
@@ -160,6 +175,15 @@ def estimate_delay(
         cannot tell).
     max_standard_error_s
         Largest standard error at which the delay counts as separable [s].
+    time_s
+        Per window: its time [s]. Given, the within-pass estimate lets each
+        pass's bias drift linearly in time (passes with three windows or
+        more): the GPS bias wanders by decimetres over the seconds of a
+        stretch, and a pass that brakes or accelerates steadily changes its
+        speed linearly in time too, so such a pass alone does not separate
+        the delay from a drifting bias (measured: on the default line,
+        braking 70 to 40 km/h over the stretch, a constant-bias model gave
+        0.129 +- 0.011 s for a true 0.085 s).
 
     Returns
     -------
@@ -184,17 +208,20 @@ def estimate_delay(
     Z = np.zeros((y.size, passes))
     Z[np.arange(y.size), j] = 1.0
 
-    # within passes: [x, Z] by least squares, noise from its residuals
-    design = np.column_stack([x, Z])
-    scale = np.linalg.norm(design, axis=0)
+    # within passes: [x, nuisance] by least squares (the nuisance being each pass's bias and, where
+    # the windows' times are given, its linear drift), noise from the residuals
+    nuisance = Z if time_s is None else np.column_stack([Z, _drift_columns(np.asarray(time_s, dtype=float), j, passes)])
+    design = np.column_stack([x, nuisance])
+    scale = np.maximum(np.linalg.norm(design, axis=0), 1e-300)
     singular = np.linalg.svd(design / scale, compute_uv=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 1e-12 * singular[0] else float("inf")
-    dof = y.size - passes - 1
+    rank = int(np.linalg.matrix_rank(nuisance))
+    dof = y.size - rank - 1
     within_delay, within_se, noise = float("nan"), float("inf"), noise_floor_m
-    centred_x = x - (Z @ (Z.T @ x)) / np.maximum(Z.sum(axis=0), 1)[j]
-    centred_y = y - (Z @ (Z.T @ y)) / np.maximum(Z.sum(axis=0), 1)[j]
+    centred_x = x - nuisance @ np.linalg.lstsq(nuisance, x, rcond=None)[0]
+    centred_y = y - nuisance @ np.linalg.lstsq(nuisance, y, rcond=None)[0]
     information = float(centred_x @ centred_x)
-    if information > 1e-9 * max(float(x @ x), 1e-300):
+    if information > 1e-6 * max(float(x @ x), 1e-300):
         within_delay = float(centred_x @ centred_y / information)
         if dof >= 2:
             residual = centred_y - within_delay * centred_x
@@ -202,6 +229,8 @@ def estimate_delay(
         within_se = noise / np.sqrt(information)
     elif dof >= 2:
         noise = max(float(np.sqrt(centred_y @ centred_y / dof)), noise_floor_m)
+    else:
+        condition = float("inf")
 
     # across passes: GLS with the biases as random effects; with three passes or more the bias
     # spread is also estimated from the passes' mean residuals, and the larger of that and the
@@ -236,12 +265,12 @@ def estimate_delay(
         assumption = "the delay is the same on every pass; each pass's bias is constant over the stretch"
     else:
         delay, se, method, separable = float(delay_prior_s), None, "prior", False
-        best = across_se if across_se is not None else min(within_se, gls_se)
+        across = "" if across_se is None else f", across passes {across_se:.3f} s"
         assumption = (
-            f"delay and bias NOT separable: {passes} pass(es), signed speed spread {float(np.std(x)):.2f} m/s, "
-            f"best standard error of the delay {best:.3f} s > {max_standard_error_s:g} s, condition number "
-            f"{condition:.3g}; the delay is taken from the prior, {delay_prior_s:g} s, and each pass's lag is "
-            f"left in its bias (with every bias 0 instead, the delay would be {bias_zero:+.4f} s)"
+            f"delay and bias NOT separable: {passes} pass(es), signed speed spread {float(np.std(x)):.2f} m/s; "
+            f"standard error of the delay within passes {within_se:.3g} s{across} (> {max_standard_error_s:g} s), "
+            f"condition number {condition:.3g}; the delay is taken from the prior, {delay_prior_s:g} s, and each "
+            f"pass's lag is left in its bias (with every bias 0 instead, the delay would be {bias_zero:+.4f} s)"
         )
     # the biases given the delay used: BLUP under the prior (shrunk towards 0 by the lag noise)
     mean_residual = (Z.T @ (y - delay * x)) / counts

@@ -77,3 +77,20 @@ def test_bad_arguments_are_one_line_errors(tmp_path, capsys, extra, message):
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and message in error[0]
     assert not out.exists()
+
+
+def test_one_run_records_its_timing_and_what_was_assumed(calibrated):
+    import yaml
+
+    parameters = load_parameters(calibrated)
+    timing = parameters.timing
+    assert timing is not None and timing.runs[0]["data_sha256"] == run_sha256(RUN)
+    assert timing.diagnostics["within_condition_number"] is None or timing.diagnostics["within_condition_number"] > 1
+    true_delay = yaml.safe_load((RUN.parent / "truth" / "summary.yaml").read_text())["timing"]["delay_s"]
+    print(f"\none pass: {timing.method}, delay {timing.delay_s:.4f} s, SE {timing.delay_standard_error_s}, true {true_delay:.4f} s; {timing.assumption}")
+    if timing.separable:
+        # the stretch brakes from 70 to 40 km/h: the speed varies within the pass
+        assert timing.method == "within_passes"
+        assert abs(timing.delay_s - true_delay) <= 2 * timing.delay_standard_error_s
+    else:
+        assert timing.method == "prior" and timing.delay_s == 0.0 and "NOT separable" in timing.assumption

@@ -90,3 +90,17 @@ def test_bad_input_is_one_error(bad):
     arguments.update(bad)
     with pytest.raises(ValueError):
         estimate_delay(arguments["lag"], arguments["speed"], arguments["direction"], arguments["pass_index"], bias_prior_m=0.5)
+
+
+def test_a_steady_change_of_speed_does_not_separate_a_drifting_bias():
+    rng = np.random.default_rng(2)
+    # the same accelerating pass, windows 2 s apart: speed grows linearly in time, like a drifting bias
+    y, v, s, j, _ = _lags(rng, 0.15, (60,), (1,), bias_m=1.0, noise_m=0.02, windows=6, ramp=0.25)
+    estimate = estimate_delay(y, v, s, j, bias_prior_m=1.0, time_s=2.0 * np.arange(6))
+    assert not estimate.separable and estimate.method == "prior"
+    assert "within passes" in estimate.assumption and "NOT separable" in estimate.assumption
+    # speed that goes down and up again (a slowing for a curve) still separates
+    speeds = 60 / 3.6 * np.array([1.0, 0.8, 0.6, 0.6, 0.8, 1.0])
+    lags = 0.4 + speeds * 0.15 + rng.normal(0, 0.02, 6)
+    estimate = estimate_delay(lags, speeds, np.ones(6), np.zeros(6, dtype=int), bias_prior_m=1.0, time_s=2.0 * np.arange(6))
+    assert estimate.separable and estimate.delay_s == pytest.approx(0.15, abs=2 * estimate.delay_standard_error_s)

@@ -53,6 +53,8 @@ class PassLags:
         Per window, the peak correlation (mean over the rails).
     speed_m_per_s
         Per window, the mean speed [m/s].
+    time_s
+        Per window, the mean time of its samples [s].
     along_track_std_m
         The positioning's along-track uncertainty on the survey tie [m] (None: not tied).
     gps_bias_rms_m
@@ -71,6 +73,7 @@ class PassLags:
     lag_m: np.ndarray
     correlation: np.ndarray
     speed_m_per_s: np.ndarray
+    time_s: np.ndarray
     along_track_std_m: float | None
     gps_bias_rms_m: float | None = None
     survey: str = "own"
@@ -105,6 +108,7 @@ class TimingCalibration:
                 "windows_m": [list(window) for window in lags.windows_m],
                 "lags_m": [float(v) for v in lags.lag_m],
                 "speed_m_per_s": [float(v) for v in lags.speed_m_per_s],
+                "time_s": [float(v) for v in lags.time_s],
                 "correlation": [float(v) for v in lags.correlation],
                 "along_track_std_m": lags.along_track_std_m,
                 "gps_bias_rms_m": lags.gps_bias_rms_m,
@@ -214,7 +218,7 @@ def measure_lags(
     count = max(1, int(np.floor((last - first) / window_m + 0.5)))
     edges = np.linspace(first, last, count + 1)
     shifts = np.arange(-round(max_shift_m / spacing_m), round(max_shift_m / spacing_m) + 1) * spacing_m
-    windows, lags, correlations, speeds, notes = [], [], [], [], []
+    windows, lags, correlations, speeds, times, notes = [], [], [], [], [], []
     positions = processing.positions
     for a, b in zip(edges[:-1], edges[1:]):
         lag, score = _window_lag(grid, signals, a, b, shifts)
@@ -226,6 +230,7 @@ def measure_lags(
         lags.append(lag)
         correlations.append(score)
         speeds.append(float(np.mean(positions.speed_m_per_s[moving])))
+        times.append(float(np.mean(positions.time_s[moving])))
     return PassLags(
         run_name=run.metadata.name,
         run_path=None if run.path is None else str(run.path),
@@ -235,6 +240,7 @@ def measure_lags(
         lag_m=np.array(lags),
         correlation=np.array(correlations),
         speed_m_per_s=np.array(speeds),
+        time_s=np.array(times),
         along_track_std_m=positions.along_track_std_m,
         gps_bias_rms_m=positions.gps_bias_rms_m,
         notes=notes,
@@ -353,6 +359,7 @@ def calibrate_timing(
         bias_prior_m=bias_prior,
         delay_prior_s=options.delay_prior_s,
         max_standard_error_s=options.max_delay_standard_error_s,
+        time_s=np.concatenate([p.time_s for p in passes]),
     )
     say(estimate.summary())
     settings = {
