@@ -189,6 +189,63 @@ def estimate_delay(
     -------
     DelayEstimate
     """
+    y, v, s, j, passes = _checked(lag_m, speed_m_per_s, direction, pass_index, bias_prior_m)
+    x = s * v
+    Z = np.zeros((y.size, passes))
+    Z[np.arange(y.size), j] = 1.0
+    counts = Z.sum(axis=0)
+    drift = None if time_s is None else _drift_columns(np.asarray(time_s, dtype=float), j, passes)
+    within = _within_passes(x, y, Z if drift is None else np.column_stack([Z, drift]), noise_floor_m)
+    across_delay, across_se, bias_used = _across_passes(x, y, Z, within.noise_m, float(bias_prior_m))
+    bias_zero = float(np.sum(x * y) / np.sum(x * x))
+    if passes >= 2 and across_se <= max_standard_error_s:
+        delay, se, method, separable = across_delay, across_se, "random_effects", True
+        assumption = (
+            f"the {passes} passes' GPS biases are independent, mean 0, {bias_used:.2f} m rms "
+            f"(prior {bias_prior_m:.2f} m{', raised to what the passes show' if bias_used > bias_prior_m else ''}); "
+            "the delay is the same on every pass"
+        )
+    elif within.standard_error_s <= max_standard_error_s:
+        delay, se, method, separable = within.delay_s, within.standard_error_s, "within_passes", True
+        assumption = "the delay is the same on every pass; each pass's bias is " + (
+            "constant over the stretch" if drift is None or drift.shape[1] == 0 else "constant or drifting linearly in time over the stretch"
+        )
+    else:
+        delay, se, method, separable = float(delay_prior_s), None, "prior", False
+        across = "" if passes < 2 else f", across passes {across_se:.3f} s"
+        assumption = (
+            f"delay and bias NOT separable: {passes} pass(es), signed speed spread {float(np.std(x)):.2f} m/s; "
+            f"standard error of the delay within passes {within.standard_error_s:.3g} s{across} (> {max_standard_error_s:g} s), "
+            f"condition number {within.condition_number:.3g}; the delay is taken from the prior, {delay_prior_s:g} s, and each "
+            f"pass's lag is left in its bias (with every bias 0 instead, the delay would be {bias_zero:+.4f} s)"
+        )
+    # the biases given the delay used: BLUP under the prior (shrunk towards 0 by the lag noise)
+    mean_residual = (Z.T @ (y - delay * x)) / counts
+    shrink = bias_used**2 / (bias_used**2 + within.noise_m**2 / counts)
+    bias = shrink * mean_residual if method != "prior" else mean_residual
+    fitted = delay * x + Z @ bias
+    return DelayEstimate(
+        delay_s=float(delay),
+        delay_standard_error_s=None if se is None else float(se),
+        separable=separable,
+        method=method,
+        assumption=assumption,
+        bias_m=tuple(float(b) for b in bias),
+        within_delay_s=within.delay_s,
+        within_standard_error_s=float(within.standard_error_s),
+        within_condition_number=within.condition_number,
+        across_delay_s=across_delay if passes >= 2 else None,
+        across_standard_error_s=across_se if passes >= 2 else None,
+        bias_zero_delay_s=bias_zero,
+        noise_m=float(within.noise_m),
+        bias_prior_m=float(bias_used),
+        signed_speed_spread_m_per_s=float(np.std(x)),
+        speed_range_m_per_s=tuple((float(v[j == p].min()), float(v[j == p].max())) for p in range(passes)),
+        residual_rms_m=float(np.sqrt(np.mean((y - fitted) ** 2))),
+    )
+
+
+def _checked(lag_m, speed_m_per_s, direction, pass_index, bias_prior_m):
     y = np.asarray(lag_m, dtype=float)
     v = np.asarray(speed_m_per_s, dtype=float)
     s = np.asarray(direction, dtype=float)
@@ -204,96 +261,54 @@ def estimate_delay(
         raise ValueError("pass_index must number the passes 0 .. J-1, each with at least one window")
     if not bias_prior_m > 0:
         raise ValueError("bias_prior_m must be > 0")
-    x = s * v
-    Z = np.zeros((y.size, passes))
-    Z[np.arange(y.size), j] = 1.0
+    return y, v, s, j, passes
 
-    # within passes: [x, nuisance] by least squares (the nuisance being each pass's bias and, where
-    # the windows' times are given, its linear drift), noise from the residuals
-    nuisance = Z if time_s is None else np.column_stack([Z, _drift_columns(np.asarray(time_s, dtype=float), j, passes)])
+
+@dataclass(frozen=True)
+class _Within:
+    delay_s: float
+    standard_error_s: float
+    noise_m: float
+    condition_number: float
+
+
+def _within_passes(x: np.ndarray, y: np.ndarray, nuisance: np.ndarray, noise_floor_m: float) -> _Within:
+    """``y = x tau + nuisance c`` by least squares: tau, its standard error, the lag noise, the condition number."""
     design = np.column_stack([x, nuisance])
     scale = np.maximum(np.linalg.norm(design, axis=0), 1e-300)
     singular = np.linalg.svd(design / scale, compute_uv=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 1e-12 * singular[0] else float("inf")
-    rank = int(np.linalg.matrix_rank(nuisance))
-    dof = y.size - rank - 1
-    within_delay, within_se, noise = float("nan"), float("inf"), noise_floor_m
+    dof = y.size - int(np.linalg.matrix_rank(nuisance)) - 1
     centred_x = x - nuisance @ np.linalg.lstsq(nuisance, x, rcond=None)[0]
     centred_y = y - nuisance @ np.linalg.lstsq(nuisance, y, rcond=None)[0]
     information = float(centred_x @ centred_x)
     if information > 1e-6 * max(float(x @ x), 1e-300):
-        within_delay = float(centred_x @ centred_y / information)
-        if dof >= 2:
-            residual = centred_y - within_delay * centred_x
-            noise = max(float(np.sqrt(residual @ residual / dof)), noise_floor_m)
-        within_se = noise / np.sqrt(information)
-    elif dof >= 2:
-        noise = max(float(np.sqrt(centred_y @ centred_y / dof)), noise_floor_m)
-    else:
-        condition = float("inf")
+        delay = float(centred_x @ centred_y / information)
+        residual = centred_y - delay * centred_x
+        noise = max(float(np.sqrt(residual @ residual / dof)), noise_floor_m) if dof >= 2 else noise_floor_m
+        return _Within(delay, noise / np.sqrt(information), noise, condition)
+    noise = max(float(np.sqrt(centred_y @ centred_y / dof)), noise_floor_m) if dof >= 2 else noise_floor_m
+    return _Within(float("nan"), float("inf"), noise, float("inf"))
 
-    # across passes: GLS with the biases as random effects; with three passes or more the bias
-    # spread is also estimated from the passes' mean residuals, and the larger of that and the
-    # prior is used (a prior that is too confident would understate the delay's standard error)
-    across_delay, across_se = None, None
+
+def _across_passes(x: np.ndarray, y: np.ndarray, Z: np.ndarray, noise_m: float, bias_prior_m: float) -> tuple[float, float, float]:
+    """GLS with the passes' biases as random effects: tau, its standard error, the bias spread used.
+
+    With three passes or more the bias spread is also estimated from the
+    passes' mean residuals, and the larger of that and the prior is used (a
+    prior that is too confident would understate the delay's standard error).
+    """
+    passes = Z.shape[1]
     counts = Z.sum(axis=0)
-    bias_used = float(bias_prior_m)
+    bias_used = bias_prior_m
     for _ in range(3):
-        V = noise**2 * np.eye(y.size) + bias_used**2 * (Z @ Z.T)
+        V = noise_m**2 * np.eye(y.size) + bias_used**2 * (Z @ Z.T)
         Vinv_x = np.linalg.solve(V, x)
-        gls_information = float(x @ Vinv_x)
-        gls_delay = float(Vinv_x @ y / gls_information)
+        information = float(x @ Vinv_x)
+        delay = float(Vinv_x @ y / information)
         if passes < 3:
             break
-        means = (Z.T @ (y - gls_delay * x)) / counts
-        moment = float(np.sum(means**2) / (passes - 1) - np.mean(noise**2 / counts))
-        bias_used = max(float(bias_prior_m), np.sqrt(max(moment, 0.0)))
-    gls_se = float(1.0 / np.sqrt(gls_information))
-    if passes >= 2:
-        across_delay, across_se = gls_delay, gls_se
-
-    bias_zero = float(np.sum(x * y) / np.sum(x * x))
-    if passes >= 2 and across_se <= max_standard_error_s:
-        delay, se, method, separable = across_delay, across_se, "random_effects", True
-        assumption = (
-            f"the {passes} passes' GPS biases are independent, mean 0, {bias_used:.2f} m rms "
-            f"(prior {bias_prior_m:.2f} m{', raised to what the passes show' if bias_used > bias_prior_m else ''}); "
-            "the delay is the same on every pass"
-        )
-    elif within_se <= max_standard_error_s:
-        delay, se, method, separable = within_delay, within_se, "within_passes", True
-        assumption = "the delay is the same on every pass; each pass's bias is constant over the stretch"
-    else:
-        delay, se, method, separable = float(delay_prior_s), None, "prior", False
-        across = "" if across_se is None else f", across passes {across_se:.3f} s"
-        assumption = (
-            f"delay and bias NOT separable: {passes} pass(es), signed speed spread {float(np.std(x)):.2f} m/s; "
-            f"standard error of the delay within passes {within_se:.3g} s{across} (> {max_standard_error_s:g} s), "
-            f"condition number {condition:.3g}; the delay is taken from the prior, {delay_prior_s:g} s, and each "
-            f"pass's lag is left in its bias (with every bias 0 instead, the delay would be {bias_zero:+.4f} s)"
-        )
-    # the biases given the delay used: BLUP under the prior (shrunk towards 0 by the lag noise)
-    mean_residual = (Z.T @ (y - delay * x)) / counts
-    shrink = bias_used**2 / (bias_used**2 + noise**2 / counts)
-    bias = shrink * mean_residual if method != "prior" else mean_residual
-    fitted = delay * x + Z @ bias
-    ranges = tuple((float(v[j == p].min()), float(v[j == p].max())) for p in range(passes))
-    return DelayEstimate(
-        delay_s=float(delay),
-        delay_standard_error_s=None if se is None else float(se),
-        separable=separable,
-        method=method,
-        assumption=assumption,
-        bias_m=tuple(float(b) for b in bias),
-        within_delay_s=within_delay,
-        within_standard_error_s=float(within_se),
-        within_condition_number=condition,
-        across_delay_s=across_delay,
-        across_standard_error_s=across_se,
-        bias_zero_delay_s=bias_zero,
-        noise_m=float(noise),
-        bias_prior_m=float(bias_used),
-        signed_speed_spread_m_per_s=float(np.std(x)),
-        speed_range_m_per_s=ranges,
-        residual_rms_m=float(np.sqrt(np.mean((y - fitted) ** 2))),
-    )
+        means = (Z.T @ (y - delay * x)) / counts
+        moment = float(np.sum(means**2) / (passes - 1) - np.mean(noise_m**2 / counts))
+        bias_used = max(bias_prior_m, float(np.sqrt(max(moment, 0.0))))
+    return delay, float(1.0 / np.sqrt(information)), bias_used

@@ -206,20 +206,14 @@ def measure_lags(
     signals = {}
     for rail in ("left", "right"):
         z = processing.z_mm.get(rail)
-        if z is None:
-            continue
-        signals[rail] = (_bandpassed(grid, z, grid_spacing_m, band, bandpass), _bandpassed(grid, trolley[rail], grid_spacing_m, band, bandpass))
+        if z is not None:
+            signals[rail] = (_bandpassed(grid, z, grid_spacing_m, band, bandpass), _bandpassed(grid, trolley[rail], grid_spacing_m, band, bandpass))
     if not signals:
         raise ConfigError(f"{run.metadata.name}: no rail gave a profile to compare with the trolley")
-    surveyed = np.isfinite(trolley["left"]) | np.isfinite(trolley["right"])
-    first, last = max(stretch_m[0], grid[surveyed].min() + 5.0), min(stretch_m[1], grid[surveyed].max() - 5.0)
-    if last - first < 2 * max_shift_m:
-        raise ConfigError(f"{run.metadata.name}: the survey covers too little of the stretch ({last - first:.1f} m) to measure a lag")
-    count = max(1, int(np.floor((last - first) / window_m + 0.5)))
-    edges = np.linspace(first, last, count + 1)
+    edges = _window_edges(grid, trolley, stretch_m, window_m, max_shift_m, run.metadata.name)
     shifts = np.arange(-round(max_shift_m / spacing_m), round(max_shift_m / spacing_m) + 1) * spacing_m
-    windows, lags, correlations, speeds, times, notes = [], [], [], [], [], []
     positions = processing.positions
+    windows, lags, correlations, speeds, times, notes = [], [], [], [], [], []
     for a, b in zip(edges[:-1], edges[1:]):
         lag, score = _window_lag(grid, signals, a, b, shifts)
         moving = positions.moving & (positions.milepost_m >= a) & (positions.milepost_m <= b)
@@ -245,6 +239,18 @@ def measure_lags(
         gps_bias_rms_m=positions.gps_bias_rms_m,
         notes=notes,
     )
+
+
+def _window_edges(grid, trolley, stretch_m, window_m: float, max_shift_m: float, name: str) -> np.ndarray:
+    """Equal windows of about ``window_m`` over the stretch, 5 m inside the survey's ends."""
+    surveyed = np.isfinite(trolley["left"]) | np.isfinite(trolley["right"])
+    if not np.any(surveyed):
+        raise ConfigError(f"{name}: the trolley survey does not meet the run's profile")
+    first, last = max(stretch_m[0], grid[surveyed].min() + 5.0), min(stretch_m[1], grid[surveyed].max() - 5.0)
+    if last - first < 2 * max_shift_m:
+        raise ConfigError(f"{name}: the survey covers too little of the stretch ({last - first:.1f} m) to measure a lag")
+    count = max(1, int(np.floor((last - first) / window_m + 0.5)))
+    return np.linspace(first, last, count + 1)
 
 
 def _bandpassed(grid: np.ndarray, values: np.ndarray, spacing_m: float, band, bandpass) -> np.ndarray:
