@@ -44,7 +44,7 @@ from trackcal.model.ops import casadi_ops  # noqa: E402
 
 STRETCH = (300.0, 456.5)
 VALIDATION = [(600.0, 756.5), (850.0, 1006.5), (1100.0, 1256.5)]
-RAILS = ("right", "left")
+RAILS = ("right", "left")  # right first: the order of the printed figures
 
 
 def speed_profile(s):
@@ -251,7 +251,7 @@ def bench_variants(quick: bool) -> None:
 def bench_shipped_line() -> None:
     from trackcal.workflows.calibrate import build_problems
     from trackcal.io.shipped import LINES_DIR
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     folder = LINES_DIR / "alicante-l1" / "run"
     if not (folder / "trolley.csv").exists():

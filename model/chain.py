@@ -95,7 +95,6 @@ References
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Iterable, Literal, Mapping, Protocol, Sequence
 
@@ -103,7 +102,7 @@ import numpy as np
 import scipy.fft
 
 from trackcal.model.integration import integrate_acceleration
-from trackcal.model.names import reject_unknown
+from trackcal.model.names import did_you_mean, reject_unknown
 from trackcal.model.parameters import FilterParameters, VehicleParameters
 from trackcal.model.spectral import correct_spectrum, rfft_wavenumbers
 from trackcal.model.vehicle import h1
@@ -117,6 +116,7 @@ __all__ = [
     "SpectralWindow",
     "ProfileResult",
     "moving_segments",
+    "axle_offset_along_travel_m",
     "axle_box_displacement",
     "crop",
     "spectral_windows",
@@ -216,9 +216,7 @@ class ChainOptions:
 
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
-        close = difflib.get_close_matches(str(value), choices, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise ValueError(f"{name} must be one of {', '.join(choices)}, got {value!r}{hint}")
+        raise ValueError(f"{name} must be one of {', '.join(choices)}, got {value!r}{did_you_mean(value, choices)}")
 
 
 class ChannelLike(Protocol):
@@ -595,6 +593,15 @@ def _axle_milepost(milepost_m: np.ndarray, segment: MovingSegment, offset_along_
     return milepost_m + segment.direction * offset_along_travel_m
 
 
+def axle_offset_along_travel_m(axle: int, wheelbase_m: float) -> float:
+    """Where axle ``axle`` (1 = leading) sits relative to the leading axle along the direction of travel [m].
+
+    0 for axle 1, ``-wheelbase_m`` for axle 2: the trailing axle passes each
+    point ``wheelbase_m`` later in distance.
+    """
+    return -(int(axle) - 1) * float(wheelbase_m)
+
+
 def axle_box_displacement(
     time_s: np.ndarray,
     acceleration_m_per_s2: np.ndarray,
@@ -621,8 +628,7 @@ def axle_box_displacement(
         Chain options.
     offset_along_travel_m
         Where this axle sits relative to the leading axle, along the
-        direction of travel [m]: 0 for axle 1, ``-wheelbase_m`` for axle 2
-        (it passes each point ``wheelbase_m`` later in distance).
+        direction of travel [m] (:func:`axle_offset_along_travel_m`).
 
     Returns
     -------
@@ -988,15 +994,13 @@ def rail_profiles(
     rails = sorted({s.rail for s in spec_list})
     for rail in rails:
         if rail not in filters:
-            close = difflib.get_close_matches(rail, list(filters), n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f"; filters are given for: {', '.join(filters) or 'none'}"
+            hint = did_you_mean(rail, filters) or f"; filters are given for: {', '.join(filters) or 'none'}"
             raise ValueError(f"no filter parameters for rail {rail!r}{hint}")
     notes: list[str] = []
     for name in channels:
         if name not in {s.name for s in spec_list}:
             notes.append(f"channel {name} is not in the channel list and was ignored")
 
-    wheelbase = float(vehicle.wheelbase_m)
     per_channel_grid: dict[str, GriddedDisplacement] = {}
     per_channel_profile: dict[str, tuple[int, np.ndarray]] = {}
     gridded_x1: dict[str, GriddedDisplacement] = {}
@@ -1010,7 +1014,7 @@ def rail_profiles(
         if not np.any(np.isfinite(data)):
             notes.append(f"channel {spec.name} ({spec.rail} rail, axle {spec.axle}) has no finite sample: treated as missing")
             continue
-        offset = -(spec.axle - 1) * wheelbase
+        offset = axle_offset_along_travel_m(spec.axle, vehicle.wheelbase_m)
         if options.mode == "spatial":
             gridded = axle_box_displacement(time_s, data, milepost_m, speed, options, offset_along_travel_m=offset)
             profile = correct_displacement(gridded, filters[spec.rail], vehicle, options) if gridded.milepost_m.size else gridded.displacement_m

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from trackcal.io.paramfile import CalibratedParameters, RailParameters, SystemTiming, load_parameters, save_parameters
-from trackcal.io.run_folder import read_run
+from trackcal.io.run_reader import read_run
 from trackcal.simulate import default_line_config, parse_config, simulate_campaign, system_delay
 from trackcal.workflows.calibrate import CalibrationOptions
 from trackcal.workflows.process import ProcessingOptions, process_run

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trackcal.model.rails import RAILS
+
 __all__ = ["register", "run"]
 
 
@@ -38,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from trackcal.model.chain import ChainOptions
     from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     run_data = read_run(args.run)
     parameters = resolve_parameters(run_data, args.params)
@@ -51,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     )
     result = process_run(run_data, parameters, options)
     paths = write_outputs(result, run_data, args.out)
-    counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in ("left", "right")}
+    counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in RAILS}
     print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
     print(f"milepost {result.milepost_m[0]:.1f} to {result.milepost_m[-1]:.1f} m, "
           f"NRV defects: left {counts['left']}, right {counts['right']}")

@@ -148,8 +148,7 @@ def build_problems(
     import numpy as np
 
     from trackcal.calib.problem import CalibrationProblem
-    from trackcal.model.chain import ChainOptions, axle_box_displacement
-    from trackcal.model.positioning import survey_mileposts_from_reference
+    from trackcal.model.chain import ChainOptions, axle_box_displacement, axle_offset_along_travel_m
     from trackcal.errors import ConfigError, InputError
     from trackcal.positioning.samples import locate_samples
 
@@ -158,11 +157,8 @@ def build_problems(
     positions = locate_samples(run_data, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m)
     notes = list(positions.notes)
     trolley = run_data.trolley
-    survey_milepost = trolley.milepost_m
-    if survey_milepost is None:
-        reference = run_data.metadata.reference
-        survey_milepost, survey_notes = survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
-        notes += survey_notes
+    survey_milepost, survey_notes = run_data.survey_mileposts
+    notes += survey_notes
     options = ChainOptions(grid_spacing_m=grid_spacing_m)
     vehicle = run_data.metadata.vehicle
     problems = {}
@@ -175,7 +171,7 @@ def build_problems(
         gridded = [
             axle_box_displacement(
                 run_data.accel.time_s, run_data.accel.channels[c.name], positions.milepost_m, positions.speed_m_per_s, options,
-                offset_along_travel_m=-(c.axle - 1) * float(vehicle.wheelbase_m),
+                offset_along_travel_m=axle_offset_along_travel_m(c.axle, vehicle.wheelbase_m),
             )
             for c in channels
             if c.name in run_data.accel.channels
@@ -219,7 +215,7 @@ def calibrate_runs(
     Parameters
     ----------
     runs
-        Runs read with :func:`trackcal.io.run_folder.read_run`: several passes
+        Runs read with :func:`trackcal.io.run_reader.read_run`: several passes
         over the surveyed stretch (other speeds, both directions). The first
         needs trolley.csv; a later one without it is compared with the first
         one's survey.
@@ -386,11 +382,10 @@ def _validation_misfits(problem, rail: str, rail_result, windows, say) -> dict[s
 
 
 def _parameter_set(run_data, result, problems, rail_extra, options: CalibrationOptions):
-    from trackcal.io.atomic import run_sha256
     from trackcal.io.paramfile import from_calibration
 
     return from_calibration(
-        result, problems, run=str(run_data.path), data_sha256=run_sha256(run_data.path),
+        result, problems, run=str(run_data.path), data_sha256=run_data.sha256,
         extra={"command": options.command or "trackcal.workflows.calibrate.calibrate_runs", "run_name": run_data.metadata.name},
         rail_extra=rail_extra,
     )

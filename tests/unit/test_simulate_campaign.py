@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from trackcal.io.run_folder import read_run
+from trackcal.io.run_reader import read_run
 from trackcal.simulate import campaign_configs, load_config, parse_config, simulate, simulate_campaign, write_simulation
 
 LINE = {
