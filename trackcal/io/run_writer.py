@@ -10,6 +10,7 @@ to 1e-6 m, accelerations many orders below any sensor's resolution.
 
 from __future__ import annotations
 
+import datetime
 import json
 import math
 import os
@@ -38,7 +39,7 @@ from trackcal.io.run import (
 from trackcal.io.csv_table import as_1d, column_name_problem, csv_text
 from trackcal.model.parameters import VEHICLE_FIELDS
 
-__all__ = ["RunExistsError", "write_run"]
+__all__ = ["RunExistsError", "write_run", "format_utc"]
 
 
 class RunExistsError(TrackcalError, FileExistsError):
@@ -136,14 +137,23 @@ def _run_files(run: Run) -> dict[str, str]:
     return files
 
 
+def format_utc(moment: datetime.datetime) -> str:
+    """``2026-03-14T07:12:00Z``: how run.yaml writes ``started_utc`` (fractions of a second kept)."""
+    return moment.astimezone(datetime.timezone.utc).replace(tzinfo=None).isoformat() + "Z"
+
+
 def _run_yaml_text(metadata: RunMetadata) -> str:
     spec = metadata.accelerometers
     lines = [f"format: {FORMAT_VERSION}", f"name: {_yaml_text(metadata.name)}"]
+    if metadata.started_utc is not None:
+        lines.append(f"started_utc: {format_utc(metadata.started_utc)}")
     vehicle = metadata.vehicle.as_dict()
     given = [name for name in VEHICLE_FIELDS if name not in metadata.vehicle_defaulted]
-    if given:
+    if given or metadata.antenna_from_axle1_m is not None:
         lines.append("vehicle:")
         lines += [f"  {name}: {_yaml_number(vehicle[name])}" for name in given]
+        if metadata.antenna_from_axle1_m is not None:
+            lines.append(f"  antenna_from_axle1_m: {_yaml_number(metadata.antenna_from_axle1_m)}")
     lines += [
         "accelerometers:",
         f"  sample_rate_hz: {_yaml_number(spec.sample_rate_hz)}",
