@@ -3,7 +3,8 @@
 :func:`demo_line_map` builds ``DIR/line-map.sqlite`` from the demo's run (its
 survey cut to the calibration stretch, so that the map is anchored only
 there, as in service) and from more runs of the same line simulated on the
-fly (other days: other GPS errors, other speeds), each processed with the
+fly (other days: other GPS errors, speeds and directions, a campaign of
+:mod:`trackcal.simulate.campaign` on the shipped run's track), each processed with the
 demo's calibrated parameter set; it returns the figures of the registration
 for the report and the agreement of the fused map with the trolley on the
 validation window.
@@ -11,7 +12,6 @@ validation window.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import os
 import tempfile
@@ -21,53 +21,50 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["DemoRun", "DEMO_RUNS", "demo_line_map", "simulate_line_run"]
+__all__ = ["DemoRun", "DEMO_RUNS", "demo_line_map", "line_runs"]
 
 
 @dataclass(frozen=True)
 class DemoRun:
-    """One more run of the default line: GPS seed, factor on the line's target speeds (clipped to 30-80 km/h), start time."""
+    """One more run of the default line: its own random seed (GPS errors, noise), speed, direction and start time."""
 
-    gps_seed: int
-    speed_factor: float
+    seed: int
+    speed_kmh: float
+    travel: str
     started_utc: str
 
 
 DEMO_RUNS = (
-    DemoRun(101, 0.80, "2026-03-02T07:40:00Z"),
-    DemoRun(102, 1.10, "2026-06-15T16:05:00Z"),
-    DemoRun(103, 0.90, "2026-09-21T11:20:00Z"),
+    DemoRun(101, 45.0, "decreasing", "2026-03-02T07:40:00Z"),
+    DemoRun(102, 65.0, "increasing", "2026-06-15T16:05:00Z"),
+    DemoRun(103, 70.0, "decreasing", "2026-09-21T11:20:00Z"),
 )
 
 
-def simulate_line_run(config_path: str | Path, gps_seed: int, speed_factor: float, *, name: str, trolley: bool = False):
-    """A run of the line of ``config_path`` on another day: the same track, its own GPS errors and speeds.
+def line_runs(config_path: str | Path, runs: tuple[DemoRun, ...], *, name: str):
+    """Configs of more runs of the line of ``config_path`` (:func:`trackcal.simulate.campaign_configs`), on its track.
 
-    The track, sensor and vehicle streams of the config's seed are kept (the
-    same line); the GPS errors come from ``gps_seed``.
+    The track is the shipped run's: where ``truth/summary.yaml`` lies beside
+    the config, its track grid is kept (``track.extent_m``), so that the
+    random profile of every run is the shipped one.
     """
     import yaml
 
-    from trackcal.simulate import simulate
-    from trackcal.simulate.config import parse_config
-    from trackcal.simulate.gps import simulate_gps
-    from trackcal.simulate.runner import _height_function
+    from trackcal.simulate import campaign_configs, parse_config
 
-    with open(config_path, encoding="utf-8") as handle:
-        document = yaml.safe_load(handle)
-    document = copy.deepcopy(document)
-    document["name"] = name
-    for target in document["speed"]["targets"]:
-        target["speed_kmh"] = float(np.clip(target["speed_kmh"] * speed_factor, 30.0, 80.0))
-    config = parse_config(document)
-    simulation = simulate(config)
-    gps, gps_truth = simulate_gps(config.gps, simulation.motion, simulation.alignment, config.line.crs, _height_function(config),
-                                  np.random.default_rng(gps_seed))
-    simulation.run.gps = gps
-    simulation.gps_truth = gps_truth
-    if not trolley:
-        simulation.run.trolley = None
-    return simulation
+    config_path = Path(config_path)
+    document = yaml.safe_load(config_path.read_text(encoding="utf-8"))
+    summary = config_path.parent / "truth" / "summary.yaml"
+    if summary.is_file() and not (document.get("track") or {}).get("extent_m"):
+        grid = yaml.safe_load(summary.read_text(encoding="utf-8"))["track"]
+        # a hair inside the shipped grid's ends, which the track rounds outwards to whole grid steps again
+        step = float(grid["grid_step_m"])
+        document["track"] = dict(document.get("track") or {}, extent_m=[grid["grid_first_m"] + 0.2 * step, grid["grid_last_m"] - 0.2 * step])
+    document["campaign"] = {"runs": [
+        {"name": f"{name}-{number}", "seed": spec.seed, "speed_kmh": spec.speed_kmh, "travel": spec.travel, "started_utc": spec.started_utc}
+        for number, spec in enumerate(runs, start=1)
+    ]}
+    return campaign_configs(parse_config(document))
 
 
 def _cut_survey(run, stretch_m: tuple[float, float], margin_m: float = 1.0):
@@ -100,7 +97,7 @@ def demo_line_map(
     from trackcal.model.bands import EN13848_BANDS
     from trackcal.positioning.registration import REGISTRATION_BAND, bandpass_finite
     from trackcal.report.linemap_figures import gps_placed_profile, linemap_section
-    from trackcal.simulate import default_line_config
+    from trackcal.simulate import default_line_config, simulate
     from trackcal.workflows.process import process_run
 
     out_dir = Path(out_dir)
@@ -112,8 +109,8 @@ def demo_line_map(
     config_path = config_path or default_line_config()
     try:
         added = add_run(temporary, processed, _cut_survey(run, stretch_m), parameter_file=parameter_file, started_utc="2026-01-12T09:00:00Z")
-        for number, spec in enumerate(runs, start=1):
-            simulation = simulate_line_run(config_path, spec.gps_seed, spec.speed_factor, name=f"{run.metadata.name}-day{number}")
+        for spec, config in zip(runs, line_runs(config_path, runs, name=f"{run.metadata.name}-day")):
+            simulation = simulate(config)
             result = process_run(simulation.run, parameters, options)
             added = add_run(temporary, result, simulation.run, parameter_file=parameter_file, started_utc=spec.started_utc)
         os.replace(temporary, final)
@@ -141,7 +138,7 @@ def demo_line_map(
         }
     text = (
         f"The calibration run (its survey cut to the calibration stretch {stretch_m[0]:.1f}-{stretch_m[1]:.1f} m, which anchors the map) "
-        f"and {len(runs)} more runs of the line on other days (other GPS errors and speeds, simulated on the fly), each processed with "
+        f"and {len(runs)} more runs of the line on other days (other GPS errors, speeds and directions, simulated on the fly), each processed with "
         "the calibrated sensor set and registered to the map by its own profile. On the validation window, against the full trolley "
         "survey of the demo run: fused map r in D1 " + ", ".join(f"{rail} {agreement[rail]['fused_r_D1']:.3f}" for rail in agreement)
         + "; in D1+D2 " + ", ".join(f"{rail} {agreement[rail]['fused_r_D1+D2']:.3f}" for rail in agreement) + "."
