@@ -2,28 +2,33 @@
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/bench_positions.py [--runs N] [--keep DIR]
+    .venv/bin/python benchmarks/bench_positions.py [--runs N] [--seed S] [--keep DIR]
 
-Against the simulator's truth, on a 1500 m window (38100-39600 m) that does
-not overlap the surveyed stretch: calibrate once (sensor model) on one run
-whose trolley survey covers only 156.5 m (37800-37956.5 m); add that run to a
-new map; process N other runs of the same line and vehicle (other GPS
-biases, 40-70 km/h, no survey) with that parameter file into the map. Per
-run it prints, registered and on GPS positions only, side by side: r and
-RMSE in D1+D2 and r in D1 for both rails, the run's position error, the NRV
-defect location error, the registration time; then the relative position
-error between the runs (rms), and the absolute position error of the fused
-map (from the runs' mean position error, and independently from the lag of
-the fused profile against the truth), against the targets of issue 9.
+Against the simulator's truth (a campaign of runs of the default line,
+:mod:`trackcal.simulate.campaign`: one track, each run its own GPS errors,
+speed and direction), on a 1500 m window (38100-39600 m) that does not
+overlap the surveyed stretch:
 
-GPS of every run: 1.2 m white noise, a 0.9 m Gauss-Markov bias over 100 s,
-0.1 s latency (the issue's figures); each run has its own GPS seed.
+1. calibrate once: the chain on one run whose trolley survey covers only
+   the 156.5 m stretch 37800-37956.5 m (50 km/h), the system delay on it
+   and three more passes over the stretch (35-75 km/h, both directions;
+   they borrow its survey), ``trackcal.workflows.calibrate.calibrate_runs``;
+2. add the surveyed run to a new map, then process N other runs (40-70
+   km/h, both directions, no survey; default 6) with that parameter file
+   into the map;
+3. per run, registered and on GPS positions only, side by side: r and RMSE
+   in D1+D2 and r in D1 for both rails, where the profile sits against the
+   truth (lag per 100 m window), the NRV defect location error, the
+   registration time; then the relative position error between the runs,
+   the absolute error of the fused map, against the targets of issue 9.
+
+GPS of every run: 1.2 m white noise, a 0.9 m Gauss-Markov bias over 100 s
+per axis, 0.1 s latency (the issue's figures).
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import sys
 import tempfile
 import time
@@ -41,53 +46,37 @@ WINDOW_M = (38100.0, 39600.0)
 D1D2 = WavelengthBand("D1+D2", 3.0, 70.0)
 SPACING_M = 0.25
 GPS = {"noise_m": 1.2, "bias_m": 0.9, "bias_time_constant_s": 100.0, "latency_s": 0.1}
-# (GPS seed, speed factor on the default line's targets, direction) of the runs after the calibration run
-RUNS = [
-    (11, 0.80, "increasing"),
-    (12, 1.00, "decreasing"),
-    (13, 0.90, "increasing"),
-    (14, 1.05, "decreasing"),
-    (15, 0.85, "increasing"),
-    (16, 0.95, "decreasing"),
-    (17, 1.00, "increasing"),
-    (18, 0.82, "decreasing"),
+# calibration passes over the stretch: name, speed [km/h], travel; only the first carries its survey, the others borrow it
+CALIBRATION_PASSES = [
+    ("cal-50-up", 50.0, "increasing"),
+    ("cal-35-down", 35.0, "decreasing"),
+    ("cal-65-up", 65.0, "increasing"),
+    ("cal-75-down", 75.0, "decreasing"),
 ]
+# the other runs: speed [km/h], travel
+OTHER_RUNS = [(40.0, "increasing"), (45.0, "decreasing"), (55.0, "increasing"), (60.0, "decreasing"), (65.0, "increasing"),
+              (70.0, "decreasing"), (50.0, "increasing"), (58.0, "decreasing")]
 TARGETS = {"r_d1d2": 0.97, "rmse_d1d2_mm": 0.8, "r_d1": 0.93, "relative_m": 0.25, "absolute_m": 0.5, "defects_m": 1.0, "registration_s": 1.0}
 
 
-def line_document() -> dict:
+def campaign_document(seed: int, runs: int) -> dict:
+    """The default line with the issue's GPS, its survey cut to the stretch, and the campaign of the benchmark."""
     from trackcal.simulate import default_line_config
 
-    with open(default_line_config(), encoding="utf-8") as handle:
-        document = yaml.safe_load(handle)
-    document["gps"].update(GPS)
+    document = yaml.safe_load(default_line_config().read_text(encoding="utf-8"))
+    document["gps"] = dict(document["gps"], **GPS)
+    document["reference"] = {"milepost_m": 38900.0}  # passed by every run, in either direction
     # the survey covers the stretch and 1 m either side (its rows are 0.5 m apart with jitter)
-    document["trolley"]["from_m"], document["trolley"]["to_m"] = STRETCH_M[0] - 1.0, STRETCH_M[1] + 1.0
+    document["trolley"] = dict(document["trolley"], from_m=STRETCH_M[0] - 1.0, to_m=STRETCH_M[1] + 1.0)
+    entries = []
+    for number, (name, speed, travel) in enumerate(CALIBRATION_PASSES):
+        entries.append({"name": name, "seed": seed + number, "speed_kmh": speed, "travel": travel, "trolley": number == 0,
+                        "started_utc": f"2026-01-{10 + number:02d}T09:00:00Z"})
+    for number, (speed, travel) in enumerate(OTHER_RUNS[:runs], start=1):
+        entries.append({"name": f"run-{number}-{speed:.0f}-{travel[:3]}", "seed": seed + 100 + number, "speed_kmh": speed,
+                        "travel": travel, "started_utc": f"2026-{1 + number:02d}-15T08:00:00Z"})
+    document["campaign"] = {"runs": entries}
     return document
-
-
-def simulate_run(document: dict, gps_seed: int, speed_factor: float, direction: str, *, trolley: bool, name: str):
-    """One run of the line (same track, own GPS errors); see :mod:`trackcal.simulate.campaign` where it exists."""
-    from trackcal.simulate import simulate
-    from trackcal.simulate.config import parse_config
-    from trackcal.simulate.gps import simulate_gps
-    from trackcal.simulate.runner import _height_function
-
-    d = copy.deepcopy(document)
-    d["name"] = name
-    for target in d["speed"]["targets"]:
-        target["speed_kmh"] = float(np.clip(target["speed_kmh"] * speed_factor, 40.0, 70.0))
-    if direction != "increasing":
-        raise NotImplementedError("this simulator drives towards increasing mileposts only")
-    config = parse_config(d)
-    simulation = simulate(config)
-    gps, gps_truth = simulate_gps(config.gps, simulation.motion, simulation.alignment, config.line.crs, _height_function(config),
-                                  np.random.default_rng(gps_seed))
-    simulation.run.gps = gps
-    simulation.gps_truth = gps_truth
-    if not trolley:
-        simulation.run.trolley = None
-    return simulation
 
 
 def band_figures(milepost_m, z_mm, truth_milepost_m, truth_mm):
@@ -133,57 +122,52 @@ def placement_error(milepost_m, z_mm, truth_milepost_m, truth, window_m: float =
 
 
 def main(argv: list[str] | None = None) -> int:
+    import pandas as pd
+
     from trackcal.io.paramfile import load_parameter_set, save_parameters
     from trackcal.io.run_reader import read_run
-    from trackcal.io.run_writer import write_run
     from trackcal.linemap.store import add_run
     from trackcal.model.chain import ChainOptions
     from trackcal.model.defects import find_defects
-    from trackcal.workflows.calibrate import calibrate_run
+    from trackcal.simulate import parse_config, simulate_campaign
+    from trackcal.workflows.calibrate import CalibrationOptions, calibrate_runs
     from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=6, help="runs after the calibration run (default 6, at most 8)")
-    parser.add_argument("--latency", type=float, default=0.0, help="GPS latency assumed in processing [s]")
+    parser.add_argument("--seed", type=int, default=900, help="seed of the campaign's runs")
+    parser.add_argument("--delay", type=float, default=None, help="process with this delay [s] instead of the calibrated one")
     parser.add_argument("--keep", type=Path, default=None, help="keep the runs, parameter file and map in this folder")
     args = parser.parse_args(argv)
     started = time.perf_counter()
-    document = line_document()
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench-positions-"))
     work.mkdir(parents=True, exist_ok=True)
     map_path = work / "map.sqlite"
     for suffix in ("", "-wal", "-shm"):
         Path(str(map_path) + suffix).unlink(missing_ok=True)
 
-    # calibration run: 45-55 km/h, trolley on the 156.5 m stretch only
-    calibration_doc = copy.deepcopy(document)
-    for target in calibration_doc["speed"]["targets"]:
-        target["speed_kmh"] = 50.0
-    simulation = simulate_run(calibration_doc, 10, 1.0, "increasing", trolley=True, name="calibration-run")
-    folder = write_run(simulation.run, work / "run-calibration", overwrite=True)
-    calibration_run = read_run(folder, require_trolley=True)
-    calibration = calibrate_run(calibration_run, STRETCH_M, variant="sensor", seed=0, identifiability=False, progress=False,
-                                command="bench_positions", echo=lambda line: None)
+    outputs = simulate_campaign(parse_config(campaign_document(args.seed, args.runs)), work / "campaign", overwrite=True)
+    passes, others = outputs[: len(CALIBRATION_PASSES)], outputs[len(CALIBRATION_PASSES):]
+    print(f"simulated {len(outputs)} runs in {time.perf_counter() - started:.1f} s; true system delay {outputs[0].truth.delay_s:.4f} s")
+    calibration_runs = [read_run(o.run_dir) for o in passes]
+    calibration = calibrate_runs(calibration_runs, STRETCH_M, CalibrationOptions(variant="sensor", seed=0, identifiability=False, progress=False,
+                                 command="bench_positions"), echo=lambda line: None)
     parameter_file = save_parameters(work / "parameters.yaml", calibration.parameters)
     parameters = load_parameter_set(parameter_file)
-    options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m), latency_s=args.latency)
-    print(f"calibrated on {STRETCH_M[0]:.1f}-{STRETCH_M[1]:.1f} m ({STRETCH_M[1] - STRETCH_M[0]:.1f} m) in {calibration.wall_time_s:.1f} s")
+    timing = parameters.timing
+    options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m), delay_s=args.delay)
+    print(f"calibrated the chain on {passes[0].name} ({STRETCH_M[1] - STRETCH_M[0]:.1f} m of survey) and the delay on {len(passes)} passes "
+          f"in {calibration.wall_time_s:.1f} s: {timing.delay_s:.4f} s"
+          + (f" +- {timing.delay_standard_error_s:.4f} s" if timing.delay_standard_error_s is not None else "")
+          + (f"; processing with {args.delay:g} s instead" if args.delay is not None else ""))
 
-    truth_m = simulation.track.milepost_m
-    truth = {rail: 1000.0 * simulation.track.geometry(rail) for rail in ("left", "right")}
+    truth_table = pd.read_csv(outputs[0].truth_dir / "profile.csv")
+    truth_m = truth_table.milepost_m.to_numpy()
+    truth = {rail: truth_table[f"z_{rail}_mm"].to_numpy() for rail in ("left", "right")}
     limits = load_nrv_limits()
-    cases = [("calibration", simulation, calibration_run)]
-    for number, (seed, factor, direction) in enumerate(RUNS[: args.runs], start=1):
-        if direction != "increasing":
-            try:
-                sim = simulate_run(document, seed, factor, direction, trolley=False, name=f"run-{number}")
-            except NotImplementedError:
-                direction = "increasing"
-                sim = simulate_run(document, seed, factor, direction, trolley=False, name=f"run-{number}")
-        else:
-            sim = simulate_run(document, seed, factor, direction, trolley=False, name=f"run-{number}")
-        run_folder = write_run(sim.run, work / f"run-{number}", overwrite=True)
-        cases.append((f"run {number} ({direction[:3]})", sim, read_run(run_folder)))
+    cases = [(f"{passes[0].name} (survey)", passes[0], calibration_runs[0])]
+    for output in others:
+        cases.append((output.name, output, read_run(output.run_dir)))
 
     rows = []
     errors_registered, errors_gps = [], []

@@ -317,6 +317,20 @@ def _create(path: Path, line: str, spacing_m: float) -> None:
             Path(str(temporary) + suffix).unlink(missing_ok=True)
 
 
+def _iso_utc(value: Any, path: Path) -> str | None:
+    """A start time as ISO 8601 UTC text (``2026-03-14T07:12:00Z``), from text or a datetime."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        try:
+            value = _dt.datetime.fromisoformat(value.replace("Z", "+00:00"))
+        except ValueError:
+            raise InputError(path, f"started_utc {value!r} is not an ISO 8601 time") from None
+    if value.tzinfo is None:
+        value = value.replace(tzinfo=_dt.timezone.utc)
+    return value.astimezone(_dt.timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
+
+
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
 
@@ -832,7 +846,7 @@ def add_run(
                 notes.append("no overlap with the map: entered on its own positions")
             row = _row(
                 the_map, processed, run, spacing, correction, correction_sd, anchor, track, result,
-                name=name or run.metadata.name, started_utc=started_utc or getattr(run.metadata, "started_utc", None),
+                name=name or run.metadata.name, started_utc=_iso_utc(started_utc or getattr(run.metadata, "started_utc", None), path),
                 vehicle=vehicle_text, parameter_sha=parameter_sha, parameter_name=parameter_name, run_sha=run_sha,
                 speed=(speed_min, speed_max), status=status, gps_sd_m=gps_sd_m, notes=notes,
             )
