@@ -324,3 +324,16 @@ def test_kill_9_while_creating_the_map_leaves_no_half_map(tmp_path):
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".new.map")]
     # a killed creation may leave its private temporary file, never a partial map under the map's name
     assert all(name.endswith((".tmp", ".tmp-wal", ".tmp-shm", ".tmp-journal")) for name in leftovers)
+
+
+def test_start_times_are_kept_as_iso_utc_text(tmp_path, line):
+    import datetime
+
+    path = tmp_path / "line.map"
+    processed, run = processed_run(line, seed=1, name="a")
+    run.metadata.started_utc = datetime.datetime(2026, 3, 14, 8, 12, tzinfo=datetime.timezone(datetime.timedelta(hours=1)))
+    add_run(path, processed, run)
+    add_run(path, *processed_run(line, seed=2, name="b", started_utc="2026-03-15T07:00:00Z"))
+    assert [r.started_utc for r in load_snapshot(path).runs] == ["2026-03-14T07:12:00Z", "2026-03-15T07:00:00Z"]
+    with pytest.raises(InputError, match="not an ISO 8601 time"):
+        add_run(path, *processed_run(line, seed=3, name="c", started_utc="yesterday"))

@@ -469,9 +469,7 @@ def load_snapshot(map_path: str | Path, *, nrv_limits=None) -> MapSnapshot:
 
 
 def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
-    from trackcal.workflows.process import load_nrv_limits
-
-    limits = nrv_limits or load_nrv_limits()
+    limits = nrv_limits or _nrv_limits()
     grid, fused, runs = _internal_fused(the_map)
     if fused is None:
         return MapSnapshot(
@@ -574,6 +572,17 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
         correction_sd_m=correction_sds,
         path=str(the_map.path),
     )
+
+
+def _nrv_limits():
+    """The shipped NRV 7-3-5.5 limits (data/standards/nrv_7-3-5-5.yaml), as processing uses them."""
+    import yaml
+
+    from trackcal.io.shipped import DATA_DIR
+    from trackcal.model.defects import NrvLimits
+
+    with open(DATA_DIR / "standards" / "nrv_7-3-5-5.yaml", encoding="utf-8") as handle:
+        return NrvLimits.from_dict(yaml.safe_load(handle)["limits"])
 
 
 def _map_defect(defect, run_id: str | None) -> MapDefect:
