@@ -314,13 +314,18 @@ def test_kill_9_during_an_add_leaves_the_map_before_or_after(tmp_path):
 def test_kill_9_while_creating_the_map_leaves_no_half_map(tmp_path):
     path = tmp_path / "new.map"
     script = _worker(tmp_path)
-    for delay in (0.5, 0.9, 1.3):
-        process = subprocess.Popen([sys.executable, str(script), str(path), "1", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    count = 0
+    for number, delay in enumerate((0.5, 0.9, 1.3), start=1):
+        process = subprocess.Popen([sys.executable, str(script), str(path), str(number), "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(delay)
         os.kill(process.pid, signal.SIGKILL)
         process.wait(timeout=60)
-        if path.exists():
-            assert len(load_snapshot(path).runs) in (0, 1)
+        if path.exists():  # the map exists whole (it may hold no run yet) or not at all
+            runs = load_snapshot(path).runs
+            assert len(runs) in (count, count + 1)
+            count = len(runs)
+        else:
+            assert count == 0
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.startswith(".new.map")]
     # a killed creation may leave its private temporary file, never a partial map under the map's name
     assert all(name.endswith((".tmp", ".tmp-wal", ".tmp-shm", ".tmp-journal")) for name in leftovers)
