@@ -215,9 +215,11 @@ def test_edited_metadata_is_detected(two_run_map):
     _assert_refused(two_run_map, "edited outside trackcal")
 
 
-def test_a_truncated_map_is_detected(two_run_map):
+@pytest.mark.parametrize("keep", [50, 4096, 0.5, -1])
+def test_a_truncated_map_is_detected(two_run_map, keep):
     data = two_run_map.read_bytes()
-    two_run_map.write_bytes(data[: len(data) // 2])
+    size = int(len(data) * keep) if isinstance(keep, float) else (len(data) + keep if keep < 0 else keep)
+    two_run_map.write_bytes(data[:size])
     _assert_refused(two_run_map, "truncated|damaged|not a readable")
 
 

@@ -247,7 +247,9 @@ def _check_header(path: Path) -> None:
     page_size = int.from_bytes(head[16:18], "big")
     page_size = 65536 if page_size == 1 else page_size
     page_count = int.from_bytes(head[28:32], "big")
-    if page_size and page_count and size < page_size * page_count and not Path(str(path) + "-wal").exists():
+    # the header's page count is valid only where its version-valid-for number equals the change counter
+    valid = head[92:96] == head[24:28]
+    if valid and page_size and page_count and size < page_size * page_count and not Path(str(path) + "-wal").exists():
         raise MapFileError(path, f"the map file is truncated: {size} bytes, its header says {page_size * page_count}")
 
 
