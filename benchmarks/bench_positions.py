@@ -136,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=6, help="runs after the calibration run (default 6, at most 8)")
     parser.add_argument("--seed", type=int, default=900, help="seed of the campaign's runs")
+    parser.add_argument("--band", default=None, metavar="A:B", help="registration band [m] (default: the registration's, 3:70)")
     parser.add_argument("--delay", type=float, default=None, help="process with this delay [s] instead of the calibrated one")
     parser.add_argument("--keep", type=Path, default=None, help="keep the runs, parameter file and map in this folder")
     args = parser.parse_args(argv)
@@ -161,6 +162,12 @@ def main(argv: list[str] | None = None) -> int:
           + (f" +- {timing.delay_standard_error_s:.4f} s" if timing.delay_standard_error_s is not None else "")
           + (f"; processing with {args.delay:g} s instead" if args.delay is not None else ""))
 
+    registration = None
+    if args.band:
+        from trackcal.positioning.registration import RegistrationOptions
+
+        low, high = (float(x) for x in args.band.split(":"))
+        registration = RegistrationOptions(band=WavelengthBand("registration", low, high))
     truth_table = pd.read_csv(outputs[0].truth_dir / "profile.csv")
     truth_m = truth_table.milepost_m.to_numpy()
     truth = {rail: truth_table[f"z_{rail}_mm"].to_numpy() for rail in ("left", "right")}
@@ -173,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     errors_registered, errors_gps = [], []
     for label, sim, run in cases:
         processed = process_run(run, parameters, options)
-        added = add_run(map_path, processed, run, parameter_file=parameter_file)
+        added = add_run(map_path, processed, run, parameter_file=parameter_file, registration=registration)
         rows.append((label, sim, run, processed, added))
     snapshot = added.snapshot
     grid = snapshot.milepost_m

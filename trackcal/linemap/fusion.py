@@ -34,7 +34,7 @@ import numpy as np
 
 from trackcal.model.bands import EN13848_BANDS, WavelengthBand
 from trackcal.model.defects import NrvLimits, find_defects
-from trackcal.positioning.registration import REGISTRATION_BAND, bandpass_finite, warp
+from trackcal.positioning.registration import bandpass_finite, warp
 
 __all__ = [
     "StoredRun",
@@ -56,6 +56,7 @@ OUTLIER_MADS = 5.0
 OUTLIER_MIN_RUNS = 4
 OUTLIER_MARGIN_M = 2.0
 DEFAULT_RUN_NOISE_MM = 1.0
+OUTLIER_BAND = WavelengthBand("D1+D2", 3.0, 70.0)
 
 
 @dataclass
@@ -102,7 +103,7 @@ def _blocks(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2], edges[1::2]))
 
 
-def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = REGISTRATION_BAND) -> FusedProfile:
+def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = OUTLIER_BAND) -> FusedProfile:
     """Precision-weighted mean of the runs per rail, outliers rejected.
 
     Outliers are judged on the band-passed profiles (long waves differ

@@ -5,8 +5,12 @@ each sample, plus the delay of the fixes times the speed); the vertical
 profile places it to centimetres where the run and the map share their
 shape. :func:`register_profile` combines the two:
 
-1. Both profiles are band-passed to EN 13848 D1 and D2 (3-70 m by default):
-   long waves carry baseline differences between runs, short ones noise.
+1. Both profiles are band-passed, by default to EN 13848 D1 (3-25 m): long
+   waves carry baseline differences between runs and the chain's phase
+   errors, which move D2 content by metres with opposite signs for the two
+   directions of travel (measured in ``benchmarks/bench_positions.py``,
+   seed 901: registered in 3-70 m, runs going down landed 2.4-4 m off; in
+   3-25 m within 0.1 m), short ones noise.
 2. A global lag over the whole overlap, searched over +-``max_shift_m``;
    the peak maximises the profile log-likelihood plus the GPS prior
    (``-n_eff/2 log(1 - r^2) - lag^2 / (2 gps_sd_m^2)``): the GPS keeps the
@@ -50,7 +54,9 @@ __all__ = [
     "warp",
 ]
 
-REGISTRATION_BAND = WavelengthBand("D1+D2", 3.0, 70.0)
+# D1: its waves place a run to centimetres, and the chain's phase errors, which move D2 content by metres in opposite
+# directions for the two directions of travel where the sensor's high-pass is not fully undone, hardly touch it
+REGISTRATION_BAND = WavelengthBand("D1", 3.0, 25.0)
 
 
 class RegistrationRejected(TrackcalError):
@@ -70,7 +76,7 @@ class RegistrationOptions:
     Parameters
     ----------
     band
-        Wavelength band compared (default D1+D2, 3-70 m).
+        Wavelength band compared (default D1, 3-25 m).
     max_shift_m
         Largest global lag searched [m] (several times the GPS error).
     gps_sd_m
