@@ -41,6 +41,7 @@ from trackcal.calib.problem import CalibrationProblem  # noqa: E402
 from trackcal.calib.synthetic import simulate_run  # noqa: E402
 from trackcal.calib.variants import TABLE2_FILTER  # noqa: E402
 from trackcal.model.ops import casadi_ops  # noqa: E402
+from trackcal.io.paramfile import table3_vehicle
 
 STRETCH = (300.0, 456.5)
 VALIDATION = [(600.0, 756.5), (850.0, 1006.5), (1100.0, 1256.5)]
@@ -54,7 +55,7 @@ def speed_profile(s):
 def make_run(order: int, seed: int):
     return simulate_run(
         length_m=1400.0, speed_m_per_s=speed_profile, seed=seed, sensor_order=order,
-        sensor_corner_hz=0.5 if order == 1 else 0.4, position_offset_m=1.0,
+        sensor_corner_hz=0.5 if order == 1 else 0.4, position_offset_m=1.0, vehicle=table3_vehicle(),
     )
 
 
@@ -237,12 +238,12 @@ def bench_variants(quick: bool) -> None:
                 f"validation {mean_validation(ps, result):.3f}  ({result.wall_time_s:.2f} s)"
             )
     # the misfit floor of the true model, noise-free, by window
-    run = simulate_run(length_m=1400.0, speed_m_per_s=14.0, seed=1, baseline_degree=-1, displacement_noise_mm=0, trolley_noise_mm=0)
+    run = simulate_run(length_m=1400.0, speed_m_per_s=14.0, seed=1, baseline_degree=-1, displacement_noise_mm=0, trolley_noise_mm=0, vehicle=table3_vehicle())
     truth = {"sensor_corner_hz": 0.5, "second_corner_ratio": 0.0, "gain": 1.0}
     floors = []
     for margin in (0.0, 50.0, 100.0, 200.0):
         p = CalibrationProblem.from_arrays(run.milepost_m, run.displacement_m["right"], run.trolley_z_m["right"], 14.0,
-                                           stretch_m=(600.0, 756.5), variant="sensor", window_margin_m=margin)
+                                           stretch_m=(600.0, 756.5), variant="sensor", window_margin_m=margin, vehicle=table3_vehicle())
         floors.append(f"{margin:.0f} m: {p.values_misfit_rms_mm(truth):.3f}")
     print(f"  misfit of the TRUE sensor model, noise-free (edge effects only), by context: {', '.join(floors)} mm "
           f"(signal {1000 * np.std(run.trolley_z_m['right']):.2f} mm RMS)")

@@ -272,7 +272,8 @@ class CalibrationProblem:
                 raise ValueError(f"segment_id {segment_id.shape} must match milepost_m {milepost.shape}")
         data = _Data(milepost, displacement, trolley, speed, segment_id)
         variant = get_variant(variant)
-        vehicle = vehicle or VehicleParameters()
+        if vehicle is None:
+            raise ValueError("vehicle: give the quarter-bogie parameters (the run's, or the paper's Table 3: trackcal.io.paramfile.table3_vehicle())")
         parameterisation = _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit_offset)
         return cls._cut(
             data, rail, variant, vehicle, parameterisation, (float(stretch_m[0]), float(stretch_m[1])), float(window_margin_m),

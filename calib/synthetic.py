@@ -146,6 +146,7 @@ def simulate_run(
     spacing_m: float = 0.25,
     speed_m_per_s: float | Callable[[np.ndarray], np.ndarray] = 14.0,
     rails: tuple[str, ...] = ("right", "left"),
+    vehicle: VehicleParameters,
     vehicles: Mapping[str, VehicleParameters] | None = None,
     sensor_corner_hz: float = 0.5,
     sensor_order: int = 1,
@@ -166,8 +167,11 @@ def simulate_run(
         Constant speed, or a function of milepost [m/s] (positive).
     rails
         Rail names; each gets its own random profile.
+    vehicle
+        Quarter-bogie of every rail (e.g. the paper's Table 3,
+        :func:`trackcal.io.paramfile.table3_vehicle`).
     vehicles
-        Quarter-bogie per rail (default Table 3 for all).
+        Quarter-bogie per rail where it differs from ``vehicle``.
     sensor_corner_hz
         Corner of the sensor's high-pass [Hz] (0: none).
     sensor_order
@@ -217,10 +221,10 @@ def simulate_run(
     from scipy.interpolate import CubicSpline
 
     for rail in rails:
-        vehicle = vehicles.get(rail, VehicleParameters())
+        rail_vehicle = vehicles.get(rail, vehicle)
         profile = german_profile(length_m, fine_spacing, rng) * taper
         spline = CubicSpline(fine_milepost, profile)
-        x1 = quarter_bogie_response(time_s, spline(position_m), vehicle)
+        x1 = quarter_bogie_response(time_s, spline(position_m), rail_vehicle)
         measured = first_order_highpass(x1, simulation_rate_hz, sensor_corner_hz, sensor_order)
         if baseline_degree >= 0:
             scaled_time = time_s / time_s[-1]
@@ -233,7 +237,7 @@ def simulate_run(
         out.profile_m[rail] = truth_profile
         out.displacement_m[rail] = displacement
         out.trolley_z_m[rail] = truth_profile + rng.normal(0.0, trolley_noise_mm * 1e-3, milepost.size)
-        out.truth["vehicles"][rail] = vehicle
+        out.truth["vehicles"][rail] = rail_vehicle
     return out
 
 
@@ -244,7 +248,7 @@ def simulate_model_pair(
     samples: int = 626,
     spacing_m: float = 0.25,
     speed_m_per_s: float = 14.0,
-    vehicle: VehicleParameters | None = None,
+    vehicle: VehicleParameters,
     smoothing_width_rad_per_m: float | None = 0.02,
     noise_mm: float = 0.0,
     seed: int = 0,
@@ -261,7 +265,6 @@ def simulate_model_pair(
     from trackcal.model.variants import apply_variant
 
     rng = np.random.default_rng(seed)
-    vehicle = vehicle or VehicleParameters()
     x = german_profile(samples * spacing_m, spacing_m, rng, longest_m=200.0)
     k = 2 * np.pi * np.fft.rfftfreq(samples, d=spacing_m)
     spectrum = np.fft.rfft(x)

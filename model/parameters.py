@@ -119,14 +119,18 @@ class VehicleParameters:
         Primary suspension damping [N s/m].
     wheelbase_m
         Axle spacing of the instrumented bogie [m].
+
+    The paper's Table 3 values live in
+    ``data/parameters/real_vibroengineering_table3_vehicle.yaml``
+    (:func:`trackcal.io.paramfile.table3_vehicle`); no number is repeated here.
     """
 
-    m1_kg: Any = 130.0
-    m2_kg: Any = 8362.5
-    k1_N_per_m: Any = 1.55e7
-    k2_N_per_m: Any = 4.5e5
-    c2_N_s_per_m: Any = 30000.0
-    wheelbase_m: Any = 1.8
+    m1_kg: Any
+    m2_kg: Any
+    k1_N_per_m: Any
+    k2_N_per_m: Any
+    c2_N_s_per_m: Any
+    wheelbase_m: Any
 
     def check(self) -> "VehicleParameters":
         for name, value in self.as_dict().items():
@@ -142,9 +146,13 @@ class VehicleParameters:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], *, defaults: "VehicleParameters | None" = None) -> "VehicleParameters":
+        """Build from a mapping; names not given come from ``defaults`` (all are needed without)."""
         _reject_unknown(values, VEHICLE_FIELDS, "vehicle parameter")
-        base = (defaults or cls()).as_dict()
+        base = defaults.as_dict() if defaults is not None else {}
         base.update({name: float(value) for name, value in values.items()})
+        missing = [name for name in VEHICLE_FIELDS if name not in base]
+        if missing:
+            raise ValueError(f"missing vehicle parameter(s): {', '.join(missing)}")
         return cls(**base)
 
 

@@ -16,6 +16,7 @@ from trackcal.calib.identifiability import analyse
 from trackcal.calib.optimise import calibrate
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import simulate_run
+from trackcal.io.paramfile import table3_vehicle
 
 STRETCH = (300.0, 456.5)
 VALIDATION = [(600.0, 756.5), (850.0, 1006.5), (1100.0, 1256.5)]
@@ -26,7 +27,7 @@ RAILS = ("right", "left")  # right first: the order of the printed figures
 def run():
     return simulate_run(
         length_m=1400.0, speed_m_per_s=lambda s: 12.0 + 3.0 * np.sin(2 * np.pi * s / 1400.0), seed=5,
-        sensor_order=2, sensor_corner_hz=0.4, position_offset_m=1.0,
+        sensor_order=2, sensor_corner_hz=0.4, position_offset_m=1.0, vehicle=table3_vehicle(),
     )
 
 
@@ -34,7 +35,7 @@ def problems(run, variant):
     return {
         rail: CalibrationProblem.from_arrays(
             run.milepost_m, run.displacement_m[rail], run.trolley_z_m[rail], run.speed_m_per_s, rail=rail,
-            stretch_m=STRETCH, variant=variant,
+            stretch_m=STRETCH, variant=variant, vehicle=table3_vehicle(),
         )
         for rail in RAILS
     }

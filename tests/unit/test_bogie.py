@@ -17,6 +17,7 @@ from trackcal.model.bogie import STANDARD_GRAVITY_M_PER_S2, WHEELS, BogieParamet
 from trackcal.model.lti import discretise_foh, frequency_response, simulate_switched
 from trackcal.model.parameters import VehicleParameters
 from trackcal.model.vehicle import h1, hertz_stiffness_grassie, series_stiffness
+from trackcal.io.paramfile import table3_vehicle
 
 G = STANDARD_GRAVITY_M_PER_S2
 RIGID = 1e13  # N/m: a contact that does not deflect
@@ -158,7 +159,7 @@ def test_full_bogie_time_domain_matches_its_frequency_response():
 
 def test_equivalent_quarter_bogie_of_the_defaults_is_table_3():
     q = BogieParameters().equivalent_quarter_bogie()
-    table3 = VehicleParameters()
+    table3 = table3_vehicle()
     for name, value in table3.as_dict().items():
         assert getattr(q, name) == pytest.approx(value, rel=1e-4), name
     p = BogieParameters()

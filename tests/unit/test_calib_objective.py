@@ -8,6 +8,7 @@ from trackcal.calib.parameterisation import Prior
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import german_profile
 from trackcal.calib.variants import TABLE2_FILTER
+from trackcal.io.paramfile import table3_vehicle
 
 
 def arrays(seed=0, samples=1600, spacing=0.25):
@@ -22,7 +23,7 @@ def arrays(seed=0, samples=1600, spacing=0.25):
 def problem(variant="paper", margin=0.0, **options):
     milepost, x1, trolley, speed = arrays()
     return CalibrationProblem.from_arrays(
-        milepost, x1, trolley, speed, stretch_m=(200.0, 356.5), window_margin_m=margin, variant=variant, **options
+        milepost, x1, trolley, speed, stretch_m=(200.0, 356.5), window_margin_m=margin, variant=variant, vehicle=table3_vehicle(), **options
     )
 
 
@@ -121,11 +122,11 @@ def test_smoothed_model_converges_to_the_exact_paper_model():
 def test_band_and_resolution_errors():
     milepost, x1, trolley, speed = arrays(samples=200)
     with pytest.raises(ValueError, match="bins of a"):
-        CalibrationProblem.from_arrays(milepost, x1, trolley, speed, stretch_m=(100.0, 120.0), band_m=(30.0, 40.0), window_margin_m=0)
+        CalibrationProblem.from_arrays(milepost, x1, trolley, speed, stretch_m=(100.0, 120.0), band_m=(30.0, 40.0), window_margin_m=0, vehicle=table3_vehicle())
     bad = trolley.copy()
     bad[50] = np.nan
     with pytest.raises(ValueError, match="trolley_z_m is not finite at milepost 112.50"):
-        CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(100.0, 140.0), window_margin_m=0)
+        CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(100.0, 140.0), window_margin_m=0, vehicle=table3_vehicle())
     # NaN in the margin shortens the window instead
-    p = CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0))
+    p = CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
     assert p.window_m[0] == pytest.approx(112.75)

@@ -9,15 +9,16 @@ from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.result import CalibrationResult, RailResult
 from trackcal.calib.synthetic import simulate_model_pair
 from tests.helpers.calibration import TRUTH
+from trackcal.io.paramfile import table3_vehicle
 
 
 
 def model_problem(noise_mm, seed=3, truth=TRUTH, variant="paper", **options):
     """Data made by the very model being fitted (window = stretch, no detrend/taper)."""
-    milepost, x1, trolley = simulate_model_pair(variant, truth, noise_mm=noise_mm, seed=seed)
+    milepost, x1, trolley = simulate_model_pair(variant, truth, noise_mm=noise_mm, seed=seed, vehicle=table3_vehicle())
     return CalibrationProblem.from_arrays(
         milepost, x1, trolley, 14.0, stretch_m=(milepost[0], milepost[-1] + 0.25), window_margin_m=0.0,
-        detrend=False, taper=False, variant=variant, **options,
+        detrend=False, taper=False, variant=variant, vehicle=table3_vehicle(), **options,
     )
 
 

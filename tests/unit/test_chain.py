@@ -40,11 +40,12 @@ from trackcal.model.chain import (
     spectral_windows,
     window_values,
 )
-from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.parameters import FilterParameters
 from trackcal.model.spectral import forward_parts
+from trackcal.io.paramfile import table3_vehicle
 
 M1, M2, K1, K2, C2 = 130.0, 8362.5, 1.55e7, 4.5e5, 30000.0  # Table 3
-VEHICLE = VehicleParameters()
+VEHICLE = table3_vehicle()
 WHEELBASE_M = VEHICLE.wheelbase_m
 IDENTITY_FILTER = FilterParameters(0.0, 1e-3, 2e-3, 3e-3, 4e-3, 1.0, 1.0, 1.0, 1e9, 0.0, 0.0)
 FILTERS = {"left": IDENTITY_FILTER, "right": IDENTITY_FILTER}

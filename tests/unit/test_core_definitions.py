@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from trackcal.model.ops import NUMPY, casadi_ops, sigmoid, softplus
-from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.parameters import FilterParameters
 from trackcal.model.vehicle import h1, hertz_stiffness_grassie, natural_frequencies_hz, series_stiffness
+from trackcal.io.paramfile import table3_vehicle
 
 TABLE2_RIGHT = dict(
     k_a_rad_per_m=0.040, k_b_rad_per_m=0.042, k_c_rad_per_m=0.063, k_d_rad_per_m=0.251, k_e_rad_per_m=0.628,
@@ -64,7 +65,7 @@ def test_series_stiffness_two_equal_springs():
 
 
 def test_h1_limits_and_resonances():
-    vehicle = VehicleParameters()
+    vehicle = table3_vehicle()
     assert h1(np.array([0.0]), vehicle)[0] == pytest.approx(1.0)
     # H1(-w) = conj(H1(w)): a real operator
     w = np.array([3.0, 30.0, 300.0])

@@ -18,6 +18,7 @@ from trackcal.io.paramfile import (
     paper_parameters,
     save_parameters,
 )
+from trackcal.io.paramfile import table3_vehicle
 
 
 def calibrated_set(variant):
@@ -26,10 +27,10 @@ def calibrated_set(variant):
     truth = {k: v for k, v in truth.items() if variant == "paper" or k not in FILTER_FIELDS}
     problems = {}
     for rail, seed in (("right", 1), ("left", 2)):
-        milepost, x1, trolley = simulate_model_pair(variant, truth, noise_mm=0.05, seed=seed, samples=400)
+        milepost, x1, trolley = simulate_model_pair(variant, truth, noise_mm=0.05, seed=seed, samples=400, vehicle=table3_vehicle())
         problems[rail] = CalibrationProblem.from_arrays(
             milepost, x1, trolley, 14.0, rail=rail, stretch_m=(0.0, 100.0), window_margin_m=0.0, variant=variant,
-            free=("gain_2", "k1_N_per_m", "c2_N_s_per_m") if variant == "paper" else ("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m"),
+            free=("gain_2", "k1_N_per_m", "c2_N_s_per_m") if variant == "paper" else ("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m"), vehicle=table3_vehicle(),
         )
     result = calibrate(problems, method="casadi", seed=11, local_starts=1)
     return from_calibration(result, problems, run="synthetic-run", data_sha256="ab" * 32, extra={"holdout_rms_mm": {"right": 0.1}})
@@ -101,8 +102,10 @@ def test_shipped_sets_and_paper_parameters():
     table2 = load_parameter_set("real_vibroengineering_table2_filter.yaml")
     assert table2.kind == "filter" and table2.filters["left"].k_e_rad_per_m == 0.419
     table3 = load_parameter_set("real_vibroengineering_table3_vehicle.yaml")
-    assert table3.vehicle == VehicleParameters()  # Table 3 = the dataclass defaults
+    # the paper's Table 3, as printed (wheelbase: the Vossloh 4100's, a stated assumption)
+    published = dict(m1_kg=130.0, m2_kg=8362.5, k1_N_per_m=1.55e7, k2_N_per_m=4.5e5, c2_N_s_per_m=3.0e4, wheelbase_m=1.8)
+    assert table3.vehicle == VehicleParameters(**published) == table3_vehicle()
     paper = paper_parameters()
     assert paper.filters == {rail: TABLE2_FILTER[rail] for rail in ("right", "left")}
-    assert paper.vehicle_for("right") == VehicleParameters() and paper.smoothing_width_rad_per_m is None
+    assert paper.vehicle_for("right") == VehicleParameters(**published) and paper.smoothing_width_rad_per_m is None
     assert paper.filters["right"].phase_cutoff_rad_per_m == 2.271 and paper.filters["left"].gain_2 == 0.7

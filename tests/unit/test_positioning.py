@@ -35,6 +35,7 @@ import pytest
 
 from trackcal.model import positioning as mp
 from tests.helpers.positioning_sim import simulate_run
+from trackcal.io.paramfile import table3_vehicle
 
 SURVEY_STRETCH_M = (950.0, 1250.0)  # alignment chainage: R = 300 m arc, clothoid, straight
 STRAIGHT_STRETCH_M = (1300.0, 1600.0)
@@ -503,7 +504,6 @@ def test_locate_is_fast_enough_for_a_250_s_run():
 
 
 def _run_from_sim(sim, survey=None, crs="EPSG:23030"):
-    from trackcal.model.parameters import VehicleParameters
     from trackcal.positioning.geodesy import survey_to_wgs84
     from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, ReferencePoint, Run, RunMetadata, TrolleySurvey
 
@@ -511,7 +511,7 @@ def _run_from_sim(sim, survey=None, crs="EPSG:23030"):
     channels = (ChannelSpec("az_a1_left", 1, "left"),)
     metadata = RunMetadata(
         name="sim",
-        vehicle=VehicleParameters(),
+        vehicle=table3_vehicle(),
         vehicle_defaulted=(),
         accelerometers=AccelerometerSpec(100.0, "m/s^2", channels),
         survey_crs=crs,

@@ -11,6 +11,7 @@ import pytest
 from trackcal.model.parameters import VehicleParameters
 from trackcal.errors import InputError
 from trackcal.io.run_reader import read_gps, read_metadata, read_run
+from trackcal.io.paramfile import table3_vehicle
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 BASE = DATA / "bad_runs" / "valid_base"
@@ -40,7 +41,7 @@ def test_handmade_metadata():
     run = read_run(HANDMADE)
     metadata = run.metadata
     assert metadata.name == "handmade-alicante-ne"
-    assert metadata.vehicle == VehicleParameters(m1_kg=130.0, k1_N_per_m=1.55e7, wheelbase_m=1.8)
+    assert metadata.vehicle == table3_vehicle().replace(m1_kg=130.0, k1_N_per_m=1.55e7, wheelbase_m=1.8)
     assert metadata.accelerometers.sample_rate_hz == 100.0
     assert [c.name for c in metadata.accelerometers.channels_of("left")] == ["az_a1_left", "az_a2_left"]
     assert metadata.survey_crs == "EPSG:23030"
@@ -61,7 +62,7 @@ def test_defaults_where_run_yaml_leaves_things_out(run_folder):
     path.write_text("".join(line for line in lines if not line.startswith(drop)))
     metadata = read_metadata(path)
     assert metadata.name == "run"  # the folder's name
-    assert metadata.vehicle == VehicleParameters()
+    assert metadata.vehicle == table3_vehicle()
     assert metadata.vehicle_defaulted == ("m1_kg", "m2_kg", "k1_N_per_m", "k2_N_per_m", "c2_N_s_per_m", "wheelbase_m")
     assert metadata.reference.travel == "increasing" and metadata.reference.travel_given is False
 

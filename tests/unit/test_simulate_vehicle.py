@@ -15,12 +15,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from trackcal.model.parameters import VehicleParameters
 from trackcal.model.vehicle import h1
 from trackcal.simulate.config import Accelerometers, AntiAlias
 from trackcal.simulate.sensor import analog_chain, analog_chain_response
 from trackcal.simulate.track import TrackProfile
 from trackcal.simulate.vehicle import simulate_vehicle
+from trackcal.io.paramfile import table3_vehicle
 
 SPEED_M_PER_S = 10.0
 STEP_S = 1.0 / 2000
@@ -37,7 +37,7 @@ def cosine_track(wavelength_m: float, length_m: float) -> TrackProfile:
 
 @pytest.mark.parametrize("frequency_hz", [0.8, 1.2, 5.0, 20.0, 55.0, 80.0])
 def test_time_simulation_agrees_with_h1(frequency_hz):
-    vehicle = VehicleParameters()
+    vehicle = table3_vehicle()
     wavelength = SPEED_M_PER_S / frequency_hz
     duration = 12.0
     track = cosine_track(wavelength, SPEED_M_PER_S * duration + 10.0)
@@ -72,7 +72,7 @@ def test_time_simulation_agrees_with_h1(frequency_hz):
 
 
 def test_stiffer_track_under_one_wheel_changes_only_that_wheel():
-    vehicle = VehicleParameters()
+    vehicle = table3_vehicle()
     track = cosine_track(0.5, 80.0)
     stiff = TrackProfile(
         track.milepost_m,

@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.parameters import FilterParameters
 from trackcal.model.spectral import correct_spectrum, gain, phase_weight, rfft_wavenumbers
+from trackcal.io.paramfile import table3_vehicle
 
 TABLE2_FILE = Path(__file__).resolve().parents[2] / "data" / "parameters" / "real_vibroengineering_table2_filter.yaml"
 # Table 2 of the paper, as printed: (kA, kB, kC, kD, kE, L1, L2, L3, a, b, k_phi0).
@@ -97,7 +98,7 @@ def test_corrected_spectrum_is_hermitian_and_parseval_holds(rail):
     rng = np.random.default_rng(9)
     n, spacing, speed = 2001, 0.25, 14.0
     x = np.cumsum(rng.normal(size=n)) * 1e-4  # red, like a displacement
-    p, vehicle = _table2(rail), VehicleParameters()
+    p, vehicle = _table2(rail), table3_vehicle()
     # Full complex FFT over signed k: the output must be real.
     k_full = 2 * np.pi * np.fft.fftfreq(n, d=spacing)
     Z_full = correct_spectrum(np.fft.fft(x), k_full, speed, p, vehicle)

@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.parameters import FilterParameters
 from trackcal.model.spectral import correct_spectrum, rfft_wavenumbers
 from trackcal.model.vehicle import h1
+from trackcal.io.paramfile import table3_vehicle
 
 # Table 3
 M1, M2, K1, K2, C2 = 130.0, 8362.5, 1.55e7, 4.5e5, 30000.0
@@ -87,14 +88,14 @@ def test_h1_numpy_convention_inverts_the_time_simulation(simulation):
     t, z, x1 = simulation
     spectrum = np.fft.rfft(x1)
     omega = 2 * np.pi * np.fft.rfftfreq(t.size, d=STEP_S)
-    recovered = np.fft.irfft(h1(omega, VehicleParameters()) * spectrum, n=t.size)
+    recovered = np.fft.irfft(h1(omega, table3_vehicle()) * spectrum, n=t.size)
     error = _band_error(recovered, z)
     # The requirement is 1 %; the ODE tolerances allow far better.
     assert error < 1e-4
     # The same through the forward operator with L = 1 and P inactive, on
     # the spatial grid (k = omega / v).
     k = rfft_wavenumbers(t.size, SPEED_M_PER_S * STEP_S)
-    through_chain = np.fft.irfft(correct_spectrum(spectrum, k, SPEED_M_PER_S, IDENTITY_FILTER, VehicleParameters()), n=t.size)
+    through_chain = np.fft.irfft(correct_spectrum(spectrum, k, SPEED_M_PER_S, IDENTITY_FILTER, table3_vehicle()), n=t.size)
     assert _band_error(through_chain, z) < 1e-4
 
 
@@ -103,10 +104,10 @@ def test_paper_literal_eq12_is_clearly_worse(simulation):
     omega = 2 * np.pi * np.fft.rfftfreq(t.size, d=STEP_S)
     literal = _paper_eq12(omega)
     # Eq. (12) is the conjugate of numpy's H1 (its DFT has e^{+i...}).
-    np.testing.assert_allclose(literal, np.conj(h1(omega, VehicleParameters())), rtol=1e-12)
+    np.testing.assert_allclose(literal, np.conj(h1(omega, table3_vehicle())), rtol=1e-12)
     spectrum = np.fft.rfft(x1)
     error_literal = _band_error(np.fft.irfft(literal * spectrum, n=t.size), z)
-    error_numpy = _band_error(np.fft.irfft(h1(omega, VehicleParameters()) * spectrum, n=t.size), z)
+    error_numpy = _band_error(np.fft.irfft(h1(omega, table3_vehicle()) * spectrum, n=t.size), z)
     error_none = _band_error(x1, z)  # no vehicle correction at all
     assert error_literal > 0.02  # measured 4.4 %
     assert error_literal > 100 * error_numpy

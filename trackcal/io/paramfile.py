@@ -41,6 +41,7 @@ block) load through the same :func:`load_parameter_set`;
 from __future__ import annotations
 
 import datetime as _datetime
+import functools
 import json
 import math
 import platform
@@ -68,6 +69,7 @@ __all__ = [
     "software_versions",
     "TABLE2_FILE",
     "TABLE3_FILE",
+    "table3_vehicle",
 ]
 
 FORMAT = "trackcal-parameters/1"
@@ -220,6 +222,16 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
             variant="paper", rails={}, provenance={"source": document.get("source")}, kind="vehicle", source=path, vehicle=vehicle
         )
     raise InputError(path, f"unknown kind {kind!r}; expected calibrated, filter or vehicle", column="kind")
+
+
+@functools.lru_cache(maxsize=1)
+def table3_vehicle() -> VehicleParameters:
+    """The paper's Table 3 (quarter-bogie of the Vossloh 4100 tram), from the shipped parameter file."""
+    from trackcal.io.shipped import PARAMETERS_DIR
+
+    vehicle = load_parameter_set(PARAMETERS_DIR / TABLE3_FILE).vehicle
+    assert vehicle is not None  # a kind: vehicle file holds all of them
+    return vehicle
 
 
 def paper_parameters() -> CalibratedParameters:
@@ -401,7 +413,7 @@ def _vehicle(block: Any, path: Path, where: str, require_all: bool = False) -> V
             raise InputError(path, f"missing {', '.join(missing)}", column=where)
     values = {name: _number(value, path, f"{where}.{name}") for name, value in block.items()}
     try:
-        return VehicleParameters.from_dict(values).check()
+        return VehicleParameters.from_dict(values, defaults=None if require_all else table3_vehicle()).check()
     except ValueError as error:
         raise InputError(path, str(error), column=where) from None
 

@@ -27,6 +27,7 @@ import yaml
 
 from trackcal.errors import InputError
 from trackcal.io.documents import DuplicateKeyError, load_yaml
+from trackcal.io.paramfile import table3_vehicle
 from trackcal.model.names import did_you_mean
 from trackcal.model.rails import RAILS
 from trackcal.model.parameters import VEHICLE_FIELDS, VehicleParameters
@@ -402,12 +403,12 @@ def _kind(value: Any) -> str:
 
 def _parse_vehicle(value: Any, path: Path) -> tuple[VehicleParameters, tuple[str, ...]]:
     if value is None:
-        return VehicleParameters(), tuple(VEHICLE_FIELDS)
+        return table3_vehicle(), tuple(VEHICLE_FIELDS)
     block = _mapping(value, path, "vehicle")
     _check_keys(block, VEHICLE_FIELDS, (), path, "vehicle")
     given = {name: _number(block[name], path, f"vehicle.{name}", positive=True) for name in block}
     defaulted = tuple(name for name in VEHICLE_FIELDS if name not in given)
-    return VehicleParameters(**{**VehicleParameters().as_dict(), **given}), defaulted
+    return VehicleParameters.from_dict(given, defaults=table3_vehicle()), defaulted
 
 
 def _parse_accelerometers(value: Any, path: Path) -> AccelerometerSpec:

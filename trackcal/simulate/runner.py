@@ -61,6 +61,7 @@ from trackcal.io.run import (
     Run,
     RunMetadata,
 )
+from trackcal.io.paramfile import table3_vehicle
 from trackcal.io.run_writer import write_run
 from trackcal.simulate.alignment import Alignment, AlignmentElement
 from trackcal.simulate.config import (
@@ -305,10 +306,10 @@ def _run_yaml_vehicle(config: SimulationConfig, equivalent: VehicleParameters) -
     if choice == "equivalent":
         return equivalent, ()
     if choice == "none":
-        return VehicleParameters(), VEHICLE_FIELDS
+        return table3_vehicle(), VEHICLE_FIELDS
     assert isinstance(choice, VehiclePriors)
     given = {name: value for name, value in choice.model_dump().items() if value is not None}
-    return VehicleParameters.from_dict(given), tuple(name for name in VEHICLE_FIELDS if name not in given)
+    return VehicleParameters.from_dict(given, defaults=table3_vehicle()), tuple(name for name in VEHICLE_FIELDS if name not in given)
 
 
 # ---------------------------------------------------------------------------

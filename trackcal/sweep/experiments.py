@@ -52,7 +52,6 @@ from pydantic import (
     AfterValidator,
     BaseModel,
     BeforeValidator,
-    ConfigDict,
     Field,
     PrivateAttr,
     ValidationError,
@@ -63,7 +62,6 @@ from pydantic import (
 
 from trackcal.io.documents import StrictModel, load_yaml, set_path
 from trackcal.model.names import close_names, did_you_mean
-from trackcal.model.rails import RAILS
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
 from trackcal.errors import ConfigError
 from trackcal.io.shipped import LINES_DIR
@@ -134,11 +132,11 @@ def _calibration_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(parameter names, variant names) that the calibration package declares."""
     try:
         from trackcal.calib.variants import VARIANTS
-        from trackcal.model.parameters import VehicleParameters
+        from trackcal.io.paramfile import table3_vehicle
 
         names: list[str] = []
         for variant in VARIANTS.values():
-            names += [spec.name for spec in variant.specs("right", VehicleParameters()) if spec.name not in names]
+            names += [spec.name for spec in variant.specs("right", table3_vehicle()) if spec.name not in names]
         try:
             from trackcal.calib.problem import OFFSET_NAME
 
