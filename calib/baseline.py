@@ -58,7 +58,7 @@ def scipy_baseline(
     def cost_of_unit(unit: np.ndarray) -> float:
         nonlocal count
         values = p.unit_to_values(dict(zip(p.free, np.clip(unit, 0.0, 1.0))))
-        value = problem.cost(p.from_values(values))
+        value = problem.cost(problem.encode(values))
         count += 1
         history.append((float(count), value))
         if progress is not None:
@@ -90,7 +90,7 @@ def scipy_baseline(
     )
     unit = nm.x if nm.fun <= de.fun else de.x
     values = p.unit_to_values(dict(zip(p.free, np.clip(unit, 0.0, 1.0))))
-    u = p.from_values(values)
+    u = problem.encode(values)
     cost = problem.cost(u)
     gradient = _central_gradient(problem, u)
 

@@ -165,7 +165,7 @@ def _local_report(problem: CalibrationProblem, result: RailResult, objective: Ca
     """
     p = problem.parameterisation
     names = p.free
-    u = p.from_values({name: result.values[name] for name in p.specs})
+    u = problem.encode({name: result.values[name] for name in p.specs})
     residual, jacobian_u = objective.residual_and_jacobian(u)
     residual = np.asarray(residual, dtype=float).ravel()
     jacobian_u = np.asarray(jacobian_u, dtype=float)
@@ -227,15 +227,15 @@ def _cost_profile(
     p = problem.parameterisation
     index = p.free.index(name)
     spec = p.specs[name]
-    lbx, ubx = p.u_bounds()
-    lbg, ubg = p.constraint_bounds()
+    lbx, ubx = problem.vector_bounds()
+    lbg, ubg = problem.constraint_bounds()
     grid = np.asarray(factors, dtype=float)
     profile_values = float(result.values[name]) * grid
     cost_profile, cost_slice = [], []
     for value in profile_values:
         trial = dict(result.values)
         trial[name] = float(min(max(value, spec.lower), spec.upper))
-        u_fixed = p.from_values({n: trial[n] for n in p.specs})
+        u_fixed = problem.encode({n: trial[n] for n in p.specs})
         r = problem.residuals(u_fixed)
         cost_slice.append(float(r @ r))
         if solver is None:
@@ -296,7 +296,7 @@ def _values_jacobian(problem: CalibrationProblem, u: np.ndarray) -> np.ndarray:
 
     p = problem.parameterisation
     x = ca.SX.sym("u", p.size)
-    values = p.to_values(x, casadi_ops())
+    values = problem.decode(x, casadi_ops())
     theta = ca.vertcat(*[values[name] for name in p.free])
     return np.asarray(ca.Function("dtheta", [x], [ca.jacobian(theta, x)])(u), dtype=float)
 

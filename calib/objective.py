@@ -125,7 +125,7 @@ def build_objective(problem: CalibrationProblem, symbolic: str | None = None) ->
     import casadi as ca
 
     ops = casadi_ops()
-    n = problem.parameterisation.size
+    n = problem.vector_size
     if n == 0:
         raise ValueError("no free parameters: nothing to calibrate")
     u = ca.SX.sym("u", n)
@@ -133,7 +133,7 @@ def build_objective(problem: CalibrationProblem, symbolic: str | None = None) ->
     error = ca.vertcat(e_re, e_im)
     priors = problem.prior_residuals(u, ops)
     prior = ca.vertcat(*priors) if priors else ca.SX(0, 1)
-    constraints = problem.parameterisation.constraint_values(u, ops)
+    constraints = problem.constraints(u, ops)
     g_sx = ca.vertcat(*constraints) if constraints else ca.SX(0, 1)
     x, g = u, g_sx
     if problem.form == "parseval":

@@ -209,7 +209,7 @@ def calibrate_rail(
     history: list[tuple[float, float]] = []
     evaluations = 0
     parameterisation = problem.parameterisation
-    initial_u = parameterisation.from_values({})
+    initial_u = problem.encode()
     u, cost, status = initial_u, float(objective.evaluate(initial_u)), "start values"
 
     if method in ("hybrid", "optuna") and trials > 0:
@@ -227,7 +227,7 @@ def calibrate_rail(
             "objective_time_s": outcome.objective_time_s,
             "best_cost": outcome.ranked_costs[0],
         }
-        u = parameterisation.from_values(outcome.ranked_values[0])
+        u = problem.encode(outcome.ranked_values[0])
         cost, status = outcome.ranked_costs[0], f"best of {outcome.evaluations} {sampler} trials"
         starts = _distinct_starts(problem, outcome.ranked_values, local_starts)
         if local_starts > 0 and not any(np.allclose(start_u, initial_u) for start_u in starts):
@@ -235,7 +235,7 @@ def calibrate_rail(
     else:
         rng = np.random.default_rng(seed)
         starts = [initial_u] + [
-            parameterisation.from_values(parameterisation.unit_to_values({n: rng.uniform() for n in parameterisation.free}))
+            problem.encode(parameterisation.unit_to_values({n: rng.uniform() for n in parameterisation.free}))
             for _ in range(max(0, local_starts - 1))
         ]
 
@@ -324,7 +324,7 @@ def global_search(
 
     def target(trial) -> float:
         nonlocal objective_time
-        u = p.from_values(_suggest_values(trial, p))
+        u = problem.encode(_suggest_values(trial, p))
         tic = time.perf_counter()
         try:
             if bin_chunks is None:
@@ -441,11 +441,10 @@ def local_search(
 ) -> LocalOutcome:
     """IPOPT (exact Hessian) from each start; the best optimum wins."""
     problem = objective.problem
-    p = problem.parameterisation
     start = time.perf_counter()
     solver = objective.nlp_solver(dict(ipopt_options or {}))
-    lbx, ubx = p.u_bounds()
-    lbg, ubg = p.constraint_bounds()
+    lbx, ubx = problem.vector_bounds()
+    lbg, ubg = problem.constraint_bounds()
     best: tuple[float, np.ndarray, str, bool] | None = None
     evaluations = 0
     history: list[float] = []
@@ -490,7 +489,7 @@ def local_search(
 def _rail_result(problem, objective, u, cost, method, seed, evaluations, wall, history, status, stages) -> RailResult:
     u = np.asarray(u, dtype=float)
     f, gradient = objective.cost_and_gradient(u)
-    values = {name: float(v) for name, v in problem.parameterisation.to_values(u).items()}
+    values = {name: float(v) for name, v in problem.decode(u).items()}
     return RailResult(
         rail=problem.rail,
         variant=problem.variant.name,
@@ -521,7 +520,7 @@ def _distinct_starts(problem: CalibrationProblem, ranked_values: list[dict[str, 
             break
         unit = np.array([p.values_to_unit(values)[name] for name in p.free])
         if all(np.max(np.abs(unit - other)) > DISTINCT_START_DISTANCE for other in chosen_unit):
-            chosen.append(p.from_values(values))
+            chosen.append(problem.encode(values))
             chosen_unit.append(unit)
     return chosen
 

@@ -501,6 +501,33 @@ class CalibrationProblem:
     def free(self) -> tuple[str, ...]:
         return self.parameterisation.free
 
+    # ---------------------------------------------- the encoded vector (PINTS' split)
+    # Optimisers work on u only; the problem encodes values into u and decodes them.
+    def encode(self, values: Mapping[str, float] | None = None) -> np.ndarray:
+        """The search vector u of physical ``values`` (names not given: their start values)."""
+        return self.parameterisation.from_values(dict(values or {}))
+
+    def decode(self, u: Any, ops: Ops = NUMPY) -> dict[str, Any]:
+        """Every parameter's physical value at the search vector ``u`` (free and frozen)."""
+        return self.parameterisation.to_values(u, ops)
+
+    def vector_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of u."""
+        return self.parameterisation.u_bounds()
+
+    def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the ordering constraints g(u) (breakpoints increase)."""
+        return self.parameterisation.constraint_bounds()
+
+    def constraints(self, u: Any, ops: Ops = NUMPY) -> Any:
+        """The ordering constraints g(u), within :meth:`constraint_bounds` for a valid u."""
+        return self.parameterisation.constraint_values(u, ops)
+
+    @property
+    def vector_size(self) -> int:
+        """Length of the search vector u."""
+        return self.parameterisation.size
+
     def window_milepost_m(self) -> np.ndarray:
         return self.window_m[0] + self.spacing_m * np.arange(self.window_size)
 
@@ -521,7 +548,7 @@ class CalibrationProblem:
 
     def spectrum_error_parts(self, u: Any, ops: Ops = NUMPY, bins: Any = None) -> tuple[Any, Any]:
         """``E = Z_model(u) - Z_trolley`` on the band bins [m * samples]; ``bins`` selects some (numpy)."""
-        values = self.parameterisation.to_values(u, ops)
+        values = self.decode(u, ops)
         re, im = self.model_spectrum_parts(values, ops, bins)
         trolley = self.trolley_spectrum if bins is None else self.trolley_spectrum[bins]
         return re - trolley.real, im - trolley.imag
@@ -596,9 +623,9 @@ class CalibrationProblem:
 
     def _as_u(self, values) -> np.ndarray:
         if values is None:
-            return self.parameterisation.from_values({})
+            return self.encode()
         if isinstance(values, Mapping):
-            return self.parameterisation.from_values({n: v for n, v in values.items() if n in self.parameterisation.specs})
+            return self.encode({n: v for n, v in values.items() if n in self.parameterisation.specs})
         return np.asarray(values, dtype=float)
 
     def _constants(self, ops: Ops):
@@ -739,7 +766,7 @@ def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit
 
 def projected_gradient_norm(problem: CalibrationProblem, gradient: np.ndarray, u: np.ndarray) -> float:
     """Norm of the gradient without the components that push out of active box bounds."""
-    lower, upper = problem.parameterisation.u_bounds()
+    lower, upper = problem.vector_bounds()
     span = np.maximum(upper - lower, 1e-12)
     g = np.array(gradient, dtype=float)
     at_lower = (u - lower) <= 1e-6 * span
