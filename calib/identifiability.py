@@ -42,6 +42,8 @@ import numpy as np
 from trackcal.calib.objective import CasadiObjective, build_objective
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.result import RailResult
+from trackcal.calib.objective import IPOPT_OPTIONS
+from trackcal.model.ops import casadi_ops
 
 __all__ = ["Profile", "IdentifiabilityReport", "analyse", "band_resolution", "CHI2_95_1DOF"]
 
@@ -209,7 +211,6 @@ def _local_report(problem: CalibrationProblem, result: RailResult, objective: Ca
 
 def _profile_solver(objective: CasadiObjective) -> Any:
     """IPOPT on the objective, for re-optimising the other parameters along a profile."""
-    from trackcal.calib.objective import IPOPT_OPTIONS
 
     return objective.nlp_solver(dict(IPOPT_OPTIONS))
 
@@ -291,8 +292,6 @@ def band_resolution(window_length_m: float, band_m: tuple[float, float], breakpo
 def _values_jacobian(problem: CalibrationProblem, u: np.ndarray) -> np.ndarray:
     """d(physical free values) / du at ``u`` (square, invertible)."""
     import casadi as ca
-
-    from trackcal.model.ops import casadi_ops
 
     p = problem.parameterisation
     x = ca.SX.sym("u", p.size)

@@ -30,6 +30,8 @@ import numpy as np
 
 from trackcal.model.parameters import VehicleParameters
 from trackcal.model.vehicle import quarter_bogie_matrices
+from trackcal.calib.variants import get_variant
+from trackcal.model.variants import apply_variant
 
 __all__ = [
     "SyntheticRun",
@@ -261,8 +263,6 @@ def simulate_model_pair(
     ``detrend=False`` and the stretch equal to the whole window: then the
     fitted model is exactly the generating one.
     """
-    from trackcal.calib.variants import get_variant
-    from trackcal.model.variants import apply_variant
 
     rng = np.random.default_rng(seed)
     x = german_profile(samples * spacing_m, spacing_m, rng, longest_m=200.0)

@@ -75,6 +75,8 @@ from trackcal.model.names import did_you_mean
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, FilterParameters, VehicleParameters
 from trackcal.io.atomic import atomic_write_text
 from trackcal.errors import InputError
+from trackcal import __version__
+from trackcal.io.shipped import PARAMETERS_DIR
 
 __all__ = [
     "read_document",
@@ -298,7 +300,6 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
 @functools.lru_cache(maxsize=1)
 def table3_vehicle() -> VehicleParameters:
     """The paper's Table 3 (quarter-bogie of the Vossloh 4100 tram), from the shipped parameter file."""
-    from trackcal.io.shipped import PARAMETERS_DIR
 
     vehicle = load_parameter_set(PARAMETERS_DIR / TABLE3_FILE).vehicle
     assert vehicle is not None  # a kind: vehicle file holds all of them
@@ -307,7 +308,6 @@ def table3_vehicle() -> VehicleParameters:
 
 def paper_parameters() -> CalibratedParameters:
     """The paper's parameters: Table 2 (filter, per rail) with Table 3 (vehicle), exact model."""
-    from trackcal.io.shipped import PARAMETERS_DIR
 
     table2 = load_parameter_set(PARAMETERS_DIR / TABLE2_FILE)
     table3 = load_parameter_set(PARAMETERS_DIR / TABLE3_FILE)
@@ -405,8 +405,6 @@ def from_calibration(
 def software_versions() -> dict[str, str]:
     """Versions of trackcal and of the numerical libraries, for provenance."""
     import importlib.metadata
-
-    from trackcal import __version__
 
     versions = {"trackcal": __version__, "python": platform.python_version()}
     for package in ("numpy", "scipy", "casadi", "optuna", "cmaes"):

@@ -26,6 +26,9 @@ import numpy as np
 from trackcal.model.bands import EN13848_BANDS, WavelengthBand
 from trackcal.model.milepost import format_milepost
 from trackcal.model.rails import RAILS
+from trackcal.io.atomic import atomic_write_bytes
+from trackcal.model.spectral import gain_exact
+from trackcal.validation.statistics import bland_altman
 
 __all__ = [
     "format_milepost",
@@ -106,8 +109,6 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 150) -> Path:
     from io import BytesIO
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    from trackcal.io.atomic import atomic_write_bytes
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -238,7 +239,6 @@ FILTER_TABLE_ROWS = (
 
 
 def _filter_curves(parameters: Any, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    from trackcal.model.spectral import gain_exact
 
     gain = gain_exact(k, parameters)
     # the imposed phase in the paper's convention (eq. 5): a k + b beyond k_phi0;
@@ -638,7 +638,6 @@ def plot_bland_altman(
     -------
     matplotlib.axes.Axes
     """
-    from trackcal.validation.statistics import bland_altman
 
     inertial, trolley = _array(inertial_mm, "inertial_mm"), _array(trolley_mm, "trolley_mm")
     _same_length(inertial_mm=inertial, trolley_mm=trolley)

@@ -25,6 +25,7 @@ from trackcal.sweep.experiments import (
     set_dotted,
 )
 from trackcal.report.sweep_figures import value_label
+from trackcal.sweep.experiments import CaseConfig
 
 __all__ = ["Case", "case_id_of", "expand_cases", "swept_axes"]
 
@@ -89,8 +90,6 @@ def expand_cases(experiment: Experiment | str | Path) -> list[Case]:
         two cases that resolve to the same config.
     """
     from pydantic import ValidationError
-
-    from trackcal.sweep.experiments import CaseConfig
 
     if not isinstance(experiment, Experiment):
         experiment = load_experiment(experiment)

@@ -36,6 +36,11 @@ from trackcal.sweep.storage import dispose_storage, optuna_storage, study_sessio
 from trackcal.sweep.table import to_plain
 from trackcal.workflows.calibrate import build_problems
 from trackcal.workflows.validate import validate_run
+from trackcal.calib.parameterisation import Prior as CalibPrior
+from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
+from trackcal.io.shipped import LINES_DIR
+from trackcal.io.shipped import PARAMETERS_DIR
+from trackcal.simulate import load_config, simulate, write_simulation
 
 __all__ = ["DEFAULT_RUNNER", "SYNTHETIC_RUNNER", "run_calibration_case", "simulated_run_folder", "synthetic_case_runner", "resolve_runner", "runner_import_path", "write_case_parameters"]
 
@@ -269,7 +274,6 @@ def _processing_set(parameters: Any, run_data: Any) -> Any:
 
 def _run_folder(spec: dict[str, Any], cache_dir: str | None) -> Path:
     """The run folder of a resolved run spec (simulating it if needed)."""
-    from trackcal.io.shipped import LINES_DIR
 
     if "line" in spec:
         folder = LINES_DIR / spec["line"] / "run"
@@ -289,8 +293,6 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
     renamed into place; if another process got there first, its folder is
     used and this one discarded.
     """
-    from trackcal.io.shipped import LINES_DIR
-    from trackcal.simulate import load_config, simulate, write_simulation
 
     config_path = Path(spec["config"]) if spec.get("config") else LINES_DIR / spec["base"] / "config.yaml"
     digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode() + b"\n" + config_path.read_bytes()).hexdigest()
@@ -320,8 +322,6 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
 
 def _problem_options(config: dict[str, Any], run_data: Any) -> dict[str, Any]:
     """Options of :meth:`trackcal.calib.problem.CalibrationProblem.from_arrays` from a resolved case config."""
-    from trackcal.calib.parameterisation import Prior as CalibPrior
-    from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
 
     model = config["model"]
     variant_name = model["variant"] or DEFAULT_VARIANT
@@ -457,7 +457,6 @@ def synthetic_case_runner(case: dict[str, Any]) -> dict[str, Any]:
 
 
 def _table2_gains() -> dict[str, dict[str, float]]:
-    from trackcal.io.shipped import PARAMETERS_DIR
 
     data = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text(encoding="utf-8"))
     return {rail: {name: float(data["rails"][rail][name]) for name in _SYNTHETIC_PARAMETERS} for rail in data["rails"]}

@@ -18,6 +18,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from trackcal.io.paramfile import paper_parameters, save_parameters
+from trackcal.io.run_reader import read_run
+from trackcal.io.shipped import LINES_DIR
+from trackcal.model.chain import ChainOptions, moving_segments
+from trackcal.model.integration import integrate_acceleration
+from trackcal.report import figures as plotting
+from trackcal.report.document import ReportSection
+from trackcal.workflows.calibrate import calibrate_run
+from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
+from trackcal.workflows.validate import validate_run, write_validation
+
 
 __all__ = ["DemoSettings", "run_demo", "DEFAULT_LINE"]
 
@@ -60,14 +71,6 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     (profile.csv, defects.csv and the log of the whole run with the sensor
     set), ``validation/`` (metrics.json, figures, report.html, report.pdf).
     """
-    from trackcal.workflows.validate import validate_run, write_validation
-    from trackcal.workflows.calibrate import calibrate_run
-    from trackcal.io.paramfile import paper_parameters, save_parameters
-    from trackcal.io.shipped import LINES_DIR
-    from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
-    from trackcal.report.document import ReportSection
-    from trackcal.io.run_reader import read_run
-    from trackcal.model.chain import ChainOptions
 
     settings = settings or DemoSettings()
     out_dir = Path(out_dir)
@@ -178,7 +181,6 @@ def _calibration_text(sensor, stretch: tuple[float, float], window: tuple[float,
 
 def _demo_figures(run, sensor, processing) -> dict:
     """The demo's own figures: the baseline correction (paper Fig. 5) and the identifiability of each rail."""
-    from trackcal.report import figures as plotting
 
     first_channel = run.metadata.accelerometers.channels[0]
     figures = {"baseline_correction": _baseline_figure(run, first_channel.name, processing)}
@@ -192,9 +194,6 @@ def _demo_figures(run, sensor, processing) -> dict:
 
 def _baseline_figure(run, channel: str, processing):
     """Paper Fig. 5: the baseline correction of one channel over its first moving segment."""
-    from trackcal.model.chain import moving_segments
-    from trackcal.model.integration import integrate_acceleration
-    from trackcal.report import figures as plotting
 
     positions = processing.positions
     segments, _ = moving_segments(run.accel.time_s, positions.milepost_m, positions.speed_m_per_s)

@@ -27,6 +27,7 @@ from trackcal.io.shipped import DATA_DIR
 from trackcal.positioning.samples import SamplePositions, locate_samples
 from trackcal.io.run import Run
 from trackcal.io.outputs import write_defects_csv, write_profile_csv
+from trackcal.model.variants import apply_variant
 
 __all__ = [
     "ProcessingOptions",
@@ -171,7 +172,6 @@ def rail_corrections(
     run it was calibrated on): it is that run's GPS bias, not a property of
     the line or the vehicle.
     """
-    from trackcal.model.variants import apply_variant
 
     notes: list[str] = []
     operators: dict[str, SpectrumOperator] = {}

@@ -26,6 +26,9 @@ from trackcal.validation.comparison import compare_profiles
 from trackcal.validation.defects import match_defects
 from trackcal.validation.overlap import check_overlap
 from trackcal.validation.result import ValidationResult
+from trackcal.report import figures as plotting
+from trackcal.report.document import ReportSection, validation_sections, write_report
+from trackcal.workflows.process import rail_corrections
 
 __all__ = ["ValidationOutcome", "trolley_on_grid", "validate_run", "correction_response", "validation_figures", "write_validation"]
 
@@ -187,7 +190,6 @@ def validate_run(
 
 def correction_response(outcome: ValidationOutcome, wavelength_m: np.ndarray) -> dict[str, np.ndarray]:
     """Per rail, the complex response Z/X1 of the correction at the run's mean moving speed."""
-    from trackcal.workflows.process import rail_corrections
 
     processing = outcome.processing
     moving_speed = processing.positions.speed_m_per_s[processing.positions.moving]
@@ -200,7 +202,6 @@ def correction_response(outcome: ValidationOutcome, wavelength_m: np.ndarray) ->
 
 def validation_figures(outcome: ValidationOutcome) -> dict[str, Any]:
     """The figures of a validation (paper Figs. 6, 8, 9, 10 and more), by file stem."""
-    from trackcal.report import figures as plotting
 
     figures: dict[str, Any] = {}
     stretch = outcome.calibration_stretch_m
@@ -254,8 +255,6 @@ def write_validation(
     headline_extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Path]:
     """Write metrics.json, one PNG per figure, report.html and report.pdf, all or nothing."""
-    from trackcal.report import figures as plotting
-    from trackcal.report.document import ReportSection, validation_sections, write_report
 
     out_dir = Path(out_dir)
     figures = validation_figures(outcome)
