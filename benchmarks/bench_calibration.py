@@ -39,7 +39,7 @@ from trackcal.calib.optimise import calibrate, global_search, local_search  # no
 from trackcal.calib.parameterisation import Prior  # noqa: E402
 from trackcal.calib.problem import CalibrationProblem  # noqa: E402
 from trackcal.calib.synthetic import simulate_run  # noqa: E402
-from trackcal.calib.variants import TABLE2_FILTER  # noqa: E402
+from trackcal.io.paramfile import start_values, table2_filters  # noqa: E402
 from trackcal.model.ops import casadi_ops  # noqa: E402
 from trackcal.io.paramfile import table3_vehicle
 
@@ -63,7 +63,7 @@ def problems(run, variant, **options):
     return {
         rail: CalibrationProblem.from_arrays(
             run.milepost_m, run.displacement_m[rail], run.trolley_z_m[rail], run.speed_m_per_s, rail=rail,
-            stretch_m=STRETCH, variant=variant, **options,
+            stretch_m=STRETCH, variant=variant, **{**options, "initial": start_values(variant, rail, options.get("initial"))},
         )
         for rail in RAILS
     }
@@ -285,7 +285,7 @@ def bench_identifiability(run) -> None:
         print(f"{variant}:")
         for name in ("k1_N_per_m", "c2_N_s_per_m"):
             print("  " + report.verdicts[name])
-    resolution = band_resolution(156.5, (3.0, 70.0), {n: TABLE2_FILTER["right"].as_dict()[n] for n in ("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m")})
+    resolution = band_resolution(156.5, (3.0, 70.0), {n: table2_filters()["right"].as_dict()[n] for n in ("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m")})
     low, high = resolution["band_rad_per_m"]
     print(f"156.5 m window: dk {resolution['dk_rad_per_m']:.4f} rad/m, band 3-70 m = {low:.4f}-{high:.3f} rad/m ({resolution['bins_in_band']} bins)")
     for name, info in resolution["breakpoints"].items():

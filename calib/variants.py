@@ -49,7 +49,6 @@ from trackcal.model.variants import (
 )
 
 __all__ = [
-    "TABLE2_FILTER",
     "Variant",
     "PAPER",
     "SENSOR",
@@ -58,14 +57,6 @@ __all__ = [
     "sensor_inverse_parts",
     "DEFAULT_VARIANT",
 ]
-
-#: Table 2 of the paper (phase in the paper's convention). The same numbers as
-#: data/parameters/real_vibroengineering_table2_filter.yaml (a test checks it);
-#: kept here so that calib/ needs no file I/O.
-TABLE2_FILTER: dict[str, FilterParameters] = {
-    "right": FilterParameters(0.040, 0.042, 0.063, 0.251, 0.628, 1.000, 1.300, 0.200, 2.271, 0.248, 1.347),
-    "left": FilterParameters(0.040, 0.042, 0.063, 0.251, 0.419, 1.000, 0.700, 0.500, 0.251, 0.300, 1.800),
-}
 
 BREAKPOINTS = ("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m")
 VEHICLE_FREE = ("k1_N_per_m", "c2_N_s_per_m")
@@ -150,12 +141,17 @@ _PAPER_DESCRIPTIONS = {
 
 
 def _paper_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, float]) -> list[ParameterSpec]:
-    table = TABLE2_FILTER.get(rail, TABLE2_FILTER["right"]).as_dict()
+    missing = [name for name in FILTER_FIELDS if name not in initial]
+    if missing:
+        raise ValueError(
+            f"the paper variant starts from given values of L(k) and P(k); missing: {', '.join(missing)} "
+            "(the paper's Table 2 of the rail: trackcal.io.paramfile.table2_filters())"
+        )
     specs = []
     for name in FILTER_FIELDS:
         lower, upper = _PAPER_BOUNDS[name]
         transform = "ordered" if name in BREAKPOINTS else "identity"
-        specs.append(ParameterSpec(name, float(initial.get(name, table[name])), lower, upper, transform, _PAPER_DESCRIPTIONS[name]))
+        specs.append(ParameterSpec(name, float(initial[name]), lower, upper, transform, _PAPER_DESCRIPTIONS[name]))
     return specs + _vehicle_specs(vehicle, initial)
 
 

@@ -1,11 +1,11 @@
 """Known parameters of the paper variant that calibration tests recover or search for."""
 
-from trackcal.calib.variants import TABLE2_FILTER
+from trackcal.io.paramfile import table2_filters
 
 #: Table 2 (right rail) with the breakpoints, gains and phase moved off their printed values,
 #: and k1, c2 off Table 3, so that a fit starting from the defaults has something to find.
 TRUTH = dict(
-    TABLE2_FILTER["right"].as_dict(),
+    table2_filters()["right"].as_dict(),
     k_d_rad_per_m=0.35,
     k_e_rad_per_m=0.9,
     gain_2=1.2,

@@ -17,6 +17,7 @@ from trackcal.calib.optimise import calibrate
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import simulate_run
 from trackcal.io.paramfile import table3_vehicle
+from trackcal.io.paramfile import start_values
 
 STRETCH = (300.0, 456.5)
 VALIDATION = [(600.0, 756.5), (850.0, 1006.5), (1100.0, 1256.5)]
@@ -35,7 +36,7 @@ def problems(run, variant):
     return {
         rail: CalibrationProblem.from_arrays(
             run.milepost_m, run.displacement_m[rail], run.trolley_z_m[rail], run.speed_m_per_s, rail=rail,
-            stretch_m=STRETCH, variant=variant, vehicle=table3_vehicle(),
+            stretch_m=STRETCH, variant=variant, vehicle=table3_vehicle(), initial=start_values(variant, rail),
         )
         for rail in RAILS
     }

@@ -7,7 +7,7 @@ from trackcal.calib.objective import build_objective
 from trackcal.calib.parameterisation import Prior
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import german_profile
-from trackcal.calib.variants import TABLE2_FILTER
+from trackcal.io.paramfile import start_values, table2_filters
 from trackcal.io.paramfile import table3_vehicle
 
 
@@ -21,6 +21,7 @@ def arrays(seed=0, samples=1600, spacing=0.25):
 
 
 def problem(variant="paper", margin=0.0, **options):
+    options = {**options, "initial": start_values(variant, "right", options.get("initial"))}
     milepost, x1, trolley, speed = arrays()
     return CalibrationProblem.from_arrays(
         milepost, x1, trolley, speed, stretch_m=(200.0, 356.5), window_margin_m=margin, variant=variant, vehicle=table3_vehicle(), **options
@@ -87,7 +88,7 @@ def band_limited_misfit_by_irfft(p: CalibrationProblem, values) -> float:
 @pytest.mark.parametrize("margin", [0.0, 50.0])
 def test_misfit_forms_equal_the_inverse_fft_misfit(margin):
     p = problem(margin=margin, fit_offset=True, initial={"position_offset_m": 0.7})
-    values = dict(TABLE2_FILTER["right"].as_dict(), gain_2=1.1, position_offset_m=0.7)
+    values = dict(table2_filters()["right"].as_dict(), gain_2=1.1, position_offset_m=0.7)
     expected = band_limited_misfit_by_irfft(p, values)
     assert p.values_misfit_rms_mm(values) ** 2 == pytest.approx(expected, rel=1e-10)
     assert p.form == ("parseval" if margin == 0 else "spatial")
@@ -102,7 +103,7 @@ def test_misfit_forms_equal_the_inverse_fft_misfit(margin):
 
 def test_smoothed_model_converges_to_the_exact_paper_model():
     # kP = 0.9 and breakpoints away from bins: the exact model is continuous at every bin
-    values = dict(TABLE2_FILTER["left"].as_dict(), phase_cutoff_rad_per_m=0.9)
+    values = dict(table2_filters()["left"].as_dict(), phase_cutoff_rad_per_m=0.9)
     exact = problem(smoothing_width_rad_per_m=None).values_misfit_rms_mm(values)
     differences = []
     for width in (3e-2, 1e-2, 1e-3, 1e-4, 1e-6):

@@ -10,11 +10,13 @@ from trackcal.calib.result import CalibrationResult, RailResult
 from trackcal.calib.synthetic import simulate_model_pair
 from tests.helpers.calibration import TRUTH
 from trackcal.io.paramfile import table3_vehicle
+from trackcal.io.paramfile import start_values
 
 
 
 def model_problem(noise_mm, seed=3, truth=TRUTH, variant="paper", **options):
     """Data made by the very model being fitted (window = stretch, no detrend/taper)."""
+    options = {**options, "initial": start_values(variant, "right", options.get("initial"))}
     milepost, x1, trolley = simulate_model_pair(variant, truth, noise_mm=noise_mm, seed=seed, vehicle=table3_vehicle())
     return CalibrationProblem.from_arrays(
         milepost, x1, trolley, 14.0, stretch_m=(milepost[0], milepost[-1] + 0.25), window_margin_m=0.0,

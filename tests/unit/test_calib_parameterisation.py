@@ -5,12 +5,13 @@ import pytest
 
 from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Prior
 from trackcal.calib.problem import CalibrationProblem
-from trackcal.calib.variants import BREAKPOINTS, PAPER, TABLE2_FILTER
+from trackcal.calib.variants import BREAKPOINTS, PAPER
+from trackcal.io.paramfile import start_values, table2_filters
 from trackcal.io.paramfile import table3_vehicle
 
 
 def paper_parameterisation(free, **changes):
-    specs = PAPER.specs("right", table3_vehicle())
+    specs = PAPER.specs("right", table3_vehicle(), start_values("paper", "right"))
     specs = [ParameterSpec(**{**s.__dict__, **changes.get(s.name, {})}) for s in specs]
     return Parameterisation(specs, free, PAPER.ordered)
 
@@ -68,7 +69,7 @@ def test_bad_bound_is_an_error_naming_the_parameter():
         paper_parameterisation(("k1_N_per_m",), k1_N_per_m={"lower": 2e7, "upper": 2e7})
     milepost = np.arange(800) * 0.25
     with pytest.raises(ValueError, match="bounds of phase_slope_m: lower 1.0 must be below upper -1.0"):
-        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", bounds={"phase_slope_m": (1.0, -1.0)}, vehicle=table3_vehicle())
+        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", initial=start_values("paper", "right"), bounds={"phase_slope_m": (1.0, -1.0)}, vehicle=table3_vehicle())
 
 
 def test_unknown_names_suggest_the_right_one():
@@ -76,9 +77,9 @@ def test_unknown_names_suggest_the_right_one():
         paper_parameterisation(("gain2",))
     milepost = np.arange(800) * 0.25
     with pytest.raises(ValueError, match="did you mean 'k1_N_per_m'"):
-        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", bounds={"k1_N_per_mm": (1e6, 1e8)}, vehicle=table3_vehicle())
+        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", initial=start_values("paper", "right"), bounds={"k1_N_per_mm": (1e6, 1e8)}, vehicle=table3_vehicle())
     with pytest.raises(ValueError, match="did you mean 'c2_N_s_per_m'"):
-        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", priors={"c2_Ns_per_m": Prior(3e4, 0.7)}, vehicle=table3_vehicle())
+        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", initial=start_values("paper", "right"), priors={"c2_Ns_per_m": Prior(3e4, 0.7)}, vehicle=table3_vehicle())
 
 
 def test_breakpoints_without_room_and_initial_outside_bounds_are_errors():
@@ -92,11 +93,11 @@ def test_breakpoints_without_room_and_initial_outside_bounds_are_errors():
         paper_parameterisation(("gain_3",), gain_3={"initial": 9.0})
 
 
-def test_table2_constant_matches_the_shipped_file():
+def test_table2_loaded_matches_the_shipped_file():
     import yaml
 
     from trackcal.io.shipped import PARAMETERS_DIR
 
     document = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text())
     for rail, block in document["rails"].items():
-        assert TABLE2_FILTER[rail].as_dict() == {name: float(value) for name, value in block.items()}
+        assert table2_filters()[rail].as_dict() == {name: float(value) for name, value in block.items()}

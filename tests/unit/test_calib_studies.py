@@ -22,6 +22,7 @@ from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import simulate_model_pair
 from tests.helpers.calibration import TRUTH
 from trackcal.io.paramfile import table3_vehicle
+from trackcal.io.paramfile import start_values
 
 #: A smaller search (three free parameters, the others at the truth) for the slower tests.
 FEW_FREE = dict(
@@ -33,6 +34,7 @@ POSTGRES_URL = os.environ.get("TRACKCAL_POSTGRES_URL")
 
 def model_problem(**options) -> CalibrationProblem:
     """Data made by the model being fitted (window = stretch, no detrend/taper), 0.01 mm of noise."""
+    options = {**options, "initial": start_values("paper", "right", options.get("initial"))}
     milepost, x1, trolley = simulate_model_pair("paper", TRUTH, noise_mm=0.01, seed=3, vehicle=table3_vehicle())
     return CalibrationProblem.from_arrays(
         milepost, x1, trolley, 14.0, stretch_m=(milepost[0], milepost[-1] + 0.25), window_margin_m=0.0,

@@ -6,7 +6,7 @@ import yaml
 from trackcal.calib.optimise import calibrate
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import simulate_model_pair
-from trackcal.calib.variants import TABLE2_FILTER
+from trackcal.io.paramfile import start_values, table2_filters
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, VehicleParameters
 from trackcal.errors import InputError
 from trackcal.io.paramfile import (
@@ -22,14 +22,14 @@ from trackcal.io.paramfile import table3_vehicle
 
 
 def calibrated_set(variant):
-    truth = dict(TABLE2_FILTER["right"].as_dict(), k1_N_per_m=1.55e7, c2_N_s_per_m=3e4, sensor_corner_hz=0.5,
+    truth = dict(table2_filters()["right"].as_dict(), k1_N_per_m=1.55e7, c2_N_s_per_m=3e4, sensor_corner_hz=0.5,
                  second_corner_ratio=0.0, gain=1.0, position_offset_m=0.0)
     truth = {k: v for k, v in truth.items() if variant == "paper" or k not in FILTER_FIELDS}
     problems = {}
     for rail, seed in (("right", 1), ("left", 2)):
         milepost, x1, trolley = simulate_model_pair(variant, truth, noise_mm=0.05, seed=seed, samples=400, vehicle=table3_vehicle())
         problems[rail] = CalibrationProblem.from_arrays(
-            milepost, x1, trolley, 14.0, rail=rail, stretch_m=(0.0, 100.0), window_margin_m=0.0, variant=variant,
+            milepost, x1, trolley, 14.0, rail=rail, stretch_m=(0.0, 100.0), window_margin_m=0.0, variant=variant, initial=start_values(variant, rail),
             free=("gain_2", "k1_N_per_m", "c2_N_s_per_m") if variant == "paper" else ("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m"), vehicle=table3_vehicle(),
         )
     result = calibrate(problems, method="casadi", seed=11, local_starts=1)
@@ -106,7 +106,7 @@ def test_shipped_sets_and_paper_parameters():
     published = dict(m1_kg=130.0, m2_kg=8362.5, k1_N_per_m=1.55e7, k2_N_per_m=4.5e5, c2_N_s_per_m=3.0e4, wheelbase_m=1.8)
     assert table3.vehicle == VehicleParameters(**published) == table3_vehicle()
     paper = paper_parameters()
-    assert paper.filters == {rail: TABLE2_FILTER[rail] for rail in ("right", "left")}
+    assert paper.filters == {rail: table2_filters()[rail] for rail in ("right", "left")}
     assert paper.vehicle_for("right") == VehicleParameters(**published) and paper.smoothing_width_rad_per_m is None
     assert paper.filters["right"].phase_cutoff_rad_per_m == 2.271 and paper.filters["left"].gain_2 == 0.7
 

@@ -93,7 +93,9 @@ __all__ = [
     "software_versions",
     "TABLE2_FILE",
     "TABLE3_FILE",
+    "table2_filters",
     "table3_vehicle",
+    "start_values",
 ]
 
 FORMAT = "trackcal-parameters/1"
@@ -297,6 +299,29 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
     raise InputError(path, f"unknown kind {kind!r}; expected calibrated, filter or vehicle", column="kind")
 
 
+def table2_filters() -> dict[str, FilterParameters]:
+    """The paper's Table 2 (L(k) and P(k) per rail, phase in the paper's convention), from the shipped parameter file."""
+    return dict(_table2())
+
+
+@functools.lru_cache(maxsize=1)
+def _table2() -> tuple[tuple[str, FilterParameters], ...]:
+    return tuple(load_parameter_set(PARAMETERS_DIR / TABLE2_FILE).filters.items())
+
+
+def start_values(variant: str, rail: str, initial: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Starting values of a calibration: ``initial``, completed for the paper variant by the rail's Table 2.
+
+    The paper variant has no start of its own (its numbers live only in the
+    shipped Table 2); rails other than left and right start from the right rail's.
+    """
+    given = dict(initial or {})
+    if variant != "paper":
+        return given
+    table = table2_filters()
+    return {**table.get(rail, table["right"]).as_dict(), **given}
+
+
 @functools.lru_cache(maxsize=1)
 def table3_vehicle() -> VehicleParameters:
     """The paper's Table 3 (quarter-bogie of the Vossloh 4100 tram), from the shipped parameter file."""
@@ -359,7 +384,7 @@ def from_calibration(
     rail_provenance = {}
     for rail, rail_result in result.rails.items():
         problem = problems[rail]
-        names = [spec.name for spec in problem.variant.specs(rail, problem.vehicle) if spec.name not in ("k1_N_per_m", "c2_N_s_per_m")]
+        names = [name for name in problem.parameterisation.specs if name not in ("k1_N_per_m", "c2_N_s_per_m", "position_offset_m")]
         rails[rail] = RailParameters(
             values={name: float(rail_result.values[name]) for name in names},
             vehicle=rail_result.vehicle,

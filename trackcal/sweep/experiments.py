@@ -132,11 +132,11 @@ def _calibration_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(parameter names, variant names) that the calibration package declares."""
     try:
         from trackcal.calib.variants import VARIANTS
-        from trackcal.io.paramfile import table3_vehicle
+        from trackcal.io.paramfile import start_values, table3_vehicle
 
         names: list[str] = []
         for variant in VARIANTS.values():
-            names += [spec.name for spec in variant.specs("right", table3_vehicle()) if spec.name not in names]
+            names += [spec.name for spec in variant.specs("right", table3_vehicle(), start_values(variant.name, "right")) if spec.name not in names]
         try:
             from trackcal.calib.problem import OFFSET_NAME
 

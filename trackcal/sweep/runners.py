@@ -30,7 +30,7 @@ from trackcal.calib.optimise import DEFAULT_TRIALS, calibrate
 from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
-from trackcal.io.paramfile import from_calibration, save_parameters
+from trackcal.io.paramfile import from_calibration, save_parameters, start_values
 from trackcal.io.run_reader import read_run
 from trackcal.sweep.storage import dispose_storage, optuna_storage, study_session
 from trackcal.sweep.table import to_plain
@@ -334,7 +334,8 @@ def _problem_options(config: dict[str, Any], run_data: Any) -> dict[str, Any]:
     if free is not None or frozen:
         options["free"] = [name for name in (free if free is not None else variant.default_free) if name not in frozen]
     initial = {name: float(value) for name, value in frozen.items() if value is not None}
-    specs = {spec.name: spec for spec in variant.specs(config["rails"][0], run_data.metadata.vehicle)}
+    rail = config["rails"][0]
+    specs = {spec.name: spec for spec in variant.specs(rail, run_data.metadata.vehicle, start_values(variant.name, rail))}
     bounds: dict[str, tuple[float, float]] = {}
     priors: dict[str, Any] = {}
     for name, prior in config["priors"].items():

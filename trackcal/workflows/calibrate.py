@@ -182,11 +182,20 @@ def build_problems(
         try:
             problems[rail] = CalibrationProblem.from_gridded(
                 gridded, np.asarray(survey_milepost, dtype=float), np.asarray(z_mm, dtype=float) * 1e-3, stretch_m=stretch_m,
-                direction=direction, rail=rail, vehicle=vehicle, **problem_options,
+                direction=direction, rail=rail, vehicle=vehicle, **_with_start(problem_options, rail),
             )
         except ValueError as error:
             raise ConfigError(f"{rail} rail: {error}") from None
     return problems, notes
+
+
+def _with_start(problem_options: dict[str, Any], rail: str) -> dict[str, Any]:
+    """The problem options with the rail's starting values (the paper variant's from Table 2)."""
+    from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
+    from trackcal.io.paramfile import start_values
+
+    variant = get_variant(problem_options.get("variant") or DEFAULT_VARIANT).name
+    return {**problem_options, "initial": start_values(variant, rail, problem_options.get("initial"))}
 
 
 def calibrate_run(
