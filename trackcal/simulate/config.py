@@ -159,6 +159,7 @@ from trackcal.model.irregularity import SPECTRUM_NAMES
 from trackcal.model.names import did_you_mean
 from trackcal.errors import ConfigError
 from trackcal.io.documents import FrozenStrictModel, set_path
+from trackcal.io.paramfile import table3_vehicle
 
 __all__ = ["SimulationConfig", "Campaign", "CampaignRun", "CampaignGenerator", "load_config", "parse_config", "apply_overrides", "config_to_yaml"]
 
@@ -375,14 +376,19 @@ class Speed(FrozenStrictModel):
 # -- vehicle -----------------------------------------------------------------
 
 
+def _table3(name: str) -> Any:
+    """The paper's Table 3 value of ``name``, from the shipped file (a default of the simulated vehicle)."""
+    return Field(default_factory=lambda: float(getattr(table3_vehicle(), name)), gt=0)
+
+
 class QuarterBogieVehicle(FrozenStrictModel):
     model: Literal["quarter_bogie"]
-    m1_kg: PositiveFloat = 130.0
-    m2_kg: PositiveFloat = 8362.5
-    k1_N_per_m: PositiveFloat = 1.55e7
-    k2_N_per_m: PositiveFloat = 4.5e5
-    c2_N_s_per_m: PositiveFloat = 30000.0
-    wheelbase_m: PositiveFloat = 1.8
+    m1_kg: float = _table3("m1_kg")
+    m2_kg: float = _table3("m2_kg")
+    k1_N_per_m: float = _table3("k1_N_per_m")
+    k2_N_per_m: float = _table3("k2_N_per_m")
+    c2_N_s_per_m: float = _table3("c2_N_s_per_m")
+    wheelbase_m: float = _table3("wheelbase_m")
 
 
 def _bogie_model() -> type[BaseModel]:
