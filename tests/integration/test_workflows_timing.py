@@ -146,3 +146,26 @@ def test_the_calibrated_delay_places_runs_in_both_directions(unbiased, tmp_path,
     assert abs(np.mean(errors["with"])) < 0.3
     # without it the run lands v tau behind along its travel: the sign follows the direction
     assert np.mean(errors["without"]) * direction == pytest.approx(-speed * TRUE_DELAY_S, abs=0.3)
+
+
+def test_the_calibrate_command_takes_several_runs_and_process_applies_their_delay(passes, tmp_path, capsys):
+    from trackcal.cli import main
+
+    outputs, runs = passes
+    out = tmp_path / "parameters.yaml"
+    argv = ["calibrate", *(str(o.run_dir) for o in outputs), "--stretch", f"{STRETCH[0]}:{STRETCH[1]}", "--out", str(out),
+            "--trials", "15", "--starts", "1", "--holdout", "0", "--no-identifiability", "--no-progress"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "pass p75-down: decreasing" in printed and "system delay" in printed
+    parameters = load_parameters(out)
+    timing = parameters.timing
+    assert timing.method == "random_effects" and timing.separable
+    assert [r["travel"] for r in timing.runs] == ["increasing", "decreasing", "increasing", "decreasing"]
+    assert abs(timing.delay_s - TRUE_DELAY_S) <= 2 * timing.delay_standard_error_s
+    # the chain run's own offset keeps only its GPS bias, not s v tau
+    assert all(abs(rail.position_offset_m) < 2.0 for rail in parameters.rails.values())
+    processed = tmp_path / "processed"
+    assert main(["process", str(outputs[2].run_dir), "--params", str(out), "--out", str(processed)]) == 0
+    log = (processed / "processing-log.txt").read_text()
+    assert f"timing: system delay {timing.delay_s:.4f}" in log and "from the parameter file (random_effects)" in log
