@@ -1,4 +1,10 @@
-"""Run every benchmark of benchmarks/ in turn (``make bench``); each prints its own figures."""
+"""Run every benchmark of benchmarks/ in turn (``make bench``); each prints its own figures.
+
+Every ``bench_*.py`` here runs: bench_calibration (optimisers against the
+baseline), bench_positioning (locate's speed and milepost accuracy),
+bench_timing (the system delay from 1, 2 and 4 passes, positions with and
+without it) and whatever else is added under that name.
+"""
 
 from __future__ import annotations
 

@@ -1277,7 +1277,9 @@ def locate(
         Optional surveyed centreline (rows in order of growing milepost);
         ``survey_milepost_m`` None: computed from the reference point.
     latency_s
-        GPS latency [s]: true time = fix time - latency.
+        System delay [s]: the fixes lag the accelerations by it (receiver
+        latency minus the acquisition's filter and clock delays); true time
+        of a fix = fix time - latency_s.
     noise_m
         GPS noise per coordinate [m] for the smoother.
     jerk_psd_m2_per_s5
