@@ -52,6 +52,6 @@ __all__ = [
 
 def default_line_config():
     """Path of the embedded default line's config (Alicante line 1, 37+642 to 40+038)."""
-    from trackcal.io.shipped import LINES_DIR
+    from trackcal.io.shipped import LINES_DIR  # the shipped data folder, resolved at call time
 
     return LINES_DIR / "alicante-l1" / "config.yaml"
