@@ -61,6 +61,7 @@ block) load through the same :func:`load_parameter_set`;
 from __future__ import annotations
 
 import datetime as _datetime
+import functools
 import json
 import math
 import platform
@@ -74,6 +75,8 @@ from trackcal.model.names import did_you_mean
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, FilterParameters, VehicleParameters
 from trackcal.io.atomic import atomic_write_text
 from trackcal.errors import InputError
+from trackcal import __version__
+from trackcal.io.shipped import PARAMETERS_DIR
 
 __all__ = [
     "read_document",
@@ -90,6 +93,9 @@ __all__ = [
     "software_versions",
     "TABLE2_FILE",
     "TABLE3_FILE",
+    "table2_filters",
+    "table3_vehicle",
+    "start_values",
 ]
 
 FORMAT = "trackcal-parameters/1"
@@ -293,9 +299,40 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
     raise InputError(path, f"unknown kind {kind!r}; expected calibrated, filter or vehicle", column="kind")
 
 
+def table2_filters() -> dict[str, FilterParameters]:
+    """The paper's Table 2 (L(k) and P(k) per rail, phase in the paper's convention), from the shipped parameter file."""
+    return dict(_table2())
+
+
+@functools.lru_cache(maxsize=1)
+def _table2() -> tuple[tuple[str, FilterParameters], ...]:
+    return tuple(load_parameter_set(PARAMETERS_DIR / TABLE2_FILE).filters.items())
+
+
+def start_values(variant: str, rail: str, initial: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Starting values of a calibration: ``initial``, completed for the paper variant by the rail's Table 2.
+
+    The paper variant has no start of its own (its numbers live only in the
+    shipped Table 2); rails other than left and right start from the right rail's.
+    """
+    given = dict(initial or {})
+    if variant != "paper":
+        return given
+    table = table2_filters()
+    return {**table.get(rail, table["right"]).as_dict(), **given}
+
+
+@functools.lru_cache(maxsize=1)
+def table3_vehicle() -> VehicleParameters:
+    """The paper's Table 3 (quarter-bogie of the Vossloh 4100 tram), from the shipped parameter file."""
+
+    vehicle = load_parameter_set(PARAMETERS_DIR / TABLE3_FILE).vehicle
+    assert vehicle is not None  # a kind: vehicle file holds all of them
+    return vehicle
+
+
 def paper_parameters() -> CalibratedParameters:
     """The paper's parameters: Table 2 (filter, per rail) with Table 3 (vehicle), exact model."""
-    from trackcal.io.shipped import PARAMETERS_DIR
 
     table2 = load_parameter_set(PARAMETERS_DIR / TABLE2_FILE)
     table3 = load_parameter_set(PARAMETERS_DIR / TABLE3_FILE)
@@ -347,7 +384,7 @@ def from_calibration(
     rail_provenance = {}
     for rail, rail_result in result.rails.items():
         problem = problems[rail]
-        names = [spec.name for spec in problem.variant.specs(rail, problem.vehicle) if spec.name not in ("k1_N_per_m", "c2_N_s_per_m")]
+        names = [name for name in problem.parameterisation.specs if name not in ("k1_N_per_m", "c2_N_s_per_m", "position_offset_m")]
         rails[rail] = RailParameters(
             values={name: float(rail_result.values[name]) for name in names},
             vehicle=rail_result.vehicle,
@@ -393,8 +430,6 @@ def from_calibration(
 def software_versions() -> dict[str, str]:
     """Versions of trackcal and of the numerical libraries, for provenance."""
     import importlib.metadata
-
-    from trackcal import __version__
 
     versions = {"trackcal": __version__, "python": platform.python_version()}
     for package in ("numpy", "scipy", "casadi", "optuna", "cmaes"):
@@ -504,7 +539,7 @@ def _vehicle(block: Any, path: Path, where: str, require_all: bool = False) -> V
             raise InputError(path, f"missing {', '.join(missing)}", column=where)
     values = {name: _number(value, path, f"{where}.{name}") for name, value in block.items()}
     try:
-        return VehicleParameters.from_dict(values).check()
+        return VehicleParameters.from_dict(values, defaults=None if require_all else table3_vehicle()).check()
     except ValueError as error:
         raise InputError(path, str(error), column=where) from None
 

@@ -30,12 +30,17 @@ from trackcal.calib.optimise import DEFAULT_TRIALS, calibrate
 from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
-from trackcal.io.paramfile import from_calibration, save_parameters
+from trackcal.io.paramfile import from_calibration, save_parameters, start_values
 from trackcal.io.run_reader import read_run
 from trackcal.sweep.storage import dispose_storage, optuna_storage, study_session
 from trackcal.sweep.table import to_plain
 from trackcal.workflows.calibrate import build_problems
 from trackcal.workflows.validate import validate_run
+from trackcal.calib.parameterisation import Prior as CalibPrior
+from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
+from trackcal.io.shipped import LINES_DIR
+from trackcal.io.shipped import PARAMETERS_DIR
+from trackcal.simulate import load_config, simulate, write_simulation
 
 __all__ = ["DEFAULT_RUNNER", "SYNTHETIC_RUNNER", "run_calibration_case", "simulated_run_folder", "synthetic_case_runner", "resolve_runner", "runner_import_path", "write_case_parameters"]
 
@@ -269,7 +274,6 @@ def _processing_set(parameters: Any, run_data: Any) -> Any:
 
 def _run_folder(spec: dict[str, Any], cache_dir: str | None) -> Path:
     """The run folder of a resolved run spec (simulating it if needed)."""
-    from trackcal.io.shipped import LINES_DIR
 
     if "line" in spec:
         folder = LINES_DIR / spec["line"] / "run"
@@ -289,8 +293,6 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
     renamed into place; if another process got there first, its folder is
     used and this one discarded.
     """
-    from trackcal.io.shipped import LINES_DIR
-    from trackcal.simulate import load_config, simulate, write_simulation
 
     config_path = Path(spec["config"]) if spec.get("config") else LINES_DIR / spec["base"] / "config.yaml"
     digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode() + b"\n" + config_path.read_bytes()).hexdigest()
@@ -320,8 +322,6 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
 
 def _problem_options(config: dict[str, Any], run_data: Any) -> dict[str, Any]:
     """Options of :meth:`trackcal.calib.problem.CalibrationProblem.from_arrays` from a resolved case config."""
-    from trackcal.calib.parameterisation import Prior as CalibPrior
-    from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
 
     model = config["model"]
     variant_name = model["variant"] or DEFAULT_VARIANT
@@ -334,7 +334,8 @@ def _problem_options(config: dict[str, Any], run_data: Any) -> dict[str, Any]:
     if free is not None or frozen:
         options["free"] = [name for name in (free if free is not None else variant.default_free) if name not in frozen]
     initial = {name: float(value) for name, value in frozen.items() if value is not None}
-    specs = {spec.name: spec for spec in variant.specs(config["rails"][0], run_data.metadata.vehicle)}
+    rail = config["rails"][0]
+    specs = {spec.name: spec for spec in variant.specs(rail, run_data.metadata.vehicle, start_values(variant.name, rail))}
     bounds: dict[str, tuple[float, float]] = {}
     priors: dict[str, Any] = {}
     for name, prior in config["priors"].items():
@@ -457,7 +458,6 @@ def synthetic_case_runner(case: dict[str, Any]) -> dict[str, Any]:
 
 
 def _table2_gains() -> dict[str, dict[str, float]]:
-    from trackcal.io.shipped import PARAMETERS_DIR
 
     data = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text(encoding="utf-8"))
     return {rail: {name: float(data["rails"][rail][name]) for name in _SYNTHETIC_PARAMETERS} for rail in data["rails"]}

@@ -17,6 +17,8 @@ import time
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Sequence
 
+from trackcal.model.rails import RAILS
+
 __all__ = ["CalibrationOptions", "RunCalibration", "build_problems", "calibrate_run", "calibrate_runs"]
 
 
@@ -60,7 +62,7 @@ class CalibrationOptions:
         Command line, for the provenance.
     """
 
-    rails: tuple[str, ...] = ("left", "right")
+    rails: tuple[str, ...] = RAILS
     variant: str | None = None
     free: tuple[str, ...] | None = None
     fit_offset: bool | None = None
@@ -180,11 +182,20 @@ def build_problems(
         try:
             problems[rail] = CalibrationProblem.from_gridded(
                 gridded, np.asarray(survey_milepost, dtype=float), np.asarray(z_mm, dtype=float) * 1e-3, stretch_m=stretch_m,
-                direction=direction, rail=rail, vehicle=vehicle, **problem_options,
+                direction=direction, rail=rail, vehicle=vehicle, **_with_start(problem_options, rail),
             )
         except ValueError as error:
             raise ConfigError(f"{rail} rail: {error}") from None
     return problems, notes
+
+
+def _with_start(problem_options: dict[str, Any], rail: str) -> dict[str, Any]:
+    """The problem options with the rail's starting values (the paper variant's from Table 2)."""
+    from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
+    from trackcal.io.paramfile import start_values
+
+    variant = get_variant(problem_options.get("variant") or DEFAULT_VARIANT).name
+    return {**problem_options, "initial": start_values(variant, rail, problem_options.get("initial"))}
 
 
 def calibrate_run(

@@ -26,6 +26,7 @@ from trackcal.calib.timing import DelayEstimate, estimate_delay
 from trackcal.errors import ConfigError
 from trackcal.io.paramfile import CalibratedParameters, SystemTiming
 from trackcal.io.run import Run
+from trackcal.model.rails import RAILS
 
 __all__ = ["PassLags", "TimingCalibration", "measure_lags", "calibrate_timing", "DEFAULT_BIAS_FLOOR_M"]
 
@@ -204,7 +205,7 @@ def measure_lags(
     trolley = trolley_on_grid(run, grid)
     band = band_m if isinstance(band_m, WavelengthBand) else WavelengthBand("lag", float(band_m[0]), float(band_m[1]))
     signals = {}
-    for rail in ("left", "right"):
+    for rail in RAILS:
         z = processing.z_mm.get(rail)
         if z is not None:
             signals[rail] = (_bandpassed(grid, z, grid_spacing_m, band, bandpass), _bandpassed(grid, trolley[rail], grid_spacing_m, band, bandpass))
