@@ -28,6 +28,7 @@ does not jump where runs start or end.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,8 +130,6 @@ def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = OUTLI
         banded = np.vstack([bandpass_finite(row, spacing, band) for row in stack])
         count = np.sum(np.isfinite(banded), axis=0)
         with np.errstate(all="ignore"):
-            import warnings
-
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 enough = count >= OUTLIER_MIN_RUNS
@@ -197,8 +196,6 @@ def estimate_frame(grid_m: np.ndarray, runs: list[StoredRun], default_gps_sd_m: 
         count = np.sum(np.isfinite(stack), axis=0)
         enough = count >= 3
         if enough.sum() > 100:
-            import warnings
-
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 variance = np.nanvar(stack[:, enough], axis=0, ddof=1)
@@ -238,7 +235,6 @@ def _direction_split(gps_runs: list[StoredRun]) -> float:
     each, so it reads about ``2 v tau`` (positions lagging by ``tau``): a systematic error that averaging
     runs of one direction does not remove.
     """
-    import warnings
 
     means = {}
     for direction in ("increasing", "decreasing"):

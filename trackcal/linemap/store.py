@@ -51,9 +51,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
+from scipy.spatial import cKDTree
 
 from trackcal import __version__
 from trackcal.errors import InputError
+from trackcal.io.atomic import file_sha256, run_sha256
+from trackcal.io.shipped import DATA_DIR
+from trackcal.model import positioning as mp
+from trackcal.model.defects import NrvLimits
 from trackcal.linemap import fusion
 from trackcal.linemap.snapshot import (
     DefectTrack,
@@ -578,11 +584,6 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
 
 def _nrv_limits():
     """The shipped NRV 7-3-5.5 limits (data/standards/nrv_7-3-5-5.yaml), as processing uses them."""
-    import yaml
-
-    from trackcal.io.shipped import DATA_DIR
-    from trackcal.model.defects import NrvLimits
-
     with open(DATA_DIR / "standards" / "nrv_7-3-5-5.yaml", encoding="utf-8") as handle:
         return NrvLimits.from_dict(yaml.safe_load(handle)["limits"])
 
@@ -667,8 +668,6 @@ def _check_geometry(the_map: _Map, run_track: tuple[int, np.ndarray, np.ndarray]
 
     Returns True where the run overlaps the map's mileposts.
     """
-    from scipy.spatial import cKDTree
-
     if not the_map.rows:
         return False
     step = float(the_map.meta.get("track_step_m", TRACK_STEP_M))
@@ -712,8 +711,6 @@ def _speed_range(processed) -> tuple[float, float]:
 
 def trolley_mileposts(run) -> np.ndarray:
     """Mileposts of the rows of a run's trolley.csv: its own column, or from the reference point along the rows."""
-    from trackcal.model import positioning as mp
-
     trolley = run.trolley
     if trolley.milepost_m is not None:
         return np.asarray(trolley.milepost_m, dtype=float)
@@ -802,16 +799,12 @@ def add_run(
 
     # outside the lock: everything that depends on the run alone
     if parameter_file is not None:
-        from trackcal.io.atomic import file_sha256
-
         parameter_sha, parameter_name = file_sha256(parameter_file), Path(parameter_file).name
     else:
         parameter_sha = str((processed.parameters.provenance or {}).get("sha256") or hashlib.sha256(processed.parameter_source.encode()).hexdigest())
         parameter_name = processed.parameter_source
     run_sha = getattr(run, "sha256", None)
     if run_sha is None and run.path is not None:
-        from trackcal.io.atomic import run_sha256
-
         run_sha = run_sha256(run.path)
     anchor = None
     if run.trolley is not None:

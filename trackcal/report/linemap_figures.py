@@ -15,6 +15,7 @@ import numpy as np
 from trackcal.linemap.snapshot import MapSnapshot
 from trackcal.model.bands import WavelengthBand
 from trackcal.positioning.registration import bandpass_finite, warp
+from trackcal.report.document import ReportSection
 from trackcal.report.figures import format_milepost_axis, new_figure
 
 __all__ = [
@@ -186,8 +187,6 @@ def linemap_section(snapshot: MapSnapshot, *, window_m: tuple[float, float] | No
     ``trolley`` (mileposts and ``rail -> z``) compares the fused profile with a
     survey beyond the map's own (for instance the validation run's).
     """
-    from trackcal.report.document import ReportSection
-
     rows = [["run", "started (UTC)", "direction", "speed [km/h]", "status", "r after", "correction rms [m]"]]
     for record in snapshot.runs:
         rows.append([record.run_id, record.started_utc or "-", record.direction, f"{record.speed_min_km_h:.0f}-{record.speed_max_km_h:.0f}",

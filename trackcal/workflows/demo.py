@@ -26,6 +26,7 @@ from trackcal.model.integration import integrate_acceleration
 from trackcal.report import figures as plotting
 from trackcal.report.document import ReportSection
 from trackcal.workflows.calibrate import calibrate_run
+from trackcal.workflows.demo_map import demo_line_map
 from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
 from trackcal.workflows.validate import validate_run, write_validation
 
@@ -120,8 +121,6 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     write_outputs(processed[headline_label], run, out_dir / "process")
     line_map = None
     if settings.line_map:
-        from trackcal.workflows.demo_map import demo_line_map
-
         line_map = demo_line_map(
             run, processed[headline_label], sensor.parameters, out_dir / "parameters-sensor.yaml",
             ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=sensor.parameters.smoothing_width_rad_per_m)),

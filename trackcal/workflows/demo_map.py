@@ -20,6 +20,14 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+import yaml
+
+from trackcal.linemap.store import add_run
+from trackcal.model.bands import EN13848_BANDS
+from trackcal.positioning.registration import REGISTRATION_BAND, bandpass_finite
+from trackcal.report.linemap_figures import gps_placed_profile, linemap_section
+from trackcal.simulate import campaign_configs, default_line_config, parse_config, simulate
+from trackcal.workflows.process import process_run
 
 __all__ = ["DemoRun", "DEMO_RUNS", "demo_line_map", "line_runs"]
 
@@ -48,10 +56,6 @@ def line_runs(config_path: str | Path, runs: tuple[DemoRun, ...], *, name: str):
     the config, its track grid is kept (``track.extent_m``), so that the
     random profile of every run is the shipped one.
     """
-    import yaml
-
-    from trackcal.simulate import campaign_configs, parse_config
-
     config_path = Path(config_path)
     document = yaml.safe_load(config_path.read_text(encoding="utf-8"))
     summary = config_path.parent / "truth" / "summary.yaml"
@@ -93,13 +97,6 @@ def demo_line_map(
     echo: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Build the demo's line map; returns the snapshot, its report section and figures on the validation window."""
-    from trackcal.linemap.store import add_run
-    from trackcal.model.bands import EN13848_BANDS
-    from trackcal.positioning.registration import REGISTRATION_BAND, bandpass_finite
-    from trackcal.report.linemap_figures import gps_placed_profile, linemap_section
-    from trackcal.simulate import default_line_config, simulate
-    from trackcal.workflows.process import process_run
-
     out_dir = Path(out_dir)
     final = out_dir / "line-map.sqlite"
     handle, temporary = tempfile.mkstemp(dir=out_dir, prefix=".line-map.", suffix=".sqlite")

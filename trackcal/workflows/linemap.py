@@ -7,6 +7,7 @@ processing results and to the output files of the run format
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 from pathlib import Path
 from typing import Any
@@ -14,9 +15,12 @@ from typing import Any
 import numpy as np
 
 from trackcal import __version__
+from trackcal.errors import InputError
 from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.outputs import write_defects_csv, write_profile_csv
 from trackcal.linemap.snapshot import MapSnapshot
+from trackcal.report import linemap_figures as figures
+from trackcal.workflows.process import _log_text
 
 __all__ = [
     "write_registered_outputs",
@@ -55,8 +59,6 @@ def _provenance(snapshot: MapSnapshot, what: str) -> dict[str, Any]:
 
 def write_registered_outputs(added, processed, run, out_dir: str | Path) -> dict[str, Path]:
     """DIR/profile.csv and DIR/defects.csv of the registered run (absolute frame of the map) and its processing log."""
-    from trackcal.workflows.process import _log_text
-
     snapshot = added.snapshot
     run_id = added.record.run_id
     milepost, z = registered_profile(snapshot, run_id)
@@ -102,8 +104,6 @@ def export_map(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
         if rail in snapshot.fused:
             covered |= np.isfinite(snapshot.fused[rail].z_mm)
     if not covered.any():
-        from trackcal.errors import InputError
-
         raise InputError(snapshot.path or "map", "the map holds no run: nothing to export")
     index = np.flatnonzero(covered)
     window = slice(int(index[0]), int(index[-1]) + 1)
@@ -179,8 +179,6 @@ def map_summary(snapshot: MapSnapshot) -> str:
 
 def trend_table(snapshot: MapSnapshot) -> list[dict[str, Any]]:
     """Per rail and 200 m segment: the D1 standard deviation of every run and its trend (least squares over time)."""
-    import datetime as dt
-
     order = {record.run_id: index for index, record in enumerate(snapshot.runs)}
     dates = {}
     for record in snapshot.runs:
@@ -208,8 +206,6 @@ def trend_table(snapshot: MapSnapshot) -> list[dict[str, Any]]:
 
 def write_trend(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
     """trend.csv (segment x run), trend-summary.csv (per segment: trend), defect-growth.csv and the figures."""
-    from trackcal.report import linemap_figures as figures
-
     rows = trend_table(snapshot)
     run_ids = [record.run_id for record in snapshot.runs]
     out_dir = Path(out_dir)
