@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
 
 from trackcal import __version__
 from trackcal.errors import TrackcalError
@@ -34,11 +35,25 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _expand_user(args)
     try:
         return int(args.func(args) or 0)
     except TrackcalError as error:
         print(f"trackcal {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except OSError as error:  # a file that cannot be opened or written: one line, not a traceback
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"trackcal {args.command}: error: {where}{error.strerror or error}", file=sys.stderr)
+        return 2
+
+
+def _expand_user(args: argparse.Namespace) -> None:
+    """``~`` and ``~user`` at the start of path arguments, as a shell would (for quoted paths and scripts)."""
+    for key, value in vars(args).items():
+        if isinstance(value, Path):
+            setattr(args, key, value.expanduser())
+        elif isinstance(value, list) and value and all(isinstance(item, Path) for item in value):
+            setattr(args, key, [item.expanduser() for item in value])
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["TrackcalError", "InputError", "ConfigError"]
+__all__ = ["TrackcalError", "InputError", "ConfigError", "OutputError"]
 
 
 class TrackcalError(Exception):
@@ -41,3 +41,20 @@ class InputError(TrackcalError):
 
 class ConfigError(TrackcalError):
     """An invalid configuration (YAML experiment, simulator config, keyword)."""
+
+
+class OutputError(TrackcalError):
+    """An output that could not be written (full disk, read-only folder, no permission).
+
+    Parameters
+    ----------
+    path
+        The output file or folder.
+    message
+        What went wrong; the writers say that nothing was written.
+    """
+
+    def __init__(self, path: str | Path, message: str):
+        self.path = Path(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}")

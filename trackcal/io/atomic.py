@@ -11,6 +11,7 @@ Also the hashes used for provenance (:func:`file_sha256`, :func:`run_sha256`).
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import shutil
@@ -60,8 +61,13 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     Path
         ``path``.
     """
+    from trackcal.errors import OutputError
+
     path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as error:
+        raise OutputError(path, _os_reason(error)) from error
     try:
         os.chmod(temporary, default_mode(directory=False))  # mkstemp makes it private
         with os.fdopen(handle, "wb") as stream:
@@ -69,9 +75,11 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as error:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(temporary)
+        if isinstance(error, OSError):
+            raise OutputError(path, _os_reason(error)) from error
         raise
     return path
 
@@ -87,7 +95,7 @@ def atomic_write_text(path: str | Path, text: str, *, encoding: str = "utf-8") -
 
 @contextlib.contextmanager
 def atomic_output_dir(final_dir: str | Path) -> Iterator[Path]:
-    """Build outputs in a temporary folder beside ``final_dir``; move them in on success.
+    """Build outputs in a temporary folder beside ``final_dir``; swap them in on success.
 
     Usage::
 
@@ -96,47 +104,147 @@ def atomic_output_dir(final_dir: str | Path) -> Iterator[Path]:
             (staging / "log.txt").write_text(...)
         # here out/profile.csv and out/log.txt exist, or (on error) nothing changed
 
-    On success ``final_dir`` is created if missing, files already in it that
-    the block did not write are kept, and each written file (sub-folders
-    included) replaces its namesake with :func:`os.replace`. On an exception
-    inside the block nothing is moved, the temporary folder is removed, any
-    parent folders this call created are removed again, and the exception
-    propagates.
+    On success ``final_dir`` holds the files the block wrote (sub-folders
+    included) and, beside them, the files already in it that the block did
+    not write. On an exception inside the block nothing is moved, the
+    temporary folder is removed, any parent folders this call created are
+    removed again, and the exception propagates (an ``OSError`` as an
+    :class:`trackcal.errors.OutputError` naming the output).
 
-    Each file is replaced atomically; the set of files is moved in one after
-    the other once all are complete, so a crash (power loss) in that last
-    step can leave some new and some old files, never a truncated one.
+    The commit is one atomic step where the system allows it: the files
+    that are kept are hard-linked into the staging folder, which is then
+    exchanged with ``final_dir`` by ``renameat2(RENAME_EXCHANGE)`` (Linux),
+    or renamed onto it where ``final_dir`` does not exist yet. A kill at any
+    moment leaves the old folder or the new one, never a mix. Commits into
+    the same parent folder are serialised by a lock on that folder, so two
+    writers of one output leave one of their results whole. Where the
+    exchange is not available (another system, a mount point) the files are
+    moved in one after the other: each one atomically, the set not.
 
     Parameters
     ----------
     final_dir
-        The output folder.
+        The output folder. A symbolic link to a folder is followed (the
+        folder it points to receives the outputs).
 
     Yields
     ------
     Path
         The temporary folder to write into.
     """
+    from trackcal.errors import OutputError
+
     final_dir = Path(final_dir)
+    if final_dir.is_symlink():
+        final_dir = final_dir.resolve()
     if final_dir.exists() and not final_dir.is_dir():
-        raise NotADirectoryError(f"output {final_dir} exists and is not a folder")
-    created_parents = _make_parents(final_dir.parent)
-    staging = Path(tempfile.mkdtemp(dir=final_dir.parent, prefix=f".{final_dir.name}.", suffix=".tmp"))
-    os.chmod(staging, default_mode(directory=True))  # mkdtemp makes it private
+        raise OutputError(final_dir, "the output exists and is not a folder")
+    try:
+        created_parents = _make_parents(final_dir.parent)
+        staging = Path(tempfile.mkdtemp(dir=final_dir.parent, prefix=f".{final_dir.name}.", suffix=".tmp"))
+        os.chmod(staging, default_mode(directory=True))  # mkdtemp makes it private
+    except OSError as error:
+        raise OutputError(final_dir, _os_reason(error)) from error
     try:
         yield staging
-        final_dir.mkdir(exist_ok=True)
-        for source in sorted(staging.rglob("*")):
-            if source.is_dir():
-                continue
-            target = final_dir / source.relative_to(staging)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(source, target)
-    except BaseException:
+        with _folder_lock(final_dir.parent):
+            _commit(staging, final_dir)
+    except BaseException as error:
         shutil.rmtree(staging, ignore_errors=True)
         _remove_empty(created_parents)
+        if isinstance(error, OSError) and not isinstance(error, OutputError):
+            raise OutputError(final_dir, _os_reason(error)) from error
         raise
     shutil.rmtree(staging, ignore_errors=True)
+
+
+def _os_reason(error: OSError) -> str:
+    where = f" ({error.filename})" if getattr(error, "filename", None) else ""
+    return f"cannot write the output: {error.strerror or error}{where}; nothing was written"
+
+
+@contextlib.contextmanager
+def _folder_lock(folder: Path) -> Iterator[None]:
+    """An exclusive ``flock`` on a folder (no lock file is left behind); a no-op where unsupported."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    descriptor = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(descriptor)  # releases the lock
+
+
+def _exchange(first: Path, second: Path) -> bool:
+    """Swap two paths atomically (Linux ``renameat2``); False where the system cannot."""
+    function = _renameat2()
+    if function is None:
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if function(at_fdcwd, os.fsencode(first), at_fdcwd, os.fsencode(second), rename_exchange) == 0:
+        return True
+    import ctypes
+
+    number = ctypes.get_errno()
+    if number in (errno.EINVAL, errno.ENOSYS, errno.EXDEV, errno.EBUSY, errno.ENOTSUP):
+        return False  # file system or kernel without the exchange, or a mount point
+    raise OSError(number, os.strerror(number), str(second))
+
+
+_RENAMEAT2: list = []
+
+
+def _renameat2():
+    if not _RENAMEAT2:
+        function = None
+        try:
+            import ctypes
+
+            library = ctypes.CDLL(None, use_errno=True)
+            function = library.renameat2
+            function.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+            function.restype = ctypes.c_int
+        except (OSError, AttributeError):  # not glibc >= 2.28
+            function = None
+        _RENAMEAT2.append(function)
+    return _RENAMEAT2[0]
+
+
+def _commit(staging: Path, final_dir: Path) -> None:
+    """Make ``final_dir`` hold the staged files plus its files the staging does not replace."""
+    if not final_dir.exists():
+        try:
+            os.rename(staging, final_dir)
+            return
+        except OSError as error:
+            if error.errno not in (errno.EEXIST, errno.ENOTEMPTY, errno.EXDEV, errno.EBUSY):
+                raise
+            final_dir.mkdir(exist_ok=True)
+    # the files of final_dir that the block did not write join the staging folder
+    for source in sorted(final_dir.rglob("*")):
+        target = staging / source.relative_to(final_dir)
+        if source.is_dir() and not source.is_symlink():
+            target.mkdir(exist_ok=True)
+        elif not target.exists() and not target.is_symlink():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                os.link(source, target, follow_symlinks=False)
+            except OSError:
+                shutil.copy2(source, target, follow_symlinks=False)
+    with contextlib.suppress(OSError):
+        os.chmod(staging, final_dir.stat().st_mode & 0o7777)
+    if _exchange(staging, final_dir):
+        return  # staging now holds the old folder; the caller removes it
+    for source in sorted(staging.rglob("*")):
+        if source.is_dir():
+            continue
+        target = final_dir / source.relative_to(staging)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(source, target)
 
 
 def file_sha256(path: str | Path) -> str:

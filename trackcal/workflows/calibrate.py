@@ -10,6 +10,7 @@ provenance.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -65,6 +66,9 @@ def build_problems(
 
     if run_data.trolley is None:
         raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
+    from trackcal.workflows.checks import check_range_in_survey, survey_extent_m
+
+    check_range_in_survey(stretch_m, survey_extent_m(run_data), path=Path(run_data.path or "run") / "trolley.csv", option="--stretch", what="stretch")
     positions = locate_samples(run_data, latency_s=latency_s, axle_ahead_of_antenna_m=axle_ahead_of_antenna_m)
     notes = list(positions.notes)
     trolley = run_data.trolley
@@ -185,6 +189,12 @@ def calibrate_run(
         raise ConfigError("rails: give at least one rail, e.g. left,right")
     if not 0 <= holdout_fraction < 1:
         raise ConfigError(f"holdout fraction {holdout_fraction}: must be in [0, 1)")
+    from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m
+
+    check_stretch_resolves_band(stretch_m, band_m)
+    survey = survey_extent_m(run_data)
+    for window in validation_windows_m:
+        check_range_in_survey(window, survey, path=Path(run_data.path or "run") / "trolley.csv", option="--validate", what="validation window")
     try:
         problems, _ = build_problems(
             run_data, tuple(rails), stretch_m, latency_s=latency_s, axle_ahead_of_antenna_m=axle_ahead_of_antenna_m, grid_spacing_m=grid_spacing_m,

@@ -72,7 +72,6 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
 
     settings = settings or DemoSettings()
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     run_folder = settings.run_folder or LINES_DIR / DEFAULT_LINE / "run"
     steps = 6
@@ -83,6 +82,8 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     step(1, f"reading {run_folder}")
     run = read_run(run_folder, require_trolley=True)
     stretch, window = settings.stretch_m, settings.window_m
+    _check_settings(run, stretch, window)  # before anything is written
+    out_dir.mkdir(parents=True, exist_ok=True)
 
     step(2, f"calibrating the sensor model on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m), both rails")
     sensor = calibrate_run(
@@ -183,3 +184,20 @@ def _baseline_figure(run, channel: str, processing):
     time_s = run.accel.time_s[selection]
     result = integrate_acceleration(time_s - time_s[0], run.accel.channels[channel][selection], 6)
     return plotting.plot_integration(result, title=f"baseline correction, {channel} (paper Fig. 5)", fig=plotting.new_figure(figsize=(10, 6)))
+
+
+def _check_settings(run, stretch, window) -> None:
+    """The stretch resolves the band and lies in the survey; the window lies in it and apart from the stretch."""
+    from trackcal.errors import ConfigError
+    from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m
+
+    check_stretch_resolves_band(stretch, (3.0, 70.0))
+    survey = survey_extent_m(run)
+    trolley = Path(run.path or "run") / "trolley.csv"
+    check_range_in_survey(stretch, survey, path=trolley, option="--stretch", what="stretch")
+    check_range_in_survey(window, survey, path=trolley, option="--window", what="window")
+    if window[0] < stretch[1] and stretch[0] < window[1]:
+        raise ConfigError(
+            f"--window {window[0]:g}:{window[1]:g} overlaps the calibration stretch {stretch[0]:g}:{stretch[1]:g}: "
+            "a validation window must lie apart from the stretch"
+        )

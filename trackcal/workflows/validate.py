@@ -117,6 +117,9 @@ def validate_run(
     ValidationOutcome
     """
     window = (float(min(window_m)), float(max(window_m)))
+    from trackcal.workflows.checks import check_range_in_survey, survey_extent_m
+
+    check_range_in_survey(window, survey_extent_m(run), path=Path(run.path or "run") / "trolley.csv", option="--window", what="window")
     stretch = parameters.provenance.get("stretch_m") if parameters.provenance else None
     stretch = tuple(float(v) for v in stretch) if stretch else None
     overlap = check_overlap(window, stretch, allow=allow_overlap)
