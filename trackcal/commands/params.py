@@ -63,8 +63,10 @@ def read_document(path: Path) -> dict[str, Any]:
 
     from trackcal.errors import InputError
 
+    from trackcal.io.text import read_utf8
+
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_utf8(path)
     except FileNotFoundError:
         raise InputError(path, "parameter file not found") from None
     except OSError as error:

@@ -30,8 +30,15 @@ def run(args: argparse.Namespace) -> int:
     from trackcal.simulate import load_config, simulate, write_simulation
 
     started = time.perf_counter()
+    from trackcal.errors import ConfigError
+
     config = load_config(args.config, seed=args.seed)
-    simulation = simulate(config)
+    try:
+        simulation = simulate(config)
+    except ConfigError as error:  # what the config's values make impossible: name the file
+        raise ConfigError(f"{args.config}: {error}") from None
+    except (OverflowError, MemoryError) as error:
+        raise ConfigError(f"{args.config}: the config's values are too large to simulate ({type(error).__name__}: {error})") from None
     run_dir, truth_dir = write_simulation(simulation, args.out, overwrite=args.overwrite)
     summary = simulation.summary["recording"]
     print(

@@ -411,8 +411,10 @@ def _check_convention(document: dict, path: Path) -> None:
 
 
 def _read_yaml(path: Path) -> dict:
+    from trackcal.io.text import read_utf8
+
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_utf8(path)
     except FileNotFoundError:
         raise InputError(path, "parameter file not found") from None
     except OSError as error:
@@ -451,6 +453,8 @@ def _number(value: Any, path: Path, where: str) -> float:
         number = float(value)  # PyYAML reads 1.55e7 (no dot) as text
     except (TypeError, ValueError):
         raise InputError(path, f"must be a number, got {value!r}", column=where) from None
+    except OverflowError:  # an integer beyond float range
+        raise InputError(path, f"must be a finite number, got an integer of {len(str(value))} digits", column=where) from None
     if not math.isfinite(number):
         raise InputError(path, f"must be finite, got {value!r}", column=where)
     return number

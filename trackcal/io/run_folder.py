@@ -275,6 +275,12 @@ def read_trolley(path: str | Path) -> TrolleySurvey:
     return _read_trolley(Path(path))[0]
 
 
+#: Largest magnitude of an acceleration sample [m/s^2] (about 1000 g): axle-box
+#: impacts reach tens of g; beyond this a value is a unit mix-up or damage, and
+#: the double integration would overflow.
+ACCELERATION_LIMIT_M_PER_S2 = 1.0e4
+
+
 def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, list[str]]:
     header = _read_header(path)
     configured = {"t"} | {channel.name for channel in spec.channels}
@@ -302,6 +308,18 @@ def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, li
     _check_uniform_time(path, time_s, spec.sample_rate_hz)
     scale = STANDARD_GRAVITY_M_PER_S2 if spec.units == "g" else 1.0
     channels = {channel.name: values[channel.name] * scale for channel in spec.channels}
+    for name, series in channels.items():
+        beyond = np.flatnonzero(np.abs(series) > ACCELERATION_LIMIT_M_PER_S2)
+        if beyond.size:
+            row = int(beyond[0]) + 1
+            raise InputError(
+                path,
+                f"value of column {name!r} at data row {row} (line {row + 1} of the file) is {_value(values[name][row - 1])} "
+                f"{spec.units}, beyond {ACCELERATION_LIMIT_M_PER_S2:g} m/s^2 (about 1000 g): not an axle-box acceleration; "
+                "check the value and accelerometers.units in run.yaml",
+                column=name,
+                row=row,
+            )
     extra = [c for c in header if c not in wanted]
     return AccelRecording(time_s=time_s, channels=channels), extra
 
@@ -438,6 +456,8 @@ def _check_keys(mapping: dict, known: Sequence[str], required: Sequence[str], pa
 def _number(value: Any, path: Path, key: str, *, positive: bool = False) -> float:
     # PyYAML reads 1.55e7 (no sign in the exponent) as a string; accept numeric text.
     number = None
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 2**1023:
+        raise InputError(path, f"{key} must be a finite number, got an integer of {len(str(abs(value)))} digits", column=key)
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         number = float(value)
     elif isinstance(value, str):

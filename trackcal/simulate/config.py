@@ -123,7 +123,7 @@ __all__ = ["SimulationConfig", "load_config", "parse_config", "apply_overrides",
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)  # .inf and .nan are no lengths, rates or masses
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -510,6 +510,12 @@ class SimulationConfig(_Strict):
         reference = self.reference.milepost_m if self.reference.milepost_m is not None else self.line.anchor.milepost_m
         if not self.line.start_milepost_m <= reference <= self.line.end_milepost_m:
             raise ValueError(f"reference milepost {reference} lies outside the alignment")
+        line = f"the alignment ({self.line.start_milepost_m:g}..{self.line.end_milepost_m:g} m)"
+        if not self.line.start_milepost_m <= self.speed.start_milepost_m < self.speed.end_milepost_m <= self.line.end_milepost_m:
+            raise ValueError(
+                f"speed.start_milepost_m..end_milepost_m ({self.speed.start_milepost_m:g}..{self.speed.end_milepost_m:g} m) "
+                f"must lie inside {line}"
+            )
         if self.truth.profile_step_m is not None:
             ratio = self.truth.profile_step_m / self.irregularity.grid_step_m
             if abs(ratio - round(ratio)) > 1e-9:
@@ -547,8 +553,10 @@ def load_config(path: str | Path, *, seed: int | None = None, overrides: dict[st
         the nearest known name.
     """
     path = Path(path)
+    from trackcal.io.text import read_utf8
+
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_utf8(path, error=lambda message, line: ConfigError(f"{path}: {message}"))
     except OSError as error:
         raise ConfigError(f"{path}: cannot read the simulator config ({error.strerror or error})") from None
     try:

@@ -1055,8 +1055,10 @@ def load_experiment(path: str | Path) -> Experiment:
         The file is missing, is not YAML, or has problems (all listed).
     """
     path = Path(path)
+    from trackcal.io.text import read_utf8
+
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_utf8(path, error=lambda message, line: ConfigError(f"{path}: {message}"))
     except FileNotFoundError:
         raise ConfigError(f"{path}: experiment file not found") from None
     except OSError as error:

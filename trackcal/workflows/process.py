@@ -163,7 +163,14 @@ def rail_corrections(
     vehicles: dict[str, VehicleParameters] = {}
     for rail in rails:
         if rail not in parameters.rails:
-            raise ValueError(f"the parameter set has no block for the {rail} rail (it has: {', '.join(parameters.rails) or 'none'})")
+            from trackcal.errors import InputError
+
+            raise InputError(
+                parameters.source or "parameters",
+                f"the parameter set ({parameters.kind}) has no block for the {rail} rail (it has: "
+                f"{', '.join(parameters.rails) or 'none'}); --params needs a filter or calibrated parameter file with a block per rail",
+                column="rails",
+            )
         rail_parameters = parameters.rails[rail]
         vehicle = (parameters.vehicle_for(rail, None) or run_vehicle).replace(wheelbase_m=run_vehicle.wheelbase_m)
         vehicles[rail] = vehicle
@@ -241,6 +248,16 @@ def process_run(
         options.chain,
     )
     notes.extend(profiles.notes)
+    if profiles.milepost_m.size == 0:
+        from trackcal.errors import InputError
+
+        dropped = [note for note in profiles.notes if "dropped" in note or "no moving segment" in note]
+        raise InputError(
+            Path(run.path or "run") / "accel.csv",
+            "the run gives no profile: no moving segment is long enough to integrate"
+            + (f" ({'; '.join(dropped)})" if dropped else "")
+            + "; a run must hold at least one moving stretch of min_segment_length_m",
+        )
     limits = options.nrv_limits or load_nrv_limits()
     line_speed = options.line_speed_km_per_h
     if line_speed is None:
