@@ -148,6 +148,14 @@ def locate_samples(
         raise InputError(_file(run, "run.yaml"), str(error), column="survey.crs") from None
     except ValueError as error:
         raise InputError(gps_file, str(error), column="lat/lon") from None
+    except RuntimeError as error:  # pyproj's ProjError: a fix outside the area of the grid or the CRS
+        row = _first_untransformable_row(gps.longitude_deg, gps.latitude_deg, crs)
+        where = (f" at data row {row} (lat {gps.latitude_deg[row - 1]:.8g}, lon {gps.longitude_deg[row - 1]:.8g})"
+                 if row is not None else "")
+        raise InputError(
+            gps_file, f"a fix{where} cannot be transformed to {crs} ({error}): a fix far from the line?",
+            column="lat/lon", row=row,
+        ) from None
 
     sample_time = np.asarray(run.accel.time_s, dtype=float)
     reference = run.metadata.reference
@@ -194,3 +202,13 @@ def locate_samples(
         crs=crs,
         latency_s=float(latency_s),
     )
+
+
+def _first_untransformable_row(longitude_deg, latitude_deg, crs: str) -> int | None:
+    """1-based data row of the first fix that the transformation to ``crs`` rejects (None if none alone fails)."""
+    for index, (lon, lat) in enumerate(zip(longitude_deg, latitude_deg)):
+        try:
+            wgs84_to_survey(np.array([lon]), np.array([lat]), crs)
+        except (RuntimeError, ValueError):
+            return index + 1
+    return None

@@ -247,7 +247,8 @@ def _write_pdf(stream: Any, title: str, headline: Mapping[str, Any], sections: S
     landscape = (11.69, 8.27)
     lines = _text_lines(headline, sections)
     pages = 0
-    with PdfPages(stream, metadata={"Title": title, "Creator": "trackcal"}) as pdf:
+    # no CreationDate: the page says when it was generated, and the bytes stay reproducible within that minute
+    with PdfPages(stream, metadata={"Title": title, "Creator": "trackcal", "CreationDate": None}) as pdf:
         chunks = [lines[i : i + PDF_LINES_PER_PAGE] for i in range(0, len(lines), PDF_LINES_PER_PAGE)] or [[]]
         for number, chunk in enumerate(chunks):
             page = _plain_figure(a4)

@@ -89,6 +89,29 @@ RUN_FOLDER = "run"
 TRUTH_FOLDER = "truth"
 _STREAMS = ("background", "roughness", "stiffness", "gains", "noise", "gps", "trolley")
 _TRACK_MARGIN_M = 5.0
+#: Memory of the simulation per internal sample and per track grid point [bytes]:
+#: about 300 measured on the default line (373 k internal samples, 51 k points,
+#: 115 MB), rounded up.
+_BYTES_PER_SAMPLE = 400
+
+
+def _check_size(config: SimulationConfig, motion: Motion) -> None:
+    """Refuse a config whose simulation would not fit in half the machine's memory (before allocating it)."""
+    duration_s = float(motion.duration_s) + float(motion.recording_start_s)
+    samples = duration_s * float(config.simulation.rate_hz)
+    points = (config.line.end_milepost_m - config.line.start_milepost_m) / float(config.irregularity.grid_step_m)
+    needed = _BYTES_PER_SAMPLE * (samples + points)
+    try:
+        available = 0.5 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        available = 8e9
+    if not needed <= available:  # also catches NaN
+        raise ConfigError(
+            f"the simulation would need about {needed / 1e9:.3g} GB ({duration_s:.4g} s at simulation.rate_hz "
+            f"{config.simulation.rate_hz:g} = {samples:.3g} samples, {points:.3g} track points at irregularity.grid_step_m "
+            f"{config.irregularity.grid_step_m:g}); at most {available / 1e9:.3g} GB (half this machine's memory): "
+            "shorten the run (speed.*, dwell and stop times), lower the rate or coarsen the grid"
+        )
 
 
 @dataclass
@@ -175,6 +198,7 @@ def simulate(config: SimulationConfig) -> Simulation:
         motion = plan_motion(config.speed)
     except ValueError as error:
         raise ConfigError(f"speed: {error}") from None
+    _check_size(config, motion)
     offsets = wheel_offsets_m(model)
     trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
     trolley_to = config.trolley.to_m if config.trolley.to_m is not None else config.speed.end_milepost_m

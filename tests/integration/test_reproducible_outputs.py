@@ -1,0 +1,101 @@
+"""Two runs of a command with the same inputs and seed write the same bytes.
+
+Parameter files aside from their date, versions and command lines; reports
+aside from the minute they were generated (the only time they carry).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from trackcal.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+HANDMADE = ROOT / "tests" / "data" / "runs" / "handmade"
+SMALL_CONFIG = ROOT / "tests" / "data" / "configs" / "small-line.yaml"
+
+
+def files(folder: Path) -> dict[str, bytes]:
+    if folder.is_file():
+        return {"": folder.read_bytes()}
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def twice(tmp_path: Path, argv: list[str], name: str) -> tuple[dict[str, bytes], dict[str, bytes]]:
+    outs = []
+    for run in ("a", "b"):
+        out = tmp_path / run / name
+        out.parent.mkdir(parents=True)
+        assert main([str(item) if item != "{out}" else str(out) for item in argv]) == 0
+        outs.append(files(out))
+    return outs[0], outs[1]
+
+
+def test_process_twice_same_bytes(tmp_path):
+    first, second = twice(tmp_path, ["process", HANDMADE, "--out", "{out}"], "out")
+    assert sorted(first) == ["defects.csv", "processing-log.json", "processing-log.txt", "profile.csv"]
+    assert first == second
+
+
+def test_simulate_twice_same_bytes(tmp_path):
+    first, second = twice(tmp_path, ["simulate", SMALL_CONFIG, "--out", "{out}", "--seed", "4"], "sim")
+    assert "run/accel.csv" in first and "truth/profile.csv" in first
+    assert first == second
+
+
+WHEN_KEYS = {"created_utc", "date", "versions", "command", "wall_time_s"}
+
+
+def strip_when(value):
+    """A parsed parameter file without what says when, how long, with what and where to."""
+    if isinstance(value, dict):
+        return {key: strip_when(item) for key, item in value.items() if key not in WHEN_KEYS}
+    if isinstance(value, list):
+        return [strip_when(item) for item in value]
+    return value
+
+
+def test_calibrate_twice_same_parameters(tmp_path):
+    argv = ["calibrate", HANDMADE, "--stretch", "39990:40070", "--method", "hybrid", "--trials", "12", "--starts", "1",
+            "--seed", "7", "--no-identifiability", "--holdout", "0", "--no-progress", "--out", "{out}"]
+    first, second = twice(tmp_path, argv, "parameters.yaml")
+    a, b = (yaml.safe_load(state[""]) for state in (first, second))
+    assert a["provenance"]["created_utc"] and a["provenance"]["seed"] == 7
+    assert strip_when(a) == strip_when(b)
+    # the bytes too: every line but those of the stripped keys (and the folded command line) is the same
+    differing = [(x, y) for x, y in zip(first[""].split(b"\n"), second[""].split(b"\n")) if x != y]
+    assert all(re.search(rb"wall_time_s|created_utc|--out|parameters.yaml", x) for x, _ in differing), differing
+
+
+def test_sweep_twice_same_results(tmp_path):
+    import pandas as pd
+
+    experiment = tmp_path / "tiny.yaml"
+    experiment.write_text(yaml.safe_dump({
+        "name": "tiny", "runs": {"l1": "alicante-l1"}, "calibration": {"start_m": 37750, "length_m": 100},
+        "validation": {"start_m": 38300, "end_m": 39800}, "trials": 20, "seed": 3,
+        "sweep": {"grid": {"calibration.length_m": [50, 100]}},
+    }))
+    tables = []
+    for run in ("a", "b"):
+        out = tmp_path / run
+        assert main(["sweep", str(experiment), "--out", str(out), "--runner", "trackcal.sweep.driver:synthetic_case_runner",
+                     "--no-plots", "--quiet"]) == 0
+        tables.append(pd.read_csv(out / "results.csv").drop(columns=[c for c in ("wall_time_s",) if c]))
+    pd.testing.assert_frame_equal(*tables)
+    assert len(tables[0]) == 2
+
+
+@pytest.mark.slow
+def test_validate_twice_same_bytes(tmp_path):
+    first, second = twice(tmp_path, ["validate", HANDMADE, "--window", "39990:40070", "--out", "{out}"], "out")
+    assert {"metrics.json", "report.html", "report.pdf"} <= set(first)
+    generated = [re.search(rb"generated ([^<]*) by trackcal", f["report.html"]).group(1) for f in (first, second)]
+    if generated[0] != generated[1]:  # the two runs straddled a minute: the reports say so, the rest must agree
+        for state in (first, second):
+            state.pop("report.html"), state.pop("report.pdf")
+    assert first == second
