@@ -94,6 +94,13 @@ def build_problems(
             for c in channels
             if c.name in run_data.accel.channels
         ]
+        if not any(np.size(g.milepost_m) for g in gridded):
+            dropped = [note for note in notes if "dropped" in note or "milepost:" in note]
+            raise InputError(
+                Path(run_data.path or "run") / "accel.csv",
+                f"the {rail} rail gives no displacement on the milepost grid: no moving segment of the run is long enough "
+                f"to integrate (positions from gps.csv and trolley.csv: {'; '.join(dropped) or 'none'})",
+            )
         z_mm = trolley.z_left_mm if rail == "left" else trolley.z_right_mm
         try:
             problems[rail] = CalibrationProblem.from_gridded(
