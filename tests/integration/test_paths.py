@@ -7,10 +7,7 @@ that line).
 
 from __future__ import annotations
 
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -21,12 +18,18 @@ SMALL_CONFIG = ROOT / "tests" / "data" / "configs" / "small-line.yaml"
 TABLE2 = ROOT / "data" / "parameters" / "real_vibroengineering_table2_filter.yaml"
 
 
-def trackcal(*argv, cwd: Path, home: Path) -> subprocess.CompletedProcess:
-    environment = dict(os.environ, HOME=str(home), PYTHONPATH=str(ROOT))
-    result = subprocess.run([sys.executable, "-m", "trackcal.cli", *map(str, argv)], cwd=cwd, env=environment,
-                            capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr
-    return result
+@pytest.fixture
+def trackcal(monkeypatch, capsys):
+    """``trackcal ARGV`` in-process with HOME and the working folder as given (argv as a script passes it: no shell)."""
+    from trackcal.cli import main
+
+    def run(*argv, cwd: Path, home: Path) -> None:
+        monkeypatch.setenv("HOME", str(home))
+        monkeypatch.chdir(cwd)
+        code = main([str(item) for item in argv])
+        assert code == 0, capsys.readouterr().err
+
+    return run
 
 
 @pytest.fixture
@@ -44,7 +47,7 @@ def outputs(folder: Path) -> tuple[bytes, bytes]:
     return (folder / "profile.csv").read_bytes(), (folder / "defects.csv").read_bytes()
 
 
-def test_process_every_form_of_the_path_gives_the_same_profile(home, tmp_path):
+def test_process_every_form_of_the_path_gives_the_same_profile(trackcal, home, tmp_path):
     reference = tmp_path / "reference"
     trackcal("process", HANDMADE, "--out", reference, cwd=tmp_path, home=home)
     forms = {
@@ -61,7 +64,7 @@ def test_process_every_form_of_the_path_gives_the_same_profile(home, tmp_path):
     assert not (tmp_path / "~").exists()  # '~' was expanded, not taken as a folder name
 
 
-def test_symlinked_output_folder_receives_the_outputs_and_stays_a_link(home, tmp_path):
+def test_symlinked_output_folder_receives_the_outputs_and_stays_a_link(trackcal, home, tmp_path):
     target = home / "real out"
     target.mkdir()
     (home / "out link").symlink_to(target, target_is_directory=True)
@@ -69,7 +72,7 @@ def test_symlinked_output_folder_receives_the_outputs_and_stays_a_link(home, tmp
     assert (home / "out link").is_symlink() and (target / "profile.csv").is_file()
 
 
-def test_other_commands_with_tilde_spaces_and_non_ascii(home, tmp_path):
+def test_other_commands_with_tilde_spaces_and_non_ascii(trackcal, home, tmp_path):
     trackcal("simulate", SMALL_CONFIG, "--out", "~/simulación uno", cwd=tmp_path, home=home)
     assert (home / "simulación uno" / "run" / "accel.csv").is_file()
     trackcal("params", "convert", TABLE2, "--out", "~/parámetros.json", cwd=tmp_path, home=home)

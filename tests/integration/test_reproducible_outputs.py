@@ -91,11 +91,9 @@ def test_sweep_twice_same_results(tmp_path):
 
 
 @pytest.mark.slow
-def test_validate_twice_same_bytes(tmp_path):
+def test_validate_twice_same_bytes(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1781000000")  # the one time a report carries: when it was generated
     first, second = twice(tmp_path, ["validate", HANDMADE, "--window", "39990:40070", "--out", "{out}"], "out")
-    assert {"metrics.json", "report.html", "report.pdf"} <= set(first)
-    generated = [re.search(rb"generated ([^<]*) by trackcal", f["report.html"]).group(1) for f in (first, second)]
-    if generated[0] != generated[1]:  # the two runs straddled a minute: the reports say so, the rest must agree
-        for state in (first, second):
-            state.pop("report.html"), state.pop("report.pdf")
+    assert {"metrics.json", "report.html", "report.pdf", "figures/profiles.png"} <= set(first)
+    assert b"generated 2026-06-09 10:13 UTC by trackcal" in first["report.html"]
     assert first == second

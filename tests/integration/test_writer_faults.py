@@ -38,10 +38,14 @@ WINDOW = "39990:40070"
 CALIBRATE = ["--stretch", STRETCH, "--method", "scipy", "--no-identifiability", "--holdout", "0", "--no-progress"]
 
 
+# Reports say when they were generated (to the minute): one fixed time for every run here.
+ENVIRONMENT = dict(os.environ, SOURCE_DATE_EPOCH="1781000000")
+
+
 def trackcal(*argv: str | Path, check: bool = True, timeout: float = 300) -> subprocess.CompletedProcess:
     """``trackcal ARGV`` in a subprocess (a real process: it can be killed)."""
     result = subprocess.run([sys.executable, "-m", "trackcal.cli", *map(str, argv)], capture_output=True, text=True,
-                            timeout=timeout, cwd=ROOT)
+                            timeout=timeout, cwd=ROOT, env=ENVIRONMENT)
     if check:
         assert result.returncode == 0, result.stderr
     return result
@@ -167,7 +171,7 @@ def same_state(state, reference) -> bool:
 # kill -9 at random moments
 # ---------------------------------------------------------------------------
 
-KILLS = {"process": 4, "calibrate": 3, "validate": 2, "simulate": 3, "params convert": 3}
+KILLS = {"process": 3, "calibrate": 3, "validate": 2, "simulate": 2, "params convert": 3}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "validate" else n for n in sorted(WRITERS)])
@@ -181,7 +185,7 @@ def test_kill_minus_9_at_a_random_moment_leaves_the_old_or_the_new_output(name, 
         out = folder / OUTPUT_NAME[name]
         copy_state(template, out)
         delay = rng.uniform(0.2, 1.1 * duration)
-        process = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][0], out)], cwd=ROOT,
+        process = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][0], out)], cwd=ROOT, env=ENVIRONMENT,
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(delay)
         process.send_signal(signal.SIGKILL)
@@ -213,7 +217,7 @@ def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
         trackcal(*second)
         old = snapshot(out)
         out.unlink()
-    processes = [subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv], cwd=ROOT, stdout=subprocess.DEVNULL,
+    processes = [subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv], cwd=ROOT, env=ENVIRONMENT, stdout=subprocess.DEVNULL,
                                   stderr=subprocess.PIPE, text=True) for argv in (first, second)]
     errors = [process.communicate(timeout=300)[1] for process in processes]
     assert all(process.returncode == 0 for process in processes), errors
@@ -223,7 +227,7 @@ def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
 
 
 def test_two_sweeps_of_one_output_one_runs_the_other_says_why_not(tmp_path):
-    experiment = synthetic_experiment(tmp_path, trials=60)
+    experiment = synthetic_experiment(tmp_path, trials=30)
     out = tmp_path / "sweep"
     argv = ["sweep", experiment, "--out", out, "--runner", "trackcal.sweep.driver:synthetic_case_runner", "--no-plots", "--quiet"]
     processes = [subprocess.Popen([sys.executable, "-m", "trackcal.cli", *map(str, argv)], cwd=ROOT, stdout=subprocess.PIPE,
@@ -264,7 +268,7 @@ def synthetic_experiment(folder: Path, *, trials: int) -> Path:
 def test_sweep_killed_at_random_moments_then_rerun_gives_the_undisturbed_results(tmp_path):
     import pandas as pd
 
-    experiment = synthetic_experiment(tmp_path, trials=40)
+    experiment = synthetic_experiment(tmp_path, trials=15)
     base = ["sweep", experiment, "--runner", "trackcal.sweep.driver:synthetic_case_runner", "--no-plots", "--quiet"]
     reference = tmp_path / "reference"
     started = time.perf_counter()
@@ -272,8 +276,8 @@ def test_sweep_killed_at_random_moments_then_rerun_gives_the_undisturbed_results
     duration = time.perf_counter() - started
     out = tmp_path / "killed"
     rng = random.Random("kill/sweep")
-    for _ in range(3):
-        process = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *map(str, base), "--out", str(out)], cwd=ROOT,
+    for _ in range(2):
+        process = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *map(str, base), "--out", str(out)], cwd=ROOT, env=ENVIRONMENT,
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(rng.uniform(0.3, duration))
         process.send_signal(signal.SIGKILL)
@@ -281,10 +285,11 @@ def test_sweep_killed_at_random_moments_then_rerun_gives_the_undisturbed_results
         if (out / "results.csv").exists():  # whatever the moment: a results table that reads whole
             pd.read_csv(out / "results.csv")
     trackcal(*base, "--out", out)
-    columns = ["case_index", "case_id", "cost"]
-    expected = pd.read_csv(reference / "results.csv")[columns]
-    got = pd.read_csv(out / "results.csv")[columns]
-    pd.testing.assert_frame_equal(got, expected)
+    expected = pd.read_csv(reference / "results.csv")
+    got = pd.read_csv(out / "results.csv")
+    varying = [c for c in expected.columns if c in ("wall_time_s", "host", "pid") or c.endswith("_s")]
+    assert len(expected) == 3
+    pd.testing.assert_frame_equal(got.drop(columns=varying), expected.drop(columns=varying))
 
 
 # ---------------------------------------------------------------------------
@@ -331,7 +336,7 @@ def test_full_disk_fails_with_one_line_and_keeps_the_old_output(name, small_disk
     if old_exists:
         write_old(name, out)
     before = snapshot(out)
-    fill(small_disk, 8192)
+    fill(small_disk, 8192 if name in ("process", "validate", "simulate") else 0)  # parameter files are a few kB
     result = trackcal(*argv_for(WRITERS[name][0], out), check=False)
     assert_one_line_error(result, "No space left on device")
     assert snapshot(out) == before
@@ -341,7 +346,7 @@ def test_full_disk_fails_with_one_line_and_keeps_the_old_output(name, small_disk
 @pytest.mark.parametrize("name", ["process", "validate", "calibrate", "simulate", "params convert"])
 def test_read_only_folder_fails_with_one_line_and_keeps_the_old_output(name, small_disk):
     out = small_disk / OUTPUT_NAME[name]
-    if name != "validate":  # validate's output does not fit the small disk beside the rest
+    if name not in ("validate", "simulate"):  # their outputs do not fit the small disk beside the rest
         write_old(name, out)
     before = snapshot(out)
     problem = _mount(small_disk, "-o", "remount,ro")

@@ -238,6 +238,17 @@ def _text_lines(headline: Mapping[str, Any], sections: Sequence[ReportSection]) 
     return lines
 
 
+def _generated_time() -> str:
+    """Now, or the time of ``SOURCE_DATE_EPOCH`` [s since 1970, UTC] where set (reproducible builds' convention)."""
+    import os
+
+    epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    moment = datetime.now(timezone.utc)
+    if epoch.isdigit():
+        moment = datetime.fromtimestamp(int(epoch), timezone.utc)
+    return moment.strftime("%Y-%m-%d %H:%M UTC")
+
+
 def _write_pdf(stream: Any, title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str) -> int:
     """Render the PDF to a binary stream; returns the page count."""
     from matplotlib.backends.backend_pdf import PdfPages
@@ -338,7 +349,7 @@ def write_report(
     for index, section in enumerate(sections):
         if not isinstance(section, ReportSection):
             raise TypeError(f"sections[{index}] must be a ReportSection, got {type(section).__name__}")
-    generated = generated or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    generated = generated or _generated_time()
     pngs = [[_png(figure, dpi) for figure in section.figures] for section in sections]
     document = _render_html(title, headline, sections, pngs, generated)
 

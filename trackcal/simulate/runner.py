@@ -362,7 +362,9 @@ def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: 
     if run_dir.exists() and not overwrite:
         raise ConfigError(f"{run_dir} already exists; pass --overwrite to replace it")
     files = _truth_files(simulation)  # everything that can fail on the data fails before touching the disk
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from trackcal.io.atomic import _make_parents, _remove_empty
+
+    created = _make_parents(out_dir)  # removed again if writing fails
     staging = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{TRUTH_FOLDER}.", suffix=".tmp"))
     try:
         umask = os.umask(0)
@@ -385,6 +387,7 @@ def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: 
             os.rename(staging, truth_dir)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
+        _remove_empty(created)
         raise
     return run_dir, truth_dir
 
