@@ -409,7 +409,7 @@ class Verdict:
 
 def _internal(argv: list[str]) -> None:
     """The pseudo-commands: a reader alone, or calibrate's checks and problem building."""
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     if argv[0] == "__read_run__":
         read_run(argv[1])
@@ -486,7 +486,7 @@ def _check_output(argv: list[str], out: Path) -> str:
     import json
 
     if argv[0] == "process":
-        from trackcal.io.run_folder import read_defects_csv, read_profile_csv
+        from trackcal.io.outputs import read_defects_csv, read_profile_csv
 
         try:
             read_profile_csv(out / "profile.csv")
@@ -495,7 +495,7 @@ def _check_output(argv: list[str], out: Path) -> str:
         except Exception as error:  # noqa: BLE001
             return f"output does not read back: {error!r}"
     if argv[0] == "simulate":
-        from trackcal.io.run_folder import read_run
+        from trackcal.io.run_reader import read_run
 
         try:
             read_run(out / "run")

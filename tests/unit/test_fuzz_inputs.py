@@ -81,7 +81,7 @@ def test_an_acceleration_beyond_1000_g_names_its_cell(tmp_path):
     import shutil
 
     from trackcal.errors import InputError
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     from tests.helpers.fuzzing import VALID_BASE
 
@@ -102,7 +102,7 @@ def test_an_integer_beyond_float_range_in_run_yaml_is_an_input_error(tmp_path):
     import shutil
 
     from trackcal.errors import InputError
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     from tests.helpers.fuzzing import VALID_BASE
 

@@ -1,6 +1,6 @@
 """Typed contents of a run folder (``../shared/run-format.md``, format ``run/1``).
 
-Readers and writers live in :mod:`trackcal.io.run_folder`; these classes hold data
+Readers and writers live in :mod:`trackcal.io.run_reader` and :mod:`trackcal.io.run_writer`; these classes hold data
 only. Accelerations are held in m/s^2 whatever the file's unit; the unit of
 the file is kept in :attr:`AccelerometerSpec.units` so that a writer puts
 back what it read.
@@ -9,15 +9,28 @@ back what it read.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from trackcal.io.atomic import run_sha256
 from trackcal.model.parameters import VehicleParameters
+from trackcal.model.positioning import survey_mileposts_from_reference
+from trackcal.model.rails import Rail
 
 __all__ = [
     "FORMAT_VERSION",
+    "RUN_YAML",
+    "ACCEL_CSV",
+    "GPS_CSV",
+    "TROLLEY_CSV",
+    "UNITS",
+    "TRAVELS",
+    "GPS_COLUMNS",
+    "TROLLEY_COLUMNS",
+    "TROLLEY_OPTIONAL",
     "STANDARD_GRAVITY_M_PER_S2",
     "ChannelSpec",
     "AccelerometerSpec",
@@ -31,7 +44,18 @@ __all__ = [
 
 FORMAT_VERSION = "run/1"
 STANDARD_GRAVITY_M_PER_S2 = 9.80665
-Rail = Literal["left", "right"]
+
+RUN_YAML = "run.yaml"
+ACCEL_CSV = "accel.csv"
+GPS_CSV = "gps.csv"
+TROLLEY_CSV = "trolley.csv"
+#: Units accepted for accel.csv.
+UNITS = ("m/s^2", "g")
+#: Directions of travel of the reference block.
+TRAVELS = ("increasing", "decreasing")
+GPS_COLUMNS = ("t", "lat", "lon", "alt")
+TROLLEY_COLUMNS = ("x", "y", "z_left_mm", "z_right_mm")
+TROLLEY_OPTIONAL = ("milepost_m",)
 Travel = Literal["increasing", "decreasing"]
 
 
@@ -127,3 +151,33 @@ class Run:
     trolley: TrolleySurvey | None = None
     path: Path | None = None
     extra_columns: dict[str, list[str]] = field(default_factory=dict)  # per file: columns read but not used
+
+    @cached_property
+    def sha256(self) -> str | None:
+        """:func:`trackcal.io.atomic.run_sha256` of the folder read (None for a run not read from disk).
+
+        Hashed once, on first use: the files are not expected to change under a run being processed.
+        """
+        return None if self.path is None else run_sha256(self.path)
+
+    @cached_property
+    def survey_mileposts(self) -> tuple[np.ndarray, tuple[str, ...]]:
+        """Milepost of each trolley row [m] and remarks: trolley.csv's own, else from the reference point.
+
+        Computed once (:func:`trackcal.model.positioning.survey_mileposts_from_reference`
+        when trolley.csv has no milepost column); the survey itself is not altered.
+
+        Raises
+        ------
+        ValueError
+            When the run has no trolley survey.
+        """
+        if self.trolley is None:
+            raise ValueError("the run has no trolley survey")
+        if self.trolley.milepost_m is not None:
+            return np.asarray(self.trolley.milepost_m, dtype=float), ()
+        reference = self.metadata.reference
+        milepost, notes = survey_mileposts_from_reference(
+            self.trolley.x_m, self.trolley.y_m, reference.x, reference.y, reference.milepost_m
+        )
+        return np.asarray(milepost, dtype=float), tuple(notes)

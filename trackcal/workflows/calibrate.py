@@ -59,8 +59,7 @@ def build_problems(
     import numpy as np
 
     from trackcal.calib.problem import CalibrationProblem
-    from trackcal.model.chain import ChainOptions, axle_box_displacement
-    from trackcal.model.positioning import survey_mileposts_from_reference
+    from trackcal.model.chain import ChainOptions, axle_box_displacement, axle_offset_along_travel_m
     from trackcal.errors import ConfigError, InputError
     from trackcal.positioning.samples import locate_samples
 
@@ -72,11 +71,8 @@ def build_problems(
     positions = locate_samples(run_data, latency_s=latency_s, axle_ahead_of_antenna_m=axle_ahead_of_antenna_m)
     notes = list(positions.notes)
     trolley = run_data.trolley
-    survey_milepost = trolley.milepost_m
-    if survey_milepost is None:
-        reference = run_data.metadata.reference
-        survey_milepost, survey_notes = survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
-        notes += survey_notes
+    survey_milepost, survey_notes = run_data.survey_mileposts
+    notes += survey_notes
     options = ChainOptions(grid_spacing_m=grid_spacing_m)
     vehicle = run_data.metadata.vehicle
     problems = {}
@@ -89,7 +85,7 @@ def build_problems(
         gridded = [
             axle_box_displacement(
                 run_data.accel.time_s, run_data.accel.channels[c.name], positions.milepost_m, positions.speed_m_per_s, options,
-                offset_along_travel_m=-(c.axle - 1) * float(vehicle.wheelbase_m),
+                offset_along_travel_m=axle_offset_along_travel_m(c.axle, vehicle.wheelbase_m),
             )
             for c in channels
             if c.name in run_data.accel.channels
@@ -144,7 +140,7 @@ def calibrate_run(
     Parameters
     ----------
     run_data
-        A run read with its trolley (:func:`trackcal.io.run_folder.read_run`).
+        A run read with its trolley (:func:`trackcal.io.run_reader.read_run`).
     stretch_m
         Calibration stretch ``(start, end)`` [m of milepost].
     rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m
@@ -178,7 +174,6 @@ def calibrate_run(
     from trackcal.calib.identifiability import analyse
     from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, calibrate
     from trackcal.calib.variants import DEFAULT_VARIANT
-    from trackcal.io.atomic import run_sha256
     from trackcal.errors import ConfigError
     from trackcal.io.paramfile import from_calibration
 
@@ -264,7 +259,7 @@ def calibrate_run(
                 say(" " + line)
         rail_extra[rail] = extra
     parameters = from_calibration(
-        result, problems, run=str(run_data.path), data_sha256=run_sha256(run_data.path),
+        result, problems, run=str(run_data.path), data_sha256=run_data.sha256,
         extra={"command": command or "trackcal.workflows.calibrate.calibrate_run", "run_name": run_data.metadata.name},
         rail_extra=rail_extra,
     )

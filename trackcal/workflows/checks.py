@@ -45,12 +45,16 @@ def survey_extent_m(run: Any) -> tuple[float, float]:
     trolley = run.trolley
     if trolley is None:
         raise InputError(trolley_file, "trolley.csv is missing: a trolley survey is needed to calibrate and to validate")
-    milepost = trolley.milepost_m
-    if milepost is None:
-        from trackcal.model.positioning import survey_mileposts_from_reference
+    survey = getattr(run, "survey_mileposts", None)  # the run's cached survey mileposts, where it has them
+    if survey is not None:
+        milepost = survey[0]
+    else:
+        milepost = trolley.milepost_m
+        if milepost is None:
+            from trackcal.model.positioning import survey_mileposts_from_reference
 
-        reference = run.metadata.reference
-        milepost, _ = survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
+            reference = run.metadata.reference
+            milepost, _ = survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
     values = np.asarray(milepost, dtype=float)
     values = values[np.isfinite(values)]
     if values.size == 0:

@@ -16,16 +16,17 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from trackcal.model.rails import RAILS
 from trackcal.model.chain import ChainOptions, ProfileResult, SpectrumOperator, rail_profiles, spectrum_operator
 from trackcal.model.defects import Defect, NrvLimits, find_defects
 from trackcal.model.parameters import VehicleParameters
 from trackcal import __version__
-from trackcal.io.atomic import atomic_output_dir, run_sha256
+from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.paramfile import CalibratedParameters, load_parameter_set, paper_parameters
 from trackcal.io.shipped import DATA_DIR
 from trackcal.positioning.samples import SamplePositions, locate_samples
 from trackcal.io.run import Run
-from trackcal.io.run_folder import write_defects_csv, write_profile_csv
+from trackcal.io.outputs import write_defects_csv, write_profile_csv
 
 __all__ = [
     "ProcessingOptions",
@@ -38,7 +39,6 @@ __all__ = [
     "is_calibration_run",
 ]
 
-RAILS = ("left", "right")
 NRV_LIMITS_FILE = DATA_DIR / "standards" / "nrv_7-3-5-5.yaml"
 
 
@@ -190,7 +190,7 @@ def rail_corrections(
 def is_calibration_run(run: Run, parameters: CalibratedParameters) -> bool:
     """Whether ``parameters`` were calibrated on this very run (same data hash)."""
     calibrated_hash = parameters.provenance.get("data_sha256") if parameters.provenance else None
-    return bool(calibrated_hash and run.path is not None and calibrated_hash == run_sha256(run.path))
+    return bool(calibrated_hash and run.path is not None and calibrated_hash == run.sha256)
 
 
 def _variant_operator(apply_variant, parameters, values, vehicle, offset) -> SpectrumOperator:
@@ -210,7 +210,7 @@ def process_run(
     Parameters
     ----------
     run
-        A run read by :func:`trackcal.io.run_folder.read_run`.
+        A run read by :func:`trackcal.io.run_reader.read_run`.
     parameters
         Parameter set (:func:`resolve_parameters`): variant, per-rail values,
         vehicle, smoothing width.
