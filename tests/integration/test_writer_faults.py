@@ -392,3 +392,14 @@ def test_injected_enospc_in_every_atomic_write_leaves_old_outputs(tmp_path, monk
     monkeypatch.undo()
     assert {path: snapshot(path) for path in (out_dir, params, converted)} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "parameters.yaml", "table2.json"]
+
+
+def test_sweep_on_a_read_only_folder_fails_with_one_line(small_disk, tmp_path):
+    experiment = synthetic_experiment(tmp_path, trials=5)
+    problem = _mount(small_disk, "-o", "remount,ro")
+    if problem:
+        pytest.skip(f"cannot remount the tmpfs read-only ({problem})")
+    result = trackcal("sweep", experiment, "--out", small_disk / "sweep", "--runner", "trackcal.sweep.driver:synthetic_case_runner",
+                      "--no-plots", "--quiet", check=False)
+    assert_one_line_error(result, "Read-only file system")
+    assert not (small_disk / "sweep").exists()
