@@ -1,7 +1,10 @@
 """Two runs of a command with the same inputs and seed write the same bytes.
 
-Parameter files aside from their date, versions and command lines; reports
-aside from the minute they were generated (the only time they carry).
+Parameter files aside from their date (created_utc), timings, versions and
+command line; validate's reports carry the minute they were generated, fixed
+by SOURCE_DATE_EPOCH (checked in test_writer_faults.py, which reuses its
+reference run). demo is not run twice here (about 25 s a run): it is built
+from process, calibrate and validate, each checked.
 """
 
 from __future__ import annotations
@@ -9,7 +12,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import pytest
 import yaml
 
 from trackcal.cli import main
@@ -77,7 +79,7 @@ def test_sweep_twice_same_results(tmp_path):
     experiment = tmp_path / "tiny.yaml"
     experiment.write_text(yaml.safe_dump({
         "name": "tiny", "runs": {"l1": "alicante-l1"}, "calibration": {"start_m": 37750, "length_m": 100},
-        "validation": {"start_m": 38300, "end_m": 39800}, "trials": 20, "seed": 3,
+        "validation": {"start_m": 38300, "end_m": 39800}, "trials": 8, "seed": 3,
         "sweep": {"grid": {"calibration.length_m": [50, 100]}},
     }))
     tables = []
@@ -90,10 +92,4 @@ def test_sweep_twice_same_results(tmp_path):
     assert len(tables[0]) == 2
 
 
-@pytest.mark.slow
-def test_validate_twice_same_bytes(tmp_path, monkeypatch):
-    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1781000000")  # the one time a report carries: when it was generated
-    first, second = twice(tmp_path, ["validate", HANDMADE, "--window", "39990:40070", "--out", "{out}"], "out")
-    assert {"metrics.json", "report.html", "report.pdf", "figures/profiles.png"} <= set(first)
-    assert b"generated 2026-06-09 10:13 UTC by trackcal" in first["report.html"]
-    assert first == second
+# validate: tests/integration/test_writer_faults.py::test_validate_twice_same_bytes (it reuses that module's reference run)

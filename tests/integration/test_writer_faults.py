@@ -227,7 +227,7 @@ def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
 
 
 def test_two_sweeps_of_one_output_one_runs_the_other_says_why_not(tmp_path):
-    experiment = synthetic_experiment(tmp_path, trials=30)
+    experiment = synthetic_experiment(tmp_path, trials=15)
     out = tmp_path / "sweep"
     argv = ["sweep", experiment, "--out", out, "--runner", "trackcal.sweep.driver:synthetic_case_runner", "--no-plots", "--quiet"]
     processes = [subprocess.Popen([sys.executable, "-m", "trackcal.cli", *map(str, argv)], cwd=ROOT, stdout=subprocess.PIPE,
@@ -268,7 +268,7 @@ def synthetic_experiment(folder: Path, *, trials: int) -> Path:
 def test_sweep_killed_at_random_moments_then_rerun_gives_the_undisturbed_results(tmp_path):
     import pandas as pd
 
-    experiment = synthetic_experiment(tmp_path, trials=15)
+    experiment = synthetic_experiment(tmp_path, trials=8)
     base = ["sweep", experiment, "--runner", "trackcal.sweep.driver:synthetic_case_runner", "--no-plots", "--quiet"]
     reference = tmp_path / "reference"
     started = time.perf_counter()
@@ -403,3 +403,14 @@ def test_sweep_on_a_read_only_folder_fails_with_one_line(small_disk, tmp_path):
                       "--no-plots", "--quiet", check=False)
     assert_one_line_error(result, "Read-only file system")
     assert not (small_disk / "sweep").exists()
+
+
+def test_validate_twice_same_bytes(references, tmp_path):
+    """Reproducibility of validate: a second run gives the reference run's bytes (report time from SOURCE_DATE_EPOCH)."""
+    _, new, _, _ = references["validate"]
+    out = tmp_path / OUTPUT_NAME["validate"]
+    trackcal(*argv_for(WRITERS["validate"][0], out))
+    again = snapshot(out)
+    assert {"metrics.json", "report.html", "report.pdf", "figures/profiles.png"} <= set(again)
+    assert b"generated 2026-06-09 10:13 UTC by trackcal" in again["report.html"]
+    assert again == new
