@@ -11,12 +11,12 @@ with the same trials as an uninterrupted one:
 :func:`open_study`
     Creates or continues a study; trials a killed process left RUNNING go
     back to WAITING and re-run under their own number and parameters.
-:func:`optimize_remaining`
+:func:`optimise_remaining`
     Runs only the missing trials; with several workers on one study (a
     shared storage) each stops when the study as a whole is full.
 
 Used by the calibration's global stage (:func:`trackcal.calib.optimise.global_search`
-with ``resume=True``) and by the sweeps (:mod:`trackcal.sweep.driver`).
+with ``resume=True``) and by the sweeps (:mod:`trackcal.sweep.runners`).
 """
 
 from __future__ import annotations
@@ -25,14 +25,14 @@ import hashlib
 import threading
 from typing import Any, Callable, Sequence
 
-__all__ = ["SAMPLER_KINDS", "make_sampler", "make_storage", "open_study", "optimize_remaining"]
+__all__ = ["SAMPLER_KINDS", "make_sampler", "make_storage", "open_study", "optimise_remaining"]
 
 #: Kinds of :func:`make_sampler`.
 SAMPLER_KINDS = ("tpe", "cmaes", "random")
 
 
 def _derived_seed(seed: int, number: int, name: str = "") -> int:
-    # The text is part of the recorded results (sweeps made before the move used it): keep it.
+    # The text is part of the recorded results (stored studies continue with it): keep it.
     digest = hashlib.sha256(f"trackcal-trial-seed:{seed}:{number}:{name}".encode()).digest()
     return int.from_bytes(digest[:4], "little")
 
@@ -180,7 +180,7 @@ def open_study(
     return study
 
 
-def optimize_remaining(
+def optimise_remaining(
     study: Any,
     objective: Callable[[Any], float],
     n_trials: int,

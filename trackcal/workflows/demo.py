@@ -18,6 +18,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from trackcal.io.paramfile import paper_parameters, save_parameters
+from trackcal.io.run_reader import read_run
+from trackcal.io.shipped import LINES_DIR
+from trackcal.model.chain import ChainOptions, moving_segments
+from trackcal.model.integration import integrate_acceleration
+from trackcal.report import figures as plotting
+from trackcal.report.document import ReportSection
+from trackcal.workflows.calibrate import calibrate_run
+from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
+from trackcal.workflows.validate import validate_run, write_validation
+
 
 __all__ = ["DemoSettings", "run_demo", "DEFAULT_LINE"]
 
@@ -60,15 +71,6 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     (profile.csv, defects.csv and the log of the whole run with the sensor
     set), ``validation/`` (metrics.json, figures, report.html, report.pdf).
     """
-    from trackcal.report import figures as plotting
-    from trackcal.workflows.validate import validate_run, write_validation
-    from trackcal.workflows.calibrate import calibrate_run
-    from trackcal.io.paramfile import paper_parameters, save_parameters
-    from trackcal.io.shipped import LINES_DIR
-    from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
-    from trackcal.report.document import ReportSection
-    from trackcal.io.run_reader import read_run
-    from trackcal.model.chain import ChainOptions
 
     settings = settings or DemoSettings()
     out_dir = Path(out_dir)
@@ -114,54 +116,11 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     write_outputs(processed[headline_label], run, out_dir / "process")
 
     step(5, "writing the report")
-    comparison_rows = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]", "defects matched / missed / invented"]]
-    for label, outcome in outcomes.items():
-        matching = outcome.result.defects
-        for rail, comparison in outcome.result.rails.items():
-            agreement = comparison.agreement
-            comparison_rows.append([
-                label, rail,
-                f"{agreement['D1'].pearson_r:.3f}", f"{agreement['D1'].rmse_mm:.3f}",
-                f"{agreement['D2'].pearson_r:.3f}", f"{agreement['D2'].rmse_mm:.3f}",
-                f"{agreement['D1+D2'].pearson_r:.3f}", f"{agreement['D1+D2'].rmse_mm:.3f}",
-                f"{agreement['raw'].lag_m:+.2f}",
-                f"{len(matching.for_rail(rail).pairs)} / {len(matching.for_rail(rail).missed)} / {len(matching.for_rail(rail).invented)}",
-            ])
-    calibration_rows = [["rail", "variant", "parameter", "value", "standard error", "verdict"]]
-    for rail, rail_result in sensor.result.rails.items():
-        report = sensor.identifiability.get(rail)
-        for name in rail_result.free:
-            se = report.standard_errors.get(name, float("nan")) if report else float("nan")
-            level = report.levels.get(name, "") if report else ""
-            calibration_rows.append([rail, "sensor", name, f"{rail_result.values[name]:.5g}", f"{se:.3g}", level])
-    verdicts = []
-    for rail, report in sensor.identifiability.items():
-        verdicts += [f"{rail} rail: {report.verdicts[name]}" for name in report.names if name in ("k1_N_per_m", "c2_N_s_per_m")]
-    holdout = []
-    for rail, extra in sensor.parameters.provenance.get("rails", {}).items():
-        if "holdout" in extra:
-            h = extra["holdout"]
-            holdout.append(f"{rail} rail: misfit {h['calibration_rms_mm']:.3f} mm RMS on the calibrated part, {h['holdout_rms_mm']:.3f} mm on the held-out last {100 * h['fraction']:.0f} %")
-    calibration_text = (
-        f"Calibrated on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m, the paper's stretch length) by "
-        f"{sensor.result.method} (seed {sensor.result.seed}), {sensor.wall_time_s:.1f} s. Validated on {window[0]:.0f}-{window[1]:.0f} m, "
-        "which does not overlap the stretch.\n"
-        + "\n".join(holdout) + "\n" + "\n".join(verdicts) + "\n"
-        "The agreement of means (the paper's t-test) says little about the agreement of profiles: read r, RMSE and the "
-        "maximum error per band, the lag and the defect location beside it."
-    )
-    extra_figures = {}
-    first_channel = run.metadata.accelerometers.channels[0]
-    extra_figures["baseline_correction"] = _baseline_figure(run, first_channel.name, processed[headline_label])
-    for rail, report in sensor.identifiability.items():
-        cost_profiles = {name: (profile.values, profile.cost_profile) for name, profile in report.profiles.items()}
-        extra_figures[f"identifiability_{rail}"] = plotting.plot_identifiability(
-            cost_profiles, report.correlation, list(report.names), best=report.values, fig=plotting.new_figure(figsize=(12, 4.5))
-        )
     sections = [
-        ReportSection("Calibration", calibration_text, figures=[], tables=[calibration_rows]),
-        ReportSection("Three parameter sets on the validation window", "Same run, same window; only the parameters differ.", figures=[], tables=[comparison_rows]),
+        ReportSection("Calibration", _calibration_text(sensor, stretch, window), figures=[], tables=[_calibration_rows(sensor)]),
+        ReportSection("Three parameter sets on the validation window", "Same run, same window; only the parameters differ.", figures=[], tables=[_comparison_rows(outcomes)]),
     ]
+    extra_figures = _demo_figures(run, sensor, processed[headline_label])
     headline = {"parameter set": headline_label, "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}", "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}"}
     paths = write_validation(
         main, out_dir / "validation", title="trackcal demo: Alicante tram line 1 (simulated default line)",
@@ -171,11 +130,71 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     return {"headline": main.result.headline(), "paths": paths, "outcomes": outcomes, "wall_time_s": time.perf_counter() - started}
 
 
+def _comparison_rows(outcomes: dict) -> list[list[str]]:
+    """The table of the three parameter sets: r and RMSE per band, lag, defects, per rail."""
+    rows = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]", "defects matched / missed / invented"]]
+    for label, outcome in outcomes.items():
+        matching = outcome.result.defects
+        for rail, comparison in outcome.result.rails.items():
+            agreement = comparison.agreement
+            rows.append([
+                label, rail,
+                f"{agreement['D1'].pearson_r:.3f}", f"{agreement['D1'].rmse_mm:.3f}",
+                f"{agreement['D2'].pearson_r:.3f}", f"{agreement['D2'].rmse_mm:.3f}",
+                f"{agreement['D1+D2'].pearson_r:.3f}", f"{agreement['D1+D2'].rmse_mm:.3f}",
+                f"{agreement['raw'].lag_m:+.2f}",
+                f"{len(matching.for_rail(rail).pairs)} / {len(matching.for_rail(rail).missed)} / {len(matching.for_rail(rail).invented)}",
+            ])
+    return rows
+
+
+def _calibration_rows(sensor) -> list[list[str]]:
+    """The calibrated sensor-model values with their standard errors and verdicts."""
+    rows = [["rail", "variant", "parameter", "value", "standard error", "verdict"]]
+    for rail, rail_result in sensor.result.rails.items():
+        report = sensor.identifiability.get(rail)
+        for name in rail_result.free:
+            se = report.standard_errors.get(name, float("nan")) if report else float("nan")
+            level = report.levels.get(name, "") if report else ""
+            rows.append([rail, "sensor", name, f"{rail_result.values[name]:.5g}", f"{se:.3g}", level])
+    return rows
+
+
+def _calibration_text(sensor, stretch: tuple[float, float], window: tuple[float, float]) -> str:
+    """Where and how the sensor model was calibrated, its hold-out errors and the verdicts on k1 and c2."""
+    verdicts = []
+    for rail, report in sensor.identifiability.items():
+        verdicts += [f"{rail} rail: {report.verdicts[name]}" for name in report.names if name in ("k1_N_per_m", "c2_N_s_per_m")]
+    holdout = []
+    for rail, extra in sensor.parameters.provenance.get("rails", {}).items():
+        if "holdout" in extra:
+            h = extra["holdout"]
+            holdout.append(f"{rail} rail: misfit {h['calibration_rms_mm']:.3f} mm RMS on the calibrated part, {h['holdout_rms_mm']:.3f} mm on the held-out last {100 * h['fraction']:.0f} %")
+    return (
+        f"Calibrated on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m, the paper's stretch length) by "
+        f"{sensor.result.method} (seed {sensor.result.seed}), {sensor.wall_time_s:.1f} s. Validated on {window[0]:.0f}-{window[1]:.0f} m, "
+        "which does not overlap the stretch.\n"
+        + "\n".join(holdout) + "\n" + "\n".join(verdicts) + "\n"
+        "The agreement of means (the paper's t-test) says little about the agreement of profiles: read r, RMSE and the "
+        "maximum error per band, the lag and the defect location beside it."
+    )
+
+
+def _demo_figures(run, sensor, processing) -> dict:
+    """The demo's own figures: the baseline correction (paper Fig. 5) and the identifiability of each rail."""
+
+    first_channel = run.metadata.accelerometers.channels[0]
+    figures = {"baseline_correction": _baseline_figure(run, first_channel.name, processing)}
+    for rail, report in sensor.identifiability.items():
+        cost_profiles = {name: (profile.values, profile.cost_profile) for name, profile in report.profiles.items()}
+        figures[f"identifiability_{rail}"] = plotting.plot_identifiability(
+            cost_profiles, report.correlation, list(report.names), best=report.values, fig=plotting.new_figure(figsize=(12, 4.5))
+        )
+    return figures
+
+
 def _baseline_figure(run, channel: str, processing):
     """Paper Fig. 5: the baseline correction of one channel over its first moving segment."""
-    from trackcal.model.chain import moving_segments
-    from trackcal.model.integration import integrate_acceleration
-    from trackcal.report import figures as plotting
 
     positions = processing.positions
     segments, _ = moving_segments(run.accel.time_s, positions.milepost_m, positions.speed_m_per_s)
