@@ -85,7 +85,7 @@ def test_sweep_twice_same_results(tmp_path):
     tables = []
     for run in ("a", "b"):
         out = tmp_path / run
-        assert main(["sweep", str(experiment), "--out", str(out), "--runner", "trackcal.sweep.driver:synthetic_case_runner",
+        assert main(["sweep", str(experiment), "--out", str(out), "--runner", "trackcal.sweep:synthetic_case_runner",
                      "--no-plots", "--quiet"]) == 0
         tables.append(pd.read_csv(out / "results.csv").drop(columns=[c for c in ("wall_time_s",) if c]))
     pd.testing.assert_frame_equal(*tables)

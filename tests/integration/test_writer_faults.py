@@ -229,7 +229,7 @@ def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
 def test_two_sweeps_of_one_output_one_runs_the_other_says_why_not(tmp_path):
     experiment = synthetic_experiment(tmp_path, trials=15)
     out = tmp_path / "sweep"
-    argv = ["sweep", experiment, "--out", out, "--runner", "trackcal.sweep.driver:synthetic_case_runner", "--no-plots", "--quiet"]
+    argv = ["sweep", experiment, "--out", out, "--runner", "trackcal.sweep:synthetic_case_runner", "--no-plots", "--quiet"]
     processes = [subprocess.Popen([sys.executable, "-m", "trackcal.cli", *map(str, argv)], cwd=ROOT, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True) for _ in range(2)]
     results = [process.communicate(timeout=300) for process in processes]
@@ -269,7 +269,7 @@ def test_sweep_killed_at_random_moments_then_rerun_gives_the_undisturbed_results
     import pandas as pd
 
     experiment = synthetic_experiment(tmp_path, trials=8)
-    base = ["sweep", experiment, "--runner", "trackcal.sweep.driver:synthetic_case_runner", "--no-plots", "--quiet"]
+    base = ["sweep", experiment, "--runner", "trackcal.sweep:synthetic_case_runner", "--no-plots", "--quiet"]
     reference = tmp_path / "reference"
     started = time.perf_counter()
     trackcal(*base, "--out", reference)
@@ -360,7 +360,7 @@ def test_read_only_folder_fails_with_one_line_and_keeps_the_old_output(name, sma
 def test_sweep_on_a_full_disk_fails_with_one_line(small_disk, tmp_path):
     experiment = synthetic_experiment(tmp_path, trials=5)
     fill(small_disk, 0)
-    result = trackcal("sweep", experiment, "--out", small_disk / "sweep", "--runner", "trackcal.sweep.driver:synthetic_case_runner",
+    result = trackcal("sweep", experiment, "--out", small_disk / "sweep", "--runner", "trackcal.sweep:synthetic_case_runner",
                       "--no-plots", "--quiet", check=False)
     assert_one_line_error(result, "No space left on device")
 
@@ -399,7 +399,7 @@ def test_sweep_on_a_read_only_folder_fails_with_one_line(small_disk, tmp_path):
     problem = _mount(small_disk, "-o", "remount,ro")
     if problem:
         pytest.skip(f"cannot remount the tmpfs read-only ({problem})")
-    result = trackcal("sweep", experiment, "--out", small_disk / "sweep", "--runner", "trackcal.sweep.driver:synthetic_case_runner",
+    result = trackcal("sweep", experiment, "--out", small_disk / "sweep", "--runner", "trackcal.sweep:synthetic_case_runner",
                       "--no-plots", "--quiet", check=False)
     assert_one_line_error(result, "Read-only file system")
     assert not (small_disk / "sweep").exists()
