@@ -102,6 +102,29 @@ RUN_FOLDER = "run"
 TRUTH_FOLDER = "truth"
 _STREAMS = ("background", "roughness", "stiffness", "gains", "noise", "gps", "trolley")
 _TRACK_MARGIN_M = 5.0
+#: Memory of the simulation per internal sample and per track grid point [bytes]:
+#: about 300 measured on the default line (373 k internal samples, 51 k points,
+#: 115 MB), rounded up.
+_BYTES_PER_SAMPLE = 400
+
+
+def _check_size(config: SimulationConfig, motion: Motion) -> None:
+    """Refuse a config whose simulation would not fit in half the machine's memory (before allocating it)."""
+    duration_s = float(motion.duration_s) + float(motion.recording_start_s)
+    samples = duration_s * float(config.simulation.rate_hz)
+    points = (config.line.end_milepost_m - config.line.start_milepost_m) / float(config.irregularity.grid_step_m)
+    needed = _BYTES_PER_SAMPLE * (samples + points)
+    try:
+        available = 0.5 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        available = 8e9
+    if not needed <= available:  # also catches NaN
+        raise ConfigError(
+            f"the simulation would need about {needed / 1e9:.3g} GB ({duration_s:.4g} s at simulation.rate_hz "
+            f"{config.simulation.rate_hz:g} = {samples:.3g} samples, {points:.3g} track points at irregularity.grid_step_m "
+            f"{config.irregularity.grid_step_m:g}); at most {available / 1e9:.3g} GB (half this machine's memory): "
+            "shorten the run (speed.*, dwell and stop times), lower the rate or coarsen the grid"
+        )
 
 
 @dataclass
@@ -187,6 +210,7 @@ def simulate(config: SimulationConfig) -> Simulation:
     model = vehicle_model(config)
     equivalent = model.equivalent_quarter_bogie() if isinstance(model, BogieParameters) else model
     motion = _plan(config)
+    _check_size(config, motion)
     track = _build_track(config, alignment, motion, wheel_offsets_m(model))
     acquisition = _acquire(config, model, track, motion)
     sample_milepost, sample_speed = motion.state(motion.recording_start_s + acquisition.sample_time_s)
@@ -444,7 +468,9 @@ def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: 
     if run_dir.exists() and not overwrite:
         raise ConfigError(f"{run_dir} already exists; pass --overwrite to replace it")
     files = _truth_files(simulation)  # everything that can fail on the data fails before touching the disk
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from trackcal.io.atomic import _make_parents, _remove_empty
+
+    created = _make_parents(out_dir)  # removed again if writing fails
     staging = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{TRUTH_FOLDER}.", suffix=".tmp"))
     try:
         umask = os.umask(0)
@@ -467,6 +493,7 @@ def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: 
             os.rename(staging, truth_dir)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
+        _remove_empty(created)
         raise
     return run_dir, truth_dir
 

@@ -14,6 +14,7 @@ one run (``trackcal demo``). Options come as one frozen
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Sequence
 
@@ -156,6 +157,9 @@ def build_problems(
 
     if run_data.trolley is None:
         raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
+    from trackcal.workflows.checks import check_range_in_survey, survey_extent_m
+
+    check_range_in_survey(stretch_m, survey_extent_m(run_data), path=Path(run_data.path or "run") / "trolley.csv", option="--stretch", what="stretch")
     positions = locate_samples(run_data, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m)
     notes = list(positions.notes)
     trolley = run_data.trolley
@@ -178,6 +182,13 @@ def build_problems(
             for c in channels
             if c.name in run_data.accel.channels
         ]
+        if not any(np.size(g.milepost_m) for g in gridded):
+            dropped = [note for note in notes if "dropped" in note or "milepost:" in note]
+            raise InputError(
+                Path(run_data.path or "run") / "accel.csv",
+                f"the {rail} rail gives no displacement on the milepost grid: no moving segment of the run is long enough "
+                f"to integrate (positions from gps.csv and trolley.csv: {'; '.join(dropped) or 'none'})",
+            )
         z_mm = trolley.z_left_mm if rail == "left" else trolley.z_right_mm
         try:
             problems[rail] = CalibrationProblem.from_gridded(
@@ -255,6 +266,7 @@ def calibrate_runs(
 
     _check_options(options, stretch_m)
     first = runs[0]
+    _check_ranges(first, stretch_m, options)
     problems = _problems(first, stretch_m, options)
     for problem in problems.values():
         say(problem.describe())
@@ -293,6 +305,16 @@ def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) 
         raise ConfigError("rails: give at least one rail, e.g. left,right")
     if not 0 <= options.holdout_fraction < 1:
         raise ConfigError(f"holdout fraction {options.holdout_fraction}: must be in [0, 1)")
+
+
+def _check_ranges(run_data: Any, stretch_m: tuple[float, float], options: CalibrationOptions) -> None:
+    """The stretch resolves the band; the validation windows lie inside the first run's survey (before any work)."""
+    from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m
+
+    check_stretch_resolves_band(stretch_m, options.band_m)
+    survey = survey_extent_m(run_data)
+    for window in options.validation_windows_m:
+        check_range_in_survey(window, survey, path=Path(run_data.path or "run") / "trolley.csv", option="--validate", what="validation window")
 
 
 def _problems(run_data: Any, stretch_m: tuple[float, float], options: CalibrationOptions) -> dict[str, Any]:
