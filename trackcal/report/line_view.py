@@ -1,0 +1,726 @@
+"""The line as a page: one self-contained, interactive HTML view of a line map.
+
+:func:`write_line_view` turns a :class:`trackcal.linemap.snapshot.MapSnapshot`
+into one HTML file that opens offline in any browser, with no server: on one
+shared, zoomable milepost axis labelled in km+m, the fused profile of each
+rail with its uncertainty band, every registered run (switchable from the
+legend), the trolley survey where there is one, the NRV defects as markers
+with a table that jumps to each, the position correction of every run, the
+EN 13848-6 standard deviation per 200 m of every run and its trend across
+the dates of the runs, under a header with the line, the runs, the parameter
+files and the absolute frame.
+
+Why Bokeh (standalone, INLINE resources)
+----------------------------------------
+- Its standalone output (:func:`bokeh.embed.file_html` with
+  :data:`bokeh.resources.INLINE`) puts BokehJS itself into the file, so the
+  page needs neither a server nor a network; Plotly's offline bundle would do
+  the same but is a 3.5 MB script against Bokeh's ~1.5 MB with its table
+  widget.
+- Linked ranges, a legend that hides what is clicked, a DataTable widget and
+  ``js_link`` are library features, so the page is declared in Python; the
+  only JavaScript is three short callbacks that the library has no built-in
+  model for (each says why where it is defined): the km+m tick formatter
+  (:func:`trackcal.model.milepost.format_milepost` in JavaScript), the jump
+  from a selected table row to its defect, and the swap to finer arrays on
+  zoom.
+- Numeric columns travel as binary typed arrays (float32 here), which keeps
+  a 30 km map with 20 runs small and quick to open; Plotly serialises JSON
+  numbers as text.
+- The browser tests drive the page through ``Bokeh.documents[0]``: every
+  model the tests touch has a ``name``.
+
+Long lines
+----------
+Every curve is decimated for display by :func:`minmax_decimate`: per bin of
+equal width the smallest and the largest value, at their own mileposts, in
+order, so that no peak is lost whatever the zoom; a gap (NaN) inside a bin is
+kept as a break. The overview holds about ``overview_bins`` bins per curve.
+For zooming in, the page also carries a finer copy of each profile (full
+resolution where ``detail_budget_bytes`` allows, otherwise min-max with the
+narrowest bins that fit) which a small callback swaps in once the view is
+narrow enough for it to hold no more points than the overview. Defects are
+drawn from the defect list of the map, never from a decimated curve.
+
+The file is rendered in memory and written atomically
+(:func:`trackcal.io.atomic.atomic_write_bytes`).
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import warnings
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from trackcal.io.atomic import atomic_write_bytes
+from trackcal.model.milepost import format_milepost
+
+__all__ = ["LineViewSummary", "minmax_decimate", "band_envelope", "build_line_view", "write_line_view"]
+
+RAILS = ("left", "right")
+
+# Bytes of one float32 value in the file: 4 bytes, base64 encoded (4/3).
+_BYTES_PER_VALUE = 4 * 4 / 3
+
+# km+m tick labels: Bokeh has no formatter that splits a number into
+# kilometres and metres, so the rule of format_milepost is repeated here
+# (rounded first, so that 38999.7 reads 39+000); decimals follow the tick step.
+_MILEPOST_TICKS_JS = """
+const step = ticks.length > 1 ? Math.abs(ticks[1] - ticks[0]) : 1;
+const decimals = step >= 1 ? 0 : (step >= 0.1 ? 1 : 2);
+const scale = Math.pow(10, decimals);
+const rounded = Math.round(Math.abs(tick) * scale);
+const km = Math.floor(rounded / (1000 * scale));
+const metres = (rounded - km * 1000 * scale) / scale;
+const width = 3 + (decimals ? decimals + 1 : 0);
+return (tick < 0 ? "-" : "") + km + "+" + metres.toFixed(decimals).padStart(width, "0");
+"""
+
+# The jump from a selected defect row: a DataTable selection has no built-in
+# action on a range, so three lines set the shared x range around the defect.
+_JUMP_JS = """
+const row = source.selected.indices[0];
+if (row === undefined) return;
+const centre = source.data.peak_milepost_m[row];
+const half = source.data.view_half_width_m[row];
+x_range.setv({start: centre - half, end: centre + half});
+"""
+
+# Finer arrays on zoom: a standalone page has no server to resample, so the
+# finer copies are in the file and this callback only chooses and slices them
+# (binary search on the sorted mileposts); it computes no value.
+_DETAIL_JS = """
+function lower(a, v) { let lo = 0, hi = a.length; while (lo < hi) { const m = (lo + hi) >> 1; if (a[m] < v) lo = m + 1; else hi = m; } return lo; }
+const span = x_range.end - x_range.start;
+for (let i = 0; i < shown.length; i++) {
+  const fine = span <= limits[i];
+  const from = fine ? detail[i] : overview[i];
+  if (!fine && shown[i].tags[0] === "overview") continue;
+  const x = from.data.x;
+  const a = fine ? Math.max(0, lower(x, x_range.start - span) - 1) : 0;
+  const b = fine ? Math.min(x.length, lower(x, x_range.end + span) + 1) : x.length;
+  const data = {};
+  for (const key of Object.keys(from.data)) data[key] = from.data[key].slice(a, b);
+  shown[i].tags = [fine ? "detail" : "overview"];
+  shown[i].data = data;
+}
+"""
+
+
+@dataclass(frozen=True)
+class LineViewSummary:
+    """What :func:`write_line_view` wrote.
+
+    Attributes
+    ----------
+    path
+        The HTML file.
+    size_bytes
+        Its size [bytes].
+    overview_bin_m
+        Width of a display bin in the overview [m].
+    detail_bin_m
+        Width of a bin of the finer copies of the profiles [m] (the grid
+        spacing where they are at full resolution).
+    detail_span_m
+        Views at most this wide show the finer copies [m].
+    curve_count
+        Number of profile curves (runs and fused, both rails).
+    """
+
+    path: Path
+    size_bytes: int
+    overview_bin_m: float
+    detail_bin_m: float
+    detail_span_m: float
+    curve_count: int
+
+
+def minmax_decimate(x: np.ndarray, y: np.ndarray, bin_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Min-max decimation: per bin of ``bin_size`` samples, its extremes, in order.
+
+    Parameters
+    ----------
+    x
+        Abscissae, increasing (mileposts [m]).
+    y
+        Values, NaN where unknown.
+    bin_size
+        Samples per bin (1: no decimation).
+
+    Returns
+    -------
+    x, y
+        The samples kept, in their original order: in every bin the smallest
+        and the largest finite value (one sample where they coincide) and, in
+        a bin that holds a NaN, its first NaN, so that a line drawn through
+        the result breaks where the data do. At most ``3 ceil(n / bin_size)``
+        samples; every value is one of the input samples (nothing is
+        interpolated).
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.ndim != 1 or x.shape != y.shape:
+        raise ValueError(f"x and y must be 1-D of one length, got {x.shape} and {y.shape}")
+    if int(bin_size) < 1:
+        raise ValueError(f"bin_size must be at least 1, got {bin_size}")
+    bin_size = int(bin_size)
+    n = y.size
+    if bin_size == 1 or n <= 2:
+        return x.copy(), y.copy()
+    bins = -(-n // bin_size)
+    padded = np.full(bins * bin_size, np.nan)
+    padded[:n] = y
+    blocks = padded.reshape(bins, bin_size)
+    missing = np.isnan(blocks)
+    missing[-1, n - (bins - 1) * bin_size:] = False  # the padding is not a gap in the data
+    offset = np.arange(bins) * bin_size
+    lowest = np.where(np.isnan(blocks), np.inf, blocks).argmin(axis=1) + offset
+    highest = np.where(np.isnan(blocks), -np.inf, blocks).argmax(axis=1) + offset
+    empty = np.all(np.isnan(blocks), axis=1)
+    keep = [lowest[~empty], highest[~empty]]
+    has_gap = missing.any(axis=1)
+    keep.append(missing[has_gap].argmax(axis=1) + offset[has_gap])
+    index = np.unique(np.concatenate(keep))
+    index = index[index < n]
+    return x[index], y[index]
+
+
+def band_envelope(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, bin_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A band decimated so that it still contains every sample of the original.
+
+    Per bin of ``bin_size`` samples, the smallest ``lower`` and the largest
+    ``upper``, held from the bin's first to its last abscissa (two points per
+    bin); a bin without a finite value gives NaN (a break).
+    """
+    x = np.asarray(x, dtype=float)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    bin_size = max(1, int(bin_size))
+    if bin_size == 1:
+        return x.copy(), lower.copy(), upper.copy()
+    n = x.size
+    bins = -(-n // bin_size)
+    first = np.arange(bins) * bin_size
+    last = np.minimum(first + bin_size, n) - 1
+    pad = np.full(bins * bin_size, np.nan)
+    pad[:n] = lower
+    with warnings.catch_warnings():
+        # an empty bin is meant to give NaN: numpy's "All-NaN slice" warning says just that
+        warnings.simplefilter("ignore", RuntimeWarning)
+        low = np.nanmin(pad.reshape(bins, bin_size), axis=1)
+        pad[:n] = upper
+        high = np.nanmax(pad.reshape(bins, bin_size), axis=1)
+    xs = np.column_stack([x[first], x[last]]).ravel()
+    return xs, np.repeat(low, 2), np.repeat(high, 2)
+
+
+def _f32(values: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(values, dtype=np.float32)
+
+
+def _palette(count: int) -> list[str]:
+    from bokeh.palettes import Category10_10, Category20_20, Turbo256
+
+    if count <= 10:
+        return list(Category10_10[:count])
+    if count <= 20:
+        return list(Category20_20[:count])
+    return [Turbo256[int(i)] for i in np.linspace(10, 245, count)]
+
+
+def _parse_utc(text: str | None) -> datetime | None:
+    if not text:
+        return None
+    try:
+        when = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        return None
+    return when if when.tzinfo else when.replace(tzinfo=timezone.utc)
+
+
+def _grid_spacing(milepost: np.ndarray) -> float:
+    if milepost.size < 2:
+        raise ValueError("the map grid needs at least two points")
+    step = float(np.median(np.diff(milepost)))
+    if not step > 0:
+        raise ValueError("the map grid must increase")
+    return step
+
+
+def _check_snapshot(snapshot: Any) -> None:
+    from trackcal.linemap.snapshot import MapSnapshot
+
+    if not isinstance(snapshot, MapSnapshot):
+        raise TypeError(f"write_line_view needs a MapSnapshot, got {type(snapshot).__name__}")
+    n = np.asarray(snapshot.milepost_m).size
+    for record in snapshot.runs:
+        rails = snapshot.run_profiles.get(record.run_id)
+        if rails is None:
+            raise ValueError(f"run {record.run_id!r} has no profile in the map")
+        for rail, z in rails.items():
+            if np.asarray(z).size != n:
+                raise ValueError(f"run {record.run_id!r}, rail {rail!r}: {np.asarray(z).size} values on a grid of {n}")
+    for rail, fused in snapshot.fused.items():
+        if np.asarray(fused.z_mm).size != n:
+            raise ValueError(f"fused rail {rail!r}: {np.asarray(fused.z_mm).size} values on a grid of {n}")
+
+
+def _header_html(snapshot: Any, summary_lines: Sequence[str], generated: str, colours: dict[str, str]) -> str:
+    import bokeh
+
+    from trackcal import __version__
+
+    e = html.escape
+    milepost = np.asarray(snapshot.milepost_m, dtype=float)
+    parts = [
+        '<div style="font-family: -apple-system, \'Segoe UI\', Helvetica, Arial, sans-serif; color: #222;">',
+        f'<h1 style="font-size: 1.5em; margin: 0 0 .2em 0;">Line map: {e(snapshot.line)}</h1>',
+        f'<p style="margin: 0 0 .4em 0;">{format_milepost(milepost[0])} to {format_milepost(milepost[-1])} '
+        f'({milepost[-1] - milepost[0]:.0f} m, grid {_grid_spacing(milepost):g} m), '
+        f'{len(snapshot.runs)} runs, {sum(1 for d in snapshot.defects if d.run_id is None)} NRV defects on the fused profile.</p>',
+    ]
+    frame = ", ".join(f"{e(str(key))}: {e(str(value))}" for key, value in snapshot.frame.items()) or "not recorded"
+    parts.append(f'<p style="margin: 0 0 .4em 0;"><b>Frame</b>: {frame}</p>')
+    files = "; ".join(f"{e(name)} (sha256 {e(sha[:12])})" for sha, name in snapshot.parameter_files.items()) or "none recorded"
+    parts.append(f'<p style="margin: 0 0 .4em 0;"><b>Parameter files</b>: {files}</p>')
+    parts.append('<table style="border-collapse: collapse; font-size: .85em;">')
+    heads = ["run", "name", "started (UTC)", "vehicle", "parameters", "direction", "speed km/h", "extent",
+             "status", "correlation", "correction rms m"]
+    parts.append("<tr>" + "".join(f'<th style="border: 1px solid #ccc; padding: 2px 6px; background: #f0f0f0;">{h}</th>' for h in heads) + "</tr>")
+    for record in snapshot.runs:
+        name = snapshot.parameter_files.get(record.parameter_file_sha256, record.parameter_file_sha256[:12])
+        cells = [
+            f'<span style="color: {colours[record.run_id]}; font-weight: bold;">&#9632;</span> {e(record.run_id)}',
+            e(record.name), e(record.started_utc or "-"), e(record.vehicle), e(name), e(record.direction),
+            f"{record.speed_min_km_h:.0f}-{record.speed_max_km_h:.0f}",
+            f"{format_milepost(record.milepost_start_m)} to {format_milepost(record.milepost_end_m)}",
+            e(record.status),
+            "-" if not math.isfinite(record.correlation) else f"{record.correlation:.3f}",
+            "-" if not math.isfinite(record.correction_rms_m) else f"{record.correction_rms_m:.2f}",
+        ]
+        parts.append("<tr>" + "".join(f'<td style="border: 1px solid #ccc; padding: 2px 6px;">{c}</td>' for c in cells) + "</tr>")
+    parts.append("</table>")
+    parts.append('<p style="color: #666; font-size: .8em; margin: .4em 0 0 0;">'
+                 + " ".join(e(line) for line in summary_lines)
+                 + f" Generated {e(generated)} by trackcal {e(__version__)} with Bokeh {e(bokeh.__version__)}.</p>")
+    parts.append("</div>")
+    return "\n".join(parts)
+
+
+def build_line_view(
+    snapshot: Any,
+    *,
+    overview_bins: int = 3000,
+    detail_budget_bytes: float = 12e6,
+    plot_width: int = 1200,
+    profile_height: int = 300,
+    generated: str | None = None,
+) -> tuple[Any, dict[str, Any]]:
+    """The Bokeh layout of the page and the figures of its decimation.
+
+    Parameters
+    ----------
+    snapshot
+        The map (:class:`trackcal.linemap.snapshot.MapSnapshot`).
+    overview_bins
+        Display bins per curve over the whole line (each gives at most three
+        points).
+    detail_budget_bytes
+        Bytes the finer copies of the profiles may take in the file.
+    plot_width, profile_height
+        Size of the plots [px] (the width stretches with the window).
+    generated
+        Time stamp printed in the header (default: now, UTC).
+
+    Returns
+    -------
+    layout, figures
+        The Bokeh layout and ``{"overview_bin_m", "detail_bin_m",
+        "detail_span_m", "curve_count"}``.
+    """
+    # Bokeh is imported here: only the line view needs it.
+    from bokeh.layouts import column
+    from bokeh.models import (
+        ColumnDataSource, CustomJS, CustomJSTickFormatter, DataTable, DatetimeTickFormatter, Div, HoverTool,
+        Legend, LegendItem, NumberFormatter, Range1d, StringFormatter, TableColumn,
+    )
+    from bokeh.plotting import figure
+
+    _check_snapshot(snapshot)
+    milepost = np.asarray(snapshot.milepost_m, dtype=float)
+    spacing = _grid_spacing(milepost)
+    n = milepost.size
+    runs = list(snapshot.runs)
+    colours = dict(zip([r.run_id for r in runs], _palette(len(runs))))
+    rails = [rail for rail in RAILS if rail in snapshot.fused] + [r for r in snapshot.fused if r not in RAILS]
+    generated = generated or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+
+    overview_bin = max(1, -(-n // max(1, int(overview_bins))))
+    curve_count = len(rails) * (1 + len(runs))
+    # finer copies: full resolution if they fit the budget, else the narrowest min-max bins that do
+    # (at most 3 values per bin for the runs; x, y1, y2 at 2 points per bin for each band)
+    values_full = n * (len(rails) * len(runs) * 2 + len(rails) * 5)
+    detail_bin = 1
+    while detail_bin < overview_bin and values_full * (1.5 if detail_bin > 1 else 1.0) / detail_bin * _BYTES_PER_VALUE > detail_budget_bytes:
+        detail_bin *= 2
+    detail_bin = min(detail_bin, overview_bin)
+    has_detail = detail_bin < overview_bin
+    detail_span = float(overview_bins) * detail_bin * spacing  # the view then holds no more points than the overview
+
+    x_range = Range1d(float(milepost[0]), float(milepost[-1]), bounds=(float(milepost[0]), float(milepost[-1])),
+                      min_interval=20 * spacing, name="milepost-range")
+    tick_formatter = CustomJSTickFormatter(code=_MILEPOST_TICKS_JS, name="milepost-formatter")
+    tools = "xpan,xwheel_zoom,box_zoom,reset,save"
+
+    def milepost_figure(title: str, y_label: str, height: int) -> Any:
+        fig = figure(title=title, x_range=x_range, height=height, width=plot_width, tools=tools,
+                     active_scroll="xwheel_zoom", active_drag="xpan", sizing_mode="stretch_width",
+                     output_backend="canvas", min_border_left=70, min_border_right=20)
+        fig.xaxis.formatter = tick_formatter
+        fig.xaxis.axis_label = "milepost [km+m]"
+        fig.yaxis.axis_label = y_label
+        fig.toolbar.logo = None
+        return fig
+
+    shown_sources, overview_sources, detail_sources, limits = [], [], [], []
+
+    def multires(name: str, overview: dict[str, np.ndarray], detail: dict[str, np.ndarray] | None) -> Any:
+        shown = ColumnDataSource({k: _f32(v) for k, v in overview.items()}, name=name, tags=["overview"])
+        if detail is not None and has_detail:
+            shown_sources.append(shown)
+            overview_sources.append(ColumnDataSource({k: _f32(v) for k, v in overview.items()}))
+            detail_sources.append(ColumnDataSource({k: _f32(v) for k, v in detail.items()}))
+            limits.append(detail_span)
+        return shown
+
+    def curve(name: str, y: np.ndarray) -> Any:
+        x_o, y_o = minmax_decimate(milepost, y, overview_bin)
+        x_d, y_d = minmax_decimate(milepost, y, detail_bin)
+        return multires(name, {"x": x_o, "y": y_o}, {"x": x_d, "y": y_d})
+
+    linked: dict[str, list[Any]] = {r.run_id: [] for r in runs}
+    figures_out: list[Any] = []
+    defect_hover = [("defect", "@kind"), ("rail", "@rail"), ("where", "@where"), ("value [mm]", "@value_mm{0.0}"),
+                    ("limit [mm]", "@limit_mm{0.0}"), ("from", "@source_label")]
+    defect_rows = _defect_rows(snapshot, runs, colours, spacing)
+
+    for rail_number, rail in enumerate(rails):
+        fused = snapshot.fused[rail]
+        z = np.asarray(fused.z_mm, dtype=float)
+        sd = np.asarray(fused.sd_mm, dtype=float)
+        fig = milepost_figure(f"{rail} rail: vertical profile (positive up)", "z [mm]", profile_height)
+        items = []
+        # the band: two standard uncertainties either side of the fused profile (95 %)
+        lower, upper = z - 2 * sd, z + 2 * sd
+        xb, lb, ub = band_envelope(milepost, lower, upper, overview_bin)
+        xd, ld, ud = band_envelope(milepost, lower, upper, detail_bin)
+        band_source = multires(f"band-{rail}", {"x": xb, "y1": lb, "y2": ub}, {"x": xd, "y1": ld, "y2": ud})
+        band = fig.varea(x="x", y1="y1", y2="y2", source=band_source, fill_color="#7f7f7f", fill_alpha=0.3,
+                         name=f"band-{rail}")
+        run_renderers = []
+        for record in runs:
+            profile = snapshot.run_profiles[record.run_id].get(rail)
+            if profile is None:
+                continue
+            source = curve(f"run-{record.run_id}-{rail}-source", np.asarray(profile, dtype=float))
+            renderer = fig.line("x", "y", source=source, line_color=colours[record.run_id], line_width=1,
+                                line_alpha=0.75, name=f"run-{record.run_id}-{rail}")
+            run_renderers.append((record, renderer))
+        fused_source = curve(f"fused-{rail}-source", z)
+        fused_line = fig.line("x", "y", source=fused_source, line_color="black", line_width=1.6, name=f"fused-{rail}")
+        items.append(LegendItem(label="fused", renderers=[fused_line]))
+        items.append(LegendItem(label="fused ± 2 sd", renderers=[band]))
+        trolley = snapshot.trolley.get(rail) if snapshot.trolley else None
+        if trolley is not None and np.isfinite(np.asarray(trolley, dtype=float)).any():
+            t = np.asarray(trolley, dtype=float)
+            covered = np.flatnonzero(np.isfinite(t))
+            piece = slice(covered[0], covered[-1] + 1)
+            tx, ty = minmax_decimate(milepost[piece], t[piece], max(1, -(-(covered[-1] + 1 - covered[0]) // overview_bins)))
+            trolley_line = fig.line(x=_f32(tx), y=_f32(ty), line_color="#d62728", line_width=2.2, line_dash="dashed",
+                                    name=f"trolley-{rail}")
+            items.append(LegendItem(label="trolley", renderers=[trolley_line]))
+        # defects: from the defect list, placed on the full-resolution profile they were found on
+        fused_defects = ColumnDataSource(defect_rows.subset(rail=rail, fused=True), name=f"defects-fused-{rail}")
+        fused_markers = fig.scatter("peak_milepost_m", "marker_y", source=fused_defects, marker="inverted_triangle",
+                                    size=11, fill_color="#ff7f0e", line_color="black", name=f"defect-markers-{rail}")
+        items.append(LegendItem(label="NRV defect (fused)", renderers=[fused_markers]))
+        hover_renderers = [fused_markers]
+        for record, renderer in run_renderers:
+            rows = defect_rows.subset(rail=rail, run_id=record.run_id)
+            members = [renderer]
+            if rows["peak_milepost_m"].size:
+                marks = fig.scatter("peak_milepost_m", "marker_y", source=ColumnDataSource(rows), marker="circle",
+                                    size=6, fill_color=colours[record.run_id], line_color=colours[record.run_id],
+                                    name=f"defect-markers-{record.run_id}-{rail}")
+                members.append(marks)
+                hover_renderers.append(marks)
+            if rail_number == 0:
+                items.append(LegendItem(label=record.run_id, renderers=members))
+            linked[record.run_id].extend(members)
+        fig.add_tools(HoverTool(renderers=hover_renderers, tooltips=defect_hover))
+        # above the plot, in rows: every milepost plot keeps the same width, so their axes line up
+        legend = Legend(items=items, click_policy="hide", location="top_left", label_text_font_size="8pt",
+                        orientation="horizontal", ncols=min(len(items), 12), spacing=6, padding=3,
+                        glyph_width=16, margin=2, name=f"legend-{rail}")
+        fig.add_layout(legend, "above")
+        figures_out.append(fig)
+
+    # position correction of every run
+    correction_fig = milepost_figure("position correction of each run (added to its GPS position)", "correction [m]", 220)
+    for record in runs:
+        c = snapshot.corrections_m.get(record.run_id)
+        if c is None:
+            continue
+        cx, cy = minmax_decimate(milepost, np.asarray(c, dtype=float), overview_bin)
+        renderer = correction_fig.line(x=_f32(cx), y=_f32(cy), line_color=colours[record.run_id], line_width=1.3,
+                                       name=f"correction-{record.run_id}")
+        linked[record.run_id].append(renderer)
+    figures_out.append(correction_fig)
+
+    # EN 13848-6: standard deviation per 200 m of every run, and its trend
+    sd_fig = milepost_figure("EN 13848-6 standard deviation per 200 m (solid left, dashed right)", "sd [mm]", 220)
+    dashes = {"left": "solid", "right": "dashed"}
+    by_run: dict[tuple[str, str], list[Any]] = {}
+    for row in snapshot.trend:
+        by_run.setdefault((row.run_id, row.rail), []).append(row)
+    for (run_id, rail), rows in by_run.items():
+        rows.sort(key=lambda r: r.segment_start_m)
+        xs = np.ravel([[r.segment_start_m, r.segment_end_m, np.nan] for r in rows])
+        ys = np.ravel([[r.sd_mm, r.sd_mm, np.nan] for r in rows])
+        renderer = sd_fig.line(x=_f32(xs), y=_f32(ys), line_color=colours.get(run_id, "gray"), line_width=1.5,
+                               line_dash=dashes.get(rail, "dotted"), name=f"sd-{run_id}-{rail}")
+        linked.setdefault(run_id, []).append(renderer)
+    figures_out.append(sd_fig)
+
+    trend_figs = _trend_figures(snapshot, runs, rails, milepost_figure, colours)
+    figures_out.extend(trend_figs)
+
+    # every other view of a run follows its legend entry on the first profile plot
+    for record in runs:
+        leader, *followers = linked[record.run_id] or [None]
+        for follower in followers:
+            leader.js_link("visible", follower, "visible")
+
+    if shown_sources:
+        x_range.js_on_change("start", CustomJS(args=dict(x_range=x_range, shown=shown_sources, overview=overview_sources,
+                                                         detail=detail_sources, limits=limits), code=_DETAIL_JS))
+
+    table_source = ColumnDataSource(defect_rows.table(), name="defect-table-source")
+    table = DataTable(
+        source=table_source, name="defect-table", width=plot_width, height=min(320, 28 + 26 * max(1, len(defect_rows))),
+        sizing_mode="stretch_width", index_position=None, selectable=True,
+        columns=[
+            TableColumn(field="where", title="peak (km+m)", formatter=StringFormatter()),
+            TableColumn(field="rail", title="rail"),
+            TableColumn(field="kind", title="kind"),
+            TableColumn(field="value_mm", title="value [mm]", formatter=NumberFormatter(format="0.0")),
+            TableColumn(field="limit_mm", title="limit [mm]", formatter=NumberFormatter(format="0.0")),
+            TableColumn(field="length_m", title="length [m]", formatter=NumberFormatter(format="0.0")),
+            TableColumn(field="source_label", title="found on"),
+        ],
+    )
+    table_source.selected.js_on_change("indices", CustomJS(args=dict(source=table_source, x_range=x_range), code=_JUMP_JS))
+
+    summary_lines = [
+        f"Curves are shown min-max decimated in bins of {overview_bin * spacing:g} m over the whole line"
+        + (f" and from {detail_bin * spacing:g} m bins ({'full resolution' if detail_bin == 1 else 'min-max'}) in views up to"
+           f" {detail_span:.0f} m wide;" if has_detail else " at full resolution;")
+        + " no extreme of a bin is lost and the defects come from the map's defect list.",
+        "Click a legend entry to hide or show it; scroll to zoom, drag to pan; select a defect row to go to it.",
+    ]
+    header = Div(text=_header_html(snapshot, summary_lines, generated, colours), sizing_mode="stretch_width", name="header")
+    table_title = Div(text=f"<h2 style='font-size: 1.15em; margin: .6em 0 0 0;'>NRV defects ({len(defect_rows)})</h2>",
+                      name="defect-table-title")
+    layout = column(header, *figures_out[: len(rails) + 1], table_title, table, *figures_out[len(rails) + 1:],
+                    sizing_mode="stretch_width", name="line-view")
+    facts = {"overview_bin_m": overview_bin * spacing, "detail_bin_m": (detail_bin if has_detail else overview_bin) * spacing,
+             "detail_span_m": detail_span if has_detail else float(milepost[-1] - milepost[0]), "curve_count": curve_count}
+    return layout, facts
+
+
+class _DefectRows:
+    """The defects as columns, for the markers and the table."""
+
+    def __init__(self, columns: dict[str, np.ndarray]):
+        self.columns = columns
+
+    def __len__(self) -> int:
+        return int(self.columns["peak_milepost_m"].size)
+
+    def subset(self, *, rail: str, fused: bool = False, run_id: str | None = None) -> dict[str, Any]:
+        mask = self.columns["rail"] == rail
+        mask &= self.columns["is_fused"] if fused else (self.columns["run_id"] == (run_id or ""))
+        return {key: value[mask] for key, value in self.columns.items() if key != "is_fused"}
+
+    def table(self) -> dict[str, Any]:
+        return {key: value for key, value in self.columns.items() if key != "is_fused"}
+
+
+def _defect_rows(snapshot: Any, runs: Sequence[Any], colours: dict[str, str], spacing: float) -> _DefectRows:
+    milepost = np.asarray(snapshot.milepost_m, dtype=float)
+    order = sorted(snapshot.defects, key=lambda d: (d.run_id is not None, d.peak_milepost_m, d.rail, d.run_id or ""))
+    columns: dict[str, list[Any]] = {k: [] for k in (
+        "peak_milepost_m", "marker_y", "where", "rail", "kind", "value_mm", "limit_mm", "length_m", "run_id",
+        "source_label", "view_half_width_m", "is_fused")}
+    for d in order:
+        if d.run_id is None:
+            profile = snapshot.fused[d.rail].z_mm if d.rail in snapshot.fused else None
+        else:
+            profile = snapshot.run_profiles.get(d.run_id, {}).get(d.rail)
+        y = float(np.interp(d.peak_milepost_m, milepost, np.asarray(profile, dtype=float))) if profile is not None else float("nan")
+        if not math.isfinite(y):
+            y = d.value_mm if d.kind == "difference" else 0.0
+        columns["peak_milepost_m"].append(d.peak_milepost_m)
+        columns["marker_y"].append(y)
+        columns["where"].append(format_milepost(d.peak_milepost_m, 2 if spacing < 1 else 0))
+        columns["rail"].append(d.rail)
+        columns["kind"].append(d.kind)
+        columns["value_mm"].append(d.value_mm)
+        columns["limit_mm"].append(d.limit_mm)
+        columns["length_m"].append(d.end_m - d.start_m)
+        columns["run_id"].append(d.run_id or "")
+        columns["source_label"].append("fused" if d.run_id is None else d.run_id)
+        columns["view_half_width_m"].append(max(40.0, 3.0 * (d.end_m - d.start_m)))
+        columns["is_fused"].append(d.run_id is None)
+    out = {k: np.asarray(v) for k, v in columns.items()}
+    for key in ("peak_milepost_m", "marker_y", "value_mm", "limit_mm", "length_m", "view_half_width_m"):
+        out[key] = out[key].astype(float)
+    for key in ("where", "rail", "kind", "run_id", "source_label"):
+        out[key] = out[key].astype(str) if out[key].size else np.array([], dtype=str)
+    out["is_fused"] = out["is_fused"].astype(bool)
+    return _DefectRows(out)
+
+
+def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], milepost_figure: Any, colours: dict[str, str]) -> list[Any]:
+    """The trend across dates: per-segment slope on the milepost axis, and sd against date."""
+    from bokeh.models import ColumnDataSource, HoverTool
+    from bokeh.plotting import figure
+
+    dates = {r.run_id: _parse_utc(r.started_utc) for r in runs}
+    rows = [row for row in snapshot.trend if math.isfinite(row.sd_mm)]
+    if not rows:
+        return []
+    dated = all(dates.get(row.run_id) is not None for row in rows)
+    order = {r.run_id: i for i, r in enumerate(runs)}
+
+    def when(run_id: str) -> float:
+        # years since the first run, or the run's place in time order where dates are missing
+        if dated:
+            first = min(d for d in dates.values() if d is not None)
+            return (dates[run_id] - first).total_seconds() / (365.25 * 86400.0)
+        return float(order.get(run_id, 0))
+
+    slope_fig = milepost_figure(
+        "trend of the standard deviation per 200 m across the runs' dates (least-squares slope)",
+        "slope [mm/year]" if dated else "slope [mm/run]", 220)
+    date_fig = figure(title="standard deviation per 200 m against the date of the run (faint: one segment; bold: median over the segments)",
+                      height=260, width=1200, sizing_mode="stretch_width", tools="pan,wheel_zoom,box_zoom,reset,save",
+                      x_axis_type="datetime" if dated else "linear", name="trend-by-date")
+    date_fig.toolbar.logo = None
+    date_fig.yaxis.axis_label = "sd [mm]"
+    date_fig.xaxis.axis_label = "date of the run" if dated else "run (time order)"
+    if dated:
+        from bokeh.models import DatetimeTickFormatter
+
+        date_fig.xaxis.formatter = DatetimeTickFormatter(days="%Y-%m-%d", months="%Y-%m", years="%Y")
+    width_shift = {"left": -0.25, "right": 0.25}
+    hover_renderers = []
+    for rail in rails:
+        segments: dict[float, list[Any]] = {}
+        for row in rows:
+            if row.rail == rail:
+                segments.setdefault(row.segment_start_m, []).append(row)
+        starts, slopes, widths = [], [], []
+        xs_multi, ys_multi = [], []
+        for start, group in sorted(segments.items()):
+            group.sort(key=lambda r: when(r.run_id))
+            t = np.array([when(r.run_id) for r in group])
+            s = np.array([r.sd_mm for r in group])
+            xs_multi.append([_epoch_ms(dates[r.run_id]) if dated else order.get(r.run_id, 0) for r in group])
+            ys_multi.append(list(s))
+            if t.size >= 2 and np.ptp(t) > 0:
+                slope = float(np.polyfit(t, s, 1)[0])
+                segment_length = group[0].segment_end_m - group[0].segment_start_m
+                starts.append(start + segment_length * (0.5 + width_shift.get(rail, 0.0) / 2))
+                slopes.append(slope)
+                widths.append(segment_length * 0.45)
+        colour = "#1f77b4" if rail == "left" else "#d62728"
+        if starts:
+            bars = slope_fig.vbar(x=starts, top=slopes, width=widths, fill_color=colour, line_color=None, alpha=0.7,
+                                  legend_label=f"{rail} rail", name=f"trend-slope-{rail}")
+            hover_renderers.append(bars)
+        date_fig.multi_line(xs=xs_multi, ys=ys_multi, line_color=colour, line_alpha=0.12, line_width=1,
+                            name=f"trend-segments-{rail}")
+        per_run: dict[str, list[float]] = {}
+        for row in rows:
+            if row.rail == rail:
+                per_run.setdefault(row.run_id, []).append(row.sd_mm)
+        ordered = sorted(per_run, key=when)
+        mx = [_epoch_ms(dates[r]) if dated else order.get(r, 0) for r in ordered]
+        my = [float(np.median(per_run[r])) for r in ordered]
+        source = ColumnDataSource({"x": mx, "y": my, "run": ordered})
+        date_fig.line("x", "y", source=source, line_color=colour, line_width=2.5, legend_label=f"{rail} rail, median",
+                      name=f"trend-median-{rail}")
+        marks = date_fig.scatter("x", "y", source=source, size=7, fill_color=colour, line_color="black")
+        date_fig.add_tools(HoverTool(renderers=[marks], tooltips=[("run", "@run"), ("median sd [mm]", "@y{0.00}")]))
+    for fig in (slope_fig, date_fig):
+        if fig.legend:
+            fig.legend.location = "top_left"
+            fig.legend.click_policy = "hide"
+    return [slope_fig, date_fig]
+
+
+def _epoch_ms(when: datetime) -> float:
+    return when.timestamp() * 1000.0
+
+
+def write_line_view(
+    snapshot: Any,
+    path: str | Path,
+    *,
+    title: str | None = None,
+    overview_bins: int = 3000,
+    detail_budget_bytes: float = 12e6,
+    generated: str | None = None,
+) -> LineViewSummary:
+    """Write the map as one self-contained, interactive HTML page.
+
+    Parameters
+    ----------
+    snapshot
+        The map (:class:`trackcal.linemap.snapshot.MapSnapshot`).
+    path
+        The HTML file to write (its folder is created).
+    title
+        Title of the page (default: ``"line map: <line>"``).
+    overview_bins
+        Display bins per curve over the whole line.
+    detail_budget_bytes
+        Bytes the finer copies of the profiles may take in the file; full
+        resolution where they fit.
+    generated
+        Time stamp printed in the header (default: now, UTC).
+
+    Returns
+    -------
+    LineViewSummary
+    """
+    # Bokeh is imported here: only the line view needs it.
+    from bokeh.embed import file_html
+    from bokeh.resources import INLINE
+
+    layout, facts = build_line_view(snapshot, overview_bins=overview_bins, detail_budget_bytes=detail_budget_bytes,
+                                    generated=generated)
+    page = file_html(layout, resources=INLINE, title=title or f"line map: {snapshot.line}")
+    data = page.encode("utf-8")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, data)
+    return LineViewSummary(path=path, size_bytes=len(data), **facts)
