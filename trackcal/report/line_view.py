@@ -73,7 +73,8 @@ _BYTES_PER_VALUE = 4 * 4 / 3
 # (rounded first, so that 38999.7 reads 39+000); decimals follow the tick step.
 _MILEPOST_TICKS_JS = """
 const step = ticks.length > 1 ? Math.abs(ticks[1] - ticks[0]) : 1;
-const decimals = step >= 1 ? 0 : (step >= 0.1 ? 1 : 2);
+let decimals = 0;  // as many as the tick step needs, at most 3
+while (decimals < 3 && Math.abs(step * 10 ** decimals - Math.round(step * 10 ** decimals)) > 1e-6) decimals++;
 const scale = Math.pow(10, decimals);
 const rounded = Math.round(Math.abs(tick) * scale);
 const km = Math.floor(rounded / (1000 * scale));
@@ -379,8 +380,8 @@ def build_line_view(
     tick_formatter = CustomJSTickFormatter(code=_MILEPOST_TICKS_JS, name="milepost-formatter")
     tools = "xpan,xwheel_zoom,box_zoom,reset,save"
 
-    def milepost_figure(title: str, y_label: str, height: int) -> Any:
-        fig = figure(title=title, x_range=x_range, height=height, width=plot_width, tools=tools,
+    def milepost_figure(name: str, title: str, y_label: str, height: int) -> Any:
+        fig = figure(title=title, name=name, x_range=x_range, height=height, width=plot_width, tools=tools,
                      active_scroll="xwheel_zoom", active_drag="xpan", sizing_mode="stretch_width",
                      output_backend="canvas", min_border_left=70, min_border_right=20)
         fig.xaxis.formatter = tick_formatter
@@ -415,7 +416,7 @@ def build_line_view(
         fused = snapshot.fused[rail]
         z = np.asarray(fused.z_mm, dtype=float)
         sd = np.asarray(fused.sd_mm, dtype=float)
-        fig = milepost_figure(f"{rail} rail: vertical profile (positive up)", "z [mm]", profile_height)
+        fig = milepost_figure(f"profile-{rail}", f"{rail} rail: vertical profile (positive up)", "z [mm]", profile_height)
         items = []
         # the band: two standard uncertainties either side of the fused profile (95 %)
         lower, upper = z - 2 * sd, z + 2 * sd
@@ -473,7 +474,7 @@ def build_line_view(
         figures_out.append(fig)
 
     # position correction of every run
-    correction_fig = milepost_figure("position correction of each run (added to its GPS position)", "correction [m]", 220)
+    correction_fig = milepost_figure("corrections", "position correction of each run (added to its GPS position)", "correction [m]", 220)
     for record in runs:
         c = snapshot.corrections_m.get(record.run_id)
         if c is None:
@@ -485,7 +486,7 @@ def build_line_view(
     figures_out.append(correction_fig)
 
     # EN 13848-6: standard deviation per 200 m of every run, and its trend
-    sd_fig = milepost_figure("EN 13848-6 standard deviation per 200 m (solid left, dashed right)", "sd [mm]", 220)
+    sd_fig = milepost_figure("sd-per-200m", "EN 13848-6 standard deviation per 200 m (solid left, dashed right)", "sd [mm]", 220)
     dashes = {"left": "solid", "right": "dashed"}
     by_run: dict[tuple[str, str], list[Any]] = {}
     for row in snapshot.trend:
@@ -618,7 +619,7 @@ def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], mil
         return float(order.get(run_id, 0))
 
     slope_fig = milepost_figure(
-        "trend of the standard deviation per 200 m across the runs' dates (least-squares slope)",
+        "trend-slope", "trend of the standard deviation per 200 m across the runs' dates (least-squares slope)",
         "slope [mm/year]" if dated else "slope [mm/run]", 220)
     date_fig = figure(title="standard deviation per 200 m against the date of the run (faint: one segment; bold: median over the segments)",
                       height=260, width=1200, sizing_mode="stretch_width", tools="pan,wheel_zoom,box_zoom,reset,save",
