@@ -13,7 +13,8 @@ import sys
 from trackcal import __version__
 from trackcal.errors import TrackcalError
 
-COMMANDS = ("process", "simulate", "calibrate", "validate", "demo", "sweep", "params")
+# "map_view" adds `view` to `map` (or registers `map` with `view` alone): it comes after "map".
+COMMANDS = ("process", "simulate", "calibrate", "validate", "demo", "sweep", "params", "map", "map_view")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,86 @@
+"""``trackcal map view MAP --out line.html``: the line map as one interactive, self-contained page.
+
+The ``view`` subcommand joins the ``map`` command wherever that is defined:
+if :mod:`trackcal.commands.map` registered ``map`` first, ``view`` is added
+to its subcommands; otherwise this module registers ``map`` with ``view``
+alone. The map is read by :func:`trackcal.linemap.store.load_snapshot`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register", "add_view_parser", "run_view", "load_map"]
+
+
+def _subcommands_of(parser: argparse.ArgumentParser) -> argparse._SubParsersAction | None:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action
+    return None
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    existing = subparsers.choices.get("map")
+    if existing is not None and _subcommands_of(existing) is not None:
+        add_view_parser(_subcommands_of(existing))
+        return
+    parser = subparsers.add_parser("map", help="the line map: registered runs, fused profile, defects, trends",
+                                   description="Commands on a line map.")
+    add_view_parser(parser.add_subparsers(dest="map_command", required=True, metavar="SUBCOMMAND"))
+
+
+def add_view_parser(map_subparsers: argparse._SubParsersAction) -> None:
+    """Add ``view`` to the subcommands of ``trackcal map``."""
+    parser = map_subparsers.add_parser(
+        "view",
+        help="the map as one interactive HTML page (works offline)",
+        description=(
+            "Write the line map as one self-contained HTML page (Bokeh, its JavaScript inside the file): the "
+            "fused profile of each rail with its uncertainty band, every registered run (click the legend to "
+            "hide or show one), the trolley where surveyed, the NRV defects with a table that jumps to each, "
+            "the position correction of every run, the EN 13848-6 standard deviation per 200 m and its trend. "
+            "Curves are min-max decimated for display (no peak is lost); finer copies are shown on zoom."
+        ),
+    )
+    parser.add_argument("map", type=Path, metavar="MAP", help="line map file")
+    parser.add_argument("--out", type=Path, required=True, metavar="FILE", help="HTML file to write")
+    parser.add_argument("--title", default=None, help="title of the page (default: 'line map: LINE')")
+    parser.add_argument("--overview-bins", type=int, default=3000, metavar="N",
+                        help="display bins per curve over the whole line (default 3000)")
+    parser.add_argument("--detail-budget", type=float, default=12.0, metavar="MB",
+                        help="megabytes the finer copies for zooming may take in the file (default 12)")
+    parser.set_defaults(func=run_view)
+
+
+def load_map(path: Path) -> Any:
+    """The map's :class:`~trackcal.linemap.snapshot.MapSnapshot`, or one clear error."""
+    from trackcal.errors import InputError
+
+    try:
+        from trackcal.linemap.store import load_snapshot
+    except ImportError as error:
+        raise InputError(path, "cannot read a line map: the map store (trackcal.linemap.store) is not "
+                               f"available in this installation ({error})") from error
+    return load_snapshot(path)
+
+
+def run_view(args: argparse.Namespace) -> int:
+    from trackcal.errors import ConfigError
+    from trackcal.report.line_view import write_line_view
+
+    if args.overview_bins < 10:
+        raise ConfigError(f"--overview-bins must be at least 10, got {args.overview_bins}")
+    if not args.detail_budget >= 0:
+        raise ConfigError(f"--detail-budget must be >= 0 MB, got {args.detail_budget}")
+    snapshot = load_map(args.map)
+    summary = write_line_view(snapshot, args.out, title=args.title, overview_bins=args.overview_bins,
+                              detail_budget_bytes=args.detail_budget * 1e6)
+    print(f"line map {snapshot.line!r}: {len(snapshot.runs)} runs, {snapshot.milepost_m[0]:.1f} to "
+          f"{snapshot.milepost_m[-1]:.1f} m, {len(snapshot.defects)} NRV defects")
+    print(f"display: min-max bins of {summary.overview_bin_m:g} m, {summary.detail_bin_m:g} m in views up to "
+          f"{summary.detail_span_m:.0f} m wide")
+    print(f"wrote {summary.path} ({summary.size_bytes / 1e6:.1f} MB)")
+    return 0
