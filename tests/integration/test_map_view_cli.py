@@ -58,3 +58,34 @@ def test_view_joins_an_existing_map_command():
     args = parser.parse_args(["map", "view", "M", "--out", "page.html"])
     assert args.func is map_view.run_view and str(args.out) == "page.html"
     assert parser.parse_args(["map", "show", "M"]).map == "M"
+
+
+@pytest.mark.slow
+def test_validation_report_links_the_line_map(snapshot, tmp_path, monkeypatch, capsys):
+    from html.parser import HTMLParser
+
+    from trackcal.io.shipped import LINES_DIR
+
+    monkeypatch.setattr(map_view, "load_map", lambda path: snapshot)
+    out = tmp_path / "validation"
+    argv = ["validate", str(LINES_DIR / "alicante-l1" / "run"), "--window", "38100:39600", "--out", str(out),
+            "--map", str(tmp_path / "line.map")]
+    assert cli.main(argv) == 0
+    assert str(out / "line.html") in capsys.readouterr().out
+
+    class Links(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.addresses = []
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "a":
+                self.addresses.append(dict(attrs)["href"])
+
+    links = Links()
+    report = (out / "report.html").read_text(encoding="utf-8")
+    links.feed(report)
+    assert links.addresses == ["line.html"]
+    assert "Line map" in report and snapshot.runs[0].run_id in report
+    page = (out / "line.html").read_text(encoding="utf-8")
+    assert "Bokeh" in page and snapshot.line in page

@@ -146,3 +146,13 @@ def test_the_report_of_a_validation_result(tmp_path, figures):
     assert format_value(result.headline()["left: RMSE D1 [mm]"]) in text
     assert text_pages >= 1
     assert count_pdf_pages(paths.pdf.read_bytes()) == text_pages + 1  # one page per figure
+
+
+def test_a_section_links_a_page_beside_the_report(tmp_path):
+    section = ReportSection("Line map", "A page beside the report.", links=[("open <the> map", "line view.html?a=1&b=2")])
+    paths = write_report(tmp_path, "linked", {"runs": 3}, [section])
+    parser = Collector()
+    parser.feed(paths.html.read_text(encoding="utf-8"))
+    assert parser.external == [("a", "line view.html?a=1&b=2")]  # the one address, unescaped by the parser
+    assert "open <the> map" in " ".join(parser.text)
+    assert count_pdf_pages(paths.pdf.read_bytes()) == 1

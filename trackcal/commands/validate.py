@@ -30,6 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
                         help="distance from the GPS antenna forward to the leading axle [m] (default 0)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
+    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
+                        help="line map of the line: its interactive page is written as DIR/line.html and linked from the report")
     parser.set_defaults(func=run)
 
 
@@ -48,6 +50,11 @@ def run(args: argparse.Namespace) -> int:
     from trackcal.io.run_folder import read_run
 
     window = parse_range(args.window, "--window")
+    line_map = None
+    if args.map is not None:
+        from trackcal.commands.map_view import load_map
+
+        line_map = load_map(args.map)  # read first: a bad map stops the command before any work
     run_data = read_run(args.run, require_trolley=True)
     parameters = resolve_parameters(run_data, args.params)
     options = ProcessingOptions(
@@ -57,10 +64,10 @@ def run(args: argparse.Namespace) -> int:
         line_speed_km_per_h=args.line_speed,
     )
     outcome = validate_run(run_data, parameters, window, allow_overlap=args.allow_overlap, options=options)
-    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}")
+    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}", line_map=line_map)
     print(f"validated {run_data.metadata.name!r} over {window[0]:.1f}-{window[1]:.1f} m with {outcome.processing.parameter_source}")
     print_headline(outcome.result.headline())
     for note in outcome.notes:
         print(f"note: {note}")
-    print(f"wrote {paths['metrics']}, {paths['html']}, {paths['pdf']}")
+    print(f"wrote {paths['metrics']}, {paths['html']}, {paths['pdf']}" + (f", {paths['line_view']}" if "line_view" in paths else ""))
     return 0

@@ -27,7 +27,8 @@ import numpy as np
 
 from trackcal.io.atomic import atomic_write_bytes
 
-__all__ = ["ReportSection", "ReportPaths", "format_value", "table_rows", "write_report", "validation_sections"]
+__all__ = ["ReportSection", "ReportPaths", "format_value", "table_rows", "write_report", "validation_sections",
+           "line_view_section"]
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -63,12 +64,17 @@ class ReportSection:
     tables
         ``pandas.DataFrame`` objects or lists of rows: dicts (keys are the
         columns) or sequences (the first is the header).
+    links
+        ``(label, address)`` pairs: links in the HTML (an address relative
+        to the report's folder, e.g. an interactive page written beside it),
+        ``label: address`` lines in the PDF.
     """
 
     title: str
     text: str = ""
     figures: list[Any] = field(default_factory=list)
     tables: list[Any] = field(default_factory=list)
+    links: list[tuple[str, str]] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -190,6 +196,8 @@ def _render_html(title: str, headline: Mapping[str, Any], sections: Sequence[Rep
         parts.append(f'<section id="section-{number}">')
         parts.append(f"<h2>{escape(section.title)}</h2>")
         parts.extend(f"<p>{escape(p)}</p>" for p in _paragraphs(section.text))
+        for label, address in section.links:
+            parts.append(f'<p class="link"><a href="{escape(address, quote=True)}">{escape(label)}</a></p>')
         for table in section.tables:
             parts.append(_html_table(*table_rows(table)))
         for index, (figure, png) in enumerate(zip(section.figures, section_pngs)):
@@ -225,11 +233,13 @@ def _text_lines(headline: Mapping[str, Any], sections: Sequence[ReportSection]) 
     width = max((len(str(label)) for label in headline), default=0)
     lines += [("mono", f"{str(label).ljust(width)}  {format_value(value)}") for label, value in headline.items()]
     for section in sections:
-        if not section.text.strip() and not section.tables:
+        if not section.text.strip() and not section.tables and not section.links:
             continue
         lines += [("blank", ""), ("heading", section.title)]
         for paragraph in _paragraphs(section.text):
             lines += [("text", line) for line in textwrap.wrap(paragraph, PDF_CHARACTERS_PER_LINE)]
+        for label, address in section.links:
+            lines += [("text", line) for line in textwrap.wrap(f"{label}: {address}", PDF_CHARACTERS_PER_LINE)]
         for table in section.tables:
             lines.append(("blank", ""))
             for line in _text_table(*table_rows(table)):
@@ -388,3 +398,33 @@ def validation_sections(result: Any) -> list[ReportSection]:
             )
         )
     return sections
+
+
+def line_view_section(summary: Any, snapshot: Any, address: str) -> ReportSection:
+    """The report's section on a line map: what it holds and a link to its interactive page.
+
+    Parameters
+    ----------
+    summary
+        :class:`trackcal.report.line_view.LineViewSummary` of the page.
+    snapshot
+        The map (:class:`trackcal.linemap.snapshot.MapSnapshot`).
+    address
+        Where the page is, relative to the report (e.g. ``"line.html"``).
+    """
+    milepost = np.asarray(snapshot.milepost_m, dtype=float)
+    fused = sum(1 for d in snapshot.defects if d.run_id is None)
+    frame = ", ".join(f"{key}: {value}" for key, value in snapshot.frame.items()) or "not recorded"
+    text = (
+        f"Line map of {snapshot.line}: {len(snapshot.runs)} registered runs over {milepost[0]:.1f}-{milepost[-1]:.1f} m, "
+        f"{fused} NRV defects on the fused profile; frame: {frame}.\n\n"
+        "The interactive page (one self-contained HTML file, opens offline) shows, on one zoomable milepost axis, the "
+        "fused profile of each rail with its uncertainty band, every run (switchable), the trolley, the defects with a "
+        "table that jumps to each, the position correction of every run and the standard deviation per 200 m with "
+        f"its trend. Curves are min-max decimated in bins of {summary.overview_bin_m:g} m over the whole line and "
+        f"{summary.detail_bin_m:g} m in views up to {summary.detail_span_m:.0f} m wide; the page is "
+        f"{summary.size_bytes / 1e6:.1f} MB."
+    )
+    rows = [["run", "started (UTC)", "direction", "status", "correlation", "correction rms [m]"]]
+    rows += [[r.run_id, r.started_utc or "-", r.direction, r.status, r.correlation, r.correction_rms_m] for r in snapshot.runs]
+    return ReportSection("Line map", text, tables=[rows], links=[(f"open the interactive line map ({address})", address)])

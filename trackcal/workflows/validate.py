@@ -253,10 +253,16 @@ def write_validation(
     extra_sections: Sequence[Any] = (),
     extra_figures: Mapping[str, Any] | None = None,
     headline_extra: Mapping[str, Any] | None = None,
+    line_map: Any | None = None,
 ) -> dict[str, Path]:
-    """Write metrics.json, one PNG per figure, report.html and report.pdf, all or nothing."""
+    """Write metrics.json, one PNG per figure, report.html and report.pdf, all or nothing.
+
+    With ``line_map`` (a :class:`trackcal.linemap.snapshot.MapSnapshot`) the
+    folder also gets ``line.html``, the map's interactive page, and the report
+    a "Line map" section that links to it.
+    """
     from trackcal.report import figures as plotting
-    from trackcal.report.document import ReportSection, validation_sections, write_report
+    from trackcal.report.document import ReportSection, line_view_section, validation_sections, write_report
 
     out_dir = Path(out_dir)
     figures = validation_figures(outcome)
@@ -272,10 +278,18 @@ def write_validation(
         figure_dir.mkdir()
         for stem, figure in figures.items():
             plotting.save_figure(figure, figure_dir / f"{stem}.png")
+        if line_map is not None:
+            from trackcal.report.line_view import write_line_view
+
+            summary = write_line_view(line_map, staging / "line.html")
+            sections.append(line_view_section(summary, line_map, "line.html"))
         paths = write_report(staging, title, headline, sections)
-    return {
+    written = {
         "metrics": out_dir / "metrics.json",
         "html": out_dir / Path(paths.html).name,
         "pdf": out_dir / Path(paths.pdf).name,
         "figures": out_dir / "figures",
     }
+    if line_map is not None:
+        written["line_view"] = out_dir / "line.html"
+    return written
