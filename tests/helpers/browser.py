@@ -79,3 +79,17 @@ def open_page(driver, path: str | Path, timeout_s: float = 30.0) -> float:
 def console_errors(driver) -> list[str]:
     """Browser log entries at level SEVERE (errors) since the last call."""
     return [entry["message"] for entry in driver.get_log("browser") if entry.get("level") == "SEVERE"]
+
+
+def page_cpu_metrics(driver) -> dict[str, float]:
+    """Chromium's performance counters of the page (CDP ``Performance.getMetrics``) [s where a duration].
+
+    ``ThreadTime`` is the CPU time of the renderer's main thread: unlike the
+    time to ready it hardly grows when other processes compete for the cores.
+    Call :func:`enable_cpu_metrics` once first.
+    """
+    return {m["name"]: float(m["value"]) for m in driver.execute_cdp_cmd("Performance.getMetrics", {})["metrics"]}
+
+
+def enable_cpu_metrics(driver) -> None:
+    driver.execute_cdp_cmd("Performance.enable", {"timeDomain": "threadTicks"})

@@ -47,7 +47,10 @@ def snapshot():
 
 @pytest.fixture(scope="module")
 def page(snapshot, tmp_path_factory):
-    return write_line_view(snapshot, tmp_path_factory.mktemp("line-view") / "line.html").path
+    # 800 display bins: the overview is decimated (3 m bins), the finer copies are full resolution
+    summary = write_line_view(snapshot, tmp_path_factory.mktemp("line-view") / "line.html", overview_bins=800)
+    assert summary.overview_bin_m == 3.0 and summary.fused_detail_bin_m == summary.run_detail_bin_m == 0.25
+    return summary.path
 
 
 @pytest.fixture(scope="module")
@@ -132,17 +135,29 @@ def test_wheel_zoom_narrows_the_view_and_shows_full_resolution(browser, snapshot
     assert (start, end) == (snapshot.milepost_m[0], snapshot.milepost_m[-1])
     x, y, w, h = _frame_box(browser, "fused-left")
     centre = start + (end - start) * 0.5
-    for _ in range(2):
-        ActionChains(browser).scroll_from_origin(ScrollOrigin.from_viewport(int(x + w / 2), int(y + h / 2)), 0, -300).perform()
-        time.sleep(0.2)
+    wheel = ScrollOrigin.from_viewport(int(x + w / 2), int(y + h / 2))
+    ActionChains(browser).scroll_from_origin(wheel, 0, -300).perform()
+    time.sleep(0.2)
     zoomed = browser.execute_script(RANGE_JS)
-    assert zoomed[1] - zoomed[0] < 0.5 * (end - start)
+    assert zoomed[1] - zoomed[0] < 0.7 * (end - start)
     assert zoomed[0] < centre < zoomed[1]
+    assert _model(browser, "fused-left-source", "tags") == ["overview"]  # still wider than the finer copy's span
+    for _ in range(10):  # on, to a view narrow enough for the full-resolution copy (200 m)
+        if zoomed[1] - zoomed[0] <= 200.0:
+            break
+        ActionChains(browser).scroll_from_origin(wheel, 0, -300).perform()
+        time.sleep(0.2)
+        zoomed = browser.execute_script(RANGE_JS)
+    assert zoomed[1] - zoomed[0] <= 200.0 and zoomed[0] < centre < zoomed[1]
     # the shown fused profile is now the full-resolution copy around the view
     xs = np.array(browser.execute_script("return Array.from(Bokeh.documents[0].get_model_by_name('fused-left-source').data.x);"))
     spacing = float(snapshot.milepost_m[1] - snapshot.milepost_m[0])
     assert np.allclose(np.diff(xs), spacing)
     assert xs[0] <= zoomed[0] and xs[-1] >= zoomed[1]
+    # zoomed out again (reset), the overview is back
+    browser.execute_script("Bokeh.documents[0].get_model_by_name('milepost-range').setv({start: 37642, end: 40038});")
+    assert _model(browser, "fused-left-source", "tags") == ["overview"]
+    assert browser.execute_script("return Bokeh.documents[0].get_model_by_name('fused-left-source').data.x.length;") < 3 * 800
     # driving the range from the model works the same way, and reads back
     browser.execute_script("Bokeh.documents[0].get_model_by_name('milepost-range').setv({start: 38200, end: 38300});")
     assert browser.execute_script(RANGE_JS) == [38200, 38300]

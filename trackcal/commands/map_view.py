@@ -50,8 +50,8 @@ def add_view_parser(map_subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--title", default=None, help="title of the page (default: 'line map: LINE')")
     parser.add_argument("--overview-bins", type=int, default=3000, metavar="N",
                         help="display bins per curve over the whole line (default 3000)")
-    parser.add_argument("--detail-budget", type=float, default=12.0, metavar="MB",
-                        help="megabytes the finer copies for zooming may take in the file (default 12)")
+    parser.add_argument("--detail-budget", type=float, default=18.0, metavar="MB",
+                        help="megabytes the finer copies for zooming may take in the file (default 18)")
     parser.set_defaults(func=run_view)
 
 
@@ -80,7 +80,8 @@ def run_view(args: argparse.Namespace) -> int:
                               detail_budget_bytes=args.detail_budget * 1e6)
     print(f"line map {snapshot.line!r}: {len(snapshot.runs)} runs, {snapshot.milepost_m[0]:.1f} to "
           f"{snapshot.milepost_m[-1]:.1f} m, {len(snapshot.defects)} NRV defects")
-    print(f"display: min-max bins of {summary.overview_bin_m:g} m, {summary.detail_bin_m:g} m in views up to "
-          f"{summary.detail_span_m:.0f} m wide")
+    print(f"display: min-max bins of {summary.overview_bin_m:g} m over the line; fused profiles at "
+          f"{summary.fused_detail_bin_m:g} m in views up to {summary.fused_detail_span_m:.0f} m wide, runs at "
+          f"{summary.run_detail_bin_m:g} m in views up to {summary.run_detail_span_m:.0f} m wide")
     print(f"wrote {summary.path} ({summary.size_bytes / 1e6:.1f} MB)")
     return 0

@@ -421,9 +421,9 @@ def line_view_section(summary: Any, snapshot: Any, address: str) -> ReportSectio
         "The interactive page (one self-contained HTML file, opens offline) shows, on one zoomable milepost axis, the "
         "fused profile of each rail with its uncertainty band, every run (switchable), the trolley, the defects with a "
         "table that jumps to each, the position correction of every run and the standard deviation per 200 m with "
-        f"its trend. Curves are min-max decimated in bins of {summary.overview_bin_m:g} m over the whole line and "
-        f"{summary.detail_bin_m:g} m in views up to {summary.detail_span_m:.0f} m wide; the page is "
-        f"{summary.size_bytes / 1e6:.1f} MB."
+        f"its trend. Curves are min-max decimated in bins of {summary.overview_bin_m:g} m over the whole line; the "
+        f"fused profiles in bins of {summary.fused_detail_bin_m:g} m and the runs of {summary.run_detail_bin_m:g} m "
+        f"in narrower views (a bin of the grid spacing is full resolution); the page is {summary.size_bytes / 1e6:.1f} MB."
     )
     rows = [["run", "started (UTC)", "direction", "status", "correlation", "correction rms [m]"]]
     rows += [[r.run_id, r.started_utc or "-", r.direction, r.status, r.correlation, r.correction_rms_m] for r in snapshot.runs]

@@ -35,10 +35,12 @@ Long lines
 Every curve is decimated for display by :func:`minmax_decimate`: per bin of
 equal width the smallest and the largest value, at their own mileposts, in
 order, so that no peak is lost whatever the zoom; a gap (NaN) inside a bin is
-kept as a break. The overview holds about ``overview_bins`` bins per curve.
-For zooming in, the page also carries a finer copy of each profile (full
-resolution where ``detail_budget_bytes`` allows, otherwise min-max with the
-narrowest bins that fit) which a small callback swaps in once the view is
+kept as a break. The overview holds about ``overview_bins`` bins per curve
+(a map short enough for at most four samples a bin is shown undecimated).
+For zooming in, the page also carries finer copies: the fused profiles and
+their bands first, at full resolution where ``detail_budget_bytes`` allows,
+then the runs, at full resolution or min-max with the narrowest bins that
+fit what is left. A small callback swaps a finer copy in once the view is
 narrow enough for it to hold no more points than the overview. Defects are
 drawn from the defect list of the map, never from a decimated curve.
 
@@ -100,16 +102,19 @@ _DETAIL_JS = """
 function lower(a, v) { let lo = 0, hi = a.length; while (lo < hi) { const m = (lo + hi) >> 1; if (a[m] < v) lo = m + 1; else hi = m; } return lo; }
 const span = x_range.end - x_range.start;
 for (let i = 0; i < shown.length; i++) {
+  const source = shown[i];
+  if (source._overview === undefined) source._overview = source.data;  // the overview, as the file holds it
   const fine = span <= limits[i];
-  const from = fine ? detail[i] : overview[i];
-  if (!fine && shown[i].tags[0] === "overview") continue;
-  const x = from.data.x;
-  const a = fine ? Math.max(0, lower(x, x_range.start - span) - 1) : 0;
-  const b = fine ? Math.min(x.length, lower(x, x_range.end + span) + 1) : x.length;
+  if (!fine) {
+    if (source.tags[0] !== "overview") { source.tags = ["overview"]; source.data = source._overview; }
+    continue;
+  }
+  const from = detail[i].data, x = from.x;
+  const a = Math.max(0, lower(x, x_range.start - span) - 1), b = Math.min(x.length, lower(x, x_range.end + span) + 1);
   const data = {};
-  for (const key of Object.keys(from.data)) data[key] = from.data[key].slice(a, b);
-  shown[i].tags = [fine ? "detail" : "overview"];
-  shown[i].data = data;
+  for (const key of Object.keys(from)) data[key] = from[key].slice(a, b);
+  source.tags = ["detail"];
+  source.data = data;
 }
 """
 
@@ -125,11 +130,13 @@ class LineViewSummary:
     size_bytes
         Its size [bytes].
     overview_bin_m
-        Width of a display bin in the overview [m].
-    detail_bin_m
-        Width of a bin of the finer copies of the profiles [m] (the grid
-        spacing where they are at full resolution).
-    detail_span_m
+        Width of a display bin in the overview [m] (the grid spacing: not
+        decimated).
+    fused_detail_bin_m, run_detail_bin_m
+        Width of a bin of the finer copies of the fused profiles and of the
+        runs [m] (the grid spacing where they are at full resolution; the
+        overview's where there is no finer copy).
+    fused_detail_span_m, run_detail_span_m
         Views at most this wide show the finer copies [m].
     curve_count
         Number of profile curves (runs and fused, both rails).
@@ -138,8 +145,10 @@ class LineViewSummary:
     path: Path
     size_bytes: int
     overview_bin_m: float
-    detail_bin_m: float
-    detail_span_m: float
+    fused_detail_bin_m: float
+    fused_detail_span_m: float
+    run_detail_bin_m: float
+    run_detail_span_m: float
     curve_count: int
 
 
@@ -220,6 +229,24 @@ def band_envelope(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, bin_size:
         high = np.nanmax(pad.reshape(bins, bin_size), axis=1)
     xs = np.column_stack([x[first], x[last]]).ravel()
     return xs, np.repeat(low, 2), np.repeat(high, 2)
+
+
+# Up to this many samples per display bin the page shows every sample instead.
+_FULL_RESOLUTION_BELOW_BIN = 4
+
+
+def _copy_bytes(samples: int, values_full: float, values_per_bin: float, bin_size: int) -> float:
+    """Bytes of a finer copy: ``values_full`` values per sample at full resolution, at most ``values_per_bin`` per bin."""
+    values = samples * values_full if bin_size == 1 else samples * values_per_bin / bin_size
+    return values * _BYTES_PER_VALUE
+
+
+def _finest_bin(samples: int, values_full: float, values_per_bin: float, budget_bytes: float, overview_bin: int) -> int:
+    """The narrowest bin (1, 2, 4, ...) whose copy fits the budget; ``overview_bin`` if none does."""
+    bin_size = 1
+    while bin_size < overview_bin and _copy_bytes(samples, values_full, values_per_bin, bin_size) > budget_bytes:
+        bin_size *= 2
+    return min(bin_size, overview_bin)
 
 
 def _f32(values: np.ndarray) -> np.ndarray:
@@ -319,7 +346,7 @@ def build_line_view(
     snapshot: Any,
     *,
     overview_bins: int = 3000,
-    detail_budget_bytes: float = 12e6,
+    detail_budget_bytes: float = 18e6,
     plot_width: int = 1200,
     profile_height: int = 300,
     generated: str | None = None,
@@ -343,8 +370,8 @@ def build_line_view(
     Returns
     -------
     layout, figures
-        The Bokeh layout and ``{"overview_bin_m", "detail_bin_m",
-        "detail_span_m", "curve_count"}``.
+        The Bokeh layout and the fields of :class:`LineViewSummary` from
+        ``overview_bin_m`` on.
     """
     # Bokeh is imported here: only the line view needs it.
     from bokeh.layouts import column
@@ -364,16 +391,17 @@ def build_line_view(
     generated = generated or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
 
     overview_bin = max(1, -(-n // max(1, int(overview_bins))))
+    if overview_bin <= _FULL_RESOLUTION_BELOW_BIN:
+        overview_bin = 1  # min-max would keep most samples anyway: show every one
     curve_count = len(rails) * (1 + len(runs))
-    # finer copies: full resolution if they fit the budget, else the narrowest min-max bins that do
-    # (at most 3 values per bin for the runs; x, y1, y2 at 2 points per bin for each band)
-    values_full = n * (len(rails) * len(runs) * 2 + len(rails) * 5)
-    detail_bin = 1
-    while detail_bin < overview_bin and values_full * (1.5 if detail_bin > 1 else 1.0) / detail_bin * _BYTES_PER_VALUE > detail_budget_bytes:
-        detail_bin *= 2
-    detail_bin = min(detail_bin, overview_bin)
-    has_detail = detail_bin < overview_bin
-    detail_span = float(overview_bins) * detail_bin * spacing  # the view then holds no more points than the overview
+    # finer copies for zooming: the fused profiles (and their bands) first, at full resolution if
+    # they fit the budget, then the runs at the narrowest min-max bins that fit what is left
+    fused_bin = _finest_bin(n * len(rails), 5.0, 12.0, detail_budget_bytes, overview_bin)
+    left_over = detail_budget_bytes - _copy_bytes(n * len(rails), 5.0, 12.0, fused_bin) * (fused_bin < overview_bin)
+    run_bin = _finest_bin(n * len(rails) * len(runs), 2.0, 6.0, left_over, overview_bin)
+    # a view this wide holds no more points of the finer copy than the overview holds
+    fused_span = float(overview_bins) * fused_bin * spacing
+    run_span = float(overview_bins) * run_bin * spacing
 
     x_range = Range1d(float(milepost[0]), float(milepost[-1]), bounds=(float(milepost[0]), float(milepost[-1])),
                       min_interval=20 * spacing, name="milepost-range")
@@ -390,21 +418,20 @@ def build_line_view(
         fig.toolbar.logo = None
         return fig
 
-    shown_sources, overview_sources, detail_sources, limits = [], [], [], []
+    shown_sources, detail_sources, limits = [], [], []
 
-    def multires(name: str, overview: dict[str, np.ndarray], detail: dict[str, np.ndarray] | None) -> Any:
+    def multires(name: str, overview: dict[str, np.ndarray], detail: dict[str, np.ndarray], detail_bin: int, span: float) -> Any:
         shown = ColumnDataSource({k: _f32(v) for k, v in overview.items()}, name=name, tags=["overview"])
-        if detail is not None and has_detail:
+        if detail_bin < overview_bin:
             shown_sources.append(shown)
-            overview_sources.append(ColumnDataSource({k: _f32(v) for k, v in overview.items()}))
-            detail_sources.append(ColumnDataSource({k: _f32(v) for k, v in detail.items()}))
-            limits.append(detail_span)
+            detail_sources.append(ColumnDataSource({k: _f32(v) for k, v in detail.items()}, name=f"{name}-detail"))
+            limits.append(span)
         return shown
 
-    def curve(name: str, y: np.ndarray) -> Any:
+    def curve(name: str, y: np.ndarray, detail_bin: int, span: float) -> Any:
         x_o, y_o = minmax_decimate(milepost, y, overview_bin)
-        x_d, y_d = minmax_decimate(milepost, y, detail_bin)
-        return multires(name, {"x": x_o, "y": y_o}, {"x": x_d, "y": y_d})
+        x_d, y_d = minmax_decimate(milepost, y, detail_bin) if detail_bin < overview_bin else (x_o, y_o)
+        return multires(name, {"x": x_o, "y": y_o}, {"x": x_d, "y": y_d}, detail_bin, span)
 
     linked: dict[str, list[Any]] = {r.run_id: [] for r in runs}
     figures_out: list[Any] = []
@@ -421,8 +448,8 @@ def build_line_view(
         # the band: two standard uncertainties either side of the fused profile (95 %)
         lower, upper = z - 2 * sd, z + 2 * sd
         xb, lb, ub = band_envelope(milepost, lower, upper, overview_bin)
-        xd, ld, ud = band_envelope(milepost, lower, upper, detail_bin)
-        band_source = multires(f"band-{rail}", {"x": xb, "y1": lb, "y2": ub}, {"x": xd, "y1": ld, "y2": ud})
+        xd, ld, ud = band_envelope(milepost, lower, upper, fused_bin)
+        band_source = multires(f"band-{rail}", {"x": xb, "y1": lb, "y2": ub}, {"x": xd, "y1": ld, "y2": ud}, fused_bin, fused_span)
         band = fig.varea(x="x", y1="y1", y2="y2", source=band_source, fill_color="#7f7f7f", fill_alpha=0.3,
                          name=f"band-{rail}")
         run_renderers = []
@@ -430,11 +457,11 @@ def build_line_view(
             profile = snapshot.run_profiles[record.run_id].get(rail)
             if profile is None:
                 continue
-            source = curve(f"run-{record.run_id}-{rail}-source", np.asarray(profile, dtype=float))
+            source = curve(f"run-{record.run_id}-{rail}-source", np.asarray(profile, dtype=float), run_bin, run_span)
             renderer = fig.line("x", "y", source=source, line_color=colours[record.run_id], line_width=1,
                                 line_alpha=0.75, name=f"run-{record.run_id}-{rail}")
             run_renderers.append((record, renderer))
-        fused_source = curve(f"fused-{rail}-source", z)
+        fused_source = curve(f"fused-{rail}-source", z, fused_bin, fused_span)
         fused_line = fig.line("x", "y", source=fused_source, line_color="black", line_width=1.6, name=f"fused-{rail}")
         items.append(LegendItem(label="fused", renderers=[fused_line]))
         items.append(LegendItem(label="fused ± 2 sd", renderers=[band]))
@@ -510,8 +537,8 @@ def build_line_view(
             leader.js_link("visible", follower, "visible")
 
     if shown_sources:
-        x_range.js_on_change("start", CustomJS(args=dict(x_range=x_range, shown=shown_sources, overview=overview_sources,
-                                                         detail=detail_sources, limits=limits), code=_DETAIL_JS))
+        x_range.js_on_change("start", CustomJS(args=dict(x_range=x_range, shown=shown_sources, detail=detail_sources,
+                                                         limits=limits), code=_DETAIL_JS))
 
     table_source = ColumnDataSource(defect_rows.table(), name="defect-table-source")
     table = DataTable(
@@ -529,10 +556,16 @@ def build_line_view(
     )
     table_source.selected.js_on_change("indices", CustomJS(args=dict(source=table_source, x_range=x_range), code=_JUMP_JS))
 
+    def copies(label: str, detail_bin: int, span: float) -> str:
+        if detail_bin >= overview_bin:
+            return ""
+        kind = "full resolution" if detail_bin == 1 else f"min-max in {detail_bin * spacing:g} m bins"
+        return f" {label} at {kind} in views up to {span:.0f} m wide;"
+
     summary_lines = [
-        f"Curves are shown min-max decimated in bins of {overview_bin * spacing:g} m over the whole line"
-        + (f" and from {detail_bin * spacing:g} m bins ({'full resolution' if detail_bin == 1 else 'min-max'}) in views up to"
-           f" {detail_span:.0f} m wide;" if has_detail else " at full resolution;")
+        ("Every curve is shown at full resolution;" if overview_bin == 1 else
+         f"Curves are shown min-max decimated in bins of {overview_bin * spacing:g} m over the whole line;")
+        + copies("the fused profiles", fused_bin, fused_span) + copies("the runs", run_bin, run_span)
         + " no extreme of a bin is lost and the defects come from the map's defect list.",
         "Click a legend entry to hide or show it; scroll to zoom, drag to pan; select a defect row to go to it.",
     ]
@@ -541,8 +574,11 @@ def build_line_view(
                       name="defect-table-title")
     layout = column(header, *figures_out[: len(rails) + 1], table_title, table, *figures_out[len(rails) + 1:],
                     sizing_mode="stretch_width", name="line-view")
-    facts = {"overview_bin_m": overview_bin * spacing, "detail_bin_m": (detail_bin if has_detail else overview_bin) * spacing,
-             "detail_span_m": detail_span if has_detail else float(milepost[-1] - milepost[0]), "curve_count": curve_count}
+    whole = float(milepost[-1] - milepost[0])
+    facts = {"overview_bin_m": overview_bin * spacing, "fused_detail_bin_m": min(fused_bin, overview_bin) * spacing,
+             "fused_detail_span_m": fused_span if fused_bin < overview_bin else whole,
+             "run_detail_bin_m": min(run_bin, overview_bin) * spacing,
+             "run_detail_span_m": run_span if run_bin < overview_bin else whole, "curve_count": curve_count}
     return layout, facts
 
 
@@ -688,7 +724,7 @@ def write_line_view(
     *,
     title: str | None = None,
     overview_bins: int = 3000,
-    detail_budget_bytes: float = 12e6,
+    detail_budget_bytes: float = 18e6,
     generated: str | None = None,
 ) -> LineViewSummary:
     """Write the map as one self-contained, interactive HTML page.
