@@ -92,7 +92,8 @@ def _frame_pixels(driver, renderer_name: str) -> np.ndarray:
 
 def test_page_loads_without_console_error(browser, snapshot):
     assert browser.ready_ms > 0
-    assert console_errors(browser) == []
+    log = browser.get_log("browser")
+    assert [entry for entry in log if entry["level"] in ("SEVERE", "WARNING")] == []
     roots = browser.execute_script("return Bokeh.documents[0].roots().map(r => r.name);")
     assert roots == ["line-view"]
     # every run is a glyph on the page
@@ -162,6 +163,23 @@ def test_wheel_zoom_narrows_the_view_and_shows_full_resolution(browser, snapshot
     browser.execute_script("Bokeh.documents[0].get_model_by_name('milepost-range').setv({start: 38200, end: 38300});")
     assert browser.execute_script(RANGE_JS) == [38200, 38300]
     assert console_errors(browser) == []
+
+
+LEGEND_GLYPHS_JS = FIND_VIEW + """
+return ['legend-left', 'legend-right'].map(name => find(root, name).entries.map(entry => {
+  const canvas = entry.glyph.canvas;
+  const pixels = canvas.getContext('2d').getImageData(0, 0, canvas.width, canvas.height).data;
+  for (let i = 3; i < pixels.length; i += 4) if (pixels[i] > 0) return true;
+  return false;
+}));"""
+
+
+def test_legend_keeps_its_glyphs_after_a_zoom(browser):
+    before = browser.execute_script(LEGEND_GLYPHS_JS)
+    assert all(all(entries) for entries in before) and len(before[0]) > 4
+    browser.execute_script("Bokeh.documents[0].get_model_by_name('milepost-range').setv({start: 38300, end: 38500});")
+    time.sleep(0.3)
+    assert browser.execute_script(LEGEND_GLYPHS_JS) == before
 
 
 def test_legend_click_hides_a_run_everywhere(browser, snapshot):

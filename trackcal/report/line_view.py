@@ -19,11 +19,12 @@ Why Bokeh (standalone, INLINE resources)
   widget.
 - Linked ranges, a legend that hides what is clicked, a DataTable widget and
   ``js_link`` are library features, so the page is declared in Python; the
-  only JavaScript is three short callbacks that the library has no built-in
+  only JavaScript is four short callbacks that the library has no built-in
   model for (each says why where it is defined): the km+m tick formatter
   (:func:`trackcal.model.milepost.format_milepost` in JavaScript), the jump
-  from a selected table row to its defect, and the swap to finer arrays on
-  zoom.
+  from a selected table row to its defect, the swap to finer arrays on
+  zoom, and the other plots of a run following its legend entry (by name:
+  ``js_link`` would leave the legend's glyphs blank after a zoom in Bokeh 3.9).
 - Numeric columns travel as binary typed arrays (float32 here), which keeps
   a 30 km map with 20 runs small and quick to open; Plotly serialises JSON
   numbers as text.
@@ -93,6 +94,17 @@ if (row === undefined) return;
 const centre = source.data.peak_milepost_m[row];
 const half = source.data.view_half_width_m[row];
 x_range.setv({start: centre - half, end: centre + half});
+"""
+
+# A run's other glyphs follow its legend entry. Bokeh's js_link would do it, but a
+# legend redraws its entries on any change of a model its items reach, and the
+# link would bring every follower (and, through them, the zoom) into that reach,
+# leaving the legend's glyphs blank after a zoom; linking by name keeps them out.
+_FOLLOW_JS = """
+for (const name of names) {
+  const other = cb_obj.document.get_model_by_name(name);
+  if (other !== null) other.visible = cb_obj.visible;
+}
 """
 
 # Finer arrays on zoom: a standalone page has no server to resample, so the
@@ -533,8 +545,8 @@ def build_line_view(
     # every other view of a run follows its legend entry on the first profile plot
     for record in runs:
         leader, *followers = linked[record.run_id] or [None]
-        for follower in followers:
-            leader.js_link("visible", follower, "visible")
+        if followers:
+            leader.js_on_change("visible", CustomJS(args=dict(names=[f.name for f in followers]), code=_FOLLOW_JS))
 
     if shown_sources:
         x_range.js_on_change("start", CustomJS(args=dict(x_range=x_range, shown=shown_sources, detail=detail_sources,
@@ -543,7 +555,7 @@ def build_line_view(
     table_source = ColumnDataSource(defect_rows.table(), name="defect-table-source")
     table = DataTable(
         source=table_source, name="defect-table", width=plot_width, height=min(320, 28 + 26 * max(1, len(defect_rows))),
-        sizing_mode="stretch_width", index_position=None, selectable=True,
+        sizing_mode="stretch_width", index_position=None, selectable=True, reorderable=False,
         columns=[
             TableColumn(field="where", title="peak (km+m)", formatter=StringFormatter()),
             TableColumn(field="rail", title="rail"),
