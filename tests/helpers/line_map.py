@@ -116,6 +116,19 @@ def synthetic_snapshot(
         for record in runs:
             defects += [_map_defect(d, record.run_id) for d in _finite_defects(milepost, profiles[record.run_id][rail], rail)]
 
+    trend = _trend_rows(milepost, spacing_m, profiles, runs)
+
+    return MapSnapshot(
+        line="alicante-l1 (synthetic)", milepost_m=milepost, runs=tuple(runs), run_profiles=profiles,
+        corrections_m=corrections, fused=fused, trolley=trolley, defects=tuple(defects), trend=tuple(trend),
+        frame={"anchor": "trolley 37800-37956.5" if trolley_m else "GPS of all runs",
+               "absolute_error_rms_m": round(1.0 / np.sqrt(run_count), 3)},
+        parameter_files={"ab12" * 16: "parameters-sensor.yaml", "cd34" * 16: "parameters-sensor-2026.yaml"},
+    )
+
+
+def _trend_rows(milepost, spacing_m, profiles, runs) -> list[TrendRow]:
+    """EN 13848-6 style: the standard deviation of the D1 band per 200 m segment, per run and rail."""
     trend = []
     for record in runs:
         for rail in RAILS:
@@ -131,13 +144,58 @@ def synthetic_snapshot(
                                       segment_start_m=float(milepost[0] + 200.0 * number),
                                       segment_end_m=float(min(milepost[0] + 200.0 * (number + 1), milepost[-1])),
                                       sd_mm=float(d1[inside].std())))
+    return trend
 
+
+def processed_default_line_snapshot() -> MapSnapshot:
+    """A one-run map of the default line from its shipped run, processed for real.
+
+    The run (data/lines/alicante-l1/run) goes through
+    :func:`trackcal.workflows.process.process_run` with the paper's Table 2
+    and Table 3 (no calibration: this is about the page, not the profile);
+    it enters on its GPS positions (no correction: zero), the fused profile
+    is that run (no spread to estimate: the uncertainty is NaN), the trolley
+    survey is put on the grid where it was surveyed, and the defects are
+    those the processing found, on the run and on the fused profile.
+    """
+    import hashlib
+
+    from trackcal.io.run_folder import read_run
+    from trackcal.io.shipped import LINES_DIR
+    from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters
+
+    folder = LINES_DIR / "alicante-l1" / "run"
+    run = read_run(folder, require_trolley=True)
+    parameters = resolve_parameters(run, None)
+    result = process_run(run, parameters, ProcessingOptions())
+    milepost = np.asarray(result.milepost_m, dtype=float)
+    spacing = float(np.median(np.diff(milepost)))
+    profiles = {"run-01": {rail: np.asarray(result.z_mm[rail], dtype=float) for rail in RAILS}}
+    speed = result.positions.speed_m_per_s[result.positions.moving] * 3.6
+    covered = np.flatnonzero(np.isfinite(profiles["run-01"]["left"]))
+    sha = hashlib.sha256(str(parameters.provenance).encode()).hexdigest()
+    record = RunRecord(
+        run_id="run-01", name=run.metadata.name, started_utc=None, vehicle="default line vehicle",
+        parameter_file_sha256=sha, direction="increasing", speed_min_km_h=float(speed.min()),
+        speed_max_km_h=float(speed.max()), milepost_start_m=float(milepost[covered[0]]),
+        milepost_end_m=float(milepost[covered[-1]]), status="gps", correlation=float("nan"), correction_rms_m=0.0)
+    survey = run.trolley
+    trolley = {}
+    if survey is not None and survey.milepost_m is not None:
+        order = np.argsort(survey.milepost_m)
+        at = np.asarray(survey.milepost_m)[order]
+        inside = (milepost >= at[0]) & (milepost <= at[-1])
+        for rail, column in (("left", survey.z_left_mm), ("right", survey.z_right_mm)):
+            trolley[rail] = np.where(inside, np.interp(milepost, at, np.asarray(column)[order]), np.nan)
+    fused = {rail: FusedRail(z_mm=profiles["run-01"][rail], sd_mm=np.full(milepost.size, np.nan),
+                             n_runs=np.isfinite(profiles["run-01"][rail]).astype(int),
+                             absolute_error_m=np.full(milepost.size, np.nan)) for rail in RAILS}
+    defects = [_map_defect(d, "run-01") for d in result.defects] + [_map_defect(d, None) for d in result.defects]
     return MapSnapshot(
-        line="alicante-l1 (synthetic)", milepost_m=milepost, runs=tuple(runs), run_profiles=profiles,
-        corrections_m=corrections, fused=fused, trolley=trolley, defects=tuple(defects), trend=tuple(trend),
-        frame={"anchor": "trolley 37800-37956.5" if trolley_m else "GPS of all runs",
-               "absolute_error_rms_m": round(1.0 / np.sqrt(run_count), 3)},
-        parameter_files={"ab12" * 16: "parameters-sensor.yaml", "cd34" * 16: "parameters-sensor-2026.yaml"},
+        line="alicante-l1", milepost_m=milepost, runs=(record,), run_profiles=profiles,
+        corrections_m={"run-01": np.where(np.isfinite(profiles["run-01"]["left"]), 0.0, np.nan)}, fused=fused,
+        trolley=trolley, defects=tuple(defects), trend=tuple(_trend_rows(milepost, spacing, profiles, [record])),
+        frame={"anchor": "GPS of one run (no registration)"}, parameter_files={sha: result.parameter_source},
     )
 
 

@@ -219,3 +219,22 @@ return cell;""")
         assert abs((start + end) / 2 - peak) < 1e-6
         assert end - start <= max(80.0, 6.0 * (fused[row].end_m - fused[row].start_m)) + 1e-6
     assert console_errors(browser) == []
+
+
+def test_the_default_line_processed_for_real_opens_with_every_part(chromium, tmp_path):
+    from tests.helpers.line_map import processed_default_line_snapshot
+
+    snapshot = processed_default_line_snapshot()
+    page = write_line_view(snapshot, tmp_path / "default-line.html").path
+    open_page(chromium, page)
+    assert [e for e in chromium.get_log("browser") if e["level"] in ("SEVERE", "WARNING")] == []
+    names = chromium.execute_script(
+        "return [...Bokeh.documents[0].all_models].filter(m => m.name).map(m => m.name);")
+    for name in ("fused-left", "fused-right", "band-left", "trolley-left", "trolley-right", "run-run-01-left",
+                 "correction-run-01", "sd-run-01-left", "defect-table", "defect-markers-left", "header",
+                 "trend-by-date", "trend-slope-note"):
+        assert name in names, name
+    rows = chromium.execute_script("return Bokeh.documents[0].get_model_by_name('defect-table-source').data.peak_milepost_m.length;")
+    assert rows == len(snapshot.defects) > 0
+    grey = _frame_pixels(chromium, "fused-right").mean(axis=2)
+    assert (grey < 0.25).any(axis=0).mean() > 0.95

@@ -464,6 +464,15 @@ def build_line_view(
         band_source = multires(f"band-{rail}", {"x": xb, "y1": lb, "y2": ub}, {"x": xd, "y1": ld, "y2": ud}, fused_bin, fused_span)
         band = fig.varea(x="x", y1="y1", y2="y2", source=band_source, fill_color="#7f7f7f", fill_alpha=0.3,
                          name=f"band-{rail}")
+        # the trolley under the runs and the fused profile, which are what the page is about
+        trolley_item = None
+        trolley = snapshot.trolley.get(rail) if snapshot.trolley else None
+        if trolley is not None and np.isfinite(np.asarray(trolley, dtype=float)).any():
+            # at the fused profiles' resolution: it is their reference
+            trolley_source = curve(f"trolley-{rail}-source", np.asarray(trolley, dtype=float), fused_bin, fused_span)
+            trolley_line = fig.line("x", "y", source=trolley_source, line_color="#d62728", line_width=2.2,
+                                    line_dash="dashed", name=f"trolley-{rail}")
+            trolley_item = LegendItem(label="trolley", renderers=[trolley_line])
         run_renderers = []
         for record in runs:
             profile = snapshot.run_profiles[record.run_id].get(rail)
@@ -477,15 +486,8 @@ def build_line_view(
         fused_line = fig.line("x", "y", source=fused_source, line_color="black", line_width=1.6, name=f"fused-{rail}")
         items.append(LegendItem(label="fused", renderers=[fused_line]))
         items.append(LegendItem(label="fused ± 2 sd", renderers=[band]))
-        trolley = snapshot.trolley.get(rail) if snapshot.trolley else None
-        if trolley is not None and np.isfinite(np.asarray(trolley, dtype=float)).any():
-            t = np.asarray(trolley, dtype=float)
-            covered = np.flatnonzero(np.isfinite(t))
-            piece = slice(covered[0], covered[-1] + 1)
-            tx, ty = minmax_decimate(milepost[piece], t[piece], max(1, -(-(covered[-1] + 1 - covered[0]) // overview_bins)))
-            trolley_line = fig.line(x=_f32(tx), y=_f32(ty), line_color="#d62728", line_width=2.2, line_dash="dashed",
-                                    name=f"trolley-{rail}")
-            items.append(LegendItem(label="trolley", renderers=[trolley_line]))
+        if trolley_item is not None:
+            items.append(trolley_item)
         # defects: from the defect list, placed on the full-resolution profile they were found on
         fused_defects = ColumnDataSource(defect_rows.subset(rail=rail, fused=True), name=f"defects-fused-{rail}")
         fused_markers = fig.scatter("peak_milepost_m", "marker_y", source=fused_defects, marker="inverted_triangle",
@@ -723,6 +725,13 @@ def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], mil
         if fig.legend:
             fig.legend.location = "top_left"
             fig.legend.click_policy = "hide"
+    if not hover_renderers:
+        # no segment seen by two runs at different times: no trend to draw, say so instead of an empty plot
+        from bokeh.models import Div
+
+        note = Div(text="<p style='color: #666;'>Trend of the standard deviation per 200 m: needs two runs over a "
+                        "segment at different dates; this map has none.</p>", name="trend-slope-note")
+        return [note, date_fig]
     return [slope_fig, date_fig]
 
 
