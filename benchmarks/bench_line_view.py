@@ -16,8 +16,9 @@ noise, 0.25 m grid) it prints, measured in this one run:
    load (Chromium's ThreadTime counter), which hardly grows when other
    processes compete for the cores, and the machine's load average.
 
-Maps: the size of the default line (37+642 to 40+038, 2396 m, 7 runs) and a
-30 km line with 20 runs. Targets: 30 km / 20 runs, file <= 25 MB and first
+Maps: the default line's shipped run processed for real (one run, on its
+GPS positions), a map of the default line's size (37+642 to 40+038, 2396 m,
+7 runs) and a 30 km line with 20 runs. Targets: 30 km / 20 runs, file <= 25 MB and first
 render <= 5 s.
 """
 
@@ -37,12 +38,13 @@ import os  # noqa: E402
 from tests.helpers.browser import (  # noqa: E402
     browser_missing, console_errors, enable_cpu_metrics, open_page, page_cpu_metrics, start_chromium,
 )
-from tests.helpers.line_map import synthetic_snapshot  # noqa: E402
+from tests.helpers.line_map import processed_default_line_snapshot, synthetic_snapshot  # noqa: E402
 from trackcal.report.line_view import write_line_view  # noqa: E402
 
 CASES = [
-    ("default line, 2.4 km, 7 runs", dict(length_m=2396.0, run_count=7)),
-    ("30 km, 20 runs", dict(length_m=30000.0, run_count=20, dip_count=40)),
+    ("default line processed, 1 run", processed_default_line_snapshot),
+    ("default line size, 2.4 km, 7 runs", lambda: synthetic_snapshot(seed=11, length_m=2396.0, run_count=7)),
+    ("30 km, 20 runs", lambda: synthetic_snapshot(seed=11, length_m=30000.0, run_count=20, dip_count=40)),
 ]
 TARGET_SIZE_MB = 25.0
 TARGET_RENDER_S = 5.0
@@ -74,8 +76,8 @@ def main() -> int:
     rows = []
     try:
         with tempfile.TemporaryDirectory() as folder:
-            for label, settings in CASES:
-                snapshot = synthetic_snapshot(seed=11, **settings)
+            for label, make in CASES:
+                snapshot = make()
                 n = snapshot.milepost_m.size
                 started = time.perf_counter()
                 page = write_line_view(snapshot, Path(folder) / "line.html")

@@ -15,10 +15,10 @@ Why Bokeh (standalone, INLINE resources)
 - Its standalone output (:func:`bokeh.embed.file_html` with
   :data:`bokeh.resources.INLINE`) puts BokehJS itself into the file, so the
   page needs neither a server nor a network; Plotly's offline bundle would do
-  the same but is a 3.5 MB script against Bokeh's ~1.5 MB with its table
-  widget.
-- Linked ranges, a legend that hides what is clicked, a DataTable widget and
-  ``js_link`` are library features, so the page is declared in Python; the
+  the same but its script alone is 4.8 MB (plotly.min.js of plotly 7.2)
+  against 1.95 MB for BokehJS with its widgets and table.
+- Linked ranges, a legend that hides what is clicked and a DataTable widget
+  are library features, so the page is declared in Python; the
   only JavaScript is four short callbacks that the library has no built-in
   model for (each says why where it is defined): the km+m tick formatter
   (:func:`trackcal.model.milepost.format_milepost` in JavaScript), the jump
@@ -26,8 +26,7 @@ Why Bokeh (standalone, INLINE resources)
   zoom, and the other plots of a run following its legend entry (by name:
   ``js_link`` would leave the legend's glyphs blank after a zoom in Bokeh 3.9).
 - Numeric columns travel as binary typed arrays (float32 here), which keeps
-  a 30 km map with 20 runs small and quick to open; Plotly serialises JSON
-  numbers as text.
+  a 30 km map with 20 runs small and quick to open.
 - The browser tests drive the page through ``Bokeh.documents[0]``: every
   model the tests touch has a ``name``.
 
