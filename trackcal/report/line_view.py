@@ -387,7 +387,7 @@ def build_line_view(
     # Bokeh is imported here: only the line view needs it.
     from bokeh.layouts import column
     from bokeh.models import (
-        ColumnDataSource, CustomJS, CustomJSTickFormatter, DataTable, DatetimeTickFormatter, Div, HoverTool,
+        ColumnDataSource, CustomJS, CustomJSTickFormatter, DataTable, Div, HoverTool,
         Legend, LegendItem, NumberFormatter, Range1d, StringFormatter, TableColumn,
     )
     from bokeh.plotting import figure
@@ -448,7 +448,7 @@ def build_line_view(
     figures_out: list[Any] = []
     defect_hover = [("defect", "@kind"), ("rail", "@rail"), ("where", "@where"), ("value [mm]", "@value_mm{0.0}"),
                     ("limit [mm]", "@limit_mm{0.0}"), ("from", "@source_label")]
-    defect_rows = _defect_rows(snapshot, runs, colours, spacing)
+    defect_rows = _defect_rows(snapshot, spacing)
 
     for rail_number, rail in enumerate(rails):
         fused = snapshot.fused[rail]
@@ -540,7 +540,7 @@ def build_line_view(
         linked.setdefault(run_id, []).append(renderer)
     figures_out.append(sd_fig)
 
-    trend_figs = _trend_figures(snapshot, runs, rails, milepost_figure, colours)
+    trend_figs = _trend_figures(snapshot, runs, rails, milepost_figure)
     figures_out.extend(trend_figs)
 
     # every other view of a run follows its legend entry on the first profile plot
@@ -613,7 +613,7 @@ class _DefectRows:
         return {key: value for key, value in self.columns.items() if key != "is_fused"}
 
 
-def _defect_rows(snapshot: Any, runs: Sequence[Any], colours: dict[str, str], spacing: float) -> _DefectRows:
+def _defect_rows(snapshot: Any, spacing: float) -> _DefectRows:
     milepost = np.asarray(snapshot.milepost_m, dtype=float)
     order = sorted(snapshot.defects, key=lambda d: (d.run_id is not None, d.peak_milepost_m, d.rail, d.run_id or ""))
     columns: dict[str, list[Any]] = {k: [] for k in (
@@ -648,7 +648,7 @@ def _defect_rows(snapshot: Any, runs: Sequence[Any], colours: dict[str, str], sp
     return _DefectRows(out)
 
 
-def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], milepost_figure: Any, colours: dict[str, str]) -> list[Any]:
+def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], milepost_figure: Any) -> list[Any]:
     """The trend across dates: per-segment slope on the milepost axis, and sd against date."""
     from bokeh.models import ColumnDataSource, HoverTool
     from bokeh.plotting import figure
