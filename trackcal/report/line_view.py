@@ -488,11 +488,8 @@ def build_line_view(
         if trolley_item is not None:
             items.append(trolley_item)
         # defects: from the defect list, placed on the full-resolution profile they were found on
-        fused_defects = ColumnDataSource(defect_rows.subset(rail=rail, fused=True), name=f"defects-fused-{rail}")
-        fused_markers = fig.scatter("peak_milepost_m", "marker_y", source=fused_defects, marker="inverted_triangle",
-                                    size=11, fill_color="#ff7f0e", line_color="black", name=f"defect-markers-{rail}")
-        items.append(LegendItem(label="NRV defect (fused)", renderers=[fused_markers]))
-        hover_renderers = [fused_markers]
+        hover_renderers = []
+        run_items = []
         for record, renderer in run_renderers:
             rows = defect_rows.subset(rail=rail, run_id=record.run_id)
             members = [renderer]
@@ -503,8 +500,15 @@ def build_line_view(
                 members.append(marks)
                 hover_renderers.append(marks)
             if rail_number == 0:
-                items.append(LegendItem(label=record.run_id, renderers=members))
+                run_items.append(LegendItem(label=record.run_id, renderers=members))
             linked[record.run_id].extend(members)
+        # the fused profile's defects last: on top of the runs' own
+        fused_defects = ColumnDataSource(defect_rows.subset(rail=rail, fused=True), name=f"defects-fused-{rail}")
+        fused_markers = fig.scatter("peak_milepost_m", "marker_y", source=fused_defects, marker="inverted_triangle",
+                                    size=11, fill_color="#ff7f0e", line_color="black", name=f"defect-markers-{rail}")
+        items.append(LegendItem(label="NRV defect (fused)", renderers=[fused_markers]))
+        items.extend(run_items)
+        hover_renderers.insert(0, fused_markers)
         fig.add_tools(HoverTool(renderers=hover_renderers, tooltips=defect_hover))
         # above the plot, in rows: every milepost plot keeps the same width, so their axes line up
         legend = Legend(items=items, click_policy="hide", location="top_left", label_text_font_size="8pt",
