@@ -22,8 +22,8 @@ from trackcal.linemap.snapshot import FusedRail, MapDefect, MapSnapshot, RunReco
 from trackcal.model.bands import EN13848_BANDS, bandpass
 from trackcal.model.defects import NrvLimits, find_defects
 from trackcal.model.irregularity import cosine_dip, two_rail_profiles
+from trackcal.model.rails import RAILS
 
-RAILS = ("left", "right")
 
 # NRV 7-3-5.5 (differences 25 mm, variations 8 / 6 mm over 3 m): the defaults of NrvLimits.
 NRV = NrvLimits()
@@ -160,7 +160,7 @@ def processed_default_line_snapshot() -> MapSnapshot:
     """
     import hashlib
 
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
     from trackcal.io.shipped import LINES_DIR
     from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters
 

@@ -62,10 +62,10 @@ import numpy as np
 
 from trackcal.io.atomic import atomic_write_bytes
 from trackcal.model.milepost import format_milepost
+from trackcal.model.rails import RAILS
 
 __all__ = ["LineViewSummary", "minmax_decimate", "band_envelope", "build_line_view", "write_line_view"]
 
-RAILS = ("left", "right")
 
 # Bytes of one float32 value in the file: 4 bytes, base64 encoded (4/3).
 _BYTES_PER_VALUE = 4 * 4 / 3
