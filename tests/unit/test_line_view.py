@@ -135,8 +135,9 @@ def test_the_shown_fused_profile_keeps_its_peaks(snapshot):
     assert len(source.data["y"]) <= 3 * 200
 
 
-def test_written_page_is_self_contained(snapshot, tmp_path):
+def test_written_page_is_self_contained(snapshot, tmp_path, caplog):
     summary = write_line_view(snapshot, tmp_path / "view" / "line.html", generated="2026-01-01 00:00 UTC")
+    assert [r.getMessage() for r in caplog.records if r.name.startswith("bokeh") and r.levelname != "DEBUG"] == []
     text = summary.path.read_text(encoding="utf-8")
     assert summary.size_bytes == summary.path.stat().st_size
     # BokehJS is inside the file: no script or stylesheet is fetched from anywhere
@@ -157,3 +158,20 @@ def test_rejects_what_is_not_a_map(snapshot):
     broken = dataclasses.replace(snapshot, run_profiles={**snapshot.run_profiles, snapshot.runs[0].run_id: {"left": np.zeros(3)}})
     with pytest.raises(ValueError, match=snapshot.runs[0].run_id):
         build_line_view(broken)
+
+
+def test_a_sparse_map_still_makes_a_page(snapshot, tmp_path, caplog):
+    """No trolley, no defects, no trend, undated runs, a run without a correction: the page says less, no error."""
+    import dataclasses
+
+    runs = tuple(dataclasses.replace(r, started_utc=None) for r in snapshot.runs)
+    corrections = {k: v for k, v in snapshot.corrections_m.items() if k != runs[0].run_id}
+    sparse = dataclasses.replace(snapshot, runs=runs, trolley={}, defects=(), trend=(), corrections_m=corrections, frame={})
+    layout, _ = build_line_view(sparse)
+    write_line_view(sparse, tmp_path / "sparse.html")
+    # Bokeh logs what its validation finds (an empty plot, say) when the file is written
+    assert [r.getMessage() for r in caplog.records if r.name.startswith("bokeh") and r.levelname != "DEBUG"] == []
+    names = {model.name for model in layout.references() if getattr(model, "name", None)}
+    assert "trolley-left" not in names and "trend-by-date" not in names
+    assert len(layout.select_one({"name": "defect-table-source"}).data["peak_milepost_m"]) == 0
+    assert "not recorded" in layout.select_one({"name": "header"}).text

@@ -527,7 +527,8 @@ def build_line_view(
         renderer = correction_fig.line(x=_f32(cx), y=_f32(cy), line_color=colours[record.run_id], line_width=1.3,
                                        name=f"correction-{record.run_id}")
         linked[record.run_id].append(renderer)
-    figures_out.append(correction_fig)
+    figures_out.append(correction_fig if correction_fig.renderers else
+                       Div(text="<p style='color: #666;'>Position corrections: none in this map.</p>", name="corrections-note"))
 
     # EN 13848-6: standard deviation per 200 m of every run, and its trend
     sd_fig = milepost_figure("sd-per-200m", "EN 13848-6 standard deviation per 200 m (solid left, dashed right)", "sd [mm]", 220)
@@ -542,7 +543,8 @@ def build_line_view(
         renderer = sd_fig.line(x=_f32(xs), y=_f32(ys), line_color=colours.get(run_id, "gray"), line_width=1.5,
                                line_dash=dashes.get(rail, "dotted"), name=f"sd-{run_id}-{rail}")
         linked.setdefault(run_id, []).append(renderer)
-    figures_out.append(sd_fig)
+    figures_out.append(sd_fig if sd_fig.renderers else
+                       Div(text="<p style='color: #666;'>Standard deviation per 200 m: none in this map.</p>", name="sd-note"))
 
     trend_figs = _trend_figures(snapshot, runs, rails, milepost_figure)
     figures_out.extend(trend_figs)
