@@ -1,6 +1,8 @@
 # resolved simulator config: every default filled in
 name: alicante-l1-hospital-vila-hiper-finestrat-sim
 seed: 20250611
+run_seed: null
+started_utc: null
 line:
   crs: EPSG:23030
   start_milepost_m: 37550.0
@@ -162,6 +164,7 @@ track:
   stiffness_variation:
     rms_fraction: 0.08
     segment_m: 15.0
+  extent_m: null
 speed:
   start_milepost_m: 37642.0
   end_milepost_m: 40038.0
@@ -224,6 +227,7 @@ simulation:
   rate_hz: 2000.0
 accelerometers:
   sample_rate_hz: 100.0
+  delay_s: 0.0
   units: m/s^2
   channels:
     az_a1_left:
@@ -288,3 +292,4 @@ reference:
 truth:
   positions: true
   profile_step_m: 0.1
+campaign: null
