@@ -36,7 +36,6 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
-import numpy as np
 
 from trackcal.calib.parameterisation import ParameterSpec
 from trackcal.model.names import unknown_name_message

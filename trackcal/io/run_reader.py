@@ -28,6 +28,7 @@ import yaml
 
 from trackcal.errors import InputError
 from trackcal.io.documents import DuplicateKeyError, load_yaml
+from trackcal.io.paramfile import table3_vehicle
 from trackcal.model.names import did_you_mean
 from trackcal.model.rails import RAILS
 from trackcal.model.parameters import VEHICLE_FIELDS, VehicleParameters
@@ -409,13 +410,13 @@ def _kind(value: Any) -> str:
 def _parse_vehicle(value: Any, path: Path) -> tuple[VehicleParameters, tuple[str, ...], float | None]:
     """The vehicle priors, the names defaulted, and ``antenna_from_axle1_m`` (None where absent)."""
     if value is None:
-        return VehicleParameters(), tuple(VEHICLE_FIELDS), None
+        return table3_vehicle(), tuple(VEHICLE_FIELDS), None
     block = _mapping(value, path, "vehicle")
     _check_keys(block, tuple(VEHICLE_FIELDS) + _VEHICLE_PLACEMENT_KEYS, (), path, "vehicle")
     antenna = _number(block["antenna_from_axle1_m"], path, "vehicle.antenna_from_axle1_m") if "antenna_from_axle1_m" in block else None
     given = {name: _number(block[name], path, f"vehicle.{name}", positive=True) for name in block if name in VEHICLE_FIELDS}
     defaulted = tuple(name for name in VEHICLE_FIELDS if name not in given)
-    return VehicleParameters(**{**VehicleParameters().as_dict(), **given}), defaulted, antenna
+    return VehicleParameters.from_dict(given, defaults=table3_vehicle()), defaulted, antenna
 
 
 def _parse_started(value: Any, path: Path) -> _datetime.datetime:

@@ -152,7 +152,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
 from trackcal.model.bogie import BogieParameters
 from trackcal.model.irregularity import SPECTRUM_NAMES

@@ -17,6 +17,8 @@ import time
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Sequence
 
+from trackcal.model.rails import RAILS
+
 __all__ = ["CalibrationOptions", "RunCalibration", "build_problems", "calibrate_run", "calibrate_runs"]
 
 
@@ -60,7 +62,7 @@ class CalibrationOptions:
         Command line, for the provenance.
     """
 
-    rails: tuple[str, ...] = ("left", "right")
+    rails: tuple[str, ...] = RAILS
     variant: str | None = None
     free: tuple[str, ...] | None = None
     fit_offset: bool | None = None
