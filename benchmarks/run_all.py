@@ -3,7 +3,9 @@
 Every ``bench_*.py`` here runs: bench_calibration (optimisers against the
 baseline), bench_positioning (locate's speed and milepost accuracy),
 bench_timing (the system delay from 1, 2 and 4 passes, positions with and
-without it) and whatever else is added under that name.
+without it), bench_line_view (size, build time and first render in headless
+Chromium of the interactive line view, against the undecimated page) and
+whatever else is added under that name.
 """
 
 from __future__ import annotations
