@@ -60,7 +60,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from trackcal import __version__
 from trackcal.io.atomic import atomic_write_bytes
+from trackcal.linemap.snapshot import MapSnapshot
 from trackcal.model.milepost import format_milepost
 from trackcal.model.rails import RAILS
 
@@ -294,8 +296,6 @@ def _grid_spacing(milepost: np.ndarray) -> float:
 
 
 def _check_snapshot(snapshot: Any) -> None:
-    from trackcal.linemap.snapshot import MapSnapshot
-
     if not isinstance(snapshot, MapSnapshot):
         raise TypeError(f"write_line_view needs a MapSnapshot, got {type(snapshot).__name__}")
     n = np.asarray(snapshot.milepost_m).size
@@ -312,9 +312,7 @@ def _check_snapshot(snapshot: Any) -> None:
 
 
 def _header_html(snapshot: Any, summary_lines: Sequence[str], generated: str, colours: dict[str, str]) -> str:
-    import bokeh
-
-    from trackcal import __version__
+    import bokeh  # lazily, as everywhere in this module: only the line view needs Bokeh
 
     e = html.escape
     milepost = np.asarray(snapshot.milepost_m, dtype=float)
