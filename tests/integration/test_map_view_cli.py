@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
-
 import pytest
 
 from tests.helpers.line_map import synthetic_snapshot
@@ -41,23 +38,29 @@ def test_bad_options_are_one_clear_error(snapshot, tmp_path, monkeypatch, capsys
     assert not (tmp_path / "x.html").exists()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("trackcal.linemap.store") is not None, reason="the map store is installed")
-def test_without_the_store_the_command_says_so(tmp_path, capsys):
-    assert cli.main(["map", "view", str(tmp_path / "line.map"), "--out", str(tmp_path / "x.html")]) == 2
-    err = capsys.readouterr().err
-    assert "line.map" in err and "trackcal.linemap.store" in err
-
-
-def test_view_joins_an_existing_map_command():
-    parser = argparse.ArgumentParser(prog="trackcal")
-    subparsers = parser.add_subparsers(dest="command")
-    existing = subparsers.add_parser("map")
-    map_commands = existing.add_subparsers(dest="map_command")
-    map_commands.add_parser("show").add_argument("map")
-    map_view.register(subparsers)
+def test_view_is_an_action_of_map():
+    parser = cli.build_parser()
     args = parser.parse_args(["map", "view", "M", "--out", "page.html"])
-    assert args.func is map_view.run_view and str(args.out) == "page.html"
-    assert parser.parse_args(["map", "show", "M"]).map == "M"
+    assert args.action == "view" and str(args.out) == "page.html"
+    assert parser.parse_args(["map", "show", "M"]).action == "show"
+
+
+def test_a_map_from_the_store_becomes_a_page(tmp_path, capsys):
+    """The default line's run processed into a real map (trackcal process --map), then trackcal map view."""
+    from trackcal.io.shipped import LINES_DIR
+
+    the_map = tmp_path / "line.map"
+    assert cli.main(["process", str(LINES_DIR / "alicante-l1" / "run"), "--map", str(the_map), "--out", str(tmp_path / "run")]) == 0
+    out = tmp_path / "line.html"
+    assert cli.main(["map", "view", str(the_map), "--out", str(out)]) == 0
+    page = out.read_text(encoding="utf-8")
+    assert "alicante" in page.lower() and "1 runs" in capsys.readouterr().out
+    # a file that is not a map: one clear error naming it, no page
+    bad = tmp_path / "not-a.map"
+    bad.write_text("not a map", encoding="utf-8")
+    assert cli.main(["map", "view", str(bad), "--out", str(tmp_path / "bad.html")]) == 2
+    assert str(bad) in capsys.readouterr().err
+    assert not (tmp_path / "bad.html").exists()
 
 
 @pytest.mark.slow

@@ -1,9 +1,8 @@
 """``trackcal map view MAP --out line.html``: the line map as one interactive, self-contained page.
 
-The ``view`` subcommand joins the ``map`` command wherever that is defined:
-if :mod:`trackcal.commands.map` registered ``map`` first, ``view`` is added
-to its subcommands; otherwise this module registers ``map`` with ``view``
-alone. The map is read by :func:`trackcal.linemap.store.load_snapshot`.
+:mod:`trackcal.commands.map` adds ``view`` to its actions with
+:func:`add_view_parser` and hands it to :func:`run_view`. The map is read by
+:func:`trackcal.linemap.store.load_snapshot`.
 """
 
 from __future__ import annotations
@@ -12,24 +11,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-__all__ = ["register", "add_view_parser", "run_view", "load_map"]
-
-
-def _subcommands_of(parser: argparse.ArgumentParser) -> argparse._SubParsersAction | None:
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return action
-    return None
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    existing = subparsers.choices.get("map")
-    if existing is not None and _subcommands_of(existing) is not None:
-        add_view_parser(_subcommands_of(existing))
-        return
-    parser = subparsers.add_parser("map", help="the line map: registered runs, fused profile, defects, trends",
-                                   description="Commands on a line map.")
-    add_view_parser(parser.add_subparsers(dest="map_command", required=True, metavar="SUBCOMMAND"))
+__all__ = ["add_view_parser", "run_view", "load_map"]
 
 
 def add_view_parser(map_subparsers: argparse._SubParsersAction) -> None:
@@ -56,14 +38,9 @@ def add_view_parser(map_subparsers: argparse._SubParsersAction) -> None:
 
 
 def load_map(path: Path) -> Any:
-    """The map's :class:`~trackcal.linemap.snapshot.MapSnapshot`, or one clear error."""
-    from trackcal.errors import InputError
+    """The map's :class:`~trackcal.linemap.snapshot.MapSnapshot`; a bad map is one InputError naming the file."""
+    from trackcal.linemap.store import load_snapshot
 
-    try:
-        from trackcal.linemap.store import load_snapshot
-    except ImportError as error:
-        raise InputError(path, "cannot read a line map: the map store (trackcal.linemap.store) is not "
-                               f"available in this installation ({error})") from error
     return load_snapshot(path)
 
 

@@ -34,7 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                           "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
     parser.add_argument("--map", type=Path, default=None, metavar="MAP",
-                        help="line map of the line: its interactive page is written as DIR/line.html and linked from the report")
+                        help="line map of the line: its runs, corrections and fused profile against this trolley go into "
+                             "the report, and its interactive page is written as DIR/line.html and linked from it")
     parser.set_defaults(func=run)
 
 
@@ -67,7 +68,16 @@ def run(args: argparse.Namespace) -> int:
         line_speed_km_per_h=args.line_speed,
     )
     outcome = validate_run(run_data, parameters, window, allow_overlap=args.allow_overlap, options=options)
-    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}", line_map=line_map)
+    sections = []
+    if line_map is not None:
+        from trackcal.linemap.store import trolley_mileposts
+        from trackcal.report.linemap_figures import linemap_section
+
+        trolley = run_data.trolley
+        sections.append(linemap_section(line_map, window_m=(window[0], min(window[1], window[0] + 150.0)),
+                                        trolley=(trolley_mileposts(run_data), {"left": trolley.z_left_mm, "right": trolley.z_right_mm})))
+    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}", extra_sections=sections,
+                             line_map=line_map)
     print(f"validated {run_data.metadata.name!r} over {window[0]:.1f}-{window[1]:.1f} m with {outcome.processing.parameter_source}")
     print_headline(outcome.result.headline())
     for note in outcome.notes:

@@ -57,7 +57,8 @@ def load_yaml(text: str) -> Any:
 class StrictModel(BaseModel):
     """A pydantic model that rejects unknown keys and validates its defaults too."""
 
-    model_config = ConfigDict(extra="forbid", validate_default=True)
+    # .inf and .nan are no lengths, rates, masses or counts: a config value must be finite
+    model_config = ConfigDict(extra="forbid", validate_default=True, allow_inf_nan=False)
 
 
 class FrozenStrictModel(StrictModel):

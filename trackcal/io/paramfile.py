@@ -558,10 +558,12 @@ def read_document(path: str | Path) -> dict:
     InputError
         When the file is missing, unreadable, not YAML/JSON, or not a mapping.
     """
+    from trackcal.io.text import read_utf8
+
     path = Path(path)
     is_json = path.suffix.lower() == ".json"
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_utf8(path)
     except FileNotFoundError:
         raise InputError(path, "parameter file not found") from None
     except OSError as error:
@@ -599,6 +601,8 @@ def _number(value: Any, path: Path, where: str) -> float:
         number = float(value)  # PyYAML reads 1.55e7 (no dot) as text
     except (TypeError, ValueError):
         raise InputError(path, f"must be a number, got {value!r}", column=where) from None
+    except OverflowError:  # an integer beyond float range
+        raise InputError(path, f"must be a finite number, got an integer of {len(str(value))} digits", column=where) from None
     if not math.isfinite(number):
         raise InputError(path, f"must be finite, got {value!r}", column=where)
     return number

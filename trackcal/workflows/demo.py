@@ -26,6 +26,7 @@ from trackcal.model.integration import integrate_acceleration
 from trackcal.report import figures as plotting
 from trackcal.report.document import ReportSection
 from trackcal.workflows.calibrate import calibrate_run
+from trackcal.workflows.demo_map import demo_line_map
 from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
 from trackcal.workflows.validate import validate_run, write_validation
 
@@ -53,6 +54,9 @@ class DemoSettings:
         Optuna trials per rail (``None``: the method's default).
     identifiability
         Run the identifiability analysis (cost profiles along k1 and c2).
+    line_map
+        Also register more runs of the line into ``DIR/line-map.sqlite``
+        (:mod:`trackcal.workflows.demo_map`) and report them.
     """
 
     run_folder: Path | None = None
@@ -61,6 +65,7 @@ class DemoSettings:
     seed: int = 0
     trials: int | None = None
     identifiability: bool = True
+    line_map: bool = True
 
 
 def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo: Callable[[str], None] = print, progress: bool = True) -> dict:
@@ -69,12 +74,12 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     Writes into ``out_dir``: ``parameters-sensor.yaml`` and
     ``parameters-paper.yaml`` (calibrated, with provenance), ``process/``
     (profile.csv, defects.csv and the log of the whole run with the sensor
-    set), ``validation/`` (metrics.json, figures, report.html, report.pdf).
+    set), ``line-map.sqlite`` (the line map, docs/line-map.md),
+    ``validation/`` (metrics.json, figures, report.html, report.pdf).
     """
 
     settings = settings or DemoSettings()
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     run_folder = settings.run_folder or LINES_DIR / DEFAULT_LINE / "run"
     steps = 6
@@ -85,6 +90,8 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     step(1, f"reading {run_folder}")
     run = read_run(run_folder, require_trolley=True)
     stretch, window = settings.stretch_m, settings.window_m
+    _check_settings(run, stretch, window)  # before anything is written
+    out_dir.mkdir(parents=True, exist_ok=True)
 
     step(2, f"calibrating the sensor model on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m), both rails")
     sensor = calibrate_run(
@@ -113,12 +120,25 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     headline_label = "sensor model, calibrated"
     main = outcomes[headline_label]
     write_outputs(processed[headline_label], run, out_dir / "process")
+    line_map = None
+    if settings.line_map:
+        line_map = demo_line_map(
+            run, processed[headline_label], sensor.parameters, out_dir / "parameters-sensor.yaml",
+            ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=sensor.parameters.smoothing_width_rad_per_m)),
+            out_dir, stretch, window, echo=echo,
+        )
+        records = line_map["snapshot"].runs
+        echo(f"      line map: {len(records)} runs ({sum(r.status == 'registered' for r in records)} registered by their profile), "
+             f"fused r D1 on the window " + ", ".join(f"{rail} {v['fused_r_D1']:.3f}" for rail, v in line_map["agreement"].items())
+             + f" -> {line_map['path']}")
 
     step(5, "writing the report")
     sections = [
         ReportSection("Calibration", _calibration_text(sensor, stretch, window), figures=[], tables=[_calibration_rows(sensor)]),
         ReportSection("Three parameter sets on the validation window", "Same run, same window; only the parameters differ.", figures=[], tables=[_comparison_rows(outcomes)]),
     ]
+    if line_map is not None:
+        sections.append(line_map["section"])
     extra_figures = _demo_figures(run, sensor, processed[headline_label])
     headline = {"parameter set": headline_label, "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}", "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}"}
     paths = write_validation(
@@ -202,3 +222,20 @@ def _baseline_figure(run, channel: str, processing):
     time_s = run.accel.time_s[selection]
     result = integrate_acceleration(time_s - time_s[0], run.accel.channels[channel][selection], 6)
     return plotting.plot_integration(result, title=f"baseline correction, {channel} (paper Fig. 5)", fig=plotting.new_figure(figsize=(10, 6)))
+
+
+def _check_settings(run, stretch, window) -> None:
+    """The stretch resolves the band and lies in the survey; the window lies in it and apart from the stretch."""
+    from trackcal.errors import ConfigError
+    from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m
+
+    check_stretch_resolves_band(stretch, (3.0, 70.0))
+    survey = survey_extent_m(run)
+    trolley = Path(run.path or "run") / "trolley.csv"
+    check_range_in_survey(stretch, survey, path=trolley, option="--stretch", what="stretch")
+    check_range_in_survey(window, survey, path=trolley, option="--window", what="window")
+    if window[0] < stretch[1] and stretch[0] < window[1]:
+        raise ConfigError(
+            f"--window {window[0]:g}:{window[1]:g} overlaps the calibration stretch {stretch[0]:g}:{stretch[1]:g}: "
+            "a validation window must lie apart from the stretch"
+        )
