@@ -1,9 +1,11 @@
-"""``trackcal map show|export|trend MAP``: read a line map (see docs/line-map.md)."""
+"""``trackcal map show|export|trend|view MAP``: read a line map (see docs/line-map.md; the page of ``view``: docs/line-view.md)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+from trackcal.commands.map_view import add_view_parser, run_view
 
 __all__ = ["register", "run"]
 
@@ -11,7 +13,7 @@ __all__ = ["register", "run"]
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "map",
-        help="show, export or trend a line map",
+        help="show, export, trend or view a line map",
         description="Read a line map made by `trackcal process RUN --params P --map MAP --out DIR` (an SQLite file, docs/line-map.md).",
     )
     actions = parser.add_subparsers(dest="action", required=True, metavar="ACTION")
@@ -23,6 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     trend = actions.add_parser("trend", help="EN 13848-6 SD per 200 m per run, its trend, defect growth: CSV and plots")
     trend.add_argument("map", type=Path, help="line map file")
     trend.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    add_view_parser(actions)
     parser.set_defaults(func=run)
 
 
@@ -30,6 +33,8 @@ def run(args: argparse.Namespace) -> int:
     from trackcal.linemap.store import load_snapshot
     from trackcal.workflows.linemap import export_map, map_summary, write_trend
 
+    if args.action == "view":
+        return run_view(args)
     snapshot = load_snapshot(args.map)
     if args.action == "show":
         print(map_summary(snapshot), end="")
