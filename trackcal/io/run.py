@@ -33,6 +33,8 @@ FORMAT_VERSION = "run/1"
 STANDARD_GRAVITY_M_PER_S2 = 9.80665
 Rail = Literal["left", "right"]
 Travel = Literal["increasing", "decreasing"]
+#: ``reference.travel`` of run.yaml: a direction, or ``both`` for a recording with reversals (a day of service).
+TravelOfRun = Literal["increasing", "decreasing", "both"]
 
 
 @dataclass(frozen=True)
@@ -40,7 +42,7 @@ class ChannelSpec:
     """One column of accel.csv and where its sensor sits."""
 
     name: str
-    axle: int  # 1 = leading axle in the direction of travel
+    axle: int  # 1 = leading axle in the direction of travel (travel: both: physical numbering, 1 leads while mileposts grow)
     rail: Rail
 
 
@@ -62,7 +64,7 @@ class ReferencePoint:
     milepost_m: float
     x: float
     y: float
-    travel: Travel = "increasing"
+    travel: TravelOfRun = "increasing"
     travel_given: bool = False  # False when run.yaml left it out (default applied)
 
 
@@ -82,6 +84,8 @@ class RunMetadata:
     survey_crs: str
     reference: ReferencePoint
     format: str = FORMAT_VERSION
+    started_utc: str | None = None  # ISO 8601 UTC, as written in run.yaml (optional)
+    antenna_from_axle1_m: float | None = None  # vehicle.antenna_from_axle1_m (optional; None: not given, 0 assumed)
 
 
 @dataclass

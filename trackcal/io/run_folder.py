@@ -115,9 +115,10 @@ PROFILE_COLUMNS = ("milepost_m", "z_left_mm", "z_right_mm")
 DEFECT_COLUMNS = ("rail", "kind", "start_m", "end_m", "peak_milepost_m", "value_mm", "limit_mm")
 DEFECT_KINDS = ("difference", "variation")
 RAILS = ("left", "right")
-TRAVELS = ("increasing", "decreasing")
+TRAVELS = ("increasing", "decreasing", "both")
 
-_TOP_KEYS = ("format", "name", "vehicle", "accelerometers", "survey", "reference")
+_TOP_KEYS = ("format", "name", "started_utc", "vehicle", "accelerometers", "survey", "reference")
+_ANTENNA_KEY = "antenna_from_axle1_m"  # vehicle block: where the GPS antenna sits, not a model parameter
 _TOP_REQUIRED = ("format", "accelerometers", "survey", "reference")
 _ACCEL_KEYS = ("sample_rate_hz", "units", "channels")
 _CHANNEL_KEYS = ("axle", "rail")
@@ -238,7 +239,13 @@ def read_metadata(path: str | Path) -> RunMetadata:
         raise InputError(path, f"name must be a text, got {name!r}", column="name")
     name = str(name)
 
-    vehicle, vehicle_defaulted = _parse_vehicle(top.get("vehicle"), path)
+    vehicle_block = top.get("vehicle")
+    antenna = None
+    if isinstance(vehicle_block, dict) and _ANTENNA_KEY in vehicle_block:
+        vehicle_block = dict(vehicle_block)
+        antenna = _number(vehicle_block.pop(_ANTENNA_KEY), path, f"vehicle.{_ANTENNA_KEY}")
+    vehicle, vehicle_defaulted = _parse_vehicle(vehicle_block, path)
+    started = _parse_started_utc(top.get("started_utc"), path)
     accelerometers = _parse_accelerometers(top["accelerometers"], path)
     survey = _mapping(top["survey"], path, "survey")
     _check_keys(survey, _SURVEY_KEYS, _SURVEY_KEYS, path, "survey")
@@ -252,6 +259,30 @@ def read_metadata(path: str | Path) -> RunMetadata:
         survey_crs=survey_crs,
         reference=reference,
         format=FORMAT_VERSION,
+        started_utc=started,
+        antenna_from_axle1_m=antenna,
+    )
+
+
+def _parse_started_utc(value: Any, path: Path) -> str | None:
+    import datetime as _datetime
+
+    if value is None:
+        return None
+    if isinstance(value, _datetime.datetime):  # PyYAML reads an unquoted timestamp as a datetime
+        if value.tzinfo is not None and value.utcoffset() != _datetime.timedelta(0):
+            raise InputError(path, f"started_utc must be in UTC (Z), got offset {value.utcoffset()}", column="started_utc")
+        return value.replace(tzinfo=None).isoformat() + "Z"
+    if isinstance(value, str):
+        text = value.strip()
+        try:
+            parsed = _datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
+        except ValueError:
+            parsed = None
+        if parsed is not None and (parsed.tzinfo is None or parsed.utcoffset() == _datetime.timedelta(0)):
+            return parsed.replace(tzinfo=None).isoformat() + "Z"
+    raise InputError(
+        path, f"started_utc must be an ISO 8601 UTC time such as 2026-03-14T07:12:00Z, got {value!r}", column="started_utc"
     )
 
 
@@ -277,24 +308,7 @@ def read_trolley(path: str | Path) -> TrolleySurvey:
 
 def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, list[str]]:
     header = _read_header(path)
-    configured = {"t"} | {channel.name for channel in spec.channels}
-    if "t" not in header:
-        raise InputError(
-            path,
-            f"column 't' (time [s]) missing from accel.csv; columns present: {_names(header)}"
-            f"{_suggest('t', [c for c in header if c not in configured])}",
-            column="t",
-        )
-    for channel in spec.channels:
-        if channel.name not in header:
-            raise InputError(
-                path,
-                f"column {channel.name!r} missing from accel.csv; it is named in run.yaml "
-                f"accelerometers.channels (axle {channel.axle}, {channel.rail} rail); columns present: "
-                f"{_names(header)}{_suggest(channel.name, [c for c in header if c not in configured])}",
-                column=channel.name,
-            )
-    wanted = ["t"] + [channel.name for channel in spec.channels]
+    wanted = check_accel_columns(path, header, spec)
     values = _read_columns(path, header, wanted)
     time_s = values["t"]
     if time_s.size < 2:
@@ -304,6 +318,32 @@ def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, li
     channels = {channel.name: values[channel.name] * scale for channel in spec.channels}
     extra = [c for c in header if c not in wanted]
     return AccelRecording(time_s=time_s, channels=channels), extra
+
+
+def check_accel_columns(path: Path, header: Sequence[str], spec: AccelerometerSpec) -> list[str]:
+    """The columns of accel.csv (or accel.parquet) to read, ``t`` first; a missing one raises InputError.
+
+    Shared by :func:`read_accel` and the streaming reader :mod:`trackcal.io.accel_stream`.
+    """
+    header = list(header)
+    configured = {"t"} | {channel.name for channel in spec.channels}
+    if "t" not in header:
+        raise InputError(
+            path,
+            f"column 't' (time [s]) missing from {path.name}; columns present: {_names(header)}"
+            f"{_suggest('t', [c for c in header if c not in configured])}",
+            column="t",
+        )
+    for channel in spec.channels:
+        if channel.name not in header:
+            raise InputError(
+                path,
+                f"column {channel.name!r} missing from {path.name}; it is named in run.yaml "
+                f"accelerometers.channels (axle {channel.axle}, {channel.rail} rail); columns present: "
+                f"{_names(header)}{_suggest(channel.name, [c for c in header if c not in configured])}",
+                column=channel.name,
+            )
+    return ["t"] + [channel.name for channel in spec.channels]
 
 
 def _read_gps(path: Path) -> tuple[GpsFixes, list[str]]:
@@ -469,7 +509,7 @@ def _parse_vehicle(value: Any, path: Path) -> tuple[VehicleParameters, tuple[str
     if value is None:
         return VehicleParameters(), tuple(VEHICLE_FIELDS)
     block = _mapping(value, path, "vehicle")
-    _check_keys(block, VEHICLE_FIELDS, (), path, "vehicle")
+    _check_keys(block, tuple(VEHICLE_FIELDS) + (_ANTENNA_KEY,), (), path, "vehicle")
     given = {name: _number(block[name], path, f"vehicle.{name}", positive=True) for name in block}
     defaulted = tuple(name for name in VEHICLE_FIELDS if name not in given)
     return VehicleParameters(**{**VehicleParameters().as_dict(), **given}), defaulted
@@ -970,11 +1010,15 @@ def _csv_text(header: Sequence[str], columns: Sequence[Any], *, finite: bool = F
 def _run_yaml_text(metadata: RunMetadata) -> str:
     spec = metadata.accelerometers
     lines = [f"format: {FORMAT_VERSION}", f"name: {_yaml_text(metadata.name)}"]
+    if metadata.started_utc is not None:
+        lines.append(f"started_utc: {metadata.started_utc}")
     vehicle = metadata.vehicle.as_dict()
     given = [name for name in VEHICLE_FIELDS if name not in metadata.vehicle_defaulted]
-    if given:
+    if given or metadata.antenna_from_axle1_m is not None:
         lines.append("vehicle:")
         lines += [f"  {name}: {_yaml_number(vehicle[name])}" for name in given]
+        if metadata.antenna_from_axle1_m is not None:
+            lines.append(f"  {_ANTENNA_KEY}: {_yaml_number(metadata.antenna_from_axle1_m)}")
     lines += [
         "accelerometers:",
         f"  sample_rate_hz: {_yaml_number(spec.sample_rate_hz)}",

@@ -1,0 +1,500 @@
+"""A day of service in one recording: round trips between the termini, written in chunks.
+
+A day config is a simulator config (:mod:`trackcal.simulate.config`: the
+line, track, defects, vehicle, accelerometers, GPS, trolley) plus a ``day``
+block. ``speed`` describes one traversal from ``start_milepost_m`` to
+``end_milepost_m`` (the termini): its ``targets`` are the speed profile
+between stations, its ``stops`` the stations with their dwell times; the
+way back runs the same profile mirrored (same speed limits at the same
+places, same stations).
+
+``day`` keys (defaults in brackets):
+
+``round_trips`` [2]: a round trip is two passes, there and back.
+``first_direction`` [increasing]: the first pass grows the mileposts or not.
+``start_standstill_s`` [120], ``end_standstill_s`` [120]: standing at the
+first and the last terminus before the first and after the last pass.
+``terminus_dwell_s`` [300]: standing at a terminus between two passes (the
+reversal). ``depot``: ``{after_pass: N, duration_s: S}`` a standstill of S
+seconds after pass N instead of the terminus dwell (null: none).
+``speed_scales`` [[1.0]]: each pass runs the speed targets times one of
+these factors, drawn per pass from the seed (timetable variants).
+``gps_outages`` [[]]: ``{start_s, duration_s}`` no fixes at those times
+(besides ``gps.gaps``, which are places, e.g. a bridge, met on every pass).
+``started_utc`` [2026-03-14T05:00:00Z]: written to run.yaml.
+``antenna_from_axle1_m`` [0]: GPS antenna position from axle 1 towards axle 2.
+``accel_format`` [csv]: ``csv`` or ``parquet`` (accel.parquet).
+``chunk_s`` [600]: the recording is generated and written this many seconds
+at a time (memory stays bounded whatever the length of the day).
+
+The recording has ``reference.travel: both`` and its axles are numbered
+physically (``run-format.md``): axle 1 leads while the mileposts grow, axle
+2 while they fall. The vehicle's response to one traversal in one direction
+at one speed scale is the same on every pass with those (the track does not
+change within a day), so it is simulated once per (direction, scale) in the
+time domain (:func:`trackcal.simulate.vehicle.simulate_vehicle`, the way
+back on the mirrored track) and placed at each pass; sensor noise and GPS
+errors are drawn afresh for every sample and fix. Deterministic by seed.
+
+Truth (``DIR/truth/``): ``passes.csv`` (pass, t_start_s, t_end_s, direction,
+milepost_start_m, milepost_end_m of the leading axle, speed_scale),
+``profile.csv`` (the true geometry), ``summary.yaml``, ``config.yaml``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+from pydantic import Field, ValidationError
+
+import trackcal
+from trackcal.errors import ConfigError
+from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec, ChannelSpec, ReferencePoint, RunMetadata
+from trackcal.model.bogie import WHEELS, BogieParameters
+from trackcal.simulate.config import (
+    NonNegativeFloat,
+    PositiveFloat,
+    SimulationConfig,
+    Speed,
+    SpeedTarget,
+    Stop,
+    _Strict,
+    parse_config,
+)
+from trackcal.simulate.motion import Motion, plan_motion
+from trackcal.simulate.track import TrackProfile, build_track
+
+__all__ = ["DaySection", "DayConfig", "load_day_config", "is_day_config", "simulate_day", "DayTruthPass"]
+
+_TRACK_MARGIN_M = 5.0
+
+
+class Depot(_Strict):
+    after_pass: Annotated[int, Field(ge=1)]
+    duration_s: PositiveFloat
+
+
+class GpsOutage(_Strict):
+    start_s: NonNegativeFloat
+    duration_s: PositiveFloat
+
+
+class DaySection(_Strict):
+    round_trips: Annotated[int, Field(ge=1)] = 2
+    first_direction: Literal["increasing", "decreasing"] = "increasing"
+    start_standstill_s: NonNegativeFloat = 120.0
+    end_standstill_s: NonNegativeFloat = 120.0
+    terminus_dwell_s: PositiveFloat = 300.0
+    depot: Depot | None = None
+    speed_scales: list[PositiveFloat] = Field(default_factory=lambda: [1.0], min_length=1)
+    gps_outages: list[GpsOutage] = Field(default_factory=list)
+    started_utc: str = "2026-03-14T05:00:00Z"
+    antenna_from_axle1_m: float = 0.0
+    accel_format: Literal["csv", "parquet"] = "csv"
+    chunk_s: PositiveFloat = 600.0
+
+
+@dataclass(frozen=True)
+class DayConfig:
+    """A simulator config and its ``day`` block."""
+
+    base: SimulationConfig
+    day: DaySection
+
+
+@dataclass(frozen=True)
+class DayTruthPass:
+    number: int
+    t_start_s: float
+    t_end_s: float
+    direction: str
+    milepost_start_m: float
+    milepost_end_m: float
+    speed_scale: float
+
+
+def is_day_config(path: str | Path) -> bool:
+    """Whether the YAML file at ``path`` has a ``day`` block."""
+    try:
+        document = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError):
+        return False
+    return isinstance(document, dict) and "day" in document
+
+
+def load_day_config(path: str | Path, *, seed: int | None = None) -> DayConfig:
+    """Read a day config (a simulator config with a ``day`` block); errors name the dotted key."""
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f"{path}: cannot read the day config ({error})") from None
+    if not isinstance(document, dict) or "day" not in document:
+        raise ConfigError(f"{path}: a day config is a simulator config with a 'day' block")
+    document = dict(document)
+    block = document.pop("day") or {}
+    if seed is not None:
+        document["seed"] = seed
+    base = parse_config(document, source=str(path))
+    try:
+        day = DaySection.model_validate(block)
+    except ValidationError as error:
+        lines = []
+        for item in error.errors(include_url=False):
+            where = ".".join(str(p) for p in ("day",) + tuple(item["loc"]))
+            message = item["msg"]
+            if item["type"] == "extra_forbidden":
+                import difflib
+
+                close = difflib.get_close_matches(str(item["loc"][-1]), list(DaySection.model_fields), n=1)
+                message = "unknown key" + (f"; did you mean {close[0]!r}?" if close else "")
+            lines.append(f"{where}: {message}")
+        raise ConfigError(f"{path}: {len(lines)} problem(s) in the day block:\n  " + "\n  ".join(lines)) from None
+    if day.depot is not None and day.depot.after_pass >= 2 * day.round_trips:
+        raise ConfigError(f"{path}: day.depot.after_pass must be below the number of passes ({2 * day.round_trips})")
+    return DayConfig(base=base, day=day)
+
+
+# ---------------------------------------------------------------------------
+# One traversal in one direction (a template)
+
+
+def _mirrored_speed(speed: Speed, scale: float, direction: str) -> Speed:
+    """``speed`` for one pass: scaled, and in the mirrored coordinate u = -s for the way back."""
+    targets = [SpeedTarget(from_m=t.from_m, speed_kmh=t.speed_kmh * scale) for t in speed.targets]
+    common = dict(
+        start_speed_kmh=0.0, end_speed_kmh=0.0, dwell_start_s=0.0, dwell_end_s=0.0, lead_in_s=0.0,
+        acceleration_m_per_s2=speed.acceleration_m_per_s2, braking_m_per_s2=speed.braking_m_per_s2,
+    )
+    if direction == "increasing":
+        return Speed(start_milepost_m=speed.start_milepost_m, end_milepost_m=speed.end_milepost_m,
+                     targets=targets, stops=list(speed.stops), **common)
+    starts = [t.from_m for t in targets]
+    mirrored = []
+    for i in range(len(targets) - 1, -1, -1):
+        if starts[i] >= speed.end_milepost_m:
+            continue  # beyond the far terminus
+        upper = starts[i + 1] if i + 1 < len(targets) and starts[i + 1] < speed.end_milepost_m else None
+        begin = -speed.end_milepost_m - 1.0 if upper is None else -upper
+        mirrored.append(SpeedTarget(from_m=begin, speed_kmh=targets[i].speed_kmh))
+    stops = [Stop(milepost_m=-s.milepost_m, dwell_s=s.dwell_s) for s in reversed(speed.stops)]
+    return Speed(start_milepost_m=-speed.end_milepost_m, end_milepost_m=-speed.start_milepost_m,
+                 targets=mirrored, stops=stops, **common)
+
+
+def _mirrored_track(track: TrackProfile) -> TrackProfile:
+    return TrackProfile(
+        milepost_m=-track.milepost_m[::-1].copy(),
+        geometry_left_m=track.geometry_left_m[::-1].copy(),
+        geometry_right_m=track.geometry_right_m[::-1].copy(),
+        roughness_left_m=track.roughness_left_m[::-1].copy(),
+        roughness_right_m=track.roughness_right_m[::-1].copy(),
+        defects=[],
+        stiffness_breaks_m=-track.stiffness_breaks_m[::-1].copy(),
+        stiffness_values=track.stiffness_values[::-1].copy(),
+    )
+
+
+@dataclass
+class _Template:
+    direction: str
+    scale: float
+    motion: Motion  # in the pass's own coordinate (u = s, or u = -s on the way back)
+    acquired_m_per_s2: np.ndarray  # (samples, channels) after gain and analog chain, before noise
+    moving_s: float  # time from departure to arrival at the far terminus
+
+    @property
+    def samples(self) -> int:
+        return self.acquired_m_per_s2.shape[0]
+
+    def leading_milepost(self, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        u, v = self.motion.state(time_s)
+        return (u if self.direction == "increasing" else -u), v
+
+
+def _template(config: SimulationConfig, track: TrackProfile, model, gains: np.ndarray, chain, direction: str, scale: float) -> _Template:
+    from trackcal.simulate.vehicle import simulate_vehicle
+
+    speed = _mirrored_speed(config.speed, scale, direction)
+    try:
+        motion = plan_motion(speed)
+    except ValueError as error:
+        raise ConfigError(f"speed ({direction}, scale {scale:g}): {error}") from None
+    fs = config.accelerometers.sample_rate_hz
+    ratio = int(round(config.simulation.rate_hz / fs))
+    count = int(np.floor(motion.duration_s * fs + 1e-9)) + 1
+    internal_time = np.arange(ratio * (count - 1) + 1) / (fs * ratio)
+    leading, _ = motion.state(internal_time)
+    names = list(config.accelerometers.channels)
+    selection = np.zeros((len(names), len(WHEELS)))
+    for row, channel in enumerate(config.accelerometers.channels.values()):
+        model_axle = channel.axle if direction == "increasing" else 3 - channel.axle  # the leading axle is model axle 1
+        selection[row, WHEELS.index((model_axle, channel.rail))] = 1.0
+    response = simulate_vehicle(
+        model, track if direction == "increasing" else _mirrored_track(track), internal_time, leading,
+        acquisition=(selection, gains, chain), output_stride=ratio,
+    )
+    return _Template(direction, scale, motion, np.ascontiguousarray(response.acquired_m_per_s2), float(motion.arrival_s[-1]))
+
+
+# ---------------------------------------------------------------------------
+# The day
+
+
+@dataclass
+class _Placed:
+    number: int
+    template: _Template
+    start_index: int  # first sample of the pass in the recording
+
+
+class _DayMotion:
+    """Milepost of the GPS antenna and speed over the whole day (the interface simulate_gps uses)."""
+
+    def __init__(self, placed: list[_Placed], fs: float, total: int, wheelbase_m: float, antenna_from_axle1_m: float):
+        self.placed = placed
+        self.fs = fs
+        self.duration_s = (total - 1) / fs
+        self.recording_start_s = 0.0
+        self.wheelbase_m = wheelbase_m
+        self.antenna_from_axle1_m = antenna_from_axle1_m
+
+    def state(self, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(time_s, dtype=float)
+        milepost = np.empty(t.shape)
+        speed = np.zeros(t.shape)
+        starts = np.array([p.start_index / self.fs for p in self.placed])
+        which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(self.placed) - 1)
+        for index, placed in enumerate(self.placed):
+            mask = which == index
+            if not np.any(mask):
+                continue
+            local = np.clip(t[mask] - starts[index], 0.0, None)
+            s, v = placed.template.leading_milepost(local)
+            # axle 1 is the leading axle while mileposts grow; on the way back it trails by the wheelbase
+            axle1 = s if placed.template.direction == "increasing" else s + self.wheelbase_m
+            milepost[mask] = axle1 - self.antenna_from_axle1_m
+            speed[mask] = v
+        return milepost, speed
+
+
+def simulate_day(config: DayConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False) -> tuple[Path, Path, list[DayTruthPass]]:
+    """Simulate and write a day of service: ``out_dir/run/`` (travel: both) and ``out_dir/truth/``.
+
+    The accelerations are generated and written ``day.chunk_s`` at a time;
+    memory holds the templates (one traversal each), the GPS fixes and one
+    chunk. Both folders are staged and renamed into place.
+
+    Returns
+    -------
+    run_dir, truth_dir, passes
+    """
+    from trackcal.io.run_folder import _csv_text, _run_yaml_text  # one writer of run.yaml and of the small CSVs
+    from trackcal.simulate.gps import simulate_gps
+    from trackcal.simulate.runner import _height_function, _rng, _run_yaml_vehicle, build_alignment, vehicle_model
+    from trackcal.simulate.sensor import analog_chain, channel_gains, digitise
+    from trackcal.simulate.trolley import simulate_trolley
+
+    base, day = config.base, config.day
+    out_dir = Path(out_dir)
+    run_dir, truth_dir = out_dir / "run", out_dir / "truth"
+    for folder in (run_dir, truth_dir):
+        if folder.exists() and not overwrite:
+            raise ConfigError(f"{folder} already exists; pass --overwrite to replace it")
+    seed = base.seed
+    alignment = build_alignment(base)
+    model = vehicle_model(base)
+    equivalent = model.equivalent_quarter_bogie() if isinstance(model, BogieParameters) else model
+    wheelbase = float(model.wheelbase_m)
+    speed = base.speed
+    first = speed.start_milepost_m - wheelbase - _TRACK_MARGIN_M - abs(day.antenna_from_axle1_m)
+    last = speed.end_milepost_m + wheelbase + _TRACK_MARGIN_M + abs(day.antenna_from_axle1_m)
+    trolley_from = base.trolley.from_m if base.trolley.from_m is not None else speed.start_milepost_m
+    trolley_to = base.trolley.to_m if base.trolley.to_m is not None else speed.end_milepost_m
+    first, last = min(first, trolley_from - _TRACK_MARGIN_M), max(last, trolley_to + _TRACK_MARGIN_M)
+    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
+        raise ConfigError(
+            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the day's track "
+            f"{first:g}..{last:g} m (termini, bogie, trolley and a {_TRACK_MARGIN_M:g} m margin)"
+        )
+    try:
+        track = build_track(base.irregularity, list(base.defects), base.track, first, last,
+                            _rng(seed, "background"), _rng(seed, "roughness"), _rng(seed, "stiffness"))
+    except ValueError as error:
+        raise ConfigError(f"irregularity/defects/track: {error}") from None
+    spec = base.accelerometers
+    gains_by_name = channel_gains(spec, _rng(seed, "gains"))
+    names = list(spec.channels)
+    gains = np.array([gains_by_name[n] for n in names])
+    chain = analog_chain(spec)
+    fs = spec.sample_rate_hz
+
+    # the timetable: which template each pass runs and where it starts
+    day_rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(101,)))
+    count = 2 * day.round_trips
+    directions = [day.first_direction if i % 2 == 0 else ("decreasing" if day.first_direction == "increasing" else "increasing") for i in range(count)]
+    scales = [float(day.speed_scales[int(day_rng.integers(len(day.speed_scales)))]) for _ in range(count)]
+    templates: dict[tuple[str, float], _Template] = {}
+    for key in dict.fromkeys(zip(directions, scales)):
+        templates[key] = _template(base, track, model, gains, chain, *key)
+    placed: list[_Placed] = []
+    index = int(round(day.start_standstill_s * fs))
+    for number in range(1, count + 1):
+        template = templates[(directions[number - 1], scales[number - 1])]
+        placed.append(_Placed(number, template, index))
+        index += template.samples
+        if number == count:
+            index += int(round(day.end_standstill_s * fs))
+        elif day.depot is not None and number == day.depot.after_pass:
+            index += int(round(day.depot.duration_s * fs))
+        else:
+            index += int(round(day.terminus_dwell_s * fs))
+    total = index
+    truth_passes = []
+    for p in placed:
+        t0 = p.start_index / fs
+        m0, _ = p.template.leading_milepost(np.array([0.0]))
+        m1, _ = p.template.leading_milepost(np.array([p.template.moving_s]))
+        truth_passes.append(DayTruthPass(p.number, t0, t0 + p.template.moving_s, p.template.direction, float(m0[0]), float(m1[0]), p.template.scale))
+
+    motion = _DayMotion(placed, fs, total, wheelbase, day.antenna_from_axle1_m)
+    gps_spec = base.gps.model_copy(update={"antenna_offset_m": 0.0})
+    gps, gps_truth = simulate_gps(gps_spec, motion, alignment, base.line.crs, _height_function(base), _rng(seed, "gps"))
+    keep = np.ones(gps.time_s.size, dtype=bool)
+    for outage in day.gps_outages:
+        keep &= ~((gps.time_s >= outage.start_s) & (gps.time_s < outage.start_s + outage.duration_s))
+    trolley = None
+    if base.trolley.enabled:
+        try:
+            trolley, _ = simulate_trolley(base.trolley, track, alignment, speed.start_milepost_m, speed.end_milepost_m, _rng(seed, "trolley"))
+        except ValueError as error:
+            raise ConfigError(f"trolley: {error}") from None
+
+    reference_milepost = base.reference_milepost_m
+    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
+    vehicle_prior, defaulted = _run_yaml_vehicle(base, equivalent)
+    metadata = RunMetadata(
+        name=base.name,
+        vehicle=vehicle_prior,
+        vehicle_defaulted=defaulted,
+        accelerometers=AccelerometerSpec(sample_rate_hz=fs, units=spec.units,
+                                         channels=tuple(ChannelSpec(n, c.axle, c.rail) for n, c in spec.channels.items())),
+        survey_crs=base.line.crs,
+        reference=ReferencePoint(milepost_m=reference_milepost, x=float(np.round(ref_x[0], 3)), y=float(np.round(ref_y[0], 3)),
+                                 travel="both", travel_given=True),
+        started_utc=day.started_utc,
+        antenna_from_axle1_m=day.antenna_from_axle1_m,
+    )
+    out_dir.mkdir(parents=True, exist_ok=True)
+    staging_run = Path(tempfile.mkdtemp(dir=out_dir, prefix=".run.", suffix=".tmp"))
+    staging_truth = Path(tempfile.mkdtemp(dir=out_dir, prefix=".truth.", suffix=".tmp"))
+    try:
+        (staging_run / "run.yaml").write_text(_run_yaml_text(metadata), encoding="utf-8")
+        (staging_run / "gps.csv").write_text(
+            _csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
+            encoding="utf-8",
+        )
+        if trolley is not None:
+            header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
+            columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
+            (staging_run / "trolley.csv").write_text(_csv_text(header, columns, finite=True), encoding="utf-8")
+        _write_accel(staging_run, names, spec, placed, total, fs, day, digitise,
+                     np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(102,))), progress)
+        _write_truth(staging_truth, config, track, truth_passes, total, fs, gps, keep)
+        for staging, final in ((staging_run, run_dir), (staging_truth, truth_dir)):
+            if final.exists():
+                shutil.rmtree(final)
+            os.chmod(staging, 0o755)
+            os.rename(staging, final)
+    except BaseException:
+        shutil.rmtree(staging_run, ignore_errors=True)
+        shutil.rmtree(staging_truth, ignore_errors=True)
+        raise
+    return run_dir, truth_dir, truth_passes
+
+
+def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, digitise, rng, progress: bool) -> None:
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    chunk = max(int(round(day.chunk_s * fs)), 1)
+    scale = 1.0 if spec.units == "m/s^2" else 1.0 / STANDARD_GRAVITY_M_PER_S2
+    schema = pa.schema([("t", pa.float64())] + [(n, pa.float64()) for n in names])
+    path = folder / ("accel.parquet" if day.accel_format == "parquet" else "accel.csv")
+    sink = None
+    if day.accel_format == "parquet":
+        writer = pq.ParquetWriter(path, schema)
+    else:
+        sink = open(path, "wb")
+        sink.write((",".join(["t"] + list(names)) + "\n").encode("utf-8"))  # the header unquoted, as the format shows it
+        writer = pacsv.CSVWriter(sink, schema, write_options=pacsv.WriteOptions(include_header=False, quoting_style="none"))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="sample", unit_scale=True, desc="accel")
+    try:
+        for start in range(0, total, chunk):
+            stop = min(start + chunk, total)
+            values = np.zeros((stop - start, len(names)))
+            for p in placed:
+                a, b = max(start, p.start_index), min(stop, p.start_index + p.template.samples)
+                if a < b:
+                    values[a - start : b - start] = p.template.acquired_m_per_s2[a - p.start_index : b - p.start_index]
+            written = np.round(digitise(values, spec, rng) * scale, spec.decimals)
+            arrays = [pa.array(np.arange(start, stop) / fs)] + [pa.array(written[:, j]) for j in range(len(names))]
+            batch = pa.record_batch(arrays, schema=schema)
+            if day.accel_format == "parquet":
+                writer.write_table(pa.Table.from_batches([batch]), row_group_size=chunk)
+            else:
+                writer.write_batch(batch)
+            if bar is not None:
+                bar.update(stop - start)
+    finally:
+        writer.close()
+        if sink is not None:
+            sink.close()
+        if bar is not None:
+            bar.close()
+
+
+def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: list[DayTruthPass], total: int, fs: float, gps, keep) -> None:
+    from trackcal.simulate.config import config_to_yaml
+
+    lines = ["pass,t_start_s,t_end_s,direction,milepost_start_m,milepost_end_m,speed_scale"]
+    for p in passes:
+        lines.append(f"{p.number},{p.t_start_s:.3f},{p.t_end_s:.3f},{p.direction},{p.milepost_start_m:.3f},{p.milepost_end_m:.3f},{p.speed_scale:g}")
+    (folder / "passes.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    step = config.base.truth.profile_step_m or config.base.irregularity.grid_step_m
+    every = max(int(round(step / config.base.irregularity.grid_step_m)), 1)
+    grid = slice(None, None, every)
+    profile = ["milepost_m,z_left_mm,z_right_mm"] + [
+        f"{m:.4f},{zl:.4f},{zr:.4f}"
+        for m, zl, zr in zip(track.milepost_m[grid], track.geometry_left_m[grid] * 1e3, track.geometry_right_m[grid] * 1e3)
+    ]
+    (folder / "profile.csv").write_text("\n".join(profile) + "\n", encoding="utf-8")
+    summary: dict[str, Any] = {
+        "generator": f"trackcal {trackcal.__version__} simulate (day)",
+        "name": config.base.name,
+        "seed": config.base.seed,
+        "samples": int(total),
+        "duration_s": (total - 1) / fs,
+        "passes": len(passes),
+        "reversals": len(passes) - 1,
+        "km_travelled": round(sum(abs(p.milepost_end_m - p.milepost_start_m) for p in passes) / 1000.0, 3),
+        "gps_fixes_written": int(np.count_nonzero(keep)),
+        "gps_outages": [o.model_dump() for o in config.day.gps_outages],
+    }
+    (folder / "summary.yaml").write_text(yaml.safe_dump(summary, sort_keys=False), encoding="utf-8")
+    resolved = yaml.safe_load(config_to_yaml(config.base))
+    resolved["day"] = json.loads(config.day.model_dump_json())
+    (folder / "config.yaml").write_text("# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100), encoding="utf-8")

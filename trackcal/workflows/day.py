@@ -1,0 +1,494 @@
+"""A day of service in one run folder: passes found, each processed in its own direction, in one read of the file.
+
+:func:`process_day` reads run.yaml, the GPS (whole: it is small) and the
+trolley survey, finds the passes in the fixes
+(:func:`trackcal.positioning.passes.find_passes`), and then streams the
+accelerations once (:class:`trackcal.io.accel_stream.AccelStream`): the
+samples of each pass, with ``margin_s`` either side (the overlap where a
+chunk cuts a pass), are collected, processed by
+:func:`trackcal.workflows.process.process_run` as a run of its own
+direction, written, and dropped. Memory holds one pass and one block of
+the file.
+
+Each pass is processed as a single run of its direction: ``reference.travel``
+is the pass's, and on a pass towards falling mileposts the physical axle 2
+leads, so the channels are renumbered (axle 2 -> 1) and the distance from
+the GPS antenna forward to the leading axle is ``wheelbase -
+antenna_from_axle1_m`` instead of ``antenna_from_axle1_m``. Which heading
+grows the mileposts comes from the trolley survey (rows in growing
+milepost) where there is one, else from which axle leads
+(:func:`trackcal.positioning.passes.leading_axle_from_lag`: axle 1 leads
+while mileposts grow).
+
+Outputs (:func:`write` through one staged folder, all or nothing):
+``passes.csv``, ``passes/NNN/{profile,defects}.csv`` and
+``processing-log.{json,txt}``, ``day-summary.{json,txt}``, ``day-timeline.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from trackcal import __version__
+from trackcal.errors import InputError
+from trackcal.io.accel_stream import AccelStream
+from trackcal.io.atomic import atomic_output_dir
+from trackcal.io.gps_epochs import read_gps_epochs
+from trackcal.io.paramfile import CalibratedParameters
+from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, Run, RunMetadata
+from trackcal.io.run_folder import GPS_CSV, RUN_YAML, TROLLEY_CSV, read_metadata, read_trolley
+from trackcal.positioning.geodesy import wgs84_to_survey
+from trackcal.positioning.passes import PassSpan, find_passes, leading_axle_from_lag
+from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
+
+__all__ = ["DayOptions", "PassRecord", "DayResult", "process_day", "PASS_COLUMNS", "is_day_run"]
+
+PASS_COLUMNS = (
+    "pass", "t_start_s", "t_end_s", "direction", "milepost_start_m", "milepost_end_m",
+    "length_m", "speed_min_km_h", "speed_max_km_h", "status",
+)
+
+
+@dataclass(frozen=True)
+class DayOptions:
+    """Options of :func:`process_day`.
+
+    Parameters
+    ----------
+    processing
+        Options of each pass's processing (``axle_ahead_of_antenna_m`` is
+        set per pass from run.yaml's ``vehicle.antenna_from_axle1_m``).
+    min_pass_length_m
+        A pass (or piece of one) shorter than this is skipped [m].
+    complete_fraction
+        A pass covering at least this fraction of the line's extent (all
+        passes together) is complete; shorter ones are partial.
+    margin_s
+        Samples and fixes taken either side of a pass [s].
+    block_size_bytes
+        Bytes of accel.csv parsed at a time.
+    progress
+        Show a progress bar (tqdm).
+    """
+
+    processing: ProcessingOptions = field(default_factory=ProcessingOptions)
+    min_pass_length_m: float = 200.0
+    complete_fraction: float = 0.9
+    margin_s: float = 10.0
+    block_size_bytes: int = 8 << 20
+    progress: bool = False
+
+
+@dataclass
+class PassRecord:
+    """One row of passes.csv, and what the day summary says about it."""
+
+    number: int
+    epoch: int
+    t_start_s: float
+    t_end_s: float
+    direction: str = ""
+    milepost_start_m: float = float("nan")
+    milepost_end_m: float = float("nan")
+    length_m: float = float("nan")
+    speed_min_km_h: float = float("nan")
+    speed_max_km_h: float = float("nan")
+    status: str = ""
+    notes: list[str] = field(default_factory=list)
+    defects: int = 0
+    trace: tuple[np.ndarray, np.ndarray] | None = None  # (t, milepost) at 1 Hz, for the timeline plot
+
+    def row(self) -> list[str]:
+        def number(value: float) -> str:
+            return "NaN" if not np.isfinite(value) else f"{value:.12g}"
+
+        return [str(self.number), number(self.t_start_s), number(self.t_end_s), self.direction or "unknown",
+                number(self.milepost_start_m), number(self.milepost_end_m), number(self.length_m),
+                number(self.speed_min_km_h), number(self.speed_max_km_h), self.status]
+
+
+@dataclass
+class DayResult:
+    run_name: str
+    passes: list[PassRecord]
+    events: list[str]
+    extent_m: tuple[float, float] | None
+    timings_s: dict[str, float]
+    samples: int
+    orientation: str
+
+    def summary(self) -> dict[str, Any]:
+        statuses = [p.status.split(":")[0] for p in self.passes]
+        processed = [p for p in self.passes if not p.status.startswith("skipped")]
+        return {
+            "trackcal_version": __version__,
+            "run": self.run_name,
+            "samples": self.samples,
+            "passes": len(self.passes),
+            "complete": statuses.count("complete"),
+            "partial": statuses.count("partial"),
+            "skipped": statuses.count("skipped"),
+            "km_processed": round(sum(p.length_m for p in processed if np.isfinite(p.length_m)) / 1000.0, 4),
+            "line_extent_m": list(self.extent_m) if self.extent_m else None,
+            "orientation": self.orientation,
+            "events": list(self.events),
+            "skipped_passes": [{"pass": p.number, "why": p.status} for p in self.passes if p.status.startswith("skipped")],
+            "partial_passes": [{"pass": p.number, "why": p.status} for p in self.passes if p.status.startswith("partial")],
+            "timings_s": {k: round(v, 3) for k, v in self.timings_s.items()},
+            "table": [dict(zip(PASS_COLUMNS, p.row())) for p in self.passes],
+        }
+
+
+def is_day_run(folder: str | Path) -> bool:
+    """Whether a run folder is a day of service: ``reference.travel: both`` or an accel.parquet."""
+    folder = Path(folder)
+    if folder.is_file():
+        folder = folder.parent
+    if (folder / "accel.parquet").is_file():
+        return True
+    return read_metadata(folder / RUN_YAML).reference.travel == "both"
+
+
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class _Pending:
+    record: PassRecord
+    span: PassSpan
+    epoch: int
+    fixes: GpsFixes
+    heading_class: int
+    window: tuple[float, float]
+    pieces_t: list[np.ndarray] = field(default_factory=list)
+    pieces_v: list[np.ndarray] = field(default_factory=list)
+
+
+def _pass_metadata(metadata: RunMetadata, direction: str) -> RunMetadata:
+    """run.yaml of one pass: its direction, and axle 1 = the leading axle (physical axle 2 on the way back)."""
+    channels = metadata.accelerometers.channels
+    if direction == "decreasing":
+        channels = tuple(ChannelSpec(c.name, 3 - c.axle if c.axle in (1, 2) else c.axle, c.rail) for c in channels)
+    accelerometers = AccelerometerSpec(metadata.accelerometers.sample_rate_hz, metadata.accelerometers.units, channels)
+    reference = replace(metadata.reference, travel=direction, travel_given=True)
+    return replace(metadata, accelerometers=accelerometers, reference=reference)
+
+
+def _uniform(times: list[np.ndarray], values: list[np.ndarray], step: float) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float]]]:
+    """Concatenate pieces; missing samples between them become NaN rows (the chain leaves them out)."""
+    t0 = times[0][0]
+    last = times[-1][-1]
+    count = int(round((last - t0) / step)) + 1
+    grid_t = t0 + np.arange(count) * step
+    grid_v = np.full((count, values[0].shape[1]), np.nan)
+    holes = []
+    previous_end = None
+    for piece_t, piece_v in zip(times, values):
+        first = int(round((piece_t[0] - t0) / step))
+        grid_v[first : first + piece_t.size] = piece_v
+        grid_t[first : first + piece_t.size] = piece_t
+        if previous_end is not None and piece_t[0] - previous_end > 1.5 * step:
+            holes.append((previous_end, float(piece_t[0])))
+        previous_end = float(piece_t[-1])
+    return grid_t, grid_v, holes
+
+
+def process_day(
+    folder: str | Path,
+    parameters: CalibratedParameters,
+    options: DayOptions | None = None,
+    out_dir: str | Path | None = None,
+) -> DayResult:
+    """Find and process the passes of a day recording; write everything to ``out_dir`` (all or nothing).
+
+    Returns
+    -------
+    DayResult
+        The passes (passes.csv rows), the events (what was skipped and why)
+        and the timings.
+    """
+    options = options or DayOptions()
+    folder = Path(folder)
+    if folder.is_file():
+        folder = folder.parent
+    started = time.perf_counter()
+    metadata = read_metadata(folder / RUN_YAML)
+    trolley = read_trolley(folder / TROLLEY_CSV) if (folder / TROLLEY_CSV).is_file() else None
+    if not (folder / GPS_CSV).is_file():
+        raise InputError(folder / GPS_CSV, "gps.csv is missing from the run folder")
+    epochs, events = read_gps_epochs(folder / GPS_CSV)
+    spec = metadata.accelerometers
+    step = 1.0 / spec.sample_rate_hz
+
+    # passes in the fixes, epoch by epoch (the heading classes carry over)
+    pending: list[_Pending] = []
+    heading_class, heading = 1, None
+    number = 0
+    for epoch_index, epoch in enumerate(epochs):
+        fixes = epoch.fixes
+        x, y, _ = wgs84_to_survey(fixes.longitude_deg, fixes.latitude_deg, metadata.survey_crs)
+        spans, _, heading = find_passes(fixes.time_s, x, y, first_heading_class=heading_class, reference_heading=heading)
+        for span in spans:
+            if "gps gap" in span.cut_before or "gps gap" in span.cut_after:
+                gap = span.cut_before if "gps gap" in span.cut_before else span.cut_after
+                events.append(f"{GPS_CSV}: {gap.replace('gps gap', 'no fixes for')} (GPS outage): the pass around it is cut there")
+            number += 1
+            record = PassRecord(number, epoch_index, span.t_start_s, span.t_end_s)
+            if span.cut_before.startswith("gps gap") or span.cut_after.startswith("gps gap"):
+                record.notes.append(f"cut by a GPS outage ({span.cut_before if span.cut_before.startswith('gps') else span.cut_after})")
+            window = (span.t_start_s - options.margin_s, span.t_end_s + options.margin_s)
+            keep = (fixes.time_s >= window[0] - 5.0) & (fixes.time_s <= window[1] + 5.0)
+            pass_fixes = GpsFixes(fixes.time_s[keep], fixes.latitude_deg[keep], fixes.longitude_deg[keep], fixes.altitude_m[keep])
+            pending.append(_Pending(record, span, epoch_index, pass_fixes, span.heading_class, window))
+            if spans:
+                heading_class = spans[-1].heading_class
+    timings = {"gps_and_passes": time.perf_counter() - started}
+
+    orientation = {"value": None, "how": ""}
+    if trolley is not None:
+        orientation["how"] = "trolley survey (rows in growing milepost)"
+
+    def direction_of(item: _Pending, t: np.ndarray, v: np.ndarray) -> str:
+        if trolley is not None:
+            from trackcal.model.positioning import project_onto_polyline
+
+            fx, fy, _ = wgs84_to_survey(item.fixes.longitude_deg, item.fixes.latitude_deg, metadata.survey_crs)
+            inside = (item.fixes.time_s >= item.span.t_start_s) & (item.fixes.time_s <= item.span.t_end_s)
+            fx, fy = fx[inside], fy[inside]
+            survey_m = trolley.milepost_m if trolley.milepost_m is not None else np.arange(trolley.x_m.size, dtype=float)
+            feet = project_onto_polyline(fx, fy, trolley.x_m, trolley.y_m).interpolate(survey_m)
+            tenth = max(feet.size // 10, 1)
+            return "increasing" if np.median(feet[-tenth:]) > np.median(feet[:tenth]) else "decreasing"
+        if orientation["value"] is None:
+            names = {(c.axle, c.rail): j for j, c in enumerate(spec.channels)}
+            pair = next(((names[(1, r)], names[(2, r)]) for r in ("left", "right") if (1, r) in names and (2, r) in names), None)
+            if pair is None:
+                raise InputError(folder / RUN_YAML, "travel: both without a trolley survey needs two axles on one rail to tell which leads",
+                                 column="accelerometers.channels")
+            from trackcal.model.positioning import smooth_track
+
+            fx, fy, _ = wgs84_to_survey(item.fixes.longitude_deg, item.fixes.latitude_deg, metadata.survey_crs)
+            track = smooth_track(item.fixes.time_s, fx, fy)
+            _, velocity = track.at(t)
+            speed = np.hypot(velocity[:, 0], velocity[:, 1])
+            axle, contrast = leading_axle_from_lag(t, v[:, pair[0]], v[:, pair[1]], speed, metadata.vehicle.wheelbase_m)
+            if contrast == 0.0:
+                raise InputError(folder / "accel.csv", f"pass {item.record.number}: no stretch at steady speed to tell which axle leads")
+            # axle 1 leads while mileposts grow: this heading class grows them if axle 1 leads here
+            orientation["value"] = item.heading_class * (1 if axle == 1 else -1)
+            orientation["how"] = (f"axle {axle} leads on pass {item.record.number} (trailing-axle delay, contrast {contrast:+.3f}): "
+                                  f"heading class {orientation['value']:+d} grows the mileposts")
+        return "increasing" if item.heading_class * orientation["value"] > 0 else "decreasing"
+
+    antenna = metadata.antenna_from_axle1_m or 0.0
+    wheelbase = metadata.vehicle.wheelbase_m
+    results: list[PassRecord] = []
+    samples = 0
+    t_processing = 0.0
+    t_reading = 0.0
+
+    with atomic_output_dir(out_dir) if out_dir is not None else _null_dir() as staging:
+        def finish(item: _Pending) -> None:
+            nonlocal t_processing
+            tick = time.perf_counter()
+            record = item.record
+            results.append(record)
+            try:
+                if record.status:
+                    return
+                if not item.pieces_t:
+                    record.status = "skipped: no accelerometer samples during the pass"
+                    return
+                t, v, holes = _uniform(item.pieces_t, item.pieces_v, step)
+                for a, b in holes:
+                    record.notes.append(f"accelerometer samples missing {a:.2f}-{b:.2f} s: processed around the gap")
+                direction = direction_of(item, t, v)
+                pass_metadata = _pass_metadata(metadata, direction)
+                ahead = antenna if direction == "increasing" else wheelbase - antenna
+                pass_run = Run(
+                    metadata=replace(pass_metadata, name=f"{metadata.name} pass {record.number:03d}"),
+                    accel=AccelRecording(time_s=t, channels={c.name: v[:, j] for j, c in enumerate(spec.channels)}),
+                    gps=item.fixes, trolley=trolley, path=folder,
+                )
+                processing = replace(options.processing, axle_ahead_of_antenna_m=ahead + options.processing.axle_ahead_of_antenna_m)
+                try:
+                    result = process_run(pass_run, parameters, processing)
+                except (InputError, ValueError) as error:
+                    record.status = f"skipped: {error}"
+                    return
+                positions = result.positions
+                moving = np.flatnonzero(positions.moving)
+                if moving.size < 2 or result.milepost_m.size == 0:
+                    record.status = "skipped: the tram does not move in it"
+                    return
+                first, last = moving[0], moving[-1]
+                record.direction = positions.direction
+                record.t_start_s, record.t_end_s = float(t[first]), float(t[last])
+                record.milepost_start_m = float(positions.milepost_m[first])
+                record.milepost_end_m = float(positions.milepost_m[last])
+                record.length_m = abs(record.milepost_end_m - record.milepost_start_m)
+                speed = positions.speed_m_per_s[positions.moving] * 3.6
+                record.speed_min_km_h, record.speed_max_km_h = float(speed.min()), float(speed.max())
+                record.defects = len(result.defects)
+                marks = np.arange(first, last + 1, max(int(round(1.0 / step)), 1))
+                record.trace = (t[marks], positions.milepost_m[marks])
+                if record.direction != direction:
+                    record.notes.append(f"positioning found the pass {record.direction}, the heading said {direction}")
+                if record.length_m < options.min_pass_length_m:
+                    record.status = f"skipped: {record.length_m:.0f} m is shorter than {options.min_pass_length_m:g} m"
+                    return
+                record.status = "processed"
+                if staging is not None:
+                    write_outputs(result, pass_run, Path(staging) / "passes" / f"{record.number:03d}")
+            finally:
+                item.pieces_t, item.pieces_v = [], []
+                t_processing += time.perf_counter() - tick
+
+        for item in pending:
+            if item.span.approximate_length_m < 0.5 * options.min_pass_length_m:
+                item.record.status = f"skipped: about {item.span.approximate_length_m:.0f} m of travel, shorter than {options.min_pass_length_m:g} m"
+        queue = list(pending)
+        stream = AccelStream(folder, spec, block_size_bytes=options.block_size_bytes)
+        bar = None
+        if options.progress:
+            from tqdm import tqdm  # optional display
+
+            bar = tqdm(total=len(queue), unit="pass", desc=metadata.name[:30])
+        tick = time.perf_counter()
+        for chunk in stream:
+            t_reading += time.perf_counter() - tick
+            samples += chunk.time_s.size
+            t0, t1 = float(chunk.time_s[0]), float(chunk.time_s[-1])
+            while queue and (queue[0].epoch < chunk.epoch or (queue[0].epoch == chunk.epoch and queue[0].window[1] < t0)):
+                finish(queue.pop(0))
+                if bar is not None:
+                    bar.update(1)
+            for item in queue:
+                if item.epoch != chunk.epoch or item.window[0] > t1:
+                    break
+                if item.record.status:
+                    continue
+                inside = (chunk.time_s >= item.window[0]) & (chunk.time_s <= item.window[1])
+                if np.any(inside):
+                    item.pieces_t.append(chunk.time_s[inside])
+                    item.pieces_v.append(chunk.values[inside])
+            tick = time.perf_counter()
+        t_reading += time.perf_counter() - tick
+        while queue:
+            finish(queue.pop(0))
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        events = [e.message for e in stream.events] + events
+        accel_epochs = 1 + sum(1 for e in stream.events if e.kind == "clock")
+        if accel_epochs != len(epochs):
+            events.append(f"accel has {accel_epochs} clock epoch(s) and gps.csv {len(epochs)}: epochs are matched in order")
+
+        processed = [r for r in results if r.status == "processed"]
+        extent = None
+        if processed:
+            lows = [min(r.milepost_start_m, r.milepost_end_m) for r in processed]
+            highs = [max(r.milepost_start_m, r.milepost_end_m) for r in processed]
+            extent = (float(min(lows)), float(max(highs)))
+            for r in processed:
+                covered = r.length_m / max(extent[1] - extent[0], 1e-9)
+                reasons = list(r.notes)
+                if covered >= options.complete_fraction and not any(n.startswith(("cut", "accelerometer")) for n in r.notes):
+                    r.status = "complete"
+                else:
+                    reasons.insert(0, f"covers {r.length_m:.0f} of {extent[1] - extent[0]:.0f} m of the line")
+                    r.status = "partial: " + "; ".join(reasons)
+        if not any(r.status == "complete" for r in results):
+            events.append("no complete pass in the day: only partial passes (if any) were processed")
+        results.sort(key=lambda r: r.number)
+        day = DayResult(metadata.name, results, events, extent,
+                        {**timings, "read_s": t_reading, "process_s": t_processing, "total_s": time.perf_counter() - started},
+                        samples, orientation["how"] or "none")
+        if staging is not None:
+            _write_day(Path(staging), day)
+    return day
+
+
+class _null_dir:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _write_day(staging: Path, day: DayResult) -> None:
+    lines = [",".join(PASS_COLUMNS)] + [",".join(r.row()) for r in day.passes]
+    (staging / "passes.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    summary = day.summary()
+    (staging / "day-summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    (staging / "day-summary.txt").write_text(day_summary_text(summary), encoding="utf-8")
+    plot_day_timeline(day, staging / "day-timeline.png")
+
+
+def day_summary_text(summary: dict[str, Any]) -> str:
+    """The day summary as text: counts, the pass table, what was skipped and why."""
+    out = [
+        f"trackcal {summary['trackcal_version']} day summary: {summary['run']}",
+        f"{summary['passes']} passes: {summary['complete']} complete, {summary['partial']} partial, {summary['skipped']} skipped; "
+        f"{summary['km_processed']:.3f} km processed from {summary['samples']} samples",
+        f"line extent: {summary['line_extent_m']}",
+        f"which heading grows the mileposts: {summary['orientation']}",
+        "",
+        f"{'pass':>4} {'t_start_s':>10} {'t_end_s':>10} {'direction':>10} {'from_m':>10} {'to_m':>10} {'length_m':>9} {'v_km_h':>11}  status",
+    ]
+    for row in summary["table"]:
+        speed = f"{float(row['speed_min_km_h']):.0f}-{float(row['speed_max_km_h']):.0f}" if row["speed_max_km_h"] != "NaN" else "-"
+        out.append(
+            f"{row['pass']:>4} {float(row['t_start_s']):>10.1f} {float(row['t_end_s']):>10.1f} {row['direction']:>10} "
+            f"{float(row['milepost_start_m']):>10.1f} {float(row['milepost_end_m']):>10.1f} {float(row['length_m']):>9.1f} {speed:>11}  {row['status']}"
+        )
+    out.append("")
+    out.append("what was skipped or survived, and why:" if summary["events"] or summary["skipped_passes"] else "nothing was skipped")
+    out.extend(f"  - {e}" for e in summary["events"])
+    out.extend(f"  - pass {p['pass']}: {p['why']}" for p in summary["skipped_passes"])
+    out.append("timings [s]: " + ", ".join(f"{k} {v}" for k, v in summary["timings_s"].items()))
+    return "\n".join(out) + "\n"
+
+
+def plot_day_timeline(day: DayResult, path: Path | None = None, ax=None):
+    """Milepost against time over the day, each pass marked and numbered (complete, partial, skipped)."""
+    import matplotlib  # plotting is optional: imported only here
+
+    if ax is None:
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        figure, ax = plt.subplots(figsize=(11, 4.5))
+    else:
+        figure = ax.figure
+    colours = {"complete": "tab:blue", "partial": "tab:orange", "skipped": "tab:grey"}
+    for record in day.passes:
+        kind = record.status.split(":")[0]
+        if record.trace is not None:
+            ax.plot(record.trace[0] / 3600.0, record.trace[1], color=colours.get(kind, "k"), lw=1.2)
+            middle = len(record.trace[0]) // 2
+            ax.annotate(str(record.number), (record.trace[0][middle] / 3600.0, record.trace[1][middle]), fontsize=7)
+        else:
+            ax.axvspan(record.t_start_s / 3600.0, record.t_end_s / 3600.0, color=colours["skipped"], alpha=0.3)
+    for kind, colour in colours.items():
+        ax.plot([], [], color=colour, label=kind)
+    ax.set_xlabel("time since the start of the recording [h] (per clock epoch)")
+    ax.set_ylabel("milepost of the leading axle [m]")
+    ax.set_title(f"{day.run_name}: {len(day.passes)} passes")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    if path is not None:
+        figure.tight_layout()
+        figure.savefig(path, dpi=110)
+        import matplotlib.pyplot as plt
+
+        plt.close(figure)
+    return ax
