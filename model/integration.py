@@ -150,10 +150,26 @@ def polynomial_baseline(
         start_row = legendre.legvander(np.array([-1.0]), degree)[0]
         constrained = basis[:, 1:] - start_row[1:]
         target = values - values[0]
-        coefficients, *_ = np.linalg.lstsq(constrained, target, rcond=None)
-        return values[0] + constrained @ coefficients
-    coefficients, *_ = np.linalg.lstsq(basis, values, rcond=None)
-    return basis @ coefficients
+        return values[0] + constrained @ _least_squares(constrained, target)
+    return basis @ _least_squares(basis, values)
+
+
+def _least_squares(basis: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Coefficients of the least-squares fit, by the normal equations.
+
+    The scaled Legendre columns are nearly orthogonal on a uniform record
+    (Gram matrix close to n diag(1 / (2j + 1)), condition ~13 for degree 6;
+    a few hundred with the start constraint), so the normal equations lose
+    nothing measurable against an SVD solve (1e-16 of the fit), and they
+    cost a 7x7 solve instead of a LAPACK SVD of the n x 7 matrix: 0.3 ms
+    instead of 1.2 ms (one thread) or 38 ms (OpenBLAS threads contending on
+    a busy machine) for 12 000 samples.
+    """
+    gram = basis.T @ basis
+    try:
+        return np.linalg.solve(gram, basis.T @ target)
+    except np.linalg.LinAlgError:  # a degenerate record: the SVD handles rank deficiency
+        return np.linalg.lstsq(basis, target, rcond=None)[0]
 
 
 def integrate_acceleration(

@@ -939,6 +939,7 @@ def milepost_from_survey(
     track_noise_m: float = 0.4,
     min_overlap_m: float = 20.0,
     observed: np.ndarray | None = None,
+    sample_step_s: float = 0.1,
 ) -> tuple[np.ndarray, SurveyAnchor] | None:
     """Milepost of every sample from a surveyed centreline (possibly a short stretch).
 
@@ -988,15 +989,26 @@ def milepost_from_survey(
     sy = np.asarray(survey_y_m, dtype=float)
     sm = np.asarray(survey_milepost_m, dtype=float)
 
-    projection = project_onto_polyline(x, y, sx, sy)
-    overlap = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
-    use = overlap & moving
+    # The track is compared with the line at most every ``sample_step_s``
+    # (10 Hz by default, not at every 100 Hz sample): the smoothed track is a
+    # quintic between 5 Hz fixes, the offset c below is averaged over 5 m of
+    # travel, and the projection is the cost of processing (measured: 0.9 s of
+    # 2.8 s for four 7 km passes at every sample).
+    stride = 1
+    if t.size > 1 and sample_step_s > 0:
+        stride = max(1, int(round(sample_step_s / float(np.median(np.diff(t))))))
+    sub = np.arange(0, t.size, stride)
+    projection = project_onto_polyline(x[sub], y[sub], sx, sy)
+    overlap_sub = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
+    overlap = np.repeat(overlap_sub, stride)[: t.size]
+    use = overlap_sub & moving[sub]
     if observed is not None:
-        use &= np.asarray(observed, dtype=bool)
-    if np.count_nonzero(use) < 10 or np.ptp(s[use]) < min_overlap_m:
+        use &= np.asarray(observed, dtype=bool)[sub]
+    s_use = s[sub][use]
+    if np.count_nonzero(use) < 10 or np.ptp(s_use) < min_overlap_m:
         return None
-    points = np.column_stack([x[use], y[use]])
-    t_use = t[use]
+    points = np.column_stack([x[sub][use], y[sub][use]])
+    t_use = t[sub][use]
 
     # Comparison instants: one sample per interval of the overlap.
     bins = np.floor((t_use - t_use[0]) / comparison_interval_s).astype(np.int64)
@@ -1022,14 +1034,14 @@ def milepost_from_survey(
     shifted = points - bias_of_sample
     feet = project_onto_polyline(shifted[:, 0], shifted[:, 1], sx, sy)
     milepost_feet = feet.interpolate(sm)
-    slope = np.polyfit(s[use] - s[use][0], milepost_feet, 1)[0]
+    slope = np.polyfit(s_use - s_use[0], milepost_feet, 1)[0]
     direction = 1 if slope >= 0 else -1
-    offset = milepost_feet - direction * s[use]
+    offset = milepost_feet - direction * s_use
     # c as a function of s, not t, so that a standstill inside the stretch
     # cannot move it; averaged over 5 m of travel because the feet carry the
     # smoothed track's last decimetres of along-track noise and s does not.
-    order = np.argsort(s[use], kind="stable")
-    s_sorted = s[use][order]
+    order = np.argsort(s_use, kind="stable")
+    s_sorted = s_use[order]
     offset_sorted = offset[order]
     unique_s, first = np.unique(s_sorted, return_index=True)
     counts = np.diff(np.concatenate([first, [s_sorted.size]]))
@@ -1044,7 +1056,7 @@ def milepost_from_survey(
 
     anchor = SurveyAnchor(
         overlap=overlap,
-        overlap_length_m=float(np.ptp(s[use])),
+        overlap_length_m=float(np.ptp(s_use)),
         bias_time_s=bias_time,
         bias_m=bias,
         bias_along_std_m=along_std,

@@ -13,7 +13,7 @@ import sys
 from trackcal import __version__
 from trackcal.errors import TrackcalError
 
-COMMANDS = ("process", "simulate", "calibrate", "validate", "demo", "sweep", "params")
+COMMANDS = ("process", "convert", "simulate", "calibrate", "validate", "demo", "sweep", "params")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,8 +1,9 @@
-"""``trackcal process RUN [--params FILE] --out DIR``: profiles, defects and a processing log."""
+"""``trackcal process RUN [RUN ...] --out DIR``: profiles, defects and a processing log; days of service; fleets."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 __all__ = ["register", "run"]
@@ -11,41 +12,96 @@ __all__ = ["register", "run"]
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "process",
-        help="vertical rail profiles and NRV defects from a run folder",
+        help="vertical rail profiles and NRV defects from run folders (a run, a day of service, a fleet)",
         description=(
             "Process a run folder (format run/1): GPS to milepost, double integration with baseline "
-            "correction, L(k) and P(k), quarter-bogie inversion. Writes DIR/profile.csv, DIR/defects.csv and "
-            "DIR/processing-log.{txt,json}; on an error nothing is written and the exit status is non-zero."
+            "correction, L(k) and P(k), quarter-bogie inversion. One pass: writes DIR/profile.csv, DIR/defects.csv and "
+            "DIR/processing-log.{txt,json}. A day of service (reference.travel: both, or accel.parquet): finds the passes "
+            "and writes DIR/passes.csv, DIR/passes/NNN/{profile,defects}.csv, DIR/day-summary.{txt,json} and "
+            "DIR/day-timeline.png. Several RUNs (a fleet): each into DIR/<run-name>/ with a DONE marker, "
+            "DIR/fleet-summary.csv; runs already done are skipped, broken ones reported. On an error nothing is "
+            "written for that run; the exit status is 1 if any run failed, 2 for bad usage or a bad single run."
         ),
     )
-    parser.add_argument("run", type=Path, help="run folder (or its run.yaml)")
+    parser.add_argument("run", type=Path, nargs="+", help="run folder(s) (or their run.yaml)")
     parser.add_argument("--params", type=Path, default=None, metavar="FILE",
                         help="parameter file (calibrated, or a shipped set); default: the paper's Table 2 and Table 3")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s] (default 0)")
     parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
-                        help="distance from the GPS antenna forward to the leading axle [m] (default 0: antenna above it)")
+                        help="distance from the GPS antenna forward to the leading axle [m] (default 0: antenna above it; "
+                        "for a day of service, added to what run.yaml's vehicle.antenna_from_axle1_m gives per direction)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H",
                         help="line speed for the NRV variation limit [km/h] (default: the run's highest speed)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="output grid spacing [m]")
     parser.add_argument("--leading-axle-only", action="store_true", help="do not fuse the trailing axle")
+    parser.add_argument("--passes", action="store_true",
+                        help="treat the run as a day of service (find passes) even if run.yaml does not say travel: both")
+    parser.add_argument("--min-pass-length", type=float, default=200.0, metavar="M",
+                        help="a day's pass (or piece) shorter than this is skipped [m] (default 200)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N", help="fleet: worker processes (default 1)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="fleet: a Dask scheduler address, or 'local' / 'local:N' for a local Dask cluster")
+    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
+                        help="register every processed pass in this line map (needs trackcal.linemap.store)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from trackcal.model.chain import ChainOptions
-    from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
-    from trackcal.io.run_folder import read_run
+def _map_store():
+    try:
+        from trackcal.linemap import store  # the line map store (another part of trackcal)
+    except ImportError:
+        return None
+    return store
 
-    run_data = read_run(args.run)
-    parameters = resolve_parameters(run_data, args.params)
-    options = ProcessingOptions(
+
+def run(args: argparse.Namespace) -> int:
+    from trackcal.errors import ConfigError
+
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.map is not None and _map_store() is None:
+        raise ConfigError(
+            "--map needs the line map store (trackcal.linemap.store with an add-run function), which this version of "
+            "trackcal does not have yet; process without --map, and add the passes to a map once it exists"
+        )
+    if args.map is not None:
+        raise ConfigError("--map is not wired to the line map store in this version; process without --map")
+    if len(args.run) > 1 or args.scheduler is not None:
+        return _fleet(args)
+    return _one(args)
+
+
+def _options(args, parameters):
+    from trackcal.model.chain import ChainOptions
+    from trackcal.workflows.process import ProcessingOptions
+
+    return ProcessingOptions(
         chain=ChainOptions(grid_spacing_m=args.grid_spacing, fuse_axles=not args.leading_axle_only,
                            smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
         latency_s=args.latency,
         axle_ahead_of_antenna_m=args.axle_ahead_of_antenna,
         line_speed_km_per_h=args.line_speed,
     )
+
+
+def _one(args: argparse.Namespace) -> int:
+    from trackcal.io.run_folder import read_run
+    from trackcal.workflows.day import DayOptions, check_single_pass, day_summary_text, is_day_run, process_day
+    from trackcal.workflows.process import process_run, resolve_parameters, write_outputs
+
+    folder = args.run[0]
+    parameters = resolve_parameters(None, args.params)
+    options = _options(args, parameters)
+    if args.passes or is_day_run(folder):
+        day = process_day(folder, parameters, DayOptions(processing=options, min_pass_length_m=args.min_pass_length,
+                                                         progress=not args.no_progress), args.out)
+        print(day_summary_text(day.summary()), end="")
+        print(f"wrote {args.out / 'passes.csv'}, {args.out / 'passes'}/NNN/, {args.out / 'day-summary.txt'}, {args.out / 'day-timeline.png'}")
+        return 0
+    run_data = read_run(folder)
+    check_single_pass(run_data)
     result = process_run(run_data, parameters, options)
     paths = write_outputs(result, run_data, args.out)
     counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in ("left", "right")}
@@ -56,4 +112,21 @@ def run(args: argparse.Namespace) -> int:
         if note.lower().startswith(("warning", "no ", "missing")):
             print(f"note: {note}")
     print(f"wrote {paths['profile']}, {paths['defects']}, {paths['log_text']}")
+    return 0
+
+
+def _fleet(args: argparse.Namespace) -> int:
+    from trackcal.sweep.fleet import process_fleet, summary_table_text
+
+    result = process_fleet(
+        args.run, args.out, jobs=args.jobs, scheduler=args.scheduler, params=args.params,
+        options={"latency_s": args.latency, "axle_ahead_of_antenna_m": args.axle_ahead_of_antenna, "line_speed_km_per_h": args.line_speed},
+        chain={"grid_spacing_m": args.grid_spacing, "fuse_axles": not args.leading_axle_only},
+        day={"min_pass_length_m": args.min_pass_length}, force_day=args.passes, progress=not args.no_progress,
+    )
+    print(summary_table_text(result.rows))
+    print(f"wrote {result.summary_path}")
+    if result.failed:
+        print(f"trackcal process: {len(result.failed)} of {len(result.rows)} run(s) failed (see above)", file=sys.stderr)
+        return 1
     return 0

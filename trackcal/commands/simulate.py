@@ -16,7 +16,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Simulate axle-box accelerations, GPS fixes and a trolley survey over a track described in "
             "CONFIG.yaml. Writes DIR/run/ (a run folder, format run/1) and DIR/truth/ (the true profile, the "
-            "inserted defects, the true positions, the resolved config)."
+            "inserted defects, the true positions, the resolved config). A config with a 'day' block simulates a day "
+            "of service (round trips, dwell, depot, GPS outages; see trackcal.simulate.day)."
         ),
     )
     parser.add_argument("config", type=Path, help="simulator config (YAML); see trackcal.simulate.config")
@@ -28,8 +29,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from trackcal.simulate import load_config, simulate, write_simulation
+    from trackcal.simulate.day import is_day_config, load_day_config, simulate_day
 
     started = time.perf_counter()
+    if is_day_config(args.config):  # a config with a 'day' block: a day of service (trackcal.simulate.day)
+        day_config = load_day_config(args.config, seed=args.seed)
+        run_dir, truth_dir, passes = simulate_day(day_config, args.out, overwrite=args.overwrite, progress=True)
+        print(f"simulated a day of service {day_config.base.name!r} (seed {day_config.base.seed}): {len(passes)} passes, "
+              f"{len(passes) - 1} reversals, {passes[-1].t_end_s / 3600:.2f} h")
+        print(f"run folder: {run_dir}")
+        print(f"ground truth: {truth_dir}")
+        print(f"took {time.perf_counter() - started:.1f} s")
+        return 0
     config = load_config(args.config, seed=args.seed)
     simulation = simulate(config)
     run_dir, truth_dir = write_simulation(simulation, args.out, overwrite=args.overwrite)

@@ -98,16 +98,20 @@ class AccelStream:
     block_size_bytes
         CSV: bytes parsed at a time. Parquet: rows per batch is
         ``block_size_bytes // 40``.
+    file_units
+        Yield the values in the file's units (``accelerometers.units``)
+        instead of m/s^2.
     """
 
-    def __init__(self, folder: str | Path, spec: AccelerometerSpec, *, block_size_bytes: int = 8 << 20):
+    def __init__(self, folder: str | Path, spec: AccelerometerSpec, *, block_size_bytes: int = 8 << 20, file_units: bool = False):
         folder = Path(folder)
         self.path = folder if folder.is_file() else accel_file(folder)
         self.spec = spec
         self.block_size_bytes = int(block_size_bytes)
         self.events: list[StreamEvent] = []
         self.rows = 0
-        self.scale = STANDARD_GRAVITY_M_PER_S2 if spec.units == "g" else 1.0
+        # file_units: values as written (a converter keeps them), else m/s^2
+        self.scale = STANDARD_GRAVITY_M_PER_S2 if spec.units == "g" and not file_units else 1.0
         self.columns = [c.name for c in spec.channels]
 
     # -- the batches of the file -------------------------------------------------
@@ -194,12 +198,27 @@ class AccelStream:
         if match:
             return InputError(self.path, f"a row has {match.group(2)} fields but the header has {match.group(1)}: {match.group(3)[:60]!r} "
                               "(only a truncated last row is skipped)")
-        match = re.search(r"In CSV column #(\d+): Row #(\d+): CSV conversion error to double: invalid value '([^']*)'", text)
+        match = re.search(r"In CSV column #(\d+): (?:Row #\d+: )?CSV conversion error to double: invalid value '([^']*)'", text)
         if match:
             column = wanted[int(match.group(1))] if int(match.group(1)) < len(wanted) else None
-            line = int(match.group(2))
-            return InputError(self.path, f"value of column {column!r} on line {line} is not a number: {match.group(3)!r}", column=column, row=line - 1)
+            row = self._find_cell(column, match.group(2))
+            where = f"at data row {row} (line {row + 1} of the file)" if row else "in a block after data row " + str(self.rows)
+            return InputError(self.path, f"value of column {column!r} {where} is not a number: {match.group(2)!r}", column=column, row=row)
         return InputError(self.path, f"cannot be read as CSV: {text}")
+
+    def _find_cell(self, column: str | None, text: str) -> int | None:
+        """The data row of the first cell ``text`` in ``column`` after the rows already read (an error path: a plain scan)."""
+        import csv as _csv
+
+        header = _read_header(self.path)
+        if column not in header:
+            return None
+        position = header.index(column)
+        with open(self.path, encoding="utf-8-sig", newline="") as stream:
+            for number, cells in enumerate(_csv.reader(stream)):
+                if number > self.rows and position < len(cells) and cells[position].strip() == text:
+                    return number
+        return None
 
     # -- chunks of uniform time ----------------------------------------------------
 
@@ -230,7 +249,7 @@ class AccelStream:
                 d = float(steps[index])
                 before = float(time_s[index - 1]) if index > 0 else float(previous_t)
                 after = float(time_s[index])
-                data_row = row + index
+                data_row = int(row + index)
                 periods = d / step
                 if d <= 0:
                     epoch += 1

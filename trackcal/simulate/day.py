@@ -72,7 +72,7 @@ from trackcal.simulate.config import (
 from trackcal.simulate.motion import Motion, plan_motion
 from trackcal.simulate.track import TrackProfile, build_track
 
-__all__ = ["DaySection", "DayConfig", "load_day_config", "is_day_config", "simulate_day", "DayTruthPass"]
+__all__ = ["DaySection", "DayConfig", "load_day_config", "is_day_config", "simulate_day", "simulate_fleet", "DayTruthPass"]
 
 _TRACK_MARGIN_M = 5.0
 
@@ -286,12 +286,18 @@ class _DayMotion:
         return milepost, speed
 
 
-def simulate_day(config: DayConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False) -> tuple[Path, Path, list[DayTruthPass]]:
+def simulate_day(
+    config: DayConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False, seed_offset: int = 0
+) -> tuple[Path, Path, list[DayTruthPass]]:
     """Simulate and write a day of service: ``out_dir/run/`` (travel: both) and ``out_dir/truth/``.
 
     The accelerations are generated and written ``day.chunk_s`` at a time;
     memory holds the templates (one traversal each), the GPS fixes and one
     chunk. Both folders are staged and renamed into place.
+
+    ``seed_offset`` changes the draws of everything but the track (gains,
+    sensor noise, GPS, timetable): another vehicle or another day on the
+    same line.
 
     Returns
     -------
@@ -330,6 +336,7 @@ def simulate_day(config: DayConfig, out_dir: str | Path, *, overwrite: bool = Fa
                             _rng(seed, "background"), _rng(seed, "roughness"), _rng(seed, "stiffness"))
     except ValueError as error:
         raise ConfigError(f"irregularity/defects/track: {error}") from None
+    track_seed, seed = seed, seed + int(seed_offset)  # the track is the line's; the rest is the vehicle's and the day's
     spec = base.accelerometers
     gains_by_name = channel_gains(spec, _rng(seed, "gains"))
     names = list(spec.channels)
@@ -374,7 +381,7 @@ def simulate_day(config: DayConfig, out_dir: str | Path, *, overwrite: bool = Fa
     trolley = None
     if base.trolley.enabled:
         try:
-            trolley, _ = simulate_trolley(base.trolley, track, alignment, speed.start_milepost_m, speed.end_milepost_m, _rng(seed, "trolley"))
+            trolley, _ = simulate_trolley(base.trolley, track, alignment, speed.start_milepost_m, speed.end_milepost_m, _rng(track_seed, "trolley"))
         except ValueError as error:
             raise ConfigError(f"trolley: {error}") from None
 
@@ -498,3 +505,30 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
     resolved = yaml.safe_load(config_to_yaml(config.base))
     resolved["day"] = json.loads(config.day.model_dump_json())
     (folder / "config.yaml").write_text("# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100), encoding="utf-8")
+
+
+def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3, days: int = 2, overwrite: bool = False) -> list[Path]:
+    """A small fleet: ``vehicles`` x ``days`` day recordings of one line, into ``out_dir/<vehicle>-<day>/{run,truth}``.
+
+    Each recording is :func:`simulate_day` of ``config`` with its own seed
+    (``seed + 1000 * vehicle + day``: its own sensor gains, noise and GPS
+    errors; the same track, which is built from the config's seed), its own
+    name and ``started_utc`` (one day apart). Returns the run folders in
+    order vehicle by vehicle.
+    """
+    import datetime as _datetime
+
+    out_dir = Path(out_dir)
+    start = _datetime.datetime.fromisoformat(config.day.started_utc.replace("Z", "+00:00"))
+    runs = []
+    for vehicle in range(1, vehicles + 1):
+        for number in range(1, days + 1):
+            name = f"{config.base.name}-tram{vehicle}-day{number}"
+            base = config.base.model_copy(update={"name": name})
+            when = (start + _datetime.timedelta(days=number - 1)).strftime("%Y-%m-%dT%H:%M:%SZ")
+            day = config.day.model_copy(update={"started_utc": when})
+            member = DayConfig(base=base, day=day)
+            run_dir, _, _ = simulate_day(member, out_dir / f"tram{vehicle}-day{number}", overwrite=overwrite,
+                                         seed_offset=1000 * vehicle + number)
+            runs.append(run_dir)
+    return runs

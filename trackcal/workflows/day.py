@@ -68,7 +68,8 @@ class DayOptions:
         A pass (or piece of one) shorter than this is skipped [m].
     complete_fraction
         A pass covering at least this fraction of the line's extent (all
-        passes together) is complete; shorter ones are partial.
+        passes together, and the trolley survey) is complete; shorter ones
+        are partial.
     margin_s
         Samples and fixes taken either side of a pass [s].
     block_size_bytes
@@ -396,6 +397,9 @@ def process_day(
         if processed:
             lows = [min(r.milepost_start_m, r.milepost_end_m) for r in processed]
             highs = [max(r.milepost_start_m, r.milepost_end_m) for r in processed]
+            if trolley is not None and trolley.milepost_m is not None:  # the surveyed line counts towards its extent
+                lows.append(float(trolley.milepost_m[0]))
+                highs.append(float(trolley.milepost_m[-1]))
             extent = (float(min(lows)), float(max(highs)))
             for r in processed:
                 covered = r.length_m / max(extent[1] - extent[0], 1e-9)
@@ -492,3 +496,30 @@ def plot_day_timeline(day: DayResult, path: Path | None = None, ax=None):
 
         plt.close(figure)
     return ax
+
+
+def check_single_pass(run: Run, *, min_pass_length_m: float = 200.0) -> None:
+    """Refuse a run whose GPS shows reversals unless it says ``travel: both``: one profile over many passes is nonsense.
+
+    Raises
+    ------
+    InputError
+        Naming gps.csv and the times of the reversals.
+    """
+    x, y, _ = wgs84_to_survey(run.gps.longitude_deg, run.gps.latitude_deg, run.metadata.survey_crs)
+    try:
+        spans, _, _ = find_passes(run.gps.time_s, x, y)
+    except ValueError:
+        return  # time that does not increase is reported by the positioning, with its row
+    long_enough = [s for s in spans if s.approximate_length_m >= min_pass_length_m]
+    reversals = [s for s in long_enough[1:] if s.cut_before == "reversal"]
+    if reversals:
+        path = (run.path / GPS_CSV) if run.path is not None else Path(GPS_CSV)
+        times = ", ".join(f"{s.t_start_s:.0f} s" for s in reversals[:5]) + (", ..." if len(reversals) > 5 else "")
+        raise InputError(
+            path,
+            f"the GPS shows {len(long_enough)} passes with {len(reversals)} reversal(s) (departing at {times}), but run.yaml "
+            f"says reference.travel: {run.metadata.reference.travel}; a recording with reversals (a day of service) needs "
+            "reference.travel: both (axles numbered physically), or process it with --passes",
+            column="t",
+        )
