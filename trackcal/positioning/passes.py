@@ -17,8 +17,8 @@ projected CRS:
    shorter ones). A stretch whose fixes span less than ``min_stretch_m``
    is GPS noise at rest and is dropped.
 3. The heading at the end of a stretch (chord over its last
-   ``heading_window_s``) and at the start of the next (chord over its first
-   ``heading_window_s``): on one track at one place they are parallel if
+   ``heading_distance_m``) and at the start of the next (over its first
+   ``heading_distance_m``): on one track at one place they are parallel if
    the tram carried on (a station stop, a tunnel) and opposite if it
    reversed. A negative dot product is a reversal.
 4. A pass is a maximal chain of stretches without a reversal and without a
@@ -96,13 +96,22 @@ def path_length_decimated(time_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, 
     return float(np.sum(np.hypot(np.diff(np.asarray(x_m)[index]), np.diff(np.asarray(y_m)[index]))))
 
 
-def _chord(t: np.ndarray, x: np.ndarray, y: np.ndarray, a: int, b: int, window_s: float, at_end: bool) -> np.ndarray:
-    if at_end:
-        j = max(a, int(np.searchsorted(t, t[b - 1] - window_s)))
-        vector = np.array([x[b - 1] - x[j], y[b - 1] - y[j]])
+def _chord(t: np.ndarray, x: np.ndarray, y: np.ndarray, a: int, b: int, distance_m: float, at_end: bool) -> np.ndarray:
+    """Unit heading at one end of the stretch [a, b): from the end fix to the nearest fix ``distance_m`` away.
+
+    By distance, not by time: the stretch's last seconds may be at rest (the
+    standstill detector finds only the core of a stop), and a chord over
+    time there would be GPS noise pointing anywhere.
+    """
+    end = b - 1 if at_end else a
+    span = slice(a, b)
+    away = np.hypot(x[span] - x[end], y[span] - y[end])
+    far = np.flatnonzero(away >= distance_m)
+    if far.size:
+        j = a + (int(far[-1]) if at_end else int(far[0]))
     else:
-        j = min(b - 1, int(np.searchsorted(t, t[a] + window_s, side="right")) - 1)
-        vector = np.array([x[j] - x[a], y[j] - y[a]])
+        j = a + int(np.argmax(away))
+    vector = np.array([x[end] - x[j], y[end] - y[j]]) if at_end else np.array([x[j] - x[end], y[j] - y[end]])
     norm = float(np.hypot(*vector))
     return vector / norm if norm > 0 else vector
 
@@ -114,7 +123,7 @@ def find_passes(
     *,
     max_gap_s: float = 30.0,
     min_stretch_m: float = 30.0,
-    heading_window_s: float = 10.0,
+    heading_distance_m: float = 30.0,
     standstill_speed_m_per_s: float = STANDSTILL_SPEED_M_PER_S,
     first_heading_class: int = 1,
     reference_heading: np.ndarray | None = None,
@@ -129,8 +138,8 @@ def find_passes(
         A gap between fixes longer than this cuts a pass [s].
     min_stretch_m
         A moving stretch whose fixes span less than this is noise at rest [m].
-    heading_window_s
-        Length of the chords that give the heading at either end of a stretch [s].
+    heading_distance_m
+        Length of the chords that give the heading at either end of a stretch [m].
     standstill_speed_m_per_s
         Standstill threshold of :func:`detect_standstill_fixes`.
     first_heading_class, reference_heading
@@ -201,7 +210,7 @@ def find_passes(
         )
 
     for index, (a, b) in enumerate(kept):
-        start_heading = _chord(t, x, y, a, b, heading_window_s, at_end=False)
+        start_heading = _chord(t, x, y, a, b, heading_distance_m, at_end=False)
         reversed_ = previous_end_heading is not None and float(start_heading @ previous_end_heading) < 0
         gap_before = group and np.any(gap_after[group[-1][1] - 1 : a])
         if group:
@@ -220,7 +229,7 @@ def find_passes(
         if reversed_:
             heading_class = -heading_class
         group.append((a, b))
-        previous_end_heading = _chord(t, x, y, a, b, heading_window_s, at_end=True)
+        previous_end_heading = _chord(t, x, y, a, b, heading_distance_m, at_end=True)
     if group:
         close(group, "end")
     return passes, standstills, previous_end_heading

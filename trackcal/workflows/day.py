@@ -49,6 +49,9 @@ from trackcal.workflows.process import ProcessingOptions, process_run, write_out
 
 __all__ = ["DayOptions", "PassRecord", "DayResult", "process_day", "PASS_COLUMNS", "is_day_run"]
 
+#: A gap between fixes longer than this is an outage: the smoother bridges only shorter ones [s].
+MAX_GPS_GAP_S = 30.0
+
 PASS_COLUMNS = (
     "pass", "t_start_s", "t_end_s", "direction", "milepost_start_m", "milepost_end_m",
     "length_m", "speed_min_km_h", "speed_max_km_h", "status",
@@ -234,15 +237,19 @@ def process_day(
     for epoch_index, epoch in enumerate(epochs):
         fixes = epoch.fixes
         x, y, _ = wgs84_to_survey(fixes.longitude_deg, fixes.latitude_deg, metadata.survey_crs)
-        spans, _, heading = find_passes(fixes.time_s, x, y, first_heading_class=heading_class, reference_heading=heading)
+        spans, _, heading = find_passes(fixes.time_s, x, y, max_gap_s=MAX_GPS_GAP_S, first_heading_class=heading_class,
+                                        reference_heading=heading)
+        steps = np.diff(fixes.time_s)
+        for index in np.flatnonzero(steps > MAX_GPS_GAP_S):
+            a, b = float(fixes.time_s[index]), float(fixes.time_s[index + 1])
+            events.append(f"{GPS_CSV}: no fixes for {a:.1f}-{b:.1f} s ({b - a:.0f} s, a GPS outage; data rows {epoch.first_row + index}-"
+                          f"{epoch.first_row + index + 1}): nothing is positioned there, a pass across it is cut")
         for span in spans:
-            if "gps gap" in span.cut_before or "gps gap" in span.cut_after:
-                gap = span.cut_before if "gps gap" in span.cut_before else span.cut_after
-                events.append(f"{GPS_CSV}: {gap.replace('gps gap', 'no fixes for')} (GPS outage): the pass around it is cut there")
             number += 1
             record = PassRecord(number, epoch_index, span.t_start_s, span.t_end_s)
-            if span.cut_before.startswith("gps gap") or span.cut_after.startswith("gps gap"):
-                record.notes.append(f"cut by a GPS outage ({span.cut_before if span.cut_before.startswith('gps') else span.cut_after})")
+            for cut in (span.cut_before, span.cut_after):
+                if cut.startswith("gps gap"):
+                    record.notes.append(f"cut by a GPS outage ({cut.replace('gps gap', 'no fixes')})")
             window = (span.t_start_s - options.margin_s, span.t_end_s + options.margin_s)
             keep = (fixes.time_s >= window[0] - 5.0) & (fixes.time_s <= window[1] + 5.0)
             pass_fixes = GpsFixes(fixes.time_s[keep], fixes.latitude_deg[keep], fixes.longitude_deg[keep], fixes.altitude_m[keep])
