@@ -287,7 +287,8 @@ class _DayMotion:
 
 
 def simulate_day(
-    config: DayConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False, seed_offset: int = 0
+    config: DayConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False, seed_offset: int = 0,
+    template_cache: dict | None = None,
 ) -> tuple[Path, Path, list[DayTruthPass]]:
     """Simulate and write a day of service: ``out_dir/run/`` (travel: both) and ``out_dir/truth/``.
 
@@ -297,7 +298,8 @@ def simulate_day(
 
     ``seed_offset`` changes the draws of everything but the track (gains,
     sensor noise, GPS, timetable): another vehicle or another day on the
-    same line.
+    same line. ``template_cache`` (a dict) keeps the simulated traversals
+    for the next call with the same config (a fleet of one line).
 
     Returns
     -------
@@ -349,9 +351,12 @@ def simulate_day(
     count = 2 * day.round_trips
     directions = [day.first_direction if i % 2 == 0 else ("decreasing" if day.first_direction == "increasing" else "increasing") for i in range(count)]
     scales = [float(day.speed_scales[int(day_rng.integers(len(day.speed_scales)))]) for _ in range(count)]
-    templates: dict[tuple[str, float], _Template] = {}
+    # The vehicle and the analog chain are linear: a template is simulated with unit gains and each
+    # channel scaled by its gain where it is placed, so that trams of a fleet share templates.
+    templates: dict[tuple[str, float], _Template] = {} if template_cache is None else template_cache
     for key in dict.fromkeys(zip(directions, scales)):
-        templates[key] = _template(base, track, model, gains, chain, *key)
+        if key not in templates:
+            templates[key] = _template(base, track, model, np.ones(len(names)), chain, *key)
     placed: list[_Placed] = []
     index = int(round(day.start_standstill_s * fs))
     for number in range(1, count + 1):
@@ -413,7 +418,7 @@ def simulate_day(
             header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
             columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
             (staging_run / "trolley.csv").write_text(_csv_text(header, columns, finite=True), encoding="utf-8")
-        _write_accel(staging_run, names, spec, placed, total, fs, day, digitise,
+        _write_accel(staging_run, names, spec, placed, total, fs, day, digitise, gains,
                      np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(102,))), progress)
         _write_truth(staging_truth, config, track, truth_passes, total, fs, gps, keep)
         for staging, final in ((staging_run, run_dir), (staging_truth, truth_dir)):
@@ -428,7 +433,7 @@ def simulate_day(
     return run_dir, truth_dir, truth_passes
 
 
-def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, digitise, rng, progress: bool) -> None:
+def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, digitise, gains, rng, progress: bool) -> None:
     import pyarrow as pa
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
@@ -457,7 +462,7 @@ def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, f
                 a, b = max(start, p.start_index), min(stop, p.start_index + p.template.samples)
                 if a < b:
                     values[a - start : b - start] = p.template.acquired_m_per_s2[a - p.start_index : b - p.start_index]
-            written = np.round(digitise(values, spec, rng) * scale, spec.decimals)
+            written = np.round(digitise(values * gains, spec, rng) * scale, spec.decimals)
             arrays = [pa.array(np.arange(start, stop) / fs)] + [pa.array(written[:, j]) for j in range(len(names))]
             batch = pa.record_batch(arrays, schema=schema)
             if day.accel_format == "parquet":
@@ -521,6 +526,7 @@ def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3,
     out_dir = Path(out_dir)
     start = _datetime.datetime.fromisoformat(config.day.started_utc.replace("Z", "+00:00"))
     runs = []
+    templates: dict = {}  # one line, one vehicle type: the traversals are shared
     for vehicle in range(1, vehicles + 1):
         for number in range(1, days + 1):
             name = f"{config.base.name}-tram{vehicle}-day{number}"
@@ -529,6 +535,6 @@ def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3,
             day = config.day.model_copy(update={"started_utc": when})
             member = DayConfig(base=base, day=day)
             run_dir, _, _ = simulate_day(member, out_dir / f"tram{vehicle}-day{number}", overwrite=overwrite,
-                                         seed_offset=1000 * vehicle + number)
+                                         seed_offset=1000 * vehicle + number, template_cache=templates)
             runs.append(run_dir)
     return runs
