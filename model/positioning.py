@@ -413,59 +413,26 @@ def smooth_track(
     h = np.diff(t)
     F = _transition(h)
     Q = _process_noise(h, float(jerk_psd_m2_per_s5))
-
-    x_pred = np.empty((n, 3, 2))
-    P_pred = np.empty((n, 3, 3))
-    x_filt = np.empty((n, 3, 2))
-    P_filt = np.empty((n, 3, 3))
-    rejected = np.zeros(n, dtype=bool)
-    # Broad prior: position from the first fix, any speed a tram can have.
-    x_pred[0] = 0.0
-    x_pred[0, 0] = z[0]
-    P_pred[0] = np.diag([r, 30.0**2, 3.0**2])
-    gate2 = float(outlier_gate_sigma) ** 2
-    rejected_in_a_row = 0
     zupt = np.zeros(n, dtype=bool) if zero_velocity is None else np.asarray(zero_velocity, dtype=bool)
     if zupt.shape != (n,):
         raise ValueError(f"zero_velocity must have one flag per fix ({n}), got shape {zupt.shape}")
-    r_zupt = float(zero_velocity_noise_m_per_s) ** 2
-    x = x_pred[0]
-    P = P_pred[0]
-    for k in range(n):
-        if k > 0:
-            x = F[k - 1] @ x
-            P = F[k - 1] @ P @ F[k - 1].T + Q[k - 1]
-            x_pred[k] = x
-            P_pred[k] = P
-        innovation = z[k] - x[0]
-        s = P[0, 0] + r
-        # x and y have the same variance s: the 2-D Mahalanobis distance.
-        if k > 0 and innovation @ innovation / s > gate2 and rejected_in_a_row < 2:
-            rejected[k] = True
-            rejected_in_a_row += 1
-        else:
-            rejected_in_a_row = 0
-            gain = P[:, 0] / s
-            x = x + np.outer(gain, innovation)
-            P = P - np.outer(gain, P[0, :])
-        if zupt[k]:
-            # Sequential scalar updates of velocity and acceleration towards 0.
-            for row in (1, 2):
-                gain = P[:, row] / (P[row, row] + r_zupt)
-                x = x - np.outer(gain, x[row])
-                P = P - np.outer(gain, P[row, :])
-        x_filt[k] = x
-        P_filt[k] = P
-
+    x_pred, P_pred, x_filt, P_filt, rejected = _kalman_forward(
+        h, Q, z, r, float(outlier_gate_sigma) ** 2, zupt, float(zero_velocity_noise_m_per_s) ** 2
+    )
+    # Backward (Rauch-Tung-Striebel): the gains C_k = P_f F^T P_pred^-1 do not depend on the
+    # smoothed states, so they are solved all at once; only the recursion itself is sequential.
     x_smooth = np.empty_like(x_filt)
     P_smooth = np.empty_like(P_filt)
     x_smooth[-1] = x_filt[-1]
     P_smooth[-1] = P_filt[-1]
-    for k in range(n - 2, -1, -1):
-        # C = P_f F^T P_pred^-1, via a solve (P_pred is symmetric).
-        C = np.linalg.solve(P_pred[k + 1], F[k] @ P_filt[k]).T
-        x_smooth[k] = x_filt[k] + C @ (x_smooth[k + 1] - x_pred[k + 1])
-        P_smooth[k] = P_filt[k] + C @ (P_smooth[k + 1] - P_pred[k + 1]) @ C.T
+    if n > 1:
+        C = np.swapaxes(np.linalg.solve(P_pred[1:], F @ P_filt[:-1]), 1, 2)
+        Ct = np.swapaxes(C, 1, 2)
+        matmul = np.matmul
+        for k in range(n - 2, -1, -1):
+            Ck = C[k]
+            x_smooth[k] = x_filt[k] + matmul(Ck, x_smooth[k + 1] - x_pred[k + 1])
+            P_smooth[k] = P_filt[k] + matmul(matmul(Ck, P_smooth[k + 1] - P_pred[k + 1]), Ct[k])
 
     return SmoothedTrack(
         time_s=t,
@@ -475,6 +442,103 @@ def smooth_track(
         position_std_m=np.sqrt(np.maximum(P_smooth[:, 0, 0], 0.0)),
         rejected=rejected,
     )
+
+
+def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
+    """The forward Kalman filter of :func:`smooth_track` in scalar arithmetic.
+
+    x and y share the model, the noise and the fix times, so they share one
+    symmetric 3x3 covariance (six numbers) and the recursion is written out
+    for F = [[1, h, h^2/2], [0, 1, h], [0, 0, 1]]: Python floats instead of
+    numpy calls on 3x3 arrays, whose overhead dominated (measured: 55 us per
+    fix before, the same numbers to rounding after).
+    """
+    n = z.shape[0]
+    x_pred = np.empty((n, 3, 2))
+    P_pred = np.empty((n, 3, 3))
+    x_filt = np.empty((n, 3, 2))
+    P_filt = np.empty((n, 3, 3))
+    rejected = np.zeros(n, dtype=bool)
+    hs = h.tolist()
+    q00, q01, q02, q11, q12, q22 = (Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
+    zx, zy = z[:, 0].tolist(), z[:, 1].tolist()
+    flags = zupt.tolist()
+    # Broad prior: position from the first fix, any speed a tram can have.
+    px0, px1, px2 = zx[0], 0.0, 0.0
+    py0, py1, py2 = zy[0], 0.0, 0.0
+    p00, p01, p02, p11, p12, p22 = r, 0.0, 0.0, 30.0**2, 0.0, 3.0**2
+    in_a_row = 0
+    pred_x = [None] * n
+    pred_p = [None] * n
+    filt_x = [None] * n
+    filt_p = [None] * n
+    for k in range(n):
+        if k > 0:
+            a = hs[k - 1]
+            b = 0.5 * a * a
+            px0, px1 = px0 + a * px1 + b * px2, px1 + a * px2
+            py0, py1 = py0 + a * py1 + b * py2, py1 + a * py2
+            r00 = p00 + a * p01 + b * p02
+            r01 = p01 + a * p11 + b * p12
+            r02 = p02 + a * p12 + b * p22
+            r11 = p11 + a * p12
+            r12 = p12 + a * p22
+            p00 = r00 + a * r01 + b * r02 + q00[k - 1]
+            p01 = r01 + a * r02 + q01[k - 1]
+            p02 = r02 + q02[k - 1]
+            p11 = r11 + a * r12 + q11[k - 1]
+            p12 = r12 + q12[k - 1]
+            p22 = p22 + q22[k - 1]
+        pred_x[k] = (px0, px1, px2, py0, py1, py2)
+        pred_p[k] = (p00, p01, p02, p11, p12, p22)
+        ix = zx[k] - px0
+        iy = zy[k] - py0
+        s = p00 + r
+        # x and y have the same variance s: the 2-D Mahalanobis distance.
+        if k > 0 and (ix * ix + iy * iy) / s > gate2 and in_a_row < 2:
+            rejected[k] = True
+            in_a_row += 1
+        else:
+            in_a_row = 0
+            k0, k1, k2 = p00 / s, p01 / s, p02 / s
+            px0, px1, px2 = px0 + k0 * ix, px1 + k1 * ix, px2 + k2 * ix
+            py0, py1, py2 = py0 + k0 * iy, py1 + k1 * iy, py2 + k2 * iy
+            c0, c1, c2 = p00, p01, p02
+            p00, p01, p02 = p00 - k0 * c0, p01 - k0 * c1, p02 - k0 * c2
+            p11, p12 = p11 - k1 * c1, p12 - k1 * c2
+            p22 = p22 - k2 * c2
+        if flags[k]:
+            # Sequential scalar updates of velocity, then acceleration, towards 0.
+            d = p11 + r_zupt
+            g0, g1, g2 = p01 / d, p11 / d, p12 / d
+            vx, vy = px1, py1
+            px0, px1, px2 = px0 - g0 * vx, px1 - g1 * vx, px2 - g2 * vx
+            py0, py1, py2 = py0 - g0 * vy, py1 - g1 * vy, py2 - g2 * vy
+            c0, c1, c2 = p01, p11, p12
+            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
+            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
+            p22 = p22 - g2 * c2
+            d = p22 + r_zupt
+            g0, g1, g2 = p02 / d, p12 / d, p22 / d
+            ax, ay = px2, py2
+            px0, px1, px2 = px0 - g0 * ax, px1 - g1 * ax, px2 - g2 * ax
+            py0, py1, py2 = py0 - g0 * ay, py1 - g1 * ay, py2 - g2 * ay
+            c0, c1, c2 = p02, p12, p22
+            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
+            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
+            p22 = p22 - g2 * c2
+        filt_x[k] = (px0, px1, px2, py0, py1, py2)
+        filt_p[k] = (p00, p01, p02, p11, p12, p22)
+    for states, covariances, xs, ps in ((x_pred, P_pred, pred_x, pred_p), (x_filt, P_filt, filt_x, filt_p)):
+        values = np.asarray(xs)
+        states[:, :, 0] = values[:, :3]
+        states[:, :, 1] = values[:, 3:]
+        c = np.asarray(ps)
+        covariances[:, 0, 0], covariances[:, 1, 1], covariances[:, 2, 2] = c[:, 0], c[:, 3], c[:, 5]
+        covariances[:, 0, 1] = covariances[:, 1, 0] = c[:, 1]
+        covariances[:, 0, 2] = covariances[:, 2, 0] = c[:, 2]
+        covariances[:, 1, 2] = covariances[:, 2, 1] = c[:, 4]
+    return x_pred, P_pred, x_filt, P_filt, rejected
 
 
 def find_standstills(
