@@ -73,16 +73,18 @@ def child_process(run: str, out: str) -> dict:
     day = process_day(run, resolve_parameters(None, None), DayOptions(), out)
     wall = time.perf_counter() - started
     summary = day.summary()
-    return {"wall_s": wall, "peak_mb": _peak_mb(), "read_s": day.timings_s["read_s"], "process_s": day.timings_s["process_s"],
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_mb": _peak_mb(), "read_s": day.timings_s["read_s"],
+            "read_cpu_s": day.timings_s["read_cpu_s"], "process_s": day.timings_s["process_s"], "process_cpu_s": day.timings_s["process_cpu_s"],
             "km": summary["km_processed"], "samples": day.samples, "passes": summary["passes"], "complete": summary["complete"]}
 
 
 def child_pyarrow(path: str, threads: bool) -> dict:
     import pyarrow.csv as pacsv
 
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     table = pacsv.read_csv(path, read_options=pacsv.ReadOptions(use_threads=threads))
-    return {"wall_s": time.perf_counter() - started, "peak_mb": _peak_mb(), "rows": table.num_rows}
+    return {"wall_s": time.perf_counter() - started, "cpu_s": time.process_time() - cpu, "peak_mb": _peak_mb(), "rows": table.num_rows}
 
 
 def child_fleet(runs: list[str], out: str, jobs: int) -> dict:
@@ -140,18 +142,23 @@ def main() -> int:
         row = {"hours": hours, "size_mb": accel.stat().st_size / 1e6, "csv": ours, "parquet": parquet, "arrow_mt": arrow_mt, "arrow_1": arrow_1}
         rows.append(row)
         print(
-            f"{hours:>3} h  {row['size_mb']:7.1f} MB  {ours['passes']:3d} passes ({ours['complete']} complete), {ours['km']:7.1f} km | "
-            f"CSV: wall {ours['wall_s']:6.1f} s, peak {ours['peak_mb']:6.0f} MB, read {ours['read_s']:5.1f} s, process {ours['process_s']:5.1f} s, "
-            f"{ours['km'] / ours['process_s']:5.1f} km/s after reading, {ours['km'] / ours['wall_s']:5.1f} km/s overall | "
-            f"pyarrow read_csv {arrow_mt['wall_s']:5.2f} s ({arrow_1['wall_s']:5.2f} s on 1 thread; peak {arrow_mt['peak_mb']:.0f} MB): "
-            f"speed ratio ours/pyarrow {arrow_mt['wall_s'] / ours['read_s']:4.2f} ({arrow_1['wall_s'] / ours['read_s']:4.2f} vs 1 thread) | "
-            f"Parquet: wall {parquet['wall_s']:6.1f} s, peak {parquet['peak_mb']:6.0f} MB, read {parquet['read_s']:5.1f} s",
+            f"{hours:>3} h  {row['size_mb']:7.1f} MB  {ours['passes']:3d} passes ({ours['complete']} complete), {ours['km']:7.1f} km\n"
+            f"      CSV: wall {ours['wall_s']:6.1f} s (CPU {ours['cpu_s']:6.1f} s), peak RSS {ours['peak_mb']:5.0f} MB; "
+            f"read {ours['read_s']:5.1f} s (CPU {ours['read_cpu_s']:5.1f}), process {ours['process_s']:5.1f} s (CPU {ours['process_cpu_s']:5.1f}): "
+            f"{ours['km'] / ours['process_s']:5.1f} km/s after reading ({ours['km'] / ours['process_cpu_s']:5.1f} km per CPU s), "
+            f"{ours['km'] / ours['wall_s']:5.1f} km/s overall\n"
+            f"      pyarrow.csv.read_csv of the same file: {arrow_mt['wall_s']:5.2f} s (CPU {arrow_mt['cpu_s']:5.2f}; one thread "
+            f"{arrow_1['wall_s']:5.2f} s), peak {arrow_mt['peak_mb']:.0f} MB; our reading speed / its: {arrow_mt['wall_s'] / ours['read_s']:4.2f} "
+            f"(one thread {arrow_1['wall_s'] / ours['read_s']:4.2f}; CPU {arrow_1['cpu_s'] / max(ours['read_cpu_s'], 1e-9):4.2f})\n"
+            f"      Parquet: wall {parquet['wall_s']:6.1f} s (CPU {parquet['cpu_s']:6.1f} s), peak RSS {parquet['peak_mb']:5.0f} MB, "
+            f"read {parquet['read_s']:5.1f} s, process {parquet['process_s']:5.1f} s",
             flush=True,
         )
     if len(rows) > 1:
         first, last = rows[0], rows[-1]
         print(f"growth {last['hours']} h / {first['hours']} h (length ratio {last['csv']['samples'] / first['csv']['samples']:.1f}): "
-              f"wall {last['csv']['wall_s'] / first['csv']['wall_s']:.1f}x, read {last['csv']['read_s'] / first['csv']['read_s']:.1f}x, "
+              f"wall {last['csv']['wall_s'] / first['csv']['wall_s']:.1f}x, CPU {last['csv']['cpu_s'] / first['csv']['cpu_s']:.1f}x, "
+              f"processing CPU {last['csv']['process_cpu_s'] / first['csv']['process_cpu_s']:.1f}x, read {last['csv']['read_s'] / first['csv']['read_s']:.1f}x, "
               f"process {last['csv']['process_s'] / first['csv']['process_s']:.1f}x, km {last['csv']['km'] / first['csv']['km']:.1f}x, "
               f"peak RSS {last['csv']['peak_mb'] / first['csv']['peak_mb']:.2f}x (Parquet {last['parquet']['peak_mb'] / first['parquet']['peak_mb']:.2f}x)")
     if not args.no_fleet:

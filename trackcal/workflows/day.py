@@ -298,13 +298,14 @@ def process_day(
     wheelbase = metadata.vehicle.wheelbase_m
     results: list[PassRecord] = []
     samples = 0
-    t_processing = 0.0
-    t_reading = 0.0
+    t_processing = cpu_processing = 0.0  # wall and CPU time of the passes' processing (CPU: what a busy machine does not inflate)
+    t_reading = cpu_reading = 0.0
 
     with atomic_output_dir(out_dir) if out_dir is not None else _null_dir() as staging:
         def finish(item: _Pending) -> None:
-            nonlocal t_processing
+            nonlocal t_processing, cpu_processing
             tick = time.perf_counter()
+            cpu_tick = time.process_time()
             record = item.record
             results.append(record)
             try:
@@ -357,6 +358,7 @@ def process_day(
             finally:
                 item.pieces_t, item.pieces_v = [], []
                 t_processing += time.perf_counter() - tick
+                cpu_processing += time.process_time() - cpu_tick
 
         for item in pending:
             if item.span.approximate_length_m < 0.5 * options.min_pass_length_m:
@@ -368,9 +370,10 @@ def process_day(
             from tqdm import tqdm  # optional display
 
             bar = tqdm(total=len(queue), unit="pass", desc=metadata.name[:30])
-        tick = time.perf_counter()
+        tick, cpu_tick = time.perf_counter(), time.process_time()
         for chunk in stream:
             t_reading += time.perf_counter() - tick
+            cpu_reading += time.process_time() - cpu_tick
             samples += chunk.time_s.size
             t0, t1 = float(chunk.time_s[0]), float(chunk.time_s[-1])
             while queue and (queue[0].epoch < chunk.epoch or (queue[0].epoch == chunk.epoch and queue[0].window[1] < t0)):
@@ -386,8 +389,9 @@ def process_day(
                 if np.any(inside):
                     item.pieces_t.append(chunk.time_s[inside])
                     item.pieces_v.append(chunk.values[inside])
-            tick = time.perf_counter()
+            tick, cpu_tick = time.perf_counter(), time.process_time()
         t_reading += time.perf_counter() - tick
+        cpu_reading += time.process_time() - cpu_tick
         while queue:
             finish(queue.pop(0))
             if bar is not None:
@@ -420,7 +424,8 @@ def process_day(
             events.append("no complete pass in the day: only partial passes (if any) were processed")
         results.sort(key=lambda r: r.number)
         day = DayResult(metadata.name, results, events, extent,
-                        {**timings, "read_s": t_reading, "process_s": t_processing, "total_s": time.perf_counter() - started},
+                        {**timings, "read_s": t_reading, "read_cpu_s": cpu_reading, "process_s": t_processing,
+                         "process_cpu_s": cpu_processing, "total_s": time.perf_counter() - started},
                         samples, orientation["how"] or "none")
         if staging is not None:
             _write_day(Path(staging), day)
