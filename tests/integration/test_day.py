@@ -206,3 +206,16 @@ def test_a_truncated_last_row(day, tmp_path):
     messages = " ".join(summary["events"])
     assert "accel.csv: the last row (line" in messages and "is truncated; it was skipped" in messages
     assert summary["complete"] == 4
+
+
+def test_without_a_survey_the_leading_axle_tells_the_direction(day, tmp_path):
+    run_dir, _, truth, _ = day
+    copy = _copy(run_dir, tmp_path)
+    (copy / "trolley.csv").unlink()
+    summary = _process(copy, tmp_path)
+    assert "leads on pass 1 (trailing-axle delay" in summary["orientation"]
+    assert [row["direction"] for row in summary["table"]] == [p.direction for p in truth]
+    for row, simulated in zip(summary["table"], truth):
+        # anchored on the reference point alone (as a single run without a survey)
+        assert abs(float(row["milepost_start_m"]) - simulated.milepost_start_m) < 20.0
+        assert abs(float(row["milepost_end_m"]) - simulated.milepost_end_m) < 20.0

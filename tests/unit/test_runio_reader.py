@@ -201,3 +201,33 @@ def test_true_false_cells_are_not_numbers(tmp_path):
     with pytest.raises(InputError) as caught:
         read_gps(path)
     assert caught.value.column == "alt" and caught.value.row == 1 and "not a number" in str(caught.value)
+
+
+def test_day_of_service_keys_started_utc_travel_both_antenna(tmp_path):
+    # run-format.md's optional parts for a day of service: read, checked, written back.
+    import shutil
+
+    from trackcal.errors import InputError
+    from trackcal.io.run_folder import read_metadata, read_run, write_run
+
+    handmade = Path(__file__).resolve().parents[1] / "data" / "runs" / "handmade"
+    folder = tmp_path / "day"
+    shutil.copytree(handmade, folder)
+    text = (folder / "run.yaml").read_text()
+    text = text.replace("format: run/1\n", "format: run/1\nstarted_utc: 2026-03-14T07:12:00Z\n")
+    import re
+
+    text = re.sub(r"^vehicle:.*$", "vehicle:\n  antenna_from_axle1_m: 0.4", text, count=1, flags=re.M)
+    text = text.replace("travel: increasing", "travel: both")
+    (folder / "run.yaml").write_text(text)
+    metadata = read_metadata(folder / "run.yaml")
+    assert metadata.started_utc == "2026-03-14T07:12:00Z"
+    assert metadata.antenna_from_axle1_m == 0.4
+    assert metadata.reference.travel == "both"
+    copy = write_run(read_run(folder), tmp_path / "copy")
+    again = read_metadata(copy / "run.yaml")
+    assert (again.started_utc, again.antenna_from_axle1_m, again.reference.travel) == ("2026-03-14T07:12:00Z", 0.4, "both")
+    (folder / "run.yaml").write_text(text.replace("2026-03-14T07:12:00Z", "yesterday"))
+    with pytest.raises(InputError, match="started_utc must be an ISO 8601 UTC time") as caught:
+        read_metadata(folder / "run.yaml")
+    assert caught.value.column == "started_utc"
