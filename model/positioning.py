@@ -957,32 +957,52 @@ def _smooth_bias(
     means (w, 2) and covariances (w, 2, 2).
     """
     w = time_s.size
-    mean_f = np.empty((w, 2))
-    cov_f = np.empty((w, 2, 2))
-    mean_p = np.empty((w, 2))
-    cov_p = np.empty((w, 2, 2))
     phi = np.exp(-np.diff(time_s) / correlation_s)
     prior = prior_m**2
-    m = np.zeros(2)
-    P = prior * np.eye(2)
     r = noise_m**2
+    # Forward filter in scalars (the 2x2 symmetric covariance is three numbers); numpy calls on 2x2
+    # arrays cost more than the arithmetic.
+    phis = phi.tolist()
+    nx, ny = normal[:, 0].tolist(), normal[:, 1].tolist()
+    observed = np.asarray(lateral_m, dtype=float).tolist()
+    m0 = m1 = 0.0
+    p00, p01, p11 = prior, 0.0, prior
+    predicted, filtered = [], []
     for k in range(w):
         if k > 0:
-            m = phi[k - 1] * m
-            P = phi[k - 1] ** 2 * P + prior * (1 - phi[k - 1] ** 2) * np.eye(2)
-        mean_p[k], cov_p[k] = m, P
-        h = normal[k]
-        s = h @ P @ h + r
-        gain = P @ h / s
-        m = m + gain * (lateral_m[k] - h @ m)
-        P = P - np.outer(gain, h @ P)
-        mean_f[k], cov_f[k] = m, P
+            f = phis[k - 1]
+            q = prior * (1.0 - f * f)
+            m0, m1 = f * m0, f * m1
+            p00, p01, p11 = f * f * p00 + q, f * f * p01, f * f * p11 + q
+        predicted.append((m0, m1, p00, p01, p11))
+        h0, h1 = nx[k], ny[k]
+        ph0 = p00 * h0 + p01 * h1  # (P h)
+        ph1 = p01 * h0 + p11 * h1
+        s = h0 * ph0 + h1 * ph1 + r
+        g0, g1 = ph0 / s, ph1 / s
+        innovation = observed[k] - (h0 * m0 + h1 * m1)
+        m0, m1 = m0 + g0 * innovation, m1 + g1 * innovation
+        p00, p01, p11 = p00 - g0 * ph0, p01 - g0 * ph1, p11 - g1 * ph1
+        filtered.append((m0, m1, p00, p01, p11))
+
+    def unpack(rows):
+        values = np.asarray(rows)
+        covariance = np.empty((w, 2, 2))
+        covariance[:, 0, 0], covariance[:, 1, 1] = values[:, 2], values[:, 4]
+        covariance[:, 0, 1] = covariance[:, 1, 0] = values[:, 3]
+        return values[:, :2].copy(), covariance
+
+    mean_p, cov_p = unpack(predicted)
+    mean_f, cov_f = unpack(filtered)
     mean_s = mean_f.copy()
     cov_s = cov_f.copy()
-    for k in range(w - 2, -1, -1):
-        C = phi[k] * cov_f[k] @ np.linalg.inv(cov_p[k + 1])
-        mean_s[k] = mean_f[k] + C @ (mean_s[k + 1] - mean_p[k + 1])
-        cov_s[k] = cov_f[k] + C @ (cov_s[k + 1] - cov_p[k + 1]) @ C.T
+    if w > 1:
+        # the smoother gains do not depend on the smoothed states: all at once
+        C = phi[:, None, None] * np.matmul(cov_f[:-1], np.linalg.inv(cov_p[1:]))
+        Ct = np.swapaxes(C, 1, 2)
+        for k in range(w - 2, -1, -1):
+            mean_s[k] = mean_f[k] + C[k] @ (mean_s[k + 1] - mean_p[k + 1])
+            cov_s[k] = cov_f[k] + C[k] @ (cov_s[k + 1] - cov_p[k + 1]) @ Ct[k]
     return mean_s, cov_s
 
 

@@ -45,7 +45,7 @@ from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsF
 from trackcal.io.run_folder import GPS_CSV, RUN_YAML, TROLLEY_CSV, read_metadata, read_trolley
 from trackcal.positioning.geodesy import wgs84_to_survey
 from trackcal.positioning.passes import PassSpan, find_passes, leading_axle_from_lag
-from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
+from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run, write_outputs
 
 __all__ = ["DayOptions", "PassRecord", "DayResult", "process_day", "PASS_COLUMNS", "is_day_run"]
 
@@ -294,6 +294,7 @@ def process_day(
                                   f"heading class {orientation['value']:+d} grows the mileposts")
         return "increasing" if item.heading_class * orientation["value"] > 0 else "decreasing"
 
+    limits = options.processing.nrv_limits or load_nrv_limits()  # read once for the day, not per pass
     antenna = metadata.antenna_from_axle1_m or 0.0
     wheelbase = metadata.vehicle.wheelbase_m
     results: list[PassRecord] = []
@@ -325,7 +326,8 @@ def process_day(
                     accel=AccelRecording(time_s=t, channels={c.name: v[:, j] for j, c in enumerate(spec.channels)}),
                     gps=item.fixes, trolley=trolley, path=folder,
                 )
-                processing = replace(options.processing, axle_ahead_of_antenna_m=ahead + options.processing.axle_ahead_of_antenna_m)
+                processing = replace(options.processing, axle_ahead_of_antenna_m=ahead + options.processing.axle_ahead_of_antenna_m,
+                                     nrv_limits=limits)
                 try:
                     result = process_run(pass_run, parameters, processing)
                 except (InputError, ValueError) as error:
