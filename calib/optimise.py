@@ -44,6 +44,7 @@ from trackcal.calib.objective import CasadiObjective, build_objective
 from trackcal.calib.problem import CalibrationProblem, projected_gradient_norm
 from trackcal.calib.result import CalibrationResult, RailResult
 from trackcal.calib.studies import make_sampler, make_storage, open_study, optimize_remaining
+from trackcal.model.names import unknown_name_message
 
 __all__ = [
     "METHODS",
@@ -150,9 +151,7 @@ def calibrate(
         trials, whoever ran them.
     """
     if method not in METHODS:
-        from trackcal.calib.parameterisation import suggest_name
-
-        raise ValueError(suggest_name(method, METHODS, "method"))
+        raise ValueError(unknown_name_message(method, METHODS, "method"))
     if isinstance(problems, CalibrationProblem):
         problems = {problems.rail: problems}
     start = time.perf_counter()
@@ -197,9 +196,7 @@ def calibrate_rail(
 ) -> RailResult:
     """Calibrate one rail; see :func:`calibrate`."""
     if method not in METHODS:
-        from trackcal.calib.parameterisation import suggest_name
-
-        raise ValueError(suggest_name(method, METHODS, "method"))
+        raise ValueError(unknown_name_message(method, METHODS, "method"))
     trials = DEFAULT_TRIALS[method] if trials is None else int(trials)
     if trials < 0 or local_starts < 0:
         raise ValueError("trials and local_starts must be >= 0")
@@ -299,9 +296,9 @@ def global_search(
         and the times only the trials run now. Without a storage the study
         lives in memory (nothing to continue) but has the same sampler, so
         its trials do not depend on the storage. Without ``resume`` (the
-        default) the study is created afresh with Optuna's plainly seeded
-        sampler (a name already in the storage is an error); the two
-        samplers make different trials.
+        default) the study is created afresh (a name already in the storage
+        is an error) with the same sampler: ``trackcal calibrate`` and a
+        sweep case of the same seed search the same trials.
     shared
         With ``resume``: other processes may be searching this study right
         now; trials left RUNNING are theirs (not reset), and this call stops
@@ -315,9 +312,7 @@ def global_search(
     import optuna
 
     if sampler not in SAMPLERS:
-        from trackcal.calib.parameterisation import suggest_name
-
-        raise ValueError(suggest_name(sampler, SAMPLERS, "sampler"))
+        raise ValueError(unknown_name_message(sampler, SAMPLERS, "sampler"))
     if pruner is not None and chunks > 1 and problem.form != "parseval":
         raise ValueError("chunked evaluation for pruning needs the Parseval form (window = stretch)")
     objective = objective or build_objective(problem)
@@ -378,7 +373,7 @@ def global_search(
         else:
             study = optuna.create_study(
                 direction="minimize",
-                sampler=_make_sampler(sampler, seed, p),
+                sampler=make_sampler(sampler, seed),
                 storage=storage,
                 study_name=study_name,
                 pruner=pruner,
@@ -546,16 +541,6 @@ def _values_from_trial(p, params: Mapping[str, float]) -> dict[str, float]:
         else:
             unit[name] = p.values_to_unit({name: params[name]})[name]
     return p.unit_to_values(unit)
-
-
-def _make_sampler(name: str, seed: int, p) -> Any:
-    import optuna
-
-    if name == "cmaes":
-        return optuna.samplers.CmaEsSampler(seed=seed)
-    if name == "tpe":
-        return optuna.samplers.TPESampler(seed=seed)
-    return optuna.samplers.RandomSampler(seed=seed)
 
 
 def _chunked_cost(problem, u, bin_chunks, trial, prune_exception) -> float:

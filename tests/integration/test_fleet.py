@@ -33,7 +33,7 @@ def _summary(out: Path) -> list[dict]:
 
 
 def test_fleet_names_seeds_and_days(fleet):
-    from trackcal.io.run_folder import read_metadata
+    from trackcal.io.run_reader import read_metadata
 
     metadata = [read_metadata(run / "run.yaml") for run in fleet]
     assert len({m.name for m in metadata}) == 6

@@ -8,7 +8,7 @@ import pytest
 from trackcal.errors import InputError
 from trackcal.io.accel_stream import AccelStream
 from trackcal.io.convert import convert_run
-from trackcal.io.run_folder import read_accel, read_metadata
+from trackcal.io.run_reader import read_accel, read_metadata
 
 HANDMADE = Path(__file__).resolve().parents[1] / "data" / "runs" / "handmade"
 

@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from trackcal.errors import ConfigError
-from trackcal.io.run_folder import read_metadata
+from trackcal.io.run_reader import read_metadata
 from trackcal.positioning.passes import leading_axle_from_lag
 from trackcal.simulate.day import DayConfig, load_day_config, simulate_day
 

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from trackcal.model.rails import RAILS
+
 __all__ = ["register", "run"]
 
 
@@ -87,7 +89,7 @@ def _options(args, parameters):
 
 
 def _one(args: argparse.Namespace) -> int:
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
     from trackcal.workflows.day import DayOptions, check_single_pass, day_summary_text, is_day_run, process_day
     from trackcal.workflows.process import process_run, resolve_parameters, write_outputs
 
@@ -104,7 +106,7 @@ def _one(args: argparse.Namespace) -> int:
     check_single_pass(run_data)
     result = process_run(run_data, parameters, options)
     paths = write_outputs(result, run_data, args.out)
-    counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in ("left", "right")}
+    counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in RAILS}
     print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
     print(f"milepost {result.milepost_m[0]:.1f} to {result.milepost_m[-1]:.1f} m, "
           f"NRV defects: left {counts['left']}, right {counts['right']}")

@@ -6,8 +6,8 @@ CSV is parsed by pyarrow's streaming CSV reader (blocks of
 ``block_size_bytes``), Parquet by row groups (``pyarrow.parquet``). Memory
 holds one block.
 
-The columns are checked as :func:`trackcal.io.run_folder.read_accel` checks
-them (the same :func:`~trackcal.io.run_folder.check_accel_columns`); cell
+The columns are checked as :func:`trackcal.io.run_reader.read_accel` checks
+them (the same :func:`~trackcal.io.run_reader.check_accel_columns`); cell
 errors (text, NaN, infinite, a row with too many or too few fields) raise
 :class:`trackcal.errors.InputError` naming the file, the column and the line.
 What a day recording survives is reported, not fatal, in :attr:`AccelStream.events`:
@@ -20,7 +20,7 @@ What a day recording survives is reported, not fatal, in :attr:`AccelStream.even
   mid-line): skipped.
 
 A step that is neither one period (within
-:data:`~trackcal.io.run_folder.TIME_STEP_TOLERANCE`) nor a whole number of
+:data:`~trackcal.io.run_reader.TIME_STEP_TOLERANCE`) nor a whole number of
 periods is an error, as in a run read whole.
 """
 
@@ -35,7 +35,8 @@ import numpy as np
 
 from trackcal.errors import InputError
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec
-from trackcal.io.run_folder import TIME_STEP_TOLERANCE, _read_header, check_accel_columns
+from trackcal.io.csv_table import read_header as _read_header
+from trackcal.io.run_reader import TIME_STEP_TOLERANCE, check_accel_columns
 
 __all__ = ["ACCEL_PARQUET", "AccelChunk", "StreamEvent", "AccelStream", "accel_file"]
 

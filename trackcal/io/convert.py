@@ -23,7 +23,8 @@ from pathlib import Path
 from trackcal.errors import InputError
 from trackcal.io.accel_stream import ACCEL_CSV, ACCEL_PARQUET, AccelStream, accel_file
 from trackcal.io.atomic import default_mode
-from trackcal.io.run_folder import RUN_YAML, read_metadata
+from trackcal.io.run import RUN_YAML
+from trackcal.io.run_reader import read_metadata
 
 __all__ = ["ConversionResult", "convert_run"]
 

@@ -1,6 +1,6 @@
 """gps.csv of a day of service, read whole (it is small: 20 h at 5 Hz is 360 000 fixes) and split into clock epochs.
 
-The cells are checked as :func:`trackcal.io.run_folder.read_gps` checks them
+The cells are checked as :func:`trackcal.io.run_reader.read_gps` checks them
 (the same column and cell checks). Unlike a single run, time may jump back
 (a clock reset mid-day): each stretch of increasing time is an epoch,
 matched with the same epoch of the accelerometer clock, and the jump is
@@ -16,7 +16,8 @@ import numpy as np
 
 from trackcal.errors import InputError
 from trackcal.io.run import GpsFixes
-from trackcal.io.run_folder import _GPS_COLUMNS, _read_columns, _read_header, _require_columns
+from trackcal.io.csv_table import read_columns as _read_columns, read_header as _read_header, require_columns as _require_columns
+from trackcal.io.run import GPS_COLUMNS as _GPS_COLUMNS
 from trackcal.positioning.passes import split_epochs
 
 __all__ = ["GpsEpoch", "read_gps_epochs"]

@@ -25,6 +25,7 @@ import numpy as np
 
 from trackcal.model.bands import EN13848_BANDS, WavelengthBand
 from trackcal.model.milepost import format_milepost
+from trackcal.model.rails import RAILS
 
 __all__ = [
     "format_milepost",
@@ -407,7 +408,7 @@ def plot_defect_map(
     trolley_defects: Iterable[Any],
     *,
     window_m: Sequence[float],
-    rails: Sequence[str] = ("left", "right"),
+    rails: Sequence[str] = RAILS,
     kinds: Sequence[str] = ("difference", "variation"),
     limits_mm: Mapping[str, float] | None = None,
     fig: Any = None,
@@ -637,7 +638,7 @@ def plot_bland_altman(
     -------
     matplotlib.axes.Axes
     """
-    from trackcal.validation.agreement import bland_altman
+    from trackcal.validation.statistics import bland_altman
 
     inertial, trolley = _array(inertial_mm, "inertial_mm"), _array(trolley_mm, "trolley_mm")
     _same_length(inertial_mm=inertial, trolley_mm=trolley)

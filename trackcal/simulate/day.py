@@ -59,6 +59,7 @@ import trackcal
 from trackcal.errors import ConfigError
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec, ChannelSpec, ReferencePoint, RunMetadata
 from trackcal.model.bogie import WHEELS, BogieParameters
+from trackcal.io.documents import FrozenStrictModel as _Strict  # the one strict model base (unknown keys are errors)
 from trackcal.simulate.config import (
     NonNegativeFloat,
     PositiveFloat,
@@ -66,7 +67,6 @@ from trackcal.simulate.config import (
     Speed,
     SpeedTarget,
     Stop,
-    _Strict,
     parse_config,
 )
 from trackcal.simulate.motion import Motion, plan_motion
@@ -305,7 +305,8 @@ def simulate_day(
     -------
     run_dir, truth_dir, passes
     """
-    from trackcal.io.run_folder import _csv_text, _run_yaml_text  # one writer of run.yaml and of the small CSVs
+    from trackcal.io.csv_table import csv_text as _csv_text  # the format's one CSV writer
+    from trackcal.io.run_writer import run_yaml_text as _run_yaml_text  # and run.yaml's
     from trackcal.simulate.gps import simulate_gps
     from trackcal.simulate.runner import _height_function, _rng, _run_yaml_vehicle, build_alignment, vehicle_model
     from trackcal.simulate.sensor import analog_chain, channel_gains, digitise

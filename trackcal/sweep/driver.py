@@ -90,6 +90,7 @@ from trackcal.calib import studies as _studies
 from trackcal.calib.studies import optimize_remaining
 from trackcal import __version__
 from trackcal.io.atomic import atomic_write_bytes, atomic_write_text
+from trackcal.model.names import did_you_mean
 from trackcal.errors import ConfigError, TrackcalError
 from trackcal.sweep.experiments import (
     Experiment,
@@ -564,7 +565,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     5. Processes each run of ``validation.runs`` with the calibrated
        parameters (:func:`trackcal.workflows.process.process_run`) and compares each
        rail with its trolley over [``start_m``, ``end_m``]
-       (:func:`trackcal.validation.agreement.compare_profiles`); writes
+       (:func:`trackcal.validation.comparison.compare_profiles`); writes
        ``workdir/metrics.json``.
     6. Returns ``parameters`` (rail -> every calibrated value),
        ``calibration_cost`` (rail -> objective [mm^2]), ``metrics`` (rail ->
@@ -581,7 +582,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     from trackcal.workflows.calibrate import build_problems
     from trackcal.io.paramfile import from_calibration, save_parameters
     from trackcal.workflows.process import process_run
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     case = resolved_case
     config = case["config"]
@@ -782,7 +783,7 @@ def _compare_window(processed: Any, run_data: Any, rail: str, window: tuple[floa
     import numpy as np
 
     from trackcal.model.positioning import survey_mileposts_from_reference
-    from trackcal.validation.agreement import compare_profiles
+    from trackcal.validation.comparison import compare_profiles
 
     grid = np.asarray(processed.milepost_m, dtype=float)
     inertial = processed.z_mm.get(rail)
@@ -1022,14 +1023,11 @@ def _plain(value: Any) -> Any:
 
 
 def _check_result(result: Any) -> dict[str, Any]:
-    import difflib
-
     if not isinstance(result, dict):
         raise TypeError(f"the case runner must return a dict, got {type(result).__name__}")
     for key in result:
         if key not in _RESULT_KEYS:
-            close = difflib.get_close_matches(str(key), _RESULT_KEYS, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else f" (known: {', '.join(_RESULT_KEYS)})"
+            hint = did_you_mean(key, _RESULT_KEYS) or f" (known: {', '.join(_RESULT_KEYS)})"
             raise ValueError(f"the case runner returned an unknown key {key!r}{hint}")
     missing = [key for key in _REQUIRED_RESULT_KEYS if key not in result]
     if missing:

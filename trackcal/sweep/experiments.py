@@ -31,7 +31,7 @@ with the case and the key.
 
 Validation is pydantic v2 with ``extra='forbid'``: every problem of a file is
 reported at once, one line each, naming the dotted key and suggesting the
-right key (:func:`difflib.get_close_matches`) where one is close.
+right key (:func:`trackcal.model.names.did_you_mean`) where one is close.
 
 Relative run paths are resolved against the folder of the experiment file,
 so a resolved case config (what :mod:`trackcal.sweep.driver` writes beside each
@@ -40,8 +40,6 @@ case's results) holds absolute paths and can be run from anywhere.
 
 from __future__ import annotations
 
-import copy
-import difflib
 import functools
 import re
 import types
@@ -63,6 +61,9 @@ from pydantic import (
     model_validator,
 )
 
+from trackcal.io.documents import StrictModel, load_yaml, set_path
+from trackcal.model.names import close_names, did_you_mean
+from trackcal.model.rails import RAILS
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
 from trackcal.errors import ConfigError
 from trackcal.io.shipped import LINES_DIR
@@ -71,7 +72,6 @@ __all__ = [
     "DEFAULT_LINE",
     "METHODS",
     "SAMPLERS",
-    "RAILS",
     "CaseConfig",
     "Experiment",
     "RunSpec",
@@ -101,7 +101,6 @@ __all__ = [
 DEFAULT_LINE = "alicante-l1"
 METHODS = ("hybrid", "optuna", "casadi")
 SAMPLERS = ("tpe", "cmaes")
-RAILS = ("left", "right")
 
 _NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
 _RUN_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
@@ -159,16 +158,11 @@ def known_lines() -> tuple[str, ...]:
     return tuple(sorted(names))
 
 
-def _close(name: str, candidates: typing.Iterable[str]) -> list[str]:
-    """Up to two close matches, best first."""
-    return difflib.get_close_matches(name, list(candidates), n=2, cutoff=0.6)
-
-
 def _suggestion(name: str, candidates: typing.Iterable[str], prefix: str = "") -> str:
     candidates = list(candidates)
-    close = _close(name, candidates)
-    if close:
-        return "; did you mean " + " or ".join(repr(prefix + c) for c in close) + "?"
+    hint = did_you_mean(name, candidates, count=2, prefix=prefix)
+    if hint:
+        return hint
     if len(candidates) <= 30:
         return f" (known: {', '.join(candidates)})"
     return ""
@@ -198,10 +192,6 @@ RunName = Annotated[str, AfterValidator(_check_run_name)]
 # ---------------------------------------------------------------------------
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_default=True)
-
-
 def _base_dir(info: ValidationInfo) -> Path | None:
     context = info.context or {}
     base = context.get("base_dir")
@@ -216,7 +206,7 @@ def _resolve_path(value: str, info: ValidationInfo) -> str:
     return str(path.resolve()) if (base is not None or path.is_absolute()) else str(path)
 
 
-class SimulationSpec(_Strict):
+class SimulationSpec(StrictModel):
     """A run made by the simulator (issue 3) when the case starts.
 
     Parameters
@@ -263,7 +253,7 @@ class SimulationSpec(_Strict):
         return self
 
 
-class RunSpec(_Strict):
+class RunSpec(StrictModel):
     """One run: exactly one of ``line``, ``path`` or ``simulate``.
 
     In the file a bare string is accepted: a shipped line's name
@@ -303,7 +293,7 @@ def _run_from_string(value: Any) -> Any:
     if isinstance(value, str):
         if "/" not in value and "\\" not in value and value in known_lines():
             return {"line": value}
-        if "/" not in value and "\\" not in value and difflib.get_close_matches(value, known_lines(), n=1):
+        if "/" not in value and "\\" not in value and close_names(value, known_lines()):
             return {"line": value}  # reported as an unknown line, with the suggestion
         return {"path": value}
     return value
@@ -338,7 +328,7 @@ def _runs_values(value: Any) -> Any:
     return value
 
 
-class CalibrationSpec(_Strict):
+class CalibrationSpec(StrictModel):
     """The calibration stretch.
 
     Parameters
@@ -360,7 +350,7 @@ class CalibrationSpec(_Strict):
         return self.start_m + self.length_m
 
 
-class ValidationSpec(_Strict):
+class ValidationSpec(StrictModel):
     """The validation window (must not overlap the stretch unless allowed).
 
     Parameters
@@ -386,7 +376,7 @@ class ValidationSpec(_Strict):
         return self
 
 
-class ParameterSpec(_Strict):
+class ParameterSpec(StrictModel):
     """Which parameters are fitted.
 
     Parameters
@@ -411,7 +401,7 @@ class ParameterSpec(_Strict):
         return self
 
 
-class Prior(_Strict):
+class Prior(StrictModel):
     """A weak prior (and bounds) on one parameter, in the parameter's units.
 
     Gaussian with mean ``mean`` and standard deviation ``sd`` (or
@@ -451,7 +441,7 @@ class Prior(_Strict):
         return self
 
 
-class ModelSpec(_Strict):
+class ModelSpec(StrictModel):
     """The forward model.
 
     Parameters
@@ -476,7 +466,7 @@ class ModelSpec(_Strict):
         return value
 
 
-class _CaseFields(_Strict):
+class _CaseFields(StrictModel):
     runs: Annotated[
         dict[RunName, RunSpec], BeforeValidator(_runs_values), BeforeValidator(_runs_mapping), Field(min_length=1)
     ]
@@ -543,7 +533,7 @@ class CaseConfig(_CaseFields):
     seed: int = 0
 
 
-class SweepSpec(_Strict):
+class SweepSpec(StrictModel):
     """The ``sweep:`` block; keys are dotted keys of a case.
 
     Parameters
@@ -596,7 +586,7 @@ class SweepSpec(_Strict):
         return keys
 
 
-class PlotSpec(_Strict):
+class PlotSpec(StrictModel):
     """Summary plots.
 
     Parameters
@@ -887,7 +877,7 @@ def _key_segments(key: str, root: type[BaseModel] = CaseConfig) -> tuple[list[An
 def _key_suggestion(parts: list[str], index: int, fields: list[str], root: type[BaseModel]) -> str:
     """Suggest whole dotted keys: the close field names, with the rest of the key if it then fits."""
     suggestions = []
-    for candidate in _close(parts[index], fields):
+    for candidate in close_names(parts[index], fields, count=2):
         whole = ".".join(parts[:index] + [candidate] + parts[index + 1 :])
         if _key_segments(whole, root)[1] is None:
             suggestions.append(whole)
@@ -933,48 +923,12 @@ def set_dotted(data: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
     segments, problem = _key_segments(key)
     if problem:
         raise KeyError(check_dotted_key(key))
-    result = copy.deepcopy(data)
-    node: Any = result
-    for position, segment in enumerate(segments[:-1]):
-        if isinstance(segment, int):
-            if not isinstance(node, list) or segment >= len(node):
-                raise KeyError(f"{key!r}: index {segment} is out of range")
-            node = node[segment]
-            continue
-        if not isinstance(node.get(segment), (dict, list)):
-            node[segment] = {}
-        node = node[segment]
-    last = segments[-1]
-    if isinstance(last, int):
-        if not isinstance(node, list) or last >= len(node):
-            raise KeyError(f"{key!r}: index {last} is out of range")
-    node[last] = copy.deepcopy(value)
-    return result
+    return set_path(data, segments, value, key=key)
 
 
 # ---------------------------------------------------------------------------
 # Loading
 # ---------------------------------------------------------------------------
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys (PyYAML keeps the last one silently)."""
-
-
-def _unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> dict:
-    loader.flatten_mapping(node)
-    result: dict = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        if key in result:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"duplicate key {key!r}", key_node.start_mark
-            )
-        result[key] = loader.construct_object(value_node, deep=True)
-    return result
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
 
 
 def _problems_error(source: str, problems: list[str]) -> ConfigError:
@@ -1062,7 +1016,7 @@ def load_experiment(path: str | Path) -> Experiment:
     except OSError as error:
         raise ConfigError(f"{path}: cannot read: {error.strerror}") from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = load_yaml(text)
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None) or getattr(error, "context_mark", None)
         at = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""

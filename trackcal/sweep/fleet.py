@@ -45,7 +45,7 @@ class FleetResult:
 
 def run_names(runs: Sequence[str | Path]) -> list[str]:
     """An output folder name per run: run.yaml's ``name`` (the folder's name if unreadable), made safe and unique in order."""
-    from trackcal.io.run_folder import read_metadata
+    from trackcal.io.run_reader import read_metadata
 
     names: list[str] = []
     seen: dict[str, int] = {}
@@ -95,7 +95,7 @@ def _process_one(job: dict[str, Any]) -> dict[str, Any]:
     from trackcal.model.chain import ChainOptions
     from trackcal.workflows.day import DayOptions, is_day_run, process_day
     from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
-    from trackcal.io.run_folder import read_run
+    from trackcal.io.run_reader import read_run
 
     parameters = resolve_parameters(None, job.get("params"))
     chain = ChainOptions(**{"smoothing_width_rad_per_m": parameters.smoothing_width_rad_per_m, **job.get("chain", {})})

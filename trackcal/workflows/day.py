@@ -42,7 +42,8 @@ from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.gps_epochs import read_gps_epochs
 from trackcal.io.paramfile import CalibratedParameters
 from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, Run, RunMetadata
-from trackcal.io.run_folder import GPS_CSV, RUN_YAML, TROLLEY_CSV, read_metadata, read_trolley
+from trackcal.io.run import GPS_CSV, RUN_YAML, TROLLEY_CSV
+from trackcal.io.run_reader import read_metadata, read_trolley
 from trackcal.positioning.geodesy import wgs84_to_survey
 from trackcal.positioning.passes import PassSpan, find_passes, leading_axle_from_lag
 from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run, write_outputs
@@ -295,6 +296,13 @@ def process_day(
         return "increasing" if item.heading_class * orientation["value"] > 0 else "decreasing"
 
     limits = options.processing.nrv_limits or load_nrv_limits()  # read once for the day, not per pass
+    # A calibrated parameter set is checked against the data hash of the run it processes: the day's
+    # folder, hashed at most once (each pass is a Run of its own, whose cached hash would be redone).
+    day_sha256 = None
+    if parameters.provenance and parameters.provenance.get("data_sha256"):
+        from trackcal.io.atomic import run_sha256
+
+        day_sha256 = run_sha256(folder)
     antenna = metadata.antenna_from_axle1_m or 0.0
     wheelbase = metadata.vehicle.wheelbase_m
     results: list[PassRecord] = []
@@ -326,6 +334,7 @@ def process_day(
                     accel=AccelRecording(time_s=t, channels={c.name: v[:, j] for j, c in enumerate(spec.channels)}),
                     gps=item.fixes, trolley=trolley, path=folder,
                 )
+                pass_run.__dict__["sha256"] = day_sha256  # Run.sha256 is a cached_property: the day's, computed once
                 processing = replace(options.processing, axle_ahead_of_antenna_m=ahead + options.processing.axle_ahead_of_antenna_m,
                                      nrv_limits=limits)
                 try:

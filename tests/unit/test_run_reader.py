@@ -10,7 +10,7 @@ import pytest
 
 from trackcal.model.parameters import VehicleParameters
 from trackcal.errors import InputError
-from trackcal.io.run_folder import read_gps, read_metadata, read_run
+from trackcal.io.run_reader import read_gps, read_metadata, read_run
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 BASE = DATA / "bad_runs" / "valid_base"
@@ -208,7 +208,8 @@ def test_day_of_service_keys_started_utc_travel_both_antenna(tmp_path):
     import shutil
 
     from trackcal.errors import InputError
-    from trackcal.io.run_folder import read_metadata, read_run, write_run
+    from trackcal.io.run_reader import read_metadata, read_run
+    from trackcal.io.run_writer import write_run
 
     handmade = Path(__file__).resolve().parents[1] / "data" / "runs" / "handmade"
     folder = tmp_path / "day"
