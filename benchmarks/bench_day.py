@@ -4,7 +4,7 @@ Run from the repository root::
 
     .venv/bin/python benchmarks/bench_day.py [--sizes 1,5,20] [--no-fleet]
 
-The recordings are simulated from experiments/day-service.yaml (a 7 km line,
+The recordings are simulated from benchmarks/day-service.yaml (a 7 km line,
 8 stations, round trips; ``day.round_trips`` 2, 10, 41 with an hour in the
 depot for the longest) once into ``out/bench-day/`` and reused. Every
 measurement runs in a child process on one core (BLAS threads 1) that reports
@@ -38,7 +38,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-CONFIG = ROOT / "experiments" / "day-service.yaml"
+CONFIG = ROOT / "benchmarks" / "day-service.yaml"
 CACHE = ROOT / "out" / "bench-day"
 SIZES = {1: {"round_trips": 2}, 5: {"round_trips": 10}, 20: {"round_trips": 41, "depot": {"after_pass": 40, "duration_s": 3600.0}, "terminus_dwell_s": 80.0}}
 ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}

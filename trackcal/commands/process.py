@@ -68,8 +68,6 @@ def run(args: argparse.Namespace) -> int:
             "--map needs the line map store (trackcal.linemap.store with an add-run function), which this version of "
             "trackcal does not have yet; process without --map, and add the passes to a map once it exists"
         )
-    if args.map is not None:
-        raise ConfigError("--map is not wired to the line map store in this version; process without --map")
     if len(args.run) > 1 or args.scheduler is not None:
         return _fleet(args)
     return _one(args)
@@ -98,7 +96,8 @@ def _one(args: argparse.Namespace) -> int:
     options = _options(args, parameters)
     if args.passes or is_day_run(folder):
         day = process_day(folder, parameters, DayOptions(processing=options, min_pass_length_m=args.min_pass_length,
-                                                         progress=not args.no_progress), args.out)
+                                                         progress=not args.no_progress, map_path=args.map,
+                                                         parameter_file=args.params), args.out)
         print(day_summary_text(day.summary()), end="")
         print(f"wrote {args.out / 'passes.csv'}, {args.out / 'passes'}/NNN/, {args.out / 'day-summary.txt'}, {args.out / 'day-timeline.png'}")
         return 0
@@ -106,6 +105,11 @@ def _one(args: argparse.Namespace) -> int:
     check_single_pass(run_data)
     result = process_run(run_data, parameters, options)
     paths = write_outputs(result, run_data, args.out)
+    if args.map is not None:
+        from trackcal.linemap.store import add_run
+
+        added = add_run(args.map, result, run_data, parameter_file=args.params)
+        print(f"added to {args.map} as {added.record.run_id} ({added.record.status})")
     counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in RAILS}
     print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
     print(f"milepost {result.milepost_m[0]:.1f} to {result.milepost_m[-1]:.1f} m, "
@@ -125,6 +129,7 @@ def _fleet(args: argparse.Namespace) -> int:
         options={"latency_s": args.latency, "axle_ahead_of_antenna_m": args.axle_ahead_of_antenna, "line_speed_km_per_h": args.line_speed},
         chain={"grid_spacing_m": args.grid_spacing, "fuse_axles": not args.leading_axle_only},
         day={"min_pass_length_m": args.min_pass_length}, force_day=args.passes, progress=not args.no_progress,
+        map_path=args.map,
     )
     print(summary_table_text(result.rows))
     print(f"wrote {result.summary_path}")

@@ -68,7 +68,8 @@ def process_fleet_member(job: dict[str, Any]) -> dict[str, Any]:
 
     ``job``: ``run``, ``out``, ``name``, ``params`` (path or None),
     ``options`` (keyword arguments of ProcessingOptions), ``chain`` (of
-    ChainOptions), ``day`` (of DayOptions), ``force_day``.
+    ChainOptions), ``day`` (of DayOptions), ``force_day``, ``map`` (a line
+    map path or None).
     """
     from trackcal.errors import TrackcalError
 
@@ -101,7 +102,10 @@ def _process_one(job: dict[str, Any]) -> dict[str, Any]:
     chain = ChainOptions(**{"smoothing_width_rad_per_m": parameters.smoothing_width_rad_per_m, **job.get("chain", {})})
     options = ProcessingOptions(chain=chain, **job.get("options", {}))
     if job.get("force_day") or is_day_run(job["run"]):
-        day = process_day(job["run"], parameters, DayOptions(processing=options, **job.get("day", {})), job["out"])
+        map_path = Path(job["map"]) if job.get("map") else None
+        params = Path(job["params"]) if job.get("params") else None
+        day = process_day(job["run"], parameters, DayOptions(processing=options, map_path=map_path, parameter_file=params,
+                                                             **job.get("day", {})), job["out"])
         summary = day.summary()
         return {"kind": "day", "passes": summary["passes"], "complete": summary["complete"], "partial": summary["partial"],
                 "skipped": summary["skipped"], "km": summary["km_processed"],
@@ -109,6 +113,15 @@ def _process_one(job: dict[str, Any]) -> dict[str, Any]:
     run = read_run(job["run"])
     result = process_run(run, parameters, options)
     write_outputs(result, run, job["out"])
+    if job.get("map"):
+        from trackcal.linemap.store import add_run  # the line map store
+        from trackcal.positioning.registration import RegistrationRejected
+
+        try:
+            add_run(job["map"], result, run, parameter_file=job.get("params"))
+        except RegistrationRejected as error:
+            if getattr(error, "reason", None) != "duplicate":  # a resumed fleet finds its own earlier add
+                raise
     length = float(abs(result.milepost_m[-1] - result.milepost_m[0])) if result.milepost_m.size else 0.0
     return {"kind": "single", "passes": 1, "complete": 1, "km": round(length / 1000.0, 4), "message": ""}
 
@@ -133,6 +146,7 @@ def process_fleet(
     chain: dict[str, Any] | None = None,
     day: dict[str, Any] | None = None,
     force_day: bool = False,
+    map_path: str | Path | None = None,
     progress: bool = True,
     on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> FleetResult:
@@ -149,6 +163,10 @@ def process_fleet(
         LocalCluster; None: local processes.
     params, options, chain, day, force_day
         What each run is processed with (see :func:`process_fleet_member`).
+    map_path
+        A line map: every processed run (every pass of a day) is registered
+        and added to it; the store makes each add one transaction, so that
+        workers adding at once lose none.
 
     Returns
     -------
@@ -161,7 +179,8 @@ def process_fleet(
     names = run_names(runs)
     job_list = [
         {"run": str(Path(run)), "out": str(out_dir / name), "name": name, "params": None if params is None else str(params),
-         "options": dict(options or {}), "chain": dict(chain or {}), "day": dict(day or {}), "force_day": force_day}
+         "options": dict(options or {}), "chain": dict(chain or {}), "day": dict(day or {}), "force_day": force_day,
+         "map": None if map_path is None else str(map_path)}
         for run, name in zip(runs, names)
     ]
     rows: dict[str, dict[str, Any]] = {}

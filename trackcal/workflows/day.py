@@ -80,9 +80,17 @@ class DayOptions:
         Bytes of accel.csv parsed at a time.
     progress
         Show a progress bar (tqdm).
+    map_path
+        A line map (:mod:`trackcal.linemap.store`): every processed pass is
+        registered to it and added (the store serialises adds: one
+        transaction each). None: no map.
+    parameter_file
+        The parameter file the passes are processed with (recorded by the map).
     """
 
     processing: ProcessingOptions = field(default_factory=ProcessingOptions)
+    map_path: Path | None = None
+    parameter_file: Path | None = None
     min_pass_length_m: float = 200.0
     complete_fraction: float = 0.9
     margin_s: float = 10.0
@@ -107,6 +115,7 @@ class PassRecord:
     status: str = ""
     notes: list[str] = field(default_factory=list)
     defects: int = 0
+    map_result: str = ""  # what the line map said when the pass was added (with a map)
     trace: tuple[np.ndarray, np.ndarray] | None = None  # (t, milepost) at 1 Hz, for the timeline plot
 
     def row(self) -> list[str]:
@@ -145,6 +154,7 @@ class DayResult:
             "events": list(self.events),
             "skipped_passes": [{"pass": p.number, "why": p.status} for p in self.passes if p.status.startswith("skipped")],
             "partial_passes": [{"pass": p.number, "why": p.status} for p in self.passes if p.status.startswith("partial")],
+            "map": [{"pass": p.number, "result": p.map_result} for p in self.passes if p.map_result],
             "timings_s": {k: round(v, 3) for k, v in self.timings_s.items()},
             "table": [dict(zip(PASS_COLUMNS, p.row())) for p in self.passes],
         }
@@ -303,6 +313,7 @@ def process_day(
         from trackcal.io.atomic import run_sha256
 
         day_sha256 = run_sha256(folder)
+    day_identity = _day_identity(folder) if options.map_path is not None else None
     antenna = metadata.antenna_from_axle1_m or 0.0
     wheelbase = metadata.vehicle.wheelbase_m
     results: list[PassRecord] = []
@@ -366,6 +377,8 @@ def process_day(
                 record.status = "processed"
                 if staging is not None:
                     write_outputs(result, pass_run, Path(staging) / "passes" / f"{record.number:03d}")
+                if options.map_path is not None:
+                    record.map_result = _add_to_map(options, result, pass_run, record, metadata, day_identity)
             finally:
                 item.pieces_t, item.pieces_v = [], []
                 t_processing += time.perf_counter() - tick
@@ -441,6 +454,45 @@ def process_day(
         if staging is not None:
             _write_day(Path(staging), day)
     return day
+
+
+def _day_identity(folder: Path) -> str:
+    """A cheap identity of a day recording for the map's duplicate check: run.yaml, gps.csv and the accel file's size.
+
+    Hashing the whole accel file would read a 0.3 GB recording a second time.
+    """
+    import hashlib
+
+    from trackcal.io.accel_stream import accel_file
+
+    digest = hashlib.sha256()
+    for name in (RUN_YAML, GPS_CSV):
+        digest.update((folder / name).read_bytes())
+    accel = accel_file(folder)
+    digest.update(f"{accel.name}:{accel.stat().st_size}".encode())
+    return digest.hexdigest()
+
+
+def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None) -> str:
+    """Register one pass to the line map and add it; what the map said, for the pass's notes."""
+    import datetime as _datetime
+    import hashlib
+
+    from trackcal.linemap.store import add_run  # the line map store
+    from trackcal.positioning.registration import RegistrationRejected
+
+    # each pass is its own entry in the map: its identity is the day's plus its number and times
+    pass_run.__dict__["sha256"] = hashlib.sha256(f"{identity}:pass:{record.number}:{record.t_start_s:.2f}".encode()).hexdigest()
+    started = None
+    if metadata.started_utc is not None:
+        start = _datetime.datetime.fromisoformat(metadata.started_utc.replace("Z", "+00:00"))
+        started = (start + _datetime.timedelta(seconds=record.t_start_s)).strftime("%Y-%m-%dT%H:%M:%SZ")
+    try:
+        added = add_run(options.map_path, result, pass_run, parameter_file=options.parameter_file,
+                        name=f"{metadata.name}-pass-{record.number:03d}", started_utc=started)
+    except RegistrationRejected as error:
+        return f"map: not added ({error})"
+    return f"map: added as {added.record.run_id} ({added.record.status})"
 
 
 class _null_dir:
