@@ -98,13 +98,16 @@ class AccelStream:
         The accelerometer block of run.yaml.
     block_size_bytes
         CSV: bytes parsed at a time. Parquet: rows per batch is
-        ``block_size_bytes // 40``.
+        ``block_size_bytes // 40``. Small blocks keep the reader's memory
+        flat (measured on a 20 h, 305 MB accel.csv, reading alone: 1 MB
+        blocks 206 MB peak and 1.8 CPU s, 8 MB blocks 502 MB and 2.6 s: the
+        streaming reader works ahead and its allocator keeps what it freed).
     file_units
         Yield the values in the file's units (``accelerometers.units``)
         instead of m/s^2.
     """
 
-    def __init__(self, folder: str | Path, spec: AccelerometerSpec, *, block_size_bytes: int = 8 << 20, file_units: bool = False):
+    def __init__(self, folder: str | Path, spec: AccelerometerSpec, *, block_size_bytes: int = 1 << 20, file_units: bool = False):
         folder = Path(folder)
         self.path = folder if folder.is_file() else accel_file(folder)
         self.spec = spec

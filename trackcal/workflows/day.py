@@ -77,7 +77,7 @@ class DayOptions:
     margin_s
         Samples and fixes taken either side of a pass [s].
     block_size_bytes
-        Bytes of accel.csv parsed at a time.
+        Bytes of accel.csv parsed at a time (see :class:`~trackcal.io.accel_stream.AccelStream`).
     progress
         Show a progress bar (tqdm).
     map_path
@@ -94,7 +94,7 @@ class DayOptions:
     min_pass_length_m: float = 200.0
     complete_fraction: float = 0.9
     margin_s: float = 10.0
-    block_size_bytes: int = 8 << 20
+    block_size_bytes: int = 1 << 20
     progress: bool = False
 
 
