@@ -128,6 +128,7 @@ def main() -> int:
     parser.add_argument("--no-fleet", action="store_true")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (wall times grow with it; CPU times much less)", flush=True)
     rows = []
     for hours in sizes:
         folder, generated = _recording(hours)
@@ -173,7 +174,7 @@ def main() -> int:
             out = CACHE / "out" / f"fleet-{jobs}"
             shutil.rmtree(out, ignore_errors=True)
             timings[jobs] = _child("fleet", str(out), str(jobs), *runs)
-        print(f"fleet of 6 days: 1 worker {timings[1]['wall_s']:.1f} s, 2 workers {timings[2]['wall_s']:.1f} s: "
+        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; fleet of 6 days: 1 worker {timings[1]['wall_s']:.1f} s, 2 workers {timings[2]['wall_s']:.1f} s: "
               f"speed-up {timings[1]['wall_s'] / timings[2]['wall_s']:.2f}x (target about 2); failed {timings[1]['failed']}/{timings[2]['failed']}")
     return 0
 
