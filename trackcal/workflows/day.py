@@ -273,7 +273,7 @@ def process_day(
     if trolley is not None:
         orientation["how"] = "trolley survey (rows in growing milepost)"
 
-    def direction_of(item: _Pending, t: np.ndarray, v: np.ndarray) -> str:
+    def direction_of(item: _Pending, t: np.ndarray, v: np.ndarray) -> str | None:
         if trolley is not None:
             from trackcal.model.positioning import project_onto_polyline
 
@@ -297,8 +297,8 @@ def process_day(
             _, velocity = track.at(t)
             speed = np.hypot(velocity[:, 0], velocity[:, 1])
             axle, contrast = leading_axle_from_lag(t, v[:, pair[0]], v[:, pair[1]], speed, metadata.vehicle.wheelbase_m)
-            if contrast == 0.0:
-                raise InputError(folder / "accel.csv", f"pass {item.record.number}: no stretch at steady speed to tell which axle leads")
+            if abs(contrast) < 0.02:
+                return None  # no clear answer on this pass (no steady stretch): a later pass decides
             # axle 1 leads while mileposts grow: this heading class grows them if axle 1 leads here
             orientation["value"] = item.heading_class * (1 if axle == 1 else -1)
             orientation["how"] = (f"axle {axle} leads on pass {item.record.number} (trailing-axle delay, contrast {contrast:+.3f}): "
@@ -338,6 +338,10 @@ def process_day(
                 for a, b in holes:
                     record.notes.append(f"accelerometer samples missing {a:.2f}-{b:.2f} s: processed around the gap")
                 direction = direction_of(item, t, v)
+                if direction is None:
+                    record.status = ("skipped: no stretch at steady speed to tell which axle leads, and no trolley survey "
+                                     "to tell the direction; a later pass decides it for the day")
+                    return
                 pass_metadata = _pass_metadata(metadata, direction)
                 ahead = antenna if direction == "increasing" else wheelbase - antenna
                 pass_run = Run(
