@@ -26,12 +26,16 @@ periods is an error, as in a run read whole.
 
 from __future__ import annotations
 
+import csv as _csv
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
 
 from trackcal.errors import InputError
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec
@@ -121,9 +125,6 @@ class AccelStream:
     # -- the batches of the file -------------------------------------------------
 
     def _csv_batches(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        import pyarrow as pa
-        import pyarrow.csv as pacsv
-
         header = _read_header(self.path)
         wanted = check_accel_columns(self.path, header, self.spec)
         last_line = _last_line(self.path)
@@ -158,8 +159,6 @@ class AccelStream:
             )
 
     def _parquet_batches(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        import pyarrow.parquet as pq
-
         try:
             handle = pq.ParquetFile(self.path)
         except Exception as error:  # pyarrow raises several types for a file that is not Parquet
@@ -212,8 +211,6 @@ class AccelStream:
 
     def _find_cell(self, column: str | None, text: str) -> int | None:
         """The data row of the first cell ``text`` in ``column`` after the rows already read (an error path: a plain scan)."""
-        import csv as _csv
-
         header = _read_header(self.path)
         if column not in header:
             return None

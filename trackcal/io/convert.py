@@ -20,6 +20,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+
 from trackcal.errors import InputError
 from trackcal.io.accel_stream import ACCEL_CSV, ACCEL_PARQUET, AccelStream, accel_file
 from trackcal.io.atomic import default_mode
@@ -46,10 +50,6 @@ def convert_run(run: str | Path, out: str | Path, *, to: str = "parquet", row_gr
     InputError
         ``out`` exists, or the run folder is broken (naming file, column, row).
     """
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
-
     started = time.perf_counter()
     folder, out = Path(run), Path(out)
     if to not in ("parquet", "csv"):

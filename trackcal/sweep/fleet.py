@@ -14,18 +14,27 @@ on.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import os
 import re
 import shutil
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from trackcal.errors import ConfigError
+from tqdm import tqdm
+
+from trackcal.errors import ConfigError, TrackcalError
 from trackcal.io.atomic import atomic_write_text
+from trackcal.io.run_reader import read_metadata, read_run
+from trackcal.model.chain import ChainOptions
+from trackcal.workflows.day import DayOptions, is_day_run, process_day
+from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
 
 __all__ = ["FleetResult", "process_fleet", "process_fleet_member", "run_names", "DONE", "SUMMARY_COLUMNS"]
 
@@ -45,8 +54,6 @@ class FleetResult:
 
 def run_names(runs: Sequence[str | Path]) -> list[str]:
     """An output folder name per run: run.yaml's ``name`` (the folder's name if unreadable), made safe and unique in order."""
-    from trackcal.io.run_reader import read_metadata
-
     names: list[str] = []
     seen: dict[str, int] = {}
     for run in runs:
@@ -71,8 +78,6 @@ def process_fleet_member(job: dict[str, Any]) -> dict[str, Any]:
     ChainOptions), ``day`` (of DayOptions), ``force_day``, ``map`` (a line
     map path or None).
     """
-    from trackcal.errors import TrackcalError
-
     started = time.perf_counter()
     out = Path(job["out"])
     row: dict[str, Any] = {"run": job["name"], "folder": str(job["run"]), "status": "failed", "kind": "", "passes": 0,
@@ -93,11 +98,6 @@ def process_fleet_member(job: dict[str, Any]) -> dict[str, Any]:
 
 
 def _process_one(job: dict[str, Any]) -> dict[str, Any]:
-    from trackcal.model.chain import ChainOptions
-    from trackcal.workflows.day import DayOptions, is_day_run, process_day
-    from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
-    from trackcal.io.run_reader import read_run
-
     parameters = resolve_parameters(None, job.get("params"))
     chain = ChainOptions(**{"smoothing_width_rad_per_m": parameters.smoothing_width_rad_per_m, **job.get("chain", {})})
     options = ProcessingOptions(chain=chain, **job.get("options", {}))
@@ -186,8 +186,6 @@ def process_fleet(
     rows: dict[str, dict[str, Any]] = {}
     bar = None
     if progress:
-        from tqdm import tqdm  # progress display
-
         bar = tqdm(total=len(job_list), unit="run", desc="fleet")
 
     def finished(row: dict[str, Any]) -> None:
@@ -222,9 +220,6 @@ def process_fleet(
 
 def write_fleet_summary(rows: list[dict[str, Any]], out_dir: Path) -> Path:
     """fleet-summary.csv: one row per run (SUMMARY_COLUMNS), written atomically."""
-    import csv
-    import io
-
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=list(SUMMARY_COLUMNS), extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
@@ -247,8 +242,7 @@ def summary_table_text(rows: list[dict[str, Any]]) -> str:
 
 
 def _run_in_pool(job_list: list[dict[str, Any]], jobs: int, finished: Callable[[dict[str, Any]], None]) -> None:
-    from concurrent.futures.process import BrokenProcessPool
-
+    # the sweep driver's helpers (it pulls in the calibration stack: imported where used)
     from trackcal.sweep.driver import _environment, _mp_context, _worker_initialiser, _worker_thread_environment
 
     context = _mp_context()
@@ -280,7 +274,7 @@ def _run_in_pool(job_list: list[dict[str, Any]], jobs: int, finished: Callable[[
 
 
 def _run_on_dask(scheduler: str, job_list: list[dict[str, Any]], jobs: int, finished: Callable[[dict[str, Any]], None]) -> None:
-    from trackcal.sweep.driver import _require, _worker_thread_environment
+    from trackcal.sweep.driver import _require, _worker_thread_environment  # imported where used, as above
 
     if not job_list:
         return

@@ -27,6 +27,8 @@ Outputs (:func:`write` through one staged folder, all or nothing):
 
 from __future__ import annotations
 
+import datetime as _datetime
+import hashlib
 import json
 import time
 from dataclasses import dataclass, field, replace
@@ -37,14 +39,17 @@ import numpy as np
 
 from trackcal import __version__
 from trackcal.errors import InputError
-from trackcal.io.accel_stream import AccelStream
-from trackcal.io.atomic import atomic_output_dir
+from tqdm import tqdm
+
+from trackcal.io.accel_stream import AccelStream, accel_file
+from trackcal.io.atomic import atomic_output_dir, run_sha256
 from trackcal.io.gps_epochs import read_gps_epochs
 from trackcal.io.paramfile import CalibratedParameters
 from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, Run, RunMetadata
 from trackcal.io.run import GPS_CSV, RUN_YAML, TROLLEY_CSV
 from trackcal.io.run_reader import read_metadata, read_trolley
 from trackcal.positioning.geodesy import wgs84_to_survey
+from trackcal.model.positioning import project_onto_polyline, smooth_track
 from trackcal.positioning.passes import PassSpan, find_passes, leading_axle_from_lag
 from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run, write_outputs
 
@@ -275,8 +280,6 @@ def process_day(
 
     def direction_of(item: _Pending, t: np.ndarray, v: np.ndarray) -> str | None:
         if trolley is not None:
-            from trackcal.model.positioning import project_onto_polyline
-
             fx, fy, _ = wgs84_to_survey(item.fixes.longitude_deg, item.fixes.latitude_deg, metadata.survey_crs)
             inside = (item.fixes.time_s >= item.span.t_start_s) & (item.fixes.time_s <= item.span.t_end_s)
             fx, fy = fx[inside], fy[inside]
@@ -290,8 +293,6 @@ def process_day(
             if pair is None:
                 raise InputError(folder / RUN_YAML, "travel: both without a trolley survey needs two axles on one rail to tell which leads",
                                  column="accelerometers.channels")
-            from trackcal.model.positioning import smooth_track
-
             fx, fy, _ = wgs84_to_survey(item.fixes.longitude_deg, item.fixes.latitude_deg, metadata.survey_crs)
             track = smooth_track(item.fixes.time_s, fx, fy)
             _, velocity = track.at(t)
@@ -310,8 +311,6 @@ def process_day(
     # folder, hashed at most once (each pass is a Run of its own, whose cached hash would be redone).
     day_sha256 = None
     if parameters.provenance and parameters.provenance.get("data_sha256"):
-        from trackcal.io.atomic import run_sha256
-
         day_sha256 = run_sha256(folder)
     day_identity = _day_identity(folder) if options.map_path is not None else None
     antenna = metadata.antenna_from_axle1_m or 0.0
@@ -395,8 +394,6 @@ def process_day(
         stream = AccelStream(folder, spec, block_size_bytes=options.block_size_bytes)
         bar = None
         if options.progress:
-            from tqdm import tqdm  # optional display
-
             bar = tqdm(total=len(queue), unit="pass", desc=metadata.name[:30])
         tick, cpu_tick = time.perf_counter(), time.process_time()
         for chunk in stream:
@@ -465,10 +462,6 @@ def _day_identity(folder: Path) -> str:
 
     Hashing the whole accel file would read a 0.3 GB recording a second time.
     """
-    import hashlib
-
-    from trackcal.io.accel_stream import accel_file
-
     digest = hashlib.sha256()
     for name in (RUN_YAML, GPS_CSV):
         digest.update((folder / name).read_bytes())
@@ -479,10 +472,7 @@ def _day_identity(folder: Path) -> str:
 
 def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None) -> str:
     """Register one pass to the line map and add it; what the map said, for the pass's notes."""
-    import datetime as _datetime
-    import hashlib
-
-    from trackcal.linemap.store import add_run  # the line map store
+    from trackcal.linemap.store import add_run  # the line map store: imported where used (it is optional in older versions)
     from trackcal.positioning.registration import RegistrationRejected
 
     # each pass is its own entry in the map: its identity is the day's plus its number and times
