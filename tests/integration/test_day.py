@@ -76,7 +76,7 @@ def test_each_pass_is_as_accurate_as_a_single_run(day, tmp_path):
 
     run_dir, truth_dir, truth, _ = day
     parameters = resolve_parameters(None, UNITY)
-    options = ProcessingOptions(latency_s=0.1)
+    options = ProcessingOptions(delay_s=0.1)
     single = simulate(load_day_config(DAY_CONFIG).base)
     single_result = process_run(single.run, parameters, options)
     reference = {rail: _aligned(single_result.milepost_m, single_result.z_mm[rail], single.track.milepost_m,

@@ -37,7 +37,7 @@ def test_fleet_names_seeds_and_days(fleet):
 
     metadata = [read_metadata(run / "run.yaml") for run in fleet]
     assert len({m.name for m in metadata}) == 6
-    assert [m.started_utc[:10] for m in metadata[:2]] == ["2026-03-14", "2026-03-15"]
+    assert [m.started_utc.date().isoformat() for m in metadata[:2]] == ["2026-03-14", "2026-03-15"]
     accel = {(run / "accel.csv").read_bytes()[:20000] for run in fleet}
     assert len(accel) == 6  # each tram and day has its own noise
     assert len({(run / "trolley.csv").read_bytes() for run in fleet}) == 1  # one line, one survey

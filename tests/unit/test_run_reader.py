@@ -11,6 +11,7 @@ import pytest
 from trackcal.model.parameters import VehicleParameters
 from trackcal.errors import InputError
 from trackcal.io.run_reader import read_gps, read_metadata, read_run
+from trackcal.io.paramfile import table3_vehicle
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 BASE = DATA / "bad_runs" / "valid_base"
@@ -40,7 +41,7 @@ def test_handmade_metadata():
     run = read_run(HANDMADE)
     metadata = run.metadata
     assert metadata.name == "handmade-alicante-ne"
-    assert metadata.vehicle == VehicleParameters(m1_kg=130.0, k1_N_per_m=1.55e7, wheelbase_m=1.8)
+    assert metadata.vehicle == table3_vehicle().replace(m1_kg=130.0, k1_N_per_m=1.55e7, wheelbase_m=1.8)
     assert metadata.accelerometers.sample_rate_hz == 100.0
     assert [c.name for c in metadata.accelerometers.channels_of("left")] == ["az_a1_left", "az_a2_left"]
     assert metadata.survey_crs == "EPSG:23030"
@@ -61,7 +62,7 @@ def test_defaults_where_run_yaml_leaves_things_out(run_folder):
     path.write_text("".join(line for line in lines if not line.startswith(drop)))
     metadata = read_metadata(path)
     assert metadata.name == "run"  # the folder's name
-    assert metadata.vehicle == VehicleParameters()
+    assert metadata.vehicle == table3_vehicle()
     assert metadata.vehicle_defaulted == ("m1_kg", "m2_kg", "k1_N_per_m", "k2_N_per_m", "c2_N_s_per_m", "wheelbase_m")
     assert metadata.reference.travel == "increasing" and metadata.reference.travel_given is False
 
@@ -222,13 +223,13 @@ def test_day_of_service_keys_started_utc_travel_both_antenna(tmp_path):
     text = text.replace("travel: increasing", "travel: both")
     (folder / "run.yaml").write_text(text)
     metadata = read_metadata(folder / "run.yaml")
-    assert metadata.started_utc == "2026-03-14T07:12:00Z"
+    assert metadata.started_utc.isoformat() == "2026-03-14T07:12:00+00:00"
     assert metadata.antenna_from_axle1_m == 0.4
     assert metadata.reference.travel == "both"
     copy = write_run(read_run(folder), tmp_path / "copy")
     again = read_metadata(copy / "run.yaml")
-    assert (again.started_utc, again.antenna_from_axle1_m, again.reference.travel) == ("2026-03-14T07:12:00Z", 0.4, "both")
+    assert (again.started_utc, again.antenna_from_axle1_m, again.reference.travel) == (metadata.started_utc, 0.4, "both")
     (folder / "run.yaml").write_text(text.replace("2026-03-14T07:12:00Z", "yesterday"))
-    with pytest.raises(InputError, match="started_utc must be an ISO 8601 UTC time") as caught:
+    with pytest.raises(InputError, match="started_utc 'yesterday' is not an ISO 8601 date and time") as caught:
         read_metadata(folder / "run.yaml")
     assert caught.value.column == "started_utc"

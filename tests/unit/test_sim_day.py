@@ -36,7 +36,7 @@ def test_run_yaml_says_travel_both_with_start_time_and_antenna(short_day):
     _, (run, _, _), _ = short_day
     metadata = read_metadata(run / "run.yaml")
     assert metadata.reference.travel == "both"
-    assert metadata.started_utc == "2026-03-14T05:00:00Z" and metadata.antenna_from_axle1_m == 0.0
+    assert metadata.started_utc.isoformat() == "2026-03-14T05:00:00+00:00" and metadata.antenna_from_axle1_m == 0.0
 
 
 def test_timetable_and_physical_axle_numbering(short_day):

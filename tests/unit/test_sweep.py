@@ -1,6 +1,6 @@
 """The sweep engine: outputs, resumption after kill -9, continued Optuna studies, failures.
 
-The case runner here is :func:`trackcal.sweep.driver.synthetic_case_runner`: a
+The case runner here is :func:`trackcal.sweep.runners.synthetic_case_runner`: a
 seeded Optuna study of a quadratic whose minimum is known (the paper's
 Table 2 gains), so the tests need no calibration data.
 """
@@ -25,15 +25,11 @@ import yaml
 from trackcal.errors import ConfigError
 from trackcal.sweep.experiments import load_experiment, parse_experiment
 from trackcal.io.shipped import PARAMETERS_DIR
-from trackcal.sweep.driver import (
-    SYNTHETIC_RUNNER,
-    expand_cases,
-    make_sampler,
-    open_study,
-    optimize_remaining,
-    optuna_storage,
-    run_sweep,
-)
+from trackcal.calib.studies import make_sampler, open_study, optimise_remaining
+from trackcal.sweep.driver import run_sweep
+from trackcal.sweep.expand import expand_cases
+from trackcal.sweep.runners import SYNTHETIC_RUNNER
+from trackcal.sweep.storage import optuna_storage
 
 ROOT = Path(__file__).resolve().parents[2]
 TABLE2 = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text(encoding="utf-8"))
@@ -137,17 +133,17 @@ def test_a_killed_and_continued_study_makes_the_same_trials(tmp_path, kind, stor
     trials = 14
     storage = optuna_storage(url("through"))
     through = open_study(storage, "s", sampler=make_sampler(kind, 3))
-    optimize_remaining(through, objective, trials)
+    optimise_remaining(through, objective, trials)
 
     storage = optuna_storage(url("killed"))
     first = open_study(storage, "s", sampler=make_sampler(kind, 3))
-    optimize_remaining(first, objective, 6)
+    optimise_remaining(first, objective, 6)
     zombie = first.ask()  # a trial in progress when the process was killed: left RUNNING
     zombie.suggest_float("x0", -2.0, 2.0)
     del first, storage
     # a new process: new storage object, new sampler object, same seed
     continued = open_study(optuna_storage(url("killed")), "s", sampler=make_sampler(kind, 3))
-    ran = optimize_remaining(continued, objective, trials)
+    ran = optimise_remaining(continued, objective, trials)
     assert ran == trials - 6
 
     def trial_list(study):
@@ -156,7 +152,7 @@ def test_a_killed_and_continued_study_makes_the_same_trials(tmp_path, kind, stor
 
     assert trial_list(continued) == trial_list(through)
     assert len(trial_list(through)) == trials
-    assert optimize_remaining(continued, objective, trials) == 0  # nothing left to do
+    assert optimise_remaining(continued, objective, trials) == 0  # nothing left to do
 
 
 # ---------------------------------------------------------------------------
@@ -248,7 +244,7 @@ def failing_for_long_stretches(case: dict) -> dict:
     """A runner that fails on stretches over 60 m (module level: imported by name)."""
     if case["config"]["calibration"]["length_m"] > 60:
         raise RuntimeError("simulated calibration failure")
-    from trackcal.sweep.driver import synthetic_case_runner
+    from trackcal.sweep.runners import synthetic_case_runner
 
     return synthetic_case_runner(case)
 

@@ -29,10 +29,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--params", type=Path, default=None, metavar="FILE",
                         help="parameter file (calibrated, or a shipped set); default: the paper's Table 2 and Table 3")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--latency", type=float, default=0.0, metavar="S", help="GPS latency [s] (default 0)")
-    parser.add_argument("--axle-ahead-of-antenna", type=float, default=0.0, metavar="M",
-                        help="distance from the GPS antenna forward to the leading axle [m] (default 0: antenna above it; "
-                        "for a day of service, added to what run.yaml's vehicle.antenna_from_axle1_m gives per direction)")
+    parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
+                        help="system delay [s]: GPS positions lag the accelerations by this (default: the parameter file's "
+                             "timing block, 0 without one)")
+    parser.add_argument("--antenna-from-axle1", "--axle-ahead-of-antenna", dest="antenna_from_axle1", type=float, default=None,
+                        metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
+                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it; for a day of "
+                                          "service, from the physical axle 1)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H",
                         help="line speed for the NRV variation limit [km/h] (default: the run's highest speed)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="output grid spacing [m]")
@@ -80,8 +83,8 @@ def _options(args, parameters):
     return ProcessingOptions(
         chain=ChainOptions(grid_spacing_m=args.grid_spacing, fuse_axles=not args.leading_axle_only,
                            smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
-        latency_s=args.latency,
-        axle_ahead_of_antenna_m=args.axle_ahead_of_antenna,
+        delay_s=args.delay,
+        antenna_from_axle1_m=args.antenna_from_axle1,
         line_speed_km_per_h=args.line_speed,
     )
 
@@ -126,7 +129,7 @@ def _fleet(args: argparse.Namespace) -> int:
 
     result = process_fleet(
         args.run, args.out, jobs=args.jobs, scheduler=args.scheduler, params=args.params,
-        options={"latency_s": args.latency, "axle_ahead_of_antenna_m": args.axle_ahead_of_antenna, "line_speed_km_per_h": args.line_speed},
+        options={"delay_s": args.delay, "antenna_from_axle1_m": args.antenna_from_axle1, "line_speed_km_per_h": args.line_speed},
         chain={"grid_spacing_m": args.grid_spacing, "fuse_axles": not args.leading_axle_only},
         day={"min_pass_length_m": args.min_pass_length}, force_day=args.passes, progress=not args.no_progress,
         map_path=args.map,

@@ -9,6 +9,7 @@ back what it read.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from datetime import datetime
 from functools import cached_property
 from pathlib import Path
 from typing import Literal
@@ -99,6 +100,14 @@ class RunMetadata:
     ``vehicle`` is complete: entries missing from run.yaml take the toolkit's
     defaults (paper's Table 3), and their names are listed in
     ``vehicle_defaulted`` so that the processing log can say so.
+
+    ``antenna_from_axle1_m`` is ``vehicle.antenna_from_axle1_m``: the GPS
+    antenna's place along the vehicle, measured from axle 1 towards axle 2
+    [m] (axle 1 leads in the direction of travel, so a positive value puts
+    the antenna behind the leading axle whichever way the mileposts run);
+    None where run.yaml leaves it out (the toolkit then takes 0, the antenna
+    above axle 1). ``started_utc`` is when the recording started (UTC,
+    timezone-aware), None where not stated.
     """
 
     name: str
@@ -108,8 +117,8 @@ class RunMetadata:
     survey_crs: str
     reference: ReferencePoint
     format: str = FORMAT_VERSION
-    started_utc: str | None = None  # ISO 8601 UTC, as written in run.yaml (optional)
-    antenna_from_axle1_m: float | None = None  # vehicle.antenna_from_axle1_m (optional; None: not given, 0 assumed)
+    antenna_from_axle1_m: float | None = None
+    started_utc: datetime | None = None
 
 
 @dataclass

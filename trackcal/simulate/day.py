@@ -264,6 +264,9 @@ class _DayMotion:
         self.fs = fs
         self.duration_s = (total - 1) / fs
         self.recording_start_s = 0.0
+        # simulate_gps shifts the antenna by antenna_offset_m along `direction`; the day's antenna
+        # place is in state() already (its offset is 0 there)
+        self.direction = 1
         self.wheelbase_m = wheelbase_m
         self.antenna_from_axle1_m = antenna_from_axle1_m
 
@@ -403,7 +406,7 @@ def simulate_day(
         survey_crs=base.line.crs,
         reference=ReferencePoint(milepost_m=reference_milepost, x=float(np.round(ref_x[0], 3)), y=float(np.round(ref_y[0], 3)),
                                  travel="both", travel_given=True),
-        started_utc=day.started_utc,
+        started_utc=_utc(day.started_utc),
         antenna_from_axle1_m=day.antenna_from_axle1_m,
     )
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -511,6 +514,14 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
     resolved = yaml.safe_load(config_to_yaml(config.base))
     resolved["day"] = json.loads(config.day.model_dump_json())
     (folder / "config.yaml").write_text("# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100), encoding="utf-8")
+
+
+def _utc(text: str):
+    """``2026-03-14T05:00:00Z`` as a timezone-aware datetime (RunMetadata.started_utc)."""
+    import datetime as _datetime
+
+    moment = _datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    return moment.replace(tzinfo=_datetime.timezone.utc) if moment.tzinfo is None else moment.astimezone(_datetime.timezone.utc)
 
 
 def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3, days: int = 2, overwrite: bool = False) -> list[Path]:

@@ -13,7 +13,7 @@ the file.
 Each pass is processed as a single run of its direction: ``reference.travel``
 is the pass's, and on a pass towards falling mileposts the physical axle 2
 leads, so the channels are renumbered (axle 2 -> 1) and the distance from
-the GPS antenna forward to the leading axle is ``wheelbase -
+the GPS antenna back from the leading axle is ``wheelbase -
 antenna_from_axle1_m`` instead of ``antenna_from_axle1_m``. Which heading
 grows the mileposts comes from the trolley survey (rows in growing
 milepost) where there is one, else from which axle leads
@@ -71,8 +71,9 @@ class DayOptions:
     Parameters
     ----------
     processing
-        Options of each pass's processing (``axle_ahead_of_antenna_m`` is
-        set per pass from run.yaml's ``vehicle.antenna_from_axle1_m``).
+        Options of each pass's processing. ``antenna_from_axle1_m`` (or
+        run.yaml's) is the antenna's place from the *physical* axle 1; each
+        pass gets it from its own leading axle.
     min_pass_length_m
         A pass (or piece of one) shorter than this is skipped [m].
     complete_fraction
@@ -313,7 +314,10 @@ def process_day(
     if parameters.provenance and parameters.provenance.get("data_sha256"):
         day_sha256 = run_sha256(folder)
     day_identity = _day_identity(folder) if options.map_path is not None else None
-    antenna = metadata.antenna_from_axle1_m or 0.0
+    # the antenna's place from the physical axle 1 towards axle 2: the option where given, else run.yaml's, else 0
+    antenna = options.processing.antenna_from_axle1_m
+    if antenna is None:
+        antenna = metadata.antenna_from_axle1_m or 0.0
     wheelbase = metadata.vehicle.wheelbase_m
     results: list[PassRecord] = []
     samples = 0
@@ -342,15 +346,15 @@ def process_day(
                                      "to tell the direction; a later pass decides it for the day")
                     return
                 pass_metadata = _pass_metadata(metadata, direction)
-                ahead = antenna if direction == "increasing" else wheelbase - antenna
+                # the pass's axle 1 is its leading axle: the antenna's place from it towards the trailing axle
+                pass_antenna = antenna if direction == "increasing" else wheelbase - antenna
                 pass_run = Run(
                     metadata=replace(pass_metadata, name=f"{metadata.name} pass {record.number:03d}"),
                     accel=AccelRecording(time_s=t, channels={c.name: v[:, j] for j, c in enumerate(spec.channels)}),
                     gps=item.fixes, trolley=trolley, path=folder,
                 )
                 pass_run.__dict__["sha256"] = day_sha256  # Run.sha256 is a cached_property: the day's, computed once
-                processing = replace(options.processing, axle_ahead_of_antenna_m=ahead + options.processing.axle_ahead_of_antenna_m,
-                                     nrv_limits=limits)
+                processing = replace(options.processing, antenna_from_axle1_m=pass_antenna, nrv_limits=limits)
                 try:
                     result = process_run(pass_run, parameters, processing)
                 except (InputError, ValueError) as error:
@@ -478,9 +482,8 @@ def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, 
     # each pass is its own entry in the map: its identity is the day's plus its number and times
     pass_run.__dict__["sha256"] = hashlib.sha256(f"{identity}:pass:{record.number}:{record.t_start_s:.2f}".encode()).hexdigest()
     started = None
-    if metadata.started_utc is not None:
-        start = _datetime.datetime.fromisoformat(metadata.started_utc.replace("Z", "+00:00"))
-        started = (start + _datetime.timedelta(seconds=record.t_start_s)).strftime("%Y-%m-%dT%H:%M:%SZ")
+    if metadata.started_utc is not None:  # a timezone-aware UTC datetime
+        started = (metadata.started_utc + _datetime.timedelta(seconds=record.t_start_s)).strftime("%Y-%m-%dT%H:%M:%SZ")
     try:
         added = add_run(options.map_path, result, pass_run, parameter_file=options.parameter_file,
                         name=f"{metadata.name}-pass-{record.number:03d}", started_utc=started)
