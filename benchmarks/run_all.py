@@ -3,7 +3,10 @@
 Every ``bench_*.py`` here runs: bench_calibration (optimisers against the
 baseline), bench_positioning (locate's speed and milepost accuracy),
 bench_timing (the system delay from 1, 2 and 4 passes, positions with and
-without it) and whatever else is added under that name.
+without it), bench_day (a day of service of 1, 5 and 20 h: time, peak memory,
+km per second, reading against pyarrow's CSV reader, a fleet on 1 and 2
+workers; the 20 h day is simulated once into out/bench-day/ and reused) and
+whatever else is added under that name.
 """
 
 from __future__ import annotations
