@@ -18,9 +18,18 @@ from trackcal.errors import InputError
 from trackcal.io.run import GpsFixes
 from trackcal.io.csv_table import read_columns as _read_columns, read_header as _read_header, require_columns as _require_columns
 from trackcal.io.run import GPS_COLUMNS as _GPS_COLUMNS
-from trackcal.positioning.passes import split_epochs
 
-__all__ = ["GpsEpoch", "read_gps_epochs"]
+__all__ = ["GpsEpoch", "read_gps_epochs", "split_epochs"]
+
+
+def split_epochs(time_s: np.ndarray) -> list[tuple[int, int]]:
+    """Ranges ``[start, stop)`` of strictly increasing time: a new epoch starts where the clock jumps back or repeats."""
+    t = np.asarray(time_s, dtype=float)
+    if t.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(t) <= 0) + 1
+    edges = np.concatenate([[0], breaks, [t.size]])
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
 @dataclass

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from trackcal.io.gps_epochs import split_epochs  # the clock epochs of a recording (where its reader splits them)
 from trackcal.model.positioning import STANDSTILL_SPEED_M_PER_S, detect_standstill_fixes
 
 __all__ = ["PassSpan", "find_passes", "path_length_decimated", "leading_axle_from_lag", "split_epochs"]
@@ -74,16 +75,6 @@ class PassSpan:
     cut_after: str
     standstill_s: float = 0.0
     notes: tuple[str, ...] = field(default_factory=tuple)
-
-
-def split_epochs(time_s: np.ndarray) -> list[tuple[int, int]]:
-    """Ranges ``[start, stop)`` of strictly increasing time: a new epoch starts where the clock jumps back or repeats."""
-    t = np.asarray(time_s, dtype=float)
-    if t.size == 0:
-        return []
-    breaks = np.flatnonzero(np.diff(t) <= 0) + 1
-    edges = np.concatenate([[0], breaks, [t.size]])
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
 def path_length_decimated(time_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, decimate_s: float = 2.0) -> float:

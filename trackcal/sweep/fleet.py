@@ -274,7 +274,8 @@ def _run_in_pool(job_list: list[dict[str, Any]], jobs: int, finished: Callable[[
 
 
 def _run_on_dask(scheduler: str, job_list: list[dict[str, Any]], jobs: int, finished: Callable[[dict[str, Any]], None]) -> None:
-    from trackcal.sweep.driver import _require, _worker_thread_environment  # imported where used, as above
+    from trackcal.sweep.driver import _worker_thread_environment  # imported where used, as above
+    from trackcal.sweep.storage import require_extra as _require
 
     if not job_list:
         return
