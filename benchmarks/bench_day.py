@@ -21,7 +21,7 @@ its own peak resident memory (``getrusage(RUSAGE_SELF).ru_maxrss``):
 Growth: each figure of the longest recording over the shortest's, beside the
 ratio of their lengths (linear growth: equal ratios; memory: flat).
 
-Fleet: six 1 h days (seeds 1-6) processed by ``process_fleet`` with 1 and
+Fleet: six 5 h days (seeds 1-6) processed by ``process_fleet`` with 1 and
 with 2 worker processes; the speed-up (target about 2 on 2 cores).
 """
 
@@ -41,6 +41,7 @@ sys.path.insert(0, str(ROOT))
 CONFIG = ROOT / "benchmarks" / "day-service.yaml"
 CACHE = ROOT / "out" / "bench-day"
 SIZES = {1: {"round_trips": 2}, 5: {"round_trips": 10}, 20: {"round_trips": 41, "depot": {"after_pass": 40, "duration_s": 3600.0}, "terminus_dwell_s": 80.0}}
+FLEET_HOURS = 5  # six 5 h days: each run long enough that starting the worker pool does not dominate
 ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}
 
 
@@ -165,7 +166,7 @@ def main() -> int:
     if not args.no_fleet:
         runs = []
         for seed in range(1, 7):
-            folder, _ = _recording(1, seed)
+            folder, _ = _recording(FLEET_HOURS, seed)
             runs.append(str(folder / "run"))
         import shutil
 
@@ -174,7 +175,7 @@ def main() -> int:
             out = CACHE / "out" / f"fleet-{jobs}"
             shutil.rmtree(out, ignore_errors=True)
             timings[jobs] = _child("fleet", str(out), str(jobs), *runs)
-        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; fleet of 6 days: 1 worker {timings[1]['wall_s']:.1f} s, 2 workers {timings[2]['wall_s']:.1f} s: "
+        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; fleet of 6 days of {FLEET_HOURS} h: 1 worker {timings[1]['wall_s']:.1f} s, 2 workers {timings[2]['wall_s']:.1f} s: "
               f"speed-up {timings[1]['wall_s'] / timings[2]['wall_s']:.2f}x (target about 2); failed {timings[1]['failed']}/{timings[2]['failed']}")
     return 0
 
