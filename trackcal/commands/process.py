@@ -1,4 +1,10 @@
-"""``trackcal process RUN [RUN ...] --out DIR``: profiles, defects and a processing log; days of service; fleets."""
+"""``trackcal process RUN [RUN ...] [--params FILE] [--map MAP] --out DIR``: profiles, defects and a processing log; days of service; fleets.
+
+With ``--map`` a single run is registered to the line map MAP (created if
+absent) and added to it, and DIR holds the registered run (the map's frame);
+every processed pass of a day, and every run of a fleet, is added the same
+way (the store makes each add one transaction).
+"""
 
 from __future__ import annotations
 
@@ -29,6 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--params", type=Path, default=None, metavar="FILE",
                         help="parameter file (calibrated, or a shipped set); default: the paper's Table 2 and Table 3")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
+                        help="line map (SQLite file, created if absent): register the run to it, add it, write the registered run; "
+                             "for a day of service every processed pass, for a fleet every run")
     parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
                         help="system delay [s]: GPS positions lag the accelerations by this (default: the parameter file's "
                              "timing block, 0 without one)")
@@ -47,8 +56,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--jobs", type=int, default=1, metavar="N", help="fleet: worker processes (default 1)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="fleet: a Dask scheduler address, or 'local' / 'local:N' for a local Dask cluster")
-    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
-                        help="register every processed pass in this line map (needs trackcal.linemap.store)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -107,12 +114,9 @@ def _one(args: argparse.Namespace) -> int:
     run_data = read_run(folder)
     check_single_pass(run_data)
     result = process_run(run_data, parameters, options)
-    paths = write_outputs(result, run_data, args.out)
     if args.map is not None:
-        from trackcal.linemap.store import add_run
-
-        added = add_run(args.map, result, run_data, parameter_file=args.params)
-        print(f"added to {args.map} as {added.record.run_id} ({added.record.status})")
+        return _into_map(args, run_data, result)
+    paths = write_outputs(result, run_data, args.out)
     counts = {rail: sum(1 for d in result.defects if d.rail == rail) for rail in RAILS}
     print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
     print(f"milepost {result.milepost_m[0]:.1f} to {result.milepost_m[-1]:.1f} m, "
@@ -120,6 +124,21 @@ def _one(args: argparse.Namespace) -> int:
     for note in result.notes:
         if note.lower().startswith(("warning", "no ", "missing")):
             print(f"note: {note}")
+    print(f"wrote {paths['profile']}, {paths['defects']}, {paths['log_text']}")
+    return 0
+
+
+def _into_map(args: argparse.Namespace, run_data, result) -> int:
+    from trackcal.linemap.store import add_run
+    from trackcal.workflows.linemap import write_registered_outputs
+
+    added = add_run(args.map, result, run_data, parameter_file=args.params)
+    paths = write_registered_outputs(added, result, run_data, args.out)
+    record = added.record
+    quality = f"correlation {record.correlation:.3f}" if record.status == "registered" or added.registration else "entered on its own positions"
+    print(f"processed {run_data.metadata.name!r} with {result.parameter_source}")
+    print(f"added to {args.map} as {record.run_id} ({record.status}, {quality}, correction {record.correction_rms_m:.2f} m rms); "
+          f"the map holds {len(added.snapshot.runs)} runs")
     print(f"wrote {paths['profile']}, {paths['defects']}, {paths['log_text']}")
     return 0
 
