@@ -125,8 +125,8 @@ def is_day_config(path: str | Path) -> bool:
     """Whether the YAML file at ``path`` has a ``day`` block."""
     try:
         document = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError):
-        return False
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return False  # not a readable day config: the simulator config loader reports what is wrong
     return isinstance(document, dict) and "day" in document
 
 
@@ -135,7 +135,7 @@ def load_day_config(path: str | Path, *, seed: int | None = None) -> DayConfig:
     path = Path(path)
     try:
         document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as error:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
         raise ConfigError(f"{path}: cannot read the day config ({error})") from None
     if not isinstance(document, dict) or "day" not in document:
         raise ConfigError(f"{path}: a day config is a simulator config with a 'day' block")
