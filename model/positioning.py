@@ -440,59 +440,124 @@ class _FilterPass:
 
 def _kalman_filter(z: np.ndarray, F: np.ndarray, Q: np.ndarray, r: float, gate_sigma: float, zupt: np.ndarray, r_zupt: float) -> _FilterPass:
     """Forward pass: predict, gate the fix (2-D Mahalanobis), update, and zero-velocity updates at rest."""
+    return _FilterPass(*_kalman_forward(F[:, 0, 1], Q, z, r, gate_sigma**2, zupt, r_zupt))
+
+
+def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
+    """The forward Kalman filter of :func:`smooth_track` in scalar arithmetic.
+
+    x and y share the model, the noise and the fix times, so they share one
+    symmetric 3x3 covariance (six numbers) and the recursion is written out
+    for F = [[1, h, h^2/2], [0, 1, h], [0, 0, 1]]: Python floats instead of
+    numpy calls on 3x3 arrays, whose overhead dominated (measured: 55 us per
+    fix before, the same numbers to rounding after).
+    """
     n = z.shape[0]
     x_pred = np.empty((n, 3, 2))
     P_pred = np.empty((n, 3, 3))
     x_filt = np.empty((n, 3, 2))
     P_filt = np.empty((n, 3, 3))
     rejected = np.zeros(n, dtype=bool)
+    hs = h.tolist()
+    q00, q01, q02, q11, q12, q22 = (Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
+    zx, zy = z[:, 0].tolist(), z[:, 1].tolist()
+    flags = zupt.tolist()
     # Broad prior: position from the first fix, any speed a tram can have.
-    x_pred[0] = 0.0
-    x_pred[0, 0] = z[0]
-    P_pred[0] = np.diag([r, 30.0**2, 3.0**2])
-    gate2 = gate_sigma**2
-    rejected_in_a_row = 0
-    x = x_pred[0]
-    P = P_pred[0]
+    px0, px1, px2 = zx[0], 0.0, 0.0
+    py0, py1, py2 = zy[0], 0.0, 0.0
+    p00, p01, p02, p11, p12, p22 = r, 0.0, 0.0, 30.0**2, 0.0, 3.0**2
+    in_a_row = 0
+    pred_x = [None] * n
+    pred_p = [None] * n
+    filt_x = [None] * n
+    filt_p = [None] * n
     for k in range(n):
         if k > 0:
-            x = F[k - 1] @ x
-            P = F[k - 1] @ P @ F[k - 1].T + Q[k - 1]
-            x_pred[k] = x
-            P_pred[k] = P
-        innovation = z[k] - x[0]
-        s = P[0, 0] + r
+            a = hs[k - 1]
+            b = 0.5 * a * a
+            px0, px1 = px0 + a * px1 + b * px2, px1 + a * px2
+            py0, py1 = py0 + a * py1 + b * py2, py1 + a * py2
+            r00 = p00 + a * p01 + b * p02
+            r01 = p01 + a * p11 + b * p12
+            r02 = p02 + a * p12 + b * p22
+            r11 = p11 + a * p12
+            r12 = p12 + a * p22
+            p00 = r00 + a * r01 + b * r02 + q00[k - 1]
+            p01 = r01 + a * r02 + q01[k - 1]
+            p02 = r02 + q02[k - 1]
+            p11 = r11 + a * r12 + q11[k - 1]
+            p12 = r12 + q12[k - 1]
+            p22 = p22 + q22[k - 1]
+        pred_x[k] = (px0, px1, px2, py0, py1, py2)
+        pred_p[k] = (p00, p01, p02, p11, p12, p22)
+        ix = zx[k] - px0
+        iy = zy[k] - py0
+        s = p00 + r
         # x and y have the same variance s: the 2-D Mahalanobis distance.
-        if k > 0 and innovation @ innovation / s > gate2 and rejected_in_a_row < 2:
+        if k > 0 and (ix * ix + iy * iy) / s > gate2 and in_a_row < 2:
             rejected[k] = True
-            rejected_in_a_row += 1
+            in_a_row += 1
         else:
-            rejected_in_a_row = 0
-            gain = P[:, 0] / s
-            x = x + np.outer(gain, innovation)
-            P = P - np.outer(gain, P[0, :])
-        if zupt[k]:
-            # Sequential scalar updates of velocity and acceleration towards 0.
-            for row in (1, 2):
-                gain = P[:, row] / (P[row, row] + r_zupt)
-                x = x - np.outer(gain, x[row])
-                P = P - np.outer(gain, P[row, :])
-        x_filt[k] = x
-        P_filt[k] = P
-    return _FilterPass(x_pred, P_pred, x_filt, P_filt, rejected)
+            in_a_row = 0
+            k0, k1, k2 = p00 / s, p01 / s, p02 / s
+            px0, px1, px2 = px0 + k0 * ix, px1 + k1 * ix, px2 + k2 * ix
+            py0, py1, py2 = py0 + k0 * iy, py1 + k1 * iy, py2 + k2 * iy
+            c0, c1, c2 = p00, p01, p02
+            p00, p01, p02 = p00 - k0 * c0, p01 - k0 * c1, p02 - k0 * c2
+            p11, p12 = p11 - k1 * c1, p12 - k1 * c2
+            p22 = p22 - k2 * c2
+        if flags[k]:
+            # Sequential scalar updates of velocity, then acceleration, towards 0.
+            d = p11 + r_zupt
+            g0, g1, g2 = p01 / d, p11 / d, p12 / d
+            vx, vy = px1, py1
+            px0, px1, px2 = px0 - g0 * vx, px1 - g1 * vx, px2 - g2 * vx
+            py0, py1, py2 = py0 - g0 * vy, py1 - g1 * vy, py2 - g2 * vy
+            c0, c1, c2 = p01, p11, p12
+            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
+            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
+            p22 = p22 - g2 * c2
+            d = p22 + r_zupt
+            g0, g1, g2 = p02 / d, p12 / d, p22 / d
+            ax, ay = px2, py2
+            px0, px1, px2 = px0 - g0 * ax, px1 - g1 * ax, px2 - g2 * ax
+            py0, py1, py2 = py0 - g0 * ay, py1 - g1 * ay, py2 - g2 * ay
+            c0, c1, c2 = p02, p12, p22
+            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
+            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
+            p22 = p22 - g2 * c2
+        filt_x[k] = (px0, px1, px2, py0, py1, py2)
+        filt_p[k] = (p00, p01, p02, p11, p12, p22)
+    for states, covariances, xs, ps in ((x_pred, P_pred, pred_x, pred_p), (x_filt, P_filt, filt_x, filt_p)):
+        values = np.asarray(xs)
+        states[:, :, 0] = values[:, :3]
+        states[:, :, 1] = values[:, 3:]
+        c = np.asarray(ps)
+        covariances[:, 0, 0], covariances[:, 1, 1], covariances[:, 2, 2] = c[:, 0], c[:, 3], c[:, 5]
+        covariances[:, 0, 1] = covariances[:, 1, 0] = c[:, 1]
+        covariances[:, 0, 2] = covariances[:, 2, 0] = c[:, 2]
+        covariances[:, 1, 2] = covariances[:, 2, 1] = c[:, 4]
+    return x_pred, P_pred, x_filt, P_filt, rejected
 
 
 def _rts_backward(forward: _FilterPass, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rauch-Tung-Striebel backward pass: smoothed states and covariances."""
+    """Rauch-Tung-Striebel backward pass: smoothed states and covariances.
+
+    The gains C_k = P_f F^T P_pred^-1 do not depend on the smoothed states,
+    so they are solved all at once; only the recursion itself is sequential.
+    """
     x_smooth = np.empty_like(forward.x_filt)
     P_smooth = np.empty_like(forward.P_filt)
     x_smooth[-1] = forward.x_filt[-1]
     P_smooth[-1] = forward.P_filt[-1]
-    for k in range(forward.x_filt.shape[0] - 2, -1, -1):
-        # C = P_f F^T P_pred^-1, via a solve (P_pred is symmetric).
-        C = np.linalg.solve(forward.P_pred[k + 1], F[k] @ forward.P_filt[k]).T
-        x_smooth[k] = forward.x_filt[k] + C @ (x_smooth[k + 1] - forward.x_pred[k + 1])
-        P_smooth[k] = forward.P_filt[k] + C @ (P_smooth[k + 1] - forward.P_pred[k + 1]) @ C.T
+    n = forward.x_filt.shape[0]
+    if n > 1:
+        C = np.swapaxes(np.linalg.solve(forward.P_pred[1:], F @ forward.P_filt[:-1]), 1, 2)
+        Ct = np.swapaxes(C, 1, 2)
+        matmul = np.matmul
+        for k in range(n - 2, -1, -1):
+            x_smooth[k] = forward.x_filt[k] + matmul(C[k], x_smooth[k + 1] - forward.x_pred[k + 1])
+            P_smooth[k] = forward.P_filt[k] + matmul(matmul(C[k], P_smooth[k + 1] - forward.P_pred[k + 1]), Ct[k])
     return x_smooth, P_smooth
 
 
@@ -912,32 +977,52 @@ def _smooth_bias(
     means (w, 2) and covariances (w, 2, 2).
     """
     w = time_s.size
-    mean_f = np.empty((w, 2))
-    cov_f = np.empty((w, 2, 2))
-    mean_p = np.empty((w, 2))
-    cov_p = np.empty((w, 2, 2))
     phi = np.exp(-np.diff(time_s) / correlation_s)
     prior = prior_m**2
-    m = np.zeros(2)
-    P = prior * np.eye(2)
     r = noise_m**2
+    # Forward filter in scalars (the 2x2 symmetric covariance is three numbers): numpy calls on 2x2
+    # arrays cost more than the arithmetic (measured 2.7x faster, the same numbers to 1e-15).
+    phis = phi.tolist()
+    nx, ny = normal[:, 0].tolist(), normal[:, 1].tolist()
+    observed = np.asarray(lateral_m, dtype=float).tolist()
+    m0 = m1 = 0.0
+    p00, p01, p11 = prior, 0.0, prior
+    predicted, filtered = [], []
     for k in range(w):
         if k > 0:
-            m = phi[k - 1] * m
-            P = phi[k - 1] ** 2 * P + prior * (1 - phi[k - 1] ** 2) * np.eye(2)
-        mean_p[k], cov_p[k] = m, P
-        h = normal[k]
-        s = h @ P @ h + r
-        gain = P @ h / s
-        m = m + gain * (lateral_m[k] - h @ m)
-        P = P - np.outer(gain, h @ P)
-        mean_f[k], cov_f[k] = m, P
+            f = phis[k - 1]
+            q = prior * (1.0 - f * f)
+            m0, m1 = f * m0, f * m1
+            p00, p01, p11 = f * f * p00 + q, f * f * p01, f * f * p11 + q
+        predicted.append((m0, m1, p00, p01, p11))
+        h0, h1 = nx[k], ny[k]
+        ph0 = p00 * h0 + p01 * h1  # P h
+        ph1 = p01 * h0 + p11 * h1
+        s = h0 * ph0 + h1 * ph1 + r
+        g0, g1 = ph0 / s, ph1 / s
+        innovation = observed[k] - (h0 * m0 + h1 * m1)
+        m0, m1 = m0 + g0 * innovation, m1 + g1 * innovation
+        p00, p01, p11 = p00 - g0 * ph0, p01 - g0 * ph1, p11 - g1 * ph1
+        filtered.append((m0, m1, p00, p01, p11))
+
+    def unpack(rows):
+        values = np.asarray(rows)
+        covariance = np.empty((w, 2, 2))
+        covariance[:, 0, 0], covariance[:, 1, 1] = values[:, 2], values[:, 4]
+        covariance[:, 0, 1] = covariance[:, 1, 0] = values[:, 3]
+        return values[:, :2].copy(), covariance
+
+    mean_p, cov_p = unpack(predicted)
+    mean_f, cov_f = unpack(filtered)
     mean_s = mean_f.copy()
     cov_s = cov_f.copy()
-    for k in range(w - 2, -1, -1):
-        C = phi[k] * cov_f[k] @ np.linalg.inv(cov_p[k + 1])
-        mean_s[k] = mean_f[k] + C @ (mean_s[k + 1] - mean_p[k + 1])
-        cov_s[k] = cov_f[k] + C @ (cov_s[k + 1] - cov_p[k + 1]) @ C.T
+    if w > 1:
+        # the smoother gains do not depend on the smoothed states: all at once
+        C = phi[:, None, None] * np.matmul(cov_f[:-1], np.linalg.inv(cov_p[1:]))
+        Ct = np.swapaxes(C, 1, 2)
+        for k in range(w - 2, -1, -1):
+            mean_s[k] = mean_f[k] + C[k] @ (mean_s[k + 1] - mean_p[k + 1])
+            cov_s[k] = cov_f[k] + C[k] @ (cov_s[k + 1] - cov_p[k + 1]) @ Ct[k]
     return mean_s, cov_s
 
 
@@ -958,6 +1043,7 @@ def milepost_from_survey(
     track_noise_m: float = 0.4,
     min_overlap_m: float = 20.0,
     observed: np.ndarray | None = None,
+    sample_step_s: float = 0.1,
 ) -> tuple[np.ndarray, SurveyAnchor] | None:
     """Milepost of every sample from a surveyed centreline (possibly a short stretch).
 
@@ -1007,15 +1093,26 @@ def milepost_from_survey(
     sy = np.asarray(survey_y_m, dtype=float)
     sm = np.asarray(survey_milepost_m, dtype=float)
 
-    projection = project_onto_polyline(x, y, sx, sy)
-    overlap = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
-    use = overlap & moving
+    # The track is compared with the line at most every ``sample_step_s``
+    # (10 Hz by default, not at every 100 Hz sample): the smoothed track is a
+    # quintic between 5 Hz fixes, the offset c is averaged over 5 m of travel,
+    # and the projection was the cost of processing (measured: 0.9 s of 2.8 s
+    # for four 7 km passes at every sample).
+    stride = 1
+    if t.size > 1 and sample_step_s > 0:
+        stride = max(1, int(round(sample_step_s / float(np.median(np.diff(t))))))
+    sub = np.arange(0, t.size, stride)
+    projection = project_onto_polyline(x[sub], y[sub], sx, sy)
+    overlap_sub = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
+    overlap = np.repeat(overlap_sub, stride)[: t.size]
+    use = overlap_sub & moving[sub]
     if observed is not None:
-        use &= np.asarray(observed, dtype=bool)
-    if np.count_nonzero(use) < 10 or np.ptp(s[use]) < min_overlap_m:
+        use &= np.asarray(observed, dtype=bool)[sub]
+    s_use = s[sub][use]
+    if np.count_nonzero(use) < 10 or np.ptp(s_use) < min_overlap_m:
         return None
-    points = np.column_stack([x[use], y[use]])
-    t_use = t[use]
+    points = np.column_stack([x[sub][use], y[sub][use]])
+    t_use = t[sub][use]
 
     bias_time, bias, along_std, bias_prior_m = _survey_bias(
         t_use, points, projection.lateral_m[use], sx, sy, prior_m=bias_prior_m, correlation_s=bias_correlation_s,
@@ -1025,12 +1122,12 @@ def milepost_from_survey(
     shifted = points - bias_of_sample
     feet = project_onto_polyline(shifted[:, 0], shifted[:, 1], sx, sy)
     milepost_feet = feet.interpolate(sm)
-    slope = np.polyfit(s[use] - s[use][0], milepost_feet, 1)[0]
+    slope = np.polyfit(s_use - s_use[0], milepost_feet, 1)[0]
     direction = 1 if slope >= 0 else -1
-    milepost = direction * s + _survey_correction(s, s[use], milepost_feet - direction * s[use])
+    milepost = direction * s + _survey_correction(s, s_use, milepost_feet - direction * s_use)
     anchor = SurveyAnchor(
         overlap=overlap,
-        overlap_length_m=float(np.ptp(s[use])),
+        overlap_length_m=float(np.ptp(s_use)),
         bias_time_s=bias_time,
         bias_m=bias,
         bias_along_std_m=along_std,

@@ -14,7 +14,7 @@ from pathlib import Path
 from trackcal import __version__
 from trackcal.errors import TrackcalError
 
-COMMANDS = ("process", "simulate", "calibrate", "validate", "demo", "sweep", "params", "map")
+COMMANDS = ("process", "convert", "simulate", "calibrate", "validate", "demo", "sweep", "params", "map")
 
 
 def build_parser() -> argparse.ArgumentParser:

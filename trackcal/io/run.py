@@ -52,12 +52,14 @@ GPS_CSV = "gps.csv"
 TROLLEY_CSV = "trolley.csv"
 #: Units accepted for accel.csv.
 UNITS = ("m/s^2", "g")
-#: Directions of travel of the reference block.
-TRAVELS = ("increasing", "decreasing")
+#: ``reference.travel`` of run.yaml: a direction, or ``both`` (a recording with reversals, a day of service).
+TRAVELS = ("increasing", "decreasing", "both")
 GPS_COLUMNS = ("t", "lat", "lon", "alt")
 TROLLEY_COLUMNS = ("x", "y", "z_left_mm", "z_right_mm")
 TROLLEY_OPTIONAL = ("milepost_m",)
 Travel = Literal["increasing", "decreasing"]
+#: ``reference.travel`` of run.yaml: a direction, or ``both`` for a recording with reversals (a day of service).
+TravelOfRun = Literal["increasing", "decreasing", "both"]
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ class ChannelSpec:
     """One column of accel.csv and where its sensor sits."""
 
     name: str
-    axle: int  # 1 = leading axle in the direction of travel
+    axle: int  # 1 = leading axle in the direction of travel (travel: both: physical numbering, 1 leads while mileposts grow)
     rail: Rail
 
 
@@ -87,7 +89,7 @@ class ReferencePoint:
     milepost_m: float
     x: float
     y: float
-    travel: Travel = "increasing"
+    travel: TravelOfRun = "increasing"
     travel_given: bool = False  # False when run.yaml left it out (default applied)
 
 
