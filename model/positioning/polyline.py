@@ -1,0 +1,107 @@
+"""Projection of points onto a surveyed centreline (a polyline) and its chainage.
+
+Part of :mod:`trackcal.model.positioning` (the method is described there).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["PolylineProjection", "polyline_chainage", "project_onto_polyline"]
+
+# Geometry
+
+
+def polyline_chainage(x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
+    """Cumulative length along a polyline [m], 0 at the first vertex."""
+    return np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x_m), np.diff(y_m)))])
+
+
+@dataclass(frozen=True)
+class PolylineProjection:
+    """Feet of points projected onto a polyline.
+
+    Attributes
+    ----------
+    segment
+        Index i of the segment (vertex i to i+1) holding the foot, shape (m,).
+    fraction
+        Position of the foot on that segment, 0..1; below 0 / above 1 where
+        the point lies before the first / beyond the last vertex
+        (extrapolated along the end segment).
+    lateral_m
+        Signed distance from the line, positive to the left of its direction [m].
+    inside
+        True where the foot lies on the polyline (not beyond its ends).
+    tangent
+        Unit direction of the segment, shape (m, 2).
+    """
+
+    segment: np.ndarray
+    fraction: np.ndarray
+    lateral_m: np.ndarray
+    inside: np.ndarray
+    tangent: np.ndarray
+
+    def interpolate(self, vertex_values: np.ndarray) -> np.ndarray:
+        """A quantity given at the vertices (chainage, milepost), at the feet (linear, extrapolated at the ends)."""
+        values = np.asarray(vertex_values, dtype=float)
+        return values[self.segment] + self.fraction * (values[self.segment + 1] - values[self.segment])
+
+
+def project_onto_polyline(point_x_m, point_y_m, line_x_m, line_y_m, *, neighbours: int = 3) -> PolylineProjection:
+    """Project points onto a polyline (vectorised).
+
+    Small problems are solved exactly against every segment. Large ones
+    search only the segments next to the ``neighbours`` nearest vertices
+    (k-d tree), which is exact for a densely and evenly sampled line such as
+    a trolley survey (rows every ~0.5 m) or a 100 Hz track.
+    """
+    px = np.atleast_1d(np.asarray(point_x_m, dtype=float))
+    py = np.atleast_1d(np.asarray(point_y_m, dtype=float))
+    lx = np.asarray(line_x_m, dtype=float)
+    ly = np.asarray(line_y_m, dtype=float)
+    if lx.size < 2:
+        raise ValueError("a polyline needs at least two vertices")
+    start = np.column_stack([lx[:-1], ly[:-1]])
+    direction = np.diff(np.column_stack([lx, ly]), axis=0)
+    length2 = np.maximum(np.einsum("ij,ij->i", direction, direction), 1e-18)
+    points = np.column_stack([px, py])
+    n_segments = start.shape[0]
+
+    if points.shape[0] * n_segments <= 500_000:
+        candidates = np.broadcast_to(np.arange(n_segments), (points.shape[0], n_segments))
+    else:
+        from scipy.spatial import cKDTree
+
+        _, nearest = cKDTree(np.column_stack([lx, ly])).query(points, k=min(neighbours, lx.size))
+        nearest = np.atleast_2d(nearest.T).T if nearest.ndim == 1 else nearest
+        candidates = np.concatenate([nearest - 1, nearest], axis=1)
+        candidates = np.clip(candidates, 0, n_segments - 1)
+    rel = points[:, None, :] - start[candidates]
+    seg_dir = direction[candidates]
+    u = np.einsum("ijk,ijk->ij", rel, seg_dir) / length2[candidates]
+    u_clipped = np.clip(u, 0.0, 1.0)
+    foot = start[candidates] + u_clipped[..., None] * seg_dir
+    distance2 = np.sum((points[:, None, :] - foot) ** 2, axis=2)
+    best = np.argmin(distance2, axis=1)
+    rows = np.arange(points.shape[0])
+    segment = candidates[rows, best]
+    fraction = u[rows, best]
+    # Beyond the ends: extrapolate along the end segment; inside: clip.
+    at_start = (segment == 0) & (fraction < 0)
+    at_end = (segment == n_segments - 1) & (fraction > 1)
+    fraction = np.where(at_start | at_end, fraction, np.clip(fraction, 0.0, 1.0))
+    tangent = direction[segment] / np.sqrt(length2[segment])[:, None]
+    rel_best = points - start[segment]
+    lateral = tangent[:, 0] * rel_best[:, 1] - tangent[:, 1] * rel_best[:, 0]
+    inside = ~(at_start | at_end)
+    # Inside, a point nearer a vertex than any segment interior: distance to it.
+    lateral = np.where(inside, np.sign(lateral) * np.sqrt(distance2[rows, best]), lateral)
+    return PolylineProjection(segment=segment, fraction=fraction, lateral_m=lateral, inside=inside, tangent=tangent)
+
+
+# ---------------------------------------------------------------------------
+# Milepost without a survey: the reference point

@@ -1,0 +1,421 @@
+"""The Rauch-Tung-Striebel smoother of the fixes (white-jerk model), standstills and the along-track distance.
+
+Part of :mod:`trackcal.model.positioning` (the method is described there).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from trackcal.model.positioning.fixes import _check_times, DEFAULT_JERK_PSD_M2_PER_S5, STANDSTILL_MIN_DURATION_S, STANDSTILL_SPEED_M_PER_S, Standstill
+
+__all__ = ["SmoothedTrack", "smooth_track", "find_standstills", "detect_standstill_fixes", "along_track_distance"]
+
+
+
+def _transition(h: np.ndarray) -> np.ndarray:
+    """F(h) of the constant-acceleration model, shape (len(h), 3, 3)."""
+    F = np.zeros((h.size, 3, 3))
+    F[:, 0, 0] = F[:, 1, 1] = F[:, 2, 2] = 1.0
+    F[:, 0, 1] = F[:, 1, 2] = h
+    F[:, 0, 2] = 0.5 * h * h
+    return F
+
+
+def _process_noise(h: np.ndarray, q: float) -> np.ndarray:
+    """Q(h) of white jerk with PSD q [m^2/s^5] (Bar-Shalom et al. 2001, eq. 6.2.3-8)."""
+    h2, h3 = h * h, h * h * h
+    Q = np.empty((h.size, 3, 3))
+    Q[:, 0, 0] = h3 * h2 / 20
+    Q[:, 0, 1] = Q[:, 1, 0] = h2 * h2 / 8
+    Q[:, 0, 2] = Q[:, 2, 0] = h3 / 6
+    Q[:, 1, 1] = h3 / 3
+    Q[:, 1, 2] = Q[:, 2, 1] = h2 / 2
+    Q[:, 2, 2] = h
+    return q * Q
+
+
+@dataclass(frozen=True)
+class SmoothedTrack:
+    """RTS-smoothed kinematic states at the (latency-corrected) fix times.
+
+    Attributes
+    ----------
+    time_s
+        Fix times minus the latency [s], shape (n,).
+    position_m, velocity_m_per_s, acceleration_m_per_s2
+        Smoothed x/y states, shape (n, 2).
+    position_std_m
+        Smoothed standard deviation of each coordinate [m] from the model
+        (white noise only: the slowly varying GPS bias is not in it), shape (n,).
+    rejected
+        Fixes rejected as outliers by the innovation gate, shape (n,).
+    """
+
+    time_s: np.ndarray
+    position_m: np.ndarray
+    velocity_m_per_s: np.ndarray
+    acceleration_m_per_s2: np.ndarray
+    position_std_m: np.ndarray
+    rejected: np.ndarray
+
+    def at(self, time_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Position [m] and velocity [m/s] at arbitrary times, shape (m, 2) each.
+
+        Between fixes: quintic Hermite interpolation of the smoothed states
+        (the smoother's own estimate there, see the module notes). Before the
+        first and after the last fix: constant velocity from the end state.
+        """
+        t = np.asarray(time_s, dtype=float)
+        tk = self.time_s
+        p, v, a = self.position_m, self.velocity_m_per_s, self.acceleration_m_per_s2
+        if tk.size == 1:
+            dt = (t - tk[0])[:, None]
+            return p[0] + v[0] * dt, np.broadcast_to(v[0], (t.size, 2)).copy()
+        k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
+        h = (tk[k + 1] - tk[k])[:, None]
+        tau = np.clip((t - tk[k]) / h[:, 0], 0.0, 1.0)[:, None]
+        t2, t3 = tau * tau, tau * tau * tau
+        t4, t5 = t3 * tau, t3 * t2
+        h0 = 1 - 10 * t3 + 15 * t4 - 6 * t5
+        h1 = tau - 6 * t3 + 8 * t4 - 3 * t5
+        h2 = 0.5 * (t2 - 3 * t3 + 3 * t4 - t5)
+        h3 = 0.5 * (t3 - 2 * t4 + t5)
+        h4 = -4 * t3 + 7 * t4 - 3 * t5
+        h5 = 10 * t3 - 15 * t4 + 6 * t5
+        d0 = -30 * t2 + 60 * t3 - 30 * t4
+        d1 = 1 - 18 * t2 + 32 * t3 - 15 * t4
+        d2 = 0.5 * (2 * tau - 9 * t2 + 12 * t3 - 5 * t4)
+        d3 = 0.5 * (3 * t2 - 8 * t3 + 5 * t4)
+        d4 = -12 * t2 + 28 * t3 - 15 * t4
+        d5 = -d0
+        pk, vk, ak = p[k], v[k], a[k]
+        pn, vn, an = p[k + 1], v[k + 1], a[k + 1]
+        position = pk * h0 + vk * h * h1 + ak * h * h * h2 + pn * h5 + vn * h * h4 + an * h * h * h3
+        velocity = (pk * d0 + vk * h * d1 + ak * h * h * d2 + pn * d5 + vn * h * d4 + an * h * h * d3) / h
+        before = t < tk[0]
+        after = t > tk[-1]
+        if np.any(before):
+            dt = (t[before] - tk[0])[:, None]
+            position[before] = p[0] + v[0] * dt
+            velocity[before] = v[0]
+        if np.any(after):
+            dt = (t[after] - tk[-1])[:, None]
+            position[after] = p[-1] + v[-1] * dt
+            velocity[after] = v[-1]
+        return position, velocity
+
+
+def smooth_track(
+    fix_time_s: np.ndarray,
+    x_m: np.ndarray,
+    y_m: np.ndarray,
+    *,
+    noise_m: float = 2.0,
+    jerk_psd_m2_per_s5: float = DEFAULT_JERK_PSD_M2_PER_S5,
+    latency_s: float = 0.0,
+    outlier_gate_sigma: float = 6.0,
+    zero_velocity: np.ndarray | None = None,
+    zero_velocity_noise_m_per_s: float = 0.02,
+) -> SmoothedTrack:
+    """Rauch-Tung-Striebel smoother of GPS fixes with a white-jerk model on x and y.
+
+    Parameters
+    ----------
+    fix_time_s
+        Times at which the fixes were reported [s], strictly increasing.
+    x_m, y_m
+        Fix positions in a projected CRS [m].
+    noise_m
+        Standard deviation of the fix noise per coordinate [m] (R = noise^2).
+    jerk_psd_m2_per_s5
+        Power spectral density of the white jerk [m^2/s^5], the process noise
+        (see :data:`DEFAULT_JERK_PSD_M2_PER_S5`).
+    latency_s
+        The receiver reports positions ``latency_s`` late: the true time of a
+        fix is ``t_fix - latency_s`` [s]. Default 0.
+    outlier_gate_sigma
+        A fix whose innovation exceeds this many standard deviations (2-D
+        Mahalanobis distance) is ignored, unless three in a row are (then the
+        filter must be following the fixes, not the other way round).
+    zero_velocity
+        Optional boolean per fix: the vehicle is known to stand still there
+        (:func:`detect_standstill_fixes`). Those fixes also update the state
+        with velocity 0 and acceleration 0 (a zero-velocity update, ZUPT), so
+        the position at rest is the mean of the fixes and the speed there is
+        not the smoother's noise.
+    zero_velocity_noise_m_per_s
+        Standard deviation of that pseudo-measurement of velocity [m/s]
+        (of acceleration: the same number in m/s^2).
+
+    Returns
+    -------
+    SmoothedTrack
+        States at ``fix_time_s - latency_s``.
+
+    Notes
+    -----
+    A gap is just a longer prediction step: Q grows as h^5, so the smoother
+    bridges it with the motion implied by both ends. The cost is linear in
+    the number of fixes; 1250 fixes take a few tens of milliseconds.
+    """
+    t = np.asarray(fix_time_s, dtype=float) - float(latency_s)
+    z = np.column_stack([np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float)])
+    _check_times(t, "fix_time_s")
+    if z.shape[0] != t.size:
+        raise ValueError(f"{z.shape[0]} positions for {t.size} fix times")
+    if not np.all(np.isfinite(z)):
+        raise ValueError("fix positions contain NaN or infinite values")
+    if not noise_m > 0 or not jerk_psd_m2_per_s5 > 0:
+        raise ValueError("noise_m and jerk_psd_m2_per_s5 must be > 0")
+    n = t.size
+    zupt = np.zeros(n, dtype=bool) if zero_velocity is None else np.asarray(zero_velocity, dtype=bool)
+    if zupt.shape != (n,):
+        raise ValueError(f"zero_velocity must have one flag per fix ({n}), got shape {zupt.shape}")
+    h = np.diff(t)
+    F = _transition(h)
+    Q = _process_noise(h, float(jerk_psd_m2_per_s5))
+    forward = _kalman_filter(z, F, Q, float(noise_m) ** 2, float(outlier_gate_sigma), zupt, float(zero_velocity_noise_m_per_s) ** 2)
+    x_smooth, P_smooth = _rts_backward(forward, F)
+    return SmoothedTrack(
+        time_s=t,
+        position_m=x_smooth[:, 0, :].copy(),
+        velocity_m_per_s=x_smooth[:, 1, :].copy(),
+        acceleration_m_per_s2=x_smooth[:, 2, :].copy(),
+        position_std_m=np.sqrt(np.maximum(P_smooth[:, 0, 0], 0.0)),
+        rejected=forward.rejected,
+    )
+
+
+@dataclass(frozen=True)
+class _FilterPass:
+    """The forward Kalman filter's predicted and filtered states (x and y share one 3x3 covariance)."""
+
+    x_pred: np.ndarray  # (n, 3, 2)
+    P_pred: np.ndarray  # (n, 3, 3)
+    x_filt: np.ndarray
+    P_filt: np.ndarray
+    rejected: np.ndarray  # (n,)
+
+
+def _kalman_filter(z: np.ndarray, F: np.ndarray, Q: np.ndarray, r: float, gate_sigma: float, zupt: np.ndarray, r_zupt: float) -> _FilterPass:
+    """Forward pass: predict, gate the fix (2-D Mahalanobis), update, and zero-velocity updates at rest."""
+    return _FilterPass(*_kalman_forward(F[:, 0, 1], Q, z, r, gate_sigma**2, zupt, r_zupt))
+
+
+def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
+    """The forward Kalman filter of :func:`smooth_track` in scalar arithmetic.
+
+    x and y share the model, the noise and the fix times, so they share one
+    symmetric 3x3 covariance (six numbers) and the recursion is written out
+    for F = [[1, h, h^2/2], [0, 1, h], [0, 0, 1]]: Python floats instead of
+    numpy calls on 3x3 arrays, whose overhead dominated (measured: 55 us per
+    fix before, the same numbers to rounding after).
+    """
+    n = z.shape[0]
+    x_pred = np.empty((n, 3, 2))
+    P_pred = np.empty((n, 3, 3))
+    x_filt = np.empty((n, 3, 2))
+    P_filt = np.empty((n, 3, 3))
+    rejected = np.zeros(n, dtype=bool)
+    hs = h.tolist()
+    q00, q01, q02, q11, q12, q22 = (Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
+    zx, zy = z[:, 0].tolist(), z[:, 1].tolist()
+    flags = zupt.tolist()
+    # Broad prior: position from the first fix, any speed a tram can have.
+    px0, px1, px2 = zx[0], 0.0, 0.0
+    py0, py1, py2 = zy[0], 0.0, 0.0
+    p00, p01, p02, p11, p12, p22 = r, 0.0, 0.0, 30.0**2, 0.0, 3.0**2
+    in_a_row = 0
+    pred_x = [None] * n
+    pred_p = [None] * n
+    filt_x = [None] * n
+    filt_p = [None] * n
+    for k in range(n):
+        if k > 0:
+            a = hs[k - 1]
+            b = 0.5 * a * a
+            px0, px1 = px0 + a * px1 + b * px2, px1 + a * px2
+            py0, py1 = py0 + a * py1 + b * py2, py1 + a * py2
+            r00 = p00 + a * p01 + b * p02
+            r01 = p01 + a * p11 + b * p12
+            r02 = p02 + a * p12 + b * p22
+            r11 = p11 + a * p12
+            r12 = p12 + a * p22
+            p00 = r00 + a * r01 + b * r02 + q00[k - 1]
+            p01 = r01 + a * r02 + q01[k - 1]
+            p02 = r02 + q02[k - 1]
+            p11 = r11 + a * r12 + q11[k - 1]
+            p12 = r12 + q12[k - 1]
+            p22 = p22 + q22[k - 1]
+        pred_x[k] = (px0, px1, px2, py0, py1, py2)
+        pred_p[k] = (p00, p01, p02, p11, p12, p22)
+        ix = zx[k] - px0
+        iy = zy[k] - py0
+        s = p00 + r
+        # x and y have the same variance s: the 2-D Mahalanobis distance.
+        if k > 0 and (ix * ix + iy * iy) / s > gate2 and in_a_row < 2:
+            rejected[k] = True
+            in_a_row += 1
+        else:
+            in_a_row = 0
+            k0, k1, k2 = p00 / s, p01 / s, p02 / s
+            px0, px1, px2 = px0 + k0 * ix, px1 + k1 * ix, px2 + k2 * ix
+            py0, py1, py2 = py0 + k0 * iy, py1 + k1 * iy, py2 + k2 * iy
+            c0, c1, c2 = p00, p01, p02
+            p00, p01, p02 = p00 - k0 * c0, p01 - k0 * c1, p02 - k0 * c2
+            p11, p12 = p11 - k1 * c1, p12 - k1 * c2
+            p22 = p22 - k2 * c2
+        if flags[k]:
+            # Sequential scalar updates of velocity, then acceleration, towards 0.
+            d = p11 + r_zupt
+            g0, g1, g2 = p01 / d, p11 / d, p12 / d
+            vx, vy = px1, py1
+            px0, px1, px2 = px0 - g0 * vx, px1 - g1 * vx, px2 - g2 * vx
+            py0, py1, py2 = py0 - g0 * vy, py1 - g1 * vy, py2 - g2 * vy
+            c0, c1, c2 = p01, p11, p12
+            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
+            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
+            p22 = p22 - g2 * c2
+            d = p22 + r_zupt
+            g0, g1, g2 = p02 / d, p12 / d, p22 / d
+            ax, ay = px2, py2
+            px0, px1, px2 = px0 - g0 * ax, px1 - g1 * ax, px2 - g2 * ax
+            py0, py1, py2 = py0 - g0 * ay, py1 - g1 * ay, py2 - g2 * ay
+            c0, c1, c2 = p02, p12, p22
+            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
+            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
+            p22 = p22 - g2 * c2
+        filt_x[k] = (px0, px1, px2, py0, py1, py2)
+        filt_p[k] = (p00, p01, p02, p11, p12, p22)
+    for states, covariances, xs, ps in ((x_pred, P_pred, pred_x, pred_p), (x_filt, P_filt, filt_x, filt_p)):
+        values = np.asarray(xs)
+        states[:, :, 0] = values[:, :3]
+        states[:, :, 1] = values[:, 3:]
+        c = np.asarray(ps)
+        covariances[:, 0, 0], covariances[:, 1, 1], covariances[:, 2, 2] = c[:, 0], c[:, 3], c[:, 5]
+        covariances[:, 0, 1] = covariances[:, 1, 0] = c[:, 1]
+        covariances[:, 0, 2] = covariances[:, 2, 0] = c[:, 2]
+        covariances[:, 1, 2] = covariances[:, 2, 1] = c[:, 4]
+    return x_pred, P_pred, x_filt, P_filt, rejected
+
+
+def _rts_backward(forward: _FilterPass, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rauch-Tung-Striebel backward pass: smoothed states and covariances.
+
+    The gains C_k = P_f F^T P_pred^-1 do not depend on the smoothed states,
+    so they are solved all at once; only the recursion itself is sequential.
+    """
+    x_smooth = np.empty_like(forward.x_filt)
+    P_smooth = np.empty_like(forward.P_filt)
+    x_smooth[-1] = forward.x_filt[-1]
+    P_smooth[-1] = forward.P_filt[-1]
+    n = forward.x_filt.shape[0]
+    if n > 1:
+        C = np.swapaxes(np.linalg.solve(forward.P_pred[1:], F @ forward.P_filt[:-1]), 1, 2)
+        Ct = np.swapaxes(C, 1, 2)
+        matmul = np.matmul
+        for k in range(n - 2, -1, -1):
+            x_smooth[k] = forward.x_filt[k] + matmul(C[k], x_smooth[k + 1] - forward.x_pred[k + 1])
+            P_smooth[k] = forward.P_filt[k] + matmul(matmul(C[k], P_smooth[k + 1] - forward.P_pred[k + 1]), Ct[k])
+    return x_smooth, P_smooth
+
+
+def find_standstills(
+    time_s: np.ndarray,
+    speed_m_per_s: np.ndarray,
+    *,
+    threshold_m_per_s: float = STANDSTILL_SPEED_M_PER_S,
+    min_duration_s: float = STANDSTILL_MIN_DURATION_S,
+) -> tuple[np.ndarray, list[Standstill]]:
+    """Where the vehicle stands still: speed below the threshold for at least ``min_duration_s``.
+
+    Parameters
+    ----------
+    time_s
+        Sample times [s].
+    speed_m_per_s
+        A speed [m/s]; :func:`locate` passes the mean speed over a window
+        (displacement / window), which at rest is far less noisy than |v|.
+    threshold_m_per_s, min_duration_s
+        Standstill: below the threshold for at least this long.
+
+    Returns
+    -------
+    stopped
+        Boolean mask over ``time_s``.
+    standstills
+        The intervals.
+    """
+    t = np.asarray(time_s, dtype=float)
+    slow = np.asarray(speed_m_per_s, dtype=float) < threshold_m_per_s
+    stopped = np.zeros(t.size, dtype=bool)
+    intervals: list[Standstill] = []
+    edges = np.diff(np.concatenate([[0], slow.astype(np.int8), [0]]))
+    for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+        duration = t[stop - 1] - t[start]
+        if duration >= min_duration_s:
+            stopped[start:stop] = True
+            intervals.append(Standstill(float(t[start]), float(t[stop - 1]), float(duration)))
+    return stopped, intervals
+
+
+def detect_standstill_fixes(
+    fix_time_s: np.ndarray,
+    x_m: np.ndarray,
+    y_m: np.ndarray,
+    *,
+    window_s: float = 8.0,
+    threshold_m_per_s: float = STANDSTILL_SPEED_M_PER_S,
+    min_fixes: int = 10,
+) -> np.ndarray:
+    """Fixes at which the vehicle certainly stands: a least-squares line through the raw fixes of a centred window moves slower than the threshold.
+
+    Why a long window: the speed of a line fitted to N fixes over T seconds
+    with noise sigma has standard deviation sigma * sqrt(12 / (N T^2)); at
+    5 Hz and 1.5 m that is 0.29 m/s for T = 3 s but 0.07 m/s for T = 8 s.
+    Only stops longer than about the window are found this way, and only
+    their core (the window must lie inside the stop); the zero-velocity
+    update there lets the smoother settle the edges, and :func:`locate`
+    adds samples where the smoothed speed stays below the threshold.
+
+    Returns
+    -------
+    numpy.ndarray
+        Boolean per fix.
+    """
+    t = np.asarray(fix_time_s, dtype=float)
+    x = np.asarray(x_m, dtype=float)
+    y = np.asarray(y_m, dtype=float)
+    tc = t - t.mean()
+
+    def window_sums(values):
+        return np.concatenate([[0.0], np.cumsum(values)])
+
+    # Centred windows only: a window that slid or was extended past the
+    # stop would take the first metres of a start for standing.
+    lo = np.searchsorted(t, t - 0.5 * window_s, side="left")
+    hi = np.searchsorted(t, t + 0.5 * window_s, side="right")
+    count = (hi - lo).astype(float)
+    sums = {name: window_sums(v) for name, v in (("t", tc), ("tt", tc * tc), ("x", x - x.mean()), ("y", y - y.mean()), ("tx", tc * (x - x.mean())), ("ty", tc * (y - y.mean())))}
+    s_t = sums["t"][hi] - sums["t"][lo]
+    s_tt = sums["tt"][hi] - sums["tt"][lo]
+    denominator = count * s_tt - s_t**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vx = (count * (sums["tx"][hi] - sums["tx"][lo]) - s_t * (sums["x"][hi] - sums["x"][lo])) / denominator
+        vy = (count * (sums["ty"][hi] - sums["ty"][lo]) - s_t * (sums["y"][hi] - sums["y"][lo])) / denominator
+    span = t[np.maximum(hi - 1, 0)] - t[lo]
+    enough = (count >= min_fixes) & (span >= 0.75 * window_s) & (denominator > 0)
+    return enough & (np.hypot(vx, vy) < threshold_m_per_s)
+
+
+def along_track_distance(time_s: np.ndarray, speed_m_per_s: np.ndarray) -> np.ndarray:
+    """Distance travelled [m] since the first sample: trapezoidal integral of the speed."""
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(speed_m_per_s, dtype=float)
+    return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+
+
+# ---------------------------------------------------------------------------
