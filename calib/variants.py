@@ -39,7 +39,7 @@ from typing import Any, Callable, Mapping
 
 from trackcal.calib.parameterisation import ParameterSpec
 from trackcal.model.names import unknown_name_message
-from trackcal.model.parameters import FILTER_FIELDS, FilterParameters, VehicleParameters
+from trackcal.model.parameters import FILTER_FIELDS, VehicleParameters
 from trackcal.model.variants import (
     SENSOR_LONGEST_WAVELENGTH_M,
     SENSOR_LOWEST_FREQUENCY_HZ,

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trackcal.model.parameters import VehicleParameters
 from trackcal.errors import InputError
 from trackcal.io.run_reader import read_gps, read_metadata, read_run
 from trackcal.io.paramfile import table3_vehicle
