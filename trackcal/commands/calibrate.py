@@ -112,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
     rails = tuple(r.strip() for r in args.rails.split(",") if r.strip())
     if not args.out.parent.exists():
         raise ConfigError(f"--out {args.out}: folder {args.out.parent} does not exist")
-    free = tuple(n.strip() for n in args.free.split(",") if n.strip()) if args.free else None
+    free = tuple(n.strip() for n in args.free.split(",") if n.strip()) or None if args.free else None
     runs = [read_run(args.runs[0], require_trolley=True)] + [read_run(folder) for folder in args.runs[1:]]
     options = CalibrationOptions(
         rails=rails, variant=args.variant, free=free, fit_offset=args.fit_offset, band_m=band,

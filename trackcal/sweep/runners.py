@@ -11,7 +11,6 @@ from :mod:`trackcal.sweep`.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import importlib
 import json
@@ -26,15 +25,15 @@ from typing import Any
 import yaml
 
 from trackcal import __version__
-from trackcal.calib.optimise import DEFAULT_TRIALS, calibrate
 from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
-from trackcal.io.paramfile import from_calibration, save_parameters, start_values
+from trackcal.io.paramfile import save_parameters, start_values
+from trackcal.io.run import Run
 from trackcal.io.run_reader import read_run
 from trackcal.sweep.storage import dispose_storage, optuna_storage, study_session
 from trackcal.sweep.table import to_plain
-from trackcal.workflows.calibrate import build_problems
+from trackcal.workflows.calibrate import CalibrationOptions, RunCalibration, calibrate_run, window_misfit_rms_mm
 from trackcal.workflows.validate import validate_run
 from trackcal.calib.parameterisation import Prior as CalibPrior
 from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
@@ -103,21 +102,23 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     1. Resolves each run it needs: ``line`` -> the shipped line's run folder
        (``data/lines/<name>/run``); ``path`` -> as is; ``simulate`` ->
        :func:`simulated_run_folder` (simulated once into ``cache_dir``).
-    2. Builds one :class:`trackcal.calib.problem.CalibrationProblem` per rail on the
-       stretch (:func:`trackcal.workflows.calibrate.build_problems`, as
-       ``trackcal calibrate`` does), with the variant, free and frozen
-       parameters, bounds and priors of the config (:func:`_problem_options`).
-    3. Calibrates (:func:`trackcal.calib.optimise.calibrate`) with the method,
-       sampler, trials, seed, and the storage, studies ``<case_id>-<rail>``,
+    2. Calibrates on the stretch with
+       :func:`trackcal.workflows.calibrate.calibrate_run`, the flow of
+       ``trackcal calibrate``: one :class:`trackcal.calib.problem.CalibrationProblem`
+       per rail with the variant, free and frozen parameters, bounds and
+       priors of the config (:func:`_problem_options`), searched with the
+       method, sampler, trials and seed of the config.
+    3. The search runs in the case's storage, studies ``<case_id>-<rail>``,
        with ``resume=True``: the global stage continues the studies an
        interrupted attempt left (:func:`trackcal.calib.studies.open_study`, the
        trial-seeded :func:`trackcal.calib.studies.make_sampler`,
        :func:`trackcal.calib.studies.optimise_remaining`), so a case killed and
        resumed ends with the trials, hence the local starts and the row, of
        an uninterrupted one. With ``shared_study`` several workers search
-       the same studies until they hold ``trials`` trials together.
+       the same studies until they hold ``trials`` trials together. The
+       system delay is given as 0 s (recorded so in the parameter set).
     4. Writes ``workdir/parameters.yaml`` (:func:`trackcal.io.paramfile.save_parameters`
-       of :func:`trackcal.io.paramfile.from_calibration`, with the case id).
+       of the calibrated set, with the case id in its provenance).
     5. Validates each run of ``validation.runs`` with the calibrated
        parameters over [``start_m``, ``end_m``] as ``trackcal validate``
        does (:func:`trackcal.workflows.validate.validate_run`: processes the
@@ -141,58 +142,41 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     }
     runs = {name: read_run(folder, require_trolley=True) for name, folder in folders.items()}
     calibrated = _calibrate_case(resolved_case, runs[calibration["run"]])
-    parameters = from_calibration(
-        calibrated.result,
-        calibrated.problems,
-        run=str(folders[calibration["run"]]),
-        data_sha256=runs[calibration["run"]].sha256,
-        extra={"case_id": resolved_case["case_id"], "sweep": True},
-    )
-    save_parameters(Path(resolved_case["workdir"]) / "parameters.yaml", parameters)
-    metrics = _validate_case(resolved_case, runs, parameters, calibrated)
+    save_parameters(Path(resolved_case["workdir"]) / "parameters.yaml", calibrated.parameters)
+    metrics = _validate_case(resolved_case, runs, calibrated)
     return _case_result(calibrated, metrics)
 
 
-@dataclasses.dataclass(frozen=True)
-class _CaseCalibration:
-    """The problems of a case (rail -> CalibrationProblem) and the CalibrationResult of the search."""
+def _calibrate_case(resolved_case: dict[str, Any], run_data: Run) -> RunCalibration:
+    """Steps 2 to 4 of :func:`run_calibration_case`: :func:`trackcal.workflows.calibrate.calibrate_run` in the case's storage.
 
-    problems: dict[str, Any]
-    result: Any
-
-
-def _calibrate_case(resolved_case: dict[str, Any], run_data: Any) -> _CaseCalibration:
-    """Steps 2 and 3 of :func:`run_calibration_case`: the problems of the case, searched in the case's storage."""
+    The delay is given (0 s: a sweep compares calibrations on one run, it
+    does not measure the acquisition system); no hold-out, no
+    identifiability, nothing echoed.
+    """
     config = resolved_case["config"]
     calibration = config["calibration"]
     start = float(calibration["start_m"])
     stretch = (start, start + float(calibration["length_m"]))
-    try:
-        problems, _notes = build_problems(run_data, tuple(config["rails"]), stretch, **_problem_options(config, run_data))
-    except ValueError as error:  # unknown names, bad bounds: one line
-        raise ConfigError(str(error)) from None
     shared = bool(resolved_case.get("shared_study"))
     storage = optuna_storage(resolved_case["storage"], shared=shared) if resolved_case.get("storage") else None
     try:
-        method = config["method"]
-        result = calibrate(
-            problems,
-            method=method,
-            trials=DEFAULT_TRIALS[method] if config["trials"] is None else int(config["trials"]),
-            seed=int(config["seed"]),
-            sampler=config["sampler"],
-            storage=storage,
-            study_name=resolved_case["study_name"] if storage is not None else None,
+        options = CalibrationOptions(
+            rails=tuple(config["rails"]), method=config["method"], seed=int(config["seed"]), sampler=config["sampler"],
+            trials=None if config["trials"] is None else int(config["trials"]),
+            storage=storage, study_name=resolved_case["study_name"] if storage is not None else None,
             resume=True,  # continue the studies an interrupted attempt left (same trials as uninterrupted)
-            shared=shared,
+            shared=shared, holdout_fraction=0.0, identifiability=False, delay_s=0.0, progress=False,
+            command="trackcal sweep", provenance={"case_id": resolved_case["case_id"], "sweep": True},
+            **_problem_options(config, run_data),
         )
+        return calibrate_run(run_data, stretch, options, echo=lambda line: None)
     finally:
         if storage is not None:
             dispose_storage(storage)
-    return _CaseCalibration(problems, result)
 
 
-def _validate_case(resolved_case: dict[str, Any], runs: dict[str, Any], parameters: Any, calibrated: _CaseCalibration) -> dict[str, Any]:
+def _validate_case(resolved_case: dict[str, Any], runs: dict[str, Run], calibrated: RunCalibration) -> dict[str, Any]:
     """Step 5 of :func:`run_calibration_case`: :func:`trackcal.workflows.validate.validate_run` on each validation run.
 
     Writes ``workdir/metrics.json`` (the comparisons per run and rail) and
@@ -207,7 +191,7 @@ def _validate_case(resolved_case: dict[str, Any], runs: dict[str, Any], paramete
     for name in validation["runs"]:
         run_data = runs[name]
         outcome = validate_run(
-            run_data, _processing_set(parameters, run_data), window, allow_overlap=bool(validation.get("allow_overlap"))
+            run_data, _processing_set(calibrated.parameters, run_data), window, allow_overlap=bool(validation.get("allow_overlap"))
         )
         metrics[name], comparisons[name] = {}, {}
         for rail in config["rails"]:
@@ -224,18 +208,16 @@ def _validate_case(resolved_case: dict[str, Any], runs: dict[str, Any], paramete
     return next(iter(metrics.values())) if len(metrics) == 1 else metrics
 
 
-def _model_misfits(calibrated: _CaseCalibration, rail: str, window: tuple[float, float]) -> dict[str, float]:
+def _model_misfits(calibrated: RunCalibration, rail: str, window: tuple[float, float]) -> dict[str, float]:
     """The model's misfit on the validation window [mm RMS], calibrated and with the starting parameters."""
     problem = calibrated.problems[rail]
-    coordinate = window if problem.options.get("travel_direction", 1) == 1 else (-window[1], -window[0])
-    on_window = problem.with_stretch(coordinate)
     return {
-        "model_misfit_rms_mm": float(on_window.values_misfit_rms_mm(calibrated.result[rail].values)),
-        "model_misfit_rms_mm_start": float(on_window.values_misfit_rms_mm({})),
+        "model_misfit_rms_mm": window_misfit_rms_mm(problem, calibrated.result[rail].values, window),
+        "model_misfit_rms_mm_start": window_misfit_rms_mm(problem, {}, window),
     }
 
 
-def _case_result(calibrated: _CaseCalibration, metrics: dict[str, Any]) -> dict[str, Any]:
+def _case_result(calibrated: RunCalibration, metrics: dict[str, Any]) -> dict[str, Any]:
     """Step 6 of :func:`run_calibration_case`: the case's row, as plain numbers."""
     result = calibrated.result
     rails = list(calibrated.problems)
@@ -320,8 +302,14 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
     return final / "run"
 
 
-def _problem_options(config: dict[str, Any], run_data: Any) -> dict[str, Any]:
-    """Options of :meth:`trackcal.calib.problem.CalibrationProblem.from_arrays` from a resolved case config."""
+def _problem_options(config: dict[str, Any], run_data: Run) -> dict[str, Any]:
+    """The problem's fields of :class:`trackcal.workflows.calibrate.CalibrationOptions` from a resolved case config.
+
+    ``variant``, ``smoothing_width_rad_per_m`` (omitted: the default),
+    ``free`` (the config's free parameters less the frozen ones),
+    ``initial`` (the frozen values), ``bounds`` and ``priors`` (a prior's
+    sd on a log-transformed parameter is relative).
+    """
 
     model = config["model"]
     variant_name = model["variant"] or DEFAULT_VARIANT
@@ -332,7 +320,7 @@ def _problem_options(config: dict[str, Any], run_data: Any) -> dict[str, Any]:
     frozen = config["parameters"]["frozen"]
     free = config["parameters"]["free"]
     if free is not None or frozen:
-        options["free"] = [name for name in (free if free is not None else variant.default_free) if name not in frozen]
+        options["free"] = tuple(name for name in (free if free is not None else variant.default_free) if name not in frozen)
     initial = {name: float(value) for name, value in frozen.items() if value is not None}
     rail = config["rails"][0]
     specs = {spec.name: spec for spec in variant.specs(rail, run_data.metadata.vehicle, start_values(variant.name, rail))}

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from trackcal.model.rails import RAILS
 
-__all__ = ["CalibrationOptions", "RunCalibration", "build_problems", "calibrate_run", "calibrate_runs"]
+__all__ = ["CalibrationOptions", "RunCalibration", "build_problems", "calibrate_run", "calibrate_runs", "window_misfit_rms_mm"]
 
 
 @dataclass(frozen=True)
@@ -30,10 +30,23 @@ class CalibrationOptions:
     ----------
     rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m
         The problem: rails, model variant (default :data:`trackcal.calib.variants.DEFAULT_VARIANT`),
-        free parameters, GPS position offset, band of wavelengths [m], context
-        around the stretch [m], smoothing width of L and P [rad/m].
+        free parameters (None: the variant's), GPS position offset, band of
+        wavelengths [m], context around the stretch [m], smoothing width of
+        L and P [rad/m].
+    initial, bounds, priors
+        Starting values by name (frozen parameters keep them), bounds by name
+        ``(lower, upper)`` and :class:`trackcal.calib.parameterisation.Prior`
+        by name; None: the variant's.
     method, trials, seed, sampler, local_starts, storage
-        The search (:func:`trackcal.calib.optimise.calibrate`).
+        The search (:func:`trackcal.calib.optimise.calibrate`); ``storage`` is
+        an Optuna storage URL or storage object, None: in memory.
+    study_name
+        Base name of the Optuna studies (``<name>-<rail>``); None:
+        ``calibrate-<run name>``.
+    resume, shared
+        Continue the studies an interrupted calibration left in ``storage``;
+        other processes search the same studies at once (see
+        :func:`trackcal.calib.optimise.calibrate`).
     holdout_fraction
         Share of the stretch held out for the hold-out error (0: none).
     validation_windows_m
@@ -60,6 +73,8 @@ class CalibrationOptions:
         Show a progress bar on stderr.
     command
         Command line, for the provenance.
+    provenance
+        More provenance entries of the parameter set (e.g. a sweep's case id).
     """
 
     rails: tuple[str, ...] = RAILS
@@ -69,12 +84,18 @@ class CalibrationOptions:
     band_m: tuple[float, float] = (3.0, 70.0)
     context_m: float = 100.0
     smoothing_width_rad_per_m: float | None = 0.02
+    initial: Mapping[str, float] | None = None
+    bounds: Mapping[str, tuple[float, float]] | None = None
+    priors: Mapping[str, Any] | None = None
     method: str = "hybrid"
     trials: int | None = None
     seed: int = 0
     sampler: str = "cmaes"
     local_starts: int | None = None
-    storage: str | None = None
+    storage: Any = None
+    study_name: str | None = None
+    resume: bool = False
+    shared: bool = False
     holdout_fraction: float = 0.2
     validation_windows_m: tuple[tuple[float, float], ...] = ()
     identifiability: bool = True
@@ -88,6 +109,7 @@ class CalibrationOptions:
     grid_spacing_m: float = 0.25
     progress: bool = True
     command: str | None = None
+    provenance: Mapping[str, Any] | None = None
 
     @classmethod
     def from_keywords(cls, **keywords: Any) -> "CalibrationOptions":
@@ -305,8 +327,9 @@ def _problems(run_data: Any, stretch_m: tuple[float, float], options: Calibratio
         problems, _ = build_problems(
             run_data, tuple(options.rails), stretch_m, delay_s=delay, antenna_from_axle1_m=options.antenna_from_axle1_m,
             grid_spacing_m=options.grid_spacing_m, variant=options.variant or DEFAULT_VARIANT,
-            free=tuple(options.free) if options.free else None, fit_offset=options.fit_offset, band_m=options.band_m,
+            free=None if options.free is None else tuple(options.free), fit_offset=options.fit_offset, band_m=options.band_m,
             window_margin_m=options.context_m, smoothing_width_rad_per_m=options.smoothing_width_rad_per_m,
+            initial=options.initial, bounds=options.bounds, priors=options.priors,
         )
     except ValueError as error:  # unknown names, bad bounds: one line
         raise ConfigError(str(error)) from None
@@ -330,11 +353,14 @@ def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions
         from tqdm import tqdm
 
         bar = tqdm(total=steps, desc="calibrating", unit="step", file=sys.stderr, leave=False)
+    study_name = None
+    if options.storage:
+        study_name = options.study_name or f"calibrate-{run_name}"
     try:
         return calibrate(
             problems, method=method, trials=trials, seed=options.seed, sampler=options.sampler, local_starts=starts,
-            storage=options.storage, study_name=f"calibrate-{run_name}" if options.storage else None,
-            progress=bar.update if bar else None,
+            storage=options.storage, study_name=study_name, progress=bar.update if bar else None,
+            resume=options.resume, shared=options.shared,
         )
     finally:
         if bar is not None:
@@ -378,13 +404,11 @@ def _holdout(problem, fraction: float, say) -> dict[str, float]:
 def _validation_misfits(problem, rail: str, rail_result, windows, say) -> dict[str, float]:
     from trackcal.errors import ConfigError
 
-    direction = problem.options.get("travel_direction", 1)
     misfits = {}
     for window in windows:
-        coordinate = window if direction == 1 else (-window[1], -window[0])
         try:
-            rms = problem.with_stretch(coordinate).values_misfit_rms_mm(rail_result.values)
-            start = problem.with_stretch(coordinate).values_misfit_rms_mm({})
+            rms = window_misfit_rms_mm(problem, rail_result.values, window)
+            start = window_misfit_rms_mm(problem, {}, window)
         except ValueError as error:
             raise ConfigError(f"validation window {window[0]:g}:{window[1]:g}, {rail} rail: {error}") from None
         misfits[f"{window[0]:g}:{window[1]:g}"] = rms
@@ -392,11 +416,25 @@ def _validation_misfits(problem, rail: str, rail_result, windows, say) -> dict[s
     return misfits
 
 
+def window_misfit_rms_mm(problem: Any, values: Mapping[str, float], window_m: tuple[float, float]) -> float:
+    """The model's misfit [mm RMS] with ``values`` (missing names: the start values) on a window [m of milepost].
+
+    The problem's coordinate runs against the milepost when the run travels
+    towards decreasing mileposts; the window is mapped onto it.
+    """
+    direction = problem.options.get("travel_direction", 1)
+    coordinate = window_m if direction == 1 else (-window_m[1], -window_m[0])
+    return float(problem.with_stretch(coordinate).values_misfit_rms_mm(values))
+
+
 def _parameter_set(run_data, result, problems, rail_extra, options: CalibrationOptions):
     from trackcal.io.paramfile import from_calibration
 
     return from_calibration(
         result, problems, run=str(run_data.path), data_sha256=run_data.sha256,
-        extra={"command": options.command or "trackcal.workflows.calibrate.calibrate_runs", "run_name": run_data.metadata.name},
+        extra={
+            "command": options.command or "trackcal.workflows.calibrate.calibrate_runs", "run_name": run_data.metadata.name,
+            **(options.provenance or {}),
+        },
         rail_extra=rail_extra,
     )
