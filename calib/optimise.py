@@ -34,7 +34,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
@@ -49,6 +49,7 @@ from trackcal.model.names import unknown_name_message
 __all__ = [
     "METHODS",
     "SAMPLERS",
+    "SearchOptions",
     "calibrate",
     "calibrate_rail",
     "global_search",
@@ -97,33 +98,17 @@ class LocalOutcome:
 
 
 # ------------------------------------------------------------------ public
-def calibrate(
-    problems: CalibrationProblem | Mapping[str, CalibrationProblem],
-    *,
-    method: str = "hybrid",
-    trials: int | None = None,
-    seed: int = 0,
-    sampler: str = "cmaes",
-    local_starts: int = DEFAULT_LOCAL_STARTS,
-    storage: Any = None,
-    study_name: str | None = None,
-    pruner: Any = None,
-    chunks: int = 1,
-    ipopt_options: Mapping[str, Any] | None = None,
-    progress: Progress | None = None,
-    resume: bool = False,
-    shared: bool = False,
-) -> CalibrationResult:
-    """Calibrate one or more rails.
+@dataclass(frozen=True)
+class SearchOptions:
+    """How :func:`calibrate` and :func:`calibrate_rail` search (the same for every rail).
 
     Parameters
     ----------
-    problems
-        One problem, or ``{rail: problem}``.
     method
         ``hybrid`` (default), ``optuna``, ``casadi`` or ``scipy``.
     trials
-        Global-stage trials per rail (default 100 for hybrid, 200 for scipy, 1000 for optuna).
+        Global-stage trials per rail (None: :data:`DEFAULT_TRIALS` of the
+        method, 100 for hybrid, 200 for scipy, 1000 for optuna).
     seed
         Seed of the samplers and random starts (recorded in the result).
     sampler
@@ -134,9 +119,12 @@ def calibrate(
         ``None`` (in memory), an RDB URL (``sqlite:///study.db``), a path
         ending in ``.log`` / ``.jsonl`` (JournalFileBackend), or an Optuna storage.
     study_name
-        Base name of the studies (``<name>-<rail>``).
+        Base name of the studies (``<name>-<rail>`` in :func:`calibrate`;
+        the study itself in :func:`calibrate_rail`).
     pruner
         Optional Optuna pruner (see module docstring), with ``chunks > 1``.
+    chunks
+        Band-bin chunks per trial (intermediate values for the pruner).
     ipopt_options
         Extra CasADi/IPOPT options.
     progress
@@ -150,54 +138,76 @@ def calibrate(
         time (a shared storage); the studies stop when they hold ``trials``
         trials, whoever ran them.
     """
-    if method not in METHODS:
-        raise ValueError(unknown_name_message(method, METHODS, "method"))
+
+    method: str = "hybrid"
+    trials: int | None = None
+    seed: int = 0
+    sampler: str = "cmaes"
+    local_starts: int = DEFAULT_LOCAL_STARTS
+    storage: Any = None
+    study_name: str | None = None
+    pruner: Any = None
+    chunks: int = 1
+    ipopt_options: Mapping[str, Any] | None = None
+    progress: Progress | None = None
+    resume: bool = False
+    shared: bool = False
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(unknown_name_message(self.method, METHODS, "method"))
+
+    @classmethod
+    def of(cls, options: "SearchOptions | None", keywords: Mapping[str, Any]) -> "SearchOptions":
+        """``options``, or the options from keywords (not both); an unknown keyword suggests the right name."""
+        if options is not None:
+            if keywords:
+                raise TypeError("give the search options either as a SearchOptions or as keywords, not both")
+            return options
+        known = tuple(f.name for f in fields(cls))
+        for name in keywords:
+            if name not in known:
+                raise TypeError(unknown_name_message(name, known, "search option"))
+        return cls(**keywords)
+
+
+def calibrate(
+    problems: CalibrationProblem | Mapping[str, CalibrationProblem],
+    options: SearchOptions | None = None,
+    **keywords: Any,
+) -> CalibrationResult:
+    """Calibrate one or more rails.
+
+    Parameters
+    ----------
+    problems
+        One problem, or ``{rail: problem}``.
+    options
+        :class:`SearchOptions`; or, for convenience, its fields as keywords
+        (not both).
+    """
+    options = SearchOptions.of(options, keywords)
     if isinstance(problems, CalibrationProblem):
         problems = {problems.rail: problems}
     start = time.perf_counter()
     rails = {}
     for rail, problem in problems.items():
-        rails[rail] = calibrate_rail(
-            problem,
-            method=method,
-            trials=trials,
-            seed=seed,
-            sampler=sampler,
-            local_starts=local_starts,
-            storage=storage,
-            study_name=f"{study_name}-{rail}" if study_name else None,
-            pruner=pruner,
-            chunks=chunks,
-            ipopt_options=ipopt_options,
-            progress=progress,
-            resume=resume,
-            shared=shared,
-        )
-    return CalibrationResult(rails=rails, method=method, seed=seed, wall_time_s=time.perf_counter() - start)
+        study_name = f"{options.study_name}-{rail}" if options.study_name else None
+        rails[rail] = calibrate_rail(problem, replace(options, study_name=study_name))
+    return CalibrationResult(rails=rails, method=options.method, seed=options.seed, wall_time_s=time.perf_counter() - start)
 
 
 def calibrate_rail(
     problem: CalibrationProblem,
+    options: SearchOptions | None = None,
     *,
-    method: str = "hybrid",
-    trials: int | None = None,
-    seed: int = 0,
-    sampler: str = "cmaes",
-    local_starts: int = DEFAULT_LOCAL_STARTS,
-    storage: Any = None,
-    study_name: str | None = None,
-    pruner: Any = None,
-    chunks: int = 1,
-    ipopt_options: Mapping[str, Any] | None = None,
-    progress: Progress | None = None,
     objective: CasadiObjective | None = None,
-    resume: bool = False,
-    shared: bool = False,
+    **keywords: Any,
 ) -> RailResult:
-    """Calibrate one rail; see :func:`calibrate`."""
-    if method not in METHODS:
-        raise ValueError(unknown_name_message(method, METHODS, "method"))
-    trials = DEFAULT_TRIALS[method] if trials is None else int(trials)
+    """Calibrate one rail; see :func:`calibrate` (``objective``: a prebuilt one of the problem)."""
+    options = SearchOptions.of(options, keywords)
+    method, seed, sampler, local_starts, progress = options.method, options.seed, options.sampler, options.local_starts, options.progress
+    trials = DEFAULT_TRIALS[method] if options.trials is None else int(options.trials)
     if trials < 0 or local_starts < 0:
         raise ValueError("trials and local_starts must be >= 0")
     start = time.perf_counter()
@@ -214,8 +224,8 @@ def calibrate_rail(
 
     if method in ("hybrid", "optuna") and trials > 0:
         outcome = global_search(
-            problem, objective, trials=trials, seed=seed, sampler=sampler, storage=storage, study_name=study_name,
-            pruner=pruner, chunks=chunks, progress=progress, resume=resume, shared=shared,
+            problem, objective, trials=trials, seed=seed, sampler=sampler, storage=options.storage, study_name=options.study_name,
+            pruner=options.pruner, chunks=options.chunks, progress=progress, resume=options.resume, shared=options.shared,
         )
         history += [(i + 1.0, c) for i, c in enumerate(outcome.history)]
         evaluations += outcome.evaluations
@@ -240,7 +250,7 @@ def calibrate_rail(
         ]
 
     if method in ("hybrid", "casadi") and starts:
-        local = local_search(objective, starts, ipopt_options=ipopt_options, progress=progress)
+        local = local_search(objective, starts, ipopt_options=options.ipopt_options, progress=progress)
         offset = evaluations
         stride = local.evaluations / max(1, len(local.history))
         history += [(offset + (i + 1) * stride, c) for i, c in enumerate(local.history)]

@@ -340,7 +340,7 @@ def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions
     """The optimiser over every rail, with a progress bar."""
     import sys
 
-    from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, calibrate
+    from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, SearchOptions, calibrate
 
     method = options.method
     trials = DEFAULT_TRIALS[method] if options.trials is None else options.trials
@@ -357,11 +357,12 @@ def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions
     if options.storage:
         study_name = options.study_name or f"calibrate-{run_name}"
     try:
-        return calibrate(
-            problems, method=method, trials=trials, seed=options.seed, sampler=options.sampler, local_starts=starts,
+        search = SearchOptions(
+            method=method, trials=trials, seed=options.seed, sampler=options.sampler, local_starts=starts,
             storage=options.storage, study_name=study_name, progress=bar.update if bar else None,
             resume=options.resume, shared=options.shared,
         )
+        return calibrate(problems, search)
     finally:
         if bar is not None:
             bar.close()
