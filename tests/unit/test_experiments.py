@@ -10,15 +10,9 @@ import pytest
 import yaml
 
 from trackcal.errors import ConfigError
-from trackcal.sweep.experiments import (
-    check_dotted_key,
-    dump_case,
-    get_dotted,
-    load_experiment,
-    parse_experiment,
-    set_dotted,
-    validate_case,
-)
+from trackcal.sweep.dotted_keys import check_dotted_key, get_dotted, set_dotted
+from trackcal.sweep.experiments import load_experiment, parse_experiment, validate_case
+from trackcal.sweep.schema import dump_case
 from trackcal.sweep.expand import case_id_of, expand_cases
 
 EXPERIMENTS = sorted((Path(__file__).resolve().parents[2] / "experiments").glob("*.yaml"))

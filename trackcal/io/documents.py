@@ -1,7 +1,7 @@
 """What every YAML document trackcal reads shares: a loader that rejects duplicate keys, the strict schema base and the dotted-key setter.
 
 The simulator config (:mod:`trackcal.simulate.config`) and the experiment
-files (:mod:`trackcal.sweep.experiments`) are pydantic schemas on
+files (:mod:`trackcal.sweep.schema`) are pydantic schemas on
 :class:`StrictModel`, and both change a document by dotted keys
 (``speed.max_km_per_h``, ``defects.2.depth_mm``) with :func:`set_path`.
 The simulator's sections are immutable (:class:`FrozenStrictModel`).

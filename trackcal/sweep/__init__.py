@@ -3,7 +3,16 @@
 Modules
 -------
 :mod:`~trackcal.sweep.experiments`
-    The experiment file's schema (``experiments/*.yaml``).
+    Experiment files (``experiments/*.yaml``) read and validated, every
+    problem reported at once.
+:mod:`~trackcal.sweep.schema`
+    The schema of a case and of an experiment (pydantic).
+:mod:`~trackcal.sweep.names`
+    The names the schema checks: parameters, model variants, lines, runs.
+:mod:`~trackcal.sweep.schema_errors`
+    A pydantic error as one line per problem, with a suggestion.
+:mod:`~trackcal.sweep.dotted_keys`
+    Dotted keys of a case (``calibration.length_m``): checked, read, set.
 :mod:`~trackcal.sweep.expand`
     An experiment expanded into cases, each with its id.
 :mod:`~trackcal.sweep.storage`

@@ -1,6 +1,6 @@
 """Sweeps: expand an experiment into cases and run them, resumably, locally or on a cluster.
 
-A sweep turns an :class:`trackcal.sweep.experiments.Experiment` into cases
+A sweep turns an :class:`trackcal.sweep.schema.Experiment` into cases
 (:func:`trackcal.sweep.expand.expand_cases`), runs each case through a *case runner* (a function
 ``runner(case: dict) -> dict``, see :func:`~trackcal.sweep.runners.run_calibration_case` for the
 contract) in parallel processes or on a Dask cluster, and stores one folder
@@ -82,7 +82,8 @@ import yaml
 from trackcal import __version__
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_bytes, atomic_write_text
-from trackcal.sweep.experiments import Experiment, load_experiment
+from trackcal.sweep.experiments import load_experiment
+from trackcal.sweep.schema import Experiment
 from trackcal.report.sweep_figures import write_summary_plots
 from trackcal.sweep.expand import Case, expand_cases, swept_axes
 from trackcal.sweep.runners import DEFAULT_RUNNER, resolve_runner, runner_import_path, write_case_parameters

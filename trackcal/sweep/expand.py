@@ -16,16 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from trackcal.errors import ConfigError
-from trackcal.sweep.experiments import (
-    Experiment,
-    dump_case,
-    format_validation_error,
-    get_dotted,
-    load_experiment,
-    set_dotted,
-)
+from trackcal.sweep.dotted_keys import get_dotted, set_dotted
+from trackcal.sweep.experiments import load_experiment
+from trackcal.sweep.schema import CaseConfig, Experiment, dump_case
+from trackcal.sweep.schema_errors import format_validation_error
 from trackcal.report.sweep_figures import value_label
-from trackcal.sweep.experiments import CaseConfig
 
 __all__ = ["Case", "case_id_of", "expand_cases", "swept_axes"]
 
@@ -46,7 +41,7 @@ class Case:
         (:func:`case_id_of`); also the Optuna study name.
     config
         The resolved config (JSON types; validated as
-        :class:`trackcal.sweep.experiments.CaseConfig`).
+        :class:`trackcal.sweep.schema.CaseConfig`).
     axes
         Swept variable -> its value in this case: a grid key's value, the
         value of a one-key zip, or a label (``"method=optuna, sampler=tpe"``)

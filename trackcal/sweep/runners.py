@@ -61,7 +61,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
         ``case_id``
             12 hex digits; the Optuna study name is ``study_name``.
         ``config``
-            The resolved :class:`trackcal.sweep.experiments.CaseConfig` as a dict:
+            The resolved :class:`trackcal.sweep.schema.CaseConfig` as a dict:
             ``runs`` (name -> ``{"line": ...}`` | ``{"path": absolute}`` |
             ``{"simulate": {"base", "config", "seed", "overrides"}}``),
             ``rails``, ``calibration`` (``run``, ``start_m``, ``length_m``),
