@@ -1,6 +1,6 @@
 """Names an experiment file is checked against: parameters, model variants, shipped lines, runs.
 
-The pydantic types :data:`ParameterName` and :data:`RunName` validate a
+The pydantic types :data:`ParameterName`, :data:`LineName` and :data:`RunName` validate a
 name where the schema (:mod:`trackcal.sweep.schema`) uses one; an unknown
 name suggests the close ones (:func:`name_suggestion`).
 """
@@ -20,8 +20,10 @@ from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
 
 __all__ = [
     "DEFAULT_LINE",
+    "LineName",
     "ParameterName",
     "RunName",
+    "check_line_name",
     "check_parameter_name",
     "check_run_name",
     "known_lines",
@@ -100,6 +102,16 @@ def check_parameter_name(name: str) -> str:
 
 
 ParameterName = Annotated[str, AfterValidator(check_parameter_name)]
+
+
+def check_line_name(name: str) -> str:
+    known = known_lines()
+    if name not in known:
+        raise ValueError(f"unknown line {name!r}{name_suggestion(name, known)}")
+    return name
+
+
+LineName = Annotated[str, AfterValidator(check_line_name)]
 
 
 def check_run_name(name: str) -> str:

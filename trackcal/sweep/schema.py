@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Callable, Literal
 
 from pydantic import (
     BaseModel,
@@ -26,7 +26,7 @@ from pydantic import (
 
 from trackcal.io.documents import StrictModel
 from trackcal.model.names import close_names
-from trackcal.sweep.names import ParameterName, RunName, known_lines, known_model_variants, name_suggestion
+from trackcal.sweep.names import LineName, ParameterName, RunName, known_lines, known_model_variants, name_suggestion
 
 __all__ = [
     "CASE_KEYS",
@@ -66,6 +66,16 @@ def _resolve_path(value: str, info: ValidationInfo) -> str:
     return str(path.resolve()) if (base is not None or path.is_absolute()) else str(path)
 
 
+def _existing_path(value: str | None, info: ValidationInfo, exists: Callable[[Path], bool], what: str) -> str | None:
+    """The path resolved against the file's folder; with a folder to resolve against, it must exist."""
+    if value is None:
+        return None
+    resolved = _resolve_path(value, info)
+    if _base_dir(info) is not None and not exists(Path(resolved)):
+        raise ValueError(f"{what} {resolved} does not exist")
+    return resolved
+
+
 class SimulationSpec(StrictModel):
     """A run made by the simulator (issue 3) when the case starts.
 
@@ -84,27 +94,15 @@ class SimulationSpec(StrictModel):
         simulator), e.g. ``{"speed.cruise_kmh": 60}``.
     """
 
-    base: str | None = None
+    base: LineName | None = None
     config: str | None = None
     seed: int | None = None
     overrides: dict[str, Any] = Field(default_factory=dict)
 
-    @field_validator("base")
-    @classmethod
-    def _known_line(cls, value: str | None) -> str | None:
-        if value is not None and value not in known_lines():
-            raise ValueError(f"unknown line {value!r}{name_suggestion(value, known_lines())}")
-        return value
-
     @field_validator("config")
     @classmethod
     def _config_path(cls, value: str | None, info: ValidationInfo) -> str | None:
-        if value is None:
-            return None
-        resolved = _resolve_path(value, info)
-        if _base_dir(info) is not None and not Path(resolved).is_file():
-            raise ValueError(f"simulator config {resolved} does not exist")
-        return resolved
+        return _existing_path(value, info, Path.is_file, "simulator config")
 
     @model_validator(mode="after")
     def _one_source(self) -> "SimulationSpec":
@@ -120,26 +118,14 @@ class RunSpec(StrictModel):
     (``alicante-l1``) or else a path to a run folder.
     """
 
-    line: str | None = None
+    line: LineName | None = None
     path: str | None = None
     simulate: SimulationSpec | None = None
-
-    @field_validator("line")
-    @classmethod
-    def _known_line(cls, value: str | None) -> str | None:
-        if value is not None and value not in known_lines():
-            raise ValueError(f"unknown line {value!r}{name_suggestion(value, known_lines())}")
-        return value
 
     @field_validator("path")
     @classmethod
     def _run_folder(cls, value: str | None, info: ValidationInfo) -> str | None:
-        if value is None:
-            return None
-        resolved = _resolve_path(value, info)
-        if _base_dir(info) is not None and not Path(resolved).is_dir():
-            raise ValueError(f"run folder {resolved} does not exist")
-        return resolved
+        return _existing_path(value, info, Path.is_dir, "run folder")
 
     @model_validator(mode="after")
     def _one_source(self) -> "RunSpec":
