@@ -297,7 +297,7 @@ class CalibrationProblem:
         Parameters
         ----------
         gridded
-            The rail's channels as :class:`trackcal.model.chain.GriddedDisplacement`
+            The rail's channels as :class:`trackcal.model.chain_types.GriddedDisplacement`
             (duck-typed: ``milepost_m``, ``displacement_m``, ``speed_m_per_s``,
             ``segment_id``, ``grid_spacing_m``, ``segments``) on one grid;
             where several axles cover a point their X1 are averaged (same
@@ -312,7 +312,7 @@ class CalibrationProblem:
             +1 if mileposts grow along the travel, -1 if they fall; default
             from the gridded segments. With -1 the problem works in the
             travel coordinate ``-milepost`` (so that time and the FFT run
-            the same way, as in :func:`trackcal.model.chain.spectral_windows`);
+            the same way, as in :func:`trackcal.model.correction.spectral_windows`);
             ``options['travel_direction']`` records it and the position
             offset is then along the travel.
         **options

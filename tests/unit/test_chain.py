@@ -28,18 +28,10 @@ from scipy.integrate import cumulative_trapezoid
 from scipy.signal import lsim
 
 from trackcal.model.bands import EN13848_BANDS, bandpass
-from trackcal.model.chain import (
-    ChainOptions,
-    assemble_windows,
-    axle_box_displacement,
-    correct_displacement,
-    crop,
-    mean_speed_h1_error,
-    paper_profile,
-    rail_profiles,
-    spectral_windows,
-    window_values,
-)
+from trackcal.model.chain import rail_profiles
+from trackcal.model.chain_types import ChainOptions
+from trackcal.model.correction import assemble_windows, correct_displacement, mean_speed_h1_error, paper_profile, spectral_windows, window_values
+from trackcal.model.gridding import axle_box_displacement, crop
 from trackcal.model.parameters import FilterParameters
 from trackcal.model.spectral import forward_parts
 from trackcal.io.paramfile import table3_vehicle

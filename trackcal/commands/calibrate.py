@@ -10,7 +10,7 @@ run without trolley.csv is compared with the first run's survey.
 Reads the run folder (trolley.csv required), locates the samples
 (:func:`trackcal.positioning.samples.locate_samples`), integrates each channel to the
 baseline-corrected axle-box displacement on the milepost grid
-(:func:`trackcal.model.chain.axle_box_displacement`), averages the axles of each
+(:func:`trackcal.model.gridding.axle_box_displacement`), averages the axles of each
 rail, and calibrates the chosen model variant per rail against the trolley
 on the stretch (:mod:`calib`). Writes the parameter file (atomic, with
 provenance) and prints, per rail, the calibration, hold-out and validation

@@ -38,7 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from trackcal.model.chain import ChainOptions
+    from trackcal.model.chain_types import ChainOptions
     from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
     from trackcal.io.run_reader import read_run
 

@@ -44,7 +44,7 @@ def print_headline(headline: dict, indent: str = "  ") -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from trackcal.model.chain import ChainOptions
+    from trackcal.model.chain_types import ChainOptions
     from trackcal.workflows.validate import validate_run, write_validation
     from trackcal.commands.calibrate import parse_range
     from trackcal.workflows.process import ProcessingOptions, resolve_parameters

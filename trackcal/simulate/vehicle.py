@@ -26,7 +26,7 @@ import numpy as np
 from scipy import linalg
 
 from trackcal.model.bogie import WHEELS, BogieParameters, bogie_system
-from trackcal.model.chain import axle_offset_along_travel_m
+from trackcal.model.gridding import axle_offset_along_travel_m
 from trackcal.model.lti import SecondOrderSystem, discretise_foh, simulate_switched
 from trackcal.model.parameters import VehicleParameters
 from trackcal.model.vehicle import quarter_bogie_matrices

@@ -172,7 +172,8 @@ def build_problems(
     import numpy as np
 
     from trackcal.calib.problem import CalibrationProblem
-    from trackcal.model.chain import ChainOptions, axle_box_displacement, axle_offset_along_travel_m
+    from trackcal.model.chain_types import ChainOptions
+    from trackcal.model.gridding import axle_box_displacement, axle_offset_along_travel_m
     from trackcal.errors import ConfigError, InputError
     from trackcal.positioning.samples import locate_samples
 

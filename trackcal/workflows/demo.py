@@ -21,7 +21,8 @@ from typing import Callable
 from trackcal.io.paramfile import paper_parameters, save_parameters
 from trackcal.io.run_reader import read_run
 from trackcal.io.shipped import LINES_DIR
-from trackcal.model.chain import ChainOptions, moving_segments
+from trackcal.model.chain_types import ChainOptions
+from trackcal.model.moving_segments import moving_segments
 from trackcal.model.integration import integrate_acceleration
 from trackcal.report import figures as plotting
 from trackcal.report.document import ReportSection

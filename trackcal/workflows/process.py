@@ -17,7 +17,9 @@ import numpy as np
 import yaml
 
 from trackcal.model.rails import RAILS
-from trackcal.model.chain import ChainOptions, ProfileResult, SpectrumOperator, rail_profiles, spectrum_operator
+from trackcal.model.chain import rail_profiles
+from trackcal.model.chain_types import ChainOptions, ProfileResult
+from trackcal.model.correction import SpectrumOperator, spectrum_operator
 from trackcal.model.defects import Defect, NrvLimits, find_defects
 from trackcal.model.parameters import VehicleParameters
 from trackcal import __version__

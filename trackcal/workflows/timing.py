@@ -190,7 +190,7 @@ def measure_lags(
     """
     from trackcal.io.atomic import run_sha256
     from trackcal.model.bands import WavelengthBand, bandpass
-    from trackcal.model.chain import ChainOptions
+    from trackcal.model.chain_types import ChainOptions
     from trackcal.workflows.process import ProcessingOptions, process_run
     from trackcal.workflows.validate import trolley_on_grid
 

@@ -1,0 +1,244 @@
+"""Stage d of the signal chain (:mod:`trackcal.model.chain`): the wavenumber-domain correction.
+
+The gridded displacement in FFT windows (:func:`spectral_windows`), each
+closed by a raised-cosine bridge, corrected by a :data:`SpectrumOperator`
+(``Z = H1(v k) L(k) P(k) X1`` of the filter parameters, or another model
+variant's) and assembled back onto the grid (:func:`assemble_windows`);
+:func:`paper_profile` is the paper's time-domain mode, and
+:func:`mean_speed_h1_error` bounds the error of evaluating H1 at the mean
+speed.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+import scipy.fft
+
+from trackcal.model.chain_types import ChainOptions, GriddedDisplacement, SpectralWindow
+from trackcal.model.gridding import SegmentGrid, assemble_grid, axle_milepost, grid_samples
+from trackcal.model.integration import integrate_acceleration
+from trackcal.model.moving_segments import impose_zero_velocity, segmented_channel
+from trackcal.model.parameters import FilterParameters, VehicleParameters
+from trackcal.model.spectral import correct_spectrum, rfft_wavenumbers
+from trackcal.model.vehicle import h1
+
+__all__ = [
+    "SpectrumOperator",
+    "assemble_windows",
+    "correct_displacement",
+    "mean_speed_h1_error",
+    "paper_profile",
+    "spectral_windows",
+    "spectrum_operator",
+    "window_values",
+]
+
+
+def _bridge(first: float, last: float, count: int) -> np.ndarray:
+    """Raised cosine from ``last`` back to ``first`` over ``count`` samples (exclusive ends)."""
+    if count <= 0:
+        return np.empty(0)
+    u = np.arange(1, count + 1) / (count + 1)
+    return last + (first - last) * 0.5 * (1.0 - np.cos(np.pi * u))
+
+
+def _closed_fft_input(values: np.ndarray, padding_samples: int) -> np.ndarray:
+    total = scipy.fft.next_fast_len(values.size + padding_samples, real=True)
+    return np.concatenate([values, _bridge(values[0], values[-1], total - values.size)])
+
+
+def _window_starts(count: int, window_samples: int) -> list[int]:
+    if window_samples >= count:
+        return [0]
+    hop = max(1, window_samples // 2)
+    starts = list(range(0, count - window_samples + 1, hop))
+    if starts[-1] != count - window_samples:
+        starts.append(count - window_samples)
+    return starts
+
+
+def spectral_windows(gridded: GriddedDisplacement, options: ChainOptions | None = None) -> list[SpectralWindow]:
+    """The FFT windows of a gridded channel (stage d, analysis).
+
+    One window per segment by default; with ``options.window_length_m``,
+    overlapping windows of that length. Each window takes the data in the
+    direction of travel, closes them with the raised-cosine bridge of
+    ``options.padding_m`` and transforms with ``numpy.fft.rfft``. The
+    correction of a window is ``forward_parts(spectrum, k, speed, ...)``;
+    :func:`window_values` and :func:`assemble_windows` bring it back.
+    """
+    options = options or ChainOptions()
+    h = gridded.grid_spacing_m
+    padding_samples = int(np.ceil(options.padding_m / h))
+    windows: list[SpectralWindow] = []
+    for segment in gridded.segments:
+        count = segment.index.size
+        if count < 2:
+            continue
+        window_samples = count if options.window_length_m is None else int(round(options.window_length_m / h))
+        starts = _window_starts(count, window_samples)
+        length = min(window_samples, count)
+        raw_weights = []
+        for start in starts:
+            if len(starts) == 1:
+                raw_weights.append(np.ones(length))
+            else:
+                raw_weights.append(np.sin(np.pi * (np.arange(length) + 0.5) / length) ** 2)
+        total = np.zeros(count)
+        for start, weight in zip(starts, raw_weights):
+            total[start : start + length] += weight
+        for start, weight in zip(starts, raw_weights):
+            part = slice(start, start + length)
+            values = segment.values[part]
+            signal = _closed_fft_input(values, padding_samples)
+            windows.append(
+                SpectralWindow(
+                    segment_id=segment.segment_id,
+                    index=segment.index[part],
+                    direction=segment.direction,
+                    speed_m_per_s=float(np.mean(segment.speed_m_per_s[part])),
+                    wavenumber_rad_per_m=rfft_wavenumbers(signal.size, h),
+                    spectrum=np.fft.rfft(signal),
+                    sample_count=signal.size,
+                    synthesis_weight=weight / total[part],
+                )
+            )
+    return windows
+
+
+def window_values(window: SpectralWindow, corrected_spectrum: np.ndarray) -> np.ndarray:
+    """Inverse FFT of a window's corrected spectrum, bridge discarded [m] (travel order)."""
+    return np.fft.irfft(corrected_spectrum, n=window.sample_count)[: window.index.size]
+
+
+def assemble_windows(gridded: GriddedDisplacement, windows: Sequence[SpectralWindow], values: Sequence[np.ndarray]) -> np.ndarray:
+    """Weighted sum of window values on the grid of ``gridded`` (NaN where none)."""
+    accumulated = np.zeros(gridded.milepost_m.size)
+    weight = np.zeros(gridded.milepost_m.size)
+    for window, value in zip(windows, values):
+        np.add.at(accumulated, window.index, window.synthesis_weight * value)
+        np.add.at(weight, window.index, window.synthesis_weight)
+    out = np.full(gridded.milepost_m.size, np.nan)
+    covered = weight > 0
+    out[covered] = accumulated[covered] / weight[covered]
+    return out
+
+
+#: A wavenumber-domain correction other than the paper's: called as
+#: ``operator(spectrum, wavenumber_rad_per_m, speed_m_per_s)`` on a window's
+#: rfft spectrum (numpy convention) and returning the rail-profile spectrum.
+SpectrumOperator = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
+
+
+def spectrum_operator(
+    correction: "FilterParameters | SpectrumOperator",
+    vehicle: VehicleParameters | None,
+    smoothing_width_rad_per_m: float | None = None,
+) -> SpectrumOperator:
+    """The correction of one rail as a spectrum operator.
+
+    ``FilterParameters`` give the paper's ``H1(v k) L(k) P(k)`` through
+    :func:`trackcal.model.spectral.correct_spectrum`; a callable is used as it is
+    (it carries its own vehicle model).
+    """
+    if isinstance(correction, FilterParameters):
+        return lambda spectrum, k, speed: correct_spectrum(spectrum, k, speed, correction, vehicle, smoothing_width_rad_per_m)
+    if callable(correction):
+        return correction
+    raise TypeError(f"a correction must be FilterParameters or a spectrum operator, got {type(correction).__name__}")
+
+
+def correct_displacement(
+    gridded: GriddedDisplacement,
+    filter_parameters: "FilterParameters | SpectrumOperator",
+    vehicle: VehicleParameters | None,
+    options: ChainOptions | None = None,
+) -> np.ndarray:
+    """Stage d: the rail profile [m] from a gridded X1, on ``gridded.milepost_m``.
+
+    Exactly ``forward_parts`` (through :func:`trackcal.model.spectral.correct_spectrum`)
+    applied to each window of :func:`spectral_windows` at the window's mean
+    speed, inverse-transformed and assembled. ``vehicle=None`` skips H1.
+    ``filter_parameters`` may instead be a :data:`SpectrumOperator` (another
+    model variant), applied to the same windows.
+    """
+    options = options or ChainOptions()
+    if options.mode != "spatial":
+        raise ValueError("correct_displacement works on the milepost grid (mode='spatial'); mode='paper' corrects in time: use paper_profile")
+    operator = spectrum_operator(filter_parameters, vehicle, options.smoothing_width_rad_per_m)
+    windows = spectral_windows(gridded, options)
+    values = [window_values(w, operator(w.spectrum, w.wavenumber_rad_per_m, w.speed_m_per_s)) for w in windows]
+    return assemble_windows(gridded, windows, values)
+
+
+def paper_profile(
+    time_s: np.ndarray,
+    acceleration_m_per_s2: np.ndarray,
+    milepost_m: np.ndarray,
+    speed_m_per_s: np.ndarray,
+    filter_parameters: FilterParameters,
+    vehicle: VehicleParameters | None,
+    options: ChainOptions | None = None,
+    *,
+    offset_along_travel_m: float = 0.0,
+) -> GriddedDisplacement:
+    """The paper's order, for reference: correction in time, then to the grid.
+
+    Per segment: double integration, FFT in time (uniform sampling needed),
+    ``k = omega / v_mean``, :func:`trackcal.model.spectral.correct_spectrum` with
+    ``v_mean`` (so H1 sees ``omega`` exactly while L and P see an
+    approximate k when the speed varies), inverse FFT, then the milepost grid.
+    The returned ``displacement_m`` is the rail profile [m].
+    """
+    options = options or ChainOptions()
+    channel = segmented_channel(time_s, acceleration_m_per_s2, milepost_m, speed_m_per_s, options)
+    time_s, acceleration, milepost_m, speed = channel.time_s, channel.acceleration_m_per_s2, channel.milepost_m, channel.speed_m_per_s
+    segments, notes = channel.segments, channel.notes
+    if options.window_length_m is not None:
+        notes.append("mode='paper' transforms whole segments; window_length_m ignored")
+    pieces = []
+    for segment in segments:
+        window = slice(segment.start, segment.stop)
+        t = time_s[window]
+        steps = np.diff(t)
+        if not np.allclose(steps, steps[0], rtol=1e-6, atol=0.0):
+            raise ValueError("mode='paper' needs uniformly sampled time_s")
+        impose = impose_zero_velocity(segment, options)
+        result = integrate_acceleration(t, acceleration[window], options.baseline_degree, zero_initial_velocity=impose)
+        mean_speed = float(np.mean(speed[window]))
+        padding_samples = int(np.ceil(options.padding_m / mean_speed / steps[0]))
+        signal = _closed_fft_input(result.displacement, padding_samples)
+        omega = 2.0 * np.pi * np.fft.rfftfreq(signal.size, d=float(np.mean(steps)))
+        corrected = correct_spectrum(
+            np.fft.rfft(signal), omega / mean_speed, mean_speed, filter_parameters, vehicle, options.smoothing_width_rad_per_m
+        )
+        profile_time = np.fft.irfft(corrected, n=signal.size)[: t.size]
+        grid_j, values, grid_speed = grid_samples(
+            segment, axle_milepost(milepost_m, segment, offset_along_travel_m), profile_time, speed, options
+        )
+        pieces.append(SegmentGrid(segment, grid_j, values, grid_speed, impose))
+    return assemble_grid(pieces, time_s, options, notes)
+
+
+def mean_speed_h1_error(
+    speed_m_per_s: np.ndarray,
+    vehicle: VehicleParameters,
+    shortest_m: float = 3.0,
+    longest_m: float = 150.0,
+) -> float:
+    """Largest ``|H1(v k) / H1(v_mean k) - 1|`` over the speeds of a window and k in a band.
+
+    The cost of evaluating H1 at the window's mean speed (stage d), as a
+    relative error of the profile spectrum [-].
+    """
+    speed = np.abs(np.asarray(speed_m_per_s, dtype=float))
+    speed = speed[np.isfinite(speed)]
+    if speed.size == 0:
+        return float("nan")
+    mean = float(np.mean(speed))
+    k = 2.0 * np.pi / np.geomspace(shortest_m, longest_m, 200)
+    probe = np.unique(np.quantile(speed, np.linspace(0.0, 1.0, 9)))
+    reference = h1(mean * k, vehicle)
+    return float(max(np.max(np.abs(h1(v * k, vehicle) / reference - 1.0)) for v in probe))
