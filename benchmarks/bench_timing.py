@@ -36,7 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from trackcal.io.run_reader import read_run  # noqa: E402
 from trackcal.simulate import default_line_config, parse_config, simulate_campaign, system_delay  # noqa: E402
-from trackcal.workflows.calibrate import CalibrationOptions, calibrate_runs  # noqa: E402
+from trackcal.workflows.calibrate import calibrate_runs  # noqa: E402
+from trackcal.workflows.calibration_options import CalibrationOptions  # noqa: E402
 from trackcal.workflows.process import ProcessingOptions, process_run  # noqa: E402
 from trackcal.workflows.timing import calibrate_timing  # noqa: E402
 

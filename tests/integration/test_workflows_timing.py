@@ -17,7 +17,7 @@ import yaml
 from trackcal.io.paramfile import CalibratedParameters, RailParameters, SystemTiming, load_parameters, save_parameters
 from trackcal.io.run_reader import read_run
 from trackcal.simulate import default_line_config, parse_config, simulate_campaign, system_delay
-from trackcal.workflows.calibrate import CalibrationOptions
+from trackcal.workflows.calibration_options import CalibrationOptions
 from trackcal.workflows.process import ProcessingOptions, process_run
 from trackcal.workflows.timing import calibrate_timing
 

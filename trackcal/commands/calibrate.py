@@ -101,7 +101,8 @@ def parse_range(text: str, option: str) -> tuple[float, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from trackcal.workflows.calibrate import CalibrationOptions, calibrate_runs
+    from trackcal.workflows.calibrate import calibrate_runs
+    from trackcal.workflows.calibration_options import CalibrationOptions
     from trackcal.errors import ConfigError
     from trackcal.io.paramfile import save_parameters
     from trackcal.io.run_reader import read_run

@@ -27,6 +27,7 @@ import numpy as np
 
 from trackcal.io.atomic import atomic_write_bytes
 from trackcal.report.tables import agreement_rows, defect_rows, track_quality_rows
+from trackcal.validation.result import ValidationResult
 
 __all__ = ["ReportSection", "ReportPaths", "format_value", "table_rows", "write_report", "validation_sections"]
 
@@ -351,7 +352,7 @@ def write_report(
     return paths
 
 
-def validation_sections(result: Any) -> list[ReportSection]:
+def validation_sections(result: ValidationResult) -> list[ReportSection]:
     """Report sections of a :class:`trackcal.validation.result.ValidationResult`, without figures.
 
     Window and overlap, every warning, and the tables of agreement per band,

@@ -24,7 +24,9 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from trackcal.model.bands import EN13848_BANDS, WavelengthBand
+from trackcal.model.integration import IntegrationResult
 from trackcal.model.milepost import format_milepost
+from trackcal.model.parameters import FilterParameters
 from trackcal.model.rails import RAILS
 from trackcal.io.atomic import atomic_write_bytes
 from trackcal.model.spectral import gain_exact
@@ -210,10 +212,8 @@ def plot_baseline_correction(
     return fig
 
 
-def plot_integration(result: Any, *, title: str | None = None, fig: Any = None) -> Any:
-    """:func:`plot_baseline_correction` of an object with the fields of
-    ``trackcal.model.integration.IntegrationResult`` (``time_s``, ``velocity_raw``,
-    ``velocity_baseline``, ``displacement_raw``, ``displacement_baseline``)."""
+def plot_integration(result: IntegrationResult, *, title: str | None = None, fig: Any = None) -> Any:
+    """:func:`plot_baseline_correction` of a :class:`trackcal.model.integration.IntegrationResult`."""
     return plot_baseline_correction(
         result.time_s, result.velocity_raw, result.velocity_baseline, result.displacement_raw, result.displacement_baseline, title=title, fig=fig
     )
@@ -238,7 +238,7 @@ FILTER_TABLE_ROWS = (
 )
 
 
-def _filter_curves(parameters: Any, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _filter_curves(parameters: FilterParameters, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     gain = gain_exact(k, parameters)
     # the imposed phase in the paper's convention (eq. 5): a k + b beyond k_phi0;
@@ -249,9 +249,9 @@ def _filter_curves(parameters: Any, k: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def plot_filter_functions(
-    parameters: Mapping[str, Any],
+    parameters: Mapping[str, FilterParameters],
     *,
-    reference: Mapping[str, Any] | None = None,
+    reference: Mapping[str, FilterParameters] | None = None,
     x_axis: str = "wavenumber",
     k_max_rad_per_m: float = 3.0,
     show_table: bool = True,

@@ -28,12 +28,14 @@ from trackcal import __version__
 from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
-from trackcal.io.paramfile import save_parameters, start_values
+from trackcal.io.paramfile import CalibratedParameters, save_parameters, start_values
 from trackcal.io.run import Run
 from trackcal.io.run_reader import read_run
 from trackcal.sweep.storage import dispose_storage, optuna_storage, study_session
 from trackcal.sweep.table import to_plain
-from trackcal.workflows.calibrate import CalibrationOptions, RunCalibration, calibrate_run, window_misfit_rms_mm
+from trackcal.workflows.calibrate import RunCalibration, calibrate_run, window_misfit_rms_mm
+from trackcal.workflows.calibration_options import CalibrationOptions
+from trackcal.validation.comparison import ProfileComparison
 from trackcal.workflows.validate import validate_run
 from trackcal.calib.parameterisation import Prior as CalibPrior
 from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
@@ -236,7 +238,7 @@ def _case_result(calibrated: RunCalibration, metrics: dict[str, Any]) -> dict[st
     }
 
 
-def _processing_set(parameters: Any, run_data: Any) -> Any:
+def _processing_set(parameters: CalibratedParameters, run_data: Run) -> CalibratedParameters:
     """The parameter set to process a run with: rails not calibrated borrow a calibrated rail's block.
 
     The processing chain needs a block for every rail of the run; the
@@ -303,7 +305,7 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
 
 
 def _problem_options(config: dict[str, Any], run_data: Run) -> dict[str, Any]:
-    """The problem's fields of :class:`trackcal.workflows.calibrate.CalibrationOptions` from a resolved case config.
+    """The problem's fields of :class:`trackcal.workflows.calibration_options.CalibrationOptions` from a resolved case config.
 
     ``variant``, ``smoothing_width_rad_per_m`` (omitted: the default),
     ``free`` (the config's free parameters less the frozen ones),
@@ -348,7 +350,7 @@ def _problem_options(config: dict[str, Any], run_data: Run) -> dict[str, Any]:
     return options
 
 
-def _comparison_metrics(comparison: Any) -> dict[str, float]:
+def _comparison_metrics(comparison: ProfileComparison) -> dict[str, float]:
     metrics: dict[str, float] = {}
     for band, statistics in comparison.agreement.items():
         key = band.lower().replace("+", "")

@@ -8,123 +8,35 @@ then the acquisition system's delay measured on every run given
 (:mod:`trackcal.workflows.timing`), and the parameter set with its
 provenance and its ``timing`` block. :func:`calibrate_run` is the same for
 one run (``trackcal demo``). Options come as one frozen
-:class:`CalibrationOptions`.
+:class:`trackcal.workflows.calibration_options.CalibrationOptions`.
 """
 
 from __future__ import annotations
 
+import sys
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
-from trackcal.model.rails import RAILS
+import numpy as np
+from tqdm import tqdm
 
-__all__ = ["CalibrationOptions", "RunCalibration", "build_problems", "calibrate_run", "calibrate_runs", "window_misfit_rms_mm"]
+from trackcal.calib.generalisation import holdout_errors
+from trackcal.calib.identifiability import IdentifiabilityReport, analyse
+from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, SearchOptions, calibrate
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.result import CalibrationResult, RailResult
+from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
+from trackcal.errors import ConfigError, InputError
+from trackcal.io.paramfile import CalibratedParameters, SystemTiming, from_calibration, start_values
+from trackcal.io.run import Run
+from trackcal.model.chain_types import ChainOptions
+from trackcal.model.gridding import axle_box_displacement, axle_offset_along_travel_m
+from trackcal.positioning.samples import locate_samples
+from trackcal.workflows.calibration_options import CalibrationOptions
+from trackcal.workflows.timing import TimingCalibration, calibrate_timing
 
-
-@dataclass(frozen=True)
-class CalibrationOptions:
-    """Options of :func:`calibrate_runs` and :func:`calibrate_run`.
-
-    Parameters
-    ----------
-    rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m
-        The problem: rails, model variant (default :data:`trackcal.calib.variants.DEFAULT_VARIANT`),
-        free parameters (None: the variant's), GPS position offset, band of
-        wavelengths [m], context around the stretch [m], smoothing width of
-        L and P [rad/m].
-    initial, bounds, priors
-        Starting values by name (frozen parameters keep them), bounds by name
-        ``(lower, upper)`` and :class:`trackcal.calib.parameterisation.Prior`
-        by name; None: the variant's.
-    method, trials, seed, sampler, local_starts, storage
-        The search (:func:`trackcal.calib.optimise.calibrate`); ``storage`` is
-        an Optuna storage URL or storage object, None: in memory.
-    study_name
-        Base name of the Optuna studies (``<name>-<rail>``); None:
-        ``calibrate-<run name>``.
-    resume, shared
-        Continue the studies an interrupted calibration left in ``storage``;
-        other processes search the same studies at once (see
-        :func:`trackcal.calib.optimise.calibrate`).
-    holdout_fraction
-        Share of the stretch held out for the hold-out error (0: none).
-    validation_windows_m
-        Windows [m] on which to report the misfit of the calibrated parameters.
-    identifiability
-        Run the identifiability analysis (standard errors, correlations, cost profiles along k1, c2).
-    delay_s
-        A known system delay [s]: applied, recorded as ``given``, not estimated.
-        None (default): estimated from the runs (:mod:`trackcal.workflows.timing`).
-    delay_prior_s
-        The delay recorded where the runs cannot separate it from their GPS biases [s].
-    bias_prior_m
-        Standard deviation of a pass's along-track GPS bias [m]; None: the
-        GPS bias per axis that each pass's survey tie estimated (rms over
-        the passes, at least 0.2 m; 1 m for a pass not tied).
-    timing_window_m, timing_band_m, max_delay_standard_error_s
-        Lag windows along the stretch [m], the wavelengths compared [m], and
-        the largest standard error at which the delay counts as separated [s].
-    antenna_from_axle1_m
-        GPS antenna from axle 1 towards axle 2 [m]; None: run.yaml's.
-    grid_spacing_m
-        Chain grid [m].
-    progress
-        Show a progress bar on stderr.
-    command
-        Command line, for the provenance.
-    provenance
-        More provenance entries of the parameter set (e.g. a sweep's case id).
-    """
-
-    rails: tuple[str, ...] = RAILS
-    variant: str | None = None
-    free: tuple[str, ...] | None = None
-    fit_offset: bool | None = None
-    band_m: tuple[float, float] = (3.0, 70.0)
-    context_m: float = 100.0
-    smoothing_width_rad_per_m: float | None = 0.02
-    initial: Mapping[str, float] | None = None
-    bounds: Mapping[str, tuple[float, float]] | None = None
-    priors: Mapping[str, Any] | None = None
-    method: str = "hybrid"
-    trials: int | None = None
-    seed: int = 0
-    sampler: str = "cmaes"
-    local_starts: int | None = None
-    storage: Any = None
-    study_name: str | None = None
-    resume: bool = False
-    shared: bool = False
-    holdout_fraction: float = 0.2
-    validation_windows_m: tuple[tuple[float, float], ...] = ()
-    identifiability: bool = True
-    delay_s: float | None = None
-    delay_prior_s: float = 0.0
-    bias_prior_m: float | None = None
-    timing_window_m: float = 50.0
-    timing_band_m: tuple[float, float] = (3.0, 25.0)
-    max_delay_standard_error_s: float = 0.05
-    antenna_from_axle1_m: float | None = None
-    grid_spacing_m: float = 0.25
-    progress: bool = True
-    command: str | None = None
-    provenance: Mapping[str, Any] | None = None
-
-    @classmethod
-    def from_keywords(cls, **keywords: Any) -> "CalibrationOptions":
-        """Options from keywords; an unknown one is an error that suggests the right name."""
-        from trackcal.errors import ConfigError
-        from trackcal.model.names import unknown_name_message
-
-        known = tuple(f.name for f in fields(cls))
-        for name in keywords:
-            if name not in known:
-                raise ConfigError(unknown_name_message(name, known, "calibration option"))
-        for name in ("rails", "free", "validation_windows_m"):
-            if keywords.get(name) is not None:
-                keywords[name] = tuple(tuple(item) if name == "validation_windows_m" else item for item in keywords[name])
-        return cls(**keywords)
+__all__ = ["RunCalibration", "build_problems", "calibrate_run", "calibrate_runs", "window_misfit_rms_mm"]
 
 
 @dataclass
@@ -149,17 +61,17 @@ class RunCalibration:
         The :class:`trackcal.workflows.timing.TimingCalibration` (None where the delay was given).
     """
 
-    parameters: Any
-    result: Any
-    problems: dict[str, Any]
-    identifiability: dict[str, Any] = field(default_factory=dict)
+    parameters: CalibratedParameters
+    result: CalibrationResult
+    problems: dict[str, CalibrationProblem]
+    identifiability: dict[str, IdentifiabilityReport] = field(default_factory=dict)
     lines: list[str] = field(default_factory=list)
     wall_time_s: float = 0.0
-    timing: Any = None
+    timing: TimingCalibration | None = None
 
 
 def build_problems(
-    run_data: Any,
+    run_data: Run,
     rails: tuple[str, ...],
     stretch_m: tuple[float, float],
     *,
@@ -167,16 +79,8 @@ def build_problems(
     antenna_from_axle1_m: float | None = None,
     grid_spacing_m: float = 0.25,
     **problem_options: Any,
-) -> tuple[dict[str, Any], list[str]]:
+) -> tuple[dict[str, CalibrationProblem], list[str]]:
     """Per rail a :class:`trackcal.calib.problem.CalibrationProblem` from a read run; and notes."""
-    import numpy as np
-
-    from trackcal.calib.problem import CalibrationProblem
-    from trackcal.model.chain_types import ChainOptions
-    from trackcal.model.gridding import axle_box_displacement, axle_offset_along_travel_m
-    from trackcal.errors import ConfigError, InputError
-    from trackcal.positioning.samples import locate_samples
-
     if run_data.trolley is None:
         raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
     positions = locate_samples(run_data, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m)
@@ -214,15 +118,12 @@ def build_problems(
 
 def _with_start(problem_options: dict[str, Any], rail: str) -> dict[str, Any]:
     """The problem options with the rail's starting values (the paper variant's from Table 2)."""
-    from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
-    from trackcal.io.paramfile import start_values
-
     variant = get_variant(problem_options.get("variant") or DEFAULT_VARIANT).name
     return {**problem_options, "initial": start_values(variant, rail, problem_options.get("initial"))}
 
 
 def calibrate_run(
-    run_data: Any,
+    run_data: Run,
     stretch_m: tuple[float, float],
     options: CalibrationOptions | None = None,
     *,
@@ -238,7 +139,7 @@ def calibrate_run(
 
 
 def calibrate_runs(
-    runs: Sequence[Any],
+    runs: Sequence[Run],
     stretch_m: tuple[float, float],
     options: CalibrationOptions | None = None,
     *,
@@ -264,8 +165,6 @@ def calibrate_runs(
     -------
     RunCalibration
     """
-    from trackcal.errors import ConfigError
-
     options = options or CalibrationOptions()
     if not runs:
         raise ConfigError("give at least one run folder")
@@ -286,29 +185,21 @@ def calibrate_runs(
     parameters = _parameter_set(first, result, problems, rail_extra, options)
     timing = None
     if options.delay_s is None:
-        from trackcal.workflows.timing import calibrate_timing
-
         timing = calibrate_timing(runs, parameters, stretch_m, options, say=say)
         parameters = timing.apply_to(parameters)
     else:
-        from trackcal.io.paramfile import SystemTiming
-
         parameters.timing = SystemTiming(delay_s=float(options.delay_s), method="given", assumption="the delay was given, not measured")
         say(f"system delay {options.delay_s:g} s given (not measured)")
     return RunCalibration(parameters, result, problems, reports, lines, time.perf_counter() - started, timing)
 
 
 def _options(options: CalibrationOptions | None, keywords: dict[str, Any]) -> CalibrationOptions:
-    from trackcal.errors import ConfigError
-
     if options is not None and keywords:
         raise ConfigError("give calibration options either as a CalibrationOptions or as keywords, not both")
     return options if options is not None else CalibrationOptions.from_keywords(**keywords)
 
 
 def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) -> None:
-    from trackcal.errors import ConfigError
-
     for window in options.validation_windows_m:
         if window[0] < stretch_m[1] and stretch_m[0] < window[1]:
             raise ConfigError(f"validation window {window[0]:g}:{window[1]:g} overlaps the stretch {stretch_m[0]:g}:{stretch_m[1]:g}")
@@ -318,11 +209,8 @@ def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) 
         raise ConfigError(f"holdout fraction {options.holdout_fraction}: must be in [0, 1)")
 
 
-def _problems(run_data: Any, stretch_m: tuple[float, float], options: CalibrationOptions) -> dict[str, Any]:
+def _problems(run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions) -> dict[str, CalibrationProblem]:
     """The per-rail problems, positioned with the given (or prior) delay."""
-    from trackcal.calib.variants import DEFAULT_VARIANT
-    from trackcal.errors import ConfigError
-
     delay = options.delay_s if options.delay_s is not None else options.delay_prior_s
     try:
         problems, _ = build_problems(
@@ -337,12 +225,8 @@ def _problems(run_data: Any, stretch_m: tuple[float, float], options: Calibratio
     return problems
 
 
-def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions) -> Any:
+def _search(problems: dict[str, CalibrationProblem], run_name: str, options: CalibrationOptions) -> CalibrationResult:
     """The optimiser over every rail, with a progress bar."""
-    import sys
-
-    from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, SearchOptions, calibrate
-
     method = options.method
     trials = DEFAULT_TRIALS[method] if options.trials is None else options.trials
     starts = DEFAULT_LOCAL_STARTS if options.local_starts is None else options.local_starts
@@ -351,8 +235,6 @@ def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions
         steps = 0
     bar = None
     if options.progress and steps > 0:
-        from tqdm import tqdm
-
         bar = tqdm(total=steps, desc="calibrating", unit="step", file=sys.stderr, leave=False)
     study_name = None
     if options.storage:
@@ -369,9 +251,11 @@ def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions
             bar.close()
 
 
-def _rail_reports(problems, result, options: CalibrationOptions, say) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+def _rail_reports(
+    problems: dict[str, CalibrationProblem], result: CalibrationResult, options: CalibrationOptions, say: Callable[[str], None]
+) -> tuple[dict[str, IdentifiabilityReport], dict[str, dict[str, Any]]]:
     """Per rail: the summary, hold-out and validation errors and identifiability (reports, provenance extras)."""
-    reports: dict[str, Any] = {}
+    reports: dict[str, IdentifiabilityReport] = {}
     rail_extra: dict[str, dict[str, Any]] = {}
     for rail, problem in problems.items():
         rail_result = result[rail]
@@ -382,8 +266,6 @@ def _rail_reports(problems, result, options: CalibrationOptions, say) -> tuple[d
         if options.validation_windows_m:
             extra["validation_rms_mm"] = _validation_misfits(problem, rail, rail_result, options.validation_windows_m, say)
         if options.identifiability:
-            from trackcal.calib.identifiability import analyse
-
             report = analyse(problem, rail_result)
             reports[rail] = report
             extra["identifiability"] = {name: report.levels[name] for name in report.names}
@@ -394,18 +276,16 @@ def _rail_reports(problems, result, options: CalibrationOptions, say) -> tuple[d
     return reports, rail_extra
 
 
-def _holdout(problem, fraction: float, say) -> dict[str, float]:
-    from trackcal.calib.generalisation import holdout_errors
-
+def _holdout(problem: CalibrationProblem, fraction: float, say: Callable[[str], None]) -> dict[str, float]:
     errors = holdout_errors(problem, fraction=fraction, local_starts=1)
     say(f"  hold-out (last {100 * fraction:.0f} % of the stretch): calibrated on the rest {errors.calibration_rms_mm:.3f} mm, "
         f"held out {errors.holdout_rms_mm:.3f} mm RMS")
     return {"fraction": fraction, "calibration_rms_mm": errors.calibration_rms_mm, "holdout_rms_mm": errors.holdout_rms_mm}
 
 
-def _validation_misfits(problem, rail: str, rail_result, windows, say) -> dict[str, float]:
-    from trackcal.errors import ConfigError
-
+def _validation_misfits(
+    problem: CalibrationProblem, rail: str, rail_result: RailResult, windows: Sequence[tuple[float, float]], say: Callable[[str], None]
+) -> dict[str, float]:
     misfits = {}
     for window in windows:
         try:
@@ -418,7 +298,7 @@ def _validation_misfits(problem, rail: str, rail_result, windows, say) -> dict[s
     return misfits
 
 
-def window_misfit_rms_mm(problem: Any, values: Mapping[str, float], window_m: tuple[float, float]) -> float:
+def window_misfit_rms_mm(problem: CalibrationProblem, values: Mapping[str, float], window_m: tuple[float, float]) -> float:
     """The model's misfit [mm RMS] with ``values`` (missing names: the start values) on a window [m of milepost].
 
     The problem's coordinate runs against the milepost when the run travels
@@ -429,9 +309,13 @@ def window_misfit_rms_mm(problem: Any, values: Mapping[str, float], window_m: tu
     return float(problem.with_stretch(coordinate).values_misfit_rms_mm(values))
 
 
-def _parameter_set(run_data, result, problems, rail_extra, options: CalibrationOptions):
-    from trackcal.io.paramfile import from_calibration
-
+def _parameter_set(
+    run_data: Run,
+    result: CalibrationResult,
+    problems: dict[str, CalibrationProblem],
+    rail_extra: dict[str, dict[str, Any]],
+    options: CalibrationOptions,
+) -> CalibratedParameters:
     return from_calibration(
         result, problems, run=str(run_data.path), data_sha256=run_data.sha256,
         extra={

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Callable
 
 from trackcal.io.paramfile import paper_parameters, save_parameters
+from trackcal.io.run import Run
 from trackcal.io.run_reader import read_run
 from trackcal.io.shipped import LINES_DIR
 from trackcal.model.chain_types import ChainOptions
@@ -26,9 +27,9 @@ from trackcal.model.moving_segments import moving_segments
 from trackcal.model.integration import integrate_acceleration
 from trackcal.report import figures as plotting
 from trackcal.report.document import ReportSection
-from trackcal.workflows.calibrate import calibrate_run
-from trackcal.workflows.process import ProcessingOptions, process_run, write_outputs
-from trackcal.workflows.validate import validate_run, write_validation
+from trackcal.workflows.calibrate import RunCalibration, calibrate_run
+from trackcal.workflows.process import ProcessingOptions, ProcessingResult, process_run, write_outputs
+from trackcal.workflows.validate import ValidationOutcome, validate_run, write_validation
 
 
 __all__ = ["DemoSettings", "run_demo", "DEFAULT_LINE"]
@@ -130,7 +131,7 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     return {"headline": main.result.headline(), "paths": paths, "outcomes": outcomes, "wall_time_s": time.perf_counter() - started}
 
 
-def _comparison_rows(outcomes: dict) -> list[list[str]]:
+def _comparison_rows(outcomes: dict[str, ValidationOutcome]) -> list[list[str]]:
     """The table of the three parameter sets: r and RMSE per band, lag, defects, per rail."""
     rows = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]", "defects matched / missed / invented"]]
     for label, outcome in outcomes.items():
@@ -148,7 +149,7 @@ def _comparison_rows(outcomes: dict) -> list[list[str]]:
     return rows
 
 
-def _calibration_rows(sensor) -> list[list[str]]:
+def _calibration_rows(sensor: RunCalibration) -> list[list[str]]:
     """The calibrated sensor-model values with their standard errors and verdicts."""
     rows = [["rail", "variant", "parameter", "value", "standard error", "verdict"]]
     for rail, rail_result in sensor.result.rails.items():
@@ -160,7 +161,7 @@ def _calibration_rows(sensor) -> list[list[str]]:
     return rows
 
 
-def _calibration_text(sensor, stretch: tuple[float, float], window: tuple[float, float]) -> str:
+def _calibration_text(sensor: RunCalibration, stretch: tuple[float, float], window: tuple[float, float]) -> str:
     """Where and how the sensor model was calibrated, its hold-out errors and the verdicts on k1 and c2."""
     verdicts = []
     for rail, report in sensor.identifiability.items():
@@ -180,7 +181,7 @@ def _calibration_text(sensor, stretch: tuple[float, float], window: tuple[float,
     )
 
 
-def _demo_figures(run, sensor, processing) -> dict:
+def _demo_figures(run: Run, sensor: RunCalibration, processing: ProcessingResult) -> dict:
     """The demo's own figures: the baseline correction (paper Fig. 5) and the identifiability of each rail."""
 
     first_channel = run.metadata.accelerometers.channels[0]
@@ -193,7 +194,7 @@ def _demo_figures(run, sensor, processing) -> dict:
     return figures
 
 
-def _baseline_figure(run, channel: str, processing):
+def _baseline_figure(run: Run, channel: str, processing: ProcessingResult):
     """Paper Fig. 5: the baseline correction of one channel over its first moving segment."""
 
     positions = processing.positions

@@ -27,6 +27,7 @@ from trackcal.errors import ConfigError
 from trackcal.io.paramfile import CalibratedParameters, SystemTiming
 from trackcal.io.run import Run
 from trackcal.model.rails import RAILS
+from trackcal.workflows.calibration_options import CalibrationOptions
 
 __all__ = ["PassLags", "TimingCalibration", "measure_lags", "calibrate_timing", "DEFAULT_BIAS_FLOOR_M"]
 
@@ -303,7 +304,7 @@ def calibrate_timing(
     runs: Sequence[Run],
     parameters: CalibratedParameters,
     stretch_m: tuple[float, float],
-    options: Any,
+    options: CalibrationOptions,
     *,
     say: Callable[[str], None] = print,
 ) -> TimingCalibration:
@@ -319,7 +320,7 @@ def calibrate_timing(
     stretch_m
         The surveyed calibration stretch [m].
     options
-        A :class:`trackcal.workflows.calibrate.CalibrationOptions`
+        A :class:`trackcal.workflows.calibration_options.CalibrationOptions`
         (timing_window_m, timing_band_m, bias_prior_m, delay_prior_s,
         max_delay_standard_error_s, antenna_from_axle1_m, grid_spacing_m).
     say

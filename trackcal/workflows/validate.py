@@ -19,7 +19,7 @@ from trackcal.model.rails import RAILS
 from trackcal.model.defects import Defect, find_defects
 from trackcal.io.atomic import atomic_output_dir
 from trackcal.errors import InputError
-from trackcal.io.paramfile import CalibratedParameters
+from trackcal.io.paramfile import CalibratedParameters, paper_parameters
 from trackcal.workflows.process import ProcessingOptions, ProcessingResult, process_run
 from trackcal.io.run import Run
 from trackcal.validation.comparison import compare_profiles
@@ -232,8 +232,6 @@ def validation_figures(outcome: ValidationOutcome) -> dict[str, Any]:
 
     parameters = outcome.processing.parameters
     if parameters.variant == "paper" and all(p.filter is not None for p in parameters.rails.values()):
-        from trackcal.io.paramfile import paper_parameters
-
         reference = {rail: p.filter for rail, p in paper_parameters().rails.items()}
         figures["filter_functions"] = plotting.plot_filter_functions(
             {rail: p.filter for rail, p in parameters.rails.items()}, reference=reference, fig=plotting.new_figure(figsize=(11, 4.5))
@@ -250,7 +248,7 @@ def write_validation(
     out_dir: str | Path,
     *,
     title: str = "trackcal validation",
-    extra_sections: Sequence[Any] = (),
+    extra_sections: Sequence[ReportSection] = (),
     extra_figures: Mapping[str, Any] | None = None,
     headline_extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Path]:

@@ -1,0 +1,114 @@
+"""The options of a calibration (:mod:`trackcal.workflows.calibrate`), and of the timing it measures (:mod:`trackcal.workflows.timing`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
+from trackcal.errors import ConfigError
+from trackcal.model.names import unknown_name_message
+from trackcal.model.rails import RAILS
+
+__all__ = ["CalibrationOptions"]
+
+
+@dataclass(frozen=True)
+class CalibrationOptions:
+    """Options of :func:`calibrate_runs` and :func:`calibrate_run`.
+
+    Parameters
+    ----------
+    rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m
+        The problem: rails, model variant (default :data:`trackcal.calib.variants.DEFAULT_VARIANT`),
+        free parameters (None: the variant's), GPS position offset, band of
+        wavelengths [m], context around the stretch [m], smoothing width of
+        L and P [rad/m].
+    initial, bounds, priors
+        Starting values by name (frozen parameters keep them), bounds by name
+        ``(lower, upper)`` and :class:`trackcal.calib.parameterisation.Prior`
+        by name; None: the variant's.
+    method, trials, seed, sampler, local_starts, storage
+        The search (:func:`trackcal.calib.optimise.calibrate`); ``storage`` is
+        an Optuna storage URL or storage object, None: in memory.
+    study_name
+        Base name of the Optuna studies (``<name>-<rail>``); None:
+        ``calibrate-<run name>``.
+    resume, shared
+        Continue the studies an interrupted calibration left in ``storage``;
+        other processes search the same studies at once (see
+        :func:`trackcal.calib.optimise.calibrate`).
+    holdout_fraction
+        Share of the stretch held out for the hold-out error (0: none).
+    validation_windows_m
+        Windows [m] on which to report the misfit of the calibrated parameters.
+    identifiability
+        Run the identifiability analysis (standard errors, correlations, cost profiles along k1, c2).
+    delay_s
+        A known system delay [s]: applied, recorded as ``given``, not estimated.
+        None (default): estimated from the runs (:mod:`trackcal.workflows.timing`).
+    delay_prior_s
+        The delay recorded where the runs cannot separate it from their GPS biases [s].
+    bias_prior_m
+        Standard deviation of a pass's along-track GPS bias [m]; None: the
+        GPS bias per axis that each pass's survey tie estimated (rms over
+        the passes, at least 0.2 m; 1 m for a pass not tied).
+    timing_window_m, timing_band_m, max_delay_standard_error_s
+        Lag windows along the stretch [m], the wavelengths compared [m], and
+        the largest standard error at which the delay counts as separated [s].
+    antenna_from_axle1_m
+        GPS antenna from axle 1 towards axle 2 [m]; None: run.yaml's.
+    grid_spacing_m
+        Chain grid [m].
+    progress
+        Show a progress bar on stderr.
+    command
+        Command line, for the provenance.
+    provenance
+        More provenance entries of the parameter set (e.g. a sweep's case id).
+    """
+
+    rails: tuple[str, ...] = RAILS
+    variant: str | None = None
+    free: tuple[str, ...] | None = None
+    fit_offset: bool | None = None
+    band_m: tuple[float, float] = (3.0, 70.0)
+    context_m: float = 100.0
+    smoothing_width_rad_per_m: float | None = 0.02
+    initial: Mapping[str, float] | None = None
+    bounds: Mapping[str, tuple[float, float]] | None = None
+    priors: Mapping[str, Any] | None = None
+    method: str = "hybrid"
+    trials: int | None = None
+    seed: int = 0
+    sampler: str = "cmaes"
+    local_starts: int | None = None
+    storage: Any = None
+    study_name: str | None = None
+    resume: bool = False
+    shared: bool = False
+    holdout_fraction: float = 0.2
+    validation_windows_m: tuple[tuple[float, float], ...] = ()
+    identifiability: bool = True
+    delay_s: float | None = None
+    delay_prior_s: float = 0.0
+    bias_prior_m: float | None = None
+    timing_window_m: float = 50.0
+    timing_band_m: tuple[float, float] = (3.0, 25.0)
+    max_delay_standard_error_s: float = 0.05
+    antenna_from_axle1_m: float | None = None
+    grid_spacing_m: float = 0.25
+    progress: bool = True
+    command: str | None = None
+    provenance: Mapping[str, Any] | None = None
+
+    @classmethod
+    def from_keywords(cls, **keywords: Any) -> "CalibrationOptions":
+        """Options from keywords; an unknown one is an error that suggests the right name."""
+        known = tuple(f.name for f in fields(cls))
+        for name in keywords:
+            if name not in known:
+                raise ConfigError(unknown_name_message(name, known, "calibration option"))
+        for name in ("rails", "free", "validation_windows_m"):
+            if keywords.get(name) is not None:
+                keywords[name] = tuple(tuple(item) if name == "validation_windows_m" else item for item in keywords[name])
+        return cls(**keywords)
