@@ -154,7 +154,9 @@ def _calibrate_case(resolved_case: dict[str, Any], run_data: Run) -> RunCalibrat
 
     The delay is given (0 s: a sweep compares calibrations on one run, it
     does not measure the acquisition system); no hold-out, no
-    identifiability, nothing echoed.
+    identifiability, nothing echoed; a stretch shorter than the band's
+    longest wavelength is allowed (experiments vary the stretch length
+    below it on purpose, e.g. ``experiments/stretch-length.yaml``).
     """
     config = resolved_case["config"]
     calibration = config["calibration"]
@@ -169,6 +171,7 @@ def _calibrate_case(resolved_case: dict[str, Any], run_data: Run) -> RunCalibrat
             storage=storage, study_name=resolved_case["study_name"] if storage is not None else None,
             resume=True,  # continue the studies an interrupted attempt left (same trials as uninterrupted)
             shared=shared, holdout_fraction=0.0, identifiability=False, delay_s=0.0, progress=False,
+            check_band_resolved=False,  # sweeps study stretches shorter than the band on purpose
             command="trackcal sweep", provenance={"case_id": resolved_case["case_id"], "sweep": True},
             **_problem_options(config, run_data),
         )

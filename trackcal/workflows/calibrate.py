@@ -16,6 +16,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
@@ -34,6 +35,7 @@ from trackcal.model.chain_types import ChainOptions
 from trackcal.model.gridding import axle_box_displacement, axle_offset_along_travel_m
 from trackcal.positioning.samples import locate_samples
 from trackcal.workflows.calibration_options import CalibrationOptions
+from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m
 from trackcal.workflows.timing import TimingCalibration, calibrate_timing
 
 __all__ = ["RunCalibration", "build_problems", "calibrate_run", "calibrate_runs", "window_misfit_rms_mm"]
@@ -83,6 +85,7 @@ def build_problems(
     """Per rail a :class:`trackcal.calib.problem.CalibrationProblem` from a read run; and notes."""
     if run_data.trolley is None:
         raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
+    check_range_in_survey(stretch_m, survey_extent_m(run_data), path=Path(run_data.path or "run") / "trolley.csv", option="--stretch", what="stretch")
     positions = locate_samples(run_data, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m)
     notes = list(positions.notes)
     trolley = run_data.trolley
@@ -105,6 +108,13 @@ def build_problems(
             for c in channels
             if c.name in run_data.accel.channels
         ]
+        if not any(np.size(g.milepost_m) for g in gridded):
+            dropped = [note for note in notes if "dropped" in note or "milepost:" in note]
+            raise InputError(
+                Path(run_data.path or "run") / "accel.csv",
+                f"the {rail} rail gives no displacement on the milepost grid: no moving segment of the run is long enough "
+                f"to integrate (positions from gps.csv and trolley.csv: {'; '.join(dropped) or 'none'})",
+            )
         z_mm = trolley.z_left_mm if rail == "left" else trolley.z_right_mm
         try:
             problems[rail] = CalibrationProblem.from_gridded(
@@ -177,6 +187,7 @@ def calibrate_runs(
 
     _check_options(options, stretch_m)
     first = runs[0]
+    _check_ranges(first, stretch_m, options)
     problems = _problems(first, stretch_m, options)
     for problem in problems.values():
         say(problem.describe())
@@ -207,6 +218,15 @@ def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) 
         raise ConfigError("rails: give at least one rail, e.g. left,right")
     if not 0 <= options.holdout_fraction < 1:
         raise ConfigError(f"holdout fraction {options.holdout_fraction}: must be in [0, 1)")
+
+
+def _check_ranges(run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions) -> None:
+    """The stretch resolves the band; the validation windows lie inside the first run's survey (before any work)."""
+    if options.check_band_resolved:
+        check_stretch_resolves_band(stretch_m, options.band_m)
+    survey = survey_extent_m(run_data)
+    for window in options.validation_windows_m:
+        check_range_in_survey(window, survey, path=Path(run_data.path or "run") / "trolley.csv", option="--validate", what="validation window")
 
 
 def _problems(run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions) -> dict[str, CalibrationProblem]:

@@ -59,6 +59,10 @@ class CalibrationOptions:
         GPS antenna from axle 1 towards axle 2 [m]; None: run.yaml's.
     grid_spacing_m
         Chain grid [m].
+    check_band_resolved
+        The stretch must be at least as long as the band's longest
+        wavelength (:func:`trackcal.workflows.checks.check_stretch_resolves_band`);
+        a sweep that studies short stretches turns it off.
     progress
         Show a progress bar on stderr.
     command
@@ -97,6 +101,7 @@ class CalibrationOptions:
     max_delay_standard_error_s: float = 0.05
     antenna_from_axle1_m: float | None = None
     grid_spacing_m: float = 0.25
+    check_band_resolved: bool = True
     progress: bool = True
     command: str | None = None
     provenance: Mapping[str, Any] | None = None
