@@ -19,7 +19,7 @@ import numpy as np
 
 from trackcal.io.run import ReferencePoint
 from trackcal.model.irregularity import two_rail_profiles
-from trackcal.model.parameters import VehicleParameters
+from trackcal.io.paramfile import table3_vehicle
 
 SPACING_M = 0.25
 LINE_START_M = 1000.0
@@ -82,6 +82,6 @@ def processed_run(
             milepost_m=grid_true[inside], x_m=grid_true[inside], y_m=np.zeros(inside.sum()),
             z_left_mm=profiles["left"][inside], z_right_mm=profiles["right"][inside],
         )
-    metadata = SimpleNamespace(name=name, survey_crs="EPSG:23030", reference=reference, vehicle=VehicleParameters(), started_utc=started_utc)
+    metadata = SimpleNamespace(name=name, survey_crs="EPSG:23030", reference=reference, vehicle=table3_vehicle(), started_utc=started_utc)
     run = SimpleNamespace(metadata=metadata, trolley=survey, path=None)
     return processed, run
