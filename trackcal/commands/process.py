@@ -1,12 +1,15 @@
-"""``trackcal process RUN [--params FILE] [--map MAP] --out DIR``: profiles, defects and a processing log.
+"""``trackcal process RUN [RUN ...] [--params FILE] [--map MAP] --out DIR``: profiles, defects and a processing log; days of service; fleets.
 
-With ``--map`` the run is registered to the line map MAP (created if absent)
-and added to it, and DIR holds the registered run (the map's frame).
+With ``--map`` a single run is registered to the line map MAP (created if
+absent) and added to it, and DIR holds the registered run (the map's frame);
+every processed pass of a day, and every run of a fleet, is added the same
+way (the store makes each add one transaction).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from trackcal.model.rails import RAILS
@@ -17,46 +20,99 @@ __all__ = ["register", "run"]
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "process",
-        help="vertical rail profiles and NRV defects from a run folder",
+        help="vertical rail profiles and NRV defects from run folders (a run, a day of service, a fleet)",
         description=(
             "Process a run folder (format run/1): GPS to milepost, double integration with baseline "
-            "correction, L(k) and P(k), quarter-bogie inversion. Writes DIR/profile.csv, DIR/defects.csv and "
-            "DIR/processing-log.{txt,json}; on an error nothing is written and the exit status is non-zero."
+            "correction, L(k) and P(k), quarter-bogie inversion. One pass: writes DIR/profile.csv, DIR/defects.csv and "
+            "DIR/processing-log.{txt,json}. A day of service (reference.travel: both, or accel.parquet): finds the passes "
+            "and writes DIR/passes.csv, DIR/passes/NNN/{profile,defects}.csv, DIR/day-summary.{txt,json} and "
+            "DIR/day-timeline.png. Several RUNs (a fleet): each into DIR/<run-name>/ with a DONE marker, "
+            "DIR/fleet-summary.csv; runs already done are skipped, broken ones reported. On an error nothing is "
+            "written for that run; the exit status is 1 if any run failed, 2 for bad usage or a bad single run."
         ),
     )
-    parser.add_argument("run", type=Path, help="run folder (or its run.yaml)")
+    parser.add_argument("run", type=Path, nargs="+", help="run folder(s) (or their run.yaml)")
     parser.add_argument("--params", type=Path, default=None, metavar="FILE",
                         help="parameter file (calibrated, or a shipped set); default: the paper's Table 2 and Table 3")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--map", type=Path, default=None, metavar="MAP",
-                        help="line map (SQLite file, created if absent): register the run to it, add it, write the registered run")
+                        help="line map (SQLite file, created if absent): register the run to it, add it, write the registered run; "
+                             "for a day of service every processed pass, for a fleet every run")
     parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
                         help="system delay [s]: GPS positions lag the accelerations by this (default: the parameter file's "
                              "timing block, 0 without one)")
     parser.add_argument("--antenna-from-axle1", "--axle-ahead-of-antenna", dest="antenna_from_axle1", type=float, default=None,
                         metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
-                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
+                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it; for a day of "
+                                          "service, from the physical axle 1)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H",
                         help="line speed for the NRV variation limit [km/h] (default: the run's highest speed)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="output grid spacing [m]")
     parser.add_argument("--leading-axle-only", action="store_true", help="do not fuse the trailing axle")
+    parser.add_argument("--passes", action="store_true",
+                        help="treat the run as a day of service (find passes) even if run.yaml does not say travel: both")
+    parser.add_argument("--min-pass-length", type=float, default=200.0, metavar="M",
+                        help="a day's pass (or piece) shorter than this is skipped [m] (default 200)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N", help="fleet: worker processes (default 1)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="fleet: a Dask scheduler address, or 'local' / 'local:N' for a local Dask cluster")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from trackcal.model.chain_types import ChainOptions
-    from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
-    from trackcal.io.run_reader import read_run
+def _map_store():
+    try:
+        from trackcal.linemap import store  # the line map store (another part of trackcal)
+    except ImportError:
+        return None
+    return store
 
-    run_data = read_run(args.run)
-    parameters = resolve_parameters(run_data, args.params)
-    options = ProcessingOptions(
+
+def run(args: argparse.Namespace) -> int:
+    from trackcal.errors import ConfigError
+
+    if args.jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
+    if args.map is not None and _map_store() is None:
+        raise ConfigError(
+            "--map needs the line map store (trackcal.linemap.store with an add-run function), which this version of "
+            "trackcal does not have yet; process without --map, and add the passes to a map once it exists"
+        )
+    if len(args.run) > 1 or args.scheduler is not None:
+        return _fleet(args)
+    return _one(args)
+
+
+def _options(args, parameters):
+    from trackcal.model.chain_types import ChainOptions
+    from trackcal.workflows.process import ProcessingOptions
+
+    return ProcessingOptions(
         chain=ChainOptions(grid_spacing_m=args.grid_spacing, fuse_axles=not args.leading_axle_only,
                            smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
         delay_s=args.delay,
         antenna_from_axle1_m=args.antenna_from_axle1,
         line_speed_km_per_h=args.line_speed,
     )
+
+
+def _one(args: argparse.Namespace) -> int:
+    from trackcal.io.run_reader import read_run
+    from trackcal.workflows.day import DayOptions, check_single_pass, day_summary_text, is_day_run, process_day
+    from trackcal.workflows.process import process_run, resolve_parameters, write_outputs
+
+    folder = args.run[0]
+    parameters = resolve_parameters(None, args.params)
+    options = _options(args, parameters)
+    if args.passes or is_day_run(folder):
+        day = process_day(folder, parameters, DayOptions(processing=options, min_pass_length_m=args.min_pass_length,
+                                                         progress=not args.no_progress, map_path=args.map,
+                                                         parameter_file=args.params), args.out)
+        print(day_summary_text(day.summary()), end="")
+        print(f"wrote {args.out / 'passes.csv'}, {args.out / 'passes'}/NNN/, {args.out / 'day-summary.txt'}, {args.out / 'day-timeline.png'}")
+        return 0
+    run_data = read_run(folder)
+    check_single_pass(run_data)
     result = process_run(run_data, parameters, options)
     if args.map is not None:
         return _into_map(args, run_data, result)
@@ -84,4 +140,22 @@ def _into_map(args: argparse.Namespace, run_data, result) -> int:
     print(f"added to {args.map} as {record.run_id} ({record.status}, {quality}, correction {record.correction_rms_m:.2f} m rms); "
           f"the map holds {len(added.snapshot.runs)} runs")
     print(f"wrote {paths['profile']}, {paths['defects']}, {paths['log_text']}")
+    return 0
+
+
+def _fleet(args: argparse.Namespace) -> int:
+    from trackcal.sweep.fleet import process_fleet, summary_table_text
+
+    result = process_fleet(
+        args.run, args.out, jobs=args.jobs, scheduler=args.scheduler, params=args.params,
+        options={"delay_s": args.delay, "antenna_from_axle1_m": args.antenna_from_axle1, "line_speed_km_per_h": args.line_speed},
+        chain={"grid_spacing_m": args.grid_spacing, "fuse_axles": not args.leading_axle_only},
+        day={"min_pass_length_m": args.min_pass_length}, force_day=args.passes, progress=not args.no_progress,
+        map_path=args.map,
+    )
+    print(summary_table_text(result.rows))
+    print(f"wrote {result.summary_path}")
+    if result.failed:
+        print(f"trackcal process: {len(result.failed)} of {len(result.rows)} run(s) failed (see above)", file=sys.stderr)
+        return 1
     return 0

@@ -34,7 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                           "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
     parser.add_argument("--map", type=Path, default=None, metavar="MAP",
-                        help="line map of the line: its runs, corrections and fused profile against this trolley go into the report")
+                        help="line map of the line: its runs, corrections and fused profile against this trolley go into "
+                             "the report, and its interactive page is written as DIR/line.html and linked from it")
     parser.set_defaults(func=run)
 
 
@@ -53,6 +54,11 @@ def run(args: argparse.Namespace) -> int:
     from trackcal.io.run_reader import read_run
 
     window = parse_range(args.window, "--window")
+    line_map = None
+    if args.map is not None:
+        from trackcal.commands.map_view import load_map
+
+        line_map = load_map(args.map)  # read first: a bad map stops the command before any work
     run_data = read_run(args.run, require_trolley=True)
     parameters = resolve_parameters(run_data, args.params)
     options = ProcessingOptions(
@@ -63,17 +69,18 @@ def run(args: argparse.Namespace) -> int:
     )
     outcome = validate_run(run_data, parameters, window, allow_overlap=args.allow_overlap, options=options)
     sections = []
-    if args.map is not None:
-        from trackcal.linemap.store import load_snapshot, trolley_mileposts
+    if line_map is not None:
+        from trackcal.linemap.store import trolley_mileposts
         from trackcal.report.linemap_figures import linemap_section
 
         trolley = run_data.trolley
-        sections.append(linemap_section(load_snapshot(args.map), window_m=(window[0], min(window[1], window[0] + 150.0)),
+        sections.append(linemap_section(line_map, window_m=(window[0], min(window[1], window[0] + 150.0)),
                                         trolley=(trolley_mileposts(run_data), {"left": trolley.z_left_mm, "right": trolley.z_right_mm})))
-    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}", extra_sections=sections)
+    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}", extra_sections=sections,
+                             line_map=line_map)
     print(f"validated {run_data.metadata.name!r} over {window[0]:.1f}-{window[1]:.1f} m with {outcome.processing.parameter_source}")
     print_headline(outcome.result.headline())
     for note in outcome.notes:
         print(f"note: {note}")
-    print(f"wrote {paths['metrics']}, {paths['html']}, {paths['pdf']}")
+    print(f"wrote {paths['metrics']}, {paths['html']}, {paths['pdf']}" + (f", {paths['line_view']}" if "line_view" in paths else ""))
     return 0

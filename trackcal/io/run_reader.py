@@ -64,7 +64,10 @@ from trackcal.io.csv_table import (
     require_columns,
 )
 
-__all__ = ["TIME_STEP_TOLERANCE", "TIME_DRIFT_TOLERANCE_SAMPLES", "read_run", "read_metadata", "read_accel", "read_gps", "read_trolley"]
+__all__ = [
+    "TIME_STEP_TOLERANCE", "TIME_DRIFT_TOLERANCE_SAMPLES", "read_run", "read_metadata", "read_accel", "read_gps", "read_trolley",
+    "check_accel_columns",
+]
 
 
 #: Largest accepted deviation of one time step of accel.csv from 1/sample_rate_hz, as a fraction of it.
@@ -245,24 +248,7 @@ ACCELERATION_LIMIT_M_PER_S2 = 1.0e4
 
 def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, list[str]]:
     header = read_header(path)
-    configured = {"t"} | {channel.name for channel in spec.channels}
-    if "t" not in header:
-        raise InputError(
-            path,
-            f"column 't' (time [s]) missing from accel.csv; columns present: {name_list(header)}"
-            f"{did_you_mean('t', [c for c in header if c not in configured], cutoff=0.5)}",
-            column="t",
-        )
-    for channel in spec.channels:
-        if channel.name not in header:
-            raise InputError(
-                path,
-                f"column {channel.name!r} missing from accel.csv; it is named in run.yaml "
-                f"accelerometers.channels (axle {channel.axle}, {channel.rail} rail); columns present: "
-                f"{name_list(header)}{did_you_mean(channel.name, [c for c in header if c not in configured], cutoff=0.5)}",
-                column=channel.name,
-            )
-    wanted = ["t"] + [channel.name for channel in spec.channels]
+    wanted = check_accel_columns(path, header, spec)
     values = read_columns(path, header, wanted)
     time_s = values["t"]
     if time_s.size < 2:
@@ -284,6 +270,32 @@ def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, li
             )
     extra = [c for c in header if c not in wanted]
     return AccelRecording(time_s=time_s, channels=channels), extra
+
+
+def check_accel_columns(path: Path, header: Sequence[str], spec: AccelerometerSpec) -> list[str]:
+    """The columns of accel.csv (or accel.parquet) to read, ``t`` first; a missing one raises InputError.
+
+    Shared by :func:`read_accel` and the streaming reader :mod:`trackcal.io.accel_stream`.
+    """
+    header = list(header)
+    configured = {"t"} | {channel.name for channel in spec.channels}
+    if "t" not in header:
+        raise InputError(
+            path,
+            f"column 't' (time [s]) missing from {path.name}; columns present: {name_list(header)}"
+            f"{did_you_mean('t', [c for c in header if c not in configured], cutoff=0.5)}",
+            column="t",
+        )
+    for channel in spec.channels:
+        if channel.name not in header:
+            raise InputError(
+                path,
+                f"column {channel.name!r} missing from {path.name}; it is named in run.yaml "
+                f"accelerometers.channels (axle {channel.axle}, {channel.rail} rail); columns present: "
+                f"{name_list(header)}{did_you_mean(channel.name, [c for c in header if c not in configured], cutoff=0.5)}",
+                column=channel.name,
+            )
+    return ["t"] + [channel.name for channel in spec.channels]
 
 
 def _read_gps(path: Path) -> tuple[GpsFixes, list[str]]:

@@ -39,7 +39,7 @@ from trackcal.io.run import (
 from trackcal.io.csv_table import as_1d, column_name_problem, csv_text
 from trackcal.model.parameters import VEHICLE_FIELDS
 
-__all__ = ["RunExistsError", "write_run", "format_utc"]
+__all__ = ["RunExistsError", "write_run", "format_utc", "run_yaml_text"]
 
 
 class RunExistsError(TrackcalError, FileExistsError):
@@ -140,6 +140,11 @@ def _run_files(run: Run) -> dict[str, str]:
 def format_utc(moment: datetime.datetime) -> str:
     """``2026-03-14T07:12:00Z``: how run.yaml writes ``started_utc`` (fractions of a second kept)."""
     return moment.astimezone(datetime.timezone.utc).replace(tzinfo=None).isoformat() + "Z"
+
+
+def run_yaml_text(metadata: RunMetadata) -> str:
+    """run.yaml of ``metadata`` as :func:`write_run` writes it (for writers that stream the other files)."""
+    return _run_yaml_text(metadata)
 
 
 def _run_yaml_text(metadata: RunMetadata) -> str:

@@ -27,7 +27,8 @@ from trackcal.validation.defects import match_defects
 from trackcal.validation.overlap import check_overlap
 from trackcal.validation.result import ValidationResult
 from trackcal.report import figures as plotting
-from trackcal.report.document import ReportSection, validation_sections, write_report
+from trackcal.report.document import ReportSection, line_view_section, validation_sections, write_report
+from trackcal.report.line_view import write_line_view
 from trackcal.workflows.process import rail_corrections
 
 __all__ = ["ValidationOutcome", "trolley_on_grid", "validate_run", "correction_response", "validation_figures", "write_validation"]
@@ -254,8 +255,14 @@ def write_validation(
     extra_sections: Sequence[ReportSection] = (),
     extra_figures: Mapping[str, Any] | None = None,
     headline_extra: Mapping[str, Any] | None = None,
+    line_map: Any | None = None,
 ) -> dict[str, Path]:
-    """Write metrics.json, one PNG per figure, report.html and report.pdf, all or nothing."""
+    """Write metrics.json, one PNG per figure, report.html and report.pdf, all or nothing.
+
+    With ``line_map`` (a :class:`trackcal.linemap.snapshot.MapSnapshot`) the
+    folder also gets ``line.html``, the map's interactive page, and the report
+    a "Line map" section that links to it.
+    """
 
     out_dir = Path(out_dir)
     figures = validation_figures(outcome)
@@ -271,10 +278,16 @@ def write_validation(
         figure_dir.mkdir()
         for stem, figure in figures.items():
             plotting.save_figure(figure, figure_dir / f"{stem}.png")
+        if line_map is not None:
+            summary = write_line_view(line_map, staging / "line.html")
+            sections.append(line_view_section(summary, line_map, "line.html"))
         paths = write_report(staging, title, headline, sections)
-    return {
+    written = {
         "metrics": out_dir / "metrics.json",
         "html": out_dir / Path(paths.html).name,
         "pdf": out_dir / Path(paths.pdf).name,
         "figures": out_dir / "figures",
     }
+    if line_map is not None:
+        written["line_view"] = out_dir / "line.html"
+    return written
