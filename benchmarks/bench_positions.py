@@ -127,10 +127,11 @@ def main(argv: list[str] | None = None) -> int:
     from trackcal.io.paramfile import load_parameter_set, save_parameters
     from trackcal.io.run_reader import read_run
     from trackcal.linemap.store import add_run
-    from trackcal.model.chain import ChainOptions
+    from trackcal.model.chain_types import ChainOptions
     from trackcal.model.defects import find_defects
     from trackcal.simulate import parse_config, simulate_campaign
-    from trackcal.workflows.calibrate import CalibrationOptions, calibrate_runs
+    from trackcal.workflows.calibrate import calibrate_runs
+    from trackcal.workflows.calibration_options import CalibrationOptions
     from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -10,7 +10,7 @@ run without trolley.csv is compared with the first run's survey.
 Reads the run folder (trolley.csv required), locates the samples
 (:func:`trackcal.positioning.samples.locate_samples`), integrates each channel to the
 baseline-corrected axle-box displacement on the milepost grid
-(:func:`trackcal.model.chain.axle_box_displacement`), averages the axles of each
+(:func:`trackcal.model.gridding.axle_box_displacement`), averages the axles of each
 rail, and calibrates the chosen model variant per rail against the trolley
 on the stretch (:mod:`calib`). Writes the parameter file (atomic, with
 provenance) and prints, per rail, the calibration, hold-out and validation
@@ -101,7 +101,8 @@ def parse_range(text: str, option: str) -> tuple[float, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from trackcal.workflows.calibrate import CalibrationOptions, calibrate_runs
+    from trackcal.workflows.calibrate import calibrate_runs
+    from trackcal.workflows.calibration_options import CalibrationOptions
     from trackcal.errors import ConfigError
     from trackcal.io.paramfile import save_parameters
     from trackcal.io.run_reader import read_run
@@ -112,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     rails = tuple(r.strip() for r in args.rails.split(",") if r.strip())
     if not args.out.parent.exists():
         raise ConfigError(f"--out {args.out}: folder {args.out.parent} does not exist")
-    free = tuple(n.strip() for n in args.free.split(",") if n.strip()) if args.free else None
+    free = tuple(n.strip() for n in args.free.split(",") if n.strip()) or None if args.free else None
     runs = [read_run(args.runs[0], require_trolley=True)] + [read_run(folder) for folder in args.runs[1:]]
     options = CalibrationOptions(
         rails=rails, variant=args.variant, free=free, fit_offset=args.fit_offset, band_m=band,

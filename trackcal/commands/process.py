@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _options(args, parameters):
-    from trackcal.model.chain import ChainOptions
+    from trackcal.model.chain_types import ChainOptions
     from trackcal.workflows.process import ProcessingOptions
 
     return ProcessingOptions(

@@ -32,7 +32,7 @@ from tqdm import tqdm
 from trackcal.errors import ConfigError, TrackcalError
 from trackcal.io.atomic import atomic_write_text
 from trackcal.io.run_reader import read_metadata, read_run
-from trackcal.model.chain import ChainOptions
+from trackcal.model.chain_types import ChainOptions
 from trackcal.workflows.day import DayOptions, is_day_run, process_day
 from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
 

@@ -8,102 +8,37 @@ then the acquisition system's delay measured on every run given
 (:mod:`trackcal.workflows.timing`), and the parameter set with its
 provenance and its ``timing`` block. :func:`calibrate_run` is the same for
 one run (``trackcal demo``). Options come as one frozen
-:class:`CalibrationOptions`.
+:class:`trackcal.workflows.calibration_options.CalibrationOptions`.
 """
 
 from __future__ import annotations
 
+import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
-from dataclasses import dataclass, field, fields
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
-from trackcal.model.rails import RAILS
+import numpy as np
+from tqdm import tqdm
 
-__all__ = ["CalibrationOptions", "RunCalibration", "build_problems", "calibrate_run", "calibrate_runs"]
+from trackcal.calib.generalisation import holdout_errors
+from trackcal.calib.identifiability import IdentifiabilityReport, analyse
+from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, SearchOptions, calibrate
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.result import CalibrationResult, RailResult
+from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
+from trackcal.errors import ConfigError, InputError
+from trackcal.io.paramfile import CalibratedParameters, SystemTiming, from_calibration, start_values
+from trackcal.io.run import Run
+from trackcal.model.chain_types import ChainOptions
+from trackcal.model.gridding import axle_box_displacement, axle_offset_along_travel_m
+from trackcal.positioning.samples import locate_samples
+from trackcal.workflows.calibration_options import CalibrationOptions
+from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m
+from trackcal.workflows.timing import TimingCalibration, calibrate_timing
 
-
-@dataclass(frozen=True)
-class CalibrationOptions:
-    """Options of :func:`calibrate_runs` and :func:`calibrate_run`.
-
-    Parameters
-    ----------
-    rails, variant, free, fit_offset, band_m, context_m, smoothing_width_rad_per_m
-        The problem: rails, model variant (default :data:`trackcal.calib.variants.DEFAULT_VARIANT`),
-        free parameters, GPS position offset, band of wavelengths [m], context
-        around the stretch [m], smoothing width of L and P [rad/m].
-    method, trials, seed, sampler, local_starts, storage
-        The search (:func:`trackcal.calib.optimise.calibrate`).
-    holdout_fraction
-        Share of the stretch held out for the hold-out error (0: none).
-    validation_windows_m
-        Windows [m] on which to report the misfit of the calibrated parameters.
-    identifiability
-        Run the identifiability analysis (standard errors, correlations, cost profiles along k1, c2).
-    delay_s
-        A known system delay [s]: applied, recorded as ``given``, not estimated.
-        None (default): estimated from the runs (:mod:`trackcal.workflows.timing`).
-    delay_prior_s
-        The delay recorded where the runs cannot separate it from their GPS biases [s].
-    bias_prior_m
-        Standard deviation of a pass's along-track GPS bias [m]; None: the
-        GPS bias per axis that each pass's survey tie estimated (rms over
-        the passes, at least 0.2 m; 1 m for a pass not tied).
-    timing_window_m, timing_band_m, max_delay_standard_error_s
-        Lag windows along the stretch [m], the wavelengths compared [m], and
-        the largest standard error at which the delay counts as separated [s].
-    antenna_from_axle1_m
-        GPS antenna from axle 1 towards axle 2 [m]; None: run.yaml's.
-    grid_spacing_m
-        Chain grid [m].
-    progress
-        Show a progress bar on stderr.
-    command
-        Command line, for the provenance.
-    """
-
-    rails: tuple[str, ...] = RAILS
-    variant: str | None = None
-    free: tuple[str, ...] | None = None
-    fit_offset: bool | None = None
-    band_m: tuple[float, float] = (3.0, 70.0)
-    context_m: float = 100.0
-    smoothing_width_rad_per_m: float | None = 0.02
-    method: str = "hybrid"
-    trials: int | None = None
-    seed: int = 0
-    sampler: str = "cmaes"
-    local_starts: int | None = None
-    storage: str | None = None
-    holdout_fraction: float = 0.2
-    validation_windows_m: tuple[tuple[float, float], ...] = ()
-    identifiability: bool = True
-    delay_s: float | None = None
-    delay_prior_s: float = 0.0
-    bias_prior_m: float | None = None
-    timing_window_m: float = 50.0
-    timing_band_m: tuple[float, float] = (3.0, 25.0)
-    max_delay_standard_error_s: float = 0.05
-    antenna_from_axle1_m: float | None = None
-    grid_spacing_m: float = 0.25
-    progress: bool = True
-    command: str | None = None
-
-    @classmethod
-    def from_keywords(cls, **keywords: Any) -> "CalibrationOptions":
-        """Options from keywords; an unknown one is an error that suggests the right name."""
-        from trackcal.errors import ConfigError
-        from trackcal.model.names import unknown_name_message
-
-        known = tuple(f.name for f in fields(cls))
-        for name in keywords:
-            if name not in known:
-                raise ConfigError(unknown_name_message(name, known, "calibration option"))
-        for name in ("rails", "free", "validation_windows_m"):
-            if keywords.get(name) is not None:
-                keywords[name] = tuple(tuple(item) if name == "validation_windows_m" else item for item in keywords[name])
-        return cls(**keywords)
+__all__ = ["RunCalibration", "build_problems", "calibrate_run", "calibrate_runs", "window_misfit_rms_mm"]
 
 
 @dataclass
@@ -128,17 +63,17 @@ class RunCalibration:
         The :class:`trackcal.workflows.timing.TimingCalibration` (None where the delay was given).
     """
 
-    parameters: Any
-    result: Any
-    problems: dict[str, Any]
-    identifiability: dict[str, Any] = field(default_factory=dict)
+    parameters: CalibratedParameters
+    result: CalibrationResult
+    problems: dict[str, CalibrationProblem]
+    identifiability: dict[str, IdentifiabilityReport] = field(default_factory=dict)
     lines: list[str] = field(default_factory=list)
     wall_time_s: float = 0.0
-    timing: Any = None
+    timing: TimingCalibration | None = None
 
 
 def build_problems(
-    run_data: Any,
+    run_data: Run,
     rails: tuple[str, ...],
     stretch_m: tuple[float, float],
     *,
@@ -146,19 +81,10 @@ def build_problems(
     antenna_from_axle1_m: float | None = None,
     grid_spacing_m: float = 0.25,
     **problem_options: Any,
-) -> tuple[dict[str, Any], list[str]]:
+) -> tuple[dict[str, CalibrationProblem], list[str]]:
     """Per rail a :class:`trackcal.calib.problem.CalibrationProblem` from a read run; and notes."""
-    import numpy as np
-
-    from trackcal.calib.problem import CalibrationProblem
-    from trackcal.model.chain import ChainOptions, axle_box_displacement, axle_offset_along_travel_m
-    from trackcal.errors import ConfigError, InputError
-    from trackcal.positioning.samples import locate_samples
-
     if run_data.trolley is None:
         raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
-    from trackcal.workflows.checks import check_range_in_survey, survey_extent_m
-
     check_range_in_survey(stretch_m, survey_extent_m(run_data), path=Path(run_data.path or "run") / "trolley.csv", option="--stretch", what="stretch")
     positions = locate_samples(run_data, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m)
     notes = list(positions.notes)
@@ -202,15 +128,12 @@ def build_problems(
 
 def _with_start(problem_options: dict[str, Any], rail: str) -> dict[str, Any]:
     """The problem options with the rail's starting values (the paper variant's from Table 2)."""
-    from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
-    from trackcal.io.paramfile import start_values
-
     variant = get_variant(problem_options.get("variant") or DEFAULT_VARIANT).name
     return {**problem_options, "initial": start_values(variant, rail, problem_options.get("initial"))}
 
 
 def calibrate_run(
-    run_data: Any,
+    run_data: Run,
     stretch_m: tuple[float, float],
     options: CalibrationOptions | None = None,
     *,
@@ -226,7 +149,7 @@ def calibrate_run(
 
 
 def calibrate_runs(
-    runs: Sequence[Any],
+    runs: Sequence[Run],
     stretch_m: tuple[float, float],
     options: CalibrationOptions | None = None,
     *,
@@ -252,8 +175,6 @@ def calibrate_runs(
     -------
     RunCalibration
     """
-    from trackcal.errors import ConfigError
-
     options = options or CalibrationOptions()
     if not runs:
         raise ConfigError("give at least one run folder")
@@ -275,29 +196,21 @@ def calibrate_runs(
     parameters = _parameter_set(first, result, problems, rail_extra, options)
     timing = None
     if options.delay_s is None:
-        from trackcal.workflows.timing import calibrate_timing
-
         timing = calibrate_timing(runs, parameters, stretch_m, options, say=say)
         parameters = timing.apply_to(parameters)
     else:
-        from trackcal.io.paramfile import SystemTiming
-
         parameters.timing = SystemTiming(delay_s=float(options.delay_s), method="given", assumption="the delay was given, not measured")
         say(f"system delay {options.delay_s:g} s given (not measured)")
     return RunCalibration(parameters, result, problems, reports, lines, time.perf_counter() - started, timing)
 
 
 def _options(options: CalibrationOptions | None, keywords: dict[str, Any]) -> CalibrationOptions:
-    from trackcal.errors import ConfigError
-
     if options is not None and keywords:
         raise ConfigError("give calibration options either as a CalibrationOptions or as keywords, not both")
     return options if options is not None else CalibrationOptions.from_keywords(**keywords)
 
 
 def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) -> None:
-    from trackcal.errors import ConfigError
-
     for window in options.validation_windows_m:
         if window[0] < stretch_m[1] and stretch_m[0] < window[1]:
             raise ConfigError(f"validation window {window[0]:g}:{window[1]:g} overlaps the stretch {stretch_m[0]:g}:{stretch_m[1]:g}")
@@ -307,40 +220,33 @@ def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) 
         raise ConfigError(f"holdout fraction {options.holdout_fraction}: must be in [0, 1)")
 
 
-def _check_ranges(run_data: Any, stretch_m: tuple[float, float], options: CalibrationOptions) -> None:
+def _check_ranges(run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions) -> None:
     """The stretch resolves the band; the validation windows lie inside the first run's survey (before any work)."""
-    from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m
-
-    check_stretch_resolves_band(stretch_m, options.band_m)
+    if options.check_band_resolved:
+        check_stretch_resolves_band(stretch_m, options.band_m)
     survey = survey_extent_m(run_data)
     for window in options.validation_windows_m:
         check_range_in_survey(window, survey, path=Path(run_data.path or "run") / "trolley.csv", option="--validate", what="validation window")
 
 
-def _problems(run_data: Any, stretch_m: tuple[float, float], options: CalibrationOptions) -> dict[str, Any]:
+def _problems(run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions) -> dict[str, CalibrationProblem]:
     """The per-rail problems, positioned with the given (or prior) delay."""
-    from trackcal.calib.variants import DEFAULT_VARIANT
-    from trackcal.errors import ConfigError
-
     delay = options.delay_s if options.delay_s is not None else options.delay_prior_s
     try:
         problems, _ = build_problems(
             run_data, tuple(options.rails), stretch_m, delay_s=delay, antenna_from_axle1_m=options.antenna_from_axle1_m,
             grid_spacing_m=options.grid_spacing_m, variant=options.variant or DEFAULT_VARIANT,
-            free=tuple(options.free) if options.free else None, fit_offset=options.fit_offset, band_m=options.band_m,
+            free=None if options.free is None else tuple(options.free), fit_offset=options.fit_offset, band_m=options.band_m,
             window_margin_m=options.context_m, smoothing_width_rad_per_m=options.smoothing_width_rad_per_m,
+            initial=options.initial, bounds=options.bounds, priors=options.priors,
         )
     except ValueError as error:  # unknown names, bad bounds: one line
         raise ConfigError(str(error)) from None
     return problems
 
 
-def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions) -> Any:
+def _search(problems: dict[str, CalibrationProblem], run_name: str, options: CalibrationOptions) -> CalibrationResult:
     """The optimiser over every rail, with a progress bar."""
-    import sys
-
-    from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, calibrate
-
     method = options.method
     trials = DEFAULT_TRIALS[method] if options.trials is None else options.trials
     starts = DEFAULT_LOCAL_STARTS if options.local_starts is None else options.local_starts
@@ -349,23 +255,27 @@ def _search(problems: dict[str, Any], run_name: str, options: CalibrationOptions
         steps = 0
     bar = None
     if options.progress and steps > 0:
-        from tqdm import tqdm
-
         bar = tqdm(total=steps, desc="calibrating", unit="step", file=sys.stderr, leave=False)
+    study_name = None
+    if options.storage:
+        study_name = options.study_name or f"calibrate-{run_name}"
     try:
-        return calibrate(
-            problems, method=method, trials=trials, seed=options.seed, sampler=options.sampler, local_starts=starts,
-            storage=options.storage, study_name=f"calibrate-{run_name}" if options.storage else None,
-            progress=bar.update if bar else None,
+        search = SearchOptions(
+            method=method, trials=trials, seed=options.seed, sampler=options.sampler, local_starts=starts,
+            storage=options.storage, study_name=study_name, progress=bar.update if bar else None,
+            resume=options.resume, shared=options.shared,
         )
+        return calibrate(problems, search)
     finally:
         if bar is not None:
             bar.close()
 
 
-def _rail_reports(problems, result, options: CalibrationOptions, say) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+def _rail_reports(
+    problems: dict[str, CalibrationProblem], result: CalibrationResult, options: CalibrationOptions, say: Callable[[str], None]
+) -> tuple[dict[str, IdentifiabilityReport], dict[str, dict[str, Any]]]:
     """Per rail: the summary, hold-out and validation errors and identifiability (reports, provenance extras)."""
-    reports: dict[str, Any] = {}
+    reports: dict[str, IdentifiabilityReport] = {}
     rail_extra: dict[str, dict[str, Any]] = {}
     for rail, problem in problems.items():
         rail_result = result[rail]
@@ -376,8 +286,6 @@ def _rail_reports(problems, result, options: CalibrationOptions, say) -> tuple[d
         if options.validation_windows_m:
             extra["validation_rms_mm"] = _validation_misfits(problem, rail, rail_result, options.validation_windows_m, say)
         if options.identifiability:
-            from trackcal.calib.identifiability import analyse
-
             report = analyse(problem, rail_result)
             reports[rail] = report
             extra["identifiability"] = {name: report.levels[name] for name in report.names}
@@ -388,25 +296,21 @@ def _rail_reports(problems, result, options: CalibrationOptions, say) -> tuple[d
     return reports, rail_extra
 
 
-def _holdout(problem, fraction: float, say) -> dict[str, float]:
-    from trackcal.calib.generalisation import holdout_errors
-
+def _holdout(problem: CalibrationProblem, fraction: float, say: Callable[[str], None]) -> dict[str, float]:
     errors = holdout_errors(problem, fraction=fraction, local_starts=1)
     say(f"  hold-out (last {100 * fraction:.0f} % of the stretch): calibrated on the rest {errors.calibration_rms_mm:.3f} mm, "
         f"held out {errors.holdout_rms_mm:.3f} mm RMS")
     return {"fraction": fraction, "calibration_rms_mm": errors.calibration_rms_mm, "holdout_rms_mm": errors.holdout_rms_mm}
 
 
-def _validation_misfits(problem, rail: str, rail_result, windows, say) -> dict[str, float]:
-    from trackcal.errors import ConfigError
-
-    direction = problem.options.get("travel_direction", 1)
+def _validation_misfits(
+    problem: CalibrationProblem, rail: str, rail_result: RailResult, windows: Sequence[tuple[float, float]], say: Callable[[str], None]
+) -> dict[str, float]:
     misfits = {}
     for window in windows:
-        coordinate = window if direction == 1 else (-window[1], -window[0])
         try:
-            rms = problem.with_stretch(coordinate).values_misfit_rms_mm(rail_result.values)
-            start = problem.with_stretch(coordinate).values_misfit_rms_mm({})
+            rms = window_misfit_rms_mm(problem, rail_result.values, window)
+            start = window_misfit_rms_mm(problem, {}, window)
         except ValueError as error:
             raise ConfigError(f"validation window {window[0]:g}:{window[1]:g}, {rail} rail: {error}") from None
         misfits[f"{window[0]:g}:{window[1]:g}"] = rms
@@ -414,11 +318,29 @@ def _validation_misfits(problem, rail: str, rail_result, windows, say) -> dict[s
     return misfits
 
 
-def _parameter_set(run_data, result, problems, rail_extra, options: CalibrationOptions):
-    from trackcal.io.paramfile import from_calibration
+def window_misfit_rms_mm(problem: CalibrationProblem, values: Mapping[str, float], window_m: tuple[float, float]) -> float:
+    """The model's misfit [mm RMS] with ``values`` (missing names: the start values) on a window [m of milepost].
 
+    The problem's coordinate runs against the milepost when the run travels
+    towards decreasing mileposts; the window is mapped onto it.
+    """
+    direction = problem.options.get("travel_direction", 1)
+    coordinate = window_m if direction == 1 else (-window_m[1], -window_m[0])
+    return float(problem.with_stretch(coordinate).values_misfit_rms_mm(values))
+
+
+def _parameter_set(
+    run_data: Run,
+    result: CalibrationResult,
+    problems: dict[str, CalibrationProblem],
+    rail_extra: dict[str, dict[str, Any]],
+    options: CalibrationOptions,
+) -> CalibratedParameters:
     return from_calibration(
         result, problems, run=str(run_data.path), data_sha256=run_data.sha256,
-        extra={"command": options.command or "trackcal.workflows.calibrate.calibrate_runs", "run_name": run_data.metadata.name},
+        extra={
+            "command": options.command or "trackcal.workflows.calibrate.calibrate_runs", "run_name": run_data.metadata.name,
+            **(options.provenance or {}),
+        },
         rail_extra=rail_extra,
     )
