@@ -20,7 +20,7 @@ def _shuttle(rng, *, length_m=1500.0, speed_m_per_s=12.0, dwell_s=60.0, passes=4
         return x, y
 
     duration = length_m / speed_m_per_s
-    pieces, truth = [], []
+    truth = []
     t = dwell_s
     for number in range(passes):
         truth.append((t, t + duration, 1 if number % 2 == 0 else -1))

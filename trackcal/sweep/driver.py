@@ -583,9 +583,15 @@ def _run_in_pool(
     pool.shutdown(wait=True)
 
 
-def _run_on_dask(
-    scheduler: str, jobs_list: list[dict[str, Any]], runner: str, jobs: int, finished: Callable[[dict[str, Any]], None]
-) -> None:
+@contextlib.contextmanager
+def dask_client(scheduler: str, jobs: int) -> Iterator[tuple[Any, Any]]:
+    """``(distributed, client)`` on ``scheduler``: an address, or ``local[:N]`` for a LocalCluster.
+
+    A local cluster gets ``N`` (default ``jobs``) single-threaded worker
+    processes with the BLAS thread limits of :func:`_worker_thread_environment`.
+    Client and cluster are closed on the way out; an unreachable scheduler is a
+    :class:`ConfigError`. Used by the sweeps and by fleets of run folders.
+    """
     distributed = require_extra("distributed", "dask", "--scheduler")
     cluster = None
     if scheduler == "local" or scheduler.startswith("local:"):
@@ -606,19 +612,26 @@ def _run_on_dask(
         except (OSError, TimeoutError) as error:
             raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {error}") from None
         try:
-            futures = [
-                client.submit(execute_case, job, runner, key=f"trackcal-case-{job['case_id']}", pure=False)
-                for job in jobs_list
-            ]
-            for future in distributed.as_completed(futures):
-                try:
-                    outcome = future.result()
-                except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: recorded, the sweep goes on
-                    case_id = str(future.key).removeprefix("trackcal-case-")
-                    outcome = {"case_id": case_id, "ok": False, "error": f"{type(error).__name__}: {error}", "wall_time_s": float("nan")}
-                finished(outcome)
+            yield distributed, client
         finally:
             client.close()
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def _run_on_dask(
+    scheduler: str, jobs_list: list[dict[str, Any]], runner: str, jobs: int, finished: Callable[[dict[str, Any]], None]
+) -> None:
+    with dask_client(scheduler, jobs) as (distributed, client):
+        futures = [
+            client.submit(execute_case, job, runner, key=f"trackcal-case-{job['case_id']}", pure=False)
+            for job in jobs_list
+        ]
+        for future in distributed.as_completed(futures):
+            try:
+                outcome = future.result()
+            except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: recorded, the sweep goes on
+                case_id = str(future.key).removeprefix("trackcal-case-")
+                outcome = {"case_id": case_id, "ok": False, "error": f"{type(error).__name__}: {error}", "wall_time_s": float("nan")}
+            finished(outcome)

@@ -29,7 +29,7 @@ from typing import Any, Callable, Sequence
 
 from tqdm import tqdm
 
-from trackcal.errors import ConfigError, TrackcalError
+from trackcal.errors import TrackcalError
 from trackcal.io.atomic import atomic_write_text
 from trackcal.io.run_reader import read_metadata, read_run
 from trackcal.model.chain_types import ChainOptions
@@ -274,36 +274,16 @@ def _run_in_pool(job_list: list[dict[str, Any]], jobs: int, finished: Callable[[
 
 
 def _run_on_dask(scheduler: str, job_list: list[dict[str, Any]], jobs: int, finished: Callable[[dict[str, Any]], None]) -> None:
-    from trackcal.sweep.driver import _worker_thread_environment  # imported where used, as above
-    from trackcal.sweep.storage import require_extra as _require
+    from trackcal.sweep.driver import dask_client  # the sweep driver pulls in the calibration stack: imported where used
 
     if not job_list:
         return
-    distributed = _require("distributed", "dask", "--scheduler")
-    cluster = None
-    if scheduler == "local" or scheduler.startswith("local:"):
-        workers = int(scheduler.partition(":")[2] or jobs)
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                           env=_worker_thread_environment(workers))
-        address: Any = cluster
-    else:
-        address = scheduler
-    try:
-        try:
-            client = distributed.Client(address, timeout="10s")
-        except (OSError, TimeoutError) as error:
-            raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {error}") from None
-        try:
-            futures = {client.submit(process_fleet_member, job, key=f"trackcal-fleet-{job['name']}", pure=False): job for job in job_list}
-            for future in distributed.as_completed(list(futures)):
-                job = futures[future]
-                try:
-                    row = future.result()
-                except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: recorded, the fleet goes on
-                    row = {"run": job["name"], "folder": job["run"], "status": "failed", "message": f"{type(error).__name__}: {error}"}
-                finished(row)
-        finally:
-            client.close()
-    finally:
-        if cluster is not None:
-            cluster.close()
+    with dask_client(scheduler, jobs) as (distributed, client):
+        futures = {client.submit(process_fleet_member, job, key=f"trackcal-fleet-{job['name']}", pure=False): job for job in job_list}
+        for future in distributed.as_completed(list(futures)):
+            job = futures[future]
+            try:
+                row = future.result()
+            except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: recorded, the fleet goes on
+                row = {"run": job["name"], "folder": job["run"], "status": "failed", "message": f"{type(error).__name__}: {error}"}
+            finished(row)
