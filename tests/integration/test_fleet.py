@@ -92,14 +92,3 @@ def test_dask_local_cluster_processes_the_same(fleet, tmp_path):
     assert main(["process", *map(str, fleet[:2]), "--out", str(dask), "--scheduler", "local:2", "--no-progress"]) == 0
     for row in _summary(local):
         assert (local / row["run"] / "passes.csv").read_text() == (dask / row["run"] / "passes.csv").read_text()
-
-
-def test_map_without_the_store_is_refused(fleet, tmp_path, capsys):
-    try:
-        import trackcal.linemap.store  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        pytest.skip("this version has the line map store: tests/integration/test_day_map.py tests --map")
-    assert main(["process", str(fleet[0]), "--out", str(tmp_path / "out"), "--map", str(tmp_path / "map")]) == 2
-    assert "line map store" in capsys.readouterr().err

@@ -60,24 +60,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def _map_store():
-    try:
-        from trackcal.linemap import store  # the line map store (another part of trackcal)
-    except ImportError:
-        return None
-    return store
-
-
 def run(args: argparse.Namespace) -> int:
     from trackcal.errors import ConfigError
 
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be at least 1, got {args.jobs}")
-    if args.map is not None and _map_store() is None:
-        raise ConfigError(
-            "--map needs the line map store (trackcal.linemap.store with an add-run function), which this version of "
-            "trackcal does not have yet; process without --map, and add the passes to a map once it exists"
-        )
     if len(args.run) > 1 or args.scheduler is not None:
         return _fleet(args)
     return _one(args)

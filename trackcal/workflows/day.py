@@ -476,7 +476,7 @@ def _day_identity(folder: Path) -> str:
 
 def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None) -> str:
     """Register one pass to the line map and add it; what the map said, for the pass's notes."""
-    from trackcal.linemap.store import add_run  # the line map store: imported where used (it is optional in older versions)
+    from trackcal.linemap.store import add_run  # the store pulls in registration and fusion: imported only when a map is given
     from trackcal.positioning.registration import RegistrationRejected
 
     # each pass is its own entry in the map: its identity is the day's plus its number and times
