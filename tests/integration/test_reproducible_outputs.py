@@ -16,6 +16,8 @@ import yaml
 
 from trackcal.cli import main
 
+from tests.helpers.outputs import strip_when
+
 ROOT = Path(__file__).resolve().parents[2]
 HANDMADE = ROOT / "tests" / "data" / "runs" / "handmade"
 SMALL_CONFIG = ROOT / "tests" / "data" / "configs" / "small-line.yaml"
@@ -47,18 +49,6 @@ def test_simulate_twice_same_bytes(tmp_path):
     first, second = twice(tmp_path, ["simulate", SMALL_CONFIG, "--out", "{out}", "--seed", "4"], "sim")
     assert "run/accel.csv" in first and "truth/profile.csv" in first
     assert first == second
-
-
-WHEN_KEYS = {"created_utc", "date", "versions", "command", "wall_time_s"}
-
-
-def strip_when(value):
-    """A parsed parameter file without what says when, how long, with what and where to."""
-    if isinstance(value, dict):
-        return {key: strip_when(item) for key, item in value.items() if key not in WHEN_KEYS}
-    if isinstance(value, list):
-        return [strip_when(item) for item in value]
-    return value
 
 
 def test_calibrate_twice_same_parameters(tmp_path):

@@ -27,6 +27,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests.helpers.outputs import strip_when
+
 ROOT = Path(__file__).resolve().parents[2]
 HANDMADE = ROOT / "tests" / "data" / "runs" / "handmade"
 UNITY = ROOT / "tests" / "data" / "params" / "unity_filter.yaml"
@@ -58,18 +60,6 @@ def snapshot(path: Path) -> dict[str, bytes] | None:
     if path.is_file():
         return {"": path.read_bytes()}
     return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
-
-
-WHEN_KEYS = {"created_utc", "date", "versions", "command", "wall_time_s"}
-
-
-def strip_when(value):
-    """A parsed parameter file without what says when, how long, with what and where to."""
-    if isinstance(value, dict):
-        return {key: strip_when(item) for key, item in value.items() if key not in WHEN_KEYS}
-    if isinstance(value, list):
-        return [strip_when(item) for item in value]
-    return value
 
 
 def without_dates(state: dict[str, bytes] | None) -> dict[str, bytes] | None:
