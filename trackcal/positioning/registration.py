@@ -223,21 +223,27 @@ def _correlations(run: list[np.ndarray], ref: list[np.ndarray], lo: int, hi: int
     """Normalised correlation, both rails pooled, of run[i - lag] with ref[i] for i in [lo, hi) (NaN ignored)."""
     scores = np.full(lags.size, np.nan)
     for k, lag in enumerate(lags):
-        numerator = energy_a = energy_b = 0.0
-        for a_full, b_full in zip(run, ref):
-            a = a_full[lo - lag : hi - lag]
-            b = b_full[lo:hi]
-            keep = np.isfinite(a) & np.isfinite(b)
-            if keep.sum() < 16:
-                continue
-            a = a[keep] - a[keep].mean()
-            b = b[keep] - b[keep].mean()
-            numerator += float(a @ b)
-            energy_a += float(a @ a)
-            energy_b += float(b @ b)
-        if energy_a > 0 and energy_b > 0:
-            scores[k] = numerator / np.sqrt(energy_a * energy_b)
+        scores[k] = _pooled_correlation([(a[lo - lag : hi - lag], b[lo:hi]) for a, b in zip(run, ref)])
     return scores
+
+
+def _pooled_correlation(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Normalised correlation of several (run, map) pairs pooled (the rails), NaN ignored.
+
+    A pair with fewer than 16 finite common samples is left out; NaN where
+    nothing is left or a side has no energy.
+    """
+    numerator = energy_a = energy_b = 0.0
+    for a, b in pairs:
+        keep = np.isfinite(a) & np.isfinite(b)
+        if keep.sum() < 16:
+            continue
+        a = a[keep] - a[keep].mean()
+        b = b[keep] - b[keep].mean()
+        numerator += float(a @ b)
+        energy_a += float(a @ a)
+        energy_b += float(b @ b)
+    return numerator / np.sqrt(energy_a * energy_b) if energy_a > 0 and energy_b > 0 else float("nan")
 
 
 def _peak(scores: np.ndarray, lags_m: np.ndarray, n_eff: float, prior_centre_m: float, prior_sd_m: float) -> tuple[float, float, float]:
@@ -417,20 +423,9 @@ def register_profile(
     correction_sd = np.interp(s, knots, sd)
 
     # 4. quality after the correction
-    after = 0.0
-    energy_a = energy_b = 0.0
-    for r, rail in zip(run_band, rails):
-        moved = warp(s, r, correction, extended[lo:hi])
-        ref = ref_band[rails.index(rail)][lo:hi]
-        keep = np.isfinite(moved) & np.isfinite(ref)
-        if keep.sum() < 16:
-            continue
-        x = moved[keep] - moved[keep].mean()
-        y = ref[keep] - ref[keep].mean()
-        after += float(x @ y)
-        energy_a += float(x @ x)
-        energy_b += float(y @ y)
-    correlation = after / np.sqrt(energy_a * energy_b) if energy_a > 0 and energy_b > 0 else float("nan")
+    correlation = _pooled_correlation(
+        [(warp(s, r, correction, extended[lo:hi]), ref_band[rails.index(rail)][lo:hi]) for r, rail in zip(run_band, rails)]
+    )
     threshold = max(options.min_correlation, options.significance / np.sqrt(n_eff))
     notes = [
         f"registration: overlap {overlap_m:.0f} m ({n_eff:.0f} independent samples), global lag {global_lag:+.2f} m, "
