@@ -161,7 +161,7 @@ def same_state(state, reference) -> bool:
 # kill -9 at random moments
 # ---------------------------------------------------------------------------
 
-KILLS = {"process": 3, "calibrate": 3, "validate": 2, "simulate": 2, "params convert": 3}
+KILLS = {"process": 3, "calibrate": 3, "validate": 2, "simulate": 4, "params convert": 3}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "validate" else n for n in sorted(WRITERS)])

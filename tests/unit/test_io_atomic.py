@@ -66,6 +66,29 @@ def test_atomic_output_dir_moves_files_in_and_keeps_unrelated_ones(tmp_path):
     assert _tree(tmp_path) == ["out", "out/keep.txt", "out/plots", "out/plots/a.png", "out/profile.csv"]
 
 
+@pytest.mark.parametrize("exchange", [True, False], ids=["exchange", "one-by-one"])
+def test_atomic_output_dir_replaces_named_sub_folders_whole(tmp_path, monkeypatch, exchange):
+    out = tmp_path / "out"
+    (out / "run").mkdir(parents=True)
+    (out / "run" / "accel.parquet").write_bytes(b"old long recording")
+    (out / "run" / "run.yaml").write_text("old")
+    (out / "truth").mkdir()
+    (out / "truth" / "summary.yaml").write_text("old")
+    (out / "notes.txt").write_text("mine")
+    if not exchange:
+        monkeypatch.setattr(atomic, "_exchange", lambda first, second: False)
+    with atomic_output_dir(out, replaced=("run", "truth", "absent")) as staging:
+        (staging / "run").mkdir()
+        (staging / "run" / "run.yaml").write_text("new")
+        (staging / "run" / "accel.csv").write_text("new")
+    # run/ holds only what the block wrote (no old accel.parquet beside the new accel.csv);
+    # truth/ was not written, so it stays as it was, as does notes.txt
+    assert _tree(out) == ["notes.txt", "run", "run/accel.csv", "run/run.yaml", "truth", "truth/summary.yaml"]
+    assert (out / "run" / "run.yaml").read_text() == "new"
+    assert (out / "truth" / "summary.yaml").read_text() == "old"
+    assert _tree(tmp_path) == ["out"] + ["out/" + name for name in _tree(out)]  # no temporary left
+
+
 def test_atomic_output_dir_leaves_nothing_on_error(tmp_path):
     out = tmp_path / "deep" / "er" / "out"
     with pytest.raises(_Boom):

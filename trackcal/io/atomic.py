@@ -94,7 +94,7 @@ def atomic_write_text(path: str | Path, text: str, *, encoding: str = "utf-8") -
 
 
 @contextlib.contextmanager
-def atomic_output_dir(final_dir: str | Path) -> Iterator[Path]:
+def atomic_output_dir(final_dir: str | Path, *, replaced: tuple[str, ...] = ()) -> Iterator[Path]:
     """Build outputs in a temporary folder beside ``final_dir``; swap them in on success.
 
     Usage::
@@ -126,6 +126,11 @@ def atomic_output_dir(final_dir: str | Path) -> Iterator[Path]:
     final_dir
         The output folder. A symbolic link to a folder is followed (the
         folder it points to receives the outputs).
+    replaced
+        Names of entries directly inside ``final_dir`` (sub-folders, as a
+        rule) that are replaced whole by what the block writes: none of
+        their old files is kept beside the new ones. An entry the block
+        does not write is kept as it was.
 
     Yields
     ------
@@ -148,7 +153,7 @@ def atomic_output_dir(final_dir: str | Path) -> Iterator[Path]:
     try:
         yield staging
         with _folder_lock(final_dir.parent):
-            _commit(staging, final_dir)
+            _commit(staging, final_dir, replaced=frozenset(replaced))
     except BaseException as error:
         shutil.rmtree(staging, ignore_errors=True)
         _remove_empty(created_parents)
@@ -214,8 +219,13 @@ def _renameat2():
     return _RENAMEAT2[0]
 
 
-def _commit(staging: Path, final_dir: Path) -> None:
-    """Make ``final_dir`` hold the staged files plus its files the staging does not replace."""
+def _commit(staging: Path, final_dir: Path, *, replaced: frozenset[str] = frozenset()) -> None:
+    """Make ``final_dir`` hold the staged files plus its files the staging does not replace.
+
+    An entry of ``final_dir`` named in ``replaced`` that the staging also
+    holds contributes none of its files.
+    """
+    whole = {name for name in replaced if (staging / name).exists() or (staging / name).is_symlink()}
     if not final_dir.exists():
         try:
             os.rename(staging, final_dir)
@@ -226,7 +236,10 @@ def _commit(staging: Path, final_dir: Path) -> None:
             final_dir.mkdir(exist_ok=True)
     # the files of final_dir that the block did not write join the staging folder
     for source in sorted(final_dir.rglob("*")):
-        target = staging / source.relative_to(final_dir)
+        relative = source.relative_to(final_dir)
+        if relative.parts[0] in whole:
+            continue
+        target = staging / relative
         if source.is_dir() and not source.is_symlink():
             target.mkdir(exist_ok=True)
         elif not target.exists() and not target.is_symlink():
@@ -239,6 +252,15 @@ def _commit(staging: Path, final_dir: Path) -> None:
         os.chmod(staging, final_dir.stat().st_mode & 0o7777)
     if _exchange(staging, final_dir):
         return  # staging now holds the old folder; the caller removes it
+    for name in sorted(whole):  # each replaced entry is swapped whole, one after the other
+        old = final_dir / name
+        if old.exists() or old.is_symlink():
+            aside = Path(tempfile.mkdtemp(dir=final_dir, prefix=f".{name}.", suffix=".old"))
+            os.rename(old, aside / name)
+            os.rename(staging / name, old)
+            shutil.rmtree(aside, ignore_errors=True)
+        else:
+            os.rename(staging / name, old)
     for source in sorted(staging.rglob("*")):
         if source.is_dir():
             continue

@@ -48,8 +48,6 @@ trolley).
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,6 +71,7 @@ from trackcal.io.run import (
     TrolleySurvey,
 )
 from trackcal.io.paramfile import table3_vehicle
+from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.run_writer import write_run
 from trackcal.simulate.alignment import Alignment, AlignmentElement
 from trackcal.simulate.config import (
@@ -448,8 +447,10 @@ def _run_yaml_vehicle(config: SimulationConfig, equivalent: VehicleParameters) -
 def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: bool = False) -> tuple[Path, Path]:
     """Write ``out_dir/run/`` and ``out_dir/truth/``.
 
-    Each folder is written whole into a temporary sibling and renamed into
-    place, so that neither appears half-written. ``overwrite`` replaces
+    Both folders are written into one temporary sibling of ``out_dir``,
+    which is exchanged with ``out_dir`` in one step (see
+    :func:`trackcal.io.atomic.atomic_output_dir`): neither appears
+    half-written and the pair always belongs together. ``overwrite`` replaces
     existing ones (only folders this function would have written: a run
     folder, and a truth folder holding summary.yaml).
 
@@ -465,36 +466,23 @@ def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: 
             raise ConfigError(f"{truth_dir} already exists; pass --overwrite to replace it")
         if not truth_dir.is_dir() or not (truth_dir / "summary.yaml").is_file():
             raise ConfigError(f"{truth_dir} exists and is not a simulator truth folder; it is not replaced")
-    if run_dir.exists() and not overwrite:
-        raise ConfigError(f"{run_dir} already exists; pass --overwrite to replace it")
+    if run_dir.exists() or run_dir.is_symlink():
+        if not overwrite:
+            raise ConfigError(f"{run_dir} already exists; pass --overwrite to replace it")
+        if not run_dir.is_dir() or run_dir.is_symlink() or not ((run_dir / "run.yaml").is_file() or not any(run_dir.iterdir())):
+            raise ConfigError(f"{run_dir} exists and is not a run folder (no run.yaml); it is not replaced")
     files = _truth_files(simulation)  # everything that can fail on the data fails before touching the disk
-    from trackcal.io.atomic import _make_parents, _remove_empty
-
-    created = _make_parents(out_dir)  # removed again if writing fails
-    staging = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{TRUTH_FOLDER}.", suffix=".tmp"))
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it private; the truth is as readable as any output
+    # run/ and truth/ are staged together and swapped in by one exchange of out_dir: a kill at any
+    # moment leaves the old pair or the new one, never a new run beside an old truth
+    with atomic_output_dir(out_dir, replaced=(RUN_FOLDER, TRUTH_FOLDER)) as staging:
+        write_run(simulation.run, staging / RUN_FOLDER)
+        (staging / TRUTH_FOLDER).mkdir()
         for name, text in files.items():
-            # the staging folder is renamed into place whole, so plain writes are atomic enough here
-            with open(staging / name, "wb") as stream:
+            # the staging folder is swapped in whole, so plain writes are atomic enough here
+            with open(staging / TRUTH_FOLDER / name, "wb") as stream:
                 stream.write(text.encode("utf-8"))
                 stream.flush()
                 os.fsync(stream.fileno())
-        write_run(simulation.run, run_dir, overwrite=overwrite)
-        if truth_dir.exists():
-            backup = Path(tempfile.mkdtemp(dir=out_dir, prefix=f".{TRUTH_FOLDER}.", suffix=".old"))
-            backup.rmdir()
-            os.rename(truth_dir, backup)
-            os.rename(staging, truth_dir)
-            shutil.rmtree(backup, ignore_errors=True)
-        else:
-            os.rename(staging, truth_dir)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        _remove_empty(created)
-        raise
     return run_dir, truth_dir
 
 
