@@ -1,10 +1,14 @@
-"""`trackcal demo` end to end, on a shortened window of the default line with a small search budget."""
+"""`trackcal demo` end to end, on a shortened window of the default line with a small search budget.
+
+The demo runs once a session (the fixture ``demo_runs``, tests/helpers/demo_runs.py)
+over the output of an earlier demo; test_writer_faults.py kills copies of it.
+"""
 
 import base64
 import json
 from html.parser import HTMLParser
 
-from trackcal.cli import main
+from tests.helpers.demo_runs import STALE_FILES, USER_FILE
 from trackcal.report.document import format_value
 
 
@@ -22,12 +26,13 @@ class _Images(HTMLParser):
         self.text.append(data)
 
 
-def test_demo_end_to_end(tmp_path, capsys):
-    out = tmp_path / "demo"
-    code = main(["demo", "--out", str(out), "--window", "38100:38900", "--trials", "20", "--no-progress"])
-    assert code == 0
-    printed = capsys.readouterr().out
+def test_demo_end_to_end(demo_runs):
+    out = demo_runs.out
+    assert demo_runs.returncode == 0, demo_runs.stderr
+    printed = demo_runs.stdout
     assert "largest defect location error" in printed and "report:" in printed
+    assert f"report: {out / 'validation' / 'report.html'}" in printed  # the paths printed are those of the output, not of its staging folder
+    assert ".tmp" not in printed
 
     metrics = json.loads((out / "validation" / "metrics.json").read_text())
     assert metrics["format"] == "trackcal-metrics/1"
@@ -53,3 +58,12 @@ def test_demo_end_to_end(tmp_path, capsys):
     assert "Line map: runs registered by their profile" in text
     for name in ("parameters-sensor.yaml", "parameters-paper.yaml", "process/profile.csv", "process/defects.csv", "line-map.sqlite"):
         assert (out / name).is_file(), name
+
+
+def test_demo_over_an_earlier_demo_keeps_the_users_files_and_replaces_its_own_folders_whole(demo_runs):
+    new, old = demo_runs.new, demo_runs.old
+    assert new[USER_FILE] == old[USER_FILE]
+    for name in STALE_FILES:
+        assert name in old and name not in new, name
+    assert all(new[name] != old[name] for name in old if name != USER_FILE and name in new)
+    assert not any(name.startswith(".") or "/." in name for name in new)  # no staging folder or temporary file inside

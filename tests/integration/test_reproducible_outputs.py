@@ -2,9 +2,11 @@
 
 Parameter files aside from their date (created_utc), timings, versions and
 command line; validate's reports carry the minute they were generated, fixed
-by SOURCE_DATE_EPOCH (checked in test_writer_faults.py, which reuses its
-reference run). demo is not run twice here (about 25 s a run): it is built
-from process, calibrate and validate, each checked.
+by SOURCE_DATE_EPOCH (checked in test_writer_faults.py: two validate commands
+race on one output and the winner's bytes are those the same command wrote
+alone). demo is not run twice here (about 25 s a run): it is built from
+process, calibrate and validate, each checked, and its report carries no
+wall time.
 """
 
 from __future__ import annotations
@@ -82,4 +84,4 @@ def test_sweep_twice_same_results(tmp_path):
     assert len(tables[0]) == 2
 
 
-# validate: tests/integration/test_writer_faults.py::test_validate_twice_same_bytes (it reuses that module's reference run)
+# validate: tests/integration/test_writer_faults.py::test_two_writers_at_once_leave_one_whole_result[validate]

@@ -1,10 +1,16 @@
 """Every writer under faults: kill -9 at random moments, a full disk, a read-only folder, two writers at once.
 
-The writers: process, calibrate, validate, sweep, simulate and params
-convert. For each the output after the fault must be the old state (what
-the folder held before, byte for byte, or nothing) or the new one (byte for
-byte what an undisturbed run writes), never a mix; where the command fails
-it exits with status 2 and one line on stderr (no traceback).
+The writers: process, calibrate, validate, sweep, simulate, params
+convert and demo. For each the output after the fault must be the old state
+(what the folder held before, byte for byte, or nothing) or the new one
+(byte for byte what an undisturbed run writes, parameter files, logs and
+maps aside from their dates: tests/helpers/outputs.py), never a mix; where
+the command fails it exits with status 2 and one line on stderr (no
+traceback).
+
+The demo (20-35 s) is killed at moments keyed to its progress lines, beside
+the one finished demo of the session that test_demo.py checks
+(tests/helpers/demo_runs.py).
 
 The full disk and the read-only folder are real: a 256 KiB tmpfs mounted
 for the test (and remounted read-only), which needs root; where mounting
@@ -27,7 +33,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.helpers.outputs import strip_when
+from tests.helpers.demo_runs import DEMO_ARGV, DEMO_KILLS, seed_earlier_demo
+from tests.helpers.outputs import snapshot, without_dates
 
 ROOT = Path(__file__).resolve().parents[2]
 HANDMADE = ROOT / "tests" / "data" / "runs" / "handmade"
@@ -51,32 +58,6 @@ def trackcal(*argv: str | Path, check: bool = True, timeout: float = 300) -> sub
     if check:
         assert result.returncode == 0, result.stderr
     return result
-
-
-def snapshot(path: Path) -> dict[str, bytes] | None:
-    """A file's bytes, or a folder's files by relative path; None if absent."""
-    if not path.exists():
-        return None
-    if path.is_file():
-        return {"": path.read_bytes()}
-    return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
-
-
-def without_dates(state: dict[str, bytes] | None) -> dict[str, bytes] | None:
-    """Parameter files compared without their date, versions, timing and command (which names the output path)."""
-    if state is None:
-        return None
-    out = {}
-    for name, data in state.items():
-        if b"provenance:" in data[:100000] and (name == "" or name.endswith(".yaml")):
-            try:
-                document = yaml.safe_load(data)
-            except yaml.YAMLError:
-                document = None
-            if isinstance(document, dict):
-                data = yaml.safe_dump(strip_when(document), sort_keys=True).encode()
-        out[name] = data
-    return out
 
 
 def leftovers(folder: Path, name: str) -> list[str]:
@@ -103,8 +84,10 @@ WRITERS = {
     "validate": (["validate", HANDMADE, "--window", WINDOW, "--out", "{out}"], ["validate", HANDMADE, "--window", WINDOW, "--params", UNITY, "--out", "{out}"]),
     "simulate": (["simulate", SMALL_CONFIG, "--overwrite", "--out", "{out}"], ["simulate", SMALL_CONFIG, "--seed", "5", "--out", "{out}"]),
     "params convert": (["params", "convert", TABLE2, "--to", "json", "--out", "{out}"], None),
+    # the old state: an earlier demo's output and a file of the user's (tests/helpers/demo_runs.py)
+    "demo": ([*DEMO_ARGV, "--out", "{out}"], None),
 }
-OUTPUT_NAME = {"process": "out", "calibrate": "parameters.yaml", "validate": "out", "simulate": "sim", "params convert": "table2.json"}
+OUTPUT_NAME = {"process": "out", "calibrate": "parameters.yaml", "validate": "out", "simulate": "sim", "params convert": "table2.json", "demo": "demo"}
 
 
 def argv_for(template: list, out: Path) -> list[str]:
@@ -120,7 +103,11 @@ def write_old(name: str, out: Path) -> None:
 
 
 class References:
-    """Per writer, computed when first asked: the old state (kept as a template to copy), the new state, its duration [s]."""
+    """Per writer, computed when first asked: the old state (kept as a template to copy), the new state, its duration [s].
+
+    The old and the new state are independent (but for simulate, whose new
+    run overwrites the old pair), so their commands run at the same time.
+    """
 
     def __init__(self, folder: Path):
         self.folder = folder
@@ -132,12 +119,21 @@ class References:
             old_out, new_out = folder / "old" / OUTPUT_NAME[name], folder / "new" / OUTPUT_NAME[name]
             old_out.parent.mkdir(parents=True)
             new_out.parent.mkdir()
-            write_old(name, old_out)
-            if name == "simulate":
-                copy_state(old_out, new_out)  # --overwrite replaces an existing pair
+            beside = None
+            if WRITERS[name][1] is None or name == "simulate":
+                write_old(name, old_out)
+                if name == "simulate":
+                    copy_state(old_out, new_out)  # --overwrite replaces an existing pair
+            else:
+                beside = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][1], old_out)], cwd=ROOT,
+                                          env=ENVIRONMENT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
             started = time.perf_counter()
             trackcal(*argv_for(WRITERS[name][0], new_out))
-            self.found[name] = (snapshot(old_out), snapshot(new_out), time.perf_counter() - started, old_out)
+            duration = time.perf_counter() - started
+            if beside is not None:
+                assert beside.wait(timeout=300) == 0, beside.stderr.read()
+                beside.stderr.close()
+            self.found[name] = (snapshot(old_out), snapshot(new_out), duration, old_out)
         return self.found[name]
 
 
@@ -161,18 +157,24 @@ def same_state(state, reference) -> bool:
 # kill -9 at random moments
 # ---------------------------------------------------------------------------
 
-KILLS = {"process": 3, "calibrate": 3, "validate": 2, "simulate": 4, "params convert": 3}
+KILLS = {"process": 3, "calibrate": 3, "validate": 2, "simulate": 4, "params convert": 3, "demo": len(DEMO_KILLS)}
+SLOW = {"validate", "demo"}  # 5 s and 25 s a run (the demo's runs are shared with test_demo.py)
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "validate" else n for n in sorted(WRITERS)])
-def test_kill_minus_9_at_a_random_moment_leaves_the_old_or_the_new_output(name, references, tmp_path):
+def killed_states(name: str, references, folder: Path, request) -> tuple[dict | None, dict | None, list[tuple[str, dict | None]]]:
+    """The old state, the new one and, per kill, when it came and the state it left."""
+    if name == "demo":
+        runs = request.getfixturevalue("demo_runs")
+        assert runs.returncode == 0, runs.stderr
+        assert runs.killed[0].killed, "the demo ended before its first kill"  # long before the end: it must land
+        return runs.old, runs.new, [(f"{k.delay_s:.2f} s after its line {k.trigger}" + ("" if k.killed else " (it had ended)"), k.state)
+                                    for k in runs.killed]
     old, new, duration, template = references[name]
     rng = random.Random(f"kill/{name}")
-    outcomes = []
+    attempts = []
     for attempt in range(KILLS[name]):
-        folder = tmp_path / f"attempt-{attempt}"
-        folder.mkdir()
-        out = folder / OUTPUT_NAME[name]
+        out = folder / f"attempt-{attempt}" / OUTPUT_NAME[name]
+        out.parent.mkdir()
         copy_state(template, out)
         delay = rng.uniform(0.2, 1.1 * duration)
         process = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][0], out)], cwd=ROOT, env=ENVIRONMENT,
@@ -180,15 +182,18 @@ def test_kill_minus_9_at_a_random_moment_leaves_the_old_or_the_new_output(name, 
         time.sleep(delay)
         process.send_signal(signal.SIGKILL)
         process.wait()
-        state = snapshot(out)
-        if same_state(state, old):
-            outcomes.append("old")
-        elif same_state(state, new):
-            outcomes.append("new")
-        else:
+        attempts.append((f"{delay:.2f} s after its start", snapshot(out)))
+    return old, new, attempts
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in sorted(WRITERS)])
+def test_kill_minus_9_at_a_random_moment_leaves_the_old_or_the_new_output(name, references, tmp_path, request):
+    old, new, attempts = killed_states(name, references, tmp_path, request)
+    assert len(attempts) == KILLS[name] and without_dates(old) != without_dates(new)
+    for when, state in attempts:
+        if not (same_state(state, old) or same_state(state, new)):
             differing = sorted(set(state or {}) ^ set(new or {})) or [k for k in new if (state or {}).get(k) != new[k]]
-            pytest.fail(f"{name}, killed after {delay:.2f} s: the output is neither the old nor the new state ({differing[:5]})")
-    assert len(outcomes) == KILLS[name]
+            pytest.fail(f"{name}, killed {when}: the output is neither the old nor the new state ({differing[:5]})")
 
 
 # ---------------------------------------------------------------------------
@@ -198,7 +203,12 @@ def test_kill_minus_9_at_a_random_moment_leaves_the_old_or_the_new_output(name, 
 
 @pytest.mark.parametrize("name", ["process", pytest.param("validate", marks=pytest.mark.slow), "calibrate", "params convert"])
 def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
-    """The new-state command and the old-state command race on one output: one of them wins whole."""
+    """The new-state command and the old-state command race on one output: one of them wins whole.
+
+    Whichever wins wrote, byte for byte, what the same command wrote alone:
+    for validate this is also its reproducibility test (the report's time
+    from SOURCE_DATE_EPOCH).
+    """
     old, new, _, _ = references[name]
     out = tmp_path / OUTPUT_NAME[name]
     first = argv_for(WRITERS[name][0], out)
@@ -214,6 +224,10 @@ def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
     state = snapshot(out)
     assert same_state(state, new) or same_state(state, old), f"{name}: a mix of two writers"
     assert leftovers(tmp_path, OUTPUT_NAME[name]) == []
+    if name == "validate":
+        assert state in (new, old)
+        assert {"metrics.json", "report.html", "report.pdf", "figures/profiles.png"} <= set(state)
+        assert b"generated 2026-06-09 10:13 UTC by trackcal" in state["report.html"]
 
 
 def test_two_sweeps_of_one_output_one_runs_the_other_says_why_not(tmp_path):
@@ -319,12 +333,20 @@ def fill(disk: Path, leave_bytes: int) -> None:
     assert shutil.disk_usage(disk).free <= leave_bytes + 4096, total
 
 
-@pytest.mark.parametrize("name", ["process", "validate", "calibrate", "simulate", "params convert"])
-def test_full_disk_fails_with_one_line_and_keeps_the_old_output(name, small_disk):
+def place_old(name: str, out: Path, references) -> None:
+    """The old state of a writer at ``out``: a copy of its reference (its own earlier output) or, for the demo, an earlier demo's."""
+    if name == "demo":
+        seed_earlier_demo(out)
+    else:
+        copy_state(references[name][3], out)
+
+
+@pytest.mark.parametrize("name", ["process", "validate", "calibrate", "simulate", "params convert", "demo"])
+def test_full_disk_fails_with_one_line_and_keeps_the_old_output(name, small_disk, references):
     out = small_disk / OUTPUT_NAME[name]
-    old_exists = name in ("process", "calibrate", "params convert")  # small enough to hold on the disk first
+    old_exists = name in ("process", "calibrate", "params convert", "demo")  # small enough to hold on the disk first
     if old_exists:
-        write_old(name, out)
+        place_old(name, out, references)
     before = snapshot(out)
     fill(small_disk, 8192 if name in ("process", "validate", "simulate") else 0)  # parameter files are a few kB
     result = trackcal(*argv_for(WRITERS[name][0], out), check=False)
@@ -333,11 +355,11 @@ def test_full_disk_fails_with_one_line_and_keeps_the_old_output(name, small_disk
     assert leftovers(small_disk, OUTPUT_NAME[name]) == []
 
 
-@pytest.mark.parametrize("name", ["process", "validate", "calibrate", "simulate", "params convert"])
-def test_read_only_folder_fails_with_one_line_and_keeps_the_old_output(name, small_disk):
+@pytest.mark.parametrize("name", ["process", "validate", "calibrate", "simulate", "params convert", "demo"])
+def test_read_only_folder_fails_with_one_line_and_keeps_the_old_output(name, small_disk, references):
     out = small_disk / OUTPUT_NAME[name]
     if name not in ("validate", "simulate"):  # their outputs do not fit the small disk beside the rest
-        write_old(name, out)
+        place_old(name, out, references)
     before = snapshot(out)
     problem = _mount(small_disk, "-o", "remount,ro")
     if problem:
@@ -393,14 +415,3 @@ def test_sweep_on_a_read_only_folder_fails_with_one_line(small_disk, tmp_path):
                       "--no-plots", "--quiet", check=False)
     assert_one_line_error(result, "Read-only file system")
     assert not (small_disk / "sweep").exists()
-
-
-def test_validate_twice_same_bytes(references, tmp_path):
-    """Reproducibility of validate: a second run gives the reference run's bytes (report time from SOURCE_DATE_EPOCH)."""
-    _, new, _, _ = references["validate"]
-    out = tmp_path / OUTPUT_NAME["validate"]
-    trackcal(*argv_for(WRITERS["validate"][0], out))
-    again = snapshot(out)
-    assert {"metrics.json", "report.html", "report.pdf", "figures/profiles.png"} <= set(again)
-    assert b"generated 2026-06-09 10:13 UTC by trackcal" in again["report.html"]
-    assert again == new

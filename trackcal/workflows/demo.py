@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.paramfile import paper_parameters, save_parameters
 from trackcal.io.run import Run
 from trackcal.io.run_reader import read_run
@@ -36,6 +37,8 @@ from trackcal.workflows.validate import ValidationOutcome, validate_run, write_v
 __all__ = ["DemoSettings", "run_demo", "DEFAULT_LINE"]
 
 DEFAULT_LINE = "alicante-l1"
+PROCESS_FOLDER = "process"
+VALIDATION_FOLDER = "validation"
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,15 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     (profile.csv, defects.csv and the log of the whole run with the sensor
     set), ``line-map.sqlite`` (the line map, docs/line-map.md),
     ``validation/`` (metrics.json, figures, report.html, report.pdf).
+
+    All or nothing: the folder is built beside ``out_dir`` and swapped in
+    whole when everything is written (:func:`trackcal.io.atomic.atomic_output_dir`);
+    a failure or a kill at any moment leaves ``out_dir`` as it was. An
+    earlier demo's ``process/`` and ``validation/`` are replaced whole; other
+    files in ``out_dir`` are kept. The outputs depend only on the inputs and
+    the seed (the report's date on ``SOURCE_DATE_EPOCH`` where it is set;
+    parameter files and logs carry their date and wall times in their
+    provenance), so that two runs write the same report.
     """
 
     settings = settings or DemoSettings()
@@ -93,14 +105,27 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     run = read_run(run_folder, require_trolley=True)
     stretch, window = settings.stretch_m, settings.window_m
     _check_settings(run, stretch, window)  # before anything is written
-    out_dir.mkdir(parents=True, exist_ok=True)
+    # everything is built in a staging folder beside out_dir and swapped in by one exchange at the end:
+    # a kill or an error at any moment leaves the old folder or the new one, never new parameters beside
+    # an old report; process/ and validation/ are replaced whole (no figure of an earlier demo survives)
+    with atomic_output_dir(out_dir, replaced=(PROCESS_FOLDER, VALIDATION_FOLDER)) as staging:
+        outcome = _build(run, settings, staging, out_dir, step, echo, progress)
+    step(6, f"done in {time.perf_counter() - started:.1f} s")
+    outcome["paths"] = {key: out_dir / Path(path).relative_to(staging) for key, path in outcome["paths"].items()}
+    outcome["wall_time_s"] = time.perf_counter() - started
+    return outcome
 
+
+def _build(run: Run, settings: DemoSettings, staging: Path, out_dir: Path,
+           step: Callable[[int, str], None], echo: Callable[[str], None], progress: bool) -> dict:
+    """Calibrate, validate and report into ``staging`` (the demo's output folder before it is swapped in)."""
+    stretch, window = settings.stretch_m, settings.window_m
     step(2, f"calibrating the sensor model on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m), both rails")
     sensor = calibrate_run(
         run, stretch, variant="sensor", seed=settings.seed, trials=settings.trials, identifiability=settings.identifiability,
         progress=progress, command="trackcal demo", echo=lambda line: None,
     )
-    save_parameters(out_dir / "parameters-sensor.yaml", sensor.parameters)
+    save_parameters(staging / "parameters-sensor.yaml", sensor.parameters)
     for rail, rail_result in sensor.result.rails.items():
         echo(f"      {rail}: misfit {rail_result.misfit_rms_mm:.3f} mm RMS on the stretch, {rail_result.evaluations} evaluations")
 
@@ -109,7 +134,7 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
         run, stretch, variant="paper", seed=settings.seed, trials=settings.trials, identifiability=False,
         progress=progress, command="trackcal demo", echo=lambda line: None,
     )
-    save_parameters(out_dir / "parameters-paper.yaml", paper.parameters)
+    save_parameters(staging / "parameters-paper.yaml", paper.parameters)
 
     step(4, f"processing the whole run and validating over {window[0]:.1f}-{window[1]:.1f} m ({window[1] - window[0]:.0f} m)")
     outcomes = {}
@@ -121,18 +146,18 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
         outcomes[label] = validate_run(run, parameters, window, processing=processed[label])
     headline_label = "sensor model, calibrated"
     main = outcomes[headline_label]
-    write_outputs(processed[headline_label], run, out_dir / "process")
+    write_outputs(processed[headline_label], run, staging / PROCESS_FOLDER)
     line_map = None
     if settings.line_map:
         line_map = demo_line_map(
-            run, processed[headline_label], sensor.parameters, out_dir / "parameters-sensor.yaml",
+            run, processed[headline_label], sensor.parameters, staging / "parameters-sensor.yaml",
             ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=sensor.parameters.smoothing_width_rad_per_m)),
-            out_dir, stretch, window, echo=echo,
+            staging, stretch, window, echo=echo,
         )
         records = line_map["snapshot"].runs
         echo(f"      line map: {len(records)} runs ({sum(r.status == 'registered' for r in records)} registered by their profile), "
              f"fused r D1 on the window " + ", ".join(f"{rail} {v['fused_r_D1']:.3f}" for rail, v in line_map["agreement"].items())
-             + f" -> {line_map['path']}")
+             + f" -> {out_dir / Path(line_map['path']).name}")
 
     step(5, "writing the report")
     sections = [
@@ -144,11 +169,11 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     extra_figures = _demo_figures(run, sensor, processed[headline_label])
     headline = {"parameter set": headline_label, "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}", "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}"}
     paths = write_validation(
-        main, out_dir / "validation", title="trackcal demo: Alicante tram line 1 (simulated default line)",
+        main, staging / VALIDATION_FOLDER, title="trackcal demo: Alicante tram line 1 (simulated default line)",
         extra_sections=sections, extra_figures=extra_figures, headline_extra=headline,
     )
-    step(6, f"done in {time.perf_counter() - started:.1f} s")
-    return {"headline": main.result.headline(), "paths": paths, "outcomes": outcomes, "wall_time_s": time.perf_counter() - started}
+    return {"headline": main.result.headline(), "paths": paths, "outcomes": outcomes}
+
 
 
 def _comparison_rows(outcomes: dict[str, ValidationOutcome]) -> list[list[str]]:
@@ -193,7 +218,7 @@ def _calibration_text(sensor: RunCalibration, stretch: tuple[float, float], wind
             holdout.append(f"{rail} rail: misfit {h['calibration_rms_mm']:.3f} mm RMS on the calibrated part, {h['holdout_rms_mm']:.3f} mm on the held-out last {100 * h['fraction']:.0f} %")
     return (
         f"Calibrated on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m, the paper's stretch length) by "
-        f"{sensor.result.method} (seed {sensor.result.seed}), {sensor.wall_time_s:.1f} s. Validated on {window[0]:.0f}-{window[1]:.0f} m, "
+        f"{sensor.result.method} (seed {sensor.result.seed}). Validated on {window[0]:.0f}-{window[1]:.0f} m, "
         "which does not overlap the stretch.\n"
         + "\n".join(holdout) + "\n" + "\n".join(verdicts) + "\n"
         "The agreement of means (the paper's t-test) says little about the agreement of profiles: read r, RMSE and the "
