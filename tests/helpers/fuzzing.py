@@ -312,6 +312,13 @@ class InputKind:
     yaml_file: bool
     prepare: Callable[[Path, random.Random], tuple[Path, list[str], Path | None, tuple[str, ...]]]
     names: tuple[str, ...] = ()  # file names an error may name instead of the corrupted one
+    #: corrupts the file in place and says how (binary files); None: :func:`corrupt` on its bytes
+    corrupt_file: Callable[[Path, random.Random], list[str]] | None = None
+    #: the command appends to the input on success (a line map): only a failure must leave it as it was
+    appends: bool = False
+    #: the error must name the file by its full path and be an InputError (or a registration's refusal);
+    #: else any TrackcalError naming the file (or one of ``names``) will do
+    strict_errors: bool = False
 
 
 def _copy_run(source: Path, workdir: Path) -> Path:
@@ -374,6 +381,59 @@ def _config_kind(simulate: bool) -> Callable:
     return prepare
 
 
+def _map_kind(action: str) -> Callable:
+    def prepare(workdir: Path, rng: random.Random):
+        from tests.helpers.map_fuzzing import map_sources
+
+        sources = map_sources()
+        path = workdir / "line.map"
+        if action == "process":
+            shutil.copyfile(sources.one_run_map, path)
+            out = workdir / "out"
+            return path, ["process", str(sources.second_run), "--map", str(path), "--out", str(out), "--no-progress"], out, PROCESS_OUTPUTS
+        shutil.copyfile(sources.two_run_map, path)
+        if action == "show":
+            return path, ["map", "show", str(path)], None, ()
+        if action == "view":
+            out = workdir / "line.html"
+            return path, ["map", "view", str(path), "--out", str(out), "--overview-bins", "500", "--detail-budget", "1"], out, ()
+        out = workdir / action
+        return path, ["map", action, str(path), "--out", str(out)], out, MAP_OUTPUTS[action]
+
+    return prepare
+
+
+PROCESS_OUTPUTS = ("profile.csv", "defects.csv", "processing-log.json", "processing-log.txt")
+MAP_OUTPUTS = {
+    "export": ("profile.csv", "defects.csv", "fused-uncertainty.csv", "provenance.json"),
+    "trend": ("trend.csv", "trend-summary.csv", "defect-growth.csv", "provenance.json", "trend-per-200m.png", "corrections.png",
+              "runs-registered.png"),
+}
+
+
+def _map_errors() -> tuple[type, ...]:
+    from trackcal.errors import InputError
+    from trackcal.positioning.registration import RegistrationRejected
+
+    return (InputError, RegistrationRejected)  # a sound map the run does not match refuses it, naming the map
+
+
+def _corrupt_map(path: Path, rng: random.Random) -> list[str]:
+    from tests.helpers.map_fuzzing import corrupt_map
+
+    return corrupt_map(path, rng)
+
+
+#: The line map commands (tests/helpers/map_fuzzing.py: the valid maps and their corruptions).
+MAP_KINDS: dict[str, InputKind] = {
+    kind.name: kind
+    for kind in [
+        InputKind(f"line map ({action})", False, _map_kind(action), corrupt_file=_corrupt_map, appends=action == "process",
+                  strict_errors=True)
+        for action in ("show", "export", "trend", "view", "process")
+    ]
+}
+
 KINDS: dict[str, InputKind] = {
     kind.name: kind
     for kind in [
@@ -396,12 +456,16 @@ KINDS: dict[str, InputKind] = {
 }
 
 
+#: Every input kind: the files of the run format and the configs (KINDS), and the line maps (MAP_KINDS).
+ALL_KINDS: dict[str, InputKind] = {**KINDS, **MAP_KINDS}
+
+
 @dataclass
 class Verdict:
     """What one case gave."""
 
     kind: str
-    outcome: str  # clean, error, traceback, partial, unnamed
+    outcome: str  # clean, error, traceback, partial, unnamed, altered
     corruptions: list[str]
     message: str = ""
     warnings: list[str] = field(default_factory=list)
@@ -446,23 +510,33 @@ def run_case(kind: InputKind, workdir: Path, rng: random.Random) -> Verdict:
     from trackcal.errors import TrackcalError
 
     target, argv, out, promised = kind.prepare(workdir, rng)
-    data, corruptions = corrupt(target.read_bytes(), rng, yaml_file=kind.yaml_file)
-    target.write_bytes(data)
+    if kind.corrupt_file is not None:
+        corruptions = kind.corrupt_file(target, rng)
+    else:
+        data, corruptions = corrupt(target.read_bytes(), rng, yaml_file=kind.yaml_file)
+        target.write_bytes(data)
     before = _snapshot(out)
+    given = _given(target)
     with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         warnings.simplefilter("always")
         try:
             run_command(argv)
         except TrackcalError as error:
             message = str(error)
-            names = (target.name, *kind.names)
-            if _snapshot(out) != before:
+            if _snapshot(out) != before or _staging(out):
                 return Verdict(kind.name, "partial", corruptions, f"output changed by a failing command: {message}")
-            if not any(name in message for name in names):
+            if _given(target) != given:
+                return Verdict(kind.name, "altered", corruptions, f"the input was changed by a failing command: {message}")
+            if kind.strict_errors:
+                if str(target) not in message or not isinstance(error, _map_errors()):
+                    return Verdict(kind.name, "unnamed", corruptions, f"{type(error).__name__}: {message}")
+            elif not any(name in message for name in (target.name, *kind.names)):
                 return Verdict(kind.name, "unnamed", corruptions, message)
             return Verdict(kind.name, "error", corruptions, message, [str(w.message) for w in caught])
         except Exception:  # noqa: BLE001 - anything else is what the fuzzing looks for
             return Verdict(kind.name, "traceback", corruptions, traceback.format_exc())
+    if not kind.appends and _given(target) != given:
+        return Verdict(kind.name, "altered", corruptions, "the input was changed by a command that only reads it")
     if out is not None:
         missing = [name for name in promised if not (out / name).is_file()]
         if missing or not out.exists():
@@ -470,7 +544,54 @@ def run_case(kind: InputKind, workdir: Path, rng: random.Random) -> Verdict:
         problem = _check_output(argv, out)
         if problem:
             return Verdict(kind.name, "partial", corruptions, problem)
+    if kind.appends:
+        problem = _check_appended(target, given)
+        if problem:
+            return Verdict(kind.name, "altered", corruptions, problem)
     return Verdict(kind.name, "clean", corruptions, "", [str(w.message) for w in caught])
+
+
+def _given(target: Path) -> tuple:
+    """The input's bytes and the names of what lies beside it under its name (``-wal``, ``-shm``, temporary files)."""
+    beside = sorted(p.name for p in target.parent.iterdir() if p.name != target.name and (p.name.startswith(target.name) or p.name.startswith(f".{target.name}")))
+    return (target.read_bytes() if target.is_file() else None, beside)
+
+
+def _staging(out: Path | None) -> list[str]:
+    """Temporary siblings an output's writer left (``.NAME.*``)."""
+    if out is None or not out.parent.is_dir():
+        return []
+    return sorted(p.name for p in out.parent.iterdir() if p.name.startswith(f".{out.name}."))
+
+
+def _check_appended(target: Path, given: tuple) -> str:
+    """After a successful add: the map reads whole, its earlier rows are as they were and the new run follows them."""
+    import sqlite3
+    from contextlib import closing
+
+    from trackcal.linemap.store import load_snapshot
+
+    left = sorted(set(_given(target)[1]) - set(given[1]))
+    if left:
+        return f"files left beside the map: {left}"
+    try:
+        snapshot = load_snapshot(target)
+    except Exception as error:  # noqa: BLE001
+        return f"the map does not read after a successful add: {error!r}"
+    before = target.parent / ".before.map"
+    before.write_bytes(given[0])
+    try:
+        with closing(sqlite3.connect(before)) as old, closing(sqlite3.connect(target)) as new:
+            old_rows = old.execute("SELECT * FROM runs ORDER BY seq").fetchall()
+            new_rows = new.execute("SELECT * FROM runs ORDER BY seq").fetchall()
+    finally:
+        for suffix in ("", "-wal", "-shm"):
+            Path(str(before) + suffix).unlink(missing_ok=True)
+    if new_rows[: len(old_rows)] != old_rows or len(new_rows) != len(old_rows) + 1:
+        return f"the add rewrote the map: {len(old_rows)} rows before, {len(new_rows)} after, earlier rows changed: {new_rows[:len(old_rows)] != old_rows}"
+    if snapshot.runs[-1].name != "second":
+        return f"the last run of the map is {snapshot.runs[-1].name!r}, not the one added"
+    return ""
 
 
 def _snapshot(out: Path | None) -> object:
@@ -494,6 +615,28 @@ def _check_output(argv: list[str], out: Path) -> str:
             json.loads((out / "processing-log.json").read_text(encoding="utf-8"))
         except Exception as error:  # noqa: BLE001
             return f"output does not read back: {error!r}"
+    if argv[0] == "map" and argv[1] == "view":
+        text = out.read_text(encoding="utf-8")
+        if not text.rstrip().endswith("</html>"):
+            return f"the page does not end with </html> ({len(text)} characters)"
+    if argv[0] == "map" and argv[1] == "export":
+        from trackcal.io.outputs import read_defects_csv, read_profile_csv
+
+        try:
+            read_profile_csv(out / "profile.csv")
+            read_defects_csv(out / "defects.csv")
+            json.loads((out / "provenance.json").read_text(encoding="utf-8"))
+        except Exception as error:  # noqa: BLE001
+            return f"export does not read back: {error!r}"
+    if argv[0] == "map" and argv[1] == "trend":
+        import csv
+
+        try:
+            for name in ("trend.csv", "trend-summary.csv", "defect-growth.csv"):
+                list(csv.reader((out / name).read_text(encoding="utf-8").splitlines()))
+            json.loads((out / "provenance.json").read_text(encoding="utf-8"))
+        except Exception as error:  # noqa: BLE001
+            return f"trend does not read back: {error!r}"
     if argv[0] == "simulate":
         from trackcal.io.run_reader import read_run
 

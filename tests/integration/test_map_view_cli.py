@@ -38,6 +38,17 @@ def test_bad_options_are_one_clear_error(snapshot, tmp_path, monkeypatch, capsys
     assert not (tmp_path / "x.html").exists()
 
 
+def test_a_map_without_runs_is_one_error_naming_it(tmp_path, capsys):
+    from trackcal.linemap.store import _create
+
+    empty = tmp_path / "new.map"
+    _create(empty, "EPSG:23030 reference 40038.000 m at (747864.700, 4270939.000)", 0.25)  # as the first add makes it
+    before = empty.read_bytes()
+    assert cli.main(["map", "view", str(empty), "--out", str(tmp_path / "line.html")]) == 2
+    assert f"{empty}: the map holds no run: nothing to view" in capsys.readouterr().err
+    assert not (tmp_path / "line.html").exists() and empty.read_bytes() == before
+
+
 def test_view_is_an_action_of_map():
     parser = cli.build_parser()
     args = parser.parse_args(["map", "view", "M", "--out", "page.html"])

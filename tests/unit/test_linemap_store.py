@@ -127,6 +127,18 @@ def test_a_trolley_survey_anchors_the_frame(tmp_path, line):
     assert np.any(np.isfinite(snapshot.trolley["left"]))
 
 
+@pytest.mark.parametrize("survey", [(1100.0, 1600.0), (1800.0, 2300.0)])
+def test_a_survey_reaching_beyond_the_run_is_kept_where_the_map_has_a_grid(tmp_path, line, survey):
+    """A trolley survey longer than the run (here 200 m before or after it): the map keeps the part on its grid."""
+    path = tmp_path / "line.map"
+    add_run(path, *processed_run(line, start_m=1300.0, end_m=2000.0, trolley=survey, seed=1, name="surveyed"))
+    snapshot = load_snapshot(path)
+    grid, trolley = snapshot.milepost_m, snapshot.trolley["left"]
+    known = np.isfinite(trolley)
+    assert grid[known][0] == pytest.approx(max(survey[0], grid[0])) and grid[known][-1] == pytest.approx(min(survey[1], grid[-1]))
+    assert np.allclose(trolley[known], np.interp(grid[known], line[0], line[1]["left"]))
+
+
 def test_a_run_that_does_not_match_is_rejected_and_the_map_is_unchanged(tmp_path, line):
     path = tmp_path / "line.map"
     add_run(path, *processed_run(line, seed=1, name="a"))
@@ -210,6 +222,30 @@ def test_a_removed_row_is_detected(two_run_map):
     _assert_refused(two_run_map, "a row was removed")
 
 
+def test_the_last_row_removed_is_detected(two_run_map):
+    # the hash chain links each row to the one before: the count in the header finds the tail removed
+    _edit(two_run_map, "DROP TRIGGER runs_append_only_delete", "DELETE FROM runs WHERE seq = 2")
+    _assert_refused(two_run_map, "holds 1 run rows but recorded 2: a row was removed")
+
+
+def test_a_rehashed_row_with_an_impossible_value_is_refused_naming_row_and_column(two_run_map):
+    """A row edited and its hash recomputed (the chain holds): the contents themselves are checked."""
+    from trackcal.linemap.store import _row_hash
+
+    with closing(sqlite3.connect(two_run_map)) as connection:
+        meta = dict(connection.execute("SELECT key, value FROM meta"))
+        cursor = connection.execute("SELECT * FROM runs WHERE seq = 2")
+        row = dict(zip([d[0] for d in cursor.description], cursor.fetchone()))
+        row["z_left_mm"] = row["z_left_mm"][:-3]  # not a whole number of float64 values
+        content = _row_hash(row, f"{meta['line']}|{meta['grid_spacing_m']}|{meta['created_utc']}")
+        connection.execute("DROP TRIGGER runs_append_only_update")
+        connection.execute("UPDATE runs SET z_left_mm = ?, content_sha256 = ? WHERE seq = 2", (row["z_left_mm"], content))
+        connection.commit()
+    with pytest.raises(InputError, match="profile values") as caught:
+        load_snapshot(two_run_map)
+    assert caught.value.row == 2 and caught.value.column == "z_left_mm" and str(two_run_map) in str(caught.value)
+
+
 def test_edited_metadata_is_detected(two_run_map):
     _edit(two_run_map, "DROP TRIGGER meta_fixed_update", "UPDATE meta SET value = 'EPSG:25830 elsewhere' WHERE key = 'line'")
     _assert_refused(two_run_map, "edited outside trackcal")
@@ -241,6 +277,33 @@ def test_another_sqlite_database_or_schema_is_refused(tmp_path, two_run_map):
     _assert_refused(other, "not a trackcal line map")
     _edit(two_run_map, "DROP TRIGGER meta_fixed_update", f"UPDATE meta SET value = '{SCHEMA_VERSION + 1}' WHERE key = 'schema_version'")
     _assert_refused(two_run_map, "schema version")
+
+
+@pytest.mark.parametrize("change, words", [
+    ("ALTER TABLE runs DROP COLUMN vehicle", "it lacks vehicle"),
+    ("ALTER TABLE runs RENAME COLUMN notes TO remarks", "it lacks notes; it has remarks, unknown"),
+    ("ALTER TABLE runs ADD COLUMN colour TEXT", "it has colour, unknown"),
+])
+def test_a_runs_table_of_another_schema_is_refused_naming_its_columns(two_run_map, change, words):
+    _edit(two_run_map, "DROP TRIGGER runs_append_only_update", "DROP TRIGGER runs_append_only_delete", change)
+    _assert_refused(two_run_map, f"not that of schema version {SCHEMA_VERSION}; {words}")
+
+
+def test_a_failed_read_leaves_nothing_beside_the_map(two_run_map):
+    """The error (and the traceback it holds) must not keep the connection, and its -wal and -shm files, alive."""
+    with closing(sqlite3.connect(two_run_map)) as connection:  # text that is not UTF-8 in a row
+        connection.execute("DROP TRIGGER runs_append_only_update")
+        connection.execute("UPDATE runs SET notes = CAST(X'FF00FE' AS TEXT) WHERE seq = 1")
+        connection.commit()
+    before = two_run_map.read_bytes()
+    try:
+        load_snapshot(two_run_map)
+    except InputError as error:
+        assert str(two_run_map) in str(error)
+        assert sorted(p.name for p in two_run_map.parent.iterdir()) == [two_run_map.name]
+    else:
+        pytest.fail("a row that is not UTF-8 was read")
+    assert two_run_map.read_bytes() == before
 
 
 def test_a_missing_map_is_named(tmp_path):

@@ -45,7 +45,7 @@ def load_map(path: Path) -> Any:
 
 
 def run_view(args: argparse.Namespace) -> int:
-    from trackcal.errors import ConfigError
+    from trackcal.errors import ConfigError, InputError
     from trackcal.report.line_view import write_line_view
 
     if args.overview_bins < 10:
@@ -53,6 +53,8 @@ def run_view(args: argparse.Namespace) -> int:
     if not args.detail_budget >= 0:
         raise ConfigError(f"--detail-budget must be >= 0 MB, got {args.detail_budget}")
     snapshot = load_map(args.map)
+    if not snapshot.runs:
+        raise InputError(args.map, "the map holds no run: nothing to view")
     summary = write_line_view(snapshot, args.out, title=args.title, overview_bins=args.overview_bins,
                               detail_budget_bytes=args.detail_budget * 1e6)
     print(f"line map {snapshot.line!r}: {len(snapshot.runs)} runs, {snapshot.milepost_m[0]:.1f} to "
