@@ -55,6 +55,24 @@ def test_process_bad_run_writes_nothing(tmp_path, capsys, case):
     assert "error" in error and str(bad.name) in error
 
 
+def test_a_gps_fix_outside_the_crs_grid_is_one_error_naming_its_row(tmp_path, capsys):
+    """Latitude -1 (south of the equator): outside the ED50 grid of the survey CRS; found by the fuzz campaign."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(HANDMADE, run)
+    lines = (run / "gps.csv").read_text().splitlines()
+    cells = lines[35].split(",")
+    cells[1] = "-1"
+    lines[35] = ",".join(cells)
+    (run / "gps.csv").write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    assert main(["process", str(run), "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and f"{run / 'gps.csv'}, column 'lat/lon', row 35" in error[0] and "cannot be transformed" in error[0], error
+    assert not out.exists()
+
+
 def test_process_error_mid_way_leaves_existing_folder_untouched(tmp_path, monkeypatch):
     out = tmp_path / "out"
     out.mkdir()

@@ -333,6 +333,10 @@ def fill(disk: Path, leave_bytes: int) -> None:
     assert shutil.disk_usage(disk).free <= leave_bytes + 4096, total
 
 
+# the demo writes first (into its staging folder) after calibrating the sensor model: a small search here
+FULL_DISK_ARGV = {"demo": ["demo", "--window", "38100:38900", "--trials", "2", "--no-progress", "--out", "{out}"]}
+
+
 def place_old(name: str, out: Path, references) -> None:
     """The old state of a writer at ``out``: a copy of its reference (its own earlier output) or, for the demo, an earlier demo's."""
     if name == "demo":
@@ -349,7 +353,7 @@ def test_full_disk_fails_with_one_line_and_keeps_the_old_output(name, small_disk
         place_old(name, out, references)
     before = snapshot(out)
     fill(small_disk, 8192 if name in ("process", "validate", "simulate") else 0)  # parameter files are a few kB
-    result = trackcal(*argv_for(WRITERS[name][0], out), check=False)
+    result = trackcal(*argv_for(FULL_DISK_ARGV.get(name, WRITERS[name][0]), out), check=False)
     assert_one_line_error(result, "No space left on device")
     assert snapshot(out) == before
     assert leftovers(small_disk, OUTPUT_NAME[name]) == []

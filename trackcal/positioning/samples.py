@@ -17,10 +17,10 @@ import numpy as np
 
 from trackcal.model import positioning as mp
 from trackcal.errors import ConfigError, InputError
-from trackcal.positioning.geodesy import TransformInfo, wgs84_to_survey
+from trackcal.positioning.geodesy import WGS84, TransformInfo, select_transformer, wgs84_to_survey
 from trackcal.io.run import Run
 
-__all__ = ["SamplePositions", "locate_samples"]
+__all__ = ["SamplePositions", "locate_samples", "fixes_in_survey_crs"]
 
 
 @dataclass
@@ -173,20 +173,7 @@ def locate_samples(
             column="t",
             row=row,
         )
-    try:
-        x, y, info = wgs84_to_survey(gps.longitude_deg, gps.latitude_deg, crs)
-    except ConfigError as error:
-        raise InputError(_file(run, "run.yaml"), str(error), column="survey.crs") from None
-    except ValueError as error:
-        raise InputError(gps_file, str(error), column="lat/lon") from None
-    except RuntimeError as error:  # pyproj's ProjError: a fix outside the area of the grid or the CRS
-        row = _first_untransformable_row(gps.longitude_deg, gps.latitude_deg, crs)
-        where = (f" at data row {row} (lat {gps.latitude_deg[row - 1]:.8g}, lon {gps.longitude_deg[row - 1]:.8g})"
-                 if row is not None else "")
-        raise InputError(
-            gps_file, f"a fix{where} cannot be transformed to {crs} ({error}): a fix far from the line?",
-            column="lat/lon", row=row,
-        ) from None
+    x, y, info = fixes_in_survey_crs(run, crs)
 
     sample_time = np.asarray(run.accel.time_s, dtype=float)
     reference = run.metadata.reference
@@ -240,11 +227,52 @@ def locate_samples(
     )
 
 
+def fixes_in_survey_crs(run: Run, crs: str | None = None) -> tuple[np.ndarray, np.ndarray, TransformInfo]:
+    """The GPS fixes of ``run`` in the survey CRS (run.yaml's, or ``crs``): easting, northing [m] and the transform used.
+
+    Raises
+    ------
+    InputError
+        Naming run.yaml where the CRS cannot be used, or gps.csv and the first
+        fix that cannot be transformed (a fix far outside the CRS or its grid).
+    """
+    gps = run.gps
+    gps_file = _file(run, "gps.csv")
+    crs = run.metadata.survey_crs if crs is None else crs
+    try:
+        return wgs84_to_survey(gps.longitude_deg, gps.latitude_deg, crs)
+    except ConfigError as error:
+        raise InputError(_file(run, "run.yaml"), str(error), column="survey.crs") from None
+    except ValueError as error:
+        raise InputError(gps_file, str(error), column="lat/lon") from None
+    except RuntimeError as error:  # pyproj's ProjError: a fix outside the area of the grid or the CRS
+        row = _first_untransformable_row(gps.longitude_deg, gps.latitude_deg, crs)
+        where = (f" at data row {row} (lat {gps.latitude_deg[row - 1]:.8g}, lon {gps.longitude_deg[row - 1]:.8g})"
+                 if row is not None else "")
+        raise InputError(
+            gps_file, f"a fix{where} cannot be transformed to {crs} ({error}): a fix far from the line?",
+            column="lat/lon", row=row,
+        ) from None
+
+
 def _first_untransformable_row(longitude_deg, latitude_deg, crs: str) -> int | None:
-    """1-based data row of the first fix that the transformation to ``crs`` rejects (None if none alone fails)."""
-    for index, (lon, lat) in enumerate(zip(longitude_deg, latitude_deg)):
+    """1-based data row of the first fix that the transformation to ``crs`` rejects (None if none alone fails).
+
+    The operation is the one chosen for all the fixes together (a grid over
+    their area): a fix far away, alone, would get another one and pass.
+    """
+    lon, lat = np.asarray(longitude_deg, dtype=float), np.asarray(latitude_deg, dtype=float)
+    try:
+        transformer, _ = select_transformer(WGS84, crs, (float(lon.min()), float(lat.min()), float(lon.max()), float(lat.max())))
+        x, y = transformer.transform(lon, lat, errcheck=False)
+        bad = np.flatnonzero(~(np.isfinite(x) & np.isfinite(y)))
+        if bad.size:
+            return int(bad[0]) + 1
+    except (RuntimeError, ValueError):
+        pass
+    for index, (one_lon, one_lat) in enumerate(zip(lon, lat)):
         try:
-            wgs84_to_survey(np.array([lon]), np.array([lat]), crs)
+            wgs84_to_survey(np.array([one_lon]), np.array([one_lat]), crs)
         except (RuntimeError, ValueError):
             return index + 1
     return None

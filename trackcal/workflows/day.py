@@ -51,6 +51,7 @@ from trackcal.io.run_reader import read_metadata, read_trolley
 from trackcal.positioning.geodesy import wgs84_to_survey
 from trackcal.model.positioning import project_onto_polyline, smooth_track
 from trackcal.positioning.passes import PassSpan, find_passes, leading_axle_from_lag
+from trackcal.positioning.samples import fixes_in_survey_crs
 from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run, write_outputs
 
 __all__ = ["DayOptions", "PassRecord", "DayResult", "process_day", "PASS_COLUMNS", "is_day_run"]
@@ -578,7 +579,7 @@ def check_single_pass(run: Run, *, min_pass_length_m: float = 200.0) -> None:
     InputError
         Naming gps.csv and the times of the reversals.
     """
-    x, y, _ = wgs84_to_survey(run.gps.longitude_deg, run.gps.latitude_deg, run.metadata.survey_crs)
+    x, y, _ = fixes_in_survey_crs(run)  # a fix that cannot be transformed: one InputError naming gps.csv and its row
     try:
         spans, _, _ = find_passes(run.gps.time_s, x, y)
     except ValueError:
