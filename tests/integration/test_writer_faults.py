@@ -158,6 +158,7 @@ def same_state(state, reference) -> bool:
 # ---------------------------------------------------------------------------
 
 KILLS = {"process": 3, "calibrate": 3, "validate": 2, "simulate": 4, "params convert": 3, "demo": len(DEMO_KILLS)}
+PARALLEL_KILLS = 2
 SLOW = {"validate", "demo"}  # 5 s and 25 s a run (the demo's runs are shared with test_demo.py)
 
 
@@ -171,19 +172,24 @@ def killed_states(name: str, references, folder: Path, request) -> tuple[dict | 
                                     for k in runs.killed]
     old, new, duration, template = references[name]
     rng = random.Random(f"kill/{name}")
-    attempts = []
+    delays = [rng.uniform(0.2, 1.1 * duration) for _ in range(KILLS[name])]
+    outs = []
     for attempt in range(KILLS[name]):
-        out = folder / f"attempt-{attempt}" / OUTPUT_NAME[name]
-        out.parent.mkdir()
-        copy_state(template, out)
-        delay = rng.uniform(0.2, 1.1 * duration)
-        process = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][0], out)], cwd=ROOT, env=ENVIRONMENT,
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(delay)
-        process.send_signal(signal.SIGKILL)
-        process.wait()
-        attempts.append((f"{delay:.2f} s after its start", snapshot(out)))
-    return old, new, attempts
+        outs.append(folder / f"attempt-{attempt}" / OUTPUT_NAME[name])
+        outs[-1].parent.mkdir()
+        copy_state(template, outs[-1])
+    # two at a time, each in its own folder: on two cores each runs as fast as alone (the references ran two at a time too)
+    for batch in range(0, len(outs), PARALLEL_KILLS):
+        indices = range(batch, min(batch + PARALLEL_KILLS, len(outs)))
+        started = time.perf_counter()
+        processes = {i: subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][0], outs[i])], cwd=ROOT,
+                                         env=ENVIRONMENT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for i in indices}
+        for i in sorted(indices, key=lambda i: delays[i]):
+            time.sleep(max(0.0, started + delays[i] - time.perf_counter()))
+            processes[i].send_signal(signal.SIGKILL)
+        for process in processes.values():
+            process.wait()
+    return old, new, [(f"{delay:.2f} s after its start", snapshot(out)) for delay, out in zip(delays, outs)]
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in sorted(WRITERS)])
