@@ -139,13 +139,23 @@ def polynomial_baseline(
         Baseline at every sample [unit].
     """
     time_s, values = _check_record(time_s, values, "polynomial_baseline")
+    return _baseline(_legendre_basis(time_s, degree, zero_at_start), values, zero_at_start=zero_at_start)
+
+
+def _legendre_basis(time_s: np.ndarray, degree: int, zero_at_start: bool) -> np.ndarray:
+    """The columns P_0..P_degree of the scaled Legendre basis at the samples (degree checked)."""
     degree = int(degree)
     if degree < 0 or (zero_at_start and degree < 1):
         raise ValueError(f"baseline degree must be >= {1 if zero_at_start else 0}, got {degree}")
     if degree >= time_s.size:
         raise ValueError(f"baseline degree {degree} needs more than {degree} samples, got {time_s.size}")
     tau = 2.0 * (time_s - time_s[0]) / (time_s[-1] - time_s[0]) - 1.0
-    basis = legendre.legvander(tau, degree)  # columns P_0..P_degree
+    return legendre.legvander(tau, degree)
+
+
+def _baseline(basis: np.ndarray, values: np.ndarray, *, zero_at_start: bool) -> np.ndarray:
+    """:func:`polynomial_baseline` on a checked record, given its basis (one basis serves both baselines of a record)."""
+    degree = basis.shape[1] - 1
     if zero_at_start:
         start_row = legendre.legvander(np.array([-1.0]), degree)[0]
         constrained = basis[:, 1:] - start_row[1:]
@@ -204,17 +214,19 @@ def integrate_acceleration(
     IntegrationResult
     """
     time_s, acceleration = _check_record(time_s, acceleration_m_per_s2, "integrate_acceleration")
+    # the record is checked once and its basis built once for both baselines
+    basis = None if baseline_degree is None else _legendre_basis(time_s, baseline_degree, zero_initial_velocity)
     velocity_raw = cumulative_trapezoid(acceleration, time_s, initial=0.0)
-    if baseline_degree is None:
+    if basis is None:
         velocity_baseline = np.zeros_like(velocity_raw)
     else:
-        velocity_baseline = polynomial_baseline(time_s, velocity_raw, baseline_degree, zero_at_start=zero_initial_velocity)
+        velocity_baseline = _baseline(basis, velocity_raw, zero_at_start=zero_initial_velocity)
     velocity = velocity_raw - velocity_baseline
     displacement_raw = cumulative_trapezoid(velocity, time_s, initial=0.0)
-    if baseline_degree is None:
+    if basis is None:
         displacement_baseline = np.zeros_like(displacement_raw)
     else:
-        displacement_baseline = polynomial_baseline(time_s, displacement_raw, baseline_degree)
+        displacement_baseline = _baseline(basis, displacement_raw, zero_at_start=False)
     displacement = displacement_raw - displacement_baseline
     return IntegrationResult(
         time_s=time_s,

@@ -51,6 +51,29 @@ class PolylineProjection:
         return values[self.segment] + self.fraction * (values[self.segment + 1] - values[self.segment])
 
 
+#: k-d trees of the vertices of the last few polylines projected onto: (x, y, tree).
+_RECENT_TREES: list[tuple[np.ndarray, np.ndarray, object]] = []
+
+
+def _vertex_tree(lx: np.ndarray, ly: np.ndarray):
+    """The k-d tree of a polyline's vertices, built once for a line that is projected onto again.
+
+    The same survey is projected onto several times per pass (the track,
+    three bias iterations, the corrected feet) and for every pass of a day;
+    building its tree took as long as querying it. A line is recognised by
+    equal vertices (compared in full, so a changed line gets a new tree).
+    """
+    from scipy.spatial import cKDTree  # scipy.spatial only for large problems
+
+    for x, y, tree in _RECENT_TREES:
+        if x.shape == lx.shape and np.array_equal(x, lx) and np.array_equal(y, ly):
+            return tree
+    tree = cKDTree(np.column_stack([lx, ly]))
+    _RECENT_TREES.insert(0, (lx.copy(), ly.copy(), tree))
+    del _RECENT_TREES[4:]
+    return tree
+
+
 def project_onto_polyline(point_x_m, point_y_m, line_x_m, line_y_m, *, neighbours: int = 3) -> PolylineProjection:
     """Project points onto a polyline (vectorised).
 
@@ -65,38 +88,39 @@ def project_onto_polyline(point_x_m, point_y_m, line_x_m, line_y_m, *, neighbour
     ly = np.asarray(line_y_m, dtype=float)
     if lx.size < 2:
         raise ValueError("a polyline needs at least two vertices")
-    start = np.column_stack([lx[:-1], ly[:-1]])
-    direction = np.diff(np.column_stack([lx, ly]), axis=0)
-    length2 = np.maximum(np.einsum("ij,ij->i", direction, direction), 1e-18)
-    points = np.column_stack([px, py])
-    n_segments = start.shape[0]
+    # x and y as separate arrays throughout: numpy is several times faster on
+    # them than on (points, candidates, 2) arrays and einsum.
+    dx, dy = np.diff(lx), np.diff(ly)
+    length2 = np.maximum(dx * dx + dy * dy, 1e-18)
+    n_segments = dx.size
 
-    if points.shape[0] * n_segments <= 500_000:
-        candidates = np.broadcast_to(np.arange(n_segments), (points.shape[0], n_segments))
+    if px.size * n_segments <= 500_000:
+        candidates = np.broadcast_to(np.arange(n_segments), (px.size, n_segments))
     else:
-        from scipy.spatial import cKDTree
-
-        _, nearest = cKDTree(np.column_stack([lx, ly])).query(points, k=min(neighbours, lx.size))
+        _, nearest = _vertex_tree(lx, ly).query(np.column_stack([px, py]), k=min(neighbours, lx.size))
         nearest = np.atleast_2d(nearest.T).T if nearest.ndim == 1 else nearest
         candidates = np.concatenate([nearest - 1, nearest], axis=1)
         candidates = np.clip(candidates, 0, n_segments - 1)
-    rel = points[:, None, :] - start[candidates]
-    seg_dir = direction[candidates]
-    u = np.einsum("ijk,ijk->ij", rel, seg_dir) / length2[candidates]
+    rel_x = px[:, None] - lx[candidates]
+    rel_y = py[:, None] - ly[candidates]
+    seg_x, seg_y = dx[candidates], dy[candidates]
+    u = (rel_x * seg_x + rel_y * seg_y) / length2[candidates]
     u_clipped = np.clip(u, 0.0, 1.0)
-    foot = start[candidates] + u_clipped[..., None] * seg_dir
-    distance2 = np.sum((points[:, None, :] - foot) ** 2, axis=2)
+    # the point's offset from its foot on each candidate segment
+    off_x = rel_x - u_clipped * seg_x
+    off_y = rel_y - u_clipped * seg_y
+    distance2 = off_x * off_x + off_y * off_y
     best = np.argmin(distance2, axis=1)
-    rows = np.arange(points.shape[0])
+    rows = np.arange(px.size)
     segment = candidates[rows, best]
     fraction = u[rows, best]
     # Beyond the ends: extrapolate along the end segment; inside: clip.
     at_start = (segment == 0) & (fraction < 0)
     at_end = (segment == n_segments - 1) & (fraction > 1)
     fraction = np.where(at_start | at_end, fraction, np.clip(fraction, 0.0, 1.0))
-    tangent = direction[segment] / np.sqrt(length2[segment])[:, None]
-    rel_best = points - start[segment]
-    lateral = tangent[:, 0] * rel_best[:, 1] - tangent[:, 1] * rel_best[:, 0]
+    length = np.sqrt(length2[segment])
+    tangent = np.column_stack([dx[segment] / length, dy[segment] / length])
+    lateral = tangent[:, 0] * (py - ly[segment]) - tangent[:, 1] * (px - lx[segment])
     inside = ~(at_start | at_end)
     # Inside, a point nearer a vertex than any segment interior: distance to it.
     lateral = np.where(inside, np.sign(lateral) * np.sqrt(distance2[rows, best]), lateral)

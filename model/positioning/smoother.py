@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from trackcal.model.positioning.fixes import _check_times, DEFAULT_JERK_PSD_M2_PER_S5, STANDSTILL_MIN_DURATION_S, STANDSTILL_SPEED_M_PER_S, Standstill
 
@@ -75,26 +76,20 @@ class SmoothedTrack:
             dt = (t - tk[0])[:, None]
             return p[0] + v[0] * dt, np.broadcast_to(v[0], (t.size, 2)).copy()
         k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
-        h = (tk[k + 1] - tk[k])[:, None]
-        tau = np.clip((t - tk[k]) / h[:, 0], 0.0, 1.0)[:, None]
-        t2, t3 = tau * tau, tau * tau * tau
-        t4, t5 = t3 * tau, t3 * t2
-        h0 = 1 - 10 * t3 + 15 * t4 - 6 * t5
-        h1 = tau - 6 * t3 + 8 * t4 - 3 * t5
-        h2 = 0.5 * (t2 - 3 * t3 + 3 * t4 - t5)
-        h3 = 0.5 * (t3 - 2 * t4 + t5)
-        h4 = -4 * t3 + 7 * t4 - 3 * t5
-        h5 = 10 * t3 - 15 * t4 + 6 * t5
-        d0 = -30 * t2 + 60 * t3 - 30 * t4
-        d1 = 1 - 18 * t2 + 32 * t3 - 15 * t4
-        d2 = 0.5 * (2 * tau - 9 * t2 + 12 * t3 - 5 * t4)
-        d3 = 0.5 * (3 * t2 - 8 * t3 + 5 * t4)
-        d4 = -12 * t2 + 28 * t3 - 15 * t4
-        d5 = -d0
-        pk, vk, ak = p[k], v[k], a[k]
-        pn, vn, an = p[k + 1], v[k + 1], a[k + 1]
-        position = pk * h0 + vk * h * h1 + ak * h * h * h2 + pn * h5 + vn * h * h4 + an * h * h * h3
-        velocity = (pk * d0 + vk * h * d1 + ak * h * h * d2 + pn * d5 + vn * h * d4 + an * h * h * d3) / h
+        step = np.diff(tk)
+        # The quintic of each interval in powers of tau (its own end states
+        # scaled by h and h^2), evaluated by Horner's rule: one gather of six
+        # coefficients per sample instead of twelve basis polynomials, and the
+        # large coordinate p_k added last to the small polynomial part.
+        # Axis-major (2, m) arrays: numpy is several times faster on them than
+        # on (m, 2) arrays broadcast against an (m, 1) tau.
+        coefficients = _hermite_coefficients(p.T, v.T, a.T, step)
+        c1, c2, c3, c4, c5 = (np.take(c, k, axis=1) for c in coefficients)
+        h = step[k]
+        tau = np.clip((t - tk[k]) / h, 0.0, 1.0)
+        position = np.take(p.T, k, axis=1) + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
+        velocity = (c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * (5.0 * c5))))) / h
+        position, velocity = np.ascontiguousarray(position.T), np.ascontiguousarray(velocity.T)
         before = t < tk[0]
         after = t > tk[-1]
         if np.any(before):
@@ -106,6 +101,29 @@ class SmoothedTrack:
             position[after] = p[-1] + v[-1] * dt
             velocity[after] = v[-1]
         return position, velocity
+
+
+def _hermite_coefficients(p: np.ndarray, v: np.ndarray, a: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, ...]:
+    """c1..c5 of the quintic Hermite ``p(tau) = p_k + c1 tau + ... + c5 tau^5`` on each interval.
+
+    ``p``, ``v``, ``a``: states at the n fixes along the last axis, shape
+    (..., n); ``step``: the n - 1 intervals h [s]. Returns five arrays of
+    shape (..., n - 1).
+
+    It matches position, velocity and acceleration at both ends of the
+    interval (tau = (t - t_k) / h in 0..1): the basis
+    h0 = 1 - 10 tau^3 + 15 tau^4 - 6 tau^5, h1 = tau - 6 tau^3 + 8 tau^4 - 3 tau^5,
+    h2 = (tau^2 - 3 tau^3 + 3 tau^4 - tau^5) / 2, h3 = (tau^3 - 2 tau^4 + tau^5) / 2,
+    h4 = -4 tau^3 + 7 tau^4 - 3 tau^5, h5 = 1 - h0 written in powers of tau.
+    """
+    h = step
+    rise = p[..., 1:] - p[..., :-1]
+    v0, v1 = v[..., :-1] * h, v[..., 1:] * h
+    a0, a1 = a[..., :-1] * (h * h), a[..., 1:] * (h * h)
+    c3 = 10.0 * rise - 6.0 * v0 - 4.0 * v1 - 1.5 * a0 + 0.5 * a1
+    c4 = -15.0 * rise + 8.0 * v0 + 7.0 * v1 + 1.5 * a0 - a1
+    c5 = 6.0 * rise - 3.0 * v0 - 3.0 * v1 - 0.5 * a0 + 0.5 * a1
+    return v0, 0.5 * a0, c3, c4, c5
 
 
 def smooth_track(
@@ -305,22 +323,78 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
 def _rts_backward(forward: _FilterPass, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rauch-Tung-Striebel backward pass: smoothed states and covariances.
 
-    The gains C_k = P_f F^T P_pred^-1 do not depend on the smoothed states,
-    so they are solved all at once; only the recursion itself is sequential.
+    With the gains C_k = P_f F^T P_pred^-1 (they do not depend on the
+    smoothed states), the recursions
+
+        x_s[k] = x_f[k] + C_k (x_s[k+1] - x_pred[k+1])
+        P_s[k] = P_f[k] + C_k (P_s[k+1] - P_pred[k+1]) C_k^T
+
+    are linear in the smoothed quantities. Written for the corrections
+    e_k = x_s[k] - x_f[k] and E_k = P_s[k] - P_f[k] (zero at the last fix),
+
+        e_k = C_k e_{k+1} + C_k (x_f[k+1] - x_pred[k+1])
+        E_k = C_k E_{k+1} C_k^T + C_k (P_f[k+1] - P_pred[k+1]) C_k^T,
+
+    each is one block upper-bidiagonal system with identity diagonal blocks,
+    solved by LAPACK's banded back-substitution (:func:`backward_recursion`,
+    :func:`backward_covariance_recursion`) instead of a Python loop over the fixes. The corrections are small
+    numbers (metres, not the projected coordinates of millions of metres),
+    so nothing is lost to cancellation.
     """
-    x_smooth = np.empty_like(forward.x_filt)
-    P_smooth = np.empty_like(forward.P_filt)
-    x_smooth[-1] = forward.x_filt[-1]
-    P_smooth[-1] = forward.P_filt[-1]
+    x_smooth = forward.x_filt.copy()
+    P_smooth = forward.P_filt.copy()
     n = forward.x_filt.shape[0]
     if n > 1:
         C = np.swapaxes(np.linalg.solve(forward.P_pred[1:], F @ forward.P_filt[:-1]), 1, 2)
         Ct = np.swapaxes(C, 1, 2)
-        matmul = np.matmul
-        for k in range(n - 2, -1, -1):
-            x_smooth[k] = forward.x_filt[k] + matmul(C[k], x_smooth[k + 1] - forward.x_pred[k + 1])
-            P_smooth[k] = forward.P_filt[k] + matmul(matmul(C[k], P_smooth[k + 1] - forward.P_pred[k + 1]), Ct[k])
+        update = forward.x_filt[1:] - forward.x_pred[1:]
+        x_smooth[:-1] += backward_recursion(C, C @ update)
+        P_smooth[:-1] += backward_covariance_recursion(C, C @ (forward.P_filt[1:] - forward.P_pred[1:]) @ Ct)
     return x_smooth, P_smooth
+
+
+def backward_covariance_recursion(C: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """E_k = C_k E_{k+1} C_k^T + G_k for k = m-1 down to 0, with E_m = 0 and G_k symmetric; shapes (m, d, d).
+
+    The map E -> C E C^T is linear on the d (d + 1) / 2 numbers of a
+    symmetric E (its upper triangle u): u' = S u with
+    S[(i, j), (p, q)] = C_ip C_jq + C_iq C_jp for p < q and C_ip C_jp for
+    p = q, so the recursion is :func:`backward_recursion` in that space.
+    """
+    m, d, _ = C.shape
+    rows, columns = np.triu_indices(d)
+    i, j = rows[:, None], columns[:, None]
+    p, q = rows[None, :], columns[None, :]
+    congruence = C[:, i, p] * C[:, j, q] + (p != q) * (C[:, i, q] * C[:, j, p])
+    upper = backward_recursion(congruence, G[:, rows, columns][:, :, None])[:, :, 0]
+    E = np.empty((m, d, d))
+    E[:, rows, columns] = upper
+    E[:, columns, rows] = upper
+    return E
+
+
+def backward_recursion(M: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """y_k = M_k y_{k+1} + g_k for k = m-1 down to 0, with y_m = 0; shapes M (m, d, d), g (m, d, c) -> (m, d, c).
+
+    The recursion is the block upper-bidiagonal system y_k - M_k y_{k+1} =
+    g_k with identity diagonal blocks (bandwidth 2d - 1), solved by one
+    banded back-substitution (LAPACK ``dtbtrs``, unit diagonal): the same
+    sums as the loop, in compiled code.
+    """
+    m, d, _ = M.shape
+    if m == 0:
+        return np.zeros_like(g)
+    bandwidth = 2 * d - 1
+    banded = np.zeros((bandwidth + 1, m * d))
+    # A[d k + i, d (k + 1) + j] = -M_k[i, j], stored at banded[bandwidth + row - column, column]
+    for i in range(d):
+        for j in range(d):
+            banded[d - 1 - j + i, d + j :: d] = -M[:-1, i, j]
+    rhs = g.reshape(m * d, -1)
+    solution, info = lapack.dtbtrs(banded, rhs, uplo="U", trans="N", diag="U")
+    if info != 0:
+        raise ValueError(f"banded back-substitution failed (LAPACK info {info})")
+    return solution.reshape(g.shape)
 
 
 def find_standstills(

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from trackcal.model.positioning.polyline import polyline_chainage, project_onto_polyline
+from trackcal.model.positioning.smoother import backward_covariance_recursion, backward_recursion
 
 __all__ = ["SurveyAnchor", "survey_mileposts_from_reference", "milepost_from_survey", "milepost_shift_by_correlation"]
 
@@ -152,12 +153,13 @@ def _smooth_bias(
     mean_s = mean_f.copy()
     cov_s = cov_f.copy()
     if w > 1:
-        # the smoother gains do not depend on the smoothed states: all at once
+        # The smoother gains do not depend on the smoothed states: all at once. The backward pass
+        # is linear in the corrections mean_s - mean_f and cov_s - cov_f (zero at the end): one
+        # banded back-substitution each (see trackcal.model.positioning.smoother._rts_backward).
         C = phi[:, None, None] * np.matmul(cov_f[:-1], np.linalg.inv(cov_p[1:]))
         Ct = np.swapaxes(C, 1, 2)
-        for k in range(w - 2, -1, -1):
-            mean_s[k] = mean_f[k] + C[k] @ (mean_s[k + 1] - mean_p[k + 1])
-            cov_s[k] = cov_f[k] + C[k] @ (cov_s[k + 1] - cov_p[k + 1]) @ Ct[k]
+        mean_s[:-1] += backward_recursion(C, (C @ (mean_f[1:] - mean_p[1:])[:, :, None]))[:, :, 0]
+        cov_s[:-1] += backward_covariance_recursion(C, C @ (cov_f[1:] - cov_p[1:]) @ Ct)
     return mean_s, cov_s
 
 
