@@ -38,21 +38,26 @@ def _grid_range(lower_m: float, upper_m: float, options: ChainOptions) -> tuple[
     return j0, j1
 
 
-def _to_grid(position_m: np.ndarray, values: np.ndarray, grid_m: np.ndarray, options: ChainOptions) -> np.ndarray:
-    """Resample ``values`` at increasing ``position_m`` onto ``grid_m``."""
+def _to_grid(position_m: np.ndarray, columns: tuple[np.ndarray, ...], grid_m: np.ndarray, options: ChainOptions) -> list[np.ndarray]:
+    """Resample each of ``columns`` at increasing ``position_m`` onto ``grid_m`` (the cells located once for all)."""
     if options.resampling == "linear":
-        return np.interp(grid_m, position_m, values)
+        return [np.interp(grid_m, position_m, values) for values in columns]
     # Cell mean of the piecewise-linear interpolant: the exact integral of the
     # interpolant between cell edges, divided by the cell width.
     h = options.grid_spacing_m
-    increments = 0.5 * (values[1:] + values[:-1]) * np.diff(position_m)
-    primitive = np.concatenate([[0.0], np.cumsum(increments)])
+    steps = np.diff(position_m)
     edges = np.concatenate([grid_m - 0.5 * h, [grid_m[-1] + 0.5 * h]]) if grid_m.size else grid_m
     index = np.clip(np.searchsorted(position_m, edges, side="right") - 1, 0, position_m.size - 2)
     fraction = edges - position_m[index]
-    slope = (values[index + 1] - values[index]) / (position_m[index + 1] - position_m[index])
-    at_edges = primitive[index] + fraction * (values[index] + 0.5 * slope * fraction)
-    return np.diff(at_edges) / h
+    width = position_m[index + 1] - position_m[index]
+    resampled = []
+    for values in columns:
+        increments = 0.5 * (values[1:] + values[:-1]) * steps
+        primitive = np.concatenate([[0.0], np.cumsum(increments)])
+        slope = (values[index + 1] - values[index]) / width
+        at_edges = primitive[index] + fraction * (values[index] + 0.5 * slope * fraction)
+        resampled.append(np.diff(at_edges) / h)
+    return resampled
 
 
 @dataclass(frozen=True)
@@ -81,7 +86,8 @@ def grid_samples(
     if grid_j.size == 0:
         return grid_j, np.empty(0), np.empty(0)
     grid_m = options.grid_origin_m + grid_j * options.grid_spacing_m
-    return grid_j, _to_grid(position, vals, grid_m, options), _to_grid(position, spd, grid_m, options)
+    gridded_values, gridded_speed = _to_grid(position, (vals, spd), grid_m, options)
+    return grid_j, gridded_values, gridded_speed
 
 
 def assemble_grid(

@@ -109,6 +109,16 @@ def cumulative_trapezoidal(time_s: np.ndarray, values: np.ndarray, initial_value
     return cumulative_trapezoid(values, time_s, initial=0.0) + initial_value
 
 
+def _cumulative_trapezoid(values: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """``scipy.integrate.cumulative_trapezoid(values, t, initial=0)`` given ``steps = diff(t)``, with its operations in its order.
+
+    The bits are scipy's; the steps are computed once for both integrals of
+    a record, and scipy's array-API dispatch (a third of the cost on a
+    segment of a few thousand samples) is skipped.
+    """
+    return np.concatenate(([0.0], np.cumsum(steps * (values[1:] + values[:-1]) / 2.0)))
+
+
 def polynomial_baseline(
     time_s: np.ndarray,
     values: np.ndarray,
@@ -216,13 +226,14 @@ def integrate_acceleration(
     time_s, acceleration = _check_record(time_s, acceleration_m_per_s2, "integrate_acceleration")
     # the record is checked once and its basis built once for both baselines
     basis = None if baseline_degree is None else _legendre_basis(time_s, baseline_degree, zero_initial_velocity)
-    velocity_raw = cumulative_trapezoid(acceleration, time_s, initial=0.0)
+    steps = np.diff(time_s)
+    velocity_raw = _cumulative_trapezoid(acceleration, steps)
     if basis is None:
         velocity_baseline = np.zeros_like(velocity_raw)
     else:
         velocity_baseline = _baseline(basis, velocity_raw, zero_at_start=zero_initial_velocity)
     velocity = velocity_raw - velocity_baseline
-    displacement_raw = cumulative_trapezoid(velocity, time_s, initial=0.0)
+    displacement_raw = _cumulative_trapezoid(velocity, steps)
     if basis is None:
         displacement_baseline = np.zeros_like(displacement_raw)
     else:

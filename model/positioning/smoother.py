@@ -230,30 +230,24 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
     symmetric 3x3 covariance (six numbers) and the recursion is written out
     for F = [[1, h, h^2/2], [0, 1, h], [0, 0, 1]]: Python floats instead of
     numpy calls on 3x3 arrays, whose overhead dominated (measured: 55 us per
-    fix before, the same numbers to rounding after).
+    fix before, the same numbers to rounding after). The innovation gate
+    makes each step depend on the previous ones, so this stays a loop; only
+    the filtered states are kept in it, and the predictions are recomputed
+    from them afterwards in numpy with the same operations in the same
+    order (:func:`_predictions`, bitwise the loop's).
     """
     n = z.shape[0]
-    x_pred = np.empty((n, 3, 2))
-    P_pred = np.empty((n, 3, 3))
-    x_filt = np.empty((n, 3, 2))
-    P_filt = np.empty((n, 3, 3))
     rejected = np.zeros(n, dtype=bool)
-    hs = h.tolist()
-    q00, q01, q02, q11, q12, q22 = (Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
     zx, zy = z[:, 0].tolist(), z[:, 1].tolist()
     flags = zupt.tolist()
     # Broad prior: position from the first fix, any speed a tram can have.
-    px0, px1, px2 = zx[0], 0.0, 0.0
-    py0, py1, py2 = zy[0], 0.0, 0.0
-    p00, p01, p02, p11, p12, p22 = r, 0.0, 0.0, 30.0**2, 0.0, 3.0**2
+    prior = (zx[0], 0.0, 0.0, zy[0], 0.0, 0.0, r, 0.0, 0.0, 30.0**2, 0.0, 3.0**2)
+    px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22 = prior
     in_a_row = 0
-    pred_x = [None] * n
-    pred_p = [None] * n
-    filt_x = [None] * n
-    filt_p = [None] * n
-    for k in range(n):
+    filtered = []
+    steps = zip([0.0] + h.tolist(), *([0.0] + Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))), zx, zy, flags)
+    for k, (a, q00, q01, q02, q11, q12, q22, fx, fy, at_rest) in enumerate(steps):
         if k > 0:
-            a = hs[k - 1]
             b = 0.5 * a * a
             px0, px1 = px0 + a * px1 + b * px2, px1 + a * px2
             py0, py1 = py0 + a * py1 + b * py2, py1 + a * py2
@@ -262,16 +256,14 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
             r02 = p02 + a * p12 + b * p22
             r11 = p11 + a * p12
             r12 = p12 + a * p22
-            p00 = r00 + a * r01 + b * r02 + q00[k - 1]
-            p01 = r01 + a * r02 + q01[k - 1]
-            p02 = r02 + q02[k - 1]
-            p11 = r11 + a * r12 + q11[k - 1]
-            p12 = r12 + q12[k - 1]
-            p22 = p22 + q22[k - 1]
-        pred_x[k] = (px0, px1, px2, py0, py1, py2)
-        pred_p[k] = (p00, p01, p02, p11, p12, p22)
-        ix = zx[k] - px0
-        iy = zy[k] - py0
+            p00 = r00 + a * r01 + b * r02 + q00
+            p01 = r01 + a * r02 + q01
+            p02 = r02 + q02
+            p11 = r11 + a * r12 + q11
+            p12 = r12 + q12
+            p22 = p22 + q22
+        ix = fx - px0
+        iy = fy - py0
         s = p00 + r
         # x and y have the same variance s: the 2-D Mahalanobis distance.
         if k > 0 and (ix * ix + iy * iy) / s > gate2 and in_a_row < 2:
@@ -286,7 +278,7 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
             p00, p01, p02 = p00 - k0 * c0, p01 - k0 * c1, p02 - k0 * c2
             p11, p12 = p11 - k1 * c1, p12 - k1 * c2
             p22 = p22 - k2 * c2
-        if flags[k]:
+        if at_rest:
             # Sequential scalar updates of velocity, then acceleration, towards 0.
             d = p11 + r_zupt
             g0, g1, g2 = p01 / d, p11 / d, p12 / d
@@ -306,18 +298,57 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
             p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
             p11, p12 = p11 - g1 * c1, p12 - g1 * c2
             p22 = p22 - g2 * c2
-        filt_x[k] = (px0, px1, px2, py0, py1, py2)
-        filt_p[k] = (p00, p01, p02, p11, p12, p22)
-    for states, covariances, xs, ps in ((x_pred, P_pred, pred_x, pred_p), (x_filt, P_filt, filt_x, filt_p)):
-        values = np.asarray(xs)
-        states[:, :, 0] = values[:, :3]
-        states[:, :, 1] = values[:, 3:]
-        c = np.asarray(ps)
-        covariances[:, 0, 0], covariances[:, 1, 1], covariances[:, 2, 2] = c[:, 0], c[:, 3], c[:, 5]
-        covariances[:, 0, 1] = covariances[:, 1, 0] = c[:, 1]
-        covariances[:, 0, 2] = covariances[:, 2, 0] = c[:, 2]
-        covariances[:, 1, 2] = covariances[:, 2, 1] = c[:, 4]
+        filtered.append((px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22))
+    filt = np.asarray(filtered)
+    pred = _predictions(filt, np.asarray(prior), h, Q)
+    x_pred, P_pred = _unpack_states(pred)
+    x_filt, P_filt = _unpack_states(filt)
     return x_pred, P_pred, x_filt, P_filt, rejected
+
+
+def _predictions(filtered: np.ndarray, prior: np.ndarray, h: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """The loop's predictions from its filtered states, rows (x0, x1, x2, y0, y1, y2, p00, p01, p02, p11, p12, p22).
+
+    Row 0 is the prior; row k the prediction from row k - 1 of ``filtered``
+    over h[k - 1], written with the loop's operations in the loop's order,
+    so the numbers are bitwise the ones the loop would have kept.
+    """
+    pred = np.empty_like(filtered)
+    pred[0] = prior
+    if filtered.shape[0] > 1:
+        px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22 = filtered[:-1].T
+        a = h
+        b = 0.5 * a * a
+        r00 = p00 + a * p01 + b * p02
+        r01 = p01 + a * p11 + b * p12
+        r02 = p02 + a * p12 + b * p22
+        r11 = p11 + a * p12
+        r12 = p12 + a * p22
+        rows = pred[1:]
+        rows[:, 0], rows[:, 1], rows[:, 2] = px0 + a * px1 + b * px2, px1 + a * px2, px2
+        rows[:, 3], rows[:, 4], rows[:, 5] = py0 + a * py1 + b * py2, py1 + a * py2, py2
+        rows[:, 6] = r00 + a * r01 + b * r02 + Q[:, 0, 0]
+        rows[:, 7] = r01 + a * r02 + Q[:, 0, 1]
+        rows[:, 8] = r02 + Q[:, 0, 2]
+        rows[:, 9] = r11 + a * r12 + Q[:, 1, 1]
+        rows[:, 10] = r12 + Q[:, 1, 2]
+        rows[:, 11] = p22 + Q[:, 2, 2]
+    return pred
+
+
+def _unpack_states(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """States (n, 3, 2) and symmetric covariances (n, 3, 3) from rows of the twelve numbers."""
+    n = rows.shape[0]
+    states = np.empty((n, 3, 2))
+    states[:, :, 0] = rows[:, 0:3]
+    states[:, :, 1] = rows[:, 3:6]
+    covariances = np.empty((n, 3, 3))
+    c = rows[:, 6:]
+    covariances[:, 0, 0], covariances[:, 1, 1], covariances[:, 2, 2] = c[:, 0], c[:, 3], c[:, 5]
+    covariances[:, 0, 1] = covariances[:, 1, 0] = c[:, 1]
+    covariances[:, 0, 2] = covariances[:, 2, 0] = c[:, 2]
+    covariances[:, 1, 2] = covariances[:, 2, 1] = c[:, 4]
+    return states, covariances
 
 
 def _rts_backward(forward: _FilterPass, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -281,13 +281,14 @@ def process_day(
 
     def direction_of(item: _Pending, t: np.ndarray, v: np.ndarray) -> str | None:
         if trolley is not None:
-            fx, fy, _ = wgs84_to_survey(item.fixes.longitude_deg, item.fixes.latitude_deg, metadata.survey_crs)
-            inside = (item.fixes.time_s >= item.span.t_start_s) & (item.fixes.time_s <= item.span.t_end_s)
-            fx, fy = fx[inside], fy[inside]
+            # the survey milepost of the first and the last tenth of the pass's fixes (only those are converted and projected)
+            inside = np.flatnonzero((item.fixes.time_s >= item.span.t_start_s) & (item.fixes.time_s <= item.span.t_end_s))
+            tenth = max(inside.size // 10, 1)
+            ends = np.concatenate([inside[:tenth], inside[-tenth:]])
+            fx, fy, _ = wgs84_to_survey(item.fixes.longitude_deg[ends], item.fixes.latitude_deg[ends], metadata.survey_crs)
             survey_m = trolley.milepost_m if trolley.milepost_m is not None else np.arange(trolley.x_m.size, dtype=float)
             feet = project_onto_polyline(fx, fy, trolley.x_m, trolley.y_m).interpolate(survey_m)
-            tenth = max(feet.size // 10, 1)
-            return "increasing" if np.median(feet[-tenth:]) > np.median(feet[:tenth]) else "decreasing"
+            return "increasing" if np.median(feet[tenth:]) > np.median(feet[:tenth]) else "decreasing"
         if orientation["value"] is None:
             names = {(c.axle, c.rail): j for j, c in enumerate(spec.channels)}
             pair = next(((names[(1, r)], names[(2, r)]) for r in ("left", "right") if (1, r) in names and (2, r) in names), None)
