@@ -22,7 +22,18 @@ Growth: each figure of the longest recording over the shortest's, beside the
 ratio of their lengths (linear growth: equal ratios; memory: flat).
 
 Fleet: six 5 h days (seeds 1-6) processed by ``process_fleet`` with 1 and
-with 2 worker processes; the speed-up (target about 2 on 2 cores).
+with 2 worker processes; the speed-up (target about 2 on 2 cores). Beside
+it, measured in the same run just before and after: the load average and
+the speed-up that this machine gives two copies of a pure-Python CPU loop
+(two processes at once against one after the other) -- the most any two
+workers can get from it right now (a shared machine that schedules by
+session, ``kernel.sched_autogroup_enabled = 1``, gives a second process of
+the same session no more CPU than the first). Per fleet run it prints how
+many runs were in progress on average (the runs' own wall times summed over
+the fleet's wall time: 2 when both workers are busy throughout), a run's
+mean wall time (it doubles when two workers share one core's worth), and
+the CPU the runs spent reading and processing (from their day summaries)
+over the fleet's wall time: the cores the fleet obtained.
 """
 
 from __future__ import annotations
@@ -93,7 +104,45 @@ def child_fleet(runs: list[str], out: str, jobs: int) -> dict:
 
     started = time.perf_counter()
     result = process_fleet(runs, out, jobs=jobs, progress=False)
-    return {"wall_s": time.perf_counter() - started, "failed": len(result.failed), "km": sum(float(r.get("km") or 0) for r in result.rows)}
+    wall = time.perf_counter() - started
+    run_walls = [float(r.get("wall_time_s") or 0.0) for r in result.rows]
+    # CPU each run spent reading and processing (its workers' process_time, from its day summary)
+    cpu = 0.0
+    for row in result.rows:
+        timings = json.loads((Path(out) / row["run"] / "day-summary.json").read_text(encoding="utf-8"))["timings_s"]
+        cpu += timings["read_cpu_s"] + timings["process_cpu_s"]
+    return {"wall_s": wall, "failed": len(result.failed), "km": sum(float(r.get("km") or 0) for r in result.rows),
+            "run_wall_mean_s": sum(run_walls) / max(len(run_walls), 1), "in_progress": sum(run_walls) / wall,
+            "cpu_s": cpu, "cores_obtained": cpu / wall}
+
+
+def child_spin(iterations: int) -> dict:
+    """A pure-Python CPU loop (no I/O, no memory traffic, nothing shared): the ideal parallel task."""
+    started, cpu = time.perf_counter(), time.process_time()
+    total = 0
+    for i in range(iterations):
+        total += i & 7
+    return {"wall_s": time.perf_counter() - started, "cpu_s": time.process_time() - cpu, "total": total}
+
+
+SPIN_ITERATIONS = 40_000_000  # about 2 s of one core
+
+
+def _parallel_capacity() -> dict:
+    """Two spin children one after the other, then two at once: wall ratio = the parallel speed-up available now."""
+    command = [sys.executable, __file__, "--child", "spin", str(SPIN_ITERATIONS)]
+    env = dict(os.environ, **ONE_THREAD)
+    started = time.perf_counter()
+    for _ in range(2):
+        subprocess.run(command, check=True, capture_output=True, env=env, cwd=ROOT)
+    sequential = time.perf_counter() - started
+    started = time.perf_counter()
+    children = [subprocess.Popen(command, stdout=subprocess.DEVNULL, env=env, cwd=ROOT) for _ in range(2)]
+    for child in children:
+        if child.wait() != 0:
+            raise RuntimeError("spin child failed")
+    concurrent = time.perf_counter() - started
+    return {"sequential_s": sequential, "concurrent_s": concurrent, "speed_up": sequential / concurrent, "load": os.getloadavg()[0]}
 
 
 def _child(*arguments: str, one_thread: bool = True) -> dict:
@@ -171,12 +220,27 @@ def main() -> int:
         import shutil
 
         timings = {}
+        capacity_before = _parallel_capacity()
         for jobs in (1, 2):
             out = CACHE / "out" / f"fleet-{jobs}"
             shutil.rmtree(out, ignore_errors=True)
+            load = os.getloadavg()[0]
             timings[jobs] = _child("fleet", str(out), str(jobs), *runs)
-        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; fleet of 6 days of {FLEET_HOURS} h: 1 worker {timings[1]['wall_s']:.1f} s, 2 workers {timings[2]['wall_s']:.1f} s: "
-              f"speed-up {timings[1]['wall_s'] / timings[2]['wall_s']:.2f}x (target about 2); failed {timings[1]['failed']}/{timings[2]['failed']}")
+            timings[jobs]["load_before"], timings[jobs]["load_after"] = load, os.getloadavg()[0]
+        capacity_after = _parallel_capacity()
+        autogroup = Path("/proc/sys/kernel/sched_autogroup_enabled")
+        print(f"fleet of 6 days of {FLEET_HOURS} h on {os.cpu_count()} cores (kernel.sched_autogroup_enabled = "
+              f"{autogroup.read_text().strip() if autogroup.is_file() else 'n/a'}):")
+        for jobs in (1, 2):
+            t = timings[jobs]
+            print(f"  {jobs} worker{'s' if jobs > 1 else ' '}: wall {t['wall_s']:5.1f} s, runs in progress on average {t['in_progress']:.2f}, "
+                  f"a run's mean wall {t['run_wall_mean_s']:.1f} s; reading and processing CPU {t['cpu_s']:.1f} s, "
+                  f"{t['cores_obtained']:.2f} cores obtained on average; failed {t['failed']}; load average {t['load_before']:.1f} before, {t['load_after']:.1f} after")
+        speed_up = timings[1]["wall_s"] / timings[2]["wall_s"]
+        available = 0.5 * (capacity_before["speed_up"] + capacity_after["speed_up"])
+        print(f"  speed-up {speed_up:.2f}x (target about 2); two pure-Python CPU loops at once against one after the other, same run: "
+              f"{capacity_before['speed_up']:.2f}x before (load {capacity_before['load']:.1f}), {capacity_after['speed_up']:.2f}x after "
+              f"(load {capacity_after['load']:.1f}): the fleet reaches {speed_up / available:.2f} of the speed-up the machine gives now")
     return 0
 
 
@@ -189,6 +253,8 @@ if __name__ == "__main__":
             result = child_process(rest[0], rest[1])
         elif kind == "pyarrow":
             result = child_pyarrow(rest[0], rest[1] == "1")
+        elif kind == "spin":
+            result = child_spin(int(rest[0]))
         else:
             result = child_fleet(rest[2:], rest[0], int(rest[1]))
         print(json.dumps(result))

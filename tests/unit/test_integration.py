@@ -124,3 +124,15 @@ def test_rejects_bad_records():
         integrate_acceleration(np.arange(10.0), np.r_[np.zeros(9), np.nan])
     with pytest.raises(ValueError, match="degree"):
         polynomial_baseline(np.arange(5.0), np.zeros(5), 6)
+
+
+def test_integration_trapezoid_is_scipys_to_the_bit():
+    from scipy.integrate import cumulative_trapezoid
+
+    from trackcal.model.integration import _cumulative_trapezoid
+
+    rng = np.random.default_rng(12)
+    for n in (2, 3, 1000, 7001):
+        t = np.cumsum(rng.uniform(0.005, 0.015, n))
+        values = rng.normal(size=n)
+        np.testing.assert_array_equal(_cumulative_trapezoid(values, np.diff(t)), cumulative_trapezoid(values, t, initial=0.0))

@@ -210,6 +210,282 @@ def test_outlier_fix_is_rejected():
 
 
 # ---------------------------------------------------------------------------
+# The vectorised recursions against the loops they replaced
+#
+# Reference implementations: the Python loops of the smoother's RTS backward
+# pass, of the survey-bias smoother's backward pass and the forward filter
+# that stored its predictions, the Hermite basis evaluation of
+# SmoothedTrack.at and the (points, candidates, 2) projection, as they were
+# before they were rewritten (backward passes as banded back-substitutions,
+# Horner's rule, x/y arrays). Random inputs with fixed seeds, in a local
+# frame (hundreds of metres: at projected coordinates of 4e6 m both versions
+# carry the same ~1e-9 m of rounding of the large coordinates).
+
+
+def _reference_kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
+    n = z.shape[0]
+    x_pred, P_pred, x_filt, P_filt = np.empty((n, 3, 2)), np.empty((n, 3, 3)), np.empty((n, 3, 2)), np.empty((n, 3, 3))
+    rejected = np.zeros(n, dtype=bool)
+    hs = h.tolist()
+    q00, q01, q02, q11, q12, q22 = (Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
+    zx, zy = z[:, 0].tolist(), z[:, 1].tolist()
+    flags = zupt.tolist()
+    px0, px1, px2 = zx[0], 0.0, 0.0
+    py0, py1, py2 = zy[0], 0.0, 0.0
+    p00, p01, p02, p11, p12, p22 = r, 0.0, 0.0, 30.0**2, 0.0, 3.0**2
+    in_a_row = 0
+    pred_x, pred_p, filt_x, filt_p = [None] * n, [None] * n, [None] * n, [None] * n
+    for k in range(n):
+        if k > 0:
+            a = hs[k - 1]
+            b = 0.5 * a * a
+            px0, px1 = px0 + a * px1 + b * px2, px1 + a * px2
+            py0, py1 = py0 + a * py1 + b * py2, py1 + a * py2
+            r00 = p00 + a * p01 + b * p02
+            r01 = p01 + a * p11 + b * p12
+            r02 = p02 + a * p12 + b * p22
+            r11 = p11 + a * p12
+            r12 = p12 + a * p22
+            p00 = r00 + a * r01 + b * r02 + q00[k - 1]
+            p01 = r01 + a * r02 + q01[k - 1]
+            p02 = r02 + q02[k - 1]
+            p11 = r11 + a * r12 + q11[k - 1]
+            p12 = r12 + q12[k - 1]
+            p22 = p22 + q22[k - 1]
+        pred_x[k] = (px0, px1, px2, py0, py1, py2)
+        pred_p[k] = (p00, p01, p02, p11, p12, p22)
+        ix, iy = zx[k] - px0, zy[k] - py0
+        s = p00 + r
+        if k > 0 and (ix * ix + iy * iy) / s > gate2 and in_a_row < 2:
+            rejected[k] = True
+            in_a_row += 1
+        else:
+            in_a_row = 0
+            k0, k1, k2 = p00 / s, p01 / s, p02 / s
+            px0, px1, px2 = px0 + k0 * ix, px1 + k1 * ix, px2 + k2 * ix
+            py0, py1, py2 = py0 + k0 * iy, py1 + k1 * iy, py2 + k2 * iy
+            c0, c1, c2 = p00, p01, p02
+            p00, p01, p02 = p00 - k0 * c0, p01 - k0 * c1, p02 - k0 * c2
+            p11, p12 = p11 - k1 * c1, p12 - k1 * c2
+            p22 = p22 - k2 * c2
+        if flags[k]:
+            d = p11 + r_zupt
+            g0, g1, g2 = p01 / d, p11 / d, p12 / d
+            vx, vy = px1, py1
+            px0, px1, px2 = px0 - g0 * vx, px1 - g1 * vx, px2 - g2 * vx
+            py0, py1, py2 = py0 - g0 * vy, py1 - g1 * vy, py2 - g2 * vy
+            c0, c1, c2 = p01, p11, p12
+            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
+            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
+            p22 = p22 - g2 * c2
+            d = p22 + r_zupt
+            g0, g1, g2 = p02 / d, p12 / d, p22 / d
+            ax, ay = px2, py2
+            px0, px1, px2 = px0 - g0 * ax, px1 - g1 * ax, px2 - g2 * ax
+            py0, py1, py2 = py0 - g0 * ay, py1 - g1 * ay, py2 - g2 * ay
+            c0, c1, c2 = p02, p12, p22
+            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
+            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
+            p22 = p22 - g2 * c2
+        filt_x[k] = (px0, px1, px2, py0, py1, py2)
+        filt_p[k] = (p00, p01, p02, p11, p12, p22)
+    for states, covariances, xs, ps in ((x_pred, P_pred, pred_x, pred_p), (x_filt, P_filt, filt_x, filt_p)):
+        values = np.asarray(xs)
+        states[:, :, 0], states[:, :, 1] = values[:, :3], values[:, 3:]
+        c = np.asarray(ps)
+        covariances[:, 0, 0], covariances[:, 1, 1], covariances[:, 2, 2] = c[:, 0], c[:, 3], c[:, 5]
+        covariances[:, 0, 1] = covariances[:, 1, 0] = c[:, 1]
+        covariances[:, 0, 2] = covariances[:, 2, 0] = c[:, 2]
+        covariances[:, 1, 2] = covariances[:, 2, 1] = c[:, 4]
+    return x_pred, P_pred, x_filt, P_filt, rejected
+
+
+def _reference_rts_backward(x_pred, P_pred, x_filt, P_filt, F):
+    x_smooth, P_smooth = np.empty_like(x_filt), np.empty_like(P_filt)
+    x_smooth[-1], P_smooth[-1] = x_filt[-1], P_filt[-1]
+    n = x_filt.shape[0]
+    if n > 1:
+        C = np.swapaxes(np.linalg.solve(P_pred[1:], F @ P_filt[:-1]), 1, 2)
+        Ct = np.swapaxes(C, 1, 2)
+        for k in range(n - 2, -1, -1):
+            x_smooth[k] = x_filt[k] + C[k] @ (x_smooth[k + 1] - x_pred[k + 1])
+            P_smooth[k] = P_filt[k] + C[k] @ (P_smooth[k + 1] - P_pred[k + 1]) @ Ct[k]
+    return x_smooth, P_smooth
+
+
+def _reference_hermite_at(track, time_s):
+    t, tk = np.asarray(time_s, float), track.time_s
+    p, v, a = track.position_m, track.velocity_m_per_s, track.acceleration_m_per_s2
+    k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
+    h = (tk[k + 1] - tk[k])[:, None]
+    tau = np.clip((t - tk[k]) / h[:, 0], 0.0, 1.0)[:, None]
+    t2, t3 = tau * tau, tau * tau * tau
+    t4, t5 = t3 * tau, t3 * t2
+    h0, h1 = 1 - 10 * t3 + 15 * t4 - 6 * t5, tau - 6 * t3 + 8 * t4 - 3 * t5
+    h2, h3 = 0.5 * (t2 - 3 * t3 + 3 * t4 - t5), 0.5 * (t3 - 2 * t4 + t5)
+    h4, h5 = -4 * t3 + 7 * t4 - 3 * t5, 10 * t3 - 15 * t4 + 6 * t5
+    d0, d1 = -30 * t2 + 60 * t3 - 30 * t4, 1 - 18 * t2 + 32 * t3 - 15 * t4
+    d2, d3 = 0.5 * (2 * tau - 9 * t2 + 12 * t3 - 5 * t4), 0.5 * (3 * t2 - 8 * t3 + 5 * t4)
+    d4, d5 = -12 * t2 + 28 * t3 - 15 * t4, 30 * t2 - 60 * t3 + 30 * t4
+    pk, vk, ak, pn, vn, an = p[k], v[k], a[k], p[k + 1], v[k + 1], a[k + 1]
+    position = pk * h0 + vk * h * h1 + ak * h * h * h2 + pn * h5 + vn * h * h4 + an * h * h * h3
+    velocity = (pk * d0 + vk * h * d1 + ak * h * h * d2 + pn * d5 + vn * h * d4 + an * h * h * d3) / h
+    for outside, end in ((t < tk[0], 0), (t > tk[-1], -1)):
+        position[outside] = p[end] + v[end] * (t[outside] - tk[end])[:, None]
+        velocity[outside] = v[end]
+    return position, velocity
+
+
+def _random_fixes(rng, n):
+    """Irregular fix times with a gap, a curving noisy track, stops (zero-velocity flags) and multipath jumps."""
+    t = np.cumsum(rng.uniform(0.15, 0.3, n))
+    t[n // 2 :] += rng.uniform(3.0, 20.0)  # a gap
+    x = 300.0 + 11.0 * t + 40.0 * np.sin(t / 25.0) + rng.normal(0, 1.5, n)
+    y = -200.0 + 30.0 * np.cos(t / 30.0) + rng.normal(0, 1.5, n)
+    zupt = np.zeros(n, bool)
+    for start in rng.integers(0, n - 40, 3):
+        zupt[start : start + int(rng.integers(5, 40))] = True
+    jumps = rng.integers(1, n, max(1, n // 150))
+    x[jumps] += rng.choice([-1, 1], jumps.size) * rng.uniform(20, 60, jumps.size)
+    return t, x, y, zupt
+
+
+def _assert_relative(actual, expected, tolerance=1e-9, scale=None):
+    """max |actual - expected| within ``tolerance`` of the largest |expected| (or of ``scale``)."""
+    scale = max(float(np.max(np.abs(expected))), 1e-300) if scale is None else scale
+    assert float(np.max(np.abs(actual - expected))) <= tolerance * scale
+
+
+def test_smoother_equals_the_loops_it_replaced_on_random_fixes():
+    from trackcal.model.positioning import smoother as sm
+
+    rng = np.random.default_rng(20240611)
+    rejections = 0
+    for n in (2, 3, 17, 400, 2500):
+        t, x, y, zupt = _random_fixes(rng, max(n, 50))
+        t, x, y, zupt = t[:n], x[:n], y[:n], zupt[:n]
+        q, r, r_zupt = 0.2, 1.5**2, 0.02**2
+        track = mp.smooth_track(t, x, y, noise_m=1.5, jerk_psd_m2_per_s5=q, zero_velocity=zupt)
+        h = np.diff(t)
+        F, Q = sm._transition(h), sm._process_noise(h, q)
+        x_pred, P_pred, x_filt, P_filt, rejected = _reference_kalman_forward(h, Q, np.column_stack([x, y]), r, 36.0, zupt, r_zupt)
+        # the forward filter keeps its loop: bitwise the same numbers
+        for new, old in zip(sm._kalman_forward(h, Q, np.column_stack([x, y]), r, 36.0, zupt, r_zupt), (x_pred, P_pred, x_filt, P_filt, rejected)):
+            np.testing.assert_array_equal(new, old)
+        x_smooth, P_smooth = _reference_rts_backward(x_pred, P_pred, x_filt, P_filt, F)
+        np.testing.assert_array_equal(track.rejected, rejected)
+        rejections += int(rejected.sum())
+        _assert_relative(track.position_m, x_smooth[:, 0, :])
+        _assert_relative(track.velocity_m_per_s, x_smooth[:, 1, :])
+        _assert_relative(track.acceleration_m_per_s2, x_smooth[:, 2, :])
+        _assert_relative(track.position_std_m, np.sqrt(np.maximum(P_smooth[:, 0, 0], 0.0)))
+        if n >= 2:
+            samples = np.sort(np.concatenate([rng.uniform(t[0] - 2.0, t[-1] + 2.0, 3000), t]))
+            position, velocity = track.at(samples)
+            reference_position, reference_velocity = _reference_hermite_at(track, samples)
+            _assert_relative(position, reference_position)
+            # The basis form adds position-sized terms and divides by h: its own rounding is about
+            # eps |p| / h, which sets the velocity scale where the vehicle stands (zero-velocity fixes).
+            floor = 1e-6 * float(np.max(np.abs(track.position_m))) / float(np.min(np.diff(t)))
+            _assert_relative(velocity, reference_velocity, scale=max(float(np.max(np.abs(reference_velocity))), floor))
+    assert rejections > 0  # the gate was exercised
+
+
+def _reference_smooth_bias_backward(mean_p, cov_p, mean_f, cov_f, phi):
+    mean_s, cov_s = mean_f.copy(), cov_f.copy()
+    C = phi[:, None, None] * np.matmul(cov_f[:-1], np.linalg.inv(cov_p[1:]))
+    Ct = np.swapaxes(C, 1, 2)
+    for k in range(mean_f.shape[0] - 2, -1, -1):
+        mean_s[k] = mean_f[k] + C[k] @ (mean_s[k + 1] - mean_p[k + 1])
+        cov_s[k] = cov_f[k] + C[k] @ (cov_s[k + 1] - cov_p[k + 1]) @ Ct[k]
+    return mean_s, cov_s
+
+
+def test_survey_bias_smoother_equals_the_loop_it_replaced():
+    from trackcal.model.positioning import survey
+
+    rng = np.random.default_rng(11)
+    for w in (2, 5, 300):
+        time_s = np.cumsum(rng.uniform(1.5, 4.0, w))
+        angle = np.cumsum(rng.normal(0, 0.2, w))
+        normal = np.column_stack([-np.sin(angle), np.cos(angle)])
+        lateral = rng.normal(0, 0.8, w)
+        prior, correlation, noise = 0.9, 100.0, 0.4
+        mean_s, cov_s = survey._smooth_bias(time_s, normal, lateral, prior_m=prior, correlation_s=correlation, noise_m=noise)
+        # the forward filter of the same model, written out with numpy (it is not what was replaced)
+        phi = np.exp(-np.diff(time_s) / correlation)
+        m, P = np.zeros(2), prior**2 * np.eye(2)
+        mean_p, cov_p, mean_f, cov_f = [], [], [], []
+        for k in range(w):
+            if k > 0:
+                m, P = phi[k - 1] * m, phi[k - 1] ** 2 * P + prior**2 * (1 - phi[k - 1] ** 2) * np.eye(2)
+            mean_p.append(m), cov_p.append(P)
+            gain = P @ normal[k] / (normal[k] @ P @ normal[k] + noise**2)
+            m = m + gain * (lateral[k] - normal[k] @ m)
+            P = P - np.outer(gain, normal[k] @ P)
+            mean_f.append(m), cov_f.append(P)
+        reference_mean, reference_cov = _reference_smooth_bias_backward(*(np.array(v) for v in (mean_p, cov_p, mean_f, cov_f)), phi)
+        _assert_relative(mean_s, reference_mean)
+        _assert_relative(cov_s, reference_cov)
+
+
+def _reference_projection(px, py, lx, ly, neighbours=3):
+    from scipy.spatial import cKDTree
+
+    start = np.column_stack([lx[:-1], ly[:-1]])
+    direction = np.diff(np.column_stack([lx, ly]), axis=0)
+    length2 = np.maximum(np.einsum("ij,ij->i", direction, direction), 1e-18)
+    points = np.column_stack([px, py])
+    n_segments = start.shape[0]
+    if points.shape[0] * n_segments <= 500_000:
+        candidates = np.broadcast_to(np.arange(n_segments), (points.shape[0], n_segments))
+    else:
+        _, nearest = cKDTree(np.column_stack([lx, ly])).query(points, k=min(neighbours, lx.size))
+        candidates = np.clip(np.concatenate([nearest - 1, nearest], axis=1), 0, n_segments - 1)
+    rel = points[:, None, :] - start[candidates]
+    seg_dir = direction[candidates]
+    u = np.einsum("ijk,ijk->ij", rel, seg_dir) / length2[candidates]
+    foot = start[candidates] + np.clip(u, 0.0, 1.0)[..., None] * seg_dir
+    distance2 = np.sum((points[:, None, :] - foot) ** 2, axis=2)
+    best = np.argmin(distance2, axis=1)
+    rows = np.arange(points.shape[0])
+    segment, fraction = candidates[rows, best], u[rows, best]
+    at_start, at_end = (segment == 0) & (fraction < 0), (segment == n_segments - 1) & (fraction > 1)
+    fraction = np.where(at_start | at_end, fraction, np.clip(fraction, 0.0, 1.0))
+    tangent = direction[segment] / np.sqrt(length2[segment])[:, None]
+    rel_best = points - start[segment]
+    lateral = tangent[:, 0] * rel_best[:, 1] - tangent[:, 1] * rel_best[:, 0]
+    inside = ~(at_start | at_end)
+    lateral = np.where(inside, np.sign(lateral) * np.sqrt(distance2[rows, best]), lateral)
+    return segment, fraction, lateral, inside, tangent
+
+
+def test_polyline_projection_equals_the_version_it_replaced():
+    rng = np.random.default_rng(5)
+    s = np.cumsum(rng.uniform(0.3, 0.7, 3000))
+    heading = np.cumsum(rng.normal(0, 0.01, s.size))
+    lx = np.concatenate([[0.0], np.cumsum(np.cos(heading[1:]) * np.diff(s))])
+    ly = np.concatenate([[0.0], np.cumsum(np.sin(heading[1:]) * np.diff(s))])
+    for count in (1, 150, 4000):  # exhaustive and k-d tree paths, points beyond both ends included
+        pick = rng.integers(0, lx.size, count)
+        px, py = lx[pick] + rng.normal(0, 3.0, count), ly[pick] + rng.normal(0, 3.0, count)
+        if count > 1:
+            px[:2], py[:2] = [-30.0, lx[-1] + 40.0], [0.0, ly[-1]]
+        projection = mp.project_onto_polyline(px, py, lx, ly)
+        for _ in range(2):  # the second time with the line's k-d tree built before
+            again = mp.project_onto_polyline(px, py, lx, ly)
+            np.testing.assert_array_equal(again.segment, projection.segment)
+        segment, fraction, lateral, inside, tangent = _reference_projection(px, py, lx, ly)
+        np.testing.assert_array_equal(projection.segment, segment)
+        np.testing.assert_array_equal(projection.inside, inside)
+        _assert_relative(projection.fraction, fraction)
+        _assert_relative(projection.lateral_m, lateral)
+        _assert_relative(projection.tangent, tangent)
+    moved = mp.project_onto_polyline(px, py, lx + 1.0, ly)  # another line, not the remembered one
+    _assert_relative(moved.lateral_m, _reference_projection(px, py, lx + 1.0, ly)[2])
+
+
+# ---------------------------------------------------------------------------
 # Speed
 
 

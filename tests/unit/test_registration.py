@@ -127,3 +127,41 @@ def test_registration_of_a_2400_m_run_is_fast_enough_to_time(line):
     processed, _ = processed_run(line, lambda t: 0.5 + 0.0 * t, seed=9)
     result = register_profile(processed.milepost_m, processed.z_mm, grid, profiles)
     assert result.elapsed_s > 0 and result.overlap_m > 2300
+
+
+def _reference_correlations(run, ref, lo, hi, lags):
+    """The lag-by-lag loop that trackcal.positioning.registration._correlations replaced (reference only)."""
+    from trackcal.positioning.registration import _pooled_correlation
+
+    scores = np.full(lags.size, np.nan)
+    for k, lag in enumerate(lags):
+        scores[k] = _pooled_correlation([(a[lo - lag : hi - lag], b[lo:hi]) for a, b in zip(run, ref)])
+    return scores
+
+
+def test_correlations_over_lags_equal_the_loop_they_replaced():
+    from trackcal.positioning import registration
+
+    rng = np.random.default_rng(8)
+    compared = 0
+    for trial in range(120):
+        n, pad = int(rng.integers(60, 6000)), int(rng.integers(5, 50))
+        run = [np.concatenate([np.full(pad, np.nan), rng.normal(size=n), np.full(pad, np.nan)]) for _ in range(2)]
+        ref = [r + 0.5 * rng.normal(size=r.size) + rng.normal() for r in run]
+        for values in run + ref:  # holes of every density
+            values[rng.random(values.size) < rng.uniform(0.0, 0.4)] = np.nan
+        if trial % 7 == 0:
+            run[1][:] = np.nan  # one rail without profile
+        if trial % 11 == 0:
+            ref[0][pad + 5 : pad + n - 5] = np.nan  # a rail with fewer than 16 common samples
+        lo, hi = pad + int(rng.integers(0, 10)), pad + n - int(rng.integers(0, 10))
+        if trial % 13 == 0:
+            hi = lo + int(rng.integers(0, 40))  # short windows, down to none
+        lags = np.arange(-(pad - 2), pad - 1)
+        scores = registration._correlations(run, ref, lo, hi, lags)
+        expected = _reference_correlations(run, ref, lo, hi, lags)
+        np.testing.assert_array_equal(np.isnan(scores), np.isnan(expected))
+        finite = np.isfinite(expected)
+        compared += int(finite.sum())
+        np.testing.assert_allclose(scores[finite], expected[finite], rtol=1e-9, atol=1e-12)
+    assert compared > 1000

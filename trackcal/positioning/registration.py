@@ -219,11 +219,58 @@ def warp(milepost_m: np.ndarray, values: np.ndarray, correction_m: np.ndarray, g
     return out
 
 
+#: Lags x samples correlated per block in :func:`_correlations` (bounds its temporary arrays to a few MB).
+_CORRELATION_BLOCK = 1 << 19
+#: Samples above which :func:`_correlations` goes lag by lag.
+_LONG_WINDOW = 4096
+
+
 def _correlations(run: list[np.ndarray], ref: list[np.ndarray], lo: int, hi: int, lags: np.ndarray) -> np.ndarray:
-    """Normalised correlation, both rails pooled, of run[i - lag] with ref[i] for i in [lo, hi) (NaN ignored)."""
+    """Normalised correlation, both rails pooled, of run[i - lag] with ref[i] for i in [lo, hi) (NaN ignored).
+
+    :func:`_pooled_correlation` at every lag, all lags at once: the run's
+    windows for the lags are the rows of a sliding-window view, and the
+    masked means and sums of products are row reductions (the same
+    two-pass arithmetic). The windowed lags of :func:`register_profile`
+    (hundreds of short windows, tens of lags each) were a Python loop over
+    lags, most of the cost of registering a pass to a line map, which
+    :func:`trackcal.linemap.store.add_run` does while the map is locked.
+    """
+    lags = np.asarray(lags, dtype=np.int64)
+    width = hi - lo
     scores = np.full(lags.size, np.nan)
-    for k, lag in enumerate(lags):
-        scores[k] = _pooled_correlation([(a[lo - lag : hi - lag], b[lo:hi]) for a, b in zip(run, ref)])
+    if lags.size == 0 or width < 16:
+        return scores  # fewer than 16 common samples at every lag: NaN, as in _pooled_correlation
+    if width > _LONG_WINDOW:
+        # a long stretch (the global lag over the whole overlap): per lag, where each call is long enough
+        # for numpy and the lags-by-samples arrays would only add memory traffic (measured 2.5x slower)
+        for k, lag in enumerate(lags):
+            scores[k] = _pooled_correlation([(a[lo - lag : hi - lag], b[lo:hi]) for a, b in zip(run, ref)])
+        return scores
+    starts = lo - lags
+    if np.any(starts < 0) or any(np.any(starts + width > a.size) for a in run):
+        raise ValueError(f"lags {lags.min()}..{lags.max()} reach outside the run for samples {lo}-{hi}")
+    rows = max(1, _CORRELATION_BLOCK // width)
+    for first in range(0, lags.size, rows):
+        block = slice(first, first + rows)
+        numerator = np.zeros(starts[block].size)
+        energy_run = np.zeros_like(numerator)
+        energy_ref = np.zeros_like(numerator)
+        for a, b in zip(run, ref):
+            windows = np.lib.stride_tricks.sliding_window_view(a, width)[starts[block]]
+            reference = b[lo:hi]
+            keep = np.isfinite(windows) & np.isfinite(reference)
+            count = np.count_nonzero(keep, axis=1)
+            enough = count >= 16  # a rail with fewer common samples is left out at that lag
+            safe = np.maximum(count, 1)
+            run_centred = np.where(keep, windows - (np.where(keep, windows, 0.0).sum(axis=1) / safe)[:, None], 0.0)
+            ref_centred = np.where(keep, reference - (np.where(keep, reference, 0.0).sum(axis=1) / safe)[:, None], 0.0)
+            numerator += np.where(enough, np.einsum("ij,ij->i", run_centred, ref_centred), 0.0)
+            energy_run += np.where(enough, np.einsum("ij,ij->i", run_centred, run_centred), 0.0)
+            energy_ref += np.where(enough, np.einsum("ij,ij->i", ref_centred, ref_centred), 0.0)
+        positive = (energy_run > 0) & (energy_ref > 0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scores[block] = np.where(positive, numerator / np.sqrt(energy_run * energy_ref), np.nan)
     return scores
 
 
