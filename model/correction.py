@@ -241,4 +241,5 @@ def mean_speed_h1_error(
     k = 2.0 * np.pi / np.geomspace(shortest_m, longest_m, 200)
     probe = np.unique(np.quantile(speed, np.linspace(0.0, 1.0, 9)))
     reference = h1(mean * k, vehicle)
-    return float(max(np.max(np.abs(h1(v * k, vehicle) / reference - 1.0)) for v in probe))
+    # all probe speeds at once (rows): the same elementwise H1, one call instead of one per speed
+    return float(np.max(np.abs(h1(probe[:, None] * k[None, :], vehicle) / reference - 1.0)))
