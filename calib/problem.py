@@ -84,6 +84,8 @@ DEFAULT_SMOOTHING_WIDTH_RAD_PER_M = 0.02
 DEFAULT_WINDOW_MARGIN_M = 100.0
 #: Assumed band-limited misfit noise for priors [mm].
 DEFAULT_PRIOR_NOISE_MM = 0.3
+#: Relative singular-value cut-off of the band-limited fit to a survey shorter than the window.
+SURVEY_FIT_RCOND = 1e-6
 OFFSET_NAME = "position_offset_m"
 OFFSET_BOUND_M = 10.0
 
@@ -377,17 +379,21 @@ class CalibrationProblem:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (n,) or not mask.any():
             raise ValueError(f"mask must be a boolean array of the window's {n} samples with at least one True")
-        x1, trolley = _window_signals(data, first, last, stretch_index, detrend=detrend, taper=taper)
+        x1, trolley = _window_signals(data, first, last, stretch_index, mask, detrend=detrend, taper=taper)
         bins, weight, k = _band_bins(n, spacing, band_m)
         x1_spectrum = np.fft.rfft(x1)[bins]
-        trolley_spectrum = np.fft.rfft(trolley)[bins]
-        if mask.all():
+        if np.isfinite(trolley).all():
+            trolley_spectrum = np.fft.rfft(trolley)[bins]
+            spatial = None if mask.all() else _synthesis_matrix(n, bins, weight, mask)
+        else:
+            spatial, trolley_spectrum = _survey_band_fit(n, bins, weight, mask, trolley[mask], spacing, band_m)
+        if spatial is None:
             form, synthesis = "parseval", None
         else:
             form = "spatial"
             # ||A E||^2 = ||R E||^2 for A = Q R: the residual shrinks from n_mask to
             # at most 2 n_bins entries, exactly (same cost, same J^T J).
-            synthesis = np.linalg.qr(_synthesis_matrix(n, bins, weight, mask), mode="r")
+            synthesis = np.linalg.qr(spatial, mode="r")
         speed = float(np.mean(data.speed_m_per_s[first:last]))
         return cls(
             rail=rail,
@@ -654,8 +660,11 @@ def _window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: f
     """The stretch's sample indices and the FFT window ``[first, last)`` around it.
 
     The window reaches ``window_margin_m`` beyond the stretch on each side,
-    within the stretch's moving segment and up to where either series stops
-    (e.g. the trolley survey ends).
+    within the stretch's moving segment and up to where X1 stops. It does
+    not stop where the trolley survey ends: X1 around the stretch is the
+    context that keeps the correction's wrap-around away from it, and the
+    survey is needed on the misfit samples only (see
+    :func:`_survey_band_fit`).
     """
     milepost = data.milepost_m
     tolerance = 1e-9 * max(1.0, abs(milepost[-1]))
@@ -666,7 +675,7 @@ def _window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: f
             f"({milepost[0]:.2f} to {milepost[-1]:.2f} m); need at least 16"
         )
     margin = int(round(window_margin_m / spacing))
-    finite = np.isfinite(data.displacement_m) & np.isfinite(data.trolley_z_m)
+    finite = np.isfinite(data.displacement_m)
     if data.segment_id is not None:
         segments = np.unique(data.segment_id[stretch_index])
         if segments.size != 1 or segments[0] < 0:
@@ -687,24 +696,81 @@ def _window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: f
 
 
 def _window_signals(
-    data: Any, first: int, last: int, stretch_index: np.ndarray, *, detrend: bool, taper: bool
+    data: Any, first: int, last: int, stretch_index: np.ndarray, mask: np.ndarray, *, detrend: bool, taper: bool
 ) -> tuple[np.ndarray, np.ndarray]:
-    """X1 and the trolley profile on the window [m], checked finite, detrended and tapered as asked."""
+    """X1 and the trolley profile on the window [m], detrended and tapered as asked.
+
+    X1 must be finite on the whole window and the trolley on the misfit
+    samples (``mask``); the trolley is NaN where the survey does not reach.
+    """
     window = slice(first, last)
     x1 = data.displacement_m[window]
     trolley = data.trolley_z_m[window]
-    for name, values in (("displacement_m", x1), ("trolley_z_m", trolley)):
+    for name, values in (("displacement_m", x1), ("trolley_z_m", np.where(mask, trolley, 0.0))):
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             raise ValueError(f"{name} is not finite at milepost {data.milepost_m[first + bad[0]]:.2f} m inside the FFT window")
+    surveyed = np.isfinite(trolley)
     if detrend:
         x1 = _detrend(x1)
-        trolley = _detrend(trolley)
+        trolley = _detrend(trolley, surveyed)
     if taper:
         weight_in_space = _margin_taper(last - first, stretch_index[0] - first, last - 1 - stretch_index[-1])
         x1 = x1 * weight_in_space
-        trolley = trolley * weight_in_space
+        if surveyed.all():
+            trolley = trolley * weight_in_space
     return x1, trolley
+
+
+def _survey_band_fit(
+    n: int, bins: np.ndarray, weight: np.ndarray, mask: np.ndarray, survey_m: np.ndarray, spacing_m: float, band_m: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The misfit's synthesis and the trolley's band spectrum where the survey is shorter than the window.
+
+    The misfit of the spatial form is ``A (Z_model - Z_trolley)``, with
+    ``A`` the band-limited synthesis on the misfit samples
+    (:func:`_synthesis_matrix`). Where the survey covers only the stretch,
+    the trolley's DFT over the window does not exist, and no band-limited
+    signal of the window can be told from the survey on the stretch alone:
+    on 156.5 m, waves longer than the band are as well explained by
+    combinations of the band's bins. The misfit is then ``G (A Z_model -
+    t)``: the model on the stretch against the survey ``t`` there, both
+    through the same linear operator ``G`` (:func:`_stretch_band_operator`:
+    the least-squares line removed, then the band-pass of
+    :func:`trackcal.model.bands.bandpass` on the stretch alone). What ``G``
+    does at the ends of the stretch it does to the model and the survey
+    alike. With ``Z_trolley`` the least-squares solution of ``G A Z = G t``
+    the misfit is ``G A (Z_model - Z_trolley)`` up to a constant of the
+    cost. The minimum-norm solution is taken, without the directions the
+    stretch sees less than :data:`SURVEY_FIT_RCOND` times as well as the
+    best one: the misfit cannot tell them.
+
+    Returns
+    -------
+    synthesis, spectrum
+        ``G A`` (misfit samples x 2 band bins) and the complex band spectrum
+        [m * samples], one value per bin of ``bins``.
+    """
+    operator = _stretch_band_operator(int(mask.sum()), spacing_m, band_m)
+    synthesis = operator @ _synthesis_matrix(n, bins, weight, mask)
+    solution, *_ = np.linalg.lstsq(synthesis, operator @ np.asarray(survey_m, dtype=float), rcond=SURVEY_FIT_RCOND)
+    size = bins.size
+    return synthesis, solution[:size] + 1j * solution[size:]
+
+
+def _stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, float]) -> np.ndarray:
+    """The matrix of: remove the least-squares line, then band-pass (mirrored, as :func:`trackcal.model.bands.bandpass`).
+
+    The line goes first because the mirrored extension turns a trend into a
+    triangle wave, whose harmonics fall in the band.
+    """
+    centred = np.linspace(-1.0, 1.0, size)
+    line, _ = np.linalg.qr(np.vander(centred, 2))
+    columns = np.eye(size) - line @ line.T  # each column has zero mean already
+    mirrored = np.concatenate([columns, columns[::-1]], axis=0)
+    k = 2.0 * np.pi * np.fft.rfftfreq(mirrored.shape[0], d=spacing_m)
+    keep = (k >= 2.0 * np.pi / band_m[1]) & (k <= 2.0 * np.pi / band_m[0])
+    return np.fft.irfft(np.fft.rfft(mirrored, axis=0) * keep[:, None], n=mirrored.shape[0], axis=0)[:size]
 
 
 def _band_bins(n: int, spacing: float, band_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -739,9 +805,11 @@ def _margin_taper(n: int, before: int, after: int) -> np.ndarray:
     return weight
 
 
-def _detrend(values: np.ndarray) -> np.ndarray:
+def _detrend(values: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
+    """``values`` less their least-squares line (fitted on ``where``; NaN elsewhere stays NaN)."""
     x = np.arange(values.size, dtype=float)
-    slope, intercept = np.polyfit(x, values, 1)
+    use = np.isfinite(values) if where is None else np.asarray(where, dtype=bool)
+    slope, intercept = np.polyfit(x[use], values[use], 1)
     return values - (slope * x + intercept)
 
 

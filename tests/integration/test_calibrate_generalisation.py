@@ -114,3 +114,35 @@ def test_identifiability_says_what_the_stretch_cannot_determine(fitted):
     pairs = {(a, b) for a, b, _ in sensor_report.strongly_correlated(0.99)}
     assert ("sensor_corner_hz", "second_corner_ratio") in pairs
     assert set(sensor_report.profiles) == {"k1_N_per_m", "c2_N_s_per_m"}
+
+
+def test_a_survey_of_the_stretch_alone_calibrates_with_the_context_of_the_axle_box_signal(run):
+    """The trolley covers only the stretch (the paper's case): X1 still gives the FFT window its 100 m of context.
+
+    Against the same survey with the window cut to it (no context, the
+    correction wraps around its ends), the validation errors on the full
+    truth fall; the offset is found either way (truth 1.0 m).
+    """
+    def survey_only(margin):
+        out = {}
+        for rail in RAILS:
+            trolley = run.trolley_z_m[rail].copy()
+            trolley[(run.milepost_m < STRETCH[0] - 1.0) | (run.milepost_m > STRETCH[1] + 1.0)] = np.nan
+            out[rail] = CalibrationProblem.from_arrays(
+                run.milepost_m, run.displacement_m[rail], trolley, run.speed_m_per_s, rail=rail, stretch_m=STRETCH, variant="sensor",
+                vehicle=table3_vehicle(), initial=start_values("sensor", rail), window_margin_m=margin,
+            )
+        return out
+
+    full = problems(run, "sensor")
+    errors = {}
+    for label, margin in (("context", 100.0), ("cut", 0.0)):
+        ps = survey_only(margin)
+        result = calibrate(ps, method="hybrid", seed=0, trials=150)
+        errors[label] = [e for rail in RAILS for e in validation_errors(full[rail], result[rail].values, VALIDATION).values()]
+        for rail in RAILS:
+            assert result[rail].values["position_offset_m"] == pytest.approx(1.0, abs=0.5)
+        if label == "context":
+            assert all(p.window_m[1] - p.window_m[0] > 300.0 for p in ps.values())
+    # measured: 0.36 mm against 0.45 mm mean over 2 rails x 3 windows
+    assert np.mean(errors["context"]) < 0.9 * np.mean(errors["cut"]), errors

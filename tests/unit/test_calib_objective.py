@@ -128,6 +128,59 @@ def test_band_and_resolution_errors():
     bad[50] = np.nan
     with pytest.raises(ValueError, match="trolley_z_m is not finite at milepost 112.50"):
         CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(100.0, 140.0), window_margin_m=0, vehicle=table3_vehicle())
-    # NaN in the margin shortens the window instead
-    p = CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
+    # NaN of X1 in the margin shortens the window; NaN of the trolley there does not (its fit is on the stretch)
+    gap = x1.copy()
+    gap[50] = np.nan
+    p = CalibrationProblem.from_arrays(milepost, gap, trolley, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
     assert p.window_m[0] == pytest.approx(112.75)
+    p = CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
+    assert p.window_m[0] == pytest.approx(100.0)
+
+
+def test_stretch_band_operator_is_the_band_pass_of_the_detrended_profile():
+    from trackcal.calib.problem import _stretch_band_operator
+    from trackcal.model.bands import WavelengthBand, bandpass
+
+    rng = np.random.default_rng(11)
+    profile = german_profile(156.5, 0.25, rng)[:626] + 0.002 * np.linspace(0, 1, 626)
+    x = np.arange(profile.size)
+    detrended = profile - np.polyval(np.polyfit(x, profile, 1), x)
+    expected = bandpass(detrended, 0.25, WavelengthBand("D1+D2", 3.0, 70.0))
+    np.testing.assert_allclose(_stretch_band_operator(profile.size, 0.25, (3.0, 70.0)) @ profile, expected, atol=1e-12 * np.abs(expected).max())
+
+
+def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stretch():
+    """Where the trolley covers only the stretch, the cost is ||G (model on the stretch - survey)||^2 up to a constant.
+
+    G: the line removed, then the mirrored band-pass, on the stretch alone
+    (trackcal.model.bands.bandpass); the model on the stretch: the inverse
+    rfft of its band spectrum over the whole window (numpy's irfft).
+    """
+    from trackcal.model.bands import WavelengthBand, bandpass
+
+    milepost, x1, trolley, speed = arrays()
+    stretch = (200.0, 356.5)
+    surveyed = trolley.copy()
+    surveyed[(milepost < stretch[0] - 1.0) | (milepost > stretch[1] + 1.0)] = np.nan
+    p = CalibrationProblem.from_arrays(milepost, x1, surveyed, speed, stretch_m=stretch, window_margin_m=60.0, variant="sensor",
+                                       vehicle=table3_vehicle(), initial=start_values("sensor", "right"))
+    assert p.window_m[1] - p.window_m[0] > stretch[1] - stretch[0] + 100.0  # X1's context, not the survey's extent
+    window = p.window_milepost_m()
+    on_stretch = p.mask
+    survey = trolley[np.searchsorted(milepost, window[on_stretch])]
+    band = WavelengthBand("band", *p.band_m)
+    x = np.arange(on_stretch.sum())
+
+    def direct_cost(values):
+        re, im = p.model_spectrum_parts(p._complete(values))
+        model = p._synthesise(re + 1j * im)[on_stretch]
+        difference = model - survey
+        difference = difference - np.polyval(np.polyfit(x, difference, 1), x)
+        return np.mean((1000.0 * bandpass(difference, p.spacing_m, band)) ** 2)
+
+    samples = [{}, {"gain": 1.2}, {"gain": 0.8, "sensor_corner_hz": 0.3}, {"position_offset_m": 1.5, "c2_N_s_per_m": 60000.0}]
+    ours = [p.values_misfit_rms_mm(v) ** 2 for v in samples]
+    direct = [direct_cost(v) for v in samples]
+    constant = direct[0] - ours[0]
+    assert constant >= -1e-9
+    np.testing.assert_allclose(np.array(ours) + constant, direct, rtol=1e-6)
