@@ -139,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=900, help="seed of the campaign's runs")
     parser.add_argument("--band", default=None, metavar="A:B", help="registration band [m] (default: the registration's, 3:70)")
     parser.add_argument("--delay", type=float, default=None, help="process with this delay [s] instead of the calibrated one")
+    parser.add_argument("--chain-passes", default="all", choices=("first", "all"),
+                        help="calibrate the chain on the surveyed run alone or on all calibration passes (default all)")
     parser.add_argument("--keep", type=Path, default=None, help="keep the runs, parameter file and map in this folder")
     args = parser.parse_args(argv)
     started = time.perf_counter()
@@ -153,12 +155,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"simulated {len(outputs)} runs in {time.perf_counter() - started:.1f} s; true system delay {outputs[0].truth.delay_s:.4f} s")
     calibration_runs = [read_run(o.run_dir) for o in passes]
     calibration = calibrate_runs(calibration_runs, STRETCH_M, CalibrationOptions(variant="sensor", seed=0, identifiability=False, progress=False,
-                                 command="bench_positions"), echo=lambda line: None)
+                                 chain_passes=args.chain_passes, command="bench_positions"), echo=lambda line: None)
     parameter_file = save_parameters(work / "parameters.yaml", calibration.parameters)
     parameters = load_parameter_set(parameter_file)
     timing = parameters.timing
     options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m), delay_s=args.delay)
-    print(f"calibrated the chain on {passes[0].name} ({STRETCH_M[1] - STRETCH_M[0]:.1f} m of survey) and the delay on {len(passes)} passes "
+    chain_on = passes[0].name if args.chain_passes == "first" else f"{len(passes)} passes (the survey of {passes[0].name})"
+    print(f"calibrated the chain on {chain_on} ({STRETCH_M[1] - STRETCH_M[0]:.1f} m of survey) and the delay on {len(passes)} passes "
           f"in {calibration.wall_time_s:.1f} s: {timing.delay_s:.4f} s"
           + (f" +- {timing.delay_standard_error_s:.4f} s" if timing.delay_standard_error_s is not None else "")
           + (f"; processing with {args.delay:g} s instead" if args.delay is not None else ""))

@@ -155,6 +155,12 @@ class CalibrationProblem:
     window_margin_m: float
     options: dict = field(default_factory=dict)
     data: _Data | None = None
+    #: Pooled problems only (:meth:`pooled`): the pass of each band bin, its offset's name per pass, and
+    #: the independent residuals of all passes.
+    bin_pass: np.ndarray | None = None
+    pass_offset_names: tuple[str, ...] = ()
+    pooled_residual_count: float | None = None
+    pooled_sample_count: int | None = None
 
     # ----------------------------------------------------------------- build
     @classmethod
@@ -496,12 +502,21 @@ class CalibrationProblem:
     # ---------------------------------------------------------------- sizes
     @property
     def misfit_sample_count(self) -> int:
+        if self.pooled_sample_count is not None:
+            return self.pooled_sample_count
         return int(self.mask.sum())
 
     @property
     def effective_residual_count(self) -> float:
         """Independent real residuals: 2 per band bin, times the share of the window in the misfit."""
+        if self.pooled_residual_count is not None:
+            return self.pooled_residual_count
         return 2.0 * self.wavenumber_rad_per_m.size * self.misfit_sample_count / self.window_size
+
+    @property
+    def pass_count(self) -> int:
+        """Passes behind the problem: 1, or those of :meth:`pooled`."""
+        return 1 if self.bin_pass is None else len(self.pass_offset_names)
 
     @property
     def free(self) -> tuple[str, ...]:
@@ -540,13 +555,12 @@ class CalibrationProblem:
     # ------------------------------------------------------------- evaluate
     def model_spectrum_parts(self, values: Mapping[str, Any], ops: Ops = NUMPY, bins: Any = None) -> tuple[Any, Any]:
         """Model rail spectrum on the band bins (shift included), as (re, im); ``bins`` selects some (numpy)."""
-        k, x_re, x_im = self._constants(ops)
+        k, x_re, x_im, speed = self._constants(ops)
         if bins is not None:
             k, x_re, x_im = k[bins], x_re[bins], x_im[bins]
-        re, im = self.variant.forward(
-            x_re, x_im, k, self.speed_m_per_s, values, self.vehicle, self.smoothing_width_rad_per_m, ops
-        )
-        offset = values[OFFSET_NAME]
+            speed = speed if self.bin_pass is None else speed[bins]
+        re, im = self.variant.forward(x_re, x_im, k, speed, values, self.vehicle, self.smoothing_width_rad_per_m, ops)
+        offset = values[OFFSET_NAME] if self.bin_pass is None else self._pass_offsets(values, ops, bins)
         if isinstance(offset, (int, float)) and offset == 0.0:
             return re, im
         c, s = ops.cos(k * offset), ops.sin(k * offset)
@@ -602,6 +616,8 @@ class CalibrationProblem:
 
     def profiles(self, values: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Band-limited (milepost [m], model profile [m], trolley profile [m]) on the misfit samples."""
+        if self.bin_pass is not None:
+            raise ValueError("a pooled problem has no one profile: take the profiles of its passes' own problems")
         full = self._complete(values or {})
         re, im = self.model_spectrum_parts(full, NUMPY)
         model = self._synthesise(re + 1j * im)
@@ -635,14 +651,102 @@ class CalibrationProblem:
         return np.asarray(values, dtype=float)
 
     def _constants(self, ops: Ops):
+        """k, Re X1, Im X1 of the band bins and the speed (a scalar, or per bin when pooled), for ``ops``."""
+        speed = self.speed_m_per_s
         if ops is NUMPY:
-            return self.wavenumber_rad_per_m, self.displacement_spectrum.real, self.displacement_spectrum.imag
+            return self.wavenumber_rad_per_m, self.displacement_spectrum.real, self.displacement_spectrum.imag, speed
         import casadi as ca
 
         return (
             ca.DM(self.wavenumber_rad_per_m),
             ca.DM(self.displacement_spectrum.real),
             ca.DM(self.displacement_spectrum.imag),
+            speed if self.bin_pass is None else ca.DM(np.asarray(speed, dtype=float)),
+        )
+
+    def _pass_offsets(self, values: Mapping[str, Any], ops: Ops, bins: Any = None) -> Any:
+        """The position offset of each band bin: its pass's [m]."""
+        passes = self.bin_pass if bins is None else self.bin_pass[bins]
+        total = 0.0
+        for number, name in enumerate(self.pass_offset_names):
+            indicator = (passes == number).astype(float)
+            total = total + (indicator if ops is NUMPY else _casadi_dm(indicator)) * values[name]
+        return total
+
+    # ---------------------------------------------------------------- pooling
+    @classmethod
+    def pooled(cls, problems: Sequence["CalibrationProblem"]) -> "CalibrationProblem":
+        """One problem over several passes of one rail over the stretch: shared chain, an offset per pass.
+
+        Passes at other speeds see the sensor's corners (in Hz) at other
+        wavelengths and the track's features at the same ones, which one
+        pass cannot tell apart. The cost is the mean over the passes of
+        each pass's mean square misfit (each pass counts the same, whatever
+        its window); the chain's parameters are shared and each pass has
+        its own position offset (its GPS bias and the delay at its speed):
+        ``position_offset_m`` for the first, ``position_offset_m_pass2``,
+        ... for the others.
+
+        Parameters
+        ----------
+        problems
+            The passes' problems, built alike (variant, rail, band, free
+            parameters, smoothing); the first one's parameterisation and
+            vehicle are kept.
+
+        Returns
+        -------
+        CalibrationProblem
+            In the spatial form, without data to re-cut (validation windows
+            and hold-out splits stay on the passes' own problems).
+        """
+        if not problems:
+            raise ValueError("pooled: give at least one problem")
+        first = problems[0]
+        for number, problem in enumerate(problems[1:], start=2):
+            for name in ("rail", "band_m", "smoothing_width_rad_per_m"):
+                if getattr(problem, name) != getattr(first, name):
+                    raise ValueError(f"pooled: pass {number} differs from the first in {name} ({getattr(problem, name)} against {getattr(first, name)})")
+            if problem.variant.name != first.variant.name or problem.free != first.free:
+                raise ValueError(f"pooled: pass {number} has another variant or other free parameters than the first")
+            if problem.bin_pass is not None:
+                raise ValueError("pooled: the passes must be single problems")
+        names = (OFFSET_NAME,) + tuple(f"{OFFSET_NAME}_pass{number}" for number in range(2, len(problems) + 1))
+        total_samples = sum(p.misfit_sample_count for p in problems)
+        sizes = [p.wavenumber_rad_per_m.size for p in problems]
+        offset = first.parameterisation.specs[OFFSET_NAME]
+        specs = list(first.parameterisation.specs.values()) + [replace(offset, name=name) for name in names[1:]]
+        free = first.free + (names[1:] if OFFSET_NAME in first.free else ())
+        parameterisation = Parameterisation(specs, free, first.parameterisation.ordered, first.parameterisation.priors)
+        return cls(
+            rail=first.rail,
+            variant=first.variant,
+            parameterisation=parameterisation,
+            vehicle=first.vehicle,
+            spacing_m=first.spacing_m,
+            window_m=first.window_m,
+            stretch_m=first.stretch_m,
+            band_m=first.band_m,
+            wavenumber_rad_per_m=np.concatenate([p.wavenumber_rad_per_m for p in problems]),
+            bin_weight=np.concatenate([p.bin_weight for p in problems]),
+            displacement_spectrum=np.concatenate([p.displacement_spectrum for p in problems]),
+            trolley_spectrum=np.concatenate([p.trolley_spectrum for p in problems]),
+            speed_m_per_s=np.concatenate([np.full(p.wavenumber_rad_per_m.size, p.speed_m_per_s) for p in problems]),
+            window_size=first.window_size,
+            mask=first.mask,
+            form="spatial",
+            synthesis=np.linalg.qr(_pooled_synthesis(problems, total_samples), mode="r"),
+            smoothing_width_rad_per_m=first.smoothing_width_rad_per_m,
+            prior_noise_mm=first.prior_noise_mm,
+            detrend=first.detrend,
+            taper=first.taper,
+            window_margin_m=first.window_margin_m,
+            options={**first.options, "passes": len(problems)},
+            data=None,
+            bin_pass=np.repeat(np.arange(len(problems)), sizes),
+            pass_offset_names=names,
+            pooled_residual_count=sum(p.effective_residual_count for p in problems),
+            pooled_sample_count=total_samples,
         )
 
     def describe(self) -> str:
@@ -654,6 +758,41 @@ class CalibrationProblem:
             f"free: {', '.join(self.free)}"
         )
 
+
+
+def _pooled_synthesis(problems: Sequence[CalibrationProblem], total_samples: int) -> np.ndarray:
+    """Block-diagonal residual matrix of pooled passes, scaled so that each pass's mean square counts the same.
+
+    Columns: the real parts of every pass's bins, then the imaginary parts
+    (the pooled error vector's order). A Parseval-form pass enters with the
+    diagonal that gives its residuals in the spatial form's scaling
+    (``1000 / sqrt(M) * R E`` with ``M`` its window).
+    """
+    sizes = [p.wavenumber_rad_per_m.size for p in problems]
+    starts = np.cumsum([0] + sizes)
+    bins = int(starts[-1])
+    blocks = []
+    for problem in problems:
+        scale = math.sqrt(total_samples / (len(problems) * problem.misfit_sample_count))
+        if problem.form == "parseval":
+            block = np.diag(np.concatenate([np.sqrt(problem.bin_weight)] * 2) / math.sqrt(problem.window_size))
+        else:
+            block = problem.synthesis
+        blocks.append(scale * block)
+    synthesis = np.zeros((sum(block.shape[0] for block in blocks), 2 * bins))
+    row = 0
+    for block, size, start in zip(blocks, sizes, starts[:-1]):
+        height = block.shape[0]
+        synthesis[row : row + height, start : start + size] = block[:, :size]
+        synthesis[row : row + height, bins + start : bins + start + size] = block[:, size:]
+        row += height
+    return synthesis
+
+
+def _casadi_dm(values: np.ndarray) -> Any:
+    import casadi as ca  # CasADi only where the CasADi model is built
+
+    return ca.DM(values)
 
 
 def _window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: float, spacing: float) -> tuple[np.ndarray, int, int]:

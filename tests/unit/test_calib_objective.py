@@ -184,3 +184,50 @@ def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stre
     constant = direct[0] - ours[0]
     assert constant >= -1e-9
     np.testing.assert_allclose(np.array(ours) + constant, direct, rtol=1e-6)
+
+
+def pass_problem(seed, speed_scale, margin, offset_shift=0):
+    """A pass of the same rail at another speed: the same trolley, X1 its own (another seed's noise)."""
+    milepost, x1, trolley, speed = arrays()
+    rng = np.random.default_rng(seed)
+    x1 = np.roll(x1, offset_shift) + 0.05 * np.std(x1) * rng.standard_normal(x1.size)
+    return CalibrationProblem.from_arrays(
+        milepost, x1, trolley, speed * speed_scale, stretch_m=(200.0, 356.5), window_margin_m=margin, variant="sensor",
+        vehicle=table3_vehicle(), initial=start_values("sensor", "right"), fit_offset=True,
+    )
+
+
+@pytest.mark.parametrize("margin", [0.0, 40.0], ids=["parseval", "spatial"])
+def test_pooled_problem_of_one_pass_is_that_pass(margin):
+    single = pass_problem(1, 1.0, margin)
+    pooled = CalibrationProblem.pooled([single])
+    values = {"gain": 1.1, "sensor_corner_hz": 0.4, "position_offset_m": 0.6}
+    assert pooled.values_misfit_rms_mm(values) == pytest.approx(single.values_misfit_rms_mm(values), rel=1e-10)
+    assert pooled.effective_residual_count == pytest.approx(single.effective_residual_count)
+
+
+def test_pooled_misfit_is_the_mean_of_the_passes_mean_squares_each_with_its_offset():
+    passes = [pass_problem(1, 1.0, 0.0), pass_problem(2, 0.7, 40.0, offset_shift=4), pass_problem(3, 1.4, 60.0, offset_shift=-2)]
+    pooled = CalibrationProblem.pooled(passes)
+    assert pooled.free.count("position_offset_m") == 1 and "position_offset_m_pass3" in pooled.free
+    chain = {"gain": 0.9, "sensor_corner_hz": 0.35, "c2_N_s_per_m": 40000.0}
+    offsets = [0.3, -1.0, 0.5]
+    names = ["position_offset_m", "position_offset_m_pass2", "position_offset_m_pass3"]
+    expected = np.mean([p.values_misfit_rms_mm({**chain, "position_offset_m": o}) ** 2 for p, o in zip(passes, offsets)])
+    assert pooled.values_misfit_rms_mm({**chain, **dict(zip(names, offsets))}) ** 2 == pytest.approx(expected, rel=1e-10)
+    with pytest.raises(ValueError, match="no one profile"):
+        pooled.profiles()
+
+
+def test_pooled_casadi_gradient_equals_central_difference_of_numpy_model():
+    pooled = CalibrationProblem.pooled([pass_problem(1, 1.0, 40.0), pass_problem(2, 0.6, 40.0, offset_shift=3)])
+    objective = build_objective(pooled)
+    rng = np.random.default_rng(5)
+    lower, upper = pooled.vector_bounds()
+    u0 = pooled.encode()
+    u = np.clip(u0 + 0.05 * rng.standard_normal(u0.size) * np.minimum(1.0, upper - lower), lower, upper)
+    f, gradient = objective.cost_and_gradient(u)
+    assert float(f) == pytest.approx(pooled.cost(u), rel=1e-10)
+    step = 1e-6
+    numeric = np.array([(pooled.cost(u + step * e) - pooled.cost(u - step * e)) / (2 * step) for e in np.eye(u.size)])
+    np.testing.assert_allclose(np.asarray(gradient, dtype=float).ravel(), numeric, rtol=1e-4, atol=1e-6 * np.max(np.abs(numeric)))

@@ -80,6 +80,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
                                           "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="milepost grid spacing [m] (default 0.25)")
+    parser.add_argument("--chain-passes", default="first", choices=("first", "all"),
+                        help="calibrate the chain on the first run (default, the paper's way) or on all runs given, "
+                             "shared, with an offset per pass: passes at other speeds separate the sensor from the track")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -121,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed, sampler=args.sampler, local_starts=args.starts, storage=args.storage, holdout_fraction=args.holdout,
         validation_windows_m=tuple(validations), identifiability=not args.no_identifiability, delay_s=args.delay,
         delay_prior_s=args.delay_prior, bias_prior_m=args.bias_prior, antenna_from_axle1_m=args.antenna_from_axle1,
-        grid_spacing_m=args.grid_spacing, progress=not args.no_progress,
+        grid_spacing_m=args.grid_spacing, chain_passes=args.chain_passes, progress=not args.no_progress,
         command="trackcal calibrate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "trackcal calibrate",
     )
     outcome = calibrate_runs(runs, stretch, options)

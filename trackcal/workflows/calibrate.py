@@ -13,6 +13,7 @@ one run (``trackcal demo``). Options come as one frozen
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
 from trackcal.errors import ConfigError, InputError
 from trackcal.io.paramfile import CalibratedParameters, SystemTiming, from_calibration, start_values
 from trackcal.io.run import Run
+from trackcal.model.names import unknown_name_message
 from trackcal.model.chain_types import ChainOptions
 from trackcal.model.gridding import axle_box_displacement, axle_offset_along_travel_m
 from trackcal.positioning.samples import locate_samples
@@ -191,8 +193,17 @@ def calibrate_runs(
     problems = _problems(first, stretch_m, options)
     for problem in problems.values():
         say(problem.describe())
-    result = _search(problems, first.metadata.name, options)
-    reports, rail_extra = _rail_reports(problems, result, options, say)
+    searched = problems
+    if options.chain_passes == "all" and len(runs) > 1:
+        searched = _pooled_problems(runs, problems, stretch_m, options, say)
+    result = _search(searched, first.metadata.name, options)
+    reports, rail_extra = _rail_reports(problems, result, options, say, searched=searched)
+    if searched is not problems:
+        for rail, extra in rail_extra.items():
+            extra["chain_passes"] = {
+                "runs": [run.metadata.name for run in runs],
+                "position_offsets_m": {name: float(result[rail].values[name]) for name in searched[rail].pass_offset_names},
+            }
     parameters = _parameter_set(first, result, problems, rail_extra, options)
     timing = None
     if options.delay_s is None:
@@ -210,12 +221,38 @@ def _options(options: CalibrationOptions | None, keywords: dict[str, Any]) -> Ca
     return options if options is not None else CalibrationOptions.from_keywords(**keywords)
 
 
+def _pooled_problems(
+    runs: Sequence[Run], problems: dict[str, CalibrationProblem], stretch_m: tuple[float, float], options: CalibrationOptions,
+    say: Callable[[str], None],
+) -> dict[str, CalibrationProblem]:
+    """Per rail, the first run's problem pooled with those of the other runs (the first's survey where they have none)."""
+    first = runs[0]
+    passes = {rail: [problem] for rail, problem in problems.items()}
+    for run in runs[1:]:
+        if run.trolley is None:
+            if run.metadata.survey_crs != first.metadata.survey_crs:
+                raise ConfigError(f"{run.metadata.name}: survey CRS {run.metadata.survey_crs} differs from the first run's; its survey cannot be borrowed")
+            run = dataclasses.replace(run, trolley=first.trolley)
+        try:
+            extra = _problems(run, stretch_m, options)
+        except (ConfigError, InputError) as error:
+            raise ConfigError(f"{run.metadata.name}: cannot join the chain calibration: {error}") from None
+        for rail, problem in extra.items():
+            passes[rail].append(problem)
+    pooled = {rail: CalibrationProblem.pooled(group) for rail, group in passes.items()}
+    speeds = ", ".join(f"{3.6 * p.speed_m_per_s:.0f}" for p in passes[next(iter(passes))])
+    say(f"chain calibrated on {len(runs)} passes over the stretch (mean speeds {speeds} km/h), an offset per pass")
+    return pooled
+
+
 def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) -> None:
     for window in options.validation_windows_m:
         if window[0] < stretch_m[1] and stretch_m[0] < window[1]:
             raise ConfigError(f"validation window {window[0]:g}:{window[1]:g} overlaps the stretch {stretch_m[0]:g}:{stretch_m[1]:g}")
     if not options.rails:
         raise ConfigError("rails: give at least one rail, e.g. left,right")
+    if options.chain_passes not in ("first", "all"):
+        raise ConfigError(unknown_name_message(options.chain_passes, ("first", "all"), "chain_passes value"))
     if not 0 <= options.holdout_fraction < 1:
         raise ConfigError(f"holdout fraction {options.holdout_fraction}: must be in [0, 1)")
 
@@ -272,9 +309,16 @@ def _search(problems: dict[str, CalibrationProblem], run_name: str, options: Cal
 
 
 def _rail_reports(
-    problems: dict[str, CalibrationProblem], result: CalibrationResult, options: CalibrationOptions, say: Callable[[str], None]
+    problems: dict[str, CalibrationProblem], result: CalibrationResult, options: CalibrationOptions, say: Callable[[str], None],
+    *, searched: dict[str, CalibrationProblem] | None = None,
 ) -> tuple[dict[str, IdentifiabilityReport], dict[str, dict[str, Any]]]:
-    """Per rail: the summary, hold-out and validation errors and identifiability (reports, provenance extras)."""
+    """Per rail: the summary, hold-out and validation errors and identifiability (reports, provenance extras).
+
+    ``searched``: the problems the search ran on where they are not
+    ``problems`` (pooled passes); the identifiability is theirs, the
+    hold-out and validation errors the first run's.
+    """
+    searched = searched or problems
     reports: dict[str, IdentifiabilityReport] = {}
     rail_extra: dict[str, dict[str, Any]] = {}
     for rail, problem in problems.items():
@@ -286,7 +330,7 @@ def _rail_reports(
         if options.validation_windows_m:
             extra["validation_rms_mm"] = _validation_misfits(problem, rail, rail_result, options.validation_windows_m, say)
         if options.identifiability:
-            report = analyse(problem, rail_result)
+            report = analyse(searched[rail], rail_result)
             reports[rail] = report
             extra["identifiability"] = {name: report.levels[name] for name in report.names}
             extra["standard_errors"] = {name: float(value) for name, value in report.standard_errors.items()}
@@ -307,9 +351,10 @@ def _validation_misfits(
     problem: CalibrationProblem, rail: str, rail_result: RailResult, windows: Sequence[tuple[float, float]], say: Callable[[str], None]
 ) -> dict[str, float]:
     misfits = {}
+    values = {name: value for name, value in rail_result.values.items() if name in problem.parameterisation.specs}
     for window in windows:
         try:
-            rms = window_misfit_rms_mm(problem, rail_result.values, window)
+            rms = window_misfit_rms_mm(problem, values, window)
             start = window_misfit_rms_mm(problem, {}, window)
         except ValueError as error:
             raise ConfigError(f"validation window {window[0]:g}:{window[1]:g}, {rail} rail: {error}") from None

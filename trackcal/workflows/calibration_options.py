@@ -59,6 +59,13 @@ class CalibrationOptions:
         GPS antenna from axle 1 towards axle 2 [m]; None: run.yaml's.
     grid_spacing_m
         Chain grid [m].
+    chain_passes
+        ``first``: the chain is calibrated on the first run (the paper's
+        way); ``all``: on every run given, shared by all of them with a
+        position offset per pass (:meth:`trackcal.calib.problem.CalibrationProblem.pooled`).
+        Passes at other speeds separate the sensor's corners in Hz from the
+        track's wavelengths. Later runs without trolley.csv are compared
+        with the first run's survey.
     check_band_resolved
         The stretch must be at least as long as the band's longest
         wavelength (:func:`trackcal.workflows.checks.check_stretch_resolves_band`);
@@ -101,6 +108,7 @@ class CalibrationOptions:
     max_delay_standard_error_s: float = 0.05
     antenna_from_axle1_m: float | None = None
     grid_spacing_m: float = 0.25
+    chain_passes: str = "first"
     check_band_resolved: bool = True
     progress: bool = True
     command: str | None = None
