@@ -169,3 +169,37 @@ def test_the_calibrate_command_takes_several_runs_and_process_applies_their_dela
     assert main(["process", str(outputs[2].run_dir), "--params", str(out), "--out", str(processed)]) == 0
     log = (processed / "processing-log.txt").read_text()
     assert f"timing: system delay {timing.delay_s:.4f}" in log and "from the parameter file (random_effects)" in log
+
+
+def test_the_chain_calibrated_on_all_passes_comes_closer_to_the_simulated_sensor(passes):
+    """The sensor's corners are in Hz: passes at 35-75 km/h see them at other wavelengths, one pass cannot tell them from the track.
+
+    Truth: the simulated sensor (corner 0.5 Hz, AC-coupling ratio 0.2,
+    unit gain), in the variant's own parameters; compared on the sensor's
+    response |L| over the band at 50 km/h, the figure a calibration must
+    get right.
+    """
+    from trackcal.model.variants import sensor_forward_parts
+    from trackcal.workflows.calibrate import calibrate_runs
+
+    _, runs = passes
+    truth = _sensor_parameters().rails["left"].values
+    options = dict(seed=0, trials=40, identifiability=False, holdout_fraction=0.0, progress=False, rails=("left",), delay_s=TRUE_DELAY_S)
+    single = calibrate_runs(runs, STRETCH, CalibrationOptions(**options), echo=lambda line: None)
+    pooled = calibrate_runs(runs, STRETCH, CalibrationOptions(**options, chain_passes="all"), echo=lambda line: None)
+    extra = pooled.parameters.provenance["rails"]["left"]["chain_passes"]
+    assert extra["runs"] == ["p35", "p50-down", "p65", "p75-down"] and len(extra["position_offsets_m"]) == 4
+
+    k = 2 * np.pi / np.geomspace(3.0, 70.0, 60)
+    vehicle = runs[0].metadata.vehicle
+
+    def gain(values):
+        re, im = sensor_forward_parts(np.ones_like(k), np.zeros_like(k), k, 50 / 3.6, values, vehicle, None)
+        return np.hypot(re, im)
+
+    def error(outcome):
+        values = {**outcome.result["left"].values}
+        return float(np.sqrt(np.mean((np.log(gain(values)) - np.log(gain({**values, **truth}))) ** 2)))
+
+    print(f"\nrms log-gain error over 3-70 m at 50 km/h: one pass {error(single):.3f}, all passes {error(pooled):.3f}")
+    assert error(pooled) < error(single)
