@@ -107,3 +107,26 @@ def test_process_in_the_other_direction_of_travel(tmp_path):
         b = bandpass(truth, 0.25, EN13848_BANDS["D1"])
         assert np.corrcoef(a, b)[0, 1] > 0.99
         assert np.sqrt(np.mean((a - b) ** 2)) < 0.1 * np.std(b)
+
+
+@pytest.mark.parametrize("key, value, words", [("wheelbase_m", 2.4, "wheelbase 2.4 m"), ("m1_kg", 400.0, "unsprung mass of 400 kg")])
+def test_process_refuses_a_parameter_file_calibrated_for_another_bogie(tmp_path, capsys, key, value, words):
+    from trackcal.io.paramfile import CalibratedParameters, RailParameters, save_parameters
+    from trackcal.io.run_reader import read_run
+
+    run_vehicle = read_run(HANDMADE).metadata.vehicle
+    sensor = {"sensor_corner_hz": 0.5, "second_corner_ratio": 0.2, "gain": 1.0, "longest_wavelength_m": 150.0, "lowest_frequency_hz": 0.05}
+
+    def parameter_file(name, vehicle):
+        rails = {rail: RailParameters(values=dict(sensor), vehicle=vehicle) for rail in ("left", "right")}
+        return save_parameters(tmp_path / name, CalibratedParameters(variant="sensor", rails=rails, smoothing_width_rad_per_m=None))
+
+    # the car body's share changes with the load: a heavier m2 is the same vehicle
+    same = parameter_file("same.yaml", run_vehicle.replace(m2_kg=1.3 * run_vehicle.m2_kg))
+    other = parameter_file("other.yaml", run_vehicle.replace(**{key: value}))
+    assert main(["process", str(HANDMADE), "--params", str(same), "--out", str(tmp_path / "same")]) == 0
+    capsys.readouterr()
+    assert main(["process", str(HANDMADE), "--params", str(other), "--out", str(tmp_path / "other")]) == 2
+    error = capsys.readouterr().err
+    assert "other.yaml" in error and f"vehicle.{key}" in error and words in error and "another vehicle type" in error
+    assert not (tmp_path / "other").exists()

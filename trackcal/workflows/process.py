@@ -158,6 +158,36 @@ def resolve_parameters(run: Run, params: str | Path | None) -> CalibratedParamet
     return load_parameter_set(params)
 
 
+#: How far a parameter file's bogie may differ from the run's and still be the same vehicle type:
+#: the wheelbase [m] (geometry) and the unsprung mass, as a fraction (the wheelset and axle-box;
+#: the car body's share m2 changes with the load in service, so it is not compared).
+SAME_WHEELBASE_M = 0.01
+SAME_UNSPRUNG_MASS_FRACTION = 0.10
+
+
+def _check_same_vehicle(parameters: CalibratedParameters, rail: str, run_vehicle: VehicleParameters) -> None:
+    """A parameter file calibrated on another bogie (wheelbase, unsprung mass) is refused, never applied."""
+    calibrated = parameters.vehicle_for(rail, None)
+    if calibrated is None:
+        return
+    from trackcal.errors import InputError
+
+    source = parameters.source or "parameters"
+    if abs(float(calibrated.wheelbase_m) - float(run_vehicle.wheelbase_m)) > SAME_WHEELBASE_M:
+        raise InputError(
+            source, f"the {rail} rail was calibrated for a bogie of wheelbase {float(calibrated.wheelbase_m):g} m and the run's "
+            f"(run.yaml vehicle.wheelbase_m) is {float(run_vehicle.wheelbase_m):g} m: another vehicle type; calibrate it on its own",
+            column=f"rails.{rail}.vehicle.wheelbase_m",
+        )
+    if abs(float(calibrated.m1_kg) / float(run_vehicle.m1_kg) - 1.0) > SAME_UNSPRUNG_MASS_FRACTION:
+        raise InputError(
+            source, f"the {rail} rail was calibrated for an unsprung mass of {float(calibrated.m1_kg):g} kg and the run's "
+            f"(run.yaml vehicle.m1_kg) is {float(run_vehicle.m1_kg):g} kg (more than {100 * SAME_UNSPRUNG_MASS_FRACTION:.0f} % apart): "
+            "another vehicle type; calibrate it on its own",
+            column=f"rails.{rail}.vehicle.m1_kg",
+        )
+
+
 def rail_corrections(
     parameters: CalibratedParameters,
     rails: Sequence[str],
@@ -189,6 +219,7 @@ def rail_corrections(
                 column="rails",
             )
         rail_parameters = parameters.rails[rail]
+        _check_same_vehicle(parameters, rail, run_vehicle)
         vehicle = (parameters.vehicle_for(rail, None) or run_vehicle).replace(wheelbase_m=run_vehicle.wheelbase_m)
         vehicles[rail] = vehicle
         offset = float(rail_parameters.position_offset_m) if apply_position_offset else 0.0
