@@ -92,6 +92,16 @@ def band_figures(milepost_m, z_mm, truth_milepost_m, truth_mm):
     return out[0][0], out[0][1], out[1][0]
 
 
+def best_lag_r(milepost_m, z_mm, truth_milepost_m, truth) -> float:
+    """r D1+D2 of the profile shifted by its best single lag over the window, worse rail: the chain alone, whatever placed it."""
+    from trackcal.positioning.registration import single_lag
+
+    inside = (milepost_m >= WINDOW_M[0] - 10.0) & (milepost_m < WINDOW_M[1] + 10.0)
+    lag, _, _ = single_lag(milepost_m[inside], {rail: z_mm[rail][inside] for rail in ("left", "right")},
+                           truth_milepost_m, truth, band=D1D2, max_shift_m=6.0)
+    return min(band_figures(milepost_m + lag, z_mm[rail], truth_milepost_m, truth[rail])[0] for rail in ("left", "right"))
+
+
 def defect_error(found, truth_defects) -> float:
     from trackcal.validation.defects import match_defects
 
@@ -182,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = []
     errors_registered, errors_gps = [], []
+    best_lag: list[float] = []
     for label, sim, run in cases:
         processed = process_run(run, parameters, options)
         added = add_run(map_path, processed, run, parameter_file=parameter_file, registration=registration)
@@ -217,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
                 error = placement_error(grid, snapshot.run_profiles[record.run_id], truth_m, truth)
                 found = [d for d in snapshot.defects if d.run_id == record.run_id]
             defects, matched, expected = defect_error(found, truth_defects)
+            if mode == "registered":
+                best_lag.append(best_lag_r(grid, snapshot.run_profiles[record.run_id], truth_m, truth))
             figures[mode] = (rail_figures, error, defects)
             summary[mode].append((rail_figures, error, defects))
         errors_gps.append(figures["gps"][1])
@@ -245,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         ("r D1+D2, both rails, worst run", f"{worst['gps']['r_d1d2']:.3f}", f"{worst['registered']['r_d1d2']:.3f}", ">= 0.97"),
         ("RMSE D1+D2 [mm], both rails, worst run", f"{worst['gps']['rmse']:.2f}", f"{worst['registered']['rmse']:.2f}", "<= 0.8"),
         ("r D1, both rails, worst run", f"{worst['gps']['r_d1']:.3f}", f"{worst['registered']['r_d1']:.3f}", ">= 0.93"),
+        ("r D1+D2 at the run's best single lag (the chain alone), worst", "-", f"{min(best_lag):.3f}", "-"),
         ("relative position error between runs [m rms]", f"{relative_gps:.2f}", f"{relative_reg:.2f}", "<= 0.25"),
         (f"error of the runs' mean position [m rms], {len(rows)} runs", f"{absolute_gps:.2f}", f"{absolute_reg:.2f}", "-"),
         ("absolute error of the fused map [m rms over 100 m windows]", "-", f"{np.sqrt(np.mean(fused_error ** 2)):.2f}", "<= 0.5"),
