@@ -206,65 +206,84 @@ def calibrate_rail(
 ) -> RailResult:
     """Calibrate one rail; see :func:`calibrate` (``objective``: a prebuilt one of the problem)."""
     options = SearchOptions.of(options, keywords)
-    method, seed, sampler, local_starts, progress = options.method, options.seed, options.sampler, options.local_starts, options.progress
+    method, seed = options.method, options.seed
     trials = DEFAULT_TRIALS[method] if options.trials is None else int(options.trials)
-    if trials < 0 or local_starts < 0:
+    if trials < 0 or options.local_starts < 0:
         raise ValueError("trials and local_starts must be >= 0")
     start = time.perf_counter()
     if method == "scipy":
-
-        return scipy_baseline(problem, budget=trials, seed=seed, progress=progress)
+        return scipy_baseline(problem, budget=trials, seed=seed, progress=options.progress)
     objective = objective or build_objective(problem)
-    stages: dict[str, dict[str, Any]] = {}
-    history: list[tuple[float, float]] = []
-    evaluations = 0
-    parameterisation = problem.parameterisation
     initial_u = problem.encode()
-    u, cost, status = initial_u, float(objective.evaluate(initial_u)), "start values"
-
+    best = _Best(initial_u, float(objective.evaluate(initial_u)), "start values")
     if method in ("hybrid", "optuna") and trials > 0:
-        outcome = global_search(
-            problem, objective, trials=trials, seed=seed, sampler=sampler, storage=options.storage, study_name=options.study_name,
-            pruner=options.pruner, chunks=options.chunks, progress=progress, resume=options.resume, shared=options.shared,
-        )
-        history += [(i + 1.0, c) for i, c in enumerate(outcome.history)]
-        evaluations += outcome.evaluations
-        stages["global"] = {
-            "sampler": sampler,
-            "trials": outcome.evaluations,
-            "pruned": outcome.pruned,
-            "wall_time_s": outcome.wall_time_s,
-            "objective_time_s": outcome.objective_time_s,
-            "best_cost": outcome.ranked_costs[0],
-        }
-        u = problem.encode(outcome.ranked_values[0])
-        cost, status = outcome.ranked_costs[0], f"best of {outcome.evaluations} {sampler} trials"
-        starts = _distinct_starts(problem, outcome.ranked_values, local_starts)
-        if local_starts > 0 and not any(np.allclose(start_u, initial_u) for start_u in starts):
-            starts.append(initial_u)  # the start values always get a local search too
+        starts = _global_stage(problem, objective, options, trials, best)
     else:
         rng = np.random.default_rng(seed)
+        parameterisation = problem.parameterisation
         starts = [initial_u] + [
             problem.encode(parameterisation.unit_to_values({n: rng.uniform() for n in parameterisation.free}))
-            for _ in range(max(0, local_starts - 1))
+            for _ in range(max(0, options.local_starts - 1))
         ]
-
     if method in ("hybrid", "casadi") and starts:
-        local = local_search(objective, starts, ipopt_options=options.ipopt_options, progress=progress)
-        offset = evaluations
-        stride = local.evaluations / max(1, len(local.history))
-        history += [(offset + (i + 1) * stride, c) for i, c in enumerate(local.history)]
-        evaluations += local.evaluations
-        stages["local"] = {
-            "starts": len(starts),
-            "evaluations": local.evaluations,
-            "wall_time_s": local.wall_time_s,
-            "best_cost": local.cost,
-            "per_start": local.per_start,
-        }
-        if local.cost <= cost or method == "casadi":
-            u, cost, status = local.u, local.cost, local.status
-    return _rail_result(problem, objective, u, cost, method, seed, evaluations, time.perf_counter() - start, history, status, stages)
+        _local_stage(objective, starts, options, best)
+    return _rail_result(problem, objective, best.u, best.cost, method, seed, best.evaluations, time.perf_counter() - start, best.history,
+                        best.status, best.stages)
+
+
+@dataclass
+class _Best:
+    """The search so far: the best point, its cost and how it was found, the evaluations and the stages' figures."""
+
+    u: np.ndarray
+    cost: float
+    status: str
+    evaluations: int = 0
+    history: list[tuple[float, float]] = field(default_factory=list)
+    stages: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def _global_stage(problem: CalibrationProblem, objective: CasadiObjective, options: SearchOptions, trials: int, best: _Best) -> list[np.ndarray]:
+    """The Optuna stage: updates ``best``; returns the distinct starts of the local stage (the start values among them)."""
+    outcome = global_search(
+        problem, objective, trials=trials, seed=options.seed, sampler=options.sampler, storage=options.storage, study_name=options.study_name,
+        pruner=options.pruner, chunks=options.chunks, progress=options.progress, resume=options.resume, shared=options.shared,
+    )
+    best.history += [(i + 1.0, c) for i, c in enumerate(outcome.history)]
+    best.evaluations += outcome.evaluations
+    best.stages["global"] = {
+        "sampler": options.sampler,
+        "trials": outcome.evaluations,
+        "pruned": outcome.pruned,
+        "wall_time_s": outcome.wall_time_s,
+        "objective_time_s": outcome.objective_time_s,
+        "best_cost": outcome.ranked_costs[0],
+    }
+    best.u = problem.encode(outcome.ranked_values[0])
+    best.cost, best.status = outcome.ranked_costs[0], f"best of {outcome.evaluations} {options.sampler} trials"
+    starts = _distinct_starts(problem, outcome.ranked_values, options.local_starts)
+    initial_u = problem.encode()
+    if options.local_starts > 0 and not any(np.allclose(start_u, initial_u) for start_u in starts):
+        starts.append(initial_u)  # the start values always get a local search too
+    return starts
+
+
+def _local_stage(objective: CasadiObjective, starts: list[np.ndarray], options: SearchOptions, best: _Best) -> None:
+    """IPOPT from each start: updates ``best`` where it improves (always for the casadi method)."""
+    local = local_search(objective, starts, ipopt_options=options.ipopt_options, progress=options.progress)
+    offset = best.evaluations
+    stride = local.evaluations / max(1, len(local.history))
+    best.history += [(offset + (i + 1) * stride, c) for i, c in enumerate(local.history)]
+    best.evaluations += local.evaluations
+    best.stages["local"] = {
+        "starts": len(starts),
+        "evaluations": local.evaluations,
+        "wall_time_s": local.wall_time_s,
+        "best_cost": local.cost,
+        "per_start": local.per_start,
+    }
+    if local.cost <= best.cost or options.method == "casadi":
+        best.u, best.cost, best.status = local.u, local.cost, local.status
 
 
 # ------------------------------------------------------------ global stage

@@ -24,9 +24,14 @@ import numpy as np
 
 from trackcal.calib.timing import DelayEstimate, estimate_delay
 from trackcal.errors import ConfigError
+from trackcal.io.atomic import run_sha256
 from trackcal.io.paramfile import CalibratedParameters, SystemTiming
 from trackcal.io.run import Run
+from trackcal.model.bands import WavelengthBand, bandpass
+from trackcal.model.chain_types import ChainOptions
 from trackcal.model.rails import RAILS
+from trackcal.workflows.process import ProcessingOptions, process_run
+from trackcal.workflows.validate import trolley_on_grid
 from trackcal.workflows.calibration_options import CalibrationOptions
 
 __all__ = ["PassLags", "TimingCalibration", "measure_lags", "calibrate_timing", "DEFAULT_BIAS_FLOOR_M"]
@@ -189,12 +194,6 @@ def measure_lags(
     -------
     PassLags
     """
-    from trackcal.io.atomic import run_sha256
-    from trackcal.model.bands import WavelengthBand, bandpass
-    from trackcal.model.chain_types import ChainOptions
-    from trackcal.workflows.process import ProcessingOptions, process_run
-    from trackcal.workflows.validate import trolley_on_grid
-
     if run.trolley is None:
         raise ConfigError(f"{run.metadata.name}: measuring the delay needs a trolley survey of the stretch")
     options = ProcessingOptions(
