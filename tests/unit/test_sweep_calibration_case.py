@@ -51,3 +51,32 @@ def test_calibration_cases_follow_strong_priors_and_validate(tmp_path):
         assert parameters.provenance["case_id"] == case.case_id
         assert parameters.rails["left"].all_values()["k1_N_per_m"] == pytest.approx(row["param.left.k1_N_per_m"])
         assert (folder / "metrics.json").is_file()
+
+
+def test_calibration_passes_join_the_chain_calibration(tmp_path):
+    experiment = {
+        "name": "passes-wiring",
+        "runs": {"l1": "alicante-l1", "again": "alicante-l1"},
+        "rails": ["left"],
+        "calibration": {"run": "l1", "start_m": 37750, "length_m": 156.5, "passes": ["again"]},
+        "validation": {"start_m": 38300, "end_m": 38800},
+        "method": "casadi",
+    }
+    path = tmp_path / "passes-wiring.yaml"
+    path.write_text(yaml.safe_dump(experiment), encoding="utf-8")
+    result = run_sweep(path, tmp_path / "out", storage="memory", progress=False, plots=False)
+    assert not result.failed, result.failed
+    from trackcal.io.paramfile import load_parameters
+
+    parameters = load_parameters(result.out_dir / "cases" / result.cases[0].case_id / "parameters.yaml")
+    passes = parameters.provenance["rails"]["left"]["chain_passes"]
+    assert len(passes["runs"]) == 2
+    # the same recording twice: the same offset for both passes
+    first, second = passes["position_offsets_m"].values()
+    assert second == pytest.approx(first, abs=1e-3)
+    bad = dict(experiment, calibration=dict(experiment["calibration"], passes=["agian"]))
+    path.write_text(yaml.safe_dump(bad), encoding="utf-8")
+    from trackcal.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="calibration.passes: 'agian' is not a key of runs.*again"):
+        run_sweep(path, tmp_path / "out2", storage="memory", progress=False, plots=False)

@@ -33,7 +33,7 @@ from trackcal.io.run import Run
 from trackcal.io.run_reader import read_run
 from trackcal.sweep.storage import dispose_storage, optuna_storage, study_session
 from trackcal.sweep.table import to_plain
-from trackcal.workflows.calibrate import RunCalibration, calibrate_run, window_misfit_rms_mm
+from trackcal.workflows.calibrate import RunCalibration, calibrate_runs, window_misfit_rms_mm
 from trackcal.workflows.calibration_options import CalibrationOptions
 from trackcal.validation.comparison import ProfileComparison
 from trackcal.workflows.validate import validate_run
@@ -105,7 +105,7 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
        (``data/lines/<name>/run``); ``path`` -> as is; ``simulate`` ->
        :func:`simulated_run_folder` (simulated once into ``cache_dir``).
     2. Calibrates on the stretch with
-       :func:`trackcal.workflows.calibrate.calibrate_run`, the flow of
+       :func:`trackcal.workflows.calibrate.calibrate_runs`, the flow of
        ``trackcal calibrate``: one :class:`trackcal.calib.problem.CalibrationProblem`
        per rail with the variant, free and frozen parameters, bounds and
        priors of the config (:func:`_problem_options`), searched with the
@@ -138,19 +138,24 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
     """
     config = resolved_case["config"]
     calibration = config["calibration"]
+    passes = list(calibration.get("passes") or [])
     folders = {
         name: _run_folder(config["runs"][name], resolved_case.get("cache_dir"))
-        for name in dict.fromkeys([calibration["run"], *config["validation"]["runs"]])
+        for name in dict.fromkeys([calibration["run"], *config["validation"]["runs"], *passes])
     }
-    runs = {name: read_run(folder, require_trolley=True) for name, folder in folders.items()}
-    calibrated = _calibrate_case(resolved_case, runs[calibration["run"]])
+    surveyed = {calibration["run"], *config["validation"]["runs"]}
+    runs = {name: read_run(folder, require_trolley=name in surveyed) for name, folder in folders.items()}
+    calibrated = _calibrate_case(resolved_case, [runs[calibration["run"]], *(runs[name] for name in passes)])
     save_parameters(Path(resolved_case["workdir"]) / "parameters.yaml", calibrated.parameters)
     metrics = _validate_case(resolved_case, runs, calibrated)
     return _case_result(calibrated, metrics)
 
 
-def _calibrate_case(resolved_case: dict[str, Any], run_data: Run) -> RunCalibration:
-    """Steps 2 to 4 of :func:`run_calibration_case`: :func:`trackcal.workflows.calibrate.calibrate_run` in the case's storage.
+def _calibrate_case(resolved_case: dict[str, Any], passes: list[Run]) -> RunCalibration:
+    """Steps 2 to 4 of :func:`run_calibration_case`: :func:`trackcal.workflows.calibrate.calibrate_runs` in the case's storage.
+
+    ``passes``: the calibration run, then the runs of ``calibration.passes``
+    (which join the chain calibration where there are any).
 
     The delay is given (0 s: a sweep compares calibrations on one run, it
     does not measure the acquisition system); no hold-out, no
@@ -173,9 +178,10 @@ def _calibrate_case(resolved_case: dict[str, Any], run_data: Run) -> RunCalibrat
             shared=shared, holdout_fraction=0.0, identifiability=False, delay_s=0.0, progress=False,
             check_band_resolved=False,  # sweeps study stretches shorter than the band on purpose
             command="trackcal sweep", provenance={"case_id": resolved_case["case_id"], "sweep": True},
-            **_problem_options(config, run_data),
+            chain_passes="all" if len(passes) > 1 else "first",
+            **_problem_options(config, passes[0]),
         )
-        return calibrate_run(run_data, stretch, options, echo=lambda line: None)
+        return calibrate_runs(passes, stretch, options, echo=lambda line: None)
     finally:
         if storage is not None:
             dispose_storage(storage)

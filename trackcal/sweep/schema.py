@@ -185,11 +185,17 @@ class CalibrationSpec(StrictModel):
         Milepost where the stretch starts [m].
     length_m
         Length of the stretch [m]; the paper's is 156.5 m.
+    passes
+        More runs (keys of ``runs``) over the stretch that join the chain
+        calibration (``calibrate --chain-passes all``: one chain for all, an
+        offset per pass; a run without trolley.csv is compared with the
+        calibration run's survey). Default none: the chain on ``run`` alone.
     """
 
     run: str | None = None
     start_m: float
     length_m: Annotated[float, Field(gt=0)] = 156.5
+    passes: list[str] = Field(default_factory=list)
 
     @property
     def end_m(self) -> float:
@@ -347,6 +353,11 @@ class _CaseFields(StrictModel):
             raise ValueError(
                 f"calibration.run {self.calibration.run!r} is not a key of runs{name_suggestion(self.calibration.run, names)}"
             )
+        for name in self.calibration.passes:
+            if name not in self.runs:
+                raise ValueError(f"calibration.passes: {name!r} is not a key of runs{name_suggestion(name, names)}")
+            if name == self.calibration.run:
+                raise ValueError(f"calibration.passes: {name!r} is the calibration run itself; list only the other passes")
         if self.validation.runs is None:
             self.validation.runs = [self.calibration.run]
         for name in self.validation.runs:

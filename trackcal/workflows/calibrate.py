@@ -26,7 +26,7 @@ from tqdm import tqdm
 from trackcal.calib.generalisation import holdout_errors
 from trackcal.calib.identifiability import IdentifiabilityReport, analyse
 from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, SearchOptions, calibrate
-from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.problem import OFFSET_NAME, CalibrationProblem
 from trackcal.calib.result import CalibrationResult, RailResult
 from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
 from trackcal.errors import ConfigError, InputError
@@ -351,10 +351,9 @@ def _validation_misfits(
     problem: CalibrationProblem, rail: str, rail_result: RailResult, windows: Sequence[tuple[float, float]], say: Callable[[str], None]
 ) -> dict[str, float]:
     misfits = {}
-    values = {name: value for name, value in rail_result.values.items() if name in problem.parameterisation.specs}
     for window in windows:
         try:
-            rms = window_misfit_rms_mm(problem, values, window)
+            rms = window_misfit_rms_mm(problem, rail_result.values, window)
             start = window_misfit_rms_mm(problem, {}, window)
         except ValueError as error:
             raise ConfigError(f"validation window {window[0]:g}:{window[1]:g}, {rail} rail: {error}") from None
@@ -371,6 +370,8 @@ def window_misfit_rms_mm(problem: CalibrationProblem, values: Mapping[str, float
     """
     direction = problem.options.get("travel_direction", 1)
     coordinate = window_m if direction == 1 else (-window_m[1], -window_m[0])
+    # the offsets of the other passes of a pooled calibration are no parameters of this run's problem
+    values = {name: value for name, value in values.items() if not name.startswith(f"{OFFSET_NAME}_pass")}
     return float(problem.with_stretch(coordinate).values_misfit_rms_mm(values))
 
 
