@@ -128,6 +128,106 @@ def test_band_and_resolution_errors():
     bad[50] = np.nan
     with pytest.raises(ValueError, match="trolley_z_m is not finite at milepost 112.50"):
         CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(100.0, 140.0), window_margin_m=0, vehicle=table3_vehicle())
-    # NaN in the margin shortens the window instead
-    p = CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
+    # NaN of X1 in the margin shortens the window; NaN of the trolley there does not (its fit is on the stretch)
+    gap = x1.copy()
+    gap[50] = np.nan
+    p = CalibrationProblem.from_arrays(milepost, gap, trolley, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
     assert p.window_m[0] == pytest.approx(112.75)
+    p = CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
+    assert p.window_m[0] == pytest.approx(100.0)
+
+
+def test_stretch_band_operator_is_the_band_pass_of_the_detrended_profile():
+    from trackcal.calib.problem import _stretch_band_operator
+    from trackcal.model.bands import WavelengthBand, bandpass
+
+    rng = np.random.default_rng(11)
+    profile = german_profile(156.5, 0.25, rng)[:626] + 0.002 * np.linspace(0, 1, 626)
+    x = np.arange(profile.size)
+    detrended = profile - np.polyval(np.polyfit(x, profile, 1), x)
+    expected = bandpass(detrended, 0.25, WavelengthBand("D1+D2", 3.0, 70.0))
+    np.testing.assert_allclose(_stretch_band_operator(profile.size, 0.25, (3.0, 70.0)) @ profile, expected, atol=1e-12 * np.abs(expected).max())
+
+
+def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stretch():
+    """Where the trolley covers only the stretch, the cost is ||G (model on the stretch - survey)||^2 up to a constant.
+
+    G: the line removed, then the mirrored band-pass, on the stretch alone
+    (trackcal.model.bands.bandpass); the model on the stretch: the inverse
+    rfft of its band spectrum over the whole window (numpy's irfft).
+    """
+    from trackcal.model.bands import WavelengthBand, bandpass
+
+    milepost, x1, trolley, speed = arrays()
+    stretch = (200.0, 356.5)
+    surveyed = trolley.copy()
+    surveyed[(milepost < stretch[0] - 1.0) | (milepost > stretch[1] + 1.0)] = np.nan
+    p = CalibrationProblem.from_arrays(milepost, x1, surveyed, speed, stretch_m=stretch, window_margin_m=60.0, variant="sensor",
+                                       vehicle=table3_vehicle(), initial=start_values("sensor", "right"))
+    assert p.window_m[1] - p.window_m[0] > stretch[1] - stretch[0] + 100.0  # X1's context, not the survey's extent
+    window = p.window_milepost_m()
+    on_stretch = p.mask
+    survey = trolley[np.searchsorted(milepost, window[on_stretch])]
+    band = WavelengthBand("band", *p.band_m)
+    x = np.arange(on_stretch.sum())
+
+    def direct_cost(values):
+        re, im = p.model_spectrum_parts(p._complete(values))
+        model = p._synthesise(re + 1j * im)[on_stretch]
+        difference = model - survey
+        difference = difference - np.polyval(np.polyfit(x, difference, 1), x)
+        return np.mean((1000.0 * bandpass(difference, p.spacing_m, band)) ** 2)
+
+    samples = [{}, {"gain": 1.2}, {"gain": 0.8, "sensor_corner_hz": 0.3}, {"position_offset_m": 1.5, "c2_N_s_per_m": 60000.0}]
+    ours = [p.values_misfit_rms_mm(v) ** 2 for v in samples]
+    direct = [direct_cost(v) for v in samples]
+    constant = direct[0] - ours[0]
+    assert constant >= -1e-9
+    np.testing.assert_allclose(np.array(ours) + constant, direct, rtol=1e-6)
+
+
+def pass_problem(seed, speed_scale, margin, offset_shift=0):
+    """A pass of the same rail at another speed: the same trolley, X1 its own (another seed's noise)."""
+    milepost, x1, trolley, speed = arrays()
+    rng = np.random.default_rng(seed)
+    x1 = np.roll(x1, offset_shift) + 0.05 * np.std(x1) * rng.standard_normal(x1.size)
+    return CalibrationProblem.from_arrays(
+        milepost, x1, trolley, speed * speed_scale, stretch_m=(200.0, 356.5), window_margin_m=margin, variant="sensor",
+        vehicle=table3_vehicle(), initial=start_values("sensor", "right"), fit_offset=True,
+    )
+
+
+@pytest.mark.parametrize("margin", [0.0, 40.0], ids=["parseval", "spatial"])
+def test_pooled_problem_of_one_pass_is_that_pass(margin):
+    single = pass_problem(1, 1.0, margin)
+    pooled = CalibrationProblem.pooled([single])
+    values = {"gain": 1.1, "sensor_corner_hz": 0.4, "position_offset_m": 0.6}
+    assert pooled.values_misfit_rms_mm(values) == pytest.approx(single.values_misfit_rms_mm(values), rel=1e-10)
+    assert pooled.effective_residual_count == pytest.approx(single.effective_residual_count)
+
+
+def test_pooled_misfit_is_the_mean_of_the_passes_mean_squares_each_with_its_offset():
+    passes = [pass_problem(1, 1.0, 0.0), pass_problem(2, 0.7, 40.0, offset_shift=4), pass_problem(3, 1.4, 60.0, offset_shift=-2)]
+    pooled = CalibrationProblem.pooled(passes)
+    assert pooled.free.count("position_offset_m") == 1 and "position_offset_m_pass3" in pooled.free
+    chain = {"gain": 0.9, "sensor_corner_hz": 0.35, "c2_N_s_per_m": 40000.0}
+    offsets = [0.3, -1.0, 0.5]
+    names = ["position_offset_m", "position_offset_m_pass2", "position_offset_m_pass3"]
+    expected = np.mean([p.values_misfit_rms_mm({**chain, "position_offset_m": o}) ** 2 for p, o in zip(passes, offsets)])
+    assert pooled.values_misfit_rms_mm({**chain, **dict(zip(names, offsets))}) ** 2 == pytest.approx(expected, rel=1e-10)
+    with pytest.raises(ValueError, match="no one profile"):
+        pooled.profiles()
+
+
+def test_pooled_casadi_gradient_equals_central_difference_of_numpy_model():
+    pooled = CalibrationProblem.pooled([pass_problem(1, 1.0, 40.0), pass_problem(2, 0.6, 40.0, offset_shift=3)])
+    objective = build_objective(pooled)
+    rng = np.random.default_rng(5)
+    lower, upper = pooled.vector_bounds()
+    u0 = pooled.encode()
+    u = np.clip(u0 + 0.05 * rng.standard_normal(u0.size) * np.minimum(1.0, upper - lower), lower, upper)
+    f, gradient = objective.cost_and_gradient(u)
+    assert float(f) == pytest.approx(pooled.cost(u), rel=1e-10)
+    step = 1e-6
+    numeric = np.array([(pooled.cost(u + step * e) - pooled.cost(u - step * e)) / (2 * step) for e in np.eye(u.size)])
+    np.testing.assert_allclose(np.asarray(gradient, dtype=float).ravel(), numeric, rtol=1e-4, atol=1e-6 * np.max(np.abs(numeric)))
