@@ -33,7 +33,10 @@ many runs were in progress on average (the runs' own wall times summed over
 the fleet's wall time: 2 when both workers are busy throughout), a run's
 mean wall time (it doubles when two workers share one core's worth), and
 the CPU the runs spent reading and processing (from their day summaries)
-over the fleet's wall time: the cores the fleet obtained.
+over the fleet's wall time: the cores the fleet obtained. And, from the
+kernel's schedstat of the fleet's processes, the time on a CPU, the time
+runnable but waiting for a core (the machine is busy) and the rest of
+workers x wall (asleep: a lock or a serial step would show there).
 """
 
 from __future__ import annotations
@@ -99,12 +102,61 @@ def child_pyarrow(path: str, threads: bool) -> dict:
     return {"wall_s": time.perf_counter() - started, "cpu_s": time.process_time() - cpu, "peak_mb": _peak_mb(), "rows": table.num_rows}
 
 
+def _tree_schedstat(root: int) -> dict[int, tuple[int, int]]:
+    """pid -> (ns on a CPU, ns runnable but waiting for one) of every process under ``root`` (all threads; Linux schedstat)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                parent = int(Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(parent, []).append(int(entry))
+    times, stack = {}, [root]
+    while stack:
+        pid = stack.pop()
+        on_cpu = waiting = 0
+        try:
+            for task in os.listdir(f"/proc/{pid}/task"):
+                fields = Path(f"/proc/{pid}/task/{task}/schedstat").read_text().split()
+                on_cpu, waiting = on_cpu + int(fields[0]), waiting + int(fields[1])
+        except (OSError, IndexError, ValueError):
+            pass
+        times[pid] = (on_cpu, waiting)
+        stack.extend(children.get(pid, []))
+    return times
+
+
 def child_fleet(runs: list[str], out: str, jobs: int) -> dict:
+    import threading
+
     from trackcal.sweep.fleet import process_fleet
 
+    # Where the fleet's time goes, from the kernel: on a CPU, runnable but waiting for a core (the machine
+    # is busy), or neither (asleep: waiting for a lock, a pipe or the disk). Sampled every 0.2 s, so that
+    # workers that exit are counted up to their last sample.
+    me = os.getpid()
+    baseline = _tree_schedstat(me).get(me, (0, 0))
+    seen: dict[int, tuple[int, int]] = {}
+    stop = threading.Event()
+
+    def sample() -> None:
+        while True:
+            for pid, value in _tree_schedstat(me).items():
+                seen[pid] = max(seen.get(pid, (0, 0)), value)
+            if stop.wait(0.2):
+                return
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
     started = time.perf_counter()
     result = process_fleet(runs, out, jobs=jobs, progress=False)
     wall = time.perf_counter() - started
+    stop.set()
+    sampler.join()
+    seen[me] = tuple(a - b for a, b in zip(_tree_schedstat(me)[me], baseline))
+    on_cpu = sum(v[0] for v in seen.values()) / 1e9
+    waiting = sum(v[1] for v in seen.values()) / 1e9
     run_walls = [float(r.get("wall_time_s") or 0.0) for r in result.rows]
     # CPU each run spent reading and processing (its workers' process_time, from its day summary)
     cpu = 0.0
@@ -113,7 +165,8 @@ def child_fleet(runs: list[str], out: str, jobs: int) -> dict:
         cpu += timings["read_cpu_s"] + timings["process_cpu_s"]
     return {"wall_s": wall, "failed": len(result.failed), "km": sum(float(r.get("km") or 0) for r in result.rows),
             "run_wall_mean_s": sum(run_walls) / max(len(run_walls), 1), "in_progress": sum(run_walls) / wall,
-            "cpu_s": cpu, "cores_obtained": cpu / wall}
+            "cpu_s": cpu, "cores_obtained": cpu / wall, "on_cpu_s": on_cpu, "waiting_s": waiting,
+            "asleep_s": max(jobs * wall - on_cpu - waiting, 0.0)}
 
 
 def child_spin(iterations: int) -> dict:
@@ -235,7 +288,9 @@ def main() -> int:
             t = timings[jobs]
             print(f"  {jobs} worker{'s' if jobs > 1 else ' '}: wall {t['wall_s']:5.1f} s, runs in progress on average {t['in_progress']:.2f}, "
                   f"a run's mean wall {t['run_wall_mean_s']:.1f} s; reading and processing CPU {t['cpu_s']:.1f} s, "
-                  f"{t['cores_obtained']:.2f} cores obtained on average; failed {t['failed']}; load average {t['load_before']:.1f} before, {t['load_after']:.1f} after")
+                  f"{t['cores_obtained']:.2f} cores obtained on average; failed {t['failed']}; load average {t['load_before']:.1f} before, {t['load_after']:.1f} after\n"
+                  f"             its processes (kernel schedstat): {t['on_cpu_s']:.1f} s on a CPU, {t['waiting_s']:.1f} s runnable but waiting for a core, "
+                  f"{t['asleep_s']:.1f} s of {jobs} x wall neither (asleep: a lock, a pipe, the disk)")
         speed_up = timings[1]["wall_s"] / timings[2]["wall_s"]
         available = 0.5 * (capacity_before["speed_up"] + capacity_after["speed_up"])
         print(f"  speed-up {speed_up:.2f}x (target about 2); two pure-Python CPU loops at once against one after the other, same run: "
