@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from trackcal.model.positioning.fixes import _check_times, DEFAULT_JERK_PSD_M2_PER_S5, STANDSTILL_MIN_DURATION_S, STANDSTILL_SPEED_M_PER_S, Standstill
 
@@ -75,26 +76,20 @@ class SmoothedTrack:
             dt = (t - tk[0])[:, None]
             return p[0] + v[0] * dt, np.broadcast_to(v[0], (t.size, 2)).copy()
         k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
-        h = (tk[k + 1] - tk[k])[:, None]
-        tau = np.clip((t - tk[k]) / h[:, 0], 0.0, 1.0)[:, None]
-        t2, t3 = tau * tau, tau * tau * tau
-        t4, t5 = t3 * tau, t3 * t2
-        h0 = 1 - 10 * t3 + 15 * t4 - 6 * t5
-        h1 = tau - 6 * t3 + 8 * t4 - 3 * t5
-        h2 = 0.5 * (t2 - 3 * t3 + 3 * t4 - t5)
-        h3 = 0.5 * (t3 - 2 * t4 + t5)
-        h4 = -4 * t3 + 7 * t4 - 3 * t5
-        h5 = 10 * t3 - 15 * t4 + 6 * t5
-        d0 = -30 * t2 + 60 * t3 - 30 * t4
-        d1 = 1 - 18 * t2 + 32 * t3 - 15 * t4
-        d2 = 0.5 * (2 * tau - 9 * t2 + 12 * t3 - 5 * t4)
-        d3 = 0.5 * (3 * t2 - 8 * t3 + 5 * t4)
-        d4 = -12 * t2 + 28 * t3 - 15 * t4
-        d5 = -d0
-        pk, vk, ak = p[k], v[k], a[k]
-        pn, vn, an = p[k + 1], v[k + 1], a[k + 1]
-        position = pk * h0 + vk * h * h1 + ak * h * h * h2 + pn * h5 + vn * h * h4 + an * h * h * h3
-        velocity = (pk * d0 + vk * h * d1 + ak * h * h * d2 + pn * d5 + vn * h * d4 + an * h * h * d3) / h
+        step = np.diff(tk)
+        # The quintic of each interval in powers of tau (its own end states
+        # scaled by h and h^2), evaluated by Horner's rule: one gather of six
+        # coefficients per sample instead of twelve basis polynomials, and the
+        # large coordinate p_k added last to the small polynomial part.
+        # Axis-major (2, m) arrays: numpy is several times faster on them than
+        # on (m, 2) arrays broadcast against an (m, 1) tau.
+        coefficients = _hermite_coefficients(p.T, v.T, a.T, step)
+        c1, c2, c3, c4, c5 = (np.take(c, k, axis=1) for c in coefficients)
+        h = step[k]
+        tau = np.clip((t - tk[k]) / h, 0.0, 1.0)
+        position = np.take(p.T, k, axis=1) + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
+        velocity = (c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (4.0 * c4 + tau * (5.0 * c5))))) / h
+        position, velocity = np.ascontiguousarray(position.T), np.ascontiguousarray(velocity.T)
         before = t < tk[0]
         after = t > tk[-1]
         if np.any(before):
@@ -106,6 +101,29 @@ class SmoothedTrack:
             position[after] = p[-1] + v[-1] * dt
             velocity[after] = v[-1]
         return position, velocity
+
+
+def _hermite_coefficients(p: np.ndarray, v: np.ndarray, a: np.ndarray, step: np.ndarray) -> tuple[np.ndarray, ...]:
+    """c1..c5 of the quintic Hermite ``p(tau) = p_k + c1 tau + ... + c5 tau^5`` on each interval.
+
+    ``p``, ``v``, ``a``: states at the n fixes along the last axis, shape
+    (..., n); ``step``: the n - 1 intervals h [s]. Returns five arrays of
+    shape (..., n - 1).
+
+    It matches position, velocity and acceleration at both ends of the
+    interval (tau = (t - t_k) / h in 0..1): the basis
+    h0 = 1 - 10 tau^3 + 15 tau^4 - 6 tau^5, h1 = tau - 6 tau^3 + 8 tau^4 - 3 tau^5,
+    h2 = (tau^2 - 3 tau^3 + 3 tau^4 - tau^5) / 2, h3 = (tau^3 - 2 tau^4 + tau^5) / 2,
+    h4 = -4 tau^3 + 7 tau^4 - 3 tau^5, h5 = 1 - h0 written in powers of tau.
+    """
+    h = step
+    rise = p[..., 1:] - p[..., :-1]
+    v0, v1 = v[..., :-1] * h, v[..., 1:] * h
+    a0, a1 = a[..., :-1] * (h * h), a[..., 1:] * (h * h)
+    c3 = 10.0 * rise - 6.0 * v0 - 4.0 * v1 - 1.5 * a0 + 0.5 * a1
+    c4 = -15.0 * rise + 8.0 * v0 + 7.0 * v1 + 1.5 * a0 - a1
+    c5 = 6.0 * rise - 3.0 * v0 - 3.0 * v1 - 0.5 * a0 + 0.5 * a1
+    return v0, 0.5 * a0, c3, c4, c5
 
 
 def smooth_track(
@@ -212,30 +230,24 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
     symmetric 3x3 covariance (six numbers) and the recursion is written out
     for F = [[1, h, h^2/2], [0, 1, h], [0, 0, 1]]: Python floats instead of
     numpy calls on 3x3 arrays, whose overhead dominated (measured: 55 us per
-    fix before, the same numbers to rounding after).
+    fix before, the same numbers to rounding after). The innovation gate
+    makes each step depend on the previous ones, so this stays a loop; only
+    the filtered states are kept in it, and the predictions are recomputed
+    from them afterwards in numpy with the same operations in the same
+    order (:func:`_predictions`, bitwise the loop's).
     """
     n = z.shape[0]
-    x_pred = np.empty((n, 3, 2))
-    P_pred = np.empty((n, 3, 3))
-    x_filt = np.empty((n, 3, 2))
-    P_filt = np.empty((n, 3, 3))
     rejected = np.zeros(n, dtype=bool)
-    hs = h.tolist()
-    q00, q01, q02, q11, q12, q22 = (Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)))
     zx, zy = z[:, 0].tolist(), z[:, 1].tolist()
     flags = zupt.tolist()
     # Broad prior: position from the first fix, any speed a tram can have.
-    px0, px1, px2 = zx[0], 0.0, 0.0
-    py0, py1, py2 = zy[0], 0.0, 0.0
-    p00, p01, p02, p11, p12, p22 = r, 0.0, 0.0, 30.0**2, 0.0, 3.0**2
+    prior = (zx[0], 0.0, 0.0, zy[0], 0.0, 0.0, r, 0.0, 0.0, 30.0**2, 0.0, 3.0**2)
+    px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22 = prior
     in_a_row = 0
-    pred_x = [None] * n
-    pred_p = [None] * n
-    filt_x = [None] * n
-    filt_p = [None] * n
-    for k in range(n):
+    filtered = []
+    steps = zip([0.0] + h.tolist(), *([0.0] + Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))), zx, zy, flags)
+    for k, (a, q00, q01, q02, q11, q12, q22, fx, fy, at_rest) in enumerate(steps):
         if k > 0:
-            a = hs[k - 1]
             b = 0.5 * a * a
             px0, px1 = px0 + a * px1 + b * px2, px1 + a * px2
             py0, py1 = py0 + a * py1 + b * py2, py1 + a * py2
@@ -244,16 +256,14 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
             r02 = p02 + a * p12 + b * p22
             r11 = p11 + a * p12
             r12 = p12 + a * p22
-            p00 = r00 + a * r01 + b * r02 + q00[k - 1]
-            p01 = r01 + a * r02 + q01[k - 1]
-            p02 = r02 + q02[k - 1]
-            p11 = r11 + a * r12 + q11[k - 1]
-            p12 = r12 + q12[k - 1]
-            p22 = p22 + q22[k - 1]
-        pred_x[k] = (px0, px1, px2, py0, py1, py2)
-        pred_p[k] = (p00, p01, p02, p11, p12, p22)
-        ix = zx[k] - px0
-        iy = zy[k] - py0
+            p00 = r00 + a * r01 + b * r02 + q00
+            p01 = r01 + a * r02 + q01
+            p02 = r02 + q02
+            p11 = r11 + a * r12 + q11
+            p12 = r12 + q12
+            p22 = p22 + q22
+        ix = fx - px0
+        iy = fy - py0
         s = p00 + r
         # x and y have the same variance s: the 2-D Mahalanobis distance.
         if k > 0 and (ix * ix + iy * iy) / s > gate2 and in_a_row < 2:
@@ -268,7 +278,7 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
             p00, p01, p02 = p00 - k0 * c0, p01 - k0 * c1, p02 - k0 * c2
             p11, p12 = p11 - k1 * c1, p12 - k1 * c2
             p22 = p22 - k2 * c2
-        if flags[k]:
+        if at_rest:
             # Sequential scalar updates of velocity, then acceleration, towards 0.
             d = p11 + r_zupt
             g0, g1, g2 = p01 / d, p11 / d, p12 / d
@@ -288,39 +298,134 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
             p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
             p11, p12 = p11 - g1 * c1, p12 - g1 * c2
             p22 = p22 - g2 * c2
-        filt_x[k] = (px0, px1, px2, py0, py1, py2)
-        filt_p[k] = (p00, p01, p02, p11, p12, p22)
-    for states, covariances, xs, ps in ((x_pred, P_pred, pred_x, pred_p), (x_filt, P_filt, filt_x, filt_p)):
-        values = np.asarray(xs)
-        states[:, :, 0] = values[:, :3]
-        states[:, :, 1] = values[:, 3:]
-        c = np.asarray(ps)
-        covariances[:, 0, 0], covariances[:, 1, 1], covariances[:, 2, 2] = c[:, 0], c[:, 3], c[:, 5]
-        covariances[:, 0, 1] = covariances[:, 1, 0] = c[:, 1]
-        covariances[:, 0, 2] = covariances[:, 2, 0] = c[:, 2]
-        covariances[:, 1, 2] = covariances[:, 2, 1] = c[:, 4]
+        filtered.append((px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22))
+    filt = np.asarray(filtered)
+    pred = _predictions(filt, np.asarray(prior), h, Q)
+    x_pred, P_pred = _unpack_states(pred)
+    x_filt, P_filt = _unpack_states(filt)
     return x_pred, P_pred, x_filt, P_filt, rejected
+
+
+def _predictions(filtered: np.ndarray, prior: np.ndarray, h: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """The loop's predictions from its filtered states, rows (x0, x1, x2, y0, y1, y2, p00, p01, p02, p11, p12, p22).
+
+    Row 0 is the prior; row k the prediction from row k - 1 of ``filtered``
+    over h[k - 1], written with the loop's operations in the loop's order,
+    so the numbers are bitwise the ones the loop would have kept.
+    """
+    pred = np.empty_like(filtered)
+    pred[0] = prior
+    if filtered.shape[0] > 1:
+        px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22 = filtered[:-1].T
+        a = h
+        b = 0.5 * a * a
+        r00 = p00 + a * p01 + b * p02
+        r01 = p01 + a * p11 + b * p12
+        r02 = p02 + a * p12 + b * p22
+        r11 = p11 + a * p12
+        r12 = p12 + a * p22
+        rows = pred[1:]
+        rows[:, 0], rows[:, 1], rows[:, 2] = px0 + a * px1 + b * px2, px1 + a * px2, px2
+        rows[:, 3], rows[:, 4], rows[:, 5] = py0 + a * py1 + b * py2, py1 + a * py2, py2
+        rows[:, 6] = r00 + a * r01 + b * r02 + Q[:, 0, 0]
+        rows[:, 7] = r01 + a * r02 + Q[:, 0, 1]
+        rows[:, 8] = r02 + Q[:, 0, 2]
+        rows[:, 9] = r11 + a * r12 + Q[:, 1, 1]
+        rows[:, 10] = r12 + Q[:, 1, 2]
+        rows[:, 11] = p22 + Q[:, 2, 2]
+    return pred
+
+
+def _unpack_states(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """States (n, 3, 2) and symmetric covariances (n, 3, 3) from rows of the twelve numbers."""
+    n = rows.shape[0]
+    states = np.empty((n, 3, 2))
+    states[:, :, 0] = rows[:, 0:3]
+    states[:, :, 1] = rows[:, 3:6]
+    covariances = np.empty((n, 3, 3))
+    c = rows[:, 6:]
+    covariances[:, 0, 0], covariances[:, 1, 1], covariances[:, 2, 2] = c[:, 0], c[:, 3], c[:, 5]
+    covariances[:, 0, 1] = covariances[:, 1, 0] = c[:, 1]
+    covariances[:, 0, 2] = covariances[:, 2, 0] = c[:, 2]
+    covariances[:, 1, 2] = covariances[:, 2, 1] = c[:, 4]
+    return states, covariances
 
 
 def _rts_backward(forward: _FilterPass, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rauch-Tung-Striebel backward pass: smoothed states and covariances.
 
-    The gains C_k = P_f F^T P_pred^-1 do not depend on the smoothed states,
-    so they are solved all at once; only the recursion itself is sequential.
+    With the gains C_k = P_f F^T P_pred^-1 (they do not depend on the
+    smoothed states), the recursions
+
+        x_s[k] = x_f[k] + C_k (x_s[k+1] - x_pred[k+1])
+        P_s[k] = P_f[k] + C_k (P_s[k+1] - P_pred[k+1]) C_k^T
+
+    are linear in the smoothed quantities. Written for the corrections
+    e_k = x_s[k] - x_f[k] and E_k = P_s[k] - P_f[k] (zero at the last fix),
+
+        e_k = C_k e_{k+1} + C_k (x_f[k+1] - x_pred[k+1])
+        E_k = C_k E_{k+1} C_k^T + C_k (P_f[k+1] - P_pred[k+1]) C_k^T,
+
+    each is one block upper-bidiagonal system with identity diagonal blocks,
+    solved by LAPACK's banded back-substitution (:func:`backward_recursion`,
+    :func:`backward_covariance_recursion`) instead of a Python loop over the fixes. The corrections are small
+    numbers (metres, not the projected coordinates of millions of metres),
+    so nothing is lost to cancellation.
     """
-    x_smooth = np.empty_like(forward.x_filt)
-    P_smooth = np.empty_like(forward.P_filt)
-    x_smooth[-1] = forward.x_filt[-1]
-    P_smooth[-1] = forward.P_filt[-1]
+    x_smooth = forward.x_filt.copy()
+    P_smooth = forward.P_filt.copy()
     n = forward.x_filt.shape[0]
     if n > 1:
         C = np.swapaxes(np.linalg.solve(forward.P_pred[1:], F @ forward.P_filt[:-1]), 1, 2)
         Ct = np.swapaxes(C, 1, 2)
-        matmul = np.matmul
-        for k in range(n - 2, -1, -1):
-            x_smooth[k] = forward.x_filt[k] + matmul(C[k], x_smooth[k + 1] - forward.x_pred[k + 1])
-            P_smooth[k] = forward.P_filt[k] + matmul(matmul(C[k], P_smooth[k + 1] - forward.P_pred[k + 1]), Ct[k])
+        update = forward.x_filt[1:] - forward.x_pred[1:]
+        x_smooth[:-1] += backward_recursion(C, C @ update)
+        P_smooth[:-1] += backward_covariance_recursion(C, C @ (forward.P_filt[1:] - forward.P_pred[1:]) @ Ct)
     return x_smooth, P_smooth
+
+
+def backward_covariance_recursion(C: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """E_k = C_k E_{k+1} C_k^T + G_k for k = m-1 down to 0, with E_m = 0 and G_k symmetric; shapes (m, d, d).
+
+    The map E -> C E C^T is linear on the d (d + 1) / 2 numbers of a
+    symmetric E (its upper triangle u): u' = S u with
+    S[(i, j), (p, q)] = C_ip C_jq + C_iq C_jp for p < q and C_ip C_jp for
+    p = q, so the recursion is :func:`backward_recursion` in that space.
+    """
+    m, d, _ = C.shape
+    rows, columns = np.triu_indices(d)
+    i, j = rows[:, None], columns[:, None]
+    p, q = rows[None, :], columns[None, :]
+    congruence = C[:, i, p] * C[:, j, q] + (p != q) * (C[:, i, q] * C[:, j, p])
+    upper = backward_recursion(congruence, G[:, rows, columns][:, :, None])[:, :, 0]
+    E = np.empty((m, d, d))
+    E[:, rows, columns] = upper
+    E[:, columns, rows] = upper
+    return E
+
+
+def backward_recursion(M: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """y_k = M_k y_{k+1} + g_k for k = m-1 down to 0, with y_m = 0; shapes M (m, d, d), g (m, d, c) -> (m, d, c).
+
+    The recursion is the block upper-bidiagonal system y_k - M_k y_{k+1} =
+    g_k with identity diagonal blocks (bandwidth 2d - 1), solved by one
+    banded back-substitution (LAPACK ``dtbtrs``, unit diagonal): the same
+    sums as the loop, in compiled code.
+    """
+    m, d, _ = M.shape
+    if m == 0:
+        return np.zeros_like(g)
+    bandwidth = 2 * d - 1
+    banded = np.zeros((bandwidth + 1, m * d))
+    # A[d k + i, d (k + 1) + j] = -M_k[i, j], stored at banded[bandwidth + row - column, column]
+    for i in range(d):
+        for j in range(d):
+            banded[d - 1 - j + i, d + j :: d] = -M[:-1, i, j]
+    rhs = g.reshape(m * d, -1)
+    solution, info = lapack.dtbtrs(banded, rhs, uplo="U", trans="N", diag="U")
+    if info != 0:
+        raise ValueError(f"banded back-substitution failed (LAPACK info {info})")
+    return solution.reshape(g.shape)
 
 
 def find_standstills(
