@@ -15,7 +15,15 @@ command run in-process on the corrupted copy. The verdict:
 - ``traceback``: any other exception (what a user would see as a traceback);
 - ``partial``: an output appeared although the command failed, or a
   successful command's output is incomplete;
-- ``unnamed``: a TrackcalError that does not name the file.
+- ``unnamed``: a TrackcalError that does not name the file (for a line map:
+  not an InputError naming it by its full path, or a registration's refusal);
+- ``altered``: the input was changed by a command that failed or only reads
+  it, or something was left beside it (a map's ``-wal``, ``-shm``, a
+  temporary file); for ``process --map``, the one command that appends to
+  its input: a successful add that rewrote earlier rows or left a map that
+  does not read.
+
+The line maps (``MAP_KINDS``) are corrupted by tests/helpers/map_fuzzing.py.
 
 Corruptions: bytes (flip, insert, delete), truncation, an empty file, CSV
 cells, rows and columns, YAML values and keys, encodings (latin-1, UTF-16 with
