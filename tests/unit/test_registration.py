@@ -165,3 +165,13 @@ def test_correlations_over_lags_equal_the_loop_they_replaced():
         compared += int(finite.sum())
         np.testing.assert_allclose(scores[finite], expected[finite], rtol=1e-9, atol=1e-12)
     assert compared > 1000
+
+
+def test_an_overlap_too_short_for_any_correlation_to_count_says_so(line):
+    # significance / sqrt(n_eff) above 1 would ask for a correlation no run can reach: the rejection says why instead
+    grid, profiles = line
+    processed, _ = processed_run(line, seed=8)
+    with pytest.raises(RegistrationRejected, match="cannot be told from chance") as caught:
+        register_profile(processed.milepost_m, processed.z_mm, grid, profiles, options=RegistrationOptions(significance=400.0))
+    assert caught.value.reason == "overlap"
+    assert "required" not in str(caught.value)

@@ -478,6 +478,16 @@ def register_profile(
         f"registration: overlap {overlap_m:.0f} m ({n_eff:.0f} independent samples), global lag {global_lag:+.2f} m, "
         f"{int(used.sum())} of {used.size} windows used, correlation {correlation_before:.3f} on GPS positions, {correlation:.3f} after"
     ]
+    if threshold >= 1.0:
+        # no correlation could pass: say why, rather than ask for more than 1
+        raise RegistrationRejected(
+            f"the run overlaps the map by {overlap_m:.0f} m, only {n_eff:.1f} independent samples of the "
+            f"{options.band.shortest_m:g}-{options.band.longest_m:g} m band: a correlation cannot be told from chance with fewer "
+            f"than {options.significance ** 2:.0f} (significance {options.significance:g} / sqrt(n) must stay below 1)",
+            reason="overlap",
+            correlation=float(correlation),
+            overlap_m=overlap_m,
+        )
     if not np.isfinite(correlation) or correlation < threshold:
         raise RegistrationRejected(
             f"the run does not match the map: band-passed ({options.band.shortest_m:g}-{options.band.longest_m:g} m) correlation "
