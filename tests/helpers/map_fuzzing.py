@@ -351,7 +351,7 @@ def _restore_triggers(connection) -> None:
 
 def forge_rows(path: Path, rng: random.Random) -> str:
     """Tamper, then recompute every row's hash chain so that only the contents are wrong."""
-    from trackcal.linemap.store import _ROW_FIELDS, _row_hash
+    from trackcal.linemap.store import ROW_FIELDS, _row_hash
 
     with _sqlite(path) as connection:
         _drop_triggers(connection)
@@ -364,7 +364,7 @@ def forge_rows(path: Path, rng: random.Random) -> str:
         previous = ""
         for values in cursor.fetchall():
             row = dict(zip(names, values))
-            if any(name not in row for name in _ROW_FIELDS):
+            if any(name not in row for name in ROW_FIELDS):
                 break
             row["previous_sha256"] = previous
             content = _row_hash(row, salt)

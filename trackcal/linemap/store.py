@@ -34,7 +34,7 @@ How it holds
   its columns, as many run rows as its ``PRAGMA user_version`` records, and
   every run row must match its sha256 (chained to the previous row's and
   salted with the line and the grid) and hold values of the right type and
-  range (:func:`_check_contents`), so that a file edited by hand, truncated
+  range (:func:`trackcal.linemap.integrity.check_contents`), so that a file edited by hand, truncated
   or written by another program gives one :class:`~trackcal.errors.InputError`
   naming it.
 """
@@ -64,6 +64,15 @@ from trackcal.io.shipped import DATA_DIR
 from trackcal.model import positioning as mp
 from trackcal.model.defects import NrvLimits
 from trackcal.linemap import fusion
+from trackcal.linemap.integrity import check_contents, check_header, verify
+from trackcal.linemap.schema import (  # noqa: F401  (SCHEMA, SCHEMA_VERSION, APPLICATION_ID: the store's public constants)
+    APPLICATION_ID,
+    ROW_FIELDS,
+    SCHEMA,
+    SCHEMA_VERSION,
+    TRACK_STEP_M,
+    MapFileError,
+)
 from trackcal.linemap.snapshot import (
     DefectTrack,
     FusedRail,
@@ -84,76 +93,10 @@ from trackcal.positioning.registration import (
 
 __all__ = ["add_run", "load_snapshot", "AddedRun", "SCHEMA_VERSION", "line_identity", "MapFileError", "trolley_mileposts"]
 
-SCHEMA_VERSION = 1
-APPLICATION_ID = 0x74636D70  # "tcmp": marks an SQLite file as a trackcal line map
-TRACK_STEP_M = 5.0  # the centreline of each run is kept every 5 m
 BUSY_TIMEOUT_S = 120.0
 RAILS = ("left", "right")
 ANCHOR_MIN_CORRELATION = 0.6  # a run against its own trolley survey (D1)
 ANCHOR_FALLBACK_SD_M = 0.3  # survey-projected positions, not refined by the profile
-_SQLITE_HEADER = b"SQLite format 3\x00"
-
-SCHEMA = """
-CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE runs (
-    seq INTEGER PRIMARY KEY,
-    run_id TEXT NOT NULL UNIQUE,
-    added_utc TEXT NOT NULL,
-    name TEXT NOT NULL,
-    started_utc TEXT,
-    vehicle TEXT NOT NULL,
-    parameter_file_sha256 TEXT NOT NULL,
-    parameter_file_name TEXT,
-    run_sha256 TEXT,
-    direction TEXT NOT NULL,
-    speed_min_km_h REAL NOT NULL,
-    speed_max_km_h REAL NOT NULL,
-    line_speed_km_h REAL NOT NULL,
-    status TEXT NOT NULL,
-    correlation REAL,
-    correlation_before REAL,
-    global_lag_m REAL,
-    overlap_m REAL,
-    gps_sd_m REAL NOT NULL,
-    anchor_lag_m REAL NOT NULL,
-    survey_start_m REAL,
-    survey_end_m REAL,
-    survey_sd_m REAL,
-    first_index INTEGER NOT NULL,
-    point_count INTEGER NOT NULL,
-    z_left_mm BLOB,
-    z_right_mm BLOB,
-    correction_m BLOB NOT NULL,
-    correction_sd_m BLOB NOT NULL,
-    trolley_first_index INTEGER,
-    trolley_point_count INTEGER,
-    trolley_left_mm BLOB,
-    trolley_right_mm BLOB,
-    track_first_index INTEGER NOT NULL,
-    track_x_m BLOB NOT NULL,
-    track_y_m BLOB NOT NULL,
-    notes TEXT NOT NULL,
-    previous_sha256 TEXT NOT NULL,
-    content_sha256 TEXT NOT NULL
-);
-CREATE TRIGGER runs_append_only_update BEFORE UPDATE ON runs BEGIN SELECT RAISE(ABORT, 'the line map is append-only'); END;
-CREATE TRIGGER runs_append_only_delete BEFORE DELETE ON runs BEGIN SELECT RAISE(ABORT, 'the line map is append-only'); END;
-CREATE TRIGGER meta_fixed_update BEFORE UPDATE ON meta BEGIN SELECT RAISE(ABORT, 'the line map metadata is fixed'); END;
-CREATE TRIGGER meta_fixed_delete BEFORE DELETE ON meta BEGIN SELECT RAISE(ABORT, 'the line map metadata is fixed'); END;
-"""
-
-_ROW_FIELDS = (
-    "seq", "run_id", "added_utc", "name", "started_utc", "vehicle", "parameter_file_sha256", "parameter_file_name",
-    "run_sha256", "direction", "speed_min_km_h", "speed_max_km_h", "line_speed_km_h", "status", "correlation",
-    "correlation_before", "global_lag_m", "overlap_m", "gps_sd_m", "anchor_lag_m", "survey_start_m", "survey_end_m",
-    "survey_sd_m", "first_index", "point_count", "z_left_mm", "z_right_mm", "correction_m", "correction_sd_m",
-    "trolley_first_index", "trolley_point_count", "trolley_left_mm", "trolley_right_mm", "track_first_index",
-    "track_x_m", "track_y_m", "notes", "previous_sha256",
-)
-
-
-class MapFileError(InputError):
-    """A map file that is not a sound line map of the expected line (names the file)."""
 
 
 class AddedRun:
@@ -228,7 +171,7 @@ def _canonical(value: Any) -> bytes:
 
 def _row_hash(row: dict[str, Any], salt: str) -> str:
     digest = hashlib.sha256(b"trackcal line map row v1\n" + salt.encode() + b"\n")
-    for name in _ROW_FIELDS:
+    for name in ROW_FIELDS:
         digest.update(name.encode() + b"=" + _canonical(row[name]) + b"\n")
     return digest.hexdigest()
 
@@ -243,65 +186,10 @@ def line_identity(run) -> str:
 # opening
 
 
-def _check_header(path: Path) -> None:
-    size = path.stat().st_size
-    if size == 0:
-        raise MapFileError(path, "the file is empty: not a line map (truncated?)")
-    with open(path, "rb") as stream:
-        head = stream.read(100)
-    if not head.startswith(_SQLITE_HEADER):
-        raise MapFileError(path, "not a line map: the file is not an SQLite database")
-    if len(head) < 100:
-        raise MapFileError(path, "the map file is truncated (shorter than its header)")
-    page_size = int.from_bytes(head[16:18], "big")
-    page_size = 65536 if page_size == 1 else page_size
-    page_count = int.from_bytes(head[28:32], "big")
-    # the header's page count is valid only where its version-valid-for number equals the change counter
-    valid = head[92:96] == head[24:28]
-    if valid and page_size and page_count and size < page_size * page_count and not Path(str(path) + "-wal").exists():
-        raise MapFileError(path, f"the map file is truncated: {size} bytes, its header says {page_size * page_count}")
-
-
 def _connect(path: Path) -> sqlite3.Connection:
     connection = sqlite3.connect(str(path), timeout=BUSY_TIMEOUT_S, isolation_level=None)
     connection.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
     return connection
-
-
-def _verify(connection: sqlite3.Connection, path: Path, *, full: bool = True) -> dict[str, str]:
-    try:
-        application = connection.execute("PRAGMA application_id").fetchone()[0]
-        if application != APPLICATION_ID:
-            raise MapFileError(path, "an SQLite database but not a trackcal line map (no line-map application id)")
-        if full:
-            verdict = connection.execute("PRAGMA quick_check").fetchone()[0]
-            if verdict != "ok":
-                raise MapFileError(path, f"the map file is damaged (SQLite quick_check: {verdict})")
-        meta = dict(connection.execute("SELECT key, value FROM meta").fetchall())
-    except (sqlite3.DatabaseError, UnicodeDecodeError) as error:  # SQLite's text of a damaged page need not be UTF-8
-        raise MapFileError(path, f"not a readable line map ({error})") from None
-    if not all(isinstance(key, str) and isinstance(value, str) for key, value in meta.items()):
-        raise MapFileError(path, "the map metadata holds values that are not text: the map was written by another program or edited")
-    version = meta.get("schema_version")
-    if version != str(SCHEMA_VERSION):
-        raise MapFileError(path, f"line map schema version {version!r}; this trackcal reads version {SCHEMA_VERSION}")
-    for key in ("line", "grid_spacing_m", "created_utc"):
-        if key not in meta:
-            raise MapFileError(path, f"the map metadata lacks {key!r}")
-    try:
-        columns = [row[1] for row in connection.execute("PRAGMA table_info(runs)").fetchall()]
-    except sqlite3.DatabaseError as error:
-        raise MapFileError(path, f"not a readable line map ({error})") from None
-    expected = (*_ROW_FIELDS, "content_sha256")
-    if not columns:
-        raise MapFileError(path, "the map has no runs table")
-    missing, unknown = [c for c in expected if c not in columns], [c for c in columns if c not in expected]
-    if missing or unknown:
-        raise MapFileError(
-            path, f"the runs table is not that of schema version {SCHEMA_VERSION}"
-            + (f"; it lacks {', '.join(missing)}" if missing else "") + (f"; it has {', '.join(unknown)}, unknown" if unknown else "")
-        )
-    return meta
 
 
 def _create(path: Path, line: str, spacing_m: float) -> None:
@@ -381,7 +269,7 @@ class _Map:
 
 
 def _read(connection: sqlite3.Connection, path: Path, *, full_check: bool = True) -> _Map:
-    meta = _verify(connection, path, full=full_check)
+    meta = verify(connection, path, full=full_check)
     problem = None
     try:
         cursor = connection.execute("SELECT * FROM runs ORDER BY seq")
@@ -414,120 +302,8 @@ def _read(connection: sqlite3.Connection, path: Path, *, full_check: bool = True
                 path, f"run {row['run_id']!r} does not match its content hash: the map was edited outside trackcal", row=number
             )
         previous = row["content_sha256"]
-    _check_contents(result, path)
+    check_contents(result, path)
     return result
-
-
-MAX_LINE_LENGTH_M = 1.0e6  # the mileposts a map may span (1000 km): what a row claims beyond that is an error
-_DIRECTIONS = ("increasing", "decreasing")
-_STATUSES = ("gps", "registered", "anchored")
-_TEXT = ("run_id", "added_utc", "name", "vehicle", "parameter_file_sha256", "direction", "status", "notes")
-_OPTIONAL_TEXT = ("started_utc", "parameter_file_name", "run_sha256")
-_OPTIONAL_REAL = ("correlation", "correlation_before", "global_lag_m", "overlap_m", "survey_start_m", "survey_end_m", "survey_sd_m")
-_INTEGERS = ("first_index", "point_count", "track_first_index")
-
-
-def _check_contents(the_map: _Map, path: Path) -> None:
-    """Every value the readers use has its type and a sane range, whatever the hashes say.
-
-    The hash chain finds a row edited by hand; a row edited and re-hashed (or
-    written by another program) must still give one error naming the map,
-    never an exception deep inside the fusion.
-    """
-
-    def fail(message: str, row: int | None = None, column: str | None = None):
-        raise MapFileError(path, message, row=row, column=column)
-
-    numbers = {}
-    for key, default in (("grid_spacing_m", None), ("track_step_m", TRACK_STEP_M)):
-        try:
-            numbers[key] = float(the_map.meta[key] if default is None else the_map.meta.get(key, default))
-        except ValueError:
-            fail(f"{the_map.meta[key]!r} in the map metadata is not a number", column=f"meta.{key}")
-    spacing, step = numbers["grid_spacing_m"], numbers["track_step_m"]
-    if not 0.01 <= spacing <= 10.0:
-        fail(f"grid spacing {spacing!r} m in the map metadata (expected 0.01-10 m)", column="meta.grid_spacing_m")
-    if step != TRACK_STEP_M:  # not in the rows' hash: the one value this trackcal writes
-        fail(f"track step {step!r} m in the map metadata; maps are written with {TRACK_STEP_M:g} m: the metadata was edited",
-             column="meta.track_step_m")
-    if not isinstance(the_map.meta["line"], str) or not the_map.meta["line"].strip():
-        fail("the map metadata names no line", column="meta.line")
-    firsts, ends = [], []
-    for number, row in enumerate(the_map.rows, start=1):
-        def check(column: str, ok: bool, expected: str):
-            if not ok:
-                value = row[column]
-                shown = f"{len(value)} bytes" if isinstance(value, bytes) else repr(value)[:60]
-                fail(f"{shown} where {expected} is expected: the map was written by another program or edited", number, column)
-
-        for column in _TEXT:
-            check(column, isinstance(row[column], str), "text")
-        for column in _OPTIONAL_TEXT:
-            check(column, row[column] is None or isinstance(row[column], str), "text or nothing")
-        check("direction", row["direction"] in _DIRECTIONS, " or ".join(_DIRECTIONS))
-        check("status", row["status"] in _STATUSES, ", ".join(_STATUSES))
-        for column in _INTEGERS:
-            check(column, _is_integer(row[column]), "an integer")
-        for column in ("speed_min_km_h", "speed_max_km_h"):
-            check(column, _is_real(row[column]) and 0.0 <= row[column] <= 1000.0, "a speed of 0-1000 km/h")
-        check("line_speed_km_h", _is_real(row["line_speed_km_h"]) and 0.0 < row["line_speed_km_h"] <= 1000.0, "a line speed of 0-1000 km/h")
-        check("gps_sd_m", _is_real(row["gps_sd_m"]) and 1e-3 <= row["gps_sd_m"] <= 1e4, "a GPS error of 0.001-10000 m")
-        check("anchor_lag_m", _is_real(row["anchor_lag_m"]) and abs(row["anchor_lag_m"]) <= MAX_LINE_LENGTH_M, "a lag in metres")
-        for column in _OPTIONAL_REAL:
-            check(column, row[column] is None or (_is_real(row[column]) and abs(row[column]) <= MAX_LINE_LENGTH_M), "a number or nothing")
-        surveyed = row["survey_start_m"] is not None
-        check("survey_end_m", (row["survey_end_m"] is not None) == surveyed and (not surveyed or row["survey_end_m"] >= row["survey_start_m"]),
-              "the end of the survey (with its start, not before it)")
-        check("survey_sd_m", not surveyed or (row["survey_sd_m"] is not None and row["survey_sd_m"] >= 1e-3), "the survey's positioning error [m]")
-        count = row["point_count"]
-        check("point_count", 1 <= count <= MAX_LINE_LENGTH_M / spacing, "a count of grid points within the line")
-        check("first_index", abs(row["first_index"]) * spacing <= 1e7, "a grid index within 10000 km")
-        for column in ("z_left_mm", "z_right_mm"):
-            check(column, row[column] is None or _values(row[column], count, limit=1e4), f"{count} profile values [mm] or nothing")
-        check("z_right_mm", row["z_left_mm"] is not None or row["z_right_mm"] is not None, "a profile of at least one rail")
-        check("correction_m", _values(row["correction_m"], count, limit=MAX_LINE_LENGTH_M), f"{count} position corrections [m]")
-        check("correction_sd_m", _values(row["correction_sd_m"], count, limit=MAX_LINE_LENGTH_M, low=0.0), f"{count} standard deviations [m]")
-        trolley = row["trolley_first_index"]
-        check("trolley_first_index", trolley is None or _is_integer(trolley), "an integer or nothing")
-        check("trolley_point_count", (row["trolley_point_count"] is None) == (trolley is None)
-              and (trolley is None or (_is_integer(row["trolley_point_count"]) and 1 <= row["trolley_point_count"] <= MAX_LINE_LENGTH_M / spacing)),
-              "the number of trolley points (with the trolley's first index)")
-        for column in ("trolley_left_mm", "trolley_right_mm"):
-            check(column, row[column] is None or (trolley is not None and _values(row[column], row["trolley_point_count"], limit=1e4)),
-                  "the trolley's profile [mm] or nothing")
-        check("track_first_index", abs(row["track_first_index"]) * step <= 1e7, "a track index within 10000 km")
-        points = len(row["track_x_m"]) // 8 if isinstance(row["track_x_m"], bytes) else 0
-        check("track_x_m", points >= 1 and _values(row["track_x_m"], points, limit=1e9, finite=True), "the run's centreline x [m]")
-        check("track_y_m", _values(row["track_y_m"], points, limit=1e9, finite=True), f"{points} centreline y [m] (as many as x)")
-        firsts.append(row["first_index"])
-        ends.append(row["first_index"] + count)
-        if trolley is not None:
-            firsts.append(trolley)
-            ends.append(trolley + row["trolley_point_count"])
-    if firsts and (max(ends) - min(firsts)) * spacing > MAX_LINE_LENGTH_M:
-        fail(f"the runs span {(max(ends) - min(firsts)) * spacing / 1000:.0f} km of mileposts, more than the "
-             f"{MAX_LINE_LENGTH_M / 1000:.0f} km a line map may span: a row's grid index is wrong")
-
-
-def _is_integer(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
-
-
-def _values(blob: Any, count: int, *, limit: float, low: float | None = None, finite: bool = False) -> bool:
-    """``blob`` holds ``count`` little-endian doubles, NaN (unless ``finite``) or within +-``limit`` (and >= ``low``)."""
-    if not isinstance(blob, bytes) or len(blob) != 8 * count:
-        return False
-    values = np.frombuffer(blob, dtype="<f8")
-    known = np.isfinite(values)
-    if finite and not known.all():
-        return False
-    if np.isinf(values).any() or (np.abs(values[known]) > limit).any():
-        return False
-    return low is None or not (values[known] < low).any()
 
 
 def _open_existing(path: Path) -> sqlite3.Connection:
@@ -535,7 +311,7 @@ def _open_existing(path: Path) -> sqlite3.Connection:
         raise MapFileError(path, "no such line map")
     if path.is_dir():
         raise MapFileError(path, "is a folder, not a line map file")
-    _check_header(path)
+    check_header(path)
     try:
         return _connect(path)
     except sqlite3.DatabaseError as error:
@@ -1004,7 +780,7 @@ def add_run(
                 vehicle=vehicle_text, parameter_sha=parameter_sha, parameter_name=parameter_name, run_sha=run_sha,
                 speed=(speed_min, speed_max), status=status, gps_sd_m=gps_sd_m, notes=notes,
             )
-            columns = list(_ROW_FIELDS) + ["content_sha256"]
+            columns = list(ROW_FIELDS) + ["content_sha256"]
             connection.execute(
                 f"INSERT INTO runs ({', '.join(columns)}) VALUES ({', '.join('?' for _ in columns)})", [row[c] for c in columns]
             )
