@@ -148,3 +148,18 @@ def test_two_process_commands_on_one_map_at_once_lose_no_run(tmp_path, shipped):
     assert sorted(r.name for r in snapshot.runs) == sorted([shipped.metadata.name, "second"])
     assert {r.status for r in snapshot.runs} <= {"anchored", "registered", "gps"}
     assert (tmp_path / "out0" / "profile.csv").is_file() and (tmp_path / "out1" / "profile.csv").is_file()
+
+
+def test_the_same_run_again_adds_nothing_and_writes_the_run_as_the_map_holds_it(tmp_path, capsys):
+    # e.g. the outputs of an earlier `process --map` were lost after its add: a second call recovers them
+    from trackcal.io.atomic import file_sha256
+
+    line_map = tmp_path / "line.sqlite"
+    assert main(["process", str(RUN), "--map", str(line_map), "--out", str(tmp_path / "first")]) == 0
+    before = file_sha256(line_map)
+    capsys.readouterr()
+    assert main(["process", str(RUN), "--map", str(line_map), "--out", str(tmp_path / "again")]) == 0
+    assert "already in" in capsys.readouterr().out
+    assert file_sha256(line_map) == before  # nothing added, nothing rewritten
+    for name in ("profile.csv", "defects.csv"):
+        assert (tmp_path / "again" / name).read_bytes() == (tmp_path / "first" / name).read_bytes()

@@ -116,10 +116,22 @@ def _one(args: argparse.Namespace) -> int:
 
 
 def _into_map(args: argparse.Namespace, run_data, result) -> int:
-    from trackcal.linemap.store import add_run
+    from trackcal.linemap.store import AddedRun, add_run, load_snapshot
+    from trackcal.positioning.registration import RegistrationRejected
     from trackcal.workflows.linemap import write_registered_outputs
 
-    added = add_run(args.map, result, run_data, parameter_file=args.params)
+    try:
+        added = add_run(args.map, result, run_data, parameter_file=args.params)
+    except RegistrationRejected as rejected:
+        if rejected.reason != "duplicate":
+            raise
+        # the same data with the same parameters is in the map already (an earlier call whose outputs were
+        # lost, say): nothing is added, and DIR gets the run as the map holds it
+        added = AddedRun.stored(load_snapshot(args.map), rejected.run_id)
+        paths = write_registered_outputs(added, result, run_data, args.out)
+        print(f"{run_data.metadata.name!r} is already in {args.map} as {added.run_id} (same data, same parameters): nothing added; "
+              f"wrote {paths['profile']}, {paths['defects']}, {paths['log_text']} from the map")
+        return 0
     paths = write_registered_outputs(added, result, run_data, args.out)
     record = added.record
     quality = f"correlation {record.correlation:.3f}" if record.status == "registered" or added.registration else "entered on its own positions"

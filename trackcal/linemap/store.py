@@ -118,13 +118,20 @@ class AddedRun:
         The run as that snapshot holds it.
     """
 
-    def __init__(self, the_map: "_Map", run_id: str, registration: RegistrationResult | None, elapsed_s: float, notes: list[str]):
+    def __init__(self, the_map: "_Map | None", run_id: str, registration: RegistrationResult | None, elapsed_s: float, notes: list[str]):
         self._map = the_map
         self.run_id = run_id
         self.registration = registration
         self.elapsed_s = elapsed_s
         self.notes = notes
         self._snapshot: MapSnapshot | None = None
+
+    @classmethod
+    def stored(cls, snapshot: MapSnapshot, run_id: str) -> "AddedRun":
+        """A run the map holds already, as an add would have returned it (nothing added, no registration now)."""
+        added = cls(None, run_id, None, 0.0, [f"already in the map as {run_id} (same data, same parameters): nothing added"])
+        added._snapshot = snapshot
+        return added
 
     @property
     def snapshot(self) -> MapSnapshot:
@@ -755,7 +762,8 @@ def add_run(
                 raise MapFileError(path, f"a map of another line ({the_map.meta['line']}); {label} is of {line}")
             for row in the_map.rows:
                 if run_sha is not None and row["run_sha256"] == run_sha and row["parameter_file_sha256"] == parameter_sha:
-                    raise RegistrationRejected(f"{label} is already in map {path} as {row['run_id']!r} (same data, same parameters)", reason="duplicate")
+                    raise RegistrationRejected(f"{label} is already in map {path} as {row['run_id']!r} (same data, same parameters)", reason="duplicate",
+                                               run_id=row["run_id"])
             overlaps = _check_geometry(the_map, track, path, label)
             grid, fused, _ = _internal_fused(the_map)
             result = None

@@ -62,11 +62,12 @@ REGISTRATION_BAND = WavelengthBand("D1", 3.0, 25.0)
 class RegistrationRejected(TrackcalError):
     """A run that does not match the map (another line, wrong direction, too little overlap, too low a correlation)."""
 
-    def __init__(self, message: str, *, reason: str, correlation: float = float("nan"), overlap_m: float = 0.0):
+    def __init__(self, message: str, *, reason: str, correlation: float = float("nan"), overlap_m: float = 0.0, run_id: str | None = None):
         super().__init__(message)
         self.reason = reason
         self.correlation = correlation
         self.overlap_m = overlap_m
+        self.run_id = run_id  # the run already in the map, for reason "duplicate"
 
 
 @dataclass(frozen=True)
