@@ -219,3 +219,26 @@ def test_without_a_survey_the_leading_axle_tells_the_direction(day, tmp_path):
         # anchored on the reference point alone (as a single run without a survey)
         assert abs(float(row["milepost_start_m"]) - simulated.milepost_start_m) < 20.0
         assert abs(float(row["milepost_end_m"]) - simulated.milepost_end_m) < 20.0
+
+
+def test_a_fix_outside_the_crs_grid_after_a_clock_reset_names_its_row(day, tmp_path, capsys):
+    # latitude -1 is outside the survey CRS's grid: one error naming gps.csv and the row, counted over the whole file
+    run_dir, _, truth, _ = day
+    copy = _copy(run_dir, tmp_path)
+    reset = 0.5 * (truth[1].t_end_s + truth[2].t_start_s)
+    for name in ("accel.csv", "gps.csv"):
+        frame = pd.read_csv(copy / name)
+        after = frame.t >= reset
+        frame.loc[after, "t"] = (frame.t[after] - float(frame.t[after].iloc[0])).round(6)
+        frame.to_csv(copy / name, index=False)
+    lines = (copy / "gps.csv").read_text().splitlines()
+    row = len(lines) - 40  # in the second clock epoch
+    cells = lines[row].split(",")
+    cells[lines[0].split(",").index("lat")] = "-1"
+    lines[row] = ",".join(cells)
+    (copy / "gps.csv").write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    assert main(["process", str(copy), "--out", str(out), "--no-progress"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and f"{copy / 'gps.csv'}, column 'lat/lon', row {row}" in error[0] and "cannot be transformed" in error[0], error
+    assert not out.exists()

@@ -20,7 +20,7 @@ from trackcal.errors import ConfigError, InputError
 from trackcal.positioning.geodesy import WGS84, TransformInfo, select_transformer, wgs84_to_survey
 from trackcal.io.run import Run
 
-__all__ = ["SamplePositions", "locate_samples", "fixes_in_survey_crs"]
+__all__ = ["SamplePositions", "locate_samples", "fixes_in_survey_crs", "transform_fixes"]
 
 
 @dataclass
@@ -237,18 +237,32 @@ def fixes_in_survey_crs(run: Run, crs: str | None = None) -> tuple[np.ndarray, n
         fix that cannot be transformed (a fix far outside the CRS or its grid).
     """
     gps = run.gps
-    gps_file = _file(run, "gps.csv")
     crs = run.metadata.survey_crs if crs is None else crs
+    return transform_fixes(gps.longitude_deg, gps.latitude_deg, crs, gps_file=_file(run, "gps.csv"), metadata_file=_file(run, "run.yaml"))
+
+
+def transform_fixes(
+    longitude_deg: np.ndarray, latitude_deg: np.ndarray, crs: str, *, gps_file: Path | str, metadata_file: Path | str,
+    first_row: int | None = 1,
+) -> tuple[np.ndarray, np.ndarray, TransformInfo]:
+    """GPS fixes (WGS84) in ``crs``: easting, northing [m] and the transform; a fix that cannot be is an InputError.
+
+    ``first_row``: the data row of gps.csv that holds the first fix given
+    (1 for a whole file; a day's epoch starts further down); None where the
+    fixes are a selection whose rows are not known (the error then gives
+    the fix, not its row).
+    """
     try:
-        return wgs84_to_survey(gps.longitude_deg, gps.latitude_deg, crs)
+        return wgs84_to_survey(longitude_deg, latitude_deg, crs)
     except ConfigError as error:
-        raise InputError(_file(run, "run.yaml"), str(error), column="survey.crs") from None
+        raise InputError(metadata_file, str(error), column="survey.crs") from None
     except ValueError as error:
         raise InputError(gps_file, str(error), column="lat/lon") from None
     except RuntimeError as error:  # pyproj's ProjError: a fix outside the area of the grid or the CRS
-        row = _first_untransformable_row(gps.longitude_deg, gps.latitude_deg, crs)
-        where = (f" at data row {row} (lat {gps.latitude_deg[row - 1]:.8g}, lon {gps.longitude_deg[row - 1]:.8g})"
-                 if row is not None else "")
+        index = _first_untransformable_row(longitude_deg, latitude_deg, crs)
+        row = None if index is None or first_row is None else index + first_row - 1
+        where = "" if index is None else f" (lat {latitude_deg[index - 1]:.8g}, lon {longitude_deg[index - 1]:.8g})"
+        where = f" at data row {row}{where}" if row is not None else where
         raise InputError(
             gps_file, f"a fix{where} cannot be transformed to {crs} ({error}): a fix far from the line?",
             column="lat/lon", row=row,

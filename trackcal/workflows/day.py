@@ -48,10 +48,9 @@ from trackcal.io.paramfile import CalibratedParameters
 from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, Run, RunMetadata
 from trackcal.io.run import GPS_CSV, RUN_YAML, TROLLEY_CSV
 from trackcal.io.run_reader import read_metadata, read_trolley
-from trackcal.positioning.geodesy import wgs84_to_survey
 from trackcal.model.positioning import project_onto_polyline, smooth_track
 from trackcal.positioning.passes import PassSpan, find_passes, leading_axle_from_lag
-from trackcal.positioning.samples import fixes_in_survey_crs
+from trackcal.positioning.samples import fixes_in_survey_crs, transform_fixes
 from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run, write_outputs
 
 __all__ = ["DayOptions", "PassRecord", "DayResult", "process_day", "PASS_COLUMNS", "is_day_run"]
@@ -254,7 +253,8 @@ def process_day(
     number = 0
     for epoch_index, epoch in enumerate(epochs):
         fixes = epoch.fixes
-        x, y, _ = wgs84_to_survey(fixes.longitude_deg, fixes.latitude_deg, metadata.survey_crs)
+        x, y, _ = transform_fixes(fixes.longitude_deg, fixes.latitude_deg, metadata.survey_crs, gps_file=folder / GPS_CSV,
+                                  metadata_file=folder / RUN_YAML, first_row=epoch.first_row)
         spans, _, heading = find_passes(fixes.time_s, x, y, max_gap_s=MAX_GPS_GAP_S, first_heading_class=heading_class,
                                         reference_heading=heading)
         steps = np.diff(fixes.time_s)
@@ -286,7 +286,8 @@ def process_day(
             inside = np.flatnonzero((item.fixes.time_s >= item.span.t_start_s) & (item.fixes.time_s <= item.span.t_end_s))
             tenth = max(inside.size // 10, 1)
             ends = np.concatenate([inside[:tenth], inside[-tenth:]])
-            fx, fy, _ = wgs84_to_survey(item.fixes.longitude_deg[ends], item.fixes.latitude_deg[ends], metadata.survey_crs)
+            fx, fy, _ = transform_fixes(item.fixes.longitude_deg[ends], item.fixes.latitude_deg[ends], metadata.survey_crs,
+                                        gps_file=folder / GPS_CSV, metadata_file=folder / RUN_YAML, first_row=None)
             survey_m = trolley.milepost_m if trolley.milepost_m is not None else np.arange(trolley.x_m.size, dtype=float)
             feet = project_onto_polyline(fx, fy, trolley.x_m, trolley.y_m).interpolate(survey_m)
             return "increasing" if np.median(feet[tenth:]) > np.median(feet[:tenth]) else "decreasing"
@@ -296,7 +297,8 @@ def process_day(
             if pair is None:
                 raise InputError(folder / RUN_YAML, "travel: both without a trolley survey needs two axles on one rail to tell which leads",
                                  column="accelerometers.channels")
-            fx, fy, _ = wgs84_to_survey(item.fixes.longitude_deg, item.fixes.latitude_deg, metadata.survey_crs)
+            fx, fy, _ = transform_fixes(item.fixes.longitude_deg, item.fixes.latitude_deg, metadata.survey_crs,
+                                        gps_file=folder / GPS_CSV, metadata_file=folder / RUN_YAML, first_row=None)
             track = smooth_track(item.fixes.time_s, fx, fy)
             _, velocity = track.at(t)
             speed = np.hypot(velocity[:, 0], velocity[:, 1])
