@@ -62,6 +62,7 @@ import numpy as np
 from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds
 from trackcal.model.names import unknown_name_message
 from trackcal.calib.variants import DEFAULT_VARIANT, Variant, get_variant
+from trackcal.calib.windows import band_bins, survey_band_fit, synthesis_matrix, window_around, window_signals
 from trackcal.model.ops import NUMPY, Ops
 from trackcal.model.parameters import VehicleParameters
 
@@ -84,8 +85,6 @@ DEFAULT_SMOOTHING_WIDTH_RAD_PER_M = 0.02
 DEFAULT_WINDOW_MARGIN_M = 100.0
 #: Assumed band-limited misfit noise for priors [mm].
 DEFAULT_PRIOR_NOISE_MM = 0.3
-#: Relative singular-value cut-off of the band-limited fit to a survey shorter than the window.
-SURVEY_FIT_RCOND = 1e-6
 OFFSET_NAME = "position_offset_m"
 OFFSET_BOUND_M = 10.0
 
@@ -377,7 +376,7 @@ class CalibrationProblem:
     def _cut(cls, data, rail, variant, vehicle, parameterisation, stretch_m, window_margin_m, band_m, width, prior_noise_mm, detrend, taper, mask, options=None):
         milepost = data.milepost_m
         spacing = float(milepost[1] - milepost[0])
-        stretch_index, first, last = _window_around(data, stretch_m, window_margin_m, spacing)
+        stretch_index, first, last = window_around(data, stretch_m, window_margin_m, spacing)
         n = last - first
         if mask is None:
             mask = np.zeros(n, dtype=bool)
@@ -385,14 +384,14 @@ class CalibrationProblem:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (n,) or not mask.any():
             raise ValueError(f"mask must be a boolean array of the window's {n} samples with at least one True")
-        x1, trolley = _window_signals(data, first, last, stretch_index, mask, detrend=detrend, taper=taper)
-        bins, weight, k = _band_bins(n, spacing, band_m)
+        x1, trolley = window_signals(data, first, last, stretch_index, mask, detrend=detrend, taper=taper)
+        bins, weight, k = band_bins(n, spacing, band_m)
         x1_spectrum = np.fft.rfft(x1)[bins]
         if np.isfinite(trolley).all():
             trolley_spectrum = np.fft.rfft(trolley)[bins]
-            spatial = None if mask.all() else _synthesis_matrix(n, bins, weight, mask)
+            spatial = None if mask.all() else synthesis_matrix(n, bins, weight, mask)
         else:
-            spatial, trolley_spectrum = _survey_band_fit(n, bins, weight, mask, trolley[mask], spacing, band_m)
+            spatial, trolley_spectrum = survey_band_fit(n, bins, weight, mask, trolley[mask], spacing, band_m)
         if spatial is None:
             form, synthesis = "parseval", None
         else:
@@ -627,7 +626,7 @@ class CalibrationProblem:
     def synthesis_matrix(self) -> np.ndarray:
         """The partial inverse DFT ``A`` (misfit samples x 2 band bins); the objective uses its R factor."""
         bins = np.rint(self.wavenumber_rad_per_m * self.window_size * self.spacing_m / (2 * np.pi)).astype(int)
-        return _synthesis_matrix(self.window_size, bins, self.bin_weight, self.mask)
+        return synthesis_matrix(self.window_size, bins, self.bin_weight, self.mask)
 
     def _synthesise(self, band_spectrum: np.ndarray) -> np.ndarray:
         full = np.zeros(self.window_size // 2 + 1, dtype=complex)
@@ -793,163 +792,6 @@ def _casadi_dm(values: np.ndarray) -> Any:
     import casadi as ca  # CasADi only where the CasADi model is built
 
     return ca.DM(values)
-
-
-def _window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: float, spacing: float) -> tuple[np.ndarray, int, int]:
-    """The stretch's sample indices and the FFT window ``[first, last)`` around it.
-
-    The window reaches ``window_margin_m`` beyond the stretch on each side,
-    within the stretch's moving segment and up to where X1 stops. It does
-    not stop where the trolley survey ends: X1 around the stretch is the
-    context that keeps the correction's wrap-around away from it, and the
-    survey is needed on the misfit samples only (see
-    :func:`_survey_band_fit`).
-    """
-    milepost = data.milepost_m
-    tolerance = 1e-9 * max(1.0, abs(milepost[-1]))
-    stretch_index = np.flatnonzero((milepost >= stretch_m[0] - tolerance) & (milepost < stretch_m[1] - tolerance))
-    if stretch_index.size < 16:
-        raise ValueError(
-            f"stretch {stretch_m[0]}:{stretch_m[1]} m holds {stretch_index.size} samples of the data "
-            f"({milepost[0]:.2f} to {milepost[-1]:.2f} m); need at least 16"
-        )
-    margin = int(round(window_margin_m / spacing))
-    finite = np.isfinite(data.displacement_m)
-    if data.segment_id is not None:
-        segments = np.unique(data.segment_id[stretch_index])
-        if segments.size != 1 or segments[0] < 0:
-            raise ValueError(
-                f"stretch {stretch_m[0]}:{stretch_m[1]} m spans moving segments {', '.join(str(int(v)) for v in segments)} "
-                "(a standstill or a gap lies inside it): choose a stretch within one segment"
-            )
-        finite &= data.segment_id == segments[0]
-    first = max(0, stretch_index[0] - margin)
-    gaps = np.flatnonzero(~finite[first : stretch_index[0]])
-    if gaps.size:
-        first += int(gaps[-1]) + 1
-    last = min(milepost.size, stretch_index[-1] + 1 + margin)
-    gaps = np.flatnonzero(~finite[stretch_index[-1] + 1 : last])
-    if gaps.size:
-        last = stretch_index[-1] + 1 + int(gaps[0])
-    return stretch_index, first, last
-
-
-def _window_signals(
-    data: Any, first: int, last: int, stretch_index: np.ndarray, mask: np.ndarray, *, detrend: bool, taper: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """X1 and the trolley profile on the window [m], detrended and tapered as asked.
-
-    X1 must be finite on the whole window and the trolley on the misfit
-    samples (``mask``); the trolley is NaN where the survey does not reach.
-    """
-    window = slice(first, last)
-    x1 = data.displacement_m[window]
-    trolley = data.trolley_z_m[window]
-    for name, values in (("displacement_m", x1), ("trolley_z_m", np.where(mask, trolley, 0.0))):
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            raise ValueError(f"{name} is not finite at milepost {data.milepost_m[first + bad[0]]:.2f} m inside the FFT window")
-    surveyed = np.isfinite(trolley)
-    if detrend:
-        x1 = _detrend(x1)
-        trolley = _detrend(trolley, surveyed)
-    if taper:
-        weight_in_space = _margin_taper(last - first, stretch_index[0] - first, last - 1 - stretch_index[-1])
-        x1 = x1 * weight_in_space
-        if surveyed.all():
-            trolley = trolley * weight_in_space
-    return x1, trolley
-
-
-def _survey_band_fit(
-    n: int, bins: np.ndarray, weight: np.ndarray, mask: np.ndarray, survey_m: np.ndarray, spacing_m: float, band_m: tuple[float, float]
-) -> tuple[np.ndarray, np.ndarray]:
-    """The misfit's synthesis and the trolley's band spectrum where the survey is shorter than the window.
-
-    The misfit of the spatial form is ``A (Z_model - Z_trolley)``, with
-    ``A`` the band-limited synthesis on the misfit samples
-    (:func:`_synthesis_matrix`). Where the survey covers only the stretch,
-    the trolley's DFT over the window does not exist, and no band-limited
-    signal of the window can be told from the survey on the stretch alone:
-    on 156.5 m, waves longer than the band are as well explained by
-    combinations of the band's bins. The misfit is then ``G (A Z_model -
-    t)``: the model on the stretch against the survey ``t`` there, both
-    through the same linear operator ``G`` (:func:`_stretch_band_operator`:
-    the least-squares line removed, then the band-pass of
-    :func:`trackcal.model.bands.bandpass` on the stretch alone). What ``G``
-    does at the ends of the stretch it does to the model and the survey
-    alike. With ``Z_trolley`` the least-squares solution of ``G A Z = G t``
-    the misfit is ``G A (Z_model - Z_trolley)`` up to a constant of the
-    cost. The minimum-norm solution is taken, without the directions the
-    stretch sees less than :data:`SURVEY_FIT_RCOND` times as well as the
-    best one: the misfit cannot tell them.
-
-    Returns
-    -------
-    synthesis, spectrum
-        ``G A`` (misfit samples x 2 band bins) and the complex band spectrum
-        [m * samples], one value per bin of ``bins``.
-    """
-    operator = _stretch_band_operator(int(mask.sum()), spacing_m, band_m)
-    synthesis = operator @ _synthesis_matrix(n, bins, weight, mask)
-    solution, *_ = np.linalg.lstsq(synthesis, operator @ np.asarray(survey_m, dtype=float), rcond=SURVEY_FIT_RCOND)
-    size = bins.size
-    return synthesis, solution[:size] + 1j * solution[size:]
-
-
-def _stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, float]) -> np.ndarray:
-    """The matrix of: remove the least-squares line, then band-pass (mirrored, as :func:`trackcal.model.bands.bandpass`).
-
-    The line goes first because the mirrored extension turns a trend into a
-    triangle wave, whose harmonics fall in the band.
-    """
-    centred = np.linspace(-1.0, 1.0, size)
-    line, _ = np.linalg.qr(np.vander(centred, 2))
-    columns = np.eye(size) - line @ line.T  # each column has zero mean already
-    mirrored = np.concatenate([columns, columns[::-1]], axis=0)
-    k = 2.0 * np.pi * np.fft.rfftfreq(mirrored.shape[0], d=spacing_m)
-    keep = (k >= 2.0 * np.pi / band_m[1]) & (k <= 2.0 * np.pi / band_m[0])
-    return np.fft.irfft(np.fft.rfft(mirrored, axis=0) * keep[:, None], n=mirrored.shape[0], axis=0)[:size]
-
-
-def _band_bins(n: int, spacing: float, band_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The rfft bins of an ``n``-sample window inside the band, their one-sided weights and wavenumbers [rad/m]."""
-    k_all = 2.0 * np.pi * np.fft.rfftfreq(n, d=spacing)
-    k_low, k_high = 2.0 * np.pi / band_m[1], 2.0 * np.pi / band_m[0]
-    in_band = (k_all >= k_low * (1 - 1e-12)) & (k_all <= k_high * (1 + 1e-12)) & (k_all > 0)
-    if in_band.sum() < 2:
-        raise ValueError(
-            f"the band {band_m[0]}-{band_m[1]} m holds {in_band.sum()} bins of a {n * spacing:.1f} m window "
-            f"(dk = {2 * np.pi / (n * spacing):.4f} rad/m): lengthen the window or widen the band"
-        )
-    bins = np.flatnonzero(in_band)
-    weight = np.where((bins == 0) | ((n % 2 == 0) & (bins == n // 2)), 1.0, 2.0)
-    return bins, weight, k_all[bins]
-
-
-def _synthesis_matrix(n: int, bins: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Partial inverse rfft: band bins (re, im) -> band-limited signal on the masked samples."""
-    positions = np.flatnonzero(mask).astype(float)
-    phase = 2.0 * np.pi * np.outer(positions, bins) / n
-    return np.hstack([np.cos(phase) * (weight / n), -np.sin(phase) * (weight / n)])
-
-
-def _margin_taper(n: int, before: int, after: int) -> np.ndarray:
-    """1 on the stretch, raised-cosine to 0 at the window ends over the margins."""
-    weight = np.ones(n)
-    if before > 1:
-        weight[:before] = 0.5 - 0.5 * np.cos(np.pi * np.arange(before) / before)
-    if after > 1:
-        weight[n - after:] = (0.5 - 0.5 * np.cos(np.pi * np.arange(after) / after))[::-1]
-    return weight
-
-
-def _detrend(values: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
-    """``values`` less their least-squares line (fitted on ``where``; NaN elsewhere stays NaN)."""
-    x = np.arange(values.size, dtype=float)
-    use = np.isfinite(values) if where is None else np.asarray(where, dtype=bool)
-    slope, intercept = np.polyfit(x[use], values[use], 1)
-    return values - (slope * x + intercept)
 
 
 def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit_offset) -> Parameterisation:

@@ -138,7 +138,7 @@ def test_band_and_resolution_errors():
 
 
 def test_stretch_band_operator_is_the_band_pass_of_the_detrended_profile():
-    from trackcal.calib.problem import _stretch_band_operator
+    from trackcal.calib.windows import stretch_band_operator
     from trackcal.model.bands import WavelengthBand, bandpass
 
     rng = np.random.default_rng(11)
@@ -146,7 +146,7 @@ def test_stretch_band_operator_is_the_band_pass_of_the_detrended_profile():
     x = np.arange(profile.size)
     detrended = profile - np.polyval(np.polyfit(x, profile, 1), x)
     expected = bandpass(detrended, 0.25, WavelengthBand("D1+D2", 3.0, 70.0))
-    np.testing.assert_allclose(_stretch_band_operator(profile.size, 0.25, (3.0, 70.0)) @ profile, expected, atol=1e-12 * np.abs(expected).max())
+    np.testing.assert_allclose(stretch_band_operator(profile.size, 0.25, (3.0, 70.0)) @ profile, expected, atol=1e-12 * np.abs(expected).max())
 
 
 def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stretch():
