@@ -280,30 +280,30 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
             p22 = p22 - k2 * c2
         if at_rest:
             # Sequential scalar updates of velocity, then acceleration, towards 0.
-            d = p11 + r_zupt
-            g0, g1, g2 = p01 / d, p11 / d, p12 / d
-            vx, vy = px1, py1
-            px0, px1, px2 = px0 - g0 * vx, px1 - g1 * vx, px2 - g2 * vx
-            py0, py1, py2 = py0 - g0 * vy, py1 - g1 * vy, py2 - g2 * vy
-            c0, c1, c2 = p01, p11, p12
-            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
-            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
-            p22 = p22 - g2 * c2
-            d = p22 + r_zupt
-            g0, g1, g2 = p02 / d, p12 / d, p22 / d
-            ax, ay = px2, py2
-            px0, px1, px2 = px0 - g0 * ax, px1 - g1 * ax, px2 - g2 * ax
-            py0, py1, py2 = py0 - g0 * ay, py1 - g1 * ay, py2 - g2 * ay
-            c0, c1, c2 = p02, p12, p22
-            p00, p01, p02 = p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2
-            p11, p12 = p11 - g1 * c1, p12 - g1 * c2
-            p22 = p22 - g2 * c2
+            state = _toward_zero(1, r_zupt, px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22)
+            px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22 = _toward_zero(2, r_zupt, *state)
         filtered.append((px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22))
     filt = np.asarray(filtered)
     pred = _predictions(filt, np.asarray(prior), h, Q)
     x_pred, P_pred = _unpack_states(pred)
     x_filt, P_filt = _unpack_states(filt)
     return x_pred, P_pred, x_filt, P_filt, rejected
+
+
+def _toward_zero(j, r, px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22):
+    """State and covariance after observing component ``j`` (1 velocity, 2 acceleration) of x and y as 0 with variance ``r``.
+
+    Only at standstills, so a call per update costs little; the moving
+    steps keep their update written out in the loop.
+    """
+    c0, c1, c2 = (p01, p11, p12) if j == 1 else (p02, p12, p22)
+    d = (p11 if j == 1 else p22) + r
+    g0, g1, g2 = c0 / d, c1 / d, c2 / d
+    ex, ey = (px1, py1) if j == 1 else (px2, py2)
+    return (
+        px0 - g0 * ex, px1 - g1 * ex, px2 - g2 * ex, py0 - g0 * ey, py1 - g1 * ey, py2 - g2 * ey,
+        p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2, p11 - g1 * c1, p12 - g1 * c2, p22 - g2 * c2,
+    )
 
 
 def _predictions(filtered: np.ndarray, prior: np.ndarray, h: np.ndarray, Q: np.ndarray) -> np.ndarray:

@@ -13,7 +13,6 @@ one run (``trackcal demo``). Options come as one frozen
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ from trackcal.model.chain_types import ChainOptions
 from trackcal.model.gridding import axle_box_displacement, axle_offset_along_travel_m
 from trackcal.positioning.samples import locate_samples
 from trackcal.workflows.calibration_options import CalibrationOptions
-from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m
+from trackcal.workflows.checks import check_range_in_survey, check_stretch_resolves_band, survey_extent_m, with_borrowed_survey
 from trackcal.workflows.timing import TimingCalibration, calibrate_timing
 
 __all__ = ["RunCalibration", "build_problems", "calibrate_run", "calibrate_runs", "window_misfit_rms_mm"]
@@ -229,10 +228,7 @@ def _pooled_problems(
     first = runs[0]
     passes = {rail: [problem] for rail, problem in problems.items()}
     for run in runs[1:]:
-        if run.trolley is None:
-            if run.metadata.survey_crs != first.metadata.survey_crs:
-                raise ConfigError(f"{run.metadata.name}: survey CRS {run.metadata.survey_crs} differs from the first run's; its survey cannot be borrowed")
-            run = dataclasses.replace(run, trolley=first.trolley)
+        run = with_borrowed_survey(run, first)
         try:
             extra = _problems(run, stretch_m, options)
         except (ConfigError, InputError) as error:

@@ -18,6 +18,7 @@ costs no processing and leaves no output.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any, Sequence
@@ -180,3 +181,18 @@ def check_stretch_resolves_band(
         f"needs a stretch of at least {long:g} m, {long - length:.1f} m more; {can}. "
         f"Lengthen the stretch to {long:g} m or more{narrower}"
     )
+
+
+def with_borrowed_survey(run: Any, first: Any) -> Any:
+    """``run`` with the first run's trolley survey where it has none of its own (a pass over the same stretch).
+
+    Raises
+    ------
+    ConfigError
+        Where the run's survey CRS differs from the first run's: the survey cannot be borrowed.
+    """
+    if run.trolley is not None:
+        return run
+    if run.metadata.survey_crs != first.metadata.survey_crs:
+        raise ConfigError(f"{run.metadata.name}: survey CRS {run.metadata.survey_crs} differs from the first run's; its survey cannot be borrowed")
+    return dataclasses.replace(run, trolley=first.trolley)

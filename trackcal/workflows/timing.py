@@ -30,6 +30,7 @@ from trackcal.io.run import Run
 from trackcal.model.bands import WavelengthBand, bandpass
 from trackcal.model.chain_types import ChainOptions
 from trackcal.model.rails import RAILS
+from trackcal.workflows.checks import with_borrowed_survey
 from trackcal.workflows.process import ProcessingOptions, process_run
 from trackcal.workflows.validate import trolley_on_grid
 from trackcal.workflows.calibration_options import CalibrationOptions
@@ -332,10 +333,7 @@ def calibrate_timing(
     passes: list[PassLags] = []
     for run in runs:
         borrowed = run.trolley is None
-        if borrowed:
-            if run.metadata.survey_crs != runs[0].metadata.survey_crs:
-                raise ConfigError(f"{run.metadata.name}: survey CRS {run.metadata.survey_crs} differs from the first run's; its survey cannot be borrowed")
-            run = dataclasses.replace(run, trolley=survey)
+        run = with_borrowed_survey(run, runs[0])
         lags = measure_lags(
             run, undelayed, stretch_m, window_m=options.timing_window_m, band_m=options.timing_band_m,
             antenna_from_axle1_m=options.antenna_from_axle1_m, grid_spacing_m=options.grid_spacing_m,
