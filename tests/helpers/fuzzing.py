@@ -653,3 +653,21 @@ def _check_output(argv: list[str], out: Path) -> str:
         except Exception as error:  # noqa: BLE001
             return f"simulated run does not read back: {error!r}"
     return ""
+
+
+def check_kind_with_hypothesis(kind, examples: int) -> None:
+    """``examples`` seeded cases of ``kind`` (derandomised): each a clean result or one error naming the file, never worse."""
+    import tempfile
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    @settings(max_examples=examples, derandomize=True, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(seed=st.integers(min_value=0, max_value=2**32 - 1))
+    def check(seed):
+        with tempfile.TemporaryDirectory() as folder:
+            verdict = run_case(kind, Path(folder), random.Random(seed))
+        assert verdict.outcome in ("clean", "error"), f"{verdict.outcome} after {verdict.corruptions}:\n{verdict.message}"
+
+    check()
+

@@ -20,10 +20,8 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
-from tests.helpers.fuzzing import MAP_KINDS, run_case
+from tests.helpers.fuzzing import MAP_KINDS, check_kind_with_hypothesis, run_case
 from tests.helpers.map_fuzzing import MAP_CORRUPTIONS, corrupt_map, map_sources
 
 # Examples per command: a corrupted map fails in ~10 ms; a sound one costs the command (show 0.05 s, export 0.1 s,
@@ -33,17 +31,7 @@ EXAMPLES = {"line map (show)": 30, "line map (export)": 12, "line map (trend)": 
 
 @pytest.mark.parametrize("name", sorted(MAP_KINDS))
 def test_a_corrupted_map_gives_a_clean_result_or_one_error_naming_it(name):
-    kind = MAP_KINDS[name]
-
-    @settings(max_examples=EXAMPLES[name], derandomize=True, deadline=None, database=None,
-              suppress_health_check=[HealthCheck.too_slow])
-    @given(seed=st.integers(min_value=0, max_value=2**32 - 1))
-    def check(seed):
-        with tempfile.TemporaryDirectory() as folder:
-            verdict = run_case(kind, Path(folder), random.Random(seed))
-        assert verdict.outcome in ("clean", "error"), f"{verdict.outcome} after {verdict.corruptions}:\n{verdict.message}"
-
-    check()
+    check_kind_with_hypothesis(MAP_KINDS[name], EXAMPLES[name])
 
 
 @pytest.mark.parametrize("family", sorted(MAP_CORRUPTIONS))

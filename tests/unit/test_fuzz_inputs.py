@@ -10,14 +10,11 @@ benchmarks/bench_fuzz.py runs thousands.
 from __future__ import annotations
 
 import random
-import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
-from tests.helpers.fuzzing import KINDS, NASTY, corrupt, run_case
+from tests.helpers.fuzzing import KINDS, NASTY, check_kind_with_hypothesis, corrupt
 
 # Examples per kind: the readers alone cost ~15 ms a case, process ~0.1 s, simulate up to 0.7 s.
 EXAMPLES = {name: 40 if "(read)" in name or name.startswith(("parameter file (show", "parameter file (diff", "parameter file (conv", "experiment", "simulator config (load")) else 12 for name in KINDS}
@@ -26,17 +23,7 @@ EXAMPLES["simulator config (simulate)"] = 8
 
 @pytest.mark.parametrize("name", sorted(KINDS))
 def test_corrupted_input_gives_a_clean_result_or_one_named_error(name):
-    kind = KINDS[name]
-
-    @settings(max_examples=EXAMPLES[name], derandomize=True, deadline=None, database=None,
-              suppress_health_check=[HealthCheck.too_slow])
-    @given(seed=st.integers(min_value=0, max_value=2**32 - 1))
-    def check(seed):
-        with tempfile.TemporaryDirectory() as folder:
-            verdict = run_case(kind, Path(folder), random.Random(seed))
-        assert verdict.outcome in ("clean", "error"), f"{verdict.outcome} after {verdict.corruptions}:\n{verdict.message}"
-
-    check()
+    check_kind_with_hypothesis(KINDS[name], EXAMPLES[name])
 
 
 def test_the_corruptions_change_the_bytes_and_cover_the_named_families():
