@@ -10,6 +10,7 @@ trolley's band spectrum (:func:`survey_band_fit`).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,7 @@ __all__ = [
     "window_signals",
     "survey_band_fit",
     "stretch_band_operator",
+    "long_wave_degree",
     "band_bins",
     "synthesis_matrix",
     "margin_taper",
@@ -110,7 +112,7 @@ def survey_band_fit(
     combinations of the band's bins. The misfit is then ``G (A Z_model -
     t)``: the model on the stretch against the survey ``t`` there, both
     through the same linear operator ``G`` (:func:`stretch_band_operator`:
-    the least-squares line removed, then the band-pass of
+    the long waves' polynomials removed (:func:`long_wave_degree`), then the band-pass of
     :func:`trackcal.model.bands.bandpass` on the stretch alone). What ``G``
     does at the ends of the stretch it does to the model and the survey
     alike. With ``Z_trolley`` the least-squares solution of ``G A Z = G t``
@@ -132,15 +134,47 @@ def survey_band_fit(
     return synthesis, solution[:size] + 1j * solution[size:]
 
 
-def stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, float]) -> np.ndarray:
-    """The matrix of: remove the least-squares line, then band-pass (mirrored, as :func:`trackcal.model.bands.bandpass`).
+def long_wave_degree(length_m: float, longest_m: float) -> int:
+    """Degree of the polynomials that stand for the waves longer than the band on a survey of ``length_m``.
 
-    The line goes first because the mirrored extension turns a trend into a
-    triangle wave, whose harmonics fall in the band.
+    On a survey shorter than the FFT window the waves longer than the band's
+    longest (D3 and beyond: 70-150 m, often larger than D2 on a tram line)
+    are smooth curves that no band bin of the model carries. A wave of
+    length ``longest_m`` makes ``2 length_m / longest_m`` half-cycles on
+    the survey; the polynomials up to that degree (rounded up, at least 1)
+    span the longer waves there, and are removed from model and survey alike.
+
+    Parameters
+    ----------
+    length_m : float
+        Length of the surveyed misfit samples [m].
+    longest_m : float
+        Longest wavelength of the misfit band [m].
+
+    Returns
+    -------
+    int
+        Polynomial degree (>= 1).
+    """
+    return max(1, int(math.ceil(2.0 * length_m / longest_m - 1e-9)))
+
+
+def stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, float]) -> np.ndarray:
+    """The matrix of: remove the long waves' polynomials, then band-pass (mirrored, as :func:`trackcal.model.bands.bandpass`).
+
+    The polynomials (Legendre, degree :func:`long_wave_degree`) go first: on
+    the survey alone the waves longer than the band are as well explained by
+    combinations of the band's bins, and the mirrored extension turns a trend
+    or a curvature into a periodic wave whose harmonics fall in the band. The
+    model's band-limited profile carries none of that long-wave content, so a
+    misfit that kept it would trade the chain's D2 gain against whatever D3
+    the surveyed stretch happens to hold. What the polynomials remove of the
+    band's own longest waves the stretch could not tell from D3 anyway.
     """
     centred = np.linspace(-1.0, 1.0, size)
-    line, _ = np.linalg.qr(np.vander(centred, 2))
-    columns = np.eye(size) - line @ line.T  # each column has zero mean already
+    degree = long_wave_degree(size * spacing_m, band_m[1])
+    smooth, _ = np.linalg.qr(np.polynomial.legendre.legvander(centred, degree))
+    columns = np.eye(size) - smooth @ smooth.T  # each column has zero mean already
     mirrored = np.concatenate([columns, columns[::-1]], axis=0)
     k = 2.0 * np.pi * np.fft.rfftfreq(mirrored.shape[0], d=spacing_m)
     keep = (k >= 2.0 * np.pi / band_m[1]) & (k <= 2.0 * np.pi / band_m[0])

@@ -137,25 +137,57 @@ def test_band_and_resolution_errors():
     assert p.window_m[0] == pytest.approx(100.0)
 
 
-def test_stretch_band_operator_is_the_band_pass_of_the_detrended_profile():
-    from trackcal.calib.windows import stretch_band_operator
+def test_stretch_band_operator_is_the_band_pass_of_the_profile_less_its_long_waves():
+    """G = band-pass of the profile less its least-squares polynomial of degree ceil(2 L / 70 m) (5 on 156.5 m)."""
+    from trackcal.calib.windows import long_wave_degree, stretch_band_operator
     from trackcal.model.bands import WavelengthBand, bandpass
 
     rng = np.random.default_rng(11)
     profile = german_profile(156.5, 0.25, rng)[:626] + 0.002 * np.linspace(0, 1, 626)
-    x = np.arange(profile.size)
-    detrended = profile - np.polyval(np.polyfit(x, profile, 1), x)
-    expected = bandpass(detrended, 0.25, WavelengthBand("D1+D2", 3.0, 70.0))
-    np.testing.assert_allclose(stretch_band_operator(profile.size, 0.25, (3.0, 70.0)) @ profile, expected, atol=1e-12 * np.abs(expected).max())
+    x = np.linspace(-1.0, 1.0, profile.size)
+    assert long_wave_degree(626 * 0.25, 70.0) == 5
+    assert long_wave_degree(20.0, 70.0) == 1  # a short survey keeps at least the line out
+    smooth = np.polynomial.legendre.legval(x, np.polynomial.legendre.legfit(x, profile, 5))
+    expected = bandpass(profile - smooth, 0.25, WavelengthBand("D1+D2", 3.0, 70.0))
+    np.testing.assert_allclose(stretch_band_operator(profile.size, 0.25, (3.0, 70.0)) @ profile, expected, atol=1e-10 * np.abs(expected).max())
+
+
+def test_stretch_band_operator_removes_waves_longer_than_the_band():
+    """D3 waves of 120-250 m on a 156.5 m survey: under 10 % of their amplitude left, and under 60 % of what the line's removal
+    left (0.14-0.19 of 120-250 m waves); D1 waves pass and a 40 m D2 wave keeps 90 % (measured when G changed)."""
+    from trackcal.calib.windows import stretch_band_operator
+
+    s = np.arange(626) * 0.25
+    operator = stretch_band_operator(s.size, 0.25, (3.0, 70.0))
+    centred = np.linspace(-1.0, 1.0, s.size)
+    line = np.vander(centred, 2)
+    without_line = np.eye(s.size) - line @ np.linalg.pinv(line)
+
+    def left(matrix, wavelength_m):
+        waves = [np.sin(2 * np.pi * s / wavelength_m + phase) for phase in np.linspace(0, np.pi, 5)]
+        return max(np.std(matrix @ wave) / np.std(wave) for wave in waves)
+
+    from trackcal.model.bands import WavelengthBand, bandpass
+
+    def line_removed_band_pass(wave):
+        return bandpass(without_line @ wave, 0.25, WavelengthBand("D1+D2", 3.0, 70.0))
+
+    for wavelength in (120.0, 150.0, 250.0):
+        ours = left(operator, wavelength)
+        waves = [np.sin(2 * np.pi * s / wavelength + phase) for phase in np.linspace(0, np.pi, 5)]
+        before = max(np.std(line_removed_band_pass(wave)) / np.std(wave) for wave in waves)
+        assert ours < 0.10 and ours < 0.6 * before, (wavelength, ours, before)
+    assert left(operator, 10.0) > 0.99 and left(operator, 40.0) > 0.9
 
 
 def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stretch():
     """Where the trolley covers only the stretch, the cost is ||G (model on the stretch - survey)||^2 up to a constant.
 
-    G: the line removed, then the mirrored band-pass, on the stretch alone
-    (trackcal.model.bands.bandpass); the model on the stretch: the inverse
+    G: the least-squares Legendre polynomial of degree ceil(2 L / 70 m) removed, then the mirrored band-pass, on the
+    stretch alone (trackcal.model.bands.bandpass); the model on the stretch: the inverse
     rfft of its band spectrum over the whole window (numpy's irfft).
     """
+    from trackcal.calib.windows import long_wave_degree
     from trackcal.model.bands import WavelengthBand, bandpass
 
     milepost, x1, trolley, speed = arrays()
@@ -175,7 +207,9 @@ def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stre
         re, im = p.model_spectrum_parts(p._complete(values))
         model = p._synthesise(re + 1j * im)[on_stretch]
         difference = model - survey
-        difference = difference - np.polyval(np.polyfit(x, difference, 1), x)
+        centred = np.linspace(-1.0, 1.0, x.size)
+        degree = long_wave_degree(x.size * p.spacing_m, p.band_m[1])
+        difference = difference - np.polynomial.legendre.legval(centred, np.polynomial.legendre.legfit(centred, difference, degree))
         return np.mean((1000.0 * bandpass(difference, p.spacing_m, band)) ** 2)
 
     samples = [{}, {"gain": 1.2}, {"gain": 0.8, "sensor_corner_hz": 0.3}, {"position_offset_m": 1.5, "c2_N_s_per_m": 60000.0}]
