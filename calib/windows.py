@@ -10,6 +10,7 @@ trolley's band spectrum (:func:`survey_band_fit`).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -171,6 +172,12 @@ def stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, floa
     the surveyed stretch happens to hold. What the polynomials remove of the
     band's own longest waves the stretch could not tell from D3 anyway.
     """
+    return _stretch_band_operator(int(size), float(spacing_m), (float(band_m[0]), float(band_m[1])))
+
+
+@functools.lru_cache(maxsize=16)
+def _stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, float]) -> np.ndarray:
+    """:func:`stretch_band_operator`, built once per size, spacing and band (read-only: the cache shares it)."""
     centred = np.linspace(-1.0, 1.0, size)
     degree = long_wave_degree(size * spacing_m, band_m[1])
     smooth, _ = np.linalg.qr(np.polynomial.legendre.legvander(centred, degree))
@@ -178,7 +185,9 @@ def stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, floa
     mirrored = np.concatenate([columns, columns[::-1]], axis=0)
     k = 2.0 * np.pi * np.fft.rfftfreq(mirrored.shape[0], d=spacing_m)
     keep = (k >= 2.0 * np.pi / band_m[1]) & (k <= 2.0 * np.pi / band_m[0])
-    return np.fft.irfft(np.fft.rfft(mirrored, axis=0) * keep[:, None], n=mirrored.shape[0], axis=0)[:size]
+    operator = np.fft.irfft(np.fft.rfft(mirrored, axis=0) * keep[:, None], n=mirrored.shape[0], axis=0)[:size]
+    operator.setflags(write=False)  # shared by every caller through the cache
+    return operator
 
 
 def band_bins(n: int, spacing: float, band_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

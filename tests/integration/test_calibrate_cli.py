@@ -94,3 +94,55 @@ def test_one_run_records_its_timing_and_what_was_assumed(calibrated):
     else:
         # exact: the value given is passed through unchanged, no arithmetic (the prior delay)
         assert timing.method == "prior" and timing.delay_s == 0.0 and "NOT separable" in timing.assumption
+
+
+@pytest.fixture(scope="module")
+def line_map_with_a_second_pass(tmp_path_factory):
+    """A line map of the shipped run and of the same recording as another pass (no survey), kept under recordings/."""
+    import dataclasses
+
+    from trackcal.io.run_writer import write_run
+
+    root = tmp_path_factory.mktemp("map-recordings")
+    shipped = read_run(RUN)
+    second = write_run(dataclasses.replace(shipped, metadata=dataclasses.replace(shipped.metadata, name="second-pass"),
+                                           trolley=None, path=None), root / "recordings" / "day-1" / "second-pass")
+    line_map = root / "line.map"
+    for folder, out in ((RUN, "first"), (second, "second")):
+        assert main(["process", str(folder), "--map", str(line_map), "--out", str(root / out), "--no-progress"]) == 0
+    return root, line_map, second
+
+
+def test_calibrate_with_a_map_takes_the_runs_whose_recordings_are_found(line_map_with_a_second_pass, capsys):
+    """``--map``: the map's runs found again by their recordings' hashes under --recordings, and calibrated on."""
+    root, line_map, second = line_map_with_a_second_pass
+    capsys.readouterr()
+    out = root / "parameters.yaml"
+    recordings = root / "recordings"
+    assert main(["calibrate", str(RUN), "--map", str(line_map), "--recordings", str(recordings), "--stretch",
+                 f"{STRETCH[0]}:{STRETCH[1]}", "--out", str(out), "--chain-passes", "first", "--trials", "5", "--starts", "1",
+                 "--no-identifiability", "--no-progress"]) == 0
+    # the surveyed run is in the map too, but given: neither found again nor missing
+    assert f"line map {line_map}: 1 of its 1 runs found under {recordings}" in capsys.readouterr().out
+    assert [entry["data_sha256"] for entry in load_parameters(out).timing.runs] == [run_sha256(RUN), run_sha256(second)]
+
+
+def test_a_map_run_whose_recording_is_not_found_is_named(line_map_with_a_second_pass, tmp_path):
+    from trackcal.workflows.map_recordings import find_map_recordings
+
+    root, line_map, second = line_map_with_a_second_pass
+    found = find_map_recordings(line_map, [root / "recordings"], exclude=[RUN])
+    assert [folder for _, folder in found.found] == [second] and found.missing == ()
+    elsewhere = find_map_recordings(line_map, [tmp_path], exclude=[RUN])  # an empty folder
+    assert elsewhere.found == () and [record.name for record in elsewhere.missing] == ["second-pass"]
+    assert "0 of its 1 runs found" in elsewhere.summary() and "not found (left out): second-pass" in elsewhere.summary()
+    everything = find_map_recordings(line_map, [root / "recordings"])  # nothing excluded: the shipped run is not there
+    assert [record.name for record in everything.missing] == [read_run(RUN).metadata.name]
+
+
+def test_recordings_without_a_map_is_an_error(tmp_path, capsys):
+    code = main(["calibrate", str(RUN), "--recordings", str(tmp_path), "--stretch", f"{STRETCH[0]}:{STRETCH[1]}",
+                 "--out", str(tmp_path / "p.yaml"), "--no-progress"])
+    assert code != 0
+    assert "--recordings is for --map" in capsys.readouterr().err
+    assert not (tmp_path / "p.yaml").exists()

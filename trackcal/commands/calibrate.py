@@ -97,6 +97,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="line: longest window of survey with one mean speed [m] (default 400)")
     parser.add_argument("--block-length", type=float, default=300.0, metavar="M",
                         help="line: length of a block of common track [m] (default 300)")
+    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
+                        help="line: also every run of this line map whose recording is found (by its hash) under "
+                             "--recordings; the map keeps profiles, not recordings")
+    parser.add_argument("--recordings", type=Path, action="append", default=[], metavar="DIR",
+                        help="with --map: a folder holding run folders, searched two levels deep (repeatable; default: "
+                             "the folder of the first run and the map's folder)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -131,7 +137,16 @@ def run(args: argparse.Namespace) -> int:
     if not args.out.parent.exists():
         raise ConfigError(f"--out {args.out}: folder {args.out.parent} does not exist")
     free = tuple(n.strip() for n in args.free.split(",") if n.strip()) or None if args.free else None
-    runs = [read_run(args.runs[0], require_trolley=True)] + [read_run(folder) for folder in args.runs[1:]]
+    folders = list(args.runs)
+    if args.recordings and args.map is None:
+        raise ConfigError("--recordings is for --map: give the line map whose runs to look for")
+    if args.map is not None:
+        from trackcal.workflows.map_recordings import find_map_recordings
+
+        recordings = find_map_recordings(args.map, args.recordings or sorted({args.runs[0].parent, args.map.parent}), exclude=args.runs)
+        print(recordings.summary())
+        folders += [folder for _, folder in recordings.found]
+    runs = [read_run(folders[0], require_trolley=True)] + [read_run(folder) for folder in folders[1:]]
     options = CalibrationOptions(
         rails=rails, variant=args.variant, free=free, fit_offset=args.fit_offset, band_m=band,
         context_m=args.context, smoothing_width_rad_per_m=args.smoothing_width, method=args.method, trials=args.trials,

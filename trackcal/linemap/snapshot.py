@@ -47,6 +47,9 @@ class RunRecord:
         map after alignment (NaN for ``"gps"``).
     correction_rms_m
         RMS of the position correction applied along the run [m].
+    run_sha256
+        :func:`trackcal.io.atomic.run_sha256` of the run folder it was added from (None where the map has none): how
+        a recording is found again (``trackcal calibrate --map``); the map keeps profiles, not recordings.
     """
 
     run_id: str
@@ -62,6 +65,7 @@ class RunRecord:
     status: str
     correlation: float
     correction_rms_m: float
+    run_sha256: str | None = None
 
 
 @dataclass(frozen=True)

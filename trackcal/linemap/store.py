@@ -452,6 +452,7 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
                 status=row["status"],
                 correlation=float(row["correlation"]) if row["correlation"] is not None else float("nan"),
                 correction_rms_m=float(np.sqrt(np.mean(corrections[run.run_id][finite] ** 2))) if finite.any() else float("nan"),
+                run_sha256=row["run_sha256"],
             )
         )
         found = []
