@@ -311,14 +311,23 @@ class LineConsistency:
     block's mean over the passes, ``d_p = N_p - mean_q N_q``, is what a
     wrong sensor leaves. The term of the block is
 
-    ``weight * (n_b P_b / n_survey) * MS_0 * (sum_p sum_j w_j |d_pj|^2) / (sum_p sum_j w_j |N_pj|^2)``
+    ``weight * (n_b P_b / n_survey) * MS_0 * sum_j s_j (sum_p w_j |d_pj|^2) / (sum_p w_j |N_pj|^2)``
 
     with ``n_b`` the block's samples, ``P_b`` its passes, ``n_survey`` the
     survey's misfit samples (so that a pass's metre on a block counts like
-    a metre of survey, times ``weight``), ``w_j`` the one-sided bin weights
-    and ``MS_0`` the block's mean square band power [mm^2] at the start
-    values: a relative misfit, blind to the gain (the survey fixes it) and
-    to a corner that merely amplifies every pass alike, scaled to mm^2.
+    a metre of survey, times ``weight``), ``w_j`` the one-sided bin weights,
+    ``MS_0`` the block's mean square band power [mm^2] at the start values
+    and ``s_j`` bin ``j``'s share of the block's power there (fixed): a
+    relative misfit per bin, blind to the gain (the survey fixes it) and to
+    a corner that merely amplifies every pass alike, scaled to mm^2.
+
+    Each bin is normalised by its own power, not by the block's: with one
+    normaliser for the block, a chain that turned down the bins where the
+    passes disagree most (the long waves, where a slow pass's sensor noise
+    is amplified most) lowered the term without being any truer, and the
+    fitted chain read D2 low. Per bin, turning a bin down scales its
+    disagreement and its power alike; the fixed shares keep each bin's
+    weight what its signal gave it at the start.
 
     Attributes
     ----------
@@ -341,6 +350,8 @@ class LineConsistency:
         Per block: ``weight * n_b P_b / n_survey * MS_0``.
     block_norm
         Per block: ``1e6 / (N_b^2 P_b)`` (band spectrum power to mean square [mm^2]).
+    bin_share
+        Per entry: ``s_j`` of its block and bin (1 / bins until :meth:`with_reference` sets it).
     """
 
     blocks: tuple[ConsistencyBlock, ...]
@@ -355,6 +366,7 @@ class LineConsistency:
     entry_pass: np.ndarray
     block_scale: np.ndarray
     block_norm: np.ndarray
+    bin_share: np.ndarray
 
     @classmethod
     def from_blocks(
@@ -365,7 +377,7 @@ class LineConsistency:
             raise ValueError("no block of common track: the passes share no stretch at a near-constant speed")
         if not (math.isfinite(weight) and weight > 0):
             raise ValueError(f"consistency weight must be positive, got {weight}")
-        k, spectrum, speed, conjugate, phase, w, entry_block, entry_pass, scale, norm = ([] for _ in range(10))
+        k, spectrum, speed, conjugate, phase, w, entry_block, entry_pass, scale, norm, share = ([] for _ in range(11))
         for number, block in enumerate(blocks):
             count = len(block.passes)
             for position, item in enumerate(block.passes):
@@ -379,20 +391,29 @@ class LineConsistency:
                 w.append(block.bin_weight)
                 entry_block.append(np.full(size, number))
                 entry_pass.append(np.full(size, position))
+                share.append(np.full(size, 1.0 / size))
             scale.append(weight * block.size * count / max(int(survey_samples), 1))
             norm.append(1e6 / (block.size**2 * count))
         return cls(
             tuple(blocks), float(weight), np.concatenate(k), np.concatenate(spectrum), np.concatenate(speed),
             np.concatenate(conjugate), np.concatenate(phase), np.concatenate(w), np.concatenate(entry_block),
-            np.concatenate(entry_pass), np.asarray(scale, dtype=float), np.asarray(norm, dtype=float),
+            np.concatenate(entry_pass), np.asarray(scale, dtype=float), np.asarray(norm, dtype=float), np.concatenate(share),
         )
 
     def with_reference(self, values, variant, vehicle, width) -> "LineConsistency":
-        """The same term with ``MS_0`` of each block taken at ``values`` (the start)."""
+        """The same term with ``MS_0`` and the bin shares ``s_j`` of each block taken at ``values`` (the start)."""
         re, im = self._milepost_spectra(values, variant, vehicle, width, NUMPY)
-        power = np.bincount(self.entry_block, self.bin_weight * (re**2 + im**2), minlength=self.block_norm.size)
+        entry_power = self.bin_weight * (re**2 + im**2)
+        power = np.bincount(self.entry_block, entry_power, minlength=self.block_norm.size)
         reference = self.block_norm * power
-        return replace(self, block_scale=self.block_scale * np.where(reference > 0, reference, 1.0))
+        share = np.empty_like(entry_power)
+        for number, block in enumerate(self.blocks):
+            index = np.flatnonzero(self.entry_block == number)
+            size = block.wavenumber_rad_per_m.size
+            per_bin = entry_power[index].reshape(len(block.passes), size).sum(axis=0)
+            total = per_bin.sum()
+            share[index] = np.tile(per_bin / total if total > 0 else np.full(size, 1.0 / size), len(block.passes))
+        return replace(self, block_scale=self.block_scale * np.where(reference > 0, reference, 1.0), bin_share=share)
 
     def reregistered(
         self, values, variant, vehicle, width, *, band_m: tuple[float, float] = DEFAULT_REGISTRATION_BAND_M, max_lag_m: float = 8.0,
@@ -465,12 +486,13 @@ class LineConsistency:
             count = len(block.passes)
             b_re, b_im = (re[index], im[index]) if numpy else (re[index.tolist()], im[index.tolist()])
             w = np.tile(block.bin_weight, count)
+            share = self.bin_share[index]
             if numpy:
                 mean_re = b_re.reshape(count, size).mean(axis=0)
                 mean_im = b_im.reshape(count, size).mean(axis=0)
                 d_re, d_im = b_re - np.tile(mean_re, count), b_im - np.tile(mean_im, count)
-                power = float(np.sum(w * (b_re**2 + b_im**2)))
-                factor = np.sqrt(self.block_scale[number] * w / max(power, 1e-300))
+                bin_power = (w * (b_re**2 + b_im**2)).reshape(count, size).sum(axis=0)
+                factor = np.sqrt(self.block_scale[number] * w * share / np.tile(np.maximum(bin_power, 1e-300), count))
                 pieces.append(np.concatenate([factor * d_re, factor * d_im]))
             else:
                 import casadi as ca  # CasADi only where the CasADi model is built
@@ -479,8 +501,9 @@ class LineConsistency:
                 mean_im = sum(b_im[p * size : (p + 1) * size] for p in range(count)) / count
                 d_re = b_re - ca.vertcat(*([mean_re] * count))
                 d_im = b_im - ca.vertcat(*([mean_im] * count))
-                power = ca.sum1(ca.DM(w) * (b_re**2 + b_im**2))
-                factor = ca.sqrt(self.block_scale[number] / power) * ca.DM(np.sqrt(w))
+                entry_power = ca.DM(w) * (b_re**2 + b_im**2)
+                bin_power = sum(entry_power[p * size : (p + 1) * size] for p in range(count))
+                factor = ca.sqrt(ca.DM(self.block_scale[number] * w * share) / ca.vertcat(*([bin_power] * count)))
                 pieces.append(ca.vertcat(factor * d_re, factor * d_im))
         if numpy:
             return np.concatenate(pieces)

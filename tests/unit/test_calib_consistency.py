@@ -7,6 +7,8 @@ polynomial baseline, noise), not the fitted model; one track, three speeds.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -91,29 +93,64 @@ def test_blocks_cover_the_common_track_and_leave_out_a_standstill(runs):
     assert all(0 not in [p.pass_index for p in b.passes] for b in blocks)
 
 
-def test_the_consistency_term_is_the_relative_deviation_of_the_passes(runs):
-    """The residuals against a direct computation: spectra turned to mileposts, the mean removed, the power ratio."""
+def _milepost_spectra(block, values, problem):
+    spectra = []
+    for item in block.passes:
+        z = apply_variant(item.spectrum, block.wavenumber_rad_per_m, item.speed_m_per_s, "sensor", values, VEHICLE,
+                          problem.smoothing_width_rad_per_m)
+        spectra.append(z * np.exp(1j * block.wavenumber_rad_per_m * item.lag_m))
+    return np.array(spectra)
+
+
+def test_the_consistency_term_is_the_relative_deviation_of_the_passes_per_bin(runs):
+    """The residuals against a direct computation away from the start: spectra turned to mileposts, the mean removed,
+    each bin's deviation over its own power, weighted by the bin's share of the block's power at the start."""
     problem = joint_problem(runs)
     c = problem.consistency
-    values = problem.parameterisation.initial_values()
+    start = problem.parameterisation.initial_values()
+    values = dict(start, sensor_corner_hz=0.8 * start["sensor_corner_hz"], gain=1.3)
     residual = c.residuals(values, problem.variant, VEHICLE, problem.smoothing_width_rad_per_m, NUMPY)
     total = 0.0
     for number, block in enumerate(c.blocks):
-        spectra = []
-        for item in block.passes:
-            z = apply_variant(item.spectrum, block.wavenumber_rad_per_m, item.speed_m_per_s, "sensor", values, VEHICLE,
-                              problem.smoothing_width_rad_per_m)
-            spectra.append(z * np.exp(1j * block.wavenumber_rad_per_m * item.lag_m))
-        spectra = np.array(spectra)
-        deviation = spectra - spectra.mean(axis=0)
         w = block.bin_weight
-        total += c.block_scale[number] * np.sum(w * np.abs(deviation) ** 2) / np.sum(w * np.abs(spectra) ** 2)
+        at_start = np.sum(w * np.abs(_milepost_spectra(block, start, problem)) ** 2, axis=0)
+        share = at_start / at_start.sum()
+        spectra = _milepost_spectra(block, values, problem)
+        deviation = spectra - spectra.mean(axis=0)
+        total += c.block_scale[number] * np.sum(share * np.sum(w * np.abs(deviation) ** 2, axis=0) / np.sum(w * np.abs(spectra) ** 2, axis=0))
     assert float(residual @ residual) == pytest.approx(total, rel=1e-9)
     # the gain scales every pass alike: the term does not see it
-    scaled = dict(values, gain=2.5)
-    again = c.residuals(scaled, problem.variant, VEHICLE, problem.smoothing_width_rad_per_m,
-                        NUMPY)
+    again = c.residuals(dict(values, gain=2.5), problem.variant, VEHICLE, problem.smoothing_width_rad_per_m, NUMPY)
     assert float(again @ again) == pytest.approx(float(residual @ residual), rel=1e-9)
+
+
+def test_a_factor_common_to_every_pass_at_each_wavenumber_leaves_the_term_unchanged(runs):
+    """Whatever acts on every pass alike in wavenumber (a chain that turned down the long waves on every pass, the track)
+    is not a disagreement between the passes: scaling every pass's spectrum by the same f(k) changes nothing."""
+    problem = joint_problem(runs)
+    c = problem.consistency
+    values = problem.parameterisation.initial_values()
+    k = c.wavenumber_rad_per_m
+    factor = 0.2 + 1.5 * (k / k.max()) ** 2  # long waves turned down five-fold, short ones up
+    scaled = replace(c, spectrum=c.spectrum * factor)
+    first = c.residuals(values, problem.variant, VEHICLE, problem.smoothing_width_rad_per_m, NUMPY)
+    second = scaled.residuals(values, problem.variant, VEHICLE, problem.smoothing_width_rad_per_m, NUMPY)
+    assert float(second @ second) == pytest.approx(float(first @ first), rel=1e-9)
+
+
+def test_the_casadi_consistency_term_is_the_numpy_one(runs):
+    import casadi as ca
+
+    from trackcal.model.ops import casadi_ops
+
+    problem = joint_problem(runs)
+    c = problem.consistency
+    start = problem.parameterisation.initial_values()
+    values = dict(start, sensor_corner_hz=0.7 * start["sensor_corner_hz"], gain=0.9)
+    expected = c.residuals(values, problem.variant, VEHICLE, problem.smoothing_width_rad_per_m, NUMPY)
+    symbolic = c.residuals({key: ca.DM(value) for key, value in values.items()}, problem.variant, VEHICLE,
+                           problem.smoothing_width_rad_per_m, casadi_ops())
+    np.testing.assert_allclose(np.array(ca.evalf(symbolic)).ravel(), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
 
 
 def test_the_whole_line_recovers_the_sensor_better_than_the_stretch(runs):
