@@ -20,7 +20,15 @@ __all__ = ["WavelengthBand", "EN13848_BANDS", "band", "bandpass"]
 
 @dataclass(frozen=True)
 class WavelengthBand:
-    """A wavelength range ``[shortest_m, longest_m)``."""
+    """A wavelength range ``[shortest_m, longest_m)``.
+
+    Attributes
+    ----------
+    name : str
+        Its name (``"D1"``, ``"D2"``, ...).
+    shortest_m, longest_m : float
+        Shortest wavelength (included) and longest wavelength (excluded) [m].
+    """
 
     name: str
     shortest_m: float
@@ -31,6 +39,18 @@ class WavelengthBand:
             raise ValueError(f"band {self.name}: need 0 < shortest_m < longest_m, got {self.shortest_m}, {self.longest_m}")
 
     def contains(self, wavelength_m: np.ndarray) -> np.ndarray:
+        """Which wavelengths lie in the band (shortest included, longest excluded).
+
+        Parameters
+        ----------
+        wavelength_m : array_like
+            Wavelengths [m], any shape.
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Same shape as ``wavelength_m``; True where ``shortest_m <= wavelength_m < longest_m``.
+        """
         wavelength_m = np.asarray(wavelength_m, dtype=float)
         return (wavelength_m >= self.shortest_m) & (wavelength_m < self.longest_m)
 
@@ -44,7 +64,18 @@ EN13848_BANDS: dict[str, WavelengthBand] = {
 
 
 def band(name: str) -> WavelengthBand:
-    """The EN 13848 band called ``name`` (D1, D2, D3 or D1+D2)."""
+    """The EN 13848 band called ``name`` (D1, D2, D3 or D1+D2).
+
+    Parameters
+    ----------
+    name : str
+        Band name: ``"D1"`` (3-25 m), ``"D2"`` (25-70 m), ``"D3"`` (70-150 m) or ``"D1+D2"`` (3-70 m).
+
+    Returns
+    -------
+    WavelengthBand
+        The band; an unknown name raises ``ValueError`` suggesting the closest known one.
+    """
     try:
         return EN13848_BANDS[name]
     except KeyError:
@@ -71,6 +102,11 @@ def bandpass(profile: np.ndarray, spacing_m: float, wavelength_band: WavelengthB
     taper_fraction
         Optional raised-cosine transition, as a fraction of each edge
         wavenumber (0 gives the ideal brick-wall filter).
+
+    Returns
+    -------
+    numpy.ndarray
+        The filtered profile, same length and unit as ``profile``, mean removed.
     """
     profile = np.asarray(profile, dtype=float)
     if profile.ndim != 1 or profile.size < 4:

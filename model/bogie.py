@@ -79,7 +79,7 @@ WHEELS = ((1, "left"), (1, "right"), (2, "left"), (2, "right"))
 class BogieParameters:
     """Parameters of the bogie of :func:`bogie_system` (per axle box, per side or per wheel as named).
 
-    Parameters
+    Attributes
     ----------
     wheelset_mass_kg
         One wheelset with its axle boxes [kg].
@@ -138,7 +138,16 @@ class BogieParameters:
     accelerometer_half_spacing_m: float = 0.75
 
     def check(self) -> "BogieParameters":
-        """Raise ``ValueError`` unless the values make a valid bogie."""
+        """Raise ``ValueError`` unless the values make a valid bogie.
+
+        All finite; masses, inertias, stiffnesses and lengths positive (car body, track and dampings may be 0);
+        a flexible track needs a track mass and stiffness, a car body a secondary stiffness and a roll inertia.
+
+        Returns
+        -------
+        BogieParameters
+            ``self``, so that a check can be chained.
+        """
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in ("rigid_track",) or value is None:
@@ -158,22 +167,55 @@ class BogieParameters:
         return self
 
     def replace(self, **changes: object) -> "BogieParameters":
+        """A copy with some fields changed (:func:`dataclasses.replace`).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value, in the field's unit; an unknown name raises ``TypeError``.
+
+        Returns
+        -------
+        BogieParameters
+            The new bogie (not checked).
+        """
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, object]:
+        """The values by field name.
+
+        Returns
+        -------
+        dict of str to object
+            Field name (with its unit) -> value, in the order of :data:`BOGIE_FIELDS`.
+        """
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     @property
     def has_car_body(self) -> bool:
+        """Whether the car body is modelled (``car_body_mass_kg > 0``)."""
         return self.car_body_mass_kg > 0
 
     def static_wheel_load_N(self) -> float:
-        """Weight carried by one wheel-rail contact [N] (the track mass's own weight excluded)."""
+        """Weight carried by one wheel-rail contact [N] (the track mass's own weight excluded).
+
+        Returns
+        -------
+        float
+            A quarter of the car body share, bogie frame and two wheelsets, times standard gravity [N].
+        """
         total = self.car_body_mass_kg + self.bogie_frame_mass_kg + 2 * self.wheelset_mass_kg
         return total * STANDARD_GRAVITY_M_PER_S2 / 4.0
 
     def contact_stiffness(self) -> float:
-        """Linearised Hertz stiffness per wheel [N/m]: the given value or Grassie's at the static load."""
+        """Linearised Hertz stiffness per wheel [N/m]: the given value or Grassie's at the static load.
+
+        Returns
+        -------
+        float
+            ``contact_stiffness_N_per_m``, or :func:`~trackcal.model.vehicle.hertz_stiffness_grassie` at
+            :meth:`static_wheel_load_N` and the two radii [N/m].
+        """
         if self.contact_stiffness_N_per_m is not None:
             return float(self.contact_stiffness_N_per_m)
         return hertz_stiffness_grassie(self.static_wheel_load_N(), self.wheel_radius_m, self.rail_radius_m)
@@ -183,6 +225,11 @@ class BogieParameters:
 
         ``m1 = wheelset/2``, ``m2 = (frame + car body share)/4``,
         ``k1 = contact in series with track`` (eq. 7), ``k2``, ``c2`` per axle box.
+
+        Returns
+        -------
+        VehicleParameters
+            Masses [kg], stiffnesses [N/m], damping [N s/m] and the wheelbase [m] of the lumped model.
         """
         k1 = self.contact_stiffness() if self.rigid_track else series_stiffness(self.contact_stiffness(), self.track_stiffness_N_per_m)
         return VehicleParameters(
@@ -304,7 +351,20 @@ def bogie_system(parameters: BogieParameters, track_stiffness_factors: tuple[flo
 
 
 def gravity_load(parameters: BogieParameters, dof_names: list[str]) -> np.ndarray:
-    """Generalised gravity force [N] on each degree of freedom (-m g on bounce, 0 on rotations)."""
+    """Generalised gravity force [N] on each degree of freedom (-m g on bounce, 0 on rotations).
+
+    Parameters
+    ----------
+    parameters : BogieParameters
+        The bogie (masses are read).
+    dof_names : list of str
+        Degrees of freedom, as :func:`bogie_system` returns them.
+
+    Returns
+    -------
+    numpy.ndarray
+        (len(dof_names),) force [N] (0 [N m] on rotations), z up.
+    """
     p = parameters
     weights = {
         "car_body_bounce": p.car_body_mass_kg,

@@ -28,7 +28,7 @@ Resampling = Literal["average", "linear"]
 class ChainOptions:
     """Options of the signal chain.
 
-    Parameters
+    Attributes
     ----------
     baseline_degree
         Degree of the least-squares baselines on velocity and displacement;
@@ -135,7 +135,18 @@ class ChainOptions:
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "ChainOptions":
-        """Build from a mapping; unknown keys are errors that suggest the right name."""
+        """Build from a mapping; unknown keys are errors that suggest the right name.
+
+        Parameters
+        ----------
+        values : mapping of str to object
+            Option name -> value, in the units of the attributes; options not given keep their defaults.
+
+        Returns
+        -------
+        ChainOptions
+            The options, checked by ``__post_init__`` (``ValueError`` on an invalid value).
+        """
         reject_unknown(values, tuple(f.name for f in fields(cls)), "chain option")
         return cls(**dict(values))
 
@@ -187,6 +198,7 @@ class GridSegment:
 
     @property
     def mean_speed_m_per_s(self) -> float:
+        """Mean of the segment's speeds on the grid [m/s]."""
         return float(np.mean(self.speed_m_per_s))
 
 
@@ -224,7 +236,18 @@ class GriddedDisplacement:
     notes: list[str] = field(default_factory=list)
 
     def grid_start_index(self, origin_m: float = 0.0) -> int:
-        """Integer j of the first grid point, ``milepost_m[0] = origin + j h``."""
+        """Integer j of the first grid point, ``milepost_m[0] = origin + j h``.
+
+        Parameters
+        ----------
+        origin_m : float
+            Grid origin [m] (``ChainOptions.grid_origin_m``).
+
+        Returns
+        -------
+        int
+            j, rounded to the nearest integer; 0 for an empty grid.
+        """
         if self.milepost_m.size == 0:
             return 0
         return int(round((self.milepost_m[0] - origin_m) / self.grid_spacing_m))

@@ -50,6 +50,19 @@ def closed_fft_input(values: np.ndarray, padding_samples: int) -> np.ndarray:
 
     The periodic extension the FFT assumes is then continuous (no step to
     leak into every bin) while the data themselves are left untapered.
+
+    Parameters
+    ----------
+    values : numpy.ndarray
+        (n,) samples in travel order, any unit, all finite.
+    padding_samples : int
+        Least number of bridge samples to append (>= 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,) ``values`` then the bridge, with ``N = scipy.fft.next_fast_len(n + padding_samples, real=True)``;
+        same unit as ``values``.
     """
     return _closed_fft_input(values, padding_samples)
 
@@ -78,6 +91,18 @@ def spectral_windows(gridded: GriddedDisplacement, options: ChainOptions | None 
     ``options.padding_m`` and transforms with ``numpy.fft.rfft``. The
     correction of a window is ``forward_parts(spectrum, k, speed, ...)``;
     :func:`window_values` and :func:`assemble_windows` bring it back.
+
+    Parameters
+    ----------
+    gridded : GriddedDisplacement
+        One channel's gridded axle-box displacement, with its segments.
+    options : ChainOptions, optional
+        ``window_length_m`` and ``padding_m`` are read; default :class:`ChainOptions`.
+
+    Returns
+    -------
+    list of SpectralWindow
+        The windows of all segments in segment order (segments of fewer than 2 grid points give none).
     """
     options = options or ChainOptions()
     h = gridded.grid_spacing_m
@@ -119,12 +144,40 @@ def spectral_windows(gridded: GriddedDisplacement, options: ChainOptions | None 
 
 
 def window_values(window: SpectralWindow, corrected_spectrum: np.ndarray) -> np.ndarray:
-    """Inverse FFT of a window's corrected spectrum, bridge discarded [m] (travel order)."""
+    """Inverse FFT of a window's corrected spectrum, bridge discarded [m] (travel order).
+
+    Parameters
+    ----------
+    window : SpectralWindow
+        The window the spectrum belongs to (its FFT length and grid positions).
+    corrected_spectrum : numpy.ndarray of complex
+        Corrected rfft spectrum [m * samples], shape of ``window.spectrum``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (len(window.index),) profile values [m] at ``window.index``, in travel order.
+    """
     return np.fft.irfft(corrected_spectrum, n=window.sample_count)[: window.index.size]
 
 
 def assemble_windows(gridded: GriddedDisplacement, windows: Sequence[SpectralWindow], values: Sequence[np.ndarray]) -> np.ndarray:
-    """Weighted sum of window values on the grid of ``gridded`` (NaN where none)."""
+    """Weighted sum of window values on the grid of ``gridded`` (NaN where none).
+
+    Parameters
+    ----------
+    gridded : GriddedDisplacement
+        The channel the windows were taken from (its grid).
+    windows : sequence of SpectralWindow
+        The windows, as :func:`spectral_windows` returns them.
+    values : sequence of numpy.ndarray
+        Per window, its values at ``window.index`` [m] (:func:`window_values`).
+
+    Returns
+    -------
+    numpy.ndarray
+        (len(gridded.milepost_m),) profile [m], weighted by the synthesis weights, NaN where no window covers.
+    """
     accumulated = np.zeros(gridded.milepost_m.size)
     weight = np.zeros(gridded.milepost_m.size)
     for window, value in zip(windows, values):
@@ -152,6 +205,21 @@ def spectrum_operator(
     ``FilterParameters`` give the paper's ``H1(v k) L(k) P(k)`` through
     :func:`trackcal.model.spectral.correct_spectrum`; a callable is used as it is
     (it carries its own vehicle model).
+
+    Parameters
+    ----------
+    correction : FilterParameters or SpectrumOperator
+        The paper's filter and phase parameters, or an operator of another model variant.
+    vehicle : VehicleParameters or None
+        Quarter-bogie for H1 with ``FilterParameters``; ``None`` skips H1. Ignored for an operator.
+    smoothing_width_rad_per_m : float, optional
+        Smoothing width of L and P [rad/m]; ``None`` for the exact model.
+
+    Returns
+    -------
+    SpectrumOperator
+        ``operator(spectrum, wavenumber_rad_per_m, speed_m_per_s)`` -> corrected spectrum; ``TypeError`` for
+        anything else.
     """
     if isinstance(correction, FilterParameters):
         return lambda spectrum, k, speed: correct_spectrum(spectrum, k, speed, correction, vehicle, smoothing_width_rad_per_m)
@@ -173,6 +241,22 @@ def correct_displacement(
     speed, inverse-transformed and assembled. ``vehicle=None`` skips H1.
     ``filter_parameters`` may instead be a :data:`SpectrumOperator` (another
     model variant), applied to the same windows.
+
+    Parameters
+    ----------
+    gridded : GriddedDisplacement
+        One channel's gridded axle-box displacement X1 [m].
+    filter_parameters : FilterParameters or SpectrumOperator
+        The rail's correction.
+    vehicle : VehicleParameters or None
+        Quarter-bogie for H1; ``None`` skips it.
+    options : ChainOptions, optional
+        Windows, padding and smoothing; ``mode='paper'`` is refused. Default :class:`ChainOptions`.
+
+    Returns
+    -------
+    numpy.ndarray
+        (len(gridded.milepost_m),) rail profile [m], NaN where no segment covers the grid.
     """
     options = options or ChainOptions()
     if options.mode not in ("spatial", "auto", "local_speed"):
@@ -201,6 +285,30 @@ def paper_profile(
     ``v_mean`` (so H1 sees ``omega`` exactly while L and P see an
     approximate k when the speed varies), inverse FFT, then the milepost grid.
     The returned ``displacement_m`` is the rail profile [m].
+
+    Parameters
+    ----------
+    time_s : numpy.ndarray
+        (N,) sample times [s], uniformly spaced within each moving segment.
+    acceleration_m_per_s2 : numpy.ndarray
+        (N,) vertical axle-box acceleration [m/s^2], positive up.
+    milepost_m : numpy.ndarray
+        (N,) milepost of the leading axle [m].
+    speed_m_per_s : numpy.ndarray
+        (N,) speed [m/s].
+    filter_parameters : FilterParameters
+        The rail's filter and phase parameters.
+    vehicle : VehicleParameters or None
+        Quarter-bogie for H1; ``None`` skips it.
+    options : ChainOptions, optional
+        Segmenting, baselines, padding, grid; default :class:`ChainOptions`.
+    offset_along_travel_m : float
+        Distance of this channel's axle behind the leading axle, along the travel [m] (0 for axle 1).
+
+    Returns
+    -------
+    GriddedDisplacement
+        The rail profile [m] in ``displacement_m`` on the milepost grid, with speeds, segments and notes.
     """
     options = options or ChainOptions()
     channel = segmented_channel(time_s, acceleration_m_per_s2, milepost_m, speed_m_per_s, options)
@@ -242,6 +350,20 @@ def mean_speed_h1_error(
 
     The cost of evaluating H1 at the window's mean speed (stage d), as a
     relative error of the profile spectrum [-].
+
+    Parameters
+    ----------
+    speed_m_per_s : array_like
+        Speeds of the window [m/s] (sign and non-finite values ignored); probed at 9 quantiles.
+    vehicle : VehicleParameters
+        Quarter-bogie.
+    shortest_m, longest_m : float
+        Wavelength band over which the worst case is taken [m] (200 log-spaced wavelengths).
+
+    Returns
+    -------
+    float
+        The largest relative error [-]; NaN when no speed is finite.
     """
     speed = np.abs(np.asarray(speed_m_per_s, dtype=float))
     speed = speed[np.isfinite(speed)]

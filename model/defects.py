@@ -65,7 +65,7 @@ Kind = Literal["difference", "variation", "level_d1"]
 class NrvLimits:
     """Limits of N.R.V. 7-3-5.5 for vertical geometry.
 
-    Parameters
+    Attributes
     ----------
     difference_mm
         Largest allowed ``|z|`` [mm].
@@ -93,12 +93,34 @@ class NrvLimits:
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> "NrvLimits":
-        """From a mapping (e.g. the ``limits`` block of the YAML); unknown keys suggest the right name."""
+        """From a mapping (e.g. the ``limits`` block of the YAML); unknown keys suggest the right name.
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            Attribute name -> value in the unit of its name; names not given keep their defaults.
+
+        Returns
+        -------
+        NrvLimits
+            The limits, each checked positive and finite.
+        """
         reject_unknown(values, tuple(f.name for f in fields(cls)), "NRV limit")
         return cls(**{name: float(value) for name, value in values.items()})
 
     def variation_limit_mm(self, line_speed_km_per_h: float) -> float:
-        """8 mm below the threshold speed, 6 mm at and above (default limits)."""
+        """8 mm below the threshold speed, 6 mm at and above (default limits).
+
+        Parameters
+        ----------
+        line_speed_km_per_h : float
+            Line speed [km/h].
+
+        Returns
+        -------
+        float
+            The variation limit that applies [mm].
+        """
         if line_speed_km_per_h >= self.speed_threshold_km_per_h:
             return self.variation_at_or_above_120_mm
         return self.variation_below_120_mm
@@ -108,7 +130,7 @@ class NrvLimits:
 class LevelLimits:
     """EN 13848-5 limits of the longitudinal level in D1 (isolated defects, mean to peak) for one speed class.
 
-    Parameters
+    Attributes
     ----------
     alert_limit_mm, intervention_limit_mm, immediate_action_limit_mm
         The three limits of ``|D1 level|`` [mm] (``data/standards/en_13848-5_longitudinal_level.yaml``).
@@ -129,7 +151,13 @@ class LevelLimits:
             raise ValueError(f"EN 13848-5 limits must grow from alert to intervention to immediate action, got {values}")
 
     def named(self) -> dict[str, float]:
-        """``{"alert": ..., "intervention": ..., "immediate_action": ...}`` [mm]."""
+        """``{"alert": ..., "intervention": ..., "immediate_action": ...}`` [mm].
+
+        Returns
+        -------
+        dict of str to float
+            The three limits by their short names [mm], from the least to the most severe.
+        """
         return {"alert": self.alert_limit_mm, "intervention": self.intervention_limit_mm, "immediate_action": self.immediate_action_limit_mm}
 
 
@@ -187,6 +215,20 @@ def variation(milepost_m: np.ndarray, z: np.ndarray, base_m: float = 3.0) -> np.
     Values between grid points are linearly interpolated (exact grid points
     when ``base_m / 2`` is a multiple of the spacing); NaN where either end
     is NaN or off the grid.
+
+    Parameters
+    ----------
+    milepost_m : numpy.ndarray
+        (n,) uniform, increasing grid [m].
+    z : numpy.ndarray
+        (n,) profile, any unit (mm in :func:`find_defects`), NaN where unknown.
+    base_m : float
+        Chord length b [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) variation at each chord centre, unit of ``z``.
     """
     z = np.asarray(z, dtype=float)
     spacing = _check_grid(milepost_m, z)
@@ -239,9 +281,20 @@ def classify_peak(values: np.ndarray, spacing_m: float, index: int) -> tuple[str
 
     Works on the finite stretch containing ``index``, within 300 m of it. See the module notes.
 
+    Parameters
+    ----------
+    values : numpy.ndarray
+        (n,) the signal defining the defect on a uniform grid (profile or variation), any unit, NaN allowed.
+    spacing_m : float
+        Grid spacing [m].
+    index : int
+        Grid index of the peak.
+
     Returns
     -------
     (wavelength_class, dominant_wavelength_m)
+        ``'D1'``, ``'D2'``, ``'D3'`` or None, and the dominant wavelength [m] or None (fewer than 8 finite
+        points around the peak give both None).
     """
     start, end = _finite_stretch(values, index)
     # Local: within two of the longest class wavelengths of the peak.
@@ -374,6 +427,24 @@ def find_level_defects(
     run of grid points beyond ``limits.alert_limit_mm`` is one defect of kind ``"level_d1"`` (mean-to-peak
     value signed at its peak, as for :func:`find_defects`). The profile must be finite (take a stretch
     without NaN).
+
+    Parameters
+    ----------
+    milepost_m : numpy.ndarray
+        (n,) uniform, increasing grid [m].
+    z_mm : numpy.ndarray
+        (n,) rail profile [mm], positive up, finite.
+    rail : str
+        Name of the rail, copied into each defect.
+    limits : LevelLimits
+        The EN 13848-5 limits of the line's speed class; the alert limit is the threshold.
+    merge_gap_m : float
+        Exceedance runs separated by at most this gap are one defect [m] (0: only contiguous runs).
+
+    Returns
+    -------
+    list of Defect
+        The D1 level defects in milepost order, ``value_mm`` the band-passed level at the peak [mm].
     """
     z = np.asarray(z_mm, dtype=float)
     milepost_m = np.asarray(milepost_m, dtype=float)

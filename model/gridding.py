@@ -62,6 +62,22 @@ def _to_grid(position_m: np.ndarray, columns: tuple[np.ndarray, ...], grid_m: np
 
 @dataclass(frozen=True)
 class SegmentGrid:
+    """One moving segment's values resampled onto the grid, before :func:`assemble_grid` places them.
+
+    Attributes
+    ----------
+    segment : MovingSegment
+        The segment the values come from.
+    grid_j : numpy.ndarray
+        Integer grid indices covered, increasing milepost.
+    values : numpy.ndarray
+        Gridded values at ``grid_j`` [m].
+    speed : numpy.ndarray
+        Gridded speed at ``grid_j`` [m/s].
+    zero_initial_velocity : bool
+        Whether v(t0) = 0 was imposed in the integration.
+    """
+
     segment: MovingSegment
     grid_j: np.ndarray  # integer grid indices, increasing milepost
     values: np.ndarray  # at grid_j
@@ -76,6 +92,27 @@ def grid_samples(
     speed: np.ndarray,
     options: ChainOptions,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One segment's samples resampled onto the grid points they fully support, in increasing milepost.
+
+    Parameters
+    ----------
+    segment : MovingSegment
+        The segment (its sample range and direction).
+    axle_milepost_m : numpy.ndarray
+        (N,) milepost of this channel's axle at every sample of the run [m] (:func:`axle_milepost`).
+    values : numpy.ndarray
+        (segment.stop - segment.start,) the quantity to resample at the segment's samples, any unit [m here].
+    speed : numpy.ndarray
+        (N,) speed at every sample of the run [m/s].
+    options : ChainOptions
+        Grid origin, spacing and ``resampling`` (``'average'`` cell means or ``'linear'``).
+
+    Returns
+    -------
+    grid_j, values, speed : numpy.ndarray
+        Integer grid indices (increasing), the resampled values (unit of ``values``) and speeds [m/s] there;
+        all empty when the segment covers no full cell.
+    """
     position = axle_milepost_m[segment.start : segment.stop]
     vals = values
     spd = speed[segment.start : segment.stop]
@@ -96,6 +133,25 @@ def assemble_grid(
     options: ChainOptions,
     notes: list[str],
 ) -> GriddedDisplacement:
+    """Place the segments' grid pieces on one grid (a later segment overwrites an earlier one where they overlap).
+
+    Parameters
+    ----------
+    pieces : list of SegmentGrid
+        The segments on the grid, in segment order (empty ones are skipped).
+    time_s : numpy.ndarray
+        (N,) sample times of the run [s], for each segment's time span.
+    options : ChainOptions
+        Grid origin and spacing.
+    notes : list of str
+        Notes so far; a note is appended for each overlap, and the list goes into the result.
+
+    Returns
+    -------
+    GriddedDisplacement
+        Displacement [m] and speed [m/s] on the grid spanning all pieces, NaN between them, and the
+        per-segment pieces in travel order.
+    """
     h = options.grid_spacing_m
     pieces = [p for p in pieces if p.grid_j.size]
     if not pieces:
@@ -133,6 +189,23 @@ def assemble_grid(
 
 
 def axle_milepost(milepost_m: np.ndarray, segment: MovingSegment, offset_along_travel_m: float) -> np.ndarray:
+    """Milepost of an axle at each sample, from the leading axle's and the segment's direction.
+
+    Parameters
+    ----------
+    milepost_m : numpy.ndarray
+        (N,) milepost of the leading axle [m].
+    segment : MovingSegment
+        The segment, for its direction (+1: mileposts grow along the travel).
+    offset_along_travel_m : float
+        Where the axle sits relative to the leading axle along the travel [m]
+        (:func:`axle_offset_along_travel_m`).
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,) the axle's milepost [m].
+    """
     return milepost_m + segment.direction * offset_along_travel_m
 
 
@@ -141,6 +214,18 @@ def axle_offset_along_travel_m(axle: int, wheelbase_m: float) -> float:
 
     0 for axle 1, ``-wheelbase_m`` for axle 2: the trailing axle passes each
     point ``wheelbase_m`` later in distance.
+
+    Parameters
+    ----------
+    axle : int
+        Axle number, 1 = leading.
+    wheelbase_m : float
+        Axle spacing [m].
+
+    Returns
+    -------
+    float
+        ``-(axle - 1) * wheelbase_m`` [m].
     """
     return -(int(axle) - 1) * float(wheelbase_m)
 
@@ -202,6 +287,18 @@ def crop(gridded: GriddedDisplacement, start_m: float, end_m: float) -> GriddedD
     Segments keep their travel order; segments left empty are dropped. The
     correction of a cropped channel differs from the crop of a corrected one
     near the cut (new FFT windows; P(k) refers to the window start).
+
+    Parameters
+    ----------
+    gridded : GriddedDisplacement
+        The gridded channel.
+    start_m, end_m : float
+        Milepost limits, both included [m]; ``start_m <= end_m``.
+
+    Returns
+    -------
+    GriddedDisplacement
+        The cropped channel, segment indices renumbered to its arrays, with a note of the crop.
     """
     if not start_m <= end_m:
         raise ValueError(f"crop needs start_m <= end_m, got {start_m}, {end_m}")

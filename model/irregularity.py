@@ -111,6 +111,11 @@ def german_density(omega_rad_per_m: np.ndarray, level: str = "low") -> np.ndarra
         Angular wavenumber Omega > 0 [rad/m].
     level
         'low' (A = 4.032e-7 m rad) or 'high' (A = 1.080e-6 m rad).
+
+    Returns
+    -------
+    numpy.ndarray
+        S(Omega) [m^2/(rad/m)], shape of ``omega_rad_per_m``.
     """
     if level not in GERMAN_A_M_RAD:
         raise ValueError(f"German spectrum level must be 'low' or 'high', got {level!r}")
@@ -124,6 +129,18 @@ def fra_density(omega_rad_per_m: np.ndarray, track_class: int) -> np.ndarray:
 
     ``S = 0.25 Av Oc^2 / (O^2 (O^2 + Oc^2))``; it diverges as O -> 0, so it
     is only meaningful over a finite band.
+
+    Parameters
+    ----------
+    omega_rad_per_m : array_like
+        Angular wavenumber Omega > 0 [rad/m].
+    track_class : int
+        FRA track class, 1 (worst) to 6 (best).
+
+    Returns
+    -------
+    numpy.ndarray
+        S(Omega) [m^2/(rad/m)], shape of ``omega_rad_per_m``.
     """
     if track_class not in FRA_AV_M2_RAD_PER_M:
         raise ValueError(f"FRA track class must be 1-6, got {track_class!r}")
@@ -139,6 +156,22 @@ def power_law_density(
 
     Used for short-wave rail roughness (a few hundredths of a millimetre
     between ~0.1 and ~1 m). Zero outside the band.
+
+    Parameters
+    ----------
+    omega_rad_per_m : array_like
+        Angular wavenumber [rad/m].
+    rms_m : float
+        Standard deviation of the profile over the band [m] (>= 0).
+    shortest_m, longest_m : float
+        Wavelength band [m], ``0 < shortest_m < longest_m``.
+    exponent : float
+        Power of Omega [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        S(Omega) [m^2/(rad/m)], shape of ``omega_rad_per_m``; its integral over the band is ``rms_m**2``.
     """
     if not 0 < shortest_m < longest_m:
         raise ValueError(f"need 0 < shortest_m < longest_m, got {shortest_m}, {longest_m}")
@@ -154,12 +187,36 @@ def power_law_density(
 
 
 def spectral_density(name: str, omega_rad_per_m: np.ndarray) -> np.ndarray:
-    """Density of a named spectrum (:data:`SPECTRUM_NAMES`), one-sided [m^2/(rad/m)]."""
+    """Density of a named spectrum (:data:`SPECTRUM_NAMES`), one-sided [m^2/(rad/m)].
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`SPECTRUM_NAMES` (``german_low``, ``german_high``, ``fra_1`` .. ``fra_6``).
+    omega_rad_per_m : array_like
+        Angular wavenumber Omega > 0 [rad/m].
+
+    Returns
+    -------
+    numpy.ndarray
+        S(Omega) [m^2/(rad/m)], shape of ``omega_rad_per_m``.
+    """
     return density_function(name)(omega_rad_per_m)
 
 
 def density_function(name: str) -> Density:
-    """The density ``S(Omega)`` of a named spectrum as a function."""
+    """The density ``S(Omega)`` of a named spectrum as a function.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`SPECTRUM_NAMES`; another name raises ``ValueError`` suggesting the closest.
+
+    Returns
+    -------
+    callable
+        ``S(omega_rad_per_m)`` -> density [m^2/(rad/m)].
+    """
     if name == "german_low":
         return lambda o: german_density(o, "low")
     if name == "german_high":
@@ -171,7 +228,20 @@ def density_function(name: str) -> Density:
 
 
 def band_variance(density: str | Density, shortest_m: float, longest_m: float) -> float:
-    """Variance [m^2] of a profile of the given density between two wavelengths (adaptive quadrature)."""
+    """Variance [m^2] of a profile of the given density between two wavelengths (adaptive quadrature).
+
+    Parameters
+    ----------
+    density : str or callable
+        Name of a spectrum (:data:`SPECTRUM_NAMES`) or a function ``S(Omega)`` [m^2/(rad/m)].
+    shortest_m, longest_m : float
+        Wavelength band [m].
+
+    Returns
+    -------
+    float
+        ``integral S(Omega) dOmega`` over ``2 pi / longest_m .. 2 pi / shortest_m`` [m^2].
+    """
     function = density_function(density) if isinstance(density, str) else density
     low, high = 2 * np.pi / longest_m, 2 * np.pi / shortest_m
     # integrate in log(Omega): the densities span decades
@@ -180,7 +250,20 @@ def band_variance(density: str | Density, shortest_m: float, longest_m: float) -
 
 
 def band_standard_deviation(density: str | Density, shortest_m: float, longest_m: float) -> float:
-    """Standard deviation [m] of a profile of the given density between two wavelengths."""
+    """Standard deviation [m] of a profile of the given density between two wavelengths.
+
+    Parameters
+    ----------
+    density : str or callable
+        Name of a spectrum (:data:`SPECTRUM_NAMES`) or a function ``S(Omega)`` [m^2/(rad/m)].
+    shortest_m, longest_m : float
+        Wavelength band [m].
+
+    Returns
+    -------
+    float
+        Square root of :func:`band_variance` [m].
+    """
     return float(np.sqrt(band_variance(density, shortest_m, longest_m)))
 
 
@@ -246,6 +329,26 @@ def two_rail_profiles(
 
     ``z = sqrt(rho) common + sqrt(1 - rho) independent``; see the module
     docstring. ``coherence`` in [0, 1].
+
+    Parameters
+    ----------
+    density : str or callable
+        Name of a spectrum or a function ``S(Omega)`` [m^2/(rad/m)].
+    point_count : int
+        Number of grid points.
+    step_m : float
+        Grid spacing [m].
+    shortest_m, longest_m : float
+        Wavelength band [m].
+    coherence : float
+        rho in [0, 1]: the cross-spectral density of the rails over their auto-spectral density [-].
+    rng : numpy.random.Generator
+        Random generator; three profiles are drawn from it (common, left, right, in that order).
+
+    Returns
+    -------
+    left, right : numpy.ndarray
+        (point_count,) heights [m] of each rail.
     """
     if not 0.0 <= coherence <= 1.0:
         raise ValueError(f"coherence must lie in [0, 1], got {coherence}")
@@ -265,6 +368,22 @@ def cosine_dip(milepost_m: np.ndarray, centre_m: float, length_m: float, depth_m
     """A raised-cosine dip: ``-depth (1 - cos(2 pi (s - start) / L)) / 2`` over ``[centre - L/2, centre + L/2]``.
 
     A negative depth makes a hump.
+
+    Parameters
+    ----------
+    milepost_m : array_like
+        Positions along the track [m], any shape.
+    centre_m : float
+        Centre of the dip [m].
+    length_m : float
+        Its total length L [m] (> 0).
+    depth_m : float
+        Its depth [m], positive down.
+
+    Returns
+    -------
+    numpy.ndarray
+        Height [m], positive up, shape of ``milepost_m``; 0 outside the defect.
     """
     _positive("length_m", length_m)
     s = np.asarray(milepost_m, dtype=float)
@@ -278,6 +397,22 @@ def dipped_joint(milepost_m: np.ndarray, centre_m: float, length_m: float, depth
 
     ``-d (1 - 2 |s - centre| / L)`` for ``|s - centre| < L / 2``: the two
     rail ends sag towards the joint with a slope discontinuity there.
+
+    Parameters
+    ----------
+    milepost_m : array_like
+        Positions along the track [m], any shape.
+    centre_m : float
+        Position of the joint [m].
+    length_m : float
+        Total length L of the V [m] (> 0).
+    depth_m : float
+        Depth d at the joint [m], positive down.
+
+    Returns
+    -------
+    numpy.ndarray
+        Height [m], positive up, shape of ``milepost_m``; 0 outside the defect.
     """
     _positive("length_m", length_m)
     s = np.asarray(milepost_m, dtype=float)
@@ -292,6 +427,24 @@ def step_with_runout(milepost_m: np.ndarray, start_m: float, ramp_m: float, runo
     (half a cosine, so the slope is continuous), then rises linearly back to
     0 over ``runout``. A level change that never returned would be a design
     change, not a defect.
+
+    Parameters
+    ----------
+    milepost_m : array_like
+        Positions along the track [m], any shape.
+    start_m : float
+        Where the ramp starts [m].
+    ramp_m : float
+        Length of the raised-cosine ramp down [m] (> 0).
+    runout_m : float
+        Length of the linear return to level [m] (> 0).
+    depth_m : float
+        Depth of the step [m], positive down.
+
+    Returns
+    -------
+    numpy.ndarray
+        Height [m], positive up, shape of ``milepost_m``; 0 outside the defect.
     """
     _positive("ramp_m", ramp_m)
     _positive("runout_m", runout_m)

@@ -138,11 +138,40 @@ class SplitCorrection:
     description: str = ""
 
     def __call__(self, spectrum: np.ndarray, wavenumber_rad_per_m: np.ndarray, speed_m_per_s: float) -> np.ndarray:
+        """The combined correction at one speed (``self.combined``).
+
+        Parameters
+        ----------
+        spectrum : numpy.ndarray of complex
+            rfft of a window of the gridded axle-box displacement [m * samples].
+        wavenumber_rad_per_m : numpy.ndarray
+            k of each bin [rad/m], shape of ``spectrum``.
+        speed_m_per_s : float
+            The window's mean speed [m/s], for ``omega = v k``.
+
+        Returns
+        -------
+        numpy.ndarray of complex
+            The rail profile spectrum [m * samples], shape of ``spectrum``.
+        """
         return self.combined(spectrum, wavenumber_rad_per_m, speed_m_per_s)
 
 
 def sensor_inverse_gain(omega: np.ndarray, values: Mapping[str, float]) -> np.ndarray:
-    """``|S1^-1 S2^-1|`` of the sensor variant's corners at ``omega`` [rad/s] (nonzero): the inverse's amplification."""
+    """``|S1^-1 S2^-1|`` of the sensor variant's corners at ``omega`` [rad/s] (nonzero): the inverse's amplification.
+
+    Parameters
+    ----------
+    omega : numpy.ndarray
+        Angular frequencies [rad/s], none zero.
+    values : mapping of str to float
+        The sensor variant's values; ``sensor_corner_hz`` [Hz] and ``second_corner_ratio`` [-] are read.
+
+    Returns
+    -------
+    numpy.ndarray
+        The inverse's gain [-] (>= 1), shape of ``omega``.
+    """
     first = 2.0 * np.pi * float(values["sensor_corner_hz"])
     second = first * float(values["second_corner_ratio"])
     return np.sqrt((1.0 + (first / omega) ** 2) * (1.0 + (second / omega) ** 2))
@@ -184,6 +213,12 @@ def split_correction(
         Sensor variant: the noise-to-signal power ratio of the Tikhonov
         inverse of its corners in time (``S^-1 / (1 + lambda |S^-1|^2)``);
         None: :data:`SENSOR_REGULARISATION`; 0: the exact inverse.
+
+    Returns
+    -------
+    SplitCorrection
+        The time part (on an rfft in time, omega [rad/s]), the space part (on an rfft over the grid, k [rad/m]),
+        the combined operator at one speed and a description; an unknown variant raises ``ValueError``.
     """
     regularisation = SENSOR_REGULARISATION if regularisation is None else float(regularisation)
     defaults = SENSOR_DEFAULTS if variant == "sensor" else {}
@@ -230,7 +265,22 @@ def split_correction(
 def split_filter(
     filter_parameters: FilterParameters, vehicle: VehicleParameters | None, width_rad_per_m: float | None = None
 ) -> SplitCorrection:
-    """The paper variant's split for plain filter parameters (``combined`` exactly :func:`spectrum_operator`'s)."""
+    """The paper variant's split for plain filter parameters (``combined`` exactly :func:`spectrum_operator`'s).
+
+    Parameters
+    ----------
+    filter_parameters : FilterParameters
+        The rail's filter and phase parameters (numbers).
+    vehicle : VehicleParameters or None
+        Quarter-bogie for H1, which acts in time; ``None`` is refused with ``ValueError``.
+    width_rad_per_m : float, optional
+        Smoothing width of L and P [rad/m]; ``None`` for the exact model.
+
+    Returns
+    -------
+    SplitCorrection
+        H1 in time; P(k) then L(k) in space.
+    """
     combined = spectrum_operator(filter_parameters, vehicle, width_rad_per_m)
     if vehicle is None:
         raise ValueError("the local-speed chain needs the vehicle (H1 acts in time)")
@@ -244,6 +294,22 @@ def speed_varies(time_s: np.ndarray, speed_m_per_s: np.ndarray, options: ChainOp
     either end (a start from rest, a stop, braking to rest), or where the
     5-95 % spread of its moving speeds exceeds ``speed_variation_limit``
     times their median.
+
+    Parameters
+    ----------
+    time_s : numpy.ndarray
+        (N,) sample times [s] (not read: the decision rests on the speeds alone).
+    speed_m_per_s : numpy.ndarray
+        (N,) speed [m/s], either sign; non-finite samples are ignored.
+    options : ChainOptions
+        ``min_speed_m_per_s``, ``standstill_speed_m_per_s`` and ``speed_variation_limit`` are read.
+
+    Returns
+    -------
+    varies : bool
+        True where the local-speed chain should be used.
+    why : str
+        The reason in words, for the notes.
     """
     speed = np.abs(np.asarray(speed_m_per_s, dtype=float))
     finite = np.isfinite(speed)
@@ -290,7 +356,23 @@ class IntegratedSegment:
 
 @dataclass(frozen=True)
 class IntegratedChannel:
-    """One channel after stages 1-2: what :func:`correct_integrated` needs, computed once per run."""
+    """One channel after stages 1-2: what :func:`correct_integrated` needs, computed once per run.
+
+    Attributes
+    ----------
+    time_s : numpy.ndarray
+        (N,) sample times [s].
+    axle_milepost_m : numpy.ndarray
+        (N,) milepost of this channel's axle [m] (inside the segments; the leading axle's elsewhere).
+    speed_m_per_s : numpy.ndarray
+        (N,) speed magnitude [m/s].
+    segments : tuple of IntegratedSegment
+        The moving segments down to the stop.
+    options : ChainOptions
+        The options the channel was integrated with.
+    notes : list of str
+        What stage 1 did.
+    """
 
     time_s: np.ndarray
     axle_milepost_m: np.ndarray
@@ -316,7 +398,28 @@ def integrate_segments(
     """Stage 1 of the local-speed chain for one channel: moving segments down to the stop (the rest, from the
     integration on, depends on the correction's corners: :func:`correct_integrated`).
 
-    Parameters as :func:`trackcal.model.gridding.axle_box_displacement`.
+    Parameters
+    ----------
+    time_s : numpy.ndarray
+        (N,) sample times [s], strictly increasing and uniformly spaced within each segment.
+    acceleration_m_per_s2 : numpy.ndarray
+        (N,) vertical axle-box acceleration [m/s^2], positive up; NaN samples split segments.
+    milepost_m : numpy.ndarray
+        (N,) milepost of the leading axle [m].
+    speed_m_per_s : numpy.ndarray
+        (N,) speed [m/s].
+    options : ChainOptions, optional
+        ``standstill_speed_m_per_s`` (the segments' lowest speed), ``padding_m``, ``zero_initial_velocity``,
+        the grid; default :class:`ChainOptions`.
+    offset_along_travel_m : float
+        Where this axle sits relative to the leading axle, along the direction of travel [m]
+        (:func:`trackcal.model.gridding.axle_offset_along_travel_m`).
+
+    Returns
+    -------
+    IntegratedChannel
+        The checked samples, this axle's milepost at each of them, and per segment its samples, time step,
+        bridge length and standstill conditions.
     """
     options = options or ChainOptions()
     segment_options = _segment_options(options)
@@ -413,6 +516,19 @@ def correct_integrated(channel: IntegratedChannel, correction: SplitCorrection) 
     The returned ``displacement_m`` holds the rail profile [m] (as
     :func:`trackcal.model.correction.paper_profile`'s does); its segments
     are the joined records, in travel order.
+
+    Parameters
+    ----------
+    channel : IntegratedChannel
+        One channel after :func:`integrate_segments`.
+    correction : SplitCorrection
+        The rail's correction; its time part and space part are applied.
+
+    Returns
+    -------
+    GriddedDisplacement
+        The rail profile [m] in ``displacement_m`` on the milepost grid, speeds [m/s], the joined segments, and
+        notes of the joins.
     """
     options = channel.options
     notes = list(channel.notes)
@@ -454,7 +570,30 @@ def local_speed_profile(
     *,
     offset_along_travel_m: float = 0.0,
 ) -> GriddedDisplacement:
-    """The whole local-speed chain for one channel: its rail profile on the grid (in ``displacement_m``) [m]."""
+    """The whole local-speed chain for one channel: its rail profile on the grid (in ``displacement_m``) [m].
+
+    Parameters
+    ----------
+    time_s : numpy.ndarray
+        (N,) sample times [s], uniformly spaced within each segment.
+    acceleration_m_per_s2 : numpy.ndarray
+        (N,) vertical axle-box acceleration [m/s^2], positive up.
+    milepost_m : numpy.ndarray
+        (N,) milepost of the leading axle [m].
+    speed_m_per_s : numpy.ndarray
+        (N,) speed [m/s].
+    correction : SplitCorrection
+        The rail's correction.
+    options : ChainOptions, optional
+        Chain options; default :class:`ChainOptions`.
+    offset_along_travel_m : float
+        Where this axle sits relative to the leading axle, along the travel [m].
+
+    Returns
+    -------
+    GriddedDisplacement
+        As :func:`correct_integrated`.
+    """
     channel = integrate_segments(
         time_s, acceleration_m_per_s2, milepost_m, speed_m_per_s, options, offset_along_travel_m=offset_along_travel_m
     )
@@ -476,13 +615,44 @@ def local_speed_forward(
     an FFT in space per joined record. A misfit against the trolley on the
     stretch is then taken on the returned grids (average the channels of a
     rail where both cover a point, as the chain does).
+
+    Parameters
+    ----------
+    channels : sequence of IntegratedChannel
+        The rail's channels, integrated once.
+    variant : str
+        Model variant, one of :data:`SPLIT_VARIANTS`.
+    values : mapping of str to float
+        The variant's parameter values by name, in the units of their names.
+    vehicle : VehicleParameters
+        Quarter-bogie (``k1_N_per_m`` and ``c2_N_s_per_m`` unless ``values`` give them).
+    width_rad_per_m : float, optional
+        Smoothing width of L and P [rad/m] (paper variant).
+    position_offset_m : float
+        Recorded minus true milepost [m].
+
+    Returns
+    -------
+    list of GriddedDisplacement
+        One per channel, in order, the rail profile [m] in ``displacement_m``.
     """
     correction = split_correction(variant, values, vehicle, width_rad_per_m, position_offset_m)
     return [correct_integrated(channel, correction) for channel in channels]
 
 
 def describe_channel(channel: IntegratedChannel) -> list[str]:
-    """One line per segment of an integrated channel (boundary conditions), for the notes."""
+    """One line per segment of an integrated channel (boundary conditions), for the notes.
+
+    Parameters
+    ----------
+    channel : IntegratedChannel
+        The channel after :func:`integrate_segments`.
+
+    Returns
+    -------
+    list of str
+        Per segment its time span [s], speed range [km/h] and the zero-velocity conditions imposed.
+    """
     lines = []
     for piece in channel.segments:
         segment = piece.segment

@@ -65,7 +65,14 @@ class SecondOrderSystem:
     acceleration_outputs: np.ndarray
 
     def state_space(self) -> "StateSpace":
-        """``x' = A x + B u``, ``y = C x + D u`` with ``x = (q, q')``."""
+        """``x' = A x + B u``, ``y = C x + D u`` with ``x = (q, q')``.
+
+        Returns
+        -------
+        StateSpace
+            ``A`` (2n, 2n) [1/s, 1/s^2], ``B`` (2n, m), ``C`` (p, 2n), ``D`` (p, m); ``D`` is the direct
+            feed-through of the acceleration outputs.
+        """
         n = self.mass.shape[0]
         m_inv_k = linalg.solve(self.mass, self.stiffness, assume_a="sym")
         m_inv_c = linalg.solve(self.mass, self.damping, assume_a="sym")
@@ -78,24 +85,64 @@ class SecondOrderSystem:
         return StateSpace(a, b, c, d)
 
     def static_response(self, inputs: np.ndarray) -> np.ndarray:
-        """Equilibrium ``q = K^-1 E u`` for constant inputs [m]."""
+        """Equilibrium ``q = K^-1 E u`` for constant inputs [m].
+
+        Parameters
+        ----------
+        inputs : array_like
+            (m,) constant input heights [m] (or (m, k) for k cases at once).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) (or (n, k)) static generalised displacements [m or rad].
+        """
         return linalg.solve(self.stiffness, self.input_matrix @ np.asarray(inputs, dtype=float))
 
     def receptance(self, omega_rad_per_s: float) -> np.ndarray:
-        """``Q / U = (K - w^2 M + i w C)^-1 E`` at one frequency, numpy's convention (d/dt -> +i w)."""
+        """``Q / U = (K - w^2 M + i w C)^-1 E`` at one frequency, numpy's convention (d/dt -> +i w).
+
+        Parameters
+        ----------
+        omega_rad_per_s : float
+            Angular frequency [rad/s].
+
+        Returns
+        -------
+        numpy.ndarray of complex
+            (n, m) generalised displacement per unit input height [m/m, or rad/m for rotations].
+        """
         w = float(omega_rad_per_s)
         dynamic = self.stiffness - w * w * self.mass + 1j * w * self.damping
         return linalg.solve(dynamic, self.input_matrix.astype(complex))
 
     def natural_frequencies_hz(self) -> np.ndarray:
-        """Undamped natural frequencies [Hz], ascending (generalised eigenproblem K v = w^2 M v)."""
+        """Undamped natural frequencies [Hz], ascending (generalised eigenproblem K v = w^2 M v).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) frequencies [Hz]; rigid-body modes (eigenvalues <= 0) give 0.
+        """
         eigenvalues = linalg.eigh(self.stiffness, self.mass, eigvals_only=True)
         return np.sqrt(np.clip(eigenvalues, 0.0, None)) / (2 * np.pi)
 
 
 @dataclass(frozen=True)
 class StateSpace:
-    """Continuous ``x' = A x + B u``, ``y = C x + D u``."""
+    """Continuous ``x' = A x + B u``, ``y = C x + D u``.
+
+    Attributes
+    ----------
+    a : numpy.ndarray
+        (n, n) state matrix.
+    b : numpy.ndarray
+        (n, m) input matrix.
+    c : numpy.ndarray
+        (p, n) output matrix.
+    d : numpy.ndarray
+        (p, m) feed-through matrix.
+    """
 
     a: np.ndarray
     b: np.ndarray
@@ -105,7 +152,19 @@ class StateSpace:
 
 @dataclass(frozen=True)
 class DiscreteSystem:
-    """``x[k+1] = Phi x[k] + Gamma_a u[k] + Gamma_b u[k+1]``, ``y[k] = C x[k] + D u[k]``."""
+    """``x[k+1] = Phi x[k] + Gamma_a u[k] + Gamma_b u[k+1]``, ``y[k] = C x[k] + D u[k]``.
+
+    Attributes
+    ----------
+    phi : numpy.ndarray
+        (n, n) state transition over one step.
+    gamma_a, gamma_b : numpy.ndarray
+        (n, m) weights of the inputs at the start and the end of the step.
+    c, d : numpy.ndarray
+        (p, n) output and (p, m) feed-through matrices, as in the continuous system.
+    step_s : float
+        Time step h [s].
+    """
 
     phi: np.ndarray
     gamma_a: np.ndarray
@@ -135,6 +194,11 @@ def discretise_foh(system: StateSpace, step_s: float, *, method: str = "expm") -
         A, refused when the eigenvector matrix is ill conditioned
         (cond > 1e6); 'auto': modal where it is accepted, else expm. They
         agree to ~1e-12 relative (``tests/unit/test_lti.py``).
+
+    Returns
+    -------
+    DiscreteSystem
+        ``Phi``, ``Gamma_a``, ``Gamma_b`` for the step, with the system's ``C`` and ``D``.
     """
     if not step_s > 0:
         raise ValueError(f"step_s must be positive, got {step_s}")
@@ -269,7 +333,20 @@ def simulate_switched(
 
 
 def frequency_response(system: StateSpace, omega_rad_per_s: np.ndarray) -> np.ndarray:
-    """``Y/U(i w) = C (i w I - A)^-1 B + D`` for each frequency: (len(w), p, m) complex."""
+    """``Y/U(i w) = C (i w I - A)^-1 B + D`` for each frequency: (len(w), p, m) complex.
+
+    Parameters
+    ----------
+    system : StateSpace
+        Continuous state space.
+    omega_rad_per_s : array_like
+        Angular frequencies [rad/s], scalar or 1-D.
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        (len(omega_rad_per_s), p, m) output per unit input, numpy's convention (d/dt -> +i w).
+    """
     omega = np.atleast_1d(np.asarray(omega_rad_per_s, dtype=float))
     n = system.a.shape[0]
     result = np.empty((omega.size, system.c.shape[0], system.b.shape[1]), dtype=complex)

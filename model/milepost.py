@@ -16,6 +16,11 @@ def format_milepost(value_m: float, decimals: int = 0) -> str:
         Milepost [m].
     decimals
         Decimals of the metres.
+
+    Returns
+    -------
+    str
+        ``"<km>+<metres>"`` with the metres zero-padded to three digits; ``str(value_m)`` for NaN or infinity.
     """
     if not math.isfinite(value_m):
         return str(value_m)

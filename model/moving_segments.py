@@ -45,6 +45,22 @@ class MovingSegment:
 
 
 def as_1d(name: str, values: Any, size: int | None = None) -> np.ndarray:
+    """``values`` as a 1-D float array, or ``ValueError`` naming the input and its shape or length.
+
+    Parameters
+    ----------
+    name : str
+        The input's name, for the message.
+    values : array_like
+        The samples, any unit.
+    size : int, optional
+        The length it must have (that of ``time_s``); ``None`` accepts any length.
+
+    Returns
+    -------
+    numpy.ndarray
+        (size,) float array, same unit as ``values``.
+    """
     array = np.asarray(values, dtype=float)
     if array.ndim != 1:
         raise ValueError(f"{name} must be 1-D, got shape {array.shape}")
@@ -124,6 +140,20 @@ def moving_segments(
 
 
 def impose_zero_velocity(segment: MovingSegment, options: ChainOptions) -> bool:
+    """Whether the integration of a segment imposes v(t0) = 0.
+
+    Parameters
+    ----------
+    segment : MovingSegment
+        The segment.
+    options : ChainOptions
+        ``zero_initial_velocity``: ``'always'``, ``'never'`` or ``'auto'`` (where the segment starts from rest).
+
+    Returns
+    -------
+    bool
+        True to impose a zero initial vertical velocity.
+    """
     if options.zero_initial_velocity == "always":
         return True
     if options.zero_initial_velocity == "never":
@@ -133,7 +163,23 @@ def impose_zero_velocity(segment: MovingSegment, options: ChainOptions) -> bool:
 
 @dataclass(frozen=True)
 class SegmentedChannel:
-    """One channel's samples as checked 1-D arrays and its moving segments (with the notes of stage a)."""
+    """One channel's samples as checked 1-D arrays and its moving segments (with the notes of stage a).
+
+    Attributes
+    ----------
+    time_s : numpy.ndarray
+        (N,) sample times [s].
+    acceleration_m_per_s2 : numpy.ndarray
+        (N,) vertical axle-box acceleration [m/s^2].
+    milepost_m : numpy.ndarray
+        (N,) milepost of the leading axle [m].
+    speed_m_per_s : numpy.ndarray
+        (N,) speed magnitude [m/s].
+    segments : list of MovingSegment
+        The moving segments.
+    notes : list of str
+        What stage a did (segments dropped as too short).
+    """
 
     time_s: np.ndarray
     acceleration_m_per_s2: np.ndarray
@@ -149,6 +195,25 @@ def segmented_channel(
     """Check one channel's inputs (speed taken as its magnitude [m/s]) and split it into moving segments.
 
     Samples whose acceleration is not finite do not belong to a segment.
+
+    Parameters
+    ----------
+    time_s : array_like
+        (N,) sample times [s], strictly increasing.
+    acceleration_m_per_s2 : array_like
+        (N,) vertical axle-box acceleration [m/s^2].
+    milepost_m : array_like
+        (N,) milepost of the leading axle [m].
+    speed_m_per_s : array_like
+        (N,) speed [m/s], either sign.
+    options : ChainOptions
+        ``min_speed_m_per_s``, ``min_segment_length_m`` and ``baseline_degree`` are read.
+
+    Returns
+    -------
+    SegmentedChannel
+        The checked arrays and the segments; ``ValueError`` for inputs of the wrong shape or mileposts not
+        monotonic within a segment.
     """
     time_s = as_1d("time_s", time_s)
     acceleration = as_1d("acceleration_m_per_s2", acceleration_m_per_s2, time_s.size)

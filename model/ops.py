@@ -24,7 +24,19 @@ __all__ = ["Ops", "NUMPY", "casadi_ops", "softplus", "sigmoid"]
 
 @dataclass(frozen=True)
 class Ops:
-    """Elementary functions of one array backend."""
+    """Elementary functions of one array backend.
+
+    Attributes
+    ----------
+    name : str
+        ``"numpy"`` or ``"casadi"``.
+    exp, log1p, sqrt, tanh, cos, sin, fabs : callable
+        Element-wise functions of one argument.
+    fmax : callable
+        Element-wise maximum of two arguments.
+    if_else : callable
+        ``if_else(condition, a, b)``: ``a`` where ``condition`` holds, else ``b``.
+    """
 
     name: str
     exp: Callable[[Any], Any]
@@ -53,7 +65,13 @@ NUMPY = Ops(
 
 
 def casadi_ops() -> Ops:
-    """The same namespace over CasADi SX/MX expressions."""
+    """The same namespace over CasADi SX/MX expressions.
+
+    Returns
+    -------
+    Ops
+        CasADi's functions under the names of :data:`NUMPY`'s.
+    """
     import casadi as ca
 
     return Ops(
@@ -75,10 +93,39 @@ def softplus(x: Any, width: Any, ops: Ops = NUMPY) -> Any:
 
     Written as ``max(x, 0) + width * log1p(exp(-|x| / width))`` so it neither
     overflows nor loses precision for large ``|x| / width``.
+
+    Parameters
+    ----------
+    x : array_like or CasADi expression
+        Argument, in any unit.
+    width : float or CasADi expression
+        Smoothing width, same unit as ``x`` (> 0).
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    array_like or CasADi expression
+        The smooth ramp, same unit and shape as ``x``.
     """
     return ops.fmax(x, 0.0) + width * ops.log1p(ops.exp(-ops.fabs(x) / width))
 
 
 def sigmoid(x: Any, width: Any, ops: Ops = NUMPY) -> Any:
-    """Smooth step ``1 / (1 + exp(-x / width))``, -> Heaviside(x) as width -> 0."""
+    """Smooth step ``1 / (1 + exp(-x / width))``, -> Heaviside(x) as width -> 0.
+
+    Parameters
+    ----------
+    x : array_like or CasADi expression
+        Argument, in any unit.
+    width : float or CasADi expression
+        Smoothing width, same unit as ``x`` (> 0).
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    array_like or CasADi expression
+        The step in (0, 1) [-], same shape as ``x``.
+    """
     return 0.5 * (1.0 + ops.tanh(0.5 * x / width))

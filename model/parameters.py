@@ -36,7 +36,7 @@ __all__ = ["FilterParameters", "VehicleParameters", "FILTER_FIELDS", "VEHICLE_FI
 class FilterParameters:
     """The 11 parameters of the gain L(k) (eq. 4) and phase P(k) (eq. 5).
 
-    Parameters
+    Attributes
     ----------
     k_a_rad_per_m, k_b_rad_per_m, k_c_rad_per_m, k_d_rad_per_m, k_e_rad_per_m
         Breakpoints of the piecewise-linear gain [rad/m], strictly increasing.
@@ -63,7 +63,15 @@ class FilterParameters:
     phase_offset_rad: Any
 
     def check(self) -> "FilterParameters":
-        """Raise ``ValueError`` unless the numeric values are a valid set."""
+        """Raise ``ValueError`` unless the numeric values are a valid set.
+
+        All finite, ``k_a_rad_per_m >= 0``, breakpoints strictly increasing, ``phase_cutoff_rad_per_m >= 0``.
+
+        Returns
+        -------
+        FilterParameters
+            ``self``, so that a check can be chained.
+        """
         values = self.as_dict()
         for name, value in values.items():
             if not math.isfinite(float(value)):
@@ -87,13 +95,45 @@ class FilterParameters:
         return self
 
     def as_dict(self) -> dict[str, Any]:
+        """The 11 values by field name.
+
+        Returns
+        -------
+        dict of str to float or CasADi symbol
+            Field name (with its unit) -> value, in the order of :data:`FILTER_FIELDS`.
+        """
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def replace(self, **changes: Any) -> "FilterParameters":
+        """A copy with some fields changed (:func:`dataclasses.replace`).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value, in the field's unit; an unknown name raises ``TypeError``.
+
+        Returns
+        -------
+        FilterParameters
+            The new set (not checked).
+        """
         return dataclasses.replace(self, **changes)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "FilterParameters":
+        """Build from a mapping of all 11 field names.
+
+        Parameters
+        ----------
+        values : dict of str to float
+            Field name -> value in the field's unit; every field is needed, and an unknown name is an error
+            suggesting the closest known one.
+
+        Returns
+        -------
+        FilterParameters
+            The set, values converted with ``float`` (not checked).
+        """
         _reject_unknown(values, FILTER_FIELDS, "filter parameter")
         missing = [name for name in FILTER_FIELDS if name not in values]
         if missing:
@@ -105,7 +145,7 @@ class FilterParameters:
 class VehicleParameters:
     """The 2-DOF quarter-bogie of eqs. (9)-(12).
 
-    Parameters
+    Attributes
     ----------
     m1_kg
         Lower mass: half an axle [kg].
@@ -133,20 +173,59 @@ class VehicleParameters:
     wheelbase_m: Any
 
     def check(self) -> "VehicleParameters":
+        """Raise ``ValueError`` unless every numeric value is positive and finite.
+
+        Returns
+        -------
+        VehicleParameters
+            ``self``, so that a check can be chained.
+        """
         for name, value in self.as_dict().items():
             if not (math.isfinite(float(value)) and float(value) > 0):
                 raise ValueError(f"vehicle parameter {name} must be positive and finite, got {value!r}")
         return self
 
     def as_dict(self) -> dict[str, Any]:
+        """The 6 values by field name.
+
+        Returns
+        -------
+        dict of str to float or CasADi symbol
+            Field name (with its unit) -> value, in the order of :data:`VEHICLE_FIELDS`.
+        """
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def replace(self, **changes: Any) -> "VehicleParameters":
+        """A copy with some fields changed (:func:`dataclasses.replace`).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value, in the field's unit; an unknown name raises ``TypeError``.
+
+        Returns
+        -------
+        VehicleParameters
+            The new set (not checked).
+        """
         return dataclasses.replace(self, **changes)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], *, defaults: "VehicleParameters | None" = None) -> "VehicleParameters":
-        """Build from a mapping; names not given come from ``defaults`` (all are needed without)."""
+        """Build from a mapping; names not given come from ``defaults`` (all are needed without).
+
+        Parameters
+        ----------
+        values : dict of str to float
+            Field name -> value in the field's unit; an unknown name is an error suggesting the closest known one.
+        defaults : VehicleParameters, optional
+            Where the fields missing from ``values`` come from.
+
+        Returns
+        -------
+        VehicleParameters
+            The set, given values converted with ``float`` (not checked).
+        """
         _reject_unknown(values, VEHICLE_FIELDS, "vehicle parameter")
         base = defaults.as_dict() if defaults is not None else {}
         base.update({name: float(value) for name, value in values.items()})

@@ -51,14 +51,40 @@ __all__ = [
 
 
 def rfft_wavenumbers(sample_count: int, spacing_m: float) -> np.ndarray:
-    """Wavenumbers [rad/m] of ``numpy.fft.rfft`` on a uniform grid of spacing [m]."""
+    """Wavenumbers [rad/m] of ``numpy.fft.rfft`` on a uniform grid of spacing [m].
+
+    Parameters
+    ----------
+    sample_count : int
+        Number of samples of the transformed signal (at least 2).
+    spacing_m : float
+        Grid spacing [m] (> 0).
+
+    Returns
+    -------
+    numpy.ndarray
+        k = 2 pi f of each rfft bin [rad/m], shape (sample_count // 2 + 1,), from 0 up.
+    """
     if sample_count < 2 or not spacing_m > 0:
         raise ValueError(f"need at least 2 samples and a positive spacing, got {sample_count}, {spacing_m}")
     return 2.0 * np.pi * np.fft.rfftfreq(sample_count, d=spacing_m)
 
 
 def gain_exact(wavenumber_rad_per_m: np.ndarray, p: FilterParameters) -> np.ndarray:
-    """L(k) of eq. (4) exactly as printed, on ``|k|``."""
+    """L(k) of eq. (4) exactly as printed, on ``|k|``.
+
+    Parameters
+    ----------
+    wavenumber_rad_per_m : array_like
+        k [rad/m], any shape, any sign.
+    p : FilterParameters
+        Filter parameters (numbers).
+
+    Returns
+    -------
+    numpy.ndarray
+        The gain [-], shape of ``wavenumber_rad_per_m``: 0 below k_a, L1, ramp, L2, ramp, L3 beyond k_e.
+    """
     k = np.abs(np.asarray(wavenumber_rad_per_m, dtype=float))
     kA, kB, kC, kD, kE = (float(v) for v in (p.k_a_rad_per_m, p.k_b_rad_per_m, p.k_c_rad_per_m, p.k_d_rad_per_m, p.k_e_rad_per_m))
     L1, L2, L3 = float(p.gain_1), float(p.gain_2), float(p.gain_3)
@@ -91,6 +117,11 @@ def gain(wavenumber_rad_per_m: Any, p: FilterParameters, width_rad_per_m: Any = 
         Smoothing width [rad/m]; ``None`` for the exact model (numpy only).
     ops
         Array backend.
+
+    Returns
+    -------
+    array_like or CasADi expression
+        The gain L(k) [-], shape of ``wavenumber_rad_per_m``.
     """
     if width_rad_per_m is None:
         return gain_exact(wavenumber_rad_per_m, p)
@@ -109,6 +140,20 @@ def imposed_phase_numpy(wavenumber_rad_per_m: Any, p: FilterParameters, ops: Ops
     """Phase imposed beyond k_phi0, in numpy's convention [rad].
 
     ``-(a k + b sign(k))``: the negative of the paper's ``a k +- b``.
+
+    Parameters
+    ----------
+    wavenumber_rad_per_m : array_like or CasADi expression
+        k [rad/m], any sign.
+    p : FilterParameters
+        Filter parameters; ``phase_slope_m`` (a) and ``phase_offset_rad`` (b) are read.
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    array_like or CasADi expression
+        The imposed phase [rad], shape of ``wavenumber_rad_per_m`` (0 offset at k = 0).
     """
     k = wavenumber_rad_per_m
     if ops is NUMPY:
@@ -119,7 +164,24 @@ def imposed_phase_numpy(wavenumber_rad_per_m: Any, p: FilterParameters, ops: Ops
 
 
 def phase_weight(wavenumber_rad_per_m: Any, p: FilterParameters, width_rad_per_m: Any = None, ops: Ops = NUMPY) -> Any:
-    """Share of the imposed phase: 0 inside ``|k| <= k_phi0``, 1 outside (smoothed)."""
+    """Share of the imposed phase: 0 inside ``|k| <= k_phi0``, 1 outside (smoothed).
+
+    Parameters
+    ----------
+    wavenumber_rad_per_m : array_like or CasADi expression
+        k [rad/m], any sign.
+    p : FilterParameters
+        Filter parameters; ``phase_cutoff_rad_per_m`` (k_phi0) is read.
+    width_rad_per_m : float or CasADi expression, optional
+        Smoothing width [rad/m]; ``None`` for the exact step (numpy only).
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    array_like or CasADi expression
+        Weight in [0, 1] [-], shape of ``wavenumber_rad_per_m``.
+    """
     distance = ops.fabs(wavenumber_rad_per_m) - p.phase_cutoff_rad_per_m
     if width_rad_per_m is None:
         return (np.asarray(distance) > 0).astype(float)
@@ -139,6 +201,24 @@ def phase_corrected_parts(
     Beyond ``k_phi0`` the measured phase is discarded and ``|X| e^{i phi*}``
     kept; inside it X is unchanged. Smoothed, the two are blended by
     :func:`phase_weight`.
+
+    Parameters
+    ----------
+    spectrum_re, spectrum_im : array_like or CasADi expression
+        Real and imaginary parts of the spectrum X(k), any unit, one value per bin.
+    wavenumber_rad_per_m : array_like or CasADi expression
+        k of each bin [rad/m].
+    p : FilterParameters
+        Filter and phase parameters.
+    width_rad_per_m : float or CasADi expression, optional
+        Smoothing width [rad/m]; ``None`` for the exact model (numpy only).
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    (real, imaginary)
+        Parts of P(k) X(k), same unit and shape as the spectrum; the magnitude is unchanged.
     """
     weight = phase_weight(wavenumber_rad_per_m, p, width_rad_per_m, ops)
     magnitude = ops.sqrt(spectrum_re * spectrum_re + spectrum_im * spectrum_im)
@@ -202,7 +282,28 @@ def correct_spectrum(
     vehicle: VehicleParameters | None,
     width_rad_per_m: float | None = None,
 ) -> np.ndarray:
-    """numpy convenience of :func:`forward_parts` on a complex spectrum."""
+    """numpy convenience of :func:`forward_parts` on a complex spectrum.
+
+    Parameters
+    ----------
+    spectrum : numpy.ndarray of complex
+        X1(k): baseline-corrected axle-box displacement spectrum [m * samples], one value per bin.
+    wavenumber_rad_per_m : numpy.ndarray
+        k of each bin [rad/m], same shape as ``spectrum``.
+    speed_m_per_s : float or numpy.ndarray
+        v of omega = v k [m/s]: a scalar, or one per bin.
+    p : FilterParameters
+        Filter and phase parameters (numbers).
+    vehicle : VehicleParameters or None
+        Quarter-bogie; ``None`` skips the H1 inversion.
+    width_rad_per_m : float, optional
+        Smoothing width of L and P [rad/m]; ``None`` for the exact model.
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        Z(k), the rail profile spectrum [m * samples], shape of ``spectrum``.
+    """
     spectrum = np.asarray(spectrum)
     re, im = forward_parts(
         spectrum.real, spectrum.imag, np.asarray(wavenumber_rad_per_m, dtype=float), speed_m_per_s, p, vehicle, width_rad_per_m

@@ -64,12 +64,48 @@ SENSOR_DEFAULTS = {"longest_wavelength_m": SENSOR_LONGEST_WAVELENGTH_M, "lowest_
 
 
 def vehicle_with(values: Mapping[str, Any], vehicle: VehicleParameters) -> VehicleParameters:
-    """``vehicle`` with k1 and c2 taken from ``values`` (calibrated or symbolic)."""
+    """``vehicle`` with k1 and c2 taken from ``values`` (calibrated or symbolic).
+
+    Parameters
+    ----------
+    values : mapping of str to float or CasADi symbol
+        Must hold ``k1_N_per_m`` [N/m] and ``c2_N_s_per_m`` [N s/m].
+    vehicle : VehicleParameters
+        The other quarter-bogie parameters.
+
+    Returns
+    -------
+    VehicleParameters
+        A copy of ``vehicle`` with the two values replaced.
+    """
     return vehicle.replace(k1_N_per_m=values["k1_N_per_m"], c2_N_s_per_m=values["c2_N_s_per_m"])
 
 
 def paper_forward_parts(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
-    """The paper variant: ``forward_parts`` with the 11 filter values and k1, c2 from ``values``."""
+    """The paper variant: ``forward_parts`` with the 11 filter values and k1, c2 from ``values``.
+
+    Parameters
+    ----------
+    re, im : array_like or CasADi expression
+        Real and imaginary parts of X1(k), the axle-box displacement spectrum [m * samples], one per bin.
+    k : array_like or CasADi expression
+        Wavenumber of each bin [rad/m], nonzero.
+    speed : float, array_like or CasADi expression
+        v of omega = v k [m/s]: a scalar, or one per bin.
+    values : mapping of str to float or CasADi symbol
+        The variant's parameters by name, with ``k1_N_per_m`` and ``c2_N_s_per_m``.
+    vehicle : VehicleParameters
+        Quarter-bogie (its masses; k1 and c2 come from ``values``).
+    width : float, CasADi expression or None
+        Smoothing width of L and P [rad/m]; ``None`` for the exact model (numpy only).
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    (real, imaginary)
+        Parts of Z(k), the rail profile spectrum [m * samples].
+    """
     filter_parameters = FilterParameters(**{name: values[name] for name in FILTER_FIELDS})
     return forward_parts(re, im, k, speed, filter_parameters, vehicle_with(values, vehicle), width, ops)
 
@@ -79,12 +115,51 @@ def sensor_inverse_parts(omega_rad_per_s: Any, corner_hz: Any, ops: Ops = NUMPY)
 
     numpy's DFT convention (d/dt -> +i w). ``omega`` must be nonzero (the
     calibration only uses in-band bins; :func:`apply_variant` zeroes DC).
+
+    Parameters
+    ----------
+    omega_rad_per_s : array_like or CasADi expression
+        Angular frequency [rad/s], nonzero.
+    corner_hz : float or CasADi expression
+        Corner frequency of the high-pass [Hz] (0: no corner, the inverse is 1).
+    ops : Ops
+        Array backend (not needed by the formula; kept for the common signature).
+
+    Returns
+    -------
+    (real, imaginary)
+        Parts of the dimensionless inverse, shape of ``omega_rad_per_s``.
     """
     return 1.0 + 0.0 * omega_rad_per_s, -(2.0 * math.pi * corner_hz) / omega_rad_per_s
 
 
 def sensor_forward_parts(re, im, k, speed, values, vehicle, width, ops: Ops = NUMPY):
-    """The sensor variant (module docstring); ``(re, im)`` of Z(k)."""
+    """The sensor variant (module docstring); ``(re, im)`` of Z(k).
+
+    Parameters
+    ----------
+    re, im : array_like or CasADi expression
+        Real and imaginary parts of X1(k), the axle-box displacement spectrum [m * samples], one per bin.
+    k : array_like or CasADi expression
+        Wavenumber of each bin [rad/m], nonzero.
+    speed : float, array_like or CasADi expression
+        v of omega = v k [m/s]: a scalar, or one per bin.
+    values : mapping of str to float or CasADi symbol
+        ``sensor_corner_hz`` [Hz], ``second_corner_ratio`` [-], ``gain`` [-], ``longest_wavelength_m`` [m],
+        ``lowest_frequency_hz`` [Hz], ``k1_N_per_m`` [N/m] and ``c2_N_s_per_m`` [N s/m].
+    vehicle : VehicleParameters
+        Quarter-bogie (its masses; k1 and c2 come from ``values``).
+    width : float, CasADi expression or None
+        Smoothing width of L and P [rad/m]; ``None`` for the exact model (numpy only). Not used by this
+        variant; kept for the common signature of :data:`FORWARD_OPERATORS`.
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    (real, imaginary)
+        Parts of Z(k), the rail profile spectrum [m * samples].
+    """
     omega = speed * k
     s1_re, s1_im = sensor_inverse_parts(omega, values["sensor_corner_hz"], ops)
     s2_re, s2_im = sensor_inverse_parts(omega, values["second_corner_ratio"] * values["sensor_corner_hz"], ops)
@@ -108,6 +183,23 @@ def sensor_time_parts(omega, values, vehicle, ops: Ops = NUMPY):
     With :func:`sensor_space_gain` it factors :func:`sensor_forward_parts`
     exactly: ``forward(X, k, v) = space_gain(k) * time_parts(v k) * X``.
     ``omega`` must be nonzero.
+
+    Parameters
+    ----------
+    omega : array_like or CasADi expression
+        Angular frequency [rad/s], nonzero.
+    values : mapping of str to float or CasADi symbol
+        ``sensor_corner_hz`` [Hz], ``second_corner_ratio`` [-], ``lowest_frequency_hz`` [Hz], ``k1_N_per_m``
+        [N/m] and ``c2_N_s_per_m`` [N s/m].
+    vehicle : VehicleParameters
+        Quarter-bogie (its masses; k1 and c2 come from ``values``).
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    (real, imaginary)
+        Parts of the dimensionless time part, shape of ``omega``.
     """
     s1_re, s1_im = sensor_inverse_parts(omega, values["sensor_corner_hz"], ops)
     s2_re, s2_im = sensor_inverse_parts(omega, values["second_corner_ratio"] * values["sensor_corner_hz"], ops)
@@ -120,7 +212,22 @@ def sensor_time_parts(omega, values, vehicle, ops: Ops = NUMPY):
 
 
 def sensor_space_gain(k, values, ops: Ops = NUMPY):
-    """What of the sensor variant acts in space: the sensitivity ``gain`` and the fade beyond ``longest_wavelength_m`` (real)."""
+    """What of the sensor variant acts in space: the sensitivity ``gain`` and the fade beyond ``longest_wavelength_m`` (real).
+
+    Parameters
+    ----------
+    k : array_like or CasADi expression
+        Wavenumber [rad/m].
+    values : mapping of str to float or CasADi symbol
+        ``gain`` [-] and ``longest_wavelength_m`` [m] are read.
+    ops : Ops
+        Array backend.
+
+    Returns
+    -------
+    array_like or CasADi expression
+        The real space gain [-], shape of ``k``.
+    """
     k_low = 2.0 * math.pi / values["longest_wavelength_m"]
     return values["gain"] * sigmoid(k - 1.25 * k_low, 0.1 * k_low, ops)
 

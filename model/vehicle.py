@@ -74,19 +74,59 @@ def h1_parts(omega_rad_per_s: Any, vehicle: VehicleParameters, ops: Ops = NUMPY)
 
 
 def h1(omega_rad_per_s: np.ndarray, vehicle: VehicleParameters) -> np.ndarray:
-    """H1 = Z / X1 as a complex numpy array (numpy's DFT convention)."""
+    """H1 = Z / X1 as a complex numpy array (numpy's DFT convention).
+
+    Parameters
+    ----------
+    omega_rad_per_s : array_like
+        Angular frequency [rad/s], any shape, any sign.
+    vehicle : VehicleParameters
+        Quarter-bogie parameters (numbers).
+
+    Returns
+    -------
+    numpy.ndarray of complex
+        The dimensionless transfer function from axle-box displacement to rail profile, shape of
+        ``omega_rad_per_s``.
+    """
     re, im = h1_parts(np.asarray(omega_rad_per_s, dtype=float), vehicle)
     return re + 1j * im
 
 
 def complex_divide(a: Any, b: Any, c: Any, d: Any) -> tuple[Any, Any]:
-    """(a + i b) / (c + i d) on real parts, for backends without complex numbers."""
+    """(a + i b) / (c + i d) on real parts, for backends without complex numbers.
+
+    Parameters
+    ----------
+    a, b : array_like or CasADi expression
+        Real and imaginary parts of the numerator.
+    c, d : array_like or CasADi expression
+        Real and imaginary parts of the denominator (not both zero).
+
+    Returns
+    -------
+    (real, imaginary)
+        Parts of the quotient, in the numerator's unit over the denominator's.
+    """
     scale = c * c + d * d
     return (a * c + b * d) / scale, (b * c - a * d) / scale
 
 
 def complex_multiply(a: Any, b: Any, c: Any, d: Any) -> tuple[Any, Any]:
-    """(a + i b) (c + i d) on real parts."""
+    """(a + i b) (c + i d) on real parts.
+
+    Parameters
+    ----------
+    a, b : array_like or CasADi expression
+        Real and imaginary parts of the first factor.
+    c, d : array_like or CasADi expression
+        Real and imaginary parts of the second factor.
+
+    Returns
+    -------
+    (real, imaginary)
+        Parts of the product.
+    """
     return a * c - b * d, a * d + b * c
 
 
@@ -95,6 +135,11 @@ def quarter_bogie_matrices(vehicle: VehicleParameters) -> tuple[np.ndarray, np.n
 
     ``M q'' + C q' + K q = f z`` with ``q = (x1, x2)`` and rail profile ``z``
     (and ``f z'' `` terms absent: the paper's model has no track damping).
+
+    Parameters
+    ----------
+    vehicle : VehicleParameters
+        Quarter-bogie parameters (numbers, not CasADi symbols).
 
     Returns
     -------
@@ -111,7 +156,18 @@ def quarter_bogie_matrices(vehicle: VehicleParameters) -> tuple[np.ndarray, np.n
 
 
 def natural_frequencies_hz(vehicle: VehicleParameters) -> np.ndarray:
-    """Undamped natural frequencies of the quarter-bogie [Hz], ascending."""
+    """Undamped natural frequencies of the quarter-bogie [Hz], ascending.
+
+    Parameters
+    ----------
+    vehicle : VehicleParameters
+        Quarter-bogie parameters (numbers).
+
+    Returns
+    -------
+    numpy.ndarray
+        The two natural frequencies [Hz], shape (2,), lowest first.
+    """
     mass, _, stiffness, _ = quarter_bogie_matrices(vehicle)
     eigenvalues = np.linalg.eigvals(np.linalg.solve(mass, stiffness))
     return np.sort(np.sqrt(np.real(eigenvalues))) / (2 * np.pi)
@@ -139,6 +195,11 @@ def hertz_stiffness_grassie(
         Rolling radius of the wheel and transverse radius of the rail head [m].
     young_modulus_Pa, poisson_ratio
         Steel [Pa], [-].
+
+    Returns
+    -------
+    float
+        Contact stiffness k_H [N/m].
     """
     for name, value in (
         ("wheel_load_N", wheel_load_N),
@@ -160,6 +221,16 @@ def series_stiffness(*stiffnesses_N_per_m: float) -> float:
 
     Typical call: ``series_stiffness(k_hertz, k_rail, k_sleeper, k_ballast,
     k_subgrade)``.
+
+    Parameters
+    ----------
+    *stiffnesses_N_per_m : float
+        One or more stiffnesses in series [N/m], each positive.
+
+    Returns
+    -------
+    float
+        The equivalent stiffness [N/m], below the smallest of them.
     """
     if not stiffnesses_N_per_m:
         raise ValueError("series_stiffness needs at least one stiffness")
