@@ -33,7 +33,15 @@ STANDSTILL_MIN_DURATION_S = 1.0
 
 @dataclass(frozen=True)
 class Gap:
-    """An interval without GPS fixes [s], bridged by the smoother's prediction."""
+    """An interval without GPS fixes [s], bridged by the smoother's prediction.
+
+    Attributes
+    ----------
+    start_s, end_s : float
+        Time of the last fix before and of the first fix after the gap [s].
+    duration_s : float
+        ``end_s - start_s`` [s].
+    """
 
     start_s: float
     end_s: float
@@ -42,7 +50,15 @@ class Gap:
 
 @dataclass(frozen=True)
 class Standstill:
-    """An interval where the vehicle stands still [s]: speed 0, no distance accrues."""
+    """An interval where the vehicle stands still [s]: speed 0, no distance accrues.
+
+    Attributes
+    ----------
+    start_s, end_s : float
+        Start and end of the standstill [s].
+    duration_s : float
+        ``end_s - start_s`` [s].
+    """
 
     start_s: float
     end_s: float
@@ -139,7 +155,18 @@ def speed_eq1(x_m: np.ndarray, y_m: np.ndarray, dt_s) -> np.ndarray:
 
 
 def path_length(x_m: np.ndarray, y_m: np.ndarray) -> float:
-    """Sum of the distances between successive points [m] (the naive distance travelled)."""
+    """Sum of the distances between successive points [m] (the naive distance travelled).
+
+    Parameters
+    ----------
+    x_m, y_m : array_like
+        Positions in a projected plane [m], shape (n,).
+
+    Returns
+    -------
+    float
+        The length of the polyline through the points [m] (0 for fewer than two points).
+    """
     return float(np.sum(np.hypot(np.diff(np.asarray(x_m, float)), np.diff(np.asarray(y_m, float)))))
 
 
@@ -148,6 +175,15 @@ def path_length(x_m: np.ndarray, y_m: np.ndarray) -> float:
 
 
 def check_times(t: np.ndarray, name: str) -> None:
+    """Raise ``ValueError`` naming ``name`` unless ``t`` is a non-empty, finite, strictly increasing 1-D array.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times [s].
+    name : str
+        The argument's name, for the message (which gives the first index that does not increase).
+    """
     if t.ndim != 1 or t.size == 0:
         raise ValueError(f"{name} must be a non-empty 1-D array")
     if not np.all(np.isfinite(t)):

@@ -45,6 +45,8 @@ class PositionSolution:
         The smoothed states at the fixes.
     reference_anchor, survey_anchor
         How the milepost was tied (survey_anchor None without overlap).
+    extra
+        Room for a caller's own entries; :func:`locate` leaves it empty.
     """
 
     time_s: np.ndarray
@@ -135,6 +137,12 @@ def locate(
         frozen) and its fixes get the smoother's zero-velocity update, with
         or without fixes of their own in the GPS's eyes; the GPS's own
         detection is used where it is None.
+
+    Returns
+    -------
+    PositionSolution
+        Per sample: smoothed position [m], speed [m/s], moving flag, distance [m] and milepost of axle 1 [m];
+        the direction, gaps, standstills, notes, the smoothed track and how the milepost was anchored.
     """
     sample_time_s = np.asarray(sample_time_s, dtype=float)
     check_times(sample_time_s, "sample_time_s")

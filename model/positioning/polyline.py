@@ -15,7 +15,18 @@ __all__ = ["PolylineProjection", "polyline_chainage", "project_onto_polyline"]
 
 
 def polyline_chainage(x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
-    """Cumulative length along a polyline [m], 0 at the first vertex."""
+    """Cumulative length along a polyline [m], 0 at the first vertex.
+
+    Parameters
+    ----------
+    x_m, y_m : numpy.ndarray
+        Vertices in a projected plane [m], shape (n,).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) chainage of each vertex [m], non-decreasing.
+    """
     return np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x_m), np.diff(y_m)))])
 
 
@@ -46,7 +57,18 @@ class PolylineProjection:
     tangent: np.ndarray
 
     def interpolate(self, vertex_values: np.ndarray) -> np.ndarray:
-        """A quantity given at the vertices (chainage, milepost), at the feet (linear, extrapolated at the ends)."""
+        """A quantity given at the vertices (chainage, milepost), at the feet (linear, extrapolated at the ends).
+
+        Parameters
+        ----------
+        vertex_values : array_like
+            (n,) the quantity at each vertex of the polyline, any unit.
+
+        Returns
+        -------
+        numpy.ndarray
+            (m,) the quantity at each foot, same unit.
+        """
         values = np.asarray(vertex_values, dtype=float)
         return values[self.segment] + self.fraction * (values[self.segment + 1] - values[self.segment])
 
@@ -81,6 +103,21 @@ def project_onto_polyline(point_x_m, point_y_m, line_x_m, line_y_m, *, neighbour
     search only the segments next to the ``neighbours`` nearest vertices
     (k-d tree), which is exact for a densely and evenly sampled line such as
     a trolley survey (rows every ~0.5 m) or a 100 Hz track.
+
+    Parameters
+    ----------
+    point_x_m, point_y_m : array_like
+        Points to project [m], scalars or shape (m,).
+    line_x_m, line_y_m : array_like
+        Vertices of the polyline [m], shape (n,), n >= 2.
+    neighbours : int
+        Large problems: how many nearest vertices' segments are searched per point.
+
+    Returns
+    -------
+    PolylineProjection
+        Per point its segment, fraction along it, signed lateral offset [m], whether it falls inside, and the
+        segment's unit tangent.
     """
     px = np.atleast_1d(np.asarray(point_x_m, dtype=float))
     py = np.atleast_1d(np.asarray(point_y_m, dtype=float))

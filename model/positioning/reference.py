@@ -69,6 +69,27 @@ def anchor_reference(
     (a quadratic no longer follows the alignment). What is left is the
     smoother's along-track error at each sample's own time, and with a
     slowly varying GPS bias, that bias (module notes): no anchor removes it.
+
+    Parameters
+    ----------
+    x_m, y_m : numpy.ndarray
+        (n,) smoothed track at the samples, projected coordinates [m].
+    distance_m : numpy.ndarray
+        (n,) along-track distance s at the samples [m], non-decreasing.
+    reference_x_m, reference_y_m : float
+        The reference point in the same projection [m].
+    moving : numpy.ndarray of bool, optional
+        (n,) samples where the vehicle moves (the fits use those); default all.
+    window_m : float
+        Half-width in s of the local quadratic fit around the closest approach [m].
+    extrapolation_window_m : float
+        Length of track at the nearer end fitted by a line when the run does not pass the reference [m].
+
+    Returns
+    -------
+    ReferenceAnchor
+        s at the reference [m], whether it was passed, its lateral offset [m], how far it was extrapolated
+        [m] and the samples used; ``ValueError`` when the vehicle covers less than 1 m.
     """
     x = np.asarray(x_m, dtype=float)
     y = np.asarray(y_m, dtype=float)
@@ -125,12 +146,41 @@ def anchor_reference(
 
 
 def milepost_from_reference(distance_m: np.ndarray, anchor: ReferenceAnchor, reference_milepost_m: float, travel: Travel) -> np.ndarray:
-    """milepost = milepost_ref + (s - s_ref) if mileposts grow along the travel, else - (s - s_ref)."""
+    """milepost = milepost_ref + (s - s_ref) if mileposts grow along the travel, else - (s - s_ref).
+
+    Parameters
+    ----------
+    distance_m : array_like
+        Along-track distance s [m].
+    anchor : ReferenceAnchor
+        Where s meets the reference point (``distance_at_reference_m`` [m]).
+    reference_milepost_m : float
+        Milepost of the reference point [m].
+    travel : {'increasing', 'decreasing'}
+        Whether mileposts grow or fall along the travel.
+
+    Returns
+    -------
+    numpy.ndarray
+        Milepost [m], shape of ``distance_m``.
+    """
     sign = travel_sign(travel)
     return reference_milepost_m + sign * (np.asarray(distance_m, dtype=float) - anchor.distance_at_reference_m)
 
 
 def travel_sign(travel: str) -> int:
+    """+1 where mileposts grow along the travel, -1 where they fall.
+
+    Parameters
+    ----------
+    travel : {'increasing', 'decreasing'}
+        The direction of the mileposts along the travel; anything else raises ``ValueError``.
+
+    Returns
+    -------
+    int
+        +1 or -1.
+    """
     if travel == "increasing":
         return 1
     if travel == "decreasing":

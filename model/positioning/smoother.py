@@ -68,6 +68,16 @@ class SmoothedTrack:
         Between fixes: quintic Hermite interpolation of the smoothed states
         (the smoother's own estimate there, see the module notes). Before the
         first and after the last fix: constant velocity from the end state.
+
+        Parameters
+        ----------
+        time_s : array_like
+            (m,) times on the track's clock [s] (latency-corrected, as ``self.time_s``).
+
+        Returns
+        -------
+        position_m, velocity_m_per_s : numpy.ndarray
+            (m, 2) x/y position [m] and velocity [m/s] at each time.
         """
         t = np.asarray(time_s, dtype=float)
         tk = self.time_s
@@ -391,6 +401,18 @@ def backward_covariance_recursion(C: np.ndarray, G: np.ndarray) -> np.ndarray:
     symmetric E (its upper triangle u): u' = S u with
     S[(i, j), (p, q)] = C_ip C_jq + C_iq C_jp for p < q and C_ip C_jp for
     p = q, so the recursion is :func:`backward_recursion` in that space.
+
+    Parameters
+    ----------
+    C : numpy.ndarray
+        (m, d, d) smoother gains C_k.
+    G : numpy.ndarray
+        (m, d, d) symmetric terms G_k (covariance units, e.g. [m^2]).
+
+    Returns
+    -------
+    numpy.ndarray
+        (m, d, d) symmetric E_k, unit of ``G``.
     """
     m, d, _ = C.shape
     rows, columns = np.triu_indices(d)
@@ -411,6 +433,18 @@ def backward_recursion(M: np.ndarray, g: np.ndarray) -> np.ndarray:
     g_k with identity diagonal blocks (bandwidth 2d - 1), solved by one
     banded back-substitution (LAPACK ``dtbtrs``, unit diagonal): the same
     sums as the loop, in compiled code.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        (m, d, d) matrices M_k.
+    g : numpy.ndarray
+        (m, d, c) terms g_k, any unit.
+
+    Returns
+    -------
+    numpy.ndarray
+        (m, d, c) y_k, unit of ``g``; ``ValueError`` if LAPACK reports a failure.
     """
     m, d, _ = M.shape
     if m == 0:
@@ -486,10 +520,23 @@ def detect_standstill_fixes(
     update there lets the smoother settle the edges, and :func:`locate`
     adds samples where the smoothed speed stays below the threshold.
 
+    Parameters
+    ----------
+    fix_time_s : numpy.ndarray
+        (n,) fix times [s], increasing.
+    x_m, y_m : numpy.ndarray
+        (n,) raw fix positions, projected [m].
+    window_s : float
+        Length of the centred window [s].
+    threshold_m_per_s : float
+        Largest speed of the fitted line that counts as standing [m/s].
+    min_fixes : int
+        Fewest fixes a window needs (it must also span three quarters of ``window_s``).
+
     Returns
     -------
     numpy.ndarray
-        Boolean per fix.
+        (n,) bool: True at fixes where the vehicle stands.
     """
     t = np.asarray(fix_time_s, dtype=float)
     x = np.asarray(x_m, dtype=float)
@@ -517,7 +564,20 @@ def detect_standstill_fixes(
 
 
 def along_track_distance(time_s: np.ndarray, speed_m_per_s: np.ndarray) -> np.ndarray:
-    """Distance travelled [m] since the first sample: trapezoidal integral of the speed."""
+    """Distance travelled [m] since the first sample: trapezoidal integral of the speed.
+
+    Parameters
+    ----------
+    time_s : array_like
+        (n,) sample times [s].
+    speed_m_per_s : array_like
+        (n,) speed [m/s] (0 at standstills).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) distance [m], 0 at the first sample.
+    """
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_m_per_s, dtype=float)
     return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])

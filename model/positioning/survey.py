@@ -30,6 +30,15 @@ def survey_mileposts_from_reference(
     reference point's foot on the centreline has the reference milepost. A
     reference outside the surveyed stretch is reached along the end segment.
 
+    Parameters
+    ----------
+    survey_x_m, survey_y_m : numpy.ndarray
+        (r,) surveyed centreline rows, projected coordinates [m], in order of growing milepost.
+    reference_x_m, reference_y_m : float
+        The reference point of run.yaml in the same projection [m].
+    reference_milepost_m : float
+        Its milepost [m].
+
     Returns
     -------
     milepost_m
@@ -215,6 +224,37 @@ def milepost_from_survey(
     track is a bridge whose sag on a curve would read as along-track bias
     (measured: a 6 s gap in a 300 m curved stretch took the along-track bias
     error from 0.77 to 1.12 m rms).
+
+    Parameters
+    ----------
+    time_s : numpy.ndarray
+        (n,) sample times [s].
+    x_m, y_m : numpy.ndarray
+        (n,) smoothed track at the samples, projected coordinates [m].
+    distance_m : numpy.ndarray
+        (n,) along-track distance s [m].
+    moving : numpy.ndarray of bool
+        (n,) samples where the vehicle moves (only those are compared with the line).
+    survey_x_m, survey_y_m : numpy.ndarray
+        (r,) surveyed centreline, projected [m], rows in order of growing milepost.
+    survey_milepost_m : numpy.ndarray
+        (r,) milepost of each row [m].
+    max_lateral_m : float
+        Samples farther than this from the line are not on the overlap [m].
+    bias_prior_m : float, optional
+        Prior rms of the GPS bias per axis [m]; None: estimated from the lateral distances, clipped to 0.1-3 m.
+    bias_correlation_s : float
+        Correlation time of the Gauss-Markov bias [s].
+    comparison_interval_s : float
+        Time between two comparisons of the track with the line [s].
+    track_noise_m : float
+        rms of the smoothed track's own error, per comparison [m].
+    min_overlap_m : float
+        Least distance travelled on the survey for it to be used [m].
+    observed : numpy.ndarray of bool, optional
+        (n,) samples near a fix; default all.
+    sample_step_s : float
+        Time between the samples that are projected (a subsample of the run) [s]; 0 projects every sample.
 
     Returns
     -------
