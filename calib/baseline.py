@@ -46,6 +46,12 @@ def scipy_baseline(
         Evaluations of the Nelder-Mead stage (default ``budget``).
     progress
         Called with 1 per evaluation.
+
+    Returns
+    -------
+    RailResult
+        The better of the two stages' optima, with its misfit [mm RMS], a central-difference gradient norm and
+        both stages' figures.
     """
     from scipy.optimize import differential_evolution, minimize
 

@@ -144,11 +144,25 @@ class ConsistencyBlock:
 
     @property
     def length_m(self) -> float:
+        """Length of the block [m]."""
         return self.size * self.spacing_m
 
 
 def block_windows(start_m: float, end_m: float, block_length_m: float) -> list[tuple[float, float]]:
-    """Equal, adjacent windows of about ``block_length_m`` [m] over ``[start_m, end_m)``."""
+    """Equal, adjacent windows of about ``block_length_m`` [m] over ``[start_m, end_m)``.
+
+    Parameters
+    ----------
+    start_m, end_m : float
+        The span to cover [m of milepost].
+    block_length_m : float
+        Wanted length of a window [m].
+
+    Returns
+    -------
+    list of tuple of float
+        ``(start, end)`` of each window [m], in order; empty when the span is shorter than half a block.
+    """
     length = end_m - start_m
     if length < 0.5 * block_length_m:
         return []
@@ -168,6 +182,24 @@ def register_lag_m(
     ``max_lag_m``, refined between samples by a parabola. A positive lag
     means ``other`` shows a feature ``lag`` metres further than
     ``reference`` does.
+
+    Parameters
+    ----------
+    reference, other : numpy.ndarray
+        (n,) signals on one uniform grid, same unit (tapered X1 [m]).
+    spacing_m : float
+        Grid spacing [m].
+    band_m : tuple of float
+        ``(shortest, longest)`` wavelength the correlation is taken on [m].
+    max_lag_m : float
+        Largest lag searched either way [m].
+
+    Returns
+    -------
+    lag_m : float
+        The lag [m].
+    correlation : float
+        The normalised band-limited cross-correlation at the best whole-sample lag [-], in [-1, 1].
     """
     n = reference.size
     k = 2.0 * np.pi * np.fft.rfftfreq(n, d=spacing_m)
@@ -360,7 +392,22 @@ class LineConsistency:
     def from_blocks(
         cls, blocks: Sequence[ConsistencyBlock], *, survey_samples: int, weight: float = DEFAULT_CONSISTENCY_WEIGHT,
     ) -> "LineConsistency":
-        """Flatten ``blocks``; ``block_scale`` still lacks ``MS_0`` (set by :meth:`with_reference`)."""
+        """Flatten ``blocks``; ``block_scale`` still lacks ``MS_0`` (set by :meth:`with_reference`).
+
+        Parameters
+        ----------
+        blocks : sequence of ConsistencyBlock
+            The blocks of common track (at least one).
+        survey_samples : int
+            Misfit samples of the survey windows, ``n_survey`` in the class docstring.
+        weight : float
+            Weight of a metre of consistency against a metre of survey (> 0).
+
+        Returns
+        -------
+        LineConsistency
+            The term with one entry per (block, pass, band bin).
+        """
         if not blocks:
             raise ValueError("no block of common track: the passes share no stretch at a near-constant speed")
         if not (math.isfinite(weight) and weight > 0):
@@ -388,7 +435,24 @@ class LineConsistency:
         )
 
     def with_reference(self, values, variant, vehicle, width) -> "LineConsistency":
-        """The same term with ``MS_0`` of each block taken at ``values`` (the start)."""
+        """The same term with ``MS_0`` of each block taken at ``values`` (the start).
+
+        Parameters
+        ----------
+        values : mapping of str to float or CasADi expression
+            Physical parameter values of the variant by name (with ``k1_N_per_m`` and ``c2_N_s_per_m``).
+        variant : Variant
+            The model variant (its ``forward``).
+        vehicle : VehicleParameters
+            Quarter-bogie.
+        width : float or None
+            Smoothing width of L and P [rad/m] (paper variant).
+
+        Returns
+        -------
+        LineConsistency
+            A copy with ``block_scale`` multiplied by each block's mean square band power at ``values`` [mm^2].
+        """
         re, im = self._milepost_spectra(values, variant, vehicle, width, NUMPY)
         power = np.bincount(self.entry_block, self.bin_weight * (re**2 + im**2), minlength=self.block_norm.size)
         reference = self.block_norm * power
@@ -406,6 +470,28 @@ class LineConsistency:
         The lag maximises the band-limited cross-correlation with the
         block's first pass (evaluated from the band bins on a ``step_m``
         grid); the block's reference power ``MS_0`` is kept.
+
+        Parameters
+        ----------
+        values : mapping of str to float or CasADi expression
+            Physical parameter values of the variant by name (with ``k1_N_per_m`` and ``c2_N_s_per_m``).
+        variant : Variant
+            The model variant (its ``forward``).
+        vehicle : VehicleParameters
+            Quarter-bogie.
+        width : float or None
+            Smoothing width of L and P [rad/m] (paper variant).
+        band_m : tuple of float
+            ``(shortest, longest)`` wavelength of the registration [m].
+        max_lag_m : float
+            Largest lag searched either way [m].
+        step_m : float
+            Step of the lags tried [m].
+
+        Returns
+        -------
+        LineConsistency
+            A copy with new lags in its blocks' passes and in ``phase_rad``.
         """
         re, im = self._milepost_spectra(values, variant, vehicle, width, NUMPY, registered=False)
         spectra = re + 1j * im
@@ -455,7 +541,26 @@ class LineConsistency:
         return np.where(self.conjugate, self.wavenumber_rad_per_m * spacing, 0.0)
 
     def residuals(self, values, variant, vehicle, width, ops) -> Any:
-        """Residuals whose squares sum to the consistency term (numpy or CasADi, as ``ops``)."""
+        """Residuals whose squares sum to the consistency term (numpy or CasADi, as ``ops``).
+
+        Parameters
+        ----------
+        values : mapping of str to float or CasADi expression
+            Physical parameter values of the variant by name (with ``k1_N_per_m`` and ``c2_N_s_per_m``).
+        variant : Variant
+            The model variant (its ``forward``).
+        vehicle : VehicleParameters
+            Quarter-bogie.
+        width : float or None
+            Smoothing width of L and P [rad/m] (paper variant).
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        numpy.ndarray or CasADi expression
+            Per block the real then imaginary parts of its scaled deviations [mm], blocks in order.
+        """
         re, im = self._milepost_spectra(values, variant, vehicle, width, ops)
         numpy = ops is NUMPY
         pieces = []

@@ -25,7 +25,19 @@ __all__ = ["HoldoutErrors", "holdout_errors", "kfold_errors", "validation_errors
 
 @dataclass
 class HoldoutErrors:
-    """Calibration and hold-out RMS misfit [mm] of one split (or the means over folds)."""
+    """Calibration and hold-out RMS misfit [mm] of one split (or the means over folds).
+
+    Attributes
+    ----------
+    calibration_rms_mm : float
+        Misfit on the calibration part [mm RMS] (RMS over the folds for k-fold).
+    holdout_rms_mm : float
+        Misfit of the calibrated values on the held-out part [mm RMS] (RMS over the folds).
+    folds : list of tuple of float
+        Per split or fold, (calibration, hold-out) misfit [mm RMS].
+    values : list of dict of str to float
+        Per split or fold, the calibrated physical values.
+    """
 
     calibration_rms_mm: float
     holdout_rms_mm: float
@@ -41,7 +53,28 @@ class HoldoutErrors:
 def holdout_errors(
     problem: CalibrationProblem, *, fraction: float = 0.2, where: str = "end", method: str = "casadi", seed: int = 0, **options: Any
 ) -> HoldoutErrors:
-    """Calibrate on the stretch without its last (first) ``fraction``, measure on that part."""
+    """Calibrate on the stretch without its last (first) ``fraction``, measure on that part.
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The rail's problem (with data to re-cut).
+    fraction : float
+        Share of the stretch held out, in (0, 1).
+    where : {'end', 'start'}
+        Which end of the stretch is held out.
+    method : str
+        Search method of :func:`trackcal.calib.optimise.calibrate_rail`.
+    seed : int
+        Seed of the search.
+    **options
+        Further :class:`trackcal.calib.optimise.SearchOptions` fields (``trials``, ``local_starts``, ...).
+
+    Returns
+    -------
+    HoldoutErrors
+        Calibration and hold-out misfit [mm RMS] of the one split, and its calibrated values.
+    """
     calibration, holdout = problem.holdout_split(fraction, where)
     result = calibrate_rail(calibration, method=method, seed=seed, **options)
     test = holdout.values_misfit_rms_mm(result.values)
@@ -49,7 +82,26 @@ def holdout_errors(
 
 
 def kfold_errors(problem: CalibrationProblem, *, folds: int = 5, method: str = "casadi", seed: int = 0, **options: Any) -> HoldoutErrors:
-    """K-fold: calibrate on K-1 contiguous folds, measure on the one left out; RMS over folds."""
+    """K-fold: calibrate on K-1 contiguous folds, measure on the one left out; RMS over folds.
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The rail's problem (with data to re-cut).
+    folds : int
+        Number of contiguous folds K (>= 2).
+    method : str
+        Search method of :func:`trackcal.calib.optimise.calibrate_rail`.
+    seed : int
+        Seed of each search.
+    **options
+        Further :class:`trackcal.calib.optimise.SearchOptions` fields.
+
+    Returns
+    -------
+    HoldoutErrors
+        RMS over the folds of the calibration and test misfits [mm], each fold's pair and values.
+    """
     pairs, values = [], []
     for calibration, test in problem.kfold(folds):
         result = calibrate_rail(calibration, method=method, seed=seed, **options)
@@ -63,5 +115,20 @@ def kfold_errors(problem: CalibrationProblem, *, folds: int = 5, method: str = "
 def validation_errors(
     problem: CalibrationProblem, values: Mapping[str, float], stretches: Sequence[tuple[float, float]]
 ) -> dict[tuple[float, float], float]:
-    """RMS misfit [mm] of ``values`` on other stretches of the problem's data (same settings)."""
+    """RMS misfit [mm] of ``values`` on other stretches of the problem's data (same settings).
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The problem whose data and settings are re-cut.
+    values : mapping of str to float
+        Physical parameter values (names not given: the problem's start values).
+    stretches : sequence of tuple of float
+        ``(start, end)`` mileposts of each validation stretch [m].
+
+    Returns
+    -------
+    dict of tuple to float
+        Stretch -> band-limited misfit [mm RMS].
+    """
     return {tuple(stretch): problem.with_stretch(stretch).values_misfit_rms_mm(values) for stretch in stretches}

@@ -53,7 +53,25 @@ DEFAULT_FACTORS = tuple(float(f) for f in np.geomspace(0.25, 4.0, 9))
 
 @dataclass
 class Profile:
-    """Cost along one parameter, relative to the optimum."""
+    """Cost along one parameter, relative to the optimum.
+
+    Attributes
+    ----------
+    name : str
+        The parameter.
+    factors : numpy.ndarray
+        Multiples of its optimum that were evaluated [-].
+    values : numpy.ndarray
+        The parameter's values there, in the unit of its name (clipped to its bounds when evaluated).
+    cost_profile : numpy.ndarray
+        Misfit with the other free parameters re-optimised [mm^2].
+    cost_slice : numpy.ndarray
+        Misfit with the others held at the optimum [mm^2].
+    delta_chi2 : numpy.ndarray
+        ``(cost_profile - cost_optimum) * dof / cost_optimum`` [-], against :data:`CHI2_95_1DOF`.
+    cost_optimum : float
+        Misfit at the optimum [mm^2].
+    """
 
     name: str
     factors: np.ndarray
@@ -70,12 +88,41 @@ class Profile:
 
     @property
     def relative_change_slice_percent(self) -> float:
+        """Largest relative rise of the cost with the others held over the range [%]."""
         return float(100.0 * np.max(self.cost_slice - self.cost_optimum) / self.cost_optimum)
 
 
 @dataclass
 class IdentifiabilityReport:
-    """What the stretch determines, for one rail."""
+    """What the stretch determines, for one rail.
+
+    Attributes
+    ----------
+    rail : str
+        The rail.
+    names : tuple of str
+        The free parameters, in the order of ``correlation``.
+    values : dict of str to float
+        Their values at the optimum, in the units of their names.
+    standard_errors : dict of str to float
+        Their standard errors from the Jacobian, same units.
+    correlation : numpy.ndarray
+        (len(names), len(names)) correlation matrix [-].
+    sensitivities_mm : dict of str to float
+        RMS misfit change for a 1 % change (1 % of the bounds for identity parameters) [mm].
+    residual_sigma_mm : float
+        Misfit per independent residual [mm].
+    effective_residuals : float
+        Independent real residuals.
+    condition_number : float
+        Of ``J^T J`` in 1 % units [-].
+    profiles : dict of str to Profile
+        Cost profiles of the profiled parameters.
+    verdicts : dict of str to str
+        Per parameter, the verdict in plain words.
+    levels : dict of str to str
+        Per parameter, ``identifiable``, ``weakly identifiable`` or ``not identifiable``.
+    """
 
     rail: str
     names: tuple[str, ...]
@@ -91,6 +138,18 @@ class IdentifiabilityReport:
     levels: dict[str, str] = field(default_factory=dict)
 
     def strongly_correlated(self, threshold: float = 0.9) -> list[tuple[str, str, float]]:
+        """The pairs of free parameters whose correlation reaches ``threshold`` in magnitude.
+
+        Parameters
+        ----------
+        threshold : float
+            Least ``|correlation|`` [-].
+
+        Returns
+        -------
+        list of tuple
+            ``(name, other name, correlation)``, in the order of ``names``.
+        """
         pairs = []
         for i in range(len(self.names)):
             for j in range(i + 1, len(self.names)):
@@ -100,6 +159,13 @@ class IdentifiabilityReport:
         return pairs
 
     def text(self) -> str:
+        """The report in plain words: one line per parameter, the strong correlations and the verdicts.
+
+        Returns
+        -------
+        str
+            The lines joined by newlines.
+        """
         lines = [
             f"identifiability, {self.rail} rail: misfit sigma {self.residual_sigma_mm:.4f} mm per residual, "
             f"{self.effective_residuals:.0f} independent residuals, condition number of J^T J "
@@ -142,6 +208,11 @@ def analyse(
         Re-optimise the other free parameters at each profile point.
     objective
         Built objective of ``problem`` (built if omitted).
+
+    Returns
+    -------
+    IdentifiabilityReport
+        Standard errors, correlations, sensitivities [mm], the profiles and a verdict per free parameter.
     """
     objective = objective or build_objective(problem)
     report, misfit_ms, dof = _local_report(problem, result, objective)
@@ -263,6 +334,15 @@ def _cost_profile(
 
 def band_resolution(window_length_m: float, band_m: tuple[float, float], breakpoints_rad_per_m: Mapping[str, float]) -> dict:
     """Which breakpoints a window and band can see at all.
+
+    Parameters
+    ----------
+    window_length_m : float
+        Length of the FFT window [m].
+    band_m : tuple of float
+        ``(shortest, longest)`` wavelength of the misfit [m].
+    breakpoints_rad_per_m : mapping of str to float
+        Breakpoint name -> wavenumber [rad/m].
 
     Returns
     -------

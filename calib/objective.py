@@ -57,6 +57,21 @@ class CasadiObjective:
         Misfit residual expression [mm] (priors excluded).
     cost
         ``Function(u) -> f``.
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The problem.
+    x : casadi.SX or casadi.MX
+        The decision variable ``u``, (vector_size, 1).
+    f : casadi.SX or casadi.MX
+        Objective expression in ``x`` [mm^2].
+    g : casadi.SX or casadi.MX
+        Constraint expression in ``x``: physical values of the free breakpoints [rad/m] (empty when none).
+    residual : casadi.SX or casadi.MX
+        Misfit residual expression in ``x`` [mm] (priors excluded).
+    prior : casadi.SX or casadi.MX, optional
+        Prior residual expression [mm], stacked after ``residual`` by :attr:`stacked_residual_and_jacobian`.
     """
 
     def __init__(self, problem: CalibrationProblem, x: Any, f: Any, g: Any, residual: Any, prior: Any = None) -> None:
@@ -108,7 +123,18 @@ class CasadiObjective:
         return self._cache["hessian"]
 
     def nlp_solver(self, options: dict[str, Any] | None = None) -> Any:
-        """An IPOPT ``nlpsol`` over ``u`` with the constraints ``g`` (cached per options)."""
+        """An IPOPT ``nlpsol`` over ``u`` with the constraints ``g`` (cached per options).
+
+        Parameters
+        ----------
+        options : dict of str to object, optional
+            CasADi/IPOPT options added to (and overriding) :data:`IPOPT_OPTIONS`.
+
+        Returns
+        -------
+        casadi.Function
+            The solver: call with ``x0``, ``lbx``, ``ubx``, ``lbg``, ``ubg``.
+        """
         import casadi as ca
 
         merged = dict(IPOPT_OPTIONS)
@@ -119,6 +145,18 @@ class CasadiObjective:
         return self._cache[key]
 
     def evaluate(self, u: np.ndarray) -> float:
+        """The objective at one point.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            (vector_size,) search vector.
+
+        Returns
+        -------
+        float
+            Mean square misfit plus the prior term [mm^2].
+        """
         return float(self.cost(np.asarray(u, dtype=float)))
 
 
@@ -129,6 +167,18 @@ def build_objective(problem: CalibrationProblem, symbolic: str | None = None) ->
     for the spatial form (the SX spectrum function called from MX, then the
     matrix product): measured here (113 bins, 226 x 226 triangular R), SX made
     IPOPT's set-up 7x slower (1.0 s against 0.14 s) and each solve 2x slower.
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The problem (at least one free parameter).
+    symbolic : {'SX', 'MX'}, optional
+        CasADi's expression type for the objective; default by the problem's form.
+
+    Returns
+    -------
+    CasadiObjective
+        Objective [mm^2], constraints and residuals [mm] of the problem as CasADi expressions and functions.
     """
     symbolic = symbolic or ("SX" if problem.form == "parseval" else "MX")
     if symbolic not in ("SX", "MX"):

@@ -72,7 +72,25 @@ Progress = Callable[[int], Any]
 
 @dataclass
 class GlobalOutcome:
-    """Result of the Optuna stage."""
+    """Result of the Optuna stage.
+
+    Attributes
+    ----------
+    ranked_values : list of dict of str to float
+        Physical values of every complete trial, best first.
+    ranked_costs : list of float
+        Their objectives [mm^2], in the same order.
+    history : list of float
+        Objective of every trial in the order run [mm^2] (NaN for a pruned or failed one).
+    evaluations : int
+        Trials in the study.
+    pruned : int
+        Trials pruned.
+    wall_time_s, objective_time_s : float
+        Wall time of the stage and the part spent in the objective [s].
+    study : optuna.Study
+        The study.
+    """
 
     ranked_values: list[dict[str, float]]
     ranked_costs: list[float]
@@ -86,7 +104,27 @@ class GlobalOutcome:
 
 @dataclass
 class LocalOutcome:
-    """Result of the IPOPT stage."""
+    """Result of the IPOPT stage.
+
+    Attributes
+    ----------
+    u : numpy.ndarray
+        Best optimum in the search coordinates.
+    cost : float
+        Its objective [mm^2].
+    status : str
+        The solver's message for it.
+    success : bool
+        Whether the solver reported success for it.
+    evaluations : int
+        Objective and gradient calls of all starts.
+    wall_time_s : float
+        Wall time of the stage [s].
+    history : list of float
+        Objective per iteration (IPOPT) or per start (least squares) [mm^2].
+    per_start : list of dict
+        Per start: cost [mm^2], iterations, status, evaluations, wall time [s].
+    """
 
     u: np.ndarray
     cost: float
@@ -103,7 +141,7 @@ class LocalOutcome:
 class SearchOptions:
     """How :func:`calibrate` and :func:`calibrate_rail` search (the same for every rail).
 
-    Parameters
+    Attributes
     ----------
     method
         ``hybrid`` (default), ``optuna``, ``casadi`` or ``scipy``.
@@ -160,7 +198,21 @@ class SearchOptions:
 
     @classmethod
     def of(cls, options: "SearchOptions | None", keywords: Mapping[str, Any]) -> "SearchOptions":
-        """``options``, or the options from keywords (not both); an unknown keyword suggests the right name."""
+        """``options``, or the options from keywords (not both); an unknown keyword suggests the right name.
+
+        Parameters
+        ----------
+        options : SearchOptions or None
+            Options given whole.
+        keywords : mapping of str to object
+            Options given as field names and values (only when ``options`` is None).
+
+        Returns
+        -------
+        SearchOptions
+            ``options`` itself, or built from ``keywords``; ``TypeError`` when both are given or a keyword is
+            unknown.
+        """
         if options is not None:
             if keywords:
                 raise TypeError("give the search options either as a SearchOptions or as keywords, not both")
@@ -186,6 +238,13 @@ def calibrate(
     options
         :class:`SearchOptions`; or, for convenience, its fields as keywords
         (not both).
+    **keywords
+        Fields of :class:`SearchOptions` (``method``, ``trials``, ``seed``, ...), when ``options`` is not given.
+
+    Returns
+    -------
+    CalibrationResult
+        One :class:`~trackcal.calib.result.RailResult` per rail, the method, the seed and the wall time [s].
     """
     options = SearchOptions.of(options, keywords)
     if isinstance(problems, CalibrationProblem):
@@ -205,7 +264,25 @@ def calibrate_rail(
     objective: CasadiObjective | None = None,
     **keywords: Any,
 ) -> RailResult:
-    """Calibrate one rail; see :func:`calibrate` (``objective``: a prebuilt one of the problem)."""
+    """Calibrate one rail; see :func:`calibrate` (``objective``: a prebuilt one of the problem).
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The rail's problem.
+    options : SearchOptions, optional
+        How to search; or its fields as ``keywords`` (not both).
+    objective : CasadiObjective, optional
+        The problem's CasADi objective, if already built (it is built otherwise; unused by ``scipy``).
+    **keywords
+        Fields of :class:`SearchOptions`, when ``options`` is not given.
+
+    Returns
+    -------
+    RailResult
+        The best point found: values, cost [mm^2], misfit [mm RMS], gradient norm, evaluations, history and the
+        stages' figures.
+    """
     options = SearchOptions.of(options, keywords)
     method, seed = options.method, options.seed
     trials = DEFAULT_TRIALS[method] if options.trials is None else int(options.trials)
@@ -312,6 +389,29 @@ def global_search(
 
     Parameters
     ----------
+    problem : CalibrationProblem
+        The rail's problem.
+    objective : CasadiObjective, optional
+        Its CasADi objective (built when not given).
+    trials : int
+        Trials to run (with ``resume``: finished trials the study must hold).
+    seed : int
+        Seed of the sampler.
+    sampler : {'cmaes', 'tpe', 'random'}
+        Optuna sampler.
+    storage : object, optional
+        ``None`` (in memory), an RDB URL, a ``.log``/``.jsonl`` journal path, or an Optuna storage
+        (:func:`trackcal.calib.studies.make_storage`).
+    study_name : str, optional
+        Name of the study in the storage.
+    pruner : optuna.pruners.BasePruner, optional
+        With ``chunks > 1`` (Parseval form only): prunes trials from their partial costs.
+    chunks : int
+        Band-bin chunks per trial, reported as intermediate values.
+    progress : callable, optional
+        Called with 1 after every trial.
+    enqueue_start : bool
+        Enqueue the problem's start values as the first trial.
     resume
         With a ``storage`` and a ``study_name``: create the study or
         continue the one that is there (:func:`trackcal.calib.studies.open_study`),
@@ -338,6 +438,11 @@ def global_search(
         empty beforehand by someone else gets none).
         The storage should then be an RDB storage with heartbeats, so that
         a worker that dies does not leave its trials RUNNING for ever.
+
+    Returns
+    -------
+    GlobalOutcome
+        The study's complete trials ranked by cost [mm^2] with their values, the history, counts and times.
     """
     import optuna
 
@@ -475,6 +580,22 @@ def local_search(
     (:meth:`CalibrationProblem.joint`) and no ordering constraints is solved
     by Gauss-Newton instead (:func:`gauss_newton_search`): its exact Hessian
     costs more to build than the whole search.
+
+    Parameters
+    ----------
+    objective : CasadiObjective
+        The problem's CasADi objective.
+    starts : sequence of numpy.ndarray
+        Start points in the search coordinates u (clipped to the box bounds), at least one.
+    ipopt_options : mapping of str to object, optional
+        Extra CasADi/IPOPT options.
+    progress : callable, optional
+        Called with 1 after every start.
+
+    Returns
+    -------
+    LocalOutcome
+        The best optimum, its cost [mm^2] and status, the evaluations, time and per-start figures.
     """
     problem = objective.problem
     if problem.consistency is not None and problem.constraint_bounds()[0].size == 0:
@@ -528,6 +649,20 @@ def gauss_newton_search(objective: CasadiObjective, starts: Sequence[np.ndarray]
 
     For least-squares objectives ``f = ||r(u)||^2`` (misfit and prior
     residuals): the Gauss-Newton model ``J^T J`` needs first derivatives only.
+
+    Parameters
+    ----------
+    objective : CasadiObjective
+        The problem's CasADi objective (its stacked residuals and Jacobian are used).
+    starts : sequence of numpy.ndarray
+        Start points in the search coordinates u (moved just inside the box bounds), at least one.
+    progress : callable, optional
+        Called with 1 after every start.
+
+    Returns
+    -------
+    LocalOutcome
+        The best optimum, its cost ``||r||^2`` [mm^2] and status, the evaluations, time and per-start figures.
     """
     from scipy.optimize import least_squares
 

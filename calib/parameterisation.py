@@ -55,7 +55,7 @@ _SOFTMAX_BOUNDS = (-12.0, 12.0)
 class ParameterSpec:
     """One parameter of a model variant.
 
-    Parameters
+    Attributes
     ----------
     name
         Name with its unit, e.g. ``k1_N_per_m``.
@@ -81,7 +81,7 @@ class ParameterSpec:
 class Prior:
     """Gaussian prior in the parameter's prior coordinate.
 
-    Parameters
+    Attributes
     ----------
     mean
         Mean, as a *physical* value (converted to the prior coordinate).
@@ -99,7 +99,15 @@ class Prior:
 
 
 def check_bounds(name: str, lower: float, upper: float) -> None:
-    """Raise ``ValueError`` naming ``name`` unless ``lower < upper`` (both finite)."""
+    """Raise ``ValueError`` naming ``name`` unless ``lower < upper`` (both finite).
+
+    Parameters
+    ----------
+    name : str
+        What the bounds belong to, for the message.
+    lower, upper : float
+        The bounds, in the unit of the quantity.
+    """
     if not (math.isfinite(lower) and math.isfinite(upper)):
         raise ValueError(f"bounds of {name} must be finite, got [{lower}, {upper}]")
     if not lower < upper:
@@ -196,14 +204,36 @@ class Parameterisation:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """Every parameter's name (free and frozen), in the variant's order."""
         return tuple(self.specs)
 
     def initial_values(self) -> dict[str, float]:
+        """Every parameter's start value (the value kept when frozen).
+
+        Returns
+        -------
+        dict of str to float
+            Name -> initial value, in the unit of its name.
+        """
         return {name: float(spec.initial) for name, spec in self.specs.items()}
 
     # ---------------------------------------------------------- u <-> values
     def to_values(self, u: Any, ops: Ops = NUMPY) -> dict[str, Any]:
-        """Physical values of all parameters (frozen as floats) from ``u``."""
+        """Physical values of all parameters (frozen as floats) from ``u``.
+
+        Parameters
+        ----------
+        u : array_like or CasADi expression
+            (size,) search vector of the free parameters, in their encoded coordinates (``log`` parameters as
+            natural logs, breakpoints as log-gaps or softmax logits).
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        dict of str to float or CasADi expression
+            Name -> physical value in the unit of its name; breakpoints strictly increasing for any ``u``.
+        """
         values: dict[str, Any] = dict(self.frozen)
         for name in self.free:
             slot = self._slots[name]
@@ -217,7 +247,18 @@ class Parameterisation:
         return values
 
     def from_values(self, values: Mapping[str, float]) -> np.ndarray:
-        """``u`` of the free parameters from physical values (missing names: initial)."""
+        """``u`` of the free parameters from physical values (missing names: initial).
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            Name -> physical value, in the unit of its name; an unknown name is an error suggesting the closest.
+
+        Returns
+        -------
+        numpy.ndarray
+            (size,) search vector; ``ValueError`` for a non-positive ``log`` value or breakpoints out of order.
+        """
         full = self.initial_values()
         for name, value in values.items():
             if name not in self.specs:
@@ -253,7 +294,14 @@ class Parameterisation:
         return u
 
     def u_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Box bounds on ``u`` (IPOPT ``lbx``/``ubx``)."""
+        """Box bounds on ``u`` (IPOPT ``lbx``/``ubx``).
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray
+            (size,) bounds in the encoded coordinates: the physical bounds for ``identity``, their logs for
+            ``log``, fixed boxes for breakpoints (whose physical bounds are constraints instead).
+        """
         lower = np.empty(self.size)
         upper = np.empty(self.size)
         for name in self.free:
@@ -272,15 +320,41 @@ class Parameterisation:
         return lower, upper
 
     def constrained_names(self) -> tuple[str, ...]:
-        """Free ordered parameters, whose physical bounds are general constraints."""
+        """Free ordered parameters, whose physical bounds are general constraints.
+
+        Returns
+        -------
+        tuple of str
+            Their names, group by group in order.
+        """
         return tuple(name for group in self.ordered for name in group if name in self.free)
 
     def constraint_values(self, u: Any, ops: Ops = NUMPY) -> list[Any]:
-        """Physical values of :meth:`constrained_names` (IPOPT ``g``)."""
+        """Physical values of :meth:`constrained_names` (IPOPT ``g``).
+
+        Parameters
+        ----------
+        u : array_like or CasADi expression
+            (size,) search vector.
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        list of float or CasADi expression
+            The constrained breakpoints [rad/m], in the order of :meth:`constrained_names`.
+        """
         values = self.to_values(u, ops)
         return [values[name] for name in self.constrained_names()]
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Physical bounds of :meth:`constrained_names` (IPOPT ``lbg``/``ubg``).
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray
+            One entry per constrained breakpoint [rad/m]; empty when no breakpoint is free.
+        """
         names = self.constrained_names()
         return (
             np.array([self.specs[name].lower for name in names], dtype=float),
@@ -289,13 +363,41 @@ class Parameterisation:
 
     # ------------------------------------------------------------------ priors
     def prior_coordinate(self, name: str, value: Any, ops: Ops = NUMPY) -> Any:
-        """The coordinate a prior on ``name`` is Gaussian in."""
+        """The coordinate a prior on ``name`` is Gaussian in.
+
+        Parameters
+        ----------
+        name : str
+            The parameter.
+        value : float or CasADi expression
+            Its physical value, in the unit of its name.
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        float or CasADi expression
+            ``value`` for ``identity`` parameters, ``log(value)`` for ``log`` and ``ordered`` ones.
+        """
         if self.specs[name].transform == "identity":
             return value
         return ops.log(value) if hasattr(ops, "log") else _log(value, ops)
 
     def prior_terms(self, u: Any, ops: Ops = NUMPY) -> list[Any]:
-        """Standardised prior residuals ``(coordinate - mean) / sd`` of the free parameters."""
+        """Standardised prior residuals ``(coordinate - mean) / sd`` of the free parameters.
+
+        Parameters
+        ----------
+        u : array_like or CasADi expression
+            (size,) search vector.
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        list of float or CasADi expression
+            One dimensionless term per prior, in the order of ``priors``; empty without priors.
+        """
         if not self.priors:
             return []
         values = self.to_values(u, ops)
@@ -313,6 +415,16 @@ class Parameterisation:
         geometrically, ``ordered`` ones onto the interval that bounds and
         order leave them (see the module docstring). Any point of the cube
         gives values inside the bounds and in order.
+
+        Parameters
+        ----------
+        unit : mapping of str to float
+            Free parameter name -> coordinate in [0, 1] (clipped); every free parameter is needed.
+
+        Returns
+        -------
+        dict of str to float
+            Every parameter's physical value (frozen ones at their initial values).
         """
         values = self.initial_values()
         for name in self.free:
@@ -332,7 +444,18 @@ class Parameterisation:
         return values
 
     def values_to_unit(self, values: Mapping[str, float]) -> dict[str, float]:
-        """Inverse of :meth:`unit_to_values` (clipped to [0, 1])."""
+        """Inverse of :meth:`unit_to_values` (clipped to [0, 1]).
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            Physical values by name; names not given take their initial values.
+
+        Returns
+        -------
+        dict of str to float
+            Free parameter name -> unit coordinate in [0, 1].
+        """
         full = self.initial_values()
         full.update({name: float(value) for name, value in values.items()})
         unit: dict[str, float] = {}

@@ -83,9 +83,17 @@ class RailResult:
 
     @property
     def position_offset_m(self) -> float:
+        """The fitted (or frozen) GPS position offset, recorded minus true milepost [m]; 0 when absent."""
         return float(self.values.get("position_offset_m", 0.0))
 
     def summary(self) -> str:
+        """One line: method, variant, cost [mm^2], misfit [mm RMS], gradient norm, evaluations, time, free values.
+
+        Returns
+        -------
+        str
+            The line, values to 5 significant digits.
+        """
         free = ", ".join(f"{name}={self.values[name]:.5g}" for name in self.free)
         return (
             f"{self.rail}: {self.method} ({self.variant}) cost {self.cost:.6g} mm^2, misfit {self.misfit_rms_mm:.4f} mm RMS, "
@@ -119,6 +127,7 @@ class CalibrationResult:
 
     @property
     def evaluations(self) -> int:
+        """Objective evaluations of all rails together."""
         return int(sum(r.evaluations for r in self.rails.values()))
 
     @property
@@ -128,6 +137,7 @@ class CalibrationResult:
 
     @property
     def history(self) -> dict[str, np.ndarray]:
+        """Per rail its ``(n, 2)`` history: evaluation index, objective [mm^2]."""
         return {rail: r.history for rail, r in self.rails.items()}
 
     @property
@@ -137,12 +147,20 @@ class CalibrationResult:
 
     @property
     def vehicles(self) -> dict[str, VehicleParameters]:
+        """Per rail the quarter-bogie with its fitted k1 and c2."""
         return {rail: r.vehicle for rail, r in self.rails.items()}
 
     def __getitem__(self, rail: str) -> RailResult:
         return self.rails[rail]
 
     def summary(self) -> str:
+        """A header line (method, seed, wall time, evaluations) and one line per rail (:meth:`RailResult.summary`).
+
+        Returns
+        -------
+        str
+            The lines joined by newlines.
+        """
         lines = [f"{self.method} (seed {self.seed}): {self.wall_time_s:.2f} s, {self.evaluations} evaluations"]
         lines += ["  " + r.summary() for r in self.rails.values()]
         return "\n".join(lines)

@@ -55,6 +55,11 @@ def make_sampler(kind: str, seed: int) -> Any:
     seed
         The seed.
 
+    Returns
+    -------
+    optuna.samplers.BaseSampler
+        The trial-seeded sampler (a fresh ``kind`` sampler per trial).
+
     Raises
     ------
     ValueError
@@ -164,6 +169,11 @@ def open_study(
         ``heartbeat_interval``).
     pruner
         Optuna pruner; None: Optuna's default.
+
+    Returns
+    -------
+    optuna.Study
+        The study, new or as stored, its interrupted trials back to WAITING unless ``shared``.
     """
     import optuna
     from optuna.trial import TrialState
@@ -195,6 +205,24 @@ def optimise_remaining(
     (a shared storage), each stops as soon as the study as a whole is full,
     so the study ends with the sum of the workers' trials, about
     ``n_trials`` (at most one extra per worker that was mid-trial).
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study (new or continued).
+    objective : callable
+        ``objective(trial) -> float``, the value to minimise.
+    n_trials : int
+        Finished trials the study should hold in the end.
+    callbacks : sequence of callable
+        More Optuna callbacks ``callback(study, frozen_trial)``.
+    catch : tuple of exception types
+        Exceptions that fail a trial instead of stopping the optimisation.
+
+    Returns
+    -------
+    int
+        Trials this call ran (0 when the study is already full).
     """
     import optuna
     from optuna.trial import TrialState
@@ -222,7 +250,20 @@ def optimise_remaining(
 
 
 def make_storage(storage: Any) -> Any:
-    """Optuna storage from ``None`` (memory), a URL, a journal path, or a storage object."""
+    """Optuna storage from ``None`` (memory), a URL, a journal path, or a storage object.
+
+    Parameters
+    ----------
+    storage : None, str, path-like or optuna storage
+        ``None``; an RDB URL (containing ``://``); a journal file ending in ``.log``, ``.jsonl`` or
+        ``.journal``; or a storage object. Any other path raises ``ValueError``.
+
+    Returns
+    -------
+    None, str or optuna storage
+        What ``optuna.create_study`` takes: ``None`` and URLs and storage objects unchanged, a journal path as a
+        ``JournalStorage``.
+    """
     import optuna
 
     if storage is None or not isinstance(storage, (str, bytes)) and not hasattr(storage, "__fspath__"):

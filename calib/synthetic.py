@@ -91,6 +91,24 @@ def german_profile(
     """Random profile [m] with the German one-sided spectrum, band-limited to [shortest, longest] m.
 
     Random phases, amplitudes ``sqrt(2 S(O) dO)`` per bin.
+
+    Parameters
+    ----------
+    length_m : float
+        Length of the profile [m].
+    spacing_m : float
+        Grid spacing [m].
+    rng : numpy.random.Generator
+        Random generator (one uniform phase per rfft bin is drawn).
+    a_m_rad : float
+        A of the German spectrum [m rad] (default: low disturbance).
+    shortest_m, longest_m : float
+        Wavelength band of the profile [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        (round(length_m / spacing_m),) heights [m], periodic over the length.
     """
     n = int(round(length_m / spacing_m))
     k = 2 * np.pi * np.fft.rfftfreq(n, d=spacing_m)
@@ -109,6 +127,20 @@ def quarter_bogie_response(time_s: np.ndarray, rail_z_m: np.ndarray, vehicle: Ve
 
     ``scipy.signal.lsim`` integrates the state space exactly for an input
     linear between samples.
+
+    Parameters
+    ----------
+    time_s : numpy.ndarray
+        (n,) times [s], increasing (uniform steps for ``lsim``).
+    rail_z_m : numpy.ndarray
+        (n,) rail height under the wheel at those times [m].
+    vehicle : VehicleParameters
+        Quarter-bogie; starts at static equilibrium on the first height.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) axle-box displacement x1 [m].
     """
     from scipy.signal import StateSpace, lsim
 
@@ -128,6 +160,22 @@ def first_order_highpass(signal: np.ndarray, sample_rate_hz: float, corner_hz: f
     ``order=1``: ``s / (s + w_c)``; ``order=2``: the Butterworth
     ``s^2 / (s^2 + sqrt(2) w_c s + w_c^2)`` (complex poles: a shape no chain
     of first-order corners reproduces).
+
+    Parameters
+    ----------
+    signal : numpy.ndarray
+        (n,) uniformly sampled signal, any unit; its first value is removed before filtering.
+    sample_rate_hz : float
+        Sampling rate [Hz].
+    corner_hz : float
+        Corner frequency [Hz]; 0 or less returns a copy of ``signal``.
+    order : int
+        1 (first order) or 2 (Butterworth).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) filtered signal, unit of ``signal``.
     """
     from scipy.signal import bilinear, lfilter
 
@@ -189,6 +237,12 @@ def simulate_run(
         Degree of the polynomial baseline removed over the run (negative: none).
     seed
         Seed of everything random.
+
+    Returns
+    -------
+    SyntheticRun
+        Per rail the measured displacement, trolley and true profiles [m] on the recorded milepost grid, the speed
+        [m/s] and what generated them.
     """
     rng = np.random.default_rng(seed)
     fine_spacing = spacing_m / 2
@@ -263,6 +317,32 @@ def simulate_model_pair(
     same window, plus optional white noise [mm]. Calibrate it with
     ``detrend=False`` and the stretch equal to the whole window: then the
     fitted model is exactly the generating one.
+
+    Parameters
+    ----------
+    variant : str or Variant
+        The model variant that makes the trolley profile.
+    values : mapping of str to float
+        Its physical parameter values (``position_offset_m`` [m] optional).
+    samples : int
+        Window length in samples.
+    spacing_m : float
+        Grid spacing [m].
+    speed_m_per_s : float
+        Constant speed [m/s].
+    vehicle : VehicleParameters
+        Quarter-bogie (k1 and c2 from ``values`` where given).
+    smoothing_width_rad_per_m : float or None
+        Smoothing width of L and P [rad/m] (paper variant).
+    noise_mm : float
+        White noise on the trolley [mm RMS].
+    seed : int
+        Seed of the profile and the noise.
+
+    Returns
+    -------
+    milepost_m, x1_m, trolley_m : numpy.ndarray
+        (samples,) grid [m] from 0, axle-box displacement [m] and trolley profile [m].
     """
 
     rng = np.random.default_rng(seed)

@@ -107,7 +107,14 @@ class DelayEstimate:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def summary(self) -> str:
-        """One paragraph saying what was found, in numbers."""
+        """One paragraph saying what was found, in numbers.
+
+        Returns
+        -------
+        str
+            The delay [s] with its standard error, within- and across-pass estimates, the speed spread [m/s], the
+            residual [m], each pass's bias [m] and the assumption made, one item per line.
+        """
         lines = [
             f"system delay {_seconds(self.delay_s, self.delay_standard_error_s) if self.separable else f'{self.delay_s:+.4f} s (prior)'} ({self.method}; "
             f"{'separable' if self.separable else 'NOT separable'} from the GPS biases)",

@@ -65,6 +65,14 @@ class ChainUncertainty:
     residual_sigma_mm: float = 0.0
 
     def as_dict(self) -> dict:
+        """The figures as plain numbers for a parameter file, with a line on how they were found.
+
+        Returns
+        -------
+        dict
+            ``prior_share`` (rounded to 4 decimals), ``gain_standard_error`` (5 decimals), ``standard_errors``,
+            ``residual_sigma_mm`` and ``method`` (text).
+        """
         return {
             "prior_share": {k: round(float(v), 4) for k, v in self.prior_share.items()},
             "gain_standard_error": {b: {s: round(float(v), 5) for s, v in row.items()} for b, row in self.gain_standard_error.items()},
@@ -86,7 +94,24 @@ def _jacobian(function, u: np.ndarray) -> np.ndarray:
 
 
 def band_gain(problem: CalibrationProblem, values: Mapping[str, float], band: tuple[float, float], speed_m_per_s: float) -> float:
-    """RMS of ``|F(v k)|`` over 64 wavenumbers spread evenly in ``band`` [m] (unit spectrum, no offset)."""
+    """RMS of ``|F(v k)|`` over 64 wavenumbers spread evenly in ``band`` [m] (unit spectrum, no offset).
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The problem, for its variant, vehicle and smoothing width.
+    values : mapping of str to float
+        Physical parameter values of the variant.
+    band : tuple of float
+        ``(shortest, longest)`` wavelength [m]; the 64 wavelengths are spaced geometrically.
+    speed_m_per_s : float
+        Speed of ``omega = v k`` [m/s].
+
+    Returns
+    -------
+    float
+        The chain's RMS gain over the band [-].
+    """
     k = 2.0 * np.pi / np.geomspace(band[1], band[0], 64)
     ones = np.ones_like(k)
     re, im = problem.variant.forward(ones, 0.0 * ones, k, speed_m_per_s, dict(values), problem.vehicle,
@@ -101,7 +126,25 @@ def chain_uncertainty(
     speeds_km_per_h: Sequence[float] = DEFAULT_SPEEDS_KM_PER_H,
     bands: Sequence | None = None,
 ) -> ChainUncertainty:
-    """The prior's share and the gain's standard error per band and speed at ``values`` (the optimum)."""
+    """The prior's share and the gain's standard error per band and speed at ``values`` (the optimum).
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The calibrated problem.
+    values : mapping of str to float
+        The optimum's physical values (names the problem does not have are ignored).
+    speeds_km_per_h : sequence of float
+        Speeds at which the gain's standard error is given [km/h].
+    bands : sequence of WavelengthBand, optional
+        Bands of the gain; default EN 13848 D1, D2, D3.
+
+    Returns
+    -------
+    ChainUncertainty
+        Prior shares [-], the gain's relative standard errors per band and speed [-], the parameters' standard
+        errors (physical units) and the misfit sigma [mm].
+    """
     p = problem.parameterisation
     u = problem.encode({name: values[name] for name in p.specs if name in values})
     names = p.free
@@ -187,6 +230,13 @@ def refit_with_misfit_noise(problem: CalibrationProblem, values: Mapping[str, fl
     (:func:`trackcal.calib.optimise.gauss_newton_search`; the start is already near the optimum).
     A problem with ordering constraints (the paper variant's breakpoints)
     keeps its values (only the scale is updated).
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The calibrated problem.
+    values : mapping of str to float
+        Its optimum's physical values.
 
     Returns
     -------

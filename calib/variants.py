@@ -93,6 +93,23 @@ class Variant:
     forward: Callable[..., tuple[Any, Any]]
 
     def specs(self, rail: str, vehicle: VehicleParameters, initial: Mapping[str, float] | None = None) -> list[ParameterSpec]:
+        """The variant's parameters for one rail, with their start values, bounds and transforms.
+
+        Parameters
+        ----------
+        rail : str
+            ``left`` or ``right``: selects the paper variant's Table 2 column for the start values.
+        vehicle : VehicleParameters
+            Quarter-bogie; k1 [N/m] and c2 [N s/m] are the centres of their bounds.
+        initial : mapping of str to float, optional
+            Start values by name replacing the defaults; a name the variant does not have is an error
+            suggesting the closest.
+
+        Returns
+        -------
+        list of ParameterSpec
+            Every parameter of the variant, in its order.
+        """
         specs = self.make_specs(rail, vehicle, dict(initial or {}))
         known = [spec.name for spec in specs]
         for name in initial or {}:
@@ -219,7 +236,18 @@ DEFAULT_VARIANT = "sensor"
 
 
 def get_variant(name: str | Variant) -> Variant:
-    """The variant called ``name`` (``paper`` or ``sensor``)."""
+    """The variant called ``name`` (``paper`` or ``sensor``).
+
+    Parameters
+    ----------
+    name : str or Variant
+        The variant's name, or a variant (returned as it is).
+
+    Returns
+    -------
+    Variant
+        The variant; an unknown name raises ``ValueError`` suggesting the closest.
+    """
     if isinstance(name, Variant):
         return name
     try:

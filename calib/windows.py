@@ -41,6 +41,25 @@ def window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: fl
     context that keeps the correction's wrap-around away from it, and the
     survey is needed on the misfit samples only (see
     :func:`survey_band_fit`).
+
+    Parameters
+    ----------
+    data : object
+        The problem's arrays (``milepost_m`` [m] on a uniform grid, ``displacement_m`` [m], ``segment_id`` or
+        None), duck-typed.
+    stretch_m : tuple of float
+        ``(start, end)`` mileposts of the misfit stretch [m], end excluded.
+    window_margin_m : float
+        Context wanted on each side of the stretch [m].
+    spacing : float
+        Grid spacing [m].
+
+    Returns
+    -------
+    stretch_index : numpy.ndarray
+        Indices of the stretch's samples in ``data`` (at least 16).
+    first, last : int
+        The window ``[first, last)`` in sample indices of ``data``.
     """
     milepost = data.milepost_m
     tolerance = 1e-9 * max(1.0, abs(milepost[-1]))
@@ -78,6 +97,27 @@ def window_signals(
 
     X1 must be finite on the whole window and the trolley on the misfit
     samples (``mask``); the trolley is NaN where the survey does not reach.
+
+    Parameters
+    ----------
+    data : object
+        The problem's arrays (``milepost_m``, ``displacement_m``, ``trolley_z_m``, all [m]), duck-typed.
+    first, last : int
+        The window ``[first, last)`` in sample indices.
+    stretch_index : numpy.ndarray
+        Indices of the stretch's samples (the taper is 1 there).
+    mask : numpy.ndarray of bool
+        (last - first,) misfit samples of the window.
+    detrend : bool
+        Remove the least-squares line from both signals first.
+    taper : bool
+        Multiply by :func:`margin_taper` over the margins (the trolley only where it covers the whole window).
+
+    Returns
+    -------
+    x1, trolley : numpy.ndarray
+        (last - first,) each [m]; ``ValueError`` naming the milepost where X1, or the trolley on a misfit
+        sample, is not finite.
     """
     window = slice(first, last)
     x1 = data.displacement_m[window]
@@ -120,6 +160,23 @@ def survey_band_fit(
     cost. The minimum-norm solution is taken, without the directions the
     stretch sees less than :data:`SURVEY_FIT_RCOND` times as well as the
     best one: the misfit cannot tell them.
+
+    Parameters
+    ----------
+    n : int
+        Samples in the FFT window.
+    bins : numpy.ndarray
+        rfft bin numbers of the band (:func:`band_bins`).
+    weight : numpy.ndarray
+        Their one-sided weights (2, or 1 for DC and Nyquist).
+    mask : numpy.ndarray of bool
+        (n,) misfit samples: the surveyed stretch.
+    survey_m : numpy.ndarray
+        The trolley profile on the misfit samples [m], ``mask.sum()`` values.
+    spacing_m : float
+        Grid spacing [m].
+    band_m : tuple of float
+        ``(shortest, longest)`` wavelength of the misfit [m].
 
     Returns
     -------
@@ -170,6 +227,21 @@ def stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, floa
     misfit that kept it would trade the chain's D2 gain against whatever D3
     the surveyed stretch happens to hold. What the polynomials remove of the
     band's own longest waves the stretch could not tell from D3 anyway.
+
+    Parameters
+    ----------
+    size : int
+        Samples of the stretch.
+    spacing_m : float
+        Grid spacing [m].
+    band_m : tuple of float
+        ``(shortest, longest)`` wavelength kept [m]; the longest also sets the polynomials' degree.
+
+    Returns
+    -------
+    numpy.ndarray
+        (size, size) real matrix G: ``G @ signal`` is the signal less its long-wave polynomials, band-passed,
+        same unit.
     """
     centred = np.linspace(-1.0, 1.0, size)
     degree = long_wave_degree(size * spacing_m, band_m[1])
@@ -182,7 +254,26 @@ def stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, floa
 
 
 def band_bins(n: int, spacing: float, band_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The rfft bins of an ``n``-sample window inside the band, their one-sided weights and wavenumbers [rad/m]."""
+    """The rfft bins of an ``n``-sample window inside the band, their one-sided weights and wavenumbers [rad/m].
+
+    Parameters
+    ----------
+    n : int
+        Samples in the window.
+    spacing : float
+        Grid spacing [m].
+    band_m : tuple of float
+        ``(shortest, longest)`` wavelength [m]; the band must hold at least 2 bins (else ``ValueError``).
+
+    Returns
+    -------
+    bins : numpy.ndarray of int
+        rfft bin numbers in the band, increasing (DC excluded).
+    weight : numpy.ndarray
+        2 for one-sided bins, 1 for the Nyquist bin.
+    wavenumber_rad_per_m : numpy.ndarray
+        k of each bin [rad/m].
+    """
     k_all = 2.0 * np.pi * np.fft.rfftfreq(n, d=spacing)
     k_low, k_high = 2.0 * np.pi / band_m[1], 2.0 * np.pi / band_m[0]
     in_band = (k_all >= k_low * (1 - 1e-12)) & (k_all <= k_high * (1 + 1e-12)) & (k_all > 0)
@@ -197,14 +288,45 @@ def band_bins(n: int, spacing: float, band_m: tuple[float, float]) -> tuple[np.n
 
 
 def synthesis_matrix(n: int, bins: np.ndarray, weight: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Partial inverse rfft: band bins (re, im) -> band-limited signal on the masked samples."""
+    """Partial inverse rfft: band bins (re, im) -> band-limited signal on the masked samples.
+
+    Parameters
+    ----------
+    n : int
+        Samples in the window.
+    bins : numpy.ndarray of int
+        rfft bin numbers of the band.
+    weight : numpy.ndarray
+        Their one-sided weights.
+    mask : numpy.ndarray of bool
+        (n,) samples to synthesise.
+
+    Returns
+    -------
+    numpy.ndarray
+        (mask.sum(), 2 len(bins)) matrix A: ``A @ concatenate([re, im])`` is ``irfft`` of the band bins at the
+        masked samples (the spectrum's unit [m * samples] -> [m]).
+    """
     positions = np.flatnonzero(mask).astype(float)
     phase = 2.0 * np.pi * np.outer(positions, bins) / n
     return np.hstack([np.cos(phase) * (weight / n), -np.sin(phase) * (weight / n)])
 
 
 def margin_taper(n: int, before: int, after: int) -> np.ndarray:
-    """1 on the stretch, raised-cosine to 0 at the window ends over the margins."""
+    """1 on the stretch, raised-cosine to 0 at the window ends over the margins.
+
+    Parameters
+    ----------
+    n : int
+        Samples in the window.
+    before, after : int
+        Samples of the margin before and after the stretch.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) weights in [0, 1] [-].
+    """
     weight = np.ones(n)
     if before > 1:
         weight[:before] = 0.5 - 0.5 * np.cos(np.pi * np.arange(before) / before)
@@ -214,7 +336,20 @@ def margin_taper(n: int, before: int, after: int) -> np.ndarray:
 
 
 def without_line(values: np.ndarray, where: np.ndarray | None = None) -> np.ndarray:
-    """``values`` less their least-squares line (fitted on ``where``; NaN elsewhere stays NaN)."""
+    """``values`` less their least-squares line (fitted on ``where``; NaN elsewhere stays NaN).
+
+    Parameters
+    ----------
+    values : numpy.ndarray
+        (n,) samples on a uniform grid, any unit.
+    where : numpy.ndarray of bool, optional
+        (n,) samples the line is fitted on; default the finite ones.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) ``values`` minus the line, same unit.
+    """
     x = np.arange(values.size, dtype=float)
     use = np.isfinite(values) if where is None else np.asarray(where, dtype=bool)
     slope, intercept = np.polyfit(x[use], values[use], 1)
