@@ -241,6 +241,9 @@ class CalibrationProblem:
             Remove the least-squares line from X1 and from the trolley over
             the window before the FFT, so that a trend's periodic extension
             (a saw-tooth, with a 1/k spectrum) does not leak into the band.
+        taper
+            Multiply X1 (and the trolley where it covers the whole window) by a raised cosine over the margins,
+            1 on the stretch (:func:`trackcal.calib.windows.margin_taper`), so that the window's ends meet.
         mask
             Boolean over the window's samples: which enter the misfit
             (default: the stretch). Used by hold-out splits.
@@ -251,6 +254,12 @@ class CalibrationProblem:
             on its own, so X1 jumps between segments).
         options
             Free-form notes kept with the problem (e.g. the travel direction).
+
+        Returns
+        -------
+        CalibrationProblem
+            The problem on the FFT window around the stretch, in the Parseval form where the misfit covers the
+            whole window and the survey is finite there, else the spatial form.
         """
         milepost = np.asarray(milepost_m, dtype=float)
         displacement = np.asarray(displacement_m, dtype=float)
@@ -327,6 +336,11 @@ class CalibrationProblem:
             offset is then along the travel.
         **options
             Passed to :meth:`from_arrays`.
+
+        Returns
+        -------
+        CalibrationProblem
+            As :meth:`from_arrays`, on the stacked channels (in the travel coordinate for ``direction=-1``).
         """
         if not gridded:
             raise ValueError("no gridded channel for this rail")
@@ -407,7 +421,21 @@ class CalibrationProblem:
 
     # --------------------------------------------------------------- re-cut
     def with_stretch(self, stretch_m: tuple[float, float], *, window_margin_m: float | None = None) -> "CalibrationProblem":
-        """The same model and settings on another stretch of the same data (validation)."""
+        """The same model and settings on another stretch of the same data (validation).
+
+        Parameters
+        ----------
+        stretch_m : tuple of float
+            ``(start, end)`` of the new misfit stretch [m] (in the problem's coordinate: ``-milepost`` for a
+            problem built against the mileposts).
+        window_margin_m : float, optional
+            Context on each side [m]; default the problem's.
+
+        Returns
+        -------
+        CalibrationProblem
+            The new problem; ``ValueError`` when this one keeps no data (a pooled problem).
+        """
         self._need_data()
         return self._cut(
             self.data, self.rail, self.variant, self.vehicle, self.parameterisation, (float(stretch_m[0]), float(stretch_m[1])),
@@ -416,11 +444,35 @@ class CalibrationProblem:
         )
 
     def with_parameterisation(self, parameterisation: Parameterisation) -> "CalibrationProblem":
-        """The same data with other free parameters, bounds or priors."""
+        """The same data with other free parameters, bounds or priors.
+
+        Parameters
+        ----------
+        parameterisation : Parameterisation
+            The new parameterisation (of the same variant's parameters).
+
+        Returns
+        -------
+        CalibrationProblem
+            A copy with it.
+        """
         return replace(self, parameterisation=parameterisation)
 
     def with_free(self, free: Sequence[str], initial: Mapping[str, float] | None = None) -> "CalibrationProblem":
-        """The same problem with another free set (and start/frozen values)."""
+        """The same problem with another free set (and start/frozen values).
+
+        Parameters
+        ----------
+        free : sequence of str
+            Names of the parameters to fit; the others are frozen.
+        initial : mapping of str to float, optional
+            Start (or frozen) values by name replacing the current ones.
+
+        Returns
+        -------
+        CalibrationProblem
+            A copy with the new parameterisation (bounds, order and priors kept).
+        """
         p = self.parameterisation
         start = p.initial_values()
         start.update(initial or {})
@@ -428,7 +480,18 @@ class CalibrationProblem:
         return self.with_parameterisation(Parameterisation(specs, free, p.ordered, p.priors))
 
     def with_mask(self, mask: np.ndarray) -> "CalibrationProblem":
-        """The same window with another set of misfit samples."""
+        """The same window with another set of misfit samples.
+
+        Parameters
+        ----------
+        mask : numpy.ndarray of bool
+            (window_size,) samples of the window that enter the misfit (at least one).
+
+        Returns
+        -------
+        CalibrationProblem
+            The problem re-cut with it (spatial form unless it covers the whole window).
+        """
         self._need_data()
         return self._cut(
             self.data, self.rail, self.variant, self.vehicle, self.parameterisation, self.stretch_m, self.window_margin_m,
@@ -444,6 +507,11 @@ class CalibrationProblem:
             Share of the stretch held out (0 < fraction < 1).
         where
             ``end`` or ``start`` of the stretch.
+
+        Returns
+        -------
+        (CalibrationProblem, CalibrationProblem)
+            The calibration part and the held-out part of the stretch, on the same window.
         """
         if not 0 < fraction < 1:
             raise ValueError(f"hold-out fraction must be in (0, 1), got {fraction}")
@@ -457,7 +525,18 @@ class CalibrationProblem:
         return self.with_mask(self._stretch_mask() & ~holdout), self.with_mask(holdout)
 
     def kfold(self, folds: int = 5) -> list[tuple["CalibrationProblem", "CalibrationProblem"]]:
-        """K contiguous folds of the stretch: ``[(calibration, test), ...]``."""
+        """K contiguous folds of the stretch: ``[(calibration, test), ...]``.
+
+        Parameters
+        ----------
+        folds : int
+            Number of folds K (>= 2).
+
+        Returns
+        -------
+        list of tuple
+            Per fold, the problem on the other K-1 folds and the problem on this one, on the same window.
+        """
         if folds < 2:
             raise ValueError(f"folds must be >= 2, got {folds}")
         stretch = np.flatnonzero(self._stretch_mask())
@@ -479,6 +558,7 @@ class CalibrationProblem:
     # ---------------------------------------------------------------- sizes
     @property
     def misfit_sample_count(self) -> int:
+        """Samples in the misfit (of all passes for a pooled problem)."""
         if self.pooled_sample_count is not None:
             return self.pooled_sample_count
         return int(self.mask.sum())
@@ -497,28 +577,78 @@ class CalibrationProblem:
 
     @property
     def free(self) -> tuple[str, ...]:
+        """Names of the free parameters, in the order of the search vector u."""
         return self.parameterisation.free
 
     # ---------------------------------------------- the encoded vector (PINTS' split)
     # Optimisers work on u only; the problem encodes values into u and decodes them.
     def encode(self, values: Mapping[str, float] | None = None) -> np.ndarray:
-        """The search vector u of physical ``values`` (names not given: their start values)."""
+        """The search vector u of physical ``values`` (names not given: their start values).
+
+        Parameters
+        ----------
+        values : mapping of str to float, optional
+            Physical values by name, in the units of their names.
+
+        Returns
+        -------
+        numpy.ndarray
+            (vector_size,) u.
+        """
         return self.parameterisation.from_values(dict(values or {}))
 
     def decode(self, u: Any, ops: Ops = NUMPY) -> dict[str, Any]:
-        """Every parameter's physical value at the search vector ``u`` (free and frozen)."""
+        """Every parameter's physical value at the search vector ``u`` (free and frozen).
+
+        Parameters
+        ----------
+        u : array_like or CasADi expression
+            (vector_size,) search vector.
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        dict of str to float or CasADi expression
+            Name -> physical value, in the unit of its name.
+        """
         return self.parameterisation.to_values(u, ops)
 
     def vector_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper bounds of u."""
+        """Lower and upper bounds of u.
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray
+            (vector_size,) box bounds in the encoded coordinates.
+        """
         return self.parameterisation.u_bounds()
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds of the ordering constraints g(u) (breakpoints increase)."""
+        """Bounds of the ordering constraints g(u) (breakpoints increase).
+
+        Returns
+        -------
+        lower, upper : numpy.ndarray
+            Physical bounds of each free breakpoint [rad/m]; empty when none is free.
+        """
         return self.parameterisation.constraint_bounds()
 
     def constraints(self, u: Any, ops: Ops = NUMPY) -> Any:
-        """The ordering constraints g(u), within :meth:`constraint_bounds` for a valid u."""
+        """The ordering constraints g(u), within :meth:`constraint_bounds` for a valid u.
+
+        Parameters
+        ----------
+        u : array_like or CasADi expression
+            (vector_size,) search vector.
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        list of float or CasADi expression
+            Physical values of the free breakpoints [rad/m].
+        """
         return self.parameterisation.constraint_values(u, ops)
 
     @property
@@ -527,11 +657,33 @@ class CalibrationProblem:
         return self.parameterisation.size
 
     def window_milepost_m(self) -> np.ndarray:
+        """Milepost of every sample of the FFT window.
+
+        Returns
+        -------
+        numpy.ndarray
+            (window_size,) mileposts [m] (in the travel coordinate for a problem built against the mileposts).
+        """
         return self.window_m[0] + self.spacing_m * np.arange(self.window_size)
 
     # ------------------------------------------------------------- evaluate
     def model_spectrum_parts(self, values: Mapping[str, Any], ops: Ops = NUMPY, bins: Any = None) -> tuple[Any, Any]:
-        """Model rail spectrum on the band bins (shift included), as (re, im); ``bins`` selects some (numpy)."""
+        """Model rail spectrum on the band bins (shift included), as (re, im); ``bins`` selects some (numpy).
+
+        Parameters
+        ----------
+        values : mapping of str to float or CasADi expression
+            Every parameter's physical value (as :meth:`decode` gives them), the position offset(s) [m] among them.
+        ops : Ops
+            Array backend.
+        bins : array_like of int, optional
+            Positions among the band bins to evaluate (numpy only); default all.
+
+        Returns
+        -------
+        (real, imaginary)
+            Parts of the model's rail profile spectrum [m * samples], one per band bin.
+        """
         k, x_re, x_im, speed = self._constants(ops)
         if bins is not None:
             k, x_re, x_im = k[bins], x_re[bins], x_im[bins]
@@ -544,17 +696,45 @@ class CalibrationProblem:
         return re * c - im * s, re * s + im * c
 
     def spectrum_error_parts(self, u: Any, ops: Ops = NUMPY, bins: Any = None) -> tuple[Any, Any]:
-        """``E = Z_model(u) - Z_trolley`` on the band bins [m * samples]; ``bins`` selects some (numpy)."""
+        """``E = Z_model(u) - Z_trolley`` on the band bins [m * samples]; ``bins`` selects some (numpy).
+
+        Parameters
+        ----------
+        u : array_like or CasADi expression
+            (vector_size,) search vector.
+        ops : Ops
+            Array backend.
+        bins : array_like of int, optional
+            Positions among the band bins to evaluate (numpy only); default all.
+
+        Returns
+        -------
+        (real, imaginary)
+            Parts of the spectrum error [m * samples], one per band bin.
+        """
         values = self.decode(u, ops)
         re, im = self.model_spectrum_parts(values, ops, bins)
         trolley = self.trolley_spectrum if bins is None else self.trolley_spectrum[bins]
         return re - trolley.real, im - trolley.imag
 
     def parseval_scale(self) -> np.ndarray:
-        """Scale of the Parseval residuals, so that their squares sum to the mean square misfit [mm^2]."""
+        """Scale of the Parseval residuals, so that their squares sum to the mean square misfit [mm^2].
+
+        Returns
+        -------
+        numpy.ndarray
+            Per band bin ``1000 sqrt(w_k) / N`` [mm per (m * samples)].
+        """
         return 1000.0 * np.sqrt(self.bin_weight) / self.window_size
 
     def prior_scale_mm(self) -> float:
+        """Factor of the standardised prior terms: the assumed misfit noise over sqrt(independent residuals).
+
+        Returns
+        -------
+        float
+            ``prior_noise_mm / sqrt(effective_residual_count)`` [mm].
+        """
         return self.prior_noise_mm / math.sqrt(self.effective_residual_count)
 
     def residuals(self, u: np.ndarray) -> np.ndarray:
@@ -562,6 +742,17 @@ class CalibrationProblem:
 
         A joint problem (:meth:`joint`) appends the consistency residuals of
         its passes (:meth:`consistency_residuals`).
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            (vector_size,) search vector.
+
+        Returns
+        -------
+        numpy.ndarray
+            Residuals [mm]: 2 per band bin in the Parseval form, the R factor's rows in the spatial form, then
+            the consistency residuals of a joint problem.
         """
         u = np.asarray(u, dtype=float)
         e_re, e_im = self.spectrum_error_parts(u, NUMPY)
@@ -575,29 +766,89 @@ class CalibrationProblem:
         return np.concatenate([survey, self.consistency_residuals(u, NUMPY)])
 
     def consistency_residuals(self, u: Any, ops: Ops = NUMPY) -> Any:
-        """The passes' consistency residuals [mm] of a joint problem (see :class:`LineConsistency`)."""
+        """The passes' consistency residuals [mm] of a joint problem (see :class:`LineConsistency`).
+
+        Parameters
+        ----------
+        u : array_like or CasADi expression
+            (vector_size,) search vector.
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        numpy.ndarray or CasADi expression
+            The residuals [mm]; ``ValueError`` for a problem without a consistency term.
+        """
         if self.consistency is None:
             raise ValueError("this problem has no consistency term (see CalibrationProblem.joint)")
         return self.consistency.residuals(self.decode(u, ops), self.variant, self.vehicle, self.smoothing_width_rad_per_m, ops)
 
     def prior_residuals(self, u: Any, ops: Ops = NUMPY) -> list[Any]:
+        """The prior residuals, whose squares sum to the prior term of the objective [mm^2].
+
+        Parameters
+        ----------
+        u : array_like or CasADi expression
+            (vector_size,) search vector.
+        ops : Ops
+            Array backend.
+
+        Returns
+        -------
+        list of float or CasADi expression
+            One per prior: :meth:`prior_scale_mm` times the standardised term [mm]; empty without priors.
+        """
         scale = self.prior_scale_mm()
         return [scale * term for term in self.parameterisation.prior_terms(u, ops)]
 
     def cost(self, u: np.ndarray) -> float:
-        """Objective (numpy): mean square misfit [mm^2] plus the prior term."""
+        """Objective (numpy): mean square misfit [mm^2] plus the prior term.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            (vector_size,) search vector.
+
+        Returns
+        -------
+        float
+            The objective [mm^2].
+        """
         r = self.residuals(u)
         priors = np.array([float(t) for t in self.prior_residuals(np.asarray(u, dtype=float))])
         return float(r @ r + priors @ priors)
 
     def misfit_rms_mm(self, values: Mapping[str, float] | np.ndarray | None = None) -> float:
-        """RMS of the band-limited misfit on the misfit samples [mm] (no prior term)."""
+        """RMS of the band-limited misfit on the misfit samples [mm] (no prior term).
+
+        Parameters
+        ----------
+        values : mapping of str to float, numpy.ndarray or None
+            Physical values by name (names not given: start values), a search vector u, or None for the start.
+
+        Returns
+        -------
+        float
+            The RMS misfit [mm] (with a joint problem's consistency residuals included).
+        """
         u = self._as_u(values)
         r = self.residuals(u)
         return float(math.sqrt(r @ r))
 
     def values_misfit_rms_mm(self, values: Mapping[str, float]) -> float:
-        """RMS misfit [mm] for *any* complete set of physical values (free ones need not match)."""
+        """RMS misfit [mm] for *any* complete set of physical values (free ones need not match).
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            Physical values by name; names not given take the start values, an unknown name is an error.
+
+        Returns
+        -------
+        float
+            The band-limited RMS misfit on the misfit samples [mm] (survey only, no consistency or prior term).
+        """
         re, im = self.model_spectrum_parts(self._complete(values), NUMPY)
         e = np.concatenate([re - self.trolley_spectrum.real, im - self.trolley_spectrum.imag])
         if self.form == "parseval":
@@ -607,7 +858,18 @@ class CalibrationProblem:
         return float(np.sqrt(r @ r))
 
     def profiles(self, values: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Band-limited (milepost [m], model profile [m], trolley profile [m]) on the misfit samples."""
+        """Band-limited (milepost [m], model profile [m], trolley profile [m]) on the misfit samples.
+
+        Parameters
+        ----------
+        values : mapping of str to float, optional
+            Physical values by name; names not given take the start values.
+
+        Returns
+        -------
+        milepost_m, model_m, trolley_m : numpy.ndarray
+            (misfit samples,) each; ``ValueError`` for a pooled problem.
+        """
         if self.bin_pass is not None:
             raise ValueError("a pooled problem has no one profile: take the profiles of its passes' own problems")
         full = self._complete(values or {})
@@ -617,7 +879,14 @@ class CalibrationProblem:
         return self.window_milepost_m()[self.mask], model[self.mask], trolley[self.mask]
 
     def synthesis_matrix(self) -> np.ndarray:
-        """The partial inverse DFT ``A`` (misfit samples x 2 band bins); the objective uses its R factor."""
+        """The partial inverse DFT ``A`` (misfit samples x 2 band bins); the objective uses its R factor.
+
+        Returns
+        -------
+        numpy.ndarray
+            (mask.sum(), 2 n_bins) matrix from (re, im) of the band bins [m * samples] to the band-limited
+            signal on the misfit samples [m] (:func:`trackcal.calib.windows.synthesis_matrix`).
+        """
         bins = np.rint(self.wavenumber_rad_per_m * self.window_size * self.spacing_m / (2 * np.pi)).astype(int)
         return synthesis_matrix(self.window_size, bins, self.bin_weight, self.mask)
 
@@ -794,6 +1063,13 @@ class CalibrationProblem:
         )
 
     def describe(self) -> str:
+        """One line on what the problem holds: rail, variant, stretch, window, band, form, speed, free parameters.
+
+        Returns
+        -------
+        str
+            The line (for a pooled or joint problem: survey length, passes and their speeds [km/h], blocks).
+        """
         if self.bin_pass is not None:
             text = (
                 f"{self.rail} rail, variant {self.variant.name}: {self.misfit_sample_count * self.spacing_m:.1f} m of survey "
@@ -853,6 +1129,17 @@ def stack_gridded(gridded: Sequence[Any]) -> tuple[np.ndarray, np.ndarray, np.nd
     on one grid. Where several axles cover a point their X1 are averaged
     (NaN where none does); the speed likewise (where none: the median, so
     that it stays positive); the segment is the leading axle's (first).
+
+    Parameters
+    ----------
+    gridded : sequence of GriddedDisplacement
+        The rail's channels (at least one), on one grid spacing.
+
+    Returns
+    -------
+    milepost_m, x1_m, speed_m_per_s, segment_id : numpy.ndarray
+        On the grid spanning every channel: milepost [m], mean X1 [m], mean speed [m/s] and moving segment
+        (-1: none).
     """
     spacing = float(gridded[0].grid_spacing_m)
     origin = float(gridded[0].milepost_m[0])
@@ -928,7 +1215,23 @@ def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit
 
 
 def projected_gradient_norm(problem: CalibrationProblem, gradient: np.ndarray, u: np.ndarray) -> float:
-    """Norm of the gradient without the components that push out of active box bounds."""
+    """Norm of the gradient without the components that push out of active box bounds.
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The problem (for the bounds of u).
+    gradient : numpy.ndarray
+        (vector_size,) gradient of the objective in u [mm^2 per unit of u].
+    u : numpy.ndarray
+        (vector_size,) the point.
+
+    Returns
+    -------
+    float
+        Euclidean norm of the gradient less the components at a bound (within 1e-6 of its span) that point out
+        of the box [mm^2 per unit of u].
+    """
     lower, upper = problem.vector_bounds()
     span = np.maximum(upper - lower, 1e-12)
     g = np.array(gradient, dtype=float)
