@@ -77,6 +77,13 @@ class AgreementStatistics:
     lag_at_search_limit: bool
 
     def to_json_dict(self) -> dict[str, Any]:
+        """Every field by name for JSON, non-finite values as ``None``.
+
+        Returns
+        -------
+        dict of str to object
+            ``band`` first, then the figures in field order (:func:`~trackcal.validation.statistics.finite_or_none`).
+        """
         out: dict[str, Any] = {"band": self.band}
         out.update({name: finite_or_none(getattr(self, name)) for name in self.__dataclass_fields__ if name != "band"})
         return out
@@ -102,6 +109,11 @@ def agreement(
         or None for the unfiltered profiles.
     max_lag_m
         Search range of the cross-correlation lag [m].
+
+    Returns
+    -------
+    AgreementStatistics
+        r, RMSE, largest error, SDs and their ratio, Bland-Altman bias and limits [mm], and the lag [m].
     """
     x, y = finite_pair(inertial_mm, trolley_mm)
     if wavelength_band is not None:
@@ -154,6 +166,13 @@ class SegmentQuality:
     difference_mm: float
 
     def to_json_dict(self) -> dict[str, Any]:
+        """Every field by name for JSON, non-finite values as ``None``.
+
+        Returns
+        -------
+        dict of str to object
+            Field name -> value (:func:`~trackcal.validation.statistics.finite_or_none`).
+        """
         return {name: finite_or_none(getattr(self, name)) for name in self.__dataclass_fields__}
 
 
@@ -188,6 +207,11 @@ def track_quality_sd(
         Band filtered before the SD is taken (None: no filter).
     min_segment_fraction
         Shortest last segment kept, as a fraction of L.
+
+    Returns
+    -------
+    list of SegmentQuality
+        One per segment kept, in milepost order: its span [m], samples and the two SDs [mm].
     """
     milepost = as_profile(milepost_m, "milepost_m")
     x, y = finite_pair(inertial_mm, trolley_mm)
@@ -263,6 +287,13 @@ class ProfileComparison:
         return self.end_m - self.start_m
 
     def to_json_dict(self) -> dict[str, Any]:
+        """The comparison for JSON: window, mean test, agreement per band, track quality and warnings.
+
+        Returns
+        -------
+        dict of str to object
+            Plain numbers (non-finite as ``None``), lists and nested dictionaries.
+        """
         return {
             "rail": self.rail,
             "start_m": float(self.start_m),
@@ -314,6 +345,7 @@ def compare_profiles(
     Returns
     -------
     ProfileComparison
+        The mean test, the agreement unfiltered and per band, the track quality per segment and the warnings.
     """
     milepost = as_profile(milepost_m, "milepost_m")
     x, y = finite_pair(inertial_mm, trolley_mm)

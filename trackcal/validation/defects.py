@@ -58,13 +58,22 @@ class DefectPair:
 
     @property
     def rail(self) -> str:
+        """The rail of the pair (the reference defect's)."""
         return str(self.reference.rail)
 
     @property
     def kind(self) -> str:
+        """The kind of defect of the pair (the reference defect's)."""
         return str(self.reference.kind)
 
     def to_json_dict(self) -> dict[str, Any]:
+        """The pair for JSON: rail, kind, signed peak distance [m] and both defects.
+
+        Returns
+        -------
+        dict of str to object
+            Plain numbers (non-finite as ``None``); each defect with its span [m], peak [m], value and limit [mm].
+        """
         return {
             "rail": self.rail,
             "kind": self.kind,
@@ -117,7 +126,18 @@ class DefectMatching:
         return self.largest_distance_m / self.window_length_m
 
     def for_rail(self, rail: str) -> "DefectMatching":
-        """The part of this matching that concerns one rail."""
+        """The part of this matching that concerns one rail.
+
+        Parameters
+        ----------
+        rail : str
+            The rail's name.
+
+        Returns
+        -------
+        DefectMatching
+            Its pairs, missed and invented defects, with the counts recomputed from them.
+        """
         pairs = [pair for pair in self.pairs if pair.rail == rail]
         missed = [d for d in self.missed if str(d.rail) == rail]
         invented = [d for d in self.invented if str(d.rail) == rail]
@@ -126,6 +146,13 @@ class DefectMatching:
         )
 
     def to_json_dict(self) -> dict[str, Any]:
+        """The matching for JSON: counts, distances [m], the pairs and the unmatched defects.
+
+        Returns
+        -------
+        dict of str to object
+            Plain numbers (non-finite as ``None``) and lists of defect dictionaries.
+        """
         return {
             "found_count": self.found_count,
             "reference_count": self.reference_count,
@@ -172,6 +199,7 @@ def match_defects(
     Returns
     -------
     DefectMatching
+        The pairs sorted by rail, kind and reference peak, the missed and invented defects and the counts.
     """
     from scipy.optimize import linear_sum_assignment
 

@@ -40,7 +40,14 @@ class OverlapCheck:
     allowed: bool
 
     def message(self) -> str:
-        """One sentence for the report."""
+        """One sentence for the report.
+
+        Returns
+        -------
+        str
+            That no stretch was given, that the window does not overlap it, or a warning giving the overlap [m]
+            that the user allowed.
+        """
         if self.calibration_stretch_m is None:
             return "No calibration stretch given: overlap not checked."
         w0, w1 = self.window_m
@@ -53,6 +60,13 @@ class OverlapCheck:
         )
 
     def to_json_dict(self) -> dict[str, Any]:
+        """The check for JSON: window and stretch as ``[start, end]`` [m], overlap [m], and the two flags.
+
+        Returns
+        -------
+        dict of str to object
+            Plain floats, lists and bools (the stretch ``None`` when none was given).
+        """
         return {
             "window_m": [float(v) for v in self.window_m],
             "calibration_stretch_m": None if self.calibration_stretch_m is None else [float(v) for v in self.calibration_stretch_m],
@@ -90,6 +104,7 @@ def check_overlap(
     Returns
     -------
     OverlapCheck
+        The window, the stretch, their overlap [m] and whether it was allowed.
 
     Raises
     ------

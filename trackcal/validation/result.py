@@ -33,8 +33,10 @@ class ValidationResult:
         Free JSON-serialisable facts: run name, parameter file, seed,
         versions, command line.
 
-    JSON (:meth:`to_json_dict`, written as ``metrics.json``)
-    --------------------------------------------------------
+    Notes
+    -----
+    The JSON of :meth:`to_json_dict`, written as ``metrics.json``:
+
     format
         ``"trackcal-metrics/1"``.
     headline
@@ -81,7 +83,13 @@ class ValidationResult:
         return (min(starts), max(ends))
 
     def warnings(self) -> list[str]:
-        """Every warning, each prefixed by its rail; the overlap first if allowed."""
+        """Every warning, each prefixed by its rail; the overlap first if allowed.
+
+        Returns
+        -------
+        list of str
+            The overlap's warning (if the window overlaps the stretch), then each rail's warnings in rail order.
+        """
         notes = []
         if self.overlap is not None and self.overlap.overlaps:
             notes.append(self.overlap.message())
@@ -97,6 +105,11 @@ class ValidationResult:
         largest location error [m] and as % of the window, defects found by
         the inertial method, in the trolley survey, matched, missed and
         invented; and whether the window overlaps the calibration stretch.
+
+        Returns
+        -------
+        dict of str to object
+            Label (with its unit) -> number, or text for the overlap; in the order above.
         """
         out: dict[str, Any] = {}
         for rail, comparison in self.rails.items():
@@ -123,7 +136,14 @@ class ValidationResult:
         return out
 
     def to_json_dict(self) -> dict[str, Any]:
-        """The documented JSON of ``metrics.json`` (see the class docstring)."""
+        """The documented JSON of ``metrics.json`` (see the class docstring).
+
+        Returns
+        -------
+        dict of str to object
+            ``format``, ``headline``, ``window_m``, ``overlap``, ``rails``, ``defects``, ``warnings`` and
+            ``provenance``; non-finite numbers as ``None``.
+        """
         return {
             "format": JSON_FORMAT,
             "headline": {label: (value if isinstance(value, str) else finite_or_none(value)) for label, value in self.headline().items()},

@@ -19,7 +19,18 @@ __all__ = ["pearson_r", "rmse", "max_abs_error", "BlandAltman", "bland_altman", 
 
 
 def finite_or_none(value: Any) -> Any:
-    """JSON has no NaN: non-finite floats become ``None``."""
+    """JSON has no NaN: non-finite floats become ``None``.
+
+    Parameters
+    ----------
+    value : object
+        ``None``, a bool, an integer or anything ``float`` takes (numpy scalars too).
+
+    Returns
+    -------
+    bool, int, float or None
+        Bools and integers as Python's, floats as ``float``, NaN and infinities as ``None``.
+    """
     if value is None:
         return None
     if isinstance(value, (bool, np.bool_)):
@@ -31,6 +42,20 @@ def finite_or_none(value: Any) -> Any:
 
 
 def as_profile(values: Any, name: str) -> np.ndarray:
+    """``values`` as a 1-D float array, or ``ValueError`` naming the input and the first non-finite index.
+
+    Parameters
+    ----------
+    values : array_like
+        A profile, any unit (mm here).
+    name : str
+        The input's name, for the message.
+
+    Returns
+    -------
+    numpy.ndarray
+        1-D float array, all finite, same unit.
+    """
     array = np.asarray(values, dtype=float)
     if array.ndim != 1:
         raise ValueError(f"{name} must be 1-D, got shape {array.shape}")
@@ -41,6 +66,20 @@ def as_profile(values: Any, name: str) -> np.ndarray:
 
 
 def finite_pair(a: Any, b: Any, names: tuple[str, str] = ("inertial_mm", "trolley_mm")) -> tuple[np.ndarray, np.ndarray]:
+    """Two profiles checked by :func:`as_profile`, of equal length and at least 2 samples.
+
+    Parameters
+    ----------
+    a, b : array_like
+        The two series, same unit.
+    names : tuple of str
+        Their names, for the messages.
+
+    Returns
+    -------
+    a, b : numpy.ndarray
+        1-D float arrays of equal length.
+    """
     a = as_profile(a, names[0])
     b = as_profile(b, names[1])
     if a.shape != b.shape:
@@ -51,7 +90,18 @@ def finite_pair(a: Any, b: Any, names: tuple[str, str] = ("inertial_mm", "trolle
 
 
 def pearson_r(a: Any, b: Any) -> float:
-    """Pearson correlation coefficient; NaN if either series is constant."""
+    """Pearson correlation coefficient; NaN if either series is constant.
+
+    Parameters
+    ----------
+    a, b : array_like
+        Two equally sampled series of equal length (at least 2), same unit, finite.
+
+    Returns
+    -------
+    float
+        r in [-1, 1] [-].
+    """
     a, b = finite_pair(a, b, ("a", "b"))
     da, db = a - a.mean(), b - b.mean()
     denominator = math.sqrt(float(np.dot(da, da)) * float(np.dot(db, db)))
@@ -61,13 +111,35 @@ def pearson_r(a: Any, b: Any) -> float:
 
 
 def rmse(a: Any, b: Any) -> float:
-    """Root-mean-square of ``a - b`` (same unit as the inputs)."""
+    """Root-mean-square of ``a - b`` (same unit as the inputs).
+
+    Parameters
+    ----------
+    a, b : array_like
+        Two equally sampled series of equal length (at least 2), same unit, finite.
+
+    Returns
+    -------
+    float
+        The RMS difference, unit of the inputs.
+    """
     a, b = finite_pair(a, b, ("a", "b"))
     return float(np.sqrt(np.mean((a - b) ** 2)))
 
 
 def max_abs_error(a: Any, b: Any) -> float:
-    """Largest ``|a - b|`` (same unit as the inputs)."""
+    """Largest ``|a - b|`` (same unit as the inputs).
+
+    Parameters
+    ----------
+    a, b : array_like
+        Two equally sampled series of equal length (at least 2), same unit, finite.
+
+    Returns
+    -------
+    float
+        The largest absolute difference, unit of the inputs.
+    """
     a, b = finite_pair(a, b, ("a", "b"))
     return float(np.max(np.abs(a - b)))
 
@@ -93,7 +165,18 @@ class BlandAltman:
 
 
 def bland_altman(a: Any, b: Any) -> BlandAltman:
-    """Bias and 95 % limits of agreement of ``a`` against ``b`` (difference ``a - b``)."""
+    """Bias and 95 % limits of agreement of ``a`` against ``b`` (difference ``a - b``).
+
+    Parameters
+    ----------
+    a, b : array_like
+        Two equally sampled series of equal length (at least 2), same unit, finite.
+
+    Returns
+    -------
+    BlandAltman
+        Bias, standard deviation and limits of agreement, unit of the inputs.
+    """
     a, b = finite_pair(a, b, ("a", "b"))
     difference = a - b
     bias = float(difference.mean())
@@ -182,6 +265,16 @@ def effective_sample_size(values: Any) -> float:
     coefficient phi this tends to Bretherton's ``n (1 - phi) / (1 + phi)``;
     unlike that lag-1 formula it does not collapse when a smooth profile is
     sampled finely. Clipped to ``[2, n]``; a constant series gives ``n``.
+
+    Parameters
+    ----------
+    values : array_like
+        An equally sampled series, 1-D and finite, any unit.
+
+    Returns
+    -------
+    float
+        n_eff (not rounded); ``n`` itself for fewer than 3 samples.
     """
     x = as_profile(values, "values")
     n = x.size
@@ -279,7 +372,18 @@ class MeanTest:
     levene_p: float
 
     def assumption_warnings(self, significance: float = 0.05) -> list[str]:
-        """Plain-language notes where an assumption of the paper's test fails."""
+        """Plain-language notes where an assumption of the paper's test fails.
+
+        Parameters
+        ----------
+        significance : float
+            Level below which a Shapiro-Wilk or Levene p rejects its hypothesis.
+
+        Returns
+        -------
+        list of str
+            One sentence per failed (or untested) assumption; empty when all hold.
+        """
         notes = []
         for name, p in (("inertial", self.shapiro_p_inertial), ("trolley", self.shapiro_p_trolley)):
             if math.isfinite(p) and p < significance:
@@ -297,11 +401,31 @@ class MeanTest:
         return notes
 
     def to_json_dict(self) -> dict[str, Any]:
+        """Every field by name for JSON, non-finite values as ``None``.
+
+        Returns
+        -------
+        dict of str to object
+            Field name -> value (:func:`finite_or_none`).
+        """
         return {name: finite_or_none(getattr(self, name)) for name in self.__dataclass_fields__}
 
 
 def mean_test(inertial_mm: Any, trolley_mm: Any) -> MeanTest:
-    """The paper's t-test on the means with its assumptions checked (see :class:`MeanTest`)."""
+    """The paper's t-test on the means with its assumptions checked (see :class:`MeanTest`).
+
+    Parameters
+    ----------
+    inertial_mm : array_like
+        The inertial profile [mm], finite.
+    trolley_mm : array_like
+        The trolley profile on the same samples [mm], finite, same length.
+
+    Returns
+    -------
+    MeanTest
+        The naive, effective-n and paired tests, the effective sample sizes and the normality and variance tests.
+    """
     from scipy import stats
 
     x, y = finite_pair(inertial_mm, trolley_mm)
