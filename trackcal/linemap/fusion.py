@@ -62,7 +62,31 @@ OUTLIER_BAND = WavelengthBand("D1+D2", 3.0, 70.0)
 
 @dataclass
 class StoredRun:
-    """One run as read from the map, on the map grid in the internal frame (NaN outside the run)."""
+    """One run as read from the map, on the map grid in the internal frame (NaN outside the run).
+
+    Attributes
+    ----------
+    run_id : str
+        Identifier in the map.
+    status : str
+        ``gps``, ``registered`` or ``anchored``: how the run was placed.
+    z_mm : dict of str to numpy.ndarray or None
+        Per rail the profile on the grid [mm]; None for a rail the run has no profile of.
+    correction_m : numpy.ndarray
+        Internal milepost minus the run's own milepost on the grid [m], ``c_i`` of the module notes.
+    correction_sd_m : numpy.ndarray
+        Standard deviation of that correction (the registration's) [m].
+    gps_sd_m : float
+        Prior standard deviation of the run's GPS position error [m].
+    anchor_lag_m : float
+        Lag of the run against its own trolley survey [m] (0 without one), taken off its correction in the frame.
+    survey_m : tuple of float or None
+        ``(start, end)`` of the run's trolley survey [m], or None.
+    survey_sd_m : float
+        Positioning error of the run on its survey, sigma_0 [m].
+    direction : str
+        ``increasing`` or ``decreasing``: the mileposts along the run's travel.
+    """
 
     run_id: str
     status: str
@@ -78,7 +102,21 @@ class StoredRun:
 
 @dataclass
 class FusedProfile:
-    """Fused profile per rail on the grid (internal frame) and the outliers rejected."""
+    """Fused profile per rail on the grid (internal frame) and the outliers rejected.
+
+    Attributes
+    ----------
+    z_mm : dict of str to numpy.ndarray
+        Per rail the precision-weighted mean profile [mm], NaN where no run covers.
+    sd_mm : dict of str to numpy.ndarray
+        Per rail its standard deviation, ``1 / sqrt(sum of weights)`` [mm].
+    n_runs : dict of str to numpy.ndarray
+        Per rail the runs that enter each point.
+    run_noise_mm : dict of str to dict of str to float
+        Per rail, each run's noise [mm RMS] (its weight is one over its square).
+    outliers : list of tuple
+        ``(run_id, rail, first index, last index + 1)`` of each stretch left out.
+    """
 
     z_mm: dict[str, np.ndarray]
     sd_mm: dict[str, np.ndarray]
@@ -89,7 +127,22 @@ class FusedProfile:
 
 @dataclass
 class Frame:
-    """Internal-frame error estimate: absolute milepost = internal milepost - ``error_m``."""
+    """Internal-frame error estimate: absolute milepost = internal milepost - ``error_m``.
+
+    Attributes
+    ----------
+    error_m : numpy.ndarray
+        The frame's error e_F on the grid [m], smoothed over :data:`FRAME_SMOOTHING_M`.
+    error_sd_m : numpy.ndarray
+        Its standard deviation [m].
+    gps_sd_m : float
+        The GPS runs' error used [m].
+    gps_sd_source : str
+        Where that came from: the runs' prior, or the scatter of the GPS runs' corrections.
+    direction_split_m : float
+        Mean correction of the GPS runs towards increasing minus towards decreasing mileposts [m] (about
+        ``2 v tau`` for a delay ``tau`` left in the positions); NaN without runs both ways.
+    """
 
     error_m: np.ndarray
     error_sd_m: np.ndarray
@@ -114,6 +167,21 @@ def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = OUTLI
     its distance to the mean of the other runs (corrected for their number;
     1 mm where fewer than two others overlap); its weight is one over its
     square, and the per-point uncertainty is ``1 / sqrt(sum of weights)``.
+
+    Parameters
+    ----------
+    grid_m : numpy.ndarray
+        (n,) the map's uniform grid [m].
+    runs : list of StoredRun
+        The runs on that grid.
+    band : WavelengthBand
+        Band the outliers are judged in (default 3-70 m).
+
+    Returns
+    -------
+    FusedProfile
+        Per rail the fused profile and its standard deviation [mm], the runs per point, each run's noise [mm],
+        and the stretches left out.
     """
     spacing = float(grid_m[1] - grid_m[0])
     out_z, out_sd, out_n, noise = {}, {}, {}, {}
@@ -186,7 +254,24 @@ def _moving_mean(values: np.ndarray, width: int) -> np.ndarray:
 
 
 def estimate_frame(grid_m: np.ndarray, runs: list[StoredRun], default_gps_sd_m: float = 1.0) -> Frame:
-    """The internal frame's absolute error per grid point and its standard deviation (module notes)."""
+    """The internal frame's absolute error per grid point and its standard deviation (module notes).
+
+    Parameters
+    ----------
+    grid_m : numpy.ndarray
+        (n,) the map's uniform grid [m].
+    runs : list of StoredRun
+        The runs on that grid.
+    default_gps_sd_m : float
+        The GPS error the frame reports [m] where fewer than three GPS runs overlap enough to estimate it from
+        the scatter of their corrections; the weights then use each run's own prior ``gps_sd_m``.
+
+    Returns
+    -------
+    Frame
+        The frame's error and its standard deviation on the grid [m], the GPS error used [m] and its source,
+        and the split between the directions [m].
+    """
     n = grid_m.size
     gps_runs = [r for r in runs if r.survey_m is None]
     observations = [r.correction_m - r.anchor_lag_m for r in runs]
@@ -256,6 +341,24 @@ def segment_sd(
     Segments are ``[k L, (k + 1) L)`` of absolute milepost, so that every run
     and every date share them; a segment counts where at least
     ``min_fraction`` of it is covered.
+
+    Parameters
+    ----------
+    grid_m : numpy.ndarray
+        (n,) uniform grid of absolute milepost [m].
+    z_mm : numpy.ndarray
+        (n,) profile [mm], NaN where unknown.
+    segment_m : float
+        Segment length L [m].
+    band : WavelengthBand
+        Band filtered before the SD is taken (D1).
+    min_fraction : float
+        Least covered share of a segment.
+
+    Returns
+    -------
+    list of tuple of float
+        ``(start [m], end [m], standard deviation [mm])`` per segment counted, in milepost order.
     """
     spacing = float(grid_m[1] - grid_m[0])
     filtered = bandpass_finite(z_mm, spacing, band)
@@ -274,7 +377,26 @@ def segment_sd(
 
 
 def profile_defects(grid_m: np.ndarray, z_mm: np.ndarray, rail: str, limits: NrvLimits, line_speed_km_per_h: float):
-    """NRV defects of a profile with holes: each finite stretch of at least 10 m on its own."""
+    """NRV defects of a profile with holes: each finite stretch of at least 10 m on its own.
+
+    Parameters
+    ----------
+    grid_m : numpy.ndarray
+        (n,) uniform milepost grid [m].
+    z_mm : numpy.ndarray
+        (n,) rail profile [mm], NaN where unknown.
+    rail : str
+        The rail, copied into each defect.
+    limits : NrvLimits
+        The NRV 7-3-5.5 limits.
+    line_speed_km_per_h : float
+        Line speed, which selects the variation limit [km/h].
+
+    Returns
+    -------
+    list of Defect
+        Per finite stretch its differences then variations (:func:`trackcal.model.defects.find_defects`).
+    """
     defects = []
     spacing = float(grid_m[1] - grid_m[0])
     for first, last in _blocks(np.isfinite(z_mm)):

@@ -20,6 +20,13 @@ __all__ = ["check_header", "verify", "check_contents", "MAX_LINE_LENGTH_M"]
 
 
 def check_header(path: Path) -> None:
+    """Raise :class:`MapFileError` naming ``path`` unless it starts as an SQLite file that is not cut short.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The map file (only its first 100 bytes and its size are read).
+    """
     size = path.stat().st_size
     if size == 0:
         raise MapFileError(path, "the file is empty: not a line map (truncated?)")
@@ -39,6 +46,23 @@ def check_header(path: Path) -> None:
 
 
 def verify(connection: sqlite3.Connection, path: Path, *, full: bool = True) -> dict[str, str]:
+    """The map's metadata, after checking its application id, integrity, schema version and the runs table's columns.
+
+    Parameters
+    ----------
+    connection : sqlite3.Connection
+        An open connection to the map.
+    path : pathlib.Path
+        The map file, named by every error.
+    full : bool
+        Run SQLite's ``PRAGMA quick_check`` too.
+
+    Returns
+    -------
+    dict of str to str
+        The ``meta`` table (``line``, ``grid_spacing_m``, ``created_utc``, ...); :class:`MapFileError` where a
+        check fails.
+    """
     try:
         application = connection.execute("PRAGMA application_id").fetchone()[0]
         if application != APPLICATION_ID:
@@ -89,6 +113,13 @@ def check_contents(the_map: Any, path: Path) -> None:
     The hash chain finds a row edited by hand; a row edited and re-hashed (or
     written by another program) must still give one error naming the map,
     never an exception deep inside the fusion.
+
+    Parameters
+    ----------
+    the_map : object
+        The map as read: ``meta`` (dict of text) and ``rows`` (one dict per run row, columns by name).
+    path : pathlib.Path
+        The map file, named by the :class:`MapFileError` (with the row and column) raised on the first bad value.
     """
 
     def fail(message: str, row: int | None = None, column: str | None = None):

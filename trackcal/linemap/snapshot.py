@@ -280,7 +280,18 @@ class MapSnapshot:
     limits: dict[str, object] = field(default_factory=dict)
 
     def run(self, run_id: str) -> RunRecord:
-        """The record of one run (KeyError naming the runs held)."""
+        """The record of one run (KeyError naming the runs held).
+
+        Parameters
+        ----------
+        run_id : str
+            The run's identifier in the map.
+
+        Returns
+        -------
+        RunRecord
+            Its name, start, vehicle, direction, speeds [km/h], mileposts [m], status and registration figures.
+        """
         for record in self.runs:
             if record.run_id == run_id:
                 return record

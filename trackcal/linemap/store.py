@@ -113,6 +113,20 @@ class AddedRun:
         The map just after the add (computed on first use: fused profile, frame, defects, trend).
     record
         The run as that snapshot holds it.
+
+    Parameters
+    ----------
+    the_map : object or None
+        The map as read inside the add's transaction, the run included (the snapshot is computed from it);
+        None where the snapshot is given instead (:meth:`stored`).
+    run_id : str
+        The run's identifier in the map.
+    registration : RegistrationResult or None
+        The registration against the map, or None.
+    elapsed_s : float
+        Wall time of the add [s].
+    notes : list of str
+        How the run was placed, in words.
     """
 
     def __init__(self, the_map: "_Map | None", run_id: str, registration: RegistrationResult | None, elapsed_s: float, notes: list[str]):
@@ -125,19 +139,34 @@ class AddedRun:
 
     @classmethod
     def stored(cls, snapshot: MapSnapshot, run_id: str) -> "AddedRun":
-        """A run the map holds already, as an add would have returned it (nothing added, no registration now)."""
+        """A run the map holds already, as an add would have returned it (nothing added, no registration now).
+
+        Parameters
+        ----------
+        snapshot : MapSnapshot
+            The map as it is.
+        run_id : str
+            The identifier of the run it holds.
+
+        Returns
+        -------
+        AddedRun
+            With no registration, 0 s and a note saying that nothing was added.
+        """
         added = cls(None, run_id, None, 0.0, [f"already in the map as {run_id} (same data, same parameters): nothing added"])
         added._snapshot = snapshot
         return added
 
     @property
     def snapshot(self) -> MapSnapshot:
+        """The map just after the add: fused profile, frame, defects and trend (computed on first use)."""
         if self._snapshot is None:
             self._snapshot = _snapshot(self._map)
         return self._snapshot
 
     @property
     def record(self) -> RunRecord:
+        """The added run's record in :attr:`snapshot`."""
         return self.snapshot.run(self.run_id)
 
 
@@ -181,7 +210,18 @@ def _row_hash(row: dict[str, Any], salt: str) -> str:
 
 
 def line_identity(run) -> str:
-    """The line a run belongs to, as a map records it: survey CRS and the reference point of run.yaml."""
+    """The line a run belongs to, as a map records it: survey CRS and the reference point of run.yaml.
+
+    Parameters
+    ----------
+    run : trackcal.io.run.Run
+        The run (its ``metadata.survey_crs`` and ``metadata.reference``).
+
+    Returns
+    -------
+    str
+        ``"<CRS> reference <milepost> m at (<x>, <y>)"``, milepost and coordinates [m] to the millimetre.
+    """
     reference = run.metadata.reference
     return f"{run.metadata.survey_crs} reference {reference.milepost_m:.3f} m at ({reference.x:.3f}, {reference.y:.3f})"
 
@@ -387,6 +427,19 @@ def _internal_fused(the_map: _Map) -> tuple[np.ndarray, fusion.FusedProfile | No
 
 def load_snapshot(map_path: str | Path, *, nrv_limits=None) -> MapSnapshot:
     """Everything the map at ``map_path`` holds, in the absolute frame (see :mod:`trackcal.linemap.fusion`).
+
+    Parameters
+    ----------
+    map_path : str or path-like
+        The map file (SQLite).
+    nrv_limits : NrvLimits, optional
+        The limits defects are found by; default those of ``data/standards/nrv_7-3-5-5.yaml``.
+
+    Returns
+    -------
+    MapSnapshot
+        Runs, their profiles [mm] and corrections [m], the fused profile, the frame, defects, trend and defect
+        tracks, on the map grid in the absolute frame.
 
     Raises
     ------
@@ -628,7 +681,18 @@ def _speed_range(processed) -> tuple[float, float]:
 
 
 def trolley_mileposts(run) -> np.ndarray:
-    """Mileposts of the rows of a run's trolley.csv: its own column, or from the reference point along the rows."""
+    """Mileposts of the rows of a run's trolley.csv: its own column, or from the reference point along the rows.
+
+    Parameters
+    ----------
+    run : trackcal.io.run.Run
+        The run (its ``trolley`` and ``metadata.reference``; a day's run may carry ``survey_mileposts``).
+
+    Returns
+    -------
+    numpy.ndarray
+        One milepost per trolley row [m], in the rows' order.
+    """
     trolley = run.trolley
     if trolley.milepost_m is not None:
         return np.asarray(trolley.milepost_m, dtype=float)

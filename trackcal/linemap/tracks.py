@@ -109,7 +109,18 @@ class TrackRun:
 
 
 def parse_utc(text: str | None) -> float | None:
-    """Decimal years since 1970 of an ISO 8601 time (``Z`` or an offset; naive: UTC); None where absent or unreadable."""
+    """Decimal years since 1970 of an ISO 8601 time (``Z`` or an offset; naive: UTC); None where absent or unreadable.
+
+    Parameters
+    ----------
+    text : str or None
+        The time, e.g. ``"2026-03-14T07:12:00Z"``.
+
+    Returns
+    -------
+    float or None
+        Seconds since 1970-01-01 UTC over 365.25 days [year].
+    """
     if not text:
         return None
     try:
@@ -129,7 +140,23 @@ def _utc(years: float) -> str | None:
 
 
 def robust_growth(years: np.ndarray, values: np.ndarray, *, iterations: int = 50) -> Growth:
-    """Huber-weighted straight line of ``values`` against ``years`` (module notes)."""
+    """Huber-weighted straight line of ``values`` against ``years`` (module notes).
+
+    Parameters
+    ----------
+    years : numpy.ndarray
+        (n,) dates [decimal year] (:func:`parse_utc`); non-finite pairs are left out.
+    values : numpy.ndarray
+        (n,) magnitudes, any unit ([mm] for a defect).
+    iterations : int
+        Most reweighting iterations (from the Theil-Sen start).
+
+    Returns
+    -------
+    Growth
+        Rate [unit/year] and its standard error, the value at the weighted mean date and its standard error,
+        and the points used; NaN where fewer than two distinct dates remain.
+    """
     t = np.asarray(years, float)
     y = np.asarray(values, float)
     keep = np.isfinite(t) & np.isfinite(y)
@@ -175,7 +202,25 @@ def robust_growth(years: np.ndarray, values: np.ndarray, *, iterations: int = 50
 
 
 def forecast_limit(growth: Growth, limit: float, latest_value: float, name: str = "") -> LimitForecast:
-    """When the fitted line reaches ``limit`` and the 95 % range of that date (module notes)."""
+    """When the fitted line reaches ``limit`` and the 95 % range of that date (module notes).
+
+    Parameters
+    ----------
+    growth : Growth
+        The fitted line of the magnitude against time.
+    limit : float
+        The limit of the magnitude, unit of the fit [mm].
+    latest_value : float
+        The latest magnitude, to say whether the limit is reached already [mm].
+    name : str
+        The limit's name (``"nrv"``, ``"alert"``, ...), copied into the result.
+
+    Returns
+    -------
+    LimitForecast
+        Whether it is reached and the ISO 8601 dates of the crossing and its 95 % range (None where the line
+        does not grow or its uncertainty is unknown).
+    """
     reached = bool(np.isfinite(latest_value) and latest_value >= limit)
     b, a = growth.rate_per_year, growth.centre_value
     if not (np.isfinite(b) and np.isfinite(a)) or b <= 0:
@@ -208,7 +253,24 @@ def forecast_limit(growth: Growth, limit: float, latest_value: float, name: str 
 
 
 def level_defects(grid_m: np.ndarray, z_mm: np.ndarray, rail: str, limits: LevelLimits) -> list:
-    """EN 13848-5 isolated D1 defects of a profile with holes: each finite stretch of at least 50 m (two D1 wavelengths) alone."""
+    """EN 13848-5 isolated D1 defects of a profile with holes: each finite stretch of at least 50 m (two D1 wavelengths) alone.
+
+    Parameters
+    ----------
+    grid_m : numpy.ndarray
+        (n,) uniform milepost grid [m].
+    z_mm : numpy.ndarray
+        (n,) rail profile [mm], NaN where unknown.
+    rail : str
+        The rail, copied into each defect.
+    limits : LevelLimits
+        The EN 13848-5 limits of the line's speed class.
+
+    Returns
+    -------
+    list of Defect
+        The ``level_d1`` defects of every finite stretch, in milepost order.
+    """
     finite = np.isfinite(z_mm)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], finite.astype(np.int8), [0]])))
     spacing = float(grid_m[1] - grid_m[0])
@@ -220,7 +282,22 @@ def level_defects(grid_m: np.ndarray, z_mm: np.ndarray, rail: str, limits: Level
 
 
 def limits_by_kind(nrv: NrvLimits, level: LevelLimits | None, line_speed_km_per_h: float) -> dict[str, list[tuple[str, float]]]:
-    """The limits each kind of track is forecast against: NRV for differences and variations, EN 13848-5 for ``level_d1``."""
+    """The limits each kind of track is forecast against: NRV for differences and variations, EN 13848-5 for ``level_d1``.
+
+    Parameters
+    ----------
+    nrv : NrvLimits
+        The NRV 7-3-5.5 limits.
+    level : LevelLimits or None
+        The EN 13848-5 limits of the line's speed class; None leaves ``level_d1`` out.
+    line_speed_km_per_h : float
+        Line speed, which selects the NRV variation limit [km/h].
+
+    Returns
+    -------
+    dict of str to list of tuple
+        Kind -> ``[(limit name, limit [mm]), ...]``, least severe first.
+    """
     out = {"difference": [("nrv", nrv.difference_mm)], "variation": [("nrv", nrv.variation_limit_mm(line_speed_km_per_h))]}
     if level is not None:
         out["level_d1"] = list(level.named().items())
@@ -418,7 +495,19 @@ SEVERITY = {"alert": 1, "intervention": 2, "nrv": 2, "immediate_action": 3}
 
 def urgency_key(track: DefectTrack) -> tuple[float, float, float]:
     """Sort key, most urgent first: the gravest limit already exceeded, then the soonest date a further limit is reached,
-    then the latest value as a share of its first limit."""
+    then the latest value as a share of its first limit.
+
+    Parameters
+    ----------
+    track : DefectTrack
+        A followed defect with its forecasts.
+
+    Returns
+    -------
+    tuple of float
+        (minus the severity reached, 1 alert to 3 immediate action; the earliest forecast crossing [decimal year],
+        infinity where none; minus the latest ``|value|`` over the first limit [-]).
+    """
     reached = [SEVERITY.get(f.name, 1) for f in track.forecasts if f.reached]
     upcoming = [parse_utc(f.utc) for f in track.forecasts if not f.reached and f.utc is not None]
     upcoming = [u for u in upcoming if u is not None]
@@ -427,5 +516,16 @@ def urgency_key(track: DefectTrack) -> tuple[float, float, float]:
 
 
 def by_urgency(followed: Sequence[DefectTrack]) -> list[DefectTrack]:
-    """The tracks, most urgent first (:func:`urgency_key`; ties in rail and milepost order)."""
+    """The tracks, most urgent first (:func:`urgency_key`; ties in rail and milepost order).
+
+    Parameters
+    ----------
+    followed : sequence of DefectTrack
+        The tracks of a map.
+
+    Returns
+    -------
+    list of DefectTrack
+        The same tracks, sorted.
+    """
     return sorted(followed, key=lambda t: (*urgency_key(t), t.rail, t.peak_milepost_m))
