@@ -121,14 +121,42 @@ class CalibrationProblem:
         Grid spacing [m].
     window_m, stretch_m
         FFT window and misfit stretch, ``(start, end)`` mileposts [m].
+    band_m
+        ``(shortest, longest)`` wavelength of the misfit [m].
     wavenumber_rad_per_m
         k of the band bins [rad/m].
+    bin_weight
+        One-sided weight of each band bin (2; 1 for the Nyquist bin).
     displacement_spectrum, trolley_spectrum
         rfft of X1 and of the trolley on the window, band bins [m * samples].
     speed_m_per_s
-        Mean speed on the window [m/s] (omega = v k).
+        Mean speed on the window [m/s] (omega = v k); per band bin for a pooled problem.
+    window_size
+        Samples N of the FFT window.
+    mask
+        (window_size,) bool: the window's samples that enter the misfit.
     form
         ``parseval`` or ``spatial``.
+    synthesis
+        Spatial form: the R factor of the partial inverse DFT on the misfit samples (block-diagonal for a
+        pooled problem); None in the Parseval form.
+    smoothing_width_rad_per_m
+        Width of the smoothed L(k), P(k) [rad/m]; None for the exact model.
+    prior_noise_mm
+        Assumed band-limited misfit noise that scales the priors [mm].
+    detrend, taper
+        Whether the least-squares line was removed and the margins tapered (:meth:`from_arrays`).
+    window_margin_m
+        Context asked for on each side of the stretch [m].
+    options
+        Free-form notes (travel direction, channels, passes, ...).
+    data
+        The arrays the problem was cut from, for re-cutting; None for a pooled problem.
+    bin_pass, pass_offset_names, pooled_residual_count, pooled_sample_count
+        Pooled problems only (:meth:`pooled`): the pass of each band bin, each pass's offset name, and the
+        independent residuals and misfit samples of all passes; None (or empty) otherwise.
+    consistency
+        Joint problems only (:meth:`joint`): the passes' :class:`~trackcal.calib.consistency.LineConsistency`.
     """
 
     rail: str

@@ -85,6 +85,8 @@ class DelayEstimate:
         Per pass the lowest and highest window speed [m/s].
     residual_rms_m
         rms of the lags about the chosen fit [m].
+    extra
+        Room for a caller's own entries; :func:`estimate_delay` leaves it empty.
     """
 
     delay_s: float

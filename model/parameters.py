@@ -145,6 +145,10 @@ class FilterParameters:
 class VehicleParameters:
     """The 2-DOF quarter-bogie of eqs. (9)-(12).
 
+    The paper's Table 3 values live in
+    ``data/parameters/real_vibroengineering_table3_vehicle.yaml``
+    (:func:`trackcal.io.paramfile.table3_vehicle`); no number is repeated here.
+
     Attributes
     ----------
     m1_kg
@@ -159,10 +163,6 @@ class VehicleParameters:
         Primary suspension damping [N s/m].
     wheelbase_m
         Axle spacing of the instrumented bogie [m].
-
-    The paper's Table 3 values live in
-    ``data/parameters/real_vibroengineering_table3_vehicle.yaml``
-    (:func:`trackcal.io.paramfile.table3_vehicle`); no number is repeated here.
     """
 
     m1_kg: Any

@@ -11,7 +11,9 @@ do not start with one (with ``__init__`` and ``__call__``, which are its constru
   ``Returns`` section, or ``Yields`` for a generator.
 
 A property needs a docstring only (its first line says what it is; no ``Returns``). A class's ``__init__`` may be
-documented in the class docstring, as numpydoc allows. Every offender is reported at once, with file:line.
+documented in the class docstring, as numpydoc allows. A public dataclass has no ``__init__`` of its own: its
+docstring has an ``Attributes`` section naming every field (``ClassVar`` excepted). Every offender is reported at
+once, with file:line.
 """
 
 from __future__ import annotations
@@ -36,16 +38,24 @@ SECTION_UNDERLINE = re.compile(r"^-{3,}$")
 
 @dataclass(frozen=True)
 class Checked:
-    """One public function or method and what its docstring lacks."""
+    """One public function, method or dataclass and what its docstring lacks.
+
+    Attributes
+    ----------
+    where : str
+        ``file:line`` of its ``def`` or ``class``.
+    name : str
+        Qualified name (``Class.method`` for a method, ``Class`` for a dataclass's fields).
+    needs_sections : bool
+        Whether it has arguments, fields or returns something (a function with neither needs a docstring only).
+    problems : tuple of str
+        What is missing; empty when the docstring is complete.
+    """
 
     where: str
-    """``file:line`` of its ``def``."""
     name: str
-    """Qualified name (``Class.method`` for a method)."""
     needs_sections: bool
-    """Whether it has arguments or returns something (a function with neither needs a docstring only)."""
     problems: tuple[str, ...]
-    """What is missing; empty when the docstring is complete."""
 
 
 def sections(docstring: str) -> dict[str, list[str]]:
@@ -178,7 +188,7 @@ def check_function(
     """
     in_class = class_docstring is not None or "." in qualified_name
     docstring = ast.get_docstring(node, clean=False)
-    if "property" in _decorator_names(node) or _decorator_names(node) & PROPERTY_DECORATORS:
+    if _decorator_names(node) & PROPERTY_DECORATORS:
         return Checked(where, qualified_name, False, () if docstring else ("no docstring",))
     if "setter" in _decorator_names(node) or "deleter" in _decorator_names(node):
         return Checked(where, qualified_name, False, ())
@@ -230,8 +240,62 @@ def _is_public(name: str, listed: set[str]) -> bool:
     return name in listed or not name.startswith("_")
 
 
+def _is_dataclass(node: ast.ClassDef) -> bool:
+    return any(
+        (target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")) == "dataclass"
+        for target in (d.func if isinstance(d, ast.Call) else d for d in node.decorator_list)
+    )
+
+
+def _field_names(node: ast.ClassDef) -> list[str]:
+    names = []
+    for statement in node.body:
+        if isinstance(statement, ast.AnnAssign) and isinstance(statement.target, ast.Name):
+            annotation = ast.unparse(statement.annotation)
+            if not annotation.startswith(("ClassVar", "typing.ClassVar")):
+                names.append(statement.target.id)
+    return names
+
+
+def check_dataclass_fields(node: ast.ClassDef, where: str, qualified_name: str) -> Checked:
+    """What a dataclass's docstring lacks: an ``Attributes`` section naming every field.
+
+    Parameters
+    ----------
+    node : ast.ClassDef
+        The dataclass.
+    where : str
+        ``file:line`` to report it by.
+    qualified_name : str
+        Its name, with its enclosing classes.
+
+    Returns
+    -------
+    Checked
+        The class and its problems (empty when every field is named).
+    """
+    fields = _field_names(node)
+    docstring = ast.get_docstring(node, clean=False)
+    if not docstring:
+        return Checked(where, qualified_name, bool(fields), ("no docstring",))
+    if not fields:
+        return Checked(where, qualified_name, False, ())
+    attributes = sections(docstring).get("Attributes")
+    if attributes is None:
+        return Checked(where, qualified_name, True, ("a dataclass without an Attributes section",))
+    documented = entry_names(attributes)
+    problems = []
+    missing = [name for name in fields if name not in documented]
+    extra = [name for name in documented if name not in fields]
+    if missing:
+        problems.append("Attributes does not name " + ", ".join(missing))
+    if extra:
+        problems.append("Attributes names what is not a field: " + ", ".join(extra))
+    return Checked(where, qualified_name, True, tuple(problems))
+
+
 def check_class(node: ast.ClassDef, path_text: str, prefix: str = "") -> list[Checked]:
-    """Every public method of one public class (and of its public nested classes), checked.
+    """Every public method of one public class (and of its public nested classes), checked; a dataclass's fields too.
 
     Parameters
     ----------
@@ -245,11 +309,11 @@ def check_class(node: ast.ClassDef, path_text: str, prefix: str = "") -> list[Ch
     Returns
     -------
     list of Checked
-        One for each public method.
+        One for the fields of a dataclass, then one for each public method.
     """
     name = f"{prefix}{node.name}"
     class_docstring = ast.get_docstring(node, clean=False) or ""
-    found = []
+    found = [check_dataclass_fields(node, f"{path_text}:{node.lineno}", name)] if _is_dataclass(node) else []
     for child in node.body:
         if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
             if child.name.startswith("_") and child.name not in PUBLIC_DUNDERS:
@@ -410,6 +474,40 @@ class Track:
 
     def area(self):
         return 1.0
+
+
+@dataclass
+class Run:
+    """A run.
+
+    Attributes
+    ----------
+    length_m : float
+        Length [m].
+    speed_m_per_s, duration_s : float
+        Speed [m/s] and duration [s].
+    """
+
+    length_m: float
+    speed_m_per_s: float
+    duration_s: float
+    UNIT: ClassVar[str] = "m"
+
+
+@dataclasses.dataclass(frozen=True)
+class Stop:
+    """A stop, its fields undocumented.
+
+    Attributes
+    ----------
+    start_s : float
+        Start [s].
+    end_m : float
+        Not a field.
+    """
+
+    start_s: float
+    end_s: float
 '''
 
 
@@ -417,7 +515,8 @@ def test_the_checker_finds_exactly_what_the_synthetic_module_lacks():
     found = {checked.name: checked for checked in check_source(SYNTHETIC, "synthetic.py")}
     # _listed is public through __all__; _hidden and Track._private are not; the property needs a docstring only
     assert set(found) == {
-        "good", "bad", "_listed", "stream", "nothing", "Track.__init__", "Track.length_km", "Track.scaled", "Track.area"
+        "good", "bad", "_listed", "stream", "nothing", "Track.__init__", "Track.length_km", "Track.scaled", "Track.area",
+        "Run", "Stop",
     }
     problems = {name: checked.problems for name, checked in found.items() if checked.problems}
     assert problems == {
@@ -431,6 +530,8 @@ def test_the_checker_finds_exactly_what_the_synthetic_module_lacks():
         # a staticmethod's first argument is an argument whatever its name
         "Track.scaled": ("Parameters does not name self",),
         "Track.area": ("no docstring",),
+        # a ClassVar is no field; combined names count one by one
+        "Stop": ("Attributes does not name end_s", "Attributes names what is not a field: end_m"),
     }
     assert found["bad"].where == "synthetic.py:27"
     assert not found["nothing"].needs_sections and not found["Track.length_km"].needs_sections
@@ -465,4 +566,4 @@ def test_public_functions_of_the_four_packages_have_numpydoc_parameters_and_retu
         for checked in checks
         if checked.problems
     ]
-    assert not offenders, f"{len(offenders)} public functions lack numpydoc sections:\n" + "\n".join(offenders)
+    assert not offenders, f"{len(offenders)} public functions or dataclasses lack numpydoc sections:\n" + "\n".join(offenders)

@@ -88,7 +88,25 @@ class FusedRail:
 
 @dataclass(frozen=True)
 class MapDefect:
-    """An NRV defect on the fused profile or on one run (``run_id`` None: fused)."""
+    """An NRV defect on the fused profile or on one run (``run_id`` None: fused).
+
+    Attributes
+    ----------
+    rail : str
+        The rail.
+    kind : str
+        ``difference`` or ``variation`` (NRV 7-3-5.5).
+    start_m, end_m : float
+        First and last exceeding grid point [m], absolute frame.
+    peak_milepost_m : float
+        Where ``|value|`` is largest [m].
+    value_mm : float
+        Signed value at the peak [mm].
+    limit_mm : float
+        The limit exceeded [mm].
+    run_id : str or None
+        The run it was found on; None on the fused profile.
+    """
 
     rail: str
     kind: str
@@ -102,7 +120,21 @@ class MapDefect:
 
 @dataclass(frozen=True)
 class TrendRow:
-    """EN 13848-6 standard deviation of one rail over one 200 m segment for one run."""
+    """EN 13848-6 standard deviation of one rail over one 200 m segment for one run.
+
+    Attributes
+    ----------
+    run_id : str
+        The run.
+    started_utc : str or None
+        Its ISO 8601 start, or None.
+    rail : str
+        The rail.
+    segment_start_m, segment_end_m : float
+        The segment ``[start, end)`` of absolute milepost [m].
+    sd_mm : float
+        Standard deviation of the D1 level over the segment [mm].
+    """
 
     run_id: str
     started_utc: str | None
@@ -213,7 +245,17 @@ class DefectTrack:
 
 @dataclass(frozen=True)
 class OutlierStretch:
-    """A stretch of one run left out of the fused profile of a rail (too far from the other runs)."""
+    """A stretch of one run left out of the fused profile of a rail (too far from the other runs).
+
+    Attributes
+    ----------
+    run_id : str
+        The run.
+    rail : str
+        The rail.
+    start_m, end_m : float
+        First and last milepost left out [m], absolute frame.
+    """
 
     run_id: str
     rail: str
