@@ -36,7 +36,7 @@ def scipy_baseline(
     Parameters
     ----------
     problem
-        The problem.
+        The rail's calibration problem (its numpy objective :meth:`CalibrationProblem.cost` is minimised).
     budget
         Objective evaluations of the differential-evolution stage (rounded
         to whole generations).

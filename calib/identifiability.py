@@ -58,7 +58,7 @@ class Profile:
     Attributes
     ----------
     name : str
-        The parameter.
+        Name of the profiled parameter (with its unit).
     factors : numpy.ndarray
         Multiples of its optimum that were evaluated [-].
     values : numpy.ndarray
@@ -99,7 +99,7 @@ class IdentifiabilityReport:
     Attributes
     ----------
     rail : str
-        The rail.
+        The rail analysed (``left`` or ``right``).
     names : tuple of str
         The free parameters, in the order of ``correlation``.
     values : dict of str to float

@@ -61,7 +61,7 @@ class CasadiObjective:
     Parameters
     ----------
     problem : CalibrationProblem
-        The problem.
+        The problem the expressions were built from.
     x : casadi.SX or casadi.MX
         The decision variable ``u``, (vector_size, 1).
     f : casadi.SX or casadi.MX

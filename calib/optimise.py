@@ -89,7 +89,7 @@ class GlobalOutcome:
     wall_time_s, objective_time_s : float
         Wall time of the stage and the part spent in the objective [s].
     study : optuna.Study
-        The study.
+        The Optuna study the trials are in (stored, where a storage was given).
     """
 
     ranked_values: list[dict[str, float]]

@@ -368,7 +368,7 @@ class Parameterisation:
         Parameters
         ----------
         name : str
-            The parameter.
+            Name of the parameter the prior is on.
         value : float or CasADi expression
             Its physical value, in the unit of its name.
         ops : Ops

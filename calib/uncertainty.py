@@ -131,7 +131,7 @@ def chain_uncertainty(
     Parameters
     ----------
     problem : CalibrationProblem
-        The calibrated problem.
+        The problem that was calibrated (its residuals, priors and variant).
     values : mapping of str to float
         The optimum's physical values (names the problem does not have are ignored).
     speeds_km_per_h : sequence of float
@@ -234,7 +234,7 @@ def refit_with_misfit_noise(problem: CalibrationProblem, values: Mapping[str, fl
     Parameters
     ----------
     problem : CalibrationProblem
-        The calibrated problem.
+        The problem that was calibrated; its ``prior_noise_mm`` is replaced.
     values : mapping of str to float
         Its optimum's physical values.
 

@@ -291,7 +291,7 @@ def crop(gridded: GriddedDisplacement, start_m: float, end_m: float) -> GriddedD
     Parameters
     ----------
     gridded : GriddedDisplacement
-        The gridded channel.
+        One channel's gridded displacement (or profile) [m] with its per-segment pieces.
     start_m, end_m : float
         Milepost limits, both included [m]; ``start_m <= end_m``.
 

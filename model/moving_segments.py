@@ -145,7 +145,7 @@ def impose_zero_velocity(segment: MovingSegment, options: ChainOptions) -> bool:
     Parameters
     ----------
     segment : MovingSegment
-        The segment.
+        The moving segment, for whether it starts from rest (``from_rest``).
     options : ChainOptions
         ``zero_initial_velocity``: ``'always'``, ``'never'`` or ``'auto'`` (where the segment starts from rest).
 
@@ -176,7 +176,7 @@ class SegmentedChannel:
     speed_m_per_s : numpy.ndarray
         (N,) speed magnitude [m/s].
     segments : list of MovingSegment
-        The moving segments.
+        The moving segments found in the samples (stage a), in time order.
     notes : list of str
         What stage a did (segments dropped as too short).
     """

@@ -93,7 +93,7 @@ class MapDefect:
     Attributes
     ----------
     rail : str
-        The rail.
+        ``left`` or ``right``.
     kind : str
         ``difference`` or ``variation`` (NRV 7-3-5.5).
     start_m, end_m : float
@@ -125,11 +125,11 @@ class TrendRow:
     Attributes
     ----------
     run_id : str
-        The run.
+        Identifier of the run in the map.
     started_utc : str or None
         Its ISO 8601 start, or None.
     rail : str
-        The rail.
+        ``left`` or ``right``.
     segment_start_m, segment_end_m : float
         The segment ``[start, end)`` of absolute milepost [m].
     sd_mm : float
@@ -250,9 +250,9 @@ class OutlierStretch:
     Attributes
     ----------
     run_id : str
-        The run.
+        Identifier of the run in the map.
     rail : str
-        The rail.
+        ``left`` or ``right``.
     start_m, end_m : float
         First and last milepost left out [m], absolute frame.
     """
