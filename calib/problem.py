@@ -454,8 +454,8 @@ class CalibrationProblem:
         Parameters
         ----------
         stretch_m : tuple of float
-            ``(start, end)`` of the new misfit stretch [m] (in the problem's coordinate: ``-milepost`` for a
-            problem built against the mileposts).
+            ``(start, end)`` of the new misfit stretch [m], in the problem's coordinate (``-milepost`` for a pass
+            towards falling mileposts, :meth:`from_gridded` with ``direction=-1``).
         window_margin_m : float, optional
             Context on each side [m]; default the problem's.
 
@@ -690,7 +690,8 @@ class CalibrationProblem:
         Returns
         -------
         numpy.ndarray
-            (window_size,) mileposts [m] (in the travel coordinate for a problem built against the mileposts).
+            (window_size,) mileposts [m] in the problem's coordinate (``-milepost`` for a pass towards falling
+            mileposts).
         """
         return self.window_m[0] + self.spacing_m * np.arange(self.window_size)
 
