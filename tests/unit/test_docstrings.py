@@ -515,8 +515,8 @@ def test_the_checker_finds_exactly_what_the_synthetic_module_lacks():
     found = {checked.name: checked for checked in check_source(SYNTHETIC, "synthetic.py")}
     # _listed is public through __all__; _hidden and Track._private are not; the property needs a docstring only
     assert set(found) == {
-        "good", "bad", "_listed", "stream", "nothing", "Track.__init__", "Track.length_km", "Track.scaled", "Track.area",
-        "Run", "Stop",
+        "good", "bad", "_listed", "stream", "nothing",
+        "Track.__init__", "Track.length_km", "Track.scaled", "Track.area", "Run", "Stop",
     }
     problems = {name: checked.problems for name, checked in found.items() if checked.problems}
     assert problems == {
@@ -566,4 +566,5 @@ def test_public_functions_of_the_four_packages_have_numpydoc_parameters_and_retu
         for checked in checks
         if checked.problems
     ]
-    assert not offenders, f"{len(offenders)} public functions or dataclasses lack numpydoc sections:\n" + "\n".join(offenders)
+    heading = f"{len(offenders)} public functions or dataclasses lack numpydoc sections:\n"
+    assert not offenders, heading + "\n".join(offenders)
