@@ -36,7 +36,7 @@ def scipy_baseline(
     Parameters
     ----------
     problem
-        The problem.
+        The rail's calibration problem (its numpy objective :meth:`CalibrationProblem.cost` is minimised).
     budget
         Objective evaluations of the differential-evolution stage (rounded
         to whole generations).
@@ -46,6 +46,12 @@ def scipy_baseline(
         Evaluations of the Nelder-Mead stage (default ``budget``).
     progress
         Called with 1 per evaluation.
+
+    Returns
+    -------
+    RailResult
+        The better of the two stages' optima, with its misfit [mm RMS], a central-difference gradient norm and
+        both stages' figures.
     """
     from scipy.optimize import differential_evolution, minimize
 

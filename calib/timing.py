@@ -85,6 +85,8 @@ class DelayEstimate:
         Per pass the lowest and highest window speed [m/s].
     residual_rms_m
         rms of the lags about the chosen fit [m].
+    extra
+        Room for a caller's own entries; :func:`estimate_delay` leaves it empty.
     """
 
     delay_s: float
@@ -107,7 +109,14 @@ class DelayEstimate:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def summary(self) -> str:
-        """One paragraph saying what was found, in numbers."""
+        """One paragraph saying what was found, in numbers.
+
+        Returns
+        -------
+        str
+            The delay [s] with its standard error, within- and across-pass estimates, the speed spread [m/s], the
+            residual [m], each pass's bias [m] and the assumption made, one item per line.
+        """
         lines = [
             f"system delay {_seconds(self.delay_s, self.delay_standard_error_s) if self.separable else f'{self.delay_s:+.4f} s (prior)'} ({self.method}; "
             f"{'separable' if self.separable else 'NOT separable'} from the GPS biases)",
