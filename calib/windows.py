@@ -23,6 +23,9 @@ __all__ = [
     "survey_band_fit",
     "stretch_band_operator",
     "long_wave_degree",
+    "survey_defects",
+    "DEFECT_THRESHOLD_SD",
+    "DEFECT_MARGIN_M",
     "band_bins",
     "synthesis_matrix",
     "margin_taper",
@@ -31,6 +34,11 @@ __all__ = [
 
 #: Relative singular-value cut-off of the band-limited fit to a survey shorter than the window.
 SURVEY_FIT_RCOND = 1e-6
+#: A survey sample is part of a clear defect where its band-passed value exceeds this many robust standard
+#: deviations (1.4826 MAD) of the survey's band-passed profile, on either rail.
+DEFECT_THRESHOLD_SD = 5.0
+#: ... and the misfit leaves out this much more on each side of it [m] (the dip's flanks and the band-pass's ringing).
+DEFECT_MARGIN_M = 15.0
 
 
 def window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: float, spacing: float) -> tuple[np.ndarray, int, int]:
@@ -363,3 +371,68 @@ def without_line(values: np.ndarray, where: np.ndarray | None = None) -> np.ndar
     use = np.isfinite(values) if where is None else np.asarray(where, dtype=bool)
     slope, intercept = np.polyfit(x[use], values[use], 1)
     return values - (slope * x + intercept)
+
+
+def survey_defects(
+    milepost_m: np.ndarray, rails_z_m: Any, spacing_m: float, band_m: tuple[float, float], *,
+    threshold_sd: float = DEFECT_THRESHOLD_SD, margin_m: float = DEFECT_MARGIN_M,
+) -> list[tuple[float, float]]:
+    """Milepost ranges of the survey's clear defects, widened by ``margin_m``, merged, in order.
+
+    A deep dip, a dipped joint or a long sag is where the linear chain holds
+    least (contact and suspension nonlinearity, and the bogie's roll that
+    carries one rail's dip to the other rail's axle-boxes), and it is the
+    largest thing on the stretch: left in, it decides the gain of a short
+    calibration. Each rail's survey is put on a uniform grid, band-passed
+    (``band_m``, mirrored), and its robust standard deviation taken as
+    1.4826 times the median absolute deviation; a sample whose value on any
+    rail exceeds ``threshold_sd`` of them belongs to a defect.
+
+    Parameters
+    ----------
+    milepost_m : numpy.ndarray
+        Survey rows' mileposts [m], increasing.
+    rails_z_m : sequence of numpy.ndarray
+        Each rail's survey heights on those rows [m] (NaN where a rail has none).
+    spacing_m : float
+        Grid spacing of the band-pass [m].
+    band_m : tuple of float
+        Wavelengths band-passed [m], (shortest, longest).
+    threshold_sd : float
+        Robust standard deviations beyond which a sample is a defect (0 or less: no defect is looked for).
+    margin_m : float
+        Added on each side of a defect [m].
+
+    Returns
+    -------
+    list of tuple of float
+        ``(start, end)`` [m] of each defect with its margins.
+    """
+    from trackcal.model.bands import WavelengthBand, bandpass
+
+    milepost = np.asarray(milepost_m, dtype=float)
+    if threshold_sd <= 0 or milepost.size < 2:
+        return []
+    grid = np.arange(milepost[0], milepost[-1], spacing_m)
+    if grid.size < 16:
+        return []
+    flagged = np.zeros(grid.size, dtype=bool)
+    for z in rails_z_m:
+        z = np.asarray(z, dtype=float)
+        finite = np.isfinite(z)
+        if finite.sum() < 16:
+            continue
+        values = np.interp(grid, milepost[finite], z[finite])
+        band = bandpass(values - np.mean(values), spacing_m, WavelengthBand("misfit", *band_m))
+        scale = 1.4826 * np.median(np.abs(band - np.median(band)))
+        if scale > 0:
+            flagged |= np.abs(band) > threshold_sd * scale
+    ranges: list[tuple[float, float]] = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flagged.astype(np.int8), [0]])))
+    for first, last in zip(edges[::2], edges[1::2]):
+        low, high = float(grid[first]) - margin_m, float(grid[last - 1]) + margin_m
+        if ranges and low <= ranges[-1][1]:
+            ranges[-1] = (ranges[-1][0], max(ranges[-1][1], high))
+        else:
+            ranges.append((low, high))
+    return ranges

@@ -97,6 +97,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="line: longest window of survey with one mean speed [m] (default 400)")
     parser.add_argument("--block-length", type=float, default=300.0, metavar="M",
                         help="line: length of a block of common track [m] (default 300)")
+    parser.add_argument("--defect-threshold", type=float, default=5.0, metavar="SD",
+                        help="line: leave the survey's clear defects out of the misfit, where the band-passed survey "
+                             "exceeds SD robust standard deviations on either rail, and 15 m on each side (default 5; "
+                             "0 keeps them): the linear chain holds least there, and on a short stretch they decide the gain")
     parser.add_argument("--map", type=Path, default=None, metavar="MAP",
                         help="line: also every run of this line map whose recording is found (by its hash) under "
                              "--recordings; the map keeps profiles, not recordings")
@@ -154,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
         validation_windows_m=tuple(validations), identifiability=not args.no_identifiability, delay_s=args.delay,
         delay_prior_s=args.delay_prior, bias_prior_m=args.bias_prior, antenna_from_axle1_m=args.antenna_from_axle1,
         grid_spacing_m=args.grid_spacing, chain_passes=args.chain_passes, consistency_weight=args.consistency_weight, priors_file=args.priors, gain_by=args.gain_by,
-        survey_window_m=args.survey_window, block_length_m=args.block_length, progress=not args.no_progress,
+        survey_window_m=args.survey_window, block_length_m=args.block_length,
+        defect_threshold_sd=args.defect_threshold, progress=not args.no_progress,
         command="trackcal calibrate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "trackcal calibrate",
     )
     outcome = calibrate_runs(runs, stretch, options)

@@ -354,6 +354,8 @@ def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) 
         raise ConfigError(unknown_name_message(options.chain_passes, CHAIN_PASSES, "chain_passes value"))
     if not 0 <= options.holdout_fraction < 1:
         raise ConfigError(f"holdout fraction {options.holdout_fraction}: must be in [0, 1)")
+    if not options.defect_threshold_sd >= 0:  # NaN fails too
+        raise ConfigError(f"--defect-threshold {options.defect_threshold_sd}: must be a number >= 0 (0 keeps the defects)")
 
 
 def _check_ranges(run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions) -> None:

@@ -87,6 +87,9 @@ class CalibrationOptions:
         ``line``: a pass's metre of common track against a metre of survey.
     block_length_m
         ``line``: length of a block of common track [m].
+    defect_threshold_sd
+        ``line``: the survey's clear defects (band-passed beyond this many robust standard deviations on either rail)
+        and 15 m on each side are left out of the misfit (:func:`trackcal.calib.windows.survey_defects`); 0 keeps them.
     check_band_resolved
         The stretch must be at least as long as the band's longest
         wavelength (:func:`trackcal.workflows.checks.check_stretch_resolves_band`);
@@ -135,6 +138,7 @@ class CalibrationOptions:
     survey_window_m: float = 400.0
     consistency_weight: float = 1.0
     block_length_m: float = 300.0
+    defect_threshold_sd: float = 5.0
     check_band_resolved: bool = True
     progress: bool = True
     command: str | None = None

@@ -30,8 +30,10 @@ import numpy as np
 
 from trackcal.calib.consistency import LineConsistency, PassDisplacement, consistency_blocks
 from trackcal.calib.problem import CalibrationProblem, stack_gridded
+from trackcal.calib.windows import DEFECT_MARGIN_M, survey_defects
 from trackcal.errors import ConfigError, InputError
 from trackcal.io.run import Run
+from trackcal.model.rails import RAILS
 from trackcal.workflows.calibration_options import CalibrationOptions
 from trackcal.workflows.checks import with_borrowed_survey
 from trackcal.workflows.rail_data import problem_start, rail_displacements, survey_of
@@ -61,15 +63,39 @@ class LinePasses:
     survey_problems: dict[str, list[tuple[CalibrationProblem, str]]] = field(default_factory=dict)
 
 
+#: A piece of survey between two left-out defects shorter than this is not used [m] (it holds no D2 wave).
+MIN_SURVEY_PIECE_M = 50.0
+
+
 def survey_windows(
     survey_m: tuple[float, float], data_m: tuple[float, float], window_m: float,
     stretch_m: tuple[float, float] | None = None, excluded_m: Sequence[tuple[float, float]] = (),
+    left_out_m: Sequence[tuple[float, float]] = (),
 ) -> list[tuple[float, float]]:
-    """The survey's extent where the pass has data, cut into equal windows of at most ``window_m`` [m].
+    """The survey's extent where the pass has data, less ``left_out_m``, cut into equal windows of at most ``window_m`` [m].
 
-    ``excluded_m``: ranges the survey must not be used on (validation
-    windows: never fit on the window you then score); the extent is then
-    the surveyed part around ``stretch_m`` that reaches none of them.
+    Parameters
+    ----------
+    survey_m : tuple of float
+        The survey's extent [m].
+    data_m : tuple of float
+        Where the pass has X1 [m].
+    window_m : float
+        Longest window [m].
+    stretch_m : tuple of float, optional
+        The stretch [m]: where validation windows leave the survey in two, the part around it is kept.
+    excluded_m : sequence of tuple of float
+        Ranges the survey must not be used on (validation windows: never fit on the window you then score); the
+        extent is then the surveyed part around ``stretch_m`` that reaches none of them.
+    left_out_m : sequence of tuple of float
+        Ranges left out of the misfit inside the extent (the survey's clear defects,
+        :func:`trackcal.calib.windows.survey_defects`); the pieces between them, where at least
+        :data:`MIN_SURVEY_PIECE_M` long, are used.
+
+    Returns
+    -------
+    list of tuple of float
+        ``(start, end)`` [m] of each window, in order.
     """
     start, end = max(survey_m[0], data_m[0]), min(survey_m[1], data_m[1])
     centre = 0.5 * (stretch_m[0] + stretch_m[1]) if stretch_m is not None else 0.5 * (start + end)
@@ -78,11 +104,32 @@ def survey_windows(
             start = max(start, high)
         elif low >= centre:
             end = min(end, low)
-    if end - start <= 0:
-        return []
-    count = max(1, int(np.ceil((end - start) / window_m - 1e-9)))
-    edges = np.linspace(start, end, count + 1)
-    return [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:])]
+    pieces, piece_start = [], start
+    for low, high in sorted(left_out_m):
+        if high <= piece_start or low >= end:
+            continue
+        pieces.append((piece_start, max(piece_start, low)))
+        piece_start = max(piece_start, high)
+    pieces.append((piece_start, end))
+    windows = []
+    for low, high in pieces:
+        if high - low <= 0 or (left_out_m and high - low < MIN_SURVEY_PIECE_M):
+            continue
+        count = max(1, int(np.ceil((high - low) / window_m - 1e-9)))
+        edges = np.linspace(low, high, count + 1)
+        windows += [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:])]
+    return windows
+
+
+def _survey_defects(run: Run, options: CalibrationOptions) -> list[tuple[float, float]]:
+    """The clear defects of the surveyed run's survey, on either rail (:func:`trackcal.calib.windows.survey_defects`)."""
+    surveys = [survey_of(run, rail) for rail in RAILS]
+    milepost = surveys[0][0]
+    order = np.argsort(milepost)
+    return survey_defects(
+        milepost[order], [z[order] for _, z in surveys], options.grid_spacing_m, tuple(options.band_m),
+        threshold_sd=options.defect_threshold_sd,
+    )
 
 
 def _finite_extent(milepost: np.ndarray, values: np.ndarray) -> tuple[float, float] | None:
@@ -132,6 +179,11 @@ def line_problems(
             raise ConfigError(f"{run.metadata.name}: cannot join the chain calibration: {error}") from None
         passes.append((run, gridded, direction))
     result = LinePasses(problems={})
+    defects = _survey_defects(first, options)
+    if defects:
+        notes.append("survey left out of the misfit around its clear defects (band-passed beyond "
+                     f"{options.defect_threshold_sd:g} robust sd on either rail, +-{DEFECT_MARGIN_M:g} m): "
+                     + ", ".join(f"{a:.1f}-{b:.1f} m" for a, b in defects))
     for rail in rails:
         survey_problems, pass_of_problem, used = [], [], {}
         line: list[PassDisplacement] = []
@@ -143,7 +195,7 @@ def line_problems(
             data = _finite_extent(milepost, x1)
             if surveyed is None or data is None:
                 continue
-            windows = survey_windows(surveyed, data, options.survey_window_m, stretch_m, options.validation_windows_m)
+            windows = survey_windows(surveyed, data, options.survey_window_m, stretch_m, options.validation_windows_m, defects)
             made = []
             for window in windows:
                 try:
@@ -185,6 +237,9 @@ def line_problems(
             "runs": [run.metadata.name for run, _, _ in passes],
             "survey_used_m": used,
             "surveyed_metres_used": metres,
+            "survey_left_out_m": [[round(a, 3), round(b, 3)] for a, b in defects],
+            "survey_left_out_because": (f"clear defects of the survey: band-passed {options.band_m[0]:g}-{options.band_m[1]:g} m "
+                                        f"beyond {options.defect_threshold_sd:g} robust sd on either rail, +-{DEFECT_MARGIN_M:g} m"),
             "stretch_m": [float(stretch_m[0]), float(stretch_m[1])],
             "consistency": {
                 "weight": float(options.consistency_weight),
