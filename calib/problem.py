@@ -63,7 +63,7 @@ from trackcal.calib.consistency import LineConsistency
 from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds
 from trackcal.model.names import unknown_name_message
 from trackcal.calib.variants import DEFAULT_VARIANT, Variant, get_variant
-from trackcal.calib.windows import band_bins, survey_band_fit, synthesis_matrix, window_around, window_signals
+from trackcal.calib.windows import band_bins, survey_band_fit, synthesis_band_m, synthesis_matrix, window_around, window_signals
 from trackcal.model.ops import NUMPY, Ops
 from trackcal.model.parameters import VehicleParameters
 
@@ -405,9 +405,11 @@ class CalibrationProblem:
             raise ValueError(f"mask must be a boolean array of the window's {n} samples with at least one True")
         mask = _trim_to_survey(mask, np.isfinite(data.trolley_z_m[first:last]), stretch_m)
         x1, trolley = window_signals(data, first, last, stretch_index, mask, detrend=detrend, taper=taper)
-        bins, weight, k = band_bins(n, spacing, band_m)
+        surveyed_window = bool(np.isfinite(trolley).all())
+        # where the survey is shorter than the window, the model is synthesised wider than the band: G sets the band
+        bins, weight, k = band_bins(n, spacing, band_m if surveyed_window else synthesis_band_m(band_m))
         x1_spectrum = np.fft.rfft(x1)[bins]
-        if np.isfinite(trolley).all():
+        if surveyed_window:
             trolley_spectrum = np.fft.rfft(trolley)[bins]
             spatial = None if mask.all() else synthesis_matrix(n, bins, weight, mask)
         else:
@@ -593,10 +595,11 @@ class CalibrationProblem:
 
     @property
     def effective_residual_count(self) -> float:
-        """Independent real residuals: 2 per band bin, times the share of the window in the misfit."""
+        """Independent real residuals: 2 per bin of the misfit band, times the share of the window in the misfit."""
         if self.pooled_residual_count is not None:
             return self.pooled_residual_count
-        return 2.0 * self.wavenumber_rad_per_m.size * self.misfit_sample_count / self.window_size
+        misfit_bins = band_bins(self.window_size, self.spacing_m, self.band_m)[0].size
+        return 2.0 * misfit_bins * self.misfit_sample_count / self.window_size
 
     @property
     def pass_count(self) -> int:

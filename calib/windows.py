@@ -23,6 +23,7 @@ __all__ = [
     "survey_band_fit",
     "stretch_band_operator",
     "long_wave_degree",
+    "synthesis_band_m",
     "survey_defects",
     "DEFECT_THRESHOLD_SD",
     "DEFECT_MARGIN_M",
@@ -198,6 +199,35 @@ def survey_band_fit(
     solution, *_ = np.linalg.lstsq(synthesis, operator @ np.asarray(survey_m, dtype=float), rcond=SURVEY_FIT_RCOND)
     size = bins.size
     return synthesis, solution[:size] + 1j * solution[size:]
+
+
+def synthesis_band_m(band_m: tuple[float, float]) -> tuple[float, float]:
+    """The wavelengths [m] of the model's profile on a window whose survey is shorter: the misfit band widened.
+
+    Where the survey covers only part of the window, the misfit is
+    ``G (A Z_model - t)`` on the surveyed samples (:func:`survey_band_fit`):
+    ``G`` band-passes the model and the survey alike, on the survey alone.
+    Were the model's profile ``A Z_model`` limited to the misfit band on the
+    whole window as well, a large feature in the window's context (a deep
+    dip 50-90 m before the stretch) would ring through that brick-wall limit
+    into the stretch, on the model's side only: on the independent line the
+    gain then moved with the context's length (amplitude 1.13 / 1.27 / 1.36
+    with 30 / 100 / 200 m of context). With the model synthesised over
+    waves 1.5 times shorter and 3 times longer than the band, ``G`` alone
+    sets the band on the stretch, and the context's length no longer matters
+    (0.96-1.05 with 100 or 200 m there).
+
+    Parameters
+    ----------
+    band_m : tuple of float
+        The misfit band [m], (shortest, longest).
+
+    Returns
+    -------
+    tuple of float
+        (shortest, longest) wavelength of the model's synthesis [m].
+    """
+    return float(band_m[0]) / 1.5, float(band_m[1]) * 3.0
 
 
 def long_wave_degree(length_m: float, longest_m: float) -> int:

@@ -21,6 +21,7 @@ from trackcal.calib.uncertainty import chain_uncertainty, refit_with_misfit_nois
 from trackcal.calib.windows import stretch_band_operator
 from trackcal.io.paramfile import table3_vehicle
 from trackcal.model.ops import NUMPY
+from trackcal.model.bands import WavelengthBand, bandpass
 from trackcal.model.variants import apply_variant
 
 VEHICLE = table3_vehicle()
@@ -153,22 +154,56 @@ def test_the_casadi_consistency_term_is_the_numpy_one(runs):
     np.testing.assert_allclose(np.array(ca.evalf(symbolic)).ravel(), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
 
 
-def test_the_whole_line_recovers_the_sensor_better_than_the_stretch(runs):
-    """Three passes at 9-17 m/s, a survey of 156.5 m: with the line's consistency the chain's error is at least 1.5x smaller."""
+def shape_error(values) -> float:
+    """:func:`chain_error` after the best single gain factor: how wrong the chain's shape (corner, phase) is."""
+    k = 2 * np.pi / np.geomspace(70.0, 3.0, 200)
+    ratios = []
+    for speed in (30 / 3.6, 45 / 3.6, 60 / 3.6):
+        estimate = apply_variant(np.ones(k.size, dtype=complex), k, speed, "sensor", values, VEHICLE, None)
+        truth = apply_variant(np.ones(k.size, dtype=complex), k, speed, "sensor", TRUTH, VEHICLE, None)
+        ratios.append(estimate / truth)
+    ratio = np.concatenate(ratios)
+    gain = np.vdot(ratio, np.ones_like(ratio)).real / np.vdot(ratio, ratio).real
+    return float(np.sqrt(np.mean(np.abs(gain * ratio - 1.0) ** 2)))
+
+
+def with_long_wave_noise(runs, share: float):
+    """Each pass with its own noise on X1 in 25-70 m (D2), ``share`` of X1's D2 standard deviation: what a sensor's
+    drift leaves after double integration, independent between passes."""
+    band = WavelengthBand("D2", 25.0, 70.0)
+    noisy = []
+    for number, run in enumerate(runs):
+        x1 = run.displacement_m["right"]
+        noise = bandpass(np.random.default_rng(100 + number).standard_normal(x1.size), 0.25, band)
+        noise *= share * np.std(bandpass(x1 - x1.mean(), 0.25, band)) / np.std(noise)
+        noisy.append(replace(run, displacement_m={"right": x1 + noise}))
+    return noisy
+
+
+def test_both_recover_a_clean_sensor_and_the_line_fixes_the_shape_where_the_stretch_is_noisy(runs):
+    """Three passes at 9-17 m/s, a survey of 156.5 m.
+
+    Clean X1 (0.02 mm white noise): the stretch alone and the line both recover the chain within 1 % (seen 0.003 and
+    0.007). With each pass's X1 carrying its own D2 noise of 30 % of its D2 signal, the stretch alone trades the corner
+    against the noise (0.43 Hz for 0.5) and the line does not (0.51 Hz): the chain's shape error is at least 2.5x
+    smaller with the line (seen 0.061 against 0.013). Its gain is still the survey's, shrunk by the noise on the
+    stretch (0.87; the stretch alone 0.99, its corner compensating): only the survey fixes the gain."""
     single = calibrate(survey_problem(runs[0]), method="casadi", local_starts=3, seed=0)["right"]
     joint = calibrate(joint_problem(runs), method="casadi", local_starts=3, seed=0)["right"]
-    single_error, joint_error = chain_error(single.values), chain_error(joint.values)
-    # seen: 0.089 against 0.041 (corner 0.44 -> 0.48 Hz, gain 1.12 -> 1.05)
-    assert joint_error * 1.5 < single_error, (single_error, joint_error)
-    assert abs(joint.values["sensor_corner_hz"] - 0.5) < abs(single.values["sensor_corner_hz"] - 0.5)
+    assert chain_error(single.values) < 0.01 and chain_error(joint.values) < 0.01, (single.values, joint.values)
+    noisy = with_long_wave_noise(runs, 0.3)
+    single = calibrate(survey_problem(noisy[0]), method="casadi", local_starts=3, seed=0)["right"]
+    joint = calibrate(joint_problem(noisy), method="casadi", local_starts=3, seed=0)["right"]
+    assert shape_error(joint.values) * 2.5 < shape_error(single.values), (shape_error(single.values), shape_error(joint.values))
+    assert abs(joint.values["sensor_corner_hz"] - 0.5) < 0.5 * abs(single.values["sensor_corner_hz"] - 0.5)
 
 
 def test_the_prior_decides_only_where_the_data_cannot(runs):
     """c2 (twice Table 3 as the prior's mean) follows its prior on a 156.5 m stretch, but not with the line behind it.
 
     The corner's prior (0.8 Hz against the true 0.5) never decides: the data do.
-    Seen: the stretch alone c2 at 1.003 of the prior's mean, prior share 0.997;
-    with the line 0.60 of it (towards the truth, 0.5), share 0.24; corner 0.44 / 0.48 Hz, share 0.002 / 0.000.
+    Seen: the stretch alone c2 at 0.917 of the prior's mean, prior share 0.893;
+    with the line 0.51 of it (the truth: 0.5), share 0.029; corner 0.495 / 0.503 Hz, share 0.000 / 0.000.
     """
     vehicle_c2 = VEHICLE.c2_N_s_per_m
     priors = {"sensor_corner_hz": Prior(mean=0.8, sd=0.5), "c2_N_s_per_m": Prior(mean=2 * vehicle_c2, sd=0.1)}
@@ -184,11 +219,12 @@ def test_the_prior_decides_only_where_the_data_cannot(runs):
         assert sigma == pytest.approx(reached, rel=1e-9) and problem.prior_noise_mm == sigma  # the misfit reached scales the priors
         outcome[kind] = (chain_uncertainty(problem, values).prior_share, values)
     shares, values = outcome["stretch"]
-    assert shares["c2_N_s_per_m"] > 0.9 and values["c2_N_s_per_m"] == pytest.approx(2 * vehicle_c2, rel=0.05)
-    assert shares["sensor_corner_hz"] < 0.05
+    assert shares["c2_N_s_per_m"] > 0.8 and values["c2_N_s_per_m"] == pytest.approx(2 * vehicle_c2, rel=0.10)
+    assert shares["sensor_corner_hz"] < 0.05 and abs(values["sensor_corner_hz"] - 0.5) < 0.02
     shares, values = outcome["line"]
-    assert shares["c2_N_s_per_m"] < 0.5 and values["c2_N_s_per_m"] < 0.8 * 2 * vehicle_c2
-    assert shares["sensor_corner_hz"] < 0.05 and abs(values["sensor_corner_hz"] - 0.5) < 0.05
+    # the line decides c2, and decides it near the truth (Table 3's, half the prior's mean)
+    assert shares["c2_N_s_per_m"] < 0.1 and values["c2_N_s_per_m"] == pytest.approx(vehicle_c2, rel=0.10)
+    assert shares["sensor_corner_hz"] < 0.05 and abs(values["sensor_corner_hz"] - 0.5) < 0.02
 
 
 def test_the_misfit_counts_every_surveyed_sample_of_a_window(runs):
