@@ -65,6 +65,7 @@ import contextlib
 import csv
 import io
 import os
+import resource
 import shlex
 import statistics
 import subprocess
@@ -420,18 +421,24 @@ def time_against_baseline(line: Line, commit: str, extra: list[str], work: Path,
         commit: dict(os.environ, PYTHONPATH=str(baseline)),
     }
     seconds = {name: [] for name in environments}
+    cpu = {name: [] for name in environments}  # user + system of the child: what the load of other work moves least
     for repeat in range(repeats):
         for name, environment in environments.items():  # alternated, so that the machine's load falls on both alike
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             started = time.perf_counter()
             done = subprocess.run([sys.executable, "-c", code, *argv, "--out", str(work / "speed" / f"{name}-{repeat}.yaml")],
                                   env=environment, capture_output=True, text=True, cwd=str(work))
             seconds[name].append(time.perf_counter() - started)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu[name].append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
             if done.returncode != 0:
                 return [f"speed: {name} failed: {(done.stderr or done.stdout).strip().splitlines()[-1:]}"]
-            print(f"  speed: {name} call {repeat + 1}/{repeats}: {seconds[name][-1]:.1f} s", flush=True)
+            print(f"  speed: {name} call {repeat + 1}/{repeats}: {seconds[name][-1]:.1f} s wall, {cpu[name][-1]:.1f} s cpu", flush=True)
     now, then = statistics.median(seconds["now"]), statistics.median(seconds[commit])
+    cpu_now, cpu_then = statistics.median(cpu["now"]), statistics.median(cpu[commit])
     return [f"speed (issue 16 item 6): trackcal {shlex.join(argv)} (survey {stretch[0] - 40:g}-{stretch[1] + 40:g} m of {line.name}), "
-            f"whole process, median of {repeats}: now {now:.2f} s, {commit} {then:.2f} s, ratio {now / then:.2f}x (target <= 1.0x); "
+            f"whole process, median of {repeats}: now {now:.2f} s, {commit} {then:.2f} s, ratio {now / then:.2f}x wall "
+            f"(target <= 1.0x); cpu (user + system) now {cpu_now:.2f} s, {commit} {cpu_then:.2f} s, ratio {cpu_now / cpu_then:.2f}x; "
             f"all calls now {', '.join(f'{s:.1f}' for s in seconds['now'])} s, {commit} {', '.join(f'{s:.1f}' for s in seconds[commit])} s"]
 
 
