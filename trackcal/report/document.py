@@ -26,6 +26,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from trackcal.io.atomic import atomic_write_bytes
+from trackcal.report.figures import figure_png_bytes
 from trackcal.report.pdf_layout import Block, layout_pages
 from trackcal.report.tables import VERDICT_CRITERIA, agreement_rows, defect_rows, headline_table, track_quality_rows, verdict
 from trackcal.validation.result import ValidationResult
@@ -163,8 +164,6 @@ def _png(figure: Any, dpi: int) -> bytes:
             raise ValueError("figure bytes are not a PNG image")
         return data
     if hasattr(figure, "savefig"):
-        from trackcal.report.figures import figure_png_bytes
-
         return figure_png_bytes(figure, dpi=dpi)
     raise TypeError(f"a figure must be a matplotlib Figure or PNG bytes, got {type(figure).__name__}")
 

@@ -29,6 +29,7 @@ The physics they use lives in :mod:`trackcal.model.irregularity`, :mod:`trackcal
 :mod:`trackcal.model.lti` and :mod:`trackcal.model.vehicle`.
 """
 
+from trackcal.io.shipped import LINES_DIR
 from trackcal.simulate.config import SimulationConfig, apply_overrides, load_config, parse_config
 from trackcal.simulate.runner import Simulation, simulate, system_delay, write_simulation
 from trackcal.simulate.campaign import CampaignRunOutput, CampaignTruth, campaign_configs, simulate_campaign
@@ -52,6 +53,4 @@ __all__ = [
 
 def default_line_config():
     """Path of the embedded default line's config (Alicante line 1, 37+642 to 40+038)."""
-    from trackcal.io.shipped import LINES_DIR  # the shipped data folder, resolved at call time
-
     return LINES_DIR / "alicante-l1" / "config.yaml"

@@ -37,9 +37,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+import trackcal
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
-from trackcal.simulate.config import CampaignRun, SimulationConfig, SpeedTarget
+from trackcal.simulate.config import CampaignRun, SimulationConfig, SpeedTarget, parse_config
 from trackcal.simulate.runner import Simulation, simulate, system_delay, track_extent, write_simulation
 
 __all__ = ["CampaignTruth", "CampaignRunOutput", "campaign_configs", "simulate_campaign", "run_truth", "CAMPAIGN_FILE"]
@@ -224,14 +225,10 @@ def _run_config(config: SimulationConfig, entry: CampaignRun, index: int) -> Sim
     )
     document["reference"] = dict(document["reference"], travel=entry.travel)
     document["trolley"] = dict(document["trolley"], enabled=entry.trolley)
-    from trackcal.simulate.config import parse_config
-
     return parse_config(document, source=f"campaign run {name!r}")
 
 
 def _campaign_text(config: SimulationConfig, outputs: list[CampaignRunOutput]) -> str:
-    import trackcal
-
     runs = []
     for output in outputs:
         truth = output.truth

@@ -43,6 +43,8 @@ milepost_start_m, milepost_end_m of the leading axle, speed_scale),
 
 from __future__ import annotations
 
+import datetime
+import difflib
 import json
 import os
 import shutil
@@ -54,12 +56,15 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import yaml
 from pydantic import Field, ValidationError
+from tqdm import tqdm
 
 import trackcal
 from trackcal.errors import ConfigError
+from trackcal.io.csv_table import csv_text  # the format's one CSV writer
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec, ChannelSpec, ReferencePoint, RunMetadata
 from trackcal.model.bogie import WHEELS, BogieParameters
 from trackcal.io.documents import FrozenStrictModel as _Strict  # the one strict model base (unknown keys are errors)
+from trackcal.io.run_writer import run_yaml_text  # and run.yaml's writer
 from trackcal.simulate.config import (
     NonNegativeFloat,
     PositiveFloat,
@@ -67,10 +72,16 @@ from trackcal.simulate.config import (
     Speed,
     SpeedTarget,
     Stop,
+    config_to_yaml,
     parse_config,
 )
+from trackcal.simulate.gps import simulate_gps
 from trackcal.simulate.motion import Motion, plan_motion
+from trackcal.simulate.runner import build_alignment, height_function, run_yaml_vehicle_priors, stream_rng, vehicle_model
+from trackcal.simulate.sensor import analog_chain, channel_gains, digitise
 from trackcal.simulate.track import TrackProfile, build_track
+from trackcal.simulate.trolley import simulate_trolley
+from trackcal.simulate.vehicle import simulate_vehicle
 
 __all__ = ["DaySection", "DayConfig", "load_day_config", "is_day_config", "simulate_day", "simulate_fleet", "DayTruthPass"]
 
@@ -152,8 +163,6 @@ def load_day_config(path: str | Path, *, seed: int | None = None) -> DayConfig:
             where = ".".join(str(p) for p in ("day",) + tuple(item["loc"]))
             message = item["msg"]
             if item["type"] == "extra_forbidden":
-                import difflib
-
                 close = difflib.get_close_matches(str(item["loc"][-1]), list(DaySection.model_fields), n=1)
                 message = "unknown key" + (f"; did you mean {close[0]!r}?" if close else "")
             lines.append(f"{where}: {message}")
@@ -221,8 +230,6 @@ class _Template:
 
 
 def _template(config: SimulationConfig, track: TrackProfile, model, gains: np.ndarray, chain, direction: str, scale: float) -> _Template:
-    from trackcal.simulate.vehicle import simulate_vehicle
-
     speed = _mirrored_speed(config.speed, scale, direction)
     try:
         motion = plan_motion(speed)
@@ -308,13 +315,6 @@ def simulate_day(
     -------
     run_dir, truth_dir, passes
     """
-    from trackcal.io.csv_table import csv_text as _csv_text  # the format's one CSV writer
-    from trackcal.io.run_writer import run_yaml_text as _run_yaml_text  # and run.yaml's
-    from trackcal.simulate.gps import simulate_gps
-    from trackcal.simulate.runner import height_function, stream_rng, run_yaml_vehicle_priors, build_alignment, vehicle_model
-    from trackcal.simulate.sensor import analog_chain, channel_gains, digitise
-    from trackcal.simulate.trolley import simulate_trolley
-
     base, day = config.base, config.day
     out_dir = Path(out_dir)
     run_dir, truth_dir = out_dir / "run", out_dir / "truth"
@@ -413,15 +413,15 @@ def simulate_day(
     staging_run = Path(tempfile.mkdtemp(dir=out_dir, prefix=".run.", suffix=".tmp"))
     staging_truth = Path(tempfile.mkdtemp(dir=out_dir, prefix=".truth.", suffix=".tmp"))
     try:
-        (staging_run / "run.yaml").write_text(_run_yaml_text(metadata), encoding="utf-8")
+        (staging_run / "run.yaml").write_text(run_yaml_text(metadata), encoding="utf-8")
         (staging_run / "gps.csv").write_text(
-            _csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
+            csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
             encoding="utf-8",
         )
         if trolley is not None:
             header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
             columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
-            (staging_run / "trolley.csv").write_text(_csv_text(header, columns, finite=True), encoding="utf-8")
+            (staging_run / "trolley.csv").write_text(csv_text(header, columns, finite=True), encoding="utf-8")
         _write_accel(staging_run, names, spec, placed, total, fs, day, digitise, gains,
                      np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(102,))), progress)
         _write_truth(staging_truth, config, track, truth_passes, total, fs, gps, keep)
@@ -438,6 +438,7 @@ def simulate_day(
 
 
 def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, digitise, gains, rng, progress: bool) -> None:
+    # pyarrow is heavy to import (about 0.2 s): loaded only when a day's accelerations are written
     import pyarrow as pa
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
@@ -455,8 +456,6 @@ def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, f
         writer = pacsv.CSVWriter(sink, schema, write_options=pacsv.WriteOptions(include_header=False, quoting_style="none"))
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=total, unit="sample", unit_scale=True, desc="accel")
     try:
         for start in range(0, total, chunk):
@@ -484,8 +483,6 @@ def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, f
 
 
 def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: list[DayTruthPass], total: int, fs: float, gps, keep) -> None:
-    from trackcal.simulate.config import config_to_yaml
-
     lines = ["pass,t_start_s,t_end_s,direction,milepost_start_m,milepost_end_m,speed_scale"]
     for p in passes:
         lines.append(f"{p.number},{p.t_start_s:.3f},{p.t_end_s:.3f},{p.direction},{p.milepost_start_m:.3f},{p.milepost_end_m:.3f},{p.speed_scale:g}")
@@ -518,10 +515,8 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
 
 def _utc(text: str):
     """``2026-03-14T05:00:00Z`` as a timezone-aware datetime (RunMetadata.started_utc)."""
-    import datetime as _datetime
-
-    moment = _datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
-    return moment.replace(tzinfo=_datetime.timezone.utc) if moment.tzinfo is None else moment.astimezone(_datetime.timezone.utc)
+    moment = datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    return moment.replace(tzinfo=datetime.timezone.utc) if moment.tzinfo is None else moment.astimezone(datetime.timezone.utc)
 
 
 def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3, days: int = 2, overwrite: bool = False) -> list[Path]:
@@ -533,17 +528,15 @@ def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3,
     name and ``started_utc`` (one day apart). Returns the run folders in
     order vehicle by vehicle.
     """
-    import datetime as _datetime
-
     out_dir = Path(out_dir)
-    start = _datetime.datetime.fromisoformat(config.day.started_utc.replace("Z", "+00:00"))
+    start = datetime.datetime.fromisoformat(config.day.started_utc.replace("Z", "+00:00"))
     runs = []
     templates: dict = {}  # one line, one vehicle type: the traversals are shared
     for vehicle in range(1, vehicles + 1):
         for number in range(1, days + 1):
             name = f"{config.base.name}-tram{vehicle}-day{number}"
             base = config.base.model_copy(update={"name": name})
-            when = (start + _datetime.timedelta(days=number - 1)).strftime("%Y-%m-%dT%H:%M:%SZ")
+            when = (start + datetime.timedelta(days=number - 1)).strftime("%Y-%m-%dT%H:%M:%SZ")
             day = config.day.model_copy(update={"started_utc": when})
             member = DayConfig(base=base, day=day)
             run_dir, _, _ = simulate_day(member, out_dir / f"tram{vehicle}-day{number}", overwrite=overwrite,

@@ -30,6 +30,7 @@ from trackcal.model.gridding import axle_offset_along_travel_m
 from trackcal.model.lti import SecondOrderSystem, discretise_foh, simulate_switched
 from trackcal.model.parameters import VehicleParameters
 from trackcal.model.vehicle import quarter_bogie_matrices
+from trackcal.simulate.sensor import acquisition_state_space
 from trackcal.simulate.track import TrackProfile
 
 __all__ = ["quarter_bogie_system", "vehicle_system", "VehicleResponse", "simulate_vehicle", "wheel_offsets_m"]
@@ -130,8 +131,6 @@ def simulate_vehicle(
     -------
     VehicleResponse
     """
-    from trackcal.simulate.sensor import acquisition_state_space  # sensor imports nothing from here
-
     time_s = np.asarray(time_s, dtype=float)
     step = float(time_s[1] - time_s[0])
     offsets = wheel_offsets_m(model)

@@ -32,7 +32,10 @@ from tqdm import tqdm
 from trackcal.errors import TrackcalError
 from trackcal.io.atomic import atomic_write_text
 from trackcal.io.run_reader import read_metadata, read_run
+from trackcal.linemap.store import add_run
 from trackcal.model.chain_types import ChainOptions
+from trackcal.positioning.registration import RegistrationRejected
+from trackcal.sweep.driver import dask_client, pool_context, pool_environment, worker_initialiser, worker_thread_environment
 from trackcal.workflows.day import DayOptions, is_day_run, process_day
 from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
 
@@ -114,9 +117,6 @@ def _process_one(job: dict[str, Any]) -> dict[str, Any]:
     result = process_run(run, parameters, options)
     write_outputs(result, run, job["out"])
     if job.get("map"):
-        from trackcal.linemap.store import add_run  # the line map store
-        from trackcal.positioning.registration import RegistrationRejected
-
         try:
             add_run(job["map"], result, run, parameter_file=job.get("params"))
         except RegistrationRejected as error:
@@ -242,9 +242,6 @@ def summary_table_text(rows: list[dict[str, Any]]) -> str:
 
 
 def _run_in_pool(job_list: list[dict[str, Any]], jobs: int, finished: Callable[[dict[str, Any]], None]) -> None:
-    # the sweep driver's helpers (it pulls in the calibration stack: imported where used)
-    from trackcal.sweep.driver import pool_environment, pool_context, worker_initialiser, worker_thread_environment
-
     context = pool_context()
     if context.get_start_method() == "forkserver":
         context.set_forkserver_preload(["trackcal.sweep.fleet", "trackcal.workflows.day"])
@@ -274,8 +271,6 @@ def _run_in_pool(job_list: list[dict[str, Any]], jobs: int, finished: Callable[[
 
 
 def _run_on_dask(scheduler: str, job_list: list[dict[str, Any]], jobs: int, finished: Callable[[dict[str, Any]], None]) -> None:
-    from trackcal.sweep.driver import dask_client  # the sweep driver pulls in the calibration stack: imported where used
-
     if not job_list:
         return
     with dask_client(scheduler, jobs) as (distributed, client):

@@ -14,6 +14,9 @@ from typing import Annotated
 
 from pydantic import AfterValidator
 
+from trackcal.calib.problem import OFFSET_NAME
+from trackcal.calib.variants import VARIANTS
+from trackcal.io.paramfile import start_values, table3_vehicle
 from trackcal.io.shipped import LINES_DIR
 from trackcal.model.names import did_you_mean
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS
@@ -58,22 +61,12 @@ def known_model_variants() -> tuple[str, ...]:
 @functools.lru_cache(maxsize=1)
 def _calibration_names() -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(parameter names, variant names) that the calibration package declares."""
-    try:
-        from trackcal.calib.variants import VARIANTS
-        from trackcal.io.paramfile import start_values, table3_vehicle
-
-        names: list[str] = []
-        for variant in VARIANTS.values():
-            names += [spec.name for spec in variant.specs("right", table3_vehicle(), start_values(variant.name, "right")) if spec.name not in names]
-        try:
-            from trackcal.calib.problem import OFFSET_NAME
-
-            names.append(OFFSET_NAME)
-        except ImportError:
-            pass
-        return tuple(names), tuple(VARIANTS)
-    except Exception:  # noqa: BLE001 - a calibration package without variants: the model's names only
-        return (), ()
+    names: list[str] = []
+    for variant in VARIANTS.values():
+        specs = variant.specs("right", table3_vehicle(), start_values(variant.name, "right"))
+        names += [spec.name for spec in specs if spec.name not in names]
+    names.append(OFFSET_NAME)
+    return tuple(names), tuple(VARIANTS)
 
 
 def known_lines() -> tuple[str, ...]:

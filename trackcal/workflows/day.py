@@ -48,8 +48,10 @@ from trackcal.io.paramfile import CalibratedParameters
 from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, Run, RunMetadata
 from trackcal.io.run import GPS_CSV, RUN_YAML, TROLLEY_CSV
 from trackcal.io.run_reader import read_metadata, read_trolley
+from trackcal.linemap.store import AddedRun, add_run, load_snapshot
 from trackcal.model.positioning import project_onto_polyline, smooth_track
 from trackcal.positioning.passes import PassSpan, find_passes, leading_axle_from_lag
+from trackcal.positioning.registration import RegistrationRejected
 from trackcal.positioning.samples import fixes_in_survey_crs, transform_fixes
 from trackcal.workflows.linemap import write_registered_outputs
 from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run, write_outputs
@@ -482,9 +484,6 @@ def _day_identity(folder: Path) -> str:
 
 def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None):
     """Register one pass to the line map and add it: what the map said (for the pass's notes) and the add (None: not added)."""
-    from trackcal.linemap.store import AddedRun, add_run, load_snapshot  # the store pulls in registration and fusion: only with a map
-    from trackcal.positioning.registration import RegistrationRejected
-
     # each pass is its own entry in the map: its identity is the day's plus its number and times
     pass_run.__dict__["sha256"] = hashlib.sha256(f"{identity}:pass:{record.number}:{record.t_start_s:.2f}".encode()).hexdigest()
     started = None
