@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import datetime as _datetime
 import functools
+import importlib.metadata
 import json
 import math
 import platform
@@ -69,6 +70,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
 import yaml
 
 from trackcal.model.names import did_you_mean
@@ -428,8 +430,6 @@ def from_calibration(
 
 def software_versions() -> dict[str, str]:
     """Versions of trackcal and of the numerical libraries, for provenance."""
-    import importlib.metadata
-
     versions = {"trackcal": __version__, "python": platform.python_version()}
     for package in ("numpy", "scipy", "casadi", "optuna", "cmaes"):
         try:
@@ -608,8 +608,6 @@ def _number(value: Any, path: Path, where: str) -> float:
 
 def _plain(value: Any) -> Any:
     """Plain YAML types (numpy scalars, tuples, paths made plain)."""
-    import numpy as np
-
     if isinstance(value, dict):
         return {str(key): _plain(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyproj
 import yaml
 
 from trackcal.errors import InputError
@@ -523,8 +524,6 @@ def _parse_accelerometers(value: Any, path: Path) -> AccelerometerSpec:
 
 
 def _parse_crs(value: Any, path: Path) -> str:
-    import pyproj
-
     if isinstance(value, int) and not isinstance(value, bool):
         value = f"EPSG:{value}"
     if not isinstance(value, str) or not value.strip():

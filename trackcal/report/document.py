@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import os
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from io import BytesIO
@@ -248,8 +249,6 @@ def _blocks(headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs
 
 def _generated_time() -> str:
     """Now, or the time of ``SOURCE_DATE_EPOCH`` [s since 1970, UTC] where set (reproducible builds' convention)."""
-    import os
-
     epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
     moment = datetime.now(timezone.utc)
     if epoch.isdigit():

@@ -18,6 +18,7 @@ Fig. 8 :func:`plot_profile_comparison`, Fig. 9 :func:`plot_defect_map` (and
 from __future__ import annotations
 
 import math
+from io import BytesIO
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -95,8 +96,6 @@ def _figure(fig: Any, figsize: tuple[float, float]) -> Any:
 
 def figure_png_bytes(fig: Any, dpi: int = 120) -> bytes:
     """The figure rendered by Agg as PNG bytes."""
-    from io import BytesIO
-
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     if not isinstance(fig.canvas, FigureCanvasAgg):
@@ -108,8 +107,6 @@ def figure_png_bytes(fig: Any, dpi: int = 120) -> bytes:
 
 def save_figure(fig: Any, path: str | Path, dpi: int = 150) -> Path:
     """Save with the Agg canvas, atomically (temp file in the folder, then ``os.replace``)."""
-    from io import BytesIO
-
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     path = Path(path)

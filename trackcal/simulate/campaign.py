@@ -31,11 +31,13 @@ campaign config.
 from __future__ import annotations
 
 import datetime
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import yaml
+from tqdm import tqdm
 
 import trackcal
 from trackcal.errors import ConfigError
@@ -145,10 +147,6 @@ def simulate_campaign(config: SimulationConfig, out_dir: str | Path, *, overwrit
     outputs = []
     iterator = configs
     if progress:
-        import sys
-
-        from tqdm import tqdm
-
         iterator = tqdm(configs, desc="simulating runs", unit="run", file=sys.stderr, leave=False)
     for run_config in iterator:
         simulation = simulate(run_config)

@@ -145,6 +145,7 @@ and ``DIR/<run name>/truth`` per run and ``DIR/campaign.yaml``
 
 from __future__ import annotations
 
+import copy
 import datetime
 import types
 import typing
@@ -152,7 +153,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, create_model, field_validator, model_validator
 
 from trackcal.model.bogie import BogieParameters
 from trackcal.model.irregularity import SPECTRUM_NAMES
@@ -394,8 +395,6 @@ class QuarterBogieVehicle(FrozenStrictModel):
 
 def _bogie_model() -> type[BaseModel]:
     # One field per BogieParameters field, same defaults: the dataclass stays the single definition.
-    from pydantic import create_model
-
     definitions: dict[str, Any] = {"model": (Literal["bogie"], ...)}
     defaults = BogieParameters()
     for name, value in defaults.as_dict().items():
@@ -706,8 +705,6 @@ def load_config(path: str | Path, *, seed: int | None = None, overrides: dict[st
 
 def apply_overrides(document: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """A deep copy of ``document`` with each dotted key of ``overrides`` set (see :func:`load_config`)."""
-    import copy
-
     result = copy.deepcopy(document)
     for key, value in overrides.items():
         result = set_path(result, str(key).split("."), value, key=str(key))

@@ -54,6 +54,9 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
 import yaml
 from pydantic import Field, ValidationError
 from tqdm import tqdm
@@ -438,11 +441,6 @@ def simulate_day(
 
 
 def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, digitise, gains, rng, progress: bool) -> None:
-    # pyarrow is heavy to import (about 0.2 s): loaded only when a day's accelerations are written
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
-
     chunk = max(int(round(day.chunk_s * fs)), 1)
     scale = 1.0 if spec.units == "m/s^2" else 1.0 / STANDARD_GRAVITY_M_PER_S2
     schema = pa.schema([("t", pa.float64())] + [(n, pa.float64()) for n in names])

@@ -74,9 +74,11 @@ import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
+import tqdm
 import yaml
 
 from trackcal import __version__
@@ -506,8 +508,6 @@ def _run_jobs(
     done: int,
 ) -> tuple[list[str], dict[str, str]]:
     """Run the jobs here, in a process pool or on Dask, committing each case as it finishes; the ids run and failed."""
-    import tqdm
-
     by_id = {case.case_id: case for case in cases}
     ran: list[str] = []
     failed: dict[str, str] = {}
@@ -546,8 +546,6 @@ def _run_in_pool(
     finished: Callable[[dict[str, Any]], None],
     by_id: dict[str, Case],
 ) -> None:
-    from concurrent.futures.process import BrokenProcessPool
-
     context = pool_context()
     if context.get_start_method() == "forkserver":
         # Workers fork from a server that has already imported the heavy modules.

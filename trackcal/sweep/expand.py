@@ -15,6 +15,8 @@ from itertools import product
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
+
 from trackcal.errors import ConfigError
 from trackcal.sweep.dotted_keys import get_dotted, set_dotted
 from trackcal.sweep.experiments import load_experiment
@@ -84,8 +86,6 @@ def expand_cases(experiment: Experiment | str | Path) -> list[Case]:
         Listing every case that is invalid (which case, which key, why), or
         two cases that resolve to the same config.
     """
-    from pydantic import ValidationError
-
     if not isinstance(experiment, Experiment):
         experiment = load_experiment(experiment)
     base = experiment.base_case()

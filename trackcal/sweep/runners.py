@@ -11,6 +11,7 @@ from :mod:`trackcal.sweep`.
 from __future__ import annotations
 
 import contextlib
+import copy
 import hashlib
 import importlib
 import json
@@ -22,6 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from trackcal import __version__
@@ -253,13 +255,11 @@ def _processing_set(parameters: CalibratedParameters, run_data: Run) -> Calibrat
     The processing chain needs a block for every rail of the run; the
     profiles of borrowed rails are computed but not validated.
     """
-    import copy as _copy
-
     rails = {channel.rail for channel in run_data.metadata.accelerometers.channels}
     missing = sorted(rails - set(parameters.rails))
     if not missing:
         return parameters
-    filled = _copy.copy(parameters)
+    filled = copy.copy(parameters)
     donor = next(iter(parameters.rails.values()))
     filled.rails = {**parameters.rails, **{rail: donor for rail in missing}}
     return filled
@@ -399,7 +399,6 @@ def synthetic_case_runner(case: dict[str, Any]) -> dict[str, Any]:
     The environment variable ``TRACKCAL_SYNTHETIC_TRIAL_DELAY_S`` adds a
     sleep per trial (to interrupt sweeps in tests).
     """
-    import numpy as np
     import optuna
     from scipy.optimize import minimize
 

@@ -122,21 +122,16 @@ def build_table(out_dir: str | Path, cases: Sequence[Case]) -> Any:
     return pd.DataFrame(rows)
 
 
-def write_results(table: Any, out_dir: str | Path) -> tuple[Path, Path | None]:
-    """Write ``results.csv`` and (with pyarrow) ``results.parquet`` atomically.
+def write_results(table: Any, out_dir: str | Path) -> tuple[Path, Path]:
+    """Write ``results.csv`` and ``results.parquet`` atomically.
 
     Returns
     -------
-    (Path, Path or None)
-        The CSV, and the Parquet file (None if pyarrow is missing: extra
-        ``parquet``).
+    (Path, Path)
+        The CSV and the Parquet file.
     """
     out_dir = Path(out_dir)
     csv_path = atomic_write_text(out_dir / "results.csv", table.to_csv(index=False, lineterminator="\n"))
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError:
-        return csv_path, None
     handle, temporary = tempfile.mkstemp(dir=out_dir, prefix=".results.parquet.", suffix=".tmp")
     os.close(handle)
     try:
