@@ -252,35 +252,9 @@ class CalibrationProblem:
         options
             Free-form notes kept with the problem (e.g. the travel direction).
         """
-        milepost = np.asarray(milepost_m, dtype=float)
-        displacement = np.asarray(displacement_m, dtype=float)
-        trolley = np.asarray(trolley_z_m, dtype=float)
-        if milepost.ndim != 1 or milepost.size < 16:
-            raise ValueError("milepost_m must be a 1-D grid of at least 16 samples")
-        if displacement.shape != milepost.shape or trolley.shape != milepost.shape:
-            raise ValueError(
-                f"displacement_m {displacement.shape} and trolley_z_m {trolley.shape} must match milepost_m {milepost.shape}"
-            )
-        steps = np.diff(milepost)
-        spacing = float(np.median(steps))
-        if not spacing > 0 or np.max(np.abs(steps - spacing)) > 1e-6 * max(spacing, 1.0):
-            raise ValueError("milepost_m must be uniform and increasing")
-        speed = np.broadcast_to(np.asarray(speed_m_per_s, dtype=float), milepost.shape).copy()
-        if not np.all(np.isfinite(speed)) or np.any(speed <= 0):
-            raise ValueError("speed_m_per_s must be positive and finite")
-        check_bounds("band_m", float(band_m[0]), float(band_m[1]))
-        if band_m[0] <= 0:
-            raise ValueError(f"band_m must be positive wavelengths, got {band_m}")
-        if stretch_m is None:
-            stretch_m = (float(milepost[0]), float(milepost[0]) + DEFAULT_STRETCH_LENGTH_M)
-        check_bounds("stretch_m", float(stretch_m[0]), float(stretch_m[1]))
-        if window_margin_m < 0:
-            raise ValueError(f"window_margin_m must be >= 0, got {window_margin_m}")
-        if segment_id is not None:
-            segment_id = np.asarray(segment_id)
-            if segment_id.shape != milepost.shape:
-                raise ValueError(f"segment_id {segment_id.shape} must match milepost_m {milepost.shape}")
-        data = _Data(milepost, displacement, trolley, speed, segment_id)
+        data, stretch_m = _checked_data(
+            milepost_m, displacement_m, trolley_z_m, speed_m_per_s, band_m, stretch_m, window_margin_m, segment_id
+        )
         variant = get_variant(variant)
         if vehicle is None:
             raise ValueError("vehicle: give the quarter-bogie parameters (the run's, or the paper's Table 3: trackcal.io.paramfile.table3_vehicle())")
@@ -815,6 +789,48 @@ class CalibrationProblem:
             f"free: {', '.join(self.free)}"
         )
 
+
+
+def _checked_data(
+    milepost_m, displacement_m, trolley_z_m, speed_m_per_s, band_m, stretch_m, window_margin_m, segment_id
+) -> tuple[_Data, tuple[float, float]]:
+    """The arrays of :meth:`CalibrationProblem.from_arrays` checked and bound, and the stretch (default: the first 156.5 m).
+
+    Raises
+    ------
+    ValueError
+        Naming the argument that is not a uniform grid, does not match it,
+        or is out of range.
+    """
+    milepost = np.asarray(milepost_m, dtype=float)
+    displacement = np.asarray(displacement_m, dtype=float)
+    trolley = np.asarray(trolley_z_m, dtype=float)
+    if milepost.ndim != 1 or milepost.size < 16:
+        raise ValueError("milepost_m must be a 1-D grid of at least 16 samples")
+    if displacement.shape != milepost.shape or trolley.shape != milepost.shape:
+        raise ValueError(
+            f"displacement_m {displacement.shape} and trolley_z_m {trolley.shape} must match milepost_m {milepost.shape}"
+        )
+    steps = np.diff(milepost)
+    spacing = float(np.median(steps))
+    if not spacing > 0 or np.max(np.abs(steps - spacing)) > 1e-6 * max(spacing, 1.0):
+        raise ValueError("milepost_m must be uniform and increasing")
+    speed = np.broadcast_to(np.asarray(speed_m_per_s, dtype=float), milepost.shape).copy()
+    if not np.all(np.isfinite(speed)) or np.any(speed <= 0):
+        raise ValueError("speed_m_per_s must be positive and finite")
+    check_bounds("band_m", float(band_m[0]), float(band_m[1]))
+    if band_m[0] <= 0:
+        raise ValueError(f"band_m must be positive wavelengths, got {band_m}")
+    if stretch_m is None:
+        stretch_m = (float(milepost[0]), float(milepost[0]) + DEFAULT_STRETCH_LENGTH_M)
+    check_bounds("stretch_m", float(stretch_m[0]), float(stretch_m[1]))
+    if window_margin_m < 0:
+        raise ValueError(f"window_margin_m must be >= 0, got {window_margin_m}")
+    if segment_id is not None:
+        segment_id = np.asarray(segment_id)
+        if segment_id.shape != milepost.shape:
+            raise ValueError(f"segment_id {segment_id.shape} must match milepost_m {milepost.shape}")
+    return _Data(milepost, displacement, trolley, speed, segment_id), stretch_m
 
 
 def _pooled_synthesis(problems: Sequence[CalibrationProblem], total_samples: int, weighting: str = "pass") -> np.ndarray:

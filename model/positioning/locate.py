@@ -158,31 +158,12 @@ def locate(
     except ValueError as error:
         notes.append(f"reference: {error}")
 
-    survey_anchor = None
-    milepost = None
-    direction_sign = travel_sign(travel)
-    if survey_x_m is not None:
-        milepost, survey_anchor = _milepost_on_survey(
-            track, sample_time_s, position, distance, moving, np.asarray(survey_x_m, dtype=float), np.asarray(survey_y_m, dtype=float),
-            survey_milepost_m, reference_anchor, reference_x_m=reference_x_m, reference_y_m=reference_y_m,
-            reference_milepost_m=reference_milepost_m, travel=travel, travel_given=travel_given, bias_prior_m=bias_prior_m, notes=notes,
-        )
-        if survey_anchor is not None:
-            direction_sign = survey_anchor.direction
-    if milepost is None:
-        if reference_anchor is None:
-            raise ValueError("no milepost can be computed: the vehicle does not move and there is no survey overlap")
-        milepost = _milepost_on_reference(distance, reference_anchor, reference_milepost_m, travel, travel_given, notes)
-
-    if antenna_from_axle1_m:
-        milepost = milepost + direction_sign * antenna_from_axle1_m
-        notes.append(f"milepost: moved {antenna_from_axle1_m:g} m forward along the travel, from the GPS antenna to axle 1")
-    moving_idx = np.flatnonzero(moving)
-    if moving_idx.size >= 2:
-        trend = milepost[moving_idx[-1]] - milepost[moving_idx[0]]
-        direction_sign = 1 if trend >= 0 else -1
-    direction: Travel = "increasing" if direction_sign > 0 else "decreasing"
-    notes.append(f"milepost: {milepost.min():.1f}-{milepost.max():.1f} m, {direction} with time")
+    milepost, survey_anchor, direction_sign = _tie_milepost(
+        track, sample_time_s, position, distance, moving, survey_x_m, survey_y_m, survey_milepost_m, reference_anchor,
+        reference_x_m=reference_x_m, reference_y_m=reference_y_m, reference_milepost_m=reference_milepost_m, travel=travel,
+        travel_given=travel_given, bias_prior_m=bias_prior_m, notes=notes,
+    )
+    milepost, direction = _axle1_milepost(milepost, moving, direction_sign, antenna_from_axle1_m, notes)
 
     return PositionSolution(
         time_s=sample_time_s,
@@ -200,6 +181,55 @@ def locate(
         reference_anchor=reference_anchor,
         survey_anchor=survey_anchor,
     )
+
+
+def _tie_milepost(track, sample_time_s, position, distance, moving, survey_x_m, survey_y_m, survey_milepost_m,
+                  reference_anchor, *, reference_x_m, reference_y_m, reference_milepost_m, travel, travel_given, bias_prior_m,
+                  notes: list[str]) -> tuple[np.ndarray, SurveyAnchor | None, int]:
+    """The GPS antenna's milepost per sample: on the survey where the run overlaps it, else from the reference point.
+
+    Returns the milepost [m], the survey anchor (None without overlap) and
+    the direction's sign (+1: mileposts grow along the travel; the
+    survey's where it anchors the run, ``travel``'s otherwise).
+    """
+    survey_anchor = None
+    milepost = None
+    direction_sign = travel_sign(travel)
+    if survey_x_m is not None:
+        milepost, survey_anchor = _milepost_on_survey(
+            track, sample_time_s, position, distance, moving, np.asarray(survey_x_m, dtype=float), np.asarray(survey_y_m, dtype=float),
+            survey_milepost_m, reference_anchor, reference_x_m=reference_x_m, reference_y_m=reference_y_m,
+            reference_milepost_m=reference_milepost_m, travel=travel, travel_given=travel_given, bias_prior_m=bias_prior_m, notes=notes,
+        )
+        if survey_anchor is not None:
+            direction_sign = survey_anchor.direction
+    if milepost is None:
+        if reference_anchor is None:
+            raise ValueError("no milepost can be computed: the vehicle does not move and there is no survey overlap")
+        milepost = _milepost_on_reference(distance, reference_anchor, reference_milepost_m, travel, travel_given, notes)
+    return milepost, survey_anchor, direction_sign
+
+
+def _axle1_milepost(
+    milepost: np.ndarray, moving: np.ndarray, direction_sign: int, antenna_from_axle1_m: float, notes: list[str]
+) -> tuple[np.ndarray, Travel]:
+    """The antenna's milepost moved to axle 1 along the travel, and the direction of travel the mileposts show.
+
+    ``direction_sign`` (+1: mileposts grow along the travel) moves the
+    milepost; the direction returned is that of the moving samples'
+    mileposts over time where there are two, ``direction_sign``'s otherwise
+    (notes appended).
+    """
+    if antenna_from_axle1_m:
+        milepost = milepost + direction_sign * antenna_from_axle1_m
+        notes.append(f"milepost: moved {antenna_from_axle1_m:g} m forward along the travel, from the GPS antenna to axle 1")
+    moving_idx = np.flatnonzero(moving)
+    if moving_idx.size >= 2:
+        trend = milepost[moving_idx[-1]] - milepost[moving_idx[0]]
+        direction_sign = 1 if trend >= 0 else -1
+    direction: Travel = "increasing" if direction_sign > 0 else "decreasing"
+    notes.append(f"milepost: {milepost.min():.1f}-{milepost.max():.1f} m, {direction} with time")
+    return milepost, direction
 
 
 def _smooth_fixes(fix_time_s, fix_x_m, fix_y_m, sample_time_s, *, noise_m, jerk_psd_m2_per_s5, latency_s,

@@ -716,11 +716,7 @@ def add_run(
     notes: list[str] = []
 
     # outside the lock: everything that depends on the run alone
-    if parameter_file is not None:
-        parameter_sha, parameter_name = file_sha256(parameter_file), Path(parameter_file).name
-    else:
-        parameter_sha = str((processed.parameters.provenance or {}).get("sha256") or hashlib.sha256(processed.parameter_source.encode()).hexdigest())
-        parameter_name = processed.parameter_source
+    parameter_sha, parameter_name = _parameter_identity(parameter_file, processed)
     run_sha = getattr(run, "sha256", None)
     if run_sha is None and run.path is not None:
         run_sha = run_sha256(run.path)
@@ -750,36 +746,16 @@ def add_run(
                     raise RegistrationRejected(f"{label} is already in map {path} as {row['run_id']!r} (same data, same parameters)", reason="duplicate",
                                                run_id=row["run_id"])
             overlaps = _check_geometry(the_map, track, path, label)
-            grid, fused, _ = _internal_fused(the_map)
-            result = None
-            lag = anchor[0] if anchor else 0.0
-            correction = np.full(processed.milepost_m.size, lag)
-            correction_sd = np.full(processed.milepost_m.size, anchor[1] if anchor else gps_sd_m)
-            status = "anchored" if anchor else "gps"
-            if fused is not None and overlaps:
-                try:
-                    result = register_profile(processed.milepost_m, _z(processed), grid, fused.z_mm, options)
-                except RegistrationRejected as error:
-                    raise RegistrationRejected(f"{label} rejected by map {path}: {error}", reason=error.reason,
-                                               correlation=error.correlation, overlap_m=error.overlap_m) from None
-                correction, correction_sd = result.correction_m, result.correction_sd_m
-                status = "anchored" if anchor else "registered"
-                notes.extend(result.notes)
-            elif fused is not None:
-                notes.append("no overlap with the map: entered on its own positions")
+            result, correction, correction_sd, status = _correction(
+                the_map, processed, anchor, overlaps, options, gps_sd_m, notes, path=path, label=label
+            )
             row = _row(
                 the_map, processed, run, spacing, correction, correction_sd, anchor, track, result,
                 name=name or run.metadata.name, started_utc=_iso_utc(started_utc or getattr(run.metadata, "started_utc", None), path),
                 vehicle=vehicle_text, parameter_sha=parameter_sha, parameter_name=parameter_name, run_sha=run_sha,
                 speed=(speed_min, speed_max), status=status, gps_sd_m=gps_sd_m, notes=notes,
             )
-            columns = list(ROW_FIELDS) + ["content_sha256"]
-            connection.execute(
-                f"INSERT INTO runs ({', '.join(columns)}) VALUES ({', '.join('?' for _ in columns)})", [row[c] for c in columns]
-            )
-            # the number of rows, in the file header: the chain links each row to the one before, so only
-            # this finds the last rows removed
-            connection.execute(f"PRAGMA user_version = {int(row['seq'])}")
+            _insert(connection, row)
             connection.execute("COMMIT")
         except BaseException:
             if connection.in_transaction:
@@ -789,6 +765,53 @@ def add_run(
     finally:
         connection.close()
     return AddedRun(the_map, row["run_id"], result, time.perf_counter() - started, notes)
+
+
+def _parameter_identity(parameter_file: str | Path | None, processed) -> tuple[str, str]:
+    """The sha256 and the name the map records for the parameter set a run was processed with."""
+    if parameter_file is not None:
+        return file_sha256(parameter_file), Path(parameter_file).name
+    provenance_sha = (processed.parameters.provenance or {}).get("sha256")
+    return str(provenance_sha or hashlib.sha256(processed.parameter_source.encode()).hexdigest()), processed.parameter_source
+
+
+def _correction(the_map, processed, anchor, overlaps: bool, options: RegistrationOptions, gps_sd_m: float, notes: list[str],
+                *, path: Path, label: str):
+    """The run's position correction on its grid: registered to the fused profile where it overlaps the map.
+
+    Returns the registration (None where the run was not registered), the
+    correction and its sd [m] per sample, and the run's status in the map;
+    appends what was done to ``notes``.
+    """
+    grid, fused, _ = _internal_fused(the_map)
+    result = None
+    lag = anchor[0] if anchor else 0.0
+    correction = np.full(processed.milepost_m.size, lag)
+    correction_sd = np.full(processed.milepost_m.size, anchor[1] if anchor else gps_sd_m)
+    status = "anchored" if anchor else "gps"
+    if fused is not None and overlaps:
+        try:
+            result = register_profile(processed.milepost_m, _z(processed), grid, fused.z_mm, options)
+        except RegistrationRejected as error:
+            raise RegistrationRejected(f"{label} rejected by map {path}: {error}", reason=error.reason,
+                                       correlation=error.correlation, overlap_m=error.overlap_m) from None
+        correction, correction_sd = result.correction_m, result.correction_sd_m
+        status = "anchored" if anchor else "registered"
+        notes.extend(result.notes)
+    elif fused is not None:
+        notes.append("no overlap with the map: entered on its own positions")
+    return result, correction, correction_sd, status
+
+
+def _insert(connection: sqlite3.Connection, row: dict[str, Any]) -> None:
+    """Append the row inside the open transaction, and its sequence number to the file header."""
+    columns = list(ROW_FIELDS) + ["content_sha256"]
+    connection.execute(
+        f"INSERT INTO runs ({', '.join(columns)}) VALUES ({', '.join('?' for _ in columns)})", [row[c] for c in columns]
+    )
+    # the number of rows, in the file header: the chain links each row to the one before, so only
+    # this finds the last rows removed
+    connection.execute(f"PRAGMA user_version = {int(row['seq'])}")
 
 
 def _row(the_map, processed, run, spacing, correction, correction_sd, anchor, track, result, *, name, started_utc, vehicle,

@@ -384,6 +384,80 @@ def register_profile(
     """
     started = time.perf_counter()
     options = options or RegistrationOptions()
+    overlap = _overlap(milepost_m, run_z_mm, map_milepost_m, map_z_mm, options)
+    spacing, lo, hi, n_eff = overlap.spacing_m, overlap.lo, overlap.hi, overlap.effective_samples
+
+    # 1. global lag under the GPS prior. A run sample at GPS milepost s sits at s + c: ref[i] ~ run[i - c].
+    max_lag = int(np.ceil(options.max_shift_m / spacing))
+    lags = np.arange(-max_lag, max_lag + 1)
+    scores = _correlations(overlap.run_padded, overlap.ref_band, lo, hi, lags)
+    correlation_before = float(scores[max_lag]) if np.isfinite(scores[max_lag]) else float("nan")
+    global_lag, _, global_r = _peak(scores, lags * spacing, n_eff, 0.0, options.gps_sd_m)
+
+    # 2. windowed lags, twice: around the global lag (wide), then around the first smooth correction (narrow)
+    windows = _window_lags(overlap, global_lag, options)
+    used = windows.used
+
+    # 3. the smooth correction on the run's grid
+    s = overlap.milepost_m
+    finite_run = np.zeros(s.size, bool)
+    for r in overlap.run_band:
+        finite_run |= np.isfinite(r)
+    correction = np.interp(s, windows.knots_m, windows.mean_m)
+    correction_sd = np.interp(s, windows.knots_m, windows.sd_m)
+
+    # 4. quality after the correction
+    correlation = _pooled_correlation(
+        [(warp(s, r, correction, overlap.extended_m[lo:hi]), overlap.ref_band[overlap.rails.index(rail)][lo:hi])
+         for r, rail in zip(overlap.run_band, overlap.rails)]
+    )
+    notes = [
+        f"registration: overlap {overlap.overlap_m:.0f} m ({n_eff:.0f} independent samples), global lag {global_lag:+.2f} m, "
+        f"{int(used.sum())} of {used.size} windows used, correlation {correlation_before:.3f} on GPS positions, {correlation:.3f} after"
+    ]
+    _check_quality(correlation, used, overlap.overlap_m, n_eff, options)
+    correction[~finite_run] = np.nan
+    correction_sd[~finite_run] = np.nan
+    return RegistrationResult(
+        milepost_m=s,
+        correction_m=correction,
+        correction_sd_m=correction_sd,
+        global_lag_m=float(global_lag),
+        window_centre_m=windows.centre_m,
+        window_lag_m=windows.lag_m,
+        window_sd_m=windows.sd_lag_m,
+        window_correlation=windows.correlation,
+        window_used=used,
+        correlation_before=correlation_before,
+        correlation=float(correlation),
+        overlap_m=overlap.overlap_m,
+        effective_samples=float(n_eff),
+        elapsed_s=time.perf_counter() - started,
+        notes=notes,
+    )
+
+
+@dataclass
+class _Overlap:
+    """The band-passed run and map on one padded grid, index i of each at the same milepost, and their overlap."""
+
+    milepost_m: np.ndarray  # the run's grid
+    spacing_m: float
+    rails: list[str]
+    run_band: list[np.ndarray]  # on the run's grid
+    run_padded: list[np.ndarray]  # on ``extended_m``
+    ref_band: list[np.ndarray]  # the map on ``extended_m``
+    extended_m: np.ndarray  # the run's grid extended by ``pad`` samples either side
+    pad: int
+    lo: int  # the overlap: extended_m[lo:hi]
+    hi: int
+    overlap_m: float
+    correlation_length_m: float
+    effective_samples: float
+
+
+def _overlap(milepost_m, run_z_mm, map_milepost_m, map_z_mm, options: RegistrationOptions) -> _Overlap:
+    """Band-pass both profiles and put them on the run's grid padded by the largest lag; reject too short an overlap."""
     s = np.asarray(milepost_m, dtype=float)
     spacing = float(np.median(np.diff(s)))
     rails = [rail for rail in run_z_mm if rail in map_z_mm and run_z_mm[rail] is not None and map_z_mm[rail] is not None]
@@ -415,15 +489,27 @@ def register_profile(
     lo, hi = int(inside[0]), int(inside[-1]) + 1
     length_m = correlation_length_m(np.concatenate([r[np.isfinite(r)] for r in ref_band]), spacing)
     n_eff = max(overlap_m / length_m, 4.0)
+    return _Overlap(s, spacing, rails, run_band, run_padded, ref_band, extended, pad, lo, hi, overlap_m, length_m, n_eff)
 
-    # 1. global lag under the GPS prior. A run sample at GPS milepost s sits at s + c: ref[i] ~ run[i - c].
-    max_lag = int(np.ceil(options.max_shift_m / spacing))
-    lags = np.arange(-max_lag, max_lag + 1)
-    scores = _correlations(run_padded, ref_band, lo, hi, lags)
-    correlation_before = float(scores[max_lag]) if np.isfinite(scores[max_lag]) else float("nan")
-    global_lag, _, global_r = _peak(scores, lags * spacing, n_eff, 0.0, options.gps_sd_m)
 
-    # 2. windowed lags, twice: around the global lag (wide), then around the first smooth correction (narrow)
+@dataclass
+class _WindowLags:
+    """The windows' lags (second pass) and the smooth correction they observe, on its knots."""
+
+    centre_m: np.ndarray
+    lag_m: np.ndarray
+    sd_lag_m: np.ndarray  # inflated for the windows' overlap
+    correlation: np.ndarray
+    used: np.ndarray
+    knots_m: np.ndarray
+    mean_m: np.ndarray  # the correction at the knots
+    sd_m: np.ndarray
+
+
+def _window_lags(overlap: _Overlap, global_lag: float, options: RegistrationOptions) -> _WindowLags:
+    """Lags of windows along the overlap, twice (around the global lag, then around the first smooth correction)."""
+    s, spacing, lo, hi, pad = overlap.milepost_m, overlap.spacing_m, overlap.lo, overlap.hi, overlap.pad
+    length_m = overlap.correlation_length_m
     half = int(round(0.5 * options.window_m / spacing))
     stride = max(1, int(round(options.step_m / spacing)))
     # windows every step; those at the ends are cut to the overlap (shorter) so that the ends are observed too
@@ -433,7 +519,7 @@ def register_profile(
         centre_index = np.append(centre_index, hi - quarter)
     window_lo = np.maximum(centre_index - half, lo)
     window_hi = np.minimum(centre_index + half, hi)
-    centres_a = extended[((window_lo + window_hi) // 2)]
+    centres_a = overlap.extended_m[((window_lo + window_hi) // 2)]
     knots = np.arange(s[0], s[-1] + options.step_m, options.step_m)
     expected = np.full(centre_index.size, global_lag)
     search, prior_sd = options.local_search_m, options.local_search_m
@@ -448,7 +534,7 @@ def register_profile(
             reach = int(np.ceil(search / spacing))
             local_lags = np.arange(middle - reach, middle + reach + 1)
             local_lags = local_lags[np.abs(local_lags) <= pad - 2]
-            window_scores = _correlations(run_padded, ref_band, int(window_lo[j]), int(window_hi[j]), local_lags)
+            window_scores = _correlations(overlap.run_padded, overlap.ref_band, int(window_lo[j]), int(window_hi[j]), local_lags)
             lags_a[j], sds_a[j], r_a[j] = _peak(window_scores, local_lags * spacing, window_n_eff, expected[j], prior_sd)
             edge[j] = not np.isfinite(sds_a[j])
         # overlapping windows are not independent: inflate the standard error by sqrt(window / step)
@@ -462,23 +548,12 @@ def register_profile(
             mean, sd = np.full(knots.size, global_lag), np.full(knots.size, options.gps_sd_m)
         expected = np.interp(centres_a, knots, mean)
         search, prior_sd = options.refine_search_m, options.refine_search_m
+    return _WindowLags(centres_a, lags_a, sds_a, r_a, used, knots, mean, sd)
 
-    # 3. the smooth correction on the run's grid
-    finite_run = np.zeros(s.size, bool)
-    for r in run_band:
-        finite_run |= np.isfinite(r)
-    correction = np.interp(s, knots, mean)
-    correction_sd = np.interp(s, knots, sd)
 
-    # 4. quality after the correction
-    correlation = _pooled_correlation(
-        [(warp(s, r, correction, extended[lo:hi]), ref_band[rails.index(rail)][lo:hi]) for r, rail in zip(run_band, rails)]
-    )
+def _check_quality(correlation: float, used: np.ndarray, overlap_m: float, n_eff: float, options: RegistrationOptions) -> None:
+    """Reject a registration that chance could explain, that does not match, or that too few windows place."""
     threshold = max(options.min_correlation, options.significance / np.sqrt(n_eff))
-    notes = [
-        f"registration: overlap {overlap_m:.0f} m ({n_eff:.0f} independent samples), global lag {global_lag:+.2f} m, "
-        f"{int(used.sum())} of {used.size} windows used, correlation {correlation_before:.3f} on GPS positions, {correlation:.3f} after"
-    ]
     if threshold >= 1.0:
         # no correlation could pass: say why, rather than ask for more than 1
         raise RegistrationRejected(
@@ -506,25 +581,6 @@ def register_profile(
             correlation=float(correlation),
             overlap_m=overlap_m,
         )
-    correction[~finite_run] = np.nan
-    correction_sd[~finite_run] = np.nan
-    return RegistrationResult(
-        milepost_m=s,
-        correction_m=correction,
-        correction_sd_m=correction_sd,
-        global_lag_m=float(global_lag),
-        window_centre_m=centres_a,
-        window_lag_m=lags_a,
-        window_sd_m=sds_a,
-        window_correlation=r_a,
-        window_used=used,
-        correlation_before=correlation_before,
-        correlation=float(correlation),
-        overlap_m=overlap_m,
-        effective_samples=float(n_eff),
-        elapsed_s=time.perf_counter() - started,
-        notes=notes,
-    )
 
 
 def single_lag(

@@ -92,6 +92,35 @@ def _file(run: Run, name: str) -> Path:
     return (run.path / name) if run.path is not None else Path(name)
 
 
+def _antenna(run: Run, antenna_from_axle1_m: float | None) -> tuple[float, str]:
+    """The GPS antenna's place from axle 1 towards axle 2 [m] (given, else run.yaml's, else 0) and the log's line on it."""
+    if antenna_from_axle1_m is not None:
+        return antenna_from_axle1_m, f"antenna: {antenna_from_axle1_m:g} m from axle 1 towards axle 2 (given)"
+    if run.metadata.antenna_from_axle1_m is None:
+        return 0.0, "antenna: run.yaml gives no vehicle.antenna_from_axle1_m; the antenna is taken to be above axle 1"
+    antenna_from_axle1_m = run.metadata.antenna_from_axle1_m
+    return antenna_from_axle1_m, f"antenna: {antenna_from_axle1_m:g} m from axle 1 towards axle 2 (run.yaml)"
+
+
+def _check_fix_times(fix_time: np.ndarray, gps_file: Path, max_gap_s: float) -> None:
+    """At least 4 fixes, in increasing time, none more than ``max_gap_s`` after the one before (InputError naming the row)."""
+    if fix_time.size < 4:
+        raise InputError(gps_file, f"{fix_time.size} GPS fixes; at least 4 are needed to locate the samples", column="t")
+    if np.any(np.diff(fix_time) <= 0):
+        row = int(np.flatnonzero(np.diff(fix_time) <= 0)[0]) + 2
+        raise InputError(gps_file, "time does not increase", column="t", row=row)
+    steps = np.diff(fix_time)
+    if steps.max() > max_gap_s:
+        row = int(np.argmax(steps)) + 2  # 1-based data row of the fix after the gap
+        raise InputError(
+            gps_file,
+            f"a gap of {steps.max():.1f} s without fixes ({fix_time[row - 2]:.2f}-{fix_time[row - 1]:.2f} s) is longer than "
+            f"the {max_gap_s:g} s the smoother may bridge",
+            column="t",
+            row=row,
+        )
+
+
 def locate_samples(
     run: Run,
     *,
@@ -153,33 +182,10 @@ def locate_samples(
     """
     gps = run.gps
     gps_file = _file(run, "gps.csv")
-    antenna_note = None
-    if antenna_from_axle1_m is None:
-        antenna_from_axle1_m = run.metadata.antenna_from_axle1_m
-        if antenna_from_axle1_m is None:
-            antenna_from_axle1_m = 0.0
-            antenna_note = "antenna: run.yaml gives no vehicle.antenna_from_axle1_m; the antenna is taken to be above axle 1"
-        else:
-            antenna_note = f"antenna: {antenna_from_axle1_m:g} m from axle 1 towards axle 2 (run.yaml)"
-    else:
-        antenna_note = f"antenna: {antenna_from_axle1_m:g} m from axle 1 towards axle 2 (given)"
+    antenna_from_axle1_m, antenna_note = _antenna(run, antenna_from_axle1_m)
     crs = run.metadata.survey_crs if crs is None else crs
     fix_time = np.asarray(gps.time_s, dtype=float)
-    if fix_time.size < 4:
-        raise InputError(gps_file, f"{fix_time.size} GPS fixes; at least 4 are needed to locate the samples", column="t")
-    if np.any(np.diff(fix_time) <= 0):
-        row = int(np.flatnonzero(np.diff(fix_time) <= 0)[0]) + 2
-        raise InputError(gps_file, "time does not increase", column="t", row=row)
-    steps = np.diff(fix_time)
-    if steps.max() > max_gap_s:
-        row = int(np.argmax(steps)) + 2  # 1-based data row of the fix after the gap
-        raise InputError(
-            gps_file,
-            f"a gap of {steps.max():.1f} s without fixes ({fix_time[row - 2]:.2f}-{fix_time[row - 1]:.2f} s) is longer than "
-            f"the {max_gap_s:g} s the smoother may bridge",
-            column="t",
-            row=row,
-        )
+    _check_fix_times(fix_time, gps_file, max_gap_s)
     x, y, info = fixes_in_survey_crs(run, crs)
 
     sample_time = np.asarray(run.accel.time_s, dtype=float)
@@ -219,6 +225,12 @@ def locate_samples(
     notes.append(antenna_note)
     notes.extend(standstill_notes)
     notes.extend(solution.notes)
+    return _sample_positions(solution, info, crs, notes, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m)
+
+
+def _sample_positions(solution: mp.PositionSolution, info: TransformInfo, crs: str, notes: list[str], *, delay_s: float,
+                      antenna_from_axle1_m: float) -> SamplePositions:
+    """The positions of :func:`locate_samples` from the model's solution, with what was used to find them."""
     anchor = solution.survey_anchor
     return SamplePositions(
         time_s=solution.time_s,
