@@ -329,22 +329,7 @@ def simulate_day(
     model = vehicle_model(base)
     equivalent = model.equivalent_quarter_bogie() if isinstance(model, BogieParameters) else model
     wheelbase = float(model.wheelbase_m)
-    speed = base.speed
-    first = speed.start_milepost_m - wheelbase - _TRACK_MARGIN_M - abs(day.antenna_from_axle1_m)
-    last = speed.end_milepost_m + wheelbase + _TRACK_MARGIN_M + abs(day.antenna_from_axle1_m)
-    trolley_from = base.trolley.from_m if base.trolley.from_m is not None else speed.start_milepost_m
-    trolley_to = base.trolley.to_m if base.trolley.to_m is not None else speed.end_milepost_m
-    first, last = min(first, trolley_from - _TRACK_MARGIN_M), max(last, trolley_to + _TRACK_MARGIN_M)
-    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
-        raise ConfigError(
-            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the day's track "
-            f"{first:g}..{last:g} m (termini, bogie, trolley and a {_TRACK_MARGIN_M:g} m margin)"
-        )
-    try:
-        track = build_track(base.irregularity, list(base.defects), base.track, first, last,
-                            stream_rng(seed, "background"), stream_rng(seed, "roughness"), stream_rng(seed, "stiffness"))
-    except ValueError as error:
-        raise ConfigError(f"irregularity/defects/track: {error}") from None
+    track = _day_track(base, day, alignment, wheelbase)
     track_seed, seed = seed, seed + int(seed_offset)  # the track is the line's; the rest is the vehicle's and the day's
     spec = base.accelerometers
     gains_by_name = channel_gains(spec, stream_rng(seed, "gains"))
@@ -352,37 +337,8 @@ def simulate_day(
     gains = np.array([gains_by_name[n] for n in names])
     chain = analog_chain(spec)
     fs = spec.sample_rate_hz
-
-    # the timetable: which template each pass runs and where it starts
-    day_rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(101,)))
-    count = 2 * day.round_trips
-    directions = [day.first_direction if i % 2 == 0 else ("decreasing" if day.first_direction == "increasing" else "increasing") for i in range(count)]
-    scales = [float(day.speed_scales[int(day_rng.integers(len(day.speed_scales)))]) for _ in range(count)]
-    # The vehicle and the analog chain are linear: a template is simulated with unit gains and each
-    # channel scaled by its gain where it is placed, so that trams of a fleet share templates.
-    templates: dict[tuple[str, float], _Template] = {} if template_cache is None else template_cache
-    for key in dict.fromkeys(zip(directions, scales)):
-        if key not in templates:
-            templates[key] = _template(base, track, model, np.ones(len(names)), chain, *key)
-    placed: list[_Placed] = []
-    index = int(round(day.start_standstill_s * fs))
-    for number in range(1, count + 1):
-        template = templates[(directions[number - 1], scales[number - 1])]
-        placed.append(_Placed(number, template, index))
-        index += template.samples
-        if number == count:
-            index += int(round(day.end_standstill_s * fs))
-        elif day.depot is not None and number == day.depot.after_pass:
-            index += int(round(day.depot.duration_s * fs))
-        else:
-            index += int(round(day.terminus_dwell_s * fs))
-    total = index
-    truth_passes = []
-    for p in placed:
-        t0 = p.start_index / fs
-        m0, _ = p.template.leading_milepost(np.array([0.0]))
-        m1, _ = p.template.leading_milepost(np.array([p.template.moving_s]))
-        truth_passes.append(DayTruthPass(p.number, t0, t0 + p.template.moving_s, p.template.direction, float(m0[0]), float(m1[0]), p.template.scale))
+    placed, total = _timetable(base, day, track, model, chain, seed, template_cache)
+    truth_passes = [_truth_pass(p, fs) for p in placed]
 
     motion = _DayMotion(placed, fs, total, wheelbase, day.antenna_from_axle1_m)
     gps_spec = base.gps.model_copy(update={"antenna_offset_m": 0.0})
@@ -393,39 +349,18 @@ def simulate_day(
     trolley = None
     if base.trolley.enabled:
         try:
-            trolley, _ = simulate_trolley(base.trolley, track, alignment, speed.start_milepost_m, speed.end_milepost_m, stream_rng(track_seed, "trolley"))
+            trolley, _ = simulate_trolley(base.trolley, track, alignment, base.speed.start_milepost_m, base.speed.end_milepost_m,
+                                          stream_rng(track_seed, "trolley"))
         except ValueError as error:
             raise ConfigError(f"trolley: {error}") from None
+    metadata = _day_metadata(base, day, alignment, equivalent)
 
-    reference_milepost = base.reference_milepost_m
-    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
-    vehicle_prior, defaulted = run_yaml_vehicle_priors(base, equivalent)
-    metadata = RunMetadata(
-        name=base.name,
-        vehicle=vehicle_prior,
-        vehicle_defaulted=defaulted,
-        accelerometers=AccelerometerSpec(sample_rate_hz=fs, units=spec.units,
-                                         channels=tuple(ChannelSpec(n, c.axle, c.rail) for n, c in spec.channels.items())),
-        survey_crs=base.line.crs,
-        reference=ReferencePoint(milepost_m=reference_milepost, x=float(np.round(ref_x[0], 3)), y=float(np.round(ref_y[0], 3)),
-                                 travel="both", travel_given=True),
-        started_utc=_utc(day.started_utc),
-        antenna_from_axle1_m=day.antenna_from_axle1_m,
-    )
     out_dir.mkdir(parents=True, exist_ok=True)
     staging_run = Path(tempfile.mkdtemp(dir=out_dir, prefix=".run.", suffix=".tmp"))
     staging_truth = Path(tempfile.mkdtemp(dir=out_dir, prefix=".truth.", suffix=".tmp"))
     try:
-        (staging_run / "run.yaml").write_text(run_yaml_text(metadata), encoding="utf-8")
-        (staging_run / "gps.csv").write_text(
-            csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
-            encoding="utf-8",
-        )
-        if trolley is not None:
-            header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
-            columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
-            (staging_run / "trolley.csv").write_text(csv_text(header, columns, finite=True), encoding="utf-8")
-        _write_accel(staging_run, names, spec, placed, total, fs, day, digitise, gains,
+        _write_run_files(staging_run, metadata, gps, keep, trolley)
+        _write_accel(staging_run, names, spec, placed, total, fs, day, gains,
                      np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(102,))), progress)
         _write_truth(staging_truth, config, track, truth_passes, total, fs, gps, keep)
         for staging, final in ((staging_run, run_dir), (staging_truth, truth_dir)):
@@ -440,7 +375,105 @@ def simulate_day(
     return run_dir, truth_dir, truth_passes
 
 
-def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, digitise, gains, rng, progress: bool) -> None:
+def _day_track(base: SimulationConfig, day: DaySection, alignment, wheelbase_m: float) -> TrackProfile:
+    """The line's track under the day: the termini, the bogie, the antenna's place, the trolley and a margin.
+
+    Raises
+    ------
+    ConfigError
+        The alignment does not cover it, or the track cannot be built.
+    """
+    speed = base.speed
+    first = speed.start_milepost_m - wheelbase_m - _TRACK_MARGIN_M - abs(day.antenna_from_axle1_m)
+    last = speed.end_milepost_m + wheelbase_m + _TRACK_MARGIN_M + abs(day.antenna_from_axle1_m)
+    trolley_from = base.trolley.from_m if base.trolley.from_m is not None else speed.start_milepost_m
+    trolley_to = base.trolley.to_m if base.trolley.to_m is not None else speed.end_milepost_m
+    first, last = min(first, trolley_from - _TRACK_MARGIN_M), max(last, trolley_to + _TRACK_MARGIN_M)
+    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
+        raise ConfigError(
+            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the day's track "
+            f"{first:g}..{last:g} m (termini, bogie, trolley and a {_TRACK_MARGIN_M:g} m margin)"
+        )
+    seed = base.seed
+    try:
+        return build_track(base.irregularity, list(base.defects), base.track, first, last,
+                           stream_rng(seed, "background"), stream_rng(seed, "roughness"), stream_rng(seed, "stiffness"))
+    except ValueError as error:
+        raise ConfigError(f"irregularity/defects/track: {error}") from None
+
+
+def _timetable(base: SimulationConfig, day: DaySection, track: TrackProfile, model, chain, seed: int,
+               template_cache: dict | None) -> tuple[list[_Placed], int]:
+    """Which traversal each pass runs (direction, drawn speed scale) and where it starts; the day's sample count."""
+    fs = base.accelerometers.sample_rate_hz
+    day_rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(101,)))
+    count = 2 * day.round_trips
+    directions = [day.first_direction if i % 2 == 0 else ("decreasing" if day.first_direction == "increasing" else "increasing") for i in range(count)]
+    scales = [float(day.speed_scales[int(day_rng.integers(len(day.speed_scales)))]) for _ in range(count)]
+    # The vehicle and the analog chain are linear: a template is simulated with unit gains and each
+    # channel scaled by its gain where it is placed, so that trams of a fleet share templates.
+    templates: dict[tuple[str, float], _Template] = {} if template_cache is None else template_cache
+    for key in dict.fromkeys(zip(directions, scales)):
+        if key not in templates:
+            templates[key] = _template(base, track, model, np.ones(len(base.accelerometers.channels)), chain, *key)
+    placed: list[_Placed] = []
+    index = int(round(day.start_standstill_s * fs))
+    for number in range(1, count + 1):
+        template = templates[(directions[number - 1], scales[number - 1])]
+        placed.append(_Placed(number, template, index))
+        index += template.samples
+        if number == count:
+            index += int(round(day.end_standstill_s * fs))
+        elif day.depot is not None and number == day.depot.after_pass:
+            index += int(round(day.depot.duration_s * fs))
+        else:
+            index += int(round(day.terminus_dwell_s * fs))
+    return placed, index
+
+
+def _truth_pass(placed: _Placed, fs: float) -> DayTruthPass:
+    """passes.csv's row of one pass: from departure to arrival, the leading axle's mileposts."""
+    t0 = placed.start_index / fs
+    m0, _ = placed.template.leading_milepost(np.array([0.0]))
+    m1, _ = placed.template.leading_milepost(np.array([placed.template.moving_s]))
+    return DayTruthPass(placed.number, t0, t0 + placed.template.moving_s, placed.template.direction, float(m0[0]), float(m1[0]),
+                        placed.template.scale)
+
+
+def _day_metadata(base: SimulationConfig, day: DaySection, alignment, equivalent) -> RunMetadata:
+    """run.yaml of the day: travel both, the axles numbered physically, the vehicle's priors."""
+    spec = base.accelerometers
+    reference_milepost = base.reference_milepost_m
+    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
+    vehicle_prior, defaulted = run_yaml_vehicle_priors(base, equivalent)
+    return RunMetadata(
+        name=base.name,
+        vehicle=vehicle_prior,
+        vehicle_defaulted=defaulted,
+        accelerometers=AccelerometerSpec(sample_rate_hz=spec.sample_rate_hz, units=spec.units,
+                                         channels=tuple(ChannelSpec(n, c.axle, c.rail) for n, c in spec.channels.items())),
+        survey_crs=base.line.crs,
+        reference=ReferencePoint(milepost_m=reference_milepost, x=float(np.round(ref_x[0], 3)), y=float(np.round(ref_y[0], 3)),
+                                 travel="both", travel_given=True),
+        started_utc=_utc(day.started_utc),
+        antenna_from_axle1_m=day.antenna_from_axle1_m,
+    )
+
+
+def _write_run_files(folder: Path, metadata: RunMetadata, gps, keep: np.ndarray, trolley) -> None:
+    """run.yaml, gps.csv (the fixes outside the outages) and trolley.csv (if surveyed) into the staging run folder."""
+    (folder / "run.yaml").write_text(run_yaml_text(metadata), encoding="utf-8")
+    (folder / "gps.csv").write_text(
+        csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
+        encoding="utf-8",
+    )
+    if trolley is not None:
+        header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
+        columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
+        (folder / "trolley.csv").write_text(csv_text(header, columns, finite=True), encoding="utf-8")
+
+
+def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, gains, rng, progress: bool) -> None:
     chunk = max(int(round(day.chunk_s * fs)), 1)
     scale = 1.0 if spec.units == "m/s^2" else 1.0 / STANDARD_GRAVITY_M_PER_S2
     schema = pa.schema([("t", pa.float64())] + [(n, pa.float64()) for n in names])
