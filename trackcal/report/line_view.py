@@ -421,161 +421,257 @@ def build_line_view(
     """
     # Bokeh is imported here: only the line view needs it.
     from bokeh.layouts import column
-    from bokeh.models import (
-        ColumnDataSource, CustomJS, CustomJSTickFormatter, DataTable, Div, HoverTool,
-        Legend, LegendItem, NumberFormatter, Range1d, StringFormatter, TableColumn,
-    )
-    from bokeh.plotting import figure
+    from bokeh.models import Div
 
     _check_snapshot(snapshot)
     milepost = np.asarray(snapshot.milepost_m, dtype=float)
     spacing = _grid_spacing(milepost)
-    n = milepost.size
     runs = list(snapshot.runs)
     colours = dict(zip([r.run_id for r in runs], _palette(len(runs))))
     rails = [rail for rail in RAILS if rail in snapshot.fused] + [r for r in snapshot.fused if r not in RAILS]
     generated = generated or datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    plan = _decimation(milepost.size, len(rails), len(runs), overview_bins, detail_budget_bytes, spacing)
+    page = _Page(milepost, spacing, plan, plot_width)
 
+    linked: dict[str, list[Any]] = {r.run_id: [] for r in runs}
+    defect_rows = _defect_rows(snapshot, spacing)
+    figures_out: list[Any] = [
+        _profile_figure(page, snapshot, rail, rail_number == 0, runs, colours, defect_rows, linked, profile_height)
+        for rail_number, rail in enumerate(rails)
+    ]
+    figures_out.append(_correction_figure(page, snapshot, runs, colours, linked))
+    figures_out.append(_sd_figure(page, snapshot, colours, linked))
+    figures_out.extend(_trend_figures(snapshot, runs, rails, page.milepost_figure))
+
+    # every other view of a run follows its legend entry on the first profile plot
+    _link_followers(runs, linked)
+    page.swap_detail_on_zoom()
+    table = _defect_table(defect_rows, plot_width, page.x_range)
+    track_title, track_table = _track_table(snapshot, spacing, plot_width, page.x_range)
+
+    header = Div(text=_header_html(snapshot, _summary_lines(plan, spacing), generated, colours), sizing_mode="stretch_width",
+                 name="header")
+    table_title = Div(text=f"<h2 style='font-size: 1.15em; margin: .6em 0 0 0;'>NRV defects ({len(defect_rows)})</h2>",
+                      name="defect-table-title")
+    layout = column(header, *figures_out[: len(rails) + 1], table_title, table, track_title, track_table, *figures_out[len(rails) + 1:],
+                    sizing_mode="stretch_width", name="line-view")
+    whole = float(milepost[-1] - milepost[0])
+    facts = {"overview_bin_m": plan.overview_bin * spacing, "fused_detail_bin_m": min(plan.fused_bin, plan.overview_bin) * spacing,
+             "fused_detail_span_m": plan.fused_span_m if plan.fused_bin < plan.overview_bin else whole,
+             "run_detail_bin_m": min(plan.run_bin, plan.overview_bin) * spacing,
+             "run_detail_span_m": plan.run_span_m if plan.run_bin < plan.overview_bin else whole, "curve_count": plan.curve_count}
+    return layout, facts
+
+
+@dataclass(frozen=True)
+class _Decimation:
+    """How the page shows its curves: the overview's bin, the finer copies' bins and the view widths they serve [m]."""
+
+    overview_bin: int
+    fused_bin: int  # the fused profiles, their bands and the trolley
+    run_bin: int
+    fused_span_m: float
+    run_span_m: float
+    curve_count: int
+
+
+def _decimation(n: int, rail_count: int, run_count: int, overview_bins: int, detail_budget_bytes: float,
+                spacing: float) -> _Decimation:
+    """The overview's bins over the whole line, and the finest copies of the curves that fit the budget."""
     overview_bin = max(1, -(-n // max(1, int(overview_bins))))
     if overview_bin <= _FULL_RESOLUTION_BELOW_BIN:
         overview_bin = 1  # min-max would keep most samples anyway: show every one
-    curve_count = len(rails) * (1 + len(runs))
+    curve_count = rail_count * (1 + run_count)
     # finer copies for zooming: the fused profiles (and their bands) first, at full resolution if
     # they fit the budget, then the runs at the narrowest min-max bins that fit what is left
-    fused_bin = _finest_bin(n * len(rails), 5.0, 12.0, detail_budget_bytes, overview_bin)
-    left_over = detail_budget_bytes - _copy_bytes(n * len(rails), 5.0, 12.0, fused_bin) * (fused_bin < overview_bin)
-    run_bin = _finest_bin(n * len(rails) * len(runs), 2.0, 6.0, left_over, overview_bin)
+    fused_bin = _finest_bin(n * rail_count, 5.0, 12.0, detail_budget_bytes, overview_bin)
+    left_over = detail_budget_bytes - _copy_bytes(n * rail_count, 5.0, 12.0, fused_bin) * (fused_bin < overview_bin)
+    run_bin = _finest_bin(n * rail_count * run_count, 2.0, 6.0, left_over, overview_bin)
     # a view this wide holds no more points of the finer copy than the overview holds
     fused_span = float(overview_bins) * fused_bin * spacing
     run_span = float(overview_bins) * run_bin * spacing
+    return _Decimation(overview_bin, fused_bin, run_bin, fused_span, run_span, curve_count)
 
-    x_range = Range1d(float(milepost[0]), float(milepost[-1]), bounds=(float(milepost[0]), float(milepost[-1])),
-                      min_interval=20 * spacing, name="milepost-range")
-    tick_formatter = CustomJSTickFormatter(code=_MILEPOST_TICKS_JS, name="milepost-formatter")
-    tools = "xpan,xwheel_zoom,box_zoom,reset,save"
 
-    def milepost_figure(name: str, title: str, y_label: str, height: int) -> Any:
-        fig = figure(title=title, name=name, x_range=x_range, height=height, width=plot_width, tools=tools,
+class _Page:
+    """The page's shared milepost axis, its plots on it, and the curves' sources (the overview, and finer copies)."""
+
+    def __init__(self, milepost: np.ndarray, spacing: float, plan: _Decimation, plot_width: int):
+        from bokeh.models import CustomJSTickFormatter, Range1d
+
+        self.milepost, self.spacing, self.plan, self.plot_width = milepost, spacing, plan, plot_width
+        self.x_range = Range1d(float(milepost[0]), float(milepost[-1]), bounds=(float(milepost[0]), float(milepost[-1])),
+                               min_interval=20 * spacing, name="milepost-range")
+        self.tick_formatter = CustomJSTickFormatter(code=_MILEPOST_TICKS_JS, name="milepost-formatter")
+        self.tools = "xpan,xwheel_zoom,box_zoom,reset,save"
+        # the sources shown now, their finer copies, and the widest view [m] each copy serves
+        self.shown_sources: list[Any] = []
+        self.detail_sources: list[Any] = []
+        self.limits: list[float] = []
+
+    def milepost_figure(self, name: str, title: str, y_label: str, height: int) -> Any:
+        """A plot on the shared milepost axis (km+m ticks, horizontal pan and zoom)."""
+        from bokeh.plotting import figure
+
+        fig = figure(title=title, name=name, x_range=self.x_range, height=height, width=self.plot_width, tools=self.tools,
                      active_scroll="xwheel_zoom", active_drag="xpan", sizing_mode="stretch_width",
                      output_backend="canvas", min_border_left=70, min_border_right=20)
-        fig.xaxis.formatter = tick_formatter
+        fig.xaxis.formatter = self.tick_formatter
         fig.xaxis.axis_label = "milepost [km+m]"
         fig.yaxis.axis_label = y_label
         fig.toolbar.logo = None
         return fig
 
-    shown_sources, detail_sources, limits = [], [], []
+    def multires(self, name: str, overview: dict[str, np.ndarray], detail: dict[str, np.ndarray], detail_bin: int,
+                 span: float) -> Any:
+        """The source shown (the overview), its finer copy kept for zooming in where it is finer."""
+        from bokeh.models import ColumnDataSource
 
-    def multires(name: str, overview: dict[str, np.ndarray], detail: dict[str, np.ndarray], detail_bin: int, span: float) -> Any:
         shown = ColumnDataSource({k: _f32(v) for k, v in overview.items()}, name=name, tags=["overview"])
-        if detail_bin < overview_bin:
-            shown_sources.append(shown)
-            detail_sources.append(ColumnDataSource({k: _f32(v) for k, v in detail.items()}, name=f"{name}-detail"))
-            limits.append(span)
+        if detail_bin < self.plan.overview_bin:
+            self.shown_sources.append(shown)
+            self.detail_sources.append(ColumnDataSource({k: _f32(v) for k, v in detail.items()}, name=f"{name}-detail"))
+            self.limits.append(span)
         return shown
 
-    def curve(name: str, y: np.ndarray, detail_bin: int, span: float) -> Any:
-        x_o, y_o = minmax_decimate(milepost, y, overview_bin)
-        x_d, y_d = minmax_decimate(milepost, y, detail_bin) if detail_bin < overview_bin else (x_o, y_o)
-        return multires(name, {"x": x_o, "y": y_o}, {"x": x_d, "y": y_d}, detail_bin, span)
+    def curve(self, name: str, y: np.ndarray, detail_bin: int, span: float) -> Any:
+        """A curve on the milepost grid, min-max decimated for the overview and for its finer copy."""
+        overview_bin = self.plan.overview_bin
+        x_o, y_o = minmax_decimate(self.milepost, y, overview_bin)
+        x_d, y_d = minmax_decimate(self.milepost, y, detail_bin) if detail_bin < overview_bin else (x_o, y_o)
+        return self.multires(name, {"x": x_o, "y": y_o}, {"x": x_d, "y": y_d}, detail_bin, span)
 
-    linked: dict[str, list[Any]] = {r.run_id: [] for r in runs}
-    figures_out: list[Any] = []
-    defect_hover = [("defect", "@kind"), ("rail", "@rail"), ("where", "@where"), ("value [mm]", "@value_mm{0.0}"),
-                    ("limit [mm]", "@limit_mm{0.0}"), ("from", "@source_label")]
-    defect_rows = _defect_rows(snapshot, spacing)
+    def swap_detail_on_zoom(self) -> None:
+        """The callback that shows the finer copies once the view is narrow enough (none without copies)."""
+        from bokeh.models import CustomJS
 
-    for rail_number, rail in enumerate(rails):
-        fused = snapshot.fused[rail]
-        z = np.asarray(fused.z_mm, dtype=float)
-        sd = np.asarray(fused.sd_mm, dtype=float)
-        fig = milepost_figure(f"profile-{rail}", f"{rail} rail: vertical profile (positive up)", "z [mm]", profile_height)
-        items = []
-        # the band: two standard uncertainties either side of the fused profile (95 %)
-        lower, upper = z - 2 * sd, z + 2 * sd
-        xb, lb, ub = band_envelope(milepost, lower, upper, overview_bin)
-        xd, ld, ud = band_envelope(milepost, lower, upper, fused_bin)
-        band_source = multires(f"band-{rail}", {"x": xb, "y1": lb, "y2": ub}, {"x": xd, "y1": ld, "y2": ud}, fused_bin, fused_span)
-        band = fig.varea(x="x", y1="y1", y2="y2", source=band_source, fill_color="#7f7f7f", fill_alpha=0.3,
-                         name=f"band-{rail}")
-        # the trolley under the runs and the fused profile, which are what the page is about
-        trolley_item = None
-        trolley = snapshot.trolley.get(rail) if snapshot.trolley else None
-        raw_item = None
-        if trolley is not None and np.isfinite(np.asarray(trolley, dtype=float)).any():
-            # at the fused profiles' resolution: it is their reference; in their band, the raw survey hidden until asked for
-            raw = np.asarray(trolley, dtype=float)
-            banded = bandpass_finite(raw, spacing, TROLLEY_BAND)
-            trolley_source = curve(f"trolley-{rail}-source", banded, fused_bin, fused_span)
-            trolley_line = fig.line("x", "y", source=trolley_source, line_color="#d62728", line_width=2.2,
-                                    line_dash="dashed", name=f"trolley-{rail}")
-            trolley_item = LegendItem(label=f"trolley ({TROLLEY_BAND.name}, as the profiles)", renderers=[trolley_line])
-            raw_source = curve(f"trolley-raw-{rail}-source", raw, fused_bin, fused_span)
-            raw_line = fig.line("x", "y", source=raw_source, line_color="#9467bd", line_width=1.4, line_dash="dotted",
-                                name=f"trolley-raw-{rail}", visible=False)
-            raw_item = LegendItem(label="trolley raw (click to show)", renderers=[raw_line])
-        run_renderers = []
-        for record in runs:
-            profile = snapshot.run_profiles[record.run_id].get(rail)
-            if profile is None:
-                continue
-            source = curve(f"run-{record.run_id}-{rail}-source", np.asarray(profile, dtype=float), run_bin, run_span)
-            renderer = fig.line("x", "y", source=source, line_color=colours[record.run_id], line_width=1,
-                                line_alpha=0.75, name=f"run-{record.run_id}-{rail}")
-            run_renderers.append((record, renderer))
-        fused_source = curve(f"fused-{rail}-source", z, fused_bin, fused_span)
-        fused_line = fig.line("x", "y", source=fused_source, line_color="black", line_width=1.6, name=f"fused-{rail}")
-        items.append(LegendItem(label="fused", renderers=[fused_line]))
-        items.append(LegendItem(label="fused ± 2 sd", renderers=[band]))
-        if trolley_item is not None:
-            items.append(trolley_item)
-        if raw_item is not None:
-            items.append(raw_item)
-        # defects: from the defect list, placed on the full-resolution profile they were found on
-        hover_renderers = []
-        run_items = []
-        for record, renderer in run_renderers:
-            rows = defect_rows.subset(rail=rail, run_id=record.run_id)
-            members = [renderer]
-            if rows["peak_milepost_m"].size:
-                marks = fig.scatter("peak_milepost_m", "marker_y", source=ColumnDataSource(rows), marker="circle",
-                                    size=6, fill_color=colours[record.run_id], line_color=colours[record.run_id],
-                                    name=f"defect-markers-{record.run_id}-{rail}")
-                members.append(marks)
-                hover_renderers.append(marks)
-            if rail_number == 0:
-                run_items.append(LegendItem(label=record.run_id, renderers=members))
-            linked[record.run_id].extend(members)
-        # the fused profile's defects last: on top of the runs' own
-        fused_defects = ColumnDataSource(defect_rows.subset(rail=rail, fused=True), name=f"defects-fused-{rail}")
-        fused_markers = fig.scatter("peak_milepost_m", "marker_y", source=fused_defects, marker="inverted_triangle",
-                                    size=11, fill_color="#ff7f0e", line_color="black", name=f"defect-markers-{rail}")
-        items.append(LegendItem(label="NRV defect (fused)", renderers=[fused_markers]))
-        items.extend(run_items)
-        hover_renderers.insert(0, fused_markers)
-        fig.add_tools(HoverTool(renderers=hover_renderers, tooltips=defect_hover))
-        # above the plot, in rows: every milepost plot keeps the same width, so their axes line up
-        legend = Legend(items=items, click_policy="hide", location="top_left", label_text_font_size="8pt",
-                        orientation="horizontal", ncols=min(len(items), 12), spacing=6, padding=3,
-                        glyph_width=16, margin=2, name=f"legend-{rail}")
-        fig.add_layout(legend, "above")
-        figures_out.append(fig)
+        if self.shown_sources:
+            self.x_range.js_on_change("start", CustomJS(args=dict(x_range=self.x_range, shown=self.shown_sources,
+                                                                  detail=self.detail_sources, limits=self.limits),
+                                                        code=_DETAIL_JS))
 
-    # position correction of every run
-    correction_fig = milepost_figure("corrections", "position correction of each run (added to its GPS position)", "correction [m]", 220)
+
+_DEFECT_HOVER = [("defect", "@kind"), ("rail", "@rail"), ("where", "@where"), ("value [mm]", "@value_mm{0.0}"),
+                 ("limit [mm]", "@limit_mm{0.0}"), ("from", "@source_label")]
+
+
+def _profile_figure(page: _Page, snapshot: Any, rail: str, first_rail: bool, runs: Sequence[Any], colours: dict[str, str],
+                    defect_rows: "_DefectRows", linked: dict[str, list[Any]], profile_height: int) -> Any:
+    """One rail's plot: the fused profile and its band, the trolley, every run, the defects, a legend above.
+
+    The runs' entries go into the legend of the first rail's plot only;
+    each run's glyphs are added to ``linked`` (they follow that entry).
+    """
+    from bokeh.models import ColumnDataSource, HoverTool, Legend, LegendItem
+
+    plan, milepost = page.plan, page.milepost
+    fused = snapshot.fused[rail]
+    z = np.asarray(fused.z_mm, dtype=float)
+    sd = np.asarray(fused.sd_mm, dtype=float)
+    fig = page.milepost_figure(f"profile-{rail}", f"{rail} rail: vertical profile (positive up)", "z [mm]", profile_height)
+    items = []
+    # the band: two standard uncertainties either side of the fused profile (95 %)
+    lower, upper = z - 2 * sd, z + 2 * sd
+    xb, lb, ub = band_envelope(milepost, lower, upper, plan.overview_bin)
+    xd, ld, ud = band_envelope(milepost, lower, upper, plan.fused_bin)
+    band_source = page.multires(f"band-{rail}", {"x": xb, "y1": lb, "y2": ub}, {"x": xd, "y1": ld, "y2": ud}, plan.fused_bin,
+                                plan.fused_span_m)
+    band = fig.varea(x="x", y1="y1", y2="y2", source=band_source, fill_color="#7f7f7f", fill_alpha=0.3,
+                     name=f"band-{rail}")
+    # the trolley under the runs and the fused profile, which are what the page is about
+    trolley_items = _trolley_curves(page, fig, snapshot, rail)
+    run_renderers = []
+    for record in runs:
+        profile = snapshot.run_profiles[record.run_id].get(rail)
+        if profile is None:
+            continue
+        source = page.curve(f"run-{record.run_id}-{rail}-source", np.asarray(profile, dtype=float), plan.run_bin, plan.run_span_m)
+        renderer = fig.line("x", "y", source=source, line_color=colours[record.run_id], line_width=1,
+                            line_alpha=0.75, name=f"run-{record.run_id}-{rail}")
+        run_renderers.append((record, renderer))
+    fused_source = page.curve(f"fused-{rail}-source", z, plan.fused_bin, plan.fused_span_m)
+    fused_line = fig.line("x", "y", source=fused_source, line_color="black", line_width=1.6, name=f"fused-{rail}")
+    items.append(LegendItem(label="fused", renderers=[fused_line]))
+    items.append(LegendItem(label="fused ± 2 sd", renderers=[band]))
+    items.extend(trolley_items)
+    # defects: from the defect list, placed on the full-resolution profile they were found on
+    hover_renderers = []
+    run_items = []
+    for record, renderer in run_renderers:
+        rows = defect_rows.subset(rail=rail, run_id=record.run_id)
+        members = [renderer]
+        if rows["peak_milepost_m"].size:
+            marks = fig.scatter("peak_milepost_m", "marker_y", source=ColumnDataSource(rows), marker="circle",
+                                size=6, fill_color=colours[record.run_id], line_color=colours[record.run_id],
+                                name=f"defect-markers-{record.run_id}-{rail}")
+            members.append(marks)
+            hover_renderers.append(marks)
+        if first_rail:
+            run_items.append(LegendItem(label=record.run_id, renderers=members))
+        linked[record.run_id].extend(members)
+    # the fused profile's defects last: on top of the runs' own
+    fused_defects = ColumnDataSource(defect_rows.subset(rail=rail, fused=True), name=f"defects-fused-{rail}")
+    fused_markers = fig.scatter("peak_milepost_m", "marker_y", source=fused_defects, marker="inverted_triangle",
+                                size=11, fill_color="#ff7f0e", line_color="black", name=f"defect-markers-{rail}")
+    items.append(LegendItem(label="NRV defect (fused)", renderers=[fused_markers]))
+    items.extend(run_items)
+    hover_renderers.insert(0, fused_markers)
+    fig.add_tools(HoverTool(renderers=hover_renderers, tooltips=_DEFECT_HOVER))
+    # above the plot, in rows: every milepost plot keeps the same width, so their axes line up
+    legend = Legend(items=items, click_policy="hide", location="top_left", label_text_font_size="8pt",
+                    orientation="horizontal", ncols=min(len(items), 12), spacing=6, padding=3,
+                    glyph_width=16, margin=2, name=f"legend-{rail}")
+    fig.add_layout(legend, "above")
+    return fig
+
+
+def _trolley_curves(page: _Page, fig: Any, snapshot: Any, rail: str) -> list[Any]:
+    """The trolley survey on a rail's plot, in the runs' band and raw (hidden); their legend items (none without one)."""
+    from bokeh.models import LegendItem
+
+    trolley = snapshot.trolley.get(rail) if snapshot.trolley else None
+    if trolley is None or not np.isfinite(np.asarray(trolley, dtype=float)).any():
+        return []
+    plan = page.plan
+    # at the fused profiles' resolution: it is their reference; in their band, the raw survey hidden until asked for
+    raw = np.asarray(trolley, dtype=float)
+    banded = bandpass_finite(raw, page.spacing, TROLLEY_BAND)
+    trolley_source = page.curve(f"trolley-{rail}-source", banded, plan.fused_bin, plan.fused_span_m)
+    trolley_line = fig.line("x", "y", source=trolley_source, line_color="#d62728", line_width=2.2,
+                            line_dash="dashed", name=f"trolley-{rail}")
+    trolley_item = LegendItem(label=f"trolley ({TROLLEY_BAND.name}, as the profiles)", renderers=[trolley_line])
+    raw_source = page.curve(f"trolley-raw-{rail}-source", raw, plan.fused_bin, plan.fused_span_m)
+    raw_line = fig.line("x", "y", source=raw_source, line_color="#9467bd", line_width=1.4, line_dash="dotted",
+                        name=f"trolley-raw-{rail}", visible=False)
+    raw_item = LegendItem(label="trolley raw (click to show)", renderers=[raw_line])
+    return [trolley_item, raw_item]
+
+
+def _correction_figure(page: _Page, snapshot: Any, runs: Sequence[Any], colours: dict[str, str],
+                       linked: dict[str, list[Any]]) -> Any:
+    """The position correction of every run (added to its GPS position), or a note where the map has none."""
+    from bokeh.models import Div
+
+    correction_fig = page.milepost_figure("corrections", "position correction of each run (added to its GPS position)",
+                                          "correction [m]", 220)
     for record in runs:
         c = snapshot.corrections_m.get(record.run_id)
         if c is None:
             continue
-        cx, cy = minmax_decimate(milepost, np.asarray(c, dtype=float), overview_bin)
+        cx, cy = minmax_decimate(page.milepost, np.asarray(c, dtype=float), page.plan.overview_bin)
         renderer = correction_fig.line(x=_f32(cx), y=_f32(cy), line_color=colours[record.run_id], line_width=1.3,
                                        name=f"correction-{record.run_id}")
         linked[record.run_id].append(renderer)
-    figures_out.append(correction_fig if correction_fig.renderers else
-                       Div(text="<p style='color: #666;'>Position corrections: none in this map.</p>", name="corrections-note"))
+    return correction_fig if correction_fig.renderers else Div(
+        text="<p style='color: #666;'>Position corrections: none in this map.</p>", name="corrections-note")
 
-    # EN 13848-6: standard deviation per 200 m of every run, and its trend
-    sd_fig = milepost_figure("sd-per-200m", "EN 13848-6 standard deviation per 200 m (solid left, dashed right)", "sd [mm]", 220)
+
+def _sd_figure(page: _Page, snapshot: Any, colours: dict[str, str], linked: dict[str, list[Any]]) -> Any:
+    """EN 13848-6: the standard deviation per 200 m of every run, or a note where the map has none."""
+    from bokeh.models import Div
+
+    sd_fig = page.milepost_figure("sd-per-200m", "EN 13848-6 standard deviation per 200 m (solid left, dashed right)",
+                                  "sd [mm]", 220)
     dashes = {"left": "solid", "right": "dashed"}
     by_run: dict[tuple[str, str], list[Any]] = {}
     for row in snapshot.trend:
@@ -587,21 +683,23 @@ def build_line_view(
         renderer = sd_fig.line(x=_f32(xs), y=_f32(ys), line_color=colours.get(run_id, "gray"), line_width=1.5,
                                line_dash=dashes.get(rail, "dotted"), name=f"sd-{run_id}-{rail}")
         linked.setdefault(run_id, []).append(renderer)
-    figures_out.append(sd_fig if sd_fig.renderers else
-                       Div(text="<p style='color: #666;'>Standard deviation per 200 m: none in this map.</p>", name="sd-note"))
+    return sd_fig if sd_fig.renderers else Div(
+        text="<p style='color: #666;'>Standard deviation per 200 m: none in this map.</p>", name="sd-note")
 
-    trend_figs = _trend_figures(snapshot, runs, rails, milepost_figure)
-    figures_out.extend(trend_figs)
 
-    # every other view of a run follows its legend entry on the first profile plot
+def _link_followers(runs: Sequence[Any], linked: dict[str, list[Any]]) -> None:
+    """Each run's other glyphs follow its first one (its legend entry on the first profile plot), by name."""
+    from bokeh.models import CustomJS
+
     for record in runs:
         leader, *followers = linked[record.run_id] or [None]
         if followers:
             leader.js_on_change("visible", CustomJS(args=dict(names=[f.name for f in followers]), code=_FOLLOW_JS))
 
-    if shown_sources:
-        x_range.js_on_change("start", CustomJS(args=dict(x_range=x_range, shown=shown_sources, detail=detail_sources,
-                                                         limits=limits), code=_DETAIL_JS))
+
+def _defect_table(defect_rows: "_DefectRows", plot_width: int, x_range: Any) -> Any:
+    """The table of the NRV defects; selecting a row centres the view on the defect."""
+    from bokeh.models import ColumnDataSource, CustomJS, DataTable, NumberFormatter, StringFormatter, TableColumn
 
     table_source = ColumnDataSource(defect_rows.table(), name="defect-table-source")
     table = DataTable(
@@ -618,33 +716,24 @@ def build_line_view(
         ],
     )
     table_source.selected.js_on_change("indices", CustomJS(args=dict(source=table_source, x_range=x_range), code=_JUMP_JS))
+    return table
 
-    track_title, track_table = _track_table(snapshot, spacing, plot_width, x_range)
 
+def _summary_lines(plan: _Decimation, spacing: float) -> list[str]:
+    """What the header says about the decimation and how to use the page."""
     def copies(label: str, detail_bin: int, span: float) -> str:
-        if detail_bin >= overview_bin:
+        if detail_bin >= plan.overview_bin:
             return ""
         kind = "full resolution" if detail_bin == 1 else f"min-max in {detail_bin * spacing:g} m bins"
         return f" {label} at {kind} in views up to {span:.0f} m wide;"
 
-    summary_lines = [
-        ("Every curve is shown at full resolution;" if overview_bin == 1 else
-         f"Curves are shown min-max decimated in bins of {overview_bin * spacing:g} m over the whole line;")
-        + copies("the fused profiles", fused_bin, fused_span) + copies("the runs", run_bin, run_span)
+    return [
+        ("Every curve is shown at full resolution;" if plan.overview_bin == 1 else
+         f"Curves are shown min-max decimated in bins of {plan.overview_bin * spacing:g} m over the whole line;")
+        + copies("the fused profiles", plan.fused_bin, plan.fused_span_m) + copies("the runs", plan.run_bin, plan.run_span_m)
         + " no extreme of a bin is lost and the defects come from the map's defect list.",
         "Click a legend entry to hide or show it; scroll to zoom, drag to pan; select a defect row to go to it.",
     ]
-    header = Div(text=_header_html(snapshot, summary_lines, generated, colours), sizing_mode="stretch_width", name="header")
-    table_title = Div(text=f"<h2 style='font-size: 1.15em; margin: .6em 0 0 0;'>NRV defects ({len(defect_rows)})</h2>",
-                      name="defect-table-title")
-    layout = column(header, *figures_out[: len(rails) + 1], table_title, table, track_title, track_table, *figures_out[len(rails) + 1:],
-                    sizing_mode="stretch_width", name="line-view")
-    whole = float(milepost[-1] - milepost[0])
-    facts = {"overview_bin_m": overview_bin * spacing, "fused_detail_bin_m": min(fused_bin, overview_bin) * spacing,
-             "fused_detail_span_m": fused_span if fused_bin < overview_bin else whole,
-             "run_detail_bin_m": min(run_bin, overview_bin) * spacing,
-             "run_detail_span_m": run_span if run_bin < overview_bin else whole, "curve_count": curve_count}
-    return layout, facts
 
 
 class _DefectRows:

@@ -247,10 +247,38 @@ def process_day(
     if not (folder / GPS_CSV).is_file():
         raise InputError(folder / GPS_CSV, "gps.csv is missing from the run folder")
     epochs, events = read_gps_epochs(folder / GPS_CSV)
-    spec = metadata.accelerometers
-    step = 1.0 / spec.sample_rate_hz
+    pending = _passes_in_fixes(folder, metadata, epochs, events, options.margin_s)
+    timings = {"gps_and_passes": time.perf_counter() - started}
+    passes = _DayPasses(folder, metadata, trolley, parameters, options)
 
-    # passes in the fixes, epoch by epoch (the heading classes carry over)
+    with atomic_output_dir(out_dir) if out_dir is not None else _null_dir() as staging:
+        passes.staging = staging
+        for item in pending:
+            if item.span.approximate_length_m < 0.5 * options.min_pass_length_m:
+                item.record.status = f"skipped: about {item.span.approximate_length_m:.0f} m of travel, shorter than {options.min_pass_length_m:g} m"
+        stream = passes.process_while_reading(pending)
+        events = [e.message for e in stream.events] + events
+        accel_epochs = 1 + sum(1 for e in stream.events if e.kind == "clock")
+        if accel_epochs != len(epochs):
+            events.append(f"accel has {accel_epochs} clock epoch(s) and gps.csv {len(epochs)}: epochs are matched in order")
+
+        results = passes.results
+        extent = _grade_passes(results, trolley, options.complete_fraction)
+        if not any(r.status == "complete" for r in results):
+            events.append("no complete pass in the day: only partial passes (if any) were processed")
+        results.sort(key=lambda r: r.number)
+        day = DayResult(metadata.name, results, events, extent,
+                        {**timings, "read_s": passes.t_reading, "read_cpu_s": passes.cpu_reading,
+                         "process_s": passes.t_processing, "process_cpu_s": passes.cpu_processing,
+                         "total_s": time.perf_counter() - started},
+                        passes.samples, passes.orientation_how or "none")
+        if staging is not None:
+            _write_day(Path(staging), day)
+    return day
+
+
+def _passes_in_fixes(folder: Path, metadata: RunMetadata, epochs, events: list[str], margin_s: float) -> list[_Pending]:
+    """The passes in the fixes, epoch by epoch (the heading classes carry over); GPS outages appended to ``events``."""
     pending: list[_Pending] = []
     heading_class, heading = 1, None
     number = 0
@@ -271,19 +299,173 @@ def process_day(
             for cut in (span.cut_before, span.cut_after):
                 if cut.startswith("gps gap"):
                     record.notes.append(f"cut by a GPS outage ({cut.replace('gps gap', 'no fixes')})")
-            window = (span.t_start_s - options.margin_s, span.t_end_s + options.margin_s)
+            window = (span.t_start_s - margin_s, span.t_end_s + margin_s)
             keep = (fixes.time_s >= window[0] - 5.0) & (fixes.time_s <= window[1] + 5.0)
             pass_fixes = GpsFixes(fixes.time_s[keep], fixes.latitude_deg[keep], fixes.longitude_deg[keep], fixes.altitude_m[keep])
             pending.append(_Pending(record, span, epoch_index, pass_fixes, span.heading_class, window))
             if spans:
                 heading_class = spans[-1].heading_class
-    timings = {"gps_and_passes": time.perf_counter() - started}
+    return pending
 
-    orientation = {"value": None, "how": ""}
-    if trolley is not None:
-        orientation["how"] = "trolley survey (rows in growing milepost)"
 
-    def direction_of(item: _Pending, t: np.ndarray, v: np.ndarray) -> str | None:
+def _grade_passes(results: list[PassRecord], trolley, complete_fraction: float) -> tuple[float, float] | None:
+    """The line's extent (the processed passes and the survey), and each processed pass complete or partial on it."""
+    processed = [r for r in results if r.status == "processed"]
+    if not processed:
+        return None
+    lows = [min(r.milepost_start_m, r.milepost_end_m) for r in processed]
+    highs = [max(r.milepost_start_m, r.milepost_end_m) for r in processed]
+    if trolley is not None and trolley.milepost_m is not None:  # the surveyed line counts towards its extent
+        lows.append(float(trolley.milepost_m[0]))
+        highs.append(float(trolley.milepost_m[-1]))
+    extent = (float(min(lows)), float(max(highs)))
+    for r in processed:
+        covered = r.length_m / max(extent[1] - extent[0], 1e-9)
+        reasons = list(r.notes)
+        if covered >= complete_fraction and not any(n.startswith(("cut", "accelerometer")) for n in r.notes):
+            r.status = "complete"
+        else:
+            reasons.insert(0, f"covers {r.length_m:.0f} of {extent[1] - extent[0]:.0f} m of the line")
+            r.status = "partial: " + "; ".join(reasons)
+    return extent
+
+
+class _DayPasses:
+    """The passes of one day processed as the accelerations stream past: each one as soon as its window is read.
+
+    Holds what every pass shares (the run's metadata and survey, the NRV
+    limits, the day's data hash), which heading grows the mileposts once a
+    pass has told, the records of the passes done and the time spent
+    reading and processing.
+    """
+
+    def __init__(self, folder: Path, metadata: RunMetadata, trolley, parameters: CalibratedParameters, options: DayOptions):
+        self.folder, self.metadata, self.trolley = folder, metadata, trolley
+        self.parameters, self.options = parameters, options
+        self.spec = metadata.accelerometers
+        self.step = 1.0 / self.spec.sample_rate_hz
+        self.staging: Path | None = None  # the output folder being written, None: nothing written
+        self.orientation: int | None = None  # the heading class that grows the mileposts, once known
+        self.orientation_how = "trolley survey (rows in growing milepost)" if trolley is not None else ""
+        self.limits = options.processing.nrv_limits or load_nrv_limits()  # read once for the day, not per pass
+        # A calibrated parameter set is checked against the data hash of the run it processes: the day's
+        # folder, hashed at most once (each pass is a Run of its own, whose cached hash would be redone).
+        self.day_sha256 = None
+        if parameters.provenance and parameters.provenance.get("data_sha256"):
+            self.day_sha256 = run_sha256(folder)
+        self.day_identity = _day_identity(folder) if options.map_path is not None else None
+        # the antenna's place from the physical axle 1 towards axle 2: the option where given, else run.yaml's, else 0
+        antenna = options.processing.antenna_from_axle1_m
+        if antenna is None:
+            antenna = metadata.antenna_from_axle1_m or 0.0
+        self.antenna = antenna
+        self.wheelbase = metadata.vehicle.wheelbase_m
+        self.results: list[PassRecord] = []
+        self.samples = 0
+        # wall and CPU time of the passes' processing (CPU: what a busy machine does not inflate), and of the reading
+        self.t_processing = self.cpu_processing = 0.0
+        self.t_reading = self.cpu_reading = 0.0
+
+    def process_while_reading(self, pending: list[_Pending]) -> AccelStream:
+        """Read the accelerations once, gather each pass's samples and process it once its window is read."""
+        queue = list(pending)
+        stream = AccelStream(self.folder, self.spec, block_size_bytes=self.options.block_size_bytes)
+        bar = None
+        if self.options.progress:
+            bar = tqdm(total=len(queue), unit="pass", desc=self.metadata.name[:30])
+        tick, cpu_tick = time.perf_counter(), time.process_time()
+        for chunk in stream:
+            self.t_reading += time.perf_counter() - tick
+            self.cpu_reading += time.process_time() - cpu_tick
+            self.samples += chunk.time_s.size
+            t0, t1 = float(chunk.time_s[0]), float(chunk.time_s[-1])
+            while queue and (queue[0].epoch < chunk.epoch or (queue[0].epoch == chunk.epoch and queue[0].window[1] < t0)):
+                self.finish(queue.pop(0))
+                if bar is not None:
+                    bar.update(1)
+            for item in queue:
+                if item.epoch != chunk.epoch or item.window[0] > t1:
+                    break
+                if item.record.status:
+                    continue
+                inside = (chunk.time_s >= item.window[0]) & (chunk.time_s <= item.window[1])
+                if np.any(inside):
+                    item.pieces_t.append(chunk.time_s[inside])
+                    item.pieces_v.append(chunk.values[inside])
+            tick, cpu_tick = time.perf_counter(), time.process_time()
+        self.t_reading += time.perf_counter() - tick
+        self.cpu_reading += time.process_time() - cpu_tick
+        while queue:
+            self.finish(queue.pop(0))
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        return stream
+
+    def finish(self, item: _Pending) -> None:
+        """Process one pass whose samples are all read (or skip it, saying why) and let its samples go."""
+        tick = time.perf_counter()
+        cpu_tick = time.process_time()
+        self.results.append(item.record)
+        try:
+            if not item.record.status:
+                self._process(item)
+        finally:
+            item.pieces_t, item.pieces_v = [], []
+            self.t_processing += time.perf_counter() - tick
+            self.cpu_processing += time.process_time() - cpu_tick
+
+    def _process(self, item: _Pending) -> None:
+        record = item.record
+        if not item.pieces_t:
+            record.status = "skipped: no accelerometer samples during the pass"
+            return
+        t, v, holes = _uniform(item.pieces_t, item.pieces_v, self.step)
+        for a, b in holes:
+            record.notes.append(f"accelerometer samples missing {a:.2f}-{b:.2f} s: processed around the gap")
+        direction = self.direction_of(item, t, v)
+        if direction is None:
+            record.status = ("skipped: no stretch at steady speed to tell which axle leads, and no trolley survey "
+                             "to tell the direction; a later pass decides it for the day")
+            return
+        pass_run = self._pass_run(record, t, v, item.fixes, direction)
+        # the pass's axle 1 is its leading axle: the antenna's place from it towards the trailing axle
+        pass_antenna = self.antenna if direction == "increasing" else self.wheelbase - self.antenna
+        processing = replace(self.options.processing, antenna_from_axle1_m=pass_antenna, nrv_limits=self.limits)
+        try:
+            result = process_run(pass_run, self.parameters, processing)
+        except (InputError, ValueError) as error:
+            record.status = f"skipped: {error}"
+            return
+        if not _record_positions(record, result, t, self.step, direction):
+            record.status = "skipped: the tram does not move in it"
+            return
+        if record.length_m < self.options.min_pass_length_m:
+            record.status = f"skipped: {record.length_m:.0f} m is shorter than {self.options.min_pass_length_m:g} m"
+            return
+        record.status = "processed"
+        added = None
+        if self.options.map_path is not None:
+            record.map_result, added = _add_to_map(self.options, result, pass_run, record, self.metadata, self.day_identity)
+        if self.staging is not None:
+            _write_pass(Path(self.staging) / "passes" / f"{record.number:03d}", result, pass_run, added)
+
+    def _pass_run(self, record: PassRecord, t: np.ndarray, v: np.ndarray, fixes: GpsFixes, direction: str) -> Run:
+        """One pass as a run of its own: its direction, its leading axle as axle 1, the day's survey and data hash."""
+        metadata = self.metadata
+        pass_metadata = _pass_metadata(metadata, direction)
+        pass_run = Run(
+            metadata=replace(pass_metadata, name=f"{metadata.name} pass {record.number:03d}"),
+            accel=AccelRecording(time_s=t, channels={c.name: v[:, j] for j, c in enumerate(self.spec.channels)}),
+            gps=fixes, trolley=self.trolley, path=self.folder,
+        )
+        pass_run.__dict__["sha256"] = self.day_sha256  # Run.sha256 is a cached_property: the day's, computed once
+        return pass_run
+
+    def direction_of(self, item: _Pending, t: np.ndarray, v: np.ndarray) -> str | None:
+        """Which way the pass runs: on the survey where there is one, else by which axle leads (None: not told yet)."""
+        folder, metadata, trolley = self.folder, self.metadata, self.trolley
         if trolley is not None:
             # the survey milepost of the first and the last tenth of the pass's fixes (only those are converted and projected)
             inside = np.flatnonzero((item.fixes.time_s >= item.span.t_start_s) & (item.fixes.time_s <= item.span.t_end_s))
@@ -294,8 +476,8 @@ def process_day(
             survey_m = trolley.milepost_m if trolley.milepost_m is not None else np.arange(trolley.x_m.size, dtype=float)
             feet = project_onto_polyline(fx, fy, trolley.x_m, trolley.y_m).interpolate(survey_m)
             return "increasing" if np.median(feet[tenth:]) > np.median(feet[:tenth]) else "decreasing"
-        if orientation["value"] is None:
-            names = {(c.axle, c.rail): j for j, c in enumerate(spec.channels)}
+        if self.orientation is None:
+            names = {(c.axle, c.rail): j for j, c in enumerate(self.spec.channels)}
             pair = next(((names[(1, r)], names[(2, r)]) for r in ("left", "right") if (1, r) in names and (2, r) in names), None)
             if pair is None:
                 raise InputError(folder / RUN_YAML, "travel: both without a trolley survey needs two axles on one rail to tell which leads",
@@ -309,164 +491,32 @@ def process_day(
             if abs(contrast) < 0.02:
                 return None  # no clear answer on this pass (no steady stretch): a later pass decides
             # axle 1 leads while mileposts grow: this heading class grows them if axle 1 leads here
-            orientation["value"] = item.heading_class * (1 if axle == 1 else -1)
-            orientation["how"] = (f"axle {axle} leads on pass {item.record.number} (trailing-axle delay, contrast {contrast:+.3f}): "
-                                  f"heading class {orientation['value']:+d} grows the mileposts")
-        return "increasing" if item.heading_class * orientation["value"] > 0 else "decreasing"
+            self.orientation = item.heading_class * (1 if axle == 1 else -1)
+            self.orientation_how = (f"axle {axle} leads on pass {item.record.number} (trailing-axle delay, contrast {contrast:+.3f}): "
+                                    f"heading class {self.orientation:+d} grows the mileposts")
+        return "increasing" if item.heading_class * self.orientation > 0 else "decreasing"
 
-    limits = options.processing.nrv_limits or load_nrv_limits()  # read once for the day, not per pass
-    # A calibrated parameter set is checked against the data hash of the run it processes: the day's
-    # folder, hashed at most once (each pass is a Run of its own, whose cached hash would be redone).
-    day_sha256 = None
-    if parameters.provenance and parameters.provenance.get("data_sha256"):
-        day_sha256 = run_sha256(folder)
-    day_identity = _day_identity(folder) if options.map_path is not None else None
-    # the antenna's place from the physical axle 1 towards axle 2: the option where given, else run.yaml's, else 0
-    antenna = options.processing.antenna_from_axle1_m
-    if antenna is None:
-        antenna = metadata.antenna_from_axle1_m or 0.0
-    wheelbase = metadata.vehicle.wheelbase_m
-    results: list[PassRecord] = []
-    samples = 0
-    t_processing = cpu_processing = 0.0  # wall and CPU time of the passes' processing (CPU: what a busy machine does not inflate)
-    t_reading = cpu_reading = 0.0
 
-    with atomic_output_dir(out_dir) if out_dir is not None else _null_dir() as staging:
-        def finish(item: _Pending) -> None:
-            nonlocal t_processing, cpu_processing
-            tick = time.perf_counter()
-            cpu_tick = time.process_time()
-            record = item.record
-            results.append(record)
-            try:
-                if record.status:
-                    return
-                if not item.pieces_t:
-                    record.status = "skipped: no accelerometer samples during the pass"
-                    return
-                t, v, holes = _uniform(item.pieces_t, item.pieces_v, step)
-                for a, b in holes:
-                    record.notes.append(f"accelerometer samples missing {a:.2f}-{b:.2f} s: processed around the gap")
-                direction = direction_of(item, t, v)
-                if direction is None:
-                    record.status = ("skipped: no stretch at steady speed to tell which axle leads, and no trolley survey "
-                                     "to tell the direction; a later pass decides it for the day")
-                    return
-                pass_metadata = _pass_metadata(metadata, direction)
-                # the pass's axle 1 is its leading axle: the antenna's place from it towards the trailing axle
-                pass_antenna = antenna if direction == "increasing" else wheelbase - antenna
-                pass_run = Run(
-                    metadata=replace(pass_metadata, name=f"{metadata.name} pass {record.number:03d}"),
-                    accel=AccelRecording(time_s=t, channels={c.name: v[:, j] for j, c in enumerate(spec.channels)}),
-                    gps=item.fixes, trolley=trolley, path=folder,
-                )
-                pass_run.__dict__["sha256"] = day_sha256  # Run.sha256 is a cached_property: the day's, computed once
-                processing = replace(options.processing, antenna_from_axle1_m=pass_antenna, nrv_limits=limits)
-                try:
-                    result = process_run(pass_run, parameters, processing)
-                except (InputError, ValueError) as error:
-                    record.status = f"skipped: {error}"
-                    return
-                positions = result.positions
-                moving = np.flatnonzero(positions.moving)
-                if moving.size < 2 or result.milepost_m.size == 0:
-                    record.status = "skipped: the tram does not move in it"
-                    return
-                first, last = moving[0], moving[-1]
-                record.direction = positions.direction
-                record.t_start_s, record.t_end_s = float(t[first]), float(t[last])
-                record.milepost_start_m = float(positions.milepost_m[first])
-                record.milepost_end_m = float(positions.milepost_m[last])
-                record.length_m = abs(record.milepost_end_m - record.milepost_start_m)
-                speed = positions.speed_m_per_s[positions.moving] * 3.6
-                record.speed_min_km_h, record.speed_max_km_h = float(speed.min()), float(speed.max())
-                record.defects = len(result.defects)
-                marks = np.arange(first, last + 1, max(int(round(1.0 / step)), 1))
-                record.trace = (t[marks], positions.milepost_m[marks])
-                if record.direction != direction:
-                    record.notes.append(f"positioning found the pass {record.direction}, the heading said {direction}")
-                if record.length_m < options.min_pass_length_m:
-                    record.status = f"skipped: {record.length_m:.0f} m is shorter than {options.min_pass_length_m:g} m"
-                    return
-                record.status = "processed"
-                added = None
-                if options.map_path is not None:
-                    record.map_result, added = _add_to_map(options, result, pass_run, record, metadata, day_identity)
-                if staging is not None:
-                    _write_pass(Path(staging) / "passes" / f"{record.number:03d}", result, pass_run, added)
-            finally:
-                item.pieces_t, item.pieces_v = [], []
-                t_processing += time.perf_counter() - tick
-                cpu_processing += time.process_time() - cpu_tick
-
-        for item in pending:
-            if item.span.approximate_length_m < 0.5 * options.min_pass_length_m:
-                item.record.status = f"skipped: about {item.span.approximate_length_m:.0f} m of travel, shorter than {options.min_pass_length_m:g} m"
-        queue = list(pending)
-        stream = AccelStream(folder, spec, block_size_bytes=options.block_size_bytes)
-        bar = None
-        if options.progress:
-            bar = tqdm(total=len(queue), unit="pass", desc=metadata.name[:30])
-        tick, cpu_tick = time.perf_counter(), time.process_time()
-        for chunk in stream:
-            t_reading += time.perf_counter() - tick
-            cpu_reading += time.process_time() - cpu_tick
-            samples += chunk.time_s.size
-            t0, t1 = float(chunk.time_s[0]), float(chunk.time_s[-1])
-            while queue and (queue[0].epoch < chunk.epoch or (queue[0].epoch == chunk.epoch and queue[0].window[1] < t0)):
-                finish(queue.pop(0))
-                if bar is not None:
-                    bar.update(1)
-            for item in queue:
-                if item.epoch != chunk.epoch or item.window[0] > t1:
-                    break
-                if item.record.status:
-                    continue
-                inside = (chunk.time_s >= item.window[0]) & (chunk.time_s <= item.window[1])
-                if np.any(inside):
-                    item.pieces_t.append(chunk.time_s[inside])
-                    item.pieces_v.append(chunk.values[inside])
-            tick, cpu_tick = time.perf_counter(), time.process_time()
-        t_reading += time.perf_counter() - tick
-        cpu_reading += time.process_time() - cpu_tick
-        while queue:
-            finish(queue.pop(0))
-            if bar is not None:
-                bar.update(1)
-        if bar is not None:
-            bar.close()
-        events = [e.message for e in stream.events] + events
-        accel_epochs = 1 + sum(1 for e in stream.events if e.kind == "clock")
-        if accel_epochs != len(epochs):
-            events.append(f"accel has {accel_epochs} clock epoch(s) and gps.csv {len(epochs)}: epochs are matched in order")
-
-        processed = [r for r in results if r.status == "processed"]
-        extent = None
-        if processed:
-            lows = [min(r.milepost_start_m, r.milepost_end_m) for r in processed]
-            highs = [max(r.milepost_start_m, r.milepost_end_m) for r in processed]
-            if trolley is not None and trolley.milepost_m is not None:  # the surveyed line counts towards its extent
-                lows.append(float(trolley.milepost_m[0]))
-                highs.append(float(trolley.milepost_m[-1]))
-            extent = (float(min(lows)), float(max(highs)))
-            for r in processed:
-                covered = r.length_m / max(extent[1] - extent[0], 1e-9)
-                reasons = list(r.notes)
-                if covered >= options.complete_fraction and not any(n.startswith(("cut", "accelerometer")) for n in r.notes):
-                    r.status = "complete"
-                else:
-                    reasons.insert(0, f"covers {r.length_m:.0f} of {extent[1] - extent[0]:.0f} m of the line")
-                    r.status = "partial: " + "; ".join(reasons)
-        if not any(r.status == "complete" for r in results):
-            events.append("no complete pass in the day: only partial passes (if any) were processed")
-        results.sort(key=lambda r: r.number)
-        day = DayResult(metadata.name, results, events, extent,
-                        {**timings, "read_s": t_reading, "read_cpu_s": cpu_reading, "process_s": t_processing,
-                         "process_cpu_s": cpu_processing, "total_s": time.perf_counter() - started},
-                        samples, orientation["how"] or "none")
-        if staging is not None:
-            _write_day(Path(staging), day)
-    return day
+def _record_positions(record: PassRecord, result, t: np.ndarray, step: float, direction: str) -> bool:
+    """The pass's times, mileposts, speeds, defects and 1 Hz trace from its processing; False if the tram does not move."""
+    positions = result.positions
+    moving = np.flatnonzero(positions.moving)
+    if moving.size < 2 or result.milepost_m.size == 0:
+        return False
+    first, last = moving[0], moving[-1]
+    record.direction = positions.direction
+    record.t_start_s, record.t_end_s = float(t[first]), float(t[last])
+    record.milepost_start_m = float(positions.milepost_m[first])
+    record.milepost_end_m = float(positions.milepost_m[last])
+    record.length_m = abs(record.milepost_end_m - record.milepost_start_m)
+    speed = positions.speed_m_per_s[positions.moving] * 3.6
+    record.speed_min_km_h, record.speed_max_km_h = float(speed.min()), float(speed.max())
+    record.defects = len(result.defects)
+    marks = np.arange(first, last + 1, max(int(round(1.0 / step)), 1))
+    record.trace = (t[marks], positions.milepost_m[marks])
+    if record.direction != direction:
+        record.notes.append(f"positioning found the pass {record.direction}, the heading said {direction}")
+    return True
 
 
 def _day_identity(folder: Path) -> str:
