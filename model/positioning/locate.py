@@ -139,10 +139,7 @@ def locate(
     sample_time_s = np.asarray(sample_time_s, dtype=float)
     check_times(sample_time_s, "sample_time_s")
     notes: list[str] = []
-    if standing is not None:
-        standing = np.asarray(standing, dtype=bool)
-        if standing.shape != sample_time_s.shape:
-            raise ValueError(f"standing must have one flag per sample ({sample_time_s.size}), got shape {standing.shape}")
+    standing = _checked_standing(standing, sample_time_s)
     track, at_rest, gaps = _smooth_fixes(
         np.asarray(fix_time_s, dtype=float), np.asarray(fix_x_m, dtype=float), np.asarray(fix_y_m, dtype=float), sample_time_s,
         noise_m=noise_m, jerk_psd_m2_per_s5=jerk_psd_m2_per_s5, latency_s=latency_s,
@@ -152,12 +149,7 @@ def locate(
         track, at_rest, sample_time_s, standstill_speed_m_per_s=standstill_speed_m_per_s,
         standstill_min_duration_s=standstill_min_duration_s, notes=notes, standing=standing,
     )
-    reference_anchor = None
-    try:
-        reference_anchor = anchor_reference(position[:, 0], position[:, 1], distance, reference_x_m, reference_y_m, moving=moving)
-    except ValueError as error:
-        notes.append(f"reference: {error}")
-
+    reference_anchor = _reference_anchor(position, distance, moving, reference_x_m, reference_y_m, notes)
     milepost, survey_anchor, direction_sign = _tie_milepost(
         track, sample_time_s, position, distance, moving, survey_x_m, survey_y_m, survey_milepost_m, reference_anchor,
         reference_x_m=reference_x_m, reference_y_m=reference_y_m, reference_milepost_m=reference_milepost_m, travel=travel,
@@ -181,6 +173,26 @@ def locate(
         reference_anchor=reference_anchor,
         survey_anchor=survey_anchor,
     )
+
+
+def _checked_standing(standing: np.ndarray | None, sample_time_s: np.ndarray) -> np.ndarray | None:
+    """``standing`` as booleans, one per sample (ValueError otherwise); None stays None."""
+    if standing is None:
+        return None
+    standing = np.asarray(standing, dtype=bool)
+    if standing.shape != sample_time_s.shape:
+        raise ValueError(f"standing must have one flag per sample ({sample_time_s.size}), got shape {standing.shape}")
+    return standing
+
+
+def _reference_anchor(position: np.ndarray, distance: np.ndarray, moving: np.ndarray, reference_x_m: float,
+                      reference_y_m: float, notes: list[str]) -> ReferenceAnchor | None:
+    """Where the track passes the reference point; None (and a note why) where it cannot be found."""
+    try:
+        return anchor_reference(position[:, 0], position[:, 1], distance, reference_x_m, reference_y_m, moving=moving)
+    except ValueError as error:
+        notes.append(f"reference: {error}")
+        return None
 
 
 def _tie_milepost(track, sample_time_s, position, distance, moving, survey_x_m, survey_y_m, survey_milepost_m,

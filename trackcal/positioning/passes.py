@@ -107,6 +107,31 @@ def _chord(t: np.ndarray, x: np.ndarray, y: np.ndarray, a: int, b: int, distance
     return vector / norm if norm > 0 else vector
 
 
+def _moving_stretches(x: np.ndarray, y: np.ndarray, moving: np.ndarray, gap_after: np.ndarray,
+                      min_stretch_m: float) -> list[tuple[int, int]]:
+    """``(first, stop)`` fix indices of the runs of moving fixes between rest fixes and gaps, spanning ``min_stretch_m`` or more."""
+    # stretch boundaries: rest fixes, and gaps
+    size = moving.size
+    boundary = np.zeros(size + 1, dtype=bool)
+    boundary[1:-1] = gap_after
+    stretches: list[tuple[int, int]] = []
+    start = None
+    for i in range(size):
+        if start is not None and (not moving[i] or boundary[i]):
+            stretches.append((start, i))
+            start = None
+        if moving[i] and start is None:
+            start = i
+    if start is not None:
+        stretches.append((start, size))
+    kept = []
+    for a, b in stretches:
+        span = float(np.hypot(np.ptp(x[a:b]), np.ptp(y[a:b]))) if b - a > 1 else 0.0
+        if span >= min_stretch_m:
+            kept.append((a, b))
+    return kept
+
+
 def find_passes(
     time_s: np.ndarray,
     x_m: np.ndarray,
@@ -157,25 +182,7 @@ def find_passes(
         raise ValueError("time_s must increase strictly within an epoch (split it with split_epochs)")
     at_rest = detect_standstill_fixes(t, x, y, threshold_m_per_s=standstill_speed_m_per_s)
     gap_after = np.diff(t) > max_gap_s  # gap between fix i and i + 1
-    # stretch boundaries: rest fixes, and gaps
-    moving = ~at_rest
-    boundary = np.zeros(t.size + 1, dtype=bool)
-    boundary[1:-1] = gap_after
-    stretches: list[tuple[int, int]] = []
-    start = None
-    for i in range(t.size):
-        if start is not None and (not moving[i] or boundary[i]):
-            stretches.append((start, i))
-            start = None
-        if moving[i] and start is None:
-            start = i
-    if start is not None:
-        stretches.append((start, t.size))
-    kept = []
-    for a, b in stretches:
-        span = float(np.hypot(np.ptp(x[a:b]), np.ptp(y[a:b]))) if b - a > 1 else 0.0
-        if span >= min_stretch_m:
-            kept.append((a, b))
+    kept = _moving_stretches(x, y, ~at_rest, gap_after, min_stretch_m)
     standstills: list[tuple[float, float]] = []
     passes: list[PassSpan] = []
     heading_class = first_heading_class

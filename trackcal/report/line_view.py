@@ -868,7 +868,6 @@ def _track_rows(snapshot: Any, spacing: float) -> dict[str, Any]:
 def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], milepost_figure: Any) -> list[Any]:
     """The trend across dates: per-segment slope on the milepost axis, and sd against date."""
     from bokeh.models import ColumnDataSource, HoverTool
-    from bokeh.plotting import figure
 
     dates = {r.run_id: _parse_utc(r.started_utc) for r in runs}
     rows = [row for row in snapshot.trend if math.isfinite(row.sd_mm)]
@@ -884,40 +883,17 @@ def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], mil
             return (dates[run_id] - first).total_seconds() / (365.25 * 86400.0)
         return float(order.get(run_id, 0))
 
+    def date_x(run_id: str) -> Any:
+        # the run's abscissa on the date plot: its date [ms since 1970], or its place in time order
+        return _epoch_ms(dates[run_id]) if dated else order.get(run_id, 0)
+
     slope_fig = milepost_figure(
         "trend-slope", "trend of the standard deviation per 200 m across the runs' dates (least-squares slope)",
         "slope [mm/year]" if dated else "slope [mm/run]", 220)
-    date_fig = figure(title="standard deviation per 200 m against the date of the run (faint: one segment; bold: median over the segments)",
-                      height=260, width=1200, sizing_mode="stretch_width", tools="pan,wheel_zoom,box_zoom,reset,save",
-                      x_axis_type="datetime" if dated else "linear", name="trend-by-date")
-    date_fig.toolbar.logo = None
-    date_fig.yaxis.axis_label = "sd [mm]"
-    date_fig.xaxis.axis_label = "date of the run" if dated else "run (time order)"
-    if dated:
-        from bokeh.models import DatetimeTickFormatter
-
-        date_fig.xaxis.formatter = DatetimeTickFormatter(days="%Y-%m-%d", months="%Y-%m", years="%Y")
-    width_shift = {"left": -0.25, "right": 0.25}
+    date_fig = _date_figure(dated)
     hover_renderers = []
     for rail in rails:
-        segments: dict[float, list[Any]] = {}
-        for row in rows:
-            if row.rail == rail:
-                segments.setdefault(row.segment_start_m, []).append(row)
-        starts, slopes, widths = [], [], []
-        xs_multi, ys_multi = [], []
-        for start, group in sorted(segments.items()):
-            group.sort(key=lambda r: when(r.run_id))
-            t = np.array([when(r.run_id) for r in group])
-            s = np.array([r.sd_mm for r in group])
-            xs_multi.append([_epoch_ms(dates[r.run_id]) if dated else order.get(r.run_id, 0) for r in group])
-            ys_multi.append(list(s))
-            if t.size >= 2 and np.ptp(t) > 0:
-                slope = float(np.polyfit(t, s, 1)[0])
-                segment_length = group[0].segment_end_m - group[0].segment_start_m
-                starts.append(start + segment_length * (0.5 + width_shift.get(rail, 0.0) / 2))
-                slopes.append(slope)
-                widths.append(segment_length * 0.45)
+        starts, slopes, widths, xs_multi, ys_multi = _segment_trends(rows, rail, when, date_x)
         colour = "#1f77b4" if rail == "left" else "#d62728"
         if starts:
             bars = slope_fig.vbar(x=starts, top=slopes, width=widths, fill_color=colour, line_color=None, alpha=0.7,
@@ -930,7 +906,7 @@ def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], mil
             if row.rail == rail:
                 per_run.setdefault(row.run_id, []).append(row.sd_mm)
         ordered = sorted(per_run, key=when)
-        mx = [_epoch_ms(dates[r]) if dated else order.get(r, 0) for r in ordered]
+        mx = [date_x(r) for r in ordered]
         my = [float(np.median(per_run[r])) for r in ordered]
         source = ColumnDataSource({"x": mx, "y": my, "run": ordered})
         date_fig.line("x", "y", source=source, line_color=colour, line_width=2.5, legend_label=f"{rail} rail, median",
@@ -949,6 +925,52 @@ def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], mil
                         "segment at different dates; this map has none.</p>", name="trend-slope-note")
         return [note, date_fig]
     return [slope_fig, date_fig]
+
+
+def _date_figure(dated: bool) -> Any:
+    """The plot of the standard deviation per 200 m against the date of the run (or the runs' time order)."""
+    from bokeh.plotting import figure
+
+    date_fig = figure(title="standard deviation per 200 m against the date of the run (faint: one segment; bold: median over the segments)",
+                      height=260, width=1200, sizing_mode="stretch_width", tools="pan,wheel_zoom,box_zoom,reset,save",
+                      x_axis_type="datetime" if dated else "linear", name="trend-by-date")
+    date_fig.toolbar.logo = None
+    date_fig.yaxis.axis_label = "sd [mm]"
+    date_fig.xaxis.axis_label = "date of the run" if dated else "run (time order)"
+    if dated:
+        from bokeh.models import DatetimeTickFormatter
+
+        date_fig.xaxis.formatter = DatetimeTickFormatter(days="%Y-%m-%d", months="%Y-%m", years="%Y")
+    return date_fig
+
+
+def _segment_trends(rows: Sequence[Any], rail: str, when: Any, date_x: Any) -> tuple[list, list, list, list, list]:
+    """One rail's 200 m segments: the least-squares slope of each seen at two times or more, as bars, and each one's series.
+
+    ``when(run_id)`` is the run's time for the slope (years, or its place in
+    time order), ``date_x(run_id)`` its abscissa on the date plot. Returns
+    the bars' centres [m], slopes and widths [m], and the series' x and y.
+    """
+    width_shift = {"left": -0.25, "right": 0.25}
+    segments: dict[float, list[Any]] = {}
+    for row in rows:
+        if row.rail == rail:
+            segments.setdefault(row.segment_start_m, []).append(row)
+    starts, slopes, widths = [], [], []
+    xs_multi, ys_multi = [], []
+    for start, group in sorted(segments.items()):
+        group.sort(key=lambda r: when(r.run_id))
+        t = np.array([when(r.run_id) for r in group])
+        s = np.array([r.sd_mm for r in group])
+        xs_multi.append([date_x(r.run_id) for r in group])
+        ys_multi.append(list(s))
+        if t.size >= 2 and np.ptp(t) > 0:
+            slope = float(np.polyfit(t, s, 1)[0])
+            segment_length = group[0].segment_end_m - group[0].segment_start_m
+            starts.append(start + segment_length * (0.5 + width_shift.get(rail, 0.0) / 2))
+            slopes.append(slope)
+            widths.append(segment_length * 0.45)
+    return starts, slopes, widths, xs_multi, ys_multi
 
 
 def _epoch_ms(when: datetime) -> float:

@@ -92,6 +92,60 @@ def _finite_extent(milepost: np.ndarray, values: np.ndarray) -> tuple[float, flo
     return float(milepost[finite[0]]), float(milepost[finite[-1]])
 
 
+def _window_problems(windows, gridded, survey_m, survey_z, direction: int, rail: str, vehicle, problem_options: dict[str, Any],
+                     notes: list[str], *, run_name: str) -> list[tuple[tuple[float, float], CalibrationProblem]]:
+    """One pass's problem on each of its survey windows; a window that cannot be built is left out, with a note why."""
+    made = []
+    for window in windows:
+        try:
+            problem = CalibrationProblem.from_gridded(
+                gridded, survey_m, survey_z, stretch_m=window, direction=direction, rail=rail,
+                vehicle=vehicle, **problem_start(problem_options, rail),
+            )
+        except ValueError as error:
+            notes.append(f"{rail} rail, {run_name}: survey window {window[0]:.1f}-{window[1]:.1f} m left out ({error})")
+            continue
+        made.append((window, problem))
+    return made
+
+
+def _joint_problem(survey_problems: list[CalibrationProblem], pass_of_problem: list[int], blocks, weight: float, rail: str,
+                   notes: list[str]) -> CalibrationProblem:
+    """The survey windows of every pass and the passes' consistency on the blocks of common track, as one problem.
+
+    Without a block, the survey windows pooled (and a note saying so).
+    """
+    survey_samples = sum(p.misfit_sample_count for p in survey_problems)
+    if blocks:
+        consistency = LineConsistency.from_blocks(blocks, survey_samples=survey_samples, weight=weight)
+        start = survey_problems[0].parameterisation.initial_values()
+        consistency = consistency.reregistered(
+            start, survey_problems[0].variant, survey_problems[0].vehicle, survey_problems[0].smoothing_width_rad_per_m,
+        )
+        return CalibrationProblem.joint(survey_problems, pass_of_problem, consistency)
+    notes.append(f"{rail} rail: no block of common track at a near-constant speed: the survey alone calibrates the chain")
+    return CalibrationProblem.pooled(survey_problems, pass_of_problem=pass_of_problem, weighting="sample")
+
+
+def _line_record(run_names: list[str], used: dict[str, list[list[float]]], stretch_m: tuple[float, float], blocks,
+                 options: CalibrationOptions) -> dict[str, Any]:
+    """What the parameter file records of a rail's line calibration: the runs, the survey used, the blocks."""
+    return {
+        "mode": "line",
+        "runs": run_names,
+        "survey_used_m": used,
+        "surveyed_metres_used": {name: round(sum(w[1] - w[0] for w in windows), 2) for name, windows in used.items()},
+        "stretch_m": [float(stretch_m[0]), float(stretch_m[1])],
+        "consistency": {
+            "weight": float(options.consistency_weight),
+            "blocks": len(blocks),
+            "common_track_m": round(float(sum(b.length_m for b in blocks)), 1),
+            "passes_per_block": [len(b.passes) for b in blocks],
+            "block_length_m": float(options.block_length_m),
+        },
+    }
+
+
 def line_problems(
     runs: Sequence[Run],
     stretch_m: tuple[float, float],
@@ -144,17 +198,8 @@ def line_problems(
             if surveyed is None or data is None:
                 continue
             windows = survey_windows(surveyed, data, options.survey_window_m, stretch_m, options.validation_windows_m)
-            made = []
-            for window in windows:
-                try:
-                    problem = CalibrationProblem.from_gridded(
-                        gridded[rail], survey_m, survey_z, stretch_m=window, direction=direction, rail=rail,
-                        vehicle=first.metadata.vehicle, **problem_start(problem_options, rail),
-                    )
-                except ValueError as error:
-                    notes.append(f"{rail} rail, {run.metadata.name}: survey window {window[0]:.1f}-{window[1]:.1f} m left out ({error})")
-                    continue
-                made.append((window, problem))
+            made = _window_problems(windows, gridded[rail], survey_m, survey_z, direction, rail, first.metadata.vehicle,
+                                    problem_options, notes, run_name=run.metadata.name)
             if not made:
                 continue
             pass_number = max(pass_of_problem) + 1 if pass_of_problem else 0
@@ -165,35 +210,12 @@ def line_problems(
         if not survey_problems:
             raise ConfigError(f"{rail} rail: no survey window could be built on any pass (see the notes: {'; '.join(notes)})")
         blocks = consistency_blocks(line, band_m=tuple(options.band_m), block_length_m=options.block_length_m)
-        survey_samples = sum(p.misfit_sample_count for p in survey_problems)
-        if blocks:
-            consistency = LineConsistency.from_blocks(blocks, survey_samples=survey_samples, weight=options.consistency_weight)
-            start = survey_problems[0].parameterisation.initial_values()
-            consistency = consistency.reregistered(
-                start, survey_problems[0].variant, survey_problems[0].vehicle, survey_problems[0].smoothing_width_rad_per_m,
-            )
-            problem = CalibrationProblem.joint(survey_problems, pass_of_problem, consistency)
-        else:
-            notes.append(f"{rail} rail: no block of common track at a near-constant speed: the survey alone calibrates the chain")
-            problem = CalibrationProblem.pooled(survey_problems, pass_of_problem=pass_of_problem, weighting="sample")
+        problem = _joint_problem(survey_problems, pass_of_problem, blocks, options.consistency_weight, rail, notes)
         result.problems[rail] = problem
         offset_names = problem.pass_offset_names
         result.survey_problems[rail] = [(p, offset_names[n]) for p, n in zip(survey_problems, pass_of_problem)]
-        metres = {name: round(sum(w[1] - w[0] for w in windows), 2) for name, windows in used.items()}
-        result.record[rail] = {
-            "mode": "line",
-            "runs": [run.metadata.name for run, _, _ in passes],
-            "survey_used_m": used,
-            "surveyed_metres_used": metres,
-            "stretch_m": [float(stretch_m[0]), float(stretch_m[1])],
-            "consistency": {
-                "weight": float(options.consistency_weight),
-                "blocks": len(blocks),
-                "common_track_m": round(float(sum(b.length_m for b in blocks)), 1),
-                "passes_per_block": [len(b.passes) for b in blocks],
-                "block_length_m": float(options.block_length_m),
-            },
-        }
+        result.record[rail] = _line_record([run.metadata.name for run, _, _ in passes], used, stretch_m, blocks, options)
+        metres = result.record[rail]["surveyed_metres_used"]
         say(problem.describe())
         say(f"  {rail} rail: survey used " + "; ".join(f"{name} {m:.1f} m" for name, m in metres.items())
             + f"; {len(blocks)} blocks of common track ({sum(b.length_m for b in blocks):.0f} m)")

@@ -337,6 +337,38 @@ def _estimate(
     return estimate, (f"inter-axle delay speed (wheelbase {metadata.vehicle.wheelbase_m!r} m) against {speed_source}")
 
 
+def _offset_from_files(recording: LoggerRecording, gps: GpsLog, clock: dict[str, Any]) -> float | None:
+    """The offset [s] the files' own times give (None where one lacks an absolute time); recorded in ``clock``."""
+    first = gps.utc(0)
+    files_offset = None
+    if first is not None and recording.start_utc is not None:
+        files_offset = (first - recording.start_utc).total_seconds()  # exact to the microsecond
+        clock["from_files_s"] = files_offset
+    elif gps.seconds_of_day and recording.start_utc is not None:
+        start = recording.start_utc
+        start_of_day = start.hour * 3600 + start.minute * 60 + start.second + start.microsecond * 1e-6
+        # no date in the log: the fix nearest in time of day to the logger's start, within half a day either way
+        files_offset = (float(gps.time_s[0]) - start_of_day + 43200.0) % 86400.0 - 43200.0
+        clock["from_files_s"] = files_offset
+        clock["date"] = (f"the GPS log has no date (no RMC): its times of day are taken on the logger's UTC day "
+                         f"{start.date().isoformat()}, the nearer day where they are 12 h or more apart")
+    return files_offset
+
+
+def _estimate_entry(estimate, how: str) -> dict[str, Any]:
+    """The log's entry on the offset estimated from the signals: the estimate and its method, or why it failed."""
+    if not estimate:
+        return {"failed": how}
+    return {
+        "offset_s": estimate.offset_s,
+        "uncertainty_s": estimate.uncertainty_s,
+        "method": how,
+        "speed_scale": estimate.speed_scale,
+        "windows": estimate.windows_used,
+        "residual_rms_m_per_s": estimate.residual_rms_m_per_s,
+    }
+
+
 def _clock(
     recording: LoggerRecording,
     gps: GpsLog,
@@ -358,18 +390,7 @@ def _clock(
             "header's offsets)"
         ),
     }
-    files_offset = None
-    if first is not None and recording.start_utc is not None:
-        files_offset = (first - recording.start_utc).total_seconds()  # exact to the microsecond
-        clock["from_files_s"] = files_offset
-    elif gps.seconds_of_day and recording.start_utc is not None:
-        start = recording.start_utc
-        start_of_day = start.hour * 3600 + start.minute * 60 + start.second + start.microsecond * 1e-6
-        # no date in the log: the fix nearest in time of day to the logger's start, within half a day either way
-        files_offset = (float(gps.time_s[0]) - start_of_day + 43200.0) % 86400.0 - 43200.0
-        clock["from_files_s"] = files_offset
-        clock["date"] = (f"the GPS log has no date (no RMC): its times of day are taken on the logger's UTC day "
-                         f"{start.date().isoformat()}, the nearer day where they are 12 h or more apart")
+    files_offset = _offset_from_files(recording, gps, clock)
     estimate = None
     if (options.clock_offset_s is None and files_offset is None) or options.check_offset:
         estimate, how = _estimate(
@@ -379,18 +400,7 @@ def _clock(
             gps,
             files_offset if options.clock_offset_s is None else options.clock_offset_s,
         )
-        clock["estimate"] = (
-            {
-                "offset_s": estimate.offset_s,
-                "uncertainty_s": estimate.uncertainty_s,
-                "method": how,
-                "speed_scale": estimate.speed_scale,
-                "windows": estimate.windows_used,
-                "residual_rms_m_per_s": estimate.residual_rms_m_per_s,
-            }
-            if estimate
-            else {"failed": how}
-        )
+        clock["estimate"] = _estimate_entry(estimate, how)
     if options.clock_offset_s is not None:
         clock.update(
             method="given (--clock-offset)",
