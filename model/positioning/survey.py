@@ -230,21 +230,8 @@ def milepost_from_survey(
     sy = np.asarray(survey_y_m, dtype=float)
     sm = np.asarray(survey_milepost_m, dtype=float)
 
-    # The track is compared with the line at most every ``sample_step_s``
-    # (10 Hz by default, not at every 100 Hz sample): the smoothed track is a
-    # quintic between 5 Hz fixes, the offset c is averaged over 5 m of travel,
-    # and the projection was the cost of processing (measured: 0.9 s of 2.8 s
-    # for four 7 km passes at every sample).
-    stride = 1
-    if t.size > 1 and sample_step_s > 0:
-        stride = max(1, int(round(sample_step_s / float(np.median(np.diff(t))))))
-    sub = np.arange(0, t.size, stride)
-    projection = project_onto_polyline(x[sub], y[sub], sx, sy)
-    overlap_sub = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
-    overlap = np.repeat(overlap_sub, stride)[: t.size]
-    use = overlap_sub & moving[sub]
-    if observed is not None:
-        use &= np.asarray(observed, dtype=bool)[sub]
+    sub, projection, overlap, use = _survey_overlap(t, x, y, moving, sx, sy, max_lateral_m=max_lateral_m, observed=observed,
+                                                    sample_step_s=sample_step_s)
     s_use = s[sub][use]
     if np.count_nonzero(use) < 10 or np.ptp(s_use) < min_overlap_m:
         return None
@@ -273,6 +260,32 @@ def milepost_from_survey(
         bias_prior_m=float(bias_prior_m),
     )
     return milepost, anchor
+
+
+def _survey_overlap(t: np.ndarray, x: np.ndarray, y: np.ndarray, moving: np.ndarray, sx: np.ndarray, sy: np.ndarray, *,
+                    max_lateral_m: float, observed: np.ndarray | None, sample_step_s: float):
+    """Step 1 of :func:`milepost_from_survey`: the track projected onto the line, and which samples overlap it.
+
+    Returns the indices of the samples compared (every ``sample_step_s``),
+    their projection, the overlap per sample (all samples), and which of
+    the compared ones are used (moving, observed, on the overlap).
+    """
+    # The track is compared with the line at most every ``sample_step_s``
+    # (10 Hz by default, not at every 100 Hz sample): the smoothed track is a
+    # quintic between 5 Hz fixes, the offset c is averaged over 5 m of travel,
+    # and the projection was the cost of processing (measured: 0.9 s of 2.8 s
+    # for four 7 km passes at every sample).
+    stride = 1
+    if t.size > 1 and sample_step_s > 0:
+        stride = max(1, int(round(sample_step_s / float(np.median(np.diff(t))))))
+    sub = np.arange(0, t.size, stride)
+    projection = project_onto_polyline(x[sub], y[sub], sx, sy)
+    overlap_sub = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
+    overlap = np.repeat(overlap_sub, stride)[: t.size]
+    use = overlap_sub & moving[sub]
+    if observed is not None:
+        use &= np.asarray(observed, dtype=bool)[sub]
+    return sub, projection, overlap, use
 
 
 def _survey_bias(
