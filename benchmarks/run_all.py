@@ -10,7 +10,8 @@ workers; the 20 h day is simulated once into out/bench-day/ and reused), bench_s
 positions through station stops, on both simulators, against the paper's constant-speed form),
 bench_any_stretch (the spread of a calibration over 11 stretches, four survey
 extents and one or all passes on two lines, and calibrate's time against the
-first release: about an hour on one core) and whatever else is added under that name.
+first release: about an hour on one core), bench_cli_startup (``trackcal --help`` with the commands' workflows
+loaded lazily, against importing them all first) and whatever else is added under that name.
 """
 
 from __future__ import annotations
