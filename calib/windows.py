@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from trackcal.model.bands import WavelengthBand, bandpass
+
 __all__ = [
     "SURVEY_FIT_RCOND",
     "window_around",
@@ -438,8 +440,6 @@ def survey_defects(
     list of tuple of float
         ``(start, end)`` [m] of each defect with its margins.
     """
-    from trackcal.model.bands import WavelengthBand, bandpass
-
     milepost = np.asarray(milepost_m, dtype=float)
     if threshold_sd <= 0 or milepost.size < 2:
         return []

@@ -211,19 +211,13 @@ def milepost_from_survey(
        stretch and continues by integrated distance outside it,
        continuously at its ends.
 
-    The bias level: the track's distance from the line is the cross-track
-    bias plus the smoother's own noise, so with ``bias_prior_m=None`` the
-    prior rms is sqrt(mean(lateral^2) - track_noise^2), clipped to
-    0.1-3 m, assuming the GPS error is as large along the track as across
-    it. A prior much larger than the real bias makes the smoother read noise
-    as along-track bias (measured without bias: 0.57 m rms on the stretch
-    with a fixed 1 m prior against 0.41 m with no survey at all).
-
-    ``observed`` (boolean per sample, default all) marks samples near a fix.
-    Only those are compared with the line: inside a GPS gap the smoothed
-    track is a bridge whose sag on a curve would read as along-track bias
-    (measured: a 6 s gap in a 300 m curved stretch took the along-track bias
-    error from 0.77 to 1.12 m rms).
+    The bias level (``bias_prior_m=None``): the track's distance from the line is the cross-track bias plus the
+    smoother's noise, so the prior rms is sqrt(mean(lateral^2) - track_noise^2), clipped to 0.1-3 m (the GPS error
+    taken as large along the track as across it). A prior much larger than the real bias makes the smoother read
+    noise as along-track bias (measured without bias: 0.57 m rms on the stretch with a fixed 1 m prior against
+    0.41 m with no survey at all). Only ``observed`` samples are compared with the line: inside a GPS gap the
+    smoothed track is a bridge whose sag on a curve would read as along-track bias (measured: a 6 s gap in a 300 m
+    curved stretch took the along-track bias error from 0.77 to 1.12 m rms).
 
     Parameters
     ----------
@@ -261,30 +255,12 @@ def milepost_from_survey(
     (milepost_m, SurveyAnchor), or None when the track overlaps the survey by
     less than ``min_overlap_m`` (the caller falls back on the reference point).
     """
-    t = np.asarray(time_s, dtype=float)
-    x = np.asarray(x_m, dtype=float)
-    y = np.asarray(y_m, dtype=float)
-    s = np.asarray(distance_m, dtype=float)
+    t, x, y, s, sx, sy, sm = (np.asarray(a, dtype=float) for a in (time_s, x_m, y_m, distance_m, survey_x_m, survey_y_m,
+                                                                  survey_milepost_m))
     moving = np.asarray(moving, dtype=bool)
-    sx = np.asarray(survey_x_m, dtype=float)
-    sy = np.asarray(survey_y_m, dtype=float)
-    sm = np.asarray(survey_milepost_m, dtype=float)
 
-    # The track is compared with the line at most every ``sample_step_s``
-    # (10 Hz by default, not at every 100 Hz sample): the smoothed track is a
-    # quintic between 5 Hz fixes, the offset c is averaged over 5 m of travel,
-    # and the projection was the cost of processing (measured: 0.9 s of 2.8 s
-    # for four 7 km passes at every sample).
-    stride = 1
-    if t.size > 1 and sample_step_s > 0:
-        stride = max(1, int(round(sample_step_s / float(np.median(np.diff(t))))))
-    sub = np.arange(0, t.size, stride)
-    projection = project_onto_polyline(x[sub], y[sub], sx, sy)
-    overlap_sub = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
-    overlap = np.repeat(overlap_sub, stride)[: t.size]
-    use = overlap_sub & moving[sub]
-    if observed is not None:
-        use &= np.asarray(observed, dtype=bool)[sub]
+    sub, projection, overlap, use = _survey_overlap(t, x, y, moving, sx, sy, max_lateral_m=max_lateral_m, observed=observed,
+                                                    sample_step_s=sample_step_s)
     s_use = s[sub][use]
     if np.count_nonzero(use) < 10 or np.ptp(s_use) < min_overlap_m:
         return None
@@ -313,6 +289,32 @@ def milepost_from_survey(
         bias_prior_m=float(bias_prior_m),
     )
     return milepost, anchor
+
+
+def _survey_overlap(t: np.ndarray, x: np.ndarray, y: np.ndarray, moving: np.ndarray, sx: np.ndarray, sy: np.ndarray, *,
+                    max_lateral_m: float, observed: np.ndarray | None, sample_step_s: float):
+    """Step 1 of :func:`milepost_from_survey`: the track projected onto the line, and which samples overlap it.
+
+    Returns the indices of the samples compared (every ``sample_step_s``),
+    their projection, the overlap per sample (all samples), and which of
+    the compared ones are used (moving, observed, on the overlap).
+    """
+    # The track is compared with the line at most every ``sample_step_s``
+    # (10 Hz by default, not at every 100 Hz sample): the smoothed track is a
+    # quintic between 5 Hz fixes, the offset c is averaged over 5 m of travel,
+    # and the projection was the cost of processing (measured: 0.9 s of 2.8 s
+    # for four 7 km passes at every sample).
+    stride = 1
+    if t.size > 1 and sample_step_s > 0:
+        stride = max(1, int(round(sample_step_s / float(np.median(np.diff(t))))))
+    sub = np.arange(0, t.size, stride)
+    projection = project_onto_polyline(x[sub], y[sub], sx, sy)
+    overlap_sub = projection.inside & (np.abs(projection.lateral_m) <= max_lateral_m)
+    overlap = np.repeat(overlap_sub, stride)[: t.size]
+    use = overlap_sub & moving[sub]
+    if observed is not None:
+        use &= np.asarray(observed, dtype=bool)[sub]
+    return sub, projection, overlap, use
 
 
 def _survey_bias(

@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import os
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from io import BytesIO
@@ -26,6 +27,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from trackcal.io.atomic import atomic_write_bytes
+from trackcal.report.figures import figure_png_bytes
 from trackcal.report.pdf_layout import Block, layout_pages
 from trackcal.report.tables import VERDICT_CRITERIA, agreement_rows, defect_rows, headline_table, track_quality_rows, verdict
 from trackcal.validation.result import ValidationResult
@@ -163,8 +165,6 @@ def _png(figure: Any, dpi: int) -> bytes:
             raise ValueError("figure bytes are not a PNG image")
         return data
     if hasattr(figure, "savefig"):
-        from trackcal.report.figures import figure_png_bytes
-
         return figure_png_bytes(figure, dpi=dpi)
     raise TypeError(f"a figure must be a matplotlib Figure or PNG bytes, got {type(figure).__name__}")
 
@@ -249,8 +249,6 @@ def _blocks(headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs
 
 def _generated_time() -> str:
     """Now, or the time of ``SOURCE_DATE_EPOCH`` [s since 1970, UTC] where set (reproducible builds' convention)."""
-    import os
-
     epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
     moment = datetime.now(timezone.utc)
     if epoch.isdigit():

@@ -31,15 +31,18 @@ campaign config.
 from __future__ import annotations
 
 import datetime
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import yaml
+from tqdm import tqdm
 
+import trackcal
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
-from trackcal.simulate.config import CampaignRun, SimulationConfig, SpeedTarget
+from trackcal.simulate.config import CampaignRun, SimulationConfig, SpeedTarget, parse_config
 from trackcal.simulate.runner import Simulation, simulate, system_delay, track_extent, write_simulation
 
 __all__ = ["CampaignTruth", "CampaignRunOutput", "campaign_configs", "simulate_campaign", "run_truth", "CAMPAIGN_FILE"]
@@ -144,10 +147,6 @@ def simulate_campaign(config: SimulationConfig, out_dir: str | Path, *, overwrit
     outputs = []
     iterator = configs
     if progress:
-        import sys
-
-        from tqdm import tqdm
-
         iterator = tqdm(configs, desc="simulating runs", unit="run", file=sys.stderr, leave=False)
     for run_config in iterator:
         simulation = simulate(run_config)
@@ -224,14 +223,10 @@ def _run_config(config: SimulationConfig, entry: CampaignRun, index: int) -> Sim
     )
     document["reference"] = dict(document["reference"], travel=entry.travel)
     document["trolley"] = dict(document["trolley"], enabled=entry.trolley)
-    from trackcal.simulate.config import parse_config
-
     return parse_config(document, source=f"campaign run {name!r}")
 
 
 def _campaign_text(config: SimulationConfig, outputs: list[CampaignRunOutput]) -> str:
-    import trackcal
-
     runs = []
     for output in outputs:
         truth = output.truth

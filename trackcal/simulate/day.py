@@ -43,6 +43,8 @@ milepost_start_m, milepost_end_m of the leading axle, speed_scale),
 
 from __future__ import annotations
 
+import datetime
+import difflib
 import json
 import os
 import shutil
@@ -52,14 +54,20 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
 import yaml
 from pydantic import Field, ValidationError
+from tqdm import tqdm
 
 import trackcal
 from trackcal.errors import ConfigError
+from trackcal.io.csv_table import csv_text  # the format's one CSV writer
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec, ChannelSpec, ReferencePoint, RunMetadata
 from trackcal.model.bogie import WHEELS, BogieParameters
 from trackcal.io.documents import FrozenStrictModel as _Strict  # the one strict model base (unknown keys are errors)
+from trackcal.io.run_writer import run_yaml_text  # and run.yaml's writer
 from trackcal.simulate.config import (
     NonNegativeFloat,
     PositiveFloat,
@@ -67,10 +75,16 @@ from trackcal.simulate.config import (
     Speed,
     SpeedTarget,
     Stop,
+    config_to_yaml,
     parse_config,
 )
+from trackcal.simulate.gps import simulate_gps
 from trackcal.simulate.motion import Motion, plan_motion
+from trackcal.simulate.runner import build_alignment, height_function, run_yaml_vehicle_priors, stream_rng, vehicle_model
+from trackcal.simulate.sensor import analog_chain, channel_gains, digitise
 from trackcal.simulate.track import TrackProfile, build_track
+from trackcal.simulate.trolley import simulate_trolley
+from trackcal.simulate.vehicle import simulate_vehicle
 
 __all__ = ["DaySection", "DayConfig", "load_day_config", "is_day_config", "simulate_day", "simulate_fleet", "DayTruthPass"]
 
@@ -152,8 +166,6 @@ def load_day_config(path: str | Path, *, seed: int | None = None) -> DayConfig:
             where = ".".join(str(p) for p in ("day",) + tuple(item["loc"]))
             message = item["msg"]
             if item["type"] == "extra_forbidden":
-                import difflib
-
                 close = difflib.get_close_matches(str(item["loc"][-1]), list(DaySection.model_fields), n=1)
                 message = "unknown key" + (f"; did you mean {close[0]!r}?" if close else "")
             lines.append(f"{where}: {message}")
@@ -221,8 +233,6 @@ class _Template:
 
 
 def _template(config: SimulationConfig, track: TrackProfile, model, gains: np.ndarray, chain, direction: str, scale: float) -> _Template:
-    from trackcal.simulate.vehicle import simulate_vehicle
-
     speed = _mirrored_speed(config.speed, scale, direction)
     try:
         motion = plan_motion(speed)
@@ -308,13 +318,6 @@ def simulate_day(
     -------
     run_dir, truth_dir, passes
     """
-    from trackcal.io.csv_table import csv_text as _csv_text  # the format's one CSV writer
-    from trackcal.io.run_writer import run_yaml_text as _run_yaml_text  # and run.yaml's
-    from trackcal.simulate.gps import simulate_gps
-    from trackcal.simulate.runner import height_function, stream_rng, run_yaml_vehicle_priors, build_alignment, vehicle_model
-    from trackcal.simulate.sensor import analog_chain, channel_gains, digitise
-    from trackcal.simulate.trolley import simulate_trolley
-
     base, day = config.base, config.day
     out_dir = Path(out_dir)
     run_dir, truth_dir = out_dir / "run", out_dir / "truth"
@@ -326,22 +329,7 @@ def simulate_day(
     model = vehicle_model(base)
     equivalent = model.equivalent_quarter_bogie() if isinstance(model, BogieParameters) else model
     wheelbase = float(model.wheelbase_m)
-    speed = base.speed
-    first = speed.start_milepost_m - wheelbase - _TRACK_MARGIN_M - abs(day.antenna_from_axle1_m)
-    last = speed.end_milepost_m + wheelbase + _TRACK_MARGIN_M + abs(day.antenna_from_axle1_m)
-    trolley_from = base.trolley.from_m if base.trolley.from_m is not None else speed.start_milepost_m
-    trolley_to = base.trolley.to_m if base.trolley.to_m is not None else speed.end_milepost_m
-    first, last = min(first, trolley_from - _TRACK_MARGIN_M), max(last, trolley_to + _TRACK_MARGIN_M)
-    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
-        raise ConfigError(
-            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the day's track "
-            f"{first:g}..{last:g} m (termini, bogie, trolley and a {_TRACK_MARGIN_M:g} m margin)"
-        )
-    try:
-        track = build_track(base.irregularity, list(base.defects), base.track, first, last,
-                            stream_rng(seed, "background"), stream_rng(seed, "roughness"), stream_rng(seed, "stiffness"))
-    except ValueError as error:
-        raise ConfigError(f"irregularity/defects/track: {error}") from None
+    track = _day_track(base, day, alignment, wheelbase)
     track_seed, seed = seed, seed + int(seed_offset)  # the track is the line's; the rest is the vehicle's and the day's
     spec = base.accelerometers
     gains_by_name = channel_gains(spec, stream_rng(seed, "gains"))
@@ -349,37 +337,8 @@ def simulate_day(
     gains = np.array([gains_by_name[n] for n in names])
     chain = analog_chain(spec)
     fs = spec.sample_rate_hz
-
-    # the timetable: which template each pass runs and where it starts
-    day_rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(101,)))
-    count = 2 * day.round_trips
-    directions = [day.first_direction if i % 2 == 0 else ("decreasing" if day.first_direction == "increasing" else "increasing") for i in range(count)]
-    scales = [float(day.speed_scales[int(day_rng.integers(len(day.speed_scales)))]) for _ in range(count)]
-    # The vehicle and the analog chain are linear: a template is simulated with unit gains and each
-    # channel scaled by its gain where it is placed, so that trams of a fleet share templates.
-    templates: dict[tuple[str, float], _Template] = {} if template_cache is None else template_cache
-    for key in dict.fromkeys(zip(directions, scales)):
-        if key not in templates:
-            templates[key] = _template(base, track, model, np.ones(len(names)), chain, *key)
-    placed: list[_Placed] = []
-    index = int(round(day.start_standstill_s * fs))
-    for number in range(1, count + 1):
-        template = templates[(directions[number - 1], scales[number - 1])]
-        placed.append(_Placed(number, template, index))
-        index += template.samples
-        if number == count:
-            index += int(round(day.end_standstill_s * fs))
-        elif day.depot is not None and number == day.depot.after_pass:
-            index += int(round(day.depot.duration_s * fs))
-        else:
-            index += int(round(day.terminus_dwell_s * fs))
-    total = index
-    truth_passes = []
-    for p in placed:
-        t0 = p.start_index / fs
-        m0, _ = p.template.leading_milepost(np.array([0.0]))
-        m1, _ = p.template.leading_milepost(np.array([p.template.moving_s]))
-        truth_passes.append(DayTruthPass(p.number, t0, t0 + p.template.moving_s, p.template.direction, float(m0[0]), float(m1[0]), p.template.scale))
+    placed, total = _timetable(base, day, track, model, chain, seed, template_cache)
+    truth_passes = [_truth_pass(p, fs) for p in placed]
 
     motion = _DayMotion(placed, fs, total, wheelbase, day.antenna_from_axle1_m)
     gps_spec = base.gps.model_copy(update={"antenna_offset_m": 0.0})
@@ -390,39 +349,18 @@ def simulate_day(
     trolley = None
     if base.trolley.enabled:
         try:
-            trolley, _ = simulate_trolley(base.trolley, track, alignment, speed.start_milepost_m, speed.end_milepost_m, stream_rng(track_seed, "trolley"))
+            trolley, _ = simulate_trolley(base.trolley, track, alignment, base.speed.start_milepost_m, base.speed.end_milepost_m,
+                                          stream_rng(track_seed, "trolley"))
         except ValueError as error:
             raise ConfigError(f"trolley: {error}") from None
+    metadata = _day_metadata(base, day, alignment, equivalent)
 
-    reference_milepost = base.reference_milepost_m
-    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
-    vehicle_prior, defaulted = run_yaml_vehicle_priors(base, equivalent)
-    metadata = RunMetadata(
-        name=base.name,
-        vehicle=vehicle_prior,
-        vehicle_defaulted=defaulted,
-        accelerometers=AccelerometerSpec(sample_rate_hz=fs, units=spec.units,
-                                         channels=tuple(ChannelSpec(n, c.axle, c.rail) for n, c in spec.channels.items())),
-        survey_crs=base.line.crs,
-        reference=ReferencePoint(milepost_m=reference_milepost, x=float(np.round(ref_x[0], 3)), y=float(np.round(ref_y[0], 3)),
-                                 travel="both", travel_given=True),
-        started_utc=_utc(day.started_utc),
-        antenna_from_axle1_m=day.antenna_from_axle1_m,
-    )
     out_dir.mkdir(parents=True, exist_ok=True)
     staging_run = Path(tempfile.mkdtemp(dir=out_dir, prefix=".run.", suffix=".tmp"))
     staging_truth = Path(tempfile.mkdtemp(dir=out_dir, prefix=".truth.", suffix=".tmp"))
     try:
-        (staging_run / "run.yaml").write_text(_run_yaml_text(metadata), encoding="utf-8")
-        (staging_run / "gps.csv").write_text(
-            _csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
-            encoding="utf-8",
-        )
-        if trolley is not None:
-            header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
-            columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
-            (staging_run / "trolley.csv").write_text(_csv_text(header, columns, finite=True), encoding="utf-8")
-        _write_accel(staging_run, names, spec, placed, total, fs, day, digitise, gains,
+        _write_run_files(staging_run, metadata, gps, keep, trolley)
+        _write_accel(staging_run, names, spec, placed, total, fs, day, gains,
                      np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(102,))), progress)
         _write_truth(staging_truth, config, track, truth_passes, total, fs, gps, keep)
         for staging, final in ((staging_run, run_dir), (staging_truth, truth_dir)):
@@ -437,11 +375,105 @@ def simulate_day(
     return run_dir, truth_dir, truth_passes
 
 
-def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, digitise, gains, rng, progress: bool) -> None:
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
+def _day_track(base: SimulationConfig, day: DaySection, alignment, wheelbase_m: float) -> TrackProfile:
+    """The line's track under the day: the termini, the bogie, the antenna's place, the trolley and a margin.
 
+    Raises
+    ------
+    ConfigError
+        The alignment does not cover it, or the track cannot be built.
+    """
+    speed = base.speed
+    first = speed.start_milepost_m - wheelbase_m - _TRACK_MARGIN_M - abs(day.antenna_from_axle1_m)
+    last = speed.end_milepost_m + wheelbase_m + _TRACK_MARGIN_M + abs(day.antenna_from_axle1_m)
+    trolley_from = base.trolley.from_m if base.trolley.from_m is not None else speed.start_milepost_m
+    trolley_to = base.trolley.to_m if base.trolley.to_m is not None else speed.end_milepost_m
+    first, last = min(first, trolley_from - _TRACK_MARGIN_M), max(last, trolley_to + _TRACK_MARGIN_M)
+    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
+        raise ConfigError(
+            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the day's track "
+            f"{first:g}..{last:g} m (termini, bogie, trolley and a {_TRACK_MARGIN_M:g} m margin)"
+        )
+    seed = base.seed
+    try:
+        return build_track(base.irregularity, list(base.defects), base.track, first, last,
+                           stream_rng(seed, "background"), stream_rng(seed, "roughness"), stream_rng(seed, "stiffness"))
+    except ValueError as error:
+        raise ConfigError(f"irregularity/defects/track: {error}") from None
+
+
+def _timetable(base: SimulationConfig, day: DaySection, track: TrackProfile, model, chain, seed: int,
+               template_cache: dict | None) -> tuple[list[_Placed], int]:
+    """Which traversal each pass runs (direction, drawn speed scale) and where it starts; the day's sample count."""
+    fs = base.accelerometers.sample_rate_hz
+    day_rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(101,)))
+    count = 2 * day.round_trips
+    directions = [day.first_direction if i % 2 == 0 else ("decreasing" if day.first_direction == "increasing" else "increasing") for i in range(count)]
+    scales = [float(day.speed_scales[int(day_rng.integers(len(day.speed_scales)))]) for _ in range(count)]
+    # The vehicle and the analog chain are linear: a template is simulated with unit gains and each
+    # channel scaled by its gain where it is placed, so that trams of a fleet share templates.
+    templates: dict[tuple[str, float], _Template] = {} if template_cache is None else template_cache
+    for key in dict.fromkeys(zip(directions, scales)):
+        if key not in templates:
+            templates[key] = _template(base, track, model, np.ones(len(base.accelerometers.channels)), chain, *key)
+    placed: list[_Placed] = []
+    index = int(round(day.start_standstill_s * fs))
+    for number in range(1, count + 1):
+        template = templates[(directions[number - 1], scales[number - 1])]
+        placed.append(_Placed(number, template, index))
+        index += template.samples
+        if number == count:
+            index += int(round(day.end_standstill_s * fs))
+        elif day.depot is not None and number == day.depot.after_pass:
+            index += int(round(day.depot.duration_s * fs))
+        else:
+            index += int(round(day.terminus_dwell_s * fs))
+    return placed, index
+
+
+def _truth_pass(placed: _Placed, fs: float) -> DayTruthPass:
+    """passes.csv's row of one pass: from departure to arrival, the leading axle's mileposts."""
+    t0 = placed.start_index / fs
+    m0, _ = placed.template.leading_milepost(np.array([0.0]))
+    m1, _ = placed.template.leading_milepost(np.array([placed.template.moving_s]))
+    return DayTruthPass(placed.number, t0, t0 + placed.template.moving_s, placed.template.direction, float(m0[0]), float(m1[0]),
+                        placed.template.scale)
+
+
+def _day_metadata(base: SimulationConfig, day: DaySection, alignment, equivalent) -> RunMetadata:
+    """run.yaml of the day: travel both, the axles numbered physically, the vehicle's priors."""
+    spec = base.accelerometers
+    reference_milepost = base.reference_milepost_m
+    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
+    vehicle_prior, defaulted = run_yaml_vehicle_priors(base, equivalent)
+    return RunMetadata(
+        name=base.name,
+        vehicle=vehicle_prior,
+        vehicle_defaulted=defaulted,
+        accelerometers=AccelerometerSpec(sample_rate_hz=spec.sample_rate_hz, units=spec.units,
+                                         channels=tuple(ChannelSpec(n, c.axle, c.rail) for n, c in spec.channels.items())),
+        survey_crs=base.line.crs,
+        reference=ReferencePoint(milepost_m=reference_milepost, x=float(np.round(ref_x[0], 3)), y=float(np.round(ref_y[0], 3)),
+                                 travel="both", travel_given=True),
+        started_utc=_utc(day.started_utc),
+        antenna_from_axle1_m=day.antenna_from_axle1_m,
+    )
+
+
+def _write_run_files(folder: Path, metadata: RunMetadata, gps, keep: np.ndarray, trolley) -> None:
+    """run.yaml, gps.csv (the fixes outside the outages) and trolley.csv (if surveyed) into the staging run folder."""
+    (folder / "run.yaml").write_text(run_yaml_text(metadata), encoding="utf-8")
+    (folder / "gps.csv").write_text(
+        csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
+        encoding="utf-8",
+    )
+    if trolley is not None:
+        header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
+        columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
+        (folder / "trolley.csv").write_text(csv_text(header, columns, finite=True), encoding="utf-8")
+
+
+def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, gains, rng, progress: bool) -> None:
     chunk = max(int(round(day.chunk_s * fs)), 1)
     scale = 1.0 if spec.units == "m/s^2" else 1.0 / STANDARD_GRAVITY_M_PER_S2
     schema = pa.schema([("t", pa.float64())] + [(n, pa.float64()) for n in names])
@@ -455,8 +487,6 @@ def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, f
         writer = pacsv.CSVWriter(sink, schema, write_options=pacsv.WriteOptions(include_header=False, quoting_style="none"))
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=total, unit="sample", unit_scale=True, desc="accel")
     try:
         for start in range(0, total, chunk):
@@ -484,8 +514,6 @@ def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, f
 
 
 def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: list[DayTruthPass], total: int, fs: float, gps, keep) -> None:
-    from trackcal.simulate.config import config_to_yaml
-
     lines = ["pass,t_start_s,t_end_s,direction,milepost_start_m,milepost_end_m,speed_scale"]
     for p in passes:
         lines.append(f"{p.number},{p.t_start_s:.3f},{p.t_end_s:.3f},{p.direction},{p.milepost_start_m:.3f},{p.milepost_end_m:.3f},{p.speed_scale:g}")
@@ -518,10 +546,8 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
 
 def _utc(text: str):
     """``2026-03-14T05:00:00Z`` as a timezone-aware datetime (RunMetadata.started_utc)."""
-    import datetime as _datetime
-
-    moment = _datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
-    return moment.replace(tzinfo=_datetime.timezone.utc) if moment.tzinfo is None else moment.astimezone(_datetime.timezone.utc)
+    moment = datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    return moment.replace(tzinfo=datetime.timezone.utc) if moment.tzinfo is None else moment.astimezone(datetime.timezone.utc)
 
 
 def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3, days: int = 2, overwrite: bool = False) -> list[Path]:
@@ -533,17 +559,15 @@ def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3,
     name and ``started_utc`` (one day apart). Returns the run folders in
     order vehicle by vehicle.
     """
-    import datetime as _datetime
-
     out_dir = Path(out_dir)
-    start = _datetime.datetime.fromisoformat(config.day.started_utc.replace("Z", "+00:00"))
+    start = datetime.datetime.fromisoformat(config.day.started_utc.replace("Z", "+00:00"))
     runs = []
     templates: dict = {}  # one line, one vehicle type: the traversals are shared
     for vehicle in range(1, vehicles + 1):
         for number in range(1, days + 1):
             name = f"{config.base.name}-tram{vehicle}-day{number}"
             base = config.base.model_copy(update={"name": name})
-            when = (start + _datetime.timedelta(days=number - 1)).strftime("%Y-%m-%dT%H:%M:%SZ")
+            when = (start + datetime.timedelta(days=number - 1)).strftime("%Y-%m-%dT%H:%M:%SZ")
             day = config.day.model_copy(update={"started_utc": when})
             member = DayConfig(base=base, day=day)
             run_dir, _, _ = simulate_day(member, out_dir / f"tram{vehicle}-day{number}", overwrite=overwrite,
