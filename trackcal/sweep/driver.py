@@ -63,17 +63,14 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import multiprocessing
 import os
 import shutil
 import socket
 import sys
 import tempfile
-import threading
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
@@ -87,20 +84,14 @@ from trackcal.sweep.schema import Experiment
 from trackcal.report.sweep_figures import write_summary_plots
 from trackcal.sweep.expand import Case, expand_cases, swept_axes
 from trackcal.sweep.runners import DEFAULT_RUNNER, resolve_runner, runner_import_path, write_case_parameters
-from trackcal.sweep.storage import check_storage, redact_url, require_extra, resolve_storage_url
+from trackcal.sweep.executor import quiet_optuna, run_in_pool, run_on_dask
+from trackcal.sweep.storage import check_storage, redact_url, resolve_storage_url
 from trackcal.sweep.table import DONE_MARKER, build_table, check_result, metric_columns, read_done, write_results
 
 __all__ = ["execute_case", "SweepResult", "run_sweep"]
 
 
 _RESERVED_FILES = ("config.yaml", "result.json", DONE_MARKER)
-
-
-def _quiet_optuna() -> None:
-    with contextlib.suppress(ImportError):
-        import optuna
-
-        optuna.logging.set_verbosity(optuna.logging.WARNING)
 
 
 def execute_case(job: dict[str, Any], runner: str = DEFAULT_RUNNER) -> dict[str, Any]:
@@ -117,7 +108,7 @@ def execute_case(job: dict[str, Any], runner: str = DEFAULT_RUNNER) -> dict[str,
         -> bytes), ``wall_time_s``, ``host``, ``pid``, ``error`` (traceback
         text, when not ok).
     """
-    _quiet_optuna()
+    quiet_optuna()
     started = time.perf_counter()
     outcome: dict[str, Any] = {"case_id": job["case_id"], "host": socket.gethostname(), "pid": os.getpid()}
     workdir = Path(tempfile.mkdtemp(prefix=f"trackcal-case-{job['case_id']}-"))
@@ -318,68 +309,6 @@ def _check_runner_matches(out_dir: Path, runner: str) -> None:
         )
 
 
-def pool_context() -> multiprocessing.context.BaseContext:
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-
-
-#: Thread-pool sizes of the numerical libraries; each worker gets cores / jobs.
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
-
-
-def worker_thread_environment(jobs: int) -> dict[str, str]:
-    """Thread limits for ``jobs`` workers on this machine (the user's own settings win).
-
-    Parallel workers whose BLAS (OpenBLAS) each start one thread per core
-    oversubscribe the machine, and OpenBLAS's spinning threads then slow
-    everything down: measured, a two-case calibration sweep with 2 workers
-    on 2 busy cores took 65 s per case instead of 5.6 s.
-    """
-    threads = str(max(1, (os.cpu_count() or 1) // max(1, jobs)))
-    return {name: os.environ.get(name, threads) for name in _THREAD_VARIABLES}
-
-
-@contextlib.contextmanager
-def pool_environment(values: dict[str, str]) -> Iterator[None]:
-    """Set environment variables while worker processes start (they inherit them), then restore."""
-    saved = {name: os.environ.get(name) for name in values}
-    os.environ.update(values)
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
-
-
-def worker_initialiser(driver_pid: int, thread_environment: dict[str, str] | None = None) -> None:
-    """In each pool worker: die with the driver (a killed sweep leaves no orphans); quiet Optuna.
-
-    A worker of a killed driver would otherwise finish its case (writing to
-    the study that the resumed sweep is continuing) and then wait forever:
-    a forkserver worker's parent is the fork server, which lives as long as
-    its children, and the call queue never reports end of file because every
-    worker holds its writing end. So a thread watches the driver's pid.
-    """
-    for name, value in (thread_environment or {}).items():  # before the runner imports numpy
-        os.environ.setdefault(name, value)
-    _quiet_optuna()
-
-    def watch() -> None:
-        while True:
-            try:
-                os.kill(driver_pid, 0)
-            except ProcessLookupError:
-                os._exit(1)
-            except PermissionError:  # pragma: no cover - pid reused by another user's process
-                os._exit(1)
-            time.sleep(0.1)
-
-    threading.Thread(target=watch, name="trackcal-driver-watch", daemon=True).start()
-
-
 def run_sweep(
     experiment: Experiment | str | Path,
     out_dir: str | Path | None = None,
@@ -528,110 +457,19 @@ def _run_jobs(
         if not jobs_list:
             pass
         elif scheduler is not None:
-            _run_on_dask(scheduler, jobs_list, runner_spec, jobs, finished)
+            run_on_dask(execute_case, jobs_list, scheduler, jobs, finished, _failed_case, arguments=(runner_spec,),
+                        key=lambda job: f"trackcal-case-{job['case_id']}")
         elif jobs == 1:
             for job in jobs_list:
                 finished(execute_case(job, runner_spec))
         else:
-            _run_in_pool(jobs_list, runner_spec, jobs, finished, by_id)
+            run_in_pool(execute_case, jobs_list, jobs, finished, _failed_case, arguments=(runner_spec,),
+                        preload=("trackcal.sweep.driver", runner_spec.partition(":")[0]), what="sweep")
     finally:
         bar.close()
     return ran, failed
 
 
-def _run_in_pool(
-    jobs_list: list[dict[str, Any]],
-    runner: str,
-    jobs: int,
-    finished: Callable[[dict[str, Any]], None],
-    by_id: dict[str, Case],
-) -> None:
-    from concurrent.futures.process import BrokenProcessPool
-
-    context = pool_context()
-    if context.get_start_method() == "forkserver":
-        # Workers fork from a server that has already imported the heavy modules.
-        context.set_forkserver_preload(["trackcal.sweep.driver", runner.partition(":")[0]])
-    workers = min(jobs, len(jobs_list))
-    threads = worker_thread_environment(workers)
-    pool = ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=context,
-        initializer=worker_initialiser,
-        initargs=(os.getpid(), threads),
-    )
-    with pool_environment(threads):  # the workers (and a fork server) start during the submits
-        futures = {pool.submit(execute_case, job, runner): job["case_id"] for job in jobs_list}
-    try:
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                try:
-                    outcome = future.result()
-                except BrokenProcessPool:
-                    outcome = {
-                        "case_id": futures[future],
-                        "ok": False,
-                        "error": "a worker process died (killed, or out of memory); run the sweep again to retry",
-                        "wall_time_s": float("nan"),
-                    }
-                finished(outcome)
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
-
-
-@contextlib.contextmanager
-def dask_client(scheduler: str, jobs: int) -> Iterator[tuple[Any, Any]]:
-    """``(distributed, client)`` on ``scheduler``: an address, or ``local[:N]`` for a LocalCluster.
-
-    A local cluster gets ``N`` (default ``jobs``) single-threaded worker
-    processes with the BLAS thread limits of :func:`worker_thread_environment`.
-    Client and cluster are closed on the way out; an unreachable scheduler is a
-    :class:`ConfigError`. Used by the sweeps and by fleets of run folders.
-    """
-    distributed = require_extra("distributed", "dask", "--scheduler")
-    cluster = None
-    if scheduler == "local" or scheduler.startswith("local:"):
-        workers = int(scheduler.partition(":")[2] or jobs)
-        cluster = distributed.LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            env=worker_thread_environment(workers),  # passed to each worker's nanny
-        )
-        address: Any = cluster
-    else:
-        address = scheduler
-    try:
-        try:
-            client = distributed.Client(address, timeout="10s")
-        except (OSError, TimeoutError) as error:
-            raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {error}") from None
-        try:
-            yield distributed, client
-        finally:
-            client.close()
-    finally:
-        if cluster is not None:
-            cluster.close()
-
-
-def _run_on_dask(
-    scheduler: str, jobs_list: list[dict[str, Any]], runner: str, jobs: int, finished: Callable[[dict[str, Any]], None]
-) -> None:
-    with dask_client(scheduler, jobs) as (distributed, client):
-        futures = [
-            client.submit(execute_case, job, runner, key=f"trackcal-case-{job['case_id']}", pure=False)
-            for job in jobs_list
-        ]
-        for future in distributed.as_completed(futures):
-            try:
-                outcome = future.result()
-            except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: recorded, the sweep goes on
-                case_id = str(future.key).removeprefix("trackcal-case-")
-                outcome = {"case_id": case_id, "ok": False, "error": f"{type(error).__name__}: {error}", "wall_time_s": float("nan")}
-            finished(outcome)
+def _failed_case(job: dict[str, Any], message: str) -> dict[str, Any]:
+    """The outcome of a case whose worker died or whose task failed on the cluster."""
+    return {"case_id": job["case_id"], "ok": False, "error": message, "wall_time_s": float("nan")}

@@ -3,8 +3,8 @@
 :func:`process_fleet` processes each run folder into ``DIR/<run-name>/``
 (a day of service with :func:`trackcal.workflows.day.process_day`, a single
 run with :func:`trackcal.workflows.process.process_run`), in worker
-processes (``concurrent.futures``, the sweep's thread limits and
-driver-watch; or ``dask.distributed`` with ``scheduler``), and writes
+processes (:func:`trackcal.sweep.executor.run_in_pool`, the sweep's pool with its thread limits and
+driver-watch; or :func:`~trackcal.sweep.executor.run_on_dask` with ``scheduler``), and writes
 ``DIR/fleet-summary.csv``. A run is done when ``DIR/<run-name>/DONE`` exists:
 it is written atomically after every other output, so a fleet job killed
 and run again skips what is done and redoes what is not. A run folder that
@@ -17,12 +17,9 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import re
 import shutil
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -33,6 +30,7 @@ from trackcal.errors import TrackcalError
 from trackcal.io.atomic import atomic_write_text
 from trackcal.io.run_reader import read_metadata, read_run
 from trackcal.model.chain_types import ChainOptions
+from trackcal.sweep.executor import run_in_pool, run_on_dask
 from trackcal.workflows.day import DayOptions, is_day_run, process_day
 from trackcal.workflows.process import ProcessingOptions, process_run, resolve_parameters, write_outputs
 
@@ -204,12 +202,14 @@ def process_fleet(
             todo.append(job)
     try:
         if scheduler is not None:
-            _run_on_dask(scheduler, todo, jobs, finished)
+            run_on_dask(process_fleet_member, todo, scheduler, jobs, finished, _failed_run,
+                        key=lambda job: f"trackcal-fleet-{job['name']}")
         elif jobs <= 1 or len(todo) <= 1:
             for job in todo:
                 finished(process_fleet_member(job))
         else:
-            _run_in_pool(todo, jobs, finished)
+            run_in_pool(process_fleet_member, todo, jobs, finished, _failed_run,
+                        preload=("trackcal.sweep.fleet", "trackcal.workflows.day"), what="fleet")
     finally:
         if bar is not None:
             bar.close()
@@ -241,49 +241,6 @@ def summary_table_text(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _run_in_pool(job_list: list[dict[str, Any]], jobs: int, finished: Callable[[dict[str, Any]], None]) -> None:
-    # the sweep driver's helpers (it pulls in the calibration stack: imported where used)
-    from trackcal.sweep.driver import pool_environment, pool_context, worker_initialiser, worker_thread_environment
-
-    context = pool_context()
-    if context.get_start_method() == "forkserver":
-        context.set_forkserver_preload(["trackcal.sweep.fleet", "trackcal.workflows.day"])
-    workers = min(jobs, len(job_list))
-    threads = worker_thread_environment(workers)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=worker_initialiser, initargs=(os.getpid(), threads))
-    with pool_environment(threads):
-        futures = {pool.submit(process_fleet_member, job): job for job in job_list}
-    try:
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                job = futures[future]
-                try:
-                    row = future.result()
-                except BrokenProcessPool:
-                    row = {"run": job["name"], "folder": job["run"], "status": "failed",
-                           "message": "a worker process died (killed, or out of memory); run the fleet again to retry"}
-                except Exception as error:  # noqa: BLE001 - one run's failure never stops the others
-                    row = {"run": job["name"], "folder": job["run"], "status": "failed", "message": f"{type(error).__name__}: {error}"}
-                finished(row)
-    except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
-
-
-def _run_on_dask(scheduler: str, job_list: list[dict[str, Any]], jobs: int, finished: Callable[[dict[str, Any]], None]) -> None:
-    from trackcal.sweep.driver import dask_client  # the sweep driver pulls in the calibration stack: imported where used
-
-    if not job_list:
-        return
-    with dask_client(scheduler, jobs) as (distributed, client):
-        futures = {client.submit(process_fleet_member, job, key=f"trackcal-fleet-{job['name']}", pure=False): job for job in job_list}
-        for future in distributed.as_completed(list(futures)):
-            job = futures[future]
-            try:
-                row = future.result()
-            except Exception as error:  # noqa: BLE001 - e.g. KilledWorker: recorded, the fleet goes on
-                row = {"run": job["name"], "folder": job["run"], "status": "failed", "message": f"{type(error).__name__}: {error}"}
-            finished(row)
+def _failed_run(job: dict[str, Any], message: str) -> dict[str, Any]:
+    """The summary row of a run whose worker died or raised."""
+    return {"run": job["name"], "folder": job["run"], "status": "failed", "message": message}
