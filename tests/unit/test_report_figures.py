@@ -129,10 +129,12 @@ def test_defect_map_and_measure(profiles):
     assert returned is ax and len(ax.get_lines()) == 3
 
 
-def test_spectral_amplitude_of_a_sinusoid():
+def test_spectrum_of_a_sinusoid_peaks_at_its_wavelength_and_amplitude():
     spacing = 0.5
     s = np.arange(0.0, 1000.0, spacing)
-    wavelength, amplitude = plotting.spectral_amplitude(2.5 * np.sin(2 * np.pi * s / 40.0) + 3.0, spacing)
+    ax = axes()
+    plotting.plot_spectrum({"inertial": 2.5 * np.sin(2 * np.pi * s / 40.0) + 3.0}, spacing, ax=ax)
+    wavelength, amplitude = ax.get_lines()[0].get_data()
     peak = int(np.argmax(amplitude))
     assert wavelength[peak] == pytest.approx(40.0)
     assert amplitude[peak] == pytest.approx(2.5, rel=1e-9)

@@ -24,6 +24,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from trackcal.model.bands import EN13848_BANDS, WavelengthBand
+from trackcal.model.defects import spectral_amplitude
 from trackcal.model.integration import IntegrationResult
 from trackcal.model.milepost import format_milepost
 from trackcal.model.parameters import FilterParameters
@@ -45,7 +46,6 @@ __all__ = [
     "plot_defect_map",
     "plot_defect_measure",
     "plot_spectrum",
-    "spectral_amplitude",
     "plot_bland_altman",
     "plot_cost_profile",
     "plot_correlation_matrix",
@@ -529,29 +529,6 @@ def plot_defect_measure(
 # Fig. 10: spectrum
 
 
-def spectral_amplitude(profile_mm: Any, spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Single-sided amplitude spectrum of a profile (paper eqs. 14-15).
-
-    ``A_k = 2 |X_k| / n`` for the rfft bins k >= 1 of the mean-removed
-    profile, so that a sinusoid of amplitude A on a bin reads A [mm];
-    wavelength ``lambda_k = n spacing / k`` [m].
-
-    Returns
-    -------
-    wavelength_m, amplitude_mm
-        Both ordered by increasing wavenumber (decreasing wavelength).
-    """
-    z = _array(profile_mm, "profile_mm")
-    if z.size < 4 or not spacing_m > 0:
-        raise ValueError("need at least 4 samples and a positive spacing")
-    spectrum = np.fft.rfft(z - z.mean())
-    amplitude = 2.0 * np.abs(spectrum[1:]) / z.size
-    if z.size % 2 == 0:
-        amplitude[-1] /= 2.0  # the Nyquist bin has no mirror image
-    wavelength = z.size * spacing_m / np.arange(1, spectrum.size)
-    return wavelength, amplitude
-
-
 def plot_spectrum(
     profiles_mm: Mapping[str, Any],
     spacing_m: float,
@@ -563,6 +540,9 @@ def plot_spectrum(
     ax: Any = None,
 ) -> Any:
     """Spectral amplitude against wavelength with the EN 13848 bands shaded (paper Fig. 10).
+
+    The amplitude is :func:`trackcal.model.defects.spectral_amplitude` (eqs. 14-15) of each
+    profile, mean removed; a profile with a NaN is left out (its spectrum is undefined).
 
     Parameters
     ----------
@@ -600,7 +580,10 @@ def plot_spectrum(
             )
     colours = {"inertial": INERTIAL_COLOUR, "trolley": TROLLEY_COLOUR}
     for label, profile in profiles_mm.items():
-        wavelength, amplitude = spectral_amplitude(profile, spacing_m)
+        z = _array(profile, label)
+        if not np.all(np.isfinite(z)):
+            continue  # its spectrum would be NaN throughout: nothing to draw
+        wavelength, amplitude = spectral_amplitude(np.arange(z.size) * spacing_m, z)
         keep = (wavelength >= wavelength_range_m[0]) & (wavelength <= wavelength_range_m[1])
         ax.plot(wavelength[keep], amplitude[keep], lw=1.0, color=colours.get(label), label=label)
     ax.set_xscale("log")
