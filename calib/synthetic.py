@@ -30,7 +30,8 @@ from typing import Callable, Mapping
 import numpy as np
 
 from trackcal.model.parameters import VehicleParameters
-from trackcal.model.vehicle import quarter_bogie_matrices
+from trackcal.model.irregularity import german_density
+from trackcal.model.vehicle import quarter_bogie_second_order
 from trackcal.calib.variants import get_variant
 from trackcal.model.variants import apply_variant
 
@@ -41,13 +42,7 @@ __all__ = [
     "first_order_highpass",
     "simulate_run",
     "simulate_model_pair",
-    "GERMAN_LOW_A_M_RAD",
 ]
-
-#: German track spectrum, low disturbance: S(O) = A Oc^2 / ((O^2 + Or^2)(O^2 + Oc^2)).
-GERMAN_LOW_A_M_RAD = 4.032e-7
-GERMAN_OMEGA_C_RAD_PER_M = 0.8246
-GERMAN_OMEGA_R_RAD_PER_M = 0.0206
 
 
 @dataclass
@@ -84,19 +79,19 @@ def german_profile(
     spacing_m: float,
     rng: np.random.Generator,
     *,
-    a_m_rad: float = GERMAN_LOW_A_M_RAD,
+    level: str = "low",
     shortest_m: float = 1.0,
     longest_m: float = 300.0,
 ) -> np.ndarray:
     """Random profile [m] with the German one-sided spectrum, band-limited to [shortest, longest] m.
 
-    Random phases, amplitudes ``sqrt(2 S(O) dO)`` per bin.
+    Random phases, amplitudes ``sqrt(2 S(O) dO)`` per bin; ``S`` is
+    :func:`trackcal.model.irregularity.german_density` of ``level`` ('low' or 'high' disturbance).
     """
     n = int(round(length_m / spacing_m))
     k = 2 * np.pi * np.fft.rfftfreq(n, d=spacing_m)
     dk = 2 * np.pi / (n * spacing_m)
-    oc, orr = GERMAN_OMEGA_C_RAD_PER_M, GERMAN_OMEGA_R_RAD_PER_M
-    psd = a_m_rad * oc**2 / ((k**2 + orr**2) * (k**2 + oc**2))
+    psd = german_density(k, level)
     band = (k >= 2 * np.pi / longest_m) & (k <= 2 * np.pi / shortest_m)
     amplitude = np.where(band, np.sqrt(2 * psd * dk), 0.0)
     phase = rng.uniform(0, 2 * np.pi, k.size)
@@ -112,13 +107,9 @@ def quarter_bogie_response(time_s: np.ndarray, rail_z_m: np.ndarray, vehicle: Ve
     """
     from scipy.signal import StateSpace, lsim
 
-    mass, damping, stiffness, forcing = quarter_bogie_matrices(vehicle)
-    inverse_mass = np.linalg.inv(mass)
-    a = np.block([[np.zeros((2, 2)), np.eye(2)], [-inverse_mass @ stiffness, -inverse_mass @ damping]])
-    b = np.concatenate([np.zeros(2), inverse_mass @ forcing]).reshape(4, 1)
-    c = np.array([[1.0, 0.0, 0.0, 0.0]])
+    system = quarter_bogie_second_order(vehicle).state_space()
     x0 = np.array([rail_z_m[0], rail_z_m[0], 0.0, 0.0])  # static equilibrium on the first level
-    _, y, _ = lsim(StateSpace(a, b, c, np.zeros((1, 1))), rail_z_m, time_s, X0=x0)
+    _, y, _ = lsim(StateSpace(system.a, system.b, system.c, system.d), rail_z_m, time_s, X0=x0)
     return np.asarray(y, dtype=float)
 
 

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from trackcal.model.lti import SecondOrderSystem
 from trackcal.model.ops import NUMPY, Ops
 from trackcal.model.parameters import VehicleParameters
 
@@ -37,6 +38,7 @@ __all__ = [
     "h1_parts",
     "h1",
     "quarter_bogie_matrices",
+    "quarter_bogie_second_order",
     "hertz_stiffness_grassie",
     "series_stiffness",
     "natural_frequencies_hz",
@@ -110,11 +112,45 @@ def quarter_bogie_matrices(vehicle: VehicleParameters) -> tuple[np.ndarray, np.n
     return mass, damping, stiffness, forcing
 
 
+def quarter_bogie_second_order(vehicle: VehicleParameters) -> SecondOrderSystem:
+    """Eq. (9) as a :class:`~trackcal.model.lti.SecondOrderSystem`: input the rail profile z, output x1.
+
+    Parameters
+    ----------
+    vehicle
+        Quarter-bogie parameters (numbers).
+
+    Returns
+    -------
+    SecondOrderSystem
+        ``M q'' + C q' + K q = f z`` of :func:`quarter_bogie_matrices`, one input (z [m]) and one
+        output, the axle-box displacement x1 [m]; its ``state_space()`` has the state ``(x1, x2, x1', x2')``.
+    """
+    mass, damping, stiffness, forcing = quarter_bogie_matrices(vehicle)
+    return SecondOrderSystem(
+        mass=mass,
+        damping=damping,
+        stiffness=stiffness,
+        input_matrix=forcing.reshape(2, 1),
+        displacement_outputs=np.array([[1.0, 0.0]]),
+        acceleration_outputs=np.zeros((1, 2)),
+    )
+
+
 def natural_frequencies_hz(vehicle: VehicleParameters) -> np.ndarray:
-    """Undamped natural frequencies of the quarter-bogie [Hz], ascending."""
-    mass, _, stiffness, _ = quarter_bogie_matrices(vehicle)
-    eigenvalues = np.linalg.eigvals(np.linalg.solve(mass, stiffness))
-    return np.sort(np.sqrt(np.real(eigenvalues))) / (2 * np.pi)
+    """Undamped natural frequencies of the quarter-bogie [Hz], ascending.
+
+    Parameters
+    ----------
+    vehicle
+        Quarter-bogie parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        The two frequencies [Hz] (:meth:`trackcal.model.lti.SecondOrderSystem.natural_frequencies_hz`).
+    """
+    return quarter_bogie_second_order(vehicle).natural_frequencies_hz()
 
 
 def hertz_stiffness_grassie(
