@@ -28,7 +28,7 @@ from trackcal import __version__
 from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text
-from trackcal.io.paramfile import CalibratedParameters, save_parameters, start_values
+from trackcal.io.paramfile import CalibratedParameters, save_parameters, start_values, table2_filters
 from trackcal.io.run import Run
 from trackcal.io.run_reader import read_run
 from trackcal.sweep.storage import dispose_storage, optuna_storage, study_session
@@ -40,7 +40,6 @@ from trackcal.workflows.validate import validate_run
 from trackcal.calib.parameterisation import Prior as CalibPrior
 from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
 from trackcal.io.shipped import LINES_DIR
-from trackcal.io.shipped import PARAMETERS_DIR
 from trackcal.simulate import load_config, simulate, write_simulation
 
 __all__ = ["DEFAULT_RUNNER", "SYNTHETIC_RUNNER", "run_calibration_case", "simulated_run_folder", "synthetic_case_runner", "resolve_runner", "runner_import_path", "write_case_parameters"]
@@ -457,9 +456,8 @@ def synthetic_case_runner(case: dict[str, Any]) -> dict[str, Any]:
 
 
 def _table2_gains() -> dict[str, dict[str, float]]:
-
-    data = yaml.safe_load((PARAMETERS_DIR / "real_vibroengineering_table2_filter.yaml").read_text(encoding="utf-8"))
-    return {rail: {name: float(data["rails"][rail][name]) for name in _SYNTHETIC_PARAMETERS} for rail in data["rails"]}
+    """The gains of the paper's Table 2 per rail (:func:`trackcal.io.paramfile.table2_filters`, the one reader)."""
+    return {rail: {name: float(getattr(filters, name)) for name in _SYNTHETIC_PARAMETERS} for rail, filters in table2_filters().items()}
 
 
 def write_case_parameters(path: Path, parameters: dict[str, dict[str, float]], provenance: dict[str, Any]) -> None:
