@@ -26,3 +26,20 @@ def test_block_formatting_gives_the_bytes_of_row_by_row_formatting():
             header = [f"c{i}" for i in range(width)]
             assert csv_text(header, columns) == _row_by_row(header, columns)
 
+
+
+def test_a_table_with_text_and_booleans_reads_back_cell_by_cell_with_the_csv_module():
+    import csv
+    import io
+
+    header = ["number", "label", "exceeds", "depth_mm"]
+    columns = [[1, 2, 3], ["dip", 'joint "A", north', "line\nbreak"], [True, False, np.True_], [1.5, np.nan, 1e-7]]
+    text = csv_text(header, columns)
+    assert text.endswith("\n") and "\r" not in text
+    rows = list(csv.reader(io.StringIO(text)))
+    assert rows == [
+        header,
+        ["1", "dip", "true", "1.5"],
+        ["2", 'joint "A", north', "false", "NaN"],
+        ["3", "line\nbreak", "true", FLOAT_FORMAT % 1e-7],
+    ]

@@ -19,6 +19,7 @@ files are UTF-8.
 from __future__ import annotations
 
 import csv
+import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -30,7 +31,7 @@ import pandas as pd
 from trackcal.errors import InputError
 from trackcal.model.names import did_you_mean
 
-__all__ = ["FLOAT_FORMAT", "read_header", "read_columns", "finite_column", "require_columns", "check_strictly_increasing", "format_number", "name_list", "folder_listing", "csv_text", "as_1d", "column_name_problem"]
+__all__ = ["FLOAT_FORMAT", "read_header", "read_columns", "finite_column", "require_columns", "check_strictly_increasing", "format_number", "name_list", "folder_listing", "csv_text", "format_cell", "csv_field", "as_1d", "column_name_problem"]
 
 
 #: printf format of every float written.
@@ -178,6 +179,28 @@ def folder_listing(folder: Path) -> str:
 
 
 def csv_text(header: Sequence[str], columns: Sequence[Any], *, finite: bool = False) -> str:
+    """The CSV text of a table given by columns: the toolkit's one CSV writer.
+
+    Parameters
+    ----------
+    header
+        Column names.
+    columns
+        One sequence per column, all of one length. Numbers are written with
+        :data:`FLOAT_FORMAT` (``NaN`` where missing); a column of text or of
+        booleans (a list of ``str``/``bool``, or an array of that type) makes
+        the table one of cells (:func:`format_cell`: text as it is, quoted
+        where it needs to be, ``true``/``false``, integers by their digits).
+    finite
+        Refuse a non-finite number (ValueError naming the column and the index).
+
+    Returns
+    -------
+    str
+        Header and rows, each line ending with ``\\n``.
+    """
+    if any(_is_cell_column(column) for column in columns):
+        return _cell_table_text(header, columns, finite=finite)
     arrays = [as_1d(column, name) for name, column in zip(header, columns)]
     sizes = {array.size for array in arrays}
     if len(sizes) > 1:
@@ -190,6 +213,40 @@ def csv_text(header: Sequence[str], columns: Sequence[Any], *, finite: bool = Fa
     if not finite:
         body = body.replace("nan", "NaN")  # cells hold numbers only, so 'nan' is always a whole cell
     return ",".join(header) + "\n" + (body + "\n" if body else "")
+
+
+def _is_cell_column(column: Any) -> bool:
+    return np.asarray(column).dtype.kind in "bUSO" and len(column) > 0
+
+
+def format_cell(value: Any) -> str:
+    """One cell of a CSV table: ``true``/``false``, text (:func:`csv_field`), an integer's digits, a float by ``FLOAT_FORMAT``."""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return csv_field(value)
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    number = float(value)
+    return "NaN" if math.isnan(number) else FLOAT_FORMAT % number
+
+
+def csv_field(text: str) -> str:
+    """``text`` as a CSV field: in double quotes (inner ones doubled) where it holds a comma, a quote or a line break."""
+    return '"' + text.replace('"', '""') + '"' if any(character in text for character in ',"\r\n') else text
+
+
+def _cell_table_text(header: Sequence[str], columns: Sequence[Any], *, finite: bool) -> str:
+    sizes = {len(column) for column in columns}
+    if len(sizes) > 1:
+        raise ValueError(f"columns {', '.join(header)} differ in length: {[len(column) for column in columns]}")
+    if finite:
+        for name, column in zip(header, columns):
+            for index, value in enumerate(column):
+                if isinstance(value, (float, np.floating)) and not math.isfinite(value):
+                    raise ValueError(f"column {name} has non-finite values at index {index}")
+    rows = [",".join(format_cell(value) for value in row) for row in zip(*columns)]
+    return ",".join(header) + "\n" + "".join(row + "\n" for row in rows)
 
 
 #: Rows formatted by one ``%`` operation: a format of this many rows applied to their values at once.

@@ -72,6 +72,7 @@ from trackcal.io.run import (
 )
 from trackcal.io.paramfile import table3_vehicle
 from trackcal.io.atomic import atomic_output_dir
+from trackcal.io.csv_table import csv_text
 from trackcal.io.run_writer import write_run
 from trackcal.simulate.alignment import Alignment, AlignmentElement
 from trackcal.simulate.config import (
@@ -487,23 +488,6 @@ def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: 
     return run_dir, truth_dir
 
 
-def _csv(header: list[str], columns: list[Any]) -> str:
-    rows = []
-    for row in zip(*columns):
-        cells = []
-        for value in row:
-            if isinstance(value, (bool, np.bool_)):
-                cells.append("true" if value else "false")
-            elif isinstance(value, str):
-                cells.append(value)
-            elif isinstance(value, (int, np.integer)):
-                cells.append(str(int(value)))
-            else:
-                cells.append("%.12g" % float(value))
-        rows.append(",".join(cells))
-    return ",".join(header) + "\n" + "".join(row + "\n" for row in rows)
-
-
 def _truth_files(simulation: Simulation) -> dict[str, str]:
     config = simulation.config
     track = simulation.track
@@ -514,7 +498,7 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
         index = np.rint(track.milepost_m[:every] / config.irregularity.grid_step_m).astype(np.int64)
         offset = int(np.flatnonzero(index % every == 0)[0])
     grid = slice(offset, None, every)
-    profile = _csv(
+    profile = csv_text(
         ["milepost_m", "z_left_mm", "z_right_mm", "roughness_left_mm", "roughness_right_mm", "stiffness_factor"],
         [
             np.round(track.milepost_m[grid], 4),
@@ -526,7 +510,7 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
         ],
     )
     defects = track.defects
-    defect_csv = _csv(
+    defect_csv = csv_text(
         [
             "number",
             "label",
@@ -559,12 +543,12 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
         ],
     )
     spec = config.accelerometers
-    channels = _csv(
+    channels = csv_text(
         ["channel", "axle", "rail", "gain"],
         [list(spec.channels), [c.axle for c in spec.channels.values()], [c.rail for c in spec.channels.values()], [round(simulation.gains[n], 9) for n in spec.channels]],
     )
     gps = simulation.gps_truth
-    gps_csv = _csv(
+    gps_csv = csv_text(
         ["t", "true_x", "true_y", "true_alt", "bias_x_m", "bias_y_m", "noise_x_m", "noise_y_m", "altitude_error_m",
          "antenna_milepost_m", "bias_along_m"],
         [
@@ -593,7 +577,7 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
         timing = system_delay(config)
         lag = timing["acquisition_delay_s"] + timing["anti_alias_group_delay_s"]
         signal_milepost, _ = simulation.motion.state(simulation.motion.recording_start_s + simulation.sample_time_s - lag)
-        files["positions.csv"] = _csv(
+        files["positions.csv"] = csv_text(
             ["t", "milepost_m", "x", "y", "speed_m_per_s", "signal_milepost_m"],
             [
                 simulation.sample_time_s,

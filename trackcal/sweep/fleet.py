@@ -14,8 +14,6 @@ on.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import re
 import shutil
@@ -28,6 +26,7 @@ from tqdm import tqdm
 
 from trackcal.errors import TrackcalError
 from trackcal.io.atomic import atomic_write_text
+from trackcal.io.csv_table import csv_text
 from trackcal.io.run_reader import read_metadata, read_run
 from trackcal.model.chain_types import ChainOptions
 from trackcal.sweep.executor import run_in_pool, run_on_dask
@@ -220,12 +219,9 @@ def process_fleet(
 
 def write_fleet_summary(rows: list[dict[str, Any]], out_dir: Path) -> Path:
     """fleet-summary.csv: one row per run (SUMMARY_COLUMNS), written atomically."""
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(SUMMARY_COLUMNS), extrasaction="ignore", lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: row.get(k, "") for k in SUMMARY_COLUMNS})
-    return atomic_write_text(out_dir / "fleet-summary.csv", buffer.getvalue())
+    # each cell as csv.DictWriter spelt it: str() of the value, None empty
+    columns = [["" if row.get(k) is None else str(row[k]) for row in rows] for k in SUMMARY_COLUMNS]
+    return atomic_write_text(out_dir / "fleet-summary.csv", csv_text(SUMMARY_COLUMNS, columns))
 
 
 def summary_table_text(rows: list[dict[str, Any]]) -> str:

@@ -17,6 +17,7 @@ import numpy as np
 from trackcal import __version__
 from trackcal.errors import InputError
 from trackcal.io.atomic import atomic_output_dir
+from trackcal.io.csv_table import csv_field
 from trackcal.io.outputs import write_defects_csv, write_profile_csv
 from trackcal.linemap.snapshot import MapSnapshot
 from trackcal.linemap.tracks import by_urgency, parse_utc
@@ -242,7 +243,7 @@ def write_trend(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
             values = dict(followed.values_mm)
             row.update({f"value_mm[{r}]": _cell(values[r]) if r in values else "" for r in run_ids})
         lines = _maintenance_header(snapshot, "trackcal map trend") + [",".join(columns)]
-        lines += [",".join(_csv_text(row[c]) for c in columns) for row in rows]
+        lines += [",".join(csv_field(str(row[c])) for c in columns) for row in rows]
         (staging / names["defects"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
         (staging / names["provenance"]).write_text(
             json.dumps(_provenance(snapshot, "trackcal map trend"), indent=2, default=_json_default) + "\n", encoding="utf-8"
@@ -305,11 +306,6 @@ def _rounded(value: float, decimals: int) -> float | str:
     return round(float(value), decimals) if np.isfinite(value) else ""
 
 
-def _csv_text(value: Any) -> str:
-    text = str(value)
-    return f'"{text}"' if ("," in text or '"' in text) else text
-
-
 def _maintenance_header(snapshot: MapSnapshot, command: str) -> list[str]:
     """``#`` lines that say how the list was made (a CSV reader skips them with ``comment="#"``)."""
     limits = snapshot.limits
@@ -341,7 +337,7 @@ def write_maintenance_list(snapshot: MapSnapshot, out_dir: str | Path) -> dict[s
     out_dir = Path(out_dir)
     names = {"defects": "defects.csv", "provenance": "provenance.json"}
     lines = _maintenance_header(snapshot, "trackcal map defects") + [",".join(MAINTENANCE_COLUMNS)]
-    lines += [",".join(_csv_text(row[c]) for c in MAINTENANCE_COLUMNS) for row in maintenance_rows(snapshot)]
+    lines += [",".join(csv_field(str(row[c])) for c in MAINTENANCE_COLUMNS) for row in maintenance_rows(snapshot)]
     provenance = _provenance(snapshot, "trackcal map defects")
     provenance["limits"] = snapshot.limits
     with atomic_output_dir(out_dir) as staging:
