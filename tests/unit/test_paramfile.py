@@ -167,7 +167,7 @@ def test_timing_block_round_trips(tmp_path):
 
 @pytest.mark.parametrize("block, message", [
     ("timing: {delay_s: 0.1, delay_standard_eror_s: 0.01}", "did you mean 'delay_standard_error_s'"),
-    ("timing: {delay_standard_error_s: 0.01}", "missing key 'delay_s'"),
+    ("timing: {delay_standard_error_s: 0.01}", "required key timing.delay_s is missing"),
     ("timing: {delay_s: 0.1, method: randomeffects}", "did you mean 'random_effects'"),
     ("timing: {delay_s: 40}", "not plausible"),
     ("timming: {delay_s: 0.1}", "did you mean 'timing'"),

@@ -63,7 +63,6 @@ from __future__ import annotations
 import datetime as _datetime
 import functools
 import json
-import math
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -71,12 +70,12 @@ from typing import Any, Mapping
 
 import yaml
 
-from trackcal.model.names import did_you_mean
 from trackcal.model.parameters import FILTER_FIELDS, VEHICLE_FIELDS, FilterParameters, VehicleParameters
 from trackcal.io.atomic import atomic_write_text
 from trackcal.errors import InputError
 from trackcal import __version__
 from trackcal.io.shipped import PARAMETERS_DIR
+from trackcal.io.fields import boolean, check_keys, choice, number, require_mapping
 from trackcal.io.text import read_utf8
 
 __all__ = [
@@ -280,17 +279,17 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
             raise InputError(path, f"format must be {FORMAT!r}, got {document.get('format')!r}", column="format")
         return _parse_calibrated(document, path)
     if kind == "filter":
-        _check_keys(document, ("source", "kind", "phase_convention", "rails", "numpy_convention"), path, "")
+        check_keys(document, ("source", "kind", "phase_convention", "rails", "numpy_convention"), path, "")
         _check_convention(document, path)
         rails = {}
-        for rail, block in _mapping(document.get("rails"), path, "rails").items():
+        for rail, block in require_mapping(document.get("rails"), path, "rails").items():
             rails[str(rail)] = RailParameters(values=_filter_values(block, path, f"rails.{rail}"))
         return CalibratedParameters(
             variant="paper", rails=rails, smoothing_width_rad_per_m=None, provenance={"source": document.get("source")},
             kind="filter", source=path,
         )
     if kind == "vehicle":
-        _check_keys(document, ("source", "kind", "vehicle"), path, "")
+        check_keys(document, ("source", "kind", "vehicle"), path, "")
         vehicle = _vehicle(document.get("vehicle"), path, "vehicle", require_all=True)
         return CalibratedParameters(
             variant="paper", rails={}, provenance={"source": document.get("source")}, kind="vehicle", source=path, vehicle=vehicle
@@ -441,38 +440,26 @@ def software_versions() -> dict[str, str]:
 
 # ---------------------------------------------------------------- helpers
 def _parse_calibrated(document: dict, path: Path) -> CalibratedParameters:
-    _check_keys(document, _TOP_KEYS, path, "")
-    for key in ("variant", "rails"):
-        if key not in document:
-            raise InputError(path, f"missing key {key!r}", column=key)
-    variant = document["variant"]
-    if variant not in VARIANT_BLOCKS:
-        raise InputError(path, f"unknown variant {variant!r}{_hint(str(variant), tuple(VARIANT_BLOCKS))}", column="variant")
+    check_keys(document, _TOP_KEYS, path, "", required=("variant", "rails"))
+    variant = choice(document["variant"], tuple(VARIANT_BLOCKS), path, "variant")
     _check_convention(document, path)
     width = document.get("smoothing_width_rad_per_m")
     if width is not None:
-        width = _number(width, path, "smoothing_width_rad_per_m")
-        if not width > 0:
-            raise InputError(path, "must be positive or null", column="smoothing_width_rad_per_m")
+        width = number(width, path, "smoothing_width_rad_per_m", positive=True)
     block = VARIANT_BLOCKS[variant]
     rails = {}
-    for rail, entry in _mapping(document["rails"], path, "rails").items():
+    for rail, entry in require_mapping(document["rails"], path, "rails").items():
         where = f"rails.{rail}"
-        entry = _mapping(entry, path, where)
-        allowed = (block, "vehicle", "position_offset_m")
-        _check_keys(entry, allowed, path, where)
-        if block not in entry:
-            raise InputError(path, f"missing the {block!r} block of variant {variant!r}", column=where)
+        entry = require_mapping(entry, path, where)
+        check_keys(entry, (block, "vehicle", "position_offset_m"), path, where, required=(block,))
         if variant == "paper":
             values = _filter_values(entry[block], path, f"{where}.{block}")
         else:
             values = _named_values(entry[block], SENSOR_FIELDS, path, f"{where}.{block}")
         vehicle = _vehicle(entry["vehicle"], path, f"{where}.vehicle") if "vehicle" in entry else None
-        offset = _number(entry.get("position_offset_m", 0.0), path, f"{where}.position_offset_m")
+        offset = number(entry.get("position_offset_m", 0.0), path, f"{where}.position_offset_m")
         rails[str(rail)] = RailParameters(values=values, vehicle=vehicle, position_offset_m=offset)
-    provenance = document.get("provenance") or {}
-    if not isinstance(provenance, dict):
-        raise InputError(path, "must be a mapping", column="provenance")
+    provenance = require_mapping(document.get("provenance") or {}, path, "provenance")
     timing = _timing(document["timing"], path) if document.get("timing") is not None else None
     return CalibratedParameters(
         variant=variant, rails=rails, smoothing_width_rad_per_m=width, provenance=provenance,
@@ -481,27 +468,19 @@ def _parse_calibrated(document: dict, path: Path) -> CalibratedParameters:
 
 
 def _timing(block: Any, path: Path) -> SystemTiming:
-    block = _mapping(block, path, "timing")
-    _check_keys(block, _TIMING_KEYS, path, "timing")
-    if "delay_s" not in block:
-        raise InputError(path, "missing key 'delay_s'", column="timing")
-    delay = _number(block["delay_s"], path, "timing.delay_s")
+    block = require_mapping(block, path, "timing")
+    check_keys(block, _TIMING_KEYS, path, "timing", required=("delay_s",))
+    delay = number(block["delay_s"], path, "timing.delay_s")
     if abs(delay) > 5.0:
         raise InputError(path, f"a system delay of {delay:g} s is not plausible (GPS latency and filters: well under 1 s)", column="timing.delay_s")
     error = block.get("delay_standard_error_s")
     if error is not None:
-        error = _number(error, path, "timing.delay_standard_error_s")
+        error = number(error, path, "timing.delay_standard_error_s")
         if error < 0:
             raise InputError(path, "must not be negative", column="timing.delay_standard_error_s")
-    method = block.get("method", "given")
-    if method not in TIMING_METHODS:
-        raise InputError(path, f"unknown method {method!r}{_hint(str(method), TIMING_METHODS)}", column="timing.method")
-    separable = block.get("separable", True)
-    if not isinstance(separable, bool):
-        raise InputError(path, f"must be true or false, got {separable!r}", column="timing.separable")
-    diagnostics = block.get("diagnostics") or {}
-    if not isinstance(diagnostics, dict):
-        raise InputError(path, "must be a mapping", column="timing.diagnostics")
+    method = choice(block.get("method", "given"), TIMING_METHODS, path, "timing.method")
+    separable = boolean(block.get("separable", True), path, "timing.separable")
+    diagnostics = require_mapping(block.get("diagnostics") or {}, path, "timing.diagnostics")
     runs = block.get("runs") or []
     if not isinstance(runs, list) or not all(isinstance(item, dict) for item in runs):
         raise InputError(path, "must be a list of mappings", column="timing.runs")
@@ -521,22 +500,15 @@ def _filter_values(block: Any, path: Path, where: str) -> dict[str, float]:
 
 
 def _named_values(block: Any, names: tuple[str, ...], path: Path, where: str) -> dict[str, float]:
-    block = _mapping(block, path, where)
-    _check_keys(block, names, path, where)
-    missing = [name for name in names if name not in block]
-    if missing:
-        raise InputError(path, f"missing {', '.join(missing)}", column=where)
-    return {name: _number(block[name], path, f"{where}.{name}") for name in names}
+    block = require_mapping(block, path, where)
+    check_keys(block, names, path, where, required=names)
+    return {name: number(block[name], path, f"{where}.{name}") for name in names}
 
 
 def _vehicle(block: Any, path: Path, where: str, require_all: bool = False) -> VehicleParameters:
-    block = _mapping(block, path, where)
-    _check_keys(block, VEHICLE_FIELDS, path, where)
-    if require_all:
-        missing = [name for name in VEHICLE_FIELDS if name not in block]
-        if missing:
-            raise InputError(path, f"missing {', '.join(missing)}", column=where)
-    values = {name: _number(value, path, f"{where}.{name}") for name, value in block.items()}
+    block = require_mapping(block, path, where)
+    check_keys(block, VEHICLE_FIELDS, path, where, required=VEHICLE_FIELDS if require_all else ())
+    values = {name: number(value, path, f"{where}.{name}") for name, value in block.items()}
     try:
         return VehicleParameters.from_dict(values, defaults=None if require_all else table3_vehicle()).check()
     except ValueError as error:
@@ -573,37 +545,6 @@ def read_document(path: str | Path) -> dict:
     if not isinstance(document, dict):
         raise InputError(path, f"a parameter file must be a mapping, got {type(document).__name__}")
     return document
-
-
-def _mapping(value: Any, path: Path, where: str) -> dict:
-    if not isinstance(value, dict):
-        raise InputError(path, f"must be a mapping, got {type(value).__name__}", column=where)
-    return value
-
-
-def _check_keys(mapping: dict, known: tuple[str, ...], path: Path, where: str) -> None:
-    for key in mapping:
-        if key not in known:
-            name = f"{where}.{key}" if where else str(key)
-            raise InputError(path, f"unknown key {key!r}{_hint(str(key), known)}", column=name)
-
-
-def _hint(name: str, known: tuple[str, ...]) -> str:
-    return did_you_mean(name, known) or f"; known: {', '.join(known)}"
-
-
-def _number(value: Any, path: Path, where: str) -> float:
-    if isinstance(value, bool):
-        raise InputError(path, f"must be a number, got {value!r}", column=where)
-    try:
-        number = float(value)  # PyYAML reads 1.55e7 (no dot) as text
-    except (TypeError, ValueError):
-        raise InputError(path, f"must be a number, got {value!r}", column=where) from None
-    except OverflowError:  # an integer beyond float range
-        raise InputError(path, f"must be a finite number, got an integer of {len(str(value))} digits", column=where) from None
-    if not math.isfinite(number):
-        raise InputError(path, f"must be finite, got {value!r}", column=where)
-    return number
 
 
 def _plain(value: Any) -> Any:

@@ -14,16 +14,15 @@ turns them into :class:`trackcal.calib.parameterisation.Prior`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import yaml
 
 from trackcal.errors import InputError
 from trackcal.io.shipped import SENSORS_DIR
-from trackcal.model.names import unknown_name_message
+from trackcal.io.text import read_utf8
+from trackcal.io.fields import check_keys, number, require_mapping
 
 __all__ = ["PriorSet", "DEFAULT_PRIORS_FILE", "load_priors"]
 
@@ -43,52 +42,36 @@ class PriorSet:
     vehicle: dict[str, float] = field(default_factory=dict)
 
 
-def _positive(value: Any, path: Path, key: str) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(path, f"{key}: {value!r} is not a number", column=key) from None
-    if not (math.isfinite(number) and number > 0):
-        raise InputError(path, f"{key}: {value!r} must be a positive number", column=key)
-    return number
-
-
-def _mapping(value: Any, path: Path, key: str, known: tuple[str, ...] | None = None) -> dict:
-    if not isinstance(value, dict):
-        raise InputError(path, f"{key}: expected a mapping, got {type(value).__name__}", column=key)
-    for name in value:
-        if known is not None and name not in known:
-            raise InputError(path, unknown_name_message(str(name), known, f"key of {key}"), column=f"{key}.{name}")
-    return value
-
-
 def load_priors(path: str | Path | None = None) -> PriorSet:
     """Read and check a priors file (default :data:`DEFAULT_PRIORS_FILE`); errors name the file and the key."""
     path = Path(path) if path is not None else DEFAULT_PRIORS_FILE
     try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+        document = yaml.safe_load(read_utf8(path))
     except OSError as error:
         raise InputError(path, f"cannot read the priors file: {error.strerror or error}") from None
     except yaml.YAMLError as error:
         raise InputError(path, f"not valid YAML: {error}") from None
-    document = _mapping(document, path, "the file", _TOP)
+    document = require_mapping(document, path, "")
+    check_keys(document, _TOP, path, "")
     source = document.get("source")
     if not isinstance(source, str) or not source.strip():
         raise InputError(path, "source: say where the values come from (a datasheet, a paper)", column="source")
     priors = {}
-    for name, entry in _mapping(document.get("priors", {}), path, "priors").items():
-        entry = _mapping(entry, path, f"priors.{name}", ("mean", "sd", "log_sd"))
+    for name, entry in require_mapping(document.get("priors", {}), path, "priors").items():
+        where = f"priors.{name}"
+        entry = require_mapping(entry, path, where)
+        check_keys(entry, ("mean", "sd", "log_sd"), path, where, required=("mean",))
         if ("sd" in entry) == ("log_sd" in entry):
-            raise InputError(path, f"priors.{name}: give either sd (plain) or log_sd (natural log), not both or neither",
-                             column=f"priors.{name}")
-        if "mean" not in entry:
-            raise InputError(path, f"priors.{name}: mean is missing", column=f"priors.{name}.mean")
+            raise InputError(path, f"{where}: give either sd (plain) or log_sd (natural log), not both or neither", column=where)
         log = "log_sd" in entry
-        mean = _positive(entry["mean"], path, f"priors.{name}.mean") if log else float(entry["mean"])
-        width = _positive(entry["log_sd" if log else "sd"], path, f"priors.{name}.{'log_sd' if log else 'sd'}")
+        mean = number(entry["mean"], path, f"{where}.mean", positive=log)
+        width = number(entry["log_sd" if log else "sd"], path, f"{where}.{'log_sd' if log else 'sd'}", positive=True)
         priors[str(name)] = (mean, width, log)
     vehicle = {}
-    for name, entry in _mapping(document.get("vehicle", {}), path, "vehicle", _VEHICLE).items():
-        entry = _mapping(entry, path, f"vehicle.{name}", ("log_sd",))
-        vehicle[str(name)] = _positive(entry.get("log_sd"), path, f"vehicle.{name}.log_sd")
+    vehicle_block = require_mapping(document.get("vehicle", {}), path, "vehicle")
+    check_keys(vehicle_block, _VEHICLE, path, "vehicle")
+    for name, entry in vehicle_block.items():
+        entry = require_mapping(entry, path, f"vehicle.{name}")
+        check_keys(entry, ("log_sd",), path, f"vehicle.{name}", required=("log_sd",))
+        vehicle[str(name)] = number(entry["log_sd"], path, f"vehicle.{name}.log_sd", positive=True)
     return PriorSet(str(path), source.strip(), priors, vehicle)

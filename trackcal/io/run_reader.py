@@ -18,7 +18,6 @@ rules are those of :mod:`trackcal.io.csv_table`.
 from __future__ import annotations
 
 import datetime as _datetime
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import yaml
 
 from trackcal.errors import InputError
 from trackcal.io.documents import DuplicateKeyError, load_yaml
+from trackcal.io.fields import check_keys, choice, kind_of, number, require_mapping
 from trackcal.io.paramfile import table3_vehicle
 from trackcal.model.names import did_you_mean
 from trackcal.model.rails import RAILS
@@ -66,7 +66,7 @@ from trackcal.io.csv_table import (
 
 __all__ = [
     "TIME_STEP_TOLERANCE", "TIME_DRIFT_TOLERANCE_SAMPLES", "read_run", "read_metadata", "read_accel", "read_gps", "read_trolley",
-    "check_accel_columns",
+    "check_accel_columns", "metadata_from_document",
 ]
 
 
@@ -182,10 +182,28 @@ def read_metadata(path: str | Path) -> RunMetadata:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         problem = getattr(error, "problem", None) or str(error)
         raise InputError(path, f"not valid YAML{where}: {problem}") from None
+    return metadata_from_document(document, path)
+
+
+def metadata_from_document(document: Any, path: Path) -> RunMetadata:
+    """Validate a run.yaml document already read (by :func:`read_metadata`, or from a file that embeds it).
+
+    Parameters
+    ----------
+    document
+        The YAML document (None: an empty file).
+    path
+        The file it was read from (named by the errors; ``name`` defaults to its folder's name).
+
+    Returns
+    -------
+    RunMetadata
+        As :func:`read_metadata`.
+    """
     if document is None:
-        raise InputError(path, "run.yaml is empty")
-    top = _mapping(document, path, "")
-    _check_keys(top, _TOP_KEYS, _TOP_REQUIRED, path, "")
+        raise InputError(path, f"{path.name} is empty")
+    top = require_mapping(document, path, "")
+    check_keys(top, _TOP_KEYS, path, "", required=_TOP_REQUIRED)
 
     version = top["format"]
     if version != FORMAT_VERSION:
@@ -203,8 +221,8 @@ def read_metadata(path: str | Path) -> RunMetadata:
     vehicle, vehicle_defaulted, antenna = _parse_vehicle(top.get("vehicle"), path)
     started = _parse_started(top["started_utc"], path) if "started_utc" in top else None
     accelerometers = _parse_accelerometers(top["accelerometers"], path)
-    survey = _mapping(top["survey"], path, "survey")
-    _check_keys(survey, _SURVEY_KEYS, _SURVEY_KEYS, path, "survey")
+    survey = require_mapping(top["survey"], path, "survey")
+    check_keys(survey, _SURVEY_KEYS, path, "survey", required=_SURVEY_KEYS)
     survey_crs = _parse_crs(survey["crs"], path)
     reference = _parse_reference(top["reference"], path)
     return RunMetadata(
@@ -372,81 +390,14 @@ def _run_folder(path: str | Path) -> Path:
     return folder
 
 
-def _mapping(value: Any, path: Path, where: str) -> dict:
-    if not isinstance(value, dict):
-        what = f"{where!r}" if where else "run.yaml"
-        raise InputError(
-            path, f"{what} must be a mapping of keys to values, got {_kind(value)}", column=where or None
-        )
-    return value
-
-
-def _check_keys(mapping: dict, known: Sequence[str], required: Sequence[str], path: Path, where: str) -> None:
-    prefix = f"{where}." if where else ""
-    place = f" in {where}" if where else ""
-    for key in mapping:
-        if not isinstance(key, str) or key not in known:
-            raise InputError(
-                path,
-                f"unknown key {key!r}{place}{did_you_mean(key, known)} (known keys{place}: {', '.join(known)})",
-                column=f"{prefix}{key}",
-            )
-    for key in required:
-        if key not in mapping:
-            raise InputError(
-                path,
-                f"required key {prefix}{key} is missing (required{place}: {', '.join(required)})",
-                column=f"{prefix}{key}",
-            )
-
-
-def _number(value: Any, path: Path, key: str, *, positive: bool = False) -> float:
-    # PyYAML reads 1.55e7 (no sign in the exponent) as a string; accept numeric text.
-    number = None
-    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 2**1023:
-        raise InputError(path, f"{key} must be a finite number, got an integer of {len(str(abs(value)))} digits", column=key)
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        number = float(value)
-    elif isinstance(value, str):
-        try:
-            number = float(value.strip())
-        except ValueError:
-            number = None
-    if number is None:
-        raise InputError(path, f"{key} must be a number, got {_kind(value)}", column=key)
-    if not math.isfinite(number):
-        raise InputError(path, f"{key} must be finite, got {value!r}", column=key)
-    if positive and not number > 0:
-        raise InputError(path, f"{key} must be > 0, got {value!r}", column=key)
-    return number
-
-
-def _choice(value: Any, allowed: Sequence[str], path: Path, key: str, *, suggest: bool = True) -> str:
-    if isinstance(value, str) and value in allowed:
-        return value
-    hint = ""
-    if suggest and isinstance(value, str):
-        hint = did_you_mean(value.lower(), allowed)
-    options = " or ".join(repr(a) for a in allowed)
-    raise InputError(path, f"{key} must be {options}, got {value!r}{hint}", column=key)
-
-
-def _kind(value: Any) -> str:
-    if isinstance(value, dict):
-        return "a mapping"
-    if isinstance(value, list):
-        return "a list"
-    return repr(value)
-
-
 def _parse_vehicle(value: Any, path: Path) -> tuple[VehicleParameters, tuple[str, ...], float | None]:
     """The vehicle priors, the names defaulted, and ``antenna_from_axle1_m`` (None where absent)."""
     if value is None:
         return table3_vehicle(), tuple(VEHICLE_FIELDS), None
-    block = _mapping(value, path, "vehicle")
-    _check_keys(block, tuple(VEHICLE_FIELDS) + _VEHICLE_PLACEMENT_KEYS, (), path, "vehicle")
-    antenna = _number(block["antenna_from_axle1_m"], path, "vehicle.antenna_from_axle1_m") if "antenna_from_axle1_m" in block else None
-    given = {name: _number(block[name], path, f"vehicle.{name}", positive=True) for name in block if name in VEHICLE_FIELDS}
+    block = require_mapping(value, path, "vehicle")
+    check_keys(block, tuple(VEHICLE_FIELDS) + _VEHICLE_PLACEMENT_KEYS, path, "vehicle")
+    antenna = number(block["antenna_from_axle1_m"], path, "vehicle.antenna_from_axle1_m") if "antenna_from_axle1_m" in block else None
+    given = {name: number(block[name], path, f"vehicle.{name}", positive=True) for name in block if name in VEHICLE_FIELDS}
     defaulted = tuple(name for name in VEHICLE_FIELDS if name not in given)
     return VehicleParameters.from_dict(given, defaults=table3_vehicle()), defaulted, antenna
 
@@ -464,7 +415,7 @@ def _parse_started(value: Any, path: Path) -> _datetime.datetime:
         except ValueError:
             problem = "is not an ISO 8601 date and time"
     else:
-        problem = f"must be an ISO 8601 date and time, got {_kind(value)}"
+        problem = f"must be an ISO 8601 date and time, got {kind_of(value)}"
     if parsed is not None:
         if parsed.tzinfo is None:
             # PyYAML reads a timestamp without zone as naive UTC; the format asks for UTC
@@ -477,9 +428,9 @@ def _parse_started(value: Any, path: Path) -> _datetime.datetime:
 
 
 def _parse_accelerometers(value: Any, path: Path) -> AccelerometerSpec:
-    block = _mapping(value, path, "accelerometers")
-    _check_keys(block, _ACCEL_KEYS, _ACCEL_KEYS, path, "accelerometers")
-    rate = _number(block["sample_rate_hz"], path, "accelerometers.sample_rate_hz", positive=True)
+    block = require_mapping(value, path, "accelerometers")
+    check_keys(block, _ACCEL_KEYS, path, "accelerometers", required=_ACCEL_KEYS)
+    rate = number(block["sample_rate_hz"], path, "accelerometers.sample_rate_hz", positive=True)
     units = block["units"]
     if units not in UNITS:
         raise InputError(
@@ -493,7 +444,7 @@ def _parse_accelerometers(value: Any, path: Path) -> AccelerometerSpec:
         raise InputError(
             path,
             "accelerometers.channels must map each column of accel.csv to {axle: N, rail: left|right}, "
-            f"got {_kind(channels_block)}",
+            f"got {kind_of(channels_block)}",
             column="accelerometers.channels",
         )
     channels = []
@@ -505,12 +456,12 @@ def _parse_accelerometers(value: Any, path: Path) -> AccelerometerSpec:
             raise InputError(path, f"channel name {name!r} cannot be a column of accel.csv: {problem}", column=key)
         if name == "t":
             raise InputError(path, "channel name 't' is reserved for the time column of accel.csv", column=key)
-        entry = _mapping(entry, path, key)
-        _check_keys(entry, _CHANNEL_KEYS, _CHANNEL_KEYS, path, key)
+        entry = require_mapping(entry, path, key)
+        check_keys(entry, _CHANNEL_KEYS, path, key, required=_CHANNEL_KEYS)
         axle = entry["axle"]
         if isinstance(axle, bool) or not isinstance(axle, int) or axle < 1:
             raise InputError(path, f"{key}.axle must be a whole number >= 1 (1 = leading axle), got {axle!r}", column=f"{key}.axle")
-        rail = _choice(entry["rail"], RAILS, path, f"{key}.rail")
+        rail = choice(entry["rail"], RAILS, path, f"{key}.rail")
         if (axle, rail) in seen:
             raise InputError(
                 path,
@@ -551,11 +502,11 @@ def _parse_crs(value: Any, path: Path) -> str:
 
 
 def _parse_reference(value: Any, path: Path) -> ReferencePoint:
-    block = _mapping(value, path, "reference")
-    _check_keys(block, _REFERENCE_KEYS, _REFERENCE_REQUIRED, path, "reference")
-    milepost, x, y = (_number(block[key], path, f"reference.{key}") for key in _REFERENCE_REQUIRED)
+    block = require_mapping(value, path, "reference")
+    check_keys(block, _REFERENCE_KEYS, path, "reference", required=_REFERENCE_REQUIRED)
+    milepost, x, y = (number(block[key], path, f"reference.{key}") for key in _REFERENCE_REQUIRED)
     if "travel" in block:
-        travel = _choice(block["travel"], TRAVELS, path, "reference.travel")
+        travel = choice(block["travel"], TRAVELS, path, "reference.travel")
         return ReferencePoint(milepost_m=milepost, x=x, y=y, travel=travel, travel_given=True)
     return ReferencePoint(milepost_m=milepost, x=x, y=y, travel="increasing", travel_given=False)
 

@@ -13,9 +13,10 @@ from typing import Any
 import yaml
 
 from trackcal.errors import InputError
+from trackcal.io.fields import check_keys, choice, require_mapping
 from trackcal.io.shipped import DATA_DIR
+from trackcal.io.text import read_utf8
 from trackcal.model.defects import LevelLimits, NrvLimits
-from trackcal.model.names import reject_unknown
 
 __all__ = ["NRV_LIMITS_FILE", "LEVEL_LIMITS_FILE", "load_nrv_limits", "load_level_limits", "level_limits_for_speed"]
 
@@ -25,25 +26,22 @@ LEVEL_LIMITS_FILE = DATA_DIR / "standards" / "en_13848-5_longitudinal_level.yaml
 
 def _document(path: Path) -> dict[str, Any]:
     try:
-        with open(path, encoding="utf-8") as handle:
-            document = yaml.safe_load(handle)
+        document = yaml.safe_load(read_utf8(path))
     except OSError as error:
         raise InputError(path, f"cannot read the limits ({error.strerror or error})") from None
     except yaml.YAMLError as error:
         raise InputError(path, f"not valid YAML ({error})") from None
-    if not isinstance(document, dict):
-        raise InputError(path, "a limits file must be a YAML mapping")
-    return document
+    return require_mapping(document, path, "")
 
 
 def load_nrv_limits(path: str | Path = NRV_LIMITS_FILE) -> NrvLimits:
     """NRV 7-3-5.5 limits from a YAML file (its ``limits`` block; default: the shipped table)."""
     path = Path(path)
     document = _document(path)
-    if not isinstance(document.get("limits"), dict):
-        raise InputError(path, "no 'limits' mapping", column="limits")
+    check_keys(document, None, path, "", required=("limits",))
+    limits = require_mapping(document["limits"], path, "limits")
     try:
-        return NrvLimits.from_dict(document["limits"])
+        return NrvLimits.from_dict(limits)
     except (TypeError, ValueError) as error:
         raise InputError(path, str(error), column="limits") from None
 
@@ -55,9 +53,7 @@ def load_level_limits(path: str | Path = LEVEL_LIMITS_FILE) -> tuple[list[tuple[
     """
     path = Path(path)
     document = _document(path)
-    choice = document.get("range_choice", "low")
-    if choice not in ("low", "high"):
-        raise InputError(path, f"range_choice must be 'low' or 'high', got {choice!r}", column="range_choice")
+    end = choice(document.get("range_choice", "low"), ("low", "high"), path, "range_choice")
     classes = document.get("speed_classes")
     if not isinstance(classes, list) or not classes:
         raise InputError(path, "no 'speed_classes' list", column="speed_classes")
@@ -66,14 +62,9 @@ def load_level_limits(path: str | Path = LEVEL_LIMITS_FILE) -> tuple[list[tuple[
     keys = ("up_to_km_per_h", "alert_limit_mm", "intervention_limit_mm", "immediate_action_limit_mm")
     for index, entry in enumerate(classes):
         where = f"speed_classes[{index}]"
-        if not isinstance(entry, dict):
-            raise InputError(path, "each speed class must be a mapping", column=where)
+        check_keys(require_mapping(entry, path, where), keys, path, where, required=keys)
         try:
-            reject_unknown(entry, keys, "EN 13848-5 speed class key")
-            missing = [key for key in keys if key not in entry]
-            if missing:
-                raise ValueError(f"missing {', '.join(missing)}")
-            values = {key: _pick(entry[key], choice) for key in keys[1:]}
+            values = {key: _pick(entry[key], end) for key in keys[1:]}
             up_to = float(entry["up_to_km_per_h"])
             if not up_to > below:
                 raise ValueError(f"up_to_km_per_h must grow from class to class, got {up_to} after {below}")
@@ -85,11 +76,11 @@ def load_level_limits(path: str | Path = LEVEL_LIMITS_FILE) -> tuple[list[tuple[
     return out, " ".join(str(document.get("source", "")).split())
 
 
-def _pick(value: Any, choice: str) -> float:
+def _pick(value: Any, end: str) -> float:
     if isinstance(value, (list, tuple)):
         if len(value) != 2 or float(value[0]) > float(value[1]):
             raise ValueError(f"a range must be [low, high], got {value!r}")
-        return float(value[0] if choice == "low" else value[1])
+        return float(value[0] if end == "low" else value[1])
     return float(value)
 
 

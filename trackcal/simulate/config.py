@@ -162,7 +162,7 @@ from trackcal.io.documents import FrozenStrictModel, set_path
 from trackcal.io.paramfile import table3_vehicle
 from trackcal.io.text import read_utf8
 
-__all__ = ["SimulationConfig", "Campaign", "CampaignRun", "CampaignGenerator", "load_config", "parse_config", "apply_overrides", "config_to_yaml"]
+__all__ = ["SimulationConfig", "Campaign", "CampaignRun", "CampaignGenerator", "load_config", "parse_config", "apply_overrides", "config_to_yaml", "validation_problems"]
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -719,7 +719,7 @@ def parse_config(document: dict[str, Any], *, source: str = "config") -> Simulat
     try:
         return SimulationConfig.model_validate(document)
     except ValidationError as error:
-        lines = [_describe(item, document) for item in error.errors(include_url=False)]
+        lines = validation_problems(error, document)
         plural = "s" if len(lines) > 1 else ""
         raise ConfigError(f"{source}: {len(lines)} problem{plural} in the simulator config:\n  " + "\n  ".join(lines)) from None
 
@@ -729,20 +729,42 @@ def config_to_yaml(config: SimulationConfig) -> str:
     return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False, allow_unicode=True, width=100)
 
 
-def _describe(item: dict[str, Any], document: Any) -> str:
-    location = tuple(item["loc"])
-    if item["type"] == "extra_forbidden":
-        parent = location[:-1]
-        key = location[-1]
-        known = _known_keys(parent, document)
-        hint = did_you_mean(key, known, cutoff=0.5) or (f"; known keys here: {', '.join(known)}" if known else "")
-        return f"{_dotted(location, document)}: unknown key{hint}"
-    return f"{_dotted(location, document) or '(top level)'}: {item['msg']}"
+def validation_problems(error: ValidationError, document: Any, *, root: type[BaseModel] | None = None, prefix: str = "") -> list[str]:
+    """One line per problem of a pydantic error on a simulator document: ``dotted.key: what is wrong``.
+
+    Parameters
+    ----------
+    error
+        The error of ``root.model_validate(document)``.
+    document
+        The document validated (to follow unions by their tag, and to name list items).
+    root
+        The model validated; default :class:`SimulationConfig`.
+    prefix
+        Dotted key under which ``document`` sits in its file (``"day"`` for a day block).
+
+    Returns
+    -------
+    list of str
+        An unknown key with the nearest known one (or the known keys there).
+    """
+    root = root or SimulationConfig
+    lines = []
+    for item in error.errors(include_url=False):
+        location = tuple(item["loc"])
+        where = _dotted(location, document, prefix)
+        if item["type"] == "extra_forbidden":
+            known = _known_keys(location[:-1], document, root)
+            hint = did_you_mean(location[-1], known, cutoff=0.5) or (f"; known keys here: {', '.join(known)}" if known else "")
+            lines.append(f"{where}: unknown key{hint}")
+        else:
+            lines.append(f"{where or '(top level)'}: {item['msg']}")
+    return lines
 
 
-def _dotted(location: tuple[Any, ...], document: Any) -> str:
+def _dotted(location: tuple[Any, ...], document: Any, prefix: str = "") -> str:
     """``a.b[2].c`` from a pydantic location, without the tags pydantic adds for discriminated unions."""
-    parts: list[str] = []
+    parts: list[str] = [prefix] if prefix else []
     node = document
     for part in location:
         if isinstance(part, int):
@@ -759,9 +781,9 @@ def _dotted(location: tuple[Any, ...], document: Any) -> str:
 _UNION_TAGS = ("type", "kind", "model")
 
 
-def _known_keys(location: tuple[Any, ...], document: Any) -> list[str]:
+def _known_keys(location: tuple[Any, ...], document: Any, root: type[BaseModel]) -> list[str]:
     """Field names of the model at ``location`` (following unions by their tag in the document)."""
-    model: Any = SimulationConfig
+    model: Any = root
     node = document
     for part in location:
         if model is None:

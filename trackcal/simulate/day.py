@@ -68,6 +68,7 @@ from trackcal.simulate.config import (
     SpeedTarget,
     Stop,
     parse_config,
+    validation_problems,
 )
 from trackcal.simulate.motion import Motion, plan_motion
 from trackcal.simulate.track import TrackProfile, build_track
@@ -147,16 +148,7 @@ def load_day_config(path: str | Path, *, seed: int | None = None) -> DayConfig:
     try:
         day = DaySection.model_validate(block)
     except ValidationError as error:
-        lines = []
-        for item in error.errors(include_url=False):
-            where = ".".join(str(p) for p in ("day",) + tuple(item["loc"]))
-            message = item["msg"]
-            if item["type"] == "extra_forbidden":
-                import difflib
-
-                close = difflib.get_close_matches(str(item["loc"][-1]), list(DaySection.model_fields), n=1)
-                message = "unknown key" + (f"; did you mean {close[0]!r}?" if close else "")
-            lines.append(f"{where}: {message}")
+        lines = validation_problems(error, block, root=DaySection, prefix="day")
         raise ConfigError(f"{path}: {len(lines)} problem(s) in the day block:\n  " + "\n  ".join(lines)) from None
     if day.depot is not None and day.depot.after_pass >= 2 * day.round_trips:
         raise ConfigError(f"{path}: day.depot.after_pass must be below the number of passes ({2 * day.round_trips})")

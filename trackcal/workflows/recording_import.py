@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,10 +53,10 @@ from trackcal.io.run import (
     Run,
     RunMetadata,
 )
-from trackcal.io.run_reader import read_metadata
+from trackcal.io.fields import check_keys, number
+from trackcal.io.run_reader import metadata_from_document
 from trackcal.io.run_writer import run_yaml_text, write_run
 from trackcal.io.text import read_utf8
-from trackcal.model.names import did_you_mean
 from trackcal.positioning.clock_offset import (
     ClockOffsetEstimate,
     estimate_clock_offset,
@@ -160,12 +159,7 @@ def read_import_metadata(path: str | Path) -> ImportMetadata:
             key = f"accelerometers.channels.{name}"
             if not isinstance(entry, dict):
                 continue  # read_metadata says what is wrong
-            for unknown in (k for k in entry if k not in _CHANNEL_KEYS):
-                raise InputError(
-                    path,
-                    f"unknown key {unknown!r}{did_you_mean(str(unknown), _CHANNEL_KEYS)}",
-                    column=f"{key}.{unknown}",
-                )
+            check_keys(entry, _CHANNEL_KEYS, path, key)
             source = entry.pop("source", None)
             if not isinstance(source, str) or not source.strip():
                 raise InputError(
@@ -183,26 +177,8 @@ def read_import_metadata(path: str | Path) -> ImportMetadata:
                 )
             sources[str(name)] = source.strip()
             if "sensitivity_mV_per_g" in entry:
-                value = entry.pop("sensitivity_mV_per_g")
-                if (
-                    isinstance(value, bool)
-                    or not isinstance(value, (int, float))
-                    or not math.isfinite(value)
-                    or value <= 0
-                ):
-                    raise InputError(
-                        path,
-                        f"sensitivity must be a positive number [mV/g], got {value!r}",
-                        column=f"{key}.sensitivity_mV_per_g",
-                    )
-                sensitivities[str(name)] = float(value)
-    with tempfile.TemporaryDirectory(prefix="trackcal-import-") as folder:
-        stripped = Path(folder) / RUN_YAML
-        stripped.write_text(json.dumps(document, default=str), encoding="utf-8")  # JSON is YAML
-        try:
-            metadata = read_metadata(stripped)
-        except InputError as error:
-            raise InputError(path, error.message, column=error.column, row=error.row) from None
+                sensitivities[str(name)] = number(entry.pop("sensitivity_mV_per_g"), path, f"{key}.sensitivity_mV_per_g", positive=True)
+    metadata = metadata_from_document(document, path)  # run.yaml's schema, the import's own keys taken out
     if "name" not in document:
         metadata = dataclasses.replace(metadata, name=path.stem)
     return ImportMetadata(path, metadata, sources, sensitivities)
