@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         errors_gps.append(figures["gps"][1])
         errors_registered.append(figures["registered"][1])
         timing = added.registration.elapsed_s if added.registration is not None else float("nan")
-        text = f"{label:<16} {record.speed_min_km_h:4.0f}-{record.speed_max_km_h:<4.0f} {record.status[:4]:>5} |"
+        text = f"{label:<16} {record.speed_min_km_per_h:4.0f}-{record.speed_max_km_per_h:<4.0f} {record.status[:4]:>5} |"
         for mode in ("gps", "registered"):
             rf, error, defects = figures[mode]
             text += f" {rf[0][0]:10.3f}/{rf[1][0]:.3f} {rf[0][1]:6.2f}/{rf[1][1]:.2f} {rf[0][2]:5.2f}/{rf[1][2]:.2f} {np.sqrt(np.mean(error ** 2)):6.2f} {defects:6.2f} |"

@@ -86,7 +86,7 @@ def synthetic_snapshot(
         runs.append(RunRecord(
             run_id=run_id, name=f"line 1 pass {index + 1}", started_utc=when.isoformat().replace("+00:00", "Z"),
             vehicle="tram 4101", parameter_file_sha256="ab12" * 16 if index < run_count - 2 else "cd34" * 16,
-            direction=direction, speed_min_km_h=float(rng.uniform(30, 45)), speed_max_km_h=float(rng.uniform(55, 80)),
+            direction=direction, speed_min_km_per_h=float(rng.uniform(30, 45)), speed_max_km_per_h=float(rng.uniform(55, 80)),
             milepost_start_m=float(milepost[lo]), milepost_end_m=float(milepost[hi - 1]),
             status="anchored" if index == 0 else "registered", correlation=float(rng.uniform(0.95, 0.995)),
             correction_rms_m=float(np.sqrt(np.nanmean(correction ** 2))),
@@ -176,8 +176,8 @@ def processed_default_line_snapshot() -> MapSnapshot:
     sha = hashlib.sha256(str(parameters.provenance).encode()).hexdigest()
     record = RunRecord(
         run_id="run-01", name=run.metadata.name, started_utc=None, vehicle="default line vehicle",
-        parameter_file_sha256=sha, direction="increasing", speed_min_km_h=float(speed.min()),
-        speed_max_km_h=float(speed.max()), milepost_start_m=float(milepost[covered[0]]),
+        parameter_file_sha256=sha, direction="increasing", speed_min_km_per_h=float(speed.min()),
+        speed_max_km_per_h=float(speed.max()), milepost_start_m=float(milepost[covered[0]]),
         milepost_end_m=float(milepost[covered[-1]]), status="gps", correlation=float("nan"), correction_rms_m=0.0)
     survey = run.trolley
     trolley = {}

@@ -6,13 +6,13 @@ import pytest
 from trackcal.calib.timing import estimate_delay
 
 
-def _lags(rng, tau, speeds_kmh, directions, *, bias_m=0.5, noise_m=0.1, windows=3, ramp=0.0):
+def _lags(rng, tau, speeds_km_per_h, directions, *, bias_m=0.5, noise_m=0.1, windows=3, ramp=0.0):
     y, v, s, j, biases = [], [], [], [], []
-    for p, (kmh, d) in enumerate(zip(speeds_kmh, directions)):
+    for p, (km_per_h, d) in enumerate(zip(speeds_km_per_h, directions)):
         b = rng.normal(0.0, bias_m)
         biases.append(b)
         for w in range(windows):
-            speed = kmh / 3.6 * (1.0 + ramp * (w - (windows - 1) / 2))
+            speed = km_per_h / 3.6 * (1.0 + ramp * (w - (windows - 1) / 2))
             y.append(b + d * speed * tau + rng.normal(0.0, noise_m))
             v.append(speed)
             s.append(d)

@@ -76,7 +76,7 @@ def _run_campaign(config, args: argparse.Namespace, started: float) -> int:
           f"system delay {delay.get('delay_s', 0.0):.4f} s (GPS latency {delay.get('gps_latency_s', 0.0):g} s)")
     for output in outputs:
         truth = output.truth
-        print(f"  {output.name}: {truth.travel}, {truth.mean_speed_kmh:.1f} km/h mean, run seed {truth.run_seed}"
+        print(f"  {output.name}: {truth.travel}, {truth.mean_speed_km_per_h:.1f} km/h mean, run seed {truth.run_seed}"
               + (", trolley" if output.config.trolley.enabled else "") + f" -> {output.run_dir}")
     print(f"campaign list: {args.out / 'campaign.yaml'}")
     print(f"took {time.perf_counter() - started:.1f} s")

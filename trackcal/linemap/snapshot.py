@@ -34,7 +34,7 @@ class RunRecord:
         sha256 of the parameter file the run was processed with.
     direction
         ``"increasing"`` or ``"decreasing"``: mileposts along the travel.
-    speed_min_km_h, speed_max_km_h
+    speed_min_km_per_h, speed_max_km_per_h
         Speed range while moving [km/h].
     milepost_start_m, milepost_end_m
         Extent covered on the map grid [m], start < end.
@@ -55,8 +55,8 @@ class RunRecord:
     vehicle: str
     parameter_file_sha256: str
     direction: str
-    speed_min_km_h: float
-    speed_max_km_h: float
+    speed_min_km_per_h: float
+    speed_max_km_per_h: float
     milepost_start_m: float
     milepost_end_m: float
     status: str

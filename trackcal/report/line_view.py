@@ -343,7 +343,7 @@ def _header_html(snapshot: Any, summary_lines: Sequence[str], generated: str, co
         cells = [
             f'<span style="color: {colours[record.run_id]}; font-weight: bold;">&#9632;</span> {e(record.run_id)}',
             e(record.name), e(record.started_utc or "-"), e(record.vehicle), e(name), e(record.direction),
-            f"{record.speed_min_km_h:.0f}-{record.speed_max_km_h:.0f}",
+            f"{record.speed_min_km_per_h:.0f}-{record.speed_max_km_per_h:.0f}",
             f"{format_milepost(record.milepost_start_m)} to {format_milepost(record.milepost_end_m)}",
             e(record.status),
             "-" if not math.isfinite(record.correlation) else f"{record.correlation:.3f}",

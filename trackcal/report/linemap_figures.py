@@ -189,7 +189,7 @@ def linemap_section(snapshot: MapSnapshot, *, window_m: tuple[float, float] | No
     """
     rows = [["run", "started (UTC)", "direction", "speed [km/h]", "status", "r after", "correction rms [m]"]]
     for record in snapshot.runs:
-        rows.append([record.run_id, record.started_utc or "-", record.direction, f"{record.speed_min_km_h:.0f}-{record.speed_max_km_h:.0f}",
+        rows.append([record.run_id, record.started_utc or "-", record.direction, f"{record.speed_min_km_per_h:.0f}-{record.speed_max_km_per_h:.0f}",
                      record.status, f"{record.correlation:.3f}", f"{record.correction_rms_m:.2f}"])
     figures = [plot_runs_before_after(snapshot, rail=rail, window_m=window_m), plot_corrections(snapshot)]
     if trolley is not None:

@@ -15,7 +15,7 @@ Python API (what benchmarks and tests call)::
     for run in runs:
         run.name, run.run_dir, run.truth_dir     # DIR/<name>/run, DIR/<name>/truth
         run.truth.delay_s                        # the system delay processing must apply [s]
-        run.truth.travel, run.truth.mean_speed_kmh, run.truth.run_seed
+        run.truth.travel, run.truth.mean_speed_km_per_h, run.truth.run_seed
         run.truth.sample_time_s, run.truth.milepost_m   # true milepost of every accel sample
         run.truth.signal_milepost_m              # ... of the signal each sample holds
         run.truth.gps_time_s, run.truth.gps_bias_along_m  # the along-track GPS bias per fix [m]
@@ -62,7 +62,7 @@ class CampaignTruth:
         ``increasing`` or ``decreasing``.
     run_seed
         Seed of the run's own random draws.
-    mean_speed_kmh
+    mean_speed_km_per_h
         Mean speed while moving [km/h].
     started_utc
         Start of the recording, or None.
@@ -80,7 +80,7 @@ class CampaignTruth:
     timing: dict[str, float]
     travel: str
     run_seed: int
-    mean_speed_kmh: float
+    mean_speed_km_per_h: float
     started_utc: datetime.datetime | None
     sample_time_s: np.ndarray
     milepost_m: np.ndarray
@@ -171,7 +171,7 @@ def run_truth(simulation: Simulation) -> CampaignTruth:
         timing=timing,
         travel=config.reference.travel,
         run_seed=config.streams_seed,
-        mean_speed_kmh=float(np.mean(speed[moving]) * 3.6) if np.any(moving) else 0.0,
+        mean_speed_km_per_h=float(np.mean(speed[moving]) * 3.6) if np.any(moving) else 0.0,
         started_utc=config.started_utc,
         sample_time_s=simulation.sample_time_s,
         milepost_m=simulation.leading_milepost_m,
@@ -241,7 +241,7 @@ def _campaign_text(config: SimulationConfig, outputs: list[CampaignRunOutput]) -
             "truth": f"{output.name}/truth",
             "run_seed": truth.run_seed,
             "travel": truth.travel,
-            "mean_speed_kmh": round(truth.mean_speed_kmh, 3),
+            "mean_speed_kmh": round(truth.mean_speed_km_per_h, 3),
             "started_utc": None if truth.started_utc is None else truth.started_utc.strftime("%Y-%m-%dT%H:%M:%SZ"),
             "trolley": bool(output.config.trolley.enabled),
             "gps_bias_along_rms_m": round(float(np.sqrt(np.mean(truth.gps_bias_along_m**2))), 4) if truth.gps_bias_along_m.size else None,

@@ -334,6 +334,7 @@ class Track(FrozenStrictModel):
 # -- motion ------------------------------------------------------------------
 
 
+# The fields are the file's keys: speeds keep the config's spelling `_kmh` (docs/architecture.md, "Names of speeds").
 class SpeedTarget(FrozenStrictModel):
     from_m: float
     speed_kmh: PositiveFloat

@@ -117,8 +117,8 @@ class PassRecord:
     milepost_start_m: float = float("nan")
     milepost_end_m: float = float("nan")
     length_m: float = float("nan")
-    speed_min_km_h: float = float("nan")
-    speed_max_km_h: float = float("nan")
+    speed_min_km_per_h: float = float("nan")
+    speed_max_km_per_h: float = float("nan")
     status: str = ""
     notes: list[str] = field(default_factory=list)
     defects: int = 0
@@ -131,7 +131,7 @@ class PassRecord:
 
         return [str(self.number), number(self.t_start_s), number(self.t_end_s), self.direction or "unknown",
                 number(self.milepost_start_m), number(self.milepost_end_m), number(self.length_m),
-                number(self.speed_min_km_h), number(self.speed_max_km_h), self.status]
+                number(self.speed_min_km_per_h), number(self.speed_max_km_per_h), self.status]
 
 
 @dataclass
@@ -377,7 +377,7 @@ def process_day(
                 record.milepost_end_m = float(positions.milepost_m[last])
                 record.length_m = abs(record.milepost_end_m - record.milepost_start_m)
                 speed = positions.speed_m_per_s[positions.moving] * 3.6
-                record.speed_min_km_h, record.speed_max_km_h = float(speed.min()), float(speed.max())
+                record.speed_min_km_per_h, record.speed_max_km_per_h = float(speed.min()), float(speed.max())
                 record.defects = len(result.defects)
                 marks = np.arange(first, last + 1, max(int(round(1.0 / step)), 1))
                 record.trace = (t[marks], positions.milepost_m[marks])

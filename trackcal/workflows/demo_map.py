@@ -37,7 +37,7 @@ class DemoRun:
     """One more run of the default line: its own random seed (GPS errors, noise), speed, direction and start time."""
 
     seed: int
-    speed_kmh: float
+    speed_km_per_h: float
     travel: str
     started_utc: str
 
@@ -65,7 +65,7 @@ def line_runs(config_path: str | Path, runs: tuple[DemoRun, ...], *, name: str):
         step = float(grid["grid_step_m"])
         document["track"] = dict(document.get("track") or {}, extent_m=[grid["grid_first_m"] + 0.2 * step, grid["grid_last_m"] - 0.2 * step])
     document["campaign"] = {"runs": [
-        {"name": f"{name}-{number}", "seed": spec.seed, "speed_kmh": spec.speed_kmh, "travel": spec.travel, "started_utc": spec.started_utc}
+        {"name": f"{name}-{number}", "seed": spec.seed, "speed_kmh": spec.speed_km_per_h, "travel": spec.travel, "started_utc": spec.started_utc}
         for number, spec in enumerate(runs, start=1)
     ]}
     return campaign_configs(parse_config(document))

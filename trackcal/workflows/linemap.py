@@ -154,7 +154,7 @@ def map_summary(snapshot: MapSnapshot) -> str:
     for record in snapshot.runs:
         lines.append(
             f"{record.run_id[:40]:<40} {record.started_utc or '-':<21} {record.direction[:3]:<4} "
-            f"{record.speed_min_km_h:4.0f}-{record.speed_max_km_h:<4.0f} {record.milepost_start_m:9.1f} {record.milepost_end_m:9.1f} "
+            f"{record.speed_min_km_per_h:4.0f}-{record.speed_max_km_per_h:<4.0f} {record.milepost_start_m:9.1f} {record.milepost_end_m:9.1f} "
             f"{record.status:<10} {record.correlation:6.3f} {record.correction_rms_m:10.2f}"
         )
     for rail in RAILS:

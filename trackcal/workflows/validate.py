@@ -221,7 +221,7 @@ def gain_standard_error(parameters: Any, rail: str, speed_m_per_s: float | None,
         if not row:
             continue
         speeds = {float(key.split("_")[0]): value for key, value in row.items()}
-        nearest = min(speeds, key=lambda kmh: abs(kmh / 3.6 - (speed_m_per_s or kmh / 3.6)))
+        nearest = min(speeds, key=lambda km_per_h: abs(km_per_h / 3.6 - (speed_m_per_s or km_per_h / 3.6)))
         values.append(float(speeds[nearest]))
     return max(values) if values else None
 
