@@ -22,6 +22,10 @@ What a day recording survives is reported, not fatal, in :attr:`AccelStream.even
 A step that is neither one period (within
 :data:`~trackcal.io.run_reader.TIME_STEP_TOLERANCE`) nor a whole number of
 periods is an error, as in a run read whole.
+
+:class:`AccelWriter` is the other way: accel.csv or accel.parquet written a
+block at a time (the simulator's day, an import, a conversion), so that a
+day never has to be held whole either.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec
 from trackcal.io.csv_table import read_header as _read_header
 from trackcal.io.run_reader import TIME_STEP_TOLERANCE, check_accel_columns
 
-__all__ = ["ACCEL_PARQUET", "AccelChunk", "StreamEvent", "AccelStream", "accel_file"]
+__all__ = ["ACCEL_PARQUET", "ACCEL_CSV", "AccelChunk", "StreamEvent", "AccelStream", "AccelWriter", "accel_file"]
 
 ACCEL_PARQUET = "accel.parquet"
 ACCEL_CSV = "accel.csv"
@@ -302,3 +306,68 @@ def _last_line(path: Path) -> str:
         tail = stream.read().decode("utf-8", errors="replace")
     lines = [line for line in tail.splitlines() if line.strip()]
     return lines[-1].strip() if lines else ""
+
+
+class AccelWriter:
+    """Write accel.csv or accel.parquet (by the file's suffix) block by block: ``t`` and the channels, float64.
+
+    CSV: the header unquoted as the format shows it, then the rows by pyarrow's
+    CSV writer (no quoting). Parquet: each block written is one or more row
+    groups (``row_group_size``). Use as a context manager; the file is
+    complete when it closes.
+
+    Parameters
+    ----------
+    path
+        The file (``.parquet``: Parquet; anything else: CSV). Usually inside a
+        staging folder that is swapped in whole (:func:`trackcal.io.atomic.atomic_output_dir`).
+    names
+        Column names, ``t`` first.
+    """
+
+    def __init__(self, path: str | Path, names: list[str]):
+        self.path = Path(path)
+        self.schema = pa.schema([(name, pa.float64()) for name in names])
+        self.parquet = self.path.suffix.lower() == ".parquet"
+        self._sink = None
+        if self.parquet:
+            self._writer = pq.ParquetWriter(self.path, self.schema)
+        else:
+            self._sink = open(self.path, "wb")
+            self._sink.write((",".join(names) + "\n").encode("utf-8"))
+            self._writer = pacsv.CSVWriter(
+                self._sink, self.schema, write_options=pacsv.WriteOptions(include_header=False, quoting_style="none")
+            )
+
+    def write(self, block: "pa.Table | pa.RecordBatch | list[np.ndarray]", *, row_group_size: int | None = None) -> None:
+        """Append rows: a table, a record batch, or one array per column (in the order of ``names``).
+
+        ``row_group_size``: the largest Parquet row group (None: pyarrow's default); no effect on CSV.
+        """
+        if isinstance(block, list):
+            block = pa.table(dict(zip(self.schema.names, block)), schema=self.schema)
+        if isinstance(block, pa.RecordBatch):
+            if not self.parquet:
+                self._writer.write_batch(block)
+                return
+            block = pa.Table.from_batches([block])
+        if self.parquet:
+            self._writer.write_table(block, row_group_size=row_group_size)
+        else:
+            self._writer.write_table(block)
+
+    def close(self) -> None:
+        """Finish the file (the Parquet footer; the CSV flushed) and close it."""
+        try:
+            self._writer.close()
+        finally:
+            if self._sink is not None:
+                self._sink.close()
+
+    def __enter__(self) -> "AccelWriter":
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.close()
+        return False
+

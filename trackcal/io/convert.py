@@ -21,11 +21,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.csv as pacsv
-import pyarrow.parquet as pq
 
 from trackcal.errors import InputError
-from trackcal.io.accel_stream import ACCEL_CSV, ACCEL_PARQUET, AccelStream, accel_file
+from trackcal.io.accel_stream import ACCEL_CSV, ACCEL_PARQUET, AccelStream, AccelWriter, accel_file
 from trackcal.io.atomic import default_mode
 from trackcal.io.run import RUN_YAML
 from trackcal.io.run_reader import read_metadata
@@ -70,13 +68,7 @@ def convert_run(run: str | Path, out: str | Path, *, to: str = "parquet", row_gr
                 shutil.copy2(entry, staging / entry.name)
         stream = AccelStream(source, metadata.accelerometers, file_units=True)
         target = staging / target_name
-        sink = None
-        if to == "parquet":
-            writer = pq.ParquetWriter(target, schema)
-        else:
-            sink = open(target, "wb")
-            sink.write((",".join(names) + "\n").encode("utf-8"))
-            writer = pacsv.CSVWriter(sink, schema, write_options=pacsv.WriteOptions(include_header=False, quoting_style="none"))
+        writer = AccelWriter(target, names)
         rows = 0
         pending: list = []
         pending_rows = 0
@@ -85,11 +77,7 @@ def convert_run(run: str | Path, out: str | Path, *, to: str = "parquet", row_gr
             nonlocal pending, pending_rows
             if not pending:
                 return
-            table = pa.Table.from_batches(pending, schema=schema)
-            if to == "parquet":
-                writer.write_table(table, row_group_size=row_group_rows)
-            else:
-                writer.write_table(table)
+            writer.write(pa.Table.from_batches(pending, schema=schema), row_group_size=row_group_rows)
             pending, pending_rows = [], 0
 
         try:
@@ -103,8 +91,6 @@ def convert_run(run: str | Path, out: str | Path, *, to: str = "parquet", row_gr
             flush()
         finally:
             writer.close()
-            if sink is not None:
-                sink.close()
         accel_bytes = target.stat().st_size
         os.rename(staging, out)
     except BaseException:

@@ -57,6 +57,7 @@ from pydantic import Field, ValidationError
 
 import trackcal
 from trackcal.errors import ConfigError
+from trackcal.io.accel_stream import ACCEL_CSV, ACCEL_PARQUET, AccelWriter
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec, ChannelSpec, ReferencePoint, RunMetadata
 from trackcal.model.bogie import WHEELS, BogieParameters
 from trackcal.io.documents import FrozenStrictModel as _Strict  # the one strict model base (unknown keys are errors)
@@ -431,20 +432,10 @@ def simulate_day(
 
 def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, digitise, gains, rng, progress: bool) -> None:
     import pyarrow as pa
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
 
     chunk = max(int(round(day.chunk_s * fs)), 1)
     scale = 1.0 if spec.units == "m/s^2" else 1.0 / STANDARD_GRAVITY_M_PER_S2
-    schema = pa.schema([("t", pa.float64())] + [(n, pa.float64()) for n in names])
-    path = folder / ("accel.parquet" if day.accel_format == "parquet" else "accel.csv")
-    sink = None
-    if day.accel_format == "parquet":
-        writer = pq.ParquetWriter(path, schema)
-    else:
-        sink = open(path, "wb")
-        sink.write((",".join(["t"] + list(names)) + "\n").encode("utf-8"))  # the header unquoted, as the format shows it
-        writer = pacsv.CSVWriter(sink, schema, write_options=pacsv.WriteOptions(include_header=False, quoting_style="none"))
+    writer = AccelWriter(folder / (ACCEL_PARQUET if day.accel_format == "parquet" else ACCEL_CSV), ["t"] + list(names))
     bar = None
     if progress:
         from tqdm import tqdm
@@ -460,17 +451,11 @@ def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, f
                     values[a - start : b - start] = p.template.acquired_m_per_s2[a - p.start_index : b - p.start_index]
             written = np.round(digitise(values * gains, spec, rng) * scale, spec.decimals)
             arrays = [pa.array(np.arange(start, stop) / fs)] + [pa.array(written[:, j]) for j in range(len(names))]
-            batch = pa.record_batch(arrays, schema=schema)
-            if day.accel_format == "parquet":
-                writer.write_table(pa.Table.from_batches([batch]), row_group_size=chunk)
-            else:
-                writer.write_batch(batch)
+            writer.write(pa.record_batch(arrays, schema=writer.schema), row_group_size=chunk)
             if bar is not None:
                 bar.update(stop - start)
     finally:
         writer.close()
-        if sink is not None:
-            sink.close()
         if bar is not None:
             bar.close()
 

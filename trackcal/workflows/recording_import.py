@@ -29,11 +29,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from trackcal import __version__
 from trackcal.errors import InputError
+from trackcal.io.accel_stream import ACCEL_PARQUET, AccelWriter
 from trackcal.io.atomic import atomic_output_dir, atomic_write_text, file_sha256
 from trackcal.io.csv_table import csv_text
 from trackcal.io.documents import DuplicateKeyError, load_yaml
@@ -447,14 +446,12 @@ def _write(out: Path, run: Run, provenance: dict[str, Any], parquet: bool) -> No
         if parquet:
             names = [channel.name for channel in run.metadata.accelerometers.channels]
             scale = 1.0 / STANDARD_GRAVITY_M_PER_S2 if run.metadata.accelerometers.units == "g" else 1.0
-            schema = pa.schema([(name, pa.float64()) for name in ["t"] + names])
-            with pq.ParquetWriter(staging / "accel.parquet", schema) as writer:
+            with AccelWriter(staging / ACCEL_PARQUET, ["t"] + names) as writer:
                 for first in range(
                     0, run.accel.time_s.size, _ROW_GROUP_ROWS
                 ):  # a row group at a time: no second copy of the day
                     rows = slice(first, first + _ROW_GROUP_ROWS)
-                    columns = [run.accel.time_s[rows]] + [run.accel.channels[name][rows] * scale for name in names]
-                    writer.write_table(pa.table(dict(zip(["t"] + names, columns)), schema=schema))
+                    writer.write([run.accel.time_s[rows]] + [run.accel.channels[name][rows] * scale for name in names])
             atomic_write_text(staging / RUN_YAML, run_yaml_text(run.metadata))
             gps = run.gps
             atomic_write_text(
