@@ -25,6 +25,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_output_dir",
     "file_sha256",
+    "sha256_of",
     "run_sha256",
     "RUN_FILES",
 ]
@@ -270,10 +271,30 @@ def _commit(staging: Path, final_dir: Path, *, replaced: frozenset[str] = frozen
 
 def file_sha256(path: str | Path) -> str:
     """SHA-256 of a file's bytes, as 64 hexadecimal digits."""
+    return sha256_of(Path(path))
+
+
+def sha256_of(*parts: bytes | Path) -> str:
+    """SHA-256 of the parts one after the other: bytes as they are, a path by its file's bytes (read in chunks).
+
+    Parameters
+    ----------
+    parts
+        Bytes, and files.
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
     digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for chunk in iter(lambda: stream.read(_CHUNK_BYTES), b""):
-            digest.update(chunk)
+    for part in parts:
+        if isinstance(part, (bytes, bytearray)):
+            digest.update(part)
+            continue
+        with open(part, "rb") as stream:
+            for chunk in iter(lambda: stream.read(_CHUNK_BYTES), b""):
+                digest.update(chunk)
     return digest.hexdigest()
 
 

@@ -10,12 +10,16 @@ The simulator's sections are immutable (:class:`FrozenStrictModel`).
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 from typing import Any, Sequence
 
 import yaml
 from pydantic import BaseModel, ConfigDict
 
-__all__ = ["DuplicateKeyError", "load_yaml", "StrictModel", "FrozenStrictModel", "set_path"]
+from trackcal.errors import InputError
+from trackcal.io.text import read_utf8
+
+__all__ = ["DuplicateKeyError", "load_yaml", "read_yaml", "StrictModel", "FrozenStrictModel", "set_path"]
 
 
 class DuplicateKeyError(yaml.constructor.ConstructorError):
@@ -52,6 +56,33 @@ _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
 def load_yaml(text: str) -> Any:
     """The YAML document in ``text`` (safe types only); a key given twice raises :class:`DuplicateKeyError`."""
     return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+
+
+def read_yaml(path: Path, what: str) -> Any:
+    """The YAML document of a file (:func:`load_yaml` of its UTF-8 text), every fault one :class:`InputError` naming the file.
+
+    Parameters
+    ----------
+    path
+        The file.
+    what
+        What the file is, for the message of a file that cannot be read ("the priors file").
+
+    Returns
+    -------
+    Any
+        The document (None for an empty file).
+    """
+    try:
+        return load_yaml(read_utf8(path))
+    except OSError as error:
+        raise InputError(path, f"cannot read {what}: {error.strerror or error}") from None
+    except DuplicateKeyError as error:
+        raise InputError(path, f"key {error.key!r} appears twice (line {error.line})", column=str(error.key)) from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise InputError(path, f"not valid YAML{where}: {getattr(error, 'problem', None) or error}") from None
 
 
 class StrictModel(BaseModel):

@@ -17,11 +17,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
 
 from trackcal.errors import InputError
 from trackcal.io.shipped import SENSORS_DIR
-from trackcal.io.text import read_utf8
+from trackcal.io.documents import read_yaml
 from trackcal.io.fields import check_keys, number, require_mapping
 
 __all__ = ["PriorSet", "DEFAULT_PRIORS_FILE", "load_priors"]
@@ -45,13 +44,7 @@ class PriorSet:
 def load_priors(path: str | Path | None = None) -> PriorSet:
     """Read and check a priors file (default :data:`DEFAULT_PRIORS_FILE`); errors name the file and the key."""
     path = Path(path) if path is not None else DEFAULT_PRIORS_FILE
-    try:
-        document = yaml.safe_load(read_utf8(path))
-    except OSError as error:
-        raise InputError(path, f"cannot read the priors file: {error.strerror or error}") from None
-    except yaml.YAMLError as error:
-        raise InputError(path, f"not valid YAML: {error}") from None
-    document = require_mapping(document, path, "")
+    document = require_mapping(read_yaml(path, "the priors file"), path, "")
     check_keys(document, _TOP, path, "")
     source = document.get("source")
     if not isinstance(source, str) or not source.strip():

@@ -10,12 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
 
 from trackcal.errors import InputError
 from trackcal.io.fields import check_keys, choice, require_mapping
 from trackcal.io.shipped import DATA_DIR
-from trackcal.io.text import read_utf8
+from trackcal.io.documents import read_yaml
 from trackcal.model.defects import LevelLimits, NrvLimits
 
 __all__ = ["NRV_LIMITS_FILE", "LEVEL_LIMITS_FILE", "load_nrv_limits", "load_level_limits", "level_limits_for_speed"]
@@ -25,13 +24,7 @@ LEVEL_LIMITS_FILE = DATA_DIR / "standards" / "en_13848-5_longitudinal_level.yaml
 
 
 def _document(path: Path) -> dict[str, Any]:
-    try:
-        document = yaml.safe_load(read_utf8(path))
-    except OSError as error:
-        raise InputError(path, f"cannot read the limits ({error.strerror or error})") from None
-    except yaml.YAMLError as error:
-        raise InputError(path, f"not valid YAML ({error})") from None
-    return require_mapping(document, path, "")
+    return require_mapping(read_yaml(path, "the limits"), path, "")
 
 
 def load_nrv_limits(path: str | Path = NRV_LIMITS_FILE) -> NrvLimits:

@@ -258,16 +258,17 @@ def _generated_time() -> str:
     return moment.strftime("%Y-%m-%d %H:%M UTC")
 
 
-def _write_pdf(stream: Any, title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str) -> int:
-    """Render the PDF to a binary stream (:func:`trackcal.report.pdf_layout.layout_pages`); returns the page count."""
+def _pdf_bytes(title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str) -> bytes:
+    """The PDF rendered in memory (:func:`trackcal.report.pdf_layout.layout_pages`)."""
     from matplotlib.backends.backend_pdf import PdfPages
 
     pages = layout_pages(title, generated, _blocks(headline, sections, pngs))
+    buffer = BytesIO()
     # no CreationDate: the page says when it was generated, and the bytes stay reproducible within that minute
-    with PdfPages(stream, metadata={"Title": title, "Creator": "trackcal", "CreationDate": None}) as pdf:
+    with PdfPages(buffer, metadata={"Title": title, "Creator": "trackcal", "CreationDate": None}) as pdf:
         for page in pages:
             pdf.savefig(page)
-    return len(pages)
+    return buffer.getvalue()
 
 
 def write_report(
@@ -317,11 +318,10 @@ def write_report(
     document = _render_html(title, headline, sections, pngs, generated)
 
     # render both in memory first: a failure while rendering leaves no file at all
-    pdf = BytesIO()
-    _write_pdf(pdf, title, headline, sections, pngs, generated)
+    pdf = _pdf_bytes(title, headline, sections, pngs, generated)
     paths = ReportPaths(out_dir / f"{stem}.html", out_dir / f"{stem}.pdf")
     atomic_write_bytes(paths.html, document.encode("utf-8"))
-    atomic_write_bytes(paths.pdf, pdf.getvalue())
+    atomic_write_bytes(paths.pdf, pdf)
     return paths
 
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 import re
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from trackcal.report.figures import save_figure
 
 __all__ = ["plot_metric", "write_summary_plots", "value_label"]
 
@@ -127,11 +127,7 @@ def write_summary_plots(
                 plot_metric(table, x, y, ax=ax, group_by=group_by)
                 figure.tight_layout()
                 name = f"{_file_stem(y)}__vs__{_file_stem(x.removeprefix('sweep.'))}.png"
-                handle, temporary = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".tmp")
-                os.close(handle)
-                figure.savefig(temporary, dpi=100, format="png")
-                os.replace(temporary, out_dir / name)
-                written.append(out_dir / name)
+                written.append(save_figure(figure, out_dir / name, dpi=100))
             finally:
                 plt.close(figure)
     return written

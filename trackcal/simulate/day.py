@@ -56,8 +56,9 @@ import yaml
 from pydantic import Field, ValidationError
 
 import trackcal
-from trackcal.errors import ConfigError
+from trackcal.errors import ConfigError, TrackcalError
 from trackcal.io.accel_stream import ACCEL_CSV, ACCEL_PARQUET, AccelWriter
+from trackcal.io.text import read_utf8, write_utf8
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec, ChannelSpec, ReferencePoint, RunMetadata
 from trackcal.model.bogie import WHEELS, BogieParameters
 from trackcal.io.documents import FrozenStrictModel as _Strict  # the one strict model base (unknown keys are errors)
@@ -126,8 +127,8 @@ class DayTruthPass:
 def is_day_config(path: str | Path) -> bool:
     """Whether the YAML file at ``path`` has a ``day`` block."""
     try:
-        document = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        document = yaml.safe_load(read_utf8(path))
+    except (OSError, TrackcalError, yaml.YAMLError):
         return False  # not a readable day config: the simulator config loader reports what is wrong
     return isinstance(document, dict) and "day" in document
 
@@ -136,8 +137,8 @@ def load_day_config(path: str | Path, *, seed: int | None = None) -> DayConfig:
     """Read a day config (a simulator config with a ``day`` block); errors name the dotted key."""
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        document = yaml.safe_load(read_utf8(path))
+    except (OSError, TrackcalError, yaml.YAMLError) as error:
         raise ConfigError(f"{path}: cannot read the day config ({error})") from None
     if not isinstance(document, dict) or "day" not in document:
         raise ConfigError(f"{path}: a day config is a simulator config with a 'day' block")
@@ -406,15 +407,15 @@ def simulate_day(
     staging_run = Path(tempfile.mkdtemp(dir=out_dir, prefix=".run.", suffix=".tmp"))
     staging_truth = Path(tempfile.mkdtemp(dir=out_dir, prefix=".truth.", suffix=".tmp"))
     try:
-        (staging_run / "run.yaml").write_text(_run_yaml_text(metadata), encoding="utf-8")
-        (staging_run / "gps.csv").write_text(
+        write_utf8(staging_run / "run.yaml", _run_yaml_text(metadata))
+        write_utf8(
+            staging_run / "gps.csv",
             _csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
-            encoding="utf-8",
         )
         if trolley is not None:
             header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
             columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
-            (staging_run / "trolley.csv").write_text(_csv_text(header, columns, finite=True), encoding="utf-8")
+            write_utf8(staging_run / "trolley.csv", _csv_text(header, columns, finite=True))
         _write_accel(staging_run, names, spec, placed, total, fs, day, digitise, gains,
                      np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(102,))), progress)
         _write_truth(staging_truth, config, track, truth_passes, total, fs, gps, keep)
@@ -466,7 +467,7 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
     lines = ["pass,t_start_s,t_end_s,direction,milepost_start_m,milepost_end_m,speed_scale"]
     for p in passes:
         lines.append(f"{p.number},{p.t_start_s:.3f},{p.t_end_s:.3f},{p.direction},{p.milepost_start_m:.3f},{p.milepost_end_m:.3f},{p.speed_scale:g}")
-    (folder / "passes.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_utf8(folder / "passes.csv", "\n".join(lines) + "\n")
     step = config.base.truth.profile_step_m or config.base.irregularity.grid_step_m
     every = max(int(round(step / config.base.irregularity.grid_step_m)), 1)
     grid = slice(None, None, every)
@@ -474,7 +475,7 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
         f"{m:.4f},{zl:.4f},{zr:.4f}"
         for m, zl, zr in zip(track.milepost_m[grid], track.geometry_left_m[grid] * 1e3, track.geometry_right_m[grid] * 1e3)
     ]
-    (folder / "profile.csv").write_text("\n".join(profile) + "\n", encoding="utf-8")
+    write_utf8(folder / "profile.csv", "\n".join(profile) + "\n")
     summary: dict[str, Any] = {
         "generator": f"trackcal {trackcal.__version__} simulate (day)",
         "name": config.base.name,
@@ -487,10 +488,11 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
         "gps_fixes_written": int(np.count_nonzero(keep)),
         "gps_outages": [o.model_dump() for o in config.day.gps_outages],
     }
-    (folder / "summary.yaml").write_text(yaml.safe_dump(summary, sort_keys=False), encoding="utf-8")
+    write_utf8(folder / "summary.yaml", yaml.safe_dump(summary, sort_keys=False))
     resolved = yaml.safe_load(config_to_yaml(config.base))
     resolved["day"] = json.loads(config.day.model_dump_json())
-    (folder / "config.yaml").write_text("# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100), encoding="utf-8")
+    write_utf8(folder / "config.yaml",
+               "# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100))
 
 
 def _utc(text: str):

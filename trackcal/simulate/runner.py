@@ -73,6 +73,7 @@ from trackcal.io.run import (
 from trackcal.io.paramfile import table3_vehicle
 from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.csv_table import csv_text
+from trackcal.io.text import write_utf8
 from trackcal.io.run_writer import write_run
 from trackcal.simulate.alignment import Alignment, AlignmentElement
 from trackcal.simulate.config import (
@@ -481,10 +482,7 @@ def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: 
         (staging / TRUTH_FOLDER).mkdir()
         for name, text in files.items():
             # the staging folder is swapped in whole, so plain writes are atomic enough here
-            with open(staging / TRUTH_FOLDER / name, "wb") as stream:
-                stream.write(text.encode("utf-8"))
-                stream.flush()
-                os.fsync(stream.fileno())
+            write_utf8(staging / TRUTH_FOLDER / name, text, sync=True)
     return run_dir, truth_dir
 
 

@@ -27,6 +27,7 @@ from tqdm import tqdm
 from trackcal.errors import TrackcalError
 from trackcal.io.atomic import atomic_write_text
 from trackcal.io.csv_table import csv_text
+from trackcal.io.text import read_json
 from trackcal.io.run_reader import read_metadata, read_run
 from trackcal.model.chain_types import ChainOptions
 from trackcal.sweep.executor import run_in_pool, run_on_dask
@@ -80,7 +81,7 @@ def process_fleet_member(job: dict[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {"run": job["name"], "folder": str(job["run"]), "status": "failed", "kind": "", "passes": 0,
                            "complete": 0, "partial": 0, "skipped": 0, "km": 0.0, "wall_time_s": 0.0, "message": ""}
     if (out / DONE).is_file():
-        done = json.loads((out / DONE).read_text(encoding="utf-8"))
+        done = read_json(out / DONE)
         return {**row, **done, "status": "done before", "wall_time_s": 0.0}
     try:
         summary = _process_one(job)

@@ -11,7 +11,6 @@ from :mod:`trackcal.sweep`.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import importlib
 import json
 import os
@@ -27,10 +26,11 @@ import yaml
 from trackcal import __version__
 from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.errors import ConfigError
-from trackcal.io.atomic import atomic_write_text
+from trackcal.io.atomic import atomic_write_text, sha256_of
 from trackcal.io.paramfile import CalibratedParameters, save_parameters, start_values, table2_filters
 from trackcal.io.run import Run
 from trackcal.io.run_reader import read_run
+from trackcal.io.text import write_utf8
 from trackcal.sweep.storage import dispose_storage, optuna_storage, study_session
 from trackcal.sweep.table import to_plain
 from trackcal.workflows.calibrate import RunCalibration, calibrate_runs, window_misfit_rms_mm
@@ -212,8 +212,9 @@ def _validate_case(resolved_case: dict[str, Any], runs: dict[str, Run], calibrat
             metrics[name][rail] = _comparison_metrics(comparison)
             if name == config["calibration"]["run"]:
                 metrics[name][rail].update(_model_misfits(calibrated, rail, window))
-    (Path(resolved_case["workdir"]) / "metrics.json").write_text(
-        json.dumps(to_plain({"window_m": list(window), "runs": comparisons}), indent=1, allow_nan=True), encoding="utf-8"
+    write_utf8(
+        Path(resolved_case["workdir"]) / "metrics.json",
+        json.dumps(to_plain({"window_m": list(window), "runs": comparisons}), indent=1, allow_nan=True),
     )
     return next(iter(metrics.values())) if len(metrics) == 1 else metrics
 
@@ -287,7 +288,7 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
     """
 
     config_path = Path(spec["config"]) if spec.get("config") else LINES_DIR / spec["base"] / "config.yaml"
-    digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode() + b"\n" + config_path.read_bytes()).hexdigest()
+    digest = sha256_of(json.dumps(spec, sort_keys=True).encode() + b"\n", config_path)
     cache = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "trackcal-runs"
     with contextlib.suppress(OSError):
         cache.mkdir(parents=True, exist_ok=True)

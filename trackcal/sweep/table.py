@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-import contextlib
 import fnmatch
+import io
 import json
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from trackcal.io.atomic import atomic_write_text
+from trackcal.errors import TrackcalError
+from trackcal.io.atomic import atomic_write_bytes, atomic_write_text
+from trackcal.io.text import read_json
 from trackcal.model.names import did_you_mean
 from trackcal.sweep.expand import Case
 
@@ -100,8 +100,8 @@ def read_done(case_dir: Path) -> dict[str, Any] | None:
     if not (case_dir / DONE_MARKER).is_file():
         return None
     try:
-        return json.loads((case_dir / "result.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        return read_json(case_dir / "result.json")
+    except (OSError, ValueError, TrackcalError):
         return None
 
 
@@ -137,16 +137,9 @@ def write_results(table: Any, out_dir: str | Path) -> tuple[Path, Path | None]:
         import pyarrow  # noqa: F401
     except ImportError:
         return csv_path, None
-    handle, temporary = tempfile.mkstemp(dir=out_dir, prefix=".results.parquet.", suffix=".tmp")
-    os.close(handle)
-    try:
-        table.to_parquet(temporary, index=False, engine="pyarrow")
-        os.replace(temporary, out_dir / "results.parquet")
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(temporary)
-        raise
-    return csv_path, out_dir / "results.parquet"
+    buffer = io.BytesIO()
+    table.to_parquet(buffer, index=False, engine="pyarrow")
+    return csv_path, atomic_write_bytes(out_dir / "results.parquet", buffer.getvalue())
 
 
 def metric_columns(table: Any, patterns: Sequence[str]) -> list[str]:

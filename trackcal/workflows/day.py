@@ -42,11 +42,13 @@ from trackcal.errors import InputError
 from tqdm import tqdm
 
 from trackcal.io.accel_stream import AccelStream, accel_file
-from trackcal.io.atomic import atomic_output_dir, run_sha256
+from trackcal.io.atomic import atomic_output_dir, run_sha256, sha256_of
 from trackcal.io.gps_epochs import read_gps_epochs
 from trackcal.io.paramfile import CalibratedParameters
 from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, Run, RunMetadata
 from trackcal.io.run import GPS_CSV, RUN_YAML, TROLLEY_CSV
+from trackcal.io.text import write_utf8
+from trackcal.report.figures import save_figure
 from trackcal.io.run_reader import read_metadata, read_trolley
 from trackcal.model.positioning import project_onto_polyline, smooth_track
 from trackcal.positioning.passes import PassSpan, find_passes, leading_axle_from_lag
@@ -472,12 +474,8 @@ def _day_identity(folder: Path) -> str:
 
     Hashing the whole accel file would read a 0.3 GB recording a second time.
     """
-    digest = hashlib.sha256()
-    for name in (RUN_YAML, GPS_CSV):
-        digest.update((folder / name).read_bytes())
     accel = accel_file(folder)
-    digest.update(f"{accel.name}:{accel.stat().st_size}".encode())
-    return digest.hexdigest()
+    return sha256_of(folder / RUN_YAML, folder / GPS_CSV, f"{accel.name}:{accel.stat().st_size}".encode())
 
 
 def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None):
@@ -519,10 +517,10 @@ class _null_dir:
 
 def _write_day(staging: Path, day: DayResult) -> None:
     lines = [",".join(PASS_COLUMNS)] + [",".join(r.row()) for r in day.passes]
-    (staging / "passes.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_utf8(staging / "passes.csv", "\n".join(lines) + "\n")
     summary = day.summary()
-    (staging / "day-summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    (staging / "day-summary.txt").write_text(day_summary_text(summary), encoding="utf-8")
+    write_utf8(staging / "day-summary.json", json.dumps(summary, indent=2) + "\n")
+    write_utf8(staging / "day-summary.txt", day_summary_text(summary))
     plot_day_timeline(day, staging / "day-timeline.png")
 
 
@@ -580,7 +578,7 @@ def plot_day_timeline(day: DayResult, path: Path | None = None, ax=None):
     ax.grid(alpha=0.3)
     if path is not None:
         figure.tight_layout()
-        figure.savefig(path, dpi=110)
+        save_figure(figure, path, dpi=110)
         import matplotlib.pyplot as plt
 
         plt.close(figure)

@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 import yaml
 
+from trackcal.io.text import read_utf8
 from trackcal.linemap.store import add_run
 from trackcal.model.bands import EN13848_BANDS
 from trackcal.positioning.registration import REGISTRATION_BAND, bandpass_finite
@@ -57,10 +58,10 @@ def line_runs(config_path: str | Path, runs: tuple[DemoRun, ...], *, name: str):
     random profile of every run is the shipped one.
     """
     config_path = Path(config_path)
-    document = yaml.safe_load(config_path.read_text(encoding="utf-8"))
+    document = yaml.safe_load(read_utf8(config_path))
     summary = config_path.parent / "truth" / "summary.yaml"
     if summary.is_file() and not (document.get("track") or {}).get("extent_m"):
-        grid = yaml.safe_load(summary.read_text(encoding="utf-8"))["track"]
+        grid = yaml.safe_load(read_utf8(summary))["track"]
         # a hair inside the shipped grid's ends, which the track rounds outwards to whole grid steps again
         step = float(grid["grid_step_m"])
         document["track"] = dict(document.get("track") or {}, extent_m=[grid["grid_first_m"] + 0.2 * step, grid["grid_last_m"] - 0.2 * step])

@@ -19,10 +19,12 @@ from trackcal.errors import InputError
 from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.csv_table import csv_field
 from trackcal.io.outputs import write_defects_csv, write_profile_csv
+from trackcal.io.text import write_utf8
 from trackcal.linemap.snapshot import MapSnapshot
 from trackcal.linemap.tracks import by_urgency, parse_utc
 from trackcal.model.milepost import format_milepost
 from trackcal.report import linemap_figures as figures
+from trackcal.report.figures import save_figure
 from trackcal.workflows.process import processing_log_text
 from trackcal.model.rails import RAILS
 
@@ -92,8 +94,8 @@ def write_registered_outputs(added, processed, run, out_dir: str | Path) -> dict
     with atomic_output_dir(out_dir) as staging:
         write_profile_csv(staging / names["profile"], milepost, z["left"], z["right"])
         write_defects_csv(staging / names["defects"], defects)
-        (staging / names["log_json"]).write_text(json.dumps(log, indent=2, default=_json_default) + "\n", encoding="utf-8")
-        (staging / names["log_text"]).write_text(processing_log_text(log), encoding="utf-8")
+        write_utf8(staging / names["log_json"], json.dumps(log, indent=2, default=_json_default) + "\n")
+        write_utf8(staging / names["log_text"], processing_log_text(log))
     return {key: out_dir / name for key, name in names.items()}
 
 
@@ -128,10 +130,10 @@ def export_map(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
         lines = [",".join(columns)]
         for row in zip(*values):
             lines.append(",".join(_cell(v) for v in row))
-        (staging / names["uncertainty"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        write_utf8(staging / names["uncertainty"], "\n".join(lines) + "\n")
         provenance = _provenance(snapshot, "trackcal map export")
         provenance["outliers"] = [o.__dict__ for o in snapshot.outliers]
-        (staging / names["provenance"]).write_text(json.dumps(provenance, indent=2, default=_json_default) + "\n", encoding="utf-8")
+        write_utf8(staging / names["provenance"], json.dumps(provenance, indent=2, default=_json_default) + "\n")
     return {key: out_dir / name for key, name in names.items()}
 
 
@@ -228,7 +230,7 @@ def write_trend(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
         lines = ["run_id,started_utc,rail,segment_start_m,segment_end_m,sd_d1_mm"]
         for t in snapshot.trend:
             lines.append(f"{t.run_id},{t.started_utc or ''},{t.rail},{t.segment_start_m:.1f},{t.segment_end_m:.1f},{t.sd_mm:.4f}")
-        (staging / names["trend"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        write_utf8(staging / names["trend"], "\n".join(lines) + "\n")
         trend_key = "trend_mm_per_year" if rows and "trend_mm_per_year" in rows[0] else "trend_mm_per_run"
         lines = [f"rail,segment_start_m,segment_end_m,runs,sd_first_mm,sd_last_mm,sd_mean_mm,{trend_key},runs_left_out"]
         for row in rows:
@@ -236,7 +238,7 @@ def write_trend(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
                 f"{row['rail']},{row['segment_start_m']:.1f},{row['segment_end_m']:.1f},{row['runs']},{row['sd_first_mm']:.4f},"
                 f"{row['sd_last_mm']:.4f},{row['sd_mean_mm']:.4f},{_cell(row[trend_key])},{' '.join(row['runs_left_out'])}"
             )
-        (staging / names["summary"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        write_utf8(staging / names["summary"], "\n".join(lines) + "\n")
         rows = maintenance_rows(snapshot)
         columns = MAINTENANCE_COLUMNS + [f"value_mm[{r}]" for r in run_ids]
         for row, followed in zip(rows, by_urgency(snapshot.defect_tracks)):
@@ -244,14 +246,14 @@ def write_trend(snapshot: MapSnapshot, out_dir: str | Path) -> dict[str, Path]:
             row.update({f"value_mm[{r}]": _cell(values[r]) if r in values else "" for r in run_ids})
         lines = _maintenance_header(snapshot, "trackcal map trend") + [",".join(columns)]
         lines += [",".join(csv_field(str(row[c])) for c in columns) for row in rows]
-        (staging / names["defects"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
-        (staging / names["provenance"]).write_text(
-            json.dumps(_provenance(snapshot, "trackcal map trend"), indent=2, default=_json_default) + "\n", encoding="utf-8"
+        write_utf8(staging / names["defects"], "\n".join(lines) + "\n")
+        write_utf8(
+            staging / names["provenance"], json.dumps(_provenance(snapshot, "trackcal map trend"), indent=2, default=_json_default) + "\n"
         )
         for key, plot in (("figure_trend", figures.plot_trend), ("figure_corrections", figures.plot_corrections),
                           ("figure_overlay", figures.plot_registered_runs)):
             figure = plot(snapshot)
-            figure.savefig(staging / names[key], dpi=110)
+            save_figure(figure, staging / names[key], dpi=110)
             figures.close(figure)
     return {key: out_dir / name for key, name in names.items()}
 
@@ -341,6 +343,6 @@ def write_maintenance_list(snapshot: MapSnapshot, out_dir: str | Path) -> dict[s
     provenance = _provenance(snapshot, "trackcal map defects")
     provenance["limits"] = snapshot.limits
     with atomic_output_dir(out_dir) as staging:
-        (staging / names["defects"]).write_text("\n".join(lines) + "\n", encoding="utf-8")
-        (staging / names["provenance"]).write_text(json.dumps(provenance, indent=2, default=_json_default) + "\n", encoding="utf-8")
+        write_utf8(staging / names["defects"], "\n".join(lines) + "\n")
+        write_utf8(staging / names["provenance"], json.dumps(provenance, indent=2, default=_json_default) + "\n")
     return {key: out_dir / name for key, name in names.items()}

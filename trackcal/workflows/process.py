@@ -23,6 +23,7 @@ from trackcal.model.defects import Defect, NrvLimits, find_defects
 from trackcal.model.parameters import VehicleParameters
 from trackcal import __version__
 from trackcal.io.atomic import atomic_output_dir
+from trackcal.io.text import write_utf8
 from trackcal.io.paramfile import CalibratedParameters, load_parameter_set, paper_parameters
 from trackcal.io.standards import NRV_LIMITS_FILE, load_nrv_limits  # noqa: F401  (re-exported: the one loader)
 from trackcal.positioning.samples import SamplePositions, locate_samples
@@ -363,8 +364,8 @@ def write_outputs(result: ProcessingResult, run: Run, out_dir: str | Path) -> di
     with atomic_output_dir(out_dir) as staging:
         write_profile_csv(staging / names["profile"], result.milepost_m, result.z_mm["left"], result.z_mm["right"])
         write_defects_csv(staging / names["defects"], result.defects)
-        (staging / names["log_json"]).write_text(json.dumps(log, indent=2) + "\n", encoding="utf-8")
-        (staging / names["log_text"]).write_text(processing_log_text(log), encoding="utf-8")
+        write_utf8(staging / names["log_json"], json.dumps(log, indent=2) + "\n")
+        write_utf8(staging / names["log_text"], processing_log_text(log))
     return {key: out_dir / name for key, name in names.items()}
 
 

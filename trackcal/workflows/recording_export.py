@@ -26,13 +26,13 @@ from pathlib import Path
 import gpxpy.gpx
 import numpy as np
 import yaml
-from asammdf import MDF, Signal
-from nptdms import ChannelObject, GroupObject, RootObject, TdmsWriter
 
 from trackcal.io.atomic import atomic_write_text
 from trackcal.io.documents import load_yaml
+from trackcal.io.loggers import mdf, tdms
 from trackcal.io.run import RUN_YAML, STANDARD_GRAVITY_M_PER_S2, Run
 from trackcal.io.run_reader import read_run
+from trackcal.io.text import read_utf8
 from trackcal.positioning.clock_offset import speed_from_positions
 
 __all__ = [
@@ -134,17 +134,9 @@ def write_tdms(
     names = _channel_sources(run)
     increment = 1.0 / run.metadata.accelerometers.sample_rate_hz
     start = np.datetime64(start_utc.astimezone(datetime.timezone.utc).replace(tzinfo=None), "us") if start_utc else None
-    size = run.accel.time_s.size
-    with TdmsWriter(Path(path)) as writer:
-        for first in range(0, size, SEGMENT_SAMPLES):
-            objects = [RootObject({"name": run.metadata.name}), GroupObject(TDMS_GROUP)] if first == 0 else []
-            for name, channel in names.items():
-                properties = {"wf_increment": increment, "unit_string": unit, "wf_samples": size}
-                if start is not None:
-                    properties["wf_start_time"] = start
-                values = run.accel.channels[name][first : first + SEGMENT_SAMPLES] * factor
-                objects.append(ChannelObject(TDMS_GROUP, channel, values, properties=properties if first == 0 else {}))
-            writer.write_segment(objects)
+    channels = {channel: run.accel.channels[name] * factor for name, channel in names.items()}
+    tdms.write_tdms(path, TDMS_GROUP, channels, increment_s=increment, unit=unit, start=start, name=run.metadata.name,
+                    segment_samples=SEGMENT_SAMPLES)
     return {name: f"{TDMS_GROUP}/{channel}" for name, channel in names.items()}
 
 
@@ -152,17 +144,8 @@ def write_mdf(run: Run, path: str | Path, *, start_utc: datetime.datetime, unit:
     """The run's accelerations as MDF4: data group 0 the channels ``AI0``..., data group 1 a status channel at 1 Hz."""
     factor = 1.0 / STANDARD_GRAVITY_M_PER_S2 if unit == "g" else 1.0
     names = _channel_sources(run)
-    mdf = MDF(version="4.10")
-    mdf.header.start_time = start_utc.astimezone(datetime.timezone.utc)
-    time_s = run.accel.time_s - run.accel.time_s[0]
-    mdf.append(
-        [Signal(run.accel.channels[name] * factor, time_s, name=channel, unit=unit) for name, channel in names.items()],
-        comment="axle-box accelerations",
-    )
-    seconds = np.arange(0.0, float(time_s[-1]), 1.0)
-    mdf.append([Signal(np.ones_like(seconds), seconds, name="logger_status", unit="")], comment="logger status")
-    mdf.save(Path(path), overwrite=True)
-    mdf.close()
+    channels = {channel: run.accel.channels[name] * factor for name, channel in names.items()}
+    mdf.write_mdf(path, channels, run.accel.time_s - run.accel.time_s[0], unit=unit, start_utc=start_utc)
     return dict(names)
 
 
@@ -185,7 +168,7 @@ def write_meta(
     run_folder: Path, path: Path, sources: dict[str, str], *, units: str, sensitivity_mV_per_g: float | None = None
 ) -> None:
     """META.yaml: the run's run.yaml with each channel's ``source`` (and units as the logger file holds them)."""
-    document = load_yaml((run_folder / RUN_YAML).read_text(encoding="utf-8"))
+    document = load_yaml(read_utf8(run_folder / RUN_YAML))
     accelerometers = document["accelerometers"]
     accelerometers["units"] = "g" if units in ("g", "mV") else units
     for name, entry in accelerometers["channels"].items():

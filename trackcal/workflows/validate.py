@@ -18,6 +18,7 @@ import numpy as np
 from trackcal.model.rails import RAILS
 from trackcal.model.defects import Defect, find_defects
 from trackcal.io.atomic import atomic_output_dir
+from trackcal.io.text import write_utf8
 from trackcal.errors import InputError
 from trackcal.io.paramfile import CalibratedParameters, paper_parameters
 from trackcal.workflows.process import ProcessingOptions, ProcessingResult, process_run
@@ -311,7 +312,7 @@ def write_validation(
     others = [figure for stem, figure in figures.items() if stem != "profiles"]
     sections.append(ReportSection("Figures", "Defect map (NRV 7-3-5.5), spectral amplitude with the EN 13848 bands, Bland-Altman, and the calibrated correction.", figures=others, tables=[]))
     with atomic_output_dir(out_dir) as staging:
-        (staging / "metrics.json").write_text(json.dumps(document, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        write_utf8(staging / "metrics.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
         figure_dir = staging / "figures"
         figure_dir.mkdir()
         for stem, figure in figures.items():

@@ -14,13 +14,13 @@ import datetime
 from pathlib import Path
 
 import numpy as np
-from asammdf import MDF
+from asammdf import MDF, Signal
 
 from trackcal.errors import InputError
 from trackcal.io.loggers import LoggerChannel, LoggerRecording
 from trackcal.model.names import did_you_mean
 
-__all__ = ["read_mdf"]
+__all__ = ["read_mdf", "write_mdf"]
 
 #: Largest deviation of a master time step from the median step, as a fraction of it.
 _STEP_TOLERANCE = 0.01
@@ -158,3 +158,39 @@ def _time_base(path: Path, masters: dict[str, np.ndarray]) -> tuple[float, float
     # the mean step over the whole recording: the median of float steps is one rounded value
     increment = float((reference[-1] - reference[0]) / (reference.size - 1))
     return increment, float(reference[0])
+
+
+def write_mdf(
+    path: str | Path,
+    channels: dict[str, np.ndarray],
+    time_s: np.ndarray,
+    *,
+    unit: str,
+    start_utc: datetime.datetime,
+    comment: str = "axle-box accelerations",
+) -> None:
+    """Channels on one time base as an MDF 4.10 file (asammdf), with a 1 Hz ``logger_status`` data group as a logger adds.
+
+    Parameters
+    ----------
+    path
+        The file (replaced if it exists).
+    channels
+        Channel name -> values (one per time).
+    time_s
+        Times of the samples from the start [s].
+    unit
+        Unit of every channel.
+    start_utc
+        The header's start time.
+    comment
+        Comment of the channels' data group.
+    """
+    mdf = MDF(version="4.10")
+    mdf.header.start_time = start_utc.astimezone(datetime.timezone.utc)
+    mdf.append([Signal(values, time_s, name=channel, unit=unit) for channel, values in channels.items()], comment=comment)
+    seconds = np.arange(0.0, float(time_s[-1]), 1.0)
+    mdf.append([Signal(np.ones_like(seconds), seconds, name="logger_status", unit="")], comment="logger status")
+    mdf.save(Path(path), overwrite=True)
+    mdf.close()
+

@@ -14,13 +14,13 @@ import datetime
 from pathlib import Path
 
 import numpy as np
-from nptdms import TdmsFile
+from nptdms import ChannelObject, GroupObject, RootObject, TdmsFile, TdmsWriter
 
 from trackcal.errors import InputError
 from trackcal.io.loggers import LoggerChannel, LoggerRecording
 from trackcal.model.names import did_you_mean
 
-__all__ = ["read_tdms"]
+__all__ = ["read_tdms", "write_tdms"]
 
 _LABVIEW_ZERO = np.datetime64("1904-01-01T00:00:00", "us")
 #: Relative difference of two channels' ``wf_increment`` below which they share a time base.
@@ -180,3 +180,48 @@ def _plain(value):
     if isinstance(value, (str, int, float, bool)) or value is None:
         return value
     return str(value)
+
+
+def write_tdms(
+    path: str | Path,
+    group: str,
+    channels: dict[str, np.ndarray],
+    *,
+    increment_s: float,
+    unit: str,
+    start: np.datetime64 | None = None,
+    name: str = "",
+    segment_samples: int = 100_000,
+) -> None:
+    """Waveform channels of one length as a TDMS file (npTDMS's writer), in segments as a logger writes its file.
+
+    Parameters
+    ----------
+    path
+        The file.
+    group
+        The TDMS group of the channels.
+    channels
+        Channel name -> values (float64, all of one length).
+    increment_s
+        ``wf_increment``: the sample period [s].
+    unit
+        ``unit_string`` of every channel.
+    start
+        ``wf_start_time`` (UTC), or None for none.
+    name
+        The root's ``name`` property.
+    segment_samples
+        Samples per segment (the properties go with the first).
+    """
+    size = len(next(iter(channels.values()))) if channels else 0
+    with TdmsWriter(Path(path)) as writer:
+        for first in range(0, size, segment_samples):
+            objects = [RootObject({"name": name}), GroupObject(group)] if first == 0 else []
+            for channel, values in channels.items():
+                properties = {"wf_increment": increment_s, "unit_string": unit, "wf_samples": size}
+                if start is not None:
+                    properties["wf_start_time"] = start
+                objects.append(ChannelObject(group, channel, values[first : first + segment_samples], properties=properties if first == 0 else {}))
+            writer.write_segment(objects)
+
