@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Literal, Mapping, Sequence
+from typing import Any, Iterator, Literal, Mapping, Sequence
 
 import numpy as np
 
@@ -321,14 +321,8 @@ class Parameterisation:
                 values[name] = spec.lower + t * (spec.upper - spec.lower)
             elif spec.transform == "log":
                 values[name] = math.exp(math.log(spec.lower) + t * (math.log(spec.upper) - math.log(spec.lower)))
-        for group in self.ordered:
-            ceilings = self._ceilings(group)
-            previous = 0.0
-            for position, name in enumerate(group):
-                if name in self.free:
-                    low, high = self._interval(group, position, previous, ceilings)
-                    values[name] = low + min(max(float(unit[name]), 0.0), 1.0) * (high - low)
-                previous = values[name]
+        for name, low, high in self._ordered_intervals(values):
+            values[name] = low + min(max(float(unit[name]), 0.0), 1.0) * (high - low)
         return values
 
     def values_to_unit(self, values: Mapping[str, float]) -> dict[str, float]:
@@ -342,17 +336,27 @@ class Parameterisation:
                 unit[name] = (full[name] - spec.lower) / (spec.upper - spec.lower)
             elif spec.transform == "log":
                 unit[name] = (math.log(full[name]) - math.log(spec.lower)) / (math.log(spec.upper) - math.log(spec.lower))
+        for name, low, high in self._ordered_intervals(full):
+            unit[name] = (full[name] - low) / (high - low)
+        return {name: min(max(value, 0.0), 1.0) for name, value in unit.items()}
+
+    # ------------------------------------------------------------- internals
+    def _ordered_intervals(self, values: dict[str, float]) -> Iterator[tuple[str, float, float]]:
+        """``(name, low, high)`` of each free ordered parameter, group by group, in order.
+
+        The interval of a parameter depends on the value of the one before it,
+        which is read from ``values`` when the next is asked for: the caller may
+        set each value as it goes (:meth:`unit_to_values`) or give them all (:meth:`values_to_unit`).
+        """
         for group in self.ordered:
             ceilings = self._ceilings(group)
             previous = 0.0
             for position, name in enumerate(group):
                 if name in self.free:
                     low, high = self._interval(group, position, previous, ceilings)
-                    unit[name] = (full[name] - low) / (high - low)
-                previous = full[name]
-        return {name: min(max(value, 0.0), 1.0) for name, value in unit.items()}
+                    yield name, low, high
+                previous = values[name]
 
-    # ------------------------------------------------------------- internals
     def _free_runs(self, group: tuple[str, ...]) -> list[list[int]]:
         runs: list[list[int]] = []
         current: list[int] = []
