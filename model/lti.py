@@ -31,7 +31,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg
 
 __all__ = [
     "SecondOrderSystem",
@@ -42,6 +41,14 @@ __all__ = [
     "frequency_response",
 ]
 
+
+
+def _linalg():
+    """scipy.linalg, loaded when a system is first solved (0.2 s: model.vehicle uses this module, and
+    ``trackcal --help`` must not pay for it)."""
+    from scipy import linalg
+
+    return linalg
 
 @dataclass(frozen=True)
 class SecondOrderSystem:
@@ -74,9 +81,9 @@ class SecondOrderSystem:
             feed-through of the acceleration outputs.
         """
         n = self.mass.shape[0]
-        m_inv_k = linalg.solve(self.mass, self.stiffness, assume_a="sym")
-        m_inv_c = linalg.solve(self.mass, self.damping, assume_a="sym")
-        m_inv_e = linalg.solve(self.mass, self.input_matrix, assume_a="sym")
+        m_inv_k = _linalg().solve(self.mass, self.stiffness, assume_a="sym")
+        m_inv_c = _linalg().solve(self.mass, self.damping, assume_a="sym")
+        m_inv_e = _linalg().solve(self.mass, self.input_matrix, assume_a="sym")
         a = np.block([[np.zeros((n, n)), np.eye(n)], [-m_inv_k, -m_inv_c]])
         b = np.vstack([np.zeros_like(m_inv_e), m_inv_e])
         sd, sa = self.displacement_outputs, self.acceleration_outputs
@@ -97,7 +104,7 @@ class SecondOrderSystem:
         numpy.ndarray
             (n,) (or (n, k)) static generalised displacements [m or rad].
         """
-        return linalg.solve(self.stiffness, self.input_matrix @ np.asarray(inputs, dtype=float))
+        return _linalg().solve(self.stiffness, self.input_matrix @ np.asarray(inputs, dtype=float))
 
     def receptance(self, omega_rad_per_s: float) -> np.ndarray:
         """``Q / U = (K - w^2 M + i w C)^-1 E`` at one frequency, numpy's convention (d/dt -> +i w).
@@ -114,7 +121,7 @@ class SecondOrderSystem:
         """
         w = float(omega_rad_per_s)
         dynamic = self.stiffness - w * w * self.mass + 1j * w * self.damping
-        return linalg.solve(dynamic, self.input_matrix.astype(complex))
+        return _linalg().solve(dynamic, self.input_matrix.astype(complex))
 
     def natural_frequencies_hz(self) -> np.ndarray:
         """Undamped natural frequencies [Hz], ascending (generalised eigenproblem K v = w^2 M v).
@@ -124,7 +131,7 @@ class SecondOrderSystem:
         numpy.ndarray
             (n,) frequencies [Hz]; rigid-body modes (eigenvalues <= 0) give 0.
         """
-        eigenvalues = linalg.eigh(self.stiffness, self.mass, eigvals_only=True)
+        eigenvalues = _linalg().eigh(self.stiffness, self.mass, eigvals_only=True)
         return np.sqrt(np.clip(eigenvalues, 0.0, None)) / (2 * np.pi)
 
 
@@ -213,7 +220,7 @@ def discretise_foh(system: StateSpace, step_s: float, *, method: str = "expm") -
     augmented[:n, :n] = system.a * step_s
     augmented[:n, n : n + m] = system.b * step_s
     augmented[n : n + m, n + m :] = np.eye(m)
-    exponential = linalg.expm(augmented)
+    exponential = _linalg().expm(augmented)
     phi = exponential[:n, :n]
     f12 = exponential[:n, n : n + m]
     f13 = exponential[:n, n + m :]
@@ -235,13 +242,13 @@ def _phi_functions(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _discretise_modal(system: StateSpace, step_s: float, *, required: bool) -> DiscreteSystem | None:
-    eigenvalues, vectors = linalg.eig(system.a)
+    eigenvalues, vectors = _linalg().eig(system.a)
     condition = np.linalg.cond(vectors)
     if not np.isfinite(condition) or condition > _CONDITION_LIMIT:
         if required:
             raise ValueError(f"modal discretisation: eigenvector matrix condition {condition:.3g} is too large")
         return None
-    inverse = linalg.inv(vectors)
+    inverse = _linalg().inv(vectors)
     exp_z, phi1, phi2 = _phi_functions(eigenvalues * step_s)
     projected_b = inverse @ system.b.astype(complex)
     phi = (vectors * exp_z[None, :]) @ inverse
@@ -351,5 +358,5 @@ def frequency_response(system: StateSpace, omega_rad_per_s: np.ndarray) -> np.nd
     n = system.a.shape[0]
     result = np.empty((omega.size, system.c.shape[0], system.b.shape[1]), dtype=complex)
     for i, w in enumerate(omega):
-        result[i] = system.c @ linalg.solve(1j * w * np.eye(n) - system.a, system.b.astype(complex)) + system.d
+        result[i] = system.c @ _linalg().solve(1j * w * np.eye(n) - system.a, system.b.astype(complex)) + system.d
     return result

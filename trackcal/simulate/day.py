@@ -44,7 +44,6 @@ milepost_start_m, milepost_end_m of the leading axle, speed_scale),
 from __future__ import annotations
 
 import datetime
-import difflib
 import json
 import os
 import shutil
@@ -55,15 +54,15 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.csv as pacsv
-import pyarrow.parquet as pq
 import yaml
 from pydantic import Field, ValidationError
 from tqdm import tqdm
 
 import trackcal
-from trackcal.errors import ConfigError
+from trackcal.errors import ConfigError, TrackcalError
 from trackcal.io.csv_table import csv_text  # the format's one CSV writer
+from trackcal.io.accel_stream import ACCEL_CSV, ACCEL_PARQUET, AccelWriter
+from trackcal.io.text import read_utf8, write_utf8
 from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec, ChannelSpec, ReferencePoint, RunMetadata
 from trackcal.model.bogie import WHEELS, BogieParameters
 from trackcal.io.documents import FrozenStrictModel as _Strict  # the one strict model base (unknown keys are errors)
@@ -77,6 +76,7 @@ from trackcal.simulate.config import (
     Stop,
     config_to_yaml,
     parse_config,
+    validation_problems,
 )
 from trackcal.simulate.gps import simulate_gps
 from trackcal.simulate.motion import Motion, plan_motion
@@ -138,8 +138,8 @@ class DayTruthPass:
 def is_day_config(path: str | Path) -> bool:
     """Whether the YAML file at ``path`` has a ``day`` block."""
     try:
-        document = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        document = yaml.safe_load(read_utf8(path))
+    except (OSError, TrackcalError, yaml.YAMLError):
         return False  # not a readable day config: the simulator config loader reports what is wrong
     return isinstance(document, dict) and "day" in document
 
@@ -148,8 +148,8 @@ def load_day_config(path: str | Path, *, seed: int | None = None) -> DayConfig:
     """Read a day config (a simulator config with a ``day`` block); errors name the dotted key."""
     path = Path(path)
     try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        document = yaml.safe_load(read_utf8(path))
+    except (OSError, TrackcalError, yaml.YAMLError) as error:
         raise ConfigError(f"{path}: cannot read the day config ({error})") from None
     if not isinstance(document, dict) or "day" not in document:
         raise ConfigError(f"{path}: a day config is a simulator config with a 'day' block")
@@ -161,14 +161,7 @@ def load_day_config(path: str | Path, *, seed: int | None = None) -> DayConfig:
     try:
         day = DaySection.model_validate(block)
     except ValidationError as error:
-        lines = []
-        for item in error.errors(include_url=False):
-            where = ".".join(str(p) for p in ("day",) + tuple(item["loc"]))
-            message = item["msg"]
-            if item["type"] == "extra_forbidden":
-                close = difflib.get_close_matches(str(item["loc"][-1]), list(DaySection.model_fields), n=1)
-                message = "unknown key" + (f"; did you mean {close[0]!r}?" if close else "")
-            lines.append(f"{where}: {message}")
+        lines = validation_problems(error, block, root=DaySection, prefix="day")
         raise ConfigError(f"{path}: {len(lines)} problem(s) in the day block:\n  " + "\n  ".join(lines)) from None
     if day.depot is not None and day.depot.after_pass >= 2 * day.round_trips:
         raise ConfigError(f"{path}: day.depot.after_pass must be below the number of passes ({2 * day.round_trips})")
@@ -462,29 +455,21 @@ def _day_metadata(base: SimulationConfig, day: DaySection, alignment, equivalent
 
 def _write_run_files(folder: Path, metadata: RunMetadata, gps, keep: np.ndarray, trolley) -> None:
     """run.yaml, gps.csv (the fixes outside the outages) and trolley.csv (if surveyed) into the staging run folder."""
-    (folder / "run.yaml").write_text(run_yaml_text(metadata), encoding="utf-8")
-    (folder / "gps.csv").write_text(
+    write_utf8(folder / "run.yaml", run_yaml_text(metadata))
+    write_utf8(
+        folder / "gps.csv",
         csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
-        encoding="utf-8",
     )
     if trolley is not None:
         header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
         columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
-        (folder / "trolley.csv").write_text(csv_text(header, columns, finite=True), encoding="utf-8")
+        write_utf8(folder / "trolley.csv", csv_text(header, columns, finite=True))
 
 
 def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, gains, rng, progress: bool) -> None:
     chunk = max(int(round(day.chunk_s * fs)), 1)
     scale = 1.0 if spec.units == "m/s^2" else 1.0 / STANDARD_GRAVITY_M_PER_S2
-    schema = pa.schema([("t", pa.float64())] + [(n, pa.float64()) for n in names])
-    path = folder / ("accel.parquet" if day.accel_format == "parquet" else "accel.csv")
-    sink = None
-    if day.accel_format == "parquet":
-        writer = pq.ParquetWriter(path, schema)
-    else:
-        sink = open(path, "wb")
-        sink.write((",".join(["t"] + list(names)) + "\n").encode("utf-8"))  # the header unquoted, as the format shows it
-        writer = pacsv.CSVWriter(sink, schema, write_options=pacsv.WriteOptions(include_header=False, quoting_style="none"))
+    writer = AccelWriter(folder / (ACCEL_PARQUET if day.accel_format == "parquet" else ACCEL_CSV), ["t"] + list(names))
     bar = None
     if progress:
         bar = tqdm(total=total, unit="sample", unit_scale=True, desc="accel")
@@ -498,17 +483,11 @@ def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, f
                     values[a - start : b - start] = p.template.acquired_m_per_s2[a - p.start_index : b - p.start_index]
             written = np.round(digitise(values * gains, spec, rng) * scale, spec.decimals)
             arrays = [pa.array(np.arange(start, stop) / fs)] + [pa.array(written[:, j]) for j in range(len(names))]
-            batch = pa.record_batch(arrays, schema=schema)
-            if day.accel_format == "parquet":
-                writer.write_table(pa.Table.from_batches([batch]), row_group_size=chunk)
-            else:
-                writer.write_batch(batch)
+            writer.write(pa.record_batch(arrays, schema=writer.schema), row_group_size=chunk)
             if bar is not None:
                 bar.update(stop - start)
     finally:
         writer.close()
-        if sink is not None:
-            sink.close()
         if bar is not None:
             bar.close()
 
@@ -517,7 +496,7 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
     lines = ["pass,t_start_s,t_end_s,direction,milepost_start_m,milepost_end_m,speed_scale"]
     for p in passes:
         lines.append(f"{p.number},{p.t_start_s:.3f},{p.t_end_s:.3f},{p.direction},{p.milepost_start_m:.3f},{p.milepost_end_m:.3f},{p.speed_scale:g}")
-    (folder / "passes.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_utf8(folder / "passes.csv", "\n".join(lines) + "\n")
     step = config.base.truth.profile_step_m or config.base.irregularity.grid_step_m
     every = max(int(round(step / config.base.irregularity.grid_step_m)), 1)
     grid = slice(None, None, every)
@@ -525,7 +504,7 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
         f"{m:.4f},{zl:.4f},{zr:.4f}"
         for m, zl, zr in zip(track.milepost_m[grid], track.geometry_left_m[grid] * 1e3, track.geometry_right_m[grid] * 1e3)
     ]
-    (folder / "profile.csv").write_text("\n".join(profile) + "\n", encoding="utf-8")
+    write_utf8(folder / "profile.csv", "\n".join(profile) + "\n")
     summary: dict[str, Any] = {
         "generator": f"trackcal {trackcal.__version__} simulate (day)",
         "name": config.base.name,
@@ -538,10 +517,11 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
         "gps_fixes_written": int(np.count_nonzero(keep)),
         "gps_outages": [o.model_dump() for o in config.day.gps_outages],
     }
-    (folder / "summary.yaml").write_text(yaml.safe_dump(summary, sort_keys=False), encoding="utf-8")
+    write_utf8(folder / "summary.yaml", yaml.safe_dump(summary, sort_keys=False))
     resolved = yaml.safe_load(config_to_yaml(config.base))
     resolved["day"] = json.loads(config.day.model_dump_json())
-    (folder / "config.yaml").write_text("# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100), encoding="utf-8")
+    write_utf8(folder / "config.yaml",
+               "# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100))
 
 
 def _utc(text: str):

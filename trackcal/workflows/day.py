@@ -42,11 +42,13 @@ from trackcal.errors import InputError
 from tqdm import tqdm
 
 from trackcal.io.accel_stream import AccelStream, accel_file
-from trackcal.io.atomic import atomic_output_dir, run_sha256
+from trackcal.io.atomic import atomic_output_dir, run_sha256, sha256_of
 from trackcal.io.gps_epochs import read_gps_epochs
 from trackcal.io.paramfile import CalibratedParameters
 from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, Run, RunMetadata
 from trackcal.io.run import GPS_CSV, RUN_YAML, TROLLEY_CSV
+from trackcal.io.text import write_utf8
+from trackcal.report.figures import save_figure
 from trackcal.io.run_reader import read_metadata, read_trolley
 from trackcal.linemap.store import AddedRun, add_run, load_snapshot
 from trackcal.model.positioning import project_onto_polyline, smooth_track
@@ -119,8 +121,8 @@ class PassRecord:
     milepost_start_m: float = float("nan")
     milepost_end_m: float = float("nan")
     length_m: float = float("nan")
-    speed_min_km_h: float = float("nan")
-    speed_max_km_h: float = float("nan")
+    speed_min_km_per_h: float = float("nan")
+    speed_max_km_per_h: float = float("nan")
     status: str = ""
     notes: list[str] = field(default_factory=list)
     defects: int = 0
@@ -133,7 +135,7 @@ class PassRecord:
 
         return [str(self.number), number(self.t_start_s), number(self.t_end_s), self.direction or "unknown",
                 number(self.milepost_start_m), number(self.milepost_end_m), number(self.length_m),
-                number(self.speed_min_km_h), number(self.speed_max_km_h), self.status]
+                number(self.speed_min_km_per_h), number(self.speed_max_km_per_h), self.status]
 
 
 @dataclass
@@ -510,7 +512,7 @@ def _record_positions(record: PassRecord, result, t: np.ndarray, step: float, di
     record.milepost_end_m = float(positions.milepost_m[last])
     record.length_m = abs(record.milepost_end_m - record.milepost_start_m)
     speed = positions.speed_m_per_s[positions.moving] * 3.6
-    record.speed_min_km_h, record.speed_max_km_h = float(speed.min()), float(speed.max())
+    record.speed_min_km_per_h, record.speed_max_km_per_h = float(speed.min()), float(speed.max())
     record.defects = len(result.defects)
     marks = np.arange(first, last + 1, max(int(round(1.0 / step)), 1))
     record.trace = (t[marks], positions.milepost_m[marks])
@@ -524,12 +526,8 @@ def _day_identity(folder: Path) -> str:
 
     Hashing the whole accel file would read a 0.3 GB recording a second time.
     """
-    digest = hashlib.sha256()
-    for name in (RUN_YAML, GPS_CSV):
-        digest.update((folder / name).read_bytes())
     accel = accel_file(folder)
-    digest.update(f"{accel.name}:{accel.stat().st_size}".encode())
-    return digest.hexdigest()
+    return sha256_of(folder / RUN_YAML, folder / GPS_CSV, f"{accel.name}:{accel.stat().st_size}".encode())
 
 
 def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None):
@@ -568,10 +566,10 @@ class _null_dir:
 
 def _write_day(staging: Path, day: DayResult) -> None:
     lines = [",".join(PASS_COLUMNS)] + [",".join(r.row()) for r in day.passes]
-    (staging / "passes.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_utf8(staging / "passes.csv", "\n".join(lines) + "\n")
     summary = day.summary()
-    (staging / "day-summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    (staging / "day-summary.txt").write_text(day_summary_text(summary), encoding="utf-8")
+    write_utf8(staging / "day-summary.json", json.dumps(summary, indent=2) + "\n")
+    write_utf8(staging / "day-summary.txt", day_summary_text(summary))
     plot_day_timeline(day, staging / "day-timeline.png")
 
 
@@ -629,7 +627,7 @@ def plot_day_timeline(day: DayResult, path: Path | None = None, ax=None):
     ax.grid(alpha=0.3)
     if path is not None:
         figure.tight_layout()
-        figure.savefig(path, dpi=110)
+        save_figure(figure, path, dpi=110)
         import matplotlib.pyplot as plt
 
         plt.close(figure)

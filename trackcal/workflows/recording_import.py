@@ -24,17 +24,15 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from trackcal import __version__
 from trackcal.errors import InputError
+from trackcal.io.accel_stream import ACCEL_PARQUET, AccelWriter
 from trackcal.io.atomic import atomic_output_dir, atomic_write_text, file_sha256
 from trackcal.io.csv_table import csv_text
 from trackcal.io.documents import DuplicateKeyError, load_yaml
@@ -54,10 +52,10 @@ from trackcal.io.run import (
     Run,
     RunMetadata,
 )
-from trackcal.io.run_reader import read_metadata
+from trackcal.io.fields import check_keys, number
+from trackcal.io.run_reader import metadata_from_document
 from trackcal.io.run_writer import run_yaml_text, write_run
 from trackcal.io.text import read_utf8
-from trackcal.model.names import did_you_mean
 from trackcal.positioning.clock_offset import (
     ClockOffsetEstimate,
     estimate_clock_offset,
@@ -160,12 +158,7 @@ def read_import_metadata(path: str | Path) -> ImportMetadata:
             key = f"accelerometers.channels.{name}"
             if not isinstance(entry, dict):
                 continue  # read_metadata says what is wrong
-            for unknown in (k for k in entry if k not in _CHANNEL_KEYS):
-                raise InputError(
-                    path,
-                    f"unknown key {unknown!r}{did_you_mean(str(unknown), _CHANNEL_KEYS)}",
-                    column=f"{key}.{unknown}",
-                )
+            check_keys(entry, _CHANNEL_KEYS, path, key)
             source = entry.pop("source", None)
             if not isinstance(source, str) or not source.strip():
                 raise InputError(
@@ -183,26 +176,8 @@ def read_import_metadata(path: str | Path) -> ImportMetadata:
                 )
             sources[str(name)] = source.strip()
             if "sensitivity_mV_per_g" in entry:
-                value = entry.pop("sensitivity_mV_per_g")
-                if (
-                    isinstance(value, bool)
-                    or not isinstance(value, (int, float))
-                    or not math.isfinite(value)
-                    or value <= 0
-                ):
-                    raise InputError(
-                        path,
-                        f"sensitivity must be a positive number [mV/g], got {value!r}",
-                        column=f"{key}.sensitivity_mV_per_g",
-                    )
-                sensitivities[str(name)] = float(value)
-    with tempfile.TemporaryDirectory(prefix="trackcal-import-") as folder:
-        stripped = Path(folder) / RUN_YAML
-        stripped.write_text(json.dumps(document, default=str), encoding="utf-8")  # JSON is YAML
-        try:
-            metadata = read_metadata(stripped)
-        except InputError as error:
-            raise InputError(path, error.message, column=error.column, row=error.row) from None
+                sensitivities[str(name)] = number(entry.pop("sensitivity_mV_per_g"), path, f"{key}.sensitivity_mV_per_g", positive=True)
+    metadata = metadata_from_document(document, path)  # run.yaml's schema, the import's own keys taken out
     if "name" not in document:
         metadata = dataclasses.replace(metadata, name=path.stem)
     return ImportMetadata(path, metadata, sources, sensitivities)
@@ -481,14 +456,12 @@ def _write(out: Path, run: Run, provenance: dict[str, Any], parquet: bool) -> No
         if parquet:
             names = [channel.name for channel in run.metadata.accelerometers.channels]
             scale = 1.0 / STANDARD_GRAVITY_M_PER_S2 if run.metadata.accelerometers.units == "g" else 1.0
-            schema = pa.schema([(name, pa.float64()) for name in ["t"] + names])
-            with pq.ParquetWriter(staging / "accel.parquet", schema) as writer:
+            with AccelWriter(staging / ACCEL_PARQUET, ["t"] + names) as writer:
                 for first in range(
                     0, run.accel.time_s.size, _ROW_GROUP_ROWS
                 ):  # a row group at a time: no second copy of the day
                     rows = slice(first, first + _ROW_GROUP_ROWS)
-                    columns = [run.accel.time_s[rows]] + [run.accel.channels[name][rows] * scale for name in names]
-                    writer.write_table(pa.table(dict(zip(["t"] + names, columns)), schema=schema))
+                    writer.write([run.accel.time_s[rows]] + [run.accel.channels[name][rows] * scale for name in names])
             atomic_write_text(staging / RUN_YAML, run_yaml_text(run.metadata))
             gps = run.gps
             atomic_write_text(
