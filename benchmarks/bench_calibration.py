@@ -32,6 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from trackcal.calib.baseline import scipy_baseline  # noqa: E402
+from trackcal.calib.error_measure import ErrorMeasure  # noqa: E402
 from trackcal.calib.generalisation import holdout_errors, validation_errors  # noqa: E402
 from trackcal.calib.identifiability import analyse, band_resolution  # noqa: E402
 from trackcal.calib.objective import build_objective  # noqa: E402
@@ -109,7 +110,8 @@ def bench_evaluations(run) -> None:
             cg = objective.cost_and_gradient
             build = time.perf_counter() - tic
             objective_gradient = rate(lambda: cg(u))
-            numpy_cost = rate(lambda: p.cost(u))
+            measure = ErrorMeasure(p)
+            numpy_cost = rate(lambda: measure.cost(u))
             tic = time.perf_counter()
             local = local_search(objective, [u])
             solve = time.perf_counter() - tic
@@ -124,7 +126,8 @@ def bench_evaluations(run) -> None:
     a = p.synthesis_matrix() * (1000.0 / math.sqrt(p.misfit_sample_count))
     u = p.parameterisation.from_values({})
     x = ca.SX.sym("u", u.size)
-    e_re, e_im = p.spectrum_error_parts(x, casadi_ops())
+    measure = ErrorMeasure(p)
+    e_re, e_im = measure.spectrum_error_parts(x, casadi_ops())
     parts = ca.Function("parts", [x], [ca.vertcat(e_re, e_im)])
     xm = ca.MX.sym("u", u.size)
     f = ca.sumsqr(ca.mtimes(ca.DM(a), parts(xm)))
@@ -132,7 +135,7 @@ def bench_evaluations(run) -> None:
     print(
         f"paper  dense A ({a.shape[0]}x{a.shape[1]}), no QR, MX    objective+gradient {rate(lambda: dense(u)):7.0f}/s "
         f"(R factor is {p.synthesis.shape[0]}x{p.synthesis.shape[1]}, same cost to 1e-12: "
-        f"{abs(float(dense(u)[0]) - p.cost(u)) / p.cost(u):.1e})"
+        f"{abs(float(dense(u)[0]) - measure.cost(u)) / measure.cost(u):.1e})"
     )
 
 
@@ -140,7 +143,7 @@ def bench_two_rails(run, quick: bool) -> None:
     section("3. two-rail calibration: hybrid against the scipy baseline (same data, validation on 3 windows x 2 rails)")
     for variant in ("sensor", "paper"):
         ps = problems(run, variant)
-        start = {rail: p.misfit_rms_mm() for rail, p in ps.items()}
+        start = {rail: ErrorMeasure(p).misfit_rms_mm() for rail, p in ps.items()}
         calibrate(ps["right"], method="casadi", seed=0, local_starts=1)  # warm-up: imports, first solver
         timings = {}
         for method in ("hybrid", "casadi"):
@@ -244,7 +247,7 @@ def bench_variants(quick: bool) -> None:
     for margin in (0.0, 50.0, 100.0, 200.0):
         p = CalibrationProblem.from_arrays(run.milepost_m, run.displacement_m["right"], run.trolley_z_m["right"], 14.0,
                                            stretch_m=(600.0, 756.5), variant="sensor", window_margin_m=margin, vehicle=table3_vehicle())
-        floors.append(f"{margin:.0f} m: {p.values_misfit_rms_mm(truth):.3f}")
+        floors.append(f"{margin:.0f} m: {ErrorMeasure(p).values_misfit_rms_mm(truth):.3f}")
     print(f"  misfit of the TRUE sensor model, noise-free (edge effects only), by context: {', '.join(floors)} mm "
           f"(signal {1000 * np.std(run.trolley_z_m['right']):.2f} mm RMS)")
 
@@ -262,7 +265,7 @@ def bench_shipped_line() -> None:
     stretch = (38300.0, 38456.5)
     windows = [(38700.0, 38856.5), (39300.0, 39456.5)]
     table2_problems, _ = build_problems(run, RAILS, stretch, variant="paper")
-    table2 = [table2_problems[r].with_stretch(w).values_misfit_rms_mm({}) for r in RAILS for w in windows]
+    table2 = [ErrorMeasure(table2_problems[r].with_stretch(w)).values_misfit_rms_mm({}) for r in RAILS for w in windows]
     print(f"stretch {stretch[0]:g}-{stretch[1]:g} m, validation {', '.join(f'{a:g}-{b:g}' for a, b in windows)} m; "
           f"Table 2 + Table 3 validation RMS per rail and window: {', '.join(f'{e:.3f}' for e in table2)} mm")
     for variant in ("paper", "sensor"):
@@ -270,7 +273,7 @@ def bench_shipped_line() -> None:
         tic = time.perf_counter()
         result = calibrate(ps, method="hybrid", seed=0)
         elapsed = time.perf_counter() - tic
-        errors = [ps[r].with_stretch(w).values_misfit_rms_mm(result[r].values) for r in RAILS for w in windows]
+        errors = [ErrorMeasure(ps[r].with_stretch(w)).values_misfit_rms_mm(result[r].values) for r in RAILS for w in windows]
         hold = [holdout_errors(ps[r], fraction=0.2, local_starts=1).holdout_rms_mm for r in RAILS]
         print(f"  {variant:6s} calibration {', '.join(f'{result[r].misfit_rms_mm:.3f}' for r in RAILS)}  hold-out "
               f"{', '.join(f'{h:.3f}' for h in hold)}  validation {', '.join(f'{e:.3f}' for e in errors)} mm  ({elapsed:.2f} s two rails)")

@@ -9,8 +9,14 @@ Modules
     Free/frozen parameters, bounds (checked), kA < ... < kE by construction, priors.
 :mod:`trackcal.calib.problem`
     :class:`~trackcal.calib.problem.CalibrationProblem`: a variant bound to one rail's stretch
-    (``from_arrays``, ``from_gridded``); the band-limited misfit in the Parseval or
-    spatial (QR-reduced partial inverse DFT) form; hold-out and k-fold splits.
+    (``from_arrays``, ``from_gridded``): its window, band bins, encoded vector u and model spectrum.
+:mod:`trackcal.calib.error_measure`
+    :class:`~trackcal.calib.error_measure.ErrorMeasure`: the band-limited misfit of a problem in the
+    Parseval or spatial (QR-reduced partial inverse DFT) form, priors, consistency; residuals, cost, RMS.
+:mod:`trackcal.calib.pooling`
+    Several passes as one problem: ``pooled`` (an offset per pass) and ``joint`` (with the passes' consistency).
+:mod:`trackcal.calib.splits`
+    Hold-out and k-fold splits of a problem's stretch.
 :mod:`trackcal.calib.objective`
     The misfit as CasADi functions (gradient, exact Hessian, residual Jacobian).
 :mod:`trackcal.calib.optimise`

@@ -2,7 +2,7 @@
 
 Both work on the unit encoding of the free parameters (bounds and breakpoint
 order hold everywhere) with the numpy objective (the same forward model as
-CasADi's, :meth:`trackcal.calib.problem.CalibrationProblem.cost`), without
+CasADi's, :meth:`trackcal.calib.error_measure.ErrorMeasure.cost`), without
 derivatives. It exists to measure what the hybrid buys; it returns the same
 :class:`trackcal.calib.result.RailResult`.
 """
@@ -14,10 +14,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from trackcal.calib.problem import CalibrationProblem, projected_gradient_norm
+from trackcal.calib.error_measure import ErrorMeasure
+from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.result import RailResult
 
-__all__ = ["scipy_baseline"]
+__all__ = ["scipy_baseline", "projected_gradient_norm"]
 
 #: Differential evolution population per free parameter (scipy's default 15).
 POPULATION_PER_PARAMETER = 15
@@ -36,7 +37,7 @@ def scipy_baseline(
     Parameters
     ----------
     problem
-        The rail's calibration problem (its numpy objective :meth:`CalibrationProblem.cost` is minimised).
+        The rail's calibration problem (its numpy objective :meth:`~trackcal.calib.error_measure.ErrorMeasure.cost` is minimised).
     budget
         Objective evaluations of the differential-evolution stage (rounded
         to whole generations).
@@ -56,6 +57,7 @@ def scipy_baseline(
     from scipy.optimize import differential_evolution, minimize
 
     p = problem.parameterisation
+    measure = ErrorMeasure(problem)
     n = p.size
     count = 0
     history: list[tuple[float, float]] = []
@@ -64,7 +66,7 @@ def scipy_baseline(
     def cost_of_unit(unit: np.ndarray) -> float:
         nonlocal count
         values = p.unit_to_values(dict(zip(p.free, np.clip(unit, 0.0, 1.0))))
-        value = problem.cost(problem.encode(values))
+        value = measure.cost(problem.encode(values))
         count += 1
         history.append((float(count), value))
         if progress is not None:
@@ -97,8 +99,8 @@ def scipy_baseline(
     unit = nm.x if nm.fun <= de.fun else de.x
     values = p.unit_to_values(dict(zip(p.free, np.clip(unit, 0.0, 1.0))))
     u = problem.encode(values)
-    cost = problem.cost(u)
-    gradient = _central_gradient(problem, u)
+    cost = measure.cost(u)
+    gradient = _central_gradient(measure, u)
 
     return RailResult(
         rail=problem.rail,
@@ -106,7 +108,7 @@ def scipy_baseline(
         values={name: float(v) for name, v in values.items()},
         free=problem.free,
         cost=cost,
-        misfit_rms_mm=problem.misfit_rms_mm(u),
+        misfit_rms_mm=measure.misfit_rms_mm(u),
         gradient_norm=projected_gradient_norm(problem, gradient, u),
         evaluations=count,
         wall_time_s=time.perf_counter() - start,
@@ -124,10 +126,38 @@ def scipy_baseline(
     )
 
 
-def _central_gradient(problem: CalibrationProblem, u: np.ndarray, step: float = 1e-6) -> np.ndarray:
+def _central_gradient(measure: ErrorMeasure, u: np.ndarray, step: float = 1e-6) -> np.ndarray:
     gradient = np.zeros_like(u)
     for i in range(u.size):
         e = np.zeros_like(u)
         e[i] = step
-        gradient[i] = (problem.cost(u + e) - problem.cost(u - e)) / (2 * step)
+        gradient[i] = (measure.cost(u + e) - measure.cost(u - e)) / (2 * step)
     return gradient
+
+
+def projected_gradient_norm(problem: CalibrationProblem, gradient: np.ndarray, u: np.ndarray) -> float:
+    """Norm of the gradient without the components that push out of active box bounds.
+
+    Parameters
+    ----------
+    problem : CalibrationProblem
+        The problem (for the bounds of u).
+    gradient : numpy.ndarray
+        (vector_size,) gradient of the objective in u [mm^2 per unit of u].
+    u : numpy.ndarray
+        (vector_size,) the point.
+
+    Returns
+    -------
+    float
+        Euclidean norm of the gradient less the components at a bound (within 1e-6 of its span) that point out
+        of the box [mm^2 per unit of u].
+    """
+    lower, upper = problem.vector_bounds()
+    span = np.maximum(upper - lower, 1e-12)
+    g = np.array(gradient, dtype=float)
+    at_lower = (u - lower) <= 1e-6 * span
+    at_upper = (upper - u) <= 1e-6 * span
+    g[at_lower & (g > 0)] = 0.0
+    g[at_upper & (g < 0)] = 0.0
+    return float(np.linalg.norm(g))

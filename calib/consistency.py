@@ -18,7 +18,7 @@ segment, with each pass's X1 tapered alike, transformed in the pass's own
 travel coordinate (so that time and the FFT run the same way, as in the
 processing) and registered to the block's first pass on the short
 wavelengths (:func:`register_lag_m`). The calibration problem
-(:meth:`trackcal.calib.problem.CalibrationProblem.joint`) then compares
+(:func:`trackcal.calib.pooling.joint`) then compares
 the passes' model spectra on each block, turned to the milepost direction.
 
 Pure array functions and small dataclasses.

@@ -2,7 +2,7 @@
 
 Eleven parameters fitted on 156.5 m can fit the stretch and fail elsewhere.
 These helpers put numbers on it, with the same misfit as the calibration
-(band-limited RMS [mm], :meth:`trackcal.calib.problem.CalibrationProblem.values_misfit_rms_mm`):
+(band-limited RMS [mm], :meth:`trackcal.calib.error_measure.ErrorMeasure.values_misfit_rms_mm`):
 
 * :func:`holdout_errors`: calibrate on part of the stretch, measure on the rest;
 * :func:`kfold_errors`: the same over K contiguous folds;
@@ -17,8 +17,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.optimise import calibrate_rail
 from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.splits import holdout_split, kfold
 
 __all__ = ["HoldoutErrors", "holdout_errors", "kfold_errors", "validation_errors"]
 
@@ -75,9 +77,9 @@ def holdout_errors(
     HoldoutErrors
         Calibration and hold-out misfit [mm RMS] of the one split, and its calibrated values.
     """
-    calibration, holdout = problem.holdout_split(fraction, where)
+    calibration, holdout = holdout_split(problem, fraction, where)
     result = calibrate_rail(calibration, method=method, seed=seed, **options)
-    test = holdout.values_misfit_rms_mm(result.values)
+    test = ErrorMeasure(holdout).values_misfit_rms_mm(result.values)
     return HoldoutErrors(result.misfit_rms_mm, test, [(result.misfit_rms_mm, test)], [result.values])
 
 
@@ -103,9 +105,9 @@ def kfold_errors(problem: CalibrationProblem, *, folds: int = 5, method: str = "
         RMS over the folds of the calibration and test misfits [mm], each fold's pair and values.
     """
     pairs, values = [], []
-    for calibration, test in problem.kfold(folds):
+    for calibration, test in kfold(problem, folds):
         result = calibrate_rail(calibration, method=method, seed=seed, **options)
-        pairs.append((result.misfit_rms_mm, test.values_misfit_rms_mm(result.values)))
+        pairs.append((result.misfit_rms_mm, ErrorMeasure(test).values_misfit_rms_mm(result.values)))
         values.append(result.values)
     array = np.array(pairs)
     rms = np.sqrt(np.mean(array**2, axis=0))
@@ -131,4 +133,4 @@ def validation_errors(
     dict of tuple to float
         Stretch -> band-limited misfit [mm RMS].
     """
-    return {tuple(stretch): problem.with_stretch(stretch).values_misfit_rms_mm(values) for stretch in stretches}
+    return {tuple(stretch): ErrorMeasure(problem.with_stretch(stretch)).values_misfit_rms_mm(values) for stretch in stretches}

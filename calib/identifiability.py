@@ -39,6 +39,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.objective import CasadiObjective, build_objective
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.result import RailResult
@@ -222,7 +223,7 @@ def analyse(
     for name in profile:
         if name not in report.names:
             continue
-        report.profiles[name] = _cost_profile(problem, result, name, factors, solver, misfit_ms, dof)
+        report.profiles[name] = _cost_profile(problem, objective.measure, result, name, factors, solver, misfit_ms, dof)
         value, spec = report.values[name], p.specs[name]
         level, verdict = _profile_verdict(report.profiles[name], report.standard_errors[name], value)
         if _at_bound(spec, value):
@@ -289,6 +290,7 @@ def _profile_solver(objective: CasadiObjective) -> Any:
 
 def _cost_profile(
     problem: CalibrationProblem,
+    measure: ErrorMeasure,
     result: RailResult,
     name: str,
     factors: Sequence[float],
@@ -309,7 +311,7 @@ def _cost_profile(
         trial = dict(result.values)
         trial[name] = float(min(max(value, spec.lower), spec.upper))
         u_fixed = problem.encode({n: trial[n] for n in p.specs})
-        r = problem.residuals(u_fixed)
+        r = measure.residuals(u_fixed)
         cost_slice.append(float(r @ r))
         if solver is None:
             cost_profile.append(cost_slice[-1])
@@ -318,7 +320,7 @@ def _cost_profile(
         low[index] = high[index] = u_fixed[index]
         solution = solver(x0=np.clip(u_fixed, low, high), lbx=low, ubx=high, lbg=lbg, ubg=ubg)
         u_opt = np.asarray(solution["x"], dtype=float).ravel()
-        r = problem.residuals(u_opt)
+        r = measure.residuals(u_opt)
         cost_profile.append(min(float(r @ r), cost_slice[-1]))
     cost_profile_array = np.array(cost_profile)
     return Profile(

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.model.ops import casadi_ops
 
@@ -47,6 +48,8 @@ class CasadiObjective:
     ----------
     problem
         The problem they were built from.
+    measure
+        Its :class:`~trackcal.calib.error_measure.ErrorMeasure` (the numpy residuals, cost and misfit).
     x
         The decision variable ``u`` (SX or MX).
     f
@@ -78,6 +81,7 @@ class CasadiObjective:
         import casadi as ca
 
         self.problem = problem
+        self.measure = ErrorMeasure(problem)
         self.x, self.f, self.g, self.residual = x, f, g, residual
         self.prior = prior
         self.cost = ca.Function("cost", [x], [f])
@@ -189,17 +193,18 @@ def build_objective(problem: CalibrationProblem, symbolic: str | None = None) ->
     n = problem.vector_size
     if n == 0:
         raise ValueError("no free parameters: nothing to calibrate")
+    measure = ErrorMeasure(problem)
     u = ca.SX.sym("u", n)
-    e_re, e_im = problem.spectrum_error_parts(u, ops)
+    e_re, e_im = measure.spectrum_error_parts(u, ops)
     error = ca.vertcat(e_re, e_im)
-    priors = problem.prior_residuals(u, ops)
+    priors = measure.prior_residuals(u, ops)
     prior = ca.vertcat(*priors) if priors else ca.SX(0, 1)
     constraints = problem.constraints(u, ops)
     g_sx = ca.vertcat(*constraints) if constraints else ca.SX(0, 1)
     x, g = u, g_sx
-    consistency = problem.consistency_residuals(u, ops) if problem.consistency is not None else None
+    consistency = measure.consistency_residuals(u, ops) if problem.consistency is not None else None
     if problem.form == "parseval":
-        scale = np.concatenate([problem.parseval_scale()] * 2)
+        scale = np.concatenate([measure.parseval_scale()] * 2)
         residual = ca.DM(scale) * error
         if consistency is not None:
             residual = ca.vertcat(residual, consistency)

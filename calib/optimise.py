@@ -39,9 +39,10 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from trackcal.calib.baseline import scipy_baseline
+from trackcal.calib.baseline import projected_gradient_norm, scipy_baseline
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.objective import CasadiObjective, build_objective
-from trackcal.calib.problem import CalibrationProblem, projected_gradient_norm
+from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.result import CalibrationResult, RailResult
 from trackcal.calib.studies import make_sampler, make_storage, open_study, optimise_remaining
 from trackcal.model.names import unknown_name_message
@@ -464,7 +465,7 @@ def global_search(
         try:
             if bin_chunks is None:
                 return objective.evaluate(u)
-            return _chunked_cost(problem, u, bin_chunks, trial, optuna.TrialPruned)
+            return _chunked_cost(objective.measure, u, bin_chunks, trial, optuna.TrialPruned)
         finally:
             objective_time += time.perf_counter() - tic
             if progress is not None:
@@ -577,7 +578,7 @@ def local_search(
     """IPOPT (exact Hessian) from each start; the best optimum wins.
 
     A problem with the passes' consistency over the line
-    (:meth:`CalibrationProblem.joint`) and no ordering constraints is solved
+    (:func:`trackcal.calib.pooling.joint`) and no ordering constraints is solved
     by Gauss-Newton instead (:func:`gauss_newton_search`): its exact Hessian
     costs more to build than the whole search.
 
@@ -713,7 +714,7 @@ def _rail_result(problem, objective, u, cost, method, seed, evaluations, wall, h
         values=values,
         free=problem.free,
         cost=float(f),
-        misfit_rms_mm=problem.misfit_rms_mm(u),
+        misfit_rms_mm=objective.measure.misfit_rms_mm(u),
         gradient_norm=projected_gradient_norm(problem, np.asarray(gradient, dtype=float).ravel(), u),
         evaluations=int(evaluations),
         wall_time_s=wall,
@@ -779,14 +780,14 @@ def _values_from_trial(p, params: Mapping[str, float]) -> dict[str, float]:
     return p.unit_to_values(unit)
 
 
-def _chunked_cost(problem, u, bin_chunks, trial, prune_exception) -> float:
+def _chunked_cost(measure: ErrorMeasure, u, bin_chunks, trial, prune_exception) -> float:
     """Parseval cost bin chunk by bin chunk, reported cumulatively (numpy): each chunk's
     forward model is evaluated only when the previous partial sum did not prune."""
-    scale = problem.parseval_scale()
-    priors = np.array([float(t) for t in problem.prior_residuals(u)])
+    scale = measure.parseval_scale()
+    priors = np.array([float(t) for t in measure.prior_residuals(u)])
     total = float(priors @ priors)
     for step, chunk in enumerate(bin_chunks):
-        e_re, e_im = problem.spectrum_error_parts(u, bins=chunk)
+        e_re, e_im = measure.spectrum_error_parts(u, bins=chunk)
         total += float(np.sum((scale[chunk] * e_re) ** 2 + (scale[chunk] * e_im) ** 2))
         trial.report(total, step)
         if step + 1 < len(bin_chunks) and trial.should_prune():

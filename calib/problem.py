@@ -9,22 +9,12 @@ of the FFT window whose wavelength lies in ``band_m`` (default 3-70 m: the
 D1+D2 range, which the trolley resolves and which the 0.5 Hz-class sensor
 still sees at tram speeds).
 
-Two forms of the same misfit
-----------------------------
-``parseval``
-    The misfit samples are the whole FFT window (the default: window =
-    stretch). By Parseval,
-    ``sum_s e_s^2 = (1/N) sum_k w_k |E_k|^2`` over the band bins, with
-    ``w_k = 2`` for the one-sided bins of ``rfft`` (1 for DC and Nyquist), so
-    the residual is ``1000 sqrt(w_k / N^2) (Re E_k, Im E_k)``: no transform in
-    the objective at all.
-``spatial``
-    The misfit samples are a part of the window (hold-out folds, or a
-    window longer than the stretch for context). The band-limited error on
-    those samples is a fixed linear map (a partial inverse DFT restricted to
-    the band bins, ``A``, of shape n_samples x 2 n_bins) of the spectrum
-    error, so the residual is ``1000 A E / sqrt(n)``. Both forms give the
-    same value when the mask covers the window (tested).
+The misfit's two forms (Parseval on the whole window, spatial on a part of
+it), its priors and the passes' consistency are the error measure's:
+:class:`trackcal.calib.error_measure.ErrorMeasure` turns a problem into
+residuals, cost and RMS misfit. Several passes' problems are made one by
+:mod:`trackcal.calib.pooling`; a stretch is split into calibration and test
+parts by :mod:`trackcal.calib.splits`.
 
 The GPS position offset ``position_offset_m`` (recorded minus true milepost
 of the inertial data) is applied as the linear phase ``e^{+i k d}`` on the
@@ -40,20 +30,10 @@ they are frozen by default (:data:`trackcal.calib.variants.PAPER`). A longer win
 (``window_margin_m``) resolves lower k but the band, set by what the trolley
 and the sensor both see, still excludes them. See
 :func:`trackcal.calib.identifiability.band_resolution`.
-
-Priors
-------
-With Gaussian priors (in each parameter's prior coordinate), the objective is
-the negative log-posterior scaled to the misfit:
-``J = MS + (sigma^2 / n_eff) sum_i ((c_i - mu_i) / sd_i)^2`` where ``sigma``
-[mm] is the assumed band-limited misfit noise (``prior_noise_mm``) and
-``n_eff`` the number of independent real residuals (2 per band bin, times
-the share of the window in the misfit).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, Sequence
 
@@ -153,10 +133,10 @@ class CalibrationProblem:
     data
         The arrays the problem was cut from, for re-cutting; None for a pooled problem.
     bin_pass, pass_offset_names, pooled_residual_count, pooled_sample_count
-        Pooled problems only (:meth:`pooled`): the pass of each band bin, each pass's offset name, and the
+        Pooled problems only (:func:`trackcal.calib.pooling.pooled`): the pass of each band bin, each pass's offset name, and the
         independent residuals and misfit samples of all passes; None (or empty) otherwise.
     consistency
-        Joint problems only (:meth:`joint`): the passes' :class:`~trackcal.calib.consistency.LineConsistency`.
+        Joint problems only (:func:`trackcal.calib.pooling.joint`): the passes' :class:`~trackcal.calib.consistency.LineConsistency`.
     """
 
     rail: str
@@ -183,13 +163,13 @@ class CalibrationProblem:
     window_margin_m: float
     options: dict = field(default_factory=dict)
     data: _Data | None = None
-    #: Pooled problems only (:meth:`pooled`): the pass of each band bin, its offset's name per pass, and
+    #: Pooled problems only (:func:`trackcal.calib.pooling.pooled`): the pass of each band bin, its offset's name per pass, and
     #: the independent residuals of all passes.
     bin_pass: np.ndarray | None = None
     pass_offset_names: tuple[str, ...] = ()
     pooled_residual_count: float | None = None
     pooled_sample_count: int | None = None
-    #: Joint problems only (:meth:`joint`): the passes' mutual consistency over the line.
+    #: Joint problems only (:func:`trackcal.calib.pooling.joint`): the passes' mutual consistency over the line.
     consistency: "LineConsistency | None" = None
 
     # ----------------------------------------------------------------- build
@@ -256,7 +236,7 @@ class CalibrationProblem:
         bounds
             ``{name: (lower, upper)}`` replacing the variant's bounds.
         priors
-            Gaussian priors by name (see module docstring).
+            Gaussian priors by name (see :mod:`trackcal.calib.error_measure`).
         fit_offset
             ``True``: fit the constant GPS position offset as well;
             ``False``: do not; ``None``: as ``free`` says.
@@ -502,59 +482,6 @@ class CalibrationProblem:
             self.band_m, self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, mask, self.options,
         )
 
-    def holdout_split(self, fraction: float = 0.2, where: str = "end") -> tuple["CalibrationProblem", "CalibrationProblem"]:
-        """(calibration, hold-out) problems: the stretch split into two contiguous parts.
-
-        Parameters
-        ----------
-        fraction
-            Share of the stretch held out (0 < fraction < 1).
-        where
-            ``end`` or ``start`` of the stretch.
-
-        Returns
-        -------
-        (CalibrationProblem, CalibrationProblem)
-            The calibration part and the held-out part of the stretch, on the same window.
-        """
-        if not 0 < fraction < 1:
-            raise ValueError(f"hold-out fraction must be in (0, 1), got {fraction}")
-        if where not in ("end", "start"):
-            raise ValueError(f"where must be 'end' or 'start', got {where!r}")
-        stretch = np.flatnonzero(self._stretch_mask())
-        count = max(1, int(round(fraction * stretch.size)))
-        held = stretch[-count:] if where == "end" else stretch[:count]
-        holdout = np.zeros(self.window_size, dtype=bool)
-        holdout[held] = True
-        return self.with_mask(self._stretch_mask() & ~holdout), self.with_mask(holdout)
-
-    def kfold(self, folds: int = 5) -> list[tuple["CalibrationProblem", "CalibrationProblem"]]:
-        """K contiguous folds of the stretch: ``[(calibration, test), ...]``.
-
-        Parameters
-        ----------
-        folds : int
-            Number of folds K (>= 2).
-
-        Returns
-        -------
-        list of tuple
-            Per fold, the problem on the other K-1 folds and the problem on this one, on the same window.
-        """
-        if folds < 2:
-            raise ValueError(f"folds must be >= 2, got {folds}")
-        stretch = np.flatnonzero(self._stretch_mask())
-        pairs = []
-        for part in np.array_split(stretch, folds):
-            test = np.zeros(self.window_size, dtype=bool)
-            test[part] = True
-            pairs.append((self.with_mask(self._stretch_mask() & ~test), self.with_mask(test)))
-        return pairs
-
-    def _stretch_mask(self) -> np.ndarray:
-        milepost = self.window_milepost_m()
-        return (milepost >= self.stretch_m[0] - 1e-9) & (milepost < self.stretch_m[1] - 1e-9)
-
     def _need_data(self) -> None:
         if self.data is None:
             raise ValueError("this problem keeps no data arrays to re-cut")
@@ -577,7 +504,7 @@ class CalibrationProblem:
 
     @property
     def pass_count(self) -> int:
-        """Passes behind the problem: 1, or those of :meth:`pooled`."""
+        """Passes behind the problem: 1, or those of :func:`trackcal.calib.pooling.pooled`."""
         return 1 if self.bin_pass is None else len(self.pass_offset_names)
 
     @property
@@ -701,168 +628,6 @@ class CalibrationProblem:
         c, s = ops.cos(k * offset), ops.sin(k * offset)
         return re * c - im * s, re * s + im * c
 
-    def spectrum_error_parts(self, u: Any, ops: Ops = NUMPY, bins: Any = None) -> tuple[Any, Any]:
-        """``E = Z_model(u) - Z_trolley`` on the band bins [m * samples]; ``bins`` selects some (numpy).
-
-        Parameters
-        ----------
-        u : array_like or CasADi expression
-            (vector_size,) search vector.
-        ops : Ops
-            Array backend.
-        bins : array_like of int, optional
-            Positions among the band bins to evaluate (numpy only); default all.
-
-        Returns
-        -------
-        (real, imaginary)
-            Parts of the spectrum error [m * samples], one per band bin.
-        """
-        values = self.decode(u, ops)
-        re, im = self.model_spectrum_parts(values, ops, bins)
-        trolley = self.trolley_spectrum if bins is None else self.trolley_spectrum[bins]
-        return re - trolley.real, im - trolley.imag
-
-    def parseval_scale(self) -> np.ndarray:
-        """Scale of the Parseval residuals, so that their squares sum to the mean square misfit [mm^2].
-
-        Returns
-        -------
-        numpy.ndarray
-            Per band bin ``1000 sqrt(w_k) / N`` [mm per (m * samples)].
-        """
-        return 1000.0 * np.sqrt(self.bin_weight) / self.window_size
-
-    def prior_scale_mm(self) -> float:
-        """Factor of the standardised prior terms: the assumed misfit noise over sqrt(independent residuals).
-
-        Returns
-        -------
-        float
-            ``prior_noise_mm / sqrt(effective_residual_count)`` [mm].
-        """
-        return self.prior_noise_mm / math.sqrt(self.effective_residual_count)
-
-    def residuals(self, u: np.ndarray) -> np.ndarray:
-        """Misfit residuals [mm] (numpy) whose squares sum to the mean square misfit; priors excluded.
-
-        A joint problem (:meth:`joint`) appends the consistency residuals of
-        its passes (:meth:`consistency_residuals`).
-
-        Parameters
-        ----------
-        u : numpy.ndarray
-            (vector_size,) search vector.
-
-        Returns
-        -------
-        numpy.ndarray
-            Residuals [mm]: 2 per band bin in the Parseval form, the R factor's rows in the spatial form, then
-            the consistency residuals of a joint problem.
-        """
-        u = np.asarray(u, dtype=float)
-        e_re, e_im = self.spectrum_error_parts(u, NUMPY)
-        if self.form == "parseval":
-            scale = self.parseval_scale()
-            survey = np.concatenate([scale * e_re, scale * e_im])
-        else:
-            survey = 1000.0 / math.sqrt(self.misfit_sample_count) * (self.synthesis @ np.concatenate([e_re, e_im]))
-        if self.consistency is None:
-            return survey
-        return np.concatenate([survey, self.consistency_residuals(u, NUMPY)])
-
-    def consistency_residuals(self, u: Any, ops: Ops = NUMPY) -> Any:
-        """The passes' consistency residuals [mm] of a joint problem (see :class:`LineConsistency`).
-
-        Parameters
-        ----------
-        u : array_like or CasADi expression
-            (vector_size,) search vector.
-        ops : Ops
-            Array backend.
-
-        Returns
-        -------
-        numpy.ndarray or CasADi expression
-            The residuals [mm]; ``ValueError`` for a problem without a consistency term.
-        """
-        if self.consistency is None:
-            raise ValueError("this problem has no consistency term (see CalibrationProblem.joint)")
-        return self.consistency.residuals(self.decode(u, ops), self.variant, self.vehicle, self.smoothing_width_rad_per_m, ops)
-
-    def prior_residuals(self, u: Any, ops: Ops = NUMPY) -> list[Any]:
-        """The prior residuals, whose squares sum to the prior term of the objective [mm^2].
-
-        Parameters
-        ----------
-        u : array_like or CasADi expression
-            (vector_size,) search vector.
-        ops : Ops
-            Array backend.
-
-        Returns
-        -------
-        list of float or CasADi expression
-            One per prior: :meth:`prior_scale_mm` times the standardised term [mm]; empty without priors.
-        """
-        scale = self.prior_scale_mm()
-        return [scale * term for term in self.parameterisation.prior_terms(u, ops)]
-
-    def cost(self, u: np.ndarray) -> float:
-        """Objective (numpy): mean square misfit [mm^2] plus the prior term.
-
-        Parameters
-        ----------
-        u : numpy.ndarray
-            (vector_size,) search vector.
-
-        Returns
-        -------
-        float
-            The objective [mm^2].
-        """
-        r = self.residuals(u)
-        priors = np.array([float(t) for t in self.prior_residuals(np.asarray(u, dtype=float))])
-        return float(r @ r + priors @ priors)
-
-    def misfit_rms_mm(self, values: Mapping[str, float] | np.ndarray | None = None) -> float:
-        """RMS of the band-limited misfit on the misfit samples [mm] (no prior term).
-
-        Parameters
-        ----------
-        values : mapping of str to float, numpy.ndarray or None
-            Physical values by name (names not given: start values), a search vector u, or None for the start.
-
-        Returns
-        -------
-        float
-            The RMS misfit [mm] (with a joint problem's consistency residuals included).
-        """
-        u = self._as_u(values)
-        r = self.residuals(u)
-        return float(math.sqrt(r @ r))
-
-    def values_misfit_rms_mm(self, values: Mapping[str, float]) -> float:
-        """RMS misfit [mm] for *any* complete set of physical values (free ones need not match).
-
-        Parameters
-        ----------
-        values : mapping of str to float
-            Physical values by name; names not given take the start values, an unknown name is an error.
-
-        Returns
-        -------
-        float
-            The band-limited RMS misfit on the misfit samples [mm] (survey only, no consistency or prior term).
-        """
-        re, im = self.model_spectrum_parts(self._complete(values), NUMPY)
-        e = np.concatenate([re - self.trolley_spectrum.real, im - self.trolley_spectrum.imag])
-        if self.form == "parseval":
-            scale = np.concatenate([self.parseval_scale()] * 2)
-            return float(np.sqrt(np.sum((scale * e) ** 2)))
-        r = 1000.0 / math.sqrt(self.misfit_sample_count) * (self.synthesis @ e)
-        return float(np.sqrt(r @ r))
-
     def profiles(self, values: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Band-limited (milepost [m], model profile [m], trolley profile [m]) on the misfit samples.
 
@@ -878,7 +643,7 @@ class CalibrationProblem:
         """
         if self.bin_pass is not None:
             raise ValueError("a pooled problem has no one profile: take the profiles of its passes' own problems")
-        full = self._complete(values or {})
+        full = self.complete_values(values or {})
         re, im = self.model_spectrum_parts(full, NUMPY)
         model = self._synthesise(re + 1j * im)
         trolley = self._synthesise(self.trolley_spectrum)
@@ -902,7 +667,19 @@ class CalibrationProblem:
         full[bins] = band_spectrum
         return np.fft.irfft(full, n=self.window_size)
 
-    def _complete(self, values: Mapping[str, float]) -> dict[str, float]:
+    def complete_values(self, values: Mapping[str, float]) -> dict[str, float]:
+        """Every parameter's physical value: ``values`` over the start (and frozen) values.
+
+        Parameters
+        ----------
+        values : mapping of str to float
+            Physical values by name, in the units of their names (free and frozen parameters alike).
+
+        Returns
+        -------
+        dict of str to float
+            Name -> physical value of every parameter; ``ValueError`` naming an unknown name (with a suggestion).
+        """
         full = self.parameterisation.initial_values()
         for name, value in values.items():
             if name not in full:
@@ -910,7 +687,20 @@ class CalibrationProblem:
             full[name] = float(value)
         return full
 
-    def _as_u(self, values) -> np.ndarray:
+    def as_vector(self, values: Mapping[str, float] | np.ndarray | None = None) -> np.ndarray:
+        """The search vector u of values given by name, of a search vector itself, or of the start.
+
+        Parameters
+        ----------
+        values : mapping of str to float, numpy.ndarray or None
+            Physical values by name (names not given: start values; names that are not parameters are ignored),
+            a search vector u, or None for the start.
+
+        Returns
+        -------
+        numpy.ndarray
+            (vector_size,) u.
+        """
         if values is None:
             return self.encode()
         if isinstance(values, Mapping):
@@ -940,134 +730,6 @@ class CalibrationProblem:
             total = total + (indicator if ops is NUMPY else _casadi_dm(indicator)) * values[name]
         return total
 
-    # ---------------------------------------------------------------- pooling
-    @classmethod
-    def pooled(
-        cls, problems: Sequence["CalibrationProblem"], *, pass_of_problem: Sequence[int] | None = None, weighting: str = "pass",
-    ) -> "CalibrationProblem":
-        """One problem over several passes of one rail over the stretch: shared chain, an offset per pass.
-
-        Passes at other speeds see the sensor's corners (in Hz) at other
-        wavelengths and the track's features at the same ones, which one
-        pass cannot tell apart. The cost is the mean over the passes of
-        each pass's mean square misfit (each pass counts the same, whatever
-        its window); the chain's parameters are shared and each pass has
-        its own position offset (its GPS bias and the delay at its speed):
-        ``position_offset_m`` for the first, ``position_offset_m_pass2``,
-        ... for the others.
-
-        Parameters
-        ----------
-        problems
-            The passes' problems, built alike (variant, rail, band, free
-            parameters, smoothing); the first one's parameterisation and
-            vehicle are kept.
-        pass_of_problem
-            The pass of each problem (0, 1, ...; default one pass each):
-            problems of one pass (windows along its survey) share its offset.
-        weighting
-            ``pass``: each problem's mean square counts the same; ``sample``:
-            each misfit sample counts the same (windows of unequal length).
-
-        Returns
-        -------
-        CalibrationProblem
-            In the spatial form, without data to re-cut (validation windows
-            and hold-out splits stay on the passes' own problems).
-        """
-        if not problems:
-            raise ValueError("pooled: give at least one problem")
-        first = problems[0]
-        for number, problem in enumerate(problems[1:], start=2):
-            for name in ("rail", "band_m", "smoothing_width_rad_per_m"):
-                if getattr(problem, name) != getattr(first, name):
-                    raise ValueError(f"pooled: pass {number} differs from the first in {name} ({getattr(problem, name)} against {getattr(first, name)})")
-            if problem.variant.name != first.variant.name or problem.free != first.free:
-                raise ValueError(f"pooled: pass {number} has another variant or other free parameters than the first")
-            if problem.bin_pass is not None:
-                raise ValueError("pooled: the passes must be single problems")
-        pass_of_problem = list(range(len(problems))) if pass_of_problem is None else [int(v) for v in pass_of_problem]
-        if len(pass_of_problem) != len(problems) or sorted(set(pass_of_problem)) != list(range(max(pass_of_problem) + 1)):
-            raise ValueError("pooled: pass_of_problem must give each problem a pass 0, 1, ... with none left out")
-        if weighting not in ("pass", "sample"):
-            raise ValueError(unknown_name_message(weighting, ("pass", "sample"), "weighting"))
-        pass_count = max(pass_of_problem) + 1
-        names = (OFFSET_NAME,) + tuple(f"{OFFSET_NAME}_pass{number}" for number in range(2, pass_count + 1))
-        total_samples = sum(p.misfit_sample_count for p in problems)
-        sizes = [p.wavenumber_rad_per_m.size for p in problems]
-        offset = first.parameterisation.specs[OFFSET_NAME]
-        specs = list(first.parameterisation.specs.values()) + [replace(offset, name=name) for name in names[1:]]
-        free = first.free + (names[1:] if OFFSET_NAME in first.free else ())
-        parameterisation = Parameterisation(specs, free, first.parameterisation.ordered, first.parameterisation.priors)
-        return cls(
-            rail=first.rail,
-            variant=first.variant,
-            parameterisation=parameterisation,
-            vehicle=first.vehicle,
-            spacing_m=first.spacing_m,
-            window_m=first.window_m,
-            stretch_m=first.stretch_m,
-            band_m=first.band_m,
-            wavenumber_rad_per_m=np.concatenate([p.wavenumber_rad_per_m for p in problems]),
-            bin_weight=np.concatenate([p.bin_weight for p in problems]),
-            displacement_spectrum=np.concatenate([p.displacement_spectrum for p in problems]),
-            trolley_spectrum=np.concatenate([p.trolley_spectrum for p in problems]),
-            speed_m_per_s=np.concatenate([np.full(p.wavenumber_rad_per_m.size, p.speed_m_per_s) for p in problems]),
-            window_size=first.window_size,
-            mask=first.mask,
-            form="spatial",
-            # block-diagonal (each pass's own R factor): already at most 2 rows per bin, and sparse
-            synthesis=_pooled_synthesis(problems, total_samples, weighting),
-            smoothing_width_rad_per_m=first.smoothing_width_rad_per_m,
-            prior_noise_mm=first.prior_noise_mm,
-            detrend=first.detrend,
-            taper=first.taper,
-            window_margin_m=first.window_margin_m,
-            options={**first.options, "passes": pass_count},
-            data=None,
-            bin_pass=np.repeat(np.asarray(pass_of_problem), sizes),
-            pass_offset_names=names,
-            pooled_residual_count=sum(p.effective_residual_count for p in problems),
-            pooled_sample_count=total_samples,
-        )
-
-    @classmethod
-    def joint(
-        cls, survey_problems: Sequence["CalibrationProblem"], pass_of_problem: Sequence[int], consistency: LineConsistency,
-    ) -> "CalibrationProblem":
-        """The survey windows of one or more passes, pooled, and the passes' consistency over the line.
-
-        The chain's parameters are shared; each pass has its position offset
-        (fixed by its survey windows; the consistency term registers the
-        passes by itself, block by block, see :mod:`trackcal.calib.consistency`).
-        Every survey sample counts the same (``weighting="sample"``); the
-        consistency term's blocks count per pass and metre like survey
-        samples, times its weight.
-
-        Parameters
-        ----------
-        survey_problems
-            Windows along the survey, per pass (built alike, as for :meth:`pooled`).
-        pass_of_problem
-            The pass of each survey problem (0, 1, ...).
-        consistency
-            The :class:`trackcal.calib.consistency.LineConsistency` of the passes (its
-            survey sample count should be these problems' total).
-
-        Returns
-        -------
-        CalibrationProblem
-            In the spatial form, without data to re-cut.
-        """
-        pooled = cls.pooled(survey_problems, pass_of_problem=pass_of_problem, weighting="sample")
-        start = pooled.parameterisation.initial_values()
-        consistency = consistency.with_reference(start, pooled.variant, pooled.vehicle, pooled.smoothing_width_rad_per_m)
-        return replace(
-            pooled, consistency=consistency,
-            pooled_residual_count=float(pooled.effective_residual_count + consistency.residual_count),
-            options={**pooled.options, "consistency_blocks": len(consistency.blocks), "consistency_m": consistency.length_m},
-        )
-
     def describe(self) -> str:
         """One line on what the problem holds: rail, variant, stretch, window, band, form, speed, free parameters.
 
@@ -1096,7 +758,6 @@ class CalibrationProblem:
             f"({self.wavenumber_rad_per_m.size} bins), {self.form} form, speed {self.speed_m_per_s:.2f} m/s, "
             f"free: {', '.join(self.free)}"
         )
-
 
 
 def _checked_data(
@@ -1139,35 +800,6 @@ def _checked_data(
         if segment_id.shape != milepost.shape:
             raise ValueError(f"segment_id {segment_id.shape} must match milepost_m {milepost.shape}")
     return _Data(milepost, displacement, trolley, speed, segment_id), stretch_m
-
-
-def _pooled_synthesis(problems: Sequence[CalibrationProblem], total_samples: int, weighting: str = "pass") -> np.ndarray:
-    """Block-diagonal residual matrix of pooled passes, scaled so that each pass's mean square counts the same.
-
-    Columns: the real parts of every pass's bins, then the imaginary parts
-    (the pooled error vector's order). A Parseval-form pass enters with the
-    diagonal that gives its residuals in the spatial form's scaling
-    (``1000 / sqrt(M) * R E`` with ``M`` its window).
-    """
-    sizes = [p.wavenumber_rad_per_m.size for p in problems]
-    starts = np.cumsum([0] + sizes)
-    bins = int(starts[-1])
-    blocks = []
-    for problem in problems:
-        scale = 1.0 if weighting == "sample" else math.sqrt(total_samples / (len(problems) * problem.misfit_sample_count))
-        if problem.form == "parseval":
-            block = np.diag(np.concatenate([np.sqrt(problem.bin_weight)] * 2) / math.sqrt(problem.window_size))
-        else:
-            block = problem.synthesis
-        blocks.append(scale * block)
-    synthesis = np.zeros((sum(block.shape[0] for block in blocks), 2 * bins))
-    row = 0
-    for block, size, start in zip(blocks, sizes, starts[:-1]):
-        height = block.shape[0]
-        synthesis[row : row + height, start : start + size] = block[:, :size]
-        synthesis[row : row + height, bins + start : bins + start + size] = block[:, size:]
-        row += height
-    return synthesis
 
 
 def stack_gridded(gridded: Sequence[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -1260,31 +892,3 @@ def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit
     elif fit_offset is False and OFFSET_NAME in free:
         free.remove(OFFSET_NAME)
     return Parameterisation(list(by_name.values()), free, variant.ordered, priors)
-
-
-def projected_gradient_norm(problem: CalibrationProblem, gradient: np.ndarray, u: np.ndarray) -> float:
-    """Norm of the gradient without the components that push out of active box bounds.
-
-    Parameters
-    ----------
-    problem : CalibrationProblem
-        The problem (for the bounds of u).
-    gradient : numpy.ndarray
-        (vector_size,) gradient of the objective in u [mm^2 per unit of u].
-    u : numpy.ndarray
-        (vector_size,) the point.
-
-    Returns
-    -------
-    float
-        Euclidean norm of the gradient less the components at a bound (within 1e-6 of its span) that point out
-        of the box [mm^2 per unit of u].
-    """
-    lower, upper = problem.vector_bounds()
-    span = np.maximum(upper - lower, 1e-12)
-    g = np.array(gradient, dtype=float)
-    at_lower = (u - lower) <= 1e-6 * span
-    at_upper = (upper - u) <= 1e-6 * span
-    g[at_lower & (g > 0)] = 0.0
-    g[at_upper & (g < 0)] = 0.0
-    return float(np.linalg.norm(g))

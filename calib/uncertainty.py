@@ -28,6 +28,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.objective import build_objective
 from trackcal.calib.optimise import gauss_newton_search
 from trackcal.calib.problem import CalibrationProblem
@@ -148,9 +149,10 @@ def chain_uncertainty(
     p = problem.parameterisation
     u = problem.encode({name: values[name] for name in p.specs if name in values})
     names = p.free
-    residual = problem.residuals(u)
-    jacobian = _jacobian(problem.residuals, u)
-    prior_jacobian = _jacobian(lambda x: np.array([float(t) for t in problem.prior_residuals(x)]), u) if p.priors else None
+    measure = ErrorMeasure(problem)
+    residual = measure.residuals(u)
+    jacobian = _jacobian(measure.residuals, u)
+    prior_jacobian = _jacobian(lambda x: np.array([float(t) for t in measure.prior_residuals(x)]), u) if p.priors else None
     data_information = jacobian.T @ jacobian
     prior_information = prior_jacobian.T @ prior_jacobian if prior_jacobian is not None and prior_jacobian.size else 0 * data_information
     information = data_information + prior_information
@@ -245,11 +247,11 @@ def refit_with_misfit_noise(problem: CalibrationProblem, values: Mapping[str, fl
         values), and ``sigma`` [mm].
     """
     u = problem.encode({name: values[name] for name in problem.parameterisation.specs if name in values})
-    residual = problem.residuals(u)
+    residual = ErrorMeasure(problem).residuals(u)
     sigma = math.sqrt(max(float(residual @ residual), 1e-12))
     scaled = replace(problem, prior_noise_mm=sigma)
     if problem.constraint_bounds()[0].size:
         return scaled, {name: float(v) for name, v in scaled.decode(u).items()}, sigma
     outcome = gauss_newton_search(build_objective(scaled), [u])
-    best = outcome.u if outcome.cost <= scaled.cost(u) else u
+    best = outcome.u if outcome.cost <= ErrorMeasure(scaled).cost(u) else u
     return scaled, {name: float(v) for name, v in scaled.decode(best).items()}, sigma

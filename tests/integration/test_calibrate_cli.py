@@ -10,6 +10,7 @@ windows that do not overlap the stretch (nor its 100 m of FFT context).
 import numpy as np
 import pytest
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.io.atomic import run_sha256
 from trackcal.cli import main
 from trackcal.workflows.calibrate import build_problems
@@ -52,8 +53,8 @@ def test_calibrated_parameters_beat_table2_on_validation_windows(calibrated):
     for rail in ("left", "right"):
         values = parameters.rails[rail].all_values()
         for window in VALIDATION:
-            table2 = paper[rail].with_stretch(window).values_misfit_rms_mm({})  # Table 2 + Table 3, no offset
-            fitted = sensor[rail].with_stretch(window).values_misfit_rms_mm(values)
+            table2 = ErrorMeasure(paper[rail].with_stretch(window)).values_misfit_rms_mm({})  # Table 2 + Table 3, no offset
+            fitted = ErrorMeasure(sensor[rail].with_stretch(window)).values_misfit_rms_mm(values)
             assert fitted < 0.6 * table2, (rail, window, fitted, table2)
             # the file's record is the same number
             assert parameters.provenance["rails"][rail]["validation_rms_mm"][f"{window[0]:g}:{window[1]:g}"] == pytest.approx(fitted, rel=1e-9)

@@ -11,6 +11,7 @@ other speeds).
 import numpy as np
 import pytest
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.generalisation import holdout_errors, validation_errors
 from trackcal.calib.identifiability import analyse
 from trackcal.calib.optimise import calibrate
@@ -63,7 +64,7 @@ def test_calibrated_paper_model_beats_table2_on_validation_windows(fitted):
         table2 = validation_errors(ps[rail], {}, VALIDATION)  # start values: Table 2 + Table 3
         for window in VALIDATION:
             assert calibrated[window] < table2[window], (rail, window, calibrated[window], table2[window])
-        assert result[rail].misfit_rms_mm < ps[rail].misfit_rms_mm()  # and on the stretch
+        assert result[rail].misfit_rms_mm < ErrorMeasure(ps[rail]).misfit_rms_mm()  # and on the stretch
 
 
 def test_sensor_variant_generalises_better_than_the_paper_model(fitted):

@@ -12,9 +12,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.consistency import LineConsistency, PassDisplacement, consistency_blocks, register_lag_m
 from trackcal.calib.optimise import calibrate
 from trackcal.calib.parameterisation import Parameterisation, Prior
+from trackcal.calib.pooling import joint
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import simulate_run
 from trackcal.calib.uncertainty import chain_uncertainty, refit_with_misfit_noise
@@ -69,7 +71,7 @@ def joint_problem(runs, **options):
     blocks = consistency_blocks(passes_of(runs), band_m=(3.0, 70.0))
     consistency = LineConsistency.from_blocks(blocks, survey_samples=survey.misfit_sample_count)
     consistency = consistency.reregistered(survey.parameterisation.initial_values(), survey.variant, VEHICLE, survey.smoothing_width_rad_per_m)
-    return CalibrationProblem.joint([survey], [0], consistency)
+    return joint([survey], [0], consistency)
 
 
 def test_register_lag_finds_a_known_shift():
@@ -214,7 +216,7 @@ def test_the_prior_decides_only_where_the_data_cannot(runs):
         problem = problem.with_parameterisation(Parameterisation(
             list(problem.parameterisation.specs.values()), free, problem.parameterisation.ordered, priors))
         result = calibrate(problem, method="casadi", local_starts=2, seed=0)["right"]
-        reached = problem.misfit_rms_mm({name: result.values[name] for name in problem.free})
+        reached = ErrorMeasure(problem).misfit_rms_mm({name: result.values[name] for name in problem.free})
         problem, values, sigma = refit_with_misfit_noise(problem, result.values)
         assert sigma == pytest.approx(reached, rel=1e-9) and problem.prior_noise_mm == sigma  # the misfit reached scales the priors
         outcome[kind] = (chain_uncertainty(problem, values).prior_share, values)
@@ -240,7 +242,7 @@ def test_the_misfit_counts_every_surveyed_sample_of_a_window(runs):
     for values in (TRUTH, {"sensor_corner_hz": 0.3, "second_corner_ratio": 0.2, "gain": 0.9}):
         _, model, _ = problem.profiles(values)  # the band-limited model on the misfit samples (A Z)
         error = operator @ model - operator @ survey
-        costs.append((problem.misfit_rms_mm(values) ** 2, 1e6 * float(np.mean(error**2))))
+        costs.append((ErrorMeasure(problem).misfit_rms_mm(values) ** 2, 1e6 * float(np.mean(error**2))))
     # equal up to a constant (the part of the survey no band signal of the window explains)
     (a1, b1), (a2, b2) = costs
     assert a2 - a1 == pytest.approx(b2 - b1, rel=1e-6)

@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.objective import build_objective
 from trackcal.calib.parameterisation import Prior
+from trackcal.calib.pooling import pooled
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import german_profile
 from trackcal.io.paramfile import start_values, table2_filters
@@ -53,9 +55,10 @@ def test_casadi_gradient_equals_central_difference_of_numpy_model(case):
     u = np.clip(u0 + 0.05 * rng.standard_normal(u0.size) * np.minimum(1.0, upper - lower), lower, upper)
     f, gradient = objective.cost_and_gradient(u)
     gradient = np.asarray(gradient, dtype=float).ravel()
-    assert float(f) == pytest.approx(p.cost(u), rel=1e-10)  # same model, numpy and CasADi
+    measure = ErrorMeasure(p)
+    assert float(f) == pytest.approx(measure.cost(u), rel=1e-10)  # same model, numpy and CasADi
     step = 1e-6
-    numeric = np.array([(p.cost(u + step * e) - p.cost(u - step * e)) / (2 * step) for e in np.eye(u.size)])
+    numeric = np.array([(measure.cost(u + step * e) - measure.cost(u - step * e)) / (2 * step) for e in np.eye(u.size)])
     scale = np.max(np.abs(numeric))
     assert scale > 0
     np.testing.assert_allclose(gradient, numeric, rtol=1e-5, atol=1e-6 * scale)
@@ -76,7 +79,7 @@ def band_limited_misfit_by_irfft(p: CalibrationProblem, values) -> float:
     n = p.window_size
     k = 2 * np.pi * np.fft.rfftfreq(n, d=p.spacing_m)
     band = (k >= 2 * np.pi / p.band_m[1]) & (k <= 2 * np.pi / p.band_m[0])
-    re, im = p.model_spectrum_parts(p._complete(values))
+    re, im = p.model_spectrum_parts(p.complete_values(values))
     model = np.zeros(k.size, complex)
     model[band] = re + 1j * im
     trolley = np.zeros(k.size, complex)
@@ -90,7 +93,7 @@ def test_misfit_forms_equal_the_inverse_fft_misfit(margin):
     p = problem(margin=margin, fit_offset=True, initial={"position_offset_m": 0.7})
     values = dict(table2_filters()["right"].as_dict(), gain_2=1.1, position_offset_m=0.7)
     expected = band_limited_misfit_by_irfft(p, values)
-    assert p.values_misfit_rms_mm(values) ** 2 == pytest.approx(expected, rel=1e-10)
+    assert ErrorMeasure(p).values_misfit_rms_mm(values) ** 2 == pytest.approx(expected, rel=1e-10)
     assert p.form == ("parseval" if margin == 0 else "spatial")
     # a mask covering the whole window is the Parseval form
     assert p.with_mask(np.ones(p.window_size, dtype=bool)).form == "parseval"
@@ -104,10 +107,10 @@ def test_misfit_forms_equal_the_inverse_fft_misfit(margin):
 def test_smoothed_model_converges_to_the_exact_paper_model():
     # kP = 0.9 and breakpoints away from bins: the exact model is continuous at every bin
     values = dict(table2_filters()["left"].as_dict(), phase_cutoff_rad_per_m=0.9)
-    exact = problem(smoothing_width_rad_per_m=None).values_misfit_rms_mm(values)
+    exact = ErrorMeasure(problem(smoothing_width_rad_per_m=None)).values_misfit_rms_mm(values)
     differences = []
     for width in (3e-2, 1e-2, 1e-3, 1e-4, 1e-6):
-        smoothed = problem(smoothing_width_rad_per_m=width).values_misfit_rms_mm(values)
+        smoothed = ErrorMeasure(problem(smoothing_width_rad_per_m=width)).values_misfit_rms_mm(values)
         differences.append(abs(smoothed - exact))
     assert all(a >= b for a, b in zip(differences[:-1], differences[1:])), differences
     assert differences[0] > 1e-4 * exact  # the default-size width does change the model
@@ -115,8 +118,8 @@ def test_smoothed_model_converges_to_the_exact_paper_model():
     # and the spectra converge bin by bin (the forward model itself)
     p_exact = problem(smoothing_width_rad_per_m=None)
     p_tiny = problem(smoothing_width_rad_per_m=1e-7)
-    z_exact = np.array(p_exact.model_spectrum_parts(p_exact._complete(values)))
-    z_tiny = np.array(p_tiny.model_spectrum_parts(p_tiny._complete(values)))
+    z_exact = np.array(p_exact.model_spectrum_parts(p_exact.complete_values(values)))
+    z_tiny = np.array(p_tiny.model_spectrum_parts(p_tiny.complete_values(values)))
     np.testing.assert_allclose(z_tiny, z_exact, rtol=1e-8, atol=1e-12 * np.max(np.abs(z_exact)))
 
 
@@ -204,7 +207,7 @@ def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stre
     x = np.arange(on_stretch.sum())
 
     def direct_cost(values):
-        re, im = p.model_spectrum_parts(p._complete(values))
+        re, im = p.model_spectrum_parts(p.complete_values(values))
         model = p._synthesise(re + 1j * im)[on_stretch]
         difference = model - survey
         centred = np.linspace(-1.0, 1.0, x.size)
@@ -213,7 +216,7 @@ def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stre
         return np.mean((1000.0 * bandpass(difference, p.spacing_m, band)) ** 2)
 
     samples = [{}, {"gain": 1.2}, {"gain": 0.8, "sensor_corner_hz": 0.3}, {"position_offset_m": 1.5, "c2_N_s_per_m": 60000.0}]
-    ours = [p.values_misfit_rms_mm(v) ** 2 for v in samples]
+    ours = [ErrorMeasure(p).values_misfit_rms_mm(v) ** 2 for v in samples]
     direct = [direct_cost(v) for v in samples]
     constant = direct[0] - ours[0]
     assert constant >= -1e-9
@@ -234,34 +237,35 @@ def pass_problem(seed, speed_scale, margin, offset_shift=0):
 @pytest.mark.parametrize("margin", [0.0, 40.0], ids=["parseval", "spatial"])
 def test_pooled_problem_of_one_pass_is_that_pass(margin):
     single = pass_problem(1, 1.0, margin)
-    pooled = CalibrationProblem.pooled([single])
+    pooled_problem = pooled([single])
     values = {"gain": 1.1, "sensor_corner_hz": 0.4, "position_offset_m": 0.6}
-    assert pooled.values_misfit_rms_mm(values) == pytest.approx(single.values_misfit_rms_mm(values), rel=1e-10)
-    assert pooled.effective_residual_count == pytest.approx(single.effective_residual_count)
+    assert ErrorMeasure(pooled_problem).values_misfit_rms_mm(values) == pytest.approx(ErrorMeasure(single).values_misfit_rms_mm(values), rel=1e-10)
+    assert pooled_problem.effective_residual_count == pytest.approx(single.effective_residual_count)
 
 
 def test_pooled_misfit_is_the_mean_of_the_passes_mean_squares_each_with_its_offset():
     passes = [pass_problem(1, 1.0, 0.0), pass_problem(2, 0.7, 40.0, offset_shift=4), pass_problem(3, 1.4, 60.0, offset_shift=-2)]
-    pooled = CalibrationProblem.pooled(passes)
-    assert pooled.free.count("position_offset_m") == 1 and "position_offset_m_pass3" in pooled.free
+    pooled_problem = pooled(passes)
+    assert pooled_problem.free.count("position_offset_m") == 1 and "position_offset_m_pass3" in pooled_problem.free
     chain = {"gain": 0.9, "sensor_corner_hz": 0.35, "c2_N_s_per_m": 40000.0}
     offsets = [0.3, -1.0, 0.5]
     names = ["position_offset_m", "position_offset_m_pass2", "position_offset_m_pass3"]
-    expected = np.mean([p.values_misfit_rms_mm({**chain, "position_offset_m": o}) ** 2 for p, o in zip(passes, offsets)])
-    assert pooled.values_misfit_rms_mm({**chain, **dict(zip(names, offsets))}) ** 2 == pytest.approx(expected, rel=1e-10)
+    expected = np.mean([ErrorMeasure(p).values_misfit_rms_mm({**chain, "position_offset_m": o}) ** 2 for p, o in zip(passes, offsets)])
+    assert ErrorMeasure(pooled_problem).values_misfit_rms_mm({**chain, **dict(zip(names, offsets))}) ** 2 == pytest.approx(expected, rel=1e-10)
     with pytest.raises(ValueError, match="no one profile"):
-        pooled.profiles()
+        pooled_problem.profiles()
 
 
 def test_pooled_casadi_gradient_equals_central_difference_of_numpy_model():
-    pooled = CalibrationProblem.pooled([pass_problem(1, 1.0, 40.0), pass_problem(2, 0.6, 40.0, offset_shift=3)])
-    objective = build_objective(pooled)
+    pooled_problem = pooled([pass_problem(1, 1.0, 40.0), pass_problem(2, 0.6, 40.0, offset_shift=3)])
+    objective = build_objective(pooled_problem)
     rng = np.random.default_rng(5)
-    lower, upper = pooled.vector_bounds()
-    u0 = pooled.encode()
+    lower, upper = pooled_problem.vector_bounds()
+    u0 = pooled_problem.encode()
     u = np.clip(u0 + 0.05 * rng.standard_normal(u0.size) * np.minimum(1.0, upper - lower), lower, upper)
     f, gradient = objective.cost_and_gradient(u)
-    assert float(f) == pytest.approx(pooled.cost(u), rel=1e-10)
+    measure = ErrorMeasure(pooled_problem)
+    assert float(f) == pytest.approx(measure.cost(u), rel=1e-10)
     step = 1e-6
-    numeric = np.array([(pooled.cost(u + step * e) - pooled.cost(u - step * e)) / (2 * step) for e in np.eye(u.size)])
+    numeric = np.array([(measure.cost(u + step * e) - measure.cost(u - step * e)) / (2 * step) for e in np.eye(u.size)])
     np.testing.assert_allclose(np.asarray(gradient, dtype=float).ravel(), numeric, rtol=1e-4, atol=1e-6 * np.max(np.abs(numeric)))

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.identifiability import analyse
 from trackcal.calib.optimise import calibrate
 from trackcal.calib.problem import CalibrationProblem
@@ -78,7 +79,7 @@ def test_frozen_parameters_stay_frozen_and_every_method_returns_the_same_type(me
     assert rail.free == tuple(n for n in p.parameterisation.names if n in free)
     assert rail.evaluations > 0 and rail.wall_time_s > 0 and rail.history.shape[1] == 2
     assert np.isfinite(rail.gradient_norm) and rail.cost == pytest.approx(rail.misfit_rms_mm**2, rel=1e-9)
-    assert rail.cost <= p.cost(p.parameterisation.from_values({})) + 1e-12
+    assert rail.cost <= ErrorMeasure(p).cost(p.parameterisation.from_values({})) + 1e-12
     if method in ("hybrid", "casadi"):
         assert rail.gradient_norm < 1e-5
 
@@ -119,7 +120,7 @@ def test_lower_bound_pruner_never_prunes_a_trial_that_could_have_won():
     assert outcome.pruned > 0
     best = outcome.ranked_costs[0]
     for trial in outcome.study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.PRUNED,)):
-        full = p.cost(p.parameterisation.from_values(_values_from_trial(p.parameterisation, trial.params)))
+        full = ErrorMeasure(p).cost(p.parameterisation.from_values(_values_from_trial(p.parameterisation, trial.params)))
         assert full >= best
         assert full >= max(trial.intermediate_values.values()) * (1 - 1e-12)  # partial sums are lower bounds
 

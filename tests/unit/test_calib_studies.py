@@ -17,6 +17,7 @@ import numpy as np
 import optuna
 import pytest
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.optimise import calibrate, global_search
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.calib.synthetic import simulate_model_pair
@@ -69,7 +70,7 @@ def test_a_search_stopped_after_k_trials_and_continued_makes_the_trials_of_an_un
     assert continued.ranked_costs == through.ranked_costs and continued.ranked_values == through.ranked_values
     assert continued.evaluations == through.evaluations == total
     # the start values were enqueued once, as trial 0, and the best trial improves on them
-    start = problem.cost(problem.parameterisation.from_values({}))
+    start = ErrorMeasure(problem).cost(problem.parameterisation.from_values({}))
     assert continued.history[0] == pytest.approx(start, rel=1e-9)
     assert continued.ranked_costs[0] < start
     # a third call finds the study full and runs nothing
@@ -218,7 +219,7 @@ def test_two_worker_processes_search_one_calibration_study(tmp_path, kind):
         assert sorted(t.number for t in trials) == list(range(len(trials)))  # one study, one numbering
         assert len({tuple(sorted(t.params.items())) for t in trials}) == len(trials)  # no trial made twice
         problem = model_problem(**FEW_FREE)
-        start = problem.cost(problem.parameterisation.from_values({}))
+        start = ErrorMeasure(problem).cost(problem.parameterisation.from_values({}))
         assert sum(t.value == pytest.approx(start, rel=1e-9) for t in complete) == 1  # the start point, once
         assert min(t.value for t in complete) < start  # and the search improved on it
     finally:

@@ -22,11 +22,13 @@ from typing import Any, Callable, Mapping, Sequence
 
 from tqdm import tqdm
 
+from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.generalisation import holdout_errors
 from trackcal.calib.identifiability import IdentifiabilityReport, analyse
 from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, SearchOptions, calibrate
 from trackcal.calib.problem import OFFSET_NAME, CalibrationProblem
 from trackcal.calib.parameterisation import Prior
+from trackcal.calib.pooling import pooled
 from trackcal.calib.result import CalibrationResult, RailResult
 from trackcal.calib.uncertainty import amplitude_factor, chain_uncertainty, refit_with_misfit_noise
 from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
@@ -254,10 +256,10 @@ def _pooled_problems(
             raise ConfigError(f"{run.metadata.name}: cannot join the chain calibration: {error}") from None
         for rail, problem in extra.items():
             passes[rail].append(problem)
-    pooled = {rail: CalibrationProblem.pooled(group) for rail, group in passes.items()}
+    pooled_problems = {rail: pooled(group) for rail, group in passes.items()}
     speeds = ", ".join(f"{3.6 * p.speed_m_per_s:.0f}" for p in passes[next(iter(passes))])
     say(f"chain calibrated on {len(runs)} passes over the stretch (mean speeds {speeds} km/h), an offset per pass")
-    return pooled
+    return pooled_problems
 
 
 def _refit_with_priors(
@@ -278,8 +280,9 @@ def _refit_with_priors(
         rail_result.vehicle = rail_result.vehicle.replace(k1_N_per_m=rail_result.values["k1_N_per_m"],
                                                           c2_N_s_per_m=rail_result.values["c2_N_s_per_m"])
         u = problem.encode({name: values[name] for name in problem.free})
-        rail_result.u, rail_result.cost = u, float(problem.cost(u))
-        rail_result.misfit_rms_mm = problem.misfit_rms_mm(u)
+        measure = ErrorMeasure(problem)
+        rail_result.u, rail_result.cost = u, float(measure.cost(u))
+        rail_result.misfit_rms_mm = measure.misfit_rms_mm(u)
         refitted[rail], noise[rail] = problem, sigma
         say(f"  {rail} rail: priors scaled by the misfit reached ({sigma:.3f} mm RMS) and the fit repeated: "
             + ", ".join(f"{name}={values[name]:.5g}" for name in problem.free if not name.startswith(OFFSET_NAME + "_pass")))
@@ -480,7 +483,7 @@ def window_misfit_rms_mm(problem: CalibrationProblem, values: Mapping[str, float
     coordinate = window_m if direction == 1 else (-window_m[1], -window_m[0])
     # the offsets of the other passes of a pooled calibration are no parameters of this run's problem
     values = {name: value for name, value in values.items() if not name.startswith(f"{OFFSET_NAME}_pass")}
-    return float(problem.with_stretch(coordinate).values_misfit_rms_mm(values))
+    return float(ErrorMeasure(problem.with_stretch(coordinate)).values_misfit_rms_mm(values))
 
 
 def _parameter_set(

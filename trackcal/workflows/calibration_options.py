@@ -65,7 +65,7 @@ class CalibrationOptions:
         and the passes' consistency on blocks of common track
         (:mod:`trackcal.workflows.line_calibration`); ``all``: every run on
         the stretch alone, shared, with a position offset per pass
-        (:meth:`trackcal.calib.problem.CalibrationProblem.pooled`);
+        (:func:`trackcal.calib.pooling.pooled`);
         ``first``: the first run on the stretch (the paper's way). Passes
         at other speeds separate the sensor's corners in Hz from the
         track's wavelengths. Later runs without trolley.csv are compared

@@ -15,7 +15,7 @@ What ``trackcal calibrate SURVEYED_RUN RUN [RUN ...]`` does by default
   frequency response at kilometres of track, where the survey covers
   156.5 m.
 - One chain for all passes, an offset per pass
-  (:meth:`trackcal.calib.problem.CalibrationProblem.joint`).
+  (:func:`trackcal.calib.pooling.joint`).
 
 The paper's single-stretch fit stays available (``chain_passes="first"``),
 as does the pooled fit on the stretch alone (``"all"``).
@@ -29,6 +29,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from trackcal.calib.consistency import LineConsistency, PassDisplacement, consistency_blocks
+from trackcal.calib.pooling import joint, pooled
 from trackcal.calib.problem import CalibrationProblem, stack_gridded
 from trackcal.calib.windows import DEFECT_MARGIN_M, survey_defects
 from trackcal.errors import ConfigError, InputError
@@ -169,9 +170,9 @@ def _joint_problem(survey_problems: list[CalibrationProblem], pass_of_problem: l
         consistency = consistency.reregistered(
             start, survey_problems[0].variant, survey_problems[0].vehicle, survey_problems[0].smoothing_width_rad_per_m,
         )
-        return CalibrationProblem.joint(survey_problems, pass_of_problem, consistency)
+        return joint(survey_problems, pass_of_problem, consistency)
     notes.append(f"{rail} rail: no block of common track at a near-constant speed: the survey alone calibrates the chain")
-    return CalibrationProblem.pooled(survey_problems, pass_of_problem=pass_of_problem, weighting="sample")
+    return pooled(survey_problems, pass_of_problem=pass_of_problem, weighting="sample")
 
 
 def _line_record(run_names: list[str], used: dict[str, list[list[float]]], stretch_m: tuple[float, float], blocks,
