@@ -1,4 +1,4 @@
-"""The rules of docs/architecture.md that the source itself keeps: imports at the top, and short functions.
+"""The rules of docs/architecture.md that the source itself keeps: imports at the top, no private names imported, short functions.
 
 Read with :mod:`ast` from the source of ``model/``, ``calib/`` and
 ``trackcal/`` (the installed ``trackcal`` tree), so that they hold whether or
@@ -121,6 +121,31 @@ def test_the_allowed_libraries_are_all_still_imported_lazily():
     used = {module.split(".")[0] for file, _, module, _ in _imports_inside_functions() if not _is_project(module)}
     stale = sorted(set(LAZY_LIBRARIES) - used)
     assert not stale, f"no function imports these any more: remove them from LAZY_LIBRARIES: {stale}"
+
+
+def _underscore_imports(tree: ast.AST) -> list[tuple[int, str, str]]:
+    """(line, module, name) of every ``from <trackcal module> import _name`` (a relative import counts as one)."""
+    return [
+        (node.lineno, "." * node.level + (node.module or ""), alias.name)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ImportFrom) and _is_project("." * node.level + (node.module or ""))
+        for alias in node.names
+        if alias.name.startswith("_") and not alias.name.startswith("__")
+    ]
+
+
+def test_no_module_imports_another_modules_underscore_names():
+    """A name that two modules need is public (documented) in the lower-level one; tests may look inside."""
+    found = []
+    for path in _source_files():
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        found.extend(f"{path.relative_to(ROOT)}:{line} from {module} import {name}" for line, module, name in _underscore_imports(tree))
+    assert not found, "imports of another module's private names (make them public where they belong):\n" + "\n".join(found)
+
+
+def test_the_underscore_scan_sees_what_it_looks_for():
+    source = "from trackcal.calib.problem import _Data, CalibrationProblem\nfrom numpy import _core\nfrom . import _x as y\n"
+    assert _underscore_imports(ast.parse(source)) == [(1, "trackcal.calib.problem", "_Data"), (3, ".", "_x")]
 
 
 def test_no_function_is_longer_than_120_lines():
