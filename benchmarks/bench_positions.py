@@ -141,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     from trackcal.model.defects import find_defects
     from trackcal.simulate import parse_config, simulate_campaign
     from trackcal.workflows.calibrate import calibrate_runs
+    from trackcal.calib.optimise import SearchOptions
     from trackcal.workflows.calibration_options import CalibrationOptions
     from trackcal.workflows.process import ProcessingOptions, load_nrv_limits, process_run
 
@@ -164,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     passes, others = outputs[: len(CALIBRATION_PASSES)], outputs[len(CALIBRATION_PASSES):]
     print(f"simulated {len(outputs)} runs in {time.perf_counter() - started:.1f} s; true system delay {outputs[0].truth.delay_s:.4f} s")
     calibration_runs = [read_run(o.run_dir) for o in passes]
-    calibration = calibrate_runs(calibration_runs, STRETCH_M, CalibrationOptions(variant="sensor", seed=0, identifiability=False, progress=False,
+    calibration = calibrate_runs(calibration_runs, STRETCH_M, CalibrationOptions(variant="sensor", search=SearchOptions(seed=0), identifiability=False, progress=False,
                                  chain_passes=args.chain_passes, command="bench_positions"), echo=lambda line: None)
     parameter_file = save_parameters(work / "parameters.yaml", calibration.parameters)
     parameters = load_parameter_set(parameter_file)

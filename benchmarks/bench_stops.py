@@ -300,6 +300,7 @@ def approach_calibration(quick: bool) -> None:
     import yaml
 
     from trackcal.simulate import default_line_config, parse_config, system_delay
+    from trackcal.calib.optimise import SearchOptions
     from trackcal.workflows.calibrate import calibrate_run
 
     print(f"== calibration on the approach to the stop ({APPROACH_M[0]:g}-{APPROACH_M[1]:g} m) of own_stop_a0.9 ==")
@@ -308,7 +309,7 @@ def approach_calibration(quick: bool) -> None:
     run = read_run(folder / "own_stop_a0.9" / "run")
     started = time.perf_counter()
     calibration = calibrate_run(run, APPROACH_M, progress=False, identifiability=True, holdout_fraction=0.0, echo=lambda line: None,
-                                delay_s=delay, trials=100 if quick else None)
+                                delay_s=delay, search=SearchOptions(trials=100 if quick else None))
     print(f"calibrated in {time.perf_counter() - started:.0f} s")
     for line in calibration.lines:
         print("  " + line)

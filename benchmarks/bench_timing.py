@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from trackcal.io.run_reader import read_run  # noqa: E402
 from trackcal.simulate import default_line_config, parse_config, simulate_campaign, system_delay  # noqa: E402
 from trackcal.workflows.calibrate import calibrate_runs  # noqa: E402
+from trackcal.calib.optimise import SearchOptions  # noqa: E402
 from trackcal.workflows.calibration_options import CalibrationOptions  # noqa: E402
 from trackcal.workflows.process import ProcessingOptions, process_run  # noqa: E402
 from trackcal.workflows.timing import calibrate_timing  # noqa: E402
@@ -84,7 +85,7 @@ def main() -> int:
         calibration, evaluation = outputs[:4], outputs[4:]
         runs = [read_run(o.run_dir) for o in calibration]
         started = time.perf_counter()
-        options = CalibrationOptions(trials=40, identifiability=False, holdout_fraction=0.0, progress=False)
+        options = CalibrationOptions(search=SearchOptions(trials=40), identifiability=False, holdout_fraction=0.0, progress=False)
         outcome = calibrate_runs(runs, STRETCH_M, options, echo=lambda line: None)
         print(f"chain calibrated on {calibration[0].name} and the delay on 4 passes in {time.perf_counter() - started:.1f} s")
 

@@ -17,6 +17,7 @@ import yaml
 from trackcal.io.paramfile import CalibratedParameters, RailParameters, SystemTiming, load_parameters, save_parameters
 from trackcal.io.run_reader import read_run
 from trackcal.simulate import default_line_config, parse_config, simulate_campaign, system_delay
+from trackcal.calib.optimise import SearchOptions
 from trackcal.workflows.calibration_options import CalibrationOptions
 from trackcal.workflows.process import ProcessingOptions, process_run
 from trackcal.workflows.timing import calibrate_timing
@@ -185,7 +186,7 @@ def test_the_chain_calibrated_on_all_passes_comes_closer_to_the_simulated_sensor
 
     _, runs = passes
     truth = _sensor_parameters().rails["left"].values
-    options = dict(seed=0, trials=40, identifiability=False, holdout_fraction=0.0, progress=False, rails=("left",), delay_s=TRUE_DELAY_S)
+    options = dict(search=SearchOptions(seed=0, trials=40), identifiability=False, holdout_fraction=0.0, progress=False, rails=("left",), delay_s=TRUE_DELAY_S)
     single = calibrate_runs(runs, STRETCH, CalibrationOptions(**options), echo=lambda line: None)
     pooled = calibrate_runs(runs, STRETCH, CalibrationOptions(**options, chain_passes="all"), echo=lambda line: None)
     extra = pooled.parameters.provenance["rails"]["left"]["chain_passes"]

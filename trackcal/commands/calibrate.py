@@ -128,6 +128,7 @@ def parse_range(text: str, option: str) -> tuple[float, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from trackcal.calib.optimise import SearchOptions
     from trackcal.workflows.calibrate import calibrate_runs
     from trackcal.workflows.calibration_options import CalibrationOptions
     from trackcal.errors import ConfigError
@@ -153,8 +154,10 @@ def run(args: argparse.Namespace) -> int:
     runs = [read_run(folders[0], require_trolley=True)] + [read_run(folder) for folder in folders[1:]]
     options = CalibrationOptions(
         rails=rails, variant=args.variant, free=free, fit_offset=args.fit_offset, band_m=band,
-        context_m=args.context, smoothing_width_rad_per_m=args.smoothing_width, method=args.method, trials=args.trials,
-        seed=args.seed, sampler=args.sampler, local_starts=args.starts, storage=args.storage, holdout_fraction=args.holdout,
+        context_m=args.context, smoothing_width_rad_per_m=args.smoothing_width,
+        search=SearchOptions(method=args.method, trials=args.trials, seed=args.seed, sampler=args.sampler, local_starts=args.starts,
+                             storage=args.storage),
+        holdout_fraction=args.holdout,
         validation_windows_m=tuple(validations), identifiability=not args.no_identifiability, delay_s=args.delay,
         delay_prior_s=args.delay_prior, bias_prior_m=args.bias_prior, antenna_from_axle1_m=args.antenna_from_axle1,
         grid_spacing_m=args.grid_spacing, chain_passes=args.chain_passes, consistency_weight=args.consistency_weight, priors_file=args.priors, gain_by=args.gain_by,

@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 
 from trackcal import __version__
+from trackcal.calib.optimise import SearchOptions
 from trackcal.calib.studies import make_sampler, optimise_remaining
 from trackcal.errors import ConfigError
 from trackcal.io.atomic import atomic_write_text, sha256_of
@@ -172,11 +173,15 @@ def _calibrate_case(resolved_case: dict[str, Any], passes: list[Run]) -> RunCali
     storage = optuna_storage(resolved_case["storage"], shared=shared) if resolved_case.get("storage") else None
     try:
         options = CalibrationOptions(
-            rails=tuple(config["rails"]), method=config["method"], seed=int(config["seed"]), sampler=config["sampler"],
-            trials=None if config["trials"] is None else int(config["trials"]),
-            storage=storage, study_name=resolved_case["study_name"] if storage is not None else None,
-            resume=True,  # continue the studies an interrupted attempt left (same trials as uninterrupted)
-            shared=shared, holdout_fraction=0.0, identifiability=False, delay_s=0.0, progress=False,
+            rails=tuple(config["rails"]),
+            search=SearchOptions(
+                method=config["method"], seed=int(config["seed"]), sampler=config["sampler"],
+                trials=None if config["trials"] is None else int(config["trials"]),
+                storage=storage, study_name=resolved_case["study_name"] if storage is not None else None,
+                resume=True,  # continue the studies an interrupted attempt left (same trials as uninterrupted)
+                shared=shared,
+            ),
+            holdout_fraction=0.0, identifiability=False, delay_s=0.0, progress=False,
             check_band_resolved=False,  # sweeps study stretches shorter than the band on purpose
             command="trackcal sweep", provenance={"case_id": resolved_case["case_id"], "sweep": True},
             chain_passes="all" if len(passes) > 1 else "first",

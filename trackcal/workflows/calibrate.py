@@ -25,7 +25,7 @@ from tqdm import tqdm
 from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.generalisation import holdout_errors
 from trackcal.calib.identifiability import IdentifiabilityReport, analyse
-from trackcal.calib.optimise import DEFAULT_LOCAL_STARTS, DEFAULT_TRIALS, SearchOptions, calibrate
+from trackcal.calib.optimise import DEFAULT_TRIALS, calibrate
 from trackcal.calib.problem import OFFSET_NAME, CalibrationProblem
 from trackcal.calib.parameterisation import Prior
 from trackcal.calib.pooling import pooled
@@ -395,9 +395,10 @@ def _problems(run_data: Run, stretch_m: tuple[float, float], options: Calibratio
 
 def _search(problems: dict[str, CalibrationProblem], run_name: str, options: CalibrationOptions) -> CalibrationResult:
     """The optimiser over every rail, with a progress bar."""
-    method = options.method
-    trials = DEFAULT_TRIALS[method] if options.trials is None else options.trials
-    starts = DEFAULT_LOCAL_STARTS if options.local_starts is None else options.local_starts
+    given = options.search
+    method = given.method
+    trials = DEFAULT_TRIALS[method] if given.trials is None else given.trials
+    starts = given.local_starts
     steps = len(problems) * ((trials if method != "casadi" else 0) + (starts if method in ("hybrid", "casadi") else 0))
     if method == "scipy":
         steps = 0
@@ -405,14 +406,10 @@ def _search(problems: dict[str, CalibrationProblem], run_name: str, options: Cal
     if options.progress and steps > 0:
         bar = tqdm(total=steps, desc="calibrating", unit="step", file=sys.stderr, leave=False)
     study_name = None
-    if options.storage:
-        study_name = options.study_name or f"calibrate-{run_name}"
+    if given.storage:
+        study_name = given.study_name or f"calibrate-{run_name}"
     try:
-        search = SearchOptions(
-            method=method, trials=trials, seed=options.seed, sampler=options.sampler, local_starts=starts,
-            storage=options.storage, study_name=study_name, progress=bar.update if bar else None,
-            resume=options.resume, shared=options.shared,
-        )
+        search = dataclasses.replace(given, trials=trials, study_name=study_name, progress=bar.update if bar else given.progress)
         return calibrate(problems, search)
     finally:
         if bar is not None:

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
+from trackcal.calib.optimise import SearchOptions
 from trackcal.errors import ConfigError
 from trackcal.model.names import unknown_name_message
 from trackcal.model.rails import RAILS
@@ -27,16 +28,13 @@ class CalibrationOptions:
         Starting values by name (frozen parameters keep them), bounds by name
         ``(lower, upper)`` and :class:`trackcal.calib.parameterisation.Prior`
         by name; None: the variant's.
-    method, trials, seed, sampler, local_starts, storage
-        The search (:func:`trackcal.calib.optimise.calibrate`); ``storage`` is
-        an Optuna storage URL or storage object, None: in memory.
-    study_name
-        Base name of the Optuna studies (``<name>-<rail>``); None:
-        ``calibrate-<run name>``.
-    resume, shared
-        Continue the studies an interrupted calibration left in ``storage``;
-        other processes search the same studies at once (see
-        :func:`trackcal.calib.optimise.calibrate`).
+    search
+        The search (:class:`trackcal.calib.optimise.SearchOptions`: method,
+        trials, seed, sampler, local starts, Optuna storage, study name,
+        resume, shared, ...), the same for every rail. Where a storage is
+        given and no ``study_name``, the studies are named
+        ``calibrate-<run name>-<rail>``; without a storage the study name is
+        not used. The progress is the bar's (``progress``).
     holdout_fraction
         Share of the stretch held out for the hold-out error (0: none).
     validation_windows_m
@@ -112,15 +110,7 @@ class CalibrationOptions:
     initial: Mapping[str, float] | None = None
     bounds: Mapping[str, tuple[float, float]] | None = None
     priors: Mapping[str, Any] | None = None
-    method: str = "hybrid"
-    trials: int | None = None
-    seed: int = 0
-    sampler: str = "cmaes"
-    local_starts: int | None = None
-    storage: Any = None
-    study_name: str | None = None
-    resume: bool = False
-    shared: bool = False
+    search: SearchOptions = field(default_factory=SearchOptions)
     holdout_fraction: float = 0.2
     validation_windows_m: tuple[tuple[float, float], ...] = ()
     identifiability: bool = True
@@ -146,11 +136,28 @@ class CalibrationOptions:
 
     @classmethod
     def from_keywords(cls, **keywords: Any) -> "CalibrationOptions":
-        """Options from keywords; an unknown one is an error that suggests the right name."""
+        """Options from keywords; an unknown one is an error that suggests the right name.
+
+        Parameters
+        ----------
+        **keywords
+            Fields of :class:`CalibrationOptions` by name (the search's as ``search=SearchOptions(...)``).
+
+        Returns
+        -------
+        CalibrationOptions
+            The options; :class:`trackcal.errors.ConfigError` for an unknown keyword, naming the closest field, or,
+            for a field of :class:`~trackcal.calib.optimise.SearchOptions` (``seed``, ``trials``, ...), saying to give
+            it inside ``search``.
+        """
         known = tuple(f.name for f in fields(cls))
+        search_fields = tuple(f.name for f in fields(SearchOptions))
         for name in keywords:
-            if name not in known:
-                raise ConfigError(unknown_name_message(name, known, "calibration option"))
+            if name in known:
+                continue
+            if name in search_fields:
+                raise ConfigError(f"{name!r} is a search option: give it as search=SearchOptions({name}=...)")
+            raise ConfigError(unknown_name_message(name, known, "calibration option"))
         for name in ("rails", "free", "validation_windows_m"):
             if keywords.get(name) is not None:
                 keywords[name] = tuple(tuple(item) if name == "validation_windows_m" else item for item in keywords[name])

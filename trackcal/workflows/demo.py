@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from trackcal.calib.optimise import SearchOptions
 from trackcal.io.atomic import atomic_output_dir
 from trackcal.io.paramfile import paper_parameters, save_parameters
 from trackcal.io.run import Run
@@ -130,7 +131,8 @@ def _build(run: Run, settings: DemoSettings, staging: Path, out_dir: Path,
     # the survey cut to the stretch (the paper's situation): the rest of it judges the result on the window
     sensor = calibrate_runs(
         [cut_survey(run, stretch)] + [other for _, other in simulated], stretch,
-        CalibrationOptions(variant="sensor", seed=settings.seed, trials=settings.trials, identifiability=settings.identifiability,
+        CalibrationOptions(variant="sensor", search=SearchOptions(seed=settings.seed, trials=settings.trials),
+                           identifiability=settings.identifiability,
                            progress=progress, command="trackcal demo"),
         echo=lambda line: None,
     )
@@ -140,7 +142,7 @@ def _build(run: Run, settings: DemoSettings, staging: Path, out_dir: Path,
 
     step(3, "calibrating the paper's model (L(k), P(k), H1) on the same stretch, for comparison")
     paper = calibrate_run(
-        cut_survey(run, stretch), stretch, variant="paper", chain_passes="first", seed=settings.seed, trials=settings.trials,
+        cut_survey(run, stretch), stretch, variant="paper", chain_passes="first", search=SearchOptions(seed=settings.seed, trials=settings.trials),
         identifiability=False, progress=progress, command="trackcal demo", echo=lambda line: None,
     )
     save_parameters(staging / "parameters-paper.yaml", paper.parameters)
