@@ -43,11 +43,13 @@ from trackcal.calib.consistency import LineConsistency
 from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Prior, check_bounds
 from trackcal.model.names import unknown_name_message
 from trackcal.calib.variants import DEFAULT_VARIANT, Variant, get_variant
-from trackcal.calib.windows import band_bins, survey_band_fit, synthesis_band_m, synthesis_matrix, window_around, window_signals
+from trackcal.calib.windows import (
+    band_bins, stack_gridded, survey_band_fit, synthesis_band_m, synthesis_matrix, window_around, window_signals,
+)
 from trackcal.model.ops import NUMPY, Ops
 from trackcal.model.parameters import VehicleParameters
 
-__all__ = ["CalibrationProblem", "stack_gridded", "DEFAULT_BAND_M", "DEFAULT_STRETCH_LENGTH_M", "DEFAULT_SMOOTHING_WIDTH_RAD_PER_M"]
+__all__ = ["CalibrationProblem", "DEFAULT_BAND_M", "DEFAULT_STRETCH_LENGTH_M", "DEFAULT_SMOOTHING_WIDTH_RAD_PER_M"]
 
 #: Wavelengths [m] both the trolley and the sensor see: EN 13848 D1 + D2.
 DEFAULT_BAND_M = (3.0, 70.0)
@@ -800,55 +802,6 @@ def _checked_data(
         if segment_id.shape != milepost.shape:
             raise ValueError(f"segment_id {segment_id.shape} must match milepost_m {milepost.shape}")
     return _Data(milepost, displacement, trolley, speed, segment_id), stretch_m
-
-
-def stack_gridded(gridded: Sequence[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A rail's channels on one grid: (milepost [m], X1 [m], speed [m/s], moving segment).
-
-    ``gridded``: :class:`trackcal.model.chain_types.GriddedDisplacement` (duck-typed)
-    on one grid. Where several axles cover a point their X1 are averaged
-    (NaN where none does); the speed likewise (where none: the median, so
-    that it stays positive); the segment is the leading axle's (first).
-
-    Parameters
-    ----------
-    gridded : sequence of GriddedDisplacement
-        The rail's channels (at least one), on one grid spacing.
-
-    Returns
-    -------
-    milepost_m, x1_m, speed_m_per_s, segment_id : numpy.ndarray
-        On the grid spanning every channel: milepost [m], mean X1 [m], mean speed [m/s] and moving segment
-        (-1: none).
-    """
-    spacing = float(gridded[0].grid_spacing_m)
-    origin = float(gridded[0].milepost_m[0])
-    offsets = [int(round((float(g.milepost_m[0]) - origin) / spacing)) for g in gridded]
-    first = min(offsets)
-    size = max(o + g.milepost_m.size for o, g in zip(offsets, gridded)) - first
-    milepost = origin + (first + np.arange(size)) * spacing
-
-    def stack(attribute: str) -> np.ndarray:
-        values = np.full((len(gridded), size), np.nan)
-        for row, (offset, g) in enumerate(zip(offsets, gridded)):
-            values[row, offset - first : offset - first + g.milepost_m.size] = np.asarray(getattr(g, attribute), dtype=float)
-        return values
-
-    x1_all = stack("displacement_m")
-    finite = np.isfinite(x1_all)
-    count = finite.sum(axis=0)
-    x1 = np.where(count > 0, np.where(finite, x1_all, 0.0).sum(axis=0) / np.maximum(count, 1), np.nan)
-    speed_all = stack("speed_m_per_s")
-    speed_finite = np.isfinite(speed_all)
-    speed = np.where(speed_finite, speed_all, 0.0).sum(axis=0) / np.maximum(speed_finite.sum(axis=0), 1)
-    segments_all = stack("segment_id")
-    segment = np.full(size, -1)
-    for row in range(len(gridded) - 1, -1, -1):  # the leading axle (first) wins
-        here = np.isfinite(segments_all[row]) & (segments_all[row] >= 0)
-        segment[here] = segments_all[row][here].astype(int)
-    speed = np.where(speed > 0, speed, np.nan)
-    speed = np.where(np.isfinite(speed), speed, np.nanmedian(speed[np.isfinite(speed)]) if np.isfinite(speed).any() else 1.0)
-    return milepost, x1, speed, segment
 
 
 def _trim_to_survey(mask: np.ndarray, surveyed: np.ndarray, stretch_m: tuple[float, float]) -> np.ndarray:

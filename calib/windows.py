@@ -1,7 +1,8 @@
 """The FFT window of a calibration problem: where it lies around the stretch, its signals, band bins and misfit synthesis.
 
 Pure array functions used by :class:`trackcal.calib.problem.CalibrationProblem`:
-the window around the stretch (:func:`window_around`), X1 and the trolley on
+a rail's channels stacked on one grid (:func:`stack_gridded`), the window
+around the stretch (:func:`window_around`), X1 and the trolley on
 it (:func:`window_signals`), the band's rfft bins (:func:`band_bins`), the
 partial inverse DFT of the spatial form (:func:`synthesis_matrix`), and,
 where the survey covers only the stretch, the misfit's synthesis and the
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from trackcal.model.bands import WavelengthBand, bandpass
 
 __all__ = [
     "SURVEY_FIT_RCOND",
+    "stack_gridded",
     "window_around",
     "window_signals",
     "survey_band_fit",
@@ -466,3 +468,52 @@ def survey_defects(
         else:
             ranges.append((low, high))
     return ranges
+
+
+def stack_gridded(gridded: Sequence[Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A rail's channels on one grid: (milepost [m], X1 [m], speed [m/s], moving segment).
+
+    ``gridded``: :class:`trackcal.model.chain_types.GriddedDisplacement` (duck-typed)
+    on one grid. Where several axles cover a point their X1 are averaged
+    (NaN where none does); the speed likewise (where none: the median, so
+    that it stays positive); the segment is the leading axle's (first).
+
+    Parameters
+    ----------
+    gridded : sequence of GriddedDisplacement
+        The rail's channels (at least one), on one grid spacing.
+
+    Returns
+    -------
+    milepost_m, x1_m, speed_m_per_s, segment_id : numpy.ndarray
+        On the grid spanning every channel: milepost [m], mean X1 [m], mean speed [m/s] and moving segment
+        (-1: none).
+    """
+    spacing = float(gridded[0].grid_spacing_m)
+    origin = float(gridded[0].milepost_m[0])
+    offsets = [int(round((float(g.milepost_m[0]) - origin) / spacing)) for g in gridded]
+    first = min(offsets)
+    size = max(o + g.milepost_m.size for o, g in zip(offsets, gridded)) - first
+    milepost = origin + (first + np.arange(size)) * spacing
+
+    def stack(attribute: str) -> np.ndarray:
+        values = np.full((len(gridded), size), np.nan)
+        for row, (offset, g) in enumerate(zip(offsets, gridded)):
+            values[row, offset - first : offset - first + g.milepost_m.size] = np.asarray(getattr(g, attribute), dtype=float)
+        return values
+
+    x1_all = stack("displacement_m")
+    finite = np.isfinite(x1_all)
+    count = finite.sum(axis=0)
+    x1 = np.where(count > 0, np.where(finite, x1_all, 0.0).sum(axis=0) / np.maximum(count, 1), np.nan)
+    speed_all = stack("speed_m_per_s")
+    speed_finite = np.isfinite(speed_all)
+    speed = np.where(speed_finite, speed_all, 0.0).sum(axis=0) / np.maximum(speed_finite.sum(axis=0), 1)
+    segments_all = stack("segment_id")
+    segment = np.full(size, -1)
+    for row in range(len(gridded) - 1, -1, -1):  # the leading axle (first) wins
+        here = np.isfinite(segments_all[row]) & (segments_all[row] >= 0)
+        segment[here] = segments_all[row][here].astype(int)
+    speed = np.where(speed > 0, speed, np.nan)
+    speed = np.where(np.isfinite(speed), speed, np.nanmedian(speed[np.isfinite(speed)]) if np.isfinite(speed).any() else 1.0)
+    return milepost, x1, speed, segment

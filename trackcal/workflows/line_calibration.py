@@ -30,8 +30,8 @@ import numpy as np
 
 from trackcal.calib.consistency import LineConsistency, PassDisplacement, consistency_blocks
 from trackcal.calib.pooling import joint, pooled
-from trackcal.calib.problem import CalibrationProblem, stack_gridded
-from trackcal.calib.windows import DEFECT_MARGIN_M, survey_defects
+from trackcal.calib.problem import CalibrationProblem
+from trackcal.calib.windows import DEFECT_MARGIN_M, stack_gridded, survey_defects
 from trackcal.errors import ConfigError, InputError
 from trackcal.io.run import Run
 from trackcal.model.rails import RAILS
