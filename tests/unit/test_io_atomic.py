@@ -183,3 +183,29 @@ def test_run_sha256_covers_the_run_files_only_and_in_a_fixed_order(tmp_path):
     assert run_sha256(folder) == reference
     (folder / "trolley.csv").unlink()
     assert run_sha256(folder) != reference
+
+
+def test_run_sha256_hashes_the_files_of_an_ordinary_run(tmp_path):
+    folder = tmp_path / "run"
+    shutil.copytree(HANDMADE, folder)
+    run = read_run(folder)
+    assert run.known_sha256 is None
+    assert run.sha256 == run.files_sha256 == run_sha256(folder)
+    in_memory = dataclasses.replace(run, path=None)
+    assert in_memory.sha256 is None
+
+
+def test_run_with_a_known_sha256_returns_it_and_hashes_nothing(tmp_path, monkeypatch):
+    run = read_run(HANDMADE)
+    known = hashlib.sha256(b"a pass of a day").hexdigest()
+    carried = run.with_sha256(known)
+    assert carried is not run and run.known_sha256 is None
+    assert carried.accel is run.accel and carried.path == run.path
+
+    def no_hashing(folder):
+        raise AssertionError("the folder was hashed")
+
+    monkeypatch.setattr("trackcal.io.run.run_sha256", no_hashing)
+    assert carried.sha256 == known
+    assert dataclasses.replace(run, known_sha256=known).sha256 == known
+    assert carried.with_sha256(None).known_sha256 is None

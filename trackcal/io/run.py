@@ -8,7 +8,7 @@ back what it read.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime
 from functools import cached_property
 from pathlib import Path
@@ -156,7 +156,22 @@ class TrolleySurvey:
 
 @dataclass
 class Run:
-    """A whole run folder."""
+    """A whole run folder.
+
+    Attributes
+    ----------
+    metadata, accel, gps, trolley
+        run.yaml, accel.csv, gps.csv and trolley.csv (None: no survey).
+    path : pathlib.Path or None
+        The folder read (None for a run built in memory).
+    extra_columns : dict of str to list of str
+        Per file: the columns read but not used.
+    known_sha256 : str or None
+        An identity known beforehand (hex sha256), returned by :attr:`sha256` instead of hashing the folder: a
+        pass cut from a day recording carries the day's hash, or its own entry's in a line map. None (the
+        default): :attr:`sha256` hashes the files. :func:`dataclasses.replace` copies it along; see
+        :meth:`with_sha256`.
+    """
 
     metadata: RunMetadata
     accel: AccelRecording
@@ -164,14 +179,41 @@ class Run:
     trolley: TrolleySurvey | None = None
     path: Path | None = None
     extra_columns: dict[str, list[str]] = field(default_factory=dict)  # per file: columns read but not used
+    known_sha256: str | None = None
+
+    @property
+    def sha256(self) -> str | None:
+        """The run's identity: :attr:`known_sha256` when set, else :attr:`files_sha256`.
+
+        Returns
+        -------
+        str or None
+            Hex sha256; None for a run not read from disk and given no identity.
+        """
+        return self.known_sha256 if self.known_sha256 is not None else self.files_sha256
 
     @cached_property
-    def sha256(self) -> str | None:
+    def files_sha256(self) -> str | None:
         """:func:`trackcal.io.atomic.run_sha256` of the folder read (None for a run not read from disk).
 
         Hashed once, on first use: the files are not expected to change under a run being processed.
         """
         return None if self.path is None else run_sha256(self.path)
+
+    def with_sha256(self, sha256: str | None) -> Run:
+        """A copy of the run (the same arrays, not copied) whose :attr:`sha256` is ``sha256``.
+
+        Parameters
+        ----------
+        sha256 : str or None
+            The identity to carry (hex sha256); None: the copy hashes its files again.
+
+        Returns
+        -------
+        Run
+            The copy; the run itself is not altered.
+        """
+        return replace(self, known_sha256=sha256)
 
     @cached_property
     def survey_mileposts(self) -> tuple[np.ndarray, tuple[str, ...]]:

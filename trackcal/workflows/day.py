@@ -460,9 +460,8 @@ class _DayPasses:
         pass_run = Run(
             metadata=replace(pass_metadata, name=f"{metadata.name} pass {record.number:03d}"),
             accel=AccelRecording(time_s=t, channels={c.name: v[:, j] for j, c in enumerate(self.spec.channels)}),
-            gps=fixes, trolley=self.trolley, path=self.folder,
+            gps=fixes, trolley=self.trolley, path=self.folder, known_sha256=self.day_sha256,  # the day's, computed once
         )
-        pass_run.__dict__["sha256"] = self.day_sha256  # Run.sha256 is a cached_property: the day's, computed once
         return pass_run
 
     def direction_of(self, item: _Pending, t: np.ndarray, v: np.ndarray) -> str | None:
@@ -533,7 +532,7 @@ def _day_identity(folder: Path) -> str:
 def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None):
     """Register one pass to the line map and add it: what the map said (for the pass's notes) and the add (None: not added)."""
     # each pass is its own entry in the map: its identity is the day's plus its number and times
-    pass_run.__dict__["sha256"] = hashlib.sha256(f"{identity}:pass:{record.number}:{record.t_start_s:.2f}".encode()).hexdigest()
+    pass_run = pass_run.with_sha256(hashlib.sha256(f"{identity}:pass:{record.number}:{record.t_start_s:.2f}".encode()).hexdigest())
     started = None
     if metadata.started_utc is not None:  # a timezone-aware UTC datetime
         started = (metadata.started_utc + _datetime.timedelta(seconds=record.t_start_s)).strftime("%Y-%m-%dT%H:%M:%SZ")
