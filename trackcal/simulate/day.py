@@ -63,7 +63,7 @@ from trackcal.errors import ConfigError, TrackcalError
 from trackcal.io.csv_table import csv_text  # the format's one CSV writer
 from trackcal.io.accel_stream import ACCEL_CSV, ACCEL_PARQUET, AccelWriter
 from trackcal.io.text import read_utf8, write_utf8
-from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, AccelerometerSpec, ChannelSpec, ReferencePoint, RunMetadata
+from trackcal.io.run import STANDARD_GRAVITY_M_PER_S2, RunMetadata
 from trackcal.model.bogie import WHEELS, BogieParameters
 from trackcal.io.documents import FrozenStrictModel as _Strict  # the one strict model base (unknown keys are errors)
 from trackcal.io.run_writer import run_yaml_text  # and run.yaml's writer
@@ -80,7 +80,13 @@ from trackcal.simulate.config import (
 )
 from trackcal.simulate.gps import simulate_gps
 from trackcal.simulate.motion import Motion, plan_motion
-from trackcal.simulate.runner import build_alignment, height_function, run_yaml_vehicle_priors, stream_rng, vehicle_model
+from trackcal.simulate.runner import (
+    build_alignment,
+    height_function,
+    simulated_run_metadata,
+    stream_rng,
+    vehicle_model,
+)
 from trackcal.simulate.sensor import analog_chain, channel_gains, digitise
 from trackcal.simulate.track import TrackProfile, build_track
 from trackcal.simulate.trolley import simulate_trolley
@@ -346,7 +352,8 @@ def simulate_day(
                                           stream_rng(track_seed, "trolley"))
         except ValueError as error:
             raise ConfigError(f"trolley: {error}") from None
-    metadata = _day_metadata(base, day, alignment, equivalent)
+    metadata = simulated_run_metadata(base, alignment, equivalent, travel="both", started_utc=_utc(day.started_utc),
+                                      antenna_from_axle1_m=day.antenna_from_axle1_m)  # the axles numbered physically
 
     out_dir.mkdir(parents=True, exist_ok=True)
     staging_run = Path(tempfile.mkdtemp(dir=out_dir, prefix=".run.", suffix=".tmp"))
@@ -431,26 +438,6 @@ def _truth_pass(placed: _Placed, fs: float) -> DayTruthPass:
     m1, _ = placed.template.leading_milepost(np.array([placed.template.moving_s]))
     return DayTruthPass(placed.number, t0, t0 + placed.template.moving_s, placed.template.direction, float(m0[0]), float(m1[0]),
                         placed.template.scale)
-
-
-def _day_metadata(base: SimulationConfig, day: DaySection, alignment, equivalent) -> RunMetadata:
-    """run.yaml of the day: travel both, the axles numbered physically, the vehicle's priors."""
-    spec = base.accelerometers
-    reference_milepost = base.reference_milepost_m
-    ref_x, ref_y = alignment.position(np.array([reference_milepost]))
-    vehicle_prior, defaulted = run_yaml_vehicle_priors(base, equivalent)
-    return RunMetadata(
-        name=base.name,
-        vehicle=vehicle_prior,
-        vehicle_defaulted=defaulted,
-        accelerometers=AccelerometerSpec(sample_rate_hz=spec.sample_rate_hz, units=spec.units,
-                                         channels=tuple(ChannelSpec(n, c.axle, c.rail) for n, c in spec.channels.items())),
-        survey_crs=base.line.crs,
-        reference=ReferencePoint(milepost_m=reference_milepost, x=float(np.round(ref_x[0], 3)), y=float(np.round(ref_y[0], 3)),
-                                 travel="both", travel_given=True),
-        started_utc=_utc(day.started_utc),
-        antenna_from_axle1_m=day.antenna_from_axle1_m,
-    )
 
 
 def _write_run_files(folder: Path, metadata: RunMetadata, gps, keep: np.ndarray, trolley) -> None:

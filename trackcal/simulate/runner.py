@@ -47,6 +47,7 @@ trolley).
 
 from __future__ import annotations
 
+import datetime
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,6 +69,7 @@ from trackcal.io.run import (
     ReferencePoint,
     Run,
     RunMetadata,
+    TravelOfRun,
     TrolleySurvey,
 )
 from trackcal.io.paramfile import table3_vehicle
@@ -98,7 +100,8 @@ from trackcal.simulate.trolley import TrolleyTruth, simulate_trolley
 from trackcal.simulate.vehicle import simulate_vehicle, wheel_offsets_m
 from trackcal.model.vehicle import natural_frequencies_hz
 
-__all__ = ["Simulation", "simulate", "system_delay", "track_extent", "write_simulation", "build_alignment", "vehicle_model", "RUN_FOLDER", "TRUTH_FOLDER"]
+__all__ = ["Simulation", "simulate", "system_delay", "track_extent", "write_simulation", "build_alignment", "vehicle_model",
+           "simulated_run_metadata", "RUN_FOLDER", "TRUTH_FOLDER"]
 
 RUN_FOLDER = "run"
 TRUTH_FOLDER = "truth"
@@ -222,7 +225,10 @@ def simulate(config: SimulationConfig) -> Simulation:
     )
     trolley, trolley_truth = _survey(config, track, alignment)
     run = Run(
-        metadata=_run_metadata(config, alignment, equivalent),
+        metadata=simulated_run_metadata(
+            config, alignment, equivalent, travel=config.reference.travel, started_utc=config.started_utc,
+            antenna_from_axle1_m=float(config.gps.antenna_offset_m),
+        ),
         accel=AccelRecording(
             time_s=acquisition.sample_time_s,
             channels={name: acquisition.digitised[:, j] for j, name in enumerate(acquisition.names)},
@@ -403,8 +409,40 @@ def _survey(config: SimulationConfig, track: TrackProfile, alignment: Alignment)
         raise ConfigError(f"trolley: {error}") from None
 
 
-def _run_metadata(config: SimulationConfig, alignment: Alignment, equivalent: VehicleParameters) -> RunMetadata:
-    """run.yaml of the simulated run."""
+def simulated_run_metadata(
+    config: SimulationConfig,
+    alignment: Alignment,
+    equivalent: VehicleParameters,
+    *,
+    travel: TravelOfRun,
+    started_utc: datetime.datetime | None,
+    antenna_from_axle1_m: float | None,
+) -> RunMetadata:
+    """run.yaml of a simulated recording (one run, or a whole day of service: :mod:`trackcal.simulate.day`).
+
+    The accelerometers and the survey CRS are the config's, the reference point is the alignment's position at
+    ``config.reference_milepost_m`` (rounded to the mm), the vehicle priors are :func:`run_yaml_vehicle_priors`.
+
+    Parameters
+    ----------
+    config : SimulationConfig
+        The simulator config (for a day, its base config).
+    alignment : Alignment
+        The line's alignment, where the reference point is placed.
+    equivalent : VehicleParameters
+        The quarter-bogie equivalent to the simulated vehicle (run.yaml's priors when the config asks for them).
+    travel : {'increasing', 'decreasing', 'both'}
+        run.yaml's ``reference.travel`` (given, ``travel_given`` True).
+    started_utc : datetime.datetime or None
+        When the recording started (timezone-aware UTC), or None.
+    antenna_from_axle1_m : float or None
+        The GPS antenna's place from axle 1 towards axle 2 [m].
+
+    Returns
+    -------
+    RunMetadata
+        The run.yaml of the recording, named ``config.name``.
+    """
     spec = config.accelerometers
     reference_milepost = config.reference_milepost_m
     ref_x, ref_y = alignment.position(np.array([reference_milepost]))
@@ -423,11 +461,11 @@ def _run_metadata(config: SimulationConfig, alignment: Alignment, equivalent: Ve
             milepost_m=reference_milepost,
             x=float(np.round(ref_x[0], 3)),
             y=float(np.round(ref_y[0], 3)),
-            travel=config.reference.travel,
+            travel=travel,
             travel_given=True,
         ),
-        antenna_from_axle1_m=float(config.gps.antenna_offset_m),
-        started_utc=config.started_utc,
+        antenna_from_axle1_m=antenna_from_axle1_m,
+        started_utc=started_utc,
     )
 
 
