@@ -26,6 +26,7 @@ __all__ = [
     "LineName",
     "ParameterName",
     "RunName",
+    "check_known_name",
     "check_line_name",
     "check_parameter_name",
     "check_run_name",
@@ -87,21 +88,42 @@ def name_suggestion(name: str, candidates: typing.Iterable[str], prefix: str = "
     return ""
 
 
-def check_parameter_name(name: str) -> str:
-    known = known_parameter_names()
+def check_known_name(name: str, known: typing.Sequence[str], what: str) -> str:
+    """``name`` if it is one of ``known``, else a ValueError that names it and suggests the close ones.
+
+    Parameters
+    ----------
+    name : str
+        The name to check.
+    known : sequence of str
+        The names allowed.
+    what : str
+        What the name names, for the message (``unknown {what} 'name'``, e.g. ``parameter``).
+
+    Returns
+    -------
+    str
+        ``name``, unchanged.
+
+    Raises
+    ------
+    ValueError
+        ``unknown {what} 'name'`` with :func:`name_suggestion`.
+    """
     if name not in known:
-        raise ValueError(f"unknown parameter {name!r}{name_suggestion(name, known)}")
+        raise ValueError(f"unknown {what} {name!r}{name_suggestion(name, known)}")
     return name
+
+
+def check_parameter_name(name: str) -> str:
+    return check_known_name(name, known_parameter_names(), "parameter")
 
 
 ParameterName = Annotated[str, AfterValidator(check_parameter_name)]
 
 
 def check_line_name(name: str) -> str:
-    known = known_lines()
-    if name not in known:
-        raise ValueError(f"unknown line {name!r}{name_suggestion(name, known)}")
-    return name
+    return check_known_name(name, known_lines(), "line")
 
 
 LineName = Annotated[str, AfterValidator(check_line_name)]

@@ -26,7 +26,15 @@ from pydantic import (
 
 from trackcal.io.documents import StrictModel
 from trackcal.model.names import close_names
-from trackcal.sweep.names import LineName, ParameterName, RunName, known_lines, known_model_variants, name_suggestion
+from trackcal.sweep.names import (
+    LineName,
+    ParameterName,
+    RunName,
+    check_known_name,
+    known_lines,
+    known_model_variants,
+    name_suggestion,
+)
 
 __all__ = [
     "CASE_KEYS",
@@ -313,8 +321,8 @@ class ModelSpec(StrictModel):
     @classmethod
     def _known_variant(cls, value: str | None) -> str | None:
         variants = known_model_variants()
-        if value is not None and variants and value not in variants:
-            raise ValueError(f"unknown model variant {value!r}{name_suggestion(value, variants)}")
+        if value is not None and variants:
+            check_known_name(value, variants, "model variant")
         return value
 
 
