@@ -183,6 +183,16 @@ def _bulk_degrees(value: np.ndarray, hemisphere: np.ndarray, negative: bytes, po
     return np.where(hemisphere == negative, -1.0, 1.0) * (degrees + (value - 100.0 * degrees) / 60.0)
 
 
+def _bulk_position(columns: dict, kind: bytes, first: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Latitude and longitude [deg] of a sentence type's columns ``first`` to ``first + 3`` (ddmm.mm, N/S,
+    dddmm.mm, E/W), and where either is empty; ValueError where a number or a hemisphere is not one."""
+    latitude, latitude_empty = _floats(columns[kind, first])
+    longitude, longitude_empty = _floats(columns[kind, first + 2])
+    latitude = _bulk_degrees(latitude, columns[kind, first + 1], b"S", b"N")
+    longitude = _bulk_degrees(longitude, columns[kind, first + 3], b"W", b"E")
+    return latitude, longitude, latitude_empty | longitude_empty
+
+
 def _bulk_time_of_day(value: np.ndarray) -> np.ndarray:
     hours = np.floor(value / 10000.0)
     hundreds = np.floor(value / 100.0)
@@ -231,19 +241,11 @@ def _bulk_epochs(bodies: _Bodies, tally: _Tally) -> _EpochTable | None:
         gga, rmc, vtg = used[b"GGA"], used[b"RMC"], used[b"VTG"]
         gga_time, gga_no_time = _floats(column(b"GGA", 1))
         rmc_time, rmc_no_time = _floats(column(b"RMC", 1))
-        gga_lat, lat_empty = _floats(column(b"GGA", 2))
-        gga_lon, lon_empty = _floats(column(b"GGA", 4))
-        gga_position_empty = lat_empty | lon_empty
-        gga_lat = _bulk_degrees(gga_lat, column(b"GGA", 3), b"S", b"N")
-        gga_lon = _bulk_degrees(gga_lon, column(b"GGA", 5), b"W", b"E")
+        gga_lat, gga_lon, gga_position_empty = _bulk_position(columns, b"GGA", 2)
         gga_quality = column(b"GGA", 6)
         gga_altitude, _ = _floats(column(b"GGA", 9))
         gga_separation, _ = _floats(column(b"GGA", 11))
-        rmc_lat, lat_empty = _floats(column(b"RMC", 3))
-        rmc_lon, lon_empty = _floats(column(b"RMC", 5))
-        rmc_position_empty = lat_empty | lon_empty
-        rmc_lat = _bulk_degrees(rmc_lat, column(b"RMC", 4), b"S", b"N")
-        rmc_lon = _bulk_degrees(rmc_lon, column(b"RMC", 6), b"W", b"E")
+        rmc_lat, rmc_lon, rmc_position_empty = _bulk_position(columns, b"RMC", 3)
         rmc_status = column(b"RMC", 2)
         rmc_speed = _floats(column(b"RMC", 7))[0] * _KNOT_M_PER_S
         rmc_date = _bulk_dates(column(b"RMC", 9))
