@@ -12,6 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from trackcal.commands.arguments import add_positioning_arguments
+
 from trackcal.model.rails import RAILS
 
 __all__ = ["register", "run"]
@@ -38,13 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--map", type=Path, default=None, metavar="MAP",
                         help="line map (SQLite file, created if absent): register the run to it, add it, write the registered run; "
                              "for a day of service every processed pass, for a fleet every run")
-    parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
-                        help="system delay [s]: GPS positions lag the accelerations by this (default: the parameter file's "
-                             "timing block, 0 without one)")
-    parser.add_argument("--antenna-from-axle1", "--axle-ahead-of-antenna", dest="antenna_from_axle1", type=float, default=None,
-                        metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
-                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it; for a day of "
-                                          "service, from the physical axle 1)")
+    add_positioning_arguments(parser, antenna_note="; for a day of service, from the physical axle 1")
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H",
                         help="line speed for the NRV variation limit [km/h] (default: the run's highest speed)")
     parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="output grid spacing [m]")

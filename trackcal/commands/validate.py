@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trackcal.commands.arguments import add_positioning_arguments
+
 __all__ = ["register", "run", "print_headline"]
 
 
@@ -26,12 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--allow-overlap", action="store_true",
                         help="accept a window that overlaps the calibration stretch (said in the report)")
-    parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
-                        help="system delay [s]: GPS positions lag the accelerations by this (default: the parameter file's "
-                             "timing block, 0 without one)")
-    parser.add_argument("--antenna-from-axle1", "--axle-ahead-of-antenna", dest="antenna_from_axle1", type=float, default=None,
-                        metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
-                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
+    add_positioning_arguments(parser)
     parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
     parser.add_argument("--map", type=Path, default=None, metavar="MAP",
                         help="line map of the line: its runs, corrections and fused profile against this trolley go into "
