@@ -699,23 +699,35 @@ def _link_followers(runs: Sequence[Any], linked: dict[str, list[Any]]) -> None:
 
 def _defect_table(defect_rows: "_DefectRows", plot_width: int, x_range: Any) -> Any:
     """The table of the NRV defects; selecting a row centres the view on the defect."""
+    columns = (("where", "peak (km+m)", "text"), ("rail", "rail", None), ("kind", "kind", None),
+               ("value_mm", "value [mm]", "0.0"), ("limit_mm", "limit [mm]", "0.0"), ("length_m", "length [m]", "0.0"),
+               ("source_label", "found on", None))
+    return _jump_table(defect_rows.table(), "defect-table", columns, plot_width, x_range)
+
+
+def _jump_table(rows: dict[str, Any], name: str, columns: tuple[tuple[str, str, str | None], ...], plot_width: int,
+                x_range: Any) -> Any:
+    """A table of places whose selected row centres the view on its place (``peak_milepost_m``, ``view_half_width_m``).
+
+    ``rows`` are the table's columns (``where`` among them); ``columns`` says per shown column its field, its title and
+    its format (None: as it is, ``"text"``: a string, else a number format such as ``"0.0"``). The table is named
+    ``name`` and its source ``name + "-source"``; it is at most 320 px high.
+    """
     from bokeh.models import ColumnDataSource, CustomJS, DataTable, NumberFormatter, StringFormatter, TableColumn
 
-    table_source = ColumnDataSource(defect_rows.table(), name="defect-table-source")
+    def column(field: str, title: str, number_format: str | None) -> Any:
+        if number_format is None:
+            return TableColumn(field=field, title=title)
+        formatter = StringFormatter() if number_format == "text" else NumberFormatter(format=number_format)
+        return TableColumn(field=field, title=title, formatter=formatter)
+
+    source = ColumnDataSource(rows, name=f"{name}-source")
     table = DataTable(
-        source=table_source, name="defect-table", width=plot_width, height=min(320, 28 + 26 * max(1, len(defect_rows))),
+        source=source, name=name, width=plot_width, height=min(320, 28 + 26 * max(1, len(rows["where"]))),
         sizing_mode="stretch_width", index_position=None, selectable=True, reorderable=False,
-        columns=[
-            TableColumn(field="where", title="peak (km+m)", formatter=StringFormatter()),
-            TableColumn(field="rail", title="rail"),
-            TableColumn(field="kind", title="kind"),
-            TableColumn(field="value_mm", title="value [mm]", formatter=NumberFormatter(format="0.0")),
-            TableColumn(field="limit_mm", title="limit [mm]", formatter=NumberFormatter(format="0.0")),
-            TableColumn(field="length_m", title="length [m]", formatter=NumberFormatter(format="0.0")),
-            TableColumn(field="source_label", title="found on"),
-        ],
+        columns=[column(*spec) for spec in columns],
     )
-    table_source.selected.js_on_change("indices", CustomJS(args=dict(source=table_source, x_range=x_range), code=_JUMP_JS))
+    source.selected.js_on_change("indices", CustomJS(args=dict(source=source, x_range=x_range), code=_JUMP_JS))
     return table
 
 
@@ -791,31 +803,16 @@ def _defect_rows(snapshot: Any, spacing: float) -> _DefectRows:
 
 def _track_table(snapshot: Any, spacing: float, plot_width: int, x_range: Any) -> tuple[Any, Any]:
     """The title and the table of the defect tracks (selecting a row centres the view on the place)."""
-    from bokeh.models import ColumnDataSource, CustomJS, DataTable, Div, NumberFormatter, StringFormatter, TableColumn
+    from bokeh.models import Div
 
     track_rows = _track_rows(snapshot, spacing)
-    track_source = ColumnDataSource(track_rows, name="defect-track-table-source")
-    track_table = DataTable(
-        source=track_source, name="defect-track-table", width=plot_width,
-        height=min(320, 28 + 26 * max(1, len(track_rows["where"]))), sizing_mode="stretch_width", index_position=None,
-        selectable=True, reorderable=False,
-        columns=[
-            TableColumn(field="where", title="place (km+m)", formatter=StringFormatter()),
-            TableColumn(field="rail", title="rail"),
-            TableColumn(field="kind", title="kind"),
-            TableColumn(field="latest_value_mm", title="latest [mm]", formatter=NumberFormatter(format="0.0")),
-            TableColumn(field="growth_mm_per_year", title="growth [mm/year]", formatter=NumberFormatter(format="0.0")),
-            TableColumn(field="growth_sd_mm_per_year", title="± [mm/year]", formatter=NumberFormatter(format="0.0")),
-            TableColumn(field="depth_mm", title="depth D1 [mm]", formatter=NumberFormatter(format="0.0")),
-            TableColumn(field="depth_growth_mm_per_year", title="depth growth [mm/year]", formatter=NumberFormatter(format="0.0")),
-            TableColumn(field="runs", title="runs (dated)"),
-            TableColumn(field="exceeded", title="limits exceeded"),
-            TableColumn(field="next_limit", title="next limit"),
-            TableColumn(field="reaches", title="reaches it (95 % range)"),
-            TableColumn(field="new", title="new"),
-        ],
-    )
-    track_source.selected.js_on_change("indices", CustomJS(args=dict(source=track_source, x_range=x_range), code=_JUMP_JS))
+    columns = (("where", "place (km+m)", "text"), ("rail", "rail", None), ("kind", "kind", None),
+               ("latest_value_mm", "latest [mm]", "0.0"), ("growth_mm_per_year", "growth [mm/year]", "0.0"),
+               ("growth_sd_mm_per_year", "± [mm/year]", "0.0"), ("depth_mm", "depth D1 [mm]", "0.0"),
+               ("depth_growth_mm_per_year", "depth growth [mm/year]", "0.0"), ("runs", "runs (dated)", None),
+               ("exceeded", "limits exceeded", None), ("next_limit", "next limit", None),
+               ("reaches", "reaches it (95 % range)", None), ("new", "new", None))
+    track_table = _jump_table(track_rows, "defect-track-table", columns, plot_width, x_range)
     undated = [r.run_id for r in snapshot.runs if not r.started_utc]
     track_title = Div(text=f"<h2 style='font-size: 1.15em; margin: .6em 0 0 0;'>Defect tracks ({len(track_rows['where'])}): "
                            "growth over the dated runs and when each limit is reached, most urgent first</h2>"
