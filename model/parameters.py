@@ -25,15 +25,49 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, TypeVar
 
 from trackcal.model.names import reject_unknown
 
-__all__ = ["FilterParameters", "VehicleParameters", "FILTER_FIELDS", "VEHICLE_FIELDS"]
+__all__ = ["ParameterSet", "FilterParameters", "VehicleParameters", "FILTER_FIELDS", "VEHICLE_FIELDS"]
+
+
+_Set = TypeVar("_Set", bound="ParameterSet")
+
+
+class ParameterSet:
+    """What the parameter dataclasses (:class:`FilterParameters`, :class:`VehicleParameters`) share: their values by
+    field name and a copy with some changed."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """The values by field name.
+
+        Returns
+        -------
+        dict of str to float or CasADi symbol
+            Field name (with its unit) -> value, in the order of the fields (:data:`FILTER_FIELDS`,
+            :data:`VEHICLE_FIELDS`).
+        """
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def replace(self: _Set, **changes: Any) -> _Set:
+        """A copy with some fields changed (:func:`dataclasses.replace`).
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value, in the field's unit; an unknown name raises ``TypeError``.
+
+        Returns
+        -------
+        FilterParameters or VehicleParameters
+            The new set, of the same class (not checked).
+        """
+        return dataclasses.replace(self, **changes)
 
 
 @dataclass(frozen=True)
-class FilterParameters:
+class FilterParameters(ParameterSet):
     """The 11 parameters of the gain L(k) (eq. 4) and phase P(k) (eq. 5).
 
     Attributes
@@ -94,31 +128,6 @@ class FilterParameters:
             raise ValueError("phase_cutoff_rad_per_m must be >= 0")
         return self
 
-    def as_dict(self) -> dict[str, Any]:
-        """The 11 values by field name.
-
-        Returns
-        -------
-        dict of str to float or CasADi symbol
-            Field name (with its unit) -> value, in the order of :data:`FILTER_FIELDS`.
-        """
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-    def replace(self, **changes: Any) -> "FilterParameters":
-        """A copy with some fields changed (:func:`dataclasses.replace`).
-
-        Parameters
-        ----------
-        **changes
-            Field name -> new value, in the field's unit; an unknown name raises ``TypeError``.
-
-        Returns
-        -------
-        FilterParameters
-            The new set (not checked).
-        """
-        return dataclasses.replace(self, **changes)
-
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "FilterParameters":
         """Build from a mapping of all 11 field names.
@@ -142,7 +151,7 @@ class FilterParameters:
 
 
 @dataclass(frozen=True)
-class VehicleParameters:
+class VehicleParameters(ParameterSet):
     """The 2-DOF quarter-bogie of eqs. (9)-(12).
 
     The paper's Table 3 values live in
@@ -184,31 +193,6 @@ class VehicleParameters:
             if not (math.isfinite(float(value)) and float(value) > 0):
                 raise ValueError(f"vehicle parameter {name} must be positive and finite, got {value!r}")
         return self
-
-    def as_dict(self) -> dict[str, Any]:
-        """The 6 values by field name.
-
-        Returns
-        -------
-        dict of str to float or CasADi symbol
-            Field name (with its unit) -> value, in the order of :data:`VEHICLE_FIELDS`.
-        """
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-    def replace(self, **changes: Any) -> "VehicleParameters":
-        """A copy with some fields changed (:func:`dataclasses.replace`).
-
-        Parameters
-        ----------
-        **changes
-            Field name -> new value, in the field's unit; an unknown name raises ``TypeError``.
-
-        Returns
-        -------
-        VehicleParameters
-            The new set (not checked).
-        """
-        return dataclasses.replace(self, **changes)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], *, defaults: "VehicleParameters | None" = None) -> "VehicleParameters":
