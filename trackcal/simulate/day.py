@@ -82,13 +82,15 @@ from trackcal.simulate.gps import simulate_gps
 from trackcal.simulate.motion import Motion, plan_motion
 from trackcal.simulate.runner import (
     build_alignment,
+    build_line_track,
     height_function,
     simulated_run_metadata,
     stream_rng,
+    survey_stretch_m,
     vehicle_model,
 )
 from trackcal.simulate.sensor import analog_chain, channel_gains, digitise
-from trackcal.simulate.track import TrackProfile, build_track
+from trackcal.simulate.track import TrackProfile
 from trackcal.simulate.trolley import simulate_trolley
 from trackcal.simulate.vehicle import simulate_vehicle
 
@@ -386,20 +388,9 @@ def _day_track(base: SimulationConfig, day: DaySection, alignment, wheelbase_m: 
     speed = base.speed
     first = speed.start_milepost_m - wheelbase_m - _TRACK_MARGIN_M - abs(day.antenna_from_axle1_m)
     last = speed.end_milepost_m + wheelbase_m + _TRACK_MARGIN_M + abs(day.antenna_from_axle1_m)
-    trolley_from = base.trolley.from_m if base.trolley.from_m is not None else speed.start_milepost_m
-    trolley_to = base.trolley.to_m if base.trolley.to_m is not None else speed.end_milepost_m
+    trolley_from, trolley_to = survey_stretch_m(base)
     first, last = min(first, trolley_from - _TRACK_MARGIN_M), max(last, trolley_to + _TRACK_MARGIN_M)
-    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
-        raise ConfigError(
-            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the day's track "
-            f"{first:g}..{last:g} m (termini, bogie, trolley and a {_TRACK_MARGIN_M:g} m margin)"
-        )
-    seed = base.seed
-    try:
-        return build_track(base.irregularity, list(base.defects), base.track, first, last,
-                           stream_rng(seed, "background"), stream_rng(seed, "roughness"), stream_rng(seed, "stiffness"))
-    except ValueError as error:
-        raise ConfigError(f"irregularity/defects/track: {error}") from None
+    return build_line_track(base, alignment, first, last, track_name="day's track", covers="termini, bogie, trolley")
 
 
 def _timetable(base: SimulationConfig, day: DaySection, track: TrackProfile, model, chain, seed: int,

@@ -101,7 +101,7 @@ from trackcal.simulate.vehicle import simulate_vehicle, wheel_offsets_m
 from trackcal.model.vehicle import natural_frequencies_hz
 
 __all__ = ["Simulation", "simulate", "system_delay", "track_extent", "write_simulation", "build_alignment", "vehicle_model",
-           "simulated_run_metadata", "RUN_FOLDER", "TRUTH_FOLDER"]
+           "simulated_run_metadata", "survey_stretch_m", "build_line_track", "RUN_FOLDER", "TRUTH_FOLDER"]
 
 RUN_FOLDER = "run"
 TRUTH_FOLDER = "truth"
@@ -301,45 +301,95 @@ def track_extent(config: SimulationConfig) -> tuple[float, float]:
     lead_in = config.speed.start_speed_kmh / 3.6 * config.speed.lead_in_s if config.speed.start_speed_kmh > 0 else 0.0
     first = config.speed.start_milepost_m - behind - lead_in
     last = config.speed.end_milepost_m + behind + lead_in
+    trolley_from, trolley_to = survey_stretch_m(config)
+    first, last = min(first, trolley_from) - _TRACK_MARGIN_M, max(last, trolley_to) + _TRACK_MARGIN_M
+    first, last = _with_defects(config, first, last)
+    return float(first), float(last)
+
+
+def survey_stretch_m(config: SimulationConfig) -> tuple[float, float]:
+    """Where the trolley surveys [m]: its ``from_m`` and ``to_m``, the run's start and end mileposts where not given.
+
+    Parameters
+    ----------
+    config : SimulationConfig
+        The simulator config (for a day, its base config).
+
+    Returns
+    -------
+    (from_m, to_m) : tuple of float
+        The first and the last milepost of the survey [m].
+    """
     trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
     trolley_to = config.trolley.to_m if config.trolley.to_m is not None else config.speed.end_milepost_m
-    first, last = min(first, trolley_from) - _TRACK_MARGIN_M, max(last, trolley_to) + _TRACK_MARGIN_M
+    return trolley_from, trolley_to
+
+
+def _with_defects(config: SimulationConfig, first: float, last: float) -> tuple[float, float]:
+    """``first`` and ``last`` [m] widened over every inserted defect, its run-out and a margin."""
     for defect in config.defects:
         first = min(first, defect.milepost_m - getattr(defect, "length_m", 0.0) - _TRACK_MARGIN_M)
         last = max(last, defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M)
-    return float(first), float(last)
+    return first, last
+
+
+def build_line_track(
+    config: SimulationConfig, alignment: Alignment, first_m: float, last_m: float, *, track_name: str, covers: str
+) -> TrackProfile:
+    """The rail profiles of ``config`` from ``first_m`` to ``last_m``, from the config's seed's track streams.
+
+    Parameters
+    ----------
+    config : SimulationConfig
+        The simulator config (for a day, its base config): irregularity, defects, track and seed.
+    alignment : Alignment
+        The line's alignment; it must cover ``first_m`` to ``last_m``.
+    first_m, last_m : float
+        The track's first and last milepost [m].
+    track_name, covers : str
+        For the message when the alignment falls short: which track (``"simulated track"``) and what it covers
+        (``"run, bogie, trolley, defects"``), before the margin.
+
+    Returns
+    -------
+    TrackProfile
+        :func:`trackcal.simulate.track.build_track` of the config.
+
+    Raises
+    ------
+    ConfigError
+        The alignment does not cover the track, or the track cannot be built.
+    """
+    if first_m < alignment.start_milepost_m or last_m > alignment.end_milepost_m:
+        raise ConfigError(
+            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the {track_name} "
+            f"{first_m:g}..{last_m:g} m ({covers} and a {_TRACK_MARGIN_M:g} m margin)"
+        )
+    seed = config.seed
+    try:
+        return build_track(
+            config.irregularity, list(config.defects), config.track, first_m, last_m,
+            stream_rng(seed, "background"), stream_rng(seed, "roughness"), stream_rng(seed, "stiffness"),
+        )
+    except ValueError as error:
+        raise ConfigError(f"irregularity/defects/track: {error}") from None
 
 
 def _build_track(config: SimulationConfig, alignment: Alignment, motion: Motion, offsets: np.ndarray) -> TrackProfile:
     """The rail profiles over everything the run, its bogie, antenna, trolley and defects touch."""
-    trolley_from = config.trolley.from_m if config.trolley.from_m is not None else config.speed.start_milepost_m
-    trolley_to = config.trolley.to_m if config.trolley.to_m is not None else config.speed.end_milepost_m
+    trolley_from, trolley_to = survey_stretch_m(config)
     behind = offsets.max() + config.gps.antenna_offset_m  # the bogie and the antenna trail the leading axle
     run_first = float(np.min(motion.milepost_m)) - (behind if config.direction > 0 else 0.0)
     run_last = float(np.max(motion.milepost_m)) + (behind if config.direction < 0 else 0.0)
     first = min(run_first, trolley_from) - _TRACK_MARGIN_M
     last = max(run_last, trolley_to) + _TRACK_MARGIN_M
-    for defect in config.defects:
-        first = min(first, defect.milepost_m - getattr(defect, "length_m", 0.0) - _TRACK_MARGIN_M)
-        last = max(last, defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M)
+    first, last = _with_defects(config, first, last)
     if config.track.extent_m is not None:
         needed = (first + _TRACK_MARGIN_M, last - _TRACK_MARGIN_M)
         first, last = config.track.extent_m
         if first > needed[0] or last < needed[1]:
             raise ConfigError(f"track.extent_m {first:g}..{last:g} m must cover what the run touches, {needed[0]:g}..{needed[1]:g} m")
-    if first < alignment.start_milepost_m or last > alignment.end_milepost_m:
-        raise ConfigError(
-            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the simulated "
-            f"track {first:g}..{last:g} m (run, bogie, trolley, defects and a {_TRACK_MARGIN_M:g} m margin)"
-        )
-    seed = config.seed
-    try:
-        return build_track(
-            config.irregularity, list(config.defects), config.track, first, last,
-            stream_rng(seed, "background"), stream_rng(seed, "roughness"), stream_rng(seed, "stiffness"),
-        )
-    except ValueError as error:
-        raise ConfigError(f"irregularity/defects/track: {error}") from None
+    return build_line_track(config, alignment, first, last, track_name="simulated track", covers="run, bogie, trolley, defects")
 
 
 @dataclass
