@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from trackcal.model.bands import WavelengthBand, bandpass
+from trackcal.model.masks import true_runs
 
 __all__ = [
     "SURVEY_FIT_RCOND",
@@ -458,8 +459,7 @@ def survey_defects(
         if scale > 0:
             flagged |= np.abs(band) > threshold_sd * scale
     ranges: list[tuple[float, float]] = []
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], flagged.astype(np.int8), [0]])))
-    for first, last in zip(edges[::2], edges[1::2]):
+    for first, last in true_runs(flagged):
         low, high = float(grid[first]) - margin_m, float(grid[last - 1]) + margin_m
         if ranges and low <= ranges[-1][1]:
             ranges[-1] = (ranges[-1][0], max(ranges[-1][1], high))

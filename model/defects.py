@@ -52,6 +52,7 @@ from typing import Any, Literal, Mapping
 import numpy as np
 
 from trackcal.model.bands import EN13848_BANDS, bandpass
+from trackcal.model.masks import true_runs
 from trackcal.model.names import reject_unknown
 
 __all__ = [
@@ -254,8 +255,8 @@ def _shifted(z: np.ndarray, position: np.ndarray) -> np.ndarray:
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1))
+    """The runs of ``mask`` as (first, last) indices, both inside."""
+    return [(start, stop - 1) for start, stop in true_runs(mask)]
 
 
 def _merge(runs: list[tuple[int, int]], gap_samples: float) -> list[tuple[int, int]]:

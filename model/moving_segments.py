@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from trackcal.model.chain_types import ChainOptions
+from trackcal.model.masks import true_runs
 
 __all__ = ["MovingSegment", "SegmentedChannel", "as_1d", "impose_zero_velocity", "moving_segments", "segmented_channel"]
 
@@ -110,13 +111,10 @@ def moving_segments(
     moving = finite & (speed > options.min_speed_m_per_s)
     if valid is not None:
         moving &= np.asarray(valid, dtype=bool)
-    edges = np.diff(np.concatenate([[0], moving.astype(np.int8), [0]]))
-    starts = np.flatnonzero(edges == 1)
-    stops = np.flatnonzero(edges == -1)
     segments: list[MovingSegment] = []
     notes: list[str] = []
     minimum_samples = (options.baseline_degree or 1) + 2
-    for start, stop in zip(starts, stops):
+    for start, stop in true_runs(moving):
         length = abs(milepost_m[stop - 1] - milepost_m[start])
         if length < options.min_segment_length_m or stop - start < minimum_samples:
             notes.append(

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lapack
 
+from trackcal.model.masks import true_runs
 from trackcal.model.positioning.fixes import check_times, DEFAULT_JERK_PSD_M2_PER_S5, STANDSTILL_MIN_DURATION_S, STANDSTILL_SPEED_M_PER_S, Standstill
 
 __all__ = ["SmoothedTrack", "smooth_track", "find_standstills", "detect_standstill_fixes", "along_track_distance"]
@@ -492,8 +493,7 @@ def find_standstills(
     slow = np.asarray(speed_m_per_s, dtype=float) < threshold_m_per_s
     stopped = np.zeros(t.size, dtype=bool)
     intervals: list[Standstill] = []
-    edges = np.diff(np.concatenate([[0], slow.astype(np.int8), [0]]))
-    for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+    for start, stop in true_runs(slow):
         duration = t[stop - 1] - t[start]
         if duration >= min_duration_s:
             stopped[start:stop] = True

@@ -24,6 +24,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from trackcal.model.masks import true_runs
+
 __all__ = ["AccelerationStandstill", "standstill_from_acceleration"]
 
 
@@ -124,8 +126,7 @@ def standstill_from_acceleration(
     quiet = level < floor_factor * floor
     standing = np.zeros(t.size, dtype=bool)
     intervals = []
-    edges = np.diff(np.concatenate([[0], quiet.astype(np.int8), [0]]))
-    for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+    for start, stop in true_runs(quiet):
         if t[stop - 1] - t[start] >= min_duration_s:
             standing[start:stop] = True
             intervals.append((float(t[start]), float(t[stop - 1])))

@@ -35,6 +35,7 @@ import numpy as np
 
 from trackcal.model.bands import EN13848_BANDS, WavelengthBand
 from trackcal.model.defects import NrvLimits, find_defects
+from trackcal.model.masks import true_runs
 from trackcal.positioning.registration import bandpass_finite
 from trackcal.model.rails import RAILS
 
@@ -151,12 +152,6 @@ class Frame:
     direction_split_m: float = float("nan")
 
 
-def _blocks(mask: np.ndarray) -> list[tuple[int, int]]:
-    padded = np.concatenate([[False], mask, [False]])
-    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
-    return list(zip(edges[::2], edges[1::2]))
-
-
 def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = OUTLIER_BAND) -> FusedProfile:
     """Precision-weighted mean of the runs per rail, outliers rejected.
 
@@ -228,7 +223,7 @@ def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = OUTLI
             sigma = max(sigma, 0.05)
             rail_noise[run.run_id] = sigma
             weights.append(1.0 / sigma**2)
-            for first, last in _blocks(outlier[row]):
+            for first, last in true_runs(outlier[row]):
                 outliers.append((run.run_id, rail, int(first), int(last)))
         w = np.array(weights)[:, None] * (np.isfinite(stack) & ~outlier)
         total = w.sum(axis=0)
@@ -399,7 +394,7 @@ def profile_defects(grid_m: np.ndarray, z_mm: np.ndarray, rail: str, limits: Nrv
     """
     defects = []
     spacing = float(grid_m[1] - grid_m[0])
-    for first, last in _blocks(np.isfinite(z_mm)):
+    for first, last in true_runs(np.isfinite(z_mm)):
         if (last - first) * spacing < 10.0:
             continue
         defects.extend(find_defects(grid_m[first:last], z_mm[first:last], rail, limits, line_speed_km_per_h))

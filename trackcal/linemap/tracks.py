@@ -53,6 +53,7 @@ import numpy as np
 from trackcal.linemap.snapshot import DefectTrack, Growth, LimitForecast
 from trackcal.model.bands import EN13848_BANDS
 from trackcal.model.defects import LevelLimits, NrvLimits, find_level_defects, variation
+from trackcal.model.masks import true_runs
 from trackcal.positioning.registration import bandpass_finite
 
 __all__ = [
@@ -271,11 +272,9 @@ def level_defects(grid_m: np.ndarray, z_mm: np.ndarray, rail: str, limits: Level
     list of Defect
         The ``level_d1`` defects of every finite stretch, in milepost order.
     """
-    finite = np.isfinite(z_mm)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], finite.astype(np.int8), [0]])))
     spacing = float(grid_m[1] - grid_m[0])
     out = []
-    for first, last in zip(edges[::2], edges[1::2]):
+    for first, last in true_runs(np.isfinite(z_mm)):
         if (last - first) * spacing >= 2 * EN13848_BANDS["D1"].longest_m:
             out.extend(find_level_defects(grid_m[first:last], z_mm[first:last], rail, limits))
     return out

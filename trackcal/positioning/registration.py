@@ -43,6 +43,7 @@ import numpy as np
 
 from trackcal.errors import TrackcalError
 from trackcal.model.bands import WavelengthBand, bandpass
+from trackcal.model.masks import true_runs
 
 __all__ = [
     "RegistrationOptions",
@@ -169,18 +170,12 @@ class RegistrationResult:
         return float(np.sqrt(np.mean(self.correction_m[finite] ** 2))) if finite.any() else float("nan")
 
 
-def _blocks(finite: np.ndarray) -> list[tuple[int, int]]:
-    padded = np.concatenate([[False], finite, [False]])
-    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
-    return list(zip(edges[::2], edges[1::2]))
-
-
 def bandpass_finite(values: np.ndarray, spacing_m: float, band: WavelengthBand = REGISTRATION_BAND) -> np.ndarray:
     """Band-pass each contiguous finite stretch of ``values``; stretches shorter than the band's longest wavelength become NaN."""
     values = np.asarray(values, dtype=float)
     out = np.full(values.shape, np.nan)
     shortest = int(np.ceil(band.longest_m / spacing_m))
-    for start, stop in _blocks(np.isfinite(values)):
+    for start, stop in true_runs(np.isfinite(values)):
         if stop - start >= shortest:
             out[start:stop] = bandpass(values[start:stop], spacing_m, band)
     return out
