@@ -28,6 +28,7 @@ __all__ = [
     "SpectrumOperator",
     "assemble_windows",
     "closed_fft_input",
+    "correct_in_time",
     "correct_displacement",
     "mean_speed_h1_error",
     "paper_profile",
@@ -70,6 +71,40 @@ def closed_fft_input(values: np.ndarray, padding_samples: int) -> np.ndarray:
 def _closed_fft_input(values: np.ndarray, padding_samples: int) -> np.ndarray:
     total = scipy.fft.next_fast_len(values.size + padding_samples, real=True)
     return np.concatenate([values, _bridge(values[0], values[-1], total - values.size)])
+
+
+def correct_in_time(
+    displacement_m: np.ndarray,
+    padding_samples: int,
+    step_s: float,
+    operator: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> np.ndarray:
+    """One segment's displacement corrected in time: closed by the bridge, FFT, ``operator``, inverse FFT.
+
+    The time-domain correction of the paper's order (:func:`paper_profile`) and of the local-speed chain's time
+    part (:mod:`trackcal.model.local_speed`).
+
+    Parameters
+    ----------
+    displacement_m : numpy.ndarray
+        (n,) the segment's displacement [m], uniformly sampled, all finite.
+    padding_samples : int
+        Least number of bridge samples (:func:`closed_fft_input`).
+    step_s : float
+        Sampling step [s].
+    operator : callable
+        ``operator(spectrum, omega_rad_per_s)``: the correction of the rfft of the closed signal at angular
+        frequencies ``omega`` [rad/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) the corrected signal [m], the bridge cut off.
+    """
+    signal = _closed_fft_input(displacement_m, padding_samples)
+    omega = 2.0 * np.pi * np.fft.rfftfreq(signal.size, d=step_s)
+    corrected = np.fft.irfft(operator(np.fft.rfft(signal), omega), n=signal.size)
+    return corrected[: displacement_m.size]
 
 
 def _window_starts(count: int, window_samples: int) -> list[int]:
@@ -327,12 +362,12 @@ def paper_profile(
         result = integrate_acceleration(t, acceleration[window], options.baseline_degree, zero_initial_velocity=impose)
         mean_speed = float(np.mean(speed[window]))
         padding_samples = int(np.ceil(options.padding_m / mean_speed / steps[0]))
-        signal = _closed_fft_input(result.displacement, padding_samples)
-        omega = 2.0 * np.pi * np.fft.rfftfreq(signal.size, d=float(np.mean(steps)))
-        corrected = correct_spectrum(
-            np.fft.rfft(signal), omega / mean_speed, mean_speed, filter_parameters, vehicle, options.smoothing_width_rad_per_m
+        profile_time = correct_in_time(
+            result.displacement, padding_samples, float(np.mean(steps)),
+            lambda spectrum, omega: correct_spectrum(
+                spectrum, omega / mean_speed, mean_speed, filter_parameters, vehicle, options.smoothing_width_rad_per_m
+            ),
         )
-        profile_time = np.fft.irfft(corrected, n=signal.size)[: t.size]
         grid_j, values, grid_speed = grid_samples(
             segment, axle_milepost(milepost_m, segment, offset_along_travel_m), profile_time, speed, options
         )

@@ -62,7 +62,7 @@ from trackcal.model.chain_types import ChainOptions, GriddedDisplacement
 from trackcal.model.correction import (
     SpectrumOperator,
     assemble_windows,
-    closed_fft_input,
+    correct_in_time,
     spectral_windows,
     spectrum_operator,
     window_values,
@@ -450,10 +450,7 @@ def _time_corrected(piece: IntegratedSegment, correction: SplitCorrection, basel
         piece.time_s, piece.acceleration_m_per_s2, baseline_degree,
         zero_initial_velocity=piece.zero_velocity_start, zero_final_velocity=piece.zero_velocity_end,
     )
-    signal = closed_fft_input(result.displacement, piece.padding_samples)
-    omega = 2.0 * np.pi * np.fft.rfftfreq(signal.size, d=piece.step_s)
-    corrected = np.fft.irfft(correction.time_part(np.fft.rfft(signal), omega), n=signal.size)
-    return corrected[: piece.segment.stop - piece.segment.start]
+    return correct_in_time(result.displacement, piece.padding_samples, piece.step_s, correction.time_part)
 
 
 def _joins(previous: SegmentGrid, current: SegmentGrid, spacing_m: float) -> bool:
