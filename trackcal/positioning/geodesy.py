@@ -281,10 +281,7 @@ def wgs84_to_survey(
     if np.any(np.abs(lat) > 90.0) or np.any(np.abs(lon) > 360.0):
         raise ValueError("latitude must lie in [-90, 90] deg and longitude in [-360, 360] deg")
     _check_projected(crs)
-    area = (float(lon.min()), float(lat.min()), float(lon.max()), float(lat.max()))
-    transformer, info = select_transformer(WGS84, crs, area, use_grids=use_grids)
-    x, y = transformer.transform(lon, lat, errcheck=True)
-    return np.asarray(x, dtype=float), np.asarray(y, dtype=float), info
+    return _transform_over(WGS84, crs, lon, lat, lon, lat, use_grids)
 
 
 @lru_cache(maxsize=32)
@@ -322,7 +319,13 @@ def survey_to_wgs84(
     """
     x, y = _as_float_arrays(x_m, y_m, ("x_m", "y_m"))
     lon_approx, lat_approx = _projection_inverse(str(crs)).transform(x, y, errcheck=True)
-    area = (float(np.min(lon_approx)), float(np.min(lat_approx)), float(np.max(lon_approx)), float(np.max(lat_approx)))
-    transformer, info = select_transformer(str(crs), WGS84, area, use_grids=use_grids)
-    lon, lat = transformer.transform(x, y, errcheck=True)
-    return np.asarray(lon, dtype=float), np.asarray(lat, dtype=float), info
+    return _transform_over(str(crs), WGS84, x, y, lon_approx, lat_approx, use_grids)
+
+
+def _transform_over(source, target, first, second, area_lon_deg, area_lat_deg, use_grids: bool):
+    """``first``, ``second`` from ``source`` to ``target`` by the operation :func:`select_transformer` picks for the area
+    spanned by ``area_lon_deg``, ``area_lat_deg``; the two results as float arrays and the :class:`TransformInfo`."""
+    area = (float(np.min(area_lon_deg)), float(np.min(area_lat_deg)), float(np.max(area_lon_deg)), float(np.max(area_lat_deg)))
+    transformer, info = select_transformer(source, target, area, use_grids=use_grids)
+    a, b = transformer.transform(first, second, errcheck=True)
+    return np.asarray(a, dtype=float), np.asarray(b, dtype=float), info
