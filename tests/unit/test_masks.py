@@ -34,5 +34,5 @@ def test_the_runs_cover_exactly_the_true_values(values):
         assert start == 0 or not mask[start - 1]
         assert stop == mask.size or not mask[stop]
         rebuilt[start:stop] = True
-    assert np.array_equal(rebuilt, mask)
+    assert np.array_equal(rebuilt, mask)  # exact: booleans, set from the runs
     assert all(a[1] < b[0] for a, b in zip(runs, runs[1:]))
