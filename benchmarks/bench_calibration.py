@@ -55,16 +55,27 @@ def speed_profile(s):
 
 def make_run(order: int, seed: int):
     return simulate_run(
-        length_m=1400.0, speed_m_per_s=speed_profile, seed=seed, sensor_order=order,
-        sensor_corner_hz=0.5 if order == 1 else 0.4, position_offset_m=1.0, vehicle=table3_vehicle(),
+        length_m=1400.0,
+        speed_m_per_s=speed_profile,
+        seed=seed,
+        sensor_order=order,
+        sensor_corner_hz=0.5 if order == 1 else 0.4,
+        position_offset_m=1.0,
+        vehicle=table3_vehicle(),
     )
 
 
 def problems(run, variant, **options):
     return {
         rail: CalibrationProblem.from_arrays(
-            run.milepost_m, run.displacement_m[rail], run.trolley_z_m[rail], run.speed_m_per_s, rail=rail,
-            stretch_m=STRETCH, variant=variant, **{**options, "initial": start_values(variant, rail, options.get("initial"))},
+            run.milepost_m,
+            run.displacement_m[rail],
+            run.trolley_z_m[rail],
+            run.speed_m_per_s,
+            rail=rail,
+            stretch_m=STRETCH,
+            variant=variant,
+            **{**options, "initial": start_values(variant, rail, options.get("initial"))},
         )
         for rail in RAILS
     }
@@ -116,7 +127,8 @@ def bench_evaluations(run) -> None:
             local = local_search(objective, [u])
             solve = time.perf_counter() - tic
             print(
-                f"{variant:6s} {label:30s} bins {p.wavenumber_rad_per_m.size:4d}  forward numpy {forward_numpy:8.0f}/s  "
+                f"{variant:6s} {label:30s} bins {p.wavenumber_rad_per_m.size:4d}  "
+                f"forward numpy {forward_numpy:8.0f}/s  "
                 f"CasADi {forward_casadi:8.0f}/s  objective+gradient CasADi {objective_gradient:7.0f}/s "
                 f"({1e3 / objective_gradient:.3f} ms)  objective numpy {numpy_cost:7.0f}/s  build {build:.2f} s  "
                 f"IPOPT {local.per_start[0]['iterations']} it {solve:.3f} s (incl. set-up)"
@@ -153,7 +165,8 @@ def bench_two_rails(run, quick: bool) -> None:
             stage = result["right"].stages
             detail = f"CMA-ES {stage['global']['trials']} trials + " if "global" in stage else ""
             print(
-                f"{variant}: {method} ({detail}IPOPT from {stage['local']['starts']} starts) {timings[method][0]:.2f} s wall, "
+                f"{variant}: {method} ({detail}IPOPT from {stage['local']['starts']} "
+                f"starts) {timings[method][0]:.2f} s wall, "
                 f"{result.evaluations} evaluations, calibration misfit "
                 f"{', '.join(f'{r} {result[r].misfit_rms_mm:.3f}' for r in RAILS)} mm "
                 f"(start {', '.join(f'{r} {start[r]:.3f}' for r in RAILS)}), validation RMS {timings[method][2]:.3f} mm"
@@ -166,7 +179,15 @@ def bench_two_rails(run, quick: bool) -> None:
             base = {rail: scipy_baseline(p, budget=budget, seed=0, nelder_mead_budget=budget) for rail, p in ps.items()}
             base_time = time.perf_counter() - tic
             base_validation = float(
-                np.sqrt(np.mean([e**2 for rail in RAILS for e in validation_errors(ps[rail], base[rail].values, VALIDATION).values()]))
+                np.sqrt(
+                    np.mean(
+                        [
+                            e**2
+                            for rail in RAILS
+                            for e in validation_errors(ps[rail], base[rail].values, VALIDATION).values()
+                        ]
+                    )
+                )
             )
             evaluations = sum(r.evaluations for r in base.values())
             marker = ""
@@ -174,8 +195,10 @@ def bench_two_rails(run, quick: bool) -> None:
                 reached = (budget, base_time, evaluations)
                 marker = "  <- first to reach the hybrid's validation error"
             print(
-                f"  scipy DE {budget} + Nelder-Mead {budget} per rail: {base_time:.2f} s, {evaluations} evaluations, calibration "
-                f"misfit {', '.join(f'{r} {base[r].misfit_rms_mm:.3f}' for r in RAILS)} mm, validation RMS {base_validation:.3f} mm{marker}"
+                f"  scipy DE {budget} + Nelder-Mead {budget} per rail: "
+                f"{base_time:.2f} s, {evaluations} evaluations, calibration "
+                f"misfit {', '.join(f'{r} {base[r].misfit_rms_mm:.3f}' for r in RAILS)} mm, "
+                f"validation RMS {base_validation:.3f} mm{marker}"
             )
         if reached is None:
             print(f"  baseline never reached the hybrid's validation error within {budgets[-1]} evaluations per stage")
@@ -183,7 +206,8 @@ def bench_two_rails(run, quick: bool) -> None:
             ratio = reached[1] / hybrid_time
             print(
                 f"  => to equal validation error the baseline took {ratio:.2f}x the hybrid's wall time and "
-                f"{reached[2] / hybrid.evaluations:.1f}x its evaluations ({reached[1] / timings['casadi'][0]:.2f}x the time of IPOPT alone); "
+                f"{reached[2] / hybrid.evaluations:.1f}x its evaluations "
+                f"({reached[1] / timings['casadi'][0]:.2f}x the time of IPOPT alone); "
                 f"target (hybrid >= 10x faster): {'met' if ratio >= 10 else 'NOT met'}; two-rail hybrid under 10 s: "
                 f"{'met' if hybrid_time < 10 else 'NOT met'}"
             )
@@ -197,7 +221,8 @@ def bench_global_stage(run) -> None:
         outcome = global_search(p, objective, trials=300, seed=0, sampler=sampler)
         share = outcome.objective_time_s / outcome.wall_time_s
         print(
-            f"{sampler:5s}: 300 trials {outcome.wall_time_s:.2f} s ({1e3 * outcome.wall_time_s / 300:.2f} ms per trial), "
+            f"{sampler:5s}: 300 trials {outcome.wall_time_s:.2f} s "
+            f"({1e3 * outcome.wall_time_s / 300:.2f} ms per trial), "
             f"objective {100 * share:.1f} % of it, best {outcome.ranked_costs[0]:.4f} mm^2"
         )
     from trackcal.calib.optimise import LowerBoundPruner
@@ -221,14 +246,27 @@ def bench_variants(quick: bool) -> None:
         configurations = [
             ("paper, 100 m context (default window)", "paper", {}),
             ("paper, window = stretch (Parseval)", "paper", {"window_margin_m": 0.0}),
-            ("paper + weak priors k1, c2 (sd ln 2)", "paper", {"priors": {"k1_N_per_m": Prior(1.55e7, math.log(2)), "c2_N_s_per_m": Prior(3e4, math.log(2))}}),
+            (
+                "paper + weak priors k1, c2 (sd ln 2)",
+                "paper",
+                {"priors": {"k1_N_per_m": Prior(1.55e7, math.log(2)), "c2_N_s_per_m": Prior(3e4, math.log(2))}},
+            ),
             ("sensor, 100 m context (default)", "sensor", {}),
             ("sensor, window = stretch (Parseval)", "sensor", {"window_margin_m": 0.0}),
-            ("sensor, one corner only", "sensor", {"free": ("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m", "position_offset_m")}),
+            (
+                "sensor, one corner only",
+                "sensor",
+                {"free": ("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m", "position_offset_m")},
+            ),
         ]
         table2 = problems(run, "paper")
-        t2 = float(np.sqrt(np.mean([e**2 for rail in RAILS for e in validation_errors(table2[rail], {}, VALIDATION).values()])))
-        print(f"truth: quarter-bogie in time, {truth} sensor high-pass, GPS offset 1 m, 9-15 m/s; Table 2 + Table 3 validation {t2:.3f}")
+        t2 = float(
+            np.sqrt(np.mean([e**2 for rail in RAILS for e in validation_errors(table2[rail], {}, VALIDATION).values()]))
+        )
+        print(
+            f"truth: quarter-bogie in time, {truth} sensor high-pass, "
+            f"GPS offset 1 m, 9-15 m/s; Table 2 + Table 3 validation {t2:.3f}"
+        )
         for label, variant, options in configurations:
             ps = problems(run, variant, **options)
             result = calibrate(ps, method="hybrid", seed=0)
@@ -237,19 +275,38 @@ def bench_variants(quick: bool) -> None:
             hold_cal = float(np.sqrt(np.mean([h.calibration_rms_mm**2 for h in hold])))
             hold_test = float(np.sqrt(np.mean([h.holdout_rms_mm**2 for h in hold])))
             print(
-                f"  {label:40s} calibration {cal:.3f}  hold-out: fitted on 75 % {hold_cal:.3f} / held out {hold_test:.3f}  "
+                f"  {label:40s} calibration {cal:.3f}  hold-out: "
+                f"fitted on 75 % {hold_cal:.3f} / held out {hold_test:.3f}  "
                 f"validation {mean_validation(ps, result):.3f}  ({result.wall_time_s:.2f} s)"
             )
     # the misfit floor of the true model, noise-free, by window
-    run = simulate_run(length_m=1400.0, speed_m_per_s=14.0, seed=1, baseline_degree=-1, displacement_noise_mm=0, trolley_noise_mm=0, vehicle=table3_vehicle())
+    run = simulate_run(
+        length_m=1400.0,
+        speed_m_per_s=14.0,
+        seed=1,
+        baseline_degree=-1,
+        displacement_noise_mm=0,
+        trolley_noise_mm=0,
+        vehicle=table3_vehicle(),
+    )
     truth = {"sensor_corner_hz": 0.5, "second_corner_ratio": 0.0, "gain": 1.0}
     floors = []
     for margin in (0.0, 50.0, 100.0, 200.0):
-        p = CalibrationProblem.from_arrays(run.milepost_m, run.displacement_m["right"], run.trolley_z_m["right"], 14.0,
-                                           stretch_m=(600.0, 756.5), variant="sensor", window_margin_m=margin, vehicle=table3_vehicle())
+        p = CalibrationProblem.from_arrays(
+            run.milepost_m,
+            run.displacement_m["right"],
+            run.trolley_z_m["right"],
+            14.0,
+            stretch_m=(600.0, 756.5),
+            variant="sensor",
+            window_margin_m=margin,
+            vehicle=table3_vehicle(),
+        )
         floors.append(f"{margin:.0f} m: {ErrorMeasure(p).values_misfit_rms_mm(truth):.3f}")
-    print(f"  misfit of the TRUE sensor model, noise-free (edge effects only), by context: {', '.join(floors)} mm "
-          f"(signal {1000 * np.std(run.trolley_z_m['right']):.2f} mm RMS)")
+    print(
+        f"  misfit of the TRUE sensor model, noise-free (edge effects only), by context: {', '.join(floors)} mm "
+        f"(signal {1000 * np.std(run.trolley_z_m['right']):.2f} mm RMS)"
+    )
 
 
 def bench_shipped_line() -> None:
@@ -260,23 +317,32 @@ def bench_shipped_line() -> None:
     folder = LINES_DIR / "alicante-l1" / "run"
     if not (folder / "trolley.csv").exists():
         return
-    section("5b. the shipped line data/lines/alicante-l1 (richer bogie, 0.5 Hz + 0.1 Hz high-passes, 1 % gain errors, GPS)")
+    section(
+        "5b. the shipped line data/lines/alicante-l1 (richer bogie, 0.5 Hz + 0.1 Hz high-passes, 1 % gain errors, GPS)"
+    )
     run = read_run(folder, require_trolley=True)
     stretch = (38300.0, 38456.5)
     windows = [(38700.0, 38856.5), (39300.0, 39456.5)]
     table2_problems, _ = build_problems(run, RAILS, stretch, variant="paper")
     table2 = [ErrorMeasure(table2_problems[r].with_stretch(w)).values_misfit_rms_mm({}) for r in RAILS for w in windows]
-    print(f"stretch {stretch[0]:g}-{stretch[1]:g} m, validation {', '.join(f'{a:g}-{b:g}' for a, b in windows)} m; "
-          f"Table 2 + Table 3 validation RMS per rail and window: {', '.join(f'{e:.3f}' for e in table2)} mm")
+    print(
+        f"stretch {stretch[0]:g}-{stretch[1]:g} m, validation {', '.join(f'{a:g}-{b:g}' for a, b in windows)} m; "
+        f"Table 2 + Table 3 validation RMS per rail and window: {', '.join(f'{e:.3f}' for e in table2)} mm"
+    )
     for variant in ("paper", "sensor"):
         ps, _ = build_problems(run, RAILS, stretch, variant=variant)
         tic = time.perf_counter()
         result = calibrate(ps, method="hybrid", seed=0)
         elapsed = time.perf_counter() - tic
-        errors = [ErrorMeasure(ps[r].with_stretch(w)).values_misfit_rms_mm(result[r].values) for r in RAILS for w in windows]
+        errors = [
+            ErrorMeasure(ps[r].with_stretch(w)).values_misfit_rms_mm(result[r].values) for r in RAILS for w in windows
+        ]
         hold = [holdout_errors(ps[r], fraction=0.2, local_starts=1).holdout_rms_mm for r in RAILS]
-        print(f"  {variant:6s} calibration {', '.join(f'{result[r].misfit_rms_mm:.3f}' for r in RAILS)}  hold-out "
-              f"{', '.join(f'{h:.3f}' for h in hold)}  validation {', '.join(f'{e:.3f}' for e in errors)} mm  ({elapsed:.2f} s two rails)")
+        print(
+            f"  {variant:6s} calibration {', '.join(f'{result[r].misfit_rms_mm:.3f}' for r in RAILS)}  hold-out "
+            f"{', '.join(f'{h:.3f}' for h in hold)}  validation "
+            f"{', '.join(f'{e:.3f}' for e in errors)} mm  ({elapsed:.2f} s two rails)"
+        )
 
 
 def bench_identifiability(run) -> None:
@@ -288,11 +354,24 @@ def bench_identifiability(run) -> None:
         print(f"{variant}:")
         for name in ("k1_N_per_m", "c2_N_s_per_m"):
             print("  " + report.verdicts[name])
-    resolution = band_resolution(156.5, (3.0, 70.0), {n: table2_filters()["right"].as_dict()[n] for n in ("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m")})
+    resolution = band_resolution(
+        156.5,
+        (3.0, 70.0),
+        {
+            n: table2_filters()["right"].as_dict()[n]
+            for n in ("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m")
+        },
+    )
     low, high = resolution["band_rad_per_m"]
-    print(f"156.5 m window: dk {resolution['dk_rad_per_m']:.4f} rad/m, band 3-70 m = {low:.4f}-{high:.3f} rad/m ({resolution['bins_in_band']} bins)")
+    print(
+        f"156.5 m window: dk {resolution['dk_rad_per_m']:.4f} rad/m, "
+        f"band 3-70 m = {low:.4f}-{high:.3f} rad/m ({resolution['bins_in_band']} bins)"
+    )
     for name, info in resolution["breakpoints"].items():
-        print(f"  {name}: {info['value_rad_per_m']:.3f} rad/m ({info['wavelength_m']:.1f} m) at bin {info['bin']:.2f}, in band: {info['in_band']}")
+        print(
+            f"  {name}: {info['value_rad_per_m']:.3f} rad/m ({info['wavelength_m']:.1f} m) "
+            f"at bin {info['bin']:.2f}, in band: {info['in_band']}"
+        )
 
 
 def main() -> None:

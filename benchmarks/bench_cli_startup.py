@@ -30,9 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 COMMANDS = ROOT / "trackcal" / "commands"
 
 HELP = "import sys; from trackcal.cli import main; sys.argv = ['trackcal', '--help']; main()"
-COUNT = (
-    "import sys, atexit; atexit.register(lambda: print('modules', len(sys.modules), file=sys.stderr)); "
-)
+COUNT = "import sys, atexit; atexit.register(lambda: print('modules', len(sys.modules), file=sys.stderr)); "
 
 
 def lazily_imported_modules() -> list[str]:
@@ -54,9 +52,7 @@ def lazily_imported_modules() -> list[str]:
 def child_seconds(code: str) -> tuple[float, int]:
     """Wall time of a fresh interpreter running ``code`` [s], and how many modules it had loaded at exit."""
     started = time.perf_counter()
-    done = subprocess.run(
-        [sys.executable, "-c", COUNT + code], cwd=ROOT, check=True, capture_output=True, text=True
-    )
+    done = subprocess.run([sys.executable, "-c", COUNT + code], cwd=ROOT, check=True, capture_output=True, text=True)
     seconds = time.perf_counter() - started
     modules = int(done.stderr.strip().splitlines()[-1].split()[-1])
     return seconds, modules
@@ -89,7 +85,9 @@ def main() -> int:
     eager = "".join(f"import {name}; " for name in workflows) + HELP
     results = measure({"floor": "pass", "lazy": HELP, "baseline": eager}, args.repeats)
     (floor, floor_modules), (lazy, lazy_modules), (baseline, baseline_modules) = (
-        results["floor"], results["lazy"], results["baseline"]
+        results["floor"],
+        results["lazy"],
+        results["baseline"],
     )
     print(f"the commands import {len(workflows)} modules inside their functions: {', '.join(workflows)}")
     print(describe("bare interpreter (python -c pass)", floor, floor_modules))

@@ -54,9 +54,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 CONFIG = ROOT / "benchmarks" / "day-service.yaml"
 CACHE = ROOT / "out" / "bench-day"
-SIZES = {1: {"round_trips": 2}, 5: {"round_trips": 10}, 20: {"round_trips": 41, "depot": {"after_pass": 40, "duration_s": 3600.0}, "terminus_dwell_s": 80.0}}
+SIZES = {
+    1: {"round_trips": 2},
+    5: {"round_trips": 10},
+    20: {"round_trips": 41, "depot": {"after_pass": 40, "duration_s": 3600.0}, "terminus_dwell_s": 80.0},
+}
 FLEET_HOURS = 5  # six 5 h days: each run long enough that starting the worker pool does not dominate
-ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}
+ONE_THREAD = {
+    name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+}
 
 
 # -- children -------------------------------------------------------------------
@@ -77,7 +83,12 @@ def child_generate(hours: int, out: str, seed: int | None) -> dict:
     started = time.perf_counter()
     _, _, passes = simulate_day(config, out, overwrite=True)
     (Path(out) / "truth" / "bench.yaml").write_text(yaml.safe_dump({"hours": hours, "seed": seed}), encoding="utf-8")
-    return {"wall_s": time.perf_counter() - started, "peak_mb": _peak_mb(), "passes": len(passes), "hours": passes[-1].t_end_s / 3600.0}
+    return {
+        "wall_s": time.perf_counter() - started,
+        "peak_mb": _peak_mb(),
+        "passes": len(passes),
+        "hours": passes[-1].t_end_s / 3600.0,
+    }
 
 
 def child_process(run: str, out: str) -> dict:
@@ -89,9 +100,19 @@ def child_process(run: str, out: str) -> dict:
     wall = time.perf_counter() - started
     summary = day.summary()
     usage = resource.getrusage(resource.RUSAGE_SELF)
-    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_mb": _peak_mb(), "read_s": day.timings_s["read_s"],
-            "read_cpu_s": day.timings_s["read_cpu_s"], "process_s": day.timings_s["process_s"], "process_cpu_s": day.timings_s["process_cpu_s"],
-            "km": summary["km_processed"], "samples": day.samples, "passes": summary["passes"], "complete": summary["complete"]}
+    return {
+        "wall_s": wall,
+        "cpu_s": usage.ru_utime + usage.ru_stime,
+        "peak_mb": _peak_mb(),
+        "read_s": day.timings_s["read_s"],
+        "read_cpu_s": day.timings_s["read_cpu_s"],
+        "process_s": day.timings_s["process_s"],
+        "process_cpu_s": day.timings_s["process_cpu_s"],
+        "km": summary["km_processed"],
+        "samples": day.samples,
+        "passes": summary["passes"],
+        "complete": summary["complete"],
+    }
 
 
 def child_pyarrow(path: str, threads: bool) -> dict:
@@ -99,11 +120,17 @@ def child_pyarrow(path: str, threads: bool) -> dict:
 
     started, cpu = time.perf_counter(), time.process_time()
     table = pacsv.read_csv(path, read_options=pacsv.ReadOptions(use_threads=threads))
-    return {"wall_s": time.perf_counter() - started, "cpu_s": time.process_time() - cpu, "peak_mb": _peak_mb(), "rows": table.num_rows}
+    return {
+        "wall_s": time.perf_counter() - started,
+        "cpu_s": time.process_time() - cpu,
+        "peak_mb": _peak_mb(),
+        "rows": table.num_rows,
+    }
 
 
 def _tree_schedstat(root: int) -> dict[int, tuple[int, int]]:
-    """pid -> (ns on a CPU, ns runnable but waiting for one) of every process under ``root`` (all threads; Linux schedstat)."""
+    """pid -> (ns on a CPU, ns runnable but waiting for one)
+    of every process under ``root`` (all threads; Linux schedstat)."""
     children: dict[int, list[int]] = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
@@ -163,10 +190,18 @@ def child_fleet(runs: list[str], out: str, jobs: int) -> dict:
     for row in result.rows:
         timings = json.loads((Path(out) / row["run"] / "day-summary.json").read_text(encoding="utf-8"))["timings_s"]
         cpu += timings["read_cpu_s"] + timings["process_cpu_s"]
-    return {"wall_s": wall, "failed": len(result.failed), "km": sum(float(r.get("km") or 0) for r in result.rows),
-            "run_wall_mean_s": sum(run_walls) / max(len(run_walls), 1), "in_progress": sum(run_walls) / wall,
-            "cpu_s": cpu, "cores_obtained": cpu / wall, "on_cpu_s": on_cpu, "waiting_s": waiting,
-            "asleep_s": max(jobs * wall - on_cpu - waiting, 0.0)}
+    return {
+        "wall_s": wall,
+        "failed": len(result.failed),
+        "km": sum(float(r.get("km") or 0) for r in result.rows),
+        "run_wall_mean_s": sum(run_walls) / max(len(run_walls), 1),
+        "in_progress": sum(run_walls) / wall,
+        "cpu_s": cpu,
+        "cores_obtained": cpu / wall,
+        "on_cpu_s": on_cpu,
+        "waiting_s": waiting,
+        "asleep_s": max(jobs * wall - on_cpu - waiting, 0.0),
+    }
 
 
 def child_spin(iterations: int) -> dict:
@@ -195,12 +230,19 @@ def _parallel_capacity() -> dict:
         if child.wait() != 0:
             raise RuntimeError("spin child failed")
     concurrent = time.perf_counter() - started
-    return {"sequential_s": sequential, "concurrent_s": concurrent, "speed_up": sequential / concurrent, "load": os.getloadavg()[0]}
+    return {
+        "sequential_s": sequential,
+        "concurrent_s": concurrent,
+        "speed_up": sequential / concurrent,
+        "load": os.getloadavg()[0],
+    }
 
 
 def _child(*arguments: str, one_thread: bool = True) -> dict:
     env = dict(os.environ, **(ONE_THREAD if one_thread else {}))
-    completed = subprocess.run([sys.executable, __file__, "--child", *arguments], capture_output=True, text=True, env=env, cwd=ROOT)
+    completed = subprocess.run(
+        [sys.executable, __file__, "--child", *arguments], capture_output=True, text=True, env=env, cwd=ROOT
+    )
     if completed.returncode != 0:
         raise RuntimeError(f"child {arguments} failed:\n{completed.stderr[-3000:]}")
     return json.loads(completed.stdout.strip().splitlines()[-1])
@@ -231,40 +273,70 @@ def main() -> int:
     parser.add_argument("--no-fleet", action="store_true")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} (wall times grow with it; CPU times much less)", flush=True)
+    print(
+        f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} "
+        f"(wall times grow with it; CPU times much less)",
+        flush=True,
+    )
     rows = []
     for hours in sizes:
         folder, generated = _recording(hours)
         if generated:
-            print(f"generated {hours} h: {generated['passes']} passes, {generated['hours']:.2f} h, {generated['wall_s']:.1f} s, "
-                  f"peak RSS {generated['peak_mb']:.0f} MB", flush=True)
+            print(
+                f"generated {hours} h: {generated['passes']} passes, "
+                f"{generated['hours']:.2f} h, {generated['wall_s']:.1f} s, "
+                f"peak RSS {generated['peak_mb']:.0f} MB",
+                flush=True,
+            )
         accel = folder / "run" / "accel.csv"
         ours = _child("process", str(folder / "run"), str(CACHE / "out" / f"{hours}h-csv"))
         arrow_mt = _child("pyarrow", str(accel), "1", one_thread=False)
         arrow_1 = _child("pyarrow", str(accel), "0")
         parquet = _child("process", str(_parquet(folder)), str(CACHE / "out" / f"{hours}h-parquet"))
-        row = {"hours": hours, "size_mb": accel.stat().st_size / 1e6, "csv": ours, "parquet": parquet, "arrow_mt": arrow_mt, "arrow_1": arrow_1}
+        row = {
+            "hours": hours,
+            "size_mb": accel.stat().st_size / 1e6,
+            "csv": ours,
+            "parquet": parquet,
+            "arrow_mt": arrow_mt,
+            "arrow_1": arrow_1,
+        }
         rows.append(row)
         print(
-            f"{hours:>3} h  {row['size_mb']:7.1f} MB  {ours['passes']:3d} passes ({ours['complete']} complete), {ours['km']:7.1f} km\n"
-            f"      CSV: wall {ours['wall_s']:6.1f} s (CPU {ours['cpu_s']:6.1f} s), peak RSS {ours['peak_mb']:5.0f} MB; "
-            f"read {ours['read_s']:5.1f} s (CPU {ours['read_cpu_s']:5.1f}), process {ours['process_s']:5.1f} s (CPU {ours['process_cpu_s']:5.1f}): "
-            f"{ours['km'] / ours['process_s']:5.1f} km/s after reading ({ours['km'] / ours['process_cpu_s']:5.1f} km per CPU s), "
+            f"{hours:>3} h  {row['size_mb']:7.1f} MB  {ours['passes']:3d} passes "
+            f"({ours['complete']} complete), {ours['km']:7.1f} km\n"
+            f"      CSV: wall {ours['wall_s']:6.1f} s "
+            f"(CPU {ours['cpu_s']:6.1f} s), peak RSS {ours['peak_mb']:5.0f} MB; "
+            f"read {ours['read_s']:5.1f} s (CPU {ours['read_cpu_s']:5.1f}), "
+            f"process {ours['process_s']:5.1f} s (CPU {ours['process_cpu_s']:5.1f}): "
+            f"{ours['km'] / ours['process_s']:5.1f} km/s after reading "
+            f"({ours['km'] / ours['process_cpu_s']:5.1f} km per CPU s), "
             f"{ours['km'] / ours['wall_s']:5.1f} km/s overall\n"
-            f"      pyarrow.csv.read_csv of the same file: {arrow_mt['wall_s']:5.2f} s (CPU {arrow_mt['cpu_s']:5.2f}; one thread "
-            f"{arrow_1['wall_s']:5.2f} s), peak {arrow_mt['peak_mb']:.0f} MB; our reading speed / its: {arrow_mt['wall_s'] / ours['read_s']:4.2f} "
-            f"(one thread {arrow_1['wall_s'] / ours['read_s']:4.2f}; CPU {arrow_1['cpu_s'] / max(ours['read_cpu_s'], 1e-9):4.2f})\n"
-            f"      Parquet: wall {parquet['wall_s']:6.1f} s (CPU {parquet['cpu_s']:6.1f} s), peak RSS {parquet['peak_mb']:5.0f} MB, "
+            f"      pyarrow.csv.read_csv of the same file: "
+            f"{arrow_mt['wall_s']:5.2f} s (CPU {arrow_mt['cpu_s']:5.2f}; one thread "
+            f"{arrow_1['wall_s']:5.2f} s), peak {arrow_mt['peak_mb']:.0f} MB; "
+            f"our reading speed / its: {arrow_mt['wall_s'] / ours['read_s']:4.2f} "
+            f"(one thread {arrow_1['wall_s'] / ours['read_s']:4.2f}; "
+            f"CPU {arrow_1['cpu_s'] / max(ours['read_cpu_s'], 1e-9):4.2f})\n"
+            f"      Parquet: wall {parquet['wall_s']:6.1f} s "
+            f"(CPU {parquet['cpu_s']:6.1f} s), peak RSS {parquet['peak_mb']:5.0f} MB, "
             f"read {parquet['read_s']:5.1f} s, process {parquet['process_s']:5.1f} s",
             flush=True,
         )
     if len(rows) > 1:
         first, last = rows[0], rows[-1]
-        print(f"growth {last['hours']} h / {first['hours']} h (length ratio {last['csv']['samples'] / first['csv']['samples']:.1f}): "
-              f"wall {last['csv']['wall_s'] / first['csv']['wall_s']:.1f}x, CPU {last['csv']['cpu_s'] / first['csv']['cpu_s']:.1f}x, "
-              f"processing CPU {last['csv']['process_cpu_s'] / first['csv']['process_cpu_s']:.1f}x, read {last['csv']['read_s'] / first['csv']['read_s']:.1f}x, "
-              f"process {last['csv']['process_s'] / first['csv']['process_s']:.1f}x, km {last['csv']['km'] / first['csv']['km']:.1f}x, "
-              f"peak RSS {last['csv']['peak_mb'] / first['csv']['peak_mb']:.2f}x (Parquet {last['parquet']['peak_mb'] / first['parquet']['peak_mb']:.2f}x)")
+        print(
+            f"growth {last['hours']} h / {first['hours']} h "
+            f"(length ratio {last['csv']['samples'] / first['csv']['samples']:.1f}): "
+            f"wall {last['csv']['wall_s'] / first['csv']['wall_s']:.1f}x, "
+            f"CPU {last['csv']['cpu_s'] / first['csv']['cpu_s']:.1f}x, "
+            f"processing CPU {last['csv']['process_cpu_s'] / first['csv']['process_cpu_s']:.1f}x, "
+            f"read {last['csv']['read_s'] / first['csv']['read_s']:.1f}x, "
+            f"process {last['csv']['process_s'] / first['csv']['process_s']:.1f}x, "
+            f"km {last['csv']['km'] / first['csv']['km']:.1f}x, "
+            f"peak RSS {last['csv']['peak_mb'] / first['csv']['peak_mb']:.2f}x "
+            f"(Parquet {last['parquet']['peak_mb'] / first['parquet']['peak_mb']:.2f}x)"
+        )
     if not args.no_fleet:
         runs = []
         for seed in range(1, 7):
@@ -282,20 +354,32 @@ def main() -> int:
             timings[jobs]["load_before"], timings[jobs]["load_after"] = load, os.getloadavg()[0]
         capacity_after = _parallel_capacity()
         autogroup = Path("/proc/sys/kernel/sched_autogroup_enabled")
-        print(f"fleet of 6 days of {FLEET_HOURS} h on {os.cpu_count()} cores (kernel.sched_autogroup_enabled = "
-              f"{autogroup.read_text().strip() if autogroup.is_file() else 'n/a'}):")
+        print(
+            f"fleet of 6 days of {FLEET_HOURS} h on {os.cpu_count()} cores (kernel.sched_autogroup_enabled = "
+            f"{autogroup.read_text().strip() if autogroup.is_file() else 'n/a'}):"
+        )
         for jobs in (1, 2):
             t = timings[jobs]
-            print(f"  {jobs} worker{'s' if jobs > 1 else ' '}: wall {t['wall_s']:5.1f} s, runs in progress on average {t['in_progress']:.2f}, "
-                  f"a run's mean wall {t['run_wall_mean_s']:.1f} s; reading and processing CPU {t['cpu_s']:.1f} s, "
-                  f"{t['cores_obtained']:.2f} cores obtained on average; failed {t['failed']}; load average {t['load_before']:.1f} before, {t['load_after']:.1f} after\n"
-                  f"             its processes (kernel schedstat): {t['on_cpu_s']:.1f} s on a CPU, {t['waiting_s']:.1f} s runnable but waiting for a core, "
-                  f"{t['asleep_s']:.1f} s of {jobs} x wall neither (asleep: a lock, a pipe, the disk)")
+            print(
+                f"  {jobs} worker{'s' if jobs > 1 else ' '}: "
+                f"wall {t['wall_s']:5.1f} s, runs in progress on average {t['in_progress']:.2f}, "
+                f"a run's mean wall {t['run_wall_mean_s']:.1f} s; reading and processing CPU {t['cpu_s']:.1f} s, "
+                f"{t['cores_obtained']:.2f} cores obtained on average; failed {t['failed']}; "
+                f"load average {t['load_before']:.1f} before, {t['load_after']:.1f} after\n"
+                f"             its processes (kernel schedstat): {t['on_cpu_s']:.1f} s on a CPU, "
+                f"{t['waiting_s']:.1f} s runnable but waiting for a core, "
+                f"{t['asleep_s']:.1f} s of {jobs} x wall neither (asleep: a lock, a pipe, the disk)"
+            )
         speed_up = timings[1]["wall_s"] / timings[2]["wall_s"]
         available = 0.5 * (capacity_before["speed_up"] + capacity_after["speed_up"])
-        print(f"  speed-up {speed_up:.2f}x (target about 2); two pure-Python CPU loops at once against one after the other, same run: "
-              f"{capacity_before['speed_up']:.2f}x before (load {capacity_before['load']:.1f}), {capacity_after['speed_up']:.2f}x after "
-              f"(load {capacity_after['load']:.1f}): the fleet reaches {speed_up / available:.2f} of the speed-up the machine gives now")
+        print(
+            f"  speed-up {speed_up:.2f}x (target about 2); "
+            f"two pure-Python CPU loops at once against one after the other, same run: "
+            f"{capacity_before['speed_up']:.2f}x before "
+            f"(load {capacity_before['load']:.1f}), {capacity_after['speed_up']:.2f}x after "
+            f"(load {capacity_after['load']:.1f}): "
+            f"the fleet reaches {speed_up / available:.2f} of the speed-up the machine gives now"
+        )
     return 0
 
 

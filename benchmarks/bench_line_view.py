@@ -36,7 +36,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import os  # noqa: E402
 
 from tests.helpers.browser import (  # noqa: E402
-    browser_missing, console_errors, enable_cpu_metrics, open_page, page_cpu_metrics, start_chromium,
+    browser_missing,
+    console_errors,
+    enable_cpu_metrics,
+    open_page,
+    page_cpu_metrics,
+    start_chromium,
 )
 from tests.helpers.line_map import processed_default_line_snapshot, synthetic_snapshot  # noqa: E402
 from trackcal.report.line_view import write_line_view  # noqa: E402
@@ -84,42 +89,66 @@ def main() -> int:
                 build_s = time.perf_counter() - started
                 started = time.perf_counter()
                 # the baseline: every sample of every curve, no finer copies
-                full = write_line_view(snapshot, Path(folder) / "undecimated.html", overview_bins=n, detail_budget_bytes=0)
+                full = write_line_view(
+                    snapshot, Path(folder) / "undecimated.html", overview_bins=n, detail_budget_bytes=0
+                )
                 full_build_s = time.perf_counter() - started
-                row = dict(label=label, grid=n, runs=len(snapshot.runs), size=page.size_bytes / 1e6,
-                           full_size=full.size_bytes / 1e6, build=build_s, full_build=full_build_s,
-                           )
+                row = dict(
+                    label=label,
+                    grid=n,
+                    runs=len(snapshot.runs),
+                    size=page.size_bytes / 1e6,
+                    full_size=full.size_bytes / 1e6,
+                    build=build_s,
+                    full_build=full_build_s,
+                )
                 if driver is not None:
                     row["render"], row["cpu"], errors = render_ms(driver, page.path, repeats)
                     row["full_render"], row["full_cpu"], full_errors = render_ms(driver, full.path, repeats)
                     row["errors"] = len(errors) + len(full_errors)
                 rows.append(row)
-                print(f"{label}: {n} grid points x {len(snapshot.runs)} runs x 2 rails; display bins "
-                      f"{page.overview_bin_m:g} m; finer copies: fused {page.fused_detail_bin_m:g} m in views up to "
-                      f"{page.fused_detail_span_m:.0f} m, runs {page.run_detail_bin_m:g} m in views up to "
-                      f"{page.run_detail_span_m:.0f} m", flush=True)
+                print(
+                    f"{label}: {n} grid points x {len(snapshot.runs)} runs x 2 rails; display bins "
+                    f"{page.overview_bin_m:g} m; finer copies: fused {page.fused_detail_bin_m:g} m in views up to "
+                    f"{page.fused_detail_span_m:.0f} m, runs {page.run_detail_bin_m:g} m in views up to "
+                    f"{page.run_detail_span_m:.0f} m",
+                    flush=True,
+                )
     finally:
         if driver is not None:
             driver.quit()
 
     print()
-    print(f"load average while measuring (1, 5, 15 min): {', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores")
-    print("| map | page [MB] | undecimated [MB] | size ratio | build [s] | undecimated build [s] | first render [s] (main-thread CPU [s]) | undecimated render [s] (CPU [s]) | render ratio |")
+    print(
+        f"load average while measuring (1, 5, 15 min): "
+        f"{', '.join(f'{v:.1f}' for v in os.getloadavg())} on {os.cpu_count()} cores"
+    )
+    print(
+        "| map | page [MB] | undecimated [MB] | size ratio | build [s] | undecimated build "
+        "[s] | first render [s] (main-thread CPU [s]) | undecimated render [s] (CPU [s]) | render ratio |"
+    )
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for row in rows:
         render = f"{row['render'] / 1e3:.2f} ({row['cpu'] / 1e3:.2f})" if "render" in row else "-"
         full_render = f"{row['full_render'] / 1e3:.2f} ({row['full_cpu'] / 1e3:.2f})" if "full_render" in row else "-"
         ratio = f"{row['full_render'] / row['render']:.1f}" if "render" in row else "-"
-        print(f"| {row['label']} | {row['size']:.1f} | {row['full_size']:.1f} | {row['full_size'] / row['size']:.2f} | "
-              f"{row['build']:.2f} | {row['full_build']:.2f} | {render} | {full_render} | {ratio} |")
+        print(
+            f"| {row['label']} | {row['size']:.1f} | {row['full_size']:.1f} | {row['full_size'] / row['size']:.2f} | "
+            f"{row['build']:.2f} | {row['full_build']:.2f} | {render} | {full_render} | {ratio} |"
+        )
     long_line = rows[-1]
     print()
-    print(f"target, 30 km / 20 runs: file <= {TARGET_SIZE_MB:g} MB: {long_line['size']:.1f} MB "
-          f"({'met' if long_line['size'] <= TARGET_SIZE_MB else 'MISSED'})")
+    print(
+        f"target, 30 km / 20 runs: file <= {TARGET_SIZE_MB:g} MB: {long_line['size']:.1f} MB "
+        f"({'met' if long_line['size'] <= TARGET_SIZE_MB else 'MISSED'})"
+    )
     if "render" in long_line:
-        print(f"target, 30 km / 20 runs: first render <= {TARGET_RENDER_S:g} s: {long_line['render'] / 1e3:.2f} s "
-              f"({'met' if long_line['render'] / 1e3 <= TARGET_RENDER_S else 'MISSED'}; main-thread CPU {long_line['cpu'] / 1e3:.2f} s); "
-              f"console errors: {long_line['errors']}")
+        print(
+            f"target, 30 km / 20 runs: first render <= {TARGET_RENDER_S:g} s: {long_line['render'] / 1e3:.2f} s "
+            f"({'met' if long_line['render'] / 1e3 <= TARGET_RENDER_S else 'MISSED'}; "
+            f"main-thread CPU {long_line['cpu'] / 1e3:.2f} s); "
+            f"console errors: {long_line['errors']}"
+        )
     return 0
 
 

@@ -1,4 +1,4 @@
-"""From profiles to maintenance: one growing defect followed through a line map of simulated runs, its growth and forecast.
+"""From profiles to maintenance: one growing defect followed through a line map of simulated runs, growth and forecast.
 
 Run from the repository root::
 
@@ -75,19 +75,23 @@ def document(seed: int, depth_mm: float, entry: dict) -> dict:
 
 
 def true_measures(truth_m: np.ndarray, truth_mm: np.ndarray, kind: str, sign: int) -> float:
-    """The track's measure on the true right rail: the extremum of the track's sign (``sign * value``, a magnitude) of the
+    """The track's measure on the true right rail:
+    the extremum of the track's sign (``sign * value``, a magnitude) of the
     3 m variation or the D1 level within the dip and 1.5 m either side (the same extremum the track follows)."""
     from trackcal.model.bands import EN13848_BANDS, bandpass
     from trackcal.model.defects import variation
 
     spacing = float(truth_m[1] - truth_m[0])
-    signal = variation(truth_m, truth_mm, 3.0) if kind == "variation" else bandpass(truth_mm, spacing, EN13848_BANDS["D1"])
+    signal = (
+        variation(truth_m, truth_mm, 3.0) if kind == "variation" else bandpass(truth_mm, spacing, EN13848_BANDS["D1"])
+    )
     near = np.abs(truth_m - DIP["milepost_m"]) <= DIP["length_m"] / 2 + 1.5
     return float(np.nanmax(sign * signal[near]))
 
 
 def true_depth(truth_m: np.ndarray, truth_mm: np.ndarray, followed) -> float:
-    """The depth of the track's feature on the true right rail: its D1 level's extremum of the sign the track reads, as a
+    """The depth of the track's feature on the true right rail:
+    its D1 level's extremum of the sign the track reads, as a
     magnitude, within the dip and 3 m either side."""
     from trackcal.model.bands import EN13848_BANDS, bandpass
 
@@ -98,24 +102,40 @@ def true_depth(truth_m: np.ndarray, truth_mm: np.ndarray, followed) -> float:
 
 
 def old_tracks(snapshot, distance_m: float = 3.0) -> list[tuple[float, list[float]]]:
-    """The tracker before issue 21 (peaks within 3 m, each run's own NRV peak value), on the same defects: the baseline."""
+    """The tracker before issue 21 (peaks within 3 m, each run's own NRV peak value),
+    on the same defects: the baseline."""
     order = sorted(range(len(snapshot.runs)), key=lambda i: (snapshot.runs[i].started_utc or "", i))
     tracks: list[dict] = []
     for i in order:
         run_id = snapshot.runs[i].run_id
         for d in (d for d in snapshot.defects if d.run_id == run_id):
-            match = next((t for t in tracks if t["rail"] == d.rail and t["kind"] == d.kind and abs(t["peak"] - d.peak_milepost_m) <= distance_m
-                          and t["values"][-1][0] != run_id), None)
+            match = next(
+                (
+                    t
+                    for t in tracks
+                    if t["rail"] == d.rail
+                    and t["kind"] == d.kind
+                    and abs(t["peak"] - d.peak_milepost_m) <= distance_m
+                    and t["values"][-1][0] != run_id
+                ),
+                None,
+            )
             if match is None:
                 tracks.append({"rail": d.rail, "kind": d.kind, "peak": d.peak_milepost_m, "values": []})
                 match = tracks[-1]
             match["values"].append((run_id, d.value_mm))
-    return [(t["peak"], [v for _, v in t["values"]]) for t in tracks
-            if t["rail"] == DIP["rail"] and abs(t["peak"] - DIP["milepost_m"]) < 10]
+    return [
+        (t["peak"], [v for _, v in t["values"]])
+        for t in tracks
+        if t["rail"] == DIP["rail"] and abs(t["peak"] - DIP["milepost_m"]) < 10
+    ]
 
 
-def d1_lag_m(milepost_m: np.ndarray, z_mm: dict[str, np.ndarray], truth_m: np.ndarray, truth_mm: dict[str, np.ndarray]) -> float:
-    """Where a pass sits against the truth in D1 [m] (> 0: ahead): the shift (0.05 m steps, within 5 m) of best correlation
+def d1_lag_m(
+    milepost_m: np.ndarray, z_mm: dict[str, np.ndarray], truth_m: np.ndarray, truth_mm: dict[str, np.ndarray]
+) -> float:
+    """Where a pass sits against the truth in D1 [m] (> 0: ahead):
+    the shift (0.05 m steps, within 5 m) of best correlation
     summed over the rails given (both rails: the placement of the pass, as bench_positions measures single runs)."""
     from trackcal.model.bands import EN13848_BANDS, bandpass
 
@@ -126,8 +146,12 @@ def d1_lag_m(milepost_m: np.ndarray, z_mm: dict[str, np.ndarray], truth_m: np.nd
         s = milepost_m[inside]
         spacing = float(s[1] - s[0])
         ours = bandpass(z[inside], spacing, EN13848_BANDS["D1"])[50:-50]
-        total += [np.corrcoef(ours, bandpass(np.interp(s - shift, truth_m, truth_mm[rail]), spacing, EN13848_BANDS["D1"])[50:-50])[0, 1]
-                  for shift in shifts]
+        total += [
+            np.corrcoef(
+                ours, bandpass(np.interp(s - shift, truth_m, truth_mm[rail]), spacing, EN13848_BANDS["D1"])[50:-50]
+            )[0, 1]
+            for shift in shifts
+        ]
     return float(shifts[int(np.argmax(total))])
 
 
@@ -139,7 +163,9 @@ def day_lags(work: Path) -> list[tuple[str, str, float, float]]:
     from trackcal.simulate.day import DayConfig, load_day_config, simulate_day
 
     config = load_day_config(DAY_CONFIG)
-    short = config.day.model_copy(update={"round_trips": 1, "depot": None, "start_standstill_s": 20.0, "end_standstill_s": 20.0})
+    short = config.day.model_copy(
+        update={"round_trips": 1, "depot": None, "start_standstill_s": 20.0, "end_standstill_s": 20.0}
+    )
     run_dir, truth_dir, _ = simulate_day(DayConfig(base=config.base, day=short), work / "day", overwrite=True)
     common = ["--params", str(UNITY), "--delay", "0.1", "--no-progress"]
     the_map = work / "day.map"
@@ -158,7 +184,11 @@ def day_lags(work: Path) -> list[tuple[str, str, float, float]]:
             for out in ("day-map", "day-gps"):
                 profile = pd.read_csv(work / out / "passes" / folder.name / "profile.csv")
                 m = profile.milepost_m.to_numpy()
-                lags.append(d1_lag_m(m, {r: profile[f"z_{r}_mm"].to_numpy() for r in rails}, truth_m, {r: true[r] for r in rails}))
+                lags.append(
+                    d1_lag_m(
+                        m, {r: profile[f"z_{r}_mm"].to_numpy() for r in rails}, truth_m, {r: true[r] for r in rails}
+                    )
+                )
             rows.append((folder.name, "+".join(rails), lags[0], lags[1]))
     return rows
 
@@ -175,7 +205,9 @@ def main(argv: list[str] | None = None) -> int:
     from trackcal.workflows.process import ProcessingOptions, process_run
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seed", type=int, default=2100, help="seed of the runs (the track's seed is the default line's)")
+    parser.add_argument(
+        "--seed", type=int, default=2100, help="seed of the runs (the track's seed is the default line's)"
+    )
     parser.add_argument("--keep", type=Path, default=None, help="keep the runs and the map in this folder")
     args = parser.parse_args(argv)
     started = time.perf_counter()
@@ -185,10 +217,25 @@ def main(argv: list[str] | None = None) -> int:
     for suffix in ("", "-wal", "-shm"):
         Path(str(map_path) + suffix).unlink(missing_ok=True)
 
-    entries = [({"name": "surveyed", "seed": args.seed, "speed_kmh": 50.0, "travel": "increasing", "trolley": True}, DEPTHS_MM[0])]
+    entries = [
+        (
+            {"name": "surveyed", "seed": args.seed, "speed_kmh": 50.0, "travel": "increasing", "trolley": True},
+            DEPTHS_MM[0],
+        )
+    ]
     for number, ((speed, travel), date, depth) in enumerate(zip(RUNS, DATES, DEPTHS_MM), start=1):
-        entries.append(({"name": f"q{number}-{speed:.0f}-{travel[:3]}", "seed": args.seed + number, "speed_kmh": speed, "travel": travel,
-                         "started_utc": date}, depth))
+        entries.append(
+            (
+                {
+                    "name": f"q{number}-{speed:.0f}-{travel[:3]}",
+                    "seed": args.seed + number,
+                    "speed_kmh": speed,
+                    "travel": travel,
+                    "started_utc": date,
+                },
+                depth,
+            )
+        )
     base_seed = yaml.safe_load(default_line_config().read_text(encoding="utf-8"))["seed"]  # the default line's track
     parameters = load_parameter_set(UNITY)
     truths, sims = [], []
@@ -205,15 +252,22 @@ def main(argv: list[str] | None = None) -> int:
         processed = process_run(run, parameters, ProcessingOptions(delay_s=output.truth.delay_s))
         add_run(map_path, processed, run, parameter_file=UNITY)
     snapshot = load_snapshot(map_path)
-    print(f"processed and added them in {time.perf_counter() - tick:.1f} s; map: "
-          + ", ".join(f"{r.run_id} {r.status} {r.started_utc or 'no date'}" for r in snapshot.runs))
+    print(
+        f"processed and added them in {time.perf_counter() - tick:.1f} s; map: "
+        + ", ".join(f"{r.run_id} {r.status} {r.started_utc or 'no date'}" for r in snapshot.runs)
+    )
 
     dated = [r.run_id for r in snapshot.runs if r.started_utc]
-    near = [t for t in snapshot.defect_tracks if t.rail == DIP["rail"] and abs(t.peak_milepost_m - DIP["milepost_m"]) < 10]
+    near = [
+        t for t in snapshot.defect_tracks if t.rail == DIP["rail"] and abs(t.peak_milepost_m - DIP["milepost_m"]) < 10
+    ]
     years = np.array([parse_utc(d) for d in DATES])
     line_speed = float(snapshot.limits.get("line_speed_km_h", 65.0))
-    limits = {"variation": {"nrv": load_nrv_limits().variation_limit_mm(line_speed)}, "difference": {"nrv": load_nrv_limits().difference_mm},
-              "level_d1": level_limits_for_speed(line_speed).named()}
+    limits = {
+        "variation": {"nrv": load_nrv_limits().variation_limit_mm(line_speed)},
+        "difference": {"nrv": load_nrv_limits().difference_mm},
+        "level_d1": level_limits_for_speed(line_speed).named(),
+    }
     print()
     print(f"{'track':<34} {'values on dated runs [mm]':<56} {'growth mm/yr':>16} {'true':>7} {'error':>7}")
     results = []
@@ -223,29 +277,52 @@ def main(argv: list[str] | None = None) -> int:
         true_values = np.array([true_measures(m, z, followed.kind, followed.sign) for m, z in truths[1:]])
         slope, intercept = np.polyfit(years - years[0], true_values, 1)
         error = followed.growth.rate_per_year / slope - 1.0 if slope else float("nan")
-        shown = " ".join(f"{values[r]:+.1f}" if r in values else "-" for r in dated) + " (true " + " ".join(
-            f"{followed.sign * v:+.1f}" for v in true_values) + ")"
-        print(f"{followed.kind + ' at ' + format(followed.peak_milepost_m, '.1f') + ' m':<34} {shown:<56} "
-              f"{followed.growth.rate_per_year:7.2f} +- {followed.growth.rate_sd_per_year:5.2f} {slope:7.2f} {100 * error:+6.1f}%")
+        shown = (
+            " ".join(f"{values[r]:+.1f}" if r in values else "-" for r in dated)
+            + " (true "
+            + " ".join(f"{followed.sign * v:+.1f}" for v in true_values)
+            + ")"
+        )
+        print(
+            f"{followed.kind + ' at ' + format(followed.peak_milepost_m, '.1f') + ' m':<34} {shown:<56} "
+            f"{followed.growth.rate_per_year:7.2f} +- "
+            f"{followed.growth.rate_sd_per_year:5.2f} {slope:7.2f} {100 * error:+6.1f}%"
+        )
         true_depths = np.array([true_depth(m, z, followed) for m, z in truths[1:]])
         depth_slope, depth_intercept = np.polyfit(years - years[0], true_depths, 1)
         depth_error = followed.depth_growth.rate_per_year / depth_slope - 1.0 if depth_slope else float("nan")
         depths = dict(followed.depths_mm)
         depth_sign = 1 if depths and list(depths.values())[-1] >= 0 else -1
-        shown = " ".join(f"{depths[r]:+.1f}" if r in depths else "-" for r in dated) + " (true " + " ".join(
-            f"{depth_sign * v:+.1f}" for v in true_depths) + ")"
-        print(f"{'  its depth (D1 level)':<34} {shown:<56} {followed.depth_growth.rate_per_year:7.2f} +- "
-              f"{followed.depth_growth.rate_sd_per_year:5.2f} {depth_slope:7.2f} {100 * depth_error:+6.1f}%")
+        shown = (
+            " ".join(f"{depths[r]:+.1f}" if r in depths else "-" for r in dated)
+            + " (true "
+            + " ".join(f"{depth_sign * v:+.1f}" for v in true_depths)
+            + ")"
+        )
+        print(
+            f"{'  its depth (D1 level)':<34} {shown:<56} {followed.depth_growth.rate_per_year:7.2f} +- "
+            f"{followed.depth_growth.rate_sd_per_year:5.2f} {depth_slope:7.2f} {100 * depth_error:+6.1f}%"
+        )
         for forecast in followed.forecasts:
             on_depth = forecast.name in limits["level_d1"] and followed.kind != "level_d1"
             limit = (limits["level_d1"] if on_depth else limits.get(followed.kind, {})).get(forecast.name)
             b, a = (depth_slope, depth_intercept) if on_depth else (slope, intercept)
             true_date = years[0] + (limit - a) / b if limit is not None and b > 0 else float("nan")
-            inside = (forecast.earliest_utc is not None and forecast.latest_utc is not None
-                      and parse_utc(forecast.earliest_utc) <= true_date <= parse_utc(forecast.latest_utc))
-            true_text = datetime.fromtimestamp(true_date * 365.25 * 86400, tz=timezone.utc).strftime("%Y-%m-%d") if np.isfinite(true_date) else "-"
-            print(f"    reaches {forecast.name} {forecast.limit_mm:g} mm: {forecast.utc or '-'} [{forecast.earliest_utc or '-'}, "
-                  f"{forecast.latest_utc or 'open'}]; true {true_text}: {'within' if inside else 'OUTSIDE'} the range")
+            inside = (
+                forecast.earliest_utc is not None
+                and forecast.latest_utc is not None
+                and parse_utc(forecast.earliest_utc) <= true_date <= parse_utc(forecast.latest_utc)
+            )
+            true_text = (
+                datetime.fromtimestamp(true_date * 365.25 * 86400, tz=timezone.utc).strftime("%Y-%m-%d")
+                if np.isfinite(true_date)
+                else "-"
+            )
+            print(
+                f"    reaches {forecast.name} {forecast.limit_mm:g} mm: "
+                f"{forecast.utc or '-'} [{forecast.earliest_utc or '-'}, "
+                f"{forecast.latest_utc or 'open'}]; true {true_text}: {'within' if inside else 'OUTSIDE'} the range"
+            )
             results.append((followed.kind, forecast.name, inside))
         results.append((followed.kind, "growth", abs(error) <= TARGET_GROWTH))
         results.append((followed.kind, "depth growth", abs(depth_error) <= TARGET_GROWTH))
@@ -255,10 +332,16 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(f"{'figure':<52} {'before (baseline)':>22} {'now':>22} {'target':>14}")
     # (the day's row, at the end, takes its baseline from the same day processed without a map)
-    print(f"{'tracks for the growing dip':<52} {len(baseline):>14} ({'/'.join(sorted({('+' if v > 0 else '-') for _, vs in baseline for v in vs})) or '-'}) "
-          f"{len(near):>14} ({', '.join(kinds)}) {'1 per kind':>14}")
-    print(f"{'  ... of them with a value on every dated run':<52} {sum(1 for _, vs in baseline if len(vs) >= len(dated)):>22} "
-          f"{sum(1 for k, n, ok in results if n == 'every dated run' and ok):>22} {'all':>14}")
+    print(
+        f"{'tracks for the growing dip':<52} {len(baseline):>14} "
+        f"({'/'.join(sorted({('+' if v > 0 else '-') for _, vs in baseline for v in vs})) or '-'}) "
+        f"{len(near):>14} ({', '.join(kinds)}) {'1 per kind':>14}"
+    )
+    print(
+        f"{'  ... of them with a value on every dated run':<52} "
+        f"{sum(1 for _, vs in baseline if len(vs) >= len(dated)):>22} "
+        f"{sum(1 for k, n, ok in results if n == 'every dated run' and ok):>22} {'all':>14}"
+    )
     grown = f"{sum(1 for k, n, ok in results if n == 'growth' and ok)}/{len(near)}"
     print(f"{'growth within 20 % of the simulated one':<52} {'none':>22} {grown:>22} {'all':>14}")
     deep = f"{sum(1 for k, n, ok in results if n == 'depth growth' and ok)}/{len(near)}"
@@ -269,12 +352,18 @@ def main(argv: list[str] | None = None) -> int:
     lags = day_lags(work)
     worst_map = max(abs(row[2]) for row in lags if row[1] == "left+right")
     worst_gps = max(abs(row[3]) for row in lags if row[1] == "left+right")
-    print(f"{'day passes with --map: lag against the truth [m], worst':<52} {worst_gps:>19.2f} m {worst_map:>19.2f} m {'<= 0.5 m':>14}")
+    print(
+        f"{'day passes with --map: lag against the truth [m], worst':<52} "
+        f"{worst_gps:>19.2f} m {worst_map:>19.2f} m {'<= 0.5 m':>14}"
+    )
     for name, rail, in_map, on_gps in lags:
         print(f"    pass {name} {rail}: map frame {in_map:+.2f} m, GPS positions {on_gps:+.2f} m")
     results.append(("day", "lag", worst_map <= TARGET_DAY_LAG_M))
-    print(f"\nundated runs left out of the fit: {', '.join(sorted({r for t in near for r in t.undated_run_ids})) or 'none'}; "
-          f"total {time.perf_counter() - started:.1f} s; work folder {work}")
+    print(
+        f"\nundated runs left out of the fit: "
+        f"{', '.join(sorted({r for t in near for r in t.undated_run_ids})) or 'none'}; "
+        f"total {time.perf_counter() - started:.1f} s; work folder {work}"
+    )
     per_kind_ok = len(near) == len(set(kinds)) and len(near) > 0
     return 0 if per_kind_ok and all(ok for *_, ok in results) else 1
 

@@ -60,17 +60,36 @@ def accuracy(bias_levels=(0.0, 0.5, 0.707, 1.0), seeds=range(900, 912)) -> list[
             sim = simulate_run(seed, bias_m=bias)
             sx, sy, sm = sim.survey(*SURVEY_STRETCH_M)
             common = dict(
-                reference_x_m=sim.reference_x_m, reference_y_m=sim.reference_y_m,
-                reference_milepost_m=sim.reference_milepost_m, travel=sim.travel, noise_m=1.5,
+                reference_x_m=sim.reference_x_m,
+                reference_y_m=sim.reference_y_m,
+                reference_milepost_m=sim.reference_milepost_m,
+                travel=sim.travel,
+                noise_m=1.5,
             )
-            a = mp.locate(sim.fix_time_s, sim.fix_x_m, sim.fix_y_m, sim.sample_time_s, survey_x_m=sx, survey_y_m=sy, survey_milepost_m=sm, **common)
+            a = mp.locate(
+                sim.fix_time_s,
+                sim.fix_x_m,
+                sim.fix_y_m,
+                sim.sample_time_s,
+                survey_x_m=sx,
+                survey_y_m=sy,
+                survey_milepost_m=sm,
+                **common,
+            )
             b = mp.locate(sim.fix_time_s, sim.fix_x_m, sim.fix_y_m, sim.sample_time_s, **common)
             on = (sim.true_path_s_m >= SURVEY_STRETCH_M[0]) & (sim.true_path_s_m <= SURVEY_STRETCH_M[1])
             with_survey.append(np.mean((a.milepost_m - sim.true_milepost_m)[on] ** 2))
             without.append(np.mean((b.milepost_m - sim.true_milepost_m) ** 2))
             moving = sim.true_speed_m_per_s > 1
             speed.append(np.mean((b.speed_m_per_s - sim.true_speed_m_per_s)[moving] ** 2))
-        rows.append((bias, float(np.sqrt(np.mean(with_survey))), float(np.sqrt(np.mean(without))), float(np.sqrt(np.mean(speed)))))
+        rows.append(
+            (
+                bias,
+                float(np.sqrt(np.mean(with_survey))),
+                float(np.sqrt(np.mean(without))),
+                float(np.sqrt(np.mean(speed))),
+            )
+        )
     return rows
 
 
@@ -81,7 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     for name, seconds in timing().items():
         print(f"locate, 250 s run, 1250 fixes, 25000 samples, {name}: {1000 * seconds:.0f} ms")
     print(f"\nmilepost error, {args.seeds} seeds per row (white noise 1.5 m per axis, 5 Hz, dropouts)")
-    print("bias rms per axis [m] | (a) 300 m curved survey, on the stretch [m] | (b) reference only, whole run [m] | speed rms [m/s]")
+    print(
+        "bias rms per axis [m] | (a) 300 m curved survey, on the stretch "
+        "[m] | (b) reference only, whole run [m] | speed rms [m/s]"
+    )
     for bias, a, b, v in accuracy(seeds=range(900, 900 + args.seeds)):
         print(f"{bias:21.3f} | {a:44.2f} | {b:33.2f} | {v:.3f}")
     return 0

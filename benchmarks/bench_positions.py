@@ -46,7 +46,8 @@ WINDOW_M = (38100.0, 39600.0)
 D1D2 = WavelengthBand("D1+D2", 3.0, 70.0)
 SPACING_M = 0.25
 GPS = {"noise_m": 1.2, "bias_m": 0.9, "bias_time_constant_s": 100.0, "latency_s": 0.1}
-# calibration passes over the stretch: name, speed [km/h], travel; only the first carries its survey, the others borrow it
+# calibration passes over the stretch: name, speed [km/h], travel;
+# only the first carries its survey, the others borrow it
 CALIBRATION_PASSES = [
     ("cal-50-up", 50.0, "increasing"),
     ("cal-35-down", 35.0, "decreasing"),
@@ -54,9 +55,25 @@ CALIBRATION_PASSES = [
     ("cal-75-down", 75.0, "decreasing"),
 ]
 # the other runs: speed [km/h], travel
-OTHER_RUNS = [(40.0, "increasing"), (45.0, "decreasing"), (55.0, "increasing"), (60.0, "decreasing"), (65.0, "increasing"),
-              (70.0, "decreasing"), (50.0, "increasing"), (58.0, "decreasing")]
-TARGETS = {"r_d1d2": 0.97, "rmse_d1d2_mm": 0.8, "r_d1": 0.93, "relative_m": 0.25, "absolute_m": 0.5, "defects_m": 1.0, "registration_s": 1.0}
+OTHER_RUNS = [
+    (40.0, "increasing"),
+    (45.0, "decreasing"),
+    (55.0, "increasing"),
+    (60.0, "decreasing"),
+    (65.0, "increasing"),
+    (70.0, "decreasing"),
+    (50.0, "increasing"),
+    (58.0, "decreasing"),
+]
+TARGETS = {
+    "r_d1d2": 0.97,
+    "rmse_d1d2_mm": 0.8,
+    "r_d1": 0.93,
+    "relative_m": 0.25,
+    "absolute_m": 0.5,
+    "defects_m": 1.0,
+    "registration_s": 1.0,
+}
 
 
 def campaign_document(seed: int, runs: int) -> dict:
@@ -70,11 +87,26 @@ def campaign_document(seed: int, runs: int) -> dict:
     document["trolley"] = dict(document["trolley"], from_m=STRETCH_M[0] - 1.0, to_m=STRETCH_M[1] + 1.0)
     entries = []
     for number, (name, speed, travel) in enumerate(CALIBRATION_PASSES):
-        entries.append({"name": name, "seed": seed + number, "speed_kmh": speed, "travel": travel, "trolley": number == 0,
-                        "started_utc": f"2026-01-{10 + number:02d}T09:00:00Z"})
+        entries.append(
+            {
+                "name": name,
+                "seed": seed + number,
+                "speed_kmh": speed,
+                "travel": travel,
+                "trolley": number == 0,
+                "started_utc": f"2026-01-{10 + number:02d}T09:00:00Z",
+            }
+        )
     for number, (speed, travel) in enumerate(OTHER_RUNS[:runs], start=1):
-        entries.append({"name": f"run-{number}-{speed:.0f}-{travel[:3]}", "seed": seed + 100 + number, "speed_kmh": speed,
-                        "travel": travel, "started_utc": f"2026-{1 + number:02d}-15T08:00:00Z"})
+        entries.append(
+            {
+                "name": f"run-{number}-{speed:.0f}-{travel[:3]}",
+                "seed": seed + 100 + number,
+                "speed_kmh": speed,
+                "travel": travel,
+                "started_utc": f"2026-{1 + number:02d}-15T08:00:00Z",
+            }
+        )
     document["campaign"] = {"runs": entries}
     return document
 
@@ -93,13 +125,22 @@ def band_figures(milepost_m, z_mm, truth_milepost_m, truth_mm):
 
 
 def best_lag_r(milepost_m, z_mm, truth_milepost_m, truth) -> float:
-    """r D1+D2 of the profile shifted by its best single lag over the window, worse rail: the chain alone, whatever placed it."""
+    """r D1+D2 of the profile shifted by its best single lag over the window,
+    worse rail: the chain alone, whatever placed it."""
     from trackcal.positioning.registration import single_lag
 
     inside = (milepost_m >= WINDOW_M[0] - 10.0) & (milepost_m < WINDOW_M[1] + 10.0)
-    lag, _, _ = single_lag(milepost_m[inside], {rail: z_mm[rail][inside] for rail in ("left", "right")},
-                           truth_milepost_m, truth, band=D1D2, max_shift_m=6.0)
-    return min(band_figures(milepost_m + lag, z_mm[rail], truth_milepost_m, truth[rail])[0] for rail in ("left", "right"))
+    lag, _, _ = single_lag(
+        milepost_m[inside],
+        {rail: z_mm[rail][inside] for rail in ("left", "right")},
+        truth_milepost_m,
+        truth,
+        band=D1D2,
+        max_shift_m=6.0,
+    )
+    return min(
+        band_figures(milepost_m + lag, z_mm[rail], truth_milepost_m, truth[rail])[0] for rail in ("left", "right")
+    )
 
 
 def defect_error(found, truth_defects) -> float:
@@ -124,8 +165,14 @@ def placement_error(milepost_m, z_mm, truth_milepost_m, truth, window_m: float =
     errors = []
     for start in starts:
         inside = (milepost_m >= start) & (milepost_m < start + window_m)
-        lag, _, _ = single_lag(milepost_m[inside], {rail: z_mm[rail][inside] for rail in ("left", "right")},
-                               truth_milepost_m, truth, band=D1D2, max_shift_m=6.0)
+        lag, _, _ = single_lag(
+            milepost_m[inside],
+            {rail: z_mm[rail][inside] for rail in ("left", "right")},
+            truth_milepost_m,
+            truth,
+            band=D1D2,
+            max_shift_m=6.0,
+        )
         # single_lag: the profile's sample at s belongs at s + lag, so it sits -lag from its true place
         errors.append(-lag)
     return np.array(errors)
@@ -148,10 +195,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=6, help="runs after the calibration run (default 6, at most 8)")
     parser.add_argument("--seed", type=int, default=900, help="seed of the campaign's runs")
-    parser.add_argument("--band", default=None, metavar="A:B", help="registration band [m] (default: the registration's, 3:70)")
-    parser.add_argument("--delay", type=float, default=None, help="process with this delay [s] instead of the calibrated one")
-    parser.add_argument("--chain-passes", default="all", choices=("first", "all"),
-                        help="calibrate the chain on the surveyed run alone or on all calibration passes (default all)")
+    parser.add_argument(
+        "--band", default=None, metavar="A:B", help="registration band [m] (default: the registration's, 3:70)"
+    )
+    parser.add_argument(
+        "--delay", type=float, default=None, help="process with this delay [s] instead of the calibrated one"
+    )
+    parser.add_argument(
+        "--chain-passes",
+        default="all",
+        choices=("first", "all"),
+        help="calibrate the chain on the surveyed run alone or on all calibration passes (default all)",
+    )
     parser.add_argument("--keep", type=Path, default=None, help="keep the runs, parameter file and map in this folder")
     args = parser.parse_args(argv)
     started = time.perf_counter()
@@ -161,21 +216,44 @@ def main(argv: list[str] | None = None) -> int:
     for suffix in ("", "-wal", "-shm"):
         Path(str(map_path) + suffix).unlink(missing_ok=True)
 
-    outputs = simulate_campaign(parse_config(campaign_document(args.seed, args.runs)), work / "campaign", overwrite=True)
-    passes, others = outputs[: len(CALIBRATION_PASSES)], outputs[len(CALIBRATION_PASSES):]
-    print(f"simulated {len(outputs)} runs in {time.perf_counter() - started:.1f} s; true system delay {outputs[0].truth.delay_s:.4f} s")
+    outputs = simulate_campaign(
+        parse_config(campaign_document(args.seed, args.runs)), work / "campaign", overwrite=True
+    )
+    passes, others = outputs[: len(CALIBRATION_PASSES)], outputs[len(CALIBRATION_PASSES) :]
+    print(
+        f"simulated {len(outputs)} runs in {time.perf_counter() - started:.1f} s; "
+        f"true system delay {outputs[0].truth.delay_s:.4f} s"
+    )
     calibration_runs = [read_run(o.run_dir) for o in passes]
-    calibration = calibrate_runs(calibration_runs, STRETCH_M, CalibrationOptions(variant="sensor", search=SearchOptions(seed=0), identifiability=False, progress=False,
-                                 chain_passes=args.chain_passes, command="bench_positions"), echo=lambda line: None)
+    calibration = calibrate_runs(
+        calibration_runs,
+        STRETCH_M,
+        CalibrationOptions(
+            variant="sensor",
+            search=SearchOptions(seed=0),
+            identifiability=False,
+            progress=False,
+            chain_passes=args.chain_passes,
+            command="bench_positions",
+        ),
+        echo=lambda line: None,
+    )
     parameter_file = save_parameters(work / "parameters.yaml", calibration.parameters)
     parameters = load_parameter_set(parameter_file)
     timing = parameters.timing
-    options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m), delay_s=args.delay)
-    chain_on = passes[0].name if args.chain_passes == "first" else f"{len(passes)} passes (the survey of {passes[0].name})"
-    print(f"calibrated the chain on {chain_on} ({STRETCH_M[1] - STRETCH_M[0]:.1f} m of survey) and the delay on {len(passes)} passes "
-          f"in {calibration.wall_time_s:.1f} s: {timing.delay_s:.4f} s"
-          + (f" +- {timing.delay_standard_error_s:.4f} s" if timing.delay_standard_error_s is not None else "")
-          + (f"; processing with {args.delay:g} s instead" if args.delay is not None else ""))
+    options = ProcessingOptions(
+        chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m), delay_s=args.delay
+    )
+    chain_on = (
+        passes[0].name if args.chain_passes == "first" else f"{len(passes)} passes (the survey of {passes[0].name})"
+    )
+    print(
+        f"calibrated the chain on {chain_on} ({STRETCH_M[1] - STRETCH_M[0]:.1f} m "
+        f"of survey) and the delay on {len(passes)} passes "
+        f"in {calibration.wall_time_s:.1f} s: {timing.delay_s:.4f} s"
+        + (f" +- {timing.delay_standard_error_s:.4f} s" if timing.delay_standard_error_s is not None else "")
+        + (f"; processing with {args.delay:g} s instead" if args.delay is not None else "")
+    )
 
     registration = None
     if args.band:
@@ -206,8 +284,11 @@ def main(argv: list[str] | None = None) -> int:
         truth_defects += find_defects(truth_m, truth[rail], rail, limits, line_speed)
 
     print()
-    header = f"{'run':<16} {'speed km/h':>10} {'':>4} | {'GPS only: r D1+D2 L/R':>22} {'RMSE mm L/R':>12} {'r D1 L/R':>11} {'pos m':>6} {'def m':>6} | " \
-             f"{'registered: r D1+D2 L/R':>24} {'RMSE mm L/R':>12} {'r D1 L/R':>11} {'pos m':>6} {'def m':>6} {'reg s':>6}"
+    header = (
+        f"{'run':<16} {'speed km/h':>10} {'':>4} | {'GPS only: r D1+D2 L/R':>22} "
+        f"{'RMSE mm L/R':>12} {'r D1 L/R':>11} {'pos m':>6} {'def m':>6} | "
+        f"{'registered: r D1+D2 L/R':>24} {'RMSE mm L/R':>12} {'r D1 L/R':>11} {'pos m':>6} {'def m':>6} {'reg s':>6}"
+    )
     print(header)
     print("-" * len(header))
     summary = {"gps": [], "registered": []}
@@ -236,17 +317,24 @@ def main(argv: list[str] | None = None) -> int:
         errors_gps.append(figures["gps"][1])
         errors_registered.append(figures["registered"][1])
         timing = added.registration.elapsed_s if added.registration is not None else float("nan")
-        text = f"{label:<16} {record.speed_min_km_per_h:4.0f}-{record.speed_max_km_per_h:<4.0f} {record.status[:4]:>5} |"
+        text = (
+            f"{label:<16} {record.speed_min_km_per_h:4.0f}-{record.speed_max_km_per_h:<4.0f} {record.status[:4]:>5} |"
+        )
         for mode in ("gps", "registered"):
             rf, error, defects = figures[mode]
-            text += f" {rf[0][0]:10.3f}/{rf[1][0]:.3f} {rf[0][1]:6.2f}/{rf[1][1]:.2f} {rf[0][2]:5.2f}/{rf[1][2]:.2f} {np.sqrt(np.mean(error ** 2)):6.2f} {defects:6.2f} |"
+            text += (
+                f" {rf[0][0]:10.3f}/{rf[1][0]:.3f} {rf[0][1]:6.2f}/{rf[1][1]:.2f} "
+                f"{rf[0][2]:5.2f}/{rf[1][2]:.2f} {np.sqrt(np.mean(error**2)):6.2f} {defects:6.2f} |"
+            )
         text += f" {timing:5.2f}"
         print(text)
 
     def spread(errors):
         stack = np.vstack(errors)
         relative = stack - stack.mean(axis=0)
-        return float(np.sqrt(np.mean(relative**2)) * np.sqrt(len(errors) / max(len(errors) - 1, 1))), float(np.sqrt(np.mean(stack.mean(axis=0) ** 2)))
+        return float(np.sqrt(np.mean(relative**2)) * np.sqrt(len(errors) / max(len(errors) - 1, 1))), float(
+            np.sqrt(np.mean(stack.mean(axis=0) ** 2))
+        )
 
     relative_gps, absolute_gps = spread(errors_gps)
     relative_reg, absolute_reg = spread(errors_registered)
@@ -256,24 +344,78 @@ def main(argv: list[str] | None = None) -> int:
     worst = {mode: _worst(summary[mode]) for mode in summary}
     print(f"{'figure':<58} {'GPS only':>14} {'registered':>14} {'target':>10}")
     table = [
-        ("r D1+D2, both rails, worst run", f"{worst['gps']['r_d1d2']:.3f}", f"{worst['registered']['r_d1d2']:.3f}", ">= 0.97"),
-        ("RMSE D1+D2 [mm], both rails, worst run", f"{worst['gps']['rmse']:.2f}", f"{worst['registered']['rmse']:.2f}", "<= 0.8"),
+        (
+            "r D1+D2, both rails, worst run",
+            f"{worst['gps']['r_d1d2']:.3f}",
+            f"{worst['registered']['r_d1d2']:.3f}",
+            ">= 0.97",
+        ),
+        (
+            "RMSE D1+D2 [mm], both rails, worst run",
+            f"{worst['gps']['rmse']:.2f}",
+            f"{worst['registered']['rmse']:.2f}",
+            "<= 0.8",
+        ),
         ("r D1, both rails, worst run", f"{worst['gps']['r_d1']:.3f}", f"{worst['registered']['r_d1']:.3f}", ">= 0.93"),
         ("r D1+D2 at the run's best single lag (the chain alone), worst", "-", f"{min(best_lag):.3f}", "-"),
         ("relative position error between runs [m rms]", f"{relative_gps:.2f}", f"{relative_reg:.2f}", "<= 0.25"),
-        (f"error of the runs' mean position [m rms], {len(rows)} runs", f"{absolute_gps:.2f}", f"{absolute_reg:.2f}", "-"),
-        ("absolute error of the fused map [m rms over 100 m windows]", "-", f"{np.sqrt(np.mean(fused_error ** 2)):.2f}", "<= 0.5"),
+        (
+            f"error of the runs' mean position [m rms], {len(rows)} runs",
+            f"{absolute_gps:.2f}",
+            f"{absolute_reg:.2f}",
+            "-",
+        ),
+        (
+            "absolute error of the fused map [m rms over 100 m windows]",
+            "-",
+            f"{np.sqrt(np.mean(fused_error**2)):.2f}",
+            "<= 0.5",
+        ),
         ("absolute error the map estimates for itself [m, mean]", "-", f"{estimated:.2f}", "-"),
-        ("fused map: r D1+D2 left/right", "-", "/".join(f"{band_figures(grid, snapshot.fused[r].z_mm, truth_m, truth[r])[0]:.3f}" for r in ("left", "right")), "-"),
-        ("fused map: r D1 left/right", "-", "/".join(f"{band_figures(grid, snapshot.fused[r].z_mm, truth_m, truth[r])[2]:.3f}" for r in ("left", "right")), "-"),
-        ("NRV defect location error [m], mean over runs", f"{np.nanmean([s[2] for s in summary['gps']]):.2f}", f"{np.nanmean([s[2] for s in summary['registered']]):.2f}", "<= 1"),
-        ("registration of one run [s], largest", "-", f"{max(r[4].registration.elapsed_s for r in rows if r[4].registration):.2f}", "<= 1"),
-        ("whole add to the map (read, fuse, register, write) [s], largest", "-", f"{max(r[4].elapsed_s for r in rows):.2f}", "-"),
+        (
+            "fused map: r D1+D2 left/right",
+            "-",
+            "/".join(
+                f"{band_figures(grid, snapshot.fused[r].z_mm, truth_m, truth[r])[0]:.3f}" for r in ("left", "right")
+            ),
+            "-",
+        ),
+        (
+            "fused map: r D1 left/right",
+            "-",
+            "/".join(
+                f"{band_figures(grid, snapshot.fused[r].z_mm, truth_m, truth[r])[2]:.3f}" for r in ("left", "right")
+            ),
+            "-",
+        ),
+        (
+            "NRV defect location error [m], mean over runs",
+            f"{np.nanmean([s[2] for s in summary['gps']]):.2f}",
+            f"{np.nanmean([s[2] for s in summary['registered']]):.2f}",
+            "<= 1",
+        ),
+        (
+            "registration of one run [s], largest",
+            "-",
+            f"{max(r[4].registration.elapsed_s for r in rows if r[4].registration):.2f}",
+            "<= 1",
+        ),
+        (
+            "whole add to the map (read, fuse, register, write) [s], largest",
+            "-",
+            f"{max(r[4].elapsed_s for r in rows):.2f}",
+            "-",
+        ),
     ]
     for name, a, b, target in table:
         print(f"{name:<58} {a:>14} {b:>14} {target:>10}")
-    print("\nsigned placement error per run [m, mean over the window] (GPS only / registered): "
-          + "; ".join(f"{label} {np.mean(g):+.2f}/{np.mean(r):+.2f}" for (label, *_), g, r in zip(rows, errors_gps, errors_registered)))
+    print(
+        "\nsigned placement error per run [m, mean over the window] (GPS only / registered): "
+        + "; ".join(
+            f"{label} {np.mean(g):+.2f}/{np.mean(r):+.2f}"
+            for (label, *_), g, r in zip(rows, errors_gps, errors_registered)
+        )
+    )
     print(f"fused map placement error along the window [m, per 100 m]: {' '.join(f'{e:+.2f}' for e in fused_error)}")
     print(f"frame: {snapshot.frame}")
     print(f"wall time {time.perf_counter() - started:.1f} s; work folder {work if args.keep else '(temporary)'}")

@@ -98,9 +98,15 @@ def d12(values: np.ndarray) -> np.ndarray:
     return bandpass(filled, SPACING_M, band("D1+D2"))
 
 
-def defect_recall(grid, inertial_mm, truth_mm, limits: NrvLimits, line_speed_km_per_h: float, rail: str) -> tuple[int, int, float]:
+def defect_recall(
+    grid, inertial_mm, truth_mm, limits: NrvLimits, line_speed_km_per_h: float, rail: str
+) -> tuple[int, int, float]:
     """Clear NRV defects of the truth (peak >= 1.5 limit) found within 3 m, and the largest location error [m]."""
-    truth = [d for d in find_defects(grid, truth_mm, rail, limits, line_speed_km_per_h) if abs(d.value_mm) >= 1.5 * d.limit_mm]
+    truth = [
+        d
+        for d in find_defects(grid, truth_mm, rail, limits, line_speed_km_per_h)
+        if abs(d.value_mm) >= 1.5 * d.limit_mm
+    ]
     found = find_defects(grid, inertial_mm, rail, limits, line_speed_km_per_h)
     hits, worst = 0, 0.0
     for d in truth:
@@ -152,13 +158,17 @@ def print_scores(label: str, scores: dict) -> None:
         worst = min(seg.r_zero for _, seg in s["segments"])
         hits, total, worst_m = s["recall"]
         print(
-            f"  {label:<28} {rail:<5} r lag {w.r_lag:.3f} (lag {w.lag_m:+.2f} m, RMSE {w.rmse_lag:.2f} mm)  r at positions {w.r_zero:.3f} "
-            f"(RMSE {w.rmse_zero:.2f} mm)  worst 250 m at positions {worst:.2f}  zones slow/cruise r {s['zones']['slow']:.3f}/"
+            f"  {label:<28} {rail:<5} r lag {w.r_lag:.3f} "
+            f"(lag {w.lag_m:+.2f} m, RMSE {w.rmse_lag:.2f} mm)  r at positions {w.r_zero:.3f} "
+            f"(RMSE {w.rmse_zero:.2f} mm)  worst 250 m at positions "
+            f"{worst:.2f}  zones slow/cruise r {s['zones']['slow']:.3f}/"
             f"{s['zones']['cruise']:.3f}  defects {hits}/{total} (<= {worst_m:.1f} m)"
         )
         print(f"  {'':<28} {'':<5} per 250 m (r at positions / r at best lag): {segs}")
-        print(f"  {'':<28} {'':<5} per 250 m RMSE at positions / best lag [mm]: "
-              + " ".join(f"{seg.rmse_zero:.2f}/{seg.rmse_lag:.2f}" for _, seg in s["segments"]))
+        print(
+            f"  {'':<28} {'':<5} per 250 m RMSE at positions / best lag [mm]: "
+            + " ".join(f"{seg.rmse_zero:.2f}/{seg.rmse_lag:.2f}" for _, seg in s["segments"])
+        )
 
 
 def truth_profile(path: Path) -> tuple[np.ndarray, dict]:
@@ -180,8 +190,13 @@ def independent(params: Path | None) -> None:
 
             started = time.perf_counter()
             calibration = calibrate_run(
-                read_run(INDEPENDENT / "x1_surveyed"), (37650.0, 40030.0), progress=False, identifiability=False,
-                holdout_fraction=0.0, echo=lambda line: None, delay_s=0.0,
+                read_run(INDEPENDENT / "x1_surveyed"),
+                (37650.0, 40030.0),
+                progress=False,
+                identifiability=False,
+                holdout_fraction=0.0,
+                echo=lambda line: None,
+                delay_s=0.0,
             )
             params.parent.mkdir(parents=True, exist_ok=True)
             save_parameters(params, calibration.parameters)
@@ -197,7 +212,10 @@ def independent(params: Path | None) -> None:
             result = process(run, parameters, chain)
             if name == "x3_from_rest":
                 stop_results[chain] = result
-            print_scores(f"{name} {chain} ({time.perf_counter() - started:.1f} s)", score_run(result, truth_grid, truth, WINDOW_M))
+            print_scores(
+                f"{name} {chain} ({time.perf_counter() - started:.1f} s)",
+                score_run(result, truth_grid, truth, WINDOW_M),
+            )
     plot_stop(stop_results, truth_grid, truth, ROOT / "out" / "bench_stops" / "x3_from_rest_stop.png", params)
 
 
@@ -220,7 +238,9 @@ def plot_stop(results: dict, truth_grid: np.ndarray, truth: dict, path: Path, pa
         ax.axvline(38998.5, color="grey", ls=":", lw=1)
         ax.legend(loc="upper left", fontsize=8)
     axes[-1].set_xlabel("milepost [m] (the stop at 38998.5 m, dotted)")
-    figure.suptitle(f"x3_from_rest around its 20 s stop; benchmarks/bench_stops.py, parameters {params.name}", fontsize=9)
+    figure.suptitle(
+        f"x3_from_rest around its 20 s stop; benchmarks/bench_stops.py, parameters {params.name}", fontsize=9
+    )
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=110)
@@ -229,20 +249,28 @@ def plot_stop(results: dict, truth_grid: np.ndarray, truth: dict, path: Path, pa
 
 
 #: trackcal's simulator: the shipped line's config with these speed settings (dotted overrides).
-OWN_CONSTANT = {"speed.start_speed_kmh": 50.0, "speed.end_speed_kmh": 50.0, "speed.lead_in_s": 5.0,
-                "speed.targets": [{"from_m": 37642, "speed_kmh": 50}]}
+OWN_CONSTANT = {
+    "speed.start_speed_kmh": 50.0,
+    "speed.end_speed_kmh": 50.0,
+    "speed.lead_in_s": 5.0,
+    "speed.targets": [{"from_m": 37642, "speed_kmh": 50}],
+}
 OWN_ACCELERATIONS_M_PER_S2 = (0.5, 0.9, 1.3)
 OWN_STOP_M = 39000.0
 OWN_DWELL_S = 20.0
 
 
 def own_configs(quick: bool) -> dict[str, dict]:
-    """Overrides of the shipped line's config per run: a constant-speed run (surveyed) and runs through a station stop."""
+    """Overrides of the shipped line's config per run:
+    a constant-speed run (surveyed) and runs through a station stop."""
     runs = {"own_constant_50": {**OWN_CONSTANT, "run_seed": 1701}}
     for number, a in enumerate(OWN_ACCELERATIONS_M_PER_S2[1:2] if quick else OWN_ACCELERATIONS_M_PER_S2):
         runs[f"own_stop_a{a:g}"] = {
-            "run_seed": 1710 + number, "speed.targets": [{"from_m": 37642, "speed_kmh": 50}], "speed.acceleration_m_per_s2": a,
-            "speed.braking_m_per_s2": a, "speed.stops": [{"milepost_m": OWN_STOP_M, "dwell_s": OWN_DWELL_S}],
+            "run_seed": 1710 + number,
+            "speed.targets": [{"from_m": 37642, "speed_kmh": 50}],
+            "speed.acceleration_m_per_s2": a,
+            "speed.braking_m_per_s2": a,
+            "speed.stops": [{"milepost_m": OWN_STOP_M, "dwell_s": OWN_DWELL_S}],
         }
     return runs
 
@@ -250,7 +278,14 @@ def own_configs(quick: bool) -> dict[str, dict]:
 def own_simulator(quick: bool) -> None:
     import yaml
 
-    from trackcal.simulate import apply_overrides, default_line_config, parse_config, simulate, system_delay, write_simulation
+    from trackcal.simulate import (
+        apply_overrides,
+        default_line_config,
+        parse_config,
+        simulate,
+        system_delay,
+        write_simulation,
+    )
     from trackcal.workflows.calibrate import calibrate_run
 
     print("== trackcal's own simulator (the shipped line, speed profiles by override) ==")
@@ -269,8 +304,13 @@ def own_simulator(quick: bool) -> None:
     if not params.exists():
         started = time.perf_counter()
         calibration = calibrate_run(
-            runs["own_constant_50"], (37700.0, 40000.0), progress=False, identifiability=False, holdout_fraction=0.0,
-            echo=lambda line: None, delay_s=delays["own_constant_50"],
+            runs["own_constant_50"],
+            (37700.0, 40000.0),
+            progress=False,
+            identifiability=False,
+            holdout_fraction=0.0,
+            echo=lambda line: None,
+            delay_s=delays["own_constant_50"],
         )
         save_parameters(params, calibration.parameters)
         print(f"calibrated on own_constant_50's whole survey in {time.perf_counter() - started:.0f} s -> {params}")
@@ -281,15 +321,22 @@ def own_simulator(quick: bool) -> None:
             options = ProcessingOptions(chain=ChainOptions(mode=chain), delay_s=delays[name])
             started = time.perf_counter()
             result = process_run(run, parameters, options)
-            print_scores(f"{name} {chain} ({time.perf_counter() - started:.1f} s)", score_run(result, truth_grid, truth, WINDOW_M))
+            print_scores(
+                f"{name} {chain} ({time.perf_counter() - started:.1f} s)",
+                score_run(result, truth_grid, truth, WINDOW_M),
+            )
 
 
 #: The approach to the station stop of the own simulator's runs: braking from 50 km/h ends at OWN_STOP_M.
-APPROACH_M = (OWN_STOP_M - 158.0, OWN_STOP_M - 1.5)  # the X1 of the calibration stops below 1 m/s, 0.6 m before the stop
+APPROACH_M = (
+    OWN_STOP_M - 158.0,
+    OWN_STOP_M - 1.5,
+)  # the X1 of the calibration stops below 1 m/s, 0.6 m before the stop
 
 
 def approach_calibration(quick: bool) -> None:
-    """Calibration on a surveyed stretch where the speed changes (the approach to a station), by the existing calib code.
+    """Calibration on a surveyed stretch where the speed changes
+    (the approach to a station), by the existing calib code.
 
     The calibration problem (trackcal.calib, unchanged) models the chain at the
     stretch's mean speed (omega = v k); the stretch brakes from 50 km/h to rest,
@@ -308,8 +355,16 @@ def approach_calibration(quick: bool) -> None:
     delay = system_delay(parse_config(yaml.safe_load(default_line_config().read_text(encoding="utf-8"))))["delay_s"]
     run = read_run(folder / "own_stop_a0.9" / "run")
     started = time.perf_counter()
-    calibration = calibrate_run(run, APPROACH_M, progress=False, identifiability=True, holdout_fraction=0.0, echo=lambda line: None,
-                                delay_s=delay, search=SearchOptions(trials=100 if quick else None))
+    calibration = calibrate_run(
+        run,
+        APPROACH_M,
+        progress=False,
+        identifiability=True,
+        holdout_fraction=0.0,
+        echo=lambda line: None,
+        delay_s=delay,
+        search=SearchOptions(trials=100 if quick else None),
+    )
     print(f"calibrated in {time.perf_counter() - started:.0f} s")
     for line in calibration.lines:
         print("  " + line)
@@ -321,7 +376,11 @@ def approach_calibration(quick: bool) -> None:
     for name in names:
         truth_grid, truth = truth_profile(folder / name / "truth" / "profile.csv")
         for chain in CHAINS:
-            result = process_run(read_run(folder / name / "run"), calibration.parameters, ProcessingOptions(chain=ChainOptions(mode=chain), delay_s=delay))
+            result = process_run(
+                read_run(folder / name / "run"),
+                calibration.parameters,
+                ProcessingOptions(chain=ChainOptions(mode=chain), delay_s=delay),
+            )
             print_scores(f"{name} {chain} (approach calib.)", score_run(result, truth_grid, truth, WINDOW_M))
 
 

@@ -58,8 +58,12 @@ def campaign_document(delay_s: float, seed: int) -> dict:
         {"name": "cal-65-up", "seed": seed + 3, "speed_kmh": 65},
         {"name": "cal-75-down", "seed": seed + 4, "speed_kmh": 75, "travel": "decreasing"},
     ]
-    for number, (speed, travel) in enumerate([(40, "increasing"), (40, "decreasing"), (70, "increasing"), (70, "decreasing")]):
-        runs.append({"name": f"run-{speed}-{travel[:4]}", "seed": seed + 10 + number, "speed_kmh": speed, "travel": travel})
+    for number, (speed, travel) in enumerate(
+        [(40, "increasing"), (40, "decreasing"), (70, "increasing"), (70, "decreasing")]
+    ):
+        runs.append(
+            {"name": f"run-{speed}-{travel[:4]}", "seed": seed + 10 + number, "speed_kmh": speed, "travel": travel}
+        )
     document["campaign"] = {"runs": runs}
     return document
 
@@ -81,13 +85,21 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as folder:
         started = time.perf_counter()
         outputs = simulate_campaign(parse_config(campaign_document(args.delay, args.seed)), folder)
-        print(f"simulated {len(outputs)} runs in {time.perf_counter() - started:.1f} s; true system delay {outputs[0].truth.delay_s:.4f} s")
+        print(
+            f"simulated {len(outputs)} runs in {time.perf_counter() - started:.1f} s; "
+            f"true system delay {outputs[0].truth.delay_s:.4f} s"
+        )
         calibration, evaluation = outputs[:4], outputs[4:]
         runs = [read_run(o.run_dir) for o in calibration]
         started = time.perf_counter()
-        options = CalibrationOptions(search=SearchOptions(trials=40), identifiability=False, holdout_fraction=0.0, progress=False)
+        options = CalibrationOptions(
+            search=SearchOptions(trials=40), identifiability=False, holdout_fraction=0.0, progress=False
+        )
         outcome = calibrate_runs(runs, STRETCH_M, options, echo=lambda line: None)
-        print(f"chain calibrated on {calibration[0].name} and the delay on 4 passes in {time.perf_counter() - started:.1f} s")
+        print(
+            f"chain calibrated on {calibration[0].name} and the delay "
+            f"on 4 passes in {time.perf_counter() - started:.1f} s"
+        )
 
         print("\ndelay recovered (true {:.4f} s)".format(args.delay))
         print(f"{'passes':<40} {'delay [s]':>10} {'SE [s]':>8} {'error [s]':>10}  method, verdict")
@@ -96,27 +108,50 @@ def main() -> int:
             timing = calibrate_timing(runs[:count], chain, STRETCH_M, options, say=lambda line: None).estimate
             label = f"{count}: " + ", ".join(o.name.removeprefix("cal-") for o in calibration[:count])
             error = "-" if timing.delay_standard_error_s is None else f"{timing.delay_standard_error_s:.4f}"
-            print(f"{label:<40} {timing.delay_s:>10.4f} {error:>8} {timing.delay_s - args.delay:>+10.4f}  {timing.method}, "
-                  f"{'separable' if timing.separable else 'not separable'}")
-            across = "-" if timing.across_delay_s is None else f"{timing.across_delay_s:.4f} +- {timing.across_standard_error_s:.4f} s"
-            print(f"{'':<40} across passes {across}; within passes SE {timing.within_standard_error_s:.3f} s, condition number "
-                  f"{timing.within_condition_number:.3g}; bias spread {timing.bias_prior_m:.2f} m; with every bias 0: {timing.bias_zero_delay_s:.4f} s")
+            print(
+                f"{label:<40} {timing.delay_s:>10.4f} {error:>8} "
+                f"{timing.delay_s - args.delay:>+10.4f}  {timing.method}, "
+                f"{'separable' if timing.separable else 'not separable'}"
+            )
+            across = (
+                "-"
+                if timing.across_delay_s is None
+                else f"{timing.across_delay_s:.4f} +- {timing.across_standard_error_s:.4f} s"
+            )
+            print(
+                f"{'':<40} across passes {across}; "
+                f"within passes SE {timing.within_standard_error_s:.3f} s, condition number "
+                f"{timing.within_condition_number:.3g}; bias spread {timing.bias_prior_m:.2f} m; "
+                f"with every bias 0: {timing.bias_zero_delay_s:.4f} s"
+            )
         delay = chain.timing.delay_s
 
-        print(f"\nmilepost error of other runs [m] against the true milepost of each sample's signal: with the 4-pass delay "
-              f"({delay:.4f} s), without (0 s), and with the true delay (what the run's GPS bias alone leaves)")
-        print(f"{'run':<18} {'mean with':>10} {'mean without':>13} {'mean true':>10} {'rms with':>9} {'rms without':>12} {'rms true':>9}")
+        print(
+            f"\nmilepost error of other runs [m] against the true "
+            f"milepost of each sample's signal: with the 4-pass delay "
+            f"({delay:.4f} s), without (0 s), and with the true delay (what the run's GPS bias alone leaves)"
+        )
+        print(
+            f"{'run':<18} {'mean with':>10} {'mean without':>13} "
+            f"{'mean true':>10} {'rms with':>9} {'rms without':>12} {'rms true':>9}"
+        )
         totals = np.zeros(3)
         for output in evaluation:
             with_delay = milepost_error(output, chain, None)
             without = milepost_error(output, chain, 0.0)
             true = milepost_error(output, chain, args.delay)
             totals += np.array([with_delay[1], without[1], true[1]]) ** 2
-            print(f"{output.name:<18} {with_delay[0]:>+10.2f} {without[0]:>+13.2f} {true[0]:>+10.2f} {with_delay[1]:>9.2f} "
-                  f"{without[1]:>12.2f} {true[1]:>9.2f}")
+            print(
+                f"{output.name:<18} {with_delay[0]:>+10.2f} "
+                f"{without[0]:>+13.2f} {true[0]:>+10.2f} {with_delay[1]:>9.2f} "
+                f"{without[1]:>12.2f} {true[1]:>9.2f}"
+            )
         totals = np.sqrt(totals / len(evaluation))
-        print(f"{'rms over the runs':<18} {'':>10} {'':>13} {'':>10} {totals[0]:>9.2f} {totals[1]:>12.2f} {totals[2]:>9.2f}  "
-              f"(ratio without / with: {totals[1] / totals[0]:.2f})")
+        print(
+            f"{'rms over the runs':<18} {'':>10} {'':>13} {'':>10} "
+            f"{totals[0]:>9.2f} {totals[1]:>12.2f} {totals[2]:>9.2f}  "
+            f"(ratio without / with: {totals[1] / totals[0]:.2f})"
+        )
     return 0
 
 

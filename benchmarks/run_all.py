@@ -1,10 +1,12 @@
 """Run every benchmark of benchmarks/ in turn (``make bench``); each prints its own figures.
 
 Every ``bench_*.py`` here runs: bench_calibration (optimisers against the
-baseline), bench_maintenance (defect tracks, growth and forecast on the simulator; day passes with --map), bench_positioning (locate's speed and milepost accuracy),
+baseline), bench_maintenance (defect tracks, growth and forecast on the simulator;
+day passes with --map), bench_positioning (locate's speed and milepost accuracy),
 bench_timing (the system delay from 1, 2 and 4 passes, positions with and
 without it), bench_line_view (size, build time and first render in headless
-Chromium of the interactive line view, against the undecimated page), bench_day (a day of service of 1, 5 and 20 h: time, peak memory,
+Chromium of the interactive line view, against the undecimated page),
+bench_day (a day of service of 1, 5 and 20 h: time, peak memory,
 km per second, reading against pyarrow's CSV reader, a fleet on 1 and 2
 workers; the 20 h day is simulated once into out/bench-day/ and reused), bench_stops (the chain and the
 positions through station stops, on both simulators, against the paper's constant-speed form),

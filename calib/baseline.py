@@ -37,7 +37,8 @@ def scipy_baseline(
     Parameters
     ----------
     problem
-        The rail's calibration problem (its numpy objective :meth:`~trackcal.calib.error_measure.ErrorMeasure.cost` is minimised).
+        The rail's calibration problem (its numpy objective
+        :meth:`~trackcal.calib.error_measure.ErrorMeasure.cost` is minimised).
     budget
         Objective evaluations of the differential-evolution stage (rounded
         to whole generations).

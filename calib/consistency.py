@@ -172,7 +172,10 @@ def block_windows(start_m: float, end_m: float, block_length_m: float) -> list[t
 
 
 def register_lag_m(
-    reference: np.ndarray, other: np.ndarray, spacing_m: float, band_m: tuple[float, float] = DEFAULT_REGISTRATION_BAND_M,
+    reference: np.ndarray,
+    other: np.ndarray,
+    spacing_m: float,
+    band_m: tuple[float, float] = DEFAULT_REGISTRATION_BAND_M,
     max_lag_m: float = 8.0,
 ) -> tuple[float, float]:
     """Where ``other`` lies against ``reference`` [m], and the correlation there.
@@ -235,7 +238,8 @@ def _common_grid(passes: Sequence[PassDisplacement]) -> tuple[float, float]:
 
 
 def _pass_on_window(item: PassDisplacement, origin: float, spacing: float, first: int, size: int):
-    """X1, speed and segment of a pass on grid samples ``first .. first + size`` of the common grid (None if not all there)."""
+    """X1, speed and segment of a pass on grid samples
+    ``first .. first + size`` of the common grid (None if not all there)."""
     offset = int(round((float(item.milepost_m[0]) - origin) / spacing))
     start = first - offset
     if start < 0 or start + size > item.milepost_m.size:
@@ -319,10 +323,16 @@ def consistency_blocks(
             block_passes.append(BlockPass(index, np.fft.rfft(travel)[bins], speed, direction, lag))
         if len(block_passes) < 2:
             continue
-        blocks.append(ConsistencyBlock(
-            (float(origin + first * spacing), float(origin + (first + size) * spacing)), size, spacing, k, weight,
-            tuple(block_passes),
-        ))
+        blocks.append(
+            ConsistencyBlock(
+                (float(origin + first * spacing), float(origin + (first + size) * spacing)),
+                size,
+                spacing,
+                k,
+                weight,
+                tuple(block_passes),
+            )
+        )
     return blocks
 
 
@@ -402,7 +412,11 @@ class LineConsistency:
 
     @classmethod
     def from_blocks(
-        cls, blocks: Sequence[ConsistencyBlock], *, survey_samples: int, weight: float = DEFAULT_CONSISTENCY_WEIGHT,
+        cls,
+        blocks: Sequence[ConsistencyBlock],
+        *,
+        survey_samples: int,
+        weight: float = DEFAULT_CONSISTENCY_WEIGHT,
     ) -> "LineConsistency":
         """Flatten ``blocks``; ``block_scale`` still lacks ``MS_0`` (set by :meth:`with_reference`).
 
@@ -442,9 +456,19 @@ class LineConsistency:
             scale.append(weight * block.size * count / max(int(survey_samples), 1))
             norm.append(1e6 / (block.size**2 * count))
         return cls(
-            tuple(blocks), float(weight), np.concatenate(k), np.concatenate(spectrum), np.concatenate(speed),
-            np.concatenate(conjugate), np.concatenate(phase), np.concatenate(w), np.concatenate(entry_block),
-            np.concatenate(entry_pass), np.asarray(scale, dtype=float), np.asarray(norm, dtype=float), np.concatenate(share),
+            tuple(blocks),
+            float(weight),
+            np.concatenate(k),
+            np.concatenate(spectrum),
+            np.concatenate(speed),
+            np.concatenate(conjugate),
+            np.concatenate(phase),
+            np.concatenate(w),
+            np.concatenate(entry_block),
+            np.concatenate(entry_pass),
+            np.asarray(scale, dtype=float),
+            np.asarray(norm, dtype=float),
+            np.concatenate(share),
         )
 
     def with_reference(self, values, variant, vehicle, width) -> "LineConsistency":
@@ -481,7 +505,14 @@ class LineConsistency:
         return replace(self, block_scale=self.block_scale * np.where(reference > 0, reference, 1.0), bin_share=share)
 
     def reregistered(
-        self, values, variant, vehicle, width, *, band_m: tuple[float, float] = DEFAULT_REGISTRATION_BAND_M, max_lag_m: float = 8.0,
+        self,
+        values,
+        variant,
+        vehicle,
+        width,
+        *,
+        band_m: tuple[float, float] = DEFAULT_REGISTRATION_BAND_M,
+        max_lag_m: float = 8.0,
         step_m: float = 0.01,
     ) -> "LineConsistency":
         """The same blocks with each pass registered again, on its profile corrected with ``values``.
@@ -619,7 +650,8 @@ class LineConsistency:
 
     @property
     def residual_count(self) -> float:
-        """Independent real residuals behind the term (2 per bin and pass, less one pass per block), times the weight."""
+        """Independent real residuals behind the term
+        (2 per bin and pass, less one pass per block), times the weight."""
         total = sum(2 * b.wavenumber_rad_per_m.size * (len(b.passes) - 1) for b in self.blocks)
         return self.weight * total
 

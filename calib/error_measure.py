@@ -142,13 +142,16 @@ class ErrorMeasure:
             scale = self.parseval_scale()
             survey = np.concatenate([scale * e_re, scale * e_im])
         else:
-            survey = 1000.0 / math.sqrt(problem.misfit_sample_count) * (problem.synthesis @ np.concatenate([e_re, e_im]))
+            survey = (
+                1000.0 / math.sqrt(problem.misfit_sample_count) * (problem.synthesis @ np.concatenate([e_re, e_im]))
+            )
         if problem.consistency is None:
             return survey
         return np.concatenate([survey, self.consistency_residuals(u, NUMPY)])
 
     def consistency_residuals(self, u: Any, ops: Ops = NUMPY) -> Any:
-        """The passes' consistency residuals [mm] of a joint problem (see :class:`~trackcal.calib.consistency.LineConsistency`).
+        """The passes' consistency residuals [mm] of a joint problem
+        (see :class:`~trackcal.calib.consistency.LineConsistency`).
 
         Parameters
         ----------
@@ -165,8 +168,9 @@ class ErrorMeasure:
         problem = self.problem
         if problem.consistency is None:
             raise ValueError("this problem has no consistency term (see trackcal.calib.pooling.joint)")
-        return problem.consistency.residuals(problem.decode(u, ops), problem.variant, problem.vehicle,
-                                             problem.smoothing_width_rad_per_m, ops)
+        return problem.consistency.residuals(
+            problem.decode(u, ops), problem.variant, problem.vehicle, problem.smoothing_width_rad_per_m, ops
+        )
 
     def prior_residuals(self, u: Any, ops: Ops = NUMPY) -> list[Any]:
         """The prior residuals, whose squares sum to the prior term of the objective [mm^2].

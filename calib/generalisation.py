@@ -53,7 +53,13 @@ class HoldoutErrors:
 
 
 def holdout_errors(
-    problem: CalibrationProblem, *, fraction: float = 0.2, where: str = "end", method: str = "casadi", seed: int = 0, **options: Any
+    problem: CalibrationProblem,
+    *,
+    fraction: float = 0.2,
+    where: str = "end",
+    method: str = "casadi",
+    seed: int = 0,
+    **options: Any,
 ) -> HoldoutErrors:
     """Calibrate on the stretch without its last (first) ``fraction``, measure on that part.
 
@@ -83,7 +89,9 @@ def holdout_errors(
     return HoldoutErrors(result.misfit_rms_mm, test, [(result.misfit_rms_mm, test)], [result.values])
 
 
-def kfold_errors(problem: CalibrationProblem, *, folds: int = 5, method: str = "casadi", seed: int = 0, **options: Any) -> HoldoutErrors:
+def kfold_errors(
+    problem: CalibrationProblem, *, folds: int = 5, method: str = "casadi", seed: int = 0, **options: Any
+) -> HoldoutErrors:
     """K-fold: calibrate on K-1 contiguous folds, measure on the one left out; RMS over folds.
 
     Parameters
@@ -133,4 +141,7 @@ def validation_errors(
     dict of tuple to float
         Stretch -> band-limited misfit [mm RMS].
     """
-    return {tuple(stretch): ErrorMeasure(problem.with_stretch(stretch)).values_misfit_rms_mm(values) for stretch in stretches}
+    return {
+        tuple(stretch): ErrorMeasure(problem.with_stretch(stretch)).values_misfit_rms_mm(values)
+        for stretch in stretches
+    }

@@ -232,7 +232,9 @@ def analyse(
     return report
 
 
-def _local_report(problem: CalibrationProblem, result: RailResult, objective: CasadiObjective) -> tuple[IdentifiabilityReport, float, float]:
+def _local_report(
+    problem: CalibrationProblem, result: RailResult, objective: CasadiObjective
+) -> tuple[IdentifiabilityReport, float, float]:
     """Standard errors, correlations, sensitivities and their verdicts from the Jacobian at the optimum.
 
     Returns the report (without profiles), the misfit at the optimum [mm^2]
@@ -278,7 +280,9 @@ def _local_report(problem: CalibrationProblem, result: RailResult, objective: Ca
         condition_number=condition,
     )
     for name in names:
-        report.levels[name], report.verdicts[name] = _se_verdict(p.specs[name], values[name], report.standard_errors[name])
+        report.levels[name], report.verdicts[name] = _se_verdict(
+            p.specs[name], values[name], report.standard_errors[name]
+        )
     return report, misfit_ms, dof
 
 
@@ -334,7 +338,9 @@ def _cost_profile(
     )
 
 
-def band_resolution(window_length_m: float, band_m: tuple[float, float], breakpoints_rad_per_m: Mapping[str, float]) -> dict:
+def band_resolution(
+    window_length_m: float, band_m: tuple[float, float], breakpoints_rad_per_m: Mapping[str, float]
+) -> dict:
     """Which breakpoints a window and band can see at all.
 
     Parameters

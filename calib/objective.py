@@ -93,7 +93,9 @@ class CasadiObjective:
         import casadi as ca
 
         if "cost_and_gradient" not in self._cache:
-            self._cache["cost_and_gradient"] = ca.Function("cost_and_gradient", [self.x], [self.f, ca.gradient(self.f, self.x)])
+            self._cache["cost_and_gradient"] = ca.Function(
+                "cost_and_gradient", [self.x], [self.f, ca.gradient(self.f, self.x)]
+            )
         return self._cache["cost_and_gradient"]
 
     @property

@@ -255,7 +255,9 @@ def calibrate(
     for rail, problem in problems.items():
         study_name = f"{options.study_name}-{rail}" if options.study_name else None
         rails[rail] = calibrate_rail(problem, replace(options, study_name=study_name))
-    return CalibrationResult(rails=rails, method=options.method, seed=options.seed, wall_time_s=time.perf_counter() - start)
+    return CalibrationResult(
+        rails=rails, method=options.method, seed=options.seed, wall_time_s=time.perf_counter() - start
+    )
 
 
 def calibrate_rail(
@@ -306,8 +308,19 @@ def calibrate_rail(
         ]
     if method in ("hybrid", "casadi") and starts:
         _local_stage(objective, starts, options, best)
-    return _rail_result(problem, objective, best.u, best.cost, method, seed, best.evaluations, time.perf_counter() - start, best.history,
-                        best.status, best.stages)
+    return _rail_result(
+        problem,
+        objective,
+        best.u,
+        best.cost,
+        method,
+        seed,
+        best.evaluations,
+        time.perf_counter() - start,
+        best.history,
+        best.status,
+        best.stages,
+    )
 
 
 @dataclass
@@ -322,11 +335,24 @@ class _Best:
     stages: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-def _global_stage(problem: CalibrationProblem, objective: CasadiObjective, options: SearchOptions, trials: int, best: _Best) -> list[np.ndarray]:
-    """The Optuna stage: updates ``best``; returns the distinct starts of the local stage (the start values among them)."""
+def _global_stage(
+    problem: CalibrationProblem, objective: CasadiObjective, options: SearchOptions, trials: int, best: _Best
+) -> list[np.ndarray]:
+    """The Optuna stage: updates ``best``;
+    returns the distinct starts of the local stage (the start values among them)."""
     outcome = global_search(
-        problem, objective, trials=trials, seed=options.seed, sampler=options.sampler, storage=options.storage, study_name=options.study_name,
-        pruner=options.pruner, chunks=options.chunks, progress=options.progress, resume=options.resume, shared=options.shared,
+        problem,
+        objective,
+        trials=trials,
+        seed=options.seed,
+        sampler=options.sampler,
+        storage=options.storage,
+        study_name=options.study_name,
+        pruner=options.pruner,
+        chunks=options.chunks,
+        progress=options.progress,
+        resume=options.resume,
+        shared=options.shared,
     )
     best.history += [(i + 1.0, c) for i, c in enumerate(outcome.history)]
     best.evaluations += outcome.evaluations
@@ -456,7 +482,11 @@ def global_search(
     start = time.perf_counter()
     objective_time = 0.0
 
-    bin_chunks = np.array_split(np.arange(problem.wavenumber_rad_per_m.size), chunks) if pruner is not None and chunks > 1 else None
+    bin_chunks = (
+        np.array_split(np.arange(problem.wavenumber_rad_per_m.size), chunks)
+        if pruner is not None and chunks > 1
+        else None
+    )
 
     def target(trial) -> float:
         nonlocal objective_time
@@ -475,7 +505,12 @@ def global_search(
     pruner = pruner if pruner is not None else optuna.pruners.NopPruner()
     with _quiet_optuna():
         study = _open_search_study(
-            storage, study_name, make_sampler(sampler, seed), pruner, resume=resume, shared=shared,
+            storage,
+            study_name,
+            make_sampler(sampler, seed),
+            pruner,
+            resume=resume,
+            shared=shared,
             start=_trial_params(p, p.initial_values()) if enqueue_start else None,
         )
         if resume:
@@ -486,7 +521,14 @@ def global_search(
 
 
 def _open_search_study(
-    storage: Any, study_name: str | None, sampler: Any, pruner: Any, *, resume: bool, shared: bool, start: dict[str, float] | None
+    storage: Any,
+    study_name: str | None,
+    sampler: Any,
+    pruner: Any,
+    *,
+    resume: bool,
+    shared: bool,
+    start: dict[str, float] | None,
 ) -> Any:
     """The study of the global stage, with the start point enqueued into it once.
 
@@ -497,7 +539,12 @@ def _open_search_study(
 
     if not resume:
         study = optuna.create_study(
-            direction="minimize", sampler=sampler, storage=storage, study_name=study_name, pruner=pruner, load_if_exists=False
+            direction="minimize",
+            sampler=sampler,
+            storage=storage,
+            study_name=study_name,
+            pruner=pruner,
+            load_if_exists=False,
         )
         if start is not None:
             study.enqueue_trial(start)
@@ -645,8 +692,11 @@ def local_search(
     )
 
 
-def gauss_newton_search(objective: CasadiObjective, starts: Sequence[np.ndarray], *, progress: Progress | None = None) -> LocalOutcome:
-    """``scipy.optimize.least_squares`` (trust region within the bounds) from each start, with CasADi's exact residual Jacobian.
+def gauss_newton_search(
+    objective: CasadiObjective, starts: Sequence[np.ndarray], *, progress: Progress | None = None
+) -> LocalOutcome:
+    """``scipy.optimize.least_squares`` (trust region within the bounds)
+    from each start, with CasADi's exact residual Jacobian.
 
     For least-squares objectives ``f = ||r(u)||^2`` (misfit and prior
     residuals): the Gauss-Newton model ``J^T J`` needs first derivatives only.
@@ -686,21 +736,46 @@ def gauss_newton_search(objective: CasadiObjective, starts: Sequence[np.ndarray]
     evaluations, history, per_start = 0, [], []
     for u0 in starts:
         tic = time.perf_counter()
-        fit = least_squares(lambda u: evaluate(u)[0], np.clip(u0, lower + margin, upper - margin), jac=lambda u: evaluate(u)[1],
-                            bounds=(lower, upper), method="trf", x_scale="jac", ftol=1e-10, xtol=1e-10, gtol=1e-10, max_nfev=200)
+        fit = least_squares(
+            lambda u: evaluate(u)[0],
+            np.clip(u0, lower + margin, upper - margin),
+            jac=lambda u: evaluate(u)[1],
+            bounds=(lower, upper),
+            method="trf",
+            x_scale="jac",
+            ftol=1e-10,
+            xtol=1e-10,
+            gtol=1e-10,
+            max_nfev=200,
+        )
         cost = float(2.0 * fit.cost)
         evaluations += int(fit.nfev + (fit.njev or 0))
         history.append(cost)
         status = f"least_squares: {fit.message}"
-        per_start.append({"cost": cost, "iterations": int(fit.nfev), "status": status, "evaluations": int(fit.nfev),
-                          "wall_time_s": time.perf_counter() - tic})
+        per_start.append(
+            {
+                "cost": cost,
+                "iterations": int(fit.nfev),
+                "status": status,
+                "evaluations": int(fit.nfev),
+                "wall_time_s": time.perf_counter() - tic,
+            }
+        )
         if best is None or cost < best[0]:
             best = (cost, np.asarray(fit.x, dtype=float), status, bool(fit.success))
         if progress is not None:
             progress(1)
     assert best is not None
-    return LocalOutcome(u=best[1], cost=best[0], status=best[2], success=best[3], evaluations=evaluations,
-                        wall_time_s=time.perf_counter() - start, history=history, per_start=per_start)
+    return LocalOutcome(
+        u=best[1],
+        cost=best[0],
+        status=best[2],
+        success=best[3],
+        evaluations=evaluations,
+        wall_time_s=time.perf_counter() - start,
+        history=history,
+        per_start=per_start,
+    )
 
 
 # ---------------------------------------------------------------- helpers
@@ -729,7 +804,9 @@ def _rail_result(problem, objective, u, cost, method, seed, evaluations, wall, h
     )
 
 
-def _distinct_starts(problem: CalibrationProblem, ranked_values: list[dict[str, float]], count: int) -> list[np.ndarray]:
+def _distinct_starts(
+    problem: CalibrationProblem, ranked_values: list[dict[str, float]], count: int
+) -> list[np.ndarray]:
     p = problem.parameterisation
     chosen: list[np.ndarray] = []
     chosen_unit: list[np.ndarray] = []

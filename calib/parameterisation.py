@@ -170,7 +170,10 @@ class Parameterisation:
             if spec.transform == "log" and spec.lower <= 0:
                 raise ValueError(f"bounds of {spec.name} must be positive (log-parameterised), got lower {spec.lower}")
             if spec.name in free and not spec.lower <= spec.initial <= spec.upper:
-                raise ValueError(f"initial value of {spec.name} ({spec.initial}) lies outside its bounds [{spec.lower}, {spec.upper}]")
+                raise ValueError(
+                    f"initial value of {spec.name} ({spec.initial}) "
+                    f"lies outside its bounds [{spec.lower}, {spec.upper}]"
+                )
         self.ordered = tuple(tuple(group) for group in ordered)
         in_groups = {name for group in self.ordered for name in group}
         for group in self.ordered:
@@ -178,13 +181,17 @@ class Parameterisation:
                 if name not in self.specs:
                     raise ValueError(unknown_name_message(name, names, "parameter"))
                 if self.specs[name].transform != "ordered":
-                    raise ValueError(f"{name} is in an ordered group but its transform is {self.specs[name].transform!r}")
+                    raise ValueError(
+                        f"{name} is in an ordered group but its transform is {self.specs[name].transform!r}"
+                    )
         for spec in self.specs.values():
             if spec.transform == "ordered" and spec.name not in in_groups:
                 raise ValueError(f"{spec.name} has transform 'ordered' but belongs to no ordered group")
         # Free parameters in a canonical order: the spec order of the variant.
         self.free: tuple[str, ...] = tuple(name for name in names if name in free)
-        self.frozen: dict[str, float] = {name: float(spec.initial) for name, spec in self.specs.items() if name not in self.free}
+        self.frozen: dict[str, float] = {
+            name: float(spec.initial) for name, spec in self.specs.items() if name not in self.free
+        }
         self._slots = {name: _Slot(name, self.specs[name].transform, i) for i, name in enumerate(self.free)}
         self._check_order_feasible()
         self.priors: dict[str, Prior] = {}
@@ -458,7 +465,9 @@ class Parameterisation:
             if spec.transform == "identity":
                 unit[name] = (full[name] - spec.lower) / (spec.upper - spec.lower)
             elif spec.transform == "log":
-                unit[name] = (math.log(full[name]) - math.log(spec.lower)) / (math.log(spec.upper) - math.log(spec.lower))
+                unit[name] = (math.log(full[name]) - math.log(spec.lower)) / (
+                    math.log(spec.upper) - math.log(spec.lower)
+                )
         for name, low, high in self._ordered_intervals(full):
             unit[name] = (full[name] - low) / (high - low)
         return {name: min(max(value, 0.0), 1.0) for name, value in unit.items()}
@@ -547,7 +556,9 @@ class Parameterisation:
                     raise ValueError(f"frozen breakpoints out of order: {name_a}={a} >= {name_b}={b}")
             initial = [self.specs[name].initial for name in group]
             if initial[0] <= 0 or any(not a < b for a, b in zip(initial[:-1], initial[1:])):
-                raise ValueError(f"initial values of {', '.join(group)} must be positive and strictly increasing, got {initial}")
+                raise ValueError(
+                    f"initial values of {', '.join(group)} must be positive and strictly increasing, got {initial}"
+                )
             ceilings = self._ceilings(group)
             previous = 0.0
             for position, name in enumerate(group):

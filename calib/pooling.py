@@ -1,4 +1,5 @@
-"""Several passes' problems as one: pooled over the stretch (:func:`pooled`), or joint with the passes' consistency (:func:`joint`).
+"""Several passes' problems as one: pooled over the stretch
+(:func:`pooled`), or joint with the passes' consistency (:func:`joint`).
 
 A pooled problem shares the chain's parameters between passes of one rail
 and gives each pass its own position offset (``position_offset_m``,
@@ -29,7 +30,10 @@ __all__ = ["pooled", "joint"]
 
 
 def pooled(
-    problems: Sequence[CalibrationProblem], *, pass_of_problem: Sequence[int] | None = None, weighting: str = "pass",
+    problems: Sequence[CalibrationProblem],
+    *,
+    pass_of_problem: Sequence[int] | None = None,
+    weighting: str = "pass",
 ) -> CalibrationProblem:
     """One problem over several passes of one rail over the stretch: shared chain, an offset per pass.
 
@@ -67,7 +71,10 @@ def pooled(
     for number, problem in enumerate(problems[1:], start=2):
         for name in ("rail", "band_m", "smoothing_width_rad_per_m"):
             if getattr(problem, name) != getattr(first, name):
-                raise ValueError(f"pooled: pass {number} differs from the first in {name} ({getattr(problem, name)} against {getattr(first, name)})")
+                raise ValueError(
+                    f"pooled: pass {number} differs from the first in {name} "
+                    f"({getattr(problem, name)} against {getattr(first, name)})"
+                )
         if problem.variant.name != first.variant.name or problem.free != first.free:
             raise ValueError(f"pooled: pass {number} has another variant or other free parameters than the first")
         if problem.bin_pass is not None:
@@ -119,7 +126,9 @@ def pooled(
 
 
 def joint(
-    survey_problems: Sequence[CalibrationProblem], pass_of_problem: Sequence[int], consistency: LineConsistency,
+    survey_problems: Sequence[CalibrationProblem],
+    pass_of_problem: Sequence[int],
+    consistency: LineConsistency,
 ) -> CalibrationProblem:
     """The survey windows of one or more passes, pooled, and the passes' consistency over the line.
 
@@ -147,15 +156,24 @@ def joint(
     """
     pooled_problem = pooled(survey_problems, pass_of_problem=pass_of_problem, weighting="sample")
     start = pooled_problem.parameterisation.initial_values()
-    consistency = consistency.with_reference(start, pooled_problem.variant, pooled_problem.vehicle, pooled_problem.smoothing_width_rad_per_m)
+    consistency = consistency.with_reference(
+        start, pooled_problem.variant, pooled_problem.vehicle, pooled_problem.smoothing_width_rad_per_m
+    )
     return replace(
-        pooled_problem, consistency=consistency,
+        pooled_problem,
+        consistency=consistency,
         pooled_residual_count=float(pooled_problem.effective_residual_count + consistency.residual_count),
-        options={**pooled_problem.options, "consistency_blocks": len(consistency.blocks), "consistency_m": consistency.length_m},
+        options={
+            **pooled_problem.options,
+            "consistency_blocks": len(consistency.blocks),
+            "consistency_m": consistency.length_m,
+        },
     )
 
 
-def _pooled_synthesis(problems: Sequence[CalibrationProblem], total_samples: int, weighting: str = "pass") -> np.ndarray:
+def _pooled_synthesis(
+    problems: Sequence[CalibrationProblem], total_samples: int, weighting: str = "pass"
+) -> np.ndarray:
     """Block-diagonal residual matrix of pooled passes, scaled so that each pass's mean square counts the same.
 
     Columns: the real parts of every pass's bins, then the imaginary parts
@@ -183,7 +201,9 @@ def _pooled_synthesis(problems: Sequence[CalibrationProblem], total_samples: int
     bins = int(starts[-1])
     blocks = []
     for problem in problems:
-        scale = 1.0 if weighting == "sample" else math.sqrt(total_samples / (len(problems) * problem.misfit_sample_count))
+        scale = (
+            1.0 if weighting == "sample" else math.sqrt(total_samples / (len(problems) * problem.misfit_sample_count))
+        )
         if problem.form == "parseval":
             block = np.diag(np.concatenate([np.sqrt(problem.bin_weight)] * 2) / math.sqrt(problem.window_size))
         else:

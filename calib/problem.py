@@ -44,7 +44,13 @@ from trackcal.calib.parameterisation import Parameterisation, ParameterSpec, Pri
 from trackcal.model.names import unknown_name_message
 from trackcal.calib.variants import DEFAULT_VARIANT, Variant, get_variant
 from trackcal.calib.windows import (
-    band_bins, stack_gridded, survey_band_fit, synthesis_band_m, synthesis_matrix, window_around, window_signals,
+    band_bins,
+    stack_gridded,
+    survey_band_fit,
+    synthesis_band_m,
+    synthesis_matrix,
+    window_around,
+    window_signals,
 )
 from trackcal.model.ops import NUMPY, Ops
 from trackcal.model.parameters import VehicleParameters
@@ -135,10 +141,12 @@ class CalibrationProblem:
     data
         The arrays the problem was cut from, for re-cutting; None for a pooled problem.
     bin_pass, pass_offset_names, pooled_residual_count, pooled_sample_count
-        Pooled problems only (:func:`trackcal.calib.pooling.pooled`): the pass of each band bin, each pass's offset name, and the
+        Pooled problems only (:func:`trackcal.calib.pooling.pooled`):
+        the pass of each band bin, each pass's offset name, and the
         independent residuals and misfit samples of all passes; None (or empty) otherwise.
     consistency
-        Joint problems only (:func:`trackcal.calib.pooling.joint`): the passes' :class:`~trackcal.calib.consistency.LineConsistency`.
+        Joint problems only (:func:`trackcal.calib.pooling.joint`):
+        the passes' :class:`~trackcal.calib.consistency.LineConsistency`.
     """
 
     rail: str
@@ -165,7 +173,8 @@ class CalibrationProblem:
     window_margin_m: float
     options: dict = field(default_factory=dict)
     data: _Data | None = None
-    #: Pooled problems only (:func:`trackcal.calib.pooling.pooled`): the pass of each band bin, its offset's name per pass, and
+    #: Pooled problems only (:func:`trackcal.calib.pooling.pooled`):
+    #: the pass of each band bin, its offset's name per pass, and
     #: the independent residuals of all passes.
     bin_pass: np.ndarray | None = None
     pass_offset_names: tuple[str, ...] = ()
@@ -276,11 +285,25 @@ class CalibrationProblem:
         )
         variant = get_variant(variant)
         if vehicle is None:
-            raise ValueError("vehicle: give the quarter-bogie parameters (the run's, or the paper's Table 3: trackcal.io.paramfile.table3_vehicle())")
+            raise ValueError(
+                "vehicle: give the quarter-bogie parameters "
+                "(the run's, or the paper's Table 3: trackcal.io.paramfile.table3_vehicle())"
+            )
         parameterisation = _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit_offset)
         return cls._cut(
-            data, rail, variant, vehicle, parameterisation, (float(stretch_m[0]), float(stretch_m[1])), float(window_margin_m),
-            (float(band_m[0]), float(band_m[1])), smoothing_width_rad_per_m, float(prior_noise_mm), bool(detrend), bool(taper), mask,
+            data,
+            rail,
+            variant,
+            vehicle,
+            parameterisation,
+            (float(stretch_m[0]), float(stretch_m[1])),
+            float(window_margin_m),
+            (float(band_m[0]), float(band_m[1])),
+            smoothing_width_rad_per_m,
+            float(prior_noise_mm),
+            bool(detrend),
+            bool(taper),
+            mask,
             dict(options or {}),
         )
 
@@ -342,13 +365,37 @@ class CalibrationProblem:
         notes.update({"travel_direction": direction, "channels": len(gridded)})
         if direction == -1:
             return cls.from_arrays(
-                -milepost[::-1], x1[::-1], trolley[::-1], speed[::-1], stretch_m=(-float(stretch_m[1]), -float(stretch_m[0])),
-                segment_id=segment[::-1], options=notes, **options,
+                -milepost[::-1],
+                x1[::-1],
+                trolley[::-1],
+                speed[::-1],
+                stretch_m=(-float(stretch_m[1]), -float(stretch_m[0])),
+                segment_id=segment[::-1],
+                options=notes,
+                **options,
             )
-        return cls.from_arrays(milepost, x1, trolley, speed, stretch_m=stretch_m, segment_id=segment, options=notes, **options)
+        return cls.from_arrays(
+            milepost, x1, trolley, speed, stretch_m=stretch_m, segment_id=segment, options=notes, **options
+        )
 
     @classmethod
-    def _cut(cls, data, rail, variant, vehicle, parameterisation, stretch_m, window_margin_m, band_m, width, prior_noise_mm, detrend, taper, mask, options=None):
+    def _cut(
+        cls,
+        data,
+        rail,
+        variant,
+        vehicle,
+        parameterisation,
+        stretch_m,
+        window_margin_m,
+        band_m,
+        width,
+        prior_noise_mm,
+        detrend,
+        taper,
+        mask,
+        options=None,
+    ):
         milepost = data.milepost_m
         spacing = float(milepost[1] - milepost[0])
         stretch_index, first, last = window_around(data, stretch_m, window_margin_m, spacing)
@@ -406,7 +453,9 @@ class CalibrationProblem:
         )
 
     # --------------------------------------------------------------- re-cut
-    def with_stretch(self, stretch_m: tuple[float, float], *, window_margin_m: float | None = None) -> "CalibrationProblem":
+    def with_stretch(
+        self, stretch_m: tuple[float, float], *, window_margin_m: float | None = None
+    ) -> "CalibrationProblem":
         """The same model and settings on another stretch of the same data (validation).
 
         Parameters
@@ -424,9 +473,20 @@ class CalibrationProblem:
         """
         self._need_data()
         return self._cut(
-            self.data, self.rail, self.variant, self.vehicle, self.parameterisation, (float(stretch_m[0]), float(stretch_m[1])),
-            self.window_margin_m if window_margin_m is None else float(window_margin_m), self.band_m,
-            self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, None, self.options,
+            self.data,
+            self.rail,
+            self.variant,
+            self.vehicle,
+            self.parameterisation,
+            (float(stretch_m[0]), float(stretch_m[1])),
+            self.window_margin_m if window_margin_m is None else float(window_margin_m),
+            self.band_m,
+            self.smoothing_width_rad_per_m,
+            self.prior_noise_mm,
+            self.detrend,
+            self.taper,
+            None,
+            self.options,
         )
 
     def with_parameterisation(self, parameterisation: Parameterisation) -> "CalibrationProblem":
@@ -480,8 +540,20 @@ class CalibrationProblem:
         """
         self._need_data()
         return self._cut(
-            self.data, self.rail, self.variant, self.vehicle, self.parameterisation, self.stretch_m, self.window_margin_m,
-            self.band_m, self.smoothing_width_rad_per_m, self.prior_noise_mm, self.detrend, self.taper, mask, self.options,
+            self.data,
+            self.rail,
+            self.variant,
+            self.vehicle,
+            self.parameterisation,
+            self.stretch_m,
+            self.window_margin_m,
+            self.band_m,
+            self.smoothing_width_rad_per_m,
+            self.prior_noise_mm,
+            self.detrend,
+            self.taper,
+            mask,
+            self.options,
         )
 
     def _need_data(self) -> None:
@@ -742,7 +814,8 @@ class CalibrationProblem:
         """
         if self.bin_pass is not None:
             text = (
-                f"{self.rail} rail, variant {self.variant.name}: {self.misfit_sample_count * self.spacing_m:.1f} m of survey "
+                f"{self.rail} rail, variant {self.variant.name}: "
+                f"{self.misfit_sample_count * self.spacing_m:.1f} m of survey "
                 f"in {self.wavenumber_rad_per_m.size} band bins over {self.pass_count} pass(es) "
                 f"(mean speeds {', '.join(f'{3.6 * v:.0f}' for v in np.unique(np.round(self.speed_m_per_s, 3)))} km/h)"
             )
@@ -754,9 +827,11 @@ class CalibrationProblem:
                 )
             return text + f", band {self.band_m[0]:g}-{self.band_m[1]:g} m, free: {', '.join(self.free)}"
         return (
-            f"{self.rail} rail, variant {self.variant.name}, stretch {self.stretch_m[0]:.1f}-{self.stretch_m[1]:.1f} m, "
+            f"{self.rail} rail, variant {self.variant.name}, "
+            f"stretch {self.stretch_m[0]:.1f}-{self.stretch_m[1]:.1f} m, "
             f"window {self.window_m[0]:.1f}-{self.window_m[1]:.1f} m ({self.window_size} samples, "
-            f"dk {2 * np.pi / (self.window_size * self.spacing_m):.4f} rad/m), band {self.band_m[0]:g}-{self.band_m[1]:g} m "
+            f"dk {2 * np.pi / (self.window_size * self.spacing_m):.4f} rad/m), "
+            f"band {self.band_m[0]:g}-{self.band_m[1]:g} m "
             f"({self.wavenumber_rad_per_m.size} bins), {self.form} form, speed {self.speed_m_per_s:.2f} m/s, "
             f"free: {', '.join(self.free)}"
         )
@@ -765,7 +840,8 @@ class CalibrationProblem:
 def _checked_data(
     milepost_m, displacement_m, trolley_z_m, speed_m_per_s, band_m, stretch_m, window_margin_m, segment_id
 ) -> tuple[_Data, tuple[float, float]]:
-    """The arrays of :meth:`CalibrationProblem.from_arrays` checked and bound, and the stretch (default: the first 156.5 m).
+    """The arrays of :meth:`CalibrationProblem.from_arrays` checked and bound,
+    and the stretch (default: the first 156.5 m).
 
     Raises
     ------
@@ -780,7 +856,8 @@ def _checked_data(
         raise ValueError("milepost_m must be a 1-D grid of at least 16 samples")
     if displacement.shape != milepost.shape or trolley.shape != milepost.shape:
         raise ValueError(
-            f"displacement_m {displacement.shape} and trolley_z_m {trolley.shape} must match milepost_m {milepost.shape}"
+            f"displacement_m {displacement.shape} and trolley_z_m "
+            f"{trolley.shape} must match milepost_m {milepost.shape}"
         )
     steps = np.diff(milepost)
     spacing = float(np.median(steps))
@@ -815,7 +892,9 @@ def _trim_to_survey(mask: np.ndarray, surveyed: np.ndarray, stretch_m: tuple[flo
     """
     inside = np.flatnonzero(mask & surveyed)
     if inside.size == 0:
-        raise ValueError(f"no sample of the stretch {stretch_m[0]:.2f}:{stretch_m[1]:.2f} m is surveyed (trolley_z_m is NaN there)")
+        raise ValueError(
+            f"no sample of the stretch {stretch_m[0]:.2f}:{stretch_m[1]:.2f} m is surveyed (trolley_z_m is NaN there)"
+        )
     trimmed = mask.copy()
     trimmed[: inside[0]] = False
     trimmed[inside[-1] + 1 :] = False
@@ -832,7 +911,9 @@ def _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit
     initial = dict(initial or {})
     offset_initial = float(initial.pop(OFFSET_NAME, 0.0))
     specs = variant.specs(rail, vehicle, initial)
-    specs.append(ParameterSpec(OFFSET_NAME, offset_initial, -OFFSET_BOUND_M, OFFSET_BOUND_M, "identity", "GPS position offset"))
+    specs.append(
+        ParameterSpec(OFFSET_NAME, offset_initial, -OFFSET_BOUND_M, OFFSET_BOUND_M, "identity", "GPS position offset")
+    )
     by_name = {spec.name: spec for spec in specs}
     for name, (lower, upper) in (bounds or {}).items():
         if name not in by_name:

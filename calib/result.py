@@ -96,7 +96,8 @@ class RailResult:
         """
         free = ", ".join(f"{name}={self.values[name]:.5g}" for name in self.free)
         return (
-            f"{self.rail}: {self.method} ({self.variant}) cost {self.cost:.6g} mm^2, misfit {self.misfit_rms_mm:.4f} mm RMS, "
+            f"{self.rail}: {self.method} ({self.variant}) cost {self.cost:.6g} mm^2, "
+            f"misfit {self.misfit_rms_mm:.4f} mm RMS, "
             f"|grad| {self.gradient_norm:.2e}, {self.evaluations} evaluations, {self.wall_time_s:.2f} s; {free}"
         )
 

@@ -1,4 +1,5 @@
-"""Splits of a problem's stretch into calibration and test parts: a hold-out (:func:`holdout_split`) and K folds (:func:`kfold`).
+"""Splits of a problem's stretch into calibration and test parts:
+a hold-out (:func:`holdout_split`) and K folds (:func:`kfold`).
 
 Each part is the same problem on the same FFT window with another set of
 misfit samples (:meth:`trackcal.calib.problem.CalibrationProblem.with_mask`),
@@ -33,7 +34,9 @@ def stretch_mask(problem: CalibrationProblem) -> np.ndarray:
     return (milepost >= problem.stretch_m[0] - 1e-9) & (milepost < problem.stretch_m[1] - 1e-9)
 
 
-def holdout_split(problem: CalibrationProblem, fraction: float = 0.2, where: str = "end") -> tuple[CalibrationProblem, CalibrationProblem]:
+def holdout_split(
+    problem: CalibrationProblem, fraction: float = 0.2, where: str = "end"
+) -> tuple[CalibrationProblem, CalibrationProblem]:
     """(calibration, hold-out) problems: the stretch split into two contiguous parts.
 
     Parameters

@@ -344,8 +344,16 @@ def simulate_model_pair(
     highpass = 1j * omega / (1j * omega + 2 * np.pi * 0.5)
     x1 = np.fft.irfft(np.where(k == 0, 0.0, spectrum * highpass), n=samples)
     full = dict(values)
-    z_spectrum = apply_variant(np.fft.rfft(x1), k, speed_m_per_s, get_variant(variant).name, full, vehicle, smoothing_width_rad_per_m,
-                               float(full.get("position_offset_m", 0.0)))
+    z_spectrum = apply_variant(
+        np.fft.rfft(x1),
+        k,
+        speed_m_per_s,
+        get_variant(variant).name,
+        full,
+        vehicle,
+        smoothing_width_rad_per_m,
+        float(full.get("position_offset_m", 0.0)),
+    )
     trolley = np.fft.irfft(z_spectrum, n=samples) + rng.normal(0.0, noise_mm * 1e-3, samples)
     return np.arange(samples) * spacing_m, x1, trolley
 

@@ -117,16 +117,25 @@ class DelayEstimate:
             The delay [s] with its standard error, within- and across-pass estimates, the speed spread [m/s], the
             residual [m], each pass's bias [m] and the assumption made, one item per line.
         """
+        delay = (
+            _seconds(self.delay_s, self.delay_standard_error_s) if self.separable else f"{self.delay_s:+.4f} s (prior)"
+        )
         lines = [
-            f"system delay {_seconds(self.delay_s, self.delay_standard_error_s) if self.separable else f'{self.delay_s:+.4f} s (prior)'} ({self.method}; "
+            f"system delay {delay} "
+            f"({self.method}; "
             f"{'separable' if self.separable else 'NOT separable'} from the GPS biases)",
-            f"  within passes: {_seconds(self.within_delay_s, self.within_standard_error_s)}, condition number {self.within_condition_number:.3g}",
+            f"  within passes: {_seconds(self.within_delay_s, self.within_standard_error_s)}, "
+            f"condition number {self.within_condition_number:.3g}",
         ]
         if self.across_delay_s is not None:
-            lines.append(f"  across passes: {_seconds(self.across_delay_s, self.across_standard_error_s)} (bias prior {self.bias_prior_m:.2f} m)")
+            lines.append(
+                f"  across passes: {_seconds(self.across_delay_s, self.across_standard_error_s)} "
+                f"(bias prior {self.bias_prior_m:.2f} m)"
+            )
         lines.append(
             f"  spread of the signed speed {self.signed_speed_spread_m_per_s:.2f} m/s; lag noise {self.noise_m:.3f} m; "
-            f"residual {self.residual_rms_m:.3f} m rms; with every bias 0 the delay would be {self.bias_zero_delay_s:+.4f} s"
+            f"residual {self.residual_rms_m:.3f} m rms; "
+            f"with every bias 0 the delay would be {self.bias_zero_delay_s:+.4f} s"
         )
         lines.append("  passes' biases [m]: " + ", ".join(f"{b:+.2f}" for b in self.bias_m))
         lines.append(f"  assumption: {self.assumption}")
@@ -217,15 +226,19 @@ def estimate_delay(
     elif within.standard_error_s <= max_standard_error_s:
         delay, se, method, separable = within.delay_s, within.standard_error_s, "within_passes", True
         assumption = "the delay is the same on every pass; each pass's bias is " + (
-            "constant over the stretch" if drift is None or drift.shape[1] == 0 else "constant or drifting linearly in time over the stretch"
+            "constant over the stretch"
+            if drift is None or drift.shape[1] == 0
+            else "constant or drifting linearly in time over the stretch"
         )
     else:
         delay, se, method, separable = float(delay_prior_s), None, "prior", False
         across = "" if passes < 2 else f", across passes {across_se:.3f} s"
         assumption = (
             f"delay and bias NOT separable: {passes} pass(es), signed speed spread {float(np.std(x)):.2f} m/s; "
-            f"standard error of the delay within passes {within.standard_error_s:.3g} s{across} (> {max_standard_error_s:g} s), "
-            f"condition number {within.condition_number:.3g}; the delay is taken from the prior, {delay_prior_s:g} s, and each "
+            f"standard error of the delay within passes "
+            f"{within.standard_error_s:.3g} s{across} (> {max_standard_error_s:g} s), "
+            f"condition number {within.condition_number:.3g}; "
+            f"the delay is taken from the prior, {delay_prior_s:g} s, and each "
             f"pass's lag is left in its bias (with every bias 0 instead, the delay would be {bias_zero:+.4f} s)"
         )
     # the biases given the delay used: BLUP under the prior (shrunk towards 0 by the lag noise)
@@ -300,7 +313,9 @@ def _within_passes(x: np.ndarray, y: np.ndarray, nuisance: np.ndarray, noise_flo
     return _Within(float("nan"), float("inf"), noise, float("inf"))
 
 
-def _across_passes(x: np.ndarray, y: np.ndarray, Z: np.ndarray, noise_m: float, bias_prior_m: float) -> tuple[float, float, float]:
+def _across_passes(
+    x: np.ndarray, y: np.ndarray, Z: np.ndarray, noise_m: float, bias_prior_m: float
+) -> tuple[float, float, float]:
     """GLS with the passes' biases as random effects: tau, its standard error, the bias spread used.
 
     With three passes or more the bias spread is also estimated from the

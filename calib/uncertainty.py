@@ -35,7 +35,14 @@ from trackcal.calib.problem import CalibrationProblem
 from trackcal.model.bands import EN13848_BANDS
 from trackcal.model.ops import NUMPY
 
-__all__ = ["ChainUncertainty", "chain_uncertainty", "band_gain", "amplitude_factor", "refit_with_misfit_noise", "DEFAULT_SPEEDS_KM_PER_H"]
+__all__ = [
+    "ChainUncertainty",
+    "chain_uncertainty",
+    "band_gain",
+    "amplitude_factor",
+    "refit_with_misfit_noise",
+    "DEFAULT_SPEEDS_KM_PER_H",
+]
 
 #: Speeds at which the gain's standard error is given [km/h].
 DEFAULT_SPEEDS_KM_PER_H = (30.0, 50.0, 70.0)
@@ -76,10 +83,13 @@ class ChainUncertainty:
         """
         return {
             "prior_share": {k: round(float(v), 4) for k, v in self.prior_share.items()},
-            "gain_standard_error": {b: {s: round(float(v), 5) for s, v in row.items()} for b, row in self.gain_standard_error.items()},
+            "gain_standard_error": {
+                b: {s: round(float(v), 5) for s, v in row.items()} for b, row in self.gain_standard_error.items()
+            },
             "standard_errors": {k: float(v) for k, v in self.standard_errors.items()},
             "residual_sigma_mm": float(self.residual_sigma_mm),
-            "method": "Gauss-Newton covariance sigma^2 (J^T J + J_p^T J_p)^-1 at the optimum; gain = RMS |F(v k)| over the band (trackcal.calib.uncertainty)",
+            "method": "Gauss-Newton covariance sigma^2 (J^T J + J_p^T J_p)^-1 at the optimum; "
+            "gain = RMS |F(v k)| over the band (trackcal.calib.uncertainty)",
         }
 
 
@@ -94,7 +104,9 @@ def _jacobian(function, u: np.ndarray) -> np.ndarray:
     return np.column_stack(columns) if columns else np.zeros((0, 0))
 
 
-def band_gain(problem: CalibrationProblem, values: Mapping[str, float], band: tuple[float, float], speed_m_per_s: float) -> float:
+def band_gain(
+    problem: CalibrationProblem, values: Mapping[str, float], band: tuple[float, float], speed_m_per_s: float
+) -> float:
     """RMS of ``|F(v k)|`` over 64 wavenumbers spread evenly in ``band`` [m] (unit spectrum, no offset).
 
     Parameters
@@ -115,8 +127,9 @@ def band_gain(problem: CalibrationProblem, values: Mapping[str, float], band: tu
     """
     k = 2.0 * np.pi / np.geomspace(band[1], band[0], 64)
     ones = np.ones_like(k)
-    re, im = problem.variant.forward(ones, 0.0 * ones, k, speed_m_per_s, dict(values), problem.vehicle,
-                                     problem.smoothing_width_rad_per_m, NUMPY)
+    re, im = problem.variant.forward(
+        ones, 0.0 * ones, k, speed_m_per_s, dict(values), problem.vehicle, problem.smoothing_width_rad_per_m, NUMPY
+    )
     return float(np.sqrt(np.mean(np.asarray(re) ** 2 + np.asarray(im) ** 2)))
 
 
@@ -152,9 +165,15 @@ def chain_uncertainty(
     measure = ErrorMeasure(problem)
     residual = measure.residuals(u)
     jacobian = _jacobian(measure.residuals, u)
-    prior_jacobian = _jacobian(lambda x: np.array([float(t) for t in measure.prior_residuals(x)]), u) if p.priors else None
+    prior_jacobian = (
+        _jacobian(lambda x: np.array([float(t) for t in measure.prior_residuals(x)]), u) if p.priors else None
+    )
     data_information = jacobian.T @ jacobian
-    prior_information = prior_jacobian.T @ prior_jacobian if prior_jacobian is not None and prior_jacobian.size else 0 * data_information
+    prior_information = (
+        prior_jacobian.T @ prior_jacobian
+        if prior_jacobian is not None and prior_jacobian.size
+        else 0 * data_information
+    )
     information = data_information + prior_information
     dof = max(problem.effective_residual_count - len(names), 1.0)
     sigma2 = float(residual @ residual) / dof
@@ -168,11 +187,14 @@ def chain_uncertainty(
     physical = _jacobian(lambda x: np.array([float(problem.decode(x)[n]) for n in names]), u)
     se = np.sqrt(np.maximum(np.diag(physical @ covariance @ physical.T), 0.0))
     out.standard_errors = dict(zip(names, se.tolist()))
-    for band in (bands if bands is not None else [EN13848_BANDS[name] for name in ("D1", "D2", "D3")]):
+    for band in bands if bands is not None else [EN13848_BANDS[name] for name in ("D1", "D2", "D3")]:
         row = {}
         for speed in speeds_km_per_h:
+
             def log_gain(x, band=band, speed=speed):
-                return np.array([math.log(band_gain(problem, problem.decode(x), (band.shortest_m, band.longest_m), speed / 3.6))])
+                return np.array(
+                    [math.log(band_gain(problem, problem.decode(x), (band.shortest_m, band.longest_m), speed / 3.6))]
+                )
 
             gradient = _jacobian(log_gain, u)
             row[f"{speed:g}_km_per_h"] = float(math.sqrt(max(float((gradient @ covariance @ gradient.T).item()), 0.0)))
@@ -181,7 +203,8 @@ def chain_uncertainty(
 
 
 def amplitude_factor(
-    problems: Sequence[tuple[CalibrationProblem, str]], values: Mapping[str, float],
+    problems: Sequence[tuple[CalibrationProblem, str]],
+    values: Mapping[str, float],
 ) -> tuple[float, float]:
     """The factor that matches the model's band-limited amplitude to the survey's, and their correlation.
 
@@ -219,7 +242,9 @@ def amplitude_factor(
     return math.sqrt(trolley_power / model_power), cross / math.sqrt(model_power * trolley_power)
 
 
-def refit_with_misfit_noise(problem: CalibrationProblem, values: Mapping[str, float]) -> tuple[CalibrationProblem, dict[str, float], float]:
+def refit_with_misfit_noise(
+    problem: CalibrationProblem, values: Mapping[str, float]
+) -> tuple[CalibrationProblem, dict[str, float], float]:
     """The maximum a posteriori fit again, with the priors scaled by the misfit actually reached.
 
     The prior term is ``(sigma^2 / n_eff) sum z^2`` with ``sigma`` the

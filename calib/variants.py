@@ -92,7 +92,9 @@ class Variant:
     make_specs: Callable[[str, VehicleParameters, Mapping[str, float]], list[ParameterSpec]]
     forward: Callable[..., tuple[Any, Any]]
 
-    def specs(self, rail: str, vehicle: VehicleParameters, initial: Mapping[str, float] | None = None) -> list[ParameterSpec]:
+    def specs(
+        self, rail: str, vehicle: VehicleParameters, initial: Mapping[str, float] | None = None
+    ) -> list[ParameterSpec]:
         """The variant's parameters for one rail, with their start values, bounds and transforms.
 
         Parameters
@@ -123,8 +125,12 @@ def _vehicle_specs(vehicle: VehicleParameters, initial: Mapping[str, float]) -> 
     c2 = float(vehicle.c2_N_s_per_m)
     f = VEHICLE_BOUND_FACTOR
     return [
-        ParameterSpec("k1_N_per_m", float(initial.get("k1_N_per_m", k1)), k1 / f, k1 * f, "log", "vertical track stiffness k1"),
-        ParameterSpec("c2_N_s_per_m", float(initial.get("c2_N_s_per_m", c2)), c2 / f, c2 * f, "log", "primary damping c2"),
+        ParameterSpec(
+            "k1_N_per_m", float(initial.get("k1_N_per_m", k1)), k1 / f, k1 * f, "log", "vertical track stiffness k1"
+        ),
+        ParameterSpec(
+            "c2_N_s_per_m", float(initial.get("c2_N_s_per_m", c2)), c2 / f, c2 * f, "log", "primary damping c2"
+        ),
     ]
 
 
@@ -197,19 +203,38 @@ PAPER = Variant(
 # ---------------------------------------------------------------- sensor
 def _sensor_specs(rail: str, vehicle: VehicleParameters, initial: Mapping[str, float]) -> list[ParameterSpec]:
     return [
-        ParameterSpec("sensor_corner_hz", float(initial.get("sensor_corner_hz", 0.5)), 0.02, 5.0, "log", "accelerometer high-pass corner"),
         ParameterSpec(
-            "second_corner_ratio", float(initial.get("second_corner_ratio", 0.0)), 0.0, 1.0, "identity",
+            "sensor_corner_hz",
+            float(initial.get("sensor_corner_hz", 0.5)),
+            0.02,
+            5.0,
+            "log",
+            "accelerometer high-pass corner",
+        ),
+        ParameterSpec(
+            "second_corner_ratio",
+            float(initial.get("second_corner_ratio", 0.0)),
+            0.0,
+            1.0,
+            "identity",
             "second high-pass corner / sensor corner (0 = none)",
         ),
         ParameterSpec("gain", float(initial.get("gain", 1.0)), 0.2, 5.0, "identity", "sensitivity correction"),
         ParameterSpec(
-            "longest_wavelength_m", float(initial.get("longest_wavelength_m", SENSOR_LONGEST_WAVELENGTH_M)), 20.0, 5000.0,
-            "identity", "beyond it the output fades out (fixed, not fitted)",
+            "longest_wavelength_m",
+            float(initial.get("longest_wavelength_m", SENSOR_LONGEST_WAVELENGTH_M)),
+            20.0,
+            5000.0,
+            "identity",
+            "beyond it the output fades out (fixed, not fitted)",
         ),
         ParameterSpec(
-            "lowest_frequency_hz", float(initial.get("lowest_frequency_hz", SENSOR_LOWEST_FREQUENCY_HZ)), 1e-3, 1.0,
-            "identity", "below it the inverse high-pass fades out (fixed, not fitted)",
+            "lowest_frequency_hz",
+            float(initial.get("lowest_frequency_hz", SENSOR_LOWEST_FREQUENCY_HZ)),
+            1e-3,
+            1.0,
+            "identity",
+            "below it the inverse high-pass fades out (fixed, not fitted)",
         ),
     ] + _vehicle_specs(vehicle, initial)
 

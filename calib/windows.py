@@ -1,4 +1,5 @@
-"""The FFT window of a calibration problem: where it lies around the stretch, its signals, band bins and misfit synthesis.
+"""The FFT window of a calibration problem:
+where it lies around the stretch, its signals, band bins and misfit synthesis.
 
 Pure array functions used by :class:`trackcal.calib.problem.CalibrationProblem`:
 a rail's channels stacked on one grid (:func:`stack_gridded`), the window
@@ -47,7 +48,9 @@ DEFECT_THRESHOLD_SD = 5.0
 DEFECT_MARGIN_M = 15.0
 
 
-def window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: float, spacing: float) -> tuple[np.ndarray, int, int]:
+def window_around(
+    data: Any, stretch_m: tuple[float, float], window_margin_m: float, spacing: float
+) -> tuple[np.ndarray, int, int]:
     """The stretch's sample indices and the FFT window ``[first, last)`` around it.
 
     The window reaches ``window_margin_m`` beyond the stretch on each side,
@@ -90,7 +93,8 @@ def window_around(data: Any, stretch_m: tuple[float, float], window_margin_m: fl
         segments = np.unique(data.segment_id[stretch_index])
         if segments.size != 1 or segments[0] < 0:
             raise ValueError(
-                f"stretch {stretch_m[0]}:{stretch_m[1]} m spans moving segments {', '.join(str(int(v)) for v in segments)} "
+                f"stretch {stretch_m[0]}:{stretch_m[1]} m spans moving "
+                f"segments {', '.join(str(int(v)) for v in segments)} "
                 "(a standstill or a gap lies inside it): choose a stretch within one segment"
             )
         finite &= data.segment_id == segments[0]
@@ -140,7 +144,9 @@ def window_signals(
     for name, values in (("displacement_m", x1), ("trolley_z_m", np.where(mask, trolley, 0.0))):
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
-            raise ValueError(f"{name} is not finite at milepost {data.milepost_m[first + bad[0]]:.2f} m inside the FFT window")
+            raise ValueError(
+                f"{name} is not finite at milepost {data.milepost_m[first + bad[0]]:.2f} m inside the FFT window"
+            )
     surveyed = np.isfinite(trolley)
     if detrend:
         x1 = without_line(x1)
@@ -154,7 +160,13 @@ def window_signals(
 
 
 def survey_band_fit(
-    n: int, bins: np.ndarray, weight: np.ndarray, mask: np.ndarray, survey_m: np.ndarray, spacing_m: float, band_m: tuple[float, float]
+    n: int,
+    bins: np.ndarray,
+    weight: np.ndarray,
+    mask: np.ndarray,
+    survey_m: np.ndarray,
+    spacing_m: float,
+    band_m: tuple[float, float],
 ) -> tuple[np.ndarray, np.ndarray]:
     """The misfit's synthesis and the trolley's band spectrum where the survey is shorter than the window.
 
@@ -261,7 +273,8 @@ def long_wave_degree(length_m: float, longest_m: float) -> int:
 
 
 def stretch_band_operator(size: int, spacing_m: float, band_m: tuple[float, float]) -> np.ndarray:
-    """The matrix of: remove the long waves' polynomials, then band-pass (mirrored, as :func:`trackcal.model.bands.bandpass`).
+    """The matrix of: remove the long waves' polynomials,
+    then band-pass (mirrored, as :func:`trackcal.model.bands.bandpass`).
 
     The polynomials (Legendre, degree :func:`long_wave_degree`) go first: on
     the survey alone the waves longer than the band are as well explained by
@@ -383,7 +396,7 @@ def margin_taper(n: int, before: int, after: int) -> np.ndarray:
     if before > 1:
         weight[:before] = 0.5 - 0.5 * np.cos(np.pi * np.arange(before) / before)
     if after > 1:
-        weight[n - after:] = (0.5 - 0.5 * np.cos(np.pi * np.arange(after) / after))[::-1]
+        weight[n - after :] = (0.5 - 0.5 * np.cos(np.pi * np.arange(after) / after))[::-1]
     return weight
 
 
@@ -409,8 +422,13 @@ def without_line(values: np.ndarray, where: np.ndarray | None = None) -> np.ndar
 
 
 def survey_defects(
-    milepost_m: np.ndarray, rails_z_m: Any, spacing_m: float, band_m: tuple[float, float], *,
-    threshold_sd: float = DEFECT_THRESHOLD_SD, margin_m: float = DEFECT_MARGIN_M,
+    milepost_m: np.ndarray,
+    rails_z_m: Any,
+    spacing_m: float,
+    band_m: tuple[float, float],
+    *,
+    threshold_sd: float = DEFECT_THRESHOLD_SD,
+    margin_m: float = DEFECT_MARGIN_M,
 ) -> list[tuple[float, float]]:
     """Milepost ranges of the survey's clear defects, widened by ``margin_m``, merged, in order.
 
@@ -499,7 +517,9 @@ def stack_gridded(gridded: Sequence[Any]) -> tuple[np.ndarray, np.ndarray, np.nd
     def stack(attribute: str) -> np.ndarray:
         values = np.full((len(gridded), size), np.nan)
         for row, (offset, g) in enumerate(zip(offsets, gridded)):
-            values[row, offset - first : offset - first + g.milepost_m.size] = np.asarray(getattr(g, attribute), dtype=float)
+            values[row, offset - first : offset - first + g.milepost_m.size] = np.asarray(
+                getattr(g, attribute), dtype=float
+            )
         return values
 
     x1_all = stack("displacement_m")
@@ -515,5 +535,7 @@ def stack_gridded(gridded: Sequence[Any]) -> tuple[np.ndarray, np.ndarray, np.nd
         here = np.isfinite(segments_all[row]) & (segments_all[row] >= 0)
         segment[here] = segments_all[row][here].astype(int)
     speed = np.where(speed > 0, speed, np.nan)
-    speed = np.where(np.isfinite(speed), speed, np.nanmedian(speed[np.isfinite(speed)]) if np.isfinite(speed).any() else 1.0)
+    speed = np.where(
+        np.isfinite(speed), speed, np.nanmedian(speed[np.isfinite(speed)]) if np.isfinite(speed).any() else 1.0
+    )
     return milepost, x1, speed, segment

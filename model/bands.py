@@ -36,7 +36,9 @@ class WavelengthBand:
 
     def __post_init__(self) -> None:
         if not 0 < self.shortest_m < self.longest_m:
-            raise ValueError(f"band {self.name}: need 0 < shortest_m < longest_m, got {self.shortest_m}, {self.longest_m}")
+            raise ValueError(
+                f"band {self.name}: need 0 < shortest_m < longest_m, got {self.shortest_m}, {self.longest_m}"
+            )
 
     def contains(self, wavelength_m: np.ndarray) -> np.ndarray:
         """Which wavelengths lie in the band (shortest included, longest excluded).
@@ -82,9 +84,9 @@ def band(name: str) -> WavelengthBand:
         raise ValueError(unknown_name_message(name, tuple(EN13848_BANDS), "band")) from None
 
 
-
-
-def bandpass(profile: np.ndarray, spacing_m: float, wavelength_band: WavelengthBand, taper_fraction: float = 0.0) -> np.ndarray:
+def bandpass(
+    profile: np.ndarray, spacing_m: float, wavelength_band: WavelengthBand, taper_fraction: float = 0.0
+) -> np.ndarray:
     """Zero-phase ideal band-pass of a profile on a uniform grid.
 
     The mean is removed and the signal is mirrored (even extension) before

@@ -156,10 +156,14 @@ class BogieParameters:
                 raise ValueError(f"bogie parameter {f.name} must be finite, got {value!r}")
             may_be_zero = f.name.startswith("car_body") or f.name.startswith("track_") or "damping" in f.name
             if value < 0 or (value == 0 and not may_be_zero):
-                raise ValueError(f"bogie parameter {f.name} must be {'>= 0' if may_be_zero else 'positive'}, got {value!r}")
+                raise ValueError(
+                    f"bogie parameter {f.name} must be {'>= 0' if may_be_zero else 'positive'}, got {value!r}"
+                )
         if not self.rigid_track:
             if not self.track_mass_kg > 0 or not self.track_stiffness_N_per_m > 0:
-                raise ValueError("a flexible track needs track_mass_kg > 0 and track_stiffness_N_per_m > 0 (or rigid_track: true)")
+                raise ValueError(
+                    "a flexible track needs track_mass_kg > 0 and track_stiffness_N_per_m > 0 (or rigid_track: true)"
+                )
         if self.car_body_mass_kg > 0 and not self.secondary_stiffness_N_per_m > 0:
             raise ValueError("a car body needs secondary_stiffness_N_per_m > 0")
         if self.car_body_mass_kg > 0 and not self.car_body_roll_inertia_kg_m2 > 0:
@@ -231,7 +235,11 @@ class BogieParameters:
         VehicleParameters
             Masses [kg], stiffnesses [N/m], damping [N s/m] and the wheelbase [m] of the lumped model.
         """
-        k1 = self.contact_stiffness() if self.rigid_track else series_stiffness(self.contact_stiffness(), self.track_stiffness_N_per_m)
+        k1 = (
+            self.contact_stiffness()
+            if self.rigid_track
+            else series_stiffness(self.contact_stiffness(), self.track_stiffness_N_per_m)
+        )
         return VehicleParameters(
             m1_kg=self.wheelset_mass_kg / 2.0,
             m2_kg=(self.bogie_frame_mass_kg + self.car_body_mass_kg) / 4.0,
@@ -266,7 +274,9 @@ class _Assembler:
             self.input_matrix[:, input_number] += k * g
 
 
-def bogie_system(parameters: BogieParameters, track_stiffness_factors: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)) -> tuple[SecondOrderSystem, list[str]]:
+def bogie_system(
+    parameters: BogieParameters, track_stiffness_factors: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+) -> tuple[SecondOrderSystem, list[str]]:
     """Mass, damping, stiffness and input matrices of the bogie, with axle-box acceleration outputs.
 
     Parameters
@@ -334,7 +344,9 @@ def bogie_system(parameters: BogieParameters, track_stiffness_factors: tuple[flo
         else:
             track = assembler.vector({f"track{axle}_{rail}": 1.0})
             assembler.spring(wheel - track, contact, 0.0, input_number=number)
-            assembler.spring(track, p.track_stiffness_N_per_m * track_stiffness_factors[number], p.track_damping_N_s_per_m)
+            assembler.spring(
+                track, p.track_stiffness_N_per_m * track_stiffness_factors[number], p.track_damping_N_s_per_m
+            )
     n = len(names)
     accel = np.zeros((4, n))
     for number, (axle, rail) in enumerate(WHEELS):

@@ -116,7 +116,14 @@ import numpy as np
 from trackcal.model.chain_types import ChainOptions, ChannelLike, GriddedDisplacement, ProfileResult
 from trackcal.model.correction import SpectrumOperator, correct_displacement, mean_speed_h1_error, paper_profile
 from trackcal.model.gridding import axle_box_displacement, axle_offset_along_travel_m
-from trackcal.model.local_speed import SplitCorrection, describe_channel, correct_integrated, integrate_segments, speed_varies, split_filter
+from trackcal.model.local_speed import (
+    SplitCorrection,
+    describe_channel,
+    correct_integrated,
+    integrate_segments,
+    speed_varies,
+    split_filter,
+)
 from trackcal.model.moving_segments import as_1d
 from trackcal.model.names import did_you_mean
 from trackcal.model.parameters import FilterParameters, VehicleParameters
@@ -229,9 +236,7 @@ def rail_profiles(
     size = j_max - j_min + 1
     grid = options.grid_origin_m + np.arange(j_min, j_max + 1) * options.grid_spacing_m
     per_channel = {name: _place(values, start, j_min, size) for name, (start, values) in usable.items()}
-    speeds = [
-        _place(per_channel_grid[name].speed_m_per_s, start, j_min, size) for name, (start, _) in usable.items()
-    ]
+    speeds = [_place(per_channel_grid[name].speed_m_per_s, start, j_min, size) for name, (start, _) in usable.items()]
     grid_speed = _nanmean(speeds, size)
     z_m: dict[str, np.ndarray] = {}
     axle_count: dict[str, np.ndarray] = {}
@@ -268,7 +273,9 @@ def _channel_profiles(
             continue
         data = as_1d(f"channel {spec.name}", data, time_s.size)
         if not np.any(np.isfinite(data)):
-            notes.append(f"channel {spec.name} ({spec.rail} rail, axle {spec.axle}) has no finite sample: treated as missing")
+            notes.append(
+                f"channel {spec.name} ({spec.rail} rail, axle {spec.axle}) has no finite sample: treated as missing"
+            )
             continue
         offset = axle_offset_along_travel_m(spec.axle, vehicle.wheelbase_m)
         split = _split(filters[spec.rail], vehicle, options) if options.mode == "local_speed" else None
@@ -276,20 +283,33 @@ def _channel_profiles(
             integrated = integrate_segments(time_s, data, milepost_m, speed, options, offset_along_travel_m=offset)
             gridded = correct_integrated(integrated, split)
             profile = gridded.displacement_m
-            gridded_x1[spec.name] = axle_box_displacement(time_s, data, milepost_m, speed, options, offset_along_travel_m=offset)
+            gridded_x1[spec.name] = axle_box_displacement(
+                time_s, data, milepost_m, speed, options, offset_along_travel_m=offset
+            )
             if not segment_notes_done:
                 notes.append(f"{spec.rail} rail: local-speed chain ({split.description})")
                 notes.extend(describe_channel(integrated))
         elif options.mode in ("spatial", "local_speed"):
             if options.mode == "local_speed" and not segment_notes_done:
-                notes.append(f"{spec.rail} rail: its correction cannot be split into time and space parts: mode 'spatial' used")
+                notes.append(
+                    f"{spec.rail} rail: its correction cannot be split into time and space parts: mode 'spatial' used"
+                )
             gridded = axle_box_displacement(time_s, data, milepost_m, speed, options, offset_along_travel_m=offset)
-            profile = correct_displacement(gridded, filters[spec.rail], vehicle, options) if gridded.milepost_m.size else gridded.displacement_m
+            profile = (
+                correct_displacement(gridded, filters[spec.rail], vehicle, options)
+                if gridded.milepost_m.size
+                else gridded.displacement_m
+            )
             gridded_x1[spec.name] = gridded
         else:
             if not isinstance(filters[spec.rail], FilterParameters):
-                raise ValueError("mode='paper' corrects in time with the paper's L(k), P(k): it needs FilterParameters, not another variant")
-            gridded = paper_profile(time_s, data, milepost_m, speed, filters[spec.rail], vehicle, options, offset_along_travel_m=offset)
+                raise ValueError(
+                    "mode='paper' corrects in time with the paper's L(k), P(k): "
+                    "it needs FilterParameters, not another variant"
+                )
+            gridded = paper_profile(
+                time_s, data, milepost_m, speed, filters[spec.rail], vehicle, options, offset_along_travel_m=offset
+            )
             profile = gridded.displacement_m
         per_channel_grid[spec.name] = gridded
         per_channel_profile[spec.name] = (gridded.grid_start_index(options.grid_origin_m), profile)
@@ -310,7 +330,12 @@ def _split(correction: Any, vehicle: VehicleParameters, options: ChainOptions) -
 
 
 def _rail_profile(
-    rail: str, rail_specs: list[Any], per_channel: Mapping[str, np.ndarray], size: int, fuse_axles: bool, notes: list[str]
+    rail: str,
+    rail_specs: list[Any],
+    per_channel: Mapping[str, np.ndarray],
+    size: int,
+    fuse_axles: bool,
+    notes: list[str],
 ) -> tuple[np.ndarray, np.ndarray]:
     """One rail's profile on the common grid and how many axles cover each point; notes appended.
 
@@ -333,7 +358,10 @@ def _rail_profile(
     chosen = present[0]
     z = per_channel[chosen.name].copy()
     if chosen is not rail_specs[0]:
-        notes.append(f"{rail} rail: leading channel {rail_specs[0].name} missing; profile from axle {chosen.axle} ({chosen.name})")
+        notes.append(
+            f"{rail} rail: leading channel {rail_specs[0].name} missing; "
+            f"profile from axle {chosen.axle} ({chosen.name})"
+        )
     else:
         notes.append(f"{rail} rail: leading axle alone ({chosen.name})")
     return z, np.isfinite(z).astype(int)

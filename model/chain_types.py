@@ -121,13 +121,17 @@ class ChainOptions:
         _check_choice("zero_initial_velocity", self.zero_initial_velocity, ("auto", "always", "never"))
         _check_choice("resampling", self.resampling, ("average", "linear"))
         if self.smoothing_width_rad_per_m is not None and not self.smoothing_width_rad_per_m > 0:
-            raise ValueError(f"smoothing_width_rad_per_m must be positive or None, got {self.smoothing_width_rad_per_m}")
+            raise ValueError(
+                f"smoothing_width_rad_per_m must be positive or None, got {self.smoothing_width_rad_per_m}"
+            )
         if self.window_length_m is not None and not self.window_length_m >= 4 * self.grid_spacing_m:
             raise ValueError(f"window_length_m must be None or at least 4 grid spacings, got {self.window_length_m}")
         if not self.padding_m >= 0:
             raise ValueError(f"padding_m must be >= 0, got {self.padding_m}")
         if self.local_speed_baseline_degree is not None and int(self.local_speed_baseline_degree) < 1:
-            raise ValueError(f"local_speed_baseline_degree must be >= 1 or None, got {self.local_speed_baseline_degree}")
+            raise ValueError(
+                f"local_speed_baseline_degree must be >= 1 or None, got {self.local_speed_baseline_degree}"
+            )
         if not self.speed_variation_limit >= 0:
             raise ValueError(f"speed_variation_limit must be >= 0, got {self.speed_variation_limit}")
         if not self.standstill_speed_m_per_s >= 0:

@@ -47,7 +47,8 @@ def _bridge(first: float, last: float, count: int) -> np.ndarray:
 
 
 def closed_fft_input(values: np.ndarray, padding_samples: int) -> np.ndarray:
-    """``values`` followed by a raised-cosine bridge back to their first value, to a fast FFT length of at least ``padding_samples`` more.
+    """``values`` followed by a raised-cosine bridge back to their first value,
+    to a fast FFT length of at least ``padding_samples`` more.
 
     The periodic extension the FFT assumes is then continuous (no step to
     leak into every bin) while the data themselves are left untapered.
@@ -196,7 +197,9 @@ def window_values(window: SpectralWindow, corrected_spectrum: np.ndarray) -> np.
     return np.fft.irfft(corrected_spectrum, n=window.sample_count)[: window.index.size]
 
 
-def assemble_windows(gridded: GriddedDisplacement, windows: Sequence[SpectralWindow], values: Sequence[np.ndarray]) -> np.ndarray:
+def assemble_windows(
+    gridded: GriddedDisplacement, windows: Sequence[SpectralWindow], values: Sequence[np.ndarray]
+) -> np.ndarray:
     """Weighted sum of window values on the grid of ``gridded`` (NaN where none).
 
     Parameters
@@ -257,7 +260,9 @@ def spectrum_operator(
         anything else.
     """
     if isinstance(correction, FilterParameters):
-        return lambda spectrum, k, speed: correct_spectrum(spectrum, k, speed, correction, vehicle, smoothing_width_rad_per_m)
+        return lambda spectrum, k, speed: correct_spectrum(
+            spectrum, k, speed, correction, vehicle, smoothing_width_rad_per_m
+        )
     if callable(correction):
         return correction
     raise TypeError(f"a correction must be FilterParameters or a spectrum operator, got {type(correction).__name__}")
@@ -295,7 +300,10 @@ def correct_displacement(
     """
     options = options or ChainOptions()
     if options.mode not in ("spatial", "auto", "local_speed"):
-        raise ValueError("correct_displacement works on the milepost grid (mode='spatial'); mode='paper' corrects in time: use paper_profile")
+        raise ValueError(
+            "correct_displacement works on the milepost grid (mode='spatial'); "
+            "mode='paper' corrects in time: use paper_profile"
+        )
     operator = spectrum_operator(filter_parameters, vehicle, options.smoothing_width_rad_per_m)
     windows = spectral_windows(gridded, options)
     values = [window_values(w, operator(w.spectrum, w.wavenumber_rad_per_m, w.speed_m_per_s)) for w in windows]
@@ -347,7 +355,12 @@ def paper_profile(
     """
     options = options or ChainOptions()
     channel = segmented_channel(time_s, acceleration_m_per_s2, milepost_m, speed_m_per_s, options)
-    time_s, acceleration, milepost_m, speed = channel.time_s, channel.acceleration_m_per_s2, channel.milepost_m, channel.speed_m_per_s
+    time_s, acceleration, milepost_m, speed = (
+        channel.time_s,
+        channel.acceleration_m_per_s2,
+        channel.milepost_m,
+        channel.speed_m_per_s,
+    )
     segments, notes = channel.segments, channel.notes
     if options.window_length_m is not None:
         notes.append("mode='paper' transforms whole segments; window_length_m ignored")
@@ -363,7 +376,9 @@ def paper_profile(
         mean_speed = float(np.mean(speed[window]))
         padding_samples = int(np.ceil(options.padding_m / mean_speed / steps[0]))
         profile_time = correct_in_time(
-            result.displacement, padding_samples, float(np.mean(steps)),
+            result.displacement,
+            padding_samples,
+            float(np.mean(steps)),
             lambda spectrum, omega: correct_spectrum(
                 spectrum, omega / mean_speed, mean_speed, filter_parameters, vehicle, options.smoothing_width_rad_per_m
             ),

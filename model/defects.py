@@ -56,7 +56,14 @@ from trackcal.model.masks import true_runs
 from trackcal.model.names import reject_unknown
 
 __all__ = [
-    "NrvLimits", "LevelLimits", "Defect", "find_defects", "find_level_defects", "variation", "spectral_amplitude", "classify_peak",
+    "NrvLimits",
+    "LevelLimits",
+    "Defect",
+    "find_defects",
+    "find_level_defects",
+    "variation",
+    "spectral_amplitude",
+    "classify_peak",
 ]
 
 Kind = Literal["difference", "variation", "level_d1"]
@@ -149,7 +156,9 @@ class LevelLimits:
         if not all(np.isfinite(v) and v > 0 for v in values):
             raise ValueError(f"EN 13848-5 limits must be positive and finite, got {values}")
         if not values[0] <= values[1] <= values[2]:
-            raise ValueError(f"EN 13848-5 limits must grow from alert to intervention to immediate action, got {values}")
+            raise ValueError(
+                f"EN 13848-5 limits must grow from alert to intervention to immediate action, got {values}"
+            )
 
     def named(self) -> dict[str, float]:
         """``{"alert": ..., "intervention": ..., "immediate_action": ...}`` [mm].
@@ -159,7 +168,11 @@ class LevelLimits:
         dict of str to float
             The three limits by their short names [mm], from the least to the most severe.
         """
-        return {"alert": self.alert_limit_mm, "intervention": self.intervention_limit_mm, "immediate_action": self.immediate_action_limit_mm}
+        return {
+            "alert": self.alert_limit_mm,
+            "intervention": self.intervention_limit_mm,
+            "immediate_action": self.immediate_action_limit_mm,
+        }
 
 
 @dataclass(frozen=True)
@@ -200,7 +213,9 @@ class Defect:
 def _check_grid(milepost_m: np.ndarray, values: np.ndarray) -> float:
     milepost_m = np.asarray(milepost_m, dtype=float)
     if milepost_m.ndim != 1 or np.shape(values) != milepost_m.shape:
-        raise ValueError(f"milepost_m and the profile must be 1-D of equal length, got {milepost_m.shape} and {np.shape(values)}")
+        raise ValueError(
+            f"milepost_m and the profile must be 1-D of equal length, got {milepost_m.shape} and {np.shape(values)}"
+        )
     if milepost_m.size < 2:
         raise ValueError("the profile needs at least 2 grid points")
     steps = np.diff(milepost_m)
@@ -249,7 +264,9 @@ def _shifted(z: np.ndarray, position: np.ndarray) -> np.ndarray:
     below, above = z[low], z[low + 1]
     # Exact grid points must not pick up a NaN neighbour through a zero weight.
     out[inside] = np.where(
-        fraction < tolerance, below, np.where(fraction > 1 - tolerance, above, (1 - fraction) * below + fraction * above)
+        fraction < tolerance,
+        below,
+        np.where(fraction > 1 - tolerance, above, (1 - fraction) * below + fraction * above),
     )
     return out
 
@@ -415,7 +432,9 @@ def find_defects(
         raise ValueError(f"line_speed_km_per_h must be finite, got {line_speed_km_per_h}")
     defects = _defects_of(z, milepost_m, spacing, limits.difference_mm, rail, "difference", merge_gap_m)
     d = variation(milepost_m, z, limits.variation_base_m)
-    defects += _defects_of(d, milepost_m, spacing, limits.variation_limit_mm(line_speed_km_per_h), rail, "variation", merge_gap_m)
+    defects += _defects_of(
+        d, milepost_m, spacing, limits.variation_limit_mm(line_speed_km_per_h), rail, "variation", merge_gap_m
+    )
     return defects
 
 

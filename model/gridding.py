@@ -38,7 +38,9 @@ def _grid_range(lower_m: float, upper_m: float, options: ChainOptions) -> tuple[
     return j0, j1
 
 
-def _to_grid(position_m: np.ndarray, columns: tuple[np.ndarray, ...], grid_m: np.ndarray, options: ChainOptions) -> list[np.ndarray]:
+def _to_grid(
+    position_m: np.ndarray, columns: tuple[np.ndarray, ...], grid_m: np.ndarray, options: ChainOptions
+) -> list[np.ndarray]:
     """Resample each of ``columns`` at increasing ``position_m`` onto ``grid_m`` (the cells located once for all)."""
     if options.resampling == "linear":
         return [np.interp(grid_m, position_m, values) for values in columns]
@@ -168,7 +170,10 @@ def assemble_grid(
     for piece in pieces:
         local = piece.grid_j - j_min
         if np.any(segment_id[local] >= 0):
-            notes.append(f"segment {piece.segment.segment_id} overlaps an earlier segment on the grid (the track was passed twice)")
+            notes.append(
+                f"segment {piece.segment.segment_id} overlaps an earlier "
+                f"segment on the grid (the track was passed twice)"
+            )
         displacement[local] = piece.values
         speed[local] = piece.speed
         segment_id[local] = piece.segment.segment_id
@@ -265,7 +270,12 @@ def axle_box_displacement(
     """
     options = options or ChainOptions()
     channel = segmented_channel(time_s, acceleration_m_per_s2, milepost_m, speed_m_per_s, options)
-    time_s, acceleration, milepost_m, speed = channel.time_s, channel.acceleration_m_per_s2, channel.milepost_m, channel.speed_m_per_s
+    time_s, acceleration, milepost_m, speed = (
+        channel.time_s,
+        channel.acceleration_m_per_s2,
+        channel.milepost_m,
+        channel.speed_m_per_s,
+    )
     segments, notes = channel.segments, channel.notes
     pieces = []
     for segment in segments:

@@ -77,7 +77,9 @@ def _check_record(time_s: np.ndarray, values: np.ndarray, what: str) -> tuple[np
     time_s = np.asarray(time_s, dtype=float)
     values = np.asarray(values, dtype=float)
     if time_s.ndim != 1 or values.shape != time_s.shape:
-        raise ValueError(f"{what}: time_s and values must be 1-D of equal length, got {time_s.shape} and {values.shape}")
+        raise ValueError(
+            f"{what}: time_s and values must be 1-D of equal length, got {time_s.shape} and {values.shape}"
+        )
     if time_s.size < 2:
         raise ValueError(f"{what}: need at least 2 samples, got {time_s.size}")
     if not (np.all(np.isfinite(time_s)) and np.all(np.isfinite(values))):
@@ -110,7 +112,8 @@ def cumulative_trapezoidal(time_s: np.ndarray, values: np.ndarray, initial_value
 
 
 def _cumulative_trapezoid(values: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """``scipy.integrate.cumulative_trapezoid(values, t, initial=0)`` given ``steps = diff(t)``, with its operations in its order.
+    """``scipy.integrate.cumulative_trapezoid(values, t, initial=0)``
+    given ``steps = diff(t)``, with its operations in its order.
 
     The bits are scipy's; the steps are computed once for both integrals of
     a record, and scipy's array-API dispatch (a third of the cost on a
@@ -164,7 +167,8 @@ def _legendre_basis(time_s: np.ndarray, degree: int, zero_at_start: bool) -> np.
 
 
 def _baseline(basis: np.ndarray, values: np.ndarray, *, zero_at_start: bool, zero_at_end: bool = False) -> np.ndarray:
-    """:func:`polynomial_baseline` on a checked record, given its basis (one basis serves both baselines of a record)."""
+    """:func:`polynomial_baseline` on a checked record,
+    given its basis (one basis serves both baselines of a record)."""
     degree = basis.shape[1] - 1
     if zero_at_end:
         return _baseline_through_ends(basis, values, zero_at_start=zero_at_start)
@@ -261,7 +265,9 @@ def integrate_acceleration(
     if basis is None:
         velocity_baseline = np.zeros_like(velocity_raw)
     else:
-        velocity_baseline = _baseline(basis, velocity_raw, zero_at_start=zero_initial_velocity, zero_at_end=zero_final_velocity)
+        velocity_baseline = _baseline(
+            basis, velocity_raw, zero_at_start=zero_initial_velocity, zero_at_end=zero_final_velocity
+        )
     velocity = velocity_raw - velocity_baseline
     displacement_raw = _cumulative_trapezoid(velocity, steps)
     if basis is None:

@@ -224,7 +224,9 @@ def density_function(name: str) -> Density:
     if name.startswith("fra_") and name[4:].isdigit() and int(name[4:]) in FRA_AV_M2_RAD_PER_M:
         track_class = int(name[4:])
         return lambda o: fra_density(o, track_class)
-    raise ValueError(f"unknown spectrum {name!r}{did_you_mean(name, SPECTRUM_NAMES)} (known: {', '.join(SPECTRUM_NAMES)})")
+    raise ValueError(
+        f"unknown spectrum {name!r}{did_you_mean(name, SPECTRUM_NAMES)} (known: {', '.join(SPECTRUM_NAMES)})"
+    )
 
 
 def band_variance(density: str | Density, shortest_m: float, longest_m: float) -> float:
@@ -245,7 +247,9 @@ def band_variance(density: str | Density, shortest_m: float, longest_m: float) -
     function = density_function(density) if isinstance(density, str) else density
     low, high = 2 * np.pi / longest_m, 2 * np.pi / shortest_m
     # integrate in log(Omega): the densities span decades
-    value, _ = integrate.quad(lambda u: float(function(np.array(np.exp(u)))) * np.exp(u), np.log(low), np.log(high), limit=200)
+    value, _ = integrate.quad(
+        lambda u: float(function(np.array(np.exp(u)))) * np.exp(u), np.log(low), np.log(high), limit=200
+    )
     return float(value)
 
 
@@ -420,7 +424,9 @@ def dipped_joint(milepost_m: np.ndarray, centre_m: float, length_m: float, depth
     return np.where(r < 1, -depth_m * (1.0 - r), 0.0)
 
 
-def step_with_runout(milepost_m: np.ndarray, start_m: float, ramp_m: float, runout_m: float, depth_m: float) -> np.ndarray:
+def step_with_runout(
+    milepost_m: np.ndarray, start_m: float, ramp_m: float, runout_m: float, depth_m: float
+) -> np.ndarray:
     """A step down of ``depth`` over a short raised-cosine ramp, then a linear return to level.
 
     ``z`` falls from 0 to ``-depth`` between ``start`` and ``start + ramp``
@@ -460,4 +466,3 @@ def step_with_runout(milepost_m: np.ndarray, start_m: float, ramp_m: float, runo
 def _positive(name: str, value: float) -> None:
     if not value > 0:
         raise ValueError(f"{name} must be positive, got {value}")
-

@@ -447,8 +447,11 @@ def integrate_segments(
 def _time_corrected(piece: IntegratedSegment, correction: SplitCorrection, baseline_degree: int) -> np.ndarray:
     """The rail profile in time of one segment: integrated with the standstill conditions, then the time part."""
     result = integrate_acceleration(
-        piece.time_s, piece.acceleration_m_per_s2, baseline_degree,
-        zero_initial_velocity=piece.zero_velocity_start, zero_final_velocity=piece.zero_velocity_end,
+        piece.time_s,
+        piece.acceleration_m_per_s2,
+        baseline_degree,
+        zero_initial_velocity=piece.zero_velocity_start,
+        zero_final_velocity=piece.zero_velocity_end,
     )
     return correct_in_time(result.displacement, piece.padding_samples, piece.step_s, correction.time_part)
 
@@ -658,8 +661,8 @@ def describe_channel(channel: IntegratedChannel) -> list[str]:
         conditions = [name for name, on in flags if on]
         lines.append(
             f"local-speed segment {segment.segment_id}: t = {t0:.2f}-{t1:.2f} s, speed "
-            f"{3.6 * channel.speed_m_per_s[segment.start:segment.stop].min():.1f}-"
-            f"{3.6 * channel.speed_m_per_s[segment.start:segment.stop].max():.1f} km/h"
+            f"{3.6 * channel.speed_m_per_s[segment.start : segment.stop].min():.1f}-"
+            f"{3.6 * channel.speed_m_per_s[segment.start : segment.stop].max():.1f} km/h"
             + (f", zero vertical velocity {' and '.join(conditions)}" if conditions else "")
         )
     return lines

@@ -42,13 +42,13 @@ __all__ = [
 ]
 
 
-
 def _linalg():
     """scipy.linalg, loaded when a system is first solved (0.2 s: model.vehicle uses this module, and
     ``trackcal --help`` must not pay for it)."""
     from scipy import linalg
 
     return linalg
+
 
 @dataclass(frozen=True)
 class SecondOrderSystem:

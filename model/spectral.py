@@ -86,7 +86,9 @@ def gain_exact(wavenumber_rad_per_m: np.ndarray, p: FilterParameters) -> np.ndar
         The gain [-], shape of ``wavenumber_rad_per_m``: 0 below k_a, L1, ramp, L2, ramp, L3 beyond k_e.
     """
     k = np.abs(np.asarray(wavenumber_rad_per_m, dtype=float))
-    kA, kB, kC, kD, kE = (float(v) for v in (p.k_a_rad_per_m, p.k_b_rad_per_m, p.k_c_rad_per_m, p.k_d_rad_per_m, p.k_e_rad_per_m))
+    kA, kB, kC, kD, kE = (
+        float(v) for v in (p.k_a_rad_per_m, p.k_b_rad_per_m, p.k_c_rad_per_m, p.k_d_rad_per_m, p.k_e_rad_per_m)
+    )
     L1, L2, L3 = float(p.gain_1), float(p.gain_2), float(p.gain_3)
     conditions = [k < kA, k < kB, k < kC, k < kD, k < kE]
     choices = [
@@ -306,8 +308,12 @@ def correct_spectrum(
     """
     spectrum = np.asarray(spectrum)
     re, im = forward_parts(
-        spectrum.real, spectrum.imag, np.asarray(wavenumber_rad_per_m, dtype=float), speed_m_per_s, p, vehicle, width_rad_per_m
+        spectrum.real,
+        spectrum.imag,
+        np.asarray(wavenumber_rad_per_m, dtype=float),
+        speed_m_per_s,
+        p,
+        vehicle,
+        width_rad_per_m,
     )
     return re + 1j * im
-
-

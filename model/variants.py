@@ -59,8 +59,11 @@ SENSOR_LONGEST_WAVELENGTH_M = 150.0
 #: passes 10 % there). Both fixed, not fitted; recorded in the parameter file.
 SENSOR_LOWEST_FREQUENCY_HZ = 0.05
 #: Values a parameter file may leave out (written before these limits existed).
-SENSOR_DEFAULTS = {"longest_wavelength_m": SENSOR_LONGEST_WAVELENGTH_M, "lowest_frequency_hz": SENSOR_LOWEST_FREQUENCY_HZ,
-                   "second_corner_ratio": 0.0}
+SENSOR_DEFAULTS = {
+    "longest_wavelength_m": SENSOR_LONGEST_WAVELENGTH_M,
+    "lowest_frequency_hz": SENSOR_LOWEST_FREQUENCY_HZ,
+    "second_corner_ratio": 0.0,
+}
 
 
 def vehicle_with(values: Mapping[str, Any], vehicle: VehicleParameters) -> VehicleParameters:
@@ -178,7 +181,8 @@ def sensor_forward_parts(re, im, k, speed, values, vehicle, width, ops: Ops = NU
 
 
 def sensor_time_parts(omega, values, vehicle, ops: Ops = NUMPY):
-    """What of the sensor variant acts in time: ``S1^-1 S2^-1 H1`` times the fade below ``lowest_frequency_hz``; ``(re, im)``.
+    """What of the sensor variant acts in time:
+    ``S1^-1 S2^-1 H1`` times the fade below ``lowest_frequency_hz``; ``(re, im)``.
 
     With :func:`sensor_space_gain` it factors :func:`sensor_forward_parts`
     exactly: ``forward(X, k, v) = space_gain(k) * time_parts(v k) * X``.
@@ -212,7 +216,8 @@ def sensor_time_parts(omega, values, vehicle, ops: Ops = NUMPY):
 
 
 def sensor_space_gain(k, values, ops: Ops = NUMPY):
-    """What of the sensor variant acts in space: the sensitivity ``gain`` and the fade beyond ``longest_wavelength_m`` (real).
+    """What of the sensor variant acts in space:
+    the sensitivity ``gain`` and the fade beyond ``longest_wavelength_m`` (real).
 
     Parameters
     ----------
@@ -233,7 +238,10 @@ def sensor_space_gain(k, values, ops: Ops = NUMPY):
 
 
 #: Forward operator of each variant, by name.
-FORWARD_OPERATORS: dict[str, Callable[..., tuple[Any, Any]]] = {"paper": paper_forward_parts, "sensor": sensor_forward_parts}
+FORWARD_OPERATORS: dict[str, Callable[..., tuple[Any, Any]]] = {
+    "paper": paper_forward_parts,
+    "sensor": sensor_forward_parts,
+}
 
 
 def apply_variant(
@@ -275,7 +283,12 @@ def apply_variant(
     # k1, c2 come from the vehicle unless the values carry them (a parameter file keeps
     # them in its vehicle block); the sensor variant's fixed fade-out limits default
     defaults = SENSOR_DEFAULTS if variant == "sensor" else {}
-    values = {**defaults, "k1_N_per_m": float(vehicle.k1_N_per_m), "c2_N_s_per_m": float(vehicle.c2_N_s_per_m), **dict(values)}
+    values = {
+        **defaults,
+        "k1_N_per_m": float(vehicle.k1_N_per_m),
+        "c2_N_s_per_m": float(vehicle.c2_N_s_per_m),
+        **dict(values),
+    }
     spectrum = np.asarray(spectrum)
     k = np.asarray(wavenumber_rad_per_m, dtype=float)
     safe_k = np.where(k == 0, 1.0, k)

@@ -73,8 +73,6 @@ def h1_parts(omega_rad_per_s: Any, vehicle: VehicleParameters, ops: Ops = NUMPY)
     return complex_divide(numerator_re, numerator_im, denominator_re, denominator_im)
 
 
-
-
 def h1(omega_rad_per_s: np.ndarray, vehicle: VehicleParameters) -> np.ndarray:
     """H1 = Z / X1 as a complex numpy array (numpy's DFT convention).
 

@@ -10,7 +10,17 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["DEFAULT_JERK_PSD_M2_PER_S5", "STANDSTILL_SPEED_M_PER_S", "STANDSTILL_MIN_DURATION_S", "Gap", "Standstill", "resample_linear", "find_gaps", "speed_eq1", "path_length"]
+__all__ = [
+    "DEFAULT_JERK_PSD_M2_PER_S5",
+    "STANDSTILL_SPEED_M_PER_S",
+    "STANDSTILL_MIN_DURATION_S",
+    "Gap",
+    "Standstill",
+    "resample_linear",
+    "find_gaps",
+    "speed_eq1",
+    "path_length",
+]
 
 Travel = Literal["increasing", "decreasing"]
 

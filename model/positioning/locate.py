@@ -9,12 +9,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from trackcal.model.positioning.fixes import check_times, DEFAULT_JERK_PSD_M2_PER_S5, Gap, STANDSTILL_MIN_DURATION_S, STANDSTILL_SPEED_M_PER_S, Standstill, Travel, find_gaps
-from trackcal.model.positioning.smoother import SmoothedTrack, along_track_distance, detect_standstill_fixes, find_standstills, smooth_track
+from trackcal.model.positioning.fixes import (
+    check_times,
+    DEFAULT_JERK_PSD_M2_PER_S5,
+    Gap,
+    STANDSTILL_MIN_DURATION_S,
+    STANDSTILL_SPEED_M_PER_S,
+    Standstill,
+    Travel,
+    find_gaps,
+)
+from trackcal.model.positioning.smoother import (
+    SmoothedTrack,
+    along_track_distance,
+    detect_standstill_fixes,
+    find_standstills,
+    smooth_track,
+)
 from trackcal.model.positioning.reference import ReferenceAnchor, travel_sign, anchor_reference, milepost_from_reference
 from trackcal.model.positioning.survey import SurveyAnchor, milepost_from_survey, survey_mileposts_from_reference
 
 __all__ = ["PositionSolution", "locate"]
+
 
 @dataclass
 class PositionSolution:
@@ -149,19 +165,45 @@ def locate(
     notes: list[str] = []
     standing = _checked_standing(standing, sample_time_s)
     track, at_rest, gaps = _smooth_fixes(
-        np.asarray(fix_time_s, dtype=float), np.asarray(fix_x_m, dtype=float), np.asarray(fix_y_m, dtype=float), sample_time_s,
-        noise_m=noise_m, jerk_psd_m2_per_s5=jerk_psd_m2_per_s5, latency_s=latency_s,
-        standstill_speed_m_per_s=standstill_speed_m_per_s, gap_factor=gap_factor, notes=notes, standing=standing,
+        np.asarray(fix_time_s, dtype=float),
+        np.asarray(fix_x_m, dtype=float),
+        np.asarray(fix_y_m, dtype=float),
+        sample_time_s,
+        noise_m=noise_m,
+        jerk_psd_m2_per_s5=jerk_psd_m2_per_s5,
+        latency_s=latency_s,
+        standstill_speed_m_per_s=standstill_speed_m_per_s,
+        gap_factor=gap_factor,
+        notes=notes,
+        standing=standing,
     )
     position, speed, distance, moving, standstills = _sample_motion(
-        track, at_rest, sample_time_s, standstill_speed_m_per_s=standstill_speed_m_per_s,
-        standstill_min_duration_s=standstill_min_duration_s, notes=notes, standing=standing,
+        track,
+        at_rest,
+        sample_time_s,
+        standstill_speed_m_per_s=standstill_speed_m_per_s,
+        standstill_min_duration_s=standstill_min_duration_s,
+        notes=notes,
+        standing=standing,
     )
     reference_anchor = _reference_anchor(position, distance, moving, reference_x_m, reference_y_m, notes)
     milepost, survey_anchor, direction_sign = _tie_milepost(
-        track, sample_time_s, position, distance, moving, survey_x_m, survey_y_m, survey_milepost_m, reference_anchor,
-        reference_x_m=reference_x_m, reference_y_m=reference_y_m, reference_milepost_m=reference_milepost_m, travel=travel,
-        travel_given=travel_given, bias_prior_m=bias_prior_m, notes=notes,
+        track,
+        sample_time_s,
+        position,
+        distance,
+        moving,
+        survey_x_m,
+        survey_y_m,
+        survey_milepost_m,
+        reference_anchor,
+        reference_x_m=reference_x_m,
+        reference_y_m=reference_y_m,
+        reference_milepost_m=reference_milepost_m,
+        travel=travel,
+        travel_given=travel_given,
+        bias_prior_m=bias_prior_m,
+        notes=notes,
     )
     milepost, direction = _axle1_milepost(milepost, moving, direction_sign, antenna_from_axle1_m, notes)
 
@@ -193,8 +235,14 @@ def _checked_standing(standing: np.ndarray | None, sample_time_s: np.ndarray) ->
     return standing
 
 
-def _reference_anchor(position: np.ndarray, distance: np.ndarray, moving: np.ndarray, reference_x_m: float,
-                      reference_y_m: float, notes: list[str]) -> ReferenceAnchor | None:
+def _reference_anchor(
+    position: np.ndarray,
+    distance: np.ndarray,
+    moving: np.ndarray,
+    reference_x_m: float,
+    reference_y_m: float,
+    notes: list[str],
+) -> ReferenceAnchor | None:
     """Where the track passes the reference point; None (and a note why) where it cannot be found."""
     try:
         return anchor_reference(position[:, 0], position[:, 1], distance, reference_x_m, reference_y_m, moving=moving)
@@ -203,9 +251,25 @@ def _reference_anchor(position: np.ndarray, distance: np.ndarray, moving: np.nda
         return None
 
 
-def _tie_milepost(track, sample_time_s, position, distance, moving, survey_x_m, survey_y_m, survey_milepost_m,
-                  reference_anchor, *, reference_x_m, reference_y_m, reference_milepost_m, travel, travel_given, bias_prior_m,
-                  notes: list[str]) -> tuple[np.ndarray, SurveyAnchor | None, int]:
+def _tie_milepost(
+    track,
+    sample_time_s,
+    position,
+    distance,
+    moving,
+    survey_x_m,
+    survey_y_m,
+    survey_milepost_m,
+    reference_anchor,
+    *,
+    reference_x_m,
+    reference_y_m,
+    reference_milepost_m,
+    travel,
+    travel_given,
+    bias_prior_m,
+    notes: list[str],
+) -> tuple[np.ndarray, SurveyAnchor | None, int]:
     """The GPS antenna's milepost per sample: on the survey where the run overlaps it, else from the reference point.
 
     Returns the milepost [m], the survey anchor (None without overlap) and
@@ -217,9 +281,22 @@ def _tie_milepost(track, sample_time_s, position, distance, moving, survey_x_m, 
     direction_sign = travel_sign(travel)
     if survey_x_m is not None:
         milepost, survey_anchor = _milepost_on_survey(
-            track, sample_time_s, position, distance, moving, np.asarray(survey_x_m, dtype=float), np.asarray(survey_y_m, dtype=float),
-            survey_milepost_m, reference_anchor, reference_x_m=reference_x_m, reference_y_m=reference_y_m,
-            reference_milepost_m=reference_milepost_m, travel=travel, travel_given=travel_given, bias_prior_m=bias_prior_m, notes=notes,
+            track,
+            sample_time_s,
+            position,
+            distance,
+            moving,
+            np.asarray(survey_x_m, dtype=float),
+            np.asarray(survey_y_m, dtype=float),
+            survey_milepost_m,
+            reference_anchor,
+            reference_x_m=reference_x_m,
+            reference_y_m=reference_y_m,
+            reference_milepost_m=reference_milepost_m,
+            travel=travel,
+            travel_given=travel_given,
+            bias_prior_m=bias_prior_m,
+            notes=notes,
         )
         if survey_anchor is not None:
             direction_sign = survey_anchor.direction
@@ -242,7 +319,9 @@ def _axle1_milepost(
     """
     if antenna_from_axle1_m:
         milepost = milepost + direction_sign * antenna_from_axle1_m
-        notes.append(f"milepost: moved {antenna_from_axle1_m:g} m forward along the travel, from the GPS antenna to axle 1")
+        notes.append(
+            f"milepost: moved {antenna_from_axle1_m:g} m forward along the travel, from the GPS antenna to axle 1"
+        )
     moving_idx = np.flatnonzero(moving)
     if moving_idx.size >= 2:
         trend = milepost[moving_idx[-1]] - milepost[moving_idx[0]]
@@ -252,8 +331,20 @@ def _axle1_milepost(
     return milepost, direction
 
 
-def _smooth_fixes(fix_time_s, fix_x_m, fix_y_m, sample_time_s, *, noise_m, jerk_psd_m2_per_s5, latency_s,
-                  standstill_speed_m_per_s, gap_factor, notes: list[str], standing=None) -> tuple[SmoothedTrack, np.ndarray, list[Gap]]:
+def _smooth_fixes(
+    fix_time_s,
+    fix_x_m,
+    fix_y_m,
+    sample_time_s,
+    *,
+    noise_m,
+    jerk_psd_m2_per_s5,
+    latency_s,
+    standstill_speed_m_per_s,
+    gap_factor,
+    notes: list[str],
+    standing=None,
+) -> tuple[SmoothedTrack, np.ndarray, list[Gap]]:
     """The smoothed track with zero-velocity updates at the stops, the stopped fixes and the gaps (notes appended)."""
     gaps = find_gaps(fix_time_s, factor=gap_factor)
     # Two passes: find the certain cores of the stops on the raw fixes, then
@@ -267,8 +358,13 @@ def _smooth_fixes(fix_time_s, fix_x_m, fix_y_m, sample_time_s, *, noise_m, jerk_
         inside = (true_time >= sample_time_s[0]) & (true_time <= sample_time_s[-1])
         at_rest = np.where(inside, standing[nearest], at_rest)
     track = smooth_track(
-        fix_time_s, fix_x_m, fix_y_m, noise_m=noise_m, jerk_psd_m2_per_s5=jerk_psd_m2_per_s5,
-        latency_s=latency_s, zero_velocity=at_rest,
+        fix_time_s,
+        fix_x_m,
+        fix_y_m,
+        noise_m=noise_m,
+        jerk_psd_m2_per_s5=jerk_psd_m2_per_s5,
+        latency_s=latency_s,
+        zero_velocity=at_rest,
     )
     notes.append(
         f"GPS: {fix_time_s.size} fixes, RTS smoother (white jerk, q = {jerk_psd_m2_per_s5:g} m^2/s^5, "
@@ -280,7 +376,10 @@ def _smooth_fixes(fix_time_s, fix_x_m, fix_y_m, sample_time_s, *, noise_m, jerk_
         longest = max(g.duration_s for g in gaps)
         notes.append(
             f"GPS: {len(gaps)} gap(s) bridged by the smoother, {sum(g.duration_s for g in gaps):.1f} s in total, "
-            f"longest {longest:.1f} s (" + ", ".join(f"{g.start_s:.1f}-{g.end_s:.1f} s" for g in gaps[:10]) + (", ..." if len(gaps) > 10 else "") + ")"
+            f"longest {longest:.1f} s ("
+            + ", ".join(f"{g.start_s:.1f}-{g.end_s:.1f} s" for g in gaps[:10])
+            + (", ..." if len(gaps) > 10 else "")
+            + ")"
         )
     lead = track.time_s[0] - sample_time_s[0]
     trail = sample_time_s[-1] - track.time_s[-1]
@@ -292,8 +391,16 @@ def _smooth_fixes(fix_time_s, fix_x_m, fix_y_m, sample_time_s, *, noise_m, jerk_
     return track, at_rest, gaps
 
 
-def _sample_motion(track: SmoothedTrack, at_rest: np.ndarray, sample_time_s: np.ndarray, *, standstill_speed_m_per_s: float,
-                   standstill_min_duration_s: float, notes: list[str], standing=None):
+def _sample_motion(
+    track: SmoothedTrack,
+    at_rest: np.ndarray,
+    sample_time_s: np.ndarray,
+    *,
+    standstill_speed_m_per_s: float,
+    standstill_min_duration_s: float,
+    notes: list[str],
+    standing=None,
+):
     """Position, speed (0 at standstills), distance travelled, moving flags and standstills at the samples."""
     position, velocity = track.at(sample_time_s)
     raw_speed = np.hypot(velocity[:, 0], velocity[:, 1])
@@ -310,49 +417,92 @@ def _sample_motion(track: SmoothedTrack, at_rest: np.ndarray, sample_time_s: np.
         min_duration_s=standstill_min_duration_s,
     )
     if standing is not None:
-        gps_only = sum(1 for st in standstills if not np.any(standing[(sample_time_s >= st.start_s) & (sample_time_s <= st.end_s)]))
+        gps_only = sum(
+            1 for st in standstills if not np.any(standing[(sample_time_s >= st.start_s) & (sample_time_s <= st.end_s)])
+        )
         # the accelerations decide: quiet is standing, rolling is moving (the GPS speed near 0 is its noise)
         stopped, standstills = find_standstills(
-            sample_time_s, np.where(standing, 0.0, np.inf), threshold_m_per_s=standstill_speed_m_per_s, min_duration_s=standstill_min_duration_s,
+            sample_time_s,
+            np.where(standing, 0.0, np.inf),
+            threshold_m_per_s=standstill_speed_m_per_s,
+            min_duration_s=standstill_min_duration_s,
         )
         notes.append(
             "standstill: from the accelerations (the GPS's own detection, which finds a stop's core only, is overruled"
-            + (f"; {gps_only} GPS standstill(s) where the axle-box was rolling ignored" if gps_only else "") + ")"
+            + (f"; {gps_only} GPS standstill(s) where the axle-box was rolling ignored" if gps_only else "")
+            + ")"
         )
     speed = np.where(stopped, 0.0, raw_speed)
     distance = along_track_distance(sample_time_s, speed)
     moving = ~stopped
     if np.any(moving):
         notes.append(
-            f"speed: {speed[moving].min():.2f}-{speed.max():.2f} m/s ({3.6 * speed[moving].min():.1f}-{3.6 * speed.max():.1f} km/h) "
+            f"speed: {speed[moving].min():.2f}-{speed.max():.2f} m/s "
+            f"({3.6 * speed[moving].min():.1f}-{3.6 * speed.max():.1f} km/h) "
             f"while moving, {distance[-1]:.1f} m travelled"
         )
     if standstills:
         notes.append(
             f"standstill: {len(standstills)} interval(s), {sum(st.duration_s for st in standstills):.1f} s "
-            "(speed set to 0, distance frozen): " + ", ".join(f"{st.start_s:.1f}-{st.end_s:.1f} s" for st in standstills[:10])
+            "(speed set to 0, distance frozen): "
+            + ", ".join(f"{st.start_s:.1f}-{st.end_s:.1f} s" for st in standstills[:10])
         )
     return position, speed, distance, moving, standstills
 
 
-def _milepost_on_survey(track, sample_time_s, position, distance, moving, survey_x_m, survey_y_m, survey_milepost_m, reference_anchor, *,
-                        reference_x_m, reference_y_m, reference_milepost_m, travel, travel_given, bias_prior_m, notes: list[str]):
-    """Milepost tied to the surveyed centreline, or (None, None) where the track does not overlap it (notes appended)."""
+def _milepost_on_survey(
+    track,
+    sample_time_s,
+    position,
+    distance,
+    moving,
+    survey_x_m,
+    survey_y_m,
+    survey_milepost_m,
+    reference_anchor,
+    *,
+    reference_x_m,
+    reference_y_m,
+    reference_milepost_m,
+    travel,
+    travel_given,
+    bias_prior_m,
+    notes: list[str],
+):
+    """Milepost tied to the surveyed centreline, or
+    (None, None) where the track does not overlap it (notes appended)."""
     if survey_milepost_m is None:
-        survey_milepost_m, survey_notes = survey_mileposts_from_reference(survey_x_m, survey_y_m, reference_x_m, reference_y_m, reference_milepost_m)
-        notes.append("survey: trolley.csv has no milepost_m; mileposts computed from the reference point along the rows")
+        survey_milepost_m, survey_notes = survey_mileposts_from_reference(
+            survey_x_m, survey_y_m, reference_x_m, reference_y_m, reference_milepost_m
+        )
+        notes.append(
+            "survey: trolley.csv has no milepost_m; mileposts computed from the reference point along the rows"
+        )
         notes.extend(f"survey: {n}" for n in survey_notes)
     # Samples near a fix: inside gaps the track is the smoother's bridge.
     nearest = np.clip(np.searchsorted(track.time_s, sample_time_s), 1, max(track.time_s.size - 1, 1))
-    to_fix = np.minimum(np.abs(sample_time_s - track.time_s[nearest - 1]), np.abs(track.time_s[np.minimum(nearest, track.time_s.size - 1)] - sample_time_s))
+    to_fix = np.minimum(
+        np.abs(sample_time_s - track.time_s[nearest - 1]),
+        np.abs(track.time_s[np.minimum(nearest, track.time_s.size - 1)] - sample_time_s),
+    )
     nominal = float(np.median(np.diff(track.time_s))) if track.time_s.size > 1 else 0.2
     observed = to_fix <= max(0.5, 1.5 * nominal)
     result = milepost_from_survey(
-        sample_time_s, position[:, 0], position[:, 1], distance, moving,
-        survey_x_m, survey_y_m, survey_milepost_m, bias_prior_m=bias_prior_m, observed=observed,
+        sample_time_s,
+        position[:, 0],
+        position[:, 1],
+        distance,
+        moving,
+        survey_x_m,
+        survey_y_m,
+        survey_milepost_m,
+        bias_prior_m=bias_prior_m,
+        observed=observed,
     )
     if result is None:
-        notes.append("survey: the GPS track does not overlap the surveyed centreline; milepost from the reference point alone")
+        notes.append(
+            "survey: the GPS track does not overlap the surveyed centreline; milepost from the reference point alone"
+        )
         return None, None
     milepost, survey_anchor = result
     notes.append(
@@ -368,14 +518,25 @@ def _milepost_on_survey(track, sample_time_s, position, distance, moving, survey
             f"{'increasing' if survey_anchor.direction > 0 else 'decreasing'}; the survey is followed"
         )
     if reference_anchor is not None and reference_anchor.passed:
-        from_reference = milepost_from_reference(distance, reference_anchor, reference_milepost_m, "increasing" if survey_anchor.direction > 0 else "decreasing")
+        from_reference = milepost_from_reference(
+            distance,
+            reference_anchor,
+            reference_milepost_m,
+            "increasing" if survey_anchor.direction > 0 else "decreasing",
+        )
         disagreement = float(np.median(milepost - from_reference))
         notes.append(f"milepost: survey and reference point agree within {abs(disagreement):.2f} m")
     return milepost, survey_anchor
 
 
-def _milepost_on_reference(distance, reference_anchor: ReferenceAnchor, reference_milepost_m: float, travel: Travel, travel_given: bool,
-                           notes: list[str]) -> np.ndarray:
+def _milepost_on_reference(
+    distance,
+    reference_anchor: ReferenceAnchor,
+    reference_milepost_m: float,
+    travel: Travel,
+    travel_given: bool,
+    notes: list[str],
+) -> np.ndarray:
     """Milepost from the reference point along the integrated distance (notes appended)."""
     milepost = milepost_from_reference(distance, reference_anchor, reference_milepost_m, travel)
     if not travel_given:
@@ -383,12 +544,14 @@ def _milepost_on_reference(distance, reference_anchor: ReferenceAnchor, referenc
     if reference_anchor.passed:
         notes.append(
             f"milepost: from the reference point, passed at s = {reference_anchor.distance_at_reference_m:.1f} m "
-            f"({reference_anchor.lateral_offset_m:.2f} m from the track; fit over {reference_anchor.points_used} samples); "
+            f"({reference_anchor.lateral_offset_m:.2f} m from the track; "
+            f"fit over {reference_anchor.points_used} samples); "
             "each milepost carries the along-track GPS bias of its moment (typically ~1 m), which no anchor removes"
         )
     else:
         notes.append(
-            f"WARNING: the run does not pass the reference point; it lies {reference_anchor.extrapolated_m:.1f} m beyond "
+            f"WARNING: the run does not pass the reference point; "
+            f"it lies {reference_anchor.extrapolated_m:.1f} m beyond "
             f"the {'end' if reference_anchor.distance_at_reference_m > distance[-1] else 'start'} of the track, "
             f"{reference_anchor.lateral_offset_m:.1f} m off its direction: milepost extrapolated along a straight line"
         )

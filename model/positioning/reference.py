@@ -14,6 +14,7 @@ from trackcal.model.positioning.polyline import project_onto_polyline
 
 __all__ = ["ReferenceAnchor", "anchor_reference", "milepost_from_reference"]
 
+
 @dataclass(frozen=True)
 class ReferenceAnchor:
     """Where the track meets the reference point.
@@ -145,7 +146,9 @@ def anchor_reference(
     return ReferenceAnchor(float(s_end + along), False, lateral, abs(along), int(np.count_nonzero(near)))
 
 
-def milepost_from_reference(distance_m: np.ndarray, anchor: ReferenceAnchor, reference_milepost_m: float, travel: Travel) -> np.ndarray:
+def milepost_from_reference(
+    distance_m: np.ndarray, anchor: ReferenceAnchor, reference_milepost_m: float, travel: Travel
+) -> np.ndarray:
     """milepost = milepost_ref + (s - s_ref) if mileposts grow along the travel, else - (s - s_ref).
 
     Parameters

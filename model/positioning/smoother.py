@@ -11,10 +11,15 @@ import numpy as np
 from scipy.linalg import lapack
 
 from trackcal.model.masks import true_runs
-from trackcal.model.positioning.fixes import check_times, DEFAULT_JERK_PSD_M2_PER_S5, STANDSTILL_MIN_DURATION_S, STANDSTILL_SPEED_M_PER_S, Standstill
+from trackcal.model.positioning.fixes import (
+    check_times,
+    DEFAULT_JERK_PSD_M2_PER_S5,
+    STANDSTILL_MIN_DURATION_S,
+    STANDSTILL_SPEED_M_PER_S,
+    Standstill,
+)
 
 __all__ = ["SmoothedTrack", "smooth_track", "find_standstills", "detect_standstill_fixes", "along_track_distance"]
-
 
 
 def _transition(h: np.ndarray) -> np.ndarray:
@@ -206,7 +211,9 @@ def smooth_track(
     h = np.diff(t)
     F = _transition(h)
     Q = _process_noise(h, float(jerk_psd_m2_per_s5))
-    forward = _kalman_filter(z, F, Q, float(noise_m) ** 2, float(outlier_gate_sigma), zupt, float(zero_velocity_noise_m_per_s) ** 2)
+    forward = _kalman_filter(
+        z, F, Q, float(noise_m) ** 2, float(outlier_gate_sigma), zupt, float(zero_velocity_noise_m_per_s) ** 2
+    )
     x_smooth, P_smooth = _rts_backward(forward, F)
     return SmoothedTrack(
         time_s=t,
@@ -229,7 +236,9 @@ class _FilterPass:
     rejected: np.ndarray  # (n,)
 
 
-def _kalman_filter(z: np.ndarray, F: np.ndarray, Q: np.ndarray, r: float, gate_sigma: float, zupt: np.ndarray, r_zupt: float) -> _FilterPass:
+def _kalman_filter(
+    z: np.ndarray, F: np.ndarray, Q: np.ndarray, r: float, gate_sigma: float, zupt: np.ndarray, r_zupt: float
+) -> _FilterPass:
     """Forward pass: predict, gate the fix (2-D Mahalanobis), update, and zero-velocity updates at rest."""
     return _FilterPass(*_kalman_forward(F[:, 0, 1], Q, z, r, gate_sigma**2, zupt, r_zupt))
 
@@ -256,7 +265,13 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
     px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22 = prior
     in_a_row = 0
     filtered = []
-    steps = zip([0.0] + h.tolist(), *([0.0] + Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))), zx, zy, flags)
+    steps = zip(
+        [0.0] + h.tolist(),
+        *([0.0] + Q[:, i, j].tolist() for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))),
+        zx,
+        zy,
+        flags,
+    )
     for k, (a, q00, q01, q02, q11, q12, q22, fx, fy, at_rest) in enumerate(steps):
         if k > 0:
             b = 0.5 * a * a
@@ -302,7 +317,8 @@ def _kalman_forward(h, Q, z, r, gate2, zupt, r_zupt):
 
 
 def _toward_zero(j, r, px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p22):
-    """State and covariance after observing component ``j`` (1 velocity, 2 acceleration) of x and y as 0 with variance ``r``.
+    """State and covariance after observing component ``j``
+    (1 velocity, 2 acceleration) of x and y as 0 with variance ``r``.
 
     Only at standstills, so a call per update costs little; the moving
     steps keep their update written out in the loop.
@@ -312,8 +328,18 @@ def _toward_zero(j, r, px0, px1, px2, py0, py1, py2, p00, p01, p02, p11, p12, p2
     g0, g1, g2 = c0 / d, c1 / d, c2 / d
     ex, ey = (px1, py1) if j == 1 else (px2, py2)
     return (
-        px0 - g0 * ex, px1 - g1 * ex, px2 - g2 * ex, py0 - g0 * ey, py1 - g1 * ey, py2 - g2 * ey,
-        p00 - g0 * c0, p01 - g0 * c1, p02 - g0 * c2, p11 - g1 * c1, p12 - g1 * c2, p22 - g2 * c2,
+        px0 - g0 * ex,
+        px1 - g1 * ex,
+        px2 - g2 * ex,
+        py0 - g0 * ey,
+        py1 - g1 * ey,
+        py2 - g2 * ey,
+        p00 - g0 * c0,
+        p01 - g0 * c1,
+        p02 - g0 * c2,
+        p11 - g1 * c1,
+        p12 - g1 * c2,
+        p22 - g2 * c2,
     )
 
 
@@ -510,7 +536,8 @@ def detect_standstill_fixes(
     threshold_m_per_s: float = STANDSTILL_SPEED_M_PER_S,
     min_fixes: int = 10,
 ) -> np.ndarray:
-    """Fixes at which the vehicle certainly stands: a least-squares line through the raw fixes of a centred window moves slower than the threshold.
+    """Fixes at which the vehicle certainly stands:
+    a least-squares line through the raw fixes of a centred window moves slower than the threshold.
 
     Why a long window: the speed of a line fitted to N fixes over T seconds
     with noise sigma has standard deviation sigma * sqrt(12 / (N T^2)); at
@@ -551,7 +578,17 @@ def detect_standstill_fixes(
     lo = np.searchsorted(t, t - 0.5 * window_s, side="left")
     hi = np.searchsorted(t, t + 0.5 * window_s, side="right")
     count = (hi - lo).astype(float)
-    sums = {name: window_sums(v) for name, v in (("t", tc), ("tt", tc * tc), ("x", x - x.mean()), ("y", y - y.mean()), ("tx", tc * (x - x.mean())), ("ty", tc * (y - y.mean())))}
+    sums = {
+        name: window_sums(v)
+        for name, v in (
+            ("t", tc),
+            ("tt", tc * tc),
+            ("x", x - x.mean()),
+            ("y", y - y.mean()),
+            ("tx", tc * (x - x.mean())),
+            ("ty", tc * (y - y.mean())),
+        )
+    }
     s_t = sums["t"][hi] - sums["t"][lo]
     s_tt = sums["tt"][hi] - sums["tt"][lo]
     denominator = count * s_tt - s_t**2

@@ -119,9 +119,13 @@ def standstill_from_acceleration(
     typical = float(np.median(level[usable]))
     if not floor < max_floor_ratio * typical:
         return AccelerationStandstill(
-            np.zeros(t.size, dtype=bool), floor_m_per_s2=floor, typical_m_per_s2=typical,
-            notes=[f"standstill from the accelerations: none (the quietest stretch, {floor:.4f} m/s^2 rms, "
-                   f"is not much quieter than the typical {typical:.4f} m/s^2)"],
+            np.zeros(t.size, dtype=bool),
+            floor_m_per_s2=floor,
+            typical_m_per_s2=typical,
+            notes=[
+                f"standstill from the accelerations: none (the quietest stretch, {floor:.4f} m/s^2 rms, "
+                f"is not much quieter than the typical {typical:.4f} m/s^2)"
+            ],
         )
     quiet = level < floor_factor * floor
     standing = np.zeros(t.size, dtype=bool)
@@ -133,7 +137,6 @@ def standstill_from_acceleration(
     notes = [
         f"standstill from the accelerations: {len(intervals)} interval(s) where the axle-box is quiet "
         f"(rms above {highpass_hz:g} Hz below {floor_factor:g} x the floor {floor:.4f} m/s^2; "
-        f"moving typically {typical:.3f} m/s^2): "
-        + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in intervals[:10])
+        f"moving typically {typical:.3f} m/s^2): " + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in intervals[:10])
     ]
     return AccelerationStandstill(standing, intervals, floor, typical, notes)

@@ -67,7 +67,10 @@ def survey_mileposts_from_reference(
         chainage_ref = float((chainage[-1] if at_end else 0.0) + rel @ tangent)
         lateral = abs(float(tangent[0] * rel[1] - tangent[1] * rel[0]))
         beyond = -chainage_ref if chainage_ref < 0 else chainage_ref - chainage[-1]
-        notes.append(f"reference point lies {beyond:.1f} m beyond the surveyed stretch; survey mileposts extrapolated along its end direction")
+        notes.append(
+            f"reference point lies {beyond:.1f} m beyond the surveyed stretch; "
+            f"survey mileposts extrapolated along its end direction"
+        )
     if lateral > 1.0:
         notes.append(f"reference point is {lateral:.2f} m off the surveyed centreline")
     return reference_milepost_m + chainage - chainage_ref, notes
@@ -255,12 +258,14 @@ def milepost_from_survey(
     (milepost_m, SurveyAnchor), or None when the track overlaps the survey by
     less than ``min_overlap_m`` (the caller falls back on the reference point).
     """
-    t, x, y, s, sx, sy, sm = (np.asarray(a, dtype=float) for a in (time_s, x_m, y_m, distance_m, survey_x_m, survey_y_m,
-                                                                  survey_milepost_m))
+    t, x, y, s, sx, sy, sm = (
+        np.asarray(a, dtype=float) for a in (time_s, x_m, y_m, distance_m, survey_x_m, survey_y_m, survey_milepost_m)
+    )
     moving = np.asarray(moving, dtype=bool)
 
-    sub, projection, overlap, use = _survey_overlap(t, x, y, moving, sx, sy, max_lateral_m=max_lateral_m, observed=observed,
-                                                    sample_step_s=sample_step_s)
+    sub, projection, overlap, use = _survey_overlap(
+        t, x, y, moving, sx, sy, max_lateral_m=max_lateral_m, observed=observed, sample_step_s=sample_step_s
+    )
     s_use = s[sub][use]
     if np.count_nonzero(use) < 10 or np.ptp(s_use) < min_overlap_m:
         return None
@@ -268,8 +273,15 @@ def milepost_from_survey(
     t_use = t[sub][use]
 
     bias_time, bias, along_std, bias_prior_m = _survey_bias(
-        t_use, points, projection.lateral_m[use], sx, sy, prior_m=bias_prior_m, correlation_s=bias_correlation_s,
-        interval_s=comparison_interval_s, track_noise_m=track_noise_m,
+        t_use,
+        points,
+        projection.lateral_m[use],
+        sx,
+        sy,
+        prior_m=bias_prior_m,
+        correlation_s=bias_correlation_s,
+        interval_s=comparison_interval_s,
+        track_noise_m=track_noise_m,
     )
     bias_of_sample = np.column_stack([np.interp(t_use, bias_time, bias[:, 0]), np.interp(t_use, bias_time, bias[:, 1])])
     shifted = points - bias_of_sample
@@ -291,8 +303,18 @@ def milepost_from_survey(
     return milepost, anchor
 
 
-def _survey_overlap(t: np.ndarray, x: np.ndarray, y: np.ndarray, moving: np.ndarray, sx: np.ndarray, sy: np.ndarray, *,
-                    max_lateral_m: float, observed: np.ndarray | None, sample_step_s: float):
+def _survey_overlap(
+    t: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    moving: np.ndarray,
+    sx: np.ndarray,
+    sy: np.ndarray,
+    *,
+    max_lateral_m: float,
+    observed: np.ndarray | None,
+    sample_step_s: float,
+):
     """Step 1 of :func:`milepost_from_survey`: the track projected onto the line, and which samples overlap it.
 
     Returns the indices of the samples compared (every ``sample_step_s``),
@@ -348,7 +370,9 @@ def _survey_bias(
         feet = project_onto_polyline(shifted[:, 0], shifted[:, 1], survey_x_m, survey_y_m)
         normal = np.column_stack([-feet.tangent[:, 1], feet.tangent[:, 0]])
         lateral_raw = feet.lateral_m + np.einsum("ij,ij->i", normal, bias)
-        bias, covariance = _smooth_bias(bias_time, normal, lateral_raw, prior_m=prior_m, correlation_s=correlation_s, noise_m=track_noise_m)
+        bias, covariance = _smooth_bias(
+            bias_time, normal, lateral_raw, prior_m=prior_m, correlation_s=correlation_s, noise_m=track_noise_m
+        )
     along = feet.tangent
     along_std = np.sqrt(np.maximum(np.einsum("wi,wij,wj->w", along, covariance, along), 0.0))
     return bias_time, bias, along_std, float(prior_m)
@@ -437,7 +461,10 @@ def milepost_shift_by_correlation(
     lo = max(m[0], rm[0]) + max_shift_m
     hi = min(m[-1], rm[-1]) - max_shift_m
     if hi - lo < 10 * max_shift_m:
-        raise ValueError(f"the signals overlap by {hi - lo + 2 * max_shift_m:.1f} m: too little to search shifts of +-{max_shift_m:g} m")
+        raise ValueError(
+            f"the signals overlap by {hi - lo + 2 * max_shift_m:.1f} m: "
+            f"too little to search shifts of +-{max_shift_m:g} m"
+        )
     grid = np.arange(lo, hi, spacing_m)
     reference = np.interp(grid, rm, rv)
     reference = reference - reference.mean()

@@ -60,7 +60,12 @@ REFERENCE_DISTANCE_M = 120.0
 REFERENCE_MILEPOST_M = 40038.0
 TROLLEY_FROM_M, TROLLEY_TO_M, TROLLEY_STEP_M = 60.0, 160.0, 0.5
 GPS_GAP_S = (15.0, 16.0)  # fixes strictly inside are missing
-CHANNELS = (("az_a1_left", 1, "left"), ("az_a1_right", 1, "right"), ("az_a2_left", 2, "left"), ("az_a2_right", 2, "right"))
+CHANNELS = (
+    ("az_a1_left", 1, "left"),
+    ("az_a1_right", 1, "right"),
+    ("az_a2_left", 2, "left"),
+    ("az_a2_right", 2, "right"),
+)
 
 # (amplitude [mm], wavelength [m], phase [rad]) per rail
 PROFILE = {
@@ -214,7 +219,9 @@ def _edit_cell(text: str, row: int, column: str, value: str) -> str:
 def _drop_column(text: str, column: str) -> str:
     lines = text.split("\n")
     index = lines[0].split(",").index(column)
-    return "\n".join(",".join(c for k, c in enumerate(line.split(",")) if k != index) if line else line for line in lines)
+    return "\n".join(
+        ",".join(c for k, c in enumerate(line.split(",")) if k != index) if line else line for line in lines
+    )
 
 
 def _rename_column(text: str, old: str, new: str) -> str:
@@ -272,11 +279,17 @@ def bad_runs(base: dict[str, str]) -> dict[str, dict[str, str | None]]:
         "crs_geographic_epsg_4326": {"run.yaml": yaml_.replace("crs: EPSG:23030", "crs: EPSG:4326")},
         "yaml_unknown_key_typo": {"run.yaml": yaml_.replace("sample_rate_hz:", "sample_rate_hx:")},
         "yaml_format_run2": {"run.yaml": yaml_.replace("format: run/1", "format: run/2")},
-        "yaml_bad_rail": {"run.yaml": yaml_.replace("az_a1_left: {axle: 1, rail: left}", "az_a1_left: {axle: 1, rail: centre}")},
-        "yaml_axle_zero": {"run.yaml": yaml_.replace("az_a2_right: {axle: 2, rail: right}", "az_a2_right: {axle: 0, rail: right}")},
+        "yaml_bad_rail": {
+            "run.yaml": yaml_.replace("az_a1_left: {axle: 1, rail: left}", "az_a1_left: {axle: 1, rail: centre}")
+        },
+        "yaml_axle_zero": {
+            "run.yaml": yaml_.replace("az_a2_right: {axle: 2, rail: right}", "az_a2_right: {axle: 0, rail: right}")
+        },
         "yaml_duplicate_key": {"run.yaml": yaml_.replace("  units: m/s^2\n", "  units: m/s^2\n  units: g\n")},
         "yaml_sample_rate_negative": {"run.yaml": yaml_.replace("sample_rate_hz: 100\n", "sample_rate_hz: -100\n")},
-        "yaml_reference_missing_y": {"run.yaml": "".join(line for line in yaml_.splitlines(keepends=True) if not line.startswith("  y: "))},
+        "yaml_reference_missing_y": {
+            "run.yaml": "".join(line for line in yaml_.splitlines(keepends=True) if not line.startswith("  y: "))
+        },
         "yaml_vehicle_typo": {"run.yaml": yaml_.replace("  m1_kg: 130", "  m1_kgs: 130")},
         "trolley_missing_z_right": {"trolley.csv": _drop_column(trolley, "z_right_mm")},
         "trolley_milepost_decreasing": {"trolley.csv": _reverse_milepost(trolley)},

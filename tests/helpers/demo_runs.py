@@ -58,10 +58,13 @@ def seed_earlier_demo(folder: Path) -> None:
     for name in ("parameters-sensor.yaml", "parameters-paper.yaml"):
         shutil.copyfile(UNITY, folder / name)
     (folder / "line-map.sqlite").write_bytes(b"the map of an earlier demo\n")
-    for name, text in (("process/profile.csv", "milepost_m,z_left_mm,z_right_mm\n0.0,0.0,0.0\n"),
-                       ("process/processing-log.txt", "an earlier demo\n"),
-                       ("validation/metrics.json", "{}\n"), ("validation/report.html", "<html>an earlier demo</html>\n"),
-                       ("validation/figures/profiles.png", "not a png\n")) + tuple((name, "stale\n") for name in STALE_FILES):
+    for name, text in (
+        ("process/profile.csv", "milepost_m,z_left_mm,z_right_mm\n0.0,0.0,0.0\n"),
+        ("process/processing-log.txt", "an earlier demo\n"),
+        ("validation/metrics.json", "{}\n"),
+        ("validation/report.html", "<html>an earlier demo</html>\n"),
+        ("validation/figures/profiles.png", "not a png\n"),
+    ) + tuple((name, "stale\n") for name in STALE_FILES):
         (folder / name).parent.mkdir(parents=True, exist_ok=True)
         (folder / name).write_text(text, encoding="utf-8")
 
@@ -79,7 +82,8 @@ class KilledDemo:
 
 @dataclass
 class DemoRuns:
-    """The finished demo (its folder, stdout, stderr, exit status and wall time), its state before and after, and the killed ones."""
+    """The finished demo (its folder, stdout, stderr, exit status and wall time),
+    its state before and after, and the killed ones."""
 
     out: Path
     stdout: str
@@ -92,8 +96,13 @@ class DemoRuns:
 
 
 def _start(out: Path, **streams) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "trackcal.cli", *DEMO_ARGV, "--out", str(out)], cwd=ROOT, env=ENVIRONMENT,
-                            text=True, **streams)
+    return subprocess.Popen(
+        [sys.executable, "-m", "trackcal.cli", *DEMO_ARGV, "--out", str(out)],
+        cwd=ROOT,
+        env=ENVIRONMENT,
+        text=True,
+        **streams,
+    )
 
 
 def _kill_after(process: subprocess.Popen, record: KilledDemo, fraction: float, rng: random.Random) -> None:
@@ -124,7 +133,9 @@ def run_demos(folder: Path, kills=DEMO_KILLS, *, seed: str = "kill/demo") -> Dem
         shutil.copytree(template, target)
         record = KilledDemo(trigger)
         process = _start(target, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
-        thread = threading.Thread(target=_kill_after, args=(process, record, fraction, random.Random(f"{seed}/{number}")))
+        thread = threading.Thread(
+            target=_kill_after, args=(process, record, fraction, random.Random(f"{seed}/{number}"))
+        )
         thread.start()
         records.append((record, target))
         threads.append(thread)
@@ -136,4 +147,6 @@ def run_demos(folder: Path, kills=DEMO_KILLS, *, seed: str = "kill/demo") -> Dem
         thread.join(timeout=900)
     for record, target in records:
         record.state = snapshot(target)
-    return DemoRuns(out, stdout, stderr, finished.returncode, duration, old, snapshot(out), [record for record, _ in records])
+    return DemoRuns(
+        out, stdout, stderr, finished.returncode, duration, old, snapshot(out), [record for record, _ in records]
+    )

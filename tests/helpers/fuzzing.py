@@ -50,17 +50,63 @@ HANDMADE = ROOT / "tests" / "data" / "runs" / "handmade"
 VALID_BASE = ROOT / "tests" / "data" / "bad_runs" / "valid_base"
 SMALL_CONFIG = ROOT / "tests" / "data" / "configs" / "small-line.yaml"
 LINE_CONFIG = ROOT / "data" / "lines" / "alicante-l1" / "config.yaml"
-PARAMETER_FILES = sorted((ROOT / "data" / "parameters").glob("*.yaml")) + sorted((ROOT / "tests" / "data" / "params").glob("*.yaml"))
+PARAMETER_FILES = sorted((ROOT / "data" / "parameters").glob("*.yaml")) + sorted(
+    (ROOT / "tests" / "data" / "params").glob("*.yaml")
+)
 EXPERIMENT_FILES = sorted((ROOT / "experiments").glob("*.yaml"))
 
 RUN_FILES = ("run.yaml", "accel.csv", "gps.csv", "trolley.csv")
 
 # Values nobody thought of, for CSV cells and YAML scalars.
 NASTY = [
-    "", " ", "nan", "NaN", "-nan", "inf", "-inf", "Infinity", "1e308", "-1e308", "1e309", "-1e309", "1e-308",
-    "4.9e-324", "-0", "-0.0", "0", "+1", "1e5", "-1e5", "1e12", "-1", "abc", "0x1A", "1_000", "1,5", "\u0661\u0662",
-    "True", "false", "null", "~", ".nan", ".inf", "-.inf", "'1'", '"', "[1, 2]", "{a: 1}", "9" * 400, "1e", "--1",
-    "\x00", "\t", "é", "2147483648", "-9223372036854775809", "1/0", "0.1O3",
+    "",
+    " ",
+    "nan",
+    "NaN",
+    "-nan",
+    "inf",
+    "-inf",
+    "Infinity",
+    "1e308",
+    "-1e308",
+    "1e309",
+    "-1e309",
+    "1e-308",
+    "4.9e-324",
+    "-0",
+    "-0.0",
+    "0",
+    "+1",
+    "1e5",
+    "-1e5",
+    "1e12",
+    "-1",
+    "abc",
+    "0x1A",
+    "1_000",
+    "1,5",
+    "\u0661\u0662",
+    "True",
+    "false",
+    "null",
+    "~",
+    ".nan",
+    ".inf",
+    "-.inf",
+    "'1'",
+    '"',
+    "[1, 2]",
+    "{a: 1}",
+    "9" * 400,
+    "1e",
+    "--1",
+    "\x00",
+    "\t",
+    "é",
+    "2147483648",
+    "-9223372036854775809",
+    "1/0",
+    "0.1O3",
 ]
 
 
@@ -92,7 +138,7 @@ def delete_bytes(data: bytes, rng: random.Random) -> bytes:
     if not data:
         return data
     start = rng.randrange(len(data))
-    return data[:start] + data[start + rng.randint(1, 64):]
+    return data[:start] + data[start + rng.randint(1, 64) :]
 
 
 def truncate(data: bytes, rng: random.Random) -> bytes:
@@ -139,8 +185,11 @@ def csv_column_scale(data: bytes, rng: random.Random) -> bytes:
         except ValueError:
             continue
         cells[column] = {
-            "huge": repr(value * 1e300), "tiny": repr(value * 1e-300), "negzero": "-0",
-            "constant": "1e308", "negate": repr(-value),
+            "huge": repr(value * 1e300),
+            "tiny": repr(value * 1e-300),
+            "negzero": "-0",
+            "constant": "1e308",
+            "negate": repr(-value),
         }[mode]
         lines[i] = ",".join(cells)
     return _join(lines)
@@ -187,7 +236,7 @@ def csv_columns(data: bytes, rng: random.Random) -> bytes:
             name = cells[column]
             if action == "rename" and name:
                 position = rng.randrange(len(name))
-                name = name[:position] + rng.choice("xyz_1") + name[position + 1:]
+                name = name[:position] + rng.choice("xyz_1") + name[position + 1 :]
             elif action == "duplicate_name":
                 name = cells[(column + 1) % len(cells)]
             elif action == "case":
@@ -216,12 +265,14 @@ def yaml_value(data: bytes, rng: random.Random) -> bytes:
         value = rng.choice(NASTY + ["[]", "{}", "-1", "0", "1e-308", "1e308"])
         if value in ("", '"', "'1'") or any(ch in value for ch in ",{}[]"):
             value = repr(value) if value else "''"
-        line = line[: match.start(3)] + value + " " + line[match.end(3):]
+        line = line[: match.start(3)] + value + " " + line[match.end(3) :]
     else:
         match = _YAML_VALUE.match(line)
         if match is None:
             return data
-        value = rng.choice(NASTY + ["[]", "{}", "-1", "0", "1e-308", "1e308", "!!binary aGk=", "*anchor", "!!python/none"])
+        value = rng.choice(
+            NASTY + ["[]", "{}", "-1", "0", "1e-308", "1e308", "!!binary aGk=", "*anchor", "!!python/none"]
+        )
         line = f"{match.group(1)}{match.group(2)}{match.group(3)}{value}"
     lines[index] = line
     return _join(lines)
@@ -229,7 +280,9 @@ def yaml_value(data: bytes, rng: random.Random) -> bytes:
 
 def yaml_key(data: bytes, rng: random.Random) -> bytes:
     lines = _lines(data)
-    candidates = [i for i, line in enumerate(lines) if _YAML_VALUE.match(line) or re.match(r"^\s*[A-Za-z_]\w*\s*:\s*$", line)]
+    candidates = [
+        i for i, line in enumerate(lines) if _YAML_VALUE.match(line) or re.match(r"^\s*[A-Za-z_]\w*\s*:\s*$", line)
+    ]
     if not candidates:
         return data
     index = rng.choice(candidates)
@@ -240,7 +293,9 @@ def yaml_key(data: bytes, rng: random.Random) -> bytes:
         if match:
             name = match.group(2)
             position = rng.randrange(len(name))
-            lines[index] = line[: match.start(2)] + name[:position] + rng.choice("xqs_") + name[position:] + line[match.end(2):]
+            lines[index] = (
+                line[: match.start(2)] + name[:position] + rng.choice("xqs_") + name[position:] + line[match.end(2) :]
+            )
     elif action == "delete":
         del lines[index]
     elif action == "duplicate":
@@ -280,13 +335,28 @@ def line_endings(data: bytes, rng: random.Random) -> bytes:
 
 
 CSV_CORRUPTIONS: dict[str, Callable[[bytes, random.Random], bytes]] = {
-    "flip_bytes": flip_bytes, "insert_bytes": insert_bytes, "delete_bytes": delete_bytes, "truncate": truncate,
-    "empty": empty, "cell": csv_cell, "column_scale": csv_column_scale, "rows": csv_rows, "columns": csv_columns,
-    "encoding": encoding, "line_endings": line_endings,
+    "flip_bytes": flip_bytes,
+    "insert_bytes": insert_bytes,
+    "delete_bytes": delete_bytes,
+    "truncate": truncate,
+    "empty": empty,
+    "cell": csv_cell,
+    "column_scale": csv_column_scale,
+    "rows": csv_rows,
+    "columns": csv_columns,
+    "encoding": encoding,
+    "line_endings": line_endings,
 }
 YAML_CORRUPTIONS: dict[str, Callable[[bytes, random.Random], bytes]] = {
-    "flip_bytes": flip_bytes, "insert_bytes": insert_bytes, "delete_bytes": delete_bytes, "truncate": truncate,
-    "empty": empty, "value": yaml_value, "key": yaml_key, "encoding": encoding, "line_endings": line_endings,
+    "flip_bytes": flip_bytes,
+    "insert_bytes": insert_bytes,
+    "delete_bytes": delete_bytes,
+    "truncate": truncate,
+    "empty": empty,
+    "value": yaml_value,
+    "key": yaml_key,
+    "encoding": encoding,
+    "line_endings": line_endings,
 }
 
 
@@ -341,7 +411,12 @@ def _run_kind(file_name: str, command: str) -> Callable:
         folder = _copy_run(source, workdir)
         out = workdir / "out"
         if command == "process":
-            return folder / file_name, ["process", str(folder), "--out", str(out)], out, ("profile.csv", "defects.csv", "processing-log.json", "processing-log.txt")
+            return (
+                folder / file_name,
+                ["process", str(folder), "--out", str(out)],
+                out,
+                ("profile.csv", "defects.csv", "processing-log.json", "processing-log.txt"),
+            )
         if command == "calibrate-checks":
             return folder / file_name, ["__calibrate_checks__", str(folder)], None, ()
         return folder / file_name, ["__read_run__", str(folder)], None, ()
@@ -356,11 +431,21 @@ def _parameter_kind(command: str) -> Callable:
         shutil.copyfile(source, path)
         if command == "convert":
             out = workdir / "converted.json"
-            return path, ["params", "convert", str(path), "--to", rng.choice(["json", "yaml"]), "--out", str(out)], out, ()
+            return (
+                path,
+                ["params", "convert", str(path), "--to", rng.choice(["json", "yaml"]), "--out", str(out)],
+                out,
+                (),
+            )
         if command == "process":
             out = workdir / "out"
             run = _copy_run(HANDMADE, workdir)
-            return path, ["process", str(run), "--params", str(path), "--out", str(out)], out, ("profile.csv", "defects.csv")
+            return (
+                path,
+                ["process", str(run), "--params", str(path), "--out", str(out)],
+                out,
+                ("profile.csv", "defects.csv"),
+            )
         other = PARAMETER_FILES[(PARAMETER_FILES.index(source) + 1) % len(PARAMETER_FILES)]
         if command == "diff":
             return path, ["params", "diff", str(path), str(other)], None, ()
@@ -383,7 +468,12 @@ def _config_kind(simulate: bool) -> Callable:
         shutil.copyfile(source, path)
         if simulate:
             out = workdir / "sim"
-            return path, ["simulate", str(path), "--out", str(out)], out, ("run/run.yaml", "run/accel.csv", "truth/summary.yaml")
+            return (
+                path,
+                ["simulate", str(path), "--out", str(out)],
+                out,
+                ("run/run.yaml", "run/accel.csv", "truth/summary.yaml"),
+            )
         return path, ["__load_config__", str(path)], None, ()
 
     return prepare
@@ -398,13 +488,23 @@ def _map_kind(action: str) -> Callable:
         if action == "process":
             shutil.copyfile(sources.one_run_map, path)
             out = workdir / "out"
-            return path, ["process", str(sources.second_run), "--map", str(path), "--out", str(out), "--no-progress"], out, PROCESS_OUTPUTS
+            return (
+                path,
+                ["process", str(sources.second_run), "--map", str(path), "--out", str(out), "--no-progress"],
+                out,
+                PROCESS_OUTPUTS,
+            )
         shutil.copyfile(sources.two_run_map, path)
         if action == "show":
             return path, ["map", "show", str(path)], None, ()
         if action == "view":
             out = workdir / "line.html"
-            return path, ["map", "view", str(path), "--out", str(out), "--overview-bins", "500", "--detail-budget", "1"], out, ()
+            return (
+                path,
+                ["map", "view", str(path), "--out", str(out), "--overview-bins", "500", "--detail-budget", "1"],
+                out,
+                (),
+            )
         out = workdir / action
         return path, ["map", action, str(path), "--out", str(out)], out, MAP_OUTPUTS[action]
 
@@ -414,8 +514,15 @@ def _map_kind(action: str) -> Callable:
 PROCESS_OUTPUTS = ("profile.csv", "defects.csv", "processing-log.json", "processing-log.txt")
 MAP_OUTPUTS = {
     "export": ("profile.csv", "defects.csv", "fused-uncertainty.csv", "provenance.json"),
-    "trend": ("trend.csv", "trend-summary.csv", "defect-growth.csv", "provenance.json", "trend-per-200m.png", "corrections.png",
-              "runs-registered.png"),
+    "trend": (
+        "trend.csv",
+        "trend-summary.csv",
+        "defect-growth.csv",
+        "provenance.json",
+        "trend-per-200m.png",
+        "corrections.png",
+        "runs-registered.png",
+    ),
 }
 
 
@@ -436,8 +543,14 @@ def _corrupt_map(path: Path, rng: random.Random) -> list[str]:
 MAP_KINDS: dict[str, InputKind] = {
     kind.name: kind
     for kind in [
-        InputKind(f"line map ({action})", False, _map_kind(action), corrupt_file=_corrupt_map, appends=action == "process",
-                  strict_errors=True)
+        InputKind(
+            f"line map ({action})",
+            False,
+            _map_kind(action),
+            corrupt_file=_corrupt_map,
+            appends=action == "process",
+            strict_errors=True,
+        )
         for action in ("show", "export", "trend", "view", "process")
     ]
 }
@@ -502,7 +615,8 @@ def _internal(argv: list[str]) -> None:
 
 
 def run_command(argv: list[str]) -> None:
-    """``trackcal ARGV`` in-process, raising what the command raises (the CLI would print a TrackcalError as one line)."""
+    """``trackcal ARGV`` in-process, raising what the command raises
+    (the CLI would print a TrackcalError as one line)."""
     from trackcal.cli import _expand_user, build_parser
 
     if argv[0].startswith("__"):
@@ -525,7 +639,11 @@ def run_case(kind: InputKind, workdir: Path, rng: random.Random) -> Verdict:
         target.write_bytes(data)
     before = _snapshot(out)
     given = _given(target)
-    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+    with (
+        warnings.catch_warnings(record=True) as caught,
+        contextlib.redirect_stdout(io.StringIO()),
+        contextlib.redirect_stderr(io.StringIO()),
+    ):
         warnings.simplefilter("always")
         try:
             run_command(argv)
@@ -534,7 +652,9 @@ def run_case(kind: InputKind, workdir: Path, rng: random.Random) -> Verdict:
             if _snapshot(out) != before or _staging(out):
                 return Verdict(kind.name, "partial", corruptions, f"output changed by a failing command: {message}")
             if _given(target) != given:
-                return Verdict(kind.name, "altered", corruptions, f"the input was changed by a failing command: {message}")
+                return Verdict(
+                    kind.name, "altered", corruptions, f"the input was changed by a failing command: {message}"
+                )
             if kind.strict_errors:
                 if str(target) not in message or not isinstance(error, _map_errors()):
                     return Verdict(kind.name, "unnamed", corruptions, f"{type(error).__name__}: {message}")
@@ -561,7 +681,11 @@ def run_case(kind: InputKind, workdir: Path, rng: random.Random) -> Verdict:
 
 def _given(target: Path) -> tuple:
     """The input's bytes and the names of what lies beside it under its name (``-wal``, ``-shm``, temporary files)."""
-    beside = sorted(p.name for p in target.parent.iterdir() if p.name != target.name and (p.name.startswith(target.name) or p.name.startswith(f".{target.name}")))
+    beside = sorted(
+        p.name
+        for p in target.parent.iterdir()
+        if p.name != target.name and (p.name.startswith(target.name) or p.name.startswith(f".{target.name}"))
+    )
     return (target.read_bytes() if target.is_file() else None, beside)
 
 
@@ -596,7 +720,10 @@ def _check_appended(target: Path, given: tuple) -> str:
         for suffix in ("", "-wal", "-shm"):
             Path(str(before) + suffix).unlink(missing_ok=True)
     if new_rows[: len(old_rows)] != old_rows or len(new_rows) != len(old_rows) + 1:
-        return f"the add rewrote the map: {len(old_rows)} rows before, {len(new_rows)} after, earlier rows changed: {new_rows[:len(old_rows)] != old_rows}"
+        return (
+            f"the add rewrote the map: {len(old_rows)} rows before, {len(new_rows)} after, "
+            f"earlier rows changed: {new_rows[: len(old_rows)] != old_rows}"
+        )
     if snapshot.runs[-1].name != "second":
         return f"the last run of the map is {snapshot.runs[-1].name!r}, not the one added"
     return ""
@@ -656,18 +783,26 @@ def _check_output(argv: list[str], out: Path) -> str:
 
 
 def check_kind_with_hypothesis(kind, examples: int) -> None:
-    """``examples`` seeded cases of ``kind`` (derandomised): each a clean result or one error naming the file, never worse."""
+    """``examples`` seeded cases of ``kind`` (derandomised):
+    each a clean result or one error naming the file, never worse."""
     import tempfile
 
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
 
-    @settings(max_examples=examples, derandomize=True, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+    @settings(
+        max_examples=examples,
+        derandomize=True,
+        deadline=None,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow],
+    )
     @given(seed=st.integers(min_value=0, max_value=2**32 - 1))
     def check(seed):
         with tempfile.TemporaryDirectory() as folder:
             verdict = run_case(kind, Path(folder), random.Random(seed))
-        assert verdict.outcome in ("clean", "error"), f"{verdict.outcome} after {verdict.corruptions}:\n{verdict.message}"
+        assert verdict.outcome in ("clean", "error"), (
+            f"{verdict.outcome} after {verdict.corruptions}:\n{verdict.message}"
+        )
 
     check()
-

@@ -53,7 +53,9 @@ def synthetic_snapshot(
     dips = np.sort(rng.uniform(milepost[0] + 50, milepost[-1] - 50, size=dip_count))
     for centre in dips:
         rail = RAILS[int(rng.integers(2))]
-        truth[rail] = truth[rail] + 1e3 * cosine_dip(milepost, float(centre), float(rng.uniform(6, 14)), float(rng.uniform(0.009, 0.016)))
+        truth[rail] = truth[rail] + 1e3 * cosine_dip(
+            milepost, float(centre), float(rng.uniform(6, 14)), float(rng.uniform(0.009, 0.016))
+        )
 
     first = datetime(2025, 1, 6, 8, 0, tzinfo=timezone.utc)
     runs, profiles, corrections = [], {}, {}
@@ -68,8 +70,11 @@ def synthetic_snapshot(
         years = index * 2.0 / max(run_count - 1, 1)
         # a smooth correction along the run: a bias plus a slow wander [m]
         phase = rng.uniform(0, 2 * np.pi, size=2)
-        correction = (rng.normal(0, 0.6) + 0.3 * np.sin(2 * np.pi * milepost / 700.0 + phase[0])
-                      + 0.15 * np.sin(2 * np.pi * milepost / 230.0 + phase[1]))
+        correction = (
+            rng.normal(0, 0.6)
+            + 0.3 * np.sin(2 * np.pi * milepost / 700.0 + phase[0])
+            + 0.15 * np.sin(2 * np.pi * milepost / 230.0 + phase[1])
+        )
         correction[:lo] = np.nan
         correction[hi:] = np.nan
         residual = 0.05 * np.sin(2 * np.pi * milepost / 300.0 + phase[0])  # what registration leaves
@@ -83,14 +88,23 @@ def synthetic_snapshot(
         profiles[run_id] = rails
         corrections[run_id] = correction
         direction = "increasing" if index % 2 == 0 else "decreasing"
-        runs.append(RunRecord(
-            run_id=run_id, name=f"line 1 pass {index + 1}", started_utc=when.isoformat().replace("+00:00", "Z"),
-            vehicle="tram 4101", parameter_file_sha256="ab12" * 16 if index < run_count - 2 else "cd34" * 16,
-            direction=direction, speed_min_km_per_h=float(rng.uniform(30, 45)), speed_max_km_per_h=float(rng.uniform(55, 80)),
-            milepost_start_m=float(milepost[lo]), milepost_end_m=float(milepost[hi - 1]),
-            status="anchored" if index == 0 else "registered", correlation=float(rng.uniform(0.95, 0.995)),
-            correction_rms_m=float(np.sqrt(np.nanmean(correction ** 2))),
-        ))
+        runs.append(
+            RunRecord(
+                run_id=run_id,
+                name=f"line 1 pass {index + 1}",
+                started_utc=when.isoformat().replace("+00:00", "Z"),
+                vehicle="tram 4101",
+                parameter_file_sha256="ab12" * 16 if index < run_count - 2 else "cd34" * 16,
+                direction=direction,
+                speed_min_km_per_h=float(rng.uniform(30, 45)),
+                speed_max_km_per_h=float(rng.uniform(55, 80)),
+                milepost_start_m=float(milepost[lo]),
+                milepost_end_m=float(milepost[hi - 1]),
+                status="anchored" if index == 0 else "registered",
+                correlation=float(rng.uniform(0.95, 0.995)),
+                correction_rms_m=float(np.sqrt(np.nanmean(correction**2))),
+            )
+        )
 
     fused = {}
     for rail in RAILS:
@@ -102,8 +116,12 @@ def synthetic_snapshot(
             sd = spread / np.sqrt(count)
         mean[count == 0] = np.nan
         sd[count < 2] = np.nan
-        fused[rail] = FusedRail(z_mm=mean, sd_mm=sd, n_runs=count.astype(int),
-                                absolute_error_m=np.where(count > 0, 1.0 / np.sqrt(np.maximum(count, 1)), np.nan))
+        fused[rail] = FusedRail(
+            z_mm=mean,
+            sd_mm=sd,
+            n_runs=count.astype(int),
+            absolute_error_m=np.where(count > 0, 1.0 / np.sqrt(np.maximum(count, 1)), np.nan),
+        )
 
     trolley = {}
     if trolley_m is not None:
@@ -114,15 +132,26 @@ def synthetic_snapshot(
     for rail in RAILS:
         defects += [_map_defect(d, None) for d in _finite_defects(milepost, fused[rail].z_mm, rail)]
         for record in runs:
-            defects += [_map_defect(d, record.run_id) for d in _finite_defects(milepost, profiles[record.run_id][rail], rail)]
+            defects += [
+                _map_defect(d, record.run_id) for d in _finite_defects(milepost, profiles[record.run_id][rail], rail)
+            ]
 
     trend = _trend_rows(milepost, spacing_m, profiles, runs)
 
     return MapSnapshot(
-        line="alicante-l1 (synthetic)", milepost_m=milepost, runs=tuple(runs), run_profiles=profiles,
-        corrections_m=corrections, fused=fused, trolley=trolley, defects=tuple(defects), trend=tuple(trend),
-        frame={"anchor": "trolley 37800-37956.5" if trolley_m else "GPS of all runs",
-               "absolute_error_rms_m": round(1.0 / np.sqrt(run_count), 3)},
+        line="alicante-l1 (synthetic)",
+        milepost_m=milepost,
+        runs=tuple(runs),
+        run_profiles=profiles,
+        corrections_m=corrections,
+        fused=fused,
+        trolley=trolley,
+        defects=tuple(defects),
+        trend=tuple(trend),
+        frame={
+            "anchor": "trolley 37800-37956.5" if trolley_m else "GPS of all runs",
+            "absolute_error_rms_m": round(1.0 / np.sqrt(run_count), 3),
+        },
         parameter_files={"ab12" * 16: "parameters-sensor.yaml", "cd34" * 16: "parameters-sensor-2026.yaml"},
     )
 
@@ -140,10 +169,16 @@ def _trend_rows(milepost, spacing_m, profiles, runs) -> list[TrendRow]:
                 inside = segment == number
                 if inside.sum() < 0.5 * 200.0 / spacing_m:
                     continue
-                trend.append(TrendRow(run_id=record.run_id, started_utc=record.started_utc, rail=rail,
-                                      segment_start_m=float(milepost[0] + 200.0 * number),
-                                      segment_end_m=float(min(milepost[0] + 200.0 * (number + 1), milepost[-1])),
-                                      sd_mm=float(d1[inside].std())))
+                trend.append(
+                    TrendRow(
+                        run_id=record.run_id,
+                        started_utc=record.started_utc,
+                        rail=rail,
+                        segment_start_m=float(milepost[0] + 200.0 * number),
+                        segment_end_m=float(min(milepost[0] + 200.0 * (number + 1), milepost[-1])),
+                        sd_mm=float(d1[inside].std()),
+                    )
+                )
     return trend
 
 
@@ -175,10 +210,20 @@ def processed_default_line_snapshot() -> MapSnapshot:
     covered = np.flatnonzero(np.isfinite(profiles["run-01"]["left"]))
     sha = hashlib.sha256(str(parameters.provenance).encode()).hexdigest()
     record = RunRecord(
-        run_id="run-01", name=run.metadata.name, started_utc=None, vehicle="default line vehicle",
-        parameter_file_sha256=sha, direction="increasing", speed_min_km_per_h=float(speed.min()),
-        speed_max_km_per_h=float(speed.max()), milepost_start_m=float(milepost[covered[0]]),
-        milepost_end_m=float(milepost[covered[-1]]), status="gps", correlation=float("nan"), correction_rms_m=0.0)
+        run_id="run-01",
+        name=run.metadata.name,
+        started_utc=None,
+        vehicle="default line vehicle",
+        parameter_file_sha256=sha,
+        direction="increasing",
+        speed_min_km_per_h=float(speed.min()),
+        speed_max_km_per_h=float(speed.max()),
+        milepost_start_m=float(milepost[covered[0]]),
+        milepost_end_m=float(milepost[covered[-1]]),
+        status="gps",
+        correlation=float("nan"),
+        correction_rms_m=0.0,
+    )
     survey = run.trolley
     trolley = {}
     if survey is not None and survey.milepost_m is not None:
@@ -187,15 +232,28 @@ def processed_default_line_snapshot() -> MapSnapshot:
         inside = (milepost >= at[0]) & (milepost <= at[-1])
         for rail, column in (("left", survey.z_left_mm), ("right", survey.z_right_mm)):
             trolley[rail] = np.where(inside, np.interp(milepost, at, np.asarray(column)[order]), np.nan)
-    fused = {rail: FusedRail(z_mm=profiles["run-01"][rail], sd_mm=np.full(milepost.size, np.nan),
-                             n_runs=np.isfinite(profiles["run-01"][rail]).astype(int),
-                             absolute_error_m=np.full(milepost.size, np.nan)) for rail in RAILS}
+    fused = {
+        rail: FusedRail(
+            z_mm=profiles["run-01"][rail],
+            sd_mm=np.full(milepost.size, np.nan),
+            n_runs=np.isfinite(profiles["run-01"][rail]).astype(int),
+            absolute_error_m=np.full(milepost.size, np.nan),
+        )
+        for rail in RAILS
+    }
     defects = [_map_defect(d, "run-01") for d in result.defects] + [_map_defect(d, None) for d in result.defects]
     return MapSnapshot(
-        line="alicante-l1", milepost_m=milepost, runs=(record,), run_profiles=profiles,
-        corrections_m={"run-01": np.where(np.isfinite(profiles["run-01"]["left"]), 0.0, np.nan)}, fused=fused,
-        trolley=trolley, defects=tuple(defects), trend=tuple(_trend_rows(milepost, spacing, profiles, [record])),
-        frame={"anchor": "GPS of one run (no registration)"}, parameter_files={sha: result.parameter_source},
+        line="alicante-l1",
+        milepost_m=milepost,
+        runs=(record,),
+        run_profiles=profiles,
+        corrections_m={"run-01": np.where(np.isfinite(profiles["run-01"]["left"]), 0.0, np.nan)},
+        fused=fused,
+        trolley=trolley,
+        defects=tuple(defects),
+        trend=tuple(_trend_rows(milepost, spacing, profiles, [record])),
+        frame={"anchor": "GPS of one run (no registration)"},
+        parameter_files={sha: result.parameter_source},
     )
 
 
@@ -203,10 +261,17 @@ def _finite_defects(milepost: np.ndarray, z: np.ndarray, rail: str):
     covered = np.flatnonzero(np.isfinite(z))
     if covered.size < 16:
         return []
-    return find_defects(milepost[covered[0]: covered[-1] + 1], z[covered[0]: covered[-1] + 1], rail, NRV, 70.0)
+    return find_defects(milepost[covered[0] : covered[-1] + 1], z[covered[0] : covered[-1] + 1], rail, NRV, 70.0)
 
 
 def _map_defect(defect, run_id: str | None) -> MapDefect:
-    return MapDefect(rail=defect.rail, kind=defect.kind, start_m=defect.start_m, end_m=defect.end_m,
-                     peak_milepost_m=defect.peak_milepost_m, value_mm=defect.value_mm, limit_mm=defect.limit_mm,
-                     run_id=run_id)
+    return MapDefect(
+        rail=defect.rail,
+        kind=defect.kind,
+        start_m=defect.start_m,
+        end_m=defect.end_m,
+        peak_milepost_m=defect.peak_milepost_m,
+        value_mm=defect.value_mm,
+        limit_mm=defect.limit_mm,
+        run_id=run_id,
+    )

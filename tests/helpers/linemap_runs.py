@@ -80,10 +80,15 @@ def processed_run(
     if trolley is not None:
         inside = (grid_true >= trolley[0]) & (grid_true <= trolley[1])
         survey = SimpleNamespace(
-            milepost_m=grid_true[inside], x_m=grid_true[inside], y_m=np.zeros(inside.sum()),
-            z_left_mm=profiles["left"][inside], z_right_mm=profiles["right"][inside],
+            milepost_m=grid_true[inside],
+            x_m=grid_true[inside],
+            y_m=np.zeros(inside.sum()),
+            z_left_mm=profiles["left"][inside],
+            z_right_mm=profiles["right"][inside],
         )
-    metadata = SimpleNamespace(name=name, survey_crs="EPSG:23030", reference=reference, vehicle=table3_vehicle(), started_utc=started_utc)
+    metadata = SimpleNamespace(
+        name=name, survey_crs="EPSG:23030", reference=reference, vehicle=table3_vehicle(), started_utc=started_utc
+    )
     run = SimpleNamespace(metadata=metadata, trolley=survey, path=None)
     return processed, run
 
@@ -103,11 +108,25 @@ def with_dip(base, depth_mm: float):
 
 
 def growing_dip_map(path, base) -> None:
-    """A map at ``path``: a surveyed run without a date, then four dated runs in both directions, each with its own GPS error."""
+    """A map at ``path``: a surveyed run without a date,
+    then four dated runs in both directions, each with its own GPS error."""
     add_run(path, *processed_run(with_dip(base, DEPTHS_MM[0]), seed=20, name="surveyed", trolley=(1500.0, 1656.5)))
-    errors = [lambda t: 0.8 + 0.3 * np.sin(t / 170.0), lambda t: -0.6 + 0.2 * np.cos(t / 230.0),
-              lambda t: 1.1 - 0.25 * np.sin(t / 310.0), lambda t: -0.9 + 0.3 * np.sin(t / 190.0)]
+    errors = [
+        lambda t: 0.8 + 0.3 * np.sin(t / 170.0),
+        lambda t: -0.6 + 0.2 * np.cos(t / 230.0),
+        lambda t: 1.1 - 0.25 * np.sin(t / 310.0),
+        lambda t: -0.9 + 0.3 * np.sin(t / 190.0),
+    ]
     for index, (date, depth) in enumerate(zip(DATES, DEPTHS_MM)):
         direction = "increasing" if index % 2 == 0 else "decreasing"
-        add_run(path, *processed_run(with_dip(base, depth), errors[index], seed=21 + index, name=f"q{index + 1}",
-                                     started_utc=date, direction=direction))
+        add_run(
+            path,
+            *processed_run(
+                with_dip(base, depth),
+                errors[index],
+                seed=21 + index,
+                name=f"q{index + 1}",
+                started_utc=date,
+                direction=direction,
+            ),
+        )

@@ -87,7 +87,12 @@ def map_sources() -> MapSources:
         atexit.register(shutil.rmtree, folder, True)
         run = read_run(LINE_RUN)
         second = folder / "second-run"
-        write_run(dataclasses.replace(run, metadata=dataclasses.replace(run.metadata, name="second"), trolley=None, path=None), second)
+        write_run(
+            dataclasses.replace(
+                run, metadata=dataclasses.replace(run.metadata, name="second"), trolley=None, path=None
+            ),
+            second,
+        )
         one, two = folder / "one-run.map", folder / "two-run.map"
         with contextlib.redirect_stdout(io.StringIO()):
             assert main(["process", str(LINE_RUN), "--map", str(one), "--out", str(folder / "first-out")]) == 0
@@ -174,35 +179,63 @@ def _sqlite(path: Path) -> sqlite3.Connection:
 def another_program(path: Path, rng: random.Random) -> str:
     from trackcal.linemap.store import APPLICATION_ID
 
-    kind = rng.choice(["browser history", "geopackage", "study store", "empty database", "meta and runs of another schema",
-                       "map tables without rows"])
+    kind = rng.choice(
+        [
+            "browser history",
+            "geopackage",
+            "study store",
+            "empty database",
+            "meta and runs of another schema",
+            "map tables without rows",
+        ]
+    )
     path.unlink()
     with _sqlite(path) as connection:
         if kind == "browser history":
-            connection.execute("CREATE TABLE moz_places (id INTEGER PRIMARY KEY, url TEXT, title TEXT, visit_count INTEGER)")
-            connection.executemany("INSERT INTO moz_places (url, title, visit_count) VALUES (?, ?, ?)",
-                                   [(f"https://example.org/{i}", f"page {i}", i) for i in range(50)])
+            connection.execute(
+                "CREATE TABLE moz_places (id INTEGER PRIMARY KEY, url TEXT, title TEXT, visit_count INTEGER)"
+            )
+            connection.executemany(
+                "INSERT INTO moz_places (url, title, visit_count) VALUES (?, ?, ?)",
+                [(f"https://example.org/{i}", f"page {i}", i) for i in range(50)],
+            )
         elif kind == "geopackage":
             connection.execute("PRAGMA application_id = 1196444487")  # 'GPKG'
-            connection.execute("CREATE TABLE gpkg_contents (table_name TEXT PRIMARY KEY, data_type TEXT, identifier TEXT)")
+            connection.execute(
+                "CREATE TABLE gpkg_contents (table_name TEXT PRIMARY KEY, data_type TEXT, identifier TEXT)"
+            )
             connection.execute("INSERT INTO gpkg_contents VALUES ('track', 'features', 'track')")
         elif kind == "study store":
             connection.execute("CREATE TABLE studies (study_id INTEGER PRIMARY KEY, study_name TEXT)")
-            connection.execute("CREATE TABLE trials (trial_id INTEGER PRIMARY KEY, study_id INTEGER, state TEXT, value REAL)")
-            connection.executemany("INSERT INTO trials (study_id, state, value) VALUES (1, 'COMPLETE', ?)", [(rng.random(),) for _ in range(30)])
+            connection.execute(
+                "CREATE TABLE trials (trial_id INTEGER PRIMARY KEY, study_id INTEGER, state TEXT, value REAL)"
+            )
+            connection.executemany(
+                "INSERT INTO trials (study_id, state, value) VALUES (1, 'COMPLETE', ?)",
+                [(rng.random(),) for _ in range(30)],
+            )
         elif kind == "empty database":
             connection.execute("PRAGMA user_version = 7")
         else:
             connection.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-            connection.executemany("INSERT INTO meta VALUES (?, ?)", [("schema_version", "1"), ("line", "somewhere"),
-                                                                       ("grid_spacing_m", "0.25"), ("created_utc", "2026-01-01T00:00:00Z")])
+            connection.executemany(
+                "INSERT INTO meta VALUES (?, ?)",
+                [
+                    ("schema_version", "1"),
+                    ("line", "somewhere"),
+                    ("grid_spacing_m", "0.25"),
+                    ("created_utc", "2026-01-01T00:00:00Z"),
+                ],
+            )
             if kind == "meta and runs of another schema":
                 connection.execute("CREATE TABLE runs (id INTEGER PRIMARY KEY, name TEXT, seq INTEGER)")
                 connection.executemany("INSERT INTO runs (name, seq) VALUES (?, ?)", [("a", 1), ("b", 2)])
             else:
                 from trackcal.linemap.store import SCHEMA
 
-                connection.executescript(SCHEMA.replace("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);", ""))
+                connection.executescript(
+                    SCHEMA.replace("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);", "")
+                )
         with_id = kind not in ("geopackage",) and rng.random() < 0.7
         if with_id:
             connection.execute(f"PRAGMA application_id = {APPLICATION_ID}")
@@ -215,8 +248,22 @@ def _drop_triggers(connection) -> None:
 
 
 def wrong_schema(path: Path, rng: random.Random) -> str:
-    change = rng.choice(["drop runs", "drop meta", "drop column", "rename column", "add column", "schema version",
-                         "application id", "remove meta key", "add meta key", "drop triggers", "journal mode", "vacuum"])
+    change = rng.choice(
+        [
+            "drop runs",
+            "drop meta",
+            "drop column",
+            "rename column",
+            "add column",
+            "schema version",
+            "application id",
+            "remove meta key",
+            "add meta key",
+            "drop triggers",
+            "journal mode",
+            "vacuum",
+        ]
+    )
     with _sqlite(path) as connection:
         if change == "drop runs":
             connection.execute("DROP TABLE runs")
@@ -232,7 +279,10 @@ def wrong_schema(path: Path, rng: random.Random) -> str:
                 connection.execute(f"ALTER TABLE runs RENAME COLUMN {column} TO {column}_old")
             change += f" {column}"
         elif change == "add column":
-            connection.execute(f"ALTER TABLE runs ADD COLUMN extra_{rng.randrange(100)} {rng.choice(['TEXT', 'REAL', 'BLOB'])} DEFAULT 1")
+            connection.execute(
+                f"ALTER TABLE runs ADD COLUMN extra_{rng.randrange(100)} "
+                f"{rng.choice(['TEXT', 'REAL', 'BLOB'])} DEFAULT 1"
+            )
         elif change == "schema version":
             _drop_triggers(connection)
             value = rng.choice(["0", "2", "1.0", "one", "", " 1"])
@@ -258,8 +308,29 @@ def wrong_schema(path: Path, rng: random.Random) -> str:
 
 _INTEGER_VALUES = [0, -1, 1, 2**31, 2**62, -(2**62), 10**15, 1.5, "x", "12", b"\x00", None]
 _REAL_VALUES = [float("inf"), float("-inf"), 1e308, -1e308, 0.0, -0.0, 5e-324, -1.0, 1e12, "abc", "1.5", b"\x01", None]
-_TEXT_VALUES = ["", "x" * 5000, "not json", "[1, 2", "\x00", "é", None, 123, 4.5, "decreasing", "increasing", "sideways",
-                "registered", "anchored", "gps", "lost", "2026-13-45T99:99:99Z", "{}", "[]", '["a", 1]', b"\xff\xfe"]
+_TEXT_VALUES = [
+    "",
+    "x" * 5000,
+    "not json",
+    "[1, 2",
+    "\x00",
+    "é",
+    None,
+    123,
+    4.5,
+    "decreasing",
+    "increasing",
+    "sideways",
+    "registered",
+    "anchored",
+    "gps",
+    "lost",
+    "2026-13-45T99:99:99Z",
+    "{}",
+    "[]",
+    '["a", 1]',
+    b"\xff\xfe",
+]
 
 
 def _blob_values(rng: random.Random, blob: bytes | None) -> list:
@@ -268,10 +339,18 @@ def _blob_values(rng: random.Random, blob: bytes | None) -> list:
     length = len(blob or b"")
     count = length // 8
     return [
-        b"", bytes(rng.randrange(256) for _ in range(rng.randrange(1, 64))), (blob or b"")[: max(0, length - rng.randint(1, 7))],
-        (blob or b"")[: 8 * max(0, count - rng.randint(1, 50))], (blob or b"") + bytes(8 * rng.randint(1, 50)),
-        np.full(max(count, 1), np.nan).tobytes(), np.full(max(count, 1), np.inf).tobytes(), np.full(max(count, 1), 1e308).tobytes(),
-        np.zeros(rng.choice([1, 2, 10**6])).tobytes(), "text", 1.0, None,
+        b"",
+        bytes(rng.randrange(256) for _ in range(rng.randrange(1, 64))),
+        (blob or b"")[: max(0, length - rng.randint(1, 7))],
+        (blob or b"")[: 8 * max(0, count - rng.randint(1, 50))],
+        (blob or b"") + bytes(8 * rng.randint(1, 50)),
+        np.full(max(count, 1), np.nan).tobytes(),
+        np.full(max(count, 1), np.inf).tobytes(),
+        np.full(max(count, 1), 1e308).tobytes(),
+        np.zeros(rng.choice([1, 2, 10**6])).tobytes(),
+        "text",
+        1.0,
+        None,
     ]
 
 
@@ -280,9 +359,14 @@ def _column_types(connection) -> dict[str, str]:
 
 
 def _tamper(connection, rng: random.Random, *, cells: bool = False) -> str:
-    """One edit of the rows or the metadata (triggers already dropped); ``cells``: of one cell or one metadata value only."""
+    """One edit of the rows or the metadata (triggers already dropped);
+    ``cells``: of one cell or one metadata value only."""
     rows = connection.execute("SELECT seq FROM runs ORDER BY seq").fetchall()
-    actions = ["cell", "cell", "cell", "cell", "meta"] if cells else ["cell", "cell", "cell", "cell", "delete", "duplicate", "renumber", "swap", "meta"]
+    actions = (
+        ["cell", "cell", "cell", "cell", "meta"]
+        if cells
+        else ["cell", "cell", "cell", "cell", "delete", "duplicate", "renumber", "swap", "meta"]
+    )
     action = rng.choice(actions)
     if action == "meta" or not rows:
         key = rng.choice(["line", "grid_spacing_m", "created_utc", "track_step_m"])
@@ -296,8 +380,11 @@ def _tamper(connection, rng: random.Random, *, cells: bool = False) -> str:
     if action == "duplicate":
         columns = [c for c in _column_types(connection) if c not in ("seq", "run_id")]
         new_seq = len(rows) + 1
-        connection.execute(f"INSERT INTO runs (seq, run_id, {', '.join(columns)}) SELECT ?, ?, {', '.join(columns)} FROM runs WHERE seq = ?",
-                           (new_seq, f"{new_seq:04d}-copy", seq))
+        connection.execute(
+            f"INSERT INTO runs (seq, run_id, {', '.join(columns)}) SELECT ?, "
+            f"?, {', '.join(columns)} FROM runs WHERE seq = ?",
+            (new_seq, f"{new_seq:04d}-copy", seq),
+        )
         return f"row {seq} copied as row {new_seq}"
     if action == "renumber":
         value = rng.choice([0, -1, 99, len(rows) + 1])
@@ -368,7 +455,9 @@ def forge_rows(path: Path, rng: random.Random) -> str:
                 break
             row["previous_sha256"] = previous
             content = _row_hash(row, salt)
-            connection.execute("UPDATE runs SET previous_sha256 = ?, content_sha256 = ? WHERE seq = ?", (previous, content, row["seq"]))
+            connection.execute(
+                "UPDATE runs SET previous_sha256 = ?, content_sha256 = ? WHERE seq = ?", (previous, content, row["seq"])
+            )
             previous = content
         _restore_triggers(connection)
     return "forged: " + "; ".join(done)
@@ -381,9 +470,16 @@ def empty_map(path: Path, rng: random.Random) -> str:
 
 #: Corruptions by family.
 MAP_CORRUPTIONS: dict[str, Callable[[Path, random.Random], str]] = {
-    "truncate": truncate_map, "flip_bytes": flip_map_bytes, "overwrite_page": overwrite_page, "append_garbage": append_garbage,
-    "random_file": random_file, "empty": empty_map, "another_program": another_program, "wrong_schema": wrong_schema,
-    "tamper_rows": tamper_rows, "forge_rows": forge_rows,
+    "truncate": truncate_map,
+    "flip_bytes": flip_map_bytes,
+    "overwrite_page": overwrite_page,
+    "append_garbage": append_garbage,
+    "random_file": random_file,
+    "empty": empty_map,
+    "another_program": another_program,
+    "wrong_schema": wrong_schema,
+    "tamper_rows": tamper_rows,
+    "forge_rows": forge_rows,
 }
 
 

@@ -57,7 +57,8 @@ def map_content(data: bytes):
 
 
 def without_dates(state: dict[str, bytes] | None) -> dict[str, object] | None:
-    """A :func:`snapshot` with what says when removed: parameter files and logs without WHEN_KEYS, maps without their times.
+    """A :func:`snapshot` with what says when removed:
+    parameter files and logs without WHEN_KEYS, maps without their times.
 
     Everything else is compared byte for byte.
     """

@@ -105,7 +105,9 @@ class SpeedProfile:
     speed_m_per_s: np.ndarray
 
 
-def build_speed_profile(phases=DEFAULT_SPEED_PHASES, *, total_distance_m: float, jerk_time_s: float = 1.5, dt_s: float = 1e-3) -> SpeedProfile:
+def build_speed_profile(
+    phases=DEFAULT_SPEED_PHASES, *, total_distance_m: float, jerk_time_s: float = 1.5, dt_s: float = 1e-3
+) -> SpeedProfile:
     """Speed from piecewise-constant accelerations, smoothed by a boxcar of ``jerk_time_s``.
 
     The boxcar keeps each speed change's size and makes the jerk finite
@@ -225,7 +227,11 @@ def simulate_run(
     speed_true = np.interp(sample_time, profile.t_s, profile.speed_m_per_s)
     milepost_start = reference_milepost_m - reference_path_s_m
     fix_time = np.arange(0.0, duration, 1.0 / fix_rate_hz)
-    bias = gauss_markov(rng, fix_time.size, 1.0 / fix_rate_hz, bias_m, bias_tau_s) if bias_m > 0 else np.zeros((fix_time.size, 2))
+    bias = (
+        gauss_markov(rng, fix_time.size, 1.0 / fix_rate_hz, bias_m, bias_tau_s)
+        if bias_m > 0
+        else np.zeros((fix_time.size, 2))
+    )
     white = noise_m * rng.standard_normal((fix_time.size, 2))
     # A fix reported at t shows where the antenna was at t - latency.
     fx_true, fy_true = alignment.point(path_s(np.maximum(fix_time - latency_s, 0.0)))

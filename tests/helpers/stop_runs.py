@@ -69,17 +69,26 @@ def stop_run(
     profile = german_profile(length_m + 40.0, PROFILE_SPACING_M, rng, shortest_m=2.0, longest_m=longest_m)
     profile_milepost = -20.0 + PROFILE_SPACING_M * np.arange(profile.size)
     speed = Speed(
-        start_milepost_m=0.0, end_milepost_m=length_m - 20.0, dwell_start_s=5.0, dwell_end_s=5.0,
-        acceleration_m_per_s2=acceleration_m_per_s2, braking_m_per_s2=acceleration_m_per_s2,
-        targets=[SpeedTarget(from_m=0.0, speed_kmh=3.6 * cruise_m_per_s)], stops=[Stop(milepost_m=stop_milepost_m, dwell_s=dwell_s)],
+        start_milepost_m=0.0,
+        end_milepost_m=length_m - 20.0,
+        dwell_start_s=5.0,
+        dwell_end_s=5.0,
+        acceleration_m_per_s2=acceleration_m_per_s2,
+        braking_m_per_s2=acceleration_m_per_s2,
+        targets=[SpeedTarget(from_m=0.0, speed_kmh=3.6 * cruise_m_per_s)],
+        stops=[Stop(milepost_m=stop_milepost_m, dwell_s=dwell_s)],
     )
     motion = plan_motion(speed)
     fine_time = np.arange(0.0, motion.duration_s, 1.0 / SIMULATION_RATE_HZ)
     milepost, velocity = motion.state(motion.recording_start_s + fine_time)
     rail = np.interp(milepost, profile_milepost, profile)
-    acceleration = first_order_highpass(_axle_acceleration(fine_time, rail, vehicle), SIMULATION_RATE_HZ, sensor_corner_hz)
+    acceleration = first_order_highpass(
+        _axle_acceleration(fine_time, rail, vehicle), SIMULATION_RATE_HZ, sensor_corner_hz
+    )
     # an ideal acquisition: zero-phase anti-alias below the 100 Hz Nyquist (the lower mass rings near 55 Hz)
     acceleration = sosfiltfilt(butter(6, 35.0, fs=SIMULATION_RATE_HZ, output="sos"), acceleration)
     step = int(round(SIMULATION_RATE_HZ / SAMPLE_RATE_HZ))
     acceleration = acceleration[::step] + noise_m_per_s2 * rng.standard_normal(fine_time[::step].size)
-    return StopRun(fine_time[::step], acceleration, milepost[::step], velocity[::step], profile_milepost, profile, stop_milepost_m)
+    return StopRun(
+        fine_time[::step], acceleration, milepost[::step], velocity[::step], profile_milepost, profile, stop_milepost_m
+    )

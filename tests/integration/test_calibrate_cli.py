@@ -23,12 +23,27 @@ STRETCH = (38300.0, 38456.5)
 VALIDATION = [(38700.0, 38856.5), (39300.0, 39456.5)]
 
 
-
 @pytest.fixture(scope="module")
 def calibrated(tmp_path_factory):
     out = tmp_path_factory.mktemp("calibrate") / "parameters.yaml"
-    argv = ["calibrate", str(RUN), "--stretch", f"{STRETCH[0]}:{STRETCH[1]}", "--out", str(out), "--trials", "40",
-            "--starts", "2", "--seed", "3", "--holdout", "0.2", "--no-identifiability", "--no-progress"]
+    argv = [
+        "calibrate",
+        str(RUN),
+        "--stretch",
+        f"{STRETCH[0]}:{STRETCH[1]}",
+        "--out",
+        str(out),
+        "--trials",
+        "40",
+        "--starts",
+        "2",
+        "--seed",
+        "3",
+        "--holdout",
+        "0.2",
+        "--no-identifiability",
+        "--no-progress",
+    ]
     for window in VALIDATION:
         argv += ["--validate", f"{window[0]}:{window[1]}"]
     assert main(argv) == 0
@@ -53,11 +68,15 @@ def test_calibrated_parameters_beat_table2_on_validation_windows(calibrated):
     for rail in ("left", "right"):
         values = parameters.rails[rail].all_values()
         for window in VALIDATION:
-            table2 = ErrorMeasure(paper[rail].with_stretch(window)).values_misfit_rms_mm({})  # Table 2 + Table 3, no offset
+            table2 = ErrorMeasure(paper[rail].with_stretch(window)).values_misfit_rms_mm(
+                {}
+            )  # Table 2 + Table 3, no offset
             fitted = ErrorMeasure(sensor[rail].with_stretch(window)).values_misfit_rms_mm(values)
             assert fitted < 0.6 * table2, (rail, window, fitted, table2)
             # the file's record is the same number
-            assert parameters.provenance["rails"][rail]["validation_rms_mm"][f"{window[0]:g}:{window[1]:g}"] == pytest.approx(fitted, rel=1e-9)
+            assert parameters.provenance["rails"][rail]["validation_rms_mm"][
+                f"{window[0]:g}:{window[1]:g}"
+            ] == pytest.approx(fitted, rel=1e-9)
         assert np.isfinite(parameters.rails[rail].position_offset_m)
 
 
@@ -87,7 +106,10 @@ def test_one_run_records_its_timing_and_what_was_assumed(calibrated):
     assert timing is not None and timing.runs[0]["data_sha256"] == run_sha256(RUN)
     assert timing.diagnostics["within_condition_number"] is None or timing.diagnostics["within_condition_number"] > 1
     true_delay = yaml.safe_load((RUN.parent / "truth" / "summary.yaml").read_text())["timing"]["delay_s"]
-    print(f"\none pass: {timing.method}, delay {timing.delay_s:.4f} s, SE {timing.delay_standard_error_s}, true {true_delay:.4f} s; {timing.assumption}")
+    print(
+        f"\none pass: {timing.method}, delay {timing.delay_s:.4f} s, "
+        f"SE {timing.delay_standard_error_s}, true {true_delay:.4f} s; {timing.assumption}"
+    )
     if timing.separable:
         # the stretch brakes from 70 to 40 km/h: the speed varies within the pass
         assert timing.method == "within_passes"
@@ -106,8 +128,12 @@ def line_map_with_a_second_pass(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("map-recordings")
     shipped = read_run(RUN)
-    second = write_run(dataclasses.replace(shipped, metadata=dataclasses.replace(shipped.metadata, name="second-pass"),
-                                           trolley=None, path=None), root / "recordings" / "day-1" / "second-pass")
+    second = write_run(
+        dataclasses.replace(
+            shipped, metadata=dataclasses.replace(shipped.metadata, name="second-pass"), trolley=None, path=None
+        ),
+        root / "recordings" / "day-1" / "second-pass",
+    )
     line_map = root / "line.map"
     for folder, out in ((RUN, "first"), (second, "second")):
         assert main(["process", str(folder), "--map", str(line_map), "--out", str(root / out), "--no-progress"]) == 0
@@ -120,9 +146,31 @@ def test_calibrate_with_a_map_takes_the_runs_whose_recordings_are_found(line_map
     capsys.readouterr()
     out = root / "parameters.yaml"
     recordings = root / "recordings"
-    assert main(["calibrate", str(RUN), "--map", str(line_map), "--recordings", str(recordings), "--stretch",
-                 f"{STRETCH[0]}:{STRETCH[1]}", "--out", str(out), "--chain-passes", "first", "--trials", "5", "--starts", "1",
-                 "--no-identifiability", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "calibrate",
+                str(RUN),
+                "--map",
+                str(line_map),
+                "--recordings",
+                str(recordings),
+                "--stretch",
+                f"{STRETCH[0]}:{STRETCH[1]}",
+                "--out",
+                str(out),
+                "--chain-passes",
+                "first",
+                "--trials",
+                "5",
+                "--starts",
+                "1",
+                "--no-identifiability",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     # the surveyed run is in the map too, but given: neither found again nor missing
     assert f"line map {line_map}: 1 of its 1 runs found under {recordings}" in capsys.readouterr().out
     assert [entry["data_sha256"] for entry in load_parameters(out).timing.runs] == [run_sha256(RUN), run_sha256(second)]
@@ -142,8 +190,19 @@ def test_a_map_run_whose_recording_is_not_found_is_named(line_map_with_a_second_
 
 
 def test_recordings_without_a_map_is_an_error(tmp_path, capsys):
-    code = main(["calibrate", str(RUN), "--recordings", str(tmp_path), "--stretch", f"{STRETCH[0]}:{STRETCH[1]}",
-                 "--out", str(tmp_path / "p.yaml"), "--no-progress"])
+    code = main(
+        [
+            "calibrate",
+            str(RUN),
+            "--recordings",
+            str(tmp_path),
+            "--stretch",
+            f"{STRETCH[0]}:{STRETCH[1]}",
+            "--out",
+            str(tmp_path / "p.yaml"),
+            "--no-progress",
+        ]
+    )
     assert code != 0
     assert "--recordings is for --map" in capsys.readouterr().err
     assert not (tmp_path / "p.yaml").exists()

@@ -28,16 +28,28 @@ RAILS = ("right", "left")  # right first: the order of the printed figures
 @pytest.fixture(scope="module")
 def run():
     return simulate_run(
-        length_m=1400.0, speed_m_per_s=lambda s: 12.0 + 3.0 * np.sin(2 * np.pi * s / 1400.0), seed=5,
-        sensor_order=2, sensor_corner_hz=0.4, position_offset_m=1.0, vehicle=table3_vehicle(),
+        length_m=1400.0,
+        speed_m_per_s=lambda s: 12.0 + 3.0 * np.sin(2 * np.pi * s / 1400.0),
+        seed=5,
+        sensor_order=2,
+        sensor_corner_hz=0.4,
+        position_offset_m=1.0,
+        vehicle=table3_vehicle(),
     )
 
 
 def problems(run, variant):
     return {
         rail: CalibrationProblem.from_arrays(
-            run.milepost_m, run.displacement_m[rail], run.trolley_z_m[rail], run.speed_m_per_s, rail=rail,
-            stretch_m=STRETCH, variant=variant, vehicle=table3_vehicle(), initial=start_values(variant, rail),
+            run.milepost_m,
+            run.displacement_m[rail],
+            run.trolley_z_m[rail],
+            run.speed_m_per_s,
+            rail=rail,
+            stretch_m=STRETCH,
+            variant=variant,
+            vehicle=table3_vehicle(),
+            initial=start_values(variant, rail),
         )
         for rail in RAILS
     }
@@ -74,7 +86,12 @@ def test_sensor_variant_generalises_better_than_the_paper_model(fitted):
         paper_errors = validation_errors(paper_ps[rail], paper[rail].values, VALIDATION)
         sensor_errors = validation_errors(sensor_ps[rail], sensor[rail].values, VALIDATION)
         for window in VALIDATION:
-            assert sensor_errors[window] < 0.5 * paper_errors[window], (rail, window, sensor_errors[window], paper_errors[window])
+            assert sensor_errors[window] < 0.5 * paper_errors[window], (
+                rail,
+                window,
+                sensor_errors[window],
+                paper_errors[window],
+            )
         # the physical offset is found (truth 1.0 m), which the paper model cannot express
         assert sensor[rail].values["position_offset_m"] == pytest.approx(1.0, abs=0.5)
 
@@ -124,14 +141,23 @@ def test_a_survey_of_the_stretch_alone_calibrates_with_the_context_of_the_axle_b
     correction wraps around its ends), the validation errors on the full
     truth fall; the offset is found either way (truth 1.0 m).
     """
+
     def survey_only(margin):
         out = {}
         for rail in RAILS:
             trolley = run.trolley_z_m[rail].copy()
             trolley[(run.milepost_m < STRETCH[0] - 1.0) | (run.milepost_m > STRETCH[1] + 1.0)] = np.nan
             out[rail] = CalibrationProblem.from_arrays(
-                run.milepost_m, run.displacement_m[rail], trolley, run.speed_m_per_s, rail=rail, stretch_m=STRETCH, variant="sensor",
-                vehicle=table3_vehicle(), initial=start_values("sensor", rail), window_margin_m=margin,
+                run.milepost_m,
+                run.displacement_m[rail],
+                trolley,
+                run.speed_m_per_s,
+                rail=rail,
+                stretch_m=STRETCH,
+                variant="sensor",
+                vehicle=table3_vehicle(),
+                initial=start_values("sensor", rail),
+                window_margin_m=margin,
             )
         return out
 
@@ -140,7 +166,9 @@ def test_a_survey_of_the_stretch_alone_calibrates_with_the_context_of_the_axle_b
     for label, margin in (("context", 100.0), ("cut", 0.0)):
         ps = survey_only(margin)
         result = calibrate(ps, method="hybrid", seed=0, trials=150)
-        errors[label] = [e for rail in RAILS for e in validation_errors(full[rail], result[rail].values, VALIDATION).values()]
+        errors[label] = [
+            e for rail in RAILS for e in validation_errors(full[rail], result[rail].values, VALIDATION).values()
+        ]
         for rail in RAILS:
             assert result[rail].values["position_offset_m"] == pytest.approx(1.0, abs=0.5)
         if label == "context":

@@ -30,8 +30,18 @@ def day(tmp_path_factory):
 def test_every_simulated_pass_is_found_and_none_invented(day):
     _, _, truth, out = day
     passes = pd.read_csv(out / "passes.csv")
-    assert list(passes.columns) == ["pass", "t_start_s", "t_end_s", "direction", "milepost_start_m", "milepost_end_m",
-                                    "length_m", "speed_min_km_h", "speed_max_km_h", "status"]
+    assert list(passes.columns) == [
+        "pass",
+        "t_start_s",
+        "t_end_s",
+        "direction",
+        "milepost_start_m",
+        "milepost_end_m",
+        "length_m",
+        "speed_min_km_h",
+        "speed_max_km_h",
+        "status",
+    ]
     assert len(passes) == len(truth) == 4
     for row, simulated in zip(passes.itertuples(), truth):
         assert row.direction == simulated.direction and row.status == "complete"
@@ -79,19 +89,32 @@ def test_each_pass_is_as_accurate_as_a_single_run(day, tmp_path):
     options = ProcessingOptions(delay_s=0.1)
     single = simulate(load_day_config(DAY_CONFIG).base)
     single_result = process_run(single.run, parameters, options)
-    reference = {rail: _aligned(single_result.milepost_m, single_result.z_mm[rail], single.track.milepost_m,
-                                single.track.geometry(rail) * 1e3) for rail in ("left", "right")}
+    reference = {
+        rail: _aligned(
+            single_result.milepost_m,
+            single_result.z_mm[rail],
+            single.track.milepost_m,
+            single.track.geometry(rail) * 1e3,
+        )
+        for rail in ("left", "right")
+    }
     out = tmp_path / "out"
     process_day(run_dir, parameters, DayOptions(processing=options), out)
     day_truth = pd.read_csv(truth_dir / "profile.csv")
     for number in range(1, len(truth) + 1):
         profile = pd.read_csv(out / "passes" / f"{number:03d}" / "profile.csv")
         for rail in ("left", "right"):
-            shift, r, rmse = _aligned(profile.milepost_m.to_numpy(), profile[f"z_{rail}_mm"].to_numpy(),
-                                      day_truth.milepost_m.to_numpy(), day_truth[f"z_{rail}_mm"].to_numpy())
+            shift, r, rmse = _aligned(
+                profile.milepost_m.to_numpy(),
+                profile[f"z_{rail}_mm"].to_numpy(),
+                day_truth.milepost_m.to_numpy(),
+                day_truth[f"z_{rail}_mm"].to_numpy(),
+            )
             _, r_single, rmse_single = reference[rail]
-            print(f"pass {number} ({truth[number - 1].direction}) {rail}: D1 r {r:.3f} (single run {r_single:.3f}), "
-                  f"RMSE {rmse:.3f} mm (single run {rmse_single:.3f} mm), shift {shift:+.2f} m")
+            print(
+                f"pass {number} ({truth[number - 1].direction}) {rail}: D1 r {r:.3f} (single run {r_single:.3f}), "
+                f"RMSE {rmse:.3f} mm (single run {rmse_single:.3f} mm), shift {shift:+.2f} m"
+            )
             assert r > r_single - 0.1
             assert rmse < 1.25 * rmse_single
             assert abs(shift) <= 5.0
@@ -103,7 +126,10 @@ def test_parquet_gives_the_same_passes(day, tmp_path):
     assert main(["process", str(tmp_path / "pq"), "--out", str(tmp_path / "out"), "--no-progress"]) == 0
     a, b = pd.read_csv(out / "passes.csv"), pd.read_csv(tmp_path / "out" / "passes.csv")
     pd.testing.assert_frame_equal(a, b)
-    pd.testing.assert_frame_equal(pd.read_csv(out / "passes" / "002" / "profile.csv"), pd.read_csv(tmp_path / "out" / "passes" / "002" / "profile.csv"))
+    pd.testing.assert_frame_equal(
+        pd.read_csv(out / "passes" / "002" / "profile.csv"),
+        pd.read_csv(tmp_path / "out" / "passes" / "002" / "profile.csv"),
+    )
 
 
 def test_a_day_without_travel_both_is_refused_with_the_reversals(day, tmp_path, capsys):
@@ -240,5 +266,9 @@ def test_a_fix_outside_the_crs_grid_after_a_clock_reset_names_its_row(day, tmp_p
     out = tmp_path / "out"
     assert main(["process", str(copy), "--out", str(out), "--no-progress"]) == 2
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and f"{copy / 'gps.csv'}, column 'lat/lon', row {row}" in error[0] and "cannot be transformed" in error[0], error
+    assert (
+        len(error) == 1
+        and f"{copy / 'gps.csv'}, column 'lat/lon', row {row}" in error[0]
+        and "cannot be transformed" in error[0]
+    ), error
     assert not out.exists()

@@ -16,8 +16,12 @@ def days(tmp_path_factory):
     from trackcal.simulate.day import DayConfig, load_day_config, simulate_fleet
 
     config = load_day_config(DAY_CONFIG)
-    short = config.day.model_copy(update={"round_trips": 1, "depot": None, "start_standstill_s": 20.0, "end_standstill_s": 20.0})
-    return simulate_fleet(DayConfig(base=config.base, day=short), tmp_path_factory.mktemp("mapfleet") / "sim", vehicles=2, days=1)
+    short = config.day.model_copy(
+        update={"round_trips": 1, "depot": None, "start_standstill_s": 20.0, "end_standstill_s": 20.0}
+    )
+    return simulate_fleet(
+        DayConfig(base=config.base, day=short), tmp_path_factory.mktemp("mapfleet") / "sim", vehicles=2, days=1
+    )
 
 
 def _added(summary: dict) -> list[str]:
@@ -36,7 +40,10 @@ def test_each_pass_of_a_day_is_added_to_the_map(days, tmp_path):
 
 def test_a_fleet_into_one_map_on_two_workers_loses_no_add_and_adds_none_twice(days, tmp_path):
     out, the_map = tmp_path / "out", tmp_path / "line.map"
-    assert main(["process", *map(str, days), "--out", str(out), "--map", str(the_map), "--jobs", "2", "--no-progress"]) == 0
+    assert (
+        main(["process", *map(str, days), "--out", str(out), "--map", str(the_map), "--jobs", "2", "--no-progress"])
+        == 0
+    )
     expected = 0
     for run_out in sorted(p for p in out.iterdir() if p.is_dir()):
         expected += len(_added(json.loads((run_out / "day-summary.json").read_text())))
@@ -48,7 +55,8 @@ def test_a_fleet_into_one_map_on_two_workers_loses_no_add_and_adds_none_twice(da
 
 
 def _d1_lag_m(milepost_m, z_mm, truth_m, truth_mm) -> float:
-    """Where a pass sits against the truth in D1 [m] (> 0: ahead): the shift (0.05 m steps) of best correlation summed over
+    """Where a pass sits against the truth in D1 [m] (> 0: ahead):
+    the shift (0.05 m steps) of best correlation summed over
     both rails (the placement of the pass, not of one rail's shape)."""
     import numpy as np
 
@@ -61,8 +69,12 @@ def _d1_lag_m(milepost_m, z_mm, truth_m, truth_mm) -> float:
         s = milepost_m[inside]
         spacing = float(s[1] - s[0])
         ours = bandpass(z[inside], spacing, EN13848_BANDS["D1"])[50:-50]
-        total += [np.corrcoef(ours, bandpass(np.interp(s - shift, truth_m, truth_mm[rail]), spacing, EN13848_BANDS["D1"])[50:-50])[0, 1]
-                  for shift in shifts]
+        total += [
+            np.corrcoef(
+                ours, bandpass(np.interp(s - shift, truth_m, truth_mm[rail]), spacing, EN13848_BANDS["D1"])[50:-50]
+            )[0, 1]
+            for shift in shifts
+        ]
     return float(shifts[int(np.argmax(total))])
 
 
@@ -84,7 +96,14 @@ def test_day_passes_with_a_map_are_written_in_the_maps_frame(days, tmp_path):
         for name, out in (("map", map_out), ("gps", gps_out)):
             profile = pd.read_csv(out / "passes" / folder.name / "profile.csv")
             rails = ("left", "right")
-            lags[name] = _d1_lag_m(profile.milepost_m.to_numpy(), {r: profile[f"z_{r}_mm"].to_numpy() for r in rails},
-                                   truth.milepost_m.to_numpy(), {r: truth[f"z_{r}_mm"].to_numpy() for r in rails})
-        print(f"pass {folder.name}: lag against the truth in D1, both rails: map frame {lags['map']:+.2f} m, GPS positions {lags['gps']:+.2f} m")
+            lags[name] = _d1_lag_m(
+                profile.milepost_m.to_numpy(),
+                {r: profile[f"z_{r}_mm"].to_numpy() for r in rails},
+                truth.milepost_m.to_numpy(),
+                {r: truth[f"z_{r}_mm"].to_numpy() for r in rails},
+            )
+        print(
+            f"pass {folder.name}: lag against the truth in D1, both rails: "
+            f"map frame {lags['map']:+.2f} m, GPS positions {lags['gps']:+.2f} m"
+        )
         assert abs(lags["map"]) <= 0.5

@@ -30,7 +30,9 @@ def test_demo_end_to_end(demo_runs):
     assert demo_runs.returncode == 0, demo_runs.stderr
     printed = demo_runs.stdout
     assert "largest defect location error" in printed and "report:" in printed
-    assert f"report: {out / 'validation' / 'report.html'}" in printed  # the paths printed are those of the output, not of its staging folder
+    assert (
+        f"report: {out / 'validation' / 'report.html'}" in printed
+    )  # the paths printed are those of the output, not of its staging folder
     assert ".tmp" not in printed
 
     metrics = json.loads((out / "validation" / "metrics.json").read_text())
@@ -59,7 +61,13 @@ def test_demo_end_to_end(demo_runs):
         assert label in text
     assert (out / "validation" / "report.pdf").read_bytes()[:5] == b"%PDF-"
     assert "Line map: runs registered by their profile" in text
-    for name in ("parameters-sensor.yaml", "parameters-paper.yaml", "process/profile.csv", "process/defects.csv", "line-map.sqlite"):
+    for name in (
+        "parameters-sensor.yaml",
+        "parameters-paper.yaml",
+        "process/profile.csv",
+        "process/defects.csv",
+        "line-map.sqlite",
+    ):
         assert (out / name).is_file(), name
 
 

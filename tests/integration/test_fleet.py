@@ -21,7 +21,9 @@ def fleet(tmp_path_factory):
     from trackcal.simulate.day import DayConfig, load_day_config, simulate_fleet
 
     config = load_day_config(DAY_CONFIG)
-    short = config.day.model_copy(update={"round_trips": 1, "depot": None, "start_standstill_s": 20.0, "end_standstill_s": 20.0})
+    short = config.day.model_copy(
+        update={"round_trips": 1, "depot": None, "start_standstill_s": 20.0, "end_standstill_s": 20.0}
+    )
     folder = tmp_path_factory.mktemp("fleet")
     runs = simulate_fleet(DayConfig(base=config.base, day=short), folder / "sim", vehicles=3, days=2)
     return runs
@@ -90,5 +92,6 @@ def test_dask_local_cluster_processes_the_same(fleet, tmp_path):
     assert main(["process", *map(str, fleet[:2]), "--out", str(local), "--no-progress"]) == 0
     assert main(["process", *map(str, fleet[:2]), "--out", str(dask), "--scheduler", "local:2", "--no-progress"]) == 0
     for row in _summary(local):
-        # exact: the same code on the same inputs on one machine (a worker process or a Dask worker) writes the same bytes
+        # exact: the same code on the same inputs on one machine
+        # (a worker process or a Dask worker) writes the same bytes
         assert (local / row["run"] / "passes.csv").read_text() == (dask / row["run"] / "passes.csv").read_text()

@@ -157,7 +157,17 @@ def test_the_clock_offset_is_estimated_from_the_signals_within_20_ms_rms(second_
     ):
         pair = clockless_pair(simulation, tmp_path / f"logger{number}", first_fix_after_s=first_fix_after_s, seed=seed)
         out = tmp_path / f"run{number}"
-        argv = ["import", "--accel", str(pair.accel), "--gps", str(pair.gps), "--meta", str(pair.meta), "--out", str(out)]
+        argv = [
+            "import",
+            "--accel",
+            str(pair.accel),
+            "--gps",
+            str(pair.gps),
+            "--meta",
+            str(pair.meta),
+            "--out",
+            str(out),
+        ]
         assert main(argv) == 0
         clock = json.loads((out / PROVENANCE_FILE).read_text())["clock"]
         assert clock["method"] == "estimated from the signals"
@@ -328,7 +338,8 @@ def test_the_default_line_ships_its_recording_as_a_tdms_nmea_pair_that_imports_t
     shipped = LINE / "logger"
     fresh = export_run(LINE / "run", tmp_path / "fresh", kind="tdms+nmea")
     for path in (fresh.accel, fresh.gps, fresh.meta):
-        # exact: the shipped logger files are what the exporter writes from the shipped run on one machine (checks the shipped files are current)
+        # exact: the shipped logger files are what the exporter writes
+        # from the shipped run on one machine (checks the shipped files are current)
         assert (shipped / path.name).read_bytes() == path.read_bytes(), (
             f"{path.name} differs from a fresh export; regenerate with "
             "'python -m trackcal.workflows.recording_export data/lines/alicante-l1/run data/lines/alicante-l1/logger'"

@@ -76,11 +76,16 @@ def _model(driver, name: str, attribute: str):
 
 def _frame_box(driver, renderer_name: str) -> tuple[float, float, float, float]:
     """Viewport box (x, y, width, height) of the data frame of the plot holding a renderer."""
-    return tuple(driver.execute_script(FIND_VIEW + f"""
+    return tuple(
+        driver.execute_script(
+            FIND_VIEW
+            + f"""
 const plot = find(root, '{renderer_name}').parent;
 plot.el.scrollIntoView({{block: 'center'}});
 const r = plot.el.getBoundingClientRect(), f = plot.frame.bbox;
-return [r.x + f.x, r.y + f.y, f.width, f.height];"""))
+return [r.x + f.x, r.y + f.y, f.width, f.height];"""
+        )
+    )
 
 
 def _frame_pixels(driver, renderer_name: str) -> np.ndarray:
@@ -88,7 +93,7 @@ def _frame_pixels(driver, renderer_name: str) -> np.ndarray:
 
     x, y, w, h = _frame_box(driver, renderer_name)
     image = imread(io.BytesIO(driver.get_screenshot_as_png()), format="png")[..., :3]
-    return image[int(y) + 2: int(y + h) - 2, int(x) + 2: int(x + w) - 2]
+    return image[int(y) + 2 : int(y + h) - 2, int(x) + 2 : int(x + w) - 2]
 
 
 def test_page_loads_without_console_error(browser, snapshot):
@@ -113,7 +118,8 @@ def test_profile_plot_is_drawn(browser):
     # hide every curve: the frame goes (nearly) blank, so the pixels above were the profile
     browser.execute_script("""
 const doc = Bokeh.documents[0];
-doc.all_models.forEach(m => { if (m.name && (m.name.startsWith('fused-') || m.name.startsWith('run-') || m.name.startsWith('band-') || m.name.startsWith('trolley-') || m.name.startsWith('defect-markers'))) m.visible = false; });""")
+const prefixes = ['fused-', 'run-', 'band-', 'trolley-', 'defect-markers'];
+doc.all_models.forEach(m => { if (m.name && prefixes.some(p => m.name.startsWith(p))) m.visible = false; });""")
     time.sleep(0.3)
     hidden = _frame_pixels(browser, "fused-left").mean(axis=2)
     assert (hidden < 0.25).any(axis=0).mean() < 0.05
@@ -123,7 +129,8 @@ doc.all_models.forEach(m => { if (m.name && (m.name.startsWith('fused-') || m.na
 def test_milepost_ticks_read_as_format_milepost(browser):
     for ticks in ([38000.0, 38500.0, 39000.0], [37999.7, 38000.2], [38000.25, 38000.5, 38000.75]):
         shown = browser.execute_script(
-            "return Bokeh.documents[0].get_model_by_name('milepost-formatter').doFormat(arguments[0], {loc: 0});", ticks)
+            "return Bokeh.documents[0].get_model_by_name('milepost-formatter').doFormat(arguments[0], {loc: 0});", ticks
+        )
         step = abs(ticks[1] - ticks[0])
         decimals = next(d for d in range(4) if abs(step * 10**d - round(step * 10**d)) < 1e-6 or d == 3)
         assert shown == [format_milepost(t, decimals) for t in ticks]
@@ -152,27 +159,35 @@ def test_wheel_zoom_narrows_the_view_and_shows_full_resolution(browser, snapshot
         zoomed = browser.execute_script(RANGE_JS)
     assert zoomed[1] - zoomed[0] <= 200.0 and zoomed[0] < centre < zoomed[1]
     # the shown fused profile is now the full-resolution copy around the view
-    xs = np.array(browser.execute_script("return Array.from(Bokeh.documents[0].get_model_by_name('fused-left-source').data.x);"))
+    xs = np.array(
+        browser.execute_script("return Array.from(Bokeh.documents[0].get_model_by_name('fused-left-source').data.x);")
+    )
     spacing = float(snapshot.milepost_m[1] - snapshot.milepost_m[0])
     assert np.allclose(np.diff(xs), spacing)
     assert xs[0] <= zoomed[0] and xs[-1] >= zoomed[1]
     # zoomed out again (reset), the overview is back
     browser.execute_script("Bokeh.documents[0].get_model_by_name('milepost-range').setv({start: 37642, end: 40038});")
     assert _model(browser, "fused-left-source", "tags") == ["overview"]
-    assert browser.execute_script("return Bokeh.documents[0].get_model_by_name('fused-left-source').data.x.length;") < 3 * 800
+    assert (
+        browser.execute_script("return Bokeh.documents[0].get_model_by_name('fused-left-source').data.x.length;")
+        < 3 * 800
+    )
     # driving the range from the model works the same way, and reads back
     browser.execute_script("Bokeh.documents[0].get_model_by_name('milepost-range').setv({start: 38200, end: 38300});")
     assert browser.execute_script(RANGE_JS) == [38200, 38300]
     assert console_errors(browser) == []
 
 
-LEGEND_GLYPHS_JS = FIND_VIEW + """
+LEGEND_GLYPHS_JS = (
+    FIND_VIEW
+    + """
 return ['legend-left', 'legend-right'].map(name => find(root, name).entries.map(entry => {
   const canvas = entry.glyph.canvas;
   const pixels = canvas.getContext('2d').getImageData(0, 0, canvas.width, canvas.height).data;
   for (let i = 3; i < pixels.length; i += 4) if (pixels[i] > 0) return true;
   return false;
 }));"""
+)
 
 
 def test_legend_keeps_its_glyphs_after_a_zoom(browser):
@@ -185,10 +200,14 @@ def test_legend_keeps_its_glyphs_after_a_zoom(browser):
 
 def test_legend_click_hides_a_run_everywhere(browser, snapshot):
     run_id = snapshot.runs[2].run_id
-    find_entry = FIND_VIEW + f"""
+    find_entry = (
+        FIND_VIEW
+        + f"""
 const legend = find(root, 'legend-left');
-for (const e of legend.entries) if (e.el.textContent.trim() === '{run_id}') {{ e.el.scrollIntoView({{block: 'center'}}); return e.el; }}
+for (const e of legend.entries)
+  if (e.el.textContent.trim() === '{run_id}') {{ e.el.scrollIntoView({{block: 'center'}}); return e.el; }}
 return null;"""
+    )
     entry = browser.execute_script(find_entry)
     assert entry is not None
     entry.click()
@@ -207,11 +226,14 @@ def test_defect_row_click_moves_the_view_to_it(browser, snapshot):
     fused = sorted((d for d in snapshot.defects if d.run_id is None), key=lambda d: (d.peak_milepost_m, d.rail))
     assert len(fused) >= 3
     for row in (2, 0):
-        cell = browser.execute_script(FIND_VIEW + f"""
+        cell = browser.execute_script(
+            FIND_VIEW
+            + f"""
 const table = find(root, 'defect-table');
 const cell = table.shadow_el.querySelectorAll('.slick-row')[{row}].querySelector('.slick-cell');
 cell.scrollIntoView({{block: 'center'}});
-return cell;""")
+return cell;"""
+        )
         cell.click()
         time.sleep(0.2)
         start, end = browser.execute_script(RANGE_JS)
@@ -229,13 +251,26 @@ def test_the_default_line_processed_for_real_opens_with_every_part(chromium, tmp
     page = write_line_view(snapshot, tmp_path / "default-line.html").path
     open_page(chromium, page)
     assert [e for e in chromium.get_log("browser") if e["level"] in ("SEVERE", "WARNING")] == []
-    names = chromium.execute_script(
-        "return [...Bokeh.documents[0].all_models].filter(m => m.name).map(m => m.name);")
-    for name in ("fused-left", "fused-right", "band-left", "trolley-left", "trolley-right", "run-run-01-left",
-                 "correction-run-01", "sd-run-01-left", "defect-table", "defect-markers-left", "header",
-                 "trend-by-date", "trend-slope-note"):
+    names = chromium.execute_script("return [...Bokeh.documents[0].all_models].filter(m => m.name).map(m => m.name);")
+    for name in (
+        "fused-left",
+        "fused-right",
+        "band-left",
+        "trolley-left",
+        "trolley-right",
+        "run-run-01-left",
+        "correction-run-01",
+        "sd-run-01-left",
+        "defect-table",
+        "defect-markers-left",
+        "header",
+        "trend-by-date",
+        "trend-slope-note",
+    ):
         assert name in names, name
-    rows = chromium.execute_script("return Bokeh.documents[0].get_model_by_name('defect-table-source').data.peak_milepost_m.length;")
+    rows = chromium.execute_script(
+        "return Bokeh.documents[0].get_model_by_name('defect-table-source').data.peak_milepost_m.length;"
+    )
     assert rows == len(snapshot.defects) > 0
     grey = _frame_pixels(chromium, "fused-right").mean(axis=2)
     assert (grey < 0.25).any(axis=0).mean() > 0.95
@@ -250,16 +285,22 @@ def test_the_defect_tracks_table_lists_the_growing_dip_and_goes_to_it(chromium, 
     page = write_line_view(load_snapshot(path), tmp_path / "tracks.html").path
     open_page(chromium, page)
     assert console_errors(chromium) == []
-    text = chromium.execute_script(FIND_VIEW + """
+    text = chromium.execute_script(
+        FIND_VIEW
+        + """
 const table = find(root, 'defect-track-table');
 const row = table.shadow_el.querySelectorAll('.slick-row')[0];
 row.scrollIntoView({block: 'center'});
-return row.innerText;""")
+return row.innerText;"""
+    )
     where, rail = text.split("\n")[:2]  # the most urgent place, as the reader sees it
     km, metres = where.split("+")
     assert rail == "right" and abs(1000 * int(km) + float(metres) - DIP_M) < 10
-    cell = chromium.execute_script(FIND_VIEW + """
-return find(root, 'defect-track-table').shadow_el.querySelectorAll('.slick-row')[0].querySelector('.slick-cell');""")
+    cell = chromium.execute_script(
+        FIND_VIEW
+        + """
+return find(root, 'defect-track-table').shadow_el.querySelectorAll('.slick-row')[0].querySelector('.slick-cell');"""
+    )
     cell.click()
     time.sleep(0.2)
     start, end = chromium.execute_script(RANGE_JS)

@@ -29,12 +29,20 @@ def _reversed_undeclared(run, folder):
     # the run played backwards (a traversal towards decreasing mileposts, axles swapped) whose run.yaml
     # does not say so: reference.travel left out, so the default (increasing) applies
     end = float(run.accel.time_s[-1])
-    accel = AccelRecording(time_s=run.accel.time_s.copy(), channels={n: v[::-1].copy() for n, v in run.accel.channels.items()})
+    accel = AccelRecording(
+        time_s=run.accel.time_s.copy(), channels={n: v[::-1].copy() for n, v in run.accel.channels.items()}
+    )
     keep = run.gps.time_s <= end
-    gps = GpsFixes(*(v[keep][::-1].copy() for v in (end - run.gps.time_s, run.gps.latitude_deg, run.gps.longitude_deg, run.gps.altitude_m)))
+    gps = GpsFixes(
+        *(
+            v[keep][::-1].copy()
+            for v in (end - run.gps.time_s, run.gps.latitude_deg, run.gps.longitude_deg, run.gps.altitude_m)
+        )
+    )
     swapped = tuple(ChannelSpec(c.name, 3 - c.axle, c.rail) for c in run.metadata.accelerometers.channels)
     metadata = dataclasses.replace(
-        run.metadata, name="reversed-undeclared",
+        run.metadata,
+        name="reversed-undeclared",
         accelerometers=dataclasses.replace(run.metadata.accelerometers, channels=swapped),
         reference=dataclasses.replace(run.metadata.reference, travel="increasing", travel_given=False),
     )
@@ -77,7 +85,14 @@ def test_process_into_a_map_then_show_export_and_trend(tmp_path, shipped, capsys
     assert np.corrcoef(a, b)[0, 1] > 0.99
 
     assert main(["map", "trend", str(line_map), "--out", str(tmp_path / "trend")]) == 0
-    for name in ("trend.csv", "trend-summary.csv", "defect-growth.csv", "trend-per-200m.png", "corrections.png", "runs-registered.png"):
+    for name in (
+        "trend.csv",
+        "trend-summary.csv",
+        "defect-growth.csv",
+        "trend-per-200m.png",
+        "corrections.png",
+        "runs-registered.png",
+    ):
         assert (tmp_path / "trend" / name).is_file(), name
     trend = pd.read_csv(tmp_path / "trend" / "trend.csv")
     assert set(trend.rail) == {"left", "right"} and trend.sd_d1_mm.gt(0).all()
@@ -138,8 +153,11 @@ def test_two_process_commands_on_one_map_at_once_lose_no_run(tmp_path, shipped):
     line_map = tmp_path / "line.map"
     command = [sys.executable, "-m", "trackcal.cli", "process"]
     processes = [
-        subprocess.Popen(command + [str(folder), "--map", str(line_map), "--out", str(tmp_path / f"out{number}")],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        subprocess.Popen(
+            command + [str(folder), "--map", str(line_map), "--out", str(tmp_path / f"out{number}")],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
         for number, folder in enumerate((RUN, second))
     ]
     for process in processes:
@@ -163,7 +181,8 @@ def test_the_same_run_again_adds_nothing_and_writes_the_run_as_the_map_holds_it(
     assert "already in" in capsys.readouterr().out
     assert file_sha256(line_map) == before  # nothing added, nothing rewritten
     for name in ("profile.csv", "defects.csv"):
-        # exact: the same code on the same inputs on one machine gives the same bits (across machines the outputs agree only to rounding)
+        # exact: the same code on the same inputs on one machine gives the same bits
+        # (across machines the outputs agree only to rounding)
         assert (tmp_path / "again" / name).read_bytes() == (tmp_path / "first" / name).read_bytes()
 
 
@@ -182,7 +201,9 @@ def test_map_defects_lists_the_growing_dip_first_and_trend_stays_per_year_with_a
     assert (dip.growth_mm_per_year > 10).all() and (dip.dated_runs == 4).all()
     level = dip[dip.kind == "level_d1"].iloc[0]
     assert level.km == "2+400.0" or level.km.startswith("2+4")
-    assert level.earliest_immediate_action_utc <= level.reaches_immediate_action_utc <= level.latest_immediate_action_utc
+    assert (
+        level.earliest_immediate_action_utc <= level.reaches_immediate_action_utc <= level.latest_immediate_action_utc
+    )
     assert main(["map", "trend", str(line_map), "--out", str(tmp_path / "trend")]) == 0
     growth = pd.read_csv(tmp_path / "trend" / "defect-growth.csv", comment="#")
     assert list(growth.columns[: len(table.columns)]) == list(table.columns)

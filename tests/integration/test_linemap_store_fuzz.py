@@ -26,7 +26,13 @@ from tests.helpers.map_fuzzing import MAP_CORRUPTIONS, corrupt_map, map_sources
 
 # Examples per command: a corrupted map fails in ~10 ms; a sound one costs the command (show 0.05 s, export 0.1 s,
 # trend and view 0.4 s, process --map 0.5 s).
-EXAMPLES = {"line map (show)": 30, "line map (export)": 12, "line map (trend)": 6, "line map (view)": 6, "line map (process)": 8}
+EXAMPLES = {
+    "line map (show)": 30,
+    "line map (export)": 12,
+    "line map (trend)": 6,
+    "line map (view)": 6,
+    "line map (process)": 8,
+}
 
 
 @pytest.mark.parametrize("name", sorted(MAP_KINDS))
@@ -36,15 +42,21 @@ def test_a_corrupted_map_gives_a_clean_result_or_one_error_naming_it(name):
 
 @pytest.mark.parametrize("family", sorted(MAP_CORRUPTIONS))
 def test_every_corruption_family_gives_a_clean_result_or_one_error_naming_the_map(family):
-    kind = dataclasses.replace(MAP_KINDS["line map (show)"], corrupt_file=lambda path, rng: [MAP_CORRUPTIONS[family](path, rng)])
+    kind = dataclasses.replace(
+        MAP_KINDS["line map (show)"], corrupt_file=lambda path, rng: [MAP_CORRUPTIONS[family](path, rng)]
+    )
     outcomes = collections.Counter()
     for seed in range(5):
         with tempfile.TemporaryDirectory() as folder:
             verdict = run_case(kind, Path(folder), random.Random(f"{family}/{seed}"))
-        assert verdict.outcome in ("clean", "error"), f"{verdict.outcome} after {verdict.corruptions}:\n{verdict.message}"
+        assert verdict.outcome in ("clean", "error"), (
+            f"{verdict.outcome} after {verdict.corruptions}:\n{verdict.message}"
+        )
         outcomes[verdict.outcome] += 1
     if family in ("truncate", "overwrite_page", "random_file", "empty", "tamper_rows"):
-        assert outcomes["error"] >= 4, outcomes  # the map is damaged: refused (a tamper may write a value that was there)
+        assert outcomes["error"] >= 4, (
+            outcomes
+        )  # the map is damaged: refused (a tamper may write a value that was there)
 
 
 def test_the_corruptions_change_the_map_and_cover_every_family(tmp_path):

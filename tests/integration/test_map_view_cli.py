@@ -62,7 +62,12 @@ def test_a_map_from_the_store_becomes_a_page(tmp_path, capsys):
     from trackcal.io.shipped import LINES_DIR
 
     the_map = tmp_path / "line.map"
-    assert cli.main(["process", str(LINES_DIR / "alicante-l1" / "run"), "--map", str(the_map), "--out", str(tmp_path / "run")]) == 0
+    assert (
+        cli.main(
+            ["process", str(LINES_DIR / "alicante-l1" / "run"), "--map", str(the_map), "--out", str(tmp_path / "run")]
+        )
+        == 0
+    )
     out = tmp_path / "line.html"
     assert cli.main(["map", "view", str(the_map), "--out", str(out)]) == 0
     page = out.read_text(encoding="utf-8")
@@ -83,8 +88,16 @@ def test_validation_report_links_the_line_map(snapshot, tmp_path, monkeypatch, c
 
     monkeypatch.setattr(map_view, "load_map", lambda path: snapshot)
     out = tmp_path / "validation"
-    argv = ["validate", str(LINES_DIR / "alicante-l1" / "run"), "--window", "38100:39600", "--out", str(out),
-            "--map", str(tmp_path / "line.map")]
+    argv = [
+        "validate",
+        str(LINES_DIR / "alicante-l1" / "run"),
+        "--window",
+        "38100:39600",
+        "--out",
+        str(out),
+        "--map",
+        str(tmp_path / "line.map"),
+    ]
     assert cli.main(argv) == 0
     assert str(out / "line.html") in capsys.readouterr().out
 

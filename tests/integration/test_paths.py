@@ -59,7 +59,11 @@ def test_process_every_form_of_the_path_gives_the_same_profile(trackcal, home, t
     }
     for label, (run, out, cwd) in forms.items():
         trackcal("process", run, "--out", out, cwd=cwd, home=home)
-        written = Path(str(out).replace("~", str(home))) if str(out).startswith("~") else (cwd / out if not out.is_absolute() else out)
+        written = (
+            Path(str(out).replace("~", str(home)))
+            if str(out).startswith("~")
+            else (cwd / out if not out.is_absolute() else out)
+        )
         assert outputs(written) == outputs(reference), label
     assert not (tmp_path / "~").exists()  # '~' was expanded, not taken as a folder name
 
@@ -78,6 +82,20 @@ def test_other_commands_with_tilde_spaces_and_non_ascii(trackcal, home, tmp_path
     trackcal("params", "convert", TABLE2, "--out", "~/parámetros.json", cwd=tmp_path, home=home)
     assert (home / "parámetros.json").is_file()
     trackcal("params", "diff", "~/parámetros.json", TABLE2, cwd=tmp_path, home=home)
-    trackcal("calibrate", "~/link to run", "--stretch", "39990:40070", "--method", "scipy", "--no-identifiability",
-             "--holdout", "0", "--no-progress", "--out", "~/calibrated ñ.yaml", cwd=tmp_path, home=home)
+    trackcal(
+        "calibrate",
+        "~/link to run",
+        "--stretch",
+        "39990:40070",
+        "--method",
+        "scipy",
+        "--no-identifiability",
+        "--holdout",
+        "0",
+        "--no-progress",
+        "--out",
+        "~/calibrated ñ.yaml",
+        cwd=tmp_path,
+        home=home,
+    )
     assert (home / "calibrated ñ.yaml").is_file()

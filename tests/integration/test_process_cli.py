@@ -38,7 +38,8 @@ def test_process_recovers_the_handmade_profile(tmp_path):
 
 
 def test_the_chain_is_selectable_and_auto_takes_the_local_speed_one_on_a_run_that_stops(tmp_path):
-    """The shipped line's run starts and ends at rest: 'auto' takes the local-speed chain, '--chain spatial' the paper's form."""
+    """The shipped line's run starts and ends at rest:
+    'auto' takes the local-speed chain, '--chain spatial' the paper's form."""
     from trackcal.io.shipped import DATA_DIR
 
     run = DATA_DIR / "lines" / "alicante-l1" / "run"
@@ -84,7 +85,11 @@ def test_a_gps_fix_outside_the_crs_grid_is_one_error_naming_its_row(tmp_path, ca
     out = tmp_path / "out"
     assert main(["process", str(run), "--out", str(out)]) == 2
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and f"{run / 'gps.csv'}, column 'lat/lon', row 35" in error[0] and "cannot be transformed" in error[0], error
+    assert (
+        len(error) == 1
+        and f"{run / 'gps.csv'}, column 'lat/lon', row 35" in error[0]
+        and "cannot be transformed" in error[0]
+    ), error
     assert not out.exists()
 
 
@@ -115,9 +120,17 @@ def test_process_in_the_other_direction_of_travel(tmp_path):
 
     run = read_run(HANDMADE)
     end = float(run.accel.time_s[-1])
-    accel = AccelRecording(time_s=run.accel.time_s.copy(), channels={name: values[::-1].copy() for name, values in run.accel.channels.items()})
+    accel = AccelRecording(
+        time_s=run.accel.time_s.copy(),
+        channels={name: values[::-1].copy() for name, values in run.accel.channels.items()},
+    )
     keep = run.gps.time_s <= end
-    gps = GpsFixes(*(values[keep][::-1].copy() for values in (end - run.gps.time_s, run.gps.latitude_deg, run.gps.longitude_deg, run.gps.altitude_m)))
+    gps = GpsFixes(
+        *(
+            values[keep][::-1].copy()
+            for values in (end - run.gps.time_s, run.gps.latitude_deg, run.gps.longitude_deg, run.gps.altitude_m)
+        )
+    )
     swapped = tuple(ChannelSpec(c.name, 3 - c.axle, c.rail) for c in run.metadata.accelerometers.channels)
     metadata = dataclasses.replace(
         run.metadata,
@@ -129,7 +142,10 @@ def test_process_in_the_other_direction_of_travel(tmp_path):
 
     out = tmp_path / "out"
     wheelbase = str(run.metadata.vehicle.wheelbase_m)
-    assert main(["process", str(folder), "--params", str(UNITY), "--axle-ahead-of-antenna", wheelbase, "--out", str(out)]) == 0
+    assert (
+        main(["process", str(folder), "--params", str(UNITY), "--axle-ahead-of-antenna", wheelbase, "--out", str(out)])
+        == 0
+    )
     assert "decreasing with time" in (out / "processing-log.txt").read_text()
     profile = pd.read_csv(out / "profile.csv")
     trolley = pd.read_csv(HANDMADE / "trolley.csv")
@@ -142,17 +158,27 @@ def test_process_in_the_other_direction_of_travel(tmp_path):
         assert np.sqrt(np.mean((a - b) ** 2)) < 0.1 * np.std(b)
 
 
-@pytest.mark.parametrize("key, value, words", [("wheelbase_m", 2.4, "wheelbase 2.4 m"), ("m1_kg", 400.0, "unsprung mass of 400 kg")])
+@pytest.mark.parametrize(
+    "key, value, words", [("wheelbase_m", 2.4, "wheelbase 2.4 m"), ("m1_kg", 400.0, "unsprung mass of 400 kg")]
+)
 def test_process_refuses_a_parameter_file_calibrated_for_another_bogie(tmp_path, capsys, key, value, words):
     from trackcal.io.paramfile import CalibratedParameters, RailParameters, save_parameters
     from trackcal.io.run_reader import read_run
 
     run_vehicle = read_run(HANDMADE).metadata.vehicle
-    sensor = {"sensor_corner_hz": 0.5, "second_corner_ratio": 0.2, "gain": 1.0, "longest_wavelength_m": 150.0, "lowest_frequency_hz": 0.05}
+    sensor = {
+        "sensor_corner_hz": 0.5,
+        "second_corner_ratio": 0.2,
+        "gain": 1.0,
+        "longest_wavelength_m": 150.0,
+        "lowest_frequency_hz": 0.05,
+    }
 
     def parameter_file(name, vehicle):
         rails = {rail: RailParameters(values=dict(sensor), vehicle=vehicle) for rail in ("left", "right")}
-        return save_parameters(tmp_path / name, CalibratedParameters(variant="sensor", rails=rails, smoothing_width_rad_per_m=None))
+        return save_parameters(
+            tmp_path / name, CalibratedParameters(variant="sensor", rails=rails, smoothing_width_rad_per_m=None)
+        )
 
     # the car body's share changes with the load: a heavier m2 is the same vehicle
     same = parameter_file("same.yaml", run_vehicle.replace(m2_kg=1.3 * run_vehicle.m2_kg))

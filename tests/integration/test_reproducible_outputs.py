@@ -60,8 +60,26 @@ def test_simulate_twice_same_bytes(tmp_path):
 
 
 def test_calibrate_twice_same_parameters(tmp_path):
-    argv = ["calibrate", HANDMADE, "--stretch", "39990:40070", "--method", "hybrid", "--trials", "12", "--starts", "1",
-            "--seed", "7", "--no-identifiability", "--holdout", "0", "--no-progress", "--out", "{out}"]
+    argv = [
+        "calibrate",
+        HANDMADE,
+        "--stretch",
+        "39990:40070",
+        "--method",
+        "hybrid",
+        "--trials",
+        "12",
+        "--starts",
+        "1",
+        "--seed",
+        "7",
+        "--no-identifiability",
+        "--holdout",
+        "0",
+        "--no-progress",
+        "--out",
+        "{out}",
+    ]
     first, second = twice(tmp_path, argv, "parameters.yaml")
     a, b = (yaml.safe_load(state[""]) for state in (first, second))
     assert a["provenance"]["created_utc"] and a["provenance"]["seed"] == 7
@@ -75,16 +93,37 @@ def test_sweep_twice_same_results(tmp_path):
     import pandas as pd
 
     experiment = tmp_path / "tiny.yaml"
-    experiment.write_text(yaml.safe_dump({
-        "name": "tiny", "runs": {"l1": "alicante-l1"}, "calibration": {"start_m": 37750, "length_m": 100},
-        "validation": {"start_m": 38300, "end_m": 39800}, "trials": 8, "seed": 3,
-        "sweep": {"grid": {"calibration.length_m": [50, 100]}},
-    }))
+    experiment.write_text(
+        yaml.safe_dump(
+            {
+                "name": "tiny",
+                "runs": {"l1": "alicante-l1"},
+                "calibration": {"start_m": 37750, "length_m": 100},
+                "validation": {"start_m": 38300, "end_m": 39800},
+                "trials": 8,
+                "seed": 3,
+                "sweep": {"grid": {"calibration.length_m": [50, 100]}},
+            }
+        )
+    )
     tables = []
     for run in ("a", "b"):
         out = tmp_path / run
-        assert main(["sweep", str(experiment), "--out", str(out), "--runner", "trackcal.sweep:synthetic_case_runner",
-                     "--no-plots", "--quiet"]) == 0
+        assert (
+            main(
+                [
+                    "sweep",
+                    str(experiment),
+                    "--out",
+                    str(out),
+                    "--runner",
+                    "trackcal.sweep:synthetic_case_runner",
+                    "--no-plots",
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
         tables.append(pd.read_csv(out / "results.csv").drop(columns=[c for c in ("wall_time_s",) if c]))
     pd.testing.assert_frame_equal(*tables)
     assert len(tables[0]) == 2

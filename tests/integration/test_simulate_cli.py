@@ -61,24 +61,36 @@ def test_cli_writes_a_run_folder_that_reads_back(small_config, tmp_path, capsys)
     run = read_run(out / "run", require_trolley=True)
     simulation = simulate(load_config(small_config))
     # what the reader gives back is what the simulator made
-    # exact: written with the shortest round-trip repr and read back by a correctly rounded parser; the simulation is the same code on the same inputs in this process
+    # exact: written with the shortest round-trip repr and read back by a correctly rounded parser;
+    # the simulation is the same code on the same inputs in this process
     np.testing.assert_array_equal(run.accel.time_s, simulation.run.accel.time_s)
     for name, values in simulation.run.accel.channels.items():
-        # exact: written with the shortest round-trip repr and read back by a correctly rounded parser; the simulation is the same code on the same inputs in this process
+        # exact: written with the shortest round-trip repr and read back by a correctly rounded parser;
+        # the simulation is the same code on the same inputs in this process
         np.testing.assert_array_equal(run.accel.channels[name], values)
-    # exact: written with the shortest round-trip repr and read back by a correctly rounded parser; the simulation is the same code on the same inputs in this process
+    # exact: written with the shortest round-trip repr and read back by a correctly rounded parser;
+    # the simulation is the same code on the same inputs in this process
     np.testing.assert_array_equal(run.gps.latitude_deg, simulation.run.gps.latitude_deg)
-    # exact: written with the shortest round-trip repr and read back by a correctly rounded parser; the simulation is the same code on the same inputs in this process
+    # exact: written with the shortest round-trip repr and read back by a correctly rounded parser;
+    # the simulation is the same code on the same inputs in this process
     np.testing.assert_array_equal(run.trolley.z_left_mm, simulation.run.trolley.z_left_mm)
-    # exact: written with the shortest round-trip repr and read back by a correctly rounded parser; the simulation is the same code on the same inputs in this process
+    # exact: written with the shortest round-trip repr and read back by a correctly rounded parser;
+    # the simulation is the same code on the same inputs in this process
     np.testing.assert_array_equal(run.trolley.milepost_m, simulation.run.trolley.milepost_m)
     assert run.metadata.accelerometers.sample_rate_hz == 100
-    assert [c.name for c in run.metadata.accelerometers.channels] == ["az_a1_left", "az_a1_right", "az_a2_left", "az_a2_right"]
+    assert [c.name for c in run.metadata.accelerometers.channels] == [
+        "az_a1_left",
+        "az_a1_right",
+        "az_a2_left",
+        "az_a2_right",
+    ]
     assert run.metadata.vehicle_defaulted == ()
     # exact: a decimal written in the file is parsed to the nearest double, as is the literal here
     assert run.metadata.vehicle.k1_N_per_m == 1.55e7
     reference_x, reference_y = simulation.alignment.position(np.array([1000.0]))
-    assert (run.metadata.reference.x, run.metadata.reference.y) == pytest.approx((reference_x[0], reference_y[0]), abs=1e-3)
+    assert (run.metadata.reference.x, run.metadata.reference.y) == pytest.approx(
+        (reference_x[0], reference_y[0]), abs=1e-3
+    )
     assert run.metadata.reference.travel == "increasing"
     # the recording: standing, moving, standing; the trolley spans the recorded stretch
     assert run.accel.time_s[-1] == pytest.approx(simulation.motion.duration_s, abs=0.01)
@@ -87,7 +99,15 @@ def test_cli_writes_a_run_folder_that_reads_back(small_config, tmp_path, capsys)
     # the truth beside the run, not inside it
     assert sorted(p.name for p in (out / "run").iterdir()) == ["accel.csv", "gps.csv", "run.yaml", "trolley.csv"]
     truth = out / "truth"
-    for name in ("profile.csv", "defects.csv", "positions.csv", "channels.csv", "gps.csv", "summary.yaml", "config.yaml"):
+    for name in (
+        "profile.csv",
+        "defects.csv",
+        "positions.csv",
+        "channels.csv",
+        "gps.csv",
+        "summary.yaml",
+        "config.yaml",
+    ):
         assert (truth / name).is_file(), name
     profile = np.loadtxt(truth / "profile.csv", delimiter=",", skiprows=1)
     trolley_truth = np.interp(run.trolley.milepost_m, profile[:, 0], profile[:, 1])
@@ -107,7 +127,9 @@ def test_same_seed_same_bytes_other_seed_other_data(small_config, tmp_path):
     assert main(["simulate", str(small_config), "--out", str(tmp_path / "c"), "--seed", "12"]) == 0
     for folder in ("run", "truth"):
         names = sorted(p.name for p in (tmp_path / "a" / folder).iterdir())
-        match, mismatch, errors = filecmp.cmpfiles(tmp_path / "a" / folder, tmp_path / "b" / folder, names, shallow=False)
+        match, mismatch, errors = filecmp.cmpfiles(
+            tmp_path / "a" / folder, tmp_path / "b" / folder, names, shallow=False
+        )
         assert mismatch == [] and errors == [], (folder, mismatch, errors)
     # exact: another seed gives other noise, so other bytes
     assert (tmp_path / "a" / "run" / "accel.csv").read_bytes() != (tmp_path / "c" / "run" / "accel.csv").read_bytes()

@@ -79,7 +79,10 @@ def test_a_real_case_killed_mid_search_resumes_to_the_row_of_an_uninterrupted_ru
     killed = tmp_path / "killed"
     # evaluation 1 is the start cost, 2.. are the trials: die inside trial number 10
     child = subprocess.run(
-        [sys.executable, "-c", KILLED_SWEEP, str(path), str(killed), "12"], cwd=ROOT, capture_output=True, text=True,
+        [sys.executable, "-c", KILLED_SWEEP, str(path), str(killed), "12"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
         timeout=300,
     )
     assert child.returncode == -9, child.stderr

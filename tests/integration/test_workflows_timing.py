@@ -42,20 +42,31 @@ def _line(**gps) -> dict:
 
 
 def _sensor_parameters() -> CalibratedParameters:
-    values = {"sensor_corner_hz": 0.5, "second_corner_ratio": 0.2, "gain": 1.0, "longest_wavelength_m": 150.0, "lowest_frequency_hz": 0.05}
-    return CalibratedParameters(variant="sensor", rails={rail: RailParameters(values=dict(values)) for rail in ("left", "right")},
-                                smoothing_width_rad_per_m=None)
+    values = {
+        "sensor_corner_hz": 0.5,
+        "second_corner_ratio": 0.2,
+        "gain": 1.0,
+        "longest_wavelength_m": 150.0,
+        "lowest_frequency_hz": 0.05,
+    }
+    return CalibratedParameters(
+        variant="sensor",
+        rails={rail: RailParameters(values=dict(values)) for rail in ("left", "right")},
+        smoothing_width_rad_per_m=None,
+    )
 
 
 @pytest.fixture(scope="module")
 def passes(tmp_path_factory):
     document = _line(bias_m=0.6, bias_time_constant_s=100.0, noise_m=1.2, dropout_rate_per_s=0.0)
-    document["campaign"] = {"runs": [
-        {"name": "p35", "seed": 11, "speed_kmh": 35, "trolley": True},
-        {"name": "p50-down", "seed": 12, "speed_kmh": 50, "trolley": True, "travel": "decreasing"},
-        {"name": "p65", "seed": 13, "speed_kmh": 65, "trolley": True},
-        {"name": "p75-down", "seed": 14, "speed_kmh": 75, "trolley": False, "travel": "decreasing"},
-    ]}
+    document["campaign"] = {
+        "runs": [
+            {"name": "p35", "seed": 11, "speed_kmh": 35, "trolley": True},
+            {"name": "p50-down", "seed": 12, "speed_kmh": 50, "trolley": True, "travel": "decreasing"},
+            {"name": "p65", "seed": 13, "speed_kmh": 65, "trolley": True},
+            {"name": "p75-down", "seed": 14, "speed_kmh": 75, "trolley": False, "travel": "decreasing"},
+        ]
+    }
     outputs = simulate_campaign(parse_config(document), tmp_path_factory.mktemp("passes"))
     return outputs, [read_run(o.run_dir) for o in outputs]
 
@@ -92,7 +103,11 @@ def test_the_lags_measure_each_pass_true_bias(passes):
     for output, run in zip(outputs[:3], runs[:3]):
         processed = process_run(run, parameters, ProcessingOptions(delay_s=TRUE_DELAY_S, apply_position_offset=False))
         truth = output.truth
-        on = (truth.signal_milepost_m > STRETCH[0] + 5) & (truth.signal_milepost_m < STRETCH[1] - 5) & (truth.speed_m_per_s > 1.0)
+        on = (
+            (truth.signal_milepost_m > STRETCH[0] + 5)
+            & (truth.signal_milepost_m < STRETCH[1] - 5)
+            & (truth.speed_m_per_s > 1.0)
+        )
         true_lag = float(np.mean(truth.signal_milepost_m[on] - processed.positions.milepost_m[on]))
         lags = measure_lags(run, parameters, STRETCH, delay_s=TRUE_DELAY_S)
         print(f"\n{output.name}: true lag {true_lag:+.2f} m, measured {np.round(lags.lag_m, 2)}")
@@ -120,10 +135,12 @@ def unbiased(tmp_path_factory):
     # GPS without bias and with little noise: what is left is the delay and the smoother
     document = _line(bias_m=0.0, noise_m=0.3, dropout_rate_per_s=0.0)
     document["trolley"] = dict(document.get("trolley", {}), enabled=False)
-    document["campaign"] = {"runs": [
-        {"name": "up70", "seed": 21, "speed_kmh": 70},
-        {"name": "down70", "seed": 22, "speed_kmh": 70, "travel": "decreasing"},
-    ]}
+    document["campaign"] = {
+        "runs": [
+            {"name": "up70", "seed": 21, "speed_kmh": 70},
+            {"name": "down70", "seed": 22, "speed_kmh": 70, "travel": "decreasing"},
+        ]
+    }
     outputs = simulate_campaign(parse_config(document), tmp_path_factory.mktemp("unbiased"))
     return outputs
 
@@ -132,7 +149,10 @@ def unbiased(tmp_path_factory):
 def test_the_calibrated_delay_places_runs_in_both_directions(unbiased, tmp_path, index):
     output = unbiased[index]
     run = read_run(output.run_dir)
-    parameters = dataclasses.replace(_sensor_parameters(), timing=SystemTiming(delay_s=TRUE_DELAY_S, delay_standard_error_s=0.01, method="random_effects"))
+    parameters = dataclasses.replace(
+        _sensor_parameters(),
+        timing=SystemTiming(delay_s=TRUE_DELAY_S, delay_standard_error_s=0.01, method="random_effects"),
+    )
     save_parameters(tmp_path / "p.yaml", parameters)
     parameters = load_parameters(tmp_path / "p.yaml")  # the delay travels through the file
     truth = output.truth
@@ -143,8 +163,10 @@ def test_the_calibrated_delay_places_runs_in_both_directions(unbiased, tmp_path,
         errors[label] = result.positions.milepost_m[moving] - truth.signal_milepost_m[moving]
     direction = 1 if truth.travel == "increasing" else -1
     speed = float(np.mean(truth.speed_m_per_s[moving]))
-    print(f"\n{truth.travel}: mean milepost error with the delay {np.mean(errors['with']):+.3f} m, "
-          f"without {np.mean(errors['without']):+.3f} m (v tau = {speed * TRUE_DELAY_S:.2f} m)")
+    print(
+        f"\n{truth.travel}: mean milepost error with the delay {np.mean(errors['with']):+.3f} m, "
+        f"without {np.mean(errors['without']):+.3f} m (v tau = {speed * TRUE_DELAY_S:.2f} m)"
+    )
     assert abs(np.mean(errors["with"])) < 0.3
     # without it the run lands v tau behind along its travel: the sign follows the direction
     assert np.mean(errors["without"]) * direction == pytest.approx(-speed * TRUE_DELAY_S, abs=0.3)
@@ -155,8 +177,22 @@ def test_the_calibrate_command_takes_several_runs_and_process_applies_their_dela
 
     outputs, runs = passes
     out = tmp_path / "parameters.yaml"
-    argv = ["calibrate", *(str(o.run_dir) for o in outputs), "--stretch", f"{STRETCH[0]}:{STRETCH[1]}", "--out", str(out),
-            "--trials", "15", "--starts", "1", "--holdout", "0", "--no-identifiability", "--no-progress"]
+    argv = [
+        "calibrate",
+        *(str(o.run_dir) for o in outputs),
+        "--stretch",
+        f"{STRETCH[0]}:{STRETCH[1]}",
+        "--out",
+        str(out),
+        "--trials",
+        "15",
+        "--starts",
+        "1",
+        "--holdout",
+        "0",
+        "--no-identifiability",
+        "--no-progress",
+    ]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "pass p75-down: decreasing" in printed and "system delay" in printed
@@ -174,7 +210,8 @@ def test_the_calibrate_command_takes_several_runs_and_process_applies_their_dela
 
 
 def test_the_chain_calibrated_on_all_passes_comes_closer_to_the_simulated_sensor(passes):
-    """The sensor's corners are in Hz: passes at 35-75 km/h see them at other wavelengths, one pass cannot tell them from the track.
+    """The sensor's corners are in Hz: passes at 35-75 km/h see them
+    at other wavelengths, one pass cannot tell them from the track.
 
     Truth: the simulated sensor (corner 0.5 Hz, AC-coupling ratio 0.2,
     unit gain), in the variant's own parameters; compared on the sensor's
@@ -186,7 +223,14 @@ def test_the_chain_calibrated_on_all_passes_comes_closer_to_the_simulated_sensor
 
     _, runs = passes
     truth = _sensor_parameters().rails["left"].values
-    options = dict(search=SearchOptions(seed=0, trials=40), identifiability=False, holdout_fraction=0.0, progress=False, rails=("left",), delay_s=TRUE_DELAY_S)
+    options = dict(
+        search=SearchOptions(seed=0, trials=40),
+        identifiability=False,
+        holdout_fraction=0.0,
+        progress=False,
+        rails=("left",),
+        delay_s=TRUE_DELAY_S,
+    )
     single = calibrate_runs(runs, STRETCH, CalibrationOptions(**options), echo=lambda line: None)
     pooled = calibrate_runs(runs, STRETCH, CalibrationOptions(**options, chain_passes="all"), echo=lambda line: None)
     extra = pooled.parameters.provenance["rails"]["left"]["chain_passes"]

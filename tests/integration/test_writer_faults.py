@@ -53,8 +53,14 @@ ENVIRONMENT = dict(os.environ, SOURCE_DATE_EPOCH="1781000000")
 
 def trackcal(*argv: str | Path, check: bool = True, timeout: float = 300) -> subprocess.CompletedProcess:
     """``trackcal ARGV`` in a subprocess (a real process: it can be killed)."""
-    result = subprocess.run([sys.executable, "-m", "trackcal.cli", *map(str, argv)], capture_output=True, text=True,
-                            timeout=timeout, cwd=ROOT, env=ENVIRONMENT)
+    result = subprocess.run(
+        [sys.executable, "-m", "trackcal.cli", *map(str, argv)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+        env=ENVIRONMENT,
+    )
     if check:
         assert result.returncode == 0, result.stderr
     return result
@@ -81,13 +87,26 @@ WRITERS = {
     # name: (argv for the new state with {out}, argv for a distinct old state or None: copy a file)
     "process": (["process", HANDMADE, "--out", "{out}"], ["process", HANDMADE, "--params", UNITY, "--out", "{out}"]),
     "calibrate": (["calibrate", HANDMADE, *CALIBRATE, "--out", "{out}"], None),
-    "validate": (["validate", HANDMADE, "--window", WINDOW, "--out", "{out}"], ["validate", HANDMADE, "--window", WINDOW, "--params", UNITY, "--out", "{out}"]),
-    "simulate": (["simulate", SMALL_CONFIG, "--overwrite", "--out", "{out}"], ["simulate", SMALL_CONFIG, "--seed", "5", "--out", "{out}"]),
+    "validate": (
+        ["validate", HANDMADE, "--window", WINDOW, "--out", "{out}"],
+        ["validate", HANDMADE, "--window", WINDOW, "--params", UNITY, "--out", "{out}"],
+    ),
+    "simulate": (
+        ["simulate", SMALL_CONFIG, "--overwrite", "--out", "{out}"],
+        ["simulate", SMALL_CONFIG, "--seed", "5", "--out", "{out}"],
+    ),
     "params convert": (["params", "convert", TABLE2, "--to", "json", "--out", "{out}"], None),
     # the old state: an earlier demo's output and a file of the user's (tests/helpers/demo_runs.py)
     "demo": ([*DEMO_ARGV, "--out", "{out}"], None),
 }
-OUTPUT_NAME = {"process": "out", "calibrate": "parameters.yaml", "validate": "out", "simulate": "sim", "params convert": "table2.json", "demo": "demo"}
+OUTPUT_NAME = {
+    "process": "out",
+    "calibrate": "parameters.yaml",
+    "validate": "out",
+    "simulate": "sim",
+    "params convert": "table2.json",
+    "demo": "demo",
+}
 
 
 def argv_for(template: list, out: Path) -> list[str]:
@@ -103,7 +122,8 @@ def write_old(name: str, out: Path) -> None:
 
 
 class References:
-    """Per writer, computed when first asked: the old state (kept as a template to copy), the new state, its duration [s].
+    """Per writer, computed when first asked:
+    the old state (kept as a template to copy), the new state, its duration [s].
 
     The old and the new state are independent (but for simulate, whose new
     run overwrites the old pair), so their commands run at the same time.
@@ -125,8 +145,14 @@ class References:
                 if name == "simulate":
                     copy_state(old_out, new_out)  # --overwrite replaces an existing pair
             else:
-                beside = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][1], old_out)], cwd=ROOT,
-                                          env=ENVIRONMENT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                beside = subprocess.Popen(
+                    [sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][1], old_out)],
+                    cwd=ROOT,
+                    env=ENVIRONMENT,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.PIPE,
+                    text=True,
+                )
             started = time.perf_counter()
             trackcal(*argv_for(WRITERS[name][0], new_out))
             duration = time.perf_counter() - started
@@ -162,14 +188,22 @@ PARALLEL_KILLS = 2
 SLOW = {"validate", "demo"}  # 5 s and 25 s a run (the demo's runs are shared with test_demo.py)
 
 
-def killed_states(name: str, references, folder: Path, request) -> tuple[dict | None, dict | None, list[tuple[str, dict | None]]]:
+def killed_states(
+    name: str, references, folder: Path, request
+) -> tuple[dict | None, dict | None, list[tuple[str, dict | None]]]:
     """The old state, the new one and, per kill, when it came and the state it left."""
     if name == "demo":
         runs = request.getfixturevalue("demo_runs")
         assert runs.returncode == 0, runs.stderr
         assert runs.killed[0].killed, "the demo ended before its first kill"  # long before the end: it must land
-        return runs.old, runs.new, [(f"{k.delay_s:.2f} s after its line {k.trigger}" + ("" if k.killed else " (it had ended)"), k.state)
-                                    for k in runs.killed]
+        return (
+            runs.old,
+            runs.new,
+            [
+                (f"{k.delay_s:.2f} s after its line {k.trigger}" + ("" if k.killed else " (it had ended)"), k.state)
+                for k in runs.killed
+            ],
+        )
     old, new, duration, template = references[name]
     rng = random.Random(f"kill/{name}")
     delays = [rng.uniform(0.2, 1.1 * duration) for _ in range(KILLS[name])]
@@ -178,12 +212,21 @@ def killed_states(name: str, references, folder: Path, request) -> tuple[dict | 
         outs.append(folder / f"attempt-{attempt}" / OUTPUT_NAME[name])
         outs[-1].parent.mkdir()
         copy_state(template, outs[-1])
-    # two at a time, each in its own folder: on two cores each runs as fast as alone (the references ran two at a time too)
+    # two at a time, each in its own folder:
+    # on two cores each runs as fast as alone (the references ran two at a time too)
     for batch in range(0, len(outs), PARALLEL_KILLS):
         indices = range(batch, min(batch + PARALLEL_KILLS, len(outs)))
         started = time.perf_counter()
-        processes = {i: subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][0], outs[i])], cwd=ROOT,
-                                         env=ENVIRONMENT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for i in indices}
+        processes = {
+            i: subprocess.Popen(
+                [sys.executable, "-m", "trackcal.cli", *argv_for(WRITERS[name][0], outs[i])],
+                cwd=ROOT,
+                env=ENVIRONMENT,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+            for i in indices
+        }
         for i in sorted(indices, key=lambda i: delays[i]):
             time.sleep(max(0.0, started + delays[i] - time.perf_counter()))
             processes[i].send_signal(signal.SIGKILL)
@@ -207,7 +250,9 @@ def test_kill_minus_9_at_a_random_moment_leaves_the_old_or_the_new_output(name, 
 # ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["process", pytest.param("validate", marks=pytest.mark.slow), "calibrate", "params convert"])
+@pytest.mark.parametrize(
+    "name", ["process", pytest.param("validate", marks=pytest.mark.slow), "calibrate", "params convert"]
+)
 def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
     """The new-state command and the old-state command race on one output: one of them wins whole.
 
@@ -218,13 +263,28 @@ def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
     old, new, _, _ = references[name]
     out = tmp_path / OUTPUT_NAME[name]
     first = argv_for(WRITERS[name][0], out)
-    second = argv_for(WRITERS[name][1], out) if WRITERS[name][1] else ["params", "convert", UNITY, "--to", "json", "--out", str(out)] if name == "params convert" else ["calibrate", HANDMADE, *CALIBRATE, "--variant", "paper", "--out", str(out)]
+    second = (
+        argv_for(WRITERS[name][1], out)
+        if WRITERS[name][1]
+        else ["params", "convert", UNITY, "--to", "json", "--out", str(out)]
+        if name == "params convert"
+        else ["calibrate", HANDMADE, *CALIBRATE, "--variant", "paper", "--out", str(out)]
+    )
     if WRITERS[name][1] is None:  # the second writer's own result, alone, at the same path (the path enters provenance)
         trackcal(*second)
         old = snapshot(out)
         out.unlink()
-    processes = [subprocess.Popen([sys.executable, "-m", "trackcal.cli", *argv], cwd=ROOT, env=ENVIRONMENT, stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.PIPE, text=True) for argv in (first, second)]
+    processes = [
+        subprocess.Popen(
+            [sys.executable, "-m", "trackcal.cli", *argv],
+            cwd=ROOT,
+            env=ENVIRONMENT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for argv in (first, second)
+    ]
     errors = [process.communicate(timeout=300)[1] for process in processes]
     assert all(process.returncode == 0 for process in processes), errors
     state = snapshot(out)
@@ -239,9 +299,26 @@ def test_two_writers_at_once_leave_one_whole_result(name, references, tmp_path):
 def test_two_sweeps_of_one_output_one_runs_the_other_says_why_not(tmp_path):
     experiment = synthetic_experiment(tmp_path, trials=15)
     out = tmp_path / "sweep"
-    argv = ["sweep", experiment, "--out", out, "--runner", "trackcal.sweep:synthetic_case_runner", "--no-plots", "--quiet"]
-    processes = [subprocess.Popen([sys.executable, "-m", "trackcal.cli", *map(str, argv)], cwd=ROOT, stdout=subprocess.PIPE,
-                                  stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    argv = [
+        "sweep",
+        experiment,
+        "--out",
+        out,
+        "--runner",
+        "trackcal.sweep:synthetic_case_runner",
+        "--no-plots",
+        "--quiet",
+    ]
+    processes = [
+        subprocess.Popen(
+            [sys.executable, "-m", "trackcal.cli", *map(str, argv)],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
     results = [process.communicate(timeout=300) for process in processes]
     codes = sorted(process.returncode for process in processes)
     assert codes[0] == 0, results
@@ -287,8 +364,13 @@ def test_sweep_killed_at_random_moments_then_rerun_gives_the_undisturbed_results
     out = tmp_path / "killed"
     rng = random.Random("kill/sweep")
     for _ in range(2):
-        process = subprocess.Popen([sys.executable, "-m", "trackcal.cli", *map(str, base), "--out", str(out)], cwd=ROOT, env=ENVIRONMENT,
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        process = subprocess.Popen(
+            [sys.executable, "-m", "trackcal.cli", *map(str, base), "--out", str(out)],
+            cwd=ROOT,
+            env=ENVIRONMENT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         time.sleep(rng.uniform(0.3, duration))
         process.send_signal(signal.SIGKILL)
         process.wait()
@@ -344,7 +426,8 @@ FULL_DISK_ARGV = {"demo": ["demo", "--window", "38100:38900", "--trials", "2", "
 
 
 def place_old(name: str, out: Path, references) -> None:
-    """The old state of a writer at ``out``: a copy of its reference (its own earlier output) or, for the demo, an earlier demo's."""
+    """The old state of a writer at ``out``: a copy of its reference
+    (its own earlier output) or, for the demo, an earlier demo's."""
     if name == "demo":
         seed_earlier_demo(out)
     else:
@@ -382,8 +465,17 @@ def test_read_only_folder_fails_with_one_line_and_keeps_the_old_output(name, sma
 def test_sweep_on_a_full_disk_fails_with_one_line(small_disk, tmp_path):
     experiment = synthetic_experiment(tmp_path, trials=5)
     fill(small_disk, 0)
-    result = trackcal("sweep", experiment, "--out", small_disk / "sweep", "--runner", "trackcal.sweep:synthetic_case_runner",
-                      "--no-plots", "--quiet", check=False)
+    result = trackcal(
+        "sweep",
+        experiment,
+        "--out",
+        small_disk / "sweep",
+        "--runner",
+        "trackcal.sweep:synthetic_case_runner",
+        "--no-plots",
+        "--quiet",
+        check=False,
+    )
     assert_one_line_error(result, "No space left on device")
 
 
@@ -405,9 +497,11 @@ def test_injected_enospc_in_every_atomic_write_leaves_old_outputs(tmp_path, monk
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     monkeypatch.setattr(atomic.os, "fsync", full_fsync)
-    for argv in (["process", str(HANDMADE), "--out", str(out_dir)],
-                 ["calibrate", str(HANDMADE), *CALIBRATE, "--out", str(params)],
-                 ["params", "convert", str(TABLE2), "--out", str(converted)]):
+    for argv in (
+        ["process", str(HANDMADE), "--out", str(out_dir)],
+        ["calibrate", str(HANDMADE), *CALIBRATE, "--out", str(params)],
+        ["params", "convert", str(TABLE2), "--out", str(converted)],
+    ):
         assert main(argv) == 2, argv
         error = capsys.readouterr().err.strip().splitlines()
         assert len(error) == 1 and "No space left on device" in error[0], error
@@ -421,7 +515,16 @@ def test_sweep_on_a_read_only_folder_fails_with_one_line(small_disk, tmp_path):
     problem = _mount(small_disk, "-o", "remount,ro")
     if problem:
         pytest.skip(f"cannot remount the tmpfs read-only ({problem})")
-    result = trackcal("sweep", experiment, "--out", small_disk / "sweep", "--runner", "trackcal.sweep:synthetic_case_runner",
-                      "--no-plots", "--quiet", check=False)
+    result = trackcal(
+        "sweep",
+        experiment,
+        "--out",
+        small_disk / "sweep",
+        "--runner",
+        "trackcal.sweep:synthetic_case_runner",
+        "--no-plots",
+        "--quiet",
+        check=False,
+    )
     assert_one_line_error(result, "Read-only file system")
     assert not (small_disk / "sweep").exists()

@@ -1,4 +1,5 @@
-"""The rules of docs/architecture.md that the source itself keeps: imports at the top, no private names imported, short functions.
+"""The rules of docs/architecture.md that the source itself keeps:
+imports at the top, no private names imported, short functions.
 
 Read with :mod:`ast` from the source of ``model/``, ``calib/`` and
 ``trackcal/`` (the installed ``trackcal`` tree), so that they hold whether or
@@ -107,11 +108,14 @@ def test_project_imports_inside_functions_only_where_allowed():
         if not file.startswith(COMMANDS.as_posix() + "/") and _is_project(module)
     ]
     offenders = [
-        f"{file}:{line} {function}: import {module}" for file, function, module, line in found
+        f"{file}:{line} {function}: import {module}"
+        for file, function, module, line in found
         if (file, function, module) not in LAZY_PROJECT_IMPORTS
     ]
-    assert not offenders, "trackcal modules are imported at the top of the module (only trackcal/commands loads its "\
+    assert not offenders, (
+        "trackcal modules are imported at the top of the module (only trackcal/commands loads its "
         "workflow lazily):\n" + "\n".join(offenders)
+    )
     assert len(LAZY_PROJECT_IMPORTS) <= 5
 
 
@@ -139,12 +143,19 @@ def test_no_module_imports_another_modules_underscore_names():
     found = []
     for path in _source_files():
         tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-        found.extend(f"{path.relative_to(ROOT)}:{line} from {module} import {name}" for line, module, name in _underscore_imports(tree))
-    assert not found, "imports of another module's private names (make them public where they belong):\n" + "\n".join(found)
+        found.extend(
+            f"{path.relative_to(ROOT)}:{line} from {module} import {name}"
+            for line, module, name in _underscore_imports(tree)
+        )
+    assert not found, "imports of another module's private names (make them public where they belong):\n" + "\n".join(
+        found
+    )
 
 
 def test_the_underscore_scan_sees_what_it_looks_for():
-    source = "from trackcal.calib.problem import _Data, CalibrationProblem\nfrom numpy import _core\nfrom . import _x as y\n"
+    source = (
+        "from trackcal.calib.problem import _Data, CalibrationProblem\nfrom numpy import _core\nfrom . import _x as y\n"
+    )
     assert _underscore_imports(ast.parse(source)) == [(1, "trackcal.calib.problem", "_Data"), (3, ".", "_x")]
 
 
@@ -161,17 +172,23 @@ def test_no_function_is_longer_than_120_lines():
 
 
 def test_the_length_scan_counts_from_def_to_the_last_line():
-    source = "class A:\n    def f(self):\n        x = 1\n\n        return x\n\n\ndef g():\n    def h():\n        pass\n    return h\n"
+    source = (
+        "class A:\n    def f(self):\n        x = 1\n\n        return x\n"
+        "\n\ndef g():\n    def h():\n        pass\n    return h\n"
+    )
     counted = {name: node.end_lineno - node.lineno + 1 for name, node in _functions(ast.parse(source))}
     assert counted == {"A.f": 4, "g": 4, "g.h": 2}
 
 
 def test_the_command_line_loads_no_workflow_to_build_its_parser():
-    # `trackcal --help` stays fast because each command loads its workflow when it runs (benchmarks/bench_cli_startup.py)
+    # `trackcal --help` stays fast because each command loads
+    # its workflow when it runs (benchmarks/bench_cli_startup.py)
     code = (
         "import sys; from trackcal.cli import build_parser; build_parser(); "
         "print(' '.join(sorted(m for m in sys.modules if m.startswith(('trackcal.workflows', 'trackcal.sweep', "
         "'trackcal.report', 'trackcal.linemap', 'trackcal.simulate', 'matplotlib', 'scipy', 'pandas', 'bokeh')))))"
     )
-    loaded = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=ROOT).stdout.split()
+    loaded = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=ROOT
+    ).stdout.split()
     assert loaded == []

@@ -22,15 +22,46 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 SOURCE_ROOTS = {"trackcal.model": ROOT / "model", "trackcal.calib": ROOT / "calib", "trackcal": ROOT / "trackcal"}
 
 METHODS = {
-    "read_text", "write_text", "read_bytes", "write_bytes", "read_csv", "read_parquet", "read_table", "write_table",
-    "savefig", "savez", "savez_compressed", "savetxt", "loadtxt", "genfromtxt", "fromfile", "tofile", "open_csv",
-    "fdopen", "to_parquet", "to_csv", "to_json", "to_hdf", "to_feather",
+    "read_text",
+    "write_text",
+    "read_bytes",
+    "write_bytes",
+    "read_csv",
+    "read_parquet",
+    "read_table",
+    "write_table",
+    "savefig",
+    "savez",
+    "savez_compressed",
+    "savetxt",
+    "loadtxt",
+    "genfromtxt",
+    "fromfile",
+    "tofile",
+    "open_csv",
+    "fdopen",
+    "to_parquet",
+    "to_csv",
+    "to_json",
+    "to_hdf",
+    "to_feather",
 }
 NAMES = {"open", "ParquetWriter", "ParquetFile", "CSVWriter", "TdmsFile", "TdmsWriter", "MDF", "PdfPages"}
 QUALIFIED = {
-    ("np", "save"), ("np", "load"), ("numpy", "save"), ("numpy", "load"), ("json", "dump"), ("json", "load"),
-    ("pickle", "dump"), ("pickle", "load"), ("sqlite3", "connect"), ("os", "open"), ("shutil", "copy"),
-    ("shutil", "copy2"), ("shutil", "copyfile"), ("shutil", "copytree"),
+    ("np", "save"),
+    ("np", "load"),
+    ("numpy", "save"),
+    ("numpy", "load"),
+    ("json", "dump"),
+    ("json", "load"),
+    ("pickle", "dump"),
+    ("pickle", "load"),
+    ("sqlite3", "connect"),
+    ("os", "open"),
+    ("shutil", "copy"),
+    ("shutil", "copy2"),
+    ("shutil", "copyfile"),
+    ("shutil", "copytree"),
 }
 #: Without a target these return text.
 TEXT_WITHOUT_TARGET = {"to_csv", "to_json"}
@@ -45,7 +76,8 @@ def _base_name(node: ast.expr) -> str:
 
 
 def _buffers(function: ast.AST) -> set[str]:
-    """Names a function binds to an in-memory buffer: ``io.BytesIO()``/``io.StringIO()``, and ``with X(buffer) as name``."""
+    """Names a function binds to an in-memory buffer:
+    ``io.BytesIO()``/``io.StringIO()``, and ``with X(buffer) as name``."""
     names: set[str] = set()
     for node in ast.walk(function):
         if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call):
@@ -55,8 +87,13 @@ def _buffers(function: ast.AST) -> set[str]:
         if isinstance(node, ast.With):
             for item in node.items:
                 call = item.context_expr
-                if (isinstance(call, ast.Call) and call.args and isinstance(call.args[0], ast.Name)
-                        and call.args[0].id in names and isinstance(item.optional_vars, ast.Name)):
+                if (
+                    isinstance(call, ast.Call)
+                    and call.args
+                    and isinstance(call.args[0], ast.Name)
+                    and call.args[0].id in names
+                    and isinstance(item.optional_vars, ast.Name)
+                ):
                     names.add(item.optional_vars.id)
     return names
 
@@ -79,7 +116,11 @@ def _touches(call: ast.Call, buffers: set[str]) -> str | None:
     if base == "yaml" and function.attr in ("dump", "safe_dump"):
         streamed = len(call.args) >= 2 or any(keyword.arg == "stream" for keyword in call.keywords)
         return f"yaml.{function.attr} to a file" if streamed else None
-    if function.attr in TEXT_WITHOUT_TARGET and first is None and not any(k.arg == "path_or_buf" for k in call.keywords):
+    if (
+        function.attr in TEXT_WITHOUT_TARGET
+        and first is None
+        and not any(k.arg == "path_or_buf" for k in call.keywords)
+    ):
         return None
     if function.attr in METHODS or (function.attr in NAMES and base != "webbrowser"):
         return function.attr
@@ -151,8 +192,10 @@ def test_the_document_lists_who_else_touches_files_and_why():
 
 def test_only_io_and_the_listed_modules_touch_files():
     outside = {module: calls for module, calls in file_touches().items() if module not in documented_exceptions()}
-    assert outside == {}, "file I/O outside trackcal.io: move it behind a trackcal.io function, or list the module " \
-                          "in docs/architecture.md with its reason"
+    assert outside == {}, (
+        "file I/O outside trackcal.io: move it behind a trackcal.io function, or list the module "
+        "in docs/architecture.md with its reason"
+    )
 
 
 def test_every_listed_module_does_touch_files():

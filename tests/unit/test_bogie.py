@@ -44,7 +44,9 @@ def test_car_body_on_secondary_suspension_over_a_fixed_bogie():
     p = BogieParameters(rigid_track=True, contact_stiffness_N_per_m=RIGID, primary_stiffness_N_per_m=RIGID)
     f = bogie_system(p)[0].natural_frequencies_hz()
     bounce = np.sqrt(2 * p.secondary_stiffness_N_per_m / p.car_body_mass_kg) / (2 * np.pi)
-    roll = np.sqrt(2 * p.secondary_stiffness_N_per_m * p.secondary_half_spacing_m**2 / p.car_body_roll_inertia_kg_m2) / (2 * np.pi)
+    roll = np.sqrt(
+        2 * p.secondary_stiffness_N_per_m * p.secondary_half_spacing_m**2 / p.car_body_roll_inertia_kg_m2
+    ) / (2 * np.pi)
     assert _closest(f, bounce) == pytest.approx(bounce, rel=1e-6)
     assert _closest(f, roll) == pytest.approx(roll, rel=1e-6)
 
@@ -97,7 +99,9 @@ def test_equal_inputs_reduce_to_the_quarter_bogie(frequency_hz):
 def _displacement_outputs(system):
     # the displacement of the axle box at the accelerometer instead of its acceleration: its
     # response falls off at high frequency, so the sampled output carries no images of the hold
-    return dataclasses.replace(system, displacement_outputs=system.acceleration_outputs, acceleration_outputs=0 * system.acceleration_outputs)
+    return dataclasses.replace(
+        system, displacement_outputs=system.acceleration_outputs, acceleration_outputs=0 * system.acceleration_outputs
+    )
 
 
 def hold_equivalent(response, frequency_hz: float, step_s: float, images: int = 200) -> np.ndarray:
@@ -132,7 +136,9 @@ def test_equal_inputs_reduce_to_the_quarter_bogie_in_the_time_domain(frequency_h
     z = 1e-3 * np.cos(w * t)
     q0 = system.static_response(np.full(4, z[0]))
     discrete = discretise_foh(system.state_space(), h)
-    y, _ = simulate_switched([discrete], np.zeros(t.size - 1, dtype=int), np.repeat(z[:, None], 4, axis=1), np.concatenate([q0, 0 * q0]))
+    y, _ = simulate_switched(
+        [discrete], np.zeros(t.size - 1, dtype=int), np.repeat(z[:, None], 4, axis=1), np.concatenate([q0, 0 * q0])
+    )
     tail = t > 3.0
     simulated = _fit(t[tail], y[tail, 0], w) / 1e-3
     expected = hold_equivalent(lambda omega: 1.0 / h1(np.array([omega]), quarter)[0], frequency_hz, h)
@@ -149,9 +155,16 @@ def test_full_bogie_time_domain_matches_its_frequency_response():
     w = 2 * np.pi * 7.0
     z = np.zeros((t.size, 4))
     z[:, 1] = 1e-3 * np.cos(w * t)  # right wheel of axle 1 only: excites bounce, pitch and roll
-    y, _ = simulate_switched([discretise_foh(system.state_space(), h)], np.zeros(t.size - 1, dtype=int), z, np.zeros(2 * system.mass.shape[0]))
+    y, _ = simulate_switched(
+        [discretise_foh(system.state_space(), h)],
+        np.zeros(t.size - 1, dtype=int),
+        z,
+        np.zeros(2 * system.mass.shape[0]),
+    )
     state_space = system.state_space()
-    expected = hold_equivalent(lambda omega: frequency_response(state_space, np.array([omega]))[0][:, 1], 7.0, h, images=40)
+    expected = hold_equivalent(
+        lambda omega: frequency_response(state_space, np.array([omega]))[0][:, 1], 7.0, h, images=40
+    )
     tail = t > 5.0
     for output in range(4):
         assert abs(_fit(t[tail], y[tail, output], w) / 1e-3 - expected[output]) < 1e-7 * np.max(np.abs(expected))

@@ -36,22 +36,50 @@ TRUTH = {"sensor_corner_hz": 0.5, "second_corner_ratio": 0.0, "gain": 1.0}
 @pytest.fixture(scope="module")
 def runs():
     # one seed: one track for every pass (and noise of the same draws, at other speeds)
-    return [simulate_run(length_m=2000.0, speed_m_per_s=v, vehicle=VEHICLE, sensor_corner_hz=0.5, sensor_order=1, seed=5,
-                         rails=("right",)) for v in SPEEDS]
+    return [
+        simulate_run(
+            length_m=2000.0,
+            speed_m_per_s=v,
+            vehicle=VEHICLE,
+            sensor_corner_hz=0.5,
+            sensor_order=1,
+            seed=5,
+            rails=("right",),
+        )
+        for v in SPEEDS
+    ]
 
 
 def survey_problem(run, stretch=STRETCH, **options):
     inside = (run.milepost_m >= stretch[0]) & (run.milepost_m < stretch[1])
     trolley = np.where(inside, run.trolley_z_m["right"], np.nan)
-    return CalibrationProblem.from_arrays(run.milepost_m, run.displacement_m["right"], trolley, run.speed_m_per_s, rail="right",
-                                          stretch_m=stretch, vehicle=VEHICLE, free=FREE, fit_offset=False, **options)
+    return CalibrationProblem.from_arrays(
+        run.milepost_m,
+        run.displacement_m["right"],
+        trolley,
+        run.speed_m_per_s,
+        rail="right",
+        stretch_m=stretch,
+        vehicle=VEHICLE,
+        free=FREE,
+        fit_offset=False,
+        **options,
+    )
 
 
 def passes_of(runs, reverse_second=False):
     out = []
     for number, run in enumerate(runs):
-        out.append(PassDisplacement(f"p{number}", run.milepost_m, run.displacement_m["right"], run.speed_m_per_s,
-                                    np.zeros(run.milepost_m.size, dtype=int), 1))
+        out.append(
+            PassDisplacement(
+                f"p{number}",
+                run.milepost_m,
+                run.displacement_m["right"],
+                run.speed_m_per_s,
+                np.zeros(run.milepost_m.size, dtype=int),
+                1,
+            )
+        )
     return out
 
 
@@ -70,7 +98,9 @@ def joint_problem(runs, **options):
     survey = survey_problem(runs[0], **options)
     blocks = consistency_blocks(passes_of(runs), band_m=(3.0, 70.0))
     consistency = LineConsistency.from_blocks(blocks, survey_samples=survey.misfit_sample_count)
-    consistency = consistency.reregistered(survey.parameterisation.initial_values(), survey.variant, VEHICLE, survey.smoothing_width_rad_per_m)
+    consistency = consistency.reregistered(
+        survey.parameterisation.initial_values(), survey.variant, VEHICLE, survey.smoothing_width_rad_per_m
+    )
     return joint([survey], [0], consistency)
 
 
@@ -89,9 +119,14 @@ def test_blocks_cover_the_common_track_and_leave_out_a_standstill(runs):
     covered = sum(b.length_m for b in blocks)
     assert covered > 0.9 * 2000.0 - 300.0 and all(len(b.passes) == 3 for b in blocks)
     # a pass that varies its speed by 30 % on a block is left out there
-    varying = PassDisplacement("slow", passes[0].milepost_m, passes[0].displacement_m,
-                               passes[0].speed_m_per_s * (1 + 0.3 * np.sin(passes[0].milepost_m / 40.0)),
-                               passes[0].segment_id, 1)
+    varying = PassDisplacement(
+        "slow",
+        passes[0].milepost_m,
+        passes[0].displacement_m,
+        passes[0].speed_m_per_s * (1 + 0.3 * np.sin(passes[0].milepost_m / 40.0)),
+        passes[0].segment_id,
+        1,
+    )
     blocks = consistency_blocks([varying, *passes[1:]], band_m=(3.0, 70.0))
     assert all(0 not in [p.pass_index for p in b.passes] for b in blocks)
 
@@ -99,8 +134,15 @@ def test_blocks_cover_the_common_track_and_leave_out_a_standstill(runs):
 def _milepost_spectra(block, values, problem):
     spectra = []
     for item in block.passes:
-        z = apply_variant(item.spectrum, block.wavenumber_rad_per_m, item.speed_m_per_s, "sensor", values, VEHICLE,
-                          problem.smoothing_width_rad_per_m)
+        z = apply_variant(
+            item.spectrum,
+            block.wavenumber_rad_per_m,
+            item.speed_m_per_s,
+            "sensor",
+            values,
+            VEHICLE,
+            problem.smoothing_width_rad_per_m,
+        )
         spectra.append(z * np.exp(1j * block.wavenumber_rad_per_m * item.lag_m))
     return np.array(spectra)
 
@@ -120,7 +162,9 @@ def test_the_consistency_term_is_the_relative_deviation_of_the_passes_per_bin(ru
         share = at_start / at_start.sum()
         spectra = _milepost_spectra(block, values, problem)
         deviation = spectra - spectra.mean(axis=0)
-        total += c.block_scale[number] * np.sum(share * np.sum(w * np.abs(deviation) ** 2, axis=0) / np.sum(w * np.abs(spectra) ** 2, axis=0))
+        total += c.block_scale[number] * np.sum(
+            share * np.sum(w * np.abs(deviation) ** 2, axis=0) / np.sum(w * np.abs(spectra) ** 2, axis=0)
+        )
     assert float(residual @ residual) == pytest.approx(total, rel=1e-9)
     # the gain scales every pass alike: the term does not see it
     again = c.residuals(dict(values, gain=2.5), problem.variant, VEHICLE, problem.smoothing_width_rad_per_m, NUMPY)
@@ -128,7 +172,8 @@ def test_the_consistency_term_is_the_relative_deviation_of_the_passes_per_bin(ru
 
 
 def test_a_factor_common_to_every_pass_at_each_wavenumber_leaves_the_term_unchanged(runs):
-    """Whatever acts on every pass alike in wavenumber (a chain that turned down the long waves on every pass, the track)
+    """Whatever acts on every pass alike in wavenumber
+    (a chain that turned down the long waves on every pass, the track)
     is not a disagreement between the passes: scaling every pass's spectrum by the same f(k) changes nothing."""
     problem = joint_problem(runs)
     c = problem.consistency
@@ -151,9 +196,16 @@ def test_the_casadi_consistency_term_is_the_numpy_one(runs):
     start = problem.parameterisation.initial_values()
     values = dict(start, sensor_corner_hz=0.7 * start["sensor_corner_hz"], gain=0.9)
     expected = c.residuals(values, problem.variant, VEHICLE, problem.smoothing_width_rad_per_m, NUMPY)
-    symbolic = c.residuals({key: ca.DM(value) for key, value in values.items()}, problem.variant, VEHICLE,
-                           problem.smoothing_width_rad_per_m, casadi_ops())
-    np.testing.assert_allclose(np.array(ca.evalf(symbolic)).ravel(), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
+    symbolic = c.residuals(
+        {key: ca.DM(value) for key, value in values.items()},
+        problem.variant,
+        VEHICLE,
+        problem.smoothing_width_rad_per_m,
+        casadi_ops(),
+    )
+    np.testing.assert_allclose(
+        np.array(ca.evalf(symbolic)).ravel(), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max()
+    )
 
 
 def shape_error(values) -> float:
@@ -196,7 +248,10 @@ def test_both_recover_a_clean_sensor_and_the_line_fixes_the_shape_where_the_stre
     noisy = with_long_wave_noise(runs, 0.3)
     single = calibrate(survey_problem(noisy[0]), method="casadi", local_starts=3, seed=0)["right"]
     joint = calibrate(joint_problem(noisy), method="casadi", local_starts=3, seed=0)["right"]
-    assert shape_error(joint.values) * 2.5 < shape_error(single.values), (shape_error(single.values), shape_error(joint.values))
+    assert shape_error(joint.values) * 2.5 < shape_error(single.values), (
+        shape_error(single.values),
+        shape_error(joint.values),
+    )
     assert abs(joint.values["sensor_corner_hz"] - 0.5) < 0.5 * abs(single.values["sensor_corner_hz"] - 0.5)
 
 
@@ -213,12 +268,17 @@ def test_the_prior_decides_only_where_the_data_cannot(runs):
     outcome = {}
     for kind in ("stretch", "line"):
         problem = survey_problem(runs[0], priors=priors) if kind == "stretch" else joint_problem(runs, priors=priors)
-        problem = problem.with_parameterisation(Parameterisation(
-            list(problem.parameterisation.specs.values()), free, problem.parameterisation.ordered, priors))
+        problem = problem.with_parameterisation(
+            Parameterisation(
+                list(problem.parameterisation.specs.values()), free, problem.parameterisation.ordered, priors
+            )
+        )
         result = calibrate(problem, method="casadi", local_starts=2, seed=0)["right"]
         reached = ErrorMeasure(problem).misfit_rms_mm({name: result.values[name] for name in problem.free})
         problem, values, sigma = refit_with_misfit_noise(problem, result.values)
-        assert sigma == pytest.approx(reached, rel=1e-9) and problem.prior_noise_mm == sigma  # the misfit reached scales the priors
+        assert (
+            sigma == pytest.approx(reached, rel=1e-9) and problem.prior_noise_mm == sigma
+        )  # the misfit reached scales the priors
         outcome[kind] = (chain_uncertainty(problem, values).prior_share, values)
     shares, values = outcome["stretch"]
     assert shares["c2_N_s_per_m"] > 0.8 and values["c2_N_s_per_m"] == pytest.approx(2 * vehicle_c2, rel=0.10)
@@ -230,7 +290,8 @@ def test_the_prior_decides_only_where_the_data_cannot(runs):
 
 
 def test_the_misfit_counts_every_surveyed_sample_of_a_window(runs):
-    """A survey 40 m beyond the stretch: the cost is the band-limited misfit on all its samples (a direct computation)."""
+    """A survey 40 m beyond the stretch:
+    the cost is the band-limited misfit on all its samples (a direct computation)."""
     wide = (STRETCH[0] - 40.0, STRETCH[1] + 40.0)
     problem = survey_problem(runs[0], stretch=wide)
     assert problem.misfit_sample_count == int(round((wide[1] - wide[0]) / 0.25))

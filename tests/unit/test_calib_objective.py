@@ -26,21 +26,47 @@ def problem(variant="paper", margin=0.0, **options):
     options = {**options, "initial": start_values(variant, "right", options.get("initial"))}
     milepost, x1, trolley, speed = arrays()
     return CalibrationProblem.from_arrays(
-        milepost, x1, trolley, speed, stretch_m=(200.0, 356.5), window_margin_m=margin, variant=variant, vehicle=table3_vehicle(), **options
+        milepost,
+        x1,
+        trolley,
+        speed,
+        stretch_m=(200.0, 356.5),
+        window_margin_m=margin,
+        variant=variant,
+        vehicle=table3_vehicle(),
+        **options,
     )
 
 
 CASES = {
     "paper-parseval": dict(variant="paper"),
     "paper-spatial-offset-priors": dict(
-        variant="paper", margin=40.0, fit_offset=True, priors={"k1_N_per_m": Prior(1.55e7, 0.7), "gain_2": Prior(1.0, 0.5)}
+        variant="paper",
+        margin=40.0,
+        fit_offset=True,
+        priors={"k1_N_per_m": Prior(1.55e7, 0.7), "gain_2": Prior(1.0, 0.5)},
     ),
     "paper-all-free": dict(
         variant="paper",
-        free=("k_a_rad_per_m", "k_b_rad_per_m", "k_c_rad_per_m", "k_d_rad_per_m", "k_e_rad_per_m", "gain_1", "gain_2", "phase_cutoff_rad_per_m"),
+        free=(
+            "k_a_rad_per_m",
+            "k_b_rad_per_m",
+            "k_c_rad_per_m",
+            "k_d_rad_per_m",
+            "k_e_rad_per_m",
+            "gain_1",
+            "gain_2",
+            "phase_cutoff_rad_per_m",
+        ),
         initial={"phase_cutoff_rad_per_m": 0.8},
     ),
-    "sensor-spatial": dict(variant="sensor", margin=60.0, fit_offset=True, free=("sensor_corner_hz", "second_corner_ratio", "gain", "c2_N_s_per_m"), initial={"second_corner_ratio": 0.3}),
+    "sensor-spatial": dict(
+        variant="sensor",
+        margin=60.0,
+        fit_offset=True,
+        free=("sensor_corner_hz", "second_corner_ratio", "gain", "c2_N_s_per_m"),
+        initial={"second_corner_ratio": 0.3},
+    ),
 }
 
 
@@ -66,7 +92,10 @@ def test_casadi_gradient_equals_central_difference_of_numpy_model(case):
     hessian = np.asarray(objective.hessian(u), dtype=float)
     numeric_h = np.column_stack(
         [
-            (np.asarray(objective.cost_and_gradient(u + step * e)[1]).ravel() - np.asarray(objective.cost_and_gradient(u - step * e)[1]).ravel())
+            (
+                np.asarray(objective.cost_and_gradient(u + step * e)[1]).ravel()
+                - np.asarray(objective.cost_and_gradient(u - step * e)[1]).ravel()
+            )
             / (2 * step)
             for e in np.eye(u.size)
         ]
@@ -126,17 +155,46 @@ def test_smoothed_model_converges_to_the_exact_paper_model():
 def test_band_and_resolution_errors():
     milepost, x1, trolley, speed = arrays(samples=200)
     with pytest.raises(ValueError, match="bins of a"):
-        CalibrationProblem.from_arrays(milepost, x1, trolley, speed, stretch_m=(100.0, 120.0), band_m=(30.0, 40.0), window_margin_m=0, vehicle=table3_vehicle())
+        CalibrationProblem.from_arrays(
+            milepost,
+            x1,
+            trolley,
+            speed,
+            stretch_m=(100.0, 120.0),
+            band_m=(30.0, 40.0),
+            window_margin_m=0,
+            vehicle=table3_vehicle(),
+        )
     bad = trolley.copy()
     bad[50] = np.nan
     with pytest.raises(ValueError, match="trolley_z_m is not finite at milepost 112.50"):
-        CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(100.0, 140.0), window_margin_m=0, vehicle=table3_vehicle())
+        CalibrationProblem.from_arrays(
+            milepost, x1, bad, speed, stretch_m=(100.0, 140.0), window_margin_m=0, vehicle=table3_vehicle()
+        )
     # NaN of X1 in the margin shortens the window; NaN of the trolley there does not (its fit is on the stretch)
     gap = x1.copy()
     gap[50] = np.nan
-    p = CalibrationProblem.from_arrays(milepost, gap, trolley, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
+    p = CalibrationProblem.from_arrays(
+        milepost,
+        gap,
+        trolley,
+        speed,
+        stretch_m=(120.0, 140.0),
+        window_margin_m=20.0,
+        band_m=(3.0, 15.0),
+        vehicle=table3_vehicle(),
+    )
     assert p.window_m[0] == pytest.approx(112.75)
-    p = CalibrationProblem.from_arrays(milepost, x1, bad, speed, stretch_m=(120.0, 140.0), window_margin_m=20.0, band_m=(3.0, 15.0), vehicle=table3_vehicle())
+    p = CalibrationProblem.from_arrays(
+        milepost,
+        x1,
+        bad,
+        speed,
+        stretch_m=(120.0, 140.0),
+        window_margin_m=20.0,
+        band_m=(3.0, 15.0),
+        vehicle=table3_vehicle(),
+    )
     assert p.window_m[0] == pytest.approx(100.0)
 
 
@@ -152,11 +210,14 @@ def test_stretch_band_operator_is_the_band_pass_of_the_profile_less_its_long_wav
     assert long_wave_degree(20.0, 70.0) == 1  # a short survey keeps at least the line out
     smooth = np.polynomial.legendre.legval(x, np.polynomial.legendre.legfit(x, profile, 5))
     expected = bandpass(profile - smooth, 0.25, WavelengthBand("D1+D2", 3.0, 70.0))
-    np.testing.assert_allclose(stretch_band_operator(profile.size, 0.25, (3.0, 70.0)) @ profile, expected, atol=1e-10 * np.abs(expected).max())
+    np.testing.assert_allclose(
+        stretch_band_operator(profile.size, 0.25, (3.0, 70.0)) @ profile, expected, atol=1e-10 * np.abs(expected).max()
+    )
 
 
 def test_stretch_band_operator_removes_waves_longer_than_the_band():
-    """D3 waves of 120-250 m on a 156.5 m survey: under 10 % of their amplitude left, and under 60 % of what the line's removal
+    """D3 waves of 120-250 m on a 156.5 m survey:
+    under 10 % of their amplitude left, and under 60 % of what the line's removal
     left (0.14-0.19 of 120-250 m waves); D1 waves pass and a 40 m D2 wave keeps 90 % (measured when G changed)."""
     from trackcal.calib.windows import stretch_band_operator
 
@@ -197,8 +258,17 @@ def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stre
     stretch = (200.0, 356.5)
     surveyed = trolley.copy()
     surveyed[(milepost < stretch[0] - 1.0) | (milepost > stretch[1] + 1.0)] = np.nan
-    p = CalibrationProblem.from_arrays(milepost, x1, surveyed, speed, stretch_m=stretch, window_margin_m=60.0, variant="sensor",
-                                       vehicle=table3_vehicle(), initial=start_values("sensor", "right"))
+    p = CalibrationProblem.from_arrays(
+        milepost,
+        x1,
+        surveyed,
+        speed,
+        stretch_m=stretch,
+        window_margin_m=60.0,
+        variant="sensor",
+        vehicle=table3_vehicle(),
+        initial=start_values("sensor", "right"),
+    )
     assert p.window_m[1] - p.window_m[0] > stretch[1] - stretch[0] + 100.0  # X1's context, not the survey's extent
     window = p.window_milepost_m()
     on_stretch = p.mask
@@ -212,10 +282,17 @@ def test_survey_shorter_than_the_window_gives_the_misfit_of_the_band_passed_stre
         difference = model - survey
         centred = np.linspace(-1.0, 1.0, x.size)
         degree = long_wave_degree(x.size * p.spacing_m, p.band_m[1])
-        difference = difference - np.polynomial.legendre.legval(centred, np.polynomial.legendre.legfit(centred, difference, degree))
+        difference = difference - np.polynomial.legendre.legval(
+            centred, np.polynomial.legendre.legfit(centred, difference, degree)
+        )
         return np.mean((1000.0 * bandpass(difference, p.spacing_m, band)) ** 2)
 
-    samples = [{}, {"gain": 1.2}, {"gain": 0.8, "sensor_corner_hz": 0.3}, {"position_offset_m": 1.5, "c2_N_s_per_m": 60000.0}]
+    samples = [
+        {},
+        {"gain": 1.2},
+        {"gain": 0.8, "sensor_corner_hz": 0.3},
+        {"position_offset_m": 1.5, "c2_N_s_per_m": 60000.0},
+    ]
     ours = [ErrorMeasure(p).values_misfit_rms_mm(v) ** 2 for v in samples]
     direct = [direct_cost(v) for v in samples]
     constant = direct[0] - ours[0]
@@ -229,8 +306,16 @@ def pass_problem(seed, speed_scale, margin, offset_shift=0):
     rng = np.random.default_rng(seed)
     x1 = np.roll(x1, offset_shift) + 0.05 * np.std(x1) * rng.standard_normal(x1.size)
     return CalibrationProblem.from_arrays(
-        milepost, x1, trolley, speed * speed_scale, stretch_m=(200.0, 356.5), window_margin_m=margin, variant="sensor",
-        vehicle=table3_vehicle(), initial=start_values("sensor", "right"), fit_offset=True,
+        milepost,
+        x1,
+        trolley,
+        speed * speed_scale,
+        stretch_m=(200.0, 356.5),
+        window_margin_m=margin,
+        variant="sensor",
+        vehicle=table3_vehicle(),
+        initial=start_values("sensor", "right"),
+        fit_offset=True,
     )
 
 
@@ -239,19 +324,29 @@ def test_pooled_problem_of_one_pass_is_that_pass(margin):
     single = pass_problem(1, 1.0, margin)
     pooled_problem = pooled([single])
     values = {"gain": 1.1, "sensor_corner_hz": 0.4, "position_offset_m": 0.6}
-    assert ErrorMeasure(pooled_problem).values_misfit_rms_mm(values) == pytest.approx(ErrorMeasure(single).values_misfit_rms_mm(values), rel=1e-10)
+    assert ErrorMeasure(pooled_problem).values_misfit_rms_mm(values) == pytest.approx(
+        ErrorMeasure(single).values_misfit_rms_mm(values), rel=1e-10
+    )
     assert pooled_problem.effective_residual_count == pytest.approx(single.effective_residual_count)
 
 
 def test_pooled_misfit_is_the_mean_of_the_passes_mean_squares_each_with_its_offset():
-    passes = [pass_problem(1, 1.0, 0.0), pass_problem(2, 0.7, 40.0, offset_shift=4), pass_problem(3, 1.4, 60.0, offset_shift=-2)]
+    passes = [
+        pass_problem(1, 1.0, 0.0),
+        pass_problem(2, 0.7, 40.0, offset_shift=4),
+        pass_problem(3, 1.4, 60.0, offset_shift=-2),
+    ]
     pooled_problem = pooled(passes)
     assert pooled_problem.free.count("position_offset_m") == 1 and "position_offset_m_pass3" in pooled_problem.free
     chain = {"gain": 0.9, "sensor_corner_hz": 0.35, "c2_N_s_per_m": 40000.0}
     offsets = [0.3, -1.0, 0.5]
     names = ["position_offset_m", "position_offset_m_pass2", "position_offset_m_pass3"]
-    expected = np.mean([ErrorMeasure(p).values_misfit_rms_mm({**chain, "position_offset_m": o}) ** 2 for p, o in zip(passes, offsets)])
-    assert ErrorMeasure(pooled_problem).values_misfit_rms_mm({**chain, **dict(zip(names, offsets))}) ** 2 == pytest.approx(expected, rel=1e-10)
+    expected = np.mean(
+        [ErrorMeasure(p).values_misfit_rms_mm({**chain, "position_offset_m": o}) ** 2 for p, o in zip(passes, offsets)]
+    )
+    assert ErrorMeasure(pooled_problem).values_misfit_rms_mm(
+        {**chain, **dict(zip(names, offsets))}
+    ) ** 2 == pytest.approx(expected, rel=1e-10)
     with pytest.raises(ValueError, match="no one profile"):
         pooled_problem.profiles()
 
@@ -268,4 +363,6 @@ def test_pooled_casadi_gradient_equals_central_difference_of_numpy_model():
     assert float(f) == pytest.approx(measure.cost(u), rel=1e-10)
     step = 1e-6
     numeric = np.array([(measure.cost(u + step * e) - measure.cost(u - step * e)) / (2 * step) for e in np.eye(u.size)])
-    np.testing.assert_allclose(np.asarray(gradient, dtype=float).ravel(), numeric, rtol=1e-4, atol=1e-6 * np.max(np.abs(numeric)))
+    np.testing.assert_allclose(
+        np.asarray(gradient, dtype=float).ravel(), numeric, rtol=1e-4, atol=1e-6 * np.max(np.abs(numeric))
+    )

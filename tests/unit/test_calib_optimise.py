@@ -14,14 +14,22 @@ from trackcal.io.paramfile import table3_vehicle
 from trackcal.io.paramfile import start_values
 
 
-
 def model_problem(noise_mm, seed=3, truth=TRUTH, variant="paper", **options):
     """Data made by the very model being fitted (window = stretch, no detrend/taper)."""
     options = {**options, "initial": start_values(variant, "right", options.get("initial"))}
     milepost, x1, trolley = simulate_model_pair(variant, truth, noise_mm=noise_mm, seed=seed, vehicle=table3_vehicle())
     return CalibrationProblem.from_arrays(
-        milepost, x1, trolley, 14.0, stretch_m=(milepost[0], milepost[-1] + 0.25), window_margin_m=0.0,
-        detrend=False, taper=False, variant=variant, vehicle=table3_vehicle(), **options,
+        milepost,
+        x1,
+        trolley,
+        14.0,
+        stretch_m=(milepost[0], milepost[-1] + 0.25),
+        window_margin_m=0.0,
+        detrend=False,
+        taper=False,
+        variant=variant,
+        vehicle=table3_vehicle(),
+        **options,
     )
 
 
@@ -38,8 +46,13 @@ def test_known_parameters_are_recovered_within_their_standard_errors():
     # breakpoints and gains 2 %, cut-off 1 %, a and b 0.15, k1 and c2 20 %; and every
     # estimate within 4 of its own Gauss-Newton standard errors.
     tolerances = {
-        "k_d_rad_per_m": 0.02, "k_e_rad_per_m": 0.02, "gain_2": 0.02, "gain_3": 0.02,
-        "phase_cutoff_rad_per_m": 0.01, "k1_N_per_m": 0.2, "c2_N_s_per_m": 0.2,
+        "k_d_rad_per_m": 0.02,
+        "k_e_rad_per_m": 0.02,
+        "gain_2": 0.02,
+        "gain_3": 0.02,
+        "phase_cutoff_rad_per_m": 0.01,
+        "k1_N_per_m": 0.2,
+        "c2_N_s_per_m": 0.2,
     }
     p = model_problem(0.02)
     result = calibrate(p, method="casadi", seed=0)["right"]
@@ -55,8 +68,14 @@ def test_known_parameters_are_recovered_within_their_standard_errors():
 
 
 def test_sensor_variant_recovers_corners_gain_and_offset():
-    truth = {"sensor_corner_hz": 0.35, "second_corner_ratio": 0.4, "gain": 0.9, "k1_N_per_m": 1.55e7,
-             "c2_N_s_per_m": 3.0e4, "position_offset_m": 1.3}
+    truth = {
+        "sensor_corner_hz": 0.35,
+        "second_corner_ratio": 0.4,
+        "gain": 0.9,
+        "k1_N_per_m": 1.55e7,
+        "c2_N_s_per_m": 3.0e4,
+        "position_offset_m": 1.3,
+    }
     p = model_problem(0.0, truth=truth, variant="sensor", fit_offset=True)
     result = calibrate(p, method="casadi", seed=0)["right"]
     for name in ("sensor_corner_hz", "second_corner_ratio", "gain", "position_offset_m", "k1_N_per_m", "c2_N_s_per_m"):
@@ -66,8 +85,11 @@ def test_sensor_variant_recovers_corners_gain_and_offset():
 @pytest.mark.parametrize("method", ["hybrid", "optuna", "casadi", "scipy"])
 def test_frozen_parameters_stay_frozen_and_every_method_returns_the_same_type(method):
     free = ("gain_2", "gain_3", "k_e_rad_per_m")
-    p = model_problem(0.0, free=free, initial={"k_d_rad_per_m": 0.35, "phase_cutoff_rad_per_m": 1.2,
-                                                 "phase_slope_m": 0.5, "phase_offset_rad": 0.8})
+    p = model_problem(
+        0.0,
+        free=free,
+        initial={"k_d_rad_per_m": 0.35, "phase_cutoff_rad_per_m": 1.2, "phase_slope_m": 0.5, "phase_offset_rad": 0.8},
+    )
     result = calibrate(p, method=method, seed=1, trials=60, local_starts=2)
     assert isinstance(result, CalibrationResult) and result.method == method and result.seed == 1
     rail = result["right"]
@@ -98,7 +120,9 @@ def test_optuna_stage_is_reproducible_with_its_seed_and_uses_storage(tmp_path):
     import optuna
     from optuna.storages.journal import JournalFileBackend
 
-    study = optuna.load_study(study_name="s-right", storage=optuna.storages.JournalStorage(JournalFileBackend(str(journal))))
+    study = optuna.load_study(
+        study_name="s-right", storage=optuna.storages.JournalStorage(JournalFileBackend(str(journal)))
+    )
     assert len(study.trials) == 40
 
 
@@ -120,7 +144,9 @@ def test_lower_bound_pruner_never_prunes_a_trial_that_could_have_won():
     assert outcome.pruned > 0
     best = outcome.ranked_costs[0]
     for trial in outcome.study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.PRUNED,)):
-        full = ErrorMeasure(p).cost(p.parameterisation.from_values(_values_from_trial(p.parameterisation, trial.params)))
+        full = ErrorMeasure(p).cost(
+            p.parameterisation.from_values(_values_from_trial(p.parameterisation, trial.params))
+        )
         assert full >= best
         assert full >= max(trial.intermediate_values.values()) * (1 - 1e-12)  # partial sums are lower bounds
 
@@ -128,9 +154,18 @@ def test_lower_bound_pruner_never_prunes_a_trial_that_could_have_won():
 def test_kfold_and_holdout_on_model_data_generalise_exactly():
     from trackcal.calib.generalisation import holdout_errors, kfold_errors
 
-    p = model_problem(0.0, free=("gain_2", "gain_3", "k_e_rad_per_m"),
-                      initial={"k_d_rad_per_m": 0.35, "phase_cutoff_rad_per_m": 1.2, "phase_slope_m": 0.5, "phase_offset_rad": 0.8,
-                               "k1_N_per_m": 2.0e7, "c2_N_s_per_m": 4.0e4})
+    p = model_problem(
+        0.0,
+        free=("gain_2", "gain_3", "k_e_rad_per_m"),
+        initial={
+            "k_d_rad_per_m": 0.35,
+            "phase_cutoff_rad_per_m": 1.2,
+            "phase_slope_m": 0.5,
+            "phase_offset_rad": 0.8,
+            "k1_N_per_m": 2.0e7,
+            "c2_N_s_per_m": 4.0e4,
+        },
+    )
     folds = kfold_errors(p, folds=3, local_starts=1)
     assert len(folds.folds) == 3
     # the generating model fitted on two thirds reproduces the third it never saw

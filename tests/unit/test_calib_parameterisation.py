@@ -69,7 +69,16 @@ def test_bad_bound_is_an_error_naming_the_parameter():
         paper_parameterisation(("k1_N_per_m",), k1_N_per_m={"lower": 2e7, "upper": 2e7})
     milepost = np.arange(800) * 0.25
     with pytest.raises(ValueError, match="bounds of phase_slope_m: lower 1.0 must be below upper -1.0"):
-        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", initial=start_values("paper", "right"), bounds={"phase_slope_m": (1.0, -1.0)}, vehicle=table3_vehicle())
+        CalibrationProblem.from_arrays(
+            milepost,
+            np.zeros(800),
+            np.zeros(800),
+            14.0,
+            variant="paper",
+            initial=start_values("paper", "right"),
+            bounds={"phase_slope_m": (1.0, -1.0)},
+            vehicle=table3_vehicle(),
+        )
 
 
 def test_unknown_names_suggest_the_right_one():
@@ -77,9 +86,27 @@ def test_unknown_names_suggest_the_right_one():
         paper_parameterisation(("gain2",))
     milepost = np.arange(800) * 0.25
     with pytest.raises(ValueError, match="did you mean 'k1_N_per_m'"):
-        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", initial=start_values("paper", "right"), bounds={"k1_N_per_mm": (1e6, 1e8)}, vehicle=table3_vehicle())
+        CalibrationProblem.from_arrays(
+            milepost,
+            np.zeros(800),
+            np.zeros(800),
+            14.0,
+            variant="paper",
+            initial=start_values("paper", "right"),
+            bounds={"k1_N_per_mm": (1e6, 1e8)},
+            vehicle=table3_vehicle(),
+        )
     with pytest.raises(ValueError, match="did you mean 'c2_N_s_per_m'"):
-        CalibrationProblem.from_arrays(milepost, np.zeros(800), np.zeros(800), 14.0, variant="paper", initial=start_values("paper", "right"), priors={"c2_Ns_per_m": Prior(3e4, 0.7)}, vehicle=table3_vehicle())
+        CalibrationProblem.from_arrays(
+            milepost,
+            np.zeros(800),
+            np.zeros(800),
+            14.0,
+            variant="paper",
+            initial=start_values("paper", "right"),
+            priors={"c2_Ns_per_m": Prior(3e4, 0.7)},
+            vehicle=table3_vehicle(),
+        )
 
 
 def test_breakpoints_without_room_and_initial_outside_bounds_are_errors():

@@ -38,8 +38,17 @@ def model_problem(**options) -> CalibrationProblem:
     options = {**options, "initial": start_values("paper", "right", options.get("initial"))}
     milepost, x1, trolley = simulate_model_pair("paper", TRUTH, noise_mm=0.01, seed=3, vehicle=table3_vehicle())
     return CalibrationProblem.from_arrays(
-        milepost, x1, trolley, 14.0, stretch_m=(milepost[0], milepost[-1] + 0.25), window_margin_m=0.0,
-        detrend=False, taper=False, variant="paper", vehicle=table3_vehicle(), **options,
+        milepost,
+        x1,
+        trolley,
+        14.0,
+        stretch_m=(milepost[0], milepost[-1] + 0.25),
+        window_margin_m=0.0,
+        detrend=False,
+        taper=False,
+        variant="paper",
+        vehicle=table3_vehicle(),
+        **options,
     )
 
 
@@ -56,13 +65,26 @@ def test_a_search_stopped_after_k_trials_and_continued_makes_the_trials_of_an_un
     problem = model_problem()
     total, first = 24, 9
     through = global_search(
-        problem, trials=total, seed=4, sampler="cmaes", storage=str(tmp_path / "through.log"), study_name="s", resume=True
+        problem,
+        trials=total,
+        seed=4,
+        sampler="cmaes",
+        storage=str(tmp_path / "through.log"),
+        study_name="s",
+        resume=True,
     )
     stopped = str(tmp_path / "stopped.log")
     global_search(problem, trials=first, seed=4, sampler="cmaes", storage=stopped, study_name="s", resume=True)
     steps = []
     continued = global_search(
-        problem, trials=total, seed=4, sampler="cmaes", storage=stopped, study_name="s", resume=True, progress=steps.append
+        problem,
+        trials=total,
+        seed=4,
+        sampler="cmaes",
+        storage=stopped,
+        study_name="s",
+        resume=True,
+        progress=steps.append,
     )
     assert len(steps) == total - first  # only the missing trials ran
     assert trial_list(continued.study) == trial_list(through.study) and len(trial_list(through.study)) == total
@@ -76,13 +98,21 @@ def test_a_search_stopped_after_k_trials_and_continued_makes_the_trials_of_an_un
     # a third call finds the study full and runs nothing
     steps.clear()
     again = global_search(
-        problem, trials=total, seed=4, sampler="cmaes", storage=stopped, study_name="s", resume=True, progress=steps.append
+        problem,
+        trials=total,
+        seed=4,
+        sampler="cmaes",
+        storage=stopped,
+        study_name="s",
+        resume=True,
+        progress=steps.append,
     )
     assert steps == [] and again.ranked_costs == through.ranked_costs
 
 
 def _calibrate_and_die(storage: str, after: int) -> None:
-    """Calibrate with resume=True and kill this process with SIGKILL mid-trial, after ``after`` objective evaluations."""
+    """Calibrate with resume=True and kill this process with SIGKILL mid-trial,
+    after ``after`` objective evaluations."""
     done = [0]
 
     def progress(count: int) -> None:
@@ -90,8 +120,17 @@ def _calibrate_and_die(storage: str, after: int) -> None:
         if done[0] >= after:  # the objective is evaluated, Optuna has not stored the value: the trial stays RUNNING
             os.kill(os.getpid(), signal.SIGKILL)
 
-    calibrate(model_problem(**FEW_FREE), method="hybrid", trials=12, seed=2, local_starts=2, storage=storage,
-              study_name="case", resume=True, progress=progress)
+    calibrate(
+        model_problem(**FEW_FREE),
+        method="hybrid",
+        trials=12,
+        seed=2,
+        local_starts=2,
+        storage=storage,
+        study_name="case",
+        resume=True,
+        progress=progress,
+    )
 
 
 def test_a_calibration_killed_mid_trial_and_resumed_gives_the_result_of_an_uninterrupted_one(tmp_path):
@@ -113,7 +152,8 @@ def test_a_calibration_killed_mid_trial_and_resumed_gives_the_result_of_an_unint
     assert trial_list(optuna.load_study(study_name="case-right", storage=killed)) == trial_list(reference)
     # identical trials -> identical local starts -> identical result, bit for bit
     assert resumed.values == through.values and resumed.cost == through.cost
-    # exact: the same code on the same inputs on one machine gives the same bits (across machines the outputs agree only to rounding)
+    # exact: the same code on the same inputs on one machine gives the same bits
+    # (across machines the outputs agree only to rounding)
     assert resumed.evaluations == through.evaluations and np.array_equal(resumed.history, through.history)
     assert resumed.stages["local"]["per_start"][0]["cost"] == through.stages["local"]["per_start"][0]["cost"]
 
@@ -121,8 +161,9 @@ def test_a_calibration_killed_mid_trial_and_resumed_gives_the_result_of_an_unint
 def test_a_resumable_search_makes_the_same_trials_in_memory_as_in_a_storage(tmp_path):
     problem = model_problem(**FEW_FREE)
     in_memory = global_search(problem, trials=8, seed=1, sampler="tpe", resume=True)
-    stored = global_search(problem, trials=8, seed=1, sampler="tpe", storage=str(tmp_path / "s.log"), study_name="s",
-                           resume=True)
+    stored = global_search(
+        problem, trials=8, seed=1, sampler="tpe", storage=str(tmp_path / "s.log"), study_name="s", resume=True
+    )
     assert trial_list(in_memory.study) == trial_list(stored.study)
 
 
@@ -132,8 +173,15 @@ def test_calibrate_and_a_sweep_case_of_the_same_seed_search_the_same_trials(tmp_
     # its study in a storage (resume=True). One sampler factory: the same trials.
     problem = model_problem(**FEW_FREE)
     plain = global_search(problem, trials=10, seed=5, sampler=kind)
-    swept = global_search(problem, trials=10, seed=5, sampler=kind, storage=str(tmp_path / "sweep.log"),
-                          study_name="case-left", resume=True)
+    swept = global_search(
+        problem,
+        trials=10,
+        seed=5,
+        sampler=kind,
+        storage=str(tmp_path / "sweep.log"),
+        study_name="case-left",
+        resume=True,
+    )
     assert len(trial_list(plain.study)) == 10
     assert trial_list(plain.study) == trial_list(swept.study)
     assert plain.ranked_costs == swept.ranked_costs
@@ -162,8 +210,17 @@ def _search_shared(storage: str, study_name: str, seed: int, total: int, barrier
         time.sleep(0.02)  # long enough for the two workers to interleave
 
     barrier.wait(timeout=60)  # both ready (imports done): start together
-    global_search(problem, trials=total, seed=seed, sampler="tpe", storage=storage, study_name=study_name,
-                  resume=True, shared=True, progress=progress)
+    global_search(
+        problem,
+        trials=total,
+        seed=seed,
+        sampler="tpe",
+        storage=storage,
+        study_name=study_name,
+        resume=True,
+        shared=True,
+        progress=progress,
+    )
     results.put(ran[0])
 
 
@@ -177,7 +234,8 @@ def _search_shared(storage: str, study_name: str, seed: int, total: int, barrier
                 pytest.mark.postgres,
                 pytest.mark.skipif(
                     not POSTGRES_URL,
-                    reason="needs a PostgreSQL server: set TRACKCAL_POSTGRES_URL=postgresql://user:password@host:5432/db "
+                    reason="needs a PostgreSQL server: "
+                    "set TRACKCAL_POSTGRES_URL=postgresql://user:password@host:5432/db "
                     "(.ci/run sets it up as root with apt-get)",
                 ),
             ],
@@ -193,7 +251,8 @@ def test_two_worker_processes_search_one_calibration_study(tmp_path, kind):
     workers = [
         # the same seed, as for one sweep case on two machines: the trial-seeded sampler draws
         # from (seed, trial number), so the two still make different trials
-        context.Process(target=_search_shared, args=(url, name, 3, total, barrier, results)) for _ in range(2)
+        context.Process(target=_search_shared, args=(url, name, 3, total, barrier, results))
+        for _ in range(2)
     ]
     for worker in workers:
         worker.start()

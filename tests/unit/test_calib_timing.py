@@ -50,7 +50,9 @@ def test_biases_recovered_with_many_passes_and_each_pass_shift_with_few():
     estimate = estimate_delay(y, v, s, j, bias_prior_m=0.8)
     mean_speed = np.array([v[j == p].mean() for p in range(4)])
     sign = np.array([s[j == p][0] for p in range(4)])
-    np.testing.assert_allclose(np.array(estimate.bias_m) + sign * mean_speed * estimate.delay_s, biases + sign * mean_speed * 0.12, atol=0.1)
+    np.testing.assert_allclose(
+        np.array(estimate.bias_m) + sign * mean_speed * estimate.delay_s, biases + sign * mean_speed * 0.12, atol=0.1
+    )
 
 
 def test_one_pass_at_constant_speed_is_not_separable():
@@ -79,18 +81,27 @@ def test_one_pass_whose_speed_varies_separates_within_the_pass():
 def test_the_other_direction_flips_the_sign_of_the_lag():
     # with no bias and no noise, two passes in opposite directions give the delay exactly
     v = np.array([15.0, 15.0])
-    estimate = estimate_delay(np.array([15.0 * 0.1, -15.0 * 0.1]), v, np.array([1, -1]), np.array([0, 1]), bias_prior_m=0.5)
+    estimate = estimate_delay(
+        np.array([15.0 * 0.1, -15.0 * 0.1]), v, np.array([1, -1]), np.array([0, 1]), bias_prior_m=0.5
+    )
     assert estimate.delay_s == pytest.approx(0.1, abs=1e-6)
 
 
-@pytest.mark.parametrize("bad", [
-    dict(speed=np.array([0.0])), dict(direction=np.array([2])), dict(pass_index=np.array([1])),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(speed=np.array([0.0])),
+        dict(direction=np.array([2])),
+        dict(pass_index=np.array([1])),
+    ],
+)
 def test_bad_input_is_one_error(bad):
     arguments = dict(lag=np.array([1.0]), speed=np.array([10.0]), direction=np.array([1]), pass_index=np.array([0]))
     arguments.update(bad)
     with pytest.raises(ValueError):
-        estimate_delay(arguments["lag"], arguments["speed"], arguments["direction"], arguments["pass_index"], bias_prior_m=0.5)
+        estimate_delay(
+            arguments["lag"], arguments["speed"], arguments["direction"], arguments["pass_index"], bias_prior_m=0.5
+        )
 
 
 def test_a_steady_change_of_speed_does_not_separate_a_drifting_bias():
@@ -103,5 +114,7 @@ def test_a_steady_change_of_speed_does_not_separate_a_drifting_bias():
     # speed that goes down and up again (a slowing for a curve) still separates
     speeds = 60 / 3.6 * np.array([1.0, 0.8, 0.6, 0.6, 0.8, 1.0])
     lags = 0.4 + speeds * 0.15 + rng.normal(0, 0.02, 6)
-    estimate = estimate_delay(lags, speeds, np.ones(6), np.zeros(6, dtype=int), bias_prior_m=1.0, time_s=2.0 * np.arange(6))
+    estimate = estimate_delay(
+        lags, speeds, np.ones(6), np.zeros(6, dtype=int), bias_prior_m=1.0, time_s=2.0 * np.arange(6)
+    )
     assert estimate.separable and estimate.delay_s == pytest.approx(0.15, abs=2 * estimate.delay_standard_error_s)

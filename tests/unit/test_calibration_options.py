@@ -10,7 +10,12 @@ from trackcal.workflows.calibration_options import CalibrationOptions
 def test_the_search_is_one_search_options_with_its_defaults():
     options = CalibrationOptions()
     assert options.search == SearchOptions()
-    assert (options.search.method, options.search.trials, options.search.seed, options.search.local_starts) == ("hybrid", None, 0, DEFAULT_LOCAL_STARTS)
+    assert (options.search.method, options.search.trials, options.search.seed, options.search.local_starts) == (
+        "hybrid",
+        None,
+        0,
+        DEFAULT_LOCAL_STARTS,
+    )
     given = CalibrationOptions.from_keywords(search=SearchOptions(seed=3, trials=10), holdout_fraction=0.0)
     assert given.search.seed == 3 and given.search.trials == 10 and given.holdout_fraction == 0.0
 

@@ -30,7 +30,14 @@ from scipy.signal import lsim
 from trackcal.model.bands import EN13848_BANDS, bandpass
 from trackcal.model.chain import rail_profiles
 from trackcal.model.chain_types import ChainOptions
-from trackcal.model.correction import assemble_windows, correct_displacement, mean_speed_h1_error, paper_profile, spectral_windows, window_values
+from trackcal.model.correction import (
+    assemble_windows,
+    correct_displacement,
+    mean_speed_h1_error,
+    paper_profile,
+    spectral_windows,
+    window_values,
+)
 from trackcal.model.gridding import axle_box_displacement, crop
 from trackcal.model.parameters import FilterParameters
 from trackcal.model.spectral import forward_parts
@@ -56,7 +63,9 @@ def _matrices():
 def _lower_mass_response(omega: np.ndarray) -> np.ndarray:
     """X1 / Z for z = Re(Z e^{+i omega t}), omega >= 0."""
     mass, damping, stiffness, forcing = _matrices()
-    return np.array([np.linalg.solve(stiffness - w * w * mass + 1j * w * damping, forcing.astype(complex))[0] for w in omega])
+    return np.array(
+        [np.linalg.solve(stiffness - w * w * mass + 1j * w * damping, forcing.astype(complex))[0] for w in omega]
+    )
 
 
 class Profile:
@@ -71,7 +80,9 @@ class Profile:
         self.phase = rng.uniform(0, 2 * np.pi, 60)
 
     def __call__(self, s):
-        return np.sum(self.amplitude * np.cos(np.multiply.outer(np.asarray(s, dtype=float), self.k) + self.phase), axis=-1)
+        return np.sum(
+            self.amplitude * np.cos(np.multiply.outer(np.asarray(s, dtype=float), self.k) + self.phase), axis=-1
+        )
 
     def constant_speed_acceleration(self, start_m: float, velocity_m_per_s: float, t: np.ndarray) -> np.ndarray:
         """x1'' of the axle at s(t) = start + velocity t (velocity signed), steady state."""
@@ -187,16 +198,26 @@ def test_correction_is_exactly_the_forward_operator_on_the_exposed_windows(incre
     assert len(windows) > 1
     by_hand = []
     for w in windows:
-        re, im = forward_parts(w.spectrum.real, w.spectrum.imag, w.wavenumber_rad_per_m, w.speed_m_per_s, table2_right, VEHICLE)
+        re, im = forward_parts(
+            w.spectrum.real, w.spectrum.imag, w.wavenumber_rad_per_m, w.speed_m_per_s, table2_right, VEHICLE
+        )
         by_hand.append(window_values(w, re + 1j * im))
     np.testing.assert_allclose(
-        assemble_windows(gridded, windows, by_hand), correct_displacement(gridded, table2_right, VEHICLE, options), rtol=0, atol=1e-15
+        assemble_windows(gridded, windows, by_hand),
+        correct_displacement(gridded, table2_right, VEHICLE, options),
+        rtol=0,
+        atol=1e-15,
     )
     # The window data are the gridded X1 in travel order, and the synthesis
     # weights are a partition of unity.
     total = np.zeros(gridded.milepost_m.size)
     for w in windows:
-        np.testing.assert_allclose(np.fft.irfft(w.spectrum, n=w.sample_count)[: w.index.size], gridded.displacement_m[w.index], rtol=0, atol=1e-17)
+        np.testing.assert_allclose(
+            np.fft.irfft(w.spectrum, n=w.sample_count)[: w.index.size],
+            gridded.displacement_m[w.index],
+            rtol=0,
+            atol=1e-17,
+        )
         np.add.at(total, w.index, w.synthesis_weight)
     np.testing.assert_allclose(total[np.isfinite(gridded.displacement_m)], 1.0)
 
@@ -238,7 +259,17 @@ def test_missing_channels_degrade_and_say_so(increasing_run):
 @pytest.fixture(scope="module")
 def stop_run():
     """Rest 2 s, 0-15 m/s in 15 s, 25 s cruise, stop in 15 s, 5 s at rest, and again."""
-    phases = [(2, 0, 0), (15, 0, 15), (25, 15, 15), (15, 15, 0), (5, 0, 0), (15, 0, 15), (25, 15, 15), (15, 15, 0), (2, 0, 0)]
+    phases = [
+        (2, 0, 0),
+        (15, 0, 15),
+        (25, 15, 15),
+        (15, 15, 0),
+        (5, 0, 0),
+        (15, 0, 15),
+        (25, 15, 15),
+        (15, 15, 0),
+        (2, 0, 0),
+    ]
     total = sum(p[0] for p in phases)
     t_fine = np.arange(0.0, total, 0.001)
     v_fine = np.zeros_like(t_fine)
@@ -260,8 +291,11 @@ def stop_run():
 def test_run_with_a_stop(stop_run):
     t, channels, milepost, speed, profile = stop_run
     specs = [("a1", 1, "left"), ("a2", 2, "left")]
-    # the paper's constant-speed form (mode 'auto' takes the local-speed chain on this run: see test_run_with_a_stop_local_speed)
-    result = rail_profiles(t, channels, specs, milepost, speed, {"left": IDENTITY_FILTER}, VEHICLE, ChainOptions(mode="spatial"))
+    # the paper's constant-speed form (mode 'auto' takes the local-speed
+    # chain on this run: see test_run_with_a_stop_local_speed)
+    result = rail_profiles(
+        t, channels, specs, milepost, speed, {"left": IDENTITY_FILTER}, VEHICLE, ChainOptions(mode="spatial")
+    )
     segment_notes = [n for n in result.notes if n.startswith("segment ")]
     assert len(segment_notes) == 2 and all("zero initial velocity imposed" in n for n in segment_notes)
     stop_m = float(milepost[np.argmin(np.abs(t - 61.0))])  # where the tram stands
@@ -343,7 +377,9 @@ def test_cost_of_h1_at_the_mean_speed():
     cost_whole, cost_windowed = relative(whole, exact_h1), relative(windowed, exact_h1)
     assert 0.003 < cost_whole < 0.02  # measured 1.2 %: small, as |H1| ~ 1 predicts
     assert cost_windowed < 0.5 * cost_whole
-    assert _band_error(gridded.milepost_m, windowed, profile, 100.0) < _band_error(gridded.milepost_m, whole, profile, 100.0)
+    assert _band_error(gridded.milepost_m, windowed, profile, 100.0) < _band_error(
+        gridded.milepost_m, whole, profile, 100.0
+    )
 
 
 def test_crop_keeps_a_stretch_in_travel_order(increasing_run):
@@ -356,7 +392,9 @@ def test_crop_keeps_a_stretch_in_travel_order(increasing_run):
     # exact: values selected or copied, no arithmetic (crop only indexes)
     np.testing.assert_array_equal(part.displacement_m[segment.index], segment.values)
     # exact: values selected or copied, no arithmetic (crop only indexes)
-    np.testing.assert_array_equal(part.displacement_m, gridded.displacement_m[(gridded.milepost_m >= 700) & (gridded.milepost_m <= 850)])
+    np.testing.assert_array_equal(
+        part.displacement_m, gridded.displacement_m[(gridded.milepost_m >= 700) & (gridded.milepost_m <= 850)]
+    )
 
 
 def test_segments_and_options_are_validated():

@@ -9,8 +9,17 @@ from trackcal.model.vehicle import h1, hertz_stiffness_grassie, natural_frequenc
 from trackcal.io.paramfile import table3_vehicle
 
 TABLE2_RIGHT = dict(
-    k_a_rad_per_m=0.040, k_b_rad_per_m=0.042, k_c_rad_per_m=0.063, k_d_rad_per_m=0.251, k_e_rad_per_m=0.628,
-    gain_1=1.0, gain_2=1.3, gain_3=0.2, phase_cutoff_rad_per_m=2.271, phase_slope_m=0.248, phase_offset_rad=1.347,
+    k_a_rad_per_m=0.040,
+    k_b_rad_per_m=0.042,
+    k_c_rad_per_m=0.063,
+    k_d_rad_per_m=0.251,
+    k_e_rad_per_m=0.628,
+    gain_1=1.0,
+    gain_2=1.3,
+    gain_3=0.2,
+    phase_cutoff_rad_per_m=2.271,
+    phase_slope_m=0.248,
+    phase_offset_rad=1.347,
 )
 
 

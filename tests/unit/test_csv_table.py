@@ -27,7 +27,6 @@ def test_block_formatting_gives_the_bytes_of_row_by_row_formatting():
             assert csv_text(header, columns) == _row_by_row(header, columns)
 
 
-
 def test_a_table_with_text_and_booleans_reads_back_cell_by_cell_with_the_csv_module():
     import csv
     import io

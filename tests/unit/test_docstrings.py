@@ -515,8 +515,17 @@ def test_the_checker_finds_exactly_what_the_synthetic_module_lacks():
     found = {checked.name: checked for checked in check_source(SYNTHETIC, "synthetic.py")}
     # _listed is public through __all__; _hidden and Track._private are not; the property needs a docstring only
     assert set(found) == {
-        "good", "bad", "_listed", "stream", "nothing",
-        "Track.__init__", "Track.length_km", "Track.scaled", "Track.area", "Run", "Stop",
+        "good",
+        "bad",
+        "_listed",
+        "stream",
+        "nothing",
+        "Track.__init__",
+        "Track.length_km",
+        "Track.scaled",
+        "Track.area",
+        "Run",
+        "Stop",
     }
     problems = {name: checked.problems for name, checked in found.items() if checked.problems}
     assert problems == {

@@ -71,7 +71,9 @@ def test_every_example_validates_and_expands(path):
         assert min(lengths) == 25 and max(lengths) == 400
     if path.stem == "optimisers":
         assert {(c.config["method"], c.config["sampler"]) for c in cases} >= {
-            ("optuna", "tpe"), ("optuna", "cmaes"), ("hybrid", "tpe")
+            ("optuna", "tpe"),
+            ("optuna", "cmaes"),
+            ("hybrid", "tpe"),
         }
         assert "casadi" in {c.config["method"] for c in cases}
 
@@ -92,7 +94,9 @@ def test_misspelt_keys_are_reported_together_with_the_dotted_key_and_a_suggestio
     lines = problems_of(tmp_path, document)
     assert "calibration.lenght_m: unknown key; did you mean 'calibration.length_m'?" in lines
     assert "samplr: unknown key; did you mean 'sampler'?" in lines
-    assert any(line.startswith("priors.k1_N_per_M: unknown parameter; did you mean 'priors.k1_N_per_m'") for line in lines)
+    assert any(
+        line.startswith("priors.k1_N_per_M: unknown parameter; did you mean 'priors.k1_N_per_m'") for line in lines
+    )
     assert any(
         line.startswith("sweep.grid.calibratoin.length_m: unknown key; did you mean 'calibration.length_m'")
         for line in lines
@@ -133,7 +137,9 @@ def test_type_and_value_errors_name_their_key(tmp_path):
 
 def test_unknown_line_and_missing_run_folder(tmp_path):
     lines = problems_of(tmp_path, {**BASE, "runs": {"l1": "alicante-l2", "mine": "runs/missing"}})
-    assert any(line.startswith("runs.l1.line: unknown line 'alicante-l2'; did you mean 'alicante-l1'") for line in lines)
+    assert any(
+        line.startswith("runs.l1.line: unknown line 'alicante-l2'; did you mean 'alicante-l1'") for line in lines
+    )
     assert any(line.startswith("runs.mine.path: run folder") and "does not exist" in line for line in lines)
 
 
@@ -186,8 +192,16 @@ def test_grid_is_the_product_with_seeds_innermost(tmp_path):
     for case in cases:  # everything not swept is the base value
         # exact: a decimal written in the file is parsed to the nearest double, as is the literal here
         assert case.config["calibration"]["start_m"] == 37750.0
-        assert case.config["validation"] == {"runs": ["l1"], "start_m": 38300.0, "end_m": 39800.0, "allow_overlap": False}
-        assert case.axes == {"calibration.length_m": case.config["calibration"]["length_m"], "sampler": case.config["sampler"]}
+        assert case.config["validation"] == {
+            "runs": ["l1"],
+            "start_m": 38300.0,
+            "end_m": 39800.0,
+            "allow_overlap": False,
+        }
+        assert case.axes == {
+            "calibration.length_m": case.config["calibration"]["length_m"],
+            "sampler": case.config["sampler"],
+        }
 
 
 def test_zip_pairs_values_and_multiplies_with_the_grid(tmp_path):
@@ -231,7 +245,10 @@ def test_sweeping_the_calibration_run_moves_a_defaulted_validation_run(tmp_path)
         "sweep": {"grid": {"calibration.run": ["a", "b"]}},
     }
     cases = expand_cases(load_experiment(write(tmp_path, document)))
-    assert [(c.config["calibration"]["run"], c.config["validation"]["runs"]) for c in cases] == [("a", ["a"]), ("b", ["b"])]
+    assert [(c.config["calibration"]["run"], c.config["validation"]["runs"]) for c in cases] == [
+        ("a", ["a"]),
+        ("b", ["b"]),
+    ]
 
 
 def test_list_of_runs_and_relative_paths(tmp_path):
@@ -239,7 +256,10 @@ def test_list_of_runs_and_relative_paths(tmp_path):
     document = {**BASE, "runs": ["alicante-l1", "runs/day1"]}
     experiment = load_experiment(write(tmp_path, document))
     runs = expand_cases(experiment)[0].config["runs"]
-    assert runs == {"alicante-l1": {"line": "alicante-l1"}, "day1": {"path": str((tmp_path / "runs" / "day1").resolve())}}
+    assert runs == {
+        "alicante-l1": {"line": "alicante-l1"},
+        "day1": {"path": str((tmp_path / "runs" / "day1").resolve())},
+    }
 
 
 # ---------------------------------------------------------------------------

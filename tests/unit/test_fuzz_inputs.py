@@ -17,7 +17,15 @@ import pytest
 from tests.helpers.fuzzing import KINDS, NASTY, check_kind_with_hypothesis, corrupt
 
 # Examples per kind: the readers alone cost ~15 ms a case, process ~0.1 s, simulate up to 0.7 s.
-EXAMPLES = {name: 40 if "(read)" in name or name.startswith(("parameter file (show", "parameter file (diff", "parameter file (conv", "experiment", "simulator config (load")) else 12 for name in KINDS}
+EXAMPLES = {
+    name: 40
+    if "(read)" in name
+    or name.startswith(
+        ("parameter file (show", "parameter file (diff", "parameter file (conv", "experiment", "simulator config (load")
+    )
+    else 12
+    for name in KINDS
+}
 EXAMPLES["simulator config (simulate)"] = 8
 
 
@@ -46,7 +54,9 @@ def test_a_parameter_file_in_another_encoding_is_one_error_with_the_line(tmp_pat
     from trackcal.io.paramfile import load_parameter_set
 
     path = tmp_path / "table2.yaml"
-    text = (Path(__file__).resolve().parents[2] / "data" / "parameters" / "real_vibroengineering_table2_filter.yaml").read_text(encoding="utf-8")
+    text = (
+        Path(__file__).resolve().parents[2] / "data" / "parameters" / "real_vibroengineering_table2_filter.yaml"
+    ).read_text(encoding="utf-8")
     path.write_bytes(("# Politécnica\n" + text).encode(encoding))
     with pytest.raises(InputError) as caught:
         load_parameter_set(path)

@@ -142,7 +142,9 @@ def etrs89_to_ed50(grids, lon: float, lat: float) -> tuple[float, float]:
     return lon_ed, lat_ed
 
 
-def transverse_mercator(lon_deg, lat_deg, *, a, inverse_flattening, lon0_deg, k0=0.9996, false_easting=500000.0, false_northing=0.0):
+def transverse_mercator(
+    lon_deg, lat_deg, *, a, inverse_flattening, lon0_deg, k0=0.9996, false_easting=500000.0, false_northing=0.0
+):
     """Snyder (1987) eqs. 8-9, 8-10, 3-21 (forward transverse Mercator, ellipsoid)."""
     f = 1.0 / inverse_flattening
     e2 = f * (2 - f)

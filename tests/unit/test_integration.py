@@ -136,5 +136,8 @@ def test_integration_trapezoid_is_scipys_to_the_bit():
     for n in (2, 3, 1000, 7001):
         t = np.cumsum(rng.uniform(0.005, 0.015, n))
         values = rng.normal(size=n)
-        # exact: elementwise IEEE operations and a sequential cumsum, no BLAS, the same operations in scipy's order (the function promises scipy's bits)
-        np.testing.assert_array_equal(_cumulative_trapezoid(values, np.diff(t)), cumulative_trapezoid(values, t, initial=0.0))
+        # exact: elementwise IEEE operations and a sequential cumsum, no BLAS,
+        # the same operations in scipy's order (the function promises scipy's bits)
+        np.testing.assert_array_equal(
+            _cumulative_trapezoid(values, np.diff(t)), cumulative_trapezoid(values, t, initial=0.0)
+        )

@@ -50,7 +50,9 @@ def test_formulas_as_published():
     omega = np.array([0.01, 0.1, 1.0, 5.0])
     expected_low = 4.032e-7 * 0.8246**2 / ((omega**2 + 0.0206**2) * (omega**2 + 0.8246**2))
     np.testing.assert_allclose(german_density(omega, "low"), expected_low, rtol=1e-14)
-    np.testing.assert_allclose(german_density(omega, "high") / german_density(omega, "low"), 1.080e-6 / 4.032e-7, rtol=1e-14)
+    np.testing.assert_allclose(
+        german_density(omega, "high") / german_density(omega, "low"), 1.080e-6 / 4.032e-7, rtol=1e-14
+    )
     expected_fra6 = 0.25 * 0.0339e-4 * 0.8245**2 / (omega**2 * (omega**2 + 0.8245**2))
     np.testing.assert_allclose(fra_density(omega, 6), expected_fra6, rtol=1e-14)
     # class 6 is the best track, class 1 the worst
@@ -64,7 +66,9 @@ def test_formulas_as_published():
 def test_band_variance_against_closed_form(low_m, high_m):
     low, high = 2 * np.pi / high_m, 2 * np.pi / low_m
     for level in ("low", "high"):
-        assert band_variance(f"german_{level}", low_m, high_m) == pytest.approx(german_variance_closed_form(level, low, high), rel=1e-8)
+        assert band_variance(f"german_{level}", low_m, high_m) == pytest.approx(
+            german_variance_closed_form(level, low, high), rel=1e-8
+        )
     for track_class in (1, 4, 6):
         assert band_variance(f"fra_{track_class}", low_m, high_m) == pytest.approx(
             fra_variance_closed_form(track_class, low, high), rel=1e-8
@@ -96,7 +100,9 @@ def test_generated_spectrum_matches_formula_per_octave(name):
 def test_variance_of_generated_profiles_is_the_one_sided_integral():
     # the convention check: sample variance = integral_0^inf S dOmega over the band (closed form)
     expected = german_variance_closed_form("high", 2 * np.pi / 200.0, 2 * np.pi / 1.0)
-    variances = [np.var(random_phase_profile("german_high", POINTS, STEP_M, 1.0, 200.0, np.random.default_rng(s))) for s in SEEDS]
+    variances = [
+        np.var(random_phase_profile("german_high", POINTS, STEP_M, 1.0, 200.0, np.random.default_rng(s))) for s in SEEDS
+    ]
     assert np.mean(variances) == pytest.approx(expected, rel=0.05)
 
 

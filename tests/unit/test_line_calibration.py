@@ -14,7 +14,10 @@ def random_profile(length_m: float, spacing_m: float, seed: int) -> tuple[np.nda
     rng = np.random.default_rng(seed)
     s = np.arange(0.0, length_m, spacing_m)
     wavelengths = rng.uniform(3.0, 70.0, 60)
-    z = sum(rng.normal(0.0, 0.3e-3 * (w / 20.0)) * np.sin(2 * np.pi * s / w + rng.uniform(0, 2 * np.pi)) for w in wavelengths)
+    z = sum(
+        rng.normal(0.0, 0.3e-3 * (w / 20.0)) * np.sin(2 * np.pi * s / w + rng.uniform(0, 2 * np.pi))
+        for w in wavelengths
+    )
     return s, z
 
 
@@ -37,12 +40,18 @@ def test_a_deep_dip_on_one_rail_is_found_and_widened_and_the_random_track_is_not
 
 
 def test_survey_windows_leave_out_the_defects_and_drop_short_pieces():
-    windows = survey_windows((1000.0, 1300.0), (0.0, 5000.0), 400.0, (1000.0, 1156.5), (), [(1100.0, 1140.0), (1270.0, 1320.0)])
+    windows = survey_windows(
+        (1000.0, 1300.0), (0.0, 5000.0), 400.0, (1000.0, 1156.5), (), [(1100.0, 1140.0), (1270.0, 1320.0)]
+    )
     assert windows == [(1000.0, 1100.0), (1140.0, 1270.0)]  # exact: one window per piece, its edges the numbers given
     # a piece shorter than the minimum is not used; without defects the extent is one window as before
-    short = survey_windows((1000.0, 1156.5), (0.0, 5000.0), 400.0, (1000.0, 1156.5), (), [(1000.0 + MIN_SURVEY_PIECE_M - 1.0, 1150.0)])
+    short = survey_windows(
+        (1000.0, 1156.5), (0.0, 5000.0), 400.0, (1000.0, 1156.5), (), [(1000.0 + MIN_SURVEY_PIECE_M - 1.0, 1150.0)]
+    )
     assert short == []
-    assert survey_windows((1000.0, 1156.5), (0.0, 5000.0), 400.0, (1000.0, 1156.5)) == [(1000.0, 1156.5)]  # exact: copied
+    assert survey_windows((1000.0, 1156.5), (0.0, 5000.0), 400.0, (1000.0, 1156.5)) == [
+        (1000.0, 1156.5)
+    ]  # exact: copied
     # long pieces are still cut into equal windows of at most 400 m
     long = survey_windows((0.0, 1000.0), (0.0, 5000.0), 400.0, None, (), [(480.0, 520.0)])
     assert [round(b - a, 6) for a, b in long] == [240.0, 240.0, 240.0, 240.0]

@@ -20,7 +20,7 @@ def _with_gaps(rng: np.random.Generator, n: int) -> np.ndarray:
     y = rng.normal(size=n).cumsum() + rng.normal(0, 3, size=n) * (rng.random(n) < 0.01)
     for _ in range(3):
         start = int(rng.integers(0, n))
-        y[start: start + int(rng.integers(1, 40))] = np.nan
+        y[start : start + int(rng.integers(1, 40))] = np.nan
     y[: int(rng.integers(0, 30))] = np.nan  # a run that starts late
     return y
 
@@ -97,7 +97,13 @@ def test_page_has_every_part(snapshot):
     layout, facts = build_line_view(snapshot, overview_bins=500, generated="2026-01-01 00:00 UTC")
     names = {model.name for model in layout.references() if getattr(model, "name", None)}
     for rail in ("left", "right"):
-        assert {f"fused-{rail}", f"band-{rail}", f"trolley-{rail}", f"defect-markers-{rail}", f"profile-{rail}"} <= names
+        assert {
+            f"fused-{rail}",
+            f"band-{rail}",
+            f"trolley-{rail}",
+            f"defect-markers-{rail}",
+            f"profile-{rail}",
+        } <= names
         for record in snapshot.runs:
             assert f"run-{record.run_id}-{rail}" in names
             assert f"sd-{record.run_id}-{rail}" in names
@@ -158,7 +164,9 @@ def test_rejects_what_is_not_a_map(snapshot):
         build_line_view({"line": "x"})
     import dataclasses
 
-    broken = dataclasses.replace(snapshot, run_profiles={**snapshot.run_profiles, snapshot.runs[0].run_id: {"left": np.zeros(3)}})
+    broken = dataclasses.replace(
+        snapshot, run_profiles={**snapshot.run_profiles, snapshot.runs[0].run_id: {"left": np.zeros(3)}}
+    )
     with pytest.raises(ValueError, match=snapshot.runs[0].run_id):
         build_line_view(broken)
 
@@ -169,7 +177,9 @@ def test_a_sparse_map_still_makes_a_page(snapshot, tmp_path, caplog):
 
     runs = tuple(dataclasses.replace(r, started_utc=None) for r in snapshot.runs)
     corrections = {k: v for k, v in snapshot.corrections_m.items() if k != runs[0].run_id}
-    sparse = dataclasses.replace(snapshot, runs=runs, trolley={}, defects=(), trend=(), corrections_m=corrections, frame={})
+    sparse = dataclasses.replace(
+        snapshot, runs=runs, trolley={}, defects=(), trend=(), corrections_m=corrections, frame={}
+    )
     layout, _ = build_line_view(sparse)
     write_line_view(sparse, tmp_path / "sparse.html")
     # Bokeh logs what its validation finds (an empty plot, say) when the file is written
@@ -188,8 +198,12 @@ def test_trolley_in_the_profiles_band_raw_a_switch_away_and_the_frame_in_units(s
     grid = np.asarray(snapshot.milepost_m)
     raw = np.asarray(snapshot.trolley["left"], dtype=float)
     finite = np.flatnonzero(np.isfinite(raw))
-    expected = bandpass(raw[finite[0]: finite[-1] + 1], grid[1] - grid[0], TROLLEY_BAND)  # the surveyed stretch, one piece
-    detail = layout.select_one({"name": "trolley-left-source-detail"}) or layout.select_one({"name": "trolley-left-source"})
+    expected = bandpass(
+        raw[finite[0] : finite[-1] + 1], grid[1] - grid[0], TROLLEY_BAND
+    )  # the surveyed stretch, one piece
+    detail = layout.select_one({"name": "trolley-left-source-detail"}) or layout.select_one(
+        {"name": "trolley-left-source"}
+    )
     shown = dict(zip(np.round(np.asarray(detail.data["x"], float), 3), np.asarray(detail.data["y"], float)))
     compared = 0
     for index in finite:
@@ -199,8 +213,15 @@ def test_trolley_in_the_profiles_band_raw_a_switch_away_and_the_frame_in_units(s
             compared += 1
     assert compared > 20
     assert layout.select_one({"name": "trolley-raw-left"}).visible is False
-    text = frame_text({"gps_sd_m": 0.620275452622038, "absolute_error_rms_m": 0.3786984, "gps_runs": 3, "anchor": "trolley 1-2 m",
-                       "direction_split_m": float("nan")})
+    text = frame_text(
+        {
+            "gps_sd_m": 0.620275452622038,
+            "absolute_error_rms_m": 0.3786984,
+            "gps_runs": 3,
+            "anchor": "trolley 1-2 m",
+            "direction_split_m": float("nan"),
+        }
+    )
     assert text == "GPS sd: 0.62 m; absolute error RMS: 0.38 m; GPS runs: 3; anchor: trolley 1-2 m; direction split: -"
 
 
@@ -214,6 +235,8 @@ def test_defect_tracks_table_lists_the_growing_dip_first_with_growth_and_forecas
     rows = layout.select_one({"name": "defect-track-table-source"}).data
     assert abs(rows["peak_milepost_m"][0] - DIP_M) < 10 and rows["rail"][0] == "right"
     assert rows["growth_mm_per_year"][0] > 10 and rows["exceeded"][0].startswith("nrv")  # the variation is beyond 8 mm
-    level = [i for i, kind in enumerate(rows["kind"]) if kind == "level_d1" and abs(rows["peak_milepost_m"][i] - DIP_M) < 10]
+    level = [
+        i for i, kind in enumerate(rows["kind"]) if kind == "level_d1" and abs(rows["peak_milepost_m"][i] - DIP_M) < 10
+    ]
     assert level and " to " in rows["reaches"][level[0]]  # the date it reaches its next limit, with its range
     assert "left out of the growth: 0001-surveyed" in layout.select_one({"name": "defect-track-table-title"}).text

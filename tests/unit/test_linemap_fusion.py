@@ -21,7 +21,9 @@ def test_fused_profile_is_the_weighted_mean_and_its_uncertainty_falls_with_runs(
     truth = track(seed=4)
     path = tmp_path / "line.map"
     for number in range(4):
-        add_run(path, *processed_run(truth, lambda t: np.full_like(t, 0.0), seed=number, noise_mm=0.5, name=f"r{number}"))
+        add_run(
+            path, *processed_run(truth, lambda t: np.full_like(t, 0.0), seed=number, noise_mm=0.5, name=f"r{number}")
+        )
     snapshot = load_snapshot(path)
     grid, profiles = truth
     inside = (snapshot.milepost_m > 1500) & (snapshot.milepost_m < 3500)
@@ -48,7 +50,9 @@ def test_a_corrupted_stretch_of_one_run_is_rejected_and_reported(tmp_path):
     grid, profiles = truth
     inside = (snapshot.milepost_m > 2500) & (snapshot.milepost_m < 2510)
     fused_error = snapshot.fused["left"].z_mm[inside] - np.interp(snapshot.milepost_m[inside], grid, profiles["left"])
-    glitch_error = snapshot.run_profiles[flagged[0].run_id]["left"][inside] - np.interp(snapshot.milepost_m[inside], grid, profiles["left"])
+    glitch_error = snapshot.run_profiles[flagged[0].run_id]["left"][inside] - np.interp(
+        snapshot.milepost_m[inside], grid, profiles["left"]
+    )
     assert np.max(np.abs(fused_error)) < 1.0 < np.max(np.abs(glitch_error))
 
 
@@ -72,7 +76,11 @@ def test_a_growing_defect_is_followed_and_a_new_one_is_flagged(tmp_path):
             truth = _with_dip(truth, 3100.0, 30.0, rail="right")  # appears in the last run only
         add_run(path, *processed_run(truth, seed=year, name=f"y{year}", started_utc=f"{2020 + year}-06-01T08:00:00Z"))
     snapshot = load_snapshot(path)
-    growing = [t for t in snapshot.defect_tracks if t.rail == "left" and abs(t.peak_milepost_m - 2400.0) < 4 and t.kind == "difference"]
+    growing = [
+        t
+        for t in snapshot.defect_tracks
+        if t.rail == "left" and abs(t.peak_milepost_m - 2400.0) < 4 and t.kind == "difference"
+    ]
     assert len(growing) == 1
     values = [abs(v) for _, v in growing[0].values_mm]
     assert len(values) >= 2 and values == sorted(values)

@@ -1,4 +1,5 @@
-"""The line map store: append-only adds, registration into the map, the absolute frame, bad map files, concurrency, kill -9."""
+"""The line map store: append-only adds, registration into the map,
+the absolute frame, bad map files, concurrency, kill -9."""
 
 import os
 import signal
@@ -61,8 +62,10 @@ def test_first_run_enters_on_its_positions_and_later_runs_register(tmp_path, lin
     grid, profiles = line
     inside = (snapshot.milepost_m > 1500) & (snapshot.milepost_m < 3500)
     estimate = fused.z_mm[inside]
-    truth_shifted = {s: np.corrcoef(estimate, np.interp(snapshot.milepost_m[inside] + s, grid, profiles["left"]))[0, 1]
-                     for s in np.arange(-1.0, 1.0, 0.05)}
+    truth_shifted = {
+        s: np.corrcoef(estimate, np.interp(snapshot.milepost_m[inside] + s, grid, profiles["left"]))[0, 1]
+        for s in np.arange(-1.0, 1.0, 0.05)
+    }
     best = max(truth_shifted, key=truth_shifted.get)
     assert abs(best - (-0.2)) < 0.1  # mean of +0.7 and -1.1
     assert np.nanmedian(fused.absolute_error_m[inside]) > abs(best) / 3
@@ -105,7 +108,9 @@ def test_a_delay_left_in_the_positions_shows_as_a_direction_split(tmp_path, line
     # a delay moves runs along their travel: +0.8 m one way, -0.8 m the other; averaging one direction keeps it
     path = tmp_path / "line.map"
     for number, (direction, bias) in enumerate([("increasing", 0.8), ("decreasing", -0.8)] * 2):
-        added = add_run(path, *processed_run(line, _bias(bias + 0.05 * number), seed=number, name=f"r{number}", direction=direction))
+        added = add_run(
+            path, *processed_run(line, _bias(bias + 0.05 * number), seed=number, name=f"r{number}", direction=direction)
+        )
     # GPS short by 0.8 and 0.9 m going up (corrections +0.85), long by 0.75 and 0.65 m going down (-0.70)
     assert added.snapshot.frame["direction_split_m"] == pytest.approx(1.55, abs=0.05)
 
@@ -120,7 +125,12 @@ def test_a_trolley_survey_anchors_the_frame(tmp_path, line):
     grid, profiles = line
     near = (snapshot.milepost_m > 2000) & (snapshot.milepost_m < 2156)
     offsets = np.arange(-1.0, 1.0, 0.02)
-    scores = [np.corrcoef(snapshot.fused["left"].z_mm[near], np.interp(snapshot.milepost_m[near] + o, grid, profiles["left"]))[0, 1] for o in offsets]
+    scores = [
+        np.corrcoef(
+            snapshot.fused["left"].z_mm[near], np.interp(snapshot.milepost_m[near] + o, grid, profiles["left"])
+        )[0, 1]
+        for o in offsets
+    ]
     assert abs(offsets[int(np.argmax(scores))]) < 0.1
     assert np.nanmedian(snapshot.fused["left"].absolute_error_m[near]) < 0.2
     assert "trolley" in snapshot.frame["anchor"]
@@ -135,7 +145,9 @@ def test_a_survey_reaching_beyond_the_run_is_kept_where_the_map_has_a_grid(tmp_p
     snapshot = load_snapshot(path)
     grid, trolley = snapshot.milepost_m, snapshot.trolley["left"]
     known = np.isfinite(trolley)
-    assert grid[known][0] == pytest.approx(max(survey[0], grid[0])) and grid[known][-1] == pytest.approx(min(survey[1], grid[-1]))
+    assert grid[known][0] == pytest.approx(max(survey[0], grid[0])) and grid[known][-1] == pytest.approx(
+        min(survey[1], grid[-1])
+    )
     assert np.allclose(trolley[known], np.interp(grid[known], line[0], line[1]["left"]))
 
 
@@ -239,7 +251,9 @@ def test_a_rehashed_row_with_an_impossible_value_is_refused_naming_row_and_colum
         row["z_left_mm"] = row["z_left_mm"][:-3]  # not a whole number of float64 values
         content = _row_hash(row, f"{meta['line']}|{meta['grid_spacing_m']}|{meta['created_utc']}")
         connection.execute("DROP TRIGGER runs_append_only_update")
-        connection.execute("UPDATE runs SET z_left_mm = ?, content_sha256 = ? WHERE seq = 2", (row["z_left_mm"], content))
+        connection.execute(
+            "UPDATE runs SET z_left_mm = ?, content_sha256 = ? WHERE seq = 2", (row["z_left_mm"], content)
+        )
         connection.commit()
     with pytest.raises(InputError, match="profile values") as caught:
         load_snapshot(two_run_map)
@@ -247,7 +261,11 @@ def test_a_rehashed_row_with_an_impossible_value_is_refused_naming_row_and_colum
 
 
 def test_edited_metadata_is_detected(two_run_map):
-    _edit(two_run_map, "DROP TRIGGER meta_fixed_update", "UPDATE meta SET value = 'EPSG:25830 elsewhere' WHERE key = 'line'")
+    _edit(
+        two_run_map,
+        "DROP TRIGGER meta_fixed_update",
+        "UPDATE meta SET value = 'EPSG:25830 elsewhere' WHERE key = 'line'",
+    )
     _assert_refused(two_run_map, "edited outside trackcal")
 
 
@@ -275,15 +293,22 @@ def test_another_sqlite_database_or_schema_is_refused(tmp_path, two_run_map):
     other = tmp_path / "other.sqlite"
     _edit(other, "CREATE TABLE t (x)")
     _assert_refused(other, "not a trackcal line map")
-    _edit(two_run_map, "DROP TRIGGER meta_fixed_update", f"UPDATE meta SET value = '{SCHEMA_VERSION + 1}' WHERE key = 'schema_version'")
+    _edit(
+        two_run_map,
+        "DROP TRIGGER meta_fixed_update",
+        f"UPDATE meta SET value = '{SCHEMA_VERSION + 1}' WHERE key = 'schema_version'",
+    )
     _assert_refused(two_run_map, "schema version")
 
 
-@pytest.mark.parametrize("change, words", [
-    ("ALTER TABLE runs DROP COLUMN vehicle", "it lacks vehicle"),
-    ("ALTER TABLE runs RENAME COLUMN notes TO remarks", "it lacks notes; it has remarks, unknown"),
-    ("ALTER TABLE runs ADD COLUMN colour TEXT", "it has colour, unknown"),
-])
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        ("ALTER TABLE runs DROP COLUMN vehicle", "it lacks vehicle"),
+        ("ALTER TABLE runs RENAME COLUMN notes TO remarks", "it lacks notes; it has remarks, unknown"),
+        ("ALTER TABLE runs ADD COLUMN colour TEXT", "it has colour, unknown"),
+    ],
+)
 def test_a_runs_table_of_another_schema_is_refused_naming_its_columns(two_run_map, change, words):
     _edit(two_run_map, "DROP TRIGGER runs_append_only_update", "DROP TRIGGER runs_append_only_delete", change)
     _assert_refused(two_run_map, f"not that of schema version {SCHEMA_VERSION}; {words}")
@@ -340,8 +365,12 @@ def _worker(tmp_path):
 def test_two_processes_adding_at_once_lose_no_run(tmp_path):
     path = tmp_path / "shared.map"
     script = _worker(tmp_path)
-    processes = [subprocess.Popen([sys.executable, str(script), str(path), str(first), "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-                 for first in (100, 200)]
+    processes = [
+        subprocess.Popen(
+            [sys.executable, str(script), str(path), str(first), "3"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
+        for first in (100, 200)
+    ]
     for process in processes:
         out, err = process.communicate(timeout=300)
         assert process.returncode == 0, err.decode()
@@ -361,8 +390,11 @@ def test_kill_9_during_an_add_leaves_the_map_before_or_after(tmp_path):
     for attempt in range(4):
         before = _rows(path)
         first = 100 * (attempt + 1)
-        process = subprocess.Popen([sys.executable, str(script), str(path), str(first), "3"],
-                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        process = subprocess.Popen(
+            [sys.executable, str(script), str(path), str(first), "3"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         # imports take about a second, each add a fraction of one: the kill lands before, inside or between adds
         time.sleep(float(rng.uniform(0.8, 2.5)))
         os.kill(process.pid, signal.SIGKILL)
@@ -370,7 +402,7 @@ def test_kill_9_during_an_add_leaves_the_map_before_or_after(tmp_path):
         snapshot = load_snapshot(path)  # integrity check and hash chain hold
         after = _rows(path)
         assert after[: len(before)] == before
-        added = [r.name for r in snapshot.runs[len(before):]]
+        added = [r.name for r in snapshot.runs[len(before) :]]
         assert added == [f"run{n}" for n in range(first, first + len(added))]  # whole runs, in order
     # and the map still takes runs
     subprocess.run([sys.executable, str(script), str(path), "900", "1"], check=True, capture_output=True, timeout=300)
@@ -382,7 +414,11 @@ def test_kill_9_while_creating_the_map_leaves_no_half_map(tmp_path):
     script = _worker(tmp_path)
     count = 0
     for number, delay in enumerate((0.5, 0.9, 1.3), start=1):
-        process = subprocess.Popen([sys.executable, str(script), str(path), str(number), "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        process = subprocess.Popen(
+            [sys.executable, str(script), str(path), str(number), "1"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         time.sleep(delay)
         os.kill(process.pid, signal.SIGKILL)
         process.wait(timeout=60)
@@ -402,7 +438,9 @@ def test_start_times_are_kept_as_iso_utc_text(tmp_path, line):
 
     path = tmp_path / "line.map"
     processed, run = processed_run(line, seed=1, name="a")
-    run.metadata.started_utc = datetime.datetime(2026, 3, 14, 8, 12, tzinfo=datetime.timezone(datetime.timedelta(hours=1)))
+    run.metadata.started_utc = datetime.datetime(
+        2026, 3, 14, 8, 12, tzinfo=datetime.timezone(datetime.timedelta(hours=1))
+    )
     add_run(path, processed, run)
     add_run(path, *processed_run(line, seed=2, name="b", started_utc="2026-03-15T07:00:00Z"))
     assert [r.started_utc for r in load_snapshot(path).runs] == ["2026-03-14T07:12:00Z", "2026-03-15T07:00:00Z"]

@@ -20,6 +20,7 @@ from trackcal.model.bands import EN13848_BANDS, bandpass
 from trackcal.model.defects import variation
 from trackcal.model.irregularity import cosine_dip
 
+
 def test_robust_growth_recovers_a_slope_through_an_outlier():
     years = np.arange(6.0)
     values = 2.0 + 1.5 * years + np.array([0.01, -0.02, 0.015, 0.0, -0.01, 0.02])
@@ -100,25 +101,40 @@ def test_the_growing_dip_is_one_track_per_kind_with_a_value_on_every_dated_run(g
 @pytest.mark.parametrize("kind", ["variation", "level_d1"])
 def test_growth_and_forecast_against_the_simulated_dip(growing_map, kind):
     base, snapshot = growing_map
-    followed = next(t for t in snapshot.defect_tracks if t.rail == "right" and t.kind == kind and abs(t.peak_milepost_m - DIP_M) < 10)
+    followed = next(
+        t
+        for t in snapshot.defect_tracks
+        if t.rail == "right" and t.kind == kind and abs(t.peak_milepost_m - DIP_M) < 10
+    )
     years = np.array([parse_utc(d) for d in DATES])
     truth = _true_values(base, kind)
     slope, intercept = np.polyfit(years - years[0], truth, 1)
     assert followed.growth.rate_per_year == pytest.approx(slope, rel=0.2)
-    limits = {"variation": load_nrv_limits().variation_limit_mm(50.0), "level_d1": level_limits_for_speed(50.0).immediate_action_limit_mm}
+    limits = {
+        "variation": load_nrv_limits().variation_limit_mm(50.0),
+        "level_d1": level_limits_for_speed(50.0).immediate_action_limit_mm,
+    }
     name = "nrv" if kind == "variation" else "immediate_action"
     forecast = next(f for f in followed.forecasts if f.name == name)
     assert forecast.limit_mm == limits[kind]
     true_date = years[0] + (limits[kind] - intercept) / slope
     assert parse_utc(forecast.earliest_utc) <= true_date <= parse_utc(forecast.latest_utc)
     stamp = datetime.fromtimestamp(true_date * 365.25 * 86400, tz=timezone.utc)
-    print(f"{kind}: growth {followed.growth.rate_per_year:.2f} +- {followed.growth.rate_sd_per_year:.2f} mm/year (true {slope:.2f}); "
-          f"reaches {forecast.limit_mm:g} mm {forecast.utc} [{forecast.earliest_utc}, {forecast.latest_utc}] (true {stamp:%Y-%m-%d})")
+    print(
+        f"{kind}: growth {followed.growth.rate_per_year:.2f} +- "
+        f"{followed.growth.rate_sd_per_year:.2f} mm/year (true {slope:.2f}); "
+        f"reaches {forecast.limit_mm:g} mm {forecast.utc} "
+        f"[{forecast.earliest_utc}, {forecast.latest_utc}] (true {stamp:%Y-%m-%d})"
+    )
 
 
 def test_the_depth_of_the_feature_grows_as_the_simulated_dip_and_carries_the_en_limits(growing_map):
     base, snapshot = growing_map
-    followed = next(t for t in snapshot.defect_tracks if t.rail == "right" and t.kind == "variation" and abs(t.peak_milepost_m - DIP_M) < 10)
+    followed = next(
+        t
+        for t in snapshot.defect_tracks
+        if t.rail == "right" and t.kind == "variation" and abs(t.peak_milepost_m - DIP_M) < 10
+    )
     years = np.array([parse_utc(d) for d in DATES])
     truth = []
     for depth in DEPTHS_MM:

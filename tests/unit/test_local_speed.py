@@ -60,8 +60,14 @@ def _relative_error(milepost, estimate, run, minimum_speed_m_per_s=2.0):
 def _profile(run, mode, correction=None):
     correction = correction or split_correction("sensor", TRUE_SENSOR, VEHICLE)
     return rail_profiles(
-        run.time_s, {"a1": run.acceleration_m_per_s2}, [("a1", 1, "left")], run.milepost_m, run.speed_m_per_s,
-        {"left": correction}, VEHICLE, ChainOptions(mode=mode),
+        run.time_s,
+        {"a1": run.acceleration_m_per_s2},
+        [("a1", 1, "left")],
+        run.milepost_m,
+        run.speed_m_per_s,
+        {"left": correction},
+        VEHICLE,
+        ChainOptions(mode=mode),
     )
 
 
@@ -70,7 +76,9 @@ def run_through_a_stop(request):
     return stop_run(request.param, VEHICLE, sensor_corner_hz=CORNER_HZ)
 
 
-def test_a_stop_at_several_accelerations_is_recovered_by_the_new_chain_and_not_by_the_constant_speed_one(run_through_a_stop):
+def test_a_stop_at_several_accelerations_is_recovered_by_the_new_chain_and_not_by_the_constant_speed_one(
+    run_through_a_stop,
+):
     run = run_through_a_stop
     new = _profile(run, "local_speed")
     old = _profile(run, "spatial")
@@ -108,16 +116,29 @@ def test_at_constant_speed_the_new_chain_agrees_with_the_paper_form():
     # the sensor and the bogie run for 40 s before the record starts (their state is then the steady one)
     fine = np.arange(-40.0, 1300.0 / speed, 1.0 / 400.0)
     milepost = 50.0 + speed * fine
-    acceleration = first_order_highpass(_axle_acceleration(fine + 40.0, np.interp(milepost, profile_milepost, profile), VEHICLE), 400.0, CORNER_HZ)
+    acceleration = first_order_highpass(
+        _axle_acceleration(fine + 40.0, np.interp(milepost, profile_milepost, profile), VEHICLE), 400.0, CORNER_HZ
+    )
     acceleration = sosfiltfilt(butter(6, 35.0, fs=400.0, output="sos"), acceleration)
     recorded = fine >= 0.0
     t, a, m = fine[recorded][::4], acceleration[recorded][::4], milepost[recorded][::4]
     # the exact inverse of the corners (regularisation 0): the regularised one is a deliberate difference
-    for correction in (split_correction("sensor", TRUE_SENSOR, VEHICLE, regularisation=0.0), split_correction("paper", _identity_filter(), VEHICLE)):
+    for correction in (
+        split_correction("sensor", TRUE_SENSOR, VEHICLE, regularisation=0.0),
+        split_correction("paper", _identity_filter(), VEHICLE),
+    ):
         results = {}
         for mode in ("spatial", "local_speed"):
-            results[mode] = rail_profiles(t, {"a1": a}, [("a1", 1, "left")], m, np.full(t.size, speed), {"left": correction}, VEHICLE,
-                                          ChainOptions(mode=mode))
+            results[mode] = rail_profiles(
+                t,
+                {"a1": a},
+                [("a1", 1, "left")],
+                m,
+                np.full(t.size, speed),
+                {"left": correction},
+                VEHICLE,
+                ChainOptions(mode=mode),
+            )
         grid = results["spatial"].milepost_m
         inner = (grid > 250.0) & (grid < 1100.0)
         old = results["spatial"].z_m["left"]
@@ -130,12 +151,24 @@ def test_at_constant_speed_the_new_chain_agrees_with_the_paper_form():
 
 
 def _identity_filter():
-    return {"k_a_rad_per_m": 0.0, "k_b_rad_per_m": 1e-3, "k_c_rad_per_m": 2e-3, "k_d_rad_per_m": 3e-3, "k_e_rad_per_m": 4e-3,
-            "gain_1": 1.0, "gain_2": 1.0, "gain_3": 1.0, "phase_cutoff_rad_per_m": 1e9, "phase_slope_m": 0.0, "phase_offset_rad": 0.0}
+    return {
+        "k_a_rad_per_m": 0.0,
+        "k_b_rad_per_m": 1e-3,
+        "k_c_rad_per_m": 2e-3,
+        "k_d_rad_per_m": 3e-3,
+        "k_e_rad_per_m": 4e-3,
+        "gain_1": 1.0,
+        "gain_2": 1.0,
+        "gain_3": 1.0,
+        "phase_cutoff_rad_per_m": 1e9,
+        "phase_slope_m": 0.0,
+        "phase_offset_rad": 0.0,
+    }
 
 
 def test_the_sensor_split_factors_the_sensor_forward_operator():
-    """time_parts(v k) * space_gain(k) is the sensor variant's forward operator at speed v (same formulas, other order)."""
+    """time_parts(v k) * space_gain(k) is the sensor variant's
+    forward operator at speed v (same formulas, other order)."""
     values = {**SENSOR_DEFAULTS, **TRUE_SENSOR, "second_corner_ratio": 0.4, "k1_N_per_m": 1.55e7, "c2_N_s_per_m": 3e4}
     k = np.linspace(0.01, 3.0, 300)
     rng = np.random.default_rng(1)
@@ -173,12 +206,17 @@ def test_zero_velocity_at_both_ends_of_a_record_at_rest():
 
 
 def test_the_forward_model_for_a_calibration_recovers_the_profile_with_the_true_values():
-    """local_speed_forward (what a calibration on a stretch with a stop would call per parameter set) with the true values."""
+    """local_speed_forward (what a calibration on a stretch
+    with a stop would call per parameter set) with the true values."""
     from trackcal.model.local_speed import integrate_segments, local_speed_forward
 
     run = stop_run(0.9, VEHICLE, sensor_corner_hz=CORNER_HZ)
-    channel = integrate_segments(run.time_s, run.acceleration_m_per_s2, run.milepost_m, run.speed_m_per_s, ChainOptions(mode="local_speed"))
+    channel = integrate_segments(
+        run.time_s, run.acceleration_m_per_s2, run.milepost_m, run.speed_m_per_s, ChainOptions(mode="local_speed")
+    )
     (gridded,) = local_speed_forward([channel], "sensor", TRUE_SENSOR, VEHICLE)
     assert _relative_error(gridded.milepost_m, gridded.displacement_m, run) < 0.08  # measured 4.7 %, as the chain
     (wrong,) = local_speed_forward([channel], "sensor", {**TRUE_SENSOR, "sensor_corner_hz": 0.6}, VEHICLE)
-    assert _relative_error(wrong.milepost_m, wrong.displacement_m, run) > 0.1  # the corner is seen: a calibration has a gradient
+    assert (
+        _relative_error(wrong.milepost_m, wrong.displacement_m, run) > 0.1
+    )  # the corner is seen: a calibration has a gradient

@@ -27,7 +27,9 @@ def test_first_order_hold_is_exact_for_a_ramp():
 def test_second_order_oscillator_free_response_is_exact():
     # undamped oscillator x'' = -w^2 x, large steps: discretisation error would show at once
     w, h = 2 * np.pi * 55.0, 0.0005
-    system = StateSpace(np.array([[0.0, 1.0], [-w * w, 0.0]]), np.zeros((2, 1)), np.array([[1.0, 0.0]]), np.zeros((1, 1)))
+    system = StateSpace(
+        np.array([[0.0, 1.0], [-w * w, 0.0]]), np.zeros((2, 1)), np.array([[1.0, 0.0]]), np.zeros((1, 1))
+    )
     discrete = discretise_foh(system, h)
     steps = 4000
     y, _ = simulate_switched([discrete], np.zeros(steps - 1, dtype=int), np.zeros((steps, 1)), np.array([1.0, 0.0]))
@@ -61,7 +63,9 @@ def test_output_stride_picks_every_nth_sample():
     system = discretise_foh(first_order(5.0, 1.0), 0.001)
     u = np.random.default_rng(2).normal(size=(1001, 1))
     full, _ = simulate_switched([system], np.zeros(1000, dtype=int), u, np.zeros(1), chunk_steps=97)
-    strided, _ = simulate_switched([system], np.zeros(1000, dtype=int), u, np.zeros(1), chunk_steps=97, output_stride=20)
+    strided, _ = simulate_switched(
+        [system], np.zeros(1000, dtype=int), u, np.zeros(1), chunk_steps=97, output_stride=20
+    )
     # exact: the states are the same computation on the same chunks in both calls, and a one-state,
     # one-input output is C x + D u: two products and one sum, each rounded once whatever the BLAS kernel.
     np.testing.assert_array_equal(strided, full[::20])

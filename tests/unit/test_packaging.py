@@ -67,7 +67,9 @@ def _imports(module: str, path: Path) -> list[tuple[str, int]]:
                 target = node.module or ""
             found.append((target, node.lineno))
             # ``from package import submodule`` imports the submodule too
-            found.extend((f"{target}.{alias.name}", node.lineno) for alias in node.names if f"{target}.{alias.name}" in MODULES)
+            found.extend(
+                (f"{target}.{alias.name}", node.lineno) for alias in node.names if f"{target}.{alias.name}" in MODULES
+            )
     return found
 
 
@@ -98,7 +100,13 @@ def test_every_package_folder_is_listed_in_pyproject():
 
 def test_the_modules_are_found():
     # the checks below are only as good as the module list: it holds every layer
-    for module in ("trackcal.cli", "trackcal.model.chain", "trackcal.calib.problem", "trackcal.io.paramfile", "trackcal.sweep"):
+    for module in (
+        "trackcal.cli",
+        "trackcal.model.chain",
+        "trackcal.calib.problem",
+        "trackcal.io.paramfile",
+        "trackcal.sweep",
+    ):
         assert module in MODULES
     assert "trackcal.model.chain" in GRAPH["trackcal.calib.problem"] or any(
         target.startswith("trackcal.model") for target in GRAPH["trackcal.calib.problem"]

@@ -22,18 +22,40 @@ from trackcal.io.paramfile import table3_vehicle
 
 
 def calibrated_set(variant):
-    truth = dict(table2_filters()["right"].as_dict(), k1_N_per_m=1.55e7, c2_N_s_per_m=3e4, sensor_corner_hz=0.5,
-                 second_corner_ratio=0.0, gain=1.0, position_offset_m=0.0)
+    truth = dict(
+        table2_filters()["right"].as_dict(),
+        k1_N_per_m=1.55e7,
+        c2_N_s_per_m=3e4,
+        sensor_corner_hz=0.5,
+        second_corner_ratio=0.0,
+        gain=1.0,
+        position_offset_m=0.0,
+    )
     truth = {k: v for k, v in truth.items() if variant == "paper" or k not in FILTER_FIELDS}
     problems = {}
     for rail, seed in (("right", 1), ("left", 2)):
-        milepost, x1, trolley = simulate_model_pair(variant, truth, noise_mm=0.05, seed=seed, samples=400, vehicle=table3_vehicle())
+        milepost, x1, trolley = simulate_model_pair(
+            variant, truth, noise_mm=0.05, seed=seed, samples=400, vehicle=table3_vehicle()
+        )
         problems[rail] = CalibrationProblem.from_arrays(
-            milepost, x1, trolley, 14.0, rail=rail, stretch_m=(0.0, 100.0), window_margin_m=0.0, variant=variant, initial=start_values(variant, rail),
-            free=("gain_2", "k1_N_per_m", "c2_N_s_per_m") if variant == "paper" else ("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m"), vehicle=table3_vehicle(),
+            milepost,
+            x1,
+            trolley,
+            14.0,
+            rail=rail,
+            stretch_m=(0.0, 100.0),
+            window_margin_m=0.0,
+            variant=variant,
+            initial=start_values(variant, rail),
+            free=("gain_2", "k1_N_per_m", "c2_N_s_per_m")
+            if variant == "paper"
+            else ("sensor_corner_hz", "gain", "k1_N_per_m", "c2_N_s_per_m"),
+            vehicle=table3_vehicle(),
         )
     result = calibrate(problems, method="casadi", seed=11, local_starts=1)
-    return from_calibration(result, problems, run="synthetic-run", data_sha256="ab" * 32, extra={"holdout_rms_mm": {"right": 0.1}})
+    return from_calibration(
+        result, problems, run="synthetic-run", data_sha256="ab" * 32, extra={"holdout_rms_mm": {"right": 0.1}}
+    )
 
 
 @pytest.mark.parametrize("variant", ["paper", "sensor"])
@@ -44,7 +66,8 @@ def test_round_trip_units_and_provenance(tmp_path, variant):
     first = load_parameters(path)
     save_parameters(tmp_path / "again.yaml", first)
     second = load_parameters(tmp_path / "again.yaml")
-    # exact: the parameter file is written from the numbers it was read to (repr round trip), so a second save writes the same bytes
+    # exact: the parameter file is written from the numbers it was read to
+    # (repr round trip), so a second save writes the same bytes
     assert (tmp_path / "again.yaml").read_text() == path.read_text()  # byte-identical
     for loaded in (first, second):
         assert loaded.variant == variant
@@ -59,8 +82,18 @@ def test_round_trip_units_and_provenance(tmp_path, variant):
         assert set(rail[block]) == set(FILTER_FIELDS if variant == "paper" else SENSOR_FIELDS)
         assert set(rail["vehicle"]) == set(VEHICLE_FIELDS)  # names with units: m1_kg, k1_N_per_m, ...
     provenance = document["provenance"]
-    for key in ("data_sha256", "run", "stretch_m", "method", "seed", "objective_mm2", "versions", "created_utc",
-                "model_variant", "smoothing_width_rad_per_m"):
+    for key in (
+        "data_sha256",
+        "run",
+        "stretch_m",
+        "method",
+        "seed",
+        "objective_mm2",
+        "versions",
+        "created_utc",
+        "model_variant",
+        "smoothing_width_rad_per_m",
+    ):
         assert key in provenance, key
     assert provenance["seed"] == 11 and provenance["method"] == "casadi" and provenance["stretch_m"] == [0.0, 100.0]
     assert set(provenance["versions"]) >= {"trackcal", "numpy", "casadi", "optuna"}
@@ -106,7 +139,9 @@ def test_shipped_sets_and_paper_parameters():
     assert table2.kind == "filter" and table2.filters["left"].k_e_rad_per_m == 0.419
     table3 = load_parameter_set("real_vibroengineering_table3_vehicle.yaml")
     # the paper's Table 3, as printed (wheelbase: the Vossloh 4100's, a stated assumption)
-    published = dict(m1_kg=130.0, m2_kg=8362.5, k1_N_per_m=1.55e7, k2_N_per_m=4.5e5, c2_N_s_per_m=3.0e4, wheelbase_m=1.8)
+    published = dict(
+        m1_kg=130.0, m2_kg=8362.5, k1_N_per_m=1.55e7, k2_N_per_m=4.5e5, c2_N_s_per_m=3.0e4, wheelbase_m=1.8
+    )
     assert table3.vehicle == VehicleParameters(**published) == table3_vehicle()
     paper = paper_parameters()
     assert paper.filters == {rail: table2_filters()[rail] for rail in ("right", "left")}
@@ -122,7 +157,12 @@ phase_convention: paper
 smoothing_width_rad_per_m: 0.02
 rails:
   left:
-    sensor: {sensor_corner_hz: 0.5, second_corner_ratio: 0.2, gain: 1.0, longest_wavelength_m: 150.0, lowest_frequency_hz: 0.05}
+    sensor:
+      sensor_corner_hz: 0.5
+      second_corner_ratio: 0.2
+      gain: 1.0
+      longest_wavelength_m: 150.0
+      lowest_frequency_hz: 0.05
     position_offset_m: -0.4
 provenance: {data_sha256: abc, stretch_m: [37800.0, 37956.5]}
 """
@@ -151,8 +191,12 @@ def test_timing_block_round_trips(tmp_path):
     path.write_text(OLD_FILE)
     parameters = load_parameters(path)
     parameters.timing = SystemTiming(
-        delay_s=0.1512, delay_standard_error_s=0.0113, method="random_effects", separable=True,
-        assumption="the 4 passes' GPS biases are independent", diagnostics={"within_condition_number": 91.9, "across_delay_s": 0.1512},
+        delay_s=0.1512,
+        delay_standard_error_s=0.0113,
+        method="random_effects",
+        separable=True,
+        assumption="the 4 passes' GPS biases are independent",
+        diagnostics={"within_condition_number": 91.9, "across_delay_s": 0.1512},
         runs=[{"run": "p35", "travel": "increasing", "bias_m": -0.41, "lags_m": [1.47, 1.59]}],
     )
     save_parameters(tmp_path / "new.yaml", parameters)
@@ -165,13 +209,16 @@ def test_timing_block_round_trips(tmp_path):
     assert delay == 0.1512 and "random_effects" in note
 
 
-@pytest.mark.parametrize("block, message", [
-    ("timing: {delay_s: 0.1, delay_standard_eror_s: 0.01}", "did you mean 'delay_standard_error_s'"),
-    ("timing: {delay_standard_error_s: 0.01}", "required key timing.delay_s is missing"),
-    ("timing: {delay_s: 0.1, method: randomeffects}", "did you mean 'random_effects'"),
-    ("timing: {delay_s: 40}", "not plausible"),
-    ("timming: {delay_s: 0.1}", "did you mean 'timing'"),
-])
+@pytest.mark.parametrize(
+    "block, message",
+    [
+        ("timing: {delay_s: 0.1, delay_standard_eror_s: 0.01}", "did you mean 'delay_standard_error_s'"),
+        ("timing: {delay_standard_error_s: 0.01}", "required key timing.delay_s is missing"),
+        ("timing: {delay_s: 0.1, method: randomeffects}", "did you mean 'random_effects'"),
+        ("timing: {delay_s: 40}", "not plausible"),
+        ("timming: {delay_s: 0.1}", "did you mean 'timing'"),
+    ],
+)
 def test_bad_timing_blocks_are_one_error(tmp_path, block, message):
     path = tmp_path / "bad.yaml"
     path.write_text(OLD_FILE + block + "\n")

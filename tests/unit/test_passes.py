@@ -75,7 +75,9 @@ def test_heading_classes_carry_over_a_clock_epoch():
     t, x, y, truth = _shuttle(rng, passes=4)
     cut = np.searchsorted(t, 0.5 * (truth[1][1] + truth[2][0]))  # a reset during the second layover
     first, _, heading = find_passes(t[:cut], x[:cut], y[:cut])
-    second, _, _ = find_passes(t[cut:] - t[cut], x[cut:], y[cut:], first_heading_class=first[-1].heading_class, reference_heading=heading)
+    second, _, _ = find_passes(
+        t[cut:] - t[cut], x[cut:], y[cut:], first_heading_class=first[-1].heading_class, reference_heading=heading
+    )
     assert [p.heading_class for p in first + second] == [1, -1, 1, -1]
 
 

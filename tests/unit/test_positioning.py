@@ -368,10 +368,16 @@ def test_smoother_equals_the_loops_it_replaced_on_random_fixes():
         track = mp.smooth_track(t, x, y, noise_m=1.5, jerk_psd_m2_per_s5=q, zero_velocity=zupt)
         h = np.diff(t)
         F, Q = sm._transition(h), sm._process_noise(h, q)
-        x_pred, P_pred, x_filt, P_filt, rejected = _reference_kalman_forward(h, Q, np.column_stack([x, y]), r, 36.0, zupt, r_zupt)
+        x_pred, P_pred, x_filt, P_filt, rejected = _reference_kalman_forward(
+            h, Q, np.column_stack([x, y]), r, 36.0, zupt, r_zupt
+        )
         # the forward filter keeps its loop: bitwise the same numbers
-        for new, old in zip(sm._kalman_forward(h, Q, np.column_stack([x, y]), r, 36.0, zupt, r_zupt), (x_pred, P_pred, x_filt, P_filt, rejected)):
-            # exact: both are scalar IEEE operations (Python floats, numpy elementwise ufuncs) in the same order, no BLAS, no FMA
+        for new, old in zip(
+            sm._kalman_forward(h, Q, np.column_stack([x, y]), r, 36.0, zupt, r_zupt),
+            (x_pred, P_pred, x_filt, P_filt, rejected),
+        ):
+            # exact: both are scalar IEEE operations (Python floats,
+            # numpy elementwise ufuncs) in the same order, no BLAS, no FMA
             np.testing.assert_array_equal(new, old)
         x_smooth, P_smooth = _reference_rts_backward(x_pred, P_pred, x_filt, P_filt, F)
         # exact: booleans from the gate on bitwise-equal innovations (above)
@@ -413,7 +419,9 @@ def test_survey_bias_smoother_equals_the_loop_it_replaced():
         normal = np.column_stack([-np.sin(angle), np.cos(angle)])
         lateral = rng.normal(0, 0.8, w)
         prior, correlation, noise = 0.9, 100.0, 0.4
-        mean_s, cov_s = survey._smooth_bias(time_s, normal, lateral, prior_m=prior, correlation_s=correlation, noise_m=noise)
+        mean_s, cov_s = survey._smooth_bias(
+            time_s, normal, lateral, prior_m=prior, correlation_s=correlation, noise_m=noise
+        )
         # the forward filter of the same model, written out with numpy (it is not what was replaced)
         phi = np.exp(-np.diff(time_s) / correlation)
         m, P = np.zeros(2), prior**2 * np.eye(2)
@@ -426,7 +434,9 @@ def test_survey_bias_smoother_equals_the_loop_it_replaced():
             m = m + gain * (lateral[k] - normal[k] @ m)
             P = P - np.outer(gain, normal[k] @ P)
             mean_f.append(m), cov_f.append(P)
-        reference_mean, reference_cov = _reference_smooth_bias_backward(*(np.array(v) for v in (mean_p, cov_p, mean_f, cov_f)), phi)
+        reference_mean, reference_cov = _reference_smooth_bias_backward(
+            *(np.array(v) for v in (mean_p, cov_p, mean_f, cov_f)), phi
+        )
         _assert_relative(mean_s, reference_mean)
         _assert_relative(cov_s, reference_cov)
 
@@ -479,7 +489,8 @@ def test_polyline_projection_equals_the_version_it_replaced():
             # exact: the same function on the same inputs, and segment indices are integers chosen by the same distances
             np.testing.assert_array_equal(again.segment, projection.segment)
         segment, fraction, lateral, inside, tangent = _reference_projection(px, py, lx, ly)
-        # exact: integers (segment, inside) chosen by the same distance comparisons; a tie within rounding has probability ~0 for random points
+        # exact: integers (segment, inside) chosen by the same distance comparisons;
+        # a tie within rounding has probability ~0 for random points
         np.testing.assert_array_equal(projection.segment, segment)
         # exact: booleans from the same comparisons
         np.testing.assert_array_equal(projection.inside, inside)
@@ -507,7 +518,9 @@ def test_speed_of_exact_trajectory_on_clothoids_and_arcs_within_one_percent():
     # which is clamped to rest (about 0.09 m per stop edge at 0.8 m/s^3).
     slow = sim.true_speed_m_per_s < mp.STANDSTILL_SPEED_M_PER_S
     dt = np.diff(sim.sample_time_s)
-    covered_slowly = float(np.sum((0.5 * (sim.true_speed_m_per_s[1:] + sim.true_speed_m_per_s[:-1]) * dt)[slow[1:] & slow[:-1]]))
+    covered_slowly = float(
+        np.sum((0.5 * (sim.true_speed_m_per_s[1:] + sim.true_speed_m_per_s[:-1]) * dt)[slow[1:] & slow[:-1]])
+    )
     assert 0.1 < covered_slowly < 0.5
     assert abs(solution.distance_m[-1] - (sim.true_distance_m[-1] - covered_slowly)) < 0.05
 
@@ -552,7 +565,10 @@ def test_naive_distance_is_inflated_and_the_smoothed_one_is_not():
         smoothed = locate_sim(sim).distance_m[-1]
         errors.append(((naive - true) / true, (smoothed - true) / true))
     errors = np.array(errors)
-    print(f"\ndistance over {true:.0f} m: naive {100 * errors[:, 0].mean():+.1f} %, smoothed {100 * errors[:, 1].mean():+.2f} %")
+    print(
+        f"\ndistance over {true:.0f} m: naive {100 * errors[:, 0].mean():+.1f} %, "
+        f"smoothed {100 * errors[:, 1].mean():+.2f} %"
+    )
     # 1.5 m per axis on 3 m steps: E|d + noise| ~ sqrt(d^2 + 4 sigma^2).
     assert np.all(errors[:, 0] > 0.3)
     assert np.all(np.abs(errors[:, 1]) < 0.003)
@@ -567,14 +583,21 @@ def test_standstill_adds_no_distance():
         first, last = np.flatnonzero(stop)[[0, -1]]
         accrued.append(solution.distance_m[last] - solution.distance_m[first])
         assert np.ptp(solution.milepost_m[first : last + 1]) == pytest.approx(accrued[-1])
-        covered = [s for s in solution.standstills if s.start_s < sim.sample_time_s[last] and s.end_s > sim.sample_time_s[first]]
+        covered = [
+            s
+            for s in solution.standstills
+            if s.start_s < sim.sample_time_s[last] and s.end_s > sim.sample_time_s[first]
+        ]
         assert len(covered) == 1 and covered[0].duration_s > 0.9 * (sim.sample_time_s[last] - sim.sample_time_s[first])
         assert np.all(solution.speed_m_per_s[~solution.moving] == 0)
         # Without standstill handling: |v| of a plain smoother integrated.
         plain = mp.smooth_track(sim.fix_time_s, sim.fix_x_m, sim.fix_y_m, noise_m=1.5)
         _, velocity = plain.at(sim.sample_time_s[first : last + 1])
         accrued_without.append(float(np.trapezoid(np.hypot(*velocity.T), sim.sample_time_s[first : last + 1])))
-    print(f"\n18.5 s stop: distance accrued {max(accrued):.3f} m at most; without standstill handling {np.mean(accrued_without):.1f} m")
+    print(
+        f"\n18.5 s stop: distance accrued {max(accrued):.3f} m at most; "
+        f"without standstill handling {np.mean(accrued_without):.1f} m"
+    )
     assert max(accrued) < 0.3
     assert min(accrued_without) > 2.0
 
@@ -612,7 +635,9 @@ def test_survey_mileposts_from_reference_match_the_alignment():
         x_ref, y_ref = sim.alignment.point(reference_s)
         # exact: a choice between two literals, not a computed value
         sx, sy, sm = sim.survey(*(SURVEY_STRETCH_M if reference_s == 1100.0 else (1000.0, 1250.0)))
-        milepost, notes = mp.survey_mileposts_from_reference(sx, sy, float(x_ref), float(y_ref), sim.milepost_of_path(reference_s))
+        milepost, notes = mp.survey_mileposts_from_reference(
+            sx, sy, float(x_ref), float(y_ref), sim.milepost_of_path(reference_s)
+        )
         # Chord vs arc over 0.5 m rows on R = 300 m: negligible. But 5 mm of
         # row noise per axis lengthens each segment (L = 0.3-0.7 m) by about
         # sigma^2 / L: the rows' chainage exceeds the true length by a few
@@ -649,7 +674,8 @@ def test_milepost_with_a_short_curved_survey_is_under_one_metre_rms():
     print(
         f"\n(a) survey of {SURVEY_STRETCH_M[1] - SURVEY_STRETCH_M[0]:.0f} m on a curve, {len(on_stretch)} seeds: "
         f"milepost error {rms_on:.2f} m rms on the stretch, {rms_whole:.2f} m over the run; "
-        f"the along-track bias alone would give {rms_bias:.2f} m; along-track bias posterior std {np.mean(along_std):.2f} m"
+        f"the along-track bias alone would give {rms_bias:.2f} m; "
+        f"along-track bias posterior std {np.mean(along_std):.2f} m"
     )
     assert rms_on < 1.0
     # The curve made part of the along-track bias observable, but only a
@@ -682,10 +708,13 @@ def test_milepost_without_survey_is_limited_by_the_along_track_bias():
         explained.append(np.mean(predicted**2))
         clean = simulate_run(seed, bias_m=0.0)
         no_bias.append(np.mean((locate_sim(clean).milepost_m - clean.true_milepost_m) ** 2))
-    rms_total, rms_unexplained, rms_explained, rms_no_bias = (float(np.sqrt(np.mean(v))) for v in (total, unexplained, explained, no_bias))
+    rms_total, rms_unexplained, rms_explained, rms_no_bias = (
+        float(np.sqrt(np.mean(v))) for v in (total, unexplained, explained, no_bias)
+    )
     print(
         f"\n(b) reference point only, {len(total)} seeds: milepost error {rms_total:.2f} m rms; the bias at each "
-        f"sample's time explains {rms_explained:.2f} m, the rest is {rms_unexplained:.2f} m; without bias {rms_no_bias:.2f} m"
+        f"sample's time explains {rms_explained:.2f} m, "
+        f"the rest is {rms_unexplained:.2f} m; without bias {rms_no_bias:.2f} m"
     )
     # The smoother and the anchor add no more than the white-noise floor...
     assert rms_no_bias < 0.5
@@ -699,12 +728,23 @@ def test_gps_latency_is_corrected():
     for seed in range(200, 210):
         late = simulate_run(seed, latency_s=0.1)
         on = (late.true_path_s_m >= SURVEY_STRETCH_M[0]) & (late.true_path_s_m <= SURVEY_STRETCH_M[1])
-        uncorrected.append(np.mean((locate_sim(late, survey=SURVEY_STRETCH_M).milepost_m - late.true_milepost_m)[on] ** 2))
-        corrected.append(np.mean((locate_sim(late, survey=SURVEY_STRETCH_M, latency_s=0.1).milepost_m - late.true_milepost_m)[on] ** 2))
+        uncorrected.append(
+            np.mean((locate_sim(late, survey=SURVEY_STRETCH_M).milepost_m - late.true_milepost_m)[on] ** 2)
+        )
+        corrected.append(
+            np.mean(
+                (locate_sim(late, survey=SURVEY_STRETCH_M, latency_s=0.1).milepost_m - late.true_milepost_m)[on] ** 2
+            )
+        )
         timely = simulate_run(seed)
-        reference.append(np.mean((locate_sim(timely, survey=SURVEY_STRETCH_M).milepost_m - timely.true_milepost_m)[on] ** 2))
+        reference.append(
+            np.mean((locate_sim(timely, survey=SURVEY_STRETCH_M).milepost_m - timely.true_milepost_m)[on] ** 2)
+        )
     rms_late, rms_fixed, rms_timely = (float(np.sqrt(np.mean(v))) for v in (uncorrected, corrected, reference))
-    print(f"\n0.1 s latency: milepost error {rms_late:.2f} m uncorrected, {rms_fixed:.2f} m corrected (no latency: {rms_timely:.2f} m)")
+    print(
+        f"\n0.1 s latency: milepost error {rms_late:.2f} m uncorrected, "
+        f"{rms_fixed:.2f} m corrected (no latency: {rms_timely:.2f} m)"
+    )
     assert rms_late > 1.0  # v * 0.1 s = 1.1-1.8 m at 40-66 km/h
     assert rms_fixed < 1.0
     assert abs(rms_fixed - rms_timely) < 0.05
@@ -725,9 +765,19 @@ def test_both_directions_of_travel():
     sim = simulate_run(230, reverse=True)
     sx, sy, sm = sim.survey(*SURVEY_STRETCH_M)
     solution = mp.locate(
-        sim.fix_time_s, sim.fix_x_m, sim.fix_y_m, sim.sample_time_s,
-        reference_x_m=sim.reference_x_m, reference_y_m=sim.reference_y_m, reference_milepost_m=sim.reference_milepost_m,
-        travel="increasing", travel_given=True, survey_x_m=sx, survey_y_m=sy, survey_milepost_m=sm, noise_m=1.5,
+        sim.fix_time_s,
+        sim.fix_x_m,
+        sim.fix_y_m,
+        sim.sample_time_s,
+        reference_x_m=sim.reference_x_m,
+        reference_y_m=sim.reference_y_m,
+        reference_milepost_m=sim.reference_milepost_m,
+        travel="increasing",
+        travel_given=True,
+        survey_x_m=sx,
+        survey_y_m=sy,
+        survey_milepost_m=sm,
+        noise_m=1.5,
     )
     assert solution.direction == "decreasing"
     assert any("WARNING" in note and "survey" in note for note in solution.notes)
@@ -741,9 +791,15 @@ def test_reference_not_passed_is_extrapolated_and_reported():
         keep_samples = sim.true_path_s_m < 2000.0
         keep_fixes = sim.fix_time_s < sim.sample_time_s[keep_samples][-1]
         solution = mp.locate(
-            sim.fix_time_s[keep_fixes], sim.fix_x_m[keep_fixes], sim.fix_y_m[keep_fixes], sim.sample_time_s[keep_samples],
-            reference_x_m=sim.reference_x_m, reference_y_m=sim.reference_y_m, reference_milepost_m=sim.reference_milepost_m,
-            travel="increasing", noise_m=1.5,
+            sim.fix_time_s[keep_fixes],
+            sim.fix_x_m[keep_fixes],
+            sim.fix_y_m[keep_fixes],
+            sim.sample_time_s[keep_samples],
+            reference_x_m=sim.reference_x_m,
+            reference_y_m=sim.reference_y_m,
+            reference_milepost_m=sim.reference_milepost_m,
+            travel="increasing",
+            noise_m=1.5,
         )
         anchor = solution.reference_anchor
         assert not anchor.passed and 140 < anchor.extrapolated_m < 160
@@ -751,7 +807,10 @@ def test_reference_not_passed_is_extrapolated_and_reported():
         errors.append(np.mean((solution.milepost_m - sim.true_milepost_m[keep_samples]) ** 2))
         passed = locate_sim(sim)
         errors_passed.append(np.mean((passed.milepost_m - sim.true_milepost_m)[keep_samples] ** 2))
-    print(f"\nreference 150 m beyond the end: {np.sqrt(np.mean(errors)):.2f} m rms (passed: {np.sqrt(np.mean(errors_passed)):.2f} m)")
+    print(
+        f"\nreference 150 m beyond the end: {np.sqrt(np.mean(errors)):.2f} m rms "
+        f"(passed: {np.sqrt(np.mean(errors_passed)):.2f} m)"
+    )
     # Extrapolating along the straight costs the direction error of the end fit only.
     assert np.sqrt(np.mean(errors)) < np.sqrt(np.mean(errors_passed)) + 0.5
 
@@ -776,8 +835,18 @@ def test_locate_is_fast_enough_for_a_250_s_run():
     theta = np.linspace(0, 1, 2000)
     survey_x, survey_y = 15.0 * 250 * theta, 0.002 * (15.0 * 250 * theta) ** 2 / 10
     start = time.perf_counter()
-    mp.locate(fix_t, x, y, sample_t, reference_x_m=1500.0, reference_y_m=0.002 * 1500.0**2 / 10, reference_milepost_m=1000.0,
-              survey_x_m=survey_x, survey_y_m=survey_y, noise_m=1.5)
+    mp.locate(
+        fix_t,
+        x,
+        y,
+        sample_t,
+        reference_x_m=1500.0,
+        reference_y_m=0.002 * 1500.0**2 / 10,
+        reference_milepost_m=1000.0,
+        survey_x_m=survey_x,
+        survey_y_m=survey_y,
+        noise_m=1.5,
+    )
     elapsed = time.perf_counter() - start
     print(f"\nlocate, 1250 fixes, 25000 samples, survey of 2000 rows: {1000 * elapsed:.0f} ms")
     assert elapsed < 1.0
@@ -789,7 +858,16 @@ def test_locate_is_fast_enough_for_a_250_s_run():
 
 def _run_from_sim(sim, survey=None, crs="EPSG:23030"):
     from trackcal.positioning.geodesy import survey_to_wgs84
-    from trackcal.io.run import AccelerometerSpec, AccelRecording, ChannelSpec, GpsFixes, ReferencePoint, Run, RunMetadata, TrolleySurvey
+    from trackcal.io.run import (
+        AccelerometerSpec,
+        AccelRecording,
+        ChannelSpec,
+        GpsFixes,
+        ReferencePoint,
+        Run,
+        RunMetadata,
+        TrolleySurvey,
+    )
 
     lon, lat, _ = survey_to_wgs84(sim.fix_x_m, sim.fix_y_m, crs)
     channels = (ChannelSpec("az_a1_left", 1, "left"),)
@@ -825,7 +903,15 @@ def test_locate_samples_binds_a_run_and_logs_the_pipeline():
     assert np.max(np.abs(positions.milepost_m - direct.milepost_m)) < 0.01
     assert positions.transform_info.grid_used and positions.direction == "increasing"
     log = "\n".join(positions.notes)
-    for expected in ("ED50 to WGS 84 (41)", "hgridshift", "stated accuracy 1 m", "gap(s) bridged", "speed:", "standstill:", "surveyed centreline"):
+    for expected in (
+        "ED50 to WGS 84 (41)",
+        "hgridshift",
+        "stated accuracy 1 m",
+        "gap(s) bridged",
+        "speed:",
+        "standstill:",
+        "surveyed centreline",
+    ):
         assert expected in log, expected
     assert positions.milepost_m.shape == positions.speed_m_per_s.shape == run.accel.time_s.shape
 
@@ -867,7 +953,10 @@ def test_profile_correlation_recovers_a_known_milepost_shift():
     amplitudes = rng.uniform(0.2, 1.0, 40)
 
     def profile(position_m):
-        return np.sum(amplitudes[:, None] * np.sin(2 * np.pi * position_m[None, :] / wavelengths[:, None] + phases[:, None]), axis=0)
+        return np.sum(
+            amplitudes[:, None] * np.sin(2 * np.pi * position_m[None, :] / wavelengths[:, None] + phases[:, None]),
+            axis=0,
+        )
 
     trolley_m = np.arange(40000.0, 40300.0, 0.5) + rng.uniform(-0.1, 0.1, 600)
     true_position = np.arange(39990.0, 40310.0, 0.15)
@@ -887,10 +976,17 @@ def test_profile_alignment_brings_the_surveyed_stretch_below_the_gps_bias():
     # along-track bias over the stretch; its wander within the ~20 s on the
     # stretch and the smoother's floor remain.
     rng = np.random.default_rng(11)
-    wavelengths, phases, amplitudes = rng.uniform(3.0, 25.0, 40), rng.uniform(0, 2 * np.pi, 40), rng.uniform(0.2, 1.0, 40)
+    wavelengths, phases, amplitudes = (
+        rng.uniform(3.0, 25.0, 40),
+        rng.uniform(0, 2 * np.pi, 40),
+        rng.uniform(0.2, 1.0, 40),
+    )
 
     def profile(position_m):
-        return np.sum(amplitudes[:, None] * np.sin(2 * np.pi * position_m[None, :] / wavelengths[:, None] + phases[:, None]), axis=0)
+        return np.sum(
+            amplitudes[:, None] * np.sin(2 * np.pi * position_m[None, :] / wavelengths[:, None] + phases[:, None]),
+            axis=0,
+        )
 
     before, after = [], []
     for seed in range(200, 210):

@@ -1,4 +1,5 @@
-"""The calibration priors file (trackcal.io.priors): the shipped datasheet, and a bad file is one error naming the key."""
+"""The calibration priors file (trackcal.io.priors):
+the shipped datasheet, and a bad file is one error naming the key."""
 
 import pytest
 
@@ -15,14 +16,21 @@ def test_the_shipped_datasheet_reads_as_written():
     assert priors.vehicle == {"k1_N_per_m": 0.5, "c2_N_s_per_m": 0.5}
 
 
-@pytest.mark.parametrize("body, column, fragment", [
-    ("source: x\npriors: {gain: {mean: 1, sd: 0.1, sdd: 2}}\n", "priors.gain.sdd", "did you mean 'sd'?"),
-    ("source: x\npriors: {gain: {sd: 0.1}}\n", "priors.gain.mean", "required key priors.gain.mean is missing"),
-    ("source: x\npriors: {gain: {mean: 1, sd: -1}}\n", "priors.gain.sd", "priors.gain.sd must be > 0, got -1"),
-    ("source: x\nvehicle: {k1_N_per_m: {log_sd: 0.5}, k2: {log_sd: 1}}\n", "vehicle.k2", "unknown key 'k2' in vehicle"),
-    ("source: x\npriors: [1, 2]\n", "priors", "'priors' must be a mapping of keys to values, got a list"),
-    ("sorce: x\n", "sorce", "did you mean 'source'?"),
-])
+@pytest.mark.parametrize(
+    "body, column, fragment",
+    [
+        ("source: x\npriors: {gain: {mean: 1, sd: 0.1, sdd: 2}}\n", "priors.gain.sdd", "did you mean 'sd'?"),
+        ("source: x\npriors: {gain: {sd: 0.1}}\n", "priors.gain.mean", "required key priors.gain.mean is missing"),
+        ("source: x\npriors: {gain: {mean: 1, sd: -1}}\n", "priors.gain.sd", "priors.gain.sd must be > 0, got -1"),
+        (
+            "source: x\nvehicle: {k1_N_per_m: {log_sd: 0.5}, k2: {log_sd: 1}}\n",
+            "vehicle.k2",
+            "unknown key 'k2' in vehicle",
+        ),
+        ("source: x\npriors: [1, 2]\n", "priors", "'priors' must be a mapping of keys to values, got a list"),
+        ("sorce: x\n", "sorce", "did you mean 'source'?"),
+    ],
+)
 def test_a_bad_priors_file_is_one_error_naming_the_key(tmp_path, body, column, fragment):
     path = tmp_path / "priors.yaml"
     path.write_text(body, encoding="utf-8")

@@ -101,8 +101,13 @@ def test_the_gps_prior_keeps_the_run_off_a_periodic_wrong_peak():
     rng = np.random.default_rng(0)
     periodic = np.sin(2 * np.pi * grid / 6.0) + 0.02 * rng.normal(size=grid.size)
     shifted = np.interp(grid + 0.8, grid, periodic)  # GPS 0.8 m short
-    result = register_profile(grid[400:-400], {"left": shifted[400:-400]}, grid, {"left": periodic},
-                              RegistrationOptions(max_shift_m=8.0, gps_sd_m=1.0, min_correlation=0.0, significance=0.0))
+    result = register_profile(
+        grid[400:-400],
+        {"left": shifted[400:-400]},
+        grid,
+        {"left": periodic},
+        RegistrationOptions(max_shift_m=8.0, gps_sd_m=1.0, min_correlation=0.0, significance=0.0),
+    )
     assert abs(result.global_lag_m - 0.8) < 0.1
 
 
@@ -173,6 +178,8 @@ def test_an_overlap_too_short_for_any_correlation_to_count_says_so(line):
     grid, profiles = line
     processed, _ = processed_run(line, seed=8)
     with pytest.raises(RegistrationRejected, match="cannot be told from chance") as caught:
-        register_profile(processed.milepost_m, processed.z_mm, grid, profiles, options=RegistrationOptions(significance=400.0))
+        register_profile(
+            processed.milepost_m, processed.z_mm, grid, profiles, options=RegistrationOptions(significance=400.0)
+        )
     assert caught.value.reason == "overlap"
     assert "required" not in str(caught.value)

@@ -74,13 +74,22 @@ def sections(figures):
     first, second, png = figures
     table = pd.DataFrame({"band": ["D1", "D2"], "r": [0.91234, 0.8], "RMSE [mm]": [0.5, 0.25]})
     return [
-        ReportSection("Profiles", "The inertial profile against the trolley.\n\nSecond paragraph with <markup> & co.", [first, png], [table]),
-        ReportSection("Spectrum", "", [second], [[{"segment": "0-200", "SD [mm]": 1.25}], [["rail", "lag [m]"], ["left", 0.125]]]),
+        ReportSection(
+            "Profiles",
+            "The inertial profile against the trolley.\n\nSecond paragraph with <markup> & co.",
+            [first, png],
+            [table],
+        ),
+        ReportSection(
+            "Spectrum", "", [second], [[{"segment": "0-200", "SD [mm]": 1.25}], [["rail", "lag [m]"], ["left", 0.125]]]
+        ),
     ]
 
 
 def test_report_html_is_self_contained_with_every_figure_and_number(tmp_path, figures):
-    paths = write_report(tmp_path / "out", "trackcal validation", HEADLINE, sections(figures), generated="2026-01-01 00:00 UTC")
+    paths = write_report(
+        tmp_path / "out", "trackcal validation", HEADLINE, sections(figures), generated="2026-01-01 00:00 UTC"
+    )
     document = paths.html.read_text(encoding="utf-8")
     parser = Collector()
     parser.feed(document)
@@ -88,7 +97,7 @@ def test_report_html_is_self_contained_with_every_figure_and_number(tmp_path, fi
     for source in parser.images:
         prefix = "data:image/png;base64,"
         assert source.startswith(prefix)
-        assert base64.b64decode(source[len(prefix):], validate=True).startswith(PNG)
+        assert base64.b64decode(source[len(prefix) :], validate=True).startswith(PNG)
     assert parser.external == []
     assert "style" in parser.tags
     text = " ".join(parser.text)
@@ -128,7 +137,18 @@ def test_a_bad_figure_writes_nothing(tmp_path):
 
 def test_format_value():
     values = (0.99923, 6.0, 38100.0, 38100.46, 1234567.0, True, None, float("inf"), 3, "x")
-    assert [format_value(v) for v in values] == ["0.9992", "6", "38100", "38100.5", "1.235e+06", "yes", "-", "-", "3", "x"]
+    assert [format_value(v) for v in values] == [
+        "0.9992",
+        "6",
+        "38100",
+        "38100.5",
+        "1.235e+06",
+        "yes",
+        "-",
+        "-",
+        "3",
+        "x",
+    ]
 
 
 def test_the_report_of_a_validation_result(tmp_path, figures):
@@ -148,11 +168,15 @@ def test_the_report_of_a_validation_result(tmp_path, figures):
     assert "38+100.0" in text and "38+103.0" in text  # the matched defect's peaks, in km+m
     assert format_value(result.headline()["left: RMSE D1 [mm]"]) in text
     assert text_pages >= 1
-    assert count_pdf_images(paths.pdf.read_bytes()) == count_pdf_images(text_only.pdf.read_bytes()) + 1  # the figure, in its section
+    assert (
+        count_pdf_images(paths.pdf.read_bytes()) == count_pdf_images(text_only.pdf.read_bytes()) + 1
+    )  # the figure, in its section
 
 
 def test_a_section_links_a_page_beside_the_report(tmp_path):
-    section = ReportSection("Line map", "A page beside the report.", links=[("open <the> map", "line view.html?a=1&b=2")])
+    section = ReportSection(
+        "Line map", "A page beside the report.", links=[("open <the> map", "line view.html?a=1&b=2")]
+    )
     paths = write_report(tmp_path, "linked", {"runs": 3}, [section])
     parser = Collector()
     parser.feed(paths.html.read_text(encoding="utf-8"))
@@ -162,15 +186,57 @@ def test_a_section_links_a_page_beside_the_report(tmp_path):
 
 
 # the report's widest tables (issue 21): the three parameter sets of the demo and the line map's runs
-WIDE = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]",
-         "defects matched / missed / invented"]] + [
+WIDE = [
+    [
+        "parameter set",
+        "rail",
+        "r D1",
+        "RMSE D1 [mm]",
+        "r D2",
+        "RMSE D2 [mm]",
+        "r D1+D2",
+        "RMSE D1+D2 [mm]",
+        "lag [m]",
+        "defects matched / missed / invented",
+    ]
+] + [
     [label, rail, 0.91234, 0.40567, 0.8123, 0.5223, 0.9, 2.842e-17, -0.61, "3 / 1 / 0"]
-    for label in ("sensor model, calibrated", "paper model, calibrated", "paper's Table 2 and 3") for rail in ("left", "right")
+    for label in ("sensor model, calibrated", "paper model, calibrated", "paper's Table 2 and 3")
+    for rail in ("left", "right")
 ]
-RUNS = [["run", "started (UTC)", "direction", "status", "correlation", "correction rms [m]", "registered r", "anchor lag [m]",
-         "speed range [km/h]", "parameter file", "outliers [m]", "frame error [m]", "notes"]] + [
-    [f"00{i}-default-line-run-{i}-with-a-long-name", "2026-01-10T09:00:00Z", "decreasing", "registered", 0.98765, 0.3456, 0.97,
-     0.12, "40-70", "parameters-sensor.yaml", 0.0, 0.21, "registered by its profile in D1, 25 of 29 windows used"] for i in range(1, 8)
+RUNS = [
+    [
+        "run",
+        "started (UTC)",
+        "direction",
+        "status",
+        "correlation",
+        "correction rms [m]",
+        "registered r",
+        "anchor lag [m]",
+        "speed range [km/h]",
+        "parameter file",
+        "outliers [m]",
+        "frame error [m]",
+        "notes",
+    ]
+] + [
+    [
+        f"00{i}-default-line-run-{i}-with-a-long-name",
+        "2026-01-10T09:00:00Z",
+        "decreasing",
+        "registered",
+        0.98765,
+        0.3456,
+        0.97,
+        0.12,
+        "40-70",
+        "parameters-sensor.yaml",
+        0.0,
+        0.21,
+        "registered by its profile in D1, 25 of 29 windows used",
+    ]
+    for i in range(1, 8)
 ]
 
 
@@ -194,7 +260,10 @@ def _cells_overlap(page) -> list[str]:
     canvas = FigureCanvasAgg(page)
     canvas.draw()
     renderer = canvas.get_renderer()
-    boxes = sorted(((t.get_window_extent(renderer), t.get_text()) for t in page.texts if t.get_text()), key=lambda b: (-b[0].y1, b[0].x0))
+    boxes = sorted(
+        ((t.get_window_extent(renderer), t.get_text()) for t in page.texts if t.get_text()),
+        key=lambda b: (-b[0].y1, b[0].x0),
+    )
     clashes = []
     for (a, text_a), (b, text_b) in zip(boxes, boxes[1:]):
         same_line = abs(a.y1 - b.y1) < 1.0
@@ -208,10 +277,23 @@ def test_pdf_tables_fit_the_page_wrapped_or_split_never_cut(figures):
     from trackcal.report.document import _blocks
     from trackcal.report.pdf_layout import MARGIN_PT, PAGE_SIZE_IN, layout_pages
 
-    long_text = " ".join(["The identifiability of every parameter is stated in the table above, and its long verdict here."] * 12)
-    verdict_rows = [["criterion", "target", "left", "right", "source"],
-                    ["largest defect location error [m]", "<= 6", "0.268 NOT met", "0.258 NOT met", "trackcal service target (docs/line-map.md)"]]
-    parts = [ReportSection("Three parameter sets", long_text, [], [WIDE, verdict_rows]), ReportSection("Line map", "", [figures[2]], [RUNS])]
+    long_text = " ".join(
+        ["The identifiability of every parameter is stated in the table above, and its long verdict here."] * 12
+    )
+    verdict_rows = [
+        ["criterion", "target", "left", "right", "source"],
+        [
+            "largest defect location error [m]",
+            "<= 6",
+            "0.268 NOT met",
+            "0.258 NOT met",
+            "trackcal service target (docs/line-map.md)",
+        ],
+    ]
+    parts = [
+        ReportSection("Three parameter sets", long_text, [], [WIDE, verdict_rows]),
+        ReportSection("Line map", "", [figures[2]], [RUNS]),
+    ]
     blocks = _blocks({"parameter set": "sensor model, calibrated"}, parts, [[], [figures[2]]])
     pages = layout_pages("wide", "2026-01-01 00:00 UTC", blocks)
     drawn = " ".join(t.get_text() for page in pages for t in page.texts)
@@ -219,7 +301,9 @@ def test_pdf_tables_fit_the_page_wrapped_or_split_never_cut(figures):
         header, body = table_rows(table)
         for cell in header + [c for row in body for c in row]:
             for word in cell.split():
-                assert word in drawn.split() or any(word.startswith(piece) for piece in drawn.split()), word  # nothing lost
+                assert word in drawn.split() or any(word.startswith(piece) for piece in drawn.split()), (
+                    word
+                )  # nothing lost
     assert "2.842e-17" not in drawn and "0.5223" not in drawn  # rounded to what they mean: mm to 0.01
     assert "0.00" in drawn.split() and "0.52" in drawn.split() and "0.912" in drawn.split()
     for page in pages:
@@ -244,9 +328,22 @@ def test_the_report_opens_on_a_verdict_and_the_rails_as_columns(tmp_path, figure
         assert rows["RMSE D1+D2 [mm]"][index] == f"{result.rails[rail].agreement['D1+D2'].rmse_mm:.2f}"
     # the verdict, checked against the criteria by hand
     failed = sum(
-        1 for c in VERDICT_CRITERIA if c.measure.startswith(("r ", "RMSE")) for rail, comparison in result.rails.items()
-        if not ((v := (comparison.agreement[c.measure.split()[1]].pearson_r if c.measure.startswith("r ")
-                       else comparison.agreement[c.measure.split()[1]].rmse_mm)) >= c.threshold if c.at_least else v <= c.threshold)
+        1
+        for c in VERDICT_CRITERIA
+        if c.measure.startswith(("r ", "RMSE"))
+        for rail, comparison in result.rails.items()
+        if not (
+            (
+                v := (
+                    comparison.agreement[c.measure.split()[1]].pearson_r
+                    if c.measure.startswith("r ")
+                    else comparison.agreement[c.measure.split()[1]].rmse_mm
+                )
+            )
+            >= c.threshold
+            if c.at_least
+            else v <= c.threshold
+        )
     )
     largest = result.defects.largest_distance_m if result.defects is not None else float("nan")
     failed += int(np.isfinite(largest) and largest > 6.0)
@@ -255,4 +352,6 @@ def test_the_report_opens_on_a_verdict_and_the_rails_as_columns(tmp_path, figure
     parser = Collector()
     parser.feed(paths.html.read_text(encoding="utf-8"))
     text = " ".join(parser.text)
-    assert "Headline" not in text and text.index("At a glance") < text.index("Verdict") < text.index("Window and warnings")
+    assert "Headline" not in text and text.index("At a glance") < text.index("Verdict") < text.index(
+        "Window and warnings"
+    )

@@ -41,12 +41,28 @@ def profiles():
 
 
 def defect(rail, kind, peak, width=4.0):
-    return SimpleNamespace(rail=rail, kind=kind, start_m=peak - width / 2, end_m=peak + width / 2, peak_milepost_m=peak, value_mm=7.5, limit_mm=5.5)
+    return SimpleNamespace(
+        rail=rail,
+        kind=kind,
+        start_m=peak - width / 2,
+        end_m=peak + width / 2,
+        peak_milepost_m=peak,
+        value_mm=7.5,
+        limit_mm=5.5,
+    )
 
 
 @pytest.mark.parametrize(
     "value, decimals, text",
-    [(38250.0, 0, "38+250"), (38999.7, 0, "39+000"), (250.0, 0, "0+250"), (-120.0, 0, "-0+120"), (40038.0, 0, "40+038"), (38250.26, 1, "38+250.3"), (1005.0, 1, "1+005.0")],
+    [
+        (38250.0, 0, "38+250"),
+        (38999.7, 0, "39+000"),
+        (250.0, 0, "0+250"),
+        (-120.0, 0, "-0+120"),
+        (40038.0, 0, "40+038"),
+        (38250.26, 1, "38+250.3"),
+        (1005.0, 1, "1+005.0"),
+    ],
 )
 def test_format_milepost(value, decimals, text):
     assert plotting.format_milepost(value, decimals) == text
@@ -60,7 +76,9 @@ def tick_texts(ax):
 def test_profile_comparison_draws_on_the_given_axes_with_km_m_ticks(profiles):
     s, inertial, trolley, _ = profiles
     ax = axes()
-    returned = plotting.plot_profile_comparison(s, inertial, trolley, rail="right", calibration_stretch_m=(38100.0, 38256.5), ax=ax)
+    returned = plotting.plot_profile_comparison(
+        s, inertial, trolley, rail="right", calibration_stretch_m=(38100.0, 38256.5), ax=ax
+    )
     assert returned is ax
     assert len(ax.get_lines()) == 2
     texts = tick_texts(ax)
@@ -88,7 +106,9 @@ def test_baseline_correction_figure():
 
 def test_plot_integration_takes_an_integration_result():
     t = np.linspace(0, 10, 1001)
-    result = SimpleNamespace(time_s=t, velocity_raw=t**2, velocity_baseline=t**2 - 0.01, displacement_raw=t, displacement_baseline=t - 0.002)
+    result = SimpleNamespace(
+        time_s=t, velocity_raw=t**2, velocity_baseline=t**2 - 0.01, displacement_raw=t, displacement_baseline=t - 0.002
+    )
     fig = plotting.plot_integration(result, title="axle 1 left")
     assert np.allclose(fig.axes[0].get_lines()[2].get_ydata(), 10.0)  # 0.01 m/s in mm/s
     assert np.allclose(fig.axes[1].get_lines()[2].get_ydata(), 2.0)  # 0.002 m in mm
@@ -97,7 +117,9 @@ def test_plot_integration_takes_an_integration_result():
 @pytest.mark.parametrize("x_axis", ["wavenumber", "wavelength"])
 def test_filter_functions_figure(x_axis):
     fig = figure()
-    returned = plotting.plot_filter_functions({"right": RIGHT, "left": LEFT}, reference={"right": RIGHT, "left": LEFT}, x_axis=x_axis, fig=fig)
+    returned = plotting.plot_filter_functions(
+        {"right": RIGHT, "left": LEFT}, reference={"right": RIGHT, "left": LEFT}, x_axis=x_axis, fig=fig
+    )
     assert returned is fig and len(fig.axes) == 3
     gain_axes = fig.axes[0]
     right = gain_axes.get_lines()[0]
@@ -125,7 +147,9 @@ def test_defect_map_and_measure(profiles):
     assert "inertial: difference > 5.5 mm" in labels
     fig.canvas.draw()
     ax = axes()
-    returned = plotting.plot_defect_measure(s, {"inertial": np.abs(inertial), "trolley": np.abs(trolley)}, kind="difference", limit_mm=5.5, ax=ax)
+    returned = plotting.plot_defect_measure(
+        s, {"inertial": np.abs(inertial), "trolley": np.abs(trolley)}, kind="difference", limit_mm=5.5, ax=ax
+    )
     assert returned is ax and len(ax.get_lines()) == 3
 
 

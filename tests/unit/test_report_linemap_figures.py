@@ -1,4 +1,5 @@
-"""Figures of a line map: they draw what the snapshot holds, and undoing the registration gives the GPS placement back."""
+"""Figures of a line map: they draw what the snapshot holds,
+and undoing the registration gives the GPS placement back."""
 
 import numpy as np
 import pytest
@@ -12,9 +13,21 @@ from trackcal.report import linemap_figures as figures
 def snapshot(tmp_path_factory):
     path = tmp_path_factory.mktemp("map") / "line.map"
     truth = track(seed=8)
-    add_run(path, *processed_run(truth, lambda t: np.full_like(t, 0.5), seed=1, name="a", trolley=(2000.0, 2156.5),
-                                 started_utc="2024-01-01T00:00:00Z"))
-    add_run(path, *processed_run(truth, lambda t: np.full_like(t, -1.2), seed=2, name="b", started_utc="2025-01-01T00:00:00Z"))
+    add_run(
+        path,
+        *processed_run(
+            truth,
+            lambda t: np.full_like(t, 0.5),
+            seed=1,
+            name="a",
+            trolley=(2000.0, 2156.5),
+            started_utc="2024-01-01T00:00:00Z",
+        ),
+    )
+    add_run(
+        path,
+        *processed_run(truth, lambda t: np.full_like(t, -1.2), seed=2, name="b", started_utc="2025-01-01T00:00:00Z"),
+    )
     return load_snapshot(path)
 
 
@@ -26,12 +39,16 @@ def test_undoing_the_registration_gives_the_gps_placement(snapshot):
     grid = snapshot.milepost_m
     inside = (grid > 1500) & (grid < 3500)
     lags = np.arange(-3.0, 3.0, 0.05)
-    scores = [np.corrcoef(np.interp(grid[inside] + lag, grid, np.nan_to_num(registered)), gps[inside])[0, 1] for lag in lags]
+    scores = [
+        np.corrcoef(np.interp(grid[inside] + lag, grid, np.nan_to_num(registered)), gps[inside])[0, 1] for lag in lags
+    ]
     correction = np.nanmedian(snapshot.corrections_m[record.run_id][inside])
     assert lags[int(np.argmax(scores))] == pytest.approx(correction, abs=0.06)
 
 
-@pytest.mark.parametrize("plot", ["plot_registered_runs", "plot_corrections", "plot_trend", "plot_fused_against_trolley"])
+@pytest.mark.parametrize(
+    "plot", ["plot_registered_runs", "plot_corrections", "plot_trend", "plot_fused_against_trolley"]
+)
 def test_each_figure_draws_one_line_per_run_or_its_content(snapshot, plot):
     figure = getattr(figures, plot)(snapshot)
     ax = figure.axes[0]

@@ -233,7 +233,11 @@ def test_day_of_service_keys_started_utc_travel_both_antenna(tmp_path):
     assert metadata.reference.travel == "both"
     copy = write_run(read_run(folder), tmp_path / "copy")
     again = read_metadata(copy / "run.yaml")
-    assert (again.started_utc, again.antenna_from_axle1_m, again.reference.travel) == (metadata.started_utc, 0.4, "both")
+    assert (again.started_utc, again.antenna_from_axle1_m, again.reference.travel) == (
+        metadata.started_utc,
+        0.4,
+        "both",
+    )
     (folder / "run.yaml").write_text(text.replace("2026-03-14T07:12:00Z", "yesterday"))
     with pytest.raises(InputError, match="started_utc 'yesterday' is not an ISO 8601 date and time") as caught:
         read_metadata(folder / "run.yaml")

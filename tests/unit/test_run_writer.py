@@ -75,9 +75,11 @@ def test_write_run_is_byte_reproducible(tmp_path):
     write_run(run, tmp_path / "b")
     write_run(read_run(tmp_path / "a"), tmp_path / "c")  # write -> read -> write
     for name in ("run.yaml", "accel.csv", "gps.csv", "trolley.csv"):
-        # exact: the same code on the same inputs on one machine gives the same bits (across machines the outputs agree only to rounding)
+        # exact: the same code on the same inputs on one machine gives the same bits
+        # (across machines the outputs agree only to rounding)
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
-        # exact: the same code on the same inputs on one machine gives the same bits (across machines the outputs agree only to rounding)
+        # exact: the same code on the same inputs on one machine gives the same bits
+        # (across machines the outputs agree only to rounding)
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "c" / name).read_bytes()
     assert run_sha256(tmp_path / "a") == run_sha256(tmp_path / "b") == run_sha256(tmp_path / "c")
 
@@ -158,7 +160,9 @@ def test_awkward_names_and_numbers_round_trip(tmp_path):
         dataclasses.replace(c, name=next(k for k, v in renamed.items() if v == c.name))
         for c in metadata.accelerometers.channels
     )
-    metadata = dataclasses.replace(metadata, accelerometers=dataclasses.replace(metadata.accelerometers, channels=channels))
+    metadata = dataclasses.replace(
+        metadata, accelerometers=dataclasses.replace(metadata.accelerometers, channels=channels)
+    )
     accel = dataclasses.replace(run.accel, channels={k: run.accel.channels[v] for k, v in renamed.items()})
     odd = dataclasses.replace(run, metadata=metadata, accel=accel)
     back = read_run(write_run(odd, tmp_path / "odd"))
@@ -273,8 +277,16 @@ class _Defect:
 def test_defects_csv_columns_and_values(tmp_path):
     defects = [
         _Defect("left", "difference", 40010.5, 40012.0, 40011.25, -27.5, 25.0),
-        {"rail": "right", "kind": "variation", "start_m": 40100.0, "end_m": 40103.0, "peak_milepost_m": 40101.5,
-         "value_mm": 9.125, "limit_mm": 8.0, "speed_km_h": 40},
+        {
+            "rail": "right",
+            "kind": "variation",
+            "start_m": 40100.0,
+            "end_m": 40103.0,
+            "peak_milepost_m": 40101.5,
+            "value_mm": 9.125,
+            "limit_mm": 8.0,
+            "speed_km_h": 40,
+        },
     ]
     path = write_defects_csv(tmp_path / "defects.csv", defects)
     assert path.read_text().splitlines() == [
@@ -316,10 +328,13 @@ def test_started_utc_and_antenna_round_trip(tmp_path):
     assert again.metadata.vehicle == original.metadata.vehicle
 
 
-@pytest.mark.parametrize("line, message", [
-    ("started_utc: 2026-03-14T08:12:00+01:00", "must be in UTC"),
-    ("started_utc: yesterday", "not an ISO 8601"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("started_utc: 2026-03-14T08:12:00+01:00", "must be in UTC"),
+        ("started_utc: yesterday", "not an ISO 8601"),
+    ],
+)
 def test_bad_started_utc_is_one_error(tmp_path, line, message):
     folder = tmp_path / "run"
     shutil.copytree(HANDMADE, folder)
@@ -334,8 +349,13 @@ def test_antenna_from_run_yaml_is_used_and_the_command_line_wins():
 
     run = read_run(HANDMADE)
     base = locate_samples(run)
-    moved = locate_samples(dataclasses.replace(run, metadata=dataclasses.replace(run.metadata, antenna_from_axle1_m=2.0)))
-    given = locate_samples(dataclasses.replace(run, metadata=dataclasses.replace(run.metadata, antenna_from_axle1_m=2.0)), antenna_from_axle1_m=0.0)
+    moved = locate_samples(
+        dataclasses.replace(run, metadata=dataclasses.replace(run.metadata, antenna_from_axle1_m=2.0))
+    )
+    given = locate_samples(
+        dataclasses.replace(run, metadata=dataclasses.replace(run.metadata, antenna_from_axle1_m=2.0)),
+        antenna_from_axle1_m=0.0,
+    )
     direction = 1 if base.direction == "increasing" else -1
     # axle 1 is 2 m ahead of the antenna along the travel
     np.testing.assert_allclose(moved.milepost_m - base.milepost_m, 2.0 * direction, atol=1e-9)

@@ -27,7 +27,8 @@ def test_same_seed_same_bytes_whatever_the_chunking_of_the_writer(short_day):
     config, (run_a, _, passes), folder = short_day
     run_b, _, _ = simulate_day(config, folder / "b")
     for name in ("accel.csv", "gps.csv", "run.yaml", "trolley.csv"):
-        # exact: the same code on the same inputs on one machine gives the same bits (across machines the outputs agree only to rounding) (the same seed)
+        # exact: the same code on the same inputs on one machine gives the same bits
+        # (across machines the outputs agree only to rounding) (the same seed)
         assert (run_a / name).read_bytes() == (run_b / name).read_bytes()
     other, _, _ = simulate_day(DayConfig(base=config.base.model_copy(update={"seed": 8}), day=config.day), folder / "c")
     # exact: another seed gives other noise, so other bytes
@@ -60,9 +61,14 @@ def test_timetable_and_physical_axle_numbering(short_day):
             window = (accel.t > row.t_end_s - ramp - 14.0) & (accel.t < row.t_end_s - ramp - 1.0)
         else:
             window = (accel.t > row.t_start_s + ramp + 1.0) & (accel.t < row.t_start_s + ramp + 14.0)
-        axle, contrast = leading_axle_from_lag(accel.t[window].to_numpy(), accel.az_a1_left[window].to_numpy(),
-                                               accel.az_a2_left[window].to_numpy(), np.full(int(window.sum()), speed), 1.8,
-                                               window_s=5.0)
+        axle, contrast = leading_axle_from_lag(
+            accel.t[window].to_numpy(),
+            accel.az_a1_left[window].to_numpy(),
+            accel.az_a2_left[window].to_numpy(),
+            np.full(int(window.sum()), speed),
+            1.8,
+            window_s=5.0,
+        )
         assert abs(contrast) > 0.1
         assert axle == (1 if row.direction == "increasing" else 2), (row, contrast)
 

@@ -17,17 +17,28 @@ LINE = {
     "line": {
         "start_milepost_m": 900.0,
         "anchor": {"milepost_m": 1000.0, "x": 720000.0, "y": 4260000.0, "azimuth_deg": 60.0},
-        "elements": [{"type": "straight", "length_m": 150.0}, {"type": "arc", "length_m": 100.0, "radius_m": 300.0, "turn": "left"},
-                     {"type": "straight", "length_m": 150.0}],
+        "elements": [
+            {"type": "straight", "length_m": 150.0},
+            {"type": "arc", "length_m": 100.0, "radius_m": 300.0, "turn": "left"},
+            {"type": "straight", "length_m": 150.0},
+        ],
     },
     "defects": [{"kind": "cosine_dip", "milepost_m": 1100.0, "length_m": 6.0, "depth_mm": 8.0, "rail": "left"}],
-    "speed": {"start_milepost_m": 930.0, "end_milepost_m": 1250.0, "dwell_start_s": 1.0, "dwell_end_s": 1.0,
-              "targets": [{"from_m": 930.0, "speed_kmh": 40.0}, {"from_m": 1150.0, "speed_kmh": 30.0}]},
+    "speed": {
+        "start_milepost_m": 930.0,
+        "end_milepost_m": 1250.0,
+        "dwell_start_s": 1.0,
+        "dwell_end_s": 1.0,
+        "targets": [{"from_m": 930.0, "speed_kmh": 40.0}, {"from_m": 1150.0, "speed_kmh": 30.0}],
+    },
     "vehicle": {"model": "quarter_bogie"},
     "gps": {"antenna_offset_m": 1.5, "latency_s": 0.12},
     "accelerometers": {"delay_s": 0.01},
     "campaign": {
-        "runs": [{"name": "up", "seed": 1, "trolley": True}, {"name": "down", "seed": 2, "travel": "decreasing", "trolley": True}],
+        "runs": [
+            {"name": "up", "seed": 1, "trolley": True},
+            {"name": "down", "seed": 2, "travel": "decreasing", "trolley": True},
+        ],
         "generator": {"count": 3, "seed": 9, "speed_kmh": [30, 80]},
     },
 }
@@ -78,7 +89,8 @@ def test_the_decreasing_run_is_written_in_the_run_format(campaign):
 def test_both_directions_run_over_the_same_line(campaign):
     out, outputs = campaign
     up, down = outputs[0], outputs[1]
-    # exact: the same code on the same inputs on one machine gives the same bits (across machines the outputs agree only to rounding) (one track for both directions)
+    # exact: the same code on the same inputs on one machine gives the same bits
+    # (across machines the outputs agree only to rounding) (one track for both directions)
     assert (up.truth_dir / "profile.csv").read_text() == (down.truth_dir / "profile.csv").read_text()
     assert up.truth.run_seed != down.truth.run_seed
     # the GPS errors differ from run to run
@@ -109,5 +121,6 @@ def test_each_run_simulates_alone_to_the_same_bytes(campaign, tmp_path):
     alone = simulate(load_config(down.truth_dir / "config.yaml"))
     write_simulation(alone, tmp_path)
     for name in ("accel.csv", "gps.csv", "trolley.csv", "run.yaml"):
-        # exact: the same code on the same inputs on one machine gives the same bits (across machines the outputs agree only to rounding)
+        # exact: the same code on the same inputs on one machine gives the same bits
+        # (across machines the outputs agree only to rounding)
         assert filecmp.cmp(down.run_dir / name, tmp_path / "run" / name, shallow=False), name

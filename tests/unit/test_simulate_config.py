@@ -99,14 +99,24 @@ def test_load_config_file_and_seed_override(tmp_path):
 
 
 def test_overrides_by_dotted_keys():
-    config = load_config(DEFAULT, seed=3, overrides={"speed.acceleration_m_per_s2": 1.2, "defects.1.depth_mm": 20.0, "vehicle": {"model": "quarter_bogie"}})
+    config = load_config(
+        DEFAULT,
+        seed=3,
+        overrides={
+            "speed.acceleration_m_per_s2": 1.2,
+            "defects.1.depth_mm": 20.0,
+            "vehicle": {"model": "quarter_bogie"},
+        },
+    )
     # exact: a decimal written in the file is parsed to the nearest double, as is the literal here
     assert config.seed == 3 and config.speed.acceleration_m_per_s2 == 1.2
     # exact: a decimal written in the file is parsed to the nearest double, as is the literal here
     assert config.defects[1].depth_mm == 20.0 and config.vehicle.model == "quarter_bogie"
     # exact: a decimal written in the file is parsed to the nearest double, as is the literal here
     assert load_config(DEFAULT).defects[1].depth_mm == 36.0  # the file is untouched
-    with pytest.raises(ConfigError, match=r"speed\.acceleraton_m_per_s2: unknown key; did you mean 'acceleration_m_per_s2'"):
+    with pytest.raises(
+        ConfigError, match=r"speed\.acceleraton_m_per_s2: unknown key; did you mean 'acceleration_m_per_s2'"
+    ):
         load_config(DEFAULT, overrides={"speed.acceleraton_m_per_s2": 1.2})
     with pytest.raises(ConfigError, match="is a list"):
         load_config(DEFAULT, overrides={"defects.first.depth_mm": 1.0})
@@ -115,9 +125,18 @@ def test_overrides_by_dotted_keys():
 def test_trolley_survey_spacing_noise_and_stretch():
     config = parse_config(document(trolley={"from_m": 50.0, "to_m": 200.0, "noise_mm": 0.3}))
     track = build_track(
-        config.irregularity, [], config.track, 0.0, 300.0, np.random.default_rng(0), np.random.default_rng(1), np.random.default_rng(2)
+        config.irregularity,
+        [],
+        config.track,
+        0.0,
+        300.0,
+        np.random.default_rng(0),
+        np.random.default_rng(1),
+        np.random.default_rng(2),
     )
-    survey, truth = simulate_trolley(config.trolley, track, build_alignment(config), 20.0, 250.0, np.random.default_rng(3))
+    survey, truth = simulate_trolley(
+        config.trolley, track, build_alignment(config), 20.0, 250.0, np.random.default_rng(3)
+    )
     steps = np.diff(survey.milepost_m)
     assert steps.min() >= 0.45 - 1e-9 and steps.max() <= 0.55 + 1e-9 and np.std(steps) > 0.01
     # exact: the survey grid starts at the configured milepost, a decimal that is exact in binary
@@ -125,7 +144,9 @@ def test_trolley_survey_spacing_noise_and_stretch():
     noise = np.concatenate([survey.z_left_mm - truth.z_left_mm, survey.z_right_mm - truth.z_right_mm])
     assert np.std(noise) == pytest.approx(0.3, rel=0.08)
     # the trolley reads geometry, not roughness: its truth is the geometry at its points
-    np.testing.assert_allclose(truth.z_left_mm, np.interp(survey.milepost_m, track.milepost_m, track.geometry_left_m) * 1e3)
+    np.testing.assert_allclose(
+        truth.z_left_mm, np.interp(survey.milepost_m, track.milepost_m, track.geometry_left_m) * 1e3
+    )
     # centreline along the straight: distances between rows are the milepost steps (within the 2 mm noise)
     chord = np.hypot(np.diff(survey.x_m), np.diff(survey.y_m))
     assert np.max(np.abs(chord - steps)) < 0.015

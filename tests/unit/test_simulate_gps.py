@@ -23,7 +23,9 @@ CONFIG = load_config(LINES_DIR / "alicante-l1" / "config.yaml")
 def run_gps(spec: Gps, seed: int = 0):
     motion = plan_motion(CONFIG.speed)
     alignment = build_alignment(CONFIG)
-    fixes, truth = simulate_gps(spec, motion, alignment, "EPSG:23030", lambda s: np.full(np.shape(s), 60.0), np.random.default_rng(seed))
+    fixes, truth = simulate_gps(
+        spec, motion, alignment, "EPSG:23030", lambda s: np.full(np.shape(s), 60.0), np.random.default_rng(seed)
+    )
     return motion, alignment, fixes, truth
 
 
@@ -45,7 +47,9 @@ def test_round_trip_recovers_the_true_path_plus_the_added_error():
     # and the added error is what was asked for: white 1.5 m and a bias of 2 m per axis
     assert np.std(truth.noise_x_m) == pytest.approx(1.5, rel=0.1)
     assert np.sqrt(np.mean(truth.bias_x_m**2 + truth.bias_y_m**2) / 2) == pytest.approx(2.0, rel=0.5)
-    np.testing.assert_allclose(fixes.altitude_m, 60.0 + spec.antenna_height_m + spec.geoid_undulation_m + truth.altitude_error_m, atol=0.006)
+    np.testing.assert_allclose(
+        fixes.altitude_m, 60.0 + spec.antenna_height_m + spec.geoid_undulation_m + truth.altitude_error_m, atol=0.006
+    )
     steps = np.diff(fixes.time_s)
     np.testing.assert_allclose(steps, 0.2, atol=2e-4)
 

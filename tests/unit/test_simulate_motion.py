@@ -17,7 +17,11 @@ def speed(**changes):
         braking_m_per_s2=1.2,
         dwell_start_s=5.0,
         dwell_end_s=4.0,
-        targets=[{"from_m": 0.0, "speed_kmh": 50.0}, {"from_m": 700.0, "speed_kmh": 70.0}, {"from_m": 1300.0, "speed_kmh": 40.0}],
+        targets=[
+            {"from_m": 0.0, "speed_kmh": 50.0},
+            {"from_m": 700.0, "speed_kmh": 70.0},
+            {"from_m": 1300.0, "speed_kmh": 40.0},
+        ],
     )
     values.update(changes)
     return Speed.model_validate(values)

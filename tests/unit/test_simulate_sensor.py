@@ -22,7 +22,9 @@ def butter_response(order: int, corner_hz: float, kind: str, frequency_hz: np.nd
     return signal.freqs(b, a, worN=2 * np.pi * frequency_hz)[1]
 
 
-def simulated_response(spec: Accelerometers, frequency_hz: float, step_s: float, duration_s: float, settle_s: float) -> complex:
+def simulated_response(
+    spec: Accelerometers, frequency_hz: float, step_s: float, duration_s: float, settle_s: float
+) -> complex:
     t = np.arange(0.0, duration_s, step_s)
     w = 2 * np.pi * frequency_hz
     y = run_analog_chain(analog_chain(spec), np.cos(w * t)[:, None], step_s)[:, 0]
@@ -67,9 +69,13 @@ def test_whole_chain_is_the_product_of_its_parts():
     f = np.array([0.2, 0.5, 2.0, 10.0, 40.0])
     chain = analog_chain(spec)
     product = (
-        butter_response(1, 0.5, "highpass", f) * butter_response(1, 0.1, "highpass", f) * butter_response(6, 40.0, "lowpass", f)
+        butter_response(1, 0.5, "highpass", f)
+        * butter_response(1, 0.1, "highpass", f)
+        * butter_response(6, 40.0, "lowpass", f)
     )
-    np.testing.assert_allclose(signal.freqs_zpk(chain.zeros, chain.poles, chain.gain, worN=2 * np.pi * f)[1], product, rtol=1e-12)
+    np.testing.assert_allclose(
+        signal.freqs_zpk(chain.zeros, chain.poles, chain.gain, worN=2 * np.pi * f)[1], product, rtol=1e-12
+    )
     # and the time simulation of the series connection
     for frequency_hz, expected in zip(f[[1, 3]], product[[1, 3]]):
         simulated = simulated_response(spec, frequency_hz, 1e-4, duration_s=25.0 + 2.0 / frequency_hz, settle_s=24.0)

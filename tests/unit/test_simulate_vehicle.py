@@ -44,12 +44,16 @@ def test_time_simulation_agrees_with_h1(frequency_hz):
     time = np.arange(0.0, duration, STEP_S)
     leading = 5.0 + SPEED_M_PER_S * time
     # a wide-band anti-alias filter in series, as in the acquisition; it removes the images of the hold
-    spec = Accelerometers(sample_rate_hz=2000, sensor_highpass=None, ac_coupling=None, anti_alias=AntiAlias(order=6, cutoff_hz=400))
+    spec = Accelerometers(
+        sample_rate_hz=2000, sensor_highpass=None, ac_coupling=None, anti_alias=AntiAlias(order=6, cutoff_hz=400)
+    )
     chain = analog_chain(spec)
     response = simulate_vehicle(vehicle, track, time, leading, acquisition=(np.eye(4), np.ones(4), chain))
     w = 2 * np.pi * frequency_hz
     tail = time > 6.0  # upper-mass mode (1.2 Hz, damping ratio 0.25) long decayed
-    expected_ratio = (-w * w / h1(np.array([w]), vehicle)[0]) * analog_chain_response(chain, np.array([frequency_hz]))[0]
+    expected_ratio = (-w * w / h1(np.array([w]), vehicle)[0]) * analog_chain_response(chain, np.array([frequency_hz]))[
+        0
+    ]
     # the hold scales the fundamental by sinc^2(f h) (0.7 % at 80 Hz, 2 kHz); its images are filtered out
     expected_ratio *= np.sinc(frequency_hz * STEP_S) ** 2
     basis = np.column_stack([np.cos(w * time[tail]), np.sin(w * time[tail])])

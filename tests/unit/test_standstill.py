@@ -24,7 +24,8 @@ def _accelerations(run, seed: int = 3) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(seed)
     rolling = np.minimum(run.true_speed_m_per_s / 2.0, 1.0)
     return {
-        name: 0.3 * rolling * rng.standard_normal(run.sample_time_s.size) + 0.005 * rng.standard_normal(run.sample_time_s.size)
+        name: 0.3 * rolling * rng.standard_normal(run.sample_time_s.size)
+        + 0.005 * rng.standard_normal(run.sample_time_s.size)
         for name in ("a1", "a2")
     }
 
@@ -49,8 +50,15 @@ def stop_case(request):
 
 def _locate(run, standing):
     return locate(
-        run.fix_time_s, run.fix_x_m, run.fix_y_m, run.sample_time_s, reference_x_m=run.reference_x_m,
-        reference_y_m=run.reference_y_m, reference_milepost_m=run.reference_milepost_m, travel=run.travel, noise_m=1.5,
+        run.fix_time_s,
+        run.fix_x_m,
+        run.fix_y_m,
+        run.sample_time_s,
+        reference_x_m=run.reference_x_m,
+        reference_y_m=run.reference_y_m,
+        reference_milepost_m=run.reference_milepost_m,
+        travel=run.travel,
+        noise_m=1.5,
         standing=standing,
     )
 
@@ -96,5 +104,7 @@ def test_positions_through_the_stop_with_the_accelerations(stop_case):
 def test_no_standstill_on_a_run_that_never_stops():
     rng = np.random.default_rng(0)
     t = np.arange(0.0, 60.0, 0.01)
-    found = standstill_from_acceleration(t, {"a": 0.3 * rng.standard_normal(t.size) + 0.005 * rng.standard_normal(t.size)})
+    found = standstill_from_acceleration(
+        t, {"a": 0.3 * rng.standard_normal(t.size) + 0.005 * rng.standard_normal(t.size)}
+    )
     assert not np.any(found.standing) and "none" in found.notes[0]

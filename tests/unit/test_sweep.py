@@ -113,7 +113,9 @@ def test_synthetic_methods_differ_as_they_should(tmp_path):
     path = write_experiment(
         tmp_path, "methods", trials=4, sampler="tpe", sweep={"zip": {"method": ["optuna", "casadi"]}}
     )
-    table = run_sweep(path, tmp_path / "out", runner=SYNTHETIC_RUNNER, storage="memory", progress=False, plots=False).table
+    table = run_sweep(
+        path, tmp_path / "out", runner=SYNTHETIC_RUNNER, storage="memory", progress=False, plots=False
+    ).table
     optuna_only, local_only = table.to_dict("records")
     assert optuna_only["extra.trials"] == 4 and np.isnan(optuna_only["extra.local_iterations"])
     assert optuna_only["metric.left.parameter_rms_error"] > 1e-3  # four random-ish trials do not hit the minimum

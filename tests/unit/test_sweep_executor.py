@@ -16,7 +16,9 @@ def test_every_job_comes_back_once_and_one_that_raises_is_a_failure():
     outcomes = _collect(math.sqrt, [4.0, -1.0, 9.0, 16.0])
     values = sorted(outcome for outcome in outcomes if not isinstance(outcome, tuple))
     assert values == [2.0, 3.0, 4.0]  # exact: square roots of perfect squares are exact in IEEE 754
-    assert [outcome for outcome in outcomes if isinstance(outcome, tuple)] == [("failed", -1.0, "ValueError: math domain error")]
+    assert [outcome for outcome in outcomes if isinstance(outcome, tuple)] == [
+        ("failed", -1.0, "ValueError: math domain error")
+    ]
 
 
 def test_a_worker_that_dies_is_reported_as_such():

@@ -48,7 +48,9 @@ def test_diff_gives_difference_and_relative_difference(tmp_path, capsys):
     changed.write_text(yaml.safe_dump(document), encoding="utf-8")
     code, out, _ = run(capsys, "params", "diff", str(FILTER), str(changed))
     assert code == 0
-    rows = {tuple(line.split()[:2]): line.split()[2:] for line in out.splitlines() if line.startswith(("left", "right"))}
+    rows = {
+        tuple(line.split()[:2]): line.split()[2:] for line in out.splitlines() if line.startswith(("left", "right"))
+    }
     a, b, difference, relative, percent = rows[("left", "gain_2")]
     assert (float(a), float(b), percent) == (0.7, 0.77, "%")
     assert float(difference) == pytest.approx(0.07) and float(relative) == pytest.approx(10.0)
@@ -63,7 +65,9 @@ def test_diff_marks_parameters_one_file_lacks(tmp_path, capsys):
     subset.write_text(yaml.safe_dump({"kind": "case-result", "rails": {"left": {"gain_2": 0.8}}}), encoding="utf-8")
     code, out, _ = run(capsys, "params", "diff", str(FILTER), str(subset))
     assert code == 0
-    rows = {tuple(line.split()[:2]): line.split()[2:] for line in out.splitlines() if line.startswith(("left", "right"))}
+    rows = {
+        tuple(line.split()[:2]): line.split()[2:] for line in out.splitlines() if line.startswith(("left", "right"))
+    }
     assert rows[("right", "phase_offset_rad")][:2] == ["1.347", "(absent)"]
     assert float(rows[("left", "gain_2")][2]) == pytest.approx(0.1)
     assert out.strip().endswith("22 of 22 differ")

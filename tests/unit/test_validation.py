@@ -97,7 +97,9 @@ def test_lag_beyond_the_search_range_is_flagged():
     spacing = 0.5
     s = np.arange(0.0, 600.0, spacing)
     # a 200 m wave shifted by 20 m: the correlation rises monotonically over +-5 m
-    lag = cross_correlation_lag(np.cos(2 * np.pi * (s - 20.0) / 200.0), np.cos(2 * np.pi * s / 200.0), spacing, max_lag_m=5.0)
+    lag = cross_correlation_lag(
+        np.cos(2 * np.pi * (s - 20.0) / 200.0), np.cos(2 * np.pi * s / 200.0), spacing, max_lag_m=5.0
+    )
     assert lag.at_search_limit
     assert lag.lag_m == pytest.approx(5.0)
 
@@ -155,7 +157,11 @@ def test_sd_per_200_m_by_hand_without_filter():
     inertial = 5.0 + amplitude * sign  # SD (ddof 0) of +-A about any offset is A
     trolley = -1.0 + 0.5 * sign
     segments = track_quality_sd(s, inertial, trolley, spacing, wavelength_band=None)
-    assert [(q.start_m, q.end_m, q.sample_count) for q in segments] == [(1000.0, 1200.0, 400), (1200.0, 1400.0, 400), (1400.0, 1600.0, 400)]
+    assert [(q.start_m, q.end_m, q.sample_count) for q in segments] == [
+        (1000.0, 1200.0, 400),
+        (1200.0, 1400.0, 400),
+        (1400.0, 1600.0, 400),
+    ]
     assert [q.sd_inertial_mm for q in segments] == pytest.approx([1.0, 2.0, 3.0], rel=1e-12)
     assert [q.sd_trolley_mm for q in segments] == pytest.approx([0.5, 0.5, 0.5], rel=1e-12)
     assert [q.difference_mm for q in segments] == pytest.approx([0.5, 1.5, 2.5], rel=1e-12)
@@ -246,7 +252,9 @@ def test_shapiro_rejects_a_clearly_non_normal_profile():
 
 
 def defect(rail: str, kind: str, peak: float, half_width: float = 2.0, value: float = 8.0):
-    return SimpleNamespace(rail=rail, kind=kind, start_m=peak - half_width, end_m=peak + half_width, peak_milepost_m=peak, value_mm=value)
+    return SimpleNamespace(
+        rail=rail, kind=kind, start_m=peak - half_width, end_m=peak + half_width, peak_milepost_m=peak, value_mm=value
+    )
 
 
 def test_defect_matching_exact():
@@ -271,7 +279,11 @@ def test_defect_matching_shifted_gives_distance_and_share():
 
 def test_defect_matching_missed_and_invented():
     reference = [defect("left", "variation", 100.0), defect("left", "variation", 400.0)]
-    found = [defect("left", "variation", 101.0), defect("left", "variation", 900.0), defect("right", "variation", 400.0)]
+    found = [
+        defect("left", "variation", 101.0),
+        defect("left", "variation", 900.0),
+        defect("right", "variation", 400.0),
+    ]
     result = match_defects(found, reference, max_distance_m=10.0)
     assert [(p.found.peak_milepost_m, p.reference.peak_milepost_m) for p in result.pairs] == [(101.0, 100.0)]
     assert [d.peak_milepost_m for d in result.missed] == [400.0]  # the right-rail one is another rail
@@ -292,7 +304,10 @@ def test_defect_matching_is_optimal_not_greedy():
     reference = [defect("left", "variation", 100.0), defect("left", "variation", 104.0)]
     found = [defect("left", "variation", 103.0), defect("left", "variation", 107.5)]
     result = match_defects(found, reference, max_distance_m=5.0)
-    assert sorted((p.found.peak_milepost_m, p.reference.peak_milepost_m) for p in result.pairs) == [(103.0, 100.0), (107.5, 104.0)]
+    assert sorted((p.found.peak_milepost_m, p.reference.peak_milepost_m) for p in result.pairs) == [
+        (103.0, 100.0),
+        (107.5, 104.0),
+    ]
     assert result.largest_distance_m == pytest.approx(3.5)
 
 
@@ -360,7 +375,17 @@ def test_result_serialises_to_strict_json_with_documented_fields():
     text = json.dumps(document, allow_nan=False)
     assert json.loads(text)["format"] == JSON_FORMAT
     documented = DOCS.read_text(encoding="utf-8")
-    undocumented = sorted({key for key in json_keys(document) if f"`{key}`" not in documented and key not in document["headline"] and key not in document["rails"] and key not in document["rails"]["left"]["agreement"] and key not in document["provenance"]})
+    undocumented = sorted(
+        {
+            key
+            for key in json_keys(document)
+            if f"`{key}`" not in documented
+            and key not in document["headline"]
+            and key not in document["rails"]
+            and key not in document["rails"]["left"]["agreement"]
+            and key not in document["provenance"]
+        }
+    )
     assert undocumented == []
     for field_name in ("mean_test", "agreement", "track_quality", "warnings"):
         assert field_name in document["rails"]["left"]
@@ -379,7 +404,9 @@ def test_headline_holds_the_quoted_figures():
     assert (headline["defects found (inertial)"], headline["defects in trolley survey"]) == (1, 2)
     assert (headline["defects matched"], headline["defects missed"], headline["defects invented"]) == (1, 1, 0)
     assert headline["window overlaps calibration stretch"] == "no"
-    assert all(re.search(r"\[(mm|m|% of window)\]$", label) for label in headline if "RMSE" in label or "error" in label)
+    assert all(
+        re.search(r"\[(mm|m|% of window)\]$", label) for label in headline if "RMSE" in label or "error" in label
+    )
 
 
 def test_an_allowed_overlap_is_stated():
@@ -406,5 +433,7 @@ def test_compare_profiles_rejects_a_non_uniform_grid():
 
 def test_compare_profiles_takes_other_bands():
     s = np.arange(0.0, 400.0, 0.5)
-    comparison = compare_profiles(s, np.sin(s), np.sin(s), rail="left", spacing_m=0.5, bands={"D1": EN13848_BANDS["D1"]})
+    comparison = compare_profiles(
+        s, np.sin(s), np.sin(s), rail="left", spacing_m=0.5, bands={"D1": EN13848_BANDS["D1"]}
+    )
     assert set(comparison.agreement) == {"raw", "D1"}

@@ -35,11 +35,7 @@ def _paper_eq12(omega: np.ndarray) -> np.ndarray:
     """Eq. (12) exactly as printed."""
     w = omega
     numerator = (
-        -(w**4) * M1 * M2
-        - 1j * w**3 * C2 * (M1 + M2)
-        + w**2 * (M1 * K2 + M2 * (K1 + K2))
-        + 1j * w * C2 * K1
-        - K1 * K2
+        -(w**4) * M1 * M2 - 1j * w**3 * C2 * (M1 + M2) + w**2 * (M1 * K2 + M2 * (K1 + K2)) + 1j * w * C2 * K1 - K1 * K2
     )
     denominator = w**2 * K1 * M2 + 1j * w * K1 * C2 - K1 * K2
     return numerator / denominator
@@ -70,7 +66,9 @@ def simulation():
 
     samples = int(round(LENGTH_M / SPEED_M_PER_S / STEP_S))
     t = np.arange(samples) * STEP_S
-    solution = solve_ivp(rhs, (-WARM_UP_S, t[-1]), [0.0, 0.0, 0.0, 0.0], method="LSODA", rtol=1e-8, atol=1e-11, t_eval=t)
+    solution = solve_ivp(
+        rhs, (-WARM_UP_S, t[-1]), [0.0, 0.0, 0.0, 0.0], method="LSODA", rtol=1e-8, atol=1e-11, t_eval=t
+    )
     assert solution.success
     z = np.array([profile(ti) for ti in t])
     return t, z, solution.y[0]
@@ -95,7 +93,9 @@ def test_h1_numpy_convention_inverts_the_time_simulation(simulation):
     # The same through the forward operator with L = 1 and P inactive, on
     # the spatial grid (k = omega / v).
     k = rfft_wavenumbers(t.size, SPEED_M_PER_S * STEP_S)
-    through_chain = np.fft.irfft(correct_spectrum(spectrum, k, SPEED_M_PER_S, IDENTITY_FILTER, table3_vehicle()), n=t.size)
+    through_chain = np.fft.irfft(
+        correct_spectrum(spectrum, k, SPEED_M_PER_S, IDENTITY_FILTER, table3_vehicle()), n=t.size
+    )
     assert _band_error(through_chain, z) < 1e-4
 
 

@@ -24,11 +24,14 @@ def test_stretch_before_the_survey():
         check_range_in_survey((37843.5, 38000.0), SURVEY, path="t.csv")
 
 
-@pytest.mark.parametrize("stretch, parts, inside", [
-    ((38200.0, 38356.5), ["60.5 m beyond its end"], "38200.0:38296.0"),
-    ((38000.0, 38156.5), ["60.0 m before its start"], "38060.0:38156.5"),
-    ((38000.0, 38400.0), ["60.0 m before its start", "104.0 m beyond its end"], "38060.0:38296.0"),
-])
+@pytest.mark.parametrize(
+    "stretch, parts, inside",
+    [
+        ((38200.0, 38356.5), ["60.5 m beyond its end"], "38200.0:38296.0"),
+        ((38000.0, 38156.5), ["60.0 m before its start"], "38060.0:38156.5"),
+        ((38000.0, 38400.0), ["60.0 m before its start", "104.0 m beyond its end"], "38060.0:38296.0"),
+    ],
+)
 def test_stretch_partly_outside_says_by_how_much_and_what_is_inside(stretch, parts, inside):
     with pytest.raises(InputError) as caught:
         check_range_in_survey(stretch, SURVEY, path="t.csv", option="--window", what="window")

@@ -29,7 +29,6 @@ from trackcal.model.rails import RAILS
 __all__ = ["register", "run", "parse_range"]
 
 
-
 def register(subparsers: argparse._SubParsersAction) -> None:
     from trackcal.calib.optimise import METHODS, SAMPLERS
     from trackcal.calib.variants import DEFAULT_VARIANT, VARIANTS
@@ -40,73 +39,190 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("runs", type=Path, nargs="+", metavar="RUN",
-                        help="run folder(s): the first with trolley.csv; more passes over the stretch measure the system delay")
-    parser.add_argument("--stretch", required=True, metavar="A:B", help="calibration stretch, mileposts [m], e.g. 38000:38156.5")
+    parser.add_argument(
+        "runs",
+        type=Path,
+        nargs="+",
+        metavar="RUN",
+        help="run folder(s): the first with trolley.csv; more passes over the stretch measure the system delay",
+    )
+    parser.add_argument(
+        "--stretch", required=True, metavar="A:B", help="calibration stretch, mileposts [m], e.g. 38000:38156.5"
+    )
     parser.add_argument("--out", required=True, type=Path, metavar="PARAMS.yaml", help="parameter file to write")
     parser.add_argument("--rails", default=",".join(RAILS), help="rails to calibrate (default left,right)")
-    parser.add_argument("--variant", default=DEFAULT_VARIANT, choices=tuple(VARIANTS),
-                        help=f"model variant (default {DEFAULT_VARIANT}; 'paper' is the paper's L(k), P(k))")
-    parser.add_argument("--free", default=None, metavar="NAMES",
-                        help="comma-separated free parameters (default: the variant's); others stay frozen")
-    parser.add_argument("--fit-offset", dest="fit_offset", action="store_true", default=None,
-                        help="fit the GPS position offset (default: as the variant)")
+    parser.add_argument(
+        "--variant",
+        default=DEFAULT_VARIANT,
+        choices=tuple(VARIANTS),
+        help=f"model variant (default {DEFAULT_VARIANT}; 'paper' is the paper's L(k), P(k))",
+    )
+    parser.add_argument(
+        "--free",
+        default=None,
+        metavar="NAMES",
+        help="comma-separated free parameters (default: the variant's); others stay frozen",
+    )
+    parser.add_argument(
+        "--fit-offset",
+        dest="fit_offset",
+        action="store_true",
+        default=None,
+        help="fit the GPS position offset (default: as the variant)",
+    )
     parser.add_argument("--no-fit-offset", dest="fit_offset", action="store_false", help="do not fit the offset")
-    parser.add_argument("--method", default="hybrid", choices=METHODS, help="search (default hybrid: Optuna then IPOPT)")
+    parser.add_argument(
+        "--method", default="hybrid", choices=METHODS, help="search (default hybrid: Optuna then IPOPT)"
+    )
     parser.add_argument("--sampler", default="cmaes", choices=SAMPLERS, help="Optuna sampler (default cmaes)")
     parser.add_argument("--trials", type=int, default=None, metavar="N", help="global trials per rail (default 100)")
     parser.add_argument("--starts", type=int, default=3, metavar="N", help="IPOPT starts per rail (default 3)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0; recorded)")
-    parser.add_argument("--storage", default=None, metavar="URL|FILE.log",
-                        help="Optuna storage: sqlite:///study.db, or a journal file ending in .log (default in memory)")
-    parser.add_argument("--band", default="3:70", metavar="SHORT:LONG", help="wavelengths of the misfit [m] (default 3:70)")
-    parser.add_argument("--context", type=float, default=100.0, metavar="M",
-                        help="FFT context on each side of the stretch [m] (default 100; 0 = window is the stretch)")
-    parser.add_argument("--smoothing-width", type=float, default=0.02, metavar="RAD_PER_M",
-                        help="smoothing width of L(k), P(k) [rad/m] (default 0.02)")
-    parser.add_argument("--holdout", type=float, default=0.2, metavar="FRACTION",
-                        help="share of the stretch held out for the hold-out error (default 0.2; 0 = none)")
-    parser.add_argument("--validate", action="append", default=[], metavar="A:B",
-                        help="validation window(s), mileposts [m], not overlapping the stretch (repeatable)")
+    parser.add_argument(
+        "--storage",
+        default=None,
+        metavar="URL|FILE.log",
+        help="Optuna storage: sqlite:///study.db, or a journal file ending in .log (default in memory)",
+    )
+    parser.add_argument(
+        "--band", default="3:70", metavar="SHORT:LONG", help="wavelengths of the misfit [m] (default 3:70)"
+    )
+    parser.add_argument(
+        "--context",
+        type=float,
+        default=100.0,
+        metavar="M",
+        help="FFT context on each side of the stretch [m] (default 100; 0 = window is the stretch)",
+    )
+    parser.add_argument(
+        "--smoothing-width",
+        type=float,
+        default=0.02,
+        metavar="RAD_PER_M",
+        help="smoothing width of L(k), P(k) [rad/m] (default 0.02)",
+    )
+    parser.add_argument(
+        "--holdout",
+        type=float,
+        default=0.2,
+        metavar="FRACTION",
+        help="share of the stretch held out for the hold-out error (default 0.2; 0 = none)",
+    )
+    parser.add_argument(
+        "--validate",
+        action="append",
+        default=[],
+        metavar="A:B",
+        help="validation window(s), mileposts [m], not overlapping the stretch (repeatable)",
+    )
     parser.add_argument("--no-identifiability", action="store_true", help="skip standard errors and profiles")
-    parser.add_argument("--delay", "--latency", dest="delay", type=float, default=None, metavar="S",
-                        help="a known system delay [s] (GPS positions lag the accelerations by it): applied and recorded, "
-                             "not measured (default: measured on the runs)")
-    parser.add_argument("--delay-prior", type=float, default=0.0, metavar="S",
-                        help="system delay recorded where the runs cannot separate it from their GPS biases [s] (default 0)")
-    parser.add_argument("--bias-prior", type=float, default=None, metavar="M",
-                        help="rms of a pass's along-track GPS bias [m] (default: from each pass's survey tie)")
-    parser.add_argument("--antenna-from-axle1", "--axle-ahead-of-antenna", dest="antenna_from_axle1", type=float, default=None,
-                        metavar="M", help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
-                                          "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)")
-    parser.add_argument("--grid-spacing", type=float, default=0.25, metavar="M", help="milepost grid spacing [m] (default 0.25)")
-    parser.add_argument("--chain-passes", default="line", choices=("line", "all", "first"),
-                        help="line (default): every run given, over its whole length: its survey wherever it lies and "
-                             "the passes' consistency on blocks of common track (passes at other speeds separate the "
-                             "sensor from the track); all: every run on the stretch alone; first: the first run on the "
-                             "stretch (the paper's single-stretch fit)")
-    parser.add_argument("--priors", default="datasheet", metavar="datasheet|none|FILE.yaml",
-                        help="priors of the sensor variant where the data cannot decide: the accelerometer's datasheet "
-                             "(default, data/sensors/pcb_354c02_datasheet.yaml), none, or a file of that form")
-    parser.add_argument("--gain-by", default="misfit", choices=("misfit", "amplitude"),
-                        help="sensor variant: keep the least-squares gain (default), or set it so that the band amplitude "
-                             "on the survey matches the survey's (a least-squares gain shrinks by the fit's correlation)")
-    parser.add_argument("--consistency-weight", type=float, default=1.0, metavar="W",
-                        help="line: a pass's metre of common track against a metre of survey (default 1)")
-    parser.add_argument("--survey-window", type=float, default=400.0, metavar="M",
-                        help="line: longest window of survey with one mean speed [m] (default 400)")
-    parser.add_argument("--block-length", type=float, default=300.0, metavar="M",
-                        help="line: length of a block of common track [m] (default 300)")
-    parser.add_argument("--defect-threshold", type=float, default=5.0, metavar="SD",
-                        help="line: leave the survey's clear defects out of the misfit, where the band-passed survey "
-                             "exceeds SD robust standard deviations on either rail, and 15 m on each side (default 5; "
-                             "0 keeps them): the linear chain holds least there, and on a short stretch they decide the gain")
-    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
-                        help="line: also every run of this line map whose recording is found (by its hash) under "
-                             "--recordings; the map keeps profiles, not recordings")
-    parser.add_argument("--recordings", type=Path, action="append", default=[], metavar="DIR",
-                        help="with --map: a folder holding run folders, searched two levels deep (repeatable; default: "
-                             "the folder of the first run and the map's folder)")
+    parser.add_argument(
+        "--delay",
+        "--latency",
+        dest="delay",
+        type=float,
+        default=None,
+        metavar="S",
+        help="a known system delay [s] (GPS positions lag the accelerations by it): applied and recorded, "
+        "not measured (default: measured on the runs)",
+    )
+    parser.add_argument(
+        "--delay-prior",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="system delay recorded where the runs cannot separate it from their GPS biases [s] (default 0)",
+    )
+    parser.add_argument(
+        "--bias-prior",
+        type=float,
+        default=None,
+        metavar="M",
+        help="rms of a pass's along-track GPS bias [m] (default: from each pass's survey tie)",
+    )
+    parser.add_argument(
+        "--antenna-from-axle1",
+        "--axle-ahead-of-antenna",
+        dest="antenna_from_axle1",
+        type=float,
+        default=None,
+        metavar="M",
+        help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
+        "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)",
+    )
+    parser.add_argument(
+        "--grid-spacing", type=float, default=0.25, metavar="M", help="milepost grid spacing [m] (default 0.25)"
+    )
+    parser.add_argument(
+        "--chain-passes",
+        default="line",
+        choices=("line", "all", "first"),
+        help="line (default): every run given, over its whole length: its survey wherever it lies and "
+        "the passes' consistency on blocks of common track (passes at other speeds separate the "
+        "sensor from the track); all: every run on the stretch alone; first: the first run on the "
+        "stretch (the paper's single-stretch fit)",
+    )
+    parser.add_argument(
+        "--priors",
+        default="datasheet",
+        metavar="datasheet|none|FILE.yaml",
+        help="priors of the sensor variant where the data cannot decide: the accelerometer's datasheet "
+        "(default, data/sensors/pcb_354c02_datasheet.yaml), none, or a file of that form",
+    )
+    parser.add_argument(
+        "--gain-by",
+        default="misfit",
+        choices=("misfit", "amplitude"),
+        help="sensor variant: keep the least-squares gain (default), or set it so that the band amplitude "
+        "on the survey matches the survey's (a least-squares gain shrinks by the fit's correlation)",
+    )
+    parser.add_argument(
+        "--consistency-weight",
+        type=float,
+        default=1.0,
+        metavar="W",
+        help="line: a pass's metre of common track against a metre of survey (default 1)",
+    )
+    parser.add_argument(
+        "--survey-window",
+        type=float,
+        default=400.0,
+        metavar="M",
+        help="line: longest window of survey with one mean speed [m] (default 400)",
+    )
+    parser.add_argument(
+        "--block-length",
+        type=float,
+        default=300.0,
+        metavar="M",
+        help="line: length of a block of common track [m] (default 300)",
+    )
+    parser.add_argument(
+        "--defect-threshold",
+        type=float,
+        default=5.0,
+        metavar="SD",
+        help="line: leave the survey's clear defects out of the misfit, where the band-passed survey "
+        "exceeds SD robust standard deviations on either rail, and 15 m on each side (default 5; "
+        "0 keeps them): the linear chain holds least there, and on a short stretch they decide the gain",
+    )
+    parser.add_argument(
+        "--map",
+        type=Path,
+        default=None,
+        metavar="MAP",
+        help="line: also every run of this line map whose recording is found (by its hash) under "
+        "--recordings; the map keeps profiles, not recordings",
+    )
+    parser.add_argument(
+        "--recordings",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="with --map: a folder holding run folders, searched two levels deep (repeatable; default: "
+        "the folder of the first run and the map's folder)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -148,28 +264,53 @@ def run(args: argparse.Namespace) -> int:
     if args.map is not None:
         from trackcal.workflows.map_recordings import find_map_recordings
 
-        recordings = find_map_recordings(args.map, args.recordings or sorted({args.runs[0].parent, args.map.parent}), exclude=args.runs)
+        recordings = find_map_recordings(
+            args.map, args.recordings or sorted({args.runs[0].parent, args.map.parent}), exclude=args.runs
+        )
         print(recordings.summary())
         folders += [folder for _, folder in recordings.found]
     runs = [read_run(folders[0], require_trolley=True)] + [read_run(folder) for folder in folders[1:]]
     options = CalibrationOptions(
-        rails=rails, variant=args.variant, free=free, fit_offset=args.fit_offset, band_m=band,
-        context_m=args.context, smoothing_width_rad_per_m=args.smoothing_width,
-        search=SearchOptions(method=args.method, trials=args.trials, seed=args.seed, sampler=args.sampler, local_starts=args.starts,
-                             storage=args.storage),
+        rails=rails,
+        variant=args.variant,
+        free=free,
+        fit_offset=args.fit_offset,
+        band_m=band,
+        context_m=args.context,
+        smoothing_width_rad_per_m=args.smoothing_width,
+        search=SearchOptions(
+            method=args.method,
+            trials=args.trials,
+            seed=args.seed,
+            sampler=args.sampler,
+            local_starts=args.starts,
+            storage=args.storage,
+        ),
         holdout_fraction=args.holdout,
-        validation_windows_m=tuple(validations), identifiability=not args.no_identifiability, delay_s=args.delay,
-        delay_prior_s=args.delay_prior, bias_prior_m=args.bias_prior, antenna_from_axle1_m=args.antenna_from_axle1,
-        grid_spacing_m=args.grid_spacing, chain_passes=args.chain_passes, consistency_weight=args.consistency_weight, priors_file=args.priors, gain_by=args.gain_by,
-        survey_window_m=args.survey_window, block_length_m=args.block_length,
-        defect_threshold_sd=args.defect_threshold, progress=not args.no_progress,
+        validation_windows_m=tuple(validations),
+        identifiability=not args.no_identifiability,
+        delay_s=args.delay,
+        delay_prior_s=args.delay_prior,
+        bias_prior_m=args.bias_prior,
+        antenna_from_axle1_m=args.antenna_from_axle1,
+        grid_spacing_m=args.grid_spacing,
+        chain_passes=args.chain_passes,
+        consistency_weight=args.consistency_weight,
+        priors_file=args.priors,
+        gain_by=args.gain_by,
+        survey_window_m=args.survey_window,
+        block_length_m=args.block_length,
+        defect_threshold_sd=args.defect_threshold,
+        progress=not args.no_progress,
         command="trackcal calibrate " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "trackcal calibrate",
     )
     outcome = calibrate_runs(runs, stretch, options)
     save_parameters(args.out, outcome.parameters)
     result = outcome.result
     timing = outcome.parameters.timing
-    print(f"wrote {args.out} ({result.method}, seed {result.seed}, objective {result.cost:.4g} mm^2, {outcome.wall_time_s:.1f} s; "
-          f"system delay {timing.delay_s:+.4f} s, {timing.method})")
+    print(
+        f"wrote {args.out} ({result.method}, seed {result.seed}, "
+        f"objective {result.cost:.4g} mm^2, {outcome.wall_time_s:.1f} s; "
+        f"system delay {timing.delay_s:+.4f} s, {timing.method})"
+    )
     return 0
-

@@ -18,7 +18,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "assess the track by NRV 7-3-5.5 and write a report (HTML and PDF)."
         ),
     )
-    parser.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR", help="output folder (default out/demo)")
+    parser.add_argument(
+        "--out", type=Path, default=Path("out/demo"), metavar="DIR", help="output folder (default out/demo)"
+    )
     parser.add_argument("--run", type=Path, default=None, metavar="RUN", help="another run folder with trolley.csv")
     parser.add_argument("--stretch", default="37800:37956.5", metavar="A:B", help="calibration stretch [m]")
     parser.add_argument("--window", default="38100:39600", metavar="A:B", help="validation window [m]")
@@ -34,8 +36,11 @@ def run(args: argparse.Namespace) -> int:
     from trackcal.workflows.demo import DemoSettings, run_demo
 
     settings = DemoSettings(
-        run_folder=args.run, stretch_m=parse_range(args.stretch, "--stretch"), window_m=parse_range(args.window, "--window"),
-        seed=args.seed, trials=args.trials,
+        run_folder=args.run,
+        stretch_m=parse_range(args.stretch, "--stretch"),
+        window_m=parse_range(args.window, "--window"),
+        seed=args.seed,
+        trials=args.trials,
     )
     outcome = run_demo(args.out, settings, progress=not args.no_progress)
     print("headline (sensor model calibrated on the stretch, judged on the window):")
@@ -52,5 +57,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {label:26s} " + ";  ".join(cells))
     print(f"report: {outcome['paths']['html']}")
     print(f"        {outcome['paths']['pdf']}")
-    print(f"parameters: {Path(args.out) / 'parameters-sensor.yaml'}; profile and defects of the whole run: {Path(args.out) / 'process'}")
+    print(
+        f"parameters: {Path(args.out) / 'parameters-sensor.yaml'}; "
+        f"profile and defects of the whole run: {Path(args.out) / 'process'}"
+    )
     return 0

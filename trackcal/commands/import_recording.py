@@ -63,7 +63,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"imported {result.rows} samples and {result.fixes} GPS fixes into {result.path} ({result.accel_file})")
     print(f"clock offset {clock['offset_s']:.3f} s{sigma} ({clock['method']})")
     if "check" in clock:
-        print(f"check: {clock['check']}" + ("" if clock.get("check_agrees") else " (note: more than the check's tolerance)"))
+        print(
+            f"check: {clock['check']}"
+            + ("" if clock.get("check_agrees") else " (note: more than the check's tolerance)")
+        )
     elif "failed" in clock.get("estimate", {}):
         print(f"check: no estimate from the signals ({clock['estimate']['failed']})")
     if result.outside:

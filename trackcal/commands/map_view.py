@@ -30,10 +30,20 @@ def add_view_parser(map_subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("map", type=Path, metavar="MAP", help="line map file")
     parser.add_argument("--out", type=Path, required=True, metavar="FILE", help="HTML file to write")
     parser.add_argument("--title", default=None, help="title of the page (default: 'line map: LINE')")
-    parser.add_argument("--overview-bins", type=int, default=3000, metavar="N",
-                        help="display bins per curve over the whole line (default 3000)")
-    parser.add_argument("--detail-budget", type=float, default=18.0, metavar="MB",
-                        help="megabytes the finer copies for zooming may take in the file (default 18)")
+    parser.add_argument(
+        "--overview-bins",
+        type=int,
+        default=3000,
+        metavar="N",
+        help="display bins per curve over the whole line (default 3000)",
+    )
+    parser.add_argument(
+        "--detail-budget",
+        type=float,
+        default=18.0,
+        metavar="MB",
+        help="megabytes the finer copies for zooming may take in the file (default 18)",
+    )
     parser.set_defaults(func=run_view)
 
 
@@ -55,12 +65,21 @@ def run_view(args: argparse.Namespace) -> int:
     snapshot = load_map(args.map)
     if not snapshot.runs:
         raise InputError(args.map, "the map holds no run: nothing to view")
-    summary = write_line_view(snapshot, args.out, title=args.title, overview_bins=args.overview_bins,
-                              detail_budget_bytes=args.detail_budget * 1e6)
-    print(f"line map {snapshot.line!r}: {len(snapshot.runs)} runs, {snapshot.milepost_m[0]:.1f} to "
-          f"{snapshot.milepost_m[-1]:.1f} m, {len(snapshot.defects)} NRV defects")
-    print(f"display: min-max bins of {summary.overview_bin_m:g} m over the line; fused profiles at "
-          f"{summary.fused_detail_bin_m:g} m in views up to {summary.fused_detail_span_m:.0f} m wide, runs at "
-          f"{summary.run_detail_bin_m:g} m in views up to {summary.run_detail_span_m:.0f} m wide")
+    summary = write_line_view(
+        snapshot,
+        args.out,
+        title=args.title,
+        overview_bins=args.overview_bins,
+        detail_budget_bytes=args.detail_budget * 1e6,
+    )
+    print(
+        f"line map {snapshot.line!r}: {len(snapshot.runs)} runs, {snapshot.milepost_m[0]:.1f} to "
+        f"{snapshot.milepost_m[-1]:.1f} m, {len(snapshot.defects)} NRV defects"
+    )
+    print(
+        f"display: min-max bins of {summary.overview_bin_m:g} m over the line; fused profiles at "
+        f"{summary.fused_detail_bin_m:g} m in views up to {summary.fused_detail_span_m:.0f} m wide, runs at "
+        f"{summary.run_detail_bin_m:g} m in views up to {summary.run_detail_span_m:.0f} m wide"
+    )
     print(f"wrote {summary.path} ({summary.size_bytes / 1e6:.1f} MB)")
     return 0

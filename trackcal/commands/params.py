@@ -48,7 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     convert = actions.add_parser("convert", help="export a parameter file to JSON (or YAML)")
     convert.add_argument("file", type=Path, metavar="FILE")
     convert.add_argument("--to", choices=("json", "yaml"), default="json", help="format (default json)")
-    convert.add_argument("--out", type=Path, default=None, metavar="PATH", help="output file (default: standard output)")
+    convert.add_argument(
+        "--out", type=Path, default=None, metavar="PATH", help="output file (default: standard output)"
+    )
     convert.set_defaults(func=_convert)
 
 
@@ -148,7 +150,9 @@ def _load(path: Path) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
         from trackcal.io.paramfile import FORMAT
     except ImportError:  # pragma: no cover - paramfile is part of the package
         FORMAT = None
-    if FORMAT is not None and (document.get("format") == FORMAT or document.get("kind") in ("filter", "vehicle", "calibrated")):
+    if FORMAT is not None and (
+        document.get("format") == FORMAT or document.get("kind") in ("filter", "vehicle", "calibrated")
+    ):
         return document, _strict_rails(path, document)
     # other layouts (a sweep's stand-in runners, exports of other tools): read loosely
     rails = parameters_by_rail(document)
@@ -174,7 +178,8 @@ def _table(header: list[str], rows: list[list[str]], text_columns: int = 1) -> s
 
     def line(cells: list[str]) -> str:
         return "  ".join(
-            cell.ljust(width) if i < text_columns else cell.rjust(width) for i, (cell, width) in enumerate(zip(cells, widths))
+            cell.ljust(width) if i < text_columns else cell.rjust(width)
+            for i, (cell, width) in enumerate(zip(cells, widths))
         ).rstrip()
 
     return "\n".join([line(header), line(["-" * width for width in widths]), *(line(row) for row in rows)])
@@ -224,7 +229,16 @@ def diff_rows(a: Path, b: Path) -> list[dict[str, Any]]:
             if _numeric(value_a) and _numeric(value_b):
                 difference = float(value_b) - float(value_a)
                 relative = difference / abs(float(value_a)) if float(value_a) != 0 else None
-            rows.append({"rail": rail, "parameter": name, "a": value_a, "b": value_b, "difference": difference, "relative": relative})
+            rows.append(
+                {
+                    "rail": rail,
+                    "parameter": name,
+                    "a": value_a,
+                    "b": value_b,
+                    "difference": difference,
+                    "relative": relative,
+                }
+            )
     return rows
 
 
@@ -243,7 +257,14 @@ def diff_text(a: Path, b: Path) -> str:
         table.append([row["rail"], row["parameter"], missing_a, missing_b, _number(row["difference"]), relative])
     changed = sum(1 for row in rows if row["difference"] not in (0.0, None) or row["a"] is None or row["b"] is None)
     return "\n".join(
-        [f"a: {a}", f"b: {b}", "", _table(["rail", "parameter", "a", "b", "b - a", "relative"], table, text_columns=2), "", f"{changed} of {len(rows)} differ"]
+        [
+            f"a: {a}",
+            f"b: {b}",
+            "",
+            _table(["rail", "parameter", "a", "b", "b - a", "relative"], table, text_columns=2),
+            "",
+            f"{changed} of {len(rows)} differ",
+        ]
     )
 
 

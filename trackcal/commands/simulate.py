@@ -17,7 +17,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Simulate axle-box accelerations, GPS fixes and a trolley survey over a track described in "
             "CONFIG.yaml. Writes DIR/run/ (a run folder, format run/1) and DIR/truth/ (the true profile, the "
             "inserted defects, the true positions, the resolved config). A config with a campaign section "
-            "(several runs of the line) writes DIR/<run name>/run and DIR/<run name>/truth per run and DIR/campaign.yaml. "
+            "(several runs of the line) writes DIR/<run name>/run "
+            "and DIR/<run name>/truth per run and DIR/campaign.yaml. "
             "A config with a 'day' block simulates a day of service (round trips, dwell, depot, GPS outages; see "
             "trackcal.simulate.day)."
         ),
@@ -37,8 +38,10 @@ def run(args: argparse.Namespace) -> int:
     if is_day_config(args.config):  # a config with a 'day' block: a day of service (trackcal.simulate.day)
         day_config = load_day_config(args.config, seed=args.seed)
         run_dir, truth_dir, passes = simulate_day(day_config, args.out, overwrite=args.overwrite, progress=True)
-        print(f"simulated a day of service {day_config.base.name!r} (seed {day_config.base.seed}): {len(passes)} passes, "
-              f"{len(passes) - 1} reversals, {passes[-1].t_end_s / 3600:.2f} h")
+        print(
+            f"simulated a day of service {day_config.base.name!r} (seed {day_config.base.seed}): {len(passes)} passes, "
+            f"{len(passes) - 1} reversals, {passes[-1].t_end_s / 3600:.2f} h"
+        )
         print(f"run folder: {run_dir}")
         print(f"ground truth: {truth_dir}")
         print(f"took {time.perf_counter() - started:.1f} s")
@@ -53,13 +56,17 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as error:  # what the config's values make impossible: name the file
         raise ConfigError(f"{args.config}: {error}") from None
     except (OverflowError, MemoryError) as error:
-        raise ConfigError(f"{args.config}: the config's values are too large to simulate ({type(error).__name__}: {error})") from None
+        raise ConfigError(
+            f"{args.config}: the config's values are too large to simulate ({type(error).__name__}: {error})"
+        ) from None
     run_dir, truth_dir = write_simulation(simulation, args.out, overwrite=args.overwrite)
     summary = simulation.summary["recording"]
     print(
-        f"simulated {config.name!r} (seed {config.seed}): {summary['start_milepost_m']:g}-{summary['end_milepost_m']:g} m, "
+        f"simulated {config.name!r} (seed {config.seed}): "
+        f"{summary['start_milepost_m']:g}-{summary['end_milepost_m']:g} m, "
         f"{summary['duration_s']:.1f} s, {summary['samples']} samples, max {summary['max_speed_kmh']:.0f} km/h, "
-        f"{len(simulation.track.defects)} defects ({simulation.summary['track']['defects_exceeding_nrv']} beyond NRV limits)"
+        f"{len(simulation.track.defects)} defects "
+        f"({simulation.summary['track']['defects_exceeding_nrv']} beyond NRV limits)"
     )
     print(f"run folder: {run_dir}")
     print(f"ground truth: {truth_dir}")
@@ -72,12 +79,17 @@ def _run_campaign(config, args: argparse.Namespace, started: float) -> int:
 
     outputs = simulate_campaign(config, args.out, overwrite=args.overwrite, progress=True)
     delay = outputs[0].truth.timing if outputs else {}
-    print(f"simulated a campaign of {len(outputs)} runs of {config.name!r} (seed {config.seed}); "
-          f"system delay {delay.get('delay_s', 0.0):.4f} s (GPS latency {delay.get('gps_latency_s', 0.0):g} s)")
+    print(
+        f"simulated a campaign of {len(outputs)} runs of {config.name!r} (seed {config.seed}); "
+        f"system delay {delay.get('delay_s', 0.0):.4f} s (GPS latency {delay.get('gps_latency_s', 0.0):g} s)"
+    )
     for output in outputs:
         truth = output.truth
-        print(f"  {output.name}: {truth.travel}, {truth.mean_speed_km_per_h:.1f} km/h mean, run seed {truth.run_seed}"
-              + (", trolley" if output.config.trolley.enabled else "") + f" -> {output.run_dir}")
+        print(
+            f"  {output.name}: {truth.travel}, {truth.mean_speed_km_per_h:.1f} km/h mean, run seed {truth.run_seed}"
+            + (", trolley" if output.config.trolley.enabled else "")
+            + f" -> {output.run_dir}"
+        )
     print(f"campaign list: {args.out / 'campaign.yaml'}")
     print(f"took {time.perf_counter() - started:.1f} s")
     return 0

@@ -31,7 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--jobs", "-j", type=int, default=1, metavar="N", help="cases in parallel: worker processes (default 1)"
     )
-    parser.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder (default out/sweeps/<name>)")
+    parser.add_argument(
+        "--out", type=Path, default=None, metavar="DIR", help="output folder (default out/sweeps/<name>)"
+    )
     parser.add_argument(
         "--scheduler",
         default=None,
@@ -73,7 +75,10 @@ def run(args: argparse.Namespace) -> int:
     if args.list:
         cases = expand_cases(experiment)
         axes = swept_axes(cases)
-        print(f"{experiment.name}: {len(cases)} case{'s' if len(cases) != 1 else ''}; swept: {', '.join(axes) or '-'}; seeds: {experiment.seed_list()}")
+        print(
+            f"{experiment.name}: {len(cases)} case{'s' if len(cases) != 1 else ''}; "
+            f"swept: {', '.join(axes) or '-'}; seeds: {experiment.seed_list()}"
+        )
         for case in cases:
             values = ", ".join(f"{axis}={case.axes[axis]}" for axis in axes if axis in case.axes)
             print(f"  {case.index:4d}  {case.case_id}  seed={case.seed}  {values}")
@@ -98,7 +103,10 @@ def run(args: argparse.Namespace) -> int:
         f"({len(result.ran)} run now, {len(result.skipped)} already done, {len(result.failed)} failed) "
         f"in {result.wall_time_s:.1f} s"
     )
-    print(f"results: {result.results_csv}" + (f", {result.results_parquet}" if result.results_parquet else " (no pyarrow: no Parquet)"))
+    print(
+        f"results: {result.results_csv}"
+        + (f", {result.results_parquet}" if result.results_parquet else " (no pyarrow: no Parquet)")
+    )
     if result.plots:
         print(f"plots: {result.plots[0].parent} ({len(result.plots)} files)")
     by_message: dict[str, list[str]] = {}

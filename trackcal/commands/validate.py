@@ -22,17 +22,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     parser.add_argument("run", type=Path, help="run folder with trolley.csv")
-    parser.add_argument("--params", type=Path, default=None, metavar="FILE",
-                        help="parameter file (default: the paper's Table 2 and Table 3)")
+    parser.add_argument(
+        "--params",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="parameter file (default: the paper's Table 2 and Table 3)",
+    )
     parser.add_argument("--window", required=True, metavar="A:B", help="validation window, mileposts [m]")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--allow-overlap", action="store_true",
-                        help="accept a window that overlaps the calibration stretch (said in the report)")
+    parser.add_argument(
+        "--allow-overlap",
+        action="store_true",
+        help="accept a window that overlaps the calibration stretch (said in the report)",
+    )
     add_positioning_arguments(parser)
-    parser.add_argument("--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit")
-    parser.add_argument("--map", type=Path, default=None, metavar="MAP",
-                        help="line map of the line: its runs, corrections and fused profile against this trolley go into "
-                             "the report, and its interactive page is written as DIR/line.html and linked from it")
+    parser.add_argument(
+        "--line-speed", type=float, default=None, metavar="KM_PER_H", help="line speed for the NRV limit"
+    )
+    parser.add_argument(
+        "--map",
+        type=Path,
+        default=None,
+        metavar="MAP",
+        help="line map of the line: its runs, corrections and fused profile against this trolley go into "
+        "the report, and its interactive page is written as DIR/line.html and linked from it",
+    )
     parser.set_defaults(func=run)
 
 
@@ -71,20 +86,41 @@ def run(args: argparse.Namespace) -> int:
         from trackcal.report.linemap_figures import linemap_section
 
         trolley = run_data.trolley
-        sections.append(linemap_section(line_map, window_m=(window[0], min(window[1], window[0] + 150.0)),
-                                        trolley=(trolley_mileposts(run_data), {"left": trolley.z_left_mm, "right": trolley.z_right_mm})))
-    paths = write_validation(outcome, args.out, title=f"trackcal validation: {run_data.metadata.name}", extra_sections=sections,
-                             line_map=line_map)
-    print(f"validated {run_data.metadata.name!r} over {window[0]:.1f}-{window[1]:.1f} m with {outcome.processing.parameter_source}")
+        sections.append(
+            linemap_section(
+                line_map,
+                window_m=(window[0], min(window[1], window[0] + 150.0)),
+                trolley=(trolley_mileposts(run_data), {"left": trolley.z_left_mm, "right": trolley.z_right_mm}),
+            )
+        )
+    paths = write_validation(
+        outcome,
+        args.out,
+        title=f"trackcal validation: {run_data.metadata.name}",
+        extra_sections=sections,
+        line_map=line_map,
+    )
+    print(
+        f"validated {run_data.metadata.name!r} over "
+        f"{window[0]:.1f}-{window[1]:.1f} m with {outcome.processing.parameter_source}"
+    )
     print_headline(outcome.result.headline())
     for rail in outcome.inertial_mm:
         se = gain_standard_error(outcome.processing.parameters, rail, None, bands=("D1",))
         if se is not None:
             table = outcome.processing.parameters.provenance["rails"][rail]["uncertainty"]["gain_standard_error"]
-            print(f"  {rail}: calibrated chain gain standard error " + ", ".join(
-                f"{band} " + "/".join(f"{100 * v:.1f}" for v in row.values()) + " %" for band, row in table.items())
-                + f" at {'/'.join(k.split('_')[0] for k in next(iter(table.values())))} km/h (the profile figure shows the band)")
+            print(
+                f"  {rail}: calibrated chain gain standard error "
+                + ", ".join(
+                    f"{band} " + "/".join(f"{100 * v:.1f}" for v in row.values()) + " %" for band, row in table.items()
+                )
+                + f" at {'/'.join(k.split('_')[0] for k in next(iter(table.values())))} km/h "
+                f"(the profile figure shows the band)"
+            )
     for note in outcome.notes:
         print(f"note: {note}")
-    print(f"wrote {paths['metrics']}, {paths['html']}, {paths['pdf']}" + (f", {paths['line_view']}" if "line_view" in paths else ""))
+    print(
+        f"wrote {paths['metrics']}, {paths['html']}, {paths['pdf']}"
+        + (f", {paths['line_view']}" if "line_view" in paths else "")
+    )
     return 0

@@ -87,7 +87,9 @@ def accel_file(folder: str | Path) -> Path:
     folder = Path(folder)
     csv_path, parquet_path = folder / ACCEL_CSV, folder / ACCEL_PARQUET
     if csv_path.is_file() and parquet_path.is_file():
-        raise InputError(parquet_path, "the run folder holds both accel.csv and accel.parquet; the format allows one or the other")
+        raise InputError(
+            parquet_path, "the run folder holds both accel.csv and accel.parquet; the format allows one or the other"
+        )
     if parquet_path.is_file():
         return parquet_path
     if csv_path.is_file():
@@ -115,7 +117,9 @@ class AccelStream:
         instead of m/s^2.
     """
 
-    def __init__(self, folder: str | Path, spec: AccelerometerSpec, *, block_size_bytes: int = 1 << 20, file_units: bool = False):
+    def __init__(
+        self, folder: str | Path, spec: AccelerometerSpec, *, block_size_bytes: int = 1 << 20, file_units: bool = False
+    ):
         folder = Path(folder)
         self.path = folder if folder.is_file() else accel_file(folder)
         self.spec = spec
@@ -144,10 +148,14 @@ class AccelStream:
         try:
             reader = pacsv.open_csv(
                 self.path,
-                read_options=pacsv.ReadOptions(column_names=header, skip_rows=1, block_size=self.block_size_bytes, encoding="utf8"),
+                read_options=pacsv.ReadOptions(
+                    column_names=header, skip_rows=1, block_size=self.block_size_bytes, encoding="utf8"
+                ),
                 parse_options=pacsv.ParseOptions(invalid_row_handler=on_invalid),
                 convert_options=pacsv.ConvertOptions(
-                    column_types={name: pa.float64() for name in wanted}, include_columns=wanted, strings_can_be_null=False
+                    column_types={name: pa.float64() for name in wanted},
+                    include_columns=wanted,
+                    strings_can_be_null=False,
                 ),
             )
             for batch in reader:
@@ -158,8 +166,13 @@ class AccelStream:
             number, text = truncated[0]
             line = number if number is not None else self.rows + 2
             self.events.append(
-                StreamEvent("truncated", line - 1, float("nan"), float("nan"),
-                            f"{self.path.name}: the last row (line {line}: {text[:60]!r}) is truncated; it was skipped")
+                StreamEvent(
+                    "truncated",
+                    line - 1,
+                    float("nan"),
+                    float("nan"),
+                    f"{self.path.name}: the last row (line {line}: {text[:60]!r}) is truncated; it was skipped",
+                )
             )
 
     def _parquet_batches(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -184,12 +197,22 @@ class AccelStream:
             if column.null_count:
                 mask = np.asarray(column.is_null())
                 row = self.rows + int(np.flatnonzero(mask)[0]) + 1
-                raise InputError(self.path, f"value of column {name!r} at data row {row} is empty or NaN; every value must be a finite number", column=name, row=row)
+                raise InputError(
+                    self.path,
+                    f"value of column {name!r} at data row {row} is empty or NaN; every value must be a finite number",
+                    column=name,
+                    row=row,
+                )
             array = column.to_numpy(zero_copy_only=False).astype(np.float64, copy=False)
             bad = ~np.isfinite(array)
             if np.any(bad):
                 row = self.rows + int(np.flatnonzero(bad)[0]) + 1
-                raise InputError(self.path, f"value of column {name!r} at data row {row} is not finite ({array[bad][0]!r})", column=name, row=row)
+                raise InputError(
+                    self.path,
+                    f"value of column {name!r} at data row {row} is not finite ({array[bad][0]!r})",
+                    column=name,
+                    row=row,
+                )
             if j == 0:
                 time_s = array
             else:
@@ -203,18 +226,33 @@ class AccelStream:
         text = str(error)
         match = re.search(r"Expected (\d+) columns, got (\d+): (.*)", text)
         if match:
-            return InputError(self.path, f"a row has {match.group(2)} fields but the header has {match.group(1)}: {match.group(3)[:60]!r} "
-                              "(only a truncated last row is skipped)")
-        match = re.search(r"In CSV column #(\d+): (?:Row #\d+: )?CSV conversion error to double: invalid value '([^']*)'", text)
+            return InputError(
+                self.path,
+                f"a row has {match.group(2)} fields but the header has {match.group(1)}: {match.group(3)[:60]!r} "
+                "(only a truncated last row is skipped)",
+            )
+        match = re.search(
+            r"In CSV column #(\d+): (?:Row #\d+: )?CSV conversion error to double: invalid value '([^']*)'", text
+        )
         if match:
             column = wanted[int(match.group(1))] if int(match.group(1)) < len(wanted) else None
             row = self._find_cell(column, match.group(2))
-            where = f"at data row {row} (line {row + 1} of the file)" if row else "in a block after data row " + str(self.rows)
-            return InputError(self.path, f"value of column {column!r} {where} is not a number: {match.group(2)!r}", column=column, row=row)
+            where = (
+                f"at data row {row} (line {row + 1} of the file)"
+                if row
+                else "in a block after data row " + str(self.rows)
+            )
+            return InputError(
+                self.path,
+                f"value of column {column!r} {where} is not a number: {match.group(2)!r}",
+                column=column,
+                row=row,
+            )
         return InputError(self.path, f"cannot be read as CSV: {text}")
 
     def _find_cell(self, column: str | None, text: str) -> int | None:
-        """The data row of the first cell ``text`` in ``column`` after the rows already read (an error path: a plain scan)."""
+        """The data row of the first cell ``text`` in ``column``
+        after the rows already read (an error path: a plain scan)."""
         header = _read_header(self.path)
         if column not in header:
             return None
@@ -259,21 +297,39 @@ class AccelStream:
                 if d <= 0:
                     epoch += 1
                     segment += 1
-                    self.events.append(StreamEvent("clock", data_row, before, after,
-                        f"{self.path.name}: the clock jumps back from t = {before:.2f} s to t = {after:.2f} s at data row {data_row}: "
-                        f"a new clock epoch ({epoch}) starts there"))
+                    self.events.append(
+                        StreamEvent(
+                            "clock",
+                            data_row,
+                            before,
+                            after,
+                            f"{self.path.name}: the clock jumps back from t = "
+                            f"{before:.2f} s to t = {after:.2f} s at data row {data_row}: "
+                            f"a new clock epoch ({epoch}) starts there",
+                        )
+                    )
                 elif periods > 1.5 and abs(periods - round(periods)) <= GAP_TOLERANCE:
                     segment += 1
                     missing = int(round(periods)) - 1
-                    self.events.append(StreamEvent("gap", data_row, before, after,
-                        f"{self.path.name}: {missing} samples ({missing * step:.1f} s) missing between t = {before:.2f} s and "
-                        f"t = {after:.2f} s (data rows {data_row - 1}-{data_row})"))
+                    self.events.append(
+                        StreamEvent(
+                            "gap",
+                            data_row,
+                            before,
+                            after,
+                            f"{self.path.name}: {missing} samples "
+                            f"({missing * step:.1f} s) missing between t = {before:.2f} s and "
+                            f"t = {after:.2f} s (data rows {data_row - 1}-{data_row})",
+                        )
+                    )
                 else:
                     raise InputError(
                         self.path,
                         f"t is not uniform at sample_rate_hz = {self.spec.sample_rate_hz:g} (step {step:g} s within "
-                        f"{100 * TIME_STEP_TOLERANCE:g} %): step of {d:.6g} s from t = {before:.12g} at data row {data_row - 1} "
-                        f"to t = {after:.12g} at data row {data_row}, and not a whole number of periods (missing samples)",
+                        f"{100 * TIME_STEP_TOLERANCE:g} %): "
+                        f"step of {d:.6g} s from t = {before:.12g} at data row {data_row - 1} "
+                        f"to t = {after:.12g} at data row {data_row}, "
+                        f"and not a whole number of periods (missing samples)",
                         column="t",
                         row=data_row,
                     )
@@ -282,7 +338,9 @@ class AccelStream:
             previous_t = float(time_s[-1])
             row += time_s.size
         if self.rows < 2:
-            raise InputError(self.path, f"{self.path.name} has {self.rows} data row(s); at least 2 are needed", column="t")
+            raise InputError(
+                self.path, f"{self.path.name} has {self.rows} data row(s); at least 2 are needed", column="t"
+            )
 
     def _check_drift(self, piece_t: np.ndarray, t0: float, n0: int, first_row: int, step: float) -> None:
         nominal = t0 + (n0 + np.arange(piece_t.size)) * step
@@ -291,7 +349,8 @@ class AccelStream:
             index = int(drift[0])
             raise InputError(
                 self.path,
-                f"t drifts from the sample_rate_hz = {self.spec.sample_rate_hz:g} grid: t = {piece_t[index]:.12g} at data row "
+                f"t drifts from the sample_rate_hz = {self.spec.sample_rate_hz:g} grid: "
+                f"t = {piece_t[index]:.12g} at data row "
                 f"{first_row + index}, {piece_t[index] - nominal[index]:+.4g} s off; check sample_rate_hz in run.yaml",
                 column="t",
                 row=first_row + index,
@@ -339,7 +398,9 @@ class AccelWriter:
                 self._sink, self.schema, write_options=pacsv.WriteOptions(include_header=False, quoting_style="none")
             )
 
-    def write(self, block: "pa.Table | pa.RecordBatch | list[np.ndarray]", *, row_group_size: int | None = None) -> None:
+    def write(
+        self, block: "pa.Table | pa.RecordBatch | list[np.ndarray]", *, row_group_size: int | None = None
+    ) -> None:
         """Append rows: a table, a record batch, or one array per column (in the order of ``names``).
 
         ``row_group_size``: the largest Parquet row group (None: pyarrow's default); no effect on CSV.
@@ -370,4 +431,3 @@ class AccelWriter:
     def __exit__(self, *exc) -> bool:
         self.close()
         return False
-

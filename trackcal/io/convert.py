@@ -4,7 +4,8 @@ The copy holds the same run.yaml, gps.csv and trolley.csv (copied byte for
 byte) and the accelerations in the other format: columns ``t`` and the
 channels of run.yaml, float64, values as in the file (same units). Parquet
 is written in row groups of ``row_group_rows`` (262 144 rows, about 10 MB
-of five float64 columns) so that a reader can stream it (:class:`trackcal.io.accel_stream.AccelStream`). The rows are checked on
+of five float64 columns) so that a reader can stream it
+(:class:`trackcal.io.accel_stream.AccelStream`). The rows are checked on
 the way as ``trackcal process`` checks them; what the stream survives (a
 truncated last row, gaps, clock resets) is kept as it is, and reported.
 The new folder is staged beside ``out`` and renamed into place; the
@@ -40,7 +41,9 @@ class ConversionResult:
     events: list[str] = field(default_factory=list)
 
 
-def convert_run(run: str | Path, out: str | Path, *, to: str = "parquet", row_group_rows: int = 262_144) -> ConversionResult:
+def convert_run(
+    run: str | Path, out: str | Path, *, to: str = "parquet", row_group_rows: int = 262_144
+) -> ConversionResult:
     """Write ``out``: a copy of the run folder ``run`` with its accelerations in ``to`` ('parquet' or 'csv').
 
     Raises

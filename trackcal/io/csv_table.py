@@ -31,7 +31,22 @@ import pandas as pd
 from trackcal.errors import InputError
 from trackcal.model.names import did_you_mean
 
-__all__ = ["FLOAT_FORMAT", "read_header", "read_columns", "finite_column", "require_columns", "check_strictly_increasing", "format_number", "name_list", "folder_listing", "csv_text", "format_cell", "csv_field", "as_1d", "column_name_problem"]
+__all__ = [
+    "FLOAT_FORMAT",
+    "read_header",
+    "read_columns",
+    "finite_column",
+    "require_columns",
+    "check_strictly_increasing",
+    "format_number",
+    "name_list",
+    "folder_listing",
+    "csv_text",
+    "format_cell",
+    "csv_field",
+    "as_1d",
+    "column_name_problem",
+]
 
 
 #: printf format of every float written.
@@ -55,11 +70,15 @@ def read_header(path: Path) -> list[str]:
     for position, name in enumerate(header, start=1):
         if not name:
             raise InputError(
-                path, f"column {position} of the header has no name (a trailing comma?); header: {line.strip()!r}", row=0
+                path,
+                f"column {position} of the header has no name (a trailing comma?); header: {line.strip()!r}",
+                row=0,
             )
     duplicates = sorted({name for name in header if header.count(name) > 1})
     if duplicates:
-        raise InputError(path, f"column {duplicates[0]!r} appears more than once in the header", column=duplicates[0], row=0)
+        raise InputError(
+            path, f"column {duplicates[0]!r} appears more than once in the header", column=duplicates[0], row=0
+        )
     return header
 
 
@@ -208,7 +227,9 @@ def csv_text(header: Sequence[str], columns: Sequence[Any], *, finite: bool = Fa
     if finite:
         for name, array in zip(header, arrays):
             if not np.all(np.isfinite(array)):
-                raise ValueError(f"column {name} has non-finite values at index {int(np.flatnonzero(~np.isfinite(array))[0])}")
+                raise ValueError(
+                    f"column {name} has non-finite values at index {int(np.flatnonzero(~np.isfinite(array))[0])}"
+                )
     body = _formatted_rows(arrays)
     if not finite:
         body = body.replace("nan", "NaN")  # cells hold numbers only, so 'nan' is always a whole cell
@@ -220,7 +241,8 @@ def _is_cell_column(column: Any) -> bool:
 
 
 def format_cell(value: Any) -> str:
-    """One cell of a CSV table: ``true``/``false``, text (:func:`csv_field`), an integer's digits, a float by ``FLOAT_FORMAT``."""
+    """One cell of a CSV table: ``true``/``false``, text
+    (:func:`csv_field`), an integer's digits, a float by ``FLOAT_FORMAT``."""
     if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
     if isinstance(value, str):
@@ -232,7 +254,8 @@ def format_cell(value: Any) -> str:
 
 
 def csv_field(text: str) -> str:
-    """``text`` as a CSV field: in double quotes (inner ones doubled) where it holds a comma, a quote or a line break."""
+    """``text`` as a CSV field: in double quotes
+    (inner ones doubled) where it holds a comma, a quote or a line break."""
     return '"' + text.replace('"', '""') + '"' if any(character in text for character in ',"\r\n') else text
 
 

@@ -1,4 +1,5 @@
-"""What every YAML document trackcal reads shares: a loader that rejects duplicate keys, the strict schema base and the dotted-key setter.
+"""What every YAML document trackcal reads shares:
+a loader that rejects duplicate keys, the strict schema base and the dotted-key setter.
 
 The simulator config (:mod:`trackcal.simulate.config`) and the experiment
 files (:mod:`trackcal.sweep.schema`) are pydantic schemas on
@@ -43,7 +44,9 @@ def _construct_unique_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -
         try:
             duplicate = key in result
         except TypeError:
-            raise yaml.constructor.ConstructorError(None, None, f"unhashable key {key!r}", key_node.start_mark) from None
+            raise yaml.constructor.ConstructorError(
+                None, None, f"unhashable key {key!r}", key_node.start_mark
+            ) from None
         if duplicate:
             raise DuplicateKeyError(key, key_node.start_mark)
         result[key] = loader.construct_object(value_node, deep=True)
@@ -59,7 +62,8 @@ def load_yaml(text: str) -> Any:
 
 
 def read_yaml(path: Path, what: str) -> Any:
-    """The YAML document of a file (:func:`load_yaml` of its UTF-8 text), every fault one :class:`InputError` naming the file.
+    """The YAML document of a file (:func:`load_yaml` of its UTF-8 text),
+    every fault one :class:`InputError` naming the file.
 
     Parameters
     ----------

@@ -6,7 +6,8 @@ the shipped standards (:mod:`trackcal.io.standards`) check what they read
 with these functions, so that one fault reads the same wherever it is met:
 
 - not a mapping: ``'rails.left' must be a mapping of keys to values, got a list``;
-- an unknown key: ``unknown key 'gain2' in rails.left.filter; did you mean 'gain_2'? (known keys in rails.left.filter: ...)``;
+- an unknown key:
+  ``unknown key 'gain2' in rails.left.filter; did you mean 'gain_2'? (known keys in rails.left.filter: ...)``;
 - a missing key: ``required key timing.delay_s is missing (required in timing: delay_s)``;
 - not a number: ``timing.delay_s must be a number, got 'soon'`` (also: finite, > 0);
 - not one of the choices: ``reference.travel must be 'increasing' or 'decreasing', got 'up'``;
@@ -59,11 +60,15 @@ def require_mapping(value: Any, path: Path, where: str) -> dict:
     """
     if not isinstance(value, dict):
         what = f"{where!r}" if where else "the file"
-        raise InputError(path, f"{what} must be a mapping of keys to values, got {kind_of(value)}", column=where or None)
+        raise InputError(
+            path, f"{what} must be a mapping of keys to values, got {kind_of(value)}", column=where or None
+        )
     return value
 
 
-def check_keys(mapping: dict, known: Sequence[str] | None, path: Path, where: str, *, required: Sequence[str] = ()) -> None:
+def check_keys(
+    mapping: dict, known: Sequence[str] | None, path: Path, where: str, *, required: Sequence[str] = ()
+) -> None:
     """Refuse a key not in ``known`` (suggesting the nearest) and a ``required`` key that is absent.
 
     Parameters
@@ -98,7 +103,8 @@ def check_keys(mapping: dict, known: Sequence[str] | None, path: Path, where: st
 
 
 def number(value: Any, path: Path, key: str, *, positive: bool = False) -> float:
-    """``value`` as a finite float (numeric text accepted: PyYAML reads ``1.55e7`` as text); else an :class:`InputError`.
+    """``value`` as a finite float (numeric text accepted:
+    PyYAML reads ``1.55e7`` as text); else an :class:`InputError`.
 
     Parameters
     ----------
@@ -118,7 +124,9 @@ def number(value: Any, path: Path, key: str, *, positive: bool = False) -> float
     """
     parsed = None
     if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 2**1023:
-        raise InputError(path, f"{key} must be a finite number, got an integer of {len(str(abs(value)))} digits", column=key)
+        raise InputError(
+            path, f"{key} must be a finite number, got an integer of {len(str(abs(value)))} digits", column=key
+        )
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         parsed = float(value)
     elif isinstance(value, str):

@@ -16,14 +16,19 @@ import numpy as np
 
 from trackcal.errors import InputError
 from trackcal.io.run import GpsFixes
-from trackcal.io.csv_table import read_columns as _read_columns, read_header as _read_header, require_columns as _require_columns
+from trackcal.io.csv_table import (
+    read_columns as _read_columns,
+    read_header as _read_header,
+    require_columns as _require_columns,
+)
 from trackcal.io.run import GPS_COLUMNS as _GPS_COLUMNS
 
 __all__ = ["GpsEpoch", "read_gps_epochs", "split_epochs"]
 
 
 def split_epochs(time_s: np.ndarray) -> list[tuple[int, int]]:
-    """Ranges ``[start, stop)`` of strictly increasing time: a new epoch starts where the clock jumps back or repeats."""
+    """Ranges ``[start, stop)`` of strictly increasing time:
+    a new epoch starts where the clock jumps back or repeats."""
     t = np.asarray(time_s, dtype=float)
     if t.size == 0:
         return []
@@ -52,7 +57,9 @@ def read_gps_epochs(path: str | Path) -> tuple[list[GpsEpoch], list[str]]:
     for column, limit in (("lat", 90.0), ("lon", 180.0)):
         outside = np.flatnonzero(np.abs(values[column]) > limit)
         if outside.size:
-            raise InputError(path, f"{column} is outside [-{limit:g}, {limit:g}] degrees", column=column, row=int(outside[0]) + 1)
+            raise InputError(
+                path, f"{column} is outside [-{limit:g}, {limit:g}] degrees", column=column, row=int(outside[0]) + 1
+            )
     epochs, messages = [], []
     for number, (a, b) in enumerate(split_epochs(t)):
         if number:
@@ -60,7 +67,11 @@ def read_gps_epochs(path: str | Path) -> tuple[list[GpsEpoch], list[str]]:
                 f"{path.name}: the clock jumps back from t = {t[a - 1]:.2f} s to t = {t[a]:.2f} s at data row {a + 1}: "
                 f"a new clock epoch ({number}) starts there"
             )
-        fixes = GpsFixes(time_s=t[a:b].copy(), latitude_deg=values["lat"][a:b].copy(),
-                         longitude_deg=values["lon"][a:b].copy(), altitude_m=values["alt"][a:b].copy())
+        fixes = GpsFixes(
+            time_s=t[a:b].copy(),
+            latitude_deg=values["lat"][a:b].copy(),
+            longitude_deg=values["lon"][a:b].copy(),
+            altitude_m=values["alt"][a:b].copy(),
+        )
         epochs.append(GpsEpoch(fixes, a + 1))
     return epochs, messages

@@ -20,7 +20,15 @@ from trackcal.io.atomic import atomic_write_text
 from trackcal.model.rails import RAILS
 from trackcal.io.csv_table import FLOAT_FORMAT, as_1d, csv_text, read_header, require_columns
 
-__all__ = ["PROFILE_COLUMNS", "DEFECT_COLUMNS", "DEFECT_KINDS", "write_profile_csv", "write_defects_csv", "read_profile_csv", "read_defects_csv"]
+__all__ = [
+    "PROFILE_COLUMNS",
+    "DEFECT_COLUMNS",
+    "DEFECT_KINDS",
+    "write_profile_csv",
+    "write_defects_csv",
+    "read_profile_csv",
+    "read_defects_csv",
+]
 
 
 PROFILE_COLUMNS = ("milepost_m", "z_left_mm", "z_right_mm")
@@ -161,7 +169,9 @@ def read_defects_csv(path: str | Path) -> list[dict[str, Any]]:
         defect: dict[str, Any] = {}
         for column, allowed in (("rail", RAILS), ("kind", DEFECT_KINDS)):
             if row[column] not in allowed:
-                raise InputError(path, f"{column} must be {' or '.join(allowed)}, got {row[column]!r}", column=column, row=number)
+                raise InputError(
+                    path, f"{column} must be {' or '.join(allowed)}, got {row[column]!r}", column=column, row=number
+                )
             defect[column] = row[column]
         for column in DEFECT_COLUMNS[2:]:
             try:

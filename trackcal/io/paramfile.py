@@ -10,7 +10,8 @@ Layout (``format: trackcal-parameters/1``)::
     rails:
       right:
         filter: {k_a_rad_per_m: ..., ..., phase_offset_rad: ...}   # paper variant
-        sensor: {sensor_corner_hz: ..., second_corner_ratio: ..., gain: ..., longest_wavelength_m: ..., lowest_frequency_hz: ...}
+        sensor: {sensor_corner_hz: ..., second_corner_ratio: ..., gain: ...,
+                 longest_wavelength_m: ..., lowest_frequency_hz: ...}
         vehicle: {m1_kg: ..., m2_kg: ..., k1_N_per_m: ..., k2_N_per_m: ..., c2_N_s_per_m: ..., wheelbase_m: ...}
         position_offset_m: 0.0
       left: ...
@@ -105,7 +106,17 @@ TABLE2_FILE = "real_vibroengineering_table2_filter.yaml"
 TABLE3_FILE = "real_vibroengineering_table3_vehicle.yaml"
 VARIANT_BLOCKS = {"paper": "filter", "sensor": "sensor"}
 SENSOR_FIELDS = ("sensor_corner_hz", "second_corner_ratio", "gain", "longest_wavelength_m", "lowest_frequency_hz")
-_TOP_KEYS = ("format", "kind", "variant", "phase_convention", "smoothing_width_rad_per_m", "rails", "timing", "provenance", "source")
+_TOP_KEYS = (
+    "format",
+    "kind",
+    "variant",
+    "phase_convention",
+    "smoothing_width_rad_per_m",
+    "rails",
+    "timing",
+    "provenance",
+    "source",
+)
 _TIMING_KEYS = ("delay_s", "delay_standard_error_s", "method", "separable", "assumption", "diagnostics", "runs")
 TIMING_METHODS = ("random_effects", "within_passes", "prior", "given")
 
@@ -182,7 +193,9 @@ class SystemTiming:
     def to_document(self) -> dict[str, Any]:
         return {
             "delay_s": float(self.delay_s),
-            "delay_standard_error_s": None if self.delay_standard_error_s is None else float(self.delay_standard_error_s),
+            "delay_standard_error_s": None
+            if self.delay_standard_error_s is None
+            else float(self.delay_standard_error_s),
             "method": self.method,
             "separable": bool(self.separable),
             "assumption": self.assumption,
@@ -271,7 +284,6 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
     """
     path = Path(path)
     if not path.exists() and not path.is_absolute() and len(path.parts) == 1:
-
         if (PARAMETERS_DIR / path).exists():
             path = PARAMETERS_DIR / path
     document = read_document(path)
@@ -287,20 +299,30 @@ def load_parameter_set(path: str | Path) -> CalibratedParameters:
         for rail, block in require_mapping(document.get("rails"), path, "rails").items():
             rails[str(rail)] = RailParameters(values=_filter_values(block, path, f"rails.{rail}"))
         return CalibratedParameters(
-            variant="paper", rails=rails, smoothing_width_rad_per_m=None, provenance={"source": document.get("source")},
-            kind="filter", source=path,
+            variant="paper",
+            rails=rails,
+            smoothing_width_rad_per_m=None,
+            provenance={"source": document.get("source")},
+            kind="filter",
+            source=path,
         )
     if kind == "vehicle":
         check_keys(document, ("source", "kind", "vehicle"), path, "")
         vehicle = _vehicle(document.get("vehicle"), path, "vehicle", require_all=True)
         return CalibratedParameters(
-            variant="paper", rails={}, provenance={"source": document.get("source")}, kind="vehicle", source=path, vehicle=vehicle
+            variant="paper",
+            rails={},
+            provenance={"source": document.get("source")},
+            kind="vehicle",
+            source=path,
+            vehicle=vehicle,
         )
     raise InputError(path, f"unknown kind {kind!r}; expected calibrated, filter or vehicle", column="kind")
 
 
 def table2_filters() -> dict[str, FilterParameters]:
-    """The paper's Table 2 (L(k) and P(k) per rail, phase in the paper's convention), from the shipped parameter file."""
+    """The paper's Table 2 (L(k) and P(k) per rail,
+    phase in the paper's convention), from the shipped parameter file."""
     return dict(_table2())
 
 
@@ -384,7 +406,11 @@ def from_calibration(
     rail_provenance = {}
     for rail, rail_result in result.rails.items():
         problem = problems[rail]
-        names = [name for name in problem.parameterisation.specs if name not in ("k1_N_per_m", "c2_N_s_per_m", "position_offset_m")]
+        names = [
+            name
+            for name in problem.parameterisation.specs
+            if name not in ("k1_N_per_m", "c2_N_s_per_m", "position_offset_m")
+        ]
         rails[rail] = RailParameters(
             values={name: float(rail_result.values[name]) for name in names},
             vehicle=rail_result.vehicle,
@@ -462,8 +488,13 @@ def _parse_calibrated(document: dict, path: Path) -> CalibratedParameters:
     provenance = require_mapping(document.get("provenance") or {}, path, "provenance")
     timing = _timing(document["timing"], path) if document.get("timing") is not None else None
     return CalibratedParameters(
-        variant=variant, rails=rails, smoothing_width_rad_per_m=width, provenance=provenance,
-        kind=str(document.get("kind", "calibrated")), source=path, timing=timing,
+        variant=variant,
+        rails=rails,
+        smoothing_width_rad_per_m=width,
+        provenance=provenance,
+        kind=str(document.get("kind", "calibrated")),
+        source=path,
+        timing=timing,
     )
 
 
@@ -472,7 +503,11 @@ def _timing(block: Any, path: Path) -> SystemTiming:
     check_keys(block, _TIMING_KEYS, path, "timing", required=("delay_s",))
     delay = number(block["delay_s"], path, "timing.delay_s")
     if abs(delay) > 5.0:
-        raise InputError(path, f"a system delay of {delay:g} s is not plausible (GPS latency and filters: well under 1 s)", column="timing.delay_s")
+        raise InputError(
+            path,
+            f"a system delay of {delay:g} s is not plausible (GPS latency and filters: well under 1 s)",
+            column="timing.delay_s",
+        )
     error = block.get("delay_standard_error_s")
     if error is not None:
         error = number(error, path, "timing.delay_standard_error_s")
@@ -485,8 +520,13 @@ def _timing(block: Any, path: Path) -> SystemTiming:
     if not isinstance(runs, list) or not all(isinstance(item, dict) for item in runs):
         raise InputError(path, "must be a list of mappings", column="timing.runs")
     return SystemTiming(
-        delay_s=delay, delay_standard_error_s=error, method=str(method), separable=separable,
-        assumption=str(block.get("assumption") or ""), diagnostics=diagnostics, runs=runs,
+        delay_s=delay,
+        delay_standard_error_s=error,
+        method=str(method),
+        separable=separable,
+        assumption=str(block.get("assumption") or ""),
+        diagnostics=diagnostics,
+        runs=runs,
     )
 
 
@@ -518,7 +558,9 @@ def _vehicle(block: Any, path: Path, where: str, require_all: bool = False) -> V
 def _check_convention(document: dict, path: Path) -> None:
     convention = document.get("phase_convention", "paper")
     if convention != "paper":
-        raise InputError(path, f"phase_convention must be 'paper' (Table 2's), got {convention!r}", column="phase_convention")
+        raise InputError(
+            path, f"phase_convention must be 'paper' (Table 2's), got {convention!r}", column="phase_convention"
+        )
 
 
 def read_document(path: str | Path) -> dict:

@@ -55,7 +55,9 @@ def load_priors(path: str | Path | None = None) -> PriorSet:
         entry = require_mapping(entry, path, where)
         check_keys(entry, ("mean", "sd", "log_sd"), path, where, required=("mean",))
         if ("sd" in entry) == ("log_sd" in entry):
-            raise InputError(path, f"{where}: give either sd (plain) or log_sd (natural log), not both or neither", column=where)
+            raise InputError(
+                path, f"{where}: give either sd (plain) or log_sd (natural log), not both or neither", column=where
+            )
         log = "log_sd" in entry
         mean = number(entry["mean"], path, f"{where}.mean", positive=log)
         width = number(entry["log_sd" if log else "sd"], path, f"{where}.{'log_sd' if log else 'sd'}", positive=True)

@@ -67,7 +67,8 @@ class ChannelSpec:
     """One column of accel.csv and where its sensor sits."""
 
     name: str
-    axle: int  # 1 = leading axle in the direction of travel (travel: both: physical numbering, 1 leads while mileposts grow)
+    # 1 = leading axle in the direction of travel (travel: both: physical numbering, 1 leads while mileposts grow)
+    axle: int
     rail: Rail
 
 

@@ -66,8 +66,15 @@ from trackcal.io.csv_table import (
 )
 
 __all__ = [
-    "TIME_STEP_TOLERANCE", "TIME_DRIFT_TOLERANCE_SAMPLES", "read_run", "read_metadata", "read_accel", "read_gps", "read_trolley",
-    "check_accel_columns", "metadata_from_document",
+    "TIME_STEP_TOLERANCE",
+    "TIME_DRIFT_TOLERANCE_SAMPLES",
+    "read_run",
+    "read_metadata",
+    "read_accel",
+    "read_gps",
+    "read_trolley",
+    "check_accel_columns",
+    "metadata_from_document",
 ]
 
 
@@ -281,8 +288,10 @@ def _read_accel(path: Path, spec: AccelerometerSpec) -> tuple[AccelRecording, li
             row = int(beyond[0]) + 1
             raise InputError(
                 path,
-                f"value of column {name!r} at data row {row} (line {row + 1} of the file) is {format_number(values[name][row - 1])} "
-                f"{spec.units}, beyond {ACCELERATION_LIMIT_M_PER_S2:g} m/s^2 (about 1000 g): not an axle-box acceleration; "
+                f"value of column {name!r} at data row {row} "
+                f"(line {row + 1} of the file) is {format_number(values[name][row - 1])} "
+                f"{spec.units}, beyond {ACCELERATION_LIMIT_M_PER_S2:g} m/s^2 "
+                f"(about 1000 g): not an axle-box acceleration; "
                 "check the value and accelerometers.units in run.yaml",
                 column=name,
                 row=row,
@@ -311,7 +320,8 @@ def check_accel_columns(path: Path, header: Sequence[str], spec: AccelerometerSp
                 path,
                 f"column {channel.name!r} missing from {path.name}; it is named in run.yaml "
                 f"accelerometers.channels (axle {channel.axle}, {channel.rail} rail); columns present: "
-                f"{name_list(header)}{did_you_mean(channel.name, [c for c in header if c not in configured], cutoff=0.5)}",
+                f"{name_list(header)}"
+                f"{did_you_mean(channel.name, [c for c in header if c not in configured], cutoff=0.5)}",
                 column=channel.name,
             )
     return ["t"] + [channel.name for channel in spec.channels]
@@ -397,8 +407,14 @@ def _parse_vehicle(value: Any, path: Path) -> tuple[VehicleParameters, tuple[str
         return table3_vehicle(), tuple(VEHICLE_FIELDS), None
     block = require_mapping(value, path, "vehicle")
     check_keys(block, tuple(VEHICLE_FIELDS) + _VEHICLE_PLACEMENT_KEYS, path, "vehicle")
-    antenna = number(block["antenna_from_axle1_m"], path, "vehicle.antenna_from_axle1_m") if "antenna_from_axle1_m" in block else None
-    given = {name: number(block[name], path, f"vehicle.{name}", positive=True) for name in block if name in VEHICLE_FIELDS}
+    antenna = (
+        number(block["antenna_from_axle1_m"], path, "vehicle.antenna_from_axle1_m")
+        if "antenna_from_axle1_m" in block
+        else None
+    )
+    given = {
+        name: number(block[name], path, f"vehicle.{name}", positive=True) for name in block if name in VEHICLE_FIELDS
+    }
     defaulted = tuple(name for name in VEHICLE_FIELDS if name not in given)
     return VehicleParameters.from_dict(given, defaults=table3_vehicle()), defaulted, antenna
 
@@ -461,7 +477,9 @@ def _parse_accelerometers(value: Any, path: Path) -> AccelerometerSpec:
         check_keys(entry, _CHANNEL_KEYS, path, key, required=_CHANNEL_KEYS)
         axle = entry["axle"]
         if isinstance(axle, bool) or not isinstance(axle, int) or axle < 1:
-            raise InputError(path, f"{key}.axle must be a whole number >= 1 (1 = leading axle), got {axle!r}", column=f"{key}.axle")
+            raise InputError(
+                path, f"{key}.axle must be a whole number >= 1 (1 = leading axle), got {axle!r}", column=f"{key}.axle"
+            )
         rail = choice(entry["rail"], RAILS, path, f"{key}.rail")
         if (axle, rail) in seen:
             raise InputError(
@@ -478,7 +496,9 @@ def _parse_crs(value: Any, path: Path) -> str:
     if isinstance(value, int) and not isinstance(value, bool):
         value = f"EPSG:{value}"
     if not isinstance(value, str) or not value.strip():
-        raise InputError(path, f"survey.crs must be a CRS code such as 'EPSG:23030', got {value!r}", column="survey.crs")
+        raise InputError(
+            path, f"survey.crs must be a CRS code such as 'EPSG:23030', got {value!r}", column="survey.crs"
+        )
     try:
         crs = pyproj.CRS.from_user_input(value)
     except pyproj.exceptions.CRSError as error:
@@ -490,7 +510,11 @@ def _parse_crs(value: Any, path: Path) -> str:
         ) from None
     units = [axis.unit_name for axis in crs.axis_info[:2]]
     if not crs.is_projected or any(unit not in ("metre", "meter") for unit in units):
-        kind = "geographic (degrees)" if crs.is_geographic else f"not projected in metres (axis units: {', '.join(units) or 'none'})"
+        kind = (
+            "geographic (degrees)"
+            if crs.is_geographic
+            else f"not projected in metres (axis units: {', '.join(units) or 'none'})"
+        )
         raise InputError(
             path,
             f"survey.crs {value!r} ({crs.name}) is {kind}; the survey CRS must be projected in metres, "
@@ -520,8 +544,10 @@ def _check_uniform_time(path: Path, time_s: np.ndarray, sample_rate_hz: float) -
         raise InputError(
             path,
             f"t is not uniform at sample_rate_hz = {sample_rate_hz:g} (step {step:g} s within "
-            f"{100 * TIME_STEP_TOLERANCE:g} %): step of {steps[index - 1]:.6g} s from t = {format_number(time_s[index - 1])} at "
-            f"data row {index} to t = {format_number(time_s[index])} at data row {index + 1}; missing samples must not be "
+            f"{100 * TIME_STEP_TOLERANCE:g} %): "
+            f"step of {steps[index - 1]:.6g} s from t = {format_number(time_s[index - 1])} at "
+            f"data row {index} to t = {format_number(time_s[index])} at "
+            f"data row {index + 1}; missing samples must not be "
             "dropped from accel.csv, and sample_rate_hz in run.yaml must match the file",
             column="t",
             row=index + 1,
@@ -533,8 +559,10 @@ def _check_uniform_time(path: Path, time_s: np.ndarray, sample_rate_hz: float) -
         mean_rate = (time_s.size - 1) / (time_s[-1] - time_s[0])
         raise InputError(
             path,
-            f"t drifts from the sample_rate_hz = {sample_rate_hz:g} grid: t = {format_number(time_s[index])} at data row "
-            f"{index + 1}, where t[0] + {index} / sample_rate_hz = {format_number(nominal[index])}; the mean rate of the file is "
+            f"t drifts from the sample_rate_hz = {sample_rate_hz:g} grid: "
+            f"t = {format_number(time_s[index])} at data row "
+            f"{index + 1}, where t[0] + {index} / sample_rate_hz = "
+            f"{format_number(nominal[index])}; the mean rate of the file is "
             f"{mean_rate:.6g} Hz: check sample_rate_hz in run.yaml",
             column="t",
             row=index + 1,

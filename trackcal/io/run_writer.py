@@ -166,7 +166,8 @@ def _run_yaml_text(metadata: RunMetadata) -> str:
         "  channels:",
     ]
     lines += [
-        f"    {_yaml_text(c.name, key=True)}: {{axle: {int(c.axle)}, rail: {_yaml_text(c.rail)}}}" for c in spec.channels
+        f"    {_yaml_text(c.name, key=True)}: {{axle: {int(c.axle)}, rail: {_yaml_text(c.rail)}}}"
+        for c in spec.channels
     ]
     reference = metadata.reference
     lines += [

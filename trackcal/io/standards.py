@@ -40,7 +40,8 @@ def load_nrv_limits(path: str | Path = NRV_LIMITS_FILE) -> NrvLimits:
 
 
 def load_level_limits(path: str | Path = LEVEL_LIMITS_FILE) -> tuple[list[tuple[float, LevelLimits]], str]:
-    """The EN 13848-5 speed classes of a YAML file: ``[(up_to_km_per_h, LevelLimits), ...]`` in speed order, and the source.
+    """The EN 13848-5 speed classes of a YAML file:
+    ``[(up_to_km_per_h, LevelLimits), ...]`` in speed order, and the source.
 
     A range (``[low, high]``) is taken at the end named by ``range_choice`` (``low``, the strictest, or ``high``).
     """
@@ -83,5 +84,9 @@ def level_limits_for_speed(line_speed_km_per_h: float, path: str | Path = LEVEL_
     for up_to, limits in classes:
         if line_speed_km_per_h <= up_to:
             return limits
-    raise InputError(Path(path), f"no speed class holds a line speed of {line_speed_km_per_h:g} km/h (the table ends at "
-                                 f"{classes[-1][0]:g} km/h)", column="speed_classes")
+    raise InputError(
+        Path(path),
+        f"no speed class holds a line speed of {line_speed_km_per_h:g} km/h (the table ends at "
+        f"{classes[-1][0]:g} km/h)",
+        column="speed_classes",
+    )

@@ -27,8 +27,10 @@ from trackcal.errors import InputError, TrackcalError
 __all__ = ["read_utf8", "read_json", "write_utf8"]
 
 _WIDE_BOMS = (
-    (codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
-    (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16"),
+    (codecs.BOM_UTF32_LE, "UTF-32"),
+    (codecs.BOM_UTF32_BE, "UTF-32"),
+    (codecs.BOM_UTF16_LE, "UTF-16"),
+    (codecs.BOM_UTF16_BE, "UTF-16"),
 )
 
 
@@ -57,16 +59,22 @@ def read_utf8(path: str | Path, *, error: Callable[[str, int | None], TrackcalEr
         if data.startswith(bom):
             return _raise(make(f"the file is {name} text; save it as UTF-8", None))
     if b"\x00" in data[:4096] and data.count(b"\x00") > len(data) // 4:
-        return _raise(make("the file holds NUL bytes (UTF-16 or UTF-32 text without a byte-order mark?); save it as UTF-8", None))
+        return _raise(
+            make("the file holds NUL bytes (UTF-16 or UTF-32 text without a byte-order mark?); save it as UTF-8", None)
+        )
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as problem:
         start = problem.start + (3 if data.startswith(codecs.BOM_UTF8) else 0)
         line = data.count(b"\n", 0, start) + 1
         column = start - (data.rfind(b"\n", 0, start) + 1) + 1
-        return _raise(make(
-            f"not UTF-8 text: byte 0x{data[start]:02x} at line {line}, column {column} ({problem.reason}); "
-            "save the file as UTF-8 (a latin-1 or cp1252 file has to be converted)", line))
+        return _raise(
+            make(
+                f"not UTF-8 text: byte 0x{data[start]:02x} at line {line}, column {column} ({problem.reason}); "
+                "save the file as UTF-8 (a latin-1 or cp1252 file has to be converted)",
+                line,
+            )
+        )
 
 
 def _raise(exception: TrackcalError) -> str:
@@ -98,7 +106,8 @@ def write_utf8(path: str | Path, text: str, *, sync: bool = False) -> Path:
     text
         The content; ``\\n`` stays ``\\n``.
     sync
-        Flush the file to disk before returning (a staging folder renamed into place after a crash must hold whole files).
+        Flush the file to disk before returning
+        (a staging folder renamed into place after a crash must hold whole files).
 
     Returns
     -------
@@ -112,4 +121,3 @@ def write_utf8(path: str | Path, text: str, *, sync: bool = False) -> Path:
             stream.flush()
             os.fsync(stream.fileno())
     return path
-

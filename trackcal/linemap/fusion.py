@@ -196,14 +196,24 @@ def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = OUTLI
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 enough = count >= OUTLIER_MIN_RUNS
-                median = np.nanmedian(np.where(enough, banded, np.nan), axis=0) if enough.any() else np.full(grid_m.size, np.nan)
-                mad = 1.4826 * np.nanmedian(np.abs(banded - median), axis=0) if enough.any() else np.full(grid_m.size, np.nan)
+                median = (
+                    np.nanmedian(np.where(enough, banded, np.nan), axis=0)
+                    if enough.any()
+                    else np.full(grid_m.size, np.nan)
+                )
+                mad = (
+                    1.4826 * np.nanmedian(np.abs(banded - median), axis=0)
+                    if enough.any()
+                    else np.full(grid_m.size, np.nan)
+                )
         limit = np.maximum(OUTLIER_MADS * np.nan_to_num(mad, nan=np.inf), OUTLIER_FLOOR_MM)
         deviation = np.abs(banded - median)
         outlier = np.isfinite(deviation) & (deviation > limit) & (count >= OUTLIER_MIN_RUNS)
         # a stretch, not single points: grow each flagged point by OUTLIER_MARGIN_M either side
         margin = max(1, int(round(OUTLIER_MARGIN_M / spacing)))
-        grown = np.array([np.convolve(row.astype(float), np.ones(2 * margin + 1), mode="same") > 0 for row in outlier]).reshape(outlier.shape)
+        grown = np.array(
+            [np.convolve(row.astype(float), np.ones(2 * margin + 1), mode="same") > 0 for row in outlier]
+        ).reshape(outlier.shape)
         outlier = grown & np.isfinite(stack)
         rail_noise = {}
         weights = []
@@ -219,7 +229,9 @@ def fuse(grid_m: np.ndarray, runs: list[StoredRun], band: WavelengthBand = OUTLI
             if usable.sum() > 100:
                 leave_one_out = (total_sum[usable] - clean[row][usable]) / others[usable]
                 # var(z_i - mean of m others) = sigma^2 (1 + 1/m) for runs of equal noise
-                sigma = float(np.sqrt(np.mean((clean[row][usable] - leave_one_out) ** 2 / (1.0 + 1.0 / others[usable]))))
+                sigma = float(
+                    np.sqrt(np.mean((clean[row][usable] - leave_one_out) ** 2 / (1.0 + 1.0 / others[usable])))
+                )
             sigma = max(sigma, 0.05)
             rail_noise[run.run_id] = sigma
             weights.append(1.0 / sigma**2)
@@ -329,7 +341,11 @@ def _direction_split(gps_runs: list[StoredRun]) -> float:
 
 
 def segment_sd(
-    grid_m: np.ndarray, z_mm: np.ndarray, segment_m: float = 200.0, band: WavelengthBand = EN13848_BANDS["D1"], min_fraction: float = 0.9
+    grid_m: np.ndarray,
+    z_mm: np.ndarray,
+    segment_m: float = 200.0,
+    band: WavelengthBand = EN13848_BANDS["D1"],
+    min_fraction: float = 0.9,
 ) -> list[tuple[float, float, float]]:
     """EN 13848-6 standard deviation of the D1 longitudinal level per segment.
 

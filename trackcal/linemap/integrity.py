@@ -14,7 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from trackcal.linemap.schema import APPLICATION_ID, ROW_FIELDS, SCHEMA_VERSION, SQLITE_HEADER, TRACK_STEP_M, MapFileError
+from trackcal.linemap.schema import (
+    APPLICATION_ID,
+    ROW_FIELDS,
+    SCHEMA_VERSION,
+    SQLITE_HEADER,
+    TRACK_STEP_M,
+    MapFileError,
+)
 
 __all__ = ["check_header", "verify", "check_contents", "MAX_LINE_LENGTH_M"]
 
@@ -75,7 +82,9 @@ def verify(connection: sqlite3.Connection, path: Path, *, full: bool = True) -> 
     except (sqlite3.DatabaseError, UnicodeDecodeError) as error:  # SQLite's text of a damaged page need not be UTF-8
         raise MapFileError(path, f"not a readable line map ({error})") from None
     if not all(isinstance(key, str) and isinstance(value, str) for key, value in meta.items()):
-        raise MapFileError(path, "the map metadata holds values that are not text: the map was written by another program or edited")
+        raise MapFileError(
+            path, "the map metadata holds values that are not text: the map was written by another program or edited"
+        )
     version = meta.get("schema_version")
     if version != str(SCHEMA_VERSION):
         raise MapFileError(path, f"line map schema version {version!r}; this trackcal reads version {SCHEMA_VERSION}")
@@ -92,8 +101,10 @@ def verify(connection: sqlite3.Connection, path: Path, *, full: bool = True) -> 
     missing, unknown = [c for c in expected if c not in columns], [c for c in columns if c not in expected]
     if missing or unknown:
         raise MapFileError(
-            path, f"the runs table is not that of schema version {SCHEMA_VERSION}"
-            + (f"; it lacks {', '.join(missing)}" if missing else "") + (f"; it has {', '.join(unknown)}, unknown" if unknown else "")
+            path,
+            f"the runs table is not that of schema version {SCHEMA_VERSION}"
+            + (f"; it lacks {', '.join(missing)}" if missing else "")
+            + (f"; it has {', '.join(unknown)}, unknown" if unknown else ""),
         )
     return meta
 
@@ -103,7 +114,15 @@ _DIRECTIONS = ("increasing", "decreasing")
 _STATUSES = ("gps", "registered", "anchored")
 _TEXT = ("run_id", "added_utc", "name", "vehicle", "parameter_file_sha256", "direction", "status", "notes")
 _OPTIONAL_TEXT = ("started_utc", "parameter_file_name", "run_sha256")
-_OPTIONAL_REAL = ("correlation", "correlation_before", "global_lag_m", "overlap_m", "survey_start_m", "survey_end_m", "survey_sd_m")
+_OPTIONAL_REAL = (
+    "correlation",
+    "correlation_before",
+    "global_lag_m",
+    "overlap_m",
+    "survey_start_m",
+    "survey_end_m",
+    "survey_sd_m",
+)
 _INTEGERS = ("first_index", "point_count", "track_first_index")
 
 
@@ -135,17 +154,25 @@ def check_contents(the_map: Any, path: Path) -> None:
     if not 0.01 <= spacing <= 10.0:
         fail(f"grid spacing {spacing!r} m in the map metadata (expected 0.01-10 m)", column="meta.grid_spacing_m")
     if step != TRACK_STEP_M:  # not in the rows' hash: the one value this trackcal writes
-        fail(f"track step {step!r} m in the map metadata; maps are written with {TRACK_STEP_M:g} m: the metadata was edited",
-             column="meta.track_step_m")
+        fail(
+            f"track step {step!r} m in the map metadata; "
+            f"maps are written with {TRACK_STEP_M:g} m: the metadata was edited",
+            column="meta.track_step_m",
+        )
     if not isinstance(the_map.meta["line"], str) or not the_map.meta["line"].strip():
         fail("the map metadata names no line", column="meta.line")
     firsts, ends = [], []
     for number, row in enumerate(the_map.rows, start=1):
+
         def check(column: str, ok: bool, expected: str):
             if not ok:
                 value = row[column]
                 shown = f"{len(value)} bytes" if isinstance(value, bytes) else repr(value)[:60]
-                fail(f"{shown} where {expected} is expected: the map was written by another program or edited", number, column)
+                fail(
+                    f"{shown} where {expected} is expected: the map was written by another program or edited",
+                    number,
+                    column,
+                )
 
         for column in _TEXT:
             check(column, isinstance(row[column], str), "text")
@@ -157,43 +184,102 @@ def check_contents(the_map: Any, path: Path) -> None:
             check(column, _is_integer(row[column]), "an integer")
         for column in ("speed_min_km_h", "speed_max_km_h"):
             check(column, _is_real(row[column]) and 0.0 <= row[column] <= 1000.0, "a speed of 0-1000 km/h")
-        check("line_speed_km_h", _is_real(row["line_speed_km_h"]) and 0.0 < row["line_speed_km_h"] <= 1000.0, "a line speed of 0-1000 km/h")
+        check(
+            "line_speed_km_h",
+            _is_real(row["line_speed_km_h"]) and 0.0 < row["line_speed_km_h"] <= 1000.0,
+            "a line speed of 0-1000 km/h",
+        )
         check("gps_sd_m", _is_real(row["gps_sd_m"]) and 1e-3 <= row["gps_sd_m"] <= 1e4, "a GPS error of 0.001-10000 m")
-        check("anchor_lag_m", _is_real(row["anchor_lag_m"]) and abs(row["anchor_lag_m"]) <= MAX_LINE_LENGTH_M, "a lag in metres")
+        check(
+            "anchor_lag_m",
+            _is_real(row["anchor_lag_m"]) and abs(row["anchor_lag_m"]) <= MAX_LINE_LENGTH_M,
+            "a lag in metres",
+        )
         for column in _OPTIONAL_REAL:
-            check(column, row[column] is None or (_is_real(row[column]) and abs(row[column]) <= MAX_LINE_LENGTH_M), "a number or nothing")
+            check(
+                column,
+                row[column] is None or (_is_real(row[column]) and abs(row[column]) <= MAX_LINE_LENGTH_M),
+                "a number or nothing",
+            )
         surveyed = row["survey_start_m"] is not None
-        check("survey_end_m", (row["survey_end_m"] is not None) == surveyed and (not surveyed or row["survey_end_m"] >= row["survey_start_m"]),
-              "the end of the survey (with its start, not before it)")
-        check("survey_sd_m", not surveyed or (row["survey_sd_m"] is not None and row["survey_sd_m"] >= 1e-3), "the survey's positioning error [m]")
+        check(
+            "survey_end_m",
+            (row["survey_end_m"] is not None) == surveyed
+            and (not surveyed or row["survey_end_m"] >= row["survey_start_m"]),
+            "the end of the survey (with its start, not before it)",
+        )
+        check(
+            "survey_sd_m",
+            not surveyed or (row["survey_sd_m"] is not None and row["survey_sd_m"] >= 1e-3),
+            "the survey's positioning error [m]",
+        )
         count = row["point_count"]
         check("point_count", 1 <= count <= MAX_LINE_LENGTH_M / spacing, "a count of grid points within the line")
         check("first_index", abs(row["first_index"]) * spacing <= 1e7, "a grid index within 10000 km")
         for column in ("z_left_mm", "z_right_mm"):
-            check(column, row[column] is None or _values(row[column], count, limit=1e4), f"{count} profile values [mm] or nothing")
-        check("z_right_mm", row["z_left_mm"] is not None or row["z_right_mm"] is not None, "a profile of at least one rail")
-        check("correction_m", _values(row["correction_m"], count, limit=MAX_LINE_LENGTH_M), f"{count} position corrections [m]")
-        check("correction_sd_m", _values(row["correction_sd_m"], count, limit=MAX_LINE_LENGTH_M, low=0.0), f"{count} standard deviations [m]")
+            check(
+                column,
+                row[column] is None or _values(row[column], count, limit=1e4),
+                f"{count} profile values [mm] or nothing",
+            )
+        check(
+            "z_right_mm",
+            row["z_left_mm"] is not None or row["z_right_mm"] is not None,
+            "a profile of at least one rail",
+        )
+        check(
+            "correction_m",
+            _values(row["correction_m"], count, limit=MAX_LINE_LENGTH_M),
+            f"{count} position corrections [m]",
+        )
+        check(
+            "correction_sd_m",
+            _values(row["correction_sd_m"], count, limit=MAX_LINE_LENGTH_M, low=0.0),
+            f"{count} standard deviations [m]",
+        )
         trolley = row["trolley_first_index"]
         check("trolley_first_index", trolley is None or _is_integer(trolley), "an integer or nothing")
-        check("trolley_point_count", (row["trolley_point_count"] is None) == (trolley is None)
-              and (trolley is None or (_is_integer(row["trolley_point_count"]) and 1 <= row["trolley_point_count"] <= MAX_LINE_LENGTH_M / spacing)),
-              "the number of trolley points (with the trolley's first index)")
+        check(
+            "trolley_point_count",
+            (row["trolley_point_count"] is None) == (trolley is None)
+            and (
+                trolley is None
+                or (
+                    _is_integer(row["trolley_point_count"])
+                    and 1 <= row["trolley_point_count"] <= MAX_LINE_LENGTH_M / spacing
+                )
+            ),
+            "the number of trolley points (with the trolley's first index)",
+        )
         for column in ("trolley_left_mm", "trolley_right_mm"):
-            check(column, row[column] is None or (trolley is not None and _values(row[column], row["trolley_point_count"], limit=1e4)),
-                  "the trolley's profile [mm] or nothing")
+            check(
+                column,
+                row[column] is None
+                or (trolley is not None and _values(row[column], row["trolley_point_count"], limit=1e4)),
+                "the trolley's profile [mm] or nothing",
+            )
         check("track_first_index", abs(row["track_first_index"]) * step <= 1e7, "a track index within 10000 km")
         points = len(row["track_x_m"]) // 8 if isinstance(row["track_x_m"], bytes) else 0
-        check("track_x_m", points >= 1 and _values(row["track_x_m"], points, limit=1e9, finite=True), "the run's centreline x [m]")
-        check("track_y_m", _values(row["track_y_m"], points, limit=1e9, finite=True), f"{points} centreline y [m] (as many as x)")
+        check(
+            "track_x_m",
+            points >= 1 and _values(row["track_x_m"], points, limit=1e9, finite=True),
+            "the run's centreline x [m]",
+        )
+        check(
+            "track_y_m",
+            _values(row["track_y_m"], points, limit=1e9, finite=True),
+            f"{points} centreline y [m] (as many as x)",
+        )
         firsts.append(row["first_index"])
         ends.append(row["first_index"] + count)
         if trolley is not None:
             firsts.append(trolley)
             ends.append(trolley + row["trolley_point_count"])
     if firsts and (max(ends) - min(firsts)) * spacing > MAX_LINE_LENGTH_M:
-        fail(f"the runs span {(max(ends) - min(firsts)) * spacing / 1000:.0f} km of mileposts, more than the "
-             f"{MAX_LINE_LENGTH_M / 1000:.0f} km a line map may span: a row's grid index is wrong")
+        fail(
+            f"the runs span {(max(ends) - min(firsts)) * spacing / 1000:.0f} km of mileposts, more than the "
+            f"{MAX_LINE_LENGTH_M / 1000:.0f} km a line map may span: a row's grid index is wrong"
+        )
 
 
 def _is_integer(value: Any) -> bool:
@@ -205,7 +291,8 @@ def _is_real(value: Any) -> bool:
 
 
 def _values(blob: Any, count: int, *, limit: float, low: float | None = None, finite: bool = False) -> bool:
-    """``blob`` holds ``count`` little-endian doubles, NaN (unless ``finite``) or within +-``limit`` (and >= ``low``)."""
+    """``blob`` holds ``count`` little-endian doubles, NaN
+    (unless ``finite``) or within +-``limit`` (and >= ``low``)."""
     if not isinstance(blob, bytes) or len(blob) != 8 * count:
         return False
     values = np.frombuffer(blob, dtype="<f8")

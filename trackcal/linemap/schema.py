@@ -16,7 +16,8 @@ APPLICATION_ID = 0x74636D70  # "tcmp": marks an SQLite file as a trackcal line m
 TRACK_STEP_M = 5.0  # the centreline of each run is kept every 5 m
 SQLITE_HEADER = b"SQLite format 3\x00"
 
-SCHEMA = """
+SCHEMA = (
+    """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE runs (
     seq INTEGER PRIMARY KEY,
@@ -59,19 +60,56 @@ CREATE TABLE runs (
     previous_sha256 TEXT NOT NULL,
     content_sha256 TEXT NOT NULL
 );
-CREATE TRIGGER runs_append_only_update BEFORE UPDATE ON runs BEGIN SELECT RAISE(ABORT, 'the line map is append-only'); END;
-CREATE TRIGGER runs_append_only_delete BEFORE DELETE ON runs BEGIN SELECT RAISE(ABORT, 'the line map is append-only'); END;
-CREATE TRIGGER meta_fixed_update BEFORE UPDATE ON meta BEGIN SELECT RAISE(ABORT, 'the line map metadata is fixed'); END;
-CREATE TRIGGER meta_fixed_delete BEFORE DELETE ON meta BEGIN SELECT RAISE(ABORT, 'the line map metadata is fixed'); END;
 """
+    "CREATE TRIGGER runs_append_only_update BEFORE UPDATE ON runs BEGIN "
+    "SELECT RAISE(ABORT, 'the line map is append-only'); END;\n"
+    "CREATE TRIGGER runs_append_only_delete BEFORE DELETE ON runs BEGIN "
+    "SELECT RAISE(ABORT, 'the line map is append-only'); END;\n"
+    "CREATE TRIGGER meta_fixed_update BEFORE UPDATE ON meta BEGIN "
+    "SELECT RAISE(ABORT, 'the line map metadata is fixed'); END;\n"
+    "CREATE TRIGGER meta_fixed_delete BEFORE DELETE ON meta BEGIN "
+    "SELECT RAISE(ABORT, 'the line map metadata is fixed'); END;\n"
+)
 
 ROW_FIELDS = (
-    "seq", "run_id", "added_utc", "name", "started_utc", "vehicle", "parameter_file_sha256", "parameter_file_name",
-    "run_sha256", "direction", "speed_min_km_h", "speed_max_km_h", "line_speed_km_h", "status", "correlation",
-    "correlation_before", "global_lag_m", "overlap_m", "gps_sd_m", "anchor_lag_m", "survey_start_m", "survey_end_m",
-    "survey_sd_m", "first_index", "point_count", "z_left_mm", "z_right_mm", "correction_m", "correction_sd_m",
-    "trolley_first_index", "trolley_point_count", "trolley_left_mm", "trolley_right_mm", "track_first_index",
-    "track_x_m", "track_y_m", "notes", "previous_sha256",
+    "seq",
+    "run_id",
+    "added_utc",
+    "name",
+    "started_utc",
+    "vehicle",
+    "parameter_file_sha256",
+    "parameter_file_name",
+    "run_sha256",
+    "direction",
+    "speed_min_km_h",
+    "speed_max_km_h",
+    "line_speed_km_h",
+    "status",
+    "correlation",
+    "correlation_before",
+    "global_lag_m",
+    "overlap_m",
+    "gps_sd_m",
+    "anchor_lag_m",
+    "survey_start_m",
+    "survey_end_m",
+    "survey_sd_m",
+    "first_index",
+    "point_count",
+    "z_left_mm",
+    "z_right_mm",
+    "correction_m",
+    "correction_sd_m",
+    "trolley_first_index",
+    "trolley_point_count",
+    "trolley_left_mm",
+    "trolley_right_mm",
+    "track_first_index",
+    "track_x_m",
+    "track_y_m",
+    "notes",
+    "previous_sha256",
 )
 
 

@@ -13,7 +13,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FusedRail", "MapSnapshot", "RunRecord", "TrendRow", "MapDefect", "DefectTrack", "Growth", "LimitForecast", "OutlierStretch"]
+__all__ = [
+    "FusedRail",
+    "MapSnapshot",
+    "RunRecord",
+    "TrendRow",
+    "MapDefect",
+    "DefectTrack",
+    "Growth",
+    "LimitForecast",
+    "OutlierStretch",
+]
 
 
 @dataclass(frozen=True)
@@ -305,7 +315,8 @@ class MapSnapshot:
     path
         The map file read.
     limits
-        The limits the defects and the tracks are judged by: NRV 7-3-5.5, the EN 13848-5 class of the line speed, their sources.
+        The limits the defects and the tracks are judged by:
+        NRV 7-3-5.5, the EN 13848-5 class of the line speed, their sources.
     """
 
     line: str

@@ -89,7 +89,15 @@ from trackcal.positioning.registration import (
 )
 from trackcal.model.rails import RAILS
 
-__all__ = ["add_run", "load_snapshot", "AddedRun", "SCHEMA_VERSION", "line_identity", "MapFileError", "trolley_mileposts"]
+__all__ = [
+    "add_run",
+    "load_snapshot",
+    "AddedRun",
+    "SCHEMA_VERSION",
+    "line_identity",
+    "MapFileError",
+    "trolley_mileposts",
+]
 
 BUSY_TIMEOUT_S = 120.0
 ANCHOR_MIN_CORRELATION = 0.6  # a run against its own trolley survey (D1)
@@ -129,7 +137,14 @@ class AddedRun:
         How the run was placed, in words.
     """
 
-    def __init__(self, the_map: "_Map | None", run_id: str, registration: RegistrationResult | None, elapsed_s: float, notes: list[str]):
+    def __init__(
+        self,
+        the_map: "_Map | None",
+        run_id: str,
+        registration: RegistrationResult | None,
+        elapsed_s: float,
+        notes: list[str],
+    ):
         self._map = the_map
         self.run_id = run_id
         self.registration = registration
@@ -153,7 +168,9 @@ class AddedRun:
         AddedRun
             With no registration, 0 s and a note saying that nothing was added.
         """
-        added = cls(None, run_id, None, 0.0, [f"already in the map as {run_id} (same data, same parameters): nothing added"])
+        added = cls(
+            None, run_id, None, 0.0, [f"already in the map as {run_id} (same data, same parameters): nothing added"]
+        )
         added._snapshot = snapshot
         return added
 
@@ -335,15 +352,21 @@ def _read(connection: sqlite3.Connection, path: Path, *, full_check: bool = True
     except sqlite3.DatabaseError as error:
         raise MapFileError(path, f"not a readable line map ({error})") from None
     if recorded not in (0, len(rows)):  # 0: a map written before the count was kept
-        raise MapFileError(path, f"the map holds {len(rows)} run rows but recorded {recorded}: a row was removed or the file edited")
+        raise MapFileError(
+            path, f"the map holds {len(rows)} run rows but recorded {recorded}: a row was removed or the file edited"
+        )
     result = _Map(path, meta, rows)
     previous = ""
     for number, row in enumerate(rows, start=1):
         if row["seq"] != number:
-            raise MapFileError(path, f"run rows are not numbered 1..{len(rows)} (row {number} has seq {row['seq']}): a row was removed")
+            raise MapFileError(
+                path, f"run rows are not numbered 1..{len(rows)} (row {number} has seq {row['seq']}): a row was removed"
+            )
         if row["previous_sha256"] != previous or _row_hash(row, result.salt) != row["content_sha256"]:
             raise MapFileError(
-                path, f"run {row['run_id']!r} does not match its content hash: the map was edited outside trackcal", row=number
+                path,
+                f"run {row['run_id']!r} does not match its content hash: the map was edited outside trackcal",
+                row=number,
             )
         previous = row["content_sha256"]
     check_contents(result, path)
@@ -464,8 +487,14 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
     grid, fused, runs = _internal_fused(the_map)
     if fused is None:
         return MapSnapshot(
-            line=the_map.meta["line"], milepost_m=grid, runs=(), run_profiles={}, corrections_m={}, fused={},
-            frame={"anchor": "empty map"}, path=str(the_map.path),
+            line=the_map.meta["line"],
+            milepost_m=grid,
+            runs=(),
+            run_profiles={},
+            corrections_m={},
+            fused={},
+            frame={"anchor": "empty map"},
+            path=str(the_map.path),
         )
     frame = fusion.estimate_frame(grid, runs)
     shift = -np.nan_to_num(frame.error_m, nan=0.0)
@@ -504,7 +533,9 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
                 milepost_end_m=end,
                 status=row["status"],
                 correlation=float(row["correlation"]) if row["correlation"] is not None else float("nan"),
-                correction_rms_m=float(np.sqrt(np.mean(corrections[run.run_id][finite] ** 2))) if finite.any() else float("nan"),
+                correction_rms_m=float(np.sqrt(np.mean(corrections[run.run_id][finite] ** 2)))
+                if finite.any()
+                else float("nan"),
                 run_sha256=row["run_sha256"],
             )
         )
@@ -535,26 +566,37 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
         if level is not None:
             for rail, values in profiles.items():
                 found.extend(tracks.level_defects(grid, values, rail, level))
-        track_runs.append(tracks.TrackRun(run.run_id, row["started_utc"], profiles, found, correction_sds[run.run_id],
-                                          limits.variation_base_m))
+        track_runs.append(
+            tracks.TrackRun(
+                run.run_id, row["started_utc"], profiles, found, correction_sds[run.run_id], limits.variation_base_m
+            )
+        )
     trolley = _trolley(the_map, grid)
     anchors = [row for row in the_map.rows if row["survey_start_m"] is not None]
     frame_info: dict[str, object] = {
         "anchor": (
-            "; ".join(f"trolley {row['survey_start_m']:.1f}-{row['survey_end_m']:.1f} m (run {row['run_id']})" for row in anchors)
+            "; ".join(
+                f"trolley {row['survey_start_m']:.1f}-{row['survey_end_m']:.1f} m (run {row['run_id']})"
+                for row in anchors
+            )
             or "GPS positions of the runs only"
         ),
         "gps_runs": sum(1 for row in the_map.rows if row["survey_start_m"] is None),
         "gps_sd_m": frame.gps_sd_m,
         "gps_sd_source": frame.gps_sd_source,
-        "absolute_error_rms_m": float(np.sqrt(np.nanmean(frame.error_sd_m**2))) if np.any(np.isfinite(frame.error_sd_m)) else float("nan"),
-        "frame_shift_rms_m": float(np.sqrt(np.nanmean(frame.error_m**2))) if np.any(np.isfinite(frame.error_m)) else float("nan"),
+        "absolute_error_rms_m": float(np.sqrt(np.nanmean(frame.error_sd_m**2)))
+        if np.any(np.isfinite(frame.error_sd_m))
+        else float("nan"),
+        "frame_shift_rms_m": float(np.sqrt(np.nanmean(frame.error_m**2)))
+        if np.any(np.isfinite(frame.error_m))
+        else float("nan"),
         "internal_frame": "positions of the first run, each later run registered to the runs before it",
         # mean correction of increasing minus decreasing GPS runs: about 2 v tau where positions lag by tau
         "direction_split_m": frame.direction_split_m,
     }
     outliers = tuple(
-        OutlierStretch(run_id, rail, float(grid[a] - shift[a]), float(grid[b - 1] - shift[b - 1])) for run_id, rail, a, b in fused.outliers
+        OutlierStretch(run_id, rail, float(grid[a] - shift[a]), float(grid[b - 1] - shift[b - 1]))
+        for run_id, rail, a, b in fused.outliers
     )
     parameter_files = {row["parameter_file_sha256"]: row["parameter_file_name"] or "" for row in the_map.rows}
     return MapSnapshot(
@@ -579,8 +621,14 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
 
 def _map_defect(defect, run_id: str | None) -> MapDefect:
     return MapDefect(
-        rail=defect.rail, kind=defect.kind, start_m=float(defect.start_m), end_m=float(defect.end_m),
-        peak_milepost_m=float(defect.peak_milepost_m), value_mm=float(defect.value_mm), limit_mm=float(defect.limit_mm), run_id=run_id,
+        rail=defect.rail,
+        kind=defect.kind,
+        start_m=float(defect.start_m),
+        end_m=float(defect.end_m),
+        peak_milepost_m=float(defect.peak_milepost_m),
+        value_mm=float(defect.value_mm),
+        limit_mm=float(defect.limit_mm),
+        run_id=run_id,
     )
 
 
@@ -604,14 +652,21 @@ def _trolley(the_map: _Map, grid: np.ndarray) -> dict[str, np.ndarray]:
 
 def _level_limits(limits, line_speed: float) -> tuple[Any, dict[str, Any]]:
     """The EN 13848-5 class of the map's line speed (None above the table) and what the snapshot says of the limits."""
-    info: dict[str, Any] = {"line_speed_km_h": line_speed, "nrv_7-3-5-5": dict(limits.__dict__),
-                            "nrv_variation_limit_mm": limits.variation_limit_mm(line_speed)}
+    info: dict[str, Any] = {
+        "line_speed_km_h": line_speed,
+        "nrv_7-3-5-5": dict(limits.__dict__),
+        "nrv_variation_limit_mm": limits.variation_limit_mm(line_speed),
+    }
     try:
         level = level_limits_for_speed(line_speed)
     except InputError as error:
         info["en_13848-5"] = f"not applied: {error.message}"
         return None, info
-    info["en_13848-5"] = {"speed_class": level.speed_class, **level.named(), "source": load_level_limits(LEVEL_LIMITS_FILE)[1]}
+    info["en_13848-5"] = {
+        "speed_class": level.speed_class,
+        **level.named(),
+        "source": load_level_limits(LEVEL_LIMITS_FILE)[1],
+    }
     return level, info
 
 
@@ -660,14 +715,17 @@ def _check_geometry(the_map: _Map, run_track: tuple[int, np.ndarray, np.ndarray]
         milepost_difference = np.abs(run_k[on_line] - k[nearest[on_line]]) * step
         if np.median(milepost_difference) > 20.0:
             raise RegistrationRejected(
-                f"{run_label}: its GPS track lies on the line of map {path} but {np.median(milepost_difference):.0f} m (median) "
+                f"{run_label}: its GPS track lies on the line of map "
+                f"{path} but {np.median(milepost_difference):.0f} m (median) "
                 "from the map's mileposts there: the run probably travels the other way without saying so "
-                "(set reference.travel in run.yaml), or its reference point is wrong or too far from the run to anchor it",
+                "(set reference.travel in run.yaml), or its reference "
+                "point is wrong or too far from the run to anchor it",
                 reason="direction",
             )
     elif overlap.mean() > 0.2:
         raise RegistrationRejected(
-            f"{run_label}: its GPS track is {np.median(distance):.0f} m (median) from the line of map {path} at the same "
+            f"{run_label}: its GPS track is {np.median(distance):.0f} m "
+            f"(median) from the line of map {path} at the same "
             "mileposts: a run of another line",
             reason="line",
         )
@@ -700,12 +758,17 @@ def trolley_mileposts(run) -> np.ndarray:
     if hasattr(run, "survey_mileposts"):
         return np.asarray(run.survey_mileposts[0], dtype=float)
     reference = run.metadata.reference
-    milepost, _ = mp.survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
+    milepost, _ = mp.survey_mileposts_from_reference(
+        trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m
+    )
     return np.asarray(milepost, dtype=float)
 
 
-def _trolley_anchor(run, processed, spacing: float, options: RegistrationOptions) -> tuple[float, float, tuple[float, float], dict]:
-    """Lag of the run's profile against its own trolley survey on the surveyed stretch, its sd, the stretch, trolley on the grid."""
+def _trolley_anchor(
+    run, processed, spacing: float, options: RegistrationOptions
+) -> tuple[float, float, tuple[float, float], dict]:
+    """Lag of the run's profile against its own trolley survey
+    on the surveyed stretch, its sd, the stretch, trolley on the grid."""
     trolley = run.trolley
     milepost = trolley_mileposts(run)
     order = np.argsort(milepost)
@@ -719,7 +782,9 @@ def _trolley_anchor(run, processed, spacing: float, options: RegistrationOptions
         "right": np.interp(grid, milepost, np.asarray(trolley.z_right_mm)[order]),
     }
     stretch = (float(milepost[0]), float(milepost[-1]))
-    lag, sd, r = single_lag(processed.milepost_m, _z(processed), grid, {"left": on_grid["left"], "right": on_grid["right"]})
+    lag, sd, r = single_lag(
+        processed.milepost_m, _z(processed), grid, {"left": on_grid["left"], "right": on_grid["right"]}
+    )
     if not (np.isfinite(lag) and np.isfinite(sd) and r >= ANCHOR_MIN_CORRELATION):
         # the profile cannot refine the survey's placement: keep the run's survey-projected positions
         lag, sd = 0.0, ANCHOR_FALLBACK_SD_M
@@ -788,7 +853,10 @@ def add_run(
     anchor = None
     if run.trolley is not None:
         anchor = _trolley_anchor(run, processed, spacing, options)
-        notes.append(f"anchored on its trolley survey {anchor[2][0]:.1f}-{anchor[2][1]:.1f} m (lag {anchor[0]:+.3f} +- {anchor[1]:.3f} m)")
+        notes.append(
+            f"anchored on its trolley survey {anchor[2][0]:.1f}-{anchor[2][1]:.1f} m "
+            f"(lag {anchor[0]:+.3f} +- {anchor[1]:.3f} m)"
+        )
     track = _centreline(processed, TRACK_STEP_M)
     speed_min, speed_max = _speed_range(processed)
     vehicle = run.metadata.vehicle
@@ -807,18 +875,40 @@ def add_run(
             if the_map.meta["line"] != line:
                 raise MapFileError(path, f"a map of another line ({the_map.meta['line']}); {label} is of {line}")
             for row in the_map.rows:
-                if run_sha is not None and row["run_sha256"] == run_sha and row["parameter_file_sha256"] == parameter_sha:
-                    raise RegistrationRejected(f"{label} is already in map {path} as {row['run_id']!r} (same data, same parameters)", reason="duplicate",
-                                               run_id=row["run_id"])
+                if (
+                    run_sha is not None
+                    and row["run_sha256"] == run_sha
+                    and row["parameter_file_sha256"] == parameter_sha
+                ):
+                    raise RegistrationRejected(
+                        f"{label} is already in map {path} as {row['run_id']!r} (same data, same parameters)",
+                        reason="duplicate",
+                        run_id=row["run_id"],
+                    )
             overlaps = _check_geometry(the_map, track, path, label)
             result, correction, correction_sd, status = _correction(
                 the_map, processed, anchor, overlaps, options, gps_sd_m, notes, path=path, label=label
             )
             row = _row(
-                the_map, processed, run, spacing, correction, correction_sd, anchor, track, result,
-                name=name or run.metadata.name, started_utc=_iso_utc(started_utc or getattr(run.metadata, "started_utc", None), path),
-                vehicle=vehicle_text, parameter_sha=parameter_sha, parameter_name=parameter_name, run_sha=run_sha,
-                speed=(speed_min, speed_max), status=status, gps_sd_m=gps_sd_m, notes=notes,
+                the_map,
+                processed,
+                run,
+                spacing,
+                correction,
+                correction_sd,
+                anchor,
+                track,
+                result,
+                name=name or run.metadata.name,
+                started_utc=_iso_utc(started_utc or getattr(run.metadata, "started_utc", None), path),
+                vehicle=vehicle_text,
+                parameter_sha=parameter_sha,
+                parameter_name=parameter_name,
+                run_sha=run_sha,
+                speed=(speed_min, speed_max),
+                status=status,
+                gps_sd_m=gps_sd_m,
+                notes=notes,
             )
             _insert(connection, row)
             connection.execute("COMMIT")
@@ -837,11 +927,23 @@ def _parameter_identity(parameter_file: str | Path | None, processed) -> tuple[s
     if parameter_file is not None:
         return file_sha256(parameter_file), Path(parameter_file).name
     provenance_sha = (processed.parameters.provenance or {}).get("sha256")
-    return str(provenance_sha or hashlib.sha256(processed.parameter_source.encode()).hexdigest()), processed.parameter_source
+    return str(
+        provenance_sha or hashlib.sha256(processed.parameter_source.encode()).hexdigest()
+    ), processed.parameter_source
 
 
-def _correction(the_map, processed, anchor, overlaps: bool, options: RegistrationOptions, gps_sd_m: float, notes: list[str],
-                *, path: Path, label: str):
+def _correction(
+    the_map,
+    processed,
+    anchor,
+    overlaps: bool,
+    options: RegistrationOptions,
+    gps_sd_m: float,
+    notes: list[str],
+    *,
+    path: Path,
+    label: str,
+):
     """The run's position correction on its grid: registered to the fused profile where it overlaps the map.
 
     Returns the registration (None where the run was not registered), the
@@ -858,8 +960,12 @@ def _correction(the_map, processed, anchor, overlaps: bool, options: Registratio
         try:
             result = register_profile(processed.milepost_m, _z(processed), grid, fused.z_mm, options)
         except RegistrationRejected as error:
-            raise RegistrationRejected(f"{label} rejected by map {path}: {error}", reason=error.reason,
-                                       correlation=error.correlation, overlap_m=error.overlap_m) from None
+            raise RegistrationRejected(
+                f"{label} rejected by map {path}: {error}",
+                reason=error.reason,
+                correlation=error.correlation,
+                overlap_m=error.overlap_m,
+            ) from None
         correction, correction_sd = result.correction_m, result.correction_sd_m
         status = "anchored" if anchor else "registered"
         notes.extend(result.notes)
@@ -879,15 +985,40 @@ def _insert(connection: sqlite3.Connection, row: dict[str, Any]) -> None:
     connection.execute(f"PRAGMA user_version = {int(row['seq'])}")
 
 
-def _row(the_map, processed, run, spacing, correction, correction_sd, anchor, track, result, *, name, started_utc, vehicle,
-         parameter_sha, parameter_name, run_sha, speed, status, gps_sd_m, notes) -> dict[str, Any]:
+def _row(
+    the_map,
+    processed,
+    run,
+    spacing,
+    correction,
+    correction_sd,
+    anchor,
+    track,
+    result,
+    *,
+    name,
+    started_utc,
+    vehicle,
+    parameter_sha,
+    parameter_name,
+    run_sha,
+    speed,
+    status,
+    gps_sd_m,
+    notes,
+) -> dict[str, Any]:
     map_spacing = the_map.spacing_m
     s = processed.milepost_m
-    registered = s + np.nan_to_num(correction, nan=float(np.nanmean(correction)) if np.any(np.isfinite(correction)) else 0.0)
+    registered = s + np.nan_to_num(
+        correction, nan=float(np.nanmean(correction)) if np.any(np.isfinite(correction)) else 0.0
+    )
     first = int(np.ceil(np.nanmin(registered) / map_spacing))
     last = int(np.floor(np.nanmax(registered) / map_spacing))
     grid = np.arange(first, last + 1) * map_spacing
-    z = {rail: (warp(s, values, correction, grid) if values is not None else None) for rail, values in processed.z_mm.items()}
+    z = {
+        rail: (warp(s, values, correction, grid) if values is not None else None)
+        for rail, values in processed.z_mm.items()
+    }
     placed_correction = warp(s, correction, correction, grid)
     placed_sd = warp(s, correction_sd, correction, grid)
     seq = len(the_map.rows) + 1

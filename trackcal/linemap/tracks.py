@@ -248,13 +248,18 @@ def forecast_limit(growth: Growth, limit: float, latest_value: float, name: str 
             earliest = max(upper)
     centre = growth.centre_year
     return LimitForecast(
-        name, float(limit), reached, _utc(crossing), _utc(centre + earliest) if np.isfinite(earliest) else None,
+        name,
+        float(limit),
+        reached,
+        _utc(crossing),
+        _utc(centre + earliest) if np.isfinite(earliest) else None,
         _utc(centre + latest) if np.isfinite(latest) else None,
     )
 
 
 def level_defects(grid_m: np.ndarray, z_mm: np.ndarray, rail: str, limits: LevelLimits) -> list:
-    """EN 13848-5 isolated D1 defects of a profile with holes: each finite stretch of at least 50 m (two D1 wavelengths) alone.
+    """EN 13848-5 isolated D1 defects of a profile with holes:
+    each finite stretch of at least 50 m (two D1 wavelengths) alone.
 
     Parameters
     ----------
@@ -280,8 +285,11 @@ def level_defects(grid_m: np.ndarray, z_mm: np.ndarray, rail: str, limits: Level
     return out
 
 
-def limits_by_kind(nrv: NrvLimits, level: LevelLimits | None, line_speed_km_per_h: float) -> dict[str, list[tuple[str, float]]]:
-    """The limits each kind of track is forecast against: NRV for differences and variations, EN 13848-5 for ``level_d1``.
+def limits_by_kind(
+    nrv: NrvLimits, level: LevelLimits | None, line_speed_km_per_h: float
+) -> dict[str, list[tuple[str, float]]]:
+    """The limits each kind of track is forecast against:
+    NRV for differences and variations, EN 13848-5 for ``level_d1``.
 
     Parameters
     ----------
@@ -297,7 +305,10 @@ def limits_by_kind(nrv: NrvLimits, level: LevelLimits | None, line_speed_km_per_
     dict of str to list of tuple
         Kind -> ``[(limit name, limit [mm]), ...]``, least severe first.
     """
-    out = {"difference": [("nrv", nrv.difference_mm)], "variation": [("nrv", nrv.variation_limit_mm(line_speed_km_per_h))]}
+    out = {
+        "difference": [("nrv", nrv.difference_mm)],
+        "variation": [("nrv", nrv.variation_limit_mm(line_speed_km_per_h))],
+    }
     if level is not None:
         out["level_d1"] = list(level.named().items())
     return out
@@ -362,8 +373,15 @@ def _clusters(grid, runs, levels, rail: str, kind: str) -> list[list[dict]]:
                 continue
             level = levels[run.run_id][rail]
             anchor = _anchor(level, grid, float(defect.peak_milepost_m))
-            members.append({"run": order, "defect": defect, "anchor": anchor, "sd": _sd_at(run, grid, anchor),
-                            "shape": _shape(level, grid, anchor)})
+            members.append(
+                {
+                    "run": order,
+                    "defect": defect,
+                    "anchor": anchor,
+                    "sd": _sd_at(run, grid, anchor),
+                    "shape": _shape(level, grid, anchor),
+                }
+            )
     members.sort(key=lambda m: m["anchor"])
     clusters: list[list[dict]] = []
     for member in members:
@@ -404,8 +422,12 @@ def follow_defects(
     """
     grid = np.asarray(grid_m, float)
     spacing = float(grid[1] - grid[0])
-    levels = {run.run_id: {rail: bandpass_finite(z, spacing, EN13848_BANDS["D1"]) for rail, z in run.z_mm.items() if z is not None}
-              for run in runs}
+    levels = {
+        run.run_id: {
+            rail: bandpass_finite(z, spacing, EN13848_BANDS["D1"]) for rail, z in run.z_mm.items() if z is not None
+        }
+        for run in runs
+    }
     dates = [parse_utc(run.started_utc) for run in runs]
     # time order: undated runs first (in the order added), then by date
     order = sorted(range(len(runs)), key=lambda i: (dates[i] is not None, dates[i] if dates[i] is not None else 0.0, i))
@@ -415,8 +437,20 @@ def follow_defects(
     for rail in rails:
         for kind in kinds:
             for cluster in _clusters(grid, runs, levels, rail, kind):
-                out.append(_followed(grid, runs, levels, dates, order, rail, kind, cluster, limits_by_kind.get(kind, []),
-                                     limits_by_kind.get("level_d1", [])))
+                out.append(
+                    _followed(
+                        grid,
+                        runs,
+                        levels,
+                        dates,
+                        order,
+                        rail,
+                        kind,
+                        cluster,
+                        limits_by_kind.get(kind, []),
+                        limits_by_kind.get("level_d1", []),
+                    )
+                )
     return sorted(out, key=lambda t: (t.rail, t.peak_milepost_m, t.kind))
 
 
@@ -433,12 +467,16 @@ def _followed(grid, runs, levels, dates, order, rail, kind, cluster, limits, dep
         value = float(member["defect"].value_mm)
         by_sign[1 if value >= 0 else -1] += abs(value)
     sign = 1 if by_sign[1] >= by_sign[-1] else -1
-    peaks = [float(m["defect"].peak_milepost_m) for m in cluster if (1 if float(m["defect"].value_mm) >= 0 else -1) == sign]
+    peaks = [
+        float(m["defect"].peak_milepost_m) for m in cluster if (1 if float(m["defect"].value_mm) >= 0 else -1) == sign
+    ]
     place = float(np.median(peaks))
     # the feature behind it: the D1 extremum its defects tie to, and its sign (a dip: negative)
     anchor = float(np.median([m["anchor"] for m in cluster]))
-    at_anchor = [levels[runs[m["run"]].run_id][rail][int(np.clip(np.searchsorted(grid, m["anchor"]), 0, grid.size - 1))]
-                 for m in cluster]
+    at_anchor = [
+        levels[runs[m["run"]].run_id][rail][int(np.clip(np.searchsorted(grid, m["anchor"]), 0, grid.size - 1))]
+        for m in cluster
+    ]
     depth_sign = 1 if np.nansum(at_anchor) >= 0 else -1
     detected = {runs[m["run"]].run_id for m in cluster}
     values: list[tuple[str, float]] = []
@@ -456,7 +494,9 @@ def _followed(grid, runs, levels, dates, order, rail, kind, cluster, limits, dep
         if near.size == 0 or not np.all(np.isfinite(z[wide])):
             continue
         lo, hi = int(wide[0]), int(wide[-1]) + 1
-        value = _extremum(_signal(kind, z[lo:hi], levels[run.run_id][rail][lo:hi], grid[lo:hi], run.variation_base_m)[near - lo], sign)
+        value = _extremum(
+            _signal(kind, z[lo:hi], levels[run.run_id][rail][lo:hi], grid[lo:hi], run.variation_base_m)[near - lo], sign
+        )
         if not np.isfinite(value):
             continue
         depth = _extremum(levels[run.run_id][rail][_within(grid, anchor, reach)], depth_sign)
@@ -474,18 +514,32 @@ def _followed(grid, runs, levels, dates, order, rail, kind, cluster, limits, dep
     new = bool(len(covering) > 1 and covering[-1] == first and first not in covering[:-1])
     growth = robust_growth(np.array(years), np.array(magnitudes))
     depth_growth = robust_growth(np.array(years), np.array(depth_magnitudes))
-    latest_id, latest_value = (values[-1] if values else ("", float("nan")))
+    latest_id, latest_value = values[-1] if values else ("", float("nan"))
     latest_depth = depths[-1][1] if depths else float("nan")
     latest_index = next((i for i in order if runs[i].run_id == latest_id), None)
     forecasts = tuple(forecast_limit(growth, limit, sign * latest_value, name) for name, limit in limits)
     if kind != "level_d1":  # the EN 13848-5 limits are of |D1 level|: judged on the depth of the feature
-        forecasts += tuple(forecast_limit(depth_growth, limit, depth_sign * latest_depth, name) for name, limit in depth_limits)
+        forecasts += tuple(
+            forecast_limit(depth_growth, limit, depth_sign * latest_depth, name) for name, limit in depth_limits
+        )
     return DefectTrack(
-        rail=rail, kind=kind, peak_milepost_m=place, sign=sign, values_mm=tuple(values), detected_in=tuple(detected_order),
-        first_run_id=first, new=new, growth=growth, undated_run_ids=tuple(undated), forecasts=forecasts,
-        latest_run_id=latest_id, latest_value_mm=latest_value,
+        rail=rail,
+        kind=kind,
+        peak_milepost_m=place,
+        sign=sign,
+        values_mm=tuple(values),
+        detected_in=tuple(detected_order),
+        first_run_id=first,
+        new=new,
+        growth=growth,
+        undated_run_ids=tuple(undated),
+        forecasts=forecasts,
+        latest_run_id=latest_id,
+        latest_value_mm=latest_value,
         latest_utc=runs[latest_index].started_utc if latest_index is not None else None,
-        depths_mm=tuple(depths), depth_growth=depth_growth, latest_depth_mm=latest_depth,
+        depths_mm=tuple(depths),
+        depth_growth=depth_growth,
+        latest_depth_mm=latest_depth,
     )
 
 
@@ -493,7 +547,8 @@ SEVERITY = {"alert": 1, "intervention": 2, "nrv": 2, "immediate_action": 3}
 
 
 def urgency_key(track: DefectTrack) -> tuple[float, float, float]:
-    """Sort key, most urgent first: the gravest limit already exceeded, then the soonest date a further limit is reached,
+    """Sort key, most urgent first: the gravest limit already exceeded,
+    then the soonest date a further limit is reached,
     then the latest value as a share of its first limit.
 
     Parameters
@@ -510,7 +565,11 @@ def urgency_key(track: DefectTrack) -> tuple[float, float, float]:
     reached = [SEVERITY.get(f.name, 1) for f in track.forecasts if f.reached]
     upcoming = [parse_utc(f.utc) for f in track.forecasts if not f.reached and f.utc is not None]
     upcoming = [u for u in upcoming if u is not None]
-    share = abs(track.latest_value_mm) / track.forecasts[0].limit_mm if track.forecasts and np.isfinite(track.latest_value_mm) else 0.0
+    share = (
+        abs(track.latest_value_mm) / track.forecasts[0].limit_mm
+        if track.forecasts and np.isfinite(track.latest_value_mm)
+        else 0.0
+    )
     return (-float(max(reached, default=0)), min(upcoming, default=float("inf")), -share)
 
 

@@ -119,7 +119,10 @@ class TransformInfo:
         """One line for the processing log."""
         accuracy = "unknown" if self.accuracy_m is None else f"{self.accuracy_m:g} m"
         grids = f", grid {', '.join(self.grids)}" if self.grid_used else ", no grid"
-        text = f"{self.source_crs} -> {self.target_crs}: {self.description} (stated accuracy {accuracy}{grids}); pipeline: {self.definition}"
+        text = (
+            f"{self.source_crs} -> {self.target_crs}: {self.description} "
+            f"(stated accuracy {accuracy}{grids}); pipeline: {self.definition}"
+        )
         if self.warning:
             text += f"; WARNING: {self.warning}"
         return text
@@ -168,7 +171,9 @@ def _rounded_area(west: float, south: float, east: float, north: float) -> tuple
 
 
 @lru_cache(maxsize=64)
-def _cached_transformer(source: str, target: str, area: tuple[float, float, float, float], use_grids: bool) -> tuple[Transformer, TransformInfo]:
+def _cached_transformer(
+    source: str, target: str, area: tuple[float, float, float, float], use_grids: bool
+) -> tuple[Transformer, TransformInfo]:
     ensure_geodesy_data()
     with warnings.catch_warnings():
         # pyproj warns when the best operation's grid is missing; that fact
@@ -181,17 +186,26 @@ def _cached_transformer(source: str, target: str, area: tuple[float, float, floa
     if not candidates:
         raise ConfigError(f"no coordinate operation from {source} to {target} is available for the area {area}")
     # Most accurate first; unknown accuracy last; PROJ's own order breaks ties.
-    ranked = sorted(enumerate(candidates), key=lambda item: (_accuracy(item[1]) is None, _accuracy(item[1]) or 0.0, item[0]))
+    ranked = sorted(
+        enumerate(candidates), key=lambda item: (_accuracy(item[1]) is None, _accuracy(item[1]) or 0.0, item[0])
+    )
     transformer = ranked[0][1]
     grids = _operation_grids(transformer)
     accuracy = _accuracy(transformer)
 
     warning = None
-    missing = [op for op in group.unavailable_operations if (op.accuracy or -1) >= 0 and (accuracy is None or op.accuracy < accuracy)]
+    missing = [
+        op
+        for op in group.unavailable_operations
+        if (op.accuracy or -1) >= 0 and (accuracy is None or op.accuracy < accuracy)
+    ]
     if _is_ballpark(transformer):
         warning = "only a ballpark transformation was available: expect errors of up to several metres"
     elif not use_grids and (missing or any(_operation_grids(t) for t in group.transformers)):
-        warning = "grids disabled on request: a Helmert transformation is used instead of the grid-based one (metre-level error)"
+        warning = (
+            "grids disabled on request: a Helmert transformation "
+            "is used instead of the grid-based one (metre-level error)"
+        )
     elif missing:
         needed = sorted({grid.short_name for op in missing for grid in op.grids if not grid.available})
         warning = (
@@ -323,9 +337,15 @@ def survey_to_wgs84(
 
 
 def _transform_over(source, target, first, second, area_lon_deg, area_lat_deg, use_grids: bool):
-    """``first``, ``second`` from ``source`` to ``target`` by the operation :func:`select_transformer` picks for the area
+    """``first``, ``second`` from ``source`` to ``target``
+    by the operation :func:`select_transformer` picks for the area
     spanned by ``area_lon_deg``, ``area_lat_deg``; the two results as float arrays and the :class:`TransformInfo`."""
-    area = (float(np.min(area_lon_deg)), float(np.min(area_lat_deg)), float(np.max(area_lon_deg)), float(np.max(area_lat_deg)))
+    area = (
+        float(np.min(area_lon_deg)),
+        float(np.min(area_lat_deg)),
+        float(np.max(area_lon_deg)),
+        float(np.max(area_lat_deg)),
+    )
     transformer, info = select_transformer(source, target, area, use_grids=use_grids)
     a, b = transformer.transform(first, second, errcheck=True)
     return np.asarray(a, dtype=float), np.asarray(b, dtype=float), info

@@ -107,9 +107,11 @@ def _chord(t: np.ndarray, x: np.ndarray, y: np.ndarray, a: int, b: int, distance
     return vector / norm if norm > 0 else vector
 
 
-def _moving_stretches(x: np.ndarray, y: np.ndarray, moving: np.ndarray, gap_after: np.ndarray,
-                      min_stretch_m: float) -> list[tuple[int, int]]:
-    """``(first, stop)`` fix indices of the runs of moving fixes between rest fixes and gaps, spanning ``min_stretch_m`` or more."""
+def _moving_stretches(
+    x: np.ndarray, y: np.ndarray, moving: np.ndarray, gap_after: np.ndarray, min_stretch_m: float
+) -> list[tuple[int, int]]:
+    """``(first, stop)`` fix indices of the runs of moving fixes
+    between rest fixes and gaps, spanning ``min_stretch_m`` or more."""
     # stretch boundaries: rest fixes, and gaps
     size = moving.size
     boundary = np.zeros(size + 1, dtype=bool)

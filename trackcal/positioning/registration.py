@@ -63,7 +63,15 @@ REGISTRATION_BAND = WavelengthBand("D1", 3.0, 25.0)
 class RegistrationRejected(TrackcalError):
     """A run that does not match the map (another line, wrong direction, too little overlap, too low a correlation)."""
 
-    def __init__(self, message: str, *, reason: str, correlation: float = float("nan"), overlap_m: float = 0.0, run_id: str | None = None):
+    def __init__(
+        self,
+        message: str,
+        *,
+        reason: str,
+        correlation: float = float("nan"),
+        overlap_m: float = 0.0,
+        run_id: str | None = None,
+    ):
         super().__init__(message)
         self.reason = reason
         self.correlation = correlation
@@ -171,7 +179,8 @@ class RegistrationResult:
 
 
 def bandpass_finite(values: np.ndarray, spacing_m: float, band: WavelengthBand = REGISTRATION_BAND) -> np.ndarray:
-    """Band-pass each contiguous finite stretch of ``values``; stretches shorter than the band's longest wavelength become NaN."""
+    """Band-pass each contiguous finite stretch of ``values``;
+    stretches shorter than the band's longest wavelength become NaN."""
     values = np.asarray(values, dtype=float)
     out = np.full(values.shape, np.nan)
     shortest = int(np.ceil(band.longest_m / spacing_m))
@@ -289,10 +298,12 @@ def _pooled_correlation(pairs: list[tuple[np.ndarray, np.ndarray]]) -> float:
     return numerator / np.sqrt(energy_a * energy_b) if energy_a > 0 and energy_b > 0 else float("nan")
 
 
-def _peak(scores: np.ndarray, lags_m: np.ndarray, n_eff: float, prior_centre_m: float, prior_sd_m: float) -> tuple[float, float, float]:
+def _peak(
+    scores: np.ndarray, lags_m: np.ndarray, n_eff: float, prior_centre_m: float, prior_sd_m: float
+) -> tuple[float, float, float]:
     """Lag of the posterior peak (sub-sample), its standard error and the correlation there."""
     r = np.clip(np.nan_to_num(scores, nan=-1.0), -0.999999, 0.999999)
-    log_likelihood = -0.5 * n_eff * np.log1p(-np.maximum(r, 0.0) ** 2)
+    log_likelihood = -0.5 * n_eff * np.log1p(-(np.maximum(r, 0.0) ** 2))
     posterior = log_likelihood - 0.5 * ((lags_m - prior_centre_m) / prior_sd_m) ** 2
     best = int(np.argmax(posterior))
     spacing = float(lags_m[1] - lags_m[0]) if lags_m.size > 1 else 1.0
@@ -303,7 +314,9 @@ def _peak(scores: np.ndarray, lags_m: np.ndarray, n_eff: float, prior_centre_m: 
     fraction = 0.0
     if curvature < 0:
         fraction = float(np.clip(0.5 * (left - right) / (left - 2 * centre + right), -0.5, 0.5))
-    peak_r = float(centre - 0.125 * (left - right) ** 2 / (left - 2 * centre + right)) if curvature < 0 else float(centre)
+    peak_r = (
+        float(centre - 0.125 * (left - right) ** 2 / (left - 2 * centre + right)) if curvature < 0 else float(centre)
+    )
     peak_r = float(np.clip(peak_r, -0.999999, 0.999999))
     if curvature >= 0 or peak_r <= 0:
         return float(lags_m[best] + fraction * spacing), float("inf"), peak_r
@@ -312,7 +325,13 @@ def _peak(scores: np.ndarray, lags_m: np.ndarray, n_eff: float, prior_centre_m: 
 
 
 def _smooth_correction(
-    centres: np.ndarray, lags: np.ndarray, sds: np.ndarray, knots: np.ndarray, prior_m: float, prior_sd_m: float, wander: float
+    centres: np.ndarray,
+    lags: np.ndarray,
+    sds: np.ndarray,
+    knots: np.ndarray,
+    prior_m: float,
+    prior_sd_m: float,
+    wander: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Random-walk correction on ``knots`` observed by window lags: posterior mean and sd at the knots."""
     n = knots.size
@@ -403,12 +422,16 @@ def register_profile(
 
     # 4. quality after the correction
     correlation = _pooled_correlation(
-        [(warp(s, r, correction, overlap.extended_m[lo:hi]), overlap.ref_band[overlap.rails.index(rail)][lo:hi])
-         for r, rail in zip(overlap.run_band, overlap.rails)]
+        [
+            (warp(s, r, correction, overlap.extended_m[lo:hi]), overlap.ref_band[overlap.rails.index(rail)][lo:hi])
+            for r, rail in zip(overlap.run_band, overlap.rails)
+        ]
     )
     notes = [
-        f"registration: overlap {overlap.overlap_m:.0f} m ({n_eff:.0f} independent samples), global lag {global_lag:+.2f} m, "
-        f"{int(used.sum())} of {used.size} windows used, correlation {correlation_before:.3f} on GPS positions, {correlation:.3f} after"
+        f"registration: overlap {overlap.overlap_m:.0f} m "
+        f"({n_eff:.0f} independent samples), global lag {global_lag:+.2f} m, "
+        f"{int(used.sum())} of {used.size} windows used, "
+        f"correlation {correlation_before:.3f} on GPS positions, {correlation:.3f} after"
     ]
     _check_quality(correlation, used, overlap.overlap_m, n_eff, options)
     correction[~finite_run] = np.nan
@@ -455,7 +478,9 @@ def _overlap(milepost_m, run_z_mm, map_milepost_m, map_z_mm, options: Registrati
     """Band-pass both profiles and put them on the run's grid padded by the largest lag; reject too short an overlap."""
     s = np.asarray(milepost_m, dtype=float)
     spacing = float(np.median(np.diff(s)))
-    rails = [rail for rail in run_z_mm if rail in map_z_mm and run_z_mm[rail] is not None and map_z_mm[rail] is not None]
+    rails = [
+        rail for rail in run_z_mm if rail in map_z_mm and run_z_mm[rail] is not None and map_z_mm[rail] is not None
+    ]
     if not rails:
         raise RegistrationRejected("the run and the map have no rail in common", reason="rails")
     run_band = [bandpass_finite(np.asarray(run_z_mm[rail], float), spacing, options.band) for rail in rails]
@@ -475,7 +500,8 @@ def _overlap(milepost_m, run_z_mm, map_milepost_m, map_z_mm, options: Registrati
     overlap_m = float(both.sum() * spacing)
     if overlap_m < options.min_overlap_m:
         raise RegistrationRejected(
-            f"the run overlaps the map by {overlap_m:.0f} m of band-passed profile, less than the {options.min_overlap_m:.0f} m "
+            f"the run overlaps the map by {overlap_m:.0f} m of band-passed profile, "
+            f"less than the {options.min_overlap_m:.0f} m "
             "needed to register it",
             reason="overlap",
             overlap_m=overlap_m,
@@ -484,7 +510,9 @@ def _overlap(milepost_m, run_z_mm, map_milepost_m, map_z_mm, options: Registrati
     lo, hi = int(inside[0]), int(inside[-1]) + 1
     length_m = correlation_length_m(np.concatenate([r[np.isfinite(r)] for r in ref_band]), spacing)
     n_eff = max(overlap_m / length_m, 4.0)
-    return _Overlap(s, spacing, rails, run_band, run_padded, ref_band, extended, pad, lo, hi, overlap_m, length_m, n_eff)
+    return _Overlap(
+        s, spacing, rails, run_band, run_padded, ref_band, extended, pad, lo, hi, overlap_m, length_m, n_eff
+    )
 
 
 @dataclass
@@ -529,8 +557,12 @@ def _window_lags(overlap: _Overlap, global_lag: float, options: RegistrationOpti
             reach = int(np.ceil(search / spacing))
             local_lags = np.arange(middle - reach, middle + reach + 1)
             local_lags = local_lags[np.abs(local_lags) <= pad - 2]
-            window_scores = _correlations(overlap.run_padded, overlap.ref_band, int(window_lo[j]), int(window_hi[j]), local_lags)
-            lags_a[j], sds_a[j], r_a[j] = _peak(window_scores, local_lags * spacing, window_n_eff, expected[j], prior_sd)
+            window_scores = _correlations(
+                overlap.run_padded, overlap.ref_band, int(window_lo[j]), int(window_hi[j]), local_lags
+            )
+            lags_a[j], sds_a[j], r_a[j] = _peak(
+                window_scores, local_lags * spacing, window_n_eff, expected[j], prior_sd
+            )
             edge[j] = not np.isfinite(sds_a[j])
         # overlapping windows are not independent: inflate the standard error by sqrt(window / step)
         sds_a = np.maximum(sds_a * np.sqrt(np.maximum((window_hi - window_lo) * spacing / options.step_m, 1.0)), 0.01)
@@ -546,23 +578,28 @@ def _window_lags(overlap: _Overlap, global_lag: float, options: RegistrationOpti
     return _WindowLags(centres_a, lags_a, sds_a, r_a, used, knots, mean, sd)
 
 
-def _check_quality(correlation: float, used: np.ndarray, overlap_m: float, n_eff: float, options: RegistrationOptions) -> None:
+def _check_quality(
+    correlation: float, used: np.ndarray, overlap_m: float, n_eff: float, options: RegistrationOptions
+) -> None:
     """Reject a registration that chance could explain, that does not match, or that too few windows place."""
     threshold = max(options.min_correlation, options.significance / np.sqrt(n_eff))
     if threshold >= 1.0:
         # no correlation could pass: say why, rather than ask for more than 1
         raise RegistrationRejected(
             f"the run overlaps the map by {overlap_m:.0f} m, only {n_eff:.1f} independent samples of the "
-            f"{options.band.shortest_m:g}-{options.band.longest_m:g} m band: a correlation cannot be told from chance with fewer "
-            f"than {options.significance ** 2:.0f} (significance {options.significance:g} / sqrt(n) must stay below 1)",
+            f"{options.band.shortest_m:g}-{options.band.longest_m:g} m band: "
+            f"a correlation cannot be told from chance with fewer "
+            f"than {options.significance**2:.0f} (significance {options.significance:g} / sqrt(n) must stay below 1)",
             reason="overlap",
             correlation=float(correlation),
             overlap_m=overlap_m,
         )
     if not np.isfinite(correlation) or correlation < threshold:
         raise RegistrationRejected(
-            f"the run does not match the map: band-passed ({options.band.shortest_m:g}-{options.band.longest_m:g} m) correlation "
-            f"{correlation:.2f} after the best alignment over {overlap_m:.0f} m, below the {threshold:.2f} required for that length "
+            f"the run does not match the map: band-passed "
+            f"({options.band.shortest_m:g}-{options.band.longest_m:g} m) correlation "
+            f"{correlation:.2f} after the best alignment over {overlap_m:.0f} m, "
+            f"below the {threshold:.2f} required for that length "
             "(another line, the other direction of travel undeclared, or a failed recording)",
             reason="correlation",
             correlation=float(correlation),
@@ -596,10 +633,19 @@ def single_lag(
     rails = [rail for rail in run_z_mm if rail in reference_z_mm]
     pad = int(np.ceil(max_shift_m / spacing)) + 2
     extended = s[0] + spacing * np.arange(-pad, s.size + pad)
-    run_band = [np.concatenate([np.full(pad, np.nan), bandpass_finite(run_z_mm[r], spacing, band), np.full(pad, np.nan)]) for r in rails]
+    run_band = [
+        np.concatenate([np.full(pad, np.nan), bandpass_finite(run_z_mm[r], spacing, band), np.full(pad, np.nan)])
+        for r in rails
+    ]
     ref_spacing = float(np.median(np.diff(reference_milepost_m)))
     ref_band = [
-        np.interp(extended, reference_milepost_m, bandpass_finite(reference_z_mm[r], ref_spacing, band), left=np.nan, right=np.nan)
+        np.interp(
+            extended,
+            reference_milepost_m,
+            bandpass_finite(reference_z_mm[r], ref_spacing, band),
+            left=np.nan,
+            right=np.nan,
+        )
         for r in rails
     ]
     both = np.zeros(extended.size, bool)

@@ -93,7 +93,8 @@ def _file(run: Run, name: str) -> Path:
 
 
 def _antenna(run: Run, antenna_from_axle1_m: float | None) -> tuple[float, str]:
-    """The GPS antenna's place from axle 1 towards axle 2 [m] (given, else run.yaml's, else 0) and the log's line on it."""
+    """The GPS antenna's place from axle 1 towards axle 2 [m]
+    (given, else run.yaml's, else 0) and the log's line on it."""
     if antenna_from_axle1_m is not None:
         return antenna_from_axle1_m, f"antenna: {antenna_from_axle1_m:g} m from axle 1 towards axle 2 (given)"
     if run.metadata.antenna_from_axle1_m is None:
@@ -103,9 +104,12 @@ def _antenna(run: Run, antenna_from_axle1_m: float | None) -> tuple[float, str]:
 
 
 def _check_fix_times(fix_time: np.ndarray, gps_file: Path, max_gap_s: float) -> None:
-    """At least 4 fixes, in increasing time, none more than ``max_gap_s`` after the one before (InputError naming the row)."""
+    """At least 4 fixes, in increasing time, none more than
+    ``max_gap_s`` after the one before (InputError naming the row)."""
     if fix_time.size < 4:
-        raise InputError(gps_file, f"{fix_time.size} GPS fixes; at least 4 are needed to locate the samples", column="t")
+        raise InputError(
+            gps_file, f"{fix_time.size} GPS fixes; at least 4 are needed to locate the samples", column="t"
+        )
     if np.any(np.diff(fix_time) <= 0):
         row = int(np.flatnonzero(np.diff(fix_time) <= 0)[0]) + 2
         raise InputError(gps_file, "time does not increase", column="t", row=row)
@@ -114,7 +118,8 @@ def _check_fix_times(fix_time: np.ndarray, gps_file: Path, max_gap_s: float) -> 
         row = int(np.argmax(steps)) + 2  # 1-based data row of the fix after the gap
         raise InputError(
             gps_file,
-            f"a gap of {steps.max():.1f} s without fixes ({fix_time[row - 2]:.2f}-{fix_time[row - 1]:.2f} s) is longer than "
+            f"a gap of {steps.max():.1f} s without fixes "
+            f"({fix_time[row - 2]:.2f}-{fix_time[row - 1]:.2f} s) is longer than "
             f"the {max_gap_s:g} s the smoother may bridge",
             column="t",
             row=row,
@@ -228,8 +233,15 @@ def locate_samples(
     return _sample_positions(solution, info, crs, notes, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m)
 
 
-def _sample_positions(solution: mp.PositionSolution, info: TransformInfo, crs: str, notes: list[str], *, delay_s: float,
-                      antenna_from_axle1_m: float) -> SamplePositions:
+def _sample_positions(
+    solution: mp.PositionSolution,
+    info: TransformInfo,
+    crs: str,
+    notes: list[str],
+    *,
+    delay_s: float,
+    antenna_from_axle1_m: float,
+) -> SamplePositions:
     """The positions of :func:`locate_samples` from the model's solution, with what was used to find them."""
     anchor = solution.survey_anchor
     return SamplePositions(
@@ -254,7 +266,8 @@ def _sample_positions(solution: mp.PositionSolution, info: TransformInfo, crs: s
 
 
 def fixes_in_survey_crs(run: Run, crs: str | None = None) -> tuple[np.ndarray, np.ndarray, TransformInfo]:
-    """The GPS fixes of ``run`` in the survey CRS (run.yaml's, or ``crs``): easting, northing [m] and the transform used.
+    """The GPS fixes of ``run`` in the survey CRS (run.yaml's, or ``crs``):
+    easting, northing [m] and the transform used.
 
     Raises
     ------
@@ -264,11 +277,18 @@ def fixes_in_survey_crs(run: Run, crs: str | None = None) -> tuple[np.ndarray, n
     """
     gps = run.gps
     crs = run.metadata.survey_crs if crs is None else crs
-    return transform_fixes(gps.longitude_deg, gps.latitude_deg, crs, gps_file=_file(run, "gps.csv"), metadata_file=_file(run, "run.yaml"))
+    return transform_fixes(
+        gps.longitude_deg, gps.latitude_deg, crs, gps_file=_file(run, "gps.csv"), metadata_file=_file(run, "run.yaml")
+    )
 
 
 def transform_fixes(
-    longitude_deg: np.ndarray, latitude_deg: np.ndarray, crs: str, *, gps_file: Path | str, metadata_file: Path | str,
+    longitude_deg: np.ndarray,
+    latitude_deg: np.ndarray,
+    crs: str,
+    *,
+    gps_file: Path | str,
+    metadata_file: Path | str,
     first_row: int | None = 1,
 ) -> tuple[np.ndarray, np.ndarray, TransformInfo]:
     """GPS fixes (WGS84) in ``crs``: easting, northing [m] and the transform; a fix that cannot be is an InputError.
@@ -290,8 +310,10 @@ def transform_fixes(
         where = "" if index is None else f" (lat {latitude_deg[index - 1]:.8g}, lon {longitude_deg[index - 1]:.8g})"
         where = f" at data row {row}{where}" if row is not None else where
         raise InputError(
-            gps_file, f"a fix{where} cannot be transformed to {crs} ({error}): a fix far from the line?",
-            column="lat/lon", row=row,
+            gps_file,
+            f"a fix{where} cannot be transformed to {crs} ({error}): a fix far from the line?",
+            column="lat/lon",
+            row=row,
         ) from None
 
 
@@ -303,7 +325,9 @@ def _first_untransformable_row(longitude_deg, latitude_deg, crs: str) -> int | N
     """
     lon, lat = np.asarray(longitude_deg, dtype=float), np.asarray(latitude_deg, dtype=float)
     try:
-        transformer, _ = select_transformer(WGS84, crs, (float(lon.min()), float(lat.min()), float(lon.max()), float(lat.max())))
+        transformer, _ = select_transformer(
+            WGS84, crs, (float(lon.min()), float(lat.min()), float(lon.max()), float(lat.max()))
+        )
         x, y = transformer.transform(lon, lat, errcheck=False)
         bad = np.flatnonzero(~(np.isfinite(x) & np.isfinite(y)))
         if bad.size:

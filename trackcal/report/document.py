@@ -29,11 +29,27 @@ import numpy as np
 from trackcal.io.atomic import atomic_write_bytes
 from trackcal.report.figures import figure_png_bytes
 from trackcal.report.pdf_layout import Block, layout_pages
-from trackcal.report.tables import VERDICT_CRITERIA, agreement_rows, defect_rows, headline_table, track_quality_rows, verdict
+from trackcal.report.tables import (
+    VERDICT_CRITERIA,
+    agreement_rows,
+    defect_rows,
+    headline_table,
+    track_quality_rows,
+    verdict,
+)
 from trackcal.validation.result import ValidationResult
 
-__all__ = ["ReportSection", "ReportPaths", "format_value", "format_cell", "table_rows", "write_report", "validation_sections",
-           "line_view_section", "glance_section"]
+__all__ = [
+    "ReportSection",
+    "ReportPaths",
+    "format_value",
+    "format_cell",
+    "table_rows",
+    "write_report",
+    "validation_sections",
+    "line_view_section",
+    "glance_section",
+]
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -155,7 +171,9 @@ def table_rows(table: Any) -> tuple[list[str], list[list[str]]]:
     if any(isinstance(row, (str, bytes)) or not isinstance(row, Sequence) for row in rows):
         raise TypeError("a table must be a DataFrame or a list of rows (dicts or sequences, the first the header)")
     header = [str(v) for v in rows[0]]
-    return header, [[format_cell(header[i] if i < len(header) else "", v) for i, v in enumerate(row)] for row in rows[1:]]
+    return header, [
+        [format_cell(header[i] if i < len(header) else "", v) for i, v in enumerate(row)] for row in rows[1:]
+    ]
 
 
 def _png(figure: Any, dpi: int) -> bytes:
@@ -182,9 +200,17 @@ def _html_table(header: list[str], body: list[list[str]], css_class: str = "") -
     escape = html.escape
     lines = [f'<table class="{css_class}">' if css_class else "<table>"]
     if header:
-        lines.append("<tr>" + "".join(f'<th class="{"label" if i == 0 else ""}">{escape(h)}</th>' for i, h in enumerate(header)) + "</tr>")
+        lines.append(
+            "<tr>"
+            + "".join(f'<th class="{"label" if i == 0 else ""}">{escape(h)}</th>' for i, h in enumerate(header))
+            + "</tr>"
+        )
     for row in body:
-        lines.append("<tr>" + "".join(f'<td class="{"label" if i == 0 else ""}">{escape(c)}</td>' for i, c in enumerate(row)) + "</tr>")
+        lines.append(
+            "<tr>"
+            + "".join(f'<td class="{"label" if i == 0 else ""}">{escape(c)}</td>' for i, c in enumerate(row))
+            + "</tr>"
+        )
     lines.append("</table>")
     return "\n".join(lines)
 
@@ -193,7 +219,9 @@ def _paragraphs(text: str) -> list[str]:
     return [" ".join(block.split()) for block in text.strip().split("\n\n") if block.strip()]
 
 
-def _render_html(title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str) -> str:
+def _render_html(
+    title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str
+) -> str:
     escape = html.escape
     parts = [
         "<!DOCTYPE html>",
@@ -210,7 +238,10 @@ def _render_html(title: str, headline: Mapping[str, Any], sections: Sequence[Rep
     if headline:
         parts += ['<section id="headline">', "<h2>Headline</h2>", '<table class="headline">']
         for label, value in headline.items():
-            parts.append(f'<tr><td class="label">{escape(str(label))}</td><td class="value">{escape(format_value(value))}</td></tr>')
+            parts.append(
+                f'<tr><td class="label">{escape(str(label))}</td><td '
+                f'class="value">{escape(format_value(value))}</td></tr>'
+            )
         parts += ["</table>", "</section>"]
     for number, (section, section_pngs) in enumerate(zip(sections, pngs), start=1):
         parts.append(f'<section id="section-{number}">')
@@ -223,7 +254,10 @@ def _render_html(title: str, headline: Mapping[str, Any], sections: Sequence[Rep
         for index, (figure, png) in enumerate(zip(section.figures, section_pngs)):
             caption = escape(_figure_caption(figure, section, index))
             encoded = base64.b64encode(png).decode("ascii")
-            parts.append(f'<figure><img src="data:image/png;base64,{encoded}" alt="{caption}"><figcaption>{caption}</figcaption></figure>')
+            parts.append(
+                f'<figure><img src="data:image/png;base64,{encoded}" '
+                f'alt="{caption}"><figcaption>{caption}</figcaption></figure>'
+            )
         parts.append("</section>")
     parts += ["</body>", "</html>", ""]
     return "\n".join(parts)
@@ -233,7 +267,10 @@ def _blocks(headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs
     """The PDF's flow, in the HTML's order: the headline table, then per section its text, links, tables and figures."""
     blocks: list[Block] = []
     if headline:
-        blocks += [Block("heading", "Headline"), Block("table", header=[], body=[[str(k), format_value(v)] for k, v in headline.items()])]
+        blocks += [
+            Block("heading", "Headline"),
+            Block("table", header=[], body=[[str(k), format_value(v)] for k, v in headline.items()]),
+        ]
     for section, section_pngs in zip(sections, pngs):
         blocks.append(Block("heading", section.title))
         blocks += [Block("text", paragraph) for paragraph in _paragraphs(section.text)]
@@ -256,7 +293,9 @@ def _generated_time() -> str:
     return moment.strftime("%Y-%m-%d %H:%M UTC")
 
 
-def _pdf_bytes(title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str) -> bytes:
+def _pdf_bytes(
+    title: str, headline: Mapping[str, Any], sections: Sequence[ReportSection], pngs: list[list[bytes]], generated: str
+) -> bytes:
     """The PDF rendered in memory (:func:`trackcal.report.pdf_layout.layout_pages`)."""
     from matplotlib.backends.backend_pdf import PdfPages
 
@@ -379,30 +418,51 @@ def line_view_section(summary: Any, snapshot: Any, address: str) -> ReportSectio
     fused = sum(1 for d in snapshot.defects if d.run_id is None)
     frame = ", ".join(f"{key}: {value}" for key, value in snapshot.frame.items()) or "not recorded"
     text = (
-        f"Line map of {snapshot.line}: {len(snapshot.runs)} registered runs over {milepost[0]:.1f}-{milepost[-1]:.1f} m, "
+        f"Line map of {snapshot.line}: {len(snapshot.runs)} "
+        f"registered runs over {milepost[0]:.1f}-{milepost[-1]:.1f} m, "
         f"{fused} NRV defects on the fused profile; frame: {frame}.\n\n"
         "The interactive page (one self-contained HTML file, opens offline) shows, on one zoomable milepost axis, the "
         "fused profile of each rail with its uncertainty band, every run (switchable), the trolley, the defects with a "
         "table that jumps to each, the position correction of every run and the standard deviation per 200 m with "
         f"its trend. Curves are min-max decimated in bins of {summary.overview_bin_m:g} m over the whole line; the "
         f"fused profiles in bins of {summary.fused_detail_bin_m:g} m and the runs of {summary.run_detail_bin_m:g} m "
-        f"in narrower views (a bin of the grid spacing is full resolution); the page is {summary.size_bytes / 1e6:.1f} MB."
+        f"in narrower views (a bin of the grid spacing is full resolution); "
+        f"the page is {summary.size_bytes / 1e6:.1f} MB."
     )
     rows = [["run", "started (UTC)", "direction", "status", "correlation", "correction rms [m]"]]
-    rows += [[r.run_id, r.started_utc or "-", r.direction, r.status, r.correlation, r.correction_rms_m] for r in snapshot.runs]
-    return ReportSection("Line map", text, tables=[rows], links=[(f"open the interactive line map ({address})", address)])
+    rows += [
+        [r.run_id, r.started_utc or "-", r.direction, r.status, r.correlation, r.correction_rms_m]
+        for r in snapshot.runs
+    ]
+    return ReportSection(
+        "Line map", text, tables=[rows], links=[(f"open the interactive line map ({address})", address)]
+    )
 
 
-def glance_section(result: ValidationResult, profile_figure: Any = None, context: Mapping[str, Any] | None = None) -> ReportSection:
+def glance_section(
+    result: ValidationResult, profile_figure: Any = None, context: Mapping[str, Any] | None = None
+) -> ReportSection:
     """The report's opening: the verdict against the stated criteria, the headline table with the rails as columns
-    (r and RMSE per band, t-tests, defects found, matched, missed, invented, their largest location error), the verdict's
+    (r and RMSE per band, t-tests, defects found, matched,
+    missed, invented, their largest location error), the verdict's
     table, then the profile figure. ``context`` (e.g. parameter set, stretch, window) is one line above."""
     sentence, criteria_rows = verdict(result)
     window = result.window_m
     lines = [f"Verdict: {sentence}."]
-    facts = [f"validation window {window[0]:.1f}-{window[1]:.1f} m"] + [f"{k} {format_value(v)}" for k, v in (context or {}).items()]
+    facts = [f"validation window {window[0]:.1f}-{window[1]:.1f} m"] + [
+        f"{k} {format_value(v)}" for k, v in (context or {}).items()
+    ]
     lines.append("; ".join(facts) + ".")
-    lines.append("Criteria: " + "; ".join(f"{c.measure} {'>=' if c.at_least else '<='} {c.threshold:g} ({c.source})" for c in VERDICT_CRITERIA)
-                 + ". Every figure of metrics.json, and the notes on each, follow below.")
-    return ReportSection("At a glance", "\n\n".join(lines), figures=[profile_figure] if profile_figure is not None else [],
-                         tables=[headline_table(result), criteria_rows])
+    lines.append(
+        "Criteria: "
+        + "; ".join(
+            f"{c.measure} {'>=' if c.at_least else '<='} {c.threshold:g} ({c.source})" for c in VERDICT_CRITERIA
+        )
+        + ". Every figure of metrics.json, and the notes on each, follow below."
+    )
+    return ReportSection(
+        "At a glance",
+        "\n\n".join(lines),
+        figures=[profile_figure] if profile_figure is not None else [],
+        tables=[headline_table(result), criteria_rows],
+    )

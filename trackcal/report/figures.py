@@ -212,7 +212,13 @@ def plot_baseline_correction(
 def plot_integration(result: IntegrationResult, *, title: str | None = None, fig: Any = None) -> Any:
     """:func:`plot_baseline_correction` of a :class:`trackcal.model.integration.IntegrationResult`."""
     return plot_baseline_correction(
-        result.time_s, result.velocity_raw, result.velocity_baseline, result.displacement_raw, result.displacement_baseline, title=title, fig=fig
+        result.time_s,
+        result.velocity_raw,
+        result.velocity_baseline,
+        result.displacement_raw,
+        result.displacement_baseline,
+        title=title,
+        fig=fig,
     )
 
 
@@ -383,8 +389,15 @@ def plot_profile_comparison(
     ax.plot(s, inertial, color=INERTIAL_COLOUR, lw=1.0, label="inertial")
     if gain_standard_error is not None and gain_standard_error > 0:
         spread = abs(float(gain_standard_error)) * np.abs(inertial)
-        ax.fill_between(s, inertial - spread, inertial + spread, color=INERTIAL_COLOUR, alpha=0.25, lw=0,
-                        label=f"chain gain \u00b11 SE ({100 * gain_standard_error:.1f} %)")
+        ax.fill_between(
+            s,
+            inertial - spread,
+            inertial + spread,
+            color=INERTIAL_COLOUR,
+            alpha=0.25,
+            lw=0,
+            label=f"chain gain \u00b11 SE ({100 * gain_standard_error:.1f} %)",
+        )
     if calibration_stretch_m is not None:
         start, end = (float(v) for v in calibration_stretch_m)
         ax.axvspan(start, end, color="0.85", zorder=0, label="calibration stretch")
@@ -457,7 +470,10 @@ def plot_defect_map(
         for kind in kinds:
             limit = _limit_of(kind, inertial_defects + trolley_defects, limits_mm)
             limit_text = f" > {limit:g} mm" if limit is not None else ""
-            for method, defects, colour in (("trolley", trolley_defects, TROLLEY_COLOUR), ("inertial", inertial_defects, INERTIAL_COLOUR)):
+            for method, defects, colour in (
+                ("trolley", trolley_defects, TROLLEY_COLOUR),
+                ("inertial", inertial_defects, INERTIAL_COLOUR),
+            ):
                 chosen = [d for d in defects if str(d.rail) == rail and str(d.kind) == kind]
                 bars = [(float(d.start_m), max(float(d.end_m) - float(d.start_m), width_floor)) for d in chosen]
                 if bars:
@@ -572,7 +588,12 @@ def plot_spectrum(
             ax.axvspan(b.shortest_m, b.longest_m, color=BAND_COLOURS[name], alpha=0.6, zorder=0, lw=0)
             centre = math.sqrt(b.shortest_m * b.longest_m)
             ax.text(
-                centre, 0.97, f"{name}\n{b.shortest_m:g}-{b.longest_m:g} m", ha="center", va="top", fontsize="small",
+                centre,
+                0.97,
+                f"{name}\n{b.shortest_m:g}-{b.longest_m:g} m",
+                ha="center",
+                va="top",
+                fontsize="small",
                 transform=blended_transform_factory(ax.transData, ax.transAxes),
             )
     colours = {"inertial": INERTIAL_COLOUR, "trolley": TROLLEY_COLOUR}
@@ -692,12 +713,21 @@ def plot_correction_response(
         response = np.asarray(response)
         _same_length(wavelength_m=wavelength, response=response)
         ax.plot(wavelength, np.abs(response), style, color=INERTIAL_COLOUR, lw=1.4, label=f"{rail}: gain")
-        phase_ax.plot(wavelength, np.degrees(np.angle(response)), style, color="tab:purple", lw=1.0, label=f"{rail}: phase")
+        phase_ax.plot(
+            wavelength, np.degrees(np.angle(response)), style, color="tab:purple", lw=1.0, label=f"{rail}: phase"
+        )
     for name in ("D1", "D2", "D3"):
         if name in bands:
             band = bands[name]
             ax.axvspan(band.shortest_m, band.longest_m, color=BAND_COLOURS.get(name, "0.9"), alpha=0.25, lw=0)
-            ax.text(np.sqrt(band.shortest_m * band.longest_m), 0.02, name, transform=ax.get_xaxis_transform(), ha="center", fontsize="small")
+            ax.text(
+                np.sqrt(band.shortest_m * band.longest_m),
+                0.02,
+                name,
+                transform=ax.get_xaxis_transform(),
+                ha="center",
+                fontsize="small",
+            )
     ax.set_xscale("log")
     ax.set_xlabel("wavelength [m]")
     ax.set_ylabel("gain |Z/X1| [-]", color=INERTIAL_COLOUR)
@@ -787,7 +817,15 @@ def plot_correlation_matrix(matrix: Any, names: Sequence[str], *, ax: Any = None
         for i in range(c.shape[0]):
             for j in range(c.shape[1]):
                 if np.isfinite(c[i, j]):
-                    ax.text(j, i, f"{c[i, j]:.2f}", ha="center", va="center", fontsize=6, color="w" if abs(c[i, j]) > 0.6 else "k")
+                    ax.text(
+                        j,
+                        i,
+                        f"{c[i, j]:.2f}",
+                        ha="center",
+                        va="center",
+                        fontsize=6,
+                        color="w" if abs(c[i, j]) > 0.6 else "k",
+                    )
     ax.set_title("parameter correlation")
     return ax
 
@@ -825,6 +863,8 @@ def plot_identifiability(
     fig = _figure(fig, (4.0 * max(count, 1) + 6.0, 4.5))
     grid = fig.add_gridspec(1, count + 1, width_ratios=[1.0] * count + [1.5])
     for index, (name, (values, costs)) in enumerate(cost_profiles.items()):
-        plot_cost_profile(values, costs, name=name, best=None if best is None else best.get(name), ax=fig.add_subplot(grid[0, index]))
+        plot_cost_profile(
+            values, costs, name=name, best=None if best is None else best.get(name), ax=fig.add_subplot(grid[0, index])
+        )
     plot_correlation_matrix(correlation, names, ax=fig.add_subplot(grid[0, count]))
     return fig

@@ -69,7 +69,15 @@ from trackcal.model.milepost import format_milepost
 from trackcal.model.rails import RAILS
 from trackcal.positioning.registration import bandpass_finite
 
-__all__ = ["LineViewSummary", "minmax_decimate", "band_envelope", "build_line_view", "write_line_view", "frame_text", "TROLLEY_BAND"]
+__all__ = [
+    "LineViewSummary",
+    "minmax_decimate",
+    "band_envelope",
+    "build_line_view",
+    "write_line_view",
+    "frame_text",
+    "TROLLEY_BAND",
+]
 
 # The band the runs' profiles carry (the chain's output: D1+D2, 3-70 m): the trolley is drawn in it beside them, so
 # that on the surveyed stretch like is compared with like; its raw survey is a legend switch away.
@@ -118,9 +126,10 @@ for (const name of names) {
 # Finer arrays on zoom: a standalone page has no server to resample, so the
 # finer copies are in the file and this callback only chooses and slices them
 # (binary search on the sorted mileposts); it computes no value.
-_DETAIL_JS = """
-function lower(a, v) { let lo = 0, hi = a.length; while (lo < hi) { const m = (lo + hi) >> 1; if (a[m] < v) lo = m + 1; else hi = m; } return lo; }
-const span = x_range.end - x_range.start;
+_DETAIL_JS = (
+    "\nfunction lower(a, v) { let lo = 0, hi = a.length; while (lo < hi) { const m = (lo + hi) >> 1; "
+    "if (a[m] < v) lo = m + 1; else hi = m; } return lo; }\n"
+    """const span = x_range.end - x_range.start;
 for (let i = 0; i < shown.length; i++) {
   const source = shown[i];
   if (source._overview === undefined) source._overview = source.data;  // the overview, as the file holds it
@@ -137,6 +146,7 @@ for (let i = 0; i < shown.length; i++) {
   source.data = data;
 }
 """
+)
 
 
 @dataclass(frozen=True)
@@ -209,7 +219,7 @@ def minmax_decimate(x: np.ndarray, y: np.ndarray, bin_size: int) -> tuple[np.nda
     padded[:n] = y
     blocks = padded.reshape(bins, bin_size)
     missing = np.isnan(blocks)
-    missing[-1, n - (bins - 1) * bin_size:] = False  # the padding is not a gap in the data
+    missing[-1, n - (bins - 1) * bin_size :] = False  # the padding is not a gap in the data
     offset = np.arange(bins) * bin_size
     lowest = np.where(np.isnan(blocks), np.inf, blocks).argmin(axis=1) + offset
     highest = np.where(np.isnan(blocks), -np.inf, blocks).argmax(axis=1) + offset
@@ -222,7 +232,9 @@ def minmax_decimate(x: np.ndarray, y: np.ndarray, bin_size: int) -> tuple[np.nda
     return x[index], y[index]
 
 
-def band_envelope(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, bin_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def band_envelope(
+    x: np.ndarray, lower: np.ndarray, upper: np.ndarray, bin_size: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A band decimated so that it still contains every sample of the original.
 
     Per bin of ``bin_size`` samples, the smallest ``lower`` and the largest
@@ -256,7 +268,8 @@ _FULL_RESOLUTION_BELOW_BIN = 4
 
 
 def _copy_bytes(samples: int, values_full: float, values_per_bin: float, bin_size: int) -> float:
-    """Bytes of a finer copy: ``values_full`` values per sample at full resolution, at most ``values_per_bin`` per bin."""
+    """Bytes of a finer copy: ``values_full`` values per sample
+    at full resolution, at most ``values_per_bin`` per bin."""
     values = samples * values_full if bin_size == 1 else samples * values_per_bin / bin_size
     return values * _BYTES_PER_VALUE
 
@@ -324,36 +337,63 @@ def _header_html(snapshot: Any, summary_lines: Sequence[str], generated: str, co
     e = html.escape
     milepost = np.asarray(snapshot.milepost_m, dtype=float)
     parts = [
-        '<div style="font-family: -apple-system, \'Segoe UI\', Helvetica, Arial, sans-serif; color: #222;">',
+        "<div style=\"font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; color: #222;\">",
         f'<h1 style="font-size: 1.5em; margin: 0 0 .2em 0;">Line map: {e(snapshot.line)}</h1>',
         f'<p style="margin: 0 0 .4em 0;">{format_milepost(milepost[0])} to {format_milepost(milepost[-1])} '
-        f'({milepost[-1] - milepost[0]:.0f} m, grid {_grid_spacing(milepost):g} m), '
-        f'{len(snapshot.runs)} runs, {sum(1 for d in snapshot.defects if d.run_id is None)} NRV defects on the fused profile.</p>',
+        f"({milepost[-1] - milepost[0]:.0f} m, grid {_grid_spacing(milepost):g} m), "
+        f"{len(snapshot.runs)} runs, {sum(1 for d in snapshot.defects if d.run_id is None)} NRV "
+        f"defects on the fused profile.</p>",
     ]
     frame = e(frame_text(snapshot.frame)) or "not recorded"
     parts.append(f'<p style="margin: 0 0 .4em 0;"><b>Frame</b>: {frame}</p>')
-    files = "; ".join(f"{e(name)} (sha256 {e(sha[:12])})" for sha, name in snapshot.parameter_files.items()) or "none recorded"
+    files = (
+        "; ".join(f"{e(name)} (sha256 {e(sha[:12])})" for sha, name in snapshot.parameter_files.items())
+        or "none recorded"
+    )
     parts.append(f'<p style="margin: 0 0 .4em 0;"><b>Parameter files</b>: {files}</p>')
     parts.append('<table style="border-collapse: collapse; font-size: .85em;">')
-    heads = ["run", "name", "started (UTC)", "vehicle", "parameters", "direction", "speed km/h", "extent",
-             "status", "correlation", "correction rms m"]
-    parts.append("<tr>" + "".join(f'<th style="border: 1px solid #ccc; padding: 2px 6px; background: #f0f0f0;">{h}</th>' for h in heads) + "</tr>")
+    heads = [
+        "run",
+        "name",
+        "started (UTC)",
+        "vehicle",
+        "parameters",
+        "direction",
+        "speed km/h",
+        "extent",
+        "status",
+        "correlation",
+        "correction rms m",
+    ]
+    parts.append(
+        "<tr>"
+        + "".join(f'<th style="border: 1px solid #ccc; padding: 2px 6px; background: #f0f0f0;">{h}</th>' for h in heads)
+        + "</tr>"
+    )
     for record in snapshot.runs:
         name = snapshot.parameter_files.get(record.parameter_file_sha256, record.parameter_file_sha256[:12])
         cells = [
             f'<span style="color: {colours[record.run_id]}; font-weight: bold;">&#9632;</span> {e(record.run_id)}',
-            e(record.name), e(record.started_utc or "-"), e(record.vehicle), e(name), e(record.direction),
+            e(record.name),
+            e(record.started_utc or "-"),
+            e(record.vehicle),
+            e(name),
+            e(record.direction),
             f"{record.speed_min_km_per_h:.0f}-{record.speed_max_km_per_h:.0f}",
             f"{format_milepost(record.milepost_start_m)} to {format_milepost(record.milepost_end_m)}",
             e(record.status),
             "-" if not math.isfinite(record.correlation) else f"{record.correlation:.3f}",
             "-" if not math.isfinite(record.correction_rms_m) else f"{record.correction_rms_m:.2f}",
         ]
-        parts.append("<tr>" + "".join(f'<td style="border: 1px solid #ccc; padding: 2px 6px;">{c}</td>' for c in cells) + "</tr>")
+        parts.append(
+            "<tr>" + "".join(f'<td style="border: 1px solid #ccc; padding: 2px 6px;">{c}</td>' for c in cells) + "</tr>"
+        )
     parts.append("</table>")
-    parts.append('<p style="color: #666; font-size: .8em; margin: .4em 0 0 0;">'
-                 + " ".join(e(line) for line in summary_lines)
-                 + f" Generated {e(generated)} by trackcal {e(__version__)} with Bokeh {e(bokeh.__version__)}.</p>")
+    parts.append(
+        '<p style="color: #666; font-size: .8em; margin: .4em 0 0 0;">'
+        + " ".join(e(line) for line in summary_lines)
+        + f" Generated {e(generated)} by trackcal {e(__version__)} with Bokeh {e(bokeh.__version__)}.</p>"
+    )
     parts.append("</div>")
     return "\n".join(parts)
 
@@ -379,8 +419,11 @@ def frame_text(frame: dict[str, Any]) -> str:
             if not math.isfinite(float(value)):
                 text = "-"
             else:
-                text = f"{float(value):+.{decimals}f}" if "split" in name and decimals is not None else (
-                    f"{float(value):.{decimals}f}" if decimals is not None else f"{float(value):.3g}")
+                text = (
+                    f"{float(value):+.{decimals}f}"
+                    if "split" in name and decimals is not None
+                    else (f"{float(value):.{decimals}f}" if decimals is not None else f"{float(value):.3g}")
+                )
                 text += f" {unit}" if unit else ""
         else:
             text = str(value)
@@ -449,17 +492,35 @@ def build_line_view(
     table = _defect_table(defect_rows, plot_width, page.x_range)
     track_title, track_table = _track_table(snapshot, spacing, plot_width, page.x_range)
 
-    header = Div(text=_header_html(snapshot, _summary_lines(plan, spacing), generated, colours), sizing_mode="stretch_width",
-                 name="header")
-    table_title = Div(text=f"<h2 style='font-size: 1.15em; margin: .6em 0 0 0;'>NRV defects ({len(defect_rows)})</h2>",
-                      name="defect-table-title")
-    layout = column(header, *figures_out[: len(rails) + 1], table_title, table, track_title, track_table, *figures_out[len(rails) + 1:],
-                    sizing_mode="stretch_width", name="line-view")
+    header = Div(
+        text=_header_html(snapshot, _summary_lines(plan, spacing), generated, colours),
+        sizing_mode="stretch_width",
+        name="header",
+    )
+    table_title = Div(
+        text=f"<h2 style='font-size: 1.15em; margin: .6em 0 0 0;'>NRV defects ({len(defect_rows)})</h2>",
+        name="defect-table-title",
+    )
+    layout = column(
+        header,
+        *figures_out[: len(rails) + 1],
+        table_title,
+        table,
+        track_title,
+        track_table,
+        *figures_out[len(rails) + 1 :],
+        sizing_mode="stretch_width",
+        name="line-view",
+    )
     whole = float(milepost[-1] - milepost[0])
-    facts = {"overview_bin_m": plan.overview_bin * spacing, "fused_detail_bin_m": min(plan.fused_bin, plan.overview_bin) * spacing,
-             "fused_detail_span_m": plan.fused_span_m if plan.fused_bin < plan.overview_bin else whole,
-             "run_detail_bin_m": min(plan.run_bin, plan.overview_bin) * spacing,
-             "run_detail_span_m": plan.run_span_m if plan.run_bin < plan.overview_bin else whole, "curve_count": plan.curve_count}
+    facts = {
+        "overview_bin_m": plan.overview_bin * spacing,
+        "fused_detail_bin_m": min(plan.fused_bin, plan.overview_bin) * spacing,
+        "fused_detail_span_m": plan.fused_span_m if plan.fused_bin < plan.overview_bin else whole,
+        "run_detail_bin_m": min(plan.run_bin, plan.overview_bin) * spacing,
+        "run_detail_span_m": plan.run_span_m if plan.run_bin < plan.overview_bin else whole,
+        "curve_count": plan.curve_count,
+    }
     return layout, facts
 
 
@@ -475,8 +536,9 @@ class _Decimation:
     curve_count: int
 
 
-def _decimation(n: int, rail_count: int, run_count: int, overview_bins: int, detail_budget_bytes: float,
-                spacing: float) -> _Decimation:
+def _decimation(
+    n: int, rail_count: int, run_count: int, overview_bins: int, detail_budget_bytes: float, spacing: float
+) -> _Decimation:
     """The overview's bins over the whole line, and the finest copies of the curves that fit the budget."""
     overview_bin = max(1, -(-n // max(1, int(overview_bins))))
     if overview_bin <= _FULL_RESOLUTION_BELOW_BIN:
@@ -500,8 +562,13 @@ class _Page:
         from bokeh.models import CustomJSTickFormatter, Range1d
 
         self.milepost, self.spacing, self.plan, self.plot_width = milepost, spacing, plan, plot_width
-        self.x_range = Range1d(float(milepost[0]), float(milepost[-1]), bounds=(float(milepost[0]), float(milepost[-1])),
-                               min_interval=20 * spacing, name="milepost-range")
+        self.x_range = Range1d(
+            float(milepost[0]),
+            float(milepost[-1]),
+            bounds=(float(milepost[0]), float(milepost[-1])),
+            min_interval=20 * spacing,
+            name="milepost-range",
+        )
         self.tick_formatter = CustomJSTickFormatter(code=_MILEPOST_TICKS_JS, name="milepost-formatter")
         self.tools = "xpan,xwheel_zoom,box_zoom,reset,save"
         # the sources shown now, their finer copies, and the widest view [m] each copy serves
@@ -513,17 +580,29 @@ class _Page:
         """A plot on the shared milepost axis (km+m ticks, horizontal pan and zoom)."""
         from bokeh.plotting import figure
 
-        fig = figure(title=title, name=name, x_range=self.x_range, height=height, width=self.plot_width, tools=self.tools,
-                     active_scroll="xwheel_zoom", active_drag="xpan", sizing_mode="stretch_width",
-                     output_backend="canvas", min_border_left=70, min_border_right=20)
+        fig = figure(
+            title=title,
+            name=name,
+            x_range=self.x_range,
+            height=height,
+            width=self.plot_width,
+            tools=self.tools,
+            active_scroll="xwheel_zoom",
+            active_drag="xpan",
+            sizing_mode="stretch_width",
+            output_backend="canvas",
+            min_border_left=70,
+            min_border_right=20,
+        )
         fig.xaxis.formatter = self.tick_formatter
         fig.xaxis.axis_label = "milepost [km+m]"
         fig.yaxis.axis_label = y_label
         fig.toolbar.logo = None
         return fig
 
-    def multires(self, name: str, overview: dict[str, np.ndarray], detail: dict[str, np.ndarray], detail_bin: int,
-                 span: float) -> Any:
+    def multires(
+        self, name: str, overview: dict[str, np.ndarray], detail: dict[str, np.ndarray], detail_bin: int, span: float
+    ) -> Any:
         """The source shown (the overview), its finer copy kept for zooming in where it is finer."""
         from bokeh.models import ColumnDataSource
 
@@ -546,17 +625,38 @@ class _Page:
         from bokeh.models import CustomJS
 
         if self.shown_sources:
-            self.x_range.js_on_change("start", CustomJS(args=dict(x_range=self.x_range, shown=self.shown_sources,
-                                                                  detail=self.detail_sources, limits=self.limits),
-                                                        code=_DETAIL_JS))
+            self.x_range.js_on_change(
+                "start",
+                CustomJS(
+                    args=dict(
+                        x_range=self.x_range, shown=self.shown_sources, detail=self.detail_sources, limits=self.limits
+                    ),
+                    code=_DETAIL_JS,
+                ),
+            )
 
 
-_DEFECT_HOVER = [("defect", "@kind"), ("rail", "@rail"), ("where", "@where"), ("value [mm]", "@value_mm{0.0}"),
-                 ("limit [mm]", "@limit_mm{0.0}"), ("from", "@source_label")]
+_DEFECT_HOVER = [
+    ("defect", "@kind"),
+    ("rail", "@rail"),
+    ("where", "@where"),
+    ("value [mm]", "@value_mm{0.0}"),
+    ("limit [mm]", "@limit_mm{0.0}"),
+    ("from", "@source_label"),
+]
 
 
-def _profile_figure(page: _Page, snapshot: Any, rail: str, first_rail: bool, runs: Sequence[Any], colours: dict[str, str],
-                    defect_rows: "_DefectRows", linked: dict[str, list[Any]], profile_height: int) -> Any:
+def _profile_figure(
+    page: _Page,
+    snapshot: Any,
+    rail: str,
+    first_rail: bool,
+    runs: Sequence[Any],
+    colours: dict[str, str],
+    defect_rows: "_DefectRows",
+    linked: dict[str, list[Any]],
+    profile_height: int,
+) -> Any:
     """One rail's plot: the fused profile and its band, the trolley, every run, the defects, a legend above.
 
     The runs' entries go into the legend of the first rail's plot only;
@@ -568,16 +668,20 @@ def _profile_figure(page: _Page, snapshot: Any, rail: str, first_rail: bool, run
     fused = snapshot.fused[rail]
     z = np.asarray(fused.z_mm, dtype=float)
     sd = np.asarray(fused.sd_mm, dtype=float)
-    fig = page.milepost_figure(f"profile-{rail}", f"{rail} rail: vertical profile (positive up)", "z [mm]", profile_height)
+    fig = page.milepost_figure(
+        f"profile-{rail}", f"{rail} rail: vertical profile (positive up)", "z [mm]", profile_height
+    )
     items = []
     # the band: two standard uncertainties either side of the fused profile (95 %)
     lower, upper = z - 2 * sd, z + 2 * sd
     xb, lb, ub = band_envelope(milepost, lower, upper, plan.overview_bin)
     xd, ld, ud = band_envelope(milepost, lower, upper, plan.fused_bin)
-    band_source = page.multires(f"band-{rail}", {"x": xb, "y1": lb, "y2": ub}, {"x": xd, "y1": ld, "y2": ud}, plan.fused_bin,
-                                plan.fused_span_m)
-    band = fig.varea(x="x", y1="y1", y2="y2", source=band_source, fill_color="#7f7f7f", fill_alpha=0.3,
-                     name=f"band-{rail}")
+    band_source = page.multires(
+        f"band-{rail}", {"x": xb, "y1": lb, "y2": ub}, {"x": xd, "y1": ld, "y2": ud}, plan.fused_bin, plan.fused_span_m
+    )
+    band = fig.varea(
+        x="x", y1="y1", y2="y2", source=band_source, fill_color="#7f7f7f", fill_alpha=0.3, name=f"band-{rail}"
+    )
     # the trolley under the runs and the fused profile, which are what the page is about
     trolley_items = _trolley_curves(page, fig, snapshot, rail)
     run_renderers = []
@@ -585,9 +689,18 @@ def _profile_figure(page: _Page, snapshot: Any, rail: str, first_rail: bool, run
         profile = snapshot.run_profiles[record.run_id].get(rail)
         if profile is None:
             continue
-        source = page.curve(f"run-{record.run_id}-{rail}-source", np.asarray(profile, dtype=float), plan.run_bin, plan.run_span_m)
-        renderer = fig.line("x", "y", source=source, line_color=colours[record.run_id], line_width=1,
-                            line_alpha=0.75, name=f"run-{record.run_id}-{rail}")
+        source = page.curve(
+            f"run-{record.run_id}-{rail}-source", np.asarray(profile, dtype=float), plan.run_bin, plan.run_span_m
+        )
+        renderer = fig.line(
+            "x",
+            "y",
+            source=source,
+            line_color=colours[record.run_id],
+            line_width=1,
+            line_alpha=0.75,
+            name=f"run-{record.run_id}-{rail}",
+        )
         run_renderers.append((record, renderer))
     fused_source = page.curve(f"fused-{rail}-source", z, plan.fused_bin, plan.fused_span_m)
     fused_line = fig.line("x", "y", source=fused_source, line_color="black", line_width=1.6, name=f"fused-{rail}")
@@ -601,9 +714,16 @@ def _profile_figure(page: _Page, snapshot: Any, rail: str, first_rail: bool, run
         rows = defect_rows.subset(rail=rail, run_id=record.run_id)
         members = [renderer]
         if rows["peak_milepost_m"].size:
-            marks = fig.scatter("peak_milepost_m", "marker_y", source=ColumnDataSource(rows), marker="circle",
-                                size=6, fill_color=colours[record.run_id], line_color=colours[record.run_id],
-                                name=f"defect-markers-{record.run_id}-{rail}")
+            marks = fig.scatter(
+                "peak_milepost_m",
+                "marker_y",
+                source=ColumnDataSource(rows),
+                marker="circle",
+                size=6,
+                fill_color=colours[record.run_id],
+                line_color=colours[record.run_id],
+                name=f"defect-markers-{record.run_id}-{rail}",
+            )
             members.append(marks)
             hover_renderers.append(marks)
         if first_rail:
@@ -611,22 +731,41 @@ def _profile_figure(page: _Page, snapshot: Any, rail: str, first_rail: bool, run
         linked[record.run_id].extend(members)
     # the fused profile's defects last: on top of the runs' own
     fused_defects = ColumnDataSource(defect_rows.subset(rail=rail, fused=True), name=f"defects-fused-{rail}")
-    fused_markers = fig.scatter("peak_milepost_m", "marker_y", source=fused_defects, marker="inverted_triangle",
-                                size=11, fill_color="#ff7f0e", line_color="black", name=f"defect-markers-{rail}")
+    fused_markers = fig.scatter(
+        "peak_milepost_m",
+        "marker_y",
+        source=fused_defects,
+        marker="inverted_triangle",
+        size=11,
+        fill_color="#ff7f0e",
+        line_color="black",
+        name=f"defect-markers-{rail}",
+    )
     items.append(LegendItem(label="NRV defect (fused)", renderers=[fused_markers]))
     items.extend(run_items)
     hover_renderers.insert(0, fused_markers)
     fig.add_tools(HoverTool(renderers=hover_renderers, tooltips=_DEFECT_HOVER))
     # above the plot, in rows: every milepost plot keeps the same width, so their axes line up
-    legend = Legend(items=items, click_policy="hide", location="top_left", label_text_font_size="8pt",
-                    orientation="horizontal", ncols=min(len(items), 12), spacing=6, padding=3,
-                    glyph_width=16, margin=2, name=f"legend-{rail}")
+    legend = Legend(
+        items=items,
+        click_policy="hide",
+        location="top_left",
+        label_text_font_size="8pt",
+        orientation="horizontal",
+        ncols=min(len(items), 12),
+        spacing=6,
+        padding=3,
+        glyph_width=16,
+        margin=2,
+        name=f"legend-{rail}",
+    )
     fig.add_layout(legend, "above")
     return fig
 
 
 def _trolley_curves(page: _Page, fig: Any, snapshot: Any, rail: str) -> list[Any]:
-    """The trolley survey on a rail's plot, in the runs' band and raw (hidden); their legend items (none without one)."""
+    """The trolley survey on a rail's plot, in the runs' band and raw (hidden);
+    their legend items (none without one)."""
     from bokeh.models import LegendItem
 
     trolley = snapshot.trolley.get(rail) if snapshot.trolley else None
@@ -637,41 +776,67 @@ def _trolley_curves(page: _Page, fig: Any, snapshot: Any, rail: str) -> list[Any
     raw = np.asarray(trolley, dtype=float)
     banded = bandpass_finite(raw, page.spacing, TROLLEY_BAND)
     trolley_source = page.curve(f"trolley-{rail}-source", banded, plan.fused_bin, plan.fused_span_m)
-    trolley_line = fig.line("x", "y", source=trolley_source, line_color="#d62728", line_width=2.2,
-                            line_dash="dashed", name=f"trolley-{rail}")
+    trolley_line = fig.line(
+        "x",
+        "y",
+        source=trolley_source,
+        line_color="#d62728",
+        line_width=2.2,
+        line_dash="dashed",
+        name=f"trolley-{rail}",
+    )
     trolley_item = LegendItem(label=f"trolley ({TROLLEY_BAND.name}, as the profiles)", renderers=[trolley_line])
     raw_source = page.curve(f"trolley-raw-{rail}-source", raw, plan.fused_bin, plan.fused_span_m)
-    raw_line = fig.line("x", "y", source=raw_source, line_color="#9467bd", line_width=1.4, line_dash="dotted",
-                        name=f"trolley-raw-{rail}", visible=False)
+    raw_line = fig.line(
+        "x",
+        "y",
+        source=raw_source,
+        line_color="#9467bd",
+        line_width=1.4,
+        line_dash="dotted",
+        name=f"trolley-raw-{rail}",
+        visible=False,
+    )
     raw_item = LegendItem(label="trolley raw (click to show)", renderers=[raw_line])
     return [trolley_item, raw_item]
 
 
-def _correction_figure(page: _Page, snapshot: Any, runs: Sequence[Any], colours: dict[str, str],
-                       linked: dict[str, list[Any]]) -> Any:
+def _correction_figure(
+    page: _Page, snapshot: Any, runs: Sequence[Any], colours: dict[str, str], linked: dict[str, list[Any]]
+) -> Any:
     """The position correction of every run (added to its GPS position), or a note where the map has none."""
     from bokeh.models import Div
 
-    correction_fig = page.milepost_figure("corrections", "position correction of each run (added to its GPS position)",
-                                          "correction [m]", 220)
+    correction_fig = page.milepost_figure(
+        "corrections", "position correction of each run (added to its GPS position)", "correction [m]", 220
+    )
     for record in runs:
         c = snapshot.corrections_m.get(record.run_id)
         if c is None:
             continue
         cx, cy = minmax_decimate(page.milepost, np.asarray(c, dtype=float), page.plan.overview_bin)
-        renderer = correction_fig.line(x=_f32(cx), y=_f32(cy), line_color=colours[record.run_id], line_width=1.3,
-                                       name=f"correction-{record.run_id}")
+        renderer = correction_fig.line(
+            x=_f32(cx),
+            y=_f32(cy),
+            line_color=colours[record.run_id],
+            line_width=1.3,
+            name=f"correction-{record.run_id}",
+        )
         linked[record.run_id].append(renderer)
-    return correction_fig if correction_fig.renderers else Div(
-        text="<p style='color: #666;'>Position corrections: none in this map.</p>", name="corrections-note")
+    return (
+        correction_fig
+        if correction_fig.renderers
+        else Div(text="<p style='color: #666;'>Position corrections: none in this map.</p>", name="corrections-note")
+    )
 
 
 def _sd_figure(page: _Page, snapshot: Any, colours: dict[str, str], linked: dict[str, list[Any]]) -> Any:
     """EN 13848-6: the standard deviation per 200 m of every run, or a note where the map has none."""
     from bokeh.models import Div
 
-    sd_fig = page.milepost_figure("sd-per-200m", "EN 13848-6 standard deviation per 200 m (solid left, dashed right)",
-                                  "sd [mm]", 220)
+    sd_fig = page.milepost_figure(
+        "sd-per-200m", "EN 13848-6 standard deviation per 200 m (solid left, dashed right)", "sd [mm]", 220
+    )
     dashes = {"left": "solid", "right": "dashed"}
     by_run: dict[tuple[str, str], list[Any]] = {}
     for row in snapshot.trend:
@@ -680,11 +845,20 @@ def _sd_figure(page: _Page, snapshot: Any, colours: dict[str, str], linked: dict
         rows.sort(key=lambda r: r.segment_start_m)
         xs = np.ravel([[r.segment_start_m, r.segment_end_m, np.nan] for r in rows])
         ys = np.ravel([[r.sd_mm, r.sd_mm, np.nan] for r in rows])
-        renderer = sd_fig.line(x=_f32(xs), y=_f32(ys), line_color=colours.get(run_id, "gray"), line_width=1.5,
-                               line_dash=dashes.get(rail, "dotted"), name=f"sd-{run_id}-{rail}")
+        renderer = sd_fig.line(
+            x=_f32(xs),
+            y=_f32(ys),
+            line_color=colours.get(run_id, "gray"),
+            line_width=1.5,
+            line_dash=dashes.get(rail, "dotted"),
+            name=f"sd-{run_id}-{rail}",
+        )
         linked.setdefault(run_id, []).append(renderer)
-    return sd_fig if sd_fig.renderers else Div(
-        text="<p style='color: #666;'>Standard deviation per 200 m: none in this map.</p>", name="sd-note")
+    return (
+        sd_fig
+        if sd_fig.renderers
+        else Div(text="<p style='color: #666;'>Standard deviation per 200 m: none in this map.</p>", name="sd-note")
+    )
 
 
 def _link_followers(runs: Sequence[Any], linked: dict[str, list[Any]]) -> None:
@@ -699,14 +873,21 @@ def _link_followers(runs: Sequence[Any], linked: dict[str, list[Any]]) -> None:
 
 def _defect_table(defect_rows: "_DefectRows", plot_width: int, x_range: Any) -> Any:
     """The table of the NRV defects; selecting a row centres the view on the defect."""
-    columns = (("where", "peak (km+m)", "text"), ("rail", "rail", None), ("kind", "kind", None),
-               ("value_mm", "value [mm]", "0.0"), ("limit_mm", "limit [mm]", "0.0"), ("length_m", "length [m]", "0.0"),
-               ("source_label", "found on", None))
+    columns = (
+        ("where", "peak (km+m)", "text"),
+        ("rail", "rail", None),
+        ("kind", "kind", None),
+        ("value_mm", "value [mm]", "0.0"),
+        ("limit_mm", "limit [mm]", "0.0"),
+        ("length_m", "length [m]", "0.0"),
+        ("source_label", "found on", None),
+    )
     return _jump_table(defect_rows.table(), "defect-table", columns, plot_width, x_range)
 
 
-def _jump_table(rows: dict[str, Any], name: str, columns: tuple[tuple[str, str, str | None], ...], plot_width: int,
-                x_range: Any) -> Any:
+def _jump_table(
+    rows: dict[str, Any], name: str, columns: tuple[tuple[str, str, str | None], ...], plot_width: int, x_range: Any
+) -> Any:
     """A table of places whose selected row centres the view on its place (``peak_milepost_m``, ``view_half_width_m``).
 
     ``rows`` are the table's columns (``where`` among them); ``columns`` says per shown column its field, its title and
@@ -723,8 +904,14 @@ def _jump_table(rows: dict[str, Any], name: str, columns: tuple[tuple[str, str, 
 
     source = ColumnDataSource(rows, name=f"{name}-source")
     table = DataTable(
-        source=source, name=name, width=plot_width, height=min(320, 28 + 26 * max(1, len(rows["where"]))),
-        sizing_mode="stretch_width", index_position=None, selectable=True, reorderable=False,
+        source=source,
+        name=name,
+        width=plot_width,
+        height=min(320, 28 + 26 * max(1, len(rows["where"]))),
+        sizing_mode="stretch_width",
+        index_position=None,
+        selectable=True,
+        reorderable=False,
         columns=[column(*spec) for spec in columns],
     )
     source.selected.js_on_change("indices", CustomJS(args=dict(source=source, x_range=x_range), code=_JUMP_JS))
@@ -733,6 +920,7 @@ def _jump_table(rows: dict[str, Any], name: str, columns: tuple[tuple[str, str, 
 
 def _summary_lines(plan: _Decimation, spacing: float) -> list[str]:
     """What the header says about the decimation and how to use the page."""
+
     def copies(label: str, detail_bin: int, span: float) -> str:
         if detail_bin >= plan.overview_bin:
             return ""
@@ -740,9 +928,13 @@ def _summary_lines(plan: _Decimation, spacing: float) -> list[str]:
         return f" {label} at {kind} in views up to {span:.0f} m wide;"
 
     return [
-        ("Every curve is shown at full resolution;" if plan.overview_bin == 1 else
-         f"Curves are shown min-max decimated in bins of {plan.overview_bin * spacing:g} m over the whole line;")
-        + copies("the fused profiles", plan.fused_bin, plan.fused_span_m) + copies("the runs", plan.run_bin, plan.run_span_m)
+        (
+            "Every curve is shown at full resolution;"
+            if plan.overview_bin == 1
+            else f"Curves are shown min-max decimated in bins of {plan.overview_bin * spacing:g} m over the whole line;"
+        )
+        + copies("the fused profiles", plan.fused_bin, plan.fused_span_m)
+        + copies("the runs", plan.run_bin, plan.run_span_m)
         + " no extreme of a bin is lost and the defects come from the map's defect list.",
         "Click a legend entry to hide or show it; scroll to zoom, drag to pan; select a defect row to go to it.",
     ]
@@ -769,15 +961,33 @@ class _DefectRows:
 def _defect_rows(snapshot: Any, spacing: float) -> _DefectRows:
     milepost = np.asarray(snapshot.milepost_m, dtype=float)
     order = sorted(snapshot.defects, key=lambda d: (d.run_id is not None, d.peak_milepost_m, d.rail, d.run_id or ""))
-    columns: dict[str, list[Any]] = {k: [] for k in (
-        "peak_milepost_m", "marker_y", "where", "rail", "kind", "value_mm", "limit_mm", "length_m", "run_id",
-        "source_label", "view_half_width_m", "is_fused")}
+    columns: dict[str, list[Any]] = {
+        k: []
+        for k in (
+            "peak_milepost_m",
+            "marker_y",
+            "where",
+            "rail",
+            "kind",
+            "value_mm",
+            "limit_mm",
+            "length_m",
+            "run_id",
+            "source_label",
+            "view_half_width_m",
+            "is_fused",
+        )
+    }
     for d in order:
         if d.run_id is None:
             profile = snapshot.fused[d.rail].z_mm if d.rail in snapshot.fused else None
         else:
             profile = snapshot.run_profiles.get(d.run_id, {}).get(d.rail)
-        y = float(np.interp(d.peak_milepost_m, milepost, np.asarray(profile, dtype=float))) if profile is not None else float("nan")
+        y = (
+            float(np.interp(d.peak_milepost_m, milepost, np.asarray(profile, dtype=float)))
+            if profile is not None
+            else float("nan")
+        )
         if not math.isfinite(y):
             y = d.value_mm if d.kind == "difference" else 0.0
         columns["peak_milepost_m"].append(d.peak_milepost_m)
@@ -806,20 +1016,34 @@ def _track_table(snapshot: Any, spacing: float, plot_width: int, x_range: Any) -
     from bokeh.models import Div
 
     track_rows = _track_rows(snapshot, spacing)
-    columns = (("where", "place (km+m)", "text"), ("rail", "rail", None), ("kind", "kind", None),
-               ("latest_value_mm", "latest [mm]", "0.0"), ("growth_mm_per_year", "growth [mm/year]", "0.0"),
-               ("growth_sd_mm_per_year", "± [mm/year]", "0.0"), ("depth_mm", "depth D1 [mm]", "0.0"),
-               ("depth_growth_mm_per_year", "depth growth [mm/year]", "0.0"), ("runs", "runs (dated)", None),
-               ("exceeded", "limits exceeded", None), ("next_limit", "next limit", None),
-               ("reaches", "reaches it (95 % range)", None), ("new", "new", None))
+    columns = (
+        ("where", "place (km+m)", "text"),
+        ("rail", "rail", None),
+        ("kind", "kind", None),
+        ("latest_value_mm", "latest [mm]", "0.0"),
+        ("growth_mm_per_year", "growth [mm/year]", "0.0"),
+        ("growth_sd_mm_per_year", "± [mm/year]", "0.0"),
+        ("depth_mm", "depth D1 [mm]", "0.0"),
+        ("depth_growth_mm_per_year", "depth growth [mm/year]", "0.0"),
+        ("runs", "runs (dated)", None),
+        ("exceeded", "limits exceeded", None),
+        ("next_limit", "next limit", None),
+        ("reaches", "reaches it (95 % range)", None),
+        ("new", "new", None),
+    )
     track_table = _jump_table(track_rows, "defect-track-table", columns, plot_width, x_range)
     undated = [r.run_id for r in snapshot.runs if not r.started_utc]
-    track_title = Div(text=f"<h2 style='font-size: 1.15em; margin: .6em 0 0 0;'>Defect tracks ({len(track_rows['where'])}): "
-                           "growth over the dated runs and when each limit is reached, most urgent first</h2>"
-                           + (f"<p style='color: #666; font-size: .85em; margin: 0;'>Runs without a date, left out of the growth: "
-                              f"{html.escape(', '.join(undated))}. Select a row to go to the place.</p>" if undated else
-                              "<p style='color: #666; font-size: .85em; margin: 0;'>Select a row to go to the place.</p>"),
-                      name="defect-track-table-title")
+    track_title = Div(
+        text=f"<h2 style='font-size: 1.15em; margin: .6em 0 0 0;'>Defect tracks ({len(track_rows['where'])}): "
+        "growth over the dated runs and when each limit is reached, most urgent first</h2>"
+        + (
+            f"<p style='color: #666; font-size: .85em; margin: 0;'>Runs without a date, left out of the growth: "
+            f"{html.escape(', '.join(undated))}. Select a row to go to the place.</p>"
+            if undated
+            else "<p style='color: #666; font-size: .85em; margin: 0;'>Select a row to go to the place.</p>"
+        ),
+        name="defect-track-table-title",
+    )
     return track_title, track_table
 
 
@@ -829,10 +1053,32 @@ def _short_date(text: str | None) -> str:
 
 def _track_rows(snapshot: Any, spacing: float) -> dict[str, Any]:
     """The defect tracks as table columns, most urgent first (:func:`trackcal.linemap.tracks.by_urgency`)."""
-    keys = ("peak_milepost_m", "view_half_width_m", "where", "rail", "kind", "latest_value_mm", "growth_mm_per_year",
-            "growth_sd_mm_per_year", "depth_mm", "depth_growth_mm_per_year", "runs", "exceeded", "next_limit", "reaches", "new")
-    numbers = ("peak_milepost_m", "view_half_width_m", "latest_value_mm", "growth_mm_per_year", "growth_sd_mm_per_year",
-               "depth_mm", "depth_growth_mm_per_year")
+    keys = (
+        "peak_milepost_m",
+        "view_half_width_m",
+        "where",
+        "rail",
+        "kind",
+        "latest_value_mm",
+        "growth_mm_per_year",
+        "growth_sd_mm_per_year",
+        "depth_mm",
+        "depth_growth_mm_per_year",
+        "runs",
+        "exceeded",
+        "next_limit",
+        "reaches",
+        "new",
+    )
+    numbers = (
+        "peak_milepost_m",
+        "view_half_width_m",
+        "latest_value_mm",
+        "growth_mm_per_year",
+        "growth_sd_mm_per_year",
+        "depth_mm",
+        "depth_growth_mm_per_year",
+    )
     columns: dict[str, list[Any]] = {key: [] for key in keys}
     for track in by_urgency(snapshot.defect_tracks):
         upcoming = next((f for f in track.forecasts if not f.reached), None)
@@ -845,13 +1091,20 @@ def _track_rows(snapshot: Any, spacing: float) -> dict[str, Any]:
         columns["growth_mm_per_year"].append(float(track.growth.rate_per_year))
         columns["growth_sd_mm_per_year"].append(float(track.growth.rate_sd_per_year))
         columns["depth_mm"].append(float(track.latest_depth_mm))
-        columns["depth_growth_mm_per_year"].append(float(track.depth_growth.rate_per_year) if track.depth_growth else float("nan"))
+        columns["depth_growth_mm_per_year"].append(
+            float(track.depth_growth.rate_per_year) if track.depth_growth else float("nan")
+        )
         columns["runs"].append(f"{len(track.values_mm)} ({track.growth.count})")
-        columns["exceeded"].append(", ".join(f"{f.name} {f.limit_mm:g} mm" for f in track.forecasts if f.reached) or "-")
+        columns["exceeded"].append(
+            ", ".join(f"{f.name} {f.limit_mm:g} mm" for f in track.forecasts if f.reached) or "-"
+        )
         columns["next_limit"].append(f"{upcoming.name} {upcoming.limit_mm:g} mm" if upcoming else "-")
         columns["reaches"].append(
-            f"{_short_date(upcoming.utc)} ({_short_date(upcoming.earliest_utc)} to {_short_date(upcoming.latest_utc) if upcoming.latest_utc else 'open'})"
-            if upcoming is not None and upcoming.utc else "-")
+            f"{_short_date(upcoming.utc)} ({_short_date(upcoming.earliest_utc)} to "
+            f"{_short_date(upcoming.latest_utc) if upcoming.latest_utc else 'open'})"
+            if upcoming is not None and upcoming.utc
+            else "-"
+        )
         columns["new"].append("new" if track.new else "")
     out: dict[str, Any] = {}
     for key, values in columns.items():
@@ -885,19 +1138,31 @@ def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], mil
         return _epoch_ms(dates[run_id]) if dated else order.get(run_id, 0)
 
     slope_fig = milepost_figure(
-        "trend-slope", "trend of the standard deviation per 200 m across the runs' dates (least-squares slope)",
-        "slope [mm/year]" if dated else "slope [mm/run]", 220)
+        "trend-slope",
+        "trend of the standard deviation per 200 m across the runs' dates (least-squares slope)",
+        "slope [mm/year]" if dated else "slope [mm/run]",
+        220,
+    )
     date_fig = _date_figure(dated)
     hover_renderers = []
     for rail in rails:
         starts, slopes, widths, xs_multi, ys_multi = _segment_trends(rows, rail, when, date_x)
         colour = "#1f77b4" if rail == "left" else "#d62728"
         if starts:
-            bars = slope_fig.vbar(x=starts, top=slopes, width=widths, fill_color=colour, line_color=None, alpha=0.7,
-                                  legend_label=f"{rail} rail", name=f"trend-slope-{rail}")
+            bars = slope_fig.vbar(
+                x=starts,
+                top=slopes,
+                width=widths,
+                fill_color=colour,
+                line_color=None,
+                alpha=0.7,
+                legend_label=f"{rail} rail",
+                name=f"trend-slope-{rail}",
+            )
             hover_renderers.append(bars)
-        date_fig.multi_line(xs=xs_multi, ys=ys_multi, line_color=colour, line_alpha=0.12, line_width=1,
-                            name=f"trend-segments-{rail}")
+        date_fig.multi_line(
+            xs=xs_multi, ys=ys_multi, line_color=colour, line_alpha=0.12, line_width=1, name=f"trend-segments-{rail}"
+        )
         per_run: dict[str, list[float]] = {}
         for row in rows:
             if row.rail == rail:
@@ -906,8 +1171,15 @@ def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], mil
         mx = [date_x(r) for r in ordered]
         my = [float(np.median(per_run[r])) for r in ordered]
         source = ColumnDataSource({"x": mx, "y": my, "run": ordered})
-        date_fig.line("x", "y", source=source, line_color=colour, line_width=2.5, legend_label=f"{rail} rail, median",
-                      name=f"trend-median-{rail}")
+        date_fig.line(
+            "x",
+            "y",
+            source=source,
+            line_color=colour,
+            line_width=2.5,
+            legend_label=f"{rail} rail, median",
+            name=f"trend-median-{rail}",
+        )
         marks = date_fig.scatter("x", "y", source=source, size=7, fill_color=colour, line_color="black")
         date_fig.add_tools(HoverTool(renderers=[marks], tooltips=[("run", "@run"), ("median sd [mm]", "@y{0.00}")]))
     for fig in (slope_fig, date_fig):
@@ -918,8 +1190,11 @@ def _trend_figures(snapshot: Any, runs: Sequence[Any], rails: Sequence[str], mil
         # no segment seen by two runs at different times: no trend to draw, say so instead of an empty plot
         from bokeh.models import Div
 
-        note = Div(text="<p style='color: #666;'>Trend of the standard deviation per 200 m: needs two runs over a "
-                        "segment at different dates; this map has none.</p>", name="trend-slope-note")
+        note = Div(
+            text="<p style='color: #666;'>Trend of the standard deviation per 200 m: needs two runs over a "
+            "segment at different dates; this map has none.</p>",
+            name="trend-slope-note",
+        )
         return [note, date_fig]
     return [slope_fig, date_fig]
 
@@ -928,9 +1203,16 @@ def _date_figure(dated: bool) -> Any:
     """The plot of the standard deviation per 200 m against the date of the run (or the runs' time order)."""
     from bokeh.plotting import figure
 
-    date_fig = figure(title="standard deviation per 200 m against the date of the run (faint: one segment; bold: median over the segments)",
-                      height=260, width=1200, sizing_mode="stretch_width", tools="pan,wheel_zoom,box_zoom,reset,save",
-                      x_axis_type="datetime" if dated else "linear", name="trend-by-date")
+    date_fig = figure(
+        title="standard deviation per 200 m against the date of the run "
+        "(faint: one segment; bold: median over the segments)",
+        height=260,
+        width=1200,
+        sizing_mode="stretch_width",
+        tools="pan,wheel_zoom,box_zoom,reset,save",
+        x_axis_type="datetime" if dated else "linear",
+        name="trend-by-date",
+    )
     date_fig.toolbar.logo = None
     date_fig.yaxis.axis_label = "sd [mm]"
     date_fig.xaxis.axis_label = "date of the run" if dated else "run (time order)"
@@ -942,7 +1224,8 @@ def _date_figure(dated: bool) -> Any:
 
 
 def _segment_trends(rows: Sequence[Any], rail: str, when: Any, date_x: Any) -> tuple[list, list, list, list, list]:
-    """One rail's 200 m segments: the least-squares slope of each seen at two times or more, as bars, and each one's series.
+    """One rail's 200 m segments: the least-squares slope of each
+    seen at two times or more, as bars, and each one's series.
 
     ``when(run_id)`` is the run's time for the slope (years, or its place in
     time order), ``date_x(run_id)`` its abscissa on the date plot. Returns
@@ -1009,8 +1292,9 @@ def write_line_view(
     from bokeh.embed import file_html
     from bokeh.resources import INLINE
 
-    layout, facts = build_line_view(snapshot, overview_bins=overview_bins, detail_budget_bytes=detail_budget_bytes,
-                                    generated=generated)
+    layout, facts = build_line_view(
+        snapshot, overview_bins=overview_bins, detail_budget_bytes=detail_budget_bytes, generated=generated
+    )
     page = file_html(layout, resources=INLINE, title=title or f"line map: {snapshot.line}")
     data = page.encode("utf-8")
     path = Path(path)

@@ -72,8 +72,14 @@ def gps_placed_profile(snapshot: MapSnapshot, run_id: str, rail: str) -> np.ndar
     return warp(grid, z, -np.nan_to_num(correction, nan=0.0), grid)
 
 
-def plot_registered_runs(snapshot: MapSnapshot, *, rail: str = "left", window_m: tuple[float, float] | None = None,
-                         band: WavelengthBand = D1D2, ax: Any = None) -> Any:
+def plot_registered_runs(
+    snapshot: MapSnapshot,
+    *,
+    rail: str = "left",
+    window_m: tuple[float, float] | None = None,
+    band: WavelengthBand = D1D2,
+    ax: Any = None,
+) -> Any:
     """Every run's band-passed profile overlaid after registration (with the fused profile and the trolley)."""
     ax = _ax(ax)
     grid = snapshot.milepost_m
@@ -85,9 +91,22 @@ def plot_registered_runs(snapshot: MapSnapshot, *, rail: str = "left", window_m:
             continue
         ax.plot(grid[window], bandpass_finite(values, spacing, band)[window], lw=0.8, alpha=0.7, label=record.run_id)
     if rail in snapshot.fused:
-        ax.plot(grid[window], bandpass_finite(snapshot.fused[rail].z_mm, spacing, band)[window], color="k", lw=1.6, label="fused")
+        ax.plot(
+            grid[window],
+            bandpass_finite(snapshot.fused[rail].z_mm, spacing, band)[window],
+            color="k",
+            lw=1.6,
+            label="fused",
+        )
     if rail in snapshot.trolley and np.any(np.isfinite(snapshot.trolley[rail][window])):
-        ax.plot(grid[window], bandpass_finite(snapshot.trolley[rail], spacing, band)[window], color="#1f77b4", lw=1.2, ls="--", label="trolley")
+        ax.plot(
+            grid[window],
+            bandpass_finite(snapshot.trolley[rail], spacing, band)[window],
+            color="#1f77b4",
+            lw=1.2,
+            ls="--",
+            label="trolley",
+        )
     ax.set_ylabel(f"{rail} rail, {band.shortest_m:g}-{band.longest_m:g} m [mm]")
     ax.set_title(f"{len(snapshot.runs)} runs after registration, {rail} rail")
     format_milepost_axis(ax)
@@ -95,8 +114,14 @@ def plot_registered_runs(snapshot: MapSnapshot, *, rail: str = "left", window_m:
     return ax.figure
 
 
-def plot_runs_before_after(snapshot: MapSnapshot, *, rail: str = "left", window_m: tuple[float, float] | None = None,
-                           band: WavelengthBand = D1D2, fig: Any = None) -> Any:
+def plot_runs_before_after(
+    snapshot: MapSnapshot,
+    *,
+    rail: str = "left",
+    window_m: tuple[float, float] | None = None,
+    band: WavelengthBand = D1D2,
+    fig: Any = None,
+) -> Any:
     """Two panels: the runs where their GPS put them, and after registration."""
     fig = fig if fig is not None else new_figure((10.0, 6.5))
     top, bottom = fig.subplots(2, 1, sharex=True)
@@ -140,7 +165,9 @@ def plot_corrections(snapshot: MapSnapshot, *, ax: Any = None) -> Any:
     return ax.figure
 
 
-def plot_fused_against_trolley(snapshot: MapSnapshot, *, rail: str = "left", band: WavelengthBand = D1D2, ax: Any = None) -> Any:
+def plot_fused_against_trolley(
+    snapshot: MapSnapshot, *, rail: str = "left", band: WavelengthBand = D1D2, ax: Any = None
+) -> Any:
     """The fused profile against the trolley on the surveyed stretch, with its per-point uncertainty."""
     ax = _ax(ax)
     grid = snapshot.milepost_m
@@ -153,7 +180,9 @@ def plot_fused_against_trolley(snapshot: MapSnapshot, *, rail: str = "left", ban
     fused = snapshot.fused[rail]
     z = bandpass_finite(fused.z_mm, spacing, band)
     ax.plot(grid[window], z[window], color="#d62728", lw=1.2, label=f"fused ({int(np.max(fused.n_runs[window]))} runs)")
-    ax.fill_between(grid[window], (z - fused.sd_mm)[window], (z + fused.sd_mm)[window], color="#d62728", alpha=0.2, lw=0)
+    ax.fill_between(
+        grid[window], (z - fused.sd_mm)[window], (z + fused.sd_mm)[window], color="#d62728", alpha=0.2, lw=0
+    )
     if trolley is not None:
         ax.plot(grid[window], bandpass_finite(trolley, spacing, band)[window], color="#1f77b4", lw=1.2, label="trolley")
     ax.set_ylabel(f"{rail} rail, {band.shortest_m:g}-{band.longest_m:g} m [mm]")
@@ -172,7 +201,14 @@ def plot_trend(snapshot: MapSnapshot, *, rail: str = "left", ax: Any = None) -> 
         if not mine:
             continue
         centres = [0.5 * (t.segment_start_m + t.segment_end_m) for t in mine]
-        ax.plot(centres, [t.sd_mm for t in mine], marker="o", ms=3, lw=1.0, label=f"{record.run_id} {record.started_utc or ''}")
+        ax.plot(
+            centres,
+            [t.sd_mm for t in mine],
+            marker="o",
+            ms=3,
+            lw=1.0,
+            label=f"{record.run_id} {record.started_utc or ''}",
+        )
     ax.set_ylabel(f"SD of D1 per 200 m, {rail} rail [mm]")
     ax.set_title("track quality per 200 m (EN 13848-6) per run")
     format_milepost_axis(ax)
@@ -180,17 +216,33 @@ def plot_trend(snapshot: MapSnapshot, *, rail: str = "left", ax: Any = None) -> 
     return ax.figure
 
 
-def linemap_section(snapshot: MapSnapshot, *, window_m: tuple[float, float] | None = None,
-                    trolley: tuple[np.ndarray, dict[str, np.ndarray]] | None = None, rail: str = "left", text: str = ""):
-    """A report section on a line map: its runs (table), before/after registration, corrections, fused against the trolley.
+def linemap_section(
+    snapshot: MapSnapshot,
+    *,
+    window_m: tuple[float, float] | None = None,
+    trolley: tuple[np.ndarray, dict[str, np.ndarray]] | None = None,
+    rail: str = "left",
+    text: str = "",
+):
+    """A report section on a line map: its runs (table),
+    before/after registration, corrections, fused against the trolley.
 
     ``trolley`` (mileposts and ``rail -> z``) compares the fused profile with a
     survey beyond the map's own (for instance the validation run's).
     """
     rows = [["run", "started (UTC)", "direction", "speed [km/h]", "status", "r after", "correction rms [m]"]]
     for record in snapshot.runs:
-        rows.append([record.run_id, record.started_utc or "-", record.direction, f"{record.speed_min_km_per_h:.0f}-{record.speed_max_km_per_h:.0f}",
-                     record.status, f"{record.correlation:.3f}", f"{record.correction_rms_m:.2f}"])
+        rows.append(
+            [
+                record.run_id,
+                record.started_utc or "-",
+                record.direction,
+                f"{record.speed_min_km_per_h:.0f}-{record.speed_max_km_per_h:.0f}",
+                record.status,
+                f"{record.correlation:.3f}",
+                f"{record.correction_rms_m:.2f}",
+            ]
+        )
     figures = [plot_runs_before_after(snapshot, rail=rail, window_m=window_m), plot_corrections(snapshot)]
     if trolley is not None:
         figures.append(plot_fused_against_survey(snapshot, trolley, rail=rail, window_m=window_m))
@@ -200,14 +252,27 @@ def linemap_section(snapshot: MapSnapshot, *, window_m: tuple[float, float] | No
     frame = snapshot.frame
     summary = (
         f"{len(snapshot.runs)} runs in the line map; frame: {frame.get('anchor')}; GPS error of the runs "
-        f"{frame.get('gps_sd_m', float('nan')):.2f} m ({frame.get('gps_sd_source')}); estimated absolute position error of the "
+        f"{frame.get('gps_sd_m', float('nan')):.2f} m ({frame.get('gps_sd_source')}); "
+        f"estimated absolute position error of the "
         f"fused map {frame.get('absolute_error_rms_m', float('nan')):.2f} m rms."
     )
-    return ReportSection("Line map: runs registered by their profile", (text + "\n\n" if text else "") + summary, figures=figures, tables=[rows])
+    return ReportSection(
+        "Line map: runs registered by their profile",
+        (text + "\n\n" if text else "") + summary,
+        figures=figures,
+        tables=[rows],
+    )
 
 
-def plot_fused_against_survey(snapshot: MapSnapshot, trolley: tuple[np.ndarray, dict[str, np.ndarray]], *, rail: str = "left",
-                              window_m: tuple[float, float] | None = None, band: WavelengthBand = D1D2, ax: Any = None) -> Any:
+def plot_fused_against_survey(
+    snapshot: MapSnapshot,
+    trolley: tuple[np.ndarray, dict[str, np.ndarray]],
+    *,
+    rail: str = "left",
+    window_m: tuple[float, float] | None = None,
+    band: WavelengthBand = D1D2,
+    ax: Any = None,
+) -> Any:
     """The fused profile against a survey given as (mileposts, rail -> z) over a window, with its uncertainty."""
     ax = _ax(ax)
     grid = snapshot.milepost_m
@@ -219,8 +284,16 @@ def plot_fused_against_survey(snapshot: MapSnapshot, trolley: tuple[np.ndarray, 
     on_grid = np.interp(grid, survey_m, survey_z[rail], left=np.nan, right=np.nan)
     reference = bandpass_finite(on_grid, spacing, band)
     ax.plot(grid[window], reference[window], color="#1f77b4", lw=1.2, label="trolley")
-    ax.plot(grid[window], z[window], color="#d62728", lw=1.0, label=f"fused map ({int(np.nanmax(fused.n_runs[window]))} runs)")
-    ax.fill_between(grid[window], (z - fused.sd_mm)[window], (z + fused.sd_mm)[window], color="#d62728", alpha=0.2, lw=0)
+    ax.plot(
+        grid[window],
+        z[window],
+        color="#d62728",
+        lw=1.0,
+        label=f"fused map ({int(np.nanmax(fused.n_runs[window]))} runs)",
+    )
+    ax.fill_between(
+        grid[window], (z - fused.sd_mm)[window], (z + fused.sd_mm)[window], color="#d62728", alpha=0.2, lw=0
+    )
     both = np.isfinite(z[window]) & np.isfinite(reference[window])
     r = float(np.corrcoef(z[window][both], reference[window][both])[0, 1]) if both.sum() > 10 else float("nan")
     ax.set_title(f"fused map against the trolley, {rail} rail, {band.shortest_m:g}-{band.longest_m:g} m (r {r:.3f})")

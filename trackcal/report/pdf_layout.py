@@ -38,7 +38,8 @@ NUMBER = re.compile(r"^[<>=+\-\u2212]?\s*[\d.,]+(e[+-]?\d+)?(\s*%)?$|^-$")
 
 @dataclass
 class Block:
-    """One piece of the flow: ``kind`` is ``heading``, ``text``, ``table`` (``header``, ``body``) or ``figure`` (``png``, ``text`` the caption)."""
+    """One piece of the flow: ``kind`` is ``heading``, ``text``, ``table``
+    (``header``, ``body``) or ``figure`` (``png``, ``text`` the caption)."""
 
     kind: str
     text: str = ""
@@ -99,20 +100,40 @@ class _Pages:
             self._measure_cache[key] = width_px * 72.0 / MEASURE_DPI * MEASURE_MARGIN
         return self._measure_cache[key]
 
-    def put(self, x: float, y: float, text: str, size: float, weight: str = "normal", ha: str = "left", color: str = "0.1") -> None:
-        self.figure.text(x / self.width_pt, 1.0 - y / self.height_pt, text, fontsize=size, weight=weight, ha=ha, va="top",
-                         color=color, parse_math=False)
+    def put(
+        self, x: float, y: float, text: str, size: float, weight: str = "normal", ha: str = "left", color: str = "0.1"
+    ) -> None:
+        self.figure.text(
+            x / self.width_pt,
+            1.0 - y / self.height_pt,
+            text,
+            fontsize=size,
+            weight=weight,
+            ha=ha,
+            va="top",
+            color=color,
+            parse_math=False,
+        )
 
     def rule(self, y: float, x0: float, x1: float, width: float = 0.4) -> None:
         from matplotlib.lines import Line2D
 
-        self.figure.add_artist(Line2D([x0 / self.width_pt, x1 / self.width_pt], [1 - y / self.height_pt] * 2, linewidth=width, color="0.6"))
+        self.figure.add_artist(
+            Line2D([x0 / self.width_pt, x1 / self.width_pt], [1 - y / self.height_pt] * 2, linewidth=width, color="0.6")
+        )
 
     def shade(self, x0: float, y0: float, x1: float, y1: float) -> None:
         from matplotlib.patches import Rectangle
 
-        self.figure.add_artist(Rectangle((x0 / self.width_pt, 1 - y1 / self.height_pt), (x1 - x0) / self.width_pt,
-                                         (y1 - y0) / self.height_pt, facecolor="0.92", edgecolor="none"))
+        self.figure.add_artist(
+            Rectangle(
+                (x0 / self.width_pt, 1 - y1 / self.height_pt),
+                (x1 - x0) / self.width_pt,
+                (y1 - y0) / self.height_pt,
+                facecolor="0.92",
+                edgecolor="none",
+            )
+        )
 
     def wrap(self, text: str, width: float, size: float, weight: str = "normal") -> list[str]:
         """Greedy word wrap to ``width`` points; a word longer than the width is broken."""
@@ -161,7 +182,10 @@ def _fit_table(pages: _Pages, header: Sequence[str], body: Sequence[Sequence[str
     header = list(header) + [""] * (columns - len(header))
     rows = [list(row) + [""] * (columns - len(row)) for row in body]
     long_cell = LONG_CELL_SHARE * pages.text_width
-    body_lines = [[pages.wrap(cell, long_cell, size) if pages.measure(cell, size) > long_cell else [cell] for cell in row] for row in rows]
+    body_lines = [
+        [pages.wrap(cell, long_cell, size) if pages.measure(cell, size) > long_cell else [cell] for cell in row]
+        for row in rows
+    ]
     widths = []
     for column in range(columns):
         body_width = max([pages.measure(line, size) for row in body_lines for line in row[column]] or [0.0])
@@ -173,7 +197,9 @@ def _fit_table(pages: _Pages, header: Sequence[str], body: Sequence[Sequence[str
     if spare > 0 and needed > 0:
         share = min(1.0, spare / needed)
         widths = [w + share * (n - w) for w, n in zip(widths, natural)]
-    header_lines = [pages.wrap(h, max(w - 2 * CELL_PAD_PT, 1.0), size, "bold") if h else [""] for h, w in zip(header, widths)]
+    header_lines = [
+        pages.wrap(h, max(w - 2 * CELL_PAD_PT, 1.0), size, "bold") if h else [""] for h, w in zip(header, widths)
+    ]
     return header_lines, body_lines, widths
 
 
@@ -198,8 +224,14 @@ def _table_pieces(pages: _Pages, header: Sequence[str], body: Sequence[Sequence[
     for number, group in enumerate(groups):
         scale = min(1.0, pages.text_width / sum(widths[i] for i in group))  # a single over-wide column: its text wraps
         group_widths = [widths[i] * scale for i in group]
-        rewrapped_header = [pages.wrap(" ".join(header_lines[i]), w - 2 * CELL_PAD_PT, size, "bold") for i, w in zip(group, group_widths)]
-        rewrapped_body = [[pages.wrap(" ".join(row[i]), w - 2 * CELL_PAD_PT, size) for i, w in zip(group, group_widths)] for row in body_lines]
+        rewrapped_header = [
+            pages.wrap(" ".join(header_lines[i]), w - 2 * CELL_PAD_PT, size, "bold")
+            for i, w in zip(group, group_widths)
+        ]
+        rewrapped_body = [
+            [pages.wrap(" ".join(row[i]), w - 2 * CELL_PAD_PT, size) for i, w in zip(group, group_widths)]
+            for row in body_lines
+        ]
         pieces.append((size, rewrapped_header, rewrapped_body, group_widths, number > 0))
     return pieces
 
@@ -211,7 +243,9 @@ def _row(pages: _Pages, cells: list[list[str]], widths: list[float], size: float
         pages.shade(MARGIN_PT, pages.y, MARGIN_PT + sum(widths), pages.y + height)
     x = MARGIN_PT
     for column, (lines, width) in enumerate(zip(cells, widths)):
-        numeric = column > 0 and weight == "normal" and all(NUMBER.match(line.strip()) for line in lines if line.strip())
+        numeric = (
+            column > 0 and weight == "normal" and all(NUMBER.match(line.strip()) for line in lines if line.strip())
+        )
         for index, line in enumerate(lines):
             y = pages.y + CELL_PAD_PT + index * step
             if numeric:
@@ -262,8 +296,14 @@ def _figure(pages: _Pages, png: bytes, caption: str) -> None:
     if height > usable:  # taller than a page: scaled to the page's height
         width, height = width * usable / height, usable
     pages.room(height + 2 * TEXT_PT)
-    ax = pages.figure.add_axes((MARGIN_PT / pages.width_pt, 1 - (pages.y + height) / pages.height_pt,
-                                width / pages.width_pt, height / pages.height_pt))
+    ax = pages.figure.add_axes(
+        (
+            MARGIN_PT / pages.width_pt,
+            1 - (pages.y + height) / pages.height_pt,
+            width / pages.width_pt,
+            height / pages.height_pt,
+        )
+    )
     ax.imshow(image, interpolation="antialiased")
     ax.axis("off")
     pages.y += height + 2.0
@@ -288,6 +328,13 @@ def layout_pages(title: str, generated: str, blocks: Sequence[Block]) -> list[An
         else:
             raise ValueError(f"unknown block kind {block.kind!r}")
     for number, page in enumerate(pages.pages, start=1):
-        page.text(0.5, 0.5 * MARGIN_PT / pages.height_pt, f"page {number} of {len(pages.pages)}", fontsize=7, ha="center",
-                  va="center", color="0.4")
+        page.text(
+            0.5,
+            0.5 * MARGIN_PT / pages.height_pt,
+            f"page {number} of {len(pages.pages)}",
+            fontsize=7,
+            ha="center",
+            va="center",
+            color="0.4",
+        )
     return pages.pages

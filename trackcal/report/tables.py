@@ -11,8 +11,17 @@ import numpy as np
 from trackcal.model.milepost import format_milepost
 from trackcal.validation.result import ValidationResult
 
-__all__ = ["agreement_rows", "track_quality_rows", "defect_rows", "headline_values", "headline_table", "verdict", "Criterion",
-           "VERDICT_CRITERIA", "identifiability_rows"]
+__all__ = [
+    "agreement_rows",
+    "track_quality_rows",
+    "defect_rows",
+    "headline_values",
+    "headline_table",
+    "verdict",
+    "Criterion",
+    "VERDICT_CRITERIA",
+    "identifiability_rows",
+]
 
 
 def agreement_rows(result: ValidationResult) -> list[dict[str, Any]]:
@@ -67,9 +76,19 @@ def defect_rows(result: ValidationResult) -> list[dict[str, Any]]:
         }
         for p in result.defects.pairs
     ]
-    for status, defects, column in (("missed", result.defects.missed, trolley), ("invented", result.defects.invented, inertial)):
+    for status, defects, column in (
+        ("missed", result.defects.missed, trolley),
+        ("invented", result.defects.invented, inertial),
+    ):
         for d in defects:
-            row = {"rail": str(d.rail), "kind": str(d.kind), "status": status, trolley: None, inertial: None, "distance [m]": None}
+            row = {
+                "rail": str(d.rail),
+                "kind": str(d.kind),
+                "status": status,
+                trolley: None,
+                inertial: None,
+                "distance [m]": None,
+            }
             row[column] = format_milepost(float(d.peak_milepost_m), 1)
             rows.append(row)
     return rows
@@ -77,7 +96,8 @@ def defect_rows(result: ValidationResult) -> list[dict[str, Any]]:
 
 @dataclass(frozen=True)
 class Criterion:
-    """One stated criterion of the verdict: ``measure`` (a row of :func:`headline_table`) compared with ``threshold``."""
+    """One stated criterion of the verdict:
+    ``measure`` (a row of :func:`headline_table`) compared with ``threshold``."""
 
     measure: str
     at_least: bool
@@ -102,12 +122,17 @@ def _p_text(value: float) -> str:
 
 
 def headline_values(result: ValidationResult) -> dict[str, dict[str, float]]:
-    """``measure -> rail -> value``: r and RMSE per band, the t-tests, the defects per rail and their largest location error."""
+    """``measure -> rail -> value``: r and RMSE per band, the t-tests,
+    the defects per rail and their largest location error."""
     out: dict[str, dict[str, float]] = {}
     for band in result.HEADLINE_BANDS:
-        out[f"r {band}"] = {rail: c.agreement[band].pearson_r for rail, c in result.rails.items() if band in c.agreement}
+        out[f"r {band}"] = {
+            rail: c.agreement[band].pearson_r for rail, c in result.rails.items() if band in c.agreement
+        }
     for band in result.HEADLINE_BANDS:
-        out[f"RMSE {band} [mm]"] = {rail: c.agreement[band].rmse_mm for rail, c in result.rails.items() if band in c.agreement}
+        out[f"RMSE {band} [mm]"] = {
+            rail: c.agreement[band].rmse_mm for rail, c in result.rails.items() if band in c.agreement
+        }
     out["t-test p (paper)"] = {rail: c.mean_test.p_value for rail, c in result.rails.items()}
     out["t-test p (effective n)"] = {rail: c.mean_test.p_value_effective for rail, c in result.rails.items()}
     if result.defects is not None:
@@ -145,7 +170,9 @@ def headline_table(result: ValidationResult) -> list[list[str]]:
     return rows
 
 
-def verdict(result: ValidationResult, criteria: tuple[Criterion, ...] = VERDICT_CRITERIA) -> tuple[str, list[list[str]]]:
+def verdict(
+    result: ValidationResult, criteria: tuple[Criterion, ...] = VERDICT_CRITERIA
+) -> tuple[str, list[list[str]]]:
     """The verdict sentence and its table (criterion, target, each rail: value and met or not, source)."""
     values = headline_values(result)
     rails = list(result.rails)
@@ -167,7 +194,14 @@ def verdict(result: ValidationResult, criteria: tuple[Criterion, ...] = VERDICT_
             cells.append(f"{value:.{decimals}f} {'met' if met else 'NOT met'}")
             if not met:
                 failed.append(f"{rail} {criterion.measure} {value:.{decimals}f}")
-        rows.append([criterion.measure, f"{'>=' if criterion.at_least else '<='} {criterion.threshold:g}", *cells, criterion.source])
+        rows.append(
+            [
+                criterion.measure,
+                f"{'>=' if criterion.at_least else '<='} {criterion.threshold:g}",
+                *cells,
+                criterion.source,
+            ]
+        )
     if not total:
         return "no criterion could be assessed", rows
     if not failed:
@@ -176,7 +210,8 @@ def verdict(result: ValidationResult, criteria: tuple[Criterion, ...] = VERDICT_
 
 
 def identifiability_rows(reports: dict[str, Any], values: dict[str, dict[str, float]] | None = None) -> list[list[str]]:
-    """Identifiability as a table: per rail and parameter its value, standard error (absolute and in %), the misfit a 1 %
+    """Identifiability as a table: per rail and parameter its value,
+    standard error (absolute and in %), the misfit a 1 %
     change costs, and the verdict.
 
     ``reports`` is ``rail -> trackcal.calib.identifiability.IdentifiabilityReport`` (read by attribute: ``names``,
@@ -189,7 +224,15 @@ def identifiability_rows(reports: dict[str, Any], values: dict[str, dict[str, fl
             se = float(report.standard_errors.get(name, float("nan")))
             share = 100.0 * se / abs(value) if value and math.isfinite(se) else float("nan")
             sensitivity = float(report.sensitivities_mm.get(name, float("nan")))
-            rows.append([rail, name, f"{value:.4g}", f"{se:.2g}" if math.isfinite(se) else "-",
-                         f"{share:.1f}" if math.isfinite(share) else "-", f"{sensitivity:.2g}" if math.isfinite(sensitivity) else "-",
-                         report.levels.get(name, "")])
+            rows.append(
+                [
+                    rail,
+                    name,
+                    f"{value:.4g}",
+                    f"{se:.2g}" if math.isfinite(se) else "-",
+                    f"{share:.1f}" if math.isfinite(share) else "-",
+                    f"{sensitivity:.2g}" if math.isfinite(sensitivity) else "-",
+                    report.levels.get(name, ""),
+                ]
+            )
     return rows

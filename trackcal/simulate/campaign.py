@@ -123,7 +123,9 @@ def campaign_configs(config: SimulationConfig) -> list[SimulationConfig]:
     return configs
 
 
-def simulate_campaign(config: SimulationConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False) -> list[CampaignRunOutput]:
+def simulate_campaign(
+    config: SimulationConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False
+) -> list[CampaignRunOutput]:
     """Simulate every run of ``config.campaign`` into ``out_dir/<name>/{run,truth}`` and list them in ``campaign.yaml``.
 
     Parameters
@@ -195,13 +197,15 @@ def _generated(config: SimulationConfig) -> list[CampaignRun]:
             surveyed = True
         else:
             surveyed = generator.trolley == "first" and index == 0 and listed == 0
-        runs.append(CampaignRun(
-            seed=int(seeds[index]),
-            travel=generator.travel[index % len(generator.travel)],
-            speed_kmh=float(np.round(speeds[index], 1)),
-            started_utc=generator.first_started_utc + datetime.timedelta(hours=generator.interval_hours * index),
-            trolley=surveyed,
-        ))
+        runs.append(
+            CampaignRun(
+                seed=int(seeds[index]),
+                travel=generator.travel[index % len(generator.travel)],
+                speed_kmh=float(np.round(speeds[index], 1)),
+                started_utc=generator.first_started_utc + datetime.timedelta(hours=generator.interval_hours * index),
+                trolley=surveyed,
+            )
+        )
     return runs
 
 
@@ -209,7 +213,9 @@ def _run_config(config: SimulationConfig, entry: CampaignRun, index: int) -> Sim
     name = entry.name or f"{config.name}-{index + 1:02d}"
     speed = config.speed
     if entry.speed_kmh is not None:
-        speed = speed.model_copy(update={"targets": [SpeedTarget(from_m=speed.start_milepost_m, speed_kmh=entry.speed_kmh)]})
+        speed = speed.model_copy(
+            update={"targets": [SpeedTarget(from_m=speed.start_milepost_m, speed_kmh=entry.speed_kmh)]}
+        )
     document = config.model_dump(mode="json")
     if config.track.extent_m is None:
         # one track for every run: the extent both directions and every speed need
@@ -230,17 +236,21 @@ def _campaign_text(config: SimulationConfig, outputs: list[CampaignRunOutput]) -
     runs = []
     for output in outputs:
         truth = output.truth
-        runs.append({
-            "name": output.name,
-            "run": f"{output.name}/run",
-            "truth": f"{output.name}/truth",
-            "run_seed": truth.run_seed,
-            "travel": truth.travel,
-            "mean_speed_kmh": round(truth.mean_speed_km_per_h, 3),
-            "started_utc": None if truth.started_utc is None else truth.started_utc.strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "trolley": bool(output.config.trolley.enabled),
-            "gps_bias_along_rms_m": round(float(np.sqrt(np.mean(truth.gps_bias_along_m**2))), 4) if truth.gps_bias_along_m.size else None,
-        })
+        runs.append(
+            {
+                "name": output.name,
+                "run": f"{output.name}/run",
+                "truth": f"{output.name}/truth",
+                "run_seed": truth.run_seed,
+                "travel": truth.travel,
+                "mean_speed_kmh": round(truth.mean_speed_km_per_h, 3),
+                "started_utc": None if truth.started_utc is None else truth.started_utc.strftime("%Y-%m-%dT%H:%M:%SZ"),
+                "trolley": bool(output.config.trolley.enabled),
+                "gps_bias_along_rms_m": round(float(np.sqrt(np.mean(truth.gps_bias_along_m**2))), 4)
+                if truth.gps_bias_along_m.size
+                else None,
+            }
+        )
     document = {
         "generator": f"trackcal {trackcal.__version__} simulate (campaign)",
         "line": config.name,
@@ -248,4 +258,6 @@ def _campaign_text(config: SimulationConfig, outputs: list[CampaignRunOutput]) -
         "timing": {name: round(value, 8) for name, value in system_delay(config).items()},
         "runs": runs,
     }
-    return "# a simulated campaign: runs of one line; each run's truth is in <name>/truth\n" + yaml.safe_dump(document, sort_keys=False, width=100)
+    return "# a simulated campaign: runs of one line; each run's truth is in <name>/truth\n" + yaml.safe_dump(
+        document, sort_keys=False, width=100
+    )

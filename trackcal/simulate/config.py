@@ -163,7 +163,17 @@ from trackcal.io.documents import FrozenStrictModel, set_path
 from trackcal.io.paramfile import table3_vehicle
 from trackcal.io.text import read_utf8
 
-__all__ = ["SimulationConfig", "Campaign", "CampaignRun", "CampaignGenerator", "load_config", "parse_config", "apply_overrides", "config_to_yaml", "validation_problems"]
+__all__ = [
+    "SimulationConfig",
+    "Campaign",
+    "CampaignRun",
+    "CampaignGenerator",
+    "load_config",
+    "parse_config",
+    "apply_overrides",
+    "config_to_yaml",
+    "validation_problems",
+]
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -267,7 +277,8 @@ class Irregularity(FrozenStrictModel):
             raise ValueError(f"shortest_m ({self.shortest_m}) must be at least two grid steps ({2 * self.grid_step_m})")
         if self.roughness is not None and self.roughness.shortest_m < 2 * self.grid_step_m:
             raise ValueError(
-                f"roughness.shortest_m ({self.roughness.shortest_m}) must be at least two grid steps ({2 * self.grid_step_m})"
+                f"roughness.shortest_m ({self.roughness.shortest_m}) "
+                f"must be at least two grid steps ({2 * self.grid_step_m})"
             )
         return self
 
@@ -363,7 +374,8 @@ class Speed(FrozenStrictModel):
     def _consistent(self) -> "Speed":
         if not self.start_milepost_m < self.end_milepost_m:
             raise ValueError(
-                "speed needs start_milepost_m < end_milepost_m (the stretch of line; reference.travel says which way it is run)"
+                "speed needs start_milepost_m < end_milepost_m "
+                "(the stretch of line; reference.travel says which way it is run)"
             )
         starts = [t.from_m for t in self.targets]
         if any(b <= a for a, b in zip(starts, starts[1:])):
@@ -547,7 +559,9 @@ class CampaignGenerator(FrozenStrictModel):
     count: Annotated[int, Field(ge=1, le=1000)]
     seed: Annotated[int, Field(ge=0)] = 0
     speed_kmh: tuple[PositiveFloat, PositiveFloat] = (30.0, 80.0)
-    travel: list[Literal["increasing", "decreasing"]] = Field(default_factory=lambda: ["increasing", "decreasing"], min_length=1)
+    travel: list[Literal["increasing", "decreasing"]] = Field(
+        default_factory=lambda: ["increasing", "decreasing"], min_length=1
+    )
     first_started_utc: datetime.datetime = datetime.datetime(2026, 3, 14, 7, 0, tzinfo=datetime.timezone.utc)
     interval_hours: PositiveFloat = 24.0
     trolley: Literal["first", "all", "none"] = "first"
@@ -619,9 +633,15 @@ class SimulationConfig(FrozenStrictModel):
         if not self.line.start_milepost_m <= reference <= self.line.end_milepost_m:
             raise ValueError(f"reference milepost {reference} lies outside the alignment")
         line = f"the alignment ({self.line.start_milepost_m:g}..{self.line.end_milepost_m:g} m)"
-        if not self.line.start_milepost_m <= self.speed.start_milepost_m < self.speed.end_milepost_m <= self.line.end_milepost_m:
+        if (
+            not self.line.start_milepost_m
+            <= self.speed.start_milepost_m
+            < self.speed.end_milepost_m
+            <= self.line.end_milepost_m
+        ):
             raise ValueError(
-                f"speed.start_milepost_m..end_milepost_m ({self.speed.start_milepost_m:g}..{self.speed.end_milepost_m:g} m) "
+                f"speed.start_milepost_m..end_milepost_m "
+                f"({self.speed.start_milepost_m:g}..{self.speed.end_milepost_m:g} m) "
                 f"must lie inside {line}"
             )
         if self.truth.profile_step_m is not None:
@@ -658,7 +678,9 @@ def _check_utc(value: datetime.datetime | None) -> datetime.datetime | None:
 # -- loading and errors ------------------------------------------------------
 
 
-def load_config(path: str | Path, *, seed: int | None = None, overrides: dict[str, Any] | None = None) -> SimulationConfig:
+def load_config(
+    path: str | Path, *, seed: int | None = None, overrides: dict[str, Any] | None = None
+) -> SimulationConfig:
     """Read and validate a simulator config file.
 
     Parameters
@@ -719,7 +741,9 @@ def parse_config(document: dict[str, Any], *, source: str = "config") -> Simulat
     except ValidationError as error:
         lines = validation_problems(error, document)
         plural = "s" if len(lines) > 1 else ""
-        raise ConfigError(f"{source}: {len(lines)} problem{plural} in the simulator config:\n  " + "\n  ".join(lines)) from None
+        raise ConfigError(
+            f"{source}: {len(lines)} problem{plural} in the simulator config:\n  " + "\n  ".join(lines)
+        ) from None
 
 
 def config_to_yaml(config: SimulationConfig) -> str:
@@ -727,7 +751,9 @@ def config_to_yaml(config: SimulationConfig) -> str:
     return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False, allow_unicode=True, width=100)
 
 
-def validation_problems(error: ValidationError, document: Any, *, root: type[BaseModel] | None = None, prefix: str = "") -> list[str]:
+def validation_problems(
+    error: ValidationError, document: Any, *, root: type[BaseModel] | None = None, prefix: str = ""
+) -> list[str]:
     """One line per problem of a pydantic error on a simulator document: ``dotted.key: what is wrong``.
 
     Parameters
@@ -753,7 +779,9 @@ def validation_problems(error: ValidationError, document: Any, *, root: type[Bas
         where = _dotted(location, document, prefix)
         if item["type"] == "extra_forbidden":
             known = _known_keys(location[:-1], document, root)
-            hint = did_you_mean(location[-1], known, cutoff=0.5) or (f"; known keys here: {', '.join(known)}" if known else "")
+            hint = did_you_mean(location[-1], known, cutoff=0.5) or (
+                f"; known keys here: {', '.join(known)}" if known else ""
+            )
             lines.append(f"{where}: unknown key{hint}")
         else:
             lines.append(f"{where or '(top level)'}: {item['msg']}")

@@ -94,7 +94,15 @@ from trackcal.simulate.track import TrackProfile
 from trackcal.simulate.trolley import simulate_trolley
 from trackcal.simulate.vehicle import simulate_vehicle
 
-__all__ = ["DaySection", "DayConfig", "load_day_config", "is_day_config", "simulate_day", "simulate_fleet", "DayTruthPass"]
+__all__ = [
+    "DaySection",
+    "DayConfig",
+    "load_day_config",
+    "is_day_config",
+    "simulate_day",
+    "simulate_fleet",
+    "DayTruthPass",
+]
 
 _TRACK_MARGIN_M = 5.0
 
@@ -184,12 +192,22 @@ def _mirrored_speed(speed: Speed, scale: float, direction: str) -> Speed:
     """``speed`` for one pass: scaled, and in the mirrored coordinate u = -s for the way back."""
     targets = [SpeedTarget(from_m=t.from_m, speed_kmh=t.speed_kmh * scale) for t in speed.targets]
     common = dict(
-        start_speed_kmh=0.0, end_speed_kmh=0.0, dwell_start_s=0.0, dwell_end_s=0.0, lead_in_s=0.0,
-        acceleration_m_per_s2=speed.acceleration_m_per_s2, braking_m_per_s2=speed.braking_m_per_s2,
+        start_speed_kmh=0.0,
+        end_speed_kmh=0.0,
+        dwell_start_s=0.0,
+        dwell_end_s=0.0,
+        lead_in_s=0.0,
+        acceleration_m_per_s2=speed.acceleration_m_per_s2,
+        braking_m_per_s2=speed.braking_m_per_s2,
     )
     if direction == "increasing":
-        return Speed(start_milepost_m=speed.start_milepost_m, end_milepost_m=speed.end_milepost_m,
-                     targets=targets, stops=list(speed.stops), **common)
+        return Speed(
+            start_milepost_m=speed.start_milepost_m,
+            end_milepost_m=speed.end_milepost_m,
+            targets=targets,
+            stops=list(speed.stops),
+            **common,
+        )
     starts = [t.from_m for t in targets]
     mirrored = []
     for i in range(len(targets) - 1, -1, -1):
@@ -199,8 +217,13 @@ def _mirrored_speed(speed: Speed, scale: float, direction: str) -> Speed:
         begin = -speed.end_milepost_m - 1.0 if upper is None else -upper
         mirrored.append(SpeedTarget(from_m=begin, speed_kmh=targets[i].speed_kmh))
     stops = [Stop(milepost_m=-s.milepost_m, dwell_s=s.dwell_s) for s in reversed(speed.stops)]
-    return Speed(start_milepost_m=-speed.end_milepost_m, end_milepost_m=-speed.start_milepost_m,
-                 targets=mirrored, stops=stops, **common)
+    return Speed(
+        start_milepost_m=-speed.end_milepost_m,
+        end_milepost_m=-speed.start_milepost_m,
+        targets=mirrored,
+        stops=stops,
+        **common,
+    )
 
 
 def _mirrored_track(track: TrackProfile) -> TrackProfile:
@@ -233,7 +256,9 @@ class _Template:
         return (u if self.direction == "increasing" else -u), v
 
 
-def _template(config: SimulationConfig, track: TrackProfile, model, gains: np.ndarray, chain, direction: str, scale: float) -> _Template:
+def _template(
+    config: SimulationConfig, track: TrackProfile, model, gains: np.ndarray, chain, direction: str, scale: float
+) -> _Template:
     speed = _mirrored_speed(config.speed, scale, direction)
     try:
         motion = plan_motion(speed)
@@ -250,10 +275,16 @@ def _template(config: SimulationConfig, track: TrackProfile, model, gains: np.nd
         model_axle = channel.axle if direction == "increasing" else 3 - channel.axle  # the leading axle is model axle 1
         selection[row, WHEELS.index((model_axle, channel.rail))] = 1.0
     response = simulate_vehicle(
-        model, track if direction == "increasing" else _mirrored_track(track), internal_time, leading,
-        acquisition=(selection, gains, chain), output_stride=ratio,
+        model,
+        track if direction == "increasing" else _mirrored_track(track),
+        internal_time,
+        leading,
+        acquisition=(selection, gains, chain),
+        output_stride=ratio,
     )
-    return _Template(direction, scale, motion, np.ascontiguousarray(response.acquired_m_per_s2), float(motion.arrival_s[-1]))
+    return _Template(
+        direction, scale, motion, np.ascontiguousarray(response.acquired_m_per_s2), float(motion.arrival_s[-1])
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -301,7 +332,12 @@ class _DayMotion:
 
 
 def simulate_day(
-    config: DayConfig, out_dir: str | Path, *, overwrite: bool = False, progress: bool = False, seed_offset: int = 0,
+    config: DayConfig,
+    out_dir: str | Path,
+    *,
+    overwrite: bool = False,
+    progress: bool = False,
+    seed_offset: int = 0,
     template_cache: dict | None = None,
 ) -> tuple[Path, Path, list[DayTruthPass]]:
     """Simulate and write a day of service: ``out_dir/run/`` (travel: both) and ``out_dir/truth/``.
@@ -343,27 +379,51 @@ def simulate_day(
 
     motion = _DayMotion(placed, fs, total, wheelbase, day.antenna_from_axle1_m)
     gps_spec = base.gps.model_copy(update={"antenna_offset_m": 0.0})
-    gps, gps_truth = simulate_gps(gps_spec, motion, alignment, base.line.crs, height_function(base), stream_rng(seed, "gps"))
+    gps, gps_truth = simulate_gps(
+        gps_spec, motion, alignment, base.line.crs, height_function(base), stream_rng(seed, "gps")
+    )
     keep = np.ones(gps.time_s.size, dtype=bool)
     for outage in day.gps_outages:
         keep &= ~((gps.time_s >= outage.start_s) & (gps.time_s < outage.start_s + outage.duration_s))
     trolley = None
     if base.trolley.enabled:
         try:
-            trolley, _ = simulate_trolley(base.trolley, track, alignment, base.speed.start_milepost_m, base.speed.end_milepost_m,
-                                          stream_rng(track_seed, "trolley"))
+            trolley, _ = simulate_trolley(
+                base.trolley,
+                track,
+                alignment,
+                base.speed.start_milepost_m,
+                base.speed.end_milepost_m,
+                stream_rng(track_seed, "trolley"),
+            )
         except ValueError as error:
             raise ConfigError(f"trolley: {error}") from None
-    metadata = simulated_run_metadata(base, alignment, equivalent, travel="both", started_utc=_utc(day.started_utc),
-                                      antenna_from_axle1_m=day.antenna_from_axle1_m)  # the axles numbered physically
+    metadata = simulated_run_metadata(
+        base,
+        alignment,
+        equivalent,
+        travel="both",
+        started_utc=_utc(day.started_utc),
+        antenna_from_axle1_m=day.antenna_from_axle1_m,
+    )  # the axles numbered physically
 
     out_dir.mkdir(parents=True, exist_ok=True)
     staging_run = Path(tempfile.mkdtemp(dir=out_dir, prefix=".run.", suffix=".tmp"))
     staging_truth = Path(tempfile.mkdtemp(dir=out_dir, prefix=".truth.", suffix=".tmp"))
     try:
         _write_run_files(staging_run, metadata, gps, keep, trolley)
-        _write_accel(staging_run, names, spec, placed, total, fs, day, gains,
-                     np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(102,))), progress)
+        _write_accel(
+            staging_run,
+            names,
+            spec,
+            placed,
+            total,
+            fs,
+            day,
+            gains,
+            np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(102,))),
+            progress,
+        )
         _write_truth(staging_truth, config, track, truth_passes, total, fs, gps, keep)
         for staging, final in ((staging_run, run_dir), (staging_truth, truth_dir)):
             if final.exists():
@@ -393,13 +453,17 @@ def _day_track(base: SimulationConfig, day: DaySection, alignment, wheelbase_m: 
     return build_line_track(base, alignment, first, last, track_name="day's track", covers="termini, bogie, trolley")
 
 
-def _timetable(base: SimulationConfig, day: DaySection, track: TrackProfile, model, chain, seed: int,
-               template_cache: dict | None) -> tuple[list[_Placed], int]:
+def _timetable(
+    base: SimulationConfig, day: DaySection, track: TrackProfile, model, chain, seed: int, template_cache: dict | None
+) -> tuple[list[_Placed], int]:
     """Which traversal each pass runs (direction, drawn speed scale) and where it starts; the day's sample count."""
     fs = base.accelerometers.sample_rate_hz
     day_rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(101,)))
     count = 2 * day.round_trips
-    directions = [day.first_direction if i % 2 == 0 else ("decreasing" if day.first_direction == "increasing" else "increasing") for i in range(count)]
+    directions = [
+        day.first_direction if i % 2 == 0 else ("decreasing" if day.first_direction == "increasing" else "increasing")
+        for i in range(count)
+    ]
     scales = [float(day.speed_scales[int(day_rng.integers(len(day.speed_scales)))]) for _ in range(count)]
     # The vehicle and the analog chain are linear: a template is simulated with unit gains and each
     # channel scaled by its gain where it is placed, so that trams of a fleet share templates.
@@ -427,8 +491,15 @@ def _truth_pass(placed: _Placed, fs: float) -> DayTruthPass:
     t0 = placed.start_index / fs
     m0, _ = placed.template.leading_milepost(np.array([0.0]))
     m1, _ = placed.template.leading_milepost(np.array([placed.template.moving_s]))
-    return DayTruthPass(placed.number, t0, t0 + placed.template.moving_s, placed.template.direction, float(m0[0]), float(m1[0]),
-                        placed.template.scale)
+    return DayTruthPass(
+        placed.number,
+        t0,
+        t0 + placed.template.moving_s,
+        placed.template.direction,
+        float(m0[0]),
+        float(m1[0]),
+        placed.template.scale,
+    )
 
 
 def _write_run_files(folder: Path, metadata: RunMetadata, gps, keep: np.ndarray, trolley) -> None:
@@ -436,15 +507,23 @@ def _write_run_files(folder: Path, metadata: RunMetadata, gps, keep: np.ndarray,
     write_utf8(folder / "run.yaml", run_yaml_text(metadata))
     write_utf8(
         folder / "gps.csv",
-        csv_text(("t", "lat", "lon", "alt"), [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]], finite=True),
+        csv_text(
+            ("t", "lat", "lon", "alt"),
+            [gps.time_s[keep], gps.latitude_deg[keep], gps.longitude_deg[keep], gps.altitude_m[keep]],
+            finite=True,
+        ),
     )
     if trolley is not None:
         header = ["x", "y", "z_left_mm", "z_right_mm"] + (["milepost_m"] if trolley.milepost_m is not None else [])
-        columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + ([trolley.milepost_m] if trolley.milepost_m is not None else [])
+        columns = [trolley.x_m, trolley.y_m, trolley.z_left_mm, trolley.z_right_mm] + (
+            [trolley.milepost_m] if trolley.milepost_m is not None else []
+        )
         write_utf8(folder / "trolley.csv", csv_text(header, columns, finite=True))
 
 
-def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, gains, rng, progress: bool) -> None:
+def _write_accel(
+    folder: Path, names, spec, placed: list[_Placed], total: int, fs: float, day: DaySection, gains, rng, progress: bool
+) -> None:
     chunk = max(int(round(day.chunk_s * fs)), 1)
     scale = 1.0 if spec.units == "m/s^2" else 1.0 / STANDARD_GRAVITY_M_PER_S2
     writer = AccelWriter(folder / (ACCEL_PARQUET if day.accel_format == "parquet" else ACCEL_CSV), ["t"] + list(names))
@@ -470,17 +549,23 @@ def _write_accel(folder: Path, names, spec, placed: list[_Placed], total: int, f
             bar.close()
 
 
-def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: list[DayTruthPass], total: int, fs: float, gps, keep) -> None:
+def _write_truth(
+    folder: Path, config: DayConfig, track: TrackProfile, passes: list[DayTruthPass], total: int, fs: float, gps, keep
+) -> None:
     lines = ["pass,t_start_s,t_end_s,direction,milepost_start_m,milepost_end_m,speed_scale"]
     for p in passes:
-        lines.append(f"{p.number},{p.t_start_s:.3f},{p.t_end_s:.3f},{p.direction},{p.milepost_start_m:.3f},{p.milepost_end_m:.3f},{p.speed_scale:g}")
+        lines.append(
+            f"{p.number},{p.t_start_s:.3f},{p.t_end_s:.3f},{p.direction},{p.milepost_start_m:.3f},{p.milepost_end_m:.3f},{p.speed_scale:g}"
+        )
     write_utf8(folder / "passes.csv", "\n".join(lines) + "\n")
     step = config.base.truth.profile_step_m or config.base.irregularity.grid_step_m
     every = max(int(round(step / config.base.irregularity.grid_step_m)), 1)
     grid = slice(None, None, every)
     profile = ["milepost_m,z_left_mm,z_right_mm"] + [
         f"{m:.4f},{zl:.4f},{zr:.4f}"
-        for m, zl, zr in zip(track.milepost_m[grid], track.geometry_left_m[grid] * 1e3, track.geometry_right_m[grid] * 1e3)
+        for m, zl, zr in zip(
+            track.milepost_m[grid], track.geometry_left_m[grid] * 1e3, track.geometry_right_m[grid] * 1e3
+        )
     ]
     write_utf8(folder / "profile.csv", "\n".join(profile) + "\n")
     summary: dict[str, Any] = {
@@ -498,17 +583,25 @@ def _write_truth(folder: Path, config: DayConfig, track: TrackProfile, passes: l
     write_utf8(folder / "summary.yaml", yaml.safe_dump(summary, sort_keys=False))
     resolved = yaml.safe_load(config_to_yaml(config.base))
     resolved["day"] = json.loads(config.day.model_dump_json())
-    write_utf8(folder / "config.yaml",
-               "# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100))
+    write_utf8(
+        folder / "config.yaml",
+        "# resolved day config: every default filled in\n" + yaml.safe_dump(resolved, sort_keys=False, width=100),
+    )
 
 
 def _utc(text: str):
     """``2026-03-14T05:00:00Z`` as a timezone-aware datetime (RunMetadata.started_utc)."""
     moment = datetime.datetime.fromisoformat(text.replace("Z", "+00:00"))
-    return moment.replace(tzinfo=datetime.timezone.utc) if moment.tzinfo is None else moment.astimezone(datetime.timezone.utc)
+    return (
+        moment.replace(tzinfo=datetime.timezone.utc)
+        if moment.tzinfo is None
+        else moment.astimezone(datetime.timezone.utc)
+    )
 
 
-def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3, days: int = 2, overwrite: bool = False) -> list[Path]:
+def simulate_fleet(
+    config: DayConfig, out_dir: str | Path, *, vehicles: int = 3, days: int = 2, overwrite: bool = False
+) -> list[Path]:
     """A small fleet: ``vehicles`` x ``days`` day recordings of one line, into ``out_dir/<vehicle>-<day>/{run,truth}``.
 
     Each recording is :func:`simulate_day` of ``config`` with its own seed
@@ -528,7 +621,12 @@ def simulate_fleet(config: DayConfig, out_dir: str | Path, *, vehicles: int = 3,
             when = (start + datetime.timedelta(days=number - 1)).strftime("%Y-%m-%dT%H:%M:%SZ")
             day = config.day.model_copy(update={"started_utc": when})
             member = DayConfig(base=base, day=day)
-            run_dir, _, _ = simulate_day(member, out_dir / f"tram{vehicle}-day{number}", overwrite=overwrite,
-                                         seed_offset=1000 * vehicle + number, template_cache=templates)
+            run_dir, _, _ = simulate_day(
+                member,
+                out_dir / f"tram{vehicle}-day{number}",
+                overwrite=overwrite,
+                seed_offset=1000 * vehicle + number,
+                template_cache=templates,
+            )
             runs.append(run_dir)
     return runs

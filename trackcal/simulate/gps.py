@@ -51,8 +51,11 @@ class GpsTruth:
     bias_along_m: np.ndarray | None = None  # the bias along the direction of growing mileposts
 
 
-def gauss_markov(count: int, step_s: float, sigma: float, time_constant_s: float, rng: np.random.Generator) -> np.ndarray:
-    """A stationary first-order Gauss-Markov sequence: ``b[i+1] = r b[i] + sigma sqrt(1 - r^2) n[i]``, ``r = e^{-dt/T}``."""
+def gauss_markov(
+    count: int, step_s: float, sigma: float, time_constant_s: float, rng: np.random.Generator
+) -> np.ndarray:
+    """A stationary first-order Gauss-Markov sequence:
+    ``b[i+1] = r b[i] + sigma sqrt(1 - r^2) n[i]``, ``r = e^{-dt/T}``."""
     r = np.exp(-step_s / time_constant_s)
     draws = rng.normal(0.0, 1.0, size=count)
     out = np.empty(count)
@@ -81,7 +84,9 @@ def simulate_gps(
     count = times.size
     milepost, _ = motion.state(motion.recording_start_s + times - spec.latency_s)
     # the antenna trails the leading axle by antenna_offset_m along the travel
-    antenna = np.clip(milepost - motion.direction * spec.antenna_offset_m, alignment.start_milepost_m, alignment.end_milepost_m)
+    antenna = np.clip(
+        milepost - motion.direction * spec.antenna_offset_m, alignment.start_milepost_m, alignment.end_milepost_m
+    )
     x, y = alignment.position(antenna)
     height = height_of(antenna) + spec.antenna_height_m + spec.geoid_undulation_m
     bias_x = gauss_markov(count, step, spec.bias_m, spec.bias_time_constant_s, rng)

@@ -90,8 +90,15 @@ def plan_motion(speed: Speed, direction: int = 1) -> Motion:
     if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
     motion = _plan_travel(speed if direction == 1 else mirrored_speed(speed))
-    return Motion(motion.travel_m, motion.speed_m_per_s, motion.arrival_s, motion.dwell_after_s,
-                  motion.recording_start_s, motion.duration_s, direction)
+    return Motion(
+        motion.travel_m,
+        motion.speed_m_per_s,
+        motion.arrival_s,
+        motion.dwell_after_s,
+        motion.recording_start_s,
+        motion.duration_s,
+        direction,
+    )
 
 
 def mirrored_speed(speed: Speed) -> Speed:
@@ -101,12 +108,14 @@ def mirrored_speed(speed: Speed) -> Speed:
     # (the last stretch of the line) starts at the start of the mirrored run
     targets = [SpeedTarget(from_m=-upper, speed_kmh=t.speed_kmh) for t, upper in zip(speed.targets, bounds)][::-1]
     targets[0] = SpeedTarget(from_m=-speed.end_milepost_m, speed_kmh=targets[0].speed_kmh)
-    return speed.model_copy(update={
-        "start_milepost_m": -speed.end_milepost_m,
-        "end_milepost_m": -speed.start_milepost_m,
-        "targets": targets,
-        "stops": [Stop(milepost_m=-stop.milepost_m, dwell_s=stop.dwell_s) for stop in speed.stops][::-1],
-    })
+    return speed.model_copy(
+        update={
+            "start_milepost_m": -speed.end_milepost_m,
+            "end_milepost_m": -speed.start_milepost_m,
+            "targets": targets,
+            "stops": [Stop(milepost_m=-stop.milepost_m, dwell_s=stop.dwell_s) for stop in speed.stops][::-1],
+        }
+    )
 
 
 def _plan_travel(speed: Speed) -> Motion:

@@ -100,8 +100,20 @@ from trackcal.simulate.trolley import TrolleyTruth, simulate_trolley
 from trackcal.simulate.vehicle import simulate_vehicle, wheel_offsets_m
 from trackcal.model.vehicle import natural_frequencies_hz
 
-__all__ = ["Simulation", "simulate", "system_delay", "track_extent", "write_simulation", "build_alignment", "vehicle_model",
-           "simulated_run_metadata", "survey_stretch_m", "build_line_track", "RUN_FOLDER", "TRUTH_FOLDER"]
+__all__ = [
+    "Simulation",
+    "simulate",
+    "system_delay",
+    "track_extent",
+    "write_simulation",
+    "build_alignment",
+    "vehicle_model",
+    "simulated_run_metadata",
+    "survey_stretch_m",
+    "build_line_track",
+    "RUN_FOLDER",
+    "TRUTH_FOLDER",
+]
 
 RUN_FOLDER = "run"
 TRUTH_FOLDER = "truth"
@@ -126,7 +138,8 @@ def _check_size(config: SimulationConfig, motion: Motion) -> None:
     if not needed <= available:  # also catches NaN
         raise ConfigError(
             f"the simulation would need about {needed / 1e9:.3g} GB ({duration_s:.4g} s at simulation.rate_hz "
-            f"{config.simulation.rate_hz:g} = {samples:.3g} samples, {points:.3g} track points at irregularity.grid_step_m "
+            f"{config.simulation.rate_hz:g} = {samples:.3g} samples, "
+            f"{points:.3g} track points at irregularity.grid_step_m "
             f"{config.irregularity.grid_step_m:g}); at most {available / 1e9:.3g} GB (half this machine's memory): "
             "shorten the run (speed.*, dwell and stop times), lower the rate or coarsen the grid"
         )
@@ -174,7 +187,9 @@ def build_alignment(config: SimulationConfig) -> Alignment:
             elements.append(AlignmentElement("arc", element.length_m, k, k))
             curvature = k
         elif isinstance(element, Clothoid):
-            target = 0.0 if element.to_radius_m is None else (1.0 if element.turn == "left" else -1.0) / element.to_radius_m
+            target = (
+                0.0 if element.to_radius_m is None else (1.0 if element.turn == "left" else -1.0) / element.to_radius_m
+            )
             elements.append(AlignmentElement("clothoid", element.length_m, curvature, target))
             curvature = target
         else:
@@ -210,7 +225,9 @@ def simulate(config: SimulationConfig) -> Simulation:
     :func:`trackcal.simulate.campaign.simulate_campaign` simulates them.
     """
     if config.campaign is not None:
-        raise ConfigError("this config describes a campaign of several runs; simulate it with trackcal.simulate.simulate_campaign")
+        raise ConfigError(
+            "this config describes a campaign of several runs; simulate it with trackcal.simulate.simulate_campaign"
+        )
     alignment = build_alignment(config)
     model = vehicle_model(config)
     equivalent = model.equivalent_quarter_bogie() if isinstance(model, BogieParameters) else model
@@ -226,7 +243,11 @@ def simulate(config: SimulationConfig) -> Simulation:
     trolley, trolley_truth = _survey(config, track, alignment)
     run = Run(
         metadata=simulated_run_metadata(
-            config, alignment, equivalent, travel=config.reference.travel, started_utc=config.started_utc,
+            config,
+            alignment,
+            equivalent,
+            travel=config.reference.travel,
+            started_utc=config.started_utc,
             antenna_from_axle1_m=float(config.gps.antenna_offset_m),
         ),
         accel=AccelRecording(
@@ -329,7 +350,10 @@ def _with_defects(config: SimulationConfig, first: float, last: float) -> tuple[
     """``first`` and ``last`` [m] widened over every inserted defect, its run-out and a margin."""
     for defect in config.defects:
         first = min(first, defect.milepost_m - getattr(defect, "length_m", 0.0) - _TRACK_MARGIN_M)
-        last = max(last, defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M)
+        last = max(
+            last,
+            defect.milepost_m + getattr(defect, "length_m", 0.0) + getattr(defect, "runout_m", 0.0) + _TRACK_MARGIN_M,
+        )
     return first, last
 
 
@@ -362,14 +386,21 @@ def build_line_track(
     """
     if first_m < alignment.start_milepost_m or last_m > alignment.end_milepost_m:
         raise ConfigError(
-            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) must cover the {track_name} "
+            f"the alignment ({alignment.start_milepost_m:g}..{alignment.end_milepost_m:g} m) "
+            f"must cover the {track_name} "
             f"{first_m:g}..{last_m:g} m ({covers} and a {_TRACK_MARGIN_M:g} m margin)"
         )
     seed = config.seed
     try:
         return build_track(
-            config.irregularity, list(config.defects), config.track, first_m, last_m,
-            stream_rng(seed, "background"), stream_rng(seed, "roughness"), stream_rng(seed, "stiffness"),
+            config.irregularity,
+            list(config.defects),
+            config.track,
+            first_m,
+            last_m,
+            stream_rng(seed, "background"),
+            stream_rng(seed, "roughness"),
+            stream_rng(seed, "stiffness"),
         )
     except ValueError as error:
         raise ConfigError(f"irregularity/defects/track: {error}") from None
@@ -388,8 +419,12 @@ def _build_track(config: SimulationConfig, alignment: Alignment, motion: Motion,
         needed = (first + _TRACK_MARGIN_M, last - _TRACK_MARGIN_M)
         first, last = config.track.extent_m
         if first > needed[0] or last < needed[1]:
-            raise ConfigError(f"track.extent_m {first:g}..{last:g} m must cover what the run touches, {needed[0]:g}..{needed[1]:g} m")
-    return build_line_track(config, alignment, first, last, track_name="simulated track", covers="run, bogie, trolley, defects")
+            raise ConfigError(
+                f"track.extent_m {first:g}..{last:g} m must cover what the run touches, {needed[0]:g}..{needed[1]:g} m"
+            )
+    return build_line_track(
+        config, alignment, first, last, track_name="simulated track", covers="run, bogie, trolley, defects"
+    )
 
 
 @dataclass
@@ -404,7 +439,9 @@ class _Acquisition:
     distinct_systems: int
 
 
-def _acquire(config: SimulationConfig, model: VehicleParameters | BogieParameters, track: TrackProfile, motion: Motion) -> _Acquisition:
+def _acquire(
+    config: SimulationConfig, model: VehicleParameters | BogieParameters, track: TrackProfile, motion: Motion
+) -> _Acquisition:
     """Vehicle and acquisition simulated as one system at the internal rate, sampled after the anti-alias filter."""
     spec = config.accelerometers
     fs = spec.sample_rate_hz
@@ -447,12 +484,18 @@ def _acquire(config: SimulationConfig, model: VehicleParameters | BogieParameter
     )
 
 
-def _survey(config: SimulationConfig, track: TrackProfile, alignment: Alignment) -> tuple[TrolleySurvey | None, TrolleyTruth | None]:
+def _survey(
+    config: SimulationConfig, track: TrackProfile, alignment: Alignment
+) -> tuple[TrolleySurvey | None, TrolleyTruth | None]:
     if not config.trolley.enabled:
         return None, None
     try:
         return simulate_trolley(
-            config.trolley, track, alignment, config.speed.start_milepost_m, config.speed.end_milepost_m,
+            config.trolley,
+            track,
+            alignment,
+            config.speed.start_milepost_m,
+            config.speed.end_milepost_m,
             stream_rng(config.streams_seed, "trolley"),
         )
     except ValueError as error:
@@ -519,7 +562,9 @@ def simulated_run_metadata(
     )
 
 
-def run_yaml_vehicle_priors(config: SimulationConfig, equivalent: VehicleParameters) -> tuple[VehicleParameters, tuple[str, ...]]:
+def run_yaml_vehicle_priors(
+    config: SimulationConfig, equivalent: VehicleParameters
+) -> tuple[VehicleParameters, tuple[str, ...]]:
     choice = config.run_yaml_vehicle
     if choice == "equivalent":
         return equivalent, ()
@@ -527,7 +572,9 @@ def run_yaml_vehicle_priors(config: SimulationConfig, equivalent: VehicleParamet
         return table3_vehicle(), VEHICLE_FIELDS
     assert isinstance(choice, VehiclePriors)
     given = {name: value for name, value in choice.model_dump().items() if value is not None}
-    return VehicleParameters.from_dict(given, defaults=table3_vehicle()), tuple(name for name in VEHICLE_FIELDS if name not in given)
+    return VehicleParameters.from_dict(given, defaults=table3_vehicle()), tuple(
+        name for name in VEHICLE_FIELDS if name not in given
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -560,7 +607,11 @@ def write_simulation(simulation: Simulation, out_dir: str | Path, *, overwrite: 
     if run_dir.exists() or run_dir.is_symlink():
         if not overwrite:
             raise ConfigError(f"{run_dir} already exists; pass --overwrite to replace it")
-        if not run_dir.is_dir() or run_dir.is_symlink() or not ((run_dir / "run.yaml").is_file() or not any(run_dir.iterdir())):
+        if (
+            not run_dir.is_dir()
+            or run_dir.is_symlink()
+            or not ((run_dir / "run.yaml").is_file() or not any(run_dir.iterdir()))
+        ):
             raise ConfigError(f"{run_dir} exists and is not a run folder (no run.yaml); it is not replaced")
     files = _truth_files(simulation)  # everything that can fail on the data fails before touching the disk
     # run/ and truth/ are staged together and swapped in by one exchange of out_dir: a kill at any
@@ -631,12 +682,28 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
     spec = config.accelerometers
     channels = csv_text(
         ["channel", "axle", "rail", "gain"],
-        [list(spec.channels), [c.axle for c in spec.channels.values()], [c.rail for c in spec.channels.values()], [round(simulation.gains[n], 9) for n in spec.channels]],
+        [
+            list(spec.channels),
+            [c.axle for c in spec.channels.values()],
+            [c.rail for c in spec.channels.values()],
+            [round(simulation.gains[n], 9) for n in spec.channels],
+        ],
     )
     gps = simulation.gps_truth
     gps_csv = csv_text(
-        ["t", "true_x", "true_y", "true_alt", "bias_x_m", "bias_y_m", "noise_x_m", "noise_y_m", "altitude_error_m",
-         "antenna_milepost_m", "bias_along_m"],
+        [
+            "t",
+            "true_x",
+            "true_y",
+            "true_alt",
+            "bias_x_m",
+            "bias_y_m",
+            "noise_x_m",
+            "noise_y_m",
+            "altitude_error_m",
+            "antenna_milepost_m",
+            "bias_along_m",
+        ],
         [
             gps.time_s,
             np.round(gps.true_x_m, 4),
@@ -662,7 +729,9 @@ def _truth_files(simulation: Simulation) -> dict[str, str]:
     if config.truth.positions:
         timing = system_delay(config)
         lag = timing["acquisition_delay_s"] + timing["anti_alias_group_delay_s"]
-        signal_milepost, _ = simulation.motion.state(simulation.motion.recording_start_s + simulation.sample_time_s - lag)
+        signal_milepost, _ = simulation.motion.state(
+            simulation.motion.recording_start_s + simulation.sample_time_s - lag
+        )
         files["positions.csv"] = csv_text(
             ["t", "milepost_m", "x", "y", "speed_m_per_s", "signal_milepost_m"],
             [
@@ -695,7 +764,11 @@ def _summary(simulation: Simulation, chain_poles: np.ndarray) -> dict[str, Any]:
     if spectrum != "none":
         for band, (short, long) in {"D1": (3, 25), "D2": (25, 70), "D3": (70, 150)}.items():
             lo, hi = max(short, config.irregularity.shortest_m), min(long, config.irregularity.longest_m)
-            expected[band] = _round(band_standard_deviation(spectrum, lo, hi) * 1e3 * config.irregularity.scale, 4) if lo < hi else 0.0
+            expected[band] = (
+                _round(band_standard_deviation(spectrum, lo, hi) * 1e3 * config.irregularity.scale, 4)
+                if lo < hi
+                else 0.0
+            )
     model = simulation.model
     if isinstance(model, BogieParameters):
         system, _ = bogie_system(model)
@@ -706,8 +779,10 @@ def _summary(simulation: Simulation, chain_poles: np.ndarray) -> dict[str, Any]:
             "undamped_frequencies_hz": [_round(f, 4) for f in system.natural_frequencies_hz()],
         }
     else:
-
-        vehicle = {"model": "quarter_bogie", "undamped_frequencies_hz": [_round(f, 4) for f in natural_frequencies_hz(model)]}
+        vehicle = {
+            "model": "quarter_bogie",
+            "undamped_frequencies_hz": [_round(f, 4) for f in natural_frequencies_hz(model)],
+        }
     vehicle["equivalent_quarter_bogie"] = {k: _round(v, 8) for k, v in simulation.equivalent_vehicle.as_dict().items()}
     speed = simulation.leading_speed_m_per_s * 3.6
     gps = simulation.gps_truth

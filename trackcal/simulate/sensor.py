@@ -60,7 +60,9 @@ def analog_chain(spec: Accelerometers) -> AnalogChain:
     zeros, poles, gain = [], [], 1.0
     for highpass in (spec.sensor_highpass, spec.ac_coupling):
         if highpass is not None:
-            sections.append(signal.butter(highpass.order, 2 * np.pi * highpass.corner_hz, "highpass", analog=True, output="zpk"))
+            sections.append(
+                signal.butter(highpass.order, 2 * np.pi * highpass.corner_hz, "highpass", analog=True, output="zpk")
+            )
             kinds.append("highpass")
     if spec.anti_alias is not None:
         cutoff = spec.anti_alias.cutoff_hz if spec.anti_alias.cutoff_hz is not None else 0.4 * spec.sample_rate_hz
@@ -93,7 +95,9 @@ def analog_chain(spec: Accelerometers) -> AnalogChain:
         c_new = np.hstack([d2 @ c_total, c2])
         d_new = d2 @ d_total
         a_total, b_total, c_total, d_total = a_new, b_new, c_new, d_new
-    return AnalogChain(np.concatenate(zeros), np.concatenate(poles), float(gain), StateSpace(a_total, b_total, c_total, d_total))
+    return AnalogChain(
+        np.concatenate(zeros), np.concatenate(poles), float(gain), StateSpace(a_total, b_total, c_total, d_total)
+    )
 
 
 def _section_state_space(b: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -126,7 +130,9 @@ def analog_chain_response(chain: AnalogChain, frequency_hz: np.ndarray) -> np.nd
     return response
 
 
-def acquisition_state_space(vehicle: StateSpace, selection: np.ndarray, gains: np.ndarray, chain: AnalogChain) -> StateSpace:
+def acquisition_state_space(
+    vehicle: StateSpace, selection: np.ndarray, gains: np.ndarray, chain: AnalogChain
+) -> StateSpace:
     """The vehicle in series with the gain and analog chain of each channel, as one state space.
 
     Simulating the cascade as one continuous system (rather than sampling

@@ -16,7 +16,14 @@ from trackcal.model.irregularity import (
 )
 from trackcal.simulate.config import CosineDip, DippedJoint, Irregularity, Step, Track
 
-__all__ = ["TrackProfile", "DefectTruth", "build_track", "NRV_DIFFERENCE_LIMIT_MM", "NRV_VARIATION_LIMIT_MM", "NRV_VARIATION_BASE_M"]
+__all__ = [
+    "TrackProfile",
+    "DefectTruth",
+    "build_track",
+    "NRV_DIFFERENCE_LIMIT_MM",
+    "NRV_VARIATION_LIMIT_MM",
+    "NRV_VARIATION_BASE_M",
+]
 
 #: N.R.V. 7-3-5.5 limits below 120 km/h (paper's Table 1).
 NRV_DIFFERENCE_LIMIT_MM = 25.0
@@ -76,7 +83,11 @@ class TrackProfile:
 
     def wheel_input(self, rail: str, milepost_m: np.ndarray) -> np.ndarray:
         """Height under a wheel [m]: geometry plus roughness, linear between grid points."""
-        total = self.geometry_left_m + self.roughness_left_m if rail == "left" else self.geometry_right_m + self.roughness_right_m
+        total = (
+            self.geometry_left_m + self.roughness_left_m
+            if rail == "left"
+            else self.geometry_right_m + self.roughness_right_m
+        )
         return self._interp(milepost_m, total)
 
     def geometry_at(self, rail: str, milepost_m: np.ndarray) -> np.ndarray:
@@ -141,10 +152,16 @@ def build_track(
     if roughness is not None and roughness.rms_mm > 0:
 
         def density(omega: np.ndarray) -> np.ndarray:
-            return power_law_density(omega, roughness.rms_mm * 1e-3, roughness.shortest_m, roughness.longest_m, roughness.exponent)
+            return power_law_density(
+                omega, roughness.rms_mm * 1e-3, roughness.shortest_m, roughness.longest_m, roughness.exponent
+            )
 
-        rough_left = random_phase_profile(density, count, step, roughness.shortest_m, roughness.longest_m, rng_roughness)
-        rough_right = random_phase_profile(density, count, step, roughness.shortest_m, roughness.longest_m, rng_roughness)
+        rough_left = random_phase_profile(
+            density, count, step, roughness.shortest_m, roughness.longest_m, rng_roughness
+        )
+        rough_right = random_phase_profile(
+            density, count, step, roughness.shortest_m, roughness.longest_m, rng_roughness
+        )
     shapes = []
     for defect in defects:
         shape, start, end = _defect_shape(defect, milepost)

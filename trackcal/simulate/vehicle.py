@@ -36,7 +36,9 @@ from trackcal.simulate.track import TrackProfile
 __all__ = ["quarter_bogie_system", "vehicle_system", "VehicleResponse", "simulate_vehicle", "wheel_offsets_m"]
 
 
-def quarter_bogie_system(vehicle: VehicleParameters, stiffness_factors: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)) -> SecondOrderSystem:
+def quarter_bogie_system(
+    vehicle: VehicleParameters, stiffness_factors: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+) -> SecondOrderSystem:
     """Four independent quarter-bogies (one per wheel, order of :data:`trackcal.model.bogie.WHEELS`).
 
     Degrees of freedom ``(x1, x2)`` per wheel; inputs: rail height under each
@@ -63,7 +65,9 @@ def quarter_bogie_system(vehicle: VehicleParameters, stiffness_factors: tuple[fl
     )
 
 
-def vehicle_system(model: VehicleParameters | BogieParameters, stiffness_factors: tuple[float, ...]) -> SecondOrderSystem:
+def vehicle_system(
+    model: VehicleParameters | BogieParameters, stiffness_factors: tuple[float, ...]
+) -> SecondOrderSystem:
     """The simulated system of either model, inputs and outputs in the order of :data:`WHEELS`."""
     if isinstance(model, BogieParameters):
         return bogie_system(model, stiffness_factors)[0]

@@ -116,4 +116,3 @@ def set_dotted(data: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
     if problem:
         raise KeyError(check_dotted_key(key))
     return set_path(data, segments, value, key=key)
-

@@ -190,7 +190,9 @@ def _lock(out_dir: Path) -> Iterator[None]:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise ConfigError(f"{out_dir}: another sweep is running in this folder; wait for it or use another --out") from None
+            raise ConfigError(
+                f"{out_dir}: another sweep is running in this folder; wait for it or use another --out"
+            ) from None
         handle.seek(0)
         handle.truncate()
         handle.write(f"{os.getpid()} {socket.gethostname()}\n")
@@ -368,7 +370,9 @@ def run_sweep(
         pending, skipped = _prepare_folder(out_dir, experiment, cases, runner_spec, storage_url)
         jobs_list = [_job(case, out_dir, storage_url, shared_studies) for case in pending]
         try:
-            ran, failed = _run_jobs(out_dir, experiment, cases, jobs_list, runner_spec, jobs, scheduler, progress, done=len(skipped))
+            ran, failed = _run_jobs(
+                out_dir, experiment, cases, jobs_list, runner_spec, jobs, scheduler, progress, done=len(skipped)
+            )
         finally:  # also after an interruption: the table of the cases finished so far
             table = build_table(out_dir, cases)
             results_csv, results_parquet = write_results(table, out_dir)
@@ -412,7 +416,8 @@ def _prepare_folder(
 
 
 def _job(case: Case, out_dir: Path, storage_url: str | None, shared_studies: bool) -> dict[str, Any]:
-    """What a worker gets for one case (plain types, picklable; see :func:`trackcal.sweep.runners.run_calibration_case`)."""
+    """What a worker gets for one case (plain types, picklable;
+    see :func:`trackcal.sweep.runners.run_calibration_case`)."""
     return {
         "case_id": case.case_id,
         "config": case.config,
@@ -439,7 +444,9 @@ def _run_jobs(
     by_id = {case.case_id: case for case in cases}
     ran: list[str] = []
     failed: dict[str, str] = {}
-    bar = tqdm.tqdm(total=len(cases), initial=done, desc=experiment.name, unit="case", disable=not progress, file=sys.stderr)
+    bar = tqdm.tqdm(
+        total=len(cases), initial=done, desc=experiment.name, unit="case", disable=not progress, file=sys.stderr
+    )
 
     def finished(outcome: dict[str, Any]) -> None:
         case = by_id[outcome["case_id"]]
@@ -456,14 +463,30 @@ def _run_jobs(
         if not jobs_list:
             pass
         elif scheduler is not None:
-            run_on_dask(execute_case, jobs_list, scheduler, jobs, finished, _failed_case, arguments=(runner_spec,),
-                        key=lambda job: f"trackcal-case-{job['case_id']}")
+            run_on_dask(
+                execute_case,
+                jobs_list,
+                scheduler,
+                jobs,
+                finished,
+                _failed_case,
+                arguments=(runner_spec,),
+                key=lambda job: f"trackcal-case-{job['case_id']}",
+            )
         elif jobs == 1:
             for job in jobs_list:
                 finished(execute_case(job, runner_spec))
         else:
-            run_in_pool(execute_case, jobs_list, jobs, finished, _failed_case, arguments=(runner_spec,),
-                        preload=("trackcal.sweep.driver", runner_spec.partition(":")[0]), what="sweep")
+            run_in_pool(
+                execute_case,
+                jobs_list,
+                jobs,
+                finished,
+                _failed_case,
+                arguments=(runner_spec,),
+                preload=("trackcal.sweep.driver", runner_spec.partition(":")[0]),
+                what="sweep",
+            )
     finally:
         bar.close()
     return ran, failed

@@ -55,7 +55,13 @@ Outcome = dict[str, Any]
 WORKER_DIED = "a worker process died (killed, or out of memory); run the {what} again to retry"
 
 #: Thread-pool sizes of the numerical libraries; each worker gets cores / jobs.
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+_THREAD_VARIABLES = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
 
 
 def quiet_optuna() -> None:
@@ -186,7 +192,9 @@ def run_in_pool(
         context.set_forkserver_preload(list(preload))
     workers = min(jobs, len(job_list))
     threads = worker_thread_environment(workers)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=worker_initialiser, initargs=(os.getpid(), threads))
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=worker_initialiser, initargs=(os.getpid(), threads)
+    )
     with pool_environment(threads):  # the workers (and a fork server) start during the submits
         futures = {pool.submit(function, job, *arguments): job for job in job_list}
     try:

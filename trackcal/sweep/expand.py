@@ -144,7 +144,9 @@ def expand_cases(experiment: Experiment | str | Path) -> list[Case]:
                 continue
             seen[case_id] = index
             resolved_axes = {
-                axis: (get_dotted(config, axis) if value is None else value) for axis, value in axes.items() if axis != "seed"
+                axis: (get_dotted(config, axis) if value is None else value)
+                for axis, value in axes.items()
+                if axis != "seed"
             }
             cases.append(Case(index=index, case_id=case_id, config=config, axes=resolved_axes, seed=config["seed"]))
     if problems:

@@ -111,7 +111,9 @@ def parse_experiment(data: Any, *, base_dir: str | Path | None = None, source: s
     try:
         experiment = Experiment.model_validate(data, context=context)
     except ValidationError as error:
-        problems += [line for line in format_validation_error(error, Experiment) if not _is_sweep_duplicate(line, problems)]
+        problems += [
+            line for line in format_validation_error(error, Experiment) if not _is_sweep_duplicate(line, problems)
+        ]
     if problems:
         raise _problems_error(where, problems)
     experiment._source = Path(source).resolve() if source is not None else None

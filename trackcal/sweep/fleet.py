@@ -39,7 +39,19 @@ from trackcal.workflows.process import ProcessingOptions, process_run, resolve_p
 __all__ = ["FleetResult", "process_fleet", "process_fleet_member", "run_names", "DONE", "SUMMARY_COLUMNS"]
 
 DONE = "DONE"
-SUMMARY_COLUMNS = ("run", "folder", "status", "kind", "passes", "complete", "partial", "skipped", "km", "wall_time_s", "message")
+SUMMARY_COLUMNS = (
+    "run",
+    "folder",
+    "status",
+    "kind",
+    "passes",
+    "complete",
+    "partial",
+    "skipped",
+    "km",
+    "wall_time_s",
+    "message",
+)
 
 
 @dataclass
@@ -53,7 +65,8 @@ class FleetResult:
 
 
 def run_names(runs: Sequence[str | Path]) -> list[str]:
-    """An output folder name per run: run.yaml's ``name`` (the folder's name if unreadable), made safe and unique in order."""
+    """An output folder name per run: run.yaml's ``name``
+    (the folder's name if unreadable), made safe and unique in order."""
     names: list[str] = []
     seen: dict[str, int] = {}
     for run in runs:
@@ -80,8 +93,19 @@ def process_fleet_member(job: dict[str, Any]) -> dict[str, Any]:
     """
     started = time.perf_counter()
     out = Path(job["out"])
-    row: dict[str, Any] = {"run": job["name"], "folder": str(job["run"]), "status": "failed", "kind": "", "passes": 0,
-                           "complete": 0, "partial": 0, "skipped": 0, "km": 0.0, "wall_time_s": 0.0, "message": ""}
+    row: dict[str, Any] = {
+        "run": job["name"],
+        "folder": str(job["run"]),
+        "status": "failed",
+        "kind": "",
+        "passes": 0,
+        "complete": 0,
+        "partial": 0,
+        "skipped": 0,
+        "km": 0.0,
+        "wall_time_s": 0.0,
+        "message": "",
+    }
     if (out / DONE).is_file():
         done = read_json(out / DONE)
         return {**row, **done, "status": "done before", "wall_time_s": 0.0}
@@ -90,7 +114,9 @@ def process_fleet_member(job: dict[str, Any]) -> dict[str, Any]:
         row.update(summary)
         row["status"] = "ok"
         row["wall_time_s"] = round(time.perf_counter() - started, 3)
-        atomic_write_text(out / DONE, json.dumps({k: row[k] for k in SUMMARY_COLUMNS if k not in ("status", "wall_time_s")}) + "\n")
+        atomic_write_text(
+            out / DONE, json.dumps({k: row[k] for k in SUMMARY_COLUMNS if k not in ("status", "wall_time_s")}) + "\n"
+        )
     except (TrackcalError, ValueError, OSError) as error:
         row["message"] = str(error)
         row["wall_time_s"] = round(time.perf_counter() - started, 3)
@@ -104,12 +130,22 @@ def _process_one(job: dict[str, Any]) -> dict[str, Any]:
     if job.get("force_day") or is_day_run(job["run"]):
         map_path = Path(job["map"]) if job.get("map") else None
         params = Path(job["params"]) if job.get("params") else None
-        day = process_day(job["run"], parameters, DayOptions(processing=options, map_path=map_path, parameter_file=params,
-                                                             **job.get("day", {})), job["out"])
+        day = process_day(
+            job["run"],
+            parameters,
+            DayOptions(processing=options, map_path=map_path, parameter_file=params, **job.get("day", {})),
+            job["out"],
+        )
         summary = day.summary()
-        return {"kind": "day", "passes": summary["passes"], "complete": summary["complete"], "partial": summary["partial"],
-                "skipped": summary["skipped"], "km": summary["km_processed"],
-                "message": "; ".join(summary["events"])[:300]}
+        return {
+            "kind": "day",
+            "passes": summary["passes"],
+            "complete": summary["complete"],
+            "partial": summary["partial"],
+            "skipped": summary["skipped"],
+            "km": summary["km_processed"],
+            "message": "; ".join(summary["events"])[:300],
+        }
     run = read_run(job["run"])
     result = process_run(run, parameters, options)
     write_outputs(result, run, job["out"])
@@ -175,9 +211,17 @@ def process_fleet(
     _clean_staging(out_dir)
     names = run_names(runs)
     job_list = [
-        {"run": str(Path(run)), "out": str(out_dir / name), "name": name, "params": None if params is None else str(params),
-         "options": dict(options or {}), "chain": dict(chain or {}), "day": dict(day or {}), "force_day": force_day,
-         "map": None if map_path is None else str(map_path)}
+        {
+            "run": str(Path(run)),
+            "out": str(out_dir / name),
+            "name": name,
+            "params": None if params is None else str(params),
+            "options": dict(options or {}),
+            "chain": dict(chain or {}),
+            "day": dict(day or {}),
+            "force_day": force_day,
+            "map": None if map_path is None else str(map_path),
+        }
         for run, name in zip(runs, names)
     ]
     rows: dict[str, dict[str, Any]] = {}
@@ -201,18 +245,35 @@ def process_fleet(
             todo.append(job)
     try:
         if scheduler is not None:
-            run_on_dask(process_fleet_member, todo, scheduler, jobs, finished, _failed_run,
-                        key=lambda job: f"trackcal-fleet-{job['name']}")
+            run_on_dask(
+                process_fleet_member,
+                todo,
+                scheduler,
+                jobs,
+                finished,
+                _failed_run,
+                key=lambda job: f"trackcal-fleet-{job['name']}",
+            )
         elif jobs <= 1 or len(todo) <= 1:
             for job in todo:
                 finished(process_fleet_member(job))
         else:
-            run_in_pool(process_fleet_member, todo, jobs, finished, _failed_run,
-                        preload=("trackcal.sweep.fleet", "trackcal.workflows.day"), what="fleet")
+            run_in_pool(
+                process_fleet_member,
+                todo,
+                jobs,
+                finished,
+                _failed_run,
+                preload=("trackcal.sweep.fleet", "trackcal.workflows.day"),
+                what="fleet",
+            )
     finally:
         if bar is not None:
             bar.close()
-    ordered = [rows.get(job["name"]) or {"run": job["name"], "folder": job["run"], "status": "failed", "message": "not run"} for job in job_list]
+    ordered = [
+        rows.get(job["name"]) or {"run": job["name"], "folder": job["run"], "status": "failed", "message": "not run"}
+        for job in job_list
+    ]
     summary_path = write_fleet_summary(ordered, out_dir)
     return FleetResult(ordered, summary_path)
 

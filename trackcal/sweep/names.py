@@ -136,4 +136,3 @@ def check_run_name(name: str) -> str:
 
 
 RunName = Annotated[str, AfterValidator(check_run_name)]
-

@@ -45,7 +45,16 @@ from trackcal.calib.variants import DEFAULT_VARIANT, get_variant
 from trackcal.io.shipped import LINES_DIR
 from trackcal.simulate import load_config, simulate, write_simulation
 
-__all__ = ["DEFAULT_RUNNER", "SYNTHETIC_RUNNER", "run_calibration_case", "simulated_run_folder", "synthetic_case_runner", "resolve_runner", "runner_import_path", "write_case_parameters"]
+__all__ = [
+    "DEFAULT_RUNNER",
+    "SYNTHETIC_RUNNER",
+    "run_calibration_case",
+    "simulated_run_folder",
+    "synthetic_case_runner",
+    "resolve_runner",
+    "runner_import_path",
+    "write_case_parameters",
+]
 
 
 DEFAULT_RUNNER = "trackcal.sweep:run_calibration_case"
@@ -154,7 +163,8 @@ def run_calibration_case(resolved_case: dict[str, Any]) -> dict[str, Any]:
 
 
 def _calibrate_case(resolved_case: dict[str, Any], passes: list[Run]) -> RunCalibration:
-    """Steps 2 to 4 of :func:`run_calibration_case`: :func:`trackcal.workflows.calibrate.calibrate_runs` in the case's storage.
+    """Steps 2 to 4 of :func:`run_calibration_case`:
+    :func:`trackcal.workflows.calibrate.calibrate_runs` in the case's storage.
 
     ``passes``: the calibration run, then the runs of ``calibration.passes``
     (which join the chain calibration where there are any).
@@ -175,15 +185,22 @@ def _calibrate_case(resolved_case: dict[str, Any], passes: list[Run]) -> RunCali
         options = CalibrationOptions(
             rails=tuple(config["rails"]),
             search=SearchOptions(
-                method=config["method"], seed=int(config["seed"]), sampler=config["sampler"],
+                method=config["method"],
+                seed=int(config["seed"]),
+                sampler=config["sampler"],
                 trials=None if config["trials"] is None else int(config["trials"]),
-                storage=storage, study_name=resolved_case["study_name"] if storage is not None else None,
+                storage=storage,
+                study_name=resolved_case["study_name"] if storage is not None else None,
                 resume=True,  # continue the studies an interrupted attempt left (same trials as uninterrupted)
                 shared=shared,
             ),
-            holdout_fraction=0.0, identifiability=False, delay_s=0.0, progress=False,
+            holdout_fraction=0.0,
+            identifiability=False,
+            delay_s=0.0,
+            progress=False,
             check_band_resolved=False,  # sweeps study stretches shorter than the band on purpose
-            command="trackcal sweep", provenance={"case_id": resolved_case["case_id"], "sweep": True},
+            command="trackcal sweep",
+            provenance={"case_id": resolved_case["case_id"], "sweep": True},
             chain_passes="all" if len(passes) > 1 else "first",
             **_problem_options(config, passes[0]),
         )
@@ -208,13 +225,19 @@ def _validate_case(resolved_case: dict[str, Any], runs: dict[str, Run], calibrat
     for name in validation["runs"]:
         run_data = runs[name]
         outcome = validate_run(
-            run_data, _processing_set(calibrated.parameters, run_data), window, allow_overlap=bool(validation.get("allow_overlap"))
+            run_data,
+            _processing_set(calibrated.parameters, run_data),
+            window,
+            allow_overlap=bool(validation.get("allow_overlap")),
         )
         metrics[name], comparisons[name] = {}, {}
         for rail in config["rails"]:
             comparison = outcome.result.rails.get(rail)
             if comparison is None:
-                raise ValueError(f"run {name!r}: the validation window {window[0]:g}-{window[1]:g} m holds no {rail} profile and survey")
+                raise ValueError(
+                    f"run {name!r}: the validation window "
+                    f"{window[0]:g}-{window[1]:g} m holds no {rail} profile and survey"
+                )
             comparisons[name][rail] = comparison.to_json_dict()
             metrics[name][rail] = _comparison_metrics(comparison)
             if name == config["calibration"]["run"]:
@@ -276,7 +299,9 @@ def _run_folder(spec: dict[str, Any], cache_dir: str | None) -> Path:
     if "line" in spec:
         folder = LINES_DIR / spec["line"] / "run"
         if not (folder / "run.yaml").is_file():
-            raise ConfigError(f"line {spec['line']!r}: no run folder at {folder} (regenerate it with trackcal simulate)")
+            raise ConfigError(
+                f"line {spec['line']!r}: no run folder at {folder} (regenerate it with trackcal simulate)"
+            )
         return folder
     if "path" in spec:
         return Path(spec["path"])
@@ -319,7 +344,8 @@ def simulated_run_folder(spec: dict[str, Any], cache_dir: str | Path | None) -> 
 
 
 def _problem_options(config: dict[str, Any], run_data: Run) -> dict[str, Any]:
-    """The problem's fields of :class:`trackcal.workflows.calibration_options.CalibrationOptions` from a resolved case config.
+    """The problem's fields of :class:`trackcal.workflows.calibration_options.CalibrationOptions`
+    from a resolved case config.
 
     ``variant``, ``smoothing_width_rad_per_m`` (omitted: the default),
     ``free`` (the config's free parameters less the frozen ones),
@@ -336,10 +362,14 @@ def _problem_options(config: dict[str, Any], run_data: Run) -> dict[str, Any]:
     frozen = config["parameters"]["frozen"]
     free = config["parameters"]["free"]
     if free is not None or frozen:
-        options["free"] = tuple(name for name in (free if free is not None else variant.default_free) if name not in frozen)
+        options["free"] = tuple(
+            name for name in (free if free is not None else variant.default_free) if name not in frozen
+        )
     initial = {name: float(value) for name, value in frozen.items() if value is not None}
     rail = config["rails"][0]
-    specs = {spec.name: spec for spec in variant.specs(rail, run_data.metadata.vehicle, start_values(variant.name, rail))}
+    specs = {
+        spec.name: spec for spec in variant.specs(rail, run_data.metadata.vehicle, start_values(variant.name, rail))
+    }
     bounds: dict[str, tuple[float, float]] = {}
     priors: dict[str, Any] = {}
     for name, prior in config["priors"].items():
@@ -462,7 +492,10 @@ def synthetic_case_runner(case: dict[str, Any]) -> dict[str, Any]:
 
 def _table2_gains() -> dict[str, dict[str, float]]:
     """The gains of the paper's Table 2 per rail (:func:`trackcal.io.paramfile.table2_filters`, the one reader)."""
-    return {rail: {name: float(getattr(filters, name)) for name in _SYNTHETIC_PARAMETERS} for rail, filters in table2_filters().items()}
+    return {
+        rail: {name: float(getattr(filters, name)) for name in _SYNTHETIC_PARAMETERS}
+        for rail, filters in table2_filters().items()
+    }
 
 
 def write_case_parameters(path: Path, parameters: dict[str, dict[str, float]], provenance: dict[str, Any]) -> None:

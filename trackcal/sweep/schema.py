@@ -60,6 +60,7 @@ SAMPLERS = ("tpe", "cmaes")
 
 _NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]*$"
 
+
 def _base_dir(info: ValidationInfo) -> Path | None:
     context = info.context or {}
     base = context.get("base_dir")
@@ -354,18 +355,24 @@ class _CaseFields(StrictModel):
     @model_validator(mode="after")
     def _resolve_run_names(self) -> "_CaseFields":
         names = list(self.runs)
-        self._given_runs = (self.calibration.run, list(self.validation.runs) if self.validation.runs is not None else None)
+        self._given_runs = (
+            self.calibration.run,
+            list(self.validation.runs) if self.validation.runs is not None else None,
+        )
         if self.calibration.run is None:
             self.calibration.run = names[0]
         elif self.calibration.run not in self.runs:
             raise ValueError(
-                f"calibration.run {self.calibration.run!r} is not a key of runs{name_suggestion(self.calibration.run, names)}"
+                f"calibration.run {self.calibration.run!r} is not a key "
+                f"of runs{name_suggestion(self.calibration.run, names)}"
             )
         for name in self.calibration.passes:
             if name not in self.runs:
                 raise ValueError(f"calibration.passes: {name!r} is not a key of runs{name_suggestion(name, names)}")
             if name == self.calibration.run:
-                raise ValueError(f"calibration.passes: {name!r} is the calibration run itself; list only the other passes")
+                raise ValueError(
+                    f"calibration.passes: {name!r} is the calibration run itself; list only the other passes"
+                )
         if self.validation.runs is None:
             self.validation.runs = [self.calibration.run]
         for name in self.validation.runs:
@@ -583,4 +590,3 @@ def dump_case(model: BaseModel) -> dict[str, Any]:
 CASE_KEYS = tuple(CaseConfig.model_fields)
 
 EXPERIMENT_ONLY = ("name", "description", "seeds", "sweep", "plots")
-

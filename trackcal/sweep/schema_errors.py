@@ -95,7 +95,9 @@ def format_validation_error(error: ValidationError, root: type[BaseModel], prefi
         elif "[key]" in loc and str(item.get("msg", "")).startswith("Value error, unknown parameter"):
             parent_key = dotted_location(([prefix] if prefix else []) + loc[: loc.index("[key]") - 1])
             name = str(loc[loc.index("[key]") - 1])
-            lines.append(f"{where}: unknown parameter{name_suggestion(name, known_parameter_names(), parent_key + '.')}")
+            lines.append(
+                f"{where}: unknown parameter{name_suggestion(name, known_parameter_names(), parent_key + '.')}"
+            )
         elif kind == "missing":
             lines.append(f"{where}: required key is missing")
         else:
@@ -108,4 +110,3 @@ def format_validation_error(error: ValidationError, root: type[BaseModel], prefi
                 message += f" (got {short_repr(item['input'])})"
             lines.append(f"{where}: {message}")
     return lines
-

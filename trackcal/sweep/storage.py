@@ -18,7 +18,15 @@ from typing import Any
 from trackcal.calib import studies as _studies
 from trackcal.errors import ConfigError, TrackcalError
 
-__all__ = ["resolve_storage_url", "redact_url", "require_extra", "optuna_storage", "dispose_storage", "check_storage", "study_session"]
+__all__ = [
+    "resolve_storage_url",
+    "redact_url",
+    "require_extra",
+    "optuna_storage",
+    "dispose_storage",
+    "check_storage",
+    "study_session",
+]
 
 
 def resolve_storage_url(storage: str | None, out_dir: str | Path) -> str | None:
@@ -45,7 +53,7 @@ def resolve_storage_url(storage: str | None, out_dir: str | Path) -> str | None:
         path = path[2:] if path.startswith("//") else path
         return f"journal:{Path(path).expanduser().resolve()}"
     if storage.startswith("sqlite:///") and not storage.startswith("sqlite:////") and storage != "sqlite:///:memory:":
-        return f"sqlite:///{Path(storage[len('sqlite:///'):]).expanduser().resolve()}"
+        return f"sqlite:///{Path(storage[len('sqlite:///') :]).expanduser().resolve()}"
     if "://" not in storage:
         raise ConfigError(
             f"storage {storage!r} is not a URL: give sqlite:///FILE, journal:FILE, postgresql://... or memory"
@@ -164,7 +172,9 @@ def check_storage(url: str | None) -> None:
     except TrackcalError:
         raise
     except Exception as error:  # noqa: BLE001 - any driver/connection failure, reported in one line
-        raise ConfigError(f"cannot open the Optuna storage {redact_url(url)}: {type(error).__name__}: {error}") from None
+        raise ConfigError(
+            f"cannot open the Optuna storage {redact_url(url)}: {type(error).__name__}: {error}"
+        ) from None
     dispose_storage(storage)
 
 

@@ -15,7 +15,16 @@ from trackcal.io.text import read_json
 from trackcal.model.names import did_you_mean
 from trackcal.sweep.expand import Case
 
-__all__ = ["DONE_MARKER", "to_plain", "check_result", "case_row", "read_done", "build_table", "write_results", "metric_columns"]
+__all__ = [
+    "DONE_MARKER",
+    "to_plain",
+    "check_result",
+    "case_row",
+    "read_done",
+    "build_table",
+    "write_results",
+    "metric_columns",
+]
 
 
 DONE_MARKER = "DONE"

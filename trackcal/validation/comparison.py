@@ -26,7 +26,15 @@ from trackcal.validation.statistics import (
     rmse,
 )
 
-__all__ = ["RAW", "AgreementStatistics", "agreement", "SegmentQuality", "track_quality_sd", "ProfileComparison", "compare_profiles"]
+__all__ = [
+    "RAW",
+    "AgreementStatistics",
+    "agreement",
+    "SegmentQuality",
+    "track_quality_sd",
+    "ProfileComparison",
+    "compare_profiles",
+]
 
 
 RAW = "raw"
@@ -375,7 +383,9 @@ def compare_profiles(
     notes = test.assumption_warnings()
     for name, stats in results.items():
         if stats.lag_at_search_limit:
-            notes.append(f"{name}: the cross-correlation peaks at the search limit +-{max_lag_m:g} m; the lag may lie beyond.")
+            notes.append(
+                f"{name}: the cross-correlation peaks at the search limit +-{max_lag_m:g} m; the lag may lie beyond."
+            )
     return ProfileComparison(
         rail=rail,
         start_m=float(milepost[0]),

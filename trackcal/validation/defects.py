@@ -142,7 +142,13 @@ class DefectMatching:
         missed = [d for d in self.missed if str(d.rail) == rail]
         invented = [d for d in self.invented if str(d.rail) == rail]
         return DefectMatching(
-            pairs, missed, invented, len(pairs) + len(invented), len(pairs) + len(missed), self.max_distance_m, self.window_length_m
+            pairs,
+            missed,
+            invented,
+            len(pairs) + len(invented),
+            len(pairs) + len(missed),
+            self.max_distance_m,
+            self.window_length_m,
         )
 
     def to_json_dict(self) -> dict[str, Any]:
@@ -234,7 +240,11 @@ def match_defects(
         for row, column in zip(rows, columns):
             if admissible[row, column]:
                 pairs.append(
-                    DefectPair(ours[row], theirs[column], float(ours[row].peak_milepost_m) - float(theirs[column].peak_milepost_m))
+                    DefectPair(
+                        ours[row],
+                        theirs[column],
+                        float(ours[row].peak_milepost_m) - float(theirs[column].peak_milepost_m),
+                    )
                 )
                 used_ours.add(row)
                 used_theirs.add(column)

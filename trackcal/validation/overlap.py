@@ -53,7 +53,9 @@ class OverlapCheck:
         w0, w1 = self.window_m
         c0, c1 = self.calibration_stretch_m
         if not self.overlaps:
-            return f"Validation window {w0:.1f}-{w1:.1f} m does not overlap the calibration stretch {c0:.1f}-{c1:.1f} m."
+            return (
+                f"Validation window {w0:.1f}-{w1:.1f} m does not overlap the calibration stretch {c0:.1f}-{c1:.1f} m."
+            )
         return (
             f"WARNING: validation window {w0:.1f}-{w1:.1f} m overlaps the calibration stretch {c0:.1f}-{c1:.1f} m "
             f"by {self.overlap_m:.1f} m (allowed by the user): the figures are flattered by judging on fitted data."
@@ -69,7 +71,9 @@ class OverlapCheck:
         """
         return {
             "window_m": [float(v) for v in self.window_m],
-            "calibration_stretch_m": None if self.calibration_stretch_m is None else [float(v) for v in self.calibration_stretch_m],
+            "calibration_stretch_m": None
+            if self.calibration_stretch_m is None
+            else [float(v) for v in self.calibration_stretch_m],
             "overlap_m": float(self.overlap_m),
             "overlaps": bool(self.overlaps),
             "allowed": bool(self.allowed),
@@ -86,9 +90,7 @@ def _interval(value: Sequence[float], name: str) -> tuple[float, float]:
     return start, end
 
 
-def check_overlap(
-    window: Sequence[float], stretch: Sequence[float] | None, allow: bool = False
-) -> OverlapCheck:
+def check_overlap(window: Sequence[float], stretch: Sequence[float] | None, allow: bool = False) -> OverlapCheck:
     """Check that the validation window does not overlap the calibration stretch.
 
     Parameters

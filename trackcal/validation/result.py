@@ -146,7 +146,10 @@ class ValidationResult:
         """
         return {
             "format": JSON_FORMAT,
-            "headline": {label: (value if isinstance(value, str) else finite_or_none(value)) for label, value in self.headline().items()},
+            "headline": {
+                label: (value if isinstance(value, str) else finite_or_none(value))
+                for label, value in self.headline().items()
+            },
             "window_m": [float(v) for v in self.window_m],
             "overlap": None if self.overlap is None else self.overlap.to_json_dict(),
             "rails": {rail: comparison.to_json_dict() for rail, comparison in self.rails.items()},

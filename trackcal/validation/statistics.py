@@ -15,7 +15,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["pearson_r", "rmse", "max_abs_error", "BlandAltman", "bland_altman", "LagEstimate", "cross_correlation_lag", "effective_sample_size", "MeanTest", "mean_test"]
+__all__ = [
+    "pearson_r",
+    "rmse",
+    "max_abs_error",
+    "BlandAltman",
+    "bland_altman",
+    "LagEstimate",
+    "cross_correlation_lag",
+    "effective_sample_size",
+    "MeanTest",
+    "mean_test",
+]
 
 
 def finite_or_none(value: Any) -> Any:
@@ -65,7 +76,9 @@ def as_profile(values: Any, name: str) -> np.ndarray:
     return array
 
 
-def finite_pair(a: Any, b: Any, names: tuple[str, str] = ("inertial_mm", "trolley_mm")) -> tuple[np.ndarray, np.ndarray]:
+def finite_pair(
+    a: Any, b: Any, names: tuple[str, str] = ("inertial_mm", "trolley_mm")
+) -> tuple[np.ndarray, np.ndarray]:
     """Two profiles checked by :func:`as_profile`, of equal length and at least 2 samples.
 
     Parameters
@@ -295,7 +308,9 @@ def effective_sample_size(values: Any) -> float:
     return float(min(max(n / (1.0 + 2.0 * total), 2.0), n))
 
 
-def _two_sample_p(mean_a: float, var_a: float, n_a: float, mean_b: float, var_b: float, n_b: float) -> tuple[float, float, float]:
+def _two_sample_p(
+    mean_a: float, var_a: float, n_a: float, mean_b: float, var_b: float, n_b: float
+) -> tuple[float, float, float]:
     """Pooled-variance two-sample t-test with (possibly non-integer) sample sizes."""
     from scipy import stats
 
@@ -395,8 +410,10 @@ class MeanTest:
         smallest = min(self.effective_sample_size_inertial, self.effective_sample_size_trolley)
         if smallest < 0.5 * self.sample_count:
             notes.append(
-                f"samples are autocorrelated: {self.sample_count} samples count as about {smallest:.0f} independent ones; "
-                f"the paper's t-test takes them as independent (p = {self.p_value:.4g}), with n_eff p = {self.p_value_effective:.4g}."
+                f"samples are autocorrelated: {self.sample_count} "
+                f"samples count as about {smallest:.0f} independent ones; "
+                f"the paper's t-test takes them as independent "
+                f"(p = {self.p_value:.4g}), with n_eff p = {self.p_value_effective:.4g}."
             )
         return notes
 
@@ -437,7 +454,9 @@ def mean_test(inertial_mm: Any, trolley_mm: Any) -> MeanTest:
         outcome = stats.ttest_ind(x, y, equal_var=True)
         t_naive, p_naive = float(outcome.statistic), float(outcome.pvalue)
     n_x, n_y = effective_sample_size(x), effective_sample_size(y)
-    t_eff, p_eff, dof_eff = _two_sample_p(float(x.mean()), float(x.var(ddof=1)), n_x, float(y.mean()), float(y.var(ddof=1)), n_y)
+    t_eff, p_eff, dof_eff = _two_sample_p(
+        float(x.mean()), float(x.var(ddof=1)), n_x, float(y.mean()), float(y.var(ddof=1)), n_y
+    )
 
     difference = x - y
     n_d = effective_sample_size(difference)

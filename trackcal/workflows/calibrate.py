@@ -39,7 +39,11 @@ from trackcal.io.run import Run
 from trackcal.model.names import unknown_name_message
 from trackcal.workflows.calibration_options import CalibrationOptions
 from trackcal.workflows.checks import (
-    check_range_in_survey, check_stretch_resolves_band, survey_extent_m, survey_slack_m, with_borrowed_survey,
+    check_range_in_survey,
+    check_stretch_resolves_band,
+    survey_extent_m,
+    survey_slack_m,
+    with_borrowed_survey,
 )
 from trackcal.workflows.line_calibration import line_problems
 from trackcal.workflows.rail_data import problem_start, rail_displacements, survey_of
@@ -53,7 +57,15 @@ CHAIN_PASSES = ("line", "all", "first")
 #: The sensor variant's free parameters of a line calibration by default.
 LINE_FREE = ("sensor_corner_hz", "second_corner_ratio", "gain", OFFSET_NAME)
 
-__all__ = ["CHAIN_PASSES", "LINE_FREE", "RunCalibration", "build_problems", "calibrate_run", "calibrate_runs", "window_misfit_rms_mm"]
+__all__ = [
+    "CHAIN_PASSES",
+    "LINE_FREE",
+    "RunCalibration",
+    "build_problems",
+    "calibrate_run",
+    "calibrate_runs",
+    "window_misfit_rms_mm",
+]
 
 
 @dataclass
@@ -99,13 +111,23 @@ def build_problems(
 ) -> tuple[dict[str, CalibrationProblem], list[str]]:
     """Per rail a :class:`trackcal.calib.problem.CalibrationProblem` from a read run; and notes."""
     if run_data.trolley is None:
-        raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
+        raise InputError(
+            run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv"
+        )
     check_range_in_survey(
-        stretch_m, survey_extent_m(run_data), path=Path(run_data.path or "run") / "trolley.csv", option="--stretch", what="stretch",
+        stretch_m,
+        survey_extent_m(run_data),
+        path=Path(run_data.path or "run") / "trolley.csv",
+        option="--stretch",
+        what="stretch",
         slack_m=survey_slack_m(run_data),
     )
     displacements, direction, notes = rail_displacements(
-        run_data, rails, delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m, grid_spacing_m=grid_spacing_m,
+        run_data,
+        rails,
+        delay_s=delay_s,
+        antenna_from_axle1_m=antenna_from_axle1_m,
+        grid_spacing_m=grid_spacing_m,
     )
     notes += run_data.survey_mileposts[1]
     vehicle = run_data.metadata.vehicle
@@ -114,7 +136,13 @@ def build_problems(
         survey_m, survey_z = survey_of(run_data, rail)
         try:
             problems[rail] = CalibrationProblem.from_gridded(
-                gridded, survey_m, survey_z, stretch_m=stretch_m, direction=direction, rail=rail, vehicle=vehicle,
+                gridded,
+                survey_m,
+                survey_z,
+                stretch_m=stretch_m,
+                direction=direction,
+                rail=rail,
+                vehicle=vehicle,
                 **problem_start(problem_options, rail),
             )
         except ValueError as error:
@@ -178,7 +206,11 @@ def calibrate_runs(
     _check_options(options, stretch_m)
     first = runs[0]
     options, prior_record = _with_default_priors(options, first)
-    if options.chain_passes == "line" and options.free is None and get_variant(options.variant or DEFAULT_VARIANT).name == "sensor":
+    if (
+        options.chain_passes == "line"
+        and options.free is None
+        and get_variant(options.variant or DEFAULT_VARIANT).name == "sensor"
+    ):
         # k1 and c2 ran to their bounds on both simulators when the line is fitted (they absorb what the quarter-bogie
         # leaves out) and gained nothing (r 0.001); held at run.yaml's values, they can still be freed with --free
         options = dataclasses.replace(options, free=LINE_FREE)
@@ -208,7 +240,9 @@ def calibrate_runs(
             extra["chain_passes"] = {
                 "mode": options.chain_passes,
                 "runs": [run.metadata.name for run in runs],
-                "position_offsets_m": {name: float(result[rail].values[name]) for name in searched[rail].pass_offset_names},
+                "position_offsets_m": {
+                    name: float(result[rail].values[name]) for name in searched[rail].pass_offset_names
+                },
                 **record.get(rail, {}),
             }
     for rail, extra in rail_extra.items():
@@ -218,19 +252,28 @@ def calibrate_runs(
             extra["priors"] = {**prior_record, "misfit_noise_mm": prior_noise.get(rail)}
         if rail in amplitude:
             extra["gain_matched_to_survey_amplitude"] = amplitude[rail]
-        say(f"  {rail} rail: chain gain standard error " + ", ".join(
-            f"{band} " + "/".join(f"{100 * v:.1f}" for v in row.values()) + " %" for band, row in uncertainty.gain_standard_error.items()
-        ) + f" at {'/'.join(s.split('_')[0] for s in next(iter(uncertainty.gain_standard_error.values())))} km/h")
+        say(
+            f"  {rail} rail: chain gain standard error "
+            + ", ".join(
+                f"{band} " + "/".join(f"{100 * v:.1f}" for v in row.values()) + " %"
+                for band, row in uncertainty.gain_standard_error.items()
+            )
+            + f" at {'/'.join(s.split('_')[0] for s in next(iter(uncertainty.gain_standard_error.values())))} km/h"
+        )
         if uncertainty.prior_share:
-            say(f"  {rail} rail: prior's share of the information " + ", ".join(
-                f"{name} {100 * share:.0f} %" for name, share in uncertainty.prior_share.items()))
+            say(
+                f"  {rail} rail: prior's share of the information "
+                + ", ".join(f"{name} {100 * share:.0f} %" for name, share in uncertainty.prior_share.items())
+            )
     parameters = _parameter_set(first, result, problems, rail_extra, options)
     timing = None
     if options.delay_s is None:
         timing = calibrate_timing(runs, parameters, stretch_m, options, say=say)
         parameters = timing.apply_to(parameters)
     else:
-        parameters.timing = SystemTiming(delay_s=float(options.delay_s), method="given", assumption="the delay was given, not measured")
+        parameters.timing = SystemTiming(
+            delay_s=float(options.delay_s), method="given", assumption="the delay was given, not measured"
+        )
         say(f"system delay {options.delay_s:g} s given (not measured)")
     return RunCalibration(parameters, result, problems, reports, lines, time.perf_counter() - started, timing)
 
@@ -242,10 +285,14 @@ def _options(options: CalibrationOptions | None, keywords: dict[str, Any]) -> Ca
 
 
 def _pooled_problems(
-    runs: Sequence[Run], problems: dict[str, CalibrationProblem], stretch_m: tuple[float, float], options: CalibrationOptions,
+    runs: Sequence[Run],
+    problems: dict[str, CalibrationProblem],
+    stretch_m: tuple[float, float],
+    options: CalibrationOptions,
     say: Callable[[str], None],
 ) -> dict[str, CalibrationProblem]:
-    """Per rail, the first run's problem pooled with those of the other runs (the first's survey where they have none)."""
+    """Per rail, the first run's problem pooled with those of the other runs
+    (the first's survey where they have none)."""
     first = runs[0]
     passes = {rail: [problem] for rail, problem in problems.items()}
     for run in runs[1:]:
@@ -263,7 +310,9 @@ def _pooled_problems(
 
 
 def _refit_with_priors(
-    searched: dict[str, CalibrationProblem], result: CalibrationResult, say: Callable[[str], None],
+    searched: dict[str, CalibrationProblem],
+    result: CalibrationResult,
+    say: Callable[[str], None],
 ) -> tuple[dict[str, CalibrationProblem], dict[str, float]]:
     """Per rail with priors: the MAP fit again with the priors scaled by the misfit reached (values updated in place).
 
@@ -277,20 +326,27 @@ def _refit_with_priors(
         rail_result = result.rails[rail]
         problem, values, sigma = refit_with_misfit_noise(problem, rail_result.values)
         rail_result.values.update({name: values[name] for name in problem.free})
-        rail_result.vehicle = rail_result.vehicle.replace(k1_N_per_m=rail_result.values["k1_N_per_m"],
-                                                          c2_N_s_per_m=rail_result.values["c2_N_s_per_m"])
+        rail_result.vehicle = rail_result.vehicle.replace(
+            k1_N_per_m=rail_result.values["k1_N_per_m"], c2_N_s_per_m=rail_result.values["c2_N_s_per_m"]
+        )
         u = problem.encode({name: values[name] for name in problem.free})
         measure = ErrorMeasure(problem)
         rail_result.u, rail_result.cost = u, float(measure.cost(u))
         rail_result.misfit_rms_mm = measure.misfit_rms_mm(u)
         refitted[rail], noise[rail] = problem, sigma
-        say(f"  {rail} rail: priors scaled by the misfit reached ({sigma:.3f} mm RMS) and the fit repeated: "
-            + ", ".join(f"{name}={values[name]:.5g}" for name in problem.free if not name.startswith(OFFSET_NAME + "_pass")))
+        say(
+            f"  {rail} rail: priors scaled by the misfit reached ({sigma:.3f} mm RMS) and the fit repeated: "
+            + ", ".join(
+                f"{name}={values[name]:.5g}" for name in problem.free if not name.startswith(OFFSET_NAME + "_pass")
+            )
+        )
     return refitted, noise
 
 
 def _match_amplitude(
-    result: CalibrationResult, surveys: dict[str, list[tuple[CalibrationProblem, str]]], options: CalibrationOptions,
+    result: CalibrationResult,
+    surveys: dict[str, list[tuple[CalibrationProblem, str]]],
+    options: CalibrationOptions,
     say: Callable[[str], None],
 ) -> dict[str, dict[str, float]]:
     """Set each rail's sensor gain so that the model's band amplitude on the survey is the survey's.
@@ -310,8 +366,11 @@ def _match_amplitude(
         factor, correlation = amplitude_factor(surveys[rail], rail_result.values)
         rail_result.values["gain"] = float(rail_result.values["gain"]) * factor
         done[rail] = {"factor": factor, "survey_correlation": correlation}
-        say(f"  {rail} rail: gain x {factor:.4f} to match the survey's amplitude in the band "
-            f"(the least-squares gain shrinks by the fit's correlation, {correlation:.3f}): gain {rail_result.values['gain']:.4f}")
+        say(
+            f"  {rail} rail: gain x {factor:.4f} to match the survey's amplitude in the band "
+            f"(the least-squares gain shrinks by the fit's correlation, {correlation:.3f}): "
+            f"gain {rail_result.values['gain']:.4f}"
+        )
     return done
 
 
@@ -332,10 +391,14 @@ def _with_default_priors(options: CalibrationOptions, run_data: Run) -> tuple[Ca
     record: dict[str, Any] = {"file": prior_set.path, "source": prior_set.source, "priors": {}}
     for name, (mean, width, log) in prior_set.priors.items():
         if name not in specs:
-            raise ConfigError(f"{prior_set.path}: {unknown_name_message(name, tuple(specs), 'parameter of the sensor variant')}")
+            raise ConfigError(
+                f"{prior_set.path}: {unknown_name_message(name, tuple(specs), 'parameter of the sensor variant')}"
+            )
         if log != (specs[name].transform != "identity"):
-            raise ConfigError(f"{prior_set.path}: priors.{name}: give {'log_sd' if not log else 'sd'} ({name} is "
-                              f"{'a positive parameter fitted in log' if not log else 'fitted as it is'})")
+            raise ConfigError(
+                f"{prior_set.path}: priors.{name}: give {'log_sd' if not log else 'sd'} ({name} is "
+                f"{'a positive parameter fitted in log' if not log else 'fitted as it is'})"
+            )
         if name not in priors:
             priors[name] = Prior(mean=mean, sd=width)
             record["priors"][name] = {"mean": mean, "log_sd" if log else "sd": width}
@@ -350,7 +413,9 @@ def _with_default_priors(options: CalibrationOptions, run_data: Run) -> tuple[Ca
 def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) -> None:
     for window in options.validation_windows_m:
         if window[0] < stretch_m[1] and stretch_m[0] < window[1]:
-            raise ConfigError(f"validation window {window[0]:g}:{window[1]:g} overlaps the stretch {stretch_m[0]:g}:{stretch_m[1]:g}")
+            raise ConfigError(
+                f"validation window {window[0]:g}:{window[1]:g} overlaps the stretch {stretch_m[0]:g}:{stretch_m[1]:g}"
+            )
     if not options.rails:
         raise ConfigError("rails: give at least one rail, e.g. left,right")
     if options.chain_passes not in CHAIN_PASSES:
@@ -358,7 +423,9 @@ def _check_options(options: CalibrationOptions, stretch_m: tuple[float, float]) 
     if not 0 <= options.holdout_fraction < 1:
         raise ConfigError(f"holdout fraction {options.holdout_fraction}: must be in [0, 1)")
     if not options.defect_threshold_sd >= 0:  # NaN fails too
-        raise ConfigError(f"--defect-threshold {options.defect_threshold_sd}: must be a number >= 0 (0 keeps the defects)")
+        raise ConfigError(
+            f"--defect-threshold {options.defect_threshold_sd}: must be a number >= 0 (0 keeps the defects)"
+        )
 
 
 def _check_ranges(run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions) -> None:
@@ -367,26 +434,44 @@ def _check_ranges(run_data: Run, stretch_m: tuple[float, float], options: Calibr
         check_stretch_resolves_band(stretch_m, options.band_m)
     survey = survey_extent_m(run_data)
     for window in options.validation_windows_m:
-        check_range_in_survey(window, survey, path=Path(run_data.path or "run") / "trolley.csv", option="--validate", what="validation window")
+        check_range_in_survey(
+            window,
+            survey,
+            path=Path(run_data.path or "run") / "trolley.csv",
+            option="--validate",
+            what="validation window",
+        )
 
 
 def _problem_keywords(options: CalibrationOptions) -> dict[str, Any]:
     """The keywords of a rail's :class:`CalibrationProblem` from the options."""
     return dict(
-        variant=options.variant or DEFAULT_VARIANT, free=None if options.free is None else tuple(options.free),
-        fit_offset=options.fit_offset, band_m=options.band_m, window_margin_m=options.context_m,
-        smoothing_width_rad_per_m=options.smoothing_width_rad_per_m, initial=options.initial, bounds=options.bounds,
+        variant=options.variant or DEFAULT_VARIANT,
+        free=None if options.free is None else tuple(options.free),
+        fit_offset=options.fit_offset,
+        band_m=options.band_m,
+        window_margin_m=options.context_m,
+        smoothing_width_rad_per_m=options.smoothing_width_rad_per_m,
+        initial=options.initial,
+        bounds=options.bounds,
         priors=options.priors,
     )
 
 
-def _problems(run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions) -> dict[str, CalibrationProblem]:
+def _problems(
+    run_data: Run, stretch_m: tuple[float, float], options: CalibrationOptions
+) -> dict[str, CalibrationProblem]:
     """The per-rail problems, positioned with the given (or prior) delay."""
     delay = options.delay_s if options.delay_s is not None else options.delay_prior_s
     try:
         problems, _ = build_problems(
-            run_data, tuple(options.rails), stretch_m, delay_s=delay, antenna_from_axle1_m=options.antenna_from_axle1_m,
-            grid_spacing_m=options.grid_spacing_m, **_problem_keywords(options),
+            run_data,
+            tuple(options.rails),
+            stretch_m,
+            delay_s=delay,
+            antenna_from_axle1_m=options.antenna_from_axle1_m,
+            grid_spacing_m=options.grid_spacing_m,
+            **_problem_keywords(options),
         )
     except ValueError as error:  # unknown names, bad bounds: one line
         raise ConfigError(str(error)) from None
@@ -409,7 +494,9 @@ def _search(problems: dict[str, CalibrationProblem], run_name: str, options: Cal
     if given.storage:
         study_name = given.study_name or f"calibrate-{run_name}"
     try:
-        search = dataclasses.replace(given, trials=trials, study_name=study_name, progress=bar.update if bar else given.progress)
+        search = dataclasses.replace(
+            given, trials=trials, study_name=study_name, progress=bar.update if bar else given.progress
+        )
         return calibrate(problems, search)
     finally:
         if bar is not None:
@@ -417,8 +504,12 @@ def _search(problems: dict[str, CalibrationProblem], run_name: str, options: Cal
 
 
 def _rail_reports(
-    problems: dict[str, CalibrationProblem], result: CalibrationResult, options: CalibrationOptions, say: Callable[[str], None],
-    *, searched: dict[str, CalibrationProblem] | None = None,
+    problems: dict[str, CalibrationProblem],
+    result: CalibrationResult,
+    options: CalibrationOptions,
+    say: Callable[[str], None],
+    *,
+    searched: dict[str, CalibrationProblem] | None = None,
 ) -> tuple[dict[str, IdentifiabilityReport], dict[str, dict[str, Any]]]:
     """Per rail: the summary, hold-out and validation errors and identifiability (reports, provenance extras).
 
@@ -436,13 +527,15 @@ def _rail_reports(
         if options.holdout_fraction > 0:
             extra["holdout"] = _holdout(problem, options.holdout_fraction, say)
         if options.validation_windows_m:
-            extra["validation_rms_mm"] = _validation_misfits(problem, rail, rail_result, options.validation_windows_m, say)
+            extra["validation_rms_mm"] = _validation_misfits(
+                problem, rail, rail_result, options.validation_windows_m, say
+            )
         if options.identifiability:
             report = analyse(searched[rail], rail_result)
             reports[rail] = report
             extra["identifiability"] = {name: report.levels[name] for name in report.names}
             extra["standard_errors"] = {name: float(value) for name, value in report.standard_errors.items()}
-            for line in report.text().splitlines()[-len(report.names):]:
+            for line in report.text().splitlines()[-len(report.names) :]:
                 say(" " + line)
         rail_extra[rail] = extra
     return reports, rail_extra
@@ -450,13 +543,24 @@ def _rail_reports(
 
 def _holdout(problem: CalibrationProblem, fraction: float, say: Callable[[str], None]) -> dict[str, float]:
     errors = holdout_errors(problem, fraction=fraction, local_starts=1)
-    say(f"  hold-out (last {100 * fraction:.0f} % of the stretch): calibrated on the rest {errors.calibration_rms_mm:.3f} mm, "
-        f"held out {errors.holdout_rms_mm:.3f} mm RMS")
-    return {"fraction": fraction, "calibration_rms_mm": errors.calibration_rms_mm, "holdout_rms_mm": errors.holdout_rms_mm}
+    say(
+        f"  hold-out (last {100 * fraction:.0f} % of the stretch): "
+        f"calibrated on the rest {errors.calibration_rms_mm:.3f} mm, "
+        f"held out {errors.holdout_rms_mm:.3f} mm RMS"
+    )
+    return {
+        "fraction": fraction,
+        "calibration_rms_mm": errors.calibration_rms_mm,
+        "holdout_rms_mm": errors.holdout_rms_mm,
+    }
 
 
 def _validation_misfits(
-    problem: CalibrationProblem, rail: str, rail_result: RailResult, windows: Sequence[tuple[float, float]], say: Callable[[str], None]
+    problem: CalibrationProblem,
+    rail: str,
+    rail_result: RailResult,
+    windows: Sequence[tuple[float, float]],
+    say: Callable[[str], None],
 ) -> dict[str, float]:
     misfits = {}
     for window in windows:
@@ -470,7 +574,9 @@ def _validation_misfits(
     return misfits
 
 
-def window_misfit_rms_mm(problem: CalibrationProblem, values: Mapping[str, float], window_m: tuple[float, float]) -> float:
+def window_misfit_rms_mm(
+    problem: CalibrationProblem, values: Mapping[str, float], window_m: tuple[float, float]
+) -> float:
     """The model's misfit [mm RMS] with ``values`` (missing names: the start values) on a window [m of milepost].
 
     The problem's coordinate runs against the milepost when the run travels
@@ -491,9 +597,13 @@ def _parameter_set(
     options: CalibrationOptions,
 ) -> CalibratedParameters:
     return from_calibration(
-        result, problems, run=str(run_data.path), data_sha256=run_data.sha256,
+        result,
+        problems,
+        run=str(run_data.path),
+        data_sha256=run_data.sha256,
         extra={
-            "command": options.command or "trackcal.workflows.calibrate.calibrate_runs", "run_name": run_data.metadata.name,
+            "command": options.command or "trackcal.workflows.calibrate.calibrate_runs",
+            "run_name": run_data.metadata.name,
             **(options.provenance or {}),
         },
         rail_extra=rail_extra,

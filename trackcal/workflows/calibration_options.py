@@ -1,4 +1,5 @@
-"""The options of a calibration (:mod:`trackcal.workflows.calibrate`), and of the timing it measures (:mod:`trackcal.workflows.timing`)."""
+"""The options of a calibration (:mod:`trackcal.workflows.calibrate`),
+and of the timing it measures (:mod:`trackcal.workflows.timing`)."""
 
 from __future__ import annotations
 
@@ -160,5 +161,7 @@ class CalibrationOptions:
             raise ConfigError(unknown_name_message(name, known, "calibration option"))
         for name in ("rails", "free", "validation_windows_m"):
             if keywords.get(name) is not None:
-                keywords[name] = tuple(tuple(item) if name == "validation_windows_m" else item for item in keywords[name])
+                keywords[name] = tuple(
+                    tuple(item) if name == "validation_windows_m" else item for item in keywords[name]
+                )
         return cls(**keywords)

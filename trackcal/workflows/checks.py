@@ -31,7 +31,14 @@ from trackcal.model.positioning import survey_mileposts_from_reference
 #: A range may reach this far beyond the survey's first or last row [m] (at least).
 DEFAULT_SLACK_M = 0.5
 
-__all__ = ["survey_extent_m", "survey_slack_m", "DEFAULT_SLACK_M", "check_range_in_survey", "check_band", "check_stretch_resolves_band"]
+__all__ = [
+    "survey_extent_m",
+    "survey_slack_m",
+    "DEFAULT_SLACK_M",
+    "check_range_in_survey",
+    "check_band",
+    "check_stretch_resolves_band",
+]
 
 
 def survey_extent_m(run: Any) -> tuple[float, float]:
@@ -49,16 +56,19 @@ def survey_extent_m(run: Any) -> tuple[float, float]:
     trolley_file = Path(run.path or "run") / "trolley.csv"
     trolley = run.trolley
     if trolley is None:
-        raise InputError(trolley_file, "trolley.csv is missing: a trolley survey is needed to calibrate and to validate")
+        raise InputError(
+            trolley_file, "trolley.csv is missing: a trolley survey is needed to calibrate and to validate"
+        )
     survey = getattr(run, "survey_mileposts", None)  # the run's cached survey mileposts, where it has them
     if survey is not None:
         milepost = survey[0]
     else:
         milepost = trolley.milepost_m
         if milepost is None:
-
             reference = run.metadata.reference
-            milepost, _ = survey_mileposts_from_reference(trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m)
+            milepost, _ = survey_mileposts_from_reference(
+                trolley.x_m, trolley.y_m, reference.x, reference.y, reference.milepost_m
+            )
     values = np.asarray(milepost, dtype=float)
     values = values[np.isfinite(values)]
     if values.size == 0:
@@ -168,7 +178,8 @@ def check_band(band_m: Sequence[float], *, option: str = "--band") -> tuple[floa
     short, long = (float(v) for v in band_m)
     if not (math.isfinite(short) and math.isfinite(long) and 0 < short < long):
         raise ConfigError(
-            f"{option} {short:g}:{long:g}: a band of wavelengths needs 0 < SHORT < LONG [m], e.g. 3:70 (EN 13848 D1 and D2)"
+            f"{option} {short:g}:{long:g}: a band of wavelengths needs "
+            f"0 < SHORT < LONG [m], e.g. 3:70 (EN 13848 D1 and D2)"
         )
     return short, long
 
@@ -201,11 +212,16 @@ def check_stretch_resolves_band(
     if length >= long:
         return
     if length <= short:
-        can = f"it holds no wavelength of the band (it resolves wavelengths up to about {length:.1f} m, shorter than {short:g} m)"
+        can = (
+            f"it holds no wavelength of the band "
+            f"(it resolves wavelengths up to about {length:.1f} m, shorter than {short:g} m)"
+        )
         narrower = ""
     else:
         can = f"it resolves wavelengths up to about {length:.1f} m, i.e. {short:g}-{length:.1f} m of the band"
-        narrower = f", or narrow the band to what it resolves ({band_option} {short:g}:{math.floor(length * 10) / 10:g})"
+        narrower = (
+            f", or narrow the band to what it resolves ({band_option} {short:g}:{math.floor(length * 10) / 10:g})"
+        )
     raise ConfigError(
         f"{option} {low:g}:{high:g} is {length:.1f} m long and cannot resolve the band {short:g}-{long:g} m: "
         f"a stretch resolves wavelengths up to about its length, so the band's longest wavelength ({long:g} m) "
@@ -225,5 +241,8 @@ def with_borrowed_survey(run: Any, first: Any) -> Any:
     if run.trolley is not None:
         return run
     if run.metadata.survey_crs != first.metadata.survey_crs:
-        raise ConfigError(f"{run.metadata.name}: survey CRS {run.metadata.survey_crs} differs from the first run's; its survey cannot be borrowed")
+        raise ConfigError(
+            f"{run.metadata.name}: survey CRS {run.metadata.survey_crs} "
+            f"differs from the first run's; its survey cannot be borrowed"
+        )
     return dataclasses.replace(run, trolley=first.trolley)

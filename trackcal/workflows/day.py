@@ -64,8 +64,16 @@ __all__ = ["DayOptions", "PassRecord", "DayResult", "process_day", "PASS_COLUMNS
 MAX_GPS_GAP_S = 30.0
 
 PASS_COLUMNS = (
-    "pass", "t_start_s", "t_end_s", "direction", "milepost_start_m", "milepost_end_m",
-    "length_m", "speed_min_km_h", "speed_max_km_h", "status",
+    "pass",
+    "t_start_s",
+    "t_end_s",
+    "direction",
+    "milepost_start_m",
+    "milepost_end_m",
+    "length_m",
+    "speed_min_km_h",
+    "speed_max_km_h",
+    "status",
 )
 
 
@@ -133,9 +141,18 @@ class PassRecord:
         def number(value: float) -> str:
             return "NaN" if not np.isfinite(value) else f"{value:.12g}"
 
-        return [str(self.number), number(self.t_start_s), number(self.t_end_s), self.direction or "unknown",
-                number(self.milepost_start_m), number(self.milepost_end_m), number(self.length_m),
-                number(self.speed_min_km_per_h), number(self.speed_max_km_per_h), self.status]
+        return [
+            str(self.number),
+            number(self.t_start_s),
+            number(self.t_end_s),
+            self.direction or "unknown",
+            number(self.milepost_start_m),
+            number(self.milepost_end_m),
+            number(self.length_m),
+            number(self.speed_min_km_per_h),
+            number(self.speed_max_km_per_h),
+            self.status,
+        ]
 
 
 @dataclass
@@ -163,8 +180,12 @@ class DayResult:
             "line_extent_m": list(self.extent_m) if self.extent_m else None,
             "orientation": self.orientation,
             "events": list(self.events),
-            "skipped_passes": [{"pass": p.number, "why": p.status} for p in self.passes if p.status.startswith("skipped")],
-            "partial_passes": [{"pass": p.number, "why": p.status} for p in self.passes if p.status.startswith("partial")],
+            "skipped_passes": [
+                {"pass": p.number, "why": p.status} for p in self.passes if p.status.startswith("skipped")
+            ],
+            "partial_passes": [
+                {"pass": p.number, "why": p.status} for p in self.passes if p.status.startswith("partial")
+            ],
             "map": [{"pass": p.number, "result": p.map_result} for p in self.passes if p.map_result],
             "timings_s": {k: round(v, 3) for k, v in self.timings_s.items()},
             "table": [dict(zip(PASS_COLUMNS, p.row())) for p in self.passes],
@@ -206,7 +227,9 @@ def _pass_metadata(metadata: RunMetadata, direction: str) -> RunMetadata:
     return replace(metadata, accelerometers=accelerometers, reference=reference)
 
 
-def _uniform(times: list[np.ndarray], values: list[np.ndarray], step: float) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float]]]:
+def _uniform(
+    times: list[np.ndarray], values: list[np.ndarray], step: float
+) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float]]]:
     """Concatenate pieces; missing samples between them become NaN rows (the chain leaves them out)."""
     t0 = times[0][0]
     last = times[-1][-1]
@@ -257,23 +280,39 @@ def process_day(
         passes.staging = staging
         for item in pending:
             if item.span.approximate_length_m < 0.5 * options.min_pass_length_m:
-                item.record.status = f"skipped: about {item.span.approximate_length_m:.0f} m of travel, shorter than {options.min_pass_length_m:g} m"
+                item.record.status = (
+                    f"skipped: about {item.span.approximate_length_m:.0f} m of travel, "
+                    f"shorter than {options.min_pass_length_m:g} m"
+                )
         stream = passes.process_while_reading(pending)
         events = [e.message for e in stream.events] + events
         accel_epochs = 1 + sum(1 for e in stream.events if e.kind == "clock")
         if accel_epochs != len(epochs):
-            events.append(f"accel has {accel_epochs} clock epoch(s) and gps.csv {len(epochs)}: epochs are matched in order")
+            events.append(
+                f"accel has {accel_epochs} clock epoch(s) and gps.csv {len(epochs)}: epochs are matched in order"
+            )
 
         results = passes.results
         extent = _grade_passes(results, trolley, options.complete_fraction)
         if not any(r.status == "complete" for r in results):
             events.append("no complete pass in the day: only partial passes (if any) were processed")
         results.sort(key=lambda r: r.number)
-        day = DayResult(metadata.name, results, events, extent,
-                        {**timings, "read_s": passes.t_reading, "read_cpu_s": passes.cpu_reading,
-                         "process_s": passes.t_processing, "process_cpu_s": passes.cpu_processing,
-                         "total_s": time.perf_counter() - started},
-                        passes.samples, passes.orientation_how or "none")
+        day = DayResult(
+            metadata.name,
+            results,
+            events,
+            extent,
+            {
+                **timings,
+                "read_s": passes.t_reading,
+                "read_cpu_s": passes.cpu_reading,
+                "process_s": passes.t_processing,
+                "process_cpu_s": passes.cpu_processing,
+                "total_s": time.perf_counter() - started,
+            },
+            passes.samples,
+            passes.orientation_how or "none",
+        )
         if staging is not None:
             _write_day(Path(staging), day)
     return day
@@ -286,15 +325,25 @@ def _passes_in_fixes(folder: Path, metadata: RunMetadata, epochs, events: list[s
     number = 0
     for epoch_index, epoch in enumerate(epochs):
         fixes = epoch.fixes
-        x, y, _ = transform_fixes(fixes.longitude_deg, fixes.latitude_deg, metadata.survey_crs, gps_file=folder / GPS_CSV,
-                                  metadata_file=folder / RUN_YAML, first_row=epoch.first_row)
-        spans, _, heading = find_passes(fixes.time_s, x, y, max_gap_s=MAX_GPS_GAP_S, first_heading_class=heading_class,
-                                        reference_heading=heading)
+        x, y, _ = transform_fixes(
+            fixes.longitude_deg,
+            fixes.latitude_deg,
+            metadata.survey_crs,
+            gps_file=folder / GPS_CSV,
+            metadata_file=folder / RUN_YAML,
+            first_row=epoch.first_row,
+        )
+        spans, _, heading = find_passes(
+            fixes.time_s, x, y, max_gap_s=MAX_GPS_GAP_S, first_heading_class=heading_class, reference_heading=heading
+        )
         steps = np.diff(fixes.time_s)
         for index in np.flatnonzero(steps > MAX_GPS_GAP_S):
             a, b = float(fixes.time_s[index]), float(fixes.time_s[index + 1])
-            events.append(f"{GPS_CSV}: no fixes for {a:.1f}-{b:.1f} s ({b - a:.0f} s, a GPS outage; data rows {epoch.first_row + index}-"
-                          f"{epoch.first_row + index + 1}): nothing is positioned there, a pass across it is cut")
+            events.append(
+                f"{GPS_CSV}: no fixes for {a:.1f}-{b:.1f} s "
+                f"({b - a:.0f} s, a GPS outage; data rows {epoch.first_row + index}-"
+                f"{epoch.first_row + index + 1}): nothing is positioned there, a pass across it is cut"
+            )
         for span in spans:
             number += 1
             record = PassRecord(number, epoch_index, span.t_start_s, span.t_end_s)
@@ -303,7 +352,9 @@ def _passes_in_fixes(folder: Path, metadata: RunMetadata, epochs, events: list[s
                     record.notes.append(f"cut by a GPS outage ({cut.replace('gps gap', 'no fixes')})")
             window = (span.t_start_s - margin_s, span.t_end_s + margin_s)
             keep = (fixes.time_s >= window[0] - 5.0) & (fixes.time_s <= window[1] + 5.0)
-            pass_fixes = GpsFixes(fixes.time_s[keep], fixes.latitude_deg[keep], fixes.longitude_deg[keep], fixes.altitude_m[keep])
+            pass_fixes = GpsFixes(
+                fixes.time_s[keep], fixes.latitude_deg[keep], fixes.longitude_deg[keep], fixes.altitude_m[keep]
+            )
             pending.append(_Pending(record, span, epoch_index, pass_fixes, span.heading_class, window))
             if spans:
                 heading_class = spans[-1].heading_class
@@ -341,7 +392,9 @@ class _DayPasses:
     reading and processing.
     """
 
-    def __init__(self, folder: Path, metadata: RunMetadata, trolley, parameters: CalibratedParameters, options: DayOptions):
+    def __init__(
+        self, folder: Path, metadata: RunMetadata, trolley, parameters: CalibratedParameters, options: DayOptions
+    ):
         self.folder, self.metadata, self.trolley = folder, metadata, trolley
         self.parameters, self.options = parameters, options
         self.spec = metadata.accelerometers
@@ -381,7 +434,9 @@ class _DayPasses:
             self.cpu_reading += time.process_time() - cpu_tick
             self.samples += chunk.time_s.size
             t0, t1 = float(chunk.time_s[0]), float(chunk.time_s[-1])
-            while queue and (queue[0].epoch < chunk.epoch or (queue[0].epoch == chunk.epoch and queue[0].window[1] < t0)):
+            while queue and (
+                queue[0].epoch < chunk.epoch or (queue[0].epoch == chunk.epoch and queue[0].window[1] < t0)
+            ):
                 self.finish(queue.pop(0))
                 if bar is not None:
                     bar.update(1)
@@ -428,8 +483,10 @@ class _DayPasses:
             record.notes.append(f"accelerometer samples missing {a:.2f}-{b:.2f} s: processed around the gap")
         direction = self.direction_of(item, t, v)
         if direction is None:
-            record.status = ("skipped: no stretch at steady speed to tell which axle leads, and no trolley survey "
-                             "to tell the direction; a later pass decides it for the day")
+            record.status = (
+                "skipped: no stretch at steady speed to tell which axle leads, and no trolley survey "
+                "to tell the direction; a later pass decides it for the day"
+            )
             return
         pass_run = self._pass_run(record, t, v, item.fixes, direction)
         # the pass's axle 1 is its leading axle: the antenna's place from it towards the trailing axle
@@ -449,7 +506,9 @@ class _DayPasses:
         record.status = "processed"
         added = None
         if self.options.map_path is not None:
-            record.map_result, added = _add_to_map(self.options, result, pass_run, record, self.metadata, self.day_identity)
+            record.map_result, added = _add_to_map(
+                self.options, result, pass_run, record, self.metadata, self.day_identity
+            )
         if self.staging is not None:
             _write_pass(Path(self.staging) / "passes" / f"{record.number:03d}", result, pass_run, added)
 
@@ -460,7 +519,10 @@ class _DayPasses:
         pass_run = Run(
             metadata=replace(pass_metadata, name=f"{metadata.name} pass {record.number:03d}"),
             accel=AccelRecording(time_s=t, channels={c.name: v[:, j] for j, c in enumerate(self.spec.channels)}),
-            gps=fixes, trolley=self.trolley, path=self.folder, known_sha256=self.day_sha256,  # the day's, computed once
+            gps=fixes,
+            trolley=self.trolley,
+            path=self.folder,
+            known_sha256=self.day_sha256,  # the day's, computed once
         )
         return pass_run
 
@@ -468,23 +530,45 @@ class _DayPasses:
         """Which way the pass runs: on the survey where there is one, else by which axle leads (None: not told yet)."""
         folder, metadata, trolley = self.folder, self.metadata, self.trolley
         if trolley is not None:
-            # the survey milepost of the first and the last tenth of the pass's fixes (only those are converted and projected)
-            inside = np.flatnonzero((item.fixes.time_s >= item.span.t_start_s) & (item.fixes.time_s <= item.span.t_end_s))
+            # the survey milepost of the first and the last tenth of the pass's fixes
+            # (only those are converted and projected)
+            inside = np.flatnonzero(
+                (item.fixes.time_s >= item.span.t_start_s) & (item.fixes.time_s <= item.span.t_end_s)
+            )
             tenth = max(inside.size // 10, 1)
             ends = np.concatenate([inside[:tenth], inside[-tenth:]])
-            fx, fy, _ = transform_fixes(item.fixes.longitude_deg[ends], item.fixes.latitude_deg[ends], metadata.survey_crs,
-                                        gps_file=folder / GPS_CSV, metadata_file=folder / RUN_YAML, first_row=None)
-            survey_m = trolley.milepost_m if trolley.milepost_m is not None else np.arange(trolley.x_m.size, dtype=float)
+            fx, fy, _ = transform_fixes(
+                item.fixes.longitude_deg[ends],
+                item.fixes.latitude_deg[ends],
+                metadata.survey_crs,
+                gps_file=folder / GPS_CSV,
+                metadata_file=folder / RUN_YAML,
+                first_row=None,
+            )
+            survey_m = (
+                trolley.milepost_m if trolley.milepost_m is not None else np.arange(trolley.x_m.size, dtype=float)
+            )
             feet = project_onto_polyline(fx, fy, trolley.x_m, trolley.y_m).interpolate(survey_m)
             return "increasing" if np.median(feet[tenth:]) > np.median(feet[:tenth]) else "decreasing"
         if self.orientation is None:
             names = {(c.axle, c.rail): j for j, c in enumerate(self.spec.channels)}
-            pair = next(((names[(1, r)], names[(2, r)]) for r in ("left", "right") if (1, r) in names and (2, r) in names), None)
+            pair = next(
+                ((names[(1, r)], names[(2, r)]) for r in ("left", "right") if (1, r) in names and (2, r) in names), None
+            )
             if pair is None:
-                raise InputError(folder / RUN_YAML, "travel: both without a trolley survey needs two axles on one rail to tell which leads",
-                                 column="accelerometers.channels")
-            fx, fy, _ = transform_fixes(item.fixes.longitude_deg, item.fixes.latitude_deg, metadata.survey_crs,
-                                        gps_file=folder / GPS_CSV, metadata_file=folder / RUN_YAML, first_row=None)
+                raise InputError(
+                    folder / RUN_YAML,
+                    "travel: both without a trolley survey needs two axles on one rail to tell which leads",
+                    column="accelerometers.channels",
+                )
+            fx, fy, _ = transform_fixes(
+                item.fixes.longitude_deg,
+                item.fixes.latitude_deg,
+                metadata.survey_crs,
+                gps_file=folder / GPS_CSV,
+                metadata_file=folder / RUN_YAML,
+                first_row=None,
+            )
             track = smooth_track(item.fixes.time_s, fx, fy)
             _, velocity = track.at(t)
             speed = np.hypot(velocity[:, 0], velocity[:, 1])
@@ -493,13 +577,16 @@ class _DayPasses:
                 return None  # no clear answer on this pass (no steady stretch): a later pass decides
             # axle 1 leads while mileposts grow: this heading class grows them if axle 1 leads here
             self.orientation = item.heading_class * (1 if axle == 1 else -1)
-            self.orientation_how = (f"axle {axle} leads on pass {item.record.number} (trailing-axle delay, contrast {contrast:+.3f}): "
-                                    f"heading class {self.orientation:+d} grows the mileposts")
+            self.orientation_how = (
+                f"axle {axle} leads on pass {item.record.number} (trailing-axle delay, contrast {contrast:+.3f}): "
+                f"heading class {self.orientation:+d} grows the mileposts"
+            )
         return "increasing" if item.heading_class * self.orientation > 0 else "decreasing"
 
 
 def _record_positions(record: PassRecord, result, t: np.ndarray, step: float, direction: str) -> bool:
-    """The pass's times, mileposts, speeds, defects and 1 Hz trace from its processing; False if the tram does not move."""
+    """The pass's times, mileposts, speeds, defects and 1 Hz trace from its processing;
+    False if the tram does not move."""
     positions = result.positions
     moving = np.flatnonzero(positions.moving)
     if moving.size < 2 or result.milepost_m.size == 0:
@@ -529,16 +616,27 @@ def _day_identity(folder: Path) -> str:
     return sha256_of(folder / RUN_YAML, folder / GPS_CSV, f"{accel.name}:{accel.stat().st_size}".encode())
 
 
-def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None):
-    """Register one pass to the line map and add it: what the map said (for the pass's notes) and the add (None: not added)."""
+def _add_to_map(
+    options: DayOptions, result, pass_run: Run, record: PassRecord, metadata: RunMetadata, identity: str | None
+):
+    """Register one pass to the line map and add it:
+    what the map said (for the pass's notes) and the add (None: not added)."""
     # each pass is its own entry in the map: its identity is the day's plus its number and times
-    pass_run = pass_run.with_sha256(hashlib.sha256(f"{identity}:pass:{record.number}:{record.t_start_s:.2f}".encode()).hexdigest())
+    pass_run = pass_run.with_sha256(
+        hashlib.sha256(f"{identity}:pass:{record.number}:{record.t_start_s:.2f}".encode()).hexdigest()
+    )
     started = None
     if metadata.started_utc is not None:  # a timezone-aware UTC datetime
         started = (metadata.started_utc + _datetime.timedelta(seconds=record.t_start_s)).strftime("%Y-%m-%dT%H:%M:%SZ")
     try:
-        added = add_run(options.map_path, result, pass_run, parameter_file=options.parameter_file,
-                        name=f"{metadata.name}-pass-{record.number:03d}", started_utc=started)
+        added = add_run(
+            options.map_path,
+            result,
+            pass_run,
+            parameter_file=options.parameter_file,
+            name=f"{metadata.name}-pass-{record.number:03d}",
+            started_utc=started,
+        )
     except RegistrationRejected as error:
         if error.reason == "duplicate" and getattr(error, "run_id", None):
             # the day processed again: nothing added, the pass written as the map holds it (as `process RUN --map` does)
@@ -548,7 +646,8 @@ def _add_to_map(options: DayOptions, result, pass_run: Run, record: PassRecord, 
 
 
 def _write_pass(folder: Path, result, pass_run: Run, added) -> None:
-    """DIR/passes/NNN: in the map's frame where the pass is in the map, exactly as `process RUN --map` writes one run."""
+    """DIR/passes/NNN: in the map's frame where the pass is in the map,
+    exactly as `process RUN --map` writes one run."""
     if added is not None:
         write_registered_outputs(added, result, pass_run, folder)
     else:
@@ -576,21 +675,32 @@ def day_summary_text(summary: dict[str, Any]) -> str:
     """The day summary as text: counts, the pass table, what was skipped and why."""
     out = [
         f"trackcal {summary['trackcal_version']} day summary: {summary['run']}",
-        f"{summary['passes']} passes: {summary['complete']} complete, {summary['partial']} partial, {summary['skipped']} skipped; "
+        f"{summary['passes']} passes: {summary['complete']} complete, "
+        f"{summary['partial']} partial, {summary['skipped']} skipped; "
         f"{summary['km_processed']:.3f} km processed from {summary['samples']} samples",
         f"line extent: {summary['line_extent_m']}",
         f"which heading grows the mileposts: {summary['orientation']}",
         "",
-        f"{'pass':>4} {'t_start_s':>10} {'t_end_s':>10} {'direction':>10} {'from_m':>10} {'to_m':>10} {'length_m':>9} {'v_km_h':>11}  status",
+        f"{'pass':>4} {'t_start_s':>10} {'t_end_s':>10} {'direction':>10} "
+        f"{'from_m':>10} {'to_m':>10} {'length_m':>9} {'v_km_h':>11}  status",
     ]
     for row in summary["table"]:
-        speed = f"{float(row['speed_min_km_h']):.0f}-{float(row['speed_max_km_h']):.0f}" if row["speed_max_km_h"] != "NaN" else "-"
+        speed = (
+            f"{float(row['speed_min_km_h']):.0f}-{float(row['speed_max_km_h']):.0f}"
+            if row["speed_max_km_h"] != "NaN"
+            else "-"
+        )
         out.append(
             f"{row['pass']:>4} {float(row['t_start_s']):>10.1f} {float(row['t_end_s']):>10.1f} {row['direction']:>10} "
-            f"{float(row['milepost_start_m']):>10.1f} {float(row['milepost_end_m']):>10.1f} {float(row['length_m']):>9.1f} {speed:>11}  {row['status']}"
+            f"{float(row['milepost_start_m']):>10.1f} {float(row['milepost_end_m']):>10.1f} "
+            f"{float(row['length_m']):>9.1f} {speed:>11}  {row['status']}"
         )
     out.append("")
-    out.append("what was skipped or survived, and why:" if summary["events"] or summary["skipped_passes"] else "nothing was skipped")
+    out.append(
+        "what was skipped or survived, and why:"
+        if summary["events"] or summary["skipped_passes"]
+        else "nothing was skipped"
+    )
     out.extend(f"  - {e}" for e in summary["events"])
     out.extend(f"  - pass {p['pass']}: {p['why']}" for p in summary["skipped_passes"])
     out.append("timings [s]: " + ", ".join(f"{k} {v}" for k, v in summary["timings_s"].items()))
@@ -653,8 +763,10 @@ def check_single_pass(run: Run, *, min_pass_length_m: float = 200.0) -> None:
         times = ", ".join(f"{s.t_start_s:.0f} s" for s in reversals[:5]) + (", ..." if len(reversals) > 5 else "")
         raise InputError(
             path,
-            f"the GPS shows {len(long_enough)} passes with {len(reversals)} reversal(s) (departing at {times}), but run.yaml "
-            f"says reference.travel: {run.metadata.reference.travel}; a recording with reversals (a day of service) needs "
+            f"the GPS shows {len(long_enough)} passes with {len(reversals)} "
+            f"reversal(s) (departing at {times}), but run.yaml "
+            f"says reference.travel: {run.metadata.reference.travel}; "
+            f"a recording with reversals (a day of service) needs "
             "reference.travel: both (axles numbered physically), or process it with --passes",
             column="t",
         )

@@ -78,7 +78,13 @@ class DemoSettings:
     line_map: bool = True
 
 
-def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo: Callable[[str], None] = print, progress: bool = True) -> dict:
+def run_demo(
+    out_dir: str | Path,
+    settings: DemoSettings | None = None,
+    *,
+    echo: Callable[[str], None] = print,
+    progress: bool = True,
+) -> dict:
     """Calibrate, validate, assess and report; returns the headline and the paths.
 
     Writes into ``out_dir``: ``parameters-sensor.yaml`` and
@@ -121,35 +127,69 @@ def run_demo(out_dir: str | Path, settings: DemoSettings | None = None, *, echo:
     return outcome
 
 
-def _build(run: Run, settings: DemoSettings, staging: Path, out_dir: Path,
-           step: Callable[[int, str], None], echo: Callable[[str], None], progress: bool) -> dict:
+def _build(
+    run: Run,
+    settings: DemoSettings,
+    staging: Path,
+    out_dir: Path,
+    step: Callable[[int, str], None],
+    echo: Callable[[str], None],
+    progress: bool,
+) -> dict:
     """Calibrate, validate and report into ``staging`` (the demo's output folder before it is swapped in)."""
     stretch, window = settings.stretch_m, settings.window_m
     simulated = simulate_line_runs(run) if settings.line_map else []
-    step(2, f"calibrating the sensor model on the survey of {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m) "
-            f"and {len(simulated)} more runs of the line over their whole length, both rails")
+    step(
+        2,
+        f"calibrating the sensor model on the survey of "
+        f"{stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m) "
+        f"and {len(simulated)} more runs of the line over their whole length, both rails",
+    )
     # the survey cut to the stretch (the paper's situation): the rest of it judges the result on the window
     sensor = calibrate_runs(
-        [cut_survey(run, stretch)] + [other for _, other in simulated], stretch,
-        CalibrationOptions(variant="sensor", search=SearchOptions(seed=settings.seed, trials=settings.trials),
-                           identifiability=settings.identifiability,
-                           progress=progress, command="trackcal demo"),
+        [cut_survey(run, stretch)] + [other for _, other in simulated],
+        stretch,
+        CalibrationOptions(
+            variant="sensor",
+            search=SearchOptions(seed=settings.seed, trials=settings.trials),
+            identifiability=settings.identifiability,
+            progress=progress,
+            command="trackcal demo",
+        ),
         echo=lambda line: None,
     )
     save_parameters(staging / "parameters-sensor.yaml", sensor.parameters)
     for rail, rail_result in sensor.result.rails.items():
-        echo(f"      {rail}: misfit {rail_result.misfit_rms_mm:.3f} mm RMS on the stretch, {rail_result.evaluations} evaluations")
+        echo(
+            f"      {rail}: misfit {rail_result.misfit_rms_mm:.3f} mm "
+            f"RMS on the stretch, {rail_result.evaluations} evaluations"
+        )
 
     step(3, "calibrating the paper's model (L(k), P(k), H1) on the same stretch, for comparison")
     paper = calibrate_run(
-        cut_survey(run, stretch), stretch, variant="paper", chain_passes="first", search=SearchOptions(seed=settings.seed, trials=settings.trials),
-        identifiability=False, progress=progress, command="trackcal demo", echo=lambda line: None,
+        cut_survey(run, stretch),
+        stretch,
+        variant="paper",
+        chain_passes="first",
+        search=SearchOptions(seed=settings.seed, trials=settings.trials),
+        identifiability=False,
+        progress=progress,
+        command="trackcal demo",
+        echo=lambda line: None,
     )
     save_parameters(staging / "parameters-paper.yaml", paper.parameters)
 
-    step(4, f"processing the whole run and validating over {window[0]:.1f}-{window[1]:.1f} m ({window[1] - window[0]:.0f} m)")
+    step(
+        4,
+        f"processing the whole run and validating over "
+        f"{window[0]:.1f}-{window[1]:.1f} m ({window[1] - window[0]:.0f} m)",
+    )
     outcomes = {}
-    candidates = {"sensor model, calibrated": sensor.parameters, "paper model, calibrated": paper.parameters, "paper's Table 2 and 3": paper_parameters()}
+    candidates = {
+        "sensor model, calibrated": sensor.parameters,
+        "paper model, calibrated": paper.parameters,
+        "paper's Table 2 and 3": paper_parameters(),
+    }
     processed = {}
     for label, parameters in candidates.items():
         options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m))
@@ -161,51 +201,104 @@ def _build(run: Run, settings: DemoSettings, staging: Path, out_dir: Path,
     line_map = None
     if settings.line_map:
         line_map = demo_line_map(
-            run, processed[headline_label], sensor.parameters, staging / "parameters-sensor.yaml",
-            ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=sensor.parameters.smoothing_width_rad_per_m)),
-            staging, stretch, window, simulated=simulated, echo=echo,
+            run,
+            processed[headline_label],
+            sensor.parameters,
+            staging / "parameters-sensor.yaml",
+            ProcessingOptions(
+                chain=ChainOptions(smoothing_width_rad_per_m=sensor.parameters.smoothing_width_rad_per_m)
+            ),
+            staging,
+            stretch,
+            window,
+            simulated=simulated,
+            echo=echo,
         )
         records = line_map["snapshot"].runs
-        echo(f"      line map: {len(records)} runs ({sum(r.status == 'registered' for r in records)} registered by their profile), "
-             f"fused r D1 on the window " + ", ".join(f"{rail} {v['fused_r_D1']:.3f}" for rail, v in line_map["agreement"].items())
-             + f" -> {out_dir / Path(line_map['path']).name}")
+        echo(
+            f"      line map: {len(records)} runs "
+            f"({sum(r.status == 'registered' for r in records)} registered by their profile), "
+            f"fused r D1 on the window "
+            + ", ".join(f"{rail} {v['fused_r_D1']:.3f}" for rail, v in line_map["agreement"].items())
+            + f" -> {out_dir / Path(line_map['path']).name}"
+        )
 
     step(5, "writing the report")
     sections = [
-        # the calibrated values with what the stretch determines of them, as one table (the verdicts in words: the notes at the end)
-        ReportSection("Calibration and identifiability", _calibration_text(sensor, stretch, window), figures=[],
-                      tables=[identifiability_rows(sensor.identifiability, _calibrated_values(sensor)) if sensor.identifiability
-                              else _calibration_rows(sensor)]),
-        ReportSection("Three parameter sets on the validation window", "Same run, same window; only the parameters differ.", figures=[], tables=[_comparison_rows(outcomes)]),
+        # the calibrated values with what the stretch determines of them,
+        # as one table (the verdicts in words: the notes at the end)
+        ReportSection(
+            "Calibration and identifiability",
+            _calibration_text(sensor, stretch, window),
+            figures=[],
+            tables=[
+                identifiability_rows(sensor.identifiability, _calibrated_values(sensor))
+                if sensor.identifiability
+                else _calibration_rows(sensor)
+            ],
+        ),
+        ReportSection(
+            "Three parameter sets on the validation window",
+            "Same run, same window; only the parameters differ.",
+            figures=[],
+            tables=[_comparison_rows(outcomes)],
+        ),
     ]
     if line_map is not None:
         sections.append(line_map["section"])
     extra_figures = _demo_figures(run, sensor, processed[headline_label])
-    headline = {"parameter set": headline_label, "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}", "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}"}
+    headline = {
+        "parameter set": headline_label,
+        "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}",
+        "validation window [m]": f"{window[0]:.0f}-{window[1]:.0f}",
+    }
     paths = write_validation(
-        main, staging / VALIDATION_FOLDER, title="trackcal demo: Alicante tram line 1 (simulated default line)",
-        extra_sections=sections, extra_figures=extra_figures, headline_extra=headline,
+        main,
+        staging / VALIDATION_FOLDER,
+        title="trackcal demo: Alicante tram line 1 (simulated default line)",
+        extra_sections=sections,
+        extra_figures=extra_figures,
+        headline_extra=headline,
         trailing_sections=[ReportSection("Notes: identifiability", _identifiability_notes(sensor))],
     )
     return {"headline": main.result.headline(), "paths": paths, "outcomes": outcomes}
 
 
-
 def _comparison_rows(outcomes: dict[str, ValidationOutcome]) -> list[list[str]]:
     """The table of the three parameter sets: r and RMSE per band, lag, defects, per rail."""
-    rows = [["parameter set", "rail", "r D1", "RMSE D1 [mm]", "r D2", "RMSE D2 [mm]", "r D1+D2", "RMSE D1+D2 [mm]", "lag [m]", "defects matched / missed / invented"]]
+    rows = [
+        [
+            "parameter set",
+            "rail",
+            "r D1",
+            "RMSE D1 [mm]",
+            "r D2",
+            "RMSE D2 [mm]",
+            "r D1+D2",
+            "RMSE D1+D2 [mm]",
+            "lag [m]",
+            "defects matched / missed / invented",
+        ]
+    ]
     for label, outcome in outcomes.items():
         matching = outcome.result.defects
         for rail, comparison in outcome.result.rails.items():
             agreement = comparison.agreement
-            rows.append([
-                label, rail,
-                f"{agreement['D1'].pearson_r:.3f}", f"{agreement['D1'].rmse_mm:.3f}",
-                f"{agreement['D2'].pearson_r:.3f}", f"{agreement['D2'].rmse_mm:.3f}",
-                f"{agreement['D1+D2'].pearson_r:.3f}", f"{agreement['D1+D2'].rmse_mm:.3f}",
-                f"{agreement['raw'].lag_m:+.2f}",
-                f"{len(matching.for_rail(rail).pairs)} / {len(matching.for_rail(rail).missed)} / {len(matching.for_rail(rail).invented)}",
-            ])
+            rows.append(
+                [
+                    label,
+                    rail,
+                    f"{agreement['D1'].pearson_r:.3f}",
+                    f"{agreement['D1'].rmse_mm:.3f}",
+                    f"{agreement['D2'].pearson_r:.3f}",
+                    f"{agreement['D2'].rmse_mm:.3f}",
+                    f"{agreement['D1+D2'].pearson_r:.3f}",
+                    f"{agreement['D1+D2'].rmse_mm:.3f}",
+                    f"{agreement['raw'].lag_m:+.2f}",
+                    f"{len(matching.for_rail(rail).pairs)} / {len(matching.for_rail(rail).missed)} / "
+                    f"{len(matching.for_rail(rail).invented)}",
+                ]
+            )
     return rows
 
 
@@ -235,17 +328,21 @@ def _identifiability_notes(sensor: RunCalibration) -> str:
 
 
 def _calibration_text(sensor: RunCalibration, stretch: tuple[float, float], window: tuple[float, float]) -> str:
-    """Where and how the sensor model was calibrated and its hold-out errors (the identifiability is a table of its own)."""
+    """Where and how the sensor model was calibrated and its hold-out errors
+    (the identifiability is a table of its own)."""
     holdout = []
     for rail, extra in sensor.parameters.provenance.get("rails", {}).items():
         if "holdout" in extra:
             h = extra["holdout"]
-            holdout.append(f"{rail} rail: misfit {h['calibration_rms_mm']:.3f} mm RMS on the calibrated part, {h['holdout_rms_mm']:.3f} mm on the held-out last {100 * h['fraction']:.0f} %")
+            holdout.append(
+                f"{rail} rail: misfit {h['calibration_rms_mm']:.3f} mm RMS on the calibrated part, "
+                f"{h['holdout_rms_mm']:.3f} mm on the held-out last {100 * h['fraction']:.0f} %"
+            )
     return (
-        f"Calibrated on {stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m, the paper's stretch length) by "
+        f"Calibrated on {stretch[0]:.1f}-{stretch[1]:.1f} m "
+        f"({stretch[1] - stretch[0]:.1f} m, the paper's stretch length) by "
         f"{sensor.result.method} (seed {sensor.result.seed}). Validated on {window[0]:.0f}-{window[1]:.0f} m, "
-        "which does not overlap the stretch.\n"
-        + "\n".join(holdout) + "\n"
+        "which does not overlap the stretch.\n" + "\n".join(holdout) + "\n"
         "The agreement of means (the paper's t-test) says little about the agreement of profiles: read r, RMSE and the "
         "maximum error per band, the lag and the defect location beside it."
     )
@@ -259,7 +356,11 @@ def _demo_figures(run: Run, sensor: RunCalibration, processing: ProcessingResult
     for rail, report in sensor.identifiability.items():
         cost_profiles = {name: (profile.values, profile.cost_profile) for name, profile in report.profiles.items()}
         figures[f"identifiability_{rail}"] = plotting.plot_identifiability(
-            cost_profiles, report.correlation, list(report.names), best=report.values, fig=plotting.new_figure(figsize=(12, 4.5))
+            cost_profiles,
+            report.correlation,
+            list(report.names),
+            best=report.values,
+            fig=plotting.new_figure(figsize=(12, 4.5)),
         )
     return figures
 
@@ -273,7 +374,9 @@ def _baseline_figure(run: Run, channel: str, processing: ProcessingResult):
     selection = slice(segment.start, segment.stop) if segment is not None else slice(None)
     time_s = run.accel.time_s[selection]
     result = integrate_acceleration(time_s - time_s[0], run.accel.channels[channel][selection], 6)
-    return plotting.plot_integration(result, title=f"baseline correction, {channel} (paper Fig. 5)", fig=plotting.new_figure(figsize=(10, 6)))
+    return plotting.plot_integration(
+        result, title=f"baseline correction, {channel} (paper Fig. 5)", fig=plotting.new_figure(figsize=(10, 6))
+    )
 
 
 def _check_settings(run, stretch, window) -> None:

@@ -64,18 +64,33 @@ def line_runs(config_path: str | Path, runs: tuple[DemoRun, ...], *, name: str):
         grid = yaml.safe_load(read_utf8(summary))["track"]
         # a hair inside the shipped grid's ends, which the track rounds outwards to whole grid steps again
         step = float(grid["grid_step_m"])
-        document["track"] = dict(document.get("track") or {}, extent_m=[grid["grid_first_m"] + 0.2 * step, grid["grid_last_m"] - 0.2 * step])
-    document["campaign"] = {"runs": [
-        {"name": f"{name}-{number}", "seed": spec.seed, "speed_kmh": spec.speed_km_per_h, "travel": spec.travel, "started_utc": spec.started_utc}
-        for number, spec in enumerate(runs, start=1)
-    ]}
+        document["track"] = dict(
+            document.get("track") or {}, extent_m=[grid["grid_first_m"] + 0.2 * step, grid["grid_last_m"] - 0.2 * step]
+        )
+    document["campaign"] = {
+        "runs": [
+            {
+                "name": f"{name}-{number}",
+                "seed": spec.seed,
+                "speed_kmh": spec.speed_km_per_h,
+                "travel": spec.travel,
+                "started_utc": spec.started_utc,
+            }
+            for number, spec in enumerate(runs, start=1)
+        ]
+    }
     return campaign_configs(parse_config(document))
 
 
-def simulate_line_runs(run, runs: tuple[DemoRun, ...] = DEMO_RUNS, *, config_path: str | Path | None = None) -> list[tuple[DemoRun, Any]]:
+def simulate_line_runs(
+    run, runs: tuple[DemoRun, ...] = DEMO_RUNS, *, config_path: str | Path | None = None
+) -> list[tuple[DemoRun, Any]]:
     """The demo's more runs of the line, simulated on its track: ``[(spec, Run), ...]``."""
     config_path = config_path or default_line_config()
-    return [(spec, simulate(config).run) for spec, config in zip(runs, line_runs(config_path, runs, name=f"{run.metadata.name}-day"))]
+    return [
+        (spec, simulate(config).run)
+        for spec, config in zip(runs, line_runs(config_path, runs, name=f"{run.metadata.name}-day"))
+    ]
 
 
 def cut_survey(run, stretch_m: tuple[float, float], margin_m: float = 1.0):
@@ -84,8 +99,12 @@ def cut_survey(run, stretch_m: tuple[float, float], margin_m: float = 1.0):
     milepost = np.asarray(trolley.milepost_m)
     keep = (milepost >= stretch_m[0] - margin_m) & (milepost <= stretch_m[1] + margin_m)
     cut = dataclasses.replace(
-        trolley, x_m=trolley.x_m[keep], y_m=trolley.y_m[keep], z_left_mm=trolley.z_left_mm[keep],
-        z_right_mm=trolley.z_right_mm[keep], milepost_m=milepost[keep],
+        trolley,
+        x_m=trolley.x_m[keep],
+        y_m=trolley.y_m[keep],
+        z_left_mm=trolley.z_left_mm[keep],
+        z_right_mm=trolley.z_right_mm[keep],
+        milepost_m=milepost[keep],
     )
     return dataclasses.replace(run, trolley=cut)
 
@@ -119,7 +138,13 @@ def demo_line_map(
     simulated = simulated if simulated is not None else simulate_line_runs(run, runs, config_path=config_path)
     runs = tuple(spec for spec, _ in simulated)
     try:
-        added = add_run(temporary, processed, cut_survey(run, stretch_m), parameter_file=parameter_file, started_utc="2026-01-12T09:00:00Z")
+        added = add_run(
+            temporary,
+            processed,
+            cut_survey(run, stretch_m),
+            parameter_file=parameter_file,
+            started_utc="2026-01-12T09:00:00Z",
+        )
         for spec, other in simulated:
             result = process_run(other, parameters, options)
             added = add_run(temporary, result, other, parameter_file=parameter_file, started_utc=spec.started_utc)
@@ -132,26 +157,49 @@ def demo_line_map(
     spacing = float(grid[1] - grid[0])
     inside = (grid >= window_m[0]) & (grid <= window_m[1])
     survey = (np.asarray(run.trolley.milepost_m), {"left": run.trolley.z_left_mm, "right": run.trolley.z_right_mm})
-    rows = [["run", "rail", "r D1 on GPS positions", "r D1 registered", "r D1+D2 on GPS positions", "r D1+D2 registered"]]
+    rows = [
+        ["run", "rail", "r D1 on GPS positions", "r D1 registered", "r D1+D2 on GPS positions", "r D1+D2 registered"]
+    ]
     agreement: dict[str, dict[str, float]] = {}
     for rail in ("left", "right"):
         truth = np.interp(grid, survey[0], survey[1][rail], left=np.nan, right=np.nan)
         for record in snapshot.runs:
             figures = []
             for band in (EN13848_BANDS["D1"], REGISTRATION_BAND):
-                for values in (gps_placed_profile(snapshot, record.run_id, rail), snapshot.run_profiles[record.run_id][rail]):
-                    figures.append(_r(bandpass_finite(values, spacing, band), bandpass_finite(truth, spacing, band), inside))
-            rows.append([record.run_id, rail] + [f"{value:.3f}" for value in (figures[0], figures[1], figures[2], figures[3])])
+                for values in (
+                    gps_placed_profile(snapshot, record.run_id, rail),
+                    snapshot.run_profiles[record.run_id][rail],
+                ):
+                    figures.append(
+                        _r(bandpass_finite(values, spacing, band), bandpass_finite(truth, spacing, band), inside)
+                    )
+            rows.append(
+                [record.run_id, rail] + [f"{value:.3f}" for value in (figures[0], figures[1], figures[2], figures[3])]
+            )
         agreement[rail] = {
-            "fused_r_D1": _r(bandpass_finite(snapshot.fused[rail].z_mm, spacing, EN13848_BANDS["D1"]), bandpass_finite(truth, spacing, EN13848_BANDS["D1"]), inside),
-            "fused_r_D1+D2": _r(bandpass_finite(snapshot.fused[rail].z_mm, spacing, REGISTRATION_BAND), bandpass_finite(truth, spacing, REGISTRATION_BAND), inside),
+            "fused_r_D1": _r(
+                bandpass_finite(snapshot.fused[rail].z_mm, spacing, EN13848_BANDS["D1"]),
+                bandpass_finite(truth, spacing, EN13848_BANDS["D1"]),
+                inside,
+            ),
+            "fused_r_D1+D2": _r(
+                bandpass_finite(snapshot.fused[rail].z_mm, spacing, REGISTRATION_BAND),
+                bandpass_finite(truth, spacing, REGISTRATION_BAND),
+                inside,
+            ),
         }
     text = (
-        f"The calibration run (its survey cut to the calibration stretch {stretch_m[0]:.1f}-{stretch_m[1]:.1f} m, which anchors the map) "
-        f"and {len(runs)} more runs of the line on other days (other GPS errors, speeds and directions, simulated on the fly), each processed with "
-        "the calibrated sensor set and registered to the map by its own profile. On the validation window, against the full trolley "
-        "survey of the demo run: fused map r in D1 " + ", ".join(f"{rail} {agreement[rail]['fused_r_D1']:.3f}" for rail in agreement)
-        + "; in D1+D2 " + ", ".join(f"{rail} {agreement[rail]['fused_r_D1+D2']:.3f}" for rail in agreement) + "."
+        f"The calibration run (its survey cut to the calibration stretch "
+        f"{stretch_m[0]:.1f}-{stretch_m[1]:.1f} m, which anchors the map) "
+        f"and {len(runs)} more runs of the line on other days "
+        f"(other GPS errors, speeds and directions, simulated on the fly), each processed with "
+        "the calibrated sensor set and registered to the map by its own profile. "
+        "On the validation window, against the full trolley "
+        "survey of the demo run: fused map r in D1 "
+        + ", ".join(f"{rail} {agreement[rail]['fused_r_D1']:.3f}" for rail in agreement)
+        + "; in D1+D2 "
+        + ", ".join(f"{rail} {agreement[rail]['fused_r_D1+D2']:.3f}" for rail in agreement)
+        + "."
     )
     section = linemap_section(snapshot, window_m=(window_m[0], window_m[0] + 150.0), trolley=survey, text=text)
     section.tables.append(rows)

@@ -69,11 +69,15 @@ MIN_SURVEY_PIECE_M = 50.0
 
 
 def survey_windows(
-    survey_m: tuple[float, float], data_m: tuple[float, float], window_m: float,
-    stretch_m: tuple[float, float] | None = None, excluded_m: Sequence[tuple[float, float]] = (),
+    survey_m: tuple[float, float],
+    data_m: tuple[float, float],
+    window_m: float,
+    stretch_m: tuple[float, float] | None = None,
+    excluded_m: Sequence[tuple[float, float]] = (),
     left_out_m: Sequence[tuple[float, float]] = (),
 ) -> list[tuple[float, float]]:
-    """The survey's extent where the pass has data, less ``left_out_m``, cut into equal windows of at most ``window_m`` [m].
+    """The survey's extent where the pass has data, less ``left_out_m``,
+    cut into equal windows of at most ``window_m`` [m].
 
     Parameters
     ----------
@@ -123,12 +127,16 @@ def survey_windows(
 
 
 def _survey_defects(run: Run, options: CalibrationOptions) -> list[tuple[float, float]]:
-    """The clear defects of the surveyed run's survey, on either rail (:func:`trackcal.calib.windows.survey_defects`)."""
+    """The clear defects of the surveyed run's survey, on either rail
+    (:func:`trackcal.calib.windows.survey_defects`)."""
     surveys = [survey_of(run, rail) for rail in RAILS]
     milepost = surveys[0][0]
     order = np.argsort(milepost)
     return survey_defects(
-        milepost[order], [z[order] for _, z in surveys], options.grid_spacing_m, tuple(options.band_m),
+        milepost[order],
+        [z[order] for _, z in surveys],
+        options.grid_spacing_m,
+        tuple(options.band_m),
         threshold_sd=options.defect_threshold_sd,
     )
 
@@ -140,15 +148,32 @@ def _finite_extent(milepost: np.ndarray, values: np.ndarray) -> tuple[float, flo
     return float(milepost[finite[0]]), float(milepost[finite[-1]])
 
 
-def _window_problems(windows, gridded, survey_m, survey_z, direction: int, rail: str, vehicle, problem_options: dict[str, Any],
-                     notes: list[str], *, run_name: str) -> list[tuple[tuple[float, float], CalibrationProblem]]:
+def _window_problems(
+    windows,
+    gridded,
+    survey_m,
+    survey_z,
+    direction: int,
+    rail: str,
+    vehicle,
+    problem_options: dict[str, Any],
+    notes: list[str],
+    *,
+    run_name: str,
+) -> list[tuple[tuple[float, float], CalibrationProblem]]:
     """One pass's problem on each of its survey windows; a window that cannot be built is left out, with a note why."""
     made = []
     for window in windows:
         try:
             problem = CalibrationProblem.from_gridded(
-                gridded, survey_m, survey_z, stretch_m=window, direction=direction, rail=rail,
-                vehicle=vehicle, **problem_start(problem_options, rail),
+                gridded,
+                survey_m,
+                survey_z,
+                stretch_m=window,
+                direction=direction,
+                rail=rail,
+                vehicle=vehicle,
+                **problem_start(problem_options, rail),
             )
         except ValueError as error:
             notes.append(f"{rail} rail, {run_name}: survey window {window[0]:.1f}-{window[1]:.1f} m left out ({error})")
@@ -157,8 +182,14 @@ def _window_problems(windows, gridded, survey_m, survey_z, direction: int, rail:
     return made
 
 
-def _joint_problem(survey_problems: list[CalibrationProblem], pass_of_problem: list[int], blocks, weight: float, rail: str,
-                   notes: list[str]) -> CalibrationProblem:
+def _joint_problem(
+    survey_problems: list[CalibrationProblem],
+    pass_of_problem: list[int],
+    blocks,
+    weight: float,
+    rail: str,
+    notes: list[str],
+) -> CalibrationProblem:
     """The survey windows of every pass and the passes' consistency on the blocks of common track, as one problem.
 
     Without a block, the survey windows pooled (and a note saying so).
@@ -168,24 +199,38 @@ def _joint_problem(survey_problems: list[CalibrationProblem], pass_of_problem: l
         consistency = LineConsistency.from_blocks(blocks, survey_samples=survey_samples, weight=weight)
         start = survey_problems[0].parameterisation.initial_values()
         consistency = consistency.reregistered(
-            start, survey_problems[0].variant, survey_problems[0].vehicle, survey_problems[0].smoothing_width_rad_per_m,
+            start,
+            survey_problems[0].variant,
+            survey_problems[0].vehicle,
+            survey_problems[0].smoothing_width_rad_per_m,
         )
         return joint(survey_problems, pass_of_problem, consistency)
-    notes.append(f"{rail} rail: no block of common track at a near-constant speed: the survey alone calibrates the chain")
+    notes.append(
+        f"{rail} rail: no block of common track at a near-constant speed: the survey alone calibrates the chain"
+    )
     return pooled(survey_problems, pass_of_problem=pass_of_problem, weighting="sample")
 
 
-def _line_record(run_names: list[str], used: dict[str, list[list[float]]], stretch_m: tuple[float, float], blocks,
-                 defects: Sequence[tuple[float, float]], options: CalibrationOptions) -> dict[str, Any]:
-    """What the parameter file records of a rail's line calibration: the runs, the survey used and left out, the blocks."""
+def _line_record(
+    run_names: list[str],
+    used: dict[str, list[list[float]]],
+    stretch_m: tuple[float, float],
+    blocks,
+    defects: Sequence[tuple[float, float]],
+    options: CalibrationOptions,
+) -> dict[str, Any]:
+    """What the parameter file records of a rail's line calibration:
+    the runs, the survey used and left out, the blocks."""
     return {
         "mode": "line",
         "runs": run_names,
         "survey_used_m": used,
         "surveyed_metres_used": {name: round(sum(w[1] - w[0] for w in windows), 2) for name, windows in used.items()},
         "survey_left_out_m": [[round(a, 3), round(b, 3)] for a, b in defects],
-        "survey_left_out_because": (f"clear defects of the survey: band-passed {options.band_m[0]:g}-{options.band_m[1]:g} m "
-                                    f"beyond {options.defect_threshold_sd:g} robust sd on either rail, +-{DEFECT_MARGIN_M:g} m"),
+        "survey_left_out_because": (
+            f"clear defects of the survey: band-passed {options.band_m[0]:g}-{options.band_m[1]:g} m "
+            f"beyond {options.defect_threshold_sd:g} robust sd on either rail, +-{DEFECT_MARGIN_M:g} m"
+        ),
         "stretch_m": [float(stretch_m[0]), float(stretch_m[1])],
         "consistency": {
             "weight": float(options.consistency_weight),
@@ -231,7 +276,11 @@ def line_problems(
         run = run if number == 0 else with_borrowed_survey(run, first)
         try:
             gridded, direction, _ = rail_displacements(
-                run, rails, delay_s=delay, antenna_from_axle1_m=options.antenna_from_axle1_m, grid_spacing_m=options.grid_spacing_m,
+                run,
+                rails,
+                delay_s=delay,
+                antenna_from_axle1_m=options.antenna_from_axle1_m,
+                grid_spacing_m=options.grid_spacing_m,
             )
         except (ConfigError, InputError) as error:
             raise ConfigError(f"{run.metadata.name}: cannot join the chain calibration: {error}") from None
@@ -239,9 +288,11 @@ def line_problems(
     result = LinePasses(problems={})
     defects = _survey_defects(first, options)
     if defects:
-        notes.append("survey left out of the misfit around its clear defects (band-passed beyond "
-                     f"{options.defect_threshold_sd:g} robust sd on either rail, +-{DEFECT_MARGIN_M:g} m): "
-                     + ", ".join(f"{a:.1f}-{b:.1f} m" for a, b in defects))
+        notes.append(
+            "survey left out of the misfit around its clear defects (band-passed beyond "
+            f"{options.defect_threshold_sd:g} robust sd on either rail, +-{DEFECT_MARGIN_M:g} m): "
+            + ", ".join(f"{a:.1f}-{b:.1f} m" for a, b in defects)
+        )
     for rail in rails:
         survey_problems, pass_of_problem, used = [], [], {}
         line: list[PassDisplacement] = []
@@ -253,9 +304,21 @@ def line_problems(
             data = _finite_extent(milepost, x1)
             if surveyed is None or data is None:
                 continue
-            windows = survey_windows(surveyed, data, options.survey_window_m, stretch_m, options.validation_windows_m, defects)
-            made = _window_problems(windows, gridded[rail], survey_m, survey_z, direction, rail, first.metadata.vehicle,
-                                    problem_options, notes, run_name=run.metadata.name)
+            windows = survey_windows(
+                surveyed, data, options.survey_window_m, stretch_m, options.validation_windows_m, defects
+            )
+            made = _window_problems(
+                windows,
+                gridded[rail],
+                survey_m,
+                survey_z,
+                direction,
+                rail,
+                first.metadata.vehicle,
+                problem_options,
+                notes,
+                run_name=run.metadata.name,
+            )
             if not made:
                 continue
             pass_number = max(pass_of_problem) + 1 if pass_of_problem else 0
@@ -264,18 +327,24 @@ def line_problems(
                 pass_of_problem.append(pass_number)
             used[run.metadata.name] = [[round(w[0], 3), round(w[1], 3)] for w, _ in made]
         if not survey_problems:
-            raise ConfigError(f"{rail} rail: no survey window could be built on any pass (see the notes: {'; '.join(notes)})")
+            raise ConfigError(
+                f"{rail} rail: no survey window could be built on any pass (see the notes: {'; '.join(notes)})"
+            )
         blocks = consistency_blocks(line, band_m=tuple(options.band_m), block_length_m=options.block_length_m)
         problem = _joint_problem(survey_problems, pass_of_problem, blocks, options.consistency_weight, rail, notes)
         result.problems[rail] = problem
         offset_names = problem.pass_offset_names
         result.survey_problems[rail] = [(p, offset_names[n]) for p, n in zip(survey_problems, pass_of_problem)]
-        result.record[rail] = _line_record([run.metadata.name for run, _, _ in passes], used, stretch_m, blocks, defects,
-                                           options)
+        result.record[rail] = _line_record(
+            [run.metadata.name for run, _, _ in passes], used, stretch_m, blocks, defects, options
+        )
         metres = result.record[rail]["surveyed_metres_used"]
         say(problem.describe())
-        say(f"  {rail} rail: survey used " + "; ".join(f"{name} {m:.1f} m" for name, m in metres.items())
-            + f"; {len(blocks)} blocks of common track ({sum(b.length_m for b in blocks):.0f} m)")
+        say(
+            f"  {rail} rail: survey used "
+            + "; ".join(f"{name} {m:.1f} m" for name, m in metres.items())
+            + f"; {len(blocks)} blocks of common track ({sum(b.length_m for b in blocks):.0f} m)"
+        )
     result.notes = notes
     for note in notes:
         say("  " + note)

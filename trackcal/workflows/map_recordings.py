@@ -49,7 +49,10 @@ class MapRecordings:
     def summary(self) -> str:
         """One line: how many of the map's runs were found, and the names of those that were not."""
         total = len(self.found) + len(self.missing)
-        text = f"line map {self.map_path}: {len(self.found)} of its {total} runs found under {', '.join(str(p) for p in self.searched)}"
+        text = (
+            f"line map {self.map_path}: {len(self.found)} of its {total} runs "
+            f"found under {', '.join(str(p) for p in self.searched)}"
+        )
         if self.missing:
             text += f"; not found (left out): {', '.join(record.name for record in self.missing)}"
         return text
@@ -81,7 +84,9 @@ def run_folders_under(folder: Path, depth: int = SEARCH_DEPTH) -> list[Path]:
     return found
 
 
-def find_map_recordings(map_path: str | Path, folders: Sequence[str | Path], *, exclude: Sequence[str | Path] = ()) -> MapRecordings:
+def find_map_recordings(
+    map_path: str | Path, folders: Sequence[str | Path], *, exclude: Sequence[str | Path] = ()
+) -> MapRecordings:
     """The map's runs matched to run folders under ``folders`` by their recordings' hashes.
 
     Parameters

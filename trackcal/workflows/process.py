@@ -46,7 +46,6 @@ __all__ = [
 ]
 
 
-
 @dataclass(frozen=True)
 class ProcessingOptions:
     """Options of :func:`process_run`.
@@ -104,7 +103,9 @@ class ProcessingResult:
 
     def log(self, run: Run) -> dict[str, Any]:
         """The processing log as a JSON-ready mapping."""
-        speed = self.positions.speed_m_per_s[self.positions.moving] if np.any(self.positions.moving) else np.array([0.0])
+        speed = (
+            self.positions.speed_m_per_s[self.positions.moving] if np.any(self.positions.moving) else np.array([0.0])
+        )
         info = self.positions.transform_info
         return {
             "trackcal_version": __version__,
@@ -136,7 +137,11 @@ class ProcessingResult:
                 {"start_s": float(g.start_s), "end_s": float(g.end_s), "duration_s": float(g.duration_s)}
                 for g in self.positions.gaps
             ],
-            "speed_m_per_s": {"min_moving": float(speed.min()), "max": float(speed.max()), "mean_moving": float(speed.mean())},
+            "speed_m_per_s": {
+                "min_moving": float(speed.min()),
+                "max": float(speed.max()),
+                "mean_moving": float(speed.mean()),
+            },
             "milepost_range_m": [float(np.nanmin(self.milepost_m)), float(np.nanmax(self.milepost_m))],
             "line_speed_km_per_h": self.line_speed_km_per_h,
             "nrv_limits": self.nrv_limits.__dict__,
@@ -168,14 +173,19 @@ def _check_same_vehicle(parameters: CalibratedParameters, rail: str, run_vehicle
     source = parameters.source or "parameters"
     if abs(float(calibrated.wheelbase_m) - float(run_vehicle.wheelbase_m)) > SAME_WHEELBASE_M:
         raise InputError(
-            source, f"the {rail} rail was calibrated for a bogie of wheelbase {float(calibrated.wheelbase_m):g} m and the run's "
-            f"(run.yaml vehicle.wheelbase_m) is {float(run_vehicle.wheelbase_m):g} m: another vehicle type; calibrate it on its own",
+            source,
+            f"the {rail} rail was calibrated for a bogie of wheelbase "
+            f"{float(calibrated.wheelbase_m):g} m and the run's "
+            f"(run.yaml vehicle.wheelbase_m) is {float(run_vehicle.wheelbase_m):g} m: "
+            f"another vehicle type; calibrate it on its own",
             column=f"rails.{rail}.vehicle.wheelbase_m",
         )
     if abs(float(calibrated.m1_kg) / float(run_vehicle.m1_kg) - 1.0) > SAME_UNSPRUNG_MASS_FRACTION:
         raise InputError(
-            source, f"the {rail} rail was calibrated for an unsprung mass of {float(calibrated.m1_kg):g} kg and the run's "
-            f"(run.yaml vehicle.m1_kg) is {float(run_vehicle.m1_kg):g} kg (more than {100 * SAME_UNSPRUNG_MASS_FRACTION:.0f} % apart): "
+            source,
+            f"the {rail} rail was calibrated for an unsprung mass of {float(calibrated.m1_kg):g} kg and the run's "
+            f"(run.yaml vehicle.m1_kg) is {float(run_vehicle.m1_kg):g} kg "
+            f"(more than {100 * SAME_UNSPRUNG_MASS_FRACTION:.0f} % apart): "
             "another vehicle type; calibrate it on its own",
             column=f"rails.{rail}.vehicle.m1_kg",
         )
@@ -203,11 +213,11 @@ def rail_corrections(
     vehicles: dict[str, VehicleParameters] = {}
     for rail in rails:
         if rail not in parameters.rails:
-
             raise InputError(
                 parameters.source or "parameters",
                 f"the parameter set ({parameters.kind}) has no block for the {rail} rail (it has: "
-                f"{', '.join(parameters.rails) or 'none'}); --params needs a filter or calibrated parameter file with a block per rail",
+                f"{', '.join(parameters.rails) or 'none'}); "
+                f"--params needs a filter or calibrated parameter file with a block per rail",
                 column="rails",
             )
         rail_parameters = parameters.rails[rail]
@@ -227,9 +237,18 @@ def rail_corrections(
         # the same correction split into what acts in time and what in space, for the
         # local-speed chain (mode 'auto' takes it where the speed varies); the other
         # modes call the combined operator exactly as before
-        operators[rail] = split_correction(
-            parameters.variant, rail_parameters.values, vehicle, parameters.smoothing_width_rad_per_m, offset, combined=combined
-        ) if parameters.variant in SPLIT_VARIANTS else combined
+        operators[rail] = (
+            split_correction(
+                parameters.variant,
+                rail_parameters.values,
+                vehicle,
+                parameters.smoothing_width_rad_per_m,
+                offset,
+                combined=combined,
+            )
+            if parameters.variant in SPLIT_VARIANTS
+            else combined
+        )
     return operators, vehicles, notes
 
 
@@ -245,8 +264,12 @@ def system_delay(parameters: CalibratedParameters, options: ProcessingOptions) -
     if timing is None:
         return 0.0, "timing: no system delay (the parameter set has no timing block)"
     error = "" if timing.delay_standard_error_s is None else f" +- {timing.delay_standard_error_s:.3f}"
-    where = "" if timing.separable else " (not separated from the calibration passes' GPS bias: " + timing.assumption + ")"
-    return float(timing.delay_s), f"timing: system delay {timing.delay_s:.4f}{error} s from the parameter file ({timing.method}){where}"
+    where = (
+        "" if timing.separable else " (not separated from the calibration passes' GPS bias: " + timing.assumption + ")"
+    )
+    return float(
+        timing.delay_s
+    ), f"timing: system delay {timing.delay_s:.4f}{error} s from the parameter file ({timing.method}){where}"
 
 
 def is_calibration_run(run: Run, parameters: CalibratedParameters) -> bool:
@@ -257,7 +280,9 @@ def is_calibration_run(run: Run, parameters: CalibratedParameters) -> bool:
 
 def _variant_operator(apply_variant, parameters, values, vehicle, offset) -> SpectrumOperator:
     def operator(spectrum, k, speed):
-        return apply_variant(spectrum, k, speed, parameters.variant, values, vehicle, parameters.smoothing_width_rad_per_m, offset)
+        return apply_variant(
+            spectrum, k, speed, parameters.variant, values, vehicle, parameters.smoothing_width_rad_per_m, offset
+        )
 
     return operator
 
@@ -291,8 +316,12 @@ def process_run(
     if run.metadata.vehicle_defaulted:
         notes.append("run.yaml gives no " + ", ".join(run.metadata.vehicle_defaulted) + ": Table 3 values used")
     rails = sorted({c.rail for c in run.metadata.accelerometers.channels})
-    apply_offset = is_calibration_run(run, parameters) if options.apply_position_offset is None else options.apply_position_offset
-    operators, vehicles, correction_notes = rail_corrections(parameters, rails, run.metadata.vehicle, apply_position_offset=apply_offset)
+    apply_offset = (
+        is_calibration_run(run, parameters) if options.apply_position_offset is None else options.apply_position_offset
+    )
+    operators, vehicles, correction_notes = rail_corrections(
+        parameters, rails, run.metadata.vehicle, apply_position_offset=apply_offset
+    )
     notes.extend(correction_notes)
     delay, delay_note = system_delay(parameters, options)
     notes.append(delay_note)
@@ -312,7 +341,6 @@ def process_run(
     )
     notes.extend(profiles.notes)
     if profiles.milepost_m.size == 0:
-
         dropped = [note for note in profiles.notes if "dropped" in note or "no moving segment" in note]
         raise InputError(
             Path(run.path or "run") / "accel.csv",
@@ -360,7 +388,12 @@ def write_outputs(result: ProcessingResult, run: Run, out_dir: str | Path) -> di
     """
     out_dir = Path(out_dir)
     log = result.log(run)
-    names = {"profile": "profile.csv", "defects": "defects.csv", "log_json": "processing-log.json", "log_text": "processing-log.txt"}
+    names = {
+        "profile": "profile.csv",
+        "defects": "defects.csv",
+        "log_json": "processing-log.json",
+        "log_text": "processing-log.txt",
+    }
     with atomic_output_dir(out_dir) as staging:
         write_profile_csv(staging / names["profile"], result.milepost_m, result.z_mm["left"], result.z_mm["right"])
         write_defects_csv(staging / names["defects"], result.defects)
@@ -374,21 +407,37 @@ def processing_log_text(log: Mapping[str, Any]) -> str:
         f"trackcal {log['trackcal_version']} processing log",
         f"run: {log['run']['name']} ({log['run']['path']})",
         f"parameters: {log['parameters']['source']}",
-        f"model variant: {log['parameters']['variant']} (smoothing width {log['parameters']['smoothing_width_rad_per_m']} rad/m)",
+        f"model variant: {log['parameters']['variant']} "
+        f"(smoothing width {log['parameters']['smoothing_width_rad_per_m']} rad/m)",
     ]
     for rail, vehicle in log["parameters"]["vehicle"].items():
         lines.append(f"vehicle ({rail} rail): " + ", ".join(f"{k}={v:g}" for k, v in vehicle.items()))
     if log["parameters"]["vehicle_defaulted_from_table3"]:
-        lines.append("vehicle entries missing from run.yaml, Table 3 used: " + ", ".join(log["parameters"]["vehicle_defaulted_from_table3"]))
+        lines.append(
+            "vehicle entries missing from run.yaml, Table 3 used: "
+            + ", ".join(log["parameters"]["vehicle_defaulted_from_table3"])
+        )
     crs = log["crs"]
-    lines.append(f"CRS: {crs['survey_crs']} via {crs['operation']} (stated accuracy {crs['stated_accuracy_m']} m, grid used: {crs['grid_used']})")
+    lines.append(
+        f"CRS: {crs['survey_crs']} via {crs['operation']} "
+        f"(stated accuracy {crs['stated_accuracy_m']} m, grid used: {crs['grid_used']})"
+    )
     lines.append(f"CRS pipeline: {crs['pipeline']}")
     gaps = log["gps_gaps"]
-    lines.append(f"GPS gaps bridged: {len(gaps)}" + "".join(f"\n  {g['start_s']:.2f}-{g['end_s']:.2f} s ({g['duration_s']:.2f} s)" for g in gaps))
+    lines.append(
+        f"GPS gaps bridged: {len(gaps)}"
+        + "".join(f"\n  {g['start_s']:.2f}-{g['end_s']:.2f} s ({g['duration_s']:.2f} s)" for g in gaps)
+    )
     speed = log["speed_m_per_s"]
-    lines.append(f"speed: {speed['min_moving'] * 3.6:.1f}-{speed['max'] * 3.6:.1f} km/h while moving (mean {speed['mean_moving'] * 3.6:.1f} km/h)")
+    lines.append(
+        f"speed: {speed['min_moving'] * 3.6:.1f}-{speed['max'] * 3.6:.1f} km/h "
+        f"while moving (mean {speed['mean_moving'] * 3.6:.1f} km/h)"
+    )
     lines.append(f"milepost range: {log['milepost_range_m'][0]:.1f} to {log['milepost_range_m'][1]:.1f} m")
-    lines.append(f"defects (NRV 7-3-5.5, line speed {log['line_speed_km_per_h']:.0f} km/h): left {log['defect_count']['left']}, right {log['defect_count']['right']}")
+    lines.append(
+        f"defects (NRV 7-3-5.5, line speed {log['line_speed_km_per_h']:.0f} km/h): "
+        f"left {log['defect_count']['left']}, right {log['defect_count']['right']}"
+    )
     lines.append("notes:")
     lines.extend(f"  - {note}" for note in log["notes"])
     return "\n".join(lines) + "\n"

@@ -49,7 +49,11 @@ def rail_displacements(
             raise ConfigError(f"--rails: the run has no channel on the {rail!r} rail (it has: {', '.join(known)})")
         gridded = [
             axle_box_displacement(
-                run_data.accel.time_s, run_data.accel.channels[c.name], positions.milepost_m, positions.speed_m_per_s, options,
+                run_data.accel.time_s,
+                run_data.accel.channels[c.name],
+                positions.milepost_m,
+                positions.speed_m_per_s,
+                options,
                 offset_along_travel_m=axle_offset_along_travel_m(c.axle, vehicle.wheelbase_m),
             )
             for c in channels
@@ -59,7 +63,8 @@ def rail_displacements(
             dropped = [note for note in notes if "dropped" in note or "milepost:" in note]
             raise InputError(
                 Path(run_data.path or "run") / "accel.csv",
-                f"the {rail} rail gives no displacement on the milepost grid: no moving segment of the run is long enough "
+                f"the {rail} rail gives no displacement on the milepost grid: "
+                f"no moving segment of the run is long enough "
                 f"to integrate (positions from gps.csv and trolley.csv: {'; '.join(dropped) or 'none'})",
             )
         displacements[rail] = gridded
@@ -69,7 +74,9 @@ def rail_displacements(
 def survey_of(run_data: Run, rail: str) -> tuple[np.ndarray, np.ndarray]:
     """A rail's trolley survey: (milepost [m], z [m]) of every row."""
     if run_data.trolley is None:
-        raise InputError(run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv")
+        raise InputError(
+            run_data.path or "run", "calibration needs trolley.csv in the run folder", column="trolley.csv"
+        )
     milepost, _ = run_data.survey_mileposts
     z_mm = run_data.trolley.z_left_mm if rail == "left" else run_data.trolley.z_right_mm
     return np.asarray(milepost, dtype=float), np.asarray(z_mm, dtype=float) * 1e-3

@@ -135,8 +135,16 @@ def write_tdms(
     increment = 1.0 / run.metadata.accelerometers.sample_rate_hz
     start = np.datetime64(start_utc.astimezone(datetime.timezone.utc).replace(tzinfo=None), "us") if start_utc else None
     channels = {channel: run.accel.channels[name] * factor for name, channel in names.items()}
-    tdms.write_tdms(path, TDMS_GROUP, channels, increment_s=increment, unit=unit, start=start, name=run.metadata.name,
-                    segment_samples=SEGMENT_SAMPLES)
+    tdms.write_tdms(
+        path,
+        TDMS_GROUP,
+        channels,
+        increment_s=increment,
+        unit=unit,
+        start=start,
+        name=run.metadata.name,
+        segment_samples=SEGMENT_SAMPLES,
+    )
     return {name: f"{TDMS_GROUP}/{channel}" for name, channel in names.items()}
 
 

@@ -176,7 +176,9 @@ def read_import_metadata(path: str | Path) -> ImportMetadata:
                 )
             sources[str(name)] = source.strip()
             if "sensitivity_mV_per_g" in entry:
-                sensitivities[str(name)] = number(entry.pop("sensitivity_mV_per_g"), path, f"{key}.sensitivity_mV_per_g", positive=True)
+                sensitivities[str(name)] = number(
+                    entry.pop("sensitivity_mV_per_g"), path, f"{key}.sensitivity_mV_per_g", positive=True
+                )
     metadata = metadata_from_document(document, path)  # run.yaml's schema, the import's own keys taken out
     if "name" not in document:
         metadata = dataclasses.replace(metadata, name=path.stem)
@@ -194,7 +196,7 @@ def _read_accelerations(path: Path, meta: ImportMetadata) -> LoggerRecording:
         return read_accel_csv(path, sources, meta.metadata.accelerometers.sample_rate_hz)
     raise InputError(
         path,
-        f"unknown kind of accelerations file {path.suffix!r}: trackcal reads " f"{', '.join(sorted(ACCEL_SUFFIXES))}",
+        f"unknown kind of accelerations file {path.suffix!r}: trackcal reads {', '.join(sorted(ACCEL_SUFFIXES))}",
     )
 
 
@@ -234,7 +236,7 @@ def _channel_scales(recording: LoggerRecording, meta: ImportMetadata) -> list[di
             if sensitivity is None:
                 raise InputError(
                     meta.path,
-                    f"channel {channel.name!r} is in {unit} in {recording.path.name}: give its " "sensitivity_mV_per_g",
+                    f"channel {channel.name!r} is in {unit} in {recording.path.name}: give its sensitivity_mV_per_g",
                     column=f"accelerometers.channels.{channel.name}.sensitivity_mV_per_g",
                 )
             per_g = (1.0 if unit == "mV" else 1000.0) / sensitivity
@@ -325,8 +327,10 @@ def _offset_from_files(recording: LoggerRecording, gps: GpsLog, clock: dict[str,
         # no date in the log: the fix nearest in time of day to the logger's start, within half a day either way
         files_offset = (float(gps.time_s[0]) - start_of_day + 43200.0) % 86400.0 - 43200.0
         clock["from_files_s"] = files_offset
-        clock["date"] = (f"the GPS log has no date (no RMC): its times of day are taken on the logger's UTC day "
-                         f"{start.date().isoformat()}, the nearer day where they are 12 h or more apart")
+        clock["date"] = (
+            f"the GPS log has no date (no RMC): its times of day are taken on the logger's UTC day "
+            f"{start.date().isoformat()}, the nearer day where they are 12 h or more apart"
+        )
     return files_offset
 
 

@@ -106,21 +106,23 @@ class TimingCalibration:
         estimate = self.estimate
         runs = []
         for index, lags in enumerate(self.passes):
-            runs.append({
-                "run": lags.run_path or lags.run_name,
-                "name": lags.run_name,
-                "data_sha256": lags.data_sha256,
-                "travel": lags.travel,
-                "survey": lags.survey,
-                "bias_m": estimate.bias_m[index],
-                "windows_m": [list(window) for window in lags.windows_m],
-                "lags_m": [float(v) for v in lags.lag_m],
-                "speed_m_per_s": [float(v) for v in lags.speed_m_per_s],
-                "time_s": [float(v) for v in lags.time_s],
-                "correlation": [float(v) for v in lags.correlation],
-                "along_track_std_m": lags.along_track_std_m,
-                "gps_bias_rms_m": lags.gps_bias_rms_m,
-            })
+            runs.append(
+                {
+                    "run": lags.run_path or lags.run_name,
+                    "name": lags.run_name,
+                    "data_sha256": lags.data_sha256,
+                    "travel": lags.travel,
+                    "survey": lags.survey,
+                    "bias_m": estimate.bias_m[index],
+                    "windows_m": [list(window) for window in lags.windows_m],
+                    "lags_m": [float(v) for v in lags.lag_m],
+                    "speed_m_per_s": [float(v) for v in lags.speed_m_per_s],
+                    "time_s": [float(v) for v in lags.time_s],
+                    "correlation": [float(v) for v in lags.correlation],
+                    "along_track_std_m": lags.along_track_std_m,
+                    "gps_bias_rms_m": lags.gps_bias_rms_m,
+                }
+            )
         diagnostics = {
             "within_delay_s": _finite(estimate.within_delay_s),
             "within_standard_error_s": _finite(estimate.within_standard_error_s),
@@ -198,8 +200,12 @@ def measure_lags(
     if run.trolley is None:
         raise ConfigError(f"{run.metadata.name}: measuring the delay needs a trolley survey of the stretch")
     options = ProcessingOptions(
-        chain=ChainOptions(grid_spacing_m=grid_spacing_m, smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m),
-        delay_s=delay_s, antenna_from_axle1_m=antenna_from_axle1_m, apply_position_offset=False,
+        chain=ChainOptions(
+            grid_spacing_m=grid_spacing_m, smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m
+        ),
+        delay_s=delay_s,
+        antenna_from_axle1_m=antenna_from_axle1_m,
+        apply_position_offset=False,
     )
     processing = process_run(run, parameters, options)
     grid = processing.milepost_m
@@ -209,7 +215,10 @@ def measure_lags(
     for rail in RAILS:
         z = processing.z_mm.get(rail)
         if z is not None:
-            signals[rail] = (_bandpassed(grid, z, grid_spacing_m, band, bandpass), _bandpassed(grid, trolley[rail], grid_spacing_m, band, bandpass))
+            signals[rail] = (
+                _bandpassed(grid, z, grid_spacing_m, band, bandpass),
+                _bandpassed(grid, trolley[rail], grid_spacing_m, band, bandpass),
+            )
     if not signals:
         raise ConfigError(f"{run.metadata.name}: no rail gave a profile to compare with the trolley")
     edges = _window_edges(grid, trolley, stretch_m, window_m, max_shift_m, run.metadata.name)
@@ -220,7 +229,10 @@ def measure_lags(
         lag, score = _window_lag(grid, signals, a, b, shifts)
         moving = positions.moving & (positions.milepost_m >= a) & (positions.milepost_m <= b)
         if lag is None or score < minimum_correlation or not np.any(moving):
-            notes.append(f"window {a:.1f}-{b:.1f} m dropped (correlation {score:.2f}{', peak on the search edge' if lag is None else ''})")
+            notes.append(
+                f"window {a:.1f}-{b:.1f} m dropped "
+                f"(correlation {score:.2f}{', peak on the search edge' if lag is None else ''})"
+            )
             continue
         windows.append((float(a), float(b)))
         lags.append(lag)
@@ -250,7 +262,9 @@ def _window_edges(grid, trolley, stretch_m, window_m: float, max_shift_m: float,
         raise ConfigError(f"{name}: the trolley survey does not meet the run's profile")
     first, last = max(stretch_m[0], grid[surveyed].min() + 5.0), min(stretch_m[1], grid[surveyed].max() - 5.0)
     if last - first < 2 * max_shift_m:
-        raise ConfigError(f"{name}: the survey covers too little of the stretch ({last - first:.1f} m) to measure a lag")
+        raise ConfigError(
+            f"{name}: the survey covers too little of the stretch ({last - first:.1f} m) to measure a lag"
+        )
     count = max(1, int(np.floor((last - first) / window_m + 0.5)))
     return np.linspace(first, last, count + 1)
 
@@ -268,7 +282,8 @@ def _bandpassed(grid: np.ndarray, values: np.ndarray, spacing_m: float, band, ba
 
 
 def _window_lag(grid, signals, a, b, shifts) -> tuple[float | None, float]:
-    """The shift (added to the run's mileposts) that best aligns the run with the trolley on [a, b], and its correlation."""
+    """The shift (added to the run's mileposts) that best aligns
+    the run with the trolley on [a, b], and its correlation."""
     inside = (grid >= a) & (grid <= b)
     g = grid[inside]
     scores = np.zeros(shifts.size)
@@ -335,16 +350,24 @@ def calibrate_timing(
         borrowed = run.trolley is None
         run = with_borrowed_survey(run, runs[0])
         lags = measure_lags(
-            run, undelayed, stretch_m, window_m=options.timing_window_m, band_m=options.timing_band_m,
-            antenna_from_axle1_m=options.antenna_from_axle1_m, grid_spacing_m=options.grid_spacing_m,
+            run,
+            undelayed,
+            stretch_m,
+            window_m=options.timing_window_m,
+            band_m=options.timing_band_m,
+            antenna_from_axle1_m=options.antenna_from_axle1_m,
+            grid_spacing_m=options.grid_spacing_m,
         )
         lags.survey = "borrowed" if borrowed else "own"
         if lags.lag_m.size == 0:
             raise ConfigError(f"{run.metadata.name}: no window of the stretch gave a lag ({'; '.join(lags.notes)})")
         say(
             f"pass {run.metadata.name}: {lags.travel}, {np.mean(lags.speed_m_per_s) * 3.6:.1f} km/h, lags "
-            + ", ".join(f"{v:+.2f}" for v in lags.lag_m) + " m (correlation "
-            + ", ".join(f"{c:.2f}" for c in lags.correlation) + ")" + ("; survey of the first run" if borrowed else "")
+            + ", ".join(f"{v:+.2f}" for v in lags.lag_m)
+            + " m (correlation "
+            + ", ".join(f"{c:.2f}" for c in lags.correlation)
+            + ")"
+            + ("; survey of the first run" if borrowed else "")
         )
         for note in lags.notes:
             say(f"  {note}")
@@ -354,7 +377,10 @@ def calibrate_timing(
         # the GPS bias each pass's survey tie saw, not the tie's posterior along the track: that posterior
         # is a smoother's statement about a correlated bias and proved too confident on simulated passes
         # (0.32 m stated, biases of 0.6-0.7 m found)
-        priors = [UNTIED_BIAS_PRIOR_M if p.gps_bias_rms_m is None else max(p.gps_bias_rms_m, DEFAULT_BIAS_FLOOR_M) for p in passes]
+        priors = [
+            UNTIED_BIAS_PRIOR_M if p.gps_bias_rms_m is None else max(p.gps_bias_rms_m, DEFAULT_BIAS_FLOOR_M)
+            for p in passes
+        ]
         bias_prior = float(np.sqrt(np.mean(np.square(priors))))
     estimate = estimate_delay(
         np.concatenate([p.lag_m for p in passes]),

@@ -33,8 +33,14 @@ from trackcal.report.line_view import write_line_view
 from trackcal.workflows.process import rail_corrections
 from trackcal.workflows.checks import check_range_in_survey, survey_extent_m
 
-__all__ = ["ValidationOutcome", "trolley_on_grid", "validate_run", "correction_response", "validation_figures", "write_validation"]
-
+__all__ = [
+    "ValidationOutcome",
+    "trolley_on_grid",
+    "validate_run",
+    "correction_response",
+    "validation_figures",
+    "write_validation",
+]
 
 
 @dataclass
@@ -123,7 +129,9 @@ def validate_run(
     """
     window = (float(min(window_m)), float(max(window_m)))
 
-    check_range_in_survey(window, survey_extent_m(run), path=Path(run.path or "run") / "trolley.csv", option="--window", what="window")
+    check_range_in_survey(
+        window, survey_extent_m(run), path=Path(run.path or "run") / "trolley.csv", option="--window", what="window"
+    )
     stretch = parameters.provenance.get("stretch_m") if parameters.provenance else None
     stretch = tuple(float(v) for v in stretch) if stretch else None
     overlap = check_overlap(window, stretch, allow=allow_overlap)
@@ -145,15 +153,23 @@ def validate_run(
             continue
         common &= np.isfinite(z[inside]) & np.isfinite(trolley[rail])
     if not np.any(common):
-        raise InputError(run.path or "run", f"no milepost of the window {window[0]:.1f}-{window[1]:.1f} m has both an inertial and a trolley profile")
+        raise InputError(
+            run.path or "run",
+            f"no milepost of the window {window[0]:.1f}-{window[1]:.1f} m has both an inertial and a trolley profile",
+        )
     # one contiguous block, so that band-pass filters and lags see a uniform grid
     first, last = np.flatnonzero(common)[[0, -1]]
     if not np.all(common[first : last + 1]):
-        notes.append("the window has gaps in the inertial or trolley profile; compared from the first to the last point with both")
+        notes.append(
+            "the window has gaps in the inertial or trolley profile; "
+            "compared from the first to the last point with both"
+        )
     block = slice(first, last + 1)
     milepost = milepost[block]
     if milepost[-1] - milepost[0] < 0.9 * (window[1] - window[0]):
-        notes.append(f"only {milepost[-1] - milepost[0]:.0f} m of the {window[1] - window[0]:.0f} m window have both profiles")
+        notes.append(
+            f"only {milepost[-1] - milepost[0]:.0f} m of the {window[1] - window[0]:.0f} m window have both profiles"
+        )
     for rail in RAILS:
         z = processing.z_mm.get(rail)
         if z is None:
@@ -166,9 +182,18 @@ def validate_run(
         inertial_mm[rail], trolley_mm[rail] = inertial, reference
         comparisons[rail] = compare_profiles(milepost, inertial, reference, rail=rail, spacing_m=spacing)
     limits, line_speed = processing.nrv_limits, processing.line_speed_km_per_h
-    inertial_defects = [d for rail in inertial_mm for d in find_defects(milepost, inertial_mm[rail], rail, limits, line_speed)]
-    trolley_defects = [d for rail in trolley_mm for d in find_defects(milepost, trolley_mm[rail], rail, limits, line_speed)]
-    matching = match_defects(inertial_defects, trolley_defects, max_distance_m=max_defect_distance_m, window_length_m=float(milepost[-1] - milepost[0]))
+    inertial_defects = [
+        d for rail in inertial_mm for d in find_defects(milepost, inertial_mm[rail], rail, limits, line_speed)
+    ]
+    trolley_defects = [
+        d for rail in trolley_mm for d in find_defects(milepost, trolley_mm[rail], rail, limits, line_speed)
+    ]
+    matching = match_defects(
+        inertial_defects,
+        trolley_defects,
+        max_distance_m=max_defect_distance_m,
+        window_length_m=float(milepost[-1] - milepost[0]),
+    )
     provenance = {
         "run": run.metadata.name,
         "run_sha256": run.sha256,
@@ -201,11 +226,15 @@ def correction_response(outcome: ValidationOutcome, wavelength_m: np.ndarray) ->
     speed = float(np.mean(moving_speed)) if moving_speed.size else 10.0
     k = 2 * np.pi / np.asarray(wavelength_m, dtype=float)
     run_vehicle = next(iter(processing.vehicles.values()))
-    operators, _, _ = rail_corrections(processing.parameters, list(processing.vehicles), run_vehicle, apply_position_offset=False)
+    operators, _, _ = rail_corrections(
+        processing.parameters, list(processing.vehicles), run_vehicle, apply_position_offset=False
+    )
     return {rail: operator(np.ones_like(k, dtype=complex), k, speed) for rail, operator in operators.items()}
 
 
-def gain_standard_error(parameters: Any, rail: str, speed_m_per_s: float | None, bands: tuple[str, ...] = ("D1", "D2")) -> float | None:
+def gain_standard_error(
+    parameters: Any, rail: str, speed_m_per_s: float | None, bands: tuple[str, ...] = ("D1", "D2")
+) -> float | None:
     """The calibrated chain's gain standard error [share] for ``rail`` at the speed nearest ``speed_m_per_s``.
 
     The largest over ``bands`` of what the parameter file records
@@ -243,22 +272,36 @@ def validation_figures(outcome: ValidationOutcome) -> dict[str, Any]:
     axes = fig.subplots(len(outcome.inertial_mm), 1, sharex=True, squeeze=False)[:, 0]
     for ax, rail in zip(axes, outcome.inertial_mm):
         plotting.plot_profile_comparison(
-            outcome.milepost_m, outcome.inertial_mm[rail], outcome.trolley_mm[rail], rail=rail, calibration_stretch_m=stretch,
-            gain_standard_error=gain_standard_error(outcome.processing.parameters, rail, _moving_speed(outcome.processing)), ax=ax,
+            outcome.milepost_m,
+            outcome.inertial_mm[rail],
+            outcome.trolley_mm[rail],
+            rail=rail,
+            calibration_stretch_m=stretch,
+            gain_standard_error=gain_standard_error(
+                outcome.processing.parameters, rail, _moving_speed(outcome.processing)
+            ),
+            ax=ax,
         )
     figures["profiles"] = fig
 
     limits = outcome.processing.nrv_limits
     figures["defect_map"] = plotting.plot_defect_map(
-        outcome.inertial_defects, outcome.trolley_defects, window_m=outcome.window_m,
-        limits_mm={"difference": limits.difference_mm, "variation": limits.variation_limit_mm(outcome.processing.line_speed_km_per_h)},
+        outcome.inertial_defects,
+        outcome.trolley_defects,
+        window_m=outcome.window_m,
+        limits_mm={
+            "difference": limits.difference_mm,
+            "variation": limits.variation_limit_mm(outcome.processing.line_speed_km_per_h),
+        },
         fig=plotting.new_figure(figsize=(10, 5)),
     )
     spacing = float(np.median(np.diff(outcome.milepost_m)))
     fig = plotting.new_figure(figsize=(10, 4.5))
     axes = fig.subplots(1, len(outcome.inertial_mm), squeeze=False)[0]
     for ax, rail in zip(axes, outcome.inertial_mm):
-        plotting.plot_spectrum({"inertial": outcome.inertial_mm[rail], "trolley": outcome.trolley_mm[rail]}, spacing, rail=rail, ax=ax)
+        plotting.plot_spectrum(
+            {"inertial": outcome.inertial_mm[rail], "trolley": outcome.trolley_mm[rail]}, spacing, rail=rail, ax=ax
+        )
     figures["spectrum"] = fig
 
     fig = plotting.new_figure(figsize=(10, 4.5))
@@ -271,11 +314,16 @@ def validation_figures(outcome: ValidationOutcome) -> dict[str, Any]:
     if parameters.variant == "paper" and all(p.filter is not None for p in parameters.rails.values()):
         reference = {rail: p.filter for rail, p in paper_parameters().rails.items()}
         figures["filter_functions"] = plotting.plot_filter_functions(
-            {rail: p.filter for rail, p in parameters.rails.items()}, reference=reference, fig=plotting.new_figure(figsize=(11, 4.5))
+            {rail: p.filter for rail, p in parameters.rails.items()},
+            reference=reference,
+            fig=plotting.new_figure(figsize=(11, 4.5)),
         )
     wavelength = np.geomspace(2.0, 300.0, 400)
     figures["correction_response"] = plotting.plot_correction_response(
-        wavelength, correction_response(outcome, wavelength), ax=None, title=f"correction Z/X1 at the mean speed ({parameters.variant} variant)"
+        wavelength,
+        correction_response(outcome, wavelength),
+        ax=None,
+        title=f"correction Z/X1 at the mean speed ({parameters.variant} variant)",
     ).figure
     return figures
 
@@ -310,7 +358,15 @@ def write_validation(
     glance = glance_section(outcome.result, figures.get("profiles"), headline_extra)
     sections = [glance] + list(extra_sections) + validation_sections(outcome.result)
     others = [figure for stem, figure in figures.items() if stem != "profiles"]
-    sections.append(ReportSection("Figures", "Defect map (NRV 7-3-5.5), spectral amplitude with the EN 13848 bands, Bland-Altman, and the calibrated correction.", figures=others, tables=[]))
+    sections.append(
+        ReportSection(
+            "Figures",
+            "Defect map (NRV 7-3-5.5), spectral amplitude with the EN 13848 bands, "
+            "Bland-Altman, and the calibrated correction.",
+            figures=others,
+            tables=[],
+        )
+    )
     with atomic_output_dir(out_dir) as staging:
         write_utf8(staging / "metrics.json", json.dumps(document, indent=2, allow_nan=False) + "\n")
         figure_dir = staging / "figures"

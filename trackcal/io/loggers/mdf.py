@@ -103,14 +103,14 @@ def _locate(path: Path, mdf: MDF, source: str) -> tuple[int, int]:
                 return found_group, index
         raise InputError(
             path,
-            f"channel {name!r} is not in data group {group}; it is in " f"{', '.join(str(g) for g, _ in occurrences)}",
+            f"channel {name!r} is not in data group {group}; it is in {', '.join(str(g) for g, _ in occurrences)}",
             column=source,
         )
     if len(occurrences) > 1:
         groups = ", ".join(str(g) for g, _ in occurrences)
         raise InputError(
             path,
-            f"channel {name!r} is in several data groups ({groups}); name one as " f"'{name}@{occurrences[0][0]}'",
+            f"channel {name!r} is in several data groups ({groups}); name one as '{name}@{occurrences[0][0]}'",
             column=source,
         )
     return occurrences[0]
@@ -169,7 +169,8 @@ def write_mdf(
     start_utc: datetime.datetime,
     comment: str = "axle-box accelerations",
 ) -> None:
-    """Channels on one time base as an MDF 4.10 file (asammdf), with a 1 Hz ``logger_status`` data group as a logger adds.
+    """Channels on one time base as an MDF 4.10 file (asammdf),
+    with a 1 Hz ``logger_status`` data group as a logger adds.
 
     Parameters
     ----------
@@ -188,9 +189,10 @@ def write_mdf(
     """
     mdf = MDF(version="4.10")
     mdf.header.start_time = start_utc.astimezone(datetime.timezone.utc)
-    mdf.append([Signal(values, time_s, name=channel, unit=unit) for channel, values in channels.items()], comment=comment)
+    mdf.append(
+        [Signal(values, time_s, name=channel, unit=unit) for channel, values in channels.items()], comment=comment
+    )
     seconds = np.arange(0.0, float(time_s[-1]), 1.0)
     mdf.append([Signal(np.ones_like(seconds), seconds, name="logger_status", unit="")], comment="logger status")
     mdf.save(Path(path), overwrite=True)
     mdf.close()
-

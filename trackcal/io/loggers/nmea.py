@@ -98,10 +98,20 @@ class _EpochTable:
 
         no_date = np.datetime64("NaT", "D")
         dates = np.array([np.datetime64(e.date, "D") if e.date else no_date for e in epochs], "datetime64[D]")
-        return cls(column("time_of_day_s"), column("line", np.int64), column("latitude_deg"), column("longitude_deg"),
-                   column("altitude_m"), column("rmc_latitude_deg"), column("rmc_longitude_deg"),
-                   column("speed_m_per_s"), column("vtg_speed_m_per_s"), dates, column("no_fix", bool),
-                   {name for epoch in epochs for name in epoch.sentences})
+        return cls(
+            column("time_of_day_s"),
+            column("line", np.int64),
+            column("latitude_deg"),
+            column("longitude_deg"),
+            column("altitude_m"),
+            column("rmc_latitude_deg"),
+            column("rmc_longitude_deg"),
+            column("speed_m_per_s"),
+            column("vtg_speed_m_per_s"),
+            dates,
+            column("no_fix", bool),
+            {name for epoch in epochs for name in epoch.sentences},
+        )
 
 
 def read_nmea(path: str | Path) -> GpsLog:
@@ -267,8 +277,14 @@ def _bulk_epochs(bodies: _Bodies, tally: _Tally) -> _EpochTable | None:
     starts = np.concatenate([[True], tod[1:] != tod[:-1]]) if tod.size else np.zeros(0, bool)
     epoch = np.cumsum(starts) - 1
     count = int(starts.sum())
-    table = _EpochTable(tod[starts], numbers[timed][starts], *(np.full(count, np.nan) for _ in range(7)),
-                        np.full(count, np.datetime64("NaT", "D")), np.zeros(count, bool), set())
+    table = _EpochTable(
+        tod[starts],
+        numbers[timed][starts],
+        *(np.full(count, np.nan) for _ in range(7)),
+        np.full(count, np.datetime64("NaT", "D")),
+        np.zeros(count, bool),
+        set(),
+    )
     g, r = where[is_gga], where[~is_gga]  # rows of gga / rmc arrays, in file order
     g_epoch, r_epoch = epoch[is_gga], epoch[~is_gga]
     no_fix_g = np.isin(gga_quality[g], (b"0", b""))

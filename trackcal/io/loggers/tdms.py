@@ -115,8 +115,7 @@ def _find(path: Path, available: dict, source: str):
     listing = ", ".join(available) or "none"
     raise InputError(
         path,
-        f"channel {source!r} is missing from the file{did_you_mean(source, available)} "
-        f"(channels present: {listing})",
+        f"channel {source!r} is missing from the file{did_you_mean(source, available)} (channels present: {listing})",
         column=source,
     )
 
@@ -222,6 +221,12 @@ def write_tdms(
                 properties = {"wf_increment": increment_s, "unit_string": unit, "wf_samples": size}
                 if start is not None:
                     properties["wf_start_time"] = start
-                objects.append(ChannelObject(group, channel, values[first : first + segment_samples], properties=properties if first == 0 else {}))
+                objects.append(
+                    ChannelObject(
+                        group,
+                        channel,
+                        values[first : first + segment_samples],
+                        properties=properties if first == 0 else {},
+                    )
+                )
             writer.write_segment(objects)
-
