@@ -17,6 +17,7 @@ def test_the_search_is_one_search_options_with_its_defaults():
         DEFAULT_LOCAL_STARTS,
     )
     given = CalibrationOptions.from_keywords(search=SearchOptions(seed=3, trials=10), holdout_fraction=0.0)
+    # exact: values passed through, not computed
     assert given.search.seed == 3 and given.search.trials == 10 and given.holdout_fraction == 0.0
 
 
