@@ -13,13 +13,16 @@ one run (``trackcal demo``). Options come as one frozen
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from trackcal.calib.error_measure import ErrorMeasure
@@ -58,7 +61,9 @@ CHAIN_PASSES = ("line", "all", "first")
 LINE_FREE = ("sensor_corner_hz", "second_corner_ratio", "gain", OFFSET_NAME)
 
 __all__ = [
+    "BLAS_THREAD_VARIABLES",
     "CHAIN_PASSES",
+    "calibration_blas_threads",
     "LINE_FREE",
     "RunCalibration",
     "build_problems",
@@ -193,7 +198,37 @@ def calibrate_runs(
     -------
     RunCalibration
     """
-    options = options or CalibrationOptions()
+    with calibration_blas_threads():
+        return _calibrate_runs(runs, stretch_m, options or CalibrationOptions(), echo)
+
+
+#: Environment variables by which a user sets the BLAS threads; where one is set, it decides.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def calibration_blas_threads() -> contextlib.AbstractContextManager:
+    """One BLAS thread for the calibration, unless the environment sets the BLAS threads.
+
+    Its dense algebra is small (least squares and QR of about 1000 x 450, Jacobians of a few hundred columns), where
+    OpenBLAS's threads cost more than they give: measured on 2 cores, one pass over two rails took 5.9-6.2 s of CPU
+    with 2 threads against 4.7-4.8 s with one (and a 950 x 436 least squares 1 s against 0.05 s when the other core
+    was busy).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        The BLAS libraries limited to one thread inside it; where one of :data:`BLAS_THREAD_VARIABLES` is set, a
+        context that changes nothing.
+    """
+    if any(os.environ.get(name) for name in BLAS_THREAD_VARIABLES):
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _calibrate_runs(
+    runs: Sequence[Run], stretch_m: tuple[float, float], options: CalibrationOptions, echo: Callable[[str], None]
+) -> RunCalibration:
+    """:func:`calibrate_runs` with its BLAS threads set."""
     if not runs:
         raise ConfigError("give at least one run folder")
     started = time.perf_counter()
