@@ -473,20 +473,13 @@ def global_search(
     """
     import optuna
 
-    if sampler not in SAMPLERS:
-        raise ValueError(unknown_name_message(sampler, SAMPLERS, "sampler"))
-    if pruner is not None and chunks > 1 and problem.form != "parseval":
-        raise ValueError("chunked evaluation for pruning needs the Parseval form (window = stretch)")
+    _check_search_options(problem, sampler, pruner, chunks)
     objective = objective or build_objective(problem)
     p = problem.parameterisation
     start = time.perf_counter()
     objective_time = 0.0
 
-    bin_chunks = (
-        np.array_split(np.arange(problem.wavenumber_rad_per_m.size), chunks)
-        if pruner is not None and chunks > 1
-        else None
-    )
+    bin_chunks = _pruning_chunks(problem, pruner, chunks)
 
     def target(trial) -> float:
         nonlocal objective_time
@@ -518,6 +511,23 @@ def global_search(
         else:
             study.optimize(target, n_trials=trials, catch=())
     return _global_outcome(study, p, time.perf_counter() - start, objective_time)
+
+
+def _check_search_options(problem: CalibrationProblem, sampler: str, pruner: Any, chunks: int) -> None:
+    """ValueError for an unknown sampler, or for chunked pruning outside the Parseval form."""
+    if sampler not in SAMPLERS:
+        raise ValueError(unknown_name_message(sampler, SAMPLERS, "sampler"))
+    if pruner is not None and chunks > 1 and problem.form != "parseval":
+        raise ValueError("chunked evaluation for pruning needs the Parseval form (window = stretch)")
+
+
+def _pruning_chunks(problem: CalibrationProblem, pruner: Any, chunks: int) -> list[np.ndarray] | None:
+    """The band bins' indices in ``chunks`` parts, one intermediate value each, when a pruner uses them; else None."""
+    return (
+        np.array_split(np.arange(problem.wavenumber_rad_per_m.size), chunks)
+        if pruner is not None and chunks > 1
+        else None
+    )
 
 
 def _open_search_study(

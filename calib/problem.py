@@ -284,11 +284,7 @@ class CalibrationProblem:
             milepost_m, displacement_m, trolley_z_m, speed_m_per_s, band_m, stretch_m, window_margin_m, segment_id
         )
         variant = get_variant(variant)
-        if vehicle is None:
-            raise ValueError(
-                "vehicle: give the quarter-bogie parameters "
-                "(the run's, or the paper's Table 3: trackcal.io.paramfile.table3_vehicle())"
-            )
+        _check_vehicle(vehicle)
         parameterisation = _parameterisation(variant, rail, vehicle, free, initial, bounds, priors, fit_offset)
         return cls._cut(
             data,
@@ -879,6 +875,15 @@ def _checked_data(
         if segment_id.shape != milepost.shape:
             raise ValueError(f"segment_id {segment_id.shape} must match milepost_m {milepost.shape}")
     return _Data(milepost, displacement, trolley, speed, segment_id), stretch_m
+
+
+def _check_vehicle(vehicle: VehicleParameters | None) -> None:
+    """ValueError when :meth:`CalibrationProblem.from_arrays` is given no quarter-bogie parameters."""
+    if vehicle is None:
+        raise ValueError(
+            "vehicle: give the quarter-bogie parameters "
+            "(the run's, or the paper's Table 3: trackcal.io.paramfile.table3_vehicle())"
+        )
 
 
 def _trim_to_survey(mask: np.ndarray, surveyed: np.ndarray, stretch_m: tuple[float, float]) -> np.ndarray:

@@ -6,6 +6,7 @@ Part of :mod:`trackcal.model.positioning` (the method is described there).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -164,6 +165,65 @@ def locate(
     check_times(sample_time_s, "sample_time_s")
     notes: list[str] = []
     standing = _checked_standing(standing, sample_time_s)
+    motion = _motion_at_samples(
+        fix_time_s,
+        fix_x_m,
+        fix_y_m,
+        sample_time_s,
+        noise_m=noise_m,
+        jerk_psd_m2_per_s5=jerk_psd_m2_per_s5,
+        latency_s=latency_s,
+        standstill_speed_m_per_s=standstill_speed_m_per_s,
+        standstill_min_duration_s=standstill_min_duration_s,
+        gap_factor=gap_factor,
+        notes=notes,
+        standing=standing,
+    )
+    return _tied_solution(
+        motion,
+        sample_time_s,
+        survey_x_m,
+        survey_y_m,
+        survey_milepost_m,
+        reference_x_m=reference_x_m,
+        reference_y_m=reference_y_m,
+        reference_milepost_m=reference_milepost_m,
+        travel=travel,
+        travel_given=travel_given,
+        bias_prior_m=bias_prior_m,
+        antenna_from_axle1_m=antenna_from_axle1_m,
+        notes=notes,
+    )
+
+
+class _Motion(NamedTuple):
+    """The smoothed track, its gaps and the samples' position, speed, distance, moving flags and standstills."""
+
+    track: SmoothedTrack
+    gaps: list[Gap]
+    position: np.ndarray
+    speed: np.ndarray
+    distance: np.ndarray
+    moving: np.ndarray
+    standstills: list[Standstill]
+
+
+def _motion_at_samples(
+    fix_time_s,
+    fix_x_m,
+    fix_y_m,
+    sample_time_s: np.ndarray,
+    *,
+    noise_m: float,
+    jerk_psd_m2_per_s5: float,
+    latency_s: float,
+    standstill_speed_m_per_s: float,
+    standstill_min_duration_s: float,
+    gap_factor: float,
+    notes: list[str],
+    standing: np.ndarray | None,
+) -> _Motion:
+    """Smooth the fixes and evaluate the track's motion at the samples (notes appended)."""
     track, at_rest, gaps = _smooth_fixes(
         np.asarray(fix_time_s, dtype=float),
         np.asarray(fix_x_m, dtype=float),
@@ -186,6 +246,27 @@ def locate(
         notes=notes,
         standing=standing,
     )
+    return _Motion(track, gaps, position, speed, distance, moving, standstills)
+
+
+def _tied_solution(
+    motion: _Motion,
+    sample_time_s: np.ndarray,
+    survey_x_m,
+    survey_y_m,
+    survey_milepost_m,
+    *,
+    reference_x_m: float,
+    reference_y_m: float,
+    reference_milepost_m: float,
+    travel: Travel,
+    travel_given: bool,
+    bias_prior_m: float | None,
+    antenna_from_axle1_m: float,
+    notes: list[str],
+) -> PositionSolution:
+    """Tie the motion to the reference point and the survey, move it to axle 1, and bundle the solution."""
+    track, gaps, position, speed, distance, moving, standstills = motion
     reference_anchor = _reference_anchor(position, distance, moving, reference_x_m, reference_y_m, notes)
     milepost, survey_anchor, direction_sign = _tie_milepost(
         track,

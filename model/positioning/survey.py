@@ -283,13 +283,7 @@ def milepost_from_survey(
         interval_s=comparison_interval_s,
         track_noise_m=track_noise_m,
     )
-    bias_of_sample = np.column_stack([np.interp(t_use, bias_time, bias[:, 0]), np.interp(t_use, bias_time, bias[:, 1])])
-    shifted = points - bias_of_sample
-    feet = project_onto_polyline(shifted[:, 0], shifted[:, 1], sx, sy)
-    milepost_feet = feet.interpolate(sm)
-    slope = np.polyfit(s_use - s_use[0], milepost_feet, 1)[0]
-    direction = 1 if slope >= 0 else -1
-    milepost = direction * s + _survey_correction(s, s_use, milepost_feet - direction * s_use)
+    milepost, direction, feet = _milepost_of_feet(s, s_use, t_use, points, bias_time, bias, sx, sy, sm)
     anchor = SurveyAnchor(
         overlap=overlap,
         overlap_length_m=float(np.ptp(s_use)),
@@ -301,6 +295,28 @@ def milepost_from_survey(
         bias_prior_m=float(bias_prior_m),
     )
     return milepost, anchor
+
+
+def _milepost_of_feet(
+    s: np.ndarray,
+    s_use: np.ndarray,
+    t_use: np.ndarray,
+    points: np.ndarray,
+    bias_time: np.ndarray,
+    bias: np.ndarray,
+    sx: np.ndarray,
+    sy: np.ndarray,
+    sm: np.ndarray,
+):
+    """Step 3: the milepost of every sample from the bias-corrected feet, its direction and the feet."""
+    bias_of_sample = np.column_stack([np.interp(t_use, bias_time, bias[:, 0]), np.interp(t_use, bias_time, bias[:, 1])])
+    shifted = points - bias_of_sample
+    feet = project_onto_polyline(shifted[:, 0], shifted[:, 1], sx, sy)
+    milepost_feet = feet.interpolate(sm)
+    slope = np.polyfit(s_use - s_use[0], milepost_feet, 1)[0]
+    direction = 1 if slope >= 0 else -1
+    milepost = direction * s + _survey_correction(s, s_use, milepost_feet - direction * s_use)
+    return milepost, direction, feet
 
 
 def _survey_overlap(

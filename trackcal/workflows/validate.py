@@ -145,31 +145,7 @@ def validate_run(
     inertial_mm: dict[str, np.ndarray] = {}
     trolley_mm: dict[str, np.ndarray] = {}
     notes: list[str] = []
-    common = np.ones(milepost.size, dtype=bool)
-    for rail in RAILS:
-        z = processing.z_mm.get(rail)
-        if z is None:
-            notes.append(f"{rail} rail: no inertial profile; not validated")
-            continue
-        common &= np.isfinite(z[inside]) & np.isfinite(trolley[rail])
-    if not np.any(common):
-        raise InputError(
-            run.path or "run",
-            f"no milepost of the window {window[0]:.1f}-{window[1]:.1f} m has both an inertial and a trolley profile",
-        )
-    # one contiguous block, so that band-pass filters and lags see a uniform grid
-    first, last = np.flatnonzero(common)[[0, -1]]
-    if not np.all(common[first : last + 1]):
-        notes.append(
-            "the window has gaps in the inertial or trolley profile; "
-            "compared from the first to the last point with both"
-        )
-    block = slice(first, last + 1)
-    milepost = milepost[block]
-    if milepost[-1] - milepost[0] < 0.9 * (window[1] - window[0]):
-        notes.append(
-            f"only {milepost[-1] - milepost[0]:.0f} m of the {window[1] - window[0]:.0f} m window have both profiles"
-        )
+    block, milepost = _compared_block(run, processing, inside, milepost, trolley, window, notes)
     for rail in RAILS:
         z = processing.z_mm.get(rail)
         if z is None:
@@ -216,6 +192,44 @@ def validate_run(
         calibration_stretch_m=stretch,
         notes=notes,
     )
+
+
+def _compared_block(
+    run: Run,
+    processing: ProcessingResult,
+    inside: np.ndarray,
+    milepost: np.ndarray,
+    trolley: dict[str, np.ndarray],
+    window: tuple[float, float],
+    notes: list[str],
+) -> tuple[slice, np.ndarray]:
+    """The contiguous block of the window's grid where both profiles of every rail are finite, and its mileposts."""
+    common = np.ones(milepost.size, dtype=bool)
+    for rail in RAILS:
+        z = processing.z_mm.get(rail)
+        if z is None:
+            notes.append(f"{rail} rail: no inertial profile; not validated")
+            continue
+        common &= np.isfinite(z[inside]) & np.isfinite(trolley[rail])
+    if not np.any(common):
+        raise InputError(
+            run.path or "run",
+            f"no milepost of the window {window[0]:.1f}-{window[1]:.1f} m has both an inertial and a trolley profile",
+        )
+    # one contiguous block, so that band-pass filters and lags see a uniform grid
+    first, last = np.flatnonzero(common)[[0, -1]]
+    if not np.all(common[first : last + 1]):
+        notes.append(
+            "the window has gaps in the inertial or trolley profile; "
+            "compared from the first to the last point with both"
+        )
+    block = slice(first, last + 1)
+    milepost = milepost[block]
+    if milepost[-1] - milepost[0] < 0.9 * (window[1] - window[0]):
+        notes.append(
+            f"only {milepost[-1] - milepost[0]:.0f} m of the {window[1] - window[0]:.0f} m window have both profiles"
+        )
+    return block, milepost
 
 
 def correction_response(outcome: ValidationOutcome, wavelength_m: np.ndarray) -> dict[str, np.ndarray]:
