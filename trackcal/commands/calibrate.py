@@ -30,15 +30,26 @@ __all__ = ["register", "run", "parse_range"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from trackcal.calib.optimise import METHODS, SAMPLERS
-    from trackcal.calib.variants import DEFAULT_VARIANT, VARIANTS
-
+    """Add ``trackcal calibrate`` and its arguments to the command line's sub-parsers."""
     parser = subparsers.add_parser(
         "calibrate",
         help="calibrate the filter/sensor and vehicle parameters of each rail against the trolley",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    _add_input_arguments(parser)
+    _add_search_arguments(parser)
+    _add_misfit_arguments(parser)
+    _add_timing_arguments(parser)
+    _add_chain_arguments(parser)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def _add_input_arguments(parser: argparse.ArgumentParser) -> None:
+    """The runs, the stretch, the parameter file, the rails and the model variant with its free parameters."""
+    from trackcal.calib.variants import DEFAULT_VARIANT, VARIANTS
+
     parser.add_argument(
         "runs",
         type=Path,
@@ -71,6 +82,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="fit the GPS position offset (default: as the variant)",
     )
     parser.add_argument("--no-fit-offset", dest="fit_offset", action="store_false", help="do not fit the offset")
+
+
+def _add_search_arguments(parser: argparse.ArgumentParser) -> None:
+    """The search: method, sampler, budget, seed and Optuna storage."""
+    from trackcal.calib.optimise import METHODS, SAMPLERS
+
     parser.add_argument(
         "--method", default="hybrid", choices=METHODS, help="search (default hybrid: Optuna then IPOPT)"
     )
@@ -84,6 +101,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="URL|FILE.log",
         help="Optuna storage: sqlite:///study.db, or a journal file ending in .log (default in memory)",
     )
+
+
+def _add_misfit_arguments(parser: argparse.ArgumentParser) -> None:
+    """The misfit: band, FFT context, smoothing, hold-out and validation windows, identifiability."""
     parser.add_argument(
         "--band", default="3:70", metavar="SHORT:LONG", help="wavelengths of the misfit [m] (default 3:70)"
     )
@@ -116,6 +137,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="validation window(s), mileposts [m], not overlapping the stretch (repeatable)",
     )
     parser.add_argument("--no-identifiability", action="store_true", help="skip standard errors and profiles")
+
+
+def _add_timing_arguments(parser: argparse.ArgumentParser) -> None:
+    """The system delay, the GPS bias, the antenna's place and the milepost grid."""
     parser.add_argument(
         "--delay",
         "--latency",
@@ -153,6 +178,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--grid-spacing", type=float, default=0.25, metavar="M", help="milepost grid spacing [m] (default 0.25)"
     )
+
+
+def _add_chain_arguments(parser: argparse.ArgumentParser) -> None:
+    """The chain and passes: which runs fit the chain, the priors, the gain, and the line's options."""
     parser.add_argument(
         "--chain-passes",
         default="line",
@@ -223,8 +252,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="with --map: a folder holding run folders, searched two levels deep (repeatable; default: "
         "the folder of the first run and the map's folder)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(func=run)
 
 
 def parse_range(text: str, option: str) -> tuple[float, float]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sqlite3
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -144,6 +144,27 @@ def check_contents(the_map: Any, path: Path) -> None:
     def fail(message: str, row: int | None = None, column: str | None = None):
         raise MapFileError(path, message, row=row, column=column)
 
+    spacing, step = _check_meta(the_map, fail)
+    firsts, ends = [], []
+    for number, row in enumerate(the_map.rows, start=1):
+        check = _row_check(row, number, fail)
+        _check_row_values(row, check)
+        _check_row_arrays(row, check, spacing, step)
+        count, trolley = row["point_count"], row["trolley_first_index"]
+        firsts.append(row["first_index"])
+        ends.append(row["first_index"] + count)
+        if trolley is not None:
+            firsts.append(trolley)
+            ends.append(trolley + row["trolley_point_count"])
+    if firsts and (max(ends) - min(firsts)) * spacing > MAX_LINE_LENGTH_M:
+        fail(
+            f"the runs span {(max(ends) - min(firsts)) * spacing / 1000:.0f} km of mileposts, more than the "
+            f"{MAX_LINE_LENGTH_M / 1000:.0f} km a line map may span: a row's grid index is wrong"
+        )
+
+
+def _check_meta(the_map: Any, fail: Callable[..., None]) -> tuple[float, float]:
+    """The grid spacing and the track step of the map's metadata, checked with its line; ``fail`` raises."""
     numbers = {}
     for key, default in (("grid_spacing_m", None), ("track_step_m", TRACK_STEP_M)):
         try:
@@ -161,125 +182,127 @@ def check_contents(the_map: Any, path: Path) -> None:
         )
     if not isinstance(the_map.meta["line"], str) or not the_map.meta["line"].strip():
         fail("the map metadata names no line", column="meta.line")
-    firsts, ends = [], []
-    for number, row in enumerate(the_map.rows, start=1):
+    return spacing, step
 
-        def check(column: str, ok: bool, expected: str):
-            if not ok:
-                value = row[column]
-                shown = f"{len(value)} bytes" if isinstance(value, bytes) else repr(value)[:60]
-                fail(
-                    f"{shown} where {expected} is expected: the map was written by another program or edited",
-                    number,
-                    column,
-                )
 
-        for column in _TEXT:
-            check(column, isinstance(row[column], str), "text")
-        for column in _OPTIONAL_TEXT:
-            check(column, row[column] is None or isinstance(row[column], str), "text or nothing")
-        check("direction", row["direction"] in _DIRECTIONS, " or ".join(_DIRECTIONS))
-        check("status", row["status"] in _STATUSES, ", ".join(_STATUSES))
-        for column in _INTEGERS:
-            check(column, _is_integer(row[column]), "an integer")
-        for column in ("speed_min_km_h", "speed_max_km_h"):
-            check(column, _is_real(row[column]) and 0.0 <= row[column] <= 1000.0, "a speed of 0-1000 km/h")
-        check(
-            "line_speed_km_h",
-            _is_real(row["line_speed_km_h"]) and 0.0 < row["line_speed_km_h"] <= 1000.0,
-            "a line speed of 0-1000 km/h",
-        )
-        check("gps_sd_m", _is_real(row["gps_sd_m"]) and 1e-3 <= row["gps_sd_m"] <= 1e4, "a GPS error of 0.001-10000 m")
-        check(
-            "anchor_lag_m",
-            _is_real(row["anchor_lag_m"]) and abs(row["anchor_lag_m"]) <= MAX_LINE_LENGTH_M,
-            "a lag in metres",
-        )
-        for column in _OPTIONAL_REAL:
-            check(
+def _row_check(row: dict, number: int, fail: Callable[..., None]) -> Callable[[str, bool, str], None]:
+    """The check of one run row's column: ``fail`` naming the row, the column, the value and what was expected."""
+
+    def check(column: str, ok: bool, expected: str):
+        if not ok:
+            value = row[column]
+            shown = f"{len(value)} bytes" if isinstance(value, bytes) else repr(value)[:60]
+            fail(
+                f"{shown} where {expected} is expected: the map was written by another program or edited",
+                number,
                 column,
-                row[column] is None or (_is_real(row[column]) and abs(row[column]) <= MAX_LINE_LENGTH_M),
-                "a number or nothing",
             )
-        surveyed = row["survey_start_m"] is not None
+
+    return check
+
+
+def _check_row_values(row: dict, check: Callable[[str, bool, str], None]) -> None:
+    """A run row's text, names, integers, speeds, lags and survey numbers have their type and range."""
+    for column in _TEXT:
+        check(column, isinstance(row[column], str), "text")
+    for column in _OPTIONAL_TEXT:
+        check(column, row[column] is None or isinstance(row[column], str), "text or nothing")
+    check("direction", row["direction"] in _DIRECTIONS, " or ".join(_DIRECTIONS))
+    check("status", row["status"] in _STATUSES, ", ".join(_STATUSES))
+    for column in _INTEGERS:
+        check(column, _is_integer(row[column]), "an integer")
+    for column in ("speed_min_km_h", "speed_max_km_h"):
+        check(column, _is_real(row[column]) and 0.0 <= row[column] <= 1000.0, "a speed of 0-1000 km/h")
+    check(
+        "line_speed_km_h",
+        _is_real(row["line_speed_km_h"]) and 0.0 < row["line_speed_km_h"] <= 1000.0,
+        "a line speed of 0-1000 km/h",
+    )
+    check("gps_sd_m", _is_real(row["gps_sd_m"]) and 1e-3 <= row["gps_sd_m"] <= 1e4, "a GPS error of 0.001-10000 m")
+    check(
+        "anchor_lag_m",
+        _is_real(row["anchor_lag_m"]) and abs(row["anchor_lag_m"]) <= MAX_LINE_LENGTH_M,
+        "a lag in metres",
+    )
+    for column in _OPTIONAL_REAL:
         check(
-            "survey_end_m",
-            (row["survey_end_m"] is not None) == surveyed
-            and (not surveyed or row["survey_end_m"] >= row["survey_start_m"]),
-            "the end of the survey (with its start, not before it)",
+            column,
+            row[column] is None or (_is_real(row[column]) and abs(row[column]) <= MAX_LINE_LENGTH_M),
+            "a number or nothing",
         )
+    surveyed = row["survey_start_m"] is not None
+    check(
+        "survey_end_m",
+        (row["survey_end_m"] is not None) == surveyed
+        and (not surveyed or row["survey_end_m"] >= row["survey_start_m"]),
+        "the end of the survey (with its start, not before it)",
+    )
+    check(
+        "survey_sd_m",
+        not surveyed or (row["survey_sd_m"] is not None and row["survey_sd_m"] >= 1e-3),
+        "the survey's positioning error [m]",
+    )
+
+
+def _check_row_arrays(row: dict, check: Callable[[str, bool, str], None], spacing: float, step: float) -> None:
+    """A run row's grid placement, profiles, corrections, trolley survey and centreline hold sound values."""
+    count = row["point_count"]
+    check("point_count", 1 <= count <= MAX_LINE_LENGTH_M / spacing, "a count of grid points within the line")
+    check("first_index", abs(row["first_index"]) * spacing <= 1e7, "a grid index within 10000 km")
+    for column in ("z_left_mm", "z_right_mm"):
         check(
-            "survey_sd_m",
-            not surveyed or (row["survey_sd_m"] is not None and row["survey_sd_m"] >= 1e-3),
-            "the survey's positioning error [m]",
+            column,
+            row[column] is None or _values(row[column], count, limit=1e4),
+            f"{count} profile values [mm] or nothing",
         )
-        count = row["point_count"]
-        check("point_count", 1 <= count <= MAX_LINE_LENGTH_M / spacing, "a count of grid points within the line")
-        check("first_index", abs(row["first_index"]) * spacing <= 1e7, "a grid index within 10000 km")
-        for column in ("z_left_mm", "z_right_mm"):
-            check(
-                column,
-                row[column] is None or _values(row[column], count, limit=1e4),
-                f"{count} profile values [mm] or nothing",
+    check(
+        "z_right_mm",
+        row["z_left_mm"] is not None or row["z_right_mm"] is not None,
+        "a profile of at least one rail",
+    )
+    check(
+        "correction_m",
+        _values(row["correction_m"], count, limit=MAX_LINE_LENGTH_M),
+        f"{count} position corrections [m]",
+    )
+    check(
+        "correction_sd_m",
+        _values(row["correction_sd_m"], count, limit=MAX_LINE_LENGTH_M, low=0.0),
+        f"{count} standard deviations [m]",
+    )
+    trolley = row["trolley_first_index"]
+    check("trolley_first_index", trolley is None or _is_integer(trolley), "an integer or nothing")
+    check(
+        "trolley_point_count",
+        (row["trolley_point_count"] is None) == (trolley is None)
+        and (
+            trolley is None
+            or (
+                _is_integer(row["trolley_point_count"])
+                and 1 <= row["trolley_point_count"] <= MAX_LINE_LENGTH_M / spacing
             )
+        ),
+        "the number of trolley points (with the trolley's first index)",
+    )
+    for column in ("trolley_left_mm", "trolley_right_mm"):
         check(
-            "z_right_mm",
-            row["z_left_mm"] is not None or row["z_right_mm"] is not None,
-            "a profile of at least one rail",
+            column,
+            row[column] is None
+            or (trolley is not None and _values(row[column], row["trolley_point_count"], limit=1e4)),
+            "the trolley's profile [mm] or nothing",
         )
-        check(
-            "correction_m",
-            _values(row["correction_m"], count, limit=MAX_LINE_LENGTH_M),
-            f"{count} position corrections [m]",
-        )
-        check(
-            "correction_sd_m",
-            _values(row["correction_sd_m"], count, limit=MAX_LINE_LENGTH_M, low=0.0),
-            f"{count} standard deviations [m]",
-        )
-        trolley = row["trolley_first_index"]
-        check("trolley_first_index", trolley is None or _is_integer(trolley), "an integer or nothing")
-        check(
-            "trolley_point_count",
-            (row["trolley_point_count"] is None) == (trolley is None)
-            and (
-                trolley is None
-                or (
-                    _is_integer(row["trolley_point_count"])
-                    and 1 <= row["trolley_point_count"] <= MAX_LINE_LENGTH_M / spacing
-                )
-            ),
-            "the number of trolley points (with the trolley's first index)",
-        )
-        for column in ("trolley_left_mm", "trolley_right_mm"):
-            check(
-                column,
-                row[column] is None
-                or (trolley is not None and _values(row[column], row["trolley_point_count"], limit=1e4)),
-                "the trolley's profile [mm] or nothing",
-            )
-        check("track_first_index", abs(row["track_first_index"]) * step <= 1e7, "a track index within 10000 km")
-        points = len(row["track_x_m"]) // 8 if isinstance(row["track_x_m"], bytes) else 0
-        check(
-            "track_x_m",
-            points >= 1 and _values(row["track_x_m"], points, limit=1e9, finite=True),
-            "the run's centreline x [m]",
-        )
-        check(
-            "track_y_m",
-            _values(row["track_y_m"], points, limit=1e9, finite=True),
-            f"{points} centreline y [m] (as many as x)",
-        )
-        firsts.append(row["first_index"])
-        ends.append(row["first_index"] + count)
-        if trolley is not None:
-            firsts.append(trolley)
-            ends.append(trolley + row["trolley_point_count"])
-    if firsts and (max(ends) - min(firsts)) * spacing > MAX_LINE_LENGTH_M:
-        fail(
-            f"the runs span {(max(ends) - min(firsts)) * spacing / 1000:.0f} km of mileposts, more than the "
-            f"{MAX_LINE_LENGTH_M / 1000:.0f} km a line map may span: a row's grid index is wrong"
-        )
+    check("track_first_index", abs(row["track_first_index"]) * step <= 1e7, "a track index within 10000 km")
+    points = len(row["track_x_m"]) // 8 if isinstance(row["track_x_m"], bytes) else 0
+    check(
+        "track_x_m",
+        points >= 1 and _values(row["track_x_m"], points, limit=1e9, finite=True),
+        "the run's centreline x [m]",
+    )
+    check(
+        "track_y_m",
+        _values(row["track_y_m"], points, limit=1e9, finite=True),
+        f"{points} centreline y [m] (as many as x)",
+    )
 
 
 def _is_integer(value: Any) -> bool:

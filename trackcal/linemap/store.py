@@ -513,32 +513,7 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
         total = run.correction_m - np.nan_to_num(frame.error_m, nan=0.0)
         corrections[run.run_id] = absolute(total)
         correction_sds[run.run_id] = absolute(run.correction_sd_m)
-        finite = np.isfinite(corrections[run.run_id])
-        covered = np.zeros(grid.size, bool)
-        for values in profiles.values():
-            covered |= np.isfinite(values)
-        start = float(grid[covered][0]) if covered.any() else float("nan")
-        end = float(grid[covered][-1]) if covered.any() else float("nan")
-        records.append(
-            RunRecord(
-                run_id=run.run_id,
-                name=row["name"],
-                started_utc=row["started_utc"],
-                vehicle=row["vehicle"],
-                parameter_file_sha256=row["parameter_file_sha256"],
-                direction=row["direction"],
-                speed_min_km_per_h=float(row["speed_min_km_h"]),
-                speed_max_km_per_h=float(row["speed_max_km_h"]),
-                milepost_start_m=start,
-                milepost_end_m=end,
-                status=row["status"],
-                correlation=float(row["correlation"]) if row["correlation"] is not None else float("nan"),
-                correction_rms_m=float(np.sqrt(np.mean(corrections[run.run_id][finite] ** 2)))
-                if finite.any()
-                else float("nan"),
-                run_sha256=row["run_sha256"],
-            )
-        )
+        records.append(_run_record(row, run, grid, profiles, corrections[run.run_id]))
         found = []
         for rail, values in profiles.items():
             found.extend(fusion.profile_defects(grid, values, rail, limits, float(row["line_speed_km_h"])))
@@ -572,28 +547,7 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
             )
         )
     trolley = _trolley(the_map, grid)
-    anchors = [row for row in the_map.rows if row["survey_start_m"] is not None]
-    frame_info: dict[str, object] = {
-        "anchor": (
-            "; ".join(
-                f"trolley {row['survey_start_m']:.1f}-{row['survey_end_m']:.1f} m (run {row['run_id']})"
-                for row in anchors
-            )
-            or "GPS positions of the runs only"
-        ),
-        "gps_runs": sum(1 for row in the_map.rows if row["survey_start_m"] is None),
-        "gps_sd_m": frame.gps_sd_m,
-        "gps_sd_source": frame.gps_sd_source,
-        "absolute_error_rms_m": float(np.sqrt(np.nanmean(frame.error_sd_m**2)))
-        if np.any(np.isfinite(frame.error_sd_m))
-        else float("nan"),
-        "frame_shift_rms_m": float(np.sqrt(np.nanmean(frame.error_m**2)))
-        if np.any(np.isfinite(frame.error_m))
-        else float("nan"),
-        "internal_frame": "positions of the first run, each later run registered to the runs before it",
-        # mean correction of increasing minus decreasing GPS runs: about 2 v tau where positions lag by tau
-        "direction_split_m": frame.direction_split_m,
-    }
+    frame_info = _frame_info(the_map, frame)
     outliers = tuple(
         OutlierStretch(run_id, rail, float(grid[a] - shift[a]), float(grid[b - 1] - shift[b - 1]))
         for run_id, rail, a, b in fused.outliers
@@ -617,6 +571,58 @@ def _snapshot(the_map: _Map, nrv_limits=None) -> MapSnapshot:
         correction_sd_m=correction_sds,
         path=str(the_map.path),
     )
+
+
+def _run_record(row: dict, run, grid: np.ndarray, profiles: dict[str, np.ndarray], correction: np.ndarray) -> RunRecord:
+    """The snapshot's record of one run: its row's metadata, the mileposts its profiles cover, its rms correction."""
+    finite = np.isfinite(correction)
+    covered = np.zeros(grid.size, bool)
+    for values in profiles.values():
+        covered |= np.isfinite(values)
+    start = float(grid[covered][0]) if covered.any() else float("nan")
+    end = float(grid[covered][-1]) if covered.any() else float("nan")
+    return RunRecord(
+        run_id=run.run_id,
+        name=row["name"],
+        started_utc=row["started_utc"],
+        vehicle=row["vehicle"],
+        parameter_file_sha256=row["parameter_file_sha256"],
+        direction=row["direction"],
+        speed_min_km_per_h=float(row["speed_min_km_h"]),
+        speed_max_km_per_h=float(row["speed_max_km_h"]),
+        milepost_start_m=start,
+        milepost_end_m=end,
+        status=row["status"],
+        correlation=float(row["correlation"]) if row["correlation"] is not None else float("nan"),
+        correction_rms_m=float(np.sqrt(np.mean(correction[finite] ** 2))) if finite.any() else float("nan"),
+        run_sha256=row["run_sha256"],
+    )
+
+
+def _frame_info(the_map: _Map, frame) -> dict[str, object]:
+    """What the snapshot says of the absolute frame: its anchors, the GPS runs, its errors and shifts."""
+    anchors = [row for row in the_map.rows if row["survey_start_m"] is not None]
+    return {
+        "anchor": (
+            "; ".join(
+                f"trolley {row['survey_start_m']:.1f}-{row['survey_end_m']:.1f} m (run {row['run_id']})"
+                for row in anchors
+            )
+            or "GPS positions of the runs only"
+        ),
+        "gps_runs": sum(1 for row in the_map.rows if row["survey_start_m"] is None),
+        "gps_sd_m": frame.gps_sd_m,
+        "gps_sd_source": frame.gps_sd_source,
+        "absolute_error_rms_m": float(np.sqrt(np.nanmean(frame.error_sd_m**2)))
+        if np.any(np.isfinite(frame.error_sd_m))
+        else float("nan"),
+        "frame_shift_rms_m": float(np.sqrt(np.nanmean(frame.error_m**2)))
+        if np.any(np.isfinite(frame.error_m))
+        else float("nan"),
+        "internal_frame": "positions of the first run, each later run registered to the runs before it",
+        # mean correction of increasing minus decreasing GPS runs: about 2 v tau where positions lag by tau
+        "direction_split_m": frame.direction_split_m,
+    }
 
 
 def _map_defect(defect, run_id: str | None) -> MapDefect:
@@ -872,19 +878,7 @@ def add_run(
         except sqlite3.DatabaseError as error:
             raise MapFileError(path, f"not a readable line map ({error})") from None
         try:
-            if the_map.meta["line"] != line:
-                raise MapFileError(path, f"a map of another line ({the_map.meta['line']}); {label} is of {line}")
-            for row in the_map.rows:
-                if (
-                    run_sha is not None
-                    and row["run_sha256"] == run_sha
-                    and row["parameter_file_sha256"] == parameter_sha
-                ):
-                    raise RegistrationRejected(
-                        f"{label} is already in map {path} as {row['run_id']!r} (same data, same parameters)",
-                        reason="duplicate",
-                        run_id=row["run_id"],
-                    )
+            _check_new_run(the_map, line, run_sha, parameter_sha, path, label)
             overlaps = _check_geometry(the_map, track, path, label)
             result, correction, correction_sd, status = _correction(
                 the_map, processed, anchor, overlaps, options, gps_sd_m, notes, path=path, label=label
@@ -920,6 +914,19 @@ def add_run(
     finally:
         connection.close()
     return AddedRun(the_map, row["run_id"], result, time.perf_counter() - started, notes)
+
+
+def _check_new_run(the_map: _Map, line: str, run_sha: str | None, parameter_sha: str, path: Path, label: str) -> None:
+    """Raises where the map is of another line or already holds the run with the same parameters."""
+    if the_map.meta["line"] != line:
+        raise MapFileError(path, f"a map of another line ({the_map.meta['line']}); {label} is of {line}")
+    for row in the_map.rows:
+        if run_sha is not None and row["run_sha256"] == run_sha and row["parameter_file_sha256"] == parameter_sha:
+            raise RegistrationRejected(
+                f"{label} is already in map {path} as {row['run_id']!r} (same data, same parameters)",
+                reason="duplicate",
+                run_id=row["run_id"],
+            )
 
 
 def _parameter_identity(parameter_file: str | Path | None, processed) -> tuple[str, str]:

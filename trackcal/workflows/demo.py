@@ -32,7 +32,7 @@ from trackcal.report.document import ReportSection
 from trackcal.report.tables import identifiability_rows
 from trackcal.workflows.calibrate import RunCalibration, calibrate_run, calibrate_runs
 from trackcal.workflows.calibration_options import CalibrationOptions
-from trackcal.workflows.demo_map import cut_survey, demo_line_map, simulate_line_runs
+from trackcal.workflows.demo_map import DemoRun, cut_survey, demo_line_map, simulate_line_runs
 from trackcal.workflows.process import ProcessingOptions, ProcessingResult, process_run, write_outputs
 from trackcal.workflows.validate import ValidationOutcome, validate_run, write_validation
 from trackcal.errors import ConfigError
@@ -145,6 +145,47 @@ def _build(
         f"{stretch[0]:.1f}-{stretch[1]:.1f} m ({stretch[1] - stretch[0]:.1f} m) "
         f"and {len(simulated)} more runs of the line over their whole length, both rails",
     )
+    sensor = _calibrate_sensor(run, settings, simulated, staging, echo, progress)
+
+    step(3, "calibrating the paper's model (L(k), P(k), H1) on the same stretch, for comparison")
+    paper = _calibrate_paper(run, settings, staging, progress)
+
+    step(
+        4,
+        f"processing the whole run and validating over "
+        f"{window[0]:.1f}-{window[1]:.1f} m ({window[1] - window[0]:.0f} m)",
+    )
+    outcomes = {}
+    candidates = {
+        "sensor model, calibrated": sensor.parameters,
+        "paper model, calibrated": paper.parameters,
+        "paper's Table 2 and 3": paper_parameters(),
+    }
+    processed = {}
+    for label, parameters in candidates.items():
+        options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m))
+        processed[label] = process_run(run, parameters, options)
+        outcomes[label] = validate_run(run, parameters, window, processing=processed[label])
+    headline_label = "sensor model, calibrated"
+    write_outputs(processed[headline_label], run, staging / PROCESS_FOLDER)
+    line_map = None
+    if settings.line_map:
+        line_map = _line_map(run, processed[headline_label], sensor, settings, staging, out_dir, simulated, echo)
+
+    step(5, "writing the report")
+    return _report(run, sensor, outcomes, headline_label, processed[headline_label], line_map, settings, staging)
+
+
+def _calibrate_sensor(
+    run: Run,
+    settings: DemoSettings,
+    simulated: list[tuple[DemoRun, Run]],
+    staging: Path,
+    echo: Callable[[str], None],
+    progress: bool,
+) -> RunCalibration:
+    """Calibrate the sensor model on the stretch and the simulated runs, write its parameter file, echo its misfits."""
+    stretch = settings.stretch_m
     # the survey cut to the stretch (the paper's situation): the rest of it judges the result on the window
     sensor = calibrate_runs(
         [cut_survey(run, stretch)] + [other for _, other in simulated],
@@ -164,8 +205,12 @@ def _build(
             f"      {rail}: misfit {rail_result.misfit_rms_mm:.3f} mm "
             f"RMS on the stretch, {rail_result.evaluations} evaluations"
         )
+    return sensor
 
-    step(3, "calibrating the paper's model (L(k), P(k), H1) on the same stretch, for comparison")
+
+def _calibrate_paper(run: Run, settings: DemoSettings, staging: Path, progress: bool) -> RunCalibration:
+    """Calibrate the paper's model on the stretch alone and write its parameter file."""
+    stretch = settings.stretch_m
     paper = calibrate_run(
         cut_survey(run, stretch),
         stretch,
@@ -178,52 +223,57 @@ def _build(
         echo=lambda line: None,
     )
     save_parameters(staging / "parameters-paper.yaml", paper.parameters)
+    return paper
 
-    step(
-        4,
-        f"processing the whole run and validating over "
-        f"{window[0]:.1f}-{window[1]:.1f} m ({window[1] - window[0]:.0f} m)",
+
+def _line_map(
+    run: Run,
+    processed: ProcessingResult,
+    sensor: RunCalibration,
+    settings: DemoSettings,
+    staging: Path,
+    out_dir: Path,
+    simulated: list[tuple[DemoRun, Run]],
+    echo: Callable[[str], None],
+) -> dict:
+    """Register the run and the simulated runs into the demo's line map and echo what it holds."""
+    stretch, window = settings.stretch_m, settings.window_m
+    line_map = demo_line_map(
+        run,
+        processed,
+        sensor.parameters,
+        staging / "parameters-sensor.yaml",
+        ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=sensor.parameters.smoothing_width_rad_per_m)),
+        staging,
+        stretch,
+        window,
+        simulated=simulated,
+        echo=echo,
     )
-    outcomes = {}
-    candidates = {
-        "sensor model, calibrated": sensor.parameters,
-        "paper model, calibrated": paper.parameters,
-        "paper's Table 2 and 3": paper_parameters(),
-    }
-    processed = {}
-    for label, parameters in candidates.items():
-        options = ProcessingOptions(chain=ChainOptions(smoothing_width_rad_per_m=parameters.smoothing_width_rad_per_m))
-        processed[label] = process_run(run, parameters, options)
-        outcomes[label] = validate_run(run, parameters, window, processing=processed[label])
-    headline_label = "sensor model, calibrated"
-    main = outcomes[headline_label]
-    write_outputs(processed[headline_label], run, staging / PROCESS_FOLDER)
-    line_map = None
-    if settings.line_map:
-        line_map = demo_line_map(
-            run,
-            processed[headline_label],
-            sensor.parameters,
-            staging / "parameters-sensor.yaml",
-            ProcessingOptions(
-                chain=ChainOptions(smoothing_width_rad_per_m=sensor.parameters.smoothing_width_rad_per_m)
-            ),
-            staging,
-            stretch,
-            window,
-            simulated=simulated,
-            echo=echo,
-        )
-        records = line_map["snapshot"].runs
-        echo(
-            f"      line map: {len(records)} runs "
-            f"({sum(r.status == 'registered' for r in records)} registered by their profile), "
-            f"fused r D1 on the window "
-            + ", ".join(f"{rail} {v['fused_r_D1']:.3f}" for rail, v in line_map["agreement"].items())
-            + f" -> {out_dir / Path(line_map['path']).name}"
-        )
+    records = line_map["snapshot"].runs
+    echo(
+        f"      line map: {len(records)} runs "
+        f"({sum(r.status == 'registered' for r in records)} registered by their profile), "
+        f"fused r D1 on the window "
+        + ", ".join(f"{rail} {v['fused_r_D1']:.3f}" for rail, v in line_map["agreement"].items())
+        + f" -> {out_dir / Path(line_map['path']).name}"
+    )
+    return line_map
 
-    step(5, "writing the report")
+
+def _report(
+    run: Run,
+    sensor: RunCalibration,
+    outcomes: dict[str, ValidationOutcome],
+    headline_label: str,
+    processed: ProcessingResult,
+    line_map: dict | None,
+    settings: DemoSettings,
+    staging: Path,
+) -> dict:
+    """Write the validation report with the demo's sections and figures; the headline, the paths, the outcomes."""
+    stretch, window = settings.stretch_m, settings.window_m
+    main = outcomes[headline_label]
     sections = [
         # the calibrated values with what the stretch determines of them,
         # as one table (the verdicts in words: the notes at the end)
@@ -246,7 +296,7 @@ def _build(
     ]
     if line_map is not None:
         sections.append(line_map["section"])
-    extra_figures = _demo_figures(run, sensor, processed[headline_label])
+    extra_figures = _demo_figures(run, sensor, processed)
     headline = {
         "parameter set": headline_label,
         "calibration stretch [m]": f"{stretch[0]:.1f}-{stretch[1]:.1f}",
