@@ -26,7 +26,7 @@ from trackcal.calib.error_measure import ErrorMeasure
 from trackcal.calib.problem import CalibrationProblem
 from trackcal.model.ops import casadi_ops
 
-__all__ = ["CasadiObjective", "build_objective", "IPOPT_OPTIONS"]
+__all__ = ["CasadiObjective", "build_objective", "sparse_dm", "IPOPT_OPTIONS"]
 
 #: Quiet IPOPT with the exact Hessian (CasADi's default) and MUMPS.
 IPOPT_OPTIONS: dict[str, Any] = {
@@ -166,6 +166,28 @@ class CasadiObjective:
         return float(self.cost(np.asarray(u, dtype=float)))
 
 
+def sparse_dm(matrix: Any) -> Any:
+    """A scipy CSC matrix as a CasADi DM with the same sparsity and values.
+
+    ``casadi.DM(csc_matrix)`` took 0.09-0.10 s for the 436 x 436 triangular R of a 156.5 m stretch (eight of them
+    per two-rail calibration); building the sparsity from the index arrays takes 0.017 s.
+
+    Parameters
+    ----------
+    matrix : scipy.sparse.csc_matrix
+        (rows, columns) matrix.
+
+    Returns
+    -------
+    casadi.DM
+        The same matrix, stored sparse.
+    """
+    import casadi as ca
+
+    sparsity = ca.Sparsity(matrix.shape[0], matrix.shape[1], matrix.indptr.tolist(), matrix.indices.tolist())
+    return ca.DM(sparsity, np.asarray(matrix.data, dtype=float))
+
+
 def build_objective(problem: CalibrationProblem, symbolic: str | None = None) -> CasadiObjective:
     """CasADi objective, gradient, Hessian and residual Jacobian of ``problem``.
 
@@ -215,7 +237,7 @@ def build_objective(problem: CalibrationProblem, symbolic: str | None = None) ->
         # rows, upper triangular (block-diagonal for pooled passes), so stored sparse.
         from scipy.sparse import csc_matrix
 
-        synthesis = ca.DM(csc_matrix(problem.synthesis * (1000.0 / np.sqrt(problem.misfit_sample_count))))
+        synthesis = sparse_dm(csc_matrix(problem.synthesis * (1000.0 / np.sqrt(problem.misfit_sample_count))))
         if symbolic == "SX":
             residual = ca.mtimes(synthesis, error)
             if consistency is not None:

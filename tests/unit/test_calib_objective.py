@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from trackcal.calib.error_measure import ErrorMeasure
-from trackcal.calib.objective import build_objective
+from trackcal.calib.objective import build_objective, sparse_dm
 from trackcal.calib.parameterisation import Prior
 from trackcal.calib.pooling import pooled
 from trackcal.calib.problem import CalibrationProblem
@@ -366,3 +366,17 @@ def test_pooled_casadi_gradient_equals_central_difference_of_numpy_model():
     np.testing.assert_allclose(
         np.asarray(gradient, dtype=float).ravel(), numeric, rtol=1e-4, atol=1e-6 * np.max(np.abs(numeric))
     )
+
+
+def test_sparse_dm_is_the_matrix_with_its_sparsity():
+    import casadi as ca
+    from scipy.sparse import csc_matrix
+
+    rng = np.random.default_rng(7)
+    dense = np.triu(rng.standard_normal((40, 30)))
+    dense[rng.random(dense.shape) < 0.3] = 0.0
+    converted = sparse_dm(csc_matrix(dense))
+    # exact: values copied, not computed
+    assert np.array_equal(np.array(converted), dense)
+    assert converted.nnz() == np.count_nonzero(dense)
+    assert converted.sparsity() == ca.DM(csc_matrix(dense)).sparsity()
