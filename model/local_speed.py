@@ -80,6 +80,9 @@ __all__ = [
     "JOIN_GAP_M",
     "JOIN_MATCH_M",
     "SPLIT_VARIANTS",
+    "SENSOR_INVERSE_LIMIT",
+    "SENSOR_INVERSE_POWER",
+    "limited_inverse_weight",
     "TimeOperator",
     "SpaceOperator",
     "SplitCorrection",
@@ -98,12 +101,17 @@ __all__ = [
 #: The model variants whose correction :func:`split_correction` splits into time and space parts.
 SPLIT_VARIANTS = ("paper", "sensor")
 
-#: Noise-to-signal power ratio of the Tikhonov-regularised inverse of the sensor's corners in time: 1 %, so that
-#: the inverse amplifies at most 1 / (2 sqrt(0.01)) = 5-fold where the sensor passes little (near a stop, the
-#: track's D2 waves sit at 0.05-0.2 Hz, where an exact inverse of 0.1-0.5 Hz corners amplifies the sensor noise
-#: 10-50-fold). Measured on both simulators (benchmarks/bench_stops.py): 0.01 is better than none on the worse rail of
-#: every run with a stop, within 0.002 of it at constant speed.
-SENSOR_REGULARISATION = 0.01
+#: Largest amplification of the inverse of the sensor's corners in time, 5-fold (SENSOR_INVERSE_POWER): near a stop
+#: the track's D2 waves sit at 0.05-0.2 Hz, where an exact inverse of 0.1-0.5 Hz corners amplifies the sensor noise
+#: 10-50-fold. Below 60 % of the limit the inverse is exact to 0.2 %: at cruise (|S^-1| up to 2-3 in D2 at 35-50 km/h)
+#: nothing is taken off. The Tikhonov weight 1 / (1 + 0.01 |S^-1|^2) that it replaces (the same 5-fold peak) took
+#: 4-8 % off D2 at cruise on trackcal's simulator (D2 std ratio 0.903 / 0.938 against 0.944 / 0.975 now, the same run
+#: and parameter file), with r at the best lag within 0.002 of it on every run of benchmarks/bench_stops.py.
+SENSOR_INVERSE_LIMIT = 5.0
+
+#: Sharpness of the limit: weight ``(1 + (|S^-1| / limit)^p)^(-1/p)``, 1 well below the limit, ``limit / |S^-1|`` well
+#: above it.
+SENSOR_INVERSE_POWER = 8.0
 
 #: Segments that meet at a standstill are joined when the second starts within this distance of the first's end [m].
 JOIN_GAP_M = 2.0
@@ -177,6 +185,30 @@ def sensor_inverse_gain(omega: np.ndarray, values: Mapping[str, float]) -> np.nd
     return np.sqrt((1.0 + (first / omega) ** 2) * (1.0 + (second / omega) ** 2))
 
 
+def limited_inverse_weight(inverse_gain: np.ndarray, limit: float = SENSOR_INVERSE_LIMIT) -> np.ndarray:
+    """The weight that limits an inverse's amplification to ``limit``: ``(1 + (g / limit)^p)^(-1/p)``.
+
+    ``p`` is :data:`SENSOR_INVERSE_POWER`. The weighted inverse ``g w`` is at most ``limit`` everywhere, equals
+    ``g`` to 0.2 % where ``g <= 0.6 limit`` and tends to ``limit`` where ``g`` grows beyond it.
+
+    Parameters
+    ----------
+    inverse_gain : numpy.ndarray
+        ``|S^-1|``, the exact inverse's amplification [-] (:func:`sensor_inverse_gain`).
+    limit : float
+        The largest amplification [-]; ``numpy.inf``: no limit (weight 1).
+
+    Returns
+    -------
+    numpy.ndarray
+        The weight [-], in (0, 1], shape of ``inverse_gain``.
+    """
+    gain = np.asarray(inverse_gain, dtype=float)
+    if np.isinf(limit):
+        return np.ones_like(gain)
+    return (1.0 + (gain / float(limit)) ** SENSOR_INVERSE_POWER) ** (-1.0 / SENSOR_INVERSE_POWER)
+
+
 def _nonzero(values: np.ndarray) -> np.ndarray:
     return np.where(values == 0, 1.0, values)
 
@@ -188,7 +220,7 @@ def split_correction(
     width_rad_per_m: float | None = None,
     position_offset_m: float = 0.0,
     combined: SpectrumOperator | None = None,
-    regularisation: float | None = None,
+    inverse_limit: float | None = None,
 ) -> SplitCorrection:
     """The correction of a model variant, split into its time and space parts.
 
@@ -209,10 +241,9 @@ def split_correction(
     combined
         The operator at one speed for the other modes; None: that of
         :func:`trackcal.model.variants.apply_variant`.
-    regularisation
-        Sensor variant: the noise-to-signal power ratio of the Tikhonov
-        inverse of its corners in time (``S^-1 / (1 + lambda |S^-1|^2)``);
-        None: :data:`SENSOR_REGULARISATION`; 0: the exact inverse.
+    inverse_limit
+        Sensor variant: the largest amplification of the inverse of its corners in time
+        (:func:`limited_inverse_weight`); None: :data:`SENSOR_INVERSE_LIMIT`; ``numpy.inf``: the exact inverse.
 
     Returns
     -------
@@ -220,7 +251,7 @@ def split_correction(
         The time part (on an rfft in time, omega [rad/s]), the space part (on an rfft over the grid, k [rad/m]),
         the combined operator at one speed and a description; an unknown variant raises ``ValueError``.
     """
-    regularisation = SENSOR_REGULARISATION if regularisation is None else float(regularisation)
+    limit = SENSOR_INVERSE_LIMIT if inverse_limit is None else float(inverse_limit)
     defaults = SENSOR_DEFAULTS if variant == "sensor" else {}
     vehicle_values = {"k1_N_per_m": float(vehicle.k1_N_per_m), "c2_N_s_per_m": float(vehicle.c2_N_s_per_m)}
     full = {**defaults, **vehicle_values, **dict(values)}
@@ -243,9 +274,9 @@ def split_correction(
             safe = _nonzero(omega)
             re, im = sensor_time_parts(safe, full, vehicle)
             inverse = sensor_inverse_gain(safe, full)
-            # Tikhonov: S^-1 / (1 + lambda |S^-1|^2), the least-squares inverse of the sensor for a
-            # noise-to-signal power ratio lambda; at most 1 / (2 sqrt(lambda)) where the sensor passes little
-            return np.where(omega == 0, 0.0, spectrum * (re + 1j * im) / (1.0 + regularisation * inverse**2))
+            # exact where the sensor passes well, at most `limit`-fold where it passes little (near a stop)
+            weight = limited_inverse_weight(inverse, limit)
+            return np.where(omega == 0, 0.0, spectrum * (re + 1j * im) * weight)
 
         def space_part(spectrum: np.ndarray, k: np.ndarray) -> np.ndarray:
             return np.where(k == 0, 0.0, spectrum * sensor_space_gain(k, full) * np.exp(1j * k * position_offset_m))

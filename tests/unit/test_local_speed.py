@@ -15,11 +15,11 @@ transition), on the part of the run where the speed is at least 2 m/s
 sensor without amplifying its noise 60-fold).
 
 Tolerance budget of the local-speed chain on a run through a stop: the
-time-domain fade below 0.0625 Hz and the Tikhonov regularisation of the
-sensor inverse (both remove D2 content within ~20 m of the stop, where it
-lies at 0.05-0.2 Hz), gridding by cell means (1.1 % at 3 m). Measured with
-the default regularisation: 4.2 % (1.3 m/s^2), 4.7 % (0.9), 6.2 % (0.5);
-with the exact inverse 3.1-5.0 %. Asserted: 8 %. The constant-speed chain
+time-domain fade below 0.0625 Hz and the 5-fold limit of the sensor
+inverse (both remove D2 content within ~20 m of the stop, where it lies at
+0.05-0.2 Hz), gridding by cell means (1.1 % at 3 m). Measured with the
+default limit: 5.2 % (1.3 m/s^2), 5.6 % (0.9), 6.7 % (0.5); with the exact
+inverse 5.1-6.6 %. Asserted: 8 %. The constant-speed chain
 (the sensor's corners and H1 at one speed per segment) on the same runs:
 measured 12.3 % (1.3 m/s^2), 16.3 % (0.9), 23.1 % (0.5); asserted above 10 %.
 """
@@ -36,7 +36,14 @@ from trackcal.model.bands import EN13848_BANDS, bandpass
 from trackcal.model.chain import rail_profiles
 from trackcal.model.chain_types import ChainOptions
 from trackcal.model.integration import integrate_acceleration
-from trackcal.model.local_speed import SplitCorrection, speed_varies, split_correction
+from trackcal.model.local_speed import (
+    SENSOR_INVERSE_LIMIT,
+    SplitCorrection,
+    limited_inverse_weight,
+    sensor_inverse_gain,
+    speed_varies,
+    split_correction,
+)
 from trackcal.model.variants import sensor_forward_parts, sensor_space_gain, sensor_time_parts, SENSOR_DEFAULTS
 
 VEHICLE = table3_vehicle()
@@ -122,9 +129,9 @@ def test_at_constant_speed_the_new_chain_agrees_with_the_paper_form():
     acceleration = sosfiltfilt(butter(6, 35.0, fs=400.0, output="sos"), acceleration)
     recorded = fine >= 0.0
     t, a, m = fine[recorded][::4], acceleration[recorded][::4], milepost[recorded][::4]
-    # the exact inverse of the corners (regularisation 0): the regularised one is a deliberate difference
+    # the exact inverse of the corners (no limit): the limited one is a deliberate difference
     for correction in (
-        split_correction("sensor", TRUE_SENSOR, VEHICLE, regularisation=0.0),
+        split_correction("sensor", TRUE_SENSOR, VEHICLE, inverse_limit=np.inf),
         split_correction("paper", _identity_filter(), VEHICLE),
     ):
         results = {}
@@ -220,3 +227,26 @@ def test_the_forward_model_for_a_calibration_recovers_the_profile_with_the_true_
     assert (
         _relative_error(wrong.milepost_m, wrong.displacement_m, run) > 0.1
     )  # the corner is seen: a calibration has a gradient
+
+
+def test_the_limited_inverse_is_exact_where_the_sensor_passes_well_and_bounded_where_it_does_not():
+    # analytic: w(g) = (1 + (g / L)^8)^(-1/8), so g w <= L for every g and 1 - w <= (g / L)^8 / 8
+    gain = np.geomspace(1.0, 1e4, 2001)
+    weighted = gain * limited_inverse_weight(gain, 5.0)
+    assert np.all(weighted <= 5.0 * (1.0 + 1e-12))
+    well = gain <= 3.0
+    assert np.all(1.0 - limited_inverse_weight(gain[well], 5.0) <= (gain[well] / 5.0) ** 8 / 8.0 + 1e-15)
+    assert np.max(1.0 - limited_inverse_weight(gain[well], 5.0)) < 0.0022
+    assert weighted[-1] == pytest.approx(5.0, rel=1e-6)
+    # exact: no limit gives a weight of one
+    assert np.array_equal(limited_inverse_weight(gain, np.inf), np.ones_like(gain))
+
+
+def test_the_sensor_time_part_is_the_exact_inverse_times_the_limiting_weight():
+    omega = 2.0 * np.pi * np.geomspace(0.01, 20.0, 400)
+    ones = np.ones(omega.size, dtype=complex)
+    limited = split_correction("sensor", TRUE_SENSOR, VEHICLE).time_part(ones, omega)
+    exact = split_correction("sensor", TRUE_SENSOR, VEHICLE, inverse_limit=np.inf).time_part(ones, omega)
+    full = {**SENSOR_DEFAULTS, **TRUE_SENSOR}
+    weight = limited_inverse_weight(sensor_inverse_gain(omega, full), SENSOR_INVERSE_LIMIT)
+    np.testing.assert_allclose(limited, exact * weight, rtol=1e-12, atol=0.0)
