@@ -6,7 +6,7 @@ Part of :mod:`trackcal.model.positioning` (the method is described there).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -268,24 +268,19 @@ def _tied_solution(
     """Tie the motion to the reference point and the survey, move it to axle 1, and bundle the solution."""
     track, gaps, position, speed, distance, moving, standstills = motion
     reference_anchor = _reference_anchor(position, distance, moving, reference_x_m, reference_y_m, notes)
-    milepost, survey_anchor, direction_sign = _tie_milepost(
-        track,
-        sample_time_s,
-        position,
-        distance,
-        moving,
+    anchors = _Anchors(
         survey_x_m,
         survey_y_m,
         survey_milepost_m,
         reference_anchor,
-        reference_x_m=reference_x_m,
-        reference_y_m=reference_y_m,
-        reference_milepost_m=reference_milepost_m,
-        travel=travel,
-        travel_given=travel_given,
-        bias_prior_m=bias_prior_m,
-        notes=notes,
+        reference_x_m,
+        reference_y_m,
+        reference_milepost_m,
+        travel,
+        travel_given,
+        bias_prior_m,
     )
+    milepost, survey_anchor, direction_sign = _tie_milepost(motion, sample_time_s, anchors, notes)
     milepost, direction = _axle1_milepost(milepost, moving, direction_sign, antenna_from_axle1_m, notes)
 
     return PositionSolution(
@@ -332,24 +327,23 @@ def _reference_anchor(
         return None
 
 
+class _Anchors(NamedTuple):
+    """What ties the run to mileposts: the surveyed centreline (or None), the reference point and the travel."""
+
+    survey_x_m: Any
+    survey_y_m: Any
+    survey_milepost_m: Any
+    reference_anchor: ReferenceAnchor | None
+    reference_x_m: float
+    reference_y_m: float
+    reference_milepost_m: float
+    travel: Travel
+    travel_given: bool
+    bias_prior_m: float | None
+
+
 def _tie_milepost(
-    track,
-    sample_time_s,
-    position,
-    distance,
-    moving,
-    survey_x_m,
-    survey_y_m,
-    survey_milepost_m,
-    reference_anchor,
-    *,
-    reference_x_m,
-    reference_y_m,
-    reference_milepost_m,
-    travel,
-    travel_given,
-    bias_prior_m,
-    notes: list[str],
+    motion: _Motion, sample_time_s: np.ndarray, anchors: _Anchors, notes: list[str]
 ) -> tuple[np.ndarray, SurveyAnchor | None, int]:
     """The GPS antenna's milepost per sample: on the survey where the run overlaps it, else from the reference point.
 
@@ -359,32 +353,26 @@ def _tie_milepost(
     """
     survey_anchor = None
     milepost = None
-    direction_sign = travel_sign(travel)
-    if survey_x_m is not None:
-        milepost, survey_anchor = _milepost_on_survey(
-            track,
-            sample_time_s,
-            position,
-            distance,
-            moving,
-            np.asarray(survey_x_m, dtype=float),
-            np.asarray(survey_y_m, dtype=float),
-            survey_milepost_m,
-            reference_anchor,
-            reference_x_m=reference_x_m,
-            reference_y_m=reference_y_m,
-            reference_milepost_m=reference_milepost_m,
-            travel=travel,
-            travel_given=travel_given,
-            bias_prior_m=bias_prior_m,
-            notes=notes,
+    direction_sign = travel_sign(anchors.travel)
+    if anchors.survey_x_m is not None:
+        surveyed = anchors._replace(
+            survey_x_m=np.asarray(anchors.survey_x_m, dtype=float),
+            survey_y_m=np.asarray(anchors.survey_y_m, dtype=float),
         )
+        milepost, survey_anchor = _milepost_on_survey(motion, sample_time_s, surveyed, notes)
         if survey_anchor is not None:
             direction_sign = survey_anchor.direction
     if milepost is None:
-        if reference_anchor is None:
+        if anchors.reference_anchor is None:
             raise ValueError("no milepost can be computed: the vehicle does not move and there is no survey overlap")
-        milepost = _milepost_on_reference(distance, reference_anchor, reference_milepost_m, travel, travel_given, notes)
+        milepost = _milepost_on_reference(
+            motion.distance,
+            anchors.reference_anchor,
+            anchors.reference_milepost_m,
+            anchors.travel,
+            anchors.travel_given,
+            notes,
+        )
     return milepost, survey_anchor, direction_sign
 
 
@@ -531,27 +519,12 @@ def _sample_motion(
     return position, speed, distance, moving, standstills
 
 
-def _milepost_on_survey(
-    track,
-    sample_time_s,
-    position,
-    distance,
-    moving,
-    survey_x_m,
-    survey_y_m,
-    survey_milepost_m,
-    reference_anchor,
-    *,
-    reference_x_m,
-    reference_y_m,
-    reference_milepost_m,
-    travel,
-    travel_given,
-    bias_prior_m,
-    notes: list[str],
-):
+def _milepost_on_survey(motion: _Motion, sample_time_s: np.ndarray, anchors: _Anchors, notes: list[str]):
     """Milepost tied to the surveyed centreline, or
     (None, None) where the track does not overlap it (notes appended)."""
+    track, position, distance, moving = motion.track, motion.position, motion.distance, motion.moving
+    survey_x_m, survey_y_m, survey_milepost_m, reference_anchor = anchors[:4]
+    reference_x_m, reference_y_m, reference_milepost_m, travel, travel_given, bias_prior_m = anchors[4:]
     if survey_milepost_m is None:
         survey_milepost_m, survey_notes = survey_mileposts_from_reference(
             survey_x_m, survey_y_m, reference_x_m, reference_y_m, reference_milepost_m

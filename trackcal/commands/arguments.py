@@ -2,14 +2,14 @@
 
 :func:`add_positioning_arguments` adds ``--delay`` and ``--antenna-from-axle1``, the two corrections of where the
 GPS puts the accelerations, to ``trackcal process`` and ``trackcal validate`` (``trackcal calibrate`` measures the
-delay and words its own).
+delay and words its own, and takes the antenna's option alone, :func:`add_antenna_argument`).
 """
 
 from __future__ import annotations
 
 import argparse
 
-__all__ = ["add_positioning_arguments"]
+__all__ = ["add_antenna_argument", "add_positioning_arguments"]
 
 
 def add_positioning_arguments(parser: argparse.ArgumentParser, *, antenna_note: str = "") -> None:
@@ -38,6 +38,24 @@ def add_positioning_arguments(parser: argparse.ArgumentParser, *, antenna_note: 
         help="system delay [s]: GPS positions lag the accelerations by this (default: the parameter file's "
         "timing block, 0 without one)",
     )
+    add_antenna_argument(parser, note=antenna_note)
+
+
+def add_antenna_argument(parser: argparse.ArgumentParser, *, note: str = "") -> None:
+    """Add ``--antenna-from-axle1`` (alias ``--axle-ahead-of-antenna``), the GPS antenna's place on the bogie.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        The subcommand's parser.
+    note : str
+        Said after the default in the help.
+
+    Returns
+    -------
+    None
+        ``args.antenna_from_axle1`` is the antenna's place from axle 1 towards axle 2 [m], None when not given.
+    """
     parser.add_argument(
         "--antenna-from-axle1",
         "--axle-ahead-of-antenna",
@@ -46,5 +64,5 @@ def add_positioning_arguments(parser: argparse.ArgumentParser, *, antenna_note: 
         default=None,
         metavar="M",
         help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
-        f"(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it{antenna_note})",
+        f"(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it{note})",
     )

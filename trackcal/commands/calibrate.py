@@ -24,6 +24,7 @@ import math
 import sys
 from pathlib import Path
 
+from trackcal.commands.arguments import add_antenna_argument
 from trackcal.model.rails import RAILS
 
 __all__ = ["register", "run", "parse_range"]
@@ -165,16 +166,7 @@ def _add_timing_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="M",
         help="rms of a pass's along-track GPS bias [m] (default: from each pass's survey tie)",
     )
-    parser.add_argument(
-        "--antenna-from-axle1",
-        "--axle-ahead-of-antenna",
-        dest="antenna_from_axle1",
-        type=float,
-        default=None,
-        metavar="M",
-        help="GPS antenna's place from axle 1 (the leading axle) towards axle 2 [m] "
-        "(default: run.yaml's vehicle.antenna_from_axle1_m, 0 without it)",
-    )
+    add_antenna_argument(parser)
     parser.add_argument(
         "--grid-spacing", type=float, default=0.25, metavar="M", help="milepost grid spacing [m] (default 0.25)"
     )
